@@ -1,0 +1,45 @@
+"""dipolarnav: dipolar navigation of a 3D nonholonomic vehicle.
+
+Reproduces Roussos, Dimarogonas & Kyriakopoulos, "3D Navigation and Collision Avoidance for
+a Non-Holonomic Vehicle" (ACC 2008): a dipolar navigation function, the discontinuous
+feedback law that follows it, and the closed loop simulated and checked.
+
+Examples
+--------
+>>> import dipolarnav as dn
+>>> traj = dn.simulate(dn.scenarios.paper())
+>>> traj.status
+<Status.REACHED: 'reached'>
+"""
+
+from . import kinematics, scenarios
+from ._controller import DipolarController
+from ._errors import DipolarNavError, FreeSpaceError, ScenarioError
+from ._field import DipolarField
+from ._scenario import Scenario
+from ._scenario_file import load_scenario, scenario_to_toml
+from ._simulate import simulate
+from ._trajectory import Status, Trajectory
+from ._world import Clearance, Pose, Sphere, World
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Clearance",
+    "DipolarController",
+    "DipolarField",
+    "DipolarNavError",
+    "FreeSpaceError",
+    "Pose",
+    "Scenario",
+    "ScenarioError",
+    "Sphere",
+    "Status",
+    "Trajectory",
+    "World",
+    "kinematics",
+    "load_scenario",
+    "scenario_to_toml",
+    "scenarios",
+    "simulate",
+]

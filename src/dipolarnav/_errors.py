@@ -1,0 +1,34 @@
+"""Exceptions raised by dipolarnav.
+
+All of them are :class:`ValueError` subclasses, so that callers who only care
+about "bad input" can catch ``ValueError``.
+"""
+
+from __future__ import annotations
+
+__all__ = ["DipolarNavError", "FreeSpaceError", "ScenarioError"]
+
+
+class DipolarNavError(ValueError):
+    """Base class of the errors dipolarnav raises for bad input."""
+
+
+class FreeSpaceError(DipolarNavError):
+    """A point is not in free space: it lies in (or on) an obstacle or outside the workspace.
+
+    The message names the obstacle (by index and centre) or the workspace boundary.
+    """
+
+
+class ScenarioError(DipolarNavError):
+    """A scenario (a Python object or a TOML file) is invalid.
+
+    ``problems`` holds one line per problem, each naming the key path; ``str(err)``
+    joins them with newlines.
+    """
+
+    def __init__(self, problems: str | list[str]):
+        if isinstance(problems, str):
+            problems = [problems]
+        self.problems: list[str] = list(problems)
+        super().__init__("\n".join(self.problems))

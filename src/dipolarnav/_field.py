@@ -1,0 +1,260 @@
+r"""The dipolar navigation function (SPEC eq. 3), vectorised NumPy.
+
+This is the readable, analytic definition of the field. The simulator's hot path
+(:mod:`dipolarnav._kernel`) evaluates the same formulas point by point, and the tests hold
+the two against each other and against finite differences.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._errors import FreeSpaceError
+from ._world import Pose, World, _positive, _where
+from .kinematics import heading
+
+__all__ = ["DipolarField"]
+
+
+class DipolarField:
+    r"""The dipolar navigation function of a world and a goal pose.
+
+    .. math::
+
+        V(p) = \frac{\gamma}{\left(\gamma^k + H\,G\,\beta_0\right)^{1/k}}, \qquad
+        \gamma = |p - p_d|^2, \quad H = \varepsilon + (n \cdot (p - p_d))^2,
+
+    with :math:`G = \prod_i g_i`, :math:`g_i = |p - c_i|^2 - (r + r_i)^2`,
+    :math:`\beta_0 = (R - r)^2 - |p|^2` and :math:`n = h(\phi_d)` the goal heading.
+    :math:`V = 0` at the goal, :math:`V = 1` on the obstacles and the boundary, and the
+    integral lines of :math:`-\nabla V` reach the goal tangent to :math:`n`.
+
+    With :math:`B = H G \beta_0` and :math:`D = \gamma^k + B` the gradient is
+
+    .. math::
+
+        \nabla V = B\, D^{-1/k - 1} \left(\nabla\gamma - \frac{\gamma}{k}\, S\right), \qquad
+        S = \frac{\nabla B}{B} = \frac{\nabla H}{H} + \sum_i \frac{\nabla g_i}{g_i}
+            + \frac{\nabla \beta_0}{\beta_0},
+
+    which costs one pass over the obstacles.
+
+    Parameters
+    ----------
+    world : World
+        Workspace and obstacles. Obstacles must be disjoint and inside the workspace with
+        room for the vehicle (see :meth:`World.validate`).
+    goal : Pose
+        Goal position :math:`p_d` and attitude :math:`\phi_d` (only its heading :math:`n`
+        enters the field).
+    vehicle_radius : float
+        Radius :math:`r` of the vehicle's bounding sphere, non-negative.
+    k : float
+        Tuning exponent, positive; it must be large enough for the field to have no
+        spurious minima (SPEC, "Known behaviour").
+    eps : float
+        The small positive constant in :math:`H`.
+
+    Raises
+    ------
+    ValueError
+        If a parameter is not positive and finite, the world is invalid, or the goal is not
+        in free space (:class:`~dipolarnav.FreeSpaceError`).
+
+    Examples
+    --------
+    >>> from dipolarnav import DipolarField, Pose, Sphere, World
+    >>> world = World(50.0, [Sphere((-20, 0, 0), 8)])
+    >>> field = DipolarField(world, Pose(), vehicle_radius=1.0, k=4, eps=0.1)
+    >>> float(field.value([0, 0, 0]))
+    0.0
+    >>> field.gradient([[-5, 1, 0], [3, 0, 2]]).shape
+    (2, 3)
+    """
+
+    def __init__(self, world: World, goal: Pose, *, vehicle_radius: float, k: float,
+                 eps: float):
+        if not isinstance(world, World):
+            raise TypeError(f"world must be a World, got {type(world).__name__}")
+        if not isinstance(goal, Pose):
+            raise TypeError(f"goal must be a Pose, got {type(goal).__name__}")
+        self.world = world
+        self.goal = goal
+        self.vehicle_radius = _positive(vehicle_radius, "vehicle_radius", allow_zero=True)
+        self.k = _positive(k, "k")
+        self.eps = _positive(eps, "eps")
+        problems = world.validate(self.vehicle_radius)
+        if problems:
+            raise ValueError("invalid world: " + "; ".join(problems))
+        world.check_free(goal.position, self.vehicle_radius, "goal position")
+        self._goal_position = np.array(goal.position, dtype=float)
+        self._normal = heading(goal.attitude)
+        self._centers = world.centers
+        self._grown_sq = (world.radii + self.vehicle_radius) ** 2
+        self._inner_sq = (world.radius - self.vehicle_radius) ** 2
+
+    @property
+    def normal(self) -> np.ndarray:
+        """The goal heading :math:`n = h(\\phi_d)`, normal of the dipole plane."""
+        return self._normal.copy()
+
+    def __repr__(self) -> str:
+        return (f"DipolarField(world=World(radius={self.world.radius:g}, "
+                f"{len(self.world.obstacles)} obstacles), goal={self.goal!r}, "
+                f"vehicle_radius={self.vehicle_radius:g}, k={self.k:g}, eps={self.eps:g})")
+
+    # -- pieces -----------------------------------------------------------------------
+    def _points(self, p: ArrayLike) -> np.ndarray:
+        p = np.asarray(p, dtype=float)
+        if p.shape[-1:] != (3,) or p.ndim > 2:
+            raise ValueError(f"p must have shape (3,) or (N, 3), got {p.shape}")
+        if not np.all(np.isfinite(p)):
+            raise ValueError("p must be finite")
+        return p
+
+    def _check_free(self, p: np.ndarray, g: np.ndarray, b0: np.ndarray) -> None:
+        """Raise FreeSpaceError naming the obstacle or the boundary of the first bad point."""
+        bad = np.concatenate([g, b0[..., None]], axis=-1) <= 0
+        if not bad.any():
+            return
+        pts = np.atleast_2d(p)
+        bad2 = np.atleast_2d(bad)
+        row = int(np.flatnonzero(bad2.any(axis=1))[0])
+        col = int(np.flatnonzero(bad2[row])[0])
+        label = "point" if p.ndim == 1 else f"point {row}"
+        raise FreeSpaceError(
+            f"{label} {pts[row].tolist()} is not in free space: the vehicle's sphere "
+            f"(radius {self.vehicle_radius:g}) {_where(self.world, col)}"
+        )
+
+    def _terms(self, p: np.ndarray) -> dict[str, np.ndarray]:
+        d = p - self._goal_position
+        gamma = np.einsum("...i,...i->...", d, d)
+        xn = d @ self._normal
+        H = self.eps + xn**2
+        dc = p[..., None, :] - self._centers  # (..., m, 3)
+        g = np.einsum("...ij,...ij->...i", dc, dc) - self._grown_sq  # (..., m)
+        b0 = self._inner_sq - np.einsum("...i,...i->...", p, p)
+        self._check_free(p, g, b0)
+        G = np.prod(g, axis=-1)
+        B = H * G * b0
+        # S = grad(B) / B, one pass over the obstacles.
+        S = (2 * xn / H)[..., None] * self._normal
+        S = S + np.einsum("...ij,...i->...j", 2 * dc, 1 / g) - (2 / b0)[..., None] * p
+        D = gamma**self.k + B
+        return dict(d=d, gamma=gamma, xn=xn, H=H, dc=dc, g=g, b0=b0, B=B, S=S, D=D)
+
+    # -- public -----------------------------------------------------------------------
+    def value(self, p: ArrayLike) -> np.ndarray:
+        """The potential :math:`V(p)`.
+
+        Parameters
+        ----------
+        p : array_like, shape (3,) or (N, 3)
+            Points in free space.
+
+        Returns
+        -------
+        ndarray, shape () or (N,)
+
+        Raises
+        ------
+        FreeSpaceError
+            If a point is not in free space (the message names the obstacle or boundary).
+        """
+        t = self._terms(self._points(p))
+        return t["gamma"] / t["D"] ** (1 / self.k)
+
+    def gradient(self, p: ArrayLike) -> np.ndarray:
+        r"""The gradient :math:`\nabla V(p)`.
+
+        Parameters
+        ----------
+        p : array_like, shape (3,) or (N, 3)
+
+        Returns
+        -------
+        ndarray, shape (3,) or (N, 3)
+
+        Raises
+        ------
+        FreeSpaceError
+            If a point is not in free space.
+        """
+        t = self._terms(self._points(p))
+        k = self.k
+        scale = t["B"] * t["D"] ** (-1 / k - 1)
+        return scale[..., None] * (2 * t["d"] - (t["gamma"] / k)[..., None] * t["S"])
+
+    def hessian(self, p: ArrayLike) -> np.ndarray:
+        r"""The Hessian :math:`\nabla^2 V(p)`, analytic.
+
+        With :math:`a = 1/k` and :math:`\nabla D = k\gamma^{k-1}\nabla\gamma + B S`,
+
+        .. math::
+
+            \nabla^2 V = 2 D^{-a} I - a D^{-a-1}(\nabla\gamma\,\nabla D^T + \nabla D\,\nabla\gamma^T)
+              + a(a+1)\gamma D^{-a-2}\nabla D\,\nabla D^T - a\gamma D^{-a-1}\nabla^2 D,
+
+        .. math::
+
+            \nabla^2 D = k(k-1)\gamma^{k-2}\nabla\gamma\,\nabla\gamma^T + 2k\gamma^{k-1} I
+              + B\Big[S S^T + \sum_f \Big(\frac{\nabla^2 f}{f} - \frac{\nabla f\,\nabla f^T}{f^2}\Big)\Big],
+
+        the sum running over the factors :math:`f \in \{H, g_1, \dots, g_m, \beta_0\}` of
+        :math:`B`.
+
+        Parameters
+        ----------
+        p : array_like, shape (3,) or (N, 3)
+
+        Returns
+        -------
+        ndarray, shape (3, 3) or (N, 3, 3)
+
+        Raises
+        ------
+        FreeSpaceError
+            If a point is not in free space.
+        """
+        t = self._terms(self._points(p))
+        k, a = self.k, 1 / self.k
+        n = self._normal
+        eye = np.eye(3)
+        gamma, B, S, D = t["gamma"], t["B"], t["S"], t["D"]
+        gg = 2 * t["d"]
+
+        def outer(u, v):
+            return u[..., :, None] * v[..., None, :]
+
+        # Factor-wise curvature of log B: sum_f (hess f / f - grad f grad f^T / f^2).
+        aH = (2 * t["xn"] / t["H"])[..., None] * n
+        curv = (2 / t["H"])[..., None, None] * outer(n, n) - outer(aH, aH)
+        ag = 2 * t["dc"] / t["g"][..., None]  # (..., m, 3)
+        curv = curv + (2 * np.sum(1 / t["g"], axis=-1))[..., None, None] * eye
+        curv = curv - np.einsum("...mi,...mj->...ij", ag, ag)
+        a0 = -2 * self._points(p) / t["b0"][..., None]
+        curv = curv - (2 / t["b0"])[..., None, None] * eye - outer(a0, a0)
+        HB = B[..., None, None] * (outer(S, S) + curv)
+
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gk1 = np.where(gamma > 0, gamma ** (k - 1), 0.0 if k > 1 else math.inf)
+            gk2gg = np.where(gamma > 0, gamma ** (k - 2), 0.0)  # only used times gamma below
+        gD = (k * gk1)[..., None] * gg + B[..., None] * S
+        # gamma * hess(D), written so that it stays finite at the goal for k > 1.
+        gamma_HD = (
+            (k * (k - 1) * gamma * gk2gg)[..., None, None] * outer(gg, gg)
+            + (2 * k * gamma * gk1)[..., None, None] * eye
+            + gamma[..., None, None] * HB
+        )
+        Da = D ** (-a)
+        Da1 = D ** (-a - 1)
+        return (
+            (2 * Da)[..., None, None] * eye
+            - (a * Da1)[..., None, None] * (outer(gg, gD) + outer(gD, gg))
+            + (a * (a + 1) * gamma * Da1 / D)[..., None, None] * outer(gD, gD)
+            - (a * Da1)[..., None, None] * gamma_HD
+        )

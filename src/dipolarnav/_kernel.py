@@ -1,0 +1,440 @@
+"""The closed loop's hot path: field gradient, law, model, RK4 step, checks, recording.
+
+Written as plain scalar loops over float arrays, with no Python objects inside the loop,
+so that the same source can be compiled (Numba ``njit``) without a rewrite. The vectorised
+NumPy definitions in :mod:`dipolarnav._field` and :mod:`dipolarnav._controller` are the
+readable reference; the tests hold this kernel against them.
+
+Layout of the packed inputs (see :func:`pack`):
+
+``params`` (float64, length ``N_PARAMS``)
+    goal position (3), goal heading ``n`` (3), ``(R - r)``, ``k``, ``eps``, ``k_u``, ``k_z``,
+    ``k_phi`` (3).
+``obstacles`` (float64, shape ``(m, 4)``)
+    centre (3) and grown radius ``r + r_i``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# Status codes shared with dipolarnav._simulate.Status.
+RUNNING = 0
+REACHED = 1
+COLLIDED = 2
+LEFT_WORKSPACE = 3
+STALLED = 4
+DIVERGED = 5
+TIMEOUT = 6
+
+N_PARAMS = 14
+# Metric slots written by run().
+M_MIN_CLEARANCE = 0
+M_MIN_CLEARANCE_TO = 1  # obstacle index, or -1 for the boundary
+M_PATH_LENGTH = 2
+M_MAX_V_INCREASE = 3
+M_U_SIGN_CHANGES = 4
+M_SUM_R2 = 5
+M_SUM_W1_2 = 6
+M_SUM_W2_2 = 7
+M_SUM_W3_2 = 8
+M_SAMPLES = 9
+M_END_TIME = 10
+M_REACHED_TIME = 11
+M_EVENTS = 12  # switching events located
+N_METRICS = 13
+
+_TWO_PI = 2.0 * math.pi
+
+
+def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, grown_radii):
+    """Pack the closed loop's constants into the kernel's flat arrays."""
+    params = np.empty(N_PARAMS)
+    params[0:3] = goal_position
+    params[3:6] = normal
+    params[6] = inner_radius
+    params[7] = k
+    params[8] = eps
+    params[9] = k_u
+    params[10] = k_z
+    params[11:14] = k_phi
+    obstacles = np.empty((len(grown_radii), 4))
+    if len(grown_radii):
+        obstacles[:, :3] = centers
+        obstacles[:, 3] = grown_radii
+    return params, obstacles
+
+
+def wrap(a):
+    """Wrap an angle to (-pi, pi]."""
+    return math.pi - (math.pi - a) % _TWO_PI
+
+
+def potential_gradient(x, y, z, params, obstacles):
+    """``(V, dV/dx, dV/dy, dV/dz)`` at one point, one pass over the obstacles."""
+    dx = x - params[0]
+    dy = y - params[1]
+    dz = z - params[2]
+    nx = params[3]
+    ny = params[4]
+    nz = params[5]
+    k = params[7]
+    gamma = dx * dx + dy * dy + dz * dz
+    xn = nx * dx + ny * dy + nz * dz
+    H = params[8] + xn * xn
+    # S = grad(B) / B with B = H * G * beta0.
+    f = 2.0 * xn / H
+    sx = f * nx
+    sy = f * ny
+    sz = f * nz
+    G = 1.0
+    for i in range(obstacles.shape[0]):
+        ex = x - obstacles[i, 0]
+        ey = y - obstacles[i, 1]
+        ez = z - obstacles[i, 2]
+        rr = obstacles[i, 3]
+        g = ex * ex + ey * ey + ez * ez - rr * rr
+        G *= g
+        f = 2.0 / g
+        sx += f * ex
+        sy += f * ey
+        sz += f * ez
+    ri = params[6]
+    b0 = ri * ri - (x * x + y * y + z * z)
+    f = 2.0 / b0
+    sx -= f * x
+    sy -= f * y
+    sz -= f * z
+    B = H * G * b0
+    D = gamma**k + B
+    Dk = D ** (1.0 / k)
+    scale = B / (Dk * D)
+    c = gamma / k
+    return (gamma / Dk, scale * (2.0 * dx - c * sx), scale * (2.0 * dy - c * sy),
+            scale * (2.0 * dz - c * sz))
+
+
+def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side):
+    """The law (eq. 4) at one state: ``(u, w1, w2, w3, V, hg, xn)``.
+
+    ``hg = h . grad V`` and ``xn = n . (p - p_d)`` are the switching functions of the two
+    discrete modes of the law, the sign of ``u`` and the dipole side ``s``. ``hold_u`` and
+    ``hold_side`` are ``0.0`` to use the law's own modes, or ``+-1.0`` to hold a mode (the
+    integrator holds them within a step, so that each RK4 stage sees one smooth field).
+    """
+    V, gx, gy, gz = potential_gradient(x, y, z, params, obstacles)
+    dx = x - params[0]
+    dy = y - params[1]
+    dz = z - params[2]
+    xn = params[3] * dx + params[4] * dy + params[5] * dz
+    if hold_side != 0.0:
+        side = hold_side
+    else:
+        side = 1.0 if xn >= 0.0 else -1.0
+    F1 = params[9] * (dx * dx + dy * dy + dz * dz) + params[10] * (gx * gx + gy * gy + gz * gz)
+    c2 = math.cos(a2)
+    s2 = math.sin(a2)
+    c3 = math.cos(a3)
+    s3 = math.sin(a3)
+    hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
+    if hold_u != 0.0:
+        u = -hold_u * F1
+    else:
+        u = -F1 if hg >= 0.0 else F1
+    # "+ 0.0" turns -0.0 into +0.0 so that atan2(0, 0) = 0 whatever the signs.
+    phi3d = math.atan2(side * gy + 0.0, side * gx + 0.0)
+    phi2d = math.atan2(-side * gz + 0.0, math.hypot(gx, gy))
+    w2 = params[12] * wrap(phi2d - a2)
+    w3 = params[13] * wrap(phi3d - a3)
+    phi1d = math.atan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
+    w1 = params[11] * wrap(phi1d - a1)
+    return u, w1, w2, w3, V, hg, xn
+
+
+def derivative(s, params, obstacles, hold_u, hold_side, out):
+    """Write the closed-loop state derivative at ``s`` into ``out``; return :func:`control`'s tuple."""
+    u, w1, w2, w3, V, hg, xn = control(s[0], s[1], s[2], s[3], s[4], s[5], params, obstacles,
+                                       hold_u, hold_side)
+    c2 = math.cos(s[4])
+    out[0] = math.cos(s[5]) * c2 * u
+    out[1] = math.sin(s[5]) * c2 * u
+    out[2] = -math.sin(s[4]) * u
+    out[3] = w1
+    out[4] = w2
+    out[5] = w3
+    return u, w1, w2, w3, V, hg, xn
+
+
+def rk4_step(s, dt, params, obstacles, hold_u, hold_side, k1, k2, k3, k4, tmp, out):
+    """One classical RK4 step from ``s`` into ``out`` with the modes held.
+
+    ``k1`` must already hold the derivative at ``s`` (with the same held modes).
+    """
+    h = 0.5 * dt
+    for j in range(6):
+        tmp[j] = s[j] + h * k1[j]
+    derivative(tmp, params, obstacles, hold_u, hold_side, k2)
+    for j in range(6):
+        tmp[j] = s[j] + h * k2[j]
+    derivative(tmp, params, obstacles, hold_u, hold_side, k3)
+    for j in range(6):
+        tmp[j] = s[j] + dt * k3[j]
+    derivative(tmp, params, obstacles, hold_u, hold_side, k4)
+    c = dt / 6.0
+    for j in range(6):
+        out[j] = s[j] + c * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+
+
+def _sign(a):
+    return 1.0 if a >= 0.0 else -1.0
+
+
+def switching_step(s, dt, params, obstacles, locate, max_events, k1, k2, k3, k4, tmp, mid,
+                   kmid, out):
+    """Advance ``s`` by ``dt`` into ``out``, cutting the step where a mode of the law switches.
+
+    On entry ``k1`` holds the law's derivative at ``s``; on return it holds the law's
+    derivative at ``out``, and the law's tuple there (see :func:`control`) is returned with
+    the number of switching events located, as ``(events, u, w1, w2, w3, V, hg, xn)``.
+
+    The modes (the sign of ``u``, the dipole side) are held within each RK4 (sub)step, so
+    that every stage sees one smooth vector field. When the state at the end of a (sub)step
+    lies in another mode, the switching time is located by the Illinois method on that
+    mode's switching function along the held-mode RK4 step, the step is cut there and the
+    rest is taken in the new mode; at most ``max_events`` cuts per step. With ``locate``
+    false the step is plain RK4 with the law (modes included) evaluated at every stage.
+    """
+    if not locate:
+        rk4_step(s, dt, params, obstacles, 0.0, 0.0, k1, k2, k3, k4, tmp, out)
+        r = derivative(out, params, obstacles, 0.0, 0.0, k1)
+        return 0, r[0], r[1], r[2], r[3], r[4], r[5], r[6]
+    for j in range(6):
+        mid[j] = s[j]
+        kmid[j] = k1[j]
+    remaining = dt
+    events = 0
+    r0 = control(s[0], s[1], s[2], s[3], s[4], s[5], params, obstacles, 0.0, 0.0)
+    sig = _sign(r0[5])
+    side = _sign(r0[6])
+    while True:
+        rk4_step(mid, remaining, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out)
+        r = derivative(out, params, obstacles, 0.0, 0.0, k1)
+        u_switched = _sign(r[5]) != sig
+        side_switched = _sign(r[6]) != side
+        if (not u_switched and not side_switched) or events >= max_events or not (
+                math.isfinite(r[5]) and math.isfinite(r[6])):
+            return events, r[0], r[1], r[2], r[3], r[4], r[5], r[6]
+        # Locate the switch of u's sign first (it is the one that matters for V), else the side.
+        slot = 5 if u_switched else 6
+        old = sig if u_switched else side
+        r0 = control(mid[0], mid[1], mid[2], mid[3], mid[4], mid[5], params, obstacles, sig, side)
+        a = 0.0
+        fa = r0[slot]
+        b = remaining
+        fb = r[slot]
+        last = 0
+        for _ in range(60):
+            if b - a <= 1e-12 * dt:
+                break
+            # Illinois: regula falsi that halves the stale end's value; bisection as fallback.
+            t = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+            if not (a < t < b):
+                t = 0.5 * (a + b)
+            rk4_step(mid, t, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out)
+            rt = control(out[0], out[1], out[2], out[3], out[4], out[5], params, obstacles,
+                         sig, side)
+            ft = rt[slot]
+            if ft == 0.0 or _sign(ft) != old:
+                b = t
+                fb = ft
+                if last == 1:
+                    fa *= 0.5
+                last = 1
+            else:
+                a = t
+                fa = ft
+                if last == -1:
+                    fb *= 0.5
+                last = -1
+            if ft == 0.0:
+                break
+        # Cut at the far end of the bracket, where the mode has switched, and go on from there.
+        rk4_step(mid, b, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out)
+        for j in range(6):
+            mid[j] = out[j]
+        remaining -= b
+        events += 1
+        if u_switched:
+            sig = -sig
+        else:
+            side = -side
+        if remaining <= 1e-12 * dt:
+            r = derivative(out, params, obstacles, 0.0, 0.0, k1)
+            return events, r[0], r[1], r[2], r[3], r[4], r[5], r[6]
+        derivative(mid, params, obstacles, sig, side, kmid)
+
+
+def clearance(x, y, z, params, obstacles):
+    """``(distance, nearest)``: signed clearance of the vehicle and the nearest index (-1 = boundary)."""
+    best = params[6] - math.sqrt(x * x + y * y + z * z)
+    nearest = -1
+    for i in range(obstacles.shape[0]):
+        ex = x - obstacles[i, 0]
+        ey = y - obstacles[i, 1]
+        ez = z - obstacles[i, 2]
+        d = math.sqrt(ex * ex + ey * ey + ez * ez) - obstacles[i, 3]
+        if d < best:
+            best = d
+            nearest = i
+    return best, nearest
+
+
+def _record(i, s, u, w1, w2, w3, V, dist, nearest, states, commands, samples):
+    for j in range(6):
+        states[i, j] = s[j]
+    commands[i, 0] = u
+    commands[i, 1] = w1
+    commands[i, 2] = w2
+    commands[i, 3] = w3
+    samples[i, 0] = V
+    samples[i, 1] = dist
+    samples[i, 2] = nearest
+    samples[i, 3] = -math.sin(s[3]) * w2 + math.cos(s[4]) * math.cos(s[3]) * w3
+
+
+def run(state0, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
+        stall_tolerance, locate, params, obstacles, record_every, states, commands, samples,
+        metrics):
+    """Integrate the closed loop with fixed-step RK4 and check every step.
+
+    Rows ``0, record_every, 2 record_every, ...`` of ``states`` (n, 6), ``commands`` (n, 4)
+    and ``samples`` (n, 4: V, clearance, nearest, body yaw rate) are filled, and the state
+    where the run ends is always recorded last. ``heading_tolerance < 0`` disables the
+    heading test; ``stall_steps <= 0`` disables the stall test; ``locate`` selects
+    :func:`switching_step`'s event location. ``metrics`` receives the ``M_*`` slots.
+
+    Returns ``(status, steps_taken, rows_recorded)``.
+    """
+    s = np.empty(6)
+    nxt = np.empty(6)
+    k1 = np.empty(6)
+    k2 = np.empty(6)
+    k3 = np.empty(6)
+    k4 = np.empty(6)
+    tmp = np.empty(6)
+    mid = np.empty(6)
+    kmid = np.empty(6)
+    ring = np.empty(max(stall_steps, 1) + 1)
+    for j in range(6):
+        s[j] = state0[j]
+    pdx = params[0]
+    pdy = params[1]
+    pdz = params[2]
+    nx = params[3]
+    ny = params[4]
+    nz = params[5]
+    cos_tol = math.cos(heading_tolerance) if heading_tolerance >= 0.0 else -2.0
+
+    dist, nearest = clearance(s[0], s[1], s[2], params, obstacles)
+    min_clear = dist
+    min_to = nearest
+    path = 0.0
+    max_inc = -math.inf
+    flips = 0
+    events = 0
+    sum_r2 = 0.0
+    sum_w1 = 0.0
+    sum_w2 = 0.0
+    sum_w3 = 0.0
+    n_samples = 0
+    rows = 0
+    status = RUNNING
+    step = 0
+    reached_time = -1.0
+    prev_u = 0.0
+    prev_V = 0.0
+    u, w1, w2, w3, V, hg, xn = derivative(s, params, obstacles, 0.0, 0.0, k1)
+    # Each pass: check the current state (the law was evaluated there), record it, step.
+    while True:
+        if not (math.isfinite(V) and math.isfinite(u) and math.isfinite(w1)
+                and math.isfinite(w2) and math.isfinite(w3)):
+            status = DIVERGED
+        r = -math.sin(s[3]) * w2 + math.cos(s[4]) * math.cos(s[3]) * w3
+        if status == RUNNING:
+            n_samples += 1
+            sum_r2 += r * r
+            sum_w1 += w1 * w1
+            sum_w2 += w2 * w2
+            sum_w3 += w3 * w3
+            if step > 0:
+                if V - prev_V > max_inc:
+                    max_inc = V - prev_V
+                if (u >= 0.0) != (prev_u >= 0.0):
+                    flips += 1
+            prev_u = u
+            prev_V = V
+            if stall_steps > 0:
+                ring[step % (stall_steps + 1)] = V
+                if step >= stall_steps:
+                    old = ring[(step - stall_steps) % (stall_steps + 1)]
+                    if old - V <= stall_tolerance * old:
+                        status = STALLED
+            ex = s[0] - pdx
+            ey = s[1] - pdy
+            ez = s[2] - pdz
+            if math.sqrt(ex * ex + ey * ey + ez * ez) <= position_tolerance:
+                c2 = math.cos(s[4])
+                cos_err = (math.cos(s[5]) * c2 * nx + math.sin(s[5]) * c2 * ny
+                           - math.sin(s[4]) * nz)
+                if cos_err >= cos_tol:
+                    status = REACHED
+                    reached_time = step * dt
+            if status == RUNNING and step >= n_steps:
+                status = TIMEOUT
+        if status != RUNNING or step % record_every == 0:
+            _record(rows, s, u, w1, w2, w3, V, dist, nearest, states, commands, samples)
+            rows += 1
+        if status != RUNNING:
+            break
+        # Take the step and check where it lands.
+        ev, u, w1, w2, w3, V, hg, xn = switching_step(s, dt, params, obstacles, locate, 4, k1,
+                                                      k2, k3, k4, tmp, mid, kmid, nxt)
+        events += ev
+        step += 1
+        ex = nxt[0] - s[0]
+        ey = nxt[1] - s[1]
+        ez = nxt[2] - s[2]
+        path += math.sqrt(ex * ex + ey * ey + ez * ez)
+        for j in range(6):
+            s[j] = nxt[j]
+        dist, nearest = clearance(s[0], s[1], s[2], params, obstacles)
+        if dist < min_clear:
+            min_clear = dist
+            min_to = nearest
+        if not (math.isfinite(s[0]) and math.isfinite(s[1]) and math.isfinite(s[2])
+                and math.isfinite(s[3]) and math.isfinite(s[4]) and math.isfinite(s[5])):
+            status = DIVERGED
+        elif dist <= 0.0:
+            status = COLLIDED if nearest >= 0 else LEFT_WORKSPACE
+        if status != RUNNING:
+            # Record where the run ended; the law is not defined outside free space.
+            nan = math.nan
+            _record(rows, s, nan, nan, nan, nan, nan, dist, nearest, states, commands, samples)
+            rows += 1
+            break
+    metrics[M_MIN_CLEARANCE] = min_clear
+    metrics[M_MIN_CLEARANCE_TO] = min_to
+    metrics[M_PATH_LENGTH] = path
+    metrics[M_MAX_V_INCREASE] = max_inc
+    metrics[M_U_SIGN_CHANGES] = flips
+    metrics[M_SUM_R2] = sum_r2
+    metrics[M_SUM_W1_2] = sum_w1
+    metrics[M_SUM_W2_2] = sum_w2
+    metrics[M_SUM_W3_2] = sum_w3
+    metrics[M_SAMPLES] = n_samples
+    metrics[M_END_TIME] = step * dt
+    metrics[M_REACHED_TIME] = reached_time
+    metrics[M_EVENTS] = events
+    return status, step, rows

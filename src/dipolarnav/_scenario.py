@@ -1,0 +1,179 @@
+"""A scenario: everything that defines one closed-loop run."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._controller import DipolarController
+from ._errors import ScenarioError
+from ._field import DipolarField
+from ._world import Pose, World
+
+__all__ = ["Scenario"]
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    r"""One closed-loop run: world, goal, start, vehicle, field, gains and integration settings.
+
+    Every value is validated on construction; all problems are reported together in one
+    :class:`~dipolarnav.ScenarioError` (one line each, naming the field).
+
+    Parameters
+    ----------
+    world : World
+        Workspace and obstacles.
+    start : Pose
+        Initial position and attitude :math:`\eta_0`.
+    goal : Pose, optional
+        Goal pose (default: origin, zero attitude).
+    vehicle_radius : float
+        Radius :math:`r` of the vehicle's bounding sphere (default 1).
+    k, eps : float
+        Field exponent and the dipole constant (defaults 4 and 0.1).
+    k_u, k_z : float
+        Speed gains of the law (defaults 5e-3 and 2e4).
+    k_phi : float or 3 floats
+        Attitude gains (default 8 each).
+    duration : float
+        Simulated time limit in seconds (default 250).
+    time_step : float
+        RK4 step in seconds (default 0.01).
+    position_tolerance : float
+        The run is ``reached`` once the vehicle is this close to the goal (default 1).
+    heading_tolerance : float or None
+        If set (radians), ``reached`` also needs the angle between the heading and the
+        goal heading to be at most this.
+    stall_window : float
+        ``stalled`` when :math:`V` has decreased by at most ``stall_tolerance`` (relative)
+        over this many seconds (default 20). ``0`` disables the test.
+    stall_tolerance : float
+        Relative decrease of :math:`V` below which the run counts as stalled (default 1e-6).
+    name : str
+        A short name, used in file names and summaries.
+
+    Raises
+    ------
+    ScenarioError
+        If any value is invalid, the world is not a valid navigation world (overlapping
+        obstacles, an obstacle not inside the workspace), or the start or goal is not in
+        free space.
+    """
+
+    world: World
+    start: Pose
+    goal: Pose = dataclasses.field(default_factory=Pose)
+    vehicle_radius: float = 1.0
+    k: float = 4.0
+    eps: float = 0.1
+    k_u: float = 5e-3
+    k_z: float = 2e4
+    k_phi: tuple[float, float, float] = (8.0, 8.0, 8.0)
+    duration: float = 250.0
+    time_step: float = 0.01
+    position_tolerance: float = 1.0
+    heading_tolerance: float | None = None
+    stall_window: float = 20.0
+    stall_tolerance: float = 1e-6
+    name: str = "scenario"
+
+    def __post_init__(self) -> None:
+        problems: list[str] = []
+        if not isinstance(self.world, World):
+            problems.append(f"world: must be a World, got {type(self.world).__name__}")
+        for key in ("start", "goal"):
+            if not isinstance(getattr(self, key), Pose):
+                problems.append(f"{key}: must be a Pose, got {type(getattr(self, key)).__name__}")
+        kp = self.k_phi
+        if isinstance(kp, int | float):
+            kp = (kp, kp, kp)
+        try:
+            kp = tuple(float(v) for v in kp)
+        except (TypeError, ValueError):
+            problems.append(f"k_phi: must be a number or 3 numbers, got {self.k_phi!r}")
+            kp = (1.0, 1.0, 1.0)
+        if len(kp) != 3:
+            problems.append(f"k_phi: must be a number or 3 numbers, got {len(kp)} numbers")
+            kp = (1.0, 1.0, 1.0)
+        object.__setattr__(self, "k_phi", kp)
+        for i, v in enumerate(kp):
+            _check_number(problems, f"k_phi[{i}]", v, positive=True)
+
+        positive = ["k", "eps", "k_u", "k_z", "duration", "time_step", "position_tolerance"]
+        for key in positive:
+            _check_number(problems, key, getattr(self, key), positive=True)
+        for key in ("vehicle_radius", "stall_window", "stall_tolerance"):
+            _check_number(problems, key, getattr(self, key), positive=False)
+        if self.heading_tolerance is not None:
+            _check_number(problems, "heading_tolerance", self.heading_tolerance, positive=True)
+        if not isinstance(self.name, str) or not self.name:
+            problems.append(f"name: must be a non-empty string, got {self.name!r}")
+        if problems:
+            raise ScenarioError(problems)
+        for key in positive + ["vehicle_radius", "stall_window", "stall_tolerance"]:
+            object.__setattr__(self, key, float(getattr(self, key)))
+        if self.time_step > self.duration:
+            problems.append(
+                f"time_step: {self.time_step:g} s is longer than the duration {self.duration:g} s"
+            )
+
+        problems += [f"world: {p}" for p in self.world.validate(self.vehicle_radius)]
+        for key in ("start", "goal"):
+            pose = getattr(self, key)
+            d = self.world.distances(pose.position, self.vehicle_radius)
+            if np.any(d <= 0):
+                i = int(np.argmin(d))
+                what = ("is outside the workspace" if i == len(self.world.obstacles)
+                        else f"is inside obstacle {i}")
+                problems.append(
+                    f"{key}.position: {pose.position.tolist()} {what} for a vehicle of radius "
+                    f"{self.vehicle_radius:g} (clearance {d[i]:.6g}); it must be in free space"
+                )
+        if problems:
+            raise ScenarioError(problems)
+
+    # -- building the closed loop ---------------------------------------------------------
+    def field(self) -> DipolarField:
+        """The scenario's :class:`DipolarField`."""
+        return DipolarField(self.world, self.goal, vehicle_radius=self.vehicle_radius, k=self.k,
+                            eps=self.eps)
+
+    def controller(self) -> DipolarController:
+        """The scenario's :class:`DipolarController`."""
+        return DipolarController(self.field(), k_u=self.k_u, k_z=self.k_z, k_phi=self.k_phi)
+
+    def replace(self, **changes) -> Scenario:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Scenario):
+            return NotImplemented
+        return all(getattr(self, f.name) == getattr(other, f.name)
+                   for f in dataclasses.fields(self))
+
+    def __hash__(self) -> int:
+        return hash(tuple(getattr(self, f.name) for f in dataclasses.fields(self)))
+
+    @property
+    def n_steps(self) -> int:
+        """Number of RK4 steps in ``duration``."""
+        return int(math.ceil(self.duration / self.time_step - 1e-9))
+
+
+def _check_number(problems: list[str], key: str, value: object, *, positive: bool) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+        problems.append(f"{key}: must be a number, got {value!r}")
+        return
+    x = float(value)
+    if not math.isfinite(x):
+        problems.append(f"{key}: must be finite, got {x}")
+    elif positive and x <= 0:
+        problems.append(f"{key}: must be positive, got {x:g}")
+    elif not positive and x < 0:
+        problems.append(f"{key}: must be non-negative, got {x:g}")
+

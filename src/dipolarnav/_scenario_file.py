@@ -1,0 +1,316 @@
+"""TOML scenario files: strict reading and writing of :class:`Scenario`.
+
+The format is defined once, in :data:`FORMAT`: each table, each key, its type, unit and
+default. The reader rejects unknown keys, wrong types and non-finite numbers with one line
+per problem naming the key path; the :class:`Scenario` then checks the values (radii, gains,
+free space).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ._errors import ScenarioError
+from ._scenario import Scenario
+from ._world import Pose, Sphere, World
+
+__all__ = ["FORMAT", "load_scenario", "parse_scenario", "scenario_to_toml"]
+
+
+@dataclass(frozen=True)
+class Key:
+    kind: str  # "number", "vector3", "number_or_vector3", "string", "obstacles"
+    default: Any
+    unit: str
+    doc: str
+
+
+_REQUIRED = object()
+
+FORMAT: dict[str, dict[str, Key]] = {
+    "": {
+        "name": Key("string", "scenario", "", "short name, used in file names and summaries"),
+        "description": Key("string", "", "", "free text"),
+    },
+    "world": {
+        "radius": Key("number", _REQUIRED, "length", "workspace radius R (centred at the origin)"),
+        "obstacles": Key("obstacles", [], "", "array of tables {center = [x, y, z], radius}"),
+    },
+    "vehicle": {
+        "radius": Key("number", 1.0, "length", "radius r of the vehicle's bounding sphere"),
+    },
+    "start": {
+        "position": Key("vector3", _REQUIRED, "length", "initial position [x, y, z] (NED)"),
+        "attitude": Key("vector3", None, "rad", "initial [bank, elevation, azimuth]"),
+        "attitude_deg": Key("vector3", None, "deg", "the same in degrees (give one of the two)"),
+    },
+    "goal": {
+        "position": Key("vector3", [0.0, 0.0, 0.0], "length", "goal position"),
+        "attitude": Key("vector3", None, "rad", "goal [bank, elevation, azimuth]"),
+        "attitude_deg": Key("vector3", None, "deg", "the same in degrees (default all zero)"),
+    },
+    "field": {
+        "k": Key("number", 4.0, "", "navigation-function exponent k"),
+        "eps": Key("number", 0.1, "length^2", "dipole constant eps in H = eps + (n.(p - p_d))^2"),
+    },
+    "controller": {
+        "k_u": Key("number", 5e-3, "1/(length s)", "speed gain on |p - p_d|^2"),
+        "k_z": Key("number", 2e4, "length^3/s", "speed gain on |grad V|^2"),
+        "k_phi": Key("number_or_vector3", [8.0, 8.0, 8.0], "1/s",
+                     "attitude gains (one number or three)"),
+    },
+    "simulation": {
+        "duration": Key("number", 250.0, "s", "simulated time limit"),
+        "time_step": Key("number", 0.01, "s", "RK4 step"),
+        "position_tolerance": Key("number", 1.0, "length", "reached within this of the goal"),
+        "heading_tolerance_deg": Key("number", None, "deg",
+                                     "if set, reached also needs the heading within this"),
+        "stall_window": Key("number", 20.0, "s", "window of the stall test (0 disables it)"),
+        "stall_tolerance": Key("number", 1e-6, "", "relative fall of V that counts as a stall"),
+    },
+}
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _check(kind: str, path: str, v: Any, problems: list[str]) -> Any:
+    if kind == "string":
+        if not isinstance(v, str):
+            problems.append(f"{path}: must be a string, got {type(v).__name__}")
+        return v
+    if kind == "number":
+        if not _is_number(v):
+            problems.append(f"{path}: must be a number, got {_describe(v)}")
+            return None
+        if not math.isfinite(v):
+            problems.append(f"{path}: must be finite, got {v}")
+            return None
+        return float(v)
+    if kind == "vector3" or (kind == "number_or_vector3" and not _is_number(v)):
+        if not isinstance(v, list) or len(v) != 3 or not all(_is_number(x) for x in v):
+            problems.append(f"{path}: must be an array of 3 numbers, got {_describe(v)}")
+            return None
+        if not all(math.isfinite(x) for x in v):
+            problems.append(f"{path}: must be finite, got {v}")
+            return None
+        return [float(x) for x in v]
+    if kind == "number_or_vector3":
+        return _check("number", path, v, problems)
+    raise AssertionError(kind)
+
+
+def _describe(v: Any) -> str:
+    if isinstance(v, str):
+        return f"the string {v!r}"
+    if isinstance(v, bool):
+        return f"the boolean {str(v).lower()}"
+    if isinstance(v, list):
+        return f"an array of {len(v)}"
+    if isinstance(v, dict):
+        return "a table"
+    return repr(v)
+
+
+def _unknown(table: dict, allowed, prefix: str, problems: list[str]) -> None:
+    for key in table:
+        if key not in allowed:
+            where = f"{prefix}{key}"
+            known = ", ".join(sorted(allowed))
+            problems.append(f"{where}: unknown key (allowed here: {known})")
+
+
+def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenario:
+    """Build a :class:`Scenario` from the parsed contents of a scenario file.
+
+    Raises
+    ------
+    ScenarioError
+        One line per problem, each naming the key path.
+    """
+    problems: list[str] = []
+    tables = {name: data.get(name, {}) for name in FORMAT if name}
+    _unknown(data, set(FORMAT[""]) | set(tables), "", problems)
+    for name, table in tables.items():
+        if not isinstance(table, dict):
+            problems.append(f"{name}: must be a table, got {_describe(table)}")
+            tables[name] = {}
+        else:
+            _unknown(table, FORMAT[name], f"{name}.", problems)
+    values: dict[str, dict[str, Any]] = {}
+    for name, keys in FORMAT.items():
+        table = data if name == "" else tables[name]
+        vals = values.setdefault(name, {})
+        prefix = f"{name}." if name else ""
+        for key, spec in keys.items():
+            if key not in table:
+                if spec.default is _REQUIRED:
+                    problems.append(f"{prefix}{key}: missing (required)")
+                vals[key] = None if spec.default is _REQUIRED else spec.default
+                continue
+            if spec.kind == "obstacles":
+                vals[key] = _obstacles(table[key], f"{prefix}{key}", problems)
+            else:
+                vals[key] = _check(spec.kind, f"{prefix}{key}", table[key], problems)
+    attitudes = {}
+    for pose in ("start", "goal"):
+        rad, deg = values[pose]["attitude"], values[pose]["attitude_deg"]
+        both = "attitude" in tables[pose] and "attitude_deg" in tables[pose]
+        if both:
+            problems.append(f"{pose}: give either attitude (radians) or attitude_deg, not both")
+        if deg is not None:
+            attitudes[pose] = [math.radians(a) for a in deg]
+        else:
+            attitudes[pose] = rad if rad is not None else [0.0, 0.0, 0.0]
+    if problems:
+        raise ScenarioError([f"{source}: {p}" for p in problems])
+
+    sim = values["simulation"]
+    obstacles = []
+    for i, (c, r) in enumerate(values["world"]["obstacles"]):
+        if r <= 0:
+            problems.append(f"world.obstacles[{i}].radius: must be positive, got {r:g}")
+        else:
+            obstacles.append(Sphere(c, r))
+    if values["world"]["radius"] <= 0:
+        problems.append(f"world.radius: must be positive, got {values['world']['radius']:g}")
+    if values["vehicle"]["radius"] < 0:
+        problems.append(f"vehicle.radius: must be non-negative, got {values['vehicle']['radius']:g}")
+    if problems:
+        raise ScenarioError([f"{source}: {p}" for p in problems])
+    heading_deg = sim["heading_tolerance_deg"]
+    try:
+        return Scenario(
+            world=World(values["world"]["radius"], obstacles),
+            start=Pose(values["start"]["position"], attitudes["start"]),
+            goal=Pose(values["goal"]["position"], attitudes["goal"]),
+            vehicle_radius=values["vehicle"]["radius"],
+            k=values["field"]["k"], eps=values["field"]["eps"],
+            k_u=values["controller"]["k_u"], k_z=values["controller"]["k_z"],
+            k_phi=values["controller"]["k_phi"],
+            duration=sim["duration"], time_step=sim["time_step"],
+            position_tolerance=sim["position_tolerance"],
+            heading_tolerance=None if heading_deg is None else math.radians(heading_deg),
+            stall_window=sim["stall_window"], stall_tolerance=sim["stall_tolerance"],
+            name=values[""]["name"],
+        )
+    except ScenarioError as err:
+        raise ScenarioError([f"{source}: {_file_key(p)}" for p in err.problems]) from None
+
+
+# Scenario attribute names -> file key paths, so that messages name what the user wrote.
+_FILE_KEYS = {
+    "vehicle_radius": "vehicle.radius", "k": "field.k", "eps": "field.eps",
+    "k_u": "controller.k_u", "k_z": "controller.k_z", "k_phi": "controller.k_phi",
+    "duration": "simulation.duration", "time_step": "simulation.time_step",
+    "position_tolerance": "simulation.position_tolerance",
+    "heading_tolerance": "simulation.heading_tolerance_deg",
+    "stall_window": "simulation.stall_window", "stall_tolerance": "simulation.stall_tolerance",
+}
+
+
+def _file_key(problem: str) -> str:
+    key, sep, rest = problem.partition(":")
+    base, bracket, index = key.partition("[")
+    if base in _FILE_KEYS:
+        return f"{_FILE_KEYS[base]}{bracket}{index}{sep}{rest}"
+    return problem
+
+
+def _obstacles(v: Any, path: str, problems: list[str]) -> list[tuple[list[float], float]]:
+    if not isinstance(v, list):
+        problems.append(f"{path}: must be an array of tables, got {_describe(v)}")
+        return []
+    out = []
+    for i, item in enumerate(v):
+        where = f"{path}[{i}]"
+        if not isinstance(item, dict):
+            problems.append(f"{where}: must be a table {{center = [x, y, z], radius = r}}, "
+                            f"got {_describe(item)}")
+            continue
+        _unknown(item, ("center", "radius"), f"{where}.", problems)
+        n = len(problems)
+        for key in ("center", "radius"):
+            if key not in item:
+                problems.append(f"{where}.{key}: missing (required)")
+        if len(problems) > n:
+            continue
+        c = _check("vector3", f"{where}.center", item["center"], problems)
+        r = _check("number", f"{where}.radius", item["radius"], problems)
+        if c is not None and r is not None:
+            out.append((c, r))
+    return out
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a TOML scenario file.
+
+    The format (every table and key, its unit and default) is documented in the README and
+    defined in :data:`FORMAT`; ``examples/paper.toml`` is the paper's scenario.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        If the file cannot be read, is not valid TOML, or describes an invalid scenario
+        (one line per problem, each naming the key path).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ScenarioError(f"{path}: cannot be read ({err})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
+    return parse_scenario(data, source=str(path))
+
+
+def _fmt(x: float) -> str:
+    return repr(float(x))
+
+
+def _vec(v) -> str:
+    return "[" + ", ".join(_fmt(x) for x in v) + "]"
+
+
+def scenario_to_toml(scenario: Scenario, description: str = "") -> str:
+    """The scenario as a TOML document that :func:`load_scenario` reads back exactly."""
+    s = scenario
+    lines = [f'name = "{s.name}"']
+    if description:
+        lines.append(f'description = "{description}"')
+    lines += ["", "[world]", f"radius = {_fmt(s.world.radius)}"]
+    for o in s.world.obstacles:
+        lines += ["", "[[world.obstacles]]", f"center = {_vec(o.center)}",
+                  f"radius = {_fmt(o.radius)}"]
+    lines += ["", "[vehicle]", f"radius = {_fmt(s.vehicle_radius)}"]
+    for name, pose in (("start", s.start), ("goal", s.goal)):
+        lines += ["", f"[{name}]", f"position = {_vec(pose.position)}",
+                  f"attitude = {_vec(pose.attitude)}"]
+    lines += ["", "[field]", f"k = {_fmt(s.k)}", f"eps = {_fmt(s.eps)}"]
+    lines += ["", "[controller]", f"k_u = {_fmt(s.k_u)}", f"k_z = {_fmt(s.k_z)}",
+              f"k_phi = {_vec(s.k_phi)}"]
+    lines += ["", "[simulation]", f"duration = {_fmt(s.duration)}",
+              f"time_step = {_fmt(s.time_step)}",
+              f"position_tolerance = {_fmt(s.position_tolerance)}"]
+    if s.heading_tolerance is not None:
+        lines.append(f"heading_tolerance_deg = {_fmt(math.degrees(s.heading_tolerance))}")
+    lines += [f"stall_window = {_fmt(s.stall_window)}",
+              f"stall_tolerance = {_fmt(s.stall_tolerance)}"]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,176 @@
+"""Closed-loop simulation: fixed-step RK4 with the law's switches located, checked every step."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from . import _kernel
+from ._controller import wrap
+from ._errors import ScenarioError
+from ._scenario import Scenario
+from ._trajectory import Status, Trajectory
+
+__all__ = ["simulate"]
+
+_STATUS = {
+    _kernel.REACHED: Status.REACHED,
+    _kernel.COLLIDED: Status.COLLIDED,
+    _kernel.LEFT_WORKSPACE: Status.LEFT_WORKSPACE,
+    _kernel.STALLED: Status.STALLED,
+    _kernel.DIVERGED: Status.DIVERGED,
+    _kernel.TIMEOUT: Status.TIMEOUT,
+}
+
+
+def _pack(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    field = scenario.field()
+    world = scenario.world
+    return _kernel.pack(
+        scenario.goal.position, field.normal, world.radius - scenario.vehicle_radius,
+        scenario.k, scenario.eps, scenario.k_u, scenario.k_z, scenario.k_phi, world.centers,
+        world.radii + scenario.vehicle_radius,
+    )
+
+
+def simulate(scenario: Scenario, *, duration: float | None = None,
+             time_step: float | None = None, record_every: int = 1,
+             locate_switches: bool = True) -> Trajectory:
+    r"""Simulate the closed loop of a scenario.
+
+    The model (eq. 2) under the law (eq. 4) is integrated with fixed-step classical RK4.
+    The law is discontinuous (the sign of :math:`u` and the dipole side :math:`s` switch);
+    with ``locate_switches`` (the default) those two modes are held within each step and a
+    step in which one switches is cut at the switching time (located to round-off), so that
+    each RK4 stage sees one smooth vector field. After every step the run is checked:
+
+    - the vehicle's sphere touches an obstacle: ``collided``; the boundary:
+      ``left_workspace``;
+    - a state or command is not finite: ``diverged``;
+    - within ``position_tolerance`` of the goal (and ``heading_tolerance`` if set):
+      ``reached``;
+    - :math:`V` decreased by at most ``stall_tolerance`` (relative) over ``stall_window``
+      seconds: ``stalled``;
+    - otherwise, at ``duration``: ``timeout``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    duration, time_step : float, optional
+        Override the scenario's values (validated the same way).
+    record_every : int
+        Record every n-th step (the first and the last state are always recorded).
+    locate_switches : bool
+        Locate the law's switches inside steps (default). ``False`` gives plain RK4 with
+        the law evaluated at every stage, as a naive implementation would.
+
+    Returns
+    -------
+    Trajectory
+        Samples, status and metrics.
+
+    Raises
+    ------
+    ScenarioError
+        If an override is invalid.
+
+    Examples
+    --------
+    >>> import dipolarnav as dn
+    >>> traj = dn.simulate(dn.scenarios.paper())
+    >>> traj.status.value, round(traj.metrics["time_to_goal"], 1)
+    ('reached', 175.3)
+    """
+    changes = {}
+    if duration is not None:
+        changes["duration"] = duration
+    if time_step is not None:
+        changes["time_step"] = time_step
+    if changes:
+        scenario = scenario.replace(**changes)
+    if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
+        raise ScenarioError(f"record_every: must be a positive integer, got {record_every!r}")
+
+    dt = scenario.time_step
+    n_steps = scenario.n_steps
+    params, obstacles = _pack(scenario)
+    rows = n_steps // record_every + 2
+    states = np.empty((rows, 6))
+    commands = np.empty((rows, 4))
+    samples = np.empty((rows, 4))
+    metrics = np.zeros(_kernel.N_METRICS)
+    stall_steps = int(round(scenario.stall_window / dt)) if scenario.stall_window > 0 else 0
+    heading_tol = -1.0 if scenario.heading_tolerance is None else scenario.heading_tolerance
+
+    wall = time.perf_counter()
+    code, steps, n = _kernel.run(
+        scenario.start.state, dt, n_steps, scenario.position_tolerance, heading_tol,
+        stall_steps, scenario.stall_tolerance, bool(locate_switches), params, obstacles,
+        record_every, states, commands, samples, metrics,
+    )
+    wall = time.perf_counter() - wall
+
+    status = _STATUS[code]
+    states, commands, samples = states[:n].copy(), commands[:n].copy(), samples[:n].copy()
+    # Sample times: every record_every-th step, then the final step.
+    t = np.arange(n, dtype=float) * record_every * dt
+    t[-1] = steps * dt
+    traj_metrics = _metrics(scenario, status, states, metrics, steps, dt, wall)
+    return Trajectory(
+        t=t, states=states, commands=commands, potential=samples[:, 0],
+        clearance=samples[:, 1], nearest=samples[:, 2].astype(int), yaw_rate=samples[:, 3],
+        status=status, metrics=traj_metrics, scenario=scenario,
+    )
+
+
+def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarray,
+             steps: int, dt: float, wall: float) -> dict:
+    final = states[-1]
+    goal = scenario.goal
+    err = wrap(goal.attitude - final[3:])
+    n = max(m[_kernel.M_SAMPLES], 1.0)
+    c2 = math.cos(final[4])
+    h = np.array([math.cos(final[5]) * c2, math.sin(final[5]) * c2, -math.sin(final[4])])
+    heading_error = math.acos(max(-1.0, min(1.0, float(h @ goal.heading))))
+    to = int(m[_kernel.M_MIN_CLEARANCE_TO])
+    end = steps * dt
+    pos_err = float(np.linalg.norm(final[:3] - goal.position))
+    reached_time = m[_kernel.M_REACHED_TIME]
+    what = "boundary" if to < 0 else f"obstacle {to}"
+    message = {
+        Status.REACHED: f"reached the goal at t = {end:.2f} s (position error {pos_err:.3g})",
+        Status.COLLIDED: f"collided with {what} at t = {end:.2f} s",
+        Status.LEFT_WORKSPACE: f"left the workspace (touched the boundary) at t = {end:.2f} s",
+        Status.STALLED: (f"stalled at t = {end:.2f} s, {pos_err:.3g} from the goal: V fell by "
+                         f"at most {scenario.stall_tolerance:g} (relative) over the last "
+                         f"{scenario.stall_window:g} s"),
+        Status.TIMEOUT: (f"timed out at t = {end:.2f} s, {pos_err:.3g} from the goal "
+                         f"(tolerance {scenario.position_tolerance:g})"),
+        Status.DIVERGED: f"diverged (a non-finite state or command) at t = {end:.2f} s",
+    }[status]
+    return {
+        "status": status.value,
+        "message": message,
+        "time_to_goal": float(reached_time) if reached_time >= 0 else None,
+        "final_time": end,
+        "final_position_error": pos_err,
+        "final_bank_error": float(err[0]),
+        "final_elevation_error": float(err[1]),
+        "final_azimuth_error": float(err[2]),
+        "final_heading_error": heading_error,
+        "min_clearance": float(m[_kernel.M_MIN_CLEARANCE]),
+        "min_clearance_to": what,
+        "path_length": float(m[_kernel.M_PATH_LENGTH]),
+        "max_potential_increase": float(m[_kernel.M_MAX_V_INCREASE]),
+        "u_sign_changes": int(m[_kernel.M_U_SIGN_CHANGES]),
+        "switching_events": int(m[_kernel.M_EVENTS]),
+        "rms_yaw_rate": math.sqrt(m[_kernel.M_SUM_R2] / n),
+        "rms_w1": math.sqrt(m[_kernel.M_SUM_W1_2] / n),
+        "rms_w2": math.sqrt(m[_kernel.M_SUM_W2_2] / n),
+        "rms_w3": math.sqrt(m[_kernel.M_SUM_W3_2] / n),
+        "steps": int(steps),
+        "time_step": dt,
+        "wall_time": wall,
+    }

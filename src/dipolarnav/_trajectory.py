@@ -1,0 +1,194 @@
+"""The result of a simulation: a recorded trajectory, its status and its metrics."""
+
+from __future__ import annotations
+
+import csv
+import enum
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._scenario import Scenario
+
+__all__ = ["Status", "Trajectory"]
+
+
+class Status(enum.Enum):
+    """How a simulation ended."""
+
+    REACHED = "reached"
+    """Within ``position_tolerance`` of the goal (and ``heading_tolerance``, if set)."""
+    COLLIDED = "collided"
+    """The vehicle's sphere touched an obstacle."""
+    LEFT_WORKSPACE = "left_workspace"
+    """The vehicle's sphere touched the workspace boundary."""
+    STALLED = "stalled"
+    """``V`` stopped decreasing (over ``stall_window``) away from the goal."""
+    TIMEOUT = "timeout"
+    """``duration`` ran out first."""
+    DIVERGED = "diverged"
+    """A state or command became NaN or infinite."""
+
+    @property
+    def success(self) -> bool:
+        return self is Status.REACHED
+
+    def __str__(self) -> str:
+        return self.value
+
+
+_METRIC_DOC = {
+    "status": "how the run ended",
+    "message": "the ending, in words",
+    "time_to_goal": "time at which the run was reached [s] (null if not reached)",
+    "final_time": "simulated time at the end [s]",
+    "final_position_error": "distance from the goal position at the end",
+    "final_bank_error": "goal bank minus final bank, wrapped to (-pi, pi] [rad]",
+    "final_elevation_error": "goal elevation minus final elevation, wrapped [rad]",
+    "final_azimuth_error": "goal azimuth minus final azimuth, wrapped [rad]",
+    "final_heading_error": "angle between the final heading and the goal heading [rad]",
+    "min_clearance": "smallest signed distance of the vehicle's sphere to anything",
+    "min_clearance_to": "what that was: 'obstacle i' or 'boundary'",
+    "path_length": "length of the travelled path",
+    "max_potential_increase": "largest step-to-step increase of V (negative: V fell every step)",
+    "u_sign_changes": "number of sign changes of u from one step to the next",
+    "switching_events": "mode switches of the law located inside steps by the integrator",
+    "rms_yaw_rate": "RMS body yaw rate r [rad/s]",
+    "rms_w1": "RMS bank rate w1 [rad/s]",
+    "rms_w2": "RMS elevation rate w2 [rad/s]",
+    "rms_w3": "RMS azimuth rate w3 [rad/s]",
+    "steps": "number of RK4 steps taken",
+    "time_step": "RK4 step [s]",
+    "wall_time": "wall-clock time of the simulation [s]",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A simulated closed-loop trajectory.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Sample times [s].
+    states : ndarray, shape (n, 6)
+        ``[x, y, z, phi1, phi2, phi3]`` at each sample.
+    commands : ndarray, shape (n, 4)
+        ``[u, w1, w2, w3]`` the law gives at each sample (NaN at a final state outside
+        free space, where the law is not defined).
+    potential : ndarray, shape (n,)
+        :math:`V` at each sample.
+    clearance : ndarray, shape (n,)
+        Signed clearance of the vehicle's sphere to the nearest obstacle or boundary.
+    nearest : ndarray of int, shape (n,)
+        Index of that obstacle, ``-1`` for the boundary.
+    yaw_rate : ndarray, shape (n,)
+        Body yaw rate :math:`r = -s_1 w_2 + c_2 c_1 w_3`.
+    status : Status
+    metrics : dict
+        Summary numbers (see :meth:`describe_metrics`).
+    scenario : Scenario
+
+    Examples
+    --------
+    >>> import dipolarnav as dn
+    >>> traj = dn.simulate(dn.scenarios.paper(), duration=5.0)
+    >>> t, states = traj            # unpacks like python-control's responses
+    >>> traj.status
+    <Status.TIMEOUT: 'timeout'>
+    """
+
+    t: np.ndarray
+    states: np.ndarray
+    commands: np.ndarray
+    potential: np.ndarray
+    clearance: np.ndarray
+    nearest: np.ndarray
+    yaw_rate: np.ndarray
+    status: Status
+    metrics: dict[str, Any] = field(default_factory=dict)
+    scenario: Scenario | None = None
+
+    def __iter__(self):
+        return iter((self.t, self.states))
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def success(self) -> bool:
+        """True when the run ended ``reached``."""
+        return self.status.success
+
+    @property
+    def message(self) -> str:
+        """How the run ended, in one sentence."""
+        return str(self.metrics.get("message", self.status.value))
+
+    @property
+    def positions(self) -> np.ndarray:
+        return self.states[:, :3]
+
+    @property
+    def attitudes(self) -> np.ndarray:
+        return self.states[:, 3:]
+
+    @staticmethod
+    def describe_metrics() -> dict[str, str]:
+        """What each entry of :attr:`metrics` means."""
+        return dict(_METRIC_DOC)
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write the samples as CSV: one row per sample, a header naming the columns."""
+        path = Path(path)
+        header = ["t", "x", "y", "z", "bank", "elevation", "azimuth", "u", "w1", "w2", "w3",
+                  "potential", "clearance", "nearest", "yaw_rate"]
+        data = np.column_stack([self.t, self.states, self.commands, self.potential,
+                                self.clearance, self.nearest, self.yaw_rate])
+        with path.open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(header)
+            for row in data:
+                w.writerow([repr(float(v)) if i != 13 else int(v) for i, v in enumerate(row)])
+        return path
+
+    def to_json(self, path: str | Path) -> Path:
+        """Write :attr:`metrics` as JSON (``summary.json``)."""
+        path = Path(path)
+        path.write_text(json.dumps(_jsonable(self.metrics), indent=2) + "\n")
+        return path
+
+    def table(self) -> str:
+        """The metrics as an aligned two-column text table."""
+        width = max(len(k) for k in self.metrics)
+        lines = []
+        for key, value in self.metrics.items():
+            if isinstance(value, float):
+                text = f"{value:.6g}"
+            else:
+                text = str(value)
+            lines.append(f"{key:<{width}}  {text}")
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return (f"Trajectory(status={self.status.value!r}, samples={len(self.t)}, "
+                f"final_time={self.metrics.get('final_time')})")
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, Status):
+        return value.value
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    return value

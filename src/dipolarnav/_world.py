@@ -1,0 +1,298 @@
+"""The world: a spherical workspace with spherical obstacles, and poses in it."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._errors import FreeSpaceError
+
+__all__ = ["Sphere", "World", "Pose", "Clearance"]
+
+
+def _finite_vector(value: Iterable[float], name: str, size: int = 3) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {size} numbers, got {value!r}") from None
+    if arr.shape != (size,):
+        raise ValueError(f"{name} must be {size} numbers, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    return arr
+
+
+def _positive(value: float, name: str, *, allow_zero: bool = False) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be finite, got {x}")
+    if x < 0 or (x == 0 and not allow_zero):
+        raise ValueError(f"{name} must be {'non-negative' if allow_zero else 'positive'}, got {x}")
+    return x
+
+
+@dataclass(frozen=True, eq=False)
+class Sphere:
+    """A spherical obstacle.
+
+    Parameters
+    ----------
+    center : array_like, shape (3,)
+        Centre in the earth-fixed NED frame.
+    radius : float
+        Radius, positive.
+
+    Raises
+    ------
+    ValueError
+        If the centre is not three finite numbers or the radius is not positive.
+    """
+
+    center: np.ndarray
+    radius: float
+
+    def __init__(self, center: Sequence[float], radius: float):
+        c = _finite_vector(center, "obstacle center")
+        c.setflags(write=False)
+        object.__setattr__(self, "center", c)
+        object.__setattr__(self, "radius", _positive(radius, "obstacle radius"))
+
+    def __repr__(self) -> str:
+        return f"Sphere(center={self.center.tolist()}, radius={self.radius:g})"
+
+    def __eq__(self, other: object) -> bool:
+        return (
+            isinstance(other, Sphere)
+            and bool(np.array_equal(self.center, other.center))
+            and self.radius == other.radius
+        )
+
+    def __hash__(self) -> int:
+        return hash((tuple(self.center.tolist()), self.radius))
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """Signed distance of the vehicle's sphere to the nearest obstacle or the boundary.
+
+    ``distance`` is positive in free space, zero on contact, negative when overlapping.
+    ``nearest`` is the index of the obstacle, or ``None`` for the workspace boundary.
+    """
+
+    distance: float
+    nearest: int | None
+
+    @property
+    def nearest_name(self) -> str:
+        return "boundary" if self.nearest is None else f"obstacle {self.nearest}"
+
+
+@dataclass(frozen=True, eq=False)
+class World:
+    r"""A spherical workspace of radius ``radius`` centred at the origin, with obstacles.
+
+    Free space for a vehicle of radius :math:`r` is where every obstacle function
+    :math:`g_i(p) = |p - c_i|^2 - (r + r_i)^2` and the workspace function
+    :math:`\beta_0(p) = (R - r)^2 - |p|^2` are positive.
+
+    Parameters
+    ----------
+    radius : float
+        Workspace radius :math:`R`, positive.
+    obstacles : iterable of Sphere, optional
+        The obstacles (any number, including none).
+
+    Examples
+    --------
+    >>> from dipolarnav import World, Sphere
+    >>> world = World(150.0, [Sphere((-33, 91, 23), 10)])
+    >>> round(world.clearance((0, 0, 0), vehicle_radius=1.0).distance, 3)
+    87.725
+    """
+
+    radius: float
+    obstacles: tuple[Sphere, ...] = field(default=())
+
+    def __init__(self, radius: float, obstacles: Iterable[Sphere] = ()):
+        object.__setattr__(self, "radius", _positive(radius, "workspace radius"))
+        obs = tuple(obstacles)
+        for i, o in enumerate(obs):
+            if not isinstance(o, Sphere):
+                raise TypeError(f"obstacle {i} must be a Sphere, got {type(o).__name__}")
+        object.__setattr__(self, "obstacles", obs)
+
+    def __eq__(self, other: object) -> bool:
+        return (
+            isinstance(other, World)
+            and self.radius == other.radius
+            and self.obstacles == other.obstacles
+        )
+
+    def __hash__(self) -> int:
+        return hash((self.radius, self.obstacles))
+
+    @property
+    def centers(self) -> np.ndarray:
+        """Obstacle centres, shape ``(m, 3)``."""
+        if not self.obstacles:
+            return np.zeros((0, 3))
+        return np.array([o.center for o in self.obstacles])
+
+    @property
+    def radii(self) -> np.ndarray:
+        """Obstacle radii, shape ``(m,)``."""
+        return np.array([o.radius for o in self.obstacles], dtype=float)
+
+    def distances(self, p: np.ndarray, vehicle_radius: float) -> np.ndarray:
+        """Signed distances of the vehicle's sphere at ``p`` to each obstacle and the boundary.
+
+        Parameters
+        ----------
+        p : array_like, shape (3,) or (N, 3)
+        vehicle_radius : float
+
+        Returns
+        -------
+        ndarray, shape (m + 1,) or (N, m + 1)
+            Columns ``0..m-1`` are the obstacles, the last column is the boundary.
+        """
+        p = np.asarray(p, dtype=float)
+        d_obs = (
+            np.linalg.norm(p[..., None, :] - self.centers, axis=-1) - self.radii - vehicle_radius
+        )
+        d_bnd = self.radius - vehicle_radius - np.linalg.norm(p, axis=-1)
+        return np.concatenate([d_obs, np.asarray(d_bnd)[..., None]], axis=-1)
+
+    def clearance(self, p: Sequence[float], vehicle_radius: float) -> Clearance:
+        """Signed distance of the vehicle's sphere at ``p`` to the nearest obstacle or boundary.
+
+        Parameters
+        ----------
+        p : array_like, shape (3,)
+            Vehicle centre.
+        vehicle_radius : float
+            Radius of the vehicle's bounding sphere.
+
+        Returns
+        -------
+        Clearance
+            ``distance`` (positive in free space) and ``nearest`` (obstacle index or
+            ``None`` for the boundary).
+        """
+        d = self.distances(_finite_vector(p, "position"), vehicle_radius)
+        i = int(np.argmin(d))
+        return Clearance(float(d[i]), None if i == len(self.obstacles) else i)
+
+    def check_free(self, p: Sequence[float], vehicle_radius: float, what: str = "point") -> None:
+        """Raise :class:`FreeSpaceError` unless ``p`` is in free space.
+
+        The message names the obstacle the vehicle's sphere overlaps, or the boundary.
+        """
+        p = _finite_vector(p, what)
+        d = self.distances(p, vehicle_radius)
+        bad = np.flatnonzero(d <= 0)
+        if bad.size:
+            i = int(bad[np.argmin(d[bad])])
+            where = _where(self, i)
+            raise FreeSpaceError(
+                f"{what} {p.tolist()} is not in free space: the vehicle's sphere "
+                f"(radius {vehicle_radius:g}) {where} (clearance {d[i]:.6g})"
+            )
+
+    def validate(self, vehicle_radius: float) -> list[str]:
+        """Problems with this world for a vehicle of the given radius (empty when valid).
+
+        Navigation-function theory needs obstacles that are disjoint even when grown by
+        the vehicle's radius, and that lie strictly inside the workspace shrunk by it.
+        """
+        problems = []
+        c, rad = self.centers, self.radii
+        inner = self.radius - vehicle_radius
+        if inner <= 0:
+            problems.append(
+                f"vehicle radius {vehicle_radius:g} does not fit in workspace radius {self.radius:g}"
+            )
+        for i in range(len(rad)):
+            wall_gap = self.radius - np.linalg.norm(c[i]) - rad[i]
+            if wall_gap <= 2 * vehicle_radius:
+                problems.append(
+                    f"obstacle {i} (center {c[i].tolist()}, radius {rad[i]:g}) does not lie "
+                    f"inside the workspace of radius {self.radius:g} (gap {wall_gap:.6g} to the "
+                    f"boundary, the vehicle needs more than {2 * vehicle_radius:g})"
+                )
+            for j in range(i + 1, len(rad)):
+                gap = np.linalg.norm(c[i] - c[j]) - rad[i] - rad[j]
+                if gap <= 2 * vehicle_radius:
+                    problems.append(
+                        f"obstacles {i} and {j} overlap (gap {gap:.6g} between surfaces, "
+                        f"the vehicle needs more than {2 * vehicle_radius:g})"
+                    )
+        return problems
+
+
+def _where(world: World, i: int) -> str:
+    if i == len(world.obstacles):
+        return f"reaches the workspace boundary (radius {world.radius:g})"
+    o = world.obstacles[i]
+    return f"touches obstacle {i} (center {o.center.tolist()}, radius {o.radius:g})"
+
+
+@dataclass(frozen=True, eq=False)
+class Pose:
+    """A position and an attitude.
+
+    Parameters
+    ----------
+    position : array_like, shape (3,)
+        ``(x, y, z)`` in the earth-fixed NED frame (x North, y East, z Down).
+    attitude : array_like, shape (3,)
+        Euler angles ``(bank, elevation, azimuth)`` = ``(phi1, phi2, phi3)`` in radians.
+    """
+
+    position: np.ndarray
+    attitude: np.ndarray
+
+    def __init__(self, position: Sequence[float] = (0.0, 0.0, 0.0),
+                 attitude: Sequence[float] = (0.0, 0.0, 0.0)):
+        p = _finite_vector(position, "pose position")
+        a = _finite_vector(attitude, "pose attitude")
+        p.setflags(write=False)
+        a.setflags(write=False)
+        object.__setattr__(self, "position", p)
+        object.__setattr__(self, "attitude", a)
+
+    @classmethod
+    def from_state(cls, state: Sequence[float]) -> Pose:
+        """The pose of a state ``[x, y, z, phi1, phi2, phi3]``."""
+        s = _finite_vector(state, "state", 6)
+        return cls(s[:3], s[3:])
+
+    @property
+    def state(self) -> np.ndarray:
+        """The state ``[x, y, z, phi1, phi2, phi3]``, shape ``(6,)``."""
+        return np.concatenate([self.position, self.attitude])
+
+    @property
+    def heading(self) -> np.ndarray:
+        """Unit body x axis in the earth frame, ``[c3 c2, s3 c2, -s2]``."""
+        _, e, a = self.attitude
+        return np.array([math.cos(a) * math.cos(e), math.sin(a) * math.cos(e), -math.sin(e)])
+
+    def __repr__(self) -> str:
+        return f"Pose(position={self.position.tolist()}, attitude={self.attitude.tolist()})"
+
+    def __eq__(self, other: object) -> bool:
+        return (
+            isinstance(other, Pose)
+            and bool(np.array_equal(self.position, other.position))
+            and bool(np.array_equal(self.attitude, other.attitude))
+        )
+
+    def __hash__(self) -> int:
+        return hash((tuple(self.position.tolist()), tuple(self.attitude.tolist())))
