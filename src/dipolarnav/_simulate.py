@@ -140,13 +140,13 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
     reached_time = m[_kernel.M_REACHED_TIME]
     what = "boundary" if to < 0 else f"obstacle {to}"
     message = {
-        Status.REACHED: f"reached the goal at t = {end:.2f} s (position error {pos_err:.3g})",
+        Status.REACHED: f"reached the goal at t = {end:.2f} s (position error {pos_err:.3f})",
         Status.COLLIDED: f"collided with {what} at t = {end:.2f} s",
         Status.LEFT_WORKSPACE: f"left the workspace (touched the boundary) at t = {end:.2f} s",
-        Status.STALLED: (f"stalled at t = {end:.2f} s, {pos_err:.3g} from the goal: V fell by "
+        Status.STALLED: (f"stalled at t = {end:.2f} s, {pos_err:.3f} from the goal: V fell by "
                          f"at most {scenario.stall_tolerance:g} (relative) over the last "
                          f"{scenario.stall_window:g} s"),
-        Status.TIMEOUT: (f"timed out at t = {end:.2f} s, {pos_err:.3g} from the goal "
+        Status.TIMEOUT: (f"timed out at t = {end:.2f} s, {pos_err:.3f} from the goal "
                          f"(tolerance {scenario.position_tolerance:g})"),
         Status.DIVERGED: f"diverged (a non-finite state or command) at t = {end:.2f} s",
     }[status]

@@ -1,0 +1,181 @@
+"""The ``dipolarnav`` command line: run a scenario, write its table, summary and figures.
+
+It only parses arguments, calls the library and reports; it adds no mathematics.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from . import __version__, scenarios
+from ._errors import DipolarNavError
+from ._scenario import Scenario
+from ._scenario_file import load_scenario, scenario_to_toml
+from ._simulate import simulate
+from ._trajectory import Trajectory
+
+EXIT_OK = 0
+EXIT_NOT_REACHED = 1
+EXIT_BAD_INPUT = 2
+
+_DESCRIPTION = """\
+Dipolar navigation of a 3D nonholonomic (aircraft-like) vehicle: the dipolar navigation
+function and discontinuous feedback law of Roussos, Dimarogonas & Kyriakopoulos (ACC 2008),
+simulated and checked.
+
+exit codes: 0 the run reached the goal; 1 it ended otherwise (collided, left_workspace,
+stalled, timeout, diverged); 2 bad input (an invalid scenario, file or option)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line and exit code 2, as for bad scenarios
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="dipolarnav", description=_DESCRIPTION,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"dipolarnav {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    run = sub.add_parser(
+        "run", help="simulate a scenario and write its results",
+        description=(
+            "Simulate a scenario (a built-in name such as 'paper', or a TOML scenario file) "
+            "with fixed-step RK4, and write into the output folder:\n"
+            "  trajectory.csv  one row per recorded step: t, state, commands, V, clearance, r\n"
+            "  summary.json    status and metrics (time to goal, errors, clearance, ...)\n"
+            "  scenario.toml   the scenario as run (with the overrides applied)\n"
+            "  trajectory.png  the 3D path from three viewpoints (paper figs. 3-5)\n"
+            "  rates.png       body yaw rate r against the Euler rates (paper fig. 6)\n"
+            "  potential.png   V and the clearance over time"),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    run.add_argument("scenario", metavar="SCENARIO",
+                     help=f"built-in scenario ({', '.join(scenarios.NAMES)}) or a .toml file")
+    run.add_argument("--out", metavar="DIR", type=Path, default=None,
+                     help="output folder (default: dipolarnav-out/<scenario name>)")
+    run.add_argument("--duration", metavar="SECONDS", type=_positive_float,
+                     help="override the simulated time limit")
+    run.add_argument("--time-step", metavar="SECONDS", type=_positive_float,
+                     help="override the RK4 step")
+    run.add_argument("--record-every", metavar="N", type=_positive_int, default=1,
+                     help="record every N-th step in trajectory.csv (default 1: all)")
+    run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    run.add_argument("--no-locate-switches", action="store_true",
+                     help="plain RK4: do not locate the law's switches inside steps")
+    run.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+    show = sub.add_parser("scenario", help="print a built-in scenario as a TOML file",
+                          description="Print a built-in scenario in the TOML scenario format, "
+                                      "a starting point for your own.")
+    show.add_argument("name", choices=sorted(scenarios.NAMES))
+    return parser
+
+
+def _load(spec: str) -> Scenario:
+    if spec in scenarios.NAMES:
+        return scenarios.by_name(spec)
+    path = Path(spec)
+    if path.suffix.lower() != ".toml" and not path.exists():
+        raise DipolarNavError(
+            f"{spec}: not a built-in scenario ({', '.join(scenarios.NAMES)}) nor a .toml file")
+    return load_scenario(path)
+
+
+def _summary(traj: Trajectory, out: Path, wrote: list[str]) -> str:
+    m = traj.metrics
+    inc = m["max_potential_increase"]
+    lyap = "V fell at every step" if inc <= 0 else f"largest step-to-step increase of V {inc:.3g}"
+    lines = [
+        f"{traj.scenario.name}: {m['status']} - {m['message']}",
+        f"  min clearance {m['min_clearance']:.4g} (to {m['min_clearance_to']}), "
+        f"path length {m['path_length']:.4g}, u sign changes {m['u_sign_changes']}",
+        f"  Lyapunov check: {lyap}",
+        f"  final errors: position {m['final_position_error']:.4g}; bank "
+        f"{m['final_bank_error']:+.3f}, elevation {m['final_elevation_error']:+.3f}, azimuth "
+        f"{m['final_azimuth_error']:+.3f}, heading {m['final_heading_error']:.3f} rad",
+        f"  RMS rates [rad/s]: body yaw r {m['rms_yaw_rate']:.3g}; w1 {m['rms_w1']:.3g}, "
+        f"w2 {m['rms_w2']:.3g}, w3 {m['rms_w3']:.3g}",
+        f"  {m['steps']} RK4 steps of {m['time_step']:g} s in {m['wall_time']:.2f} s",
+        f"  wrote {', '.join(wrote)} to {out}",
+    ]
+    return "\n".join(lines)
+
+
+def _run(args: argparse.Namespace) -> int:
+    scenario = _load(args.scenario)
+    changes = {}
+    if args.duration is not None:
+        changes["duration"] = args.duration
+    if args.time_step is not None:
+        changes["time_step"] = args.time_step
+    if changes:
+        scenario = scenario.replace(**changes)
+    out = args.out if args.out is not None else Path("dipolarnav-out") / scenario.name
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise DipolarNavError(f"--out {out}: cannot create the folder ({err.strerror})") from None
+    traj = simulate(scenario, record_every=args.record_every,
+                    locate_switches=not args.no_locate_switches)
+    traj.to_csv(out / "trajectory.csv")
+    traj.to_json(out / "summary.json")
+    (out / "scenario.toml").write_text(scenario_to_toml(scenario))
+    wrote = ["trajectory.csv", "summary.json", "scenario.toml"]
+    if not args.no_figures:
+        from .plotting import save_figures  # Matplotlib only when figures are wanted
+
+        wrote += [p.name for p in save_figures(traj, out).values()]
+    if not args.quiet:
+        print(_summary(traj, out, wrote))
+    return EXIT_OK if traj.success else EXIT_NOT_REACHED
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``dipolarnav`` command; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        if args.command == "run":
+            return _run(args)
+        if args.command == "scenario":
+            sys.stdout.write(scenario_to_toml(scenarios.by_name(args.name)))
+            return EXIT_OK
+    except DipolarNavError as err:
+        for line in str(err).splitlines():
+            print(f"dipolarnav: error: {line}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("dipolarnav: interrupted", file=sys.stderr)
+        return 130
+    raise AssertionError(args.command)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
