@@ -113,7 +113,7 @@ class World:
     >>> from dipolarnav import World, Sphere
     >>> world = World(150.0, [Sphere((-33, 91, 23), 10)])
     >>> round(world.clearance((0, 0, 0), vehicle_radius=1.0).distance, 3)
-    87.725
+    88.494
     """
 
     radius: float

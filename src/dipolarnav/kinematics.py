@@ -150,7 +150,7 @@ def heading(attitude: ArrayLike) -> np.ndarray:
     ndarray, shape (..., 3)
     """
     _, _, s2, c2, s3, c3 = _angles(attitude)
-    return np.stack([c3 * c2, s3 * c2, -s2], axis=-1)
+    return np.stack([c3 * c2, s3 * c2, 0.0 - s2], axis=-1)  # 0.0 - s2: no -0.0
 
 
 def body_rates(attitude: ArrayLike, euler_rates: ArrayLike) -> np.ndarray:
