@@ -114,7 +114,7 @@ def _summary(traj: Trajectory, out: Path, wrote: list[str]) -> str:
         f"  min clearance {m['min_clearance']:.4g} (to {m['min_clearance_to']}), "
         f"path length {m['path_length']:.4g}, u sign changes {m['u_sign_changes']}",
         f"  Lyapunov check: {lyap}",
-        f"  final errors: position {m['final_position_error']:.4g}; bank "
+        f"  final errors: position {m['final_position_error']:.3f}; bank "
         f"{m['final_bank_error']:+.3f}, elevation {m['final_elevation_error']:+.3f}, azimuth "
         f"{m['final_azimuth_error']:+.3f}, heading {m['final_heading_error']:.3f} rad",
         f"  RMS rates [rad/s]: body yaw r {m['rms_yaw_rate']:.3g}; w1 {m['rms_w1']:.3g}, "
