@@ -1,0 +1,514 @@
+"""Simulation tests: the paper's scenario end to end, accuracy (step refinement, SciPy), statuses.
+
+Measured numbers are printed (``pytest -s``) so that a reader can check them against SPEC.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import dipolarnav as dn
+from dipolarnav import Pose, Scenario, ScenarioError, Sphere, Status, World, kinematics, scenarios
+from dipolarnav._controller import wrap
+
+ROUND_OFF = 1e-12  # bound on a step-to-step increase of V that still counts as round-off
+
+
+@pytest.fixture(scope="module")
+def paper_scenario() -> Scenario:
+    return scenarios.paper()
+
+
+@pytest.fixture(scope="module")
+def paper_run(paper_scenario):
+    """The paper's scenario simulated once with the defaults (about 1 s)."""
+    return dn.simulate(paper_scenario)
+
+
+def _u_sign_changes(u: np.ndarray) -> np.ndarray:
+    """Indices i where sgn(u[i+1]) != sgn(u[i]), with the paper's sgn(0) = +1."""
+    positive = u >= 0
+    return np.flatnonzero(positive[1:] != positive[:-1])
+
+
+def _assert_stopped_at_contact(traj) -> None:
+    """The run ended at the first recorded contact: last clearance <= 0, all earlier > 0."""
+    assert traj.clearance[-1] <= 0.0
+    assert np.all(traj.clearance[:-1] > 0.0)
+    assert traj.metrics["min_clearance"] == pytest.approx(traj.clearance[-1])
+
+
+def _assert_status(traj, status: Status, words: tuple[str, ...]) -> None:
+    assert traj.status is status, traj.message
+    assert traj.metrics["status"] == status.value
+    for word in words:
+        assert word in traj.message, traj.message
+    # The message gives the time at which the run ended.
+    assert f"t = {traj.metrics['final_time']:.2f} s" in traj.message
+    assert traj.t[-1] == pytest.approx(traj.metrics["final_time"])
+
+
+# --------------------------------------------------------------------------------------------
+# 1. The paper's scenario
+# --------------------------------------------------------------------------------------------
+class TestPaperScenario:
+    def test_reached_collision_free(self, paper_run, paper_scenario):
+        traj = paper_run
+        _assert_status(traj, Status.REACHED, ("reached the goal",))
+        assert traj.success
+        m = traj.metrics
+        assert m["final_time"] < paper_scenario.duration
+        assert m["min_clearance"] > 0
+        assert np.all(traj.clearance > 0)
+        # Every step is recorded, so the metric is the recorded minimum.
+        assert m["min_clearance"] == pytest.approx(traj.clearance.min(), abs=1e-12)
+        assert m["min_clearance_to"] == f"obstacle {traj.nearest[np.argmin(traj.clearance)]}"
+        assert np.all(np.isfinite(traj.states)) and np.all(np.isfinite(traj.commands))
+
+    def test_lyapunov_non_increasing(self, paper_run):
+        traj = paper_run
+        inc = traj.metrics["max_potential_increase"]
+        print(f"\npaper: max step-to-step increase of V = {inc:.3e}")
+        assert inc <= ROUND_OFF
+        assert np.max(np.diff(traj.potential)) <= ROUND_OFF
+        assert np.max(np.diff(traj.potential)) == pytest.approx(inc, rel=1e-9, abs=1e-15)
+        assert np.all((traj.potential >= 0) & (traj.potential < 1))
+
+    def test_path_bends_around_an_obstacle(self, paper_run, paper_scenario):
+        """At least one obstacle passes within its own radius of the path (to its surface)."""
+        world = paper_scenario.world
+        p = paper_run.positions
+        to_surface = np.linalg.norm(p[:, None, :] - world.centers[None], axis=-1) - world.radii
+        closest = to_surface.min(axis=0)
+        print("\npaper: closest approach of the path to each obstacle surface:",
+              np.round(closest, 3).tolist(), "radii", world.radii.tolist())
+        assert np.all(closest > paper_scenario.vehicle_radius)  # no contact
+        assert np.any(closest < world.radii)
+
+    def test_u_changes_sign_exactly_once_near_the_start(self, paper_run):
+        traj = paper_run
+        flips = _u_sign_changes(traj.commands[:, 0])
+        assert traj.metrics["u_sign_changes"] == 1
+        assert len(flips) == 1
+        assert traj.t[flips[0]] < 1.0
+        # The single switch of u is the one switching event the integrator located.
+        assert traj.metrics["switching_events"] == 1
+
+    def test_metrics(self, paper_run, paper_scenario):
+        traj = paper_run
+        m = traj.metrics
+        assert set(m) == set(dn.Trajectory.describe_metrics())
+        assert m["time_to_goal"] == pytest.approx(m["final_time"])
+        assert m["final_time"] == pytest.approx(traj.t[-1])
+        assert m["steps"] == round(traj.t[-1] / paper_scenario.time_step)
+        assert len(traj) == m["steps"] + 1
+        assert m["time_step"] == paper_scenario.time_step
+        goal = paper_scenario.goal
+        err = float(np.linalg.norm(traj.positions[-1] - goal.position))
+        assert m["final_position_error"] == pytest.approx(err, rel=1e-12)
+        assert m["final_position_error"] <= paper_scenario.position_tolerance
+        # Just reached: the previous sample was still outside the tolerance.
+        assert np.linalg.norm(traj.positions[-2] - goal.position) > paper_scenario.position_tolerance
+        np.testing.assert_allclose(
+            [m["final_bank_error"], m["final_elevation_error"], m["final_azimuth_error"]],
+            wrap(goal.attitude - traj.attitudes[-1]), rtol=0, atol=1e-12)
+        steps = np.diff(traj.positions, axis=0)
+        assert m["path_length"] == pytest.approx(np.linalg.norm(steps, axis=1).sum(), rel=1e-9)
+        w = traj.commands[:, 1:]
+        for key, series in (("rms_yaw_rate", traj.yaw_rate), ("rms_w1", w[:, 0]),
+                            ("rms_w2", w[:, 1]), ("rms_w3", w[:, 2])):
+            assert m[key] == pytest.approx(np.sqrt(np.mean(series**2)), rel=1e-9)
+        r = kinematics.body_rates(traj.attitudes, w)[:, 2]
+        np.testing.assert_allclose(traj.yaw_rate, r, rtol=0, atol=1e-12)
+        print("\npaper metrics:\n" + traj.table())
+
+    def test_csv_round_trip(self, paper_run, tmp_path):
+        traj = paper_run
+        path = traj.to_csv(tmp_path / "trajectory.csv")
+        with path.open(newline="") as f:
+            rows = list(csv.reader(f))
+        header = rows[0]
+        assert header[:7] == ["t", "x", "y", "z", "bank", "elevation", "azimuth"]
+        assert len(rows) == len(traj) + 1
+        data = np.loadtxt(path, delimiter=",", skiprows=1)
+        assert data.shape == (len(traj), len(header))
+        expected = np.column_stack([traj.t, traj.states, traj.commands, traj.potential,
+                                    traj.clearance, traj.nearest, traj.yaw_rate])
+        # repr() of a float round-trips exactly.
+        np.testing.assert_array_equal(data, expected)
+        col = {name: i for i, name in enumerate(header)}
+        np.testing.assert_array_equal(data[:, col["potential"]], traj.potential)
+        np.testing.assert_array_equal(data[:, col["yaw_rate"]], traj.yaw_rate)
+
+    def test_json(self, paper_run, tmp_path):
+        traj = paper_run
+        path = traj.to_json(tmp_path / "summary.json")
+        summary = json.loads(path.read_text())
+        assert set(summary) == set(traj.metrics)
+        assert summary["status"] == "reached"
+        for key, value in traj.metrics.items():
+            assert summary[key] == value, key  # floats round-trip exactly through JSON
+
+
+# --------------------------------------------------------------------------------------------
+# 2. Step refinement
+# --------------------------------------------------------------------------------------------
+REFINE_DURATION = 60.0
+REFINE_STEPS = (0.02, 0.01, 0.005)
+
+
+@pytest.fixture(scope="module")
+def refinement(paper_scenario):
+    """The paper's scenario over 60 s at dt = 0.02, 0.01, 0.005, with and without switch location."""
+    out = {}
+    for locate in (True, False):
+        for dt in REFINE_STEPS:
+            out[locate, dt] = dn.simulate(paper_scenario, duration=REFINE_DURATION, time_step=dt,
+                                          locate_switches=locate)
+    return out
+
+
+def _at_common_times(runs: dict, locate: bool) -> list[np.ndarray]:
+    """States of each run at the coarsest run's times (every 0.02 s)."""
+    coarse = REFINE_STEPS[0]
+    t = runs[locate, coarse].t
+    states = []
+    for dt in REFINE_STEPS:
+        stride = round(coarse / dt)
+        traj = runs[locate, dt]
+        np.testing.assert_allclose(traj.t[::stride], t, rtol=0, atol=1e-9)
+        states.append(traj.states[::stride])
+    return states
+
+
+def test_step_refinement_converges(refinement):
+    for dt in REFINE_STEPS:
+        traj = refinement[True, dt]
+        assert traj.status is Status.TIMEOUT
+        assert traj.metrics["u_sign_changes"] == 1
+        assert traj.metrics["max_potential_increase"] <= ROUND_OFF
+    s02, s01, s005 = _at_common_times(refinement, True)
+    e02 = np.linalg.norm(s02[:, :3] - s005[:, :3], axis=1).max()
+    e01 = np.linalg.norm(s01[:, :3] - s005[:, :3], axis=1).max()
+    order = math.log2(e02 / e01)
+    # Richardson-style estimate from successive differences.
+    d1 = np.linalg.norm(s02[:, :3] - s01[:, :3], axis=1).max()
+    d2 = np.linalg.norm(s01[:, :3] - s005[:, :3], axis=1).max()
+    order_r = math.log2(d1 / d2)
+    print(f"\nrefinement (switches located), max position error over {REFINE_DURATION:g} s vs "
+          f"dt=0.005: dt=0.02 {e02:.3e}, dt=0.01 {e01:.3e}; ratio {e02 / e01:.1f}, observed order "
+          f"{order:.2f} (successive differences: {order_r:.2f})")
+    for name, j in (("bank", 3), ("elevation", 4), ("azimuth", 5)):
+        a02 = np.abs(s02[:, j] - s005[:, j]).max()
+        a01 = np.abs(s01[:, j] - s005[:, j]).max()
+        print(f"  {name}: {a02:.3e}, {a01:.3e}, order {math.log2(a02 / a01):.2f}")
+    # RK4 with the switches located is fourth order here (measured about 4.1); SPEC's 8x per
+    # halving (order 3) is the floor we hold it to, with margin.
+    assert order >= 2.5
+    assert order_r >= 2.5
+    assert e01 < e02
+
+
+def test_half_step_agrees(refinement):
+    """dt = 0.01 (the default) and dt = 0.005 agree over the whole 60 s."""
+    _, s01, s005 = _at_common_times(refinement, True)
+    full01 = refinement[True, 0.01].states
+    full005 = refinement[True, 0.005].states[::2]
+    pos = np.abs(full01[:, :3] - full005[:, :3]).max()
+    ang = np.abs(full01[:, 4:] - full005[:, 4:]).max()
+    print(f"\ndt=0.01 vs dt=0.005 over {REFINE_DURATION:g} s: max |position diff| {pos:.3e}, "
+          f"max |elevation/azimuth diff| {ang:.3e}")
+    assert pos < 1e-4
+    assert ang < 1e-4
+    np.testing.assert_allclose(s01[-1, :3], s005[-1, :3], rtol=0, atol=1e-6)
+
+
+def test_switch_location_matters(refinement):
+    """Without switch location the jump of u (about +-49 at t = 0.03 s) costs O(dt) accuracy.
+
+    SPEC says the error shrinks about 8x per halving "without switch location"; with this
+    scenario's gains that does not hold (see the printed numbers): plain RK4 across the jump of
+    u is first order at best, and irregular with the switch's position inside the step.
+    """
+    ref = _at_common_times(refinement, True)[-1]
+    plain = _at_common_times(refinement, False)
+    located = _at_common_times(refinement, True)
+    errs_plain = [np.linalg.norm(s[:, :3] - ref[:, :3], axis=1).max() for s in plain]
+    errs_loc = [np.linalg.norm(s[:, :3] - ref[:, :3], axis=1).max() for s in located[:-1]]
+    print("\nmax position error vs located dt=0.005 reference, dt = 0.02, 0.01, 0.005:")
+    print("  plain RK4 (locate_switches=False):", [f"{e:.3e}" for e in errs_plain])
+    print("  switches located:                 ", [f"{e:.3e}" for e in errs_loc] + ["(ref)"])
+    for e_plain, e_loc in zip(errs_plain[:2], errs_loc, strict=True):
+        assert e_loc < 1e-2 * e_plain
+
+
+# --------------------------------------------------------------------------------------------
+# 3. SciPy cross-check on a stretch where the law does not switch
+# --------------------------------------------------------------------------------------------
+STRETCH = (5.0, 25.0)
+
+
+def test_scipy_dop853_agrees_on_smooth_stretch(paper_run, paper_scenario):
+    traj = paper_run
+    dt = paper_scenario.time_step
+    i0, i1 = round(STRETCH[0] / dt), round(STRETCH[1] / dt)
+    assert traj.t[i0] == pytest.approx(STRETCH[0]) and traj.t[i1] == pytest.approx(STRETCH[1])
+    seg = slice(i0, i1 + 1)
+    states = traj.states[seg]
+    ctrl = paper_scenario.controller()
+    field = paper_scenario.field()
+
+    # The law does not switch over the stretch: sgn(u), the dipole side s and the wrapped
+    # angle errors (no crossing of +-pi, hence no jump of w) are all smooth there.
+    u = traj.commands[seg, 0]
+    assert np.all(u >= 0) or np.all(u < 0)
+    assert len(_u_sign_changes(traj.commands[: i0 + 1, 0])) == 1  # the single flip is before
+    side = (states[:, :3] - paper_scenario.goal.position) @ field.normal
+    assert np.all(side < 0)
+    err = wrap(ctrl.desired_attitude(states) - states[:, 3:])
+    max_err = np.abs(err).max(axis=0)
+    assert np.all(max_err < math.pi - 0.5), max_err
+    # Also between samples: the errors move little per step, far from the wrap at pi.
+    assert np.abs(np.diff(err, axis=0)).max() < 0.1
+
+    def rhs(_t, y):
+        return kinematics.state_derivative(y, ctrl.command(y))
+
+    t_eval = traj.t[i0:i1 + 1:100]
+    sol = solve_ivp(rhs, (traj.t[i0], traj.t[i1]), states[0], method="DOP853", rtol=1e-10,
+                    atol=1e-10, t_eval=t_eval)
+    assert sol.success, sol.message
+    ref = sol.y.T
+    rk4 = traj.states[i0:i1 + 1:100]
+    dpos = np.linalg.norm(ref[:, :3] - rk4[:, :3], axis=1)
+    dang = np.abs(ref[:, 3:] - rk4[:, 3:]).max(axis=0)
+    end = np.linalg.norm(ref[-1, :3] - traj.positions[i1])
+    print(f"\nDOP853 (rtol=atol=1e-10, {sol.nfev} evaluations) vs RK4 dt={dt:g} over "
+          f"t = {STRETCH[0]:g}..{STRETCH[1]:g} s: max position diff {dpos.max():.3e} "
+          f"(at the end {end:.3e}); max |diff| bank {dang[0]:.3e}, elevation {dang[1]:.3e}, "
+          f"azimuth {dang[2]:.3e}; max |wrapped angle error| on the stretch {max_err}")
+    # Measured: about 2e-10 in position (dense-output points; 1e-12 at the end point),
+    # 2e-10 / 7e-10 in elevation / azimuth. The bank agrees too on this stretch (about 1e-7):
+    # it does not feed the position, and the heading is not yet aligned here, so the bank
+    # command's ill-conditioning (SPEC, "Known behaviour") does not bite.
+    assert dpos.max() < 1e-8
+    assert dang[1] < 1e-8 and dang[2] < 1e-8
+    assert dang[0] < 1e-5
+
+
+# --------------------------------------------------------------------------------------------
+# 4. Each status from a scenario made for it
+# --------------------------------------------------------------------------------------------
+def _one_obstacle_world(center=(-20.0, 0.0, 0.0), radius=8.0) -> World:
+    return World(50.0, [Sphere(center, radius)])
+
+
+def test_status_reached(paper_run, paper_scenario):
+    _assert_status(paper_run, Status.REACHED, ("reached the goal",))
+    assert paper_run.metrics["final_time"] < paper_scenario.duration
+
+
+def test_status_timeout(paper_scenario):
+    traj = dn.simulate(paper_scenario, duration=5.0)
+    _assert_status(traj, Status.TIMEOUT, ("timed out",))
+    assert traj.metrics["final_time"] == pytest.approx(5.0)
+    assert traj.metrics["time_to_goal"] is None
+    assert traj.metrics["final_position_error"] > paper_scenario.position_tolerance
+
+
+def test_status_collided():
+    """Pointed at an obstacle with 10x the speed gain and 10x the step: a step jumps into it."""
+    sc = Scenario(world=_one_obstacle_world(), start=Pose((-40.0, 1.0, 0.0), (0.0, 0.0, 0.0)),
+                  k_u=5e-2, time_step=0.1, duration=50.0)
+    traj = dn.simulate(sc)
+    _assert_status(traj, Status.COLLIDED, ("collided with obstacle 0",))
+    assert traj.metrics["final_time"] < sc.duration
+    _assert_stopped_at_contact(traj)
+    assert traj.nearest[-1] == 0
+    assert traj.metrics["min_clearance_to"] == "obstacle 0"
+    # The law is not defined where the run ended.
+    assert np.all(np.isnan(traj.commands[-1]))
+    assert np.all(np.isfinite(traj.commands[:-1]))
+
+
+def test_status_left_workspace():
+    """Near the boundary (clearance 2) with a step 50x the default.
+
+    k_phi dt = 4 lies outside RK4's real stability interval (about -2.79), so the discretised
+    attitude loop swings the azimuth by radians per step while the vehicle runs at about 11
+    units/s along the wall: within 9 steps a step carries it through the boundary.
+    """
+    sc = Scenario(world=World(50.0), start=Pose((0.0, 47.0, 0.0), (0.0, 0.0, 0.0)),
+                  time_step=0.5, duration=20.0)
+    traj = dn.simulate(sc)
+    _assert_status(traj, Status.LEFT_WORKSPACE, ("left the workspace", "boundary"))
+    assert traj.metrics["final_time"] < sc.duration
+    _assert_stopped_at_contact(traj)
+    assert traj.nearest[-1] == -1
+    assert traj.metrics["min_clearance_to"] == "boundary"
+    assert np.linalg.norm(traj.positions[-1]) >= sc.world.radius - sc.vehicle_radius
+
+
+@pytest.mark.parametrize("k", [1.0, 1.5])
+def test_status_stalled_at_spurious_minimum(k):
+    """SPEC's world with a spurious minimum: R = 50, one obstacle r_i = 8 at (-20, 0, 0).
+
+    Starting behind the obstacle, on its axis, the vehicle leaves the axis (the axis' critical
+    point, about (-41, 0, 0) for k = 1 and (-40, 0, 0) for k = 1.5, is a saddle: V has a
+    maximum there across the axis) and stalls at the ring of spurious minima beside the
+    obstacle, chattering (u flips every step at speed k_u |p|^2). The stall window is cut to
+    5 s to keep the test fast.
+    """
+    sc = Scenario(world=_one_obstacle_world(), start=Pose((-45.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+                  k=k, eps=0.1, vehicle_radius=1.0, duration=100.0, stall_window=5.0)
+    traj = dn.simulate(sc)
+    _assert_status(traj, Status.STALLED, ("stalled",))
+    m = traj.metrics
+    assert m["final_time"] < sc.duration
+    assert m["min_clearance"] > 0
+    assert m["final_position_error"] > 20.0
+    # The stall criterion: V fell by at most stall_tolerance (relative) over the last window.
+    i = np.searchsorted(traj.t, traj.t[-1] - sc.stall_window - 1e-9)
+    assert traj.potential[i] - traj.potential[-1] <= sc.stall_tolerance * traj.potential[i]
+    # It stopped near a spurious (non-goal) local minimum of V: the gradient is tiny compared
+    # with the start's and the Hessian has no negative curvature beyond the ring's flat one.
+    field = sc.field()
+    p = traj.positions[-1]
+    g_ratio = np.linalg.norm(field.gradient(p)) / np.linalg.norm(field.gradient(sc.start.position))
+    eig = np.linalg.eigvalsh(field.hessian(p))
+    off_axis = math.hypot(p[1], p[2])
+    print(f"\nstalled k={k:g} at {np.round(p, 2).tolist()} (t = {m['final_time']:.2f} s, "
+          f"{off_axis:.1f} off the axis): |grad V| end/start = {g_ratio:.2e}, Hessian eigenvalues "
+          f"{eig}, u sign changes {m['u_sign_changes']}")
+    assert g_ratio < 1e-2
+    assert eig.min() >= -1e-2 * eig.max()
+    assert off_axis > 10.0
+    assert m["u_sign_changes"] > 100
+
+
+def test_same_world_k2_reaches():
+    """The contrast in SPEC: with k = 2 the same start reaches the goal."""
+    sc = Scenario(world=_one_obstacle_world(), start=Pose((-45.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+                  k=2.0, eps=0.1, duration=100.0, stall_window=5.0)
+    traj = dn.simulate(sc)
+    _assert_status(traj, Status.REACHED, ("reached the goal",))
+    assert traj.metrics["min_clearance"] > 0
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_status_diverged():
+    """A non-finite value in free space: B = H G beta0 overflows.
+
+    With eps = 6e301 the product B = (eps + x^2) G beta0 is finite at the start; G beta0 grows as
+    the vehicle moves, B overflows to inf and grad V = B / (D^(1/k) D) (...) = inf / inf = NaN,
+    about 20 units from anything.
+    """
+    sc = Scenario(world=_one_obstacle_world((20.0, 0.0, 0.0)),
+                  start=Pose((-2.0, 20.0, 0.0), (0.0, 0.0, 0.0)), eps=6e301, duration=60.0)
+    traj = dn.simulate(sc)
+    _assert_status(traj, Status.DIVERGED, ("diverged", "non-finite"))
+    assert traj.metrics["final_time"] < sc.duration
+    assert not np.all(np.isfinite(traj.states[-1]))
+    assert np.all(np.isfinite(traj.states[:-1])) and np.all(np.isfinite(traj.commands[:-1]))
+    # Genuinely in free space, not a collision in disguise.
+    assert np.all(traj.clearance[:-1] > 10.0)
+    assert len(traj) > 100
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.xfail(strict=True, reason=(
+    "bug: a step that carries the vehicle into an obstacle is reported 'diverged' instead of "
+    "'collided' when the law, evaluated by an RK4 stage inside the obstacle, is NaN there "
+    "(D = gamma^k + H G beta0 < 0 makes D**(1/k) NaN); the kernel tests finiteness before "
+    "clearance and never checks the stage points"))
+def test_step_into_obstacle_is_collided_not_diverged():
+    """The same step, k = 4: 'collided'; k = 2 (NaN inside the obstacle): 'diverged'."""
+    world = World(50.0, [Sphere((-25.0, 0.0, 0.0), 15.0)])
+    base = Scenario(world=world, start=Pose((-45.0, 0.5, 0.0), (0.0, 0.0, 0.0)), k=4.0,
+                    k_u=5e-2, time_step=0.05, duration=10.0)
+    # The straight-line predictor of the first step ends inside obstacle 0.
+    s0 = base.start.state
+    for k in (2.0, 4.0):
+        sc = base.replace(k=k)
+        f0 = kinematics.state_derivative(s0, sc.controller().command(s0))
+        assert world.clearance((s0 + sc.time_step * f0)[:3], 1.0).distance < 0
+    assert dn.simulate(base).status is Status.COLLIDED
+    traj = dn.simulate(base.replace(k=2.0))
+    assert traj.status is Status.COLLIDED, traj.message
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.xfail(strict=True, reason=(
+    "bug: for large k, gamma**k overflows to inf far from the goal and V = gamma / inf^(1/k) is "
+    "returned as 0 (the goal's value) instead of ~1 (mathematically V = (1 + B/gamma^k)^(-1/k) "
+    "-> 1 there); NumPy field and kernel alike"))
+def test_large_k_potential_far_from_goal():
+    """k = 100 at 40 units from the goal: V must be ~1, not 0 (it is 0.9999999999999999 at k = 50)."""
+    sc = Scenario(world=_one_obstacle_world(), start=Pose((-40.0, 1.0, 0.0), (0.0, 0.0, 0.0)),
+                  k=100.0, duration=5.0)
+    traj = dn.simulate(sc)
+    # The field is numerically flat (grad V = 0), so the law backs the vehicle into the wall.
+    assert traj.status is Status.LEFT_WORKSPACE
+    assert traj.potential[0] > 0.99
+
+
+# --------------------------------------------------------------------------------------------
+# 5. Options
+# --------------------------------------------------------------------------------------------
+def test_record_every(paper_run, paper_scenario):
+    full = paper_run
+    sparse = dn.simulate(paper_scenario, record_every=10)
+    steps = full.metrics["steps"]
+    assert sparse.status is full.status
+    assert len(sparse) == steps // 10 + 1 + (steps % 10 != 0)
+    assert len(sparse) == pytest.approx(len(full) / 10, rel=0.01)
+    np.testing.assert_array_equal(sparse.states[-1], full.states[-1])
+    np.testing.assert_array_equal(sparse.commands[-1], full.commands[-1])
+    assert sparse.t[-1] == full.t[-1]
+    # The samples in between are the full run's every 10th.
+    np.testing.assert_array_equal(sparse.states[:-1], full.states[:-1:10])
+    np.testing.assert_allclose(sparse.t[:-1], full.t[:-1:10], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(sparse.potential[:-1], full.potential[:-1:10])
+    a = {k: v for k, v in sparse.metrics.items() if k != "wall_time"}
+    b = {k: v for k, v in full.metrics.items() if k != "wall_time"}
+    assert a == b
+
+
+def test_locate_switches_false_is_close(paper_run, paper_scenario):
+    plain = dn.simulate(paper_scenario, duration=30.0, locate_switches=False)
+    assert plain.status is Status.TIMEOUT
+    assert plain.metrics["switching_events"] == 0
+    assert plain.metrics["u_sign_changes"] == 1
+    n = len(plain)
+    located = paper_run.states[:n]  # the same first 3000 steps of the default run
+    np.testing.assert_allclose(paper_run.t[:n], plain.t, rtol=0, atol=1e-9)
+    dpos = np.linalg.norm(plain.positions - located[:, :3], axis=1)
+    dang = np.abs(plain.states[:, 4:] - located[:, 4:]).max()
+    print(f"\nlocate_switches=False vs default over 30 s: max position diff {dpos.max():.3e} "
+          f"(at 30 s {dpos[-1]:.3e}), max elevation/azimuth diff {dang:.3e}")
+    # Measured: about 0.105, set by the jump of u at t = 0.03 s, then shrinking (0.02 at 30 s).
+    assert dpos.max() < 0.25
+    assert dpos[-1] < 0.1
+    assert dang < 0.05
+
+
+@pytest.mark.parametrize(("options", "field"), [
+    ({"time_step": -1.0}, "time_step"),
+    ({"time_step": 0.0}, "time_step"),
+    ({"duration": math.nan}, "duration"),
+    ({"duration": -5.0}, "duration"),
+    ({"time_step": 10.0, "duration": 1.0}, "time_step"),
+    ({"record_every": 0}, "record_every"),
+    ({"record_every": 2.5}, "record_every"),
+    ({"record_every": True}, "record_every"),
+])
+def test_invalid_options(paper_scenario, options, field):
+    with pytest.raises(ScenarioError, match=rf"(^|\n){field}:") as info:
+        dn.simulate(paper_scenario, **options)
+    assert isinstance(info.value, ValueError)
