@@ -338,14 +338,13 @@ def test_status_collided():
 
 
 def test_status_left_workspace():
-    """Near the boundary (clearance 2) with a step 50x the default.
+    """Near the boundary, heading along it, with a speed gain and a step far too large.
 
-    k_phi dt = 4 lies outside RK4's real stability interval (about -2.79), so the discretised
-    attitude loop swings the azimuth by radians per step while the vehicle runs at about 11
-    units/s along the wall: within 9 steps a step carries it through the boundary.
+    Each RK4 step (k_u = 0.1, dt = 0.05) moves the vehicle several units; the discretised
+    loop overshoots and one step carries it through the boundary.
     """
-    sc = Scenario(world=World(50.0), start=Pose((0.0, 47.0, 0.0), (0.0, 0.0, 0.0)),
-                  time_step=0.5, duration=20.0)
+    sc = Scenario(world=World(50.0), start=Pose((0.0, 45.0, 0.0), (0.0, 0.0, np.pi / 2)),
+                  k_u=0.1, time_step=0.05, duration=20.0)
     traj = dn.simulate(sc)
     _assert_status(traj, Status.LEFT_WORKSPACE, ("left the workspace", "boundary"))
     assert traj.metrics["final_time"] < sc.duration
@@ -402,33 +401,25 @@ def test_same_world_k2_reaches():
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_status_diverged():
-    """A non-finite value in free space: B = H G beta0 overflows.
+    """A speed gain so large that the command overflows: u = k_u |p|^2 = inf at the start.
 
-    With eps = 6e301 the product B = (eps + x^2) G beta0 is finite at the start; G beta0 grows as
-    the vehicle moves, B overflows to inf and grad V = B / (D^(1/k) D) (...) = inf / inf = NaN,
-    about 20 units from anything.
+    (The field itself no longer overflows: B and gamma^k are handled through logarithms,
+    see test_large_k_potential_far_from_goal.)
     """
-    sc = Scenario(world=_one_obstacle_world((20.0, 0.0, 0.0)),
-                  start=Pose((-2.0, 20.0, 0.0), (0.0, 0.0, 0.0)), eps=6e301, duration=60.0)
+    sc = Scenario(world=_one_obstacle_world(), start=Pose((-40.0, 1.0, 0.0), (0.0, 0.0, 0.0)),
+                  k_u=1e306, duration=60.0)
     traj = dn.simulate(sc)
     _assert_status(traj, Status.DIVERGED, ("diverged", "non-finite"))
     assert traj.metrics["final_time"] < sc.duration
-    assert not np.all(np.isfinite(traj.states[-1]))
-    assert np.all(np.isfinite(traj.states[:-1])) and np.all(np.isfinite(traj.commands[:-1]))
-    # Genuinely in free space, not a collision in disguise.
-    assert np.all(traj.clearance[:-1] > 10.0)
-    assert len(traj) > 100
+    assert not np.all(np.isfinite(traj.commands[-1]))
+    assert traj.clearance[-1] > 0
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
-@pytest.mark.xfail(strict=True, reason=(
-    "bug: a step that carries the vehicle into an obstacle is reported 'diverged' instead of "
-    "'collided' when the law, evaluated by an RK4 stage inside the obstacle, is NaN there "
-    "(D = gamma^k + H G beta0 < 0 makes D**(1/k) NaN); the kernel tests finiteness before "
-    "clearance and never checks the stage points"))
 def test_step_into_obstacle_is_collided_not_diverged():
-    """The same step, k = 4: 'collided'; k = 2 (NaN inside the obstacle): 'diverged'."""
+    """A step into an obstacle is 'collided' for k = 4 and k = 2 (NaN inside it), not 'diverged'."""
     world = World(50.0, [Sphere((-25.0, 0.0, 0.0), 15.0)])
     base = Scenario(world=world, start=Pose((-45.0, 0.5, 0.0), (0.0, 0.0, 0.0)), k=4.0,
                     k_u=5e-2, time_step=0.05, duration=10.0)
@@ -443,19 +434,17 @@ def test_step_into_obstacle_is_collided_not_diverged():
     assert traj.status is Status.COLLIDED, traj.message
 
 
-@pytest.mark.filterwarnings("ignore::RuntimeWarning")
-@pytest.mark.xfail(strict=True, reason=(
-    "bug: for large k, gamma**k overflows to inf far from the goal and V = gamma / inf^(1/k) is "
-    "returned as 0 (the goal's value) instead of ~1 (mathematically V = (1 + B/gamma^k)^(-1/k) "
-    "-> 1 there); NumPy field and kernel alike"))
 def test_large_k_potential_far_from_goal():
     """k = 100 at 40 units from the goal: V must be ~1, not 0 (it is 0.9999999999999999 at k = 50)."""
     sc = Scenario(world=_one_obstacle_world(), start=Pose((-40.0, 1.0, 0.0), (0.0, 0.0, 0.0)),
                   k=100.0, duration=5.0)
     traj = dn.simulate(sc)
-    # The field is numerically flat (grad V = 0), so the law backs the vehicle into the wall.
-    assert traj.status is Status.LEFT_WORKSPACE
+    # V = (1 + B / gamma^k)^(-1/k) through logarithms: ~1 far from the goal, not 0.
     assert traj.potential[0] > 0.99
+    field = sc.field()
+    assert float(field.value([-40.0, 1.0, 0.0])) > 0.99
+    # The field is numerically flat there (SPEC, "Known behaviour"): the run does not arrive.
+    assert traj.status is not Status.REACHED
 
 
 # --------------------------------------------------------------------------------------------

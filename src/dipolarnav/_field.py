@@ -7,8 +7,6 @@ the two against each other and against finite differences.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -40,7 +38,9 @@ class DipolarField:
         S = \frac{\nabla B}{B} = \frac{\nabla H}{H} + \sum_i \frac{\nabla g_i}{g_i}
             + \frac{\nabla \beta_0}{\beta_0},
 
-    which costs one pass over the obstacles.
+    which costs one pass over the obstacles. :math:`B`, :math:`D` and :math:`\gamma^k` are
+    handled through their logarithms (:math:`\log B = \log H + \sum_i \log g_i + \log\beta_0`),
+    so the field stays finite for many obstacles, large coordinates and large :math:`k`.
 
     Parameters
     ----------
@@ -139,13 +139,21 @@ class DipolarField:
         g = np.einsum("...ij,...ij->...i", dc, dc) - self._grown_sq  # (..., m)
         b0 = self._inner_sq - np.einsum("...i,...i->...", p, p)
         self._check_free(p, g, b0)
-        G = np.prod(g, axis=-1)
-        B = H * G * b0
+        # Work with logarithms: G and gamma**k over- or underflow for many obstacles, large
+        # coordinates or large k, while the ratios below stay in [0, 1].
+        with np.errstate(divide="ignore"):
+            log_gamma = np.log(gamma)
+        log_B = np.log(H) + np.sum(np.log(g), axis=-1) + np.log(b0)
+        log_gk = self.k * log_gamma
+        log_D = np.logaddexp(log_gk, log_B)
         # S = grad(B) / B, one pass over the obstacles.
         S = (2 * xn / H)[..., None] * self._normal
         S = S + np.einsum("...ij,...i->...j", 2 * dc, 1 / g) - (2 / b0)[..., None] * p
-        D = gamma**self.k + B
-        return dict(d=d, gamma=gamma, xn=xn, H=H, dc=dc, g=g, b0=b0, B=B, S=S, D=D)
+        return dict(d=d, gamma=gamma, xn=xn, H=H, dc=dc, g=g, b0=b0, S=S,
+                    log_gamma=log_gamma, log_D=log_D, log_ratio=log_B - log_gk,
+                    rho=np.exp(log_B - log_D),  # B / D
+                    q=np.exp(log_gk - log_D),  # gamma^k / D
+                    Da=np.exp(-log_D / self.k))  # D^(-1/k)
 
     # -- public -----------------------------------------------------------------------
     def value(self, p: ArrayLike) -> np.ndarray:
@@ -166,7 +174,8 @@ class DipolarField:
             If a point is not in free space (the message names the obstacle or boundary).
         """
         t = self._terms(self._points(p))
-        return t["gamma"] / t["D"] ** (1 / self.k)
+        # V = (1 + B / gamma^k)^(-1/k), through log1p(exp(.)): never above 1 by rounding.
+        return np.exp(-np.logaddexp(0.0, t["log_ratio"]) / self.k)
 
     def gradient(self, p: ArrayLike) -> np.ndarray:
         r"""The gradient :math:`\nabla V(p)`.
@@ -185,9 +194,8 @@ class DipolarField:
             If a point is not in free space.
         """
         t = self._terms(self._points(p))
-        k = self.k
-        scale = t["B"] * t["D"] ** (-1 / k - 1)
-        return scale[..., None] * (2 * t["d"] - (t["gamma"] / k)[..., None] * t["S"])
+        scale = t["Da"] * t["rho"]  # B D^(-1/k - 1)
+        return scale[..., None] * (2 * t["d"] - (t["gamma"] / self.k)[..., None] * t["S"])
 
     def hessian(self, p: ArrayLike) -> np.ndarray:
         r"""The Hessian :math:`\nabla^2 V(p)`, analytic.
@@ -224,7 +232,7 @@ class DipolarField:
         k, a = self.k, 1 / self.k
         n = self._normal
         eye = np.eye(3)
-        gamma, B, S, D = t["gamma"], t["B"], t["S"], t["D"]
+        gamma, S, rho, q = t["gamma"], t["S"], t["rho"], t["q"]
         gg = 2 * t["d"]
 
         def outer(u, v):
@@ -238,23 +246,20 @@ class DipolarField:
         curv = curv - np.einsum("...mi,...mj->...ij", ag, ag)
         a0 = -2 * self._points(p) / t["b0"][..., None]
         curv = curv - (2 / t["b0"])[..., None, None] * eye - outer(a0, a0)
-        HB = B[..., None, None] * (outer(S, S) + curv)
 
+        # Everything divided by D: q_g = gamma^(k-1) / D (zero at the goal for k > 1).
         with np.errstate(divide="ignore", invalid="ignore"):
-            gk1 = np.where(gamma > 0, gamma ** (k - 1), 0.0 if k > 1 else math.inf)
-            gk2gg = np.where(gamma > 0, gamma ** (k - 2), 0.0)  # only used times gamma below
-        gD = (k * gk1)[..., None] * gg + B[..., None] * S
-        # gamma * hess(D), written so that it stays finite at the goal for k > 1.
-        gamma_HD = (
-            (k * (k - 1) * gamma * gk2gg)[..., None, None] * outer(gg, gg)
-            + (2 * k * gamma * gk1)[..., None, None] * eye
-            + gamma[..., None, None] * HB
+            q_g = np.where(gamma > 0, np.exp((k - 1) * t["log_gamma"] - t["log_D"]),
+                           0.0 if k > 1 else np.inf)
+        gD = (k * q_g)[..., None] * gg + rho[..., None] * S  # grad(D) / D
+        gamma_HD = (  # gamma * hess(D) / D
+            (k * (k - 1) * q_g)[..., None, None] * outer(gg, gg)
+            + (2 * k * q)[..., None, None] * eye
+            + (gamma * rho)[..., None, None] * (outer(S, S) + curv)
         )
-        Da = D ** (-a)
-        Da1 = D ** (-a - 1)
-        return (
-            (2 * Da)[..., None, None] * eye
-            - (a * Da1)[..., None, None] * (outer(gg, gD) + outer(gD, gg))
-            + (a * (a + 1) * gamma * Da1 / D)[..., None, None] * outer(gD, gD)
-            - (a * Da1)[..., None, None] * gamma_HD
+        return t["Da"][..., None, None] * (
+            2 * eye
+            - a * (outer(gg, gD) + outer(gD, gg))
+            + (a * (a + 1) * gamma)[..., None, None] * outer(gD, gD)
+            - a * gamma_HD
         )

@@ -9,7 +9,7 @@ Layout of the packed inputs (see :func:`pack`):
 
 ``params`` (float64, length ``N_PARAMS``)
     goal position (3), goal heading ``n`` (3), ``(R - r)``, ``k``, ``eps``, ``k_u``, ``k_z``,
-    ``k_phi`` (3).
+    ``k_phi`` (3), ``1e300**(1/k)`` (the largest ``gamma`` whose ``gamma**k`` is computed directly).
 ``obstacles`` (float64, shape ``(m, 4)``)
     centre (3) and grown radius ``r + r_i``.
 """
@@ -29,7 +29,7 @@ STALLED = 4
 DIVERGED = 5
 TIMEOUT = 6
 
-N_PARAMS = 14
+N_PARAMS = 15
 # Metric slots written by run().
 M_MIN_CLEARANCE = 0
 M_MIN_CLEARANCE_TO = 1  # obstacle index, or -1 for the boundary
@@ -47,6 +47,8 @@ M_EVENTS = 12  # switching events located
 N_METRICS = 13
 
 _TWO_PI = 2.0 * math.pi
+_BIG = 1e300
+_TINY = 1e-300
 
 
 def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, grown_radii):
@@ -60,6 +62,7 @@ def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, 
     params[9] = k_u
     params[10] = k_z
     params[11:14] = k_phi
+    params[14] = _BIG ** (1.0 / k)
     obstacles = np.empty((len(grown_radii), 4))
     if len(grown_radii):
         obstacles[:, :3] = centers
@@ -108,12 +111,39 @@ def potential_gradient(x, y, z, params, obstacles):
     sy -= f * y
     sz -= f * z
     B = H * G * b0
-    D = gamma**k + B
-    Dk = D ** (1.0 / k)
-    scale = B / (Dk * D)
+    # params[14] = _BIG**(1/k): below it gamma**k cannot overflow (no exception, no warning).
+    if gamma < params[14] and _TINY < B < _BIG:
+        gk = gamma**k
+        D = gk + B
+        Dk = D ** (1.0 / k)
+        V = gamma / Dk
+        scale = B / (Dk * D)
+    else:
+        # gamma**k or G over- or underflowed: the same quantities through logarithms.
+        V, scale = _log_form(x, y, z, gamma, H, b0, k, obstacles)
     c = gamma / k
-    return (gamma / Dk, scale * (2.0 * dx - c * sx), scale * (2.0 * dy - c * sy),
+    return (V, scale * (2.0 * dx - c * sx), scale * (2.0 * dy - c * sy),
             scale * (2.0 * dz - c * sz))
+
+
+def _log_form(x, y, z, gamma, H, b0, k, obstacles):
+    """``(V, B D^(-1/k-1))`` from logarithms, for when the direct products over- or underflow."""
+    log_B = math.log(H) + math.log(b0) if b0 > 0.0 else math.nan
+    for i in range(obstacles.shape[0]):
+        ex = x - obstacles[i, 0]
+        ey = y - obstacles[i, 1]
+        ez = z - obstacles[i, 2]
+        rr = obstacles[i, 3]
+        g = ex * ex + ey * ey + ez * ez - rr * rr
+        log_B += math.log(g) if g > 0.0 else math.nan
+    if gamma == 0.0:
+        return 0.0, math.exp(-log_B / k)
+    log_gk = k * math.log(gamma)
+    delta = log_B - log_gk  # log(B / gamma^k)
+    # softplus(delta) = log(1 + B / gamma^k) = log(D / gamma^k), computed without overflow.
+    sp = delta + math.log1p(math.exp(-delta)) if delta > 0.0 else math.log1p(math.exp(delta))
+    log_D = log_gk + sp
+    return math.exp(-sp / k), math.exp(log_B - (1.0 + 1.0 / k) * log_D)
 
 
 def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side):
@@ -192,6 +222,24 @@ def _sign(a):
 
 
 def switching_step(s, dt, params, obstacles, locate, max_events, k1, k2, k3, k4, tmp, mid,
+                   kmid, out):
+    """Advance ``s`` by ``dt`` into ``out``, cutting the step where a mode of the law switches.
+
+    See :func:`_locating_step`. If locating produces a non-finite state (a held-mode trial
+    stage left free space, where the law is not defined), the step is retaken as plain RK4.
+    """
+    r = _locating_step(s, dt, params, obstacles, locate, max_events, k1, k2, k3, k4, tmp, mid,
+                       kmid, out)
+    if locate and not (math.isfinite(out[0]) and math.isfinite(out[1]) and math.isfinite(out[2])
+                       and math.isfinite(out[3]) and math.isfinite(out[4])
+                       and math.isfinite(out[5])):
+        derivative(s, params, obstacles, 0.0, 0.0, k1)
+        r = _locating_step(s, dt, params, obstacles, False, 0, k1, k2, k3, k4, tmp, mid, kmid,
+                           out)
+    return r
+
+
+def _locating_step(s, dt, params, obstacles, locate, max_events, k1, k2, k3, k4, tmp, mid,
                    kmid, out):
     """Advance ``s`` by ``dt`` into ``out``, cutting the step where a mode of the law switches.
 
@@ -291,6 +339,32 @@ def clearance(x, y, z, params, obstacles):
     return best, nearest
 
 
+def _stage_exit(s, dt, params, obstacles, k, knext, tmp):
+    """Where a step from ``s`` that came out non-finite first leaves free space, if it does.
+
+    Returns ``(status, clearance, nearest)``: ``COLLIDED`` or ``LEFT_WORKSPACE`` with the
+    stage point's clearance, or ``DIVERGED`` when every stage point is in free space.
+    """
+    derivative(s, params, obstacles, 0.0, 0.0, k)
+    # First the straight line along the velocity at the step's start (where the vehicle was
+    # heading), then the RK4 stage points themselves.
+    for frac in (0.25, 0.5, 0.75, 1.0):
+        d, nearest = clearance(s[0] + frac * dt * k[0], s[1] + frac * dt * k[1],
+                               s[2] + frac * dt * k[2], params, obstacles)
+        if d <= 0.0:
+            return (COLLIDED if nearest >= 0 else LEFT_WORKSPACE), d, nearest
+    for frac in (0.5, 0.5, 1.0):
+        for j in range(6):
+            tmp[j] = s[j] + frac * dt * k[j]
+        d, nearest = clearance(tmp[0], tmp[1], tmp[2], params, obstacles)
+        if d <= 0.0:
+            return (COLLIDED if nearest >= 0 else LEFT_WORKSPACE), d, nearest
+        derivative(tmp, params, obstacles, 0.0, 0.0, knext)
+        for j in range(6):
+            k[j] = knext[j]
+    return DIVERGED, math.nan, -1
+
+
 def _record(i, s, u, w1, w2, w3, V, dist, nearest, states, commands, samples):
     for j in range(6):
         states[i, j] = s[j]
@@ -326,6 +400,7 @@ def run(state0, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
     tmp = np.empty(6)
     mid = np.empty(6)
     kmid = np.empty(6)
+    prev = np.empty(6)
     ring = np.empty(max(stall_steps, 1) + 1)
     for j in range(6):
         s[j] = state0[j]
@@ -406,8 +481,10 @@ def run(state0, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
         ex = nxt[0] - s[0]
         ey = nxt[1] - s[1]
         ez = nxt[2] - s[2]
-        path += math.sqrt(ex * ex + ey * ey + ez * ez)
+        if math.isfinite(ex) and math.isfinite(ey) and math.isfinite(ez):
+            path += math.sqrt(ex * ex + ey * ey + ez * ez)
         for j in range(6):
+            prev[j] = s[j]
             s[j] = nxt[j]
         dist, nearest = clearance(s[0], s[1], s[2], params, obstacles)
         if dist < min_clear:
@@ -416,6 +493,20 @@ def run(state0, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
         if not (math.isfinite(s[0]) and math.isfinite(s[1]) and math.isfinite(s[2])
                 and math.isfinite(s[3]) and math.isfinite(s[4]) and math.isfinite(s[5])):
             status = DIVERGED
+            # An RK4 stage that lands outside free space, where the law is not defined, makes
+            # the step NaN: redo the stages from the previous state and see where they go.
+            code, d2, n2 = _stage_exit(prev, dt, params, obstacles, k1, k2, tmp)
+            if code != DIVERGED:
+                status = code
+                nearest = n2
+                min_to = n2
+                if d2 < min_clear:
+                    min_clear = d2
+                # The NaN step has no state to show: the last row holds the last state in free
+                # space, with the clearance of the point where the step left free space.
+                for j in range(6):
+                    s[j] = prev[j]
+                dist = d2
         elif dist <= 0.0:
             status = COLLIDED if nearest >= 0 else LEFT_WORKSPACE
         if status != RUNNING:
