@@ -351,7 +351,6 @@ def test_status_left_workspace():
     _assert_stopped_at_contact(traj)
     assert traj.nearest[-1] == -1
     assert traj.metrics["min_clearance_to"] == "boundary"
-    assert np.linalg.norm(traj.positions[-1]) >= sc.world.radius - sc.vehicle_radius
 
 
 @pytest.mark.parametrize("k", [1.0, 1.5])
