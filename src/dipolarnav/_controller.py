@@ -30,7 +30,9 @@ def atan2(y: ArrayLike, x: ArrayLike) -> np.ndarray:
 def wrap(angle: ArrayLike) -> np.ndarray:
     r"""Wrap angles to :math:`(-\pi, \pi]`."""
     a = np.asarray(angle, dtype=float)
-    return np.pi - np.mod(np.pi - a, 2 * np.pi)
+    w = np.pi - np.mod(np.pi - a, 2 * np.pi)
+    # np.mod can round up to exactly 2 pi (for a just above pi): that -pi is pi.
+    return np.where(w <= -np.pi, w + 2 * np.pi, w)
 
 
 class DipolarController:

@@ -249,8 +249,8 @@ class DipolarField:
 
         # Everything divided by D: q_g = gamma^(k-1) / D (zero at the goal for k > 1).
         with np.errstate(divide="ignore", invalid="ignore"):
-            q_g = np.where(gamma > 0, np.exp((k - 1) * t["log_gamma"] - t["log_D"]),
-                           0.0 if k > 1 else np.inf)
+            at_goal = 0.0 if k > 1 else (np.exp(-t["log_D"]) if k == 1 else np.inf)
+            q_g = np.where(gamma > 0, np.exp((k - 1) * t["log_gamma"] - t["log_D"]), at_goal)
         gD = (k * q_g)[..., None] * gg + rho[..., None] * S  # grad(D) / D
         gamma_HD = (  # gamma * hess(D) / D
             (k * (k - 1) * q_g)[..., None, None] * outer(gg, gg)

@@ -72,7 +72,9 @@ def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, 
 
 def wrap(a):
     """Wrap an angle to (-pi, pi]."""
-    return math.pi - (math.pi - a) % _TWO_PI
+    w = math.pi - (math.pi - a) % _TWO_PI
+    # The modulo can round up to exactly 2 pi (for a just above pi): that -pi is pi.
+    return w + _TWO_PI if w <= -math.pi else w
 
 
 def potential_gradient(x, y, z, params, obstacles):
