@@ -71,6 +71,7 @@ def test_docstring_examples_run(name):
 @pytest.mark.skipif(shutil.which("ruff") is None and importlib.util.find_spec("ruff") is None,
                     reason="ruff is not installed (it is in the test extras)")
 def test_ruff_clean():
-    proc = subprocess.run([sys.executable, "-m", "ruff", "check", "src", "tests", "benchmarks"],
-                          cwd=ROOT, capture_output=True, text=True)
+    dirs = [d for d in ("src", "tests", "benchmarks", "examples") if (ROOT / d).is_dir()]
+    proc = subprocess.run([sys.executable, "-m", "ruff", "check", *dirs], cwd=ROOT,
+                          capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
