@@ -1,0 +1,435 @@
+"""The scalar hot-path kernel against the vectorised NumPy reference (the oracle).
+
+``_kernel`` re-implements the field, the law and the model point by point (so that it can be
+compiled later); here every piece is held against ``DipolarField``, ``DipolarController``,
+``World.clearance`` and ``kinematics.state_derivative``, and its switch-locating RK4 step
+against an independent high-accuracy integration of the two smooth modes (SciPy's DOP853 with
+an event at the switching surface, restarted in the new mode).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+
+from dipolarnav import DipolarController, DipolarField, Pose, Scenario, Sphere, World, _kernel
+from dipolarnav._controller import atan2, wrap
+from dipolarnav._simulate import _pack
+from dipolarnav.kinematics import heading, state_derivative
+
+EPS = np.finfo(float).eps
+HYPOTHESIS = settings(max_examples=int(os.environ.get("DIPOLARNAV_HYPOTHESIS_EXAMPLES", 40)),
+                      deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+# -- worlds, packing ---------------------------------------------------------------------------------------
+
+
+def unit(rng: np.random.Generator) -> np.ndarray:
+    v = rng.normal(size=3)
+    return v / np.linalg.norm(v)
+
+
+def make_world(rng: np.random.Generator, R: float, m: int, r: float, room: float = 0.05) -> World:
+    """``m`` disjoint obstacles inside the workspace (rejection until World.validate passes)."""
+    obstacles: list[Sphere] = []
+    for _ in range(2000):
+        if len(obstacles) == m:
+            break
+        ri = rng.uniform(0.04, 0.2) * R
+        reach = R - ri - 2 * r - 2 * room * R
+        if reach <= 0:
+            continue
+        candidate = [*obstacles, Sphere(unit(rng) * reach * rng.uniform(0, 1) ** (1 / 3), ri)]
+        if not World(R, candidate).validate(r + room * R):
+            obstacles = candidate
+    world = World(R, obstacles)
+    assert world.validate(r) == []
+    return world
+
+
+def free_points(rng: np.random.Generator, world: World, r: float, n: int,
+                min_clearance: float = 0.0) -> np.ndarray:
+    out = []
+    while len(out) < n:
+        p = unit(rng) * (world.radius - r) * rng.uniform(0, 1) ** (1 / 3)
+        if world.distances(p, r).min() > min_clearance:
+            out.append(p)
+    return np.array(out)
+
+
+def pack(ctrl: DipolarController) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's arrays for a controller, laid out as ``_simulate._pack`` does for a Scenario."""
+    f = ctrl.field
+    return _kernel.pack(f.goal.position, f.normal, f.world.radius - f.vehicle_radius, f.k, f.eps,
+                        ctrl.k_u, ctrl.k_z, ctrl.k_phi, f.world.centers, f.world.radii + f.vehicle_radius)
+
+
+@st.composite
+def controllers(draw):
+    """A random valid world (0-5 obstacles), goal pose, k in [1, 6], eps in [0.01, 1], gains."""
+    R = draw(st.floats(2.0, 200.0))
+    m = draw(st.integers(0, 5))
+    k = draw(st.floats(1.0, 6.0))
+    eps = draw(st.floats(0.01, 1.0))
+    k_u = draw(st.floats(1e-4, 1.0))
+    k_z = draw(st.floats(1.0, 1e5))
+    k_phi = draw(st.tuples(*[st.floats(0.1, 10.0)] * 3))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    r = 0.02 * R * rng.uniform(0, 1)
+    world = make_world(rng, R, m, r)
+    goal = Pose(free_points(rng, world, r, 1, min_clearance=0.05 * R)[0], rng.uniform(-np.pi, np.pi, 3))
+    field = DipolarField(world, goal, vehicle_radius=r, k=k, eps=eps)
+    return DipolarController(field, k_u=k_u, k_z=k_z, k_phi=k_phi), rng
+
+
+def random_states(rng: np.random.Generator, field: DipolarField, n: int) -> np.ndarray:
+    P = free_points(rng, field.world, field.vehicle_radius, n)
+    return np.concatenate([P, rng.uniform(-2 * np.pi, 2 * np.pi, (n, 3))], axis=1)
+
+
+def cancellation(field: DipolarField, p: np.ndarray) -> float:
+    """Relative condition of B: g_i = |p - c_i|^2 - (r + r_i)^2 and beta0 = (R - r)^2 - |p|^2
+    lose |p - c_i|^2 / g_i (resp. |p|^2 / beta0) in relative accuracy, in any summation order."""
+    r = field.vehicle_radius
+    c = 1.0
+    for o in field.world.obstacles:
+        e2 = float((p - o.center) @ (p - o.center))
+        c += e2 / (e2 - (r + o.radius) ** 2)
+    return c + float(p @ p) / ((field.world.radius - r) ** 2 - float(p @ p))
+
+
+def test_pack_matches_simulate_pack():
+    world = World(150.0, [Sphere((-33, 91, 23), 10), Sphere((-26, 8, 7), 7)])
+    goal = Pose((3.0, -2.0, 1.0), (0.1, 0.2, 0.3))
+    sc = Scenario(world=world, start=Pose((-9, 90, 30), (0, np.pi / 4, -3 * np.pi / 2)), goal=goal,
+                  vehicle_radius=1.5, k=3.0, eps=0.2, k_u=1e-3, k_z=1e4, k_phi=(1.0, 2.0, 3.0))
+    params, obstacles = _pack(sc)
+    mine, mine_obs = pack(sc.controller())
+    np.testing.assert_array_equal(params, mine)
+    np.testing.assert_array_equal(obstacles, mine_obs)
+    assert params.shape == (_kernel.N_PARAMS,) and obstacles.shape == (2, 4)
+    np.testing.assert_array_equal(obstacles[:, 3], [11.5, 8.5])
+    assert params[6] == 148.5
+    # No obstacles: an empty (0, 4) table, and the loops over it are skipped.
+    p0, o0 = _pack(sc.replace(world=World(150.0)))
+    assert o0.shape == (0, 4)
+    assert _kernel.potential_gradient(1.0, 2.0, 3.0, p0, o0)[0] > 0
+
+
+# -- point evaluations -----------------------------------------------------------------------------
+
+
+@HYPOTHESIS
+@given(controllers())
+def test_potential_gradient_matches_field(case):
+    """Same formulas, different summation order: agreement to ~1e-12 relative.
+
+    Both lose accuracy to the same cancellation in g_i and beta0 (see ``cancellation``), and
+    the gradient's components are differences of terms of size up to V (2 / |p - p_d| + |S| / k),
+    so the gradient is compared in norm with that scale.
+    """
+    ctrl, rng = case
+    field = ctrl.field
+    params, obstacles = pack(ctrl)
+    for p in free_points(rng, field.world, field.vehicle_radius, 25):
+        V, gx, gy, gz = _kernel.potential_gradient(p[0], p[1], p[2], params, obstacles)
+        cond = cancellation(field, p)
+        v_ref = float(field.value(p))
+        g_ref = field.gradient(p)
+        assert V == pytest.approx(v_ref, rel=1e-13 * cond, abs=1e-300)
+        d = p - field.goal.position
+        S = (2 * abs(field.normal @ d) / (field.eps + (field.normal @ d) ** 2)
+             + sum(2 * np.linalg.norm(p - o.center) / ((p - o.center) @ (p - o.center)
+                                                      - (field.vehicle_radius + o.radius) ** 2)
+                   for o in field.world.obstacles)
+             + 2 * np.linalg.norm(p) / ((field.world.radius - field.vehicle_radius) ** 2 - p @ p))
+        scale = max(np.linalg.norm(g_ref), v_ref * (2 / np.linalg.norm(d) + S / field.k))
+        assert np.linalg.norm(np.array([gx, gy, gz]) - g_ref) <= 1e-13 * cond * scale
+
+
+@HYPOTHESIS
+@given(controllers())
+def test_control_matches_controller(case):
+    ctrl, rng = case
+    field = ctrl.field
+    params, obstacles = pack(ctrl)
+    X = random_states(rng, field, 25)
+    ref = ctrl.command(X)
+    for x, c in zip(X, ref, strict=True):
+        u, w1, w2, w3, V, hg, xn = _kernel.control(*x, params, obstacles, 0.0, 0.0)
+        cond = cancellation(field, x[:3])
+        g = field.gradient(x[:3])
+        h = heading(x[3:])
+        assert V == pytest.approx(float(field.value(x[:3])), rel=1e-13 * cond, abs=1e-300)
+        assert xn == pytest.approx((x[:3] - field.goal.position) @ field.normal, rel=1e-12, abs=1e-12)
+        # hg = h . grad V: compared on the scale of |grad V| (it may cancel to zero).
+        assert abs(hg - h @ g) <= 1e-12 * cond * np.linalg.norm(g)
+        if abs(h @ g) > 1e-9 * np.linalg.norm(g):  # away from u's switching surface
+            assert u == pytest.approx(c[0], rel=1e-12 * cond)
+        # Angle rates: the desired angles come from the gradient's direction (errors ~1e-15 rad
+        # times the cancellation); w = k wrap(err). Skip a component whose error is within 1e-9 of
+        # the wrap's cut at +-pi, where the two implementations may legitimately pick opposite ends.
+        kp = ctrl.k_phi
+        for i, (wk, wr) in enumerate(zip((w1, w2, w3), c[1:], strict=True)):
+            if abs(abs(wr) - kp[i] * np.pi) < 1e-9 * kp[i]:
+                continue
+            if i == 0:
+                # phi1d = atan2(s c2 w3, s w2) is ill-conditioned when (w2, c2 w3) is small
+                # (SPEC "Known behaviour"); its error is ~ (error of w2, w3) / |(w2, c2 w3)|.
+                size = math.hypot(c[2], math.cos(x[4]) * c[3])
+                tol = kp[0] * 1e-12 * cond * (1 + kp.max() / max(size, 1e-300))
+            else:
+                tol = kp[i] * 1e-12 * cond
+            assert abs(wk - wr) <= tol, (i, wk, wr)
+
+
+@HYPOTHESIS
+@given(controllers())
+def test_clearance_matches_world(case):
+    ctrl, rng = case
+    field = ctrl.field
+    params, obstacles = pack(ctrl)
+    R = field.world.radius
+    # Free points, and points inside obstacles and outside the workspace (negative clearance).
+    P = np.concatenate([free_points(rng, field.world, field.vehicle_radius, 20),
+                        rng.uniform(-1.2 * R, 1.2 * R, (20, 3))])
+    for p in P:
+        dist, nearest = _kernel.clearance(p[0], p[1], p[2], params, obstacles)
+        ref = field.world.clearance(p, field.vehicle_radius)
+        assert dist == pytest.approx(ref.distance, rel=1e-12, abs=1e-12 * R)
+        assert (None if nearest == -1 else nearest) == ref.nearest
+
+
+def test_wrap_matches_reference():
+    rng = np.random.default_rng(30)
+    edges = [np.pi, -np.pi, 3 * np.pi, 0.0, -3 * np.pi / 2, np.nextafter(np.pi, 4), np.nextafter(-np.pi, -4),
+             np.nextafter(np.pi, 0), np.nextafter(-np.pi, 0)]
+    for a in np.concatenate([rng.uniform(-20, 20, 200), edges]):
+        w = _kernel.wrap(float(a))
+        assert w == wrap(a)
+        assert -np.pi < w <= np.pi
+
+
+# -- integration steps -----------------------------------------------------------------------------
+
+
+def paper_controller(goal: Pose | None = None, k_phi=2.0) -> DipolarController:
+    world = World(150.0, [Sphere((-33, 91, 23), 10), Sphere((-26, 8, 7), 7), Sphere((-81, -67, -25), 19)])
+    field = DipolarField(world, goal or Pose(), vehicle_radius=1.0, k=4, eps=0.1)
+    return DipolarController(field, k_u=2e-3, k_z=2e4, k_phi=k_phi)
+
+
+def held_rhs(ctrl: DipolarController, x: np.ndarray, sig: float, side: float) -> np.ndarray:
+    """The law with its two modes held (u = -sig F1, dipole side s = side), from the SPEC formulas
+    and the NumPy field; checked against ``DipolarController.command`` below."""
+    field = ctrl.field
+    g = field.gradient(x[:3])
+    d = x[:3] - field.goal.position
+    F1 = ctrl.k_u * (d @ d) + ctrl.k_z * (g @ g)
+    phi3d = atan2(side * g[1], side * g[0])
+    phi2d = atan2(-side * g[2], math.hypot(g[0], g[1]))
+    kp = ctrl.k_phi
+    w2 = kp[1] * wrap(phi2d - x[4])
+    w3 = kp[2] * wrap(phi3d - x[5])
+    phi1d = atan2(side * math.cos(x[4]) * w3, side * w2)
+    w1 = kp[0] * wrap(phi1d - x[3])
+    return state_derivative(x, [-sig * F1, w1, w2, w3])
+
+
+def modes(ctrl: DipolarController, x: np.ndarray) -> tuple[float, float]:
+    field = ctrl.field
+    hg = heading(x[3:]) @ field.gradient(x[:3])
+    xn = (x[:3] - field.goal.position) @ field.normal
+    return (1.0 if hg >= 0 else -1.0), (1.0 if xn >= 0 else -1.0)
+
+
+def moderate_states(ctrl: DipolarController, rng: np.random.Generator, n: int) -> np.ndarray:
+    """Random states from which a step of up to 0.03 s stays well inside free space: the speed
+    F1 = k_u |p - p_d|^2 + k_z |grad V|^2 is large near obstacles and far away."""
+    out = []
+    while len(out) < n:
+        x = random_states(rng, ctrl.field, 1)[0]
+        clearance = ctrl.field.world.clearance(x[:3], ctrl.field.vehicle_radius).distance
+        if abs(ctrl.command(x)[0]) * 0.03 < 0.1 * clearance:
+            out.append(x)
+    return np.array(out)
+
+
+def buffers(n: int = 6) -> list[np.ndarray]:
+    return [np.empty(6) for _ in range(n)]
+
+
+def test_held_rhs_is_the_law_in_its_own_modes():
+    ctrl = paper_controller(Pose((5.0, 3.0, -2.0), (0.2, -0.3, 0.4)))
+    rng = np.random.default_rng(31)
+    for x in random_states(rng, ctrl.field, 50):
+        sig, side = modes(ctrl, x)
+        np.testing.assert_allclose(held_rhs(ctrl, x, sig, side), state_derivative(x, ctrl.command(x)),
+                                   rtol=1e-13, atol=1e-13)
+
+
+@pytest.mark.parametrize("general_goal", [False, True])
+def test_rk4_step_with_held_modes_matches_handwritten_rk4(general_goal):
+    goal = Pose((5.0, 3.0, -2.0), (0.2, -0.3, 0.4)) if general_goal else Pose()
+    ctrl = paper_controller(goal)
+    params, obstacles = pack(ctrl)
+    rng = np.random.default_rng(32 + general_goal)
+    checked = 0
+    for x in moderate_states(ctrl, rng, 60):
+        dt = 10 ** rng.uniform(-3, -1.5)
+        sig, side = modes(ctrl, x)
+
+        def f(y):
+            return state_derivative(y, ctrl.command(y))
+
+        # Hand-written classical RK4 with the law itself; keep the steps where the law's modes
+        # stay those of the start at every stage (then holding them changes nothing).
+        k1 = f(x)
+        y2 = x + 0.5 * dt * k1
+        k2 = f(y2)
+        y3 = x + 0.5 * dt * k2
+        k3 = f(y3)
+        y4 = x + dt * k3
+        k4 = f(y4)
+        if any(modes(ctrl, y) != (sig, side) for y in (y2, y3, y4)):
+            continue
+        expected = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        kk1 = np.empty(6)
+        _kernel.derivative(x, params, obstacles, sig, side, kk1)
+        np.testing.assert_allclose(kk1, k1, rtol=1e-12, atol=1e-12)
+        out = np.empty(6)
+        _kernel.rk4_step(x, dt, params, obstacles, sig, side, kk1, *buffers(4), out)
+        np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-12)
+        checked += 1
+    assert checked >= 40
+
+
+def test_switching_step_without_switch_is_plain_rk4():
+    ctrl = paper_controller()
+    params, obstacles = pack(ctrl)
+    rng = np.random.default_rng(33)
+    checked = 0
+    for x in moderate_states(ctrl, rng, 20):
+        dt = 0.01
+        sig, side = modes(ctrl, x)
+        k1 = np.empty(6)
+        _kernel.derivative(x, params, obstacles, 0.0, 0.0, k1)
+        ref = np.empty(6)
+        _kernel.rk4_step(x, dt, params, obstacles, sig, side, k1.copy(), *buffers(4), ref)
+        if modes(ctrl, ref) != (sig, side):
+            continue
+        out = np.empty(6)
+        kk = k1.copy()
+        r = _kernel.switching_step(x.copy(), dt, params, obstacles, True, 4, kk, *buffers(), out)
+        assert r[0] == 0
+        np.testing.assert_array_equal(out, ref)
+        # On return k1 holds the law's derivative at the new state, and the law's tuple is returned.
+        law = np.empty(6)
+        tup = _kernel.derivative(out, params, obstacles, 0.0, 0.0, law)
+        np.testing.assert_array_equal(kk, law)
+        assert tuple(r[1:]) == tuple(tup)
+        # locate=False: plain RK4 with the law evaluated at every stage (no held modes).
+        out2 = np.empty(6)
+        _kernel.switching_step(x.copy(), dt, params, obstacles, False, 4, k1.copy(), *buffers(), out2)
+        ref2 = np.empty(6)
+        _kernel.rk4_step(x, dt, params, obstacles, 0.0, 0.0, k1.copy(), *buffers(4), ref2)
+        np.testing.assert_array_equal(out2, ref2)
+        checked += 1
+    assert checked >= 15
+
+
+def reference_through_switch(ctrl: DipolarController, x0: np.ndarray, T: float, which: str):
+    """Integrate the law over [0, T] mode by mode: DOP853 on the held-mode field until the
+    switching function (h . grad V for u's sign, n . (p - p_d) for the side) crosses zero, then
+    restart from the event point in the flipped mode. Returns (state, number of switches)."""
+    field = ctrl.field
+    sig, side = modes(ctrl, x0)
+
+    def switching(_, y):
+        if which == "u":
+            return heading(y[3:]) @ field.gradient(y[:3])
+        return (y[:3] - field.goal.position) @ field.normal
+
+    t, x, events = 0.0, x0.copy(), 0
+    while True:
+        switching.terminal = True
+        switching.direction = -(sig if which == "u" else side)  # leaving the current mode
+        sol = solve_ivp(lambda _, y, sig=sig, side=side: held_rhs(ctrl, y, sig, side), (t, T), x,
+                        method="DOP853", rtol=1e-13, atol=1e-13, events=switching)
+        assert sol.success
+        if sol.status != 1:
+            return sol.y[:, -1], events
+        t, x = float(sol.t_events[0][0]), sol.y_events[0][0]
+        events += 1
+        if which == "u":
+            sig = -sig
+        else:
+            side = -side
+
+
+def attitude_for(h: np.ndarray, bank: float) -> list[float]:
+    return [bank, math.atan2(-h[2], math.hypot(h[0], h[1])), math.atan2(h[1], h[0])]
+
+
+def u_switch_state(ctrl: DipolarController) -> np.ndarray:
+    """Behind the plane, heading 0.02 rad off perpendicular to grad V on the +grad V side: the
+    vehicle backs off (u < 0) while turning towards -grad V, so h . grad V crosses zero after
+    about 6 ms, and u's sign switches."""
+    p = np.array([-10.0, 10.0, 3.0])
+    g = ctrl.field.gradient(p)
+    g /= np.linalg.norm(g)
+    e = np.cross(g, [0.0, 0.0, 1.0])
+    e /= np.linalg.norm(e)
+    return np.concatenate([p, attitude_for(math.cos(0.02) * e + math.sin(0.02) * g, 0.3)])
+
+
+def side_switch_state(ctrl: DipolarController) -> np.ndarray:
+    """2e-3 behind the dipole plane, flying forward (h . grad V < 0) with a heading that crosses
+    the plane at about 0.12 units/s: n . (p - p_d) crosses zero after about 17 ms."""
+    p = np.array([-2e-3, 5.0, 1.0])
+    return np.concatenate([p, attitude_for(np.array([math.cos(1.0), -math.sin(1.0), 0.0]), 0.2)])
+
+
+@pytest.mark.parametrize("which", ["u", "side"])
+def test_switching_step_locates_the_switch(which):
+    """A step across a switch, with locate=True, agrees with the mode-by-mode reference to
+    ~1e-8: each piece is a smooth RK4 step (local error O(dt^5), here ~1e-10 .. 1e-8, measured
+    2e-10 for u and 6e-9 for the side at dt = 0.02; halving dt divides it by ~30-50). Plain RK4
+    across the discontinuity (locate=False) is off by ~1e-3: the test checks the location buys
+    at least 1e4."""
+    ctrl = paper_controller()
+    params, obstacles = pack(ctrl)
+    x0 = u_switch_state(ctrl) if which == "u" else side_switch_state(ctrl)
+    sig, side = modes(ctrl, x0)
+    assert (sig, side) == ((1.0, -1.0) if which == "u" else (-1.0, -1.0))
+    slot = 6 if which == "u" else 7  # (events, u, w1, w2, w3, V, hg, xn)
+    errors = {}
+    for dt in (0.04, 0.02):
+        expected, n_switch = reference_through_switch(ctrl, x0, dt, which)
+        assert n_switch == 1
+        # The other mode does not switch within the step.
+        other = modes(ctrl, expected)[1 if which == "u" else 0]
+        assert other == (side if which == "u" else sig)
+        k1 = np.empty(6)
+        _kernel.derivative(x0, params, obstacles, 0.0, 0.0, k1)
+        out = np.empty(6)
+        r = _kernel.switching_step(x0.copy(), dt, params, obstacles, True, 4, k1, *buffers(), out)
+        assert r[0] >= 1
+        assert math.copysign(1.0, r[slot]) == -(sig if which == "u" else side)  # switched at the end
+        errors[dt] = np.abs(out - expected).max()
+        k1 = np.empty(6)
+        _kernel.derivative(x0, params, obstacles, 0.0, 0.0, k1)
+        plain = np.empty(6)
+        _kernel.switching_step(x0.copy(), dt, params, obstacles, False, 4, k1, *buffers(), plain)
+        plain_error = np.abs(plain - expected).max()
+        assert plain_error > 1e-4
+        assert errors[dt] <= 1e-4 * plain_error
+    assert errors[0.02] <= 2e-8
+    assert errors[0.02] <= errors[0.04] / 4  # converging (high order; the factor is 5-85 here)
