@@ -114,14 +114,19 @@ def potential_gradient(x, y, z, params, obstacles):
     sz -= f * z
     B = H * G * b0
     # params[14] = _BIG**(1/k): below it gamma**k cannot overflow (no exception, no warning).
+    direct = False
+    V = 0.0
+    scale = 0.0
     if gamma < params[14] and _TINY < B < _BIG:
-        gk = gamma**k
-        D = gk + B
+        D = gamma**k + B
         Dk = D ** (1.0 / k)
-        V = gamma / Dk
-        scale = B / (Dk * D)
-    else:
-        # gamma**k or G over- or underflowed: the same quantities through logarithms.
+        den = Dk * D  # D^(1 + 1/k) can over- or underflow even when B does not
+        if _TINY < den < _BIG:
+            direct = True
+            V = gamma / Dk
+            scale = B / den
+    if not direct:
+        # A product over- or underflowed: the same quantities through logarithms.
         V, scale = _log_form(x, y, z, gamma, H, b0, k, obstacles)
     c = gamma / k
     return (V, scale * (2.0 * dx - c * sx), scale * (2.0 * dy - c * sy),
