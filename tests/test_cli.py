@@ -124,7 +124,7 @@ def test_help_explains_every_option():
     run = cli("run", "--help")
     assert run.returncode == 0
     for option in ("--out", "--duration", "--time-step", "--record-every", "--no-figures",
-                   "--no-locate-switches", "--quiet", "trajectory.csv", "rates.png"):
+                   "--no-locate-switches", "--quiet", "--progress", "trajectory.csv", "rates.png"):
         assert option in run.stdout
 
 
@@ -134,3 +134,11 @@ def test_scenario_command_prints_loadable_toml(tmp_path):
     path = tmp_path / "p.toml"
     path.write_text(proc.stdout)
     assert load_scenario(path).world.radius == 150.0
+
+
+def test_progress_bar_on_request(tmp_path):
+    proc = cli("run", "paper", "--out", str(tmp_path), "--duration", "30", "--no-figures",
+               "--progress")
+    assert proc.returncode == 1
+    assert "simulating paper [" in proc.stderr and "steps/s" in proc.stderr
+    assert "100%" in proc.stderr

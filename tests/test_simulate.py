@@ -500,3 +500,15 @@ def test_invalid_options(paper_scenario, options, field):
     with pytest.raises(ScenarioError, match=rf"(^|\n){field}:") as info:
         dn.simulate(paper_scenario, **options)
     assert isinstance(info.value, ValueError)
+
+
+def test_chunked_run_with_progress_bar_is_identical(paper_run, paper_scenario, capsys):
+    """The progress bar runs the kernel in chunks; the trajectory must not change by a bit."""
+    chunked = dn.simulate(paper_scenario, progress=True)
+    assert "simulating paper [" in capsys.readouterr().err
+    np.testing.assert_array_equal(chunked.states, paper_run.states)
+    np.testing.assert_array_equal(chunked.commands, paper_run.commands)
+    np.testing.assert_array_equal(chunked.potential, paper_run.potential)
+    for key, value in paper_run.metrics.items():
+        if key != "wall_time":
+            assert chunked.metrics[key] == value, key

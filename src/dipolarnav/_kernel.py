@@ -44,7 +44,9 @@ M_SAMPLES = 9
 M_END_TIME = 10
 M_REACHED_TIME = 11
 M_EVENTS = 12  # switching events located
-N_METRICS = 13
+M_PREV_U = 13  # carried between chunks
+M_PREV_V = 14
+N_METRICS = 15
 
 _TWO_PI = 2.0 * math.pi
 _BIG = 1e300
@@ -385,20 +387,36 @@ def _record(i, s, u, w1, w2, w3, V, dist, nearest, states, commands, samples):
     samples[i, 3] = -math.sin(s[3]) * w2 + math.cos(s[4]) * math.cos(s[3]) * w3
 
 
-def run(state0, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
-        stall_tolerance, locate, params, obstacles, record_every, states, commands, samples,
-        metrics):
-    """Integrate the closed loop with fixed-step RK4 and check every step.
+def start_metrics(state0, params, obstacles, metrics):
+    """Initialise the ``M_*`` slots (also the loop's carried values) for a run from ``state0``."""
+    for j in range(N_METRICS):
+        metrics[j] = 0.0
+    dist, nearest = clearance(state0[0], state0[1], state0[2], params, obstacles)
+    metrics[M_MIN_CLEARANCE] = dist
+    metrics[M_MIN_CLEARANCE_TO] = nearest
+    metrics[M_MAX_V_INCREASE] = -math.inf
+    metrics[M_REACHED_TIME] = -1.0
+
+
+def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
+        stall_tolerance, locate, params, obstacles, record_every, rows, states, commands,
+        samples, metrics, ring):
+    """Integrate the closed loop with fixed-step RK4 from step ``step``, checking every step.
+
+    ``s`` is the current state, updated in place. The run goes on until it ends (any status
+    but ``RUNNING``) or until step ``step_end`` has been taken, so that a caller can run it in
+    chunks (for a progress bar) with the same result as in one go; ``metrics`` (initialised
+    by :func:`start_metrics`) and ``ring`` (length ``max(stall_steps, 1) + 1``) carry the
+    loop's state between chunks.
 
     Rows ``0, record_every, 2 record_every, ...`` of ``states`` (n, 6), ``commands`` (n, 4)
-    and ``samples`` (n, 4: V, clearance, nearest, body yaw rate) are filled, and the state
-    where the run ends is always recorded last. ``heading_tolerance < 0`` disables the
-    heading test; ``stall_steps <= 0`` disables the stall test; ``locate`` selects
-    :func:`switching_step`'s event location. ``metrics`` receives the ``M_*`` slots.
+    and ``samples`` (n, 4: V, clearance, nearest, body yaw rate) are filled from row
+    ``rows``, and the state where the run ends is always recorded last.
+    ``heading_tolerance < 0`` disables the heading test; ``stall_steps <= 0`` the stall test;
+    ``locate`` selects :func:`switching_step`'s event location.
 
-    Returns ``(status, steps_taken, rows_recorded)``.
+    Returns ``(status, step, rows)``.
     """
-    s = np.empty(6)
     nxt = np.empty(6)
     k1 = np.empty(6)
     k2 = np.empty(6)
@@ -408,9 +426,6 @@ def run(state0, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
     mid = np.empty(6)
     kmid = np.empty(6)
     prev = np.empty(6)
-    ring = np.empty(max(stall_steps, 1) + 1)
-    for j in range(6):
-        s[j] = state0[j]
     pdx = params[0]
     pdy = params[1]
     pdz = params[2]
@@ -419,24 +434,22 @@ def run(state0, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
     nz = params[5]
     cos_tol = math.cos(heading_tolerance) if heading_tolerance >= 0.0 else -2.0
 
-    dist, nearest = clearance(s[0], s[1], s[2], params, obstacles)
-    min_clear = dist
-    min_to = nearest
-    path = 0.0
-    max_inc = -math.inf
-    flips = 0
-    events = 0
-    sum_r2 = 0.0
-    sum_w1 = 0.0
-    sum_w2 = 0.0
-    sum_w3 = 0.0
-    n_samples = 0
-    rows = 0
+    min_clear = metrics[M_MIN_CLEARANCE]
+    min_to = int(metrics[M_MIN_CLEARANCE_TO])
+    path = metrics[M_PATH_LENGTH]
+    max_inc = metrics[M_MAX_V_INCREASE]
+    flips = int(metrics[M_U_SIGN_CHANGES])
+    events = int(metrics[M_EVENTS])
+    sum_r2 = metrics[M_SUM_R2]
+    sum_w1 = metrics[M_SUM_W1_2]
+    sum_w2 = metrics[M_SUM_W2_2]
+    sum_w3 = metrics[M_SUM_W3_2]
+    n_samples = int(metrics[M_SAMPLES])
+    reached_time = metrics[M_REACHED_TIME]
+    prev_u = metrics[M_PREV_U]
+    prev_V = metrics[M_PREV_V]
     status = RUNNING
-    step = 0
-    reached_time = -1.0
-    prev_u = 0.0
-    prev_V = 0.0
+    dist, nearest = clearance(s[0], s[1], s[2], params, obstacles)
     u, w1, w2, w3, V, hg, xn = derivative(s, params, obstacles, 0.0, 0.0, k1)
     # Each pass: check the current state (the law was evaluated there), record it, step.
     while True:
@@ -522,6 +535,8 @@ def run(state0, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
             _record(rows, s, nan, nan, nan, nan, nan, dist, nearest, states, commands, samples)
             rows += 1
             break
+        if step >= step_end:
+            break  # end of this chunk; the next one starts by checking this state
     metrics[M_MIN_CLEARANCE] = min_clear
     metrics[M_MIN_CLEARANCE_TO] = min_to
     metrics[M_PATH_LENGTH] = path
@@ -535,4 +550,6 @@ def run(state0, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
     metrics[M_END_TIME] = step * dt
     metrics[M_REACHED_TIME] = reached_time
     metrics[M_EVENTS] = events
+    metrics[M_PREV_U] = prev_u
+    metrics[M_PREV_V] = prev_V
     return status, step, rows

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 import time
 
 import numpy as np
@@ -10,6 +11,7 @@ import numpy as np
 from . import _kernel
 from ._controller import wrap
 from ._errors import ScenarioError
+from ._progress import ProgressBar
 from ._scenario import Scenario
 from ._trajectory import Status, Trajectory
 
@@ -25,6 +27,16 @@ _STATUS = {
 }
 
 
+_CHUNK_STEPS = 2000
+_PROGRESS_MIN_STEPS = 50_000
+
+
+def _show_progress(progress: bool | None, n_steps: int) -> bool:
+    if progress is None:
+        return n_steps > _PROGRESS_MIN_STEPS and sys.stderr.isatty()
+    return bool(progress)
+
+
 def _pack(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     field = scenario.field()
     world = scenario.world
@@ -37,7 +49,7 @@ def _pack(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
 
 def simulate(scenario: Scenario, *, duration: float | None = None,
              time_step: float | None = None, record_every: int = 1,
-             locate_switches: bool = True) -> Trajectory:
+             locate_switches: bool = True, progress: bool | None = None) -> Trajectory:
     r"""Simulate the closed loop of a scenario.
 
     The model (eq. 2) under the law (eq. 4) is integrated with fixed-step classical RK4.
@@ -65,6 +77,9 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     locate_switches : bool
         Locate the law's switches inside steps (default). ``False`` gives plain RK4 with
         the law evaluated at every stage, as a naive implementation would.
+    progress : bool, optional
+        Show a progress bar on stderr. Default: when stderr is a terminal and the run has
+        more than 50 000 steps.
 
     Returns
     -------
@@ -105,11 +120,26 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     heading_tol = -1.0 if scenario.heading_tolerance is None else scenario.heading_tolerance
 
     wall = time.perf_counter()
-    code, steps, n = _kernel.run(
-        scenario.start.state, dt, n_steps, scenario.position_tolerance, heading_tol,
-        stall_steps, scenario.stall_tolerance, bool(locate_switches), params, obstacles,
-        record_every, states, commands, samples, metrics,
-    )
+    state = np.array(scenario.start.state, dtype=float)
+    ring = np.empty(max(stall_steps, 1) + 1)
+    _kernel.start_metrics(state, params, obstacles, metrics)
+    show = _show_progress(progress, n_steps)
+    bar = ProgressBar(n_steps, f"simulating {scenario.name}") if show else None
+    # Chunks only matter for the progress bar; the result is the same as in one call.
+    chunk = max(_CHUNK_STEPS, n_steps // 200) if show else n_steps + 1
+    code, steps, n = _kernel.RUNNING, 0, 0
+    try:
+        while code == _kernel.RUNNING:
+            code, steps, n = _kernel.run(
+                state, steps, steps + chunk, dt, n_steps, scenario.position_tolerance,
+                heading_tol, stall_steps, scenario.stall_tolerance, bool(locate_switches),
+                params, obstacles, record_every, n, states, commands, samples, metrics, ring,
+            )
+            if bar is not None:
+                bar.update(steps)
+    finally:
+        if bar is not None:
+            bar.close(steps)
     wall = time.perf_counter() - wall
 
     status = _STATUS[code]

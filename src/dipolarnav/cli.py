@@ -86,6 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     run.add_argument("--no-locate-switches", action="store_true",
                      help="plain RK4: do not locate the law's switches inside steps")
+    run.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                     help="show a progress bar on stderr (default: on a terminal, for runs of "
+                          "more than 50 000 steps)")
     run.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
     show = sub.add_parser("scenario", help="print a built-in scenario as a TOML file",
@@ -139,8 +142,9 @@ def _run(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise DipolarNavError(f"--out {out}: cannot create the folder ({err.strerror})") from None
+    progress = False if args.quiet and args.progress is None else args.progress
     traj = simulate(scenario, record_every=args.record_every,
-                    locate_switches=not args.no_locate_switches)
+                    locate_switches=not args.no_locate_switches, progress=progress)
     traj.to_csv(out / "trajectory.csv")
     traj.to_json(out / "summary.json")
     (out / "scenario.toml").write_text(scenario_to_toml(scenario))
