@@ -154,6 +154,87 @@ def test_potential_gradient_matches_field(case):
         assert np.linalg.norm(np.array([gx, gy, gz]) - g_ref) <= 1e-13 * cond * scale
 
 
+def log_form_reference(field: DipolarField, p: np.ndarray) -> tuple[float, np.ndarray]:
+    """V and grad V from logarithms: V = exp(-softplus(delta) / k), delta = log(B / gamma^k), and
+    grad V = V (B / D) (2 d / gamma - S / k) with B / D = exp(-softplus(-delta)); no products that
+    over- or underflow."""
+    r, k = field.vehicle_radius, field.k
+    d = p - field.goal.position
+    n = field.normal
+    gamma = float(d @ d)
+    H = field.eps + float(n @ d) ** 2
+    S = 2 * float(n @ d) / H * n
+    log_B = math.log(H)
+    for o in field.world.obstacles:
+        e = p - o.center
+        g = float(e @ e) - (r + o.radius) ** 2
+        log_B += math.log(g)
+        S = S + 2 * e / g
+    beta0 = (field.world.radius - r) ** 2 - float(p @ p)
+    log_B += math.log(beta0)
+    S = S - 2 * p / beta0
+    delta = log_B - k * math.log(gamma)
+    V = math.exp(-np.logaddexp(0.0, delta) / k)
+    return V, V * math.exp(-np.logaddexp(0.0, -delta)) * (2 * d / gamma - S / k)
+
+
+@pytest.mark.parametrize(("scale", "k"), [(1e-60, 6.0), (1e-60, 4.0), (1e40, 2.0), (1e30, 2.0), (1.0, 4.0)])
+def test_extreme_scales_log_form(scale, k):
+    """B = H G beta0 underflows below 1e-300 in a world of size 1e-60 and overflows in one of
+    size 1e40; the kernel then switches to logarithms and the field always uses them. Both must
+    match the log-form reference. Scale 1 exercises the kernel's direct branch. At 1e30, B ~ 1e243
+    is in range but D^(1 + 1/k) overflows: regression for the kernel bug where the direct branch
+    then returned a zero gradient (fixed in 4fb56db)."""
+    world = World(50.0 * scale, [Sphere(np.array([-20.0, 0, 0]) * scale, 8 * scale),
+                                 Sphere(np.array([10.0, 25, 0]) * scale, 5 * scale)])
+    field = DipolarField(world, Pose(np.array([1.0, -2.0, 0.5]) * scale, (0.1, 0.2, 0.3)),
+                         vehicle_radius=scale, k=k, eps=0.1)
+    ctrl = DipolarController(field, k_u=1.0, k_z=1.0, k_phi=1.0)
+    params, obstacles = pack(ctrl)
+    rng = np.random.default_rng(34)
+    for p in free_points(rng, world, scale, 20):
+        # The kernel forms G = prod g_i before choosing its branch; with NumPy scalars an overflow
+        # there warns (it is the intended signal to switch to logarithms).
+        with np.errstate(over="ignore"):
+            V, gx, gy, gz = _kernel.potential_gradient(p[0], p[1], p[2], params, obstacles)
+        v_ref, g_ref = log_form_reference(field, p)
+        assert 0.0 < v_ref < 1.0 and np.all(np.isfinite(g_ref)) and np.linalg.norm(g_ref) > 0
+        cond = cancellation(field, p)
+        # log B is ~ +-800 here: its rounding (~1e-13 absolute) moves V by ~1e-13 relative.
+        assert V == pytest.approx(v_ref, rel=1e-12 * cond)
+        assert float(field.value(p)) == pytest.approx(v_ref, rel=1e-12 * cond)
+        tol = 1e-11 * cond * np.linalg.norm(g_ref)
+        np.testing.assert_allclose([gx, gy, gz], g_ref, rtol=0, atol=tol)
+        np.testing.assert_allclose(field.gradient(p), g_ref, rtol=0, atol=tol)
+
+
+def grid_world() -> World:
+    """74 obstacles of radius 4 on a 40-unit grid in the paper's workspace (R = 150, r = 1)."""
+    centres = [np.array([i, j, m]) * 40.0 + 10.0 for i in range(-2, 3) for j in range(-2, 3)
+               for m in range(-1, 2)]
+    world = World(150.0, [Sphere(c, 4.0) for c in centres if np.linalg.norm(c) + 5 < 140])
+    assert len(world.obstacles) == 74 and world.validate(1.0) == []
+    return world
+
+
+def test_many_obstacles_gradient_matches_field():
+    """A valid world with many obstacles: B = H G beta0 ~ 1e293 is below 1e300 but D^(1 + 1/k)
+    overflows. Regression: the kernel's direct branch returned an exactly zero gradient here (so
+    the law's desired heading was atan2(0, 0) = 0) while the field's log form gives ~1e-144
+    (V ~ 5e-144 for k = 2); fixed in 4fb56db."""
+    for k in (2.0, 4.0):
+        field = DipolarField(grid_world(), Pose(), vehicle_radius=1.0, k=k, eps=0.1)
+        ctrl = DipolarController(field, k_u=2e-3, k_z=2e4, k_phi=2.0)
+        params, obstacles = pack(ctrl)
+        p = np.array([-30.0, 25.0, -12.0])
+        with np.errstate(over="ignore"):
+            V, gx, gy, gz = _kernel.potential_gradient(*p, params, obstacles)
+        assert V == pytest.approx(float(field.value(p)), rel=1e-10)
+        g = field.gradient(p)
+        assert np.linalg.norm(g) > 0
+        np.testing.assert_allclose([gx, gy, gz], g, rtol=1e-10)
+
+
 @HYPOTHESIS
 @given(controllers())
 def test_control_matches_controller(case):
