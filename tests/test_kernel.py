@@ -18,6 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
+import dipolarnav as dn
 from dipolarnav import DipolarController, DipolarField, Pose, Scenario, Sphere, World, _kernel
 from dipolarnav._controller import atan2, wrap
 from dipolarnav._simulate import _pack
@@ -64,11 +65,12 @@ def free_points(rng: np.random.Generator, world: World, r: float, n: int,
     return np.array(out)
 
 
-def pack(ctrl: DipolarController) -> tuple[np.ndarray, np.ndarray]:
+def pack(ctrl: DipolarController, time_step: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
     """The kernel's arrays for a controller, laid out as ``_simulate._pack`` does for a Scenario."""
     f = ctrl.field
     return _kernel.pack(f.goal.position, f.normal, f.world.radius - f.vehicle_radius, f.k, f.eps,
-                        ctrl.k_u, ctrl.k_z, ctrl.k_phi, f.world.centers, f.world.radii + f.vehicle_radius)
+                        ctrl.k_u, ctrl.k_z, ctrl.k_phi, f.world.centers, f.world.radii + f.vehicle_radius,
+                        sliding_gain=0.1 / time_step)
 
 
 @st.composite
@@ -408,7 +410,7 @@ def test_switching_step_without_switch_is_plain_rk4():
             continue
         out = np.empty(6)
         kk = k1.copy()
-        r = _kernel.switching_step(x.copy(), dt, params, obstacles, True, 4, kk, *buffers(), out)
+        r = _kernel.switching_step(x.copy(), dt, params, obstacles, True, np.zeros(1), 4, kk, *buffers(), out)
         assert r[0] == 0
         np.testing.assert_array_equal(out, ref)
         # On return k1 holds the law's derivative at the new state, and the law's tuple is returned.
@@ -418,7 +420,8 @@ def test_switching_step_without_switch_is_plain_rk4():
         assert tuple(r[1:]) == tuple(tup)
         # locate=False: plain RK4 with the law evaluated at every stage (no held modes).
         out2 = np.empty(6)
-        _kernel.switching_step(x.copy(), dt, params, obstacles, False, 4, k1.copy(), *buffers(), out2)
+        _kernel.switching_step(x.copy(), dt, params, obstacles, False, np.zeros(1), 4, k1.copy(),
+                               *buffers(), out2)
         ref2 = np.empty(6)
         _kernel.rk4_step(x, dt, params, obstacles, 0.0, 0.0, k1.copy(), *buffers(4), ref2)
         np.testing.assert_array_equal(out2, ref2)
@@ -501,16 +504,65 @@ def test_switching_step_locates_the_switch(which):
         k1 = np.empty(6)
         _kernel.derivative(x0, params, obstacles, 0.0, 0.0, k1)
         out = np.empty(6)
-        r = _kernel.switching_step(x0.copy(), dt, params, obstacles, True, 4, k1, *buffers(), out)
+        r = _kernel.switching_step(x0.copy(), dt, params, obstacles, True, np.zeros(1), 4, k1,
+                                   *buffers(), out)
         assert r[0] >= 1
         assert math.copysign(1.0, r[slot]) == -(sig if which == "u" else side)  # switched at the end
         errors[dt] = np.abs(out - expected).max()
         k1 = np.empty(6)
         _kernel.derivative(x0, params, obstacles, 0.0, 0.0, k1)
         plain = np.empty(6)
-        _kernel.switching_step(x0.copy(), dt, params, obstacles, False, 4, k1, *buffers(), plain)
+        _kernel.switching_step(x0.copy(), dt, params, obstacles, False, np.zeros(1), 4, k1, *buffers(), plain)
         plain_error = np.abs(plain - expected).max()
         assert plain_error > 1e-4
         assert errors[dt] <= 1e-4 * plain_error
     assert errors[0.02] <= 2e-8
     assert errors[0.02] <= errors[0.04] / 4  # converging (high order; the factor is 5-85 here)
+
+
+@settings(max_examples=40, deadline=None)
+@given(controllers(), st.integers(0, 2**32 - 1))
+def test_curvature_along_heading_matches_hessian(case, seed):
+    """``curvature_along`` (the sliding-mode denominator) equals ``h^T (Hess V) h`` of the field."""
+    ctrl, _ = case
+    field = ctrl.field
+    params, obstacles = pack(ctrl)
+    rng = np.random.default_rng(seed)
+    scale = field.world.radius
+    for p in free_points(rng, field.world, field.vehicle_radius, 5):
+        h = heading(rng.uniform(-np.pi, np.pi, 3))
+        hess = field.hessian(p)
+        expected = h @ hess @ h
+        got = _kernel.curvature_along(p[0], p[1], p[2], h[0], h[1], h[2], params, obstacles)
+        # The Hessian is a sum of terms of size ~ D^(-1/k) = V / gamma that cancel far from
+        # the goal for large k; both forms lose digits relative to that size, not to the sum.
+        d = p - field.goal.position
+        term = 2 * float(field.value(p)) / float(d @ d)
+        assert got == pytest.approx(expected, rel=1e-8, abs=1e-8 * term + 1e-300 / scale)
+
+
+def test_sliding_mode_holds_the_switching_function():
+    """With the equivalent control, d(h . grad V)/dt = -gain * (h . grad V) along the flow."""
+    sc = dn.scenarios.paper().replace(k_phi=2.0, k_u=2e-3)
+    params, obstacles = _pack(sc)
+    rng = np.random.default_rng(7)
+    f = np.empty(6)
+    checked = 0
+    for _ in range(200):
+        x = np.concatenate([rng.uniform(-60, 60, 3), rng.uniform(-np.pi, np.pi, 3)])
+        if sc.world.distances(x[:3], 1.0).min() < 2.0:
+            continue
+        rot, curv, F1 = _kernel.sliding_terms(x, params, obstacles, -1.0)
+        pull = params[15] * _kernel.control(*x, params, obstacles, 0.0, -1.0)[5]
+        if not (curv > 0 and curv * F1 > abs(rot + pull)):
+            continue  # the equivalent control would be clipped at +-F1 here
+        _kernel.derivative(x, params, obstacles, _kernel.SLIDE, -1.0, f)
+
+        def hg(y):
+            return _kernel.control(*y, params, obstacles, 0.0, -1.0)[5]
+
+        e = 1e-6
+        rate = (hg(x + e * f) - hg(x - e * f)) / (2 * e)
+        assert rate == pytest.approx(-params[15] * hg(x), rel=1e-5, abs=1e-9)
+        checked += 1
+    assert checked >= 5

@@ -323,9 +323,10 @@ def test_status_timeout(paper_scenario):
 
 
 def test_status_collided():
-    """Pointed at an obstacle with 10x the speed gain and 10x the step: a step jumps into it."""
+    """Pointed at an obstacle 9 units away with 200x the speed gain: the first step (16 units
+    along the heading) jumps into it."""
     sc = Scenario(world=_one_obstacle_world(), start=Pose((-40.0, 1.0, 0.0), (0.0, 0.0, 0.0)),
-                  k_u=5e-2, time_step=0.1, duration=50.0)
+                  k_u=1.0, time_step=0.01, duration=50.0)
     traj = dn.simulate(sc)
     _assert_status(traj, Status.COLLIDED, ("collided with obstacle 0",))
     assert traj.metrics["final_time"] < sc.duration
@@ -428,7 +429,8 @@ def test_step_into_obstacle_is_collided_not_diverged():
         sc = base.replace(k=k)
         f0 = kinematics.state_derivative(s0, sc.controller().command(s0))
         assert world.clearance((s0 + sc.time_step * f0)[:3], 1.0).distance < 0
-    assert dn.simulate(base).status is Status.COLLIDED
+    # (With switch location the k = 4 step is cut where u reverses, and the run goes elsewhere.)
+    assert dn.simulate(base, locate_switches=False).status is Status.COLLIDED
     traj = dn.simulate(base.replace(k=2.0))
     assert traj.status is Status.COLLIDED, traj.message
 
@@ -512,3 +514,27 @@ def test_chunked_run_with_progress_bar_is_identical(paper_run, paper_scenario, c
     for key, value in paper_run.metrics.items():
         if key != "wall_time":
             assert chunked.metrics[key] == value, key
+
+
+def test_sliding_mode_keeps_v_non_increasing_and_converges():
+    """SPEC's check gains (k_phi = 2, k_u = 2e-3): just after the start the heading turns through
+    the perpendicular of grad V slowly while the vehicle is fast, and the law chatters on
+    h . grad V = 0. Filippov's solution slides there with V constant; the integrator follows it
+    with the equivalent control. Plain RK4 across the chattering lets V rise by ~1e-5 per step
+    (converging like dt^2); the sliding integration keeps the rise at truncation level,
+    converging fast, and the positions converge too."""
+    sc = dn.scenarios.paper().replace(k_phi=2.0, k_u=2e-3, duration=5.0)
+    rises, finals = [], []
+    for dt in (0.02, 0.01, 0.005):
+        traj = dn.simulate(sc, time_step=dt)
+        assert traj.metrics["sliding_time"] > 0.2
+        rises.append(traj.metrics["max_potential_increase"])
+        finals.append(traj.positions[-1])
+    plain = dn.simulate(sc, time_step=0.01, locate_switches=False)
+    print("max V rise per step, sliding:", rises, "plain RK4:",
+          plain.metrics["max_potential_increase"])
+    assert plain.metrics["max_potential_increase"] > 1e-6
+    assert rises[1] < 1e-9 < plain.metrics["max_potential_increase"] * 1e-3
+    assert rises[0] / rises[1] > 4 and rises[1] / rises[2] > 4
+    assert np.linalg.norm(finals[1] - finals[2]) < 1e-6
+    assert np.linalg.norm(finals[0] - finals[2]) < 1e-5

@@ -9,7 +9,9 @@ Layout of the packed inputs (see :func:`pack`):
 
 ``params`` (float64, length ``N_PARAMS``)
     goal position (3), goal heading ``n`` (3), ``(R - r)``, ``k``, ``eps``, ``k_u``, ``k_z``,
-    ``k_phi`` (3), ``1e300**(1/k)`` (the largest ``gamma`` whose ``gamma**k`` is computed directly).
+    ``k_phi`` (3), ``1e300**(1/k)`` (the largest ``gamma`` whose ``gamma**k`` is computed
+    directly), the sliding gain (rate [1/s] at which a sliding state is pulled back onto
+    ``h . grad V = 0``).
 ``obstacles`` (float64, shape ``(m, 4)``)
     centre (3) and grown radius ``r + r_i``.
 """
@@ -29,7 +31,7 @@ STALLED = 4
 DIVERGED = 5
 TIMEOUT = 6
 
-N_PARAMS = 15
+N_PARAMS = 16
 # Metric slots written by run().
 M_MIN_CLEARANCE = 0
 M_MIN_CLEARANCE_TO = 1  # obstacle index, or -1 for the boundary
@@ -46,14 +48,17 @@ M_REACHED_TIME = 11
 M_EVENTS = 12  # switching events located
 M_PREV_U = 13  # carried between chunks
 M_PREV_V = 14
-N_METRICS = 15
+M_SLIDING = 15  # sliding flag, carried between chunks
+M_SLIDING_TIME = 16
+N_METRICS = 17
 
 _TWO_PI = 2.0 * math.pi
 _BIG = 1e300
 _TINY = 1e-300
 
 
-def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, grown_radii):
+def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, grown_radii,
+         sliding_gain=0.0):
     """Pack the closed loop's constants into the kernel's flat arrays."""
     params = np.empty(N_PARAMS)
     params[0:3] = goal_position
@@ -64,7 +69,9 @@ def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, 
     params[9] = k_u
     params[10] = k_z
     params[11:14] = k_phi
-    params[14] = _BIG ** (1.0 / k)
+    # 1e300**(1/k), without overflowing for small k.
+    params[14] = 10.0 ** (300.0 / k) if 300.0 / k < 308.0 else math.inf
+    params[15] = sliding_gain
     obstacles = np.empty((len(grown_radii), 4))
     if len(grown_radii):
         obstacles[:, :3] = centers
@@ -155,6 +162,67 @@ def _log_form(x, y, z, gamma, H, b0, k, obstacles):
     return math.exp(-sp / k), math.exp(log_B - (1.0 + 1.0 / k) * log_D)
 
 
+def curvature_along(x, y, z, hx, hy, hz, params, obstacles):
+    """``h^T (Hess V) h`` at ``(x, y, z)`` for a unit vector ``h``: analytic, one pass, log-safe.
+
+    Term by term the Hessian of :class:`~dipolarnav.DipolarField` contracted with ``h``.
+    """
+    k = params[7]
+    a = 1.0 / k
+    dx = x - params[0]
+    dy = y - params[1]
+    dz = z - params[2]
+    nx = params[3]
+    ny = params[4]
+    nz = params[5]
+    gamma = dx * dx + dy * dy + dz * dz
+    xn = nx * dx + ny * dy + nz * dz
+    nh = nx * hx + ny * hy + nz * hz
+    H = params[8] + xn * xn
+    haH = 2.0 * xn * nh / H
+    hS = haH
+    curv = 2.0 * nh * nh / H - haH * haH
+    log_B = math.log(H)
+    for i in range(obstacles.shape[0]):
+        ex = x - obstacles[i, 0]
+        ey = y - obstacles[i, 1]
+        ez = z - obstacles[i, 2]
+        rr = obstacles[i, 3]
+        g = ex * ex + ey * ey + ez * ez - rr * rr
+        ha = 2.0 * (hx * ex + hy * ey + hz * ez) / g
+        hS += ha
+        curv += 2.0 / g - ha * ha
+        log_B += math.log(g) if g > 0.0 else math.nan
+    ri = params[6]
+    b0 = ri * ri - (x * x + y * y + z * z)
+    ha = -2.0 * (hx * x + hy * y + hz * z) / b0
+    hS += ha
+    curv += -2.0 / b0 - ha * ha
+    log_B += math.log(b0) if b0 > 0.0 else math.nan
+    if gamma == 0.0:
+        Da = math.exp(-a * log_B)
+        rho = 1.0
+        q = 0.0
+        q_g = 0.0 if k > 1.0 else (Da**k if k == 1.0 else math.inf)
+    else:
+        lg = math.log(gamma)
+        delta = log_B - k * lg
+        sp = delta + math.log1p(math.exp(-delta)) if delta > 0.0 else math.log1p(math.exp(delta))
+        log_D = k * lg + sp
+        Da = math.exp(-a * log_D)
+        rho = math.exp(log_B - log_D)
+        q = math.exp(k * lg - log_D)
+        q_g = math.exp((k - 1.0) * lg - log_D)
+    hgg = 2.0 * (hx * dx + hy * dy + hz * dz)
+    hgD = k * q_g * hgg + rho * hS
+    h_gamma_HD_h = k * (k - 1.0) * q_g * hgg * hgg + 2.0 * k * q + gamma * rho * (hS * hS + curv)
+    return Da * (2.0 - 2.0 * a * hgg * hgD + a * (a + 1.0) * gamma * hgD * hgD
+                 - a * h_gamma_HD_h)
+
+
+SLIDE = 2.0  # hold_u value: Filippov's equivalent control on h . grad V = 0
+
+
 def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side):
     """The law (eq. 4) at one state: ``(u, w1, w2, w3, V, hg, xn)``.
 
@@ -162,6 +230,8 @@ def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side):
     discrete modes of the law, the sign of ``u`` and the dipole side ``s``. ``hold_u`` and
     ``hold_side`` are ``0.0`` to use the law's own modes, or ``+-1.0`` to hold a mode (the
     integrator holds them within a step, so that each RK4 stage sees one smooth field).
+    ``hold_u = SLIDE`` replaces ``u`` by Filippov's equivalent control on the surface
+    ``hg = 0`` (see :func:`sliding_terms`), with a pull ``-params[15] * hg`` back onto it.
     """
     V, gx, gy, gz = potential_gradient(x, y, z, params, obstacles)
     dx = x - params[0]
@@ -178,10 +248,6 @@ def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side):
     c3 = math.cos(a3)
     s3 = math.sin(a3)
     hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
-    if hold_u != 0.0:
-        u = -hold_u * F1
-    else:
-        u = -F1 if hg >= 0.0 else F1
     # "+ 0.0" turns -0.0 into +0.0 so that atan2(0, 0) = 0 whatever the signs.
     phi3d = math.atan2(side * gy + 0.0, side * gx + 0.0)
     phi2d = math.atan2(-side * gz + 0.0, math.hypot(gx, gy))
@@ -189,7 +255,42 @@ def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side):
     w3 = params[13] * wrap(phi3d - a3)
     phi1d = math.atan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
     w1 = params[11] * wrap(phi1d - a1)
+    if hold_u == SLIDE:
+        # d(hg)/dt = rot + curv * u; choose u so that d(hg)/dt = -params[15] * hg.
+        rot = ((-c3 * s2 * gx - s3 * s2 * gy - c2 * gz) * w2
+               + (-s3 * c2 * gx + c3 * c2 * gy) * w3)
+        curv = curvature_along(x, y, z, c3 * c2, s3 * c2, -s2, params, obstacles)
+        u = -(rot + params[15] * hg) / curv if curv > 0.0 else (-F1 if hg >= 0.0 else F1)
+        if u > F1:
+            u = F1
+        elif u < -F1:
+            u = -F1
+    elif hold_u != 0.0:
+        u = -hold_u * F1
+    else:
+        u = -F1 if hg >= 0.0 else F1
     return u, w1, w2, w3, V, hg, xn
+
+
+def sliding_terms(s, params, obstacles, side):
+    """``(rot, curv, F1)`` at state ``s`` for the surface ``hg = h . grad V = 0``.
+
+    Along the closed loop ``d(hg)/dt = rot + curv * u`` with ``rot`` the part from turning
+    the heading (``w2``, ``w3``) and ``curv = h^T (Hess V) h``. The two sides' fields, with
+    ``u = -F1`` above and ``u = +F1`` below, both point into the surface when
+    ``curv * F1 > |rot|``: then Filippov's solution slides on it with the equivalent control
+    ``u_eq = -rot / curv`` in ``(-F1, F1)``, and ``dV/dt = hg * u_eq = 0`` there.
+    """
+    V, gx, gy, gz = potential_gradient(s[0], s[1], s[2], params, obstacles)
+    u, w1, w2, w3, V, hg, xn = control(s[0], s[1], s[2], s[3], s[4], s[5], params, obstacles,
+                                       0.0, side)
+    c2 = math.cos(s[4])
+    s2 = math.sin(s[4])
+    c3 = math.cos(s[5])
+    s3 = math.sin(s[5])
+    rot = (-c3 * s2 * gx - s3 * s2 * gy - c2 * gz) * w2 + (-s3 * c2 * gx + c3 * c2 * gy) * w3
+    curv = curvature_along(s[0], s[1], s[2], c3 * c2, s3 * c2, -s2, params, obstacles)
+    return rot, curv, abs(u)
 
 
 def derivative(s, params, obstacles, hold_u, hold_side, out):
@@ -230,26 +331,32 @@ def _sign(a):
     return 1.0 if a >= 0.0 else -1.0
 
 
-def switching_step(s, dt, params, obstacles, locate, max_events, k1, k2, k3, k4, tmp, mid,
-                   kmid, out):
+def switching_step(s, dt, params, obstacles, locate, slide, max_events, k1, k2, k3, k4, tmp,
+                   mid, kmid, out):
     """Advance ``s`` by ``dt`` into ``out``, cutting the step where a mode of the law switches.
 
     See :func:`_locating_step`. If locating produces a non-finite state (a held-mode trial
     stage left free space, where the law is not defined), the step is retaken as plain RK4.
     """
-    r = _locating_step(s, dt, params, obstacles, locate, max_events, k1, k2, k3, k4, tmp, mid,
-                       kmid, out)
+    r = _locating_step(s, dt, params, obstacles, locate, slide, max_events, k1, k2, k3, k4, tmp,
+                       mid, kmid, out)
     if locate and not (math.isfinite(out[0]) and math.isfinite(out[1]) and math.isfinite(out[2])
                        and math.isfinite(out[3]) and math.isfinite(out[4])
                        and math.isfinite(out[5])):
+        slide[0] = 0.0
         derivative(s, params, obstacles, 0.0, 0.0, k1)
-        r = _locating_step(s, dt, params, obstacles, False, 0, k1, k2, k3, k4, tmp, mid, kmid,
-                           out)
+        r = _locating_step(s, dt, params, obstacles, False, slide, 0, k1, k2, k3, k4, tmp, mid,
+                           kmid, out)
     return r
 
 
-def _locating_step(s, dt, params, obstacles, locate, max_events, k1, k2, k3, k4, tmp, mid,
-                   kmid, out):
+def _slides(rot, curv, F1):
+    """Both sides' fields point into ``hg = 0`` (Filippov sliding), see :func:`sliding_terms`."""
+    return curv > 0.0 and curv * F1 > abs(rot)
+
+
+def _locating_step(s, dt, params, obstacles, locate, slide, max_events, k1, k2, k3, k4, tmp,
+                   mid, kmid, out):
     """Advance ``s`` by ``dt`` into ``out``, cutting the step where a mode of the law switches.
 
     On entry ``k1`` holds the law's derivative at ``s``; on return it holds the law's
@@ -260,8 +367,16 @@ def _locating_step(s, dt, params, obstacles, locate, max_events, k1, k2, k3, k4,
     that every stage sees one smooth vector field. When the state at the end of a (sub)step
     lies in another mode, the switching time is located by the Illinois method on that
     mode's switching function along the held-mode RK4 step, the step is cut there and the
-    rest is taken in the new mode; at most ``max_events`` cuts per step. With ``locate``
-    false the step is plain RK4 with the law (modes included) evaluated at every stage.
+    rest is taken in the new mode; at most ``max_events`` cuts per step.
+
+    Where the sign of ``u`` switches onto a surface ``hg = 0`` that both sides' fields point
+    into, the law chatters; its Filippov solution slides on the surface, and so does the
+    integrator: ``u`` is then Filippov's equivalent control (``hold_u = SLIDE``) until the
+    sliding condition fails at the start of a step. ``slide[0]`` carries the sliding flag
+    from step to step.
+
+    With ``locate`` false the step is plain RK4 with the law (modes included) evaluated at
+    every stage, and no sliding.
     """
     if not locate:
         rk4_step(s, dt, params, obstacles, 0.0, 0.0, k1, k2, k3, k4, tmp, out)
@@ -275,22 +390,48 @@ def _locating_step(s, dt, params, obstacles, locate, max_events, k1, k2, k3, k4,
     r0 = control(s[0], s[1], s[2], s[3], s[4], s[5], params, obstacles, 0.0, 0.0)
     sig = _sign(r0[5])
     side = _sign(r0[6])
+    if slide[0] != 0.0:
+        rot, curv, F1 = sliding_terms(s, params, obstacles, side)
+        if _slides(rot, curv, F1):
+            sig = SLIDE
+        else:
+            # Leave the surface to the side that the heading's turning pushes towards.
+            slide[0] = 0.0
+            if curv > 0.0:
+                sig = _sign(rot)
+        if sig != _sign(r0[5]):
+            derivative(mid, params, obstacles, sig, side, kmid)
     while True:
         rk4_step(mid, remaining, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out)
+        if sig == SLIDE:
+            _project_on_surface(out, params, obstacles)
         r = derivative(out, params, obstacles, 0.0, 0.0, k1)
-        u_switched = _sign(r[5]) != sig
-        side_switched = _sign(r[6]) != side
-        if (not u_switched and not side_switched) or events >= max_events or not (
-                math.isfinite(r[5]) and math.isfinite(r[6])):
+        if not (math.isfinite(r[5]) and math.isfinite(r[6])):
             return events, r[0], r[1], r[2], r[3], r[4], r[5], r[6]
-        # Locate the switch of u's sign first (it is the one that matters for V), else the side.
-        slot = 5 if u_switched else 6
-        old = sig if u_switched else side
-        r0 = control(mid[0], mid[1], mid[2], mid[3], mid[4], mid[5], params, obstacles, sig, side)
+        u_switched = False
+        slide_ends = False
+        if sig == SLIDE:
+            slide_ends = _switch_value(out, params, obstacles, sig, side, _SLIDE_MARGIN) <= 0.0
+        else:
+            u_switched = _sign(r[5]) != sig
+        side_switched = _sign(r[6]) != side
+        if not (u_switched or slide_ends or side_switched) or events >= max_events:
+            return events, r[0], r[1], r[2], r[3], r[4], r[5], r[6]
+        # Locate the switch of u's sign (or the end of sliding) first: it is the one that
+        # matters for V. Else the dipole side.
+        if u_switched:
+            slot = 5
+            old = sig
+        elif slide_ends:
+            slot = _SLIDE_MARGIN
+            old = 1.0
+        else:
+            slot = 6
+            old = side
         a = 0.0
-        fa = r0[slot]
+        fa = _switch_value(mid, params, obstacles, sig, side, slot)
         b = remaining
-        fb = r[slot]
+        fb = _switch_value(out, params, obstacles, sig, side, slot)
         last = 0
         for _ in range(60):
             if b - a <= 1e-12 * dt:
@@ -300,9 +441,7 @@ def _locating_step(s, dt, params, obstacles, locate, max_events, k1, k2, k3, k4,
             if not (a < t < b):
                 t = 0.5 * (a + b)
             rk4_step(mid, t, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out)
-            rt = control(out[0], out[1], out[2], out[3], out[4], out[5], params, obstacles,
-                         sig, side)
-            ft = rt[slot]
+            ft = _switch_value(out, params, obstacles, sig, side, slot)
             if ft == 0.0 or _sign(ft) != old:
                 b = t
                 fb = ft
@@ -324,13 +463,56 @@ def _locating_step(s, dt, params, obstacles, locate, max_events, k1, k2, k3, k4,
         remaining -= b
         events += 1
         if u_switched:
-            sig = -sig
+            rot, curv, F1 = sliding_terms(mid, params, obstacles, side)
+            if _slides(rot, curv, F1):
+                sig = SLIDE
+                slide[0] = 1.0
+            else:
+                sig = -sig
+        elif slide_ends:
+            # Leave the surface to the side that the heading's turning pushes towards.
+            rot, curv, F1 = sliding_terms(mid, params, obstacles, side)
+            sig = _sign(rot)
+            slide[0] = 0.0
         else:
             side = -side
         if remaining <= 1e-12 * dt:
             r = derivative(out, params, obstacles, 0.0, 0.0, k1)
             return events, r[0], r[1], r[2], r[3], r[4], r[5], r[6]
         derivative(mid, params, obstacles, sig, side, kmid)
+
+
+_SLIDE_MARGIN = 7
+
+
+def _project_on_surface(x, params, obstacles):
+    """Move a sliding state back onto ``hg = 0`` along its heading (one Newton step).
+
+    Truncation error lets ``hg`` drift off zero during a sliding step. Moving the position by
+    ``delta = -hg / curv`` along ``h`` cancels the drift to first order and changes ``V`` by
+    ``-hg^2 / (2 curv) <= 0``: the projection itself never raises ``V``.
+    """
+    c2 = math.cos(x[4])
+    hx = math.cos(x[5]) * c2
+    hy = math.sin(x[5]) * c2
+    hz = -math.sin(x[4])
+    V, gx, gy, gz = potential_gradient(x[0], x[1], x[2], params, obstacles)
+    curv = curvature_along(x[0], x[1], x[2], hx, hy, hz, params, obstacles)
+    hg = hx * gx + hy * gy + hz * gz
+    if curv > 0.0 and math.isfinite(hg):
+        delta = -hg / curv
+        x[0] += delta * hx
+        x[1] += delta * hy
+        x[2] += delta * hz
+
+
+def _switch_value(x, params, obstacles, sig, side, slot):
+    """The switching function ``slot``: 5 ``hg``, 6 ``xn``, 7 the sliding margin."""
+    if slot == _SLIDE_MARGIN:
+        rot, curv, F1 = sliding_terms(x, params, obstacles, side)
+        return curv * F1 - abs(rot)
+    r = control(x[0], x[1], x[2], x[3], x[4], x[5], params, obstacles, sig, side)
+    return r[slot]
 
 
 def clearance(x, y, z, params, obstacles):
@@ -426,6 +608,9 @@ def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, s
     mid = np.empty(6)
     kmid = np.empty(6)
     prev = np.empty(6)
+    slide = np.empty(1)
+    slide[0] = metrics[M_SLIDING]
+    sliding_time = metrics[M_SLIDING_TIME]
     pdx = params[0]
     pdy = params[1]
     pdz = params[2]
@@ -494,9 +679,12 @@ def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, s
         if status != RUNNING:
             break
         # Take the step and check where it lands.
-        ev, u, w1, w2, w3, V, hg, xn = switching_step(s, dt, params, obstacles, locate, 4, k1,
-                                                      k2, k3, k4, tmp, mid, kmid, nxt)
+        was_sliding = slide[0]
+        ev, u, w1, w2, w3, V, hg, xn = switching_step(s, dt, params, obstacles, locate, slide, 4,
+                                                      k1, k2, k3, k4, tmp, mid, kmid, nxt)
         events += ev
+        if slide[0] != 0.0 or was_sliding != 0.0:
+            sliding_time += dt
         step += 1
         ex = nxt[0] - s[0]
         ey = nxt[1] - s[1]
@@ -552,4 +740,6 @@ def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, s
     metrics[M_EVENTS] = events
     metrics[M_PREV_U] = prev_u
     metrics[M_PREV_V] = prev_V
+    metrics[M_SLIDING] = slide[0]
+    metrics[M_SLIDING_TIME] = sliding_time
     return status, step, rows

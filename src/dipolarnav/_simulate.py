@@ -44,6 +44,8 @@ def _pack(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
         scenario.goal.position, field.normal, world.radius - scenario.vehicle_radius,
         scenario.k, scenario.eps, scenario.k_u, scenario.k_z, scenario.k_phi, world.centers,
         world.radii + scenario.vehicle_radius,
+        # A sliding state drifts off h . grad V = 0 by truncation; pull it back in ~10 steps.
+        sliding_gain=0.1 / scenario.time_step,
     )
 
 
@@ -196,6 +198,7 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         "max_potential_increase": float(m[_kernel.M_MAX_V_INCREASE]),
         "u_sign_changes": int(m[_kernel.M_U_SIGN_CHANGES]),
         "switching_events": int(m[_kernel.M_EVENTS]),
+        "sliding_time": float(m[_kernel.M_SLIDING_TIME]),
         "rms_yaw_rate": math.sqrt(m[_kernel.M_SUM_R2] / n),
         "rms_w1": math.sqrt(m[_kernel.M_SUM_W1_2] / n),
         "rms_w2": math.sqrt(m[_kernel.M_SUM_W2_2] / n),

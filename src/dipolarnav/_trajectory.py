@@ -57,6 +57,8 @@ _METRIC_DOC = {
     "max_potential_increase": "largest step-to-step increase of V (negative: V fell every step)",
     "u_sign_changes": "number of sign changes of u from one step to the next",
     "switching_events": "mode switches of the law located inside steps by the integrator",
+    "sliding_time": ("time the law chattered and the state slid on h . grad V = 0 "
+                     "(Filippov's solution, integrated with the equivalent control) [s]"),
     "rms_yaw_rate": "RMS body yaw rate r [rad/s]",
     "rms_w1": "RMS bank rate w1 [rad/s]",
     "rms_w2": "RMS elevation rate w2 [rad/s]",
