@@ -142,3 +142,45 @@ def test_progress_bar_on_request(tmp_path):
     assert proc.returncode == 1
     assert "simulating paper [" in proc.stderr and "steps/s" in proc.stderr
     assert "100%" in proc.stderr
+
+
+def test_unwritable_output_is_one_line_before_simulating(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    proc = cli("run", "paper", "--out", str(blocker / "out"))
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("dipolarnav: error: --out") and "cannot write" in proc.stderr
+    assert "Traceback" not in proc.stderr and proc.stdout == ""
+
+
+def test_names_with_quotes_round_trip_and_make_safe_folders(tmp_path):
+    path = tmp_path / "q.toml"
+    path.write_text('name = "my \\"q\\" ../run"\ndescription = "a \\\\ b"\n'
+                    "[world]\nradius = 50.0\n[start]\nposition = [-40.0, 5.0, 0.0]\n")
+    proc = cli("run", str(path), "--duration", "1", "--no-figures", cwd=tmp_path)
+    assert proc.returncode == 1, proc.stderr
+    folders = list((tmp_path / "dipolarnav-out").iterdir())
+    assert [f.name for f in folders] == ["my_q_.._run"]
+    again = load_scenario(folders[0] / "scenario.toml")
+    assert again.name == 'my "q" ../run' and again.description == "a \\ b"
+
+
+def test_small_k_runs_without_traceback(tmp_path):
+    path = tmp_path / "k.toml"
+    path.write_text("[world]\nradius = 50.0\n[start]\nposition = [-40.0, 5.0, 0.0]\n"
+                    "[field]\nk = 0.9\n[simulation]\nduration = 2.0\n")
+    proc = cli("run", str(path), "--out", str(tmp_path / "o"), "--no-figures")
+    assert proc.returncode in (0, 1), proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_failed_lyapunov_check_is_stated_plainly(tmp_path):
+    path = tmp_path / "coarse.toml"
+    path.write_text("[world]\nradius = 50.0\n[start]\nposition = [-30.0, 10.0, 5.0]\n"
+                    "[simulation]\nduration = 30.0\n")
+    proc = cli("run", str(path), "--out", str(tmp_path / "o"), "--no-figures",
+               "--no-locate-switches")
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["lyapunov_check"].startswith("FAILED")
+    assert "Lyapunov check: FAILED" in proc.stdout
+    assert "dipolarnav: warning: Lyapunov check FAILED" in proc.stderr

@@ -537,7 +537,7 @@ def test_curvature_along_heading_matches_hessian(case, seed):
         # The Hessian is a sum of terms of size ~ D^(-1/k) = V / gamma that cancel far from
         # the goal for large k; both forms lose digits relative to that size, not to the sum.
         d = p - field.goal.position
-        term = 2 * float(field.value(p)) / float(d @ d)
+        term = 2 * float(field.value(p)) / max(float(d @ d), 1e-300)
         assert got == pytest.approx(expected, rel=1e-8, abs=1e-8 * term + 1e-300 / scale)
 
 

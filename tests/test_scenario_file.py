@@ -151,3 +151,13 @@ def test_scenario_object_validation():
     with pytest.raises(ScenarioError, match="k_phi: must be a number or 3 numbers"):
         paper.replace(k_phi=(1.0, 2.0))
     assert paper.replace(k_phi=3.0).k_phi == (3.0, 3.0, 3.0)
+
+
+def test_heading_tolerance_error_is_in_degrees(tmp_path):
+    problems = problems_of(tmp_path, MINIMAL + "[simulation]\nheading_tolerance_deg = -5.0\n")
+    assert any("simulation.heading_tolerance_deg: must be positive, got -5" in p for p in problems)
+
+
+def test_degrees_in_the_radians_key_are_caught(tmp_path):
+    problems = problems_of(tmp_path, MINIMAL + "attitude = [0.0, 45.0, -270.0]\n")
+    assert any("start.attitude" in p and "attitude_deg" in p for p in problems)

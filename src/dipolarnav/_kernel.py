@@ -50,7 +50,8 @@ M_PREV_U = 13  # carried between chunks
 M_PREV_V = 14
 M_SLIDING = 15  # sliding flag, carried between chunks
 M_SLIDING_TIME = 16
-N_METRICS = 17
+M_MAX_STEP = 17  # longest step-to-step displacement
+N_METRICS = 18
 
 _TWO_PI = 2.0 * math.pi
 _BIG = 1e300
@@ -622,6 +623,7 @@ def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, s
     min_clear = metrics[M_MIN_CLEARANCE]
     min_to = int(metrics[M_MIN_CLEARANCE_TO])
     path = metrics[M_PATH_LENGTH]
+    max_step = metrics[M_MAX_STEP]
     max_inc = metrics[M_MAX_V_INCREASE]
     flips = int(metrics[M_U_SIGN_CHANGES])
     events = int(metrics[M_EVENTS])
@@ -690,7 +692,10 @@ def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, s
         ey = nxt[1] - s[1]
         ez = nxt[2] - s[2]
         if math.isfinite(ex) and math.isfinite(ey) and math.isfinite(ez):
-            path += math.sqrt(ex * ex + ey * ey + ez * ez)
+            length = math.sqrt(ex * ex + ey * ey + ez * ez)
+            path += length
+            if length > max_step:
+                max_step = length
         for j in range(6):
             prev[j] = s[j]
             s[j] = nxt[j]
@@ -728,6 +733,7 @@ def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, s
     metrics[M_MIN_CLEARANCE] = min_clear
     metrics[M_MIN_CLEARANCE_TO] = min_to
     metrics[M_PATH_LENGTH] = path
+    metrics[M_MAX_STEP] = max_step
     metrics[M_MAX_V_INCREASE] = max_inc
     metrics[M_U_SIGN_CHANGES] = flips
     metrics[M_SUM_R2] = sum_r2

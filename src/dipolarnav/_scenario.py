@@ -55,6 +55,8 @@ class Scenario:
         Relative decrease of :math:`V` below which the run counts as stalled (default 1e-6).
     name : str
         A short name, used in file names and summaries.
+    description : str
+        Free text, kept with the scenario (and in its TOML file).
 
     Raises
     ------
@@ -80,6 +82,7 @@ class Scenario:
     stall_window: float = 20.0
     stall_tolerance: float = 1e-6
     name: str = "scenario"
+    description: str = ""
 
     def __post_init__(self) -> None:
         problems: list[str] = []
@@ -112,6 +115,8 @@ class Scenario:
             _check_number(problems, "heading_tolerance", self.heading_tolerance, positive=True)
         if not isinstance(self.name, str) or not self.name:
             problems.append(f"name: must be a non-empty string, got {self.name!r}")
+        if not isinstance(self.description, str):
+            problems.append(f"description: must be a string, got {self.description!r}")
         if problems:
             raise ScenarioError(problems)
         for key in positive + ["vehicle_radius", "stall_window", "stall_tolerance"]:

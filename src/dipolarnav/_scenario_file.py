@@ -8,6 +8,7 @@ free space).
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 from dataclasses import dataclass
@@ -184,6 +185,15 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
     if problems:
         raise ScenarioError([f"{source}: {p}" for p in problems])
     heading_deg = sim["heading_tolerance_deg"]
+    if heading_deg is not None and heading_deg <= 0:
+        problems.append(f"simulation.heading_tolerance_deg: must be positive, got {heading_deg:g}")
+    for pose in ("start", "goal"):
+        rad = values[pose]["attitude"]
+        if rad is not None and max(abs(a) for a in rad) > 4 * math.pi:
+            problems.append(f"{pose}.attitude: {rad} has an angle beyond 4 pi radians; "
+                            f"if these are degrees, write attitude_deg")
+    if problems:
+        raise ScenarioError([f"{source}: {p}" for p in problems])
     try:
         return Scenario(
             world=World(values["world"]["radius"], obstacles),
@@ -197,7 +207,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
             position_tolerance=sim["position_tolerance"],
             heading_tolerance=None if heading_deg is None else math.radians(heading_deg),
             stall_window=sim["stall_window"], stall_tolerance=sim["stall_tolerance"],
-            name=values[""]["name"],
+            name=values[""]["name"], description=values[""]["description"],
         )
     except ScenarioError as err:
         raise ScenarioError([f"{source}: {_file_key(p)}" for p in err.problems]) from None
@@ -281,6 +291,11 @@ def load_scenario(path: str | Path) -> Scenario:
     return parse_scenario(data, source=str(path))
 
 
+def _string(text: str) -> str:
+    """A TOML basic string (JSON's escapes are valid TOML)."""
+    return json.dumps(text, ensure_ascii=False)
+
+
 def _fmt(x: float) -> str:
     return repr(float(x))
 
@@ -289,12 +304,12 @@ def _vec(v) -> str:
     return "[" + ", ".join(_fmt(x) for x in v) + "]"
 
 
-def scenario_to_toml(scenario: Scenario, description: str = "") -> str:
+def scenario_to_toml(scenario: Scenario) -> str:
     """The scenario as a TOML document that :func:`load_scenario` reads back exactly."""
     s = scenario
-    lines = [f'name = "{s.name}"']
-    if description:
-        lines.append(f'description = "{description}"')
+    lines = [f"name = {_string(s.name)}"]
+    if s.description:
+        lines.append(f"description = {_string(s.description)}")
     lines += ["", "[world]", f"radius = {_fmt(s.world.radius)}"]
     for o in s.world.obstacles:
         lines += ["", "[[world.obstacles]]", f"center = {_vec(o.center)}",

@@ -27,6 +27,11 @@ _STATUS = {
 }
 
 
+#: Largest step-to-step increase of V that the Lyapunov check accepts. V lies in [0, 1]; the
+#: exact (Filippov) solution never rises, and the integrator's rises are at round-off or
+#: truncation level (below 1e-10 on the paper's scenario, also with SPEC's chattering gains).
+LYAPUNOV_TOLERANCE = 1e-9
+
 _CHUNK_STEPS = 2000
 _PROGRESS_MIN_STEPS = 50_000
 
@@ -171,6 +176,15 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
     pos_err = float(np.linalg.norm(final[:3] - goal.position))
     reached_time = m[_kernel.M_REACHED_TIME]
     what = "boundary" if to < 0 else f"obstacle {to}"
+    max_inc = float(m[_kernel.M_MAX_V_INCREASE])
+    if not math.isfinite(max_inc):
+        lyapunov = "not checked (no step was taken in free space)"
+    elif max_inc <= LYAPUNOV_TOLERANCE:
+        lyapunov = "passed"
+    else:
+        lyapunov = (f"FAILED: V rose by {max_inc:.3g} in one step (more than "
+                    f"{LYAPUNOV_TOLERANCE:g}); the time step is too coarse for these gains "
+                    f"(longest step {float(m[_kernel.M_MAX_STEP]):.3g} units)")
     message = {
         Status.REACHED: f"reached the goal at t = {end:.2f} s (position error {pos_err:.3f})",
         Status.COLLIDED: f"collided with {what} at t = {end:.2f} s",
@@ -195,7 +209,9 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         "min_clearance": float(m[_kernel.M_MIN_CLEARANCE]),
         "min_clearance_to": what,
         "path_length": float(m[_kernel.M_PATH_LENGTH]),
-        "max_potential_increase": float(m[_kernel.M_MAX_V_INCREASE]),
+        "max_potential_increase": max_inc,
+        "lyapunov_check": lyapunov,
+        "max_step_length": float(m[_kernel.M_MAX_STEP]),
         "u_sign_changes": int(m[_kernel.M_U_SIGN_CHANGES]),
         "switching_events": int(m[_kernel.M_EVENTS]),
         "sliding_time": float(m[_kernel.M_SLIDING_TIME]),

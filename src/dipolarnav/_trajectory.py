@@ -54,7 +54,10 @@ _METRIC_DOC = {
     "min_clearance": "smallest signed distance of the vehicle's sphere to anything",
     "min_clearance_to": "what that was: 'obstacle i' or 'boundary'",
     "path_length": "length of the travelled path",
-    "max_potential_increase": "largest step-to-step increase of V (negative: V fell every step)",
+    "max_potential_increase": ("largest step-to-step increase of V (negative: V fell at every "
+                               "step; null: no step compared)"),
+    "lyapunov_check": "'passed' when that increase is at most 1e-9, else why it FAILED",
+    "max_step_length": "longest distance moved in one step",
     "u_sign_changes": "number of sign changes of u from one step to the next",
     "switching_events": "mode switches of the law located inside steps by the integrator",
     "sliding_time": ("time the law chattered and the state slid on h . grad V = 0 "

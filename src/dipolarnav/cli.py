@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -82,7 +83,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--time-step", metavar="SECONDS", type=_positive_float,
                      help="override the RK4 step")
     run.add_argument("--record-every", metavar="N", type=_positive_int, default=1,
-                     help="record every N-th step in trajectory.csv (default 1: all)")
+                     help="record every N-th step (default 1: all) in trajectory.csv and the "
+                          "figures; the metrics always use every step")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     run.add_argument("--no-locate-switches", action="store_true",
                      help="plain RK4: do not locate the law's switches inside steps")
@@ -111,7 +113,12 @@ def _load(spec: str) -> Scenario:
 def _summary(traj: Trajectory, out: Path, wrote: list[str]) -> str:
     m = traj.metrics
     inc = m["max_potential_increase"]
-    lyap = "V fell at every step" if inc <= 0 else f"largest step-to-step increase of V {inc:.3g}"
+    if m["lyapunov_check"] != "passed":
+        lyap = m["lyapunov_check"]
+    elif inc < 0:
+        lyap = "passed, V fell at every step"
+    else:
+        lyap = f"passed, largest step-to-step increase of V {inc:.3g}"
     lines = [
         f"{traj.scenario.name}: {m['status']} - {m['message']}",
         f"  min clearance {m['min_clearance']:.4g} (to {m['min_clearance_to']}), "
@@ -137,25 +144,41 @@ def _run(args: argparse.Namespace) -> int:
         changes["time_step"] = args.time_step
     if changes:
         scenario = scenario.replace(**changes)
-    out = args.out if args.out is not None else Path("dipolarnav-out") / scenario.name
+    out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(scenario.name)
+    # Fail before simulating if the results cannot be written.
     try:
         out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".dipolarnav-write-test"
+        probe.write_text("")
+        probe.unlink()
     except OSError as err:
-        raise DipolarNavError(f"--out {out}: cannot create the folder ({err.strerror})") from None
+        raise DipolarNavError(f"--out {out}: cannot write there ({err.strerror})") from None
     progress = False if args.quiet and args.progress is None else args.progress
     traj = simulate(scenario, record_every=args.record_every,
                     locate_switches=not args.no_locate_switches, progress=progress)
-    traj.to_csv(out / "trajectory.csv")
-    traj.to_json(out / "summary.json")
-    (out / "scenario.toml").write_text(scenario_to_toml(scenario))
-    wrote = ["trajectory.csv", "summary.json", "scenario.toml"]
-    if not args.no_figures:
-        from .plotting import save_figures  # Matplotlib only when figures are wanted
+    try:
+        traj.to_csv(out / "trajectory.csv")
+        traj.to_json(out / "summary.json")
+        (out / "scenario.toml").write_text(scenario_to_toml(scenario))
+        wrote = ["trajectory.csv", "summary.json", "scenario.toml"]
+        if not args.no_figures:
+            from .plotting import save_figures  # Matplotlib only when figures are wanted
 
-        wrote += [p.name for p in save_figures(traj, out).values()]
+            wrote += [p.name for p in save_figures(traj, out).values()]
+    except OSError as err:
+        raise DipolarNavError(f"--out {out}: cannot write the results ({err.strerror})") from None
     if not args.quiet:
         print(_summary(traj, out, wrote))
+    if traj.metrics["lyapunov_check"].startswith("FAILED"):
+        print(f"dipolarnav: warning: Lyapunov check {traj.metrics['lyapunov_check']}",
+              file=sys.stderr)
     return EXIT_OK if traj.success else EXIT_NOT_REACHED
+
+
+def _folder_name(name: str) -> str:
+    """A scenario name made safe as one folder name (no separators, no leading dots)."""
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).lstrip(".")
+    return safe or "scenario"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -43,15 +43,17 @@ def _sphere(ax, center, radius, color, alpha):
         ax.plot_surface(x, y, z, **kw)
 
 
-def _bounds(traj: Trajectory) -> tuple[np.ndarray, float]:
-    """A cube around the path, start and goal, grown to hold the obstacles near them."""
+def _bounds(traj: Trajectory, everything: bool = False) -> tuple[np.ndarray, float]:
+    """A cube around the path, start and goal, grown to hold the obstacles near them (or all)."""
     sc = traj.scenario
     core = np.concatenate([traj.positions, sc.start.position[None], sc.goal.position[None]])
+    core = core[np.all(np.isfinite(core), axis=1)]
     lo, hi = core.min(axis=0), core.max(axis=0)
     span = max(float((hi - lo).max()), 1.0)
     near_lo, near_hi = lo - 0.5 * span, hi + 0.5 * span
     for o in sc.world.obstacles:
-        if np.all(o.center + o.radius >= near_lo) and np.all(o.center - o.radius <= near_hi):
+        if everything or (np.all(o.center + o.radius >= near_lo)
+                          and np.all(o.center - o.radius <= near_hi)):
             lo = np.minimum(lo, o.center - o.radius)
             hi = np.maximum(hi, o.center + o.radius)
     return (lo + hi) / 2, float((hi - lo).max()) / 2 * 1.08
@@ -60,6 +62,8 @@ def _bounds(traj: Trajectory) -> tuple[np.ndarray, float]:
 def trajectory_figure(traj: Trajectory, *, views=VIEWS, show_workspace: bool = False) -> Figure:
     """The 3D path from three viewpoints, obstacles as spheres, start and goal marked.
 
+    The first panel shows the whole world (every obstacle, numbered); the others are zoomed
+    on the path and the obstacles near it. Arrows give the start, goal and final headings.
     The frame is NED (z down); the z axis is drawn inverted so that "up" is up.
 
     Parameters
@@ -78,12 +82,16 @@ def trajectory_figure(traj: Trajectory, *, views=VIEWS, show_workspace: bool = F
     p = traj.positions
     fig = Figure(figsize=(5.2 * len(views), 5.4), layout="constrained")
     start, goal = sc.start, sc.goal
-    mid, half = _bounds(traj)
-    arrow = max(half * 0.12, 1e-9)
+    zoomed = _bounds(traj)
     for i, (elev, azim) in enumerate(views):
+        mid, half = _bounds(traj, everything=True) if i == 0 else zoomed
+        arrow = max(zoomed[1] * 0.12, 1e-9)
         ax = fig.add_subplot(1, len(views), i + 1, projection="3d")
         for j, o in enumerate(sc.world.obstacles):
             _sphere(ax, o.center, o.radius, f"C{(j % 7) + 3}", 0.35)
+            if i == 0:
+                ax.text(*(o.center + [0.0, 0.0, -1.15 * o.radius]), str(j), fontsize=8,
+                        ha="center")
         if show_workspace:
             _sphere(ax, np.zeros(3), sc.world.radius, "0.6", 0.05)
         ax.plot(p[:, 0], p[:, 1], p[:, 2], color="C0", lw=1.6, label="path")
@@ -93,7 +101,9 @@ def trajectory_figure(traj: Trajectory, *, views=VIEWS, show_workspace: bool = F
             h = heading(pose.attitude) * arrow
             ax.quiver(*pose.position, *h, color=color, lw=1.5, arrow_length_ratio=0.3)
         hf = heading(traj.attitudes[-1]) * arrow
-        ax.quiver(*p[-1], *hf, color="C0", lw=1.2, arrow_length_ratio=0.3)
+        if np.all(np.isfinite(hf)):
+            ax.quiver(*p[-1], *hf, color="k", lw=1.2, arrow_length_ratio=0.3)
+            ax.plot([], [], color="k", lw=1.2, label="final heading")
         ax.set_xlim(mid[0] - half, mid[0] + half)
         ax.set_ylim(mid[1] - half, mid[1] + half)
         ax.set_zlim(mid[2] + half, mid[2] - half)  # NED: z down, drawn inverted
@@ -108,7 +118,7 @@ def trajectory_figure(traj: Trajectory, *, views=VIEWS, show_workspace: bool = F
             hidden.set_ticklabels([])
             hidden.label.set_visible(False)
         name = _VIEW_NAMES[i] if views is VIEWS else f"elev {elev:g}, azim {azim:g}"
-        ax.set_title(name)
+        ax.set_title(f"{name}, {'whole world' if i == 0 else 'zoomed on the path'}", fontsize=10)
         if i == 0:
             ax.legend(loc="upper left", fontsize=8)
     fig.suptitle(f"{sc.name}: {traj.message}", fontsize=10)

@@ -37,6 +37,8 @@ def paper() -> Scenario:
     """
     return Scenario(
         name="paper",
+        description=("Roussos et al. 2008, section V: R = 150, three obstacles, "
+                     "start [-9, 90, 30, 0, pi/4, -3pi/2]"),
         world=World(150.0, [
             Sphere((-33.0, 91.0, 23.0), 10.0),
             Sphere((-26.0, 8.0, 7.0), 7.0),
