@@ -35,6 +35,7 @@ class Status(enum.Enum):
 
     @property
     def success(self) -> bool:
+        """True for ``REACHED`` only."""
         return self is Status.REACHED
 
     def __str__(self) -> str:
@@ -136,10 +137,12 @@ class Trajectory:
 
     @property
     def positions(self) -> np.ndarray:
+        """``states[:, :3]``: positions ``(x, y, z)``, shape ``(n, 3)``."""
         return self.states[:, :3]
 
     @property
     def attitudes(self) -> np.ndarray:
+        """``states[:, 3:]``: ``(bank, elevation, azimuth)``, shape ``(n, 3)``."""
         return self.states[:, 3:]
 
     @staticmethod

@@ -90,6 +90,7 @@ class Clearance:
 
     @property
     def nearest_name(self) -> str:
+        """``"obstacle i"`` or ``"boundary"``."""
         return "boundary" if self.nearest is None else f"obstacle {self.nearest}"
 
 
@@ -192,7 +193,17 @@ class World:
     def check_free(self, p: Sequence[float], vehicle_radius: float, what: str = "point") -> None:
         """Raise :class:`FreeSpaceError` unless ``p`` is in free space.
 
-        The message names the obstacle the vehicle's sphere overlaps, or the boundary.
+        Parameters
+        ----------
+        p : array_like, shape (3,)
+        vehicle_radius : float
+        what : str
+            How to call the point in the message (e.g. ``"start position"``).
+
+        Raises
+        ------
+        FreeSpaceError
+            Naming the obstacle the vehicle's sphere overlaps, or the boundary.
         """
         p = _finite_vector(p, what)
         d = self.distances(p, vehicle_radius)
@@ -209,7 +220,18 @@ class World:
         """Problems with this world for a vehicle of the given radius (empty when valid).
 
         Navigation-function theory needs obstacles that are disjoint even when grown by
-        the vehicle's radius, and that lie strictly inside the workspace shrunk by it.
+        the vehicle's radius, and that lie strictly inside the workspace shrunk by it. Here
+        the gap between two obstacle surfaces, and between an obstacle and the boundary,
+        must exceed the vehicle's diameter, so that the vehicle can pass.
+
+        Parameters
+        ----------
+        vehicle_radius : float
+
+        Returns
+        -------
+        list of str
+            One line per problem, naming the obstacles.
         """
         problems = []
         c, rad = self.centers, self.radii
@@ -269,7 +291,16 @@ class Pose:
 
     @classmethod
     def from_state(cls, state: Sequence[float]) -> Pose:
-        """The pose of a state ``[x, y, z, phi1, phi2, phi3]``."""
+        """The pose of a state ``[x, y, z, phi1, phi2, phi3]``.
+
+        Parameters
+        ----------
+        state : array_like, shape (6,)
+
+        Returns
+        -------
+        Pose
+        """
         s = _finite_vector(state, "state", 6)
         return cls(s[:3], s[3:])
 
