@@ -7,11 +7,10 @@ conventions sgn(0) = +1, atan2(0, 0) = 0 and angle errors wrapped to (-pi, pi].
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from _worlds import EPS, HYPOTHESIS, free_points, make_world
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
@@ -19,45 +18,13 @@ from dipolarnav import DipolarController, DipolarField, FreeSpaceError, Pose, Sp
 from dipolarnav._controller import atan2, sgn, wrap
 from dipolarnav.kinematics import J1, body_rates, heading
 
-EPS = np.finfo(float).eps
-HYPOTHESIS = settings(max_examples=int(os.environ.get("DIPOLARNAV_HYPOTHESIS_EXAMPLES", 40)),
-                      deadline=None, suppress_health_check=[HealthCheck.too_slow])
-
-
 # -- random worlds and states -----------------------------------------------------------------------
 
 
-def unit(rng: np.random.Generator) -> np.ndarray:
-    v = rng.normal(size=3)
-    return v / np.linalg.norm(v)
 
 
-def make_world(rng: np.random.Generator, R: float, m: int, r: float, room: float = 0.05) -> World:
-    """``m`` disjoint obstacles inside the workspace (rejection until World.validate passes)."""
-    obstacles: list[Sphere] = []
-    for _ in range(2000):
-        if len(obstacles) == m:
-            break
-        ri = rng.uniform(0.04, 0.2) * R
-        reach = R - ri - 2 * r - 2 * room * R
-        if reach <= 0:
-            continue
-        candidate = [*obstacles, Sphere(unit(rng) * reach * rng.uniform(0, 1) ** (1 / 3), ri)]
-        if not World(R, candidate).validate(r + room * R):
-            obstacles = candidate
-    world = World(R, obstacles)
-    assert world.validate(r) == []
-    return world
 
 
-def free_points(rng: np.random.Generator, world: World, r: float, n: int,
-                min_clearance: float = 0.0) -> np.ndarray:
-    out = []
-    while len(out) < n:
-        p = unit(rng) * (world.radius - r) * rng.uniform(0, 1) ** (1 / 3)
-        if world.distances(p, r).min() > min_clearance:
-            out.append(p)
-    return np.array(out)
 
 
 def random_states(rng: np.random.Generator, field: DipolarField, n: int) -> np.ndarray:
