@@ -538,3 +538,16 @@ def test_sliding_mode_keeps_v_non_increasing_and_converges():
     assert rises[0] / rises[1] > 4 and rises[1] / rises[2] > 4
     assert np.linalg.norm(finals[1] - finals[2]) < 1e-6
     assert np.linalg.norm(finals[0] - finals[2]) < 1e-5
+
+
+def test_plain_rk4_converges_to_the_sliding_solution():
+    """An independent check of the Filippov integration: plain RK4, chattering across the
+    surface, converges as dt -> 0 to what the sliding integrator computes at dt = 0.01
+    (measured: 8e-2, 2e-2, 1e-3, 1e-4 at dt = 1e-2 ... 2e-5, over the first second)."""
+    sc = dn.scenarios.paper().replace(k_phi=2.0, k_u=2e-3, duration=1.0)
+    sliding = dn.simulate(sc, time_step=0.01)
+    assert sliding.metrics["sliding_time"] > 0.2
+    errors = [np.linalg.norm(dn.simulate(sc, time_step=dt, locate_switches=False).positions[-1]
+                             - sliding.positions[-1]) for dt in (1e-2, 1e-3, 1e-4)]
+    assert errors[0] > errors[1] > errors[2]
+    assert errors[2] < 2e-3 < errors[0]
