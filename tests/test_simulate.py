@@ -551,3 +551,12 @@ def test_plain_rk4_converges_to_the_sliding_solution():
                              - sliding.positions[-1]) for dt in (1e-2, 1e-3, 1e-4)]
     assert errors[0] > errors[1] > errors[2]
     assert errors[2] < 2e-3 < errors[0]
+
+
+def test_plot_returns_and_writes_the_three_figures(tmp_path):
+    traj = dn.simulate(dn.scenarios.paper(), duration=5.0)
+    figures = traj.plot(tmp_path)
+    assert set(figures) == {"trajectory", "rates", "potential"}
+    assert len(figures["trajectory"].axes) == 3
+    for name in figures:
+        assert (tmp_path / f"{name}.png").read_bytes()[:4] == b"\x89PNG"

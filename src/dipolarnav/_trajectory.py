@@ -170,6 +170,31 @@ class Trajectory:
         path.write_text(json.dumps(_jsonable(self.metrics), indent=2) + "\n")
         return path
 
+    def plot(self, out_dir: str | Path | None = None) -> dict:
+        """The three standard figures (see :mod:`dipolarnav.plotting`).
+
+        Parameters
+        ----------
+        out_dir : str or Path, optional
+            If given, also write ``trajectory.png``, ``rates.png`` and ``potential.png`` there.
+
+        Returns
+        -------
+        dict
+            ``{"trajectory": Figure, "rates": Figure, "potential": Figure}``.
+        """
+        from . import plotting  # Matplotlib only when figures are wanted
+
+        figures = {"trajectory": plotting.trajectory_figure(self),
+                   "rates": plotting.rates_figure(self),
+                   "potential": plotting.potential_figure(self)}
+        if out_dir is not None:
+            out = Path(out_dir)
+            out.mkdir(parents=True, exist_ok=True)
+            for name, fig in figures.items():
+                fig.savefig(out / f"{name}.png", dpi=110)
+        return figures
+
     def table(self) -> str:
         """The metrics as an aligned two-column text table."""
         width = max(len(k) for k in self.metrics)

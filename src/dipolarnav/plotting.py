@@ -179,9 +179,8 @@ def save_figures(traj: Trajectory, out_dir: str | Path, *, dpi: int = 110) -> di
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {}
-    for name, make in (("trajectory", trajectory_figure), ("rates", rates_figure),
-                       ("potential", potential_figure)):
+    for name, fig in traj.plot().items():
         path = out / f"{name}.png"
-        make(traj).savefig(path, dpi=dpi)
+        fig.savefig(path, dpi=dpi)
         paths[name] = path
     return paths
