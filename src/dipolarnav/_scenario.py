@@ -40,7 +40,7 @@ class Scenario:
     k_phi : float or 3 floats
         Attitude gains (default 8 each).
     duration : float
-        Simulated time limit in seconds (default 250).
+        Simulated time limit in seconds (default 250), rounded up to a whole number of steps.
     time_step : float
         RK4 step in seconds (default 0.01).
     position_tolerance : float
