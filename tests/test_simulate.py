@@ -339,15 +339,15 @@ def test_status_collided():
 
 
 def test_status_left_workspace():
-    """Near the boundary, heading along it, with a speed gain and a step far too large.
-
-    Each RK4 step (k_u = 0.1, dt = 0.05) moves the vehicle several units; the discretised
-    loop overshoots and one step carries it through the boundary.
-    """
-    sc = Scenario(world=World(50.0), start=Pose((0.0, 45.0, 0.0), (0.0, 0.0, np.pi / 2)),
-                  k_u=0.1, time_step=0.05, duration=20.0)
+    """Heading for the goal from 40 units out with 400x the speed gain and 10x the step: the
+    first step (about 120 units) overshoots the goal and crosses the far boundary. The run says
+    so, and flags the jump: the exact solution could not get there."""
+    sc = Scenario(world=World(50.0), start=Pose((0.0, 40.0, 0.0), (0.0, 0.0, -np.pi / 2)),
+                  k_u=2.0, time_step=0.05, duration=20.0)
     traj = dn.simulate(sc)
-    _assert_status(traj, Status.LEFT_WORKSPACE, ("left the workspace", "boundary"))
+    _assert_status(traj, Status.LEFT_WORKSPACE, ("left the workspace", "boundary",
+                                                 "the time step is too coarse"))
+    assert traj.metrics["lyapunov_check"].startswith("FAILED") and not traj.success
     assert traj.metrics["final_time"] < sc.duration
     _assert_stopped_at_contact(traj)
     assert traj.nearest[-1] == -1
@@ -560,3 +560,18 @@ def test_plot_returns_and_writes_the_three_figures(tmp_path):
     assert len(figures["trajectory"].axes) == 3
     for name in figures:
         assert (tmp_path / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_reached_with_a_failed_lyapunov_check_is_not_a_success():
+    """Start on the dipole plane in a small world with the paper's (fast) gains: the vehicle
+    gets there, but V rose by more than round-off on some step. The status says what happened;
+    ``success`` and ``trusted`` say it is not a faithful solution of the closed loop."""
+    traj = dn.simulate(Scenario(world=World(50.0), start=Pose((0.0, 20.0, 0.0))))
+    assert traj.status is Status.REACHED
+    assert traj.metrics["max_potential_increase"] > 1e-9
+    assert traj.metrics["lyapunov_check"].startswith("FAILED: V rose by")
+    assert not traj.trusted and not traj.success
+    # The paper's k_z is far too fast for this small world (u ~ 4000 near the goal); with a
+    # speed gain that suits it the same run is clean.
+    fine = dn.simulate(Scenario(world=World(50.0), start=Pose((0.0, 20.0, 0.0)), k_z=2e2))
+    assert fine.status is Status.REACHED and fine.success, fine.metrics["lyapunov_check"]

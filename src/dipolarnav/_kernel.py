@@ -51,7 +51,9 @@ M_PREV_V = 14
 M_SLIDING = 15  # sliding flag, carried between chunks
 M_SLIDING_TIME = 16
 M_MAX_STEP = 17  # longest step-to-step displacement
-N_METRICS = 18
+M_LAST_STEP = 18  # length of the last step taken
+M_LAST_CLEARANCE = 19  # clearance before the last step
+N_METRICS = 20
 
 _TWO_PI = 2.0 * math.pi
 _BIG = 1e300
@@ -500,8 +502,10 @@ def _project_on_surface(x, params, obstacles):
     V, gx, gy, gz = potential_gradient(x[0], x[1], x[2], params, obstacles)
     curv = curvature_along(x[0], x[1], x[2], hx, hy, hz, params, obstacles)
     hg = hx * gx + hy * gy + hz * gz
-    if curv > 0.0 and math.isfinite(hg):
-        delta = -hg / curv
+    delta = -hg / curv if curv > 0.0 else 0.0
+    # Only the small correction it is meant to be: where the field is flat (tiny curv) a
+    # large move would be a jump, not a projection.
+    if math.isfinite(delta) and abs(delta) <= 1e-6 * params[6]:
         x[0] += delta * hx
         x[1] += delta * hy
         x[2] += delta * hz
@@ -534,8 +538,9 @@ def clearance(x, y, z, params, obstacles):
 def _stage_exit(s, dt, params, obstacles, k, knext, tmp):
     """Where a step from ``s`` that came out non-finite first leaves free space, if it does.
 
-    Returns ``(status, clearance, nearest)``: ``COLLIDED`` or ``LEFT_WORKSPACE`` with the
-    stage point's clearance, or ``DIVERGED`` when every stage point is in free space.
+    Returns ``(status, clearance, nearest, distance)``: ``COLLIDED`` or ``LEFT_WORKSPACE``
+    with the clearance of the point where the step left free space and its distance from
+    ``s``, or ``DIVERGED`` when every stage point is in free space.
     """
     derivative(s, params, obstacles, 0.0, 0.0, k)
     # First the straight line along the velocity at the step's start (where the vehicle was
@@ -544,17 +549,22 @@ def _stage_exit(s, dt, params, obstacles, k, knext, tmp):
         d, nearest = clearance(s[0] + frac * dt * k[0], s[1] + frac * dt * k[1],
                                s[2] + frac * dt * k[2], params, obstacles)
         if d <= 0.0:
-            return (COLLIDED if nearest >= 0 else LEFT_WORKSPACE), d, nearest
+            length = frac * dt * math.sqrt(k[0] * k[0] + k[1] * k[1] + k[2] * k[2])
+            return (COLLIDED if nearest >= 0 else LEFT_WORKSPACE), d, nearest, length
     for frac in (0.5, 0.5, 1.0):
         for j in range(6):
             tmp[j] = s[j] + frac * dt * k[j]
         d, nearest = clearance(tmp[0], tmp[1], tmp[2], params, obstacles)
         if d <= 0.0:
-            return (COLLIDED if nearest >= 0 else LEFT_WORKSPACE), d, nearest
+            ex = tmp[0] - s[0]
+            ey = tmp[1] - s[1]
+            ez = tmp[2] - s[2]
+            length = math.sqrt(ex * ex + ey * ey + ez * ez)
+            return (COLLIDED if nearest >= 0 else LEFT_WORKSPACE), d, nearest, length
         derivative(tmp, params, obstacles, 0.0, 0.0, knext)
         for j in range(6):
             k[j] = knext[j]
-    return DIVERGED, math.nan, -1
+    return DIVERGED, math.nan, -1, 0.0
 
 
 def _record(i, s, u, w1, w2, w3, V, dist, nearest, states, commands, samples):
@@ -624,6 +634,8 @@ def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, s
     min_to = int(metrics[M_MIN_CLEARANCE_TO])
     path = metrics[M_PATH_LENGTH]
     max_step = metrics[M_MAX_STEP]
+    last_clearance = metrics[M_LAST_CLEARANCE]
+    last_step = metrics[M_LAST_STEP]
     max_inc = metrics[M_MAX_V_INCREASE]
     flips = int(metrics[M_U_SIGN_CHANGES])
     events = int(metrics[M_EVENTS])
@@ -691,11 +703,13 @@ def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, s
         ex = nxt[0] - s[0]
         ey = nxt[1] - s[1]
         ez = nxt[2] - s[2]
-        if math.isfinite(ex) and math.isfinite(ey) and math.isfinite(ez):
-            length = math.sqrt(ex * ex + ey * ey + ez * ez)
+        length = math.sqrt(ex * ex + ey * ey + ez * ez)
+        if math.isfinite(length):
             path += length
             if length > max_step:
                 max_step = length
+        last_step = length
+        last_clearance = dist
         for j in range(6):
             prev[j] = s[j]
             s[j] = nxt[j]
@@ -708,7 +722,10 @@ def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, s
             status = DIVERGED
             # An RK4 stage that lands outside free space, where the law is not defined, makes
             # the step NaN: redo the stages from the previous state and see where they go.
-            code, d2, n2 = _stage_exit(prev, dt, params, obstacles, k1, k2, tmp)
+            code, d2, n2, length = _stage_exit(prev, dt, params, obstacles, k1, k2, tmp)
+            last_step = length
+            if length > max_step:
+                max_step = length
             if code != DIVERGED:
                 status = code
                 nearest = n2
@@ -734,6 +751,8 @@ def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, s
     metrics[M_MIN_CLEARANCE_TO] = min_to
     metrics[M_PATH_LENGTH] = path
     metrics[M_MAX_STEP] = max_step
+    metrics[M_LAST_CLEARANCE] = last_clearance
+    metrics[M_LAST_STEP] = last_step
     metrics[M_MAX_V_INCREASE] = max_inc
     metrics[M_U_SIGN_CHANGES] = flips
     metrics[M_SUM_R2] = sum_r2

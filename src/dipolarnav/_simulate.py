@@ -177,18 +177,31 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
     reached_time = m[_kernel.M_REACHED_TIME]
     what = "boundary" if to < 0 else f"obstacle {to}"
     max_inc = float(m[_kernel.M_MAX_V_INCREASE])
-    if not math.isfinite(max_inc):
+    last_step, last_clear = float(m[_kernel.M_LAST_STEP]), float(m[_kernel.M_LAST_CLEARANCE])
+    # V < 1 in free space and the exact solution never raises it, so it cannot reach an
+    # obstacle or the boundary (V = 1): a contact made by a step longer than the clearance
+    # it started from is the integrator jumping, not the law failing.
+    jumped = ""
+    if status in (Status.COLLIDED, Status.LEFT_WORKSPACE) and last_step > last_clear > 0:
+        jumped = (f"; the last step moved {last_step:.3g} from a clearance of {last_clear:.3g}: "
+                  f"the time step is too coarse for this speed")
+    longest = float(m[_kernel.M_MAX_STEP])
+    if jumped:
+        lyapunov = (f"FAILED: the run ended by a step that jumped out of free space "
+                    f"(longest step {longest:.3g} units)")
+    elif not math.isfinite(max_inc):
         lyapunov = "not checked (no step was taken in free space)"
     elif max_inc <= LYAPUNOV_TOLERANCE:
         lyapunov = "passed"
     else:
         lyapunov = (f"FAILED: V rose by {max_inc:.3g} in one step (more than "
                     f"{LYAPUNOV_TOLERANCE:g}); the time step is too coarse for these gains "
-                    f"(longest step {float(m[_kernel.M_MAX_STEP]):.3g} units)")
+                    f"(longest step {longest:.3g} units)")
     message = {
         Status.REACHED: f"reached the goal at t = {end:.2f} s (position error {pos_err:.3f})",
-        Status.COLLIDED: f"collided with {what} at t = {end:.2f} s",
-        Status.LEFT_WORKSPACE: f"left the workspace (touched the boundary) at t = {end:.2f} s",
+        Status.COLLIDED: f"collided with {what} at t = {end:.2f} s{jumped}",
+        Status.LEFT_WORKSPACE: (f"left the workspace (touched the boundary) at t = {end:.2f} s"
+                                f"{jumped}"),
         Status.STALLED: (f"stalled at t = {end:.2f} s, {pos_err:.3f} from the goal: V fell by "
                          f"at most {scenario.stall_tolerance:g} (relative) over the last "
                          f"{scenario.stall_window:g} s"),

@@ -126,9 +126,18 @@ class Trajectory:
         return len(self.t)
 
     @property
+    def trusted(self) -> bool:
+        """False when the Lyapunov check failed: ``V`` rose by more than round-off in a step.
+
+        The exact (Filippov) solution never lets ``V`` rise, so such a run is a numerical
+        artefact of a time step too coarse for the speed or the switching, whatever its status.
+        """
+        return not str(self.metrics.get("lyapunov_check", "passed")).startswith("FAILED")
+
+    @property
     def success(self) -> bool:
-        """True when the run ended ``reached``."""
-        return self.status.success
+        """True when the run ended ``reached`` and passed the Lyapunov check (:attr:`trusted`)."""
+        return self.status.success and self.trusted
 
     @property
     def message(self) -> str:

@@ -27,8 +27,9 @@ Dipolar navigation of a 3D nonholonomic (aircraft-like) vehicle: the dipolar nav
 function and discontinuous feedback law of Roussos, Dimarogonas & Kyriakopoulos (ACC 2008),
 simulated and checked.
 
-exit codes: 0 the run reached the goal; 1 it ended otherwise (collided, left_workspace,
-stalled, timeout, diverged); 2 bad input (an invalid scenario, file or option)."""
+exit codes: 0 the run reached the goal and passed the Lyapunov check; 1 it ended otherwise
+(collided, left_workspace, stalled, timeout, diverged, or the check failed); 2 bad input (an
+invalid scenario, file or option, or an output folder that cannot be written)."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -169,9 +170,9 @@ def _run(args: argparse.Namespace) -> int:
         raise DipolarNavError(f"--out {out}: cannot write the results ({err.strerror})") from None
     if not args.quiet:
         print(_summary(traj, out, wrote))
-    if traj.metrics["lyapunov_check"].startswith("FAILED"):
-        print(f"dipolarnav: warning: Lyapunov check {traj.metrics['lyapunov_check']}",
-              file=sys.stderr)
+    if not traj.trusted:
+        print(f"dipolarnav: warning: Lyapunov check {traj.metrics['lyapunov_check']}; "
+              f"the result is a numerical artefact (exit code 1)", file=sys.stderr)
     return EXIT_OK if traj.success else EXIT_NOT_REACHED
 
 
