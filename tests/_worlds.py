@@ -6,8 +6,9 @@ import os
 
 import numpy as np
 from hypothesis import HealthCheck, settings
+from hypothesis import strategies as st
 
-from dipolarnav import Sphere, World
+from dipolarnav import DipolarController, DipolarField, Pose, Sphere, World
 
 EPS = np.finfo(float).eps
 #: Hypothesis settings of the property tests; DIPOLARNAV_HYPOTHESIS_EXAMPLES raises the count.
@@ -56,3 +57,36 @@ def free_points(rng: np.random.Generator, world: World, r: float, n: int,
         if world.distances(p, r).min() > min_clearance:
             out.append(p)
     return np.array(out)
+
+
+def random_states(rng: np.random.Generator, field: DipolarField, n: int) -> np.ndarray:
+    """``n`` states at free points; attitudes unwrapped on purpose (the law wraps its errors)."""
+    P = free_points(rng, field.world, field.vehicle_radius, n)
+    return np.concatenate([P, rng.uniform(-2 * np.pi, 2 * np.pi, (n, 3))], axis=1)
+
+
+@st.composite
+def controllers(draw, general_goal: bool | None = None):
+    """A random valid world (0-5 obstacles), goal pose, k in [1, 6], eps in [0.01, 1], gains.
+
+    Returns ``(controller, rng)``. ``general_goal``: a goal off the origin with a random
+    attitude (True), the origin when it is free (False), or either, drawn (None).
+    """
+    R = draw(st.floats(2.0, 200.0))
+    m = draw(st.integers(0, 5))
+    k = draw(st.floats(1.0, 6.0))
+    eps = draw(st.floats(0.01, 1.0))
+    general = draw(st.booleans()) if general_goal is None else general_goal
+    k_u = draw(st.floats(1e-4, 1.0))
+    k_z = draw(st.floats(1.0, 1e5))
+    k_phi = draw(st.tuples(*[st.floats(0.1, 10.0)] * 3))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    r = 0.02 * R * rng.uniform(0, 1)
+    world = make_world(rng, R, m, r)
+    if general:
+        goal = Pose(free_points(rng, world, r, 1, min_clearance=0.05 * R)[0], rng.uniform(-np.pi, np.pi, 3))
+    else:
+        free = world.distances(np.zeros(3), r).min() > 0
+        goal = Pose() if free else Pose(free_points(rng, world, r, 1, 0.05 * R)[0])
+    field = DipolarField(world, goal, vehicle_radius=r, k=k, eps=eps)
+    return DipolarController(field, k_u=k_u, k_z=k_z, k_phi=k_phi), rng

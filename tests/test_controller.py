@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _worlds import EPS, HYPOTHESIS, free_points, make_world
+from _worlds import EPS, HYPOTHESIS, controllers, random_states
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
@@ -25,35 +25,6 @@ from dipolarnav.kinematics import J1, body_rates, heading
 
 
 
-
-
-def random_states(rng: np.random.Generator, field: DipolarField, n: int) -> np.ndarray:
-    P = free_points(rng, field.world, field.vehicle_radius, n)
-    # Unwrapped attitudes on purpose: the law wraps its angle errors.
-    return np.concatenate([P, rng.uniform(-2 * np.pi, 2 * np.pi, (n, 3))], axis=1)
-
-
-@st.composite
-def controllers(draw):
-    """A random valid world (0-5 obstacles), general goal pose, k in [1, 6], eps, gains."""
-    R = draw(st.floats(2.0, 200.0))
-    m = draw(st.integers(0, 5))
-    k = draw(st.floats(1.0, 6.0))
-    eps = draw(st.floats(0.01, 1.0))
-    general = draw(st.booleans())
-    k_u = draw(st.floats(1e-4, 1.0))
-    k_z = draw(st.floats(1.0, 1e5))
-    k_phi = draw(st.tuples(*[st.floats(0.1, 10.0)] * 3))
-    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
-    r = 0.02 * R * rng.uniform(0, 1)
-    world = make_world(rng, R, m, r)
-    if general:
-        goal = Pose(free_points(rng, world, r, 1, min_clearance=0.05 * R)[0], rng.uniform(-np.pi, np.pi, 3))
-    else:
-        free = world.distances(np.zeros(3), r).min() > 0
-        goal = Pose() if free else Pose(free_points(rng, world, r, 1, 0.05 * R)[0])
-    field = DipolarField(world, goal, vehicle_radius=r, k=k, eps=eps)
-    return DipolarController(field, k_u=k_u, k_z=k_z, k_phi=k_phi), rng
 
 
 def paper_controller(goal: Pose | None = None) -> DipolarController:

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from _worlds import HYPOTHESIS, free_points, make_world
+from _worlds import HYPOTHESIS, controllers, free_points, random_states
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
@@ -39,29 +39,6 @@ def pack(ctrl: DipolarController, time_step: float = 0.01) -> tuple[np.ndarray, 
     return _kernel.pack(f.goal.position, f.normal, f.world.radius - f.vehicle_radius, f.k, f.eps,
                         ctrl.k_u, ctrl.k_z, ctrl.k_phi, f.world.centers, f.world.radii + f.vehicle_radius,
                         sliding_gain=0.1 / time_step)
-
-
-@st.composite
-def controllers(draw):
-    """A random valid world (0-5 obstacles), goal pose, k in [1, 6], eps in [0.01, 1], gains."""
-    R = draw(st.floats(2.0, 200.0))
-    m = draw(st.integers(0, 5))
-    k = draw(st.floats(1.0, 6.0))
-    eps = draw(st.floats(0.01, 1.0))
-    k_u = draw(st.floats(1e-4, 1.0))
-    k_z = draw(st.floats(1.0, 1e5))
-    k_phi = draw(st.tuples(*[st.floats(0.1, 10.0)] * 3))
-    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
-    r = 0.02 * R * rng.uniform(0, 1)
-    world = make_world(rng, R, m, r)
-    goal = Pose(free_points(rng, world, r, 1, min_clearance=0.05 * R)[0], rng.uniform(-np.pi, np.pi, 3))
-    field = DipolarField(world, goal, vehicle_radius=r, k=k, eps=eps)
-    return DipolarController(field, k_u=k_u, k_z=k_z, k_phi=k_phi), rng
-
-
-def random_states(rng: np.random.Generator, field: DipolarField, n: int) -> np.ndarray:
-    P = free_points(rng, field.world, field.vehicle_radius, n)
-    return np.concatenate([P, rng.uniform(-2 * np.pi, 2 * np.pi, (n, 3))], axis=1)
 
 
 def cancellation(field: DipolarField, p: np.ndarray) -> float:
@@ -97,7 +74,7 @@ def test_pack_matches_simulate_pack():
 
 
 @HYPOTHESIS
-@given(controllers())
+@given(controllers(general_goal=True))
 def test_potential_gradient_matches_field(case):
     """Same formulas, different summation order: agreement to ~1e-12 relative.
 
@@ -206,7 +183,7 @@ def test_many_obstacles_gradient_matches_field():
 
 
 @HYPOTHESIS
-@given(controllers())
+@given(controllers(general_goal=True))
 def test_control_matches_controller(case):
     ctrl, rng = case
     field = ctrl.field
@@ -242,7 +219,7 @@ def test_control_matches_controller(case):
 
 
 @HYPOTHESIS
-@given(controllers())
+@given(controllers(general_goal=True))
 def test_clearance_matches_world(case):
     ctrl, rng = case
     field = ctrl.field
@@ -489,7 +466,7 @@ def test_switching_step_locates_the_switch(which):
 
 
 @settings(max_examples=40, deadline=None)
-@given(controllers(), st.integers(0, 2**32 - 1))
+@given(controllers(general_goal=True), st.integers(0, 2**32 - 1))
 def test_curvature_along_heading_matches_hessian(case, seed):
     """``curvature_along`` (the sliding-mode denominator) equals ``h^T (Hess V) h`` of the field."""
     ctrl, _ = case
