@@ -43,17 +43,16 @@ M_SUM_W1_2 = 6
 M_SUM_W2_2 = 7
 M_SUM_W3_2 = 8
 M_SAMPLES = 9
-M_END_TIME = 10
-M_REACHED_TIME = 11
-M_EVENTS = 12  # switching events located
-M_PREV_U = 13  # carried between chunks
-M_PREV_V = 14
-M_SLIDING = 15  # sliding flag, carried between chunks
-M_SLIDING_TIME = 16
-M_MAX_STEP = 17  # longest step-to-step displacement
-M_LAST_STEP = 18  # length of the last step taken
-M_LAST_CLEARANCE = 19  # clearance before the last step
-N_METRICS = 20
+M_REACHED_TIME = 10
+M_EVENTS = 11  # switching events located
+M_PREV_U = 12  # carried between chunks
+M_PREV_V = 13
+M_SLIDING = 14  # sliding flag, carried between chunks
+M_SLIDING_TIME = 15
+M_MAX_STEP = 16  # longest step-to-step displacement
+M_LAST_STEP = 17  # length of the last step taken
+M_LAST_CLEARANCE = 18  # clearance before the last step
+N_METRICS = 19
 
 _TWO_PI = 2.0 * math.pi
 _BIG = 1e300
@@ -226,6 +225,19 @@ def curvature_along(x, y, z, hx, hy, hz, params, obstacles):
 SLIDE = 2.0  # hold_u value: Filippov's equivalent control on h . grad V = 0
 
 
+def _heading_rates(gx, gy, gz, a2, a3, side, params):
+    """``(w2, w3)``: the law's elevation and azimuth rates, steering ``h`` to ``side * grad V``."""
+    # "+ 0.0" turns -0.0 into +0.0 so that atan2(0, 0) = 0 whatever the signs.
+    phi3d = math.atan2(side * gy + 0.0, side * gx + 0.0)
+    phi2d = math.atan2(-side * gz + 0.0, math.hypot(gx, gy))
+    return params[12] * wrap(phi2d - a2), params[13] * wrap(phi3d - a3)
+
+
+def _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3):
+    """``rot = (dh/dt) . grad V``: the part of ``d(h . grad V)/dt`` from turning the heading."""
+    return (-c3 * s2 * gx - s3 * s2 * gy - c2 * gz) * w2 + (-s3 * c2 * gx + c3 * c2 * gy) * w3
+
+
 def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side):
     """The law (eq. 4) at one state: ``(u, w1, w2, w3, V, hg, xn)``.
 
@@ -251,17 +263,12 @@ def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side):
     c3 = math.cos(a3)
     s3 = math.sin(a3)
     hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
-    # "+ 0.0" turns -0.0 into +0.0 so that atan2(0, 0) = 0 whatever the signs.
-    phi3d = math.atan2(side * gy + 0.0, side * gx + 0.0)
-    phi2d = math.atan2(-side * gz + 0.0, math.hypot(gx, gy))
-    w2 = params[12] * wrap(phi2d - a2)
-    w3 = params[13] * wrap(phi3d - a3)
+    w2, w3 = _heading_rates(gx, gy, gz, a2, a3, side, params)
     phi1d = math.atan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
     w1 = params[11] * wrap(phi1d - a1)
     if hold_u == SLIDE:
         # d(hg)/dt = rot + curv * u; choose u so that d(hg)/dt = -params[15] * hg.
-        rot = ((-c3 * s2 * gx - s3 * s2 * gy - c2 * gz) * w2
-               + (-s3 * c2 * gx + c3 * c2 * gy) * w3)
+        rot = _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3)
         curv = curvature_along(x, y, z, c3 * c2, s3 * c2, -s2, params, obstacles)
         u = -(rot + params[15] * hg) / curv if curv > 0.0 else (-F1 if hg >= 0.0 else F1)
         if u > F1:
@@ -284,16 +291,20 @@ def sliding_terms(s, params, obstacles, side):
     ``curv * F1 > |rot|``: then Filippov's solution slides on it with the equivalent control
     ``u_eq = -rot / curv`` in ``(-F1, F1)``, and ``dV/dt = hg * u_eq = 0`` there.
     """
-    V, gx, gy, gz = potential_gradient(s[0], s[1], s[2], params, obstacles)
-    u, w1, w2, w3, V, hg, xn = control(s[0], s[1], s[2], s[3], s[4], s[5], params, obstacles,
-                                       0.0, side)
+    x, y, z = s[0], s[1], s[2]
+    V, gx, gy, gz = potential_gradient(x, y, z, params, obstacles)
+    w2, w3 = _heading_rates(gx, gy, gz, s[4], s[5], side, params)
     c2 = math.cos(s[4])
     s2 = math.sin(s[4])
     c3 = math.cos(s[5])
     s3 = math.sin(s[5])
-    rot = (-c3 * s2 * gx - s3 * s2 * gy - c2 * gz) * w2 + (-s3 * c2 * gx + c3 * c2 * gy) * w3
-    curv = curvature_along(s[0], s[1], s[2], c3 * c2, s3 * c2, -s2, params, obstacles)
-    return rot, curv, abs(u)
+    rot = _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3)
+    curv = curvature_along(x, y, z, c3 * c2, s3 * c2, -s2, params, obstacles)
+    dx = x - params[0]
+    dy = y - params[1]
+    dz = z - params[2]
+    F1 = params[9] * (dx * dx + dy * dy + dz * dz) + params[10] * (gx * gx + gy * gy + gz * gz)
+    return rot, curv, F1
 
 
 def derivative(s, params, obstacles, hold_u, hold_side, out):
@@ -760,7 +771,6 @@ def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, s
     metrics[M_SUM_W2_2] = sum_w2
     metrics[M_SUM_W3_2] = sum_w3
     metrics[M_SAMPLES] = n_samples
-    metrics[M_END_TIME] = step * dt
     metrics[M_REACHED_TIME] = reached_time
     metrics[M_EVENTS] = events
     metrics[M_PREV_U] = prev_u
