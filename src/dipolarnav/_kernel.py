@@ -145,7 +145,11 @@ def potential_gradient(x, y, z, params, obstacles):
 
 
 def _log_form(x, y, z, gamma, H, b0, k, obstacles):
-    """``(V, B D^(-1/k-1))`` from logarithms, for when the direct products over- or underflow."""
+    """``(V, B D^(-1/k-1))`` from logarithms, for when the direct products over- or underflow.
+
+    It recomputes the ``g_i`` rather than taking ``log g_i`` in the main pass: that keeps
+    ``m`` logarithms per evaluation off the hot path, which needs them only in this rare case.
+    """
     log_B = math.log(H) + math.log(b0) if b0 > 0.0 else math.nan
     for i in range(obstacles.shape[0]):
         ex = x - obstacles[i, 0]
