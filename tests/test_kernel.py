@@ -241,8 +241,12 @@ def test_wrap_matches_reference():
              np.nextafter(np.pi, 0), np.nextafter(-np.pi, 0)]
     for a in np.concatenate([rng.uniform(-20, 20, 200), edges]):
         w = _kernel.wrap(float(a))
-        assert w == wrap(a)
+        # The kernel returns an angle already in (-pi, pi] unchanged; the reference's modulo
+        # may move one just above -pi to +pi (rounding): the same angle.
+        assert abs(w - wrap(a)) <= 1e-15 or abs(abs(w - wrap(a)) - 2 * np.pi) <= 1e-15
         assert -np.pi < w <= np.pi
+        if -np.pi < a <= np.pi:
+            assert w == a
 
 
 # -- integration steps -----------------------------------------------------------------------------
@@ -348,14 +352,15 @@ def test_switching_step_without_switch_is_plain_rk4():
         dt = 0.01
         sig, side = modes(ctrl, x)
         k1 = np.empty(6)
-        _kernel.derivative(x, params, obstacles, 0.0, 0.0, k1)
+        law0 = _kernel.derivative(x, params, obstacles, 0.0, 0.0, k1)
         ref = np.empty(6)
         _kernel.rk4_step(x, dt, params, obstacles, sig, side, k1.copy(), *buffers(4), ref)
         if modes(ctrl, ref) != (sig, side):
             continue
         out = np.empty(6)
         kk = k1.copy()
-        r = _kernel.switching_step(x.copy(), dt, params, obstacles, True, np.zeros(1), 4, kk, *buffers(), out)
+        r = _kernel.switching_step(x.copy(), dt, params, obstacles, True, np.zeros(1), 4, law0[5], law0[6],
+                                   kk, *buffers(), out)
         assert r[0] == 0
         np.testing.assert_array_equal(out, ref)
         # On return k1 holds the law's derivative at the new state, and the law's tuple is returned.
@@ -365,8 +370,8 @@ def test_switching_step_without_switch_is_plain_rk4():
         assert tuple(r[1:]) == tuple(tup)
         # locate=False: plain RK4 with the law evaluated at every stage (no held modes).
         out2 = np.empty(6)
-        _kernel.switching_step(x.copy(), dt, params, obstacles, False, np.zeros(1), 4, k1.copy(),
-                               *buffers(), out2)
+        _kernel.switching_step(x.copy(), dt, params, obstacles, False, np.zeros(1), 4, law0[5],
+                               law0[6], k1.copy(), *buffers(), out2)
         ref2 = np.empty(6)
         _kernel.rk4_step(x, dt, params, obstacles, 0.0, 0.0, k1.copy(), *buffers(4), ref2)
         np.testing.assert_array_equal(out2, ref2)
@@ -447,17 +452,18 @@ def test_switching_step_locates_the_switch(which):
         other = modes(ctrl, expected)[1 if which == "u" else 0]
         assert other == (side if which == "u" else sig)
         k1 = np.empty(6)
-        _kernel.derivative(x0, params, obstacles, 0.0, 0.0, k1)
+        law0 = _kernel.derivative(x0, params, obstacles, 0.0, 0.0, k1)
         out = np.empty(6)
-        r = _kernel.switching_step(x0.copy(), dt, params, obstacles, True, np.zeros(1), 4, k1,
-                                   *buffers(), out)
+        r = _kernel.switching_step(x0.copy(), dt, params, obstacles, True, np.zeros(1), 4, law0[5],
+                                   law0[6], k1, *buffers(), out)
         assert r[0] >= 1
         assert math.copysign(1.0, r[slot]) == -(sig if which == "u" else side)  # switched at the end
         errors[dt] = np.abs(out - expected).max()
         k1 = np.empty(6)
         _kernel.derivative(x0, params, obstacles, 0.0, 0.0, k1)
         plain = np.empty(6)
-        _kernel.switching_step(x0.copy(), dt, params, obstacles, False, np.zeros(1), 4, k1, *buffers(), plain)
+        _kernel.switching_step(x0.copy(), dt, params, obstacles, False, np.zeros(1), 4, law0[5],
+                               law0[6], k1, *buffers(), plain)
         plain_error = np.abs(plain - expected).max()
         assert plain_error > 1e-4
         assert errors[dt] <= 1e-4 * plain_error

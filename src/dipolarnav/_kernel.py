@@ -1,9 +1,10 @@
 """The closed loop's hot path: field gradient, law, model, RK4 step, checks, recording.
 
-Written as plain scalar loops over float arrays, with no Python objects inside the loop,
-so that the same source can be compiled (Numba ``njit``) without a rewrite. The vectorised
-NumPy definitions in :mod:`dipolarnav._field` and :mod:`dipolarnav._controller` are the
-readable reference; the tests hold this kernel against them.
+Plain scalar loops over float arrays, compiled to machine code by Numba (``njit``, cached on
+disk after the first use). The vectorised NumPy definitions in :mod:`dipolarnav._field`,
+:mod:`dipolarnav._controller` and :mod:`dipolarnav.kinematics` are the readable reference;
+the tests hold this kernel against them. Each function's plain Python source stays
+available as ``function.py_func``.
 
 Layout of the packed inputs (see :func:`pack`):
 
@@ -11,7 +12,7 @@ Layout of the packed inputs (see :func:`pack`):
     goal position (3), goal heading ``n`` (3), ``(R - r)``, ``k``, ``eps``, ``k_u``, ``k_z``,
     ``k_phi`` (3), ``1e300**(1/k)`` (the largest ``gamma`` whose ``gamma**k`` is computed
     directly), the sliding gain (rate [1/s] at which a sliding state is pulled back onto
-    ``h . grad V = 0``).
+    ``h . grad V = 0``), ``k`` if it is an integer in ``[1, 32]`` else 0.
 ``obstacles`` (float64, shape ``(m, 4)``)
     centre (3) and grown radius ``r + r_i``.
 """
@@ -21,6 +22,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 # Status codes shared with dipolarnav._simulate.Status.
 RUNNING = 0
@@ -31,7 +33,7 @@ STALLED = 4
 DIVERGED = 5
 TIMEOUT = 6
 
-N_PARAMS = 16
+N_PARAMS = 17
 # Metric slots written by run().
 M_MIN_CLEARANCE = 0
 M_MIN_CLEARANCE_TO = 1  # obstacle index, or -1 for the boundary
@@ -54,6 +56,16 @@ M_LAST_STEP = 17  # length of the last step taken
 M_LAST_CLEARANCE = 18  # clearance before the last step
 N_METRICS = 19
 
+#: Every kernel function is compiled to machine code on first use and cached on disk.
+#: ``error_model="numpy"``: a division by zero gives inf/NaN (which the loop's checks catch)
+#: instead of raising; ``nogil``: batch runs execute in parallel threads. ``_nrt=False`` for
+#: the functions that allocate nothing: without it every call that passes an array
+#: increments and decrements its reference count atomically, which measured nearly half of
+#: the step's time (1.6 us against 0.65 us per RK4 step on the paper's scenario).
+_compiled = njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
+#: :func:`run` allocates its work buffers, so it keeps Numba's runtime.
+_allocating = njit(cache=True, error_model="numpy", nogil=True)
+
 _TWO_PI = 2.0 * math.pi
 _BIG = 1e300
 _TINY = 1e-300
@@ -74,6 +86,8 @@ def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, 
     # 1e300**(1/k), without overflowing for small k.
     params[14] = 10.0 ** (300.0 / k) if 300.0 / k < 308.0 else math.inf
     params[15] = sliding_gain
+    # k as a small integer (powers by multiplication, roots by square roots), else 0.
+    params[16] = float(k) if float(k).is_integer() and 1 <= k <= 32 else 0.0
     obstacles = np.empty((len(grown_radii), 4))
     if len(grown_radii):
         obstacles[:, :3] = centers
@@ -81,13 +95,45 @@ def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, 
     return params, obstacles
 
 
+@_compiled
 def wrap(a):
     """Wrap an angle to (-pi, pi]."""
+    if -math.pi < a <= math.pi:
+        return a  # the common case, exact and without a division
     w = math.pi - (math.pi - a) % _TWO_PI
     # The modulo can round up to exactly 2 pi (for a just above pi): that -pi is pi.
     return w + _TWO_PI if w <= -math.pi else w
 
 
+@_compiled
+def _power(x, k, ik):
+    """``x**k``; by multiplications when ``k`` is a small integer (``ik = k``, else 0)."""
+    if ik == 4.0:
+        x2 = x * x
+        return x2 * x2
+    if ik > 0.0:
+        p = x
+        for _ in range(int(ik) - 1):
+            p *= x
+        return p
+    return x**k
+
+
+@_compiled
+def _root(x, k, ik):
+    """``x**(1/k)``; by square roots when ``k`` is 1, 2, 4 or 8 (``ik = k``)."""
+    if ik == 4.0:
+        return math.sqrt(math.sqrt(x))
+    if ik == 2.0:
+        return math.sqrt(x)
+    if ik == 1.0:
+        return x
+    if ik == 8.0:
+        return math.sqrt(math.sqrt(math.sqrt(x)))
+    return x ** (1.0 / k)
+
+
+@_compiled
 def potential_gradient(x, y, z, params, obstacles):
     """``(V, dV/dx, dV/dy, dV/dz)`` at one point, one pass over the obstacles."""
     dx = x - params[0]
@@ -129,8 +175,8 @@ def potential_gradient(x, y, z, params, obstacles):
     V = 0.0
     scale = 0.0
     if gamma < params[14] and _TINY < B < _BIG:
-        D = gamma**k + B
-        Dk = D ** (1.0 / k)
+        D = _power(gamma, k, params[16]) + B
+        Dk = _root(D, k, params[16])
         den = Dk * D  # D^(1 + 1/k) can over- or underflow even when B does not
         if _TINY < den < _BIG:
             direct = True
@@ -144,6 +190,7 @@ def potential_gradient(x, y, z, params, obstacles):
             scale * (2.0 * dz - c * sz))
 
 
+@_compiled
 def _log_form(x, y, z, gamma, H, b0, k, obstacles):
     """``(V, B D^(-1/k-1))`` from logarithms, for when the direct products over- or underflow.
 
@@ -168,6 +215,7 @@ def _log_form(x, y, z, gamma, H, b0, k, obstacles):
     return math.exp(-sp / k), math.exp(log_B - (1.0 + 1.0 / k) * log_D)
 
 
+@_compiled
 def curvature_along(x, y, z, hx, hy, hz, params, obstacles):
     """``h^T (Hess V) h`` at ``(x, y, z)`` for a unit vector ``h``: analytic, one pass, log-safe.
 
@@ -229,6 +277,7 @@ def curvature_along(x, y, z, hx, hy, hz, params, obstacles):
 SLIDE = 2.0  # hold_u value: Filippov's equivalent control on h . grad V = 0
 
 
+@_compiled
 def _heading_rates(gx, gy, gz, a2, a3, side, params):
     """``(w2, w3)``: the law's elevation and azimuth rates, steering ``h`` to ``side * grad V``."""
     # "+ 0.0" turns -0.0 into +0.0 so that atan2(0, 0) = 0 whatever the signs.
@@ -237,11 +286,13 @@ def _heading_rates(gx, gy, gz, a2, a3, side, params):
     return params[12] * wrap(phi2d - a2), params[13] * wrap(phi3d - a3)
 
 
+@_compiled
 def _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3):
     """``rot = (dh/dt) . grad V``: the part of ``d(h . grad V)/dt`` from turning the heading."""
     return (-c3 * s2 * gx - s3 * s2 * gy - c2 * gz) * w2 + (-s3 * c2 * gx + c3 * c2 * gy) * w3
 
 
+@_compiled
 def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side):
     """The law (eq. 4) at one state: ``(u, w1, w2, w3, V, hg, xn)``.
 
@@ -252,6 +303,13 @@ def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side):
     ``hold_u = SLIDE`` replaces ``u`` by Filippov's equivalent control on the surface
     ``hg = 0`` (see :func:`sliding_terms`), with a pull ``-params[15] * hg`` back onto it.
     """
+    return _law(x, y, z, a1, a2, a3, math.cos(a2), math.sin(a2), math.cos(a3), math.sin(a3),
+                params, obstacles, hold_u, hold_side)
+
+
+@_compiled
+def _law(x, y, z, a1, a2, a3, c2, s2, c3, s3, params, obstacles, hold_u, hold_side):
+    """:func:`control` given the cosines and sines of ``a2`` and ``a3`` (shared with the model)."""
     V, gx, gy, gz = potential_gradient(x, y, z, params, obstacles)
     dx = x - params[0]
     dy = y - params[1]
@@ -262,10 +320,6 @@ def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side):
     else:
         side = 1.0 if xn >= 0.0 else -1.0
     F1 = params[9] * (dx * dx + dy * dy + dz * dz) + params[10] * (gx * gx + gy * gy + gz * gz)
-    c2 = math.cos(a2)
-    s2 = math.sin(a2)
-    c3 = math.cos(a3)
-    s3 = math.sin(a3)
     hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
     w2, w3 = _heading_rates(gx, gy, gz, a2, a3, side, params)
     phi1d = math.atan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
@@ -286,6 +340,7 @@ def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side):
     return u, w1, w2, w3, V, hg, xn
 
 
+@_compiled
 def sliding_terms(s, params, obstacles, side):
     """``(rot, curv, F1)`` at state ``s`` for the surface ``hg = h . grad V = 0``.
 
@@ -311,20 +366,25 @@ def sliding_terms(s, params, obstacles, side):
     return rot, curv, F1
 
 
+@_compiled
 def derivative(s, params, obstacles, hold_u, hold_side, out):
     """Write the closed-loop state derivative at ``s`` into ``out``; return :func:`control`'s tuple."""
-    u, w1, w2, w3, V, hg, xn = control(s[0], s[1], s[2], s[3], s[4], s[5], params, obstacles,
-                                       hold_u, hold_side)
     c2 = math.cos(s[4])
-    out[0] = math.cos(s[5]) * c2 * u
-    out[1] = math.sin(s[5]) * c2 * u
-    out[2] = -math.sin(s[4]) * u
+    s2 = math.sin(s[4])
+    c3 = math.cos(s[5])
+    s3 = math.sin(s[5])
+    u, w1, w2, w3, V, hg, xn = _law(s[0], s[1], s[2], s[3], s[4], s[5], c2, s2, c3, s3, params,
+                                    obstacles, hold_u, hold_side)
+    out[0] = c3 * c2 * u
+    out[1] = s3 * c2 * u
+    out[2] = -s2 * u
     out[3] = w1
     out[4] = w2
     out[5] = w3
     return u, w1, w2, w3, V, hg, xn
 
 
+@_compiled
 def rk4_step(s, dt, params, obstacles, hold_u, hold_side, k1, k2, k3, k4, tmp, out):
     """One classical RK4 step from ``s`` into ``out`` with the modes held.
 
@@ -345,39 +405,44 @@ def rk4_step(s, dt, params, obstacles, hold_u, hold_side, k1, k2, k3, k4, tmp, o
         out[j] = s[j] + c * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 
 
+@_compiled
 def _sign(a):
     return 1.0 if a >= 0.0 else -1.0
 
 
-def switching_step(s, dt, params, obstacles, locate, slide, max_events, k1, k2, k3, k4, tmp,
-                   mid, kmid, out):
+@_compiled
+def switching_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, k1, k2, k3, k4,
+                   tmp, mid, kmid, out):
     """Advance ``s`` by ``dt`` into ``out``, cutting the step where a mode of the law switches.
 
     See :func:`_locating_step`. If locating produces a non-finite state (a held-mode trial
     stage left free space, where the law is not defined), the step is retaken as plain RK4.
     """
-    r = _locating_step(s, dt, params, obstacles, locate, slide, max_events, k1, k2, k3, k4, tmp,
-                       mid, kmid, out)
+    r = _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, k1, k2, k3, k4,
+                       tmp, mid, kmid, out)
     if locate and not (math.isfinite(out[0]) and math.isfinite(out[1]) and math.isfinite(out[2])
                        and math.isfinite(out[3]) and math.isfinite(out[4])
                        and math.isfinite(out[5])):
         slide[0] = 0.0
         derivative(s, params, obstacles, 0.0, 0.0, k1)
-        r = _locating_step(s, dt, params, obstacles, False, slide, 0, k1, k2, k3, k4, tmp, mid,
-                           kmid, out)
+        r = _locating_step(s, dt, params, obstacles, False, slide, 0, hg, xn, k1, k2, k3, k4, tmp,
+                           mid, kmid, out)
     return r
 
 
+@_compiled
 def _slides(rot, curv, F1):
     """Both sides' fields point into ``hg = 0`` (Filippov sliding), see :func:`sliding_terms`."""
     return curv > 0.0 and curv * F1 > abs(rot)
 
 
-def _locating_step(s, dt, params, obstacles, locate, slide, max_events, k1, k2, k3, k4, tmp,
-                   mid, kmid, out):
+@_compiled
+def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, k1, k2, k3, k4,
+                   tmp, mid, kmid, out):
     """Advance ``s`` by ``dt`` into ``out``, cutting the step where a mode of the law switches.
 
-    On entry ``k1`` holds the law's derivative at ``s``; on return it holds the law's
+    On entry ``k1`` holds the law's derivative at ``s``, and ``hg`` and ``xn`` its switching
+    functions there (see :func:`control`); on return ``k1`` holds the law's
     derivative at ``out``, and the law's tuple there (see :func:`control`) is returned with
     the number of switching events located, as ``(events, u, w1, w2, w3, V, hg, xn)``.
 
@@ -405,9 +470,8 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, k1, k2, 
         kmid[j] = k1[j]
     remaining = dt
     events = 0
-    r0 = control(s[0], s[1], s[2], s[3], s[4], s[5], params, obstacles, 0.0, 0.0)
-    sig = _sign(r0[5])
-    side = _sign(r0[6])
+    sig = _sign(hg)
+    side = _sign(xn)
     if slide[0] != 0.0:
         rot, curv, F1 = sliding_terms(s, params, obstacles, side)
         if _slides(rot, curv, F1):
@@ -417,7 +481,7 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, k1, k2, 
             slide[0] = 0.0
             if curv > 0.0:
                 sig = _sign(rot)
-        if sig != _sign(r0[5]):
+        if sig != _sign(hg):
             derivative(mid, params, obstacles, sig, side, kmid)
     while True:
         rk4_step(mid, remaining, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out)
@@ -503,6 +567,7 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, k1, k2, 
 _SLIDE_MARGIN = 7
 
 
+@_compiled
 def _project_on_surface(x, params, obstacles):
     """Move a sliding state back onto ``hg = 0`` along its heading (one Newton step).
 
@@ -526,6 +591,7 @@ def _project_on_surface(x, params, obstacles):
         x[2] += delta * hz
 
 
+@_compiled
 def _switch_value(x, params, obstacles, sig, side, slot):
     """The switching function ``slot``: 5 ``hg``, 6 ``xn``, 7 the sliding margin."""
     if slot == _SLIDE_MARGIN:
@@ -535,6 +601,7 @@ def _switch_value(x, params, obstacles, sig, side, slot):
     return r[slot]
 
 
+@_compiled
 def clearance(x, y, z, params, obstacles):
     """``(distance, nearest)``: signed clearance of the vehicle and the nearest index (-1 = boundary)."""
     best = params[6] - math.sqrt(x * x + y * y + z * z)
@@ -550,6 +617,7 @@ def clearance(x, y, z, params, obstacles):
     return best, nearest
 
 
+@_compiled
 def _stage_exit(s, dt, params, obstacles, k, knext, tmp):
     """Where a step from ``s`` that came out non-finite first leaves free space, if it does.
 
@@ -582,6 +650,7 @@ def _stage_exit(s, dt, params, obstacles, k, knext, tmp):
     return DIVERGED, math.nan, -1, 0.0
 
 
+@_compiled
 def _record(i, s, u, w1, w2, w3, V, dist, nearest, states, commands, samples):
     for j in range(6):
         states[i, j] = s[j]
@@ -595,6 +664,7 @@ def _record(i, s, u, w1, w2, w3, V, dist, nearest, states, commands, samples):
     samples[i, 3] = -math.sin(s[3]) * w2 + math.cos(s[4]) * math.cos(s[3]) * w3
 
 
+@_compiled
 def start_metrics(state0, params, obstacles, metrics):
     """Initialise the ``M_*`` slots (also the loop's carried values) for a run from ``state0``."""
     for j in range(N_METRICS):
@@ -606,6 +676,7 @@ def start_metrics(state0, params, obstacles, metrics):
     metrics[M_REACHED_TIME] = -1.0
 
 
+@_allocating
 def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
         stall_tolerance, locate, params, obstacles, record_every, rows, states, commands,
         samples, metrics, ring):
@@ -710,7 +781,7 @@ def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, s
         # Take the step and check where it lands.
         was_sliding = slide[0]
         ev, u, w1, w2, w3, V, hg, xn = switching_step(s, dt, params, obstacles, locate, slide, 4,
-                                                      k1, k2, k3, k4, tmp, mid, kmid, nxt)
+                                                      hg, xn, k1, k2, k3, k4, tmp, mid, kmid, nxt)
         events += ev
         if slide[0] != 0.0 or was_sliding != 0.0:
             sliding_time += dt
