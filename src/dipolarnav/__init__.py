@@ -13,6 +13,7 @@ Examples
 """
 
 from . import kinematics, scenarios
+from ._batch import BatchResult, simulate_batch
 from ._controller import DipolarController
 from ._errors import DipolarNavError, FreeSpaceError, ScenarioError
 from ._field import DipolarField
@@ -25,6 +26,7 @@ from ._world import Clearance, Pose, Sphere, World
 __version__ = "0.1.0"
 
 __all__ = [
+    "BatchResult",
     "Clearance",
     "DipolarController",
     "DipolarField",
@@ -42,4 +44,5 @@ __all__ = [
     "scenario_to_toml",
     "scenarios",
     "simulate",
+    "simulate_batch",
 ]

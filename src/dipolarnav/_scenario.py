@@ -155,6 +155,14 @@ class Scenario:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
+    def _with_start(self, start: Pose) -> Scenario:
+        """A copy with another start, not validated again: the caller has checked that
+        ``start`` is in free space (batches of many vehicles in one world)."""
+        new = object.__new__(Scenario)
+        new.__dict__.update(self.__dict__)
+        object.__setattr__(new, "start", start)
+        return new
+
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Scenario):
             return NotImplemented

@@ -14,6 +14,7 @@ from ._errors import ScenarioError
 from ._progress import ProgressBar
 from ._scenario import Scenario
 from ._trajectory import Status, Trajectory
+from .kinematics import heading
 
 __all__ = ["simulate"]
 
@@ -43,10 +44,11 @@ def _show_progress(progress: bool | None, n_steps: int) -> bool:
 
 
 def _pack(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    field = scenario.field()
     world = scenario.world
     return _kernel.pack(
-        scenario.goal.position, field.normal, world.radius - scenario.vehicle_radius,
+        # The dipole's normal is the goal heading (as DipolarField computes it).
+        scenario.goal.position, heading(scenario.goal.attitude),
+        world.radius - scenario.vehicle_radius,
         scenario.k, scenario.eps, scenario.k_u, scenario.k_z, scenario.k_phi, world.centers,
         world.radii + scenario.vehicle_radius,
         # A sliding state drifts off h . grad V = 0 by truncation; pull it back in ~10 steps.
@@ -105,61 +107,104 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     >>> traj.status.value, round(traj.metrics["time_to_goal"], 1)
     ('reached', 175.3)
     """
+    scenario = _with_overrides(scenario, duration, time_step)
+    _check_record_every(record_every)
+    loop = _Loop(scenario, record_every, locate_switches)
+    show = _show_progress(progress, loop.n_steps)
+    bar = ProgressBar(loop.n_steps, f"simulating {scenario.name}") if show else None
+    # Chunks only matter for the progress bar; the result is the same as in one call.
+    chunk = max(_CHUNK_STEPS, loop.n_steps // 200) if show else loop.n_steps + 1
+    try:
+        while loop.running:
+            loop.advance(loop.steps + chunk)
+            if bar is not None:
+                bar.update(loop.steps)
+    finally:
+        if bar is not None:
+            bar.close(loop.steps)
+    return loop.trajectory()
+
+
+def _with_overrides(scenario: Scenario, duration: float | None,
+                    time_step: float | None) -> Scenario:
     changes = {}
     if duration is not None:
         changes["duration"] = duration
     if time_step is not None:
         changes["time_step"] = time_step
-    if changes:
-        scenario = scenario.replace(**changes)
+    return scenario.replace(**changes) if changes else scenario
+
+
+def _check_record_every(record_every: int | None, *, optional: bool = False) -> None:
+    if optional and record_every is None:
+        return
     if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
         raise ScenarioError(f"record_every: must be a positive integer, got {record_every!r}")
 
-    dt = scenario.time_step
-    n_steps = scenario.n_steps
-    params, obstacles = _pack(scenario)
-    rows = n_steps // record_every + 2
-    states = np.empty((rows, 6))
-    commands = np.empty((rows, 4))
-    samples = np.empty((rows, 4))
-    metrics = np.zeros(_kernel.N_METRICS)
-    stall_steps = int(round(scenario.stall_window / dt)) if scenario.stall_window > 0 else 0
-    heading_tol = -1.0 if scenario.heading_tolerance is None else scenario.heading_tolerance
 
-    wall = time.perf_counter()
-    state = np.array(scenario.start.state, dtype=float)
-    ring = np.empty(max(stall_steps, 1) + 1)
-    _kernel.start_metrics(state, params, obstacles, metrics)
-    show = _show_progress(progress, n_steps)
-    bar = ProgressBar(n_steps, f"simulating {scenario.name}") if show else None
-    # Chunks only matter for the progress bar; the result is the same as in one call.
-    chunk = max(_CHUNK_STEPS, n_steps // 200) if show else n_steps + 1
-    code, steps, n = _kernel.RUNNING, 0, 0
-    try:
-        while code == _kernel.RUNNING:
-            code, steps, n = _kernel.run(
-                state, steps, steps + chunk, dt, n_steps, scenario.position_tolerance,
-                heading_tol, stall_steps, scenario.stall_tolerance, bool(locate_switches),
-                params, obstacles, record_every, n, states, commands, samples, metrics, ring,
-            )
-            if bar is not None:
-                bar.update(steps)
-    finally:
-        if bar is not None:
-            bar.close(steps)
-    wall = time.perf_counter() - wall
+class _Loop:
+    """One run's packed inputs, buffers and carried state, advanced by the compiled kernel.
 
-    status = _STATUS[code]
-    states, commands, samples = states[:n].copy(), commands[:n].copy(), samples[:n].copy()
-    # Sample times: every record_every-th step, then the final step.
-    t = np.arange(n, dtype=float) * record_every * dt
-    t[-1] = steps * dt
-    traj_metrics = _metrics(scenario, status, states, metrics, steps, dt, wall)
-    return Trajectory(
-        t=t, states=states, commands=commands, potential=samples[:, 0],
-        clearance=samples[:, 1], nearest=samples[:, 2].astype(int), yaw_rate=samples[:, 3],
-        status=status, metrics=traj_metrics, scenario=scenario,
-    )
+    ``record_every=None`` records only the start and the final state.
+    """
+
+    def __init__(self, scenario: Scenario, record_every: int | None, locate: bool,
+                 packed: tuple[np.ndarray, np.ndarray] | None = None):
+        self.scenario = scenario
+        self.dt = scenario.time_step
+        self.n_steps = scenario.n_steps
+        self.record_every = self.n_steps + 1 if record_every is None else record_every
+        self.locate = bool(locate)
+        # Runs in one world can share the packed (read-only) field and gains.
+        self.params, self.obstacles = _pack(scenario) if packed is None else packed
+        rows = self.n_steps // self.record_every + 2
+        self.states = np.empty((rows, 6))
+        self.commands = np.empty((rows, 4))
+        self.samples = np.empty((rows, 4))
+        self.metrics = np.zeros(_kernel.N_METRICS)
+        dt = self.dt
+        self.stall_steps = (int(round(scenario.stall_window / dt))
+                            if scenario.stall_window > 0 else 0)
+        self.heading_tol = (-1.0 if scenario.heading_tolerance is None
+                            else scenario.heading_tolerance)
+        self.state = np.array(scenario.start.state, dtype=float)
+        self.ring = np.empty(max(self.stall_steps, 1) + 1)
+        _kernel.start_metrics(self.state, self.params, self.obstacles, self.metrics)
+        self.code, self.steps, self.rows = _kernel.RUNNING, 0, 0
+        self.wall = 0.0
+
+    @property
+    def running(self) -> bool:
+        return self.code == _kernel.RUNNING
+
+    def advance(self, step_end: int) -> None:
+        """Run until the run ends or step ``step_end`` (releases the GIL while it runs)."""
+        sc = self.scenario
+        wall = time.perf_counter()
+        self.code, self.steps, self.rows = _kernel.run(
+            self.state, self.steps, step_end, self.dt, self.n_steps, sc.position_tolerance,
+            self.heading_tol, self.stall_steps, sc.stall_tolerance, self.locate,
+            self.params, self.obstacles, self.record_every, self.rows, self.states,
+            self.commands, self.samples, self.metrics, self.ring,
+        )
+        self.wall += time.perf_counter() - wall
+
+    def trajectory(self) -> Trajectory:
+        n, dt = self.rows, self.dt
+        status = _STATUS[self.code]
+        states = self.states[:n].copy()
+        samples = self.samples[:n]
+        # Sample times: every record_every-th step, then the final step.
+        t = np.arange(n, dtype=float) * self.record_every * dt
+        t[-1] = self.steps * dt
+        metrics = _metrics(self.scenario, status, states, self.metrics, self.steps, dt,
+                           self.wall)
+        return Trajectory(
+            t=t, states=states, commands=self.commands[:n].copy(),
+            potential=samples[:, 0].copy(), clearance=samples[:, 1].copy(),
+            nearest=samples[:, 2].astype(int), yaw_rate=samples[:, 3].copy(),
+            status=status, metrics=metrics, scenario=self.scenario,
+        )
 
 
 def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarray,

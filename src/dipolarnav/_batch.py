@@ -1,0 +1,247 @@
+"""Many closed-loop runs at once, in parallel threads running the compiled kernel."""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import sys
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ._errors import ScenarioError
+from ._progress import ProgressBar
+from ._scenario import Scenario
+from ._simulate import _check_record_every, _Loop, _pack, _with_overrides
+from ._trajectory import Status, Trajectory
+from ._world import Pose
+
+__all__ = ["BatchResult", "simulate_batch"]
+
+_PROGRESS_MIN_RUNS = 20
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """The runs of :func:`simulate_batch`, in the order they were given.
+
+    Attributes
+    ----------
+    runs : list of Trajectory
+        One per run. Without ``record_every`` each holds only its start and final sample;
+        its ``status`` and ``metrics`` are complete either way.
+    wall_time : float
+        Seconds for the whole batch.
+    workers : int
+        Threads used.
+
+    Examples
+    --------
+    >>> import numpy as np, dipolarnav as dn
+    >>> paper = dn.scenarios.paper()
+    >>> starts = np.tile(paper.start.state, (4, 1))
+    >>> starts[:, 2] += [0.0, 2.0, 4.0, 6.0]          # four vehicles, higher and higher
+    >>> batch = dn.simulate_batch(paper, starts=starts)
+    >>> [s.value for s in batch.status]
+    ['reached', 'reached', 'reached', 'reached']
+    >>> batch.success_rate
+    1.0
+    """
+
+    runs: list[Trajectory]
+    wall_time: float
+    workers: int
+
+    def __len__(self) -> int:
+        return len(self.runs)
+
+    def __iter__(self) -> Iterator[Trajectory]:
+        return iter(self.runs)
+
+    def __getitem__(self, index: int) -> Trajectory:
+        return self.runs[index]
+
+    @property
+    def status(self) -> list[Status]:
+        """Each run's :class:`Status`."""
+        return [run.status for run in self.runs]
+
+    @property
+    def success_rate(self) -> float:
+        """Fraction of runs that reached the goal with the Lyapunov check passed."""
+        return sum(run.success for run in self.runs) / max(len(self.runs), 1)
+
+    def counts(self) -> dict[str, int]:
+        """Number of runs per status (every status listed, zeros included)."""
+        counts = {status.value: 0 for status in Status}
+        for run in self.runs:
+            counts[run.status.value] += 1
+        return counts
+
+    def metric(self, name: str) -> np.ndarray:
+        """One metric of every run as an array (``None`` becomes NaN).
+
+        Raises
+        ------
+        KeyError
+            If ``name`` is not a metric (see :meth:`Trajectory.describe_metrics`).
+        """
+        if self.runs and name not in self.runs[0].metrics:
+            raise KeyError(f"no metric {name!r}; metrics are {', '.join(self.runs[0].metrics)}")
+        values = [run.metrics[name] for run in self.runs]
+        if all(isinstance(v, str) for v in values):
+            return np.array(values, dtype=object)
+        return np.array([math.nan if v is None else v for v in values], dtype=float)
+
+    def table(self) -> str:
+        """A short text summary: runs per status, success rate, wall time."""
+        counts = ", ".join(f"{k} {v}" for k, v in self.counts().items() if v)
+        steps = sum(run.metrics["steps"] for run in self.runs)
+        return (f"{len(self.runs)} runs ({counts}); success rate {self.success_rate:.1%}; "
+                f"{steps} steps in {self.wall_time:.2f} s on {self.workers} thread(s)")
+
+    def to_csv(self, path: str | os.PathLike) -> Path:
+        """Write one row per run: its index, start state and every metric."""
+        path = Path(path)
+        names = list(self.runs[0].metrics) if self.runs else []
+        with path.open("w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(["run", "x0", "y0", "z0", "phi1_0", "phi2_0", "phi3_0", *names])
+            for i, run in enumerate(self.runs):
+                writer.writerow([i, *(repr(float(v)) for v in run.states[0]),
+                                 *(run.metrics[n] for n in names)])
+        return path
+
+
+def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
+                   duration: float | None = None, time_step: float | None = None,
+                   record_every: int | None = None, locate_switches: bool = True,
+                   workers: int | None = None, progress: bool | None = None) -> BatchResult:
+    r"""Simulate many runs in parallel: many vehicles in one world, or unrelated scenarios.
+
+    Each run is exactly what :func:`simulate` computes for it (the same compiled kernel,
+    the same checks). Runs execute in ``workers`` threads, which run the kernel without
+    Python's global lock, so they use that many cores. A run that collides, stalls or
+    diverges ends with that status and does not affect the others.
+
+    Parameters
+    ----------
+    scenarios : Scenario or sequence of Scenario
+        One scenario (with ``starts``: one run per start state) or one scenario per run.
+    starts : array_like, shape (n, 6), optional
+        Start states ``[x, y, z, phi1, phi2, phi3]``; with one scenario, ``n`` runs in its
+        world, and with a sequence, one start per scenario (``n`` must match).
+    duration, time_step : float, optional
+        Override every scenario's values.
+    record_every : int, optional
+        Record each run's trajectory every n-th step. By default only each run's start and
+        final state are kept (memory stays small for large batches).
+    locate_switches : bool
+        As for :func:`simulate`.
+    workers : int, optional
+        Threads (default: the number of CPUs this process may use).
+    progress : bool, optional
+        A progress bar on stderr (default: when stderr is a terminal and there are more
+        than 20 runs).
+
+    Returns
+    -------
+    BatchResult
+
+    Raises
+    ------
+    ScenarioError
+        If an argument is invalid or a start state is not in free space (naming its index).
+    """
+    if isinstance(scenarios, Scenario):
+        if starts is None:
+            raise ScenarioError("starts: required with a single scenario (an array of "
+                                "shape (n, 6)); or pass a list of scenarios")
+        base = [scenarios]
+    else:
+        base = list(scenarios)
+        for i, sc in enumerate(base):
+            if not isinstance(sc, Scenario):
+                raise ScenarioError(f"scenarios[{i}]: must be a Scenario, got "
+                                    f"{type(sc).__name__}")
+    _check_record_every(record_every, optional=True)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise ScenarioError(f"workers: must be a positive integer, got {workers!r}")
+    base = [_with_overrides(sc, duration, time_step) for sc in base]
+    runs = _runs(base, starts, isinstance(scenarios, Scenario))
+    n_workers = min(workers or _cpu_count(), max(len(runs), 1))
+
+    show = (progress if progress is not None
+            else len(runs) > _PROGRESS_MIN_RUNS and _stderr_is_terminal())
+    bar = ProgressBar(len(runs), "simulating batch", unit="runs") if show else None
+    done = [0]
+    lock = threading.Lock()
+
+    packed = _pack(base[0]) if isinstance(scenarios, Scenario) else None
+
+    def one(scenario: Scenario) -> Trajectory:
+        loop = _Loop(scenario, record_every, locate_switches, packed)
+        loop.advance(loop.n_steps + 1)
+        traj = loop.trajectory()
+        if bar is not None:
+            with lock:
+                done[0] += 1
+                bar.update(done[0])
+        return traj
+
+    wall = time.perf_counter()
+    try:
+        if n_workers == 1:
+            results = [one(job) for job in runs]
+        else:
+            with ThreadPoolExecutor(max_workers=n_workers) as pool:
+                results = list(pool.map(one, runs))
+    finally:
+        if bar is not None:
+            bar.close(done[0])
+    return BatchResult(runs=results, wall_time=time.perf_counter() - wall, workers=n_workers)
+
+
+def _runs(base: list[Scenario], starts, single: bool) -> list[Scenario]:
+    if starts is None:
+        return base
+    try:
+        arr = np.asarray(starts, dtype=float)
+    except (TypeError, ValueError):
+        raise ScenarioError("starts: must be an array of numbers of shape (n, 6)") from None
+    if arr.ndim != 2 or arr.shape[1] != 6:
+        raise ScenarioError(f"starts: must have shape (n, 6), got {arr.shape}")
+    if not single and len(arr) != len(base):
+        raise ScenarioError(f"starts: {len(arr)} start states for {len(base)} scenarios")
+    jobs = []
+    for i, state in enumerate(arr):
+        sc = base[0] if single else base[i]
+        if not np.all(np.isfinite(state)):
+            raise ScenarioError(f"starts[{i}]: must be finite, got {state.tolist()}")
+        clearance = sc.world.clearance(state[:3], sc.vehicle_radius)
+        if clearance.distance <= 0:
+            what = ("the workspace boundary" if clearance.nearest is None
+                    else f"obstacle {clearance.nearest}")
+            raise ScenarioError(f"starts[{i}]: not in free space (the vehicle touches {what}; "
+                                f"clearance {clearance.distance:.3g})")
+        # Checked here (naming the index), so the copy need not validate the world again.
+        jobs.append(sc._with_start(Pose(state[:3], state[3:])))
+    return jobs
+
+
+def _cpu_count() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _stderr_is_terminal() -> bool:
+    return sys.stderr.isatty()
