@@ -16,7 +16,7 @@ from . import kinematics, scenarios
 from ._batch import BatchResult, simulate_batch
 from ._controller import DipolarController
 from ._errors import DipolarNavError, FreeSpaceError, ScenarioError
-from ._field import DipolarField
+from ._field import ClassicField, DipolarField
 from ._scenario import Scenario
 from ._scenario_file import load_scenario, scenario_to_toml
 from ._simulate import simulate
@@ -27,6 +27,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "BatchResult",
+    "ClassicField",
     "Clearance",
     "DipolarController",
     "DipolarField",

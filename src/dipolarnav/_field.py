@@ -14,7 +14,7 @@ from ._errors import FreeSpaceError
 from ._world import Pose, World, _positive, _where
 from .kinematics import heading
 
-__all__ = ["DipolarField"]
+__all__ = ["ClassicField", "DipolarField"]
 
 
 class DipolarField:
@@ -95,6 +95,7 @@ class DipolarField:
         self._centers = world.centers
         self._grown_sq = (world.radii + self.vehicle_radius) ** 2
         self._inner_sq = (world.radius - self.vehicle_radius) ** 2
+        self._dipole = 1.0  # weight of (n . (p - p_d))^2 in H; ClassicField sets 0
 
     @property
     def normal(self) -> np.ndarray:
@@ -134,7 +135,7 @@ class DipolarField:
         d = p - self._goal_position
         gamma = np.einsum("...i,...i->...", d, d)
         xn = d @ self._normal
-        H = self.eps + xn**2
+        H = self.eps + self._dipole * xn**2
         dc = p[..., None, :] - self._centers  # (..., m, 3)
         g = np.einsum("...ij,...ij->...i", dc, dc) - self._grown_sq  # (..., m)
         b0 = self._inner_sq - np.einsum("...i,...i->...", p, p)
@@ -147,7 +148,7 @@ class DipolarField:
         log_gk = self.k * log_gamma
         log_D = np.logaddexp(log_gk, log_B)
         # S = grad(B) / B, one pass over the obstacles.
-        S = (2 * xn / H)[..., None] * self._normal
+        S = (2 * self._dipole * xn / H)[..., None] * self._normal
         S = S + np.einsum("...ij,...i->...j", 2 * dc, 1 / g) - (2 / b0)[..., None] * p
         return dict(d=d, gamma=gamma, xn=xn, H=H, dc=dc, g=g, b0=b0, S=S,
                     log_gamma=log_gamma, log_D=log_D, log_ratio=log_B - log_gk,
@@ -239,8 +240,9 @@ class DipolarField:
             return u[..., :, None] * v[..., None, :]
 
         # Factor-wise curvature of log B: sum_f (hess f / f - grad f grad f^T / f^2).
-        aH = (2 * t["xn"] / t["H"])[..., None] * n
-        curv = (2 / t["H"])[..., None, None] * outer(n, n) - outer(aH, aH)
+        w = self._dipole
+        aH = (2 * w * t["xn"] / t["H"])[..., None] * n
+        curv = (2 * w / t["H"])[..., None, None] * outer(n, n) - outer(aH, aH)
         ag = 2 * t["dc"] / t["g"][..., None]  # (..., m, 3)
         curv = curv + (2 * np.sum(1 / t["g"], axis=-1))[..., None, None] * eye
         curv = curv - np.einsum("...mi,...mj->...ij", ag, ag)
@@ -263,3 +265,42 @@ class DipolarField:
             + (a * (a + 1) * gamma)[..., None, None] * outer(gD, gD)
             - a * gamma_HD
         )
+
+
+class ClassicField(DipolarField):
+    r"""The Koditschek-Rimon navigation function: the dipolar field without the dipole.
+
+    .. math::
+
+        V(p) = \frac{\gamma}{\left(\gamma^k + G\,\beta_0\right)^{1/k}},
+
+    that is :class:`DipolarField` with :math:`H = 1`. Its integral lines reach the goal from
+    every direction, so a vehicle that follows it arrives with whatever heading its path
+    ends with; it is here to show what the dipole term buys.
+
+    Parameters
+    ----------
+    world, goal, vehicle_radius, k
+        As for :class:`DipolarField` (the goal's attitude still sets :math:`n`, which the
+        law's dipole side :math:`s = \mathrm{sgn}(n \cdot (p - p_d))` uses).
+
+    Examples
+    --------
+    >>> from dipolarnav import ClassicField, DipolarField, Pose, World
+    >>> classic = ClassicField(World(50.0), Pose(), vehicle_radius=1.0, k=4)
+    >>> dipolar = DipolarField(World(50.0), Pose(), vehicle_radius=1.0, k=4, eps=0.1)
+    >>> p = [[0, 2, 0], [2, 0, 0]]                  # across the dipole axis, on it
+    >>> classic.value(p).round(4).tolist()          # the same in every direction
+    [0.5573, 0.5573]
+    >>> dipolar.value(p).round(4).tolist()          # high across the axis, low along it
+    [0.8477, 0.3992]
+    """
+
+    def __init__(self, world: World, goal: Pose, *, vehicle_radius: float, k: float):
+        super().__init__(world, goal, vehicle_radius=vehicle_radius, k=k, eps=1.0)
+        self._dipole = 0.0
+
+    def __repr__(self) -> str:
+        return (f"ClassicField(world=World(radius={self.world.radius:g}, "
+                f"{len(self.world.obstacles)} obstacles), goal={self.goal!r}, "
+                f"vehicle_radius={self.vehicle_radius:g}, k={self.k:g})")

@@ -12,7 +12,8 @@ Layout of the packed inputs (see :func:`pack`):
     goal position (3), goal heading ``n`` (3), ``(R - r)``, ``k``, ``eps``, ``k_u``, ``k_z``,
     ``k_phi`` (3), ``1e300**(1/k)`` (the largest ``gamma`` whose ``gamma**k`` is computed
     directly), the sliding gain (rate [1/s] at which a sliding state is pulled back onto
-    ``h . grad V = 0``), ``k`` if it is an integer in ``[1, 32]`` else 0.
+    ``h . grad V = 0``), ``k`` if it is an integer in ``[1, 32]`` else 0, the weight ``w`` of the
+    dipole in ``H = eps + w (n . (p - p_d))^2`` (1; 0 with ``eps = 1`` for the classic field).
 ``obstacles`` (float64, shape ``(m, 4)``)
     centre (3) and grown radius ``r + r_i``.
 """
@@ -33,7 +34,7 @@ STALLED = 4
 DIVERGED = 5
 TIMEOUT = 6
 
-N_PARAMS = 17
+N_PARAMS = 18
 # Metric slots written by run().
 M_MIN_CLEARANCE = 0
 M_MIN_CLEARANCE_TO = 1  # obstacle index, or -1 for the boundary
@@ -72,7 +73,7 @@ _TINY = 1e-300
 
 
 def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, grown_radii,
-         sliding_gain=0.0):
+         sliding_gain=0.0, dipole=1.0):
     """Pack the closed loop's constants into the kernel's flat arrays."""
     params = np.empty(N_PARAMS)
     params[0:3] = goal_position
@@ -88,6 +89,7 @@ def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, 
     params[15] = sliding_gain
     # k as a small integer (powers by multiplication, roots by square roots), else 0.
     params[16] = float(k) if float(k).is_integer() and 1 <= k <= 32 else 0.0
+    params[17] = dipole
     obstacles = np.empty((len(grown_radii), 4))
     if len(grown_radii):
         obstacles[:, :3] = centers
@@ -145,9 +147,10 @@ def potential_gradient(x, y, z, params, obstacles):
     k = params[7]
     gamma = dx * dx + dy * dy + dz * dz
     xn = nx * dx + ny * dy + nz * dz
-    H = params[8] + xn * xn
+    w = params[17]
+    H = params[8] + w * xn * xn
     # S = grad(B) / B with B = H * G * beta0.
-    f = 2.0 * xn / H
+    f = 2.0 * w * xn / H
     sx = f * nx
     sy = f * ny
     sz = f * nz
@@ -232,10 +235,11 @@ def curvature_along(x, y, z, hx, hy, hz, params, obstacles):
     gamma = dx * dx + dy * dy + dz * dz
     xn = nx * dx + ny * dy + nz * dz
     nh = nx * hx + ny * hy + nz * hz
-    H = params[8] + xn * xn
-    haH = 2.0 * xn * nh / H
+    w = params[17]
+    H = params[8] + w * xn * xn
+    haH = 2.0 * w * xn * nh / H
     hS = haH
-    curv = 2.0 * nh * nh / H - haH * haH
+    curv = 2.0 * w * nh * nh / H - haH * haH
     log_B = math.log(H)
     for i in range(obstacles.shape[0]):
         ex = x - obstacles[i, 0]

@@ -10,8 +10,11 @@ import numpy as np
 
 from ._controller import DipolarController
 from ._errors import ScenarioError
-from ._field import DipolarField
+from ._field import ClassicField, DipolarField
 from ._world import Pose, World
+
+#: The fields a scenario can use.
+FIELD_KINDS = ("dipolar", "classic")
 
 __all__ = ["Scenario"]
 
@@ -33,8 +36,12 @@ class Scenario:
         Goal pose (default: origin, zero attitude).
     vehicle_radius : float
         Radius :math:`r` of the vehicle's bounding sphere (default 1).
+    field_kind : {"dipolar", "classic"}
+        The paper's dipolar field (default), or the classic Koditschek-Rimon navigation
+        function (:class:`ClassicField`, :math:`H = 1`) under the same law, for comparison.
     k, eps : float
-        Field exponent and the dipole constant (defaults 4 and 0.1).
+        Field exponent and the dipole constant (defaults 4 and 0.1; ``eps`` is unused by the
+        classic field).
     k_u, k_z : float
         Speed gains of the law (defaults 5e-3 and 2e4).
     k_phi : float or 3 floats
@@ -70,6 +77,7 @@ class Scenario:
     start: Pose
     goal: Pose = dataclasses.field(default_factory=Pose)
     vehicle_radius: float = 1.0
+    field_kind: str = "dipolar"
     k: float = 4.0
     eps: float = 0.1
     k_u: float = 5e-3
@@ -113,6 +121,9 @@ class Scenario:
             _check_number(problems, key, getattr(self, key), positive=False)
         if self.heading_tolerance is not None:
             _check_number(problems, "heading_tolerance", self.heading_tolerance, positive=True)
+        if self.field_kind not in FIELD_KINDS:
+            problems.append(f"field_kind: must be one of {', '.join(map(repr, FIELD_KINDS))}, "
+                            f"got {self.field_kind!r}")
         if not isinstance(self.name, str) or not self.name:
             problems.append(f"name: must be a non-empty string, got {self.name!r}")
         if not isinstance(self.description, str):
@@ -143,7 +154,10 @@ class Scenario:
 
     # -- building the closed loop ---------------------------------------------------------
     def field(self) -> DipolarField:
-        """The scenario's :class:`DipolarField`."""
+        """The scenario's field: a :class:`DipolarField`, or a :class:`ClassicField`."""
+        if self.field_kind == "classic":
+            return ClassicField(self.world, self.goal, vehicle_radius=self.vehicle_radius,
+                                k=self.k)
         return DipolarField(self.world, self.goal, vehicle_radius=self.vehicle_radius, k=self.k,
                             eps=self.eps)
 

@@ -55,6 +55,8 @@ FORMAT: dict[str, dict[str, Key]] = {
         "attitude_deg": Key("vector3", None, "deg", "the same in degrees (default all zero)"),
     },
     "field": {
+        "kind": Key("string", "dipolar", "",
+                    '"dipolar" (the paper\'s) or "classic" (Koditschek-Rimon: H = 1, no dipole)'),
         "k": Key("number", 4.0, "", "navigation-function exponent k"),
         "eps": Key("number", 0.1, "length^2", "dipole constant eps in H = eps + (n.(p - p_d))^2"),
     },
@@ -200,7 +202,8 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
             start=Pose(values["start"]["position"], attitudes["start"]),
             goal=Pose(values["goal"]["position"], attitudes["goal"]),
             vehicle_radius=values["vehicle"]["radius"],
-            k=values["field"]["k"], eps=values["field"]["eps"],
+            field_kind=values["field"]["kind"], k=values["field"]["k"],
+            eps=values["field"]["eps"],
             k_u=values["controller"]["k_u"], k_z=values["controller"]["k_z"],
             k_phi=values["controller"]["k_phi"],
             duration=sim["duration"], time_step=sim["time_step"],
@@ -216,6 +219,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
 # Scenario attribute names -> file key paths, so that messages name what the user wrote.
 _FILE_KEYS = {
     "vehicle_radius": "vehicle.radius", "k": "field.k", "eps": "field.eps",
+    "field_kind": "field.kind",
     "k_u": "controller.k_u", "k_z": "controller.k_z", "k_phi": "controller.k_phi",
     "duration": "simulation.duration", "time_step": "simulation.time_step",
     "position_tolerance": "simulation.position_tolerance",
@@ -318,7 +322,8 @@ def scenario_to_toml(scenario: Scenario) -> str:
     for name, pose in (("start", s.start), ("goal", s.goal)):
         lines += ["", f"[{name}]", f"position = {_vec(pose.position)}",
                   f"attitude = {_vec(pose.attitude)}"]
-    lines += ["", "[field]", f"k = {_fmt(s.k)}", f"eps = {_fmt(s.eps)}"]
+    lines += ["", "[field]", f"kind = {_string(s.field_kind)}", f"k = {_fmt(s.k)}",
+              f"eps = {_fmt(s.eps)}"]
     lines += ["", "[controller]", f"k_u = {_fmt(s.k_u)}", f"k_z = {_fmt(s.k_z)}",
               f"k_phi = {_vec(s.k_phi)}"]
     lines += ["", "[simulation]", f"duration = {_fmt(s.duration)}",

@@ -45,14 +45,15 @@ def _show_progress(progress: bool | None, n_steps: int) -> bool:
 
 def _pack(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     world = scenario.world
+    classic = scenario.field_kind == "classic"  # H = 1: eps = 1 and no dipole term
     return _kernel.pack(
         # The dipole's normal is the goal heading (as DipolarField computes it).
         scenario.goal.position, heading(scenario.goal.attitude),
         world.radius - scenario.vehicle_radius,
-        scenario.k, scenario.eps, scenario.k_u, scenario.k_z, scenario.k_phi, world.centers,
-        world.radii + scenario.vehicle_radius,
+        scenario.k, 1.0 if classic else scenario.eps, scenario.k_u, scenario.k_z,
+        scenario.k_phi, world.centers, world.radii + scenario.vehicle_radius,
         # A sliding state drifts off h . grad V = 0 by truncation; pull it back in ~10 steps.
-        sliding_gain=0.1 / scenario.time_step,
+        sliding_gain=0.1 / scenario.time_step, dipole=0.0 if classic else 1.0,
     )
 
 
@@ -257,6 +258,7 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
     return {
         "status": status.value,
         "message": message,
+        "field": scenario.field_kind,
         "time_to_goal": float(reached_time) if reached_time >= 0 else None,
         "final_time": end,
         "final_position_error": pos_err,

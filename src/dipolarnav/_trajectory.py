@@ -45,6 +45,7 @@ class Status(enum.Enum):
 _METRIC_DOC = {
     "status": "how the run ended",
     "message": "the ending, in words",
+    "field": "the navigation field: dipolar (the paper's) or classic (Koditschek-Rimon)",
     "time_to_goal": "time at which the run was reached [s] (null if not reached)",
     "final_time": "simulated time at the end [s]",
     "final_position_error": "distance from the goal position at the end",

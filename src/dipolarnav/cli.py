@@ -13,7 +13,7 @@ from pathlib import Path
 
 from . import __version__, scenarios
 from ._errors import DipolarNavError
-from ._scenario import Scenario
+from ._scenario import FIELD_KINDS, Scenario
 from ._scenario_file import load_scenario, scenario_to_toml
 from ._simulate import simulate
 from ._trajectory import Trajectory
@@ -86,6 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--record-every", metavar="N", type=_positive_int, default=1,
                      help="record every N-th step (default 1: all) in trajectory.csv and the "
                           "figures; the metrics always use every step")
+    run.add_argument("--field", choices=FIELD_KINDS, default=None,
+                     help="override the scenario's field: 'dipolar' (the paper's) or 'classic' "
+                          "(Koditschek-Rimon, no dipole term: H = 1), under the same law")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     run.add_argument("--no-locate-switches", action="store_true",
                      help="plain RK4: do not locate the law's switches inside steps")
@@ -121,7 +124,8 @@ def _summary(traj: Trajectory, out: Path, wrote: list[str]) -> str:
     else:
         lyap = f"passed, largest step-to-step increase of V {inc:.3g}"
     lines = [
-        f"{traj.scenario.name}: {m['status']} - {m['message']}",
+        f"{traj.scenario.name} ({traj.scenario.field_kind} field): {m['status']} - "
+        f"{m['message']}",
         f"  min clearance {m['min_clearance']:.4g} (to {m['min_clearance_to']}), "
         f"path length {m['path_length']:.4g}, u sign changes {m['u_sign_changes']}",
         f"  Lyapunov check: {lyap}",
@@ -143,6 +147,8 @@ def _run(args: argparse.Namespace) -> int:
         changes["duration"] = args.duration
     if args.time_step is not None:
         changes["time_step"] = args.time_step
+    if args.field is not None:
+        changes["field_kind"] = args.field
     if changes:
         scenario = scenario.replace(**changes)
     out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(scenario.name)
