@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from _worlds import HYPOTHESIS, controllers, free_points, random_states
+from _worlds import HYPOTHESIS, controllers, free_points, make_world, random_states
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
@@ -21,6 +21,7 @@ from scipy.integrate import solve_ivp
 import dipolarnav as dn
 from dipolarnav import DipolarController, DipolarField, Pose, Scenario, Sphere, World, _kernel
 from dipolarnav._controller import atan2, wrap
+from dipolarnav._reference import reference_states
 from dipolarnav._simulate import _pack
 from dipolarnav.kinematics import heading, state_derivative
 
@@ -517,3 +518,39 @@ def test_sliding_mode_holds_the_switching_function():
         assert rate == pytest.approx(-params[15] * hg(x), rel=1e-5, abs=1e-9)
         checked += 1
     assert checked >= 5
+
+
+# -- whole trajectories --------------------------------------------------------------------------
+
+
+def _reference_scenarios():
+    paper = dn.scenarios.paper()
+    yield pytest.param(paper, id="paper")
+    yield pytest.param(paper.replace(field_kind="classic"), id="paper-classic")
+    yield pytest.param(paper.replace(k_u=2e-3, k_phi=2.0), id="paper-spec-gains")
+    # Random worlds, but not ones where plain RK4 chatters on h . grad V = 0 (u's sign flipping
+    # from stage to stage): there a round-off difference picks the other branch of the
+    # discontinuous law, and no two implementations agree to round-off.
+    rng = np.random.default_rng(7)
+    found = 0
+    while found < 3:
+        world = make_world(rng, 60.0, 4, 1.0, keep_origin_free=True)
+        start = free_points(rng, world, 1.0, 1, min_clearance=10.0)[0]
+        sc = Scenario(world=world, start=Pose(start, rng.uniform(-np.pi, np.pi, 3)), k_z=50.0,
+                      k=float(rng.integers(2, 6)), time_step=0.02, duration=12.0)
+        if dn.simulate(sc, locate_switches=False).metrics["u_sign_changes"] <= 2:
+            found += 1
+            yield pytest.param(sc, id=f"random-{found}")
+
+
+@pytest.mark.parametrize("scenario", list(_reference_scenarios()))
+def test_whole_trajectories_match_the_numpy_reference(scenario):
+    """The compiled closed loop (plain RK4, as with ``locate_switches=False``) against the same
+    RK4 composed from DipolarField / DipolarController / state_derivative in NumPy."""
+    n = 600
+    ref = reference_states(scenario, n)
+    traj = dn.simulate(scenario.replace(duration=n * scenario.time_step, position_tolerance=1e-9,
+                                        stall_window=0.0), locate_switches=False)
+    assert traj.states.shape == (n + 1, 6)
+    scale = np.array([scenario.world.radius] * 3 + [1.0] * 3)
+    assert np.all(np.abs(traj.states - ref) <= 1e-11 * scale + 1e-12)

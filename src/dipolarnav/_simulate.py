@@ -193,18 +193,20 @@ class _Loop:
     def trajectory(self) -> Trajectory:
         n, dt = self.rows, self.dt
         status = _STATUS[self.code]
-        states = self.states[:n].copy()
-        samples = self.samples[:n]
+        # The buffers were sized for the whole duration. A run that used most of them keeps
+        # views (no second copy of a long recording); one that ended early keeps copies, so
+        # that the unused rest is freed.
+        keep = (lambda a: a[:n]) if 2 * n >= len(self.states) else (lambda a: a[:n].copy())
+        states, commands, samples = keep(self.states), keep(self.commands), keep(self.samples)
         # Sample times: every record_every-th step, then the final step.
         t = np.arange(n, dtype=float) * self.record_every * dt
         t[-1] = self.steps * dt
         metrics = _metrics(self.scenario, status, states, self.metrics, self.steps, dt,
                            self.wall)
         return Trajectory(
-            t=t, states=states, commands=self.commands[:n].copy(),
-            potential=samples[:, 0].copy(), clearance=samples[:, 1].copy(),
-            nearest=samples[:, 2].astype(int), yaw_rate=samples[:, 3].copy(),
-            status=status, metrics=metrics, scenario=self.scenario,
+            t=t, states=states, commands=commands, potential=samples[:, 0],
+            clearance=samples[:, 1], nearest=samples[:, 2].astype(np.int32),
+            yaw_rate=samples[:, 3], status=status, metrics=metrics, scenario=self.scenario,
         )
 
 
