@@ -68,6 +68,8 @@ _compiled = njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
 _allocating = njit(cache=True, error_model="numpy", nogil=True)
 
 _TWO_PI = 2.0 * math.pi
+_LN2 = math.log(2.0)
+_RESCALE = 1e100
 _BIG = 1e300
 _TINY = 1e-300
 
@@ -154,7 +156,10 @@ def potential_gradient(x, y, z, params, obstacles):
     sx = f * nx
     sy = f * ny
     sz = f * nz
+    # G = prod g_i, kept as G * 2**G_exp: the mantissa is renormalised whenever it leaves
+    # [1e-100, 1e100], so no number of obstacles or size of world over- or underflows it.
     G = 1.0
+    G_exp = 0
     for i in range(obstacles.shape[0]):
         ex = x - obstacles[i, 0]
         ey = y - obstacles[i, 1]
@@ -162,6 +167,9 @@ def potential_gradient(x, y, z, params, obstacles):
         rr = obstacles[i, 3]
         g = ex * ex + ey * ey + ez * ez - rr * rr
         G *= g
+        if G > _RESCALE or G < 1.0 / _RESCALE:  # rare (and taken for G <= 0, harmlessly)
+            G, e = math.frexp(G)
+            G_exp += e
         f = 2.0 / g
         sx += f * ex
         sy += f * ey
@@ -177,7 +185,7 @@ def potential_gradient(x, y, z, params, obstacles):
     direct = False
     V = 0.0
     scale = 0.0
-    if gamma < params[14] and _TINY < B < _BIG:
+    if G_exp == 0 and gamma < params[14] and _TINY < B < _BIG:
         D = _power(gamma, k, params[16]) + B
         Dk = _root(D, k, params[16])
         den = Dk * D  # D^(1 + 1/k) can over- or underflow even when B does not
@@ -186,28 +194,20 @@ def potential_gradient(x, y, z, params, obstacles):
             V = gamma / Dk
             scale = B / den
     if not direct:
-        # A product over- or underflowed: the same quantities through logarithms.
-        V, scale = _log_form(x, y, z, gamma, H, b0, k, obstacles)
+        # A product would over- or underflow: the same quantities through logarithms.
+        if G > 0.0 and b0 > 0.0:
+            log_B = math.log(H) + math.log(G) + G_exp * _LN2 + math.log(b0)
+        else:
+            log_B = math.nan  # outside free space: the field is not defined
+        V, scale = _log_form(gamma, log_B, k)
     c = gamma / k
     return (V, scale * (2.0 * dx - c * sx), scale * (2.0 * dy - c * sy),
             scale * (2.0 * dz - c * sz))
 
 
 @_compiled
-def _log_form(x, y, z, gamma, H, b0, k, obstacles):
-    """``(V, B D^(-1/k-1))`` from logarithms, for when the direct products over- or underflow.
-
-    It recomputes the ``g_i`` rather than taking ``log g_i`` in the main pass: that keeps
-    ``m`` logarithms per evaluation off the hot path, which needs them only in this rare case.
-    """
-    log_B = math.log(H) + math.log(b0) if b0 > 0.0 else math.nan
-    for i in range(obstacles.shape[0]):
-        ex = x - obstacles[i, 0]
-        ey = y - obstacles[i, 1]
-        ez = z - obstacles[i, 2]
-        rr = obstacles[i, 3]
-        g = ex * ex + ey * ey + ez * ez - rr * rr
-        log_B += math.log(g) if g > 0.0 else math.nan
+def _log_form(gamma, log_B, k):
+    """``(V, B D^(-1/k-1))`` from ``log B``, for when the direct products over- or underflow."""
     if gamma == 0.0:
         return 0.0, math.exp(-log_B / k)
     log_gk = k * math.log(gamma)
