@@ -57,6 +57,15 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _plane(text: str):
+    from ._field_figure import Plane  # Matplotlib only when a figure is wanted
+
+    try:
+        return Plane.parse(text)
+    except DipolarNavError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="dipolarnav", description=_DESCRIPTION,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -93,6 +102,43 @@ def build_parser() -> argparse.ArgumentParser:
                      help="show a progress bar on stderr (default: on a terminal, for runs of "
                           "more than 50 000 steps)")
     run.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    anim = run.add_argument_group("animation")
+    anim.add_argument("--animate", metavar="FILE", type=Path,
+                      help="also render the flight in 3D (vehicle glyph with its attitude, path "
+                           "so far, time) to FILE.gif, or FILE.mp4 when ffmpeg is on PATH")
+    anim.add_argument("--fps", metavar="N", type=_positive_float, default=20.0,
+                      help="frames per second of the animation (default 20)")
+    anim.add_argument("--animation-length", metavar="SECONDS", type=_positive_float, default=10.0,
+                      help="length of the animation (default 10 s; fps x length frames)")
+    anim.add_argument("--animation-timing", choices=("path", "time"), default="path",
+                      help="space the frames evenly along the path (default: the vehicle moves "
+                           "at a steady pace on screen) or evenly in simulated time")
+
+    fld = sub.add_parser(
+        "field", help="draw level sets of V and streamlines of -grad V on a plane",
+        description=(
+            "Draw the dipolar navigation function of a scenario on an axis-aligned plane: "
+            "filled level sets of V, streamlines of the in-plane part of -grad V (direction "
+            "only), the sections of the obstacles (and grown by the vehicle radius) and of the "
+            "workspace boundary, the goal and the in-plane part of the dipole axis n."))
+    fld.add_argument("scenario", metavar="SCENARIO",
+                     help=f"built-in scenario ({', '.join(scenarios.NAMES)}) or a .toml file")
+    fld.add_argument("--plane", metavar="AXIS=VALUE", type=_plane, default=None,
+                     help="the plane, such as z=0, x=5 or y=-3.5 (default: z through the goal)")
+    fld.add_argument("--out", metavar="FILE", type=Path, default=None,
+                     help="image file, .png (or .pdf, .svg) (default: "
+                          "dipolarnav-out/<scenario name>/field-<plane>.png)")
+    fld.add_argument("--resolution", metavar="N", type=_positive_int, default=200,
+                     help="grid points along each side (default 200)")
+    fld.add_argument("--levels", metavar="N", type=_positive_int, default=14,
+                     help="number of level sets (default 14: round values, some fixed, the "
+                          "rest spaced by area)")
+    fld.add_argument("--extent", metavar=("A_MIN", "A_MAX", "B_MIN", "B_MAX"), type=float,
+                     nargs=4, default=None,
+                     help="window on the plane along its two axes (x, y for z=...; x, z for "
+                          "y=...; y, z for x=...) (default: the section of the workspace)")
+    fld.add_argument("--dpi", metavar="N", type=_positive_int, default=110,
+                     help="resolution of the image (default 110)")
 
     show = sub.add_parser("scenario", help="print a built-in scenario as a TOML file",
                           description="Print a built-in scenario in the TOML scenario format, "
@@ -154,6 +200,13 @@ def _run(args: argparse.Namespace) -> int:
         probe.unlink()
     except OSError as err:
         raise DipolarNavError(f"--out {out}: cannot write there ({err.strerror})") from None
+    if args.animate is not None:
+        from ._animation import check_animation_path  # Matplotlib only when wanted
+
+        try:
+            check_animation_path(args.animate)
+        except DipolarNavError as err:
+            raise DipolarNavError(f"--animate {err}") from None
     progress = False if args.quiet and args.progress is None else args.progress
     traj = simulate(scenario, record_every=args.record_every,
                     locate_switches=not args.no_locate_switches, progress=progress)
@@ -168,12 +221,55 @@ def _run(args: argparse.Namespace) -> int:
             wrote += [p.name for p in save_figures(traj, out).values()]
     except OSError as err:
         raise DipolarNavError(f"--out {out}: cannot write the results ({err.strerror})") from None
+    if args.animate is not None:
+        from ._animation import animate
+
+        try:
+            animate(traj, args.animate, fps=args.fps, length=args.animation_length,
+                    timing=args.animation_timing, progress=progress)
+        except DipolarNavError as err:
+            raise DipolarNavError(f"--animate {err}") from None
     if not args.quiet:
         print(_summary(traj, out, wrote))
+        if args.animate is not None:
+            print(f"  wrote the animation {args.animate} "
+                  f"({max(2, round(args.fps * args.animation_length))} frames at {args.fps:g} fps)")
     if not traj.trusted:
         print(f"dipolarnav: warning: Lyapunov check {traj.metrics['lyapunov_check']}; "
               f"the result is a numerical artefact (exit code 1)", file=sys.stderr)
     return EXIT_OK if traj.success else EXIT_NOT_REACHED
+
+
+def _field(args: argparse.Namespace) -> int:
+    from ._field_figure import Plane, field_figure  # Matplotlib only when a figure is wanted
+
+    scenario = _load(args.scenario)
+    plane = args.plane if args.plane is not None else Plane("z", float(scenario.goal.position[2]))
+    try:
+        plane.check(scenario)
+    except DipolarNavError as err:
+        raise DipolarNavError(f"--plane {plane}: {err}") from None
+    if args.extent is not None:
+        e = args.extent
+        if not all(math.isfinite(v) for v in e) or e[0] >= e[1] or e[2] >= e[3]:
+            raise DipolarNavError(f"--extent {' '.join(f'{v:g}' for v in e)}: must be finite "
+                                  f"with A_MIN < A_MAX and B_MIN < B_MAX")
+    out = args.out
+    if out is None:
+        out = Path("dipolarnav-out") / _folder_name(scenario.name) / f"field-{plane.axis}{plane.offset:g}.png"
+    fig = field_figure(scenario, plane, resolution=max(args.resolution, 3), levels=args.levels,
+                       extent=args.extent)
+    ext = out.suffix.lower().lstrip(".")
+    if ext not in fig.canvas.get_supported_filetypes():
+        raise DipolarNavError(f"--out {out}: unknown image format {ext or '(no extension)'!r} "
+                              f"(use .png, .pdf or .svg)")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out, dpi=args.dpi)
+    except OSError as err:
+        raise DipolarNavError(f"--out {out}: cannot write the figure ({err.strerror})") from None
+    print(out)
+    return EXIT_OK
 
 
 def _folder_name(name: str) -> str:
@@ -192,6 +288,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _run(args)
+        if args.command == "field":
+            return _field(args)
         if args.command == "scenario":
             sys.stdout.write(scenario_to_toml(scenarios.by_name(args.name)))
             return EXIT_OK

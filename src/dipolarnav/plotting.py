@@ -2,6 +2,8 @@
 
 Each function returns a :class:`matplotlib.figure.Figure`; :func:`save_figures` writes the
 three standard ones (``trajectory.png``, ``rates.png``, ``potential.png``).
+:func:`field_figure` draws the field on a plane (level sets of ``V``, streamlines of
+``-grad V``) and :func:`animate` writes a GIF or MP4 of a flight.
 
 Examples
 --------
@@ -20,10 +22,15 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from ._animation import ANIMATION_FORMATS, TIMINGS, aircraft_glyph, animate, check_animation_path, frame_times
+from ._field_figure import ANCHOR_LEVELS, FieldSlice, Plane, default_levels, field_figure, field_slice
 from ._trajectory import Trajectory
 from .kinematics import heading
 
-__all__ = ["trajectory_figure", "rates_figure", "potential_figure", "save_figures", "VIEWS"]
+__all__ = ["trajectory_figure", "rates_figure", "potential_figure", "save_figures", "VIEWS",
+           "Plane", "FieldSlice", "field_slice", "field_figure", "default_levels", "ANCHOR_LEVELS",
+           "animate", "frame_times", "aircraft_glyph", "check_animation_path", "ANIMATION_FORMATS",
+           "TIMINGS"]
 
 #: The three viewpoints (elevation, azimuth in degrees) of the paper's figures 3-5.
 VIEWS = ((25.0, -60.0), (90.0, -90.0), (0.0, -90.0))
