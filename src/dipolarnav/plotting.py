@@ -128,7 +128,7 @@ def trajectory_figure(traj: Trajectory, *, views=VIEWS, show_workspace: bool = F
         ax.set_title(f"{name}, {'whole world' if i == 0 else 'zoomed on the path'}", fontsize=10)
         if i == 0:
             ax.legend(loc="upper left", fontsize=8)
-    fig.suptitle(f"{sc.name}: {traj.message}", fontsize=10)
+    fig.suptitle(f"{_label(sc)}: {traj.message}", fontsize=10)
     return fig
 
 
@@ -146,7 +146,7 @@ def rates_figure(traj: Trajectory) -> Figure:
         ax.axhline(0.0, color="0.5", lw=0.5)
         ax.set_ylabel("rate [rad/s]")
         ax.grid(alpha=0.3)
-    axes[0].set_title(f"{traj.scenario.name}: body yaw rate and Euler-angle rates")
+    axes[0].set_title(f"{_label(traj.scenario)}: body yaw rate and Euler-angle rates")
     axes[0].legend(fontsize=8)
     axes[1].set_yscale("symlog", linthresh=1e-4)
     axes[1].set_title("the same on a symmetric log scale (linear within 1e-4)", fontsize=10)
@@ -162,7 +162,7 @@ def potential_figure(traj: Trajectory) -> Figure:
     ax1.semilogy(traj.t, V, color="C0")
     ax1.set_ylabel("V")
     inc = traj.metrics["max_potential_increase"]
-    ax1.set_title(f"{traj.scenario.name}: potential (largest step-to-step increase {inc:.3g})")
+    ax1.set_title(f"{_label(traj.scenario)}: potential (largest step-to-step increase {inc:.3g})")
     ax1.grid(alpha=0.3, which="both")
     ax2.plot(traj.t, traj.clearance, color="C1")
     ax2.axhline(0.0, color="C3", lw=0.8)
@@ -191,3 +191,10 @@ def save_figures(traj: Trajectory, out_dir: str | Path, *, dpi: int = 110) -> di
         fig.savefig(path, dpi=dpi)
         paths[name] = path
     return paths
+
+
+def _label(scenario) -> str:
+    """The scenario's name, and the field when it is not the paper's dipolar one."""
+    if scenario.field_kind == "dipolar":
+        return scenario.name
+    return f"{scenario.name} ({scenario.field_kind} field)"
