@@ -16,6 +16,7 @@ from . import kinematics, scenarios
 from ._controller import DipolarController
 from ._errors import DipolarNavError, FreeSpaceError, ScenarioError
 from ._field import DipolarField
+from ._run_folder import load_run
 from ._scenario import Scenario
 from ._scenario_file import load_scenario, scenario_to_toml
 from ._simulate import simulate
@@ -38,6 +39,7 @@ __all__ = [
     "Trajectory",
     "World",
     "kinematics",
+    "load_run",
     "load_scenario",
     "scenario_to_toml",
     "scenarios",

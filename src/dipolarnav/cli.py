@@ -13,6 +13,7 @@ from pathlib import Path
 
 from . import __version__, scenarios
 from ._errors import DipolarNavError
+from ._run_folder import load_run
 from ._scenario import Scenario
 from ._scenario_file import load_scenario, scenario_to_toml
 from ._simulate import simulate
@@ -21,6 +22,7 @@ from ._trajectory import Trajectory
 EXIT_OK = 0
 EXIT_NOT_REACHED = 1
 EXIT_BAD_INPUT = 2
+VIEWER_FILE = "viewer.html"
 
 _DESCRIPTION = """\
 Dipolar navigation of a 3D nonholonomic (aircraft-like) vehicle: the dipolar navigation
@@ -73,7 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
             "  scenario.toml   the scenario as run (with the overrides applied)\n"
             "  trajectory.png  the 3D path from three viewpoints (paper figs. 3-5)\n"
             "  rates.png       body yaw rate r against the Euler rates (paper fig. 6)\n"
-            "  potential.png   V and the clearance over time"),
+            "  potential.png   V and the clearance over time\n"
+            "  viewer.html     with --html: the interactive 3D viewer (see 'dipolarnav view')"),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     run.add_argument("scenario", metavar="SCENARIO",
                      help=f"built-in scenario ({', '.join(scenarios.NAMES)}) or a .toml file")
@@ -93,6 +96,20 @@ def build_parser() -> argparse.ArgumentParser:
                      help="show a progress bar on stderr (default: on a terminal, for runs of "
                           "more than 50 000 steps)")
     run.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    run.add_argument("--html", action="store_true",
+                     help="also write viewer.html, the interactive 3D viewer of the run")
+
+    view = sub.add_parser(
+        "view", help="write the interactive 3D viewer (HTML) of a finished run",
+        description=(
+            "Rebuild a finished run from its output folder (trajectory.csv, summary.json, "
+            "scenario.toml, as 'dipolarnav run' writes them) and write one self-contained HTML "
+            "file: the 3D path, obstacles, workspace boundary, start and goal, attitude glyphs, "
+            "a time slider moving the vehicle, and V, clearance, u and the rates over time. It "
+            "opens offline (Plotly's JavaScript is embedded)."))
+    view.add_argument("directory", metavar="DIR", type=Path, help="output folder of a run")
+    view.add_argument("--out", metavar="FILE", type=Path, default=None,
+                      help="the HTML file to write (default: DIR/viewer.html)")
 
     show = sub.add_parser("scenario", help="print a built-in scenario as a TOML file",
                           description="Print a built-in scenario in the TOML scenario format, "
@@ -166,6 +183,10 @@ def _run(args: argparse.Namespace) -> int:
             from .plotting import save_figures  # Matplotlib only when figures are wanted
 
             wrote += [p.name for p in save_figures(traj, out).values()]
+        if args.html:
+            from .viewer import write_html  # Plotly only when the viewer is wanted
+
+            wrote.append(write_html(traj, out / VIEWER_FILE).name)
     except OSError as err:
         raise DipolarNavError(f"--out {out}: cannot write the results ({err.strerror})") from None
     if not args.quiet:
@@ -174,6 +195,19 @@ def _run(args: argparse.Namespace) -> int:
         print(f"dipolarnav: warning: Lyapunov check {traj.metrics['lyapunov_check']}; "
               f"the result is a numerical artefact (exit code 1)", file=sys.stderr)
     return EXIT_OK if traj.success else EXIT_NOT_REACHED
+
+
+def _view(args: argparse.Namespace) -> int:
+    from .viewer import write_html  # Plotly only when the viewer is wanted
+
+    traj = load_run(args.directory)
+    target = args.out if args.out is not None else args.directory / VIEWER_FILE
+    try:
+        path = write_html(traj, target)
+    except OSError as err:
+        raise DipolarNavError(f"--out {target}: cannot write there ({err.strerror})") from None
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, opens offline in a browser)")
+    return EXIT_OK
 
 
 def _folder_name(name: str) -> str:
@@ -192,6 +226,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _run(args)
+        if args.command == "view":
+            return _view(args)
         if args.command == "scenario":
             sys.stdout.write(scenario_to_toml(scenarios.by_name(args.name)))
             return EXIT_OK
