@@ -244,21 +244,26 @@ def _glyph_size(traj: Trajectory, scenario: Scenario) -> float:
     return max(0.045 * span, 2.0 * scenario.vehicle_radius, 1e-3 * scenario.world.radius)
 
 
-def _on_screen(points) -> dict[str, np.ndarray]:
-    """NED points as the scene's coordinates: east, north, down (the last axis drawn reversed)."""
+def _on_screen(points, *, as_lists: bool = False) -> dict:
+    """NED points as the scene's coordinates: east, north, down (the last axis drawn reversed).
+
+    ``as_lists`` gives plain lists (not typed arrays) for the traces the page's script moves.
+    """
     p = np.asarray(points, dtype=float).reshape(-1, 3)
-    return {"x": p[:, 1], "y": p[:, 0], "z": p[:, 2]}
+    xyz = {"x": p[:, 1], "y": p[:, 0], "z": p[:, 2]}
+    return {k: v.tolist() for k, v in xyz.items()} if as_lists else xyz
 
 
 _NED_HOVER = "x %{y:.4g}, y %{x:.4g}, z %{z:.4g}"
 
 
-def _glyph_mesh(vertices: np.ndarray, name: str, colors=_FACE_COLORS, **kwargs) -> go.Mesh3d:
+def _glyph_mesh(vertices: np.ndarray, name: str, colors=_FACE_COLORS, as_lists: bool = False,
+                **kwargs) -> go.Mesh3d:
     """One Mesh3d trace of one or more glyphs, ``vertices`` of shape (m, 6, 3)."""
     m = len(vertices)
     nv = len(GLYPH_VERTICES)
     faces = (GLYPH_FACES[None] + nv * np.arange(m)[:, None, None]).reshape(-1, 3)
-    return go.Mesh3d(**_on_screen(vertices), i=faces[:, 0], j=faces[:, 1],
+    return go.Mesh3d(**_on_screen(vertices, as_lists=as_lists), i=faces[:, 0], j=faces[:, 1],
                      k=faces[:, 2], facecolor=list(colors) * m, flatshading=True,
                      lighting=dict(ambient=0.7, diffuse=0.5, specular=0.1), name=name,
                      showlegend=True, **kwargs)
@@ -360,8 +365,8 @@ def scene_figure(traj: Trajectory, scenario: Scenario | None = None, *, max_samp
     first = finite[0] if len(finite) else 0
     fig.add_trace(_glyph_mesh(aircraft_glyph(p[first], traj.attitudes[first],
                                              VEHICLE_SCALE * size)[None], "vehicle",
-                              colors=_VEHICLE_COLORS, hoverinfo="name"))
-    fig.add_trace(go.Scatter3d(**_on_screen(p[first]), mode="markers",
+                              colors=_VEHICLE_COLORS, as_lists=True, hoverinfo="name"))
+    fig.add_trace(go.Scatter3d(**_on_screen(p[first], as_lists=True), mode="markers",
                                marker=dict(size=5, color="#ffd400",
                                            line=dict(color="black", width=1)),
                                name="vehicle position", showlegend=False, hoverinfo="skip"))
@@ -386,9 +391,10 @@ def scene_figure(traj: Trajectory, scenario: Scenario | None = None, *, max_samp
             camera=dict(up=dict(x=0, y=0, z=1), eye=dict(x=-0.5, y=1.8, z=0.7)),
         ),
         uirevision="dipolarnav", margin=dict(l=0, r=0, t=30, b=0),
-        legend=dict(x=0.01, y=0.99, bgcolor="rgba(255,255,255,0.7)"),
-        updatemenus=[dict(type="buttons", direction="left", x=0.99, xanchor="right", y=1.0,
-                          yanchor="bottom", showactive=True, active=0 if view == "path" else 1,
+        legend=dict(orientation="h", x=0.0, y=0.0, yanchor="bottom", font=dict(size=11),
+                    bgcolor="rgba(255,255,255,0.7)"),
+        updatemenus=[dict(type="buttons", direction="left", x=0.0, xanchor="left", y=1.0,
+                          yanchor="top", showactive=True, active=0 if view == "path" else 1,
                           buttons=[dict(label="zoom on path", method="relayout",
                                         args=[ranges(boxes["path"])]),
                                    dict(label="whole workspace", method="relayout",
@@ -460,7 +466,7 @@ def _rounded(values: np.ndarray, decimals: int) -> list:
 def _frames(traj: Trajectory, scenario: Scenario, keep: np.ndarray) -> dict:
     """What the page's script needs per slider position: glyph vertices and the readout."""
     size = VEHICLE_SCALE * _glyph_size(traj, scenario)
-    decimals = max(0, 4 - math.ceil(math.log10(max(scenario.world.radius, 1e-12))))
+    decimals = max(0, 6 - math.ceil(math.log10(max(scenario.world.radius, 1e-12))))
     p, a = traj.positions[keep], traj.attitudes[keep]
     glyph = aircraft_glyph(p, a, size)  # (n, 6, 3), NED
     c = traj.commands[keep]
