@@ -17,6 +17,7 @@ from ._batch import BatchResult, simulate_batch
 from ._controller import DipolarController
 from ._errors import DipolarNavError, FreeSpaceError, ScenarioError
 from ._field import ClassicField, DipolarField
+from ._run_folder import load_run
 from ._scenario import Scenario
 from ._scenario_file import load_scenario, scenario_to_toml
 from ._simulate import simulate
@@ -41,6 +42,7 @@ __all__ = [
     "Trajectory",
     "World",
     "kinematics",
+    "load_run",
     "load_scenario",
     "scenario_to_toml",
     "scenarios",
