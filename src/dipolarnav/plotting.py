@@ -71,7 +71,8 @@ def trajectory_figure(traj: Trajectory, *, views=VIEWS, show_workspace: bool = F
 
     The first panel shows the whole world (every obstacle, numbered); the others are zoomed
     on the path and the obstacles near it. Arrows give the start, goal and final headings.
-    The frame is NED (z down); the z axis is drawn inverted so that "up" is up.
+    The frame is NED (z down); the z and y axes are drawn inverted so that "up" is up and the
+    picture is not mirrored (seen from above, east lies clockwise of north).
 
     Parameters
     ----------
@@ -111,9 +112,12 @@ def trajectory_figure(traj: Trajectory, *, views=VIEWS, show_workspace: bool = F
         if np.all(np.isfinite(hf)):
             ax.quiver(*p[-1], *hf, color="k", lw=1.2, arrow_length_ratio=0.3)
             ax.plot([], [], color="k", lw=1.2, label="final heading")
+        # NED is right-handed with z down: draw z inverted so that up is up, and y (east)
+        # inverted too. Two flipped axes are a rotation; one alone would mirror the picture
+        # (east on the wrong side of north seen from above, turns drawn the wrong way).
         ax.set_xlim(mid[0] - half, mid[0] + half)
-        ax.set_ylim(mid[1] - half, mid[1] + half)
-        ax.set_zlim(mid[2] + half, mid[2] - half)  # NED: z down, drawn inverted
+        ax.set_ylim(mid[1] + half, mid[1] - half)
+        ax.set_zlim(mid[2] + half, mid[2] - half)
         ax.set_box_aspect((1, 1, 1))
         ax.set_xlabel("x (north)")
         ax.set_ylabel("y (east)")
