@@ -211,8 +211,9 @@ def animate(traj: Trajectory, path: str | Path, *, fps: float = 20.0, length: fl
     ax.add_collection3d(port)
     ax.add_collection3d(starboard)
     ax.set_xlim(mid[0] - half, mid[0] + half)
-    ax.set_ylim(mid[1] - half, mid[1] + half)
-    ax.set_zlim(mid[2] + half, mid[2] - half)  # NED: z down, drawn inverted
+    # NED, z down: z and y both drawn inverted (a rotation; z alone would mirror the picture).
+    ax.set_ylim(mid[1] + half, mid[1] - half)
+    ax.set_zlim(mid[2] + half, mid[2] - half)
     ax.set_box_aspect((1, 1, 1), zoom=1.12)
     ax.view_init(elev=elevation, azim=azimuth)
     ax.set_xlabel("x (north)", fontsize=7, labelpad=-6)
