@@ -1,7 +1,8 @@
 """Speed of the compiled closed loop, measured side by side with its baselines in one run.
 
     python benchmarks/bench.py            # everything, a few minutes on 2 cores
-    python benchmarks/bench.py --quick    # fewer repeats and smaller sizes (a smoke run)
+    python benchmarks/bench.py --quick    # fewer repeats and smaller sizes
+    python benchmarks/bench.py --smoke    # tiny sizes, one repeat: checks that it all runs
     python benchmarks/bench.py --json results.json
 
 Every number is the median of repeated runs in this process (or in fresh processes for the
@@ -204,18 +205,19 @@ _MEMORY = r"""
 import json, resource, sys
 import numpy as np
 import dipolarnav as dn
-what = sys.argv[1]
+what, size = sys.argv[1], float(sys.argv[2])
 sc = dn.scenarios.paper()
 dn.simulate(sc.replace(duration=1.0))
 dn.simulate_batch(sc.replace(duration=0.1), starts=np.tile(sc.start.state, (2, 1)))
 before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 if what == "trajectory":
-    traj = dn.simulate(sc.replace(duration=10_000.0, position_tolerance=1e-12, stall_window=0.0))
+    traj = dn.simulate(sc.replace(duration=10_000.0 * size, position_tolerance=1e-12,
+                                  stall_window=0.0))
     arrays = sum(a.nbytes for a in (traj.t, traj.states, traj.commands, traj.nearest))
     arrays += 3 * traj.potential.size * 8   # potential, clearance, yaw rate
     rows = len(traj.t)
 else:
-    n = 10_000
+    n = int(10_000 * size)
     starts = np.tile(sc.start.state, (n, 1))
     starts[:, 2] += np.linspace(0.0, 5.0, n)
     batch = dn.simulate_batch(sc.replace(duration=2.0), starts=starts)
@@ -226,9 +228,10 @@ print(json.dumps({"rows": rows, "arrays_mb": arrays / 2**20, "rss_before_mb": be
 """
 
 
-def memory() -> dict:
-    return {what: json.loads(subprocess.run([sys.executable, "-c", _MEMORY, what], check=True,
-                                            capture_output=True, text=True).stdout)
+def memory(smoke: bool = False) -> dict:
+    scale = "0.01" if smoke else "1"
+    return {what: json.loads(subprocess.run([sys.executable, "-c", _MEMORY, what, scale],
+                                            check=True, capture_output=True, text=True).stdout)
             for what in ("trajectory", "batch")}
 
 
@@ -249,11 +252,14 @@ def machine() -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats, smaller sizes")
+    parser.add_argument("--smoke", action="store_true",
+                        help="tiny sizes and one repeat: that everything runs (the test suite)")
     parser.add_argument("--json", type=Path, help="also write the numbers as JSON")
     args = parser.parse_args()
-    q = args.quick
-    repeats = 3 if q else 7
-    steps = 20_000 if q else 100_000
+    q = args.quick or args.smoke
+    smoke = args.smoke
+    repeats = 1 if smoke else 3 if q else 7
+    steps = 2_000 if smoke else 20_000 if q else 100_000
     results: dict = {"machine": machine()}
     rows: list[tuple[str, str, str]] = []
 
@@ -286,14 +292,14 @@ def main() -> None:
                      f"{results['per_step']['end_state_difference_vs_c']:.1e}", "max difference"))
 
     log("NumPy reference ...")
-    n_ref = 100 if q else 300
+    n_ref = 20 if smoke else 100 if q else 300
     ref = median_time(lambda: reference_states(spec, n_ref), 3) / n_ref
     results["per_step"]["numpy_reference"] = ref
     rows.append(("NumPy reference (the oracle)", f"{ref * 1e6:.0f} us/step",
                  f"compiled is {ref / plain:.0f}x faster"))
 
     log("solve_ivp RK45 rtol 1e-6 on the paper's run ...")
-    ivp = solve_ivp_runs(3 if q else 5)
+    ivp = solve_ivp_runs(1 if smoke else 3 if q else 5)
     results["solve_ivp"] = ivp
     for name, label in (("numpy_rhs", "NumPy law"), ("compiled_rhs", "compiled law")):
         r = ivp[name]
@@ -304,7 +310,7 @@ def main() -> None:
                      f"{r['position_difference']:.1e}"))
 
     log("simulate_batch, 1 vs 2 threads ...")
-    batch = batch_runs(200 if q else 1000, 3)
+    batch = batch_runs(20 if smoke else 200 if q else 1000, 1 if smoke else 3)
     results["batch"] = batch
     rows.append((f"simulate_batch {batch['vehicles']} x {batch['steps_each']} steps, 1 thread",
                  f"{batch['seconds_1']:.2f} s", ""))
@@ -313,7 +319,7 @@ def main() -> None:
 
     log("cost against the number of obstacles ...")
     ms = (0, 3, 10, 30, 100, 1000)
-    scale = scaling(ms, 5_000 if q else 20_000, repeats)
+    scale = scaling(ms, 500 if smoke else 5_000 if q else 20_000, repeats)
     results["scaling"] = {str(m): v for m, v in scale.items()}
     base = scale[0]["plain"]
     slope = (scale[1000]["plain"] - scale[100]["plain"]) / 900
@@ -325,7 +331,7 @@ def main() -> None:
                  f"t(1000)/t(100) = {scale[1000]['plain'] / scale[100]['plain']:.1f}"))
 
     log("start-up in new processes ...")
-    start = startup(3)
+    start = startup(1 if smoke else 3)
     results["startup"] = start
     rows.append(("`dipolarnav run paper`, figures included, new process",
                  f"{start['cli_total']:.2f} s",
@@ -333,7 +339,7 @@ def main() -> None:
                  f"simulation {start['simulation']:.2f}, figures {start['figures']:.2f} s"))
 
     log("memory ...")
-    mem = memory()
+    mem = memory(smoke)
     results["memory"] = mem
     tr, bt = mem["trajectory"], mem["batch"]
     rows.append((f"recording {tr['rows']:,} steps", f"+{tr['growth_mb']:.0f} MB peak RSS",
@@ -343,7 +349,8 @@ def main() -> None:
 
     width = max(len(r[0]) for r in rows)
     width2 = max(len(r[1]) for r in rows)
-    print(f"dipolarnav benchmark ({'quick' if q else 'full'}): {results['machine']}")
+    mode = 'smoke' if smoke else 'quick' if q else 'full'
+    print(f"dipolarnav benchmark ({mode}): {results['machine']}")
     print(f"{'what':<{width}}  {'measured':<{width2}}  ratio / note")
     for a, b, c_ in rows:
         print(f"{a:<{width}}  {b:<{width2}}  {c_}")
