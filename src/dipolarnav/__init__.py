@@ -14,6 +14,7 @@ Examples
 
 from . import kinematics, scenarios
 from ._controller import DipolarController
+from ._critical import CriticalPoint, CriticalPointSearch, KSearch, critical_points, find_k
 from ._errors import DipolarNavError, FreeSpaceError, ScenarioError
 from ._field import DipolarField
 from ._scenario import Scenario
@@ -26,10 +27,13 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Clearance",
+    "CriticalPoint",
+    "CriticalPointSearch",
     "DipolarController",
     "DipolarField",
     "DipolarNavError",
     "FreeSpaceError",
+    "KSearch",
     "Pose",
     "Scenario",
     "ScenarioError",
@@ -37,6 +41,8 @@ __all__ = [
     "Status",
     "Trajectory",
     "World",
+    "critical_points",
+    "find_k",
     "kinematics",
     "load_scenario",
     "scenario_to_toml",

@@ -6,12 +6,14 @@ It only parses arguments, calls the library and reports; it adds no mathematics.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import re
 import sys
 from pathlib import Path
 
 from . import __version__, scenarios
+from ._critical import DEFAULT_K_GRID, critical_points, find_k
 from ._errors import DipolarNavError
 from ._scenario import Scenario
 from ._scenario_file import load_scenario, scenario_to_toml
@@ -57,6 +59,27 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
+    return value
+
+
+def _k_list(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if not values or not all(math.isfinite(v) and v > 0 for v in values):
+        raise argparse.ArgumentTypeError(
+            f"must be a comma-separated list of positive numbers, got {text!r}")
+    return values
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="dipolarnav", description=_DESCRIPTION,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -93,6 +116,40 @@ def build_parser() -> argparse.ArgumentParser:
                      help="show a progress bar on stderr (default: on a terminal, for runs of "
                           "more than 50 000 steps)")
     run.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+    check = sub.add_parser(
+        "check", help="search for spurious minima of V: is k large enough?",
+        description=(
+            "Search free space for the critical points of the scenario's potential V: Newton's "
+            "method with the analytic Hessian from many starts (seeded random points and shells "
+            "around each obstacle), each critical point classified by the Hessian's "
+            "eigenvalues. Prints every critical point found: the goal, spurious minima, "
+            "saddles. With --find-k, tries k over a grid (ascending) and reports the smallest "
+            "for which the goal is the only minimum found. A numerical search, not a proof.\n\n"
+            "exit codes: 0 the goal is the only minimum found (with --find-k: a k of the grid "
+            "was found); 1 spurious minima were found (with --find-k: no k of the grid "
+            "works); 2 bad input."),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    check.add_argument("scenario", metavar="SCENARIO",
+                       help=f"built-in scenario ({', '.join(scenarios.NAMES)}) or a .toml file")
+    check.add_argument("--find-k", action="store_true",
+                       help="find the smallest k of the grid for which the goal is the only "
+                            "minimum found")
+    check.add_argument("--k-grid", metavar="K1,K2,...", type=_k_list, default=None,
+                       help="the k values --find-k tries (default "
+                            f"{','.join(f'{k:g}' for k in DEFAULT_K_GRID)})")
+    check.add_argument("--starts", metavar="N", type=_positive_int, default=1000,
+                       help="random Newton starts per k (default 1000; structured starts "
+                            "around the obstacles come on top)")
+    check.add_argument("--seed", metavar="S", type=_non_negative_int, default=0,
+                       help="seed of the random starts (default 0)")
+    check.add_argument("--max-iterations", metavar="N", type=_positive_int, default=100,
+                       help="Newton iterations at most (default 100)")
+    check.add_argument("--json", metavar="FILE", type=Path, default=None,
+                       help="also write everything found as JSON to FILE")
+    check.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                       help="show a progress bar on stderr (default: on a terminal, for "
+                            "--find-k or at least 5000 starts)")
 
     show = sub.add_parser("scenario", help="print a built-in scenario as a TOML file",
                           description="Print a built-in scenario in the TOML scenario format, "
@@ -176,6 +233,39 @@ def _run(args: argparse.Namespace) -> int:
     return EXIT_OK if traj.success else EXIT_NOT_REACHED
 
 
+def _check(args: argparse.Namespace) -> int:
+    if args.k_grid is not None and not args.find_k:
+        raise DipolarNavError("--k-grid: only with --find-k")
+    scenario = _load(args.scenario)
+    if args.json is not None and not args.json.parent.is_dir():
+        raise DipolarNavError(f"--json {args.json}: no such folder {args.json.parent}")
+    options = dict(starts=args.starts, seed=args.seed, max_iterations=args.max_iterations,
+                   progress=args.progress)
+    if args.find_k:
+        search = find_k(scenario, grid=args.k_grid or DEFAULT_K_GRID, **options)
+        report = {"scenario": scenario.name, "find_k": search.to_dict()}
+        last = search.results[-1]
+        text = "\n".join([f"{scenario.name}: critical points for k = {last.field.k:g}",
+                          last.table(), "", "tried:"]
+                         + [f"  {r.summary()}" for r in search.results] + [search.summary()])
+        ok = search.k is not None
+    else:
+        found = critical_points(scenario.field(), **options)
+        report = {"scenario": scenario.name, "search": found.to_dict()}
+        text = f"{scenario.name}: critical points for k = {scenario.k:g}\n{found.table()}"
+        if not found.goal_is_only_minimum:
+            text += ("\nspurious minima found: a larger k may remove them "
+                     "(dipolarnav check SCENARIO --find-k)")
+        ok = found.goal_is_only_minimum
+    if args.json is not None:
+        try:
+            args.json.write_text(json.dumps(report, indent=2) + "\n")
+        except OSError as err:
+            raise DipolarNavError(f"--json {args.json}: cannot write it ({err.strerror})") from None
+    print(text)
+    return EXIT_OK if ok else EXIT_NOT_REACHED
+
+
 def _folder_name(name: str) -> str:
     """A scenario name made safe as one folder name (no separators, no leading dots)."""
     safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).lstrip(".")
@@ -192,6 +282,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _run(args)
+        if args.command == "check":
+            return _check(args)
         if args.command == "scenario":
             sys.stdout.write(scenario_to_toml(scenarios.by_name(args.name)))
             return EXIT_OK
