@@ -58,7 +58,7 @@ def test_paper_summary_in_docs_matches_a_fresh_run():
 
 MODULES = ["dipolarnav", "dipolarnav._world", "dipolarnav._field", "dipolarnav._controller",
            "dipolarnav.kinematics", "dipolarnav._simulate", "dipolarnav._trajectory",
-           "dipolarnav.scenarios", "dipolarnav.plotting"]
+           "dipolarnav.scenarios", "dipolarnav.plotting", "dipolarnav._critical"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -2,27 +2,37 @@ r"""Critical points of the dipolar navigation function: a numerical search for s
 
 The field has no spurious local minima only for ``k`` large enough (SPEC, "Known
 behaviour"); how large depends on the world. This module looks for the critical points of
-:math:`V` in free space with a safeguarded Newton method on :math:`\nabla V = 0` from many
+:math:`V` in free space with safeguarded Newton iterations on :math:`\nabla V = 0` from many
 starts, classifies each by the eigenvalues of the analytic Hessian, and tries ``k`` over a
 grid. It is a search, not a proof: a critical point that no start reaches is not found.
+
+Each start is run twice, vectorised over all starts at once: a *descent* run (the
+saddle-free Newton step, the Hessian's eigenvalues replaced by their magnitudes: a descent
+direction of :math:`V`, so it ends at a minimum) and a *Newton* run (Levenberg-Marquardt on
+:math:`|\nabla V|^2`, which is the Newton step when that lowers :math:`|\nabla V|`; it
+converges to critical points of any kind, saddles included). Steps are cut to a trust length
+and to half the clearance, so no iterate leaves free space.
 
 How a critical point is told from a numerically flat region
 -----------------------------------------------------------
 Far from the goal, for large ``k``, :math:`V` is within round-off of 1 and
-:math:`|\nabla V|` can be 1e-14 or less without the point being critical; the Hessian there
-is dominated by cancellation error, so Newton steps computed from it can be tiny too. So a
-point where Newton's step fell below ``1e-9 R`` is accepted only if
+:math:`|\nabla V|` can be 1e-14 or less without the point being critical (the gradient
+itself is accurate there: it is computed with its scale factored out). The Hessian there is
+dominated by cancellation error, so Newton steps computed from it can be tiny too. So a
+point where the Newton step fell below ``1e-9 R`` is accepted only if its gradient is small
+*relative to the gradient around it*: :math:`|\nabla V(p)|` at most ``1e-6`` times the mean of
+:math:`|\nabla V(p \pm \delta e_j)|` over six probes at
+:math:`\delta = \min(10^{-6} R, \text{clearance}/100)`. At a true critical point the probes
+see about :math:`|\nabla^2 V|\,\delta`, so the ratio is round-off small (1e-10 or less in
+practice); in a flat region the gradient changes on the scale of the world and the ratio is
+about 1. A Newton run that fails this is counted in ``rejected_flat`` and not reported; a
+descent run goes on along the normalised gradient (which stays accurate) until the Hessian
+predicts the gradient's change again.
 
-- its gradient is small *relative to the gradient around it*: :math:`|\nabla V(p)|` at most
-  ``1e-6`` times the mean of :math:`|\nabla V(p \pm \delta e_j)|` over six probes at
-  :math:`\delta = \min(10^{-4} R, \text{clearance}/10)`. At a true (non-degenerate) critical
-  point the probes see :math:`|\nabla^2 V|\,\delta`, so the ratio is round-off small; in a
-  flat region the gradient varies on the scale of the world and the ratio is about 1; and
-- the analytic Hessian agrees with the central differences of the gradient over the same
-  probes (relative Frobenius difference at most ``1e-3``); otherwise its eigenvalues are
-  noise and the point is reported as ``unresolved`` instead of being classified.
-
-Points that pass neither test are counted as ``rejected_flat`` and not reported.
+The analytic Hessian is then compared with central differences of the gradient over the
+same probes; the Frobenius norm of the difference bounds the eigenvalues' numerical error.
+A point with a non-zero eigenvalue smaller than twice that bound is reported as
+``unresolved`` instead of being classified.
 """
 
 from __future__ import annotations
@@ -52,8 +62,6 @@ STEP_TOLERANCE = 1e-9
 RELATIVE_GRADIENT_TOLERANCE = 1e-6
 #: Probes for those tests lie this far (times the workspace radius) from the point.
 PROBE_DISTANCE = 1e-6
-#: The analytic Hessian is trusted when it matches finite differences to this (relative).
-HESSIAN_TOLERANCE = 1e-3
 #: An eigenvalue is zero when its magnitude is at most this times the largest one's.
 ZERO_EIGENVALUE = 1e-6
 #: Two converged points closer than this times the workspace radius are the same point.
@@ -78,9 +86,10 @@ class CriticalPoint:
         scale-aware residual, see the module notes).
     eigenvalues : ndarray, shape (3,)
         Of the analytic Hessian, ascending.
-    hessian_mismatch : float
-        Relative Frobenius difference between the analytic Hessian and central differences
-        of the gradient.
+    hessian_error : float
+        Frobenius norm of the difference between the analytic Hessian and central
+        differences of the gradient: a bound on the eigenvalues' numerical error (an
+        eigenvalue smaller than twice this has no reliable sign).
     kind : str
         ``"minimum"`` (all eigenvalues positive), ``"saddle"`` (mixed signs),
         ``"maximum"`` (all negative), ``"degenerate"`` (an eigenvalue is zero relative to the
@@ -107,7 +116,7 @@ class CriticalPoint:
     gradient_norm: float
     relative_gradient: float
     eigenvalues: np.ndarray
-    hessian_mismatch: float
+    hessian_error: float
     kind: str
     index: int
     zero_eigenvalues: int
@@ -130,7 +139,7 @@ class CriticalPoint:
             "gradient_norm": float(self.gradient_norm),
             "relative_gradient": float(self.relative_gradient),
             "eigenvalues": [float(v) for v in self.eigenvalues],
-            "hessian_mismatch": float(self.hessian_mismatch),
+            "hessian_error": float(self.hessian_error),
             "kind": self.kind,
             "index": int(self.index),
             "zero_eigenvalues": int(self.zero_eigenvalues),
@@ -371,11 +380,16 @@ def critical_points(field: DipolarField, *, starts: int = 1000, seed: int = 0,
     Examples
     --------
     >>> import dipolarnav as dn
-    >>> world = dn.World(50.0, [dn.Sphere((-20, 6, 4), 8)])
-    >>> field = dn.DipolarField(world, dn.Pose(), vehicle_radius=1.0, k=1.0, eps=0.1)
+    >>> world = dn.World(50.0, [dn.Sphere((-20, 1.5, 1), 8)])
+    >>> field = dn.DipolarField(world, dn.Pose(), vehicle_radius=1.0, k=1.5, eps=0.1)
     >>> found = dn.critical_points(field, starts=200, seed=1)
-    >>> found.goal.kind, len(found.spurious_minima)
-    ('minimum', 1)
+    >>> found.goal.kind, [p.kind for p in found.spurious_minima]
+    ('minimum', ['minimum'])
+    >>> found.spurious_minima[0].position.round(2)
+    array([-21.94, -18.12, -12.08])
+    >>> larger_k = dn.DipolarField(world, dn.Pose(), vehicle_radius=1.0, k=2.0, eps=0.1)
+    >>> dn.critical_points(larger_k, starts=200, seed=1).goal_is_only_minimum
+    True
     """
     if not isinstance(field, DipolarField):
         raise TypeError(f"field must be a DipolarField, got {type(field).__name__}")
@@ -398,7 +412,7 @@ def critical_points(field: DipolarField, *, starts: int = 1000, seed: int = 0,
         bar.close(max_iterations)
 
     done = np.flatnonzero(state == _CONVERGED)
-    rel, mismatch, H = _verify(field, P[done])
+    rel, error, H = _verify(field, P[done])
 
     # Merge points that converged to the same place (the first start keeps the position).
     reps: list[int] = []
@@ -420,10 +434,10 @@ def critical_points(field: DipolarField, *, starts: int = 1000, seed: int = 0,
     points = []
     for i, j in enumerate(reps):
         lam = np.linalg.eigvalsh(H[j])
-        kind, index, zeros = _classify(lam, mismatch[j])
+        kind, index, zeros = _classify(lam, error[j])
         points.append(CriticalPoint(
             position=Q[i].copy(), value=float(values[i]), gradient_norm=float(np.linalg.norm(g[i])),
-            relative_gradient=float(rel[j]), eigenvalues=lam, hessian_mismatch=float(mismatch[j]),
+            relative_gradient=float(rel[j]), eigenvalues=lam, hessian_error=float(error[j]),
             kind=kind, index=index, zero_eigenvalues=zeros,
             is_goal=bool(np.linalg.norm(Q[i] - goal) <= MERGE_DISTANCE * R),
             clearance=float(clear[i]), hits=hits[i]))
@@ -555,7 +569,7 @@ def _newton_iterations(field: DipolarField, P: np.ndarray, descent: np.ndarray,
         # Converged? A tiny Newton step, checked against the gradient around the point.
         small = np.flatnonzero(ok & (length <= STEP_TOLERANCE * R))
         if small.size:
-            rel, mismatch, _ = _verify(field, X[small] + newton[small])
+            rel, _, _ = _verify(field, X[small] + newton[small])
             good = rel <= RELATIVE_GRADIENT_TOLERANCE
             P[idx[small[good]]] = X[small[good]] + newton[small[good]]
             state[idx[small[good]]] = _CONVERGED
@@ -611,7 +625,7 @@ def _newton_iterations(field: DipolarField, P: np.ndarray, descent: np.ndarray,
 
 
 def _verify(field: DipolarField, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Relative gradient, Hessian mismatch and analytic Hessian at candidate points."""
+    """Relative gradient, Hessian error estimate and analytic Hessian at candidate points."""
     if len(X) == 0:
         return np.zeros(0), np.zeros(0), np.zeros((0, 3, 3))
     world, r = field.world, field.vehicle_radius
@@ -631,16 +645,24 @@ def _verify(field: DipolarField, X: np.ndarray) -> tuple[np.ndarray, np.ndarray,
         rel = np.where(gnorm == 0, 0.0, gnorm / around)
         fd = np.swapaxes((gp - gm) / (2 * delta[:, None, None]), 1, 2)  # column j: dg / dx_j
         fd = 0.5 * (fd + np.swapaxes(fd, 1, 2))
-        mismatch = np.linalg.norm(H - fd, axis=(1, 2)) / np.linalg.norm(fd, axis=(1, 2))
+        error = np.linalg.norm(H - fd, axis=(1, 2))
     rel = np.where(np.isnan(rel), np.inf, rel)
-    mismatch = np.where(np.isfinite(mismatch), mismatch, np.inf)
-    return rel, mismatch, H
+    error = np.where(np.isfinite(error), error, np.inf)
+    return rel, error, H
 
 
-def _classify(lam: np.ndarray, mismatch: float) -> tuple[str, int, int]:
-    if not np.all(np.isfinite(lam)) or mismatch > HESSIAN_TOLERANCE:
+def _classify(lam: np.ndarray, error: float) -> tuple[str, int, int]:
+    """Kind, index and number of zero eigenvalues, from the eigenvalues and their error bound.
+
+    An eigenvalue is zero when it is at most ``ZERO_EIGENVALUE`` times the largest one; a
+    non-zero eigenvalue whose magnitude is within twice the error bound has no reliable
+    sign, and the point is ``unresolved``.
+    """
+    if not np.all(np.isfinite(lam)) or not np.isfinite(error):
         return "unresolved", 0, 0
     zero = np.abs(lam) <= ZERO_EIGENVALUE * np.abs(lam).max()
+    if np.any(~zero & (np.abs(lam) <= 2 * error)):
+        return "unresolved", int(np.count_nonzero(lam < -2 * error)), int(np.count_nonzero(zero))
     index = int(np.count_nonzero((lam < 0) & ~zero))
     zeros = int(np.count_nonzero(zero))
     if zeros:
@@ -698,7 +720,7 @@ def _structured_starts(field: DipolarField) -> np.ndarray:
     world, r = field.world, field.vehicle_radius
     goal = field.goal.position
     cube = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
-                     if (i, j, k) != (0, 0, 0)], dtype=float)
+                     if abs(i) + abs(j) + abs(k) in (1, 3)], dtype=float)  # faces and corners
     cube /= np.linalg.norm(cube, axis=1, keepdims=True)
     pts = [goal[None, :]]
     for o in world.obstacles:
@@ -706,7 +728,7 @@ def _structured_starts(field: DipolarField) -> np.ndarray:
         norm = np.linalg.norm(away)
         away = away / norm if norm > 0 else field.normal
         reach = o.radius + r
-        # A cone of directions around the far side, and all 26 cube directions.
+        # A cone of directions around the far side, and the 14 face and corner directions.
         side = np.cross(away, [1.0, 0.0, 0.0])
         if np.linalg.norm(side) < 1e-6:
             side = np.cross(away, [0.0, 1.0, 0.0])
@@ -718,7 +740,7 @@ def _structured_starts(field: DipolarField) -> np.ndarray:
                 d = away + tilt * (np.cos(a) * side + np.sin(a) * other)
                 cone.append(d / np.linalg.norm(d))
         dirs = np.concatenate([np.array(cone), cube])
-        for gap in (0.05, 0.25, 0.6, 1.2):
+        for gap in (0.05, 0.3, 1.0):
             pts.append(o.center + dirs * reach * (1 + gap))
         pts.append(o.center + away * reach * np.array([[2.0], [3.0]]))
     P = np.concatenate(pts)
