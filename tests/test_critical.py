@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,31 +16,21 @@ from hypothesis import given
 import dipolarnav as dn
 from dipolarnav import _critical
 
+ROOT = Path(__file__).resolve().parents[1]
 #: SPEC's k example (R = 50, one obstacle of radius 8 on the x axis behind the goal) with
 #: the rotational symmetry about the x axis broken: the obstacle is moved 1.8 units off the
 #: axis, so that the spurious minimum of small k is an isolated point instead of a circle.
-SPURIOUS_TOML = """\
-name = "spurious"
-description = "SPEC's k example, the obstacle moved just off the x axis"
-[world]
-radius = 50.0
-obstacles = [{center = [-20.0, 1.5, 1.0], radius = 8.0}]
-[start]
-position = [-35.0, -12.0, -8.0]
-[field]
-k = 1.5
-"""
+#: k = 1.5; the start is behind the obstacle, heading for the spurious minimum.
+SPURIOUS_EXAMPLE = ROOT / "examples" / "spurious_minimum.toml"
+SPURIOUS_TOML = SPURIOUS_EXAMPLE.read_text()
 #: Where that minimum is for k = 1.5 (found by this search; checked below independently).
 SPURIOUS_MINIMUM = np.array([-21.9433, -18.1203, -12.0802])
 
 
-def spurious_scenario(k: float = 1.5, tmp_path=None) -> dn.Scenario:
-    world = dn.World(50.0, [dn.Sphere((-20.0, 1.5, 1.0), 8.0)])
-    start = np.array([-35.0, -12.0, -8.0])
-    d = SPURIOUS_MINIMUM - start  # head for the spurious minimum
-    attitude = (0.0, np.arctan2(-d[2], np.hypot(d[0], d[1])), np.arctan2(d[1], d[0]))
-    return dn.Scenario(world=world, start=dn.Pose(start, attitude), k=k, duration=250.0,
-                       name="spurious")
+def spurious_scenario(k: float = 1.5) -> dn.Scenario:
+    scenario = dn.load_scenario(SPURIOUS_EXAMPLE).replace(k=k)
+    assert scenario.k == k and scenario.world.obstacles[0].center.tolist() == [-20.0, 1.5, 1.0]
+    return scenario
 
 
 def spec_field(k: float) -> dn.DipolarField:
@@ -327,7 +318,7 @@ def test_cli_check_reports_spurious_minimum_exit_1(spurious_toml, tmp_path):
     assert "1 spurious minimum" in proc.stdout and "--find-k" in proc.stdout
     assert proc.stderr == ""
     report = json.loads(out.read_text())
-    assert report["scenario"] == "spurious" and report["search"]["spurious_minima"] == 1
+    assert report["scenario"] == "spurious_minimum" and report["search"]["spurious_minima"] == 1
     (minimum,) = [p for p in report["search"]["points"] if p["kind"] == "minimum"
                   and not p["is_goal"]]
     np.testing.assert_allclose(minimum["position"], SPURIOUS_MINIMUM, atol=1e-3)
@@ -343,7 +334,8 @@ def test_cli_find_k_exit_0_and_the_k_found(spurious_toml, tmp_path):
     assert json.loads(out.read_text())["find_k"]["k"] == 2.0
     # ... and check at that k finds nothing but the goal and a saddle.
     fixed = tmp_path / "fixed.toml"
-    fixed.write_text(SPURIOUS_TOML.replace("k = 1.5", "k = 2.0"))
+    assert "\nk = 1.5\n" in SPURIOUS_TOML
+    fixed.write_text(SPURIOUS_TOML.replace("\nk = 1.5\n", "\nk = 2.0\n"))
     proc = cli("check", str(fixed), "--starts", "300", "--seed", "3")
     assert proc.returncode == 0, proc.stderr
     assert "0 spurious minima, 1 saddle " in proc.stdout

@@ -258,9 +258,9 @@ class CriticalPointSearch:
         goal = ("goal is a minimum" if self.goal is not None and self.goal.kind == "minimum"
                 else "goal NOT found as a minimum")
         return (f"k = {f.k:g}: {goal}; {', '.join(counts)} ({self.starts} starts, seed "
-                f"{self.seed}; converged: {self.descent_converged} descent and "
-                f"{self.newton_converged} Newton runs, {self.rejected_flat} rejected as "
-                f"numerically flat)")
+                f"{self.seed}; converged: {self.descent_converged}/{self.starts} descent and "
+                f"{self.newton_converged}/{self.starts} Newton runs, {self.rejected_flat} "
+                f"rejected as numerically flat)")
 
     def table(self) -> str:
         """The critical points as an aligned text table, after :meth:`summary`."""
@@ -346,14 +346,14 @@ def critical_points(field: DipolarField, *, starts: int = 1000, seed: int = 0,
                     ) -> CriticalPointSearch:
     r"""Search free space for the critical points of :math:`V` and classify them.
 
-    Newton's method on :math:`\nabla V = 0` with the analytic Hessian, run from all starts at
-    once (vectorised): ``starts`` seeded random points uniform in free space, plus the goal
-    and shells of points around each obstacle (densest on its far side from the goal, where
-    spurious minima form). Each step is :math:`-(\nabla^2 V)^{-1} \nabla V` through the
-    Hessian's eigendecomposition (near-zero eigenvalues floored), shortened to at most
-    ``R / 10`` and to half the clearance, so the iterate never leaves free space. Converged
-    points are tested against numerical flatness (see the module notes), merged when closer
-    than ``1e-5 R``, and classified by the Hessian's eigenvalues.
+    ``starts`` seeded random points uniform in free space, plus the goal and shells of
+    points around each obstacle (densest on its far side from the goal, where spurious
+    minima form), each run twice at once (vectorised): a descent run (saddle-free Newton
+    steps, ending at minima) and a Newton run (ending at critical points of any kind). See
+    the module notes for the steps and for how numerically flat regions are told apart.
+    Converged points closer than ``1e-5 R`` are merged, points of one degenerate critical
+    set (a circle, in a symmetric world) are merged into one entry, and each point is
+    classified by the eigenvalues of the analytic Hessian.
 
     Parameters
     ----------
