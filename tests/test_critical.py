@@ -253,6 +253,22 @@ def test_flat_points_with_tiny_newton_steps_are_told_apart():
         assert_critical_and_classified(field, point)
 
 
+def test_progress_bar_on_request(capsys):
+    dn.critical_points(spec_field(2.0), starts=50, seed=0, max_iterations=20, progress=True)
+    err = capsys.readouterr().err
+    assert "critical points, k = 2 [" in err and "100%" in err and "iterations/s" in err
+
+
+def test_unresolved_and_degenerate_points_without_negative_eigenvalue_may_be_minima():
+    def point(kind, index):
+        return _critical.CriticalPoint(np.ones(3), 0.5, 0.0, 0.0, np.ones(3), 0.0, kind, index,
+                                       0, False, 1.0)
+
+    assert point("minimum", 0).may_be_minimum and point("degenerate", 0).may_be_minimum
+    assert point("unresolved", 0).may_be_minimum
+    assert not point("unresolved", 1).may_be_minimum and not point("saddle", 1).may_be_minimum
+
+
 def test_classification_rules():
     assert _critical._classify(np.array([1.0, 2.0, 3.0]), 0.0)[:2] == ("minimum", 0)
     assert _critical._classify(np.array([-1.0, 2.0, 3.0]), 0.0)[:2] == ("saddle", 1)

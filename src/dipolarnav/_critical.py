@@ -37,10 +37,11 @@ A point with a non-zero eigenvalue smaller than twice that bound is reported as
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -66,9 +67,6 @@ PROBE_DISTANCE = 1e-6
 ZERO_EIGENVALUE = 1e-6
 #: Two converged points closer than this times the workspace radius are the same point.
 MERGE_DISTANCE = 1e-5
-
-_KINDS = ("minimum", "saddle", "maximum", "degenerate", "unresolved")
-
 
 @dataclass(frozen=True, eq=False)
 class CriticalPoint:
@@ -96,7 +94,8 @@ class CriticalPoint:
         largest: the second-order test cannot decide; symmetric worlds have whole circles of
         such points) or ``"unresolved"`` (the Hessian is numerical noise there).
     index : int
-        Number of negative (non-zero) eigenvalues: 0 minimum, 1 or 2 saddle, 3 maximum.
+        Number of negative (non-zero) eigenvalues: 0 minimum, 1 or 2 saddle, 3 maximum
+        (for ``unresolved`` points: those negative beyond the error bound).
     zero_eigenvalues : int
         Number of eigenvalues counted as zero.
     is_goal : bool
@@ -127,9 +126,11 @@ class CriticalPoint:
 
     @property
     def may_be_minimum(self) -> bool:
-        """A minimum, or a degenerate point with no negative eigenvalue (one that can trap a
-        descent: the second-order test does not rule a minimum out)."""
-        return self.kind == "minimum" or (self.kind == "degenerate" and self.index == 0)
+        """A minimum, or a degenerate or unresolved point without a (certainly) negative
+        eigenvalue: the second-order test does not rule a minimum out, and such a point can
+        trap a descent just the same."""
+        return self.kind == "minimum" or (self.kind in ("degenerate", "unresolved")
+                                          and self.index == 0)
 
     def to_dict(self) -> dict[str, Any]:
         """The point as JSON-able built-in types."""
@@ -219,8 +220,8 @@ class CriticalPointSearch:
 
     @property
     def spurious_minima(self) -> tuple[CriticalPoint, ...]:
-        """Local minima other than the goal, and degenerate points without a negative
-        eigenvalue (which may be minima and trap a descent just the same)."""
+        """Local minima other than the goal, and degenerate or unresolved points without a
+        negative eigenvalue (which may be minima, see :attr:`CriticalPoint.may_be_minimum`)."""
         return tuple(p for p in self.points if p.may_be_minimum and not p.is_goal)
 
     @property
@@ -316,7 +317,7 @@ class KSearch:
 
     scenario: Scenario
     grid: tuple[float, ...]
-    results: tuple[CriticalPointSearch, ...] = field(default_factory=tuple)
+    results: tuple[CriticalPointSearch, ...] = dataclasses.field(default_factory=tuple)
     k: float | None = None
 
     def summary(self) -> str:
@@ -680,19 +681,14 @@ def _merge_critical_sets(points: list[CriticalPoint]) -> list[CriticalPoint]:
                         and abs(q.value - p.value) <= 1e-7 * max(abs(q.value), 1e-300)
                         and np.allclose(q.eigenvalues, p.eigenvalues, rtol=1e-3,
                                         atol=1e-3 * np.abs(q.eigenvalues).max())):
-                    out[i] = _with(q, hits=q.hits + p.hits, members=q.members + p.members)
+                    out[i] = dataclasses.replace(q, hits=q.hits + p.hits,
+                                                 members=q.members + p.members)
                     break
             else:
                 out.append(p)
         else:
             out.append(p)
     return out
-
-
-def _with(p: CriticalPoint, **changes) -> CriticalPoint:
-    import dataclasses
-
-    return dataclasses.replace(p, **changes)
 
 
 def _random_free_points(field: DipolarField, n: int, rng: np.random.Generator) -> np.ndarray:
