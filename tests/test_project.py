@@ -60,7 +60,7 @@ MODULES = ["dipolarnav", "dipolarnav._world", "dipolarnav._field", "dipolarnav._
            "dipolarnav.kinematics", "dipolarnav._simulate", "dipolarnav._trajectory",
            "dipolarnav.scenarios", "dipolarnav.plotting", "dipolarnav._batch",
            "dipolarnav._field_figure", "dipolarnav._animation", "dipolarnav._run_folder",
-           "dipolarnav.viewer"]
+           "dipolarnav.viewer", "dipolarnav._critical"]
 
 
 @pytest.mark.parametrize("name", MODULES)

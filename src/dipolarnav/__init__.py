@@ -15,6 +15,7 @@ Examples
 from . import kinematics, scenarios
 from ._batch import BatchResult, simulate_batch
 from ._controller import DipolarController
+from ._critical import CriticalPoint, CriticalPointSearch, KSearch, critical_points, find_k
 from ._errors import DipolarNavError, FreeSpaceError, ScenarioError
 from ._field import ClassicField, DipolarField
 from ._run_folder import load_run
@@ -30,10 +31,13 @@ __all__ = [
     "BatchResult",
     "ClassicField",
     "Clearance",
+    "CriticalPoint",
+    "CriticalPointSearch",
     "DipolarController",
     "DipolarField",
     "DipolarNavError",
     "FreeSpaceError",
+    "KSearch",
     "Pose",
     "Scenario",
     "ScenarioError",
@@ -41,6 +45,8 @@ __all__ = [
     "Status",
     "Trajectory",
     "World",
+    "critical_points",
+    "find_k",
     "kinematics",
     "load_run",
     "load_scenario",
