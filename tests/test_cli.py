@@ -184,3 +184,17 @@ def test_failed_lyapunov_check_is_stated_plainly(tmp_path):
     assert summary["lyapunov_check"].startswith("FAILED")
     assert "Lyapunov check: FAILED" in proc.stdout
     assert "dipolarnav: warning: Lyapunov check FAILED" in proc.stderr
+
+
+def test_a_closed_pipe_ends_quietly():
+    """`dipolarnav scenario paper | head -0`: the reader is gone before the first write."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "dipolarnav", "scenario", "paper"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    proc.wait(timeout=60)
+    assert "Traceback" not in err and "BrokenPipeError" not in err
+    assert proc.returncode == 141
