@@ -152,6 +152,7 @@ def potential_gradient(x, y, z, params, obstacles):
     sy = f * ny
     sz = f * nz
     G = 1.0
+    G_low = 1.0  # the smallest running product: below the normal range G lost digits for good
     for i in range(obstacles.shape[0]):
         ex = x - obstacles[i, 0]
         ey = y - obstacles[i, 1]
@@ -159,6 +160,7 @@ def potential_gradient(x, y, z, params, obstacles):
         rr = obstacles[i, 3]
         g = ex * ex + ey * ey + ez * ez - rr * rr
         G *= g
+        G_low = min(G_low, G)
         f = 2.0 / g
         sx += f * ex
         sy += f * ey
@@ -169,12 +171,15 @@ def potential_gradient(x, y, z, params, obstacles):
     sx -= f * x
     sy -= f * y
     sz -= f * z
-    B = H * G * b0
+    HG = H * G
+    B = HG * b0
     # params[14] = _BIG**(1/k): below it gamma**k cannot overflow (no exception, no warning).
+    # A running product that went subnormal (gradual underflow) keeps few digits even if B ends
+    # in range (B = 1e-290 from G = 1e-318 times H beta0 = 1e28): that takes the log form too.
     direct = False
     V = 0.0
     scale = 0.0
-    if gamma < params[14] and _TINY < B < _BIG:
+    if gamma < params[14] and G_low > _TINY and HG > _TINY and _TINY < B < _BIG:
         D = _power(gamma, k, params[16]) + B
         Dk = _root(D, k, params[16])
         den = Dk * D  # D^(1 + 1/k) can over- or underflow even when B does not
