@@ -240,7 +240,10 @@ def curvature_along(x, y, z, hx, hy, hz, params, obstacles):
     H = params[8] + xn * xn
     haH = 2.0 * xn * nh / H
     hS = haH
-    curv = 2.0 * nh * nh / H - haH * haH
+    # hS^2 + sum_f (hess f / f - (grad f / f)^2) = sum_f hess f / f + sum_{f != f'} ha_f ha_f':
+    # summed as the pairs (cross), because near a surface hS^2 and ha_i^2 ~ 1 / g_i^2 cancel.
+    curv = 2.0 * nh * nh / H
+    cross = 0.0
     log_B = math.log(H)
     for i in range(obstacles.shape[0]):
         ex = x - obstacles[i, 0]
@@ -249,14 +252,16 @@ def curvature_along(x, y, z, hx, hy, hz, params, obstacles):
         rr = obstacles[i, 3]
         g = ex * ex + ey * ey + ez * ez - rr * rr
         ha = 2.0 * (hx * ex + hy * ey + hz * ez) / g
+        cross += 2.0 * hS * ha
         hS += ha
-        curv += 2.0 / g - ha * ha
+        curv += 2.0 / g
         log_B += math.log(g) if g > 0.0 else math.nan
     ri = params[6]
     b0 = ri * ri - (x * x + y * y + z * z)
     ha = -2.0 * (hx * x + hy * y + hz * z) / b0
+    cross += 2.0 * hS * ha
     hS += ha
-    curv += -2.0 / b0 - ha * ha
+    curv += -2.0 / b0
     log_B += math.log(b0) if b0 > 0.0 else math.nan
     if gamma == 0.0:
         Da = math.exp(-a * log_B)
@@ -274,7 +279,7 @@ def curvature_along(x, y, z, hx, hy, hz, params, obstacles):
         q_g = math.exp((k - 1.0) * lg - log_D)
     hgg = 2.0 * (hx * dx + hy * dy + hz * dz)
     hgD = k * q_g * hgg + rho * hS
-    h_gamma_HD_h = k * (k - 1.0) * q_g * hgg * hgg + 2.0 * k * q + gamma * rho * (hS * hS + curv)
+    h_gamma_HD_h = k * (k - 1.0) * q_g * hgg * hgg + 2.0 * k * q + gamma * rho * (cross + curv)
     return Da * (2.0 - 2.0 * a * hgg * hgD + a * (a + 1.0) * gamma * hgD * hgD
                  - a * h_gamma_HD_h)
 
