@@ -238,14 +238,19 @@ class DipolarField:
         def outer(u, v):
             return u[..., :, None] * v[..., None, :]
 
-        # Factor-wise curvature of log B: sum_f (hess f / f - grad f grad f^T / f^2).
+        # S S^T + sum_f (hess f / f - a_f a_f^T), a_f = grad f / f, is summed as
+        # sum_f hess f / f + sum_{f != f'} a_f a_f'^T: near a surface S S^T and a_i a_i^T, both
+        # ~ 1 / g_i^2, cancel. The pairs come from exclusive prefix sums of the a_f.
         aH = (2 * t["xn"] / t["H"])[..., None] * n
-        curv = (2 / t["H"])[..., None, None] * outer(n, n) - outer(aH, aH)
         ag = 2 * t["dc"] / t["g"][..., None]  # (..., m, 3)
-        curv = curv + (2 * np.sum(1 / t["g"], axis=-1))[..., None, None] * eye
-        curv = curv - np.einsum("...mi,...mj->...ij", ag, ag)
         a0 = -2 * self._points(p) / t["b0"][..., None]
-        curv = curv - (2 / t["b0"])[..., None, None] * eye - outer(a0, a0)
+        a_f = np.concatenate([aH[..., None, :], ag, a0[..., None, :]], axis=-2)
+        earlier = np.zeros_like(a_f)
+        earlier[..., 1:, :] = np.cumsum(a_f[..., :-1, :], axis=-2)
+        pairs = np.einsum("...mi,...mj->...ij", a_f, earlier)
+        SS_curv = (pairs + np.swapaxes(pairs, -1, -2)
+                   + (2 / t["H"])[..., None, None] * outer(n, n)
+                   + (2 * np.sum(1 / t["g"], axis=-1) - 2 / t["b0"])[..., None, None] * eye)
 
         # Everything divided by D: q_g = gamma^(k-1) / D (zero at the goal for k > 1).
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -255,7 +260,7 @@ class DipolarField:
         gamma_HD = (  # gamma * hess(D) / D
             (k * (k - 1) * q_g)[..., None, None] * outer(gg, gg)
             + (2 * k * q)[..., None, None] * eye
-            + (gamma * rho)[..., None, None] * (outer(S, S) + curv)
+            + (gamma * rho)[..., None, None] * SS_curv
         )
         return t["Da"][..., None, None] * (
             2 * eye
