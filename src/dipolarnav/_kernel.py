@@ -224,7 +224,7 @@ def _log_form(x, y, z, gamma, H, b0, k, obstacles):
 def curvature_along(x, y, z, hx, hy, hz, params, obstacles):
     """``h^T (Hess V) h`` at ``(x, y, z)`` for a unit vector ``h``: analytic, one pass, log-safe.
 
-    Term by term the Hessian of :class:`~dipolarnav.DipolarField` contracted with ``h``.
+    The Hessian of :class:`~dipolarnav.DipolarField` contracted with ``h``, in the same form.
     """
     k = params[7]
     a = 1.0 / k
@@ -264,24 +264,28 @@ def curvature_along(x, y, z, hx, hy, hz, params, obstacles):
     curv += -2.0 / b0
     log_B += math.log(b0) if b0 > 0.0 else math.nan
     if gamma == 0.0:
-        Da = math.exp(-a * log_B)
-        rho = 1.0
-        q = 0.0
-        q_g = 0.0 if k > 1.0 else (Da**k if k == 1.0 else math.inf)
+        return 2.0 * math.exp(-a * log_B)  # Hess V = 2 B^(-1/k) I at the goal
+    # With r = B / gamma^k, V = (1 + r)^(-1/k) and rho = r / (1 + r) = B / D:
+    #   h^T Hess V h = -(Da rho / k) (T1 - (1 + 1/k) rho T2),
+    #   T1 = gamma (r'' / r) = gamma (sum_f hess f / f + cross) - 2k hS hgg + k (k+1) hgg^2 / gamma - 2k,
+    #   T2 = gamma ((log r)')^2 = (gamma hS - k hgg)^2 / gamma  (' = d/dt along h, hgg = gamma').
+    # Every term carries rho: where B << gamma^k (V = 1 - tiny) the curvature keeps its relative
+    # accuracy instead of being the rounding left over from O(1) terms that cancel.
+    lg = math.log(gamma)
+    delta = log_B - k * lg
+    sp = delta + math.log1p(math.exp(-delta)) if delta > 0.0 else math.log1p(math.exp(delta))
+    Da = math.exp(-a * (k * lg + sp))
+    if delta > 0.0:
+        rho = 1.0 / (1.0 + math.exp(-delta))
     else:
-        lg = math.log(gamma)
-        delta = log_B - k * lg
-        sp = delta + math.log1p(math.exp(-delta)) if delta > 0.0 else math.log1p(math.exp(delta))
-        log_D = k * lg + sp
-        Da = math.exp(-a * log_D)
-        rho = math.exp(log_B - log_D)
-        q = math.exp(k * lg - log_D)
-        q_g = math.exp((k - 1.0) * lg - log_D)
+        e = math.exp(delta)
+        rho = e / (1.0 + e)
     hgg = 2.0 * (hx * dx + hy * dy + hz * dz)
-    hgD = k * q_g * hgg + rho * hS
-    h_gamma_HD_h = k * (k - 1.0) * q_g * hgg * hgg + 2.0 * k * q + gamma * rho * (cross + curv)
-    return Da * (2.0 - 2.0 * a * hgg * hgD + a * (a + 1.0) * gamma * hgD * hgD
-                 - a * h_gamma_HD_h)
+    X = hgg * (hgg / gamma)
+    T1 = gamma * (curv + cross) - 2.0 * k * hS * hgg + k * (k + 1.0) * X - 2.0 * k
+    w = gamma * hS - k * hgg
+    T2 = w * (w / gamma)
+    return -(Da * rho * a) * (T1 - (1.0 + a) * rho * T2)
 
 
 SLIDE = 2.0  # hold_u value: Filippov's equivalent control on h . grad V = 0
