@@ -185,7 +185,8 @@ def potential_gradient(x, y, z, params, obstacles):
         den = Dk * D  # D^(1 + 1/k) can over- or underflow even when B does not
         if _TINY < den < _BIG:
             direct = True
-            V = gamma / Dk
+            # gamma / D^(1/k) < 1 in exact arithmetic, but rounds up to 1 + 2^-52 where B << gamma^k.
+            V = min(gamma / Dk, 1.0)
             scale = B / den
     if not direct:
         # A product over- or underflowed: the same quantities through logarithms.
