@@ -200,20 +200,27 @@ class DipolarField:
     def hessian(self, p: ArrayLike) -> np.ndarray:
         r"""The Hessian :math:`\nabla^2 V(p)`, analytic.
 
-        With :math:`a = 1/k` and :math:`\nabla D = k\gamma^{k-1}\nabla\gamma + B S`,
+        With :math:`a = 1/k`, :math:`r = B / \gamma^k` (so :math:`V = (1 + r)^{-a}`),
+        :math:`\rho = B / D = r / (1 + r)` and :math:`\ell = \nabla \log r = S - k \nabla\gamma / \gamma`,
 
         .. math::
 
-            \nabla^2 V = 2 D^{-a} I - a D^{-a-1}(\nabla\gamma\,\nabla D^T + \nabla D\,\nabla\gamma^T)
-              + a(a+1)\gamma D^{-a-2}\nabla D\,\nabla D^T - a\gamma D^{-a-1}\nabla^2 D,
+            \nabla^2 V = -a V \rho \left[\frac{\nabla^2 r}{r} - (1 + a)\,\rho\,\ell\,\ell^T\right],
+            \qquad
+            \frac{\nabla^2 r}{r} = \frac{\nabla^2 B}{B}
+              - \frac{k}{\gamma}(S\,\nabla\gamma^T + \nabla\gamma\,S^T)
+              + \frac{k(k+1)}{\gamma^2}\nabla\gamma\,\nabla\gamma^T - \frac{2k}{\gamma} I,
 
         .. math::
 
-            \nabla^2 D = k(k-1)\gamma^{k-2}\nabla\gamma\,\nabla\gamma^T + 2k\gamma^{k-1} I
-              + B\Big[S S^T + \sum_f \Big(\frac{\nabla^2 f}{f} - \frac{\nabla f\,\nabla f^T}{f^2}\Big)\Big],
+            \frac{\nabla^2 B}{B} = \sum_f \frac{\nabla^2 f}{f}
+              + \sum_{f \ne f'} \frac{\nabla f\,\nabla f'^T}{f f'},
 
-        the sum running over the factors :math:`f \in \{H, g_1, \dots, g_m, \beta_0\}` of
-        :math:`B`.
+        the sums running over the factors :math:`f \in \{H, g_1, \dots, g_m, \beta_0\}` of
+        :math:`B`; :math:`\nabla^2 V = 2 B^{-a} I` at the goal. Every term carries
+        :math:`\rho`, so the Hessian keeps its relative accuracy where :math:`B \ll \gamma^k`
+        (:math:`V = 1 - \rho / k` to first order), and the pairs :math:`f \ne f'` avoid the
+        cancellation of :math:`S S^T` against the squares near a surface.
 
         Parameters
         ----------
@@ -232,15 +239,13 @@ class DipolarField:
         k, a = self.k, 1 / self.k
         n = self._normal
         eye = np.eye(3)
-        gamma, S, rho, q = t["gamma"], t["S"], t["rho"], t["q"]
+        gamma, S, rho, Da = t["gamma"], t["S"], t["rho"], t["Da"]
         gg = 2 * t["d"]
 
         def outer(u, v):
             return u[..., :, None] * v[..., None, :]
 
-        # S S^T + sum_f (hess f / f - a_f a_f^T), a_f = grad f / f, is summed as
-        # sum_f hess f / f + sum_{f != f'} a_f a_f'^T: near a surface S S^T and a_i a_i^T, both
-        # ~ 1 / g_i^2, cancel. The pairs come from exclusive prefix sums of the a_f.
+        # Hess B / B, the pairs a_f a_f'^T (a_f = grad f / f) from exclusive prefix sums.
         aH = (2 * t["xn"] / t["H"])[..., None] * n
         ag = 2 * t["dc"] / t["g"][..., None]  # (..., m, 3)
         a0 = -2 * self._points(p) / t["b0"][..., None]
@@ -248,23 +253,15 @@ class DipolarField:
         earlier = np.zeros_like(a_f)
         earlier[..., 1:, :] = np.cumsum(a_f[..., :-1, :], axis=-2)
         pairs = np.einsum("...mi,...mj->...ij", a_f, earlier)
-        SS_curv = (pairs + np.swapaxes(pairs, -1, -2)
-                   + (2 / t["H"])[..., None, None] * outer(n, n)
-                   + (2 * np.sum(1 / t["g"], axis=-1) - 2 / t["b0"])[..., None, None] * eye)
+        hess_B = (pairs + np.swapaxes(pairs, -1, -2)
+                  + (2 / t["H"])[..., None, None] * outer(n, n)
+                  + (2 * np.sum(1 / t["g"], axis=-1) - 2 / t["b0"])[..., None, None] * eye)
 
-        # Everything divided by D: q_g = gamma^(k-1) / D (zero at the goal for k > 1).
-        with np.errstate(divide="ignore", invalid="ignore"):
-            at_goal = 0.0 if k > 1 else (np.exp(-t["log_D"]) if k == 1 else np.inf)
-            q_g = np.where(gamma > 0, np.exp((k - 1) * t["log_gamma"] - t["log_D"]), at_goal)
-        gD = (k * q_g)[..., None] * gg + rho[..., None] * S  # grad(D) / D
-        gamma_HD = (  # gamma * hess(D) / D
-            (k * (k - 1) * q_g)[..., None, None] * outer(gg, gg)
-            + (2 * k * q)[..., None, None] * eye
-            + (gamma * rho)[..., None, None] * SS_curv
-        )
-        return t["Da"][..., None, None] * (
-            2 * eye
-            - a * (outer(gg, gD) + outer(gD, gg))
-            + (a * (a + 1) * gamma)[..., None, None] * outer(gD, gD)
-            - a * gamma_HD
-        )
+        # Everything times gamma: T1 = gamma Hess r / r, T2 = gamma ell ell^T.
+        g_safe = np.where(gamma > 0, gamma, 1.0)[..., None]
+        T1 = (gamma[..., None, None] * hess_B - k * (outer(S, gg) + outer(gg, S))
+              + k * (k + 1) * outer(gg, gg / g_safe) - 2 * k * eye)
+        w = gamma[..., None] * S - k * gg
+        T2 = outer(w, w / g_safe)
+        hess = -(a * Da * rho)[..., None, None] * (T1 - ((1 + a) * rho)[..., None, None] * T2)
+        return np.where((gamma > 0)[..., None, None], hess, 2 * Da[..., None, None] * eye)
