@@ -64,10 +64,11 @@ def test_without_recording_only_start_and_end_are_kept(paper):
 
 def test_a_failing_run_does_not_stop_the_others(paper):
     # Unrelated scenarios: a speed and time step so coarse that the vehicle jumps out of free
-    # space, a run that reaches the goal, a short timeout.
+    # space (k_u |p - p_d|^2 * dt ~ 340 units in the first step), a run that reaches the goal, a
+    # short timeout.
     world = World(50.0, [Sphere([10.0, 0.0, 0.0], 4.0)])
     crash = Scenario(world=world, start=Pose([4.0, 0.0, 0.0], [0.0, 0.0, 0.0]),
-                     goal=Pose([30.0, 0.0, 0.0]), k_z=2e6, time_step=0.5, duration=50.0)
+                     goal=Pose([30.0, 0.0, 0.0]), k_u=1.0, k_z=2e6, time_step=0.5, duration=50.0)
     reach = dn.scenarios.paper()
     short = dn.scenarios.paper().replace(duration=1.0)
     batch = dn.simulate_batch([crash, reach, short], workers=2)
