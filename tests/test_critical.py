@@ -233,24 +233,25 @@ def test_find_k_reports_none_when_no_grid_value_works():
 
 
 # -- numerical flatness ------------------------------------------------------------------------
-def test_flat_points_with_tiny_newton_steps_are_told_apart():
-    """For large k, V is numerically flat far from the goal: there the Hessian is round-off
-    and the Newton step can be tiny although the point is nowhere near critical. The search
-    must not report such points."""
+def test_numerically_flat_points_are_told_apart():
+    """For large k, V is 1 to within 1e-60 far from the goal and |grad V| is as small as
+    1e-70 there, although no point there is critical. The search must not report such
+    points, and its descent runs must still come home (Newton on the power law
+    1 - c |p|^(-2k) gains only 1/(2k + 1) of the distance per step: the default iteration
+    budget grows with k)."""
     field = dn.scenarios.paper().replace(k=20.0).field()
     rng = np.random.default_rng(0)
     P = _critical._random_free_points(field, 400, rng)
-    g, H = field.gradient(P), field.hessian(P)
-    step = np.linalg.norm(np.einsum("nij,nj->ni", np.linalg.pinv(H), g), axis=1)
-    fooled = P[step < _critical.STEP_TOLERANCE * field.world.radius]
-    assert len(fooled) > 10  # a step-length test alone would call these critical
-    rel, _, _ = _critical._verify(field, fooled)
+    g = np.linalg.norm(field.gradient(P), axis=1)
+    assert np.median(g) < 1e-40  # the flat regime
+    rel, _, _ = _critical._verify(field, P)
     assert np.all(rel > 1e-2)  # the gradient is no smaller there than around the point
     found = dn.critical_points(field, starts=300, seed=0)
-    assert found.rejected_flat > 0 and found.goal_is_only_minimum
-    assert found.descent_converged > 0.95 * found.starts  # they followed the gradient home
+    assert found.goal_is_only_minimum and len(found.saddles) == 3
+    assert found.descent_converged > 0.95 * found.starts
     for point in found.points:
         assert_critical_and_classified(field, point)
+    assert _critical.default_iterations(20.0) == 500 and _critical.default_iterations(2.0) == 100
 
 
 def test_progress_bar_on_request(capsys):

@@ -342,8 +342,13 @@ class KSearch:
 
 
 # -- the search ------------------------------------------------------------------------------
+def default_iterations(k: float) -> int:
+    """Newton iterations allowed by default for exponent ``k``: ``max(100, 25 k)``."""
+    return max(100, int(math.ceil(25 * k)))
+
+
 def critical_points(field: DipolarField, *, starts: int = 1000, seed: int = 0,
-                    max_iterations: int = 100, progress: bool | None = None
+                    max_iterations: int | None = None, progress: bool | None = None
                     ) -> CriticalPointSearch:
     r"""Search free space for the critical points of :math:`V` and classify them.
 
@@ -363,8 +368,10 @@ def critical_points(field: DipolarField, *, starts: int = 1000, seed: int = 0,
         Number of random starts (positive); the structured ones come on top.
     seed : int
         Seed of the random starts (non-negative): the search is deterministic.
-    max_iterations : int
-        Newton iterations at most (positive).
+    max_iterations : int, optional
+        Newton iterations at most (positive). Default ``max(100, 25 k)``: far from the goal
+        ``V`` is ``1`` minus a power ``~|p|^(-2k)`` of the distance, on which Newton steps
+        shrink the distance by only about ``1/(2k + 1)`` each, so a larger ``k`` needs more.
     progress : bool, optional
         Show a progress bar on stderr (default: when stderr is a terminal and there are at
         least 5000 random starts).
@@ -396,6 +403,8 @@ def critical_points(field: DipolarField, *, starts: int = 1000, seed: int = 0,
         raise TypeError(f"field must be a DipolarField, got {type(field).__name__}")
     starts = _count(starts, "starts", minimum=1)
     seed = _count(seed, "seed", minimum=0)
+    if max_iterations is None:
+        max_iterations = default_iterations(field.k)
     max_iterations = _count(max_iterations, "max_iterations", minimum=1)
     world, r = field.world, field.vehicle_radius
     R = world.radius
@@ -455,7 +464,7 @@ def critical_points(field: DipolarField, *, starts: int = 1000, seed: int = 0,
 
 
 def find_k(scenario: Scenario, *, grid: Iterable[float] = DEFAULT_K_GRID, starts: int = 1000,
-           seed: int = 0, max_iterations: int = 100, progress: bool | None = None) -> KSearch:
+           seed: int = 0, max_iterations: int | None = None, progress: bool | None = None) -> KSearch:
     """The smallest ``k`` of a grid for which the goal is the only minimum found.
 
     Runs :func:`critical_points` on the scenario's world, goal, vehicle radius and ``eps``

@@ -180,18 +180,22 @@ def potential_gradient(x, y, z, params, obstacles):
     sx -= f * x
     sy -= f * y
     sz -= f * z
-    B = H * G * b0
+    HG = H * G
+    B = HG * b0
     # params[14] = _BIG**(1/k): below it gamma**k cannot overflow (no exception, no warning).
+    # G_exp != 0: the running product left [1e-100, 1e100] (it never went subnormal, which
+    # would have cost it digits): take the log form, even if B would end in range.
     direct = False
     V = 0.0
     scale = 0.0
-    if G_exp == 0 and gamma < params[14] and _TINY < B < _BIG:
+    if G_exp == 0 and gamma < params[14] and HG > _TINY and _TINY < B < _BIG:
         D = _power(gamma, k, params[16]) + B
         Dk = _root(D, k, params[16])
         den = Dk * D  # D^(1 + 1/k) can over- or underflow even when B does not
         if _TINY < den < _BIG:
             direct = True
-            V = gamma / Dk
+            # gamma / D^(1/k) < 1 in exact arithmetic, but rounds up to 1 + 2^-52 where B << gamma^k.
+            V = min(gamma / Dk, 1.0)
             scale = B / den
     if not direct:
         # A product would over- or underflow: the same quantities through logarithms.
@@ -222,7 +226,7 @@ def _log_form(gamma, log_B, k):
 def curvature_along(x, y, z, hx, hy, hz, params, obstacles):
     """``h^T (Hess V) h`` at ``(x, y, z)`` for a unit vector ``h``: analytic, one pass, log-safe.
 
-    Term by term the Hessian of :class:`~dipolarnav.DipolarField` contracted with ``h``.
+    The Hessian of :class:`~dipolarnav.DipolarField` contracted with ``h``, in the same form.
     """
     k = params[7]
     a = 1.0 / k
@@ -239,7 +243,10 @@ def curvature_along(x, y, z, hx, hy, hz, params, obstacles):
     H = params[8] + w * xn * xn
     haH = 2.0 * w * xn * nh / H
     hS = haH
-    curv = 2.0 * w * nh * nh / H - haH * haH
+    # hS^2 + sum_f (hess f / f - (grad f / f)^2) = sum_f hess f / f + sum_{f != f'} ha_f ha_f':
+    # summed as the pairs (cross), because near a surface hS^2 and ha_i^2 ~ 1 / g_i^2 cancel.
+    curv = 2.0 * w * nh * nh / H
+    cross = 0.0
     log_B = math.log(H)
     for i in range(obstacles.shape[0]):
         ex = x - obstacles[i, 0]
@@ -248,34 +255,40 @@ def curvature_along(x, y, z, hx, hy, hz, params, obstacles):
         rr = obstacles[i, 3]
         g = ex * ex + ey * ey + ez * ez - rr * rr
         ha = 2.0 * (hx * ex + hy * ey + hz * ez) / g
+        cross += 2.0 * hS * ha
         hS += ha
-        curv += 2.0 / g - ha * ha
+        curv += 2.0 / g
         log_B += math.log(g) if g > 0.0 else math.nan
     ri = params[6]
     b0 = ri * ri - (x * x + y * y + z * z)
     ha = -2.0 * (hx * x + hy * y + hz * z) / b0
+    cross += 2.0 * hS * ha
     hS += ha
-    curv += -2.0 / b0 - ha * ha
+    curv += -2.0 / b0
     log_B += math.log(b0) if b0 > 0.0 else math.nan
     if gamma == 0.0:
-        Da = math.exp(-a * log_B)
-        rho = 1.0
-        q = 0.0
-        q_g = 0.0 if k > 1.0 else (Da**k if k == 1.0 else math.inf)
+        return 2.0 * math.exp(-a * log_B)  # Hess V = 2 B^(-1/k) I at the goal
+    # With r = B / gamma^k, V = (1 + r)^(-1/k) and rho = r / (1 + r) = B / D:
+    #   h^T Hess V h = -(Da rho / k) (T1 - (1 + 1/k) rho T2),
+    #   T1 = gamma (r'' / r) = gamma (sum_f hess f / f + cross) - 2k hS hgg + k (k+1) hgg^2 / gamma - 2k,
+    #   T2 = gamma ((log r)')^2 = (gamma hS - k hgg)^2 / gamma  (' = d/dt along h, hgg = gamma').
+    # Every term carries rho: where B << gamma^k (V = 1 - tiny) the curvature keeps its relative
+    # accuracy instead of being the rounding left over from O(1) terms that cancel.
+    lg = math.log(gamma)
+    delta = log_B - k * lg
+    sp = delta + math.log1p(math.exp(-delta)) if delta > 0.0 else math.log1p(math.exp(delta))
+    Da = math.exp(-a * (k * lg + sp))
+    if delta > 0.0:
+        rho = 1.0 / (1.0 + math.exp(-delta))
     else:
-        lg = math.log(gamma)
-        delta = log_B - k * lg
-        sp = delta + math.log1p(math.exp(-delta)) if delta > 0.0 else math.log1p(math.exp(delta))
-        log_D = k * lg + sp
-        Da = math.exp(-a * log_D)
-        rho = math.exp(log_B - log_D)
-        q = math.exp(k * lg - log_D)
-        q_g = math.exp((k - 1.0) * lg - log_D)
+        e = math.exp(delta)
+        rho = e / (1.0 + e)
     hgg = 2.0 * (hx * dx + hy * dy + hz * dz)
-    hgD = k * q_g * hgg + rho * hS
-    h_gamma_HD_h = k * (k - 1.0) * q_g * hgg * hgg + 2.0 * k * q + gamma * rho * (hS * hS + curv)
-    return Da * (2.0 - 2.0 * a * hgg * hgD + a * (a + 1.0) * gamma * hgD * hgD
-                 - a * h_gamma_HD_h)
+    X = hgg * (hgg / gamma)
+    T1 = gamma * (curv + cross) - 2.0 * k * hS * hgg + k * (k + 1.0) * X - 2.0 * k
+    w = gamma * hS - k * hgg
+    T2 = w * (w / gamma)
+    return -(Da * rho * a) * (T1 - (1.0 + a) * rho * T2)
 
 
 SLIDE = 2.0  # hold_u value: Filippov's equivalent control on h . grad V = 0

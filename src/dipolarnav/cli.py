@@ -211,8 +211,9 @@ def build_parser() -> argparse.ArgumentParser:
                             "around the obstacles come on top)")
     check.add_argument("--seed", metavar="S", type=_non_negative_int, default=0,
                        help="seed of the random starts (default 0)")
-    check.add_argument("--max-iterations", metavar="N", type=_positive_int, default=100,
-                       help="Newton iterations at most (default 100)")
+    check.add_argument("--max-iterations", metavar="N", type=_positive_int, default=None,
+                       help="Newton iterations at most (default max(100, 25 k): larger k "
+                            "needs more, V being flatter far from the goal)")
     check.add_argument("--json", metavar="FILE", type=Path, default=None,
                        help="also write everything found as JSON to FILE")
     check.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
