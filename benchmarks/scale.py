@@ -6,7 +6,8 @@ of m = 10 ... 10000 obstacles on a jittered grid in a workspace of radius 1e5. O
 the obstacles per call means the time per call grows like m: the last column divides each
 row's gradient time by the previous row's of the same form (10x fewer obstacles); O(m^2) would
 show ~100. Two forms are timed: "log" at coordinates 1e5, where B = H G beta0 overflows for
-m >~ 30 and the kernel takes logarithms (m of them per call), and "direct", the same world
+m >~ 30 and the kernel takes the log form (one logarithm of the running product, kept as a
+mantissa and a power of two), and "direct", the same world
 shrunk by the factor that puts the most points' B, and every running product G, inside
 [1e-300, 1e300] (only those points are timed: few remain for m = 10000, where the running
 product mostly leaves the range on the way). At m = 10 and coordinates 1e5 B is in range, so
