@@ -143,10 +143,19 @@ def batch_runs(n: int, repeats: int) -> dict:
     starts[:, :3] += rng.uniform(-4, 4, (n, 3))
     dn.simulate_batch(paper, starts=starts[:4], workers=2)
     res = {"vehicles": n, "steps_each": paper.n_steps}
-    for workers in (1, 2):
-        res[f"seconds_{workers}"] = median_time(
-            lambda w=workers: dn.simulate_batch(paper, starts=starts, workers=w), repeats)
-    res["speedup"] = res["seconds_1"] / res["seconds_2"]
+    # 1 and 2 threads alternate, and the ratio is taken pair by pair: the machine's speed
+    # drifts (shared hosts), and a drift between two separate series would bias the ratio.
+    times: dict[int, list[float]] = {1: [], 2: []}
+    for _ in range(repeats):
+        for workers in (1, 2):
+            times[workers].append(median_time(
+                lambda w=workers: dn.simulate_batch(paper, starts=starts, workers=w), 1))
+    res["seconds_1"] = statistics.median(times[1])
+    res["seconds_2"] = statistics.median(times[2])
+    res["speedup"] = statistics.median(a / b for a, b in zip(times[1], times[2], strict=True))
+    batch = dn.simulate_batch(paper, starts=starts, workers=1)
+    kernel = sum(run.metrics["wall_time"] for run in batch)
+    res["python_share"] = max(batch.wall_time - kernel, 0.0) / batch.wall_time
     return res
 
 
@@ -310,12 +319,13 @@ def main() -> None:
                      f"{r['position_difference']:.1e}"))
 
     log("simulate_batch, 1 vs 2 threads ...")
-    batch = batch_runs(20 if smoke else 200 if q else 1000, 1 if smoke else 3)
+    batch = batch_runs(20 if smoke else 200 if q else 1000, 1 if smoke else 3 if q else 7)
     results["batch"] = batch
     rows.append((f"simulate_batch {batch['vehicles']} x {batch['steps_each']} steps, 1 thread",
                  f"{batch['seconds_1']:.2f} s", ""))
     rows.append((f"simulate_batch {batch['vehicles']} x {batch['steps_each']} steps, 2 threads",
-                 f"{batch['seconds_2']:.2f} s", f"{batch['speedup']:.2f}x one thread"))
+                 f"{batch['seconds_2']:.2f} s", f"{batch['speedup']:.2f}x one thread (Python "
+                 f"outside the kernel: {batch['python_share']:.0%} of one thread's time)"))
 
     log("cost against the number of obstacles ...")
     ms = (0, 3, 10, 30, 100, 1000)

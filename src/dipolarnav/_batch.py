@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import itertools
 import math
 import os
 import sys
@@ -201,8 +202,20 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
         if n_workers == 1:
             results = [one(job) for job in runs]
         else:
+            # Each thread takes the next run from a shared counter (next() on it is atomic
+            # under the GIL): no future per run, so little Python between the kernels.
+            results: list[Trajectory | None] = [None] * len(runs)
+            counter = itertools.count()
+
+            def worker() -> None:
+                for i in counter:
+                    if i >= len(runs):
+                        return
+                    results[i] = one(runs[i])
+
             with ThreadPoolExecutor(max_workers=n_workers) as pool:
-                results = list(pool.map(one, runs))
+                for future in [pool.submit(worker) for _ in range(n_workers)]:
+                    future.result()  # re-raises an error of any thread
     finally:
         if bar is not None:
             bar.close(done[0])
@@ -220,17 +233,25 @@ def _runs(base: list[Scenario], starts, single: bool) -> list[Scenario]:
         raise ScenarioError(f"starts: must have shape (n, 6), got {arr.shape}")
     if not single and len(arr) != len(base):
         raise ScenarioError(f"starts: {len(arr)} start states for {len(base)} scenarios")
+    bad = np.flatnonzero(~np.all(np.isfinite(arr), axis=1))
+    if bad.size:
+        raise ScenarioError(f"starts[{bad[0]}]: must be finite, got {arr[bad[0]].tolist()}")
+    # Free space, for all starts at once (one world) or each against its own scenario.
+    if single:
+        distances = base[0].world.distances(arr[:, :3], base[0].vehicle_radius)
+    else:
+        distances = np.array([sc.world.distances(state[:3], sc.vehicle_radius)
+                              for sc, state in zip(base, arr, strict=True)], dtype=object)
     jobs = []
     for i, state in enumerate(arr):
         sc = base[0] if single else base[i]
-        if not np.all(np.isfinite(state)):
-            raise ScenarioError(f"starts[{i}]: must be finite, got {state.tolist()}")
-        clearance = sc.world.clearance(state[:3], sc.vehicle_radius)
-        if clearance.distance <= 0:
-            what = ("the workspace boundary" if clearance.nearest is None
-                    else f"obstacle {clearance.nearest}")
+        d = np.asarray(distances[i], dtype=float)
+        j = int(np.argmin(d))
+        if d[j] <= 0:
+            what = ("the workspace boundary" if j == len(sc.world.obstacles)
+                    else f"obstacle {j}")
             raise ScenarioError(f"starts[{i}]: not in free space (the vehicle touches {what}; "
-                                f"clearance {clearance.distance:.3g})")
+                                f"clearance {d[j]:.3g})")
         # Checked here (naming the index), so the copy need not validate the world again.
         jobs.append(sc._with_start(Pose(state[:3], state[3:])))
     return jobs

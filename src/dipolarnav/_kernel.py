@@ -669,6 +669,8 @@ def _stage_exit(s, dt, params, obstacles, k, knext, tmp):
 
 @_compiled
 def _record(i, s, u, w1, w2, w3, V, dist, nearest, states, commands, samples):
+    if i >= states.shape[0]:
+        return  # never past the buffers (compiled code does not check bounds)
     for j in range(6):
         states[i, j] = s[j]
     commands[i, 0] = u
@@ -694,16 +696,17 @@ def start_metrics(state0, params, obstacles, metrics):
 
 
 @_allocating
-def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
+def run(state, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
         stall_tolerance, locate, params, obstacles, record_every, rows, states, commands,
         samples, metrics, ring):
     """Integrate the closed loop with fixed-step RK4 from step ``step``, checking every step.
 
-    ``s`` is the current state, updated in place. The run goes on until it ends (any status
-    but ``RUNNING``) or until step ``step_end`` has been taken, so that a caller can run it in
-    chunks (for a progress bar) with the same result as in one go; ``metrics`` (initialised
-    by :func:`start_metrics`) and ``ring`` (length ``max(stall_steps, 1) + 1``) carry the
-    loop's state between chunks.
+    ``state`` is the current state, updated in place (at the end: the loop works on its own
+    copy, so that runs in parallel threads never write to one cache line). The run goes on
+    until it ends (any status but ``RUNNING``) or until step ``step_end`` has been taken, so
+    that a caller can run it in chunks (for a progress bar) with the same result as in one go;
+    ``metrics`` (initialised by :func:`start_metrics`) and ``ring`` (length ``max(stall_steps,
+    1) + 1``) carry the loop's state between chunks.
 
     Rows ``0, record_every, 2 record_every, ...`` of ``states`` (n, 6), ``commands`` (n, 4)
     and ``samples`` (n, 4: V, clearance, nearest, body yaw rate) are filled from row
@@ -713,6 +716,9 @@ def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, s
 
     Returns ``(status, step, rows)``.
     """
+    s = np.empty(6)
+    for j in range(6):
+        s[j] = state[j]
     nxt = np.empty(6)
     k1 = np.empty(6)
     k2 = np.empty(6)
@@ -869,4 +875,6 @@ def run(s, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, s
     metrics[M_PREV_V] = prev_V
     metrics[M_SLIDING] = slide[0]
     metrics[M_SLIDING_TIME] = sliding_time
+    for j in range(6):
+        state[j] = s[j]
     return status, step, rows

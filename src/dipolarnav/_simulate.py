@@ -180,6 +180,8 @@ class _Loop:
 
     def advance(self, step_end: int) -> None:
         """Run until the run ends or step ``step_end`` (releases the GIL while it runs)."""
+        if self.code != _kernel.RUNNING:
+            return  # ended: the kernel would record its final state again
         sc = self.scenario
         wall = time.perf_counter()
         self.code, self.steps, self.rows = _kernel.run(
@@ -212,16 +214,21 @@ class _Loop:
 
 def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarray,
              steps: int, dt: float, wall: float) -> dict:
-    final = states[-1]
+    # Plain floats throughout: batches build thousands of these, and NumPy's per-call
+    # overhead on 3-vectors would dominate.
+    final = states[-1].tolist()
+    m = m.tolist()
     goal = scenario.goal
-    err = wrap(goal.attitude - final[3:])
+    err = [float(e) for e in wrap([g - f for g, f in zip(goal.attitude.tolist(), final[3:],
+                                                          strict=True)])]
     n = max(m[_kernel.M_SAMPLES], 1.0)
     c2 = math.cos(final[4])
-    h = np.array([math.cos(final[5]) * c2, math.sin(final[5]) * c2, -math.sin(final[4])])
-    heading_error = math.acos(max(-1.0, min(1.0, float(h @ goal.heading))))
+    h = (math.cos(final[5]) * c2, math.sin(final[5]) * c2, -math.sin(final[4]))
+    cos_heading = sum(a * b for a, b in zip(h, goal.heading.tolist(), strict=True))
+    heading_error = math.acos(max(-1.0, min(1.0, cos_heading)))
     to = int(m[_kernel.M_MIN_CLEARANCE_TO])
     end = steps * dt
-    pos_err = float(np.linalg.norm(final[:3] - goal.position))
+    pos_err = math.dist(final[:3], goal.position.tolist())
     reached_time = m[_kernel.M_REACHED_TIME]
     what = "boundary" if to < 0 else f"obstacle {to}"
     max_inc = float(m[_kernel.M_MAX_V_INCREASE])
@@ -245,18 +252,22 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         lyapunov = (f"FAILED: V rose by {max_inc:.3g} in one step (more than "
                     f"{LYAPUNOV_TOLERANCE:g}); the time step is too coarse for these gains "
                     f"(longest step {longest:.3g} units)")
-    message = {
-        Status.REACHED: f"reached the goal at t = {end:.2f} s (position error {pos_err:.3f})",
-        Status.COLLIDED: f"collided with {what} at t = {end:.2f} s{jumped}",
-        Status.LEFT_WORKSPACE: (f"left the workspace (touched the boundary) at t = {end:.2f} s"
-                                f"{jumped}"),
-        Status.STALLED: (f"stalled at t = {end:.2f} s, {pos_err:.3f} from the goal: V fell by "
-                         f"at most {scenario.stall_tolerance:g} (relative) over the last "
-                         f"{scenario.stall_window:g} s"),
-        Status.TIMEOUT: (f"timed out at t = {end:.2f} s, {pos_err:.3f} from the goal "
-                         f"(tolerance {scenario.position_tolerance:g})"),
-        Status.DIVERGED: f"diverged (a non-finite state or command) at t = {end:.2f} s",
-    }[status]
+    # Only the message of this ending is formatted (batches build thousands of these).
+    if status is Status.REACHED:
+        message = f"reached the goal at t = {end:.2f} s (position error {pos_err:.3f})"
+    elif status is Status.COLLIDED:
+        message = f"collided with {what} at t = {end:.2f} s{jumped}"
+    elif status is Status.LEFT_WORKSPACE:
+        message = f"left the workspace (touched the boundary) at t = {end:.2f} s{jumped}"
+    elif status is Status.STALLED:
+        message = (f"stalled at t = {end:.2f} s, {pos_err:.3f} from the goal: V fell by at most "
+                   f"{scenario.stall_tolerance:g} (relative) over the last "
+                   f"{scenario.stall_window:g} s")
+    elif status is Status.TIMEOUT:
+        message = (f"timed out at t = {end:.2f} s, {pos_err:.3f} from the goal "
+                   f"(tolerance {scenario.position_tolerance:g})")
+    else:
+        message = f"diverged (a non-finite state or command) at t = {end:.2f} s"
     return {
         "status": status.value,
         "message": message,
@@ -264,9 +275,9 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         "time_to_goal": float(reached_time) if reached_time >= 0 else None,
         "final_time": end,
         "final_position_error": pos_err,
-        "final_bank_error": float(err[0]),
-        "final_elevation_error": float(err[1]),
-        "final_azimuth_error": float(err[2]),
+        "final_bank_error": err[0],
+        "final_elevation_error": err[1],
+        "final_azimuth_error": err[2],
         "final_heading_error": heading_error,
         "min_clearance": float(m[_kernel.M_MIN_CLEARANCE]),
         "min_clearance_to": what,
