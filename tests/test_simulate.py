@@ -575,3 +575,18 @@ def test_reached_with_a_failed_lyapunov_check_is_not_a_success():
     # speed gain that suits it the same run is clean.
     fine = dn.simulate(Scenario(world=World(50.0), start=Pose((0.0, 20.0, 0.0)), k_z=2e2))
     assert fine.status is Status.REACHED and fine.success, fine.metrics["lyapunov_check"]
+
+
+def test_a_step_longer_than_its_clearance_fails_the_check():
+    """At dt = 0.3 the paper's run still reaches the goal without a contact, but one step moves
+    9.4 units from a clearance of 8.7: between the two samples the path could cross an
+    obstacle, so the run is not trusted (at dt = 0.01 the largest ratio is 0.07)."""
+    coarse = dn.simulate(dn.scenarios.paper(), time_step=0.3)
+    assert coarse.status is Status.REACHED
+    m = coarse.metrics
+    assert m["max_step_to_clearance"] > 1.0
+    assert m["lyapunov_check"].startswith("FAILED: a step moved")
+    assert "the time step is too coarse" in m["lyapunov_check"]
+    assert not coarse.trusted and not coarse.success
+    fine = dn.simulate(dn.scenarios.paper())
+    assert fine.metrics["max_step_to_clearance"] < 0.1 and fine.success

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._errors import DipolarNavError
 from ._field import DipolarField
 from ._world import _positive
 from .kinematics import heading
@@ -116,7 +117,7 @@ class DipolarController:
     def _evaluate(self, state: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         s = np.asarray(state, dtype=float)
         if s.shape[-1:] != (6,) or s.ndim > 2:
-            raise ValueError(f"state must have shape (6,) or (N, 6), got {s.shape}")
+            raise DipolarNavError(f"state must have shape (6,) or (N, 6), got {s.shape}")
         p, phi = s[..., :3], s[..., 3:]
         field = self.field
         gv = field.gradient(p)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._errors import FreeSpaceError
+from ._errors import DipolarNavError, FreeSpaceError
 from ._world import Pose, World, _positive, _where
 from .kinematics import heading
 
@@ -88,7 +88,7 @@ class DipolarField:
         self.eps = _positive(eps, "eps")
         problems = world.validate(self.vehicle_radius)
         if problems:
-            raise ValueError("invalid world: " + "; ".join(problems))
+            raise DipolarNavError("invalid world: " + "; ".join(problems))
         world.check_free(goal.position, self.vehicle_radius, "goal position")
         self._goal_position = np.array(goal.position, dtype=float)
         self._normal = heading(goal.attitude)
@@ -111,9 +111,9 @@ class DipolarField:
     def _points(self, p: ArrayLike) -> np.ndarray:
         p = np.asarray(p, dtype=float)
         if p.shape[-1:] != (3,) or p.ndim > 2:
-            raise ValueError(f"p must have shape (3,) or (N, 3), got {p.shape}")
+            raise DipolarNavError(f"p must have shape (3,) or (N, 3), got {p.shape}")
         if not np.all(np.isfinite(p)):
-            raise ValueError("p must be finite")
+            raise DipolarNavError(f"p must be finite, got {p.tolist()}")
         return p
 
     def _check_free(self, p: np.ndarray, g: np.ndarray, b0: np.ndarray) -> None:

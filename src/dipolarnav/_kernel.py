@@ -55,7 +55,10 @@ M_SLIDING_TIME = 15
 M_MAX_STEP = 16  # longest step-to-step displacement
 M_LAST_STEP = 17  # length of the last step taken
 M_LAST_CLEARANCE = 18  # clearance before the last step
-N_METRICS = 19
+M_MAX_STEP_RATIO = 19  # largest (step length / clearance the step started from)
+M_RATIO_STEP = 20  # that step's length
+M_RATIO_CLEARANCE = 21  # and the clearance it started from
+N_METRICS = 22
 
 #: Every kernel function is compiled to machine code on first use and cached on disk.
 #: ``error_model="numpy"``: a division by zero gives inf/NaN (which the loop's checks catch)
@@ -743,6 +746,9 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     min_to = int(metrics[M_MIN_CLEARANCE_TO])
     path = metrics[M_PATH_LENGTH]
     max_step = metrics[M_MAX_STEP]
+    max_ratio = metrics[M_MAX_STEP_RATIO]
+    ratio_step = metrics[M_RATIO_STEP]
+    ratio_clearance = metrics[M_RATIO_CLEARANCE]
     last_clearance = metrics[M_LAST_CLEARANCE]
     last_step = metrics[M_LAST_STEP]
     max_inc = metrics[M_MAX_V_INCREASE]
@@ -817,6 +823,11 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
             path += length
             if length > max_step:
                 max_step = length
+            # A step longer than its starting clearance may cross an obstacle between samples.
+            if dist > 0.0 and length > max_ratio * dist:
+                max_ratio = length / dist
+                ratio_step = length
+                ratio_clearance = dist
         last_step = length
         last_clearance = dist
         for j in range(6):
@@ -860,6 +871,9 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     metrics[M_MIN_CLEARANCE_TO] = min_to
     metrics[M_PATH_LENGTH] = path
     metrics[M_MAX_STEP] = max_step
+    metrics[M_MAX_STEP_RATIO] = max_ratio
+    metrics[M_RATIO_STEP] = ratio_step
+    metrics[M_RATIO_CLEARANCE] = ratio_clearance
     metrics[M_LAST_CLEARANCE] = last_clearance
     metrics[M_LAST_STEP] = last_step
     metrics[M_MAX_V_INCREASE] = max_inc

@@ -241,11 +241,16 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         jumped = (f"; the last step moved {last_step:.3g} from a clearance of {last_clear:.3g}: "
                   f"the time step is too coarse for this speed")
     longest = float(m[_kernel.M_MAX_STEP])
+    ratio = m[_kernel.M_MAX_STEP_RATIO]
     if jumped:
         lyapunov = (f"FAILED: the run ended by a step that jumped out of free space "
                     f"(longest step {longest:.3g} units)")
+    elif ratio > 1.0:
+        lyapunov = (f"FAILED: a step moved {m[_kernel.M_RATIO_STEP]:.3g} from a clearance of "
+                    f"{m[_kernel.M_RATIO_CLEARANCE]:.3g}, so the path between samples may cross "
+                    f"an obstacle; the time step is too coarse for this speed")
     elif not math.isfinite(max_inc):
-        lyapunov = "not checked (no step was taken in free space)"
+        lyapunov = "not checked (the run ended before its first step in free space)"
     elif max_inc <= LYAPUNOV_TOLERANCE:
         lyapunov = "passed"
     else:
@@ -285,6 +290,7 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         "max_potential_increase": max_inc,
         "lyapunov_check": lyapunov,
         "max_step_length": float(m[_kernel.M_MAX_STEP]),
+        "max_step_to_clearance": float(ratio),
         "u_sign_changes": int(m[_kernel.M_U_SIGN_CHANGES]),
         "switching_events": int(m[_kernel.M_EVENTS]),
         "sliding_time": float(m[_kernel.M_SLIDING_TIME]),

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._errors import FreeSpaceError
+from ._errors import DipolarNavError, FreeSpaceError
 
 __all__ = ["Sphere", "World", "Pose", "Clearance"]
 
@@ -17,11 +17,11 @@ def _finite_vector(value: Iterable[float], name: str, size: int = 3) -> np.ndarr
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be {size} numbers, got {value!r}") from None
+        raise DipolarNavError(f"{name} must be {size} numbers, got {value!r}") from None
     if arr.shape != (size,):
-        raise ValueError(f"{name} must be {size} numbers, got shape {arr.shape}")
+        raise DipolarNavError(f"{name} must be {size} numbers, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+        raise DipolarNavError(f"{name} must be finite, got {arr.tolist()}")
     return arr
 
 
@@ -29,11 +29,11 @@ def _positive(value: float, name: str, *, allow_zero: bool = False) -> float:
     try:
         x = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
+        raise DipolarNavError(f"{name} must be a number, got {value!r}") from None
     if not math.isfinite(x):
-        raise ValueError(f"{name} must be finite, got {x}")
+        raise DipolarNavError(f"{name} must be finite, got {x}")
     if x < 0 or (x == 0 and not allow_zero):
-        raise ValueError(f"{name} must be {'non-negative' if allow_zero else 'positive'}, got {x}")
+        raise DipolarNavError(f"{name} must be {'non-negative' if allow_zero else 'positive'}, got {x}")
     return x
 
 

@@ -32,6 +32,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._errors import DipolarNavError
+
 __all__ = [
     "J1",
     "J2",
@@ -45,7 +47,7 @@ __all__ = [
 def _angles(attitude: ArrayLike) -> tuple[np.ndarray, ...]:
     a = np.asarray(attitude, dtype=float)
     if a.shape[-1:] != (3,):
-        raise ValueError(f"attitude must have last axis of length 3, got shape {a.shape}")
+        raise DipolarNavError(f"attitude must have last axis of length 3, got shape {a.shape}")
     phi1, phi2, phi3 = a[..., 0], a[..., 1], a[..., 2]
     return np.sin(phi1), np.cos(phi1), np.sin(phi2), np.cos(phi2), np.sin(phi3), np.cos(phi3)
 
@@ -175,7 +177,7 @@ def body_rates(attitude: ArrayLike, euler_rates: ArrayLike) -> np.ndarray:
     s1, c1, s2, c2, _, _ = _angles(attitude)
     w = np.asarray(euler_rates, dtype=float)
     if w.shape[-1:] != (3,):
-        raise ValueError(f"euler_rates must have last axis of length 3, got shape {w.shape}")
+        raise DipolarNavError(f"euler_rates must have last axis of length 3, got shape {w.shape}")
     w1, w2, w3 = w[..., 0], w[..., 1], w[..., 2]
     return np.stack(np.broadcast_arrays(w1 - s2 * w3, c1 * w2 + c2 * s1 * w3,
                                         -s1 * w2 + c2 * c1 * w3), axis=-1)
@@ -204,8 +206,8 @@ def state_derivative(state: ArrayLike, command: ArrayLike) -> np.ndarray:
     s = np.asarray(state, dtype=float)
     c = np.asarray(command, dtype=float)
     if s.shape[-1:] != (6,):
-        raise ValueError(f"state must have last axis of length 6, got shape {s.shape}")
+        raise DipolarNavError(f"state must have last axis of length 6, got shape {s.shape}")
     if c.shape[-1:] != (4,):
-        raise ValueError(f"command must have last axis of length 4, got shape {c.shape}")
+        raise DipolarNavError(f"command must have last axis of length 4, got shape {c.shape}")
     velocity = heading(s[..., 3:]) * c[..., :1]
     return np.concatenate(np.broadcast_arrays(velocity, c[..., 1:]), axis=-1)

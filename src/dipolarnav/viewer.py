@@ -41,6 +41,7 @@ import plotly.io as pio
 from plotly.offline import get_plotlyjs
 from plotly.subplots import make_subplots
 
+from ._errors import DipolarNavError
 from ._scenario import Scenario
 from ._trajectory import Trajectory
 from .kinematics import J1, heading
@@ -161,11 +162,11 @@ def keep_indices(t, series, max_samples: int) -> np.ndarray:
     t = np.asarray(t, dtype=float)
     n = len(t)
     if max_samples < 2:
-        raise ValueError(f"max_samples: must be at least 2, got {max_samples}")
+        raise DipolarNavError(f"max_samples: must be at least 2, got {max_samples}")
     arrays = [np.asarray(s, dtype=float) for s in series]
     for i, s in enumerate(arrays):
         if s.shape != t.shape:
-            raise ValueError(f"series[{i}]: shape {s.shape}, expected {t.shape}")
+            raise DipolarNavError(f"series[{i}]: shape {s.shape}, expected {t.shape}")
     if n <= max_samples:
         return np.arange(n)
     steps = np.zeros(n - 1)
@@ -291,7 +292,7 @@ def _pose_traces(position, attitude, length: float, color: str, name: str) -> li
 def _resolve(traj: Trajectory, scenario: Scenario | None) -> Scenario:
     scenario = scenario if scenario is not None else traj.scenario
     if scenario is None:
-        raise ValueError("scenario: the trajectory carries none; pass scenario=")
+        raise DipolarNavError("scenario: the trajectory carries none; pass scenario=")
     return scenario
 
 
@@ -319,7 +320,7 @@ def scene_figure(traj: Trajectory, scenario: Scenario | None = None, *, max_samp
     """
     scenario = _resolve(traj, scenario)
     if view not in ("path", "workspace"):
-        raise ValueError(f"view: must be 'path' or 'workspace', got {view!r}")
+        raise DipolarNavError(f"view: must be 'path' or 'workspace', got {view!r}")
     s = _series(traj)
     keep = keep_indices(traj.t, list(s.values()), max_samples)
     p = traj.positions
