@@ -124,4 +124,5 @@ def test_bad_scenario_lists_raise(paper):
         dn.simulate_batch([paper, "paper"])
     with pytest.raises(ScenarioError, match="starts: 1 start states for 2 scenarios"):
         dn.simulate_batch([paper, paper], starts=np.zeros((1, 6)))
-    assert len(dn.simulate_batch([])) == 0
+    empty = dn.simulate_batch([])
+    assert len(empty) == 0 and empty.table() == "0 runs" and np.isnan(empty.success_rate)

@@ -75,8 +75,10 @@ class BatchResult:
 
     @property
     def success_rate(self) -> float:
-        """Fraction of runs that reached the goal with the Lyapunov check passed."""
-        return sum(run.success for run in self.runs) / max(len(self.runs), 1)
+        """Fraction of runs that reached the goal with the Lyapunov check passed (NaN if none)."""
+        if not self.runs:
+            return math.nan
+        return sum(run.success for run in self.runs) / len(self.runs)
 
     def counts(self) -> dict[str, int]:
         """Number of runs per status (every status listed, zeros included)."""
@@ -102,6 +104,8 @@ class BatchResult:
 
     def table(self) -> str:
         """A short text summary: runs per status, success rate, wall time."""
+        if not self.runs:
+            return "0 runs"
         counts = ", ".join(f"{k} {v}" for k, v in self.counts().items() if v)
         steps = sum(run.metrics["steps"] for run in self.runs)
         return (f"{len(self.runs)} runs ({counts}); success rate {self.success_rate:.1%}; "

@@ -345,8 +345,9 @@ def _field(args: argparse.Namespace) -> int:
                        extent=args.extent)
     ext = out.suffix.lower().lstrip(".")
     if ext not in fig.canvas.get_supported_filetypes():
+        known = ", ".join(f".{e}" for e in sorted(fig.canvas.get_supported_filetypes()))
         raise DipolarNavError(f"--out {out}: unknown image format {ext or '(no extension)'!r} "
-                              f"(use .png, .pdf or .svg)")
+                              f"(known: {known})")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(out, dpi=args.dpi)
