@@ -590,3 +590,15 @@ def test_a_step_longer_than_its_clearance_fails_the_check():
     assert not coarse.trusted and not coarse.success
     fine = dn.simulate(dn.scenarios.paper())
     assert fine.metrics["max_step_to_clearance"] < 0.1 and fine.success
+
+
+def test_a_step_that_covers_half_the_way_to_the_goal_fails_the_check():
+    """A small open world with the paper's gains: the speed is so high that one step of
+    dt = 0.01 lands on the goal from 4.4 units away. 'reached', but not to be trusted."""
+    sc = Scenario(world=World(50.0), start=Pose((20.0, 0.0, 0.0)))
+    traj = dn.simulate(sc)
+    assert traj.status is Status.REACHED
+    assert traj.metrics["max_step_to_goal_distance"] > 0.5
+    assert "more than half the way there in one step" in traj.metrics["lyapunov_check"]
+    assert not traj.success
+    assert dn.simulate(dn.scenarios.paper()).metrics["max_step_to_goal_distance"] < 0.01

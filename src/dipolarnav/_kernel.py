@@ -58,7 +58,10 @@ M_LAST_CLEARANCE = 18  # clearance before the last step
 M_MAX_STEP_RATIO = 19  # largest (step length / clearance the step started from)
 M_RATIO_STEP = 20  # that step's length
 M_RATIO_CLEARANCE = 21  # and the clearance it started from
-N_METRICS = 22
+M_MAX_GOAL_RATIO = 22  # largest (step length / distance to the goal the step started from)
+M_GOAL_RATIO_STEP = 23  # that step's length
+M_GOAL_RATIO_DISTANCE = 24  # and the distance it started from
+N_METRICS = 25
 
 #: Every kernel function is compiled to machine code on first use and cached on disk.
 #: ``error_model="numpy"``: a division by zero gives inf/NaN (which the loop's checks catch)
@@ -749,6 +752,10 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     max_ratio = metrics[M_MAX_STEP_RATIO]
     ratio_step = metrics[M_RATIO_STEP]
     ratio_clearance = metrics[M_RATIO_CLEARANCE]
+    max_goal_ratio = metrics[M_MAX_GOAL_RATIO]
+    goal_ratio_step = metrics[M_GOAL_RATIO_STEP]
+    goal_ratio_distance = metrics[M_GOAL_RATIO_DISTANCE]
+    goal_distance = 0.0
     last_clearance = metrics[M_LAST_CLEARANCE]
     last_step = metrics[M_LAST_STEP]
     max_inc = metrics[M_MAX_V_INCREASE]
@@ -793,7 +800,8 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
             ex = s[0] - pdx
             ey = s[1] - pdy
             ez = s[2] - pdz
-            if math.sqrt(ex * ex + ey * ey + ez * ez) <= position_tolerance:
+            goal_distance = math.sqrt(ex * ex + ey * ey + ez * ez)
+            if goal_distance <= position_tolerance:
                 c2 = math.cos(s[4])
                 cos_err = (math.cos(s[5]) * c2 * nx + math.sin(s[5]) * c2 * ny
                            - math.sin(s[4]) * nz)
@@ -828,6 +836,11 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
                 max_ratio = length / dist
                 ratio_step = length
                 ratio_clearance = dist
+            # A step longer than its distance to the goal jumped at (or past) the goal.
+            if goal_distance > 0.0 and length > max_goal_ratio * goal_distance:
+                max_goal_ratio = length / goal_distance
+                goal_ratio_step = length
+                goal_ratio_distance = goal_distance
         last_step = length
         last_clearance = dist
         for j in range(6):
@@ -874,6 +887,9 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     metrics[M_MAX_STEP_RATIO] = max_ratio
     metrics[M_RATIO_STEP] = ratio_step
     metrics[M_RATIO_CLEARANCE] = ratio_clearance
+    metrics[M_MAX_GOAL_RATIO] = max_goal_ratio
+    metrics[M_GOAL_RATIO_STEP] = goal_ratio_step
+    metrics[M_GOAL_RATIO_DISTANCE] = goal_ratio_distance
     metrics[M_LAST_CLEARANCE] = last_clearance
     metrics[M_LAST_STEP] = last_step
     metrics[M_MAX_V_INCREASE] = max_inc

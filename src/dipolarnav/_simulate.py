@@ -33,6 +33,9 @@ _STATUS = {
 #: truncation level (below 1e-10 on the paper's scenario, also with SPEC's chattering gains).
 LYAPUNOV_TOLERANCE = 1e-9
 
+#: Largest fraction of its remaining distance to the goal that one step may cover.
+GOAL_STEP_LIMIT = 0.5
+
 _CHUNK_STEPS = 2000
 _PROGRESS_MIN_STEPS = 50_000
 
@@ -242,21 +245,29 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
                   f"the time step is too coarse for this speed")
     longest = float(m[_kernel.M_MAX_STEP])
     ratio = m[_kernel.M_MAX_STEP_RATIO]
+    # The first failure found, in this order: a contact made by a jump, V rising, a step
+    # longer than its clearance, a step covering half the way to the goal.
     if jumped:
         lyapunov = (f"FAILED: the run ended by a step that jumped out of free space "
+                    f"(longest step {longest:.3g} units)")
+    elif math.isfinite(max_inc) and max_inc > LYAPUNOV_TOLERANCE:
+        lyapunov = (f"FAILED: V rose by {max_inc:.3g} in one step (more than "
+                    f"{LYAPUNOV_TOLERANCE:g}); the time step is too coarse for these gains "
                     f"(longest step {longest:.3g} units)")
     elif ratio > 1.0:
         lyapunov = (f"FAILED: a step moved {m[_kernel.M_RATIO_STEP]:.3g} from a clearance of "
                     f"{m[_kernel.M_RATIO_CLEARANCE]:.3g}, so the path between samples may cross "
                     f"an obstacle; the time step is too coarse for this speed")
+    elif m[_kernel.M_MAX_GOAL_RATIO] > GOAL_STEP_LIMIT:
+        # The exact approach slows down like the distance squared: no step of it covers
+        # half the distance left (the paper's run: at most 0.5%).
+        lyapunov = (f"FAILED: a step moved {m[_kernel.M_GOAL_RATIO_STEP]:.3g} from "
+                    f"{m[_kernel.M_GOAL_RATIO_DISTANCE]:.3g} off the goal, more than half the "
+                    f"way there in one step; the time step is too coarse for this speed")
     elif not math.isfinite(max_inc):
         lyapunov = "not checked (the run ended before its first step in free space)"
-    elif max_inc <= LYAPUNOV_TOLERANCE:
-        lyapunov = "passed"
     else:
-        lyapunov = (f"FAILED: V rose by {max_inc:.3g} in one step (more than "
-                    f"{LYAPUNOV_TOLERANCE:g}); the time step is too coarse for these gains "
-                    f"(longest step {longest:.3g} units)")
+        lyapunov = "passed"
     # Only the message of this ending is formatted (batches build thousands of these).
     if status is Status.REACHED:
         message = f"reached the goal at t = {end:.2f} s (position error {pos_err:.3f})"
@@ -291,6 +302,7 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         "lyapunov_check": lyapunov,
         "max_step_length": float(m[_kernel.M_MAX_STEP]),
         "max_step_to_clearance": float(ratio),
+        "max_step_to_goal_distance": float(m[_kernel.M_MAX_GOAL_RATIO]),
         "u_sign_changes": int(m[_kernel.M_U_SIGN_CHANGES]),
         "switching_events": int(m[_kernel.M_EVENTS]),
         "sliding_time": float(m[_kernel.M_SLIDING_TIME]),

@@ -59,11 +59,15 @@ _METRIC_DOC = {
     "max_potential_increase": ("largest step-to-step increase of V (negative: V fell at every "
                                "step; null: no step compared)"),
     "lyapunov_check": ("'passed' when that increase is at most 1e-9 and no step was longer than "
-                       "the clearance it started from, else why it FAILED"),
+                       "the clearance it started from nor covered half its distance to the "
+                       "goal, else why it FAILED"),
     "max_step_length": "longest distance moved in one step",
     "max_step_to_clearance": ("largest ratio of a step's length to the clearance it started "
                               "from; above 1 the Lyapunov check fails (the path between two "
                               "samples may cross an obstacle)"),
+    "max_step_to_goal_distance": ("largest ratio of a step's length to the distance from the "
+                                  "goal it started from; above 0.5 the Lyapunov check fails "
+                                  "(the time step is too coarse near the goal)"),
     "u_sign_changes": "number of sign changes of u from one step to the next",
     "switching_events": "mode switches of the law located inside steps by the integrator",
     "sliding_time": ("time the law chattered and the state slid on h . grad V = 0 "
