@@ -89,6 +89,11 @@ def _k_list(text: str) -> tuple[float, ...]:
     return values
 
 
+def _add_scenario_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", metavar="SCENARIO",
+                        help=f"built-in scenario ({', '.join(scenarios.NAMES)}) or a .toml file")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="dipolarnav", description=_DESCRIPTION,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -108,8 +113,7 @@ def build_parser() -> argparse.ArgumentParser:
             "  potential.png   V and the clearance over time\n"
             "  viewer.html     with --html: the interactive 3D viewer (see 'dipolarnav view')"),
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    run.add_argument("scenario", metavar="SCENARIO",
-                     help=f"built-in scenario ({', '.join(scenarios.NAMES)}) or a .toml file")
+    _add_scenario_argument(run)
     run.add_argument("--out", metavar="DIR", type=Path, default=None,
                      help="output folder (default: dipolarnav-out/<scenario name>)")
     run.add_argument("--duration", metavar="SECONDS", type=_positive_float,
@@ -148,8 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
             "filled level sets of V, streamlines of the in-plane part of -grad V (direction "
             "only), the sections of the obstacles (and grown by the vehicle radius) and of the "
             "workspace boundary, the goal and the in-plane part of the dipole axis n."))
-    fld.add_argument("scenario", metavar="SCENARIO",
-                     help=f"built-in scenario ({', '.join(scenarios.NAMES)}) or a .toml file")
+    _add_scenario_argument(fld)
     fld.add_argument("--plane", metavar="AXIS=VALUE", type=_plane, default=None,
                      help="the plane, such as z=0, x=5 or y=-3.5 (default: z through the goal)")
     fld.add_argument("--out", metavar="FILE", type=Path, default=None,
@@ -195,8 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
             "was found); 1 spurious minima were found (with --find-k: no k of the grid "
             "works); 2 bad input."),
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    check.add_argument("scenario", metavar="SCENARIO",
-                       help=f"built-in scenario ({', '.join(scenarios.NAMES)}) or a .toml file")
+    _add_scenario_argument(check)
     check.add_argument("--find-k", action="store_true",
                        help="find the smallest k of the grid for which the goal is the only "
                             "minimum found")
