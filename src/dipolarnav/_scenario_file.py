@@ -8,8 +8,10 @@ free space).
 
 from __future__ import annotations
 
+import copy
 import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,7 +21,10 @@ from ._errors import ScenarioError
 from ._scenario import Scenario
 from ._world import Pose, Sphere, World
 
-__all__ = ["FORMAT", "load_scenario", "parse_scenario", "scenario_to_toml"]
+__all__ = [
+    "FORMAT", "apply_overrides", "data_to_toml", "key_paths", "load_scenario", "parse_assignment",
+    "parse_scenario", "scenario_to_data", "scenario_to_toml",
+]
 
 
 @dataclass(frozen=True)
@@ -300,37 +305,158 @@ def _string(text: str) -> str:
     return json.dumps(text, ensure_ascii=False)
 
 
-def _fmt(x: float) -> str:
-    return repr(float(x))
+def _value(v: Any) -> str:
+    if isinstance(v, str):
+        return _string(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    return repr(float(v))
 
 
-def _vec(v) -> str:
-    return "[" + ", ".join(_fmt(x) for x in v) + "]"
+def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
+    """The scenario as the contents of a scenario file (nested dicts of plain values).
+
+    ``parse_scenario(scenario_to_data(s)) == s``; :func:`apply_overrides` edits it.
+    """
+    s = scenario
+    data: dict[str, Any] = {"name": s.name}
+    if s.description:
+        data["description"] = s.description
+    data["world"] = {"radius": float(s.world.radius), "obstacles": [
+        {"center": [float(x) for x in o.center], "radius": float(o.radius)}
+        for o in s.world.obstacles]}
+    data["vehicle"] = {"radius": float(s.vehicle_radius)}
+    for name, pose in (("start", s.start), ("goal", s.goal)):
+        data[name] = {"position": [float(x) for x in pose.position],
+                      "attitude": [float(x) for x in pose.attitude]}
+    data["field"] = {"kind": s.field_kind, "k": float(s.k), "eps": float(s.eps)}
+    data["controller"] = {"k_u": float(s.k_u), "k_z": float(s.k_z),
+                          "k_phi": [float(x) for x in s.k_phi]}
+    sim = {"duration": float(s.duration), "time_step": float(s.time_step),
+           "position_tolerance": float(s.position_tolerance)}
+    if s.heading_tolerance is not None:
+        sim["heading_tolerance_deg"] = math.degrees(s.heading_tolerance)
+    sim["stall_window"] = float(s.stall_window)
+    sim["stall_tolerance"] = float(s.stall_tolerance)
+    data["simulation"] = sim
+    return data
 
 
 def scenario_to_toml(scenario: Scenario) -> str:
     """The scenario as a TOML document that :func:`load_scenario` reads back exactly."""
-    s = scenario
-    lines = [f"name = {_string(s.name)}"]
-    if s.description:
-        lines.append(f"description = {_string(s.description)}")
-    lines += ["", "[world]", f"radius = {_fmt(s.world.radius)}"]
-    for o in s.world.obstacles:
-        lines += ["", "[[world.obstacles]]", f"center = {_vec(o.center)}",
-                  f"radius = {_fmt(o.radius)}"]
-    lines += ["", "[vehicle]", f"radius = {_fmt(s.vehicle_radius)}"]
-    for name, pose in (("start", s.start), ("goal", s.goal)):
-        lines += ["", f"[{name}]", f"position = {_vec(pose.position)}",
-                  f"attitude = {_vec(pose.attitude)}"]
-    lines += ["", "[field]", f"kind = {_string(s.field_kind)}", f"k = {_fmt(s.k)}",
-              f"eps = {_fmt(s.eps)}"]
-    lines += ["", "[controller]", f"k_u = {_fmt(s.k_u)}", f"k_z = {_fmt(s.k_z)}",
-              f"k_phi = {_vec(s.k_phi)}"]
-    lines += ["", "[simulation]", f"duration = {_fmt(s.duration)}",
-              f"time_step = {_fmt(s.time_step)}",
-              f"position_tolerance = {_fmt(s.position_tolerance)}"]
-    if s.heading_tolerance is not None:
-        lines.append(f"heading_tolerance_deg = {_fmt(math.degrees(s.heading_tolerance))}")
-    lines += [f"stall_window = {_fmt(s.stall_window)}",
-              f"stall_tolerance = {_fmt(s.stall_tolerance)}"]
+    return data_to_toml(scenario_to_data(scenario))
+
+
+def data_to_toml(data: dict[str, Any]) -> str:
+    """Scenario-file contents (as :func:`scenario_to_data` gives them) as a TOML document."""
+    lines = [f"{key} = {_value(data[key])}" for key in FORMAT[""] if key in data]
+    for table in FORMAT:
+        if not table or table not in data:
+            continue
+        values = data[table]
+        lines += ["", f"[{table}]"]
+        lines += [f"{key} = {_value(v)}" for key, v in values.items() if key != "obstacles"]
+        for o in values.get("obstacles", []) if table == "world" else []:
+            lines += ["", "[[world.obstacles]]"]
+            lines += [f"{key} = {_value(v)}" for key, v in o.items()]
     return "\n".join(lines) + "\n"
+
+
+# -- overrides: --set key.path=value, and the parameters of a sweep ------------------------
+_PATH = re.compile(r"^(?:(?P<table>[a-z_]+)\.)?(?P<key>[a-z_]+)"
+                   r"(?:\[(?P<index>\d+)\](?:\.(?P<item>[a-z_]+))?)?$")
+# Keys that name the same value in two forms: setting one removes the other.
+_ALTERNATIVES = {"attitude": "attitude_deg", "attitude_deg": "attitude"}
+
+
+def key_paths() -> list[str]:
+    """Every key path a scenario file has (``field.k``, ``world.obstacles[i].radius`` ...)."""
+    paths = [f"{t}.{k}" if t else k for t, keys in FORMAT.items() for k in keys]
+    return paths + ["world.obstacles[i].center", "world.obstacles[i].radius"]
+
+
+def check_key_path(path: str) -> None:
+    """Raise :class:`ScenarioError` unless ``path`` names a key of the scenario format."""
+    m = _PATH.match(path)
+    table = (m.group("table") or "") if m else None
+    if (m is None or table not in FORMAT or m.group("key") not in FORMAT[table]
+            or (m.group("index") is not None
+                and (path.split("[")[0] != "world.obstacles"
+                     or m.group("item") not in (None, "center", "radius")))):
+        raise ScenarioError(f"{path}: unknown key path (key paths are "
+                            f"{', '.join(key_paths())})")
+
+
+def apply_overrides(data: dict[str, Any], overrides) -> dict[str, Any]:
+    """A copy of scenario-file contents with some values replaced, by key path.
+
+    Parameters
+    ----------
+    data : dict
+        Contents of a scenario file (``tomllib.load``, or :func:`scenario_to_data`).
+    overrides : mapping or iterable of (str, value)
+        Key paths such as ``"field.k"``, ``"start.attitude_deg"`` or
+        ``"world.obstacles[1].radius"``, and their new values. Setting one of ``attitude``
+        and ``attitude_deg`` removes the other. Values are checked when the result is
+        parsed (:func:`parse_scenario`), as a file's are.
+
+    Raises
+    ------
+    ScenarioError
+        For a key path that the format does not have, or an obstacle index out of range.
+    """
+    out = copy.deepcopy(data)
+    items = overrides.items() if hasattr(overrides, "items") else overrides
+    problems = []
+    for path, value in items:
+        try:
+            check_key_path(path)
+        except ScenarioError as err:
+            problems += err.problems
+            continue
+        m = _PATH.match(path)
+        table, key, index = m.group("table") or "", m.group("key"), m.group("index")
+        target = out if not table else out.setdefault(table, {})
+        if not isinstance(target, dict):
+            problems.append(f"{table}: must be a table, got {_describe(target)}")
+            continue
+        if index is None:
+            target[key] = copy.deepcopy(value)
+            if key in _ALTERNATIVES:
+                target.pop(_ALTERNATIVES[key], None)
+            continue
+        obstacles = target.get("obstacles", [])
+        i = int(index)
+        if not isinstance(obstacles, list) or i >= len(obstacles):
+            n = len(obstacles) if isinstance(obstacles, list) else 0
+            problems.append(f"{path}: no obstacle {i} (the world has {n})")
+            continue
+        if m.group("item") is None:
+            obstacles[i] = copy.deepcopy(value)
+        elif isinstance(obstacles[i], dict):
+            obstacles[i][m.group("item")] = copy.deepcopy(value)
+    if problems:
+        raise ScenarioError(problems)
+    return out
+
+
+def parse_assignment(text: str) -> tuple[str, Any]:
+    """``"field.k=6"`` -> ``("field.k", 6)``: the value is read as a TOML value, or else
+    taken as a bare string (``field.kind=classic``).
+
+    Raises
+    ------
+    ScenarioError
+        Without ``=``, or for a key path that the format does not have.
+    """
+    path, sep, value = text.partition("=")
+    path = path.strip()
+    if not sep or not path:
+        raise ScenarioError(f"--set {text}: must be KEY.PATH=VALUE, such as field.k=6")
+    check_key_path(path)
+    value = value.strip()
+    try:
+        parsed = tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value
+    return path, parsed
