@@ -12,7 +12,7 @@ Examples
 <Status.REACHED: 'reached'>
 """
 
-from . import kinematics, scenarios
+from . import kinematics, scenarios, worlds
 from ._batch import BatchResult, simulate_batch
 from ._controller import DipolarController
 from ._critical import CriticalPoint, CriticalPointSearch, KSearch, critical_points, find_k
@@ -54,4 +54,5 @@ __all__ = [
     "scenarios",
     "simulate",
     "simulate_batch",
+    "worlds",
 ]
