@@ -22,6 +22,7 @@ from ._run_folder import load_run
 from ._scenario import Scenario
 from ._scenario_file import load_scenario, scenario_to_toml
 from ._simulate import simulate
+from ._sweep_summary import SweepSummary, load_results, summarize
 from ._trajectory import Status, Trajectory
 from ._world import Clearance, Pose, Sphere, World
 
@@ -42,17 +43,20 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "Sphere",
+    "SweepSummary",
     "Status",
     "Trajectory",
     "World",
     "critical_points",
     "find_k",
     "kinematics",
+    "load_results",
     "load_run",
     "load_scenario",
     "scenario_to_toml",
     "scenarios",
     "simulate",
     "simulate_batch",
+    "summarize",
     "worlds",
 ]
