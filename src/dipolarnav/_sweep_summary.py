@@ -400,8 +400,9 @@ class SweepSummary:
                     f"as success): runs {_id_list(lyap['runs'])}")
             rise = lyap["v_rise"]
             if rise["n"]:
-                line += (f"; V rose by {_fmt_number(rise['min'])} .. {_fmt_number(rise['max'])} "
-                         f"in one step in {rise['n']} of them")
+                span = (_fmt_number(rise["min"]) if rise["min"] == rise["max"] else
+                        f"{_fmt_number(rise['min'])} .. {_fmt_number(rise['max'])}")
+                line += f"; V rose by {span} in one step in {rise['n']} of them"
             out += ["", line]
         if d["stalls"]["count"]:
             out += [f"stalled: {d['stalls']['count']} run(s): {_id_list(d['stalls']['runs'])}"]
@@ -410,16 +411,13 @@ class SweepSummary:
                                        and "n_obstacles" not in self.parameters else []):
             out += ["", *self._parameter_table(name)]
 
-        out += ["", "distributions (min / 1% / 5% / median / 95% / max):"]
+        rows = [["", "n", "min", "1%", "5%", "median", "95%", "max"]]
         for key, title in (("min_clearance", "min clearance [length units], all runs"),
                            ("time_to_goal", "time to goal [s], reached runs"),
                            ("path_length", "path length [length units], all runs")):
             dist = d["distributions"][key]
-            if dist["n"]:
-                values = " / ".join(_fmt_number(dist[q]) for q, _ in _QUANTILES)
-            else:
-                values = "n/a"
-            out.append(f"  {title} (n = {dist['n']}): {values}")
+            rows.append([title, str(dist["n"]), *(_opt(dist[q]) for q, _ in _QUANTILES)])
+        out += ["", "distributions:", *_aligned(rows)]
         clear = d["distributions"]["min_clearance"]
         if clear["n"]:
             out.append(f"  runs with min clearance <= 0 (contact): {d['contacts']['count']}")
@@ -428,10 +426,10 @@ class SweepSummary:
         out += ["", f"failed runs (success false): {len(fails)}"]
         for f in fails[:TEXT_FAILURES]:
             params = ", ".join(f"{k}={_label(v)}" for k, v in f["parameters"].items())
-            head = (f"  run {f['run']} (point {f['point']}, replicate {f['replicate']}, "
-                    f"seed {f['seed']}{', ' + params if params else ''}): {f['status']}")
-            out.append(head)
-            out.append(f"      {f['message']}; Lyapunov check: {f['lyapunov_check']}")
+            lyapunov = "" if f["lyapunov_check"] == "passed" else f"; Lyapunov check: {f['lyapunov_check']}"
+            out.append(f"  run {f['run']} (point {f['point']}, replicate {f['replicate']}, "
+                       f"seed {f['seed']}{'; ' + params if params else ''}): {f['status']}: "
+                       f"{f['message']}{lyapunov}")
             out.append(f"      {f['command']}")
         if len(fails) > TEXT_FAILURES:
             where = (str(Path(self.directory) / "failures.csv") if self.directory
@@ -443,22 +441,18 @@ class SweepSummary:
         p = self.data["by_parameter"][name]
         title = f"by {name}" + (f" ({N_BINS} quantile bins)" if p["binned"] else "")
         header = ["value", "n", "success [95% CI]", "reached", "collided", "left_ws", "stalled",
-                  "timeout", "diverged", "median t_goal [s]", "median min clear"]
+                  "timeout", "diverged", "t_goal med [s]", "clear med"]
         rows = [header]
         for g in p["values"]:
             c = g["status_counts"]
-            rows.append([g["label"], str(g["n"]), _rate_ci(g["success"]), _rate(g["reached"]),
+            rows.append([g["label"], str(g["n"]), _rate_ci(g["success"], short=True), _rate(g["reached"]),
                          str(c["collided"]), str(c["left_workspace"]), str(c["stalled"]),
                          str(c["timeout"]), str(c["diverged"]), _opt(g["median_time_to_goal"]),
                          _opt(g["median_min_clearance"])])
         if len(rows) == 1:
             rows.append(["(no runs)"] + [""] * (len(header) - 1))
-        widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
-        lines = [title + ":"]
-        for r in rows:
-            cells = [r[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(r[1:], widths[1:], strict=True)]
-            lines.append("  " + "  ".join(cells).rstrip())
-        return lines
+        return [title + ":", *_aligned(rows)]
+
 
     # -- files
 
@@ -525,6 +519,16 @@ class SweepSummary:
         return written
 
 
+def _aligned(rows: list[list[str]], indent: str = "  ") -> list[str]:
+    """Rows of cells as text columns: the first left-aligned, the others right-aligned."""
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = []
+    for r in rows:
+        cells = [r[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(r[1:], widths[1:], strict=True)]
+        lines.append(indent + "  ".join(cells).rstrip())
+    return lines
+
+
 def _jsonable(v: Any) -> Any:
     if isinstance(v, dict):
         return {str(k): _jsonable(x) for k, x in v.items()}
@@ -543,11 +547,11 @@ def _rate(p: dict[str, Any]) -> str:
     return "n/a" if p["rate"] is None else f"{100 * p['rate']:.1f}%"
 
 
-def _rate_ci(p: dict[str, Any]) -> str:
+def _rate_ci(p: dict[str, Any], short: bool = False) -> str:
     if p["rate"] is None:
         return "n/a"
     lo, hi = p["ci95"]
-    return f"{100 * p['rate']:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}] (95% CI)"
+    return f"{100 * p['rate']:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}]" + ("" if short else " (95% CI)")
 
 
 def _opt(v: float | None) -> str:
@@ -590,7 +594,8 @@ def _success_figure(name: str, p: dict[str, Any]):
                         ha="center", fontsize=8, color="0.3")
         ax.set_xticks(x, [g["label"] for g in groups], rotation=30 if len(groups) > 6 or
                       max(len(g["label"]) for g in groups) > 8 else 0)
-        ax.legend(loc="lower right", fontsize=8)
+        ax.set_xlim(-0.6, len(groups) - 0.4)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     else:
         _no_data(ax, "no runs")
     ax.set_ylim(-0.02, 1.05)
@@ -603,20 +608,30 @@ def _success_figure(name: str, p: dict[str, Any]):
 
 def _clearance_figure(values):
     from matplotlib.figure import Figure
+    from matplotlib.scale import SymmetricalLogTransform
 
     a = _finite(values)
     fig = Figure(figsize=(7.0, 4.4), layout="constrained")
     ax = fig.add_subplot()
     contacts = int((a <= 0).sum())
-    if a.size and contacts == 0 and a.max() > 10 * a.min():
-        ax.hist(a, bins=np.geomspace(a.min(), a.max(), 31), color="C0", edgecolor="white")
-        ax.set_xscale("log")
-        ax.set_xlabel("min clearance [length units] (log scale; every run > 0)")
-    elif a.size:
-        ax.hist(a, bins=30, color="C0", edgecolor="white")
+    positive = a[a > 0]
+    if a.size:
+        label = "min clearance [length units]"
+        if positive.size and positive.max() > 10 * positive.min():
+            # Orders of magnitude: a log axis that is linear near 0, so that 0 and contacts show.
+            linthresh = 10.0 ** math.floor(math.log10(positive.min()))
+            transform = SymmetricalLogTransform(10, linthresh, 1.0)
+            lo, hi = transform.transform(np.array([[min(a.min(), 0.0)], [a.max()]]))[:, 0]
+            bins = transform.inverted().transform(np.linspace(lo, hi, 41)[:, None])[:, 0]
+            bins[0], bins[-1] = min(a.min(), 0.0), a.max()   # exactly, despite round-off
+            ax.hist(a, bins=bins, color="C0", edgecolor="white")
+            ax.set_xscale("symlog", linthresh=linthresh)
+            label += f" (log scale, linear below {linthresh:g})"
+        else:
+            ax.hist(a, bins=30, color="C0", edgecolor="white")
         ax.axvline(0.0, color="C3", lw=1.5, label=f"0 (contact): {contacts} run(s) at or below")
         ax.legend(fontsize=8)
-        ax.set_xlabel("min clearance [length units]")
+        ax.set_xlabel(label)
     else:
         _no_data(ax)
         ax.set_xlabel("min clearance [length units]")
