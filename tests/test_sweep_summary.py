@@ -363,7 +363,16 @@ def test_load_results_concatenates_and_sorts(tmp_path):
     loaded = load_results(tmp_path)
     assert loaded.column("run").to_pylist() == list(range(12))
     assert loaded.equals(table)
-    # a chunk where nobody reached: time_to_goal is all null, still float64 via the writer
+    # a part where nobody reached, written without a schema: time_to_goal has the null type
+    nobody = fabricate([("timeout", True)] * 2, {"field.k": [8.0, 8.0]}).to_pylist()
+    for i, row in enumerate(nobody):
+        row.update(run=12 + i, replicate=4)
+    pq.write_table(pa.Table.from_pylist(nobody), results / "part-000002.parquet")
+    assert pq.read_schema(results / "part-000002.parquet").field("time_to_goal").type == pa.null()
+    merged = load_results(tmp_path)
+    assert merged.num_rows == 14 and merged.schema.field("time_to_goal").type == pa.float64()
+    d = summarize(merged, ["field.k"]).to_dict()
+    assert d["status_counts"]["timeout"] == 3 and d["distributions"]["time_to_goal"]["n"] == 9
     with pytest.raises(dn.ScenarioError, match="no sweep results"):
         load_results(tmp_path / "nothing")
     (tmp_path / "empty" / "results").mkdir(parents=True)
