@@ -66,7 +66,7 @@ def test_angles_in_radians_or_degrees(tmp_path):
     deg = load_scenario(write(tmp_path, MINIMAL + "attitude_deg = [0.0, 90.0, -180.0]\n"))
     np.testing.assert_allclose(deg.start.attitude, [0.0, math.pi / 2, -math.pi])
     both = problems_of(tmp_path, MINIMAL + "attitude = [0, 0, 0]\nattitude_deg = [0, 0, 0]\n")
-    assert any("start: give either attitude" in p for p in both)
+    assert any("start.attitude_deg: given together with start.attitude" in p for p in both)
 
 
 @pytest.mark.parametrize(
@@ -81,7 +81,7 @@ def test_angles_in_radians_or_degrees(tmp_path):
         ("[field]\neps = 0.0\n", "field.eps: must be positive"),
         ("[controller]\nk_u = 0\n", "controller.k_u: must be positive"),
         ("[controller]\nk_phi = [1.0, -2.0, 1.0]\n", "controller.k_phi[1]: must be positive"),
-        ("[controller]\nk_phi = [1.0, 2.0]\n", "controller.k_phi: must be an array of 3 numbers"),
+        ("[controller]\nk_phi = [1.0, 2.0]\n", "controller.k_phi: must be a number or an array of 3 numbers"),
         ("[simulation]\ntime_step = -0.01\n", "simulation.time_step: must be positive"),
         ("[simulation]\nduration = 0\n", "simulation.duration: must be positive"),
         ("[simulation]\nheading_tolerance_deg = true\n", "heading_tolerance_deg: must be a number"),
@@ -105,21 +105,23 @@ def test_obstacle_problems_name_the_obstacle(tmp_path):
     assert any("world.obstacles[0].mass: unknown key" in p for p in problems_of(tmp_path, extra))
     overlap = base + ("[[world.obstacles]]\ncenter = [0.0, 20.0, 0.0]\nradius = 5.0\n"
                       "[[world.obstacles]]\ncenter = [0.0, 29.0, 0.0]\nradius = 5.0\n")
-    assert any("obstacles 0 and 1 overlap" in p for p in problems_of(tmp_path, overlap))
+    assert any("world.obstacles[1]: overlaps world.obstacles[0]" in p
+               for p in problems_of(tmp_path, overlap))
     outside = base + "[[world.obstacles]]\ncenter = [0.0, 45.0, 0.0]\nradius = 4.0\n"
-    assert any("obstacle 0" in p and "inside the workspace" in p
+    assert any("world.obstacles[0]:" in p and "inside the workspace" in p
                for p in problems_of(tmp_path, outside))
 
 
 def test_start_and_goal_must_be_in_free_space(tmp_path):
     inside = MINIMAL.replace("position = [-40.0, 5.0, 0.0]", "position = [-20.0, 3.0, 0.0]")
-    assert any("start.position" in p and "inside obstacle 0" in p
+    assert any("start.position" in p and "inside world.obstacles[0]" in p
                for p in problems_of(tmp_path, inside))
     out = MINIMAL.replace("position = [-40.0, 5.0, 0.0]", "position = [60.0, 0.0, 0.0]")
     assert any("start.position" in p and "outside the workspace" in p
                for p in problems_of(tmp_path, out))
     goal = MINIMAL + "[goal]\nposition = [-20.0, 0.0, 8.5]\n"
-    assert any("goal.position" in p and "inside obstacle 0" in p for p in problems_of(tmp_path, goal))
+    assert any("goal.position" in p and "inside world.obstacles[0]" in p
+               for p in problems_of(tmp_path, goal))
 
 
 def test_missing_required_keys_and_bad_files(tmp_path):

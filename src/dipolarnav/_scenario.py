@@ -100,7 +100,9 @@ class Scenario:
             if not isinstance(getattr(self, key), Pose):
                 problems.append(f"{key}: must be a Pose, got {type(getattr(self, key)).__name__}")
         kp = self.k_phi
-        if isinstance(kp, int | float):
+        one_gain = isinstance(kp, int | float | np.floating | np.integer) and not isinstance(kp, bool)
+        if one_gain:  # one number for all three: one line if it is bad
+            _check_number(problems, "k_phi", kp, positive=True)
             kp = (kp, kp, kp)
         try:
             kp = tuple(float(v) for v in kp)
@@ -111,7 +113,7 @@ class Scenario:
             problems.append(f"k_phi: must be a number or 3 numbers, got {len(kp)} numbers")
             kp = (1.0, 1.0, 1.0)
         object.__setattr__(self, "k_phi", kp)
-        for i, v in enumerate(kp):
+        for i, v in enumerate(kp if not one_gain else ()):
             _check_number(problems, f"k_phi[{i}]", v, positive=True)
 
         positive = ["k", "eps", "k_u", "k_z", "duration", "time_step", "position_tolerance"]
@@ -137,14 +139,14 @@ class Scenario:
                 f"time_step: {self.time_step:g} s is longer than the duration {self.duration:g} s"
             )
 
-        problems += [f"world: {p}" for p in self.world.validate(self.vehicle_radius)]
+        problems += self.world.validate(self.vehicle_radius, prefix="world.")
         for key in ("start", "goal"):
             pose = getattr(self, key)
             d = self.world.distances(pose.position, self.vehicle_radius)
             if np.any(d <= 0):
                 i = int(np.argmin(d))
                 what = ("is outside the workspace" if i == len(self.world.obstacles)
-                        else f"is inside obstacle {i}")
+                        else f"is inside world.obstacles[{i}]")
                 problems.append(
                     f"{key}.position: {pose.position.tolist()} {what} for a vehicle of radius "
                     f"{self.vehicle_radius:g} (clearance {d[i]:.6g}); it must be in free space"

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ._errors import ScenarioError
-from ._scenario import Scenario
+from ._scenario import FIELD_KINDS, Scenario
 from ._world import Pose, Sphere, World
 
 __all__ = [
@@ -29,57 +29,84 @@ __all__ = [
 
 @dataclass(frozen=True)
 class Key:
-    kind: str  # "number", "vector3", "number_or_vector3", "string", "obstacles"
+    """One key of the scenario format.
+
+    ``kind`` is ``"number"``, ``"vector3"``, ``"number_or_vector3"``, ``"string"`` or
+    ``"obstacles"``; ``default`` is the value taken when the key is absent (``_REQUIRED``
+    when it must be given, ``None`` when absence means "not set"); ``bound`` is the rule on
+    the value alone (``"positive"``, ``"non-negative"``, ``"non-empty"`` or ``""``), and
+    ``choices`` the allowed values of a string. :func:`json_schema` is generated from these;
+    the values themselves are checked by :class:`Scenario`.
+    """
+
+    kind: str
     default: Any
     unit: str
     doc: str
+    bound: str = ""
+    choices: tuple[str, ...] = ()
 
 
 _REQUIRED = object()
 
 FORMAT: dict[str, dict[str, Key]] = {
     "": {
-        "name": Key("string", "scenario", "", "short name, used in file names and summaries"),
+        "name": Key("string", "scenario", "", "short name, used in file names and summaries",
+                    bound="non-empty"),
         "description": Key("string", "", "", "free text"),
     },
     "world": {
-        "radius": Key("number", _REQUIRED, "length", "workspace radius R (centred at the origin)"),
+        "radius": Key("number", _REQUIRED, "length", "workspace radius R (centred at the origin)",
+                      bound="positive"),
         "obstacles": Key("obstacles", [], "", "array of tables {center = [x, y, z], radius}"),
     },
     "vehicle": {
-        "radius": Key("number", 1.0, "length", "radius r of the vehicle's bounding sphere"),
+        "radius": Key("number", 1.0, "length", "radius r of the vehicle's bounding sphere",
+                      bound="non-negative"),
     },
     "start": {
         "position": Key("vector3", _REQUIRED, "length", "initial position [x, y, z] (NED)"),
-        "attitude": Key("vector3", None, "rad", "initial [bank, elevation, azimuth]"),
+        "attitude": Key("vector3", [0.0, 0.0, 0.0], "rad", "initial [bank, elevation, azimuth]"),
         "attitude_deg": Key("vector3", None, "deg", "the same in degrees (give one of the two)"),
     },
     "goal": {
         "position": Key("vector3", [0.0, 0.0, 0.0], "length", "goal position"),
-        "attitude": Key("vector3", None, "rad", "goal [bank, elevation, azimuth]"),
+        "attitude": Key("vector3", [0.0, 0.0, 0.0], "rad", "goal [bank, elevation, azimuth]"),
         "attitude_deg": Key("vector3", None, "deg", "the same in degrees (default all zero)"),
     },
     "field": {
         "kind": Key("string", "dipolar", "",
-                    '"dipolar" (the paper\'s) or "classic" (Koditschek-Rimon: H = 1, no dipole)'),
-        "k": Key("number", 4.0, "", "navigation-function exponent k"),
-        "eps": Key("number", 0.1, "length^2", "dipole constant eps in H = eps + (n.(p - p_d))^2"),
+                    '"dipolar" (the paper\'s) or "classic" (Koditschek-Rimon: H = 1, no dipole)',
+                    choices=FIELD_KINDS),
+        "k": Key("number", 4.0, "", "navigation-function exponent k", bound="positive"),
+        "eps": Key("number", 0.1, "length^2", "dipole constant eps in H = eps + (n.(p - p_d))^2",
+                    bound="positive"),
     },
     "controller": {
-        "k_u": Key("number", 5e-3, "1/(length s)", "speed gain on |p - p_d|^2"),
-        "k_z": Key("number", 2e4, "length^3/s", "speed gain on |grad V|^2"),
+        "k_u": Key("number", 5e-3, "1/(length s)", "speed gain on |p - p_d|^2", bound="positive"),
+        "k_z": Key("number", 2e4, "length^3/s", "speed gain on |grad V|^2", bound="positive"),
         "k_phi": Key("number_or_vector3", [8.0, 8.0, 8.0], "1/s",
-                     "attitude gains (one number or three)"),
+                     "attitude gains (one number or three)", bound="positive"),
     },
     "simulation": {
-        "duration": Key("number", 250.0, "s", "simulated time limit"),
-        "time_step": Key("number", 0.01, "s", "RK4 step"),
-        "position_tolerance": Key("number", 1.0, "length", "reached within this of the goal"),
+        "duration": Key("number", 250.0, "s", "simulated time limit", bound="positive"),
+        "time_step": Key("number", 0.01, "s", "RK4 step", bound="positive"),
+        "position_tolerance": Key("number", 1.0, "length", "reached within this of the goal",
+                                  bound="positive"),
         "heading_tolerance_deg": Key("number", None, "deg",
-                                     "if set, reached also needs the heading within this"),
-        "stall_window": Key("number", 20.0, "s", "window of the stall test (0 disables it)"),
-        "stall_tolerance": Key("number", 1e-6, "", "relative fall of V that counts as a stall"),
+                                     "if set, reached also needs the heading within this",
+                                     bound="positive"),
+        "stall_window": Key("number", 20.0, "s", "window of the stall test (0 disables it)",
+                            bound="non-negative"),
+        "stall_tolerance": Key("number", 1e-6, "", "relative fall of V that counts as a stall",
+                               bound="non-negative"),
     },
+}
+
+#: The keys of one table of ``world.obstacles``.
+OBSTACLE_FORMAT: dict[str, Key] = {
+    "center": Key("vector3", _REQUIRED, "length", "obstacle centre [x, y, z]"),
+    "radius": Key("number", _REQUIRED, "length", "obstacle radius", bound="positive"),
 }
 
 
@@ -87,22 +114,40 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool)
 
 
+def _angle_hint(path: str, v: Any) -> str:
+    """For an angle written as text ("45deg"): how to write it instead."""
+    if not (isinstance(v, str) or isinstance(v, list) and any(isinstance(x, str) for x in v)):
+        return ""
+    key = path.split(".")[-1].split("[")[0]
+    if key in ("attitude", "attitude_deg", "heading_tolerance_deg"):
+        return ("; angles are plain numbers, in radians under attitude and in degrees under "
+                "the keys ending in _deg")
+    return ""
+
+
 def _check(kind: str, path: str, v: Any, problems: list[str]) -> Any:
     if kind == "string":
         if not isinstance(v, str):
-            problems.append(f"{path}: must be a string, got {type(v).__name__}")
+            problems.append(f"{path}: must be a string, got {_describe(v)}")
         return v
     if kind == "number":
         if not _is_number(v):
-            problems.append(f"{path}: must be a number, got {_describe(v)}")
+            problems.append(f"{path}: must be a number, got {_describe(v)}{_angle_hint(path, v)}")
             return None
         if not math.isfinite(v):
             problems.append(f"{path}: must be finite, got {v}")
             return None
         return float(v)
     if kind == "vector3" or (kind == "number_or_vector3" and not _is_number(v)):
-        if not isinstance(v, list) or len(v) != 3 or not all(_is_number(x) for x in v):
-            problems.append(f"{path}: must be an array of 3 numbers, got {_describe(v)}")
+        if isinstance(v, list) and len(v) == 3 and not all(_is_number(x) for x in v):
+            i = next(i for i, x in enumerate(v) if not _is_number(x))
+            problems.append(f"{path}[{i}]: must be a number, got {_describe(v[i])}"
+                            f"{_angle_hint(path, v)}")
+            return None
+        if not isinstance(v, list) or len(v) != 3:
+            what = "a number or an array of 3 numbers" if kind == "number_or_vector3" else \
+                "an array of 3 numbers"
+            problems.append(f"{path}: must be {what}, got {_describe(v)}{_angle_hint(path, v)}")
             return None
         if not all(math.isfinite(x) for x in v):
             problems.append(f"{path}: must be finite, got {v}")
@@ -159,7 +204,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
             if key not in table:
                 if spec.default is _REQUIRED:
                     problems.append(f"{prefix}{key}: missing (required)")
-                vals[key] = None if spec.default is _REQUIRED else spec.default
+                vals[key] = None if spec.default is _REQUIRED else copy.deepcopy(spec.default)
                 continue
             if spec.kind == "obstacles":
                 vals[key] = _obstacles(table[key], f"{prefix}{key}", problems)
@@ -170,11 +215,9 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
         rad, deg = values[pose]["attitude"], values[pose]["attitude_deg"]
         both = "attitude" in tables[pose] and "attitude_deg" in tables[pose]
         if both:
-            problems.append(f"{pose}: give either attitude (radians) or attitude_deg, not both")
-        if deg is not None:
-            attitudes[pose] = [math.radians(a) for a in deg]
-        else:
-            attitudes[pose] = rad if rad is not None else [0.0, 0.0, 0.0]
+            problems.append(f"{pose}.attitude_deg: given together with {pose}.attitude; give the "
+                            f"angles once, in radians (attitude) or in degrees (attitude_deg)")
+        attitudes[pose] = [math.radians(a) for a in deg] if deg is not None else rad
     if problems:
         raise ScenarioError([f"{source}: {p}" for p in problems])
 
@@ -252,9 +295,9 @@ def _obstacles(v: Any, path: str, problems: list[str]) -> list[tuple[list[float]
             problems.append(f"{where}: must be a table {{center = [x, y, z], radius = r}}, "
                             f"got {_describe(item)}")
             continue
-        _unknown(item, ("center", "radius"), f"{where}.", problems)
+        _unknown(item, OBSTACLE_FORMAT, f"{where}.", problems)
         n = len(problems)
-        for key in ("center", "radius"):
+        for key in OBSTACLE_FORMAT:
             if key not in item:
                 problems.append(f"{where}.{key}: missing (required)")
         if len(problems) > n:

@@ -216,7 +216,7 @@ class World:
                 f"(radius {vehicle_radius:g}) {where} (clearance {d[i]:.6g})"
             )
 
-    def validate(self, vehicle_radius: float) -> list[str]:
+    def validate(self, vehicle_radius: float, *, prefix: str = "") -> list[str]:
         """Problems with this world for a vehicle of the given radius (empty when valid).
 
         Navigation-function theory needs obstacles that are disjoint even when grown by
@@ -227,34 +227,40 @@ class World:
         Parameters
         ----------
         vehicle_radius : float
+        prefix : str
+            Put before the names of the world's parts in the messages: with ``"world."``
+            an obstacle is ``world.obstacles[i]``, the key path of a scenario file.
 
         Returns
         -------
         list of str
-            One line per problem, naming the obstacles.
+            One line per problem, each starting with the part it is about
+            (``obstacles[i]``, or ``radius`` when the vehicle does not fit).
         """
         problems = []
         c, rad = self.centers, self.radii
         inner = self.radius - vehicle_radius
         if inner <= 0:
             problems.append(
-                f"vehicle radius {vehicle_radius:g} does not fit in workspace radius {self.radius:g}"
+                f"{prefix}radius: the workspace (radius {self.radius:g}) has no room for a "
+                f"vehicle of radius {vehicle_radius:g}"
             )
         for i in range(len(rad)):
             wall_gap = self.radius - np.linalg.norm(c[i]) - rad[i]
             if wall_gap <= 2 * vehicle_radius:
                 problems.append(
-                    f"obstacle {i} (center {c[i].tolist()}, radius {rad[i]:g}) does not lie "
-                    f"inside the workspace of radius {self.radius:g} (gap {wall_gap:.6g} to the "
-                    f"boundary, the vehicle needs more than {2 * vehicle_radius:g})"
+                    f"{prefix}obstacles[{i}]: the obstacle (center {c[i].tolist()}, radius "
+                    f"{rad[i]:g}) does not lie inside the workspace of radius {self.radius:g} "
+                    f"(gap {wall_gap:.6g} to the boundary, the vehicle needs more than "
+                    f"{2 * vehicle_radius:g})"
                 )
             # One vectorised pass per obstacle (1000 obstacles validate in ~10 ms).
             gaps = np.linalg.norm(c[i + 1:] - c[i], axis=1) - rad[i] - rad[i + 1:]
             for j in np.flatnonzero(gaps <= 2 * vehicle_radius) + i + 1:
                 gap = gaps[j - i - 1]
                 problems.append(
-                    f"obstacles {i} and {j} overlap (gap {gap:.6g} between surfaces, "
-                    f"the vehicle needs more than {2 * vehicle_radius:g})"
+                    f"{prefix}obstacles[{j}]: overlaps {prefix}obstacles[{i}] (gap {gap:.6g} "
+                    f"between surfaces, the vehicle needs more than {2 * vehicle_radius:g})"
                 )
         return problems
 
