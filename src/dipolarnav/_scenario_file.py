@@ -22,8 +22,9 @@ from ._scenario import FIELD_KINDS, Scenario
 from ._world import Pose, Sphere, World
 
 __all__ = [
-    "FORMAT", "apply_overrides", "data_to_toml", "key_paths", "load_scenario", "parse_assignment",
-    "parse_scenario", "scenario_to_data", "scenario_to_toml",
+    "FORMAT", "OBSTACLE_FORMAT", "apply_overrides", "data_to_toml", "json_schema", "key_paths",
+    "load_scenario", "parse_assignment", "parse_scenario", "parse_with_settings",
+    "read_scenario_data", "scenario_to_data", "scenario_to_toml",
 ]
 
 
@@ -48,6 +49,7 @@ class Key:
 
 
 _REQUIRED = object()
+_MAX_RADIANS = 4 * math.pi  # larger attitude angles are taken for degrees in the wrong key
 
 FORMAT: dict[str, dict[str, Key]] = {
     "": {
@@ -230,22 +232,23 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
             obstacles.append(Sphere(c, r))
     if values["world"]["radius"] <= 0:
         problems.append(f"world.radius: must be positive, got {values['world']['radius']:g}")
-    if values["vehicle"]["radius"] < 0:
-        problems.append(f"vehicle.radius: must be non-negative, got {values['vehicle']['radius']:g}")
-    if problems:
-        raise ScenarioError([f"{source}: {p}" for p in problems])
+    if problems:  # without valid radii there is no World to check the rest against
+        if values["vehicle"]["radius"] < 0:
+            problems.append(f"vehicle.radius: must be non-negative, got "
+                            f"{values['vehicle']['radius']:g}")
     heading_deg = sim["heading_tolerance_deg"]
     if heading_deg is not None and heading_deg <= 0:
         problems.append(f"simulation.heading_tolerance_deg: must be positive, got {heading_deg:g}")
+        heading_deg = None
     for pose in ("start", "goal"):
         rad = values[pose]["attitude"]
-        if rad is not None and max(abs(a) for a in rad) > 4 * math.pi:
+        if rad is not None and max(abs(a) for a in rad) > _MAX_RADIANS:
             problems.append(f"{pose}.attitude: {rad} has an angle beyond 4 pi radians; "
                             f"if these are degrees, write attitude_deg")
-    if problems:
+    if len(obstacles) < len(values["world"]["obstacles"]) or values["world"]["radius"] <= 0:
         raise ScenarioError([f"{source}: {p}" for p in problems])
     try:
-        return Scenario(
+        scenario = Scenario(
             world=World(values["world"]["radius"], obstacles),
             start=Pose(values["start"]["position"], attitudes["start"]),
             goal=Pose(values["goal"]["position"], attitudes["goal"]),
@@ -261,7 +264,10 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
             name=values[""]["name"], description=values[""]["description"],
         )
     except ScenarioError as err:
-        raise ScenarioError([f"{source}: {_file_key(p)}" for p in err.problems]) from None
+        problems += [_file_key(p) for p in err.problems]
+    if problems:
+        raise ScenarioError([f"{source}: {p}" for p in problems])
+    return scenario
 
 
 # Scenario attribute names -> file key paths, so that messages name what the user wrote.
@@ -329,6 +335,18 @@ def load_scenario(path: str | Path) -> Scenario:
         If the file cannot be read, is not valid TOML, or describes an invalid scenario
         (one line per problem, each naming the key path).
     """
+    return parse_scenario(read_scenario_data(path), source=str(path))
+
+
+def read_scenario_data(path: str | Path) -> dict[str, Any]:
+    """The contents of a TOML scenario file, parsed but not checked (for
+    :func:`apply_overrides` and then :func:`parse_scenario`).
+
+    Raises
+    ------
+    ScenarioError
+        If the file cannot be read or is not valid TOML.
+    """
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -337,10 +355,9 @@ def load_scenario(path: str | Path) -> Scenario:
     except (OSError, UnicodeDecodeError) as err:
         raise ScenarioError(f"{path}: cannot be read ({err})") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{path}: not valid TOML: {err}") from None
-    return parse_scenario(data, source=str(path))
 
 
 def _string(text: str) -> str:
@@ -483,6 +500,57 @@ def apply_overrides(data: dict[str, Any], overrides) -> dict[str, Any]:
     return out
 
 
+def parse_with_settings(data: dict[str, Any], settings, *, source: str = "scenario") -> Scenario:
+    """:func:`parse_scenario` of ``data`` with ``--set`` assignments applied first.
+
+    Parameters
+    ----------
+    data : dict
+        Contents of a scenario file (:func:`read_scenario_data`, or :func:`scenario_to_data`).
+    settings : iterable of str
+        Assignments ``KEY.PATH=VALUE`` (:func:`parse_assignment`), applied in order.
+    source : str
+        What to call ``data`` in the messages (a file name).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        One line per problem. A bad assignment, and a problem with a value that an
+        assignment set, is named ``--set KEY``; the file's own problems are named
+        ``SOURCE: KEY``.
+    """
+    overrides, problems = [], []
+    for text in settings:
+        try:
+            overrides.append(parse_assignment(text))
+        except ScenarioError as err:
+            problems += [p if p.startswith("--set ") else f"--set {p}" for p in err.problems]
+    if problems:
+        raise ScenarioError(problems)
+    try:
+        data = apply_overrides(data, overrides)
+    except ScenarioError as err:
+        raise ScenarioError([f"--set {p}" for p in err.problems]) from None
+    try:
+        return parse_scenario(data, source=source)
+    except ScenarioError as err:
+        paths = [path for path, _ in overrides]
+        raise ScenarioError([_name_setting(p, source, paths) for p in err.problems]) from None
+
+
+def _name_setting(problem: str, source: str, paths: list[str]) -> str:
+    """``SOURCE: field.k: ...`` -> ``--set field.k: ...`` when --set field.k gave the value."""
+    rest = problem.removeprefix(f"{source}: ")
+    key = rest.partition(":")[0]
+    if any(key == p or key.startswith((f"{p}[", f"{p}.")) for p in paths):
+        return f"--set {rest}"
+    return problem
+
+
 def parse_assignment(text: str) -> tuple[str, Any]:
     """``"field.k=6"`` -> ``("field.k", 6)``: the value is read as a TOML value, or else
     taken as a bare string (``field.kind=classic``).
@@ -503,3 +571,99 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     except tomllib.TOMLDecodeError:
         parsed = value
     return path, parsed
+
+
+# -- JSON Schema of the format, generated from FORMAT --------------------------------------
+SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
+
+
+def _number_schema(spec: Key) -> dict[str, Any]:
+    schema: dict[str, Any] = {"type": "number"}
+    if spec.bound == "positive":
+        schema["exclusiveMinimum"] = 0
+    elif spec.bound == "non-negative":
+        schema["minimum"] = 0
+    if spec.unit == "rad":
+        schema |= {"minimum": -_MAX_RADIANS, "maximum": _MAX_RADIANS}
+    return schema
+
+
+def _key_schema(spec: Key) -> dict[str, Any]:
+    unit = f" [{spec.unit}]" if spec.unit else ""
+    schema: dict[str, Any] = {"description": spec.doc + unit}
+    vector = {"type": "array", "items": _number_schema(spec), "minItems": 3, "maxItems": 3}
+    if spec.kind == "string":
+        schema["type"] = "string"
+        if spec.choices:
+            schema["enum"] = list(spec.choices)
+        if spec.bound == "non-empty":
+            schema["minLength"] = 1
+    elif spec.kind == "number":
+        schema |= _number_schema(spec)
+    elif spec.kind == "vector3":
+        schema |= vector
+    elif spec.kind == "number_or_vector3":
+        schema["oneOf"] = [_number_schema(spec), vector]
+    elif spec.kind == "obstacles":
+        schema |= {"type": "array", "items": _table_schema(OBSTACLE_FORMAT)}
+    else:
+        raise AssertionError(spec.kind)
+    if spec.default is not _REQUIRED and spec.default is not None:
+        schema["default"] = spec.default
+    return schema
+
+
+def _table_schema(keys: dict[str, Key]) -> dict[str, Any]:
+    schema: dict[str, Any] = {
+        "type": "object", "additionalProperties": False,
+        "properties": {key: _key_schema(spec) for key, spec in keys.items()}}
+    required = [key for key, spec in keys.items() if spec.default is _REQUIRED]
+    if required:
+        schema["required"] = required
+    for key, other in _ALTERNATIVES.items():
+        if key < other and key in keys and other in keys:
+            schema["not"] = {"required": [key, other]}
+    return schema
+
+
+def json_schema() -> dict[str, Any]:
+    """A JSON Schema (draft 2020-12) of the scenario format, generated from :data:`FORMAT`.
+
+    It checks structure and types: no unknown keys, required keys, arrays of 3 numbers,
+    positive or non-negative numbers, the field kinds, attitude angles within 4 pi radians,
+    and not both ``attitude`` and ``attitude_deg``. Rules that relate several values
+    (obstacles disjoint and inside the workspace, start and goal in free space, the time step
+    within the duration) and finiteness (JSON has no NaN) are beyond JSON Schema;
+    :func:`load_scenario` checks everything. ``docs/scenario.schema.json`` is this,
+    written by ``dipolarnav schema --out docs/scenario.schema.json``.
+
+    Returns
+    -------
+    dict
+        The schema, ready for ``json.dumps``.
+    """
+    schema: dict[str, Any] = {
+        "$schema": SCHEMA_DIALECT,
+        "title": "dipolarnav scenario file",
+        "description": (
+            "A dipolarnav scenario (TOML, read as JSON-like data): workspace, obstacles, "
+            "vehicle, start and goal poses, field, controller gains and simulation settings. "
+            "Lengths are in any one unit; angles in radians (attitude) or degrees (keys ending "
+            "in _deg). This schema covers structure and types only: the rules that relate "
+            "several values (obstacles disjoint and inside the workspace with room for the "
+            "vehicle, start and goal in free space, time_step within duration) and finite "
+            "numbers are beyond JSON Schema; 'dipolarnav validate FILE' checks them all. "
+            "Generated from dipolarnav's FORMAT by 'dipolarnav schema'."),
+    }
+    schema |= _table_schema(FORMAT[""])
+    for name, keys in FORMAT.items():
+        if name:
+            schema["properties"][name] = _table_schema(keys)
+    schema["required"] = [name for name, keys in FORMAT.items()
+                          if name and any(spec.default is _REQUIRED for spec in keys.values())]
+    return schema
+
+
+def json_schema_text() -> str:
+    """:func:`json_schema` as the text of ``docs/scenario.schema.json`` (indented JSON)."""
+    return json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n"

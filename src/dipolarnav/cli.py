@@ -18,7 +18,14 @@ from ._critical import DEFAULT_K_GRID, critical_points, find_k
 from ._errors import DipolarNavError
 from ._run_folder import load_run
 from ._scenario import FIELD_KINDS, Scenario
-from ._scenario_file import load_scenario, scenario_to_toml
+from ._scenario_file import (
+    json_schema_text,
+    load_scenario,
+    parse_with_settings,
+    read_scenario_data,
+    scenario_to_data,
+    scenario_to_toml,
+)
 from ._simulate import simulate
 from ._trajectory import Trajectory
 
@@ -92,6 +99,16 @@ def _k_list(text: str) -> tuple[float, ...]:
 def _add_scenario_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", metavar="SCENARIO",
                         help=f"built-in scenario ({', '.join(scenarios.NAMES)}) or a .toml file")
+    _add_set_option(parser)
+
+
+def _add_set_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--set", metavar="KEY.PATH=VALUE", dest="settings", action="append",
+                        default=[],
+                        help="override one value of the scenario, such as field.k=2, "
+                             "controller.k_phi=4, start.attitude_deg=[0,30,90] or "
+                             "world.obstacles[1].radius=5 (a TOML value; repeatable; checked "
+                             "as the file is; options such as --duration still win)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -219,6 +236,30 @@ def build_parser() -> argparse.ArgumentParser:
                        help="show a progress bar on stderr (default: on a terminal, for "
                             "--find-k or at least 5000 starts)")
 
+    val = sub.add_parser(
+        "validate", help="check scenario files: valid, or every problem on its own line",
+        description=(
+            "Check scenario files (or built-in names) without running them: each is read "
+            "strictly (unknown keys, types, finite numbers, positive values, angles) and then "
+            "checked as a whole (obstacles disjoint and inside the workspace, start and goal "
+            "in free space). Prints 'FILE: valid (...)' for each valid one, and every problem "
+            "of the others on its own line on stderr.\n\n"
+            "exit codes: 0 all valid; 2 any invalid."),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    val.add_argument("files", metavar="FILE", nargs="+",
+                     help=f"a .toml scenario file or a built-in name ({', '.join(scenarios.NAMES)})")
+    _add_set_option(val)
+
+    schema = sub.add_parser(
+        "schema", help="print the JSON Schema of the scenario format",
+        description=(
+            "Print (or write) the JSON Schema (draft 2020-12) of the TOML scenario format, "
+            "generated from the same definition that the reader uses. It covers structure and "
+            "types; the rules that relate several values (overlaps, free space) only "
+            "'dipolarnav validate' checks. The repository's copy is docs/scenario.schema.json."))
+    schema.add_argument("--out", metavar="FILE", type=Path, default=None,
+                        help="write the schema to FILE instead of printing it")
+
     show = sub.add_parser("scenario", help="print a built-in scenario as a TOML file",
                           description="Print a built-in scenario in the TOML scenario format, "
                                       "a starting point for your own.")
@@ -226,14 +267,53 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _load(spec: str) -> Scenario:
+def _load(spec: str, settings: list[str] | tuple[str, ...] = ()) -> Scenario:
+    """A built-in scenario or a scenario file, with the --set assignments applied."""
     if spec in scenarios.NAMES:
-        return scenarios.by_name(spec)
+        scenario = scenarios.by_name(spec)
+        if not settings:
+            return scenario
+        return parse_with_settings(scenario_to_data(scenario), settings, source=spec)
     path = Path(spec)
     if path.suffix.lower() != ".toml" and not path.exists():
         raise DipolarNavError(
             f"{spec}: not a built-in scenario ({', '.join(scenarios.NAMES)}) nor a .toml file")
-    return load_scenario(path)
+    if not settings:
+        return load_scenario(path)
+    return parse_with_settings(read_scenario_data(path), settings, source=str(path))
+
+
+def _validate(args: argparse.Namespace) -> int:
+    ok = True
+    for spec in args.files:
+        try:
+            s = _load(spec, args.settings)
+        except DipolarNavError as err:
+            ok = False
+            for line in str(err).splitlines():
+                where = "" if line.startswith(f"{spec}:") else f"{spec}: "
+                print(f"dipolarnav: error: {where}{line}", file=sys.stderr)
+            continue
+        n = len(s.world.obstacles)
+        field = f"{s.field_kind} field k = {s.k:g}"
+        if s.field_kind == "dipolar":
+            field += f", eps = {s.eps:g}"
+        print(f"{spec}: valid (name {s.name!r}, {n} obstacle{'s' if n != 1 else ''}, {field}, "
+              f"{s.n_steps} steps of {s.time_step:g} s)")
+    return EXIT_OK if ok else EXIT_BAD_INPUT
+
+
+def _schema(args: argparse.Namespace) -> int:
+    text = json_schema_text()
+    if args.out is None:
+        sys.stdout.write(text)
+        return EXIT_OK
+    try:
+        args.out.write_text(text, encoding="utf-8")
+    except OSError as err:
+        raise DipolarNavError(f"--out {args.out}: cannot write it ({err.strerror})") from None
+    print(f"wrote {args.out}")
+    return EXIT_OK
 
 
 def _summary(traj: Trajectory, out: Path, wrote: list[str]) -> str:
@@ -263,7 +343,7 @@ def _summary(traj: Trajectory, out: Path, wrote: list[str]) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
-    scenario = _load(args.scenario)
+    scenario = _load(args.scenario, args.settings)
     changes = {}
     if args.duration is not None:
         changes["duration"] = args.duration
@@ -329,7 +409,7 @@ def _run(args: argparse.Namespace) -> int:
 def _field(args: argparse.Namespace) -> int:
     from ._field_figure import Plane, field_figure  # Matplotlib only when a figure is wanted
 
-    scenario = _load(args.scenario)
+    scenario = _load(args.scenario, args.settings)
     plane = args.plane if args.plane is not None else Plane("z", float(scenario.goal.position[2]))
     try:
         plane.check(scenario)
@@ -375,7 +455,7 @@ def _view(args: argparse.Namespace) -> int:
 def _check(args: argparse.Namespace) -> int:
     if args.k_grid is not None and not args.find_k:
         raise DipolarNavError("--k-grid: only with --find-k")
-    scenario = _load(args.scenario)
+    scenario = _load(args.scenario, args.settings)
     if args.json is not None and not args.json.parent.is_dir():
         raise DipolarNavError(f"--json {args.json}: no such folder {args.json.parent}")
     options = dict(starts=args.starts, seed=args.seed, max_iterations=args.max_iterations,
@@ -427,6 +507,10 @@ def main(argv: list[str] | None = None) -> int:
             return _view(args)
         if args.command == "check":
             return _check(args)
+        if args.command == "validate":
+            return _validate(args)
+        if args.command == "schema":
+            return _schema(args)
         if args.command == "scenario":
             sys.stdout.write(scenario_to_toml(scenarios.by_name(args.name)))
             return EXIT_OK
