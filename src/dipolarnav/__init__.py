@@ -20,7 +20,7 @@ from ._errors import DipolarNavError, FreeSpaceError, ScenarioError
 from ._field import ClassicField, DipolarField
 from ._run_folder import load_run
 from ._scenario import Scenario
-from ._scenario_file import load_scenario, scenario_to_toml
+from ._scenario_file import json_schema, load_scenario, scenario_to_toml
 from ._simulate import simulate
 from ._trajectory import Status, Trajectory
 from ._world import Clearance, Pose, Sphere, World
@@ -47,6 +47,7 @@ __all__ = [
     "World",
     "critical_points",
     "find_k",
+    "json_schema",
     "kinematics",
     "load_run",
     "load_scenario",
