@@ -3,7 +3,8 @@
 The format is defined once, in :data:`FORMAT`: each table, each key, its type, unit and
 default. The reader rejects unknown keys, wrong types and non-finite numbers with one line
 per problem naming the key path; the :class:`Scenario` then checks the values (radii, gains,
-free space).
+free space). :func:`json_schema` is a JSON Schema of the same format, generated from
+:data:`FORMAT`; :func:`parse_with_settings` applies ``--set KEY.PATH=VALUE`` assignments.
 """
 
 from __future__ import annotations
