@@ -440,3 +440,10 @@ def test_readme_table_lists_every_key_with_its_type_unit_and_default():
             assert default == "none", path
         else:
             assert tomllib.loads(f"v = {default}")["v"] == spec.default, path
+
+
+def test_odd_unknown_keys_are_quoted_on_their_one_line(tmp_path, capsys):
+    """Found by the mutation test: a TOML key may hold a newline ("\\n" quoted)."""
+    problems = rejected(tmp_path, capsys, edit({"world.\n": []}), 'world."\\n"', "unknown key")
+    assert problems == [f'{SOURCE}: world."\\n": unknown key (allowed here: obstacles, radius)']
+    rejected(tmp_path, capsys, edit({"field.k 2": 1}), 'field."k 2"', "unknown key")

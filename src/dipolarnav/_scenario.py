@@ -139,10 +139,15 @@ class Scenario:
                 f"time_step: {self.time_step:g} s is longer than the duration {self.duration:g} s"
             )
 
-        problems += self.world.validate(self.vehicle_radius, prefix="world.")
+        # Huge coordinates (1e200) overflow to inf distances, which the checks below report;
+        # numpy's overflow warning would only add noise.
+        with np.errstate(over="ignore", invalid="ignore"):
+            problems += self.world.validate(self.vehicle_radius, prefix="world.")
+            distances = {key: self.world.distances(getattr(self, key).position, self.vehicle_radius)
+                         for key in ("start", "goal")}
         for key in ("start", "goal"):
             pose = getattr(self, key)
-            d = self.world.distances(pose.position, self.vehicle_radius)
+            d = distances[key]
             if np.any(d <= 0):
                 i = int(np.argmin(d))
                 what = ("is outside the workspace" if i == len(self.world.obstacles)

@@ -173,10 +173,15 @@ def _describe(v: Any) -> str:
     return repr(v)
 
 
+def _key_text(key: str) -> str:
+    """A key as TOML writes it: bare when it can be, else quoted (never a raw newline)."""
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
+
+
 def _unknown(table: dict, allowed, prefix: str, problems: list[str]) -> None:
     for key in table:
         if key not in allowed:
-            where = f"{prefix}{key}"
+            where = f"{prefix}{_key_text(key)}"
             known = ", ".join(sorted(allowed))
             problems.append(f"{where}: unknown key (allowed here: {known})")
 
