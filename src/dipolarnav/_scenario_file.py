@@ -3,7 +3,8 @@
 The format is defined once, in :data:`FORMAT`: each table, each key, its type, unit and
 default. The reader rejects unknown keys, wrong types and non-finite numbers with one line
 per problem naming the key path; the :class:`Scenario` then checks the values (radii, gains,
-free space).
+free space). :func:`json_schema` is a JSON Schema of the same format, generated from
+:data:`FORMAT`; :func:`parse_with_settings` applies ``--set KEY.PATH=VALUE`` assignments.
 """
 
 from __future__ import annotations
@@ -18,68 +19,97 @@ from pathlib import Path
 from typing import Any
 
 from ._errors import ScenarioError
-from ._scenario import Scenario
+from ._scenario import FIELD_KINDS, Scenario
 from ._world import Pose, Sphere, World
 
 __all__ = [
-    "FORMAT", "apply_overrides", "data_to_toml", "key_paths", "load_scenario", "parse_assignment",
-    "parse_scenario", "scenario_to_data", "scenario_to_toml",
+    "FORMAT", "OBSTACLE_FORMAT", "apply_overrides", "data_to_toml", "json_schema", "key_paths",
+    "load_scenario", "parse_assignment", "parse_scenario", "parse_with_settings",
+    "read_scenario_data", "scenario_to_data", "scenario_to_toml",
 ]
 
 
 @dataclass(frozen=True)
 class Key:
-    kind: str  # "number", "vector3", "number_or_vector3", "string", "obstacles"
+    """One key of the scenario format.
+
+    ``kind`` is ``"number"``, ``"vector3"``, ``"number_or_vector3"``, ``"string"`` or
+    ``"obstacles"``; ``default`` is the value taken when the key is absent (``_REQUIRED``
+    when it must be given, ``None`` when absence means "not set"); ``bound`` is the rule on
+    the value alone (``"positive"``, ``"non-negative"``, ``"non-empty"`` or ``""``), and
+    ``choices`` the allowed values of a string. :func:`json_schema` is generated from these;
+    the values themselves are checked by :class:`Scenario`.
+    """
+
+    kind: str
     default: Any
     unit: str
     doc: str
+    bound: str = ""
+    choices: tuple[str, ...] = ()
 
 
 _REQUIRED = object()
+_MAX_RADIANS = 4 * math.pi  # larger attitude angles are taken for degrees in the wrong key
 
 FORMAT: dict[str, dict[str, Key]] = {
     "": {
-        "name": Key("string", "scenario", "", "short name, used in file names and summaries"),
+        "name": Key("string", "scenario", "", "short name, used in file names and summaries",
+                    bound="non-empty"),
         "description": Key("string", "", "", "free text"),
     },
     "world": {
-        "radius": Key("number", _REQUIRED, "length", "workspace radius R (centred at the origin)"),
+        "radius": Key("number", _REQUIRED, "length", "workspace radius R (centred at the origin)",
+                      bound="positive"),
         "obstacles": Key("obstacles", [], "", "array of tables {center = [x, y, z], radius}"),
     },
     "vehicle": {
-        "radius": Key("number", 1.0, "length", "radius r of the vehicle's bounding sphere"),
+        "radius": Key("number", 1.0, "length", "radius r of the vehicle's bounding sphere",
+                      bound="non-negative"),
     },
     "start": {
         "position": Key("vector3", _REQUIRED, "length", "initial position [x, y, z] (NED)"),
-        "attitude": Key("vector3", None, "rad", "initial [bank, elevation, azimuth]"),
+        "attitude": Key("vector3", [0.0, 0.0, 0.0], "rad", "initial [bank, elevation, azimuth]"),
         "attitude_deg": Key("vector3", None, "deg", "the same in degrees (give one of the two)"),
     },
     "goal": {
         "position": Key("vector3", [0.0, 0.0, 0.0], "length", "goal position"),
-        "attitude": Key("vector3", None, "rad", "goal [bank, elevation, azimuth]"),
+        "attitude": Key("vector3", [0.0, 0.0, 0.0], "rad", "goal [bank, elevation, azimuth]"),
         "attitude_deg": Key("vector3", None, "deg", "the same in degrees (default all zero)"),
     },
     "field": {
         "kind": Key("string", "dipolar", "",
-                    '"dipolar" (the paper\'s) or "classic" (Koditschek-Rimon: H = 1, no dipole)'),
-        "k": Key("number", 4.0, "", "navigation-function exponent k"),
-        "eps": Key("number", 0.1, "length^2", "dipole constant eps in H = eps + (n.(p - p_d))^2"),
+                    '"dipolar" (the paper\'s) or "classic" (Koditschek-Rimon: H = 1, no dipole)',
+                    choices=FIELD_KINDS),
+        "k": Key("number", 4.0, "", "navigation-function exponent k", bound="positive"),
+        "eps": Key("number", 0.1, "length^2", "dipole constant eps in H = eps + (n.(p - p_d))^2",
+                    bound="positive"),
     },
     "controller": {
-        "k_u": Key("number", 5e-3, "1/(length s)", "speed gain on |p - p_d|^2"),
-        "k_z": Key("number", 2e4, "length^3/s", "speed gain on |grad V|^2"),
+        "k_u": Key("number", 5e-3, "1/(length s)", "speed gain on |p - p_d|^2", bound="positive"),
+        "k_z": Key("number", 2e4, "length^3/s", "speed gain on |grad V|^2", bound="positive"),
         "k_phi": Key("number_or_vector3", [8.0, 8.0, 8.0], "1/s",
-                     "attitude gains (one number or three)"),
+                     "attitude gains (one number or three)", bound="positive"),
     },
     "simulation": {
-        "duration": Key("number", 250.0, "s", "simulated time limit"),
-        "time_step": Key("number", 0.01, "s", "RK4 step"),
-        "position_tolerance": Key("number", 1.0, "length", "reached within this of the goal"),
+        "duration": Key("number", 250.0, "s", "simulated time limit", bound="positive"),
+        "time_step": Key("number", 0.01, "s", "RK4 step", bound="positive"),
+        "position_tolerance": Key("number", 1.0, "length", "reached within this of the goal",
+                                  bound="positive"),
         "heading_tolerance_deg": Key("number", None, "deg",
-                                     "if set, reached also needs the heading within this"),
-        "stall_window": Key("number", 20.0, "s", "window of the stall test (0 disables it)"),
-        "stall_tolerance": Key("number", 1e-6, "", "relative fall of V that counts as a stall"),
+                                     "if set, reached also needs the heading within this",
+                                     bound="positive"),
+        "stall_window": Key("number", 20.0, "s", "window of the stall test (0 disables it)",
+                            bound="non-negative"),
+        "stall_tolerance": Key("number", 1e-6, "", "relative fall of V that counts as a stall",
+                               bound="non-negative"),
     },
+}
+
+#: The keys of one table of ``world.obstacles``.
+OBSTACLE_FORMAT: dict[str, Key] = {
+    "center": Key("vector3", _REQUIRED, "length", "obstacle centre [x, y, z]"),
+    "radius": Key("number", _REQUIRED, "length", "obstacle radius", bound="positive"),
 }
 
 
@@ -87,22 +117,40 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool)
 
 
+def _angle_hint(path: str, v: Any) -> str:
+    """For an angle written as text ("45deg"): how to write it instead."""
+    if not (isinstance(v, str) or isinstance(v, list) and any(isinstance(x, str) for x in v)):
+        return ""
+    key = path.split(".")[-1].split("[")[0]
+    if key in ("attitude", "attitude_deg", "heading_tolerance_deg"):
+        return ("; angles are plain numbers, in radians under attitude and in degrees under "
+                "the keys ending in _deg")
+    return ""
+
+
 def _check(kind: str, path: str, v: Any, problems: list[str]) -> Any:
     if kind == "string":
         if not isinstance(v, str):
-            problems.append(f"{path}: must be a string, got {type(v).__name__}")
+            problems.append(f"{path}: must be a string, got {_describe(v)}")
         return v
     if kind == "number":
         if not _is_number(v):
-            problems.append(f"{path}: must be a number, got {_describe(v)}")
+            problems.append(f"{path}: must be a number, got {_describe(v)}{_angle_hint(path, v)}")
             return None
         if not math.isfinite(v):
             problems.append(f"{path}: must be finite, got {v}")
             return None
         return float(v)
     if kind == "vector3" or (kind == "number_or_vector3" and not _is_number(v)):
-        if not isinstance(v, list) or len(v) != 3 or not all(_is_number(x) for x in v):
-            problems.append(f"{path}: must be an array of 3 numbers, got {_describe(v)}")
+        if isinstance(v, list) and len(v) == 3 and not all(_is_number(x) for x in v):
+            i = next(i for i, x in enumerate(v) if not _is_number(x))
+            problems.append(f"{path}[{i}]: must be a number, got {_describe(v[i])}"
+                            f"{_angle_hint(path, v)}")
+            return None
+        if not isinstance(v, list) or len(v) != 3:
+            what = "a number or an array of 3 numbers" if kind == "number_or_vector3" else \
+                "an array of 3 numbers"
+            problems.append(f"{path}: must be {what}, got {_describe(v)}{_angle_hint(path, v)}")
             return None
         if not all(math.isfinite(x) for x in v):
             problems.append(f"{path}: must be finite, got {v}")
@@ -125,10 +173,15 @@ def _describe(v: Any) -> str:
     return repr(v)
 
 
+def _key_text(key: str) -> str:
+    """A key as TOML writes it: bare when it can be, else quoted (never a raw newline)."""
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
+
+
 def _unknown(table: dict, allowed, prefix: str, problems: list[str]) -> None:
     for key in table:
         if key not in allowed:
-            where = f"{prefix}{key}"
+            where = f"{prefix}{_key_text(key)}"
             known = ", ".join(sorted(allowed))
             problems.append(f"{where}: unknown key (allowed here: {known})")
 
@@ -159,7 +212,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
             if key not in table:
                 if spec.default is _REQUIRED:
                     problems.append(f"{prefix}{key}: missing (required)")
-                vals[key] = None if spec.default is _REQUIRED else spec.default
+                vals[key] = None if spec.default is _REQUIRED else copy.deepcopy(spec.default)
                 continue
             if spec.kind == "obstacles":
                 vals[key] = _obstacles(table[key], f"{prefix}{key}", problems)
@@ -170,11 +223,9 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
         rad, deg = values[pose]["attitude"], values[pose]["attitude_deg"]
         both = "attitude" in tables[pose] and "attitude_deg" in tables[pose]
         if both:
-            problems.append(f"{pose}: give either attitude (radians) or attitude_deg, not both")
-        if deg is not None:
-            attitudes[pose] = [math.radians(a) for a in deg]
-        else:
-            attitudes[pose] = rad if rad is not None else [0.0, 0.0, 0.0]
+            problems.append(f"{pose}.attitude_deg: given together with {pose}.attitude; give the "
+                            f"angles once, in radians (attitude) or in degrees (attitude_deg)")
+        attitudes[pose] = [math.radians(a) for a in deg] if deg is not None else rad
     if problems:
         raise ScenarioError([f"{source}: {p}" for p in problems])
 
@@ -187,22 +238,23 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
             obstacles.append(Sphere(c, r))
     if values["world"]["radius"] <= 0:
         problems.append(f"world.radius: must be positive, got {values['world']['radius']:g}")
-    if values["vehicle"]["radius"] < 0:
-        problems.append(f"vehicle.radius: must be non-negative, got {values['vehicle']['radius']:g}")
-    if problems:
-        raise ScenarioError([f"{source}: {p}" for p in problems])
+    if problems:  # without valid radii there is no World to check the rest against
+        if values["vehicle"]["radius"] < 0:
+            problems.append(f"vehicle.radius: must be non-negative, got "
+                            f"{values['vehicle']['radius']:g}")
     heading_deg = sim["heading_tolerance_deg"]
     if heading_deg is not None and heading_deg <= 0:
         problems.append(f"simulation.heading_tolerance_deg: must be positive, got {heading_deg:g}")
+        heading_deg = None
     for pose in ("start", "goal"):
         rad = values[pose]["attitude"]
-        if rad is not None and max(abs(a) for a in rad) > 4 * math.pi:
+        if rad is not None and max(abs(a) for a in rad) > _MAX_RADIANS:
             problems.append(f"{pose}.attitude: {rad} has an angle beyond 4 pi radians; "
                             f"if these are degrees, write attitude_deg")
-    if problems:
+    if len(obstacles) < len(values["world"]["obstacles"]) or values["world"]["radius"] <= 0:
         raise ScenarioError([f"{source}: {p}" for p in problems])
     try:
-        return Scenario(
+        scenario = Scenario(
             world=World(values["world"]["radius"], obstacles),
             start=Pose(values["start"]["position"], attitudes["start"]),
             goal=Pose(values["goal"]["position"], attitudes["goal"]),
@@ -218,7 +270,10 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
             name=values[""]["name"], description=values[""]["description"],
         )
     except ScenarioError as err:
-        raise ScenarioError([f"{source}: {_file_key(p)}" for p in err.problems]) from None
+        problems += [_file_key(p) for p in err.problems]
+    if problems:
+        raise ScenarioError([f"{source}: {p}" for p in problems])
+    return scenario
 
 
 # Scenario attribute names -> file key paths, so that messages name what the user wrote.
@@ -252,9 +307,9 @@ def _obstacles(v: Any, path: str, problems: list[str]) -> list[tuple[list[float]
             problems.append(f"{where}: must be a table {{center = [x, y, z], radius = r}}, "
                             f"got {_describe(item)}")
             continue
-        _unknown(item, ("center", "radius"), f"{where}.", problems)
+        _unknown(item, OBSTACLE_FORMAT, f"{where}.", problems)
         n = len(problems)
-        for key in ("center", "radius"):
+        for key in OBSTACLE_FORMAT:
             if key not in item:
                 problems.append(f"{where}.{key}: missing (required)")
         if len(problems) > n:
@@ -286,6 +341,18 @@ def load_scenario(path: str | Path) -> Scenario:
         If the file cannot be read, is not valid TOML, or describes an invalid scenario
         (one line per problem, each naming the key path).
     """
+    return parse_scenario(read_scenario_data(path), source=str(path))
+
+
+def read_scenario_data(path: str | Path) -> dict[str, Any]:
+    """The contents of a TOML scenario file, parsed but not checked (for
+    :func:`apply_overrides` and then :func:`parse_scenario`).
+
+    Raises
+    ------
+    ScenarioError
+        If the file cannot be read or is not valid TOML.
+    """
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -294,10 +361,9 @@ def load_scenario(path: str | Path) -> Scenario:
     except (OSError, UnicodeDecodeError) as err:
         raise ScenarioError(f"{path}: cannot be read ({err})") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{path}: not valid TOML: {err}") from None
-    return parse_scenario(data, source=str(path))
 
 
 def _string(text: str) -> str:
@@ -440,6 +506,57 @@ def apply_overrides(data: dict[str, Any], overrides) -> dict[str, Any]:
     return out
 
 
+def parse_with_settings(data: dict[str, Any], settings, *, source: str = "scenario") -> Scenario:
+    """:func:`parse_scenario` of ``data`` with ``--set`` assignments applied first.
+
+    Parameters
+    ----------
+    data : dict
+        Contents of a scenario file (:func:`read_scenario_data`, or :func:`scenario_to_data`).
+    settings : iterable of str
+        Assignments ``KEY.PATH=VALUE`` (:func:`parse_assignment`), applied in order.
+    source : str
+        What to call ``data`` in the messages (a file name).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        One line per problem. A bad assignment, and a problem with a value that an
+        assignment set, is named ``--set KEY``; the file's own problems are named
+        ``SOURCE: KEY``.
+    """
+    overrides, problems = [], []
+    for text in settings:
+        try:
+            overrides.append(parse_assignment(text))
+        except ScenarioError as err:
+            problems += [p if p.startswith("--set ") else f"--set {p}" for p in err.problems]
+    if problems:
+        raise ScenarioError(problems)
+    try:
+        data = apply_overrides(data, overrides)
+    except ScenarioError as err:
+        raise ScenarioError([f"--set {p}" for p in err.problems]) from None
+    try:
+        return parse_scenario(data, source=source)
+    except ScenarioError as err:
+        paths = [path for path, _ in overrides]
+        raise ScenarioError([_name_setting(p, source, paths) for p in err.problems]) from None
+
+
+def _name_setting(problem: str, source: str, paths: list[str]) -> str:
+    """``SOURCE: field.k: ...`` -> ``--set field.k: ...`` when --set field.k gave the value."""
+    rest = problem.removeprefix(f"{source}: ")
+    key = rest.partition(":")[0]
+    if any(key == p or key.startswith((f"{p}[", f"{p}.")) for p in paths):
+        return f"--set {rest}"
+    return problem
+
+
 def parse_assignment(text: str) -> tuple[str, Any]:
     """``"field.k=6"`` -> ``("field.k", 6)``: the value is read as a TOML value, or else
     taken as a bare string (``field.kind=classic``).
@@ -460,3 +577,99 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     except tomllib.TOMLDecodeError:
         parsed = value
     return path, parsed
+
+
+# -- JSON Schema of the format, generated from FORMAT --------------------------------------
+SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
+
+
+def _number_schema(spec: Key) -> dict[str, Any]:
+    schema: dict[str, Any] = {"type": "number"}
+    if spec.bound == "positive":
+        schema["exclusiveMinimum"] = 0
+    elif spec.bound == "non-negative":
+        schema["minimum"] = 0
+    if spec.unit == "rad":
+        schema |= {"minimum": -_MAX_RADIANS, "maximum": _MAX_RADIANS}
+    return schema
+
+
+def _key_schema(spec: Key) -> dict[str, Any]:
+    unit = f" [{spec.unit}]" if spec.unit else ""
+    schema: dict[str, Any] = {"description": spec.doc + unit}
+    vector = {"type": "array", "items": _number_schema(spec), "minItems": 3, "maxItems": 3}
+    if spec.kind == "string":
+        schema["type"] = "string"
+        if spec.choices:
+            schema["enum"] = list(spec.choices)
+        if spec.bound == "non-empty":
+            schema["minLength"] = 1
+    elif spec.kind == "number":
+        schema |= _number_schema(spec)
+    elif spec.kind == "vector3":
+        schema |= vector
+    elif spec.kind == "number_or_vector3":
+        schema["oneOf"] = [_number_schema(spec), vector]
+    elif spec.kind == "obstacles":
+        schema |= {"type": "array", "items": _table_schema(OBSTACLE_FORMAT)}
+    else:
+        raise AssertionError(spec.kind)
+    if spec.default is not _REQUIRED and spec.default is not None:
+        schema["default"] = spec.default
+    return schema
+
+
+def _table_schema(keys: dict[str, Key]) -> dict[str, Any]:
+    schema: dict[str, Any] = {
+        "type": "object", "additionalProperties": False,
+        "properties": {key: _key_schema(spec) for key, spec in keys.items()}}
+    required = [key for key, spec in keys.items() if spec.default is _REQUIRED]
+    if required:
+        schema["required"] = required
+    for key, other in _ALTERNATIVES.items():
+        if key < other and key in keys and other in keys:
+            schema["not"] = {"required": [key, other]}
+    return schema
+
+
+def json_schema() -> dict[str, Any]:
+    """A JSON Schema (draft 2020-12) of the scenario format, generated from :data:`FORMAT`.
+
+    It checks structure and types: no unknown keys, required keys, arrays of 3 numbers,
+    positive or non-negative numbers, the field kinds, attitude angles within 4 pi radians,
+    and not both ``attitude`` and ``attitude_deg``. Rules that relate several values
+    (obstacles disjoint and inside the workspace, start and goal in free space, the time step
+    within the duration) and finiteness (JSON has no NaN) are beyond JSON Schema;
+    :func:`load_scenario` checks everything. ``docs/scenario.schema.json`` is this,
+    written by ``dipolarnav schema --out docs/scenario.schema.json``.
+
+    Returns
+    -------
+    dict
+        The schema, ready for ``json.dumps``.
+    """
+    schema: dict[str, Any] = {
+        "$schema": SCHEMA_DIALECT,
+        "title": "dipolarnav scenario file",
+        "description": (
+            "A dipolarnav scenario (TOML, read as JSON-like data): workspace, obstacles, "
+            "vehicle, start and goal poses, field, controller gains and simulation settings. "
+            "Lengths are in any one unit; angles in radians (attitude) or degrees (keys ending "
+            "in _deg). This schema covers structure and types only: the rules that relate "
+            "several values (obstacles disjoint and inside the workspace with room for the "
+            "vehicle, start and goal in free space, time_step within duration) and finite "
+            "numbers are beyond JSON Schema; 'dipolarnav validate FILE' checks them all. "
+            "Generated from dipolarnav's FORMAT by 'dipolarnav schema'."),
+    }
+    schema |= _table_schema(FORMAT[""])
+    for name, keys in FORMAT.items():
+        if name:
+            schema["properties"][name] = _table_schema(keys)
+    schema["required"] = [name for name, keys in FORMAT.items()
+                          if name and any(spec.default is _REQUIRED for spec in keys.values())]
+    return schema
+
+
+def json_schema_text() -> str:
+    """:func:`json_schema` as the text of ``docs/scenario.schema.json`` (indented JSON)."""
+    return json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n"
