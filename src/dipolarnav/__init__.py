@@ -22,6 +22,8 @@ from ._run_folder import load_run
 from ._scenario import Scenario
 from ._scenario_file import load_scenario, scenario_to_toml
 from ._simulate import simulate
+from ._sweep import SweepInterrupted, SweepResult, run_sweep
+from ._sweep_design import SweepDesign
 from ._trajectory import Status, Trajectory
 from ._world import Clearance, Pose, Sphere, World
 
@@ -43,6 +45,9 @@ __all__ = [
     "ScenarioError",
     "Sphere",
     "Status",
+    "SweepDesign",
+    "SweepInterrupted",
+    "SweepResult",
     "Trajectory",
     "World",
     "critical_points",
@@ -54,5 +59,6 @@ __all__ = [
     "scenarios",
     "simulate",
     "simulate_batch",
+    "run_sweep",
     "worlds",
 ]

@@ -89,9 +89,10 @@ def _k_list(text: str) -> tuple[float, ...]:
     return values
 
 
-def _add_scenario_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", metavar="SCENARIO",
-                        help=f"built-in scenario ({', '.join(scenarios.NAMES)}) or a .toml file")
+def _add_scenario_argument(parser: argparse.ArgumentParser, *, optional: bool = False) -> None:
+    parser.add_argument("scenario", metavar="SCENARIO", nargs="?" if optional else None,
+                        help=f"built-in scenario ({', '.join(scenarios.NAMES)}) or a .toml file"
+                             + (" (or --from-sweep DIR --run ID)" if optional else ""))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -113,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
             "  potential.png   V and the clearance over time\n"
             "  viewer.html     with --html: the interactive 3D viewer (see 'dipolarnav view')"),
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    _add_scenario_argument(run)
+    _add_scenario_argument(run, optional=True)
     run.add_argument("--out", metavar="DIR", type=Path, default=None,
                      help="output folder (default: dipolarnav-out/<scenario name>)")
     run.add_argument("--duration", metavar="SECONDS", type=_positive_float,
@@ -172,6 +173,44 @@ def build_parser() -> argparse.ArgumentParser:
 
     run.add_argument("--html", action="store_true",
                      help="also write viewer.html, the interactive 3D viewer of the run")
+    run.add_argument("--from-sweep", metavar="DIR", type=Path, default=None,
+                     help="run one run of the sweep in DIR (its scenario rebuilt from "
+                          "DIR/sweep.toml and DIR/base.toml), with --run, instead of SCENARIO; "
+                          "prints what the sweep recorded for it beside what it gets now")
+    run.add_argument("--run", metavar="ID", type=_non_negative_int, default=None, dest="run_id",
+                     help="with --from-sweep: the run id (as in the results and failures.csv)")
+
+    swp = sub.add_parser(
+        "sweep", help="run a parameter sweep (SWEEP.toml) into a folder of results",
+        description=(
+            "Run every run of a sweep file (a base scenario, a grid of values, random draws, "
+            "random worlds and starts, replicates; see the README's 'Sweeps') and write into "
+            "DIR: sweep.toml, base.toml, manifest.json, results/part-NNNNNN.parquet (one row "
+            "per run, one file per chunk of runs) and the summary. Every run's scenario is "
+            "checked before any is simulated. Ctrl-C keeps the finished chunks; --resume "
+            "continues without recomputing or duplicating a run.\n\n"
+            "exit codes: 0 the sweep completed (whatever its runs did: the summary reports "
+            "them); 2 bad input (an invalid sweep file, a run whose scenario cannot be built, "
+            "an unusable --out, a different sweep in DIR on --resume, Dask missing); "
+            "130 interrupted (the finished chunks are kept)."),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    swp.add_argument("design", metavar="SWEEP.toml", nargs="?", default=None,
+                     help="the sweep file (with --resume it may be left out: DIR/sweep.toml)")
+    swp.add_argument("--out", metavar="DIR", type=Path, required=True,
+                     help="output folder (new or empty, or with --resume the sweep's folder)")
+    swp.add_argument("--resume", action="store_true",
+                     help="continue the sweep in DIR: keep the chunks written, run the others")
+    swp.add_argument("--workers", metavar="N", type=_positive_int, default=None,
+                     help="threads for local execution (default: all CPUs)")
+    where = swp.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                       help="run on a Dask cluster (tcp://host:8786), one task per chunk; "
+                            "needs pip install 'dipolarnav[cluster]'")
+    where.add_argument("--local-cluster", metavar="N", type=_positive_int, default=None,
+                       help="start a local Dask cluster of N worker processes for the sweep")
+    swp.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                     help="show a progress bar on stderr (default: on a terminal)")
+    swp.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
     view = sub.add_parser(
         "view", help="write the interactive 3D viewer (HTML) of a finished run",
@@ -262,8 +301,40 @@ def _summary(traj: Trajectory, out: Path, wrote: list[str]) -> str:
     return "\n".join(lines)
 
 
+def _run_scenario(args: argparse.Namespace) -> tuple[Scenario, dict | None]:
+    """The scenario of ``run``: SCENARIO, or a run of a sweep (with what the sweep recorded)."""
+    if args.from_sweep is None:
+        if args.run_id is not None:
+            raise DipolarNavError("--run: only with --from-sweep DIR")
+        if args.scenario is None:
+            raise DipolarNavError("SCENARIO: required (a built-in name or a .toml file), or "
+                                  "--from-sweep DIR --run ID")
+        return _load(args.scenario), None
+    if args.scenario is not None:
+        raise DipolarNavError(f"{args.scenario}: give SCENARIO or --from-sweep, not both")
+    if args.run_id is None:
+        raise DipolarNavError("--from-sweep: needs --run ID")
+    from ._sweep import run_recorded
+
+    return run_recorded(args.from_sweep, args.run_id)
+
+
+def _compare_recorded(traj: Trajectory, recorded: dict | None, args: argparse.Namespace) -> str:
+    where = f"sweep {args.from_sweep} run {args.run_id}"
+    if recorded is None:
+        return f"{where}: not recorded yet (its chunk is not written); now {traj.status.value}"
+    names = ("status", "success", "time_to_goal", "min_clearance", "final_position_error", "steps")
+    now = {"status": traj.status.value, "success": traj.success,
+           **{n: traj.metrics[n] for n in names[2:]}}
+    same = all(recorded.get(n) == now[n] for n in names)
+    lines = [f"{where}: {'the same as recorded' if same else 'DIFFERS from the record'}",
+             f"  {'':22} {'recorded':>22} {'now':>22}"]
+    lines += [f"  {n:22} {recorded.get(n)!s:>22} {now[n]!s:>22}" for n in names]
+    return "\n".join(lines)
+
+
 def _run(args: argparse.Namespace) -> int:
-    scenario = _load(args.scenario)
+    scenario, recorded = _run_scenario(args)
     changes = {}
     if args.duration is not None:
         changes["duration"] = args.duration
@@ -317,6 +388,8 @@ def _run(args: argparse.Namespace) -> int:
             raise DipolarNavError(f"--animate {err}") from None
     if not args.quiet:
         print(_summary(traj, out, wrote))
+        if args.from_sweep is not None:
+            print(_compare_recorded(traj, recorded, args))
         if args.animate is not None:
             print(f"  wrote the animation {args.animate} "
                   f"({max(2, round(args.fps * args.animation_length))} frames at {args.fps:g} fps)")
@@ -405,6 +478,31 @@ def _check(args: argparse.Namespace) -> int:
     return EXIT_OK if ok else EXIT_NOT_REACHED
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from ._sweep import SweepDesign, run_sweep
+
+    design = args.design
+    if design is not None:
+        design = SweepDesign.from_file(design)
+        if not args.quiet:
+            print(f"sweep {design.name}: {design.n_runs} runs ({design.n_points} points x "
+                  f"{design.replicates} replicates) in {design.n_chunks} chunks of "
+                  f"{design.chunk_size}, into {args.out}", flush=True)
+    progress = False if args.quiet and args.progress is None else args.progress
+    result = run_sweep(args.design, args.out, resume=args.resume,
+                       workers=args.workers, scheduler=args.scheduler,
+                       local_cluster=args.local_cluster, progress=progress)
+    if not args.quiet:
+        rate = result.runs_computed / result.wall_time if result.wall_time > 0 else 0.0
+        kept = result.runs_written - result.runs_computed
+        print(f"ran {result.runs_computed} runs in {result.wall_time:.1f} s ({rate:.0f} runs/s)"
+              + (f"; {kept} were already written" if kept else "")
+              + f"; results in {args.out / 'results'}")
+        if result.summary:
+            print(result.summary)
+    return EXIT_OK
+
+
 def _folder_name(name: str) -> str:
     """A scenario name made safe as one folder name (no separators, no leading dots)."""
     safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).lstrip(".")
@@ -427,6 +525,8 @@ def main(argv: list[str] | None = None) -> int:
             return _view(args)
         if args.command == "check":
             return _check(args)
+        if args.command == "sweep":
+            return _sweep(args)
         if args.command == "scenario":
             sys.stdout.write(scenario_to_toml(scenarios.by_name(args.name)))
             return EXIT_OK
@@ -434,8 +534,15 @@ def main(argv: list[str] | None = None) -> int:
         for line in str(err).splitlines():
             print(f"dipolarnav: error: {line}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:
         print("dipolarnav: interrupted", file=sys.stderr)
+        result = getattr(err, "result", None)
+        if result is not None:  # a sweep: what is kept, and how to continue
+            print(f"dipolarnav: {result.runs_written} of {result.n_runs} runs are written in "
+                  f"{result.directory / 'results'}; continue with:\n  {err.resume_command}",
+                  file=sys.stderr)
+            if result.summary and not getattr(args, "quiet", False):
+                print(result.summary)
         return 130
     except BrokenPipeError:
         # The reader went away (`dipolarnav ... | head`): stop quietly, as Unix tools do.

@@ -1,0 +1,605 @@
+"""Sweep designs: the SWEEP.toml file, read strictly, and the runs it describes.
+
+A sweep is a base scenario, fixed overrides (``[set]``), a full-factorial grid (``[grid]``),
+per-run random draws (``[random]``) and optionally a random world and start per replicate
+(``[random_world]``, ``[random_start]``), run ``replicates`` times. Every run's scenario is a
+pure function of the design and the run id, so any process on any machine builds the same one.
+
+Numbering (shared with the summary, see the project's sweep contract):
+
+- design points: the grid's combinations in row-major order over the grid keys in file order;
+- ``run = replicate * n_points + point``; chunk ``c`` holds runs ``c * chunk_size ...``;
+- the replicate's seed ``int(SeedSequence([seed, replicate]).generate_state(1)[0])`` seeds the
+  world (:func:`~dipolarnav.worlds.random_world`) and the start
+  (:func:`~dipolarnav.worlds.random_start`), the same for every point (common random numbers);
+- ``[random]`` draws come from ``numpy.random.default_rng([seed, replicate, point, 2])``, one
+  draw per key in file order: ``uniform`` ``rng.uniform(lo, hi)``; ``log_uniform``
+  ``exp(rng.uniform(log lo, log hi))``; ``integers`` ``rng.integers(lo, hi, endpoint=True)``;
+  ``choice`` ``values[rng.integers(len(values))]``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import scenarios, worlds
+from ._errors import ScenarioError
+from ._scenario import Scenario
+from ._scenario_file import (
+    FORMAT,
+    apply_overrides,
+    check_key_path,
+    load_scenario,
+    parse_scenario,
+    scenario_to_data,
+)
+
+__all__ = ["RunInfo", "SweepDesign", "DISTRIBUTIONS", "SWEEP_KEYS"]
+
+#: Top-level keys of a sweep file and their meaning.
+SWEEP_KEYS = {
+    "name": "required: the sweep's name, used in messages and run names",
+    "description": "free text",
+    "scenario": "base scenario: a built-in name or a .toml path relative to the sweep file "
+                "(default \"paper\")",
+    "seed": "master seed, a non-negative integer (default 0)",
+    "replicates": "runs per design point (default 1)",
+    "chunk_size": "runs per task and per results file (default 25)",
+    "set": "table: fixed overrides by key path",
+    "grid": "table: key path = [values]; every combination is a design point",
+    "random": "table: key path = {distribution = ...}; one draw per run",
+    "random_world": "table: keywords of dipolarnav.worlds.random_world",
+    "random_start": "table: keywords of dipolarnav.worlds.random_start",
+}
+
+#: The distributions of ``[random]``.
+DISTRIBUTIONS = ("uniform", "log_uniform", "integers", "choice")
+
+# Keywords of the generators a sweep may give, and their kinds.
+_WORLD_KEYWORDS = {"workspace_radius": "float", "n_obstacles": "int", "obstacle_radius": "range",
+                   "gap": "float", "goal_clearance": "float"}
+_START_KEYWORDS = {"clearance": "float", "min_goal_distance": "float", "bank": "range",
+                   "elevation": "range", "azimuth": "range"}
+_GENERATORS = {"random_world": _WORLD_KEYWORDS, "random_start": _START_KEYWORDS}
+_MAX_REPORTED = 10  # failing runs listed before "... and n more"
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _describe(v: Any) -> str:
+    if isinstance(v, str):
+        return f"the string {v!r}"
+    if isinstance(v, bool):
+        return f"the boolean {str(v).lower()}"
+    if isinstance(v, list):
+        return f"an array of {len(v)}"
+    if isinstance(v, dict):
+        return "a table"
+    return repr(v)
+
+
+def _key_kind(path: str) -> str:
+    """``float``, ``int``, ``string``, ``vector``, ``number_or_vector``, ``range`` or ``table``."""
+    table, _, key = path.partition(".")
+    if table in _GENERATORS:
+        return _GENERATORS[table][key]
+    if "[" in path:
+        item = path.rpartition("].")[2] if "]." in path else ""
+        return {"center": "vector", "radius": "float"}.get(item, "table")
+    if not key:
+        table, key = "", table
+    kind = FORMAT[table][key].kind
+    return {"number": "float", "string": "string", "vector3": "vector",
+            "number_or_vector3": "number_or_vector", "obstacles": "table"}[kind]
+
+
+def _value_problem(kind: str, v: Any) -> str | None:
+    """Why ``v`` cannot be a value of that kind (``None`` if it can)."""
+    finite = _is_number(v) and math.isfinite(v)
+    if kind == "float":
+        return None if finite else f"must be a finite number, got {_describe(v)}"
+    if kind == "int":
+        return None if _is_int(v) and v >= 0 else f"must be a non-negative integer, got {_describe(v)}"
+    if kind == "string":
+        return None if isinstance(v, str) else f"must be a string, got {_describe(v)}"
+    if kind in ("vector", "range"):
+        n = 3 if kind == "vector" else 2
+        ok = isinstance(v, list) and len(v) == n and all(_is_number(x) and math.isfinite(x) for x in v)
+        return None if ok else f"must be an array of {n} finite numbers, got {_describe(v)}"
+    if kind == "number_or_vector":
+        if finite:
+            return None
+        return _value_problem("vector", v) and (f"must be a finite number or an array of 3, "
+                                                 f"got {_describe(v)}")
+    return None  # tables: checked when the scenario is built
+
+
+def _convert(kind: str, v: Any) -> Any:
+    if kind == "float" or (kind == "number_or_vector" and _is_number(v)):
+        return float(v)
+    if kind == "int":
+        return int(v)
+    if kind in ("vector", "range", "number_or_vector"):
+        return [float(x) for x in v]
+    return v
+
+
+def toml_value(v: Any) -> str:
+    """A value in TOML's inline form (``[4.0, 4.0, 8.0]``, ``{center = [...], radius = 5.0}``)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, int | np.integer):
+        return str(int(v))
+    if isinstance(v, float | np.floating):
+        return repr(float(v))
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + "}"
+    raise TypeError(f"no TOML form for {type(v).__name__}")
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """Where a run sits in its sweep: ids, seed and the values of the swept parameters.
+
+    ``values`` maps each parameter (the key paths of ``[grid]`` and ``[random]``, in file
+    order) to the value this run uses.
+    """
+
+    run: int
+    point: int
+    replicate: int
+    seed: int
+    values: dict[str, Any]
+
+
+class SweepDesign:
+    """A parsed and checked sweep file. Build it with :meth:`from_file`, :meth:`from_text` or
+    :meth:`from_directory` (a sweep's output folder).
+
+    Attributes
+    ----------
+    name, description : str
+    base : Scenario
+        The base scenario, resolved.
+    seed, replicates, chunk_size : int
+    set, grid : dict
+        ``{key path: value}`` and ``{key path: [values]}`` in file order (values converted:
+        numbers of number keys as floats).
+    random : dict
+        ``{key path: (distribution, arguments)}`` in file order.
+    random_world, random_start : dict or None
+        The generators' keywords, or ``None`` when the table is absent.
+    text : str
+        The sweep file as given.
+    """
+
+    def __init__(self, data: dict[str, Any], *, text: str, source: str = "sweep",
+                 base_dir: Path | None = None, base: Scenario | None = None):
+        self.text = text
+        self.source = source
+        problems: list[str] = []
+        for key in data:
+            if key not in SWEEP_KEYS:
+                problems.append(f"{key}: unknown key (allowed: {', '.join(SWEEP_KEYS)})")
+        name = data.get("name")
+        if name is None:
+            problems.append("name: missing (required)")
+        elif not isinstance(name, str) or not name.strip():
+            problems.append(f"name: must be a non-empty string, got {_describe(name)}")
+        self.name = name if isinstance(name, str) else "sweep"
+        self.description = data.get("description", "")
+        if not isinstance(self.description, str):
+            problems.append(f"description: must be a string, got {_describe(self.description)}")
+        self.scenario_spec = data.get("scenario", "paper")
+        if not isinstance(self.scenario_spec, str):
+            problems.append(f"scenario: must be a built-in name ({', '.join(scenarios.NAMES)}) "
+                            f"or a .toml path, got {_describe(self.scenario_spec)}")
+            self.scenario_spec = "paper"
+        self.seed = self._integer(data, "seed", 0, 0, problems)
+        self.replicates = self._integer(data, "replicates", 1, 1, problems)
+        self.chunk_size = self._integer(data, "chunk_size", 25, 1, problems)
+
+        tables = {}
+        for key in ("set", "grid", "random", "random_world", "random_start"):
+            value = data.get(key)
+            if value is not None and not isinstance(value, dict):
+                problems.append(f"{key}: must be a table, got {_describe(value)}")
+                value = None
+            tables[key] = value
+        self.random_world = self._generator("random_world", tables["random_world"], problems)
+        self.random_start = self._generator("random_start", tables["random_start"], problems)
+
+        seen: dict[str, str] = {}
+        self.set: dict[str, Any] = {}
+        for path, value in (tables["set"] or {}).items():
+            where = f'set."{path}"'
+            if self._path_ok(path, where, seen, problems):
+                kind = _key_kind(path)
+                problem = _value_problem(kind, value)
+                if problem:
+                    problems.append(f"{where}: {problem}")
+                else:
+                    self.set[path] = _convert(kind, value)
+        self.grid: dict[str, list] = {}
+        for path, values in (tables["grid"] or {}).items():
+            where = f'grid."{path}"'
+            if not self._path_ok(path, where, seen, problems):
+                continue
+            if not isinstance(values, list) or not values:
+                problems.append(f"{where}: must be a non-empty array of values, got "
+                                f"{_describe(values)}")
+                continue
+            kind = _key_kind(path)
+            bad = [(i, p) for i, v in enumerate(values) if (p := _value_problem(kind, v))]
+            problems += [f"{where}[{i}]: {p}" for i, p in bad]
+            if not bad:
+                self.grid[path] = [_convert(kind, v) for v in values]
+        self.random: dict[str, tuple[str, Any]] = {}
+        for path, spec in (tables["random"] or {}).items():
+            where = f'random."{path}"'
+            if self._path_ok(path, where, seen, problems):
+                dist = self._distribution(path, where, spec, problems)
+                if dist is not None:
+                    self.random[path] = dist
+        if problems:
+            raise ScenarioError([f"{source}: {p}" for p in problems])
+
+        if base is None:
+            base = self._load_base(base_dir)
+        self.base = base
+        self._base_data = scenario_to_data(base)
+        self.parameters: list[str] = [*self.grid, *self.random]
+        self._kinds = {p: self._column_kind(p) for p in self.parameters}
+        self.points: list[dict[str, Any]] = [
+            dict(zip(self.grid, combo, strict=True))
+            for combo in itertools.product(*self.grid.values())]
+        self.n_points = len(self.points)
+        self.n_runs = self.replicates * self.n_points
+        self.n_chunks = -(-self.n_runs // self.chunk_size)
+        self._random_scenario_keys = any(not p.startswith(tuple(_GENERATORS)) for p in self.random)
+        self._point_cache: dict[int, Scenario] = {}
+
+    # -- construction -------------------------------------------------------------------
+    @classmethod
+    def from_text(cls, text: str, *, source: str = "sweep", base_dir: str | Path | None = None,
+                  base: Scenario | None = None) -> SweepDesign:
+        """Parse the text of a sweep file.
+
+        Parameters
+        ----------
+        text : str
+        source : str
+            Named at the start of every error line (the file's path).
+        base_dir : str or Path, optional
+            Folder that a relative ``scenario`` path is relative to (default: the current one).
+        base : Scenario, optional
+            Use this base scenario instead of resolving ``scenario`` (a sweep folder's
+            ``base.toml``).
+
+        Raises
+        ------
+        ScenarioError
+            One line per problem, each naming the key (``grid."field.k": ...``).
+        """
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as err:
+            raise ScenarioError(f"{source}: not valid TOML: {err}") from None
+        return cls(data, text=text, source=source,
+                   base_dir=Path(base_dir) if base_dir is not None else None, base=base)
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> SweepDesign:
+        """Read a SWEEP.toml file (a relative ``scenario`` path is relative to its folder).
+
+        Raises
+        ------
+        ScenarioError
+            If the file cannot be read or the design is invalid.
+        """
+        path = Path(path)
+        return cls.from_text(_read(path), source=str(path), base_dir=path.parent)
+
+    @classmethod
+    def from_directory(cls, directory: str | Path) -> SweepDesign:
+        """The design of a sweep's output folder: ``DIR/sweep.toml`` with the base scenario of
+        ``DIR/base.toml`` (so the folder alone suffices, wherever the original files went).
+
+        Raises
+        ------
+        ScenarioError
+            If a file is missing or invalid.
+        """
+        directory = Path(directory)
+        base = load_scenario(directory / "base.toml")
+        path = directory / "sweep.toml"
+        return cls.from_text(_read(path), source=str(path), base=base)
+
+    def _integer(self, data, key, default, minimum, problems) -> int:
+        v = data.get(key, default)
+        if not _is_int(v) or v < minimum:
+            what = "a non-negative" if minimum == 0 else "a positive"
+            problems.append(f"{key}: must be {what} integer, got {_describe(v)}")
+            return default
+        return v
+
+    def _generator(self, table: str, values: dict | None, problems: list[str]) -> dict | None:
+        if values is None:
+            return None
+        allowed = _GENERATORS[table]
+        out = {}
+        for key, v in values.items():
+            if key not in allowed:
+                problems.append(f"{table}.{key}: unknown key (allowed: {', '.join(allowed)})")
+            elif problem := _value_problem(allowed[key], v):
+                problems.append(f"{table}.{key}: {problem}")
+            else:
+                out[key] = _convert(allowed[key], v)
+        return out
+
+    def _path_ok(self, path: str, where: str, seen: dict[str, str], problems: list[str]) -> bool:
+        table, _, key = path.partition(".")
+        if table in _GENERATORS:
+            if key not in _GENERATORS[table]:
+                problems.append(f"{where}: unknown key path (the keywords of [{table}] are "
+                                f"{', '.join(_GENERATORS[table])})")
+                return False
+            if getattr(self, table) is None:
+                problems.append(f"{where}: needs a [{table}] table (it may be empty)")
+                return False
+        else:
+            try:
+                check_key_path(path)
+            except ScenarioError as err:
+                problems.append(f"{where}: {err.problems[0].partition(': ')[2]}")
+                return False
+            if table == "world" and self.random_world is not None:
+                problems.append(f"{where}: the world is random ([random_world]); use the "
+                                f"random_world.* keywords")
+                return False
+            if table == "start" and self.random_start is not None:
+                problems.append(f"{where}: the start is random ([random_start]); use the "
+                                f"random_start.* keywords")
+                return False
+        if path in seen:
+            problems.append(f"{where}: also in [{seen[path]}]; a key path may appear in only one "
+                            f"of [set], [grid], [random]")
+            return False
+        seen[path] = where.partition(".")[0]
+        return True
+
+    def _distribution(self, path, where, spec, problems) -> tuple[str, Any] | None:
+        if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in DISTRIBUTIONS:
+            problems.append(f"{where}: must be a table with one distribution, such as "
+                            f"{{uniform = [low, high]}} (distributions: {', '.join(DISTRIBUTIONS)}), "
+                            f"got {toml_value(spec) if isinstance(spec, dict) else _describe(spec)}")
+            return None
+        (dist, args), = spec.items()
+        where = f"{where}.{dist}"
+        kind = _key_kind(path)
+        if dist == "choice":
+            if not isinstance(args, list) or not args:
+                problems.append(f"{where}: must be a non-empty array of values, got {_describe(args)}")
+                return None
+            bad = [(i, p) for i, v in enumerate(args) if (p := _value_problem(kind, v))]
+            problems += [f"{where}[{i}]: {p}" for i, p in bad]
+            return None if bad else (dist, [_convert(kind, v) for v in args])
+        numeric = {"float", "number_or_vector"} | ({"int"} if dist == "integers" else set())
+        if kind not in numeric:
+            what = {"int": "integer", "toml": "table", "vector": "3-number", "range": "[low, high]"}
+            use = "integers or choice" if kind == "int" else "choice"
+            problems.append(f"{where}: {path} takes {what.get(kind, kind)} values; use {use}")
+            return None
+        two = isinstance(args, list) and len(args) == 2
+        if dist == "integers":
+            if not two or not all(_is_int(v) for v in args) or args[0] > args[1]:
+                problems.append(f"{where}: must be two integers [low, high] with low <= high "
+                                f"(both included), got {toml_value(args) if two else _describe(args)}")
+                return None
+            if kind == "int" and args[0] < 0:
+                problems.append(f"{where}: must be non-negative, got {toml_value(args)}")
+                return None
+            return dist, [int(v) for v in args]
+        if not two or not all(_is_number(v) and math.isfinite(v) for v in args) or args[0] > args[1]:
+            problems.append(f"{where}: must be two finite numbers [low, high] with low <= high, got "
+                            f"{toml_value(args) if isinstance(args, list) else _describe(args)}")
+            return None
+        if dist == "log_uniform" and args[0] <= 0:
+            problems.append(f"{where}: must be positive (a log-uniform range), got {toml_value(args)}")
+            return None
+        return dist, [float(v) for v in args]
+
+    def _load_base(self, base_dir: Path | None) -> Scenario:
+        spec = self.scenario_spec
+        if spec in scenarios.NAMES:
+            return scenarios.by_name(spec)
+        path = Path(spec)
+        if not path.is_absolute() and base_dir is not None:
+            path = base_dir / path
+        if path.suffix.lower() != ".toml" and not path.exists():
+            raise ScenarioError(f"{self.source}: scenario: {spec!r} is not a built-in scenario "
+                                f"({', '.join(scenarios.NAMES)}) nor a .toml file")
+        try:
+            return load_scenario(path)
+        except ScenarioError as err:
+            raise ScenarioError([f"{self.source}: scenario: {p}" for p in err.problems]) from None
+
+    def _column_kind(self, path: str) -> str:
+        """The results column's type: ``float``, ``int`` or ``string`` (vectors as TOML text)."""
+        kind = _key_kind(path)
+        if kind in ("float", "int", "string"):
+            return kind
+        if kind == "number_or_vector":
+            values = (self.grid[path] if path in self.grid else
+                      self.random[path][1] if self.random[path][0] == "choice" else [0.0])
+            return "float" if all(_is_number(v) for v in values) else "toml"
+        return "toml"
+
+    # -- the runs -----------------------------------------------------------------------
+    @property
+    def design_hash(self) -> str:
+        """SHA-256 of the canonical design (everything that decides the runs' scenarios and
+        their numbering, the base scenario included; not the description or comments)."""
+        canonical = {
+            "format": 1, "name": self.name, "seed": self.seed, "replicates": self.replicates,
+            "chunk_size": self.chunk_size, "set": list(self.set.items()),
+            "grid": list(self.grid.items()),
+            "random": [[k, d, a] for k, (d, a) in self.random.items()],
+            "random_world": None if self.random_world is None else sorted(self.random_world.items()),
+            "random_start": None if self.random_start is None else sorted(self.random_start.items()),
+            "base": self._base_data,
+        }
+        text = json.dumps(canonical, separators=(",", ":"), allow_nan=False)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def column_kinds(self) -> dict[str, str]:
+        """``{parameter: "float" | "int" | "string" | "toml"}`` (``toml``: a string column
+        holding the value's TOML form)."""
+        return dict(self._kinds)
+
+    def chunk_runs(self, chunk: int) -> range:
+        """The run ids of chunk ``chunk``."""
+        return range(chunk * self.chunk_size, min((chunk + 1) * self.chunk_size, self.n_runs))
+
+    def replicate_seed(self, replicate: int) -> int:
+        """The seed of a replicate's world and start (a uint32)."""
+        return int(np.random.SeedSequence([self.seed, replicate]).generate_state(1)[0])
+
+    def run_info(self, run: int) -> RunInfo:
+        """Point, replicate, seed and parameter values of run ``run``.
+
+        Raises
+        ------
+        ScenarioError
+            If ``run`` is not a run of this sweep.
+        """
+        if not _is_int(run) or not 0 <= run < self.n_runs:
+            raise ScenarioError(f"run {run!r}: the sweep {self.name!r} has runs 0 to "
+                                f"{self.n_runs - 1}")
+        replicate, point = divmod(run, self.n_points)
+        values = dict(self.points[point])
+        if self.random:
+            rng = np.random.default_rng([self.seed, replicate, point, 2])
+            for path, (dist, args) in self.random.items():
+                if dist == "uniform":
+                    v = float(rng.uniform(args[0], args[1]))
+                elif dist == "log_uniform":
+                    v = float(math.exp(rng.uniform(math.log(args[0]), math.log(args[1]))))
+                elif dist == "integers":
+                    v = int(rng.integers(args[0], args[1], endpoint=True))
+                else:
+                    v = args[int(rng.integers(len(args)))]
+                values[path] = _convert(_key_kind(path), v) if dist != "choice" else v
+        return RunInfo(run, point, replicate, self.replicate_seed(replicate), values)
+
+    def scenario_for(self, run: int | RunInfo) -> Scenario:
+        """The scenario of a run, named ``f"{name}-run{run}"``.
+
+        Raises
+        ------
+        ScenarioError
+            If it cannot be built (an invalid value, a world whose obstacles do not fit, a
+            start not in free space): one line per problem naming the run and the key.
+        """
+        info = run if isinstance(run, RunInfo) else self.run_info(run)
+        where = f"{self.source}: run {info.run} (point {info.point}, replicate {info.replicate})"
+        values = {**self.set, **info.values}
+        try:
+            if self._random_scenario_keys or info.point not in self._point_cache:
+                overrides = [(p, v) for p, v in values.items()
+                             if not p.startswith(tuple(_GENERATORS))]
+                scenario = parse_scenario(apply_overrides(self._base_data, overrides), source="")
+                if not self._random_scenario_keys:
+                    self._point_cache[info.point] = scenario
+            else:
+                scenario = self._point_cache[info.point]
+        except ScenarioError as err:
+            raise ScenarioError([f"{where}: {p.removeprefix(': ')}" for p in err.problems]) from None
+        changes: dict[str, Any] = {}
+        for table in _GENERATORS:
+            if getattr(self, table) is None:
+                continue
+            options = dict(getattr(self, table))
+            options.update({p.partition(".")[2]: v for p, v in values.items()
+                            if p.startswith(f"{table}.")})
+            try:
+                if table == "random_world":
+                    changes["world"] = worlds.random_world(
+                        info.seed, vehicle_radius=scenario.vehicle_radius, goal=scenario.goal,
+                        **options)
+                else:
+                    changes["start"] = worlds.random_start(
+                        info.seed, changes.get("world", scenario.world),
+                        vehicle_radius=scenario.vehicle_radius, goal=scenario.goal, **options)
+            except ScenarioError as err:
+                raise ScenarioError([f"{where}: {table}.{p}" for p in err.problems]) from None
+        try:
+            return scenario.replace(
+                name=f"{self.name}-run{info.run}",
+                description=(f"sweep {self.name}: run {info.run}, point {info.point}, "
+                             f"replicate {info.replicate}, seed {info.seed}"), **changes)
+        except ScenarioError as err:
+            raise ScenarioError([f"{where}: {p}" for p in err.problems]) from None
+
+    def check_runs(self, runs=None) -> None:
+        """Build every run's scenario (or those of ``runs``), so that a bad value fails before
+        any simulation.
+
+        Raises
+        ------
+        ScenarioError
+            Naming every run that cannot be built (the first few lines, then a count).
+        """
+        problems: list[str] = []
+        failed = 0
+        for run in range(self.n_runs) if runs is None else runs:
+            try:
+                self.scenario_for(run)
+            except ScenarioError as err:
+                failed += 1
+                if failed <= _MAX_REPORTED:
+                    problems += err.problems
+        if failed > _MAX_REPORTED:
+            problems.append(f"{self.source}: ... and {failed - _MAX_REPORTED} more runs that "
+                            f"cannot be built")
+        if problems:
+            raise ScenarioError(problems)
+
+    def column_value(self, parameter: str, value: Any) -> Any:
+        """A parameter value as stored in the results table (vectors as TOML text)."""
+        kind = self._kinds[parameter]
+        if kind == "float":
+            return float(value)
+        if kind == "int":
+            return int(value)
+        if kind == "string":
+            return str(value)
+        return toml_value(value)
+
+
+def _read(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ScenarioError(f"{path}: cannot be read ({err})") from None
