@@ -374,41 +374,42 @@ def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: s
     else:
         design = SweepDesign.from_file(design_or_path)
     design.check_runs()
-    done = _prepare(design, out, resume)
-    todo = [c for c in range(design.n_chunks) if c not in done]
-    result = SweepResult(directory=out, design=design, n_runs=design.n_runs)
-    n_todo = sum(len(design.chunk_runs(c)) for c in todo)
-
-    bar = None
-    callback = progress if callable(progress) else None
-    show = progress if isinstance(progress, bool) else (progress is None and sys.stderr.isatty())
-    if show and n_todo:
-        label = f"sweep {design.name}" + (f" ({design.n_runs - n_todo} done before)"
-                                          if n_todo < design.n_runs else "")
-        bar = ProgressBar(n_todo, label, unit="runs", stream=stream)
-
-    results_dir = out / "results"
-
-    def write(chunk: int, table: pa.Table) -> None:
-        if _write_part(results_dir, chunk, table):
-            result.runs_computed += table.num_rows
-            result.chunks_written.append(chunk)
-            if bar is not None:
-                bar.update(result.runs_computed)
-            if callback is not None:
-                callback(result.runs_computed, n_todo)
-
+    use_dask = scheduler is not None or local_cluster is not None
     client = cluster = None
     try:
-        if todo:
-            if scheduler is not None or local_cluster is not None:
-                client, cluster = _dask_client(scheduler, local_cluster)
+        if use_dask:  # before the folder is made, so that a bad address leaves nothing behind
+            client, cluster = _dask_client(scheduler, local_cluster)
+        done = _prepare(design, out, resume)
+        todo = [c for c in range(design.n_chunks) if c not in done]
+        result = SweepResult(directory=out, design=design, n_runs=design.n_runs)
+        n_todo = sum(len(design.chunk_runs(c)) for c in todo)
+        bar = None
+        callback = progress if callable(progress) else None
+        show = progress if isinstance(progress, bool) else (progress is None
+                                                            and sys.stderr.isatty())
+        if show and n_todo:
+            label = f"sweep {design.name}" + (f" ({design.n_runs - n_todo} done before)"
+                                              if n_todo < design.n_runs else "")
+            bar = ProgressBar(n_todo, label, unit="runs", stream=stream)
+        results_dir = out / "results"
+
+        def write(chunk: int, table: pa.Table) -> None:
+            if _write_part(results_dir, chunk, table):  # a second result is ignored
+                result.runs_computed += table.num_rows
+                result.chunks_written.append(chunk)
+                if bar is not None:
+                    bar.update(result.runs_computed)
+                if callback is not None:
+                    callback(result.runs_computed, n_todo)
+
+        try:
+            if todo and use_dask:
                 _dask(design, todo, client, write)
-            else:
+            elif todo:
                 _local(design, todo, workers or _cpu_count(), write)
-    except KeyboardInterrupt:
-        _finish(result, bar, start, summarize)
-        raise SweepInterrupted(result, resume_command(design_or_path, out)) from None
+        except KeyboardInterrupt:
+            _finish(result, bar, start, summarize)
+            raise SweepInterrupted(result, resume_command(design_or_path, out)) from None
     finally:
         if client is not None:
             client.close()

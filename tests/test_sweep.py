@@ -1,0 +1,470 @@
+"""Sweeps: the design file (strict), run ids and seeds, execution locally and on Dask, resume
+after Ctrl-C, and reproducing one run from the output folder."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+import dipolarnav as dn
+from dipolarnav import cli, worlds
+from dipolarnav._sweep import _read_results, run_sweep
+from dipolarnav._sweep_design import SweepDesign
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SMALL = """\
+name = "small"
+scenario = "paper"
+seed = 3
+replicates = 6
+chunk_size = 5
+
+[set]
+"simulation.duration" = 40.0
+
+[grid]
+"field.k" = [3, 5]
+
+[random]
+"field.eps" = { uniform = [0.05, 0.2] }
+
+[random_world]
+n_obstacles = 2
+
+[random_start]
+"""
+
+# Long enough that Ctrl-C and a killed worker land mid-sweep (about 2 s on 2 cores).
+LONGER = """\
+name = "longer"
+replicates = 50
+chunk_size = 10
+
+[set]
+"simulation.duration" = 150.0
+
+[grid]
+"field.k" = [3, 4]
+
+[random_world]
+
+[random_start]
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "sweep.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def without_wall_time(table):
+    return table.drop_columns(["wall_time"])
+
+
+@pytest.fixture(scope="module")
+def small_reference(tmp_path_factory):
+    """The small sweep, run once in-process on 2 threads."""
+    folder = tmp_path_factory.mktemp("small")
+    design = SweepDesign.from_text(SMALL, source="small.toml")
+    run_sweep(design, folder / "out", workers=2, progress=False)
+    return design, _read_results(folder / "out")
+
+
+# -- the design ----------------------------------------------------------------------------
+def test_points_runs_and_seeds_follow_the_contract():
+    text = SMALL.replace('"field.k" = [3, 5]', '"field.k" = [3, 5]\n"controller.k_u" = [1e-3, 2e-3, 5e-3]')
+    design = SweepDesign.from_text(text)
+    assert (design.n_points, design.n_runs, design.n_chunks) == (6, 36, 8)
+    assert design.parameters == ["field.k", "controller.k_u", "field.eps"]
+    combos = [(k, ku) for k in (3.0, 5.0) for ku in (1e-3, 2e-3, 5e-3)]  # row-major, file order
+    for run in range(design.n_runs):
+        info = design.run_info(run)
+        replicate, point = run // 6, run % 6
+        assert (info.point, info.replicate) == (point, replicate)
+        assert (info.values["field.k"], info.values["controller.k_u"]) == combos[point]
+        seed = int(np.random.SeedSequence([3, replicate]).generate_state(1)[0])
+        assert info.seed == seed and 0 <= seed < 2**32
+        eps = np.random.default_rng([3, replicate, point, 2]).uniform(0.05, 0.2)
+        assert info.values["field.eps"] == eps
+    assert list(design.chunk_runs(7)) == [35]
+    # Common random numbers: every point of a replicate meets the same world and start.
+    a, b = design.scenario_for(6), design.scenario_for(11)
+    assert a.world == b.world and a.start == b.start and a.k == 3.0 and b.k == 5.0
+    assert a.world == worlds.random_world(design.run_info(6).seed, n_obstacles=2)
+    assert a.start == worlds.random_start(design.run_info(6).seed, a.world)
+    assert a.name == "small-run6" and a.duration == 40.0
+    assert design.scenario_for(6) == a  # a pure function of the run id
+
+
+def test_draws_of_every_distribution_are_reproduced_independently():
+    design = SweepDesign.from_text("""
+name = "d"
+seed = 11
+replicates = 20
+[random]
+"controller.k_z" = { log_uniform = [1e3, 1e5] }
+"field.kind" = { choice = ["dipolar", "classic"] }
+"random_world.n_obstacles" = { integers = [1, 6] }
+"controller.k_phi" = { choice = [4.0, [4, 4, 8]] }
+[random_world]
+""")
+    kinds = design.column_kinds()
+    assert kinds == {"controller.k_z": "float", "field.kind": "string",
+                     "random_world.n_obstacles": "int", "controller.k_phi": "toml"}
+    seen = set()
+    for run in range(20):
+        rng = np.random.default_rng([11, run, 0, 2])
+        k_z = math.exp(rng.uniform(math.log(1e3), math.log(1e5)))
+        kind = ["dipolar", "classic"][rng.integers(2)]
+        n = int(rng.integers(1, 6, endpoint=True))
+        phi = [4.0, [4.0, 4.0, 8.0]][rng.integers(2)]
+        values = design.run_info(run).values
+        assert values == {"controller.k_z": k_z, "field.kind": kind,
+                          "random_world.n_obstacles": n, "controller.k_phi": phi}
+        scenario = design.scenario_for(run)
+        assert len(scenario.world.obstacles) == n and scenario.field_kind == kind
+        assert 1e3 <= scenario.k_z <= 1e5
+        seen.add(n)
+    assert len(seen) > 2
+    assert design.column_value("controller.k_phi", [4.0, 4.0, 8.0]) == "[4.0, 4.0, 8.0]"
+
+
+BAD_DESIGNS = [
+    ("", "name: missing (required)"),
+    ('name = "x"\ncolour = 1', "colour: unknown key"),
+    ('name = "x"\nseed = -1', "seed: must be a non-negative integer, got -1"),
+    ('name = "x"\nreplicates = 0', "replicates: must be a positive integer, got 0"),
+    ('name = "x"\nchunk_size = 2.5', "chunk_size: must be a positive integer, got 2.5"),
+    ('name = "x"\nscenario = "nowhere"', "scenario: 'nowhere' is not a built-in scenario"),
+    ('name = "x"\nscenario = "missing.toml"', "scenario: "),
+    ('name = "x"\n[grid]\n"field.k" = []', 'grid."field.k": must be a non-empty array'),
+    ('name = "x"\n[grid]\n"field.k" = 4', 'grid."field.k": must be a non-empty array'),
+    ('name = "x"\n[grid]\n"field.k" = [1, "a"]', 'grid."field.k"[1]: must be a finite number'),
+    ('name = "x"\n[grid]\n"field.q" = [1]', 'grid."field.q": unknown key path'),
+    ('name = "x"\n[set]\n"field.k" = 4\n[grid]\n"field.k" = [1]', 'grid."field.k": also in [set]'),
+    ('name = "x"\n[random]\n"field.eps" = { normal = [0, 1] }', 'random."field.eps": must be a table '
+                                                                 'with one distribution'),
+    ('name = "x"\n[random]\n"field.eps" = { uniform = [2, 1] }', 'random."field.eps".uniform: must be '
+                                                                  'two finite numbers'),
+    ('name = "x"\n[random]\n"controller.k_z" = { log_uniform = [0, 1] }',
+     'random."controller.k_z".log_uniform: must be positive'),
+    ('name = "x"\n[random]\n"field.kind" = { uniform = [0, 1] }',
+     'random."field.kind".uniform: field.kind takes string values; use choice'),
+    ('name = "x"\n[random_world]\n[random]\n"random_world.n_obstacles" = { uniform = [1, 3] }',
+     "use integers or choice"),
+    ('name = "x"\n[grid]\n"random_world.n_obstacles" = [1, 2]', "needs a [random_world] table"),
+    ('name = "x"\n[random_world]\nsize = 3', "random_world.size: unknown key"),
+    ('name = "x"\n[random_world]\nn_obstacles = -2', "random_world.n_obstacles: must be a non-negative"),
+    ('name = "x"\n[random_start]\nclearance = "far"', "random_start.clearance: must be a finite number"),
+    ('name = "x"\n[random_world]\n[grid]\n"world.radius" = [100.0]', 'grid."world.radius": the world '
+                                                                      'is random'),
+    ('name = "x"\n[grid]\n"field.k" = [4, -1]', "run 1 (point 1, replicate 0): field.k: "),
+    ('name = "x"\n[random_world]\nn_obstacles = 5\nobstacle_radius = [60.0, 70.0]',
+     "random_world.n_obstacles: could not place"),
+    ('name = "x"\nset = 3', "set: must be a table"),
+    ('name = = "x"', "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize(("text", "expected"), BAD_DESIGNS)
+def test_bad_designs_are_one_line_naming_the_key_and_exit_2(tmp_path, capsys, text, expected):
+    path = write(tmp_path, text)
+    with pytest.raises(dn.ScenarioError) as err:
+        SweepDesign.from_file(path).check_runs()
+    assert expected in str(err.value)
+    assert str(err.value).startswith(str(path))
+    code = cli.main(["sweep", str(path), "--out", str(tmp_path / "out")])
+    stderr = capsys.readouterr().err
+    assert code == 2 and expected in stderr and "Traceback" not in stderr
+    assert not (tmp_path / "out").exists()  # nothing started
+
+
+def test_a_run_that_cannot_be_built_is_named_before_any_work(tmp_path):
+    # A fixed start in random worlds: some worlds put an obstacle on it.
+    text = 'name = "x"\nreplicates = 60\n[random_world]\nn_obstacles = 12\nobstacle_radius = [15.0, 25.0]\n'
+    design = SweepDesign.from_text(text, source="s.toml")
+    bad = []
+    for run in range(design.n_runs):
+        try:
+            design.scenario_for(run)
+        except dn.ScenarioError as err:
+            bad.append((run, str(err)))
+    assert bad, "expected some random worlds to cover the paper's start"
+    run, message = bad[0]
+    assert message.startswith(f"s.toml: run {run} (point 0, replicate {run}): start")
+    with pytest.raises(dn.ScenarioError) as err:
+        run_sweep(design, tmp_path / "out", progress=False)
+    assert str(err.value).splitlines()[0] == message.splitlines()[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_design_hash_tracks_what_decides_the_runs(tmp_path):
+    h = SweepDesign.from_text(SMALL).design_hash
+    assert SweepDesign.from_text("# a comment\n" + SMALL.replace('name = "small"',
+                                 'name = "small"\ndescription = "words"')).design_hash == h
+    assert SweepDesign.from_text(SMALL.replace("[3, 5]", "[3.0, 5.0]")).design_hash == h
+    for change in (("[3, 5]", "[3, 6]"), ("seed = 3", "seed = 4"), ("chunk_size = 5", "chunk_size = 4"),
+                   ("n_obstacles = 2", "n_obstacles = 3")):
+        assert SweepDesign.from_text(SMALL.replace(*change)).design_hash != h, change
+    base = write(tmp_path, dn.scenario_to_toml(dn.scenarios.paper()), "base.toml")
+    with_file = SMALL.replace('scenario = "paper"', 'scenario = "base.toml"')
+    assert SweepDesign.from_text(with_file, base_dir=tmp_path).design_hash == h
+    base.write_text(dn.scenario_to_toml(dn.scenarios.paper().replace(k_u=1e-3)))
+    assert SweepDesign.from_text(with_file, base_dir=tmp_path).design_hash != h
+
+
+# -- execution -----------------------------------------------------------------------------
+def test_small_sweep_end_to_end_via_the_cli(tmp_path, small_reference):
+    design, reference = small_reference
+    path = write(tmp_path, SMALL)
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "dipolarnav", "sweep", str(path), "--out", str(out),
+                           "--workers", "2"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "12 runs (2 points x 6 replicates) in 3 chunks of 5" in proc.stdout
+    assert (out / "sweep.toml").read_text() == SMALL
+    assert dn.load_scenario(out / "base.toml") == dn.scenarios.paper()
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest == {"format": 1, "name": "small", "n_runs": 12, "n_points": 2, "chunk_size": 5,
+                        "design_hash": design.design_hash, "parameters": ["field.k", "field.eps"],
+                        "dipolarnav_version": dn.__version__}
+    parts = sorted(p.name for p in (out / "results").iterdir())
+    assert parts == ["part-000000.parquet", "part-000001.parquet", "part-000002.parquet"]
+    assert [pq.read_metadata(out / "results" / p).num_rows for p in parts] == [5, 5, 2]
+    table = _read_results(out)
+    assert table["run"].to_pylist() == list(range(12))  # one row per run, none twice
+    metrics = list(dn.simulate(design.scenario_for(0)).metrics)
+    assert table.column_names == ["run", "point", "replicate", "seed", "field.k", "field.eps",
+                                  "n_obstacles", "status", "success",
+                                  *[m for m in metrics if m != "status"]]
+    assert str(table.schema.field("seed").type) == "int64"
+    assert str(table.schema.field("field.k").type) == "double"
+    assert str(table.schema.field("success").type) == "bool"
+    assert without_wall_time(table).equals(without_wall_time(reference))
+    # Each row is what simulate() gives for that run's scenario.
+    rows = table.to_pylist()
+    for run in (0, 7, 11):
+        traj = dn.simulate(design.scenario_for(run))
+        row = rows[run]
+        assert row["status"] == traj.status.value and row["success"] == traj.success
+        assert row["n_obstacles"] == 2 and row["field.k"] == (3.0, 5.0)[run % 2]
+        for name, value in traj.metrics.items():
+            if name not in ("status", "wall_time"):
+                assert row[name] == value, name
+
+
+def test_an_existing_sweep_needs_resume_and_the_same_design(tmp_path, capsys):
+    path = write(tmp_path, SMALL)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(path), "--out", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    assert cli.main(["sweep", str(path), "--out", str(out)]) == 2
+    assert "already holds a sweep; pass --resume" in capsys.readouterr().err
+    other = write(tmp_path, SMALL.replace("[3, 5]", "[3, 6]"), "other.toml")
+    assert cli.main(["sweep", str(other), "--out", str(out), "--resume"]) == 2
+    assert "--resume: " in (err := capsys.readouterr().err) and "holds a different sweep" in err
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "file").write_text("x")
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "junk")]) == 2
+    assert "is not a sweep folder" in capsys.readouterr().err
+    assert cli.main(["sweep", "--out", str(tmp_path / "new")]) == 2
+    assert "SWEEP.toml: required" in capsys.readouterr().err
+
+
+def _snapshot(results: Path) -> dict[str, tuple[int, bytes]]:
+    return {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in results.glob("part-*.parquet")}
+
+
+def test_resume_after_ctrl_c_recomputes_and_duplicates_nothing(tmp_path):
+    path = write(tmp_path, LONGER)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "dipolarnav", "sweep", str(path), "--out", str(out),
+                             "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 60
+    while len(list((out / "results").glob("part-*.parquet"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    before = _snapshot(out / "results")
+    assert 2 <= len(before) < 10, "the interrupt should land mid-sweep"
+    written = sum(pq.read_metadata(out / "results" / n).num_rows for n in before)
+    assert f"{written} of 100 runs are written" in stderr
+    command = f"dipolarnav sweep {path} --out {out} --resume"
+    assert command in stderr
+    assert not list((out / "results").glob(".part-*"))
+    resumed = subprocess.run([sys.executable, "-m", *shlex.split(command), "--workers", "2"],
+                             capture_output=True, text=True, timeout=120)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"ran {100 - written} runs" in resumed.stdout
+    after = _snapshot(out / "results")
+    assert {n: after[n] for n in before} == before  # finished chunks untouched
+    assert len(after) == 10
+    table = _read_results(out)
+    assert table["run"].to_pylist() == list(range(100))
+    reference = tmp_path / "reference"
+    run_sweep(SweepDesign.from_file(path), reference, workers=2, progress=False)
+    assert without_wall_time(table).equals(without_wall_time(_read_results(reference)))
+
+
+def test_resume_reruns_only_missing_parts_and_may_omit_the_file(tmp_path, small_reference):
+    design, reference = small_reference
+    out = tmp_path / "out"
+    run_sweep(design, out, progress=False)
+    (out / "results" / "part-000001.parquet").unlink()
+    (out / "results" / ".part-000001.123.tmp").write_text("a write that never finished")
+    before = _snapshot(out / "results")
+    counts = []
+    result = run_sweep(None, out, resume=True, progress=lambda done, total: counts.append((done, total)))
+    assert result.completed and result.runs_computed == 5 and result.runs_written == 12
+    assert result.chunks_written == [1] and counts == [(5, 5)]
+    assert {n: v for n, v in _snapshot(out / "results").items() if n in before} == before
+    assert not (out / "results" / ".part-000001.123.tmp").exists()
+    assert without_wall_time(_read_results(out)).equals(without_wall_time(reference))
+
+
+def test_the_summary_is_written_with_the_manifest_parameters(tmp_path, monkeypatch, capsys):
+    calls = []
+
+    class Summary:
+        def write(self, directory):
+            calls.append(("write", Path(directory)))
+
+        def text(self):
+            return "SUMMARY REPORT"
+
+    fake = types.ModuleType("dipolarnav._sweep_summary")
+    fake.load_results = lambda directory: calls.append(("load", Path(directory))) or _read_results(directory)
+
+    def summarize(table, parameters, *, directory=None):
+        calls.append(("summarize", table.num_rows, parameters, directory))
+        return Summary()
+
+    fake.summarize = summarize
+    monkeypatch.setitem(sys.modules, "dipolarnav._sweep_summary", fake)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(write(tmp_path, SMALL)), "--out", str(out), "--workers", "2"]) == 0
+    assert calls == [("load", out), ("summarize", 12, ["field.k", "field.eps"], str(out)),
+                     ("write", out)]
+    assert "SUMMARY REPORT" in capsys.readouterr().out
+
+
+def test_run_from_sweep_reproduces_a_recorded_run_from_the_folder_alone(tmp_path, capsys):
+    base = dn.scenarios.paper().replace(k_u=4e-3)
+    write(tmp_path, dn.scenario_to_toml(base), "base.toml")
+    path = write(tmp_path, SMALL.replace('scenario = "paper"', 'scenario = "base.toml"'))
+    out = tmp_path / "sweep-out"
+    assert cli.main(["sweep", str(path), "--out", str(out), "--quiet"]) == 0
+    recorded = _read_results(out).to_pylist()[9]
+    path.unlink()
+    (tmp_path / "base.toml").unlink()  # DIR alone must suffice
+    run_dir = tmp_path / "run9"
+    capsys.readouterr()
+    code = cli.main(["run", "--from-sweep", str(out), "--run", "9", "--out", str(run_dir),
+                     "--no-figures"])
+    printed = capsys.readouterr().out
+    assert code == (0 if recorded["success"] else 1)
+    assert f"sweep {out} run 9: the same as recorded" in printed
+    summary = json.loads((run_dir / "summary.json").read_text())
+    scenario = dn.load_scenario(run_dir / "scenario.toml")
+    assert scenario.name == "small-run9" and scenario.k_u == 4e-3
+    for name, value in summary.items():
+        if name != "wall_time":
+            assert recorded[name] == (None if value is None else value), name
+    assert cli.main(["run", "--from-sweep", str(out), "--run", "12"]) == 2
+    assert "--run 12: the sweep 'small' has runs 0 to 11" in capsys.readouterr().err
+    assert cli.main(["run", "--from-sweep", str(out)]) == 2
+    assert "--from-sweep: needs --run ID" in capsys.readouterr().err
+    assert cli.main(["run", "paper", "--from-sweep", str(out), "--run", "1"]) == 2
+    assert cli.main(["run"]) == 2
+    assert "SCENARIO: required" in capsys.readouterr().err
+
+
+def test_without_dask_the_scheduler_option_says_what_to_install(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    path = write(tmp_path, SMALL)
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "o"), "--scheduler",
+                     "tcp://127.0.0.1:8786"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "pip install 'dipolarnav[cluster]'" in err
+    assert not (tmp_path / "o").exists()
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "o"), "--local-cluster", "2",
+                     "--workers", "2"]) == 2
+    assert "--workers: only for local execution" in capsys.readouterr().err
+
+
+def test_the_example_sweep_is_valid():
+    design = SweepDesign.from_file(ROOT / "examples" / "sweep.toml")
+    design.check_runs()
+    assert design.n_runs <= 200 and design.parameters
+
+
+# -- Dask ----------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def cluster():
+    distributed = pytest.importorskip("distributed", reason="Dask is not installed "
+                                      "(pip install 'dipolarnav[cluster]')")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as local, \
+            distributed.Client(local) as client:
+        yield local, client
+
+
+def test_dask_results_equal_the_local_run(tmp_path, cluster, small_reference):
+    local, _ = cluster
+    design, reference = small_reference
+    result = run_sweep(design, tmp_path / "out", scheduler=local.scheduler_address, progress=False)
+    assert result.completed and result.runs_computed == 12
+    assert without_wall_time(_read_results(tmp_path / "out")).equals(without_wall_time(reference))
+
+
+def test_a_killed_dask_worker_loses_and_duplicates_nothing(tmp_path, cluster):
+    local, client = cluster
+    design = SweepDesign.from_text(LONGER, source="longer.toml")
+    killed = []
+
+    def kill_one_worker(done, total):
+        if not killed:
+            pids = client.run(os.getpid)
+            victim = sorted(pids.values())[0]
+            os.kill(victim, signal.SIGKILL)
+            killed.append((victim, done))
+
+    result = run_sweep(design, tmp_path / "dask", scheduler=local.scheduler_address,
+                       progress=kill_one_worker)
+    assert killed and killed[0][1] < 100, "the worker should die mid-sweep"
+    assert result.completed and result.runs_computed == 100
+    table = _read_results(tmp_path / "dask")
+    assert table["run"].to_pylist() == list(range(100))
+    run_sweep(design, tmp_path / "local", workers=2, progress=False)
+    assert without_wall_time(table).equals(without_wall_time(_read_results(tmp_path / "local")))
+    client.wait_for_workers(2, timeout=30)  # the nanny restarted it
+
+
+def test_local_cluster_option_via_the_cli(tmp_path, small_reference):
+    pytest.importorskip("distributed", reason="Dask is not installed (pip install 'dipolarnav[cluster]')")
+    _, reference = small_reference
+    path = write(tmp_path, SMALL)
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "dipolarnav", "sweep", str(path), "--out", str(out),
+                           "--local-cluster", "2", "--quiet"], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout == ""
+    assert without_wall_time(_read_results(out)).equals(without_wall_time(reference))
+
