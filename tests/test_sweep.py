@@ -420,7 +420,7 @@ def cluster():
     distributed = pytest.importorskip("distributed", reason="Dask is not installed "
                                       "(pip install 'dipolarnav[cluster]')")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as local, \
+                                  host="127.0.0.1", dashboard_address=":0") as local, \
             distributed.Client(local) as client:
         yield local, client
 
@@ -468,3 +468,13 @@ def test_local_cluster_option_via_the_cli(tmp_path, small_reference):
     assert proc.stdout == ""
     assert without_wall_time(_read_results(out)).equals(without_wall_time(reference))
 
+
+
+def test_readme_documents_every_sweep_key_and_distribution():
+    from dipolarnav._sweep_design import _START_KEYWORDS, _WORLD_KEYWORDS, DISTRIBUTIONS, SWEEP_KEYS
+
+    readme = (ROOT / "README.md").read_text()
+    section = readme.split("## Sweeps", 1)[1].split("\n## ", 1)[0]
+    for key in [*SWEEP_KEYS, *DISTRIBUTIONS, *_WORLD_KEYWORDS, *_START_KEYWORDS]:
+        assert key in section, key
+    assert "dipolarnav sweep examples/sweep.toml --out sweep-out --resume" in section

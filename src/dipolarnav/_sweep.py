@@ -288,7 +288,7 @@ def _dask_client(scheduler: str | None, local_cluster: int | None):
         except (OSError, TimeoutError) as err:
             raise DipolarNavError(f"{option}: cannot connect to the scheduler ({err})") from None
     cluster = distributed.LocalCluster(n_workers=local_cluster, threads_per_worker=1,
-                                       processes=True, dashboard_address=None)
+                                       processes=True, dashboard_address=":0")
     return distributed.Client(cluster), cluster
 
 
