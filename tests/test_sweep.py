@@ -437,11 +437,10 @@ def test_a_killed_dask_worker_loses_and_duplicates_nothing(tmp_path, cluster):
     local, client = cluster
     design = SweepDesign.from_text(LONGER, source="longer.toml")
     killed = []
+    victim = sorted(client.run(os.getpid).values())[0]  # a worker process
 
     def kill_one_worker(done, total):
         if not killed:
-            pids = client.run(os.getpid)
-            victim = sorted(pids.values())[0]
             os.kill(victim, signal.SIGKILL)
             killed.append((victim, done))
 

@@ -300,8 +300,10 @@ def _dask(design: SweepDesign, chunks: list[int], client, write: Callable) -> No
     futures = {client.submit(_dask_chunk, payload, c, key=f"{prefix}-chunk-{c:06d}", pure=False): c
                for c in chunks}
     try:
-        for future in distributed.as_completed(list(futures)):
-            write(futures[future], future.result())
+        # with_results: the results are gathered as part of the stream (a result lost with
+        # its worker before it was fetched is computed again, not an error).
+        for future, table in distributed.as_completed(list(futures), with_results=True):
+            write(futures[future], table)
             future.release()
     finally:
         client.cancel([f for f in futures if not f.done()])
