@@ -22,6 +22,8 @@ from ._run_folder import load_run
 from ._scenario import Scenario
 from ._scenario_file import json_schema, load_scenario, scenario_to_toml
 from ._simulate import simulate
+from ._sweep import SweepInterrupted, SweepResult, run_sweep
+from ._sweep_design import SweepDesign
 from ._sweep_summary import SweepSummary, load_results, summarize
 from ._trajectory import Status, Trajectory
 from ._world import Clearance, Pose, Sphere, World
@@ -43,8 +45,11 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "Sphere",
-    "SweepSummary",
     "Status",
+    "SweepDesign",
+    "SweepInterrupted",
+    "SweepResult",
+    "SweepSummary",
     "Trajectory",
     "World",
     "critical_points",
@@ -56,6 +61,7 @@ __all__ = [
     "load_scenario",
     "scenario_to_toml",
     "scenarios",
+    "run_sweep",
     "simulate",
     "simulate_batch",
     "summarize",
