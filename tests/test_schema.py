@@ -21,7 +21,8 @@ jsonschema = pytest.importorskip("jsonschema")
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / "docs" / "scenario.schema.json"
-EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
+# Scenario files (sweep files, such as examples/sweep.toml, have their own format).
+EXAMPLES = sorted(p for p in (ROOT / "examples").glob("*.toml") if "[world]" in p.read_text())
 PAPER = tomllib.loads((ROOT / "examples" / "paper.toml").read_text())
 
 
