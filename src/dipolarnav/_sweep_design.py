@@ -36,6 +36,8 @@ from ._errors import ScenarioError
 from ._scenario import Scenario
 from ._scenario_file import (
     FORMAT,
+    _describe,
+    _is_number,
     apply_overrides,
     check_key_path,
     load_scenario,
@@ -73,24 +75,8 @@ _GENERATORS = {"random_world": _WORLD_KEYWORDS, "random_start": _START_KEYWORDS}
 _MAX_REPORTED = 10  # failing runs listed before "... and n more"
 
 
-def _is_number(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool)
-
-
 def _is_int(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
-
-
-def _describe(v: Any) -> str:
-    if isinstance(v, str):
-        return f"the string {v!r}"
-    if isinstance(v, bool):
-        return f"the boolean {str(v).lower()}"
-    if isinstance(v, list):
-        return f"an array of {len(v)}"
-    if isinstance(v, dict):
-        return "a table"
-    return repr(v)
 
 
 def _key_kind(path: str) -> str:
