@@ -455,3 +455,44 @@ def test_kernel_value_never_above_one():
     assert np.all((V >= 0) & (V <= 1))
     assert np.any(V == 1.0)  # the rounding-prone region is sampled
     assert np.all(field.value(P) <= 1)
+
+
+def reference_logit(field: DipolarField, p: np.ndarray, dps: int = 50):
+    """``log(V / (1 - V))`` in mpmath from the definition (plain products, no logarithms)."""
+    with mp.workdps(dps):
+        P = [mpf(float(x)) for x in p]
+        r = mpf(field.vehicle_radius)
+        B = mpf(field.eps) + sum(mpf(float(n)) * (P[j] - mpf(float(field.goal.position[j])))
+                                 for j, n in enumerate(field.normal)) ** 2
+        for o in field.world.obstacles:
+            B *= sum((P[j] - mpf(float(o.center[j]))) ** 2 for j in range(3)) - (mpf(o.radius) + r) ** 2
+        B *= (mpf(field.world.radius) - r) ** 2 - sum(x * x for x in P)
+        gamma = sum((P[j] - mpf(float(field.goal.position[j]))) ** 2 for j in range(3))
+        # V = exp(-a), a = log1p(B / gamma^k) / k: 1 - V stays resolved where V = 1 - 1e-1000.
+        a = mp.log1p(B / gamma ** mpf(field.k)) / mpf(field.k)
+        return -mp.log(mp.expm1(a))
+
+
+@HYPOTHESIS
+@given(st.floats(-2.0, 5.0), st.integers(1, 40), st.floats(1.0, 64.0), st.floats(1e-3, 1.0),
+       st.integers(0, 2**32 - 1))
+def test_potential_logit_where_v_rounds_to_one(log_R, m, k, eps, seed):
+    """The stall test's logit of V (kernel) against mpmath, also where V is 1.0 in double
+    (large k far from the goal: the logit is then hundreds, V's fall invisible)."""
+    rng = np.random.default_rng(seed)
+    R = 10.0**log_R
+    world, s = lattice_world(rng, R, m, r=1e-3 * R)
+    field = DipolarField(world, Pose(), vehicle_radius=1e-3 * R, k=k, eps=eps)
+    params, obstacles = _kernel.pack(field.goal.position, field.normal,
+                                     field.world.radius - field.vehicle_radius, field.k, field.eps,
+                                     1.0, 1.0, (1.0, 1.0, 1.0), field.world.centers,
+                                     field.world.radii + field.vehicle_radius)
+    pts = np.concatenate(list(sample_points(rng, field, 1, (0.5, 8.0), s).values()))
+    for p in pts:
+        if world.distances(p, field.vehicle_radius).min() <= 1e-6 * R or np.linalg.norm(p) == 0:
+            continue
+        ours = _kernel.potential_logit(*p, params, obstacles)
+        ref = float(reference_logit(field, p))
+        # log B sums m + 2 logarithms, so some 1e-11 relative error is expected; the stall
+        # test compares falls of 1e-6 and more. A wrong formula is off by O(1).
+        assert abs(ours - ref) <= 1e-9 * max(abs(ref), 1.0), (p, ours, ref)

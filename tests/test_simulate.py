@@ -372,9 +372,11 @@ def test_status_stalled_at_spurious_minimum(k):
     assert m["final_time"] < sc.duration
     assert m["min_clearance"] > 0
     assert m["final_position_error"] > 20.0
-    # The stall criterion: V fell by at most stall_tolerance (relative) over the last window.
+    # The stall criterion: log(V / (1 - V)) fell by at most stall_tolerance over the last
+    # window (checked every 5 steps here, the window exactly 500 steps).
     i = np.searchsorted(traj.t, traj.t[-1] - sc.stall_window - 1e-9)
-    assert traj.potential[i] - traj.potential[-1] <= sc.stall_tolerance * traj.potential[i]
+    logit = np.log(traj.potential / (1 - traj.potential))
+    assert logit[i] - logit[-1] <= sc.stall_tolerance
     # It stopped near a spurious (non-goal) local minimum of V: the gradient is tiny compared
     # with the start's and the Hessian has no negative curvature beyond the ring's flat one.
     field = sc.field()
@@ -602,3 +604,19 @@ def test_a_step_that_covers_half_the_way_to_the_goal_fails_the_check():
     assert "more than half the way there in one step" in traj.metrics["lyapunov_check"]
     assert not traj.success
     assert dn.simulate(dn.scenarios.paper()).metrics["max_step_to_goal_distance"] < 0.01
+
+
+def test_flat_potential_far_from_the_goal_is_not_a_stall():
+    """Found by the crowded-worlds sweep (benchmarks/sweeps): with k = 32, V is 1.0 to the
+    last bit over most of the workspace, so a stall test on V's fall declared a run stalled
+    at t = 20 s while it flew towards the goal at several units a second (it reaches the goal
+    at t = 98.7 s). The test now watches log(V / (1 - V)), which keeps falling there."""
+    sc = dn.worlds.random_scenario(206040822, dn.scenarios.paper().replace(k=32.0))
+    traj = dn.simulate(sc, record_every=100)
+    assert np.all(traj.potential[: np.searchsorted(traj.t, 15.0)] == 1.0)  # flat, in double
+    assert np.linalg.norm(traj.positions[np.searchsorted(traj.t, 20.0)]) < 10.0  # yet it moved
+    assert traj.status is Status.REACHED
+    # Untrusted for another reason, rightly: near the goal V falls from 1 to 0 in a thin shell,
+    # where k_z |grad V|^2 is so large that the last step covers most of the way (at any dt
+    # down to 0.0025).
+    assert traj.metrics["lyapunov_check"].startswith("FAILED: a step moved")

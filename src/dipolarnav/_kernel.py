@@ -229,6 +229,47 @@ def _log_form(gamma, log_B, k):
 
 
 @_compiled
+def potential_logit(x, y, z, params, obstacles):
+    r"""``log(V / (1 - V))`` at one point, accurate where :math:`V` rounds to 0 or to 1.
+
+    With :math:`q = B / \gamma^k` (:math:`B = H G \beta_0`), :math:`-\log V = a =
+    \log(1 + q) / k` and the logit is :math:`-\log(e^a - 1)`, computed from :math:`\log B`.
+    It falls whenever :math:`V` does, and keeps changing where :math:`V` is 1.0 to the last
+    bit (a large ``k``, far from the goal), so the stall test uses it. ``-inf`` at the goal.
+    """
+    dx = x - params[0]
+    dy = y - params[1]
+    dz = z - params[2]
+    gamma = dx * dx + dy * dy + dz * dz
+    if gamma == 0.0:
+        return -math.inf
+    xn = params[3] * dx + params[4] * dy + params[5] * dz
+    log_B = math.log(params[8] + params[17] * xn * xn)
+    G = 1.0
+    G_exp = 0
+    for i in range(obstacles.shape[0]):
+        ex = x - obstacles[i, 0]
+        ey = y - obstacles[i, 1]
+        ez = z - obstacles[i, 2]
+        rr = obstacles[i, 3]
+        G *= ex * ex + ey * ey + ez * ez - rr * rr
+        if G > _RESCALE or G < 1.0 / _RESCALE:
+            G, e = math.frexp(G)
+            G_exp += e
+    ri = params[6]
+    b0 = ri * ri - (x * x + y * y + z * z)
+    if not (G > 0.0 and b0 > 0.0):
+        return math.nan
+    log_B += math.log(G) + G_exp * _LN2 + math.log(b0)
+    k = params[7]
+    delta = log_B - k * math.log(gamma)
+    sp = delta + math.log1p(math.exp(-delta)) if delta > 0.0 else math.log1p(math.exp(delta))
+    a = sp / k
+    # log(e^a - 1) = a + log(1 - e^-a), without overflow for large a or cancellation for small.
+    return -(a + math.log(-math.expm1(-a)))
+
+
+@_compiled
 def curvature_along(x, y, z, hx, hy, hz, params, obstacles):
     """``h^T (Hess V) h`` at ``(x, y, z)`` for a unit vector ``h``: analytic, one pass, log-safe.
 
@@ -701,6 +742,19 @@ def start_metrics(state0, params, obstacles, metrics):
     metrics[M_REACHED_TIME] = -1.0
 
 
+STALL_CHECKS = 100
+
+
+@_compiled
+def stall_checkpoints(stall_steps):
+    """``(checks, every)``: the stall test compares checkpoints ``every`` steps apart, over
+    ``checks * every >= stall_steps`` steps (at most 1% more); ``ring`` holds ``checks + 1``."""
+    if stall_steps <= 0:
+        return 1, 1
+    checks = min(stall_steps, STALL_CHECKS)
+    return checks, (stall_steps + checks - 1) // checks
+
+
 @_allocating
 def run(state, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
         stall_tolerance, locate, params, obstacles, record_every, rows, states, commands,
@@ -711,13 +765,15 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     copy, so that runs in parallel threads never write to one cache line). The run goes on
     until it ends (any status but ``RUNNING``) or until step ``step_end`` has been taken, so
     that a caller can run it in chunks (for a progress bar) with the same result as in one go;
-    ``metrics`` (initialised by :func:`start_metrics`) and ``ring`` (length ``max(stall_steps,
-    1) + 1``) carry the loop's state between chunks.
+    ``metrics`` (initialised by :func:`start_metrics`) and ``ring`` (length ``checks + 1`` of
+    :func:`stall_checkpoints`) carry the loop's state between chunks.
 
     Rows ``0, record_every, 2 record_every, ...`` of ``states`` (n, 6), ``commands`` (n, 4)
     and ``samples`` (n, 4: V, clearance, nearest, body yaw rate) are filled from row
     ``rows``, and the state where the run ends is always recorded last.
-    ``heading_tolerance < 0`` disables the heading test; ``stall_steps <= 0`` the stall test;
+    ``heading_tolerance < 0`` disables the heading test; ``stall_steps <= 0`` the stall test
+    (stalled: :func:`potential_logit` fell by at most ``stall_tolerance`` over the last
+    ``stall_steps`` steps, checked at :func:`stall_checkpoints`);
     ``locate`` selects :func:`switching_step`'s event location.
 
     Returns ``(status, step, rows)``.
@@ -744,6 +800,7 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     ny = params[4]
     nz = params[5]
     cos_tol = math.cos(heading_tolerance) if heading_tolerance >= 0.0 else -2.0
+    stall_checks, stall_every = stall_checkpoints(stall_steps)
 
     min_clear = metrics[M_MIN_CLEARANCE]
     min_to = int(metrics[M_MIN_CLEARANCE_TO])
@@ -791,11 +848,14 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
                     flips += 1
             prev_u = u
             prev_V = V
-            if stall_steps > 0:
-                ring[step % (stall_steps + 1)] = V
-                if step >= stall_steps:
-                    old = ring[(step - stall_steps) % (stall_steps + 1)]
-                    if old - V <= stall_tolerance * old:
+            if stall_steps > 0 and step % stall_every == 0:
+                # The logit of V at checkpoints, not V itself: with a large k, V is 1.0 to
+                # the last bit far from the goal, flat while the vehicle flies on.
+                c = step // stall_every
+                logit = potential_logit(s[0], s[1], s[2], params, obstacles)
+                ring[c % (stall_checks + 1)] = logit
+                if c >= stall_checks:
+                    if ring[(c - stall_checks) % (stall_checks + 1)] - logit <= stall_tolerance:
                         status = STALLED
             ex = s[0] - pdx
             ey = s[1] - pdy

@@ -56,10 +56,13 @@ class Scenario:
         If set (radians), ``reached`` also needs the angle between the heading and the
         goal heading to be at most this.
     stall_window : float
-        ``stalled`` when :math:`V` has decreased by at most ``stall_tolerance`` (relative)
-        over this many seconds (default 20). ``0`` disables the test.
+        ``stalled`` when, over this many seconds, :math:`\log(V / (1 - V))` has decreased
+        by at most ``stall_tolerance`` (default 20). ``0`` disables the test.
     stall_tolerance : float
-        Relative decrease of :math:`V` below which the run counts as stalled (default 1e-6).
+        Decrease of :math:`\log(V / (1 - V))` below which the run counts as stalled (default
+        1e-6): for :math:`V` well below 1, the relative decrease of :math:`V`. Unlike
+        :math:`V`, the logit keeps falling where :math:`V` rounds to 1.0 (a large ``k``, far
+        from the goal), so a flight there is not taken for a stall.
     name : str
         A short name, used in file names and summaries.
     description : str

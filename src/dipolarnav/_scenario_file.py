@@ -101,7 +101,9 @@ FORMAT: dict[str, dict[str, Key]] = {
                                      bound="positive"),
         "stall_window": Key("number", 20.0, "s", "window of the stall test (0 disables it)",
                             bound="non-negative"),
-        "stall_tolerance": Key("number", 1e-6, "", "relative fall of V that counts as a stall",
+        "stall_tolerance": Key("number", 1e-6, "",
+                               "fall of log(V/(1-V)) over the window that counts as a stall "
+                               "(about V's relative fall)",
                                bound="non-negative"),
     },
 }

@@ -76,8 +76,10 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     - a state or command is not finite: ``diverged``;
     - within ``position_tolerance`` of the goal (and ``heading_tolerance`` if set):
       ``reached``;
-    - :math:`V` decreased by at most ``stall_tolerance`` (relative) over ``stall_window``
-      seconds: ``stalled``;
+    - :math:`\log(V / (1 - V))` decreased by at most ``stall_tolerance`` over
+      ``stall_window`` seconds: ``stalled`` (for :math:`V` well below 1 that is the relative
+      decrease of :math:`V`; the logit keeps falling where :math:`V` rounds to 1.0, far
+      from the goal with a large ``k``);
     - otherwise, at ``duration``: ``timeout``.
 
     Parameters
@@ -172,7 +174,7 @@ class _Loop:
         self.heading_tol = (-1.0 if scenario.heading_tolerance is None
                             else scenario.heading_tolerance)
         self.state = np.array(scenario.start.state, dtype=float)
-        self.ring = np.empty(max(self.stall_steps, 1) + 1)
+        self.ring = np.empty(_kernel.stall_checkpoints(self.stall_steps)[0] + 1)
         _kernel.start_metrics(self.state, self.params, self.obstacles, self.metrics)
         self.code, self.steps, self.rows = _kernel.RUNNING, 0, 0
         self.wall = 0.0
@@ -276,8 +278,8 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
     elif status is Status.LEFT_WORKSPACE:
         message = f"left the workspace (touched the boundary) at t = {end:.2f} s{jumped}"
     elif status is Status.STALLED:
-        message = (f"stalled at t = {end:.2f} s, {pos_err:.3f} from the goal: V fell by at most "
-                   f"{scenario.stall_tolerance:g} (relative) over the last "
+        message = (f"stalled at t = {end:.2f} s, {pos_err:.3f} from the goal: log(V/(1-V)) fell "
+                   f"by at most {scenario.stall_tolerance:g} over the last "
                    f"{scenario.stall_window:g} s")
     elif status is Status.TIMEOUT:
         message = (f"timed out at t = {end:.2f} s, {pos_err:.3f} from the goal "
