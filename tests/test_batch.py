@@ -71,8 +71,9 @@ def test_a_failing_run_does_not_stop_the_others(paper):
                      goal=Pose([30.0, 0.0, 0.0]), k_u=1.0, k_z=2e6, time_step=0.5, duration=50.0)
     reach = dn.scenarios.paper()
     short = dn.scenarios.paper().replace(duration=1.0)
-    batch = dn.simulate_batch([crash, reach, short], workers=2)
-    alone = dn.simulate(crash)
+    # Plain steps: guarded steps (the default) would refine the crash into a flight.
+    batch = dn.simulate_batch([crash, reach, short], workers=2, refine_steps=False)
+    alone = dn.simulate(crash, refine_steps=False)
     assert alone.status in (Status.COLLIDED, Status.LEFT_WORKSPACE)
     assert batch.status == [alone.status, Status.REACHED, Status.TIMEOUT]
     assert batch[0].metrics["lyapunov_check"].startswith("FAILED")

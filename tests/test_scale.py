@@ -493,6 +493,8 @@ def test_potential_logit_where_v_rounds_to_one(log_R, m, k, eps, seed):
             continue
         ours = _kernel.potential_logit(*p, params, obstacles)
         ref = float(reference_logit(field, p))
-        # log B sums m + 2 logarithms, so some 1e-11 relative error is expected; the stall
-        # test compares falls of 1e-6 and more. A wrong formula is off by O(1).
-        assert abs(ours - ref) <= 1e-9 * max(abs(ref), 1.0), (p, ours, ref)
+        # log B sums m + 2 logarithms: rounding of ~1e-12 relative, plus each factor's own
+        # conditioning near a surface (eps kappa, absolute in the logit, as for V). The stall
+        # test compares falls of 1e-6 and more; a wrong formula is off by O(1).
+        allowed = 1e-11 * max(abs(ref), 1.0) + COND_V * (m + 2) * EPS * factor_condition(field, p)
+        assert abs(ours - ref) <= allowed, (p, ours, ref)

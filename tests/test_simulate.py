@@ -327,8 +327,10 @@ def test_status_collided():
     along the heading) jumps into it."""
     sc = Scenario(world=_one_obstacle_world(), start=Pose((-40.0, 1.0, 0.0), (0.0, 0.0, 0.0)),
                   k_u=1.0, time_step=0.01, duration=50.0)
-    traj = dn.simulate(sc)
+    traj = dn.simulate(sc, refine_steps=False)
     _assert_status(traj, Status.COLLIDED, ("collided with obstacle 0",))
+    # Guarded steps (the default) halve that step until it is short enough: no contact.
+    assert dn.simulate(sc).metrics["min_clearance"] > 0
     assert traj.metrics["final_time"] < sc.duration
     _assert_stopped_at_contact(traj)
     assert traj.nearest[-1] == 0
@@ -344,7 +346,8 @@ def test_status_left_workspace():
     so, and flags the jump: the exact solution could not get there."""
     sc = Scenario(world=World(50.0), start=Pose((0.0, 40.0, 0.0), (0.0, 0.0, -np.pi / 2)),
                   k_u=2.0, time_step=0.05, duration=20.0)
-    traj = dn.simulate(sc)
+    assert dn.simulate(sc).metrics["min_clearance"] > 0  # guarded steps: no contact
+    traj = dn.simulate(sc, refine_steps=False)
     _assert_status(traj, Status.LEFT_WORKSPACE, ("left the workspace", "boundary",
                                                  "the time step is too coarse"))
     assert traj.metrics["lyapunov_check"].startswith("FAILED") and not traj.success
@@ -432,8 +435,8 @@ def test_step_into_obstacle_is_collided_not_diverged():
         f0 = kinematics.state_derivative(s0, sc.controller().command(s0))
         assert world.clearance((s0 + sc.time_step * f0)[:3], 1.0).distance < 0
     # (With switch location the k = 4 step is cut where u reverses, and the run goes elsewhere.)
-    assert dn.simulate(base, locate_switches=False).status is Status.COLLIDED
-    traj = dn.simulate(base.replace(k=2.0))
+    assert dn.simulate(base, locate_switches=False, refine_steps=False).status is Status.COLLIDED
+    traj = dn.simulate(base.replace(k=2.0), refine_steps=False)
     assert traj.status is Status.COLLIDED, traj.message
 
 
@@ -583,7 +586,7 @@ def test_a_step_longer_than_its_clearance_fails_the_check():
     """At dt = 0.3 the paper's run still reaches the goal without a contact, but one step moves
     9.4 units from a clearance of 8.7: between the two samples the path could cross an
     obstacle, so the run is not trusted (at dt = 0.01 the largest ratio is 0.07)."""
-    coarse = dn.simulate(dn.scenarios.paper(), time_step=0.3)
+    coarse = dn.simulate(dn.scenarios.paper(), time_step=0.3, refine_steps=False)
     assert coarse.status is Status.REACHED
     m = coarse.metrics
     assert m["max_step_to_clearance"] > 1.0
@@ -592,18 +595,23 @@ def test_a_step_longer_than_its_clearance_fails_the_check():
     assert not coarse.trusted and not coarse.success
     fine = dn.simulate(dn.scenarios.paper())
     assert fine.metrics["max_step_to_clearance"] < 0.1 and fine.success
+    # Guarded steps (the default) halve the long steps at dt = 0.3.
+    guarded = dn.simulate(dn.scenarios.paper(), time_step=0.3).metrics
+    assert guarded["refined_steps"] > 0 and guarded["max_step_to_clearance"] <= 0.5
 
 
 def test_a_step_that_covers_half_the_way_to_the_goal_fails_the_check():
     """A small open world with the paper's gains: the speed is so high that one step of
     dt = 0.01 lands on the goal from 4.4 units away. 'reached', but not to be trusted."""
     sc = Scenario(world=World(50.0), start=Pose((20.0, 0.0, 0.0)))
-    traj = dn.simulate(sc)
+    traj = dn.simulate(sc, refine_steps=False)
     assert traj.status is Status.REACHED
     assert traj.metrics["max_step_to_goal_distance"] > 0.5
     assert "more than half the way there in one step" in traj.metrics["lyapunov_check"]
     assert not traj.success
     assert dn.simulate(dn.scenarios.paper()).metrics["max_step_to_goal_distance"] < 0.01
+    guarded = dn.simulate(sc).metrics  # the default: that step is taken in halves
+    assert guarded["refined_steps"] > 0 and guarded["max_step_to_goal_distance"] <= 0.25
 
 
 def test_flat_potential_far_from_the_goal_is_not_a_stall():
@@ -615,8 +623,9 @@ def test_flat_potential_far_from_the_goal_is_not_a_stall():
     traj = dn.simulate(sc, record_every=100)
     assert np.all(traj.potential[: np.searchsorted(traj.t, 15.0)] == 1.0)  # flat, in double
     assert np.linalg.norm(traj.positions[np.searchsorted(traj.t, 20.0)]) < 10.0  # yet it moved
-    assert traj.status is Status.REACHED
-    # Untrusted for another reason, rightly: near the goal V falls from 1 to 0 in a thin shell,
-    # where k_z |grad V|^2 is so large that the last step covers most of the way (at any dt
-    # down to 0.0025).
-    assert traj.metrics["lyapunov_check"].startswith("FAILED: a step moved")
+    assert traj.status is Status.REACHED and traj.success
+    # Near the goal V falls from 1 to 0 in a thin shell, where k_z |grad V|^2 is so large
+    # that a plain step covers most of the way; guarded steps take it in pieces.
+    assert traj.metrics["refined_steps"] >= 1
+    plain = dn.simulate(sc, record_every=100, refine_steps=False)
+    assert plain.metrics["lyapunov_check"].startswith("FAILED: a step moved")

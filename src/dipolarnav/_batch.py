@@ -127,6 +127,7 @@ class BatchResult:
 def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
                    duration: float | None = None, time_step: float | None = None,
                    record_every: int | None = None, locate_switches: bool = True,
+                   refine_steps: bool = True,
                    workers: int | None = None, progress: bool | None = None) -> BatchResult:
     r"""Simulate many runs in parallel: many vehicles in one world, or unrelated scenarios.
 
@@ -147,7 +148,7 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
     record_every : int, optional
         Record each run's trajectory every n-th step. By default only each run's start and
         final state are kept (memory stays small for large batches).
-    locate_switches : bool
+    locate_switches, refine_steps : bool
         As for :func:`simulate`.
     workers : int, optional
         Threads (default: the number of CPUs this process may use).
@@ -192,7 +193,7 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
     packed = _pack(base[0]) if isinstance(scenarios, Scenario) else None
 
     def one(scenario: Scenario) -> Trajectory:
-        loop = _Loop(scenario, record_every, locate_switches, packed)
+        loop = _Loop(scenario, record_every, locate_switches, packed, refine=refine_steps)
         loop.advance(loop.n_steps + 1)
         traj = loop.trajectory()
         if bar is not None:

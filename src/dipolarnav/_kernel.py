@@ -61,7 +61,15 @@ M_RATIO_CLEARANCE = 21  # and the clearance it started from
 M_MAX_GOAL_RATIO = 22  # largest (step length / distance to the goal the step started from)
 M_GOAL_RATIO_STEP = 23  # that step's length
 M_GOAL_RATIO_DISTANCE = 24  # and the distance it started from
-N_METRICS = 25
+M_REFINED_STEPS = 25  # steps retaken as shorter sub-steps (guarded stepping)
+M_MIN_SUBSTEP = 26  # shortest sub-step taken, seconds
+N_METRICS = 27
+
+#: Guarded stepping: a step (or sub-step) is retaken as two halves when it would move further
+#: than this fraction of its starting clearance, or of its starting distance to the goal (the
+#: trust checks fail at 1 and 1/2), down to ``dt / 2**max_halvings``.
+GUARD_CLEARANCE = 0.5
+GUARD_GOAL = 0.25
 
 #: Every kernel function is compiled to machine code on first use and cached on disk.
 #: ``error_model="numpy"``: a division by zero gives inf/NaN (which the loop's checks catch)
@@ -263,6 +271,10 @@ def potential_logit(x, y, z, params, obstacles):
     log_B += math.log(G) + G_exp * _LN2 + math.log(b0)
     k = params[7]
     delta = log_B - k * math.log(gamma)
+    if delta < -36.0:
+        # a = log1p(e^delta) / k below e^-36: the logit is -log(a) to the last bit, and
+        # e^delta itself would be subnormal (digits lost) from delta < -708.
+        return math.log(k) - delta
     sp = delta + math.log1p(math.exp(-delta)) if delta > 0.0 else math.log1p(math.exp(delta))
     a = sp / k
     # log(e^a - 1) = a + log(1 - e^-a), without overflow for large a or cancellation for small.
@@ -740,6 +752,127 @@ def start_metrics(state0, params, obstacles, metrics):
     metrics[M_MIN_CLEARANCE_TO] = nearest
     metrics[M_MAX_V_INCREASE] = -math.inf
     metrics[M_REACHED_TIME] = -1.0
+    metrics[M_MIN_SUBSTEP] = math.inf
+
+
+@_compiled
+def step_too_long(s, out, dist, goal_distance):
+    """Guarded stepping's test: the step ``s -> out`` is non-finite, or moves further than
+    ``GUARD_CLEARANCE`` times the clearance or ``GUARD_GOAL`` times the goal distance."""
+    ex = out[0] - s[0]
+    ey = out[1] - s[1]
+    ez = out[2] - s[2]
+    length = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if not (math.isfinite(length) and math.isfinite(out[3]) and math.isfinite(out[4])
+            and math.isfinite(out[5])):
+        return True
+    return length > GUARD_CLEARANCE * dist or (goal_distance > 0.0
+                                               and length > GUARD_GOAL * goal_distance)
+
+
+@_compiled
+def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, locate, slide,
+                 hg, xn, k1, k2, k3, k4, tmp, mid, kmid, cur, trial, k1s, prev, stats, out):
+    """Advance ``s`` by ``dt`` into ``out`` in sub-steps short enough for the vehicle's speed.
+
+    :func:`run` takes each step whole first (:func:`switching_step`) and calls this only if
+    it was too long (:func:`step_too_long`). If a step would move further than
+    ``GUARD_CLEARANCE`` times the clearance it starts from, or ``GUARD_GOAL`` times its distance
+    to the goal, or gives a non-finite state, it is retaken as two halves, each under the same
+    rule, down to ``dt / 2**max_halvings`` (``max_halvings = 0``: plain steps). The law's
+    speed ``k_z |grad V|^2`` has no bound: in the thin shells where ``V`` falls from 1 with a
+    large ``k`` one step of ``dt = 0.01`` can carry the vehicle through an obstacle.
+
+    ``stats`` receives ``[path, longest sub-step, its ratio to the clearance it started from,
+    that length, that clearance, ratio to the goal distance, that length, that distance,
+    smallest clearance at the sub-steps' ends, its obstacle (-1 boundary), halvings used,
+    shortest sub-step, last sub-step]`` and ``prev`` the state the last sub-step started from
+    (for diagnosing a non-finite end). ``k1``, ``slide``, ``hg`` and ``xn`` must be those at
+    ``s``. Returns what :func:`switching_step` returns for the last sub-step.
+    """
+    for j in range(6):
+        cur[j] = s[j]
+    stats[0] = 0.0
+    stats[1] = 0.0
+    stats[2] = 0.0
+    stats[3] = 0.0
+    stats[4] = 0.0
+    stats[5] = 0.0
+    stats[6] = 0.0
+    stats[7] = 0.0
+    stats[8] = math.inf
+    stats[9] = -1.0
+    stats[10] = 1.0  # the whole step was too long: start with halves
+    stats[11] = dt
+    stats[12] = dt
+    events = 0
+    level = 1
+    done = 0.0  # fraction of dt taken
+    d_cur = dist
+    g_cur = goal_distance
+    u = w1 = w2 = w3 = V = 0.0
+    while True:
+        h = dt / (1 << level) if level < 62 else dt * 2.0 ** -level
+        last = done + 1.0 / (1 << level) >= 1.0 - 1e-12
+        for j in range(6):
+            k1s[j] = k1[j]
+        slide0 = slide[0]
+        hg0 = hg
+        xn0 = xn
+        ev, u, w1, w2, w3, V, hg, xn = switching_step(cur, h, params, obstacles, locate, slide, 4,
+                                                      hg0, xn0, k1, k2, k3, k4, tmp, mid, kmid,
+                                                      trial)
+        ex = trial[0] - cur[0]
+        ey = trial[1] - cur[1]
+        ez = trial[2] - cur[2]
+        length = math.sqrt(ex * ex + ey * ey + ez * ez)
+        if level < max_halvings and step_too_long(cur, trial, d_cur, g_cur):
+            # Retake from cur in halves: restore what the trial changed.
+            for j in range(6):
+                k1[j] = k1s[j]
+            slide[0] = slide0
+            hg = hg0
+            xn = xn0
+            level += 1
+            if level > stats[10]:
+                stats[10] = level
+            continue
+        events += ev
+        for j in range(6):
+            prev[j] = cur[j]
+        if math.isfinite(length):
+            stats[0] += length
+            if length > stats[1]:
+                stats[1] = length
+            if d_cur > 0.0 and length > stats[2] * d_cur:
+                stats[2] = length / d_cur
+                stats[3] = length
+                stats[4] = d_cur
+            if g_cur > 0.0 and length > stats[5] * g_cur:
+                stats[5] = length / g_cur
+                stats[6] = length
+                stats[7] = g_cur
+        if h < stats[11]:
+            stats[11] = h
+        stats[12] = h
+        for j in range(6):
+            cur[j] = trial[j]
+        done += 1.0 / (1 << level) if level < 62 else 2.0 ** -level
+        if last or not math.isfinite(length):
+            break
+        d_cur, nearest = clearance(cur[0], cur[1], cur[2], params, obstacles)
+        if d_cur < stats[8]:
+            stats[8] = d_cur
+            stats[9] = nearest
+        if d_cur <= 0.0:
+            break  # touched an obstacle between samples: the run ends there
+        ex = cur[0] - params[0]
+        ey = cur[1] - params[1]
+        ez = cur[2] - params[2]
+        g_cur = math.sqrt(ex * ex + ey * ey + ez * ez)
+    for j in range(6):
+        out[j] = cur[j]
+    return events, u, w1, w2, w3, V, hg, xn
 
 
 STALL_CHECKS = 100
@@ -757,8 +890,8 @@ def stall_checkpoints(stall_steps):
 
 @_allocating
 def run(state, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
-        stall_tolerance, locate, params, obstacles, record_every, rows, states, commands,
-        samples, metrics, ring):
+        stall_tolerance, locate, max_halvings, params, obstacles, record_every, rows, states,
+        commands, samples, metrics, ring):
     """Integrate the closed loop with fixed-step RK4 from step ``step``, checking every step.
 
     ``state`` is the current state, updated in place (at the end: the loop works on its own
@@ -774,7 +907,8 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     ``heading_tolerance < 0`` disables the heading test; ``stall_steps <= 0`` the stall test
     (stalled: :func:`potential_logit` fell by at most ``stall_tolerance`` over the last
     ``stall_steps`` steps, checked at :func:`stall_checkpoints`);
-    ``locate`` selects :func:`switching_step`'s event location.
+    ``locate`` selects :func:`switching_step`'s event location; ``max_halvings > 0`` guarded
+    steps (:func:`refined_step`).
 
     Returns ``(status, step, rows)``.
     """
@@ -790,6 +924,10 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     mid = np.empty(6)
     kmid = np.empty(6)
     prev = np.empty(6)
+    cur = np.empty(6)
+    trial = np.empty(6)
+    k1s = np.empty(6)
+    stats = np.empty(13)
     slide = np.empty(1)
     slide[0] = metrics[M_SLIDING]
     sliding_time = metrics[M_SLIDING_TIME]
@@ -826,6 +964,9 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     reached_time = metrics[M_REACHED_TIME]
     prev_u = metrics[M_PREV_U]
     prev_V = metrics[M_PREV_V]
+    refined = int(metrics[M_REFINED_STEPS])
+    min_substep = metrics[M_MIN_SUBSTEP]
+    h_last = dt
     status = RUNNING
     dist, nearest = clearance(s[0], s[1], s[2], params, obstacles)
     u, w1, w2, w3, V, hg, xn = derivative(s, params, obstacles, 0.0, 0.0, k1)
@@ -877,8 +1018,22 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
             break
         # Take the step and check where it lands.
         was_sliding = slide[0]
+        if max_halvings > 0:
+            for j in range(6):
+                k1s[j] = k1[j]
+        hg0 = hg
+        xn0 = xn
         ev, u, w1, w2, w3, V, hg, xn = switching_step(s, dt, params, obstacles, locate, slide, 4,
                                                       hg, xn, k1, k2, k3, k4, tmp, mid, kmid, nxt)
+        cut = max_halvings > 0 and step_too_long(s, nxt, dist, goal_distance)
+        if cut:
+            # Guarded stepping: retake the step in halves, from what held at s.
+            for j in range(6):
+                k1[j] = k1s[j]
+            slide[0] = was_sliding
+            ev, u, w1, w2, w3, V, hg, xn = refined_step(
+                s, dt, dist, goal_distance, max_halvings, params, obstacles, locate, slide, hg0,
+                xn0, k1, k2, k3, k4, tmp, mid, kmid, cur, trial, k1s, prev, stats, nxt)
         events += ev
         if slide[0] != 0.0 or was_sliding != 0.0:
             sliding_time += dt
@@ -887,7 +1042,29 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
         ey = nxt[1] - s[1]
         ez = nxt[2] - s[2]
         length = math.sqrt(ex * ex + ey * ey + ez * ez)
-        if math.isfinite(length):
+        if cut:
+            # The sub-steps are the steps taken: the path and the step checks are theirs.
+            path += stats[0]
+            if stats[1] > max_step:
+                max_step = stats[1]
+            if stats[2] > max_ratio:
+                max_ratio = stats[2]
+                ratio_step = stats[3]
+                ratio_clearance = stats[4]
+            if stats[5] > max_goal_ratio:
+                max_goal_ratio = stats[5]
+                goal_ratio_step = stats[6]
+                goal_ratio_distance = stats[7]
+            if stats[8] < min_clear:
+                min_clear = stats[8]
+                min_to = int(stats[9])
+            refined += 1
+            if stats[11] < min_substep:
+                min_substep = stats[11]
+            h_last = stats[12]
+        else:
+            h_last = dt
+        if not cut and math.isfinite(length):
             path += length
             if length > max_step:
                 max_step = length
@@ -904,7 +1081,8 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
         last_step = length
         last_clearance = dist
         for j in range(6):
-            prev[j] = s[j]
+            if not cut:
+                prev[j] = s[j]  # else refined_step has set prev: where its last sub-step started
             s[j] = nxt[j]
         dist, nearest = clearance(s[0], s[1], s[2], params, obstacles)
         if dist < min_clear:
@@ -915,7 +1093,7 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
             status = DIVERGED
             # An RK4 stage that lands outside free space, where the law is not defined, makes
             # the step NaN: redo the stages from the previous state and see where they go.
-            code, d2, n2, length = _stage_exit(prev, dt, params, obstacles, k1, k2, tmp)
+            code, d2, n2, length = _stage_exit(prev, h_last, params, obstacles, k1, k2, tmp)
             last_step = length
             if length > max_step:
                 max_step = length
@@ -965,6 +1143,8 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     metrics[M_PREV_V] = prev_V
     metrics[M_SLIDING] = slide[0]
     metrics[M_SLIDING_TIME] = sliding_time
+    metrics[M_REFINED_STEPS] = refined
+    metrics[M_MIN_SUBSTEP] = min_substep
     for j in range(6):
         state[j] = s[j]
     return status, step, rows

@@ -38,6 +38,8 @@ GOAL_STEP_LIMIT = 0.5
 
 _CHUNK_STEPS = 2000
 _PROGRESS_MIN_STEPS = 50_000
+#: Guarded steps are halved at most this often: down to time_step / 2**20 (about 1e-8 s at 0.01).
+MAX_HALVINGS = 20
 
 
 def _show_progress(progress: bool | None, n_steps: int) -> bool:
@@ -62,14 +64,20 @@ def _pack(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
 
 def simulate(scenario: Scenario, *, duration: float | None = None,
              time_step: float | None = None, record_every: int = 1,
-             locate_switches: bool = True, progress: bool | None = None) -> Trajectory:
+             locate_switches: bool = True, refine_steps: bool = True,
+             progress: bool | None = None) -> Trajectory:
     r"""Simulate the closed loop of a scenario.
 
     The model (eq. 2) under the law (eq. 4) is integrated with fixed-step classical RK4.
     The law is discontinuous (the sign of :math:`u` and the dipole side :math:`s` switch);
     with ``locate_switches`` (the default) those two modes are held within each step and a
     step in which one switches is cut at the switching time (located to round-off), so that
-    each RK4 stage sees one smooth vector field. After every step the run is checked:
+    each RK4 stage sees one smooth vector field. With ``refine_steps`` (the default) a step
+    that would move further than half its clearance, or a quarter of its distance to the
+    goal, is retaken as two halves (each under the same rule, down to ``time_step / 2**20``):
+    the law's speed :math:`k_u |p - p_d|^2 + k_z |\nabla V|^2` has no bound, and where
+    :math:`V` rises steeply (large ``k``) one step of 0.01 s can carry the vehicle through
+    an obstacle. Samples stay on the ``time_step`` grid. After every step the run is checked:
 
     - the vehicle's sphere touches an obstacle: ``collided``; the boundary:
       ``left_workspace``;
@@ -92,6 +100,10 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     locate_switches : bool
         Locate the law's switches inside steps (default). ``False`` gives plain RK4 with
         the law evaluated at every stage, as a naive implementation would.
+    refine_steps : bool
+        Retake steps that are too long for their clearance or distance to the goal as
+        shorter sub-steps (default). ``False``: every step is one RK4 step of ``time_step``
+        (the trust checks then catch such steps, and the run is not trusted).
     progress : bool, optional
         Show a progress bar on stderr. Default: when stderr is a terminal and the run has
         more than 50 000 steps.
@@ -115,7 +127,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     """
     scenario = _with_overrides(scenario, duration, time_step)
     _check_record_every(record_every)
-    loop = _Loop(scenario, record_every, locate_switches)
+    loop = _Loop(scenario, record_every, locate_switches, refine=refine_steps)
     show = _show_progress(progress, loop.n_steps)
     bar = ProgressBar(loop.n_steps, f"simulating {scenario.name}") if show else None
     # Chunks only matter for the progress bar; the result is the same as in one call.
@@ -155,8 +167,9 @@ class _Loop:
     """
 
     def __init__(self, scenario: Scenario, record_every: int | None, locate: bool,
-                 packed: tuple[np.ndarray, np.ndarray] | None = None):
+                 packed: tuple[np.ndarray, np.ndarray] | None = None, *, refine: bool = True):
         self.scenario = scenario
+        self.max_halvings = MAX_HALVINGS if refine else 0
         self.dt = scenario.time_step
         self.n_steps = scenario.n_steps
         self.record_every = self.n_steps + 1 if record_every is None else record_every
@@ -191,7 +204,7 @@ class _Loop:
         wall = time.perf_counter()
         self.code, self.steps, self.rows = _kernel.run(
             self.state, self.steps, step_end, self.dt, self.n_steps, sc.position_tolerance,
-            self.heading_tol, self.stall_steps, sc.stall_tolerance, self.locate,
+            self.heading_tol, self.stall_steps, sc.stall_tolerance, self.locate, self.max_halvings,
             self.params, self.obstacles, self.record_every, self.rows, self.states,
             self.commands, self.samples, self.metrics, self.ring,
         )
@@ -307,6 +320,8 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         "max_step_to_goal_distance": float(m[_kernel.M_MAX_GOAL_RATIO]),
         "u_sign_changes": int(m[_kernel.M_U_SIGN_CHANGES]),
         "switching_events": int(m[_kernel.M_EVENTS]),
+        "refined_steps": int(m[_kernel.M_REFINED_STEPS]),
+        "shortest_step": float(min(m[_kernel.M_MIN_SUBSTEP], dt)),
         "sliding_time": float(m[_kernel.M_SLIDING_TIME]),
         "rms_yaw_rate": math.sqrt(m[_kernel.M_SUM_R2] / n),
         "rms_w1": math.sqrt(m[_kernel.M_SUM_W1_2] / n),

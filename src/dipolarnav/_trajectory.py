@@ -70,6 +70,9 @@ _METRIC_DOC = {
                                   "(the time step is too coarse near the goal)"),
     "u_sign_changes": "number of sign changes of u from one step to the next",
     "switching_events": "mode switches of the law located inside steps by the integrator",
+    "refined_steps": "steps retaken as shorter sub-steps, too long for their clearance or "
+                     "distance to the goal (refine_steps)",
+    "shortest_step": "shortest (sub-)step taken, in seconds",
     "sliding_time": ("time the law chattered and the state slid on h . grad V = 0 "
                      "(Filippov's solution, integrated with the equivalent control) [s]"),
     "rms_yaw_rate": "RMS body yaw rate r [rad/s]",

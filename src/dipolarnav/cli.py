@@ -147,6 +147,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     run.add_argument("--no-locate-switches", action="store_true",
                      help="plain RK4: do not locate the law's switches inside steps")
+    run.add_argument("--no-refine-steps", action="store_true",
+                     help="plain fixed steps: do not retake a step that moves further than half "
+                          "its clearance (or a quarter of its distance to the goal) in halves")
     run.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                      help="show a progress bar on stderr (default: on a terminal, for runs of "
                           "more than 50 000 steps)")
@@ -445,7 +448,8 @@ def _run(args: argparse.Namespace) -> int:
             raise DipolarNavError(f"--animate {err}") from None
     progress = False if args.quiet and args.progress is None else args.progress
     traj = simulate(scenario, record_every=args.record_every,
-                    locate_switches=not args.no_locate_switches, progress=progress)
+                    locate_switches=not args.no_locate_switches,
+                    refine_steps=not args.no_refine_steps, progress=progress)
     try:
         traj.to_csv(out / "trajectory.csv")
         traj.to_json(out / "summary.json")
