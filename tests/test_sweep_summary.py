@@ -176,6 +176,34 @@ def test_per_value_groups():
             ["n_obstacles"]["values"]] == [3]
 
 
+def test_design_points_give_the_joint_outcome():
+    # A 2 x 2 grid (k x obstacles), 3 replicates: success only for k = 8 with 10 obstacles
+    # and for both k with 3, which the marginal tables cannot show.
+    ks = [[4.0, 8.0, 4.0, 8.0][r % 4] for r in range(12)]
+    obstacles = [[3, 3, 10, 10][r % 4] for r in range(12)]
+    eps = [0.05 + 0.01 * r for r in range(12)]  # a [random] draw: varies within a point
+    outcomes = [("stalled", True) if (obstacles[r] == 10 and ks[r] == 4.0) else ("reached", True)
+                for r in range(12)]
+    table = fabricate(outcomes, {"field.k": ks, "random_world.n_obstacles": obstacles,
+                                 "field.eps": eps}, n_points=4)
+    summary = summarize(table, ["random_world.n_obstacles", "field.k", "field.eps"])
+    points = summary.to_dict()["by_point"]
+    assert [g["point"] for g in points] == [0, 1, 2, 3]
+    for g in points:
+        rows = [r for r in range(12) if r % 4 == g["point"]]
+        assert g["n"] == 3
+        assert g["parameters"] == {"random_world.n_obstacles": obstacles[rows[0]],
+                                   "field.k": ks[rows[0]], "n_obstacles": 3}
+        assert g["success"]["count"] == sum(outcomes[r][0] == "reached" for r in rows)
+    assert points[2]["status_counts"]["stalled"] == 3 and points[3]["success"]["rate"] == 1.0
+    text = summary.text()
+    assert "by design point:" in text
+    line = next(t for t in text.splitlines() if t.strip().startswith("2 "))
+    assert line.split()[1:4] == ["10", "4", "3"]  # obstacles, k, n; eps is not constant
+    # One parameter: the points are that parameter's table already.
+    assert "by design point" not in summarize(_mixed()[0], ["field.k"]).text()
+
+
 def test_continuous_parameter_is_binned_by_quantiles():
     rng = np.random.default_rng(3)
     eps = rng.uniform(0.05, 0.2, 100)

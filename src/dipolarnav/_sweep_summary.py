@@ -53,6 +53,8 @@ MAX_DISCRETE_VALUES = 12
 #: Number of quantile bins of a continuous parameter.
 N_BINS = 5
 #: Failed runs listed in :meth:`SweepSummary.text` (all of them are in ``failures.csv``).
+#: The text report lists design points one by one up to this many (summary.json: all).
+MAX_POINT_ROWS = 60
 TEXT_FAILURES = 20
 #: Failed runs given in full in ``summary.json`` (all their ids are listed).
 JSON_FAILURES = 100
@@ -411,6 +413,10 @@ class SweepSummary:
                                        and "n_obstacles" not in self.parameters else []):
             out += ["", *self._parameter_table(name)]
 
+        points = d.get("by_point", [])
+        if 1 < len(points) <= MAX_POINT_ROWS and len(self.parameters) > 1:
+            out += ["", *self._point_table(points)]
+
         rows = [["", "n", "min", "1%", "5%", "median", "95%", "max"]]
         for key, title in (("min_clearance", "min clearance [length units], all runs"),
                            ("time_to_goal", "time to goal [s], reached runs"),
@@ -453,6 +459,19 @@ class SweepSummary:
             rows.append(["(no runs)"] + [""] * (len(header) - 1))
         return [title + ":", *_aligned(rows)]
 
+
+    def _point_table(self, points: list[dict[str, Any]]) -> list[str]:
+        names = [p for p in self.parameters if all(p in g["parameters"] for g in points)]
+        header = ["point", *names, "n", "success [95% CI]", "reached", "collided", "stalled",
+                  "timeout", "t_goal med [s]", "clear med"]
+        rows = [header]
+        for g in points:
+            c = g["status_counts"]
+            rows.append([str(g["point"]), *(_label(g["parameters"][p]) for p in names), str(g["n"]),
+                         _rate_ci(g["success"], short=True), _rate(g["reached"]), str(c["collided"]),
+                         str(c["stalled"]), str(c["timeout"]), _opt(g["median_time_to_goal"]),
+                         _opt(g["median_min_clearance"])])
+        return ["by design point:", *_aligned(rows)]
 
     # -- files
 
@@ -792,26 +811,41 @@ def summarize(table, parameters: Sequence[str], *, directory: str | Path | None 
     names = parameters + (["n_obstacles"] if "n_obstacles" in table.column_names
                           and "n_obstacles" not in parameters else [])
     t_goal, min_clear = cols["time_to_goal"], cols["min_clearance"]
+
+    def outcome(rows: np.ndarray) -> dict[str, Any]:
+        g_counts = {s: 0 for s in _STATUSES}
+        for i in rows:
+            g_counts[status[i]] = g_counts.get(status[i], 0) + 1
+        return {
+            "n": int(rows.size),
+            "success": _proportion(int(success[rows].sum()), int(rows.size)),
+            "reached": _proportion(int(reached[rows].sum()), int(rows.size)),
+            "status_counts": g_counts,
+            "median_time_to_goal": _median([t_goal[i] for i in rows if reached[i]]),
+            "median_min_clearance": _median([min_clear[i] for i in rows]),
+        }
+
     for name in names:
         binned, groups = _groups(cols[name])
         entries = []
         for value, label, rng, rows in groups:
-            g_counts = {s: 0 for s in _STATUSES}
-            for i in rows:
-                g_counts[status[i]] = g_counts.get(status[i], 0) + 1
             entry: dict[str, Any] = {"value": value, "label": label}
             if rng is not None:
                 entry["range"] = rng
-            entry.update({
-                "n": int(rows.size),
-                "success": _proportion(int(success[rows].sum()), int(rows.size)),
-                "reached": _proportion(int(reached[rows].sum()), int(rows.size)),
-                "status_counts": g_counts,
-                "median_time_to_goal": _median([t_goal[i] for i in rows if reached[i]]),
-                "median_min_clearance": _median([min_clear[i] for i in rows]),
-            })
+            entry.update(outcome(rows))
             entries.append(entry)
         data["by_parameter"][name] = {"binned": binned, "values": entries}
+    # Design points (the grid's combinations): the joint answer, such as which k for how many
+    # obstacles, that the per-parameter margins average away. Parameters listed are those
+    # constant over the point (the grid's; [random] draws vary within it).
+    point = np.array(cols["point"], dtype=np.int64) if n else np.zeros(0, dtype=np.int64)
+    data["by_point"] = []
+    for pt in np.unique(point):
+        rows = np.flatnonzero(point == pt)
+        first = rows[0]
+        values = {p: cols[p][first] for p in names
+                  if all(cols[p][i] == cols[p][first] for i in rows)}
+        data["by_point"].append({"point": int(pt), "parameters": values, **outcome(rows)})
 
     failures = []
     for i in np.flatnonzero(~success):
