@@ -177,6 +177,13 @@ BAD_DESIGNS = [
      "random_world.n_obstacles: could not place"),
     ('name = "x"\nset = 3', "set: must be a table"),
     ('name = = "x"', "not valid TOML"),
+    # Found by a fresh-eyes review:
+    ('name = "x"\n[grid]\n"field.k" = [2, 2.0]', 'grid."field.k": 2.0 is given twice'),
+    ('name = "x"\n[random]\n"random_world.n_obstacles" = {integers = [1, 4]}\n'
+     '[random_world]\nn_obstacles = 3', 'random."random_world.n_obstacles": also given in '
+     '[random_world]'),
+    ('name = "x"\n[random_world]\n[random_start]\nclearance = -1.0',
+     "random_start.clearance: must be a finite non-negative number"),
 ]
 
 
@@ -477,3 +484,40 @@ def test_readme_documents_every_sweep_key_and_distribution():
     for key in [*SWEEP_KEYS, *DISTRIBUTIONS, *_WORLD_KEYWORDS, *_START_KEYWORDS]:
         assert key in section, key
     assert "dipolarnav sweep examples/sweep.toml --out sweep-out --resume" in section
+
+
+def test_validate_checks_sweep_files_too(tmp_path, capsys):
+    good = ROOT / "examples" / "sweep.toml"
+    assert cli.main(["validate", str(good), "paper"]) == 0
+    out = capsys.readouterr().out
+    assert f"{good}: valid sweep (name 'k-small', 24 runs: 2 points x 12 replicates" in out
+    bad = write(tmp_path, 'name = "x"\nreplicates = 2\n[grid]\n"field.k" = [4, -1]')
+    assert cli.main(["validate", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "run 1 (point 1, replicate 0): field.k: must be positive" in err
+    assert "Traceback" not in err
+    assert cli.main(["validate", str(good), "--set", "field.k=2"]) == 2
+    assert "--set applies to scenario files" in capsys.readouterr().err
+
+
+def test_an_address_dask_cannot_parse_is_one_line(tmp_path, capsys):
+    pytest.importorskip("distributed")
+    for address in ("notaurl", ""):
+        code = cli.main(["sweep", str(ROOT / "examples" / "sweep.toml"), "--out",
+                         str(tmp_path / "out"), "--scheduler", address])
+        err = capsys.readouterr().err
+        assert code == 2 and "--scheduler" in err and "Traceback" not in err
+        assert len(err.strip().splitlines()) == 1
+        assert not (tmp_path / "out").exists()
+
+
+def test_a_damaged_results_file_is_named_by_run_from_sweep(tmp_path, capsys):
+    run_sweep(SweepDesign.from_text(SMALL, source="small.toml"), tmp_path / "out", progress=False,
+              summarize=False)
+    part = sorted((tmp_path / "out" / "results").glob("part-*.parquet"))[0]
+    part.write_bytes(b"not parquet")
+    code = cli.main(["run", "--from-sweep", str(tmp_path / "out"), "--run", "0", "--out",
+                     str(tmp_path / "run0"), "--no-figures", "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and f"{part}: cannot be read as a results file" in err
+    assert "Traceback" not in err

@@ -779,7 +779,8 @@ def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, lo
     it was too long (:func:`step_too_long`). If a step would move further than
     ``GUARD_CLEARANCE`` times the clearance it starts from, or ``GUARD_GOAL`` times its distance
     to the goal, or gives a non-finite state, it is retaken as two halves, each under the same
-    rule, down to ``dt / 2**max_halvings`` (``max_halvings = 0``: plain steps). The law's
+    rule, down to ``dt / 2**max_halvings`` (``max_halvings = 0``: plain steps), and growing
+    back by doubling where the time taken allows it. The law's
     speed ``k_z |grad V|^2`` has no bound: in the thin shells where ``V`` falls from 1 with a
     large ``k`` one step of ``dt = 0.01`` can carry the vehicle through an obstacle.
 
@@ -870,6 +871,11 @@ def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, lo
         ey = cur[1] - params[1]
         ez = cur[2] - params[2]
         g_cur = math.sqrt(ex * ex + ey * ey + ez * ez)
+        # Where the time done is a whole number of the next coarser sub-step, try that size
+        # again: one fast moment does not condemn the rest of the step to the finest size.
+        coarser = done * (1 << (level - 1)) if level < 62 else done * 2.0 ** (level - 1)
+        if level > 1 and coarser == math.floor(coarser):
+            level -= 1
     for j in range(6):
         out[j] = cur[j]
     return events, u, w1, w2, w3, V, hg, xn

@@ -285,7 +285,8 @@ def _dask_client(scheduler: str | None, local_cluster: int | None):
     if scheduler is not None:
         try:
             return distributed.Client(scheduler, timeout="10s"), None
-        except (OSError, TimeoutError) as err:
+        except (OSError, TimeoutError, ValueError, TypeError) as err:
+            # ValueError: an address Dask cannot parse ("missing port number", "").
             raise DipolarNavError(f"{option}: cannot connect to the scheduler ({err})") from None
     cluster = distributed.LocalCluster(n_workers=local_cluster, threads_per_worker=1,
                                        processes=True, dashboard_address=":0")
@@ -417,8 +418,11 @@ def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: s
             client.close()
         if cluster is not None:
             cluster.close()
-    _finish(result, bar, start, summarize)
     result.completed = True
+    try:
+        _finish(result, bar, start, summarize)
+    except KeyboardInterrupt:  # while the summary is written: --resume writes it again
+        raise SweepInterrupted(result, resume_command(design_or_path, out)) from None
     return result
 
 
@@ -470,7 +474,11 @@ def run_recorded(directory: str | Path, run: int) -> tuple[Any, dict[str, Any] |
     part = directory / "results" / _PART.format(run // design.chunk_size)
     row = None
     if part.exists():
-        table = pq.read_table(part)
+        try:
+            table = pq.read_table(part)
+        except (OSError, pa.ArrowException) as err:
+            raise DipolarNavError(f"{part}: cannot be read as a results file ({err}); delete it "
+                                  f"and run the sweep again with --resume") from None
         rows = table.filter(pc.equal(table["run"], run)).to_pylist()
         row = rows[0] if rows else None
     return scenario, row

@@ -238,7 +238,13 @@ class SweepDesign:
             bad = [(i, p) for i, v in enumerate(values) if (p := _value_problem(kind, v))]
             problems += [f"{where}[{i}]: {p}" for i, p in bad]
             if not bad:
-                self.grid[path] = [_convert(kind, v) for v in values]
+                converted = [_convert(kind, v) for v in values]
+                repeats = [v for i, v in enumerate(converted) if v in converted[:i]]
+                if repeats:
+                    problems.append(f"{where}: {_describe(repeats[0])} is given twice (each "
+                                    f"value is one design point)")
+                else:
+                    self.grid[path] = converted
         self.random: dict[str, tuple[str, Any]] = {}
         for path, spec in (tables["random"] or {}).items():
             where = f'random."{path}"'
@@ -351,6 +357,10 @@ class SweepDesign:
                 return False
             if getattr(self, table) is None:
                 problems.append(f"{where}: needs a [{table}] table (it may be empty)")
+                return False
+            if key in getattr(self, table):
+                problems.append(f"{where}: also given in [{table}] as {key} = "
+                                f"{_describe(getattr(self, table)[key])}; give it in one place")
                 return False
         else:
             try:

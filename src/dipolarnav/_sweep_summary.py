@@ -808,8 +808,10 @@ def summarize(table, parameters: Sequence[str], *, directory: str | Path | None 
         },
         "by_parameter": {},
     }
+    # n_obstacles always, unless a swept parameter is the same column (random_world.n_obstacles).
     names = parameters + (["n_obstacles"] if "n_obstacles" in table.column_names
-                          and "n_obstacles" not in parameters else [])
+                          and not any(cols[p] == cols["n_obstacles"] for p in parameters)
+                          else [])
     t_goal, min_clear = cols["time_to_goal"], cols["min_clearance"]
 
     def outcome(rows: np.ndarray) -> dict[str, Any]:

@@ -11,6 +11,7 @@ import math
 import os
 import re
 import sys
+import time
 from pathlib import Path
 
 from . import __version__, scenarios
@@ -279,17 +280,20 @@ def build_parser() -> argparse.ArgumentParser:
                             "--find-k or at least 5000 starts)")
 
     val = sub.add_parser(
-        "validate", help="check scenario files: valid, or every problem on its own line",
+        "validate", help="check scenario or sweep files: valid, or every problem on its own line",
         description=(
             "Check scenario files (or built-in names) without running them: each is read "
             "strictly (unknown keys, types, finite numbers, positive values, angles) and then "
             "checked as a whole (obstacles disjoint and inside the workspace, start and goal "
-            "in free space). Prints 'FILE: valid (...)' for each valid one, and every problem "
-            "of the others on its own line on stderr.\n\n"
+            "in free space). A sweep file (one with replicates, [grid], [random_world] ...) is "
+            "read as 'dipolarnav sweep' reads it and every run's scenario is built. Prints "
+            "'FILE: valid (...)' for each valid one, and every problem of the others on its "
+            "own line on stderr.\n\n"
             "exit codes: 0 all valid; 2 any invalid."),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     val.add_argument("files", metavar="FILE", nargs="+",
-                     help=f"a .toml scenario file or a built-in name ({', '.join(scenarios.NAMES)})")
+                     help=f"a .toml scenario or sweep file, or a built-in name "
+                          f"({', '.join(scenarios.NAMES)})")
     _add_set_option(val)
 
     schema = sub.add_parser(
@@ -325,10 +329,49 @@ def _load(spec: str, settings: list[str] | tuple[str, ...] = ()) -> Scenario:
     return parse_with_settings(read_scenario_data(path), settings, source=str(path))
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
+def _is_sweep_file(spec: str) -> bool:
+    """A file whose top-level keys are a sweep's (``replicates``, ``[grid]`` ...), not a
+    scenario's: ``validate`` checks it as a sweep."""
+    import tomllib
+
+    from ._sweep_design import SWEEP_KEYS
+
+    path = Path(spec)
+    if spec in scenarios.NAMES or not path.is_file():
+        return False
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False  # the scenario reader reports it
+    sweep_only = set(SWEEP_KEYS) - {"name", "description"}
+    return bool(sweep_only & set(data)) and not {"world", "start"} & set(data)
+
+
+def _validate_sweep(spec: str, settings: list[str]) -> None:
+    from ._sweep_design import SweepDesign
+
+    if settings:
+        raise DipolarNavError(f"{spec}: --set applies to scenario files, not to a sweep file "
+                              f"(put fixed values in its [set] table)")
+    design = SweepDesign.from_file(spec)
+    t = time.perf_counter()
+    design.check_runs()
+    print(f"{spec}: valid sweep (name {design.name!r}, {_count(design.n_runs, 'run')}: "
+          f"{_count(design.n_points, 'point')} x {_count(design.replicates, 'replicate')}; "
+          f"every run's scenario built in {time.perf_counter() - t:.2f} s)")
+
+
 def _validate(args: argparse.Namespace) -> int:
     ok = True
     for spec in args.files:
         try:
+            if _is_sweep_file(spec):
+                _validate_sweep(spec, args.settings)
+                continue
             s = _load(spec, args.settings)
         except DipolarNavError as err:
             ok = False
@@ -572,9 +615,10 @@ def _sweep(args: argparse.Namespace) -> int:
     if design is not None:
         design = SweepDesign.from_file(design)
         if not args.quiet:
-            print(f"sweep {design.name}: {design.n_runs} runs ({design.n_points} points x "
-                  f"{design.replicates} replicates) in {design.n_chunks} chunks of "
-                  f"{design.chunk_size}, into {args.out}", flush=True)
+            print(f"sweep {design.name}: {_count(design.n_runs, 'run')} "
+                  f"({_count(design.n_points, 'point')} x {_count(design.replicates, 'replicate')}) "
+                  f"in {_count(design.n_chunks, 'chunk')} of {design.chunk_size}, into {args.out}",
+                  flush=True)
     progress = False if args.quiet and args.progress is None else args.progress
     result = run_sweep(args.design, args.out, resume=args.resume,
                        workers=args.workers, scheduler=args.scheduler,

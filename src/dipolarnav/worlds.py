@@ -56,6 +56,15 @@ def _range(name: str, value: Sequence[float], *, positive: bool = True) -> tuple
     return lo, hi
 
 
+def _is_number(v) -> bool:
+    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
+
+
+def _non_negative(name: str, v) -> None:
+    if not (_is_number(v) and math.isfinite(v) and v >= 0):
+        raise ScenarioError(f"{name}: must be a finite non-negative number, got {v!r}")
+
+
 def _in_ball(rng: np.random.Generator, radius: float, n: int) -> np.ndarray:
     """``n`` points uniform in the ball of ``radius`` about the origin."""
     direction = rng.normal(size=(n, 3))
@@ -115,11 +124,13 @@ def random_world(seed: int, *, workspace_radius: float = 150.0, n_obstacles: int
     if isinstance(n_obstacles, bool) or not isinstance(n_obstacles, int | np.integer) \
             or n_obstacles < 0:
         raise ScenarioError(f"n_obstacles: must be a non-negative integer, got {n_obstacles!r}")
-    for name, v in (("workspace_radius", workspace_radius), ("vehicle_radius", vehicle_radius),
-                    ("gap", gap), ("goal_clearance", goal_clearance)):
-        if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0) or (
-                name == "workspace_radius" and v <= 0):
-            raise ScenarioError(f"{name}: must be a finite non-negative number, got {v!r}")
+    for name, v in (("vehicle_radius", vehicle_radius), ("gap", gap),
+                    ("goal_clearance", goal_clearance)):
+        _non_negative(name, v)
+    if not (_is_number(workspace_radius) and math.isfinite(workspace_radius)
+            and workspace_radius > 0):
+        raise ScenarioError(f"workspace_radius: must be a finite positive number, got "
+                            f"{workspace_radius!r}")
     goal_p = (goal or Pose()).position
     room = 2 * vehicle_radius + gap
     centers: list[np.ndarray] = []
@@ -183,6 +194,9 @@ def random_start(seed: int, world: World, *, vehicle_radius: float = 1.0,
         For an invalid argument, or if 2000 draws found no such point.
     """
     rng = _rng(seed, _START_STREAM)
+    for name, v in (("vehicle_radius", vehicle_radius), ("clearance", clearance),
+                    ("min_goal_distance", min_goal_distance)):
+        _non_negative(name, v)
     ranges = [_range(name, v, positive=False)
               for name, v in (("bank", bank), ("elevation", elevation), ("azimuth", azimuth))]
     if not -math.pi / 2 < ranges[1][0] <= ranges[1][1] < math.pi / 2:
