@@ -72,6 +72,8 @@ _WORLD_KEYWORDS = {"workspace_radius": "float", "n_obstacles": "int", "obstacle_
 _START_KEYWORDS = {"clearance": "float", "min_goal_distance": "float", "bank": "range",
                    "elevation": "range", "azimuth": "range"}
 _GENERATORS = {"random_world": _WORLD_KEYWORDS, "random_start": _START_KEYWORDS}
+#: check_runs keeps the scenarios it builds for sweeps of up to this many runs.
+_CACHED_RUNS = 20_000
 _MAX_REPORTED = 10  # failing runs listed before "... and n more"
 
 
@@ -269,6 +271,9 @@ class SweepDesign:
         self.n_chunks = -(-self.n_runs // self.chunk_size)
         self._random_scenario_keys = any(not p.startswith(tuple(_GENERATORS)) for p in self.random)
         self._point_cache: dict[int, Scenario] = {}
+        # Scenarios built by check_runs, handed out once by scenario_for (the sweep then
+        # builds each run once, not twice); only for sweeps of up to _CACHED_RUNS runs.
+        self._built: dict[int, Scenario] = {}
 
     # -- construction -------------------------------------------------------------------
     @classmethod
@@ -516,6 +521,9 @@ class SweepDesign:
             If it cannot be built (an invalid value, a world whose obstacles do not fit, a
             start not in free space): one line per problem naming the run and the key.
         """
+        built = self._built.pop(run.run if isinstance(run, RunInfo) else run, None)
+        if built is not None:
+            return built
         info = run if isinstance(run, RunInfo) else self.run_info(run)
         where = f"{self.source}: run {info.run} (point {info.point}, replicate {info.replicate})"
         values = {**self.set, **info.values}
@@ -567,9 +575,13 @@ class SweepDesign:
         """
         problems: list[str] = []
         failed = 0
-        for run in range(self.n_runs) if runs is None else runs:
+        runs = range(self.n_runs) if runs is None else runs
+        keep = len(runs) <= _CACHED_RUNS
+        for run in runs:
             try:
-                self.scenario_for(run)
+                scenario = self.scenario_for(run)
+                if keep:
+                    self._built[int(run)] = scenario
             except ScenarioError as err:
                 failed += 1
                 if failed <= _MAX_REPORTED:
