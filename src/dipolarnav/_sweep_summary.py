@@ -604,10 +604,11 @@ def _success_figure(name: str, p: dict[str, Any]):
         rate = np.array([g["success"]["rate"] for g in groups])
         lo = np.array([g["success"]["ci95"][0] for g in groups])
         hi = np.array([g["success"]["ci95"][1] for g in groups])
-        ax.errorbar(x, rate, yerr=[rate - lo, hi - rate], fmt="o", capsize=4, color="C0",
+        # The reached marks sit beside the success points, so both show where they are equal.
+        ax.errorbar(x - 0.08, rate, yerr=[rate - lo, hi - rate], fmt="o", capsize=4, color="C0",
                     label="success (95% Wilson CI)")
         reached = [g["reached"]["rate"] for g in groups]
-        ax.plot(x, reached, "x", color="C2", label="reached")
+        ax.plot(x + 0.08, reached, "x", color="C2", markersize=8, label="reached")
         for xi, g in zip(x, groups, strict=True):
             ax.annotate(f"n={g['n']}", (xi, 0.0), xytext=(0, 4), textcoords="offset points",
                         ha="center", fontsize=8, color="0.3")
@@ -627,6 +628,7 @@ def _success_figure(name: str, p: dict[str, Any]):
 
 def _clearance_figure(values):
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
     from matplotlib.scale import SymmetricalLogTransform
 
     a = _finite(values)
@@ -655,12 +657,14 @@ def _clearance_figure(values):
         _no_data(ax)
         ax.set_xlabel("min clearance [length units]")
     ax.set_ylabel("runs")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_title(f"minimum clearance of each run (n = {a.size})")
     return fig
 
 
 def _histogram_figure(values, xlabel: str, title: str):
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
 
     a = _finite(values)
     fig = Figure(figsize=(7.0, 4.4), layout="constrained")
@@ -671,6 +675,7 @@ def _histogram_figure(values, xlabel: str, title: str):
         _no_data(ax)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("runs")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_title(title)
     return fig
 
