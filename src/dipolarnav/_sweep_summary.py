@@ -628,8 +628,8 @@ def _success_figure(name: str, p: dict[str, Any]):
 
 def _clearance_figure(values):
     from matplotlib.figure import Figure
-    from matplotlib.ticker import MaxNLocator
     from matplotlib.scale import SymmetricalLogTransform
+    from matplotlib.ticker import MaxNLocator
 
     a = _finite(values)
     fig = Figure(figsize=(7.0, 4.4), layout="constrained")
