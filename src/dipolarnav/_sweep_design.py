@@ -351,6 +351,12 @@ class SweepDesign:
                 problems.append(f"{table}.{key}: {problem}")
             else:
                 out[key] = _convert(allowed[key], v)
+        # The generator's own checks of its fixed keywords: one line here, not one per run.
+        check = worlds._world_options if table == "random_world" else worlds._start_options
+        try:
+            check(**out)
+        except ScenarioError as err:
+            problems += [f"{table}.{p}" for p in err.problems]
         return out
 
     def _path_ok(self, path: str, where: str, seen: dict[str, str], problems: list[str]) -> bool:

@@ -72,6 +72,40 @@ def _in_ball(rng: np.random.Generator, radius: float, n: int) -> np.ndarray:
     return direction * (radius * rng.random(n) ** (1 / 3))[:, None]
 
 
+def _world_options(workspace_radius=150.0, n_obstacles=3, obstacle_radius=(5.0, 20.0),
+                   vehicle_radius=1.0, gap=1.0, goal_clearance=5.0) -> tuple[float, float]:
+    """Check :func:`random_world`'s keywords (the first problem, naming the keyword); returns
+    the radius range."""
+    lo, hi = _range("obstacle_radius", obstacle_radius)
+    if isinstance(n_obstacles, bool) or not isinstance(n_obstacles, int | np.integer) \
+            or n_obstacles < 0:
+        raise ScenarioError(f"n_obstacles: must be a non-negative integer, got {n_obstacles!r}")
+    for name, v in (("vehicle_radius", vehicle_radius), ("gap", gap),
+                    ("goal_clearance", goal_clearance)):
+        _non_negative(name, v)
+    if not (_is_number(workspace_radius) and math.isfinite(workspace_radius)
+            and workspace_radius > 0):
+        raise ScenarioError(f"workspace_radius: must be a finite positive number, got "
+                            f"{workspace_radius!r}")
+    return lo, hi
+
+
+def _start_options(vehicle_radius=1.0, clearance=2.0, min_goal_distance=20.0,
+                   bank=(-math.pi / 6, math.pi / 6), elevation=(-math.pi / 3, math.pi / 3),
+                   azimuth=(-math.pi, math.pi)) -> list[tuple[float, float]]:
+    """Check :func:`random_start`'s keywords (the first problem, naming the keyword); returns
+    the angle ranges."""
+    for name, v in (("vehicle_radius", vehicle_radius), ("clearance", clearance),
+                    ("min_goal_distance", min_goal_distance)):
+        _non_negative(name, v)
+    ranges = [_range(name, v, positive=False)
+              for name, v in (("bank", bank), ("elevation", elevation), ("azimuth", azimuth))]
+    if not -math.pi / 2 < ranges[1][0] <= ranges[1][1] < math.pi / 2:
+        raise ScenarioError(f"elevation: must lie strictly between -pi/2 and pi/2, "
+                            f"got {list(ranges[1])}")
+    return ranges
+
+
 def random_world(seed: int, *, workspace_radius: float = 150.0, n_obstacles: int = 3,
                  obstacle_radius: Sequence[float] = (5.0, 20.0), vehicle_radius: float = 1.0,
                  gap: float = 1.0, goal: Pose | None = None,
@@ -120,17 +154,8 @@ def random_world(seed: int, *, workspace_radius: float = 150.0, n_obstacles: int
         large for the workspace): after 2000 rejected draws for one obstacle.
     """
     rng = _rng(seed, _WORLD_STREAM)
-    lo, hi = _range("obstacle_radius", obstacle_radius)
-    if isinstance(n_obstacles, bool) or not isinstance(n_obstacles, int | np.integer) \
-            or n_obstacles < 0:
-        raise ScenarioError(f"n_obstacles: must be a non-negative integer, got {n_obstacles!r}")
-    for name, v in (("vehicle_radius", vehicle_radius), ("gap", gap),
-                    ("goal_clearance", goal_clearance)):
-        _non_negative(name, v)
-    if not (_is_number(workspace_radius) and math.isfinite(workspace_radius)
-            and workspace_radius > 0):
-        raise ScenarioError(f"workspace_radius: must be a finite positive number, got "
-                            f"{workspace_radius!r}")
+    lo, hi = _world_options(workspace_radius, n_obstacles, obstacle_radius, vehicle_radius, gap,
+                            goal_clearance)
     goal_p = (goal or Pose()).position
     room = 2 * vehicle_radius + gap
     centers: list[np.ndarray] = []
@@ -194,14 +219,7 @@ def random_start(seed: int, world: World, *, vehicle_radius: float = 1.0,
         For an invalid argument, or if 2000 draws found no such point.
     """
     rng = _rng(seed, _START_STREAM)
-    for name, v in (("vehicle_radius", vehicle_radius), ("clearance", clearance),
-                    ("min_goal_distance", min_goal_distance)):
-        _non_negative(name, v)
-    ranges = [_range(name, v, positive=False)
-              for name, v in (("bank", bank), ("elevation", elevation), ("azimuth", azimuth))]
-    if not -math.pi / 2 < ranges[1][0] <= ranges[1][1] < math.pi / 2:
-        raise ScenarioError(f"elevation: must lie strictly between -pi/2 and pi/2, "
-                            f"got {list(ranges[1])}")
+    ranges = _start_options(vehicle_radius, clearance, min_goal_distance, bank, elevation, azimuth)
     goal_p = (goal or Pose()).position
     # Candidates in blocks: one vectorised clearance test per block.
     for _ in range(_MAX_TRIES // 100):
