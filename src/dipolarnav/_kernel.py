@@ -786,7 +786,7 @@ def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, lo
 
     ``stats`` receives ``[path, longest sub-step, its ratio to the clearance it started from,
     that length, that clearance, ratio to the goal distance, that length, that distance,
-    smallest clearance at the sub-steps' ends, its obstacle (-1 boundary), halvings used,
+    smallest clearance at the sub-steps' ends, its obstacle (-1 boundary),
     shortest sub-step, last sub-step]`` and ``prev`` the state the last sub-step started from
     (for diagnosing a non-finite end). ``k1``, ``slide``, ``hg`` and ``xn`` must be those at
     ``s``. Returns what :func:`switching_step` returns for the last sub-step.
@@ -803,11 +803,10 @@ def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, lo
     stats[7] = 0.0
     stats[8] = math.inf
     stats[9] = -1.0
-    stats[10] = 1.0  # the whole step was too long: start with halves
+    stats[10] = dt
     stats[11] = dt
-    stats[12] = dt
     events = 0
-    level = 1
+    level = 1  # the whole step was too long: start with halves
     done = 0.0  # fraction of dt taken
     d_cur = dist
     g_cur = goal_distance
@@ -835,8 +834,6 @@ def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, lo
             hg = hg0
             xn = xn0
             level += 1
-            if level > stats[10]:
-                stats[10] = level
             continue
         events += ev
         for j in range(6):
@@ -853,9 +850,9 @@ def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, lo
                 stats[5] = length / g_cur
                 stats[6] = length
                 stats[7] = g_cur
-        if h < stats[11]:
-            stats[11] = h
-        stats[12] = h
+        if h < stats[10]:
+            stats[10] = h
+        stats[11] = h
         for j in range(6):
             cur[j] = trial[j]
         done += 1.0 / (1 << level) if level < 62 else 2.0 ** -level
@@ -933,7 +930,7 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     cur = np.empty(6)
     trial = np.empty(6)
     k1s = np.empty(6)
-    stats = np.empty(13)
+    stats = np.empty(12)
     slide = np.empty(1)
     slide[0] = metrics[M_SLIDING]
     sliding_time = metrics[M_SLIDING_TIME]
@@ -1065,9 +1062,9 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
                 min_clear = stats[8]
                 min_to = int(stats[9])
             refined += 1
-            if stats[11] < min_substep:
-                min_substep = stats[11]
-            h_last = stats[12]
+            if stats[10] < min_substep:
+                min_substep = stats[10]
+            h_last = stats[11]
         else:
             h_last = dt
         if not cut and math.isfinite(length):
