@@ -52,12 +52,20 @@ def test_same_seed_same_world_other_seed_other_world():
     assert worlds.random_scenario(5) == worlds.random_scenario(5)
 
 
-def test_the_start_does_not_follow_the_world_stream():
-    # The world and the start draw from separate streams of the same seed, so the numbers
-    # behind the start do not depend on how many draws the world took.
-    a = worlds.random_start(9, dn.World(150.0))
-    b = worlds.random_start(9, dn.World(150.0))
-    assert a == b
+def test_the_start_is_drawn_from_its_own_stream():
+    # Recomputed from the documented draw: stream [seed, 1], candidates uniform in the ball
+    # (normal directions, radius R u^(1/3)), the first one clear enough; then the angles.
+    rng = np.random.default_rng([9, 1])
+    direction = rng.normal(size=(100, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    points = direction * (150.0 * rng.random(100) ** (1 / 3))[:, None]
+    expected = points[0]
+    start = worlds.random_start(9, dn.World(150.0), clearance=0.0, min_goal_distance=0.0)
+    np.testing.assert_array_equal(start.position, expected)
+    np.testing.assert_array_equal(start.attitude, [rng.uniform(-math.pi / 6, math.pi / 6),
+                                                   rng.uniform(-math.pi / 3, math.pi / 3),
+                                                   rng.uniform(-math.pi, math.pi)])
+    # The world's draws (stream [seed, 0]) do not move it.
     assert worlds.random_world(9, n_obstacles=0) == dn.World(150.0)
 
 
