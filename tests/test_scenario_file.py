@@ -150,7 +150,7 @@ def test_scenario_object_validation():
         paper.replace(k=float("nan"))
     with pytest.raises(ScenarioError, match="start.position"):
         paper.replace(start=dn.Pose((-33.0, 91.0, 23.0)))
-    with pytest.raises(ScenarioError, match="k_phi: must be a number or 3 numbers"):
+    with pytest.raises(ScenarioError, match="k_phi: must be 1 or 3 positive numbers, got 2"):
         paper.replace(k_phi=(1.0, 2.0))
     assert paper.replace(k_phi=3.0).k_phi == (3.0, 3.0, 3.0)
 

@@ -16,10 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ._errors import ScenarioError
+from ._errors import DipolarNavError, ScenarioError
+from ._limits import check_recording
 from ._progress import ProgressBar
 from ._scenario import Scenario
-from ._simulate import _check_record_every, _Loop, _pack, _with_overrides
+from ._simulate import _check_record_every, _check_scenario, _Loop, _pack, _with_overrides
 from ._trajectory import Status, Trajectory
 from ._world import Pose
 
@@ -171,6 +172,8 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
                                 "shape (n, 6)); or pass a list of scenarios")
         base = [scenarios]
     else:
+        if isinstance(scenarios, str) or not hasattr(scenarios, "__iter__"):
+            _check_scenario(scenarios, "simulate_batch()")
         base = list(scenarios)
         for i, sc in enumerate(base):
             if not isinstance(sc, Scenario):
@@ -182,6 +185,11 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
         raise ScenarioError(f"workers: must be a positive integer, got {workers!r}")
     base = [_with_overrides(sc, duration, time_step) for sc in base]
     runs = _runs(base, starts, isinstance(scenarios, Scenario))
+    try:  # before anything is allocated
+        check_recording(max((sc.n_steps for sc in base), default=0), record_every,
+                        runs=len(runs))
+    except DipolarNavError as err:
+        raise ScenarioError(str(err)) from None
     n_workers = min(workers or _cpu_count(), max(len(runs), 1))
 
     show = (progress if progress is not None

@@ -9,10 +9,12 @@ from numpy.typing import ArrayLike
 
 from ._errors import DipolarNavError
 from ._field import DipolarField
-from ._world import _positive
+from ._limits import check_gains, check_number
 from .kinematics import heading
 
 __all__ = ["DipolarController", "atan2", "sgn", "wrap"]
+
+_STATE_NAMES = ("x", "y", "z", "phi1, bank", "phi2, elevation", "phi3, azimuth")
 
 
 def sgn(a: ArrayLike) -> np.ndarray:
@@ -80,12 +82,9 @@ class DipolarController:
         if not isinstance(field, DipolarField):
             raise TypeError(f"field must be a DipolarField, got {type(field).__name__}")
         self.field = field
-        self.k_u = _positive(k_u, "k_u")
-        self.k_z = _positive(k_z, "k_z")
-        kp = np.broadcast_to(np.asarray(k_phi, dtype=float), (3,)).copy()
-        for i, v in enumerate(kp):
-            _positive(v, f"k_phi[{i}]")
-        self.k_phi = kp
+        self.k_u = check_number(k_u, "k_u")
+        self.k_z = check_number(k_z, "k_z")
+        self.k_phi = np.array(check_gains(k_phi, "k_phi"))
 
     def __repr__(self) -> str:
         return (f"DipolarController(field={self.field!r}, k_u={self.k_u:g}, k_z={self.k_z:g}, "
@@ -109,6 +108,8 @@ class DipolarController:
 
         Raises
         ------
+        DipolarNavError
+            If an entry of the state is not finite (naming the entry, and the row of a batch).
         FreeSpaceError
             If a position is not in free space.
         """
@@ -118,6 +119,14 @@ class DipolarController:
         s = np.asarray(state, dtype=float)
         if s.shape[-1:] != (6,) or s.ndim > 2:
             raise DipolarNavError(f"state must have shape (6,) or (N, 6), got {s.shape}")
+        finite = np.isfinite(s)
+        if not finite.all():  # a NaN attitude would give a NaN command without a word
+            rows = np.atleast_2d(finite)
+            row = int(np.flatnonzero(~rows.all(axis=1))[0])
+            col = int(np.flatnonzero(~rows[row])[0])
+            where = (f"state[{col}] ({_STATE_NAMES[col]})" if s.ndim == 1
+                     else f"state[{row}, {col}] (row {row}: {_STATE_NAMES[col]})")
+            raise DipolarNavError(f"{where}: must be finite, got {np.atleast_2d(s)[row, col]}")
         p, phi = s[..., :3], s[..., 3:]
         field = self.field
         gv = field.gradient(p)

@@ -11,7 +11,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._errors import DipolarNavError, FreeSpaceError
-from ._world import Pose, World, _positive, _where
+from ._limits import check_exponent, check_length, check_number
+from ._world import Pose, World, _where
 from .kinematics import heading
 
 __all__ = ["ClassicField", "DipolarField"]
@@ -83,9 +84,9 @@ class DipolarField:
             raise TypeError(f"goal must be a Pose, got {type(goal).__name__}")
         self.world = world
         self.goal = goal
-        self.vehicle_radius = _positive(vehicle_radius, "vehicle_radius", allow_zero=True)
-        self.k = _positive(k, "k")
-        self.eps = _positive(eps, "eps")
+        self.vehicle_radius = check_length(vehicle_radius, "vehicle_radius", bound="non-negative")
+        self.k = check_exponent(k, "k")
+        self.eps = check_number(eps, "eps")
         problems = world.validate(self.vehicle_radius)
         if problems:
             raise DipolarNavError("invalid world: " + "; ".join(problems))

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ._controller import DipolarController
-from ._errors import ScenarioError
+from ._errors import DipolarNavError, ScenarioError
 from ._field import ClassicField, DipolarField
+from ._limits import check_exponent, check_gains, check_length, check_number, check_steps
 from ._world import Pose, World
 
 #: The fields a scenario can use.
@@ -102,30 +102,21 @@ class Scenario:
         for key in ("start", "goal"):
             if not isinstance(getattr(self, key), Pose):
                 problems.append(f"{key}: must be a Pose, got {type(getattr(self, key)).__name__}")
-        kp = self.k_phi
-        one_gain = isinstance(kp, int | float | np.floating | np.integer) and not isinstance(kp, bool)
-        if one_gain:  # one number for all three: one line if it is bad
-            _check_number(problems, "k_phi", kp, positive=True)
-            kp = (kp, kp, kp)
         try:
-            kp = tuple(float(v) for v in kp)
-        except (TypeError, ValueError):
-            problems.append(f"k_phi: must be a number or 3 numbers, got {self.k_phi!r}")
-            kp = (1.0, 1.0, 1.0)
-        if len(kp) != 3:
-            problems.append(f"k_phi: must be a number or 3 numbers, got {len(kp)} numbers")
+            kp = check_gains(self.k_phi, "k_phi")
+        except DipolarNavError as err:
+            problems.append(str(err))
             kp = (1.0, 1.0, 1.0)
         object.__setattr__(self, "k_phi", kp)
-        for i, v in enumerate(kp if not one_gain else ()):
-            _check_number(problems, f"k_phi[{i}]", v, positive=True)
 
         positive = ["k", "eps", "k_u", "k_z", "duration", "time_step", "position_tolerance"]
+        rules = {"k": check_exponent, "vehicle_radius": _non_negative_length}
         for key in positive:
-            _check_number(problems, key, getattr(self, key), positive=True)
+            _check(problems, key, getattr(self, key), rules.get(key, check_number))
         for key in ("vehicle_radius", "stall_window", "stall_tolerance"):
-            _check_number(problems, key, getattr(self, key), positive=False)
+            _check(problems, key, getattr(self, key), rules.get(key, _non_negative))
         if self.heading_tolerance is not None:
-            _check_number(problems, "heading_tolerance", self.heading_tolerance, positive=True)
+            _check(problems, "heading_tolerance", self.heading_tolerance, check_number)
         if self.field_kind not in FIELD_KINDS:
             problems.append(f"field_kind: must be one of {', '.join(map(repr, FIELD_KINDS))}, "
                             f"got {self.field_kind!r}")
@@ -141,6 +132,9 @@ class Scenario:
             problems.append(
                 f"time_step: {self.time_step:g} s is longer than the duration {self.duration:g} s"
             )
+        else:
+            _check(problems, "duration", self.duration,
+                   lambda v, name: check_steps(v, self.time_step, name))
 
         # Huge coordinates (1e200) overflow to inf distances, which the checks below report;
         # numpy's overflow warning would only add noise.
@@ -199,18 +193,20 @@ class Scenario:
     @property
     def n_steps(self) -> int:
         """Number of RK4 steps in ``duration``."""
-        return int(math.ceil(self.duration / self.time_step - 1e-9))
+        return check_steps(self.duration, self.time_step)
 
 
-def _check_number(problems: list[str], key: str, value: object, *, positive: bool) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        problems.append(f"{key}: must be a number, got {value!r}")
-        return
-    x = float(value)
-    if not math.isfinite(x):
-        problems.append(f"{key}: must be finite, got {x}")
-    elif positive and x <= 0:
-        problems.append(f"{key}: must be positive, got {x:g}")
-    elif not positive and x < 0:
-        problems.append(f"{key}: must be non-negative, got {x:g}")
+def _check(problems: list[str], key: str, value: object, rule) -> None:
+    """Apply one of the shared rules (:mod:`dipolarnav._limits`), collecting its line."""
+    try:
+        rule(value, key)
+    except DipolarNavError as err:
+        problems.append(str(err))
 
+
+def _non_negative(value: object, name: str) -> float:
+    return check_number(value, name, bound="non-negative")
+
+
+def _non_negative_length(value: object, name: str) -> float:
+    return check_length(value, name, bound="non-negative")

@@ -18,7 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ._errors import ScenarioError
+from ._errors import DipolarNavError, ScenarioError
+from ._limits import check_length, check_number, describe
 from ._scenario import FIELD_KINDS, Scenario
 from ._world import Pose, Sphere, World
 
@@ -139,10 +140,11 @@ def _check(kind: str, path: str, v: Any, problems: list[str]) -> Any:
         if not _is_number(v):
             problems.append(f"{path}: must be a number, got {_describe(v)}{_angle_hint(path, v)}")
             return None
-        if not math.isfinite(v):
-            problems.append(f"{path}: must be finite, got {v}")
+        try:
+            return check_number(v, path, bound="")
+        except DipolarNavError as err:  # infinite, NaN, or an integer beyond any float
+            problems.append(str(err))
             return None
-        return float(v)
     if kind == "vector3" or (kind == "number_or_vector3" and not _is_number(v)):
         if isinstance(v, list) and len(v) == 3 and not all(_is_number(x) for x in v):
             i = next(i for i, x in enumerate(v) if not _is_number(x))
@@ -154,10 +156,11 @@ def _check(kind: str, path: str, v: Any, problems: list[str]) -> Any:
                 "an array of 3 numbers"
             problems.append(f"{path}: must be {what}, got {_describe(v)}{_angle_hint(path, v)}")
             return None
-        if not all(math.isfinite(x) for x in v):
-            problems.append(f"{path}: must be finite, got {v}")
+        try:
+            return [check_number(x, path, bound="") for x in v]
+        except DipolarNavError:
+            problems.append(f"{path}: must be finite, got {[describe(x) for x in v]}")
             return None
-        return [float(x) for x in v]
     if kind == "number_or_vector3":
         return _check("number", path, v, problems)
     raise AssertionError(kind)
@@ -232,18 +235,25 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
         raise ScenarioError([f"{source}: {p}" for p in problems])
 
     sim = values["simulation"]
+    # The World and Sphere rules (shared with the classes), named by key path here: without
+    # valid radii and centres there is no World to check the rest against.
     obstacles = []
     for i, (c, r) in enumerate(values["world"]["obstacles"]):
-        if r <= 0:
-            problems.append(f"world.obstacles[{i}].radius: must be positive, got {r:g}")
-        else:
+        n = len(problems)
+        _rule(problems, check_length, r, f"world.obstacles[{i}].radius")
+        for j, x in enumerate(c):
+            _rule(problems, check_length, x, f"world.obstacles[{i}].center[{j}]", bound="")
+        if len(problems) == n:
             obstacles.append(Sphere(c, r))
-    if values["world"]["radius"] <= 0:
-        problems.append(f"world.radius: must be positive, got {values['world']['radius']:g}")
-    if problems:  # without valid radii there is no World to check the rest against
-        if values["vehicle"]["radius"] < 0:
-            problems.append(f"vehicle.radius: must be non-negative, got "
-                            f"{values['vehicle']['radius']:g}")
+    _rule(problems, check_length, values["world"]["radius"], "world.radius")
+    world_ok = not problems
+    for pose in ("start", "goal"):  # Pose takes them as they are: check them here
+        for j, x in enumerate(values[pose]["position"]):
+            _rule(problems, check_length, x, f"{pose}.position[{j}]", bound="")
+    positions_ok = world_ok and not problems
+    if not world_ok:
+        _rule(problems, check_length, values["vehicle"]["radius"], "vehicle.radius",
+              bound="non-negative")
     heading_deg = sim["heading_tolerance_deg"]
     if heading_deg is not None and heading_deg <= 0:
         problems.append(f"simulation.heading_tolerance_deg: must be positive, got {heading_deg:g}")
@@ -253,7 +263,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
         if rad is not None and max(abs(a) for a in rad) > _MAX_RADIANS:
             problems.append(f"{pose}.attitude: {rad} has an angle beyond 4 pi radians; "
                             f"if these are degrees, write attitude_deg")
-    if len(obstacles) < len(values["world"]["obstacles"]) or values["world"]["radius"] <= 0:
+    if not positions_ok:
         raise ScenarioError([f"{source}: {p}" for p in problems])
     try:
         scenario = Scenario(
@@ -276,6 +286,13 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
     if problems:
         raise ScenarioError([f"{source}: {p}" for p in problems])
     return scenario
+
+
+def _rule(problems: list[str], rule, value: Any, path: str, **options) -> None:
+    try:
+        rule(value, path, **options)
+    except DipolarNavError as err:
+        problems.append(str(err))
 
 
 # Scenario attribute names -> file key paths, so that messages name what the user wrote.

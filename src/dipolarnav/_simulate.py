@@ -10,7 +10,8 @@ import numpy as np
 
 from . import _kernel
 from ._controller import wrap
-from ._errors import ScenarioError
+from ._errors import DipolarNavError, ScenarioError
+from ._limits import check_recording
 from ._progress import ProgressBar
 from ._scenario import Scenario
 from ._trajectory import Status, Trajectory
@@ -115,8 +116,11 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
 
     Raises
     ------
+    TypeError
+        If ``scenario`` is not a :class:`Scenario`.
     ScenarioError
-        If an override is invalid.
+        If an override is invalid, or the recording would not fit in memory (more than
+        ``MAX_RECORDED_SAMPLES`` samples; the message says how many GB it would take).
 
     Examples
     --------
@@ -125,8 +129,13 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     >>> traj.status.value, round(traj.metrics["time_to_goal"], 1)
     ('reached', 175.3)
     """
+    _check_scenario(scenario, "simulate()")
     scenario = _with_overrides(scenario, duration, time_step)
     _check_record_every(record_every)
+    try:  # before anything is allocated
+        check_recording(scenario.n_steps, record_every)
+    except DipolarNavError as err:
+        raise ScenarioError(str(err)) from None
     loop = _Loop(scenario, record_every, locate_switches, refine=refine_steps)
     show = _show_progress(progress, loop.n_steps)
     bar = ProgressBar(loop.n_steps, f"simulating {scenario.name}") if show else None
@@ -153,6 +162,13 @@ def _with_overrides(scenario: Scenario, duration: float | None,
     return scenario.replace(**changes) if changes else scenario
 
 
+def _check_scenario(scenario: object, caller: str) -> None:
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"{caller} takes a Scenario, got {type(scenario).__name__}; for the "
+                        f"built-in one use dn.scenarios.paper(), for a file "
+                        f"dn.load_scenario(path)")
+
+
 def _check_record_every(record_every: int | None, *, optional: bool = False) -> None:
     if optional and record_every is None:
         return
@@ -172,7 +188,9 @@ class _Loop:
         self.max_halvings = MAX_HALVINGS if refine else 0
         self.dt = scenario.time_step
         self.n_steps = scenario.n_steps
-        self.record_every = self.n_steps + 1 if record_every is None else record_every
+        # Beyond the run's length, every record_every records the start and the end alone.
+        self.record_every = (self.n_steps + 1 if record_every is None
+                             else min(record_every, self.n_steps + 1))
         self.locate = bool(locate)
         # Runs in one world can share the packed (read-only) field and gains.
         self.params, self.obstacles = _pack(scenario) if packed is None else packed
@@ -182,7 +200,8 @@ class _Loop:
         self.samples = np.empty((rows, 4))
         self.metrics = np.zeros(_kernel.N_METRICS)
         dt = self.dt
-        self.stall_steps = (int(round(scenario.stall_window / dt))
+        # A window longer than the run never closes (and must fit the kernel's integers).
+        self.stall_steps = (int(round(min(scenario.stall_window / dt, self.n_steps + 1)))
                             if scenario.stall_window > 0 else 0)
         self.heading_tol = (-1.0 if scenario.heading_tolerance is None
                             else scenario.heading_tolerance)

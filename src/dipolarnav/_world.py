@@ -9,32 +9,37 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._errors import DipolarNavError, FreeSpaceError
+from ._limits import check_length, check_number, describe
 
 __all__ = ["Sphere", "World", "Pose", "Clearance"]
 
 
-def _finite_vector(value: Iterable[float], name: str, size: int = 3) -> np.ndarray:
+def _finite_vector(value: Iterable[float], name: str, size: int = 3, *,
+                   length: bool = False) -> np.ndarray:
+    """``size`` finite real numbers (not strings, not booleans); with ``length``, each a
+    coordinate within :data:`~dipolarnav._limits.MAX_LENGTH`."""
     try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise DipolarNavError(f"{name} must be {size} numbers, got {value!r}") from None
-    if arr.shape != (size,):
-        raise DipolarNavError(f"{name} must be {size} numbers, got shape {arr.shape}")
+        raw = np.asarray(value)
+    except (TypeError, ValueError, OverflowError):
+        raise DipolarNavError(f"{name}: must be {size} numbers, got {describe(value)}") from None
+    if raw.shape != (size,):
+        raise DipolarNavError(f"{name}: must be {size} numbers, got shape {raw.shape}")
+    if raw.dtype.kind not in "iuf" or not isinstance(value, np.ndarray):
+        # Strings, booleans (NumPy makes [True, 0, 0] integers), objects: each one checked.
+        items = raw.tolist() if isinstance(value, np.ndarray) else list(value)
+        for i, v in enumerate(items):
+            check_number(v, f"{name}[{i}]", bound="")
+    try:
+        arr = raw.astype(float)
+    except OverflowError:  # integers of hundreds of digits
+        arr = np.array([check_number(v, f"{name}[{i}]", bound="")
+                        for i, v in enumerate(raw.tolist())])
     if not np.all(np.isfinite(arr)):
-        raise DipolarNavError(f"{name} must be finite, got {arr.tolist()}")
+        raise DipolarNavError(f"{name}: must be finite, got {arr.tolist()}")
+    if length:
+        for i, v in enumerate(arr.tolist()):
+            check_length(v, f"{name}[{i}]", bound="")
     return arr
-
-
-def _positive(value: float, name: str, *, allow_zero: bool = False) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise DipolarNavError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(x):
-        raise DipolarNavError(f"{name} must be finite, got {x}")
-    if x < 0 or (x == 0 and not allow_zero):
-        raise DipolarNavError(f"{name} must be {'non-negative' if allow_zero else 'positive'}, got {x}")
-    return x
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,10 +63,10 @@ class Sphere:
     radius: float
 
     def __init__(self, center: Sequence[float], radius: float):
-        c = _finite_vector(center, "obstacle center")
+        c = _finite_vector(center, "obstacle center", length=True)
         c.setflags(write=False)
         object.__setattr__(self, "center", c)
-        object.__setattr__(self, "radius", _positive(radius, "obstacle radius"))
+        object.__setattr__(self, "radius", check_length(radius, "obstacle radius"))
 
     def __repr__(self) -> str:
         return f"Sphere(center={self.center.tolist()}, radius={self.radius:g})"
@@ -121,7 +126,7 @@ class World:
     obstacles: tuple[Sphere, ...] = field(default=())
 
     def __init__(self, radius: float, obstacles: Iterable[Sphere] = ()):
-        object.__setattr__(self, "radius", _positive(radius, "workspace radius"))
+        object.__setattr__(self, "radius", check_length(radius, "workspace radius"))
         obs = tuple(obstacles)
         for i, o in enumerate(obs):
             if not isinstance(o, Sphere):
@@ -289,7 +294,7 @@ class Pose:
 
     def __init__(self, position: Sequence[float] = (0.0, 0.0, 0.0),
                  attitude: Sequence[float] = (0.0, 0.0, 0.0)):
-        p = _finite_vector(position, "pose position")
+        p = _finite_vector(position, "pose position", length=True)
         a = _finite_vector(attitude, "pose attitude")
         p.setflags(write=False)
         a.setflags(write=False)

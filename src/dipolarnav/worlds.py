@@ -65,6 +65,12 @@ def _non_negative(name: str, v) -> None:
         raise ScenarioError(f"{name}: must be a finite non-negative number, got {v!r}")
 
 
+def _goal(goal) -> Pose:
+    if goal is not None and not isinstance(goal, Pose):
+        raise TypeError(f"goal must be a Pose, got {type(goal).__name__}")
+    return goal or Pose()
+
+
 def _in_ball(rng: np.random.Generator, radius: float, n: int) -> np.ndarray:
     """``n`` points uniform in the ball of ``radius`` about the origin."""
     direction = rng.normal(size=(n, 3))
@@ -156,7 +162,7 @@ def random_world(seed: int, *, workspace_radius: float = 150.0, n_obstacles: int
     rng = _rng(seed, _WORLD_STREAM)
     lo, hi = _world_options(workspace_radius, n_obstacles, obstacle_radius, vehicle_radius, gap,
                             goal_clearance)
-    goal_p = (goal or Pose()).position
+    goal_p = _goal(goal).position
     room = 2 * vehicle_radius + gap
     centers: list[np.ndarray] = []
     radii: list[float] = []
@@ -218,9 +224,12 @@ def random_start(seed: int, world: World, *, vehicle_radius: float = 1.0,
     ScenarioError
         For an invalid argument, or if 2000 draws found no such point.
     """
+    if not isinstance(world, World):
+        raise TypeError(f"random_start() takes a World, got {type(world).__name__}; for a "
+                        f"random one use worlds.random_world(seed)")
     rng = _rng(seed, _START_STREAM)
     ranges = _start_options(vehicle_radius, clearance, min_goal_distance, bank, elevation, azimuth)
-    goal_p = (goal or Pose()).position
+    goal_p = _goal(goal).position
     # Candidates in blocks: one vectorised clearance test per block.
     for _ in range(_MAX_TRIES // 100):
         points = _in_ball(rng, world.radius, 100)
@@ -262,6 +271,9 @@ def random_scenario(seed: int, base: Scenario | None = None, *, start_seed: int 
         from .scenarios import paper
 
         base = paper()
+    elif not isinstance(base, Scenario):
+        raise TypeError(f"random_scenario() takes a Scenario as base, got {type(base).__name__}; "
+                        f"for the built-in one use dn.scenarios.paper()")
     world = random_world(seed, vehicle_radius=base.vehicle_radius, goal=base.goal,
                          **world_options)
     start = random_start(seed if start_seed is None else start_seed, world,

@@ -1,0 +1,230 @@
+"""Bad input through the library API: one rule per parameter, shared by the classes and the
+scenario reader; non-finite states; the wrong type of object; the documented limits, checked
+before anything is allocated (and through the CLI with the same lines)."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+
+import dipolarnav as dn
+from dipolarnav import DipolarController, DipolarField, DipolarNavError, ScenarioError, Sphere, World
+from dipolarnav._limits import BYTES_PER_SAMPLE, K_MAX, K_MIN, MAX_LENGTH, MAX_RECORDED_SAMPLES, MAX_STEPS
+from dipolarnav._scenario_file import parse_scenario, scenario_to_data
+from dipolarnav.cli import main
+
+PAPER = dn.scenarios.paper()
+
+
+def field(**changes):
+    options = dict(vehicle_radius=1.0, k=4.0, eps=0.1) | changes
+    return DipolarField(PAPER.world, PAPER.goal, **options)
+
+
+# -- 1. non-finite states -------------------------------------------------------------------
+@pytest.mark.parametrize("entry", range(6))
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_command_refuses_a_non_finite_state_entry_naming_it(entry, bad):
+    ctrl = PAPER.controller()
+    state = [10.0, 10.0, 10.0, 0.1, 0.2, 0.3]
+    state[entry] = bad
+    with pytest.raises(DipolarNavError, match=rf"^state\[{entry}\] \(.*\): must be finite"):
+        ctrl.command(state)
+    with pytest.raises(DipolarNavError, match=rf"^state\[{entry}\]"):
+        ctrl.desired_attitude(state)
+
+
+def test_command_names_the_row_of_a_batch():
+    ctrl = PAPER.controller()
+    states = np.tile([10.0, 10.0, 10.0, 0.0, 0.0, 0.0], (5, 1))
+    states[3, 4] = math.nan
+    with pytest.raises(DipolarNavError, match=r"^state\[3, 4\] \(row 3: phi2, elevation\): "
+                                              r"must be finite, got nan"):
+        ctrl.command(states)
+
+
+# -- 2. one set of rules ----------------------------------------------------------------------
+@pytest.mark.parametrize("value, text", [
+    ("4", "must be a number, got the string '4'"),
+    (True, "must be a number, got the boolean true"),
+    (1e-320, re.escape(f"must be between {K_MIN:g} and {K_MAX:g}")),
+    (1e-300, re.escape(f"must be between {K_MIN:g} and {K_MAX:g}")),
+    (1e7, re.escape(f"must be between {K_MIN:g} and {K_MAX:g}")),
+    (-1.0, "must be positive"),
+    (math.nan, "must be finite"),
+])
+def test_k_has_one_rule_in_the_field_the_scenario_and_the_file(value, text):
+    with pytest.raises(DipolarNavError, match=f"^k: {text}"):
+        field(k=value)
+    with pytest.raises(ScenarioError, match=f"(^|\n)k: {text}"):
+        PAPER.replace(k=value)
+    data = scenario_to_data(PAPER)
+    data["field"]["k"] = value
+    if isinstance(value, float):  # the file reader sees only numbers of TOML's own types
+        with pytest.raises(ScenarioError, match=f"s.toml: field.k: {text}"):
+            parse_scenario(data, source="s.toml")
+
+
+@pytest.mark.parametrize("value, text", [
+    ("4", "must be a number, got the string '4'"),
+    (True, "must be a number, got the boolean true"),
+    (-1.0, "must be non-negative"),
+    (1e200, ".* is beyond the largest length"),
+])
+def test_vehicle_radius_has_one_rule(value, text):
+    with pytest.raises(DipolarNavError, match=f"^vehicle_radius: {text}"):
+        field(vehicle_radius=value)
+    with pytest.raises(ScenarioError, match=f"(^|\n)vehicle_radius: {text}"):
+        PAPER.replace(vehicle_radius=value)
+
+
+@pytest.mark.parametrize("make, name", [
+    (lambda r: Sphere((0, 0, 0), r), "obstacle radius"),
+    (lambda r: World(r), "workspace radius"),
+])
+@pytest.mark.parametrize("value, text", [
+    ("4", "must be a number, got the string '4'"),
+    (True, "must be a number, got the boolean true"),
+    (np.bool_(True), "must be a number, got the boolean true"),
+    (10**400, "must be finite .*an integer of 401 digits"),
+    (1e308, ".* is beyond the largest length the field represents"),
+    (1e-200, ".* is below the smallest radius"),
+    (0.0, "must be positive"),
+])
+def test_radii_are_numbers_within_the_representable_lengths(make, name, value, text):
+    with pytest.raises(DipolarNavError, match=f"^{name}: {text}"):
+        make(value)
+
+
+@pytest.mark.parametrize("center, text", [
+    (("1", 0, 0), r"obstacle center\[0\]: must be a number, got the string '1'"),
+    ((True, 0, 0), r"obstacle center\[0\]: must be a number, got the boolean true"),
+    ((0, 10**400, 0), r"obstacle center\[1\]: must be finite .*401 digits"),
+    ((0, 0, 1e200), r"obstacle center\[2\]: 1e\+200 is beyond the largest length"),
+])
+def test_centres_are_numbers_within_the_representable_lengths(center, text):
+    with pytest.raises(DipolarNavError, match=text):
+        Sphere(center, 1.0)
+
+
+def test_k_phi_takes_one_or_three_positive_numbers():
+    f = field()
+    with pytest.raises(DipolarNavError, match=r"^k_phi: must be 1 or 3 positive numbers, got 2$"):
+        DipolarController(f, k_u=1.0, k_z=1.0, k_phi=[1, 2])
+    with pytest.raises(DipolarNavError, match=r"^k_phi\[1\]: must be a number, got the string"):
+        DipolarController(f, k_u=1.0, k_z=1.0, k_phi=[1, "2", 3])
+    with pytest.raises(DipolarNavError, match=r"^k_phi: must be 1 or 3 positive numbers, got "
+                                              r"the string"):
+        DipolarController(f, k_u=1.0, k_z=1.0, k_phi="888")
+    with pytest.raises(DipolarNavError, match=r"^k_u: must be a number, got the boolean true"):
+        DipolarController(f, k_u=True, k_z=1.0, k_phi=1.0)
+    assert DipolarController(f, k_u=1, k_z=1, k_phi=[2]).k_phi.tolist() == [2.0, 2.0, 2.0]
+    with pytest.raises(ScenarioError, match=r"^k_phi: must be 1 or 3 positive numbers, got 2$"):
+        PAPER.replace(k_phi=(1.0, 2.0))
+
+
+# -- 3. the wrong kind of object --------------------------------------------------------------
+@pytest.mark.parametrize("call, text", [
+    (lambda: dn.simulate(None), r"simulate\(\) takes a Scenario, got NoneType; for the "
+                                r"built-in one use dn.scenarios.paper\(\)"),
+    (lambda: dn.simulate("paper"), r"simulate\(\) takes a Scenario, got str"),
+    (lambda: dn.simulate_batch(None), r"simulate_batch\(\) takes a Scenario, got NoneType"),
+    (lambda: dn.simulate_batch("paper"), r"simulate_batch\(\) takes a Scenario, got str"),
+    (lambda: dn.worlds.random_start(0, None), r"random_start\(\) takes a World, got NoneType"),
+    (lambda: dn.worlds.random_start(0, PAPER.world, goal=(0, 0, 0)),
+     "goal must be a Pose, got tuple"),
+    (lambda: dn.worlds.random_scenario(0, "paper"),
+     r"random_scenario\(\) takes a Scenario as base, got str"),
+])
+def test_the_wrong_object_is_a_type_error_saying_what_was_expected(call, text):
+    with pytest.raises(TypeError, match=text):
+        call()
+
+
+# -- 4. documented limits, before anything is allocated ---------------------------------------
+def test_record_every_beyond_the_run_records_start_and_end():
+    traj = dn.simulate(PAPER, duration=2.0, record_every=10**30)
+    assert len(traj.t) == 2 and traj.t[-1] == pytest.approx(2.0)
+    batch = dn.simulate_batch([PAPER.replace(duration=2.0)], record_every=10**30)
+    assert len(batch[0].t) == 2
+
+
+@pytest.mark.parametrize("window", [1e20, 1e300])
+def test_a_stall_window_longer_than_the_run_never_closes(window):
+    short = PAPER.replace(duration=2.0)
+    off = dn.simulate(short.replace(stall_window=0.0))
+    huge = dn.simulate(short.replace(stall_window=window))
+    assert huge.status == off.status and np.array_equal(huge.states, off.states)
+
+
+@pytest.mark.parametrize("changes", [dict(duration=1e308), dict(duration=1e20),
+                                     dict(duration=1e12), dict(time_step=1e-300)])
+def test_too_many_steps_are_refused_by_the_scenario(changes):
+    with pytest.raises(ScenarioError, match=r"^duration: .* steps; a run takes at most "
+                                            + re.escape(f"{MAX_STEPS:.3g}")):
+        PAPER.replace(**changes)
+
+
+def test_a_recording_that_does_not_fit_says_how_much_it_would_take(monkeypatch):
+    allocated = []
+    monkeypatch.setattr(dn._simulate, "_Loop",
+                        lambda *a, **k: allocated.append(1) or pytest.fail("allocated"))
+    long = PAPER.replace(duration=1e8)  # 1e10 steps
+    with pytest.raises(ScenarioError) as info:
+        dn.simulate(long)
+    gb = (1e10 + 2) * BYTES_PER_SAMPLE / 1e9
+    assert f"({gb:.3g} GB)" in str(info.value) and "record every 101th step or more" in \
+        str(info.value) or "record every 100th step or more" in str(info.value)
+    assert str(info.value).startswith("record_every: recording every step of 1e+10 steps")
+    with pytest.raises(ScenarioError, match="^record_every: "):
+        dn.simulate(PAPER, duration=1e8)
+    with pytest.raises(ScenarioError, match=r"of 2 runs takes .* GB"):
+        dn.simulate_batch([long, long], record_every=1)
+    assert not allocated
+    # What fits runs (here only the check: the limit is on samples, not steps).
+    dn._limits.check_recording(long.n_steps, 10**3)
+    assert MAX_RECORDED_SAMPLES * BYTES_PER_SAMPLE < 2e10  # the documented ~12 GB
+
+
+@pytest.mark.parametrize("key, value, text", [
+    ("simulation.duration", 1e308, r"simulation.duration: 1e\+308 s"),
+    ("simulation.duration", 1e20, "a run takes at most"),
+    ("simulation.time_step", 1e-300, "simulation.duration: 250 s in steps of 1e-300 s"),
+    ("world.radius", 1e308, r"world.radius: 1e\+308 is beyond the largest length"),
+    ("world.radius", 10**400, "world.radius: must be finite .*401 digits"),
+    ("world.obstacles[0].radius", 10**400, r"world.obstacles\[0\].radius: must be finite"),
+    ("start.position", [10**400, 0, 0], r"start.position: must be finite"),
+    ("start.position", [1e200, 0, 0], r"start.position\[0\]: 1e\+200 is beyond"),
+    ("goal.position", [0, 0, -1e151], r"goal.position\[2\]: -1e\+151 is beyond"),
+    ("field.k", 1e-300, "field.k: must be between"),
+])
+def test_limits_in_a_scenario_file_are_one_line_exit_2(tmp_path, capsys, key, value, text):
+    from test_validation import PAPER as PAPER_DATA
+    from test_validation import edit, to_toml
+
+    path = tmp_path / "s.toml"
+    path.write_text(to_toml(edit({key: value}, base=PAPER_DATA)))
+    for command in (["validate", str(path)], ["run", str(path), "--out", str(tmp_path / "o"),
+                                              "--no-figures"]):
+        capsys.readouterr()
+        assert main(command) == 2
+        err = capsys.readouterr().err
+        assert "Traceback" not in err
+        lines = err.strip().splitlines()
+        assert len(lines) == 1, lines
+        assert re.search(text, lines[0]), lines[0]
+
+
+def test_the_cli_refuses_a_recording_that_does_not_fit(tmp_path, capsys):
+    assert main(["run", "paper", "--duration", "1e8", "--out", str(tmp_path), "--no-figures"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dipolarnav: error: record_every: recording "
+                                               "every step of 1e+10 steps") and "GB" in err[0]
+
+
+def test_lengths_at_the_limit_are_still_accepted():
+    world = World(MAX_LENGTH, [Sphere((MAX_LENGTH / 2, 0, 0), MAX_LENGTH / 10)])
+    assert world.validate(1.0) == []
