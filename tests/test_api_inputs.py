@@ -228,3 +228,33 @@ def test_the_cli_refuses_a_recording_that_does_not_fit(tmp_path, capsys):
 def test_lengths_at_the_limit_are_still_accepted():
     world = World(MAX_LENGTH, [Sphere((MAX_LENGTH / 2, 0, 0), MAX_LENGTH / 10)])
     assert world.validate(1.0) == []
+
+
+# -- 5. deeply nested TOML ----------------------------------------------------------------------
+DEEP = {
+    "arrays": "[field]\nk = " + "[" * 5000 + "]" * 5000 + "\n",
+    "tables": "[world]\nradius = 150.0\nx = " + "{a = " * 3000 + "1" + "}" * 3000 + "\n",
+    "arrays below the reader's limit": "[world]\nradius = 150.0\nx = " + "[" * 200 + "]" * 200
+                                       + "\n",
+    "dotted tables": "[" + ".".join(["a"] * 400) + "]\n",
+    "sweep": "name = 'deep'\nreplicates = 2\n[grid]\n\"field.k\" = " + "[" * 4000 + "]" * 4000,
+}
+
+
+@pytest.mark.parametrize("name", list(DEEP))
+@pytest.mark.parametrize("command", ["validate", "run", "sweep"])
+def test_deeply_nested_toml_is_one_line_exit_2(tmp_path, capsys, name, command):
+    path = tmp_path / "deep.toml"
+    path.write_text(DEEP[name])
+    args = {"validate": ["validate", str(path)],
+            "run": ["run", str(path), "--out", str(tmp_path / "o"), "--no-figures"],
+            "sweep": ["sweep", str(path), "--out", str(tmp_path / "s"), "--quiet"]}[command]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nested" in err[0] and str(path) in err[0], err
+
+
+def test_a_deeply_nested_set_value_is_one_line(capsys):
+    assert main(["validate", "paper", "--set", "field.k=" + "[" * 3000 + "]" * 3000]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--set field.k" in err[0] and "nested" in err[0], err

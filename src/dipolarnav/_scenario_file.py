@@ -25,7 +25,7 @@ from ._world import Pose, Sphere, World
 
 __all__ = [
     "FORMAT", "OBSTACLE_FORMAT", "apply_overrides", "data_to_toml", "json_schema", "key_paths",
-    "load_scenario", "parse_assignment", "parse_scenario", "parse_with_settings",
+    "load_scenario", "parse_assignment", "parse_scenario", "parse_toml", "parse_with_settings",
     "read_scenario_data", "scenario_to_data", "scenario_to_toml",
 ]
 
@@ -379,10 +379,43 @@ def read_scenario_data(path: str | Path) -> dict[str, Any]:
         raise ScenarioError(f"{path}: no such file") from None
     except (OSError, UnicodeDecodeError) as err:
         raise ScenarioError(f"{path}: cannot be read ({err})") from None
+    return parse_toml(text, source=str(path))
+
+
+#: Deepest nesting of tables and arrays a scenario or sweep file may have (a scenario needs
+#: four: world, obstacles, obstacles[i], center); deeper data is refused before anything
+#: recurses on it.
+MAX_TOML_DEPTH = 16
+
+
+def parse_toml(text: str, *, source: str) -> dict[str, Any]:
+    """``tomllib.loads(text)``, with every failure one :class:`ScenarioError` line.
+
+    Besides invalid TOML, that is data nested deeper than :data:`MAX_TOML_DEPTH` (or so deep
+    that the TOML reader itself runs out of recursion).
+    """
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
+        raise ScenarioError(f"{source}: not valid TOML: {err}") from None
+    except RecursionError:
+        raise ScenarioError(f"{source}: not valid TOML here: tables or arrays nested too deeply "
+                            f"(at most {MAX_TOML_DEPTH} levels)") from None
+    _check_depth(data, source)
+    return data
+
+
+def _check_depth(data: Any, source: str) -> None:
+    """Refuse nesting deeper than MAX_TOML_DEPTH, without recursing."""
+    level = [data]
+    for _ in range(MAX_TOML_DEPTH + 1):
+        level = [v for item in level
+                 for v in (item.values() if isinstance(item, dict) else item)
+                 if isinstance(v, dict | list)]
+        if not level:
+            return
+    raise ScenarioError(f"{source}: tables or arrays nested more than {MAX_TOML_DEPTH} levels "
+                        f"deep (a scenario needs 4)")
 
 
 def _string(text: str) -> str:
@@ -592,8 +625,10 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     check_key_path(path)
     value = value.strip()
     try:
-        parsed = tomllib.loads(f"v = {value}")["v"]
-    except tomllib.TOMLDecodeError:
+        parsed = parse_toml(f"v = {value}", source=f"--set {path}")["v"]
+    except ScenarioError as err:
+        if "nested" in str(err):
+            raise
         parsed = value
     return path, parsed
 

@@ -24,7 +24,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,6 +41,7 @@ from ._scenario_file import (
     check_key_path,
     load_scenario,
     parse_scenario,
+    parse_toml,
     scenario_to_data,
 )
 
@@ -297,10 +297,7 @@ class SweepDesign:
         ScenarioError
             One line per problem, each naming the key (``grid."field.k": ...``).
         """
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as err:
-            raise ScenarioError(f"{source}: not valid TOML: {err}") from None
+        data = parse_toml(text, source=source)
         return cls(data, text=text, source=source,
                    base_dir=Path(base_dir) if base_dir is not None else None, base=base)
 

@@ -16,12 +16,13 @@ from pathlib import Path
 
 from . import __version__, scenarios
 from ._critical import DEFAULT_K_GRID, critical_points, find_k
-from ._errors import DipolarNavError
+from ._errors import DipolarNavError, ScenarioError
 from ._run_folder import load_run
 from ._scenario import FIELD_KINDS, Scenario
 from ._scenario_file import (
     json_schema_text,
     load_scenario,
+    parse_toml,
     parse_with_settings,
     read_scenario_data,
     scenario_to_data,
@@ -336,16 +337,14 @@ def _count(n: int, noun: str) -> str:
 def _is_sweep_file(spec: str) -> bool:
     """A file whose top-level keys are a sweep's (``replicates``, ``[grid]`` ...), not a
     scenario's: ``validate`` checks it as a sweep."""
-    import tomllib
-
     from ._sweep_design import SWEEP_KEYS
 
     path = Path(spec)
     if spec in scenarios.NAMES or not path.is_file():
         return False
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        data = parse_toml(path.read_text(encoding="utf-8"), source=spec)
+    except (OSError, UnicodeDecodeError, ScenarioError):
         return False  # the scenario reader reports it
     sweep_only = set(SWEEP_KEYS) - {"name", "description"}
     return bool(sweep_only & set(data)) and not {"world", "start"} & set(data)
