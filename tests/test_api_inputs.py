@@ -258,3 +258,26 @@ def test_a_deeply_nested_set_value_is_one_line(capsys):
     assert main(["validate", "paper", "--set", "field.k=" + "[" * 3000 + "]" * 3000]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--set field.k" in err[0] and "nested" in err[0], err
+
+
+# -- 7. field figures that would be empty ---------------------------------------------------------
+@pytest.mark.parametrize("args, text", [
+    (["--resolution", "2"], "--resolution 2: must be an integer of at least 3"),
+    (["--extent", "500", "600", "500", "600"], "--extent 500 600 500 600: [500, 600] x [500, 600]"
+                                              " (x, y) has no point in free space on the plane z=0"),
+    (["--plane", "z=100", "--extent", "-200", "-120", "-10", "10"], "has no point in free space"),
+])
+def test_field_refuses_an_empty_picture(tmp_path, capsys, args, text):
+    out = tmp_path / "f.png"
+    assert main(["field", "paper", "--out", str(out), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and text in err[0], err
+    assert not out.exists()
+
+
+def test_field_slice_refuses_an_extent_without_free_space():
+    from dipolarnav._field_figure import field_slice
+
+    with pytest.raises(DipolarNavError, match="^extent: .* has no point in free space"):
+        field_slice(PAPER, "z=23", resolution=5, extent=(-33.5, -32.5, 90.5, 91.5))  # obstacle 0
+    assert field_slice(PAPER, "z=0", resolution=5, extent=(140, 160, -5, 5)).free.any()

@@ -221,13 +221,14 @@ def field_slice(source: Scenario | DipolarField, plane: Plane | str | tuple[str,
     field = _field_of(source)
     world = field.world
     if isinstance(resolution, bool) or not isinstance(resolution, int | np.integer) or resolution < 3:
-        raise DipolarNavError(f"resolution must be an integer of at least 3, got {resolution!r}")
+        raise DipolarNavError(f"resolution: must be an integer of at least 3 (grid points along "
+                              f"each axis), got {resolution!r}")
     if extent is None:
         half = math.sqrt(world.radius**2 - plane.offset**2) * 1.03
         extent = (-half, half, -half, half)
     ext = np.asarray(extent, dtype=float)
     if ext.shape != (4,) or not np.all(np.isfinite(ext)) or ext[0] >= ext[1] or ext[2] >= ext[3]:
-        raise DipolarNavError(f"extent must be 4 finite numbers a_min < a_max, b_min < b_max, "
+        raise DipolarNavError(f"extent: must be 4 finite numbers a_min < a_max, b_min < b_max, "
                               f"got {extent!r}")
     a = np.linspace(ext[0], ext[1], resolution)
     b = np.linspace(ext[2], ext[3], resolution)
@@ -238,6 +239,13 @@ def field_slice(source: Scenario | DipolarField, plane: Plane | str | tuple[str,
     points[..., ib] = b[:, None]
     flat = points.reshape(-1, 3)
     free = np.all(world.distances(flat, field.vehicle_radius) > 0, axis=1)
+    if not free.any():  # the picture would be empty
+        ia_name, ib_name = plane.in_plane
+        section = math.sqrt(max(world.radius**2 - plane.offset**2, 0.0))
+        raise DipolarNavError(
+            f"extent: [{ext[0]:g}, {ext[1]:g}] x [{ext[2]:g}, {ext[3]:g}] ({ia_name}, {ib_name}) "
+            f"has no point in free space on the plane {plane}: the workspace meets it in the "
+            f"disk of radius {section:.6g} about the origin")
     value = np.full(flat.shape[0], np.nan)
     direction = np.full((flat.shape[0], 2), np.nan)
     slope = np.full(flat.shape[0], np.nan)

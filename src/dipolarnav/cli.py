@@ -545,8 +545,16 @@ def _field(args: argparse.Namespace) -> int:
     out = args.out
     if out is None:
         out = Path("dipolarnav-out") / _folder_name(scenario.name) / f"field-{plane.axis}{plane.offset:g}.png"
-    fig = field_figure(scenario, plane, resolution=max(args.resolution, 3), levels=args.levels,
-                       extent=args.extent)
+    try:
+        fig = field_figure(scenario, plane, resolution=args.resolution, levels=args.levels,
+                           extent=args.extent)
+    except DipolarNavError as err:  # name the option that gave the value
+        key, _, rest = str(err).partition(": ")
+        given = {"resolution": f"{args.resolution}",
+                 "extent": " ".join(f"{v:g}" for v in args.extent or ())}
+        if key not in given:
+            raise
+        raise DipolarNavError(f"--{key} {given[key]}: {rest}") from None
     ext = out.suffix.lower().lstrip(".")
     if ext not in fig.canvas.get_supported_filetypes():
         known = ", ".join(f".{e}" for e in sorted(fig.canvas.get_supported_filetypes()))
