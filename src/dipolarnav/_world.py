@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from fractions import Fraction
 
 import numpy as np
 
@@ -244,30 +245,78 @@ class World:
         """
         problems = []
         c, rad = self.centers, self.radii
-        inner = self.radius - vehicle_radius
+        vehicle = float(vehicle_radius)
+        room = 2 * vehicle
+        inner = self.radius - vehicle
         if inner <= 0:
             problems.append(
                 f"{prefix}radius: the workspace (radius {self.radius:g}) has no room for a "
                 f"vehicle of radius {vehicle_radius:g}"
             )
+        # Each comparison is made in floating point where the rounding error cannot change
+        # its outcome, and else exactly (the inputs are floats: fractions.Fraction holds
+        # them exactly), so that large coordinates cannot hide an overlap.
+        norms = np.linalg.norm(c, axis=1)
+        wall_gaps = self.radius - norms - rad
+        wall_bounds = _ROUNDING * (self.radius + norms + rad + room)
         for i in range(len(rad)):
-            wall_gap = self.radius - np.linalg.norm(c[i]) - rad[i]
-            if wall_gap <= 2 * vehicle_radius:
+            wall_gap = wall_gaps[i]
+            if not _exceeds(wall_gap - room, wall_bounds[i],
+                            lambda i=i: _inside_exactly(c[i], rad[i], self.radius, vehicle)):
                 problems.append(
                     f"{prefix}obstacles[{i}]: the obstacle (center {c[i].tolist()}, radius "
                     f"{rad[i]:g}) does not lie inside the workspace of radius {self.radius:g} "
                     f"(gap {wall_gap:.6g} to the boundary, the vehicle needs more than "
-                    f"{2 * vehicle_radius:g})"
+                    f"{room:g})"
                 )
-            # One vectorised pass per obstacle (1000 obstacles validate in ~10 ms).
-            gaps = np.linalg.norm(c[i + 1:] - c[i], axis=1) - rad[i] - rad[i + 1:]
-            for j in np.flatnonzero(gaps <= 2 * vehicle_radius) + i + 1:
+            # One vectorised pass per obstacle (1000 obstacles validate in ~0.05 s).
+            dist = np.linalg.norm(c[i + 1:] - c[i], axis=1)
+            gaps = dist - rad[i] - rad[i + 1:]
+            bounds = _ROUNDING * (dist + rad[i] + rad[i + 1:] + room)
+            close = np.abs(gaps - room) <= bounds
+            bad = gaps - room <= 0
+            for j in np.flatnonzero(close | bad) + i + 1:
                 gap = gaps[j - i - 1]
+                if close[j - i - 1]:
+                    exact = _pair_margin_exactly(c[i], rad[i], c[j], rad[j], vehicle)
+                    if exact > 0:
+                        continue
+                    # gap - room = (d^2 - S^2) / (d + S): the numerator exact, so the gap
+                    # is right to a few digits even where the float difference cancels.
+                    gap = room + float(exact) / (dist[j - i - 1] + rad[i] + rad[j] + room)
                 problems.append(
                     f"{prefix}obstacles[{j}]: overlaps {prefix}obstacles[{i}] (gap {gap:.6g} "
-                    f"between surfaces, the vehicle needs more than {2 * vehicle_radius:g})"
+                    f"between surfaces, the vehicle needs more than {room:g})"
                 )
         return problems
+
+
+#: Bound on the relative rounding error of a float gap |c_i - c_j| - r_i - r_j - 2r (a few
+#: ulps, with a wide margin): outcomes within it are decided exactly.
+_ROUNDING = 16 * float(np.finfo(float).eps)
+
+
+def _exceeds(margin: float, bound: float, exact) -> bool:
+    """``margin > 0``, from the float value where its error ``bound`` cannot matter."""
+    if margin > bound:
+        return True
+    if margin < -bound:
+        return False
+    return exact()
+
+
+def _pair_margin_exactly(ci, ri, cj, rj, vehicle) -> Fraction:
+    """``|c_i - c_j|^2 - (r_i + r_j + 2r)^2``, exactly: positive when the vehicle passes."""
+    d2 = sum((Fraction(a) - Fraction(b)) ** 2 for a, b in zip(ci.tolist(), cj.tolist(),
+                                                               strict=True))
+    reach = Fraction(ri) + Fraction(rj) + 2 * Fraction(vehicle)
+    return d2 - reach * reach
+
+
+def _inside_exactly(ci, ri, radius, vehicle) -> bool:
+    """``R - |c_i| - r_i > 2r``, exactly."""
+    room = Fraction(radius) - Fraction(ri) - 2 * Fraction(vehicle)
+    return room > 0 and sum(Fraction(a) ** 2 for a in ci.tolist()) < room * room
 
 
 def _where(world: World, i: int) -> str:
