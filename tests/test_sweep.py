@@ -172,7 +172,9 @@ BAD_DESIGNS = [
     ('name = "x"\n[random_start]\nclearance = "far"', "random_start.clearance: must be a finite number"),
     ('name = "x"\n[random_world]\n[grid]\n"world.radius" = [100.0]', 'grid."world.radius": the world '
                                                                       'is random'),
-    ('name = "x"\n[grid]\n"field.k" = [4, -1]', "run 1 (point 1, replicate 0): field.k: "),
+    ('name = "x"\n[grid]\n"field.k" = [4, -1]', 'grid."field.k"[1]: must be positive, got -1'),
+    ('name = "x"\n[random]\n"field.k" = {uniform = [-2.0, -1.0]}',
+     "run 0 (point 0, replicate 0): field.k: "),
     ('name = "x"\n[random_world]\nn_obstacles = 5\nobstacle_radius = [60.0, 70.0]',
      "random_world.n_obstacles: could not place"),
     ('name = "x"\nset = 3', "set: must be a table"),
@@ -494,7 +496,8 @@ def test_validate_checks_sweep_files_too(tmp_path, capsys):
     bad = write(tmp_path, 'name = "x"\nreplicates = 2\n[grid]\n"field.k" = [4, -1]')
     assert cli.main(["validate", str(bad)]) == 2
     err = capsys.readouterr().err
-    assert "run 1 (point 1, replicate 0): field.k: must be positive" in err
+    assert err.strip().splitlines() == [f'dipolarnav: error: {bad}: grid."field.k"[1]: must be '
+                                        f'positive, got -1']
     assert "Traceback" not in err
     assert cli.main(["validate", str(good), "--set", "field.k=2"]) == 2
     assert "--set applies to scenario files" in capsys.readouterr().err

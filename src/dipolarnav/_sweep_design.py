@@ -21,9 +21,10 @@ Numbering (shared with the summary, see the project's sweep contract):
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
 import math
+import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,6 +33,7 @@ import numpy as np
 
 from . import scenarios, worlds
 from ._errors import ScenarioError
+from ._progress import ProgressBar
 from ._scenario import Scenario
 from ._scenario_file import (
     FORMAT,
@@ -72,6 +74,12 @@ _WORLD_KEYWORDS = {"workspace_radius": "float", "n_obstacles": "int", "obstacle_
 _START_KEYWORDS = {"clearance": "float", "min_goal_distance": "float", "bank": "range",
                    "elevation": "range", "azimuth": "range"}
 _GENERATORS = {"random_world": _WORLD_KEYWORDS, "random_start": _START_KEYWORDS}
+# Keys whose own rule involves another key's value (time_step within the duration, the
+# number of steps they make).
+_RELATED = {"simulation.time_step": "simulation.duration",
+            "simulation.duration": "simulation.time_step"}
+#: check_runs shows a progress bar (on a terminal) for sweeps of more runs than this.
+_PROGRESS_RUNS = 10_000
 #: check_runs keeps the scenarios it builds for sweeps of up to this many runs.
 _CACHED_RUNS = 20_000
 _MAX_REPORTED = 10  # failing runs listed before "... and n more"
@@ -261,11 +269,10 @@ class SweepDesign:
             base = self._load_base(base_dir)
         self.base = base
         self._base_data = scenario_to_data(base)
+        self._check_values(source)
         self.parameters: list[str] = [*self.grid, *self.random]
         self._kinds = {p: self._column_kind(p) for p in self.parameters}
-        self.points: list[dict[str, Any]] = [
-            dict(zip(self.grid, combo, strict=True))
-            for combo in itertools.product(*self.grid.values())]
+        self.points = GridPoints(self.grid)
         self.n_points = len(self.points)
         self.n_runs = self.replicates * self.n_points
         self.n_chunks = -(-self.n_runs // self.chunk_size)
@@ -355,6 +362,45 @@ class SweepDesign:
         except ScenarioError as err:
             problems += [f"{table}.{p}" for p in err.problems]
         return out
+
+    def _check_values(self, source: str) -> None:
+        """Each value of [set] and [grid] checked once, on its own, by the rules of its key:
+        a bad grid value is one line naming ``grid."KEY"[i]``, not one line per run."""
+        problems: list[str] = []
+        fixed = [(p, v) for p, v in self.set.items() if not p.startswith(tuple(_GENERATORS))]
+        options = {table: dict(getattr(self, table) or {}) for table in _GENERATORS}
+        for p, v in self.set.items():
+            if p.startswith(tuple(_GENERATORS)):
+                table, _, key = p.partition(".")
+                options[table][key] = v
+        swept = {*self.grid, *self.random}
+        entries = [(f'set."{p}"', p, v) for p, v in self.set.items()]
+        entries += [(f'grid."{p}"[{i}]', p, v) for p, values in self.grid.items()
+                    for i, v in enumerate(values)]
+        for where, path, value in entries:
+            table, _, key = path.partition(".")
+            try:
+                if table in _GENERATORS:
+                    if getattr(self, table) is None:
+                        continue  # reported by _path_ok
+                    check = (worlds._world_options if table == "random_world"
+                             else worlds._start_options)
+                    check(**(options[table] | {key: value}))
+                else:
+                    others = [(p, v) for p, v in fixed if p != path]
+                    parse_scenario(apply_overrides(self._base_data, [*others, (path, value)]),
+                                   source="")
+            except ScenarioError as err:
+                for problem in err.problems:
+                    named, _, rest = problem.removeprefix(": ").partition(": ")
+                    if table in _GENERATORS and named == key:
+                        problems.append(f"{where}: {rest}")
+                    elif named in _RELATED and _RELATED[named] in swept:
+                        continue  # bad only with the partner's value, which the sweep varies
+                    elif named == path or named.startswith((f"{path}[", f"{path}.")):
+                        problems.append(f"{where}{named[len(path):]}: {rest}")
+        if problems:
+            raise ScenarioError([f"{source}: {p}" for p in problems])
 
     def _path_ok(self, path: str, where: str, seen: dict[str, str], problems: list[str]) -> bool:
         table, _, key = path.partition(".")
@@ -567,9 +613,20 @@ class SweepDesign:
         except ScenarioError as err:
             raise ScenarioError([f"{where}: {p}" for p in err.problems]) from None
 
-    def check_runs(self, runs=None) -> None:
+    @property
+    def replicates_differ(self) -> bool:
+        """Whether the replicates of a design point have different scenarios (a random world,
+        start or [random] value); if not, they differ only by name and seed."""
+        return bool(self.random) or self.random_world is not None or self.random_start is not None
+
+    def check_runs(self, runs=None, *, progress: bool | None = None) -> None:
         """Build every run's scenario (or those of ``runs``), so that a bad value fails before
         any simulation.
+
+        When the replicates of a point do not differ (:attr:`replicates_differ` is false),
+        one replicate of each point is built: the others are the same scenario under another
+        name. Otherwise every run is built, with a progress bar on stderr for more than
+        10 000 runs (``progress``: ``None`` on a terminal, or ``True``/``False``).
 
         Raises
         ------
@@ -578,17 +635,28 @@ class SweepDesign:
         """
         problems: list[str] = []
         failed = 0
-        runs = range(self.n_runs) if runs is None else runs
+        if runs is None:
+            runs = range(self.n_runs if self.replicates_differ else self.n_points)
         keep = len(runs) <= _CACHED_RUNS
-        for run in runs:
-            try:
-                scenario = self.scenario_for(run)
-                if keep:
-                    self._built[int(run)] = scenario
-            except ScenarioError as err:
-                failed += 1
-                if failed <= _MAX_REPORTED:
-                    problems += err.problems
+        show = (len(runs) > _PROGRESS_RUNS and sys.stderr.isatty()) if progress is None \
+            else bool(progress)
+        bar = (ProgressBar(len(runs), f"sweep {self.name}: building the scenarios of "
+                                      f"{len(runs)} runs", unit="runs") if show else None)
+        try:
+            for n, run in enumerate(runs):
+                try:
+                    scenario = self.scenario_for(run)
+                    if keep:
+                        self._built[int(run)] = scenario
+                except ScenarioError as err:
+                    failed += 1
+                    if failed <= _MAX_REPORTED:
+                        problems += err.problems
+                if bar is not None and n % 256 == 0:
+                    bar.update(n)
+        finally:
+            if bar is not None:
+                bar.close(len(runs))
         if failed > _MAX_REPORTED:
             problems.append(f"{self.source}: ... and {failed - _MAX_REPORTED} more runs that "
                             f"cannot be built")
@@ -605,6 +673,32 @@ class SweepDesign:
         if kind == "string":
             return str(value)
         return toml_value(value)
+
+
+class GridPoints(Sequence):
+    """The design points of a grid, in ``itertools.product`` order (the last key varies
+    fastest), computed from their index: a grid of many keys is never materialised."""
+
+    def __init__(self, grid: dict[str, list]):
+        self._keys = list(grid)
+        self._values = [list(v) for v in grid.values()]
+        self._len = math.prod(len(v) for v in self._values)
+
+    def __len__(self) -> int:
+        return self._len
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(self._len))]
+        if index < 0:
+            index += self._len
+        if not 0 <= index < self._len:
+            raise IndexError(index)
+        point = {}
+        for key, values in zip(reversed(self._keys), reversed(self._values), strict=True):
+            index, i = divmod(index, len(values))
+            point[key] = values[i]
+        return {key: point[key] for key in self._keys}
 
 
 def _read(path: Path) -> str:

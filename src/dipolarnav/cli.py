@@ -359,9 +359,11 @@ def _validate_sweep(spec: str, settings: list[str]) -> None:
     design = SweepDesign.from_file(spec)
     t = time.perf_counter()
     design.check_runs()
+    built = ("every run's scenario" if design.replicates_differ
+             else "each point's scenario (its replicates are the same scenario)")
     print(f"{spec}: valid sweep (name {design.name!r}, {_count(design.n_runs, 'run')}: "
           f"{_count(design.n_points, 'point')} x {_count(design.replicates, 'replicate')}; "
-          f"every run's scenario built in {time.perf_counter() - t:.2f} s)")
+          f"{built} built in {time.perf_counter() - t:.2f} s)")
 
 
 def _validate(args: argparse.Namespace) -> int:
