@@ -281,3 +281,60 @@ def test_field_slice_refuses_an_extent_without_free_space():
     with pytest.raises(DipolarNavError, match="^extent: .* has no point in free space"):
         field_slice(PAPER, "z=23", resolution=5, extent=(-33.5, -32.5, 90.5, 91.5))  # obstacle 0
     assert field_slice(PAPER, "z=0", resolution=5, extent=(140, 160, -5, 5)).free.any()
+
+
+# -- 9. a field that is numerically flat at the start ---------------------------------------------
+@pytest.mark.parametrize("k, what", [(0.01, "|grad V| = 0"), (1000.0, "|grad V| = 0"),
+                                     (20.0, "V = 1.0 to the last bit")])
+def test_a_flat_field_at_the_start_is_named_with_the_representable_k(k, what):
+    message = PAPER.replace(k=k).flat_field_warning()
+    assert message.startswith(f"field.k = {k:g}: the field is numerically flat at "
+                              f"[-9.0, 90.0, 30.0] (") and what in message
+    assert message.endswith("k from 0.056 to 7.9 is representable there")
+
+
+def test_the_representable_range_is_not_flat_and_its_outside_is():
+    from dipolarnav._field import flat_field_problem, representable_k
+
+    f = PAPER.field()
+    lo, hi = representable_k(f, PAPER.start.position)
+    assert lo < PAPER.k < hi
+    for k in (lo, hi):
+        assert PAPER.replace(k=k).flat_field_warning() is None
+    for k in (lo / 1.2, hi * 1.2):
+        assert PAPER.replace(k=k).flat_field_warning() is not None
+    assert flat_field_problem(f, PAPER.goal.position) is None  # V = 0 at the goal is right
+    assert PAPER.flat_field_warning() is None
+
+
+def test_simulate_warns_at_the_start_of_a_flat_run():
+    with pytest.warns(dn.FlatFieldWarning, match=r"field.k = 1000: the field is numerically "
+                                                 r"flat"):
+        dn.simulate(PAPER.replace(k=1000.0, duration=0.5))
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", dn.FlatFieldWarning)
+        dn.simulate(PAPER.replace(duration=0.5))
+
+
+def test_validate_and_run_print_the_warning_in_one_line(tmp_path, capsys):
+    assert main(["validate", "paper", "--set", "field.k=1000"]) == 0
+    captured = capsys.readouterr()
+    assert "paper: valid" in captured.out and "recording every step takes 3.1 MB" in captured.out
+    assert captured.err.strip().splitlines() == [
+        f"dipolarnav: warning: paper: {PAPER.replace(k=1000.0).flat_field_warning()}"]
+    main(["run", "paper", "--set", "field.k=0.01", "--duration", "1", "--out", str(tmp_path),
+          "--no-figures", "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[0] == f"dipolarnav: warning: {PAPER.replace(k=0.01).flat_field_warning()}"
+    assert main(["validate", "paper"]) == 0 and capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("option, value", [("--duration", "1e20"), ("--duration", "1e308"),
+                                           ("--time-step", "1e-300")])
+def test_run_options_beyond_the_step_limit_are_one_line(tmp_path, capsys, option, value):
+    assert main(["run", "paper", option, value, "--out", str(tmp_path), "--no-figures"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dipolarnav: error: duration: ") \
+        and "a run takes at most" in err[0], err

@@ -16,7 +16,7 @@ from . import kinematics, scenarios, worlds
 from ._batch import BatchResult, simulate_batch
 from ._controller import DipolarController
 from ._critical import CriticalPoint, CriticalPointSearch, KSearch, critical_points, find_k
-from ._errors import DipolarNavError, FreeSpaceError, ScenarioError
+from ._errors import DipolarNavError, FlatFieldWarning, FreeSpaceError, ScenarioError
 from ._field import ClassicField, DipolarField
 from ._run_folder import load_run
 from ._scenario import Scenario
@@ -39,6 +39,7 @@ __all__ = [
     "DipolarController",
     "DipolarField",
     "DipolarNavError",
+    "FlatFieldWarning",
     "FreeSpaceError",
     "KSearch",
     "Pose",

@@ -6,7 +6,7 @@ about "bad input" can catch ``ValueError``.
 
 from __future__ import annotations
 
-__all__ = ["DipolarNavError", "FreeSpaceError", "ScenarioError"]
+__all__ = ["DipolarNavError", "FlatFieldWarning", "FreeSpaceError", "ScenarioError"]
 
 
 class DipolarNavError(ValueError):
@@ -32,3 +32,8 @@ class ScenarioError(DipolarNavError):
             problems = [problems]
         self.problems: list[str] = list(problems)
         super().__init__("\n".join(self.problems))
+
+
+class FlatFieldWarning(UserWarning):
+    """The field is numerically flat where the run starts (see
+    :meth:`dipolarnav.Scenario.flat_field_warning`): the run would not mean what it says."""

@@ -15,7 +15,7 @@ from ._limits import check_exponent, check_length, check_number
 from ._world import Pose, World, _where
 from .kinematics import heading
 
-__all__ = ["ClassicField", "DipolarField"]
+__all__ = ["ClassicField", "DipolarField", "flat_field_problem", "representable_k"]
 
 
 class DipolarField:
@@ -132,7 +132,8 @@ class DipolarField:
             f"(radius {self.vehicle_radius:g}) {_where(self.world, col)}"
         )
 
-    def _terms(self, p: np.ndarray) -> dict[str, np.ndarray]:
+    def _k_free_terms(self, p: np.ndarray) -> dict[str, np.ndarray]:
+        """The pieces of the field that do not depend on ``k``."""
         d = p - self._goal_position
         gamma = np.einsum("...i,...i->...", d, d)
         xn = d @ self._normal
@@ -146,16 +147,21 @@ class DipolarField:
         with np.errstate(divide="ignore"):
             log_gamma = np.log(gamma)
         log_B = np.log(H) + np.sum(np.log(g), axis=-1) + np.log(b0)
-        log_gk = self.k * log_gamma
-        log_D = np.logaddexp(log_gk, log_B)
         # S = grad(B) / B, one pass over the obstacles.
         S = (2 * self._dipole * xn / H)[..., None] * self._normal
         S = S + np.einsum("...ij,...i->...j", 2 * dc, 1 / g) - (2 / b0)[..., None] * p
         return dict(d=d, gamma=gamma, xn=xn, H=H, dc=dc, g=g, b0=b0, S=S,
-                    log_gamma=log_gamma, log_D=log_D, log_ratio=log_B - log_gk,
-                    rho=np.exp(log_B - log_D),  # B / D
-                    q=np.exp(log_gk - log_D),  # gamma^k / D
-                    Da=np.exp(-log_D / self.k))  # D^(-1/k)
+                    log_gamma=log_gamma, log_B=log_B)
+
+    def _terms(self, p: np.ndarray, k: float | np.ndarray | None = None) -> dict[str, np.ndarray]:
+        t = self._k_free_terms(p)
+        k = self.k if k is None else k
+        log_gk = k * t["log_gamma"]
+        log_D = np.logaddexp(log_gk, t["log_B"])
+        return t | dict(log_D=log_D, log_ratio=t["log_B"] - log_gk,
+                        rho=np.exp(t["log_B"] - log_D),  # B / D
+                        q=np.exp(log_gk - log_D),  # gamma^k / D
+                        Da=np.exp(-log_D / k))  # D^(-1/k)
 
     # -- public -----------------------------------------------------------------------
     def value(self, p: ArrayLike) -> np.ndarray:
@@ -307,3 +313,88 @@ class ClassicField(DipolarField):
         return (f"ClassicField(world=World(radius={self.world.radius:g}, "
                 f"{len(self.world.obstacles)} obstacles), goal={self.goal!r}, "
                 f"vehicle_radius={self.vehicle_radius:g}, k={self.k:g})")
+
+
+def _value_and_slope(field: DipolarField, point: np.ndarray, k: np.ndarray):
+    """V and |grad V| at one point for many exponents ``k`` at once (the same formulas as
+    :meth:`DipolarField.value` and :meth:`DipolarField.gradient`)."""
+    with np.errstate(over="ignore", under="ignore"):
+        t = field._terms(point, np.asarray(k, dtype=float)[:, None])
+        value = np.exp(-np.logaddexp(0.0, t["log_ratio"]) / k[:, None])[:, 0]
+        scale = (t["Da"] * t["rho"])[:, 0]
+        direction = 2 * t["d"] - (t["gamma"] / k)[:, None] * t["S"]
+        slope = scale * np.linalg.norm(direction, axis=-1)
+    return value, slope
+
+
+def _flat(value: np.ndarray, slope: np.ndarray, length: float) -> np.ndarray:
+    """Where V cannot resolve the way to the goal: V rounds to 0 or 1, |grad V| is zero or
+    subnormal, or V changes by less than its own resolution over the whole distance."""
+    tiny = np.finfo(float).tiny
+    return ((value <= 0) | (value >= 1) | ~(slope >= tiny)
+            | (slope * length < np.spacing(np.maximum(value, tiny))))
+
+
+def representable_k(field: DipolarField, point: ArrayLike) -> tuple[float, float] | None:
+    """The range of ``k`` (within the documented limits) for which the field is not
+    numerically flat at ``point`` (see :func:`flat_field_problem`), or ``None`` if none is.
+
+    Sampled on a grid of 40 values per decade, so its ends are good to about 6%.
+    """
+    from ._limits import K_MAX, K_MIN
+
+    p = field._points(point)
+    ks = np.logspace(np.log10(K_MIN), np.log10(K_MAX), 40 * 12 + 1)
+    value, slope = _value_and_slope(field, p, ks)
+    ok = ~_flat(value, slope, float(np.linalg.norm(p - field._goal_position)))
+    if not ok.any():
+        return None
+    return float(ks[ok][0]), float(ks[ok][-1])
+
+
+def flat_field_problem(field: DipolarField, point: ArrayLike, *, name: str = "k") -> str | None:
+    """Why the field is numerically flat at ``point`` in double precision, or ``None``.
+
+    Flat means: :math:`V` rounds to 0 or to 1 there, or :math:`|\nabla V|` underflows, or
+    :math:`V` changes by less than its own resolution over the whole distance to the goal.
+    Then the law has no direction to follow (the vehicle flies straight on), or the
+    Lyapunov check cannot see :math:`V` change. The message says which ``k`` would be
+    representable there (:func:`representable_k`).
+
+    Parameters
+    ----------
+    field : DipolarField
+    point : array_like, shape (3,)
+        A point in free space (the start of a run).
+    name : str
+        What to call ``k`` in the message (``"field.k"`` for a scenario file).
+
+    Returns
+    -------
+    str or None
+    """
+    p = field._points(point)
+    length = float(np.linalg.norm(p - field._goal_position))
+    if length == 0:
+        return None  # at the goal V = 0 exactly, as it should be
+    k = np.array([field.k])
+    value, slope = _value_and_slope(field, p, k)
+    if not _flat(value, slope, length)[0]:
+        return None
+    v, g = float(value[0]), float(slope[0])
+    if not g >= np.finfo(float).tiny:
+        what = (f"|grad V| = {g:.3g} in double precision, so the law has no direction to "
+                f"follow and the vehicle flies straight on")
+    elif v >= 1:  # the law still follows grad V; only what is measured on V is blind
+        what = ("V = 1.0 to the last bit, so the Lyapunov check cannot see V change until it "
+                "falls below 1 - 1.1e-16; the law still follows grad V")
+    elif v <= 0:
+        what = "V = 0.0 as at the goal, so the Lyapunov check cannot see V change"
+    else:
+        what = (f"|grad V| = {g:.3g} changes V = {v:.17g} by less than its resolution over the "
+                f"{length:.3g} to the goal")
+    span = representable_k(field, p)
+    fix = (f"k from {span[0]:.2g} to {span[1]:.2g} is representable there" if span is not None
+           else "no k is: rescale the world (lengths nearer 1 to 1000)")
+    return (f"{name} = {field.k:g}: the field is numerically flat at {p.tolist()} "
+            f"({what}); {fix}")

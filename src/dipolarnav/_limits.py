@@ -25,7 +25,7 @@ from ._errors import DipolarNavError
 __all__ = [
     "BYTES_PER_SAMPLE", "K_MAX", "K_MIN", "MAX_LENGTH", "MAX_RECORDED_SAMPLES", "MAX_STEPS",
     "MIN_RADIUS", "check_exponent", "check_gains", "check_length", "check_number",
-    "check_recording", "check_steps", "describe",
+    "check_recording", "check_steps", "describe", "recorded_samples", "recording_bytes",
 ]
 
 #: Largest coordinate or radius. The field squares distances (and multiplies the squares of
@@ -145,6 +145,11 @@ def recorded_samples(n_steps: int, record_every: int | None) -> int:
     if record_every is None:
         return 2
     return n_steps // min(record_every, n_steps + 1) + 2
+
+
+def recording_bytes(n_steps: int, record_every: int | None, *, runs: int = 1) -> int:
+    """Bytes the recorded samples of ``runs`` runs of ``n_steps`` take."""
+    return recorded_samples(n_steps, record_every) * runs * BYTES_PER_SAMPLE
 
 
 def check_recording(n_steps: int, record_every: int | None, *, runs: int = 1) -> int:

@@ -9,7 +9,7 @@ import numpy as np
 
 from ._controller import DipolarController
 from ._errors import DipolarNavError, ScenarioError
-from ._field import ClassicField, DipolarField
+from ._field import ClassicField, DipolarField, flat_field_problem
 from ._limits import check_exponent, check_gains, check_length, check_number, check_steps
 from ._world import Pose, World
 
@@ -168,6 +168,30 @@ class Scenario:
     def controller(self) -> DipolarController:
         """The scenario's :class:`DipolarController`."""
         return DipolarController(self.field(), k_u=self.k_u, k_z=self.k_z, k_phi=self.k_phi)
+
+    def flat_field_warning(self) -> str | None:
+        """Why the field is numerically flat at the start, or ``None`` if it is not.
+
+        Flat: in double precision :math:`V` rounds to 0 or to 1 at the start, or
+        :math:`|\nabla V|` underflows there, or :math:`V` changes by less than its own
+        resolution over the whole way to the goal. Then the law has no direction to follow
+        (the vehicle flies straight on), or the Lyapunov check cannot see :math:`V` change.
+        The message names ``field.k`` and the range of ``k`` that is representable at the
+        start. ``dipolarnav validate`` prints it as a warning, and :func:`simulate` warns
+        with it (:class:`~dipolarnav.FlatFieldWarning`).
+
+        Examples
+        --------
+        >>> import dipolarnav as dn
+        >>> dn.scenarios.paper().flat_field_warning() is None
+        True
+        >>> flat = dn.scenarios.paper().replace(k=1000).flat_field_warning()
+        >>> flat.partition(" at ")[0]
+        'field.k = 1000: the field is numerically flat'
+        >>> flat.rpartition("; ")[2]
+        'k from 0.056 to 7.9 is representable there'
+        """
+        return flat_field_problem(self.field(), self.start.position, name="field.k")
 
     def replace(self, **changes) -> Scenario:
         """A copy with some fields changed (validated again)."""

@@ -5,12 +5,13 @@ from __future__ import annotations
 import math
 import sys
 import time
+import warnings
 
 import numpy as np
 
 from . import _kernel
 from ._controller import wrap
-from ._errors import DipolarNavError, ScenarioError
+from ._errors import DipolarNavError, FlatFieldWarning, ScenarioError
 from ._limits import check_recording
 from ._progress import ProgressBar
 from ._scenario import Scenario
@@ -114,6 +115,11 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     Trajectory
         Samples, status and metrics.
 
+    Warns
+    -----
+    FlatFieldWarning
+        If the field is numerically flat at the start (:meth:`Scenario.flat_field_warning`).
+
     Raises
     ------
     TypeError
@@ -136,6 +142,9 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
         check_recording(scenario.n_steps, record_every)
     except DipolarNavError as err:
         raise ScenarioError(str(err)) from None
+    flat = scenario.flat_field_warning()
+    if flat is not None:
+        warnings.warn(flat, FlatFieldWarning, stacklevel=2)
     loop = _Loop(scenario, record_every, locate_switches, refine=refine_steps)
     show = _show_progress(progress, loop.n_steps)
     bar = ProgressBar(loop.n_steps, f"simulating {scenario.name}") if show else None

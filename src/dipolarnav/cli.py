@@ -12,11 +12,13 @@ import os
 import re
 import sys
 import time
+import warnings
 from pathlib import Path
 
 from . import __version__, scenarios
 from ._critical import DEFAULT_K_GRID, critical_points, find_k
-from ._errors import DipolarNavError, ScenarioError
+from ._errors import DipolarNavError, FlatFieldWarning, ScenarioError
+from ._limits import recording_bytes
 from ._run_folder import load_run
 from ._scenario import FIELD_KINDS, Scenario
 from ._scenario_file import (
@@ -385,8 +387,16 @@ def _validate(args: argparse.Namespace) -> int:
         if s.field_kind == "dipolar":
             field += f", eps = {s.eps:g}"
         print(f"{spec}: valid (name {s.name!r}, {n} obstacle{'s' if n != 1 else ''}, {field}, "
-              f"{s.n_steps} steps of {s.time_step:g} s)")
+              f"{s.n_steps} steps of {s.time_step:g} s; recording every step takes "
+              f"{_megabytes(recording_bytes(s.n_steps, 1))})")
+        flat = s.flat_field_warning()
+        if flat is not None:
+            print(f"dipolarnav: warning: {spec}: {flat}", file=sys.stderr)
     return EXIT_OK if ok else EXIT_BAD_INPUT
+
+
+def _megabytes(n: int) -> str:
+    return f"{n / 1e9:.3g} GB" if n >= 1e9 else f"{n / 1e6:.3g} MB"
 
 
 def _schema(args: argparse.Namespace) -> int:
@@ -649,8 +659,23 @@ def _folder_name(name: str) -> str:
     return safe or "scenario"
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    if issubclass(category, FlatFieldWarning):
+        print(f"dipolarnav: warning: {message}", file=sys.stderr)
+    else:
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``dipolarnav`` command; returns the exit code."""
+    # The library's warnings (a flat field at the start) as one line each, like the errors.
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", FlatFieldWarning)
+        warnings.showwarning = _show_warning
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
