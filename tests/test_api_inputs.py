@@ -4,6 +4,7 @@ before anything is allocated (and through the CLI with the same lines)."""
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 import dipolarnav as dn
-from dipolarnav import DipolarController, DipolarField, DipolarNavError, ScenarioError, Sphere, World
+from dipolarnav import DipolarController, DipolarField, DipolarNavError, Pose, ScenarioError, Sphere, World
 from dipolarnav._limits import BYTES_PER_SAMPLE, K_MAX, K_MIN, MAX_LENGTH, MAX_RECORDED_SAMPLES, MAX_STEPS
 from dipolarnav._scenario_file import parse_scenario, scenario_to_data
 from dipolarnav.cli import main
@@ -338,3 +339,66 @@ def test_run_options_beyond_the_step_limit_are_one_line(tmp_path, capsys, option
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("dipolarnav: error: duration: ") \
         and "a run takes at most" in err[0], err
+
+
+# -- every public entry: our error or nothing ---------------------------------------------------
+BAD_VALUES = [None, "x", "4", True, [], [1, 2], {}, math.nan, math.inf, -1, 0, 10**400, 1e308,
+              1e-320, [1, "a", 3], [True, 0, 0], object(), [[[1]]], ["1", "2", "3"], b"ab",
+              np.array([1.0, np.nan, 0.0])]
+
+
+def _entries():
+    f = PAPER.field()
+    c = PAPER.controller()
+    w = PAPER.world
+    short = PAPER.replace(duration=0.2)
+    entries = {
+        "DipolarField.value": f.value, "DipolarField.gradient": f.gradient,
+        "DipolarField.hessian": f.hessian, "DipolarController.command": c.command,
+        "Pose(position)": Pose, "Pose(attitude)": lambda b: Pose((0, 0, 0), b),
+        "Pose.from_state": Pose.from_state, "Sphere(center)": lambda b: Sphere(b, 1),
+        "Sphere(radius)": lambda b: Sphere((0, 0, 0), b), "World(radius)": World,
+        "World(obstacles)": lambda b: World(100, b),
+        "World.clearance(p)": lambda b: w.clearance(b, 1.0),
+        "World.clearance(vehicle_radius)": lambda b: w.clearance((0, 0, 0), b),
+        "World.check_free": lambda b: w.check_free(b, 1.0), "World.validate": w.validate,
+        "World.distances(p)": lambda b: w.distances(b, 1.0),
+        "World.distances(vehicle_radius)": lambda b: w.distances((0, 0, 0), b),
+        "DipolarField(k)": lambda b: DipolarField(w, PAPER.goal, vehicle_radius=1, k=b, eps=.1),
+        "DipolarField(eps)": lambda b: DipolarField(w, PAPER.goal, vehicle_radius=1, k=4, eps=b),
+        "DipolarField(world)": lambda b: DipolarField(b, PAPER.goal, vehicle_radius=1, k=4, eps=1),
+        "DipolarController(k_u)": lambda b: DipolarController(f, k_u=b, k_z=1, k_phi=1),
+        "DipolarController(k_phi)": lambda b: DipolarController(f, k_u=1, k_z=1, k_phi=b),
+        "simulate": dn.simulate, "simulate(duration)": lambda b: dn.simulate(short, duration=b),
+        "simulate(record_every)": lambda b: dn.simulate(short, record_every=b),
+        "simulate_batch(starts)": lambda b: dn.simulate_batch(short, starts=b),
+        "random_world(seed)": dn.worlds.random_world,
+        "random_world(workspace_radius)": lambda b: dn.worlds.random_world(0, workspace_radius=b),
+        "random_world(obstacle_radius)": lambda b: dn.worlds.random_world(0, obstacle_radius=b),
+        "random_start(world)": lambda b: dn.worlds.random_start(0, b),
+        "random_start(clearance)": lambda b: dn.worlds.random_start(0, w, clearance=b),
+        "random_scenario(base)": lambda b: dn.worlds.random_scenario(0, b),
+        "load_scenario": dn.load_scenario, "scenario_to_toml": dn.scenario_to_toml,
+    }
+    for key in ("world", "start", "goal", "vehicle_radius", "field_kind", "k", "eps", "k_phi",
+                "duration", "time_step", "heading_tolerance", "stall_window", "name"):
+        entries[f"Scenario({key})"] = functools.partial(_replace, key)
+    return entries
+
+
+def _replace(key, value):
+    return PAPER.replace(**{key: value})
+
+
+@pytest.mark.parametrize("name", list(_entries()))
+def test_bad_values_raise_our_errors_only(name):
+    call = _entries()[name]
+    for value in BAD_VALUES:
+        try:
+            call(value)
+        except DipolarNavError:
+            pass
+        except TypeError as err:  # ours say what was expected
+            assert re.search(r"must be|takes", str(err)), (name, value, err)
+        except FileNotFoundError:
+            pass

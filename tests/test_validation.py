@@ -109,9 +109,9 @@ def test_paper_example_is_valid_and_the_cli_says_so(capsys):
     assert err == ""
     assert out.splitlines() == [
         f"{PAPER_TOML}: valid (name 'paper', 3 obstacles, dipolar field k = 4, eps = 0.1, "
-        "25000 steps of 0.01 s)",
+        "25000 steps of 0.01 s; recording every step takes 3.1 MB)",
         "paper: valid (name 'paper', 3 obstacles, dipolar field k = 4, eps = 0.1, "
-        "25000 steps of 0.01 s)"]
+        "25000 steps of 0.01 s; recording every step takes 3.1 MB)"]
 
 
 @pytest.mark.parametrize(("data", "key"), [

@@ -240,7 +240,7 @@ def _runs(base: list[Scenario], starts, single: bool) -> list[Scenario]:
         return base
     try:
         arr = np.asarray(starts, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ScenarioError("starts: must be an array of numbers of shape (n, 6)") from None
     if arr.ndim != 2 or arr.shape[1] != 6:
         raise ScenarioError(f"starts: must have shape (n, 6), got {arr.shape}")

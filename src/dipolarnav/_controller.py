@@ -9,7 +9,7 @@ from numpy.typing import ArrayLike
 
 from ._errors import DipolarNavError
 from ._field import DipolarField
-from ._limits import check_gains, check_number
+from ._limits import as_points, check_gains, check_number
 from .kinematics import heading
 
 __all__ = ["DipolarController", "atan2", "sgn", "wrap"]
@@ -116,9 +116,7 @@ class DipolarController:
         return self._evaluate(state)[0]
 
     def _evaluate(self, state: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        s = np.asarray(state, dtype=float)
-        if s.shape[-1:] != (6,) or s.ndim > 2:
-            raise DipolarNavError(f"state must have shape (6,) or (N, 6), got {s.shape}")
+        s = as_points(state, "state", 6)
         finite = np.isfinite(s)
         if not finite.all():  # a NaN attitude would give a NaN command without a word
             rows = np.atleast_2d(finite)

@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._errors import DipolarNavError, FreeSpaceError
-from ._limits import check_exponent, check_length, check_number
+from ._limits import as_points, check_exponent, check_length, check_number
 from ._world import Pose, World, _where
 from .kinematics import heading
 
@@ -110,9 +110,7 @@ class DipolarField:
 
     # -- pieces -----------------------------------------------------------------------
     def _points(self, p: ArrayLike) -> np.ndarray:
-        p = np.asarray(p, dtype=float)
-        if p.shape[-1:] != (3,) or p.ndim > 2:
-            raise DipolarNavError(f"p must have shape (3,) or (N, 3), got {p.shape}")
+        p = as_points(p, "p")
         if not np.all(np.isfinite(p)):
             raise DipolarNavError(f"p must be finite, got {p.tolist()}")
         return p

@@ -23,6 +23,7 @@ import numpy as np
 from ._errors import DipolarNavError
 
 __all__ = [
+    "as_points",
     "BYTES_PER_SAMPLE", "K_MAX", "K_MIN", "MAX_LENGTH", "MAX_RECORDED_SAMPLES", "MAX_STEPS",
     "MIN_RADIUS", "check_exponent", "check_gains", "check_length", "check_number",
     "check_recording", "check_steps", "describe", "recorded_samples", "recording_bytes",
@@ -64,6 +65,25 @@ def _is_number(value: Any) -> bool:
             and not isinstance(value, bool | np.bool_))
 
 
+def as_points(value: Any, name: str, width: int = 3) -> np.ndarray:
+    """``value`` as a float array of shape ``(width,)`` or ``(N, width)`` (not checked for
+    finiteness: the callers say what a non-finite entry means for them).
+
+    Raises
+    ------
+    DipolarNavError
+        For anything that is not numbers of that shape (strings, tables, huge integers).
+    """
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise DipolarNavError(f"{name}: must be numbers of shape ({width},) or (N, {width}), got "
+                              f"{describe(value)}") from None
+    if arr.shape[-1:] != (width,) or arr.ndim > 2:
+        raise DipolarNavError(f"{name} must have shape ({width},) or (N, {width}), got {arr.shape}")
+    return arr
+
+
 def check_number(value: Any, name: str, *, bound: str = "positive") -> float:
     """``value`` as a float: a real number (not a string, not a boolean), finite, and
     ``bound`` (``"positive"``, ``"non-negative"`` or ``""``).
@@ -97,7 +117,7 @@ def check_length(value: Any, name: str, *, bound: str = "positive") -> float:
     if abs(x) > MAX_LENGTH:
         raise DipolarNavError(f"{name}: {x:.6g} is beyond the largest length the field "
                               f"represents ({MAX_LENGTH:g}; its squares must stay finite)")
-    if 0 < x < MIN_RADIUS and bound:
+    if 0 < x < MIN_RADIUS and bound == "positive":
         raise DipolarNavError(f"{name}: {x:.6g} is below the smallest radius the field "
                               f"represents ({MIN_RADIUS:g}; its square must stay a normal "
                               f"number)")

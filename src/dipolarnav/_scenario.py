@@ -117,7 +117,7 @@ class Scenario:
             _check(problems, key, getattr(self, key), rules.get(key, _non_negative))
         if self.heading_tolerance is not None:
             _check(problems, "heading_tolerance", self.heading_tolerance, check_number)
-        if self.field_kind not in FIELD_KINDS:
+        if not isinstance(self.field_kind, str) or self.field_kind not in FIELD_KINDS:
             problems.append(f"field_kind: must be one of {', '.join(map(repr, FIELD_KINDS))}, "
                             f"got {self.field_kind!r}")
         if not isinstance(self.name, str) or not self.name:

@@ -360,6 +360,10 @@ def load_scenario(path: str | Path) -> Scenario:
         If the file cannot be read, is not valid TOML, or describes an invalid scenario
         (one line per problem, each naming the key path).
     """
+    if not isinstance(path, str | Path):
+        raise TypeError(f"load_scenario() takes the path of a TOML file, got "
+                        f"{type(path).__name__}; for the built-in scenario use "
+                        f"dn.scenarios.paper()")
     return parse_scenario(read_scenario_data(path), source=str(path))
 
 
@@ -462,6 +466,8 @@ def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
 
 def scenario_to_toml(scenario: Scenario) -> str:
     """The scenario as a TOML document that :func:`load_scenario` reads back exactly."""
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario_to_toml() takes a Scenario, got {type(scenario).__name__}")
     return data_to_toml(scenario_to_data(scenario))
 
 

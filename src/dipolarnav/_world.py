@@ -10,7 +10,7 @@ from fractions import Fraction
 import numpy as np
 
 from ._errors import DipolarNavError, FreeSpaceError
-from ._limits import check_length, check_number, describe
+from ._limits import as_points, check_length, check_number, describe
 
 __all__ = ["Sphere", "World", "Pose", "Clearance"]
 
@@ -128,7 +128,11 @@ class World:
 
     def __init__(self, radius: float, obstacles: Iterable[Sphere] = ()):
         object.__setattr__(self, "radius", check_length(radius, "workspace radius"))
-        obs = tuple(obstacles)
+        try:
+            obs = tuple(obstacles)
+        except TypeError:
+            raise TypeError(f"obstacles must be an iterable of Sphere, got "
+                            f"{type(obstacles).__name__}") from None
         for i, o in enumerate(obs):
             if not isinstance(o, Sphere):
                 raise TypeError(f"obstacle {i} must be a Sphere, got {type(o).__name__}")
@@ -169,7 +173,8 @@ class World:
         ndarray, shape (m + 1,) or (N, m + 1)
             Columns ``0..m-1`` are the obstacles, the last column is the boundary.
         """
-        p = np.asarray(p, dtype=float)
+        p = as_points(p, "p")
+        vehicle_radius = check_length(vehicle_radius, "vehicle_radius", bound="non-negative")
         d_obs = (
             np.linalg.norm(p[..., None, :] - self.centers, axis=-1) - self.radii - vehicle_radius
         )
@@ -245,7 +250,7 @@ class World:
         """
         problems = []
         c, rad = self.centers, self.radii
-        vehicle = float(vehicle_radius)
+        vehicle = check_length(vehicle_radius, "vehicle_radius", bound="non-negative")
         room = 2 * vehicle
         inner = self.radius - vehicle
         if inner <= 0:

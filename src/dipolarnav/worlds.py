@@ -47,7 +47,7 @@ def _rng(seed: int, stream: int) -> np.random.Generator:
 def _range(name: str, value: Sequence[float], *, positive: bool = True) -> tuple[float, float]:
     try:
         lo, hi = (float(v) for v in value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ScenarioError(f"{name}: must be two numbers [low, high], got {value!r}") from None
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi or (positive and lo <= 0):
         kind = "positive " if positive else ""
@@ -57,7 +57,14 @@ def _range(name: str, value: Sequence[float], *, positive: bool = True) -> tuple
 
 
 def _is_number(v) -> bool:
-    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
+    """A real number of finite size (an integer of 400 digits is not one)."""
+    if not isinstance(v, int | float | np.integer | np.floating) or isinstance(v, bool):
+        return False
+    try:
+        float(v)
+    except OverflowError:
+        return False
+    return True
 
 
 def _non_negative(name: str, v) -> None:
