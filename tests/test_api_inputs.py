@@ -177,8 +177,8 @@ def test_a_recording_that_does_not_fit_says_how_much_it_would_take(monkeypatch):
     with pytest.raises(ScenarioError) as info:
         dn.simulate(long)
     gb = (1e10 + 2) * BYTES_PER_SAMPLE / 1e9
-    assert f"({gb:.3g} GB)" in str(info.value) and "record every 101th step or more" in \
-        str(info.value) or "record every 100th step or more" in str(info.value)
+    assert f"({gb:.3g} GB)" in str(info.value)
+    assert "use record_every 101 or more (--record-every in the CLI)" in str(info.value)
     assert str(info.value).startswith("record_every: recording every step of 1e+10 steps")
     with pytest.raises(ScenarioError, match="^record_every: "):
         dn.simulate(PAPER, duration=1e8)
@@ -402,3 +402,30 @@ def test_bad_values_raise_our_errors_only(name):
             assert re.search(r"must be|takes", str(err)), (name, value, err)
         except FileNotFoundError:
             pass
+
+
+def test_a_long_duration_is_valid_but_its_recording_is_refused_by_run(tmp_path, capsys):
+    from test_validation import PAPER as PAPER_DATA
+    from test_validation import edit, to_toml
+
+    path = tmp_path / "long.toml"
+    path.write_text(to_toml(edit({"simulation.duration": 1e8}, base=PAPER_DATA)))
+    assert main(["validate", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "10000000000 steps of 0.01 s; recording every step takes 1.24 TB" in out
+    assert main(["run", str(path), "--out", str(tmp_path / "o"), "--no-figures"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "GB" in err[0], err
+    assert "record_every 101 or more (--record-every in the CLI)" in err[0]
+    dn._limits.check_recording(10**10, 101)  # what it suggests fits
+
+
+def test_a_huge_stall_window_in_a_file_runs(tmp_path, capsys):
+    from test_validation import PAPER as PAPER_DATA
+    from test_validation import edit, to_toml
+
+    path = tmp_path / "stall.toml"
+    path.write_text(to_toml(edit({"simulation.stall_window": 1e300,
+                                  "simulation.duration": 1.0}, base=PAPER_DATA)))
+    assert main(["run", str(path), "--out", str(tmp_path / "o"), "--no-figures", "--quiet"]) == 1
+    assert "Traceback" not in capsys.readouterr().err

@@ -185,11 +185,12 @@ def check_recording(n_steps: int, record_every: int | None, *, runs: int = 1) ->
     if samples > MAX_RECORDED_SAMPLES:
         every = record_every or 1
         fit = math.ceil(n_steps * runs / max(MAX_RECORDED_SAMPLES - 2 * runs, 1))
-        what = "every step" if every == 1 else f"every {every}th step"
+        what = "every step" if every == 1 else f"every {every} steps"
         runs_text = f" of {runs} runs" if runs > 1 else ""
         raise DipolarNavError(
             f"record_every: recording {what} of {n_steps:.3g} steps{runs_text} takes "
             f"{samples:.3g} samples ({samples * BYTES_PER_SAMPLE / 1e9:.3g} GB); a run records "
             f"at most {MAX_RECORDED_SAMPLES:.3g} ({MAX_RECORDED_SAMPLES * BYTES_PER_SAMPLE / 1e9:.3g}"
-            f" GB): record every {fit}th step or more, or shorten the duration")
+            f" GB): use record_every {fit} or more (--record-every in the CLI), or shorten the "
+            f"duration")
     return samples * BYTES_PER_SAMPLE

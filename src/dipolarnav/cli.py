@@ -396,7 +396,10 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def _megabytes(n: int) -> str:
-    return f"{n / 1e9:.3g} GB" if n >= 1e9 else f"{n / 1e6:.3g} MB"
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{n / 1e3:.3g} kB"
 
 
 def _schema(args: argparse.Namespace) -> int:
