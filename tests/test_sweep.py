@@ -217,7 +217,11 @@ def test_a_run_that_cannot_be_built_is_named_before_any_work(tmp_path):
     assert message.startswith(f"s.toml: run {run} (point 0, replicate {run}): start")
     with pytest.raises(dn.ScenarioError) as err:
         run_sweep(design, tmp_path / "out", progress=False)
-    assert str(err.value).splitlines()[0] == message.splitlines()[0]
+    # One line for the runs alike (the others' ids listed), with the first one's message.
+    where, _, text = message.splitlines()[0].partition("): ")
+    first = str(err.value).splitlines()[0]
+    others = ", ".join(str(r) for r, _ in bad[1:])
+    assert first == f"{where}) and run{'s' if len(bad) > 2 else ''} {others} like it: {text}"
     assert not (tmp_path / "out").exists()
 
 

@@ -92,3 +92,24 @@ def test_grid_points_are_computed_from_their_index():
         for key in ("field.k", "field.eps", "controller.k_u", "controller.k_z",
                     "simulation.position_tolerance")))
     assert design.n_points == 40**5
+
+
+def test_a_problem_every_run_shares_is_one_line_with_a_count():
+    design = SweepDesign.from_text('name = "x"\nreplicates = 4\n[random_world]\n'
+                                   'n_obstacles = 5\nobstacle_radius = [60.0, 70.0]\n')
+    with pytest.raises(ScenarioError) as info:
+        design.check_runs()
+    assert info.value.problems == [
+        "sweep: run 0 (point 0, replicate 0) and 3 more runs like it (every run): random_world."
+        + info.value.problems[0].partition(": random_world.")[2]]
+    assert "could not place obstacle" in info.value.problems[0]
+
+
+def test_huge_integers_in_a_design_are_one_line():
+    big = 10**400
+    assert problems(f'name = "x"\n[grid]\n"field.k" = [{big}]\n') == [
+        's.toml: grid."field.k"[0]: must be a finite number, got an integer of 401 digits']
+    assert problems(f'name = "x"\n[random_world]\n[random]\n"random_world.n_obstacles" = '
+                    f'{{integers = [0, {big}]}}\n')[0].startswith(
+        's.toml: random."random_world.n_obstacles".integers: must be two integers [low, high] '
+        'with low <= high (both included), got [0, an integer of 401 digits]')

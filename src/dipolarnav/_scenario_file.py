@@ -175,7 +175,7 @@ def _describe(v: Any) -> str:
         return f"an array of {len(v)}"
     if isinstance(v, dict):
         return "a table"
-    return repr(v)
+    return describe(v)
 
 
 def _key_text(key: str) -> str:

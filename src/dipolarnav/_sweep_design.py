@@ -21,8 +21,10 @@ Numbering (shared with the summary, see the project's sweep contract):
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import math
+import re
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -89,6 +91,16 @@ def _is_int(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
+def _finite(v: Any) -> bool:
+    """A finite real number (an integer of 400 digits is not: no float holds it)."""
+    if not _is_number(v):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
 def _key_kind(path: str) -> str:
     """``float``, ``int``, ``string``, ``vector``, ``number_or_vector``, ``range`` or ``table``."""
     table, _, key = path.partition(".")
@@ -106,16 +118,17 @@ def _key_kind(path: str) -> str:
 
 def _value_problem(kind: str, v: Any) -> str | None:
     """Why ``v`` cannot be a value of that kind (``None`` if it can)."""
-    finite = _is_number(v) and math.isfinite(v)
+    finite = _finite(v)
     if kind == "float":
         return None if finite else f"must be a finite number, got {_describe(v)}"
     if kind == "int":
-        return None if _is_int(v) and v >= 0 else f"must be a non-negative integer, got {_describe(v)}"
+        return None if _is_int(v) and 0 <= v < 2**62 else \
+            f"must be a non-negative integer, got {_describe(v)}"
     if kind == "string":
         return None if isinstance(v, str) else f"must be a string, got {_describe(v)}"
     if kind in ("vector", "range"):
         n = 3 if kind == "vector" else 2
-        ok = isinstance(v, list) and len(v) == n and all(_is_number(x) and math.isfinite(x) for x in v)
+        ok = isinstance(v, list) and len(v) == n and all(_finite(x) for x in v)
         return None if ok else f"must be an array of {n} finite numbers, got {_describe(v)}"
     if kind == "number_or_vector":
         if finite:
@@ -461,15 +474,17 @@ class SweepDesign:
             return None
         two = isinstance(args, list) and len(args) == 2
         if dist == "integers":
-            if not two or not all(_is_int(v) for v in args) or args[0] > args[1]:
+            if (not two or not all(_is_int(v) and abs(v) < 2**62 for v in args)
+                    or args[0] > args[1]):
+                got = (f"[{', '.join(_describe(v) for v in args)}]" if two else _describe(args))
                 problems.append(f"{where}: must be two integers [low, high] with low <= high "
-                                f"(both included), got {toml_value(args) if two else _describe(args)}")
+                                f"(both included), got {got}")
                 return None
             if kind == "int" and args[0] < 0:
                 problems.append(f"{where}: must be non-negative, got {toml_value(args)}")
                 return None
             return dist, [int(v) for v in args]
-        if not two or not all(_is_number(v) and math.isfinite(v) for v in args) or args[0] > args[1]:
+        if not two or not all(_finite(v) for v in args) or args[0] > args[1]:
             problems.append(f"{where}: must be two finite numbers [low, high] with low <= high, got "
                             f"{toml_value(args) if isinstance(args, list) else _describe(args)}")
             return None
@@ -633,7 +648,9 @@ class SweepDesign:
         ScenarioError
             Naming every run that cannot be built (the first few lines, then a count).
         """
-        problems: list[str] = []
+        # Problems by their text without the run: one that every failing run shares (a
+        # generator that cannot place its obstacles, say) is one line with a count.
+        by_text: dict[str, list[tuple[str, str]]] = {}
         failed = 0
         if runs is None:
             runs = range(self.n_runs if self.replicates_differ else self.n_points)
@@ -650,18 +667,36 @@ class SweepDesign:
                         self._built[int(run)] = scenario
                 except ScenarioError as err:
                     failed += 1
-                    if failed <= _MAX_REPORTED:
-                        problems += err.problems
+                    for problem in err.problems:
+                        where, _, text = problem.partition("): ")
+                        # Alike: the same but for its numbers ("obstacle 3 of 5", "2 of 5").
+                        alike = re.sub(r"[-+]?\d[\d.e+-]*", "#", text)
+                        by_text.setdefault(alike, []).append((where + ")", text))
                 if bar is not None and n % 256 == 0:
                     bar.update(n)
         finally:
             if bar is not None:
                 bar.close(len(runs))
-        if failed > _MAX_REPORTED:
-            problems.append(f"{self.source}: ... and {failed - _MAX_REPORTED} more runs that "
-                            f"cannot be built")
-        if problems:
-            raise ScenarioError(problems)
+        if not failed:
+            return
+        problems: list[str] = []
+        for found in itertools.islice(by_text.values(), _MAX_REPORTED):
+            where, text = found[0]
+            others = [re.search(r"run (\d+) \(", w).group(1) for w, _ in found[1:]]
+            if not others:
+                more = ""
+            elif len(found) == len(runs):
+                more = f" and {len(others)} more runs like it (every run)"
+            elif len(others) <= _MAX_REPORTED:
+                more = f" and run{'s' if len(others) > 1 else ''} {', '.join(others)} like it"
+            else:
+                more = (f" and {len(others)} more runs like it ({', '.join(others[:5])}, ..., "
+                        f"{others[-1]})")
+            problems.append(f"{where}{more}: {text}")
+        if len(by_text) > _MAX_REPORTED:
+            problems.append(f"{self.source}: ... and {len(by_text) - _MAX_REPORTED} more "
+                            f"problems; {failed} of {len(runs)} runs cannot be built")
+        raise ScenarioError(problems)
 
     def column_value(self, parameter: str, value: Any) -> Any:
         """A parameter value as stored in the results table (vectors as TOML text)."""
