@@ -380,9 +380,12 @@ def flat_field_problem(field: DipolarField, point: ArrayLike, *, name: str = "k"
     if not _flat(value, slope, length)[0]:
         return None
     v, g = float(value[0]), float(slope[0])
-    if not g >= np.finfo(float).tiny:
-        what = (f"|grad V| = {g:.3g} in double precision, so the law has no direction to "
-                f"follow and the vehicle flies straight on")
+    if g == 0:
+        what = ("|grad V| = 0 in double precision, so the law has no direction to follow and "
+                "the vehicle flies straight on")
+    elif not g >= np.finfo(float).tiny:
+        what = (f"|grad V| = {g:.3g} is subnormal in double precision: the law's speed term "
+                f"k_z |grad V|^2 is 0 and its direction is imprecise")
     elif v >= 1:  # the law still follows grad V; only what is measured on V is blind
         what = ("V = 1.0 to the last bit, so the Lyapunov check cannot see V change until it "
                 "falls below 1 - 1.1e-16; the law still follows grad V")
