@@ -12,8 +12,9 @@ suite checks correctness, this script reports speed.
 
 Baselines:
 
-- the C yardstick ``../shared/bench/limit.c`` (plain C, ``-O3 -march=native``), when a C
-  compiler and the file are present: the same closed loop (SPEC's gains, fixed-step RK4);
+- the C yardstick ``benchmarks/c/limit.c`` (plain C, compiled here with ``gcc -O3
+  -march=native``; without a C compiler its rows say that they need one): the same closed
+  loop (the reconstruction's check gains, fixed-step RK4);
 - the plain NumPy closed loop (``dipolarnav._reference``), the test oracle;
 - SciPy's ``solve_ivp`` (RK45, ``rtol = 1e-6``) on the paper's run, with the NumPy law and
   with the compiled law as its right-hand side;
@@ -44,7 +45,7 @@ from dipolarnav._simulate import _pack
 from dipolarnav.kinematics import state_derivative
 
 ROOT = Path(__file__).resolve().parents[1]
-YARDSTICK = ROOT.parent / "shared" / "bench" / "limit.c"
+YARDSTICK = ROOT / "benchmarks" / "c" / "limit.c"
 
 
 def median_time(fn, repeats: int) -> float:
@@ -57,7 +58,8 @@ def median_time(fn, repeats: int) -> float:
 
 
 def spec_loop(n_obstacles: int = 3):
-    """The C yardstick's closed loop: the paper's world and start with SPEC's check gains."""
+    """The C yardstick's closed loop: the paper's world and start with the check gains
+    (``k_u = 2e-3``, ``k_phi = 2``) of docs/mathematics.md."""
     paper = dn.scenarios.paper()
     obstacles = list(paper.world.obstacles[:n_obstacles])
     if n_obstacles > 3:  # as limit.c adds them: radius 2 on a circle of radius 120
@@ -90,12 +92,16 @@ def per_step(scenario, steps: int, repeats: int, locate: bool) -> tuple[float, n
     return t / steps, traj.states[-1]
 
 
-def yardstick(steps: int, repeats: int, m: int = 3) -> tuple[float, np.ndarray] | None:
+def yardstick(steps: int, repeats: int, m: int = 3) -> tuple[float, np.ndarray] | str:
+    """ns per step and end state of the C yardstick, or why it could not be measured."""
     cc = shutil.which("gcc") or shutil.which("cc")
-    if cc is None or not YARDSTICK.exists():
-        return None
-    exe = Path(tempfile.gettempdir()) / "dipolarnav-limit"
-    subprocess.run([cc, "-O3", "-march=native", "-o", str(exe), str(YARDSTICK), "-lm"], check=True)
+    if cc is None:
+        return "needs a C compiler (gcc or cc on PATH)"
+    exe = Path(tempfile.mkdtemp(prefix="dipolarnav-bench-")) / "limit"
+    build = subprocess.run([cc, "-O3", "-march=native", "-o", str(exe), str(YARDSTICK), "-lm"],
+                           capture_output=True, text=True)
+    if build.returncode != 0:
+        return f"{Path(cc).name} could not build {YARDSTICK.name}: {build.stderr.strip()[:200]}"
     runs = []
     for _ in range(repeats):
         out = subprocess.run([str(exe), str(steps), "0.01", str(m)], check=True,
@@ -288,8 +294,10 @@ def main() -> None:
                  f"{located / plain:.2f}x plain"))
     rows.append(("compiled, paper gains, located", f"{paper_located * 1e9:.0f} ns/step", ""))
     c = yardstick(steps, repeats)
-    if c is None:
-        log("  no C compiler or no ../shared/bench/limit.c: yardstick skipped")
+    if isinstance(c, str):
+        log(f"  C yardstick not measured: {c}")
+        results["per_step"]["c_yardstick_not_measured"] = c
+        rows.append(("C yardstick (benchmarks/c/limit.c)", "not measured", c))
     else:
         c_step, c_end = c
         results["per_step"]["c_yardstick"] = c_step

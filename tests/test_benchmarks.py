@@ -2,7 +2,7 @@
 
 Speeds are reported by ``benchmarks/bench.py``, never asserted (machines are noisy). What is
 checked: every section runs and reports finite positive times, and the compiled closed loop
-ends where the C yardstick ends (when the yardstick and a C compiler are present).
+ends where the C yardstick (``benchmarks/c/limit.c``) ends, when a C compiler is present.
 """
 
 from __future__ import annotations
@@ -50,7 +50,14 @@ def test_compiled_loop_ends_where_the_c_yardstick_does(smoke):
     results, table = smoke
     per_step = results["per_step"]
     if "c_yardstick" not in per_step:
-        pytest.skip("no C compiler or no ../shared/bench/limit.c (the yardstick lives in the "
-                    "development workspace, beside the repository)")
+        assert "C yardstick (benchmarks/c/limit.c)" in table and "not measured" in table
+        pytest.skip(f"C yardstick not measured: {per_step['c_yardstick_not_measured']}")
     assert "C yardstick" in table
     assert per_step["end_state_difference_vs_c"] < 2e-6  # limit.c prints 6 decimals
+
+
+def test_the_c_yardstick_is_the_repositorys_own_file():
+    source = ROOT / "benchmarks" / "c" / "limit.c"
+    assert "ns_per_rk4_step" in source.read_text()
+    bench = (ROOT / "benchmarks" / "bench.py").read_text()
+    assert 'YARDSTICK = ROOT / "benchmarks" / "c" / "limit.c"' in bench and "../shared" not in bench

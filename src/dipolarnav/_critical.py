@@ -347,7 +347,7 @@ def default_iterations(k: float) -> int:
     return max(100, int(math.ceil(25 * k)))
 
 
-def critical_points(field: DipolarField, *, starts: int = 1000, seed: int = 0,
+def critical_points(field: DipolarField | Scenario, *, starts: int = 1000, seed: int = 0,
                     max_iterations: int | None = None, progress: bool | None = None
                     ) -> CriticalPointSearch:
     r"""Search free space for the critical points of :math:`V` and classify them.
@@ -363,7 +363,8 @@ def critical_points(field: DipolarField, *, starts: int = 1000, seed: int = 0,
 
     Parameters
     ----------
-    field : DipolarField
+    field : DipolarField or Scenario
+        The field searched, or a scenario whose field (:meth:`Scenario.field`) is searched.
     starts : int
         Number of random starts (positive); the structured ones come on top.
     seed : int
@@ -399,8 +400,10 @@ def critical_points(field: DipolarField, *, starts: int = 1000, seed: int = 0,
     >>> dn.critical_points(larger_k, starts=200, seed=1).goal_is_only_minimum
     True
     """
+    if isinstance(field, Scenario):
+        field = field.field()
     if not isinstance(field, DipolarField):
-        raise TypeError(f"field must be a DipolarField, got {type(field).__name__}")
+        raise TypeError(f"field must be a DipolarField or a Scenario, got {type(field).__name__}")
     starts = _count(starts, "starts", minimum=1)
     seed = _count(seed, "seed", minimum=0)
     if max_iterations is None:

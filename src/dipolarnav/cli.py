@@ -40,9 +40,14 @@ Dipolar navigation of a 3D nonholonomic (aircraft-like) vehicle: the dipolar nav
 function and discontinuous feedback law of Roussos, Dimarogonas & Kyriakopoulos (ACC 2008),
 simulated and checked.
 
-exit codes: 0 the run reached the goal and passed the Lyapunov check; 1 it ended otherwise
-(collided, left_workspace, stalled, timeout, diverged, or the check failed); 2 bad input (an
-invalid scenario, file or option, or an output folder that cannot be written)."""
+exit codes (each command's --help says more):
+  run       0 reached the goal and passed the Lyapunov check; 1 it ended otherwise (collided,
+            left_workspace, stalled, timeout, diverged, or the check failed)
+  check     0 the goal is the only minimum found (--find-k: a k of the grid works); 1 not
+  sweep     0 the sweep completed, whatever its runs did; 130 interrupted (resumable)
+  validate, field, view, schema, scenario: 0 done
+  every command: 2 bad input (an invalid scenario, file or option, or an output that cannot
+            be written), one line per problem on stderr."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -97,20 +102,23 @@ def _k_list(text: str) -> tuple[float, ...]:
     return values
 
 
-def _add_scenario_argument(parser: argparse.ArgumentParser, *, optional: bool = False) -> None:
+def _add_scenario_argument(parser: argparse.ArgumentParser, *, optional: bool = False,
+                           winning_options: str = "") -> None:
     parser.add_argument("scenario", metavar="SCENARIO", nargs="?" if optional else None,
                         help=f"built-in scenario ({', '.join(scenarios.NAMES)}) or a .toml file"
                              + (" (or --from-sweep DIR --run ID)" if optional else ""))
-    _add_set_option(parser)
+    _add_set_option(parser, winning_options)
 
 
-def _add_set_option(parser: argparse.ArgumentParser) -> None:
+def _add_set_option(parser: argparse.ArgumentParser, winning_options: str = "") -> None:
+    """``--set``; ``winning_options`` names this command's options that override it, if any."""
+    wins = f"; {winning_options} still win" if winning_options else ""
     parser.add_argument("--set", metavar="KEY.PATH=VALUE", dest="settings", action="append",
                         default=[],
                         help="override one value of the scenario, such as field.k=2, "
                              "controller.k_phi=4, start.attitude_deg=[0,30,90] or "
                              "world.obstacles[1].radius=5 (a TOML value; repeatable; checked "
-                             "as the file is; options such as --duration still win)")
+                             f"as the file is{wins})")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -124,7 +132,9 @@ def build_parser() -> argparse.ArgumentParser:
         description=(
             "Simulate a scenario (a built-in name such as 'paper', or a TOML scenario file) "
             "with fixed-step RK4, and write into the output folder:\n"
-            "  trajectory.csv  one row per recorded step: t, state, commands, V, clearance, r\n"
+            "  trajectory.csv  one row per recorded step, columns t, x, y, z, bank, elevation,\n"
+            "                  azimuth, u, w1, w2, w3, potential (V), clearance, nearest,\n"
+            "                  yaw_rate (body r)\n"
             "  summary.json    status and metrics (time to goal, errors, clearance, ...)\n"
             "  scenario.toml   the scenario as run (with the overrides applied)\n"
             "  trajectory.png  the 3D path from three viewpoints (paper figs. 3-5)\n"
@@ -132,7 +142,8 @@ def build_parser() -> argparse.ArgumentParser:
             "  potential.png   V and the clearance over time\n"
             "  viewer.html     with --html: the interactive 3D viewer (see 'dipolarnav view')"),
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    _add_scenario_argument(run, optional=True)
+    _add_scenario_argument(run, optional=True,
+                           winning_options="--duration, --time-step and --field")
     run.add_argument("--out", metavar="DIR", type=Path, default=None,
                      help="output folder (default: dipolarnav-out/<scenario name>)")
     run.add_argument("--duration", metavar="SECONDS", type=_positive_float,
@@ -205,7 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
         "sweep", help="run a parameter sweep (SWEEP.toml) into a folder of results",
         description=(
             "Run every run of a sweep file (a base scenario, a grid of values, random draws, "
-            "random worlds and starts, replicates; see the README's 'Sweeps') and write into "
+            "random worlds and starts, replicates; see docs/sweeps.md) and write into "
             "DIR: sweep.toml, base.toml, manifest.json, results/part-NNNNNN.parquet (one row "
             "per run, one file per chunk of runs) and the summary. Every run's scenario is "
             "checked before any is simulated. Ctrl-C keeps the finished chunks; --resume "
