@@ -1,5 +1,5 @@
-"""Small versions of the benchmark sweeps (benchmarks/sweeps/*.toml, results in the README,
-"Random worlds"): the same files, fewer replicates, run through the sweep machinery."""
+"""Small versions of the benchmark sweeps (benchmarks/sweeps/*.toml, results in
+docs/random-worlds.md): the same files, fewer replicates, run through the sweep machinery."""
 
 from __future__ import annotations
 

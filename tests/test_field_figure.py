@@ -224,9 +224,9 @@ def test_figure2_scenario_is_the_papers_dipole_and_its_picture_is_committed():
         np.testing.assert_allclose(s.direction[mid, i], [-np.sign(s.a[i]), 0.0], atol=1e-9)
     png = ROOT / "docs" / "figure2.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    readme = (ROOT / "README.md").read_text()
-    assert "dipolarnav field examples/figure2.toml --plane z=0 --out docs/figure2.png" in readme
-    assert "docs/figure2.png" in readme.split("dipolarnav field examples/figure2.toml", 1)[1]
+    page = (ROOT / "docs" / "figures.md").read_text()
+    assert "dipolarnav field examples/figure2.toml --plane z=0 --out docs/figure2.png" in page
+    assert "(figure2.png)" in page.split("dipolarnav field examples/figure2.toml", 1)[1]
 
 
 # -- the command ------------------------------------------------------------------------------

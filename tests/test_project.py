@@ -28,7 +28,7 @@ def test_readme_first_screen_has_exactly_two_commands():
     assert len(commands) == 2
     assert all("\n" not in c for c in commands)
     assert "dipolarnav run paper" in commands[0]
-    assert "pytest" in commands[1] and ".[test]" in commands[1]
+    assert "pytest" in commands[1] and ".[test,docs]" in commands[1]
 
 
 def test_ci_runs_the_readme_test_command():
@@ -36,10 +36,11 @@ def test_ci_runs_the_readme_test_command():
     assert _first_screen_commands()[1] in ci
 
 
-def test_readme_documents_every_scenario_key():
+def test_the_manual_documents_every_scenario_key():
+    page = (ROOT / "docs" / "scenario-files.md").read_text()
     for table, keys in FORMAT.items():
         for key in keys:
-            assert f"`{table + '.' if table else ''}{key}`" in README, key
+            assert f"`{table + '.' if table else ''}{key}`" in page, key
 
 
 def test_paper_summary_in_docs_matches_a_fresh_run():

@@ -476,11 +476,10 @@ def test_local_cluster_option_via_the_cli(tmp_path, small_reference):
 
 
 
-def test_readme_documents_every_sweep_key_and_distribution():
+def test_manual_documents_every_sweep_key_and_distribution():
     from dipolarnav._sweep_design import _START_KEYWORDS, _WORLD_KEYWORDS, DISTRIBUTIONS, SWEEP_KEYS
 
-    readme = (ROOT / "README.md").read_text()
-    section = readme.split("## Sweeps", 1)[1].split("\n## ", 1)[0]
+    section = (ROOT / "docs" / "sweeps.md").read_text()
     for key in [*SWEEP_KEYS, *DISTRIBUTIONS, *_WORLD_KEYWORDS, *_START_KEYWORDS]:
         assert key in section, key
     assert "dipolarnav sweep examples/sweep.toml --out sweep-out --resume" in section

@@ -1,6 +1,6 @@
 """Strict validation of scenarios, one test per rule: the library raises ScenarioError with a
 line naming the key path, and `dipolarnav validate` prints that line and exits 2 (no
-traceback). Also `--set`, random mutations (Hypothesis), and the README's table of keys."""
+traceback). Also `--set`, random mutations (Hypothesis), and the manual's table of keys."""
 
 from __future__ import annotations
 
@@ -413,14 +413,14 @@ def test_bad_set_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch, argv, lin
     assert out == "" and not (tmp_path / "dipolarnav-out").exists()
 
 
-# -- the README's table -------------------------------------------------------------------
+# -- the manual's table -------------------------------------------------------------------
 _KIND_WORDS = {"number": "number", "vector3": "3 numbers", "number_or_vector3": "number or 3 numbers",
                "string": "string", "obstacles": "array of tables"}
 
 
-def test_readme_table_lists_every_key_with_its_type_unit_and_default():
-    readme = (ROOT / "README.md").read_text()
-    section = readme.split("## Scenario files (TOML)", 1)[1].split("\n## ", 1)[0]
+def test_manual_table_lists_every_key_with_its_type_unit_and_default():
+    page = (ROOT / "docs" / "scenario-files.md").read_text()
+    section = page.split("## The keys", 1)[1].split("\n## ", 1)[0]
     rows = {}
     for line in section.splitlines():
         cells = [c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]]

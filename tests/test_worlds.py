@@ -103,7 +103,7 @@ def test_bad_arguments_are_scenario_errors(call, message):
 
 
 def test_random_worlds_at_the_paper_settings_are_flown_without_collision():
-    # A small version of the benchmark sweep (benchmarks/, README "Random worlds"): the
+    # A small version of the benchmark sweep (benchmarks/, docs/random-worlds.md): the
     # theory says no collision, whatever the world.
     scenarios = [worlds.random_scenario(seed) for seed in range(40)]
     batch = dn.simulate_batch(scenarios, progress=False)

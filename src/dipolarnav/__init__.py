@@ -10,7 +10,13 @@ Examples
 >>> traj = dn.simulate(dn.scenarios.paper())
 >>> traj.status
 <Status.REACHED: 'reached'>
+
+The figure modules :mod:`dipolarnav.plotting` (Matplotlib) and :mod:`dipolarnav.viewer`
+(Plotly) are imported on first use, ``dn.plotting`` or ``from dipolarnav import viewer``, so
+that ``import dipolarnav`` stays fast for runs without figures.
 """
+
+import importlib as _importlib
 
 from . import kinematics, scenarios, worlds
 from ._batch import BatchResult, simulate_batch
@@ -67,3 +73,16 @@ __all__ = [
     "summarize",
     "worlds",
 ]
+
+#: Submodules imported on first attribute access (they import Matplotlib or Plotly).
+_LAZY_SUBMODULES = ("plotting", "viewer")
+
+
+def __getattr__(name: str):
+    if name in _LAZY_SUBMODULES:
+        return _importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_LAZY_SUBMODULES])

@@ -1,4 +1,4 @@
-r"""The discontinuous feedback law (SPEC eq. 4), vectorised NumPy."""
+r"""The discontinuous feedback law (the paper's eq. 4, docs/mathematics.md), vectorised NumPy."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 r"""Critical points of the dipolar navigation function: a numerical search for spurious minima.
 
-The field has no spurious local minima only for ``k`` large enough (SPEC, "Known
-behaviour"); how large depends on the world. This module looks for the critical points of
+The field has no spurious local minima only for ``k`` large enough (docs/mathematics.md,
+"Known behaviours of the law"); how large depends on the world. This module looks for the critical points of
 :math:`V` in free space with safeguarded Newton iterations on :math:`\nabla V = 0` from many
 starts, classifies each by the eigenvalues of the analytic Hessian, and tries ``k`` over a
 grid. It is a search, not a proof: a critical point that no start reaches is not found.

@@ -1,4 +1,4 @@
-r"""The dipolar navigation function (SPEC eq. 3), vectorised NumPy.
+r"""The dipolar navigation function (the paper's eq. 3, docs/mathematics.md), vectorised NumPy.
 
 This is the readable, analytic definition of the field. The simulator's hot path
 (:mod:`dipolarnav._kernel`) evaluates the same formulas point by point, and the tests hold
@@ -54,7 +54,7 @@ class DipolarField:
         Radius :math:`r` of the vehicle's bounding sphere, non-negative.
     k : float
         Tuning exponent, positive; it must be large enough for the field to have no
-        spurious minima (SPEC, "Known behaviour").
+        spurious minima (docs/mathematics.md, "Known behaviours of the law").
     eps : float
         The small positive constant in :math:`H`.
 

@@ -326,7 +326,7 @@ def _obstacles(v: Any, path: str, problems: list[str]) -> list[tuple[list[float]
 def load_scenario(path: str | Path) -> Scenario:
     """Read a TOML scenario file.
 
-    The format (every table and key, its unit and default) is documented in the README and
+    The format (every table and key, its unit and default) is documented in docs/scenario-files.md and
     defined in :data:`FORMAT`; ``examples/paper.toml`` is the paper's scenario.
 
     Parameters

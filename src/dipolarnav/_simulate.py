@@ -30,7 +30,7 @@ _STATUS = {
 
 #: Largest step-to-step increase of V that the Lyapunov check accepts. V lies in [0, 1]; the
 #: exact (Filippov) solution never rises, and the integrator's rises are at round-off or
-#: truncation level (below 1e-10 on the paper's scenario, also with SPEC's chattering gains).
+#: truncation level (below 1e-10 on the paper's scenario, also with gains that make the law chatter).
 LYAPUNOV_TOLERANCE = 1e-9
 
 #: Largest fraction of its remaining distance to the goal that one step may cover.

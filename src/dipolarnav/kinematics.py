@@ -1,4 +1,4 @@
-r"""Attitude kinematics and the vehicle model (SPEC "State, frames, kinematics").
+r"""Attitude kinematics and the vehicle model (docs/mathematics.md, "State, frames and model").
 
 The state is :math:`\eta = [x, y, z, \phi_1, \phi_2, \phi_3]`: position in an earth-fixed
 NED frame and the Euler angles bank :math:`\phi_1`, elevation :math:`\phi_2` and azimuth

@@ -24,11 +24,11 @@ def paper() -> Scenario:
     Workspace radius 150, start :math:`\eta_0 = [-9, 90, 30, 0, \pi/4, -3\pi/2]`, goal at the
     origin with zero attitude (as in the paper). The paper does not give its three
     obstacles, gains, ``k``, ``eps``, vehicle radius or duration; these are the project's
-    choices (SPEC, "The paper's simulation"): obstacles at ``(-33, 91, 23)``, ``(-26, 8, 7)``
+    choices (docs/paper.md): obstacles at ``(-33, 91, 23)``, ``(-26, 8, 7)``
     and ``(-81, -67, -25)`` with radii 10, 7 and 19 (the first bends the path), ``r = 1``,
     ``k = 4``, ``eps = 0.1``, ``k_u = 5e-3``, ``k_z = 2e4``, ``k_phi = 8``.
 
-    The gains differ from SPEC's check values (``k_u = 2e-3``, ``k_phi = 2``): with
+    The gains differ from the reconstruction's check values (``k_u = 2e-3``, ``k_phi = 2``): with
     ``k_phi = 2`` the heading turns slowly through the perpendicular of ``grad V`` at high
     speed just after the start and the law chatters (a sliding mode on ``h . grad V = 0``),
     where fixed-step RK4 lets ``V`` rise by about 1e-5 per step; ``k_phi = 8`` turns through
