@@ -35,6 +35,9 @@ plugins:
             show_signature_annotations: true
             separate_signature: true
             filters: ["!^_"]
+            # Lists, not tables: a table's default column would give "k, eps : float" (a
+            # numpydoc group) the first name's default; the signature shows the true ones.
+            docstring_section_style: list
 
 markdown_extensions:
   - tables

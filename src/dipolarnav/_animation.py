@@ -165,8 +165,10 @@ def animate(traj: Trajectory, path: str | Path, *, fps: float = 20.0, length: fl
         Frame size in pixels.
     dpi : int
         Dots per inch (sets the size of the text relative to the frame).
-    elevation, azimuth : float
-        Viewpoint in degrees.
+    elevation : float
+        Viewpoint elevation in degrees (default 25).
+    azimuth : float
+        Viewpoint azimuth in degrees (default -60).
     progress : bool, optional
         Show a progress bar on stderr while the frames are rendered (default: when stderr
         is a terminal).

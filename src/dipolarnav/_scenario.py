@@ -39,11 +39,14 @@ class Scenario:
     field_kind : {"dipolar", "classic"}
         The paper's dipolar field (default), or the classic Koditschek-Rimon navigation
         function (:class:`ClassicField`, :math:`H = 1`) under the same law, for comparison.
-    k, eps : float
-        Field exponent and the dipole constant (defaults 4 and 0.1; ``eps`` is unused by the
-        classic field).
-    k_u, k_z : float
-        Speed gains of the law (defaults 5e-3 and 2e4).
+    k : float
+        Field exponent (default 4).
+    eps : float
+        The dipole constant in :math:`H` (default 0.1; unused by the classic field).
+    k_u : float
+        Speed gain of the law on :math:`|p - p_d|^2` (default 5e-3).
+    k_z : float
+        Speed gain of the law on :math:`|\nabla V|^2` (default 2e4).
     k_phi : float or 3 floats
         Attitude gains (default 8 each).
     duration : float

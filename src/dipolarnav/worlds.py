@@ -202,12 +202,20 @@ def random_start(seed: int, world: World, *, vehicle_radius: float = 1.0,
     seed : int
         Non-negative; the same seed, world and arguments give the same pose.
     world : World
-    vehicle_radius, clearance, min_goal_distance : float
-        Defaults 1, 2 and 20.
+    vehicle_radius : float
+        Default 1.
+    clearance : float
+        Smallest clearance of the start (default 2).
+    min_goal_distance : float
+        Smallest distance of the start to the goal (default 20).
     goal : Pose, optional
         Goal (default: the origin).
-    bank, elevation, azimuth : (float, float)
-        Ranges of the angles (defaults ±30°, ±60°, all headings).
+    bank : (float, float)
+        Range of the bank angle (default ±30°).
+    elevation : (float, float)
+        Range of the elevation (default ±60°).
+    azimuth : (float, float)
+        Range of the azimuth (default: all headings).
 
     Returns
     -------
