@@ -117,7 +117,7 @@ def test_figure_draws_levels_streamlines_and_the_sections_the_plane_cuts(paper, 
     fig = field_figure(paper, text, resolution=60, levels=10)
     ax = fig.axes[0]
     plane = Plane.parse(text)
-    ia, ib = plane.in_plane_index
+    ih, iv, _ = plane.screen  # drawn across, drawn up (or down)
     contours = [c for c in ax.collections if isinstance(c, ContourSet)]
     assert {c.get_gid() for c in contours} == {"level sets", "level lines"}
     filled = next(c for c in contours if c.get_gid() == "level sets")
@@ -134,14 +134,14 @@ def test_figure_draws_levels_streamlines_and_the_sections_the_plane_cuts(paper, 
         o = paper.world.obstacles[i]
         d = o.center[plane.index] - plane.offset
         circle = sections[f"obstacle {i} grown"]
-        assert circle.center == pytest.approx((o.center[ia], o.center[ib]))
+        assert circle.center == pytest.approx((o.center[ih], o.center[iv]))
         assert circle.radius == pytest.approx(math.sqrt((o.radius + 1.0) ** 2 - d**2))
         if i in cut:
             assert sections[f"obstacle {i}"].radius == pytest.approx(math.sqrt(o.radius**2 - d**2))
     boundary = sections["workspace boundary"]
     assert boundary.radius == pytest.approx(math.sqrt(150.0**2 - plane.offset**2))
-    assert ax.get_xlabel().startswith(plane.in_plane[0])
-    assert ax.get_ylabel().startswith(plane.in_plane[1])
+    assert ax.get_xlabel().startswith("xyz"[ih])
+    assert ax.get_ylabel().startswith("xyz"[iv])
     assert f"{plane.axis} = {plane.offset:g}" in ax.get_title()
     assert _by_gid(ax, "goal") and _by_gid(ax, "dipole n")
 
@@ -181,15 +181,15 @@ def test_streamlines_run_along_minus_grad_v_in_free_space(paper, text):
     fig = field_figure(paper, text, resolution=80)
     field = paper.field()
     plane = fig.field_slice.plane
-    ia, ib = plane.in_plane_index
+    ih, iv, _ = plane.screen  # the drawn coordinates: across, up (or down)
     stream = next(c for c in fig.axes[0].collections if c.get_gid() == "streamlines")
     lines = [np.asarray(s) for s in stream.get_segments() if len(s) > 1]
     mid = np.concatenate([(s[1:] + s[:-1]) / 2 for s in lines])
     step = np.concatenate([np.diff(s, axis=0) for s in lines])
     p = np.zeros((len(mid), 3))
-    p[:, plane.index], p[:, ia], p[:, ib] = plane.offset, mid[:, 0], mid[:, 1]
+    p[:, plane.index], p[:, ih], p[:, iv] = plane.offset, mid[:, 0], mid[:, 1]
     assert np.all(paper.world.distances(p, 1.0).min(axis=1) > 0)  # they stay in free space
-    g = -field.gradient(p)[:, [ia, ib]]
+    g = -field.gradient(p)[:, [ih, iv]]
     length = np.linalg.norm(step, axis=1)
     ok = length > 0  # (streamplot repeats some points)
     cos = np.einsum("ij,ij->i", step[ok], g[ok]) / length[ok] / np.linalg.norm(g[ok], axis=1)
@@ -206,7 +206,7 @@ def test_a_field_works_as_a_source_and_zoom_keeps_the_n_arrow(paper):
     ax = fig.axes[0]
     assert ax.get_xlim() == (-6, 6)
     arrow = _by_gid(ax, "dipole n")[0]
-    assert arrow.xy[0] < 6 and arrow.xy == pytest.approx((0.09 * 12, 0.0))  # n = +x
+    assert arrow.xy == pytest.approx((0.0, 0.09 * 12))  # n = +x, north: drawn up
     with pytest.raises(DipolarNavError, match="extent"):
         field_figure(paper, "z=0", resolution=10, extent=(1, -1, 0, 1))
 
@@ -265,3 +265,18 @@ def test_other_bad_field_options_exit_2(tmp_path, args, expected):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and expected in lines[0], lines
+
+
+def test_top_view_is_a_map_north_up_east_right(paper):
+    """On z = c the field is drawn as a map (NED seen from above: north up, east right, not
+    mirrored), the orientation of trajectory.png's top view: obstacle 1 at x = -26 (south of
+    the goal), y = 8 (east) is drawn below and to the right of the goal."""
+    fig = field_figure(paper, "z=7", resolution=40)
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "y (east)" and ax.get_ylabel() == "x (north)"
+    assert not ax.xaxis_inverted() and not ax.yaxis_inverted()
+    goal = ax.transData.transform(_by_gid(ax, "goal")[0].get_xydata()[0])
+    obstacle = ax.transData.transform(_sections(ax)["obstacle 1"].center)
+    assert obstacle[0] > goal[0] and obstacle[1] < goal[1]  # right of and below the goal
+    assert Plane("z", 0.0).screen == (1, 0, False)
+    assert Plane("y", 0.0).screen == (0, 2, True) and Plane("x", 0.0).screen == (1, 2, True)

@@ -116,13 +116,31 @@ class Plane:
 
     @property
     def in_plane(self) -> tuple[str, str]:
-        """The two in-plane axes (horizontal, vertical in the figure)."""
+        """The two in-plane axes, in order (a slice's ``a`` and ``b``; see :attr:`screen`)."""
         return tuple(a for a in _AXES if a != self.axis)
 
     @property
     def in_plane_index(self) -> tuple[int, int]:
         """Indices of the two in-plane axes."""
         return tuple(i for i in range(3) if i != self.index)
+
+    @property
+    def screen(self) -> tuple[int, int, bool]:
+        """How a figure draws the plane: ``(horizontal axis, vertical axis, vertical drawn down)``.
+
+        NED drawn as a map, never mirrored: on ``z = c`` (seen from above) north (x) points
+        up and east (y) to the right; on ``y = c`` (seen from the east) north points right and
+        z (down) down; on ``x = c`` (seen from the south) east points right and z down.
+
+        Examples
+        --------
+        >>> Plane("z", 0.0).screen, Plane("y", 0.0).screen
+        ((1, 0, False), (0, 2, True))
+        """
+        if self.axis == "z":
+            return 1, 0, False
+        ia, ib = self.in_plane_index
+        return ia, ib, True
 
     def __str__(self) -> str:
         return f"{self.axis}={self.offset:g}"
@@ -330,7 +348,9 @@ def field_figure(source: Scenario | DipolarField, plane: Plane | str | tuple[str
     (dashed); the goal (a star, hollow when the goal is off the plane) and the in-plane part
     of the dipole axis ``n`` (an arrow from the goal, of length proportional to that part),
     with the trace of the dipole plane ``n . (p - p_d) = 0`` (dotted). Points outside free
-    space are grey. When an in-plane axis is ``z`` (NED: down) it is drawn pointing down.
+    space are grey. The plane is drawn as :attr:`Plane.screen` says (NED as a map: on
+    ``z = c`` north up and east to the right, as in :func:`trajectory_figure`'s top view;
+    ``z``, down, drawn pointing down).
 
     Artists carry ids for inspection (``artist.get_gid()``): ``"level sets"``,
     ``"level lines"``, ``"streamlines"``, ``"obstacle i"``, ``"obstacle i grown"``,
@@ -347,7 +367,8 @@ def field_figure(source: Scenario | DipolarField, plane: Plane | str | tuple[str
     levels : int or sequence of float
         How many level sets (picked by :func:`default_levels`), or the levels themselves.
     extent : (a_min, a_max, b_min, b_max), optional
-        The window on the plane (default: the plane's section of the workspace).
+        The window on the plane along ``plane.in_plane`` (x then y on ``z = c``, whichever
+        way they are drawn) (default: the plane's section of the workspace).
     density : float
         Streamline density (Matplotlib's ``streamplot``).
     cmap : str
@@ -368,7 +389,6 @@ def field_figure(source: Scenario | DipolarField, plane: Plane | str | tuple[str
     plane, field = s.plane, s.field
     world, goal = field.world, field.goal
     ia, ib = plane.in_plane_index
-    na, nb = plane.in_plane
     finite = s.value[s.free]
     if isinstance(levels, int | np.integer) and not isinstance(levels, bool):
         if levels < 1:
@@ -382,7 +402,14 @@ def field_figure(source: Scenario | DipolarField, plane: Plane | str | tuple[str
     fig = Figure(figsize=(7.6, 6.4), layout="constrained")
     ax = fig.add_subplot()
     ax.set_facecolor("0.82")  # outside free space
-    A, B = np.meshgrid(s.a, s.b)
+    # The slice is sampled on (a, b) = plane.in_plane; the figure draws plane.screen: on z = c,
+    # b (east) across and a (north) up, as a map.
+    swap = plane.screen[0] == ib
+
+    def hv(a, b):
+        return (b, a) if swap else (a, b)
+
+    A, B = hv(*np.meshgrid(s.a, s.b))
     bounds = np.concatenate([[0.0], chosen, [1.0]])
     if chosen.size:
         norm = BoundaryNorm(bounds, ncolors=256)
@@ -399,7 +426,11 @@ def field_figure(source: Scenario | DipolarField, plane: Plane | str | tuple[str
 
     U = np.ma.masked_invalid(s.direction[..., 0])
     W = np.ma.masked_invalid(s.direction[..., 1])
-    stream = ax.streamplot(s.a, s.b, U, W, density=density, color="white", linewidth=0.7,
+    if swap:
+        stream_args = (s.b, s.a, W.T, U.T)
+    else:
+        stream_args = (s.a, s.b, U, W)
+    stream = ax.streamplot(*stream_args, density=density, color="white", linewidth=0.7,
                            arrowsize=0.8, broken_streamlines=True)
     stream.lines.set_gid("streamlines")
     stream.lines.set_alpha(0.9)
@@ -407,7 +438,7 @@ def field_figure(source: Scenario | DipolarField, plane: Plane | str | tuple[str
     # Sections of the obstacles and the workspace boundary.
     for i, o in enumerate(world.obstacles):
         d = o.center[plane.index] - plane.offset
-        centre = (o.center[ia], o.center[ib])
+        centre = hv(o.center[ia], o.center[ib])
         grown = o.radius + field.vehicle_radius
         if abs(d) < grown:
             ax.add_patch(Circle(centre, math.sqrt(grown**2 - d**2), fill=False, ec="k", lw=0.9,
@@ -428,14 +459,15 @@ def field_figure(source: Scenario | DipolarField, plane: Plane | str | tuple[str
     g = goal.position
     off = g[plane.index] - plane.offset
     on_plane = abs(off) <= 1e-9 * max(world.radius, 1.0)
-    ax.plot(g[ia], g[ib], marker="*", ms=15, mfc="C3" if on_plane else "none", mec="k",
+    ax.plot(*hv(g[ia], g[ib]), marker="*", ms=15, mfc="C3" if on_plane else "none", mec="k",
             mew=0.8, ls="none", gid="goal", zorder=6)
     n = field.normal
     n_in = np.array([n[ia], n[ib]])
     e = s.extent
     arrow = 0.09 * max(e[1] - e[0], e[3] - e[2])
     if np.linalg.norm(n_in) > 1e-9:
-        ax.annotate("", xy=(g[ia] + arrow * n_in[0], g[ib] + arrow * n_in[1]), xytext=(g[ia], g[ib]),
+        ax.annotate("", xy=hv(g[ia] + arrow * n_in[0], g[ib] + arrow * n_in[1]),
+                    xytext=hv(g[ia], g[ib]),
                     arrowprops=dict(arrowstyle="-|>", color="C3", lw=2.0, mutation_scale=14),
                     zorder=6).set_gid("dipole n")
         # n . (p - p_d) = 0 on the plane: n_a (a - g_a) + n_b (b - g_b) = -n_axis (c - g_axis).
@@ -443,17 +475,18 @@ def field_figure(source: Scenario | DipolarField, plane: Plane | str | tuple[str
         along = np.array([-n_in[1], n_in[0]]) / np.linalg.norm(n_in)
         reach = 2 * (np.abs(e).max() + np.abs(foot).max())
         t = np.array([-reach, reach])
-        ax.plot(foot[0] + t * along[0], foot[1] + t * along[1], color="C3", lw=0.9, ls=":",
+        ax.plot(*hv(foot[0] + t * along[0], foot[1] + t * along[1]), color="C3", lw=0.9, ls=":",
                 gid="dipole plane", zorder=3)
     else:
-        ax.text(g[ia], g[ib], "   n is normal to the plane", color="C3", fontsize=8, va="center",
+        ax.text(*hv(g[ia], g[ib]), "   n is normal to the plane", color="C3", fontsize=8, va="center",
                 gid="dipole n", zorder=6, bbox=dict(fc="white", ec="none", alpha=0.7, pad=1))
 
-    ax.set_xlim(e[0], e[1])
-    ax.set_ylim((e[3], e[2]) if nb == "z" else (e[2], e[3]))  # z (down) drawn downwards
+    (h0, h1), (v0, v1) = hv((e[0], e[1]), (e[2], e[3]))
+    ax.set_xlim(h0, h1)
+    ax.set_ylim((v1, v0) if plane.screen[2] else (v0, v1))  # z (down) drawn downwards
     ax.set_aspect("equal")
-    ax.set_xlabel(_AXIS_NAMES[na])
-    ax.set_ylabel(_AXIS_NAMES[nb])
+    ax.set_xlabel(_AXIS_NAMES[_AXES[plane.screen[0]]])
+    ax.set_ylabel(_AXIS_NAMES[_AXES[plane.screen[1]]])
     cut = [i for i, o in enumerate(world.obstacles)
            if abs(o.center[plane.index] - plane.offset) < o.radius + field.vehicle_radius]
     cut_text = (f"cuts obstacle{'s' if len(cut) > 1 else ''} {', '.join(map(str, cut))}"

@@ -19,10 +19,16 @@ from ._errors import DipolarNavError
 from ._scenario_file import load_scenario
 from ._trajectory import Status, Trajectory
 
-__all__ = ["RUN_FILES", "TRAJECTORY_COLUMNS", "load_run", "read_trajectory_csv"]
+__all__ = ["RUN_FILES", "RUN_FIGURES", "IMAGE_FORMATS", "TRAJECTORY_COLUMNS", "load_run",
+           "read_trajectory_csv"]
 
 #: The files of a run folder that :func:`load_run` needs.
 RUN_FILES = ("trajectory.csv", "summary.json", "scenario.toml")
+#: The figures ``run`` writes beside them (``NAME.png``, or ``.pdf``/``.svg`` with ``--format``;
+#: drawn by :func:`dipolarnav.plotting.run_figures`).
+RUN_FIGURES = ("trajectory", "history", "rates", "potential")
+#: The image formats of those figures (``run --format``).
+IMAGE_FORMATS = ("png", "pdf", "svg")
 
 #: The columns of ``trajectory.csv``, in order (as :meth:`Trajectory.to_csv` writes them).
 TRAJECTORY_COLUMNS = ("t", "x", "y", "z", "bank", "elevation", "azimuth", "u", "w1", "w2", "w3",

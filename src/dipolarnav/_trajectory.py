@@ -192,23 +192,22 @@ class Trajectory:
         return path
 
     def plot(self, out_dir: str | Path | None = None) -> dict:
-        """The three standard figures (see :mod:`dipolarnav.plotting`).
+        """The figures a run writes (see :func:`dipolarnav.plotting.run_figures`).
 
         Parameters
         ----------
         out_dir : str or Path, optional
-            If given, also write ``trajectory.png``, ``rates.png`` and ``potential.png`` there.
+            If given, also write them there as ``trajectory.png``, ``history.png``,
+            ``rates.png`` and ``potential.png``.
 
         Returns
         -------
         dict
-            ``{"trajectory": Figure, "rates": Figure, "potential": Figure}``.
+            ``{"trajectory": Figure, "history": Figure, "rates": Figure, "potential": Figure}``.
         """
         from . import plotting  # Matplotlib only when figures are wanted
 
-        figures = {"trajectory": plotting.trajectory_figure(self),
-                   "rates": plotting.rates_figure(self),
-                   "potential": plotting.potential_figure(self)}
+        figures = plotting.run_figures(self)
         if out_dir is not None:
             out = Path(out_dir)
             out.mkdir(parents=True, exist_ok=True)

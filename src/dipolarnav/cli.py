@@ -17,7 +17,7 @@ from pathlib import Path
 from . import __version__, scenarios
 from ._critical import DEFAULT_K_GRID, critical_points, find_k
 from ._errors import DipolarNavError
-from ._run_folder import load_run
+from ._run_folder import IMAGE_FORMATS, load_run
 from ._scenario import FIELD_KINDS, Scenario
 from ._scenario_file import (
     json_schema_text,
@@ -127,9 +127,11 @@ def build_parser() -> argparse.ArgumentParser:
             "  trajectory.csv  one row per recorded step: t, state, commands, V, clearance, r\n"
             "  summary.json    status and metrics (time to goal, errors, clearance, ...)\n"
             "  scenario.toml   the scenario as run (with the overrides applied)\n"
-            "  trajectory.png  the 3D path from three viewpoints (paper figs. 3-5)\n"
+            "  trajectory.png  the path: the whole workspace in 3D, a top and a side view\n"
+            "  history.png     distance to the goal, Euler angles, heading error, u over time\n"
             "  rates.png       body yaw rate r against the Euler rates (paper fig. 6)\n"
             "  potential.png   V and the clearance over time\n"
+            "  (the figures as .pdf or .svg with --format)\n"
             "  viewer.html     with --html: the interactive 3D viewer (see 'dipolarnav view')"),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_scenario_argument(run, optional=True)
@@ -145,7 +147,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--field", choices=FIELD_KINDS, default=None,
                      help="override the scenario's field: 'dipolar' (the paper's) or 'classic' "
                           "(Koditschek-Rimon, no dipole term: H = 1), under the same law")
-    run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    run.add_argument("--no-figures", action="store_true", help="skip the figures")
+    run.add_argument("--format", choices=IMAGE_FORMATS, default="png", dest="image_format",
+                     help="file type of the figures (default png)")
     run.add_argument("--no-locate-switches", action="store_true",
                      help="plain RK4: do not locate the law's switches inside steps")
     run.add_argument("--no-refine-steps", action="store_true",
@@ -501,7 +505,8 @@ def _run(args: argparse.Namespace) -> int:
         if not args.no_figures:
             from .plotting import save_figures  # Matplotlib only when figures are wanted
 
-            wrote += [p.name for p in save_figures(traj, out).values()]
+            wrote += [p.name for p in save_figures(traj, out,
+                                                   image_format=args.image_format).values()]
         if args.html:
             from .viewer import write_html  # Plotly only when the viewer is wanted
 

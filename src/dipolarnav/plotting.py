@@ -1,9 +1,14 @@
 """Figures of a simulated trajectory (Matplotlib, no display needed).
 
 Each function returns a :class:`matplotlib.figure.Figure`; :func:`save_figures` writes the
-three standard ones (``trajectory.png``, ``rates.png``, ``potential.png``).
-:func:`field_figure` draws the field on a plane (level sets of ``V``, streamlines of
-``-grad V``) and :func:`animate` writes a GIF or MP4 of a flight.
+four a run writes (:data:`RUN_FIGURES`: ``trajectory``, ``history``, ``rates``,
+``potential``) as PNG, PDF or SVG. :func:`history_figure` draws the state over time of one
+run or of several side by side (to compare laws, fields or gains). :func:`field_figure` draws
+the field on a plane (level sets of ``V``, streamlines of ``-grad V``) and :func:`animate`
+writes a GIF or MP4 of a flight.
+
+Every flat view is drawn as a map of the NED frame: seen from above, north (x) points up and
+east (y) to the right; in a vertical plane, down (z) points down.
 
 Examples
 --------
@@ -11,30 +16,58 @@ Examples
 >>> from dipolarnav import plotting
 >>> traj = dn.simulate(dn.scenarios.paper(), duration=10.0)
 >>> fig = plotting.trajectory_figure(traj)
->>> len(fig.axes)
-3
+>>> [ax.name for ax in fig.axes]
+['3d', 'rectilinear', 'rectilinear']
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Patch
+from mpl_toolkits.mplot3d import proj3d
 
+from . import _style
 from ._animation import ANIMATION_FORMATS, TIMINGS, aircraft_glyph, animate, check_animation_path, frame_times
-from ._field_figure import ANCHOR_LEVELS, FieldSlice, Plane, default_levels, field_figure, field_slice
+from ._controller import wrap
+from ._errors import DipolarNavError
+from ._field_figure import (
+    _AXES,
+    _AXIS_NAMES,
+    ANCHOR_LEVELS,
+    FieldSlice,
+    Plane,
+    default_levels,
+    field_figure,
+    field_slice,
+)
+from ._run_folder import IMAGE_FORMATS, RUN_FIGURES
 from ._trajectory import Trajectory
 from .kinematics import heading
 
-__all__ = ["trajectory_figure", "rates_figure", "potential_figure", "save_figures", "VIEWS",
-           "Plane", "FieldSlice", "field_slice", "field_figure", "default_levels", "ANCHOR_LEVELS",
-           "animate", "frame_times", "aircraft_glyph", "check_animation_path", "ANIMATION_FORMATS",
-           "TIMINGS"]
+__all__ = ["trajectory_figure", "history_figure", "heading_errors", "rates_figure",
+           "potential_figure", "run_figures", "save_figures", "PERSPECTIVE", "RUN_FIGURES",
+           "IMAGE_FORMATS", "Plane", "FieldSlice", "field_slice", "field_figure",
+           "default_levels", "ANCHOR_LEVELS", "animate", "frame_times", "aircraft_glyph",
+           "check_animation_path", "ANIMATION_FORMATS", "TIMINGS"]
 
-#: The three viewpoints (elevation, azimuth in degrees) of the paper's figures 3-5.
-VIEWS = ((25.0, -60.0), (90.0, -90.0), (0.0, -90.0))
-_VIEW_NAMES = ("perspective", "top (x-y)", "side (x-z)")
+#: The viewpoint (elevation, azimuth in degrees) of the perspective panel (the paper's fig. 3).
+PERSPECTIVE = (25.0, -60.0)
+
+# The two flat views of trajectory.png: the plane they look at (its normal), and their names.
+_FLAT_VIEWS = ((Plane("z", 0.0), "top view (seen from above)"),
+               (Plane("y", 0.0), "side view (seen from the east)"))
+# Candidate offsets (points) of an obstacle's label from its anchor, tried in turn until the
+# label overlaps no label placed before it.
+_LABEL_OFFSETS = [(0, 0)] + [(round(d * math.cos(a)), round(d * math.sin(a)))
+                             for d in (9, 16, 24, 34) for a in np.linspace(0, 2 * np.pi, 12,
+                                                                            endpoint=False)]
 
 
 def _sphere(ax, center, radius, color, alpha):
@@ -45,9 +78,9 @@ def _sphere(ax, center, radius, color, alpha):
     z = center[2] + radius * np.outer(np.ones_like(u), np.cos(v))
     kw = dict(color=color, alpha=alpha, linewidth=0, shade=True)
     try:  # Matplotlib >= 3.10 clips surfaces to the axes box.
-        ax.plot_surface(x, y, z, axlim_clip=True, **kw)
+        return ax.plot_surface(x, y, z, axlim_clip=True, **kw)
     except (TypeError, AttributeError):
-        ax.plot_surface(x, y, z, **kw)
+        return ax.plot_surface(x, y, z, **kw)
 
 
 def _bounds(traj: Trajectory, everything: bool = False) -> tuple[np.ndarray, float]:
@@ -66,73 +99,381 @@ def _bounds(traj: Trajectory, everything: bool = False) -> tuple[np.ndarray, flo
     return (lo + hi) / 2, float((hi - lo).max()) / 2 * 1.08
 
 
-def trajectory_figure(traj: Trajectory, *, views=VIEWS, show_workspace: bool = False) -> Figure:
-    """The 3D path from three viewpoints, obstacles as spheres, start and goal marked.
+def _place_labels(fig: Figure, labels: list) -> None:
+    """Move each label to the first candidate offset where it overlaps none placed before it.
 
-    The first panel shows the whole world (every obstacle, numbered); the others are zoomed
-    on the path and the obstacles near it. Arrows give the start, goal and final headings.
-    The frame is NED (z down); the z and y axes are drawn inverted so that "up" is up and the
-    picture is not mirrored (seen from above, east lies clockwise of north).
+    ``labels`` are annotations (offset in points from their anchors), in order of priority.
+    The renderer's bounding boxes decide; labels are kept out of the layout so that placing
+    them does not move the axes they were placed in.
+    """
+    renderer = fig.canvas.get_renderer()
+    placed = []
+    for label in labels:
+        anchor = label.axes.transData.transform(label.xy)
+        if not (label.get_visible() and label.axes.bbox.contains(*anchor)):
+            continue
+        best, best_overlap = None, None
+        for offset in _LABEL_OFFSETS:
+            label.xyann = offset
+            box = label.get_window_extent(renderer).expanded(1.15, 1.15)
+            overlap = sum(max(0.0, min(box.x1, b.x1) - max(box.x0, b.x0))
+                          * max(0.0, min(box.y1, b.y1) - max(box.y0, b.y0)) for b in placed)
+            if best_overlap is None or overlap < best_overlap:
+                best, best_overlap = offset, overlap
+            if overlap == 0.0:
+                break
+        label.xyann = best
+        placed.append(label.get_window_extent(renderer).expanded(1.15, 1.15))
+
+
+def _obstacle_label(ax, j: int, anchor) -> object:
+    label = ax.annotate(str(j), xy=anchor, xycoords="data", xytext=(0, 0),
+                        textcoords="offset points", ha="center", va="center", fontsize=8,
+                        gid=f"obstacle {j} label", zorder=6,
+                        bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.75))
+    label.set_in_layout(False)
+    return label
+
+
+def _heading_proxy(color: str, label: str) -> Line2D:
+    return Line2D([], [], color=color, ls="none", marker=r"$\rightarrow$", markersize=15,
+                  label=label)
+
+
+def _perspective_panel(fig: Figure, spec, traj: Trajectory, view, arrow: float) -> tuple:
+    """The whole workspace in 3D: its boundary sphere, every obstacle (numbered), the path."""
+    sc = traj.scenario
+    p = traj.positions
+    radius = sc.world.radius
+    ax = fig.add_subplot(spec, projection="3d")
+    _sphere(ax, np.zeros(3), radius, _style.WORKSPACE, 0.06).set_gid("workspace boundary")
+    ring = np.linspace(0.0, 2.0 * np.pi, 121)
+    for circle in ((radius * np.cos(ring), radius * np.sin(ring), 0.0 * ring),
+                   (radius * np.cos(ring), 0.0 * ring, radius * np.sin(ring)),
+                   (0.0 * ring, radius * np.cos(ring), radius * np.sin(ring))):
+        ax.plot(*circle, color=_style.WORKSPACE, lw=0.6, alpha=0.7)
+    for j, o in enumerate(sc.world.obstacles):
+        _sphere(ax, o.center, o.radius, _style.obstacle_color(j), 0.45).set_gid(f"obstacle {j}")
+    ax.plot(p[:, 0], p[:, 1], p[:, 2], color=_style.PATH, lw=1.6)
+    ax.scatter(*sc.start.position, color=_style.START, s=30, depthshade=False)
+    ax.scatter(*sc.goal.position, color=_style.GOAL, s=60, marker="*", depthshade=False)
+    big = max(arrow, 0.08 * radius)
+    for pose, color in ((sc.start, _style.START), (sc.goal, _style.GOAL)):
+        ax.quiver(*pose.position, *(heading(pose.attitude) * big), color=color, lw=1.5,
+                  arrow_length_ratio=0.3)
+    # NED is right-handed with z down: draw z inverted so that up is up, and y (east)
+    # inverted too. Two flipped axes are a rotation; one alone would mirror the picture.
+    ax.set_xlim(-radius, radius)
+    ax.set_ylim(radius, -radius)
+    ax.set_zlim(radius, -radius)
+    ax.set_box_aspect((1, 1, 1), zoom=0.95)
+    ax.set_xlabel("x (north)")
+    ax.set_ylabel("y (east)")
+    ax.set_zlabel("z (down)")
+    ax.view_init(elev=view[0], azim=view[1])
+    ax.set_title(f"perspective: the whole workspace (radius {radius:g})", fontsize=10)
+    proj = ax.get_proj()
+    labels = []
+    for j, o in enumerate(sc.world.obstacles):
+        xs, ys, _ = proj3d.proj_transform(*o.center, proj)
+        labels.append(_obstacle_label(ax, j, (xs, ys)))
+    return ax, labels
+
+
+def _flat_panel(fig: Figure, spec, traj: Trajectory, plane: Plane, name: str,
+                box: tuple[np.ndarray, float], arrow: float) -> tuple:
+    """The path seen along one axis (2D, NED drawn as a map: see :attr:`Plane.screen`)."""
+    sc = traj.scenario
+    h, v, down = plane.screen
+    ax = fig.add_subplot(spec)
+    for j, o in enumerate(sc.world.obstacles):
+        ax.add_patch(Circle((o.center[h], o.center[v]), o.radius, fc=_style.obstacle_color(j),
+                            ec="none", alpha=0.45, gid=f"obstacle {j}"))
+    radius = sc.world.radius
+    ax.add_patch(Circle((0.0, 0.0), radius, fill=False, ec=_style.WORKSPACE, lw=1.2,
+                        gid="workspace boundary"))
+    p = traj.positions
+    ax.plot(p[:, h], p[:, v], color=_style.PATH, lw=1.6, zorder=3)
+    ax.plot(*sc.start.position[[h, v]], "o", color=_style.START, ms=6, zorder=4)
+    ax.plot(*sc.goal.position[[h, v]], "*", color=_style.GOAL, ms=11, zorder=4)
+    marks = [(sc.start.position, sc.start.attitude, _style.START),
+             (sc.goal.position, sc.goal.attitude, _style.GOAL)]
+    if np.all(np.isfinite(traj.states[-1])):
+        marks.append((p[-1], traj.attitudes[-1], _style.FINAL))
+    for position, attitude, color in marks:
+        d = heading(attitude)[[h, v]] * arrow
+        if np.hypot(*d) > 1e-3 * arrow:  # nothing to draw for a heading along the view
+            ax.annotate("", xy=(position[h] + d[0], position[v] + d[1]),
+                        xytext=(position[h], position[v]),
+                        arrowprops=dict(arrowstyle="-|>", color=color, lw=1.5,
+                                        mutation_scale=11, shrinkA=0, shrinkB=0), zorder=5)
+    mid, half = box
+    # The square around the path as the data limits, equal scales, and the limits (not the
+    # box) give way: the panel fills its place and shows at least that square.
+    ax.dataLim.set_points(np.array([[mid[h] - half, mid[v] - half], [mid[h] + half, mid[v] + half]]))
+    ax.ignore_existing_data_limits = False
+    ax.margins(0.0)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
+    ax.yaxis.set_inverted(down)
+    ax.set_xlabel(_AXIS_NAMES[_AXES[h]])
+    ax.set_ylabel(_AXIS_NAMES[_AXES[v]])
+    ax.grid(alpha=0.3)
+    ax.set_title(f"{name}, zoomed on the path", fontsize=10)
+    labels = [_obstacle_label(ax, j, (o.center[h], o.center[v]))
+              for j, o in enumerate(sc.world.obstacles)]
+    return ax, labels
+
+
+def trajectory_figure(traj: Trajectory, *, perspective: tuple[float, float] = PERSPECTIVE) -> Figure:
+    """The path in the whole workspace (3D) and seen from above and from the side (2D).
+
+    The first panel is a perspective of the whole workspace: its boundary sphere, every
+    obstacle (numbered) and the path. The other two are flat views zoomed on the path and the
+    obstacles near it (discs of the obstacles' radii): from above, north up and east to the
+    right, as a map (the same orientation as :func:`field_figure` on a plane ``z = c``);
+    and from the east, north to the right and up (``-z``) up. Arrows give the start, goal
+    and final headings. The frame is NED (z down); no view is a mirror image.
 
     Parameters
     ----------
     traj : Trajectory
-    views : sequence of (elevation, azimuth)
-        Viewpoints in degrees, one panel each.
-    show_workspace : bool
-        Also draw the workspace boundary sphere (it dwarfs the path in the paper's world).
+    perspective : (elevation, azimuth)
+        Viewpoint of the first panel, in degrees.
 
     Returns
     -------
     Figure
+        Three axes: the 3D panel and the two flat views (2D). Artists carry ids
+        (``get_gid()``): ``"workspace boundary"``, ``"obstacle i"``, ``"obstacle i label"``.
     """
     sc = traj.scenario
-    p = traj.positions
-    fig = Figure(figsize=(5.2 * len(views), 5.4), layout="constrained")
-    start, goal = sc.start, sc.goal
-    zoomed = _bounds(traj)
-    for i, (elev, azim) in enumerate(views):
-        mid, half = _bounds(traj, everything=True) if i == 0 else zoomed
-        arrow = max(zoomed[1] * 0.12, 1e-9)
-        ax = fig.add_subplot(1, len(views), i + 1, projection="3d")
-        for j, o in enumerate(sc.world.obstacles):
-            _sphere(ax, o.center, o.radius, f"C{(j % 7) + 3}", 0.35)
-            if i == 0:
-                ax.text(*(o.center + [0.0, 0.0, -1.15 * o.radius]), str(j), fontsize=8,
-                        ha="center")
-        if show_workspace:
-            _sphere(ax, np.zeros(3), sc.world.radius, "0.6", 0.05)
-        ax.plot(p[:, 0], p[:, 1], p[:, 2], color="C0", lw=1.6, label="path")
-        ax.scatter(*start.position, color="C2", s=40, label="start", depthshade=False)
-        ax.scatter(*goal.position, color="C3", s=60, marker="*", label="goal", depthshade=False)
-        for pose, color in ((start, "C2"), (goal, "C3")):
-            h = heading(pose.attitude) * arrow
-            ax.quiver(*pose.position, *h, color=color, lw=1.5, arrow_length_ratio=0.3)
-        hf = heading(traj.attitudes[-1]) * arrow
-        if np.all(np.isfinite(hf)):
-            ax.quiver(*p[-1], *hf, color="k", lw=1.2, arrow_length_ratio=0.3)
-            ax.plot([], [], color="k", lw=1.2, label="final heading")
-        # NED is right-handed with z down: draw z inverted so that up is up, and y (east)
-        # inverted too. Two flipped axes are a rotation; one alone would mirror the picture
-        # (east on the wrong side of north seen from above, turns drawn the wrong way).
-        ax.set_xlim(mid[0] - half, mid[0] + half)
-        ax.set_ylim(mid[1] + half, mid[1] - half)
-        ax.set_zlim(mid[2] + half, mid[2] - half)
-        ax.set_box_aspect((1, 1, 1))
-        ax.set_xlabel("x (north)")
-        ax.set_ylabel("y (east)")
-        ax.set_zlabel("z (down)")
-        ax.view_init(elev=elev, azim=azim)
-        if elev in (0.0, 90.0):
-            ax.set_proj_type("ortho")
-            hidden = ax.zaxis if elev == 90.0 else ax.yaxis
-            hidden.set_ticklabels([])
-            hidden.label.set_visible(False)
-        name = _VIEW_NAMES[i] if views is VIEWS else f"elev {elev:g}, azim {azim:g}"
-        ax.set_title(f"{name}, {'whole world' if i == 0 else 'zoomed on the path'}", fontsize=10)
-        if i == 0:
-            ax.legend(loc="upper left", fontsize=8)
+    fig = Figure(figsize=(15.6, 6.0), layout="constrained")
+    FigureCanvasAgg(fig)  # a renderer, to place the labels by their drawn size
+    specs = fig.add_gridspec(1, 3, width_ratios=(1.15, 1, 1))
+    box = _bounds(traj)
+    arrow = max(box[1] * 0.14, 1e-9)
+    _, labels = _perspective_panel(fig, specs[0], traj, perspective, arrow)
+    groups = [labels]
+    for i, (plane, name) in enumerate(_FLAT_VIEWS):
+        _, labels = _flat_panel(fig, specs[i + 1], traj, plane, name, box, arrow)
+        groups.append(labels)
+    handles = [Line2D([], [], color=_style.PATH, lw=1.6, label="path"),
+               Line2D([], [], color=_style.START, marker="o", ls="none", label="start"),
+               Line2D([], [], color=_style.GOAL, marker="*", ms=10, ls="none", label="goal"),
+               _heading_proxy(_style.START, "start heading"),
+               _heading_proxy(_style.GOAL, "goal heading"),
+               _heading_proxy(_style.FINAL, "final heading"),
+               Patch(fc=_style.obstacle_color(0), alpha=0.45, label="obstacle (numbered)"),
+               Patch(fc="none", ec=_style.WORKSPACE, label="workspace boundary")]
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=9)
     fig.suptitle(f"{_label(sc)}: {traj.message}", fontsize=10)
+    fig.canvas.draw()  # the layout first, then the labels where they fit
+    for labels in groups:
+        _place_labels(fig, labels)
+    return fig
+
+
+def _wrapped_line(values: np.ndarray) -> np.ndarray:
+    """Angles wrapped to (-pi, pi], with NaN where they jump by a turn (no vertical lines)."""
+    w = wrap(values)
+    jumps = np.flatnonzero(np.abs(np.diff(w)) > np.pi)
+    return np.insert(w, jumps + 1, np.nan), jumps
+
+
+def _broken(t: np.ndarray, jumps: np.ndarray) -> np.ndarray:
+    return np.insert(t, jumps + 1, np.nan)
+
+
+def heading_errors(traj: Trajectory) -> np.ndarray:
+    """The angle between the heading and the goal heading at each sample [rad].
+
+    Parameters
+    ----------
+    traj : Trajectory
+        Must carry its scenario (for the goal).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        In ``[0, pi]``; the last value is the run's ``final_heading_error``.
+    """
+    goal = traj.scenario.goal
+    cos = heading(traj.attitudes) @ heading(goal.attitude)
+    return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
+_ANGLES = (("bank", "bank phi1"), ("elevation", "elevation phi2"), ("azimuth", "azimuth phi3"))
+
+
+def history_figure(trajectories: Trajectory | Sequence[Trajectory], labels: Sequence[str] | None = None,
+                   *, time_axis: str = "symlog", linear_time: float | None = None) -> Figure:
+    """The state over time: distance to the goal, the Euler angles, the heading error and ``u``.
+
+    Six panels sharing the time axis: the distance ``|p - p_d|`` to the goal (log scale); bank,
+    elevation and azimuth wrapped to ``(-pi, pi]``, each against its goal value (dashed); the
+    angle between the heading and the goal heading (degrees); and the speed command ``u``
+    (symmetric log scale). The value at the end of each run is written beside its last
+    point. By default time runs linearly up to ``linear_time`` and logarithmically after it,
+    so that the fast initial turn (the first seconds) and the slow final approach (hundreds
+    of seconds) are both readable.
+
+    Several trajectories (runs of different laws, fields or gains) can share the figure,
+    one colour each, named by ``labels`` in the legend.
+
+    Parameters
+    ----------
+    trajectories : Trajectory or sequence of Trajectory
+        Each must carry its scenario (for the goal).
+    labels : sequence of str, optional
+        One per trajectory (default: the scenario names, with the field when it is not the
+        dipolar one; no legend entry for a single run).
+    time_axis : {"symlog", "linear"}
+        The time scale: linear up to ``linear_time`` then logarithmic, or linear throughout.
+    linear_time : float, optional
+        Where the symmetric-log time axis turns logarithmic [s] (default: 0.1 s, or a tenth
+        of the shortest run if that is shorter).
+
+    Returns
+    -------
+    Figure
+        Its axes carry ids (``ax.get_gid()``): ``"distance"``, ``"bank"``, ``"elevation"``,
+        ``"azimuth"``, ``"heading error"``, ``"u"``.
+
+    Raises
+    ------
+    DipolarNavError
+        For no trajectories, a trajectory without its scenario, ``labels`` of another length,
+        or an unknown ``time_axis``.
+
+    Examples
+    --------
+    >>> import dipolarnav as dn
+    >>> from dipolarnav.plotting import history_figure
+    >>> paper = dn.simulate(dn.scenarios.paper(), duration=5.0)
+    >>> classic = dn.simulate(dn.scenarios.paper().replace(field_kind="classic"), duration=5.0)
+    >>> fig = history_figure([paper, classic], labels=["dipolar", "classic"])
+    >>> [ax.get_gid() for ax in fig.axes]
+    ['distance', 'heading error', 'bank', 'elevation', 'azimuth', 'u']
+    """
+    runs = [trajectories] if isinstance(trajectories, Trajectory) else list(trajectories)
+    if not runs:
+        raise DipolarNavError("history_figure: no trajectories given")
+    for i, traj in enumerate(runs):
+        if not isinstance(traj, Trajectory):
+            raise DipolarNavError(f"trajectories[{i}]: expected a Trajectory, got "
+                                  f"{type(traj).__name__}")
+        if traj.scenario is None:
+            raise DipolarNavError(f"trajectories[{i}]: carries no scenario (the goal is needed)")
+    if labels is None:
+        names = [_label(traj.scenario) for traj in runs]
+        show_legend = len(runs) > 1
+    else:
+        names = [str(n) for n in labels]
+        if len(names) != len(runs):
+            raise DipolarNavError(f"labels: {len(names)} given for {len(runs)} trajectories")
+        show_legend = True
+    if time_axis not in ("symlog", "linear"):
+        raise DipolarNavError(f"time_axis: must be 'symlog' or 'linear', got {time_axis!r}")
+    span = min(float(traj.t[-1] - traj.t[0]) for traj in runs)
+    if linear_time is None:
+        linear_time = min(0.1, span / 10) if span > 0 else 0.1
+    if not (math.isfinite(linear_time) and linear_time > 0):
+        raise DipolarNavError(f"linear_time: must be a positive number, got {linear_time!r}")
+
+    fig = Figure(figsize=(11, 8.2), layout="constrained")
+    grid = fig.subplots(3, 2, sharex=True)
+    ax_dist, ax_head = grid[0]
+    ax_angles = (grid[1, 0], grid[1, 1], grid[2, 0])
+    ax_u = grid[2, 1]
+    several = len(runs) > 1
+
+    def color(i: int, key: str) -> str:
+        return _style.RUNS[i % len(_style.RUNS)] if several else _style.SERIES[key]
+
+    def end_note(ax, t, y, text, c):
+        if np.isfinite(y):
+            ax.annotate(text, xy=(t, y), xytext=(-3, 5), textcoords="offset points",
+                        ha="right", va="bottom", fontsize=8, color=c,
+                        bbox=dict(fc="white", ec="none", alpha=0.7, pad=0.5))
+
+    u_floor = np.inf
+    for i, (traj, name) in enumerate(zip(runs, names, strict=True)):
+        t = traj.t
+        goal = traj.scenario.goal
+        dist = np.linalg.norm(traj.positions - goal.position, axis=1)
+        c = color(i, "distance")
+        ax_dist.plot(t, np.where(dist > 0, dist, np.nan), color=c, lw=1.3, label=name)
+        end_note(ax_dist, t[-1], dist[-1], f"{dist[-1]:.3g}", c)
+        tol = traj.scenario.position_tolerance
+        if i == 0 or tol != runs[0].scenario.position_tolerance:
+            ax_dist.axhline(tol, color="0.4", lw=0.8, ls=":",
+                            label="position tolerance" if i == 0 else None)
+        err = np.degrees(heading_errors(traj))
+        c = color(i, "heading")
+        ax_head.plot(t, err, color=c, lw=1.3, label=name)
+        end_note(ax_head, t[-1], err[-1], f"{err[-1]:.1f} deg", c)
+        for j, (ax, (key, _)) in enumerate(zip(ax_angles, _ANGLES, strict=True)):
+            y, jumps = _wrapped_line(traj.attitudes[:, j])
+            c = color(i, key)
+            ax.plot(_broken(t, jumps), y, color=c, lw=1.3, label=name)
+            target = float(wrap(goal.attitude[j]))
+            ax.axhline(target, color="0.3" if several else c, lw=1.0, ls="--", alpha=0.8,
+                       label="goal" if i == 0 else None)
+            end_note(ax, t[-1], y[-1], f"{y[-1]:+.3f} rad", c)
+        u = traj.commands[:, 0]
+        c = color(i, "u")
+        ax_u.plot(t, u, color=c, lw=1.3, label=name)
+        if np.isfinite(u[-1]):
+            end_note(ax_u, t[-1], u[-1], f"{u[-1]:.3g}", c)
+        finite = np.abs(u[np.isfinite(u) & (u != 0)])
+        if finite.size:
+            u_floor = min(u_floor, float(finite.min()), float(np.abs(finite[-1])))
+
+    ax_dist.set_yscale("log")
+    ax_dist.set_ylabel("|p - p_d| (distance to the goal)")
+    ax_dist.set_title("distance to the goal (log scale; dotted: the position tolerance)",
+                      fontsize=10)
+    ax_head.set_ylabel("heading error [deg]")
+    ax_head.set_ylim(bottom=0.0)
+    ax_head.set_title("angle between the heading and the goal heading", fontsize=10)
+    for ax, (key, title) in zip(ax_angles, _ANGLES, strict=True):
+        ax.set_ylim(-np.pi * 1.05, np.pi * 1.05)
+        ax.set_yticks(np.linspace(-np.pi, np.pi, 5),
+                      ["-pi", "-pi/2", "0", "pi/2", "pi"])
+        ax.set_ylabel(f"{title} [rad]")
+        ax.set_title(f"{title}, wrapped to (-pi, pi] (dashed: the goal's)", fontsize=10)
+        ax.set_gid(key)
+    if np.isfinite(u_floor):
+        ax_u.set_yscale("symlog", linthresh=10.0 ** math.floor(math.log10(u_floor)))
+    ax_u.axhline(0.0, color="0.5", lw=0.5)
+    ax_u.set_ylabel("u (speed command)")
+    ax_u.set_title("speed command u (symmetric log scale)", fontsize=10)
+    ax_dist.set_gid("distance")
+    ax_head.set_gid("heading error")
+    ax_u.set_gid("u")
+    t_end = max(float(traj.t[-1]) for traj in runs)
+    t_start = min(float(traj.t[0]) for traj in runs)
+    for ax in grid.ravel():
+        ax.grid(alpha=0.3, which="major")
+        if time_axis == "symlog":
+            ax.set_xscale("symlog", linthresh=linear_time, linscale=0.6)
+        ax.set_xlim(t_start, t_end if t_end > t_start else t_start + 1.0)
+    for ax in grid[-1]:
+        ax.set_xlabel("t [s]" + (f" (linear up to {linear_time:g} s, then log)"
+                                  if time_axis == "symlog" else ""))
+    handles, legend_labels = [], []
+    for ax in (ax_dist, ax_angles[0]):
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab in ("position tolerance", "goal") or show_legend:
+                if lab not in legend_labels:
+                    handles.append(h)
+                    legend_labels.append(lab if lab != "goal" else "goal value")
+    fig.legend(handles, legend_labels, loc="outside lower center", ncols=min(len(handles), 6),
+               fontsize=8)
+    title = names[0] if not several else ", ".join(names)
+    ends = "; ".join(traj.message for traj in runs) if not several else f"{len(runs)} runs"
+    fig.suptitle(f"{title}: state over time ({ends})", fontsize=10)
     return fig
 
 
@@ -144,8 +485,9 @@ def rates_figure(traj: Trajectory) -> Figure:
     m = traj.metrics
     for ax in axes:
         for j, name in enumerate(("w1 (bank rate)", "w2 (elevation rate)", "w3 (azimuth rate)")):
-            ax.plot(traj.t, c[:, j + 1], lw=0.9, label=f"{name}, RMS {m[f'rms_w{j + 1}']:.3g}")
-        ax.plot(traj.t, traj.yaw_rate, color="k", lw=1.4,
+            ax.plot(traj.t, c[:, j + 1], lw=0.9, color=_style.SERIES[f"w{j + 1}"],
+                    label=f"{name}, RMS {m[f'rms_w{j + 1}']:.3g}")
+        ax.plot(traj.t, traj.yaw_rate, color=_style.SERIES["r"], lw=1.4,
                 label=f"r (body yaw rate), RMS {m['rms_yaw_rate']:.3g}")
         ax.axhline(0.0, color="0.5", lw=0.5)
         ax.set_ylabel("rate [rad/s]")
@@ -163,12 +505,12 @@ def potential_figure(traj: Trajectory) -> Figure:
     fig = Figure(figsize=(9, 6), layout="constrained")
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     V = np.where(traj.potential > 0, traj.potential, np.nan)
-    ax1.semilogy(traj.t, V, color="C0")
+    ax1.semilogy(traj.t, V, color=_style.SERIES["V"])
     ax1.set_ylabel("V")
     inc = traj.metrics["max_potential_increase"]
     ax1.set_title(f"{_label(traj.scenario)}: potential (largest step-to-step increase {inc:.3g})")
     ax1.grid(alpha=0.3, which="both")
-    ax2.plot(traj.t, traj.clearance, color="C1")
+    ax2.plot(traj.t, traj.clearance, color=_style.SERIES["clearance"])
     ax2.axhline(0.0, color="C3", lw=0.8)
     ax2.set_ylabel("clearance")
     ax2.set_xlabel("t [s]")
@@ -179,20 +521,54 @@ def potential_figure(traj: Trajectory) -> Figure:
     return fig
 
 
-def save_figures(traj: Trajectory, out_dir: str | Path, *, dpi: int = 110) -> dict[str, Path]:
-    """Write ``trajectory.png``, ``rates.png`` and ``potential.png`` into ``out_dir``.
+def run_figures(traj: Trajectory) -> dict[str, Figure]:
+    """The figures a run writes, by name (:data:`RUN_FIGURES`).
+
+    Returns
+    -------
+    dict
+        ``{"trajectory": Figure, "history": Figure, "rates": Figure, "potential": Figure}``.
+    """
+    draw = {"trajectory": trajectory_figure, "history": history_figure,
+            "rates": rates_figure, "potential": potential_figure}
+    return {name: draw[name](traj) for name in RUN_FIGURES}
+
+
+def save_figures(traj: Trajectory, out_dir: str | Path, *, dpi: int = 110,
+                 image_format: str = "png") -> dict[str, Path]:
+    """Write the figures of :func:`run_figures` into ``out_dir``, one file each.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    out_dir : str or Path
+        Made if missing.
+    dpi : int
+        Resolution of PNG images (and of the raster parts of PDF and SVG ones).
+    image_format : {"png", "pdf", "svg"}
+        The file type: ``trajectory.png``, ``trajectory.pdf``, ...
 
     Returns
     -------
     dict
         Figure name to path.
+
+    Raises
+    ------
+    DipolarNavError
+        For another ``image_format``.
+    OSError
+        If a file cannot be written.
     """
+    if image_format not in IMAGE_FORMATS:
+        raise DipolarNavError(f"image format must be one of {', '.join(IMAGE_FORMATS)}, got "
+                              f"{image_format!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {}
-    for name, fig in traj.plot().items():
-        path = out / f"{name}.png"
-        fig.savefig(path, dpi=dpi)
+    for name, fig in run_figures(traj).items():
+        path = out / f"{name}.{image_format}"
+        fig.savefig(path, dpi=dpi, format=image_format)
         paths[name] = path
     return paths
 
