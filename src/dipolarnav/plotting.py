@@ -462,13 +462,13 @@ def history_figure(trajectories: Trajectory | Sequence[Trajectory], labels: Sequ
     for ax in grid[-1]:
         ax.set_xlabel("t [s]" + (f" (linear up to {linear_time:g} s, then log)"
                                   if time_axis == "symlog" else ""))
-    handles, legend_labels = [], []
+    found = {}
     for ax in (ax_dist, ax_angles[0]):
         for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
-            if lab in ("position tolerance", "goal") or show_legend:
-                if lab not in legend_labels:
-                    handles.append(h)
-                    legend_labels.append(lab if lab != "goal" else "goal value")
+            found.setdefault(lab, h)
+    shown = (names if show_legend else []) + ["position tolerance", "goal"]
+    handles = [found[lab] for lab in shown if lab in found]
+    legend_labels = [lab if lab != "goal" else "goal value" for lab in shown if lab in found]
     fig.legend(handles, legend_labels, loc="outside lower center", ncols=min(len(handles), 6),
                fontsize=8)
     title = names[0] if not several else ", ".join(names)
