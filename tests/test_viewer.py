@@ -225,6 +225,53 @@ def test_page_data_describe_the_run(short_run):
     assert data["plots"]["layout"]["shapes"][0]["x0"] == short_run.t[0]
 
 
+def test_readout_angles_are_wrapped(short_run):
+    """The readout gives each angle in (-180, 180] deg: the bank passes -pi in the first
+    second (-3.59 rad at t = 1 s), which must read as +154 deg, not -206."""
+    assert short_run.attitudes[:, 0].min() < -np.pi  # the case is there
+    frames = page_data(viewer.viewer_html(short_run, max_samples=300))["frames"]
+    for i, degrees in enumerate(frames["attitude_deg"]):
+        d = np.array(degrees, dtype=float)
+        assert np.all((d > -180.0) & (d <= 180.0)), i
+    t = np.array(frames["t"])
+    k = int(np.argmin(np.abs(t - 1.0)))
+    j = int(np.argmin(np.abs(short_run.t - t[k])))
+    wrapped = np.degrees(np.angle(np.exp(1j * short_run.attitudes[j, 0])))
+    assert frames["attitude_deg"][0][k] == pytest.approx(wrapped, abs=0.01)
+
+
+def test_viewer_uses_the_figures_colours_and_units_on_every_axis(short_run):
+    from dipolarnav import _style, plotting
+
+    data = page_data(viewer.viewer_html(short_run, max_samples=300))
+    traces = {tr.get("name"): tr for tr in data["scene"]["data"]}
+    assert traces["path"]["line"]["color"] == _style.PATH
+    assert traces["start"]["marker"]["color"] == _style.START
+    assert traces["goal"]["marker"]["color"] == _style.GOAL
+    for i in range(3):
+        assert traces[f"obstacle {i}"]["colorscale"][0][1] == _style.obstacle_color(i)
+    # ... the colours trajectory.png draws them in.
+    from matplotlib.colors import to_hex
+
+    fig = plotting.trajectory_figure(short_run)
+    top = fig.axes[1]
+    assert to_hex(top.get_lines()[0].get_color()) == _style.PATH
+    discs = {p.get_gid(): p for p in top.patches}
+    assert to_hex(discs["obstacle 2"].get_facecolor(), keep_alpha=False) == _style.obstacle_color(2)
+    plots = {tr["name"]: tr for tr in data["plots"]["data"] if tr["name"] != "now"}
+    assert plots["V (potential)"]["line"]["color"] == _style.SERIES["V"]
+    assert plots["w1 (bank rate)"]["line"]["color"] == _style.SERIES["w1"]
+    scene = data["scene"]["layout"]["scene"]
+    for axis in ("xaxis", "yaxis", "zaxis"):
+        assert scene[axis]["title"]["text"].endswith("[units]"), axis
+    layout = data["plots"]["layout"]
+    titles = [layout[k]["title"]["text"] for k in sorted(layout) if re.fullmatch(r"[xy]axis\d*", k)
+              and "title" in layout[k]]
+    assert len(titles) == 5
+    for title in titles:
+        assert re.search(r"\[.+\]|\(dimensionless\)", title), title
+
+
 def test_page_of_the_full_paper_run_is_a_few_megabytes(paper_run, tmp_path):
     traj = paper_run
     path = viewer.write_html(traj, tmp_path / "viewer.html")

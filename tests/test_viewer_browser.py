@@ -226,3 +226,92 @@ def test_view_buttons_switch_between_the_path_and_the_whole_workspace(page, run_
     page.wait_for_function(f"{zrange}[0] < {radius}", timeout=30_000)
     assert page.evaluate(zrange) == pytest.approx(path_range)
     assert page.problems == []
+
+
+_BOXES = """() => {
+  const box = (e) => { const b = e.getBoundingClientRect();
+                       return [b.left, b.top, b.right, b.bottom]; };
+  const all = (root, sel) => Array.from(document.querySelectorAll(root + " " + sel))
+    .filter((e) => e.getBoundingClientRect().width > 0).map(box);
+  document.querySelectorAll(".modebar").forEach((m) => { m.style.opacity = 1; });
+  const out = { viewport: [0, 0, window.innerWidth, window.innerHeight],
+                scroll: [document.documentElement.scrollWidth,
+                         document.documentElement.scrollHeight] };
+  for (const [name, id] of [["scene", D_SCENE], ["plots", D_PLOTS]]) {
+    const root = "#" + id;
+    out[name] = { pane: box(document.querySelector(root)),
+                  svg: all(root, ".main-svg"),
+                  legend: all(root, ".legend"),
+                  titles: all(root, "g[class*='title'] text"),
+                  ticks: all(root, ".xtick text, .ytick text"),
+                  modebar: all(root, ".modebar"),
+                  buttons: all(root, ".updatemenu-container") };
+  }
+  return out; }"""
+
+
+def _overlap(a, b) -> bool:
+    return min(a[2], b[2]) - max(a[0], b[0]) > 0.5 and min(a[3], b[3]) - max(a[1], b[1]) > 0.5
+
+
+def _inside(inner, outer) -> bool:
+    """Within ``outer``, give or take the pixel Plotly rounds a fractional pane height up to."""
+    return (inner[0] >= outer[0] - 1.5 and inner[1] >= outer[1] - 1.5
+            and inner[2] <= outer[2] + 1.5 and inner[3] <= outer[3] + 1.5)
+
+
+@pytest.mark.parametrize("size", [(900, 600), (1280, 760)])
+def test_layout_nothing_clipped_and_no_legend_over_a_title(browser, run_and_page, size, tmp_path):
+    """Each pane's plot fits its pane and the window (nothing cut at the bottom), the toolbar
+    lies wholly inside its pane, and no legend covers an axis title or tick label (the
+    bounding boxes the browser laid out)."""
+    _, path = run_and_page
+    pg = browser.new_page(viewport={"width": size[0], "height": size[1]})
+    pg.goto(path.resolve().as_uri())
+    pg.wait_for_function("window.dipolarnavViewer && window.dipolarnavViewer.ready",
+                         timeout=60_000)
+    pg.wait_for_timeout(300)
+    boxes = pg.evaluate(_BOXES.replace("D_SCENE", f"'{viewer.SCENE_DIV}'")
+                        .replace("D_PLOTS", f"'{viewer.PLOTS_DIV}'"))
+    assert boxes["scroll"] == [size[0], size[1]]  # the page fits the window
+    for name in ("scene", "plots"):
+        pane = boxes[name]["pane"]
+        assert _inside(pane, boxes["viewport"]), name
+        for svg in boxes[name]["svg"]:
+            assert _inside(svg, pane), (name, svg, pane)
+        assert boxes[name]["modebar"], f"{name}: no toolbar"
+        for bar in boxes[name]["modebar"]:
+            assert _inside(bar, pane), (name, bar, pane)
+            for other in boxes[name]["legend"] + boxes[name]["buttons"]:
+                assert not _overlap(bar, other), (name, bar, other)
+        if name == "scene":  # 3D titles are drawn by WebGL: the legend keeps out of the scene
+            share = pg.evaluate(f"document.getElementById('{viewer.SCENE_DIV}')"
+                                ".layout.scene.domain.x[1]")
+            for legend in boxes[name]["legend"]:
+                assert legend[0] >= pane[0] + share * (pane[2] - pane[0]) - 0.5
+        else:
+            assert len(boxes[name]["titles"]) == 5
+            for title in boxes[name]["titles"]:
+                for tick in boxes[name]["ticks"]:
+                    assert not _overlap(title, tick), (name, title, tick)
+        for legend in boxes[name]["legend"]:
+            assert _inside(legend, pane), (name, legend)
+            for title in boxes[name]["titles"] + boxes[name]["ticks"]:
+                assert not _overlap(legend, title), (name, legend, title)
+    if os.environ.get("DIPOLARNAV_SCREENSHOTS"):
+        pg.screenshot(path=str(Path(os.environ["DIPOLARNAV_SCREENSHOTS"])
+                               / f"viewer-{size[0]}x{size[1]}.png"))
+    pg.close()
+
+
+def test_readout_shows_wrapped_angles(page, run_and_page):
+    traj, _ = run_and_page
+    t = np.array(page.evaluate("DIPOLARNAV_DATA.frames.t"))
+    k = int(np.argmin(np.abs(t - 1.0)))  # the bank is -3.59 rad (-206 deg) there
+    _move_slider(page, value=k)
+    readout = _vehicle(page)["readout"]
+    bank = float(readout.split("bank ")[1].split("\u00b0")[0])
+    assert -180.0 < bank <= 180.0
+    j = int(np.argmin(np.abs(traj.t - t[k])))
+    assert bank == pytest.approx(np.degrees(np.angle(np.exp(1j * traj.attitudes[j, 0]))), abs=0.1)
+    assert page.problems == []

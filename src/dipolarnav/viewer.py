@@ -41,6 +41,8 @@ import plotly.io as pio
 from plotly.offline import get_plotlyjs
 from plotly.subplots import make_subplots
 
+from . import _style
+from ._controller import wrap
 from ._errors import DipolarNavError
 from ._scenario import Scenario
 from ._trajectory import Trajectory
@@ -69,11 +71,19 @@ _VEHICLE_COLORS = ("#e00000", "#00b000", "#ffc800")
 #: The moving vehicle's glyph is this many times the attitude glyphs along the path.
 VEHICLE_SCALE = 2.0
 
+#: Lengths have no unit of their own: the scenario's (the README's "units").
+LENGTH_UNIT = "[units]"
+#: The share of the scene pane the 3D scene takes at first; its legend has the rest (the page
+#: resizes the scene to the legend's drawn width).
+SCENE_WIDTH = 0.8
+# Room above the plots for the toolbar (Plotly's modebar) and, in the plots pane, the legend.
+TOP_MARGIN = 34
+PLOTS_TOP_MARGIN = 82
+
 SCENE_DIV = "dipolarnav-scene"
 PLOTS_DIV = "dipolarnav-plots"
 SLIDER_ID = "dipolarnav-time"
 
-_OBSTACLE_COLORS = ("#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f")
 _RATE_SERIES = (("w1", "w1 (bank rate)"), ("w2", "w2 (elevation rate)"),
                 ("w3", "w3 (azimuth rate)"), ("r", "r (body yaw rate)"))
 
@@ -329,7 +339,7 @@ def scene_figure(traj: Trajectory, scenario: Scenario | None = None, *, max_samp
 
     for i, o in enumerate(scenario.world.obstacles):
         x, y, z = _sphere_surface(o.center, o.radius)
-        color = _OBSTACLE_COLORS[i % len(_OBSTACLE_COLORS)]
+        color = _style.obstacle_color(i)
         fig.add_trace(go.Surface(
             x=y, y=x, z=z, colorscale=[[0, color], [1, color]], showscale=False, opacity=0.85,
             name=f"obstacle {i}", showlegend=True,
@@ -337,18 +347,18 @@ def scene_figure(traj: Trajectory, scenario: Scenario | None = None, *, max_samp
                            f"radius {o.radius:g}<extra></extra>"),
             lighting=dict(ambient=0.6, diffuse=0.6, specular=0.05)))
     x, y, z = _sphere_surface(np.zeros(3), scenario.world.radius, 48, 24)
-    fig.add_trace(go.Surface(x=y, y=x, z=z, colorscale=[[0, "#7f9fbf"], [1, "#7f9fbf"]],
+    fig.add_trace(go.Surface(x=y, y=x, z=z, colorscale=[[0, _style.WORKSPACE], [1, _style.WORKSPACE]],
                              showscale=False, opacity=0.12, name="workspace boundary",
                              showlegend=True, hoverinfo="skip"))
 
     fig.add_trace(go.Scatter3d(
         **_on_screen(p[keep]), mode="lines", name="path",
-        line=dict(color="#1f77b4", width=5), customdata=traj.t[keep],
+        line=dict(color=_style.PATH, width=5), customdata=traj.t[keep],
         hovertemplate=f"t %{{customdata:.3f}} s<br>{_NED_HOVER}<extra>path</extra>"))
 
     start, goal = scenario.start, scenario.goal
-    fig.add_traces(_pose_traces(start.position, start.attitude, 2.2 * size, "#2ca02c", "start"))
-    fig.add_traces(_pose_traces(goal.position, goal.attitude, 2.2 * size, "#d62728", "goal"))
+    fig.add_traces(_pose_traces(start.position, start.attitude, 2.2 * size, _style.START, "start"))
+    fig.add_traces(_pose_traces(goal.position, goal.attitude, 2.2 * size, _style.GOAL, "goal"))
 
     finite = np.flatnonzero(np.all(np.isfinite(traj.states), axis=1))
     if len(finite) and n_glyphs > 0:
@@ -385,15 +395,20 @@ def scene_figure(traj: Trajectory, scenario: Scenario | None = None, *, max_samp
                 zerolinecolor="#b0b8c8")
     fig.update_layout(
         scene=dict(
-            xaxis=dict(title=dict(text="y (east)"), range=initial["scene.xaxis.range"], **axis),
-            yaxis=dict(title=dict(text="x (north)"), range=initial["scene.yaxis.range"], **axis),
-            zaxis=dict(title=dict(text="z (down)"), range=initial["scene.zaxis.range"], **axis),
+            xaxis=dict(title=dict(text=f"y (east) {LENGTH_UNIT}"),
+                       range=initial["scene.xaxis.range"], **axis),
+            yaxis=dict(title=dict(text=f"x (north) {LENGTH_UNIT}"),
+                       range=initial["scene.yaxis.range"], **axis),
+            zaxis=dict(title=dict(text=f"z (down) {LENGTH_UNIT}"),
+                       range=initial["scene.zaxis.range"], **axis),
+            # The legend has the right-hand strip to itself: never over an axis title.
+            domain=dict(x=[0.0, SCENE_WIDTH], y=[0.0, 1.0]),
             aspectmode="cube",
-            camera=dict(up=dict(x=0, y=0, z=1), eye=dict(x=-0.5, y=1.8, z=0.7)),
+            camera=dict(up=dict(x=0, y=0, z=1), eye=dict(x=-0.7, y=2.3, z=0.9)),
         ),
-        uirevision="dipolarnav", margin=dict(l=0, r=0, t=30, b=0),
-        legend=dict(orientation="h", x=0.0, y=0.0, yanchor="bottom", font=dict(size=11),
-                    bgcolor="rgba(255,255,255,0.7)"),
+        uirevision="dipolarnav", margin=dict(l=0, r=0, t=TOP_MARGIN, b=0),
+        legend=dict(orientation="v", x=1.0, xanchor="right", y=0.5,
+                    yanchor="middle", font=dict(size=11), bgcolor="rgba(255,255,255,0.7)"),
         updatemenus=[dict(type="buttons", direction="left", x=0.0, xanchor="left", y=1.0,
                           yanchor="top", showactive=True, active=0 if view == "path" else 1,
                           buttons=[dict(label="zoom on path", method="relayout",
@@ -422,11 +437,12 @@ def plots_figure(traj: Trajectory, *, max_samples: int = 2000) -> go.Figure:
     s = _series(traj)
     keep = keep_indices(traj.t, list(s.values()), max_samples)
     t = traj.t[keep].astype(np.float32)
-    rows = [("V", [("V", "V (potential)")]), ("clearance", [("clearance", "clearance")]),
-            ("u", [("u", "u (speed)")]), ("rates [rad/s]", list(_RATE_SERIES))]
+    rows = [("V<br>[-]", [("V", "V (potential)")]),
+            (f"clearance<br>{LENGTH_UNIT}", [("clearance", "clearance")]),
+            (f"u<br>{LENGTH_UNIT[:-1]}/s]", [("u", "u (speed)")]),
+            ("rates<br>[rad/s]", list(_RATE_SERIES))]
     fig = make_subplots(rows=len(rows), cols=1, shared_xaxes=True, vertical_spacing=0.03)
-    colors = {"V": "#1f77b4", "clearance": "#ff7f0e", "u": "#2ca02c", "w1": "#d62728",
-              "w2": "#9467bd", "w3": "#8c564b", "r": "#111111"}
+    colors = _style.SERIES
     for row, (title, members) in enumerate(rows, start=1):
         for key, label in members:
             fig.add_trace(go.Scatter(x=t, y=s[key][keep].astype(np.float32), mode="lines",
@@ -435,7 +451,7 @@ def plots_figure(traj: Trajectory, *, max_samples: int = 2000) -> go.Figure:
                                      hovertemplate=f"{label}: %{{y:.4g}}<extra>t %{{x:.3f}} s"
                                                    f"</extra>"),
                           row=row, col=1)
-        fig.update_yaxes(title_text=title, row=row, col=1)
+        fig.update_yaxes(title_text=title, title_font_size=12, title_standoff=4, row=row, col=1)
     fig.add_hline(y=0.0, line=dict(color="#999999", width=1, dash="dot"), row=2, col=1)
     for row, (_, members) in enumerate(rows, start=1):
         for key, _ in members:
@@ -448,8 +464,10 @@ def plots_figure(traj: Trajectory, *, max_samples: int = 2000) -> go.Figure:
     cursor = dict(type="line", xref="x", yref="paper", x0=t0, x1=t0, y0=0, y1=1,
                   line=dict(color="#444444", width=1.5, dash="dash"))
     fig.update_layout(shapes=[cursor, *fig.layout.shapes], uirevision="dipolarnav",
-                      margin=dict(l=60, r=10, t=10, b=40), hovermode="x unified",
-                      legend=dict(orientation="h", x=0, y=-0.08, yanchor="top"))
+                      margin=dict(l=60, r=10, t=PLOTS_TOP_MARGIN, b=40), hovermode="x unified",
+                      # Above the first row, below the toolbar: over no axis title.
+                      legend=dict(orientation="h", x=0.0, xanchor="left", y=1.0,
+                                  yanchor="bottom", font=dict(size=11)))
     return fig
 
 
@@ -478,7 +496,7 @@ def _frames(traj: Trajectory, scenario: Scenario, keep: np.ndarray) -> dict:
         "gz": _rounded(glyph[..., 2], decimals),
         "x": _rounded(p[:, 0], decimals), "y": _rounded(p[:, 1], decimals),
         "z": _rounded(p[:, 2], decimals),
-        "attitude_deg": [_rounded(np.degrees(a[:, i]), 2) for i in range(3)],
+        "attitude_deg": [_rounded(np.degrees(wrap(a[:, i])), 2) for i in range(3)],
         "values": [_rounded(v, 10) for v in (traj.potential[keep], traj.clearance[keep], c[:, 0],
                                              c[:, 1], c[:, 2], c[:, 3], traj.yaw_rate[keep])],
     }
@@ -494,14 +512,16 @@ def _metric_text(metrics: dict, key: str, fmt: str) -> str:
 _STYLE = """
 html, body { margin: 0; height: 100%; font-family: system-ui, sans-serif; font-size: 14px; }
 body { display: flex; flex-direction: column; }
-header { padding: 6px 12px; border-bottom: 1px solid #ddd; }
+header { padding: 6px 12px; border-bottom: 1px solid #ddd; flex: none; }
 header h1 { font-size: 16px; margin: 0 0 2px 0; }
 header p { margin: 0; color: #444; }
-#dipolarnav-controls { display: flex; align-items: center; gap: 10px; padding: 6px 12px; }
+#dipolarnav-controls { display: flex; align-items: center; gap: 10px; padding: 6px 12px;
+                       flex: none; }
 #dipolarnav-time { flex: 1; }
 #dipolarnav-readout { font-family: ui-monospace, monospace; font-size: 12px; white-space: pre;
+                      line-height: 16px; height: 32px; overflow: hidden; flex: none;
                       padding: 0 12px 4px 12px; color: #222; }
-#dipolarnav-panes { flex: 1; display: flex; min-height: 480px; }
+#dipolarnav-panes { flex: 1; display: flex; min-height: 360px; overflow: hidden; }
 #dipolarnav-scene { flex: 3; min-width: 0; }
 #dipolarnav-plots { flex: 2; min-width: 0; }
 """
@@ -573,10 +593,28 @@ _SCRIPT = """
     play.textContent = "\\u275a\\u275a pause";
     timer = setInterval(() => { if (wanted >= F.n - 1) stop(); else want(wanted + step); }, 33);
   });
-  const config = { responsive: true, displaylogo: false };
+  const config = { responsive: true, displaylogo: false, displayModeBar: true };
   Promise.all([Plotly.newPlot(scene, D.scene.data, D.scene.layout, config),
                Plotly.newPlot(plots, D.plots.data, D.plots.layout, config)])
-    .then(() => { readout.textContent = text(0); shown = 0; viewer.shown = 0; viewer.ready = true; });
+    .then(() => {
+      readout.textContent = text(0);
+      // Fit the plots to their panes as laid out now (fonts and the readout are in place).
+      return Promise.all([Plotly.Plots.resize(scene), Plotly.Plots.resize(plots)]);
+    })
+    .then(fitScene)
+    .then(() => { shown = 0; viewer.shown = 0; viewer.ready = true; });
+  // The scene's legend gets a strip of its own on the right, as wide as it is: it never
+  // covers the 3D axes' titles (drawn by WebGL, under it).
+  function fitScene() {
+    const legend = scene.querySelector(".legend");
+    const width = scene.getBoundingClientRect().width;
+    if (!legend || !width) return null;
+    const share = Math.max(0.5, 1 - (legend.getBoundingClientRect().width + 12) / width);
+    return Plotly.relayout(scene, { "scene.domain.x": [0, share], "legend.x": 1,
+                                    "legend.xanchor": "right" });
+  }
+  let refit = null;
+  window.addEventListener("resize", () => { clearTimeout(refit); refit = setTimeout(fitScene, 200); });
 })();
 """
 
