@@ -146,3 +146,21 @@ def test_bad_animate_is_one_line_exit_2_before_simulating(tmp_path, name, path_e
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"dipolarnav: error: {expected}")
     assert not (tmp_path / "o" / "summary.json").exists()
+
+
+@pytest.mark.parametrize("size", [(480, 360), (640, 360), (320, 320)])
+def test_frames_are_not_cut(short_run, size):
+    """Everything the 3D axes draw (the box, tick labels, axis titles) and the title lie in
+    the frame, at the first and last frame: nothing is cut at the bottom or the sides."""
+    from dipolarnav._animation import _animation_figure
+
+    fig, draw = _animation_figure(short_run, size=size)
+    for time in (short_run.t[0], short_run.t[-1]):
+        draw(float(time))
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        frame = fig.bbox
+        for artist in [fig.axes[0], *fig.texts]:
+            box = artist.get_tightbbox(renderer)
+            assert box.x0 >= frame.x0 - 0.5 and box.y0 >= frame.y0 - 0.5, (size, box, frame)
+            assert box.x1 <= frame.x1 + 0.5 and box.y1 <= frame.y1 + 0.5, (size, box, frame)

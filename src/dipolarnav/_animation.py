@@ -27,6 +27,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
+from . import _style
 from ._errors import DipolarNavError
 from ._progress import ProgressBar
 from ._trajectory import Trajectory
@@ -141,6 +142,69 @@ def aircraft_glyph(state, length: float) -> dict[str, np.ndarray]:
     return {name: state[:3] + L * np.asarray(pts) @ R.T for name, pts in body.items()}
 
 
+def _animation_figure(traj: Trajectory, *, size: tuple[int, int] = (480, 360), dpi: int = 80,
+                      elevation: float = 25.0, azimuth: float = -60.0):
+    """The figure of the animation and the function that poses it at a time.
+
+    Returns
+    -------
+    (Figure, callable)
+        ``draw(time)`` moves the vehicle, the flown path and the title to ``time``.
+    """
+    from .plotting import _bounds, _sphere
+
+    sc = traj.scenario
+    fig = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
+    FigureCanvasAgg(fig)
+    # Room below for the tick labels and axis titles of the lower edges of the box: they
+    # stand out below the axes' own box in this view.
+    ax = fig.add_axes((0.04, 0.08, 0.92, 0.82), projection="3d")
+    mid, half = _bounds(traj)
+    for j, o in enumerate(sc.world.obstacles):
+        if np.all(np.abs(o.center - mid) - o.radius <= half):
+            _sphere(ax, o.center, o.radius, _style.obstacle_color(j), 0.45)
+    p = traj.positions
+    ax.plot(p[:, 0], p[:, 1], p[:, 2], color="0.6", lw=0.6, ls=":")  # the whole path, faint
+    ax.scatter(*sc.start.position, color=_style.START, s=20, depthshade=False)
+    ax.scatter(*sc.goal.position, color=_style.GOAL, s=50, marker="*", depthshade=False)
+    flown, = ax.plot([], [], [], color=_style.PATH, lw=1.4)
+    glyph_len = 0.25 * half
+    fuselage, = ax.plot([], [], [], color="k", lw=2.0)
+    fin, = ax.plot([], [], [], color="k", lw=1.5)
+    port = Poly3DCollection([np.zeros((3, 3))], facecolor=_style.GOAL, edgecolor="k",
+                            linewidth=0.4)
+    starboard = Poly3DCollection([np.zeros((3, 3))], facecolor=_style.START, edgecolor="k",
+                                 linewidth=0.4)
+    ax.add_collection3d(port)
+    ax.add_collection3d(starboard)
+    ax.set_xlim(mid[0] - half, mid[0] + half)
+    # NED, z down: z and y both drawn inverted (a rotation; z alone would mirror the picture).
+    ax.set_ylim(mid[1] + half, mid[1] - half)
+    ax.set_zlim(mid[2] + half, mid[2] - half)
+    ax.set_box_aspect((1, 1, 1), zoom=1.0)
+    ax.view_init(elev=elevation, azim=azimuth)
+    ax.set_xlabel("x (north)", fontsize=7, labelpad=-6)
+    ax.set_ylabel("y (east)", fontsize=7, labelpad=-6)
+    ax.set_zlabel("z (down)", fontsize=7, labelpad=-6)
+    ax.tick_params(labelsize=6, pad=-2)
+    title = fig.text(0.5, 0.96, "", ha="center", va="center", fontsize=9)
+
+    def draw(time: float) -> None:
+        state = _state_at(traj, time)
+        k = int(np.searchsorted(traj.t, time, side="right"))
+        done = np.vstack([p[:k], state[None, :3]])
+        flown.set_data_3d(done[:, 0], done[:, 1], done[:, 2])
+        g = aircraft_glyph(state, glyph_len)
+        fuselage.set_data_3d(*g["fuselage"].T)
+        fin.set_data_3d(*g["fin"].T)
+        port.set_verts([g["port"]])
+        starboard.set_verts([g["starboard"]])
+        title.set_text(f"{sc.name}   t = {time:7.2f} s of {traj.t[-1]:.2f} s   "
+                       f"|p - p_d| = {np.linalg.norm(state[:3] - sc.goal.position):.3g}")
+
+    return fig, draw
+
+
 def animate(traj: Trajectory, path: str | Path, *, fps: float = 20.0, length: float = 10.0,
             timing: str = "path", size: tuple[int, int] = (480, 360), dpi: int = 80,
             elevation: float = 25.0, azimuth: float = -60.0,
@@ -188,52 +252,7 @@ def animate(traj: Trajectory, path: str | Path, *, fps: float = 20.0, length: fl
             raise DipolarNavError(f"{name} must be a positive number, got {value!r}")
     n_frames = max(2, int(round(fps * length)))
     times = frame_times(traj, n_frames, timing=timing)
-    from .plotting import _bounds, _sphere
-
-    sc = traj.scenario
-    fig = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
-    FigureCanvasAgg(fig)
-    ax = fig.add_axes((0.0, 0.02, 1.0, 0.9), projection="3d")
-    mid, half = _bounds(traj)
-    for j, o in enumerate(sc.world.obstacles):
-        if np.all(np.abs(o.center - mid) - o.radius <= half):
-            _sphere(ax, o.center, o.radius, f"C{(j % 7) + 3}", 0.3)
-    p = traj.positions
-    ax.plot(p[:, 0], p[:, 1], p[:, 2], color="0.6", lw=0.6, ls=":")  # the whole path, faint
-    ax.scatter(*sc.start.position, color="C2", s=20, depthshade=False)
-    ax.scatter(*sc.goal.position, color="C3", s=50, marker="*", depthshade=False)
-    flown, = ax.plot([], [], [], color="C0", lw=1.4)
-    glyph_len = 0.25 * half
-    fuselage, = ax.plot([], [], [], color="k", lw=2.0)
-    fin, = ax.plot([], [], [], color="k", lw=1.5)
-    port = Poly3DCollection([np.zeros((3, 3))], facecolor="C3", edgecolor="k", linewidth=0.4)
-    starboard = Poly3DCollection([np.zeros((3, 3))], facecolor="C2", edgecolor="k", linewidth=0.4)
-    ax.add_collection3d(port)
-    ax.add_collection3d(starboard)
-    ax.set_xlim(mid[0] - half, mid[0] + half)
-    # NED, z down: z and y both drawn inverted (a rotation; z alone would mirror the picture).
-    ax.set_ylim(mid[1] + half, mid[1] - half)
-    ax.set_zlim(mid[2] + half, mid[2] - half)
-    ax.set_box_aspect((1, 1, 1), zoom=1.12)
-    ax.view_init(elev=elevation, azim=azimuth)
-    ax.set_xlabel("x (north)", fontsize=7, labelpad=-6)
-    ax.set_ylabel("y (east)", fontsize=7, labelpad=-6)
-    ax.set_zlabel("z (down)", fontsize=7, labelpad=-6)
-    ax.tick_params(labelsize=6, pad=-2)
-    title = fig.text(0.5, 0.96, "", ha="center", va="center", fontsize=9)
-
-    def draw(time: float) -> None:
-        state = _state_at(traj, time)
-        k = int(np.searchsorted(traj.t, time, side="right"))
-        done = np.vstack([p[:k], state[None, :3]])
-        flown.set_data_3d(done[:, 0], done[:, 1], done[:, 2])
-        g = aircraft_glyph(state, glyph_len)
-        fuselage.set_data_3d(*g["fuselage"].T)
-        fin.set_data_3d(*g["fin"].T)
-        port.set_verts([g["port"]])
-        starboard.set_verts([g["starboard"]])
-        title.set_text(f"{sc.name}   t = {time:7.2f} s of {traj.t[-1]:.2f} s   "
-                       f"|p - p_d| = {np.linalg.norm(state[:3] - sc.goal.position):.3g}")
+    fig, draw = _animation_figure(traj, size=size, dpi=dpi, elevation=elevation, azimuth=azimuth)
 
     writer = animation.writers[ANIMATION_FORMATS[path.suffix.lower()]](fps=fps)
     show = sys.stderr.isatty() if progress is None else bool(progress)
