@@ -170,3 +170,25 @@ def test_save_figures_writes_every_run_figure_in_the_format(tmp_path, image_form
         assert path.read_bytes()[:len(magic)] == magic
     with pytest.raises(DipolarNavError, match="image format must be one of png, pdf, svg"):
         plotting.save_figures(traj, tmp_path, image_format="jpeg")
+
+
+def test_run_format_writes_every_figure_as_asked(tmp_path):
+    import subprocess
+    import sys
+
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "dipolarnav", "run", "paper", "--duration",
+                               "2", "--quiet", *args], capture_output=True, text=True, timeout=300)
+
+    proc = run("--out", str(tmp_path / "svg"), "--format", "svg")
+    assert proc.returncode == 1, proc.stderr  # a timeout: not reached
+    written = sorted(p.name for p in (tmp_path / "svg").iterdir())
+    assert [n for n in written if n.endswith(".svg")] == [f"{n}.svg" for n in sorted(
+        plotting.RUN_FIGURES)]
+    assert not any(n.endswith(".png") for n in written)
+    proc = run("--out", str(tmp_path / "png"))
+    assert sorted(p.name for p in (tmp_path / "png").glob("*.png")) == sorted(
+        f"{n}.png" for n in plotting.RUN_FIGURES)
+    proc = run("--out", str(tmp_path / "bad"), "--format", "jpeg")
+    assert proc.returncode == 2 and "invalid choice: 'jpeg'" in proc.stderr
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) <= 2

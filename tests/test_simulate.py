@@ -558,10 +558,10 @@ def test_plain_rk4_converges_to_the_sliding_solution():
     assert errors[2] < 2e-3 < errors[0]
 
 
-def test_plot_returns_and_writes_the_three_figures(tmp_path):
+def test_plot_returns_and_writes_the_run_figures(tmp_path):
     traj = dn.simulate(dn.scenarios.paper(), duration=5.0)
     figures = traj.plot(tmp_path)
-    assert set(figures) == {"trajectory", "rates", "potential"}
+    assert set(figures) == {"trajectory", "history", "rates", "potential"}
     assert len(figures["trajectory"].axes) == 3
     for name in figures:
         assert (tmp_path / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
