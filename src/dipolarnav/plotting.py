@@ -397,7 +397,7 @@ def history_figure(trajectories: Trajectory | Sequence[Trajectory], labels: Sequ
                         ha="right", va="bottom", fontsize=8, color=c,
                         bbox=dict(fc="white", ec="none", alpha=0.7, pad=0.5))
 
-    u_floor = np.inf
+    u_floor, u_top = np.inf, 0.0
     for i, (traj, name) in enumerate(zip(runs, names, strict=True)):
         t = traj.t
         goal = traj.scenario.goal
@@ -429,9 +429,10 @@ def history_figure(trajectories: Trajectory | Sequence[Trajectory], labels: Sequ
         finite = np.abs(u[np.isfinite(u) & (u != 0)])
         if finite.size:
             u_floor = min(u_floor, float(finite.min()), float(np.abs(finite[-1])))
+            u_top = max(u_top, float(finite.max()))
 
     ax_dist.set_yscale("log")
-    ax_dist.set_ylabel("|p - p_d| (distance to the goal)")
+    ax_dist.set_ylabel("|p - p_d| [units]")
     ax_dist.set_title("distance to the goal (log scale; dotted: the position tolerance)",
                       fontsize=10)
     ax_head.set_ylabel("heading error [deg]")
@@ -446,8 +447,9 @@ def history_figure(trajectories: Trajectory | Sequence[Trajectory], labels: Sequ
         ax.set_gid(key)
     if np.isfinite(u_floor):
         ax_u.set_yscale("symlog", linthresh=10.0 ** math.floor(math.log10(u_floor)))
+        ax_u.set_ylim(-3.0 * u_top, 3.0 * u_top)  # half a decade clear of the largest
     ax_u.axhline(0.0, color="0.5", lw=0.5)
-    ax_u.set_ylabel("u (speed command)")
+    ax_u.set_ylabel("u [units/s]")
     ax_u.set_title("speed command u (symmetric log scale)", fontsize=10)
     ax_dist.set_gid("distance")
     ax_head.set_gid("heading error")
@@ -506,13 +508,13 @@ def potential_figure(traj: Trajectory) -> Figure:
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     V = np.where(traj.potential > 0, traj.potential, np.nan)
     ax1.semilogy(traj.t, V, color=_style.SERIES["V"])
-    ax1.set_ylabel("V")
+    ax1.set_ylabel("V (dimensionless)")
     inc = traj.metrics["max_potential_increase"]
     ax1.set_title(f"{_label(traj.scenario)}: potential (largest step-to-step increase {inc:.3g})")
     ax1.grid(alpha=0.3, which="both")
     ax2.plot(traj.t, traj.clearance, color=_style.SERIES["clearance"])
     ax2.axhline(0.0, color="C3", lw=0.8)
-    ax2.set_ylabel("clearance")
+    ax2.set_ylabel("clearance [units]")
     ax2.set_xlabel("t [s]")
     m = traj.metrics
     ax2.set_title(f"clearance to the nearest obstacle or boundary "
