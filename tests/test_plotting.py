@@ -192,3 +192,18 @@ def test_run_format_writes_every_figure_as_asked(tmp_path):
     proc = run("--out", str(tmp_path / "bad"), "--format", "jpeg")
     assert proc.returncode == 2 and "invalid choice: 'jpeg'" in proc.stderr
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) <= 2
+
+
+def test_figures_of_a_run_ending_in_nan_or_at_its_start_still_build(tmp_path):
+    import dataclasses
+
+    traj = dn.simulate(dn.scenarios.paper(), duration=2.0)
+    states, commands = traj.states.copy(), traj.commands.copy()
+    states[-1], commands[-1] = np.nan, np.nan
+    broken = dataclasses.replace(traj, states=states, commands=commands)
+    at_goal = dn.simulate(dn.scenarios.paper().replace(start=dn.scenarios.paper().goal))
+    for run in (broken, at_goal):
+        paths = plotting.save_figures(run, tmp_path)
+        assert all(p.stat().st_size > 0 for p in paths.values())
+    fig = plotting.history_figure(at_goal)
+    assert len(at_goal.t) == 1 and fig.axes[0].get_xlim()[1] > fig.axes[0].get_xlim()[0]
