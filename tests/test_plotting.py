@@ -207,3 +207,20 @@ def test_figures_of_a_run_ending_in_nan_or_at_its_start_still_build(tmp_path):
         assert all(p.stat().st_size > 0 for p in paths.values())
     fig = plotting.history_figure(at_goal)
     assert len(at_goal.t) == 1 and fig.axes[0].get_xlim()[1] > fig.axes[0].get_xlim()[0]
+
+
+def test_top_views_of_trajectory_and_field_figures_agree(paper_run):
+    """The same obstacle sits at the same place on screen, relative to the goal, in the top
+    view of trajectory.png and in ``dipolarnav field`` on a plane z = c."""
+    top = plotting.trajectory_figure(paper_run).axes[1]
+    field = plotting.field_figure(paper_run.scenario, "z=7", resolution=30).axes[0]
+    for ax in (top, field):
+        assert (ax.get_xlabel(), ax.get_ylabel()) == ("y (east)", "x (north)")
+        assert (ax.xaxis_inverted(), ax.yaxis_inverted()) == (False, False)
+
+    def offset(ax):
+        disc = next(p for p in ax.patches if p.get_gid() == "obstacle 1")
+        return np.sign(np.subtract(ax.transData.transform(disc.center),
+                                   ax.transData.transform((0.0, 0.0))))  # the goal
+
+    assert offset(top).tolist() == offset(field).tolist() == [1.0, -1.0]  # right, below
