@@ -19,7 +19,7 @@ import numpy as np
 from ._errors import ScenarioError
 from ._progress import ProgressBar
 from ._scenario import Scenario
-from ._simulate import _check_record_every, _Loop, _pack, _with_overrides
+from ._simulate import _check_record_every, _Loop, _pack, _with_overrides, compile_kernel
 from ._trajectory import Status, Trajectory
 from ._world import Pose
 
@@ -191,6 +191,8 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
     lock = threading.Lock()
 
     packed = _pack(base[0]) if isinstance(scenarios, Scenario) else None
+    if base:
+        compile_kernel(base[0], notice=progress is not False)  # not in the runs' wall times
 
     def one(scenario: Scenario) -> Trajectory:
         loop = _Loop(scenario, record_every, locate_switches, packed, refine=refine_steps)

@@ -33,6 +33,8 @@ LEFT_WORKSPACE = 3
 STALLED = 4
 DIVERGED = 5
 TIMEOUT = 6
+STEP_LIMIT = 7  # the guard's floor was reached and the sub-step was still too long
+NO_PROGRESS = 8  # stalled (dipolarnav._simulate.Status.STALLED): circling, not closing in
 
 N_PARAMS = 18
 # Metric slots written by run().
@@ -63,13 +65,24 @@ M_GOAL_RATIO_STEP = 23  # that step's length
 M_GOAL_RATIO_DISTANCE = 24  # and the distance it started from
 M_REFINED_STEPS = 25  # steps retaken as shorter sub-steps (guarded stepping)
 M_MIN_SUBSTEP = 26  # shortest sub-step taken, seconds
-N_METRICS = 27
+M_WINDOW_PROGRESS = 27  # NO_PROGRESS: the distance to the goal gained over the stall window
+M_WINDOW_PATH = 28  # the path travelled over it
+M_WINDOW_SLIDING = 29  # and the time slid in it
+N_METRICS = 30
 
 #: Guarded stepping: a step (or sub-step) is retaken as two halves when it would move further
 #: than this fraction of its starting clearance, or of its starting distance to the goal (the
 #: trust checks fail at 1 and 1/2), down to ``dt / 2**max_halvings``.
 GUARD_CLEARANCE = 0.5
 GUARD_GOAL = 0.25
+
+#: No progress (status NO_PROGRESS): over the stall window, the distance to the goal fell by at
+#: most this fraction of the path travelled in it, while the law slid for at least
+#: ``NO_PROGRESS_SLIDING`` of the window. An orbit about a spurious minimum, where the logit
+#: of V still creeps down, so that the stall test on it does not fire. Reached runs of the
+#: benchmark sweeps gain at least 0.24 of their path in every window, and barely slide.
+NO_PROGRESS_FRACTION = 0.01
+NO_PROGRESS_SLIDING = 0.5
 
 #: Every kernel function is compiled to machine code on first use and cached on disk.
 #: ``error_model="numpy"``: a division by zero gives inf/NaN (which the loop's checks catch)
@@ -787,9 +800,12 @@ def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, lo
     ``stats`` receives ``[path, longest sub-step, its ratio to the clearance it started from,
     that length, that clearance, ratio to the goal distance, that length, that distance,
     smallest clearance at the sub-steps' ends, its obstacle (-1 boundary),
-    shortest sub-step, last sub-step]`` and ``prev`` the state the last sub-step started from
-    (for diagnosing a non-finite end). ``k1``, ``slide``, ``hg`` and ``xn`` must be those at
-    ``s``. Returns what :func:`switching_step` returns for the last sub-step.
+    shortest sub-step, last sub-step, floor]`` and ``prev`` the state the last sub-step started
+    from (for diagnosing a non-finite end). ``floor`` is 1 when a sub-step of
+    ``dt / 2**max_halvings`` was still too long: it is not taken (no step may jump), ``out``
+    is where the sub-steps before it ended, and :func:`run` ends with ``STEP_LIMIT``.
+    ``k1``, ``slide``, ``hg`` and ``xn`` must be those at ``s``. Returns what
+    :func:`switching_step` returns for the last sub-step.
     """
     for j in range(6):
         cur[j] = s[j]
@@ -805,6 +821,7 @@ def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, lo
     stats[9] = -1.0
     stats[10] = dt
     stats[11] = dt
+    stats[12] = 0.0
     events = 0
     level = 1  # the whole step was too long: start with halves
     done = 0.0  # fraction of dt taken
@@ -826,13 +843,16 @@ def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, lo
         ey = trial[1] - cur[1]
         ez = trial[2] - cur[2]
         length = math.sqrt(ex * ex + ey * ey + ez * ez)
-        if level < max_halvings and step_too_long(cur, trial, d_cur, g_cur):
+        if step_too_long(cur, trial, d_cur, g_cur):
             # Retake from cur in halves: restore what the trial changed.
             for j in range(6):
                 k1[j] = k1s[j]
             slide[0] = slide0
             hg = hg0
             xn = xn0
+            if level >= max_halvings:
+                stats[12] = 1.0  # at the floor and still too long: stop at cur
+                break
             level += 1
             continue
         events += ev
@@ -884,7 +904,8 @@ STALL_CHECKS = 100
 @_compiled
 def stall_checkpoints(stall_steps):
     """``(checks, every)``: the stall test compares checkpoints ``every`` steps apart, over
-    ``checks * every >= stall_steps`` steps (at most 1% more); ``ring`` holds ``checks + 1``."""
+    ``checks * every >= stall_steps`` steps (at most 1% more); ``ring`` holds ``checks + 1``
+    of each of the logit of V, the distance to the goal, the path and the sliding time."""
     if stall_steps <= 0:
         return 1, 1
     checks = min(stall_steps, STALL_CHECKS)
@@ -902,16 +923,19 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     until it ends (any status but ``RUNNING``) or until step ``step_end`` has been taken, so
     that a caller can run it in chunks (for a progress bar) with the same result as in one go;
     ``metrics`` (initialised by :func:`start_metrics`) and ``ring`` (length ``checks + 1`` of
-    :func:`stall_checkpoints`) carry the loop's state between chunks.
+    :func:`stall_checkpoints`, shape ``(4, checks + 1)``) carry the loop's state between
+    chunks.
 
     Rows ``0, record_every, 2 record_every, ...`` of ``states`` (n, 6), ``commands`` (n, 4)
     and ``samples`` (n, 4: V, clearance, nearest, body yaw rate) are filled from row
     ``rows``, and the state where the run ends is always recorded last.
     ``heading_tolerance < 0`` disables the heading test; ``stall_steps <= 0`` the stall test
     (stalled: :func:`potential_logit` fell by at most ``stall_tolerance`` over the last
-    ``stall_steps`` steps, checked at :func:`stall_checkpoints`);
+    ``stall_steps`` steps, checked at :func:`stall_checkpoints`; ``NO_PROGRESS``: over them
+    the distance to the goal fell by at most ``NO_PROGRESS_FRACTION`` of the path, sliding
+    for at least ``NO_PROGRESS_SLIDING`` of the time);
     ``locate`` selects :func:`switching_step`'s event location; ``max_halvings > 0`` guarded
-    steps (:func:`refined_step`).
+    steps (:func:`refined_step`; ``STEP_LIMIT`` when their floor is too long).
 
     Returns ``(status, step, rows)``.
     """
@@ -930,7 +954,7 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     cur = np.empty(6)
     trial = np.empty(6)
     k1s = np.empty(6)
-    stats = np.empty(12)
+    stats = np.empty(13)
     slide = np.empty(1)
     slide[0] = metrics[M_SLIDING]
     sliding_time = metrics[M_SLIDING_TIME]
@@ -992,19 +1016,35 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
                     flips += 1
             prev_u = u
             prev_V = V
+            ex = s[0] - pdx
+            ey = s[1] - pdy
+            ez = s[2] - pdz
+            goal_distance = math.sqrt(ex * ex + ey * ey + ez * ez)
             if stall_steps > 0 and step % stall_every == 0:
                 # The logit of V at checkpoints, not V itself: with a large k, V is 1.0 to
                 # the last bit far from the goal, flat while the vehicle flies on.
                 c = step // stall_every
                 logit = potential_logit(s[0], s[1], s[2], params, obstacles)
-                ring[c % (stall_checks + 1)] = logit
+                slot = c % (stall_checks + 1)
+                ring[0, slot] = logit
+                ring[1, slot] = goal_distance
+                ring[2, slot] = path
+                ring[3, slot] = sliding_time
                 if c >= stall_checks:
-                    if ring[(c - stall_checks) % (stall_checks + 1)] - logit <= stall_tolerance:
+                    old = (c - stall_checks) % (stall_checks + 1)
+                    if ring[0, old] - logit <= stall_tolerance:
                         status = STALLED
-            ex = s[0] - pdx
-            ey = s[1] - pdy
-            ez = s[2] - pdz
-            goal_distance = math.sqrt(ex * ex + ey * ey + ez * ez)
+                    else:
+                        # Circling (a spurious minimum) while the logit still creeps down.
+                        gained = ring[1, old] - goal_distance
+                        travelled = path - ring[2, old]
+                        slid = sliding_time - ring[3, old]
+                        if (gained <= NO_PROGRESS_FRACTION * travelled
+                                and slid >= NO_PROGRESS_SLIDING * stall_checks * stall_every * dt):
+                            status = NO_PROGRESS
+                            metrics[M_WINDOW_PROGRESS] = gained
+                            metrics[M_WINDOW_PATH] = travelled
+                            metrics[M_WINDOW_SLIDING] = slid
             if goal_distance <= position_tolerance:
                 c2 = math.cos(s[4])
                 cos_err = (math.cos(s[5]) * c2 * nx + math.sin(s[5]) * c2 * ny
@@ -1038,9 +1078,12 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
                 s, dt, dist, goal_distance, max_halvings, params, obstacles, locate, slide, hg0,
                 xn0, k1, k2, k3, k4, tmp, mid, kmid, cur, trial, k1s, prev, stats, nxt)
         events += ev
-        if slide[0] != 0.0 or was_sliding != 0.0:
-            sliding_time += dt
-        step += 1
+        # At the guard's floor the step is not completed: the run ends where it got to.
+        floor = cut and stats[12] != 0.0
+        if not floor:
+            if slide[0] != 0.0 or was_sliding != 0.0:
+                sliding_time += dt
+            step += 1
         ex = nxt[0] - s[0]
         ey = nxt[1] - s[1]
         ez = nxt[2] - s[2]
@@ -1113,6 +1156,13 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
                 dist = d2
         elif dist <= 0.0:
             status = COLLIDED if nearest >= 0 else LEFT_WORKSPACE
+        elif floor:
+            # In free space, where the law is defined: record it there.
+            status = STEP_LIMIT
+            u, w1, w2, w3, V, hg, xn = derivative(s, params, obstacles, 0.0, 0.0, k1)
+            _record(rows, s, u, w1, w2, w3, V, dist, nearest, states, commands, samples)
+            rows += 1
+            break
         if status != RUNNING:
             # Record where the run ended; the law is not defined outside free space.
             nan = math.nan

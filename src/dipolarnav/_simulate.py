@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 import time
+from typing import TextIO
 
 import numpy as np
+from numba.core import event
 
 from . import _kernel
 from ._controller import wrap
@@ -16,13 +19,15 @@ from ._scenario import Scenario
 from ._trajectory import Status, Trajectory
 from .kinematics import heading
 
-__all__ = ["simulate"]
+__all__ = ["compile_kernel", "simulate"]
 
 _STATUS = {
     _kernel.REACHED: Status.REACHED,
     _kernel.COLLIDED: Status.COLLIDED,
     _kernel.LEFT_WORKSPACE: Status.LEFT_WORKSPACE,
     _kernel.STALLED: Status.STALLED,
+    _kernel.NO_PROGRESS: Status.STALLED,
+    _kernel.STEP_LIMIT: Status.STEP_LIMIT,
     _kernel.DIVERGED: Status.DIVERGED,
     _kernel.TIMEOUT: Status.TIMEOUT,
 }
@@ -40,6 +45,62 @@ _CHUNK_STEPS = 2000
 _PROGRESS_MIN_STEPS = 50_000
 #: Guarded steps are halved at most this often: down to time_step / 2**20 (about 1e-8 s at 0.01).
 MAX_HALVINGS = 20
+
+
+#: Printed (once, on stderr) when the kernel is compiled rather than loaded from Numba's cache.
+COMPILE_NOTICE = "compiling the simulation kernel once, about 10 s"
+
+_kernel_ready = False
+_kernel_lock = threading.Lock()
+
+
+class _CompileNotice(event.Listener):
+    """Says once that Numba compiles (a cache hit raises no ``numba:compile`` event)."""
+
+    def __init__(self, stream: TextIO | None):
+        self.stream = stream
+        self.compiled = False
+
+    def on_start(self, ev) -> None:
+        if not self.compiled and self.stream is not None:
+            print(COMPILE_NOTICE, file=self.stream, flush=True)
+        self.compiled = True
+
+    def on_end(self, ev) -> None:
+        pass
+
+
+def compile_kernel(scenario: Scenario, *, notice: bool = True,
+                   stream: TextIO | None = None) -> bool:
+    """Compile the simulation kernel, or load it from Numba's disk cache, before a run is timed.
+
+    :func:`simulate` and :func:`simulate_batch` call this first, so that their ``wall_time``
+    is the simulation's alone. The first use after installing compiles for about 10 s; later
+    processes load the cached machine code. Once per process; thread-safe.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Any scenario: one step of it is taken, into scratch buffers.
+    notice : bool
+        Print :data:`COMPILE_NOTICE` on ``stream`` (default stderr) when compiling.
+    stream : file, optional
+
+    Returns
+    -------
+    bool
+        True if this call compiled something (False: loaded from the cache, or done before).
+    """
+    global _kernel_ready
+    with _kernel_lock:
+        if _kernel_ready:
+            return False
+        listener = _CompileNotice((stream or sys.stderr) if notice else None)
+        with event.install_listener("numba:compile", listener):
+            # The argument types, hence the machine code, are those of every run.
+            _Loop(scenario, None, True).advance(1)
+        _kernel_ready = True
+        return listener.compiled
 
 
 def _show_progress(progress: bool | None, n_steps: int) -> bool:
@@ -106,7 +167,8 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
         (the trust checks then catch such steps, and the run is not trusted).
     progress : bool, optional
         Show a progress bar on stderr. Default: when stderr is a terminal and the run has
-        more than 50 000 steps.
+        more than 50 000 steps. Unless False, the first run of a fresh install also says on
+        stderr that it compiles the kernel (:func:`compile_kernel`; not in ``wall_time``).
 
     Returns
     -------
@@ -127,6 +189,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     """
     scenario = _with_overrides(scenario, duration, time_step)
     _check_record_every(record_every)
+    compile_kernel(scenario, notice=progress is not False)
     loop = _Loop(scenario, record_every, locate_switches, refine=refine_steps)
     show = _show_progress(progress, loop.n_steps)
     bar = ProgressBar(loop.n_steps, f"simulating {scenario.name}") if show else None
@@ -187,7 +250,7 @@ class _Loop:
         self.heading_tol = (-1.0 if scenario.heading_tolerance is None
                             else scenario.heading_tolerance)
         self.state = np.array(scenario.start.state, dtype=float)
-        self.ring = np.empty(_kernel.stall_checkpoints(self.stall_steps)[0] + 1)
+        self.ring = np.empty((4, _kernel.stall_checkpoints(self.stall_steps)[0] + 1))
         _kernel.start_metrics(self.state, self.params, self.obstacles, self.metrics)
         self.code, self.steps, self.rows = _kernel.RUNNING, 0, 0
         self.wall = 0.0
@@ -222,7 +285,7 @@ class _Loop:
         t = np.arange(n, dtype=float) * self.record_every * dt
         t[-1] = self.steps * dt
         metrics = _metrics(self.scenario, status, states, self.metrics, self.steps, dt,
-                           self.wall)
+                           self.wall, self.code, self.max_halvings)
         return Trajectory(
             t=t, states=states, commands=commands, potential=samples[:, 0],
             clearance=samples[:, 1], nearest=samples[:, 2].astype(np.int32),
@@ -231,7 +294,7 @@ class _Loop:
 
 
 def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarray,
-             steps: int, dt: float, wall: float) -> dict:
+             steps: int, dt: float, wall: float, code: int, max_halvings: int) -> dict:
     # Plain floats throughout: batches build thousands of these, and NumPy's per-call
     # overhead on 3-vectors would dominate.
     final = states[-1].tolist()
@@ -279,21 +342,46 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         lyapunov = (f"FAILED: a step moved {m[_kernel.M_GOAL_RATIO_STEP]:.3g} from "
                     f"{m[_kernel.M_GOAL_RATIO_DISTANCE]:.3g} off the goal, more than half the "
                     f"way there in one step; the time step is too coarse for this speed")
-    elif not math.isfinite(max_inc):
-        lyapunov = "not checked (the run ended before its first step in free space)"
+    elif status in (Status.COLLIDED, Status.LEFT_WORKSPACE):
+        # V < 1 in free space and never rises along the exact solution, which therefore never
+        # touches anything: whatever V did between the samples, a contact is not that solution.
+        lyapunov = (f"FAILED: the run touched {'the boundary' if to < 0 else f'obstacle {to}'}, "
+                    f"which a run along which V does not rise cannot do (V = 1 there)")
+    elif status is Status.DIVERGED:
+        lyapunov = "FAILED: the run diverged (a non-finite state or command)"
+    elif status is Status.STEP_LIMIT:
+        lyapunov = (f"FAILED: the field needs a step shorter than the integrator's shortest, "
+                    f"time_step / 2**{max_halvings}")
+    elif steps == 0:
+        # Only a start already at the goal ends before its first step without failing above.
+        lyapunov = "passed (no step to check: the run started at the goal)"
     else:
         lyapunov = "passed"
     # Only the message of this ending is formatted (batches build thousands of these).
-    if status is Status.REACHED:
+    if status is Status.REACHED and steps == 0:
+        message = (f"reached the goal at the start: it is within the position tolerance "
+                   f"{scenario.position_tolerance:g} (position error {pos_err:.3f}), no step taken")
+    elif status is Status.REACHED:
         message = f"reached the goal at t = {end:.2f} s (position error {pos_err:.3f})"
     elif status is Status.COLLIDED:
         message = f"collided with {what} at t = {end:.2f} s{jumped}"
     elif status is Status.LEFT_WORKSPACE:
         message = f"left the workspace (touched the boundary) at t = {end:.2f} s{jumped}"
+    elif status is Status.STALLED and code == _kernel.NO_PROGRESS:
+        message = (f"stalled at t = {end:.2f} s, {pos_err:.3f} from the goal: no progress over "
+                   f"the last {scenario.stall_window:g} s (the distance to the goal changed by "
+                   f"{-m[_kernel.M_WINDOW_PROGRESS]:+.3g} along a path of "
+                   f"{m[_kernel.M_WINDOW_PATH]:.3g}, sliding {m[_kernel.M_WINDOW_SLIDING]:.3g} s "
+                   f"of it): circling, likely about a spurious minimum of V (dipolarnav check)")
     elif status is Status.STALLED:
         message = (f"stalled at t = {end:.2f} s, {pos_err:.3f} from the goal: log(V/(1-V)) fell "
                    f"by at most {scenario.stall_tolerance:g} over the last "
                    f"{scenario.stall_window:g} s")
+    elif status is Status.STEP_LIMIT:
+        message = (f"stopped at t = {end:.2f} s, {pos_err:.3f} from the goal: the step the field "
+                   f"needs here is shorter than the integrator allows (time_step / "
+                   f"2**{max_halvings} = {dt * 2.0 ** -max_halvings:.3g} s still moved too far "
+                   f"for its clearance or distance to the goal); the step was not taken")
     elif status is Status.TIMEOUT:
         message = (f"timed out at t = {end:.2f} s, {pos_err:.3f} from the goal "
                    f"(tolerance {scenario.position_tolerance:g})")

@@ -27,11 +27,15 @@ class Status(enum.Enum):
     LEFT_WORKSPACE = "left_workspace"
     """The vehicle's sphere touched the workspace boundary."""
     STALLED = "stalled"
-    """``V`` stopped decreasing (over ``stall_window``) away from the goal."""
+    """Away from the goal, over ``stall_window``: ``V`` stopped decreasing, or the run made
+    no progress (the distance to the goal fell by at most 1% of the path, mostly sliding)."""
     TIMEOUT = "timeout"
     """``duration`` ran out first."""
     DIVERGED = "diverged"
     """A state or command became NaN or infinite."""
+    STEP_LIMIT = "step_limit"
+    """Guarded stepping's shortest step (``time_step / 2**20``) still moved too far: the
+    field needs shorter steps than the integrator allows, and the step was not taken."""
 
     @property
     def success(self) -> bool:
