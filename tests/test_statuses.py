@@ -225,3 +225,14 @@ def test_compile_kernel_is_once_per_process():
     sc = dn.scenarios.paper()
     dn.simulate(sc, duration=0.1)
     assert _simulate.compile_kernel(sc) is False
+
+
+def test_the_sweep_summary_lists_stalls_and_step_limits_among_its_alarms(orbit):
+    from dipolarnav._sweep_summary import rows_from_trajectories, summarize
+
+    runs = [orbit, dn.simulate(steep_world()), dn.simulate(dn.scenarios.paper(), duration=1.0)]
+    table = rows_from_trajectories(runs, parameters={"field.k": [2.0, 26.0, 4.0]})
+    text = summarize(table, ["field.k"]).text()
+    assert "stalled: 1 run(s), V no longer falling or no progress (circling" in text
+    assert "!! STEP LIMIT: 1 run(s) needed a step shorter than the integrator allows" in text
+    assert "timeout 1, diverged 0, step_limit 1" in text.splitlines()[1]

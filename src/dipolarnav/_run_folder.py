@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -19,10 +20,21 @@ from ._errors import DipolarNavError
 from ._scenario_file import load_scenario
 from ._trajectory import Status, Trajectory
 
-__all__ = ["RUN_FILES", "TRAJECTORY_COLUMNS", "load_run", "read_trajectory_csv"]
+__all__ = ["RUN_FILES", "RUN_OUTPUTS", "TRAJECTORY_COLUMNS", "clear_run_outputs", "load_run",
+           "prepare_run_folder", "read_trajectory_csv"]
 
 #: The files of a run folder that :func:`load_run` needs.
 RUN_FILES = ("trajectory.csv", "summary.json", "scenario.toml")
+
+#: Every file ``dipolarnav run`` may write into its folder: a new run clears them all first, so
+#: that none of a previous run's is left beside the new ones (a viewer of another run).
+RUN_OUTPUTS = (*RUN_FILES, "viewer.html",
+               *(f"{name}.{ext}" for name in ("trajectory", "rates", "potential")
+                 for ext in ("png", "pdf", "svg")))
+
+#: Also at home in a run folder, and kept: ``dipolarnav field``'s pictures (its default folder
+#: is the run's) and animations (``run --animate``).
+_KEPT_SUFFIXES = (".png", ".pdf", ".svg", ".gif", ".mp4")
 
 #: The columns of ``trajectory.csv``, in order (as :meth:`Trajectory.to_csv` writes them).
 TRAJECTORY_COLUMNS = ("t", "x", "y", "z", "bank", "elevation", "azimuth", "u", "w1", "w2", "w3",
@@ -146,3 +158,71 @@ def load_run(directory: str | Path) -> Trajectory:
                  for k, v in metrics.items()},
         scenario=scenario,
     )
+
+
+def _belongs(name: str) -> bool:
+    """A file that a run folder may hold: a run's output, a field picture, an animation."""
+    if name in RUN_OUTPUTS or name == ".dipolarnav-write-test":
+        return True
+    return name.startswith("field-") or name.endswith((".gif", ".mp4"))
+
+
+def prepare_run_folder(directory: str | Path, scenario_name: str, *, force: bool = False) -> Path:
+    """Make sure a run of ``scenario_name`` may write into ``directory`` (created if missing).
+
+    A folder is accepted when it is new or empty, or holds a run of the same scenario (its
+    ``scenario.toml`` has that name) and nothing but what runs, ``dipolarnav field`` and
+    animations write; then the run replaces it (:func:`clear_run_outputs`). Anything else is
+    refused, unless ``force``: then the run's own files are replaced and the others kept.
+
+    Raises
+    ------
+    DipolarNavError
+        One line: the folder holds another run's results or other files (``--force`` to write
+        there anyway), is not a folder, or cannot be created.
+    """
+    folder = Path(directory)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        names = sorted(p.name for p in folder.iterdir())
+    except FileExistsError:
+        raise DipolarNavError(f"--out {folder}: exists and is not a folder") from None
+    except OSError as err:
+        raise DipolarNavError(f"--out {folder}: cannot write there ({err.strerror})") from None
+    if force or not names:
+        return folder
+    foreign = [n for n in names if not _belongs(n)]
+    if foreign:
+        more = f" and {len(foreign) - 1} more" if len(foreign) > 1 else ""
+        raise DipolarNavError(f"--out {folder}: holds files that 'dipolarnav run' does not write "
+                              f"({foreign[0]!r}{more}); choose another folder, or pass --force "
+                              f"to write there anyway")
+    if not any(n in RUN_OUTPUTS for n in names):
+        return folder  # only field pictures or animations
+    previous = _scenario_name(folder / "scenario.toml")
+    if previous != scenario_name:
+        which = (f"scenario {previous!r}" if previous is not None
+                 else "no readable scenario.toml says which")
+        raise DipolarNavError(f"--out {folder}: holds the results of another run ({which}); "
+                              f"choose another folder, or pass --force to replace them")
+    return folder
+
+
+def _scenario_name(path: Path) -> str | None:
+    try:
+        name = tomllib.loads(path.read_text(encoding="utf-8")).get("name")
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+    return name if isinstance(name, str) else None
+
+
+def clear_run_outputs(directory: str | Path) -> list[str]:
+    """Delete the files of :data:`RUN_OUTPUTS` in ``directory``, and no other; their names."""
+    folder = Path(directory)
+    removed = []
+    for name in RUN_OUTPUTS:
+        path = folder / name
+        if path.is_file():
+            path.unlink()
+            removed.append(name)
+    return removed

@@ -20,7 +20,7 @@ Examples
 >>> summary = summarize(table, ["simulation.duration"])
 >>> print(summary.headline())  # doctest: +NORMALIZE_WHITESPACE
 2 runs: success 50.0% [9.5, 90.5] (95% CI), reached 50.0%, collided 0, left_workspace 0,
-stalled 0, timeout 1, diverged 0
+stalled 0, timeout 1, diverged 0, step_limit 0
 """
 
 from __future__ import annotations
@@ -396,6 +396,10 @@ class SweepSummary:
         if d["diverged"]["count"]:
             out += [f"!! DIVERGED: {d['diverged']['count']} run(s). Runs: "
                     f"{_id_list(d['diverged']['runs'])}"]
+        step_limits = d["status_counts"].get(Status.STEP_LIMIT.value, 0)
+        if step_limits:
+            out += [f"!! STEP LIMIT: {step_limits} run(s) needed a step shorter than the "
+                    f"integrator allows (stopped, not taken); see the failed runs below"]
         lyap = d["lyapunov_failures"]
         if lyap["count"]:
             line = (f"Lyapunov check failed on {lyap['count']} reached run(s) (reached, not counted "
@@ -407,7 +411,9 @@ class SweepSummary:
                 line += f"; V rose by {span} in one step in {rise['n']} of them"
             out += ["", line]
         if d["stalls"]["count"]:
-            out += [f"stalled: {d['stalls']['count']} run(s): {_id_list(d['stalls']['runs'])}"]
+            out += [f"stalled: {d['stalls']['count']} run(s), V no longer falling or no progress "
+                    f"(circling, likely a spurious minimum: dipolarnav check): "
+                    f"{_id_list(d['stalls']['runs'])}"]
 
         for name in self.parameters + (["n_obstacles"] if "n_obstacles" in d["by_parameter"]
                                        and "n_obstacles" not in self.parameters else []):

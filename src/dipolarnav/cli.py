@@ -17,7 +17,7 @@ from pathlib import Path
 from . import __version__, scenarios
 from ._critical import DEFAULT_K_GRID, critical_points, find_k
 from ._errors import DipolarNavError
-from ._run_folder import load_run
+from ._run_folder import clear_run_outputs, load_run, prepare_run_folder
 from ._scenario import FIELD_KINDS, Scenario
 from ._scenario_file import (
     json_schema_text,
@@ -134,7 +134,11 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_scenario_argument(run, optional=True)
     run.add_argument("--out", metavar="DIR", type=Path, default=None,
-                     help="output folder (default: dipolarnav-out/<scenario name>)")
+                     help="output folder (default: dipolarnav-out/<scenario name>): new, empty "
+                          "or a previous run of the same scenario, which is replaced")
+    run.add_argument("--force", action="store_true",
+                     help="write into --out even if it holds another run's results or other "
+                          "files (the run's own files are replaced, the others kept)")
     run.add_argument("--duration", metavar="SECONDS", type=_positive_float,
                      help="override the simulated time limit")
     run.add_argument("--time-step", metavar="SECONDS", type=_positive_float,
@@ -474,9 +478,9 @@ def _run(args: argparse.Namespace) -> int:
     if changes:
         scenario = scenario.replace(**changes)
     out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(scenario.name)
-    # Fail before simulating if the results cannot be written.
+    # Fail before simulating if the results cannot be written, or would mix with others.
+    prepare_run_folder(out, scenario.name, force=args.force)
     try:
-        out.mkdir(parents=True, exist_ok=True)
         probe = out / ".dipolarnav-write-test"
         probe.write_text("")
         probe.unlink()
@@ -494,6 +498,7 @@ def _run(args: argparse.Namespace) -> int:
                     locate_switches=not args.no_locate_switches,
                     refine_steps=not args.no_refine_steps, progress=progress)
     try:
+        clear_run_outputs(out)  # none of a previous run's files is left beside these
         traj.to_csv(out / "trajectory.csv")
         traj.to_json(out / "summary.json")
         (out / "scenario.toml").write_text(scenario_to_toml(scenario))

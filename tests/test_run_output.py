@@ -1,0 +1,110 @@
+"""``run --out``: a folder never ends up holding files of two runs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import dipolarnav as dn
+from dipolarnav._errors import DipolarNavError
+from dipolarnav._run_folder import RUN_OUTPUTS, clear_run_outputs, prepare_run_folder
+
+
+def cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "dipolarnav", *args], capture_output=True,
+                          text=True, timeout=300)
+
+
+def other_scenario(tmp_path: Path) -> Path:
+    path = tmp_path / "inputs" / "other.toml"
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(dn.scenario_to_toml(dn.scenarios.paper().replace(name="other")))
+    return path
+
+
+def test_another_runs_folder_is_refused_in_one_line(tmp_path):
+    out = tmp_path / "out"
+    assert cli("run", "paper", "--duration", "1", "--no-figures", "--html", "--out",
+               str(out)).returncode == 1
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    proc = cli("run", str(other_scenario(tmp_path)), "--duration", "1", "--no-figures",
+               "--out", str(out))
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and proc.stdout == ""
+    assert "another run (scenario 'paper')" in proc.stderr and "--force" in proc.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # nothing touched
+
+
+def test_force_replaces_the_other_runs_files(tmp_path):
+    out = tmp_path / "out"
+    cli("run", "paper", "--duration", "1", "--no-figures", "--html", "--out", str(out))
+    assert (out / "viewer.html").exists()
+    proc = cli("run", str(other_scenario(tmp_path)), "--duration", "1", "--no-figures",
+               "--out", str(out), "--force")
+    assert proc.returncode == 1, proc.stderr  # a timeout: ran and wrote
+    assert not (out / "viewer.html").exists()  # the viewer titled 'paper' is gone
+    assert sorted(p.name for p in out.iterdir()) == ["scenario.toml", "summary.json",
+                                                     "trajectory.csv"]
+    assert dn.load_run(out).scenario.name == "other"
+
+
+def test_the_same_scenario_replaces_its_previous_run(tmp_path):
+    out = tmp_path / "out"
+    cli("run", "paper", "--duration", "1", "--no-figures", "--html", "--out", str(out))
+    proc = cli("run", "paper", "--duration", "2", "--no-figures", "--out", str(out))
+    assert proc.returncode == 1, proc.stderr
+    assert not (out / "viewer.html").exists()  # not a stale viewer of the 1 s run
+    assert json.loads((out / "summary.json").read_text())["final_time"] == 2.0
+
+
+def test_a_folder_of_other_files_is_refused_and_force_keeps_them(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "figure2.csv").write_text("x\n1\n")
+    proc = cli("run", "paper", "--duration", "1", "--no-figures", "--out", str(out))
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert "'figure2.csv'" in proc.stderr and "--force" in proc.stderr
+    assert [p.name for p in out.iterdir()] == ["figure2.csv"]
+    proc = cli("run", "paper", "--duration", "1", "--no-figures", "--out", str(out), "--force")
+    assert proc.returncode == 1, proc.stderr
+    assert (out / "figure2.csv").read_text() == "x\n1\n" and (out / "summary.json").exists()
+
+
+def test_field_pictures_and_animations_may_share_the_folder(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "field-z0.png").write_bytes(b"png")
+    (out / "flight.gif").write_bytes(b"gif")
+    prepare_run_folder(out, "paper")  # no error
+    (out / "scenario.toml").write_text(dn.scenario_to_toml(dn.scenarios.paper()))
+    (out / "rates.svg").write_text("<svg/>")
+    prepare_run_folder(out, "paper")
+    assert sorted(clear_run_outputs(out)) == ["rates.svg", "scenario.toml"]
+    assert sorted(p.name for p in out.iterdir()) == ["field-z0.png", "flight.gif"]
+
+
+def test_an_unreadable_previous_run_is_another_run(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text("{}")
+    with pytest.raises(DipolarNavError, match="no readable scenario.toml says which"):
+        prepare_run_folder(out, "paper")
+    prepare_run_folder(out, "paper", force=True)
+
+
+def test_a_file_as_out_is_one_line(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(DipolarNavError, match="exists and is not a folder"):
+        prepare_run_folder(blocker, "paper")
+
+
+def test_run_outputs_name_every_file_run_writes(tmp_path):
+    out = tmp_path / "out"
+    proc = cli("run", "paper", "--duration", "1", "--html", "--out", str(out))
+    assert proc.returncode == 1, proc.stderr
+    assert {p.name for p in out.iterdir()} <= set(RUN_OUTPUTS)
