@@ -57,7 +57,9 @@ class Scenario:
         goal heading to be at most this.
     stall_window : float
         ``stalled`` when, over this many seconds, :math:`\log(V / (1 - V))` has decreased
-        by at most ``stall_tolerance`` (default 20). ``0`` disables the test.
+        by at most ``stall_tolerance``, or the run made no progress (the distance to the goal
+        fell by at most 1% of the path, sliding at least half the time: an orbit about a
+        spurious minimum) (default 20). ``0`` disables both tests.
     stall_tolerance : float
         Decrease of :math:`\log(V / (1 - V))` below which the run counts as stalled (default
         1e-6): for :math:`V` well below 1, the relative decrease of :math:`V`. Unlike

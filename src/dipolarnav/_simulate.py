@@ -148,8 +148,17 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     - :math:`\log(V / (1 - V))` decreased by at most ``stall_tolerance`` over
       ``stall_window`` seconds: ``stalled`` (for :math:`V` well below 1 that is the relative
       decrease of :math:`V`; the logit keeps falling where :math:`V` rounds to 1.0, far
-      from the goal with a large ``k``);
+      from the goal with a large ``k``); or, over that window, the distance to the goal fell
+      by at most 1% of the path travelled while the law slid at least half of the time (an
+      orbit about a spurious minimum, where the logit still creeps down): ``stalled``, no
+      progress;
+    - a sub-step of ``time_step / 2**20`` is still too long: ``step_limit`` (it is not
+      taken; the field needs a shorter step than the integrator allows);
     - otherwise, at ``duration``: ``timeout``.
+
+    The Lyapunov check (``metrics["lyapunov_check"]``) fails on any rise of :math:`V` beyond
+    round-off, on a step longer than its clearance or than half its distance to the goal,
+    and on every contact, divergence or ``step_limit``: the exact solution has none.
 
     Parameters
     ----------

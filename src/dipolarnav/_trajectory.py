@@ -62,9 +62,10 @@ _METRIC_DOC = {
     "path_length": "length of the travelled path",
     "max_potential_increase": ("largest step-to-step increase of V (negative: V fell at every "
                                "step; null: no step compared)"),
-    "lyapunov_check": ("'passed' when that increase is at most 1e-9 and no step was longer than "
+    "lyapunov_check": ("'passed' when that increase is at most 1e-9, no step was longer than "
                        "the clearance it started from nor covered half its distance to the "
-                       "goal, else why it FAILED"),
+                       "goal, and the run did not touch anything, diverge or reach the step "
+                       "limit; else why it FAILED"),
     "max_step_length": "longest distance moved in one step",
     "max_step_to_clearance": ("largest ratio of a step's length to the clearance it started "
                               "from; above 1 the Lyapunov check fails (the path between two "

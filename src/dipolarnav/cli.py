@@ -41,8 +41,9 @@ function and discontinuous feedback law of Roussos, Dimarogonas & Kyriakopoulos 
 simulated and checked.
 
 exit codes: 0 the run reached the goal and passed the Lyapunov check; 1 it ended otherwise
-(collided, left_workspace, stalled, timeout, diverged, or the check failed); 2 bad input (an
-invalid scenario, file or option, or an output folder that cannot be written)."""
+(collided, left_workspace, stalled, timeout, diverged, step_limit, or the check failed); 2 bad
+input (an invalid scenario, file or option, or an output folder that cannot be written or
+holds another run's results)."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -130,7 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
             "  trajectory.png  the 3D path from three viewpoints (paper figs. 3-5)\n"
             "  rates.png       body yaw rate r against the Euler rates (paper fig. 6)\n"
             "  potential.png   V and the clearance over time\n"
-            "  viewer.html     with --html: the interactive 3D viewer (see 'dipolarnav view')"),
+            "  viewer.html     with --html: the interactive 3D viewer (see 'dipolarnav view')\n"
+            "A folder holding another run's results or other files is refused (--force)."),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_scenario_argument(run, optional=True)
     run.add_argument("--out", metavar="DIR", type=Path, default=None,
