@@ -233,6 +233,6 @@ def test_the_sweep_summary_lists_stalls_and_step_limits_among_its_alarms(orbit):
     runs = [orbit, dn.simulate(steep_world()), dn.simulate(dn.scenarios.paper(), duration=1.0)]
     table = rows_from_trajectories(runs, parameters={"field.k": [2.0, 26.0, 4.0]})
     text = summarize(table, ["field.k"]).text()
-    assert "stalled: 1 run(s), V no longer falling or no progress (circling" in text
+    assert "stalled: 1 run(s), V no longer falling or no progress (likely held" in text
     assert "!! STEP LIMIT: 1 run(s) needed a step shorter than the integrator allows" in text
     assert "timeout 1, diverged 0, step_limit 1" in text.splitlines()[1]

@@ -381,7 +381,7 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
                    f"the last {scenario.stall_window:g} s (the distance to the goal changed by "
                    f"{-m[_kernel.M_WINDOW_PROGRESS]:+.3g} along a path of "
                    f"{m[_kernel.M_WINDOW_PATH]:.3g}, sliding {m[_kernel.M_WINDOW_SLIDING]:.3g} s "
-                   f"of it): circling, likely about a spurious minimum of V (dipolarnav check)")
+                   f"of it): likely held by a spurious minimum of V (dipolarnav check finds them)")
     elif status is Status.STALLED:
         message = (f"stalled at t = {end:.2f} s, {pos_err:.3f} from the goal: log(V/(1-V)) fell "
                    f"by at most {scenario.stall_tolerance:g} over the last "

@@ -412,7 +412,7 @@ class SweepSummary:
             out += ["", line]
         if d["stalls"]["count"]:
             out += [f"stalled: {d['stalls']['count']} run(s), V no longer falling or no progress "
-                    f"(circling, likely a spurious minimum: dipolarnav check): "
+                    f"(likely held by spurious minima of V: dipolarnav check): "
                     f"{_id_list(d['stalls']['runs'])}"]
 
         for name in self.parameters + (["n_obstacles"] if "n_obstacles" in d["by_parameter"]
