@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from dipolarnav import load_scenario
+from dipolarnav._simulate import COMPILE_NOTICE
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,7 +32,8 @@ def paper_run(tmp_path_factory):
 def test_run_paper_writes_everything(paper_run):
     proc, out = paper_run
     assert proc.returncode == 0, proc.stderr
-    assert proc.stderr == ""
+    # Nothing on stderr but, on a cold Numba cache, the one-line compile notice.
+    assert proc.stderr in ("", COMPILE_NOTICE + "\n"), proc.stderr
     for name in ("trajectory.csv", "summary.json", "scenario.toml", "trajectory.png",
                  "rates.png", "potential.png"):
         assert (out / name).stat().st_size > 0, name
