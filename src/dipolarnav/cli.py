@@ -17,7 +17,7 @@ from pathlib import Path
 from . import __version__, scenarios
 from ._critical import DEFAULT_K_GRID, critical_points, find_k
 from ._errors import DipolarNavError
-from ._run_folder import IMAGE_FORMATS, load_run
+from ._run_folder import IMAGE_FORMATS, clear_run_outputs, load_run, prepare_run_folder
 from ._scenario import FIELD_KINDS, Scenario
 from ._scenario_file import (
     json_schema_text,
@@ -42,12 +42,12 @@ simulated and checked.
 
 exit codes (each command's --help says more):
   run       0 reached the goal and passed the Lyapunov check; 1 it ended otherwise (collided,
-            left_workspace, stalled, timeout, diverged, or the check failed)
+            left_workspace, stalled, timeout, diverged, step_limit, or the check failed)
   check     0 the goal is the only minimum found (--find-k: a k of the grid works); 1 not
   sweep     0 the sweep completed, whatever its runs did; 130 interrupted (resumable)
   validate, field, view, schema, scenario: 0 done
   every command: 2 bad input (an invalid scenario, file or option, or an output that cannot
-            be written), one line per problem on stderr."""
+            be written or holds another run's results), one line per problem on stderr."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -142,12 +142,17 @@ def build_parser() -> argparse.ArgumentParser:
             "  rates.png       body yaw rate r against the Euler rates (paper fig. 6)\n"
             "  potential.png   V and the clearance over time\n"
             "  (the figures as .pdf or .svg with --format)\n"
-            "  viewer.html     with --html: the interactive 3D viewer (see 'dipolarnav view')"),
+            "  viewer.html     with --html: the interactive 3D viewer (see 'dipolarnav view')\n"
+            "A folder holding another run's results or other files is refused (--force)."),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_scenario_argument(run, optional=True,
                            winning_options="--duration, --time-step and --field")
     run.add_argument("--out", metavar="DIR", type=Path, default=None,
-                     help="output folder (default: dipolarnav-out/<scenario name>)")
+                     help="output folder (default: dipolarnav-out/<scenario name>): new, empty "
+                          "or a previous run of the same scenario, which is replaced")
+    run.add_argument("--force", action="store_true",
+                     help="write into --out even if it holds another run's results or other "
+                          "files (the run's own files are replaced, the others kept)")
     run.add_argument("--duration", metavar="SECONDS", type=_positive_float,
                      help="override the simulated time limit")
     run.add_argument("--time-step", metavar="SECONDS", type=_positive_float,
@@ -489,9 +494,9 @@ def _run(args: argparse.Namespace) -> int:
     if changes:
         scenario = scenario.replace(**changes)
     out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(scenario.name)
-    # Fail before simulating if the results cannot be written.
+    # Fail before simulating if the results cannot be written, or would mix with others.
+    prepare_run_folder(out, scenario.name, force=args.force)
     try:
-        out.mkdir(parents=True, exist_ok=True)
         probe = out / ".dipolarnav-write-test"
         probe.write_text("")
         probe.unlink()
@@ -509,6 +514,7 @@ def _run(args: argparse.Namespace) -> int:
                     locate_switches=not args.no_locate_switches,
                     refine_steps=not args.no_refine_steps, progress=progress)
     try:
+        clear_run_outputs(out)  # none of a previous run's files is left beside these
         traj.to_csv(out / "trajectory.csv")
         traj.to_json(out / "summary.json")
         (out / "scenario.toml").write_text(scenario_to_toml(scenario))
