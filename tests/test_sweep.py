@@ -3,6 +3,7 @@ after Ctrl-C, and reproducing one run from the output folder."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -22,6 +23,7 @@ import dipolarnav as dn
 from dipolarnav import cli, worlds
 from dipolarnav._sweep import _read_results, run_sweep
 from dipolarnav._sweep_design import SweepDesign
+from dipolarnav._sweep_folder import resolved_design_hash
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -246,11 +248,22 @@ def test_small_sweep_end_to_end_via_the_cli(tmp_path, small_reference):
     assert (out / "sweep.toml").read_text() == SMALL
     assert dn.load_scenario(out / "base.toml") == dn.scenarios.paper()
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest == {"format": 1, "name": "small", "n_runs": 12, "n_points": 2, "chunk_size": 5,
-                        "design_hash": design.design_hash, "parameters": ["field.k", "field.eps"],
-                        "dipolarnav_version": dn.__version__}
+    assert manifest == {"format": 2, "name": "small", "n_runs": 12, "n_points": 2, "chunk_size": 5,
+                        "design_hash": design.design_hash,
+                        "resolved_hash": resolved_design_hash(design),
+                        "parameters": ["field.k", "field.eps"],
+                        "dipolarnav_version": dn.__version__, "parts_log": "results/parts.jsonl"}
     parts = sorted(p.name for p in (out / "results").iterdir())
-    assert parts == ["part-000000.parquet", "part-000001.parquet", "part-000002.parquet"]
+    assert parts == ["part-000000.parquet", "part-000001.parquet", "part-000002.parquet",
+                     "parts.jsonl"]
+    log = [json.loads(line) for line in (out / "results" / "parts.jsonl").read_text().splitlines()]
+    assert sorted(e["chunk"] for e in log) == [0, 1, 2]
+    for entry in log:
+        part = out / "results" / entry["file"]
+        assert entry["bytes"] == part.stat().st_size
+        assert entry["sha256"] == hashlib.sha256(part.read_bytes()).hexdigest()
+        assert (entry["first_run"], entry["n_runs"]) == (5 * entry["chunk"], (5, 5, 2)[entry["chunk"]])
+    parts = parts[:3]
     assert [pq.read_metadata(out / "results" / p).num_rows for p in parts] == [5, 5, 2]
     table = _read_results(out)
     assert table["run"].to_pylist() == list(range(12))  # one row per run, none twice

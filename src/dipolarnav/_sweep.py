@@ -5,9 +5,13 @@ The output folder::
 
     DIR/sweep.toml       the sweep file as given
     DIR/base.toml        the base scenario, resolved (DIR alone reproduces every run)
-    DIR/manifest.json    format, name, n_runs, n_points, chunk_size, design_hash, parameters,
-                         dipolarnav_version
+    DIR/manifest.json    format 2, name, n_runs, n_points, chunk_size, design_hash,
+                         resolved_hash, parameters, dipolarnav_version, parts_log
+    DIR/results/parts.jsonl           the commit log: each committed part and its SHA-256
     DIR/results/part-NNNNNN.parquet   one file per chunk, written atomically
+
+(see :mod:`dipolarnav._sweep_folder`: the folder is made atomically, locked while a sweep
+writes it, and only the parts its log commits are read; a resume verifies each of them.)
 
 Local execution runs chunks in a pool of threads (the kernel releases the GIL). With Dask,
 one task per unfinished chunk; the client process writes the part files, each once.
@@ -16,9 +20,12 @@ one task per unfinished chunk; the client process writes the part files, each on
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import functools
 import json
+import logging
 import os
+import re
 import shlex
 import sys
 import time
@@ -36,11 +43,31 @@ from ._errors import DipolarNavError
 from ._progress import ProgressBar
 from ._scenario_file import scenario_to_toml
 from ._sweep_design import SweepDesign
+from ._sweep_folder import (
+    CREATION_FILES,
+    LOCK,
+    MANIFEST_FORMAT,
+    MIGRATED_FORMATS,
+    PART,
+    PARTS_LOG,
+    FolderLock,
+    Part,
+    append_log,
+    atomic_write,
+    cannot_write,
+    check_part,
+    describe_runs,
+    file_sha256,
+    read_committed,
+    read_log,
+    read_manifest,
+    resolved_design_hash,
+    write_log,
+)
 
-__all__ = ["SweepInterrupted", "SweepResult", "run_sweep"]
+__all__ = ["SweepInterrupted", "SweepResult", "SweepStopped", "run_sweep"]
 
-MANIFEST_FORMAT = 1
-_PART = "part-{:06d}.parquet"
+_PART = PART
 _CLUSTER_HINT = "pip install 'dipolarnav[cluster]'"
 
 
@@ -63,6 +90,10 @@ class SweepResult:
     completed : bool
     summary : str or None
         The printed report of the summary, if it was made.
+    chunks_written : list of int
+        The chunks this call committed.
+    notes : list of str
+        What was found wrong in the folder and repaired or ignored (one line each).
     """
 
     directory: Path
@@ -74,6 +105,7 @@ class SweepResult:
     completed: bool = False
     summary: str | None = None
     chunks_written: list[int] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
 
 class SweepInterrupted(KeyboardInterrupt):
@@ -144,12 +176,20 @@ def _dask_chunk(payload: tuple[str, str, str], chunk: int) -> pa.Table:
 
 
 def _read_results(directory: str | Path) -> pa.Table:
-    """All part files of ``directory/results``, concatenated and sorted by run."""
-    parts = sorted((Path(directory) / "results").glob("part-*.parquet"))
-    if not parts:
+    """The runs of the parts ``directory`` committed, concatenated and sorted by run (an
+    empty table if none).
+
+    Raises
+    ------
+    DipolarNavError
+        If committed parts are not as committed (all of them named).
+    """
+    tables, problems, _ = read_committed(Path(directory) / "results")
+    if problems:
+        raise DipolarNavError("\n".join(problems))
+    if not tables:
         return pa.table({})
-    table = pa.concat_tables([pq.read_table(p) for p in parts])
-    return table.sort_by("run")
+    return pa.concat_tables(tables, promote_options="permissive").sort_by("run")
 
 
 # -- the output folder -------------------------------------------------------------------
@@ -158,19 +198,13 @@ def _manifest(design: SweepDesign) -> dict[str, Any]:
 
     return {"format": MANIFEST_FORMAT, "name": design.name, "n_runs": design.n_runs,
             "n_points": design.n_points, "chunk_size": design.chunk_size,
-            "design_hash": design.design_hash, "parameters": design.parameters,
-            "dipolarnav_version": __version__}
+            "design_hash": design.design_hash, "resolved_hash": resolved_design_hash(design),
+            "parameters": design.parameters, "dipolarnav_version": __version__,
+            "parts_log": f"results/{PARTS_LOG}"}
 
 
 def _read_manifest(directory: Path) -> dict[str, Any]:
-    path = directory / "manifest.json"
-    try:
-        manifest = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise DipolarNavError(f"{path}: cannot be read as a sweep manifest ({err})") from None
-    if not isinstance(manifest, dict) or manifest.get("format") != MANIFEST_FORMAT:
-        raise DipolarNavError(f"{path}: not a sweep manifest of format {MANIFEST_FORMAT}")
-    return manifest
+    return read_manifest(Path(directory), migrate=True)
 
 
 def load_design(directory: str | Path) -> SweepDesign:
@@ -183,68 +217,193 @@ def load_design(directory: str | Path) -> SweepDesign:
     """
     directory = Path(directory)
     if not (directory / "manifest.json").is_file():
+        if _unfinished_creation(directory) and (directory / "sweep.toml").is_file() \
+                and (directory / "base.toml").is_file():
+            return SweepDesign.from_directory(directory)  # both are written atomically
         raise DipolarNavError(f"{directory}: not a sweep folder (no manifest.json; written by "
                               f"'dipolarnav sweep')")
     _read_manifest(directory)
     return SweepDesign.from_directory(directory)
 
 
-def _prepare(design: SweepDesign, out: Path, resume: bool) -> set[int]:
-    """Create or check the output folder; return the chunks already written."""
-    has_manifest = (out / "manifest.json").is_file()
-    non_empty = out.is_dir() and any(out.iterdir())
+def _is_temporary(name: str) -> bool:
+    return name.startswith(".") and name.endswith(".tmp")
+
+
+def _unfinished_creation(out: Path) -> bool:
+    """``out`` holds nothing but what the making of a sweep folder writes before its manifest
+    (a sweep killed while it made the folder)."""
+    try:
+        names = [p.name for p in out.iterdir()]
+        inside = [p.name for p in (out / "results").iterdir()] if (out / "results").is_dir() else []
+    except OSError:
+        return False
+    return (all(n in CREATION_FILES or _is_temporary(n) for n in names)
+            and all(n == PARTS_LOG or _is_temporary(n) for n in inside))
+
+
+def _write_folder_file(out: Path, name: str, contents: str) -> None:
+    try:
+        atomic_write(out / name, contents)
+    except OSError as err:
+        raise DipolarNavError(f"--out {out}: {cannot_write(out / name, err)}") from None
+
+
+def _create(design: SweepDesign, out: Path) -> None:
+    """Make the folder's files, the manifest last: until it is there, the folder is an
+    unfinished creation that the next sweep makes again."""
+    results = out / "results"
+    try:
+        results.mkdir(exist_ok=True)
+        for stale in results.iterdir():
+            stale.unlink()
+    except OSError as err:
+        raise DipolarNavError(f"--out {out}: {cannot_write(results, err)}") from None
+    _write_folder_file(out, "sweep.toml", design.text)
+    _write_folder_file(out, "base.toml", scenario_to_toml(design.base))
+    _write_folder_file(results, PARTS_LOG, "")
+    _write_folder_file(out, "manifest.json", json.dumps(_manifest(design), indent=2) + "\n")
+
+
+_PART_NAME = re.compile(r"part-(\d{6})\.parquet")
+
+
+def _migrate(design: SweepDesign, out: Path, notes: list[str]) -> dict[int, Part]:
+    """A folder of manifest format 1 (no checksums): adopt every part that reads back with
+    exactly its chunk's runs, record its checksum, and write the manifest of format 2."""
+    results = out / "results"
+    good: dict[int, Part] = {}
+    bad = []
+    for path in sorted(results.glob("part-*.parquet")):
+        match = _PART_NAME.fullmatch(path.name)
+        if match is None or not 0 <= int(match[1]) < design.n_chunks:
+            continue  # a stray: named by the caller
+        chunk = int(match[1])
+        runs = design.chunk_runs(chunk)
+        try:
+            found = pq.read_table(path, columns=["run"])["run"].to_pylist()
+        except (OSError, pa.ArrowException, KeyError) as err:
+            bad.append(f"{path}: cannot be read as Parquet ({str(err).splitlines()[0]}); its runs "
+                       f"{describe_runs(list(runs))} are computed again")
+            continue
+        if found != list(runs):
+            bad.append(f"{path}: holds runs {describe_runs(found)}, not those of chunk {chunk} "
+                       f"({describe_runs(list(runs))}); they are computed again")
+            continue
+        size, digest = file_sha256(path)
+        good[chunk] = Part(chunk, path.name, size, digest, runs.start, len(runs))
+    write_log(results, good.values())
+    atomic_write(out / "manifest.json", json.dumps(_manifest(design), indent=2) + "\n")
+    notes.append(f"{out}: a sweep folder of manifest format 1 (no checksums), migrated to format "
+                 f"{MANIFEST_FORMAT}: {len(good)} part files verified by reading them back")
+    notes.extend(bad)
+    return good
+
+
+def _verify(design: SweepDesign, out: Path, notes: list[str]) -> dict[int, Part]:
+    """The committed parts that are as committed; one note per part that is not (its runs are
+    computed again). The log is rewritten with the good ones."""
+    results = out / "results"
+    committed, torn = read_log(results)
+    good: dict[int, Part] = {}
+    for chunk, part in sorted(committed.items()):
+        path = results / part.file
+        if not 0 <= chunk < design.n_chunks:
+            notes.append(f"{path}: chunk {chunk} is not one of this sweep's (0 to "
+                         f"{design.n_chunks - 1}); ignored")
+            continue
+        runs = design.chunk_runs(chunk)
+        if (part.first_run, part.n_runs) != (runs.start, len(runs)):
+            notes.append(f"{path}: committed with runs {part.first_run} to "
+                         f"{part.first_run + part.n_runs - 1}, not those of chunk {chunk} "
+                         f"({describe_runs(list(runs))}); they are computed again")
+        elif (why := check_part(results, part)) is not None:
+            notes.append(f"{path}: {why}; its runs {describe_runs(list(runs))} are computed again")
+        else:
+            good[chunk] = part
+    if torn:
+        notes.append(f"{results / PARTS_LOG}: {torn} torn line(s) ignored (a commit was killed "
+                     f"while it was written)")
+    if torn or len(good) != len(committed):
+        write_log(results, good.values())
+    return good
+
+
+def _prepare(design: SweepDesign, out: Path, resume: bool, lock: FolderLock,
+             notes: list[str]) -> set[int]:
+    """Create or check the output folder (under ``lock``); return the chunks already written
+    and verified. What was found wrong (and is repaired) is appended to ``notes``."""
     if out.exists() and not out.is_dir():
         raise DipolarNavError(f"--out {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise DipolarNavError(f"--out {out}: {cannot_write(out, err)}") from None
+    lock.acquire()
+    has_manifest = (out / "manifest.json").is_file()
     if has_manifest and not resume:
         raise DipolarNavError(f"--out {out}: already holds a sweep; pass --resume to continue it, "
                               f"or choose another --out")
-    if non_empty and not has_manifest:
-        raise DipolarNavError(f"--out {out}: exists, is not empty and is not a sweep folder; "
-                              f"choose another --out")
+    if not has_manifest:
+        if not _unfinished_creation(out):
+            raise DipolarNavError(f"--out {out}: exists, is not empty and is not a sweep folder; "
+                                  f"choose another --out")
+        if any(p.name != LOCK for p in out.iterdir()):
+            notes.append(f"{out}: its making was interrupted (no manifest.json yet); made again")
+        _create(design, out)
+        return set()
+    manifest = _read_manifest(out)
+    mine = SweepDesign.from_directory(out)
+    if resolved_design_hash(mine) != resolved_design_hash(design):
+        raise DipolarNavError(
+            f"--resume: {out} holds a different sweep ({manifest.get('name')!r}, design "
+            f"{str(manifest.get('design_hash'))[:12]}; this design is {design.design_hash[:12]}); "
+            f"choose another --out")
     results = out / "results"
-    if has_manifest:
-        manifest = _read_manifest(out)
-        if manifest.get("design_hash") != design.design_hash:
-            raise DipolarNavError(
-                f"--resume: {out} holds a different sweep ({manifest.get('name')!r}, design "
-                f"{str(manifest.get('design_hash'))[:12]}; this design is {design.design_hash[:12]}); "
-                f"choose another --out")
-        for stale in results.glob(".part-*.tmp"):  # left by an interrupted write
-            stale.unlink(missing_ok=True)
-        done = set()
-        for path in results.glob("part-*.parquet"):
-            try:
-                chunk = int(path.name[5:11])
-            except ValueError:
-                continue
-            if 0 <= chunk < design.n_chunks:
-                done.add(chunk)
-        return done
     try:
-        results.mkdir(parents=True, exist_ok=True)
-        (out / "sweep.toml").write_text(design.text, encoding="utf-8")
-        (out / "base.toml").write_text(scenario_to_toml(design.base), encoding="utf-8")
-        (out / "manifest.json").write_text(json.dumps(_manifest(design), indent=2) + "\n")
+        results.mkdir(exist_ok=True)
+        for place in (out, results):  # left by an interrupted write (we hold the lock)
+            for stale in place.iterdir():
+                if _is_temporary(stale.name):
+                    stale.unlink()
+        if manifest["format"] in MIGRATED_FORMATS:
+            good = _migrate(design, out, notes)
+        else:
+            good = _verify(design, out, notes)
     except OSError as err:
-        raise DipolarNavError(f"--out {out}: cannot write there ({err.strerror})") from None
-    return set()
+        raise DipolarNavError(f"--resume {out}: {cannot_write(results, err)}") from None
+    committed_files = {p.file for p in good.values()}
+    strays = sorted(p.name for p in results.iterdir()
+                    if p.name not in committed_files and p.name != PARTS_LOG
+                    and not (_PART_NAME.fullmatch(p.name)
+                             and int(p.name[5:11]) < design.n_chunks))
+    if strays:
+        shown = ", ".join(repr(s) for s in strays[:5]) + (f" and {len(strays) - 5} more"
+                                                          if len(strays) > 5 else "")
+        notes.append(f"{results}: {len(strays)} file(s) this sweep did not write are ignored: "
+                     f"{shown}")
+    return set(good)
 
 
-def _write_part(results: Path, chunk: int, table: pa.Table) -> bool:
-    """Write a chunk's rows atomically; ``False`` (and nothing written) if it already is."""
+def _write_part(results: Path, chunk: int, table: pa.Table) -> Part:
+    """Write a chunk's rows atomically and commit them (the file, then its line in the log)."""
     final = results / _PART.format(chunk)
-    if final.exists():
-        return False
-    tmp = results / f".part-{chunk:06d}.{os.getpid()}.tmp"
-    pq.write_table(table, tmp)
-    os.replace(tmp, final)
-    return True
+    written: list[tuple[int, str]] = []
+
+    def parquet(tmp: Path) -> None:
+        pq.write_table(table, tmp)
+        written.append(file_sha256(tmp))
+
+    atomic_write(final, parquet)
+    size, digest = written[0]
+    part = Part(chunk, final.name, size, digest, int(table["run"][0].as_py()), table.num_rows)
+    append_log(results, part)
+    return part
 
 
 def _runs_written(design: SweepDesign, out: Path) -> int:
-    results = out / "results"
-    return sum(len(design.chunk_runs(c)) for c in range(design.n_chunks)
-               if (results / _PART.format(c)).exists())
+    committed = read_log(out / "results")[0]
+    return sum(p.n_runs for c, p in committed.items() if 0 <= c < design.n_chunks)
 
 
 # -- execution ---------------------------------------------------------------------------
@@ -255,6 +414,15 @@ def _cpu_count() -> int:
         return os.cpu_count() or 1
 
 
+class _Stop(Exception):
+    """Raised by ``write`` (or the Dask loop) to stop the sweep: ``message`` says why, ``lost``
+    how many computed runs could not be written."""
+
+    def __init__(self, message: str, lost: int = 0):
+        super().__init__(message)
+        self.lost = lost
+
+
 def _local(design: SweepDesign, chunks: list[int], workers: int, write: Callable) -> None:
     pool_size = max(1, min(workers, len(chunks)))
     per_chunk = max(1, workers // pool_size)
@@ -263,17 +431,69 @@ def _local(design: SweepDesign, chunks: list[int], workers: int, write: Callable
     try:
         for future in concurrent.futures.as_completed(futures):
             write(futures.pop(future), future.result())
-    except BaseException:
+    except BaseException as err:
         # Ctrl-C (or an error): no new chunks; those running finish (a chunk takes well
-        # under a second or so) and are written, so no finished work is lost.
+        # under a second or so) and are written, so no finished work is lost. After a failed
+        # write (a full disk) nothing more is written, and the runs lost are counted.
         for future in futures:
             future.cancel()
         pool.shutdown(wait=True)
-        for future, chunk in futures.items():
-            if future.done() and not future.cancelled() and future.exception() is None:
+        finished = [(c, f) for f, c in futures.items()
+                    if f.done() and not f.cancelled() and f.exception() is None]
+        if isinstance(err, _Stop):
+            err.lost += sum(f.result().num_rows for _, f in finished)
+        else:
+            for chunk, future in finished:
                 write(chunk, future.result())
         raise
     pool.shutdown(wait=True)
+
+
+#: Seconds the probe of a ``--scheduler`` address waits for the Dask handshake (the same
+#: timeout the client is given).
+SCHEDULER_TIMEOUT = 10.0
+#: A Dask cluster with no worker for this many seconds is taken as dead: the sweep stops.
+NO_WORKER_TIMEOUT = 60.0
+# The largest first frame-length a Dask handshake can plausibly announce (it is a few KiB).
+_MAX_HANDSHAKE = 1 << 26
+
+
+def _probe_scheduler(address: str, timeout: float) -> None:
+    """Raise :class:`DipolarNavError` unless something at ``address`` (``tcp://host:port``)
+    speaks first as a Dask server does (it sends its handshake on connection, a message of a
+    few KiB): the Dask client itself waits forever on a server that says nothing and tries to
+    allocate what an HTTP error page's first 8 bytes say."""
+    import socket
+
+    from distributed.comm import parse_address, parse_host_port
+
+    scheme, location = parse_address(address)
+    if scheme != "tcp":
+        return  # tls://, ws://, inproc://: the client's own checks
+    host, port = parse_host_port(location)
+    prefix = f"no Dask scheduler answered at {address}"
+    try:
+        with socket.create_connection((host, port), timeout=timeout) as sock:
+            sock.settimeout(timeout)
+            header = b""
+            deadline = time.monotonic() + timeout
+            while len(header) < 8:
+                sock.settimeout(max(0.01, deadline - time.monotonic()))
+                data = sock.recv(8 - len(header))
+                if not data:
+                    raise DipolarNavError(f"{prefix}: the connection was closed without a word")
+                header += data
+            sock.settimeout(0.2)
+            with contextlib.suppress(OSError):
+                header += sock.recv(72)
+    except TimeoutError:
+        raise DipolarNavError(f"{prefix}: nothing came back within {timeout:g} s (a Dask "
+                              f"scheduler greets first; is it another kind of server?)") from None
+    except OSError as err:
+        raise DipolarNavError(f"{prefix}: {err.strerror or err}") from None
+    if int.from_bytes(header[:8], "little") > _MAX_HANDSHAKE:
+        said = header.decode("ascii", "replace").splitlines()[0][:60]
+        raise DipolarNavError(f"{prefix}: it answered {said!r}, which is not the Dask protocol")
 
 
 def _dask_client(scheduler: str | None, local_cluster: int | None):
@@ -282,32 +502,138 @@ def _dask_client(scheduler: str | None, local_cluster: int | None):
         import distributed
     except ImportError:
         raise DipolarNavError(f"{option}: Dask is not installed; {_CLUSTER_HINT}") from None
+    _route_dask_logs()
     if scheduler is not None:
         try:
-            return distributed.Client(scheduler, timeout="10s"), None
+            _probe_scheduler(scheduler, SCHEDULER_TIMEOUT)
+            return distributed.Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT:g}s"), None
+        except DipolarNavError as err:
+            raise DipolarNavError(f"--scheduler: {err}") from None
         except (OSError, TimeoutError, ValueError, TypeError) as err:
             # ValueError: an address Dask cannot parse ("missing port number", "").
             raise DipolarNavError(f"{option}: cannot connect to the scheduler ({err})") from None
-    cluster = distributed.LocalCluster(n_workers=local_cluster, threads_per_worker=1,
-                                       processes=True, dashboard_address=":0")
-    return distributed.Client(cluster), cluster
+        except Exception as err:  # MemoryError and the like: what answered is not Dask
+            raise DipolarNavError(f"--scheduler: no Dask scheduler answered at {scheduler}: "
+                                  f"{type(err).__name__}: {_first_line(err)}") from None
+    try:
+        cluster = distributed.LocalCluster(n_workers=local_cluster, threads_per_worker=1,
+                                           processes=True, dashboard_address=":0")
+    except Exception as err:  # e.g. "Nanny failed to start" (a worker killed while starting)
+        raise DipolarNavError(f"--local-cluster {local_cluster}: the Dask cluster did not start "
+                              f"({type(err).__name__}: {_first_line(err)})") from None
+    try:
+        return distributed.Client(cluster), cluster
+    except Exception as err:
+        cluster.close()
+        raise DipolarNavError(f"--local-cluster {local_cluster}: cannot connect to the cluster "
+                              f"it started ({_first_line(err)})") from None
 
 
-def _dask(design: SweepDesign, chunks: list[int], client, write: Callable) -> None:
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+class _ToProjectLog(logging.Handler):
+    """Hands Dask's log records to the ``dipolarnav.dask`` logger, one line each (no
+    tracebacks): ``--quiet`` (or the application's logging set-up) then decides."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            message = record.getMessage()
+        except Exception:
+            message = str(record.msg)
+        logging.getLogger("dipolarnav.dask").log(
+            record.levelno, "%s", message.strip().splitlines()[0] if message.strip() else "")
+
+
+def _route_dask_logs() -> None:
+    """Dask's loggers (``distributed``, ``bokeh``, ``tornado``) log through the project's."""
+    handler = _ToProjectLog()
+    for name in ("distributed", "bokeh", "tornado"):
+        logger = logging.getLogger(name)
+        for old in list(logger.handlers):
+            logger.removeHandler(old)
+        logger.addHandler(handler)
+        logger.propagate = False
+    # Worker processes log on their own stderr: give them only errors, which they do not
+    # print for what the client reports itself.
+    try:
+        import dask
+
+        level = logging.getLevelName(max(logging.getLogger("dipolarnav").getEffectiveLevel(),
+                                         logging.ERROR))
+        dask.config.set({"logging": {"distributed": level.lower()}})
+    except ImportError:  # pragma: no cover
+        pass
+
+
+def _dask(design: SweepDesign, chunks: list[int], client, write: Callable,
+          runs_left: Callable[[], str]) -> None:
     import distributed
 
     payload = (design.text, scenario_to_toml(design.base), design.source)
     prefix = f"dipolarnav-{design.design_hash[:12]}"
     futures = {client.submit(_dask_chunk, payload, c, key=f"{prefix}-chunk-{c:06d}", pure=False): c
                for c in chunks}
+    pending = set(futures)
+    failed: dict[int, str] = {}
+    alone_since: float | None = None
     try:
-        # with_results: the results are gathered as part of the stream (a result lost with
-        # its worker before it was fetched is computed again, not an error).
-        for future, table in distributed.as_completed(list(futures), with_results=True):
-            write(futures[future], table)
-            future.release()
+        while pending:
+            try:
+                done, _ = distributed.wait(list(pending), timeout=1.0,
+                                           return_when="FIRST_COMPLETED")
+            except (TimeoutError, distributed.TimeoutError):
+                done = set()
+            for future in done:
+                chunk = futures[future]
+                if future.status == "finished":
+                    try:
+                        table = future.result(timeout=NO_WORKER_TIMEOUT)
+                    except Exception:  # lost with its worker before it was fetched: again
+                        continue
+                    pending.discard(future)
+                    write(chunk, table)
+                    future.release()
+                else:  # "error" (KilledWorker: its workers died) or "cancelled"
+                    pending.discard(future)
+                    err = future.exception() if future.status == "error" else None
+                    failed[chunk] = (type(err).__name__ if err is not None else future.status)
+            if not pending:
+                break
+            try:
+                n_workers = len(client.nthreads())
+            except Exception:  # the scheduler is gone too
+                n_workers = 0
+            now = time.monotonic()
+            if n_workers:
+                alone_since = None
+            elif alone_since is None:
+                alone_since = now
+            elif now - alone_since > NO_WORKER_TIMEOUT:
+                raise _Stop(f"the Dask cluster has had no worker for {NO_WORKER_TIMEOUT:g} s "
+                            f"(killed?); the sweep stopped: {runs_left()}")
+        if failed:
+            kinds = sorted(set(failed.values()))
+            raise _Stop(f"{len(failed)} chunk(s) failed on the Dask cluster ({', '.join(kinds)}: "
+                        f"their workers died while they ran them); {runs_left()}")
     finally:
-        client.cancel([f for f in futures if not f.done()])
+        with contextlib.suppress(Exception):
+            client.cancel([f for f in pending if not f.done()])
+
+
+class SweepStopped(DipolarNavError):
+    """The sweep stopped before it completed (a full disk, a read-only folder, a Dask cluster
+    that died): the chunks written are kept; ``resume_command`` continues. ``runs_lost`` runs
+    were computed but could not be written; ``exit_code`` is 1 if any were, else 2."""
+
+    def __init__(self, message: str, result: SweepResult, resume_command: str, runs_lost: int):
+        super().__init__(f"{message}; continue with: {resume_command}")
+        self.result = result
+        self.resume_command = resume_command
+        self.runs_lost = runs_lost
+        self.exit_code = 1 if runs_lost else 2
 
 
 def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: str | os.PathLike, *,
@@ -324,8 +650,10 @@ def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: s
     out_dir : str or Path
         The output folder. Without ``resume`` it must not exist or be empty.
     resume : bool
-        Continue the sweep in ``out_dir``: chunks already written are kept and not run
-        again. Refused if ``out_dir`` holds a different design.
+        Continue the sweep in ``out_dir``: the parts already committed are verified against
+        their checksums and kept; the runs of the others (missing, damaged) are computed.
+        Refused if ``out_dir`` holds a different design (compared resolved: defaults written
+        out or left out are the same design).
     workers : int, optional
         Threads for local execution (default: every CPU this process may use).
     scheduler : str, optional
@@ -343,6 +671,8 @@ def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: s
     Returns
     -------
     SweepResult
+        ``notes`` lists what was found wrong in the folder and repaired (also logged as
+        warnings of the ``dipolarnav.sweep`` logger).
 
     Raises
     ------
@@ -350,7 +680,11 @@ def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: s
         If the design is invalid or a run's scenario cannot be built (checked for every run
         before any simulation).
     DipolarNavError
-        For an unusable output folder, a different design on ``resume``, or Dask missing.
+        For an unusable output folder (or one another sweep is writing), a different design
+        on ``resume``, Dask missing, or a scheduler address where no Dask scheduler answers.
+    SweepStopped
+        If a file cannot be written (full disk, read-only folder) or the Dask cluster died:
+        the chunks written are kept (a ``DipolarNavError``).
     SweepInterrupted
         On Ctrl-C, after the finished chunks are written (a ``KeyboardInterrupt``).
     """
@@ -379,50 +713,87 @@ def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: s
     design.check_runs()
     use_dask = scheduler is not None or local_cluster is not None
     client = cluster = None
+    lock = FolderLock(out)
+    resume_cmd = resume_command(design_or_path, out)
+    log = logging.getLogger("dipolarnav.sweep")
     try:
         if use_dask:  # before the folder is made, so that a bad address leaves nothing behind
             client, cluster = _dask_client(scheduler, local_cluster)
-        done = _prepare(design, out, resume)
+        notes: list[str] = []
+        done = _prepare(design, out, resume, lock, notes)
+        for note in notes:
+            log.warning("%s", note)
         todo = [c for c in range(design.n_chunks) if c not in done]
-        result = SweepResult(directory=out, design=design, n_runs=design.n_runs)
+        result = SweepResult(directory=out, design=design, n_runs=design.n_runs, notes=notes)
         n_todo = sum(len(design.chunk_runs(c)) for c in todo)
+        n_before = design.n_runs - n_todo
         bar = None
         callback = progress if callable(progress) else None
         show = progress if isinstance(progress, bool) else (progress is None
                                                             and sys.stderr.isatty())
         if show and n_todo:
-            label = f"sweep {design.name}" + (f" ({design.n_runs - n_todo} done before)"
-                                              if n_todo < design.n_runs else "")
+            label = f"sweep {design.name}" + (f" ({n_before} done before)" if n_before else "")
             bar = ProgressBar(n_todo, label, unit="runs", stream=stream)
         results_dir = out / "results"
+        committed = set(done)
+
+        def runs_left() -> str:
+            return (f"{n_before + result.runs_computed} of {design.n_runs} runs are written in "
+                    f"{results_dir}")
 
         def write(chunk: int, table: pa.Table) -> None:
-            if _write_part(results_dir, chunk, table):  # a second result is ignored
-                result.runs_computed += table.num_rows
-                result.chunks_written.append(chunk)
-                if bar is not None:
-                    bar.update(result.runs_computed)
-                if callback is not None:
-                    callback(result.runs_computed, n_todo)
+            if chunk in committed:  # a second result of a chunk is ignored
+                return
+            expected = design.chunk_runs(chunk)
+            if table["run"].to_pylist() != list(expected):  # never commit a wrong part
+                raise _Stop(f"chunk {chunk}: its result holds runs other than "
+                            f"{describe_runs(list(expected))} (a bug: please report it)")
+            try:
+                _write_part(results_dir, chunk, table)
+            except OSError as err:
+                raise _Stop(f"{cannot_write(results_dir / _PART.format(chunk), err)}; the sweep "
+                            f"stopped", lost=table.num_rows) from None
+            committed.add(chunk)
+            result.runs_computed += table.num_rows
+            result.chunks_written.append(chunk)
+            if bar is not None:
+                bar.update(result.runs_computed)
+            if callback is not None:
+                callback(result.runs_computed, n_todo)
 
         try:
             if todo and use_dask:
-                _dask(design, todo, client, write)
+                _dask(design, todo, client, write, runs_left)
             elif todo:
                 _local(design, todo, workers or _cpu_count(), write)
         except KeyboardInterrupt:
             _finish(result, bar, start, summarize)
-            raise SweepInterrupted(result, resume_command(design_or_path, out)) from None
+            raise SweepInterrupted(result, resume_cmd) from None
+        except _Stop as stop:
+            _finish(result, bar, start, False)
+            message = str(stop)
+            if stop.lost:
+                message += (f": {stop.lost} computed runs are lost (not written); "
+                            f"{runs_left()}")
+            raise SweepStopped(message, result, resume_cmd, stop.lost) from None
+        result.completed = True
+        try:
+            _finish(result, bar, start, summarize)
+        except KeyboardInterrupt:  # while the summary is written: --resume writes it again
+            raise SweepInterrupted(result, resume_cmd) from None
+        except OSError as err:
+            where = Path(err.filename) if err.filename else out
+            raise SweepStopped(f"the summary: {cannot_write(where, err)}; all "
+                               f"{design.n_runs} runs are written, --resume writes the "
+                               f"summary again", result, resume_cmd, 0) from None
     finally:
+        lock.release()
         if client is not None:
-            client.close()
+            with contextlib.suppress(Exception):
+                client.close(timeout=10)
         if cluster is not None:
-            cluster.close()
-    result.completed = True
-    try:
-        _finish(result, bar, start, summarize)
-    except KeyboardInterrupt:  # while the summary is written: --resume writes it again
-        raise SweepInterrupted(result, resume_command(design_or_path, out)) from None
+            with contextlib.suppress(Exception):
+                cluster.close(timeout=10)
     return result
 
 
@@ -471,15 +842,21 @@ def run_recorded(directory: str | Path, run: int) -> tuple[Any, dict[str, Any] |
         raise DipolarNavError(f"--run {run}: the sweep {design.name!r} has runs 0 to "
                               f"{design.n_runs - 1}")
     scenario = design.scenario_for(run)
-    part = directory / "results" / _PART.format(run // design.chunk_size)
+    chunk = run // design.chunk_size
+    results = directory / "results"
+    part = results / _PART.format(chunk)
+    committed = read_log(results)[0].get(chunk)
     row = None
-    if part.exists():
+    legacy = _read_manifest(directory)["format"] in MIGRATED_FORMATS
+    if committed is not None or (legacy and part.exists()):
+        why = check_part(results, committed) if committed is not None else None
         try:
+            if why is not None:
+                raise OSError(why)
             table = pq.read_table(part)
         except (OSError, pa.ArrowException) as err:
-            raise DipolarNavError(f"{part}: cannot be read as a results file ({err}); delete it "
-                                  f"and run the sweep again with --resume") from None
+            raise DipolarNavError(f"{part}: cannot be read as a results file ({err}); run the "
+                                  f"sweep again with --resume, which recomputes it") from None
         rows = table.filter(pc.equal(table["run"], run)).to_pylist()
         row = rows[0] if rows else None
     return scenario, row
-

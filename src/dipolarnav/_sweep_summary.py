@@ -26,6 +26,7 @@ stalled 0, timeout 1, diverged 0
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import re
@@ -39,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from ._errors import DipolarNavError, ScenarioError
+from ._sweep_folder import atomic_write
 from ._trajectory import Status, Trajectory
 
 __all__ = ["SweepSummary", "load_results", "summarize", "rows_from_trajectories", "wilson_interval",
@@ -143,7 +145,9 @@ def load_results(directory: str | Path):
     Parameters
     ----------
     directory : str or Path
-        The sweep's output folder; its ``results/part-*.parquet`` files are read.
+        The sweep's output folder. Of a sweep's folder (one with a manifest), exactly the
+        part files its commit log names are read, each checked against its SHA-256; other
+        files in ``results/`` are ignored. Without a manifest, every ``results/part-*.parquet``.
 
     Returns
     -------
@@ -152,22 +156,40 @@ def load_results(directory: str | Path):
     Raises
     ------
     ScenarioError
-        If the folder holds no results, or a part file cannot be read or does not fit the others.
+        If the folder holds no results, or part files cannot be read or do not fit the others
+        (one line per bad file, all at once, and the command that computes their runs again).
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    results = Path(directory) / "results"
-    files = sorted(results.glob("part-*.parquet")) if results.is_dir() else []
-    if not files:
-        raise ScenarioError(f"{directory}: no sweep results (no results/part-*.parquet files); "
-                            f"is it a sweep's output folder, and has a chunk finished?")
+    from ._sweep_folder import MANIFEST_FORMAT, describe_runs, read_committed, read_manifest
+
+    directory = Path(directory)
+    results = directory / "results"
+    problems: list[str] = []
+    unread: list[int] = []
     tables = []
-    for path in files:
-        try:
-            tables.append(pq.read_table(path))
-        except (OSError, pa.ArrowException) as err:
-            raise ScenarioError(f"{path}: not a readable Parquet file ({err})") from err
+    if (directory / "manifest.json").is_file() and \
+            read_manifest(directory, migrate=True)["format"] == MANIFEST_FORMAT:
+        # Only the parts the sweep committed, each as committed (a stray or a copy is not read).
+        tables, problems, unread = read_committed(results)
+        if not tables and not problems:
+            raise ScenarioError(f"{directory}: no sweep results yet (no part committed in "
+                                f"results/parts.jsonl)")
+    else:
+        files = sorted(results.glob("part-*.parquet")) if results.is_dir() else []
+        if not files:
+            raise ScenarioError(f"{directory}: no sweep results (no results/part-*.parquet "
+                                f"files); is it a sweep's output folder, and has a chunk finished?")
+        for path in files:
+            try:
+                tables.append(pq.read_table(path))
+            except (OSError, pa.ArrowException) as err:
+                problems.append(f"{path}: not a readable Parquet file ({str(err).splitlines()[0]})")
+    if problems:  # every bad file at once, not one per attempt
+        command = shlex.join(["dipolarnav", "sweep", "--out", str(directory), "--resume"])
+        hint = (f"runs {describe_runs(unread)} cannot be read; " if unread else "")
+        raise ScenarioError([*problems, f"{directory}: {hint}{command} computes them again"])
     try:
         table = pa.concat_tables(tables, promote_options="permissive")
     except pa.ArrowException as err:
@@ -492,7 +514,7 @@ class SweepSummary:
         out.mkdir(parents=True, exist_ok=True)
         written: dict[str, Path] = {}
         path = out / "summary.json"
-        path.write_text(json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n")
+        atomic_write(path, json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n")
         written["summary"] = path
         written["failures"] = self._write_failures(out / "failures.csv")
         written.update(self._write_figures(out / "figures"))
@@ -501,15 +523,16 @@ class SweepSummary:
     def _write_failures(self, path: Path) -> Path:
         header = ["run", "point", "replicate", "seed", *self.parameters, "n_obstacles", "status",
                   "message", "lyapunov_check", "command"]
-        with path.open("w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(header)
-            for f in self.failures:
-                w.writerow([f["run"], f["point"], f["replicate"], f["seed"],
-                            *("" if f["parameters"].get(p) is None else f["parameters"][p]
-                              for p in self.parameters),
-                            "" if f["n_obstacles"] is None else f["n_obstacles"], f["status"],
-                            f["message"], f["lyapunov_check"], f["command"]])
+        text = io.StringIO(newline="")
+        w = csv.writer(text)
+        w.writerow(header)
+        for f in self.failures:
+            w.writerow([f["run"], f["point"], f["replicate"], f["seed"],
+                        *("" if f["parameters"].get(p) is None else f["parameters"][p]
+                          for p in self.parameters),
+                        "" if f["n_obstacles"] is None else f["n_obstacles"], f["status"],
+                        f["message"], f["lyapunov_check"], f["command"]])
+        atomic_write(path, text.getvalue())  # a full disk leaves the old file, not half a file
         return path
 
     def _write_figures(self, folder: Path) -> dict[str, Path]:
@@ -533,7 +556,7 @@ class SweepSummary:
         written = {}
         for key, fig in figures.items():
             path = folder / f"{key}.png"
-            fig.savefig(path, dpi=100)
+            atomic_write(path, lambda tmp, fig=fig: fig.savefig(tmp, dpi=100, format="png"))
             written[key] = path
         return written
 

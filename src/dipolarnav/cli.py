@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import re
@@ -212,8 +213,13 @@ def build_parser() -> argparse.ArgumentParser:
             "continues without recomputing or duplicating a run.\n\n"
             "exit codes: 0 the sweep completed (whatever its runs did: the summary reports "
             "them); 2 bad input (an invalid sweep file, a run whose scenario cannot be built, "
-            "an unusable --out, a different sweep in DIR on --resume, Dask missing); "
-            "130 interrupted (the finished chunks are kept)."),
+            "an unusable --out or one another sweep is writing, a different sweep in DIR on "
+            "--resume, Dask missing, no Dask scheduler at --scheduler; or the sweep stopped "
+            "with no computed run lost: a read-only folder, a dead Dask cluster); 1 the sweep "
+            "stopped and computed runs were lost (a full disk: the message says how many); "
+            "130 interrupted (the finished chunks are kept). A stopped sweep prints the "
+            "command that continues it. --resume verifies every part against its checksum "
+            "and computes the runs of a damaged one again."),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     swp.add_argument("design", metavar="SWEEP.toml", nargs="?", default=None,
                      help="the sweep file (with --resume it may be left out: DIR/sweep.toml)")
@@ -608,7 +614,32 @@ def _check(args: argparse.Namespace) -> int:
     return EXIT_OK if ok else EXIT_NOT_REACHED
 
 
+class _WarningLines(logging.Formatter):
+    def format(self, record: logging.LogRecord) -> str:
+        return f"dipolarnav: {record.levelname.lower()}: {record.getMessage()}"
+
+
+def _log_to_stderr(quiet: bool) -> logging.Handler:
+    """The project's log (its notes, Dask's lines routed into it) on stderr, one line each;
+    with --quiet only errors."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_WarningLines())
+    logger = logging.getLogger("dipolarnav")
+    logger.addHandler(handler)
+    logger.setLevel(logging.ERROR if quiet else logging.WARNING)
+    logger.propagate = False
+    return handler
+
+
 def _sweep(args: argparse.Namespace) -> int:
+    handler = _log_to_stderr(args.quiet)
+    try:
+        return _sweep_logged(args)
+    finally:
+        logging.getLogger("dipolarnav").removeHandler(handler)
+
+
+def _sweep_logged(args: argparse.Namespace) -> int:
     from ._sweep import SweepDesign, run_sweep
 
     design = args.design
@@ -668,7 +699,7 @@ def main(argv: list[str] | None = None) -> int:
     except DipolarNavError as err:
         for line in str(err).splitlines():
             print(f"dipolarnav: error: {line}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return getattr(err, "exit_code", EXIT_BAD_INPUT)  # a stopped sweep: 1 if runs were lost
     except KeyboardInterrupt as err:
         print("dipolarnav: interrupted", file=sys.stderr)
         result = getattr(err, "result", None)
