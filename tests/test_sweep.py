@@ -3,6 +3,7 @@ after Ctrl-C, and reproducing one run from the output folder."""
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -534,3 +535,164 @@ def test_a_damaged_results_file_is_named_by_run_from_sweep(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and f"{part}: cannot be read as a results file" in err
     assert "Traceback" not in err
+
+
+# -- Dask under fire -----------------------------------------------------------------------
+def _loopback_server(answer):
+    """A TCP server on 127.0.0.1 (a free port) calling ``answer(connection)`` per client, in
+    a daemon thread; stop it with the returned function."""
+    import socket
+    import threading
+
+    server = socket.create_server(("127.0.0.1", 0))
+    server.settimeout(0.2)
+    stop = threading.Event()
+
+    def serve():
+        while not stop.is_set():
+            try:
+                conn, _ = server.accept()
+            except TimeoutError:
+                continue
+            with conn:
+                answer(conn)
+        server.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+    return server.getsockname()[1], stop.set
+
+
+def _answer_400(conn):
+    conn.settimeout(0.5)
+    try:
+        conn.recv(65536)  # whatever the client says, or nothing
+    except OSError:
+        pass
+    conn.sendall(b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\nConnection: close\r\n\r\n")
+
+
+def _http_server():
+    import http.server
+    import threading
+
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    return httpd.server_address[1], httpd.shutdown
+
+
+def _main_within(argv, seconds):
+    """cli.main(argv) in a thread: its exit code, or None if it has not ended in ``seconds``."""
+    import threading
+
+    codes = []
+    thread = threading.Thread(target=lambda: codes.append(cli.main(argv)), daemon=True)
+    thread.start()
+    thread.join(seconds)
+    return codes[0] if codes else None
+
+
+@pytest.mark.parametrize("server", ["http-400", "http.server"])
+def test_a_scheduler_that_is_not_dask_is_one_line_within_the_timeout(tmp_path, capsys, monkeypatch,
+                                                                    server):
+    pytest.importorskip("distributed")
+    import dipolarnav._sweep as sweep_module
+
+    monkeypatch.setattr(sweep_module, "SCHEDULER_TIMEOUT", 2.0)
+    port, stop = _loopback_server(_answer_400) if server == "http-400" else _http_server()
+    address = f"tcp://127.0.0.1:{port}"
+    try:
+        code = _main_within(["sweep", str(write(tmp_path, SMALL)), "--out", str(tmp_path / "out"),
+                             "--scheduler", address], 60)
+    finally:
+        stop()
+    assert code is not None, "the sweep hung on a server that is not a Dask scheduler"
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err, err
+    [line] = err.strip().splitlines()
+    assert f"no Dask scheduler answered at {address}: " in line
+    assert ("'HTTP/1.1 400 Bad Request', which is not the Dask protocol" in line
+            if server == "http-400" else "nothing came back within 2 s" in line)
+    assert not (tmp_path / "out").exists()
+
+
+KILLED_SWEEP = """\
+import sys
+import dipolarnav._sweep as s
+from dipolarnav import cli
+if __name__ == "__main__":  # not in the worker processes (they import this file again)
+    s.NO_WORKER_TIMEOUT = 3.0
+    sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def _sweep_under_fire(tmp_path, text, *, kill_from, every, quiet=False, kills=None):
+    """Run ``dipolarnav sweep --local-cluster 2`` in a subprocess and SIGKILL its child
+    processes (the Dask workers) every ``every`` seconds, from the start (``kill_from =
+    "start"``) or once the first part is committed (``"commit"``); with ``kills``, that many workers once (default: all, until it ends). Returns (exit code, stdout, stderr, kills made)."""
+    psutil = pytest.importorskip("psutil")
+    pytest.importorskip("distributed")
+    path = write(tmp_path, text)
+    out = tmp_path / "out"
+    script = write(tmp_path, KILLED_SWEEP, "killed_sweep.py")
+    args = [sys.executable, str(script), "sweep", str(path), "--out", str(out),
+            "--local-cluster", "2", *(["--quiet"] if quiet else [])]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    made = 0
+    deadline = time.monotonic() + 90
+    try:
+        parent = psutil.Process(proc.pid)
+        log = out / "results" / "parts.jsonl"
+        while proc.poll() is None and time.monotonic() < deadline:
+            if kill_from == "commit" and not (log.exists() and log.read_text()):
+                time.sleep(0.05)
+                continue
+            if kills is None or made < kills:
+                try:  # the worker processes (not multiprocessing's resource tracker)
+                    children = [c for c in parent.children(recursive=True)
+                                if "spawn_main" in " ".join(c.cmdline())]
+                except psutil.Error:
+                    children = []
+                for child in children[:kills]:
+                    with contextlib.suppress(psutil.Error):
+                        child.send_signal(signal.SIGKILL)
+                        made += 1
+            time.sleep(every)
+        assert proc.poll() is not None, "the sweep hung"
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    return proc.returncode, stdout, stderr, made
+
+
+def test_a_dask_cluster_killed_again_and_again_stops_with_one_line(tmp_path):
+    code, _, err, made = _sweep_under_fire(tmp_path, LONGER, kill_from="commit", every=0.3)
+    assert made
+    assert "Traceback" not in err and "KilledWorker(" not in err, err
+    errors = [line for line in err.splitlines() if line.startswith("dipolarnav: error")]
+    assert code in (1, 2) and len(errors) == 1, err
+    assert "the sweep stopped" in errors[0] or "failed on the Dask cluster" in errors[0]
+    assert errors[0].endswith(f"--out {tmp_path / 'out'} --resume")
+    result = run_sweep(None, tmp_path / "out", resume=True, workers=2, progress=False,
+                       summarize=False)
+    assert result.completed
+    assert _read_results(tmp_path / "out")["run"].to_pylist() == list(range(100))
+
+
+def test_a_worker_killed_while_the_cluster_starts_is_one_line(tmp_path):
+    code, _, err, made = _sweep_under_fire(tmp_path, SMALL, kill_from="start", every=0.02)
+    assert made
+    assert "Traceback" not in err, err
+    errors = [line for line in err.splitlines() if line.startswith("dipolarnav: error")]
+    assert len(errors) == 1 and code in (1, 2), err
+    assert "--local-cluster 2: the Dask cluster did not start" in errors[0] \
+        or "the sweep stopped" in errors[0] or "failed on the Dask cluster" in errors[0], err
+
+
+def test_dask_warnings_are_quiet_under_quiet(tmp_path, small_reference):
+    code, stdout, err, made = _sweep_under_fire(tmp_path, LONGER, kill_from="commit", every=0.5,
+                                                quiet=True, kills=1)
+    assert made and code == 0, err
+    assert stdout == "" and err == "", err
+    assert _read_results(tmp_path / "out")["run"].to_pylist() == list(range(100))

@@ -536,36 +536,39 @@ def _first_line(err: BaseException) -> str:
 
 class _ToProjectLog(logging.Handler):
     """Hands Dask's log records to the ``dipolarnav.dask`` logger, one line each (no
-    tracebacks): ``--quiet`` (or the application's logging set-up) then decides."""
+    tracebacks) and at most as warnings: what Dask reports while it recovers (a worker
+    restarted, a result gathered again) is not an error of the sweep, which reports its own.
+    ``--quiet`` (or the application's logging set-up) then decides what is shown."""
 
     def emit(self, record: logging.LogRecord) -> None:
         try:
-            message = record.getMessage()
+            message = record.getMessage().strip()
         except Exception:
-            message = str(record.msg)
+            message = str(record.msg).strip()
         logging.getLogger("dipolarnav.dask").log(
-            record.levelno, "%s", message.strip().splitlines()[0] if message.strip() else "")
+            min(record.levelno, logging.WARNING), "%s",
+            message.splitlines()[0] if message else record.name)
+
+
+_DASK_LOGGERS = ("distributed", "bokeh", "tornado")
 
 
 def _route_dask_logs() -> None:
-    """Dask's loggers (``distributed``, ``bokeh``, ``tornado``) log through the project's."""
+    """Dask's loggers (``distributed`` and every ``distributed.*`` that Dask's logging
+    configuration gave a handler of its own, ``bokeh``, ``tornado``) log through the
+    project's."""
     handler = _ToProjectLog()
-    for name in ("distributed", "bokeh", "tornado"):
+    names = [name for name in logging.root.manager.loggerDict
+             if name.split(".")[0] in _DASK_LOGGERS]
+    for name in {*names, *_DASK_LOGGERS}:
         logger = logging.getLogger(name)
         for old in list(logger.handlers):
             logger.removeHandler(old)
-        logger.addHandler(handler)
-        logger.propagate = False
-    # Worker processes log on their own stderr: give them only errors, which they do not
-    # print for what the client reports itself.
-    try:
-        import dask
-
-        level = logging.getLevelName(max(logging.getLogger("dipolarnav").getEffectiveLevel(),
-                                         logging.ERROR))
-        dask.config.set({"logging": {"distributed": level.lower()}})
-    except ImportError:  # pragma: no cover
-        pass
+        if name in _DASK_LOGGERS:
+            logger.addHandler(handler)
+            logger.propagate = False
+        else:
+            logger.propagate = True  # to its top-level logger, hence to the handler
 
 
 def _dask(design: SweepDesign, chunks: list[int], client, write: Callable,
