@@ -24,7 +24,6 @@ import dipolarnav as dn
 from dipolarnav import cli, worlds
 from dipolarnav._sweep import _read_results, run_sweep
 from dipolarnav._sweep_design import SweepDesign
-from dipolarnav._sweep_folder import resolved_design_hash
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -248,6 +247,8 @@ def test_small_sweep_end_to_end_via_the_cli(tmp_path, small_reference):
     assert "12 runs (2 points x 6 replicates) in 3 chunks of 5" in proc.stdout
     assert (out / "sweep.toml").read_text() == SMALL
     assert dn.load_scenario(out / "base.toml") == dn.scenarios.paper()
+    from dipolarnav._sweep_folder import resolved_design_hash
+
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest == {"format": 2, "name": "small", "n_runs": 12, "n_points": 2, "chunk_size": 5,
                         "design_hash": design.design_hash,
@@ -626,9 +627,10 @@ if __name__ == "__main__":  # not in the worker processes (they import this file
 
 
 def _sweep_under_fire(tmp_path, text, *, kill_from, every, quiet=False, kills=None):
-    """Run ``dipolarnav sweep --local-cluster 2`` in a subprocess and SIGKILL its child
-    processes (the Dask workers) every ``every`` seconds, from the start (``kill_from =
-    "start"``) or once the first part is committed (``"commit"``); with ``kills``, that many workers once (default: all, until it ends). Returns (exit code, stdout, stderr, kills made)."""
+    """Run ``dipolarnav sweep --local-cluster 2`` in a subprocess and SIGKILL its Dask
+    workers every ``every`` seconds, from the start (``kill_from = "start"``) or once the
+    first part is committed (``"commit"``); with ``kills``, that many workers once (default:
+    all of them, until the sweep ends). Returns (exit code, stdout, stderr, kills made)."""
     psutil = pytest.importorskip("psutil")
     pytest.importorskip("distributed")
     path = write(tmp_path, text)
@@ -641,9 +643,8 @@ def _sweep_under_fire(tmp_path, text, *, kill_from, every, quiet=False, kills=No
     deadline = time.monotonic() + 90
     try:
         parent = psutil.Process(proc.pid)
-        log = out / "results" / "parts.jsonl"
         while proc.poll() is None and time.monotonic() < deadline:
-            if kill_from == "commit" and not (log.exists() and log.read_text()):
+            if kill_from == "commit" and not any((out / "results").glob("part-*.parquet")):
                 time.sleep(0.05)
                 continue
             if kills is None or made < kills:

@@ -209,6 +209,14 @@ def test_defaults_written_out_are_the_same_design(folder, capsys):
     assert "holds a different sweep" in capsys.readouterr().err
 
 
+def test_an_edited_folder_design_is_refused_in_one_line(folder, capsys):
+    _, out = folder
+    (out / "sweep.toml").write_text(TINY.replace("[3, 5]", "[3, 6]"))
+    assert cli.main(sweep("--out", out, "--resume")) == 2
+    [line] = error_lines(capsys.readouterr().err)
+    assert "sweep.toml" in line and "is not what the sweep was made with" in line
+
+
 # -- one writer ----------------------------------------------------------------------------
 SLOW = TINY.replace("replicates = 8", "replicates = 400").replace("5.0", "60.0")
 

@@ -353,8 +353,12 @@ def _prepare(design: SweepDesign, out: Path, resume: bool, lock: FolderLock,
         _create(design, out)
         return set()
     manifest = _read_manifest(out)
-    mine = SweepDesign.from_directory(out)
-    if resolved_design_hash(mine) != resolved_design_hash(design):
+    mine = resolved_design_hash(SweepDesign.from_directory(out))
+    if manifest.get("resolved_hash", mine) != mine:  # format 1 has none
+        raise DipolarNavError(f"--resume: {out / 'sweep.toml'} or {out / 'base.toml'} is not "
+                              f"what the sweep was made with (the design they give differs "
+                              f"from manifest.json's); restore them, or choose another --out")
+    if mine != resolved_design_hash(design):
         raise DipolarNavError(
             f"--resume: {out} holds a different sweep ({manifest.get('name')!r}, design "
             f"{str(manifest.get('design_hash'))[:12]}; this design is {design.design_hash[:12]}); "
@@ -569,6 +573,21 @@ def _route_dask_logs() -> None:
             logger.propagate = False
         else:
             logger.propagate = True  # to its top-level logger, hence to the handler
+    asyncio_log = logging.getLogger("asyncio")
+    if not any(isinstance(f, _DaskLeftovers) for f in asyncio_log.filters):
+        asyncio_log.addFilter(_DaskLeftovers())
+
+
+class _DaskLeftovers(logging.Filter):
+    """Drops asyncio's "Task exception was never retrieved" about Dask's own tasks (a gather
+    given up when the cluster died, reported by the garbage collector as the process ends),
+    and nothing else."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        if exc is None and isinstance(record.args, dict):  # asyncio puts it in the context
+            exc = record.args.get("exception")
+        return not (exc is not None and type(exc).__module__.startswith("distributed"))
 
 
 def _dask(design: SweepDesign, chunks: list[int], client, write: Callable,
@@ -587,15 +606,15 @@ def _dask(design: SweepDesign, chunks: list[int], client, write: Callable,
             try:
                 done, _ = distributed.wait(list(pending), timeout=1.0,
                                            return_when="FIRST_COMPLETED")
-            except (TimeoutError, distributed.TimeoutError):
+            except TimeoutError:  # nothing finished within the second
                 done = set()
             for future in done:
                 chunk = futures[future]
                 if future.status == "finished":
                     try:
-                        table = future.result(timeout=NO_WORKER_TIMEOUT)
-                    except Exception:  # lost with its worker before it was fetched: again
-                        continue
+                        table = future.result(timeout=10)
+                    except Exception:  # lost with its worker before it was fetched: the
+                        continue       # scheduler computes it again
                     pending.discard(future)
                     write(chunk, table)
                     future.release()
@@ -618,9 +637,10 @@ def _dask(design: SweepDesign, chunks: list[int], client, write: Callable,
                 raise _Stop(f"the Dask cluster has had no worker for {NO_WORKER_TIMEOUT:g} s "
                             f"(killed?); the sweep stopped: {runs_left()}")
         if failed:
-            kinds = sorted(set(failed.values()))
-            raise _Stop(f"{len(failed)} chunk(s) failed on the Dask cluster ({', '.join(kinds)}: "
-                        f"their workers died while they ran them); {runs_left()}")
+            kinds = ", ".join(kind + (": the workers running them died" if kind == "KilledWorker"
+                                      else "") for kind in sorted(set(failed.values())))
+            raise _Stop(f"{len(failed)} chunk(s) failed on the Dask cluster ({kinds}); the sweep "
+                        f"stopped: {runs_left()}")
     finally:
         with contextlib.suppress(Exception):
             client.cancel([f for f in pending if not f.done()])

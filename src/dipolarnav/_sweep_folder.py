@@ -112,23 +112,20 @@ def _generator_defaults(generator: Callable) -> dict[str, Any]:
 
 
 def _plain(v: Any) -> Any:
-    """A value in one spelling: numbers as floats (20 and 20.0 give the same runs), sequences
-    as lists."""
-    if isinstance(v, bool) or v is None or isinstance(v, str):
-        return v
-    if isinstance(v, int | float):
-        return float(v)
+    """Sequences as lists (a generator's default ``(5.0, 20.0)`` is the file's ``[5, 20]``,
+    which the design converts to ``[5.0, 20.0]``: numbers are already of their key's kind)."""
     if isinstance(v, dict):
         return {str(k): _plain(x) for k, x in v.items()}
     if isinstance(v, list | tuple):
         return [_plain(x) for x in v]
-    return float(v)  # numpy scalars
+    return v
 
 
 def resolved_design_hash(design) -> str:
     """SHA-256 of what decides a sweep's runs, however the file spells it: the generators'
     keywords with their defaults filled in, ``[set]`` applied to the base scenario (a value
-    equal to the base's changes nothing), numbers as numbers. Two designs with the same
+    equal to the base's changes nothing), numbers of a number key as floats (``20`` is
+    ``20.0``). Two designs with the same
     resolved hash give the same runs under the same ids."""
     from . import worlds
     from ._scenario_file import apply_overrides, scenario_to_data
