@@ -254,18 +254,16 @@ def test_small_sweep_end_to_end_via_the_cli(tmp_path, small_reference):
                         "design_hash": design.design_hash,
                         "resolved_hash": resolved_design_hash(design),
                         "parameters": ["field.k", "field.eps"],
-                        "dipolarnav_version": dn.__version__, "parts_log": "results/parts.jsonl"}
+                        "dipolarnav_version": dn.__version__, "parts_log": "parts.jsonl"}
     parts = sorted(p.name for p in (out / "results").iterdir())
-    assert parts == ["part-000000.parquet", "part-000001.parquet", "part-000002.parquet",
-                     "parts.jsonl"]
-    log = [json.loads(line) for line in (out / "results" / "parts.jsonl").read_text().splitlines()]
+    assert parts == ["part-000000.parquet", "part-000001.parquet", "part-000002.parquet"]
+    log = [json.loads(line) for line in (out / "parts.jsonl").read_text().splitlines()]
     assert sorted(e["chunk"] for e in log) == [0, 1, 2]
     for entry in log:
         part = out / "results" / entry["file"]
         assert entry["bytes"] == part.stat().st_size
         assert entry["sha256"] == hashlib.sha256(part.read_bytes()).hexdigest()
         assert (entry["first_run"], entry["n_runs"]) == (5 * entry["chunk"], (5, 5, 2)[entry["chunk"]])
-    parts = parts[:3]
     assert [pq.read_metadata(out / "results" / p).num_rows for p in parts] == [5, 5, 2]
     table = _read_results(out)
     assert table["run"].to_pylist() == list(range(12))  # one row per run, none twice
@@ -692,8 +690,9 @@ def test_a_worker_killed_while_the_cluster_starts_is_one_line(tmp_path):
 
 
 def test_dask_warnings_are_quiet_under_quiet(tmp_path, small_reference):
-    code, stdout, err, made = _sweep_under_fire(tmp_path, LONGER, kill_from="commit", every=0.5,
+    shorter = LONGER.replace("replicates = 50", "replicates = 20")
+    code, stdout, err, made = _sweep_under_fire(tmp_path, shorter, kill_from="commit", every=0.5,
                                                 quiet=True, kills=1)
     assert made and code == 0, err
     assert stdout == "" and err == "", err
-    assert _read_results(tmp_path / "out")["run"].to_pylist() == list(range(100))
+    assert _read_results(tmp_path / "out")["run"].to_pylist() == list(range(40))

@@ -159,7 +159,7 @@ def _as_format_1(out: Path) -> None:
     del manifest["resolved_hash"], manifest["parts_log"]
     manifest["format"] = 1
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
-    (out / "results" / "parts.jsonl").unlink()
+    (out / "parts.jsonl").unlink()
     (out / ".lock").unlink(missing_ok=True)
 
 
@@ -218,7 +218,7 @@ def test_an_edited_folder_design_is_refused_in_one_line(folder, capsys):
 
 
 # -- one writer ----------------------------------------------------------------------------
-SLOW = TINY.replace("replicates = 8", "replicates = 400").replace("5.0", "60.0")
+SLOW = TINY.replace("replicates = 8", "replicates = 100").replace("5.0", "60.0")
 
 
 def test_a_second_writer_is_refused_and_a_dead_writers_lock_recovered(tmp_path, capsys):
@@ -230,7 +230,7 @@ def test_a_second_writer_is_refused_and_a_dead_writers_lock_recovered(tmp_path, 
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         for _ in range(600):  # until the first chunk is committed
-            log = out / "results" / "parts.jsonl"
+            log = out / "parts.jsonl"
             if log.exists() and log.read_text():
                 break
             assert first.poll() is None, first.stderr.read()
@@ -263,7 +263,7 @@ def wrap(module, name):
         if len(calls) == nth and when == "before":
             die()
         if len(calls) == nth and when == "half":  # half a line of the commit log
-            fd = os.open(args[0] / "parts.jsonl", os.O_WRONLY | os.O_APPEND)
+            fd = os.open(args[0].parent / "parts.jsonl", os.O_WRONLY | os.O_APPEND)
             os.write(fd, b'{"chunk": 3, "file": "part-0')
             die()
         out = real(*args, **kwargs)

@@ -7,7 +7,7 @@ The output folder::
     DIR/base.toml        the base scenario, resolved (DIR alone reproduces every run)
     DIR/manifest.json    format 2, name, n_runs, n_points, chunk_size, design_hash,
                          resolved_hash, parameters, dipolarnav_version, parts_log
-    DIR/results/parts.jsonl           the commit log: each committed part and its SHA-256
+    DIR/parts.jsonl      the commit log: each committed part and its SHA-256
     DIR/results/part-NNNNNN.parquet   one file per chunk, written atomically
 
 (see :mod:`dipolarnav._sweep_folder`: the folder is made atomically, locked while a sweep
@@ -200,7 +200,7 @@ def _manifest(design: SweepDesign) -> dict[str, Any]:
             "n_points": design.n_points, "chunk_size": design.chunk_size,
             "design_hash": design.design_hash, "resolved_hash": resolved_design_hash(design),
             "parameters": design.parameters, "dipolarnav_version": __version__,
-            "parts_log": f"results/{PARTS_LOG}"}
+            "parts_log": PARTS_LOG}
 
 
 def _read_manifest(directory: Path) -> dict[str, Any]:
@@ -239,7 +239,7 @@ def _unfinished_creation(out: Path) -> bool:
     except OSError:
         return False
     return (all(n in CREATION_FILES or _is_temporary(n) for n in names)
-            and all(n == PARTS_LOG or _is_temporary(n) for n in inside))
+            and all(_is_temporary(n) for n in inside))
 
 
 def _write_folder_file(out: Path, name: str, contents: str) -> None:
@@ -261,7 +261,7 @@ def _create(design: SweepDesign, out: Path) -> None:
         raise DipolarNavError(f"--out {out}: {cannot_write(results, err)}") from None
     _write_folder_file(out, "sweep.toml", design.text)
     _write_folder_file(out, "base.toml", scenario_to_toml(design.base))
-    _write_folder_file(results, PARTS_LOG, "")
+    _write_folder_file(out, PARTS_LOG, "")
     _write_folder_file(out, "manifest.json", json.dumps(_manifest(design), indent=2) + "\n")
 
 
@@ -322,7 +322,7 @@ def _verify(design: SweepDesign, out: Path, notes: list[str]) -> dict[int, Part]
         else:
             good[chunk] = part
     if torn:
-        notes.append(f"{results / PARTS_LOG}: {torn} torn line(s) ignored (a commit was killed "
+        notes.append(f"{out / PARTS_LOG}: {torn} torn line(s) ignored (a commit was killed "
                      f"while it was written)")
     if torn or len(good) != len(committed):
         write_log(results, good.values())
@@ -378,7 +378,7 @@ def _prepare(design: SweepDesign, out: Path, resume: bool, lock: FolderLock,
         raise DipolarNavError(f"--resume {out}: {cannot_write(results, err)}") from None
     committed_files = {p.file for p in good.values()}
     strays = sorted(p.name for p in results.iterdir()
-                    if p.name not in committed_files and p.name != PARTS_LOG
+                    if p.name not in committed_files
                     and not (_PART_NAME.fullmatch(p.name)
                              and int(p.name[5:11]) < design.n_chunks))
     if strays:

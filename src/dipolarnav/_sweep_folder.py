@@ -7,8 +7,9 @@ The folder (manifest format 2)::
     DIR/base.toml           the base scenario, resolved
     DIR/manifest.json       format 2, name, n_runs, n_points, chunk_size, design_hash,
                             resolved_hash, parameters, dipolarnav_version, parts_log
-    DIR/results/parts.jsonl the commit log: one JSON line per committed part file,
+    DIR/parts.jsonl         the commit log: one JSON line per committed part file,
                             {"chunk", "file", "bytes", "sha256", "first_run", "n_runs"}
+                            (beside the manifest: DIR/results holds Parquet files only)
     DIR/results/part-NNNNNN.parquet   one file per chunk, written atomically
     DIR/.lock               held (``flock``) by the process writing the folder
 
@@ -48,7 +49,7 @@ PART = "part-{:06d}.parquet"
 PARTS_LOG = "parts.jsonl"
 LOCK = ".lock"
 #: What an unfinished creation may have left in DIR (besides temporary files).
-CREATION_FILES = frozenset({LOCK, "sweep.toml", "base.toml", "results"})
+CREATION_FILES = frozenset({LOCK, "sweep.toml", "base.toml", "results", PARTS_LOG})
 
 
 # -- writing files ---------------------------------------------------------------------------
@@ -204,7 +205,7 @@ def _part_from(line: str) -> Part | None:
 def read_log(results: Path) -> tuple[dict[int, Part], int]:
     """The committed parts (by chunk; a later line of a chunk wins) and the number of lines
     that are not a part (a line torn by a kill while it was written)."""
-    path = results / PARTS_LOG
+    path = log_path(results)
     try:
         text = path.read_text(encoding="utf-8", errors="replace")
     except FileNotFoundError:
@@ -222,18 +223,23 @@ def read_log(results: Path) -> tuple[dict[int, Part], int]:
     return parts, torn
 
 
+def log_path(results: Path) -> Path:
+    """The commit log of the parts in ``results`` (``DIR/results`` -> ``DIR/parts.jsonl``)."""
+    return results.parent / PARTS_LOG
+
+
 def _line(part: Part) -> str:
     return json.dumps(asdict(part), separators=(",", ":")) + "\n"
 
 
 def write_log(results: Path, parts: Iterable[Part]) -> None:
     """Replace the commit log (atomically) by these parts."""
-    atomic_write(results / PARTS_LOG, "".join(_line(p) for p in sorted(parts, key=lambda p: p.chunk)))
+    atomic_write(log_path(results), "".join(_line(p) for p in sorted(parts, key=lambda p: p.chunk)))
 
 
 def append_log(results: Path, part: Part) -> None:
     """Commit a part: append its line (one write, flushed to disk)."""
-    path = results / PARTS_LOG
+    path = log_path(results)
     fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
         data = _line(part).encode()

@@ -175,7 +175,7 @@ def load_results(directory: str | Path):
         tables, problems, unread = read_committed(results)
         if not tables and not problems:
             raise ScenarioError(f"{directory}: no sweep results yet (no part committed in "
-                                f"results/parts.jsonl)")
+                                f"parts.jsonl)")
     else:
         files = sorted(results.glob("part-*.parquet")) if results.is_dir() else []
         if not files:
