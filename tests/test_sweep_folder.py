@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import dipolarnav._sweep as sweep_module
 from dipolarnav import cli
@@ -434,3 +436,44 @@ def test_the_help_describes_the_exit_codes_of_a_stopped_sweep(capsys):
     text = " ".join(capsys.readouterr().out.split())
     assert "1 the sweep stopped and computed runs were lost" in text
     assert textwrap.shorten("--resume verifies every part against its checksum", 200) in text
+
+
+# -- the checks themselves, on any damage ----------------------------------------------------
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_any_flip_truncation_or_extension_of_a_committed_part_is_detected(reference, data):
+    from dipolarnav._sweep_folder import check_part, read_log
+
+    out = reference[0]
+    results = out / "results"
+    committed = read_log(results)[0][3]
+    original = (results / committed.file).read_bytes()
+    assert check_part(results, committed) is None
+    kind = data.draw(st.sampled_from(["flip", "truncate", "extend", "zero"]))
+    if kind == "flip":
+        bit = data.draw(st.integers(0, 8 * len(original) - 1))
+        damaged = bytearray(original)
+        damaged[bit // 8] ^= 1 << (bit % 8)
+    elif kind == "truncate":
+        damaged = original[: data.draw(st.integers(0, len(original) - 1))]
+    elif kind == "extend":
+        damaged = original + data.draw(st.binary(min_size=1, max_size=64))
+    else:
+        damaged = bytes(len(original))
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / committed.file).write_bytes(bytes(damaged))
+        assert check_part(Path(tmp), committed) is not None
+
+
+@given(st.sets(st.integers(0, 200)))
+def test_runs_are_described_as_ranges_that_give_them_back(runs):
+    from dipolarnav._sweep_folder import describe_runs
+
+    text = describe_runs(sorted(runs))
+    back = set()
+    for item in filter(None, text.split(", ")):
+        first, _, last = item.partition("-")
+        back |= set(range(int(first), int(last or first) + 1))
+    assert back == runs
