@@ -1,7 +1,7 @@
 r"""Critical points of the dipolar navigation function: a numerical search for spurious minima.
 
-The field has no spurious local minima only for ``k`` large enough (SPEC, "Known
-behaviour"); how large depends on the world. This module looks for the critical points of
+The field has no spurious local minima only for ``k`` large enough (docs/mathematics.md,
+"Known behaviours of the law"); how large depends on the world. This module looks for the critical points of
 :math:`V` in free space with safeguarded Newton iterations on :math:`\nabla V = 0` from many
 starts, classifies each by the eigenvalues of the analytic Hessian, and tries ``k`` over a
 grid. It is a search, not a proof: a critical point that no start reaches is not found.
@@ -347,7 +347,7 @@ def default_iterations(k: float) -> int:
     return max(100, int(math.ceil(25 * k)))
 
 
-def critical_points(field: DipolarField, *, starts: int = 1000, seed: int = 0,
+def critical_points(field: DipolarField | Scenario, *, starts: int = 1000, seed: int = 0,
                     max_iterations: int | None = None, progress: bool | None = None
                     ) -> CriticalPointSearch:
     r"""Search free space for the critical points of :math:`V` and classify them.
@@ -363,7 +363,8 @@ def critical_points(field: DipolarField, *, starts: int = 1000, seed: int = 0,
 
     Parameters
     ----------
-    field : DipolarField
+    field : DipolarField or Scenario
+        The field searched, or a scenario whose field (:meth:`Scenario.field`) is searched.
     starts : int
         Number of random starts (positive); the structured ones come on top.
     seed : int
@@ -399,8 +400,10 @@ def critical_points(field: DipolarField, *, starts: int = 1000, seed: int = 0,
     >>> dn.critical_points(larger_k, starts=200, seed=1).goal_is_only_minimum
     True
     """
+    if isinstance(field, Scenario):
+        field = field.field()
     if not isinstance(field, DipolarField):
-        raise TypeError(f"field must be a DipolarField, got {type(field).__name__}")
+        raise TypeError(f"field must be a DipolarField or a Scenario, got {type(field).__name__}")
     starts = _count(starts, "starts", minimum=1)
     seed = _count(seed, "seed", minimum=0)
     if max_iterations is None:

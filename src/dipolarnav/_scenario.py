@@ -39,11 +39,14 @@ class Scenario:
     field_kind : {"dipolar", "classic"}
         The paper's dipolar field (default), or the classic Koditschek-Rimon navigation
         function (:class:`ClassicField`, :math:`H = 1`) under the same law, for comparison.
-    k, eps : float
-        Field exponent and the dipole constant (defaults 4 and 0.1; ``eps`` is unused by the
-        classic field).
-    k_u, k_z : float
-        Speed gains of the law (defaults 5e-3 and 2e4).
+    k : float
+        Field exponent (default 4).
+    eps : float
+        The dipole constant in :math:`H` (default 0.1; unused by the classic field).
+    k_u : float
+        Speed gain of the law on :math:`|p - p_d|^2` (default 5e-3).
+    k_z : float
+        Speed gain of the law on :math:`|\nabla V|^2` (default 2e4).
     k_phi : float or 3 floats
         Attitude gains (default 8 each).
     duration : float
@@ -57,7 +60,9 @@ class Scenario:
         goal heading to be at most this.
     stall_window : float
         ``stalled`` when, over this many seconds, :math:`\log(V / (1 - V))` has decreased
-        by at most ``stall_tolerance`` (default 20). ``0`` disables the test.
+        by at most ``stall_tolerance``, or the run made no progress (the distance to the goal
+        fell by at most 1% of the path, sliding at least half the time: an orbit about a
+        spurious minimum) (default 20). ``0`` disables both tests.
     stall_tolerance : float
         Decrease of :math:`\log(V / (1 - V))` below which the run counts as stalled (default
         1e-6): for :math:`V` well below 1, the relative decrease of :math:`V`. Unlike

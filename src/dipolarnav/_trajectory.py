@@ -27,11 +27,15 @@ class Status(enum.Enum):
     LEFT_WORKSPACE = "left_workspace"
     """The vehicle's sphere touched the workspace boundary."""
     STALLED = "stalled"
-    """``V`` stopped decreasing (over ``stall_window``) away from the goal."""
+    """Away from the goal, over ``stall_window``: ``V`` stopped decreasing, or the run made
+    no progress (the distance to the goal fell by at most 1% of the path, mostly sliding)."""
     TIMEOUT = "timeout"
     """``duration`` ran out first."""
     DIVERGED = "diverged"
     """A state or command became NaN or infinite."""
+    STEP_LIMIT = "step_limit"
+    """Guarded stepping's shortest step (``time_step / 2**20``) still moved too far: the
+    field needs shorter steps than the integrator allows, and the step was not taken."""
 
     @property
     def success(self) -> bool:
@@ -58,9 +62,10 @@ _METRIC_DOC = {
     "path_length": "length of the travelled path",
     "max_potential_increase": ("largest step-to-step increase of V (negative: V fell at every "
                                "step; null: no step compared)"),
-    "lyapunov_check": ("'passed' when that increase is at most 1e-9 and no step was longer than "
+    "lyapunov_check": ("'passed' when that increase is at most 1e-9, no step was longer than "
                        "the clearance it started from nor covered half its distance to the "
-                       "goal, else why it FAILED"),
+                       "goal, and the run did not touch anything, diverge or reach the step "
+                       "limit; else why it FAILED"),
     "max_step_length": "longest distance moved in one step",
     "max_step_to_clearance": ("largest ratio of a step's length to the clearance it started "
                               "from; above 1 the Lyapunov check fails (the path between two "
@@ -192,23 +197,22 @@ class Trajectory:
         return path
 
     def plot(self, out_dir: str | Path | None = None) -> dict:
-        """The three standard figures (see :mod:`dipolarnav.plotting`).
+        """The figures a run writes (see :func:`dipolarnav.plotting.run_figures`).
 
         Parameters
         ----------
         out_dir : str or Path, optional
-            If given, also write ``trajectory.png``, ``rates.png`` and ``potential.png`` there.
+            If given, also write them there as ``trajectory.png``, ``history.png``,
+            ``rates.png`` and ``potential.png``.
 
         Returns
         -------
         dict
-            ``{"trajectory": Figure, "rates": Figure, "potential": Figure}``.
+            ``{"trajectory": Figure, "history": Figure, "rates": Figure, "potential": Figure}``.
         """
         from . import plotting  # Matplotlib only when figures are wanted
 
-        figures = {"trajectory": plotting.trajectory_figure(self),
-                   "rates": plotting.rates_figure(self),
-                   "potential": plotting.potential_figure(self)}
+        figures = plotting.run_figures(self)
         if out_dir is not None:
             out = Path(out_dir)
             out.mkdir(parents=True, exist_ok=True)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import re
@@ -19,7 +20,7 @@ from . import __version__, scenarios
 from ._critical import DEFAULT_K_GRID, critical_points, find_k
 from ._errors import DipolarNavError, FlatFieldWarning, ScenarioError
 from ._limits import recording_bytes
-from ._run_folder import load_run
+from ._run_folder import IMAGE_FORMATS, clear_run_outputs, load_run, prepare_run_folder
 from ._scenario import FIELD_KINDS, Scenario
 from ._scenario_file import (
     json_schema_text,
@@ -43,9 +44,14 @@ Dipolar navigation of a 3D nonholonomic (aircraft-like) vehicle: the dipolar nav
 function and discontinuous feedback law of Roussos, Dimarogonas & Kyriakopoulos (ACC 2008),
 simulated and checked.
 
-exit codes: 0 the run reached the goal and passed the Lyapunov check; 1 it ended otherwise
-(collided, left_workspace, stalled, timeout, diverged, or the check failed); 2 bad input (an
-invalid scenario, file or option, or an output folder that cannot be written)."""
+exit codes (each command's --help says more):
+  run       0 reached the goal and passed the Lyapunov check; 1 it ended otherwise (collided,
+            left_workspace, stalled, timeout, diverged, step_limit, or the check failed)
+  check     0 the goal is the only minimum found (--find-k: a k of the grid works); 1 not
+  sweep     0 the sweep completed, whatever its runs did; 130 interrupted (resumable)
+  validate, field, view, schema, scenario: 0 done
+  every command: 2 bad input (an invalid scenario, file or option, or an output that cannot
+            be written or holds another run's results), one line per problem on stderr."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -100,20 +106,23 @@ def _k_list(text: str) -> tuple[float, ...]:
     return values
 
 
-def _add_scenario_argument(parser: argparse.ArgumentParser, *, optional: bool = False) -> None:
+def _add_scenario_argument(parser: argparse.ArgumentParser, *, optional: bool = False,
+                           winning_options: str = "") -> None:
     parser.add_argument("scenario", metavar="SCENARIO", nargs="?" if optional else None,
                         help=f"built-in scenario ({', '.join(scenarios.NAMES)}) or a .toml file"
                              + (" (or --from-sweep DIR --run ID)" if optional else ""))
-    _add_set_option(parser)
+    _add_set_option(parser, winning_options)
 
 
-def _add_set_option(parser: argparse.ArgumentParser) -> None:
+def _add_set_option(parser: argparse.ArgumentParser, winning_options: str = "") -> None:
+    """``--set``; ``winning_options`` names this command's options that override it, if any."""
+    wins = f"; {winning_options} still win" if winning_options else ""
     parser.add_argument("--set", metavar="KEY.PATH=VALUE", dest="settings", action="append",
                         default=[],
                         help="override one value of the scenario, such as field.k=2, "
                              "controller.k_phi=4, start.attitude_deg=[0,30,90] or "
                              "world.obstacles[1].radius=5 (a TOML value; repeatable; checked "
-                             "as the file is; options such as --duration still win)")
+                             f"as the file is{wins})")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -127,17 +136,27 @@ def build_parser() -> argparse.ArgumentParser:
         description=(
             "Simulate a scenario (a built-in name such as 'paper', or a TOML scenario file) "
             "with fixed-step RK4, and write into the output folder:\n"
-            "  trajectory.csv  one row per recorded step: t, state, commands, V, clearance, r\n"
+            "  trajectory.csv  one row per recorded step, columns t, x, y, z, bank, elevation,\n"
+            "                  azimuth, u, w1, w2, w3, potential (V), clearance, nearest,\n"
+            "                  yaw_rate (body r)\n"
             "  summary.json    status and metrics (time to goal, errors, clearance, ...)\n"
             "  scenario.toml   the scenario as run (with the overrides applied)\n"
-            "  trajectory.png  the 3D path from three viewpoints (paper figs. 3-5)\n"
+            "  trajectory.png  the path: the whole workspace in 3D, a top and a side view\n"
+            "  history.png     distance to the goal, Euler angles, heading error, u over time\n"
             "  rates.png       body yaw rate r against the Euler rates (paper fig. 6)\n"
             "  potential.png   V and the clearance over time\n"
-            "  viewer.html     with --html: the interactive 3D viewer (see 'dipolarnav view')"),
+            "  (the figures as .pdf or .svg with --format)\n"
+            "  viewer.html     with --html: the interactive 3D viewer (see 'dipolarnav view')\n"
+            "A folder holding another run's results or other files is refused (--force)."),
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    _add_scenario_argument(run, optional=True)
+    _add_scenario_argument(run, optional=True,
+                           winning_options="--duration, --time-step and --field")
     run.add_argument("--out", metavar="DIR", type=Path, default=None,
-                     help="output folder (default: dipolarnav-out/<scenario name>)")
+                     help="output folder (default: dipolarnav-out/<scenario name>): new, empty "
+                          "or a previous run of the same scenario, which is replaced")
+    run.add_argument("--force", action="store_true",
+                     help="write into --out even if it holds another run's results or other "
+                          "files (the run's own files are replaced, the others kept)")
     run.add_argument("--duration", metavar="SECONDS", type=_positive_float,
                      help="override the simulated time limit")
     run.add_argument("--time-step", metavar="SECONDS", type=_positive_float,
@@ -148,7 +167,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--field", choices=FIELD_KINDS, default=None,
                      help="override the scenario's field: 'dipolar' (the paper's) or 'classic' "
                           "(Koditschek-Rimon, no dipole term: H = 1), under the same law")
-    run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    run.add_argument("--no-figures", action="store_true", help="skip the figures")
+    run.add_argument("--format", choices=IMAGE_FORMATS, default="png", dest="image_format",
+                     help="file type of the figures (default png)")
     run.add_argument("--no-locate-switches", action="store_true",
                      help="plain RK4: do not locate the law's switches inside steps")
     run.add_argument("--no-refine-steps", action="store_true",
@@ -208,15 +229,20 @@ def build_parser() -> argparse.ArgumentParser:
         "sweep", help="run a parameter sweep (SWEEP.toml) into a folder of results",
         description=(
             "Run every run of a sweep file (a base scenario, a grid of values, random draws, "
-            "random worlds and starts, replicates; see the README's 'Sweeps') and write into "
+            "random worlds and starts, replicates; see docs/sweeps.md) and write into "
             "DIR: sweep.toml, base.toml, manifest.json, results/part-NNNNNN.parquet (one row "
             "per run, one file per chunk of runs) and the summary. Every run's scenario is "
             "checked before any is simulated. Ctrl-C keeps the finished chunks; --resume "
             "continues without recomputing or duplicating a run.\n\n"
             "exit codes: 0 the sweep completed (whatever its runs did: the summary reports "
             "them); 2 bad input (an invalid sweep file, a run whose scenario cannot be built, "
-            "an unusable --out, a different sweep in DIR on --resume, Dask missing); "
-            "130 interrupted (the finished chunks are kept)."),
+            "an unusable --out or one another sweep is writing, a different sweep in DIR on "
+            "--resume, Dask missing, no Dask scheduler at --scheduler; or the sweep stopped "
+            "with no computed run lost: a read-only folder, a dead Dask cluster); 1 the sweep "
+            "stopped and computed runs were lost (a full disk: the message says how many); "
+            "130 interrupted (the finished chunks are kept). A stopped sweep prints the "
+            "command that continues it. --resume verifies every part against its checksum "
+            "and computes the runs of a damaged one again."),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     swp.add_argument("design", metavar="SWEEP.toml", nargs="?", default=None,
                      help="the sweep file (with --resume it may be left out: DIR/sweep.toml)")
@@ -488,9 +514,9 @@ def _run(args: argparse.Namespace) -> int:
     if changes:
         scenario = scenario.replace(**changes)
     out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(scenario.name)
-    # Fail before simulating if the results cannot be written.
+    # Fail before simulating if the results cannot be written, or would mix with others.
+    prepare_run_folder(out, scenario.name, force=args.force)
     try:
-        out.mkdir(parents=True, exist_ok=True)
         probe = out / ".dipolarnav-write-test"
         probe.write_text("")
         probe.unlink()
@@ -508,6 +534,7 @@ def _run(args: argparse.Namespace) -> int:
                     locate_switches=not args.no_locate_switches,
                     refine_steps=not args.no_refine_steps, progress=progress)
     try:
+        clear_run_outputs(out)  # none of a previous run's files is left beside these
         traj.to_csv(out / "trajectory.csv")
         traj.to_json(out / "summary.json")
         (out / "scenario.toml").write_text(scenario_to_toml(scenario))
@@ -515,7 +542,8 @@ def _run(args: argparse.Namespace) -> int:
         if not args.no_figures:
             from .plotting import save_figures  # Matplotlib only when figures are wanted
 
-            wrote += [p.name for p in save_figures(traj, out).values()]
+            wrote += [p.name for p in save_figures(traj, out,
+                                                   image_format=args.image_format).values()]
         if args.html:
             from .viewer import write_html  # Plotly only when the viewer is wanted
 
@@ -630,7 +658,32 @@ def _check(args: argparse.Namespace) -> int:
     return EXIT_OK if ok else EXIT_NOT_REACHED
 
 
+class _WarningLines(logging.Formatter):
+    def format(self, record: logging.LogRecord) -> str:
+        return f"dipolarnav: {record.levelname.lower()}: {record.getMessage()}"
+
+
+def _log_to_stderr(quiet: bool) -> logging.Handler:
+    """The project's log (its notes, Dask's lines routed into it) on stderr, one line each;
+    with --quiet only errors."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_WarningLines())
+    logger = logging.getLogger("dipolarnav")
+    logger.addHandler(handler)
+    logger.setLevel(logging.ERROR if quiet else logging.WARNING)
+    logger.propagate = False
+    return handler
+
+
 def _sweep(args: argparse.Namespace) -> int:
+    handler = _log_to_stderr(args.quiet)
+    try:
+        return _sweep_logged(args)
+    finally:
+        logging.getLogger("dipolarnav").removeHandler(handler)
+
+
+def _sweep_logged(args: argparse.Namespace) -> int:
     from ._sweep import SweepDesign, run_sweep
 
     design = args.design
@@ -705,7 +758,7 @@ def _main(argv: list[str] | None) -> int:
     except DipolarNavError as err:
         for line in str(err).splitlines():
             print(f"dipolarnav: error: {line}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return getattr(err, "exit_code", EXIT_BAD_INPUT)  # a stopped sweep: 1 if runs were lost
     except KeyboardInterrupt as err:
         print("dipolarnav: interrupted", file=sys.stderr)
         result = getattr(err, "result", None)
