@@ -1,0 +1,51 @@
+r"""Fleets: many vehicles, each flying its own decentralized dipolar navigation function.
+
+Vehicle :math:`i` flies the dipolar field of its own goal in which the other vehicles within
+its sensing radius :math:`d_s` are moving obstacles, with a cooperation term that makes a
+vehicle sitting at its goal still give way (the mathematics: :mod:`dipolarnav.fleet._reference`).
+Nothing is guaranteed for a fleet: the others move, so :math:`\dot V_i` has no sign;
+collisions, deadlocks and vehicles pushed off their goals are what a run measures.
+
+This subpackage holds the scenario (:class:`FleetScenario`, :class:`FleetVehicle`), the
+plain NumPy reference of the closed loop (:func:`fleet_field`, :func:`fleet_commands`,
+:func:`reference_fleet_run`) and the standard scenarios (:func:`antipodal`,
+:func:`crossing`, :func:`random_fleet`).
+
+Examples
+--------
+>>> from dipolarnav import fleet
+>>> swap = fleet.antipodal(4, rho=30.0)
+>>> swap.n, swap.sensing_radius, swap.Y
+(4, 20.0, 400.0)
+>>> values = fleet.fleet_field(swap, [v.start.position for v in swap.vehicles])
+>>> values.gradient.shape
+(4, 3)
+"""
+
+from ._generators import LAYOUTS, antipodal, chord_attitude, crossing, random_fleet
+from ._reference import (
+    FleetFieldValues,
+    FleetReferenceRun,
+    fleet_commands,
+    fleet_derivative,
+    fleet_field,
+    reference_fleet_run,
+)
+from ._scenario import COORDINATIONS, FleetScenario, FleetVehicle
+
+__all__ = [
+    "COORDINATIONS",
+    "LAYOUTS",
+    "FleetFieldValues",
+    "FleetReferenceRun",
+    "FleetScenario",
+    "FleetVehicle",
+    "antipodal",
+    "chord_attitude",
+    "crossing",
+    "fleet_commands",
+    "fleet_derivative",
+    "fleet_field",
+    "random_fleet",
+    "reference_fleet_run",
+]

@@ -1,0 +1,590 @@
+r"""The fleet in plain NumPy: every vehicle's field, its law, and the closed loop (the oracle).
+
+Readable, :math:`O(N^2)` per evaluation, no compiled code: the definition that later,
+faster implementations are tested against.
+
+The field of vehicle :math:`i`
+------------------------------
+Vehicle :math:`i` (position :math:`p_i`, goal :math:`p_{di}`, goal heading :math:`n_i`,
+radius :math:`r_i`) flies
+
+.. math::
+
+    V_i = \frac{A_i}{\left(A_i^k + H_i\, G_i\, C_i\, \beta_{0i}\right)^{1/k}}, \qquad
+    A_i = \gamma_i + f_i,
+
+where, as for one vehicle, :math:`\gamma_i = |p_i - p_{di}|^2`,
+:math:`H_i = \varepsilon + (n_i \cdot (p_i - p_{di}))^2`,
+:math:`G_i = \prod_l \left(|p_i - c_l|^2 - (r_i + \rho_l)^2\right)` over the static obstacles
+and :math:`\beta_{0i} = (R - r_i)^2 - |p_i|^2`. The other vehicles enter through
+
+.. math::
+
+    s_{ij} = |p_i - p_j|^2 - (r_i + r_j)^2, \qquad S_{ij} = d_s^2 - (r_i + r_j)^2, \qquad
+    b_{ij} = \sigma\!\left(\frac{s_{ij}}{S_{ij}}\right), \qquad C_i = \prod_{j \ne i} b_{ij},
+
+with the saturation :math:`\sigma(x) = 1 - (1 - x)^3 = x\,(3 - 3x + x^2)` for
+:math:`0 \le x < 1` and :math:`\sigma(x) = 1` for :math:`x \ge 1`: zero at contact, one (and
+flat to second order) at the sensing sphere :math:`|p_i - p_j| = d_s`, so a vehicle farther
+than :math:`d_s` has no influence at all and the field is twice differentiable there. The
+cooperation term
+
+.. math::
+
+    f_i = Y\,\phi(C_i / X), \qquad \phi(y) = 1 - 3y^2 + 2y^3 = (1 - y)^2 (1 + 2y)
+    \ \ (y < 1), \qquad \phi(y) = 0\ \ (y \ge 1),
+
+keeps :math:`V_i` away from zero while a neighbour is close, so that a vehicle sitting at
+its goal still gives way (:math:`V_i \to 1` at every contact, also at the goal). With no
+vehicle within :math:`d_s`, :math:`C_i = 1`, :math:`f_i = 0` and :math:`V_i` is the
+single-vehicle field.
+
+The gradient with respect to :math:`p_i` (the others held where they are) has the closed
+form of the single field with :math:`A` in place of :math:`\gamma`: with
+:math:`B = H G C \beta_0` and :math:`D = A^k + B`,
+
+.. math::
+
+    \nabla_i V_i = B\,D^{-1/k-1}\left(\nabla A - \frac{A}{k}\,\frac{\nabla B}{B}\right),
+    \qquad
+    \frac{\nabla B}{B} = \frac{2 (n\cdot(p - p_d))\, n}{H}
+      + \sum_l \frac{2 (p - c_l)}{g_l} - \frac{2 p}{\beta_0} + T,
+
+.. math::
+
+    T = \frac{\nabla C}{C} = \sum_j \frac{\sigma'(x_{ij})}{\sigma(x_{ij})}
+        \frac{2 (p_i - p_j)}{S_{ij}}, \qquad
+    \nabla A = 2 (p - p_d) + Y\, 6 y^2 (y - 1)\, T \quad (y = C / X < 1),
+
+and :math:`\sigma'(x) = 3 (1 - x)^2`. :math:`B`, :math:`C`, :math:`D` and :math:`A^k` are
+handled through their logarithms, so the products neither over- nor underflow.
+:math:`\sigma` is evaluated in its factored form, exact to round-off near contact; and the
+sums over the neighbours run in index order (a sequential sum), so that a vehicle beyond
+:math:`d_s`, whose terms are exact zeros, leaves every other vehicle's field bit-identical.
+
+The law and the run
+-------------------
+Each vehicle applies the single-vehicle law to :math:`\nabla_i V_i` with its own goal,
+dipole normal and gains. :func:`reference_fleet_run` integrates all vehicles together with
+classical RK4, the law evaluated at every stage. A contact between two vehicles ends both
+vehicles' runs (they leave the world); a vehicle that has reached its goal keeps flying its
+law, and counts as reached from its first arrival.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .._controller import atan2, sgn, wrap
+from .._errors import DipolarNavError, FreeSpaceError
+from .._trajectory import Status
+from ..kinematics import heading, state_derivative
+from ._scenario import FleetScenario
+
+__all__ = [
+    "FleetFieldValues",
+    "FleetReferenceRun",
+    "fleet_commands",
+    "fleet_derivative",
+    "fleet_field",
+    "reference_fleet_run",
+]
+
+
+@dataclass(frozen=True)
+class FleetFieldValues:
+    r"""Every vehicle's field at one configuration of the fleet.
+
+    Attributes
+    ----------
+    value : ndarray, shape (N,)
+        :math:`V_i(p_i)`.
+    gradient : ndarray, shape (N, 3)
+        :math:`\nabla_i V_i`, with respect to vehicle :math:`i`'s own position.
+    C : ndarray, shape (N,)
+        The product of the vehicle terms :math:`C_i` (1 with no vehicle within :math:`d_s`).
+    f : ndarray, shape (N,)
+        The cooperation term :math:`f_i`.
+    """
+
+    value: np.ndarray
+    gradient: np.ndarray
+    C: np.ndarray
+    f: np.ndarray
+
+
+class _FleetConstants:
+    """The per-vehicle arrays of a fleet scenario, computed once."""
+
+    def __init__(self, fleet: FleetScenario):
+        if not isinstance(fleet, FleetScenario):
+            raise TypeError(f"fleet must be a FleetScenario, got {type(fleet).__name__}")
+        self.fleet = fleet
+        n = fleet.n
+        self.n = n
+        self.goals = np.array([v.goal.position for v in fleet.vehicles], dtype=float)
+        self.normals = heading(np.array([v.goal.attitude for v in fleet.vehicles], dtype=float))
+        self.radii = fleet.radii
+        world = fleet.world
+        self.centers = world.centers
+        self.grown_sq = (self.radii[:, None] + world.radii[None, :]) ** 2  # (N, m)
+        self.inner_sq = (world.radius - self.radii) ** 2
+        reach = self.radii[:, None] + self.radii[None, :]
+        self.contact_sq = reach**2
+        self.sense_span = fleet.sensing_radius**2 - reach**2  # S_ij, positive off the diagonal
+        self.others = ~np.eye(n, dtype=bool)
+        self.coordinated = fleet.coordination == "decentralized"
+        gains = [fleet.gains(i) for i in range(n)]
+        self.k_u = np.array([g[0] for g in gains])
+        self.k_z = np.array([g[1] for g in gains])
+        self.k_phi = np.array([g[2] for g in gains])  # (N, 3)
+
+
+def _sequential_sum(a: np.ndarray) -> np.ndarray:
+    """Sum over axis 1 strictly in index order: inserting exact zeros changes nothing.
+
+    (``np.sum`` sums pairwise, whose association depends on the number of terms.)
+    """
+    if a.shape[1] == 0:
+        return np.zeros(a.shape[:1] + a.shape[2:])
+    return np.cumsum(a, axis=1)[:, -1]
+
+
+def _evaluate(c: _FleetConstants, positions: np.ndarray,
+              active: np.ndarray) -> tuple[FleetFieldValues, dict[str, np.ndarray]]:
+    """The field of every vehicle; NaN for a vehicle outside free space. Also the
+    free-space functions, for the caller's checks."""
+    fleet = c.fleet
+    p = positions
+    k = fleet.k
+    d = p - c.goals
+    gamma = np.einsum("ij,ij->i", d, d)
+    xn = np.einsum("ij,ij->i", d, c.normals)
+    H = fleet.eps + xn**2
+    dc = p[:, None, :] - c.centers[None, :, :]  # (N, m, 3)
+    g = np.einsum("ijk,ijk->ij", dc, dc) - c.grown_sq  # (N, m)
+    b0 = c.inner_sq - np.einsum("ij,ij->i", p, p)
+
+    # Vehicle terms: x_ij = s_ij / S_ij; only active neighbours within d_s (x < 1) count.
+    dp = p[:, None, :] - p[None, :, :]  # (N, N, 3), p_i - p_j
+    s = np.einsum("ijk,ijk->ij", dp, dp) - c.contact_sq
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = s / c.sense_span
+    near = c.others & active[None, :] & (x < 1.0)
+    if not c.coordinated:
+        near[:] = False
+    xs = np.where(near, x, 0.5)  # a harmless stand-in where the term is 1
+    q = 3.0 - 3.0 * xs + xs * xs  # sigma(x) = x q(x), q in [1, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_b = np.where(near, np.log(xs) + np.log(q), 0.0)
+        ratio = np.where(near, 3.0 * (1.0 - xs) ** 2 / (xs * q) / c.sense_span, 0.0)
+    T = _sequential_sum(ratio[:, :, None] * 2.0 * dp)  # grad C / C, (N, 3)
+    log_C = _sequential_sum(log_b)
+    C = np.exp(log_C)
+    y = np.exp(log_C - math.log(fleet.X))  # C / X
+    coop = y < 1.0
+    f = np.where(coop, fleet.Y * (1.0 - y) ** 2 * (1.0 + 2.0 * y), 0.0)
+    grad_A = 2.0 * d + np.where(coop, fleet.Y * 6.0 * y * y * (y - 1.0), 0.0)[:, None] * T
+    A = gamma + f
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_A = np.log(A)  # -inf at the goal with f = 0: V = 0 there
+        log_B = np.log(H) + np.sum(np.log(g), axis=-1) + np.log(b0) + log_C
+        S = ((2.0 * xn / H)[:, None] * c.normals
+             + np.einsum("ijk,ij->ik", 2.0 * dc, 1.0 / g)
+             - (2.0 / b0)[:, None] * p + T)
+        log_Ak = k * log_A
+        log_D = np.logaddexp(log_Ak, log_B)
+        rho = np.exp(log_B - log_D)  # B / D
+        Da = np.exp(-log_D / k)  # D^(-1/k)
+        # V = (1 + B / A^k)^(-1/k), through softplus: never above 1 by rounding.
+        V = np.exp(-np.logaddexp(0.0, log_B - log_Ak) / k)
+        grad = (Da * rho)[:, None] * (grad_A - (A / k)[:, None] * S)
+    # Outside free space (contact with an obstacle, the boundary or a neighbour) the field
+    # is not defined: NaN, never a number from logs of negatives taken as zero.
+    free = (np.all(g > 0, axis=-1) & (b0 > 0)
+            & ~np.any(c.others & active[None, :] & (s <= 0) & c.coordinated, axis=1))
+    V = np.where(free, V, np.nan)
+    grad = np.where(free[:, None], grad, np.nan)
+    return (FleetFieldValues(V, grad, C, f),
+            dict(g=g, b0=b0, s=s))
+
+
+def _positions(fleet: FleetScenario, positions: ArrayLike) -> np.ndarray:
+    p = np.asarray(positions, dtype=float)
+    if p.shape != (fleet.n, 3):
+        raise DipolarNavError(f"positions must have shape ({fleet.n}, 3), got {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise DipolarNavError(f"positions must be finite, got {p.tolist()}")
+    return p
+
+
+def _active(fleet: FleetScenario, active: ArrayLike | None) -> np.ndarray:
+    if active is None:
+        return np.ones(fleet.n, dtype=bool)
+    a = np.asarray(active, dtype=bool)
+    if a.shape != (fleet.n,):
+        raise DipolarNavError(f"active must have shape ({fleet.n},), got {a.shape}")
+    return a
+
+
+def fleet_field(fleet: FleetScenario, positions: ArrayLike,
+                active: ArrayLike | None = None) -> FleetFieldValues:
+    r"""Every vehicle's field :math:`V_i` and gradient :math:`\nabla_i V_i` at once.
+
+    Parameters
+    ----------
+    fleet : FleetScenario
+    positions : array_like, shape (N, 3)
+        The vehicles' positions :math:`p_i`.
+    active : array_like of bool, shape (N,), optional
+        The vehicles still in the world (default: all). An inactive vehicle is no
+        neighbour of anyone; its own values are computed all the same.
+
+    Returns
+    -------
+    FleetFieldValues
+
+    Raises
+    ------
+    FreeSpaceError
+        If an active vehicle is not in free space: it touches an obstacle, the boundary or
+        (with ``coordination = "decentralized"``) another active vehicle. The message names
+        both.
+    """
+    c = _FleetConstants(fleet)
+    p = _positions(fleet, positions)
+    act = _active(fleet, active)
+    values, parts = _evaluate(c, p, act)
+    problem = _first_contact(c, parts, act)
+    if problem is not None:
+        i, what, gap = problem
+        raise FreeSpaceError(f"vehicles[{i}] at {p[i].tolist()} is not in free space: it "
+                             f"touches {what} (gap {gap:.6g})")
+    return values
+
+
+def _contacts(c: _FleetConstants, positions: np.ndarray,
+              active: np.ndarray) -> list[tuple[int, str, float]]:
+    """Every active vehicle outside free space: ``(i, what, gap)``, ``what`` being
+    ``"obstacle l"``, ``"boundary"`` or ``"vehicle j"``; the smallest gap for each vehicle."""
+    world = c.fleet.world
+    m = len(world.obstacles)
+    dist_world = world.distances(positions, 0.0) - c.radii[:, None]  # (N, m + 1)
+    dp = positions[:, None, :] - positions[None, :, :]
+    gaps = np.linalg.norm(dp, axis=-1) - c.radii[:, None] - c.radii[None, :]
+    gaps = np.where(c.others & active[None, :], gaps, np.inf)
+    j_world = np.argmin(dist_world, axis=1)
+    gw = dist_world[np.arange(c.n), j_world]
+    j_vehicle = np.argmin(gaps, axis=1)
+    gv = gaps[np.arange(c.n), j_vehicle]
+    out = []
+    for i in np.flatnonzero(active & (np.minimum(gw, gv) <= 0)):
+        if gv[i] <= gw[i]:
+            out.append((int(i), f"vehicle {j_vehicle[i]}", float(gv[i])))
+        else:
+            what = "boundary" if j_world[i] == m else f"obstacle {j_world[i]}"
+            out.append((int(i), what, float(gw[i])))
+    return out
+
+
+def _first_contact(c: _FleetConstants, parts: dict[str, np.ndarray],
+                   active: np.ndarray) -> tuple[int, str, float] | None:
+    bad = ((np.any(parts["g"] <= 0, axis=-1) | (parts["b0"] <= 0)
+            | np.any(c.others & active[None, :] & (parts["s"] <= 0), axis=1)) & active)
+    if not bad.any():
+        return None
+    return _contact_named(c, parts, int(np.flatnonzero(bad)[0]))
+
+
+def _contact_named(c: _FleetConstants, parts: dict[str, np.ndarray],
+                   i: int) -> tuple[int, str, float]:
+    g, b0, s = parts["g"][i], parts["b0"][i], parts["s"][i]
+    if np.any(g <= 0):
+        j = int(np.argmin(g))
+        return i, f"obstacle {j}", float(g[j])
+    if b0 <= 0:
+        return i, "boundary", float(b0)
+    s = np.where(c.others[i], s, np.inf)
+    j = int(np.argmin(s))
+    return i, f"vehicle {j}", float(s[j])
+
+
+def _paper_attitude_rates(phi: np.ndarray, grad: np.ndarray, side: np.ndarray,
+                          k_phi: np.ndarray) -> np.ndarray:
+    r"""The paper's attitude law, row by row (each vehicle its own side and gains).
+
+    The composition of :class:`~dipolarnav.DipolarController` (same pieces, same order),
+    written for a gradient given per row instead of a field: the controller takes its
+    gradient from its own single-vehicle field.
+    """
+    vx, vy, vz = grad[..., 0], grad[..., 1], grad[..., 2]
+    phi3d = atan2(side * vy, side * vx)
+    phi2d = atan2(-side * vz, np.hypot(vx, vy))
+    w2 = k_phi[..., 1] * wrap(phi2d - phi[..., 1])
+    w3 = k_phi[..., 2] * wrap(phi3d - phi[..., 2])
+    phi1d = atan2(side * np.cos(phi[..., 1]) * w3, side * w2)
+    w1 = k_phi[..., 0] * wrap(phi1d - phi[..., 0])
+    return np.stack([w1, w2, w3], axis=-1)
+
+
+def _commands(c: _FleetConstants, states: np.ndarray, grad: np.ndarray) -> np.ndarray:
+    p, phi = states[:, :3], states[:, 3:]
+    d = p - c.goals
+    side = sgn(np.einsum("ij,ij->i", d, c.normals))
+    h = heading(phi)
+    F1 = c.k_u * np.einsum("ij,ij->i", d, d) + c.k_z * np.einsum("ij,ij->i", grad, grad)
+    u = -sgn(np.einsum("ij,ij->i", h, grad)) * F1
+    return np.concatenate([u[:, None], _paper_attitude_rates(phi, grad, side, c.k_phi)],
+                          axis=1)
+
+
+def fleet_commands(fleet: FleetScenario, states: ArrayLike,
+                   active: ArrayLike | None = None) -> np.ndarray:
+    r"""Every vehicle's inputs ``[u, w1, w2, w3]``: the single-vehicle law on its own field.
+
+    .. math::
+
+        u_i = -\operatorname{sgn}(h(\phi_i)\cdot\nabla_i V_i)\,
+              \left(k_{u,i} |p_i - p_{di}|^2 + k_{z,i} |\nabla_i V_i|^2\right),
+
+    and the attitude rates of the paper's law from :math:`\nabla_i V_i`, with
+    :math:`s_i = \operatorname{sgn}(n_i\cdot(p_i - p_{di}))` and the vehicle's
+    :math:`k_{\phi,i}`.
+
+    Parameters
+    ----------
+    fleet : FleetScenario
+    states : array_like, shape (N, 6)
+    active : array_like of bool, shape (N,), optional
+        As for :func:`fleet_field`.
+
+    Returns
+    -------
+    ndarray, shape (N, 4)
+
+    Raises
+    ------
+    FreeSpaceError
+        If an active vehicle is not in free space.
+    """
+    s = np.asarray(states, dtype=float)
+    if s.shape != (fleet.n, 6):
+        raise DipolarNavError(f"states must have shape ({fleet.n}, 6), got {s.shape}")
+    values = fleet_field(fleet, s[:, :3], active)
+    return _commands(_FleetConstants(fleet), s, values.gradient)
+
+
+def fleet_derivative(fleet: FleetScenario, states: ArrayLike,
+                     active: ArrayLike | None = None) -> np.ndarray:
+    r"""The fleet's state derivative: each vehicle's model
+    :math:`\dot p_i = h(\phi_i) u_i`, :math:`\dot\phi_i = w_i` under its law.
+
+    Parameters
+    ----------
+    fleet : FleetScenario
+    states : array_like, shape (N, 6)
+    active : array_like of bool, shape (N,), optional
+        As for :func:`fleet_field`; inactive vehicles get a zero derivative (they stay
+        where they left the world).
+
+    Returns
+    -------
+    ndarray, shape (N, 6)
+    """
+    s = np.asarray(states, dtype=float)
+    act = _active(fleet, active)
+    out = state_derivative(s, fleet_commands(fleet, s, act))
+    out[~act] = 0.0
+    return out
+
+
+@dataclass
+class FleetReferenceRun:
+    r"""A fleet run of :func:`reference_fleet_run`.
+
+    Attributes
+    ----------
+    times : ndarray, shape (T,)
+        ``step * time_step`` for every recorded state.
+    states : ndarray, shape (T, N, 6)
+        Every vehicle's state; a vehicle that has left the world keeps its last state.
+    status : list of Status
+        Per vehicle: ``COLLIDED`` (an obstacle or another vehicle: see ``contact``),
+        ``LEFT_WORKSPACE`` (the boundary), ``DIVERGED`` (a non-finite state or command
+        away from any contact), else ``REACHED`` if it ever came within
+        ``position_tolerance`` of its goal, else ``TIMEOUT``. A contact outranks an
+        earlier arrival.
+    contact : list of str or None
+        What the vehicle touched: ``"obstacle l"``, ``"boundary"``, ``"vehicle j"``.
+    arrival_time : ndarray, shape (N,)
+        First time within ``position_tolerance`` of the goal; NaN if never.
+    end_time : ndarray, shape (N,)
+        When the vehicle left the world; NaN while it flies.
+    min_gap : float
+        Smallest gap :math:`|p_i - p_j| - r_i - r_j` between two vehicles in the world, over
+        the recorded states (inf for one vehicle).
+    min_gap_pair : tuple of int or None
+        The pair ``(i, j)``, ``i < j``, and ``min_gap_time`` the time.
+    min_gap_time : float
+    conflicts : set of tuple of int
+        The pairs ``(i, j)`` that came within the sensing radius of each other.
+    collisions : list of tuple
+        ``(i, j, time)`` for every contact between two vehicles.
+    """
+
+    times: np.ndarray
+    states: np.ndarray
+    status: list[Status]
+    contact: list[str | None]
+    arrival_time: np.ndarray
+    end_time: np.ndarray
+    min_gap: float = math.inf
+    min_gap_pair: tuple[int, int] | None = None
+    min_gap_time: float = math.nan
+    conflicts: set[tuple[int, int]] = field(default_factory=set)
+    collisions: list[tuple[int, int, float]] = field(default_factory=list)
+
+    @property
+    def all_reached(self) -> bool:
+        """Every vehicle ``REACHED``."""
+        return all(s is Status.REACHED for s in self.status)
+
+    @property
+    def makespan(self) -> float:
+        """The last first-arrival time, NaN unless every vehicle reached."""
+        return float(np.max(self.arrival_time)) if self.all_reached else math.nan
+
+    @property
+    def sum_of_arrival_times(self) -> float:
+        """The sum of first-arrival times, NaN unless every vehicle reached."""
+        return float(np.sum(self.arrival_time)) if self.all_reached else math.nan
+
+
+def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
+                        until_all_arrived: bool = True) -> FleetReferenceRun:
+    r"""Plain RK4 of the whole fleet, the law evaluated at every stage.
+
+    All vehicles in the world step together. After every step: a vehicle whose sphere
+    touches an obstacle or the boundary leaves the world; two vehicles whose spheres touch
+    both leave it (a contact inside a step, where a stage point left free space, counts the
+    same); a vehicle whose state or command became non-finite otherwise has ``DIVERGED``.
+    The vehicles that reached their goals fly on.
+
+    Parameters
+    ----------
+    fleet : FleetScenario
+    n_steps : int, optional
+        Number of steps (default: ``fleet.n_steps``, the whole duration).
+    until_all_arrived : bool
+        Stop as soon as every vehicle still in the world has arrived at least once (default
+        True: the statuses, arrival times and makespan are then settled; the vehicles would
+        only hover at their goals). ``False`` runs all ``n_steps``.
+
+    Returns
+    -------
+    FleetReferenceRun
+    """
+    c = _FleetConstants(fleet)
+    n = c.n
+    dt = fleet.time_step
+    n_steps = fleet.n_steps if n_steps is None else int(n_steps)
+    active = np.ones(n, dtype=bool)
+    status: list[Status | None] = [None] * n
+    contact: list[str | None] = [None] * n
+    arrival = np.full(n, np.nan)
+    end_time = np.full(n, np.nan)
+    run = FleetReferenceRun(np.empty(0), np.empty((0, n, 6)), [], [], arrival, end_time)
+    upper = np.triu(c.others, k=1)
+
+    def f(state: np.ndarray) -> np.ndarray:
+        values, _ = _evaluate(c, state[:, :3], active)
+        out = state_derivative(state, _commands(c, state, values.gradient))
+        out[~active] = 0.0
+        return out
+
+    def observe(step: int, state: np.ndarray) -> None:
+        t = step * dt
+        p = state[:, :3]
+        gap = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1) \
+            - c.radii[:, None] - c.radii[None, :]
+        pair_ok = upper & active[:, None] & active[None, :]
+        if pair_ok.any():
+            masked = np.where(pair_ok, gap, np.inf)
+            i, j = np.unravel_index(int(np.argmin(masked)), masked.shape)
+            if masked[i, j] < run.min_gap:
+                run.min_gap, run.min_gap_pair, run.min_gap_time = float(masked[i, j]), \
+                    (int(i), int(j)), t
+            centre = gap + c.radii[:, None] + c.radii[None, :]
+            for i, j in zip(*np.nonzero(pair_ok & (centre < fleet.sensing_radius)),
+                            strict=True):
+                run.conflicts.add((int(i), int(j)))
+        goal_distance = np.linalg.norm(p - c.goals, axis=1)
+        new = active & np.isnan(arrival) & (goal_distance <= fleet.position_tolerance)
+        arrival[new] = t
+
+    def leave(i: int, what: str, t: float) -> None:
+        active[i] = False
+        end_time[i] = t
+        contact[i] = what
+        status[i] = Status.LEFT_WORKSPACE if what == "boundary" else Status.COLLIDED
+
+    state = np.array([v.start.state for v in fleet.vehicles], dtype=float)
+    states = [state.copy()]
+    observe(0, state)
+    step = 0
+    while step < n_steps and active.any():
+        if until_all_arrived and not np.isnan(arrival[active]).any():
+            break
+        k1 = f(state)
+        k2 = f(state + 0.5 * dt * k1)
+        k3 = f(state + 0.5 * dt * k2)
+        k4 = f(state + dt * k3)
+        new = state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        step += 1
+        t = step * dt
+        finite = np.all(np.isfinite(new), axis=1)
+        # A non-finite step: where did it leave free space? The stage points, in order.
+        stage_points = [state + 0.5 * dt * k1, state + 0.5 * dt * k2, state + dt * k3]
+        candidate = np.where(finite[:, None], new, state)
+        hits = _contacts(c, candidate[:, :3], active & finite)
+        for stage in stage_points:
+            broken = active & ~finite & ~np.isin(np.arange(n), [h[0] for h in hits])
+            if not broken.any():
+                break
+            pts = np.where(broken[:, None], stage[:, :3], candidate[:, :3])
+            pts = np.where(np.isfinite(pts), pts, candidate[:, :3])
+            hits += [h for h in _contacts(c, pts, active) if broken[h[0]]]
+        gone = {}
+        for i, what, _ in hits:
+            if active[i] and i not in gone:
+                gone[i] = what
+                if what.startswith("vehicle "):
+                    j = int(what.split()[1])
+                    gone.setdefault(j, f"vehicle {i}")
+                    pair = (min(i, j), max(i, j))
+                    if not any(cl[:2] == pair for cl in run.collisions if cl[2] == t):
+                        run.collisions.append((*pair, t))
+        new = np.where(finite[:, None], new, state)
+        for i in np.flatnonzero(active & ~finite):
+            if int(i) not in gone:
+                active[i] = False
+                end_time[i] = t
+                status[i] = Status.DIVERGED
+        # Observe with the vehicles that touched still in (the contact is the minimum gap).
+        state = new
+        observe(step, state)
+        for i, what in gone.items():
+            leave(i, what, t)
+        states.append(state.copy())
+    run.times = np.arange(len(states)) * dt
+    run.states = np.array(states)
+    run.status = [s if s is not None else
+                  (Status.REACHED if not np.isnan(arrival[i]) else Status.TIMEOUT)
+                  for i, s in enumerate(status)]
+    run.contact = contact
+    return run
