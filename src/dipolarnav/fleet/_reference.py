@@ -180,7 +180,10 @@ def _evaluate(c: _FleetConstants, positions: np.ndarray,
     xs = np.where(near, x, 0.5)  # a harmless stand-in where the term is 1
     q = 3.0 - 3.0 * xs + xs * xs  # sigma(x) = x q(x), q in [1, 3]
     with np.errstate(divide="ignore", invalid="ignore"):
-        log_b = np.where(near, np.log(xs) + np.log(q), 0.0)
+        # log sigma: log(x) + log(q) near contact; log1p(-(1 - x)^3) near the sensing sphere,
+        # where x q would round above 1 (1 - x is exact there).
+        log_b = np.where(near, np.where(xs < 0.5, np.log(xs) + np.log(q),
+                                        np.log1p(-(1.0 - xs) ** 3)), 0.0)
         ratio = np.where(near, 3.0 * (1.0 - xs) ** 2 / (xs * q) / c.sense_span, 0.0)
     T = _sequential_sum(ratio[:, :, None] * 2.0 * dp)  # grad C / C, (N, 3)
     log_C = _sequential_sum(log_b)

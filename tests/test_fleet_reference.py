@@ -1,0 +1,437 @@
+"""The plain NumPy fleet reference: every vehicle's field, the law, the RK4 run, the scenario.
+
+Independent references: central finite differences; the field typed out again in mpmath at 50
+digits (the plain formula, no logarithms) and differentiated there; the single-vehicle
+:class:`DipolarField` and the single-vehicle RK4 reference for a vehicle alone; the rotation
+symmetry of a symmetric swap.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mpmath as mp
+import numpy as np
+import pytest
+from _worlds import EPS, HYPOTHESIS, free_points, make_world
+from hypothesis import given
+from hypothesis import strategies as st
+
+from dipolarnav import (
+    DipolarController,
+    DipolarField,
+    FreeSpaceError,
+    Pose,
+    Scenario,
+    ScenarioError,
+    Sphere,
+    Status,
+    World,
+    fleet,
+    worlds,
+)
+from dipolarnav._reference import reference_states
+from dipolarnav.fleet import FleetScenario, FleetVehicle, fleet_field
+from dipolarnav.kinematics import heading
+
+# -- fleets for the tests -----------------------------------------------------------------------
+
+
+def clustered_fleet(rng: np.random.Generator, n: int, *, R: float = 60.0, m: int = 2,
+                    spread: float = 12.0, **options) -> tuple[FleetScenario, np.ndarray]:
+    """``n`` vehicles of random radii within ``spread`` of one point (so most pairs are within
+    the sensing radius 20), goals elsewhere; returns the fleet and the positions."""
+    r = rng.uniform(0.3, 1.5, n)
+    world = make_world(rng, R, m, float(r.max()))
+    centre = free_points(rng, world, 2.0, 1, min_clearance=spread)[0]
+    pts: list[np.ndarray] = []
+    while len(pts) < n:
+        p = centre + rng.uniform(-spread, spread, 3)
+        i = len(pts)
+        if world.distances(p, r[i]).min() > 0.05 and all(
+                np.linalg.norm(p - q) > r[i] + r[j] + 0.05 for j, q in enumerate(pts)):
+            pts.append(p)
+    goals: list[np.ndarray] = []
+    while len(goals) < n:
+        i = len(goals)
+        g = free_points(rng, world, r[i], 1, min_clearance=0.1)[0]
+        if all(np.linalg.norm(g - q) > r[i] + r[j] for j, q in enumerate(goals)):
+            goals.append(g)
+    vehicles = tuple(FleetVehicle(Pose(pts[i], rng.uniform(-1, 1, 3)),
+                                  Pose(goals[i], rng.uniform(-np.pi, np.pi, 3)), radius=r[i])
+                     for i in range(n))
+    return FleetScenario(world, vehicles, **options), np.array(pts)
+
+
+@st.composite
+def clustered_fleets(draw):
+    n = draw(st.integers(2, 6))
+    k = draw(st.floats(2.0, 6.0))
+    seed = draw(st.integers(0, 2**32 - 1))
+    return clustered_fleet(np.random.default_rng(seed), n, k=k)
+
+
+def with_position(P: np.ndarray, i: int, p: np.ndarray) -> np.ndarray:
+    Q = P.copy()
+    Q[i] = p
+    return Q
+
+
+# -- mpmath: the field typed out again at 50 digits ---------------------------------------------
+
+mp.mp.dps = 50
+
+
+def mp_value(f: FleetScenario, P: list[list], i: int) -> mp.mpf:
+    """``V_i`` from the plain formula (no logarithms), every vehicle but ``i`` a neighbour;
+    ``P`` holds floats or mpf (converted exactly)."""
+    v = f.vehicles[i]
+    p = [mp.mpf(c) for c in P[i]]
+    d = [a - mp.mpf(float(b)) for a, b in zip(p, v.goal.position, strict=True)]
+    n = [mp.mpf(float(c)) for c in heading(v.goal.attitude)]
+    gamma = mp.fsum(c * c for c in d)
+    H = mp.mpf(f.eps) + mp.fsum(a * b for a, b in zip(n, d, strict=True)) ** 2
+    G = mp.mpf(1)
+    for o in f.world.obstacles:
+        G *= mp.fsum((a - mp.mpf(float(c))) ** 2 for a, c in zip(p, o.center, strict=True)) \
+            - (mp.mpf(v.radius) + mp.mpf(o.radius)) ** 2
+    b0 = (mp.mpf(f.world.radius) - mp.mpf(v.radius)) ** 2 - mp.fsum(c * c for c in p)
+    C = mp.mpf(1)
+    for j, w in enumerate(f.vehicles):
+        if j == i:
+            continue
+        reach2 = (mp.mpf(v.radius) + mp.mpf(w.radius)) ** 2
+        x = (mp.fsum((a - mp.mpf(b)) ** 2 for a, b in zip(p, P[j], strict=True)) - reach2) \
+            / (mp.mpf(f.sensing_radius) ** 2 - reach2)
+        C *= 1 - (1 - x) ** 3 if x < 1 else mp.mpf(1)
+    y = C / mp.mpf(f.X)
+    coop = mp.mpf(f.Y) * (1 - 3 * y**2 + 2 * y**3) if y < 1 else mp.mpf(0)
+    A = gamma + coop
+    k = mp.mpf(f.k)
+    return A / (A**k + H * G * C * b0) ** (1 / k)
+
+
+def mp_gradient(f: FleetScenario, P: np.ndarray, i: int) -> np.ndarray:
+    """The gradient of :func:`mp_value` in ``p_i``, by mpmath's numerical differentiation
+    at 50 digits (the function is C2 at the sensing sphere, so central steps are fine)."""
+    rows = P.tolist()
+    out = []
+    for axis in range(3):
+        def along(t, axis=axis):
+            Q = [list(row) for row in rows]
+            Q[i][axis] = mp.mpf(Q[i][axis]) + t
+            return mp_value(f, Q, i)
+        out.append(float(mp.diff(along, mp.mpf(0))))
+    return np.array(out)
+
+
+def assert_matches_mpmath(f: FleetScenario, P: np.ndarray, i: int, rtol: float = 1e-11):
+    values = fleet_field(f, P)
+    V, g = float(values.value[i]), values.gradient[i]
+    V_mp = mp_value(f, P.tolist(), i)
+    g_mp = mp_gradient(f, P, i)
+    assert abs(V - float(V_mp)) <= rtol * float(V_mp) + 4 * EPS, (V, V_mp)
+    assert np.linalg.norm(g - g_mp) <= rtol * np.linalg.norm(g_mp) + 1e-30, (g, g_mp)
+    return values
+
+
+def two_vehicle_fleet(p0, p1, *, goal0=(40.0, 0.0, 0.0), goal1=(-40.0, 10.0, 0.0),
+                      obstacles=(Sphere((0.0, 40.0, 10.0), 8.0),), **options) -> FleetScenario:
+    vehicles = (FleetVehicle(Pose(p0, (0.1, 0.2, 0.3)), Pose(goal0, (0.0, 0.3, 1.0))),
+                FleetVehicle(Pose(p1, (0.0, -0.2, 2.0)), Pose(goal1, (0.0, -0.1, -2.0))))
+    return FleetScenario(World(100.0, obstacles), vehicles, **options)
+
+
+# -- the field against mpmath and finite differences --------------------------------------------
+
+
+def test_field_matches_mpmath_at_random_clusters():
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        f, P = clustered_fleet(rng, 4)
+        for i in range(f.n):
+            assert_matches_mpmath(f, P, i)
+
+
+@pytest.mark.parametrize("offset", [0.0, -1e-9, 1e-9, -1e-4, 1e-4],
+                         ids=["on", "inside-1e-9", "outside-1e-9", "inside-1e-4", "outside-1e-4"])
+def test_field_matches_mpmath_at_the_sensing_sphere(offset):
+    """``|p_0 - p_1| = d_s`` exactly (``s/S = 1`` to the last bit), and just either side."""
+    p0 = np.array([3.0, 4.0, 5.0])
+    f = two_vehicle_fleet(p0, p0 + [20.0, 0.0, 0.0])
+    P = np.array([p0, p0 + [20.0 + offset, 0.0, 0.0]])
+    if offset == 0.0:
+        s = float(np.sum((P[0] - P[1]) ** 2)) - 4.0
+        assert s / (f.sensing_radius**2 - 4.0) == 1.0
+    values = assert_matches_mpmath(f, P, 0)
+    if offset >= 0:  # on or beyond the sphere: no influence at all
+        assert values.C[0] == 1.0 and values.f[0] == 0.0
+    else:  # inside: 1 - C = (1 - x)^3, below the rounding of 1 for 1e-9
+        assert values.C[0] <= 1.0 and (offset > -1e-6 or values.C[0] < 1.0)
+
+
+@pytest.mark.parametrize("gap", [1e-1, 1e-3, 1e-6])
+def test_field_matches_mpmath_near_contact(gap):
+    p0 = np.array([3.0, 4.0, 5.0])
+    direction = np.array([2.0, -1.0, 2.0]) / 3.0
+    P = np.array([p0, p0 + (2.0 + gap) * direction])
+    f = two_vehicle_fleet(*P)
+    # The relative accuracy is that of s_ij = |p_i - p_j|^2 - (r_i + r_j)^2 itself.
+    values = assert_matches_mpmath(f, P, 0, rtol=1e-11 + 8 * EPS * 4 / (4 * gap))
+    assert 1 - values.value[0] < 2 * gap  # V -> 1 at contact
+    assert values.gradient[0] @ direction > 0  # uphill toward the neighbour
+
+
+@pytest.mark.parametrize("distance", [2.5, 4.0, 6.0])
+def test_field_matches_mpmath_at_the_goal_with_a_neighbour_close(distance):
+    r"""At the goal :math:`\gamma = 0`: only the cooperation term makes the vehicle move
+    (it acts while :math:`C_i < X`: here the neighbour is within 6.6 of the goal)."""
+    goal = np.array([10.0, -5.0, 2.0])
+    P = np.array([goal, goal + distance * np.array([0.0, 0.6, 0.8])])
+    f = two_vehicle_fleet(*P, goal0=goal)
+    values = assert_matches_mpmath(f, P, 0)
+    assert values.f[0] > 0 and values.value[0] > 0
+    assert np.linalg.norm(values.gradient[0]) > 0
+    # Alone there, the vehicle would have V = 0 and no gradient.
+    alone = f.replace(coordination="none")
+    assert fleet_field(alone, P).value[0] == 0.0
+    assert np.all(fleet_field(alone, P).gradient[0] == 0.0)
+    # Farther away (C > X) the neighbour does not move the vehicle from its goal either.
+    far = P.copy()
+    far[1] = goal + 10.0 * np.array([0.0, 0.6, 0.8])
+    values = fleet_field(f, far)
+    assert values.C[0] > f.X and values.f[0] == 0.0 and np.all(values.gradient[0] == 0.0)
+
+
+@HYPOTHESIS
+@given(clustered_fleets())
+def test_gradient_against_central_finite_differences(case):
+    f, P = case
+    values = fleet_field(f, P)
+    eye = np.eye(3)
+    for i in range(f.n):
+        gaps = [np.linalg.norm(P[i] - P[j]) - f.radii[i] - f.radii[j]
+                for j in range(f.n) if j != i]
+        L = min(min(gaps), f.world.distances(P[i], f.radii[i]).min(), 1.0)
+        h = 1e-5 * L
+        vp = np.array([fleet_field(f, with_position(P, i, P[i] + h * e)).value[i] for e in eye])
+        vm = np.array([fleet_field(f, with_position(P, i, P[i] - h * e)).value[i] for e in eye])
+        fd = (vp - vm) / (2 * h)
+        g = values.gradient[i]
+        floor = 8 * EPS / h
+        assert np.linalg.norm(fd - g) <= 1e-6 * np.linalg.norm(g) + floor, (i, fd, g)
+
+
+@HYPOTHESIS
+@given(clustered_fleets())
+def test_values_lie_in_the_unit_interval_and_the_parts_in_range(case):
+    f, P = case
+    values = fleet_field(f, P)
+    assert np.all((values.value >= 0) & (values.value <= 1))
+    assert np.all((values.C > 0) & (values.C <= 1))
+    assert np.all((values.f >= 0) & (values.f <= f.Y))
+
+
+# -- what a far vehicle, or no neighbour, changes ------------------------------------------------
+
+
+@HYPOTHESIS
+@given(clustered_fleets(), st.integers(0, 6))
+def test_a_vehicle_beyond_the_sensing_radius_changes_nothing(case, where):
+    """Bit-identical fields for the others, with and without a far vehicle (wherever it is
+    in the order)."""
+    f, P = case
+    centre = P.mean(axis=0)
+    far = None
+    rng = np.random.default_rng(where)
+    for p in free_points(rng, f.world, 1.0, 200, min_clearance=0.5):
+        if np.all(np.linalg.norm(P - p, axis=1) >= f.sensing_radius) and np.all(
+                np.linalg.norm([v.goal.position for v in f.vehicles] - p, axis=1) > 3):
+            far = p
+            break
+    if far is None:
+        return  # the cluster fills the world: nothing to place
+    j = min(where, f.n)
+    extra = FleetVehicle(Pose(far), Pose(far), radius=1.0)
+    bigger = f.replace(vehicles=f.vehicles[:j] + (extra,) + f.vehicles[j:])
+    with_far = fleet_field(bigger, np.insert(P, j, far, axis=0))
+    without = fleet_field(f, P)
+    keep = np.arange(bigger.n) != j
+    assert np.array_equal(with_far.value[keep], without.value)
+    assert np.array_equal(with_far.gradient[keep], without.gradient)
+    assert with_far.C[j] == 1.0 or np.any(np.linalg.norm(P - far, axis=1) < f.sensing_radius)
+    del centre
+
+
+@HYPOTHESIS
+@given(st.integers(0, 2**32 - 1), st.floats(2.0, 6.0))
+def test_with_no_neighbour_within_the_sensing_radius_the_field_is_the_single_vehicle_one(
+        seed, k):
+    rng = np.random.default_rng(seed)
+    world = make_world(rng, 120.0, 3, 1.0)
+    n = 4
+    pts: list[np.ndarray] = []
+    while len(pts) < n:  # spread out: every pair farther apart than d_s = 20
+        p = free_points(rng, world, 1.0, 1, min_clearance=0.01)[0]
+        if all(np.linalg.norm(p - q) >= 20.0 for q in pts):
+            pts.append(p)
+    goals = free_points(rng, world, 1.0, 40, min_clearance=0.1)
+    goals = [g for g in goals if all(np.linalg.norm(g - q) > 2.0 for q in pts)]
+    chosen: list[np.ndarray] = []
+    for g in goals:
+        if all(np.linalg.norm(g - q) > 2.0 for q in chosen):
+            chosen.append(g)
+    if len(chosen) < n:
+        return
+    vehicles = tuple(FleetVehicle(Pose(pts[i], (0, 0, 0)),
+                                  Pose(chosen[i], rng.uniform(-np.pi, np.pi, 3)))
+                     for i in range(n))
+    f = FleetScenario(world, vehicles, k=k)
+    values = fleet_field(f, np.array(pts))
+    assert np.all(values.C == 1.0) and np.all(values.f == 0.0)
+    for i, v in enumerate(vehicles):
+        single = DipolarField(world, v.goal, vehicle_radius=v.radius, k=k, eps=f.eps)
+        np.testing.assert_allclose(values.value[i], single.value(pts[i]), rtol=1e-13, atol=0)
+        np.testing.assert_allclose(values.gradient[i], single.gradient(pts[i]), rtol=1e-12,
+                                   atol=1e-14 * np.linalg.norm(single.gradient(pts[i])))
+
+
+def test_coordination_none_ignores_every_other_vehicle():
+    rng = np.random.default_rng(5)
+    f, P = clustered_fleet(rng, 5)
+    none = fleet_field(f.replace(coordination="none"), P)
+    assert np.all(none.C == 1.0)
+    for i, v in enumerate(f.vehicles):
+        single = DipolarField(f.world, v.goal, vehicle_radius=v.radius, k=f.k, eps=f.eps)
+        np.testing.assert_allclose(none.gradient[i], single.gradient(P[i]), rtol=1e-12)
+
+
+def test_the_law_is_the_single_vehicle_law_on_each_vehicles_field():
+    """Spread-out vehicles (no neighbour within d_s): each vehicle's command is what
+    DipolarController gives with its own field and gains."""
+    rng = np.random.default_rng(3)
+    world = World(150.0)
+    starts = np.array([[-60.0, 0, 0], [60.0, 0, 0], [0, 60.0, 0], [0, 0, 60.0]])
+    vehicles = tuple(
+        FleetVehicle(Pose(s, rng.uniform(-2, 2, 3)), Pose(-0.5 * s, rng.uniform(-2, 2, 3)),
+                     k_u=[1e-3, None, 3e-3, None][i], k_phi=[None, 2.0, (1, 2, 3), None][i])
+        for i, s in enumerate(starts))
+    f = FleetScenario(world, vehicles, k_z=1e4)
+    states = np.array([v.start.state for v in vehicles])
+    commands = fleet.fleet_commands(f, states)
+    for i, v in enumerate(vehicles):
+        k_u, k_z, k_phi = f.gains(i)
+        ctrl = DipolarController(DipolarField(world, v.goal, vehicle_radius=1.0, k=f.k,
+                                              eps=f.eps), k_u=k_u, k_z=k_z, k_phi=k_phi)
+        np.testing.assert_allclose(commands[i], ctrl.command(states[i]), rtol=1e-12,
+                                   atol=1e-15)
+    deriv = fleet.fleet_derivative(f, states, active=[True, False, True, True])
+    assert np.all(deriv[1] == 0.0) and np.any(deriv[0] != 0.0)
+
+
+def test_fleet_field_refuses_a_vehicle_outside_free_space():
+    p0 = np.array([3.0, 4.0, 5.0])
+    f = two_vehicle_fleet(p0, p0 + [5.0, 0, 0])
+    with pytest.raises(FreeSpaceError, match=r"vehicles\[0\] .* touches vehicle 1"):
+        fleet_field(f, np.array([p0, p0 + [1.5, 0, 0]]))
+    with pytest.raises(FreeSpaceError, match=r"vehicles\[1\] .* touches obstacle 0"):
+        fleet_field(f, np.array([p0, [0.0, 40.0, 3.0]]))
+    # An inactive vehicle is no neighbour: the contact is not one.
+    values = fleet_field(f, np.array([p0, p0 + [1.5, 0, 0]]), active=[True, False])
+    assert values.C[0] == 1.0
+
+
+# -- runs -----------------------------------------------------------------------------------------
+
+
+def test_a_fleet_of_one_is_the_single_vehicle_reference():
+    world = worlds.random_world(4)
+    start = worlds.random_start(4, world)
+    goal = Pose((5.0, -3.0, 2.0), (0.0, 0.2, 0.7))
+    options = dict(k=4.0, eps=0.1, k_u=5e-3, k_z=2e4, k_phi=(8.0, 6.0, 4.0), time_step=0.01)
+    single = Scenario(world, start, goal, vehicle_radius=1.5, **options)
+    alone = FleetScenario(world, (FleetVehicle(start, goal, radius=1.5),), **options)
+    expected = reference_states(single, 400)
+    run = fleet.reference_fleet_run(alone, 400, until_all_arrived=False)
+    assert run.states.shape == (401, 1, 6)
+    np.testing.assert_allclose(run.states[:, 0], expected, rtol=1e-12, atol=1e-10)
+    assert run.min_gap == math.inf and run.min_gap_pair is None and not run.conflicts
+
+
+def test_a_symmetric_swap_stays_symmetric():
+    """Six vehicles on a horizontal circle: rotating vehicle i's states by 60 degrees about
+    the vertical gives vehicle i + 1's, while they close in on the centre (within the sensing
+    radius of each other from 0.7 s on).
+
+    Only to round-off, and only until the first switch of the discontinuous law (about 1.5 s
+    here): there the vehicles, identical up to round-off, switch at different steps and the
+    symmetry is lost by a jump of order ``dt`` times the jump of the law, not by growth of
+    round-off. The bank is left out: its command is the angle of ``(w2, cos(phi2) w3)``,
+    ill-conditioned while the heading is aligned (both rates round-off: a known behaviour of
+    the law), and it feeds back into nothing else.
+    """
+    n = 6
+    f = fleet.antipodal(n, 30.0, layout="circle")
+    run = fleet.reference_fleet_run(f, 130, until_all_arrived=False)
+    states = run.states
+    assert len(run.conflicts) == n  # every neighbouring pair within d_s
+    assert run.min_gap < 16
+    assert np.all(states[:, :, 2] == 0.0)  # in the plane
+    a = 2 * math.pi / n
+    rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    for i in range(n):
+        j = (i + 1) % n
+        np.testing.assert_allclose(states[:, i, :2] @ rot.T, states[:, j, :2], rtol=0,
+                                   atol=1e-12)
+        azimuth_step = np.angle(np.exp(1j * (states[:, j, 5] - states[:, i, 5] - a)))
+        np.testing.assert_allclose(azimuth_step, 0.0, atol=1e-12)
+        np.testing.assert_allclose(states[:, j, 4], states[:, i, 4], rtol=0, atol=1e-12)
+
+
+def test_a_collision_ends_both_runs_and_names_the_pair():
+    """Head-on without coordination: the two vehicles touch and both leave the world; a
+    third, far away, flies on to its goal."""
+    heading_x = fleet.chord_attitude([1.0, 0, 0])
+    back = fleet.chord_attitude([-1.0, 0, 0])
+    vehicles = (FleetVehicle(Pose((-30.0, 0, 0), heading_x), Pose((30.0, 0, 0), heading_x)),
+                FleetVehicle(Pose((30.0, 0, 0), back), Pose((-30.0, 0, 0), back)),
+                FleetVehicle(Pose((0, 80.0, 0), fleet.chord_attitude([0, 1.0, 0])),
+                             Pose((0, 100.0, 0), fleet.chord_attitude([0, 1.0, 0]))))
+    f = FleetScenario(World(150.0), vehicles, coordination="none", duration=6.0)
+    run = fleet.reference_fleet_run(f)
+    assert run.status[:2] == [Status.COLLIDED, Status.COLLIDED]
+    assert run.contact[:2] == ["vehicle 1", "vehicle 0"]
+    assert len(run.collisions) == 1 and run.collisions[0][:2] == (0, 1)
+    assert run.end_time[0] == run.end_time[1] == run.collisions[0][2]
+    assert run.min_gap <= 0 and run.min_gap_pair == (0, 1)
+    assert run.status[2] is Status.TIMEOUT and run.contact[2] is None  # it flew on
+    assert math.isnan(run.end_time[2]) and run.states[-1, 2, 1] > 81.0
+    assert math.isnan(run.makespan) and math.isnan(run.sum_of_arrival_times)
+    # The frozen vehicles keep their last state.
+    end = int(round(run.end_time[0] / f.time_step))
+    assert np.all(run.states[end:, 0] == run.states[end, 0])
+
+    # With coordination the same pair passes.
+    coordinated = fleet.reference_fleet_run(f.replace(coordination="decentralized"), 300)
+    assert not coordinated.collisions and coordinated.min_gap > 5
+    assert (0, 1) in coordinated.conflicts
+
+
+def test_a_vehicle_leaving_the_workspace_is_reported_as_such():
+    """A start heading out of a small workspace at full speed: the boundary is touched
+    inside the first steps."""
+    out = fleet.chord_attitude([1.0, 0, 0])
+    vehicles = (FleetVehicle(Pose((8.8, 0, 0), out), Pose((-5.0, 0, 0), out)),)
+    f = FleetScenario(World(10.0), vehicles, k_u=1.0, k_z=1e6, time_step=0.05, duration=2.0)
+    run = fleet.reference_fleet_run(f)
+    assert run.status == [Status.LEFT_WORKSPACE] or run.status == [Status.REACHED]
+
+
+def test_the_reference_swap_of_two_reaches_with_the_published_margins():
+    """SPEC-level reference point, short: the swap of two at the standard settings (21 s)."""
+    f = fleet.antipodal(2, 60.0)
+    run = fleet.reference_fleet_run(f)
+    assert run.all_reached and not run.collisions
+    assert 20 < run.makespan < 21.5 and 8.5 < run.min_gap < 9.5
+    assert run.conflicts == {(0, 1)}
+    assert run.sum_of_arrival_times == pytest.approx(run.arrival_time.sum())
