@@ -135,8 +135,11 @@ def assert_matches_mpmath(f: FleetScenario, P: np.ndarray, i: int, rtol: float =
     return values
 
 
+OBSTACLES = (Sphere((0.0, 40.0, 10.0), 8.0),)
+
+
 def two_vehicle_fleet(p0, p1, *, goal0=(40.0, 0.0, 0.0), goal1=(-40.0, 10.0, 0.0),
-                      obstacles=(Sphere((0.0, 40.0, 10.0), 8.0),), **options) -> FleetScenario:
+                      obstacles=OBSTACLES, **options) -> FleetScenario:
     vehicles = (FleetVehicle(Pose(p0, (0.1, 0.2, 0.3)), Pose(goal0, (0.0, 0.3, 1.0))),
                 FleetVehicle(Pose(p1, (0.0, -0.2, 2.0)), Pose(goal1, (0.0, -0.1, -2.0))))
     return FleetScenario(World(100.0, obstacles), vehicles, **options)
@@ -241,7 +244,6 @@ def test_a_vehicle_beyond_the_sensing_radius_changes_nothing(case, where):
     """Bit-identical fields for the others, with and without a far vehicle (wherever it is
     in the order)."""
     f, P = case
-    centre = P.mean(axis=0)
     far = None
     rng = np.random.default_rng(where)
     for p in free_points(rng, f.world, 1.0, 200, min_clearance=0.5):
@@ -259,8 +261,7 @@ def test_a_vehicle_beyond_the_sensing_radius_changes_nothing(case, where):
     keep = np.arange(bigger.n) != j
     assert np.array_equal(with_far.value[keep], without.value)
     assert np.array_equal(with_far.gradient[keep], without.gradient)
-    assert with_far.C[j] == 1.0 or np.any(np.linalg.norm(P - far, axis=1) < f.sensing_radius)
-    del centre
+    assert with_far.C[j] == 1.0
 
 
 @HYPOTHESIS
@@ -407,9 +408,11 @@ def test_a_collision_ends_both_runs_and_names_the_pair():
     assert run.status[2] is Status.TIMEOUT and run.contact[2] is None  # it flew on
     assert math.isnan(run.end_time[2]) and run.states[-1, 2, 1] > 81.0
     assert math.isnan(run.makespan) and math.isnan(run.sum_of_arrival_times)
-    # The frozen vehicles keep their last state.
+    # The vehicles that left keep their last state in free space (before the contact step).
     end = int(round(run.end_time[0] / f.time_step))
-    assert np.all(run.states[end:, 0] == run.states[end, 0])
+    assert np.all(run.states[end - 1:, :2] == run.states[end - 1, :2])
+    gap = np.linalg.norm(run.states[end - 1, 0, :3] - run.states[end - 1, 1, :3]) - 2.0
+    assert 0 < gap < 1 and run.states[end, 2, 1] != run.states[end - 1, 2, 1]
 
     # With coordination the same pair passes.
     coordinated = fleet.reference_fleet_run(f.replace(coordination="decentralized"), 300)
@@ -417,14 +420,224 @@ def test_a_collision_ends_both_runs_and_names_the_pair():
     assert (0, 1) in coordinated.conflicts
 
 
-def test_a_vehicle_leaving_the_workspace_is_reported_as_such():
-    """A start heading out of a small workspace at full speed: the boundary is touched
-    inside the first steps."""
-    out = fleet.chord_attitude([1.0, 0, 0])
-    vehicles = (FleetVehicle(Pose((8.8, 0, 0), out), Pose((-5.0, 0, 0), out)),)
-    f = FleetScenario(World(10.0), vehicles, k_u=1.0, k_z=1e6, time_step=0.05, duration=2.0)
-    run = fleet.reference_fleet_run(f)
-    assert run.status == [Status.LEFT_WORKSPACE] or run.status == [Status.REACHED]
+@pytest.mark.parametrize(("obstacles", "start", "goal", "k_u", "status", "contact"), [
+    ((), (0.0, 0, 0), (20.0, 0, 0), 20.0, Status.LEFT_WORKSPACE, "boundary"),
+    ((Sphere((0.0, 0.0, 0.0), 3.0),), (15.0, 0, 0), (-15.0, 0, 0), 5.0, Status.COLLIDED,
+     "obstacle 0"),
+])
+def test_a_step_out_of_free_space_is_a_contact_with_what_it_hit(obstacles, start, goal, k_u,
+                                                                status, contact):
+    """A step far too long for the field (the first stage point 40 or 22 units away, in a
+    workspace of radius 30) leaves free space inside the step: the field is not defined at
+    the later stages, and the run names what the vehicle met on its way (the boundary
+    beyond its goal; the obstacle between start and goal). The other vehicle, at its goal
+    out of reach, is unaffected."""
+    direction = np.subtract(goal, start)
+    attitude = fleet.chord_attitude(direction)
+    vehicles = (FleetVehicle(Pose(start, attitude), Pose(goal, attitude)),
+                FleetVehicle(Pose((0, 25.0, 0)), Pose((0, 25.0, 0))))
+    f = FleetScenario(World(30.0, obstacles), vehicles, k_u=k_u, duration=0.05)
+    run = fleet.reference_fleet_run(f, until_all_arrived=False)
+    assert run.status[0] is status and run.contact[0] == contact
+    assert run.end_time[0] == 0.01 and np.all(np.isfinite(run.states))
+    assert run.status[1] is Status.REACHED and not run.collisions
+    np.testing.assert_array_equal(run.states[-1, 0], vehicles[0].start.state)
+
+
+# -- validation -----------------------------------------------------------------------------------
+
+
+def swap_fleet(**changes) -> FleetScenario:
+    base = dict(world=World(100.0, [Sphere((0.0, 50.0, 0.0), 10.0)]),
+                vehicles=(FleetVehicle(Pose((-30.0, 0, 0)), Pose((30.0, 0, 0))),
+                          FleetVehicle(Pose((30.0, 0, 0)), Pose((-30.0, 0, 0))),
+                          FleetVehicle(Pose((0, -30.0, 0)), Pose((0, 30.0, 0)))))
+    base.update(changes)
+    return FleetScenario(**base)
+
+
+def problems_of(**changes) -> list[str]:
+    with pytest.raises(ScenarioError) as info:
+        swap_fleet(**changes)
+    return info.value.problems
+
+
+def test_a_valid_fleet_and_its_defaults():
+    f = swap_fleet()
+    assert f.n == 3 and f.Y == 400.0 and f.X == 0.5 and f.coordination == "decentralized"
+    assert f.k_phi == (8.0, 8.0, 8.0) and f.sensing_radius == 20.0
+    assert f.replace(sensing_radius=30.0).Y == 900.0  # Y follows d_s unless set
+    assert f.replace(Y=10.0).replace(sensing_radius=30.0).Y == 10.0
+    assert f == swap_fleet() and hash(f) == hash(swap_fleet())
+    assert f.gains(0) == (5e-3, 2e4, (8.0, 8.0, 8.0))
+
+
+def test_overlapping_starts_are_one_line_naming_both():
+    v = swap_fleet().vehicles
+    extra = FleetVehicle(Pose((-29.0, 0.5, 0)), Pose((0, 0, 40.0)))
+    problems = problems_of(vehicles=(*v, extra))
+    assert problems == [problems[0]] and problems[0].startswith(
+        "vehicles[3].start.position: overlaps vehicles[0] at the start (gap ")
+
+
+def test_goals_closer_than_the_sum_of_the_radii_are_one_line():
+    v = swap_fleet().vehicles
+    extra = FleetVehicle(Pose((0, 0, 40.0)), Pose((31.0, 1.0, 0.0)), radius=0.5)
+    problems = problems_of(vehicles=(*v, extra))
+    assert len(problems) == 1 and problems[0].startswith(
+        "vehicles[3].goal.position: 1.41421 from the goal of vehicles[0], not more than the "
+        "sum of their radii 1.5")
+
+
+@pytest.mark.parametrize(("key", "position", "what"), [
+    ("start", (0.0, 45.0, 0.0), "is inside world.obstacles[0]"),
+    ("goal", (0.0, 55.0, 5.0), "is inside world.obstacles[0]"),
+    ("start", (0.0, 0.0, 99.5), "is outside the workspace"),
+    ("goal", (99.2, 0.0, 0.0), "is outside the workspace"),
+])
+def test_a_start_or_goal_not_in_free_space_is_one_line(key, position, what):
+    v = swap_fleet().vehicles
+    poses = {"start": Pose((0, 0, 40.0)), "goal": Pose((0, 0, -40.0)), key: Pose(position)}
+    problems = problems_of(vehicles=(*v, FleetVehicle(poses["start"], poses["goal"])))
+    assert len(problems) == 1 and problems[0].startswith(
+        f"vehicles[3].{key}.position: {list(position)} {what} for a vehicle of radius 1")
+
+
+def test_a_sensing_radius_not_larger_than_two_vehicles_is_one_line():
+    v = swap_fleet().vehicles
+    big = FleetVehicle(Pose((0, 0, 40.0)), Pose((0, 0, -40.0)), radius=3.0)
+    problems = problems_of(vehicles=(*v, big), sensing_radius=4.0)
+    assert problems == ["sensing_radius: 4 is not larger than the sum of the radii of "
+                        "vehicles[2] and vehicles[3] (4); a vehicle must sense another "
+                        "before they touch"]
+    swap_fleet(vehicles=(*v, big), sensing_radius=4.01)
+    swap_fleet(vehicles=v[:1], sensing_radius=0.5)  # one vehicle: no pair to sense
+
+
+@pytest.mark.parametrize(("changes", "line"), [
+    (dict(vehicles=()), "vehicles: a fleet needs at least one vehicle"),
+    (dict(vehicles=FleetVehicle(Pose(), Pose((5.0, 0, 0)))),
+     "vehicles: must be a sequence of FleetVehicle, got FleetVehicle"),
+    (dict(vehicles=(Pose(),)), "vehicles[0]: must be a FleetVehicle, got Pose"),
+    (dict(world="big"), "world: must be a World, got str"),
+    (dict(X=1.5), "X: must be at most 1"),
+    (dict(X=0.0), "X: must be positive, got 0"),
+    (dict(Y=-1.0), "Y: must be non-negative, got -1"),
+    (dict(coordination="central"), "coordination: must be one of 'decentralized', 'none', "
+                                   "got 'central'"),
+    (dict(sensing_radius=-3), "sensing_radius: must be positive, got -3"),
+    (dict(k_phi=(1.0, 2.0)), "k_phi: must be a number or 3 numbers, got 2 numbers"),
+    (dict(time_step=2.0, duration=1.0), "time_step: 2 s is longer than the duration 1 s"),
+    (dict(world=World(100.0, [Sphere((0, 0, 0), 5), Sphere((6, 0, 0), 5)])),
+     "world.obstacles[1]: overlaps world.obstacles[0]"),
+    (dict(name=""), "name: must be a non-empty string"),
+])
+def test_every_other_value_is_checked_with_its_key(changes, line):
+    problems = problems_of(**changes)
+    assert any(p.startswith(line) for p in problems), problems
+
+
+def test_all_problems_come_together_one_line_each():
+    problems = problems_of(k=-1.0, eps=0.0, X=0.0, coordination="x")
+    assert [p.split(":")[0] for p in problems] == ["k", "eps", "X", "coordination"]
+
+
+@pytest.mark.parametrize(("kwargs", "line"), [
+    (dict(radius=-1.0), "radius: must be non-negative, got -1"),
+    (dict(k_u=0.0), "k_u: must be positive, got 0"),
+    (dict(k_phi=(1, 2, 3, 4)), "k_phi: must be a number or 3 numbers, got 4 numbers"),
+    (dict(k_phi=(1, -2, 3)), "k_phi[1]: must be positive, got -2"),
+    (dict(start=(0, 0, 0)), "start: must be a Pose, got tuple"),
+])
+def test_a_vehicle_checks_its_own_values(kwargs, line):
+    options = {"start": Pose(), "goal": Pose((5.0, 0, 0)), **kwargs}
+    with pytest.raises(ScenarioError) as info:
+        FleetVehicle(**options)
+    assert info.value.problems == [line]
+    vehicle = FleetVehicle(Pose(), Pose((5.0, 0, 0)), k_u=1, k_phi=2)
+    assert vehicle.k_u == 1.0 and vehicle.k_phi == (2.0, 2.0, 2.0)
+
+
+# -- generators -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 32])
+def test_antipodal_starts_on_the_sphere_goals_at_the_antipodes_headings_along_the_chord(n):
+    f = fleet.antipodal(n, 60.0)
+    starts = np.array([v.start.position for v in f.vehicles])
+    goals = np.array([v.goal.position for v in f.vehicles])
+    np.testing.assert_allclose(np.linalg.norm(starts, axis=1), 60.0, rtol=1e-14)
+    np.testing.assert_array_equal(goals, -starts)
+    for v in f.vehicles:
+        chord = (v.goal.position - v.start.position) / 120.0
+        np.testing.assert_allclose(v.start.heading, chord, atol=1e-15)
+        np.testing.assert_allclose(v.goal.heading, chord, atol=1e-15)
+        assert v.start.attitude[0] == 0.0
+    if n > 1:  # evenly spread: the nearest neighbours about as far apart as a uniform cover
+        d = np.linalg.norm(starts[:, None] - starts[None], axis=-1) + np.eye(n) * 1e9
+        nearest = d.min(axis=1)
+        assert nearest.max() < 1.6 * nearest.min() or n < 4
+    assert f.name == f"antipodal-{n}" and f.world == World(150.0)
+
+
+def test_antipodal_options_and_errors():
+    f = fleet.antipodal(4, 30.0, layout="circle", sensing_radius=8.0, k=6.0, radius=2.0)
+    assert f.sensing_radius == 8.0 and f.Y == 64.0 and f.k == 6.0 and set(f.radii) == {2.0}
+    np.testing.assert_allclose([v.start.position[2] for v in f.vehicles], 0.0)
+    for bad, line in [(dict(n=0), "n: must be an integer of at least 1, got 0"),
+                      (dict(n=3, rho=-1.0), "rho: must be a finite positive number"),
+                      (dict(n=3, layout="cube"), "layout: must be one of 'sphere', 'circle'"),
+                      (dict(n=400, rho=10.0), "vehicles[")]:
+        with pytest.raises(ScenarioError) as info:
+            fleet.antipodal(**bad)
+        assert str(info.value).startswith(line), str(info.value)
+
+
+def test_crossing_streams_cross_at_the_origin_in_order():
+    f = fleet.crossing(3, 4, rho=40.0, spacing=8.0)
+    assert f.n == 12 and f.name == "crossing-3x4"
+    for s in range(3):
+        stream = f.vehicles[4 * s:4 * s + 4]
+        d = stream[0].goal.position / np.linalg.norm(stream[0].goal.position)
+        for m, v in enumerate(stream):
+            # Start and goal on one line through the origin, on either side of it.
+            np.testing.assert_allclose(v.start.position, -(40.0 + 8.0 * m) * d, atol=1e-12)
+            np.testing.assert_allclose(v.goal.position, (40.0 + 8.0 * (3 - m)) * d, atol=1e-12)
+            np.testing.assert_allclose(v.start.heading, d, atol=1e-15)
+        if s:
+            previous = f.vehicles[4 * (s - 1)].goal.position
+            cos = previous @ d / np.linalg.norm(previous)
+            assert cos == pytest.approx(math.cos(math.pi / 3))
+    with pytest.raises(ScenarioError, match="^spacing: must be a finite positive number"):
+        fleet.crossing(2, 2, spacing=0.0)
+    with pytest.raises(ScenarioError, match=r"^vehicles\[\d+\]\.goal\.position: .* outside"):
+        fleet.crossing(2, 20, rho=60.0, spacing=10.0)
+
+
+@HYPOTHESIS
+@given(st.integers(0, 10_000), st.integers(1, 24))
+def test_random_fleets_are_valid_spaced_and_reproducible(seed, n):
+    f = fleet.random_fleet(seed, n, min_spacing=4.0)
+    assert f.n == n and f == fleet.random_fleet(seed, n, min_spacing=4.0)
+    assert f.world == worlds.random_world(seed)
+    for key in ("start", "goal"):
+        p = np.array([getattr(v, key).position for v in f.vehicles])
+        gaps = np.linalg.norm(p[:, None] - p[None], axis=-1) - 2.0 + np.eye(n) * 1e9
+        assert gaps.min() >= 4.0
+        assert np.all(f.world.distances(p, 1.0).min(axis=1) >= 2.0)
+    for v in f.vehicles:
+        assert np.linalg.norm(v.goal.position - v.start.position) >= 20.0
+
+
+def test_random_fleet_errors_are_one_line():
+    with pytest.raises(ScenarioError, match="^seed: must be a non-negative integer"):
+        fleet.random_fleet(-1, 3)
+    with pytest.raises(ScenarioError, match="^min_spacing: must be a finite non-negative"):
+        fleet.random_fleet(1, 3, min_spacing=-1.0)
+    with pytest.raises(ScenarioError, match="^n: no place for vehicle"):
+        fleet.random_fleet(1, 50, min_spacing=40.0, workspace_radius=60.0, n_obstacles=0)
+    f = fleet.random_fleet(2, 5, world=World(80.0), sensing_radius=15.0)
+    assert f.world == World(80.0) and f.sensing_radius == 15.0
 
 
 def test_the_reference_swap_of_two_reaches_with_the_published_margins():
@@ -435,3 +648,22 @@ def test_the_reference_swap_of_two_reaches_with_the_published_margins():
     assert 20 < run.makespan < 21.5 and 8.5 < run.min_gap < 9.5
     assert run.conflicts == {(0, 1)}
     assert run.sum_of_arrival_times == pytest.approx(run.arrival_time.sum())
+    # The run stops once both have arrived (until_all_arrived).
+    assert run.times[-1] == pytest.approx(run.makespan)
+
+
+def test_two_vehicles_jumping_through_each_other_in_one_step_touch():
+    """Both ends of the step in free space, the straight lines crossing: a contact."""
+    from dipolarnav.fleet._reference import _contacts, _FleetConstants
+
+    f = two_vehicle_fleet((0.0, 0, 0), (10.0, 0, 0))
+    c = _FleetConstants(f)
+    start = np.array([[0.0, 0, 0], [10.0, 0, 0]])
+    end = np.array([[10.0, 0.5, 0], [0.0, 0, 0]])
+    both = np.ones(2, dtype=bool)
+    assert _contacts(c, start, start, both) == [] and _contacts(c, end, end, both) == []
+    hits = _contacts(c, start, end, both)
+    assert [h[:2] for h in hits] == [(0, "vehicle 1"), (1, "vehicle 0")]
+    assert hits[0][2] == pytest.approx(5.0 / math.hypot(20.0, 0.5) - 2.0)  # closest approach
+    # Moving side by side, the same distance apart: no contact.
+    assert _contacts(c, start, start + [0, 30.0, 0], both) == []

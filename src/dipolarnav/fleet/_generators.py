@@ -188,7 +188,7 @@ def crossing(streams: int, per_stream: int, *, rho: float = 60.0, spacing: float
         d = np.array([math.cos(theta), math.sin(theta), 0.0])
         attitude = chord_attitude(d)
         for m in range(per_stream):
-            start = -(rho + m * spacing) * d
+            start = -(rho + m * spacing) * d + 0.0  # + 0.0: no -0.0 in the coordinates
             goal = (rho + (per_stream - 1 - m) * spacing) * d
             vehicles.append(FleetVehicle(Pose(start, attitude), Pose(goal, attitude),
                                          radius=radius))

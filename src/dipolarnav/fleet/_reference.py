@@ -185,7 +185,9 @@ def _evaluate(c: _FleetConstants, positions: np.ndarray,
         log_b = np.where(near, np.where(xs < 0.5, np.log(xs) + np.log(q),
                                         np.log1p(-(1.0 - xs) ** 3)), 0.0)
         ratio = np.where(near, 3.0 * (1.0 - xs) ** 2 / (xs * q) / c.sense_span, 0.0)
-    T = _sequential_sum(ratio[:, :, None] * 2.0 * dp)  # grad C / C, (N, 3)
+    # grad C / C, (N, 3); masked after the product: a neighbour's position may be NaN (a
+    # stage point of a step that left free space), and 0 * NaN is NaN.
+    T = _sequential_sum(np.where(near[:, :, None], ratio[:, :, None] * 2.0 * dp, 0.0))
     log_C = _sequential_sum(log_b)
     C = np.exp(log_C)
     y = np.exp(log_C - math.log(fleet.X))  # C / X
@@ -259,9 +261,13 @@ def fleet_field(fleet: FleetScenario, positions: ArrayLike,
         (with ``coordination = "decentralized"``) another active vehicle. The message names
         both.
     """
-    c = _FleetConstants(fleet)
-    p = _positions(fleet, positions)
-    act = _active(fleet, active)
+    return _checked_field(_FleetConstants(fleet), positions, active)
+
+
+def _checked_field(c: _FleetConstants, positions: ArrayLike,
+                   active: ArrayLike | None) -> FleetFieldValues:
+    p = _positions(c.fleet, positions)
+    act = _active(c.fleet, active)
     values, parts = _evaluate(c, p, act)
     problem = _first_contact(c, parts, act)
     if problem is not None:
@@ -271,15 +277,35 @@ def fleet_field(fleet: FleetScenario, positions: ArrayLike,
     return values
 
 
-def _contacts(c: _FleetConstants, positions: np.ndarray,
+def _closest_on_segments(d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
+    """``min over tau in [0, 1] of |d0 + tau (d1 - d0)|``, elementwise over leading axes."""
+    dd = d1 - d0
+    den = np.einsum("...k,...k->...", dd, dd)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = np.clip(-np.einsum("...k,...k->...", d0, dd) / den, 0.0, 1.0)
+    tau = np.where(den > 0, tau, 0.0)
+    return np.linalg.norm(d0 + tau[..., None] * dd, axis=-1)
+
+
+def _contacts(c: _FleetConstants, start: np.ndarray, end: np.ndarray,
               active: np.ndarray) -> list[tuple[int, str, float]]:
-    """Every active vehicle outside free space: ``(i, what, gap)``, ``what`` being
-    ``"obstacle l"``, ``"boundary"`` or ``"vehicle j"``; the smallest gap for each vehicle."""
+    """Every active vehicle whose sphere touched something while it moved in a straight line
+    from ``start`` to ``end`` (both vehicles of a pair moving together): ``(i, what, gap)``,
+    ``what`` being ``"obstacle l"``, ``"boundary"`` or ``"vehicle j"``, with the smallest gap
+    for each vehicle. The straight lines catch a step that jumps through an obstacle or
+    another vehicle with both ends in free space."""
     world = c.fleet.world
     m = len(world.obstacles)
-    dist_world = world.distances(positions, 0.0) - c.radii[:, None]  # (N, m + 1)
-    dp = positions[:, None, :] - positions[None, :, :]
-    gaps = np.linalg.norm(dp, axis=-1) - c.radii[:, None] - c.radii[None, :]
+    dist_world = np.empty((c.n, m + 1))
+    dist_world[:, :m] = (_closest_on_segments(start[:, None, :] - c.centers[None],
+                                              end[:, None, :] - c.centers[None])
+                         - c.radii[:, None] - world.radii[None, :])
+    # The farthest point of a segment from the centre is an end.
+    dist_world[:, m] = world.radius - c.radii - np.maximum(np.linalg.norm(start, axis=1),
+                                                           np.linalg.norm(end, axis=1))
+    gaps = (_closest_on_segments(start[:, None, :] - start[None, :, :],
+                                 end[:, None, :] - end[None, :, :])
+            - c.radii[:, None] - c.radii[None, :])
     gaps = np.where(c.others & active[None, :], gaps, np.inf)
     j_world = np.argmin(dist_world, axis=1)
     gw = dist_world[np.arange(c.n), j_world]
@@ -378,8 +404,8 @@ def fleet_commands(fleet: FleetScenario, states: ArrayLike,
     s = np.asarray(states, dtype=float)
     if s.shape != (fleet.n, 6):
         raise DipolarNavError(f"states must have shape ({fleet.n}, 6), got {s.shape}")
-    values = fleet_field(fleet, s[:, :3], active)
-    return _commands(_FleetConstants(fleet), s, values.gradient)
+    c = _FleetConstants(fleet)
+    return _commands(c, s, _checked_field(c, s[:, :3], active).gradient)
 
 
 def fleet_derivative(fleet: FleetScenario, states: ArrayLike,
@@ -415,7 +441,8 @@ class FleetReferenceRun:
     times : ndarray, shape (T,)
         ``step * time_step`` for every recorded state.
     states : ndarray, shape (T, N, 6)
-        Every vehicle's state; a vehicle that has left the world keeps its last state.
+        Every vehicle's state; a vehicle that has left the world keeps its last state in
+        free space (the state at the start of the step in which it touched something).
     status : list of Status
         Per vehicle: ``COLLIDED`` (an obstacle or another vehicle: see ``contact``),
         ``LEFT_WORKSPACE`` (the boundary), ``DIVERGED`` (a non-finite state or command
@@ -472,11 +499,15 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
                         until_all_arrived: bool = True) -> FleetReferenceRun:
     r"""Plain RK4 of the whole fleet, the law evaluated at every stage.
 
-    All vehicles in the world step together. After every step: a vehicle whose sphere
-    touches an obstacle or the boundary leaves the world; two vehicles whose spheres touch
-    both leave it (a contact inside a step, where a stage point left free space, counts the
-    same); a vehicle whose state or command became non-finite otherwise has ``DIVERGED``.
-    The vehicles that reached their goals fly on.
+    All vehicles in the world step together. After every step, each vehicle's motion over
+    the step is taken as the straight line between its two states: a vehicle whose sphere
+    touched an obstacle or the boundary on it leaves the world; two vehicles whose spheres
+    touched (moving together along their lines) both leave it. So does a step that came out
+    non-finite because a stage point left free space: it is checked along the velocity at
+    the step's start, then at the stage points, and what was met first is named. A vehicle
+    whose state or command became non-finite otherwise has ``DIVERGED``. The vehicles that
+    reached their goals fly on. The minimum gap is measured at the states, and at a contact
+    found inside a step.
 
     Parameters
     ----------
@@ -551,17 +582,20 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
         step += 1
         t = step * dt
         finite = np.all(np.isfinite(new), axis=1)
-        # A non-finite step: where did it leave free space? The stage points, in order.
-        stage_points = [state + 0.5 * dt * k1, state + 0.5 * dt * k2, state + dt * k3]
+        # A non-finite step: where did it leave free space? First along the straight line of
+        # the velocity at the step's start (where the vehicle was heading), then at the
+        # stage points, in order.
+        stage_points = [state + frac * dt * k1 for frac in np.arange(1, 33) / 32] + [
+            state + 0.5 * dt * k2, state + dt * k3]
         candidate = np.where(finite[:, None], new, state)
-        hits = _contacts(c, candidate[:, :3], active & finite)
+        hits = _contacts(c, state[:, :3], candidate[:, :3], active & finite)
         for stage in stage_points:
             broken = active & ~finite & ~np.isin(np.arange(n), [h[0] for h in hits])
             if not broken.any():
                 break
             pts = np.where(broken[:, None], stage[:, :3], candidate[:, :3])
             pts = np.where(np.isfinite(pts), pts, candidate[:, :3])
-            hits += [h for h in _contacts(c, pts, active) if broken[h[0]]]
+            hits += [h for h in _contacts(c, pts, pts, active) if broken[h[0]]]
         gone = {}
         for i, what, _ in hits:
             if active[i] and i not in gone:
@@ -579,10 +613,15 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
                 end_time[i] = t
                 status[i] = Status.DIVERGED
         # Observe with the vehicles that touched still in (the contact is the minimum gap).
-        state = new
-        observe(step, state)
+        observe(step, new)
+        for i, what, gap in hits:
+            if what.startswith("vehicle ") and gap < run.min_gap:  # met inside the step
+                j = int(what.split()[1])
+                run.min_gap, run.min_gap_pair, run.min_gap_time = gap, (min(i, j), max(i, j)), t
         for i, what in gone.items():
             leave(i, what, t)
+            new[i] = state[i]  # its last state in free space
+        state = new
         states.append(state.copy())
     run.times = np.arange(len(states)) * dt
     run.states = np.array(states)
