@@ -14,7 +14,7 @@ import mpmath as mp
 import numpy as np
 import pytest
 from _worlds import EPS, HYPOTHESIS, free_points, make_world
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from dipolarnav import (
@@ -251,8 +251,7 @@ def test_a_vehicle_beyond_the_sensing_radius_changes_nothing(case, where):
                 np.linalg.norm([v.goal.position for v in f.vehicles] - p, axis=1) > 3):
             far = p
             break
-    if far is None:
-        return  # the cluster fills the world: nothing to place
+    assume(far is not None)  # else the cluster fills the world: nothing to place
     j = min(where, f.n)
     extra = FleetVehicle(Pose(far), Pose(far), radius=1.0)
     bigger = f.replace(vehicles=f.vehicles[:j] + (extra,) + f.vehicles[j:])
@@ -282,8 +281,7 @@ def test_with_no_neighbour_within_the_sensing_radius_the_field_is_the_single_veh
     for g in goals:
         if all(np.linalg.norm(g - q) > 2.0 for q in chosen):
             chosen.append(g)
-    if len(chosen) < n:
-        return
+    assume(len(chosen) >= n)
     vehicles = tuple(FleetVehicle(Pose(pts[i], (0, 0, 0)),
                                   Pose(chosen[i], rng.uniform(-np.pi, np.pi, 3)))
                      for i in range(n))
@@ -640,16 +638,33 @@ def test_random_fleet_errors_are_one_line():
     assert f.world == World(80.0) and f.sensing_radius == 15.0
 
 
-def test_the_reference_swap_of_two_reaches_with_the_published_margins():
-    """SPEC-level reference point, short: the swap of two at the standard settings (21 s)."""
+def test_the_reference_swap_of_two_keeps_the_published_margin():
+    """The swap of two at the reference settings, its first 3 s: the closest approach,
+    8.94 at 1.43 s, the project's reference value (8.9). The whole run (arrival at 20.7 s)
+    is in benchmarks/fleet_reference.py."""
     f = fleet.antipodal(2, 60.0)
+    run = fleet.reference_fleet_run(f, 300)
+    assert not run.collisions and run.conflicts == {(0, 1)}
+    assert run.min_gap == pytest.approx(8.94, abs=0.01) and run.min_gap_pair == (0, 1)
+    assert run.min_gap_time == pytest.approx(1.43)
+    assert run.status == [Status.TIMEOUT, Status.TIMEOUT]  # not yet arrived after 300 steps
+    assert math.isnan(run.makespan)
+
+
+def test_the_run_stops_once_every_vehicle_has_arrived():
+    """Two vehicles starting one step's flight from their goals: both arrive at once; the
+    run stops there unless told to go on, and the arrived vehicles keep flying."""
+    a = fleet.chord_attitude([1.0, 0, 0])
+    vehicles = (FleetVehicle(Pose((-1.5, 0, 0), a), Pose((0.0, 0, 0), a)),
+                FleetVehicle(Pose((-1.5, 50.0, 0), a), Pose((0.0, 50.0, 0), a)))
+    f = FleetScenario(World(150.0), vehicles, duration=1.0)
     run = fleet.reference_fleet_run(f)
-    assert run.all_reached and not run.collisions
-    assert 20 < run.makespan < 21.5 and 8.5 < run.min_gap < 9.5
-    assert run.conflicts == {(0, 1)}
+    assert run.all_reached and run.times[-1] == run.makespan
     assert run.sum_of_arrival_times == pytest.approx(run.arrival_time.sum())
-    # The run stops once both have arrived (until_all_arrived).
-    assert run.times[-1] == pytest.approx(run.makespan)
+    longer = fleet.reference_fleet_run(f, until_all_arrived=False)
+    assert len(longer.times) == f.n_steps + 1 and longer.all_reached
+    np.testing.assert_array_equal(longer.arrival_time, run.arrival_time)
+    assert np.any(longer.states[-1] != longer.states[len(run.times) - 1])
 
 
 def test_two_vehicles_jumping_through_each_other_in_one_step_touch():
