@@ -7,6 +7,13 @@ golden spiral of radius 60, goals at the antipodes, RK4 with dt = 0.01. Prints o
 vehicles' spheres (with the pair and the time), conflicts, wall time.
 
 Usage: python benchmarks/fleet_reference.py [N:d_s[:dt] ...]   (default 2:20 8:20 16:20 32:20)
+
+Read the arrival times with care: with these gains the speed near a goal reaches thousands
+of units per second (``k_z |grad V|^2``), so a plain RK4 step of 0.01 s moves up to ~20
+units there, far more than the arrival tolerance of 1. Whether a pass lands within the
+tolerance is then decided by round-off: the last arrival changes by tens of seconds with dt
+(N = 8: 53.6 s at dt = 0.01, 22.4 s at 0.005, 21.8 s at 0.0025) and even with a last-bit
+change of one term. The closest approaches happen mid-flight and reproduce at equal dt.
 """
 
 from __future__ import annotations

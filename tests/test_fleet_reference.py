@@ -682,3 +682,10 @@ def test_two_vehicles_jumping_through_each_other_in_one_step_touch():
     assert hits[0][2] == pytest.approx(5.0 / math.hypot(20.0, 0.5) - 2.0)  # closest approach
     # Moving side by side, the same distance apart: no contact.
     assert _contacts(c, start, start + [0, 30.0, 0], both) == []
+
+
+def test_docstring_examples_run():
+    import doctest
+
+    result = doctest.testmod(fleet, optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.failed == 0 and result.attempted > 0
