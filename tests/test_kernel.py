@@ -19,11 +19,12 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 import dipolarnav as dn
-from dipolarnav import DipolarController, DipolarField, Pose, Scenario, Sphere, World, _kernel
+from dipolarnav import DipolarController, DipolarField, Pose, Scenario, Sphere, World, _jit, _kernel
 from dipolarnav._controller import atan2, wrap
 from dipolarnav._reference import reference_states
 from dipolarnav._simulate import _pack
 from dipolarnav.kinematics import heading, state_derivative
+from dipolarnav.laws import law_code
 
 # -- worlds, packing ---------------------------------------------------------------------------------------
 
@@ -39,7 +40,9 @@ def pack(ctrl: DipolarController, time_step: float = 0.01) -> tuple[np.ndarray, 
     f = ctrl.field
     return _kernel.pack(f.goal.position, f.normal, f.world.radius - f.vehicle_radius, f.k, f.eps,
                         ctrl.k_u, ctrl.k_z, ctrl.k_phi, f.world.centers, f.world.radii + f.vehicle_radius,
-                        sliding_gain=0.1 / time_step)
+                        sliding_gain=0.1 / time_step, law=law_code(ctrl.law), max_speed=ctrl.max_speed,
+                        max_rates=ctrl.max_rates, goal_bank=f.goal.attitude[0],
+                        level_angle=ctrl.level_angle, k_l=ctrl.k_l)
 
 
 def cancellation(field: DipolarField, p: np.ndarray) -> float:
@@ -241,7 +244,7 @@ def test_wrap_matches_reference():
     edges = [np.pi, -np.pi, 3 * np.pi, 0.0, -3 * np.pi / 2, np.nextafter(np.pi, 4), np.nextafter(-np.pi, -4),
              np.nextafter(np.pi, 0), np.nextafter(-np.pi, 0)]
     for a in np.concatenate([rng.uniform(-20, 20, 200), edges]):
-        w = _kernel.wrap(float(a))
+        w = _jit.wrap(float(a))
         # The kernel returns an angle already in (-pi, pi] unchanged; the reference's modulo
         # may move one just above -pi to +pi (rounding): the same angle.
         assert abs(w - wrap(a)) <= 1e-15 or abs(abs(w - wrap(a)) - 2 * np.pi) <= 1e-15

@@ -279,7 +279,7 @@ def test_bounds_declared_in_format_are_the_ones_enforced():
                     parse_scenario(edit({path: -1.0}), source=SOURCE)
                 assert isinstance(parse_scenario(edit({path: 0.0})), Scenario)
                 checked += 1
-    assert checked == 13  # 10 positive, 3 non-negative
+    assert checked == 17  # 13 positive, 4 non-negative
     assert OBSTACLE_FORMAT["radius"].bound == "positive"
 
 

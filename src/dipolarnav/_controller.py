@@ -1,39 +1,22 @@
-r"""The discontinuous feedback law (SPEC eq. 4), vectorised NumPy."""
+r"""The discontinuous feedback law (the paper's eq. 4 and its variants), vectorised NumPy."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._angles import atan2, sgn, wrap
 from ._errors import DipolarNavError
 from ._field import DipolarField
 from ._world import _positive
 from .kinematics import heading
+from .laws import LAWS, LEVEL_ANGLE, LawGains
+from .laws._speed import speed_bound_reference
 
 __all__ = ["DipolarController", "atan2", "sgn", "wrap"]
-
-
-def sgn(a: ArrayLike) -> np.ndarray:
-    """The paper's sign: ``+1`` for ``a >= 0`` (so ``sgn(0) = +1``), ``-1`` for ``a < 0``."""
-    return np.where(np.asarray(a) >= 0, 1.0, -1.0)
-
-
-def atan2(y: ArrayLike, x: ArrayLike) -> np.ndarray:
-    """``arctan2`` with signed zeros made positive, so that ``atan2(0, 0) = 0`` always.
-
-    IEEE ``atan2(-0.0, -0.0)`` is ``-pi``; the law's ``s * 0`` products produce such zeros.
-    """
-    return np.arctan2(np.asarray(y, dtype=float) + 0.0, np.asarray(x, dtype=float) + 0.0)
-
-
-def wrap(angle: ArrayLike) -> np.ndarray:
-    r"""Wrap angles to :math:`(-\pi, \pi]`."""
-    a = np.asarray(angle, dtype=float)
-    w = np.pi - np.mod(np.pi - a, 2 * np.pi)
-    # np.mod can round up to exactly 2 pi (for a just above pi): that -pi is pi.
-    return np.where(w <= -np.pi, w + 2 * np.pi, w)
 
 
 class DipolarController:
@@ -64,6 +47,18 @@ class DipolarController:
         Positive speed gains.
     k_phi : float or sequence of 3 floats
         Positive attitude gains :math:`(k_{\phi_1}, k_{\phi_2}, k_{\phi_3})`.
+    law : str
+        The attitude law, a name in :data:`dipolarnav.laws.LAWS`: ``"paper"`` (above, the
+        default), ``"settling_bank"`` or ``"body_rate"``.
+    max_speed : float, optional
+        Bound on :math:`|u|`: :math:`F_1` is replaced by :math:`\min(F_1, u_{max})`, so
+        :math:`u` keeps its sign and :math:`\dot V \le 0` still holds.
+    max_rates : float or sequence of 3 floats, optional
+        Bounds on the law's rates: the Euler rates, or :math:`p, q, r` for ``"body_rate"``.
+    level_angle : float
+        Heading error (rad) at which the levelling laws are half-way to the goal's bank.
+    k_l : float
+        Speed gain on :math:`|p - p_d|` (0: the paper's :math:`F_1`).
 
     Examples
     --------
@@ -76,7 +71,10 @@ class DipolarController:
     """
 
     def __init__(self, field: DipolarField, *, k_u: float, k_z: float,
-                 k_phi: float | Sequence[float]):
+                 k_phi: float | Sequence[float], law: str = "paper",
+                 max_speed: float | None = None,
+                 max_rates: float | Sequence[float] | None = None,
+                 level_angle: float = LEVEL_ANGLE, k_l: float = 0.0):
         if not isinstance(field, DipolarField):
             raise TypeError(f"field must be a DipolarField, got {type(field).__name__}")
         self.field = field
@@ -86,10 +84,29 @@ class DipolarController:
         for i, v in enumerate(kp):
             _positive(v, f"k_phi[{i}]")
         self.k_phi = kp
+        if law not in LAWS:
+            raise DipolarNavError(f"law must be one of {', '.join(map(repr, LAWS))}, got {law!r}")
+        self.law = law
+        self.max_speed = math.inf if max_speed is None else _positive(max_speed, "max_speed")
+        bounds = np.broadcast_to(np.asarray(math.inf if max_rates is None else max_rates,
+                                            dtype=float), (3,)).copy()
+        for i, v in enumerate(bounds):
+            if v != math.inf:
+                _positive(v, f"max_rates[{i}]")
+        self.max_rates = bounds
+        self.level_angle = _positive(level_angle, "level_angle")
+        self.k_l = _positive(k_l, "k_l", allow_zero=True)
 
     def __repr__(self) -> str:
+        extra = "" if self.law == "paper" else f", law={self.law!r}"
+        if self.max_speed != math.inf:
+            extra += f", max_speed={self.max_speed:g}"
+        if np.any(self.max_rates != math.inf):
+            extra += f", max_rates={self.max_rates.tolist()}"
+        if self.k_l:
+            extra += f", k_l={self.k_l:g}"
         return (f"DipolarController(field={self.field!r}, k_u={self.k_u:g}, k_z={self.k_z:g}, "
-                f"k_phi={self.k_phi.tolist()})")
+                f"k_phi={self.k_phi.tolist()}{extra})")
 
     def desired_attitude(self, state: ArrayLike) -> np.ndarray:
         """Desired ``(phi1d, phi2d, phi3d)`` for a state ``(6,)`` or ``(N, 6)``."""
@@ -123,16 +140,12 @@ class DipolarController:
         gv = field.gradient(p)
         d = p - field._goal_position
         side = sgn(d @ field._normal)
-        vx, vy, vz = gv[..., 0], gv[..., 1], gv[..., 2]
         h = heading(phi)
-        F1 = self.k_u * np.einsum("...i,...i->...", d, d) + self.k_z * np.einsum(
-            "...i,...i->...", gv, gv)
+        F1 = speed_bound_reference(np.einsum("...i,...i->...", d, d),
+                                   np.einsum("...i,...i->...", gv, gv), k_u=self.k_u,
+                                   k_z=self.k_z, k_l=self.k_l, max_speed=self.max_speed)
         u = -sgn(np.einsum("...i,...i->...", h, gv)) * F1
-        phi3d = atan2(side * vy, side * vx)
-        phi2d = atan2(-side * vz, np.hypot(vx, vy))
-        w2 = self.k_phi[1] * wrap(phi2d - phi[..., 1])
-        w3 = self.k_phi[2] * wrap(phi3d - phi[..., 2])
-        phi1d = atan2(side * np.cos(phi[..., 1]) * w3, side * w2)
-        w1 = self.k_phi[0] * wrap(phi1d - phi[..., 0])
-        return (np.stack(np.broadcast_arrays(u, w1, w2, w3), axis=-1),
-                np.stack(np.broadcast_arrays(phi1d, phi2d, phi3d), axis=-1))
+        gains = LawGains(self.k_phi, self.max_rates, float(field.goal.attitude[0]),
+                         self.level_angle)
+        rates, desired = LAWS[self.law].reference(phi, gv, side, gains)
+        return np.concatenate([u[..., None], rates], axis=-1), desired

@@ -2,7 +2,8 @@
 
 Plain scalar loops over float arrays, compiled to machine code by Numba (``njit``, cached on
 disk after the first use). The vectorised NumPy definitions in :mod:`dipolarnav._field`,
-:mod:`dipolarnav._controller` and :mod:`dipolarnav.kinematics` are the readable reference;
+:mod:`dipolarnav._controller` (with the laws' references in :mod:`dipolarnav.laws`) and
+:mod:`dipolarnav.kinematics` are the readable reference;
 the tests hold this kernel against them. Each function's plain Python source stays
 available as ``function.py_func``.
 
@@ -13,7 +14,9 @@ Layout of the packed inputs (see :func:`pack`):
     ``k_phi`` (3), ``1e300**(1/k)`` (the largest ``gamma`` whose ``gamma**k`` is computed
     directly), the sliding gain (rate [1/s] at which a sliding state is pulled back onto
     ``h . grad V = 0``), ``k`` if it is an integer in ``[1, 32]`` else 0, the weight ``w`` of the
-    dipole in ``H = eps + w (n . (p - p_d))^2`` (1; 0 with ``eps = 1`` for the classic field).
+    dipole in ``H = eps + w (n . (p - p_d))^2`` (1; 0 with ``eps = 1`` for the classic field);
+    then the control law's slots: its code, the speed bound, the three rate bounds, the goal's
+    bank, the levelling angle and the linear speed gain (:mod:`dipolarnav._layout`).
 ``obstacles`` (float64, shape ``(m, 4)``)
     centre (3) and grown radius ``r + r_i``.
 """
@@ -23,7 +26,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from ._jit import allocating as _allocating
+from ._jit import compiled as _compiled
+from ._layout import N_PARAMS
+from .laws._dispatch import attitude_rates
+from .laws._speed import speed_bound
 
 # Status codes shared with dipolarnav._simulate.Status.
 RUNNING = 0
@@ -34,7 +42,6 @@ STALLED = 4
 DIVERGED = 5
 TIMEOUT = 6
 
-N_PARAMS = 18
 # Metric slots written by run().
 M_MIN_CLEARANCE = 0
 M_MIN_CLEARANCE_TO = 1  # obstacle index, or -1 for the boundary
@@ -63,7 +70,10 @@ M_GOAL_RATIO_STEP = 23  # that step's length
 M_GOAL_RATIO_DISTANCE = 24  # and the distance it started from
 M_REFINED_STEPS = 25  # steps retaken as shorter sub-steps (guarded stepping)
 M_MIN_SUBSTEP = 26  # shortest sub-step taken, seconds
-N_METRICS = 27
+M_PEAK_SPEED = 27  # largest |u| at the sampled states
+M_PEAK_W = 28  # 3 slots: largest |w1|, |w2|, |w3|
+M_PEAK_BODY = 31  # 3 slots: largest |p|, |q|, |r|
+N_METRICS = 34
 
 #: Guarded stepping: a step (or sub-step) is retaken as two halves when it would move further
 #: than this fraction of its starting clearance, or of its starting distance to the goal (the
@@ -71,17 +81,6 @@ N_METRICS = 27
 GUARD_CLEARANCE = 0.5
 GUARD_GOAL = 0.25
 
-#: Every kernel function is compiled to machine code on first use and cached on disk.
-#: ``error_model="numpy"``: a division by zero gives inf/NaN (which the loop's checks catch)
-#: instead of raising; ``nogil``: batch runs execute in parallel threads. ``_nrt=False`` for
-#: the functions that allocate nothing: without it every call that passes an array
-#: increments and decrements its reference count atomically, which measured nearly half of
-#: the step's time (1.6 us against 0.65 us per RK4 step on the paper's scenario).
-_compiled = njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
-#: :func:`run` allocates its work buffers, so it keeps Numba's runtime.
-_allocating = njit(cache=True, error_model="numpy", nogil=True)
-
-_TWO_PI = 2.0 * math.pi
 _LN2 = math.log(2.0)
 _RESCALE = 1e100
 _BIG = 1e300
@@ -89,8 +88,10 @@ _TINY = 1e-300
 
 
 def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, grown_radii,
-         sliding_gain=0.0, dipole=1.0):
-    """Pack the closed loop's constants into the kernel's flat arrays."""
+         sliding_gain=0.0, dipole=1.0, *, law=0, max_speed=math.inf, max_rates=math.inf,
+         goal_bank=0.0, level_angle=0.1, k_l=0.0):
+    """Pack the closed loop's constants into the kernel's flat arrays (layout:
+    :mod:`dipolarnav._layout`; ``law`` is a code of :data:`dipolarnav.laws.LAWS`)."""
     params = np.empty(N_PARAMS)
     params[0:3] = goal_position
     params[3:6] = normal
@@ -106,21 +107,17 @@ def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, 
     # k as a small integer (powers by multiplication, roots by square roots), else 0.
     params[16] = float(k) if float(k).is_integer() and 1 <= k <= 32 else 0.0
     params[17] = dipole
+    params[18] = law
+    params[19] = max_speed
+    params[20:23] = max_rates
+    params[23] = goal_bank
+    params[24] = level_angle
+    params[25] = k_l
     obstacles = np.empty((len(grown_radii), 4))
     if len(grown_radii):
         obstacles[:, :3] = centers
         obstacles[:, 3] = grown_radii
     return params, obstacles
-
-
-@_compiled
-def wrap(a):
-    """Wrap an angle to (-pi, pi]."""
-    if -math.pi < a <= math.pi:
-        return a  # the common case, exact and without a division
-    w = math.pi - (math.pi - a) % _TWO_PI
-    # The modulo can round up to exactly 2 pi (for a just above pi): that -pi is pi.
-    return w + _TWO_PI if w <= -math.pi else w
 
 
 @_compiled
@@ -354,15 +351,6 @@ SLIDE = 2.0  # hold_u value: Filippov's equivalent control on h . grad V = 0
 
 
 @_compiled
-def _heading_rates(gx, gy, gz, a2, a3, side, params):
-    """``(w2, w3)``: the law's elevation and azimuth rates, steering ``h`` to ``side * grad V``."""
-    # "+ 0.0" turns -0.0 into +0.0 so that atan2(0, 0) = 0 whatever the signs.
-    phi3d = math.atan2(side * gy + 0.0, side * gx + 0.0)
-    phi2d = math.atan2(-side * gz + 0.0, math.hypot(gx, gy))
-    return params[12] * wrap(phi2d - a2), params[13] * wrap(phi3d - a3)
-
-
-@_compiled
 def _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3):
     """``rot = (dh/dt) . grad V``: the part of ``d(h . grad V)/dt`` from turning the heading."""
     return (-c3 * s2 * gx - s3 * s2 * gy - c2 * gz) * w2 + (-s3 * c2 * gx + c3 * c2 * gy) * w3
@@ -395,11 +383,9 @@ def _law(x, y, z, a1, a2, a3, c2, s2, c3, s3, params, obstacles, hold_u, hold_si
         side = hold_side
     else:
         side = 1.0 if xn >= 0.0 else -1.0
-    F1 = params[9] * (dx * dx + dy * dy + dz * dz) + params[10] * (gx * gx + gy * gy + gz * gz)
+    F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params)
     hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
-    w2, w3 = _heading_rates(gx, gy, gz, a2, a3, side, params)
-    phi1d = math.atan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
-    w1 = params[11] * wrap(phi1d - a1)
+    w1, w2, w3 = attitude_rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params)
     if hold_u == SLIDE:
         # d(hg)/dt = rot + curv * u; choose u so that d(hg)/dt = -params[15] * hg.
         rot = _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3)
@@ -428,17 +414,17 @@ def sliding_terms(s, params, obstacles, side):
     """
     x, y, z = s[0], s[1], s[2]
     V, gx, gy, gz = potential_gradient(x, y, z, params, obstacles)
-    w2, w3 = _heading_rates(gx, gy, gz, s[4], s[5], side, params)
     c2 = math.cos(s[4])
     s2 = math.sin(s[4])
     c3 = math.cos(s[5])
     s3 = math.sin(s[5])
+    w1, w2, w3 = attitude_rates(s[3], s[4], s[5], c2, s2, c3, s3, gx, gy, gz, side, params)
     rot = _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3)
     curv = curvature_along(x, y, z, c3 * c2, s3 * c2, -s2, params, obstacles)
     dx = x - params[0]
     dy = y - params[1]
     dz = z - params[2]
-    F1 = params[9] * (dx * dx + dy * dy + dz * dz) + params[10] * (gx * gx + gy * gy + gz * gz)
+    F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params)
     return rot, curv, F1
 
 
@@ -878,6 +864,18 @@ def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, lo
     return events, u, w1, w2, w3, V, hg, xn
 
 
+@_compiled
+def _peaks(u, w1, w2, w3, p, q, r, metrics):
+    """Keep the largest magnitudes of the inputs and body rates in ``metrics``."""
+    metrics[M_PEAK_SPEED] = max(metrics[M_PEAK_SPEED], abs(u))
+    metrics[M_PEAK_W] = max(metrics[M_PEAK_W], abs(w1))
+    metrics[M_PEAK_W + 1] = max(metrics[M_PEAK_W + 1], abs(w2))
+    metrics[M_PEAK_W + 2] = max(metrics[M_PEAK_W + 2], abs(w3))
+    metrics[M_PEAK_BODY] = max(metrics[M_PEAK_BODY], abs(p))
+    metrics[M_PEAK_BODY + 1] = max(metrics[M_PEAK_BODY + 1], abs(q))
+    metrics[M_PEAK_BODY + 2] = max(metrics[M_PEAK_BODY + 2], abs(r))
+
+
 STALL_CHECKS = 100
 
 
@@ -978,8 +976,12 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
         if not (math.isfinite(V) and math.isfinite(u) and math.isfinite(w1)
                 and math.isfinite(w2) and math.isfinite(w3)):
             status = DIVERGED
-        r = -math.sin(s[3]) * w2 + math.cos(s[4]) * math.cos(s[3]) * w3
+        s1 = math.sin(s[3])
+        c1 = math.cos(s[3])
+        c2 = math.cos(s[4])
+        r = -s1 * w2 + c2 * c1 * w3
         if status == RUNNING:
+            _peaks(u, w1, w2, w3, w1 - math.sin(s[4]) * w3, c1 * w2 + c2 * s1 * w3, r, metrics)
             n_samples += 1
             sum_r2 += r * r
             sum_w1 += w1 * w1

@@ -12,6 +12,7 @@ from ._controller import DipolarController
 from ._errors import ScenarioError
 from ._field import ClassicField, DipolarField
 from ._world import Pose, World
+from .laws import LAWS, LEVEL_ANGLE
 
 #: The fields a scenario can use.
 FIELD_KINDS = ("dipolar", "classic")
@@ -45,7 +46,23 @@ class Scenario:
     k_u, k_z : float
         Speed gains of the law (defaults 5e-3 and 2e4).
     k_phi : float or 3 floats
-        Attitude gains (default 8 each).
+        Attitude gains (default 8 each). The body-rate law uses the first two, as its roll
+        and pitch gains.
+    law : str
+        The control law (:data:`dipolarnav.laws.LAWS`): ``"paper"`` (eq. 4, default),
+        ``"settling_bank"`` (the paper's with a bank command that converges to the goal's
+        bank) or ``"body_rate"`` (roll and pitch rates, body yaw rate zero by construction).
+    max_speed : float, optional
+        Bound on the speed :math:`|u|` (default: none).
+    max_rates : float or 3 floats, optional
+        Bounds on the law's rates (rad/s): the Euler rates :math:`w_1, w_2, w_3`, or the body
+        rates :math:`p, q, r` for the body-rate law (default: none). One number bounds all three.
+    level_angle : float
+        Heading error (rad) below which the settling-bank and body-rate laws level the bank
+        to the goal's (half-way at this error; default 0.1).
+    k_l : float
+        Speed gain on :math:`|p - p_d|` (default 0, the paper's speed law): a positive value
+        makes the final approach exponential instead of like :math:`1/t`.
     duration : float
         Simulated time limit in seconds (default 250), rounded up to a whole number of steps.
     time_step : float
@@ -86,6 +103,11 @@ class Scenario:
     k_u: float = 5e-3
     k_z: float = 2e4
     k_phi: tuple[float, float, float] = (8.0, 8.0, 8.0)
+    law: str = "paper"
+    max_speed: float | None = None
+    max_rates: tuple[float, float, float] | None = None
+    level_angle: float = LEVEL_ANGLE
+    k_l: float = 0.0
     duration: float = 250.0
     time_step: float = 0.01
     position_tolerance: float = 1.0
@@ -119,10 +141,18 @@ class Scenario:
         for i, v in enumerate(kp if not one_gain else ()):
             _check_number(problems, f"k_phi[{i}]", v, positive=True)
 
-        positive = ["k", "eps", "k_u", "k_z", "duration", "time_step", "position_tolerance"]
+        if self.max_rates is not None:
+            object.__setattr__(self, "max_rates", _three_positive(problems, "max_rates",
+                                                                  self.max_rates))
+        if self.law not in LAWS:
+            problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {self.law!r}")
+        if self.max_speed is not None:
+            _check_number(problems, "max_speed", self.max_speed, positive=True)
+        positive = ["k", "eps", "k_u", "k_z", "duration", "time_step", "position_tolerance",
+                    "level_angle"]
         for key in positive:
             _check_number(problems, key, getattr(self, key), positive=True)
-        for key in ("vehicle_radius", "stall_window", "stall_tolerance"):
+        for key in ("vehicle_radius", "stall_window", "stall_tolerance", "k_l"):
             _check_number(problems, key, getattr(self, key), positive=False)
         if self.heading_tolerance is not None:
             _check_number(problems, "heading_tolerance", self.heading_tolerance, positive=True)
@@ -135,8 +165,10 @@ class Scenario:
             problems.append(f"description: must be a string, got {self.description!r}")
         if problems:
             raise ScenarioError(problems)
-        for key in positive + ["vehicle_radius", "stall_window", "stall_tolerance"]:
+        for key in positive + ["vehicle_radius", "stall_window", "stall_tolerance", "k_l"]:
             object.__setattr__(self, key, float(getattr(self, key)))
+        if self.max_speed is not None:
+            object.__setattr__(self, "max_speed", float(self.max_speed))
         if self.time_step > self.duration:
             problems.append(
                 f"time_step: {self.time_step:g} s is longer than the duration {self.duration:g} s"
@@ -172,8 +204,11 @@ class Scenario:
                             eps=self.eps)
 
     def controller(self) -> DipolarController:
-        """The scenario's :class:`DipolarController`."""
-        return DipolarController(self.field(), k_u=self.k_u, k_z=self.k_z, k_phi=self.k_phi)
+        """The scenario's :class:`DipolarController` (its law, gains and bounds)."""
+        return DipolarController(self.field(), k_u=self.k_u, k_z=self.k_z, k_phi=self.k_phi,
+                                 law=self.law, max_speed=self.max_speed,
+                                 max_rates=self.max_rates, level_angle=self.level_angle,
+                                 k_l=self.k_l)
 
     def replace(self, **changes) -> Scenario:
         """A copy with some fields changed (validated again)."""
@@ -200,6 +235,26 @@ class Scenario:
     def n_steps(self) -> int:
         """Number of RK4 steps in ``duration``."""
         return int(math.ceil(self.duration / self.time_step - 1e-9))
+
+
+def _three_positive(problems: list[str], key: str, value: object) -> tuple[float, float, float]:
+    """One positive number or three, as a 3-tuple of floats (a placeholder if invalid)."""
+    one = isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool)
+    if one:
+        n = len(problems)
+        _check_number(problems, key, value, positive=True)
+        return (float(value),) * 3 if len(problems) == n else (1.0, 1.0, 1.0)
+    try:
+        values = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        problems.append(f"{key}: must be a number or 3 numbers, got {value!r}")
+        return (1.0, 1.0, 1.0)
+    if len(values) != 3:
+        problems.append(f"{key}: must be a number or 3 numbers, got {len(values)} numbers")
+        return (1.0, 1.0, 1.0)
+    for i, v in enumerate(value):
+        _check_number(problems, f"{key}[{i}]", v, positive=True)
+    return values
 
 
 def _check_number(problems: list[str], key: str, value: object, *, positive: bool) -> None:

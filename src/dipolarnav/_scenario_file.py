@@ -21,6 +21,7 @@ from typing import Any
 from ._errors import ScenarioError
 from ._scenario import FIELD_KINDS, Scenario
 from ._world import Pose, Sphere, World
+from .laws import LAWS, LEVEL_ANGLE
 
 __all__ = [
     "FORMAT", "OBSTACLE_FORMAT", "apply_overrides", "data_to_toml", "json_schema", "key_paths",
@@ -66,6 +67,12 @@ FORMAT: dict[str, dict[str, Key]] = {
     "vehicle": {
         "radius": Key("number", 1.0, "length", "radius r of the vehicle's bounding sphere",
                       bound="non-negative"),
+        "max_speed": Key("number", None, "length/s", "bound on the speed |u| (default: none)",
+                         bound="positive"),
+        "max_rates": Key("number_or_vector3", None, "rad/s",
+                         "bounds on the law's rates: Euler rates w1, w2, w3, or body rates p, q, "
+                         "r for the body_rate law (one number or three; default: none)",
+                         bound="positive"),
     },
     "start": {
         "position": Key("vector3", _REQUIRED, "length", "initial position [x, y, z] (NED)"),
@@ -89,7 +96,18 @@ FORMAT: dict[str, dict[str, Key]] = {
         "k_u": Key("number", 5e-3, "1/(length s)", "speed gain on |p - p_d|^2", bound="positive"),
         "k_z": Key("number", 2e4, "length^3/s", "speed gain on |grad V|^2", bound="positive"),
         "k_phi": Key("number_or_vector3", [8.0, 8.0, 8.0], "1/s",
-                     "attitude gains (one number or three)", bound="positive"),
+                     "attitude gains (one number or three; body_rate: roll, pitch, unused)",
+                     bound="positive"),
+        "law": Key("string", "paper", "",
+                   '"paper" (eq. 4), "settling_bank" (bank settles to the goal\'s) or '
+                   '"body_rate" (roll and pitch rates, body yaw rate r = 0)',
+                   choices=tuple(LAWS)),
+        "level_angle": Key("number", LEVEL_ANGLE, "rad",
+                           "heading error at which settling_bank and body_rate are half-way "
+                           "to the goal's bank", bound="positive"),
+        "k_l": Key("number", 0.0, "1/s",
+                   "speed gain on |p - p_d| (0: the paper's speed; > 0: exponential approach)",
+                   bound="non-negative"),
     },
     "simulation": {
         "duration": Key("number", 250.0, "s", "simulated time limit", bound="positive"),
@@ -264,7 +282,9 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
             field_kind=values["field"]["kind"], k=values["field"]["k"],
             eps=values["field"]["eps"],
             k_u=values["controller"]["k_u"], k_z=values["controller"]["k_z"],
-            k_phi=values["controller"]["k_phi"],
+            k_phi=values["controller"]["k_phi"], law=values["controller"]["law"],
+            level_angle=values["controller"]["level_angle"], k_l=values["controller"]["k_l"],
+            max_speed=values["vehicle"]["max_speed"], max_rates=values["vehicle"]["max_rates"],
             duration=sim["duration"], time_step=sim["time_step"],
             position_tolerance=sim["position_tolerance"],
             heading_tolerance=None if heading_deg is None else math.radians(heading_deg),
@@ -283,6 +303,8 @@ _FILE_KEYS = {
     "vehicle_radius": "vehicle.radius", "k": "field.k", "eps": "field.eps",
     "field_kind": "field.kind",
     "k_u": "controller.k_u", "k_z": "controller.k_z", "k_phi": "controller.k_phi",
+    "law": "controller.law", "level_angle": "controller.level_angle", "k_l": "controller.k_l",
+    "max_speed": "vehicle.max_speed", "max_rates": "vehicle.max_rates",
     "duration": "simulation.duration", "time_step": "simulation.time_step",
     "position_tolerance": "simulation.position_tolerance",
     "heading_tolerance": "simulation.heading_tolerance_deg",
@@ -394,12 +416,24 @@ def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
         {"center": [float(x) for x in o.center], "radius": float(o.radius)}
         for o in s.world.obstacles]}
     data["vehicle"] = {"radius": float(s.vehicle_radius)}
+    # The law's keys only where they differ from the paper's law, so that the files of
+    # scenarios that do not use them stay as they were.
+    if s.max_speed is not None:
+        data["vehicle"]["max_speed"] = float(s.max_speed)
+    if s.max_rates is not None:
+        data["vehicle"]["max_rates"] = [float(x) for x in s.max_rates]
     for name, pose in (("start", s.start), ("goal", s.goal)):
         data[name] = {"position": [float(x) for x in pose.position],
                       "attitude": [float(x) for x in pose.attitude]}
     data["field"] = {"kind": s.field_kind, "k": float(s.k), "eps": float(s.eps)}
     data["controller"] = {"k_u": float(s.k_u), "k_z": float(s.k_z),
                           "k_phi": [float(x) for x in s.k_phi]}
+    if s.law != "paper":
+        data["controller"]["law"] = s.law
+    if s.level_angle != LEVEL_ANGLE:
+        data["controller"]["level_angle"] = float(s.level_angle)
+    if s.k_l != 0.0:
+        data["controller"]["k_l"] = float(s.k_l)
     sim = {"duration": float(s.duration), "time_step": float(s.time_step),
            "position_tolerance": float(s.position_tolerance)}
     if s.heading_tolerance is not None:

@@ -15,6 +15,7 @@ from ._progress import ProgressBar
 from ._scenario import Scenario
 from ._trajectory import Status, Trajectory
 from .kinematics import heading
+from .laws import law_code
 
 __all__ = ["simulate"]
 
@@ -59,6 +60,11 @@ def _pack(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
         scenario.k_phi, world.centers, world.radii + scenario.vehicle_radius,
         # A sliding state drifts off h . grad V = 0 by truncation; pull it back in ~10 steps.
         sliding_gain=0.1 / scenario.time_step, dipole=0.0 if classic else 1.0,
+        law=law_code(scenario.law),
+        max_speed=math.inf if scenario.max_speed is None else scenario.max_speed,
+        max_rates=math.inf if scenario.max_rates is None else scenario.max_rates,
+        goal_bank=float(scenario.goal.attitude[0]), level_angle=scenario.level_angle,
+        k_l=scenario.k_l,
     )
 
 
@@ -303,6 +309,7 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         "status": status.value,
         "message": message,
         "field": scenario.field_kind,
+        "law": scenario.law,
         "time_to_goal": float(reached_time) if reached_time >= 0 else None,
         "final_time": end,
         "final_position_error": pos_err,
@@ -327,6 +334,13 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         "rms_w1": math.sqrt(m[_kernel.M_SUM_W1_2] / n),
         "rms_w2": math.sqrt(m[_kernel.M_SUM_W2_2] / n),
         "rms_w3": math.sqrt(m[_kernel.M_SUM_W3_2] / n),
+        "peak_speed": float(m[_kernel.M_PEAK_SPEED]),
+        "peak_w1": float(m[_kernel.M_PEAK_W]),
+        "peak_w2": float(m[_kernel.M_PEAK_W + 1]),
+        "peak_w3": float(m[_kernel.M_PEAK_W + 2]),
+        "peak_p": float(m[_kernel.M_PEAK_BODY]),
+        "peak_q": float(m[_kernel.M_PEAK_BODY + 1]),
+        "peak_yaw_rate": float(m[_kernel.M_PEAK_BODY + 2]),
         "steps": int(steps),
         "time_step": dt,
         "wall_time": wall,

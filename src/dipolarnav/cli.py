@@ -411,8 +411,9 @@ def _summary(traj: Trajectory, out: Path, wrote: list[str]) -> str:
     else:
         lyap = f"passed, largest step-to-step increase of V {inc:.3g}"
     lines = [
-        f"{traj.scenario.name} ({traj.scenario.field_kind} field): {m['status']} - "
-        f"{m['message']}",
+        f"{traj.scenario.name} ({traj.scenario.field_kind} field"
+        f"{'' if traj.scenario.law == 'paper' else ', ' + traj.scenario.law + ' law'}): "
+        f"{m['status']} - {m['message']}",
         f"  min clearance {m['min_clearance']:.4g} (to {m['min_clearance_to']}), "
         f"path length {m['path_length']:.4g}, u sign changes {m['u_sign_changes']}",
         f"  Lyapunov check: {lyap}",
@@ -420,7 +421,8 @@ def _summary(traj: Trajectory, out: Path, wrote: list[str]) -> str:
         f"{m['final_bank_error']:+.3f}, elevation {m['final_elevation_error']:+.3f}, azimuth "
         f"{m['final_azimuth_error']:+.3f}, heading {m['final_heading_error']:.3f} rad",
         f"  RMS rates [rad/s]: body yaw r {m['rms_yaw_rate']:.3g}; w1 {m['rms_w1']:.3g}, "
-        f"w2 {m['rms_w2']:.3g}, w3 {m['rms_w3']:.3g}",
+        f"w2 {m['rms_w2']:.3g}, w3 {m['rms_w3']:.3g}; peak |r| {m['peak_yaw_rate']:.3g}, "
+        f"peak speed {m['peak_speed']:.4g}",
         f"  {m['steps']} RK4 steps of {m['time_step']:g} s in {m['wall_time']:.2f} s",
         f"  wrote {', '.join(wrote)} to {out}",
     ]

@@ -1,0 +1,77 @@
+"""How the compiled hot path is compiled, and the one angle helper every compiled part shares.
+
+Shared by :mod:`dipolarnav._kernel` and the control laws in :mod:`dipolarnav.laws`, so that
+a law module can be compiled without importing the kernel (no import circle).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+from pathlib import Path
+
+from numba import njit
+
+
+def _drop_stale_cache() -> None:
+    """Drop Numba's cached machine code of the compiled modules when any of their sources changed.
+
+    Numba keys a cached function by its own file's timestamp alone, so a kernel function
+    compiled with a law from another file would keep running the old law after that file
+    was edited. A hash of every compiled module's source is kept beside the cache; when it
+    differs, the cache is cleared (and refilled on first use). An installed package never
+    changes in place, and a cache that cannot be written is left to Numba.
+    """
+    package = Path(__file__).parent
+    sources = [package / "_jit.py", package / "_layout.py", package / "_kernel.py",
+               *sorted((package / "laws").glob("*.py"))]
+    try:
+        digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()
+        stamp = package / "__pycache__" / "compiled-sources.sha256"
+        if stamp.is_file() and stamp.read_text() == digest:
+            return
+        for folder in (package / "__pycache__", package / "laws" / "__pycache__"):
+            for cached in folder.glob("*.nb[ci]"):
+                cached.unlink(missing_ok=True)
+        stamp.parent.mkdir(exist_ok=True)
+        tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}")
+        tmp.write_text(digest)
+        os.replace(tmp, stamp)
+    except OSError:
+        pass
+
+
+_drop_stale_cache()
+
+#: Every kernel function is compiled to machine code on first use and cached on disk.
+#: ``error_model="numpy"``: a division by zero gives inf/NaN (which the loop's checks catch)
+#: instead of raising; ``nogil``: batch runs execute in parallel threads. ``_nrt=False`` for
+#: the functions that allocate nothing: without it every call that passes an array
+#: increments and decrements its reference count atomically, which measured nearly half of
+#: the step's time (1.6 us against 0.65 us per RK4 step on the paper's scenario).
+compiled = njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
+#: For functions that allocate their work buffers: they keep Numba's runtime.
+allocating = njit(cache=True, error_model="numpy", nogil=True)
+
+TWO_PI = 2.0 * math.pi
+
+
+@compiled
+def wrap(a):
+    """Wrap an angle to (-pi, pi]."""
+    if -math.pi < a <= math.pi:
+        return a  # the common case, exact and without a division
+    w = math.pi - (math.pi - a) % TWO_PI
+    # The modulo can round up to exactly 2 pi (for a just above pi): that -pi is pi.
+    return w + TWO_PI if w <= -math.pi else w
+
+
+@compiled
+def clip(x, bound):
+    """``x`` limited to ``[-bound, bound]`` (``bound = inf``: unchanged, bit for bit; NaN stays)."""
+    if x > bound:
+        return bound
+    if x < -bound:
+        return -bound
+    return x

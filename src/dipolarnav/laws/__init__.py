@@ -1,0 +1,82 @@
+r"""Control laws: how the vehicle's inputs follow the field.
+
+Every law shares the paper's speed law (:mod:`~dipolarnav.laws._speed`: :math:`u =
+-\operatorname{sgn}(h \cdot \nabla V) F_1`, optionally with a linear term and a bound) and
+differs in how it turns the heading toward :math:`s \nabla V / |\nabla V|`:
+
+``"paper"`` (default)
+    The paper's Euler-rate law, eq. 4 (:mod:`~dipolarnav.laws._paper`).
+``"settling_bank"``
+    The paper's law with a bank command that converges to the goal's bank as the heading
+    aligns (:mod:`~dipolarnav.laws._settling_bank`).
+``"body_rate"``
+    Bank-to-turn with body rates :math:`p, q` and :math:`r = 0` by construction
+    (:mod:`~dipolarnav.laws._body_rate`).
+
+Since :math:`V` depends on the position only and every law keeps :math:`u`'s sign,
+:math:`\dot V = -|h \cdot \nabla V| F_1 \le 0` holds for every law, with or without bounds
+on the speed and rates.
+
+Adding a law
+------------
+1. Write ``laws/_<name>.py`` with ``NAME``, a new integer ``CODE``, a compiled
+   ``rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params) -> (w1, w2, w3)`` (Euler
+   rates; read gains and bounds from ``params`` through :mod:`dipolarnav._layout`; clip to
+   ``params[P_MAX_RATES:]``) and a NumPy ``reference(phi, grad, side, gains) -> (rates,
+   desired attitude)`` written independently of ``rates`` (it is the tests' oracle).
+2. Add one branch to :func:`dipolarnav.laws._dispatch.attitude_rates` and the module to
+   :data:`LAWS` below.
+3. Add its tests (``tests/test_laws.py`` runs every law in :data:`LAWS` against its
+   reference, the bounds and :math:`\dot V \le 0` on random worlds; add what is particular
+   to the law).
+
+The kernel, the simulator, the scenario files (``controller.law``) and the CLI pick it up
+from :data:`LAWS`; nothing else changes.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from . import _body_rate, _paper, _settling_bank
+
+__all__ = ["LAWS", "LawGains", "law_code"]
+
+#: The laws, by the name that ``controller.law`` and ``Scenario(law=...)`` take.
+LAWS = {module.NAME: module for module in (_paper, _settling_bank, _body_rate)}
+
+#: Default of ``controller.level_angle`` (rad): the heading error below which the laws that
+#: level the bank bring it to the goal's bank (half-way at this error).
+LEVEL_ANGLE = 0.1
+
+
+class LawGains(NamedTuple):
+    """The attitude law's constants, as the NumPy references take them."""
+
+    k_phi: np.ndarray
+    max_rates: np.ndarray
+    goal_bank: float
+    level_angle: float = LEVEL_ANGLE
+
+
+def law_code(name: str) -> int:
+    """The kernel's code of the law ``name``.
+
+    Raises
+    ------
+    ValueError
+        If there is no such law.
+    """
+    try:
+        return LAWS[name].CODE
+    except (KeyError, TypeError):
+        raise ValueError(f"no control law {name!r} (known: {', '.join(map(repr, LAWS))})") \
+            from None
+
+
+def no_bounds() -> np.ndarray:
+    """Rate bounds that bound nothing."""
+    return np.full(3, math.inf)
