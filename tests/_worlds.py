@@ -8,7 +8,8 @@ import numpy as np
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 
-from dipolarnav import DipolarController, DipolarField, Pose, Sphere, World
+from dipolarnav import DipolarController, DipolarField, Pose, Sphere, World, _kernel
+from dipolarnav.laws import law_code
 
 EPS = np.finfo(float).eps
 #: Hypothesis settings of the property tests; DIPOLARNAV_HYPOTHESIS_EXAMPLES raises the count.
@@ -90,3 +91,13 @@ def controllers(draw, general_goal: bool | None = None):
         goal = Pose() if free else Pose(free_points(rng, world, r, 1, 0.05 * R)[0])
     field = DipolarField(world, goal, vehicle_radius=r, k=k, eps=eps)
     return DipolarController(field, k_u=k_u, k_z=k_z, k_phi=k_phi), rng
+
+
+def pack(ctrl: DipolarController, time_step: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's arrays for a controller, laid out as ``_simulate._pack`` does for a Scenario."""
+    f = ctrl.field
+    return _kernel.pack(f.goal.position, f.normal, f.world.radius - f.vehicle_radius, f.k, f.eps,
+                        ctrl.k_u, ctrl.k_z, ctrl.k_phi, f.world.centers, f.world.radii + f.vehicle_radius,
+                        sliding_gain=0.1 / time_step, law=law_code(ctrl.law), max_speed=ctrl.max_speed,
+                        max_rates=ctrl.max_rates, goal_bank=f.goal.attitude[0],
+                        level_angle=ctrl.level_angle, k_l=ctrl.k_l)

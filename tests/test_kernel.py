@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from _worlds import HYPOTHESIS, controllers, free_points, make_world, random_states
+from _worlds import HYPOTHESIS, controllers, free_points, make_world, pack, random_states
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
@@ -24,7 +24,6 @@ from dipolarnav._controller import atan2, wrap
 from dipolarnav._reference import reference_states
 from dipolarnav._simulate import _pack
 from dipolarnav.kinematics import heading, state_derivative
-from dipolarnav.laws import law_code
 
 # -- worlds, packing ---------------------------------------------------------------------------------------
 
@@ -33,16 +32,6 @@ from dipolarnav.laws import law_code
 
 
 
-
-
-def pack(ctrl: DipolarController, time_step: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
-    """The kernel's arrays for a controller, laid out as ``_simulate._pack`` does for a Scenario."""
-    f = ctrl.field
-    return _kernel.pack(f.goal.position, f.normal, f.world.radius - f.vehicle_radius, f.k, f.eps,
-                        ctrl.k_u, ctrl.k_z, ctrl.k_phi, f.world.centers, f.world.radii + f.vehicle_radius,
-                        sliding_gain=0.1 / time_step, law=law_code(ctrl.law), max_speed=ctrl.max_speed,
-                        max_rates=ctrl.max_rates, goal_bank=f.goal.attitude[0],
-                        level_angle=ctrl.level_angle, k_l=ctrl.k_l)
 
 
 def cancellation(field: DipolarField, p: np.ndarray) -> float:
