@@ -101,13 +101,20 @@ def test_body_rate_reference_against_scipy_rotation():
         bx, by, bz = rot.inv().apply(side * grad / np.linalg.norm(grad))
         delta = math.atan2(math.hypot(by, bz), bx)
         lam = delta**2 / (delta**2 + gains.level_angle**2)
-        off = (phi[0] + math.atan2(by, -bz) - gains.goal_bank + np.pi) % (2 * np.pi) - np.pi
-        off = off - np.pi if off > np.pi / 2 else off + np.pi if off <= -np.pi / 2 else off
-        roll = (gains.goal_bank + lam * off - phi[0] + np.pi) % (2 * np.pi) - np.pi
+        # Of the banks that put d overhead or underfoot, the one nearer goal and current bank.
+        up = phi[0] + math.atan2(by, -bz)
+        off = min((up, up - np.pi),
+                  key=lambda b: abs(wrapped(b - gains.goal_bank)) + abs(wrapped(b - phi[0])))
+        off = wrapped(off - gains.goal_bank)
+        roll = wrapped(gains.goal_bank + lam * off - phi[0])
         p, q = 2.0 * roll, 3.0 * math.atan2(-bz, bx)
         # Euler rates of the body rates (p, q, 0): the rotation's own angular velocity.
         expected = np.linalg.solve(_euler_to_body(phi), [p, q, 0.0])
         np.testing.assert_allclose(w, expected, rtol=1e-7, atol=1e-7)  # finite differences
+
+
+def wrapped(a: float) -> float:
+    return (a + np.pi) % (2 * np.pi) - np.pi
 
 
 def _euler_to_body(phi: np.ndarray) -> np.ndarray:

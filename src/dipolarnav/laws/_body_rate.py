@@ -16,23 +16,25 @@ so :math:`r = -\sin\phi_1 w_2 + \cos\phi_2\cos\phi_1 w_3 = 0` identically. With
 
 .. math::
 
-    \delta = \operatorname{atan2}\big(\sqrt{d_y^2 + d_z^2},\, d_x\big), \quad
-    o = \operatorname{wrap}\big(\phi_1 + \operatorname{atan2}(d_y, -d_z) - \phi_{1g}\big)
-    \text{ folded into } (-\tfrac{\pi}{2}, \tfrac{\pi}{2}], \quad
-    \lambda = \frac{\delta^2}{\delta^2 + \delta_0^2},
+    \delta = \operatorname{atan2}\big(\sqrt{d_y^2 + d_z^2},\, d_x\big), \qquad
+    \lambda = \frac{\delta^2}{\delta^2 + \delta_0^2}, \qquad
+    \phi_{1d} = \phi_{1g} + \lambda\, \operatorname{wrap}(b - \phi_{1g}),
 
-    p = k_{\phi_1} \operatorname{wrap}(\phi_{1g} + \lambda o - \phi_1),
-    \qquad q = k_{\phi_2} \operatorname{atan2}(-d_z, d_x).
+    p = k_{\phi_1} \operatorname{wrap}(\phi_{1d} - \phi_1),
+    \qquad q = k_{\phi_2} \operatorname{atan2}(-d_z, d_x),
 
-:math:`\phi_1 + \operatorname{atan2}(d_y, -d_z)` is the bank that brings :math:`d` into the
-body x-z plane above the nose; folding :math:`o` takes, of that bank and the one that puts
-:math:`d` below the nose, the one nearer the goal's bank :math:`\phi_{1g}`. :math:`q` pitches
-toward :math:`d`'s component in the x-z plane. As the heading aligns (:math:`\delta \ll
-\delta_0` = ``controller.level_angle``) the bank command goes to the goal's bank instead of
-chasing the ill-conditioned turn direction. With :math:`r = 0` a lateral heading error can
-only be removed by rolling, so bank and heading compete near alignment (measured for
-several :math:`\delta_0`: README, law comparison). ``k_phi[2]`` is not used. Rate bounds
-(``vehicle.max_rates``) clip :math:`p` and :math:`q` (the bound on :math:`r` holds trivially).
+where :math:`b` is the bank that brings :math:`d` into the body x-z plane: above the nose,
+:math:`b_+ = \phi_1 + \operatorname{atan2}(d_y, -d_z)`, or below it, :math:`b_+ - \pi`; of
+the two, the one with the smaller :math:`|\operatorname{wrap}(b - \phi_{1g})| +
+|\operatorname{wrap}(b - \phi_1)|`. Near the goal's bank :math:`\phi_{1g}` that is the one
+nearer it; while rolling, the roll itself favours its target, so that bounded roll rates do not
+make the choice chatter (choosing by the goal's bank alone did: 31% of bounded runs reached
+the goal in the benchmark worlds). :math:`q` pitches toward :math:`d`'s component in the x-z
+plane. As the heading aligns (:math:`\delta \ll \delta_0` = ``controller.level_angle``) the
+bank command goes to the goal's bank instead of chasing the ill-conditioned turn direction.
+With :math:`r = 0` a lateral heading error can only be removed by rolling, so bank and heading
+compete near alignment (measured for several :math:`\delta_0`: README, law comparison).
+``k_phi[2]`` is not used. Rate bounds (``vehicle.max_rates``) clip :math:`p` and :math:`q` (the bound on :math:`r` holds trivially).
 The speed law is the paper's, so :math:`\dot V \le 0` holds exactly as for the paper's law;
 the heading's convergence is not proved: it is measured (README, law comparison).
 """
@@ -67,15 +69,18 @@ def body_command(a1, c1, s1, c2, s2, c3, s3, gx, gy, gz, side, params):
     by = (-s3 * c1 + c3 * s2 * s1) * ex + (c3 * c1 + s1 * s2 * s3) * ey + c2 * s1 * ez
     bz = (s3 * s1 + c3 * c1 * s2) * ex + (-c3 * s1 + s2 * s3 * c1) * ey + c2 * c1 * ez
     delta = math.atan2(math.hypot(by, bz), bx)
-    # The bank that puts d in the body x-z plane: above the nose (a1 + psi) or below it
-    # (a1 + psi - pi); of the two, the one nearer the goal's bank.
+    # The banks that put d in the body x-z plane: above the nose (up) or below it (up - pi).
+    # Of the two, the one nearer the goal's bank and the current bank together: near the
+    # goal's bank when levelled, and stable while rolling (the roll itself favours its target,
+    # so bounded roll rates do not make the choice chatter).
     goal_bank = params[P_GOAL_BANK]
-    turn_bank = a1 + math.atan2(by + 0.0, -bz + 0.0)
-    off = wrap(turn_bank - goal_bank)
-    if off > _HALF_PI:
-        off -= math.pi
-    elif off <= -_HALF_PI:
-        off += math.pi
+    up = a1 + math.atan2(by + 0.0, -bz + 0.0)
+    off_up = wrap(up - goal_bank)
+    off_down = wrap(up - math.pi - goal_bank)
+    if abs(off_up) + abs(wrap(up - a1)) <= abs(off_down) + abs(wrap(up - math.pi - a1)):
+        off = off_up
+    else:
+        off = off_down
     level = params[P_LEVEL_ANGLE]
     d2 = delta * delta
     lam = d2 / (d2 + level * level) if d2 > 0.0 else 0.0
@@ -111,8 +116,11 @@ def reference(phi, grad, side, gains):
     b = np.einsum("...ji,...j->...i", J1(phi), d)  # J1^T d
     bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
     delta = np.arctan2(np.hypot(by, bz), bx)
-    off = np_wrap(phi[..., 0] + np_atan2(by, -bz) - gains.goal_bank)
-    off = np.where(off > np.pi / 2, off - np.pi, np.where(off <= -np.pi / 2, off + np.pi, off))
+    up = phi[..., 0] + np_atan2(by, -bz)
+    cost_up = np.abs(np_wrap(up - gains.goal_bank)) + np.abs(np_wrap(up - phi[..., 0]))
+    down = up - np.pi
+    cost_down = np.abs(np_wrap(down - gains.goal_bank)) + np.abs(np_wrap(down - phi[..., 0]))
+    off = np_wrap(np.where(cost_up <= cost_down, up, down) - gains.goal_bank)
     with np.errstate(invalid="ignore", divide="ignore"):
         lam = np.where(delta > 0, delta**2 / (delta**2 + gains.level_angle**2), 0.0)
     roll = np_wrap(gains.goal_bank + lam * off - phi[..., 0])
