@@ -34,7 +34,8 @@ plane. As the heading aligns (:math:`\delta \ll \delta_0` = ``controller.level_a
 bank command goes to the goal's bank instead of chasing the ill-conditioned turn direction.
 With :math:`r = 0` a lateral heading error can only be removed by rolling, so bank and heading
 compete near alignment (measured for several :math:`\delta_0`: README, law comparison).
-``k_phi[2]`` is not used. Rate bounds (``vehicle.max_rates``) clip :math:`p` and :math:`q` (the bound on :math:`r` holds trivially).
+``k_phi[2]`` is not used. Rate bounds (``vehicle.max_rates``) clip :math:`p` and :math:`q`
+(the bound on :math:`r` holds trivially).
 The speed law is the paper's, so :math:`\dot V \le 0` holds exactly as for the paper's law;
 the heading's convergence is not proved: it is measured (README, law comparison).
 """
