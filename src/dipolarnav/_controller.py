@@ -1,4 +1,5 @@
-r"""The discontinuous feedback law (the paper's eq. 4 and its variants), vectorised NumPy."""
+r"""The discontinuous feedback law (the paper's eq. 4, docs/mathematics.md, and its variants in
+:mod:`dipolarnav.laws`), vectorised NumPy."""
 
 from __future__ import annotations
 
