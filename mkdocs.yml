@@ -59,7 +59,7 @@ validation:
   unrecognized_links: warn
   anchors: warn
 
-# Pages. Add new pages here (the lead's docs/laws.md goes under "Your own world").
+# Pages. Add new pages here.
 nav:
   - Home: index.md
   - Getting started: getting-started.md
@@ -68,6 +68,7 @@ nav:
       - Scenario files: scenario-files.md
       - Is k large enough?: critical-points.md
       - What a run reports: runs.md
+      - Control laws and input bounds: laws.md
   - Sweeps and clusters:
       - Sweeps: sweeps.md
       - "Random worlds: the benchmark sweeps": random-worlds.md

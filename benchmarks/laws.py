@@ -7,7 +7,7 @@ rate (Wilson 95% interval), collisions, median time to goal, final heading and b
 (median and 95th percentile over the runs that reached the goal), RMS and peak body yaw rate,
 peak speed, peak rates, minimum clearance and guarded (retaken) steps. Also the paper run for a
 few level angles, and, with ``--figures DIR``, bank angle and heading error over time on the
-paper's scenario for every law (``laws_bank_heading.png``).
+paper's scenario for every law (``laws_history.png``, :func:`dipolarnav.plotting.history_figure`).
 
 Run: ``python benchmarks/laws.py`` (1000 worlds, a few minutes on 2 cores), ``--worlds 200``
 for a quicker look, ``--figures docs/laws`` to redraw the README's figure, ``--json FILE`` to
@@ -26,7 +26,6 @@ import numpy as np
 
 import dipolarnav as dn
 from dipolarnav._sweep_summary import wilson_interval
-from dipolarnav.kinematics import heading
 
 SWEEP = Path(__file__).parent / "sweeps" / "paper_random_worlds.toml"
 BOUNDS = dict(max_speed=10.0, max_rates=1.0)
@@ -116,34 +115,16 @@ def table(rows: dict[str, dict]) -> str:
 
 
 def figure(paper: dn.Scenario, path: Path) -> None:
-    """Bank angle and heading error over time on the paper's scenario, one line per law."""
-    import matplotlib
+    """The state over time on the paper's scenario, one colour per law (bank, heading error...)."""
+    from dipolarnav.plotting import history_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (ax_bank, ax_head) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
-    goal_heading = paper.goal.heading
-    for name in ("paper", "settling_bank", "body_rate", "paper, k_l = 0.05"):
-        traj = dn.simulate(paper.replace(**VARIANTS[name]))
-        t = np.maximum(traj.t, 1e-2)
-        bank = (traj.states[:, 3] + np.pi) % (2 * np.pi) - np.pi
-        err = np.degrees(np.arccos(np.clip(heading(traj.states[:, 3:]) @ goal_heading, -1, 1)))
-        ax_bank.plot(t, bank, label=f"{name} (final {bank[-1]:+.2f} rad)")
-        ax_head.plot(t, err, label=f"{name} (at arrival {err[-1]:.1f} deg)")
-    ax_bank.axhline(paper.goal.attitude[0], color="0.3", lw=0.8, ls="--", label="goal bank")
-    ax_bank.set_ylabel("bank angle phi1 [rad], wrapped")
-    ax_head.set_ylabel("heading error to the goal heading [deg]")
-    ax_head.set_xlabel("time [s] (log scale: the first second is the initial turn)")
-    for ax in (ax_bank, ax_head):
-        ax.set_xscale("log")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
-    fig.suptitle("Paper's scenario: the bank settles only with the settling-bank and body-rate laws")
-    fig.tight_layout()
+    names = ("paper", "settling_bank", "body_rate", "paper, k_l = 0.05")
+    runs = [dn.simulate(paper.replace(**VARIANTS[name])) for name in names]
+    fig = history_figure(runs, labels=list(names))
+    fig.suptitle("The paper's scenario under each law: the bank settles with settling_bank "
+                 "and body_rate; k_l arrives 4x sooner")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig.savefig(path, dpi=100)
 
 
 def main() -> None:
@@ -191,8 +172,8 @@ def main() -> None:
     print(f"\n## The same {len(worlds)} worlds at k = 8\n")
     print(table(results["guarded_k8"]))
     if args.figures:
-        figure(paper, args.figures / "laws_bank_heading.png")
-        print(f"\nwrote {args.figures / 'laws_bank_heading.png'}")
+        figure(paper, args.figures / "laws_history.png")
+        print(f"\nwrote {args.figures / 'laws_history.png'}")
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
 

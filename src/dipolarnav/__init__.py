@@ -18,7 +18,7 @@ that ``import dipolarnav`` stays fast for runs without figures.
 
 import importlib as _importlib
 
-from . import kinematics, scenarios, worlds
+from . import kinematics, laws, scenarios, worlds
 from ._batch import BatchResult, simulate_batch
 from ._controller import DipolarController
 from ._critical import CriticalPoint, CriticalPointSearch, KSearch, critical_points, find_k
@@ -62,6 +62,7 @@ __all__ = [
     "find_k",
     "json_schema",
     "kinematics",
+    "laws",
     "load_results",
     "load_run",
     "load_scenario",
