@@ -520,6 +520,12 @@ def _reference_scenarios():
     yield pytest.param(paper, id="paper")
     yield pytest.param(paper.replace(field_kind="classic"), id="paper-classic")
     yield pytest.param(paper.replace(k_u=2e-3, k_phi=2.0), id="paper-spec-gains")
+    # Every law, unbounded and bounded (dipolarnav.laws against its NumPy references).
+    for law in ("settling_bank", "body_rate"):
+        yield pytest.param(paper.replace(law=law), id=f"paper-{law}")
+    for law in ("paper", "settling_bank", "body_rate"):
+        yield pytest.param(paper.replace(law=law, max_speed=10.0, max_rates=(1.0, 0.8, 0.6),
+                                         k_l=0.05), id=f"paper-{law}-bounded")
     # Random worlds, but not ones where plain RK4 chatters on h . grad V = 0 (u's sign flipping
     # from stage to stage): there a round-off difference picks the other branch of the
     # discontinuous law, and no two implementations agree to round-off.
