@@ -27,11 +27,15 @@ class Status(enum.Enum):
     LEFT_WORKSPACE = "left_workspace"
     """The vehicle's sphere touched the workspace boundary."""
     STALLED = "stalled"
-    """``V`` stopped decreasing (over ``stall_window``) away from the goal."""
+    """Away from the goal, over ``stall_window``: ``V`` stopped decreasing, or the run made
+    no progress (the distance to the goal fell by at most 1% of the path, mostly sliding)."""
     TIMEOUT = "timeout"
     """``duration`` ran out first."""
     DIVERGED = "diverged"
     """A state or command became NaN or infinite."""
+    STEP_LIMIT = "step_limit"
+    """Guarded stepping's shortest step (``time_step / 2**20``) still moved too far: the
+    field needs shorter steps than the integrator allows, and the step was not taken."""
 
     @property
     def success(self) -> bool:
@@ -59,9 +63,10 @@ _METRIC_DOC = {
     "path_length": "length of the travelled path",
     "max_potential_increase": ("largest step-to-step increase of V (negative: V fell at every "
                                "step; null: no step compared)"),
-    "lyapunov_check": ("'passed' when that increase is at most 1e-9 and no step was longer than "
+    "lyapunov_check": ("'passed' when that increase is at most 1e-9, no step was longer than "
                        "the clearance it started from nor covered half its distance to the "
-                       "goal, else why it FAILED"),
+                       "goal, and the run did not touch anything, diverge or reach the step "
+                       "limit; else why it FAILED"),
     "max_step_length": "longest distance moved in one step",
     "max_step_to_clearance": ("largest ratio of a step's length to the clearance it started "
                               "from; above 1 the Lyapunov check fails (the path between two "

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import re
@@ -17,7 +18,7 @@ from pathlib import Path
 from . import __version__, scenarios
 from ._critical import DEFAULT_K_GRID, critical_points, find_k
 from ._errors import DipolarNavError
-from ._run_folder import IMAGE_FORMATS, load_run
+from ._run_folder import IMAGE_FORMATS, clear_run_outputs, load_run, prepare_run_folder
 from ._scenario import FIELD_KINDS, Scenario
 from ._scenario_file import (
     json_schema_text,
@@ -42,12 +43,12 @@ simulated and checked.
 
 exit codes (each command's --help says more):
   run       0 reached the goal and passed the Lyapunov check; 1 it ended otherwise (collided,
-            left_workspace, stalled, timeout, diverged, or the check failed)
+            left_workspace, stalled, timeout, diverged, step_limit, or the check failed)
   check     0 the goal is the only minimum found (--find-k: a k of the grid works); 1 not
   sweep     0 the sweep completed, whatever its runs did; 130 interrupted (resumable)
   validate, field, view, schema, scenario: 0 done
   every command: 2 bad input (an invalid scenario, file or option, or an output that cannot
-            be written), one line per problem on stderr."""
+            be written or holds another run's results), one line per problem on stderr."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -142,12 +143,17 @@ def build_parser() -> argparse.ArgumentParser:
             "  rates.png       body yaw rate r against the Euler rates (paper fig. 6)\n"
             "  potential.png   V and the clearance over time\n"
             "  (the figures as .pdf or .svg with --format)\n"
-            "  viewer.html     with --html: the interactive 3D viewer (see 'dipolarnav view')"),
+            "  viewer.html     with --html: the interactive 3D viewer (see 'dipolarnav view')\n"
+            "A folder holding another run's results or other files is refused (--force)."),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_scenario_argument(run, optional=True,
                            winning_options="--duration, --time-step and --field")
     run.add_argument("--out", metavar="DIR", type=Path, default=None,
-                     help="output folder (default: dipolarnav-out/<scenario name>)")
+                     help="output folder (default: dipolarnav-out/<scenario name>): new, empty "
+                          "or a previous run of the same scenario, which is replaced")
+    run.add_argument("--force", action="store_true",
+                     help="write into --out even if it holds another run's results or other "
+                          "files (the run's own files are replaced, the others kept)")
     run.add_argument("--duration", metavar="SECONDS", type=_positive_float,
                      help="override the simulated time limit")
     run.add_argument("--time-step", metavar="SECONDS", type=_positive_float,
@@ -227,8 +233,13 @@ def build_parser() -> argparse.ArgumentParser:
             "continues without recomputing or duplicating a run.\n\n"
             "exit codes: 0 the sweep completed (whatever its runs did: the summary reports "
             "them); 2 bad input (an invalid sweep file, a run whose scenario cannot be built, "
-            "an unusable --out, a different sweep in DIR on --resume, Dask missing); "
-            "130 interrupted (the finished chunks are kept)."),
+            "an unusable --out or one another sweep is writing, a different sweep in DIR on "
+            "--resume, Dask missing, no Dask scheduler at --scheduler; or the sweep stopped "
+            "with no computed run lost: a read-only folder, a dead Dask cluster); 1 the sweep "
+            "stopped and computed runs were lost (a full disk: the message says how many); "
+            "130 interrupted (the finished chunks are kept). A stopped sweep prints the "
+            "command that continues it. --resume verifies every part against its checksum "
+            "and computes the runs of a damaged one again."),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     swp.add_argument("design", metavar="SWEEP.toml", nargs="?", default=None,
                      help="the sweep file (with --resume it may be left out: DIR/sweep.toml)")
@@ -491,9 +502,9 @@ def _run(args: argparse.Namespace) -> int:
     if changes:
         scenario = scenario.replace(**changes)
     out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(scenario.name)
-    # Fail before simulating if the results cannot be written.
+    # Fail before simulating if the results cannot be written, or would mix with others.
+    prepare_run_folder(out, scenario.name, force=args.force)
     try:
-        out.mkdir(parents=True, exist_ok=True)
         probe = out / ".dipolarnav-write-test"
         probe.write_text("")
         probe.unlink()
@@ -511,6 +522,7 @@ def _run(args: argparse.Namespace) -> int:
                     locate_switches=not args.no_locate_switches,
                     refine_steps=not args.no_refine_steps, progress=progress)
     try:
+        clear_run_outputs(out)  # none of a previous run's files is left beside these
         traj.to_csv(out / "trajectory.csv")
         traj.to_json(out / "summary.json")
         (out / "scenario.toml").write_text(scenario_to_toml(scenario))
@@ -626,7 +638,32 @@ def _check(args: argparse.Namespace) -> int:
     return EXIT_OK if ok else EXIT_NOT_REACHED
 
 
+class _WarningLines(logging.Formatter):
+    def format(self, record: logging.LogRecord) -> str:
+        return f"dipolarnav: {record.levelname.lower()}: {record.getMessage()}"
+
+
+def _log_to_stderr(quiet: bool) -> logging.Handler:
+    """The project's log (its notes, Dask's lines routed into it) on stderr, one line each;
+    with --quiet only errors."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_WarningLines())
+    logger = logging.getLogger("dipolarnav")
+    logger.addHandler(handler)
+    logger.setLevel(logging.ERROR if quiet else logging.WARNING)
+    logger.propagate = False
+    return handler
+
+
 def _sweep(args: argparse.Namespace) -> int:
+    handler = _log_to_stderr(args.quiet)
+    try:
+        return _sweep_logged(args)
+    finally:
+        logging.getLogger("dipolarnav").removeHandler(handler)
+
+
+def _sweep_logged(args: argparse.Namespace) -> int:
     from ._sweep import SweepDesign, run_sweep
 
     design = args.design
@@ -686,7 +723,7 @@ def main(argv: list[str] | None = None) -> int:
     except DipolarNavError as err:
         for line in str(err).splitlines():
             print(f"dipolarnav: error: {line}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return getattr(err, "exit_code", EXIT_BAD_INPUT)  # a stopped sweep: 1 if runs were lost
     except KeyboardInterrupt as err:
         print("dipolarnav: interrupted", file=sys.stderr)
         result = getattr(err, "result", None)
