@@ -43,6 +43,7 @@ from dipolarnav import Sphere, World, _kernel
 from dipolarnav._reference import reference_states
 from dipolarnav._simulate import _pack
 from dipolarnav.kinematics import state_derivative
+from dipolarnav.laws._dispatch import law_tag
 
 ROOT = Path(__file__).resolve().parents[1]
 YARDSTICK = ROOT / "benchmarks" / "c" / "limit.c"
@@ -126,7 +127,7 @@ def solve_ivp_runs(repeats: int) -> dict:
         return state_derivative(y, ctrl.command(y))
 
     def compiled_rhs(t, y):
-        _kernel.derivative(y, params, obstacles, 0.0, 0.0, out)
+        _kernel.derivative(y, params, obstacles, 0.0, 0.0, out, law_tag(0))
         return out.copy()
 
     res = {"t_end": t_end}

@@ -24,6 +24,7 @@ from dipolarnav._controller import atan2, wrap
 from dipolarnav._reference import reference_states
 from dipolarnav._simulate import _pack
 from dipolarnav.kinematics import heading, state_derivative
+from dipolarnav.laws._dispatch import law_tag
 
 # -- worlds, packing ---------------------------------------------------------------------------------------
 
@@ -32,6 +33,9 @@ from dipolarnav.kinematics import heading, state_derivative
 
 
 
+
+
+PAPER = law_tag(0)  # the kernel's law argument for the paper's law
 
 
 def cancellation(field: DipolarField, p: np.ndarray) -> float:
@@ -184,7 +188,7 @@ def test_control_matches_controller(case):
     X = random_states(rng, field, 25)
     ref = ctrl.command(X)
     for x, c in zip(X, ref, strict=True):
-        u, w1, w2, w3, V, hg, xn = _kernel.control(*x, params, obstacles, 0.0, 0.0)
+        u, w1, w2, w3, V, hg, xn = _kernel.control(*x, params, obstacles, 0.0, 0.0, PAPER)
         cond = cancellation(field, x[:3])
         g = field.gradient(x[:3])
         h = heading(x[3:])
@@ -327,10 +331,10 @@ def test_rk4_step_with_held_modes_matches_handwritten_rk4(general_goal):
             continue
         expected = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         kk1 = np.empty(6)
-        _kernel.derivative(x, params, obstacles, sig, side, kk1)
+        _kernel.derivative(x, params, obstacles, sig, side, kk1, PAPER)
         np.testing.assert_allclose(kk1, k1, rtol=1e-12, atol=1e-12)
         out = np.empty(6)
-        _kernel.rk4_step(x, dt, params, obstacles, sig, side, kk1, *buffers(4), out)
+        _kernel.rk4_step(x, dt, params, obstacles, sig, side, kk1, *buffers(4), out, PAPER)
         np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-12)
         checked += 1
     assert checked >= 40
@@ -345,28 +349,28 @@ def test_switching_step_without_switch_is_plain_rk4():
         dt = 0.01
         sig, side = modes(ctrl, x)
         k1 = np.empty(6)
-        law0 = _kernel.derivative(x, params, obstacles, 0.0, 0.0, k1)
+        law0 = _kernel.derivative(x, params, obstacles, 0.0, 0.0, k1, PAPER)
         ref = np.empty(6)
-        _kernel.rk4_step(x, dt, params, obstacles, sig, side, k1.copy(), *buffers(4), ref)
+        _kernel.rk4_step(x, dt, params, obstacles, sig, side, k1.copy(), *buffers(4), ref, PAPER)
         if modes(ctrl, ref) != (sig, side):
             continue
         out = np.empty(6)
         kk = k1.copy()
         r = _kernel.switching_step(x.copy(), dt, params, obstacles, True, np.zeros(1), 4, law0[5], law0[6],
-                                   kk, *buffers(), out)
+                                   kk, *buffers(), out, PAPER)
         assert r[0] == 0
         np.testing.assert_array_equal(out, ref)
         # On return k1 holds the law's derivative at the new state, and the law's tuple is returned.
         law = np.empty(6)
-        tup = _kernel.derivative(out, params, obstacles, 0.0, 0.0, law)
+        tup = _kernel.derivative(out, params, obstacles, 0.0, 0.0, law, PAPER)
         np.testing.assert_array_equal(kk, law)
         assert tuple(r[1:]) == tuple(tup)
         # locate=False: plain RK4 with the law evaluated at every stage (no held modes).
         out2 = np.empty(6)
         _kernel.switching_step(x.copy(), dt, params, obstacles, False, np.zeros(1), 4, law0[5],
-                               law0[6], k1.copy(), *buffers(), out2)
+                               law0[6], k1.copy(), *buffers(), out2, PAPER)
         ref2 = np.empty(6)
-        _kernel.rk4_step(x, dt, params, obstacles, 0.0, 0.0, k1.copy(), *buffers(4), ref2)
+        _kernel.rk4_step(x, dt, params, obstacles, 0.0, 0.0, k1.copy(), *buffers(4), ref2, PAPER)
         np.testing.assert_array_equal(out2, ref2)
         checked += 1
     assert checked >= 15
@@ -445,18 +449,18 @@ def test_switching_step_locates_the_switch(which):
         other = modes(ctrl, expected)[1 if which == "u" else 0]
         assert other == (side if which == "u" else sig)
         k1 = np.empty(6)
-        law0 = _kernel.derivative(x0, params, obstacles, 0.0, 0.0, k1)
+        law0 = _kernel.derivative(x0, params, obstacles, 0.0, 0.0, k1, PAPER)
         out = np.empty(6)
         r = _kernel.switching_step(x0.copy(), dt, params, obstacles, True, np.zeros(1), 4, law0[5],
-                                   law0[6], k1, *buffers(), out)
+                                   law0[6], k1, *buffers(), out, PAPER)
         assert r[0] >= 1
         assert math.copysign(1.0, r[slot]) == -(sig if which == "u" else side)  # switched at the end
         errors[dt] = np.abs(out - expected).max()
         k1 = np.empty(6)
-        _kernel.derivative(x0, params, obstacles, 0.0, 0.0, k1)
+        _kernel.derivative(x0, params, obstacles, 0.0, 0.0, k1, PAPER)
         plain = np.empty(6)
         _kernel.switching_step(x0.copy(), dt, params, obstacles, False, np.zeros(1), 4, law0[5],
-                               law0[6], k1, *buffers(), plain)
+                               law0[6], k1, *buffers(), plain, PAPER)
         plain_error = np.abs(plain - expected).max()
         assert plain_error > 1e-4
         assert errors[dt] <= 1e-4 * plain_error
@@ -496,14 +500,14 @@ def test_sliding_mode_holds_the_switching_function():
         x = np.concatenate([rng.uniform(-60, 60, 3), rng.uniform(-np.pi, np.pi, 3)])
         if sc.world.distances(x[:3], 1.0).min() < 2.0:
             continue
-        rot, curv, F1 = _kernel.sliding_terms(x, params, obstacles, -1.0)
-        pull = params[15] * _kernel.control(*x, params, obstacles, 0.0, -1.0)[5]
+        rot, curv, F1 = _kernel.sliding_terms(x, params, obstacles, -1.0, PAPER)
+        pull = params[15] * _kernel.control(*x, params, obstacles, 0.0, -1.0, PAPER)[5]
         if not (curv > 0 and curv * F1 > abs(rot + pull)):
             continue  # the equivalent control would be clipped at +-F1 here
-        _kernel.derivative(x, params, obstacles, _kernel.SLIDE, -1.0, f)
+        _kernel.derivative(x, params, obstacles, _kernel.SLIDE, -1.0, f, PAPER)
 
         def hg(y):
-            return _kernel.control(*y, params, obstacles, 0.0, -1.0)[5]
+            return _kernel.control(*y, params, obstacles, 0.0, -1.0, PAPER)[5]
 
         e = 1e-6
         rate = (hg(x + e * f) - hg(x - e * f)) / (2 * e)

@@ -19,6 +19,7 @@ from dipolarnav.cli import main
 from dipolarnav.kinematics import body_rates
 from dipolarnav.laws import LAWS, LawGains, law_code
 from dipolarnav.laws import _body_rate as body_rate_law
+from dipolarnav.laws._dispatch import tag_for
 
 LAW_NAMES = sorted(LAWS)
 
@@ -61,7 +62,7 @@ def test_compiled_law_matches_its_numpy_reference(case, law, bounded, level_angl
     X = random_states(rng, ctrl.field, 20)
     ref = ctrl.command(X)
     for x, c in zip(X, ref, strict=True):
-        got = np.array(_kernel.control(*x, params, obstacles, 0.0, 0.0)[:4])
+        got = np.array(_kernel.control(*x, params, obstacles, 0.0, 0.0, tag_for(params))[:4])
         # Rounding only: the field's gradient is computed in two ways to ~1e-12 relative; the
         # angles and rates follow to a few ulps times the gains.
         tol = 1e-8 * (1.0 + np.abs(c)) * (1.0 + float(np.max(ctrl.k_phi)))
@@ -79,7 +80,7 @@ def test_body_rate_law_has_zero_body_yaw_rate(case, bounded):
     # Keep clear of the Euler angles' gimbal lock, where J2 itself is singular.
     X = X[np.abs(np.cos(X[:, 4])) > 1e-3]
     for x in X:
-        u, w1, w2, w3 = _kernel.control(*x, params, obstacles, 0.0, 0.0)[:4]
+        u, w1, w2, w3 = _kernel.control(*x, params, obstacles, 0.0, 0.0, tag_for(params))[:4]
         p, q, r = body_rates(x[3:], [w1, w2, w3])
         assert abs(r) <= 1e-13 * (1.0 + abs(q)), (x.tolist(), p, q, r)
         if bounded:
@@ -141,10 +142,12 @@ def test_bounded_speed_keeps_u_sign_so_V_cannot_rise(case, law):
     params, obstacles = pack(ctrl)
     X = random_states(rng, ctrl.field, 25)
     for x in X:
-        u, w1, w2, w3, V, hg, xn = _kernel.control(*x, params, obstacles, 0.0, 0.0)
+        u, w1, w2, w3, V, hg, xn = _kernel.control(*x, params, obstacles, 0.0, 0.0,
+                                                   tag_for(params))
         assert hg * u <= 0.0
         assert abs(u) <= ctrl.max_speed
-        unbounded = _kernel.control(*x, *pack(with_law(base, law)), 0.0, 0.0)[0]
+        free = pack(with_law(base, law))
+        unbounded = _kernel.control(*x, *free, 0.0, 0.0, tag_for(free[0]))[0]
         assert u == pytest.approx(math.copysign(min(abs(unbounded), ctrl.max_speed), unbounded))
 
 

@@ -191,8 +191,9 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
     lock = threading.Lock()
 
     packed = _pack(base[0]) if isinstance(scenarios, Scenario) else None
-    if base:
-        compile_kernel(base[0], notice=progress is not False)  # not in the runs' wall times
+    # Not in the runs' wall times: the kernel of every law the batch uses (one compilation each).
+    for first in {scenario.law: scenario for scenario in reversed(base)}.values():
+        compile_kernel(first, notice=progress is not False)
 
     def one(scenario: Scenario) -> Trajectory:
         loop = _Loop(scenario, record_every, locate_switches, packed, refine=refine_steps)

@@ -12,6 +12,7 @@ import os
 from pathlib import Path
 
 from numba import njit
+from numba.extending import overload
 
 
 def _drop_stale_cache() -> None:
@@ -67,11 +68,33 @@ def wrap(a):
     return w + TWO_PI if w <= -math.pi else w
 
 
-@compiled
-def clip(x, bound):
-    """``x`` limited to ``[-bound, bound]`` (``bound = inf``: unchanged, bit for bit; NaN stays)."""
-    if x > bound:
-        return bound
-    if x < -bound:
-        return -bound
+def tag_flags(count: int) -> tuple[int, bool, bool]:
+    """``(law code, bounded, linear speed term)`` from the length of a law tag (see
+    :func:`dipolarnav.laws._dispatch.law_tag`)."""
+    n = count - 1
+    return n // 4, bool(n & 1), bool(n & 2)
+
+
+def clip(x, bound, law):
+    """``x`` limited to ``[-bound, bound]`` when the law tag ``law`` says the run has bounds
+    (NaN stays NaN); else ``x``. Compiled, the choice is made while compiling (below), so
+    that a run without bounds has no comparison left."""
+    if tag_flags(len(law))[1]:
+        return bound if x > bound else -bound if x < -bound else x
     return x
+
+
+@overload(clip)
+def _clip_compiled(x, bound, law):
+    if tag_flags(law.count)[1]:
+        def bounded(x, bound, law):
+            if x > bound:
+                return bound
+            if x < -bound:
+                return -bound
+            return x
+        return bounded
+
+    def free(x, bound, law):
+        return x
+    return free

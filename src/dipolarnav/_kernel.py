@@ -370,7 +370,7 @@ def _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3):
 
 
 @_compiled
-def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side):
+def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side, law):
     """The law (eq. 4) at one state: ``(u, w1, w2, w3, V, hg, xn)``.
 
     ``hg = h . grad V`` and ``xn = n . (p - p_d)`` are the switching functions of the two
@@ -381,11 +381,11 @@ def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side):
     ``hg = 0`` (see :func:`sliding_terms`), with a pull ``-params[15] * hg`` back onto it.
     """
     return _law(x, y, z, a1, a2, a3, math.cos(a2), math.sin(a2), math.cos(a3), math.sin(a3),
-                params, obstacles, hold_u, hold_side)
+                params, obstacles, hold_u, hold_side, law)
 
 
 @_compiled
-def _law(x, y, z, a1, a2, a3, c2, s2, c3, s3, params, obstacles, hold_u, hold_side):
+def _law(x, y, z, a1, a2, a3, c2, s2, c3, s3, params, obstacles, hold_u, hold_side, law):
     """:func:`control` given the cosines and sines of ``a2`` and ``a3`` (shared with the model)."""
     V, gx, gy, gz = potential_gradient(x, y, z, params, obstacles)
     dx = x - params[0]
@@ -396,9 +396,9 @@ def _law(x, y, z, a1, a2, a3, c2, s2, c3, s3, params, obstacles, hold_u, hold_si
         side = hold_side
     else:
         side = 1.0 if xn >= 0.0 else -1.0
-    F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params)
+    F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params, law)
     hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
-    w1, w2, w3 = attitude_rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params)
+    w1, w2, w3 = attitude_rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law)
     if hold_u == SLIDE:
         # d(hg)/dt = rot + curv * u; choose u so that d(hg)/dt = -params[15] * hg.
         rot = _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3)
@@ -416,7 +416,7 @@ def _law(x, y, z, a1, a2, a3, c2, s2, c3, s3, params, obstacles, hold_u, hold_si
 
 
 @_compiled
-def sliding_terms(s, params, obstacles, side):
+def sliding_terms(s, params, obstacles, side, law):
     """``(rot, curv, F1)`` at state ``s`` for the surface ``hg = h . grad V = 0``.
 
     Along the closed loop ``d(hg)/dt = rot + curv * u`` with ``rot`` the part from turning
@@ -431,25 +431,25 @@ def sliding_terms(s, params, obstacles, side):
     s2 = math.sin(s[4])
     c3 = math.cos(s[5])
     s3 = math.sin(s[5])
-    w1, w2, w3 = attitude_rates(s[3], s[4], s[5], c2, s2, c3, s3, gx, gy, gz, side, params)
+    w1, w2, w3 = attitude_rates(s[3], s[4], s[5], c2, s2, c3, s3, gx, gy, gz, side, params, law)
     rot = _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3)
     curv = curvature_along(x, y, z, c3 * c2, s3 * c2, -s2, params, obstacles)
     dx = x - params[0]
     dy = y - params[1]
     dz = z - params[2]
-    F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params)
+    F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params, law)
     return rot, curv, F1
 
 
 @_compiled
-def derivative(s, params, obstacles, hold_u, hold_side, out):
+def derivative(s, params, obstacles, hold_u, hold_side, out, law):
     """Write the closed-loop state derivative at ``s`` into ``out``; return :func:`control`'s tuple."""
     c2 = math.cos(s[4])
     s2 = math.sin(s[4])
     c3 = math.cos(s[5])
     s3 = math.sin(s[5])
     u, w1, w2, w3, V, hg, xn = _law(s[0], s[1], s[2], s[3], s[4], s[5], c2, s2, c3, s3, params,
-                                    obstacles, hold_u, hold_side)
+                                    obstacles, hold_u, hold_side, law)
     out[0] = c3 * c2 * u
     out[1] = s3 * c2 * u
     out[2] = -s2 * u
@@ -460,7 +460,7 @@ def derivative(s, params, obstacles, hold_u, hold_side, out):
 
 
 @_compiled
-def rk4_step(s, dt, params, obstacles, hold_u, hold_side, k1, k2, k3, k4, tmp, out):
+def rk4_step(s, dt, params, obstacles, hold_u, hold_side, k1, k2, k3, k4, tmp, out, law):
     """One classical RK4 step from ``s`` into ``out`` with the modes held.
 
     ``k1`` must already hold the derivative at ``s`` (with the same held modes).
@@ -468,13 +468,13 @@ def rk4_step(s, dt, params, obstacles, hold_u, hold_side, k1, k2, k3, k4, tmp, o
     h = 0.5 * dt
     for j in range(6):
         tmp[j] = s[j] + h * k1[j]
-    derivative(tmp, params, obstacles, hold_u, hold_side, k2)
+    derivative(tmp, params, obstacles, hold_u, hold_side, k2, law)
     for j in range(6):
         tmp[j] = s[j] + h * k2[j]
-    derivative(tmp, params, obstacles, hold_u, hold_side, k3)
+    derivative(tmp, params, obstacles, hold_u, hold_side, k3, law)
     for j in range(6):
         tmp[j] = s[j] + dt * k3[j]
-    derivative(tmp, params, obstacles, hold_u, hold_side, k4)
+    derivative(tmp, params, obstacles, hold_u, hold_side, k4, law)
     c = dt / 6.0
     for j in range(6):
         out[j] = s[j] + c * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
@@ -487,21 +487,21 @@ def _sign(a):
 
 @_compiled
 def switching_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, k1, k2, k3, k4,
-                   tmp, mid, kmid, out):
+                   tmp, mid, kmid, out, law):
     """Advance ``s`` by ``dt`` into ``out``, cutting the step where a mode of the law switches.
 
     See :func:`_locating_step`. If locating produces a non-finite state (a held-mode trial
     stage left free space, where the law is not defined), the step is retaken as plain RK4.
     """
     r = _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, k1, k2, k3, k4,
-                       tmp, mid, kmid, out)
+                       tmp, mid, kmid, out, law)
     if locate and not (math.isfinite(out[0]) and math.isfinite(out[1]) and math.isfinite(out[2])
                        and math.isfinite(out[3]) and math.isfinite(out[4])
                        and math.isfinite(out[5])):
         slide[0] = 0.0
-        derivative(s, params, obstacles, 0.0, 0.0, k1)
+        derivative(s, params, obstacles, 0.0, 0.0, k1, law)
         r = _locating_step(s, dt, params, obstacles, False, slide, 0, hg, xn, k1, k2, k3, k4, tmp,
-                           mid, kmid, out)
+                           mid, kmid, out, law)
     return r
 
 
@@ -513,7 +513,7 @@ def _slides(rot, curv, F1):
 
 @_compiled
 def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, k1, k2, k3, k4,
-                   tmp, mid, kmid, out):
+                   tmp, mid, kmid, out, law):
     """Advance ``s`` by ``dt`` into ``out``, cutting the step where a mode of the law switches.
 
     On entry ``k1`` holds the law's derivative at ``s``, and ``hg`` and ``xn`` its switching
@@ -537,8 +537,8 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, 
     every stage, and no sliding.
     """
     if not locate:
-        rk4_step(s, dt, params, obstacles, 0.0, 0.0, k1, k2, k3, k4, tmp, out)
-        r = derivative(out, params, obstacles, 0.0, 0.0, k1)
+        rk4_step(s, dt, params, obstacles, 0.0, 0.0, k1, k2, k3, k4, tmp, out, law)
+        r = derivative(out, params, obstacles, 0.0, 0.0, k1, law)
         return 0, r[0], r[1], r[2], r[3], r[4], r[5], r[6]
     for j in range(6):
         mid[j] = s[j]
@@ -548,7 +548,7 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, 
     sig = _sign(hg)
     side = _sign(xn)
     if slide[0] != 0.0:
-        rot, curv, F1 = sliding_terms(s, params, obstacles, side)
+        rot, curv, F1 = sliding_terms(s, params, obstacles, side, law)
         if _slides(rot, curv, F1):
             sig = SLIDE
         else:
@@ -557,18 +557,18 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, 
             if curv > 0.0:
                 sig = _sign(rot)
         if sig != _sign(hg):
-            derivative(mid, params, obstacles, sig, side, kmid)
+            derivative(mid, params, obstacles, sig, side, kmid, law)
     while True:
-        rk4_step(mid, remaining, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out)
+        rk4_step(mid, remaining, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out, law)
         if sig == SLIDE:
             _project_on_surface(out, params, obstacles)
-        r = derivative(out, params, obstacles, 0.0, 0.0, k1)
+        r = derivative(out, params, obstacles, 0.0, 0.0, k1, law)
         if not (math.isfinite(r[5]) and math.isfinite(r[6])):
             return events, r[0], r[1], r[2], r[3], r[4], r[5], r[6]
         u_switched = False
         slide_ends = False
         if sig == SLIDE:
-            slide_ends = _switch_value(out, params, obstacles, sig, side, _SLIDE_MARGIN) <= 0.0
+            slide_ends = _switch_value(out, params, obstacles, sig, side, _SLIDE_MARGIN, law) <= 0.0
         else:
             u_switched = _sign(r[5]) != sig
         side_switched = _sign(r[6]) != side
@@ -586,9 +586,9 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, 
             slot = 6
             old = side
         a = 0.0
-        fa = _switch_value(mid, params, obstacles, sig, side, slot)
+        fa = _switch_value(mid, params, obstacles, sig, side, slot, law)
         b = remaining
-        fb = _switch_value(out, params, obstacles, sig, side, slot)
+        fb = _switch_value(out, params, obstacles, sig, side, slot, law)
         last = 0
         for _ in range(60):
             if b - a <= 1e-12 * dt:
@@ -597,8 +597,8 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, 
             t = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
             if not (a < t < b):
                 t = 0.5 * (a + b)
-            rk4_step(mid, t, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out)
-            ft = _switch_value(out, params, obstacles, sig, side, slot)
+            rk4_step(mid, t, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out, law)
+            ft = _switch_value(out, params, obstacles, sig, side, slot, law)
             if ft == 0.0 or _sign(ft) != old:
                 b = t
                 fb = ft
@@ -614,13 +614,13 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, 
             if ft == 0.0:
                 break
         # Cut at the far end of the bracket, where the mode has switched, and go on from there.
-        rk4_step(mid, b, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out)
+        rk4_step(mid, b, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out, law)
         for j in range(6):
             mid[j] = out[j]
         remaining -= b
         events += 1
         if u_switched:
-            rot, curv, F1 = sliding_terms(mid, params, obstacles, side)
+            rot, curv, F1 = sliding_terms(mid, params, obstacles, side, law)
             if _slides(rot, curv, F1):
                 sig = SLIDE
                 slide[0] = 1.0
@@ -628,15 +628,15 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, 
                 sig = -sig
         elif slide_ends:
             # Leave the surface to the side that the heading's turning pushes towards.
-            rot, curv, F1 = sliding_terms(mid, params, obstacles, side)
+            rot, curv, F1 = sliding_terms(mid, params, obstacles, side, law)
             sig = _sign(rot)
             slide[0] = 0.0
         else:
             side = -side
         if remaining <= 1e-12 * dt:
-            r = derivative(out, params, obstacles, 0.0, 0.0, k1)
+            r = derivative(out, params, obstacles, 0.0, 0.0, k1, law)
             return events, r[0], r[1], r[2], r[3], r[4], r[5], r[6]
-        derivative(mid, params, obstacles, sig, side, kmid)
+        derivative(mid, params, obstacles, sig, side, kmid, law)
 
 
 _SLIDE_MARGIN = 7
@@ -667,12 +667,12 @@ def _project_on_surface(x, params, obstacles):
 
 
 @_compiled
-def _switch_value(x, params, obstacles, sig, side, slot):
+def _switch_value(x, params, obstacles, sig, side, slot, law):
     """The switching function ``slot``: 5 ``hg``, 6 ``xn``, 7 the sliding margin."""
     if slot == _SLIDE_MARGIN:
-        rot, curv, F1 = sliding_terms(x, params, obstacles, side)
+        rot, curv, F1 = sliding_terms(x, params, obstacles, side, law)
         return curv * F1 - abs(rot)
-    r = control(x[0], x[1], x[2], x[3], x[4], x[5], params, obstacles, sig, side)
+    r = control(x[0], x[1], x[2], x[3], x[4], x[5], params, obstacles, sig, side, law)
     return r[slot]
 
 
@@ -693,14 +693,14 @@ def clearance(x, y, z, params, obstacles):
 
 
 @_compiled
-def _stage_exit(s, dt, params, obstacles, k, knext, tmp):
+def _stage_exit(s, dt, params, obstacles, k, knext, tmp, law):
     """Where a step from ``s`` that came out non-finite first leaves free space, if it does.
 
     Returns ``(status, clearance, nearest, distance)``: ``COLLIDED`` or ``LEFT_WORKSPACE``
     with the clearance of the point where the step left free space and its distance from
     ``s``, or ``DIVERGED`` when every stage point is in free space.
     """
-    derivative(s, params, obstacles, 0.0, 0.0, k)
+    derivative(s, params, obstacles, 0.0, 0.0, k, law)
     # First the straight line along the velocity at the step's start (where the vehicle was
     # heading), then the RK4 stage points themselves.
     for frac in (0.25, 0.5, 0.75, 1.0):
@@ -719,7 +719,7 @@ def _stage_exit(s, dt, params, obstacles, k, knext, tmp):
             ez = tmp[2] - s[2]
             length = math.sqrt(ex * ex + ey * ey + ez * ez)
             return (COLLIDED if nearest >= 0 else LEFT_WORKSPACE), d, nearest, length
-        derivative(tmp, params, obstacles, 0.0, 0.0, knext)
+        derivative(tmp, params, obstacles, 0.0, 0.0, knext, law)
         for j in range(6):
             k[j] = knext[j]
     return DIVERGED, math.nan, -1, 0.0
@@ -771,7 +771,7 @@ def step_too_long(s, out, dist, goal_distance):
 
 @_compiled
 def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, locate, slide,
-                 hg, xn, k1, k2, k3, k4, tmp, mid, kmid, cur, trial, k1s, prev, stats, out):
+                 hg, xn, k1, k2, k3, k4, tmp, mid, kmid, cur, trial, k1s, prev, stats, out, law):
     """Advance ``s`` by ``dt`` into ``out`` in sub-steps short enough for the vehicle's speed.
 
     :func:`run` takes each step whole first (:func:`switching_step`) and calls this only if
@@ -824,7 +824,7 @@ def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, lo
         xn0 = xn
         ev, u, w1, w2, w3, V, hg, xn = switching_step(cur, h, params, obstacles, locate, slide, 4,
                                                       hg0, xn0, k1, k2, k3, k4, tmp, mid, kmid,
-                                                      trial)
+                                                      trial, law)
         ex = trial[0] - cur[0]
         ey = trial[1] - cur[1]
         ez = trial[2] - cur[2]
@@ -913,7 +913,7 @@ def stall_checkpoints(stall_steps):
 @_allocating
 def run(state, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
         stall_tolerance, locate, max_halvings, params, obstacles, record_every, rows, states,
-        commands, samples, metrics, ring):
+        commands, samples, metrics, ring, law):
     """Integrate the closed loop with fixed-step RK4 from step ``step``, checking every step.
 
     ``state`` is the current state, updated in place (at the end: the loop works on its own
@@ -934,6 +934,9 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     for at least ``NO_PROGRESS_SLIDING`` of the time);
     ``locate`` selects :func:`switching_step`'s event location; ``max_halvings > 0`` guarded
     steps (:func:`refined_step`; ``STEP_LIMIT`` when their floor is too long).
+
+    ``law`` is the control law's tag (:func:`dipolarnav.laws._dispatch.law_tag`), passed on
+    to every function below; the loop is compiled once per law.
 
     Returns ``(status, step, rows)``.
     """
@@ -994,7 +997,7 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     h_last = dt
     status = RUNNING
     dist, nearest = clearance(s[0], s[1], s[2], params, obstacles)
-    u, w1, w2, w3, V, hg, xn = derivative(s, params, obstacles, 0.0, 0.0, k1)
+    u, w1, w2, w3, V, hg, xn = derivative(s, params, obstacles, 0.0, 0.0, k1, law)
     # Each pass: check the current state (the law was evaluated there), record it, step.
     while True:
         if not (math.isfinite(V) and math.isfinite(u) and math.isfinite(w1)
@@ -1069,7 +1072,7 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
         hg0 = hg
         xn0 = xn
         ev, u, w1, w2, w3, V, hg, xn = switching_step(s, dt, params, obstacles, locate, slide, 4,
-                                                      hg, xn, k1, k2, k3, k4, tmp, mid, kmid, nxt)
+                                                      hg, xn, k1, k2, k3, k4, tmp, mid, kmid, nxt, law)
         cut = max_halvings > 0 and step_too_long(s, nxt, dist, goal_distance)
         if cut:
             # Guarded stepping: retake the step in halves, from what held at s.
@@ -1078,7 +1081,7 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
             slide[0] = was_sliding
             ev, u, w1, w2, w3, V, hg, xn = refined_step(
                 s, dt, dist, goal_distance, max_halvings, params, obstacles, locate, slide, hg0,
-                xn0, k1, k2, k3, k4, tmp, mid, kmid, cur, trial, k1s, prev, stats, nxt)
+                xn0, k1, k2, k3, k4, tmp, mid, kmid, cur, trial, k1s, prev, stats, nxt, law)
         events += ev
         # At the guard's floor the step is not completed: the run ends where it got to.
         floor = cut and stats[12] != 0.0
@@ -1141,7 +1144,7 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
             status = DIVERGED
             # An RK4 stage that lands outside free space, where the law is not defined, makes
             # the step NaN: redo the stages from the previous state and see where they go.
-            code, d2, n2, length = _stage_exit(prev, h_last, params, obstacles, k1, k2, tmp)
+            code, d2, n2, length = _stage_exit(prev, h_last, params, obstacles, k1, k2, tmp, law)
             last_step = length
             if length > max_step:
                 max_step = length
@@ -1161,7 +1164,7 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
         elif floor:
             # In free space, where the law is defined: record it there.
             status = STEP_LIMIT
-            u, w1, w2, w3, V, hg, xn = derivative(s, params, obstacles, 0.0, 0.0, k1)
+            u, w1, w2, w3, V, hg, xn = derivative(s, params, obstacles, 0.0, 0.0, k1, law)
             _record(rows, s, u, w1, w2, w3, V, dist, nearest, states, commands, samples)
             rows += 1
             break

@@ -19,6 +19,7 @@ from ._scenario import Scenario
 from ._trajectory import Status, Trajectory
 from .kinematics import heading
 from .laws import law_code
+from .laws._dispatch import tag_for
 
 __all__ = ["compile_kernel", "simulate"]
 
@@ -51,7 +52,7 @@ MAX_HALVINGS = 20
 #: Printed (once, on stderr) when the kernel is compiled rather than loaded from Numba's cache.
 COMPILE_NOTICE = "compiling the simulation kernel once, about 10 s"
 
-_kernel_ready = False
+_kernel_ready: set[str] = set()  # the laws whose kernel is compiled or loaded
 _kernel_lock = threading.Lock()
 
 
@@ -77,7 +78,8 @@ def compile_kernel(scenario: Scenario, *, notice: bool = True,
 
     :func:`simulate` and :func:`simulate_batch` call this first, so that their ``wall_time``
     is the simulation's alone. The first use after installing compiles for about 10 s; later
-    processes load the cached machine code. Once per process; thread-safe.
+    processes load the cached machine code. Once per process and control law (the kernel is
+    compiled for each law); thread-safe.
 
     Parameters
     ----------
@@ -92,15 +94,14 @@ def compile_kernel(scenario: Scenario, *, notice: bool = True,
     bool
         True if this call compiled something (False: loaded from the cache, or done before).
     """
-    global _kernel_ready
     with _kernel_lock:
-        if _kernel_ready:
+        if scenario.law in _kernel_ready:
             return False
         listener = _CompileNotice((stream or sys.stderr) if notice else None)
         with event.install_listener("numba:compile", listener):
             # The argument types, hence the machine code, are those of every run.
             _Loop(scenario, None, True).advance(1)
-        _kernel_ready = True
+        _kernel_ready.add(scenario.law)
         return listener.compiled
 
 
@@ -254,6 +255,8 @@ class _Loop:
         self.locate = bool(locate)
         # Runs in one world can share the packed (read-only) field and gains.
         self.params, self.obstacles = _pack(scenario) if packed is None else packed
+        # The law's tag: the kernel is compiled once per law (see laws._dispatch).
+        self.law = tag_for(self.params)
         rows = self.n_steps // self.record_every + 2
         self.states = np.empty((rows, 6))
         self.commands = np.empty((rows, 4))
@@ -284,7 +287,7 @@ class _Loop:
             self.state, self.steps, step_end, self.dt, self.n_steps, sc.position_tolerance,
             self.heading_tol, self.stall_steps, sc.stall_tolerance, self.locate, self.max_halvings,
             self.params, self.obstacles, self.record_every, self.rows, self.states,
-            self.commands, self.samples, self.metrics, self.ring,
+            self.commands, self.samples, self.metrics, self.ring, self.law,
         )
         self.wall += time.perf_counter() - wall
 

@@ -19,19 +19,24 @@ on the speed and rates.
 
 Adding a law
 ------------
-1. Write ``laws/_<name>.py`` with ``NAME``, a new integer ``CODE``, a compiled
-   ``rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params) -> (w1, w2, w3)`` (Euler
-   rates; read gains and bounds from ``params`` through :mod:`dipolarnav._layout`; clip to
-   ``params[P_MAX_RATES:]``) and a NumPy ``reference(phi, grad, side, gains) -> (rates,
-   desired attitude)`` written independently of ``rates`` (it is the tests' oracle).
-2. Add one branch to :func:`dipolarnav.laws._dispatch.attitude_rates` and the module to
+1. Write ``laws/_<name>.py`` with ``NAME``, the next integer ``CODE``, a compiled
+   ``rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law) -> (w1, w2, w3)``
+   (Euler rates; read gains and bounds from ``params`` through :mod:`dipolarnav._layout`;
+   bound each rate with ``clip(rate, params[P_MAX_RATES + i], law)`` from
+   :mod:`dipolarnav._jit`, which compiles to nothing for a run without bounds) and a NumPy
+   ``reference(phi, grad, side, gains) -> (rates, desired attitude)`` written independently
+   of ``rates`` (it is the tests' oracle).
+2. Append the module to ``LAW_MODULES`` in :mod:`dipolarnav.laws._dispatch` and to
    :data:`LAWS` below.
 3. Add its tests (``tests/test_laws.py`` runs every law in :data:`LAWS` against its
    reference, the bounds and :math:`\dot V \le 0` on random worlds; add what is particular
    to the law).
 
-The kernel, the simulator, the scenario files (``controller.law``) and the CLI pick it up
-from :data:`LAWS`; nothing else changes.
+The kernel, the simulator, the scenario files (``controller.law``) and the CLI pick it up;
+nothing else changes. The kernel is compiled once per law (and per use of bounds and of the
+linear speed term: :func:`~dipolarnav.laws._dispatch.law_tag`), so a law, a bound or a speed
+term that a run does not use costs it nothing: the paper's run takes the same time per step
+as before the laws were components (measured within 1%), with the same result bit for bit.
 """
 
 from __future__ import annotations

@@ -58,7 +58,7 @@ _HALF_PI = 0.5 * math.pi
 
 
 @compiled
-def body_command(a1, c1, s1, c2, s2, c3, s3, gx, gy, gz, side, params):
+def body_command(a1, c1, s1, c2, s2, c3, s3, gx, gy, gz, side, params, law):
     """``(p, q)``: the roll and pitch rates at one state (clipped to their bounds)."""
     norm = math.sqrt(gx * gx + gy * gy + gz * gz)
     f = side / norm if norm > 0.0 else 0.0
@@ -86,17 +86,17 @@ def body_command(a1, c1, s1, c2, s2, c3, s3, gx, gy, gz, side, params):
     d2 = delta * delta
     lam = d2 / (d2 + level * level) if d2 > 0.0 else 0.0
     roll = wrap(goal_bank + lam * off - a1)
-    p = clip(params[P_K_PHI] * roll, params[P_MAX_RATES])
-    q = clip(params[P_K_PHI + 1] * math.atan2(-bz + 0.0, bx), params[P_MAX_RATES + 1])
+    p = clip(params[P_K_PHI] * roll, params[P_MAX_RATES], law)
+    q = clip(params[P_K_PHI + 1] * math.atan2(-bz + 0.0, bx), params[P_MAX_RATES + 1], law)
     return p, q
 
 
 @compiled
-def rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params):
+def rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
     """``(w1, w2, w3) = J2 (p, q, 0)`` at one state."""
     c1 = math.cos(a1)
     s1 = math.sin(a1)
-    p, q = body_command(a1, c1, s1, c2, s2, c3, s3, gx, gy, gz, side, params)
+    p, q = body_command(a1, c1, s1, c2, s2, c3, s3, gx, gy, gz, side, params, law)
     return p + s1 * (s2 / c2) * q, c1 * q, (s1 / c2) * q
 
 

@@ -2,28 +2,64 @@
 
 The kernel (:mod:`dipolarnav._kernel`) calls :func:`attitude_rates` wherever it needs the
 law's rates, and :func:`~dipolarnav.laws._speed.speed_bound` for its speed; nothing else in
-the kernel knows which law runs. Adding a law (see :mod:`dipolarnav.laws`) adds one branch
-here and one entry in ``dipolarnav.laws.LAWS``; the branch is taken on a constant of the run
-(``params[P_LAW]``), so the laws that do not run cost a predicted compare.
+the kernel knows which law runs. Every kernel function takes the law as its last argument,
+``law``: a *tag*, the tuple :func:`law_tag` makes, whose length (a property of its type) is
+the law's code plus one. Numba compiles the closed loop once per tag type (and caches each
+on disk), and :func:`attitude_rates` resolves to the law's own ``rates`` while compiling: no
+branch on the law is left in the machine code, so a law that does not run costs nothing. (A
+branch on a run-time code measured 4-5% on the paper's run; ``numba.literally`` on the code
+cost 15x, re-dispatching every call.)
+
+Adding a law (see :mod:`dipolarnav.laws`) adds one entry to :data:`LAW_MODULES`.
 """
 
 from __future__ import annotations
 
-from .._jit import compiled
-from .._layout import P_LAW
+import numpy as np
+from numba.extending import overload
+
+from .._jit import tag_flags
+from .._layout import P_K_L, P_LAW, P_MAX_RATES, P_MAX_SPEED
 from . import _body_rate, _paper, _settling_bank
 
+#: The law modules, by code (``module.CODE`` is the index).
+LAW_MODULES = (_paper, _settling_bank, _body_rate)
+assert all(module.CODE == code for code, module in enumerate(LAW_MODULES))
 
-@compiled
-def attitude_rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params):
-    """``(w1, w2, w3)``: the Euler-angle rates of the run's law at one state.
+
+def law_tag(code: int, *, bounded: bool = False, linear: bool = False) -> tuple[float, ...]:
+    """The kernel's ``law`` argument: a tuple of ``1 + 4 code + 2 linear + bounded`` zeros.
+
+    ``code`` is the law's; ``bounded`` whether the run bounds its speed or rates (else the
+    kernel compiles no comparison with a bound), ``linear`` whether its speed law has the
+    term ``k_l |p - p_d|``. :func:`dipolarnav._jit.tag_flags` reads it back.
+    """
+    return (0.0,) * (1 + 4 * int(code) + 2 * bool(linear) + bool(bounded))
+
+
+def tag_for(params: np.ndarray) -> tuple[float, ...]:
+    """The law tag of a run from its packed parameters (``_kernel.pack``)."""
+    return law_tag(int(params[P_LAW]),
+                   bounded=bool(np.isfinite(params[P_MAX_SPEED:P_MAX_RATES + 3]).any()),
+                   linear=params[P_K_L] != 0.0)
+
+
+def attitude_rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
+    """``(w1, w2, w3)``: the Euler-angle rates of the law tagged ``law`` at one state.
 
     ``c2, s2, c3, s3`` are the cosines and sines of ``a2`` and ``a3`` (shared with the
-    model); ``(gx, gy, gz) = grad V``; ``side`` the dipole side ``s``.
+    model); ``(gx, gy, gz) = grad V``; ``side`` the dipole side ``s``. In compiled code the
+    law is chosen while compiling (below); called from Python, at run time.
     """
-    law = params[P_LAW]
-    if law == _paper.CODE:
-        return _paper.rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params)
-    if law == _settling_bank.CODE:
-        return _settling_bank.rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params)
-    return _body_rate.rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params)
+    return LAW_MODULES[tag_flags(len(law))[0]].rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz,
+                                                      side, params, law)
+
+
+@overload(attitude_rates)
+def _attitude_rates_compiled(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
+    rates = LAW_MODULES[tag_flags(law.count)[0]].rates
+
+    def implementation(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
+        return rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law)
+
+    return implementation

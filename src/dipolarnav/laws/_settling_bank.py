@@ -36,18 +36,18 @@ CODE = 1
 
 
 @compiled
-def rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params):
+def rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
     """``(w1, w2, w3)`` at one state."""
     e2, e3 = heading_errors(a2, a3, gx, gy, gz, side)
-    w2 = clip(params[P_K_PHI + 1] * e2, params[P_MAX_RATES + 1])
-    w3 = clip(params[P_K_PHI + 2] * e3, params[P_MAX_RATES + 2])
+    w2 = clip(params[P_K_PHI + 1] * e2, params[P_MAX_RATES + 1], law)
+    w3 = clip(params[P_K_PHI + 2] * e3, params[P_MAX_RATES + 2], law)
     turn_bank = math.atan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
     d2 = e2 * e2 + (c2 * e3) * (c2 * e3)
     level = params[P_LEVEL_ANGLE]
     lam = d2 / (d2 + level * level) if d2 > 0.0 else 0.0
     goal_bank = params[P_GOAL_BANK]
     phi1d = goal_bank + lam * wrap(turn_bank - goal_bank)
-    return clip(params[P_K_PHI] * wrap(phi1d - a1), params[P_MAX_RATES]), w2, w3
+    return clip(params[P_K_PHI] * wrap(phi1d - a1), params[P_MAX_RATES], law), w2, w3
 
 
 def reference(phi, grad, side, gains):

@@ -17,20 +17,35 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba.extending import overload
 
-from .._jit import compiled
+from .._jit import tag_flags
 from .._layout import P_K_L, P_K_U, P_K_Z, P_MAX_SPEED
 
 
-@compiled
-def speed_bound(gamma, grad_sq, params):
-    """``F1`` from ``gamma = |p - p_d|^2`` and ``grad_sq = |grad V|^2``."""
+def speed_bound(gamma, grad_sq, params, law):
+    """``F1`` from ``gamma = |p - p_d|^2`` and ``grad_sq = |grad V|^2``; the law tag ``law``
+    says whether the run has the linear term and a bound (compiled: decided while compiling)."""
+    _, bounded, linear = tag_flags(len(law))
     F1 = params[P_K_U] * gamma + params[P_K_Z] * grad_sq
-    if params[P_K_L] != 0.0:
+    if linear:
         F1 += params[P_K_L] * math.sqrt(gamma)
-    if F1 > params[P_MAX_SPEED]:
-        F1 = params[P_MAX_SPEED]
-    return F1
+    return params[P_MAX_SPEED] if bounded and F1 > params[P_MAX_SPEED] else F1
+
+
+@overload(speed_bound)
+def _speed_bound_compiled(gamma, grad_sq, params, law):
+    _, bounded, linear = tag_flags(law.count)
+
+    def implementation(gamma, grad_sq, params, law):
+        F1 = params[P_K_U] * gamma + params[P_K_Z] * grad_sq
+        if linear:
+            F1 += params[P_K_L] * math.sqrt(gamma)
+        if bounded and F1 > params[P_MAX_SPEED]:
+            F1 = params[P_MAX_SPEED]
+        return F1
+
+    return implementation
 
 
 def speed_bound_reference(gamma, grad_sq, *, k_u, k_z, k_l=0.0, max_speed=math.inf):
