@@ -2,7 +2,8 @@
 
 Plain scalar loops over float arrays, compiled to machine code by Numba (``njit``, cached on
 disk after the first use). The vectorised NumPy definitions in :mod:`dipolarnav._field`,
-:mod:`dipolarnav._controller` and :mod:`dipolarnav.kinematics` are the readable reference;
+:mod:`dipolarnav._controller` (with the laws' references in :mod:`dipolarnav.laws`) and
+:mod:`dipolarnav.kinematics` are the readable reference;
 the tests hold this kernel against them. Each function's plain Python source stays
 available as ``function.py_func``.
 
@@ -13,7 +14,9 @@ Layout of the packed inputs (see :func:`pack`):
     ``k_phi`` (3), ``1e300**(1/k)`` (the largest ``gamma`` whose ``gamma**k`` is computed
     directly), the sliding gain (rate [1/s] at which a sliding state is pulled back onto
     ``h . grad V = 0``), ``k`` if it is an integer in ``[1, 32]`` else 0, the weight ``w`` of the
-    dipole in ``H = eps + w (n . (p - p_d))^2`` (1; 0 with ``eps = 1`` for the classic field).
+    dipole in ``H = eps + w (n . (p - p_d))^2`` (1; 0 with ``eps = 1`` for the classic field);
+    then the control law's slots: its code, the speed bound, the three rate bounds, the goal's
+    bank, the levelling angle and the linear speed gain (:mod:`dipolarnav._layout`).
 ``obstacles`` (float64, shape ``(m, 4)``)
     centre (3) and grown radius ``r + r_i``.
 """
@@ -23,7 +26,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from ._jit import allocating as _allocating
+from ._jit import compiled as _compiled
+from ._layout import N_PARAMS
+from .laws._dispatch import attitude_rates
+from .laws._speed import speed_bound
 
 # Status codes shared with dipolarnav._simulate.Status.
 RUNNING = 0
@@ -36,7 +44,6 @@ TIMEOUT = 6
 STEP_LIMIT = 7  # the guard's floor was reached and the sub-step was still too long
 NO_PROGRESS = 8  # stalled (dipolarnav._simulate.Status.STALLED): circling, not closing in
 
-N_PARAMS = 18
 # Metric slots written by run().
 M_MIN_CLEARANCE = 0
 M_MIN_CLEARANCE_TO = 1  # obstacle index, or -1 for the boundary
@@ -68,7 +75,10 @@ M_MIN_SUBSTEP = 26  # shortest sub-step taken, seconds
 M_WINDOW_PROGRESS = 27  # NO_PROGRESS: the distance to the goal gained over the stall window
 M_WINDOW_PATH = 28  # the path travelled over it
 M_WINDOW_SLIDING = 29  # and the time slid in it
-N_METRICS = 30
+M_PEAK_SPEED = 30  # largest |u| at the sampled states
+M_PEAK_W = 31  # 3 slots: largest |w1|, |w2|, |w3|
+M_PEAK_BODY = 34  # 3 slots: largest |p|, |q|, |r|
+N_METRICS = 37
 
 #: Guarded stepping: a step (or sub-step) is retaken as two halves when it would move further
 #: than this fraction of its starting clearance, or of its starting distance to the goal (the
@@ -84,17 +94,6 @@ GUARD_GOAL = 0.25
 NO_PROGRESS_FRACTION = 0.01
 NO_PROGRESS_SLIDING = 0.5
 
-#: Every kernel function is compiled to machine code on first use and cached on disk.
-#: ``error_model="numpy"``: a division by zero gives inf/NaN (which the loop's checks catch)
-#: instead of raising; ``nogil``: batch runs execute in parallel threads. ``_nrt=False`` for
-#: the functions that allocate nothing: without it every call that passes an array
-#: increments and decrements its reference count atomically, which measured nearly half of
-#: the step's time (1.6 us against 0.65 us per RK4 step on the paper's scenario).
-_compiled = njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
-#: :func:`run` allocates its work buffers, so it keeps Numba's runtime.
-_allocating = njit(cache=True, error_model="numpy", nogil=True)
-
-_TWO_PI = 2.0 * math.pi
 _LN2 = math.log(2.0)
 _RESCALE = 1e100
 _BIG = 1e300
@@ -102,8 +101,10 @@ _TINY = 1e-300
 
 
 def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, grown_radii,
-         sliding_gain=0.0, dipole=1.0):
-    """Pack the closed loop's constants into the kernel's flat arrays."""
+         sliding_gain=0.0, dipole=1.0, *, law=0, max_speed=math.inf, max_rates=math.inf,
+         goal_bank=0.0, level_angle=0.1, k_l=0.0):
+    """Pack the closed loop's constants into the kernel's flat arrays (layout:
+    :mod:`dipolarnav._layout`; ``law`` is a code of :data:`dipolarnav.laws.LAWS`)."""
     params = np.empty(N_PARAMS)
     params[0:3] = goal_position
     params[3:6] = normal
@@ -119,21 +120,17 @@ def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, 
     # k as a small integer (powers by multiplication, roots by square roots), else 0.
     params[16] = float(k) if float(k).is_integer() and 1 <= k <= 32 else 0.0
     params[17] = dipole
+    params[18] = law
+    params[19] = max_speed
+    params[20:23] = max_rates
+    params[23] = goal_bank
+    params[24] = level_angle
+    params[25] = k_l
     obstacles = np.empty((len(grown_radii), 4))
     if len(grown_radii):
         obstacles[:, :3] = centers
         obstacles[:, 3] = grown_radii
     return params, obstacles
-
-
-@_compiled
-def wrap(a):
-    """Wrap an angle to (-pi, pi]."""
-    if -math.pi < a <= math.pi:
-        return a  # the common case, exact and without a division
-    w = math.pi - (math.pi - a) % _TWO_PI
-    # The modulo can round up to exactly 2 pi (for a just above pi): that -pi is pi.
-    return w + _TWO_PI if w <= -math.pi else w
 
 
 @_compiled
@@ -367,22 +364,13 @@ SLIDE = 2.0  # hold_u value: Filippov's equivalent control on h . grad V = 0
 
 
 @_compiled
-def _heading_rates(gx, gy, gz, a2, a3, side, params):
-    """``(w2, w3)``: the law's elevation and azimuth rates, steering ``h`` to ``side * grad V``."""
-    # "+ 0.0" turns -0.0 into +0.0 so that atan2(0, 0) = 0 whatever the signs.
-    phi3d = math.atan2(side * gy + 0.0, side * gx + 0.0)
-    phi2d = math.atan2(-side * gz + 0.0, math.hypot(gx, gy))
-    return params[12] * wrap(phi2d - a2), params[13] * wrap(phi3d - a3)
-
-
-@_compiled
 def _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3):
     """``rot = (dh/dt) . grad V``: the part of ``d(h . grad V)/dt`` from turning the heading."""
     return (-c3 * s2 * gx - s3 * s2 * gy - c2 * gz) * w2 + (-s3 * c2 * gx + c3 * c2 * gy) * w3
 
 
 @_compiled
-def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side):
+def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side, law):
     """The law (eq. 4) at one state: ``(u, w1, w2, w3, V, hg, xn)``.
 
     ``hg = h . grad V`` and ``xn = n . (p - p_d)`` are the switching functions of the two
@@ -393,11 +381,11 @@ def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side):
     ``hg = 0`` (see :func:`sliding_terms`), with a pull ``-params[15] * hg`` back onto it.
     """
     return _law(x, y, z, a1, a2, a3, math.cos(a2), math.sin(a2), math.cos(a3), math.sin(a3),
-                params, obstacles, hold_u, hold_side)
+                params, obstacles, hold_u, hold_side, law)
 
 
 @_compiled
-def _law(x, y, z, a1, a2, a3, c2, s2, c3, s3, params, obstacles, hold_u, hold_side):
+def _law(x, y, z, a1, a2, a3, c2, s2, c3, s3, params, obstacles, hold_u, hold_side, law):
     """:func:`control` given the cosines and sines of ``a2`` and ``a3`` (shared with the model)."""
     V, gx, gy, gz = potential_gradient(x, y, z, params, obstacles)
     dx = x - params[0]
@@ -408,11 +396,9 @@ def _law(x, y, z, a1, a2, a3, c2, s2, c3, s3, params, obstacles, hold_u, hold_si
         side = hold_side
     else:
         side = 1.0 if xn >= 0.0 else -1.0
-    F1 = params[9] * (dx * dx + dy * dy + dz * dz) + params[10] * (gx * gx + gy * gy + gz * gz)
+    F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params, law)
     hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
-    w2, w3 = _heading_rates(gx, gy, gz, a2, a3, side, params)
-    phi1d = math.atan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
-    w1 = params[11] * wrap(phi1d - a1)
+    w1, w2, w3 = attitude_rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law)
     if hold_u == SLIDE:
         # d(hg)/dt = rot + curv * u; choose u so that d(hg)/dt = -params[15] * hg.
         rot = _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3)
@@ -430,7 +416,7 @@ def _law(x, y, z, a1, a2, a3, c2, s2, c3, s3, params, obstacles, hold_u, hold_si
 
 
 @_compiled
-def sliding_terms(s, params, obstacles, side):
+def sliding_terms(s, params, obstacles, side, law):
     """``(rot, curv, F1)`` at state ``s`` for the surface ``hg = h . grad V = 0``.
 
     Along the closed loop ``d(hg)/dt = rot + curv * u`` with ``rot`` the part from turning
@@ -441,29 +427,29 @@ def sliding_terms(s, params, obstacles, side):
     """
     x, y, z = s[0], s[1], s[2]
     V, gx, gy, gz = potential_gradient(x, y, z, params, obstacles)
-    w2, w3 = _heading_rates(gx, gy, gz, s[4], s[5], side, params)
     c2 = math.cos(s[4])
     s2 = math.sin(s[4])
     c3 = math.cos(s[5])
     s3 = math.sin(s[5])
+    w1, w2, w3 = attitude_rates(s[3], s[4], s[5], c2, s2, c3, s3, gx, gy, gz, side, params, law)
     rot = _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3)
     curv = curvature_along(x, y, z, c3 * c2, s3 * c2, -s2, params, obstacles)
     dx = x - params[0]
     dy = y - params[1]
     dz = z - params[2]
-    F1 = params[9] * (dx * dx + dy * dy + dz * dz) + params[10] * (gx * gx + gy * gy + gz * gz)
+    F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params, law)
     return rot, curv, F1
 
 
 @_compiled
-def derivative(s, params, obstacles, hold_u, hold_side, out):
+def derivative(s, params, obstacles, hold_u, hold_side, out, law):
     """Write the closed-loop state derivative at ``s`` into ``out``; return :func:`control`'s tuple."""
     c2 = math.cos(s[4])
     s2 = math.sin(s[4])
     c3 = math.cos(s[5])
     s3 = math.sin(s[5])
     u, w1, w2, w3, V, hg, xn = _law(s[0], s[1], s[2], s[3], s[4], s[5], c2, s2, c3, s3, params,
-                                    obstacles, hold_u, hold_side)
+                                    obstacles, hold_u, hold_side, law)
     out[0] = c3 * c2 * u
     out[1] = s3 * c2 * u
     out[2] = -s2 * u
@@ -474,7 +460,7 @@ def derivative(s, params, obstacles, hold_u, hold_side, out):
 
 
 @_compiled
-def rk4_step(s, dt, params, obstacles, hold_u, hold_side, k1, k2, k3, k4, tmp, out):
+def rk4_step(s, dt, params, obstacles, hold_u, hold_side, k1, k2, k3, k4, tmp, out, law):
     """One classical RK4 step from ``s`` into ``out`` with the modes held.
 
     ``k1`` must already hold the derivative at ``s`` (with the same held modes).
@@ -482,13 +468,13 @@ def rk4_step(s, dt, params, obstacles, hold_u, hold_side, k1, k2, k3, k4, tmp, o
     h = 0.5 * dt
     for j in range(6):
         tmp[j] = s[j] + h * k1[j]
-    derivative(tmp, params, obstacles, hold_u, hold_side, k2)
+    derivative(tmp, params, obstacles, hold_u, hold_side, k2, law)
     for j in range(6):
         tmp[j] = s[j] + h * k2[j]
-    derivative(tmp, params, obstacles, hold_u, hold_side, k3)
+    derivative(tmp, params, obstacles, hold_u, hold_side, k3, law)
     for j in range(6):
         tmp[j] = s[j] + dt * k3[j]
-    derivative(tmp, params, obstacles, hold_u, hold_side, k4)
+    derivative(tmp, params, obstacles, hold_u, hold_side, k4, law)
     c = dt / 6.0
     for j in range(6):
         out[j] = s[j] + c * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
@@ -501,21 +487,21 @@ def _sign(a):
 
 @_compiled
 def switching_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, k1, k2, k3, k4,
-                   tmp, mid, kmid, out):
+                   tmp, mid, kmid, out, law):
     """Advance ``s`` by ``dt`` into ``out``, cutting the step where a mode of the law switches.
 
     See :func:`_locating_step`. If locating produces a non-finite state (a held-mode trial
     stage left free space, where the law is not defined), the step is retaken as plain RK4.
     """
     r = _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, k1, k2, k3, k4,
-                       tmp, mid, kmid, out)
+                       tmp, mid, kmid, out, law)
     if locate and not (math.isfinite(out[0]) and math.isfinite(out[1]) and math.isfinite(out[2])
                        and math.isfinite(out[3]) and math.isfinite(out[4])
                        and math.isfinite(out[5])):
         slide[0] = 0.0
-        derivative(s, params, obstacles, 0.0, 0.0, k1)
+        derivative(s, params, obstacles, 0.0, 0.0, k1, law)
         r = _locating_step(s, dt, params, obstacles, False, slide, 0, hg, xn, k1, k2, k3, k4, tmp,
-                           mid, kmid, out)
+                           mid, kmid, out, law)
     return r
 
 
@@ -527,7 +513,7 @@ def _slides(rot, curv, F1):
 
 @_compiled
 def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, k1, k2, k3, k4,
-                   tmp, mid, kmid, out):
+                   tmp, mid, kmid, out, law):
     """Advance ``s`` by ``dt`` into ``out``, cutting the step where a mode of the law switches.
 
     On entry ``k1`` holds the law's derivative at ``s``, and ``hg`` and ``xn`` its switching
@@ -551,8 +537,8 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, 
     every stage, and no sliding.
     """
     if not locate:
-        rk4_step(s, dt, params, obstacles, 0.0, 0.0, k1, k2, k3, k4, tmp, out)
-        r = derivative(out, params, obstacles, 0.0, 0.0, k1)
+        rk4_step(s, dt, params, obstacles, 0.0, 0.0, k1, k2, k3, k4, tmp, out, law)
+        r = derivative(out, params, obstacles, 0.0, 0.0, k1, law)
         return 0, r[0], r[1], r[2], r[3], r[4], r[5], r[6]
     for j in range(6):
         mid[j] = s[j]
@@ -562,7 +548,7 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, 
     sig = _sign(hg)
     side = _sign(xn)
     if slide[0] != 0.0:
-        rot, curv, F1 = sliding_terms(s, params, obstacles, side)
+        rot, curv, F1 = sliding_terms(s, params, obstacles, side, law)
         if _slides(rot, curv, F1):
             sig = SLIDE
         else:
@@ -571,18 +557,18 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, 
             if curv > 0.0:
                 sig = _sign(rot)
         if sig != _sign(hg):
-            derivative(mid, params, obstacles, sig, side, kmid)
+            derivative(mid, params, obstacles, sig, side, kmid, law)
     while True:
-        rk4_step(mid, remaining, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out)
+        rk4_step(mid, remaining, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out, law)
         if sig == SLIDE:
             _project_on_surface(out, params, obstacles)
-        r = derivative(out, params, obstacles, 0.0, 0.0, k1)
+        r = derivative(out, params, obstacles, 0.0, 0.0, k1, law)
         if not (math.isfinite(r[5]) and math.isfinite(r[6])):
             return events, r[0], r[1], r[2], r[3], r[4], r[5], r[6]
         u_switched = False
         slide_ends = False
         if sig == SLIDE:
-            slide_ends = _switch_value(out, params, obstacles, sig, side, _SLIDE_MARGIN) <= 0.0
+            slide_ends = _switch_value(out, params, obstacles, sig, side, _SLIDE_MARGIN, law) <= 0.0
         else:
             u_switched = _sign(r[5]) != sig
         side_switched = _sign(r[6]) != side
@@ -600,9 +586,9 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, 
             slot = 6
             old = side
         a = 0.0
-        fa = _switch_value(mid, params, obstacles, sig, side, slot)
+        fa = _switch_value(mid, params, obstacles, sig, side, slot, law)
         b = remaining
-        fb = _switch_value(out, params, obstacles, sig, side, slot)
+        fb = _switch_value(out, params, obstacles, sig, side, slot, law)
         last = 0
         for _ in range(60):
             if b - a <= 1e-12 * dt:
@@ -611,8 +597,8 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, 
             t = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
             if not (a < t < b):
                 t = 0.5 * (a + b)
-            rk4_step(mid, t, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out)
-            ft = _switch_value(out, params, obstacles, sig, side, slot)
+            rk4_step(mid, t, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out, law)
+            ft = _switch_value(out, params, obstacles, sig, side, slot, law)
             if ft == 0.0 or _sign(ft) != old:
                 b = t
                 fb = ft
@@ -628,13 +614,13 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, 
             if ft == 0.0:
                 break
         # Cut at the far end of the bracket, where the mode has switched, and go on from there.
-        rk4_step(mid, b, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out)
+        rk4_step(mid, b, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out, law)
         for j in range(6):
             mid[j] = out[j]
         remaining -= b
         events += 1
         if u_switched:
-            rot, curv, F1 = sliding_terms(mid, params, obstacles, side)
+            rot, curv, F1 = sliding_terms(mid, params, obstacles, side, law)
             if _slides(rot, curv, F1):
                 sig = SLIDE
                 slide[0] = 1.0
@@ -642,15 +628,15 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, 
                 sig = -sig
         elif slide_ends:
             # Leave the surface to the side that the heading's turning pushes towards.
-            rot, curv, F1 = sliding_terms(mid, params, obstacles, side)
+            rot, curv, F1 = sliding_terms(mid, params, obstacles, side, law)
             sig = _sign(rot)
             slide[0] = 0.0
         else:
             side = -side
         if remaining <= 1e-12 * dt:
-            r = derivative(out, params, obstacles, 0.0, 0.0, k1)
+            r = derivative(out, params, obstacles, 0.0, 0.0, k1, law)
             return events, r[0], r[1], r[2], r[3], r[4], r[5], r[6]
-        derivative(mid, params, obstacles, sig, side, kmid)
+        derivative(mid, params, obstacles, sig, side, kmid, law)
 
 
 _SLIDE_MARGIN = 7
@@ -681,12 +667,12 @@ def _project_on_surface(x, params, obstacles):
 
 
 @_compiled
-def _switch_value(x, params, obstacles, sig, side, slot):
+def _switch_value(x, params, obstacles, sig, side, slot, law):
     """The switching function ``slot``: 5 ``hg``, 6 ``xn``, 7 the sliding margin."""
     if slot == _SLIDE_MARGIN:
-        rot, curv, F1 = sliding_terms(x, params, obstacles, side)
+        rot, curv, F1 = sliding_terms(x, params, obstacles, side, law)
         return curv * F1 - abs(rot)
-    r = control(x[0], x[1], x[2], x[3], x[4], x[5], params, obstacles, sig, side)
+    r = control(x[0], x[1], x[2], x[3], x[4], x[5], params, obstacles, sig, side, law)
     return r[slot]
 
 
@@ -707,14 +693,14 @@ def clearance(x, y, z, params, obstacles):
 
 
 @_compiled
-def _stage_exit(s, dt, params, obstacles, k, knext, tmp):
+def _stage_exit(s, dt, params, obstacles, k, knext, tmp, law):
     """Where a step from ``s`` that came out non-finite first leaves free space, if it does.
 
     Returns ``(status, clearance, nearest, distance)``: ``COLLIDED`` or ``LEFT_WORKSPACE``
     with the clearance of the point where the step left free space and its distance from
     ``s``, or ``DIVERGED`` when every stage point is in free space.
     """
-    derivative(s, params, obstacles, 0.0, 0.0, k)
+    derivative(s, params, obstacles, 0.0, 0.0, k, law)
     # First the straight line along the velocity at the step's start (where the vehicle was
     # heading), then the RK4 stage points themselves.
     for frac in (0.25, 0.5, 0.75, 1.0):
@@ -733,7 +719,7 @@ def _stage_exit(s, dt, params, obstacles, k, knext, tmp):
             ez = tmp[2] - s[2]
             length = math.sqrt(ex * ex + ey * ey + ez * ez)
             return (COLLIDED if nearest >= 0 else LEFT_WORKSPACE), d, nearest, length
-        derivative(tmp, params, obstacles, 0.0, 0.0, knext)
+        derivative(tmp, params, obstacles, 0.0, 0.0, knext, law)
         for j in range(6):
             k[j] = knext[j]
     return DIVERGED, math.nan, -1, 0.0
@@ -785,7 +771,7 @@ def step_too_long(s, out, dist, goal_distance):
 
 @_compiled
 def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, locate, slide,
-                 hg, xn, k1, k2, k3, k4, tmp, mid, kmid, cur, trial, k1s, prev, stats, out):
+                 hg, xn, k1, k2, k3, k4, tmp, mid, kmid, cur, trial, k1s, prev, stats, out, law):
     """Advance ``s`` by ``dt`` into ``out`` in sub-steps short enough for the vehicle's speed.
 
     :func:`run` takes each step whole first (:func:`switching_step`) and calls this only if
@@ -838,7 +824,7 @@ def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, lo
         xn0 = xn
         ev, u, w1, w2, w3, V, hg, xn = switching_step(cur, h, params, obstacles, locate, slide, 4,
                                                       hg0, xn0, k1, k2, k3, k4, tmp, mid, kmid,
-                                                      trial)
+                                                      trial, law)
         ex = trial[0] - cur[0]
         ey = trial[1] - cur[1]
         ez = trial[2] - cur[2]
@@ -898,6 +884,18 @@ def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, lo
     return events, u, w1, w2, w3, V, hg, xn
 
 
+@_compiled
+def _peaks(u, w1, w2, w3, p, q, r, metrics):
+    """Keep the largest magnitudes of the inputs and body rates in ``metrics``."""
+    metrics[M_PEAK_SPEED] = max(metrics[M_PEAK_SPEED], abs(u))
+    metrics[M_PEAK_W] = max(metrics[M_PEAK_W], abs(w1))
+    metrics[M_PEAK_W + 1] = max(metrics[M_PEAK_W + 1], abs(w2))
+    metrics[M_PEAK_W + 2] = max(metrics[M_PEAK_W + 2], abs(w3))
+    metrics[M_PEAK_BODY] = max(metrics[M_PEAK_BODY], abs(p))
+    metrics[M_PEAK_BODY + 1] = max(metrics[M_PEAK_BODY + 1], abs(q))
+    metrics[M_PEAK_BODY + 2] = max(metrics[M_PEAK_BODY + 2], abs(r))
+
+
 STALL_CHECKS = 100
 
 
@@ -915,7 +913,7 @@ def stall_checkpoints(stall_steps):
 @_allocating
 def run(state, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
         stall_tolerance, locate, max_halvings, params, obstacles, record_every, rows, states,
-        commands, samples, metrics, ring):
+        commands, samples, metrics, ring, law):
     """Integrate the closed loop with fixed-step RK4 from step ``step``, checking every step.
 
     ``state`` is the current state, updated in place (at the end: the loop works on its own
@@ -936,6 +934,9 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     for at least ``NO_PROGRESS_SLIDING`` of the time);
     ``locate`` selects :func:`switching_step`'s event location; ``max_halvings > 0`` guarded
     steps (:func:`refined_step`; ``STEP_LIMIT`` when their floor is too long).
+
+    ``law`` is the control law's tag (:func:`dipolarnav.laws._dispatch.law_tag`), passed on
+    to every function below; the loop is compiled once per law.
 
     Returns ``(status, step, rows)``.
     """
@@ -996,14 +997,18 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     h_last = dt
     status = RUNNING
     dist, nearest = clearance(s[0], s[1], s[2], params, obstacles)
-    u, w1, w2, w3, V, hg, xn = derivative(s, params, obstacles, 0.0, 0.0, k1)
+    u, w1, w2, w3, V, hg, xn = derivative(s, params, obstacles, 0.0, 0.0, k1, law)
     # Each pass: check the current state (the law was evaluated there), record it, step.
     while True:
         if not (math.isfinite(V) and math.isfinite(u) and math.isfinite(w1)
                 and math.isfinite(w2) and math.isfinite(w3)):
             status = DIVERGED
-        r = -math.sin(s[3]) * w2 + math.cos(s[4]) * math.cos(s[3]) * w3
+        s1 = math.sin(s[3])
+        c1 = math.cos(s[3])
+        c2 = math.cos(s[4])
+        r = -s1 * w2 + c2 * c1 * w3
         if status == RUNNING:
+            _peaks(u, w1, w2, w3, w1 - math.sin(s[4]) * w3, c1 * w2 + c2 * s1 * w3, r, metrics)
             n_samples += 1
             sum_r2 += r * r
             sum_w1 += w1 * w1
@@ -1067,7 +1072,7 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
         hg0 = hg
         xn0 = xn
         ev, u, w1, w2, w3, V, hg, xn = switching_step(s, dt, params, obstacles, locate, slide, 4,
-                                                      hg, xn, k1, k2, k3, k4, tmp, mid, kmid, nxt)
+                                                      hg, xn, k1, k2, k3, k4, tmp, mid, kmid, nxt, law)
         cut = max_halvings > 0 and step_too_long(s, nxt, dist, goal_distance)
         if cut:
             # Guarded stepping: retake the step in halves, from what held at s.
@@ -1076,7 +1081,7 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
             slide[0] = was_sliding
             ev, u, w1, w2, w3, V, hg, xn = refined_step(
                 s, dt, dist, goal_distance, max_halvings, params, obstacles, locate, slide, hg0,
-                xn0, k1, k2, k3, k4, tmp, mid, kmid, cur, trial, k1s, prev, stats, nxt)
+                xn0, k1, k2, k3, k4, tmp, mid, kmid, cur, trial, k1s, prev, stats, nxt, law)
         events += ev
         # At the guard's floor the step is not completed: the run ends where it got to.
         floor = cut and stats[12] != 0.0
@@ -1139,7 +1144,7 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
             status = DIVERGED
             # An RK4 stage that lands outside free space, where the law is not defined, makes
             # the step NaN: redo the stages from the previous state and see where they go.
-            code, d2, n2, length = _stage_exit(prev, h_last, params, obstacles, k1, k2, tmp)
+            code, d2, n2, length = _stage_exit(prev, h_last, params, obstacles, k1, k2, tmp, law)
             last_step = length
             if length > max_step:
                 max_step = length
@@ -1159,7 +1164,7 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
         elif floor:
             # In free space, where the law is defined: record it there.
             status = STEP_LIMIT
-            u, w1, w2, w3, V, hg, xn = derivative(s, params, obstacles, 0.0, 0.0, k1)
+            u, w1, w2, w3, V, hg, xn = derivative(s, params, obstacles, 0.0, 0.0, k1, law)
             _record(rows, s, u, w1, w2, w3, V, dist, nearest, states, commands, samples)
             rows += 1
             break

@@ -65,8 +65,9 @@ def _is_number(value: Any) -> bool:
             and not isinstance(value, bool | np.bool_))
 
 
-def as_points(value: Any, name: str, width: int = 3) -> np.ndarray:
-    """``value`` as a float array of shape ``(width,)`` or ``(N, width)`` (not checked for
+def as_points(value: Any, name: str, width: int = 3, *, max_ndim: int | None = 2) -> np.ndarray:
+    """``value`` as a float array of shape ``(width,)`` or ``(N, width)`` (any leading
+    dimensions with ``max_ndim=None``; not checked for
     finiteness: the callers say what a non-finite entry means for them).
 
     Raises
@@ -79,7 +80,7 @@ def as_points(value: Any, name: str, width: int = 3) -> np.ndarray:
     except (TypeError, ValueError, OverflowError):
         raise DipolarNavError(f"{name}: must be numbers of shape ({width},) or (N, {width}), got "
                               f"{describe(value)}") from None
-    if arr.shape[-1:] != (width,) or arr.ndim > 2:
+    if arr.shape[-1:] != (width,) or (max_ndim is not None and arr.ndim > max_ndim):
         raise DipolarNavError(f"{name} must have shape ({width},) or (N, {width}), got {arr.shape}")
     return arr
 
@@ -133,21 +134,28 @@ def check_exponent(value: Any, name: str = "k") -> float:
     return k
 
 
-def check_gains(value: Any, name: str = "k_phi") -> tuple[float, float, float]:
-    """Attitude gains: one positive number (for all three) or three."""
+def check_gains(value: Any, name: str = "k_phi", *,
+                allow_infinite: bool = False) -> tuple[float, float, float]:
+    """Gains or bounds for the three attitude channels: one positive number (for all three)
+    or three; with ``allow_infinite``, ``inf`` (no bound) too."""
+    def one(v: Any, where: str) -> float:
+        if allow_infinite and _is_number(v) and float(v) == math.inf:
+            return math.inf
+        return check_number(v, where)
+
     if _is_number(value):
-        x = check_number(value, name)
+        x = one(value, name)
         return (x, x, x)
     if isinstance(value, str) or not isinstance(value, Sequence | np.ndarray):
         raise DipolarNavError(f"{name}: must be 1 or 3 positive numbers, got {describe(value)}")
     values = list(np.asarray(value, dtype=object).ravel()) if isinstance(value, np.ndarray) \
         else list(value)
     if len(values) == 1:
-        x = check_number(values[0], name)
+        x = one(values[0], name)
         return (x, x, x)
     if len(values) != 3:
         raise DipolarNavError(f"{name}: must be 1 or 3 positive numbers, got {len(values)}")
-    return tuple(check_number(v, f"{name}[{i}]") for i, v in enumerate(values))
+    return tuple(one(v, f"{name}[{i}]") for i, v in enumerate(values))
 
 
 def check_steps(duration: float, time_step: float, name: str = "duration") -> int:

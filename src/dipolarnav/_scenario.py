@@ -12,6 +12,7 @@ from ._errors import DipolarNavError, ScenarioError
 from ._field import ClassicField, DipolarField, flat_field_problem
 from ._limits import check_exponent, check_gains, check_length, check_number, check_steps
 from ._world import Pose, World
+from .laws import LAWS, LEVEL_ANGLE
 
 #: The fields a scenario can use.
 FIELD_KINDS = ("dipolar", "classic")
@@ -48,7 +49,23 @@ class Scenario:
     k_z : float
         Speed gain of the law on :math:`|\nabla V|^2` (default 2e4).
     k_phi : float or 3 floats
-        Attitude gains (default 8 each).
+        Attitude gains (default 8 each). The body-rate law uses the first two, as its roll
+        and pitch gains.
+    law : str
+        The control law (:data:`dipolarnav.laws.LAWS`): ``"paper"`` (eq. 4, default),
+        ``"settling_bank"`` (the paper's with a bank command that converges to the goal's
+        bank) or ``"body_rate"`` (roll and pitch rates, body yaw rate zero by construction).
+    max_speed : float, optional
+        Bound on the speed :math:`|u|` (default: none).
+    max_rates : float or 3 floats, optional
+        Bounds on the law's rates (rad/s): the Euler rates :math:`w_1, w_2, w_3`, or the body
+        rates :math:`p, q, r` for the body-rate law (default: none). One number bounds all three.
+    level_angle : float
+        Heading error (rad) below which the settling-bank and body-rate laws level the bank
+        to the goal's (half-way at this error; default 0.1).
+    k_l : float
+        Speed gain on :math:`|p - p_d|` (default 0, the paper's speed law): a positive value
+        makes the final approach exponential instead of like :math:`1/t`.
     duration : float
         Simulated time limit in seconds (default 250), rounded up to a whole number of steps.
     time_step : float
@@ -91,6 +108,11 @@ class Scenario:
     k_u: float = 5e-3
     k_z: float = 2e4
     k_phi: tuple[float, float, float] = (8.0, 8.0, 8.0)
+    law: str = "paper"
+    max_speed: float | None = None
+    max_rates: tuple[float, float, float] | None = None
+    level_angle: float = LEVEL_ANGLE
+    k_l: float = 0.0
     duration: float = 250.0
     time_step: float = 0.01
     position_tolerance: float = 1.0
@@ -114,11 +136,21 @@ class Scenario:
             kp = (1.0, 1.0, 1.0)
         object.__setattr__(self, "k_phi", kp)
 
-        positive = ["k", "eps", "k_u", "k_z", "duration", "time_step", "position_tolerance"]
+        if self.max_rates is not None:
+            try:
+                object.__setattr__(self, "max_rates", check_gains(self.max_rates, "max_rates"))
+            except DipolarNavError as err:
+                problems.append(str(err))
+        if self.law not in LAWS:
+            problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {self.law!r}")
+        if self.max_speed is not None:
+            _check(problems, "max_speed", self.max_speed, check_number)
+        positive = ["k", "eps", "k_u", "k_z", "duration", "time_step", "position_tolerance",
+                    "level_angle"]
         rules = {"k": check_exponent, "vehicle_radius": _non_negative_length}
         for key in positive:
             _check(problems, key, getattr(self, key), rules.get(key, check_number))
-        for key in ("vehicle_radius", "stall_window", "stall_tolerance"):
+        for key in ("vehicle_radius", "stall_window", "stall_tolerance", "k_l"):
             _check(problems, key, getattr(self, key), rules.get(key, _non_negative))
         if self.heading_tolerance is not None:
             _check(problems, "heading_tolerance", self.heading_tolerance, check_number)
@@ -131,8 +163,10 @@ class Scenario:
             problems.append(f"description: must be a string, got {self.description!r}")
         if problems:
             raise ScenarioError(problems)
-        for key in positive + ["vehicle_radius", "stall_window", "stall_tolerance"]:
+        for key in positive + ["vehicle_radius", "stall_window", "stall_tolerance", "k_l"]:
             object.__setattr__(self, key, float(getattr(self, key)))
+        if self.max_speed is not None:
+            object.__setattr__(self, "max_speed", float(self.max_speed))
         if self.time_step > self.duration:
             problems.append(
                 f"time_step: {self.time_step:g} s is longer than the duration {self.duration:g} s"
@@ -171,8 +205,11 @@ class Scenario:
                             eps=self.eps)
 
     def controller(self) -> DipolarController:
-        """The scenario's :class:`DipolarController`."""
-        return DipolarController(self.field(), k_u=self.k_u, k_z=self.k_z, k_phi=self.k_phi)
+        """The scenario's :class:`DipolarController` (its law, gains and bounds)."""
+        return DipolarController(self.field(), k_u=self.k_u, k_z=self.k_z, k_phi=self.k_phi,
+                                 law=self.law, max_speed=self.max_speed,
+                                 max_rates=self.max_rates, level_angle=self.level_angle,
+                                 k_l=self.k_l)
 
     def flat_field_warning(self) -> str | None:
         """Why the field is numerically flat at the start, or ``None`` if it is not.
@@ -231,6 +268,11 @@ def _check(problems: list[str], key: str, value: object, rule) -> None:
         rule(value, key)
     except DipolarNavError as err:
         problems.append(str(err))
+
+
+def _check_number(problems: list[str], key: str, value: object, *, positive: bool) -> None:
+    """The shared number rule, collecting its line (for the fleet's scenarios)."""
+    _check(problems, key, value, check_number if positive else _non_negative)
 
 
 def _non_negative(value: object, name: str) -> float:

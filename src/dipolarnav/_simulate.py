@@ -20,6 +20,8 @@ from ._progress import ProgressBar
 from ._scenario import Scenario
 from ._trajectory import Status, Trajectory
 from .kinematics import heading
+from .laws import law_code
+from .laws._dispatch import tag_for
 
 __all__ = ["compile_kernel", "simulate"]
 
@@ -52,7 +54,7 @@ MAX_HALVINGS = 20
 #: Printed (once, on stderr) when the kernel is compiled rather than loaded from Numba's cache.
 COMPILE_NOTICE = "compiling the simulation kernel once, about 10 s"
 
-_kernel_ready = False
+_kernel_ready: set[str] = set()  # the laws whose kernel is compiled or loaded
 _kernel_lock = threading.Lock()
 
 
@@ -78,7 +80,8 @@ def compile_kernel(scenario: Scenario, *, notice: bool = True,
 
     :func:`simulate` and :func:`simulate_batch` call this first, so that their ``wall_time``
     is the simulation's alone. The first use after installing compiles for about 10 s; later
-    processes load the cached machine code. Once per process; thread-safe.
+    processes load the cached machine code. Once per process and control law (the kernel is
+    compiled for each law); thread-safe.
 
     Parameters
     ----------
@@ -93,15 +96,14 @@ def compile_kernel(scenario: Scenario, *, notice: bool = True,
     bool
         True if this call compiled something (False: loaded from the cache, or done before).
     """
-    global _kernel_ready
     with _kernel_lock:
-        if _kernel_ready:
+        if scenario.law in _kernel_ready:
             return False
         listener = _CompileNotice((stream or sys.stderr) if notice else None)
         with event.install_listener("numba:compile", listener):
             # The argument types, hence the machine code, are those of every run.
             _Loop(scenario, None, True).advance(1)
-        _kernel_ready = True
+        _kernel_ready.add(scenario.law)
         return listener.compiled
 
 
@@ -122,6 +124,11 @@ def _pack(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
         scenario.k_phi, world.centers, world.radii + scenario.vehicle_radius,
         # A sliding state drifts off h . grad V = 0 by truncation; pull it back in ~10 steps.
         sliding_gain=0.1 / scenario.time_step, dipole=0.0 if classic else 1.0,
+        law=law_code(scenario.law),
+        max_speed=math.inf if scenario.max_speed is None else scenario.max_speed,
+        max_rates=math.inf if scenario.max_rates is None else scenario.max_rates,
+        goal_bank=float(scenario.goal.attitude[0]), level_angle=scenario.level_angle,
+        k_l=scenario.k_l,
     )
 
 
@@ -275,6 +282,8 @@ class _Loop:
         self.locate = bool(locate)
         # Runs in one world can share the packed (read-only) field and gains.
         self.params, self.obstacles = _pack(scenario) if packed is None else packed
+        # The law's tag: the kernel is compiled once per law (see laws._dispatch).
+        self.law = tag_for(self.params)
         rows = self.n_steps // self.record_every + 2
         self.states = np.empty((rows, 6))
         self.commands = np.empty((rows, 4))
@@ -306,7 +315,7 @@ class _Loop:
             self.state, self.steps, step_end, self.dt, self.n_steps, sc.position_tolerance,
             self.heading_tol, self.stall_steps, sc.stall_tolerance, self.locate, self.max_halvings,
             self.params, self.obstacles, self.record_every, self.rows, self.states,
-            self.commands, self.samples, self.metrics, self.ring,
+            self.commands, self.samples, self.metrics, self.ring, self.law,
         )
         self.wall += time.perf_counter() - wall
 
@@ -428,6 +437,7 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         "status": status.value,
         "message": message,
         "field": scenario.field_kind,
+        "law": scenario.law,
         "time_to_goal": float(reached_time) if reached_time >= 0 else None,
         "final_time": end,
         "final_position_error": pos_err,
@@ -452,6 +462,13 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         "rms_w1": math.sqrt(m[_kernel.M_SUM_W1_2] / n),
         "rms_w2": math.sqrt(m[_kernel.M_SUM_W2_2] / n),
         "rms_w3": math.sqrt(m[_kernel.M_SUM_W3_2] / n),
+        "peak_speed": float(m[_kernel.M_PEAK_SPEED]),
+        "peak_w1": float(m[_kernel.M_PEAK_W]),
+        "peak_w2": float(m[_kernel.M_PEAK_W + 1]),
+        "peak_w3": float(m[_kernel.M_PEAK_W + 2]),
+        "peak_p": float(m[_kernel.M_PEAK_BODY]),
+        "peak_q": float(m[_kernel.M_PEAK_BODY + 1]),
+        "peak_yaw_rate": float(m[_kernel.M_PEAK_BODY + 2]),
         "steps": int(steps),
         "time_step": dt,
         "wall_time": wall,

@@ -165,15 +165,15 @@ class World:
 
         Parameters
         ----------
-        p : array_like, shape (3,) or (N, 3)
+        p : array_like, shape (..., 3)
         vehicle_radius : float
 
         Returns
         -------
-        ndarray, shape (m + 1,) or (N, m + 1)
+        ndarray, shape (..., m + 1)
             Columns ``0..m-1`` are the obstacles, the last column is the boundary.
         """
-        p = as_points(p, "p")
+        p = as_points(p, "p", max_ndim=None)
         vehicle_radius = check_length(vehicle_radius, "vehicle_radius", bound="non-negative")
         d_obs = (
             np.linalg.norm(p[..., None, :] - self.centers, axis=-1) - self.radii - vehicle_radius
