@@ -242,9 +242,9 @@ def test_law_code_and_controller_errors():
     field = dn.scenarios.paper().field()
     with pytest.raises(DipolarNavError, match="law must be one of"):
         DipolarController(field, k_u=1, k_z=1, k_phi=1, law="nope")
-    with pytest.raises(DipolarNavError, match="max_speed must be positive"):
+    with pytest.raises(DipolarNavError, match="max_speed: must be positive"):
         DipolarController(field, k_u=1, k_z=1, k_phi=1, max_speed=-1)
-    with pytest.raises(DipolarNavError, match=r"max_rates\[1\] must be positive"):
+    with pytest.raises(DipolarNavError, match=r"max_rates\[1\]: must be positive"):
         DipolarController(field, k_u=1, k_z=1, k_phi=1, max_rates=[1, 0, 1])
 
 
@@ -253,7 +253,7 @@ def test_law_code_and_controller_errors():
     (dict(max_speed=-1.0), "max_speed: must be positive, got -1"),
     (dict(max_speed=float("nan")), "max_speed: must be finite, got nan"),
     (dict(max_rates=(1.0, -2.0, 1.0)), "max_rates[1]: must be positive, got -2"),
-    (dict(max_rates=(1.0, 2.0)), "max_rates: must be a number or 3 numbers, got 2 numbers"),
+    (dict(max_rates=(1.0, 2.0)), "max_rates: must be 1 or 3 positive numbers, got 2"),
     (dict(max_rates=0.0), "max_rates: must be positive, got 0"),
     (dict(level_angle=0.0), "level_angle: must be positive, got 0"),
     (dict(k_l=-0.1), "k_l: must be non-negative, got -0.1"),

@@ -17,6 +17,7 @@ import pytest
 
 import dipolarnav as dn
 from dipolarnav import Pose, Status, SweepDesign, _kernel, _simulate
+from dipolarnav._limits import K_MIN
 from dipolarnav.worlds import random_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -141,8 +142,12 @@ def test_a_diverged_run_never_passes_the_check():
 
 
 def test_a_degenerate_k_never_passes_the_check():
-    """k = 1e-300 ended 'diverged' with the check 'passed'."""
-    traj = dn.simulate(dn.scenarios.paper().replace(k=1e-300))
+    """k = 1e-300 ended 'diverged' with the check 'passed'. It is now refused (beyond
+    K_MIN); the smallest k accepted, flat at the start, still never passes the check."""
+    with pytest.raises(dn.ScenarioError, match="k: must be between"):
+        dn.scenarios.paper().replace(k=1e-300)
+    with pytest.warns(dn.FlatFieldWarning):
+        traj = dn.simulate(dn.scenarios.paper().replace(k=K_MIN))
     assert traj.status is not Status.REACHED
     assert traj.metrics["lyapunov_check"].startswith("FAILED")
 
@@ -169,8 +174,9 @@ def test_a_contact_fails_the_check_whatever_v_did(status):
 
 
 def test_contacts_of_plain_steps_fail_the_check():
-    for k in (1000.0, 1e-300):
-        traj = dn.simulate(dn.scenarios.paper().replace(k=k), refine_steps=False)
+    for k in (1000.0, K_MIN):
+        with pytest.warns(dn.FlatFieldWarning):
+            traj = dn.simulate(dn.scenarios.paper().replace(k=k), refine_steps=False)
         assert traj.status in (Status.COLLIDED, Status.LEFT_WORKSPACE)
         assert not traj.trusted
 

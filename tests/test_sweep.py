@@ -174,7 +174,9 @@ BAD_DESIGNS = [
     ('name = "x"\n[random_start]\nclearance = "far"', "random_start.clearance: must be a finite number"),
     ('name = "x"\n[random_world]\n[grid]\n"world.radius" = [100.0]', 'grid."world.radius": the world '
                                                                       'is random'),
-    ('name = "x"\n[grid]\n"field.k" = [4, -1]', "run 1 (point 1, replicate 0): field.k: "),
+    ('name = "x"\n[grid]\n"field.k" = [4, -1]', 'grid."field.k"[1]: must be positive, got -1'),
+    ('name = "x"\n[random]\n"field.k" = {uniform = [-2.0, -1.0]}',
+     "run 0 (point 0, replicate 0): field.k: "),
     ('name = "x"\n[random_world]\nn_obstacles = 5\nobstacle_radius = [60.0, 70.0]',
      "random_world.n_obstacles: could not place"),
     ('name = "x"\nset = 3', "set: must be a table"),
@@ -217,7 +219,11 @@ def test_a_run_that_cannot_be_built_is_named_before_any_work(tmp_path):
     assert message.startswith(f"s.toml: run {run} (point 0, replicate {run}): start")
     with pytest.raises(dn.ScenarioError) as err:
         run_sweep(design, tmp_path / "out", progress=False)
-    assert str(err.value).splitlines()[0] == message.splitlines()[0]
+    # One line for the runs alike (the others' ids listed), with the first one's message.
+    where, _, text = message.splitlines()[0].partition("): ")
+    first = str(err.value).splitlines()[0]
+    others = ", ".join(str(r) for r, _ in bad[1:])
+    assert first == f"{where}) and run{'s' if len(bad) > 2 else ''} {others} like it: {text}"
     assert not (tmp_path / "out").exists()
 
 
@@ -506,7 +512,8 @@ def test_validate_checks_sweep_files_too(tmp_path, capsys):
     bad = write(tmp_path, 'name = "x"\nreplicates = 2\n[grid]\n"field.k" = [4, -1]')
     assert cli.main(["validate", str(bad)]) == 2
     err = capsys.readouterr().err
-    assert "run 1 (point 1, replicate 0): field.k: must be positive" in err
+    assert err.strip().splitlines() == [f'dipolarnav: error: {bad}: grid."field.k"[1]: must be '
+                                        f'positive, got -1']
     assert "Traceback" not in err
     assert cli.main(["validate", str(good), "--set", "field.k=2"]) == 2
     assert "--set applies to scenario files" in capsys.readouterr().err

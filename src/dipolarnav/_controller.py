@@ -12,12 +12,14 @@ from numpy.typing import ArrayLike
 from ._angles import atan2, sgn, wrap
 from ._errors import DipolarNavError
 from ._field import DipolarField
-from ._world import _positive
+from ._limits import as_points, check_gains, check_number
 from .kinematics import heading
 from .laws import LAWS, LEVEL_ANGLE, LawGains
 from .laws._speed import speed_bound_reference
 
 __all__ = ["DipolarController", "atan2", "sgn", "wrap"]
+
+_STATE_NAMES = ("x", "y", "z", "phi1, bank", "phi2, elevation", "phi3, azimuth")
 
 
 class DipolarController:
@@ -79,24 +81,19 @@ class DipolarController:
         if not isinstance(field, DipolarField):
             raise TypeError(f"field must be a DipolarField, got {type(field).__name__}")
         self.field = field
-        self.k_u = _positive(k_u, "k_u")
-        self.k_z = _positive(k_z, "k_z")
-        kp = np.broadcast_to(np.asarray(k_phi, dtype=float), (3,)).copy()
-        for i, v in enumerate(kp):
-            _positive(v, f"k_phi[{i}]")
-        self.k_phi = kp
+        self.k_u = check_number(k_u, "k_u")
+        self.k_z = check_number(k_z, "k_z")
+        self.k_phi = np.array(check_gains(k_phi, "k_phi"))
         if law not in LAWS:
             raise DipolarNavError(f"law must be one of {', '.join(map(repr, LAWS))}, got {law!r}")
         self.law = law
-        self.max_speed = math.inf if max_speed is None else _positive(max_speed, "max_speed")
-        bounds = np.broadcast_to(np.asarray(math.inf if max_rates is None else max_rates,
-                                            dtype=float), (3,)).copy()
-        for i, v in enumerate(bounds):
-            if v != math.inf:
-                _positive(v, f"max_rates[{i}]")
-        self.max_rates = bounds
-        self.level_angle = _positive(level_angle, "level_angle")
-        self.k_l = _positive(k_l, "k_l", allow_zero=True)
+        self.max_speed = math.inf if max_speed is None else check_number(max_speed, "max_speed")
+        # No bound on a rate is inf; any other bound is a positive number.
+        bounds = (math.inf,) * 3 if max_rates is None else check_gains(
+            max_rates, "max_rates", allow_infinite=True)
+        self.max_rates = np.array(bounds, dtype=float)
+        self.level_angle = check_number(level_angle, "level_angle")
+        self.k_l = check_number(k_l, "k_l", bound="non-negative")
 
     def __repr__(self) -> str:
         extra = "" if self.law == "paper" else f", law={self.law!r}"
@@ -127,15 +124,23 @@ class DipolarController:
 
         Raises
         ------
+        DipolarNavError
+            If an entry of the state is not finite (naming the entry, and the row of a batch).
         FreeSpaceError
             If a position is not in free space.
         """
         return self._evaluate(state)[0]
 
     def _evaluate(self, state: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        s = np.asarray(state, dtype=float)
-        if s.shape[-1:] != (6,) or s.ndim > 2:
-            raise DipolarNavError(f"state must have shape (6,) or (N, 6), got {s.shape}")
+        s = as_points(state, "state", 6)
+        finite = np.isfinite(s)
+        if not finite.all():  # a NaN attitude would give a NaN command without a word
+            rows = np.atleast_2d(finite)
+            row = int(np.flatnonzero(~rows.all(axis=1))[0])
+            col = int(np.flatnonzero(~rows[row])[0])
+            where = (f"state[{col}] ({_STATE_NAMES[col]})" if s.ndim == 1
+                     else f"state[{row}, {col}] (row {row}: {_STATE_NAMES[col]})")
+            raise DipolarNavError(f"{where}: must be finite, got {np.atleast_2d(s)[row, col]}")
         p, phi = s[..., :3], s[..., 3:]
         field = self.field
         gv = field.gradient(p)

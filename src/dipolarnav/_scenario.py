@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ._controller import DipolarController
-from ._errors import ScenarioError
-from ._field import ClassicField, DipolarField
+from ._errors import DipolarNavError, ScenarioError
+from ._field import ClassicField, DipolarField, flat_field_problem
+from ._limits import check_exponent, check_gains, check_length, check_number, check_steps
 from ._world import Pose, World
 from .laws import LAWS, LEVEL_ANGLE
 
@@ -129,39 +129,32 @@ class Scenario:
         for key in ("start", "goal"):
             if not isinstance(getattr(self, key), Pose):
                 problems.append(f"{key}: must be a Pose, got {type(getattr(self, key)).__name__}")
-        kp = self.k_phi
-        one_gain = isinstance(kp, int | float | np.floating | np.integer) and not isinstance(kp, bool)
-        if one_gain:  # one number for all three: one line if it is bad
-            _check_number(problems, "k_phi", kp, positive=True)
-            kp = (kp, kp, kp)
         try:
-            kp = tuple(float(v) for v in kp)
-        except (TypeError, ValueError):
-            problems.append(f"k_phi: must be a number or 3 numbers, got {self.k_phi!r}")
-            kp = (1.0, 1.0, 1.0)
-        if len(kp) != 3:
-            problems.append(f"k_phi: must be a number or 3 numbers, got {len(kp)} numbers")
+            kp = check_gains(self.k_phi, "k_phi")
+        except DipolarNavError as err:
+            problems.append(str(err))
             kp = (1.0, 1.0, 1.0)
         object.__setattr__(self, "k_phi", kp)
-        for i, v in enumerate(kp if not one_gain else ()):
-            _check_number(problems, f"k_phi[{i}]", v, positive=True)
 
         if self.max_rates is not None:
-            object.__setattr__(self, "max_rates", _three_positive(problems, "max_rates",
-                                                                  self.max_rates))
+            try:
+                object.__setattr__(self, "max_rates", check_gains(self.max_rates, "max_rates"))
+            except DipolarNavError as err:
+                problems.append(str(err))
         if self.law not in LAWS:
             problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {self.law!r}")
         if self.max_speed is not None:
-            _check_number(problems, "max_speed", self.max_speed, positive=True)
+            _check(problems, "max_speed", self.max_speed, check_number)
         positive = ["k", "eps", "k_u", "k_z", "duration", "time_step", "position_tolerance",
                     "level_angle"]
+        rules = {"k": check_exponent, "vehicle_radius": _non_negative_length}
         for key in positive:
-            _check_number(problems, key, getattr(self, key), positive=True)
+            _check(problems, key, getattr(self, key), rules.get(key, check_number))
         for key in ("vehicle_radius", "stall_window", "stall_tolerance", "k_l"):
-            _check_number(problems, key, getattr(self, key), positive=False)
+            _check(problems, key, getattr(self, key), rules.get(key, _non_negative))
         if self.heading_tolerance is not None:
-            _check_number(problems, "heading_tolerance", self.heading_tolerance, positive=True)
-        if self.field_kind not in FIELD_KINDS:
+            _check(problems, "heading_tolerance", self.heading_tolerance, check_number)
+        if not isinstance(self.field_kind, str) or self.field_kind not in FIELD_KINDS:
             problems.append(f"field_kind: must be one of {', '.join(map(repr, FIELD_KINDS))}, "
                             f"got {self.field_kind!r}")
         if not isinstance(self.name, str) or not self.name:
@@ -178,6 +171,9 @@ class Scenario:
             problems.append(
                 f"time_step: {self.time_step:g} s is longer than the duration {self.duration:g} s"
             )
+        else:
+            _check(problems, "duration", self.duration,
+                   lambda v, name: check_steps(v, self.time_step, name))
 
         # Huge coordinates (1e200) overflow to inf distances, which the checks below report;
         # numpy's overflow warning would only add noise.
@@ -215,6 +211,30 @@ class Scenario:
                                  max_rates=self.max_rates, level_angle=self.level_angle,
                                  k_l=self.k_l)
 
+    def flat_field_warning(self) -> str | None:
+        """Why the field is numerically flat at the start, or ``None`` if it is not.
+
+        Flat: in double precision :math:`V` rounds to 0 or to 1 at the start, or
+        :math:`|\nabla V|` underflows there, or :math:`V` changes by less than its own
+        resolution over the whole way to the goal. Then the law has no direction to follow
+        (the vehicle flies straight on), or the Lyapunov check cannot see :math:`V` change.
+        The message names ``field.k`` and the range of ``k`` that is representable at the
+        start. ``dipolarnav validate`` prints it as a warning, and :func:`simulate` warns
+        with it (:class:`~dipolarnav.FlatFieldWarning`).
+
+        Examples
+        --------
+        >>> import dipolarnav as dn
+        >>> dn.scenarios.paper().flat_field_warning() is None
+        True
+        >>> flat = dn.scenarios.paper().replace(k=1000).flat_field_warning()
+        >>> flat.partition(" at ")[0]
+        'field.k = 1000: the field is numerically flat'
+        >>> flat.rpartition("; ")[2]
+        'k from 0.056 to 7.9 is representable there'
+        """
+        return flat_field_problem(self.field(), self.start.position, name="field.k")
+
     def replace(self, **changes) -> Scenario:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
@@ -239,38 +259,25 @@ class Scenario:
     @property
     def n_steps(self) -> int:
         """Number of RK4 steps in ``duration``."""
-        return int(math.ceil(self.duration / self.time_step - 1e-9))
+        return check_steps(self.duration, self.time_step)
 
 
-def _three_positive(problems: list[str], key: str, value: object) -> tuple[float, float, float]:
-    """One positive number or three, as a 3-tuple of floats (a placeholder if invalid)."""
-    one = isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool)
-    if one:
-        n = len(problems)
-        _check_number(problems, key, value, positive=True)
-        return (float(value),) * 3 if len(problems) == n else (1.0, 1.0, 1.0)
+def _check(problems: list[str], key: str, value: object, rule) -> None:
+    """Apply one of the shared rules (:mod:`dipolarnav._limits`), collecting its line."""
     try:
-        values = tuple(float(v) for v in value)
-    except (TypeError, ValueError):
-        problems.append(f"{key}: must be a number or 3 numbers, got {value!r}")
-        return (1.0, 1.0, 1.0)
-    if len(values) != 3:
-        problems.append(f"{key}: must be a number or 3 numbers, got {len(values)} numbers")
-        return (1.0, 1.0, 1.0)
-    for i, v in enumerate(value):
-        _check_number(problems, f"{key}[{i}]", v, positive=True)
-    return values
+        rule(value, key)
+    except DipolarNavError as err:
+        problems.append(str(err))
 
 
 def _check_number(problems: list[str], key: str, value: object, *, positive: bool) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        problems.append(f"{key}: must be a number, got {value!r}")
-        return
-    x = float(value)
-    if not math.isfinite(x):
-        problems.append(f"{key}: must be finite, got {x}")
-    elif positive and x <= 0:
-        problems.append(f"{key}: must be positive, got {x:g}")
-    elif not positive and x < 0:
-        problems.append(f"{key}: must be non-negative, got {x:g}")
+    """The shared number rule, collecting its line (for the fleet's scenarios)."""
+    _check(problems, key, value, check_number if positive else _non_negative)
 
+
+def _non_negative(value: object, name: str) -> float:
+    return check_number(value, name, bound="non-negative")
+
+
+def _non_negative_length(value: object, name: str) -> float:
+    return check_length(value, name, bound="non-negative")

@@ -18,14 +18,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ._errors import ScenarioError
+from ._errors import DipolarNavError, ScenarioError
+from ._limits import check_length, check_number, describe
 from ._scenario import FIELD_KINDS, Scenario
 from ._world import Pose, Sphere, World
 from .laws import LAWS, LEVEL_ANGLE
 
 __all__ = [
     "FORMAT", "OBSTACLE_FORMAT", "apply_overrides", "data_to_toml", "json_schema", "key_paths",
-    "load_scenario", "parse_assignment", "parse_scenario", "parse_with_settings",
+    "load_scenario", "parse_assignment", "parse_scenario", "parse_toml", "parse_with_settings",
     "read_scenario_data", "scenario_to_data", "scenario_to_toml",
 ]
 
@@ -157,10 +158,11 @@ def _check(kind: str, path: str, v: Any, problems: list[str]) -> Any:
         if not _is_number(v):
             problems.append(f"{path}: must be a number, got {_describe(v)}{_angle_hint(path, v)}")
             return None
-        if not math.isfinite(v):
-            problems.append(f"{path}: must be finite, got {v}")
+        try:
+            return check_number(v, path, bound="")
+        except DipolarNavError as err:  # infinite, NaN, or an integer beyond any float
+            problems.append(str(err))
             return None
-        return float(v)
     if kind == "vector3" or (kind == "number_or_vector3" and not _is_number(v)):
         if isinstance(v, list) and len(v) == 3 and not all(_is_number(x) for x in v):
             i = next(i for i, x in enumerate(v) if not _is_number(x))
@@ -172,10 +174,11 @@ def _check(kind: str, path: str, v: Any, problems: list[str]) -> Any:
                 "an array of 3 numbers"
             problems.append(f"{path}: must be {what}, got {_describe(v)}{_angle_hint(path, v)}")
             return None
-        if not all(math.isfinite(x) for x in v):
-            problems.append(f"{path}: must be finite, got {v}")
+        try:
+            return [check_number(x, path, bound="") for x in v]
+        except DipolarNavError:
+            problems.append(f"{path}: must be finite, got {[describe(x) for x in v]}")
             return None
-        return [float(x) for x in v]
     if kind == "number_or_vector3":
         return _check("number", path, v, problems)
     raise AssertionError(kind)
@@ -190,7 +193,7 @@ def _describe(v: Any) -> str:
         return f"an array of {len(v)}"
     if isinstance(v, dict):
         return "a table"
-    return repr(v)
+    return describe(v)
 
 
 def _key_text(key: str) -> str:
@@ -250,18 +253,25 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
         raise ScenarioError([f"{source}: {p}" for p in problems])
 
     sim = values["simulation"]
+    # The World and Sphere rules (shared with the classes), named by key path here: without
+    # valid radii and centres there is no World to check the rest against.
     obstacles = []
     for i, (c, r) in enumerate(values["world"]["obstacles"]):
-        if r <= 0:
-            problems.append(f"world.obstacles[{i}].radius: must be positive, got {r:g}")
-        else:
+        n = len(problems)
+        _rule(problems, check_length, r, f"world.obstacles[{i}].radius")
+        for j, x in enumerate(c):
+            _rule(problems, check_length, x, f"world.obstacles[{i}].center[{j}]", bound="")
+        if len(problems) == n:
             obstacles.append(Sphere(c, r))
-    if values["world"]["radius"] <= 0:
-        problems.append(f"world.radius: must be positive, got {values['world']['radius']:g}")
-    if problems:  # without valid radii there is no World to check the rest against
-        if values["vehicle"]["radius"] < 0:
-            problems.append(f"vehicle.radius: must be non-negative, got "
-                            f"{values['vehicle']['radius']:g}")
+    _rule(problems, check_length, values["world"]["radius"], "world.radius")
+    world_ok = not problems
+    for pose in ("start", "goal"):  # Pose takes them as they are: check them here
+        for j, x in enumerate(values[pose]["position"]):
+            _rule(problems, check_length, x, f"{pose}.position[{j}]", bound="")
+    positions_ok = world_ok and not problems
+    if not world_ok:
+        _rule(problems, check_length, values["vehicle"]["radius"], "vehicle.radius",
+              bound="non-negative")
     heading_deg = sim["heading_tolerance_deg"]
     if heading_deg is not None and heading_deg <= 0:
         problems.append(f"simulation.heading_tolerance_deg: must be positive, got {heading_deg:g}")
@@ -271,7 +281,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
         if rad is not None and max(abs(a) for a in rad) > _MAX_RADIANS:
             problems.append(f"{pose}.attitude: {rad} has an angle beyond 4 pi radians; "
                             f"if these are degrees, write attitude_deg")
-    if len(obstacles) < len(values["world"]["obstacles"]) or values["world"]["radius"] <= 0:
+    if not positions_ok:
         raise ScenarioError([f"{source}: {p}" for p in problems])
     try:
         scenario = Scenario(
@@ -296,6 +306,13 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
     if problems:
         raise ScenarioError([f"{source}: {p}" for p in problems])
     return scenario
+
+
+def _rule(problems: list[str], rule, value: Any, path: str, **options) -> None:
+    try:
+        rule(value, path, **options)
+    except DipolarNavError as err:
+        problems.append(str(err))
 
 
 # Scenario attribute names -> file key paths, so that messages name what the user wrote.
@@ -365,6 +382,10 @@ def load_scenario(path: str | Path) -> Scenario:
         If the file cannot be read, is not valid TOML, or describes an invalid scenario
         (one line per problem, each naming the key path).
     """
+    if not isinstance(path, str | Path):
+        raise TypeError(f"load_scenario() takes the path of a TOML file, got "
+                        f"{type(path).__name__}; for the built-in scenario use "
+                        f"dn.scenarios.paper()")
     return parse_scenario(read_scenario_data(path), source=str(path))
 
 
@@ -384,10 +405,43 @@ def read_scenario_data(path: str | Path) -> dict[str, Any]:
         raise ScenarioError(f"{path}: no such file") from None
     except (OSError, UnicodeDecodeError) as err:
         raise ScenarioError(f"{path}: cannot be read ({err})") from None
+    return parse_toml(text, source=str(path))
+
+
+#: Deepest nesting of tables and arrays a scenario or sweep file may have (a scenario needs
+#: four: world, obstacles, obstacles[i], center); deeper data is refused before anything
+#: recurses on it.
+MAX_TOML_DEPTH = 16
+
+
+def parse_toml(text: str, *, source: str) -> dict[str, Any]:
+    """``tomllib.loads(text)``, with every failure one :class:`ScenarioError` line.
+
+    Besides invalid TOML, that is data nested deeper than :data:`MAX_TOML_DEPTH` (or so deep
+    that the TOML reader itself runs out of recursion).
+    """
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
+        raise ScenarioError(f"{source}: not valid TOML: {err}") from None
+    except RecursionError:
+        raise ScenarioError(f"{source}: not valid TOML here: tables or arrays nested too deeply "
+                            f"(at most {MAX_TOML_DEPTH} levels)") from None
+    _check_depth(data, source)
+    return data
+
+
+def _check_depth(data: Any, source: str) -> None:
+    """Refuse nesting deeper than MAX_TOML_DEPTH, without recursing."""
+    level = [data]
+    for _ in range(MAX_TOML_DEPTH + 1):
+        level = [v for item in level
+                 for v in (item.values() if isinstance(item, dict) else item)
+                 if isinstance(v, dict | list)]
+        if not level:
+            return
+    raise ScenarioError(f"{source}: tables or arrays nested more than {MAX_TOML_DEPTH} levels "
+                        f"deep (a scenario needs 4)")
 
 
 def _string(text: str) -> str:
@@ -446,6 +500,8 @@ def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
 
 def scenario_to_toml(scenario: Scenario) -> str:
     """The scenario as a TOML document that :func:`load_scenario` reads back exactly."""
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario_to_toml() takes a Scenario, got {type(scenario).__name__}")
     return data_to_toml(scenario_to_data(scenario))
 
 
@@ -609,8 +665,10 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     check_key_path(path)
     value = value.strip()
     try:
-        parsed = tomllib.loads(f"v = {value}")["v"]
-    except tomllib.TOMLDecodeError:
+        parsed = parse_toml(f"v = {value}", source=f"--set {path}")["v"]
+    except ScenarioError as err:
+        if "nested" in str(err):
+            raise
         parsed = value
     return path, parsed
 

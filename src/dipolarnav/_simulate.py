@@ -6,6 +6,7 @@ import math
 import sys
 import threading
 import time
+import warnings
 from typing import TextIO
 
 import numpy as np
@@ -13,7 +14,8 @@ from numba.core import event
 
 from . import _kernel
 from ._controller import wrap
-from ._errors import ScenarioError
+from ._errors import DipolarNavError, FlatFieldWarning, ScenarioError
+from ._limits import check_recording
 from ._progress import ProgressBar
 from ._scenario import Scenario
 from ._trajectory import Status, Trajectory
@@ -191,10 +193,18 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     Trajectory
         Samples, status and metrics.
 
+    Warns
+    -----
+    FlatFieldWarning
+        If the field is numerically flat at the start (:meth:`Scenario.flat_field_warning`).
+
     Raises
     ------
+    TypeError
+        If ``scenario`` is not a :class:`Scenario`.
     ScenarioError
-        If an override is invalid.
+        If an override is invalid, or the recording would not fit in memory (more than
+        ``MAX_RECORDED_SAMPLES`` samples; the message says how many GB it would take).
 
     Examples
     --------
@@ -203,8 +213,16 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     >>> traj.status.value, round(traj.metrics["time_to_goal"], 1)
     ('reached', 175.3)
     """
+    _check_scenario(scenario, "simulate()")
     scenario = _with_overrides(scenario, duration, time_step)
     _check_record_every(record_every)
+    try:  # before anything is allocated
+        check_recording(scenario.n_steps, record_every)
+    except DipolarNavError as err:
+        raise ScenarioError(str(err)) from None
+    flat = scenario.flat_field_warning()
+    if flat is not None:
+        warnings.warn(flat, FlatFieldWarning, stacklevel=2)
     compile_kernel(scenario, notice=progress is not False)
     loop = _Loop(scenario, record_every, locate_switches, refine=refine_steps)
     show = _show_progress(progress, loop.n_steps)
@@ -232,6 +250,13 @@ def _with_overrides(scenario: Scenario, duration: float | None,
     return scenario.replace(**changes) if changes else scenario
 
 
+def _check_scenario(scenario: object, caller: str) -> None:
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"{caller} takes a Scenario, got {type(scenario).__name__}; for the "
+                        f"built-in one use dn.scenarios.paper(), for a file "
+                        f"dn.load_scenario(path)")
+
+
 def _check_record_every(record_every: int | None, *, optional: bool = False) -> None:
     if optional and record_every is None:
         return
@@ -251,7 +276,9 @@ class _Loop:
         self.max_halvings = MAX_HALVINGS if refine else 0
         self.dt = scenario.time_step
         self.n_steps = scenario.n_steps
-        self.record_every = self.n_steps + 1 if record_every is None else record_every
+        # Beyond the run's length, every record_every records the start and the end alone.
+        self.record_every = (self.n_steps + 1 if record_every is None
+                             else min(record_every, self.n_steps + 1))
         self.locate = bool(locate)
         # Runs in one world can share the packed (read-only) field and gains.
         self.params, self.obstacles = _pack(scenario) if packed is None else packed
@@ -263,7 +290,8 @@ class _Loop:
         self.samples = np.empty((rows, 4))
         self.metrics = np.zeros(_kernel.N_METRICS)
         dt = self.dt
-        self.stall_steps = (int(round(scenario.stall_window / dt))
+        # A window longer than the run never closes (and must fit the kernel's integers).
+        self.stall_steps = (int(round(min(scenario.stall_window / dt, self.n_steps + 1)))
                             if scenario.stall_window > 0 else 0)
         self.heading_tol = (-1.0 if scenario.heading_tolerance is None
                             else scenario.heading_tolerance)

@@ -24,7 +24,9 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
+import re
+import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,6 +35,7 @@ import numpy as np
 
 from . import scenarios, worlds
 from ._errors import ScenarioError
+from ._progress import ProgressBar
 from ._scenario import Scenario
 from ._scenario_file import (
     FORMAT,
@@ -42,6 +45,7 @@ from ._scenario_file import (
     check_key_path,
     load_scenario,
     parse_scenario,
+    parse_toml,
     scenario_to_data,
 )
 
@@ -72,6 +76,12 @@ _WORLD_KEYWORDS = {"workspace_radius": "float", "n_obstacles": "int", "obstacle_
 _START_KEYWORDS = {"clearance": "float", "min_goal_distance": "float", "bank": "range",
                    "elevation": "range", "azimuth": "range"}
 _GENERATORS = {"random_world": _WORLD_KEYWORDS, "random_start": _START_KEYWORDS}
+# Keys whose own rule involves another key's value (time_step within the duration, the
+# number of steps they make).
+_RELATED = {"simulation.time_step": "simulation.duration",
+            "simulation.duration": "simulation.time_step"}
+#: check_runs shows a progress bar (on a terminal) for sweeps of more runs than this.
+_PROGRESS_RUNS = 10_000
 #: check_runs keeps the scenarios it builds for sweeps of up to this many runs.
 _CACHED_RUNS = 20_000
 _MAX_REPORTED = 10  # failing runs listed before "... and n more"
@@ -79,6 +89,16 @@ _MAX_REPORTED = 10  # failing runs listed before "... and n more"
 
 def _is_int(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _finite(v: Any) -> bool:
+    """A finite real number (an integer of 400 digits is not: no float holds it)."""
+    if not _is_number(v):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
 
 
 def _key_kind(path: str) -> str:
@@ -98,16 +118,17 @@ def _key_kind(path: str) -> str:
 
 def _value_problem(kind: str, v: Any) -> str | None:
     """Why ``v`` cannot be a value of that kind (``None`` if it can)."""
-    finite = _is_number(v) and math.isfinite(v)
+    finite = _finite(v)
     if kind == "float":
         return None if finite else f"must be a finite number, got {_describe(v)}"
     if kind == "int":
-        return None if _is_int(v) and v >= 0 else f"must be a non-negative integer, got {_describe(v)}"
+        return None if _is_int(v) and 0 <= v < 2**62 else \
+            f"must be a non-negative integer, got {_describe(v)}"
     if kind == "string":
         return None if isinstance(v, str) else f"must be a string, got {_describe(v)}"
     if kind in ("vector", "range"):
         n = 3 if kind == "vector" else 2
-        ok = isinstance(v, list) and len(v) == n and all(_is_number(x) and math.isfinite(x) for x in v)
+        ok = isinstance(v, list) and len(v) == n and all(_finite(x) for x in v)
         return None if ok else f"must be an array of {n} finite numbers, got {_describe(v)}"
     if kind == "number_or_vector":
         if finite:
@@ -261,11 +282,10 @@ class SweepDesign:
             base = self._load_base(base_dir)
         self.base = base
         self._base_data = scenario_to_data(base)
+        self._check_values(source)
         self.parameters: list[str] = [*self.grid, *self.random]
         self._kinds = {p: self._column_kind(p) for p in self.parameters}
-        self.points: list[dict[str, Any]] = [
-            dict(zip(self.grid, combo, strict=True))
-            for combo in itertools.product(*self.grid.values())]
+        self.points = GridPoints(self.grid)
         self.n_points = len(self.points)
         self.n_runs = self.replicates * self.n_points
         self.n_chunks = -(-self.n_runs // self.chunk_size)
@@ -297,10 +317,7 @@ class SweepDesign:
         ScenarioError
             One line per problem, each naming the key (``grid."field.k": ...``).
         """
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as err:
-            raise ScenarioError(f"{source}: not valid TOML: {err}") from None
+        data = parse_toml(text, source=source)
         return cls(data, text=text, source=source,
                    base_dir=Path(base_dir) if base_dir is not None else None, base=base)
 
@@ -358,6 +375,45 @@ class SweepDesign:
         except ScenarioError as err:
             problems += [f"{table}.{p}" for p in err.problems]
         return out
+
+    def _check_values(self, source: str) -> None:
+        """Each value of [set] and [grid] checked once, on its own, by the rules of its key:
+        a bad grid value is one line naming ``grid."KEY"[i]``, not one line per run."""
+        problems: list[str] = []
+        fixed = [(p, v) for p, v in self.set.items() if not p.startswith(tuple(_GENERATORS))]
+        options = {table: dict(getattr(self, table) or {}) for table in _GENERATORS}
+        for p, v in self.set.items():
+            if p.startswith(tuple(_GENERATORS)):
+                table, _, key = p.partition(".")
+                options[table][key] = v
+        swept = {*self.grid, *self.random}
+        entries = [(f'set."{p}"', p, v) for p, v in self.set.items()]
+        entries += [(f'grid."{p}"[{i}]', p, v) for p, values in self.grid.items()
+                    for i, v in enumerate(values)]
+        for where, path, value in entries:
+            table, _, key = path.partition(".")
+            try:
+                if table in _GENERATORS:
+                    if getattr(self, table) is None:
+                        continue  # reported by _path_ok
+                    check = (worlds._world_options if table == "random_world"
+                             else worlds._start_options)
+                    check(**(options[table] | {key: value}))
+                else:
+                    others = [(p, v) for p, v in fixed if p != path]
+                    parse_scenario(apply_overrides(self._base_data, [*others, (path, value)]),
+                                   source="")
+            except ScenarioError as err:
+                for problem in err.problems:
+                    named, _, rest = problem.removeprefix(": ").partition(": ")
+                    if table in _GENERATORS and named == key:
+                        problems.append(f"{where}: {rest}")
+                    elif named in _RELATED and _RELATED[named] in swept:
+                        continue  # bad only with the partner's value, which the sweep varies
+                    elif named == path or named.startswith((f"{path}[", f"{path}.")):
+                        problems.append(f"{where}{named[len(path):]}: {rest}")
+        if problems:
+            raise ScenarioError([f"{source}: {p}" for p in problems])
 
     def _path_ok(self, path: str, where: str, seen: dict[str, str], problems: list[str]) -> bool:
         table, _, key = path.partition(".")
@@ -418,15 +474,17 @@ class SweepDesign:
             return None
         two = isinstance(args, list) and len(args) == 2
         if dist == "integers":
-            if not two or not all(_is_int(v) for v in args) or args[0] > args[1]:
+            if (not two or not all(_is_int(v) and abs(v) < 2**62 for v in args)
+                    or args[0] > args[1]):
+                got = (f"[{', '.join(_describe(v) for v in args)}]" if two else _describe(args))
                 problems.append(f"{where}: must be two integers [low, high] with low <= high "
-                                f"(both included), got {toml_value(args) if two else _describe(args)}")
+                                f"(both included), got {got}")
                 return None
             if kind == "int" and args[0] < 0:
                 problems.append(f"{where}: must be non-negative, got {toml_value(args)}")
                 return None
             return dist, [int(v) for v in args]
-        if not two or not all(_is_number(v) and math.isfinite(v) for v in args) or args[0] > args[1]:
+        if not two or not all(_finite(v) for v in args) or args[0] > args[1]:
             problems.append(f"{where}: must be two finite numbers [low, high] with low <= high, got "
                             f"{toml_value(args) if isinstance(args, list) else _describe(args)}")
             return None
@@ -570,33 +628,75 @@ class SweepDesign:
         except ScenarioError as err:
             raise ScenarioError([f"{where}: {p}" for p in err.problems]) from None
 
-    def check_runs(self, runs=None) -> None:
+    @property
+    def replicates_differ(self) -> bool:
+        """Whether the replicates of a design point have different scenarios (a random world,
+        start or [random] value); if not, they differ only by name and seed."""
+        return bool(self.random) or self.random_world is not None or self.random_start is not None
+
+    def check_runs(self, runs=None, *, progress: bool | None = None) -> None:
         """Build every run's scenario (or those of ``runs``), so that a bad value fails before
         any simulation.
+
+        When the replicates of a point do not differ (:attr:`replicates_differ` is false),
+        one replicate of each point is built: the others are the same scenario under another
+        name. Otherwise every run is built, with a progress bar on stderr for more than
+        10 000 runs (``progress``: ``None`` on a terminal, or ``True``/``False``).
 
         Raises
         ------
         ScenarioError
             Naming every run that cannot be built (the first few lines, then a count).
         """
-        problems: list[str] = []
+        # Problems by their text without the run: one that every failing run shares (a
+        # generator that cannot place its obstacles, say) is one line with a count.
+        by_text: dict[str, list[tuple[str, str]]] = {}
         failed = 0
-        runs = range(self.n_runs) if runs is None else runs
+        if runs is None:
+            runs = range(self.n_runs if self.replicates_differ else self.n_points)
         keep = len(runs) <= _CACHED_RUNS
-        for run in runs:
-            try:
-                scenario = self.scenario_for(run)
-                if keep:
-                    self._built[int(run)] = scenario
-            except ScenarioError as err:
-                failed += 1
-                if failed <= _MAX_REPORTED:
-                    problems += err.problems
-        if failed > _MAX_REPORTED:
-            problems.append(f"{self.source}: ... and {failed - _MAX_REPORTED} more runs that "
-                            f"cannot be built")
-        if problems:
-            raise ScenarioError(problems)
+        show = (len(runs) > _PROGRESS_RUNS and sys.stderr.isatty()) if progress is None \
+            else bool(progress)
+        bar = (ProgressBar(len(runs), f"sweep {self.name}: building the scenarios of "
+                                      f"{len(runs)} runs", unit="runs") if show else None)
+        try:
+            for n, run in enumerate(runs):
+                try:
+                    scenario = self.scenario_for(run)
+                    if keep:
+                        self._built[int(run)] = scenario
+                except ScenarioError as err:
+                    failed += 1
+                    for problem in err.problems:
+                        where, _, text = problem.partition("): ")
+                        # Alike: the same but for its numbers ("obstacle 3 of 5", "2 of 5").
+                        alike = re.sub(r"[-+]?\d[\d.e+-]*", "#", text)
+                        by_text.setdefault(alike, []).append((where + ")", text))
+                if bar is not None and n % 256 == 0:
+                    bar.update(n)
+        finally:
+            if bar is not None:
+                bar.close(len(runs))
+        if not failed:
+            return
+        problems: list[str] = []
+        for found in itertools.islice(by_text.values(), _MAX_REPORTED):
+            where, text = found[0]
+            others = [re.search(r"run (\d+) \(", w).group(1) for w, _ in found[1:]]
+            if not others:
+                more = ""
+            elif len(found) == len(runs):
+                more = f" and {len(others)} more runs like it (every run)"
+            elif len(others) <= _MAX_REPORTED:
+                more = f" and run{'s' if len(others) > 1 else ''} {', '.join(others)} like it"
+            else:
+                more = (f" and {len(others)} more runs like it ({', '.join(others[:5])}, ..., "
+                        f"{others[-1]})")
+            problems.append(f"{where}{more}: {text}")
+        if len(by_text) > _MAX_REPORTED:
+            problems.append(f"{self.source}: ... and {len(by_text) - _MAX_REPORTED} more "
+                            f"problems; {failed} of {len(runs)} runs cannot be built")
+        raise ScenarioError(problems)
 
     def column_value(self, parameter: str, value: Any) -> Any:
         """A parameter value as stored in the results table (vectors as TOML text)."""
@@ -608,6 +708,32 @@ class SweepDesign:
         if kind == "string":
             return str(value)
         return toml_value(value)
+
+
+class GridPoints(Sequence):
+    """The design points of a grid, in ``itertools.product`` order (the last key varies
+    fastest), computed from their index: a grid of many keys is never materialised."""
+
+    def __init__(self, grid: dict[str, list]):
+        self._keys = list(grid)
+        self._values = [list(v) for v in grid.values()]
+        self._len = math.prod(len(v) for v in self._values)
+
+    def __len__(self) -> int:
+        return self._len
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(self._len))]
+        if index < 0:
+            index += self._len
+        if not 0 <= index < self._len:
+            raise IndexError(index)
+        point = {}
+        for key, values in zip(reversed(self._keys), reversed(self._values), strict=True):
+            index, i = divmod(index, len(values))
+            point[key] = values[i]
+        return {key: point[key] for key in self._keys}
 
 
 def _read(path: Path) -> str:

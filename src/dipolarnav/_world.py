@@ -5,36 +5,42 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from fractions import Fraction
 
 import numpy as np
 
 from ._errors import DipolarNavError, FreeSpaceError
+from ._limits import as_points, check_length, check_number, describe
 
 __all__ = ["Sphere", "World", "Pose", "Clearance"]
 
 
-def _finite_vector(value: Iterable[float], name: str, size: int = 3) -> np.ndarray:
+def _finite_vector(value: Iterable[float], name: str, size: int = 3, *,
+                   length: bool = False) -> np.ndarray:
+    """``size`` finite real numbers (not strings, not booleans); with ``length``, each a
+    coordinate within :data:`~dipolarnav._limits.MAX_LENGTH`."""
     try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise DipolarNavError(f"{name} must be {size} numbers, got {value!r}") from None
-    if arr.shape != (size,):
-        raise DipolarNavError(f"{name} must be {size} numbers, got shape {arr.shape}")
+        raw = np.asarray(value)
+    except (TypeError, ValueError, OverflowError):
+        raise DipolarNavError(f"{name}: must be {size} numbers, got {describe(value)}") from None
+    if raw.shape != (size,):
+        raise DipolarNavError(f"{name}: must be {size} numbers, got shape {raw.shape}")
+    if raw.dtype.kind not in "iuf" or not isinstance(value, np.ndarray):
+        # Strings, booleans (NumPy makes [True, 0, 0] integers), objects: each one checked.
+        items = raw.tolist() if isinstance(value, np.ndarray) else list(value)
+        for i, v in enumerate(items):
+            check_number(v, f"{name}[{i}]", bound="")
+    try:
+        arr = raw.astype(float)
+    except OverflowError:  # integers of hundreds of digits
+        arr = np.array([check_number(v, f"{name}[{i}]", bound="")
+                        for i, v in enumerate(raw.tolist())])
     if not np.all(np.isfinite(arr)):
-        raise DipolarNavError(f"{name} must be finite, got {arr.tolist()}")
+        raise DipolarNavError(f"{name}: must be finite, got {arr.tolist()}")
+    if length:
+        for i, v in enumerate(arr.tolist()):
+            check_length(v, f"{name}[{i}]", bound="")
     return arr
-
-
-def _positive(value: float, name: str, *, allow_zero: bool = False) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise DipolarNavError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(x):
-        raise DipolarNavError(f"{name} must be finite, got {x}")
-    if x < 0 or (x == 0 and not allow_zero):
-        raise DipolarNavError(f"{name} must be {'non-negative' if allow_zero else 'positive'}, got {x}")
-    return x
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,10 +64,10 @@ class Sphere:
     radius: float
 
     def __init__(self, center: Sequence[float], radius: float):
-        c = _finite_vector(center, "obstacle center")
+        c = _finite_vector(center, "obstacle center", length=True)
         c.setflags(write=False)
         object.__setattr__(self, "center", c)
-        object.__setattr__(self, "radius", _positive(radius, "obstacle radius"))
+        object.__setattr__(self, "radius", check_length(radius, "obstacle radius"))
 
     def __repr__(self) -> str:
         return f"Sphere(center={self.center.tolist()}, radius={self.radius:g})"
@@ -121,8 +127,12 @@ class World:
     obstacles: tuple[Sphere, ...] = field(default=())
 
     def __init__(self, radius: float, obstacles: Iterable[Sphere] = ()):
-        object.__setattr__(self, "radius", _positive(radius, "workspace radius"))
-        obs = tuple(obstacles)
+        object.__setattr__(self, "radius", check_length(radius, "workspace radius"))
+        try:
+            obs = tuple(obstacles)
+        except TypeError:
+            raise TypeError(f"obstacles must be an iterable of Sphere, got "
+                            f"{type(obstacles).__name__}") from None
         for i, o in enumerate(obs):
             if not isinstance(o, Sphere):
                 raise TypeError(f"obstacle {i} must be a Sphere, got {type(o).__name__}")
@@ -155,15 +165,16 @@ class World:
 
         Parameters
         ----------
-        p : array_like, shape (3,) or (N, 3)
+        p : array_like, shape (..., 3)
         vehicle_radius : float
 
         Returns
         -------
-        ndarray, shape (m + 1,) or (N, m + 1)
+        ndarray, shape (..., m + 1)
             Columns ``0..m-1`` are the obstacles, the last column is the boundary.
         """
-        p = np.asarray(p, dtype=float)
+        p = as_points(p, "p", max_ndim=None)
+        vehicle_radius = check_length(vehicle_radius, "vehicle_radius", bound="non-negative")
         d_obs = (
             np.linalg.norm(p[..., None, :] - self.centers, axis=-1) - self.radii - vehicle_radius
         )
@@ -239,30 +250,78 @@ class World:
         """
         problems = []
         c, rad = self.centers, self.radii
-        inner = self.radius - vehicle_radius
+        vehicle = check_length(vehicle_radius, "vehicle_radius", bound="non-negative")
+        room = 2 * vehicle
+        inner = self.radius - vehicle
         if inner <= 0:
             problems.append(
                 f"{prefix}radius: the workspace (radius {self.radius:g}) has no room for a "
                 f"vehicle of radius {vehicle_radius:g}"
             )
+        # Each comparison is made in floating point where the rounding error cannot change
+        # its outcome, and else exactly (the inputs are floats: fractions.Fraction holds
+        # them exactly), so that large coordinates cannot hide an overlap.
+        norms = np.linalg.norm(c, axis=1)
+        wall_gaps = self.radius - norms - rad
+        wall_bounds = _ROUNDING * (self.radius + norms + rad + room)
         for i in range(len(rad)):
-            wall_gap = self.radius - np.linalg.norm(c[i]) - rad[i]
-            if wall_gap <= 2 * vehicle_radius:
+            wall_gap = wall_gaps[i]
+            if not _exceeds(wall_gap - room, wall_bounds[i],
+                            lambda i=i: _inside_exactly(c[i], rad[i], self.radius, vehicle)):
                 problems.append(
                     f"{prefix}obstacles[{i}]: the obstacle (center {c[i].tolist()}, radius "
                     f"{rad[i]:g}) does not lie inside the workspace of radius {self.radius:g} "
                     f"(gap {wall_gap:.6g} to the boundary, the vehicle needs more than "
-                    f"{2 * vehicle_radius:g})"
+                    f"{room:g})"
                 )
-            # One vectorised pass per obstacle (1000 obstacles validate in ~10 ms).
-            gaps = np.linalg.norm(c[i + 1:] - c[i], axis=1) - rad[i] - rad[i + 1:]
-            for j in np.flatnonzero(gaps <= 2 * vehicle_radius) + i + 1:
+            # One vectorised pass per obstacle (1000 obstacles validate in ~0.05 s).
+            dist = np.linalg.norm(c[i + 1:] - c[i], axis=1)
+            gaps = dist - rad[i] - rad[i + 1:]
+            bounds = _ROUNDING * (dist + rad[i] + rad[i + 1:] + room)
+            close = np.abs(gaps - room) <= bounds
+            bad = gaps - room <= 0
+            for j in np.flatnonzero(close | bad) + i + 1:
                 gap = gaps[j - i - 1]
+                if close[j - i - 1]:
+                    exact = _pair_margin_exactly(c[i], rad[i], c[j], rad[j], vehicle)
+                    if exact > 0:
+                        continue
+                    # gap - room = (d^2 - S^2) / (d + S): the numerator exact, so the gap
+                    # is right to a few digits even where the float difference cancels.
+                    gap = room + float(exact) / (dist[j - i - 1] + rad[i] + rad[j] + room)
                 problems.append(
                     f"{prefix}obstacles[{j}]: overlaps {prefix}obstacles[{i}] (gap {gap:.6g} "
-                    f"between surfaces, the vehicle needs more than {2 * vehicle_radius:g})"
+                    f"between surfaces, the vehicle needs more than {room:g})"
                 )
         return problems
+
+
+#: Bound on the relative rounding error of a float gap |c_i - c_j| - r_i - r_j - 2r (a few
+#: ulps, with a wide margin): outcomes within it are decided exactly.
+_ROUNDING = 16 * float(np.finfo(float).eps)
+
+
+def _exceeds(margin: float, bound: float, exact) -> bool:
+    """``margin > 0``, from the float value where its error ``bound`` cannot matter."""
+    if margin > bound:
+        return True
+    if margin < -bound:
+        return False
+    return exact()
+
+
+def _pair_margin_exactly(ci, ri, cj, rj, vehicle) -> Fraction:
+    """``|c_i - c_j|^2 - (r_i + r_j + 2r)^2``, exactly: positive when the vehicle passes."""
+    d2 = sum((Fraction(a) - Fraction(b)) ** 2 for a, b in zip(ci.tolist(), cj.tolist(),
+                                                               strict=True))
+    reach = Fraction(ri) + Fraction(rj) + 2 * Fraction(vehicle)
+    return d2 - reach * reach
+
+
+def _inside_exactly(ci, ri, radius, vehicle) -> bool:
+    """``R - |c_i| - r_i > 2r``, exactly."""
+    room = Fraction(radius) - Fraction(ri) - 2 * Fraction(vehicle)
+    return room > 0 and sum(Fraction(a) ** 2 for a in ci.tolist()) < room * room
 
 
 def _where(world: World, i: int) -> str:
@@ -289,7 +348,7 @@ class Pose:
 
     def __init__(self, position: Sequence[float] = (0.0, 0.0, 0.0),
                  attitude: Sequence[float] = (0.0, 0.0, 0.0)):
-        p = _finite_vector(position, "pose position")
+        p = _finite_vector(position, "pose position", length=True)
         a = _finite_vector(attitude, "pose attitude")
         p.setflags(write=False)
         a.setflags(write=False)

@@ -13,16 +13,19 @@ import os
 import re
 import sys
 import time
+import warnings
 from pathlib import Path
 
 from . import __version__, scenarios
 from ._critical import DEFAULT_K_GRID, critical_points, find_k
-from ._errors import DipolarNavError
+from ._errors import DipolarNavError, FlatFieldWarning, ScenarioError
+from ._limits import recording_bytes
 from ._run_folder import IMAGE_FORMATS, clear_run_outputs, load_run, prepare_run_folder
 from ._scenario import FIELD_KINDS, Scenario
 from ._scenario_file import (
     json_schema_text,
     load_scenario,
+    parse_toml,
     parse_with_settings,
     read_scenario_data,
     scenario_to_data,
@@ -362,16 +365,14 @@ def _count(n: int, noun: str) -> str:
 def _is_sweep_file(spec: str) -> bool:
     """A file whose top-level keys are a sweep's (``replicates``, ``[grid]`` ...), not a
     scenario's: ``validate`` checks it as a sweep."""
-    import tomllib
-
     from ._sweep_design import SWEEP_KEYS
 
     path = Path(spec)
     if spec in scenarios.NAMES or not path.is_file():
         return False
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        data = parse_toml(path.read_text(encoding="utf-8"), source=spec)
+    except (OSError, UnicodeDecodeError, ScenarioError):
         return False  # the scenario reader reports it
     sweep_only = set(SWEEP_KEYS) - {"name", "description"}
     return bool(sweep_only & set(data)) and not {"world", "start"} & set(data)
@@ -386,9 +387,11 @@ def _validate_sweep(spec: str, settings: list[str]) -> None:
     design = SweepDesign.from_file(spec)
     t = time.perf_counter()
     design.check_runs()
+    built = ("every run's scenario" if design.replicates_differ
+             else "each point's scenario (its replicates are the same scenario)")
     print(f"{spec}: valid sweep (name {design.name!r}, {_count(design.n_runs, 'run')}: "
           f"{_count(design.n_points, 'point')} x {_count(design.replicates, 'replicate')}; "
-          f"every run's scenario built in {time.perf_counter() - t:.2f} s)")
+          f"{built} built in {time.perf_counter() - t:.2f} s)")
 
 
 def _validate(args: argparse.Namespace) -> int:
@@ -410,8 +413,19 @@ def _validate(args: argparse.Namespace) -> int:
         if s.field_kind == "dipolar":
             field += f", eps = {s.eps:g}"
         print(f"{spec}: valid (name {s.name!r}, {n} obstacle{'s' if n != 1 else ''}, {field}, "
-              f"{s.n_steps} steps of {s.time_step:g} s)")
+              f"{s.n_steps} steps of {s.time_step:g} s; recording every step takes "
+              f"{_megabytes(recording_bytes(s.n_steps, 1))})")
+        flat = s.flat_field_warning()
+        if flat is not None:
+            print(f"dipolarnav: warning: {spec}: {flat}", file=sys.stderr)
     return EXIT_OK if ok else EXIT_BAD_INPUT
+
+
+def _megabytes(n: int) -> str:
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{n / 1e3:.3g} kB"
 
 
 def _schema(args: argparse.Namespace) -> int:
@@ -576,8 +590,16 @@ def _field(args: argparse.Namespace) -> int:
     out = args.out
     if out is None:
         out = Path("dipolarnav-out") / _folder_name(scenario.name) / f"field-{plane.axis}{plane.offset:g}.png"
-    fig = field_figure(scenario, plane, resolution=max(args.resolution, 3), levels=args.levels,
-                       extent=args.extent)
+    try:
+        fig = field_figure(scenario, plane, resolution=args.resolution, levels=args.levels,
+                           extent=args.extent)
+    except DipolarNavError as err:  # name the option that gave the value
+        key, _, rest = str(err).partition(": ")
+        given = {"resolution": f"{args.resolution}",
+                 "extent": " ".join(f"{v:g}" for v in args.extent or ())}
+        if key not in given:
+            raise
+        raise DipolarNavError(f"--{key} {given[key]}: {rest}") from None
     ext = out.suffix.lower().lstrip(".")
     if ext not in fig.canvas.get_supported_filetypes():
         known = ", ".join(f".{e}" for e in sorted(fig.canvas.get_supported_filetypes()))
@@ -695,8 +717,23 @@ def _folder_name(name: str) -> str:
     return safe or "scenario"
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    if issubclass(category, FlatFieldWarning):
+        print(f"dipolarnav: warning: {message}", file=sys.stderr)
+    else:
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``dipolarnav`` command; returns the exit code."""
+    # The library's warnings (a flat field at the start) as one line each, like the errors.
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", FlatFieldWarning)
+        warnings.showwarning = _show_warning
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:

@@ -47,7 +47,7 @@ def _rng(seed: int, stream: int) -> np.random.Generator:
 def _range(name: str, value: Sequence[float], *, positive: bool = True) -> tuple[float, float]:
     try:
         lo, hi = (float(v) for v in value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ScenarioError(f"{name}: must be two numbers [low, high], got {value!r}") from None
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi or (positive and lo <= 0):
         kind = "positive " if positive else ""
@@ -57,12 +57,25 @@ def _range(name: str, value: Sequence[float], *, positive: bool = True) -> tuple
 
 
 def _is_number(v) -> bool:
-    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
+    """A real number of finite size (an integer of 400 digits is not one)."""
+    if not isinstance(v, int | float | np.integer | np.floating) or isinstance(v, bool):
+        return False
+    try:
+        float(v)
+    except OverflowError:
+        return False
+    return True
 
 
 def _non_negative(name: str, v) -> None:
     if not (_is_number(v) and math.isfinite(v) and v >= 0):
         raise ScenarioError(f"{name}: must be a finite non-negative number, got {v!r}")
+
+
+def _goal(goal) -> Pose:
+    if goal is not None and not isinstance(goal, Pose):
+        raise TypeError(f"goal must be a Pose, got {type(goal).__name__}")
+    return goal or Pose()
 
 
 def _in_ball(rng: np.random.Generator, radius: float, n: int) -> np.ndarray:
@@ -156,7 +169,7 @@ def random_world(seed: int, *, workspace_radius: float = 150.0, n_obstacles: int
     rng = _rng(seed, _WORLD_STREAM)
     lo, hi = _world_options(workspace_radius, n_obstacles, obstacle_radius, vehicle_radius, gap,
                             goal_clearance)
-    goal_p = (goal or Pose()).position
+    goal_p = _goal(goal).position
     room = 2 * vehicle_radius + gap
     centers: list[np.ndarray] = []
     radii: list[float] = []
@@ -226,9 +239,12 @@ def random_start(seed: int, world: World, *, vehicle_radius: float = 1.0,
     ScenarioError
         For an invalid argument, or if 2000 draws found no such point.
     """
+    if not isinstance(world, World):
+        raise TypeError(f"random_start() takes a World, got {type(world).__name__}; for a "
+                        f"random one use worlds.random_world(seed)")
     rng = _rng(seed, _START_STREAM)
     ranges = _start_options(vehicle_radius, clearance, min_goal_distance, bank, elevation, azimuth)
-    goal_p = (goal or Pose()).position
+    goal_p = _goal(goal).position
     # Candidates in blocks: one vectorised clearance test per block.
     for _ in range(_MAX_TRIES // 100):
         points = _in_ball(rng, world.radius, 100)
@@ -270,6 +286,9 @@ def random_scenario(seed: int, base: Scenario | None = None, *, start_seed: int 
         from .scenarios import paper
 
         base = paper()
+    elif not isinstance(base, Scenario):
+        raise TypeError(f"random_scenario() takes a Scenario as base, got {type(base).__name__}; "
+                        f"for the built-in one use dn.scenarios.paper()")
     world = random_world(seed, vehicle_radius=base.vehicle_radius, goal=base.goal,
                          **world_options)
     start = random_start(seed if start_seed is None else start_seed, world,
