@@ -20,8 +20,25 @@ FIELD_KINDS = ("dipolar", "classic")
 __all__ = ["Scenario"]
 
 
+class FieldwiseEquality:
+    """Equality and hash of a frozen dataclass by its fields, each compared with ``==``.
+
+    For the dataclasses that hold :class:`World` and :class:`Pose` (whose ``==`` compares
+    their arrays): declare them ``@dataclass(frozen=True, eq=False)`` and inherit this.
+    """
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, type(self)):
+            return NotImplemented
+        return all(getattr(self, f.name) == getattr(other, f.name)
+                   for f in dataclasses.fields(self))
+
+    def __hash__(self) -> int:
+        return hash(tuple(getattr(self, f.name) for f in dataclasses.fields(self)))
+
+
 @dataclass(frozen=True, eq=False)
-class Scenario:
+class Scenario(FieldwiseEquality):
     r"""One closed-loop run: world, goal, start, vehicle, field, gains and integration settings.
 
     Every value is validated on construction; all problems are reported together in one
@@ -246,15 +263,6 @@ class Scenario:
         new.__dict__.update(self.__dict__)
         object.__setattr__(new, "start", start)
         return new
-
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, Scenario):
-            return NotImplemented
-        return all(getattr(self, f.name) == getattr(other, f.name)
-                   for f in dataclasses.fields(self))
-
-    def __hash__(self) -> int:
-        return hash(tuple(getattr(self, f.name) for f in dataclasses.fields(self)))
 
     @property
     def n_steps(self) -> int:

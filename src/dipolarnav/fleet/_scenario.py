@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import ScenarioError
-from .._scenario import _check_number
+from .._scenario import FieldwiseEquality, _check_number
 from .._world import Pose, World
 
 __all__ = ["COORDINATIONS", "FleetScenario", "FleetVehicle"]
@@ -50,7 +50,7 @@ def _gains_k_phi(problems: list[str], key: str, value: object) -> tuple[float, f
 
 
 @dataclass(frozen=True, eq=False)
-class FleetVehicle:
+class FleetVehicle(FieldwiseEquality):
     r"""One vehicle of a fleet: its start, goal, radius and, optionally, its own gains.
 
     Parameters
@@ -107,18 +107,9 @@ class FleetVehicle:
                     object.__setattr__(self, key, float(getattr(self, key)))
         return problems
 
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, FleetVehicle):
-            return NotImplemented
-        return all(getattr(self, f.name) == getattr(other, f.name)
-                   for f in dataclasses.fields(self))
-
-    def __hash__(self) -> int:
-        return hash(tuple(getattr(self, f.name) for f in dataclasses.fields(self)))
-
 
 @dataclass(frozen=True, eq=False)
-class FleetScenario:
+class FleetScenario(FieldwiseEquality):
     r"""A fleet run: the shared world, the vehicles, the fleet's field and law, integration.
 
     Every value is validated on construction; all problems are reported together in one
@@ -315,11 +306,3 @@ class FleetScenario:
             changes["Y"] = None
         return dataclasses.replace(self, **changes)
 
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, FleetScenario):
-            return NotImplemented
-        return all(getattr(self, f.name) == getattr(other, f.name)
-                   for f in dataclasses.fields(self))
-
-    def __hash__(self) -> int:
-        return hash(tuple(getattr(self, f.name) for f in dataclasses.fields(self)))
