@@ -87,6 +87,18 @@ def test_field_pictures_and_animations_may_share_the_folder(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["field-z0.png", "flight.gif"]
 
 
+def test_hidden_files_beside_a_committed_run_are_kept(tmp_path):
+    """docs/paper holds a .gitignore beside the committed run: rerunning there is no error."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / ".gitignore").write_text("*.csv\n")
+    prepare_run_folder(out, "paper")  # no error
+    (out / "scenario.toml").write_text(dn.scenario_to_toml(dn.scenarios.paper()))
+    prepare_run_folder(out, "paper")
+    clear_run_outputs(out)
+    assert [p.name for p in out.iterdir()] == [".gitignore"]
+
+
 def test_an_unreadable_previous_run_is_another_run(tmp_path):
     out = tmp_path / "out"
     out.mkdir()

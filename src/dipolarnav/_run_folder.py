@@ -165,8 +165,9 @@ def load_run(directory: str | Path) -> Trajectory:
 
 
 def _belongs(name: str) -> bool:
-    """A file that a run folder may hold: a run's output, a field picture, an animation."""
-    if name in RUN_OUTPUTS or name == ".dipolarnav-write-test":
+    """A file that a run folder may hold: a run's output, a field picture, an animation, or
+    a hidden file (``.gitignore`` beside a committed run, ``.DS_Store``): never a result."""
+    if name in RUN_OUTPUTS or name.startswith("."):
         return True
     return name.startswith("field-") or name.endswith((".gif", ".mp4"))
 
