@@ -15,7 +15,7 @@ from numba import njit
 from numba.extending import overload
 
 
-def _drop_stale_cache() -> None:
+def _drop_stale_cache(package: Path | None = None) -> None:
     """Drop Numba's cached machine code of the compiled modules when any of their sources changed.
 
     Numba keys a cached function by its own file's timestamp alone, so a kernel function
@@ -24,7 +24,7 @@ def _drop_stale_cache() -> None:
     differs, the cache is cleared (and refilled on first use). An installed package never
     changes in place, and a cache that cannot be written is left to Numba.
     """
-    package = Path(__file__).parent
+    package = Path(__file__).parent if package is None else package
     sources = [package / "_jit.py", package / "_layout.py", package / "_kernel.py",
                *sorted((package / "laws").glob("*.py"))]
     try:
