@@ -27,7 +27,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ._errors import ScenarioError
+from ._errors import DipolarNavError, ScenarioError
+from ._limits import check_length
 from ._scenario import Scenario
 from ._world import Pose, Sphere, World
 
@@ -100,6 +101,10 @@ def _world_options(workspace_radius=150.0, n_obstacles=3, obstacle_radius=(5.0, 
             and workspace_radius > 0):
         raise ScenarioError(f"workspace_radius: must be a finite positive number, got "
                             f"{workspace_radius!r}")
+    try:  # before any draw: a radius whose squares overflow would only warn on the way
+        check_length(workspace_radius, "workspace_radius")
+    except DipolarNavError as err:
+        raise ScenarioError(str(err)) from None
     return lo, hi
 
 
