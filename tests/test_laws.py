@@ -298,3 +298,32 @@ def test_run_with_a_law_from_the_command_line(tmp_path, capsys):
     out, err = capsys.readouterr()
     assert code == 0, err
     assert "body_rate law" in out and "peak |r|" in out
+
+
+@pytest.mark.parametrize("changes", [{}, dict(k_l=0.1), dict(max_speed=5.0), dict(max_rates=1.0),
+                                     dict(law="body_rate", max_rates=(1.0, 2.0, 3.0), k_l=0.2),
+                                     dict(law="settling_bank")])
+def test_kernel_variant_is_compiled_once_and_kept_out_of_wall_time(changes):
+    """The variant read off a scenario is the one its packed parameters give; after
+    compile_kernel, a run of that variant compiles nothing inside its timed loop."""
+    from dipolarnav._simulate import _pack, compile_kernel, kernel_tag
+
+    from numba.core import event
+
+    sc = dn.scenarios.paper().replace(**changes)
+    assert kernel_tag(sc) == tag_for(_pack(sc)[0])
+    compile_kernel(sc, notice=False)
+    assert compile_kernel(sc, notice=False) is False
+
+    class Compiles(event.Listener):
+        count = 0
+
+        def on_start(self, ev):
+            Compiles.count += 1
+
+        def on_end(self, ev):
+            pass
+
+    with event.install_listener("numba:compile", Compiles()):
+        dn.simulate(sc, duration=0.5, progress=False)
+    assert Compiles.count == 0

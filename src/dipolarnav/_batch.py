@@ -20,7 +20,15 @@ from ._errors import DipolarNavError, ScenarioError
 from ._limits import check_recording
 from ._progress import ProgressBar
 from ._scenario import Scenario
-from ._simulate import _check_record_every, _check_scenario, _Loop, _pack, _with_overrides, compile_kernel
+from ._simulate import (
+    _check_record_every,
+    _check_scenario,
+    _Loop,
+    _pack,
+    _with_overrides,
+    compile_kernel,
+    kernel_tag,
+)
 from ._trajectory import Status, Trajectory
 from ._world import Pose
 
@@ -200,7 +208,7 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
 
     packed = _pack(base[0]) if isinstance(scenarios, Scenario) else None
     # Not in the runs' wall times: the kernel of every law the batch uses (one compilation each).
-    for first in {scenario.law: scenario for scenario in reversed(base)}.values():
+    for first in {kernel_tag(scenario): scenario for scenario in reversed(base)}.values():
         compile_kernel(first, notice=progress is not False)
 
     def one(scenario: Scenario) -> Trajectory:

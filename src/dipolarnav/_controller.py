@@ -84,7 +84,7 @@ class DipolarController:
         self.k_u = check_number(k_u, "k_u")
         self.k_z = check_number(k_z, "k_z")
         self.k_phi = np.array(check_gains(k_phi, "k_phi"))
-        if law not in LAWS:
+        if not isinstance(law, str) or law not in LAWS:
             raise DipolarNavError(f"law must be one of {', '.join(map(repr, LAWS))}, got {law!r}")
         self.law = law
         self.max_speed = math.inf if max_speed is None else check_number(max_speed, "max_speed")

@@ -158,7 +158,7 @@ class Scenario(FieldwiseEquality):
                 object.__setattr__(self, "max_rates", check_gains(self.max_rates, "max_rates"))
             except DipolarNavError as err:
                 problems.append(str(err))
-        if self.law not in LAWS:
+        if not isinstance(self.law, str) or self.law not in LAWS:
             problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {self.law!r}")
         if self.max_speed is not None:
             _check(problems, "max_speed", self.max_speed, check_number)

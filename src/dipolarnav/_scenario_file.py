@@ -683,7 +683,7 @@ def _number_schema(spec: Key) -> dict[str, Any]:
         schema["exclusiveMinimum"] = 0
     elif spec.bound == "non-negative":
         schema["minimum"] = 0
-    if spec.unit == "rad":
+    if spec.unit == "rad" and spec.kind == "vector3":  # attitudes (the reader's 4 pi rule)
         schema |= {"minimum": -_MAX_RADIANS, "maximum": _MAX_RADIANS}
     return schema
 

@@ -21,7 +21,7 @@ from ._scenario import Scenario
 from ._trajectory import Status, Trajectory
 from .kinematics import heading
 from .laws import law_code
-from .laws._dispatch import tag_for
+from .laws._dispatch import law_tag, tag_for
 
 __all__ = ["compile_kernel", "simulate"]
 
@@ -54,7 +54,7 @@ MAX_HALVINGS = 20
 #: Printed (once, on stderr) when the kernel is compiled rather than loaded from Numba's cache.
 COMPILE_NOTICE = "compiling the simulation kernel once, about 10 s"
 
-_kernel_ready: set[str] = set()  # the laws whose kernel is compiled or loaded
+_kernel_ready: set[tuple] = set()  # the law tags whose kernel is compiled or loaded
 _kernel_lock = threading.Lock()
 
 
@@ -74,14 +74,23 @@ class _CompileNotice(event.Listener):
         pass
 
 
+def kernel_tag(scenario: Scenario) -> tuple:
+    """The kernel variant a scenario runs on: :func:`~dipolarnav.laws._dispatch.tag_for` of
+    its packed parameters, read off the scenario without packing it (batches ask per run)."""
+    return law_tag(law_code(scenario.law),
+                   bounded=scenario.max_speed is not None or scenario.max_rates is not None,
+                   linear=scenario.k_l != 0.0)
+
+
 def compile_kernel(scenario: Scenario, *, notice: bool = True,
                    stream: TextIO | None = None) -> bool:
     """Compile the simulation kernel, or load it from Numba's disk cache, before a run is timed.
 
     :func:`simulate` and :func:`simulate_batch` call this first, so that their ``wall_time``
     is the simulation's alone. The first use after installing compiles for about 10 s; later
-    processes load the cached machine code. Once per process and control law (the kernel is
-    compiled for each law); thread-safe.
+    processes load the cached machine code. Once per process and kernel variant (the kernel is
+    compiled for each law, with or without bounds and the linear speed term:
+    :func:`kernel_tag`); thread-safe.
 
     Parameters
     ----------
@@ -97,13 +106,14 @@ def compile_kernel(scenario: Scenario, *, notice: bool = True,
         True if this call compiled something (False: loaded from the cache, or done before).
     """
     with _kernel_lock:
-        if scenario.law in _kernel_ready:
+        tag = kernel_tag(scenario)
+        if tag in _kernel_ready:
             return False
         listener = _CompileNotice((stream or sys.stderr) if notice else None)
         with event.install_listener("numba:compile", listener):
             # The argument types, hence the machine code, are those of every run.
             _Loop(scenario, None, True).advance(1)
-        _kernel_ready.add(scenario.law)
+        _kernel_ready.add(tag)
         return listener.compiled
 
 

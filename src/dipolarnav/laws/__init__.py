@@ -41,7 +41,6 @@ as before the laws were components (measured within 1%), with the same result bi
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -80,8 +79,3 @@ def law_code(name: str) -> int:
     except (KeyError, TypeError):
         raise ValueError(f"no control law {name!r} (known: {', '.join(map(repr, LAWS))})") \
             from None
-
-
-def no_bounds() -> np.ndarray:
-    """Rate bounds that bound nothing."""
-    return np.full(3, math.inf)

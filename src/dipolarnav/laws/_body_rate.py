@@ -33,11 +33,11 @@ the goal in the benchmark worlds). :math:`q` pitches toward :math:`d`'s componen
 plane. As the heading aligns (:math:`\delta \ll \delta_0` = ``controller.level_angle``) the
 bank command goes to the goal's bank instead of chasing the ill-conditioned turn direction.
 With :math:`r = 0` a lateral heading error can only be removed by rolling, so bank and heading
-compete near alignment (measured for several :math:`\delta_0`: README, law comparison).
+compete near alignment (measured for several :math:`\delta_0`: docs/laws.md).
 ``k_phi[2]`` is not used. Rate bounds (``vehicle.max_rates``) clip :math:`p` and :math:`q`
 (the bound on :math:`r` holds trivially).
 The speed law is the paper's, so :math:`\dot V \le 0` holds exactly as for the paper's law;
-the heading's convergence is not proved: it is measured (README, law comparison).
+the heading's convergence is not proved: it is measured (docs/laws.md).
 """
 
 from __future__ import annotations
@@ -53,8 +53,6 @@ from .._layout import P_GOAL_BANK, P_K_PHI, P_LEVEL_ANGLE, P_MAX_RATES
 
 NAME = "body_rate"
 CODE = 2
-
-_HALF_PI = 0.5 * math.pi
 
 
 @compiled

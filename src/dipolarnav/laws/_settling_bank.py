@@ -15,7 +15,7 @@ with :math:`e_{2,3}` the wrapped elevation and azimuth errors (:math:`\delta` is
 error to first order) and :math:`\delta_0` = ``controller.level_angle``. Far from alignment
 (:math:`\delta \gg \delta_0`) this is the paper's command, and :math:`r \to 0`; as the heading
 aligns, :math:`\lambda \to 0` and the bank converges to the goal's, at the cost of a body yaw
-rate :math:`r \ne 0` for the small turns left (measured: see the README's law comparison).
+rate :math:`r \ne 0` for the small turns left (measured: see the docs/laws.md).
 The ill-conditioned angle is weighted by :math:`\lambda`, which vanishes exactly where it is.
 """
 
@@ -29,7 +29,7 @@ from .._angles import atan2 as np_atan2
 from .._angles import wrap as np_wrap
 from .._jit import clip, compiled, wrap
 from .._layout import P_GOAL_BANK, P_K_PHI, P_LEVEL_ANGLE, P_MAX_RATES
-from ._paper import heading_errors, turn_reference
+from ._paper import turn_rates, turn_reference
 
 NAME = "settling_bank"
 CODE = 1
@@ -38,9 +38,7 @@ CODE = 1
 @compiled
 def rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
     """``(w1, w2, w3)`` at one state."""
-    e2, e3 = heading_errors(a2, a3, gx, gy, gz, side)
-    w2 = clip(params[P_K_PHI + 1] * e2, params[P_MAX_RATES + 1], law)
-    w3 = clip(params[P_K_PHI + 2] * e3, params[P_MAX_RATES + 2], law)
+    e2, e3, w2, w3 = turn_rates(a2, a3, gx, gy, gz, side, params, law)
     turn_bank = math.atan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
     d2 = e2 * e2 + (c2 * e3) * (c2 * e3)
     level = params[P_LEVEL_ANGLE]
