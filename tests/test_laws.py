@@ -306,9 +306,9 @@ def test_run_with_a_law_from_the_command_line(tmp_path, capsys):
 def test_kernel_variant_is_compiled_once_and_kept_out_of_wall_time(changes):
     """The variant read off a scenario is the one its packed parameters give; after
     compile_kernel, a run of that variant compiles nothing inside its timed loop."""
-    from dipolarnav._simulate import _pack, compile_kernel, kernel_tag
-
     from numba.core import event
+
+    from dipolarnav._simulate import _pack, compile_kernel, kernel_tag
 
     sc = dn.scenarios.paper().replace(**changes)
     assert kernel_tag(sc) == tag_for(_pack(sc)[0])

@@ -618,6 +618,8 @@ def _dask(design: SweepDesign, chunks: list[int], client, write: Callable,
                     pending.discard(future)
                     write(chunk, table)
                     future.release()
+                elif future.status == "lost":  # its result died with a worker: the
+                    continue                   # scheduler computes it again
                 else:  # "error" (KilledWorker: its workers died) or "cancelled"
                     pending.discard(future)
                     err = future.exception() if future.status == "error" else None
