@@ -174,10 +174,7 @@ class Scenario(FieldwiseEquality):
         if not isinstance(self.field_kind, str) or self.field_kind not in FIELD_KINDS:
             problems.append(f"field_kind: must be one of {', '.join(map(repr, FIELD_KINDS))}, "
                             f"got {self.field_kind!r}")
-        if not isinstance(self.name, str) or not self.name:
-            problems.append(f"name: must be a non-empty string, got {self.name!r}")
-        if not isinstance(self.description, str):
-            problems.append(f"description: must be a string, got {self.description!r}")
+        _check_label(problems, self.name, self.description)
         if problems:
             raise ScenarioError(problems)
         for key in positive + ["vehicle_radius", "stall_window", "stall_tolerance", "k_l"]:
@@ -276,6 +273,14 @@ def _check(problems: list[str], key: str, value: object, rule) -> None:
         rule(value, key)
     except DipolarNavError as err:
         problems.append(str(err))
+
+
+def _check_label(problems: list[str], name: object, description: object) -> None:
+    """A scenario's ``name`` (a non-empty string) and ``description`` (a string)."""
+    if not isinstance(name, str) or not name:
+        problems.append(f"name: must be a non-empty string, got {name!r}")
+    if not isinstance(description, str):
+        problems.append(f"description: must be a string, got {description!r}")
 
 
 def _check_number(problems: list[str], key: str, value: object, *, positive: bool) -> None:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import ScenarioError
-from .._scenario import FieldwiseEquality, _check_number
+from .._scenario import FieldwiseEquality, _check_label, _check_number
 from .._world import Pose, World
 
 __all__ = ["COORDINATIONS", "FleetScenario", "FleetVehicle"]
@@ -207,10 +207,7 @@ class FleetScenario(FieldwiseEquality):
         if self.coordination not in COORDINATIONS:
             problems.append(f"coordination: must be one of "
                             f"{', '.join(map(repr, COORDINATIONS))}, got {self.coordination!r}")
-        if not isinstance(self.name, str) or not self.name:
-            problems.append(f"name: must be a non-empty string, got {self.name!r}")
-        if not isinstance(self.description, str):
-            problems.append(f"description: must be a string, got {self.description!r}")
+        _check_label(problems, self.name, self.description)
         if problems:
             raise ScenarioError(problems)
         for key in positive + ["X"]:
