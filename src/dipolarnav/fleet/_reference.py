@@ -79,10 +79,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._controller import atan2, sgn, wrap
+from .._controller import sgn
 from .._errors import DipolarNavError, FreeSpaceError
 from .._trajectory import Status
 from ..kinematics import heading, state_derivative
+from ..laws import LAWS, LawGains
+from ..laws._speed import speed_bound_reference
 from ._scenario import FleetScenario
 
 __all__ = [
@@ -142,6 +144,15 @@ class _FleetConstants:
         self.k_u = np.array([g[0] for g in gains])
         self.k_z = np.array([g[1] for g in gains])
         self.k_phi = np.array([g[2] for g in gains])  # (N, 3)
+        self.law = LAWS[fleet.law]
+        self.max_speed = math.inf if fleet.max_speed is None else fleet.max_speed
+        self.max_rates = np.full(3, math.inf) if fleet.max_rates is None \
+            else np.array(fleet.max_rates)
+        self.goal_bank = np.array([v.goal.attitude[0] for v in fleet.vehicles], dtype=float)
+        # The classic field: H = 1 (eps = 1 and no dipole term), the vehicle terms unchanged.
+        self.classic = fleet.field_kind == "classic"
+        self.eps = 1.0 if self.classic else fleet.eps
+        self.dipole = 0.0 if self.classic else 1.0
 
 
 def _sequential_sum(a: np.ndarray) -> np.ndarray:
@@ -164,7 +175,7 @@ def _evaluate(c: _FleetConstants, positions: np.ndarray,
     d = p - c.goals
     gamma = np.einsum("ij,ij->i", d, d)
     xn = np.einsum("ij,ij->i", d, c.normals)
-    H = fleet.eps + xn**2
+    H = c.eps + c.dipole * xn**2
     dc = p[:, None, :] - c.centers[None, :, :]  # (N, m, 3)
     g = np.einsum("ijk,ijk->ij", dc, dc) - c.grown_sq  # (N, m)
     b0 = c.inner_sq - np.einsum("ij,ij->i", p, p)
@@ -199,7 +210,7 @@ def _evaluate(c: _FleetConstants, positions: np.ndarray,
     with np.errstate(divide="ignore", invalid="ignore"):
         log_A = np.log(A)  # -inf at the goal with f = 0: V = 0 there
         log_B = np.log(H) + np.sum(np.log(g), axis=-1) + np.log(b0) + log_C
-        S = ((2.0 * xn / H)[:, None] * c.normals
+        S = ((2.0 * c.dipole * xn / H)[:, None] * c.normals
              + np.einsum("ijk,ij->ik", 2.0 * dc, 1.0 / g)
              - (2.0 / b0)[:, None] * p + T)
         log_Ak = k * log_A
@@ -343,33 +354,24 @@ def _contact_named(c: _FleetConstants, parts: dict[str, np.ndarray],
     return i, f"vehicle {j}", float(s[j])
 
 
-def _paper_attitude_rates(phi: np.ndarray, grad: np.ndarray, side: np.ndarray,
-                          k_phi: np.ndarray) -> np.ndarray:
-    r"""The paper's attitude law, row by row (each vehicle its own side and gains).
-
-    The composition of :class:`~dipolarnav.DipolarController` (same pieces, same order),
-    written for a gradient given per row instead of a field: the controller takes its
-    gradient from its own single-vehicle field.
-    """
-    vx, vy, vz = grad[..., 0], grad[..., 1], grad[..., 2]
-    phi3d = atan2(side * vy, side * vx)
-    phi2d = atan2(-side * vz, np.hypot(vx, vy))
-    w2 = k_phi[..., 1] * wrap(phi2d - phi[..., 1])
-    w3 = k_phi[..., 2] * wrap(phi3d - phi[..., 2])
-    phi1d = atan2(side * np.cos(phi[..., 1]) * w3, side * w2)
-    w1 = k_phi[..., 0] * wrap(phi1d - phi[..., 0])
-    return np.stack([w1, w2, w3], axis=-1)
-
-
 def _commands(c: _FleetConstants, states: np.ndarray, grad: np.ndarray) -> np.ndarray:
+    """Each vehicle's ``[u, w1, w2, w3]``: the fleet's law (:data:`dipolarnav.laws.LAWS`,
+    its NumPy reference) on the vehicle's gradient, with its own goal, side and gains."""
     p, phi = states[:, :3], states[:, 3:]
     d = p - c.goals
     side = sgn(np.einsum("ij,ij->i", d, c.normals))
     h = heading(phi)
-    F1 = c.k_u * np.einsum("ij,ij->i", d, d) + c.k_z * np.einsum("ij,ij->i", grad, grad)
+    gamma = np.einsum("ij,ij->i", d, d)
+    grad_sq = np.einsum("ij,ij->i", grad, grad)
+    rates = np.empty((c.n, 3))
+    F1 = np.empty(c.n)
+    for i in range(c.n):  # per vehicle: each its own gains and goal bank
+        F1[i] = speed_bound_reference(gamma[i], grad_sq[i], k_u=c.k_u[i], k_z=c.k_z[i],
+                                      k_l=c.fleet.k_l, max_speed=c.max_speed)
+        gains = LawGains(c.k_phi[i], c.max_rates, float(c.goal_bank[i]), c.fleet.level_angle)
+        rates[i] = c.law.reference(phi[i], grad[i], side[i], gains)[0]
     u = -sgn(np.einsum("ij,ij->i", h, grad)) * F1
-    return np.concatenate([u[:, None], _paper_attitude_rates(phi, grad, side, c.k_phi)],
-                          axis=1)
+    return np.concatenate([u[:, None], rates], axis=1)
 
 
 def fleet_commands(fleet: FleetScenario, states: ArrayLike,
@@ -381,7 +383,8 @@ def fleet_commands(fleet: FleetScenario, states: ArrayLike,
         u_i = -\operatorname{sgn}(h(\phi_i)\cdot\nabla_i V_i)\,
               \left(k_{u,i} |p_i - p_{di}|^2 + k_{z,i} |\nabla_i V_i|^2\right),
 
-    and the attitude rates of the paper's law from :math:`\nabla_i V_i`, with
+    (with the fleet's speed bound and linear term, if set) and the attitude rates of the
+    fleet's law from :math:`\nabla_i V_i`, with
     :math:`s_i = \operatorname{sgn}(n_i\cdot(p_i - p_{di}))` and the vehicle's
     :math:`k_{\phi,i}`.
 

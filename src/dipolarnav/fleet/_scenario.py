@@ -20,8 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import ScenarioError
-from .._scenario import FieldwiseEquality, _check_label, _check_number
+from .._scenario import FIELD_KINDS, FieldwiseEquality, _check_label, _check_number
 from .._world import Pose, World
+from ..laws import LAWS, LEVEL_ANGLE
 
 __all__ = ["COORDINATIONS", "FleetScenario", "FleetVehicle"]
 
@@ -143,6 +144,19 @@ class FleetScenario(FieldwiseEquality):
         ``"decentralized"`` (default): each vehicle's field has the others as moving
         obstacles. ``"none"``: each vehicle flies the single-vehicle field (the baseline
         that counts the conflicts coordination resolves).
+    field_kind : {"dipolar", "classic"}
+        ``"dipolar"`` (default): the paper's field. ``"classic"``: :math:`H_i = 1` (the
+        Koditschek-Rimon field) with the same vehicle and cooperation terms, the baseline
+        without the dipole.
+    law : str
+        The control law every vehicle flies (:data:`dipolarnav.laws.LAWS`; default
+        ``"paper"``), with ``max_speed``, ``max_rates``, ``level_angle`` and ``k_l`` as for
+        one vehicle (:class:`~dipolarnav.Scenario`).
+    stall_window : float
+        A vehicle that has not arrived is stalled when its closest approach to its goal
+        improved by less than 1% over the last ``stall_window`` seconds (default 20; 0
+        switches the check off). The fleet is deadlocked when every vehicle in the world
+        that has not arrived is stalled: the run ends there.
     duration : float
         Simulated time limit in seconds (default 250).
     time_step : float
@@ -173,6 +187,13 @@ class FleetScenario(FieldwiseEquality):
     Y: float | None = None
     X: float = 0.5
     coordination: str = "decentralized"
+    field_kind: str = "dipolar"
+    law: str = "paper"
+    max_speed: float | None = None
+    max_rates: tuple[float, float, float] | None = None
+    level_angle: float = LEVEL_ANGLE
+    k_l: float = 0.0
+    stall_window: float = 20.0
     duration: float = 250.0
     time_step: float = 0.01
     position_tolerance: float = 1.0
@@ -207,9 +228,26 @@ class FleetScenario(FieldwiseEquality):
         if self.coordination not in COORDINATIONS:
             problems.append(f"coordination: must be one of "
                             f"{', '.join(map(repr, COORDINATIONS))}, got {self.coordination!r}")
+        if not isinstance(self.field_kind, str) or self.field_kind not in FIELD_KINDS:
+            problems.append(f"field_kind: must be one of {', '.join(map(repr, FIELD_KINDS))}, "
+                            f"got {self.field_kind!r}")
+        if not isinstance(self.law, str) or self.law not in LAWS:
+            problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {self.law!r}")
+        if self.max_speed is not None:
+            _check_number(problems, "max_speed", self.max_speed, positive=True)
+        if self.max_rates is not None:
+            object.__setattr__(self, "max_rates",
+                               _gains_k_phi(problems, "max_rates", self.max_rates))
+        _check_number(problems, "level_angle", self.level_angle, positive=True)
+        for key in ("k_l", "stall_window"):
+            _check_number(problems, key, getattr(self, key), positive=False)
         _check_label(problems, self.name, self.description)
         if problems:
             raise ScenarioError(problems)
+        for key in ("level_angle", "k_l", "stall_window"):
+            object.__setattr__(self, key, float(getattr(self, key)))
+        if self.max_speed is not None:
+            object.__setattr__(self, "max_speed", float(self.max_speed))
         for key in positive + ["X"]:
             object.__setattr__(self, key, float(getattr(self, key)))
         if self.X > 1:
