@@ -18,7 +18,7 @@ that ``import dipolarnav`` stays fast for runs without figures.
 
 import importlib as _importlib
 
-from . import kinematics, laws, scenarios, worlds
+from . import fleet, kinematics, laws, scenarios, worlds
 from ._batch import BatchResult, simulate_batch
 from ._controller import DipolarController
 from ._critical import CriticalPoint, CriticalPointSearch, KSearch, critical_points, find_k
@@ -33,6 +33,7 @@ from ._sweep_design import SweepDesign
 from ._sweep_summary import SweepSummary, load_results, summarize
 from ._trajectory import Status, Trajectory
 from ._world import Clearance, Pose, Sphere, World
+from .fleet import FleetScenario, FleetTrajectory, FleetVehicle, simulate_fleet
 
 __version__ = "0.1.0"
 
@@ -46,6 +47,9 @@ __all__ = [
     "DipolarField",
     "DipolarNavError",
     "FlatFieldWarning",
+    "FleetScenario",
+    "FleetTrajectory",
+    "FleetVehicle",
     "FreeSpaceError",
     "KSearch",
     "Pose",
@@ -61,6 +65,7 @@ __all__ = [
     "World",
     "critical_points",
     "find_k",
+    "fleet",
     "json_schema",
     "kinematics",
     "laws",
@@ -72,6 +77,7 @@ __all__ = [
     "run_sweep",
     "simulate",
     "simulate_batch",
+    "simulate_fleet",
     "summarize",
     "worlds",
 ]

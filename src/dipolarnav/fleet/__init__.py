@@ -7,6 +7,7 @@ Nothing is guaranteed for a fleet: the others move, so :math:`\dot V_i` has no s
 collisions, deadlocks and vehicles pushed off their goals are what a run measures.
 
 This subpackage holds the scenario (:class:`FleetScenario`, :class:`FleetVehicle`), the
+simulation (:func:`simulate_fleet`, returning a :class:`FleetTrajectory`), the
 plain NumPy reference of the closed loop (:func:`fleet_field`, :func:`fleet_commands`,
 :func:`reference_fleet_run`) and the standard scenarios (:func:`antipodal`,
 :func:`crossing`, :func:`random_fleet`).
@@ -32,9 +33,14 @@ from ._reference import (
     reference_fleet_run,
 )
 from ._scenario import COORDINATIONS, FleetScenario, FleetVehicle
+from ._simulate import ENGINES, simulate_fleet
+from ._trajectory import FleetOutcome, FleetTrajectory
 
 __all__ = [
     "COORDINATIONS",
+    "ENGINES",
+    "FleetOutcome",
+    "FleetTrajectory",
     "LAYOUTS",
     "FleetFieldValues",
     "FleetReferenceRun",
@@ -48,4 +54,5 @@ __all__ = [
     "fleet_field",
     "random_fleet",
     "reference_fleet_run",
+    "simulate_fleet",
 ]

@@ -468,6 +468,9 @@ class FleetReferenceRun:
         The pairs ``(i, j)`` that came within the sensing radius of each other.
     collisions : list of tuple
         ``(i, j, time)`` for every contact between two vehicles.
+    deadlock : bool
+        The run ended because every vehicle in the world that had not arrived was stalled
+        (``STALLED``; see :func:`stall_check_steps`).
     """
 
     times: np.ndarray
@@ -481,6 +484,7 @@ class FleetReferenceRun:
     min_gap_time: float = math.nan
     conflicts: set[tuple[int, int]] = field(default_factory=set)
     collisions: list[tuple[int, int, float]] = field(default_factory=list)
+    deadlock: bool = False
 
     @property
     def all_reached(self) -> bool:
@@ -498,6 +502,27 @@ class FleetReferenceRun:
         return float(np.sum(self.arrival_time)) if self.all_reached else math.nan
 
 
+#: A vehicle is stalled when its closest approach to its goal improved by less than this
+#: fraction over the stall window.
+STALL_PROGRESS = 0.01
+#: The stall window is checked at this many checkpoints.
+STALL_CHECKPOINTS = 10
+
+
+def stall_check_steps(fleet: FleetScenario) -> tuple[int, int]:
+    """``(every, window)``: the stall check looks at the closest approaches every ``every``
+    steps and compares them with those ``window`` checkpoints earlier (``(0, 0)``: no check).
+
+    ``every * window`` is ``stall_window`` in steps, rounded; a window longer than the run
+    never closes.
+    """
+    if fleet.stall_window <= 0:
+        return 0, 0
+    steps = min(fleet.stall_window / fleet.time_step, fleet.n_steps + 1.0)
+    every = max(1, int(round(steps / STALL_CHECKPOINTS)))
+    return every, STALL_CHECKPOINTS
+
+
 def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
                         until_all_arrived: bool = True) -> FleetReferenceRun:
     r"""Plain RK4 of the whole fleet, the law evaluated at every stage.
@@ -509,8 +534,12 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
     non-finite because a stage point left free space: it is checked along the velocity at
     the step's start, then at the stage points, and what was met first is named. A vehicle
     whose state or command became non-finite otherwise has ``DIVERGED``. The vehicles that
-    reached their goals fly on. The minimum gap is measured at the states, and at a contact
-    found inside a step.
+    reached their goals fly on. A vehicle that has not arrived is stalled while its closest
+    approach to its goal improved by less than 1% (:data:`STALL_PROGRESS`) over the last
+    ``fleet.stall_window`` seconds (checked every tenth of it); when every such vehicle in the
+    world is stalled at once, the fleet is deadlocked and the run ends (``STALLED``). At the
+    end of the duration, a vehicle stalled at the last check is ``STALLED``, not ``TIMEOUT``.
+    The minimum gap is measured at the states, and at a contact found inside a step.
 
     Parameters
     ----------
@@ -573,10 +602,25 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
     state = np.array([v.start.state for v in fleet.vehicles], dtype=float)
     states = [state.copy()]
     observe(0, state)
+    every, window = stall_check_steps(fleet)
+    best = np.linalg.norm(state[:, :3] - c.goals, axis=1)  # closest approach so far
+    ring = [best.copy()]  # best at the last window + 1 checkpoints
+    stalled = np.zeros(n, dtype=bool)
     step = 0
     while step < n_steps and active.any():
         if until_all_arrived and not np.isnan(arrival[active]).any():
             break
+        if every and step > 0 and step % every == 0:
+            ring.append(best.copy())
+            if len(ring) > window + 1:
+                ring.pop(0)
+            if len(ring) == window + 1:
+                then = ring[0]
+                stalled = then - best < STALL_PROGRESS * then
+            waiting = active & np.isnan(arrival)
+            if len(ring) == window + 1 and waiting.any() and np.all(stalled[waiting]):
+                run.deadlock = True
+                break
         k1 = f(state)
         k2 = f(state + 0.5 * dt * k1)
         k3 = f(state + 0.5 * dt * k2)
@@ -626,7 +670,12 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
             new[i] = state[i]  # its last state in free space
         state = new
         states.append(state.copy())
+        best = np.where(active, np.minimum(best, np.linalg.norm(state[:, :3] - c.goals, axis=1)),
+                        best)
     run.times = np.arange(len(states)) * dt
+    waiting = active & np.isnan(arrival)
+    for i in np.flatnonzero(waiting & stalled):
+        status[i] = Status.STALLED
     run.states = np.array(states)
     run.status = [s if s is not None else
                   (Status.REACHED if not np.isnan(arrival[i]) else Status.TIMEOUT)

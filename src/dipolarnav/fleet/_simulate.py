@@ -1,0 +1,215 @@
+"""Simulating a fleet: the entry point, over the compiled kernel or the NumPy reference."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .._errors import DipolarNavError, ScenarioError
+from .._limits import check_recording
+from ..kinematics import body_rates
+from ._reference import (
+    _active,
+    _commands,
+    _evaluate,
+    _FleetConstants,
+    reference_fleet_run,
+)
+from ._scenario import FleetScenario
+from ._trajectory import FleetTrajectory, build_trajectory
+
+__all__ = ["ENGINES", "simulate_fleet"]
+
+#: The engines :func:`simulate_fleet` runs on.
+ENGINES = ("compiled", "reference")
+
+
+def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
+                   time_step: float | None = None, record_every: int = 1,
+                   until_all_arrived: bool = True, engine: str = "compiled",
+                   threads: int | None = None, progress: bool | None = None) -> FleetTrajectory:
+    r"""Simulate every vehicle of a fleet together.
+
+    Each vehicle flies the fleet's law on its own field :math:`V_i`, in which the vehicles
+    within its sensing radius are moving obstacles (:mod:`dipolarnav.fleet`). All vehicles
+    step together with classical RK4, the law evaluated at every stage (the law's switches
+    are not located, unlike :func:`~dipolarnav.simulate`: the fields are coupled, so a
+    switch of one vehicle would cut every vehicle's step). After every step:
+
+    - a vehicle whose sphere touched an obstacle or another vehicle on the straight line of
+      its step is ``collided`` (both vehicles of a pair), the boundary ``left_workspace``;
+      it leaves the world, the others fly on;
+    - a non-finite state or command: ``diverged``;
+    - within ``position_tolerance`` of its goal: it has arrived (``reached``, from the first
+      arrival); it keeps flying its law, and can be pushed aside and return;
+    - a vehicle still on its way whose closest approach to its goal improved by less than
+      1% over ``stall_window`` is stalled; when all of them are, the fleet is deadlocked and
+      the run ends (``stalled``);
+    - the run ends when every vehicle in the world has arrived (``until_all_arrived``), or
+      at ``duration`` (those still on their way: ``timeout``, or ``stalled``).
+
+    Nothing is guaranteed for a fleet: the metrics say what happened (minimum separation
+    and the pair, conflicts, collisions, makespan, deadlock).
+
+    Parameters
+    ----------
+    fleet : FleetScenario
+    duration, time_step : float, optional
+        Override the scenario's values (validated the same way).
+    record_every : int
+        Record every n-th step (the first and the last state are always recorded). The
+        metrics are measured at every step whatever this is.
+    until_all_arrived : bool
+        End the run as soon as every vehicle in the world has arrived once (default True).
+        ``False`` flies on until ``duration`` (vehicles hover about their goals).
+    engine : {"compiled", "reference"}
+        The compiled kernel (default), or the plain NumPy reference (slow: for checks).
+    threads : int, optional
+        Threads of the compiled kernel (default: all of Numba's threads for fleets large
+        enough to gain from them, else one).
+    progress : bool, optional
+        Show a progress bar on stderr (default: on a terminal, for long runs).
+
+    Returns
+    -------
+    FleetTrajectory
+
+    Raises
+    ------
+    TypeError
+        If ``fleet`` is not a :class:`FleetScenario`.
+    ScenarioError
+        For an invalid override, engine or ``record_every``, or a recording that would not
+        fit in memory.
+    """
+    if not isinstance(fleet, FleetScenario):
+        raise TypeError(f"simulate_fleet() takes a FleetScenario, got {type(fleet).__name__}")
+    changes = {k: v for k, v in (("duration", duration), ("time_step", time_step))
+               if v is not None}
+    if changes:
+        fleet = fleet.replace(**changes)
+    if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
+        raise ScenarioError(f"record_every: must be a positive integer, got {record_every!r}")
+    if engine not in ENGINES:
+        raise ScenarioError(f"engine: must be one of {', '.join(map(repr, ENGINES))}, "
+                            f"got {engine!r}")
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int)
+                                or threads < 1):
+        raise ScenarioError(f"threads: must be a positive integer, got {threads!r}")
+    try:
+        check_recording(fleet.n_steps, record_every, runs=fleet.n)
+    except DipolarNavError as err:
+        raise ScenarioError(str(err)) from None
+    if engine == "reference":
+        raw = _reference_raw(fleet, record_every, until_all_arrived)
+    else:
+        try:
+            from ._engine import compiled_raw  # the kernel only when it runs
+        except ModuleNotFoundError:  # while the compiled engine is being written
+            raise ScenarioError("engine: the compiled fleet engine is not built yet; use "
+                                "engine='reference'") from None
+
+        raw = compiled_raw(fleet, record_every=record_every,
+                           until_all_arrived=until_all_arrived, threads=threads,
+                           progress=progress)
+    return build_trajectory(fleet, raw)
+
+
+def _reference_raw(fleet: FleetScenario, record_every: int, until_all_arrived: bool) -> dict:
+    """Run :func:`reference_fleet_run` and measure, at every step, what the compiled kernel
+    measures (the per-vehicle metrics of :data:`~dipolarnav.fleet._trajectory.RAW_KEYS`)."""
+    wall = time.perf_counter()
+    run = reference_fleet_run(fleet, until_all_arrived=until_all_arrived)
+    wall = time.perf_counter() - wall
+    c = _FleetConstants(fleet)
+    n, dt = fleet.n, fleet.time_step
+    T = len(run.times)
+    end_step = np.where(np.isnan(run.end_time), T, np.round(run.end_time / dt)).astype(int)
+    # A vehicle is in the world at sample k while k < its end step (it left at that step).
+    active = np.arange(T)[:, None] < end_step[None, :]
+    commands = np.full((T, n, 4), np.nan)
+    potential = np.full((T, n), np.nan)
+    for k in range(T):
+        act = _active(fleet, active[k])
+        values, _ = _evaluate(c, run.states[k, :, :3], act)
+        with np.errstate(invalid="ignore"):
+            cmd = _commands(c, run.states[k], values.gradient)
+        commands[k][act] = cmd[act]
+        potential[k][act] = values.value[act]
+    world = fleet.world
+    p = run.states[..., :3]
+    # Per vehicle, over the states at which it was in the world.
+    steps = np.linalg.norm(np.diff(p, axis=0), axis=-1)  # (T-1, N)
+    path_length = np.sum(np.where(active[1:], steps, 0.0), axis=0)
+    m = len(world.obstacles)
+    clear = np.empty((T, n, m + 1))
+    clear[..., :m] = (np.linalg.norm(p[:, :, None, :] - world.centers[None, None], axis=-1)
+                      - c.radii[None, :, None] - world.radii[None, None, :])
+    clear[..., m] = world.radius - c.radii[None, :] - np.linalg.norm(p, axis=-1)
+    clear = np.where(active[..., None], clear, np.inf)
+    to = np.argmin(clear.min(axis=0), axis=1)
+    min_clearance = clear.min(axis=(0, 2))
+    gap = (np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=-1)
+           - c.radii[None, :, None] - c.radii[None, None, :])
+    both = active[:, :, None] & active[:, None, :] & c.others[None]
+    gap = np.where(both, gap, np.inf)
+    min_separation = gap.min(axis=(0, 2)) if T else np.full(n, np.inf)
+    separation = np.empty(T)
+    separation_pair = np.full((T, 2), -1, dtype=np.int64)
+    for k in range(T):
+        flat_gap = np.where(np.triu(both[k], 1), gap[k], np.inf)
+        i, j = np.unravel_index(int(np.argmin(flat_gap)), flat_gap.shape)
+        separation[k] = flat_gap[i, j]
+        if math.isfinite(flat_gap[i, j]):
+            separation_pair[k] = (i, j)
+    # Rates at the states at which the vehicle was in the world.
+    rates = np.zeros((T, n, 4))
+    rates[..., :3] = np.where(active[..., None], commands[..., 1:], 0.0)
+    with np.errstate(invalid="ignore"):
+        body = body_rates(run.states[..., 3:], np.nan_to_num(commands[..., 1:]))
+    rates[..., 3] = np.where(active, body[..., 2], 0.0)
+    sum_rates_sq = np.sum(rates**2, axis=0)
+    peak_speed = np.max(np.where(active, np.abs(np.nan_to_num(commands[..., 0])), 0.0), axis=0)
+    keep = np.unique(np.r_[np.arange(0, T, record_every), T - 1])
+    return {
+        "t": run.times[keep], "states": run.states[keep], "commands": commands[keep],
+        "potential": potential[keep], "active": active[keep], "separation": separation[keep],
+        "separation_pair": separation_pair[keep], "status": run.status,
+        "contact": run.contact, "arrival_time": run.arrival_time, "end_time": run.end_time,
+        "path_length": path_length, "min_clearance": min_clearance,
+        "min_clearance_to": np.where(to == m, -1, to), "min_separation": min_separation,
+        "sum_rates_sq": sum_rates_sq, "rate_samples": active.sum(axis=0),
+        "peak_speed": peak_speed, "min_gap": run.min_gap, "min_gap_pair": run.min_gap_pair,
+        "min_gap_time": run.min_gap_time, "conflicts": len(run.conflicts),
+        "collisions": run.collisions, "deadlock": run.deadlock, "steps": T - 1,
+        "refined_steps": 0, "max_step_to_clearance": _step_ratio(c, run, active),
+        "wall_time": wall, "engine": "reference", "threads": 1,
+    }
+
+
+def _step_ratio(c: _FleetConstants, run, active: np.ndarray) -> float:
+    """Largest ratio of a vehicle's step to the clearance it started from (to the static
+    world and to the other vehicles in the world)."""
+    p = run.states[..., :3]
+    T = len(p)
+    if T < 2:
+        return 0.0
+    world = c.fleet.world
+    step = np.linalg.norm(np.diff(p, axis=0), axis=-1)  # (T-1, N)
+    q = p[:-1]
+    d_obs = (np.linalg.norm(q[:, :, None, :] - world.centers[None, None], axis=-1)
+             - c.radii[None, :, None] - world.radii[None, None, :])
+    d_bnd = world.radius - c.radii[None, :] - np.linalg.norm(q, axis=-1)
+    gap = (np.linalg.norm(q[:, :, None, :] - q[:, None, :, :], axis=-1)
+           - c.radii[None, :, None] - c.radii[None, None, :])
+    both = active[:-1, :, None] & active[:-1, None, :] & c.others[None]
+    clearance = np.minimum(d_bnd, np.where(both, gap, np.inf).min(axis=2))
+    if d_obs.shape[2]:
+        clearance = np.minimum(clearance, d_obs.min(axis=2))
+    moved = active[1:]  # the steps a vehicle took in the world
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(moved & (clearance > 0), step / clearance, 0.0)
+    return float(ratio.max())
+

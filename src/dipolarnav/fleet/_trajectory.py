@@ -1,0 +1,457 @@
+"""The result of a fleet simulation: every vehicle's recorded run, its status, the fleet's metrics."""
+
+from __future__ import annotations
+
+import csv
+import enum
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._trajectory import Status, _jsonable
+from ._scenario import FleetScenario
+
+__all__ = ["FleetOutcome", "FleetTrajectory"]
+
+
+class FleetOutcome(enum.Enum):
+    """How a fleet run ended, as a whole (each vehicle has its own :class:`~dipolarnav.Status`).
+
+    The first that applies, in this order: ``DIVERGED``, ``COLLISION``, ``DEADLOCK``,
+    ``STEP_LIMIT``, ``TIMEOUT``, ``ALL_REACHED``.
+    """
+
+    ALL_REACHED = "all_reached"
+    """Every vehicle arrived at its goal, and none touched anything."""
+    COLLISION = "collision"
+    """A vehicle touched another vehicle, an obstacle or the boundary."""
+    DEADLOCK = "deadlock"
+    """Every vehicle still in the world that had not arrived was stalled at once: the run
+    ended there."""
+    DIVERGED = "diverged"
+    """A vehicle's state or command became NaN or infinite."""
+    STEP_LIMIT = "step_limit"
+    """Guarded stepping's shortest step still moved a vehicle too far for its clearance."""
+    TIMEOUT = "timeout"
+    """``duration`` ran out with some vehicle not arrived."""
+
+    @property
+    def success(self) -> bool:
+        """True for ``ALL_REACHED`` only."""
+        return self is FleetOutcome.ALL_REACHED
+
+    def __str__(self) -> str:
+        return self.value
+
+
+_VEHICLE_DOC = {
+    "status": "how the vehicle's run ended (reached counts from its first arrival)",
+    "message": "the ending, in words",
+    "contact": "what it touched: 'obstacle l', 'boundary', 'vehicle j' (null: nothing)",
+    "time_to_goal": "first arrival within position_tolerance of its goal [s] (null: never)",
+    "end_time": "when it left the world (a contact or a divergence) [s] (null: it flew on)",
+    "path_length": "length of its path",
+    "final_position_error": "distance from its goal at the end",
+    "final_heading_error": "angle between its final heading and its goal heading [rad]",
+    "min_clearance": "smallest gap of its sphere to an obstacle or the boundary",
+    "min_clearance_to": "what that was: 'obstacle l' or 'boundary'",
+    "min_separation": "smallest gap of its sphere to another vehicle's (inf: alone)",
+    "rms_w1": "RMS bank rate w1 [rad/s]",
+    "rms_w2": "RMS elevation rate w2 [rad/s]",
+    "rms_w3": "RMS azimuth rate w3 [rad/s]",
+    "rms_yaw_rate": "RMS body yaw rate r [rad/s]",
+    "peak_speed": "largest |u| [length/s]",
+}
+
+_FLEET_DOC = {
+    "n": "number of vehicles",
+    "outcome": "how the run ended as a whole (FleetOutcome)",
+    "message": "the ending, in words",
+    "reached": "vehicles that arrived at their goals",
+    "collided": "vehicles that touched an obstacle or another vehicle",
+    "left_workspace": "vehicles that touched the boundary",
+    "stalled": "vehicles stalled at the end (no progress over stall_window)",
+    "timeout": "vehicles still on their way when duration ran out",
+    "diverged": "vehicles whose state or command became non-finite",
+    "step_limit": "vehicles stopped by guarded stepping's floor",
+    "all_reached": "every vehicle arrived",
+    "min_separation": "smallest gap between two vehicles' spheres over the run",
+    "min_separation_pair": "that pair [i, j]",
+    "min_separation_time": "and when [s]",
+    "conflicts": "distinct pairs that came within the sensing radius of each other",
+    "n_collisions": "contacts between two vehicles",
+    "collisions": "each contact between two vehicles: [i, j, time]",
+    "makespan": "the last first arrival [s] (null unless every vehicle arrived)",
+    "sum_of_arrival_times": "sum of first arrivals [s] (null unless every vehicle arrived)",
+    "deadlock": "the run ended because every remaining vehicle was stalled",
+    "coordination": "decentralized (each vehicle avoids the others) or none (the baseline)",
+    "field": "dipolar (the paper's) or classic (H = 1)",
+    "law": "the control law every vehicle flies",
+    "sensing_radius": "d_s",
+    "refined_steps": "fleet steps retaken as shorter sub-steps (a step too long for a "
+                     "vehicle's clearance)",
+    "max_step_to_clearance": "largest ratio of a vehicle's step to the clearance it started "
+                             "from (obstacles, boundary and other vehicles); above 1 a step may "
+                             "have jumped through something",
+    "steps": "number of fleet steps taken",
+    "time_step": "RK4 step [s]",
+    "engine": "compiled (the kernel) or reference (plain NumPy)",
+    "threads": "threads the compiled kernel used",
+    "wall_time": "wall-clock time of the simulation [s]",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class FleetTrajectory:
+    """A simulated fleet: every vehicle's samples, statuses and the fleet's metrics.
+
+    ``N`` vehicles, ``T`` samples (every ``record_every``-th step, the first and the last).
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Sample times [s].
+    states : ndarray, shape (T, N, 6)
+        ``[x, y, z, bank, elevation, azimuth]`` of every vehicle; a vehicle that left the
+        world keeps its last state in free space.
+    commands : ndarray, shape (T, N, 4)
+        ``[u, w1, w2, w3]`` (NaN for a vehicle not in the world).
+    potential : ndarray, shape (T, N)
+        :math:`V_i` (NaN for a vehicle not in the world).
+    active : ndarray of bool, shape (T, N)
+        The vehicle is in the world.
+    separation : ndarray, shape (T,)
+        Smallest gap :math:`|p_i - p_j| - r_i - r_j` over the pairs in the world (inf with
+        fewer than two).
+    separation_pair : ndarray of int, shape (T, 2)
+        That pair, ``i < j`` (``-1, -1`` with none).
+    status : tuple of Status
+        Per vehicle.
+    vehicles : tuple of dict
+        Per-vehicle metrics (:meth:`describe_metrics`).
+    metrics : dict
+        The fleet's metrics (:meth:`describe_metrics`).
+    scenario : FleetScenario
+
+    Examples
+    --------
+    >>> from dipolarnav import fleet
+    >>> traj = fleet.simulate_fleet(fleet.antipodal(2, 20.0), duration=2.0)
+    >>> traj.outcome, traj.states.shape
+    (<FleetOutcome.TIMEOUT: 'timeout'>, (201, 2, 6))
+    """
+
+    t: np.ndarray
+    states: np.ndarray
+    commands: np.ndarray
+    potential: np.ndarray
+    active: np.ndarray
+    separation: np.ndarray
+    separation_pair: np.ndarray
+    status: tuple[Status, ...]
+    vehicles: tuple[dict[str, Any], ...]
+    metrics: dict[str, Any] = field(default_factory=dict)
+    scenario: FleetScenario | None = None
+
+    def __iter__(self):
+        return iter((self.t, self.states))
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def n(self) -> int:
+        """Number of vehicles."""
+        return self.states.shape[1]
+
+    @property
+    def positions(self) -> np.ndarray:
+        """``states[..., :3]``, shape ``(T, N, 3)``."""
+        return self.states[..., :3]
+
+    @property
+    def outcome(self) -> FleetOutcome:
+        """How the run ended as a whole."""
+        return FleetOutcome(self.metrics["outcome"])
+
+    @property
+    def success(self) -> bool:
+        """Every vehicle arrived and nothing touched anything."""
+        return self.outcome.success
+
+    @property
+    def message(self) -> str:
+        """How the run ended, in one sentence."""
+        return str(self.metrics.get("message", self.metrics.get("outcome")))
+
+    @staticmethod
+    def describe_metrics() -> dict[str, dict[str, str]]:
+        """What each entry of :attr:`metrics` (``"fleet"``) and of :attr:`vehicles`
+        (``"vehicle"``) means."""
+        return {"fleet": dict(_FLEET_DOC), "vehicle": dict(_VEHICLE_DOC)}
+
+    # -- tables and files -----------------------------------------------------------------
+    _COLUMNS = ("t", "vehicle", "active", "x", "y", "z", "bank", "elevation", "azimuth", "u",
+                "w1", "w2", "w3", "potential")
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The samples in long form, one row per (sample, vehicle), as named columns
+        (those of :meth:`to_csv`)."""
+        T, N = self.potential.shape
+        out: dict[str, np.ndarray] = {
+            "t": np.repeat(self.t, N),
+            "vehicle": np.tile(np.arange(N, dtype=np.int64), T),
+            "active": self.active.reshape(-1),
+        }
+        for k, name in enumerate(self._COLUMNS[3:9]):
+            out[name] = self.states[..., k].reshape(-1)
+        for k, name in enumerate(self._COLUMNS[9:13]):
+            out[name] = self.commands[..., k].reshape(-1)
+        out["potential"] = self.potential.reshape(-1)
+        return out
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write the samples as CSV, one row per (sample, vehicle): ``t, vehicle, active, x,
+        y, z, bank, elevation, azimuth, u, w1, w2, w3, potential`` (``active`` 1 or 0)."""
+        path = Path(path)
+        cols = self.columns()
+        floats = [c for c in self._COLUMNS if c not in ("vehicle", "active")]
+        with path.open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(self._COLUMNS)
+            vehicle = cols["vehicle"].tolist()
+            active = cols["active"].astype(int).tolist()
+            values = [cols[c].tolist() for c in floats]
+            for r in range(len(vehicle)):
+                row = [repr(v[r]) for v in values]
+                w.writerow([row[0], vehicle[r], active[r], *row[1:]])
+        return path
+
+    def to_parquet(self, path: str | Path) -> Path:
+        """Write the samples as a Parquet table with the columns of :meth:`to_csv`."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        path = Path(path)
+        pq.write_table(pa.table(self.columns()), path)
+        return path
+
+    def summary(self) -> dict[str, Any]:
+        """The fleet's metrics with the per-vehicle list under ``"vehicles"`` (JSON-able)."""
+        return _jsonable({**self.metrics, "vehicles": list(self.vehicles)})
+
+    def to_json(self, path: str | Path) -> Path:
+        """Write :meth:`summary` as JSON (``summary.json``)."""
+        path = Path(path)
+        path.write_text(json.dumps(self.summary(), indent=2) + "\n")
+        return path
+
+    def plot(self, out_dir: str | Path | None = None) -> dict:
+        """The fleet's figures (see :mod:`dipolarnav.fleet._figures`), written as PNG to
+        ``out_dir`` if given.
+
+        Returns
+        -------
+        dict
+            ``{"paths": Figure, "separation": Figure}``.
+        """
+        from ._figures import fleet_figures  # Matplotlib only when figures are wanted
+
+        figures = fleet_figures(self)
+        if out_dir is not None:
+            out = Path(out_dir)
+            out.mkdir(parents=True, exist_ok=True)
+            for name, fig in figures.items():
+                fig.savefig(out / f"{name}.png", dpi=110)
+        return figures
+
+    def table(self) -> str:
+        """The per-vehicle table, then the fleet's lines, as aligned text."""
+        head = ["vehicle", "status", "time_to_goal", "path_length", "final_error",
+                "min_clearance", "min_separation", "contact"]
+        rows = [head]
+        for i, v in enumerate(self.vehicles):
+            rows.append([str(i), v["status"], _fmt(v["time_to_goal"]), _fmt(v["path_length"]),
+                         _fmt(v["final_position_error"]), _fmt(v["min_clearance"]),
+                         _fmt(v["min_separation"]), v["contact"] or "-"])
+        widths = [max(len(r[c]) for r in rows) for c in range(len(head))]
+        lines = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)).rstrip()
+                 for r in rows]
+        keys = ["outcome", "message", "reached", "n_collisions", "min_separation",
+                "min_separation_pair", "min_separation_time", "conflicts", "makespan",
+                "sum_of_arrival_times", "deadlock", "steps", "wall_time"]
+        width = max(len(k) for k in keys)
+        lines.append("")
+        lines += [f"{k:<{width}}  {_fmt(self.metrics.get(k))}" for k in keys]
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return (f"FleetTrajectory(n={self.n}, outcome={self.metrics.get('outcome')!r}, "
+                f"samples={len(self.t)}, final_time={float(self.t[-1]) if len(self.t) else 0.0})")
+
+
+def _fmt(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    return str(value)
+
+
+# -- building a trajectory from an engine's raw arrays -------------------------------------
+
+#: What an engine hands over (:func:`build_trajectory`).
+RAW_KEYS = (
+    "t", "states", "commands", "potential", "active", "separation", "separation_pair",
+    "status",          # (N,) Status
+    "contact",         # list of str or None
+    "arrival_time",    # (N,) first arrival, NaN if never
+    "end_time",        # (N,) when it left the world, NaN if it flew on
+    "path_length", "min_clearance", "min_clearance_to",  # (N,), min_clearance_to -1: boundary
+    "min_separation",  # (N,)
+    "sum_rates_sq",    # (N, 4): w1^2, w2^2, w3^2, r^2 summed over the samples counted
+    "rate_samples",    # (N,) how many
+    "peak_speed",      # (N,)
+    "min_gap", "min_gap_pair", "min_gap_time", "conflicts", "collisions", "deadlock",
+    "steps", "refined_steps", "max_step_to_clearance", "wall_time", "engine", "threads",
+)
+
+
+def _vehicle_message(status: Status, contact: str | None, arrival: float, end: float,
+                     final_time: float, error: float) -> str:
+    if status is Status.REACHED:
+        return f"reached its goal at t = {arrival:.2f} s (position error at the end {error:.3f})"
+    if status is Status.COLLIDED:
+        return f"collided with {contact} at t = {end:.2f} s"
+    if status is Status.LEFT_WORKSPACE:
+        return f"left the workspace (touched the boundary) at t = {end:.2f} s"
+    if status is Status.DIVERGED:
+        return f"diverged (a non-finite state or command) at t = {end:.2f} s"
+    if status is Status.STALLED:
+        return f"stalled at t = {final_time:.2f} s, {error:.3f} from its goal"
+    if status is Status.STEP_LIMIT:
+        return (f"stopped at t = {final_time:.2f} s, {error:.3f} from its goal: the step it "
+                f"needs is shorter than the integrator allows")
+    return f"timed out at t = {final_time:.2f} s, {error:.3f} from its goal"
+
+
+def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajectory:
+    """A :class:`FleetTrajectory` from an engine's raw arrays (:data:`RAW_KEYS`)."""
+    from ..kinematics import heading
+
+    n = fleet.n
+    status = tuple(raw["status"])
+    final = raw["states"][-1]
+    final_time = float(raw["t"][-1])
+    goals = np.array([v.goal.position for v in fleet.vehicles], dtype=float)
+    goal_heading = heading(np.array([v.goal.attitude for v in fleet.vehicles], dtype=float))
+    errors = np.linalg.norm(final[:, :3] - goals, axis=1)
+    cos_heading = np.clip(np.einsum("ij,ij->i", heading(final[:, 3:]), goal_heading), -1, 1)
+    heading_errors = np.arccos(cos_heading)
+    samples = np.maximum(raw["rate_samples"], 1)
+    rms = np.sqrt(raw["sum_rates_sq"] / samples[:, None])
+    vehicles = []
+    for i in range(n):
+        arrival, end = float(raw["arrival_time"][i]), float(raw["end_time"][i])
+        to = int(raw["min_clearance_to"][i])
+        vehicles.append({
+            "status": status[i].value,
+            "message": _vehicle_message(status[i], raw["contact"][i], arrival, end, final_time,
+                                        float(errors[i])),
+            "contact": raw["contact"][i],
+            "time_to_goal": None if math.isnan(arrival) else arrival,
+            "end_time": None if math.isnan(end) else end,
+            "path_length": float(raw["path_length"][i]),
+            "final_position_error": float(errors[i]),
+            "final_heading_error": float(heading_errors[i]),
+            "min_clearance": float(raw["min_clearance"][i]),
+            "min_clearance_to": "boundary" if to < 0 else f"obstacle {to}",
+            "min_separation": float(raw["min_separation"][i]),
+            "rms_w1": float(rms[i, 0]),
+            "rms_w2": float(rms[i, 1]),
+            "rms_w3": float(rms[i, 2]),
+            "rms_yaw_rate": float(rms[i, 3]),
+            "peak_speed": float(raw["peak_speed"][i]),
+        })
+    counts = {s: sum(1 for x in status if x is s) for s in Status}
+    all_reached = counts[Status.REACHED] == n
+    collisions = [[int(i), int(j), float(t)] for i, j, t in raw["collisions"]]
+    touched = counts[Status.COLLIDED] + counts[Status.LEFT_WORKSPACE]
+    if counts[Status.DIVERGED]:
+        outcome = FleetOutcome.DIVERGED
+    elif touched:
+        outcome = FleetOutcome.COLLISION
+    elif raw["deadlock"]:
+        outcome = FleetOutcome.DEADLOCK
+    elif counts[Status.STEP_LIMIT]:
+        outcome = FleetOutcome.STEP_LIMIT
+    elif all_reached:
+        outcome = FleetOutcome.ALL_REACHED
+    else:
+        outcome = FleetOutcome.TIMEOUT
+    arrival = np.asarray(raw["arrival_time"], dtype=float)
+    makespan = float(np.max(arrival)) if all_reached else None
+    pair = raw["min_gap_pair"]
+    min_gap = float(raw["min_gap"])
+    gap_text = (f"closest approach {min_gap:.3g} between vehicles {pair[0]} and {pair[1]} at "
+                f"t = {float(raw['min_gap_time']):.2f} s" if pair is not None else "one vehicle")
+    if outcome is FleetOutcome.ALL_REACHED:
+        message = (f"all {n} vehicles reached their goals; the last at t = {makespan:.2f} s; "
+                   f"{gap_text}")
+    else:
+        parts = [f"{counts[s]} {s.value}" for s in Status if counts[s]]
+        what = {
+            FleetOutcome.DIVERGED: "a vehicle diverged",
+            FleetOutcome.COLLISION: (f"{len(collisions)} collision(s) between vehicles, "
+                                     f"{touched} vehicle(s) touched something"),
+            FleetOutcome.DEADLOCK: (f"deadlock at t = {final_time:.2f} s: every vehicle still "
+                                    f"on its way was stalled"),
+            FleetOutcome.STEP_LIMIT: "a vehicle needed a step shorter than the integrator's",
+            FleetOutcome.TIMEOUT: f"timed out at t = {final_time:.2f} s",
+        }[outcome]
+        message = f"{what}; vehicles: {', '.join(parts)}; {gap_text}"
+    metrics = {
+        "n": n,
+        "outcome": outcome.value,
+        "message": message,
+        "reached": counts[Status.REACHED],
+        "collided": counts[Status.COLLIDED],
+        "left_workspace": counts[Status.LEFT_WORKSPACE],
+        "stalled": counts[Status.STALLED],
+        "timeout": counts[Status.TIMEOUT],
+        "diverged": counts[Status.DIVERGED],
+        "step_limit": counts[Status.STEP_LIMIT],
+        "all_reached": all_reached,
+        "min_separation": min_gap,
+        "min_separation_pair": None if pair is None else [int(pair[0]), int(pair[1])],
+        "min_separation_time": None if pair is None else float(raw["min_gap_time"]),
+        "conflicts": int(raw["conflicts"]),
+        "n_collisions": len(collisions),
+        "collisions": collisions,
+        "makespan": makespan,
+        "sum_of_arrival_times": float(np.sum(arrival)) if all_reached else None,
+        "deadlock": bool(raw["deadlock"]),
+        "coordination": fleet.coordination,
+        "field": fleet.field_kind,
+        "law": fleet.law,
+        "sensing_radius": fleet.sensing_radius,
+        "refined_steps": int(raw["refined_steps"]),
+        "max_step_to_clearance": float(raw["max_step_to_clearance"]),
+        "steps": int(raw["steps"]),
+        "time_step": fleet.time_step,
+        "engine": raw["engine"],
+        "threads": int(raw["threads"]),
+        "wall_time": float(raw["wall_time"]),
+    }
+    return FleetTrajectory(
+        t=raw["t"], states=raw["states"], commands=raw["commands"], potential=raw["potential"],
+        active=raw["active"], separation=raw["separation"],
+        separation_pair=raw["separation_pair"], status=status, vehicles=tuple(vehicles),
+        metrics=metrics, scenario=fleet,
+    )
