@@ -26,13 +26,15 @@ def _drop_stale_cache(package: Path | None = None) -> None:
     """
     package = Path(__file__).parent if package is None else package
     sources = [package / "_jit.py", package / "_layout.py", package / "_kernel.py",
-               *sorted((package / "laws").glob("*.py"))]
+               *sorted((package / "laws").glob("*.py")),
+               *sorted((package / "fleet").glob("_kernel*.py"))]
     try:
         digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()
         stamp = package / "__pycache__" / "compiled-sources.sha256"
         if stamp.is_file() and stamp.read_text() == digest:
             return
-        for folder in (package / "__pycache__", package / "laws" / "__pycache__"):
+        for folder in (package / "__pycache__", package / "laws" / "__pycache__",
+                       package / "fleet" / "__pycache__"):
             for cached in folder.glob("*.nb[ci]"):
                 cached.unlink(missing_ok=True)
         stamp.parent.mkdir(exist_ok=True)
@@ -54,6 +56,8 @@ _drop_stale_cache()
 compiled = njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
 #: For functions that allocate their work buffers: they keep Numba's runtime.
 allocating = njit(cache=True, error_model="numpy", nogil=True)
+#: For loops over independent items run on Numba's threads (``prange``).
+parallel = njit(cache=True, error_model="numpy", nogil=True, parallel=True)
 
 TWO_PI = 2.0 * math.pi
 

@@ -29,7 +29,8 @@ ENGINES = ("compiled", "reference")
 def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
                    time_step: float | None = None, record_every: int = 1,
                    until_all_arrived: bool = True, engine: str = "compiled",
-                   threads: int | None = None, progress: bool | None = None) -> FleetTrajectory:
+                   threads: int | None = None, refine_steps: bool = True,
+                   progress: bool | None = None) -> FleetTrajectory:
     r"""Simulate every vehicle of a fleet together.
 
     Each vehicle flies the fleet's law on its own field :math:`V_i`, in which the vehicles
@@ -69,6 +70,12 @@ def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
     threads : int, optional
         Threads of the compiled kernel (default: all of Numba's threads for fleets large
         enough to gain from them, else one).
+    refine_steps : bool
+        Guarded steps (compiled engine, default): a step in which some vehicle would move
+        further than half its room (its clearance to the static world, and half its gap to
+        the nearest vehicle within :math:`d_s`) is retaken, for the whole fleet, as halves,
+        down to ``time_step / 2**20``; a step still too long there ends the run
+        (``step_limit``). ``False`` (and the reference engine): every step is one RK4 step.
     progress : bool, optional
         Show a progress bar on stderr (default: on a terminal, for long runs).
 
@@ -105,15 +112,11 @@ def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
     if engine == "reference":
         raw = _reference_raw(fleet, record_every, until_all_arrived)
     else:
-        try:
-            from ._engine import compiled_raw  # the kernel only when it runs
-        except ModuleNotFoundError:  # while the compiled engine is being written
-            raise ScenarioError("engine: the compiled fleet engine is not built yet; use "
-                                "engine='reference'") from None
+        from ._engine import compiled_raw  # the kernel only when it runs
 
         raw = compiled_raw(fleet, record_every=record_every,
                            until_all_arrived=until_all_arrived, threads=threads,
-                           progress=progress)
+                           progress=progress, refine_steps=refine_steps)
     return build_trajectory(fleet, raw)
 
 

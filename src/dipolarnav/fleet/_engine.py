@@ -1,0 +1,264 @@
+"""The compiled fleet engine: packs a fleet for :mod:`dipolarnav.fleet._kernel`, runs it,
+and hands its arrays to :func:`~dipolarnav.fleet._trajectory.build_trajectory`."""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+
+import numba
+import numpy as np
+from numba.core import event
+
+from .. import _kernel as _single
+from .._progress import ProgressBar
+from .._simulate import MAX_HALVINGS, _CompileNotice
+from .._trajectory import Status
+from ..kinematics import heading
+from ..laws import law_code
+from ..laws._dispatch import law_tag
+from . import _kernel as K
+from ._reference import stall_check_steps
+from ._scenario import FleetScenario
+
+__all__ = ["FLEET_THREADS_MIN", "compile_fleet_kernel", "compiled_raw", "pack_fleet"]
+
+#: Fleets of at least this many vehicles run on all of Numba's threads by default (below it
+#: a parallel region costs more than it saves: measured in benchmarks/fleet.py).
+FLEET_THREADS_MIN = 64
+#: Pairs that came within d_s are tracked in a bit matrix up to this many vehicles
+#: (N^2 / 8 bytes: 50 MB at 20 000); beyond it ``conflicts`` is not counted (None).
+MAX_TRACKED_CONFLICTS = 20_000
+#: Collisions between vehicles kept (each ends two vehicles' runs, so N / 2 at most).
+_CHUNK_STEPS = 2000
+_PROGRESS_MIN_VEHICLE_STEPS = 5_000_000
+
+_ready: set[tuple] = set()
+_lock = threading.Lock()
+
+
+def fleet_tag(fleet: FleetScenario) -> tuple:
+    """The law tag the fleet's kernel is compiled for (as for one vehicle)."""
+    return law_tag(law_code(fleet.law),
+                   bounded=fleet.max_speed is not None or fleet.max_rates is not None,
+                   linear=fleet.k_l != 0.0)
+
+
+def pack_fleet(fleet: FleetScenario) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(P, obstacles, radii, fleet constants)`` of :mod:`dipolarnav.fleet._kernel`."""
+    n = fleet.n
+    world = fleet.world
+    classic = fleet.field_kind == "classic"
+    P = np.empty((n, _single.N_PARAMS))
+    for i, v in enumerate(fleet.vehicles):
+        k_u, k_z, k_phi = fleet.gains(i)
+        P[i], _ = _single.pack(
+            v.goal.position, heading(v.goal.attitude), world.radius - v.radius, fleet.k,
+            1.0 if classic else fleet.eps, k_u, k_z, k_phi, world.centers, world.radii,
+            dipole=0.0 if classic else 1.0, law=law_code(fleet.law),
+            max_speed=math.inf if fleet.max_speed is None else fleet.max_speed,
+            max_rates=math.inf if fleet.max_rates is None else fleet.max_rates,
+            goal_bank=float(v.goal.attitude[0]), level_angle=fleet.level_angle, k_l=fleet.k_l)
+    obstacles = np.empty((len(world.obstacles), 4))
+    if len(world.obstacles):
+        obstacles[:, :3] = world.centers
+        obstacles[:, 3] = world.radii
+    fl = np.empty(K.N_FLEET)
+    fl[K.F_DS2] = fleet.sensing_radius**2
+    fl[K.F_Y] = fleet.Y
+    fl[K.F_X] = fleet.X
+    fl[K.F_COORDINATED] = 1.0 if fleet.coordination == "decentralized" else 0.0
+    fl[K.F_INV_CELL] = 1.0 / fleet.sensing_radius
+    fl[K.F_MASK] = K.table_size(n) - 1
+    return P, obstacles, fleet.radii.copy(), fl
+
+
+class _FleetLoop:
+    """One fleet run's packed inputs, buffers and carried state, advanced by the kernel."""
+
+    def __init__(self, fleet: FleetScenario, record_every: int, until_all_arrived: bool,
+                 parallel: bool, refine: bool = True):
+        self.fleet = fleet
+        n = fleet.n
+        self.n = n
+        self.dt = fleet.time_step
+        self.n_steps = fleet.n_steps
+        self.record_every = min(record_every, self.n_steps + 1)
+        self.until_all_arrived = bool(until_all_arrived)
+        self.parallel = bool(parallel)
+        self.max_halvings = MAX_HALVINGS if refine else 0
+        self.P, self.obstacles, self.radii, self.fl = pack_fleet(fleet)
+        self.law = fleet_tag(fleet)
+        self.S = np.array([v.start.state for v in fleet.vehicles], dtype=float)
+        self.active = np.ones(n, dtype=np.bool_)
+        self.acc = np.zeros((n, K.N_ACC))
+        self.acc[:, K.A_MIN_CLEAR] = np.inf
+        self.acc[:, K.A_MIN_CLEAR_TO] = -1
+        self.acc[:, K.A_MIN_SEP] = np.inf
+        self.acc[:, K.A_BEST] = np.linalg.norm(self.S[:, :3] - self.P[:, :3], axis=1)
+        self.acc[:, K.A_ARRIVAL] = np.nan
+        self.acc[:, K.A_END] = np.nan
+        self.facc = np.zeros(K.N_FACC)
+        self.facc[K.G_MIN_GAP] = np.inf
+        self.facc[K.G_PAIR_I] = -1
+        self.facc[K.G_PAIR_J] = -1
+        self.facc[K.G_GAP_TIME] = np.nan
+        self.every, self.window = stall_check_steps(fleet)
+        self.ring = np.empty((self.window + 1, n))
+        self.ring[0] = self.acc[:, K.A_BEST]
+        self.facc[K.G_RING] = 1.0
+        self.track_conflicts = n <= MAX_TRACKED_CONFLICTS
+        self.bits = (np.zeros((n, (n + 63) // 64), dtype=np.uint64) if self.track_conflicts
+                     else np.zeros((0, 1), dtype=np.uint64))
+        self.collisions = np.zeros((n, 3))
+        rows = self.n_steps // self.record_every + 2
+        self.rec_states = np.empty((rows, n, 6))
+        self.rec_commands = np.empty((rows, n, 4))
+        self.rec_potential = np.empty((rows, n))
+        self.rec_active = np.empty((rows, n), dtype=np.bool_)
+        self.rec_separation = np.empty(rows)
+        self.rec_pair = np.empty((rows, 2), dtype=np.int64)
+        self.work = np.zeros((8, n, 6))
+        size = K.table_size(n)
+        self.grid = np.zeros((2, size + 1), dtype=np.int64)
+        self.cells = np.zeros((n, 4), dtype=np.int64)
+        self.items = np.zeros(n, dtype=np.int64)
+        self.obs = np.zeros((n, K.N_OBS))
+        self.hits = np.zeros((n, 3))
+        self.finite = np.ones(n, dtype=np.bool_)
+        self.code, self.steps, self.rows = K.RUNNING, 0, 0
+        self.wall = 0.0
+
+    @property
+    def running(self) -> bool:
+        return self.code == K.RUNNING
+
+    def advance(self, step_end: int) -> None:
+        if self.code != K.RUNNING:
+            return
+        f = self.fleet
+        wall = time.perf_counter()
+        self.code, self.steps, self.rows = K.run(
+            self.S, self.steps, step_end, self.n_steps, self.dt, f.position_tolerance,
+            self.every, self.window, self.max_halvings, self.until_all_arrived, self.P,
+            self.obstacles, self.radii, self.fl, self.active, self.acc, self.facc, self.ring,
+            self.bits, self.collisions, self.record_every, self.rows, self.rec_states,
+            self.rec_commands, self.rec_potential, self.rec_active, self.rec_separation,
+            self.rec_pair, self.work, self.grid, self.cells, self.items, self.obs, self.hits,
+            self.finite, self.law, self.parallel)
+        self.wall += time.perf_counter() - wall
+
+    def raw(self, threads: int) -> dict:
+        n, rows = self.n, self.rows
+        acc = self.acc
+        t = np.arange(rows, dtype=float) * self.record_every * self.dt
+        t[-1] = self.steps * self.dt
+        status, contact = [], []
+        for i in range(n):
+            kind, what = int(acc[i, K.A_KIND]), int(acc[i, K.A_WHAT])
+            if kind == K.HIT_VEHICLE:
+                status.append(Status.COLLIDED)
+                contact.append(f"vehicle {what}")
+            elif kind == K.HIT_OBSTACLE:
+                status.append(Status.COLLIDED)
+                contact.append(f"obstacle {what}")
+            elif kind == K.HIT_BOUNDARY:
+                status.append(Status.LEFT_WORKSPACE)
+                contact.append("boundary")
+            elif kind < 0:
+                status.append(Status.DIVERGED)
+                contact.append(None)
+            elif acc[i, K.A_STEP_LIMIT]:
+                status.append(Status.STEP_LIMIT)
+                contact.append(None)
+            elif not math.isnan(acc[i, K.A_ARRIVAL]):
+                status.append(Status.REACHED)
+                contact.append(None)
+            elif acc[i, K.A_STALLED]:
+                status.append(Status.STALLED)
+                contact.append(None)
+            else:
+                status.append(Status.TIMEOUT)
+                contact.append(None)
+        pair = (None if self.facc[K.G_PAIR_I] < 0
+                else (int(self.facc[K.G_PAIR_I]), int(self.facc[K.G_PAIR_J])))
+        used = int(self.facc[K.G_COLLISIONS])
+        conflicts = (int(sum(int(w).bit_count() for w in self.bits.ravel()))
+                     if self.track_conflicts else None)
+        return {
+            "t": t, "states": self.rec_states[:rows].copy(),
+            "commands": self.rec_commands[:rows].copy(),
+            "potential": self.rec_potential[:rows].copy(),
+            "active": self.rec_active[:rows].copy(),
+            "separation": self.rec_separation[:rows].copy(),
+            "separation_pair": self.rec_pair[:rows].copy(),
+            "status": status, "contact": contact,
+            "arrival_time": acc[:, K.A_ARRIVAL].copy(), "end_time": acc[:, K.A_END].copy(),
+            "path_length": acc[:, K.A_PATH].copy(),
+            "min_clearance": acc[:, K.A_MIN_CLEAR].copy(),
+            "min_clearance_to": acc[:, K.A_MIN_CLEAR_TO].astype(int),
+            "min_separation": acc[:, K.A_MIN_SEP].copy(),
+            "sum_rates_sq": acc[:, K.A_SUM_W1:K.A_SUM_W1 + 4].copy(),
+            "rate_samples": acc[:, K.A_SAMPLES].copy(),
+            "peak_speed": acc[:, K.A_PEAK_U].copy(),
+            "min_gap": float(self.facc[K.G_MIN_GAP]), "min_gap_pair": pair,
+            "min_gap_time": float(self.facc[K.G_GAP_TIME]), "conflicts": conflicts,
+            "collisions": [tuple(r) for r in self.collisions[:used].tolist()],
+            "deadlock": bool(self.facc[K.G_DEADLOCK]), "steps": self.steps,
+            "refined_steps": int(self.facc[K.G_REFINED]),
+            "max_step_to_clearance": float(self.facc[K.G_MAX_RATIO]),
+            "wall_time": self.wall, "engine": "compiled", "threads": threads,
+        }
+
+
+def _threads(n: int, threads: int | None) -> int:
+    available = numba.config.NUMBA_NUM_THREADS
+    if threads is None:
+        return available if n >= FLEET_THREADS_MIN else 1
+    return min(threads, available)
+
+
+def compile_fleet_kernel(fleet: FleetScenario, *, notice: bool = True, stream=None) -> bool:
+    """Compile the fleet kernel for the fleet's law (or load it from Numba's cache) before
+    a run is timed; once per process and variant. Returns True if it compiled."""
+    with _lock:
+        key = fleet_tag(fleet)
+        if key in _ready:
+            return False
+        listener = _CompileNotice((stream or sys.stderr) if notice else None)
+        with event.install_listener("numba:compile", listener):
+            for par in (False, True):
+                probe = _FleetLoop(fleet.replace(duration=fleet.time_step), 1, False, par)
+                probe.advance(1)
+        _ready.add(key)
+        return listener.compiled
+
+
+def compiled_raw(fleet: FleetScenario, *, record_every: int = 1, until_all_arrived: bool = True,
+                 threads: int | None = None, progress: bool | None = None,
+                 refine_steps: bool = True) -> dict:
+    """Run the fleet on the compiled kernel; the raw arrays of
+    :data:`~dipolarnav.fleet._trajectory.RAW_KEYS`."""
+    compile_fleet_kernel(fleet, notice=progress is not False)
+    used = _threads(fleet.n, threads)
+    loop = _FleetLoop(fleet, record_every, until_all_arrived, used > 1, refine_steps)
+    work = loop.n_steps * fleet.n
+    show = (progress if progress is not None
+            else work > _PROGRESS_MIN_VEHICLE_STEPS and sys.stderr.isatty())
+    bar = ProgressBar(loop.n_steps, f"simulating {fleet.name}") if show else None
+    chunk = max(_CHUNK_STEPS, loop.n_steps // 200) if show else loop.n_steps + 1
+    previous = numba.get_num_threads()
+    numba.set_num_threads(max(used, 1))
+    try:
+        while loop.running:
+            loop.advance(loop.steps + chunk)
+            if bar is not None:
+                bar.update(loop.steps)
+    finally:
+        numba.set_num_threads(previous)
+        if bar is not None:
+            bar.close(loop.steps)
+    return loop.raw(used)
+

@@ -1,0 +1,989 @@
+r"""The fleet's hot path, compiled: every vehicle's field and law, RK4 of all vehicles, checks.
+
+The plain NumPy definitions in :mod:`dipolarnav.fleet._reference` are the readable
+reference; the tests hold this kernel against them. The single-vehicle kernel's pieces are
+reused where they apply (the laws through their compile-time tag, the powers and roots of
+the field, its log form), so a fleet flies exactly the single vehicle's law.
+
+Neighbours
+----------
+The vehicles are put in a uniform grid of cubic cells whose side is the sensing radius
+:math:`d_s`, hashed into a table of a power of two buckets (no size of workspace is too
+large for it). A vehicle's neighbours within :math:`d_s` are in its own cell and the 26
+around it; an item is taken only if its own cell is the cell asked for, so a bucket that
+two cells share is never counted twice. The grid is rebuilt at every RK4 stage, in
+:math:`O(N)`, so a step costs :math:`O(N \times \text{neighbours})`.
+
+Layout
+------
+``P`` (N, ``N_PARAMS``)
+    Each vehicle's packed constants, as :func:`dipolarnav._kernel.pack` makes them (goal,
+    normal, ``R - r_i``, ``k``, ``eps``, its gains, the law's slots).
+``obstacles`` (m, 4)
+    Centre and radius :math:`\rho_l` of each static obstacle (not grown: vehicle ``i``
+    adds its own radius).
+``fleet`` (``N_FLEET``)
+    :math:`d_s^2`, ``Y``, ``X``, coordination (1 decentralized, 0 none), ``1 / d_s``, the
+    hash table's mask.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import prange
+
+from .._jit import allocating, compiled, parallel
+from .._kernel import _BIG, _LN2, _RESCALE, _TINY, _log_form, _power, _root
+from ..laws._dispatch import attitude_rates
+from ..laws._speed import speed_bound
+
+# Fleet constants.
+F_DS2 = 0
+F_Y = 1
+F_X = 2
+F_COORDINATED = 3
+F_INV_CELL = 4
+F_MASK = 5
+N_FLEET = 6
+
+# Contact kinds.
+NO_CONTACT = 0
+HIT_OBSTACLE = 1
+HIT_BOUNDARY = 2
+HIT_VEHICLE = 3
+
+# Per-vehicle accumulators (acc[i, ...]).
+A_PATH = 0
+A_MIN_CLEAR = 1
+A_MIN_CLEAR_TO = 2  # obstacle index, -1 the boundary
+A_MIN_SEP = 3
+A_SUM_W1 = 4  # 4 slots: w1^2, w2^2, w3^2, r^2
+A_SAMPLES = 8
+A_PEAK_U = 9
+A_BEST = 10  # closest approach to the goal so far
+A_ARRIVAL = 11  # first arrival time, NaN
+A_END = 12  # time it left the world, NaN
+A_KIND = 13  # contact kind
+A_WHAT = 14  # obstacle or vehicle index
+A_STALLED = 15  # 1.0 while stalled (at the last check)
+A_STEP_LIMIT = 16  # 1.0: its step was too long at the integrator's floor
+N_ACC = 17
+
+# Fleet accumulators (facc[...]).
+G_MIN_GAP = 0
+G_PAIR_I = 1
+G_PAIR_J = 2
+G_GAP_TIME = 3
+G_REFINED = 4
+G_MAX_RATIO = 5
+G_DEADLOCK = 6
+G_COLLISIONS = 7  # count of rows used in the collisions buffer
+G_RING = 8  # checkpoints stored in the stall ring
+G_TIME = 9  # simulated time of the current state
+N_FACC = 10
+
+# Per-vehicle scratch of a pass at the current state (obs[i, ...]).
+O_CLEAR = 0  # static clearance
+O_CLEAR_TO = 1
+O_GAP = 2  # smallest gap to a vehicle within d_s
+O_GAP_J = 3
+O_U = 4  # u, w1, w2, w3, V at the state
+O_YAW = 9
+O_ROOM = 10  # how far it may move in one step: its static clearance, half its gap
+N_OBS = 11
+
+# Run end codes.
+RUNNING = 0
+ALL_ARRIVED = 1
+TIMEOUT = 2
+DEADLOCK = 3
+STEP_LIMIT = 4
+NO_VEHICLE = 5  # every vehicle left the world
+
+#: Largest fraction of its clearance (to the static world, and half the gap to the nearest
+#: vehicle: both may move) a vehicle may move in one step before the step is halved.
+GUARD = 0.5
+#: The stall check: progress below this fraction of the closest approach is no progress.
+STALL_PROGRESS = 0.01
+
+
+def table_size(n: int) -> int:
+    """Buckets of the hash grid: the power of two at least ``2 n`` (at least 64)."""
+    size = 64
+    while size < 2 * n:
+        size *= 2
+    return size
+
+
+@compiled
+def _hash(ix, iy, iz, mask):
+    h = (ix * 73856093) ^ (iy * 19349663) ^ (iz * 83492791)
+    return h & mask
+
+
+@compiled
+def build_grid(Q, active, inv_cell, mask, head, cursor, items, cells):
+    """Bucket every active vehicle with a finite position by its cell (a stable counting
+    sort: vehicles of a bucket in index order). ``head`` has ``mask + 2`` entries."""
+    n = Q.shape[0]
+    for b in range(mask + 2):
+        head[b] = 0
+    for i in range(n):
+        x = Q[i, 0]
+        y = Q[i, 1]
+        z = Q[i, 2]
+        if active[i] and math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
+            ix = np.int64(math.floor(x * inv_cell))
+            iy = np.int64(math.floor(y * inv_cell))
+            iz = np.int64(math.floor(z * inv_cell))
+            cells[i, 0] = ix
+            cells[i, 1] = iy
+            cells[i, 2] = iz
+            cells[i, 3] = 1
+            head[_hash(ix, iy, iz, mask) + 1] += 1
+        else:
+            cells[i, 3] = 0
+    for b in range(mask + 1):
+        head[b + 1] += head[b]
+        cursor[b] = head[b]
+    for i in range(n):
+        if cells[i, 3]:
+            b = _hash(cells[i, 0], cells[i, 1], cells[i, 2], mask)
+            items[cursor[b]] = i
+            cursor[b] += 1
+
+
+@compiled
+def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, head, items, cells):
+    r"""``(V, dV/dx, dV/dy, dV/dz)`` of vehicle ``i`` at ``(x, y, z)``, the others at ``Q``.
+
+    The single field of :func:`dipolarnav._kernel.potential_gradient` with
+    :math:`A = \gamma + f` in place of :math:`\gamma`, the vehicle terms' product
+    :math:`C` in :math:`B = H G C \beta_0` and :math:`T = \nabla C / C` in
+    :math:`\nabla B / B`. NaN outside free space (also in contact with a neighbour).
+    """
+    params = P[i]
+    dx = x - params[0]
+    dy = y - params[1]
+    dz = z - params[2]
+    nx = params[3]
+    ny = params[4]
+    nz = params[5]
+    k = params[7]
+    gamma = dx * dx + dy * dy + dz * dz
+    xn = nx * dx + ny * dy + nz * dz
+    w = params[17]
+    H = params[8] + w * xn * xn
+    f = 2.0 * w * xn / H
+    sx = f * nx
+    sy = f * ny
+    sz = f * nz
+    r_i = radii[i]
+    G = 1.0
+    G_exp = 0
+    for m in range(obstacles.shape[0]):
+        ex = x - obstacles[m, 0]
+        ey = y - obstacles[m, 1]
+        ez = z - obstacles[m, 2]
+        rr = obstacles[m, 3] + r_i
+        g = ex * ex + ey * ey + ez * ez - rr * rr
+        G *= g
+        if G > _RESCALE or G < 1.0 / _RESCALE:
+            G, e = math.frexp(G)
+            G_exp += e
+        f = 2.0 / g
+        sx += f * ex
+        sy += f * ey
+        sz += f * ez
+    ri = params[6]
+    b0 = ri * ri - (x * x + y * y + z * z)
+    f = 2.0 / b0
+    sx -= f * x
+    sy -= f * y
+    sz -= f * z
+    # The vehicle terms: C = prod b_ij (kept as C * 2**C_exp), T = grad C / C.
+    ax = 2.0 * dx
+    ay = 2.0 * dy
+    az = 2.0 * dz
+    A = gamma
+    if fl[F_COORDINATED] != 0.0:
+        C = 1.0
+        C_exp = 0
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        near = False
+        contact = False
+        inv = fl[F_INV_CELL]
+        mask = np.int64(fl[F_MASK])
+        ds2 = fl[F_DS2]
+        cx = np.int64(math.floor(x * inv))
+        cy = np.int64(math.floor(y * inv))
+        cz = np.int64(math.floor(z * inv))
+        for ox in range(-1, 2):
+            for oy in range(-1, 2):
+                for oz in range(-1, 2):
+                    qx = cx + ox
+                    qy = cy + oy
+                    qz = cz + oz
+                    b = _hash(qx, qy, qz, mask)
+                    for t in range(head[b], head[b + 1]):
+                        j = items[t]
+                        if j == i or cells[j, 0] != qx or cells[j, 1] != qy or cells[j, 2] != qz:
+                            continue
+                        ex = x - Q[j, 0]
+                        ey = y - Q[j, 1]
+                        ez = z - Q[j, 2]
+                        reach = r_i + radii[j]
+                        reach2 = reach * reach
+                        xs = (ex * ex + ey * ey + ez * ez - reach2) / (ds2 - reach2)
+                        if not xs < 1.0:
+                            continue
+                        if not xs > 0.0:
+                            contact = True
+                            continue
+                        near = True
+                        om = 1.0 - xs
+                        # sigma(x) = x (3 - 3x + x^2) = 1 - (1 - x)^3: the factored form near
+                        # contact, the other near the sensing sphere (both exact there).
+                        sig = xs * (3.0 - 3.0 * xs + xs * xs) if xs < 0.5 else 1.0 - om * om * om
+                        C *= sig
+                        if C < 1.0 / _RESCALE:
+                            C, e = math.frexp(C)
+                            C_exp += e
+                        f = 6.0 * om * om / (sig * (ds2 - reach2))
+                        tx += f * ex
+                        ty += f * ey
+                        tz += f * ez
+        if contact:
+            return math.nan, math.nan, math.nan, math.nan
+        if near:
+            y_c = math.ldexp(C, C_exp) / fl[F_X]  # C / X (0 if C underflows)
+            if y_c < 1.0:
+                Y = fl[F_Y]
+                A = gamma + Y * (1.0 - y_c) * (1.0 - y_c) * (1.0 + 2.0 * y_c)
+                fa = Y * 6.0 * y_c * y_c * (y_c - 1.0)
+                ax += fa * tx
+                ay += fa * ty
+                az += fa * tz
+            sx += tx
+            sy += ty
+            sz += tz
+            G *= C
+            G_exp += C_exp
+            if G > _RESCALE or G < 1.0 / _RESCALE:
+                G, e = math.frexp(G)
+                G_exp += e
+    HG = H * G
+    B = HG * b0
+    direct = False
+    V = 0.0
+    scale = 0.0
+    if G_exp == 0 and A < params[14] and HG > _TINY and _TINY < B < _BIG:
+        D = _power(A, k, params[16]) + B
+        Dk = _root(D, k, params[16])
+        den = Dk * D
+        if _TINY < den < _BIG:
+            direct = True
+            V = min(A / Dk, 1.0)
+            scale = B / den
+    if not direct:
+        if G > 0.0 and b0 > 0.0:
+            log_B = math.log(H) + math.log(G) + G_exp * _LN2 + math.log(b0)
+        else:
+            log_B = math.nan
+        V, scale = _log_form(A, log_B, k)
+    c = A / k
+    return V, scale * (ax - c * sx), scale * (ay - c * sy), scale * (az - c * sz)
+
+
+@compiled
+def vehicle_derivative(i, s, P, obstacles, radii, Q, fl, head, items, cells, out, law):
+    """Write vehicle ``i``'s state derivative at its state ``s`` (the others at ``Q``) into
+    ``out``; return ``(u, w1, w2, w3, V)``. The law of the single-vehicle kernel, its modes
+    taken at the point (no mode is held)."""
+    x = s[0]
+    y = s[1]
+    z = s[2]
+    c2 = math.cos(s[4])
+    s2 = math.sin(s[4])
+    c3 = math.cos(s[5])
+    s3 = math.sin(s[5])
+    params = P[i]
+    V, gx, gy, gz = field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, head, items, cells)
+    dx = x - params[0]
+    dy = y - params[1]
+    dz = z - params[2]
+    xn = params[3] * dx + params[4] * dy + params[5] * dz
+    side = 1.0 if xn >= 0.0 else -1.0
+    F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params, law)
+    hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
+    w1, w2, w3 = attitude_rates(s[3], s[4], s[5], c2, s2, c3, s3, gx, gy, gz, side, params, law)
+    if hg >= 0.0:
+        u = -F1
+    elif hg < 0.0:
+        u = F1
+    else:
+        u = math.nan  # hg NaN: outside free space
+    out[0] = c3 * c2 * u
+    out[1] = s3 * c2 * u
+    out[2] = -s2 * u
+    out[3] = w1
+    out[4] = w2
+    out[5] = w3
+    return u, w1, w2, w3, V
+
+
+@compiled
+def _stage_one(i, S, K, P, obstacles, radii, fl, head, items, cells, law):
+    vehicle_derivative(i, S[i], P, obstacles, radii, S[:, :3], fl, head, items, cells, K[i],
+                       law)
+
+
+@compiled
+def stage_serial(S, active, K, P, obstacles, radii, fl, head, items, cells, law):
+    """``K[i]`` = vehicle ``i``'s derivative at ``S[i]`` for every active vehicle, the
+    others at ``S`` (one thread)."""
+    for i in range(S.shape[0]):
+        if active[i]:
+            _stage_one(i, S, K, P, obstacles, radii, fl, head, items, cells, law)
+
+
+@parallel
+def stage_parallel(S, active, K, P, obstacles, radii, fl, head, items, cells, law):
+    """:func:`stage_serial` on Numba's threads."""
+    for i in prange(S.shape[0]):
+        if active[i]:
+            _stage_one(i, S, K, P, obstacles, radii, fl, head, items, cells, law)
+
+
+@compiled
+def _observe_one(i, S, K, P, obstacles, radii, fl, head, items, cells, obs, bits, law):
+    """Vehicle ``i`` at the state: its derivative (into ``K[i]``), commands, static clearance,
+    closest neighbour within ``d_s``, and the pairs within ``d_s`` (bits of row ``i``)."""
+    s = S[i]
+    u, w1, w2, w3, V = vehicle_derivative(i, s, P, obstacles, radii, S[:, :3], fl, head, items,
+                                          cells, K[i], law)
+    o = obs[i]
+    o[O_U] = u
+    o[O_U + 1] = w1
+    o[O_U + 2] = w2
+    o[O_U + 3] = w3
+    o[O_U + 4] = V
+    o[O_YAW] = -math.sin(s[3]) * w2 + math.cos(s[4]) * math.cos(s[3]) * w3
+    x = s[0]
+    y = s[1]
+    z = s[2]
+    r_i = radii[i]
+    best = P[i, 6] - math.sqrt(x * x + y * y + z * z)  # (R - r_i) - |p|
+    to = -1
+    for m in range(obstacles.shape[0]):
+        ex = x - obstacles[m, 0]
+        ey = y - obstacles[m, 1]
+        ez = z - obstacles[m, 2]
+        d = math.sqrt(ex * ex + ey * ey + ez * ez) - obstacles[m, 3] - r_i
+        if d < best:
+            best = d
+            to = m
+    o[O_CLEAR] = best
+    o[O_CLEAR_TO] = to
+    gap = math.inf
+    gap_j = -1
+    ds2 = fl[F_DS2]
+    inv = fl[F_INV_CELL]
+    mask = np.int64(fl[F_MASK])
+    cx = np.int64(math.floor(x * inv))
+    cy = np.int64(math.floor(y * inv))
+    cz = np.int64(math.floor(z * inv))
+    track = bits.shape[0] > 0
+    for ox in range(-1, 2):
+        for oy in range(-1, 2):
+            for oz in range(-1, 2):
+                qx = cx + ox
+                qy = cy + oy
+                qz = cz + oz
+                b = _hash(qx, qy, qz, mask)
+                for t in range(head[b], head[b + 1]):
+                    j = items[t]
+                    if j == i or cells[j, 0] != qx or cells[j, 1] != qy or cells[j, 2] != qz:
+                        continue
+                    ex = x - S[j, 0]
+                    ey = y - S[j, 1]
+                    ez = z - S[j, 2]
+                    d2 = ex * ex + ey * ey + ez * ez
+                    if d2 < ds2:
+                        g = math.sqrt(d2) - r_i - radii[j]
+                        if g < gap or (g == gap and j < gap_j):
+                            gap = g
+                            gap_j = j
+                        if track and j > i:
+                            bits[i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
+    o[O_GAP] = gap
+    o[O_GAP_J] = gap_j
+    o[O_ROOM] = min(best, 0.5 * gap)
+
+
+@compiled
+def _room(i, S, P, obstacles, radii, fl, head, items, cells):
+    """Vehicle ``i``'s static clearance and half its gap to the nearest vehicle within
+    ``d_s``, the smaller (the grid holds the vehicles at ``S``)."""
+    x = S[i, 0]
+    y = S[i, 1]
+    z = S[i, 2]
+    r_i = radii[i]
+    best = P[i, 6] - math.sqrt(x * x + y * y + z * z)
+    for m in range(obstacles.shape[0]):
+        ex = x - obstacles[m, 0]
+        ey = y - obstacles[m, 1]
+        ez = z - obstacles[m, 2]
+        d = math.sqrt(ex * ex + ey * ey + ez * ez) - obstacles[m, 3] - r_i
+        if d < best:
+            best = d
+    ds2 = fl[F_DS2]
+    inv = fl[F_INV_CELL]
+    mask = np.int64(fl[F_MASK])
+    cx = np.int64(math.floor(x * inv))
+    cy = np.int64(math.floor(y * inv))
+    cz = np.int64(math.floor(z * inv))
+    for ox in range(-1, 2):
+        for oy in range(-1, 2):
+            for oz in range(-1, 2):
+                qx = cx + ox
+                qy = cy + oy
+                qz = cz + oz
+                b = _hash(qx, qy, qz, mask)
+                for t in range(head[b], head[b + 1]):
+                    j = items[t]
+                    if j == i or cells[j, 0] != qx or cells[j, 1] != qy or cells[j, 2] != qz:
+                        continue
+                    ex = x - S[j, 0]
+                    ey = y - S[j, 1]
+                    ez = z - S[j, 2]
+                    d2 = ex * ex + ey * ey + ez * ez
+                    if d2 < ds2:
+                        g = 0.5 * (math.sqrt(d2) - r_i - radii[j])
+                        if g < best:
+                            best = g
+    return best
+
+
+@compiled
+def observe_serial(S, active, K, P, obstacles, radii, fl, head, items, cells, obs, bits, law):
+    """:func:`_observe_one` for every active vehicle (one thread)."""
+    for i in range(S.shape[0]):
+        if active[i]:
+            _observe_one(i, S, K, P, obstacles, radii, fl, head, items, cells, obs, bits, law)
+
+
+@parallel
+def observe_parallel(S, active, K, P, obstacles, radii, fl, head, items, cells, obs, bits, law):
+    """:func:`observe_serial` on Numba's threads (each vehicle writes its own row)."""
+    for i in prange(S.shape[0]):
+        if active[i]:
+            _observe_one(i, S, K, P, obstacles, radii, fl, head, items, cells, obs, bits, law)
+
+
+@compiled
+def _segment_gap(d0x, d0y, d0z, d1x, d1y, d1z):
+    """``min over tau in [0, 1] of |d0 + tau (d1 - d0)|``."""
+    ex = d1x - d0x
+    ey = d1y - d0y
+    ez = d1z - d0z
+    den = ex * ex + ey * ey + ez * ez
+    tau = 0.0
+    if den > 0.0:
+        tau = -(d0x * ex + d0y * ey + d0z * ez) / den
+        tau = 0.0 if tau < 0.0 else (1.0 if tau > 1.0 else tau)
+    px = d0x + tau * ex
+    py = d0y + tau * ey
+    pz = d0z + tau * ez
+    return math.sqrt(px * px + py * py + pz * pz)
+
+
+@compiled
+def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, head, items, cells, fl, hits):
+    """What vehicle ``i`` touched moving straight from ``S[i]`` to ``NEW[i]`` (the others
+    along theirs; a vehicle whose step is not finite stays at its start): the smallest gap
+    among the obstacles, the boundary and the vehicles it met, in ``hits[i]``
+    ``(kind, index, gap)``; kind 0 when nothing."""
+    r_i = radii[i]
+    x0 = S[i, 0]
+    y0 = S[i, 1]
+    z0 = S[i, 2]
+    if finite[i]:
+        x1 = NEW[i, 0]
+        y1 = NEW[i, 1]
+        z1 = NEW[i, 2]
+    else:
+        x1 = x0
+        y1 = y0
+        z1 = z0
+    best_world = math.inf
+    world_to = -1
+    for m in range(obstacles.shape[0]):
+        cxm = obstacles[m, 0]
+        cym = obstacles[m, 1]
+        czm = obstacles[m, 2]
+        d = (_segment_gap(x0 - cxm, y0 - cym, z0 - czm, x1 - cxm, y1 - cym, z1 - czm)
+             - r_i - obstacles[m, 3])
+        if d < best_world:
+            best_world = d
+            world_to = m
+    far = max(math.sqrt(x0 * x0 + y0 * y0 + z0 * z0), math.sqrt(x1 * x1 + y1 * y1 + z1 * z1))
+    d = P[i, 6] - far
+    if d < best_world:
+        best_world = d
+        world_to = -1
+    best_vehicle = math.inf
+    vehicle_to = -1
+    if fl[F_COORDINATED] != 0.0:
+        inv = fl[F_INV_CELL]
+        mask = np.int64(fl[F_MASK])
+        cx = np.int64(math.floor(x0 * inv))
+        cy = np.int64(math.floor(y0 * inv))
+        cz = np.int64(math.floor(z0 * inv))
+        for ox in range(-1, 2):
+            for oy in range(-1, 2):
+                for oz in range(-1, 2):
+                    qx = cx + ox
+                    qy = cy + oy
+                    qz = cz + oz
+                    b = _hash(qx, qy, qz, mask)
+                    for t in range(head[b], head[b + 1]):
+                        j = items[t]
+                        if j == i or cells[j, 0] != qx or cells[j, 1] != qy \
+                                or cells[j, 2] != qz:
+                            continue
+                        if finite[j]:
+                            ex1 = NEW[j, 0]
+                            ey1 = NEW[j, 1]
+                            ez1 = NEW[j, 2]
+                        else:
+                            ex1 = S[j, 0]
+                            ey1 = S[j, 1]
+                            ez1 = S[j, 2]
+                        g = (_segment_gap(x0 - S[j, 0], y0 - S[j, 1], z0 - S[j, 2],
+                                          x1 - ex1, y1 - ey1, z1 - ez1) - r_i - radii[j])
+                        if g < best_vehicle or (g == best_vehicle and j < vehicle_to):
+                            best_vehicle = g
+                            vehicle_to = j
+    if min(best_world, best_vehicle) > 0.0:
+        hits[i, 0] = NO_CONTACT
+        return
+    if best_vehicle <= best_world:
+        hits[i, 0] = HIT_VEHICLE
+        hits[i, 1] = vehicle_to
+        hits[i, 2] = best_vehicle
+    else:
+        hits[i, 0] = HIT_BOUNDARY if world_to < 0 else HIT_OBSTACLE
+        hits[i, 1] = world_to
+        hits[i, 2] = best_world
+
+
+@compiled
+def _point_contact(i, x, y, z, S, NEW, finite, radii, P, obstacles, head, items, cells, fl,
+                   hits):
+    """Whether vehicle ``i`` at ``(x, y, z)`` touches an obstacle, the boundary or another
+    vehicle (at its end of the step, or its start if that is not finite): into ``hits[i]``."""
+    r_i = radii[i]
+    best = P[i, 6] - math.sqrt(x * x + y * y + z * z)
+    to = -1
+    for m in range(obstacles.shape[0]):
+        ex = x - obstacles[m, 0]
+        ey = y - obstacles[m, 1]
+        ez = z - obstacles[m, 2]
+        d = math.sqrt(ex * ex + ey * ey + ez * ez) - obstacles[m, 3] - r_i
+        if d < best:
+            best = d
+            to = m
+    kind = HIT_BOUNDARY if to < 0 else HIT_OBSTACLE
+    if fl[F_COORDINATED] != 0.0:
+        # The grid holds the vehicles at their step's start; a point of a step is near it.
+        inv = fl[F_INV_CELL]
+        mask = np.int64(fl[F_MASK])
+        cx = np.int64(math.floor(S[i, 0] * inv))
+        cy = np.int64(math.floor(S[i, 1] * inv))
+        cz = np.int64(math.floor(S[i, 2] * inv))
+        for ox in range(-1, 2):
+            for oy in range(-1, 2):
+                for oz in range(-1, 2):
+                    qx = cx + ox
+                    qy = cy + oy
+                    qz = cz + oz
+                    b = _hash(qx, qy, qz, mask)
+                    for t in range(head[b], head[b + 1]):
+                        j = items[t]
+                        if j == i or cells[j, 0] != qx or cells[j, 1] != qy \
+                                or cells[j, 2] != qz:
+                            continue
+                        if finite[j]:
+                            ex = x - NEW[j, 0]
+                            ey = y - NEW[j, 1]
+                            ez = z - NEW[j, 2]
+                        else:
+                            ex = x - S[j, 0]
+                            ey = y - S[j, 1]
+                            ez = z - S[j, 2]
+                        g = math.sqrt(ex * ex + ey * ey + ez * ez) - r_i - radii[j]
+                        if g < best:
+                            best = g
+                            to = j
+                            kind = HIT_VEHICLE
+    if not best <= 0.0:
+        return False
+    hits[i, 0] = kind
+    hits[i, 1] = to
+    hits[i, 2] = best
+    return True
+
+
+@compiled
+def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, radii, P, obstacles, head, items, cells,
+                    fl, hits):
+    """Vehicle ``i``'s step is not finite: a stage point left free space. Where? First
+    along the straight line of its velocity at the step's start (32 points), then at the
+    stage points, in order (as the NumPy reference looks)."""
+    for q in range(1, 33):
+        frac = q / 32.0 * h
+        x = S[i, 0] + frac * K1[i, 0]
+        y = S[i, 1] + frac * K1[i, 1]
+        z = S[i, 2] + frac * K1[i, 2]
+        if math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and _point_contact(
+                i, x, y, z, S, NEW, finite, radii, P, obstacles, head, items, cells, fl, hits):
+            return
+    for stage in range(2):
+        if stage == 0:
+            x = S[i, 0] + 0.5 * h * K2[i, 0]
+            y = S[i, 1] + 0.5 * h * K2[i, 1]
+            z = S[i, 2] + 0.5 * h * K2[i, 2]
+        else:
+            x = S[i, 0] + h * K3[i, 0]
+            y = S[i, 1] + h * K3[i, 1]
+            z = S[i, 2] + h * K3[i, 2]
+        if math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and _point_contact(
+                i, x, y, z, S, NEW, finite, radii, P, obstacles, head, items, cells, fl, hits):
+            return
+
+
+@compiled
+def _step_state(S, K1, K2, K3, K4, h, active, NEW, finite):
+    """RK4's combination of the stages into ``NEW``; ``finite[i]`` if vehicle ``i``'s is."""
+    c = h / 6.0
+    for i in range(S.shape[0]):
+        if not active[i]:
+            for j in range(6):
+                NEW[i, j] = S[i, j]
+            finite[i] = True
+            continue
+        ok = True
+        for j in range(6):
+            v = S[i, j] + c * (K1[i, j] + 2.0 * K2[i, j] + 2.0 * K3[i, j] + K4[i, j])
+            NEW[i, j] = v
+            if not math.isfinite(v):
+                ok = False
+        finite[i] = ok
+
+
+@compiled
+def _stage_point(S, K, h, active, out):
+    for i in range(S.shape[0]):
+        if active[i]:
+            for j in range(6):
+                out[i, j] = S[i, j] + h * K[i, j]
+        else:
+            for j in range(6):
+                out[i, j] = S[i, j]
+
+
+@allocating
+def _stage(S, active, K, P, obstacles, radii, fl, head, cursor, items, cells, law, par):
+    build_grid(S, active, fl[F_INV_CELL], np.int64(fl[F_MASK]), head, cursor, items, cells)
+    if par:
+        stage_parallel(S, active, K, P, obstacles, radii, fl, head, items, cells, law)
+    else:
+        stage_serial(S, active, K, P, obstacles, radii, fl, head, items, cells, law)
+
+
+@allocating
+def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_window,
+        max_halvings, until_all_arrived, P, obstacles, radii, fl, active, acc, facc, ring,
+        bits, collisions, record_every, rows, rec_states, rec_commands, rec_potential,
+        rec_active, rec_separation, rec_pair, work, grid, cells, items, obs, hits, finite,
+        law, par):
+    """Advance the fleet from ``step`` until the run ends or ``step_end``.
+
+    Returns ``(code, step, rows)``: a run end code (``RUNNING`` while it goes on), the step
+    reached and the rows recorded. ``work`` holds 9 arrays of shape (N, 6) (the stages and
+    states), ``grid`` the hash table's ``head`` and ``cursor`` rows.
+    """
+    n = S.shape[0]
+    K1 = work[0]
+    K2 = work[1]
+    K3 = work[2]
+    K4 = work[3]
+    TMP = work[4]
+    NEW = work[5]
+    START = work[6]
+    K1S = work[7]
+    head = grid[0]
+    cursor = grid[1]
+    inv = fl[F_INV_CELL]
+    mask = np.int64(fl[F_MASK])
+    code = RUNNING
+    while True:
+        t = step * dt
+        facc[G_TIME] = t
+        # -- the state: observe it ------------------------------------------------------
+        build_grid(S, active, inv, mask, head, cursor, items, cells)
+        if par:
+            observe_parallel(S, active, K1, P, obstacles, radii, fl, head, items, cells, obs,
+                             bits, law)
+        else:
+            observe_serial(S, active, K1, P, obstacles, radii, fl, head, items, cells, obs,
+                           bits, law)
+        any_active = False
+        all_arrived = True
+        for i in range(n):
+            if not active[i]:
+                continue
+            any_active = True
+            o = obs[i]
+            a = acc[i]
+            if o[O_CLEAR] < a[A_MIN_CLEAR]:
+                a[A_MIN_CLEAR] = o[O_CLEAR]
+                a[A_MIN_CLEAR_TO] = o[O_CLEAR_TO]
+            if o[O_GAP] < a[A_MIN_SEP]:
+                a[A_MIN_SEP] = o[O_GAP]
+            j = np.int64(o[O_GAP_J])
+            if j > i and o[O_GAP] < facc[G_MIN_GAP]:
+                facc[G_MIN_GAP] = o[O_GAP]
+                facc[G_PAIR_I] = i
+                facc[G_PAIR_J] = j
+                facc[G_GAP_TIME] = t
+            if math.isfinite(o[O_U]):
+                a[A_SUM_W1] += o[O_U + 1] * o[O_U + 1]
+                a[A_SUM_W1 + 1] += o[O_U + 2] * o[O_U + 2]
+                a[A_SUM_W1 + 2] += o[O_U + 3] * o[O_U + 3]
+                a[A_SUM_W1 + 3] += o[O_YAW] * o[O_YAW]
+                a[A_SAMPLES] += 1.0
+                if abs(o[O_U]) > a[A_PEAK_U]:
+                    a[A_PEAK_U] = abs(o[O_U])
+            ex = S[i, 0] - P[i, 0]
+            ey = S[i, 1] - P[i, 1]
+            ez = S[i, 2] - P[i, 2]
+            dist = math.sqrt(ex * ex + ey * ey + ez * ez)
+            if dist < a[A_BEST]:
+                a[A_BEST] = dist
+            if math.isnan(a[A_ARRIVAL]):
+                if dist <= position_tolerance:
+                    a[A_ARRIVAL] = t
+                else:
+                    all_arrived = False
+        if step % record_every == 0:
+            rows = _record(rows, S, active, obs, n, rec_states, rec_commands, rec_potential,
+                           rec_active, rec_separation, rec_pair)
+        # -- does the run end here? -----------------------------------------------------
+        if not any_active:
+            code = NO_VEHICLE
+        elif until_all_arrived and all_arrived:
+            code = ALL_ARRIVED
+        elif step >= n_steps:
+            code = TIMEOUT
+        elif stall_every > 0 and step > 0 and step % stall_every == 0:
+            slot = np.int64(facc[G_RING]) % (stall_window + 1)
+            for i in range(n):
+                ring[slot, i] = acc[i, A_BEST]
+            facc[G_RING] += 1.0
+            if facc[G_RING] >= stall_window + 1:
+                oldest = np.int64(facc[G_RING] - stall_window - 1) % (stall_window + 1)
+                waiting = False
+                every_stalled = True
+                for i in range(n):
+                    then = ring[oldest, i]
+                    stalled = then - acc[i, A_BEST] < STALL_PROGRESS * then
+                    acc[i, A_STALLED] = 1.0 if stalled else 0.0
+                    if active[i] and math.isnan(acc[i, A_ARRIVAL]):
+                        waiting = True
+                        if not stalled:
+                            every_stalled = False
+                if waiting and every_stalled:
+                    facc[G_DEADLOCK] = 1.0
+                    code = DEADLOCK
+        if code != RUNNING:
+            if step % record_every != 0:
+                rows = _record(rows, S, active, obs, n, rec_states, rec_commands,
+                               rec_potential, rec_active, rec_separation, rec_pair)
+            return code, step, rows
+        if step >= step_end:
+            return RUNNING, step, rows
+        # -- one step of dt, as sub-steps where a vehicle would move too far ----------------
+        remaining = dt
+        h = dt
+        halvings = 0
+        first = True
+        while remaining > 0.0:
+            if h > remaining:
+                h = remaining
+            if first:
+                for i in range(n):
+                    for jj in range(6):
+                        K1S[i, jj] = K1[i, jj]
+            else:
+                _stage(S, active, K1S, P, obstacles, radii, fl, head, cursor, items, cells, law,
+                       par)
+                for i in range(n):  # the grid holds S: each vehicle's room from here
+                    if active[i]:
+                        obs[i, O_ROOM] = _room(i, S, P, obstacles, radii, fl, head, items,
+                                               cells)
+            for i in range(n):
+                for jj in range(6):
+                    START[i, jj] = S[i, jj]
+            while True:
+                _stage_point(S, K1S, 0.5 * h, active, TMP)
+                _stage(TMP, active, K2, P, obstacles, radii, fl, head, cursor, items, cells,
+                       law, par)
+                _stage_point(S, K2, 0.5 * h, active, TMP)
+                _stage(TMP, active, K3, P, obstacles, radii, fl, head, cursor, items, cells,
+                       law, par)
+                _stage_point(S, K3, h, active, TMP)
+                _stage(TMP, active, K4, P, obstacles, radii, fl, head, cursor, items, cells,
+                       law, par)
+                _step_state(S, K1S, K2, K3, K4, h, active, NEW, finite)
+                # The guard: no vehicle moves further than GUARD of its room.
+                too_long = False
+                worst = 0.0
+                for i in range(n):
+                    if not active[i] or not finite[i]:
+                        continue
+                    ex = NEW[i, 0] - S[i, 0]
+                    ey = NEW[i, 1] - S[i, 1]
+                    ez = NEW[i, 2] - S[i, 2]
+                    length = math.sqrt(ex * ex + ey * ey + ez * ez)
+                    room = obs[i, O_ROOM]
+                    if room > 0.0 and length / room > worst:
+                        worst = length / room
+                    if max_halvings > 0 and length > GUARD * room:
+                        too_long = True
+                if not too_long:
+                    break
+                if halvings >= max_halvings:
+                    for i in range(n):
+                        if active[i] and finite[i]:
+                            ex = NEW[i, 0] - S[i, 0]
+                            ey = NEW[i, 1] - S[i, 1]
+                            ez = NEW[i, 2] - S[i, 2]
+                            if math.sqrt(ex * ex + ey * ey + ez * ez) > GUARD * obs[i, O_ROOM]:
+                                acc[i, A_STEP_LIMIT] = 1.0
+                    if step % record_every != 0:
+                        rows = _record(rows, S, active, obs, n, rec_states, rec_commands,
+                                       rec_potential, rec_active, rec_separation, rec_pair)
+                    return STEP_LIMIT, step, rows
+                if halvings == 0:
+                    facc[G_REFINED] += 1.0
+                h *= 0.5
+                halvings += 1
+            if worst > facc[G_MAX_RATIO]:
+                facc[G_MAX_RATIO] = worst
+            # Contacts along the straight lines of the (sub-)step.
+            build_grid(S, active, inv, mask, head, cursor, items, cells)
+            for i in range(n):
+                if active[i]:
+                    _contact_one(i, S, NEW, finite, active, radii, P, obstacles, head, items,
+                                 cells, fl, hits)
+                    if not finite[i] and hits[i, 0] == NO_CONTACT:
+                        _broken_contact(i, S, K1S, K2, K3, h, NEW, finite, radii, P, obstacles,
+                                        head, items, cells, fl, hits)
+            t_end = t + (dt - remaining) + h
+            _resolve(n, S, NEW, finite, active, acc, facc, hits, collisions, t_end)
+            for i in range(n):
+                if active[i]:
+                    ex = NEW[i, 0] - S[i, 0]
+                    ey = NEW[i, 1] - S[i, 1]
+                    ez = NEW[i, 2] - S[i, 2]
+                    acc[i, A_PATH] += math.sqrt(ex * ex + ey * ey + ez * ez)
+                for jj in range(6):
+                    S[i, jj] = NEW[i, jj]
+            remaining -= h
+            if remaining < 1e-12 * dt:
+                remaining = 0.0
+            first = False
+            if halvings > 0:
+                h *= 2.0  # try the longer step again
+                halvings -= 1
+        step += 1
+
+
+@compiled
+def _resolve(n, S, NEW, finite, active, acc, facc, hits, collisions, t):
+    """Take the vehicles that touched something, or whose step is not finite, out of the
+    world (in index order; a pair that touched ends both); record the collisions."""
+    for i in range(n):
+        if not active[i] or hits[i, 0] == NO_CONTACT:
+            continue
+        if acc[i, A_KIND] == NO_CONTACT:
+            acc[i, A_KIND] = hits[i, 0]
+            acc[i, A_WHAT] = hits[i, 1]
+        if hits[i, 0] == HIT_VEHICLE:
+            j = np.int64(hits[i, 1])
+            if acc[j, A_KIND] == NO_CONTACT:
+                acc[j, A_KIND] = HIT_VEHICLE
+                acc[j, A_WHAT] = i
+            a = min(i, j)
+            b = max(i, j)
+            seen = False
+            for r in range(np.int64(facc[G_COLLISIONS])):
+                if collisions[r, 0] == a and collisions[r, 1] == b and collisions[r, 2] == t:
+                    seen = True
+            if not seen and facc[G_COLLISIONS] < collisions.shape[0]:
+                r = np.int64(facc[G_COLLISIONS])
+                collisions[r, 0] = a
+                collisions[r, 1] = b
+                collisions[r, 2] = t
+                facc[G_COLLISIONS] += 1.0
+            if hits[i, 2] < facc[G_MIN_GAP]:
+                facc[G_MIN_GAP] = hits[i, 2]
+                facc[G_PAIR_I] = a
+                facc[G_PAIR_J] = b
+                facc[G_GAP_TIME] = t
+    for i in range(n):
+        if not active[i]:
+            continue
+        gone = acc[i, A_KIND] != NO_CONTACT and math.isnan(acc[i, A_END])
+        if gone or not finite[i]:
+            if not gone:
+                acc[i, A_KIND] = -1.0  # diverged: a non-finite step away from any contact
+            acc[i, A_END] = t
+            active[i] = False
+            for jj in range(6):
+                NEW[i, jj] = S[i, jj]  # its last state in free space
+
+
+@compiled
+def _record(rows, S, active, obs, n, rec_states, rec_commands, rec_potential, rec_active,
+            rec_separation, rec_pair):
+    gap = math.inf
+    pi = -1
+    pj = -1
+    for i in range(n):
+        for jj in range(6):
+            rec_states[rows, i, jj] = S[i, jj]
+        rec_active[rows, i] = active[i]
+        if active[i]:
+            for jj in range(4):
+                rec_commands[rows, i, jj] = obs[i, O_U + jj]
+            rec_potential[rows, i] = obs[i, O_U + 4]
+            j = np.int64(obs[i, O_GAP_J])
+            if j > i and obs[i, O_GAP] < gap:
+                gap = obs[i, O_GAP]
+                pi = i
+                pj = j
+        else:
+            for jj in range(4):
+                rec_commands[rows, i, jj] = math.nan
+            rec_potential[rows, i] = math.nan
+    rec_separation[rows] = gap
+    rec_pair[rows, 0] = pi
+    rec_pair[rows, 1] = pj
+    return rows + 1
