@@ -125,6 +125,10 @@ class _FleetLoop:
         self.grid = np.zeros((2, size + 1), dtype=np.int64)
         self.cells = np.zeros((n, 4), dtype=np.int64)
         self.items = np.zeros(n, dtype=np.int64)
+        self.nbr_start = np.zeros(n + 1, dtype=np.int64)
+        self.nbr = np.zeros((max(32 * n, 64), 3))
+        self.skin = np.full(n, K.MIN_SKIN * fleet.sensing_radius)
+        self.disp = np.zeros(n)
         self.obs = np.zeros((n, K.N_OBS))
         self.hits = np.zeros((n, 3))
         self.finite = np.ones(n, dtype=np.bool_)
@@ -146,8 +150,9 @@ class _FleetLoop:
             self.obstacles, self.radii, self.fl, self.active, self.acc, self.facc, self.ring,
             self.bits, self.collisions, self.record_every, self.rows, self.rec_states,
             self.rec_commands, self.rec_potential, self.rec_active, self.rec_separation,
-            self.rec_pair, self.work, self.grid, self.cells, self.items, self.obs, self.hits,
-            self.finite, self.law, self.parallel)
+            self.rec_pair, self.work, self.grid, self.cells, self.items, self.nbr_start,
+            self.nbr, self.skin, self.disp, self.obs, self.hits, self.finite, self.law,
+            self.parallel)
         self.wall += time.perf_counter() - wall
 
     def raw(self, threads: int) -> dict:
@@ -208,6 +213,8 @@ class _FleetLoop:
             "collisions": [tuple(r) for r in self.collisions[:used].tolist()],
             "deadlock": bool(self.facc[K.G_DEADLOCK]), "steps": self.steps,
             "refined_steps": int(self.facc[K.G_REFINED]),
+            "list_builds": int(self.facc[K.G_BUILDS]),
+            "redone_steps": int(self.facc[K.G_REDONE]),
             "max_step_to_clearance": float(self.facc[K.G_MAX_RATIO]),
             "wall_time": self.wall, "engine": "compiled", "threads": threads,
         }

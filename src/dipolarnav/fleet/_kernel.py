@@ -7,12 +7,15 @@ the field, its log form), so a fleet flies exactly the single vehicle's law.
 
 Neighbours
 ----------
-The vehicles are put in a uniform grid of cubic cells whose side is the sensing radius
-:math:`d_s`, hashed into a table of a power of two buckets (no size of workspace is too
-large for it). A vehicle's neighbours within :math:`d_s` are in its own cell and the 26
-around it; an item is taken only if its own cell is the cell asked for, so a bucket that
-two cells share is never counted twice. The grid is rebuilt at every RK4 stage, in
-:math:`O(N)`, so a step costs :math:`O(N \times \text{neighbours})`.
+Once per step the vehicles are put in a uniform grid of cubic cells whose side is the
+sensing radius :math:`d_s`, hashed into a table of a power of two buckets (no size of
+workspace is too large for it), and each vehicle's neighbour list is read off the cells
+around its own: every vehicle within :math:`d_s + skin_i + skin_j`, where a vehicle's skin
+is twice the distance it moved in its last step. An item of a bucket is taken only if its
+own cell is the cell asked for, so a bucket that two cells share is never counted twice.
+The four RK4 stages, the observation and the contact checks use the lists; a step in which
+a vehicle moved further than its skin is taken again with longer lists. A step costs
+:math:`O(N \times \text{neighbours})`.
 
 Layout
 ------
@@ -82,7 +85,9 @@ G_DEADLOCK = 6
 G_COLLISIONS = 7  # count of rows used in the collisions buffer
 G_RING = 8  # checkpoints stored in the stall ring
 G_TIME = 9  # simulated time of the current state
-N_FACC = 10
+G_BUILDS = 10  # neighbour lists built
+G_REDONE = 11  # (sub-)steps taken again because a vehicle outran its list's skin
+N_FACC = 12
 
 # Per-vehicle scratch of a pass at the current state (obs[i, ...]).
 O_CLEAR = 0  # static clearance
@@ -92,7 +97,8 @@ O_GAP_J = 3
 O_U = 4  # u, w1, w2, w3, V at the state
 O_YAW = 9
 O_ROOM = 10  # how far it may move in one step: its static clearance, half its gap
-N_OBS = 11
+O_MOVE = 11  # how far it moved in its last step (its next skin)
+N_OBS = 12
 
 # Run end codes.
 RUNNING = 0
@@ -105,6 +111,11 @@ NO_VEHICLE = 5  # every vehicle left the world
 #: Largest fraction of its clearance (to the static world, and half the gap to the nearest
 #: vehicle: both may move) a vehicle may move in one step before the step is halved.
 GUARD = 0.5
+#: A vehicle's neighbour list reaches this many of its last steps' moves beyond d_s (its
+#: skin; with the other vehicle's, a pair is listed while within d_s + both skins), and at
+#: least MIN_SKIN d_s: the lists are built again when a vehicle has gone further.
+SKIN_STEPS = 6.0
+MIN_SKIN = 0.1
 #: The stall check: progress below this fraction of the closest approach is no progress.
 STALL_PROGRESS = 0.01
 
@@ -156,7 +167,115 @@ def build_grid(Q, active, inv_cell, mask, head, cursor, items, cells):
 
 
 @compiled
-def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, head, items, cells):
+def _list_scan(i, S, active, skin, max_skin, radii, fl, head, items, cells, nbr, at):
+    """Vehicle ``i``'s candidates: every active vehicle ``j`` with
+    ``|p_i - p_j| < d_s + skin_i + skin_j``, from the grid; written from ``nbr[at]`` when
+    ``at >= 0``, each as ``(j, (r_i + r_j)^2, 1 / S_ij)``. Returns how many."""
+    if not active[i] or cells[i, 3] == 0:
+        return 0
+    x = S[i, 0]
+    y = S[i, 1]
+    z = S[i, 2]
+    ds = math.sqrt(fl[F_DS2])
+    mask = np.int64(fl[F_MASK])
+    cx = cells[i, 0]
+    cy = cells[i, 1]
+    cz = cells[i, 2]
+    count = 0
+    for qx in range(cx - 1, cx + 2):
+        for qy in range(cy - 1, cy + 2):
+            for qz in range(cz - 1, cz + 2):
+                b = _hash(qx, qy, qz, mask)
+                for t in range(head[b], head[b + 1]):
+                    j = items[t]
+                    if j == i or cells[j, 0] != qx or cells[j, 1] != qy or cells[j, 2] != qz:
+                        continue
+                    ex = x - S[j, 0]
+                    ey = y - S[j, 1]
+                    ez = z - S[j, 2]
+                    reach = ds + skin[i] + skin[j]
+                    if ex * ex + ey * ey + ez * ez < reach * reach:
+                        if at >= 0:
+                            # Insertion in index order: the sums over the neighbours run in
+                            # the reference's order.
+                            k = at + count
+                            while k > at and nbr[k - 1, 0] > j:
+                                nbr[k, 0] = nbr[k - 1, 0]
+                                nbr[k, 1] = nbr[k - 1, 1]
+                                nbr[k, 2] = nbr[k - 1, 2]
+                                k -= 1
+                            contact = radii[i] + radii[j]
+                            nbr[k, 0] = j
+                            nbr[k, 1] = contact * contact
+                            nbr[k, 2] = 1.0 / (fl[F_DS2] - contact * contact)
+                        count += 1
+    return count
+
+
+@compiled
+def count_lists_serial(S, active, skin, max_skin, radii, fl, head, items, cells, counts, nbr):
+    for i in range(S.shape[0]):
+        counts[i] = _list_scan(i, S, active, skin, max_skin, radii, fl, head, items, cells, nbr, -1)
+
+
+@parallel
+def count_lists_parallel(S, active, skin, max_skin, radii, fl, head, items, cells, counts, nbr):
+    for i in prange(S.shape[0]):
+        counts[i] = _list_scan(i, S, active, skin, max_skin, radii, fl, head, items, cells, nbr, -1)
+
+
+@compiled
+def fill_lists_serial(S, active, skin, max_skin, radii, fl, head, items, cells, nbr_start, nbr):
+    for i in range(S.shape[0]):
+        _list_scan(i, S, active, skin, max_skin, radii, fl, head, items, cells, nbr, nbr_start[i])
+
+
+@parallel
+def fill_lists_parallel(S, active, skin, max_skin, radii, fl, head, items, cells, nbr_start, nbr):
+    for i in prange(S.shape[0]):
+        _list_scan(i, S, active, skin, max_skin, radii, fl, head, items, cells, nbr, nbr_start[i])
+
+
+@allocating
+def build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_start, nbr, par):
+    """Every vehicle's neighbour list at ``S`` (CSR: ``nbr[nbr_start[i]:nbr_start[i + 1]]``,
+    in index order), valid while no vehicle moves further than its ``skin`` from ``S``.
+    Returns ``nbr``, grown if it was too short. Nobody is anyone's neighbour when the fleet
+    is not coordinated."""
+    n = S.shape[0]
+    if fl[F_COORDINATED] == 0.0:
+        for i in range(n + 1):
+            nbr_start[i] = 0
+        return nbr
+    max_skin = 0.0
+    for i in range(n):
+        if active[i] and skin[i] > max_skin:
+            max_skin = skin[i]
+    # Cells of side d_s + 2 max skin: every candidate is in the 27 cells about a vehicle's.
+    build_grid(S, active, 1.0 / (math.sqrt(fl[F_DS2]) + 2.0 * max_skin), np.int64(fl[F_MASK]),
+               head, cursor, items, cells)
+    counts = cursor  # the grid's cursor row is free again (at least n + 1 long)
+    if par:
+        count_lists_parallel(S, active, skin, max_skin, radii, fl, head, items, cells, counts, nbr)
+    else:
+        count_lists_serial(S, active, skin, max_skin, radii, fl, head, items, cells, counts, nbr)
+    total = 0
+    for i in range(n):
+        c = counts[i]
+        nbr_start[i] = total
+        total += c
+    nbr_start[n] = total
+    if total > nbr.shape[0]:
+        nbr = np.empty((2 * total, 3))
+    if par:
+        fill_lists_parallel(S, active, skin, max_skin, radii, fl, head, items, cells, nbr_start, nbr)
+    else:
+        fill_lists_serial(S, active, skin, max_skin, radii, fl, head, items, cells, nbr_start, nbr)
+    return nbr
+
+
+@compiled
+def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr):
     r"""``(V, dV/dx, dV/dy, dV/dz)`` of vehicle ``i`` at ``(x, y, z)``, the others at ``Q``.
 
     The single field of :func:`dipolarnav._kernel.potential_gradient` with
@@ -216,47 +335,30 @@ def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, head, items, cells):
         tz = 0.0
         near = False
         contact = False
-        inv = fl[F_INV_CELL]
-        mask = np.int64(fl[F_MASK])
-        ds2 = fl[F_DS2]
-        cx = np.int64(math.floor(x * inv))
-        cy = np.int64(math.floor(y * inv))
-        cz = np.int64(math.floor(z * inv))
-        for ox in range(-1, 2):
-            for oy in range(-1, 2):
-                for oz in range(-1, 2):
-                    qx = cx + ox
-                    qy = cy + oy
-                    qz = cz + oz
-                    b = _hash(qx, qy, qz, mask)
-                    for t in range(head[b], head[b + 1]):
-                        j = items[t]
-                        if j == i or cells[j, 0] != qx or cells[j, 1] != qy or cells[j, 2] != qz:
-                            continue
-                        ex = x - Q[j, 0]
-                        ey = y - Q[j, 1]
-                        ez = z - Q[j, 2]
-                        reach = r_i + radii[j]
-                        reach2 = reach * reach
-                        xs = (ex * ex + ey * ey + ez * ez - reach2) / (ds2 - reach2)
-                        if not xs < 1.0:
-                            continue
-                        if not xs > 0.0:
-                            contact = True
-                            continue
-                        near = True
-                        om = 1.0 - xs
-                        # sigma(x) = x (3 - 3x + x^2) = 1 - (1 - x)^3: the factored form near
-                        # contact, the other near the sensing sphere (both exact there).
-                        sig = xs * (3.0 - 3.0 * xs + xs * xs) if xs < 0.5 else 1.0 - om * om * om
-                        C *= sig
-                        if C < 1.0 / _RESCALE:
-                            C, e = math.frexp(C)
-                            C_exp += e
-                        f = 6.0 * om * om / (sig * (ds2 - reach2))
-                        tx += f * ex
-                        ty += f * ey
-                        tz += f * ez
+        for t in range(nbr_start[i], nbr_start[i + 1]):
+            j = np.int64(nbr[t, 0])
+            ex = x - Q[j, 0]
+            ey = y - Q[j, 1]
+            ez = z - Q[j, 2]
+            xs = (ex * ex + ey * ey + ez * ez - nbr[t, 1]) * nbr[t, 2]
+            if not xs < 1.0:
+                continue
+            if not xs > 0.0:
+                contact = True
+                continue
+            near = True
+            om = 1.0 - xs
+            # sigma(x) = x (3 - 3x + x^2) = 1 - (1 - x)^3: the factored form near
+            # contact, the other near the sensing sphere (both exact there).
+            sig = xs * (3.0 - 3.0 * xs + xs * xs) if xs < 0.5 else 1.0 - om * om * om
+            C *= sig
+            if C < 1.0 / _RESCALE:
+                C, e = math.frexp(C)
+                C_exp += e
+            f = 6.0 * om * om * nbr[t, 2] / sig
+            tx += f * ex
+            ty += f * ey
+            tz += f * ez
         if contact:
             return math.nan, math.nan, math.nan, math.nan
         if near:
@@ -300,7 +402,7 @@ def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, head, items, cells):
 
 
 @compiled
-def vehicle_derivative(i, s, P, obstacles, radii, Q, fl, head, items, cells, out, law):
+def vehicle_derivative(i, s, P, obstacles, radii, Q, fl, nbr_start, nbr, out, law):
     """Write vehicle ``i``'s state derivative at its state ``s`` (the others at ``Q``) into
     ``out``; return ``(u, w1, w2, w3, V)``. The law of the single-vehicle kernel, its modes
     taken at the point (no mode is held)."""
@@ -312,7 +414,7 @@ def vehicle_derivative(i, s, P, obstacles, radii, Q, fl, head, items, cells, out
     c3 = math.cos(s[5])
     s3 = math.sin(s[5])
     params = P[i]
-    V, gx, gy, gz = field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, head, items, cells)
+    V, gx, gy, gz = field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr)
     dx = x - params[0]
     dy = y - params[1]
     dz = z - params[2]
@@ -337,35 +439,35 @@ def vehicle_derivative(i, s, P, obstacles, radii, Q, fl, head, items, cells, out
 
 
 @compiled
-def _stage_one(i, S, K, P, obstacles, radii, fl, head, items, cells, law):
-    vehicle_derivative(i, S[i], P, obstacles, radii, S[:, :3], fl, head, items, cells, K[i],
+def _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, law):
+    vehicle_derivative(i, S[i], P, obstacles, radii, S[:, :3], fl, nbr_start, nbr, K[i],
                        law)
 
 
 @compiled
-def stage_serial(S, active, K, P, obstacles, radii, fl, head, items, cells, law):
+def stage_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law):
     """``K[i]`` = vehicle ``i``'s derivative at ``S[i]`` for every active vehicle, the
     others at ``S`` (one thread)."""
     for i in range(S.shape[0]):
         if active[i]:
-            _stage_one(i, S, K, P, obstacles, radii, fl, head, items, cells, law)
+            _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, law)
 
 
 @parallel
-def stage_parallel(S, active, K, P, obstacles, radii, fl, head, items, cells, law):
+def stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law):
     """:func:`stage_serial` on Numba's threads."""
     for i in prange(S.shape[0]):
         if active[i]:
-            _stage_one(i, S, K, P, obstacles, radii, fl, head, items, cells, law)
+            _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, law)
 
 
 @compiled
-def _observe_one(i, S, K, P, obstacles, radii, fl, head, items, cells, obs, bits, law):
+def _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law):
     """Vehicle ``i`` at the state: its derivative (into ``K[i]``), commands, static clearance,
     closest neighbour within ``d_s``, and the pairs within ``d_s`` (bits of row ``i``)."""
     s = S[i]
-    u, w1, w2, w3, V = vehicle_derivative(i, s, P, obstacles, radii, S[:, :3], fl, head, items,
-                                          cells, K[i], law)
+    u, w1, w2, w3, V = vehicle_derivative(i, s, P, obstacles, radii, S[:, :3], fl, nbr_start,
+                                          nbr, K[i], law)
     o = obs[i]
     o[O_U] = u
     o[O_U + 1] = w1
@@ -392,41 +494,27 @@ def _observe_one(i, S, K, P, obstacles, radii, fl, head, items, cells, obs, bits
     gap = math.inf
     gap_j = -1
     ds2 = fl[F_DS2]
-    inv = fl[F_INV_CELL]
-    mask = np.int64(fl[F_MASK])
-    cx = np.int64(math.floor(x * inv))
-    cy = np.int64(math.floor(y * inv))
-    cz = np.int64(math.floor(z * inv))
     track = bits.shape[0] > 0
-    for ox in range(-1, 2):
-        for oy in range(-1, 2):
-            for oz in range(-1, 2):
-                qx = cx + ox
-                qy = cy + oy
-                qz = cz + oz
-                b = _hash(qx, qy, qz, mask)
-                for t in range(head[b], head[b + 1]):
-                    j = items[t]
-                    if j == i or cells[j, 0] != qx or cells[j, 1] != qy or cells[j, 2] != qz:
-                        continue
-                    ex = x - S[j, 0]
-                    ey = y - S[j, 1]
-                    ez = z - S[j, 2]
-                    d2 = ex * ex + ey * ey + ez * ez
-                    if d2 < ds2:
-                        g = math.sqrt(d2) - r_i - radii[j]
-                        if g < gap or (g == gap and j < gap_j):
-                            gap = g
-                            gap_j = j
-                        if track and j > i:
-                            bits[i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
+    for t in range(nbr_start[i], nbr_start[i + 1]):
+        j = np.int64(nbr[t, 0])
+        ex = x - S[j, 0]
+        ey = y - S[j, 1]
+        ez = z - S[j, 2]
+        d2 = ex * ex + ey * ey + ez * ez
+        if d2 < ds2:
+            g = math.sqrt(d2) - r_i - radii[j]
+            if g < gap or (g == gap and j < gap_j):
+                gap = g
+                gap_j = j
+            if track and j > i:
+                bits[i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
     o[O_GAP] = gap
     o[O_GAP_J] = gap_j
     o[O_ROOM] = min(best, 0.5 * gap)
 
 
 @compiled
-def _room(i, S, P, obstacles, radii, fl, head, items, cells):
+def _room(i, S, P, obstacles, radii, fl, nbr_start, nbr):
     """Vehicle ``i``'s static clearance and half its gap to the nearest vehicle within
     ``d_s``, the smaller (the grid holds the vehicles at ``S``)."""
     x = S[i, 0]
@@ -442,47 +530,33 @@ def _room(i, S, P, obstacles, radii, fl, head, items, cells):
         if d < best:
             best = d
     ds2 = fl[F_DS2]
-    inv = fl[F_INV_CELL]
-    mask = np.int64(fl[F_MASK])
-    cx = np.int64(math.floor(x * inv))
-    cy = np.int64(math.floor(y * inv))
-    cz = np.int64(math.floor(z * inv))
-    for ox in range(-1, 2):
-        for oy in range(-1, 2):
-            for oz in range(-1, 2):
-                qx = cx + ox
-                qy = cy + oy
-                qz = cz + oz
-                b = _hash(qx, qy, qz, mask)
-                for t in range(head[b], head[b + 1]):
-                    j = items[t]
-                    if j == i or cells[j, 0] != qx or cells[j, 1] != qy or cells[j, 2] != qz:
-                        continue
-                    ex = x - S[j, 0]
-                    ey = y - S[j, 1]
-                    ez = z - S[j, 2]
-                    d2 = ex * ex + ey * ey + ez * ez
-                    if d2 < ds2:
-                        g = 0.5 * (math.sqrt(d2) - r_i - radii[j])
-                        if g < best:
-                            best = g
+    for t in range(nbr_start[i], nbr_start[i + 1]):
+        j = np.int64(nbr[t, 0])
+        ex = x - S[j, 0]
+        ey = y - S[j, 1]
+        ez = z - S[j, 2]
+        d2 = ex * ex + ey * ey + ez * ez
+        if d2 < ds2:
+            g = 0.5 * (math.sqrt(d2) - r_i - radii[j])
+            if g < best:
+                best = g
     return best
 
 
 @compiled
-def observe_serial(S, active, K, P, obstacles, radii, fl, head, items, cells, obs, bits, law):
+def observe_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law):
     """:func:`_observe_one` for every active vehicle (one thread)."""
     for i in range(S.shape[0]):
         if active[i]:
-            _observe_one(i, S, K, P, obstacles, radii, fl, head, items, cells, obs, bits, law)
+            _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law)
 
 
 @parallel
-def observe_parallel(S, active, K, P, obstacles, radii, fl, head, items, cells, obs, bits, law):
+def observe_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law):
     """:func:`observe_serial` on Numba's threads (each vehicle writes its own row)."""
     for i in prange(S.shape[0]):
         if active[i]:
-            _observe_one(i, S, K, P, obstacles, radii, fl, head, items, cells, obs, bits, law)
+            _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law)
 
 
 @compiled
@@ -503,7 +577,7 @@ def _segment_gap(d0x, d0y, d0z, d1x, d1y, d1z):
 
 
 @compiled
-def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, head, items, cells, fl, hits):
+def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits):
     """What vehicle ``i`` touched moving straight from ``S[i]`` to ``NEW[i]`` (the others
     along theirs; a vehicle whose step is not finite stays at its start): the smallest gap
     among the obstacles, the boundary and the vehicles it met, in ``hits[i]``
@@ -539,36 +613,21 @@ def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, head, items, ce
     best_vehicle = math.inf
     vehicle_to = -1
     if fl[F_COORDINATED] != 0.0:
-        inv = fl[F_INV_CELL]
-        mask = np.int64(fl[F_MASK])
-        cx = np.int64(math.floor(x0 * inv))
-        cy = np.int64(math.floor(y0 * inv))
-        cz = np.int64(math.floor(z0 * inv))
-        for ox in range(-1, 2):
-            for oy in range(-1, 2):
-                for oz in range(-1, 2):
-                    qx = cx + ox
-                    qy = cy + oy
-                    qz = cz + oz
-                    b = _hash(qx, qy, qz, mask)
-                    for t in range(head[b], head[b + 1]):
-                        j = items[t]
-                        if j == i or cells[j, 0] != qx or cells[j, 1] != qy \
-                                or cells[j, 2] != qz:
-                            continue
-                        if finite[j]:
-                            ex1 = NEW[j, 0]
-                            ey1 = NEW[j, 1]
-                            ez1 = NEW[j, 2]
-                        else:
-                            ex1 = S[j, 0]
-                            ey1 = S[j, 1]
-                            ez1 = S[j, 2]
-                        g = (_segment_gap(x0 - S[j, 0], y0 - S[j, 1], z0 - S[j, 2],
-                                          x1 - ex1, y1 - ey1, z1 - ez1) - r_i - radii[j])
-                        if g < best_vehicle or (g == best_vehicle and j < vehicle_to):
-                            best_vehicle = g
-                            vehicle_to = j
+        for t in range(nbr_start[i], nbr_start[i + 1]):
+            j = np.int64(nbr[t, 0])
+            if finite[j]:
+                ex1 = NEW[j, 0]
+                ey1 = NEW[j, 1]
+                ez1 = NEW[j, 2]
+            else:
+                ex1 = S[j, 0]
+                ey1 = S[j, 1]
+                ez1 = S[j, 2]
+            g = (_segment_gap(x0 - S[j, 0], y0 - S[j, 1], z0 - S[j, 2],
+                              x1 - ex1, y1 - ey1, z1 - ez1) - r_i - radii[j])
+            if g < best_vehicle or (g == best_vehicle and j < vehicle_to):
+                best_vehicle = g
+                vehicle_to = j
     if min(best_world, best_vehicle) > 0.0:
         hits[i, 0] = NO_CONTACT
         return
@@ -583,7 +642,7 @@ def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, head, items, ce
 
 
 @compiled
-def _point_contact(i, x, y, z, S, NEW, finite, radii, P, obstacles, head, items, cells, fl,
+def _point_contact(i, x, y, z, S, NEW, finite, radii, P, obstacles, nbr_start, nbr, fl,
                    hits):
     """Whether vehicle ``i`` at ``(x, y, z)`` touches an obstacle, the boundary or another
     vehicle (at its end of the step, or its start if that is not finite): into ``hits[i]``."""
@@ -601,36 +660,21 @@ def _point_contact(i, x, y, z, S, NEW, finite, radii, P, obstacles, head, items,
     kind = HIT_BOUNDARY if to < 0 else HIT_OBSTACLE
     if fl[F_COORDINATED] != 0.0:
         # The grid holds the vehicles at their step's start; a point of a step is near it.
-        inv = fl[F_INV_CELL]
-        mask = np.int64(fl[F_MASK])
-        cx = np.int64(math.floor(S[i, 0] * inv))
-        cy = np.int64(math.floor(S[i, 1] * inv))
-        cz = np.int64(math.floor(S[i, 2] * inv))
-        for ox in range(-1, 2):
-            for oy in range(-1, 2):
-                for oz in range(-1, 2):
-                    qx = cx + ox
-                    qy = cy + oy
-                    qz = cz + oz
-                    b = _hash(qx, qy, qz, mask)
-                    for t in range(head[b], head[b + 1]):
-                        j = items[t]
-                        if j == i or cells[j, 0] != qx or cells[j, 1] != qy \
-                                or cells[j, 2] != qz:
-                            continue
-                        if finite[j]:
-                            ex = x - NEW[j, 0]
-                            ey = y - NEW[j, 1]
-                            ez = z - NEW[j, 2]
-                        else:
-                            ex = x - S[j, 0]
-                            ey = y - S[j, 1]
-                            ez = z - S[j, 2]
-                        g = math.sqrt(ex * ex + ey * ey + ez * ez) - r_i - radii[j]
-                        if g < best:
-                            best = g
-                            to = j
-                            kind = HIT_VEHICLE
+        for t in range(nbr_start[i], nbr_start[i + 1]):
+            j = np.int64(nbr[t, 0])
+            if finite[j]:
+                ex = x - NEW[j, 0]
+                ey = y - NEW[j, 1]
+                ez = z - NEW[j, 2]
+            else:
+                ex = x - S[j, 0]
+                ey = y - S[j, 1]
+                ez = z - S[j, 2]
+            g = math.sqrt(ex * ex + ey * ey + ez * ez) - r_i - radii[j]
+            if g < best:
+                best = g
+                to = j
+                kind = HIT_VEHICLE
     if not best <= 0.0:
         return False
     hits[i, 0] = kind
@@ -640,7 +684,7 @@ def _point_contact(i, x, y, z, S, NEW, finite, radii, P, obstacles, head, items,
 
 
 @compiled
-def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, radii, P, obstacles, head, items, cells,
+def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, radii, P, obstacles, nbr_start, nbr,
                     fl, hits):
     """Vehicle ``i``'s step is not finite: a stage point left free space. Where? First
     along the straight line of its velocity at the step's start (32 points), then at the
@@ -651,7 +695,7 @@ def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, radii, P, obstacles, head,
         y = S[i, 1] + frac * K1[i, 1]
         z = S[i, 2] + frac * K1[i, 2]
         if math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and _point_contact(
-                i, x, y, z, S, NEW, finite, radii, P, obstacles, head, items, cells, fl, hits):
+                i, x, y, z, S, NEW, finite, radii, P, obstacles, nbr_start, nbr, fl, hits):
             return
     for stage in range(2):
         if stage == 0:
@@ -663,7 +707,7 @@ def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, radii, P, obstacles, head,
             y = S[i, 1] + h * K3[i, 1]
             z = S[i, 2] + h * K3[i, 2]
         if math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and _point_contact(
-                i, x, y, z, S, NEW, finite, radii, P, obstacles, head, items, cells, fl, hits):
+                i, x, y, z, S, NEW, finite, radii, P, obstacles, nbr_start, nbr, fl, hits):
             return
 
 
@@ -687,36 +731,82 @@ def _step_state(S, K1, K2, K3, K4, h, active, NEW, finite):
 
 
 @compiled
-def _stage_point(S, K, h, active, out):
+def _stage_point(S, K, h, active, out, LB, disp):
+    """``out = S + h K`` for the active vehicles; ``disp[i]``: the largest distance of vehicle
+    ``i``'s stage points from ``LB[i]`` so far (NaN stays out)."""
     for i in range(S.shape[0]):
         if active[i]:
             for j in range(6):
                 out[i, j] = S[i, j] + h * K[i, j]
+            ex = out[i, 0] - LB[i, 0]
+            ey = out[i, 1] - LB[i, 1]
+            ez = out[i, 2] - LB[i, 2]
+            d = math.sqrt(ex * ex + ey * ey + ez * ez)
+            if d > disp[i]:
+                disp[i] = d
         else:
             for j in range(6):
                 out[i, j] = S[i, j]
 
 
+@compiled
+def _outrun(S, LB, skin, obs, active, fl):
+    """Whether a vehicle would outrun its list's skin in the next step at twice its last
+    step's pace: then the lists are built again before the step, and a step is rarely
+    taken twice."""
+    if fl[F_COORDINATED] == 0.0:
+        return False
+    for i in range(S.shape[0]):
+        if active[i]:
+            ex = S[i, 0] - LB[i, 0]
+            ey = S[i, 1] - LB[i, 1]
+            ez = S[i, 2] - LB[i, 2]
+            if math.sqrt(ex * ex + ey * ey + ez * ez) + 2.0 * obs[i, O_MOVE] > skin[i]:
+                return True
+    return False
+
+
 @allocating
-def _stage(S, active, K, P, obstacles, radii, fl, head, cursor, items, cells, law, par):
-    build_grid(S, active, fl[F_INV_CELL], np.int64(fl[F_MASK]), head, cursor, items, cells)
+def _rebuild(S, active, skin, min_skin, obs, radii, fl, head, cursor, items, cells, nbr_start,
+             nbr, LB, facc, par):
+    """New neighbour lists at ``S``: each vehicle's skin is the distance it would cover in
+    ``SKIN_STEPS`` steps at its last step's pace (at least ``min_skin``)."""
+    facc[G_BUILDS] += 1.0
+    for i in range(S.shape[0]):
+        move = obs[i, O_MOVE]
+        skin[i] = max(min_skin, SKIN_STEPS * move) if math.isfinite(move) else min_skin
+        for jj in range(3):
+            LB[i, jj] = S[i, jj]
+    return build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_start, nbr,
+                       par)
+
+
+@allocating
+def _stage(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law, par):
     if par:
-        stage_parallel(S, active, K, P, obstacles, radii, fl, head, items, cells, law)
+        stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law)
     else:
-        stage_serial(S, active, K, P, obstacles, radii, fl, head, items, cells, law)
+        stage_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law)
 
 
 @allocating
 def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_window,
         max_halvings, until_all_arrived, P, obstacles, radii, fl, active, acc, facc, ring,
         bits, collisions, record_every, rows, rec_states, rec_commands, rec_potential,
-        rec_active, rec_separation, rec_pair, work, grid, cells, items, obs, hits, finite,
-        law, par):
+        rec_active, rec_separation, rec_pair, work, grid, cells, items, nbr_start, nbr, skin,
+        disp, obs, hits, finite, law, par):
     """Advance the fleet from ``step`` until the run ends or ``step_end``.
 
     Returns ``(code, step, rows)``: a run end code (``RUNNING`` while it goes on), the step
-    reached and the rows recorded. ``work`` holds 9 arrays of shape (N, 6) (the stages and
-    states), ``grid`` the hash table's ``head`` and ``cursor`` rows.
+    reached and the rows recorded. ``work`` holds 8 arrays of shape (N, 6) (the stages and
+    states), ``grid`` the hash table's ``head`` and ``cursor`` rows, ``nbr_start`` and
+    ``nbr`` the neighbour lists (grown here if too short), ``skin`` each vehicle's margin of
+    its list (adapted to its speed), ``disp`` scratch.
+
+    The neighbour lists are built once per (sub-)step, at its start, with every pair within
+    :math:`d_s + skin_i + skin_j`; after the step, a vehicle whose stage points went further
+    than its skin gets twice that skin, and the step is taken again with new lists. So each
+    stage sees every neighbour within :math:`d_s` exactly, as the grid would.
     """
     n = S.shape[0]
     K1 = work[0]
@@ -725,23 +815,26 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
     K4 = work[3]
     TMP = work[4]
     NEW = work[5]
-    START = work[6]
+    LB = work[6]  # where the vehicles were when the lists were built
     K1S = work[7]
     head = grid[0]
     cursor = grid[1]
-    inv = fl[F_INV_CELL]
-    mask = np.int64(fl[F_MASK])
+    min_skin = MIN_SKIN * math.sqrt(fl[F_DS2])
+    rebuild = True
     code = RUNNING
     while True:
         t = step * dt
         facc[G_TIME] = t
         # -- the state: observe it ------------------------------------------------------
-        build_grid(S, active, inv, mask, head, cursor, items, cells)
+        if rebuild or _outrun(S, LB, skin, obs, active, fl):
+            nbr = _rebuild(S, active, skin, min_skin, obs, radii, fl, head, cursor, items, cells,
+                           nbr_start, nbr, LB, facc, par)
+            rebuild = False
         if par:
-            observe_parallel(S, active, K1, P, obstacles, radii, fl, head, items, cells, obs,
+            observe_parallel(S, active, K1, P, obstacles, radii, fl, nbr_start, nbr, obs,
                              bits, law)
         else:
-            observe_serial(S, active, K1, P, obstacles, radii, fl, head, items, cells, obs,
+            observe_serial(S, active, K1, P, obstacles, radii, fl, nbr_start, nbr, obs,
                            bits, law)
         any_active = False
         all_arrived = True
@@ -831,25 +924,23 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                     for jj in range(6):
                         K1S[i, jj] = K1[i, jj]
             else:
-                _stage(S, active, K1S, P, obstacles, radii, fl, head, cursor, items, cells, law,
-                       par)
-                for i in range(n):  # the grid holds S: each vehicle's room from here
+                if rebuild or _outrun(S, LB, skin, obs, active, fl):
+                    nbr = _rebuild(S, active, skin, min_skin, obs, radii, fl, head, cursor, items,
+                                   cells, nbr_start, nbr, LB, facc, par)
+                    rebuild = False
+                _stage(S, active, K1S, P, obstacles, radii, fl, nbr_start, nbr, law, par)
+                for i in range(n):  # each vehicle's room from here
                     if active[i]:
-                        obs[i, O_ROOM] = _room(i, S, P, obstacles, radii, fl, head, items,
-                                               cells)
-            for i in range(n):
-                for jj in range(6):
-                    START[i, jj] = S[i, jj]
+                        obs[i, O_ROOM] = _room(i, S, P, obstacles, radii, fl, nbr_start, nbr)
             while True:
-                _stage_point(S, K1S, 0.5 * h, active, TMP)
-                _stage(TMP, active, K2, P, obstacles, radii, fl, head, cursor, items, cells,
-                       law, par)
-                _stage_point(S, K2, 0.5 * h, active, TMP)
-                _stage(TMP, active, K3, P, obstacles, radii, fl, head, cursor, items, cells,
-                       law, par)
-                _stage_point(S, K3, h, active, TMP)
-                _stage(TMP, active, K4, P, obstacles, radii, fl, head, cursor, items, cells,
-                       law, par)
+                for i in range(n):
+                    disp[i] = 0.0
+                _stage_point(S, K1S, 0.5 * h, active, TMP, LB, disp)
+                _stage(TMP, active, K2, P, obstacles, radii, fl, nbr_start, nbr, law, par)
+                _stage_point(S, K2, 0.5 * h, active, TMP, LB, disp)
+                _stage(TMP, active, K3, P, obstacles, radii, fl, nbr_start, nbr, law, par)
+                _stage_point(S, K3, h, active, TMP, LB, disp)
+                _stage(TMP, active, K4, P, obstacles, radii, fl, nbr_start, nbr, law, par)
                 _step_state(S, K1S, K2, K3, K4, h, active, NEW, finite)
                 # The guard: no vehicle moves further than GUARD of its room.
                 too_long = False
@@ -866,43 +957,67 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                         worst = length / room
                     if max_halvings > 0 and length > GUARD * room:
                         too_long = True
-                if not too_long:
-                    break
-                if halvings >= max_halvings:
-                    for i in range(n):
-                        if active[i] and finite[i]:
-                            ex = NEW[i, 0] - S[i, 0]
-                            ey = NEW[i, 1] - S[i, 1]
-                            ez = NEW[i, 2] - S[i, 2]
-                            if math.sqrt(ex * ex + ey * ey + ez * ez) > GUARD * obs[i, O_ROOM]:
-                                acc[i, A_STEP_LIMIT] = 1.0
-                    if step % record_every != 0:
-                        rows = _record(rows, S, active, obs, n, rec_states, rec_commands,
-                                       rec_potential, rec_active, rec_separation, rec_pair)
-                    return STEP_LIMIT, step, rows
-                if halvings == 0:
-                    facc[G_REFINED] += 1.0
-                h *= 0.5
-                halvings += 1
+                if too_long:
+                    if halvings >= max_halvings:
+                        for i in range(n):
+                            if active[i] and finite[i]:
+                                ex = NEW[i, 0] - S[i, 0]
+                                ey = NEW[i, 1] - S[i, 1]
+                                ez = NEW[i, 2] - S[i, 2]
+                                length = math.sqrt(ex * ex + ey * ey + ez * ez)
+                                if length > GUARD * obs[i, O_ROOM]:
+                                    acc[i, A_STEP_LIMIT] = 1.0
+                        if step % record_every != 0:
+                            rows = _record(rows, S, active, obs, n, rec_states, rec_commands,
+                                           rec_potential, rec_active, rec_separation, rec_pair)
+                        return STEP_LIMIT, step, rows
+                    if halvings == 0:
+                        facc[G_REFINED] += 1.0
+                    h *= 0.5
+                    halvings += 1
+                    continue
+                # The lists hold while no vehicle is further than its skin from where they
+                # were built; else build them here, with longer skins, and take it again.
+                stale = False
+                for i in range(n):
+                    if active[i]:
+                        ex = NEW[i, 0] - LB[i, 0]
+                        ey = NEW[i, 1] - LB[i, 1]
+                        ez = NEW[i, 2] - LB[i, 2]
+                        d = math.sqrt(ex * ex + ey * ey + ez * ez)
+                        if d > disp[i]:
+                            disp[i] = d
+                        if disp[i] > skin[i] and fl[F_COORDINATED] != 0.0:
+                            obs[i, O_MOVE] = max(obs[i, O_MOVE], disp[i])
+                            stale = True
+                if stale:
+                    facc[G_REDONE] += 1.0
+                    nbr = _rebuild(S, active, skin, min_skin, obs, radii, fl, head, cursor,
+                                   items, cells, nbr_start, nbr, LB, facc, par)
+                    continue
+                break
             if worst > facc[G_MAX_RATIO]:
                 facc[G_MAX_RATIO] = worst
-            # Contacts along the straight lines of the (sub-)step.
-            build_grid(S, active, inv, mask, head, cursor, items, cells)
+            # Contacts along the straight lines of the (sub-)step (the lists hold every pair
+            # that came within d_s).
             for i in range(n):
                 if active[i]:
-                    _contact_one(i, S, NEW, finite, active, radii, P, obstacles, head, items,
-                                 cells, fl, hits)
+                    _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start,
+                                 nbr, fl, hits)
                     if not finite[i] and hits[i, 0] == NO_CONTACT:
                         _broken_contact(i, S, K1S, K2, K3, h, NEW, finite, radii, P, obstacles,
-                                        head, items, cells, fl, hits)
+                                        nbr_start, nbr, fl, hits)
             t_end = t + (dt - remaining) + h
-            _resolve(n, S, NEW, finite, active, acc, facc, hits, collisions, t_end)
+            if _resolve(n, S, NEW, finite, active, acc, facc, hits, collisions, t_end):
+                rebuild = True  # a vehicle left the world: it is nobody's neighbour any more
             for i in range(n):
                 if active[i]:
                     ex = NEW[i, 0] - S[i, 0]
                     ey = NEW[i, 1] - S[i, 1]
                     ez = NEW[i, 2] - S[i, 2]
-                    acc[i, A_PATH] += math.sqrt(ex * ex + ey * ey + ez * ez)
+                    move = math.sqrt(ex * ex + ey * ey + ez * ez)
+                    acc[i, A_PATH] += move
+                    obs[i, O_MOVE] = move
                 for jj in range(6):
                     S[i, jj] = NEW[i, jj]
             remaining -= h
@@ -918,7 +1033,9 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
 @compiled
 def _resolve(n, S, NEW, finite, active, acc, facc, hits, collisions, t):
     """Take the vehicles that touched something, or whose step is not finite, out of the
-    world (in index order; a pair that touched ends both); record the collisions."""
+    world (in index order; a pair that touched ends both); record the collisions. Returns
+    whether a vehicle left."""
+    left = False
     for i in range(n):
         if not active[i] or hits[i, 0] == NO_CONTACT:
             continue
@@ -956,8 +1073,10 @@ def _resolve(n, S, NEW, finite, active, acc, facc, hits, collisions, t):
                 acc[i, A_KIND] = -1.0  # diverged: a non-finite step away from any contact
             acc[i, A_END] = t
             active[i] = False
+            left = True
             for jj in range(6):
                 NEW[i, jj] = S[i, jj]  # its last state in free space
+    return left
 
 
 @compiled

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .._errors import ScenarioError
 from .._scenario import FIELD_KINDS, FieldwiseEquality, _check_label, _check_number
@@ -48,6 +49,22 @@ def _gains_k_phi(problems: list[str], key: str, value: object) -> tuple[float, f
     for i, v in enumerate(kp):
         _check_number(problems, f"{key}[{i}]", v, positive=True)
     return kp
+
+
+def _close_pairs(points: np.ndarray, radii: np.ndarray) -> list[tuple[int, int, float]]:
+    """The pairs ``(j, i, gap)``, ``i < j``, whose spheres touch or overlap
+    (``|p_i - p_j| <= r_i + r_j``), ordered by ``(j, i)``: a k-d tree finds the candidates,
+    so a fleet of many thousands is checked without an N x N matrix."""
+    finite = np.all(np.isfinite(points), axis=1)
+    if len(points) < 2 or not finite.all():
+        return []  # non-finite positions are reported by the free-space check
+    tree = cKDTree(points)
+    out = []
+    for i, j in sorted(tree.query_pairs(float(2.0 * radii.max()) * (1 + 1e-12) + 1e-300)):
+        gap = float(np.linalg.norm(points[i] - points[j])) - (radii[i] + radii[j])
+        if gap <= 0.0:
+            out.append((j, i, gap))
+    return sorted(out)
 
 
 @dataclass(frozen=True, eq=False)
@@ -283,21 +300,19 @@ class FleetScenario(FieldwiseEquality):
                             f"vehicles[{i}].{key}.position: {p.tolist()} {what} for a vehicle "
                             f"of radius {v.radius:g} (clearance {d[j]:.6g}); it must be in "
                             f"free space")
-            reach = radii[:, None] + radii[None, :]
             for key in ("start", "goal"):
                 p = np.array([getattr(v, key).position for v in self.vehicles])
-                dist = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
-                for j, i in zip(*np.nonzero(np.tril(dist <= reach, k=-1)), strict=True):
+                for j, i, gap in _close_pairs(p, radii):
                     if key == "start":
                         problems.append(
                             f"vehicles[{j}].start.position: overlaps vehicles[{i}] at the start "
-                            f"(gap {dist[j, i] - reach[j, i]:.6g} between the spheres of radii "
+                            f"(gap {gap:.6g} between the spheres of radii "
                             f"{radii[j]:g} and {radii[i]:g})")
                     else:
                         problems.append(
-                            f"vehicles[{j}].goal.position: {dist[j, i]:.6g} from the goal of "
-                            f"vehicles[{i}], not more than the sum of their radii "
-                            f"{reach[j, i]:g}: both can never be at their goals")
+                            f"vehicles[{j}].goal.position: {gap + radii[i] + radii[j]:.6g} from "
+                            f"the goal of vehicles[{i}], not more than the sum of their radii "
+                            f"{radii[i] + radii[j]:g}: both can never be at their goals")
         if len(self.vehicles) > 1:
             order = np.argsort(radii)
             largest = radii[order[-1]] + radii[order[-2]]

@@ -1,0 +1,111 @@
+"""Fleet cost per vehicle-step at a fixed density, against the naive NumPy reference, and
+on one and two threads.
+
+    python benchmarks/fleet.py            # N = 1 ... 10 000
+    python benchmarks/fleet.py --quick    # N = 1 ... 1 000, fewer repeats
+
+The fleet: vehicles on a jittered cubic lattice whose spacing gives about ``--neighbours``
+vehicles within the sensing radius of each (d_s = 20), each goal the opposite corner of the
+vehicle's 2 x 2 x 2 block of the lattice (local crossings at the same speeds for every N),
+no obstacles, the paper's gains; plain RK4 steps
+of 0.01 s with the guard on. Every time is the best of ``--repeats`` in this process, each
+row's ratios are against numbers measured in the same run (never absolute targets).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import time
+
+import numba
+import numpy as np
+
+from dipolarnav import World
+from dipolarnav._world import Pose
+from dipolarnav.fleet import FleetScenario, FleetVehicle, chord_attitude, simulate_fleet
+
+
+def lattice_fleet(n: int, *, neighbours: float = 10.0, sensing_radius: float = 20.0,
+                  seed: int = 0) -> FleetScenario:
+    """``n`` vehicles at a density of ``neighbours`` per sensing sphere."""
+    rng = np.random.default_rng(seed)
+    spacing = (4.0 / 3.0 * math.pi * sensing_radius**3 / neighbours) ** (1.0 / 3.0)
+    side = math.ceil(n ** (1.0 / 3.0))
+    grid = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    grid = (grid[:n] - (side - 1) / 2.0) * spacing
+    starts = grid + rng.uniform(-0.2, 0.2, grid.shape) * spacing
+    # Goals: the lattice permuted within blocks of 2 x 2 x 2 points (each vehicle flies to
+    # the opposite corner of its block, through the block's centre, as in a small antipodal
+    # swap), so speeds stay those of a local crossing, whatever N.
+    block = np.floor_divide(grid / spacing + (side - 1) / 2.0 + 0.5, 2).astype(int)
+    corner = np.mod(np.rint(grid / spacing + (side - 1) / 2.0).astype(int), 2)
+    target = block * 2 + (1 - corner)
+    key = {tuple(v): k for k, v in enumerate(np.rint(grid / spacing + (side - 1) / 2.0)
+                                             .astype(int).tolist())}
+    order = np.array([key.get(tuple(t), k) for k, t in enumerate(target.tolist())])
+    if len(set(order.tolist())) != n:  # a partial block at the edge: those stay a swap apart
+        order = np.arange(n)[::-1]
+    goals = grid[order] + rng.uniform(-0.2, 0.2, grid.shape) * spacing
+    radius = float(np.abs(np.r_[starts, goals]).max()) * math.sqrt(3) + 3 * spacing
+    vehicles = []
+    for p, q in zip(starts, goals, strict=True):
+        d = q - p if np.linalg.norm(q - p) > 0 else np.array([1.0, 0.0, 0.0])
+        att = chord_attitude(d)
+        vehicles.append(FleetVehicle(Pose(p, att), Pose(q, att)))
+    return FleetScenario(World(radius, []), tuple(vehicles), sensing_radius=sensing_radius,
+                         name=f"lattice-{n}")
+
+
+def per_vehicle_step(fleet: FleetScenario, steps: int, repeats: int, **options) -> float:
+    """Best wall time per vehicle-step [s] of ``steps`` steps."""
+    best = math.inf
+    for _ in range(repeats):
+        traj = simulate_fleet(fleet, duration=steps * fleet.time_step, until_all_arrived=False,
+                              record_every=steps, progress=False, **options)
+        taken = traj.metrics["steps"]
+        best = min(best, traj.metrics["wall_time"] / (max(taken, 1) * fleet.n))
+    return best
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--neighbours", type=float, default=10.0)
+    args = parser.parse_args()
+    sizes = [1, 10, 100, 1000] if args.quick else [1, 10, 100, 1000, 10_000]
+    repeats = 2 if args.quick else args.repeats
+    threads = numba.config.NUMBA_NUM_THREADS
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"numba {numba.__version__}, {threads} threads")
+    simulate_fleet(lattice_fleet(8), duration=0.02, progress=False)  # compile
+    simulate_fleet(lattice_fleet(8), duration=0.02, threads=2, progress=False)
+    rows = []
+    for n in sizes:
+        fleet = lattice_fleet(n, neighbours=args.neighbours)
+        steps = max(20, min(2000, 200_000 // n))
+        one = per_vehicle_step(fleet, steps, repeats, threads=1)
+        two = per_vehicle_step(fleet, steps, repeats, threads=2) if threads >= 2 else math.nan
+        traj = simulate_fleet(fleet, duration=0.01, progress=False)
+        near = traj.metrics["conflicts"] * 2 / n if traj.metrics["conflicts"] is not None \
+            else math.nan
+        if n <= 300:
+            ref_steps = max(2, min(20, 2000 // n))
+            ref = per_vehicle_step(fleet, ref_steps, 1, engine="reference")
+        else:
+            ref = math.nan
+        rows.append((n, near, one, two, ref))
+        print(f"N = {n:>6}: {near:5.1f} neighbours, {one * 1e9:8.0f} ns per vehicle-step on one "
+              f"thread, {two * 1e9:8.0f} on two ({one / two:4.2f}x), NumPy O(N^2) reference "
+              f"{ref * 1e9:10.0f} ns ({ref / one:6.0f}x slower)", flush=True)
+    base = rows[min(2, len(rows) - 1)][2]
+    print("\ncost per vehicle-step against N = 100 (flat means linear total cost):")
+    for n, _, one, _, _ in rows:
+        print(f"  N = {n:>6}: {one / base:5.2f}")
+
+
+if __name__ == "__main__":
+    main()
