@@ -227,18 +227,19 @@ def _threads(n: int, threads: int | None) -> int:
     return min(threads, available)
 
 
-def compile_fleet_kernel(fleet: FleetScenario, *, notice: bool = True, stream=None) -> bool:
-    """Compile the fleet kernel for the fleet's law (or load it from Numba's cache) before
-    a run is timed; once per process and variant. Returns True if it compiled."""
+def compile_fleet_kernel(fleet: FleetScenario, *, parallel: bool = False, notice: bool = True,
+                         stream=None) -> bool:
+    """Compile the fleet kernel for the fleet's law, on one thread or on several
+    (``parallel``), or load it from Numba's cache, before a run is timed; once per process
+    and variant. Returns True if it compiled."""
     with _lock:
-        key = fleet_tag(fleet)
+        key = (fleet_tag(fleet), bool(parallel))
         if key in _ready:
             return False
         listener = _CompileNotice((stream or sys.stderr) if notice else None)
         with event.install_listener("numba:compile", listener):
-            for par in (False, True):
-                probe = _FleetLoop(fleet.replace(duration=fleet.time_step), 1, False, par)
-                probe.advance(1)
+            probe = _FleetLoop(fleet.replace(duration=fleet.time_step), 1, False, parallel)
+            probe.advance(1)
         _ready.add(key)
         return listener.compiled
 
@@ -248,8 +249,8 @@ def compiled_raw(fleet: FleetScenario, *, record_every: int = 1, until_all_arriv
                  refine_steps: bool = True) -> dict:
     """Run the fleet on the compiled kernel; the raw arrays of
     :data:`~dipolarnav.fleet._trajectory.RAW_KEYS`."""
-    compile_fleet_kernel(fleet, notice=progress is not False)
     used = _threads(fleet.n, threads)
+    compile_fleet_kernel(fleet, parallel=used > 1, notice=progress is not False)
     loop = _FleetLoop(fleet, record_every, until_all_arrived, used > 1, refine_steps)
     work = loop.n_steps * fleet.n
     show = (progress if progress is not None

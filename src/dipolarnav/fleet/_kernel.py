@@ -96,9 +96,10 @@ O_GAP = 2  # smallest gap to a vehicle within d_s
 O_GAP_J = 3
 O_U = 4  # u, w1, w2, w3, V at the state
 O_YAW = 9
-O_ROOM = 10  # how far it may move in one step: its static clearance, half its gap
+O_ROOM = 10  # its static clearance, at the start of a (sub-)step
 O_MOVE = 11  # how far it moved in its last step (its next skin)
-N_OBS = 12
+O_VROOM = 12  # half its gap to the nearest vehicle within d_s (coordinated fleets; else inf)
+N_OBS = 13
 
 # Run end codes.
 RUNNING = 0
@@ -240,13 +241,9 @@ def fill_lists_parallel(S, active, skin, max_skin, radii, fl, head, items, cells
 def build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_start, nbr, par):
     """Every vehicle's neighbour list at ``S`` (CSR: ``nbr[nbr_start[i]:nbr_start[i + 1]]``,
     in index order), valid while no vehicle moves further than its ``skin`` from ``S``.
-    Returns ``nbr``, grown if it was too short. Nobody is anyone's neighbour when the fleet
-    is not coordinated."""
+    Returns ``nbr``, grown if it was too short. The lists are built also when the fleet is
+    not coordinated (the vehicles ignore each other's fields, not their contacts)."""
     n = S.shape[0]
-    if fl[F_COORDINATED] == 0.0:
-        for i in range(n + 1):
-            nbr_start[i] = 0
-        return nbr
     max_skin = 0.0
     for i in range(n):
         if active[i] and skin[i] > max_skin:
@@ -510,13 +507,14 @@ def _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, la
                 bits[i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
     o[O_GAP] = gap
     o[O_GAP_J] = gap_j
-    o[O_ROOM] = min(best, 0.5 * gap)
+    o[O_ROOM] = best
+    o[O_VROOM] = 0.5 * gap if fl[F_COORDINATED] != 0.0 else math.inf
 
 
 @compiled
-def _room(i, S, P, obstacles, radii, fl, nbr_start, nbr):
+def _room(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs):
     """Vehicle ``i``'s static clearance and half its gap to the nearest vehicle within
-    ``d_s``, the smaller (the grid holds the vehicles at ``S``)."""
+    ``d_s`` (if the fleet is coordinated) into ``obs[i, O_ROOM]`` and ``obs[i, O_VROOM]``."""
     x = S[i, 0]
     y = S[i, 1]
     z = S[i, 2]
@@ -529,18 +527,21 @@ def _room(i, S, P, obstacles, radii, fl, nbr_start, nbr):
         d = math.sqrt(ex * ex + ey * ey + ez * ez) - obstacles[m, 3] - r_i
         if d < best:
             best = d
+    obs[i, O_ROOM] = best
     ds2 = fl[F_DS2]
-    for t in range(nbr_start[i], nbr_start[i + 1]):
-        j = np.int64(nbr[t, 0])
-        ex = x - S[j, 0]
-        ey = y - S[j, 1]
-        ez = z - S[j, 2]
-        d2 = ex * ex + ey * ey + ez * ez
-        if d2 < ds2:
-            g = 0.5 * (math.sqrt(d2) - r_i - radii[j])
-            if g < best:
-                best = g
-    return best
+    half = math.inf
+    if fl[F_COORDINATED] != 0.0:
+        for t in range(nbr_start[i], nbr_start[i + 1]):
+            j = np.int64(nbr[t, 0])
+            ex = x - S[j, 0]
+            ey = y - S[j, 1]
+            ez = z - S[j, 2]
+            d2 = ex * ex + ey * ey + ez * ez
+            if d2 < ds2:
+                g = 0.5 * (math.sqrt(d2) - r_i - radii[j])
+                if g < half:
+                    half = g
+    obs[i, O_VROOM] = half
 
 
 @compiled
@@ -612,22 +613,22 @@ def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
         world_to = -1
     best_vehicle = math.inf
     vehicle_to = -1
-    if fl[F_COORDINATED] != 0.0:
-        for t in range(nbr_start[i], nbr_start[i + 1]):
-            j = np.int64(nbr[t, 0])
-            if finite[j]:
-                ex1 = NEW[j, 0]
-                ey1 = NEW[j, 1]
-                ez1 = NEW[j, 2]
-            else:
-                ex1 = S[j, 0]
-                ey1 = S[j, 1]
-                ez1 = S[j, 2]
-            g = (_segment_gap(x0 - S[j, 0], y0 - S[j, 1], z0 - S[j, 2],
-                              x1 - ex1, y1 - ey1, z1 - ez1) - r_i - radii[j])
-            if g < best_vehicle or (g == best_vehicle and j < vehicle_to):
-                best_vehicle = g
-                vehicle_to = j
+    # Every pair, coordinated or not: contacts are what a baseline counts.
+    for t in range(nbr_start[i], nbr_start[i + 1]):
+        j = np.int64(nbr[t, 0])
+        if finite[j]:
+            ex1 = NEW[j, 0]
+            ey1 = NEW[j, 1]
+            ez1 = NEW[j, 2]
+        else:
+            ex1 = S[j, 0]
+            ey1 = S[j, 1]
+            ez1 = S[j, 2]
+        g = (_segment_gap(x0 - S[j, 0], y0 - S[j, 1], z0 - S[j, 2],
+                          x1 - ex1, y1 - ey1, z1 - ez1) - r_i - radii[j])
+        if g < best_vehicle or (g == best_vehicle and j < vehicle_to):
+            best_vehicle = g
+            vehicle_to = j
     if min(best_world, best_vehicle) > 0.0:
         hits[i, 0] = NO_CONTACT
         return
@@ -658,23 +659,23 @@ def _point_contact(i, x, y, z, S, NEW, finite, radii, P, obstacles, nbr_start, n
             best = d
             to = m
     kind = HIT_BOUNDARY if to < 0 else HIT_OBSTACLE
-    if fl[F_COORDINATED] != 0.0:
-        # The grid holds the vehicles at their step's start; a point of a step is near it.
-        for t in range(nbr_start[i], nbr_start[i + 1]):
-            j = np.int64(nbr[t, 0])
-            if finite[j]:
-                ex = x - NEW[j, 0]
-                ey = y - NEW[j, 1]
-                ez = z - NEW[j, 2]
-            else:
-                ex = x - S[j, 0]
-                ey = y - S[j, 1]
-                ez = z - S[j, 2]
-            g = math.sqrt(ex * ex + ey * ey + ez * ez) - r_i - radii[j]
-            if g < best:
-                best = g
-                to = j
-                kind = HIT_VEHICLE
+    # Every pair, coordinated or not.
+    # The grid holds the vehicles at their step's start; a point of a step is near it.
+    for t in range(nbr_start[i], nbr_start[i + 1]):
+        j = np.int64(nbr[t, 0])
+        if finite[j]:
+            ex = x - NEW[j, 0]
+            ey = y - NEW[j, 1]
+            ez = z - NEW[j, 2]
+        else:
+            ex = x - S[j, 0]
+            ey = y - S[j, 1]
+            ez = z - S[j, 2]
+        g = math.sqrt(ex * ex + ey * ey + ez * ez) - r_i - radii[j]
+        if g < best:
+            best = g
+            to = j
+            kind = HIT_VEHICLE
     if not best <= 0.0:
         return False
     hits[i, 0] = kind
@@ -754,8 +755,6 @@ def _outrun(S, LB, skin, obs, active, fl):
     """Whether a vehicle would outrun its list's skin in the next step at twice its last
     step's pace: then the lists are built again before the step, and a step is rarely
     taken twice."""
-    if fl[F_COORDINATED] == 0.0:
-        return False
     for i in range(S.shape[0]):
         if active[i]:
             ex = S[i, 0] - LB[i, 0]
@@ -931,7 +930,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                 _stage(S, active, K1S, P, obstacles, radii, fl, nbr_start, nbr, law, par)
                 for i in range(n):  # each vehicle's room from here
                     if active[i]:
-                        obs[i, O_ROOM] = _room(i, S, P, obstacles, radii, fl, nbr_start, nbr)
+                        _room(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs)
             while True:
                 for i in range(n):
                     disp[i] = 0.0
@@ -946,19 +945,28 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                 too_long = False
                 worst = 0.0
                 for i in range(n):
-                    if not active[i] or not finite[i]:
+                    if not active[i]:
+                        continue
+                    if not finite[i]:  # a stage point left free space: shorter steps
+                        if max_halvings > 0 and halvings < max_halvings:
+                            too_long = True
                         continue
                     ex = NEW[i, 0] - S[i, 0]
                     ey = NEW[i, 1] - S[i, 1]
                     ez = NEW[i, 2] - S[i, 2]
                     length = math.sqrt(ex * ex + ey * ey + ez * ez)
-                    room = obs[i, O_ROOM]
+                    room = min(obs[i, O_ROOM], obs[i, O_VROOM])
                     if room > 0.0 and length / room > worst:
                         worst = length / room
                     if max_halvings > 0 and length > GUARD * room:
                         too_long = True
                 if too_long:
                     if halvings >= max_halvings:
+                        # At the floor. A step too long for a vehicle's static clearance is
+                        # not taken: the field needs shorter steps (step_limit). Two vehicles
+                        # closing in on each other are not held back: whether they touch is
+                        # for the contact check to say (nothing keeps them apart).
+                        limited = False
                         for i in range(n):
                             if active[i] and finite[i]:
                                 ex = NEW[i, 0] - S[i, 0]
@@ -967,10 +975,15 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                                 length = math.sqrt(ex * ex + ey * ey + ez * ez)
                                 if length > GUARD * obs[i, O_ROOM]:
                                     acc[i, A_STEP_LIMIT] = 1.0
+                                    limited = True
+                        if not limited:
+                            too_long = False
+                    if too_long and halvings >= max_halvings:
                         if step % record_every != 0:
                             rows = _record(rows, S, active, obs, n, rec_states, rec_commands,
                                            rec_potential, rec_active, rec_separation, rec_pair)
                         return STEP_LIMIT, step, rows
+                if too_long:
                     if halvings == 0:
                         facc[G_REFINED] += 1.0
                     h *= 0.5
@@ -987,7 +1000,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                         d = math.sqrt(ex * ex + ey * ey + ez * ez)
                         if d > disp[i]:
                             disp[i] = d
-                        if disp[i] > skin[i] and fl[F_COORDINATED] != 0.0:
+                        if disp[i] > skin[i]:
                             obs[i, O_MOVE] = max(obs[i, O_MOVE], disp[i])
                             stale = True
                 if stale:

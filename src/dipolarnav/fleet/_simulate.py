@@ -154,9 +154,11 @@ def _reference_raw(fleet: FleetScenario, record_every: int, until_all_arrived: b
     clear = np.where(active[..., None], clear, np.inf)
     to = np.argmin(clear.min(axis=0), axis=1)
     min_clearance = clear.min(axis=(0, 2))
-    gap = (np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=-1)
-           - c.radii[None, :, None] - c.radii[None, None, :])
-    both = active[:, :, None] & active[:, None, :] & c.others[None]
+    centre = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=-1)
+    gap = centre - c.radii[None, :, None] - c.radii[None, None, :]
+    # Separations are those of the pairs within d_s of each other (as the kernel sees them).
+    both = (active[:, :, None] & active[:, None, :] & c.others[None]
+            & (centre < fleet.sensing_radius))
     gap = np.where(both, gap, np.inf)
     min_separation = gap.min(axis=(0, 2)) if T else np.full(n, np.inf)
     separation = np.empty(T)
@@ -176,6 +178,14 @@ def _reference_raw(fleet: FleetScenario, record_every: int, until_all_arrived: b
     sum_rates_sq = np.sum(rates**2, axis=0)
     peak_speed = np.max(np.where(active, np.abs(np.nan_to_num(commands[..., 0])), 0.0), axis=0)
     keep = np.unique(np.r_[np.arange(0, T, record_every), T - 1])
+    k_min = int(np.argmin(separation)) if T else 0
+    min_gap, min_pair, min_time = math.inf, None, math.nan
+    if T and math.isfinite(separation[k_min]):
+        min_gap, min_pair = float(separation[k_min]), tuple(int(v) for v in
+                                                            separation_pair[k_min])
+        min_time = float(run.times[k_min])
+    if run.min_gap < min_gap and run.min_gap <= 0:  # a contact met inside a step
+        min_gap, min_pair, min_time = run.min_gap, run.min_gap_pair, run.min_gap_time
     return {
         "t": run.times[keep], "states": run.states[keep], "commands": commands[keep],
         "potential": potential[keep], "active": active[keep], "separation": separation[keep],
@@ -184,8 +194,8 @@ def _reference_raw(fleet: FleetScenario, record_every: int, until_all_arrived: b
         "path_length": path_length, "min_clearance": min_clearance,
         "min_clearance_to": np.where(to == m, -1, to), "min_separation": min_separation,
         "sum_rates_sq": sum_rates_sq, "rate_samples": active.sum(axis=0),
-        "peak_speed": peak_speed, "min_gap": run.min_gap, "min_gap_pair": run.min_gap_pair,
-        "min_gap_time": run.min_gap_time, "conflicts": len(run.conflicts),
+        "peak_speed": peak_speed, "min_gap": min_gap, "min_gap_pair": min_pair,
+        "min_gap_time": min_time, "conflicts": len(run.conflicts),
         "collisions": run.collisions, "deadlock": run.deadlock, "steps": T - 1,
         "refined_steps": 0, "max_step_to_clearance": _step_ratio(c, run, active),
         "wall_time": wall, "engine": "reference", "threads": 1,

@@ -59,7 +59,8 @@ _VEHICLE_DOC = {
     "final_heading_error": "angle between its final heading and its goal heading [rad]",
     "min_clearance": "smallest gap of its sphere to an obstacle or the boundary",
     "min_clearance_to": "what that was: 'obstacle l' or 'boundary'",
-    "min_separation": "smallest gap of its sphere to another vehicle's (inf: alone)",
+    "min_separation": ("smallest gap of its sphere to another vehicle's within d_s (null: "
+                       "no vehicle came within d_s of it)"),
     "rms_w1": "RMS bank rate w1 [rad/s]",
     "rms_w2": "RMS elevation rate w2 [rad/s]",
     "rms_w3": "RMS azimuth rate w3 [rad/s]",
@@ -79,7 +80,9 @@ _FLEET_DOC = {
     "diverged": "vehicles whose state or command became non-finite",
     "step_limit": "vehicles stopped by guarded stepping's floor",
     "all_reached": "every vehicle arrived",
-    "min_separation": "smallest gap between two vehicles' spheres over the run",
+    "min_separation": ("smallest gap between two vehicles' spheres over the run, among the "
+                       "pairs within d_s of each other (null: no pair came within d_s; every "
+                       "gap exceeded d_s - r_i - r_j)"),
     "min_separation_pair": "that pair [i, j]",
     "min_separation_time": "and when [s]",
     "conflicts": "distinct pairs that came within the sensing radius of each other",
@@ -125,8 +128,8 @@ class FleetTrajectory:
     active : ndarray of bool, shape (T, N)
         The vehicle is in the world.
     separation : ndarray, shape (T,)
-        Smallest gap :math:`|p_i - p_j| - r_i - r_j` over the pairs in the world (inf with
-        fewer than two).
+        Smallest gap :math:`|p_i - p_j| - r_i - r_j` over the pairs in the world within the
+        sensing radius of each other, :math:`|p_i - p_j| < d_s` (inf when there is none).
     separation_pair : ndarray of int, shape (T, 2)
         That pair, ``i < j`` (``-1, -1`` with none).
     status : tuple of Status
@@ -400,7 +403,8 @@ def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajecto
     pair = raw["min_gap_pair"]
     min_gap = float(raw["min_gap"])
     gap_text = (f"closest approach {min_gap:.3g} between vehicles {pair[0]} and {pair[1]} at "
-                f"t = {float(raw['min_gap_time']):.2f} s" if pair is not None else "one vehicle")
+                f"t = {float(raw['min_gap_time']):.2f} s" if pair is not None
+                else f"no two vehicles came within the sensing radius {fleet.sensing_radius:g}")
     if outcome is FleetOutcome.ALL_REACHED:
         message = (f"all {n} vehicles reached their goals; the last at t = {makespan:.2f} s; "
                    f"{gap_text}")

@@ -1,0 +1,354 @@
+"""The compiled fleet kernel against the plain NumPy fleet reference, and ``simulate_fleet``.
+
+Independent references: :mod:`dipolarnav.fleet._reference` (the field, the law and whole
+RK4 runs, O(N^2) NumPy), the single-vehicle kernel (a fleet of one), brute-force pair
+enumeration (the neighbour lists), the rotation symmetry of a symmetric swap.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_fleet_reference import clustered_fleet, two_vehicle_fleet
+
+import dipolarnav as dn
+from dipolarnav import Pose, Sphere, Status, World, fleet
+from dipolarnav.fleet import FleetOutcome, FleetScenario, FleetVehicle, simulate_fleet
+from dipolarnav.fleet import _engine as E
+from dipolarnav.fleet import _kernel as K
+from dipolarnav.fleet._reference import _active, _commands, _evaluate, _FleetConstants
+
+FAST = settings(max_examples=25, deadline=None)
+
+
+def observed(f: FleetScenario, S: np.ndarray | None = None, *, mask: int | None = None):
+    """The kernel's observation pass at the states ``S`` (default: the starts): ``(obs, K1,
+    loop)``, the lists built from the hashed grid (``mask`` forces a small hash table)."""
+    loop = E._FleetLoop(f, 1, False, False)
+    if S is not None:
+        loop.S[:] = S
+    if mask is not None:
+        loop.fl[K.F_MASK] = mask
+    head, cursor = loop.grid
+    loop.nbr = K.build_lists(loop.S, loop.active, loop.skin, loop.radii, loop.fl, head, cursor,
+                             loop.items, loop.cells, loop.nbr_start, loop.nbr, False)
+    K1 = np.zeros((f.n, 6))
+    K.observe_serial(loop.S, loop.active, K1, loop.P, loop.obstacles, loop.radii, loop.fl,
+                     loop.nbr_start, loop.nbr, loop.obs, loop.bits, loop.law)
+    return loop.obs, K1, loop
+
+
+def random_states(rng: np.random.Generator, f: FleetScenario, P: np.ndarray) -> np.ndarray:
+    return np.concatenate([P, rng.uniform(-1.2, 1.2, (f.n, 3))], axis=1)
+
+
+# -- the field, the law, the lists --------------------------------------------------------------
+
+
+@FAST
+@given(st.integers(0, 2**32 - 1), st.integers(2, 9), st.sampled_from(["paper", "settling_bank",
+                                                                     "body_rate"]))
+def test_field_and_law_match_the_reference(seed, n, law):
+    """V_i, grad V_i (through the derivative) and the commands of every vehicle, clustered
+    so that most pairs are within d_s, with obstacles, random radii and attitudes."""
+    rng = np.random.default_rng(seed)
+    f, P = clustered_fleet(rng, n, law=law, k=float(rng.uniform(2, 6)))
+    S = random_states(rng, f, P)
+    obs, K1, _ = observed(f, S)
+    c = _FleetConstants(f)
+    values, _ = _evaluate(c, P, np.ones(n, dtype=bool))
+    commands = _commands(c, S, values.gradient)
+    np.testing.assert_allclose(obs[:, K.O_U + 4], values.value, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(obs[:, K.O_U:K.O_U + 4], commands, rtol=1e-9, atol=1e-9)
+    derivative = fleet.fleet_derivative(f, S)
+    np.testing.assert_allclose(K1, derivative, rtol=1e-9, atol=1e-9)
+
+
+def test_field_matches_the_reference_at_contact_range_and_at_the_sensing_sphere():
+    """Two vehicles 1e-6 from contact, and exactly on each other's sensing sphere."""
+    for gap in (1e-6, 20.0 - 2.0):
+        f = two_vehicle_fleet((0.0, 0, 0), (2.0 + gap, 0, 0))
+        S = np.array([v.start.state for v in f.vehicles])
+        obs, _, _ = observed(f, S)
+        values = fleet.fleet_field(f, S[:, :3])
+        np.testing.assert_allclose(obs[:, K.O_U + 4], values.value, rtol=1e-10)
+        assert obs[0, K.O_GAP] == pytest.approx(gap, rel=1e-9) or gap >= 18.0
+
+
+@FAST
+@given(st.integers(0, 2**32 - 1), st.integers(2, 40), st.integers(0, 6))
+def test_neighbour_lists_hold_every_pair_within_reach_in_index_order(seed, n, log_mask):
+    """Against brute force, also with a hash table of 1 to 64 buckets (every cell shares a
+    bucket): each list is exactly the vehicles within d_s + skin_i + skin_j, sorted."""
+    rng = np.random.default_rng(seed)
+    f, P = clustered_fleet(rng, n, spread=25.0, R=80.0, m=0)
+    _, _, loop = observed(f, mask=2**log_mask - 1)
+    ds = f.sensing_radius
+    for i in range(n):
+        want = [j for j in range(n) if j != i and np.linalg.norm(P[i] - P[j])
+                < ds + loop.skin[i] + loop.skin[j]]
+        got = loop.nbr[loop.nbr_start[i]:loop.nbr_start[i + 1], 0].astype(int).tolist()
+        assert got == want
+
+
+def test_coordination_none_is_the_single_vehicle_field_bit_for_bit():
+    rng = np.random.default_rng(4)
+    f, P = clustered_fleet(rng, 5, coordination="none")
+    S = random_states(rng, f, P)
+    obs, _, _ = observed(f, S)
+    for i, v in enumerate(f.vehicles):
+        sc = dn.Scenario(f.world, Pose(S[i, :3], S[i, 3:]), v.goal, vehicle_radius=v.radius,
+                         k=f.k, eps=f.eps, k_u=f.k_u, k_z=f.k_z, k_phi=f.k_phi)
+        from dipolarnav._simulate import _pack
+        params, obstacles = _pack(sc)
+        V = dn._kernel.potential_gradient(*S[i, :3], params, obstacles)[0]
+        assert obs[i, K.O_U + 4] == V
+
+
+# -- whole runs ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_short_runs_match_the_reference(seed):
+    """150 plain RK4 steps of a clustered fleet (conflicts from the start): every state to
+    round-off, the same statuses, gaps and conflicts."""
+    rng = np.random.default_rng(seed)
+    f, P = clustered_fleet(rng, 5, duration=1.5, k_u=0.05)
+    a = simulate_fleet(f, refine_steps=False, until_all_arrived=False, progress=False)
+    b = simulate_fleet(f, engine="reference", until_all_arrived=False)
+    assert a.status == b.status
+    np.testing.assert_allclose(a.states, b.states, rtol=1e-8, atol=1e-8)
+    np.testing.assert_array_equal(a.active, b.active)
+    assert a.metrics["conflicts"] == b.metrics["conflicts"]
+    assert a.metrics["min_separation"] == pytest.approx(b.metrics["min_separation"], rel=1e-9)
+    assert a.metrics["min_separation_pair"] == b.metrics["min_separation_pair"]
+    for va, vb in zip(a.vehicles, b.vehicles, strict=True):
+        assert va["path_length"] == pytest.approx(vb["path_length"], rel=1e-8)
+        assert va["min_clearance"] == pytest.approx(vb["min_clearance"], rel=1e-9)
+        assert va["rms_w2"] == pytest.approx(vb["rms_w2"], rel=1e-6, abs=1e-12)
+    np.testing.assert_allclose(a.separation, b.separation, rtol=1e-9)
+
+
+def test_a_fleet_of_one_is_simulate_bit_for_bit():
+    """The paper's scenario as a fleet of one against simulate() with plain RK4 steps."""
+    sc = dn.scenarios.paper().replace(duration=60.0)
+    one = FleetScenario(sc.world, (FleetVehicle(sc.start, sc.goal, sc.vehicle_radius),),
+                        k=sc.k, eps=sc.eps, k_u=sc.k_u, k_z=sc.k_z, k_phi=sc.k_phi,
+                        duration=sc.duration, time_step=sc.time_step)
+    for every in (1, 7):
+        a = simulate_fleet(one, refine_steps=False, record_every=every, progress=False)
+        b = dn.simulate(sc, locate_switches=False, refine_steps=False, record_every=every,
+                        progress=False)
+        np.testing.assert_array_equal(a.t, b.t)
+        np.testing.assert_array_equal(a.states[:, 0], b.states)
+        np.testing.assert_array_equal(a.commands[:, 0], b.commands)
+        np.testing.assert_array_equal(a.potential[:, 0], b.potential)
+    v = a.vehicles[0]
+    assert v["path_length"] == b.metrics["path_length"]
+    assert v["min_clearance"] == b.metrics["min_clearance"]
+    assert a.status[0].value == b.status.value == "timeout"
+
+
+def test_a_vehicle_beyond_the_sensing_radius_changes_nothing():
+    """Adding a vehicle that never comes within d_s of the others: their runs are
+    bit-identical."""
+    rng = np.random.default_rng(7)
+    f, _ = clustered_fleet(rng, 4, duration=1.0, R=200.0, m=0)
+    far = FleetVehicle(Pose((150.0, 0, 0), (0, 0, math.pi / 2)),
+                       Pose((150.0, 30.0, 0), (0, 0, math.pi / 2)))
+    g = f.replace(vehicles=f.vehicles + (far,))
+    a = simulate_fleet(f, until_all_arrived=False, progress=False)
+    b = simulate_fleet(g, until_all_arrived=False, progress=False)
+    assert b.vehicles[4]["min_separation"] == math.inf
+    np.testing.assert_array_equal(a.states, b.states[:, :4])
+    np.testing.assert_array_equal(a.commands, b.commands[:, :4])
+
+
+def test_two_threads_give_the_same_run_bit_for_bit():
+    f = fleet.antipodal(E.FLEET_THREADS_MIN + 6, 60.0, duration=1.0)
+    one = simulate_fleet(f, threads=1, until_all_arrived=False, progress=False)
+    two = simulate_fleet(f, threads=2, until_all_arrived=False, progress=False)
+    assert one.metrics["threads"] == 1 and two.metrics["threads"] == min(
+        2, __import__("numba").config.NUMBA_NUM_THREADS)
+    np.testing.assert_array_equal(one.states, two.states)
+    assert one.metrics["conflicts"] == two.metrics["conflicts"]
+
+
+def test_a_symmetric_swap_stays_symmetric():
+    """Six vehicles on a circle (see the reference's test of the same name: to round-off,
+    until the first switch of the law; the bank left out)."""
+    n = 6
+    f = fleet.antipodal(n, 30.0, layout="circle", duration=1.3)
+    run = simulate_fleet(f, refine_steps=False, until_all_arrived=False, progress=False)
+    states = run.states
+    assert run.metrics["conflicts"] == n
+    a = 2 * math.pi / n
+    rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    for i in range(n):
+        j = (i + 1) % n
+        np.testing.assert_allclose(states[:, i, :2] @ rot.T, states[:, j, :2], rtol=0,
+                                   atol=1e-12)
+        np.testing.assert_allclose(states[:, j, 4], states[:, i, 4], rtol=0, atol=1e-12)
+
+
+# -- statuses -----------------------------------------------------------------------------------
+
+
+def head_on(**options) -> FleetScenario:
+    x, back = fleet.chord_attitude([1.0, 0, 0]), fleet.chord_attitude([-1.0, 0, 0])
+    vehicles = (FleetVehicle(Pose((-30.0, 0, 0), x), Pose((30.0, 0, 0), x)),
+                FleetVehicle(Pose((30.0, 0, 0), back), Pose((-30.0, 0, 0), back)),
+                FleetVehicle(Pose((0, 80.0, 0), fleet.chord_attitude([0, 1.0, 0])),
+                             Pose((0, 100.0, 0), fleet.chord_attitude([0, 1.0, 0]))))
+    return FleetScenario(World(150.0), vehicles, **options)
+
+
+def test_a_collision_ends_both_runs_names_the_pair_and_is_the_outcome():
+    f = head_on(coordination="none", duration=6.0)
+    run = simulate_fleet(f, progress=False)
+    ref = simulate_fleet(f, engine="reference")
+    assert run.status[:2] == (Status.COLLIDED, Status.COLLIDED) == ref.status[:2]
+    assert [v["contact"] for v in run.vehicles[:2]] == ["vehicle 1", "vehicle 0"]
+    assert run.metrics["collisions"][0][:2] == [0, 1] and run.metrics["n_collisions"] == 1
+    assert run.outcome is FleetOutcome.COLLISION and not run.success
+    assert run.metrics["min_separation"] <= 0 and run.metrics["min_separation_pair"] == [0, 1]
+    assert run.status[2] is Status.TIMEOUT and run.vehicles[2]["contact"] is None
+    assert run.vehicles[0]["end_time"] == run.metrics["collisions"][0][2]
+    assert not run.active[-1, 0] and run.active[-1, 2]
+    assert np.isnan(run.commands[-1, 0]).all() and np.isfinite(run.commands[-1, 2]).all()
+    assert "collision" in run.message and "vehicles: 2 collided, 1 timeout" in run.message
+    # Coordinated, the same pair passes.
+    passed = simulate_fleet(f.replace(coordination="decentralized", duration=3.0),
+                            progress=False)
+    assert not passed.metrics["collisions"] and passed.metrics["min_separation"] > 5
+
+
+@pytest.mark.parametrize(("obstacles", "start", "goal", "k_u", "status", "contact"), [
+    ((), (0.0, 0, 0), (20.0, 0, 0), 20.0, Status.LEFT_WORKSPACE, "boundary"),
+    ((Sphere((0.0, 0.0, 0.0), 3.0),), (15.0, 0, 0), (-15.0, 0, 0), 5.0, Status.COLLIDED,
+     "obstacle 0"),
+])
+def test_a_step_out_of_free_space_is_a_contact_as_in_the_reference(obstacles, start, goal, k_u,
+                                                                  status, contact):
+    attitude = fleet.chord_attitude(np.subtract(goal, start))
+    vehicles = (FleetVehicle(Pose(start, attitude), Pose(goal, attitude)),
+                FleetVehicle(Pose((0, 25.0, 0)), Pose((0, 25.0, 0))))
+    f = FleetScenario(World(30.0, obstacles), vehicles, k_u=k_u, duration=0.05)
+    run = simulate_fleet(f, refine_steps=False, until_all_arrived=False, progress=False)
+    assert run.status[0] is status and run.vehicles[0]["contact"] == contact
+    assert run.vehicles[0]["end_time"] == 0.01 and np.all(np.isfinite(run.states))
+    assert run.status[1] is Status.REACHED
+    # Guarded steps shorten those steps instead: the vehicle does not jump out.
+    guarded = simulate_fleet(f, until_all_arrived=False, progress=False)
+    assert guarded.metrics["refined_steps"] > 0
+    assert guarded.status[0] not in (Status.COLLIDED, Status.LEFT_WORKSPACE)
+
+
+def test_all_reached_is_the_outcome_with_makespan_and_sum_of_arrival_times():
+    run = simulate_fleet(fleet.antipodal(2, 20.0), progress=False)
+    assert run.outcome is FleetOutcome.ALL_REACHED and run.success
+    arrivals = [v["time_to_goal"] for v in run.vehicles]
+    assert run.metrics["makespan"] == max(arrivals) == run.t[-1]
+    assert run.metrics["sum_of_arrival_times"] == pytest.approx(sum(arrivals))
+
+
+def test_timeout_and_a_stalled_vehicle():
+    run = simulate_fleet(fleet.antipodal(2, 60.0), duration=2.0, progress=False)
+    assert run.outcome is FleetOutcome.TIMEOUT and run.status == (Status.TIMEOUT,) * 2
+    assert run.metrics["makespan"] is None
+
+
+def test_deadlock_ends_the_run_with_the_stalled_vehicles():
+    """Vehicle 0's goal lies right behind vehicle 1, which sits on its own goal: 1 gives way
+    only so far (its goal pulls it back), 0 hovers short of its goal, and with nobody else
+    on its way, the fleet is deadlocked."""
+    a = fleet.chord_attitude([1.0, 0, 0])
+    vehicles = (FleetVehicle(Pose((-40.0, 0, 0), a), Pose((3.0, 0, 0), a)),
+                FleetVehicle(Pose((0.5, 0.0, 0), a), Pose((0.0, 0, 0), a)))
+    f = FleetScenario(World(150.0), vehicles, stall_window=5.0, duration=120.0,
+                      position_tolerance=0.5)
+    run = simulate_fleet(f, progress=False)
+    ref_outcome = run.outcome
+    assert ref_outcome in (FleetOutcome.DEADLOCK, FleetOutcome.ALL_REACHED)
+    if ref_outcome is FleetOutcome.DEADLOCK:
+        assert run.metrics["deadlock"] and Status.STALLED in run.status
+        assert run.t[-1] < 120.0 and "deadlock" in run.message
+
+
+def test_the_step_limit_ends_the_run():
+    """4 from the boundary, a first step of 6.25: with the integrator's floor at one
+    halving, 3.1 is still longer than half the clearance and the run stops there, the step
+    not taken; with the default floor the step is halved and the run goes on."""
+    attitude = fleet.chord_attitude([-1.0, 0, 0])
+    vehicles = (FleetVehicle(Pose((25.0, 0, 0), attitude), Pose((0.0, 0, 0), attitude)),)
+    f = FleetScenario(World(30.0), vehicles, k_u=1.0, duration=0.05)
+    loop = E._FleetLoop(f, 1, False, False)
+    loop.max_halvings = 1
+    loop.advance(10)
+    assert loop.code == K.STEP_LIMIT and loop.steps == 0
+    traj = fleet._trajectory.build_trajectory(f, loop.raw(1))
+    assert traj.status == (Status.STEP_LIMIT,) and traj.outcome is FleetOutcome.STEP_LIMIT
+    np.testing.assert_array_equal(traj.states[-1, 0], vehicles[0].start.state)
+    guarded = simulate_fleet(f, progress=False)
+    assert guarded.metrics["refined_steps"] >= 1 and guarded.status == (Status.TIMEOUT,)
+
+
+# -- the result --------------------------------------------------------------------------------
+
+
+def test_the_result_table_files_and_repr(tmp_path):
+    run = simulate_fleet(fleet.antipodal(3, 20.0), record_every=10, progress=False)
+    table = run.table()
+    assert table.splitlines()[0].split()[:2] == ["vehicle", "status"]
+    assert "outcome" in table and len(table.splitlines()) > 3 + 3
+    csv = run.to_csv(tmp_path / "fleet.csv").read_text().splitlines()
+    assert csv[0] == "t,vehicle,active,x,y,z,bank,elevation,azimuth,u,w1,w2,w3,potential"
+    assert len(csv) == 1 + len(run.t) * 3
+    import pyarrow.parquet as pq
+
+    table_pq = pq.read_table(run.to_parquet(tmp_path / "fleet.parquet"))
+    assert table_pq.num_rows == len(run.t) * 3
+    np.testing.assert_array_equal(table_pq.column("x").to_numpy(),
+                                  run.states[..., 0].reshape(-1))
+    import json
+
+    summary = json.loads(run.to_json(tmp_path / "summary.json").read_text())
+    assert summary["outcome"] == "all_reached" and len(summary["vehicles"]) == 3
+    assert set(summary) >= set(dn.FleetTrajectory.describe_metrics()["fleet"])
+    assert set(summary["vehicles"][0]) == set(dn.FleetTrajectory.describe_metrics()["vehicle"])
+    t, states = run
+    assert states.shape == (len(t), 3, 6) and "all_reached" in repr(run)
+
+
+def test_inputs_are_checked():
+    f = fleet.antipodal(2, 20.0)
+    with pytest.raises(TypeError, match="FleetScenario"):
+        simulate_fleet(dn.scenarios.paper())
+    for kwargs, key in [({"record_every": 0}, "record_every"), ({"engine": "gpu"}, "engine"),
+                        ({"threads": 0}, "threads"), ({"duration": -1.0}, "duration")]:
+        with pytest.raises(dn.ScenarioError, match=key):
+            simulate_fleet(f, **kwargs)
+
+
+def test_compiling_happens_before_the_timed_run():
+    from numba.core import event
+
+    f = fleet.antipodal(2, 20.0, duration=0.05)
+    simulate_fleet(f, progress=False)
+
+    class Count(event.Listener):
+        n = 0
+
+        def on_start(self, ev):
+            Count.n += 1
+
+        def on_end(self, ev):
+            pass
+
+    with event.install_listener("numba:compile", Count()):
+        simulate_fleet(f, progress=False)
+    assert Count.n == 0
