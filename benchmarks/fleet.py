@@ -18,7 +18,6 @@ import argparse
 import math
 import os
 import platform
-import time
 
 import numba
 import numpy as np

@@ -20,7 +20,7 @@ from dipolarnav import Pose, Sphere, Status, World, fleet
 from dipolarnav.fleet import FleetOutcome, FleetScenario, FleetVehicle, simulate_fleet
 from dipolarnav.fleet import _engine as E
 from dipolarnav.fleet import _kernel as K
-from dipolarnav.fleet._reference import _active, _commands, _evaluate, _FleetConstants
+from dipolarnav.fleet._reference import _commands, _evaluate, _FleetConstants
 
 FAST = settings(max_examples=25, deadline=None)
 
@@ -263,20 +263,28 @@ def test_timeout_and_a_stalled_vehicle():
 
 
 def test_deadlock_ends_the_run_with_the_stalled_vehicles():
-    """Vehicle 0's goal lies right behind vehicle 1, which sits on its own goal: 1 gives way
-    only so far (its goal pulls it back), 0 hovers short of its goal, and with nobody else
-    on its way, the fleet is deadlocked."""
+    """Vehicle 0's goal lies 3 beyond vehicle 1's, and vehicle 1 sits at its own goal: 1
+    gives way only so far (its goal pulls it back), 0 hovers 13 short of its goal, and
+    with nobody else on its way the fleet is deadlocked after one stall window (5 s) of no
+    progress. The reference engine finds the same."""
     a = fleet.chord_attitude([1.0, 0, 0])
     vehicles = (FleetVehicle(Pose((-40.0, 0, 0), a), Pose((3.0, 0, 0), a)),
                 FleetVehicle(Pose((0.5, 0.0, 0), a), Pose((0.0, 0, 0), a)))
-    f = FleetScenario(World(150.0), vehicles, stall_window=5.0, duration=120.0,
+    f = FleetScenario(World(150.0), vehicles, stall_window=5.0, duration=100.0,
                       position_tolerance=0.5)
     run = simulate_fleet(f, progress=False)
-    ref_outcome = run.outcome
-    assert ref_outcome in (FleetOutcome.DEADLOCK, FleetOutcome.ALL_REACHED)
-    if ref_outcome is FleetOutcome.DEADLOCK:
-        assert run.metrics["deadlock"] and Status.STALLED in run.status
-        assert run.t[-1] < 120.0 and "deadlock" in run.message
+    assert run.outcome is FleetOutcome.DEADLOCK and run.metrics["deadlock"]
+    assert run.status == (Status.STALLED, Status.REACHED)
+    assert run.t[-1] < 30.0 and "deadlock" in run.message
+    assert run.vehicles[0]["final_position_error"] > 5.0
+    assert run.trusted and run.metrics["max_step_to_clearance"] <= 0.5
+    # Plain RK4 steps (the reference's, or the kernel's unguarded) jump: one step covers
+    # 9 times the room it started from, vehicle 0 gets through, and the run is not trusted.
+    for plain in (simulate_fleet(f, engine="reference"),
+                  simulate_fleet(f, refine_steps=False, progress=False)):
+        assert plain.outcome is FleetOutcome.ALL_REACHED and not plain.trusted
+        assert plain.metrics["max_step_to_clearance"] > 5
+        assert plain.metrics["step_check"].startswith("FAILED")
 
 
 def test_the_step_limit_ends_the_run():

@@ -203,8 +203,8 @@ def _reference_raw(fleet: FleetScenario, record_every: int, until_all_arrived: b
 
 
 def _step_ratio(c: _FleetConstants, run, active: np.ndarray) -> float:
-    """Largest ratio of a vehicle's step to the clearance it started from (to the static
-    world and to the other vehicles in the world)."""
+    """Largest ratio of a vehicle's step to the room it started from (as the kernel's
+    guard measures it)."""
     p = run.states[..., :3]
     T = len(p)
     if T < 2:
@@ -215,10 +215,14 @@ def _step_ratio(c: _FleetConstants, run, active: np.ndarray) -> float:
     d_obs = (np.linalg.norm(q[:, :, None, :] - world.centers[None, None], axis=-1)
              - c.radii[None, :, None] - world.radii[None, None, :])
     d_bnd = world.radius - c.radii[None, :] - np.linalg.norm(q, axis=-1)
-    gap = (np.linalg.norm(q[:, :, None, :] - q[:, None, :, :], axis=-1)
-           - c.radii[None, :, None] - c.radii[None, None, :])
-    both = active[:-1, :, None] & active[:-1, None, :] & c.others[None]
-    clearance = np.minimum(d_bnd, np.where(both, gap, np.inf).min(axis=2))
+    centre = np.linalg.norm(q[:, :, None, :] - q[:, None, :, :], axis=-1)
+    gap = centre - c.radii[None, :, None] - c.radii[None, None, :]
+    both = (active[:-1, :, None] & active[:-1, None, :] & c.others[None]
+            & (centre < c.fleet.sensing_radius))
+    # The room the kernel's guard gives: the static clearance, and half the gap to the
+    # nearest vehicle within d_s when the fleet is coordinated.
+    half = 0.5 * np.where(both, gap, np.inf).min(axis=2) if c.coordinated else np.inf
+    clearance = np.minimum(d_bnd, half)
     if d_obs.shape[2]:
         clearance = np.minimum(clearance, d_obs.min(axis=2))
     moved = active[1:]  # the steps a vehicle took in the world

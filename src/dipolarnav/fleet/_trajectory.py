@@ -97,9 +97,12 @@ _FLEET_DOC = {
     "sensing_radius": "d_s",
     "refined_steps": "fleet steps retaken as shorter sub-steps (a step too long for a "
                      "vehicle's clearance)",
-    "max_step_to_clearance": "largest ratio of a vehicle's step to the clearance it started "
-                             "from (obstacles, boundary and other vehicles); above 1 a step may "
-                             "have jumped through something",
+    "max_step_to_clearance": "largest ratio of a vehicle's step to the room it started from "
+                             "(its clearance to the static world, half its gap to the nearest "
+                             "vehicle within d_s); above 1 a step may have jumped through "
+                             "something",
+    "step_check": "'passed' when that ratio is at most 1, else why it FAILED (the run is not "
+                  "trusted)",
     "steps": "number of fleet steps taken",
     "time_step": "RK4 step [s]",
     "engine": "compiled (the kernel) or reference (plain NumPy)",
@@ -182,9 +185,16 @@ class FleetTrajectory:
         return FleetOutcome(self.metrics["outcome"])
 
     @property
+    def trusted(self) -> bool:
+        """False when a step moved a vehicle further than the room it started from (its
+        clearance to the static world, half its gap to the nearest vehicle): the path
+        between two states may then cross what it should not, whatever the outcome."""
+        return not str(self.metrics.get("step_check", "passed")).startswith("FAILED")
+
+    @property
     def success(self) -> bool:
-        """Every vehicle arrived and nothing touched anything."""
-        return self.outcome.success
+        """Every vehicle arrived, nothing touched anything, and the run is :attr:`trusted`."""
+        return self.outcome.success and self.trusted
 
     @property
     def message(self) -> str:
@@ -447,6 +457,11 @@ def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajecto
         "sensing_radius": fleet.sensing_radius,
         "refined_steps": int(raw["refined_steps"]),
         "max_step_to_clearance": float(raw["max_step_to_clearance"]),
+        "step_check": ("passed" if raw["max_step_to_clearance"] <= 1.0 else
+                       f"FAILED: a step moved a vehicle {raw['max_step_to_clearance']:.3g} times "
+                       f"the room it started from (its clearance, half its gap to the nearest "
+                       f"vehicle), so its path between two states may cross an obstacle or "
+                       f"another vehicle; the time step is too coarse for these speeds"),
         "steps": int(raw["steps"]),
         "time_step": fleet.time_step,
         "engine": raw["engine"],
