@@ -524,7 +524,7 @@ def test_a_sensing_radius_not_larger_than_two_vehicles_is_one_line():
     (dict(coordination="central"), "coordination: must be one of 'decentralized', 'none', "
                                    "got 'central'"),
     (dict(sensing_radius=-3), "sensing_radius: must be positive, got -3"),
-    (dict(k_phi=(1.0, 2.0)), "k_phi: must be a number or 3 numbers, got 2 numbers"),
+    (dict(k_phi=(1.0, 2.0)), "k_phi: must be 1 or 3 positive numbers, got 2"),
     (dict(time_step=2.0, duration=1.0), "time_step: 2 s is longer than the duration 1 s"),
     (dict(world=World(100.0, [Sphere((0, 0, 0), 5), Sphere((6, 0, 0), 5)])),
      "world.obstacles[1]: overlaps world.obstacles[0]"),
@@ -543,7 +543,7 @@ def test_all_problems_come_together_one_line_each():
 @pytest.mark.parametrize(("kwargs", "line"), [
     (dict(radius=-1.0), "radius: must be non-negative, got -1"),
     (dict(k_u=0.0), "k_u: must be positive, got 0"),
-    (dict(k_phi=(1, 2, 3, 4)), "k_phi: must be a number or 3 numbers, got 4 numbers"),
+    (dict(k_phi=(1, 2, 3, 4)), "k_phi: must be 1 or 3 positive numbers, got 4"),
     (dict(k_phi=(1, -2, 3)), "k_phi[1]: must be positive, got -2"),
     (dict(start=(0, 0, 0)), "start: must be a Pose, got tuple"),
 ])

@@ -283,11 +283,6 @@ def _check_label(problems: list[str], name: object, description: object) -> None
         problems.append(f"description: must be a string, got {description!r}")
 
 
-def _check_number(problems: list[str], key: str, value: object, *, positive: bool) -> None:
-    """The shared number rule, collecting its line (for the fleet's scenarios)."""
-    _check(problems, key, value, check_number if positive else _non_negative)
-
-
 def _non_negative(value: object, name: str) -> float:
     return check_number(value, name, bound="non-negative")
 

@@ -138,6 +138,10 @@ class _FleetConstants:
         self.sense_span = fleet.sensing_radius**2 - reach**2  # S_ij, positive off the diagonal
         self.others = ~np.eye(n, dtype=bool)
         self.coordinated = fleet.coordination == "decentralized"
+        self.classic = fleet.field == "classic"  # H_i = 1: no dipole term
+        if fleet.law != "paper":
+            raise DipolarNavError(f"law: the fleet reference flies the paper's law only, got "
+                                  f"{fleet.law!r}")
         gains = [fleet.gains(i) for i in range(n)]
         self.k_u = np.array([g[0] for g in gains])
         self.k_z = np.array([g[1] for g in gains])
@@ -164,7 +168,8 @@ def _evaluate(c: _FleetConstants, positions: np.ndarray,
     d = p - c.goals
     gamma = np.einsum("ij,ij->i", d, d)
     xn = np.einsum("ij,ij->i", d, c.normals)
-    H = fleet.eps + xn**2
+    H = np.ones_like(xn) if c.classic else fleet.eps + xn**2
+    dipole = np.zeros_like(xn) if c.classic else 2.0 * xn / H  # grad log H, along n
     dc = p[:, None, :] - c.centers[None, :, :]  # (N, m, 3)
     g = np.einsum("ijk,ijk->ij", dc, dc) - c.grown_sq  # (N, m)
     b0 = c.inner_sq - np.einsum("ij,ij->i", p, p)
@@ -199,7 +204,7 @@ def _evaluate(c: _FleetConstants, positions: np.ndarray,
     with np.errstate(divide="ignore", invalid="ignore"):
         log_A = np.log(A)  # -inf at the goal with f = 0: V = 0 there
         log_B = np.log(H) + np.sum(np.log(g), axis=-1) + np.log(b0) + log_C
-        S = ((2.0 * xn / H)[:, None] * c.normals
+        S = (dipole[:, None] * c.normals
              + np.einsum("ijk,ij->ik", 2.0 * dc, 1.0 / g)
              - (2.0 / b0)[:, None] * p + T)
         log_Ak = k * log_A

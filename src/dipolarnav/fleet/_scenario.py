@@ -13,15 +13,16 @@ vehicle terms :math:`S_{ij} = d_s^2 - (r_i + r_j)^2` must be positive).
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from .._errors import ScenarioError
-from .._scenario import FieldwiseEquality, _check_label, _check_number
+from .._errors import DipolarNavError, ScenarioError
+from .._limits import check_exponent, check_gains, check_length, check_number, check_steps
+from .._scenario import FIELD_KINDS, FieldwiseEquality, _check_label
 from .._world import Pose, World
+from ..laws import LAWS
 
 __all__ = ["COORDINATIONS", "FleetScenario", "FleetVehicle"]
 
@@ -31,22 +32,14 @@ __all__ = ["COORDINATIONS", "FleetScenario", "FleetVehicle"]
 COORDINATIONS = ("decentralized", "none")
 
 
-def _gains_k_phi(problems: list[str], key: str, value: object) -> tuple[float, float, float]:
-    """``k_phi`` as 3 floats (one number stands for all three); problems appended."""
-    if isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool):
-        _check_number(problems, key, value, positive=True)
-        return (float(value),) * 3
+def _rule(problems: list[str], rule, value: object, key: str, **options) -> object:
+    """Apply one of the shared rules (:mod:`dipolarnav._limits`); its line appended on
+    failure, the checked value (or ``None``) returned."""
     try:
-        kp = tuple(float(v) for v in value)  # type: ignore[union-attr]
-    except (TypeError, ValueError):
-        problems.append(f"{key}: must be a number or 3 numbers, got {value!r}")
-        return (1.0, 1.0, 1.0)
-    if len(kp) != 3:
-        problems.append(f"{key}: must be a number or 3 numbers, got {len(kp)} numbers")
-        return (1.0, 1.0, 1.0)
-    for i, v in enumerate(kp):
-        _check_number(problems, f"{key}[{i}]", v, positive=True)
-    return kp
+        return rule(value, key, **options)
+    except DipolarNavError as err:
+        problems.append(str(err))
+        return None
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,18 +86,16 @@ class FleetVehicle(FieldwiseEquality):
             if not isinstance(getattr(self, key), Pose):
                 problems.append(f"{prefix}{key}: must be a Pose, got "
                                 f"{type(getattr(self, key)).__name__}")
-        _check_number(problems, f"{prefix}radius", self.radius, positive=False)
-        for key in ("k_u", "k_z"):
-            if getattr(self, key) is not None:
-                _check_number(problems, f"{prefix}{key}", getattr(self, key), positive=True)
+        radius = _rule(problems, check_length, self.radius, f"{prefix}radius",
+                       bound="non-negative")
+        gains = {key: _rule(problems, check_number, getattr(self, key), f"{prefix}{key}")
+                 for key in ("k_u", "k_z") if getattr(self, key) is not None}
         if self.k_phi is not None:
-            object.__setattr__(self, "k_phi", _gains_k_phi(problems, f"{prefix}k_phi",
-                                                           self.k_phi))
+            gains["k_phi"] = _rule(problems, check_gains, self.k_phi, f"{prefix}k_phi")
         if not problems:
-            object.__setattr__(self, "radius", float(self.radius))
-            for key in ("k_u", "k_z"):
-                if getattr(self, key) is not None:
-                    object.__setattr__(self, key, float(getattr(self, key)))
+            object.__setattr__(self, "radius", radius)
+            for key, value in gains.items():
+                object.__setattr__(self, key, value)
         return problems
 
 
@@ -143,6 +134,13 @@ class FleetScenario(FieldwiseEquality):
         ``"decentralized"`` (default): each vehicle's field has the others as moving
         obstacles. ``"none"``: each vehicle flies the single-vehicle field (the baseline
         that counts the conflicts coordination resolves).
+    field : {"dipolar", "classic"}
+        ``"dipolar"`` (default): the dipolar field of every vehicle's goal. ``"classic"``:
+        the Koditschek-Rimon navigation function, :math:`H_i = 1` (no dipole), with the same
+        vehicle terms and cooperation term: the baseline that shows what the dipole does.
+    law : str
+        The control law every vehicle flies (:data:`dipolarnav.laws.LAWS`; default
+        ``"paper"``, eq. 4 of the paper).
     duration : float
         Simulated time limit in seconds (default 250).
     time_step : float
@@ -173,6 +171,8 @@ class FleetScenario(FieldwiseEquality):
     Y: float | None = None
     X: float = 0.5
     coordination: str = "decentralized"
+    field: str = "dipolar"
+    law: str = "paper"
     duration: float = 250.0
     time_step: float = 0.01
     position_tolerance: float = 1.0
@@ -196,32 +196,41 @@ class FleetScenario(FieldwiseEquality):
             if not isinstance(v, FleetVehicle):
                 problems.append(f"vehicles[{i}]: must be a FleetVehicle, got "
                                 f"{type(v).__name__}")
-        object.__setattr__(self, "k_phi", _gains_k_phi(problems, "k_phi", self.k_phi))
+        kp = _rule(problems, check_gains, self.k_phi, "k_phi")
+        object.__setattr__(self, "k_phi", kp if kp is not None else (1.0, 1.0, 1.0))
+        rules = {"k": check_exponent, "sensing_radius": check_length}
         positive = ["k", "eps", "k_u", "k_z", "sensing_radius", "duration", "time_step",
-                    "position_tolerance"]
-        for key in positive:
-            _check_number(problems, key, getattr(self, key), positive=True)
-        _check_number(problems, "X", self.X, positive=True)
+                    "position_tolerance", "X"]
+        checked = {key: _rule(problems, rules.get(key, check_number), getattr(self, key), key)
+                   for key in positive}
         if self.Y is not None:
-            _check_number(problems, "Y", self.Y, positive=False)
-        if self.coordination not in COORDINATIONS:
+            checked["Y"] = _rule(problems, check_number, self.Y, "Y", bound="non-negative")
+        if not isinstance(self.coordination, str) or self.coordination not in COORDINATIONS:
             problems.append(f"coordination: must be one of "
                             f"{', '.join(map(repr, COORDINATIONS))}, got {self.coordination!r}")
+        if not isinstance(self.field, str) or self.field not in FIELD_KINDS:
+            problems.append(f"field: must be one of {', '.join(map(repr, FIELD_KINDS))}, "
+                            f"got {self.field!r}")
+        if not isinstance(self.law, str) or self.law not in LAWS:
+            problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {self.law!r}")
         _check_label(problems, self.name, self.description)
         if problems:
             raise ScenarioError(problems)
-        for key in positive + ["X"]:
-            object.__setattr__(self, key, float(getattr(self, key)))
+        for key, value in checked.items():
+            object.__setattr__(self, key, value)
         if self.X > 1:
             problems.append(f"X: must be at most 1 (the product of the vehicle terms is at most "
                             f"1, and X > 1 would change the field of a vehicle alone), got "
                             f"{self.X:g}")
-        object.__setattr__(self, "Y", self.sensing_radius**2 if self.Y is None
-                           else float(self.Y))
+        if self.Y is None:
+            object.__setattr__(self, "Y", self.sensing_radius**2)
         if self.time_step > self.duration:
             problems.append(
                 f"time_step: {self.time_step:g} s is longer than the duration {self.duration:g} s"
             )
+        else:
+            _rule(problems, lambda v, key: check_steps(v, self.time_step, key), self.duration,
+                  "duration")
         problems += self._geometry_problems()
         if problems:
             raise ScenarioError(problems)
@@ -284,7 +293,7 @@ class FleetScenario(FieldwiseEquality):
     @property
     def n_steps(self) -> int:
         """Number of RK4 steps in ``duration``."""
-        return int(math.ceil(self.duration / self.time_step - 1e-9))
+        return check_steps(self.duration, self.time_step)
 
     def gains(self, i: int) -> tuple[float, float, tuple[float, float, float]]:
         """``(k_u, k_z, k_phi)`` of vehicle ``i``: its own where set, else the fleet's."""
