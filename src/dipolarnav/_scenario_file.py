@@ -16,13 +16,16 @@ import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ._errors import DipolarNavError, ScenarioError
 from ._limits import check_length, check_number, describe
 from ._scenario import FIELD_KINDS, Scenario
 from ._world import Pose, Sphere, World
 from .laws import LAWS, LEVEL_ANGLE
+
+if TYPE_CHECKING:
+    from .fleet import FleetScenario
 
 __all__ = [
     "FORMAT", "OBSTACLE_FORMAT", "apply_overrides", "data_to_toml", "json_schema", "key_paths",
@@ -35,8 +38,9 @@ __all__ = [
 class Key:
     """One key of the scenario format.
 
-    ``kind`` is ``"number"``, ``"vector3"``, ``"number_or_vector3"``, ``"string"`` or
-    ``"obstacles"``; ``default`` is the value taken when the key is absent (``_REQUIRED``
+    ``kind`` is ``"number"``, ``"integer"``, ``"vector2"`` (a range ``[low, high]``),
+    ``"vector3"``, ``"number_or_vector3"``, ``"string"`` or ``"obstacles"``; ``default`` is
+    the value taken when the key is absent (``_REQUIRED``
     when it must be given, ``None`` when absence means "not set"); ``bound`` is the rule on
     the value alone (``"positive"``, ``"non-negative"``, ``"non-empty"`` or ``""``), and
     ``choices`` the allowed values of a string. :func:`json_schema` is generated from these;
@@ -362,11 +366,14 @@ def _obstacles(v: Any, path: str, problems: list[str]) -> list[tuple[list[float]
     return out
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read a TOML scenario file.
+def load_scenario(path: str | Path) -> Scenario | FleetScenario:
+    """Read a TOML scenario file: one vehicle, or a fleet.
 
-    The format (every table and key, its unit and default) is documented in docs/scenario-files.md and
-    defined in :data:`FORMAT`; ``examples/paper.toml`` is the paper's scenario.
+    The format (every table and key, its unit and default) is documented in
+    docs/scenario-files.md and defined in :data:`FORMAT`; ``examples/paper.toml`` is the
+    paper's scenario. A file with ``[[vehicles]]`` tables or a ``[fleet]`` generator is a
+    fleet file (docs/fleet.md, :data:`dipolarnav.fleet.FLEET_FORMAT`;
+    ``examples/fleet_antipodal.toml``) and gives a :class:`~dipolarnav.fleet.FleetScenario`.
 
     Parameters
     ----------
@@ -374,19 +381,38 @@ def load_scenario(path: str | Path) -> Scenario:
 
     Returns
     -------
-    Scenario
+    Scenario or FleetScenario
 
     Raises
     ------
     ScenarioError
         If the file cannot be read, is not valid TOML, or describes an invalid scenario
         (one line per problem, each naming the key path).
+
+    Examples
+    --------
+    >>> import dipolarnav as dn
+    >>> dn.load_scenario("examples/paper.toml").name
+    'paper'
+    >>> swap = dn.load_scenario("examples/fleet_antipodal.toml")
+    >>> type(swap).__name__, swap.n
+    ('FleetScenario', 8)
     """
     if not isinstance(path, str | Path):
         raise TypeError(f"load_scenario() takes the path of a TOML file, got "
                         f"{type(path).__name__}; for the built-in scenario use "
                         f"dn.scenarios.paper()")
-    return parse_scenario(read_scenario_data(path), source=str(path))
+    data = read_scenario_data(path)
+    if _is_fleet_data(data):
+        from .fleet._file import parse_fleet
+
+        return parse_fleet(data, source=str(path))
+    return parse_scenario(data, source=str(path))
+
+
+def _is_fleet_data(data: Any) -> bool:
+    """Whether parsed TOML contents are a fleet file (``[[vehicles]]`` or ``[fleet]``)."""
+    return isinstance(data, dict) and ("vehicles" in data or "fleet" in data)
 
 
 def read_scenario_data(path: str | Path) -> dict[str, Any]:
@@ -498,10 +524,16 @@ def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
     return data
 
 
-def scenario_to_toml(scenario: Scenario) -> str:
-    """The scenario as a TOML document that :func:`load_scenario` reads back exactly."""
+def scenario_to_toml(scenario: Scenario | FleetScenario) -> str:
+    """The scenario (or fleet) as a TOML document that :func:`load_scenario` reads back
+    exactly; a fleet with every vehicle listed (:func:`dipolarnav.fleet.fleet_to_toml`)."""
+    from .fleet import FleetScenario, fleet_to_toml
+
+    if isinstance(scenario, FleetScenario):
+        return fleet_to_toml(scenario)
     if not isinstance(scenario, Scenario):
-        raise TypeError(f"scenario_to_toml() takes a Scenario, got {type(scenario).__name__}")
+        raise TypeError(f"scenario_to_toml() takes a Scenario or a FleetScenario, got "
+                        f"{type(scenario).__name__}")
     return data_to_toml(scenario_to_data(scenario))
 
 
@@ -658,11 +690,17 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     ScenarioError
         Without ``=``, or for a key path that the format does not have.
     """
+    return _assignment(text, check_key_path)
+
+
+def _assignment(text: str, check_path) -> tuple[str, Any]:
+    """:func:`parse_assignment` with the key paths checked by ``check_path`` (the single
+    format's or the fleet format's)."""
     path, sep, value = text.partition("=")
     path = path.strip()
     if not sep or not path:
         raise ScenarioError(f"--set {text}: must be KEY.PATH=VALUE, such as field.k=6")
-    check_key_path(path)
+    check_path(path)
     value = value.strip()
     try:
         parsed = parse_toml(f"v = {value}", source=f"--set {path}")["v"]
@@ -700,6 +738,10 @@ def _key_schema(spec: Key) -> dict[str, Any]:
             schema["minLength"] = 1
     elif spec.kind == "number":
         schema |= _number_schema(spec)
+    elif spec.kind == "integer":
+        schema |= _number_schema(spec) | {"type": "integer"}
+    elif spec.kind == "vector2":  # a range [low, high]
+        schema |= vector | {"minItems": 2, "maxItems": 2}
     elif spec.kind == "vector3":
         schema |= vector
     elif spec.kind == "number_or_vector3":
@@ -727,7 +769,9 @@ def _table_schema(keys: dict[str, Key]) -> dict[str, Any]:
 
 
 def json_schema() -> dict[str, Any]:
-    """A JSON Schema (draft 2020-12) of the scenario format, generated from :data:`FORMAT`.
+    """A JSON Schema (draft 2020-12) of the scenario format, generated from :data:`FORMAT`
+    and, for fleet files, from :data:`dipolarnav.fleet.FLEET_FORMAT` (a document is one of
+    the two: ``$defs/scenario`` or ``$defs/fleet``).
 
     It checks structure and types: no unknown keys, required keys, arrays of 3 numbers,
     positive or non-negative numbers, the field kinds, attitude angles within 4 pi radians,
@@ -747,20 +791,31 @@ def json_schema() -> dict[str, Any]:
         "title": "dipolarnav scenario file",
         "description": (
             "A dipolarnav scenario (TOML, read as JSON-like data): workspace, obstacles, "
-            "vehicle, start and goal poses, field, controller gains and simulation settings. "
+            "vehicle, start and goal poses, field, controller gains and simulation settings; "
+            "or a fleet: the same world, field, controller and simulation tables, the fleet's "
+            "sensing_radius, Y, X and coordination, and [[vehicles]] tables (start, goal, "
+            "radius, own gains) or a [fleet] generator (antipodal, crossing, random). "
             "Lengths are in any one unit; angles in radians (attitude) or degrees (keys ending "
             "in _deg). This schema covers structure and types only: the rules that relate "
             "several values (obstacles disjoint and inside the workspace with room for the "
-            "vehicle, start and goal in free space, time_step within duration) and finite "
+            "vehicle, start and goal in free space, time_step within duration; for a fleet "
+            "also vehicles overlapping at the start, goals closer than the sum of the radii, a "
+            "sensing radius not larger than two vehicles) and finite "
             "numbers are beyond JSON Schema; 'dipolarnav validate FILE' checks them all. "
             "Generated from dipolarnav's FORMAT by 'dipolarnav schema'."),
     }
-    schema |= _table_schema(FORMAT[""])
+    single = _table_schema(FORMAT[""])
     for name, keys in FORMAT.items():
         if name:
-            schema["properties"][name] = _table_schema(keys)
-    schema["required"] = [name for name, keys in FORMAT.items()
+            single["properties"][name] = _table_schema(keys)
+    single["required"] = [name for name, keys in FORMAT.items()
                           if name and any(spec.default is _REQUIRED for spec in keys.values())]
+    from .fleet._file import fleet_schema
+
+    fleet = fleet_schema()
+    single["title"], fleet["title"] = "one vehicle", "a fleet"
+    schema["oneOf"] = [{"$ref": "#/$defs/scenario"}, {"$ref": "#/$defs/fleet"}]
+    schema["$defs"] = {"scenario": single, "fleet": fleet}
     return schema
 
 

@@ -504,9 +504,14 @@ class SweepDesign:
             raise ScenarioError(f"{self.source}: scenario: {spec!r} is not a built-in scenario "
                                 f"({', '.join(scenarios.NAMES)}) nor a .toml file")
         try:
-            return load_scenario(path)
+            base = load_scenario(path)
         except ScenarioError as err:
             raise ScenarioError([f"{self.source}: scenario: {p}" for p in err.problems]) from None
+        if not isinstance(base, Scenario):
+            raise ScenarioError(f"{self.source}: scenario: {spec} is a fleet file; a sweep's "
+                                f"base is one vehicle's scenario (fleet sweeps are not "
+                                f"supported yet)")
+        return base
 
     def _column_kind(self, path: str) -> str:
         """The results column's type: ``float``, ``int`` or ``string`` (vectors as TOML text)."""

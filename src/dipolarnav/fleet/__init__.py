@@ -8,8 +8,9 @@ collisions, deadlocks and vehicles pushed off their goals are what a run measure
 
 This subpackage holds the scenario (:class:`FleetScenario`, :class:`FleetVehicle`), the
 plain NumPy reference of the closed loop (:func:`fleet_field`, :func:`fleet_commands`,
-:func:`reference_fleet_run`) and the standard scenarios (:func:`antipodal`,
-:func:`crossing`, :func:`random_fleet`).
+:func:`reference_fleet_run`), the standard scenarios (:func:`antipodal`,
+:func:`crossing`, :func:`random_fleet`) and fleet files (:func:`parse_fleet`,
+:func:`fleet_to_toml`; read one with :func:`dipolarnav.load_scenario`).
 
 Examples
 --------
@@ -22,6 +23,17 @@ Examples
 (4, 3)
 """
 
+from ._file import (
+    FLEET_FORMAT,
+    GENERATOR_FORMATS,
+    GENERATORS,
+    apply_fleet_overrides,
+    fleet_key_paths,
+    fleet_to_data,
+    fleet_to_toml,
+    parse_fleet,
+    parse_fleet_with_settings,
+)
 from ._generators import LAYOUTS, antipodal, chord_attitude, crossing, random_fleet
 from ._reference import (
     FleetFieldValues,
@@ -35,17 +47,26 @@ from ._scenario import COORDINATIONS, FleetScenario, FleetVehicle
 
 __all__ = [
     "COORDINATIONS",
+    "FLEET_FORMAT",
+    "GENERATORS",
+    "GENERATOR_FORMATS",
     "LAYOUTS",
     "FleetFieldValues",
     "FleetReferenceRun",
     "FleetScenario",
     "FleetVehicle",
     "antipodal",
+    "apply_fleet_overrides",
     "chord_attitude",
     "crossing",
     "fleet_commands",
     "fleet_derivative",
     "fleet_field",
+    "fleet_key_paths",
+    "fleet_to_data",
+    "fleet_to_toml",
+    "parse_fleet",
+    "parse_fleet_with_settings",
     "random_fleet",
     "reference_fleet_run",
 ]
