@@ -7,6 +7,7 @@ Nothing is guaranteed for a fleet: the others move, so :math:`\dot V_i` has no s
 collisions, deadlocks and vehicles pushed off their goals are what a run measures.
 
 This subpackage holds the scenario (:class:`FleetScenario`, :class:`FleetVehicle`), the
+simulation (:func:`simulate_fleet`, returning a :class:`FleetTrajectory`), the
 plain NumPy reference of the closed loop (:func:`fleet_field`, :func:`fleet_commands`,
 :func:`reference_fleet_run`), the standard scenarios (:func:`antipodal`,
 :func:`crossing`, :func:`random_fleet`) and fleet files (:func:`parse_fleet`,
@@ -44,10 +45,15 @@ from ._reference import (
     reference_fleet_run,
 )
 from ._scenario import COORDINATIONS, FleetScenario, FleetVehicle
+from ._simulate import ENGINES, simulate_fleet
+from ._trajectory import FleetOutcome, FleetTrajectory
 
 __all__ = [
     "COORDINATIONS",
+    "ENGINES",
     "FLEET_FORMAT",
+    "FleetOutcome",
+    "FleetTrajectory",
     "GENERATORS",
     "GENERATOR_FORMATS",
     "LAYOUTS",
@@ -69,4 +75,5 @@ __all__ = [
     "parse_fleet_with_settings",
     "random_fleet",
     "reference_fleet_run",
+    "simulate_fleet",
 ]

@@ -38,7 +38,7 @@ from .._scenario_file import (
     _value,
 )
 from .._world import Pose, Sphere, World
-from ..laws import LAWS
+from ..laws import LAWS, LEVEL_ANGLE
 from ._generators import LAYOUTS, antipodal, crossing, random_fleet
 from ._scenario import COORDINATIONS, FleetScenario, FleetVehicle
 
@@ -89,8 +89,20 @@ FLEET_FORMAT: dict[str, dict[str, Key]] = {
         "k_phi": Key("number_or_vector3", [8.0, 8.0, 8.0], "1/s",
                      "attitude gains (one number or three) of the vehicles that do not set "
                      "their own", bound="positive"),
-        "law": Key("string", "paper", "", "the control law every vehicle flies",
-                   choices=tuple(LAWS)),
+        "law": Key("string", "paper", "",
+                   '"paper" (eq. 4), "settling_bank" or "body_rate": the law every vehicle '
+                   'flies (docs/laws.md)', choices=tuple(LAWS)),
+        "level_angle": Key("number", LEVEL_ANGLE, "rad",
+                           "heading error at which settling_bank and body_rate are half-way "
+                           "to the goal's bank", bound="positive"),
+        "k_l": Key("number", 0.0, "1/s",
+                   "speed gain on |p_i - p_di| (0: the paper's speed; > 0: exponential "
+                   "approach)", bound="non-negative"),
+        "max_speed": Key("number", None, "length/s", "bound on every vehicle's speed |u| "
+                         "(default: none)", bound="positive"),
+        "max_rates": Key("number_or_vector3", None, "rad/s",
+                         "bounds on the law's rates, one number or three (default: none)",
+                         bound="positive"),
     },
     "simulation": {
         "duration": Key("number", 250.0, "s", "simulated time limit", bound="positive"),
@@ -98,6 +110,10 @@ FLEET_FORMAT: dict[str, dict[str, Key]] = {
         "position_tolerance": Key("number", 1.0, "length",
                                   "a vehicle has reached its goal within this of it",
                                   bound="positive"),
+        "stall_window": Key("number", 20.0, "s",
+                            "a vehicle is stalled when its closest approach to its goal "
+                            "improved by less than 1% over this window; all stalled: deadlock "
+                            "(0 disables the check)", bound="non-negative"),
     },
 }
 
@@ -178,11 +194,13 @@ _RANDOM_WORLD_KEYS = ("workspace_radius", "n_obstacles", "obstacle_radius")
 
 # FleetScenario attribute -> the file's key path, so that messages name what the user wrote.
 _FILE_KEYS = {
-    "k": "field.k", "eps": "field.eps", "field": "field.kind",
+    "k": "field.k", "eps": "field.eps", "field_kind": "field.kind",
     "k_u": "controller.k_u", "k_z": "controller.k_z", "k_phi": "controller.k_phi",
-    "law": "controller.law",
+    "law": "controller.law", "level_angle": "controller.level_angle", "k_l": "controller.k_l",
+    "max_speed": "controller.max_speed", "max_rates": "controller.max_rates",
     "duration": "simulation.duration", "time_step": "simulation.time_step",
     "position_tolerance": "simulation.position_tolerance",
+    "stall_window": "simulation.stall_window",
 }
 # The same (table, key) -> FleetScenario attribute.
 _ATTRIBUTES = {tuple(path.split(".")): attr for attr, path in _FILE_KEYS.items()} | {
@@ -489,11 +507,17 @@ def fleet_to_data(fleet: FleetScenario) -> dict[str, Any]:
     data["world"] = {"radius": float(f.world.radius), "obstacles": [
         {"center": [float(x) for x in o.center], "radius": float(o.radius)}
         for o in f.world.obstacles]}
-    data["field"] = {"kind": f.field, "k": float(f.k), "eps": float(f.eps)}
+    data["field"] = {"kind": f.field_kind, "k": float(f.k), "eps": float(f.eps)}
     data["controller"] = {"k_u": float(f.k_u), "k_z": float(f.k_z),
-                          "k_phi": [float(x) for x in f.k_phi], "law": f.law}
+                          "k_phi": [float(x) for x in f.k_phi], "law": f.law,
+                          "level_angle": float(f.level_angle), "k_l": float(f.k_l)}
+    if f.max_speed is not None:
+        data["controller"]["max_speed"] = float(f.max_speed)
+    if f.max_rates is not None:
+        data["controller"]["max_rates"] = [float(x) for x in f.max_rates]
     data["simulation"] = {"duration": float(f.duration), "time_step": float(f.time_step),
-                          "position_tolerance": float(f.position_tolerance)}
+                          "position_tolerance": float(f.position_tolerance),
+                          "stall_window": float(f.stall_window)}
     vehicles = []
     for v in f.vehicles:
         item: dict[str, Any] = {"radius": float(v.radius)}

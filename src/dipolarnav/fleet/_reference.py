@@ -79,10 +79,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._controller import atan2, sgn, wrap
+from .._controller import sgn
 from .._errors import DipolarNavError, FreeSpaceError
 from .._trajectory import Status
 from ..kinematics import heading, state_derivative
+from ..laws import LAWS, LawGains
+from ..laws._speed import speed_bound_reference
 from ._scenario import FleetScenario
 
 __all__ = [
@@ -138,14 +140,19 @@ class _FleetConstants:
         self.sense_span = fleet.sensing_radius**2 - reach**2  # S_ij, positive off the diagonal
         self.others = ~np.eye(n, dtype=bool)
         self.coordinated = fleet.coordination == "decentralized"
-        self.classic = fleet.field == "classic"  # H_i = 1: no dipole term
-        if fleet.law != "paper":
-            raise DipolarNavError(f"law: the fleet reference flies the paper's law only, got "
-                                  f"{fleet.law!r}")
         gains = [fleet.gains(i) for i in range(n)]
         self.k_u = np.array([g[0] for g in gains])
         self.k_z = np.array([g[1] for g in gains])
         self.k_phi = np.array([g[2] for g in gains])  # (N, 3)
+        self.law = LAWS[fleet.law]
+        self.max_speed = math.inf if fleet.max_speed is None else fleet.max_speed
+        self.max_rates = np.full(3, math.inf) if fleet.max_rates is None \
+            else np.array(fleet.max_rates)
+        self.goal_bank = np.array([v.goal.attitude[0] for v in fleet.vehicles], dtype=float)
+        # The classic field: H = 1 (eps = 1 and no dipole term), the vehicle terms unchanged.
+        self.classic = fleet.field_kind == "classic"
+        self.eps = 1.0 if self.classic else fleet.eps
+        self.dipole = 0.0 if self.classic else 1.0
 
 
 def _sequential_sum(a: np.ndarray) -> np.ndarray:
@@ -168,8 +175,7 @@ def _evaluate(c: _FleetConstants, positions: np.ndarray,
     d = p - c.goals
     gamma = np.einsum("ij,ij->i", d, d)
     xn = np.einsum("ij,ij->i", d, c.normals)
-    H = np.ones_like(xn) if c.classic else fleet.eps + xn**2
-    dipole = np.zeros_like(xn) if c.classic else 2.0 * xn / H  # grad log H, along n
+    H = c.eps + c.dipole * xn**2
     dc = p[:, None, :] - c.centers[None, :, :]  # (N, m, 3)
     g = np.einsum("ijk,ijk->ij", dc, dc) - c.grown_sq  # (N, m)
     b0 = c.inner_sq - np.einsum("ij,ij->i", p, p)
@@ -204,7 +210,7 @@ def _evaluate(c: _FleetConstants, positions: np.ndarray,
     with np.errstate(divide="ignore", invalid="ignore"):
         log_A = np.log(A)  # -inf at the goal with f = 0: V = 0 there
         log_B = np.log(H) + np.sum(np.log(g), axis=-1) + np.log(b0) + log_C
-        S = (dipole[:, None] * c.normals
+        S = ((2.0 * c.dipole * xn / H)[:, None] * c.normals
              + np.einsum("ijk,ij->ik", 2.0 * dc, 1.0 / g)
              - (2.0 / b0)[:, None] * p + T)
         log_Ak = k * log_A
@@ -348,33 +354,24 @@ def _contact_named(c: _FleetConstants, parts: dict[str, np.ndarray],
     return i, f"vehicle {j}", float(s[j])
 
 
-def _paper_attitude_rates(phi: np.ndarray, grad: np.ndarray, side: np.ndarray,
-                          k_phi: np.ndarray) -> np.ndarray:
-    r"""The paper's attitude law, row by row (each vehicle its own side and gains).
-
-    The composition of :class:`~dipolarnav.DipolarController` (same pieces, same order),
-    written for a gradient given per row instead of a field: the controller takes its
-    gradient from its own single-vehicle field.
-    """
-    vx, vy, vz = grad[..., 0], grad[..., 1], grad[..., 2]
-    phi3d = atan2(side * vy, side * vx)
-    phi2d = atan2(-side * vz, np.hypot(vx, vy))
-    w2 = k_phi[..., 1] * wrap(phi2d - phi[..., 1])
-    w3 = k_phi[..., 2] * wrap(phi3d - phi[..., 2])
-    phi1d = atan2(side * np.cos(phi[..., 1]) * w3, side * w2)
-    w1 = k_phi[..., 0] * wrap(phi1d - phi[..., 0])
-    return np.stack([w1, w2, w3], axis=-1)
-
-
 def _commands(c: _FleetConstants, states: np.ndarray, grad: np.ndarray) -> np.ndarray:
+    """Each vehicle's ``[u, w1, w2, w3]``: the fleet's law (:data:`dipolarnav.laws.LAWS`,
+    its NumPy reference) on the vehicle's gradient, with its own goal, side and gains."""
     p, phi = states[:, :3], states[:, 3:]
     d = p - c.goals
     side = sgn(np.einsum("ij,ij->i", d, c.normals))
     h = heading(phi)
-    F1 = c.k_u * np.einsum("ij,ij->i", d, d) + c.k_z * np.einsum("ij,ij->i", grad, grad)
+    gamma = np.einsum("ij,ij->i", d, d)
+    grad_sq = np.einsum("ij,ij->i", grad, grad)
+    rates = np.empty((c.n, 3))
+    F1 = np.empty(c.n)
+    for i in range(c.n):  # per vehicle: each its own gains and goal bank
+        F1[i] = speed_bound_reference(gamma[i], grad_sq[i], k_u=c.k_u[i], k_z=c.k_z[i],
+                                      k_l=c.fleet.k_l, max_speed=c.max_speed)
+        gains = LawGains(c.k_phi[i], c.max_rates, float(c.goal_bank[i]), c.fleet.level_angle)
+        rates[i] = c.law.reference(phi[i], grad[i], side[i], gains)[0]
     u = -sgn(np.einsum("ij,ij->i", h, grad)) * F1
-    return np.concatenate([u[:, None], _paper_attitude_rates(phi, grad, side, c.k_phi)],
-                          axis=1)
+    return np.concatenate([u[:, None], rates], axis=1)
 
 
 def fleet_commands(fleet: FleetScenario, states: ArrayLike,
@@ -386,7 +383,8 @@ def fleet_commands(fleet: FleetScenario, states: ArrayLike,
         u_i = -\operatorname{sgn}(h(\phi_i)\cdot\nabla_i V_i)\,
               \left(k_{u,i} |p_i - p_{di}|^2 + k_{z,i} |\nabla_i V_i|^2\right),
 
-    and the attitude rates of the paper's law from :math:`\nabla_i V_i`, with
+    (with the fleet's speed bound and linear term, if set) and the attitude rates of the
+    fleet's law from :math:`\nabla_i V_i`, with
     :math:`s_i = \operatorname{sgn}(n_i\cdot(p_i - p_{di}))` and the vehicle's
     :math:`k_{\phi,i}`.
 
@@ -470,6 +468,9 @@ class FleetReferenceRun:
         The pairs ``(i, j)`` that came within the sensing radius of each other.
     collisions : list of tuple
         ``(i, j, time)`` for every contact between two vehicles.
+    deadlock : bool
+        The run ended because every vehicle in the world that had not arrived was stalled
+        (``STALLED``; see :func:`stall_check_steps`).
     """
 
     times: np.ndarray
@@ -483,6 +484,7 @@ class FleetReferenceRun:
     min_gap_time: float = math.nan
     conflicts: set[tuple[int, int]] = field(default_factory=set)
     collisions: list[tuple[int, int, float]] = field(default_factory=list)
+    deadlock: bool = False
 
     @property
     def all_reached(self) -> bool:
@@ -500,6 +502,27 @@ class FleetReferenceRun:
         return float(np.sum(self.arrival_time)) if self.all_reached else math.nan
 
 
+#: A vehicle is stalled when its closest approach to its goal improved by less than this
+#: fraction over the stall window.
+STALL_PROGRESS = 0.01
+#: The stall window is checked at this many checkpoints.
+STALL_CHECKPOINTS = 10
+
+
+def stall_check_steps(fleet: FleetScenario) -> tuple[int, int]:
+    """``(every, window)``: the stall check looks at the closest approaches every ``every``
+    steps and compares them with those ``window`` checkpoints earlier (``(0, 0)``: no check).
+
+    ``every * window`` is ``stall_window`` in steps, rounded; a window longer than the run
+    never closes.
+    """
+    if fleet.stall_window <= 0:
+        return 0, 0
+    steps = min(fleet.stall_window / fleet.time_step, fleet.n_steps + 1.0)
+    every = max(1, int(round(steps / STALL_CHECKPOINTS)))
+    return every, STALL_CHECKPOINTS
+
+
 def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
                         until_all_arrived: bool = True) -> FleetReferenceRun:
     r"""Plain RK4 of the whole fleet, the law evaluated at every stage.
@@ -511,8 +534,12 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
     non-finite because a stage point left free space: it is checked along the velocity at
     the step's start, then at the stage points, and what was met first is named. A vehicle
     whose state or command became non-finite otherwise has ``DIVERGED``. The vehicles that
-    reached their goals fly on. The minimum gap is measured at the states, and at a contact
-    found inside a step.
+    reached their goals fly on. A vehicle that has not arrived is stalled while its closest
+    approach to its goal improved by less than 1% (:data:`STALL_PROGRESS`) over the last
+    ``fleet.stall_window`` seconds (checked every tenth of it); when every such vehicle in the
+    world is stalled at once, the fleet is deadlocked and the run ends (``STALLED``). At the
+    end of the duration, a vehicle stalled at the last check is ``STALLED``, not ``TIMEOUT``.
+    The minimum gap is measured at the states, and at a contact found inside a step.
 
     Parameters
     ----------
@@ -575,10 +602,25 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
     state = np.array([v.start.state for v in fleet.vehicles], dtype=float)
     states = [state.copy()]
     observe(0, state)
+    every, window = stall_check_steps(fleet)
+    best = np.linalg.norm(state[:, :3] - c.goals, axis=1)  # closest approach so far
+    ring = [best.copy()]  # best at the last window + 1 checkpoints
+    stalled = np.zeros(n, dtype=bool)
     step = 0
     while step < n_steps and active.any():
         if until_all_arrived and not np.isnan(arrival[active]).any():
             break
+        if every and step > 0 and step % every == 0:
+            ring.append(best.copy())
+            if len(ring) > window + 1:
+                ring.pop(0)
+            if len(ring) == window + 1:
+                then = ring[0]
+                stalled = then - best < STALL_PROGRESS * then
+            waiting = active & np.isnan(arrival)
+            if len(ring) == window + 1 and waiting.any() and np.all(stalled[waiting]):
+                run.deadlock = True
+                break
         k1 = f(state)
         k2 = f(state + 0.5 * dt * k1)
         k3 = f(state + 0.5 * dt * k2)
@@ -628,7 +670,12 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
             new[i] = state[i]  # its last state in free space
         state = new
         states.append(state.copy())
+        best = np.where(active, np.minimum(best, np.linalg.norm(state[:, :3] - c.goals, axis=1)),
+                        best)
     run.times = np.arange(len(states)) * dt
+    waiting = active & np.isnan(arrival)
+    for i in np.flatnonzero(waiting & stalled):
+        status[i] = Status.STALLED
     run.states = np.array(states)
     run.status = [s if s is not None else
                   (Status.REACHED if not np.isnan(arrival[i]) else Status.TIMEOUT)

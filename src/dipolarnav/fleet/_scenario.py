@@ -22,7 +22,7 @@ from .._errors import DipolarNavError, ScenarioError
 from .._limits import check_exponent, check_gains, check_length, check_number, check_steps
 from .._scenario import FIELD_KINDS, FieldwiseEquality, _check_label
 from .._world import Pose, World
-from ..laws import LAWS
+from ..laws import LAWS, LEVEL_ANGLE
 
 __all__ = ["COORDINATIONS", "FleetScenario", "FleetVehicle"]
 
@@ -134,13 +134,19 @@ class FleetScenario(FieldwiseEquality):
         ``"decentralized"`` (default): each vehicle's field has the others as moving
         obstacles. ``"none"``: each vehicle flies the single-vehicle field (the baseline
         that counts the conflicts coordination resolves).
-    field : {"dipolar", "classic"}
-        ``"dipolar"`` (default): the dipolar field of every vehicle's goal. ``"classic"``:
-        the Koditschek-Rimon navigation function, :math:`H_i = 1` (no dipole), with the same
-        vehicle terms and cooperation term: the baseline that shows what the dipole does.
+    field_kind : {"dipolar", "classic"}
+        ``"dipolar"`` (default): the paper's field. ``"classic"``: :math:`H_i = 1` (the
+        Koditschek-Rimon field) with the same vehicle and cooperation terms, the baseline
+        without the dipole.
     law : str
         The control law every vehicle flies (:data:`dipolarnav.laws.LAWS`; default
-        ``"paper"``, eq. 4 of the paper).
+        ``"paper"``), with ``max_speed``, ``max_rates``, ``level_angle`` and ``k_l`` as for
+        one vehicle (:class:`~dipolarnav.Scenario`).
+    stall_window : float
+        A vehicle that has not arrived is stalled when its closest approach to its goal
+        improved by less than 1% over the last ``stall_window`` seconds (default 20; 0
+        switches the check off). The fleet is deadlocked when every vehicle in the world
+        that has not arrived is stalled: the run ends there.
     duration : float
         Simulated time limit in seconds (default 250).
     time_step : float
@@ -171,8 +177,13 @@ class FleetScenario(FieldwiseEquality):
     Y: float | None = None
     X: float = 0.5
     coordination: str = "decentralized"
-    field: str = "dipolar"
+    field_kind: str = "dipolar"
     law: str = "paper"
+    max_speed: float | None = None
+    max_rates: tuple[float, float, float] | None = None
+    level_angle: float = LEVEL_ANGLE
+    k_l: float = 0.0
+    stall_window: float = 20.0
     duration: float = 250.0
     time_step: float = 0.01
     position_tolerance: float = 1.0
@@ -208,11 +219,19 @@ class FleetScenario(FieldwiseEquality):
         if not isinstance(self.coordination, str) or self.coordination not in COORDINATIONS:
             problems.append(f"coordination: must be one of "
                             f"{', '.join(map(repr, COORDINATIONS))}, got {self.coordination!r}")
-        if not isinstance(self.field, str) or self.field not in FIELD_KINDS:
-            problems.append(f"field: must be one of {', '.join(map(repr, FIELD_KINDS))}, "
-                            f"got {self.field!r}")
+        if not isinstance(self.field_kind, str) or self.field_kind not in FIELD_KINDS:
+            problems.append(f"field_kind: must be one of {', '.join(map(repr, FIELD_KINDS))}, "
+                            f"got {self.field_kind!r}")
         if not isinstance(self.law, str) or self.law not in LAWS:
             problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {self.law!r}")
+        if self.max_speed is not None:
+            checked["max_speed"] = _rule(problems, check_number, self.max_speed, "max_speed")
+        if self.max_rates is not None:
+            checked["max_rates"] = _rule(problems, check_gains, self.max_rates, "max_rates")
+        checked["level_angle"] = _rule(problems, check_number, self.level_angle, "level_angle")
+        for key in ("k_l", "stall_window"):
+            checked[key] = _rule(problems, check_number, getattr(self, key), key,
+                                 bound="non-negative")
         _check_label(problems, self.name, self.description)
         if problems:
             raise ScenarioError(problems)
