@@ -20,7 +20,7 @@ from ._errors import DipolarNavError
 from ._scenario_file import load_scenario
 from ._trajectory import Status, Trajectory
 
-__all__ = ["IMAGE_FORMATS", "RUN_FIGURES", "RUN_FILES", "RUN_OUTPUTS", "TRAJECTORY_COLUMNS",
+__all__ = ["FLEET_FIGURES", "IMAGE_FORMATS", "RUN_FIGURES", "RUN_FILES", "RUN_OUTPUTS", "TRAJECTORY_COLUMNS",
            "clear_run_outputs", "load_run", "prepare_run_folder", "read_trajectory_csv"]
 
 #: The files of a run folder that :func:`load_run` needs.
@@ -31,10 +31,16 @@ RUN_FIGURES = ("trajectory", "history", "rates", "potential")
 #: The image formats of those figures (``run --format``).
 IMAGE_FORMATS = ("png", "pdf", "svg")
 
-#: Every file ``dipolarnav run`` may write into its folder: a new run clears them all first, so
-#: that none of a previous run's is left beside the new ones (a viewer of another run).
-RUN_OUTPUTS = (*RUN_FILES, "viewer.html",
-               *(f"{name}.{ext}" for name in RUN_FIGURES for ext in IMAGE_FORMATS))
+#: The figures ``run`` writes for a fleet (drawn by
+#: :func:`dipolarnav.fleet._figures.fleet_figures`), beside ``trajectory.parquet``.
+FLEET_FIGURES = ("paths", "separation")
+
+#: Every file ``dipolarnav run`` may write into its folder (for one vehicle or a fleet): a new
+#: run clears them all first, so that none of a previous run's is left beside the new ones (a
+#: viewer of another run).
+RUN_OUTPUTS = (*RUN_FILES, "viewer.html", "trajectory.parquet",
+               *(f"{name}.{ext}" for name in (*RUN_FIGURES, *FLEET_FIGURES)
+                 for ext in IMAGE_FORMATS))
 
 #: Also at home in a run folder, and kept: ``dipolarnav field``'s pictures (its default folder
 #: is the run's) and animations (``run --animate``).

@@ -24,7 +24,6 @@ from ._run_folder import IMAGE_FORMATS, clear_run_outputs, load_run, prepare_run
 from ._scenario import FIELD_KINDS, Scenario
 from ._scenario_file import (
     json_schema_text,
-    load_scenario,
     parse_toml,
     parse_with_settings,
     read_scenario_data,
@@ -33,6 +32,8 @@ from ._scenario_file import (
 )
 from ._simulate import simulate
 from ._trajectory import Trajectory
+from .fleet import FleetScenario
+from .fleet._file import is_fleet_data, parse_fleet_with_settings
 
 EXIT_OK = 0
 EXIT_NOT_REACHED = 1
@@ -46,7 +47,8 @@ simulated and checked.
 
 exit codes (each command's --help says more):
   run       0 reached the goal and passed the Lyapunov check; 1 it ended otherwise (collided,
-            left_workspace, stalled, timeout, diverged, step_limit, or the check failed)
+            left_workspace, stalled, timeout, diverged, step_limit, or the check failed);
+            a fleet: 0 every vehicle reached its goal and nothing collided, 1 otherwise
   check     0 the goal is the only minimum found (--find-k: a k of the grid works); 1 not
   sweep     0 the sweep completed, whatever its runs did; 130 interrupted (resumable)
   validate, field, view, schema, scenario: 0 done
@@ -147,6 +149,14 @@ def build_parser() -> argparse.ArgumentParser:
             "  potential.png   V and the clearance over time\n"
             "  (the figures as .pdf or .svg with --format)\n"
             "  viewer.html     with --html: the interactive 3D viewer (see 'dipolarnav view')\n"
+            "A fleet file ([[vehicles]] or a [fleet] generator, docs/fleet.md) writes instead:\n"
+            "  trajectory.csv  one row per (sample, vehicle): t, vehicle, active, x, y, z, bank,\n"
+            "                  elevation, azimuth, u, w1, w2, w3, potential (and .parquet)\n"
+            "  summary.json    the fleet's outcome and metrics, and a list of every vehicle's\n"
+            "  scenario.toml   the fleet as run, every vehicle listed\n"
+            "  paths.png       every vehicle's path, starts and goals marked\n"
+            "  separation.png  the closest pair's gap over time, with the contact line\n"
+            "  viewer.html     with --html: every vehicle moving on one time slider\n"
             "A folder holding another run's results or other files is refused (--force)."),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_scenario_argument(run, optional=True,
@@ -179,6 +189,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="show a progress bar on stderr (default: on a terminal, for runs of "
                           "more than 50 000 steps)")
     run.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    run.add_argument("--engine", choices=("compiled", "reference"), default=None,
+                     help="for a fleet file: the compiled kernel (default) or the plain NumPy "
+                          "reference (slow, O(N^2): for checks)")
     anim = run.add_argument_group("animation")
     anim.add_argument("--animate", metavar="FILE", type=Path,
                       help="also render the flight in 3D (vehicle glyph with its attitude, path "
@@ -342,8 +355,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _load(spec: str, settings: list[str] | tuple[str, ...] = ()) -> Scenario:
-    """A built-in scenario or a scenario file, with the --set assignments applied."""
+def _load_any(spec: str, settings: list[str] | tuple[str, ...] = ()) -> Scenario | FleetScenario:
+    """A built-in scenario, a scenario file or a fleet file, with the --set assignments
+    applied."""
     if spec in scenarios.NAMES:
         scenario = scenarios.by_name(spec)
         if not settings:
@@ -353,9 +367,22 @@ def _load(spec: str, settings: list[str] | tuple[str, ...] = ()) -> Scenario:
     if path.suffix.lower() != ".toml" and not path.exists():
         raise DipolarNavError(
             f"{spec}: not a built-in scenario ({', '.join(scenarios.NAMES)}) nor a .toml file")
-    if not settings:
-        return load_scenario(path)
-    return parse_with_settings(read_scenario_data(path), settings, source=str(path))
+    data = read_scenario_data(path)
+    if is_fleet_data(data):
+        return parse_fleet_with_settings(data, settings, source=str(path))
+    return parse_with_settings(data, settings, source=str(path))
+
+
+def _load(spec: str, settings: list[str] | tuple[str, ...] = (), *,
+          command: str = "") -> Scenario:
+    """A built-in scenario or a single-vehicle scenario file (a fleet file is refused by
+    the commands that take one vehicle)."""
+    scenario = _load_any(spec, settings)
+    if isinstance(scenario, FleetScenario):
+        raise DipolarNavError(f"{spec}: a fleet file ({scenario.n} vehicles); 'dipolarnav "
+                              f"{command}' takes one vehicle's scenario (a fleet runs with "
+                              f"'dipolarnav run', checks with 'dipolarnav validate')")
+    return scenario
 
 
 def _count(n: int, noun: str) -> str:
@@ -401,12 +428,15 @@ def _validate(args: argparse.Namespace) -> int:
             if _is_sweep_file(spec):
                 _validate_sweep(spec, args.settings)
                 continue
-            s = _load(spec, args.settings)
+            s = _load_any(spec, args.settings)
         except DipolarNavError as err:
             ok = False
             for line in str(err).splitlines():
                 where = "" if line.startswith(f"{spec}:") else f"{spec}: "
                 print(f"dipolarnav: error: {where}{line}", file=sys.stderr)
+            continue
+        if isinstance(s, FleetScenario):
+            print(f"{spec}: {_fleet_validity(s)}")
             continue
         n = len(s.world.obstacles)
         field = f"{s.field_kind} field k = {s.k:g}"
@@ -419,6 +449,20 @@ def _validate(args: argparse.Namespace) -> int:
         if flat is not None:
             print(f"dipolarnav: warning: {spec}: {flat}", file=sys.stderr)
     return EXIT_OK if ok else EXIT_BAD_INPUT
+
+
+def _fleet_validity(f: FleetScenario) -> str:
+    """``validate``'s line for a valid fleet."""
+    n = len(f.world.obstacles)
+    field = f"{f.field_kind} field k = {f.k:g}"
+    if f.field_kind == "dipolar":
+        field += f", eps = {f.eps:g}"
+    law = "" if f.law == "paper" else f", {f.law} law"
+    return (f"valid fleet (name {f.name!r}, {_count(f.n, 'vehicle')}, "
+            f"{_count(n, 'obstacle')}, {field}{law}, sensing radius {f.sensing_radius:g}, "
+            f"coordination {f.coordination}; {f.n_steps} steps of {f.time_step:g} s; "
+            f"recording every step takes at most "
+            f"{_megabytes(recording_bytes(f.n_steps, 1, runs=f.n))})")
 
 
 def _megabytes(n: int) -> str:
@@ -477,7 +521,7 @@ def _run_scenario(args: argparse.Namespace) -> tuple[Scenario, dict | None]:
         if args.scenario is None:
             raise DipolarNavError("SCENARIO: required (a built-in name or a .toml file), or "
                                   "--from-sweep DIR --run ID")
-        return _load(args.scenario, args.settings), None
+        return _load_any(args.scenario, args.settings), None
     if args.settings:
         raise DipolarNavError("--set: not with --from-sweep (a sweep's run is reproduced as "
                               "recorded; use --duration or --time-step to vary it)")
@@ -506,6 +550,11 @@ def _compare_recorded(traj: Trajectory, recorded: dict | None, args: argparse.Na
 
 def _run(args: argparse.Namespace) -> int:
     scenario, recorded = _run_scenario(args)
+    if isinstance(scenario, FleetScenario):
+        return _run_fleet(args, scenario)
+    if args.engine is not None:
+        raise DipolarNavError("--engine: only for a fleet file (one vehicle always runs on "
+                              "the compiled kernel)")
     changes = {}
     if args.duration is not None:
         changes["duration"] = args.duration
@@ -516,21 +565,7 @@ def _run(args: argparse.Namespace) -> int:
     if changes:
         scenario = scenario.replace(**changes)
     out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(scenario.name)
-    # Fail before simulating if the results cannot be written, or would mix with others.
-    prepare_run_folder(out, scenario.name, force=args.force)
-    try:
-        probe = out / ".dipolarnav-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as err:
-        raise DipolarNavError(f"--out {out}: cannot write there ({err.strerror})") from None
-    if args.animate is not None:
-        from ._animation import check_animation_path  # Matplotlib only when wanted
-
-        try:
-            check_animation_path(args.animate)
-        except DipolarNavError as err:
-            raise DipolarNavError(f"--animate {err}") from None
+    _prepare_out(out, scenario.name, args)
     progress = False if args.quiet and args.progress is None else args.progress
     traj = simulate(scenario, record_every=args.record_every,
                     locate_switches=not args.no_locate_switches,
@@ -573,10 +608,117 @@ def _run(args: argparse.Namespace) -> int:
     return EXIT_OK if traj.success else EXIT_NOT_REACHED
 
 
+def _prepare_out(out: Path, name: str, args: argparse.Namespace) -> None:
+    """Fail before simulating if the results cannot be written, or would mix with others;
+    and if the animation cannot be written."""
+    prepare_run_folder(out, name, force=args.force)
+    try:
+        probe = out / ".dipolarnav-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise DipolarNavError(f"--out {out}: cannot write there ({err.strerror})") from None
+    if args.animate is not None:
+        from ._animation import check_animation_path  # Matplotlib only when wanted
+
+        try:
+            check_animation_path(args.animate)
+        except DipolarNavError as err:
+            raise DipolarNavError(f"--animate {err}") from None
+
+
+def _run_fleet(args: argparse.Namespace, fleet: FleetScenario) -> int:
+    """``run`` of a fleet file: simulate every vehicle, write the fleet's results."""
+    from .fleet import simulate_fleet
+
+    for given, option in ((args.no_locate_switches, "--no-locate-switches"),
+                          (args.no_refine_steps, "--no-refine-steps")):
+        if given:
+            raise DipolarNavError(f"{option}: only for one vehicle (a fleet's RK4 steps "
+                                  f"neither locate the law's switches nor are refined)")
+    changes = {}
+    if args.duration is not None:
+        changes["duration"] = args.duration
+    if args.time_step is not None:
+        changes["time_step"] = args.time_step
+    if args.field is not None:
+        changes["field_kind"] = args.field
+    if changes:
+        fleet = fleet.replace(**changes)
+    out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(fleet.name)
+    _prepare_out(out, fleet.name, args)
+    progress = False if args.quiet and args.progress is None else args.progress
+    engine = args.engine or "compiled"
+    try:
+        traj = simulate_fleet(fleet, record_every=args.record_every, engine=engine,
+                              progress=progress)
+    except ScenarioError as err:  # name the options that gave the values
+        options = {"engine": f"--engine {engine}",
+                   "record_every": f"--record-every {args.record_every}"}
+        lines = []
+        for line in err.problems:
+            key, sep, rest = line.partition(": ")
+            lines.append(f"{options[key]}: {rest.replace('engine=', '--engine ')}"
+                         if key in options and sep else line)
+        raise ScenarioError(lines) from None
+    try:
+        clear_run_outputs(out)  # none of a previous run's files is left beside these
+        traj.to_csv(out / "trajectory.csv")
+        traj.to_parquet(out / "trajectory.parquet")
+        traj.to_json(out / "summary.json")
+        (out / "scenario.toml").write_text(scenario_to_toml(fleet))
+        wrote = ["trajectory.csv", "trajectory.parquet", "summary.json", "scenario.toml"]
+        if not args.no_figures:
+            from .fleet._figures import save_fleet_figures  # Matplotlib only when wanted
+
+            saved = save_fleet_figures(traj, out, formats=(args.image_format,))
+            wrote += [Path(p).name for p in _paths(saved)]
+        if args.html:
+            from .fleet._viewer import write_fleet_html  # Plotly only when wanted
+
+            wrote.append(Path(write_fleet_html(traj, out / VIEWER_FILE)).name)
+    except OSError as err:
+        raise DipolarNavError(f"--out {out}: cannot write the results ({err.strerror})") from None
+    if args.animate is not None:
+        from .fleet._animation import animate_fleet
+
+        try:
+            animate_fleet(traj, args.animate, fps=args.fps, length=args.animation_length,
+                          progress=progress)
+        except DipolarNavError as err:
+            raise DipolarNavError(f"--animate {err}") from None
+    if not args.quiet:
+        print(_fleet_summary(traj, out, wrote))
+        if args.animate is not None:
+            print(f"  wrote the animation {args.animate} "
+                  f"({max(2, round(args.fps * args.animation_length))} frames at {args.fps:g} fps)")
+    return EXIT_OK if traj.success else EXIT_NOT_REACHED
+
+
+def _paths(saved) -> list:
+    """The files of ``save_fleet_figures``: a dict of paths (or of lists of paths), or a
+    list."""
+    items = saved.values() if isinstance(saved, dict) else saved
+    out = []
+    for item in items:
+        out += list(item) if isinstance(item, list | tuple) else [item]
+    return out
+
+
+def _fleet_summary(traj, out: Path, wrote: list[str]) -> str:
+    f, m = traj.scenario, traj.metrics
+    law = "" if f.law == "paper" else f", {f.law} law"
+    head = (f"{f.name} ({_count(f.n, 'vehicle')}, {f.field_kind} field{law}, coordination "
+            f"{f.coordination}, sensing radius {f.sensing_radius:g}): {m['outcome']} - "
+            f"{traj.message}")
+    table = "\n".join(f"  {line}" if line else "" for line in traj.table().splitlines())
+    return "\n".join([head, table, f"  wrote {', '.join(wrote)} to {out}"])
+
+
 def _field(args: argparse.Namespace) -> int:
     from ._field_figure import Plane, field_figure  # Matplotlib only when a figure is wanted
 
-    scenario = _load(args.scenario, args.settings)
+    scenario = _load(args.scenario, args.settings, command="field")
     plane = args.plane if args.plane is not None else Plane("z", float(scenario.goal.position[2]))
     try:
         plane.check(scenario)
@@ -630,7 +772,7 @@ def _view(args: argparse.Namespace) -> int:
 def _check(args: argparse.Namespace) -> int:
     if args.k_grid is not None and not args.find_k:
         raise DipolarNavError("--k-grid: only with --find-k")
-    scenario = _load(args.scenario, args.settings)
+    scenario = _load(args.scenario, args.settings, command="check")
     if args.json is not None and not args.json.parent.is_dir():
         raise DipolarNavError(f"--json {args.json}: no such folder {args.json.parent}")
     options = dict(starts=args.starts, seed=args.seed, max_iterations=args.max_iterations,
