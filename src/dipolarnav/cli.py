@@ -658,8 +658,8 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario) -> int:
         lines = []
         for line in err.problems:
             key, sep, rest = line.partition(": ")
-            lines.append(f"{options[key]}: {rest.replace('engine=', '--engine ')}"
-                         if key in options and sep else line)
+            rest = rest.replace("engine='reference'", "--engine reference")
+            lines.append(f"{options[key]}: {rest}" if key in options and sep else line)
         raise ScenarioError(lines) from None
     try:
         clear_run_outputs(out)  # none of a previous run's files is left beside these
@@ -671,8 +671,8 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario) -> int:
         if not args.no_figures:
             from .fleet._figures import save_fleet_figures  # Matplotlib only when wanted
 
-            saved = save_fleet_figures(traj, out, formats=(args.image_format,))
-            wrote += [Path(p).name for p in _paths(saved)]
+            wrote += [p.name for p in save_fleet_figures(traj, out,
+                                                         formats=(args.image_format,))]
         if args.html:
             from .fleet._viewer import write_fleet_html  # Plotly only when wanted
 
@@ -693,16 +693,6 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario) -> int:
             print(f"  wrote the animation {args.animate} "
                   f"({max(2, round(args.fps * args.animation_length))} frames at {args.fps:g} fps)")
     return EXIT_OK if traj.success else EXIT_NOT_REACHED
-
-
-def _paths(saved) -> list:
-    """The files of ``save_fleet_figures``: a dict of paths (or of lists of paths), or a
-    list."""
-    items = saved.values() if isinstance(saved, dict) else saved
-    out = []
-    for item in items:
-        out += list(item) if isinstance(item, list | tuple) else [item]
-    return out
 
 
 def _fleet_summary(traj, out: Path, wrote: list[str]) -> str:
