@@ -99,21 +99,23 @@ def _bounds(traj: Trajectory, everything: bool = False) -> tuple[np.ndarray, flo
     return (lo + hi) / 2, float((hi - lo).max()) / 2 * 1.08
 
 
-def _place_labels(fig: Figure, labels: list) -> None:
+def _place_labels(fig: Figure, labels: list, offsets: dict | None = None) -> None:
     """Move each label to the first candidate offset where it overlaps none placed before it.
 
     ``labels`` are annotations (offset in points from their anchors), in order of priority.
     The renderer's bounding boxes decide; labels are kept out of the layout so that placing
-    them does not move the axes they were placed in.
+    them does not move the axes they were placed in. ``offsets`` maps a label to its own
+    candidate offsets (default: :data:`_LABEL_OFFSETS`, starting on the anchor).
     """
     renderer = fig.canvas.get_renderer()
     placed = []
+    offsets = offsets or {}
     for label in labels:
         anchor = label.axes.transData.transform(label.xy)
         if not (label.get_visible() and label.axes.bbox.contains(*anchor)):
             continue
         best, best_overlap = None, None
-        for offset in _LABEL_OFFSETS:
+        for offset in offsets.get(label, _LABEL_OFFSETS):
             label.xyann = offset
             box = label.get_window_extent(renderer).expanded(1.15, 1.15)
             overlap = sum(max(0.0, min(box.x1, b.x1) - max(box.x0, b.x0))
