@@ -59,7 +59,7 @@ from ..plotting import (
 )
 
 __all__ = ["FLEET_FIGURES", "LEGEND_VEHICLES", "LABELLED_COLLISIONS", "collision_points",
-           "fleet_figures", "paths_figure", "save_fleet_figures", "separation_figure",
+           "fleet_figures", "fleet_summary", "paths_figure", "save_fleet_figures", "separation_figure",
            "vehicle_paths"]
 
 #: The figures a fleet run writes (``NAME.png``, or ``.pdf``/``.svg``).
@@ -363,7 +363,7 @@ def paths_figure(traj, *, perspective: tuple[float, float] = PERSPECTIVE) -> Fig
                    title_fontsize=8)
     more = f"; {len(crashes)} collisions, {LABELLED_COLLISIONS} labelled" \
         if len(crashes) > LABELLED_COLLISIONS else ""
-    fig.suptitle(f"{sc.name}: {n} vehicle{'s' if n != 1 else ''}, {_message(traj)}{more}",
+    fig.suptitle(f"{sc.name}: {n} vehicle{'s' if n != 1 else ''}, {fleet_summary(traj)}{more}",
                  fontsize=10)
     fig.canvas.draw()
     for labels in groups:
@@ -378,9 +378,28 @@ def _status_text(vehicle: dict) -> str:
     return f"{status} ({contact})" if contact else status
 
 
-def _message(traj) -> str:
-    message = traj.metrics.get("message") or getattr(traj, "message", "")
-    return str(message).rstrip(".")
+def fleet_summary(traj) -> str:
+    """One short line on a fleet run: its outcome, arrivals, collisions and closest approach.
+
+    Parameters
+    ----------
+    traj : FleetTrajectory
+
+    Returns
+    -------
+    str
+        Such as ``"collision: 2 of 4 reached, 1 collision, closest 0.00 (0-1, t = 3.31 s)"``.
+    """
+    m = traj.metrics
+    n = int(m.get("n", len(traj.vehicles)))
+    reached = m.get("reached", sum(v.get("time_to_goal") is not None for v in traj.vehicles))
+    k = int(m.get("n_collisions", len(m.get("collisions") or [])))
+    text = f"{m.get('outcome', 'n/a')}: {reached} of {n} reached, {k} collision{'s' if k != 1 else ''}"
+    low = _finite(m.get("min_separation"))
+    if low is not None and m.get("min_separation_pair"):
+        i, j = m["min_separation_pair"]
+        text += f", closest {low:.3g} ({i}-{j}, t = {float(m['min_separation_time']):.3g} s)"
+    return text
 
 
 def _finite(value) -> float | None:
@@ -477,9 +496,12 @@ def separation_figure(traj) -> Figure:
     ax.grid(alpha=0.3, which="major")
     ax.legend(fontsize=8, loc="upper right")
     n_coll = len(crashes)
+    conflicts = m.get("conflicts")
+    pairs = "n/a pairs" if conflicts is None else \
+        f"{conflicts} pair{'s' if conflicts != 1 else ''}"
     ax.set_title(f"{sc.name}: closest pair of vehicles over time ({n_coll} collision"
-                 f"{'s' if n_coll != 1 else ''}, {m.get('conflicts', 'n/a')} pairs within d_s "
-                 f"= {sc.sensing_radius:g})", fontsize=10)
+                 f"{'s' if n_coll != 1 else ''}, {pairs} within d_s = {sc.sensing_radius:g})",
+                 fontsize=10)
     active = np.asarray(traj.active, dtype=bool)
     arrived = np.array([_finite(v.get("time_to_goal")) for v in traj.vehicles], dtype=float)
     reached = (arrived[None, :] <= t[:, None]).sum(axis=1)
