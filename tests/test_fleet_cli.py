@@ -1,0 +1,286 @@
+"""The command line on fleet files: validate, run (outputs, the summary, exit codes), --set,
+and one-line errors with exit code 2. Runs are short and on the reference engine."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import dipolarnav as dn
+from dipolarnav.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+ANTIPODAL = ROOT / "examples" / "fleet_antipodal.toml"
+RANDOM = ROOT / "examples" / "fleet_random.toml"
+
+# Two vehicles side by side, 10 from their goals, far from each other: both arrive in
+# about 40 steps (k_u = 0.5).
+ARRIVE = """
+name = "pair"
+sensing_radius = 10.0
+
+[world]
+radius = 60.0
+
+[controller]
+k_u = 0.5
+
+[simulation]
+duration = 5.0
+
+[[vehicles]]
+start.position = [-5.0, 0.0, 0.0]
+goal.position = [5.0, 0.0, 0.0]
+
+[[vehicles]]
+start.position = [-5.0, 20.0, 0.0]
+goal.position = [5.0, 20.0, 0.0]
+"""
+
+# Two vehicles head-on, ignoring each other: they collide in the middle.
+HEAD_ON = """
+name = "head-on"
+sensing_radius = 10.0
+coordination = "none"
+
+[world]
+radius = 60.0
+
+[controller]
+k_u = 0.5
+
+[simulation]
+duration = 5.0
+
+[[vehicles]]
+start.position = [-5.0, 0.0, 0.0]
+goal.position = [5.0, 0.0, 0.0]
+
+[[vehicles]]
+start.position = [5.0, 0.0, 0.0]
+start.attitude_deg = [0.0, 0.0, 180.0]
+goal.position = [-5.0, 0.0, 0.0]
+goal.attitude_deg = [0.0, 0.0, 180.0]
+"""
+
+
+@pytest.fixture
+def arrive(tmp_path) -> Path:
+    path = tmp_path / "pair.toml"
+    path.write_text(ARRIVE)
+    return path
+
+
+def run(*args, capsys) -> tuple[int, str, str]:
+    code = main([str(a) for a in args])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+REF = ("--engine", "reference")
+
+
+# -- validate ---------------------------------------------------------------------------
+def test_validate_fleet_files(arrive, capsys):
+    code, out, err = run("validate", ANTIPODAL, RANDOM, arrive, capsys=capsys)
+    assert code == 0, err
+    lines = out.splitlines()
+    assert lines[0].startswith(f"{ANTIPODAL}: valid fleet (name 'fleet-antipodal', 8 vehicles, "
+                               f"0 obstacles, dipolar field k = 4, eps = 0.1, sensing radius 20, "
+                               f"coordination decentralized; 12000 steps of 0.01 s")
+    assert "12 vehicles, 4 obstacles" in lines[1]
+    assert "2 vehicles" in lines[2] and err == ""
+
+
+def test_validate_with_settings_on_a_generator_file(capsys):
+    code, out, _ = run("validate", ANTIPODAL, "--set", "fleet.n=64", "--set",
+                       "sensing_radius=10", capsys=capsys)
+    assert code == 0 and "64 vehicles" in out and "sensing radius 10" in out
+
+
+@pytest.mark.parametrize(("settings", "line"), [
+    (["vehicles[1].start.position=[-4, 0.5, 0]"],
+     "--set vehicles[1].start.position: overlaps vehicles[0] at the start"),
+    (["vehicles[1].goal.position=[5, 1, 0]"],
+     "--set vehicles[1].goal.position: 1 from the goal of vehicles[0]"),
+    (["vehicles[0].goal.position=[100, 0, 0]"],
+     "--set vehicles[0].goal.position: [100.0, 0.0, 0.0] is outside the workspace"),
+    (["sensing_radius=2"], "--set sensing_radius: 2 is not larger than the sum of the radii"),
+    (["vehicles[4].radius=2"], "--set vehicles[4].radius: no vehicle 4 (the file lists 2)"),
+    (["fleet.n=64"], "fleet: give the vehicles as [[vehicles]] tables or by a [fleet] "
+                     "generator, not both"),
+])
+def test_validate_names_the_key_exit_2(arrive, settings, line, capsys):
+    args = [a for s in settings for a in ("--set", s)]
+    code, out, err = run("validate", arrive, *args, capsys=capsys)
+    assert code == 2 and out == ""
+    lines = err.splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"dipolarnav: error: {arrive}: {line}"), lines[0]
+
+
+def test_validate_a_fleet_with_an_obstacle_at_a_goal(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text(ARRIVE.replace("radius = 60.0", "radius = 60.0\n\n[[world.obstacles]]\n"
+                                   "center = [5.0, 20.0, 2.0]\nradius = 2.0"))
+    code, _, err = run("validate", path, capsys=capsys)
+    assert code == 2
+    assert err.splitlines() == [
+        f"dipolarnav: error: {path}: vehicles[1].goal.position: [5.0, 20.0, 0.0] is inside "
+        f"world.obstacles[0] for a vehicle of radius 1 (clearance -1); it must be in free space"]
+
+
+# -- run --------------------------------------------------------------------------------
+def test_run_a_fleet_that_arrives_exit_0(arrive, tmp_path, capsys):
+    out = tmp_path / "out"
+    code, text, err = run("run", arrive, "--out", out, *REF, capsys=capsys)
+    assert code == 0, err
+    head, *rest = text.splitlines()
+    assert head.startswith("pair (2 vehicles, dipolar field, coordination decentralized, "
+                           "sensing radius 10): all_reached - all 2 vehicles reached")
+    assert rest[0].split() == ["vehicle", "status", "time_to_goal", "path_length",
+                               "final_error", "min_clearance", "min_separation", "contact"]
+    assert rest[1].split()[:2] == ["0", "reached"] and rest[2].split()[:2] == ["1", "reached"]
+    assert rest[-1] == (f"  wrote trajectory.csv, trajectory.parquet, summary.json, "
+                        f"scenario.toml, paths.png, separation.png to {out}")
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == "all_reached" and summary["all_reached"] is True
+    assert [v["status"] for v in summary["vehicles"]] == ["reached", "reached"]
+    assert summary["engine"] == "reference" and summary["n"] == 2
+    with (out / "trajectory.csv").open() as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["t", "vehicle", "active", "x", "y", "z", "bank", "elevation", "azimuth",
+                       "u", "w1", "w2", "w3", "potential"]
+    assert len(rows) - 1 == 2 * (summary["steps"] + 1)
+    pq = pytest.importorskip("pyarrow.parquet")
+    table = pq.read_table(out / "trajectory.parquet")
+    assert table.column_names == rows[0] and table.num_rows == len(rows) - 1
+    assert dn.load_scenario(out / "scenario.toml") == dn.load_scenario(arrive)
+    for name in ("paths.png", "separation.png"):
+        assert (out / name).stat().st_size > 0
+
+
+def test_run_a_collision_exit_1_says_so(tmp_path, capsys):
+    path = tmp_path / "head_on.toml"
+    path.write_text(HEAD_ON)
+    code, text, err = run("run", path, "--out", tmp_path / "o", "--no-figures", *REF,
+                          capsys=capsys)
+    assert code == 1 and err == ""
+    assert text.splitlines()[0].startswith("head-on (2 vehicles, dipolar field, coordination "
+                                           "none, sensing radius 10): collision - 1 "
+                                           "collision(s) between vehicles")
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["n_collisions"] == 1 and summary["collisions"][0][:2] == [0, 1]
+    assert [v["contact"] for v in summary["vehicles"]] == ["vehicle 1", "vehicle 0"]
+
+
+def test_run_a_timeout_exit_1(arrive, tmp_path, capsys):
+    code, text, _ = run("run", arrive, "--out", tmp_path / "o", "--duration", "0.05",
+                        "--no-figures", "--quiet", *REF, capsys=capsys)
+    assert code == 1 and text == ""
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["outcome"] == "timeout"
+
+
+def test_run_with_settings_and_options(tmp_path, capsys):
+    out = tmp_path / "o"
+    code, text, err = run("run", ANTIPODAL, "--out", out, "--set", "fleet.n=3", "--set",
+                          "sensing_radius=10", "--set", "coordination=none", "--field",
+                          "classic", "--time-step", "0.02", "--duration", "0.1",
+                          "--record-every", "2", "--format", "svg", *REF, capsys=capsys)
+    assert code == 1, err
+    ran = dn.load_scenario(out / "scenario.toml")
+    assert (ran.n, ran.sensing_radius, ran.coordination, ran.field_kind, ran.time_step,
+            ran.duration) == (3, 10.0, "none", "classic", 0.02, 0.1)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["field"] == "classic" and summary["steps"] == 5
+    assert (out / "paths.svg").is_file() and not (out / "paths.png").exists()
+    with (out / "trajectory.csv").open() as f:
+        assert sum(1 for _ in f) - 1 == 3 * 4  # samples 0, 2, 4 and the last, 5
+
+
+def test_a_new_run_replaces_the_previous_one_of_the_same_fleet(arrive, tmp_path, capsys):
+    out = tmp_path / "o"
+    assert run("run", arrive, "--out", out, "--format", "svg", *REF, capsys=capsys)[0] == 0
+    assert run("run", arrive, "--out", out, "--no-figures", *REF, capsys=capsys)[0] == 0
+    assert not (out / "paths.svg").exists()  # nothing of the previous run is left
+    code, _, err = run("run", ANTIPODAL, "--out", out, "--duration", "0.02", *REF,
+                       capsys=capsys)
+    assert code == 2 and "holds the results of another run (scenario 'pair')" in err
+
+
+@pytest.mark.parametrize(("args", "line"), [
+    (["--no-locate-switches"], "--no-locate-switches: only for one vehicle"),
+    (["--no-refine-steps"], "--no-refine-steps: only for one vehicle"),
+    (["--set", "fleet.bogus=1"], "--set fleet.bogus: unknown key path of a fleet file"),
+    (["--set", "vehicles[0].k_z=-1"], "--set vehicles[0].k_z: must be positive, got -1"),
+    (["--duration", "1e12"], "duration: 1e+12 s in steps of 0.01 s"),
+])
+def test_run_bad_input_exit_2_one_line(arrive, tmp_path, args, line, capsys):
+    code, out, err = run("run", arrive, "--out", tmp_path / "o", *REF, *args, capsys=capsys)
+    assert code == 2 and out == ""
+    lines = err.splitlines()
+    assert len(lines) == 1 and line in lines[0], lines
+
+
+def test_engine_is_for_fleets_and_field_check_are_for_one_vehicle(arrive, tmp_path, capsys):
+    code, _, err = run("run", "paper", "--engine", "reference", "--out", tmp_path / "p",
+                       capsys=capsys)
+    assert code == 2 and "--engine: only for a fleet file" in err
+    for command in ("field", "check"):
+        code, _, err = run(command, arrive, capsys=capsys)
+        assert code == 2
+        assert err.splitlines() == [
+            f"dipolarnav: error: {arrive}: a fleet file (2 vehicles); 'dipolarnav {command}' "
+            f"takes one vehicle's scenario (a fleet runs with 'dipolarnav run', checks with "
+            f"'dipolarnav validate')"]
+
+
+def test_html_and_animation(arrive, tmp_path, capsys):
+    pytest.importorskip("dipolarnav.fleet._viewer")
+    pytest.importorskip("dipolarnav.fleet._animation")
+    out = tmp_path / "o"
+    gif = tmp_path / "fleet.gif"
+    code, text, err = run("run", arrive, "--out", out, "--no-figures", "--html", "--animate",
+                          gif, "--fps", "4", "--animation-length", "1", *REF, capsys=capsys)
+    assert code == 0, err
+    assert (out / "viewer.html").stat().st_size > 0 and gif.stat().st_size > 0
+    assert "viewer.html" in text and f"wrote the animation {gif}" in text
+
+
+def test_the_command_exits_with_the_codes(arrive, tmp_path):
+    """End to end in a subprocess: exit 0, and 2 with one line for a bad file."""
+    proc = subprocess.run([sys.executable, "-m", "dipolarnav", "run", str(arrive), "--out",
+                           str(tmp_path / "o"), "--no-figures", *REF], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    bad = tmp_path / "bad.toml"
+    bad.write_text(ARRIVE.replace("sensing_radius = 10.0", "sensing_radius = 1.0"))
+    proc = subprocess.run([sys.executable, "-m", "dipolarnav", "run", str(bad), *REF],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.splitlines() == [
+        f"dipolarnav: error: {bad}: sensing_radius: 1 is not larger than the sum of the radii "
+        f"of vehicles[0] and vehicles[1] (2); a vehicle must sense another before they touch"]
+
+
+def test_a_sweep_refuses_a_fleet_base(tmp_path):
+    (tmp_path / "pair.toml").write_text(ARRIVE)
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text('name = "s"\nscenario = "pair.toml"\n\n[grid]\n"field.k" = [2, 4]\n')
+    with pytest.raises(dn.ScenarioError, match="is a fleet file"):
+        dn.SweepDesign.from_file(sweep)
+
+
+def test_math_of_the_pair_is_what_the_summary_says(arrive, tmp_path, capsys):
+    """The summary's numbers are the trajectory's (time to goal within the run)."""
+    run("run", arrive, "--out", tmp_path / "o", "--no-figures", *REF, capsys=capsys)
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    times = [v["time_to_goal"] for v in summary["vehicles"]]
+    assert summary["makespan"] == max(times)
+    assert math.isclose(summary["sum_of_arrival_times"], sum(times))
