@@ -284,3 +284,17 @@ def test_math_of_the_pair_is_what_the_summary_says(arrive, tmp_path, capsys):
     times = [v["time_to_goal"] for v in summary["vehicles"]]
     assert summary["makespan"] == max(times)
     assert math.isclose(summary["sum_of_arrival_times"], sum(times))
+
+
+def test_run_on_the_default_compiled_engine(arrive, tmp_path, capsys):
+    """Without --engine a fleet runs on the compiled kernel, with the reference's outcome."""
+    out = {}
+    for engine in ("compiled", "reference"):
+        args = () if engine == "compiled" else REF
+        code, _, err = run("run", arrive, "--out", tmp_path / engine, "--no-figures", *args,
+                           capsys=capsys)
+        assert code == 0, err
+        out[engine] = json.loads((tmp_path / engine / "summary.json").read_text())
+    assert out["compiled"]["engine"] == "compiled"
+    for key in ("outcome", "reached", "steps"):
+        assert out["compiled"][key] == out["reference"][key], key

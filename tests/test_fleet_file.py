@@ -432,3 +432,12 @@ def test_schema_and_reader_reject_bad_fleet_documents(data, why):
     assert not validator().is_valid(data), why
     with pytest.raises(ScenarioError):
         parse_fleet(data)
+
+
+def test_docstring_examples_run(monkeypatch):
+    """load_scenario's examples (they read examples/, relative to the repository)."""
+    import doctest
+
+    monkeypatch.chdir(ROOT)
+    result = doctest.testmod(dn._scenario_file, optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted >= 4 and result.failed == 0

@@ -647,6 +647,15 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario) -> int:
         fleet = fleet.replace(**changes)
     out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(fleet.name)
     _prepare_out(out, fleet.name, args)
+    # What draws the results, imported before the simulation (a long one must not end in a
+    # missing module): Matplotlib and Plotly only when they are wanted.
+    save_fleet_figures = write_fleet_html = animate_fleet = None
+    if not args.no_figures:
+        from .fleet._figures import save_fleet_figures
+    if args.html:
+        write_fleet_html = _fleet_output("--html", "_viewer", "write_fleet_html")
+    if args.animate is not None:
+        animate_fleet = _fleet_output("--animate", "_animation", "animate_fleet")
     progress = False if args.quiet and args.progress is None else args.progress
     engine = args.engine or "compiled"
     try:
@@ -668,20 +677,14 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario) -> int:
         traj.to_json(out / "summary.json")
         (out / "scenario.toml").write_text(scenario_to_toml(fleet))
         wrote = ["trajectory.csv", "trajectory.parquet", "summary.json", "scenario.toml"]
-        if not args.no_figures:
-            from .fleet._figures import save_fleet_figures  # Matplotlib only when wanted
-
+        if save_fleet_figures is not None:
             wrote += [p.name for p in save_fleet_figures(traj, out,
                                                          formats=(args.image_format,))]
-        if args.html:
-            from .fleet._viewer import write_fleet_html  # Plotly only when wanted
-
+        if write_fleet_html is not None:
             wrote.append(Path(write_fleet_html(traj, out / VIEWER_FILE)).name)
     except OSError as err:
         raise DipolarNavError(f"--out {out}: cannot write the results ({err.strerror})") from None
-    if args.animate is not None:
-        from .fleet._animation import animate_fleet
-
+    if animate_fleet is not None:
         try:
             animate_fleet(traj, args.animate, fps=args.fps, length=args.animation_length,
                           progress=progress)
@@ -693,6 +696,17 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario) -> int:
             print(f"  wrote the animation {args.animate} "
                   f"({max(2, round(args.fps * args.animation_length))} frames at {args.fps:g} fps)")
     return EXIT_OK if traj.success else EXIT_NOT_REACHED
+
+
+def _fleet_output(option: str, module: str, name: str):
+    """The function of ``dipolarnav.fleet.<module>`` that writes ``option``'s output."""
+    import importlib
+
+    try:
+        return getattr(importlib.import_module(f"dipolarnav.fleet.{module}"), name)
+    except (ModuleNotFoundError, AttributeError):
+        raise DipolarNavError(f"{option}: not available for fleets in this version of "
+                              f"dipolarnav (dipolarnav.fleet.{module}.{name} is missing)") from None
 
 
 def _fleet_summary(traj, out: Path, wrote: list[str]) -> str:
