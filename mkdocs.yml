@@ -72,7 +72,7 @@ nav:
   - Sweeps and clusters:
       - Sweeps: sweeps.md
       - "Random worlds: the benchmark sweeps": random-worlds.md
-  - "Fleets (foundation)": fleet.md
+  - "Fleets": fleet.md
   - Figures: figures.md
   - The mathematics: mathematics.md
   - Speed and numerics: speed.md
