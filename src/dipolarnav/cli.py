@@ -123,7 +123,9 @@ def _add_set_option(parser: argparse.ArgumentParser, winning_options: str = "") 
                         default=[],
                         help="override one value of the scenario, such as field.k=2, "
                              "controller.k_phi=4, start.attitude_deg=[0,30,90] or "
-                             "world.obstacles[1].radius=5 (a TOML value; repeatable; checked "
+                             "world.obstacles[1].radius=5; of a fleet file such as "
+                             "vehicles[3].start.position=[1,2,3], fleet.n=64 or "
+                             "sensing_radius=10 (a TOML value; repeatable; checked "
                              f"as the file is{wins})")
 
 
@@ -763,6 +765,16 @@ def _field(args: argparse.Namespace) -> int:
 def _view(args: argparse.Namespace) -> int:
     from .viewer import write_html  # Plotly only when the viewer is wanted
 
+    scenario_file = args.directory / "scenario.toml"
+    if scenario_file.is_file():
+        try:
+            fleet_folder = is_fleet_data(read_scenario_data(scenario_file))
+        except ScenarioError:
+            fleet_folder = False  # load_run reports it
+        if fleet_folder:
+            raise DipolarNavError(f"{args.directory}: the results of a fleet; 'dipolarnav view' "
+                                  f"rebuilds one vehicle's run (a fleet's viewer is written by "
+                                  f"'dipolarnav run FLEET.toml --html')")
     traj = load_run(args.directory)
     target = args.out if args.out is not None else args.directory / VIEWER_FILE
     try:
