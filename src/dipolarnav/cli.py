@@ -689,7 +689,7 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario) -> int:
     if animate_fleet is not None:
         try:
             animate_fleet(traj, args.animate, fps=args.fps, length=args.animation_length,
-                          progress=progress)
+                          timing=args.animation_timing, progress=progress)
         except DipolarNavError as err:
             raise DipolarNavError(f"--animate {err}") from None
     if not args.quiet:
