@@ -59,8 +59,8 @@ from ..plotting import (
 )
 
 __all__ = ["FLEET_FIGURES", "LEGEND_VEHICLES", "LABELLED_COLLISIONS", "collision_points",
-           "fleet_figures", "fleet_summary", "paths_figure", "save_fleet_figures", "separation_figure",
-           "vehicle_paths"]
+           "fleet_figures", "fleet_summary", "paths_figure", "reached_by", "save_fleet_figures",
+           "separation_figure", "vehicle_paths"]
 
 #: The figures a fleet run writes (``NAME.png``, or ``.pdf``/``.svg``).
 FLEET_FIGURES = ("paths", "separation")
@@ -147,6 +147,27 @@ def collision_points(traj) -> list[tuple[int, int, float, np.ndarray]]:
         point = 0.5 * (p[last[i], i] + p[last[j], j])
         out.append((i, j, float(t), point))
     return out
+
+
+def reached_by(traj, times) -> np.ndarray:
+    """How many vehicles had arrived at their goals (first arrival) by each of ``times``.
+
+    Parameters
+    ----------
+    traj : FleetTrajectory
+    times : array_like, shape (k,)
+
+    Returns
+    -------
+    ndarray of int, shape (k,)
+        Arrivals within half a time step after a time count at it (the arrival times are
+        step times, as the samples are).
+    """
+    times = np.asarray(times, dtype=float)
+    arrived = np.array([np.inf if v.get("time_to_goal") is None else float(v["time_to_goal"])
+                        for v in traj.vehicles])
+    slack = 0.5 * float(traj.scenario.time_step)
+    return (arrived[None, :] <= times[:, None] + slack).sum(axis=1)
 
 
 def _exits(traj) -> list[tuple[int, np.ndarray, str]]:
@@ -503,8 +524,7 @@ def separation_figure(traj) -> Figure:
                  f"{'s' if n_coll != 1 else ''}, {pairs} within d_s = {sc.sensing_radius:g})",
                  fontsize=10)
     active = np.asarray(traj.active, dtype=bool)
-    arrived = np.array([_finite(v.get("time_to_goal")) for v in traj.vehicles], dtype=float)
-    reached = (arrived[None, :] <= t[:, None]).sum(axis=1)
+    reached = reached_by(traj, t)
     ax_n.step(t, active.sum(axis=1), where="post", color=_style.SERIES["clearance"], lw=1.2,
               label="in the world")
     ax_n.step(t, reached, where="post", color=_style.START, lw=1.2, label="reached (first arrival)")
