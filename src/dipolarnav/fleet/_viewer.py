@@ -454,7 +454,20 @@ _SCRIPT = """
                Plotly.newPlot(plots, D.plots.data, D.plots.layout, config)])
     .then(() => Promise.all([Plotly.Plots.resize(scene), Plotly.Plots.resize(plots)]))
     .then(() => show(0))
+    .then(fitScene)
     .then(() => { shown = 0; viewer.shown = 0; viewer.ready = true; });
+  // The scene's legend gets a strip of its own on the right, as wide as it is: it never
+  // covers the 3D axes' titles (drawn by WebGL, under it).
+  function fitScene() {
+    const legend = scene.querySelector(".legend");
+    const width = scene.getBoundingClientRect().width;
+    if (!legend || !width) return null;
+    const share = Math.max(0.5, 1 - (legend.getBoundingClientRect().width + 12) / width);
+    return Plotly.relayout(scene, { "scene.domain.x": [0, share], "legend.x": 1,
+                                    "legend.xanchor": "right" });
+  }
+  let refit = null;
+  window.addEventListener("resize", () => { clearTimeout(refit); refit = setTimeout(fitScene, 200); });
 })();
 """
 
