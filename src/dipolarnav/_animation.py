@@ -34,7 +34,7 @@ from ._trajectory import Trajectory
 from .kinematics import J1
 
 __all__ = ["ANIMATION_FORMATS", "TIMINGS", "check_animation_path", "frame_times", "animate",
-           "aircraft_glyph"]
+           "aircraft_glyph", "times_along"]
 
 #: File extensions :func:`animate` writes, and the Matplotlib writer of each.
 ANIMATION_FORMATS = {".gif": "pillow", ".mp4": "ffmpeg"}
@@ -92,12 +92,34 @@ def frame_times(traj: Trajectory, n_frames: int, *, timing: str = "path") -> np.
         raise DipolarNavError(f"timing must be one of {', '.join(TIMINGS)}, got {timing!r}")
     if n_frames < 2:
         raise DipolarNavError(f"an animation needs at least 2 frames, got {n_frames}")
-    t = traj.t
     p = traj.positions
     steps = np.linalg.norm(np.diff(p, axis=0), axis=1)
     steps = np.where(np.isfinite(steps), steps, 0.0)
     s = np.concatenate([[0.0], np.cumsum(steps)])
-    if timing == "time" or s[-1] <= 0:
+    return times_along(traj.t, s if timing == "path" else np.zeros_like(traj.t), n_frames)
+
+
+def times_along(t: np.ndarray, s: np.ndarray, n_frames: int) -> np.ndarray:
+    """``n_frames`` times from ``t[0]`` to ``t[-1]`` evenly spaced in the progress ``s(t)``.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Sample times.
+    s : ndarray, shape (n,)
+        A non-decreasing progress at the samples (such as the distance flown); evenly in time
+        when it does not grow.
+    n_frames : int
+        At least 2.
+
+    Returns
+    -------
+    ndarray, shape (n_frames,)
+        Non-decreasing; between two samples, linear in time.
+    """
+    t = np.asarray(t, dtype=float)
+    s = np.asarray(s, dtype=float)
+    if s[-1] <= 0:
         return np.linspace(t[0], t[-1], n_frames)
     # Invert s(t): s is non-decreasing, so take for each target the first time it is reached.
     targets = np.linspace(0.0, s[-1], n_frames)
