@@ -515,7 +515,6 @@ def separation_figure(traj) -> Figure:
                 transform=ax.transAxes, ha="center", va="center", fontsize=10, color="0.3")
     ax.set_ylabel(f"gap |p_i - p_j| - r_i - r_j [units] ({scale})")
     ax.grid(alpha=0.3, which="major")
-    ax.legend(fontsize=8, loc="upper right")
     n_coll = len(crashes)
     conflicts = m.get("conflicts")
     pairs = "n/a pairs" if conflicts is None else \
@@ -532,7 +531,10 @@ def separation_figure(traj) -> Figure:
     ax_n.set_ylabel("vehicles")
     ax_n.set_xlabel("t [s]")
     ax_n.grid(alpha=0.3)
-    ax_n.legend(fontsize=8, loc="center right")
+    handles, labels = ax.get_legend_handles_labels()
+    more_handles, more_labels = ax_n.get_legend_handles_labels()
+    fig.legend(handles + more_handles, labels + more_labels, loc="outside lower center",
+               ncols=min(4, len(labels) + len(more_labels)), fontsize=8)
     span = float(t[-1] - t[0]) if t[-1] > t[0] else 1.0
     ax_n.set_xlim(t[0], t[0] + 1.02 * span)  # room for the marks at the last sample
     return fig
