@@ -59,8 +59,8 @@ from ..plotting import (
 )
 
 __all__ = ["FLEET_FIGURES", "LEGEND_VEHICLES", "LABELLED_COLLISIONS", "collision_points",
-           "fleet_figures", "fleet_summary", "paths_figure", "save_fleet_figures", "separation_figure",
-           "vehicle_paths"]
+           "fleet_figures", "fleet_summary", "paths_figure", "reached_by", "save_fleet_figures",
+           "separation_figure", "vehicle_paths"]
 
 #: The figures a fleet run writes (``NAME.png``, or ``.pdf``/``.svg``).
 FLEET_FIGURES = ("paths", "separation")
@@ -147,6 +147,27 @@ def collision_points(traj) -> list[tuple[int, int, float, np.ndarray]]:
         point = 0.5 * (p[last[i], i] + p[last[j], j])
         out.append((i, j, float(t), point))
     return out
+
+
+def reached_by(traj, times) -> np.ndarray:
+    """How many vehicles had arrived at their goals (first arrival) by each of ``times``.
+
+    Parameters
+    ----------
+    traj : FleetTrajectory
+    times : array_like, shape (k,)
+
+    Returns
+    -------
+    ndarray of int, shape (k,)
+        Arrivals within half a time step after a time count at it (the arrival times are
+        step times, as the samples are).
+    """
+    times = np.asarray(times, dtype=float)
+    arrived = np.array([np.inf if v.get("time_to_goal") is None else float(v["time_to_goal"])
+                        for v in traj.vehicles])
+    slack = 0.5 * float(traj.scenario.time_step)
+    return (arrived[None, :] <= times[:, None] + slack).sum(axis=1)
 
 
 def _exits(traj) -> list[tuple[int, np.ndarray, str]]:
@@ -494,7 +515,6 @@ def separation_figure(traj) -> Figure:
                 transform=ax.transAxes, ha="center", va="center", fontsize=10, color="0.3")
     ax.set_ylabel(f"gap |p_i - p_j| - r_i - r_j [units] ({scale})")
     ax.grid(alpha=0.3, which="major")
-    ax.legend(fontsize=8, loc="upper right")
     n_coll = len(crashes)
     conflicts = m.get("conflicts")
     pairs = "n/a pairs" if conflicts is None else \
@@ -503,8 +523,7 @@ def separation_figure(traj) -> Figure:
                  f"{'s' if n_coll != 1 else ''}, {pairs} within d_s = {sc.sensing_radius:g})",
                  fontsize=10)
     active = np.asarray(traj.active, dtype=bool)
-    arrived = np.array([_finite(v.get("time_to_goal")) for v in traj.vehicles], dtype=float)
-    reached = (arrived[None, :] <= t[:, None]).sum(axis=1)
+    reached = reached_by(traj, t)
     ax_n.step(t, active.sum(axis=1), where="post", color=_style.SERIES["clearance"], lw=1.2,
               label="in the world")
     ax_n.step(t, reached, where="post", color=_style.START, lw=1.2, label="reached (first arrival)")
@@ -512,7 +531,10 @@ def separation_figure(traj) -> Figure:
     ax_n.set_ylabel("vehicles")
     ax_n.set_xlabel("t [s]")
     ax_n.grid(alpha=0.3)
-    ax_n.legend(fontsize=8, loc="center right")
+    handles, labels = ax.get_legend_handles_labels()
+    more_handles, more_labels = ax_n.get_legend_handles_labels()
+    fig.legend(handles + more_handles, labels + more_labels, loc="outside lower center",
+               ncols=min(4, len(labels) + len(more_labels)), fontsize=8)
     span = float(t[-1] - t[0]) if t[-1] > t[0] else 1.0
     ax_n.set_xlim(t[0], t[0] + 1.02 * span)  # room for the marks at the last sample
     return fig
