@@ -242,8 +242,6 @@ def test_engine_is_for_fleets_and_field_check_are_for_one_vehicle(arrive, tmp_pa
 
 
 def test_html_and_animation(arrive, tmp_path, capsys):
-    pytest.importorskip("dipolarnav.fleet._viewer")
-    pytest.importorskip("dipolarnav.fleet._animation")
     out = tmp_path / "o"
     gif = tmp_path / "fleet.gif"
     code, text, err = run("run", arrive, "--out", out, "--no-figures", "--html", "--animate",

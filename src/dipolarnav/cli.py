@@ -655,9 +655,9 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario) -> int:
     if not args.no_figures:
         from .fleet._figures import save_fleet_figures
     if args.html:
-        write_fleet_html = _fleet_output("--html", "_viewer", "write_fleet_html")
+        from .fleet._viewer import write_fleet_html
     if args.animate is not None:
-        animate_fleet = _fleet_output("--animate", "_animation", "animate_fleet")
+        from .fleet._animation import animate_fleet
     progress = False if args.quiet and args.progress is None else args.progress
     engine = args.engine or "compiled"
     try:
@@ -698,17 +698,6 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario) -> int:
             print(f"  wrote the animation {args.animate} "
                   f"({max(2, round(args.fps * args.animation_length))} frames at {args.fps:g} fps)")
     return EXIT_OK if traj.success else EXIT_NOT_REACHED
-
-
-def _fleet_output(option: str, module: str, name: str):
-    """The function of ``dipolarnav.fleet.<module>`` that writes ``option``'s output."""
-    import importlib
-
-    try:
-        return getattr(importlib.import_module(f"dipolarnav.fleet.{module}"), name)
-    except (ModuleNotFoundError, AttributeError):
-        raise DipolarNavError(f"{option}: not available for fleets in this version of "
-                              f"dipolarnav (dipolarnav.fleet.{module}.{name} is missing)") from None
 
 
 def _fleet_summary(traj, out: Path, wrote: list[str]) -> str:
