@@ -441,3 +441,33 @@ def test_docstring_examples_run(monkeypatch):
     monkeypatch.chdir(ROOT)
     result = doctest.testmod(dn._scenario_file, optionflags=doctest.NORMALIZE_WHITESPACE)
     assert result.attempted >= 4 and result.failed == 0
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_touching_pairs_are_the_brute_force_ones(seed):
+    """The k-d tree check of overlaps against every pair, with exact contacts included."""
+    from dipolarnav.fleet._scenario import _touching_pairs
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 60))
+    points = rng.uniform(-10, 10, (n, 3))
+    radii = rng.choice([0.0, 0.5, 1.0, 1.5], n)
+    points[1] = points[0] + [radii[0] + radii[1], 0.0, 0.0]  # exactly touching
+    dist = np.linalg.norm(points[:, None] - points[None], axis=-1)
+    expected = [(j, i, dist[j, i]) for j in range(n) for i in range(j)
+                if dist[j, i] <= radii[i] + radii[j]]
+    assert _touching_pairs(points, radii) == expected
+    assert (1, 0, dist[1, 0]) in expected
+
+
+def test_ten_thousand_vehicles_are_checked_without_an_n_by_n_matrix():
+    grid = np.stack(np.meshgrid(*[np.arange(22) * 4.0 - 42] * 3, indexing="ij"),
+                    -1).reshape(-1, 3)[:10_000]
+    vehicles = tuple(FleetVehicle(Pose(p), Pose(-1.01 * p + 0.5)) for p in grid)
+    assert FleetScenario(World(150.0), vehicles, sensing_radius=5.0).n == 10_000
+    close = vehicles[:-1] + (FleetVehicle(Pose(grid[0] + [0.0, 0.0, 1.5]), Pose((140, 0, 0))),)
+    with pytest.raises(ScenarioError) as info:
+        FleetScenario(World(150.0), close, sensing_radius=5.0)
+    assert info.value.problems == [
+        "vehicles[9999].start.position: overlaps vehicles[0] at the start (gap -0.5 between "
+        "the spheres of radii 1 and 1)"]

@@ -42,6 +42,29 @@ def _rule(problems: list[str], rule, value: object, key: str, **options) -> obje
         return None
 
 
+def _touching_pairs(points: np.ndarray, radii: np.ndarray) -> list[tuple[int, int, float]]:
+    """The pairs ``(j, i, distance)``, ``j > i``, of spheres that touch or overlap
+    (``|p_i - p_j| <= r_i + r_j``), ordered by ``j`` then ``i``.
+
+    Candidates come from a k-d tree within the largest possible reach, so that checking
+    10 000 vehicles costs O(N log N) and no N x N matrix.
+    """
+    if len(points) < 2:
+        return []
+    from scipy.spatial import cKDTree  # only when a fleet is checked
+
+    two_largest = np.sort(radii)[-2:].sum()
+    candidates = cKDTree(points).query_pairs(two_largest * (1 + 1e-9), output_type="ndarray")
+    if not len(candidates):
+        return []
+    i, j = candidates[:, 0], candidates[:, 1]  # i < j
+    dist = np.linalg.norm(points[j] - points[i], axis=-1)
+    touch = dist <= radii[i] + radii[j]
+    i, j, dist = i[touch], j[touch], dist[touch]
+    order = np.lexsort((i, j))
+    return [(int(j[k]), int(i[k]), float(dist[k])) for k in order]
+
+
 @dataclass(frozen=True, eq=False)
 class FleetVehicle(FieldwiseEquality):
     r"""One vehicle of a fleet: its start, goal, radius and, optionally, its own gains.
@@ -273,21 +296,20 @@ class FleetScenario(FieldwiseEquality):
                             f"vehicles[{i}].{key}.position: {p.tolist()} {what} for a vehicle "
                             f"of radius {v.radius:g} (clearance {d[j]:.6g}); it must be in "
                             f"free space")
-            reach = radii[:, None] + radii[None, :]
             for key in ("start", "goal"):
                 p = np.array([getattr(v, key).position for v in self.vehicles])
-                dist = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
-                for j, i in zip(*np.nonzero(np.tril(dist <= reach, k=-1)), strict=True):
+                for j, i, dist in _touching_pairs(p, radii):
+                    reach = radii[j] + radii[i]
                     if key == "start":
                         problems.append(
                             f"vehicles[{j}].start.position: overlaps vehicles[{i}] at the start "
-                            f"(gap {dist[j, i] - reach[j, i]:.6g} between the spheres of radii "
+                            f"(gap {dist - reach:.6g} between the spheres of radii "
                             f"{radii[j]:g} and {radii[i]:g})")
                     else:
                         problems.append(
-                            f"vehicles[{j}].goal.position: {dist[j, i]:.6g} from the goal of "
+                            f"vehicles[{j}].goal.position: {dist:.6g} from the goal of "
                             f"vehicles[{i}], not more than the sum of their radii "
-                            f"{reach[j, i]:g}: both can never be at their goals")
+                            f"{reach:g}: both can never be at their goals")
         if len(self.vehicles) > 1:
             order = np.argsort(radii)
             largest = radii[order[-1]] + radii[order[-2]]
