@@ -307,6 +307,11 @@ GEN = {"fleet": {"generator": "antipodal", "n": 4}}
      "fleet.n: no place for vehicle"),
     ({"generator": "random", "seed": 1, "n": 4, "obstacle_radius": [5.0, 1.0]},
      "fleet.obstacle_radius: "),
+    ({"generator": "antipodal", "n": 10**30},
+     "fleet.n: must make at most 1,000,000 vehicles (each is checked and held as a Python "
+     "object), got an integer of 31 digits"),
+    ({"generator": "crossing", "streams": 2000, "per_stream": 1000},
+     "fleet.per_stream: must make at most 1,000,000 vehicles (with fleet.streams)"),
 ])
 def test_generator_rules_name_their_key(table, line):
     found = problems({"fleet": table})
@@ -471,3 +476,29 @@ def test_ten_thousand_vehicles_are_checked_without_an_n_by_n_matrix():
     assert info.value.problems == [
         "vehicles[9999].start.position: overlaps vehicles[0] at the start (gap -0.5 between "
         "the spheres of radii 1 and 1)"]
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_free_space_of_every_vehicle_is_world_distances(seed):
+    """The vectorised free-space check flags exactly the starts and goals whose
+    World.distances (one vehicle at a time) has a non-positive entry, with its clearance."""
+    rng = np.random.default_rng(seed)
+    world = dn.worlds.random_world(seed, workspace_radius=50.0, n_obstacles=6,
+                                   obstacle_radius=(3.0, 10.0))
+    starts = rng.uniform(-45, 45, (40, 3))
+    goals = starts + rng.uniform(-200, 200, (40, 3)) * 0.05
+    radii = rng.choice([0.5, 1.0, 2.0], 40)
+    vehicles = tuple(FleetVehicle(Pose(s), Pose(g), radius=r)
+                     for s, g, r in zip(starts, goals, radii, strict=True))
+    expected = []
+    for i, v in enumerate(vehicles):
+        for key in ("start", "goal"):
+            d = world.distances(getattr(v, key).position, v.radius)
+            if np.any(d <= 0):
+                expected.append(f"vehicles[{i}].{key}.position: ... (clearance {d.min():.6g})")
+    with pytest.raises(ScenarioError) as info:
+        FleetScenario(world, vehicles, sensing_radius=50.0)
+    found = [p for p in info.value.problems if "free space" in p]
+    assert [(p.split(":")[0], p.split("clearance ")[1].split(")")[0]) for p in found] == [
+        (e.split(":")[0], e.split("clearance ")[1].split(")")[0]) for e in expected]
+    assert expected

@@ -20,7 +20,7 @@ import re
 from typing import Any
 
 from .._errors import ScenarioError
-from .._limits import check_length
+from .._limits import check_length, describe
 from .._scenario import FIELD_KINDS
 from .._scenario_file import (
     _MAX_RADIANS,
@@ -43,7 +43,7 @@ from ._generators import LAYOUTS, antipodal, crossing, random_fleet
 from ._scenario import COORDINATIONS, FleetScenario, FleetVehicle
 
 __all__ = [
-    "FLEET_FORMAT", "GENERATORS", "GENERATOR_FORMATS", "POSE_FORMATS", "VEHICLE_FORMAT",
+    "FLEET_FORMAT", "GENERATORS", "MAX_VEHICLES", "GENERATOR_FORMATS", "POSE_FORMATS", "VEHICLE_FORMAT",
     "apply_fleet_overrides", "fleet_key_paths", "fleet_schema", "fleet_to_data",
     "fleet_to_toml", "is_fleet_data", "parse_fleet", "parse_fleet_with_settings",
 ]
@@ -185,6 +185,10 @@ GENERATOR_FORMATS: dict[str, dict[str, Key]] = {
                                "(without [world])", bound="positive"),
     },
 }
+#: Most vehicles a generator of a fleet file makes (a million vehicles take about a minute
+#: to make and check, and a gigabyte).
+MAX_VEHICLES = 1_000_000
+
 #: The generators' names.
 GENERATORS = tuple(GENERATOR_FORMATS)
 _GENERATOR_KEY = Key("string", _REQUIRED, "", "the generator that makes the vehicles",
@@ -435,6 +439,7 @@ def parse_fleet(data: dict[str, Any], *, source: str = "fleet") -> FleetScenario
                                          generator, "fleet.", problems)
                 for key, v in gen_values.items():
                     _bound(generator[key], f"fleet.{key}", v, problems)
+                _check_size(gen_values, problems)
                 if gen_name == "random" and "world" in data:
                     for key in _RANDOM_WORLD_KEYS:
                         if key in table:
@@ -461,6 +466,23 @@ def parse_fleet(data: dict[str, Any], *, source: str = "fleet") -> FleetScenario
         raise ScenarioError([f"{source}: {_file_key(p, generator)}"
                              for p in err.problems]) from None
     return fleet
+
+
+def _check_size(values: dict[str, Any], problems: list[str]) -> None:
+    """A generator's number of vehicles within :data:`MAX_VEHICLES` (before any is made)."""
+    counts = [values.get(key) for key in ("n", "streams", "per_stream")]
+    if any(not isinstance(c, int) for c in counts if c is not None):
+        return
+    if values.get("n") is not None:
+        total, what = values["n"], "fleet.n"
+    elif values.get("streams") is not None and values.get("per_stream") is not None:
+        total, what = values["streams"] * values["per_stream"], "fleet.per_stream"
+    else:
+        return
+    if total > MAX_VEHICLES:
+        product = " (with fleet.streams)" if what == "fleet.per_stream" else ""
+        problems.append(f"{what}: must make at most {MAX_VEHICLES:,} vehicles{product} (each is "
+                        f"checked and held as a Python object), got {describe(total)}")
 
 
 def _check_choice(keys: dict[str, Key], values: dict[str, Any], problems: list[str]) -> None:

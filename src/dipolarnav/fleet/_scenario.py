@@ -283,21 +283,34 @@ class FleetScenario(FieldwiseEquality):
         radii = self.radii
         # The world must leave room for the largest vehicle (the strictest test).
         problems += self.world.validate(float(radii.max()), prefix="world.")
+        world = self.world
+        m = len(world.obstacles)
+        points = {key: np.array([getattr(v, key).position for v in self.vehicles])
+                  for key in ("start", "goal")}
         with np.errstate(over="ignore", invalid="ignore"):  # huge coordinates: inf distances
-            for i, v in enumerate(self.vehicles):
+            # World.distances of every vehicle at once, each with its own radius (the same
+            # operations in the same order).
+            clearance = {}
+            for key, p in points.items():
+                d = np.empty((len(p), m + 1))
+                d[:, :m] = (np.linalg.norm(p[:, None, :] - world.centers, axis=-1)
+                            - world.radii - radii[:, None])
+                d[:, m] = world.radius - radii - np.linalg.norm(p, axis=-1)
+                clearance[key] = d
+            outside = np.any(clearance["start"] <= 0, axis=1) | np.any(clearance["goal"] <= 0,
+                                                                       axis=1)
+            for i in np.flatnonzero(outside):
                 for key in ("start", "goal"):
-                    p = getattr(v, key).position
-                    d = self.world.distances(p, v.radius)
+                    d = clearance[key][i]
                     if np.any(d <= 0):
                         j = int(np.argmin(d))
-                        what = ("is outside the workspace" if j == len(self.world.obstacles)
+                        what = ("is outside the workspace" if j == m
                                 else f"is inside world.obstacles[{j}]")
                         problems.append(
-                            f"vehicles[{i}].{key}.position: {p.tolist()} {what} for a vehicle "
-                            f"of radius {v.radius:g} (clearance {d[j]:.6g}); it must be in "
-                            f"free space")
-            for key in ("start", "goal"):
-                p = np.array([getattr(v, key).position for v in self.vehicles])
+                            f"vehicles[{i}].{key}.position: {points[key][i].tolist()} {what} "
+                            f"for a vehicle of radius {radii[i]:g} (clearance {d[j]:.6g}); it "
+                            f"must be in free space")
+            for key, p in points.items():
                 for j, i, dist in _touching_pairs(p, radii):
                     reach = radii[j] + radii[i]
                     if key == "start":
