@@ -41,7 +41,6 @@ import pyarrow.parquet as pq
 from ._batch import simulate_batch
 from ._errors import DipolarNavError
 from ._progress import ProgressBar
-from ._scenario_file import scenario_to_toml
 from ._sweep_design import SweepDesign
 from ._sweep_folder import (
     CREATION_FILES,
@@ -136,6 +135,10 @@ def chunk_table(design: SweepDesign, chunk: int, *, workers: int = 1) -> pa.Tabl
     Deterministic given the design and the chunk: only ``wall_time`` may differ between
     two calls.
     """
+    if design.is_fleet:
+        from .fleet._sweep import fleet_chunk_table
+
+        return fleet_chunk_table(design, chunk)
     infos = [design.run_info(run) for run in design.chunk_runs(chunk)]
     scenarios = [design.scenario_for(info) for info in infos]
     batch = simulate_batch(scenarios, workers=workers, progress=False)
@@ -166,7 +169,10 @@ def _design_from_texts(text: str, base_toml: str, source: str) -> SweepDesign:
 
     from ._scenario_file import parse_scenario
 
-    base = parse_scenario(tomllib.loads(base_toml), source=f"{source} (base)")
+    from ._scenario_file import _is_fleet_data
+
+    data = tomllib.loads(base_toml)
+    base = data if _is_fleet_data(data) else parse_scenario(data, source=f"{source} (base)")
     return SweepDesign.from_text(text, source=source, base=base)
 
 
@@ -260,7 +266,7 @@ def _create(design: SweepDesign, out: Path) -> None:
     except OSError as err:
         raise DipolarNavError(f"--out {out}: {cannot_write(results, err)}") from None
     _write_folder_file(out, "sweep.toml", design.text)
-    _write_folder_file(out, "base.toml", scenario_to_toml(design.base))
+    _write_folder_file(out, "base.toml", design.base_toml())
     _write_folder_file(out, PARTS_LOG, "")
     _write_folder_file(out, "manifest.json", json.dumps(_manifest(design), indent=2) + "\n")
 
@@ -594,7 +600,7 @@ def _dask(design: SweepDesign, chunks: list[int], client, write: Callable,
           runs_left: Callable[[], str]) -> None:
     import distributed
 
-    payload = (design.text, scenario_to_toml(design.base), design.source)
+    payload = (design.text, design.base_toml(), design.source)
     prefix = f"dipolarnav-{design.design_hash[:12]}"
     futures = {client.submit(_dask_chunk, payload, c, key=f"{prefix}-chunk-{c:06d}", pure=False): c
                for c in chunks}
@@ -847,7 +853,8 @@ def _summarize(directory: Path) -> str | None:
     except ImportError:
         return None
     manifest = _read_manifest(Path(directory))
-    summary = summarize(load_results(directory), manifest["parameters"], directory=str(directory))
+    summary = summarize(load_results(directory), manifest["parameters"],
+                        directory=str(directory))  # a fleet sweep's rows: summarize_fleets
     summary.write(directory)
     return summary.text()
 

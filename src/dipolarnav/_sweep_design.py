@@ -65,6 +65,8 @@ SWEEP_KEYS = {
     "random": "table: key path = {distribution = ...}; one draw per run",
     "random_world": "table: keywords of dipolarnav.worlds.random_world",
     "random_start": "table: keywords of dipolarnav.worlds.random_start",
+    "random_fleet": "table (empty): with a fleet base of [fleet] generator = \"random\", each "
+                    "replicate draws its own fleet (fleet.seed = the replicate's seed)",
 }
 
 #: The distributions of ``[random]``.
@@ -101,8 +103,44 @@ def _finite(v: Any) -> bool:
         return False
 
 
-def _key_kind(path: str) -> str:
-    """``float``, ``int``, ``string``, ``vector``, ``number_or_vector``, ``range`` or ``table``."""
+# The fleet format's kinds as the sweep's kinds.
+_FLEET_KINDS = {"number": "float", "integer": "int", "string": "string", "vector3": "vector",
+                "number_or_vector3": "number_or_vector", "vector2": "range",
+                "obstacles": "table"}
+
+
+def _fleet_key_kind(path: str) -> str:
+    """The kind of a fleet file's key path (checked by ``check_fleet_key_path`` first)."""
+    from .fleet._file import FLEET_FORMAT, GENERATOR_FORMATS, POSE_FORMATS, VEHICLE_FORMAT
+
+    if path.startswith("vehicles["):
+        item = path.partition("].")[2]
+        if not item:
+            return "table"
+        first, _, sub = item.partition(".")
+        if sub:
+            return _FLEET_KINDS[POSE_FORMATS[first][sub].kind]
+        return _FLEET_KINDS[VEHICLE_FORMAT[first].kind] if first in VEHICLE_FORMAT else "table"
+    if path.startswith("world.obstacles["):
+        item = path.rpartition("].")[2] if "]." in path else ""
+        return {"center": "vector", "radius": "float"}.get(item, "table")
+    table, _, key = path.partition(".")
+    if not key:
+        table, key = "", table
+    if table == "fleet":
+        if key == "generator":
+            return "string"
+        kinds = {GENERATOR_FORMATS[g][key].kind for g in GENERATOR_FORMATS
+                 if key in GENERATOR_FORMATS[g]}
+        return _FLEET_KINDS[kinds.pop()]
+    return _FLEET_KINDS[FLEET_FORMAT[table][key].kind]
+
+
+def _key_kind(path: str, fleet: bool = False) -> str:
+    """``float``, ``int``, ``string``, ``vector``, ``number_or_vector``, ``range`` or ``table``
+    (of a fleet file's key path when ``fleet``)."""
+    if fleet:
+        return _fleet_key_kind(path)
     table, _, key = path.partition(".")
     if table in _GENERATORS:
         return _GENERATORS[table][key]
@@ -165,6 +203,39 @@ def toml_value(v: Any) -> str:
     raise TypeError(f"no TOML form for {type(v).__name__}")
 
 
+def _is_table_array(v: Any) -> bool:
+    return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
+
+
+def data_to_toml_text(data: dict[str, Any]) -> str:
+    """Parsed TOML contents (nested dicts of plain values) as a TOML document that reads back
+    to the same contents, integers as integers: top-level values, then each table, its
+    arrays of tables as ``[[table.key]]``, then the top-level arrays of tables."""
+    def entries(table: dict[str, Any], inline: bool = True) -> list[str]:
+        return [f"{_toml_key(k)} = {toml_value(v)}" for k, v in table.items()
+                if not _is_table_array(v) and (inline or not isinstance(v, dict))]
+
+    def table_arrays(prefix: str, table: dict[str, Any]) -> list[str]:
+        out = []
+        for key, items in table.items():
+            if _is_table_array(items):
+                for item in items:
+                    out += ["", f"[[{prefix}{_toml_key(key)}]]", *entries(item)]
+        return out
+
+    lines = entries(data, inline=False)
+    for key, table in data.items():
+        if isinstance(table, dict):
+            lines += ["", f"[{_toml_key(key)}]", *entries(table)]
+            lines += table_arrays(f"{_toml_key(key)}.", table)
+    lines += table_arrays("", data)
+    return "\n".join(lines) + "\n"
+
+
+def _toml_key(key: str) -> str:
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
+
+
 @dataclass(frozen=True)
 class RunInfo:
     """Where a run sits in its sweep: ids, seed and the values of the swept parameters.
@@ -202,7 +273,7 @@ class SweepDesign:
     """
 
     def __init__(self, data: dict[str, Any], *, text: str, source: str = "sweep",
-                 base_dir: Path | None = None, base: Scenario | None = None):
+                 base_dir: Path | None = None, base: Scenario | dict | None = None):
         self.text = text
         self.source = source
         problems: list[str] = []
@@ -227,8 +298,11 @@ class SweepDesign:
         self.replicates = self._integer(data, "replicates", 1, 1, problems)
         self.chunk_size = self._integer(data, "chunk_size", 25, 1, problems)
 
+        # A fleet base (a fleet file, or fleet-file data as ``base``): key paths are the
+        # fleet format's (those of --set on fleet files).
+        self.is_fleet = isinstance(base, dict) or (base is None and self._peek_fleet(base_dir))
         tables = {}
-        for key in ("set", "grid", "random", "random_world", "random_start"):
+        for key in ("set", "grid", "random", "random_world", "random_start", "random_fleet"):
             value = data.get(key)
             if value is not None and not isinstance(value, dict):
                 problems.append(f"{key}: must be a table, got {_describe(value)}")
@@ -236,13 +310,28 @@ class SweepDesign:
             tables[key] = value
         self.random_world = self._generator("random_world", tables["random_world"], problems)
         self.random_start = self._generator("random_start", tables["random_start"], problems)
+        self.random_fleet = tables["random_fleet"] is not None
+        if self.random_fleet:
+            if not self.is_fleet:
+                problems.append("random_fleet: only with a fleet base (scenario = a fleet file "
+                                "with [fleet] generator = \"random\")")
+            for key in tables["random_fleet"]:
+                problems.append(f"random_fleet.{key}: unknown key ([random_fleet] takes none: "
+                                f"set the generator's keys as fleet.{key} in [set], [grid] or "
+                                f"[random])")
+        if self.is_fleet:
+            for table in _GENERATORS:
+                if tables[table] is not None:
+                    problems.append(f"{table}: not for a fleet base (a random fleet draws its "
+                                    f"own world and starts: [random_fleet])")
+                    setattr(self, table, None)
 
         seen: dict[str, str] = {}
         self.set: dict[str, Any] = {}
         for path, value in (tables["set"] or {}).items():
             where = f'set."{path}"'
             if self._path_ok(path, where, seen, problems):
-                kind = _key_kind(path)
+                kind = _key_kind(path, self.is_fleet)
                 problem = _value_problem(kind, value)
                 if problem:
                     problems.append(f"{where}: {problem}")
@@ -257,7 +346,7 @@ class SweepDesign:
                 problems.append(f"{where}: must be a non-empty array of values, got "
                                 f"{_describe(values)}")
                 continue
-            kind = _key_kind(path)
+            kind = _key_kind(path, self.is_fleet)
             bad = [(i, p) for i, v in enumerate(values) if (p := _value_problem(kind, v))]
             problems += [f"{where}[{i}]: {p}" for i, p in bad]
             if not bad:
@@ -278,10 +367,18 @@ class SweepDesign:
         if problems:
             raise ScenarioError([f"{source}: {p}" for p in problems])
 
-        if base is None:
-            base = self._load_base(base_dir)
+        if isinstance(base, dict):
+            base_data = base
+            base = self._parse_fleet(base_data, f"{source}: scenario")
+        elif base is None:
+            base, base_data = self._load_base(base_dir)
+        else:
+            base_data = None
+        if self.random_fleet and base_data.get("fleet", {}).get("generator") != "random":
+            raise ScenarioError(f"{source}: random_fleet: the base fleet {self.scenario_spec} "
+                                f"is not made by [fleet] generator = \"random\"")
         self.base = base
-        self._base_data = scenario_to_data(base)
+        self._base_data = scenario_to_data(base) if base_data is None else base_data
         self._check_values(source)
         self.parameters: list[str] = [*self.grid, *self.random]
         self._kinds = {p: self._column_kind(p) for p in self.parameters}
@@ -298,7 +395,7 @@ class SweepDesign:
     # -- construction -------------------------------------------------------------------
     @classmethod
     def from_text(cls, text: str, *, source: str = "sweep", base_dir: str | Path | None = None,
-                  base: Scenario | None = None) -> SweepDesign:
+                  base: Scenario | dict | None = None) -> SweepDesign:
         """Parse the text of a sweep file.
 
         Parameters
@@ -308,9 +405,9 @@ class SweepDesign:
             Named at the start of every error line (the file's path).
         base_dir : str or Path, optional
             Folder that a relative ``scenario`` path is relative to (default: the current one).
-        base : Scenario, optional
+        base : Scenario or dict, optional
             Use this base scenario instead of resolving ``scenario`` (a sweep folder's
-            ``base.toml``).
+            ``base.toml``); a dict: the contents of a fleet file (a fleet sweep).
 
         Raises
         ------
@@ -343,8 +440,12 @@ class SweepDesign:
         ScenarioError
             If a file is missing or invalid.
         """
+        from ._scenario_file import _is_fleet_data, read_scenario_data
+
         directory = Path(directory)
-        base = load_scenario(directory / "base.toml")
+        data = read_scenario_data(directory / "base.toml")
+        # A fleet's base is its file's contents (its generator kept), one vehicle's a Scenario.
+        base = data if _is_fleet_data(data) else load_scenario(directory / "base.toml")
         path = directory / "sweep.toml"
         return cls.from_text(_read(path), source=str(path), base=base)
 
@@ -401,8 +502,7 @@ class SweepDesign:
                     check(**(options[table] | {key: value}))
                 else:
                     others = [(p, v) for p, v in fixed if p != path]
-                    parse_scenario(apply_overrides(self._base_data, [*others, (path, value)]),
-                                   source="")
+                    self._build([*others, (path, value)])
             except ScenarioError as err:
                 for problem in err.problems:
                     named, _, rest = problem.removeprefix(": ").partition(": ")
@@ -417,7 +517,7 @@ class SweepDesign:
 
     def _path_ok(self, path: str, where: str, seen: dict[str, str], problems: list[str]) -> bool:
         table, _, key = path.partition(".")
-        if table in _GENERATORS:
+        if table in _GENERATORS and not self.is_fleet:
             if key not in _GENERATORS[table]:
                 problems.append(f"{where}: unknown key path (the keywords of [{table}] are "
                                 f"{', '.join(_GENERATORS[table])})")
@@ -428,6 +528,18 @@ class SweepDesign:
             if key in getattr(self, table):
                 problems.append(f"{where}: also given in [{table}] as {key} = "
                                 f"{_describe(getattr(self, table)[key])}; give it in one place")
+                return False
+        elif self.is_fleet:
+            from .fleet._file import check_fleet_key_path
+
+            try:
+                check_fleet_key_path(path)
+            except ScenarioError as err:
+                problems.append(f"{where}: {err.problems[0].partition(': ')[2]}")
+                return False
+            if path == "fleet.seed" and self.random_fleet:
+                problems.append(f"{where}: the fleet is random ([random_fleet]): each "
+                                f"replicate's fleet.seed is the replicate's seed")
                 return False
         else:
             try:
@@ -458,7 +570,7 @@ class SweepDesign:
             return None
         (dist, args), = spec.items()
         where = f"{where}.{dist}"
-        kind = _key_kind(path)
+        kind = _key_kind(path, self.is_fleet)
         if dist == "choice":
             if not isinstance(args, list) or not args:
                 problems.append(f"{where}: must be a non-empty array of values, got {_describe(args)}")
@@ -493,10 +605,79 @@ class SweepDesign:
             return None
         return dist, [float(v) for v in args]
 
-    def _load_base(self, base_dir: Path | None) -> Scenario:
+    def _base_path(self, base_dir: Path | None) -> Path:
+        path = Path(self.scenario_spec)
+        if not path.is_absolute() and base_dir is not None:
+            path = base_dir / path
+        return path
+
+    def _peek_fleet(self, base_dir: Path | None) -> bool:
+        """Whether the base scenario is a fleet file (``False`` if it cannot be read: the
+        base's own loading reports that)."""
+        spec = self.scenario_spec if isinstance(self.scenario_spec, str) else "paper"
+        if spec in scenarios.NAMES:
+            return False
+        from ._scenario_file import _is_fleet_data, read_scenario_data
+
+        try:
+            return _is_fleet_data(read_scenario_data(self._base_path(base_dir)))
+        except ScenarioError:
+            return False
+
+    @staticmethod
+    def _parse_fleet(data: dict[str, Any], where: str):
+        from .fleet._file import parse_fleet
+
+        try:
+            return parse_fleet(data, source="")
+        except ScenarioError as err:
+            raise ScenarioError([f"{where}: {p.removeprefix(': ')}"
+                                 for p in err.problems]) from None
+
+    def _build(self, overrides: list[tuple[str, Any]]):
+        """The base with ``overrides`` applied, parsed (messages start ``": KEY: ..."``)."""
+        if self.is_fleet:
+            from .fleet._file import apply_fleet_overrides, parse_fleet
+
+            return parse_fleet(apply_fleet_overrides(self._base_data, overrides), source="")
+        return parse_scenario(apply_overrides(self._base_data, overrides), source="")
+
+    def base_toml(self) -> str:
+        """The base scenario as ``base.toml`` holds it (a fleet as its file's contents, its
+        generator kept, so that the sweep's keys such as ``fleet.n`` still apply)."""
+        if self.is_fleet:
+            return data_to_toml_text(self._base_data)
+        from ._scenario_file import scenario_to_toml
+
+        return scenario_to_toml(self.base)
+
+    def fleet_settings(self, info: RunInfo) -> list[tuple[str, Any]]:
+        """The key paths and values a fleet run sets on the base (``[set]``, its grid point,
+        its draws, and ``fleet.seed`` of a random fleet), in that order."""
+        values = [*self.set.items(), *info.values.items()]
+        if self.random_fleet:
+            values.append(("fleet.seed", info.seed))
+        return values
+
+    def reproduce_command(self, info: RunInfo, base: str = "base.toml") -> str:
+        """The command that runs one fleet run again: ``dipolarnav run BASE --set ...``
+        (``base``: the path of the sweep folder's base.toml)."""
+        import shlex
+
+        args = ["dipolarnav", "run", base]
+        for path, value in self.fleet_settings(info):
+            args += ["--set", f"{path}={toml_value(value)}"]
+        return shlex.join(args)
+
+    def _load_base(self, base_dir: Path | None) -> tuple[Scenario, dict | None]:
         spec = self.scenario_spec
         if spec in scenarios.NAMES:
-            return scenarios.by_name(spec)
+            return scenarios.by_name(spec), None
+        if self.is_fleet:
+            from ._scenario_file import read_scenario_data
+
+            data = read_scenario_data(self._base_path(base_dir))
+            return self._parse_fleet(data, f"{self.source}: scenario"), data
         path = Path(spec)
         if not path.is_absolute() and base_dir is not None:
             path = base_dir / path
@@ -507,15 +688,11 @@ class SweepDesign:
             base = load_scenario(path)
         except ScenarioError as err:
             raise ScenarioError([f"{self.source}: scenario: {p}" for p in err.problems]) from None
-        if not isinstance(base, Scenario):
-            raise ScenarioError(f"{self.source}: scenario: {spec} is a fleet file; a sweep's "
-                                f"base is one vehicle's scenario (fleet sweeps are not "
-                                f"supported yet)")
-        return base
+        return base, None
 
     def _column_kind(self, path: str) -> str:
         """The results column's type: ``float``, ``int`` or ``string`` (vectors as TOML text)."""
-        kind = _key_kind(path)
+        kind = _key_kind(path, self.is_fleet)
         if kind in ("float", "int", "string"):
             return kind
         if kind == "number_or_vector":
@@ -538,6 +715,8 @@ class SweepDesign:
             "random_start": None if self.random_start is None else sorted(self.random_start.items()),
             "base": self._base_data,
         }
+        if self.is_fleet:  # only then: the hashes of one vehicle's sweeps stay what they were
+            canonical["random_fleet"] = self.random_fleet
         text = json.dumps(canonical, separators=(",", ":"), allow_nan=False)
         return hashlib.sha256(text.encode()).hexdigest()
 
@@ -578,7 +757,8 @@ class SweepDesign:
                     v = int(rng.integers(args[0], args[1], endpoint=True))
                 else:
                     v = args[int(rng.integers(len(args)))]
-                values[path] = _convert(_key_kind(path), v) if dist != "choice" else v
+                values[path] = (_convert(_key_kind(path, self.is_fleet), v) if dist != "choice"
+                                else v)
         return RunInfo(run, point, replicate, self.replicate_seed(replicate), values)
 
     def scenario_for(self, run: int | RunInfo) -> Scenario:
@@ -595,6 +775,8 @@ class SweepDesign:
             return built
         info = run if isinstance(run, RunInfo) else self.run_info(run)
         where = f"{self.source}: run {info.run} (point {info.point}, replicate {info.replicate})"
+        if self.is_fleet:
+            return self._fleet_for(info, where)
         values = {**self.set, **info.values}
         try:
             if self._random_scenario_keys or info.point not in self._point_cache:
@@ -633,11 +815,22 @@ class SweepDesign:
         except ScenarioError as err:
             raise ScenarioError([f"{where}: {p}" for p in err.problems]) from None
 
+    def _fleet_for(self, info: RunInfo, where: str):
+        """The fleet of a run: the base fleet file with the run's settings applied."""
+        named = [("name", f"{self.name}-run{info.run}"),
+                 ("description", f"sweep {self.name}: run {info.run}, point {info.point}, "
+                                 f"replicate {info.replicate}, seed {info.seed}")]
+        try:  # named in the data, not by replace(): a fleet is checked once
+            return self._build([*self.fleet_settings(info), *named])
+        except ScenarioError as err:
+            raise ScenarioError([f"{where}: {p.removeprefix(': ')}" for p in err.problems]) from None
+
     @property
     def replicates_differ(self) -> bool:
         """Whether the replicates of a design point have different scenarios (a random world,
         start or [random] value); if not, they differ only by name and seed."""
-        return bool(self.random) or self.random_world is not None or self.random_start is not None
+        return (bool(self.random) or self.random_world is not None
+                or self.random_start is not None or self.random_fleet)
 
     def check_runs(self, runs=None, *, progress: bool | None = None) -> None:
         """Build every run's scenario (or those of ``runs``), so that a bad value fails before

@@ -122,6 +122,17 @@ def _plain(v: Any) -> Any:
     return v
 
 
+def _floats(v):
+    """Fleet-file contents with every number a float."""
+    if isinstance(v, dict):
+        return {k: _floats(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_floats(x) for x in v]
+    if isinstance(v, int) and not isinstance(v, bool):
+        return float(v)
+    return v
+
+
 def resolved_design_hash(design) -> str:
     """SHA-256 of what decides a sweep's runs, however the file spells it: the generators'
     keywords with their defaults filled in, ``[set]`` applied to the base scenario (a value
@@ -133,7 +144,14 @@ def resolved_design_hash(design) -> str:
 
     prefixes = ("random_world.", "random_start.")
     scenario_set = [(p, v) for p, v in design.set.items() if not p.startswith(prefixes)]
-    base = apply_overrides(scenario_to_data(design.base), scenario_set)
+    if getattr(design, "is_fleet", False):
+        from .fleet._file import apply_fleet_overrides
+
+        # A fleet's base is its file's contents (its generator kept): numbers as floats, so
+        # that 20 and 20.0 are one value (no integer key takes a non-integral number).
+        base = _floats(apply_fleet_overrides(design._base_data, scenario_set))
+    else:
+        base = apply_overrides(scenario_to_data(design.base), scenario_set)
     base.pop("name", None)  # each run is renamed after the sweep
     base.pop("description", None)
     generators = {}
@@ -147,6 +165,8 @@ def resolved_design_hash(design) -> str:
         options.update({p.partition(".")[2]: v for p, v in design.set.items()
                         if p.startswith(f"{table}.")})
         generators[table] = options
+    if getattr(design, "is_fleet", False):
+        generators["random_fleet"] = design.random_fleet
     canonical = {"name": design.name, "seed": design.seed, "replicates": design.replicates,
                  "chunk_size": design.chunk_size, "base": base,
                  "grid": [[k, v] for k, v in design.grid.items()],

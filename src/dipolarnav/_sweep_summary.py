@@ -757,7 +757,10 @@ def summarize(table, parameters: Sequence[str], *, directory: str | Path | None 
 
     Returns
     -------
-    SweepSummary
+    SweepSummary or FleetSweepSummary
+        The rows of a fleet sweep (an ``outcome`` column, no ``status``) are summarized by
+        :func:`dipolarnav.fleet.summarize_fleets` (``reproduce`` is then not used: each row
+        holds its command).
 
     Raises
     ------
@@ -769,6 +772,10 @@ def summarize(table, parameters: Sequence[str], *, directory: str | Path | None 
 
     if not isinstance(table, pa.Table):
         raise DipolarNavError(f"table: must be a pyarrow.Table, got {type(table).__name__}")
+    if "outcome" in table.column_names and "status" not in table.column_names:
+        from .fleet._sweep import summarize_fleets  # a fleet sweep's rows
+
+        return summarize_fleets(table, parameters, directory=directory)
     parameters = list(parameters)
     missing = [c for c in _REQUIRED if c not in table.column_names]
     if missing:

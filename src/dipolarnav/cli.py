@@ -553,7 +553,7 @@ def _compare_recorded(traj: Trajectory, recorded: dict | None, args: argparse.Na
 def _run(args: argparse.Namespace) -> int:
     scenario, recorded = _run_scenario(args)
     if isinstance(scenario, FleetScenario):
-        return _run_fleet(args, scenario)
+        return _run_fleet(args, scenario, recorded)
     if args.engine is not None:
         raise DipolarNavError("--engine: only for a fleet file (one vehicle always runs on "
                               "the compiled kernel)")
@@ -629,8 +629,27 @@ def _prepare_out(out: Path, name: str, args: argparse.Namespace) -> None:
             raise DipolarNavError(f"--animate {err}") from None
 
 
-def _run_fleet(args: argparse.Namespace, fleet: FleetScenario) -> int:
-    """``run`` of a fleet file: simulate every vehicle, write the fleet's results."""
+def _compare_recorded_fleet(traj, recorded: dict | None, args: argparse.Namespace) -> str:
+    """What a fleet sweep recorded for a run beside what the run gives now."""
+    from .fleet._sweep import fleet_row
+
+    where = f"sweep {args.from_sweep} run {args.run_id}"
+    if recorded is None:
+        return f"{where}: not recorded yet (its chunk is not written); now {traj.outcome.value}"
+    now = fleet_row(traj, "")
+    names = ("outcome", "trusted", "reached", "vehicles_touched", "n_collisions", "deadlock",
+             "min_separation", "makespan", "steps")
+    same = all(recorded.get(n) == now[n] for n in names)
+    lines = [f"{where}: {'the same as recorded' if same else 'DIFFERS from the record'}",
+             f"  {'':22} {'recorded':>22} {'now':>22}"]
+    lines += [f"  {n:22} {recorded.get(n)!s:>22} {now[n]!s:>22}" for n in names]
+    return "\n".join(lines)
+
+
+def _run_fleet(args: argparse.Namespace, fleet: FleetScenario,
+               recorded: dict | None = None) -> int:
+    """``run`` of a fleet file: simulate every vehicle, write the fleet's results (and, for
+    a run of a sweep, what the sweep recorded for it beside what it gives now)."""
     from .fleet import simulate_fleet
 
     for given, option in ((args.no_locate_switches, "--no-locate-switches"),
@@ -694,6 +713,8 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario) -> int:
             raise DipolarNavError(f"--animate {err}") from None
     if not args.quiet:
         print(_fleet_summary(traj, out, wrote))
+        if args.from_sweep is not None:
+            print(_compare_recorded_fleet(traj, recorded, args))
         if args.animate is not None:
             print(f"  wrote the animation {args.animate} "
                   f"({max(2, round(args.fps * args.animation_length))} frames at {args.fps:g} fps)")
