@@ -41,6 +41,7 @@ import pyarrow.parquet as pq
 from ._batch import simulate_batch
 from ._errors import DipolarNavError
 from ._progress import ProgressBar
+from ._scenario_file import scenario_to_toml  # noqa: F401 (callers take it from here)
 from ._sweep_design import SweepDesign
 from ._sweep_folder import (
     CREATION_FILES,
@@ -167,9 +168,7 @@ def chunk_table(design: SweepDesign, chunk: int, *, workers: int = 1) -> pa.Tabl
 def _design_from_texts(text: str, base_toml: str, source: str) -> SweepDesign:
     import tomllib
 
-    from ._scenario_file import parse_scenario
-
-    from ._scenario_file import _is_fleet_data
+    from ._scenario_file import _is_fleet_data, parse_scenario
 
     data = tomllib.loads(base_toml)
     base = data if _is_fleet_data(data) else parse_scenario(data, source=f"{source} (base)")
