@@ -135,6 +135,9 @@ def test_random_fleet_needs_a_random_generator_and_a_fleet_base(folder):
 
 
 def test_validate_and_sweep_exit_2_with_one_line(folder, capsys):
+    assert cli.main(["validate", str(folder / "sweep.toml")]) == 0
+    assert "sweep.toml: valid fleet sweep (name 'tiny-fleets', 6 runs: 2 points x 3 " \
+        "replicates" in capsys.readouterr().out
     bad = folder / "bad.toml"
     bad.write_text(SWEEP.replace("coordination = ", '"fleet.nn" = [1]\ncoordination = '))
     assert cli.main(["validate", str(bad)]) == 2

@@ -418,7 +418,8 @@ def _validate_sweep(spec: str, settings: list[str]) -> None:
     design.check_runs()
     built = ("every run's scenario" if design.replicates_differ
              else "each point's scenario (its replicates are the same scenario)")
-    print(f"{spec}: valid sweep (name {design.name!r}, {_count(design.n_runs, 'run')}: "
+    kind = "fleet sweep" if design.is_fleet else "sweep"
+    print(f"{spec}: valid {kind} (name {design.name!r}, {_count(design.n_runs, 'run')}: "
           f"{_count(design.n_points, 'point')} x {_count(design.replicates, 'replicate')}; "
           f"{built} built in {time.perf_counter() - t:.2f} s)")
 
