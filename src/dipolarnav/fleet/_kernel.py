@@ -338,12 +338,12 @@ def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr):
             ey = y - Q[j, 1]
             ez = z - Q[j, 2]
             xs = (ex * ex + ey * ey + ez * ez - nbr[t, 1]) * nbr[t, 2]
-            if not xs < 1.0:
-                continue
-            if not xs > 0.0:
-                contact = True
-                continue
-            near = True
+            contact = contact or xs <= 0.0
+            near = near or xs < 1.0
+            # Beyond d_s (and for a NaN position) x = 1: sigma = 1 and sigma' = 0 exactly, so
+            # the term multiplies C by 1 and adds zeros: no branch, and a vehicle beyond d_s
+            # still changes nothing, bit for bit.
+            xs = xs if xs < 1.0 else 1.0
             om = 1.0 - xs
             # sigma(x) = x (3 - 3x + x^2) = 1 - (1 - x)^3: the factored form near
             # contact, the other near the sensing sphere (both exact there).
@@ -578,12 +578,16 @@ def _segment_gap(d0x, d0y, d0z, d1x, d1y, d1z):
 
 
 @compiled
-def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits):
+def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
+                 moves, obs):
     """What vehicle ``i`` touched moving straight from ``S[i]`` to ``NEW[i]`` (the others
     along theirs; a vehicle whose step is not finite stays at its start): the smallest gap
     among the obstacles, the boundary and the vehicles it met, in ``hits[i]``
-    ``(kind, index, gap)``; kind 0 when nothing."""
+    ``(kind, index, gap)``; kind 0 when nothing. ``moves`` holds each vehicle's step length
+    and ``obs[:, O_ROOM]`` its static clearance at the start: what cannot be reached with
+    them is not looked at (exactly: only contacts are reported)."""
     r_i = radii[i]
+    move = moves[i]
     x0 = S[i, 0]
     y0 = S[i, 1]
     z0 = S[i, 2]
@@ -597,7 +601,8 @@ def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
         z1 = z0
     best_world = math.inf
     world_to = -1
-    for m in range(obstacles.shape[0]):
+    static = obs[i, O_ROOM] - move <= 0.0  # else no point of the step meets the world
+    for m in range(obstacles.shape[0] if static else 0):
         cxm = obstacles[m, 0]
         cym = obstacles[m, 1]
         czm = obstacles[m, 2]
@@ -606,16 +611,24 @@ def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
         if d < best_world:
             best_world = d
             world_to = m
-    far = max(math.sqrt(x0 * x0 + y0 * y0 + z0 * z0), math.sqrt(x1 * x1 + y1 * y1 + z1 * z1))
-    d = P[i, 6] - far
-    if d < best_world:
-        best_world = d
-        world_to = -1
+    if static:
+        far = max(math.sqrt(x0 * x0 + y0 * y0 + z0 * z0),
+                  math.sqrt(x1 * x1 + y1 * y1 + z1 * z1))
+        d = P[i, 6] - far
+        if d < best_world:
+            best_world = d
+            world_to = -1
     best_vehicle = math.inf
     vehicle_to = -1
     # Every pair, coordinated or not: contacts are what a baseline counts.
     for t in range(nbr_start[i], nbr_start[i + 1]):
         j = np.int64(nbr[t, 0])
+        dx0 = x0 - S[j, 0]
+        dy0 = y0 - S[j, 1]
+        dz0 = z0 - S[j, 2]
+        reach = r_i + radii[j] + move + moves[j]
+        if dx0 * dx0 + dy0 * dy0 + dz0 * dz0 > reach * reach:
+            continue  # farther apart than both steps together can close
         if finite[j]:
             ex1 = NEW[j, 0]
             ey1 = NEW[j, 1]
@@ -710,6 +723,36 @@ def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, radii, P, obstacles, nbr_s
         if math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and _point_contact(
                 i, x, y, z, S, NEW, finite, radii, P, obstacles, nbr_start, nbr, fl, hits):
             return
+
+
+@compiled
+def _contacts_of(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
+                 moves, obs, K1, K2, K3, h):
+    _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
+                 moves, obs)
+    if not finite[i] and hits[i, 0] == NO_CONTACT:
+        _broken_contact(i, S, K1, K2, K3, h, NEW, finite, radii, P, obstacles, nbr_start, nbr,
+                        fl, hits)
+
+
+@compiled
+def contacts_serial(S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
+                    moves, obs, K1, K2, K3, h):
+    """What every active vehicle touched in the step (``hits``; one thread)."""
+    for i in range(S.shape[0]):
+        if active[i]:
+            _contacts_of(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl,
+                         hits, moves, obs, K1, K2, K3, h)
+
+
+@parallel
+def contacts_parallel(S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
+                      moves, obs, K1, K2, K3, h):
+    """:func:`contacts_serial` on Numba's threads (each vehicle writes its own row)."""
+    for i in prange(S.shape[0]):
+        if active[i]:
+            _contacts_of(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl,
+                         hits, moves, obs, K1, K2, K3, h)
 
 
 @compiled
@@ -1012,14 +1055,20 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
             if worst > facc[G_MAX_RATIO]:
                 facc[G_MAX_RATIO] = worst
             # Contacts along the straight lines of the (sub-)step (the lists hold every pair
-            # that came within d_s).
+            # that came within d_s). disp: each vehicle's step length, from here on.
             for i in range(n):
-                if active[i]:
-                    _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start,
-                                 nbr, fl, hits)
-                    if not finite[i] and hits[i, 0] == NO_CONTACT:
-                        _broken_contact(i, S, K1S, K2, K3, h, NEW, finite, radii, P, obstacles,
-                                        nbr_start, nbr, fl, hits)
+                disp[i] = 0.0
+                if active[i] and finite[i]:
+                    ex = NEW[i, 0] - S[i, 0]
+                    ey = NEW[i, 1] - S[i, 1]
+                    ez = NEW[i, 2] - S[i, 2]
+                    disp[i] = math.sqrt(ex * ex + ey * ey + ez * ez)
+            if par:
+                contacts_parallel(S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
+                                  fl, hits, disp, obs, K1S, K2, K3, h)
+            else:
+                contacts_serial(S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
+                                fl, hits, disp, obs, K1S, K2, K3, h)
             t_end = t + (dt - remaining) + h
             if _resolve(n, S, NEW, finite, active, acc, facc, hits, collisions, t_end):
                 rebuild = True  # a vehicle left the world: it is nobody's neighbour any more
