@@ -13,15 +13,14 @@ vehicle terms :math:`S_{ij} = d_s^2 - (r_i + r_j)^2` must be positive).
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
-from .._errors import ScenarioError
-from .._scenario import FIELD_KINDS, FieldwiseEquality, _check_label, _check_number
+from .._errors import DipolarNavError, ScenarioError
+from .._limits import check_exponent, check_gains, check_length, check_number, check_steps
+from .._scenario import FIELD_KINDS, FieldwiseEquality, _check_label
 from .._world import Pose, World
 from ..laws import LAWS, LEVEL_ANGLE
 
@@ -33,38 +32,37 @@ __all__ = ["COORDINATIONS", "FleetScenario", "FleetVehicle"]
 COORDINATIONS = ("decentralized", "none")
 
 
-def _gains_k_phi(problems: list[str], key: str, value: object) -> tuple[float, float, float]:
-    """``k_phi`` as 3 floats (one number stands for all three); problems appended."""
-    if isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool):
-        _check_number(problems, key, value, positive=True)
-        return (float(value),) * 3
+def _rule(problems: list[str], rule, value: object, key: str, **options) -> object:
+    """Apply one of the shared rules (:mod:`dipolarnav._limits`); its line appended on
+    failure, the checked value (or ``None``) returned."""
     try:
-        kp = tuple(float(v) for v in value)  # type: ignore[union-attr]
-    except (TypeError, ValueError):
-        problems.append(f"{key}: must be a number or 3 numbers, got {value!r}")
-        return (1.0, 1.0, 1.0)
-    if len(kp) != 3:
-        problems.append(f"{key}: must be a number or 3 numbers, got {len(kp)} numbers")
-        return (1.0, 1.0, 1.0)
-    for i, v in enumerate(kp):
-        _check_number(problems, f"{key}[{i}]", v, positive=True)
-    return kp
+        return rule(value, key, **options)
+    except DipolarNavError as err:
+        problems.append(str(err))
+        return None
 
 
-def _close_pairs(points: np.ndarray, radii: np.ndarray) -> list[tuple[int, int, float]]:
-    """The pairs ``(j, i, gap)``, ``i < j``, whose spheres touch or overlap
-    (``|p_i - p_j| <= r_i + r_j``), ordered by ``(j, i)``: a k-d tree finds the candidates,
-    so a fleet of many thousands is checked without an N x N matrix."""
-    finite = np.all(np.isfinite(points), axis=1)
-    if len(points) < 2 or not finite.all():
-        return []  # non-finite positions are reported by the free-space check
-    tree = cKDTree(points)
-    out = []
-    for i, j in sorted(tree.query_pairs(float(2.0 * radii.max()) * (1 + 1e-12) + 1e-300)):
-        gap = float(np.linalg.norm(points[i] - points[j])) - (radii[i] + radii[j])
-        if gap <= 0.0:
-            out.append((j, i, gap))
-    return sorted(out)
+def _touching_pairs(points: np.ndarray, radii: np.ndarray) -> list[tuple[int, int, float]]:
+    """The pairs ``(j, i, distance)``, ``j > i``, of spheres that touch or overlap
+    (``|p_i - p_j| <= r_i + r_j``), ordered by ``j`` then ``i``.
+
+    Candidates come from a k-d tree within the largest possible reach, so that checking
+    10 000 vehicles costs O(N log N) and no N x N matrix.
+    """
+    if len(points) < 2:
+        return []
+    from scipy.spatial import cKDTree  # only when a fleet is checked
+
+    two_largest = np.sort(radii)[-2:].sum()
+    candidates = cKDTree(points).query_pairs(two_largest * (1 + 1e-9), output_type="ndarray")
+    if not len(candidates):
+        return []
+    i, j = candidates[:, 0], candidates[:, 1]  # i < j
+    dist = np.linalg.norm(points[j] - points[i], axis=-1)
+    touch = dist <= radii[i] + radii[j]
+    i, j, dist = i[touch], j[touch], dist[touch]
+    order = np.lexsort((i, j))
+    return [(int(j[k]), int(i[k]), float(dist[k])) for k in order]
 
 
 @dataclass(frozen=True, eq=False)
@@ -111,18 +109,16 @@ class FleetVehicle(FieldwiseEquality):
             if not isinstance(getattr(self, key), Pose):
                 problems.append(f"{prefix}{key}: must be a Pose, got "
                                 f"{type(getattr(self, key)).__name__}")
-        _check_number(problems, f"{prefix}radius", self.radius, positive=False)
-        for key in ("k_u", "k_z"):
-            if getattr(self, key) is not None:
-                _check_number(problems, f"{prefix}{key}", getattr(self, key), positive=True)
+        radius = _rule(problems, check_length, self.radius, f"{prefix}radius",
+                       bound="non-negative")
+        gains = {key: _rule(problems, check_number, getattr(self, key), f"{prefix}{key}")
+                 for key in ("k_u", "k_z") if getattr(self, key) is not None}
         if self.k_phi is not None:
-            object.__setattr__(self, "k_phi", _gains_k_phi(problems, f"{prefix}k_phi",
-                                                           self.k_phi))
+            gains["k_phi"] = _rule(problems, check_gains, self.k_phi, f"{prefix}k_phi")
         if not problems:
-            object.__setattr__(self, "radius", float(self.radius))
-            for key in ("k_u", "k_z"):
-                if getattr(self, key) is not None:
-                    object.__setattr__(self, key, float(getattr(self, key)))
+            object.__setattr__(self, "radius", radius)
+            for key, value in gains.items():
+                object.__setattr__(self, key, value)
         return problems
 
 
@@ -234,15 +230,16 @@ class FleetScenario(FieldwiseEquality):
             if not isinstance(v, FleetVehicle):
                 problems.append(f"vehicles[{i}]: must be a FleetVehicle, got "
                                 f"{type(v).__name__}")
-        object.__setattr__(self, "k_phi", _gains_k_phi(problems, "k_phi", self.k_phi))
+        kp = _rule(problems, check_gains, self.k_phi, "k_phi")
+        object.__setattr__(self, "k_phi", kp if kp is not None else (1.0, 1.0, 1.0))
+        rules = {"k": check_exponent, "sensing_radius": check_length}
         positive = ["k", "eps", "k_u", "k_z", "sensing_radius", "duration", "time_step",
-                    "position_tolerance"]
-        for key in positive:
-            _check_number(problems, key, getattr(self, key), positive=True)
-        _check_number(problems, "X", self.X, positive=True)
+                    "position_tolerance", "X"]
+        checked = {key: _rule(problems, rules.get(key, check_number), getattr(self, key), key)
+                   for key in positive}
         if self.Y is not None:
-            _check_number(problems, "Y", self.Y, positive=False)
-        if self.coordination not in COORDINATIONS:
+            checked["Y"] = _rule(problems, check_number, self.Y, "Y", bound="non-negative")
+        if not isinstance(self.coordination, str) or self.coordination not in COORDINATIONS:
             problems.append(f"coordination: must be one of "
                             f"{', '.join(map(repr, COORDINATIONS))}, got {self.coordination!r}")
         if not isinstance(self.field_kind, str) or self.field_kind not in FIELD_KINDS:
@@ -251,32 +248,31 @@ class FleetScenario(FieldwiseEquality):
         if not isinstance(self.law, str) or self.law not in LAWS:
             problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {self.law!r}")
         if self.max_speed is not None:
-            _check_number(problems, "max_speed", self.max_speed, positive=True)
+            checked["max_speed"] = _rule(problems, check_number, self.max_speed, "max_speed")
         if self.max_rates is not None:
-            object.__setattr__(self, "max_rates",
-                               _gains_k_phi(problems, "max_rates", self.max_rates))
-        _check_number(problems, "level_angle", self.level_angle, positive=True)
+            checked["max_rates"] = _rule(problems, check_gains, self.max_rates, "max_rates")
+        checked["level_angle"] = _rule(problems, check_number, self.level_angle, "level_angle")
         for key in ("k_l", "stall_window"):
-            _check_number(problems, key, getattr(self, key), positive=False)
+            checked[key] = _rule(problems, check_number, getattr(self, key), key,
+                                 bound="non-negative")
         _check_label(problems, self.name, self.description)
         if problems:
             raise ScenarioError(problems)
-        for key in ("level_angle", "k_l", "stall_window"):
-            object.__setattr__(self, key, float(getattr(self, key)))
-        if self.max_speed is not None:
-            object.__setattr__(self, "max_speed", float(self.max_speed))
-        for key in positive + ["X"]:
-            object.__setattr__(self, key, float(getattr(self, key)))
+        for key, value in checked.items():
+            object.__setattr__(self, key, value)
         if self.X > 1:
             problems.append(f"X: must be at most 1 (the product of the vehicle terms is at most "
                             f"1, and X > 1 would change the field of a vehicle alone), got "
                             f"{self.X:g}")
-        object.__setattr__(self, "Y", self.sensing_radius**2 if self.Y is None
-                           else float(self.Y))
+        if self.Y is None:
+            object.__setattr__(self, "Y", self.sensing_radius**2)
         if self.time_step > self.duration:
             problems.append(
                 f"time_step: {self.time_step:g} s is longer than the duration {self.duration:g} s"
             )
+        else:
+            _rule(problems, lambda v, key: check_steps(v, self.time_step, key), self.duration,
+                  "duration")
         problems += self._geometry_problems()
         if problems:
             raise ScenarioError(problems)
@@ -287,32 +283,46 @@ class FleetScenario(FieldwiseEquality):
         radii = self.radii
         # The world must leave room for the largest vehicle (the strictest test).
         problems += self.world.validate(float(radii.max()), prefix="world.")
+        world = self.world
+        m = len(world.obstacles)
+        points = {key: np.array([getattr(v, key).position for v in self.vehicles])
+                  for key in ("start", "goal")}
         with np.errstate(over="ignore", invalid="ignore"):  # huge coordinates: inf distances
-            for i, v in enumerate(self.vehicles):
+            # World.distances of every vehicle at once, each with its own radius (the same
+            # operations in the same order).
+            clearance = {}
+            for key, p in points.items():
+                d = np.empty((len(p), m + 1))
+                d[:, :m] = (np.linalg.norm(p[:, None, :] - world.centers, axis=-1)
+                            - world.radii - radii[:, None])
+                d[:, m] = world.radius - radii - np.linalg.norm(p, axis=-1)
+                clearance[key] = d
+            outside = np.any(clearance["start"] <= 0, axis=1) | np.any(clearance["goal"] <= 0,
+                                                                       axis=1)
+            for i in np.flatnonzero(outside):
                 for key in ("start", "goal"):
-                    p = getattr(v, key).position
-                    d = self.world.distances(p, v.radius)
+                    d = clearance[key][i]
                     if np.any(d <= 0):
                         j = int(np.argmin(d))
-                        what = ("is outside the workspace" if j == len(self.world.obstacles)
+                        what = ("is outside the workspace" if j == m
                                 else f"is inside world.obstacles[{j}]")
                         problems.append(
-                            f"vehicles[{i}].{key}.position: {p.tolist()} {what} for a vehicle "
-                            f"of radius {v.radius:g} (clearance {d[j]:.6g}); it must be in "
-                            f"free space")
-            for key in ("start", "goal"):
-                p = np.array([getattr(v, key).position for v in self.vehicles])
-                for j, i, gap in _close_pairs(p, radii):
+                            f"vehicles[{i}].{key}.position: {points[key][i].tolist()} {what} "
+                            f"for a vehicle of radius {radii[i]:g} (clearance {d[j]:.6g}); it "
+                            f"must be in free space")
+            for key, p in points.items():
+                for j, i, dist in _touching_pairs(p, radii):
+                    reach = radii[j] + radii[i]
                     if key == "start":
                         problems.append(
                             f"vehicles[{j}].start.position: overlaps vehicles[{i}] at the start "
-                            f"(gap {gap:.6g} between the spheres of radii "
+                            f"(gap {dist - reach:.6g} between the spheres of radii "
                             f"{radii[j]:g} and {radii[i]:g})")
                     else:
                         problems.append(
-                            f"vehicles[{j}].goal.position: {gap + radii[i] + radii[j]:.6g} from "
-                            f"the goal of vehicles[{i}], not more than the sum of their radii "
-                            f"{radii[i] + radii[j]:g}: both can never be at their goals")
+                            f"vehicles[{j}].goal.position: {dist:.6g} from the goal of "
+                            f"vehicles[{i}], not more than the sum of their radii "
+                            f"{reach:g}: both can never be at their goals")
         if len(self.vehicles) > 1:
             order = np.argsort(radii)
             largest = radii[order[-1]] + radii[order[-2]]
@@ -337,7 +347,7 @@ class FleetScenario(FieldwiseEquality):
     @property
     def n_steps(self) -> int:
         """Number of RK4 steps in ``duration``."""
-        return int(math.ceil(self.duration / self.time_step - 1e-9))
+        return check_steps(self.duration, self.time_step)
 
     def gains(self, i: int) -> tuple[float, float, tuple[float, float, float]]:
         """``(k_u, k_z, k_phi)`` of vehicle ``i``: its own where set, else the fleet's."""
