@@ -3,13 +3,12 @@ reference table (the plain NumPy prototype of docs/fleet.md).
 
 Settings of that table: workspace radius 150 without obstacles, vehicles of radius 1, k = 4,
 eps = 0.1, k_u = 5e-3, k_z = 2e4, k_phi = 8, starts on a golden spiral of radius 60, goals at
-the antipodes, dt = 0.01, 250 s at most. Each (N, d_s) is run three times: with plain RK4
-steps and no stall check (as the prototype), with guarded steps (a step that would move a
-vehicle further than half its room is halved) and no stall check, and as
-``simulate_fleet`` runs by default (guarded, and the fleet declared deadlocked when no
-vehicle on its way got 1% closer to its goal in 20 s). Printed: all reached, collisions,
-last arrival, minimum gap between two vehicles' spheres (pair, time), conflicts, the step
-check, how the run ended, wall time.
+the antipodes, dt = 0.01, 250 s at most. Each (N, d_s) is run twice: with plain RK4 steps
+(as the prototype) and with guarded steps (the default: a step that would move a vehicle
+further than half its room is halved). Printed: all reached, collisions, last arrival,
+minimum gap between two vehicles' spheres (pair, time), conflicts, the step check, how the
+run ended, with the first jam (no vehicle on its way 1% closer to its goal in 20 s), wall
+time.
 
 Usage: python benchmarks/fleet_antipodal.py [N:d_s ...]
        (default 2:20 8:20 16:20 32:20 32:8 64:10 64:20 128:20 256:20)
@@ -28,18 +27,16 @@ PROTOTYPE = {(2, 20.0): (True, 20.7, 8.9), (8, 20.0): (True, 22.5, 9.7),
              (32, 8.0): (True, 34.5, 3.0), (64, 10.0): (True, 137.4, 3.3)}
 
 
-MODES = {"plain": (False, 0.0), "guarded": (True, 0.0), "default": (True, 20.0)}
+MODES = {"plain": False, "guarded": True}
 
 
-def swap(n: int, sensing_radius: float, stall_window: float) -> fleet.FleetScenario:
+def swap(n: int, sensing_radius: float) -> fleet.FleetScenario:
     return fleet.antipodal(n, 60.0, sensing_radius=sensing_radius, k=4.0, eps=0.1, k_u=5e-3,
-                           k_z=2e4, k_phi=8.0, time_step=0.01, duration=250.0,
-                           stall_window=stall_window)
+                           k_z=2e4, k_phi=8.0, time_step=0.01, duration=250.0)
 
 
 def row(n: int, sensing_radius: float, mode: str) -> str:
-    refine, stall_window = MODES[mode]
-    run = fleet.simulate_fleet(swap(n, sensing_radius, stall_window), refine_steps=refine,
+    run = fleet.simulate_fleet(swap(n, sensing_radius), refine_steps=MODES[mode],
                                record_every=100, progress=False)
     m = run.metrics
     last = "-" if m["makespan"] is None else f"{m['makespan']:.1f} s"
@@ -50,7 +47,7 @@ def row(n: int, sensing_radius: float, mode: str) -> str:
     proto = PROTOTYPE.get((n, sensing_radius))
     proto_text = (f"{'yes' if proto[0] else 'no'}, {proto[1]} s, {proto[2]}" if proto else "-")
     check = "passed" if run.trusted else f"FAILED ({m['max_step_to_clearance']:.2g}x)"
-    ended = (f"deadlock at {run.t[-1]:.0f} s" if m["deadlock"] else m["outcome"])
+    ended = m["outcome"] + ("" if m["jam_time"] is None else f", jam at {m['jam_time']:.0f} s")
     return (f"| {n} | {sensing_radius:g} | {mode} | {reached} | "
             f"{m['n_collisions']} | {last} | {gap} | {m['conflicts']} | {check} | "
             f"{ended} | {m['wall_time']:.1f} s | {proto_text} |")

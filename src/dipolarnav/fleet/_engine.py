@@ -27,7 +27,7 @@ __all__ = ["FLEET_THREADS_MIN", "compile_fleet_kernel", "compiled_raw", "pack_fl
 
 #: Fleets of at least this many vehicles run on all of Numba's threads by default (below it
 #: a parallel region costs more than it saves: measured in benchmarks/fleet.py).
-FLEET_THREADS_MIN = 64
+FLEET_THREADS_MIN = 512
 #: Pairs that came within d_s are tracked in a bit matrix up to this many vehicles
 #: (N^2 / 8 bytes: 50 MB at 20 000); beyond it ``conflicts`` is not counted (None).
 MAX_TRACKED_CONFLICTS = 20_000
@@ -79,7 +79,7 @@ class _FleetLoop:
     """One fleet run's packed inputs, buffers and carried state, advanced by the kernel."""
 
     def __init__(self, fleet: FleetScenario, record_every: int, until_all_arrived: bool,
-                 parallel: bool, refine: bool = True):
+                 parallel: bool, refine: bool = True, stop_on_deadlock: bool = False):
         self.fleet = fleet
         n = fleet.n
         self.n = n
@@ -87,6 +87,7 @@ class _FleetLoop:
         self.n_steps = fleet.n_steps
         self.record_every = min(record_every, self.n_steps + 1)
         self.until_all_arrived = bool(until_all_arrived)
+        self.stop_on_deadlock = bool(stop_on_deadlock)
         self.parallel = bool(parallel)
         self.max_halvings = MAX_HALVINGS if refine else 0
         self.P, self.obstacles, self.radii, self.fl = pack_fleet(fleet)
@@ -105,6 +106,7 @@ class _FleetLoop:
         self.facc[K.G_PAIR_I] = -1
         self.facc[K.G_PAIR_J] = -1
         self.facc[K.G_GAP_TIME] = np.nan
+        self.facc[K.G_JAM] = np.nan
         self.every, self.window = stall_check_steps(fleet)
         self.ring = np.empty((self.window + 1, n))
         self.ring[0] = self.acc[:, K.A_BEST]
@@ -146,7 +148,8 @@ class _FleetLoop:
         wall = time.perf_counter()
         self.code, self.steps, self.rows = K.run(
             self.S, self.steps, step_end, self.n_steps, self.dt, f.position_tolerance,
-            self.every, self.window, self.max_halvings, self.until_all_arrived, self.P,
+            self.every, self.window, self.max_halvings, self.until_all_arrived,
+            self.stop_on_deadlock, self.P,
             self.obstacles, self.radii, self.fl, self.active, self.acc, self.facc, self.ring,
             self.bits, self.collisions, self.record_every, self.rows, self.rec_states,
             self.rec_commands, self.rec_potential, self.rec_active, self.rec_separation,
@@ -211,7 +214,10 @@ class _FleetLoop:
             "min_gap": float(self.facc[K.G_MIN_GAP]), "min_gap_pair": pair,
             "min_gap_time": float(self.facc[K.G_GAP_TIME]), "conflicts": conflicts,
             "collisions": [tuple(r) for r in self.collisions[:used].tolist()],
-            "deadlock": bool(self.facc[K.G_DEADLOCK]), "steps": self.steps,
+            # Deadlocked: stopped there, or still jammed when the run ended.
+            "deadlock": bool(self.facc[K.G_DEADLOCK] or (self.facc[K.G_JAMMED]
+                                                         and self.code == K.TIMEOUT)),
+            "jam_time": float(self.facc[K.G_JAM]), "steps": self.steps,
             "refined_steps": int(self.facc[K.G_REFINED]),
             "list_builds": int(self.facc[K.G_BUILDS]),
             "redone_steps": int(self.facc[K.G_REDONE]),
@@ -246,12 +252,13 @@ def compile_fleet_kernel(fleet: FleetScenario, *, parallel: bool = False, notice
 
 def compiled_raw(fleet: FleetScenario, *, record_every: int = 1, until_all_arrived: bool = True,
                  threads: int | None = None, progress: bool | None = None,
-                 refine_steps: bool = True) -> dict:
+                 refine_steps: bool = True, stop_on_deadlock: bool = False) -> dict:
     """Run the fleet on the compiled kernel; the raw arrays of
     :data:`~dipolarnav.fleet._trajectory.RAW_KEYS`."""
     used = _threads(fleet.n, threads)
     compile_fleet_kernel(fleet, parallel=used > 1, notice=progress is not False)
-    loop = _FleetLoop(fleet, record_every, until_all_arrived, used > 1, refine_steps)
+    loop = _FleetLoop(fleet, record_every, until_all_arrived, used > 1, refine_steps,
+                      stop_on_deadlock)
     work = loop.n_steps * fleet.n
     show = (progress if progress is not None
             else work > _PROGRESS_MIN_VEHICLE_STEPS and sys.stderr.isatty())

@@ -87,7 +87,9 @@ G_RING = 8  # checkpoints stored in the stall ring
 G_TIME = 9  # simulated time of the current state
 G_BUILDS = 10  # neighbour lists built
 G_REDONE = 11  # (sub-)steps taken again because a vehicle outran its list's skin
-N_FACC = 12
+G_JAM = 12  # first time every vehicle on its way was stalled at once (NaN: never)
+G_JAMMED = 13  # 1.0 while they are (at the last check)
+N_FACC = 14
 
 # Per-vehicle scratch of a pass at the current state (obs[i, ...]).
 O_CLEAR = 0  # static clearance
@@ -833,7 +835,7 @@ def _stage(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law, par):
 
 @allocating
 def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_window,
-        max_halvings, until_all_arrived, P, obstacles, radii, fl, active, acc, facc, ring,
+        max_halvings, until_all_arrived, stop_on_deadlock, P, obstacles, radii, fl, active, acc, facc, ring,
         bits, collisions, record_every, rows, rec_states, rec_commands, rec_potential,
         rec_active, rec_separation, rec_pair, work, grid, cells, items, nbr_start, nbr, skin,
         disp, obs, hits, finite, law, par):
@@ -943,7 +945,11 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                         waiting = True
                         if not stalled:
                             every_stalled = False
-                if waiting and every_stalled:
+                jammed = waiting and every_stalled
+                facc[G_JAMMED] = 1.0 if jammed else 0.0
+                if jammed and math.isnan(facc[G_JAM]):
+                    facc[G_JAM] = t
+                if jammed and stop_on_deadlock:
                     facc[G_DEADLOCK] = 1.0
                     code = DEADLOCK
         if code != RUNNING:

@@ -469,8 +469,12 @@ class FleetReferenceRun:
     collisions : list of tuple
         ``(i, j, time)`` for every contact between two vehicles.
     deadlock : bool
-        The run ended because every vehicle in the world that had not arrived was stalled
-        (``STALLED``; see :func:`stall_check_steps`).
+        Every vehicle in the world that had not arrived was stalled when the run ended
+        (``STALLED``; see :func:`stall_check_steps`), or the run stopped there
+        (``stop_on_deadlock``).
+    jam_time : float
+        The first time every vehicle on its way was stalled at once (NaN: never): a jam,
+        which may still clear (the antipodal swaps show jams of up to 180 s that do).
     """
 
     times: np.ndarray
@@ -485,6 +489,7 @@ class FleetReferenceRun:
     conflicts: set[tuple[int, int]] = field(default_factory=set)
     collisions: list[tuple[int, int, float]] = field(default_factory=list)
     deadlock: bool = False
+    jam_time: float = math.nan
 
     @property
     def all_reached(self) -> bool:
@@ -524,7 +529,8 @@ def stall_check_steps(fleet: FleetScenario) -> tuple[int, int]:
 
 
 def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
-                        until_all_arrived: bool = True) -> FleetReferenceRun:
+                        until_all_arrived: bool = True,
+                        stop_on_deadlock: bool = False) -> FleetReferenceRun:
     r"""Plain RK4 of the whole fleet, the law evaluated at every stage.
 
     All vehicles in the world step together. After every step, each vehicle's motion over
@@ -536,9 +542,10 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
     whose state or command became non-finite otherwise has ``DIVERGED``. The vehicles that
     reached their goals fly on. A vehicle that has not arrived is stalled while its closest
     approach to its goal improved by less than 1% (:data:`STALL_PROGRESS`) over the last
-    ``fleet.stall_window`` seconds (checked every tenth of it); when every such vehicle in the
-    world is stalled at once, the fleet is deadlocked and the run ends (``STALLED``). At the
-    end of the duration, a vehicle stalled at the last check is ``STALLED``, not ``TIMEOUT``.
+    ``fleet.stall_window`` seconds (checked every tenth of it); every such vehicle in the
+    world stalled at once is a jam (``jam_time``), and a deadlock if it lasts to the end of
+    the run, or ends the run with ``stop_on_deadlock``. At the end, a vehicle stalled at the
+    last check is ``STALLED``, not ``TIMEOUT``.
     The minimum gap is measured at the states, and at a contact found inside a step.
 
     Parameters
@@ -550,6 +557,8 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
         Stop as soon as every vehicle still in the world has arrived at least once (default
         True: the statuses, arrival times and makespan are then settled; the vehicles would
         only hover at their goals). ``False`` runs all ``n_steps``.
+    stop_on_deadlock : bool
+        Stop at the first jam (default False: jams may clear).
 
     Returns
     -------
@@ -618,7 +627,10 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
                 then = ring[0]
                 stalled = then - best < STALL_PROGRESS * then
             waiting = active & np.isnan(arrival)
-            if len(ring) == window + 1 and waiting.any() and np.all(stalled[waiting]):
+            jammed = len(ring) == window + 1 and waiting.any() and np.all(stalled[waiting])
+            if jammed and math.isnan(run.jam_time):
+                run.jam_time = step * dt
+            if jammed and stop_on_deadlock:
                 run.deadlock = True
                 break
         k1 = f(state)
@@ -676,6 +688,8 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
     waiting = active & np.isnan(arrival)
     for i in np.flatnonzero(waiting & stalled):
         status[i] = Status.STALLED
+    if not run.deadlock and step >= n_steps and waiting.any() and np.all(stalled[waiting]):
+        run.deadlock = True  # still jammed when the duration ran out
     run.states = np.array(states)
     run.status = [s if s is not None else
                   (Status.REACHED if not np.isnan(arrival[i]) else Status.TIMEOUT)

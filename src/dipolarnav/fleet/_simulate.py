@@ -30,6 +30,7 @@ def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
                    time_step: float | None = None, record_every: int = 1,
                    until_all_arrived: bool = True, engine: str = "compiled",
                    threads: int | None = None, refine_steps: bool = True,
+                   stop_on_deadlock: bool = False,
                    progress: bool | None = None) -> FleetTrajectory:
     r"""Simulate every vehicle of a fleet together.
 
@@ -46,8 +47,9 @@ def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
     - within ``position_tolerance`` of its goal: it has arrived (``reached``, from the first
       arrival); it keeps flying its law, and can be pushed aside and return;
     - a vehicle still on its way whose closest approach to its goal improved by less than
-      1% over ``stall_window`` is stalled; when all of them are, the fleet is deadlocked and
-      the run ends (``stalled``);
+      1% over ``stall_window`` is stalled; when all of them are, the fleet is jammed
+      (``jam_time``: jams do clear, after up to 180 s in the antipodal swaps); still jammed
+      when the run ends, it is deadlocked (those vehicles ``stalled``);
     - the run ends when every vehicle in the world has arrived (``until_all_arrived``), or
       at ``duration`` (those still on their way: ``timeout``, or ``stalled``).
 
@@ -110,21 +112,24 @@ def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
     except DipolarNavError as err:
         raise ScenarioError(str(err)) from None
     if engine == "reference":
-        raw = _reference_raw(fleet, record_every, until_all_arrived)
+        raw = _reference_raw(fleet, record_every, until_all_arrived, stop_on_deadlock)
     else:
         from ._engine import compiled_raw  # the kernel only when it runs
 
         raw = compiled_raw(fleet, record_every=record_every,
                            until_all_arrived=until_all_arrived, threads=threads,
-                           progress=progress, refine_steps=refine_steps)
+                           progress=progress, refine_steps=refine_steps,
+                           stop_on_deadlock=stop_on_deadlock)
     return build_trajectory(fleet, raw)
 
 
-def _reference_raw(fleet: FleetScenario, record_every: int, until_all_arrived: bool) -> dict:
+def _reference_raw(fleet: FleetScenario, record_every: int, until_all_arrived: bool,
+                   stop_on_deadlock: bool) -> dict:
     """Run :func:`reference_fleet_run` and measure, at every step, what the compiled kernel
     measures (the per-vehicle metrics of :data:`~dipolarnav.fleet._trajectory.RAW_KEYS`)."""
     wall = time.perf_counter()
-    run = reference_fleet_run(fleet, until_all_arrived=until_all_arrived)
+    run = reference_fleet_run(fleet, until_all_arrived=until_all_arrived,
+                              stop_on_deadlock=stop_on_deadlock)
     wall = time.perf_counter() - wall
     c = _FleetConstants(fleet)
     n, dt = fleet.n, fleet.time_step
@@ -196,7 +201,8 @@ def _reference_raw(fleet: FleetScenario, record_every: int, until_all_arrived: b
         "sum_rates_sq": sum_rates_sq, "rate_samples": active.sum(axis=0),
         "peak_speed": peak_speed, "min_gap": min_gap, "min_gap_pair": min_pair,
         "min_gap_time": min_time, "conflicts": len(run.conflicts),
-        "collisions": run.collisions, "deadlock": run.deadlock, "steps": T - 1,
+        "collisions": run.collisions, "deadlock": run.deadlock, "jam_time": run.jam_time,
+        "steps": T - 1,
         "refined_steps": 0, "max_step_to_clearance": _step_ratio(c, run, active),
         "wall_time": wall, "engine": "reference", "threads": 1,
     }

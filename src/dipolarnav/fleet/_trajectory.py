@@ -30,8 +30,8 @@ class FleetOutcome(enum.Enum):
     COLLISION = "collision"
     """A vehicle touched another vehicle, an obstacle or the boundary."""
     DEADLOCK = "deadlock"
-    """Every vehicle still in the world that had not arrived was stalled at once: the run
-    ended there."""
+    """Every vehicle still in the world that had not arrived was stalled when the run ended
+    (at ``duration``, or at the first jam with ``stop_on_deadlock``)."""
     DIVERGED = "diverged"
     """A vehicle's state or command became NaN or infinite."""
     STEP_LIMIT = "step_limit"
@@ -90,7 +90,10 @@ _FLEET_DOC = {
     "collisions": "each contact between two vehicles: [i, j, time]",
     "makespan": "the last first arrival [s] (null unless every vehicle arrived)",
     "sum_of_arrival_times": "sum of first arrivals [s] (null unless every vehicle arrived)",
-    "deadlock": "the run ended because every remaining vehicle was stalled",
+    "deadlock": ("every vehicle still on its way was stalled when the run ended (or the run "
+                 "stopped at the first jam, stop_on_deadlock)"),
+    "jam_time": ("the first time every vehicle on its way was stalled at once [s] (null: "
+                 "never); a jam may clear"),
     "coordination": "decentralized (each vehicle avoids the others) or none (the baseline)",
     "field": "dipolar (the paper's) or classic (H = 1)",
     "law": "the control law every vehicle flies",
@@ -296,7 +299,7 @@ class FleetTrajectory:
                  for r in rows]
         keys = ["outcome", "message", "reached", "n_collisions", "min_separation",
                 "min_separation_pair", "min_separation_time", "conflicts", "makespan",
-                "sum_of_arrival_times", "deadlock", "steps", "wall_time"]
+                "sum_of_arrival_times", "deadlock", "jam_time", "steps", "wall_time"]
         width = max(len(k) for k in keys)
         lines.append("")
         lines += [f"{k:<{width}}  {_fmt(self.metrics.get(k))}" for k in keys]
@@ -331,7 +334,7 @@ RAW_KEYS = (
     "sum_rates_sq",    # (N, 4): w1^2, w2^2, w3^2, r^2 summed over the samples counted
     "rate_samples",    # (N,) how many
     "peak_speed",      # (N,)
-    "min_gap", "min_gap_pair", "min_gap_time", "conflicts", "collisions", "deadlock",
+    "min_gap", "min_gap_pair", "min_gap_time", "conflicts", "collisions", "deadlock", "jam_time",
     "steps", "refined_steps", "max_step_to_clearance", "wall_time", "engine", "threads",
 )
 
@@ -451,6 +454,7 @@ def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajecto
         "makespan": makespan,
         "sum_of_arrival_times": float(np.sum(arrival)) if all_reached else None,
         "deadlock": bool(raw["deadlock"]),
+        "jam_time": None if math.isnan(raw["jam_time"]) else float(raw["jam_time"]),
         "coordination": fleet.coordination,
         "field": fleet.field_kind,
         "law": fleet.law,
