@@ -153,3 +153,12 @@ def test_not_a_fleet_trajectory_is_refused(tmp_path):
     with pytest.raises(DipolarNavError, match="expected a FleetTrajectory"):
         write_fleet_html(object(), tmp_path / "x.html")
     assert not (tmp_path / "x.html").exists()
+
+
+def test_one_vehicle_has_no_pair_and_no_trail_if_asked():
+    traj = simulate_fleet(swap_fleet(1, 0.5), engine="reference")
+    data = _data(fleet_viewer_html(traj, trail=0))
+    frames = data["frames"]
+    assert frames["vehicles"] == 1 and frames["trail"] == 0
+    assert set(map(tuple, frames["pair"])) == {(-1, -1)} and set(frames["gap"]) == {None}
+    assert "collisions" not in [tr.get("name") for tr in data["scene"]["data"]]
