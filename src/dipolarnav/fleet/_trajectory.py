@@ -59,7 +59,8 @@ _VEHICLE_DOC = {
     "final_heading_error": "angle between its final heading and its goal heading [rad]",
     "min_clearance": "smallest gap of its sphere to an obstacle or the boundary",
     "min_clearance_to": "what that was: 'obstacle l' or 'boundary'",
-    "min_separation": "smallest gap of its sphere to another vehicle's (inf: alone)",
+    "min_separation": ("smallest gap of its sphere to another vehicle's within d_s (null: "
+                       "no vehicle came within d_s of it)"),
     "rms_w1": "RMS bank rate w1 [rad/s]",
     "rms_w2": "RMS elevation rate w2 [rad/s]",
     "rms_w3": "RMS azimuth rate w3 [rad/s]",
@@ -79,7 +80,9 @@ _FLEET_DOC = {
     "diverged": "vehicles whose state or command became non-finite",
     "step_limit": "vehicles stopped by guarded stepping's floor",
     "all_reached": "every vehicle arrived",
-    "min_separation": "smallest gap between two vehicles' spheres over the run",
+    "min_separation": ("smallest gap between two vehicles' spheres over the run, among the "
+                       "pairs within d_s of each other (null: no pair came within d_s; every "
+                       "gap exceeded d_s - r_i - r_j)"),
     "min_separation_pair": "that pair [i, j]",
     "min_separation_time": "and when [s]",
     "conflicts": "distinct pairs that came within the sensing radius of each other",
@@ -94,9 +97,12 @@ _FLEET_DOC = {
     "sensing_radius": "d_s",
     "refined_steps": "fleet steps retaken as shorter sub-steps (a step too long for a "
                      "vehicle's clearance)",
-    "max_step_to_clearance": "largest ratio of a vehicle's step to the clearance it started "
-                             "from (obstacles, boundary and other vehicles); above 1 a step may "
-                             "have jumped through something",
+    "max_step_to_clearance": "largest ratio of a vehicle's step to the room it started from "
+                             "(its clearance to the static world, half its gap to the nearest "
+                             "vehicle within d_s); above 1 a step may have jumped through "
+                             "something",
+    "step_check": "'passed' when that ratio is at most 1, else why it FAILED (the run is not "
+                  "trusted)",
     "steps": "number of fleet steps taken",
     "time_step": "RK4 step [s]",
     "engine": "compiled (the kernel) or reference (plain NumPy)",
@@ -125,8 +131,8 @@ class FleetTrajectory:
     active : ndarray of bool, shape (T, N)
         The vehicle is in the world.
     separation : ndarray, shape (T,)
-        Smallest gap :math:`|p_i - p_j| - r_i - r_j` over the pairs in the world (inf with
-        fewer than two).
+        Smallest gap :math:`|p_i - p_j| - r_i - r_j` over the pairs in the world within the
+        sensing radius of each other, :math:`|p_i - p_j| < d_s` (inf when there is none).
     separation_pair : ndarray of int, shape (T, 2)
         That pair, ``i < j`` (``-1, -1`` with none).
     status : tuple of Status
@@ -179,9 +185,16 @@ class FleetTrajectory:
         return FleetOutcome(self.metrics["outcome"])
 
     @property
+    def trusted(self) -> bool:
+        """False when a step moved a vehicle further than the room it started from (its
+        clearance to the static world, half its gap to the nearest vehicle): the path
+        between two states may then cross what it should not, whatever the outcome."""
+        return not str(self.metrics.get("step_check", "passed")).startswith("FAILED")
+
+    @property
     def success(self) -> bool:
-        """Every vehicle arrived and nothing touched anything."""
-        return self.outcome.success
+        """Every vehicle arrived, nothing touched anything, and the run is :attr:`trusted`."""
+        return self.outcome.success and self.trusted
 
     @property
     def message(self) -> str:
@@ -400,7 +413,8 @@ def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajecto
     pair = raw["min_gap_pair"]
     min_gap = float(raw["min_gap"])
     gap_text = (f"closest approach {min_gap:.3g} between vehicles {pair[0]} and {pair[1]} at "
-                f"t = {float(raw['min_gap_time']):.2f} s" if pair is not None else "one vehicle")
+                f"t = {float(raw['min_gap_time']):.2f} s" if pair is not None
+                else f"no two vehicles came within the sensing radius {fleet.sensing_radius:g}")
     if outcome is FleetOutcome.ALL_REACHED:
         message = (f"all {n} vehicles reached their goals; the last at t = {makespan:.2f} s; "
                    f"{gap_text}")
@@ -443,6 +457,11 @@ def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajecto
         "sensing_radius": fleet.sensing_radius,
         "refined_steps": int(raw["refined_steps"]),
         "max_step_to_clearance": float(raw["max_step_to_clearance"]),
+        "step_check": ("passed" if raw["max_step_to_clearance"] <= 1.0 else
+                       f"FAILED: a step moved a vehicle {raw['max_step_to_clearance']:.3g} times "
+                       f"the room it started from (its clearance, half its gap to the nearest "
+                       f"vehicle), so its path between two states may cross an obstacle or "
+                       f"another vehicle; the time step is too coarse for these speeds"),
         "steps": int(raw["steps"]),
         "time_step": fleet.time_step,
         "engine": raw["engine"],
