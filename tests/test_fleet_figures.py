@@ -201,15 +201,16 @@ def test_separation_is_the_trajectorys_with_the_minimum_of_its_metrics(mixed, mi
     cx, cy = _by_gid(ax, "collisions").get_data()
     assert list(cx) == [c[2] for c in m["collisions"]] and list(cy) == [0.0]
     assert "0-1" in [t.get_text() for t in ax.texts]
-    assert ax.get_yscale() == "linear"
 
 
 def test_the_sensing_line_is_the_sensing_radius_minus_the_pairs_radii(mixed, mixed_figures):
     ax = mixed_figures["separation"].axes[0]
     sensing = np.asarray(_by_gid(ax, "sensing").get_ydata())
-    has_pair = mixed.separation_pair[:, 0] >= 0
-    np.testing.assert_allclose(sensing[has_pair], 10.0 - 1.0 - 1.0)
-    assert np.isnan(sensing[~has_pair]).all()
+    # Every radius is 1: one sensing gap for every pair, drawn at every sample.
+    np.testing.assert_allclose(sensing, 10.0 - 1.0 - 1.0)
+    # The separation is among pairs within d_s: below that line, broken where none is.
+    gap = np.asarray(_by_gid(ax, "separation").get_ydata())
+    assert np.nanmax(gap) < 8.0 and np.isnan(gap).any()
 
 
 def test_vehicle_counts_follow_the_exits_and_arrivals(mixed, mixed_figures):
@@ -220,18 +221,30 @@ def test_vehicle_counts_follow_the_exits_and_arrivals(mixed, mixed_figures):
     assert reached[-1] == sum(f is not None for f in first)
 
 
-def test_gaps_far_above_the_sensing_gap_get_a_symlog_axis_with_contact_in_view():
-    traj = simulate_fleet(antipodal(2, 60.0, sensing_radius=4.0, duration=0.5, name="far"),
-                          engine="reference")
-    ax = separation_figure(traj).axes[0]
+def test_a_near_miss_gets_a_symlog_axis_with_contact_in_view(mixed, mixed_figures):
+    """Before contact the gap of 0 and 1 fell to 0.0174, below a hundredth of the sensing
+    gap 8: linear up to 0.01, log above, so that the last decades of the approach show."""
+    gap = mixed.separation[np.isfinite(mixed.separation)]
+    assert 0.01 < gap[gap > 0].min() < 0.08
+    ax = mixed_figures["separation"].axes[0]
     assert ax.get_yscale() == "symlog"
-    assert ax.get_ylim()[0] < 0.0 < ax.get_ylim()[1]
+    assert ax.get_yaxis().get_transform().linthresh == 0.01
+    low, high = ax.get_ylim()
+    assert low < mixed.metrics["min_separation"] < 0.0 < 8.0 < high
+
+
+def test_a_comfortable_swap_keeps_a_linear_axis(swap):
+    assert swap.metrics["min_separation"] > 0.08  # 11.1
+    ax = separation_figure(swap).axes[0]
+    assert ax.get_yscale() == "linear"
+    assert ax.get_ylim()[0] < 0.0 < 18.0 < ax.get_ylim()[1]
 
 
 def test_one_vehicle_has_no_separation_and_says_so():
     traj = simulate_fleet(swap_fleet(1, 0.5), engine="reference")
     ax = separation_figure(traj).axes[0]
-    assert "fewer than two vehicles" in " ".join(t.get_text() for t in ax.texts)
+    assert "no two vehicles in the world within the sensing radius" in " ".join(
+        t.get_text() for t in ax.texts)
     assert not [a for a in ax.get_children() if a.get_gid() == "minimum"]
     assert paths_figure(traj).legends[0] is not None
 

@@ -137,7 +137,19 @@ def test_the_slider_moves_every_vehicle(page, run_and_page):
     assert middle["cursor"] == pytest.approx(traj.t[keep[k]], abs=1e-6)
     assert f"t = {traj.t[keep[k]]:.3f} s" in middle["readout"]
     i, j = traj.separation_pair[keep[k]]
-    assert f"closest pair {i}-{j}: gap" in middle["readout"]
+    if i >= 0:
+        assert f"closest pair {i}-{j}: gap" in middle["readout"]
+    else:  # nobody within d_s of anybody
+        assert "no pair within the sensing radius" in middle["readout"]
+    # Where a pair is within d_s, the readout names it and its gap.
+    near = int(np.flatnonzero(traj.separation_pair[keep, 0] >= 0)[-1])
+    _move_slider(page, value=near)
+    i, j = traj.separation_pair[keep[near]]
+    gap = traj.separation[keep[near]]
+    readout = _fleet(page)["readout"]
+    assert f"closest pair {i}-{j}: gap " in readout
+    assert float(readout.split("gap ")[1]) == pytest.approx(gap, rel=1e-3)
+    _move_slider(page, value=k)
     # Each vehicle's trail: the samples up to this one (at most the trail's), and a break.
     trail = page.evaluate("DIPOLARNAV_DATA.frames.trail")
     assert middle["trail"] == traj.n * (min(k, trail) + 2)
@@ -147,7 +159,7 @@ def test_the_slider_moves_every_vehicle(page, run_and_page):
     end = _fleet(page)
     assert end["symbol"] == ["x"] * traj.n and not traj.active[-1].any()
     np.testing.assert_allclose(end["x"], traj.positions[-1, :, 1], atol=1e-3)
-    assert "in the world 0/4" in end["readout"] and "no pair in the world" in end["readout"]
+    assert "in the world 0/4" in end["readout"] and "no pair within the sensing radius" in end["readout"]
     assert page.problems == []
 
 

@@ -151,7 +151,7 @@ def _animation_figure(traj, *, size: tuple[int, int] = (640, 480), dpi: int = 80
         gone._offsets3d = tuple((off if len(off) else none).T)
         gone.set_color(list(colors[~active]) if (~active).any() else [])
         gap = float(traj.separation[k])
-        closest = f"closest gap {gap:.3g}" if math.isfinite(gap) else "no pair in the world"
+        closest = f"closest gap {gap:.3g}" if math.isfinite(gap) else "no pair within d_s"
         title.set_text(f"{sc.name}   t = {time:7.2f} s of {t[-1]:.2f} s   in the world "
                        f"{int(active.sum())}/{n}   {closest}")
 

@@ -40,6 +40,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
+from matplotlib.ticker import MaxNLocator
 from mpl_toolkits.mplot3d import proj3d
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
@@ -433,10 +434,12 @@ def _finite(value) -> float | None:
 def separation_figure(traj) -> Figure:
     """The closest pair's gap over time, and the vehicles in the world and arrived.
 
-    The gap is ``|p_i - p_j| - r_i - r_j`` of the closest pair of vehicles in the world at
-    each sample (``traj.separation``). The axis is linear, or, when the gaps span more than
-    ten times the sensing gap ``d_s - r_i - r_j``, linear up to that gap and logarithmic
-    beyond (the contact line at 0 stays on it).
+    The gap is ``|p_i - p_j| - r_i - r_j`` of the closest pair of vehicles in the world and
+    within the sensing radius of each other at each sample (``traj.separation``; the line
+    breaks where no pair is within ``d_s``). The axis is linear, or, when the closest
+    approach is below a hundredth of the sensing gap ``d_s - r_i - r_j``, linear up to the
+    decade of that approach and logarithmic above (the contact line at 0 stays on it, and
+    a near miss shows its decades).
 
     Parameters
     ----------
@@ -467,12 +470,15 @@ def separation_figure(traj) -> Figure:
     has_pair = pair[:, 0] >= 0
     sensing = np.full(len(t), np.nan)
     sensing[has_pair] = sc.sensing_radius - radii[pair[has_pair, 0]] - radii[pair[has_pair, 1]]
+    if np.all(radii == radii[0]) and len(radii) > 1:  # one sensing gap for every pair
+        sensing[:] = sc.sensing_radius - 2.0 * radii[0]
 
     fig = Figure(figsize=(10, 6.4), layout="constrained")
     ax, ax_n = fig.subplots(2, 1, sharex=True, height_ratios=(3, 1))
     ax.set_gid("separation")
     ax_n.set_gid("counts")
-    ax.plot(t, gap, color=_style.PATH, lw=1.3, label="closest pair's gap", gid="separation")
+    ax.plot(t, gap, color=_style.PATH, lw=1.3, label="closest pair's gap (pairs within d_s)",
+            gid="separation")
     ax.plot(t, sensing, color="0.35", lw=1.0, ls="--", gid="sensing",
             label="d_s - r_i - r_j (below: the pair within sensing radius)")
     ax.axhline(0.0, color=_style.CONTACT, lw=1.2, label="contact (gap 0)", gid="contact")
@@ -502,16 +508,18 @@ def separation_figure(traj) -> Figure:
                         color=_style.CONTACT).set_in_layout(False)
     threshold = float(np.nanmax(sensing)) if np.isfinite(sensing).any() else sc.sensing_radius
     top = max(float(finite.max()) if finite.size else threshold, threshold)
-    if top > 10.0 * threshold and threshold > 0:
-        ax.set_yscale("symlog", linthresh=threshold, linscale=1.0)
-        scale = f"linear up to {threshold:.3g}, then log"
-        ax.set_ylim(-0.08 * threshold, top * 1.5)
+    positive = finite[finite > 0]
+    if positive.size and threshold > 0 and positive.min() < 0.01 * threshold:
+        linthresh = 10.0 ** math.floor(math.log10(positive.min()))
+        ax.set_yscale("symlog", linthresh=linthresh, linscale=0.5)
+        scale = f"linear up to {linthresh:.3g}, then log"
+        ax.set_ylim(min(-0.5 * linthresh, 1.3 * (low or 0.0)), top * 1.5)
     else:
         scale = "linear"
         bottom = min(0.0, float(finite.min()) if finite.size else 0.0, low or 0.0)
         ax.set_ylim(bottom - 0.1 * (top - bottom), top + 0.06 * (top - bottom))
     if not finite.size:
-        ax.text(0.5, 0.5, "fewer than two vehicles in the world: no separation",
+        ax.text(0.5, 0.5, "no two vehicles in the world within the sensing radius d_s",
                 transform=ax.transAxes, ha="center", va="center", fontsize=10, color="0.3")
     ax.set_ylabel(f"gap |p_i - p_j| - r_i - r_j [units] ({scale})")
     ax.grid(alpha=0.3, which="major")
@@ -519,7 +527,7 @@ def separation_figure(traj) -> Figure:
     conflicts = m.get("conflicts")
     pairs = "n/a pairs" if conflicts is None else \
         f"{conflicts} pair{'s' if conflicts != 1 else ''}"
-    ax.set_title(f"{sc.name}: closest pair of vehicles over time ({n_coll} collision"
+    ax.set_title(f"{sc.name}: closest pair of vehicles within d_s over time ({n_coll} collision"
                  f"{'s' if n_coll != 1 else ''}, {pairs} within d_s = {sc.sensing_radius:g})",
                  fontsize=10)
     active = np.asarray(traj.active, dtype=bool)
@@ -528,6 +536,7 @@ def separation_figure(traj) -> Figure:
               label="in the world")
     ax_n.step(t, reached, where="post", color=_style.START, lw=1.2, label="reached (first arrival)")
     ax_n.set_ylim(-0.05 * len(radii), len(radii) * 1.1)
+    ax_n.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax_n.set_ylabel("vehicles")
     ax_n.set_xlabel("t [s]")
     ax_n.grid(alpha=0.3)

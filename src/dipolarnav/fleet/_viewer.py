@@ -394,7 +394,7 @@ _SCRIPT = """
     let inWorld = 0;
     for (let i = 0; i < N; i++) inWorld += A[k * N + i];
     const pair = F.pair[k];
-    const closest = pair[0] < 0 ? "no pair in the world" :
+    const closest = pair[0] < 0 ? "no pair within the sensing radius" :
       "closest pair " + pair[0] + "-" + pair[1] + ": gap " + fmt(F.gap[k], 4);
     return "t = " + F.t[k].toFixed(3) + " s   sample " + (k + 1) + "/" + F.n +
       "   in the world " + inWorld + "/" + N + "   reached " + F.reached[k] + "   " + closest;
