@@ -3,6 +3,8 @@ exits marked; the separation figure against the trajectory's data and metrics.""
 
 from __future__ import annotations
 
+import doctest
+import importlib
 import math
 
 import numpy as np
@@ -283,3 +285,10 @@ def test_not_a_fleet_trajectory_is_refused():
     with pytest.raises(DipolarNavError, match="expected a FleetTrajectory"):
         fleet_figures(object())
     assert LEGEND_VEHICLES >= 8
+
+
+@pytest.mark.parametrize("name", ["dipolarnav.fleet._figures", "dipolarnav.fleet._viewer",
+                                  "dipolarnav.fleet._animation"])
+def test_docstring_examples_run(name):
+    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0

@@ -21,11 +21,13 @@ or SVG.
 
 Examples
 --------
->>> import dipolarnav as dn
 >>> from dipolarnav import fleet
->>> traj = dn.simulate_fleet(fleet.antipodal(4, 30.0, duration=2.0))  # doctest: +SKIP
->>> sorted(fleet_figures(traj))  # doctest: +SKIP
+>>> from dipolarnav.fleet._figures import fleet_figures, fleet_summary
+>>> traj = fleet.simulate_fleet(fleet.antipodal(4, 30.0), duration=1.0, engine="reference")
+>>> sorted(fleet_figures(traj))
 ['paths', 'separation']
+>>> fleet_summary(traj)
+'timeout: 0 of 4 reached, 0 collisions'
 """
 
 from __future__ import annotations
