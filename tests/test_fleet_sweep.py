@@ -281,6 +281,7 @@ def test_the_summary_numbers_are_those_of_the_rows(finished):
         assert group["vehicle_collided"] == _rate(sum(r["vehicles_touched"] for r in mine),
                                                   sum(r["n"] for r in mine))
         assert group["deadlock"] == _rate(sum(r["deadlock"] for r in mine), n)
+        assert group["jammed"] == _rate(sum(r["jam_time"] is not None for r in mine), n)
         assert group["all_reached"] == _rate(sum(r["all_reached"] for r in mine), n)
         seps = [r["min_separation"] for r in mine if r["min_separation"] is not None]
         assert group["no_pair_within_sensing"] == n - len(seps)

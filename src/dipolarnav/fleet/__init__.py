@@ -46,6 +46,7 @@ from ._reference import (
 )
 from ._scenario import COORDINATIONS, FleetScenario, FleetVehicle
 from ._simulate import ENGINES, simulate_fleet
+from ._sweep import FleetSweepSummary, summarize_fleets
 from ._trajectory import FleetOutcome, FleetTrajectory
 
 __all__ = [
@@ -53,6 +54,7 @@ __all__ = [
     "ENGINES",
     "FLEET_FORMAT",
     "FleetOutcome",
+    "FleetSweepSummary",
     "FleetTrajectory",
     "GENERATORS",
     "GENERATOR_FORMATS",
@@ -76,4 +78,5 @@ __all__ = [
     "random_fleet",
     "reference_fleet_run",
     "simulate_fleet",
+    "summarize_fleets",
 ]

@@ -68,6 +68,7 @@ FLEET_COLUMNS: dict[str, str] = {
     "makespan": "float",
     "sum_of_arrival_times": "float",
     "deadlock": "bool",
+    "jam_time": "float",
     "coordination": "string",
     "field": "string",
     "law": "string",
@@ -134,7 +135,8 @@ def fleet_row(traj, command: str) -> dict[str, Any]:
         "min_clearance": float(min(clearances)) if clearances else None,
         "conflicts": m["conflicts"], "n_collisions": m["n_collisions"],
         "collisions": "[" + ", ".join(f"[{i}, {j}, {t!r}]" for i, j, t in m["collisions"]) + "]",
-        **{k: m[k] for k in ("makespan", "sum_of_arrival_times", "deadlock", "coordination",
+        **{k: m[k] for k in ("makespan", "sum_of_arrival_times", "deadlock", "jam_time",
+                             "coordination",
                              "field", "law", "sensing_radius", "refined_steps",
                              "max_step_to_clearance", "step_check", "steps", "time_step",
                              "engine", "threads", "wall_time")},
@@ -247,7 +249,8 @@ class FleetSweepSummary:
         for label, key in (("collision (fleets with a contact)", "collision"),
                            ("vehicle-vehicle collision (fleets)", "vehicle_collision"),
                            ("collided (per vehicle)", "vehicle_collided"),
-                           ("deadlock", "deadlock"), ("all reached", "all_reached"),
+                           ("deadlock (jammed at the end)", "deadlock"),
+                           ("jammed at some time", "jammed"), ("all reached", "all_reached"),
                            ("success (all reached, trusted)", "success"),
                            ("untrusted (step check failed)", "untrusted")):
             rows.append([label, *(_rate_ci(groups[c][key], True) for c in names)])
@@ -348,6 +351,7 @@ def _group(cols: dict[str, list], rows: np.ndarray) -> dict[str, Any]:
         "vehicle_collision": _proportion(count("n_collisions", lambda v: v > 0), n),
         "vehicle_collided": _proportion(touched, vehicles),
         "deadlock": _proportion(count("deadlock"), n),
+        "jammed": _proportion(count("jam_time", lambda v: v is not None), n),
         "all_reached": _proportion(count("all_reached"), n),
         "success": _proportion(count("success"), n),
         "untrusted": _proportion(count("trusted", lambda v: not v), n),
@@ -399,10 +403,10 @@ def summarize_fleets(table, parameters: Sequence[str], *, directory: str | Path 
     for p in parameters:
         if p not in table.column_names:
             raise DipolarNavError(f"parameters: {p!r} is not a column of the results table")
-    wanted = {*_REQUIRED, *parameters, "conflicts", "message", "n_obstacles"}
+    wanted = {*_REQUIRED, *parameters, "conflicts", "message", "n_obstacles", "jam_time"}
     cols = {c: table.column(c).to_pylist() for c in table.column_names if c in wanted}
     n = table.num_rows
-    for c in ("conflicts", "message", "n_obstacles"):
+    for c in ("conflicts", "message", "n_obstacles", "jam_time"):
         cols.setdefault(c, [None] * n)
     coordination = cols["coordination"]
     names = sorted(set(coordination), key=lambda c: (c != "decentralized", c))
