@@ -300,8 +300,16 @@ def test_the_summary_numbers_are_those_of_the_rows(finished):
     assert len(header[0]) == 5 + 2 * 3  # the label, then each coordination's rate [interval]
     assert ["decentralized", "none"] in [line.split() for line in text.splitlines()]
     assert "paired on the same fleets (3 fleets" in text
-    written = (out / "failures.csv").read_text().splitlines()
-    assert len(written) == 1 + len(failed)
+    import csv
+
+    with open(out / "failures.csv", newline="") as file:
+        written = list(csv.DictReader(file))
+    assert [int(w["run"]) for w in written] == failed
+    header = (out / "failures.csv").read_text().splitlines()[0].split(",")
+    assert header.count("coordination") == 1 and header[-1] == "command"
+    for w in written:
+        assert w["command"].startswith(f"dipolarnav run {out / 'base.toml'} --set ")
+        assert w["coordination"] == rows[int(w["run"])]["coordination"]
 
 
 def test_the_pairs_count_each_fleet_with_both_coordinations():

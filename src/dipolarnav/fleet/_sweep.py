@@ -312,8 +312,10 @@ class FleetSweepSummary:
         out.mkdir(parents=True, exist_ok=True)
         path = out / "summary.json"
         atomic_write(path, json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n")
-        header = ["run", "point", "replicate", "seed", *self.parameters, "coordination", "n",
-                  "n_obstacles", "outcome", "trusted", "message", "command"]
+        swept = "coordination" in self.parameters  # then its column is the parameter's
+        header = ["run", "point", "replicate", "seed", *self.parameters,
+                  *([] if swept else ["coordination"]), "n", "n_obstacles", "outcome",
+                  "trusted", "message", "command"]
         text = io.StringIO(newline="")
         w = csv.writer(text)
         w.writerow(header)
@@ -321,8 +323,8 @@ class FleetSweepSummary:
             w.writerow([f["run"], f["point"], f["replicate"], f["seed"],
                         *("" if f["parameters"].get(p) is None else f["parameters"][p]
                           for p in self.parameters),
-                        f["coordination"], f["n"], f["n_obstacles"], f["outcome"],
-                        f["trusted"], f["message"], f["command"]])
+                        *([] if swept else [f["coordination"]]), f["n"], f["n_obstacles"],
+                        f["outcome"], f["trusted"], f["message"], f["command"]])
         failures = out / "failures.csv"
         atomic_write(failures, text.getvalue())
         return {"summary": path, "failures": failures}
