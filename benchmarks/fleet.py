@@ -82,6 +82,12 @@ def main() -> None:
           f"numba {numba.__version__}, {threads} threads")
     simulate_fleet(lattice_fleet(8), duration=0.02, progress=False)  # compile
     simulate_fleet(lattice_fleet(8), duration=0.02, threads=2, progress=False)
+    # The yardstick of this machine, now: the single-vehicle kernel's step on the paper's run.
+    import dipolarnav as dn
+
+    single = min(dn.simulate(dn.scenarios.paper(), duration=50.0, progress=False)
+                 .metrics["wall_time"] / 5000 for _ in range(repeats))
+    print(f"single vehicle, paper's run: {single * 1e9:.0f} ns per step (this machine, now)")
     rows = []
     for n in sizes:
         fleet = lattice_fleet(n, neighbours=args.neighbours)
@@ -97,8 +103,9 @@ def main() -> None:
         else:
             ref = math.nan
         rows.append((n, near, one, two, ref))
-        print(f"N = {n:>6}: {near:5.1f} neighbours, {one * 1e9:8.0f} ns per vehicle-step on one "
-              f"thread, {two * 1e9:8.0f} on two ({one / two:4.2f}x), NumPy O(N^2) reference "
+        print(f"N = {n:>6}: {near:5.1f} neighbours within d_s, {one * 1e9:7.0f} ns per "
+              f"vehicle-step on one thread ({one / single:4.2f} single-vehicle steps), "
+              f"{two * 1e9:7.0f} on two ({one / two:4.2f}x), NumPy O(N^2) reference "
               f"{ref * 1e9:10.0f} ns ({ref / one:6.0f}x slower)", flush=True)
     base = rows[min(2, len(rows) - 1)][2]
     print("\ncost per vehicle-step against N = 100 (flat means linear total cost):")

@@ -25,12 +25,16 @@ from dipolarnav.fleet._reference import _commands, _evaluate, _FleetConstants
 FAST = settings(max_examples=25, deadline=None)
 
 
-def observed(f: FleetScenario, S: np.ndarray | None = None, *, mask: int | None = None):
+def observed(f: FleetScenario, S: np.ndarray | None = None, *, mask: int | None = None,
+             skin: np.ndarray | None = None):
     """The kernel's observation pass at the states ``S`` (default: the starts): ``(obs, K1,
-    loop)``, the lists built from the hashed grid (``mask`` forces a small hash table)."""
+    loop)``, the lists built from the hashed grid (``mask`` forces a small hash table,
+    ``skin`` sets the vehicles' skins)."""
     loop = E._FleetLoop(f, 1, False, False)
     if S is not None:
         loop.S[:] = S
+    if skin is not None:
+        loop.skin[:] = skin
     if mask is not None:
         loop.fl[K.F_MASK] = mask
     head, cursor = loop.grid
@@ -80,13 +84,16 @@ def test_field_matches_the_reference_at_contact_range_and_at_the_sensing_sphere(
 
 
 @FAST
-@given(st.integers(0, 2**32 - 1), st.integers(2, 40), st.integers(0, 6))
-def test_neighbour_lists_hold_every_pair_within_reach_in_index_order(seed, n, log_mask):
+@given(st.integers(0, 2**32 - 1), st.integers(2, 40), st.integers(0, 6), st.booleans())
+def test_neighbour_lists_hold_every_pair_within_reach_in_index_order(seed, n, log_mask, fast):
     """Against brute force, also with a hash table of 1 to 64 buckets (every cell shares a
-    bucket): each list is exactly the vehicles within d_s + skin_i + skin_j, sorted."""
+    bucket), and with skins up to 3 d_s (fast vehicles, which look for their own neighbours
+    and put themselves into theirs): each list is exactly the vehicles within
+    d_s + skin_i + skin_j, sorted."""
     rng = np.random.default_rng(seed)
     f, P = clustered_fleet(rng, n, spread=25.0, R=80.0, m=0)
-    _, _, loop = observed(f, mask=2**log_mask - 1)
+    skin = (rng.choice([0.05, 0.3, 1.0, 3.0], n) * f.sensing_radius if fast else None)
+    _, _, loop = observed(f, mask=2**log_mask - 1, skin=skin)
     ds = f.sensing_radius
     for i in range(n):
         want = [j for j in range(n) if j != i and np.linalg.norm(P[i] - P[j])

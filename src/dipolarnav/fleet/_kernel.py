@@ -170,10 +170,31 @@ def build_grid(Q, active, inv_cell, mask, head, cursor, items, cells):
 
 
 @compiled
-def _list_scan(i, S, active, skin, max_skin, radii, fl, head, items, cells, nbr, at):
-    """Vehicle ``i``'s candidates: every active vehicle ``j`` with
-    ``|p_i - p_j| < d_s + skin_i + skin_j``, from the grid; written from ``nbr[at]`` when
-    ``at >= 0``, each as ``(j, (r_i + r_j)^2, 1 / S_ij)``. Returns how many."""
+def _list_entry(i, j, radii, fl, nbr, at, count):
+    """Insert ``j`` into vehicle ``i``'s list ``nbr[at:at + count]`` (kept in index order:
+    the sums over the neighbours run in the reference's order) as
+    ``(j, (r_i + r_j)^2, 1 / S_ij)``."""
+    k = at + count
+    while k > at and nbr[k - 1, 0] > j:
+        nbr[k, 0] = nbr[k - 1, 0]
+        nbr[k, 1] = nbr[k - 1, 1]
+        nbr[k, 2] = nbr[k - 1, 2]
+        k -= 1
+    contact = radii[i] + radii[j]
+    nbr[k, 0] = j
+    nbr[k, 1] = contact * contact
+    nbr[k, 2] = 1.0 / (fl[F_DS2] - contact * contact)
+
+
+@compiled
+def _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells, nbr,
+               at, extra):
+    """Vehicle ``i``'s neighbours: the active vehicles ``j`` with
+    ``|p_i - p_j| < d_s + skin_i + skin_j``, from the grid. A vehicle whose skin is at most
+    ``cap`` (slow) looks in the 27 cells about its own (cells of ``d_s + 2 cap``) for the
+    slow ones; a fast one looks as far as its skin needs, for all. Written from ``nbr[at]``
+    when ``at >= 0``; when counting (``at < 0``) a fast ``i`` adds one to the ``extra`` of
+    each slow neighbour, if ``extra`` is not empty. Returns how many it found."""
     if not active[i] or cells[i, 3] == 0:
         return 0
     x = S[i, 0]
@@ -181,62 +202,71 @@ def _list_scan(i, S, active, skin, max_skin, radii, fl, head, items, cells, nbr,
     z = S[i, 2]
     ds = math.sqrt(fl[F_DS2])
     mask = np.int64(fl[F_MASK])
+    fast = skin[i] > cap
+    span = np.int64(math.ceil((ds + skin[i] + max_skin) * inv_cell)) if fast else 1
     cx = cells[i, 0]
     cy = cells[i, 1]
     cz = cells[i, 2]
     count = 0
-    for qx in range(cx - 1, cx + 2):
-        for qy in range(cy - 1, cy + 2):
-            for qz in range(cz - 1, cz + 2):
+    for qx in range(cx - span, cx + span + 1):
+        for qy in range(cy - span, cy + span + 1):
+            for qz in range(cz - span, cz + span + 1):
                 b = _hash(qx, qy, qz, mask)
                 for t in range(head[b], head[b + 1]):
                     j = items[t]
                     if j == i or cells[j, 0] != qx or cells[j, 1] != qy or cells[j, 2] != qz:
                         continue
+                    if not fast and skin[j] > cap:
+                        continue  # a fast vehicle puts itself into this list
                     ex = x - S[j, 0]
                     ey = y - S[j, 1]
                     ez = z - S[j, 2]
                     reach = ds + skin[i] + skin[j]
                     if ex * ex + ey * ey + ez * ez < reach * reach:
                         if at >= 0:
-                            # Insertion in index order: the sums over the neighbours run in
-                            # the reference's order.
-                            k = at + count
-                            while k > at and nbr[k - 1, 0] > j:
-                                nbr[k, 0] = nbr[k - 1, 0]
-                                nbr[k, 1] = nbr[k - 1, 1]
-                                nbr[k, 2] = nbr[k - 1, 2]
-                                k -= 1
-                            contact = radii[i] + radii[j]
-                            nbr[k, 0] = j
-                            nbr[k, 1] = contact * contact
-                            nbr[k, 2] = 1.0 / (fl[F_DS2] - contact * contact)
+                            _list_entry(i, j, radii, fl, nbr, at, count)
+                        elif fast and skin[j] <= cap and extra.shape[0] > 0:
+                            extra[j] += 1
                         count += 1
     return count
 
 
 @compiled
-def count_lists_serial(S, active, skin, max_skin, radii, fl, head, items, cells, counts, nbr):
+def count_lists_serial(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
+                       counts, nbr):
     for i in range(S.shape[0]):
-        counts[i] = _list_scan(i, S, active, skin, max_skin, radii, fl, head, items, cells, nbr, -1)
+        counts[i] = _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
+                               items, cells, nbr, -1, counts[:0])
 
 
 @parallel
-def count_lists_parallel(S, active, skin, max_skin, radii, fl, head, items, cells, counts, nbr):
+def count_lists_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                         cells, counts, nbr):
     for i in prange(S.shape[0]):
-        counts[i] = _list_scan(i, S, active, skin, max_skin, radii, fl, head, items, cells, nbr, -1)
+        counts[i] = _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
+                               items, cells, nbr, -1, counts[:0])
 
 
 @compiled
-def fill_lists_serial(S, active, skin, max_skin, radii, fl, head, items, cells, nbr_start, nbr):
+def fill_lists_serial(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
+                      nbr_start, nbr):
     for i in range(S.shape[0]):
-        _list_scan(i, S, active, skin, max_skin, radii, fl, head, items, cells, nbr, nbr_start[i])
+        _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
+                   nbr, nbr_start[i], nbr_start[:0])
 
 
 @parallel
-def fill_lists_parallel(S, active, skin, max_skin, radii, fl, head, items, cells, nbr_start, nbr):
+def fill_lists_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                        cells, nbr_start, nbr):
     for i in prange(S.shape[0]):
-        _list_scan(i, S, active, skin, max_skin, radii, fl, head, items, cells, nbr, nbr_start[i])
+        _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
+                   nbr, nbr_start[i], nbr_start[:0])
+
+
+#: A vehicle whose skin is longer than this many d_s is fast: it looks for its own
+#: neighbours as far as it needs and puts itself into theirs, so that it does not widen the
+#: grid's cells for everyone (a vehicle hovering at its goal can move tens of units a step).
+FAST_SKIN = 0.5
 
 
 @allocating
@@ -246,31 +276,89 @@ def build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_star
     Returns ``nbr``, grown if it was too short. The lists are built also when the fleet is
     not coordinated (the vehicles ignore each other's fields, not their contacts)."""
     n = S.shape[0]
+    cap = FAST_SKIN * math.sqrt(fl[F_DS2])
     max_skin = 0.0
+    slow_skin = 0.0
+    any_fast = False
     for i in range(n):
-        if active[i] and skin[i] > max_skin:
-            max_skin = skin[i]
-    # Cells of side d_s + 2 max skin: every candidate is in the 27 cells about a vehicle's.
-    build_grid(S, active, 1.0 / (math.sqrt(fl[F_DS2]) + 2.0 * max_skin), np.int64(fl[F_MASK]),
-               head, cursor, items, cells)
-    counts = cursor  # the grid's cursor row is free again (at least n + 1 long)
+        if active[i]:
+            max_skin = max(max_skin, skin[i])
+            if skin[i] <= cap:
+                slow_skin = max(slow_skin, skin[i])
+            else:
+                any_fast = True
+    # Cells of side d_s + 2 (largest slow skin): a slow vehicle's slow neighbours are in the
+    # 27 cells about its own.
+    inv_cell = 1.0 / (math.sqrt(fl[F_DS2]) + 2.0 * slow_skin)
+    build_grid(S, active, inv_cell, np.int64(fl[F_MASK]), head, cursor, items, cells)
+    counts = cursor  # the grid's cursor row is free again (at least 2 n + 1 long)
     if par:
-        count_lists_parallel(S, active, skin, max_skin, radii, fl, head, items, cells, counts, nbr)
+        count_lists_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                             cells, counts, nbr)
     else:
-        count_lists_serial(S, active, skin, max_skin, radii, fl, head, items, cells, counts, nbr)
+        count_lists_serial(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                           cells, counts, nbr)
+    extra = counts[n:]  # n + 1 more slots: the fast vehicles each slow one gets
+    for i in range(n + 1):
+        extra[i] = 0
+    if any_fast:
+        for i in range(n):
+            if active[i] and skin[i] > cap:
+                _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                           cells, nbr, -1, extra)
     total = 0
     for i in range(n):
-        c = counts[i]
+        c = counts[i] + extra[i]
         nbr_start[i] = total
         total += c
     nbr_start[n] = total
     if total > nbr.shape[0]:
         nbr = np.empty((2 * total, 3))
     if par:
-        fill_lists_parallel(S, active, skin, max_skin, radii, fl, head, items, cells, nbr_start, nbr)
+        fill_lists_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                            cells, nbr_start, nbr)
     else:
-        fill_lists_serial(S, active, skin, max_skin, radii, fl, head, items, cells, nbr_start, nbr)
+        fill_lists_serial(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                          cells, nbr_start, nbr)
+    if any_fast:  # the fast vehicles into their slow neighbours' lists
+        _insert_fast(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
+                     nbr_start, nbr, counts, n)
     return nbr
+
+
+@compiled
+def _insert_fast(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
+                 nbr_start, nbr, counts, n):
+    """Put every fast vehicle into the lists of its slow neighbours, each list kept in index
+    order (``counts[j]``: how many entries slow ``j``'s list holds so far)."""
+    ds = math.sqrt(fl[F_DS2])
+    mask = np.int64(fl[F_MASK])
+    for i in range(n):
+        if not active[i] or skin[i] <= cap or cells[i, 3] == 0:
+            continue
+        x = S[i, 0]
+        y = S[i, 1]
+        z = S[i, 2]
+        span = np.int64(math.ceil((ds + skin[i] + max_skin) * inv_cell))
+        cx = cells[i, 0]
+        cy = cells[i, 1]
+        cz = cells[i, 2]
+        for qx in range(cx - span, cx + span + 1):
+            for qy in range(cy - span, cy + span + 1):
+                for qz in range(cz - span, cz + span + 1):
+                    b = _hash(qx, qy, qz, mask)
+                    for t in range(head[b], head[b + 1]):
+                        j = items[t]
+                        if j == i or cells[j, 0] != qx or cells[j, 1] != qy \
+                                or cells[j, 2] != qz or skin[j] > cap:
+                            continue
+                        ex = x - S[j, 0]
+                        ey = y - S[j, 1]
+                        ez = z - S[j, 2]
+                        reach = ds + skin[i] + skin[j]
+                        if ex * ex + ey * ey + ez * ez < reach * reach:
+                            _list_entry(j, i, radii, fl, nbr, nbr_start[j], counts[j])
+                            counts[j] += 1
 
 
 @compiled
