@@ -61,3 +61,27 @@ def test_the_c_yardstick_is_the_repositorys_own_file():
     assert "ns_per_rk4_step" in source.read_text()
     bench = (ROOT / "benchmarks" / "bench.py").read_text()
     assert 'YARDSTICK = ROOT / "benchmarks" / "c" / "limit.c"' in bench and "../shared" not in bench
+
+
+def test_single_loop_benchmark_runs_and_its_c_baseline_ends_where_plain_rk4_does(tmp_path):
+    """benchmarks/single_loop.py (the paper run against batch.c's scalar build): it runs, its
+    times are finite and positive, and the C program integrates the same closed loop (its end
+    state is the compiled plain RK4's, to round-off: gcc contracts products into FMAs)."""
+    out = tmp_path / "single.json"
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "single_loop.py"), "--smoke",
+                           "--json", str(out)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    results = json.loads(out.read_text())
+    assert results["status"] == "reached" and results["loop_ns_per_step"] > 0
+    if "c_scalar" in results:
+        assert "not measured" in proc.stdout
+        pytest.skip(results["c_scalar"])
+    assert results["c_scalar_ns_per_step"] > 0 and math.isfinite(results["ratio_loop_to_c"])
+    assert results["c_vs_plain_rk4_end_difference"] < 1e-9
+
+
+def test_the_c_baseline_of_the_single_loop_is_the_repositorys_own_file():
+    source = ROOT / "benchmarks" / "c" / "batch.c"
+    assert "omp simd" in source.read_text()
+    bench = (ROOT / "benchmarks" / "single_loop.py").read_text()
+    assert 'BATCH_C = ROOT / "benchmarks" / "c" / "batch.c"' in bench and "../shared" not in bench

@@ -246,6 +246,52 @@ def test_wrap_matches_reference():
             assert w == a
 
 
+def test_wrap_one_turn_off_is_exact():
+    """Within one turn of (-pi, pi] the kernel's wrap is the exact a -+ 2 pi (Sterbenz)."""
+    rng = np.random.default_rng(31)
+    two_pi = 2 * np.pi
+    for a in np.concatenate([rng.uniform(np.pi, 3 * np.pi, 300), rng.uniform(-3 * np.pi, -np.pi, 300),
+                             [np.nextafter(np.pi, 4), np.nextafter(-np.pi, -4), -3 * np.pi / 2]]):
+        w = _jit.wrap(float(a))
+        assert -np.pi < w <= np.pi
+        expected = a - two_pi if a > 0 else a + two_pi
+        if -np.pi < expected <= np.pi:
+            assert w == expected
+            # a -+ 2 pi is exact there: the rounding-free difference of a and the double 2 pi.
+            assert math.fsum([a, -two_pi if a > 0 else two_pi, -w]) == 0.0
+
+
+@HYPOTHESIS
+@given(st.floats(-1e200, 1e200), st.floats(-1e200, 1e200))
+def test_hypot_within_an_ulp_of_the_exact_value(x, y):
+    """_jit.hypot (one square root, libm's hypot where the squares leave the range) against
+    the exact value, from mpmath at 60 digits."""
+    mpmath = pytest.importorskip("mpmath")
+    with mpmath.workdps(60):
+        exact = mpmath.sqrt(mpmath.mpf(x) ** 2 + mpmath.mpf(y) ** 2)
+        got = _jit.hypot(x, y)
+        if exact == 0:
+            assert got == 0.0
+        else:
+            assert abs(mpmath.mpf(got) - exact) <= math.ulp(float(exact))
+
+
+def test_hypot_ulps_over_the_law_range():
+    """Where the law calls it (gradients of any size in the squares' range): at most 1 ulp from
+    the exact value, as libm's hypot; the worst case seen is stated here."""
+    mpmath = pytest.importorskip("mpmath")
+    rng = np.random.default_rng(32)
+    xs = rng.standard_normal(3000) * 10.0 ** rng.uniform(-140, 140, 3000)
+    ys = rng.standard_normal(3000) * 10.0 ** rng.uniform(-140, 140, 3000)
+    worst = 0.0
+    with mpmath.workdps(60):
+        for x, y in zip(xs, ys, strict=True):
+            exact = mpmath.sqrt(mpmath.mpf(x) ** 2 + mpmath.mpf(y) ** 2)
+            err = float(abs(mpmath.mpf(_jit.hypot(x, y)) - exact) / math.ulp(float(exact)))
+            worst = max(worst, err)
+    assert worst <= 1.0
+
+
 # -- integration steps -----------------------------------------------------------------------------
 
 

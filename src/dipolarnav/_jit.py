@@ -52,6 +52,11 @@ _drop_stale_cache()
 #: increments and decrements its reference count atomically, which measured nearly half of
 #: the step's time (1.6 us against 0.65 us per RK4 step on the paper's scenario).
 compiled = njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
+#: The hot path's pieces (field gradient, law, closed loop): inlined into every compiled caller
+#: (Numba's IR inlining), so that an RK4 stage is one function whose values stay in registers.
+#: Left to LLVM, the calls stayed calls and their arguments and results went through memory:
+#: measured 10-15% of the paper run's step.
+inlined = njit(cache=True, error_model="numpy", nogil=True, _nrt=False, inline="always")
 #: For functions that allocate their work buffers: they keep Numba's runtime.
 allocating = njit(cache=True, error_model="numpy", nogil=True)
 
@@ -63,9 +68,35 @@ def wrap(a):
     """Wrap an angle to (-pi, pi]."""
     if -math.pi < a <= math.pi:
         return a  # the common case, exact and without a division
+    # One turn off (an attitude just past +-pi, as the paper's start heading -3 pi / 2 is):
+    # a -+ 2 pi is exact there (Sterbenz), and cheaper than the modulo, which the paper's run
+    # took at every stage.
+    if a > math.pi:
+        w = a - TWO_PI
+        if w <= math.pi:
+            return w
+    else:
+        w = a + TWO_PI
+        if w > -math.pi:
+            return w
     w = math.pi - (math.pi - a) % TWO_PI
     # The modulo can round up to exactly 2 pi (for a just above pi): that -pi is pi.
     return w + TWO_PI if w <= -math.pi else w
+
+
+@compiled
+def hypot(x, y):
+    """``sqrt(x^2 + y^2)`` by one square root; libm's ``hypot`` where the squares would over- or
+    underflow (or are not finite).
+
+    Within 1 ulp of libm's (correctly rounded to within 1 ulp itself), and about 70 ns a step
+    faster on the paper's run: libm's scaling makes ``hypot`` slow, and it sits on the loop's
+    critical path (gradient, elevation angle, turn rate, next stage).
+    """
+    q = x * x + y * y
+    if 1e-290 < q < 1e290:
+        return math.sqrt(q)
+    return math.hypot(x, y)
 
 
 def tag_flags(count: int) -> tuple[int, bool, bool]:

@@ -29,6 +29,7 @@ import numpy as np
 
 from ._jit import allocating as _allocating
 from ._jit import compiled as _compiled
+from ._jit import inlined as _inlined
 from ._layout import N_PARAMS
 from .laws._dispatch import attitude_rates
 from .laws._speed import speed_bound
@@ -164,6 +165,12 @@ def _root(x, k, ik):
 @_compiled
 def potential_gradient(x, y, z, params, obstacles):
     """``(V, dV/dx, dV/dy, dV/dz)`` at one point, one pass over the obstacles."""
+    return _gradient(x, y, z, params, obstacles)
+
+
+@_inlined
+def _gradient(x, y, z, params, obstacles):
+    """:func:`potential_gradient`, inlined where it is called (the closed loop's stages)."""
     dx = x - params[0]
     dy = y - params[1]
     dz = z - params[2]
@@ -192,7 +199,7 @@ def potential_gradient(x, y, z, params, obstacles):
         g = ex * ex + ey * ey + ez * ez - rr * rr
         G *= g
         if G > _RESCALE or G < 1.0 / _RESCALE:  # rare (and taken for G <= 0, harmlessly)
-            G, e = math.frexp(G)
+            G, e = _frexp(G)
             G_exp += e
         f = 2.0 / g
         sx += f * ex
@@ -222,15 +229,27 @@ def potential_gradient(x, y, z, params, obstacles):
             V = min(gamma / Dk, 1.0)
             scale = B / den
     if not direct:
-        # A product would over- or underflow: the same quantities through logarithms.
-        if G > 0.0 and b0 > 0.0:
-            log_B = math.log(H) + math.log(G) + G_exp * _LN2 + math.log(b0)
-        else:
-            log_B = math.nan  # outside free space: the field is not defined
-        V, scale = _log_form(gamma, log_B, k)
+        V, scale = _log_scale(gamma, H, G, G_exp, b0, k)
     c = gamma / k
     return (V, scale * (2.0 * dx - c * sx), scale * (2.0 * dy - c * sy),
             scale * (2.0 * dz - c * sz))
+
+
+@_compiled
+def _frexp(G):
+    """``math.frexp(G)``, out of line: the rare branch stays small in the inlined gradient."""
+    return math.frexp(G)
+
+
+@_compiled
+def _log_scale(gamma, H, G, G_exp, b0, k):
+    """``(V, scale)`` of :func:`potential_gradient` where a product would over- or underflow:
+    the same quantities through logarithms (out of line: the rare branch)."""
+    if G > 0.0 and b0 > 0.0:
+        log_B = math.log(H) + math.log(G) + G_exp * _LN2 + math.log(b0)
+    else:
+        log_B = math.nan  # outside free space: the field is not defined
+    return _log_form(gamma, log_B, k)
 
 
 @_compiled
@@ -387,7 +406,14 @@ def control(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side, law):
 @_compiled
 def _law(x, y, z, a1, a2, a3, c2, s2, c3, s3, params, obstacles, hold_u, hold_side, law):
     """:func:`control` given the cosines and sines of ``a2`` and ``a3`` (shared with the model)."""
-    V, gx, gy, gz = potential_gradient(x, y, z, params, obstacles)
+    return _law_inlined(x, y, z, a1, a2, a3, c2, s2, c3, s3, params, obstacles, hold_u, hold_side,
+                        law)
+
+
+@_inlined
+def _law_inlined(x, y, z, a1, a2, a3, c2, s2, c3, s3, params, obstacles, hold_u, hold_side, law):
+    """:func:`_law`, inlined where it is called (the closed loop's stages)."""
+    V, gx, gy, gz = _gradient(x, y, z, params, obstacles)
     dx = x - params[0]
     dy = y - params[1]
     dz = z - params[2]
@@ -441,21 +467,30 @@ def sliding_terms(s, params, obstacles, side, law):
     return rot, curv, F1
 
 
+@_inlined
+def _closed_loop(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side, law):
+    """The closed loop's state derivative at one state, and :func:`control`'s tuple there:
+    ``(dx, dy, dz, dphi1, dphi2, dphi3, u, w1, w2, w3, V, hg, xn)``.
+
+    Scalars in, scalars out: :func:`derivative` and the stages of :func:`rk4_step` are this
+    one function (the same operations in the same order, so the same bits), and the compiler
+    keeps a step's stages in registers instead of passing them through arrays.
+    """
+    c2 = math.cos(a2)
+    s2 = math.sin(a2)
+    c3 = math.cos(a3)
+    s3 = math.sin(a3)
+    u, w1, w2, w3, V, hg, xn = _law_inlined(x, y, z, a1, a2, a3, c2, s2, c3, s3, params,
+                                            obstacles, hold_u, hold_side, law)
+    return c3 * c2 * u, s3 * c2 * u, -s2 * u, w1, w2, w3, u, w1, w2, w3, V, hg, xn
+
+
 @_compiled
 def derivative(s, params, obstacles, hold_u, hold_side, out, law):
     """Write the closed-loop state derivative at ``s`` into ``out``; return :func:`control`'s tuple."""
-    c2 = math.cos(s[4])
-    s2 = math.sin(s[4])
-    c3 = math.cos(s[5])
-    s3 = math.sin(s[5])
-    u, w1, w2, w3, V, hg, xn = _law(s[0], s[1], s[2], s[3], s[4], s[5], c2, s2, c3, s3, params,
-                                    obstacles, hold_u, hold_side, law)
-    out[0] = c3 * c2 * u
-    out[1] = s3 * c2 * u
-    out[2] = -s2 * u
-    out[3] = w1
-    out[4] = w2
-    out[5] = w3
+    (out[0], out[1], out[2], out[3], out[4], out[5], u, w1, w2, w3, V, hg,
+     xn) = _closed_loop(s[0], s[1], s[2], s[3], s[4], s[5], params, obstacles, hold_u, hold_side,
+                        law)
     return u, w1, w2, w3, V, hg, xn
 
 
@@ -463,21 +498,35 @@ def derivative(s, params, obstacles, hold_u, hold_side, out, law):
 def rk4_step(s, dt, params, obstacles, hold_u, hold_side, k1, k2, k3, k4, tmp, out, law):
     """One classical RK4 step from ``s`` into ``out`` with the modes held.
 
-    ``k1`` must already hold the derivative at ``s`` (with the same held modes).
+    ``k1`` must already hold the derivative at ``s`` (with the same held modes). ``k2``,
+    ``k3``, ``k4`` receive the other stages' derivatives and ``tmp`` the last stage's point.
     """
+    x0, x1, x2, x3, x4, x5 = s[0], s[1], s[2], s[3], s[4], s[5]
+    d0, d1, d2, d3, d4, d5 = k1[0], k1[1], k1[2], k1[3], k1[4], k1[5]
+    # sum = k1 + 2 k2 + 2 k3 + k4, accumulated stage by stage in that order.
+    s0, s1, s2, s3, s4, s5 = d0, d1, d2, d3, d4, d5
     h = 0.5 * dt
-    for j in range(6):
-        tmp[j] = s[j] + h * k1[j]
-    derivative(tmp, params, obstacles, hold_u, hold_side, k2, law)
-    for j in range(6):
-        tmp[j] = s[j] + h * k2[j]
-    derivative(tmp, params, obstacles, hold_u, hold_side, k3, law)
-    for j in range(6):
-        tmp[j] = s[j] + dt * k3[j]
-    derivative(tmp, params, obstacles, hold_u, hold_side, k4, law)
+    # One loop over the three stages (one copy of the inlined closed loop, not three: a third
+    # of the compile time), each stage's values in registers.
+    for stage in range(3):
+        f = dt if stage == 2 else h
+        t0, t1, t2, t3, t4, t5 = (x0 + f * d0, x1 + f * d1, x2 + f * d2, x3 + f * d3,
+                                  x4 + f * d4, x5 + f * d5)
+        d0, d1, d2, d3, d4, d5, _, _, _, _, _, _, _ = _closed_loop(
+            t0, t1, t2, t3, t4, t5, params, obstacles, hold_u, hold_side, law)
+        k = k4 if stage == 2 else k3 if stage == 1 else k2
+        k[0], k[1], k[2], k[3], k[4], k[5] = d0, d1, d2, d3, d4, d5
+        w = 1.0 if stage == 2 else 2.0  # w * d is exact: the same sum as k1 + 2 k2 + 2 k3 + k4
+        s0, s1, s2, s3, s4, s5 = (s0 + w * d0, s1 + w * d1, s2 + w * d2, s3 + w * d3,
+                                  s4 + w * d4, s5 + w * d5)
+    tmp[0], tmp[1], tmp[2], tmp[3], tmp[4], tmp[5] = t0, t1, t2, t3, t4, t5
     c = dt / 6.0
-    for j in range(6):
-        out[j] = s[j] + c * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+    out[0] = x0 + c * s0
+    out[1] = x1 + c * s1
+    out[2] = x2 + c * s2
+    out[3] = x3 + c * s3
+    out[4] = x4 + c * s4
+    out[5] = x5 + c * s5
 
 
 @_compiled
@@ -727,6 +776,13 @@ def _stage_exit(s, dt, params, obstacles, k, knext, tmp, law):
 
 @_compiled
 def _record(i, s, u, w1, w2, w3, V, dist, nearest, states, commands, samples):
+    _store(i, s, u, w1, w2, w3, V, dist, nearest,
+           -math.sin(s[3]) * w2 + math.cos(s[4]) * math.cos(s[3]) * w3, states, commands, samples)
+
+
+@_compiled
+def _store(i, s, u, w1, w2, w3, V, dist, nearest, yaw_rate, states, commands, samples):
+    """Row ``i`` of the recording; ``yaw_rate`` is the body yaw rate ``r`` (see :func:`_record`)."""
     if i >= states.shape[0]:
         return  # never past the buffers (compiled code does not check bounds)
     for j in range(6):
@@ -738,7 +794,7 @@ def _record(i, s, u, w1, w2, w3, V, dist, nearest, states, commands, samples):
     samples[i, 0] = V
     samples[i, 1] = dist
     samples[i, 2] = nearest
-    samples[i, 3] = -math.sin(s[3]) * w2 + math.cos(s[4]) * math.cos(s[3]) * w3
+    samples[i, 3] = yaw_rate
 
 
 @_compiled
@@ -1060,7 +1116,9 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
             if status == RUNNING and step >= n_steps:
                 status = TIMEOUT
         if status != RUNNING or step % record_every == 0:
-            _record(rows, s, u, w1, w2, w3, V, dist, nearest, states, commands, samples)
+            # r as _record computes it (the same products in the same order), without its
+            # sines and cosines again.
+            _store(rows, s, u, w1, w2, w3, V, dist, nearest, r, states, commands, samples)
             rows += 1
         if status != RUNNING:
             break

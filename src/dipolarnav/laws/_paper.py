@@ -26,7 +26,7 @@ import numpy as np
 
 from .._angles import atan2 as np_atan2
 from .._angles import wrap as np_wrap
-from .._jit import clip, compiled, wrap
+from .._jit import clip, compiled, hypot, wrap
 from .._layout import P_K_PHI, P_MAX_RATES
 
 NAME = "paper"
@@ -38,7 +38,7 @@ def heading_errors(a2, a3, gx, gy, gz, side):
     """``(e2, e3)``: wrapped elevation and azimuth errors to the direction ``side * grad V``."""
     # "+ 0.0" turns -0.0 into +0.0 so that atan2(0, 0) = 0 whatever the signs.
     phi3d = math.atan2(side * gy + 0.0, side * gx + 0.0)
-    phi2d = math.atan2(-side * gz + 0.0, math.hypot(gx, gy))
+    phi2d = math.atan2(-side * gz + 0.0, hypot(gx, gy))
     return wrap(phi2d - a2), wrap(phi3d - a3)
 
 
