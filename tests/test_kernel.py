@@ -422,6 +422,33 @@ def test_switching_step_without_switch_is_plain_rk4():
     assert checked >= 15
 
 
+def test_unswitched_step_is_switching_steps_step_bit_for_bit():
+    """run's direct path for a step without sliding or switch (_unswitched_step) gives what
+    switching_step gives, bit for bit, and says so exactly when no mode switched."""
+    ctrl = paper_controller()
+    params, obstacles = pack(ctrl)
+    rng = np.random.default_rng(34)
+    done_count = 0
+    for x in moderate_states(ctrl, rng, 40):
+        for locate in (True, False):
+            dt = float(rng.choice([0.01, 0.03, 0.3]))  # long steps: some switch a mode
+            k1 = np.empty(6)
+            law0 = _kernel.derivative(x, params, obstacles, 0.0, 0.0, k1, PAPER)
+            ref, kref = np.empty(6), k1.copy()
+            r = _kernel.switching_step(x.copy(), dt, params, obstacles, locate, np.zeros(1), 4,
+                                       law0[5], law0[6], kref, *buffers(), ref, PAPER)
+            out, kk = np.empty(6), k1.copy()
+            done, *tup = _kernel._unswitched_step(x, dt, params, obstacles, locate, law0[5],
+                                                  law0[6], kk, out, PAPER)
+            assert done == (r[0] == 0)
+            if done:
+                np.testing.assert_array_equal(out, ref)
+                np.testing.assert_array_equal(kk, kref)
+                assert tuple(tup) == tuple(r[1:])
+                done_count += 1
+    assert done_count >= 40
+
+
 def reference_through_switch(ctrl: DipolarController, x0: np.ndarray, T: float, which: str):
     """Integrate the law over [0, T] mode by mode: DOP853 on the held-mode field until the
     switching function (h . grad V for u's sign, n . (p - p_d) for the side) crosses zero, then

@@ -501,11 +501,22 @@ def rk4_step(s, dt, params, obstacles, hold_u, hold_side, k1, k2, k3, k4, tmp, o
     ``k1`` must already hold the derivative at ``s`` (with the same held modes). ``k2``,
     ``k3``, ``k4`` receive the other stages' derivatives and ``tmp`` the last stage's point.
     """
-    x0, x1, x2, x3, x4, x5 = s[0], s[1], s[2], s[3], s[4], s[5]
-    d0, d1, d2, d3, d4, d5 = k1[0], k1[1], k1[2], k1[3], k1[4], k1[5]
+    (out[0], out[1], out[2], out[3], out[4], out[5], k2[0], k2[1], k2[2], k2[3], k2[4], k2[5],
+     k3[0], k3[1], k3[2], k3[3], k3[4], k3[5], k4[0], k4[1], k4[2], k4[3], k4[4], k4[5],
+     tmp[0], tmp[1], tmp[2], tmp[3], tmp[4], tmp[5]) = _rk4(
+        s[0], s[1], s[2], s[3], s[4], s[5], k1[0], k1[1], k1[2], k1[3], k1[4], k1[5], dt, params,
+        obstacles, hold_u, hold_side, law)
+
+
+@_inlined
+def _rk4(x0, x1, x2, x3, x4, x5, d0, d1, d2, d3, d4, d5, dt, params, obstacles, hold_u,
+         hold_side, law):
+    """:func:`rk4_step` on scalars: the new state, then ``k2``, ``k3``, ``k4`` and the last
+    stage's point (30 values)."""
     # sum = k1 + 2 k2 + 2 k3 + k4, accumulated stage by stage in that order.
     s0, s1, s2, s3, s4, s5 = d0, d1, d2, d3, d4, d5
     h = 0.5 * dt
+    b0 = b1 = b2 = b3 = b4 = b5 = c0 = c1 = c2 = c3 = c4 = c5 = 0.0
     # One loop over the three stages (one copy of the inlined closed loop, not three: a third
     # of the compile time), each stage's values in registers.
     for stage in range(3):
@@ -514,19 +525,46 @@ def rk4_step(s, dt, params, obstacles, hold_u, hold_side, k1, k2, k3, k4, tmp, o
                                   x4 + f * d4, x5 + f * d5)
         d0, d1, d2, d3, d4, d5, _, _, _, _, _, _, _ = _closed_loop(
             t0, t1, t2, t3, t4, t5, params, obstacles, hold_u, hold_side, law)
-        k = k4 if stage == 2 else k3 if stage == 1 else k2
-        k[0], k[1], k[2], k[3], k[4], k[5] = d0, d1, d2, d3, d4, d5
+        if stage == 0:
+            b0, b1, b2, b3, b4, b5 = d0, d1, d2, d3, d4, d5
+        elif stage == 1:
+            c0, c1, c2, c3, c4, c5 = d0, d1, d2, d3, d4, d5
         w = 1.0 if stage == 2 else 2.0  # w * d is exact: the same sum as k1 + 2 k2 + 2 k3 + k4
         s0, s1, s2, s3, s4, s5 = (s0 + w * d0, s1 + w * d1, s2 + w * d2, s3 + w * d3,
                                   s4 + w * d4, s5 + w * d5)
-    tmp[0], tmp[1], tmp[2], tmp[3], tmp[4], tmp[5] = t0, t1, t2, t3, t4, t5
     c = dt / 6.0
-    out[0] = x0 + c * s0
-    out[1] = x1 + c * s1
-    out[2] = x2 + c * s2
-    out[3] = x3 + c * s3
-    out[4] = x4 + c * s4
-    out[5] = x5 + c * s5
+    return (x0 + c * s0, x1 + c * s1, x2 + c * s2, x3 + c * s3, x4 + c * s4, x5 + c * s5,
+            b0, b1, b2, b3, b4, b5, c0, c1, c2, c3, c4, c5, d0, d1, d2, d3, d4, d5,
+            t0, t1, t2, t3, t4, t5)
+
+
+@_compiled
+def _unswitched_step(s, dt, params, obstacles, locate, hg, xn, k1, out, law):
+    """:func:`switching_step` for a step that does not slide and in which no mode switches:
+    ``(done, u, w1, w2, w3, V, hg, xn)``.
+
+    The same held-mode RK4 step and the law at its end, by the same functions (so the same
+    bits), with the stages in registers and none of the location's buffers. ``done`` is false
+    when the step is not such a step (a mode switched, or the state is not finite with
+    ``locate``): ``out`` and ``k1`` are then to be discarded, and the step retaken by
+    :func:`switching_step` (from ``k1`` as it was). The caller checks that it does not slide.
+    """
+    sig = _sign(hg) if locate else 0.0
+    side = _sign(xn) if locate else 0.0
+    (o0, o1, o2, o3, o4, o5, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _,
+     _) = _rk4(s[0], s[1], s[2], s[3], s[4], s[5], k1[0], k1[1], k1[2], k1[3], k1[4], k1[5], dt,
+               params, obstacles, sig, side, law)
+    out[0], out[1], out[2], out[3], out[4], out[5] = o0, o1, o2, o3, o4, o5
+    (k1[0], k1[1], k1[2], k1[3], k1[4], k1[5], u, w1, w2, w3, V, hg1,
+     xn1) = _closed_loop(o0, o1, o2, o3, o4, o5, params, obstacles, 0.0, 0.0, law)
+    if not locate:
+        return True, u, w1, w2, w3, V, hg1, xn1
+    if not (math.isfinite(o0) and math.isfinite(o1) and math.isfinite(o2) and math.isfinite(o3)
+            and math.isfinite(o4) and math.isfinite(o5)):
+        return False, u, w1, w2, w3, V, hg1, xn1
+    if not (math.isfinite(hg1) and math.isfinite(xn1)):
+        return True, u, w1, w2, w3, V, hg1, xn1
+    return (_sign(hg1) == sig and _sign(xn1) == side), u, w1, w2, w3, V, hg1, xn1
 
 
 @_compiled
@@ -725,7 +763,7 @@ def _switch_value(x, params, obstacles, sig, side, slot, law):
     return r[slot]
 
 
-@_compiled
+@_inlined
 def clearance(x, y, z, params, obstacles):
     """``(distance, nearest)``: signed clearance of the vehicle and the nearest index (-1 = boundary)."""
     best = params[6] - math.sqrt(x * x + y * y + z * z)
@@ -780,7 +818,7 @@ def _record(i, s, u, w1, w2, w3, V, dist, nearest, states, commands, samples):
            -math.sin(s[3]) * w2 + math.cos(s[4]) * math.cos(s[3]) * w3, states, commands, samples)
 
 
-@_compiled
+@_inlined
 def _store(i, s, u, w1, w2, w3, V, dist, nearest, yaw_rate, states, commands, samples):
     """Row ``i`` of the recording; ``yaw_rate`` is the body yaw rate ``r`` (see :func:`_record`)."""
     if i >= states.shape[0]:
@@ -810,7 +848,7 @@ def start_metrics(state0, params, obstacles, metrics):
     metrics[M_MIN_SUBSTEP] = math.inf
 
 
-@_compiled
+@_inlined
 def step_too_long(s, out, dist, goal_distance):
     """Guarded stepping's test: the step ``s -> out`` is non-finite, or moves further than
     ``GUARD_CLEARANCE`` times the clearance or ``GUARD_GOAL`` times the goal distance."""
@@ -940,7 +978,7 @@ def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, lo
     return events, u, w1, w2, w3, V, hg, xn
 
 
-@_compiled
+@_inlined
 def _peaks(u, w1, w2, w3, p, q, r, metrics):
     """Keep the largest magnitudes of the inputs and body rates in ``metrics``."""
     metrics[M_PEAK_SPEED] = max(metrics[M_PEAK_SPEED], abs(u))
@@ -1129,8 +1167,21 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
                 k1s[j] = k1[j]
         hg0 = hg
         xn0 = xn
-        ev, u, w1, w2, w3, V, hg, xn = switching_step(s, dt, params, obstacles, locate, slide, 4,
-                                                      hg, xn, k1, k2, k3, k4, tmp, mid, kmid, nxt, law)
+        done = False
+        if slide[0] == 0.0:
+            # The common step (no sliding, no switch) taken directly; else retaken in full.
+            for j in range(6):
+                k1s[j] = k1[j]
+            done, u, w1, w2, w3, V, hg, xn = _unswitched_step(s, dt, params, obstacles, locate,
+                                                              hg0, xn0, k1, nxt, law)
+            ev = 0
+            if not done:
+                for j in range(6):
+                    k1[j] = k1s[j]
+        if not done:
+            ev, u, w1, w2, w3, V, hg, xn = switching_step(s, dt, params, obstacles, locate, slide,
+                                                          4, hg0, xn0, k1, k2, k3, k4, tmp, mid,
+                                                          kmid, nxt, law)
         cut = max_halvings > 0 and step_too_long(s, nxt, dist, goal_distance)
         if cut:
             # Guarded stepping: retake the step in halves, from what held at s.
