@@ -246,6 +246,52 @@ def test_wrap_matches_reference():
             assert w == a
 
 
+def test_wrap_one_turn_off_is_exact():
+    """Within one turn of (-pi, pi] the kernel's wrap is the exact a -+ 2 pi (Sterbenz)."""
+    rng = np.random.default_rng(31)
+    two_pi = 2 * np.pi
+    for a in np.concatenate([rng.uniform(np.pi, 3 * np.pi, 300), rng.uniform(-3 * np.pi, -np.pi, 300),
+                             [np.nextafter(np.pi, 4), np.nextafter(-np.pi, -4), -3 * np.pi / 2]]):
+        w = _jit.wrap(float(a))
+        assert -np.pi < w <= np.pi
+        expected = a - two_pi if a > 0 else a + two_pi
+        if -np.pi < expected <= np.pi:
+            assert w == expected
+            # a -+ 2 pi is exact there: the rounding-free difference of a and the double 2 pi.
+            assert math.fsum([a, -two_pi if a > 0 else two_pi, -w]) == 0.0
+
+
+@HYPOTHESIS
+@given(st.floats(-1e200, 1e200), st.floats(-1e200, 1e200))
+def test_hypot_within_an_ulp_of_the_exact_value(x, y):
+    """_jit.hypot (one square root, libm's hypot where the squares leave the range) against
+    the exact value, from mpmath at 60 digits."""
+    mpmath = pytest.importorskip("mpmath")
+    with mpmath.workdps(60):
+        exact = mpmath.sqrt(mpmath.mpf(x) ** 2 + mpmath.mpf(y) ** 2)
+        got = _jit.hypot(x, y)
+        if exact == 0:
+            assert got == 0.0
+        else:
+            assert abs(mpmath.mpf(got) - exact) <= math.ulp(float(exact))
+
+
+def test_hypot_ulps_over_the_law_range():
+    """Where the law calls it (gradients of any size in the squares' range): at most 1 ulp from
+    the exact value, as libm's hypot; the worst case seen is stated here."""
+    mpmath = pytest.importorskip("mpmath")
+    rng = np.random.default_rng(32)
+    xs = rng.standard_normal(3000) * 10.0 ** rng.uniform(-140, 140, 3000)
+    ys = rng.standard_normal(3000) * 10.0 ** rng.uniform(-140, 140, 3000)
+    worst = 0.0
+    with mpmath.workdps(60):
+        for x, y in zip(xs, ys, strict=True):
+            exact = mpmath.sqrt(mpmath.mpf(x) ** 2 + mpmath.mpf(y) ** 2)
+            err = float(abs(mpmath.mpf(_jit.hypot(x, y)) - exact) / math.ulp(float(exact)))
+            worst = max(worst, err)
+    assert worst <= 1.0
+
+
 # -- integration steps -----------------------------------------------------------------------------
 
 
@@ -374,6 +420,33 @@ def test_switching_step_without_switch_is_plain_rk4():
         np.testing.assert_array_equal(out2, ref2)
         checked += 1
     assert checked >= 15
+
+
+def test_unswitched_step_is_switching_steps_step_bit_for_bit():
+    """run's direct path for a step without sliding or switch (_unswitched_step) gives what
+    switching_step gives, bit for bit, and says so exactly when no mode switched."""
+    ctrl = paper_controller()
+    params, obstacles = pack(ctrl)
+    rng = np.random.default_rng(34)
+    done_count = 0
+    for x in moderate_states(ctrl, rng, 40):
+        for locate in (True, False):
+            dt = float(rng.choice([0.01, 0.03, 0.3]))  # long steps: some switch a mode
+            k1 = np.empty(6)
+            law0 = _kernel.derivative(x, params, obstacles, 0.0, 0.0, k1, PAPER)
+            ref, kref = np.empty(6), k1.copy()
+            r = _kernel.switching_step(x.copy(), dt, params, obstacles, locate, np.zeros(1), 4,
+                                       law0[5], law0[6], kref, *buffers(), ref, PAPER)
+            out, kk = np.empty(6), k1.copy()
+            done, *tup = _kernel._unswitched_step(x, dt, params, obstacles, locate, law0[5],
+                                                  law0[6], kk, out, PAPER)
+            assert done == (r[0] == 0)
+            if done:
+                np.testing.assert_array_equal(out, ref)
+                np.testing.assert_array_equal(kk, kref)
+                assert tuple(tup) == tuple(r[1:])
+                done_count += 1
+    assert done_count >= 40
 
 
 def reference_through_switch(ctrl: DipolarController, x0: np.ndarray, T: float, which: str):
