@@ -1,0 +1,204 @@
+"""The branch-free vector maths (dipolarnav._vector_math) against mpmath and NumPy, in ulps."""
+
+from __future__ import annotations
+
+import math
+
+import mpmath
+import numpy as np
+import pytest
+from numba import njit
+
+from dipolarnav._jit import wrap
+from dipolarnav._vector_math import vatan2, vexp, vlog, vlog1p, vsincos, vwrap
+
+mpmath.mp.dps = 50
+RNG = np.random.default_rng(20261218)
+
+
+@njit(error_model="numpy")
+def _atan2(y, x, out):
+    for i in range(y.size):
+        out[i] = vatan2(y[i], x[i])
+
+
+@njit(error_model="numpy")
+def _sincos(x, s, c):
+    for i in range(x.size):
+        s[i], c[i] = vsincos(x[i])
+
+
+@njit(error_model="numpy")
+def _log(x, out):
+    for i in range(x.size):
+        out[i] = vlog(x[i])
+
+
+@njit(error_model="numpy")
+def _log1p(x, out):
+    for i in range(x.size):
+        out[i] = vlog1p(x[i])
+
+
+@njit(error_model="numpy")
+def _exp(x, out):
+    for i in range(x.size):
+        out[i] = vexp(x[i])
+
+
+@njit(error_model="numpy")
+def _wrap(a, out, ref):
+    for i in range(a.size):
+        out[i] = vwrap(a[i])
+        ref[i] = wrap(a[i])
+
+
+def ulps(got: np.ndarray, exact: list) -> np.ndarray:
+    """|got - exact| in units of the last place of the correctly rounded result."""
+    rounded = np.array([float(e) for e in exact])
+    err = np.array([float(abs(mpmath.mpf(float(g)) - e)) for g, e in zip(got, exact, strict=True)])
+    return err / np.spacing(np.abs(rounded))
+
+
+def log_uniform(n: int, lo: float, hi: float, signed: bool = True) -> np.ndarray:
+    """``n`` doubles with exponents uniform in ``[lo, hi]`` (powers of ten), random signs."""
+    x = 10.0 ** RNG.uniform(lo, hi, n)
+    return x * RNG.choice([-1.0, 1.0], n) if signed else x
+
+
+def test_atan2_within_2_ulp_over_the_whole_range():
+    y = log_uniform(4000, -300, 300)
+    x = log_uniform(4000, -300, 300)
+    # And the hard part: ratios near 1 and near the reduction's switch at 0.66.
+    y[:1000] = x[:1000] * RNG.uniform(0.6, 1.5, 1000)
+    out = np.empty_like(y)
+    _atan2(y, x, out)
+    exact = [mpmath.atan2(mpmath.mpf(float(a)), mpmath.mpf(float(b))) for a, b in zip(y, x,
+                                                                                    strict=True)]
+    assert ulps(out, exact).max() <= 2.0
+
+
+def test_atan2_special_values_are_those_of_c():
+    values = [0.0, -0.0, 1.0, -1.0, 5e-324, -5e-324, 1e308, -1e308, math.inf, -math.inf,
+              math.nan]
+    y, x = (np.array(v) for v in zip(*[(a, b) for a in values for b in values], strict=True))
+    out = np.empty_like(y)
+    _atan2(y, x, out)
+    ref = np.arctan2(y, x)
+    assert np.all((out == ref) & (np.signbit(out) == np.signbit(ref)) | np.isnan(ref) & np.isnan(out))
+    assert np.array_equal(np.isnan(out), np.isnan(ref))
+
+
+def test_atan2_axes_are_exact():
+    y = np.array([0.0, 1.0, 0.0, -1.0, 2.0, 0.0])
+    x = np.array([1.0, 0.0, -1.0, 0.0, 2.0, -3.0])
+    out = np.empty_like(y)
+    _atan2(y, x, out)
+    assert out.tolist() == [0.0, math.pi / 2, math.pi, -math.pi / 2, math.pi / 4, math.pi]
+
+
+def test_sincos_within_2_ulp_up_to_2_28():
+    x = np.concatenate([log_uniform(3000, -10, math.log10(2.0**28)),
+                        RNG.uniform(-10, 10, 1000)])
+    s = np.empty_like(x)
+    c = np.empty_like(x)
+    _sincos(x, s, c)
+    es = [mpmath.sin(mpmath.mpf(float(v))) for v in x]
+    ec = [mpmath.cos(mpmath.mpf(float(v))) for v in x]
+    for got, exact in ((s, es), (c, ec)):
+        # Relative to the result away from its zeros; absolute (in ulps of 1/2) near them.
+        err = np.array([float(abs(mpmath.mpf(float(g)) - e)) for g, e in zip(got, exact,
+                                                                            strict=True)])
+        ref = np.abs([float(e) for e in exact])
+        scale = np.spacing(np.maximum(ref, 2.0**-20))
+        assert (err / scale).max() <= 2.0
+
+
+def test_sincos_near_the_zeros_has_absolute_error_below_2_to_minus_60():
+    k = RNG.integers(-(2**20), 2**20, 2000)
+    x = k * (math.pi / 2)  # the doubles nearest the zeros of sin or cos
+    s = np.empty_like(x)
+    c = np.empty_like(x)
+    _sincos(x, s, c)
+    for got, f in ((s, mpmath.sin), (c, mpmath.cos)):
+        err = [abs(mpmath.mpf(float(g)) - f(mpmath.mpf(float(v)))) for g, v in zip(got, x,
+                                                                                   strict=True)]
+        assert float(max(err)) <= 2.0**-60
+
+
+def test_sincos_of_non_finite_is_nan():
+    x = np.array([math.inf, -math.inf, math.nan])
+    s = np.empty_like(x)
+    c = np.empty_like(x)
+    _sincos(x, s, c)
+    assert np.isnan(s).all() and np.isnan(c).all()
+
+
+def test_log_within_1_ulp_over_all_positive_doubles():
+    # Random bit patterns: every exponent equally likely, the subnormals included.
+    bits = RNG.integers(1, 0x7FF0000000000000, 4000, dtype=np.int64)
+    x = np.concatenate([bits.view(np.float64), RNG.uniform(0.5, 2.0, 1000)])
+    out = np.empty_like(x)
+    _log(x, out)
+    exact = [mpmath.log(mpmath.mpf(float(v))) for v in x]
+    keep = np.array([float(e) != 0.0 for e in exact])  # log(1) = 0 exactly: checked below
+    assert ulps(out[keep], [e for e, k in zip(exact, keep, strict=True) if k]).max() <= 1.0
+
+
+def test_log_special_values_are_those_of_c():
+    x = np.array([0.0, -0.0, 1.0, -1.0, math.inf, -math.inf, math.nan, 5e-324])
+    out = np.empty_like(x)
+    _log(x, out)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ref = np.log(x)
+    assert np.array_equal(out, ref, equal_nan=True)
+
+
+def test_log1p_within_2_ulp():
+    x = np.concatenate([log_uniform(2000, -300, 300, signed=False),
+                        -(10.0 ** RNG.uniform(-300, -1e-9, 1000)), RNG.uniform(-1, 1, 1000)])
+    x = x[x > -1.0]
+    out = np.empty_like(x)
+    _log1p(x, out)
+    exact = [mpmath.log1p(mpmath.mpf(float(v))) for v in x]
+    assert ulps(out, exact).max() <= 2.0
+    assert vlog1p(0.0) == 0.0 and vlog1p(math.inf) == math.inf and math.isnan(vlog1p(-2.0))
+
+
+def test_exp_within_1_ulp_and_2_ulp_for_subnormal_results():
+    x = np.concatenate([RNG.uniform(-708.3, 709.78, 3000), RNG.uniform(-1e-3, 1e-3, 500),
+                        log_uniform(500, -300, -3)])
+    out = np.empty_like(x)
+    _exp(x, out)
+    assert ulps(out, [mpmath.exp(mpmath.mpf(float(v))) for v in x]).max() <= 1.0
+    tiny = RNG.uniform(-745.1, -708.4, 500)
+    out = np.empty_like(tiny)
+    _exp(tiny, out)
+    err = [abs(mpmath.mpf(float(g)) - mpmath.exp(mpmath.mpf(float(v)))) for g, v in zip(
+        out, tiny, strict=True)]
+    assert float(max(err)) <= 2 * 5e-324
+
+
+def test_exp_special_values_are_those_of_c():
+    x = np.array([0.0, -0.0, 710.0, 1e308, math.inf, -746.0, -1e308, -math.inf, math.nan])
+    out = np.empty_like(x)
+    _exp(x, out)
+    with np.errstate(over="ignore"):
+        assert np.array_equal(out, np.exp(x), equal_nan=True)
+
+
+@pytest.mark.parametrize("span", [4.0, 1e4])
+def test_wrap_equals_the_kernels_wrap_inside_and_within_ulps_outside(span):
+    a = np.concatenate([RNG.uniform(-span, span, 20000),
+                        np.array([math.pi, -math.pi, np.nextafter(math.pi, 4.0),
+                                  np.nextafter(-math.pi, -4.0), 3 * math.pi, -3 * math.pi])])
+    out = np.empty_like(a)
+    ref = np.empty_like(a)
+    _wrap(a, out, ref)
+    inside = (a > -math.pi) & (a <= math.pi)
+    assert np.array_equal(out[inside], a[inside])
+    assert np.all((out > -math.pi) & (out <= math.pi))
+    # Away from the cut at +-pi the two agree to a few ulps of |a|.
+    diff = np.abs(out - ref)
+    diff = np.minimum(diff, np.abs(diff - 2 * math.pi))
+    assert np.all(diff <= 4 * np.spacing(np.abs(a) + math.pi))
