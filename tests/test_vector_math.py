@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import mpmath
 import numpy as np
@@ -202,3 +203,11 @@ def test_wrap_equals_the_kernels_wrap_inside_and_within_ulps_outside(span):
     diff = np.abs(out - ref)
     diff = np.minimum(diff, np.abs(diff - 2 * math.pi))
     assert np.all(diff <= 4 * np.spacing(np.abs(a) + math.pi))
+
+
+@pytest.mark.parametrize("loop", [_atan2, _sincos, _log, _log1p, _exp])
+def test_each_function_vectorises(loop):
+    """The loop over an array calling the function compiles to packed (SIMD) arithmetic."""
+    asm = "\n".join(loop.inspect_asm().values())
+    packed = re.findall(r"\bv?(?:mul|add|sub|div)pd\b", asm)
+    assert len(packed) >= 20, f"{loop.__name__}: {len(packed)} packed operations"

@@ -28,7 +28,10 @@ function           range                                       max error
 
 The coefficients are Cephes' (atan, sin, cos: S. L. Moshier, *Methods and Programs for
 Mathematical Functions*, 1989) and fdlibm's (log, exp: Sun Microsystems, 1993), both public.
-Each function is small enough that LLVM inlines it into the loop that calls it.
+Each function is small enough that LLVM inlines it into the loop that calls it. Write each
+select on a line of its own: a nested conditional expression (``a if c else (b if d else e)``)
+compiles to branches, and the loop is no longer vectorised (tests/test_vector_math.py checks
+that every function's loop is).
 """
 
 from __future__ import annotations
@@ -99,7 +102,8 @@ def vatan2(y, x):
     den = max(ax, ay)
     # Scaled by a power of two (exact) so that 0.66 * den, num - den and num + den neither
     # lose subnormal digits nor overflow.
-    scale = _TWO600 if den < _TWO_M900 else (_TWO_M600 if den > _TWO900 else 1.0)
+    scale = _TWO600 if den < _TWO_M900 else 1.0
+    scale = _TWO_M600 if den > _TWO900 else scale
     num *= scale
     den *= scale
     # atan(num / den) in [0, pi/4]; above 0.66, atan(t) = pi/4 + atan((t-1)/(t+1)).
@@ -118,11 +122,13 @@ def vatan2(y, x):
     # The quadrant: base + sign * r with base 0, pi/2 or pi (its rounding error added first).
     neg = math.copysign(1.0, x) < 0.0
     r = -r if (neg != swap) else r
-    lo = _MOREBITS if swap else (2.0 * _MOREBITS if neg else 0.0)
-    hi = _PIO2 if swap else (math.pi if neg else 0.0)
+    lo = 2.0 * _MOREBITS if neg else 0.0
+    lo = _MOREBITS if swap else lo
+    hi = math.pi if neg else 0.0
+    hi = _PIO2 if swap else hi
     r = hi + (r + lo)
     r = math.copysign(r, y)
-    return r if (x == x and y == y) else x + y
+    return x + y if (x != x) | (y != y) else r
 
 
 # --- sin and cos (Cephes sin.c: Cody-Waite reduction by pi/4 in three parts) ----------------
