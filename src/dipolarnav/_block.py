@@ -34,18 +34,17 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba.extending import overload
 
 from . import _kernel as K
 from ._jit import allocating as _allocating
-from ._jit import clip, tag_flags
 from ._jit import compiled as _compiled
-from ._layout import P_GOAL_BANK, P_K_PHI, P_LEVEL_ANGLE, P_MAX_RATES
+from ._jit import inlined as _inlined
+from ._layout import P_GOAL_BANK, P_K_L, P_K_PHI, P_K_U, P_K_Z, P_LEVEL_ANGLE, P_MAX_RATES, P_MAX_SPEED
 from ._vector_math import _bits, _float, vatan2, vexp, vlog, vlog1p, vsincos, vwrap
-from .laws._speed import speed_bound
 
 #: Lanes of a block: the vehicles stepped together (a multiple of every vector width).
 LANES = 64
+
 #: Law codes the vector path has (the paper's, the settling bank); others run per vehicle.
 VECTOR_LAWS = (0, 1)
 #: Values of ``k`` the vector path has: those whose root the kernel takes by square roots.
@@ -63,82 +62,108 @@ _TWO52 = 4503599627370496.0
 _HYPOT_LO = 1e-150  # |gx|, |gy| in [_HYPOT_LO, _HYPOT_HI]: sqrt(gx^2 + gy^2) = hypot to 1 ulp
 _HYPOT_HI = 1e150
 
-# Rows of the per-lane work array W (shape (N_ROWS, lanes)).
+# The block's memory: ONE flat array Z of rows of LANES doubles, every row at a constant
+# offset. The vector loops index Z[row * LANES + lane] with compile-time rows, so that LLVM
+# sees a constant distance between every load and store and vectorises without runtime
+# alias checks (separate arrays, or rows of a 2-d array with a run-time stride, need one
+# check per pair of arrays, and past a few pairs LLVM gives up and leaves the loop scalar).
+Z_S = 0  # 6 rows: the lanes' states
+Z_K1 = 6  # the derivative at S (the modes held)
+Z_T = 12  # a stage's state
+Z_KD = 18  # a stage's derivative; after the step, the derivative at OUT (KN)
+Z_ACC = 24  # k1 + 2 k2 + 2 k3 + k4
+Z_OUT = 30  # the step's end
+Z_PREV = 36  # dipolarnav._kernel.run's prev
+Z_W = 42  # N_ROWS rows of work values (R_*)
+# Rows of W.
 R_SX, R_SY, R_SZ, R_G, R_GE, R_FLAG, R_V, R_SCALE, R_LOG = range(9)
 R_HG, R_XN, R_U, R_W1, R_W2, R_W3, R_C2, R_S2 = range(9, 17)
 N_ROWS = 17
+Z_E = Z_W + N_ROWS  # N_END rows: the end-of-step values (E_*)
+E_DIST, E_NEAREST, E_GOAL, E_LENGTH, E_P, E_Q, E_R, E_QUIET = range(8)
+N_END = 8
+Z_LS = Z_E + N_END  # N_LANE rows: what dipolarnav._kernel.run keeps between steps (L_*)
+(L_HOLD, L_SIDE, L_SLIDE, L_DIST, L_NEAREST, L_GOAL, L_HG, L_XN, L_U, L_W1, L_W2, L_W3, L_V,
+ L_BP, L_BQ, L_BR, L_HLAST, L_VEH, L_STEP, L_ROWS) = range(20)
+N_LANE = 20
+N_Z = Z_LS + N_LANE
 
 
-def vector_rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
-    """``(w1, w2, w3)`` of the law tagged ``law``, branch-free (compiled only: see below)."""
-    raise NotImplementedError("vector_rates is compiled code only")
+def _at(row: int) -> int:
+    """The offset of row ``row`` of Z."""
+    return row * LANES
 
 
-@overload(vector_rates)
-def _vector_rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
-    code = tag_flags(law.count)[0]
-    if code not in VECTOR_LAWS:
-        return None
+# Offsets of the rows the vector loops use.
+_S, _K1, _T, _KD, _ACC, _OUT = _at(Z_S), _at(Z_K1), _at(Z_T), _at(Z_KD), _at(Z_ACC), _at(Z_OUT)
+_SX, _SY, _SZ, _G, _GE, _FLAG = (_at(Z_W + r) for r in (R_SX, R_SY, R_SZ, R_G, R_GE, R_FLAG))
+_V, _SCALE, _LOG, _HG, _XN = (_at(Z_W + r) for r in (R_V, R_SCALE, R_LOG, R_HG, R_XN))
+_U, _W1, _W2, _W3, _C2, _S2 = (_at(Z_W + r) for r in (R_U, R_W1, R_W2, R_W3, R_C2, R_S2))
+_DIST, _NEAREST, _GOAL, _LENGTH, _P, _Q, _R, _QUIET = (_at(Z_E + r) for r in range(N_END))
+_HOLD, _SIDE, _SLIDE = _at(Z_LS + L_HOLD), _at(Z_LS + L_SIDE), _at(Z_LS + L_SLIDE)
+_LDIST, _LGOAL = _at(Z_LS + L_DIST), _at(Z_LS + L_GOAL)
+_STRIDE = LANES
 
-    def paper(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
-        # dipolarnav.laws._paper.rates with the vector atan2 and wrap.
-        phi3d = vatan2(side * gy + 0.0, side * gx + 0.0)
-        phi2d = vatan2(-side * gz + 0.0, math.sqrt(gx * gx + gy * gy))
-        e2 = vwrap(phi2d - a2)
-        e3 = vwrap(phi3d - a3)
-        w2 = clip(params[P_K_PHI + 1] * e2, params[P_MAX_RATES + 1], law)
-        w3 = clip(params[P_K_PHI + 2] * e3, params[P_MAX_RATES + 2], law)
-        phi1d = vatan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
-        return clip(params[P_K_PHI] * vwrap(phi1d - a1), params[P_MAX_RATES], law), w2, w3
 
-    def settling_bank(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
-        # dipolarnav.laws._settling_bank.rates with the vector atan2 and wrap.
-        phi3d = vatan2(side * gy + 0.0, side * gx + 0.0)
-        phi2d = vatan2(-side * gz + 0.0, math.sqrt(gx * gx + gy * gy))
-        e2 = vwrap(phi2d - a2)
-        e3 = vwrap(phi3d - a3)
-        w2 = clip(params[P_K_PHI + 1] * e2, params[P_MAX_RATES + 1], law)
-        w3 = clip(params[P_K_PHI + 2] * e3, params[P_MAX_RATES + 2], law)
-        turn_bank = vatan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
+@_inlined
+def _rates(a1, a2, a3, c2, gx, gy, gz, side, kp1, kp2, kp3, mr1, mr2, mr3, level, goal_bank,
+           law):
+    """``(w1, w2, w3)`` of the paper's law or the settling bank (the law tag ``law``), as
+    :mod:`dipolarnav.laws._paper` and :mod:`~dipolarnav.laws._settling_bank` compute them,
+    with the vector atan2 and wrap; the gains as scalars (no loads in the loop)."""
+    n = len(law) - 1
+    bounded = (n & 1) != 0
+    phi3d = vatan2(side * gy + 0.0, side * gx + 0.0)
+    phi2d = vatan2(-side * gz + 0.0, math.sqrt(gx * gx + gy * gy))
+    e2 = vwrap(phi2d - a2)
+    e3 = vwrap(phi3d - a3)
+    w2 = kp2 * e2
+    w3 = kp3 * e3
+    if bounded:
+        w2 = min(max(w2, -mr2), mr2)
+        w3 = min(max(w3, -mr3), mr3)
+    bank = vatan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
+    if n // 4 == 1:
         d2 = e2 * e2 + (c2 * e3) * (c2 * e3)
-        level = params[P_LEVEL_ANGLE]
         lam = d2 / (d2 + level * level)
         lam = lam if d2 > 0.0 else 0.0
-        goal_bank = params[P_GOAL_BANK]
-        phi1d = goal_bank + lam * vwrap(turn_bank - goal_bank)
-        return clip(params[P_K_PHI] * vwrap(phi1d - a1), params[P_MAX_RATES], law), w2, w3
-
-    return paper if code == 0 else settling_bank
+        bank = goal_bank + lam * vwrap(bank - goal_bank)
+    w1 = kp1 * vwrap(bank - a1)
+    if bounded:
+        w1 = min(max(w1, -mr1), mr1)
+    return w1, w2, w3
 
 
 @_compiled
-def _field_start(n, T, params, W):
+def _field_start(n, Z, params):
     """The dipole term of ``S = grad B / B`` and the empty product, per lane."""
+    px, py, pz, nx, ny, nz = params[0], params[1], params[2], params[3], params[4], params[5]
+    eps, w = params[8], params[17]
     for v in range(n):
-        dx = T[0, v] - params[0]
-        dy = T[1, v] - params[1]
-        dz = T[2, v] - params[2]
-        xn = params[3] * dx + params[4] * dy + params[5] * dz
-        H = params[8] + params[17] * xn * xn
-        f = 2.0 * params[17] * xn / H
-        W[R_SX, v] = f * params[3]
-        W[R_SY, v] = f * params[4]
-        W[R_SZ, v] = f * params[5]
-        W[R_G, v] = 1.0
-        W[R_GE, v] = 0.0
+        dx = Z[_T + v] - px
+        dy = Z[_T + _STRIDE + v] - py
+        dz = Z[_T + 2 * _STRIDE + v] - pz
+        xn = nx * dx + ny * dy + nz * dz
+        H = eps + w * xn * xn
+        f = 2.0 * w * xn / H
+        Z[_SX + v] = f * nx
+        Z[_SY + v] = f * ny
+        Z[_SZ + v] = f * nz
+        Z[_G + v] = 1.0
+        Z[_GE + v] = 0.0
 
 
 @_compiled
-def _field_obstacle(n, T, ox, oy, oz, rr, W):
+def _field_obstacle(n, Z, ox, oy, oz, rr):
     """One obstacle's factor and its term of ``S``, per lane, renormalising the product as
     :func:`dipolarnav._kernel.potential_gradient` does (a branch-free ``frexp``)."""
     r2 = rr * rr
     for v in range(n):
-        ex = T[0, v] - ox
-        ey = T[1, v] - oy
-        ez = T[2, v] - oz
+        ex = Z[_T + v] - ox
+        ey = Z[_T + _STRIDE + v] - oy
+        ez = Z[_T + 2 * _STRIDE + v] - oz
         g = ex * ex + ey * ey + ez * ez - r2
-        G = W[R_G, v] * g
+        G = Z[_G + v] * g
         # The bit frexp is frexp for normal numbers; anything else (a factor <= 0: outside
         # free space; a product that left the normal range) sends the step to the kernel.
         aG = abs(G)
@@ -147,114 +172,96 @@ def _field_obstacle(n, T, ox, oy, oz, rr, W):
         b = _bits(G)
         e = _float(((b >> 52) & 0x7FF) | _MAGIC_INT) - _TWO52 - 1022.0
         mant = _float((b & ~_EXP_MASK) | _HALF_EXP)
-        W[R_G, v] = mant if out else G
-        W[R_GE, v] = W[R_GE, v] + e if out else W[R_GE, v]
-        W[R_FLAG, v] = 1.0 if odd else W[R_FLAG, v]
+        Z[_G + v] = mant if out else G
+        Z[_GE + v] = Z[_GE + v] + e if out else Z[_GE + v]
+        Z[_FLAG + v] = 1.0 if odd else Z[_FLAG + v]
         f = 2.0 / g
-        W[R_SX, v] += f * ex
-        W[R_SY, v] += f * ey
-        W[R_SZ, v] += f * ez
+        Z[_SX + v] += f * ex
+        Z[_SY + v] += f * ey
+        Z[_SZ + v] += f * ez
 
 
-@_compiled
-def _field_direct_k4(n, T, params, W):
-    """``V`` and the gradient's scale in the direct form for ``k = 4``; ``R_LOG`` marks the
-    lanes that need the log form (the kernel's own test)."""
-    for v in range(n):
-        x = T[0, v]
-        y = T[1, v]
-        z = T[2, v]
-        dx = x - params[0]
-        dy = y - params[1]
-        dz = z - params[2]
-        gamma = dx * dx + dy * dy + dz * dz
-        xn = params[3] * dx + params[4] * dy + params[5] * dz
-        H = params[8] + params[17] * xn * xn
-        ri = params[6]
-        b0 = ri * ri - (x * x + y * y + z * z)
-        HG = H * W[R_G, v]
-        B = HG * b0
-        g2 = gamma * gamma
-        D = g2 * g2 + B
-        Dk = math.sqrt(math.sqrt(D))
-        den = Dk * D
-        direct = ((W[R_GE, v] == 0.0) & (gamma < params[14]) & (HG > _TINY) & (B > _TINY)
-                  & (B < _BIG) & (den > _TINY) & (den < _BIG))
-        q = gamma / Dk
-        W[R_V, v] = min(q, 1.0)
-        W[R_SCALE, v] = B / den
-        W[R_LOG, v] = 0.0 if direct else 1.0
-
-
-@_compiled
-def _power_root(x, ik):
-    """``(x**k, root)`` as :func:`dipolarnav._kernel._power` and ``_root`` compute them for
-    ``k = ik`` in 1, 2, 8 (the same operations); ``root`` is the function ``D -> D**(1/k)``
-    applied by the caller through :func:`_root_of`."""
+@_inlined
+def _power(x, ik):
+    """``x**k`` by the operations of :func:`dipolarnav._kernel._power` for ``k`` = 1, 2, 4, 8."""
     p = x
-    if ik >= 2.0:
+    if ik == 2.0:
         p = x * x
+    if ik == 4.0:
+        x2 = x * x
+        p = x2 * x2
     if ik == 8.0:
         p = x * x * x * x * x * x * x * x
     return p
 
 
-@_compiled
-def _root_of(D, ik):
-    r = math.sqrt(D) if ik >= 2.0 else D
+@_inlined
+def _root(D, ik):
+    """``D**(1/k)`` by the square roots of :func:`dipolarnav._kernel._root`, ``k`` = 1, 2, 4, 8."""
+    r = D
+    if ik == 2.0:
+        r = math.sqrt(D)
+    if ik == 4.0:
+        r = math.sqrt(math.sqrt(D))
     if ik == 8.0:
         r = math.sqrt(math.sqrt(math.sqrt(D)))
     return r
 
 
 @_compiled
-def _field_direct_any(n, T, params, W):
-    """:func:`_field_direct_k4` for ``k`` = 1, 2 or 8."""
-    ik = params[16]
+def _field_direct(n, Z, params, ik):
+    """``V`` and the gradient's scale in the direct form (``k = ik``: 1, 2, 4 or 8);
+    ``R_LOG`` marks the lanes that need the log form (the kernel's own test)."""
+    px, py, pz, nx, ny, nz = params[0], params[1], params[2], params[3], params[4], params[5]
+    ri, eps, w, big_root = params[6], params[8], params[17], params[14]
     for v in range(n):
-        x = T[0, v]
-        y = T[1, v]
-        z = T[2, v]
-        dx = x - params[0]
-        dy = y - params[1]
-        dz = z - params[2]
+        x = Z[_T + v]
+        y = Z[_T + _STRIDE + v]
+        z = Z[_T + 2 * _STRIDE + v]
+        dx = x - px
+        dy = y - py
+        dz = z - pz
         gamma = dx * dx + dy * dy + dz * dz
-        xn = params[3] * dx + params[4] * dy + params[5] * dz
-        H = params[8] + params[17] * xn * xn
-        ri = params[6]
+        xn = nx * dx + ny * dy + nz * dz
+        H = eps + w * xn * xn
         b0 = ri * ri - (x * x + y * y + z * z)
-        HG = H * W[R_G, v]
+        HG = H * Z[_G + v]
         B = HG * b0
-        D = _power_root(gamma, ik) + B
-        Dk = _root_of(D, ik)
+        D = _power(gamma, ik) + B
+        Dk = _root(D, ik)
         den = Dk * D
-        direct = ((W[R_GE, v] == 0.0) & (gamma < params[14]) & (HG > _TINY) & (B > _TINY)
+        direct = ((Z[_GE + v] == 0.0) & (gamma < big_root) & (HG > _TINY) & (B > _TINY)
                   & (B < _BIG) & (den > _TINY) & (den < _BIG))
-        W[R_V, v] = min(gamma / Dk, 1.0)
-        W[R_SCALE, v] = B / den
-        W[R_LOG, v] = 0.0 if direct else 1.0
+        Z[_V + v] = min(gamma / Dk, 1.0)
+        Z[_SCALE + v] = B / den
+        Z[_LOG + v] = 0.0 if direct else 1.0
 
 
 @_compiled
-def _field_log(n, T, params, W):
+def _field_direct_k4(n, Z, params):
+    _field_direct(n, Z, params, 4.0)
+
+
+@_compiled
+def _field_log(n, Z, params):
     """The log form (:func:`dipolarnav._kernel._log_form`) in the lanes marked ``R_LOG``,
     branch-free with the vector log and exp: linear in the number of obstacles, whatever
     the size of the product."""
-    k = params[7]
+    px, py, pz, nx, ny, nz = params[0], params[1], params[2], params[3], params[4], params[5]
+    ri, k, eps, w = params[6], params[7], params[8], params[17]
     for v in range(n):
-        x = T[0, v]
-        y = T[1, v]
-        z = T[2, v]
-        dx = x - params[0]
-        dy = y - params[1]
-        dz = z - params[2]
+        x = Z[_T + v]
+        y = Z[_T + _STRIDE + v]
+        z = Z[_T + 2 * _STRIDE + v]
+        dx = x - px
+        dy = y - py
+        dz = z - pz
         gamma = dx * dx + dy * dy + dz * dz
-        xn = params[3] * dx + params[4] * dy + params[5] * dz
-        H = params[8] + params[17] * xn * xn
-        ri = params[6]
+        xn = nx * dx + ny * dy + nz * dz
+        H = eps + w * xn * xn
         b0 = ri * ri - (x * x + y * y + z * z)
-        G = W[R_G, v]
-        log_B = vlog(H) + vlog(G) + W[R_GE, v] * _LN2 + vlog(b0)
+        G = Z[_G + v]
+        log_B = vlog(H) + vlog(G) + Z[_GE + v] * _LN2 + vlog(b0)
         log_B = log_B if ((G > 0.0) & (b0 > 0.0)) else math.nan
         log_gk = k * vlog(gamma)
         delta = log_B - log_gk
@@ -265,122 +272,145 @@ def _field_log(n, T, params, W):
         at_goal = gamma == 0.0
         V = 0.0 if at_goal else V
         scale = vexp(-log_B / k) if at_goal else scale
-        use = W[R_LOG, v] != 0.0
-        W[R_V, v] = V if use else W[R_V, v]
-        W[R_SCALE, v] = scale if use else W[R_SCALE, v]
+        use = Z[_LOG + v] != 0.0
+        Z[_V + v] = V if use else Z[_V + v]
+        Z[_SCALE + v] = scale if use else Z[_SCALE + v]
 
 
 @_compiled
-def _law_block(n, T, HOLD, SIDE, params, W, Kout, law):
-    """The gradient, the law with the held modes and the model's derivative, per lane."""
-    k = params[7]
+def _law_block(n, Z, params, law):
+    """The gradient, the law with the held modes and the model's derivative (into KD),
+    per lane."""
+    px, py, pz, nx, ny, nz = params[0], params[1], params[2], params[3], params[4], params[5]
+    ri, inv_k = params[6], 1.0 / params[7]
+    kp1, kp2, kp3 = params[P_K_PHI], params[P_K_PHI + 1], params[P_K_PHI + 2]
+    mr1, mr2, mr3 = params[P_MAX_RATES], params[P_MAX_RATES + 1], params[P_MAX_RATES + 2]
+    level, goal_bank = params[P_LEVEL_ANGLE], params[P_GOAL_BANK]
+    k_u, k_z, k_l, max_speed = params[P_K_U], params[P_K_Z], params[P_K_L], params[P_MAX_SPEED]
+    tag = len(law) - 1
+    bounded = (tag & 1) != 0
+    linear = (tag & 2) != 0
     for v in range(n):
-        x = T[0, v]
-        y = T[1, v]
-        z = T[2, v]
-        dx = x - params[0]
-        dy = y - params[1]
-        dz = z - params[2]
+        x = Z[_T + v]
+        y = Z[_T + _STRIDE + v]
+        z = Z[_T + 2 * _STRIDE + v]
+        dx = x - px
+        dy = y - py
+        dz = z - pz
         gamma = dx * dx + dy * dy + dz * dz
-        ri = params[6]
         b0 = ri * ri - (x * x + y * y + z * z)
         f = 2.0 / b0
-        sx = W[R_SX, v] - f * x
-        sy = W[R_SY, v] - f * y
-        sz = W[R_SZ, v] - f * z
-        scale = W[R_SCALE, v]
-        c = gamma / k
+        sx = Z[_SX + v] - f * x
+        sy = Z[_SY + v] - f * y
+        sz = Z[_SZ + v] - f * z
+        scale = Z[_SCALE + v]
+        c = gamma * inv_k  # = gamma / k exactly: k is a power of two (VECTOR_K)
         gx = scale * (2.0 * dx - c * sx)
         gy = scale * (2.0 * dy - c * sy)
         gz = scale * (2.0 * dz - c * sz)
-        a1 = T[3, v]
-        a2 = T[4, v]
-        a3 = T[5, v]
+        a1 = Z[_T + 3 * _STRIDE + v]
+        a2 = Z[_T + 4 * _STRIDE + v]
+        a3 = Z[_T + 5 * _STRIDE + v]
         s2, c2 = vsincos(a2)
         s3, c3 = vsincos(a3)
-        side = SIDE[v]
-        w1, w2, w3 = vector_rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law)
-        F1 = speed_bound(gamma, gx * gx + gy * gy + gz * gz, params, law)
-        u = -HOLD[v] * F1
-        Kout[0, v] = c3 * c2 * u
-        Kout[1, v] = s3 * c2 * u
-        Kout[2, v] = -s2 * u
-        Kout[3, v] = w1
-        Kout[4, v] = w2
-        Kout[5, v] = w3
-        W[R_HG, v] = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
-        W[R_XN, v] = params[3] * dx + params[4] * dy + params[5] * dz
-        W[R_U, v] = u
-        W[R_W1, v] = w1
-        W[R_W2, v] = w2
-        W[R_W3, v] = w3
-        W[R_C2, v] = c2
-        W[R_S2, v] = s2
+        side = Z[_SIDE + v]
+        w1, w2, w3 = _rates(a1, a2, a3, c2, gx, gy, gz, side, kp1, kp2, kp3, mr1, mr2, mr3,
+                            level, goal_bank, law)
+        # dipolarnav.laws._speed.speed_bound
+        F1 = k_u * gamma + k_z * (gx * gx + gy * gy + gz * gz)
+        if linear:
+            F1 += k_l * math.sqrt(gamma)
+        if bounded:
+            F1 = max_speed if F1 > max_speed else F1
+        u = -Z[_HOLD + v] * F1
+        Z[_KD + v] = c3 * c2 * u
+        Z[_KD + _STRIDE + v] = s3 * c2 * u
+        Z[_KD + 2 * _STRIDE + v] = -s2 * u
+        Z[_KD + 3 * _STRIDE + v] = w1
+        Z[_KD + 4 * _STRIDE + v] = w2
+        Z[_KD + 5 * _STRIDE + v] = w3
+        Z[_HG + v] = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
+        Z[_XN + v] = nx * dx + ny * dy + nz * dz
+        Z[_U + v] = u
+        Z[_W1 + v] = w1
+        Z[_W2 + v] = w2
+        Z[_W3 + v] = w3
+        Z[_C2 + v] = c2
+        Z[_S2 + v] = s2
         m = max(abs(gx), abs(gy))
         odd = (m > _HYPOT_HI) | ((m < _HYPOT_LO) & (m > 0.0))
-        W[R_FLAG, v] = 1.0 if odd else W[R_FLAG, v]
+        Z[_FLAG + v] = 1.0 if odd else Z[_FLAG + v]
 
 
 @_compiled
-def _derivative_block(n, T, HOLD, SIDE, params, obstacles, W, Kout, law):
-    """The closed loop's derivative at the lanes' states ``T`` with the modes held."""
-    _field_start(n, T, params, W)
+def _derivative_block(n, Z, params, obstacles, law):
+    """The closed loop's derivative (into KD) at the lanes' stage states T, modes held."""
+    _field_start(n, Z, params)
     for i in range(obstacles.shape[0]):
-        _field_obstacle(n, T, obstacles[i, 0], obstacles[i, 1], obstacles[i, 2],
-                        obstacles[i, 3], W)
+        _field_obstacle(n, Z, obstacles[i, 0], obstacles[i, 1], obstacles[i, 2],
+                        obstacles[i, 3])
     if params[16] == 4.0:
-        _field_direct_k4(n, T, params, W)
+        _field_direct_k4(n, Z, params)  # the common k: no selects between the roots
     else:
-        _field_direct_any(n, T, params, W)
+        _field_direct(n, Z, params, params[16])
     need = 0.0
     for v in range(n):
-        need += W[R_LOG, v]
+        need += Z[_LOG + v]
     if need != 0.0:
-        _field_log(n, T, params, W)
-    _law_block(n, T, HOLD, SIDE, params, W, Kout, law)
+        _field_log(n, Z, params)
+    _law_block(n, Z, params, law)
 
 
 @_compiled
-def _rk4_block(n, dt, S, K1, HOLD, SIDE, params, obstacles, W, K2, K3, K4, T, OUT, KN, law):
-    """One held-mode RK4 step of every lane (``K1`` holds the derivative at ``S``), and the
-    derivative ``KN`` at its end, as :func:`dipolarnav._kernel.rk4_step` computes them."""
+def _stage(n, Z, weight, c):
+    """``ACC += weight KD`` and the next stage ``T = S + c KD``."""
+    for j in range(6):
+        o = j * _STRIDE
+        for v in range(n):
+            kd = Z[_KD + o + v]
+            Z[_ACC + o + v] = Z[_ACC + o + v] + weight * kd
+            Z[_T + o + v] = Z[_S + o + v] + c * kd
+
+
+@_compiled
+def _rk4_block(n, dt, Z, params, obstacles, law):
+    """One held-mode RK4 step of every lane into OUT (K1 holds the derivative at S) and the
+    derivative KD at its end, by the operations of :func:`dipolarnav._kernel.rk4_step`."""
     h = 0.5 * dt
     for j in range(6):
+        o = j * _STRIDE
         for v in range(n):
-            T[j, v] = S[j, v] + h * K1[j, v]
+            k1 = Z[_K1 + o + v]
+            Z[_ACC + o + v] = k1
+            Z[_T + o + v] = Z[_S + o + v] + h * k1
     for v in range(n):
-        W[R_FLAG, v] = 0.0
-    _derivative_block(n, T, HOLD, SIDE, params, obstacles, W, K2, law)
-    for j in range(6):
-        for v in range(n):
-            T[j, v] = S[j, v] + h * K2[j, v]
-    _derivative_block(n, T, HOLD, SIDE, params, obstacles, W, K3, law)
-    for j in range(6):
-        for v in range(n):
-            T[j, v] = S[j, v] + dt * K3[j, v]
-    _derivative_block(n, T, HOLD, SIDE, params, obstacles, W, K4, law)
+        Z[_FLAG + v] = 0.0
+    _derivative_block(n, Z, params, obstacles, law)
+    _stage(n, Z, 2.0, h)
+    _derivative_block(n, Z, params, obstacles, law)
+    _stage(n, Z, 2.0, dt)
+    _derivative_block(n, Z, params, obstacles, law)
     c = dt / 6.0
     for j in range(6):
+        o = j * _STRIDE
         for v in range(n):
-            OUT[j, v] = S[j, v] + c * (K1[j, v] + 2.0 * K2[j, v] + 2.0 * K3[j, v] + K4[j, v])
-    _derivative_block(n, OUT, HOLD, SIDE, params, obstacles, W, KN, law)
-
-
-# Rows of the per-lane end-of-step array E (shape (N_END, lanes)).
-E_DIST, E_NEAREST, E_GOAL, E_LENGTH, E_P, E_Q, E_R, E_QUIET = range(8)
-N_END = 8
+            out = Z[_S + o + v] + c * (Z[_ACC + o + v] + Z[_KD + o + v])
+            Z[_OUT + o + v] = out
+            Z[_T + o + v] = out
+    _derivative_block(n, Z, params, obstacles, law)
 
 
 @_compiled
-def _end_block(n, S, OUT, HOLD, SIDE, SLIDE, DIST, GOAL, guard, params, obstacles, W, E):
+def _end_block(n, Z, guard, params, obstacles):
     """Per lane at the step's end: clearance, distance to the goal, step length, body rates,
     and whether the step is quiet (see the module's docstring)."""
+    px, py, pz, ri = params[0], params[1], params[2], params[6]
     for v in range(n):
-        x = OUT[0, v]
-        y = OUT[1, v]
-        z = OUT[2, v]
-        E[E_DIST, v] = params[6] - math.sqrt(x * x + y * y + z * z)
-        E[E_NEAREST, v] = -1.0
+        x = Z[_OUT + v]
+        y = Z[_OUT + _STRIDE + v]
+        z = Z[_OUT + 2 * _STRIDE + v]
+        Z[_DIST + v] = ri - math.sqrt(x * x + y * y + z * z)
+        Z[_NEAREST + v] = -1.0
     for i in range(obstacles.shape[0]):
         ox = obstacles[i, 0]
         oy = obstacles[i, 1]
@@ -388,52 +418,51 @@ def _end_block(n, S, OUT, HOLD, SIDE, SLIDE, DIST, GOAL, guard, params, obstacle
         rr = obstacles[i, 3]
         fi = float(i)
         for v in range(n):
-            ex = OUT[0, v] - ox
-            ey = OUT[1, v] - oy
-            ez = OUT[2, v] - oz
+            ex = Z[_OUT + v] - ox
+            ey = Z[_OUT + _STRIDE + v] - oy
+            ez = Z[_OUT + 2 * _STRIDE + v] - oz
             d = math.sqrt(ex * ex + ey * ey + ez * ez) - rr
-            closer = d < E[E_DIST, v]
-            E[E_DIST, v] = d if closer else E[E_DIST, v]
-            E[E_NEAREST, v] = fi if closer else E[E_NEAREST, v]
+            closer = d < Z[_DIST + v]
+            Z[_DIST + v] = d if closer else Z[_DIST + v]
+            Z[_NEAREST + v] = fi if closer else Z[_NEAREST + v]
     for v in range(n):
-        ex = OUT[0, v] - params[0]
-        ey = OUT[1, v] - params[1]
-        ez = OUT[2, v] - params[2]
-        E[E_GOAL, v] = math.sqrt(ex * ex + ey * ey + ez * ez)
-        ex = OUT[0, v] - S[0, v]
-        ey = OUT[1, v] - S[1, v]
-        ez = OUT[2, v] - S[2, v]
+        x = Z[_OUT + v]
+        y = Z[_OUT + _STRIDE + v]
+        z = Z[_OUT + 2 * _STRIDE + v]
+        ex = x - px
+        ey = y - py
+        ez = z - pz
+        Z[_GOAL + v] = math.sqrt(ex * ex + ey * ey + ez * ez)
+        ex = x - Z[_S + v]
+        ey = y - Z[_S + _STRIDE + v]
+        ez = z - Z[_S + 2 * _STRIDE + v]
         length = math.sqrt(ex * ex + ey * ey + ez * ez)
-        E[E_LENGTH, v] = length
-        s1, c1 = vsincos(OUT[3, v])
-        c2 = W[R_C2, v]
-        s2 = W[R_S2, v]
-        w1 = W[R_W1, v]
-        w2 = W[R_W2, v]
-        w3 = W[R_W3, v]
-        E[E_P, v] = w1 - s2 * w3
-        E[E_Q, v] = c1 * w2 + c2 * s1 * w3
-        E[E_R, v] = -s1 * w2 + c2 * c1 * w3
-        hg = W[R_HG, v]
-        xn = W[R_XN, v]
+        Z[_LENGTH + v] = length
+        s1, c1 = vsincos(Z[_OUT + 3 * _STRIDE + v])
+        c2 = Z[_C2 + v]
+        s2 = Z[_S2 + v]
+        w1 = Z[_W1 + v]
+        w2 = Z[_W2 + v]
+        w3 = Z[_W3 + v]
+        Z[_P + v] = w1 - s2 * w3
+        Z[_Q + v] = c1 * w2 + c2 * s1 * w3
+        Z[_R + v] = -s1 * w2 + c2 * c1 * w3
+        hg = Z[_HG + v]
+        xn = Z[_XN + v]
         sig_end = 1.0 if hg >= 0.0 else -1.0
         side_end = 1.0 if xn >= 0.0 else -1.0
-        total = (OUT[0, v] + OUT[1, v] + OUT[2, v] + OUT[3, v] + OUT[4, v] + OUT[5, v]
-                 + W[R_V, v] + W[R_U, v] + w1 + w2 + w3 + hg + xn + length)
-        too_long = (length > K.GUARD_CLEARANCE * DIST[v]) | (
-            (GOAL[v] > 0.0) & (length > K.GUARD_GOAL * GOAL[v]))
+        total = (x + y + z + Z[_OUT + 3 * _STRIDE + v] + Z[_OUT + 4 * _STRIDE + v]
+                 + Z[_OUT + 5 * _STRIDE + v] + Z[_V + v] + Z[_U + v] + w1 + w2 + w3 + hg + xn
+                 + length)
+        dist0 = Z[_LDIST + v]
+        goal0 = Z[_LGOAL + v]
+        too_long = (length > K.GUARD_CLEARANCE * dist0) | (
+            (goal0 > 0.0) & (length > K.GUARD_GOAL * goal0))
         cut = 1.0 if (guard & too_long) else 0.0
-        quiet = ((W[R_FLAG, v] == 0.0) & (SLIDE[v] == 0.0) & (sig_end == HOLD[v])
-                 & (side_end == SIDE[v]) & (abs(total) < math.inf) & (E[E_DIST, v] > 0.0)
+        quiet = ((Z[_FLAG + v] == 0.0) & (Z[_SLIDE + v] == 0.0) & (sig_end == Z[_HOLD + v])
+                 & (side_end == Z[_SIDE + v]) & (abs(total) < math.inf) & (Z[_DIST + v] > 0.0)
                  & (cut == 0.0))
-        E[E_QUIET, v] = 1.0 if quiet else 0.0
-
-
-# Rows of the per-lane state array LS (shape (N_LANE, lanes)): what dipolarnav._kernel.run
-# keeps in local variables between its steps, one column per lane.
-(L_HOLD, L_SIDE, L_SLIDE, L_DIST, L_NEAREST, L_GOAL, L_HG, L_XN, L_U, L_W1, L_W2, L_W3, L_V,
- L_BP, L_BQ, L_BR, L_HLAST, L_VEH, L_STEP, L_ROWS) = range(20)
-N_LANE = 20
+        Z[_QUIET + v] = 1.0 if quiet else 0.0
 
 
 @_compiled
@@ -760,27 +789,25 @@ def _finish_step(ln, quiet, dt, max_halvings, params, obstacles, S, K1, PREV, LS
 
 
 @_allocating
-def run_block(first, last, lanes, starts, dt, n_steps, position_tolerance, heading_tolerance,
+def run_block(first, last, starts, dt, n_steps, position_tolerance, heading_tolerance,
               stall_steps, stall_tolerance, max_halvings, params, obstacles, record_every,
               final, codes, steps, rows, metrics, ring, states, commands, samples, law):
-    """Integrate runs ``first .. last - 1`` (rows of ``starts``) in lanes of ``lanes``
-    vehicles, each as :func:`dipolarnav._kernel.run` with ``locate`` true would from its
+    """Integrate runs ``first .. last - 1`` (rows of ``starts``) in :data:`LANES` lanes,
+    each as :func:`dipolarnav._kernel.run` with ``locate`` true would from its
     start to its end; outputs by run: ``final`` state, status ``codes``, ``steps``,
     recorded ``rows``, and ``metrics``, ``ring``, ``states``, ``commands``, ``samples`` as
     that function fills them. Returns the number of vehicle-steps redone by the kernel."""
-    L = lanes
-    S = np.empty((6, L))
-    K1 = np.empty((6, L))
-    PREV = np.zeros((6, L))
-    LS = np.zeros((N_LANE, L))
-    OUT = np.empty((6, L))
-    KN = np.empty((6, L))
-    K2 = np.empty((6, L))
-    K3 = np.empty((6, L))
-    K4 = np.empty((6, L))
-    T = np.empty((6, L))
-    W = np.zeros((N_ROWS, L))
-    E = np.zeros((N_END, L))
+    L = LANES
+    Z = np.zeros(N_Z * L)
+    Z2 = Z.reshape((N_Z, L))  # the scalar code's views of the same memory
+    S = Z2[Z_S:Z_S + 6]
+    K1 = Z2[Z_K1:Z_K1 + 6]
+    PREV = Z2[Z_PREV:Z_PREV + 6]
+    OUT = Z2[Z_OUT:Z_OUT + 6]
+    KN = Z2[Z_KD:Z_KD + 6]
+    W = Z2[Z_W:Z_W + N_ROWS]
+    E = Z2[Z_E:Z_E + N_END]
+    LS = Z2[Z_LS:Z_LS + N_LANE]
     s = np.empty(6)
     nxt = np.empty(6)
     k1 = np.empty(6)
@@ -796,6 +823,22 @@ def run_block(first, last, lanes, starts, dt, n_steps, position_tolerance, headi
     k1s = np.empty(6)
     stats = np.zeros(13)
     slide = np.zeros(1)
+    return _run_lanes(first, last, starts, dt, n_steps, position_tolerance, heading_tolerance,
+                      stall_steps, stall_tolerance, max_halvings, params, obstacles,
+                      record_every, final, codes, steps, rows, metrics, ring, states, commands,
+                      samples, law, Z, S, K1, PREV, OUT, KN, W, E, LS, s, nxt, k1, k2, k3, k4,
+                      tmp, mid, kmid, prev, cur, trial, k1s, stats, slide)
+
+
+@_compiled
+def _run_lanes(first, last, starts, dt, n_steps, position_tolerance, heading_tolerance,
+               stall_steps, stall_tolerance, max_halvings, params, obstacles, record_every,
+               final, codes, steps, rows, metrics, ring, states, commands, samples, law, Z, S, K1,
+               PREV, OUT, KN, W, E, LS, s, nxt, k1, k2, k3, k4, tmp, mid, kmid, prev, cur, trial,
+               k1s, stats, slide):
+    """:func:`run_block`'s loop, given its buffers: compiled without Numba's reference
+    counting, so that the many arrays passed to each lane's step cost nothing to pass."""
+    L = LANES
     cos_tol = math.cos(heading_tolerance) if heading_tolerance >= 0.0 else -2.0
     stall_checks, stall_every = K.stall_checkpoints(stall_steps)
     guard = max_halvings > 0
@@ -830,10 +873,8 @@ def run_block(first, last, lanes, starts, dt, n_steps, position_tolerance, headi
         if n == 0:
             break
         # One held-mode RK4 step of every lane, and what is needed to check it.
-        _rk4_block(n, dt, S, K1, LS[L_HOLD], LS[L_SIDE], params, obstacles, W, K2, K3, K4, T,
-                   OUT, KN, law)
-        _end_block(n, S, OUT, LS[L_HOLD], LS[L_SIDE], LS[L_SLIDE], LS[L_DIST], LS[L_GOAL],
-                   guard, params, obstacles, W, E)
+        _rk4_block(n, dt, Z, params, obstacles, law)
+        _end_block(n, Z, guard, params, obstacles)
         ended = 0
         for lane in range(n):
             quiet = E[E_QUIET, lane] != 0.0

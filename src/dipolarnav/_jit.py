@@ -26,6 +26,7 @@ def _drop_stale_cache(package: Path | None = None) -> None:
     """
     package = Path(__file__).parent if package is None else package
     sources = [package / "_jit.py", package / "_layout.py", package / "_kernel.py",
+               package / "_vector_math.py", package / "_block.py",
                *sorted((package / "laws").glob("*.py"))]
     try:
         digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()
@@ -54,6 +55,11 @@ _drop_stale_cache()
 compiled = njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
 #: For functions that allocate their work buffers: they keep Numba's runtime.
 allocating = njit(cache=True, error_model="numpy", nogil=True)
+#: For the small functions that vectorised loops call (:mod:`dipolarnav._vector_math`):
+#: inlined by Numba into each caller, so that the loop has no call left in it (LLVM's own
+#: inliner gives up on a loop body that calls several of them, and a call stops the loop
+#: from being vectorised).
+inlined = njit(cache=True, error_model="numpy", nogil=True, _nrt=False, inline="always")
 
 TWO_PI = 2.0 * math.pi
 

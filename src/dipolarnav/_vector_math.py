@@ -38,12 +38,14 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from llvmlite import ir
 from numba.core import types
 from numba.extending import intrinsic
 
 from ._jit import TWO_PI
-from ._jit import compiled as _compiled
+from ._jit import inlined as _compiled
 
 __all__ = ["vatan2", "vexp", "vlog", "vlog1p", "vsincos", "vwrap"]
 
@@ -154,14 +156,14 @@ _C5 = 4.16666666666665929218e-02
 def vsincos(x):
     """``(sin x, cos x)``, branch-free; accurate for ``|x| <= 2**28`` (NaN for inf and NaN)."""
     ax = abs(x)
-    n = math.floor(ax * _FOPI)
-    j = n + (n - 2.0 * math.floor(0.5 * n))  # n rounded up to even: j pi/4 is the nearest
+    n = np.floor(ax * _FOPI)
+    j = n + (n - 2.0 * np.floor(0.5 * n))  # n rounded up to even: j pi/4 is the nearest
     z = ((ax - j * _DP1) - j * _DP2) - j * _DP3  # in [-pi/4, pi/4]
     zz = z * z
     sp = z + z * zz * (((((_S0 * zz + _S1) * zz + _S2) * zz + _S3) * zz + _S4) * zz + _S5)
     cp = 1.0 - 0.5 * zz + zz * zz * (((((_C0 * zz + _C1) * zz + _C2) * zz + _C3) * zz + _C4)
                                       * zz + _C5)
-    quadrant = 0.5 * j - 4.0 * math.floor(0.125 * j)  # (j / 2) mod 4
+    quadrant = 0.5 * j - 4.0 * np.floor(0.125 * j)  # (j / 2) mod 4
     odd = quadrant == 1.0 or quadrant == 3.0
     s = cp if odd else sp
     c = sp if odd else cp
@@ -255,9 +257,12 @@ def vexp(x):
     y = 1.0 - ((lo - (r * c) / (2.0 - c)) - hi)
     # 2**k in two factors, so that k in [-1077, 1025] neither overflows the exponent field
     # nor loses the subnormal results.
-    k1 = math.floor(0.5 * k)
+    k1 = np.floor(0.5 * k)
     y = (y * _pow2(k1)) * _pow2(k - k1)
     return x if x != x else y
+
+
+_INV_TWO_PI = 1.0 / TWO_PI
 
 
 @_compiled
@@ -268,7 +273,7 @@ def vwrap(a):
     with the quotient rounded, within a few ulps of ``|a|`` of ``wrap``'s exact modulo.
     """
     x = math.pi - a
-    r = x - TWO_PI * math.floor(x / TWO_PI)
+    r = x - TWO_PI * np.floor(x * _INV_TWO_PI)  # a quotient off by one is corrected below
     r = r + TWO_PI if r < 0.0 else r
     r = r - TWO_PI if r >= TWO_PI else r
     w = math.pi - r
