@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import _block
 from ._errors import DipolarNavError, ScenarioError
 from ._limits import check_recording
 from ._progress import ProgressBar
@@ -137,13 +138,21 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
                    duration: float | None = None, time_step: float | None = None,
                    record_every: int | None = None, locate_switches: bool = True,
                    refine_steps: bool = True,
-                   workers: int | None = None, progress: bool | None = None) -> BatchResult:
+                   workers: int | None = None, progress: bool | None = None,
+                   engine: str = "auto") -> BatchResult:
     r"""Simulate many runs in parallel: many vehicles in one world, or unrelated scenarios.
 
-    Each run is exactly what :func:`simulate` computes for it (the same compiled kernel,
-    the same checks). Runs execute in ``workers`` threads, which run the kernel without
-    Python's global lock, so they use that many cores. A run that collides, stalls or
-    diverges ends with that status and does not affect the others.
+    Each run is what :func:`simulate` computes for it (the same integrator, the same checks).
+    Runs execute in ``workers`` threads, which run compiled code without Python's global
+    lock, so they use that many cores. A run that collides, stalls or diverges ends with that
+    status and does not affect the others.
+
+    Many vehicles in one world go through the *block engine* (``engine="auto"``, from
+    8 runs): vehicles in blocks of 64, each RK4 step vectorised across a block with the
+    law's modes held, and every vehicle-step in which a mode switched, a step was too long
+    for its clearance, or anything else happened redone by the per-run kernel. Its runs
+    equal the per-run kernel's (same statuses, states to round-off: its atan2, sin and cos
+    are within 2 ulps of the C library's); docs/speed.md has the details and the speed.
 
     Parameters
     ----------
@@ -164,6 +173,11 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
     progress : bool, optional
         A progress bar on stderr (default: when stderr is a terminal and there are more
         than 20 runs).
+    engine : {"auto", "block", "runs"}
+        ``"runs"``: each run by the per-run kernel; ``"block"``: the block engine (one
+        scenario with ``starts``, ``locate_switches=True``, the ``paper`` or
+        ``settling_bank`` law, ``k`` in 1, 2, 4, 8); ``"auto"``: the block engine where it
+        applies to 8 runs or more, else per run.
 
     Returns
     -------
@@ -172,7 +186,8 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
     Raises
     ------
     ScenarioError
-        If an argument is invalid or a start state is not in free space (naming its index).
+        If an argument is invalid or a start state is not in free space (naming its index),
+        or ``engine="block"`` for runs it does not apply to (saying why).
     """
     if isinstance(scenarios, Scenario):
         if starts is None:
@@ -191,8 +206,15 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):
         raise ScenarioError(f"workers: must be a positive integer, got {workers!r}")
+    if engine not in ("auto", "block", "runs"):
+        raise ScenarioError(f"engine: must be 'auto', 'block' or 'runs', got {engine!r}")
     base = [_with_overrides(sc, duration, time_step) for sc in base]
-    runs = _runs(base, starts, isinstance(scenarios, Scenario))
+    single = isinstance(scenarios, Scenario)
+    why_not = (_block.unsupported(base[0], locate_switches) if single
+               else "a list of scenarios (it runs the vehicles of one world)")
+    if engine == "block" and why_not is not None:
+        raise ScenarioError(f"engine: 'block' does not apply to {why_not}; use 'auto' or 'runs'")
+    runs = _runs(base, starts, single)
     try:  # before anything is allocated
         check_recording(max((sc.n_steps for sc in base), default=0), record_every,
                         runs=len(runs))
@@ -206,10 +228,28 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
     done = [0]
     lock = threading.Lock()
 
-    packed = _pack(base[0]) if isinstance(scenarios, Scenario) else None
+    packed = _pack(base[0]) if single else None
     # Not in the runs' wall times: the kernel of every law the batch uses (one compilation each).
     for first in {kernel_tag(scenario): scenario for scenario in reversed(base)}.values():
         compile_kernel(first, notice=progress is not False)
+    block = why_not is None and (engine == "block" or len(runs) >= _block.BLOCK_MIN_RUNS)
+    if block:
+        _block.compile_block(base[0], notice=progress is not False)
+        wall = time.perf_counter()
+
+        def advanced(count: int) -> None:
+            done[0] = count
+            if bar is not None:
+                bar.update(count)
+
+        try:
+            results = _block.simulate_block(base[0], runs, record_every, refine_steps,
+                                            n_workers, advanced, packed)
+        finally:
+            if bar is not None:
+                bar.close(done[0])
+        return BatchResult(runs=results, wall_time=time.perf_counter() - wall,
+                           workers=n_workers)
 
     def one(scenario: Scenario) -> Trajectory:
         loop = _Loop(scenario, record_every, locate_switches, packed, refine=refine_steps)

@@ -31,16 +31,26 @@ the guard's length) can fall the other way; see docs/speed.md.
 
 from __future__ import annotations
 
+import itertools
 import math
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
+from numba.core import event
 
 from . import _kernel as K
 from ._jit import allocating as _allocating
 from ._jit import compiled as _compiled
 from ._jit import inlined as _inlined
 from ._layout import P_GOAL_BANK, P_K_L, P_K_PHI, P_K_U, P_K_Z, P_LEVEL_ANGLE, P_MAX_RATES, P_MAX_SPEED
+from ._scenario import Scenario
+from ._simulate import _CompileNotice, _Loop, kernel_tag
+from ._trajectory import Trajectory
 from ._vector_math import _bits, _float, vatan2, vexp, vlog, vlog1p, vsincos, vwrap
+from .laws import law_code
 
 #: Lanes of a block: the vehicles stepped together (a multiple of every vector width).
 LANES = 64
@@ -904,3 +914,136 @@ def _run_lanes(first, last, starts, dt, n_steps, position_tolerance, heading_tol
                     if lane < n:
                         _move_lane(n, lane, S, K1, PREV, LS)
     return redone
+
+
+# --- Python side -----------------------------------------------------------------------------
+
+#: ``simulate_batch(engine="auto")`` takes the block engine from this many runs on
+#: (measured by benchmarks/batch_simd.py: below it the per-run path is as fast).
+BLOCK_MIN_RUNS = 8
+
+_block_ready: set[tuple] = set()
+_block_lock = threading.Lock()
+
+
+def unsupported(scenario: Scenario, locate: bool) -> str | None:
+    """Why the block engine cannot run ``scenario`` (``None``: it can)."""
+    if not locate:
+        return "locate_switches=False (the block engine is the default integrator's)"
+    if law_code(scenario.law) not in VECTOR_LAWS:
+        return f"the law {scenario.law!r} (it has the paper's and settling_bank)"
+    if float(scenario.k) not in VECTOR_K:
+        return f"k = {scenario.k:g} (it has k = 1, 2, 4, 8, whose roots are square roots)"
+    return None
+
+
+class _Batch:
+    """The packed world, the per-run outputs and the loop's settings of one block batch."""
+
+    def __init__(self, scenario: Scenario, starts: np.ndarray, record_every: int | None,
+                 refine: bool, packed: tuple[np.ndarray, np.ndarray] | None = None):
+        template = _Loop(scenario, record_every, True, packed, refine=refine)
+        self.template = template
+        self.scenario = scenario
+        self.starts = np.ascontiguousarray(starts, dtype=float)
+        n = len(self.starts)
+        rows = template.states.shape[0]
+        self.final = np.empty((n, 6))
+        self.codes = np.zeros(n, dtype=np.int64)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.rows = np.zeros(n, dtype=np.int64)
+        self.metrics = np.zeros((n, K.N_METRICS))
+        self.ring = np.empty((n, 4, template.ring.shape[1]))
+        self.states = np.empty((n, rows, 6))
+        self.commands = np.empty((n, rows, 4))
+        self.samples = np.empty((n, rows, 4))
+        self.redone = 0
+
+    def run(self, first: int, last: int) -> None:
+        """Integrate runs ``first .. last - 1`` (releases the GIL)."""
+        t = self.template
+        sc = self.scenario
+        redone = run_block(
+            first, last, self.starts, t.dt, t.n_steps, sc.position_tolerance, t.heading_tol,
+            t.stall_steps, sc.stall_tolerance, t.max_halvings, t.params, t.obstacles,
+            t.record_every, self.final, self.codes, self.steps, self.rows, self.metrics,
+            self.ring, self.states, self.commands, self.samples, t.law)
+        self.redone += redone  # under the GIL: += on an int attribute from one thread at a time
+
+    def trajectory(self, i: int, scenario: Scenario, wall: float) -> Trajectory:
+        """Run ``i`` as :class:`Trajectory` (what :meth:`_Loop.trajectory` makes of a run)."""
+        t = self.template
+        loop = object.__new__(_Loop)
+        loop.scenario = scenario
+        loop.max_halvings = t.max_halvings
+        loop.dt = t.dt
+        loop.n_steps = t.n_steps
+        loop.record_every = t.record_every
+        loop.states = self.states[i]
+        loop.commands = self.commands[i]
+        loop.samples = self.samples[i]
+        loop.metrics = self.metrics[i]
+        loop.state = self.final[i]
+        loop.code = int(self.codes[i])
+        loop.steps = int(self.steps[i])
+        loop.rows = int(self.rows[i])
+        loop.wall = wall
+        return loop.trajectory()
+
+
+def compile_block(scenario: Scenario, *, notice: bool = True) -> bool:
+    """Compile the block engine for ``scenario``'s law variant, or load it from Numba's cache
+    (once per process and variant, as :func:`~dipolarnav._simulate.compile_kernel`).
+    Returns True if this call compiled something."""
+    with _block_lock:
+        tag = kernel_tag(scenario)
+        if tag in _block_ready:
+            return False
+        listener = _CompileNotice(sys.stderr if notice else None)
+        with event.install_listener("numba:compile", listener):
+            one = scenario.replace(duration=scenario.time_step)
+            _Batch(one, one.start.state[None, :], None, True).run(0, 1)
+        _block_ready.add(tag)
+        return listener.compiled
+
+
+def simulate_block(scenario: Scenario, runs: list[Scenario], record_every: int | None,
+                   refine: bool, workers: int, progress=None,
+                   packed: tuple[np.ndarray, np.ndarray] | None = None) -> list[Trajectory]:
+    """The runs of one world (``runs``: ``scenario`` with each start) by the block engine.
+
+    ``workers`` threads take chunks of the runs in turn; ``progress(k)`` is called with the
+    number of runs done after each chunk. Each run's ``wall_time`` is its chunk's wall time
+    shared equally among the chunk's runs.
+    """
+    starts = np.array([run.start.state for run in runs], dtype=float).reshape(-1, 6)
+    batch = _Batch(scenario, starts, record_every, refine, packed)
+    n = len(runs)
+    # Chunks of whole blocks; with threads, several per thread so that they finish together.
+    chunk = n if workers == 1 else max(LANES, -(-n // (4 * workers)))
+    bounds = [(lo, min(lo + chunk, n)) for lo in range(0, n, chunk)]
+    walls = np.zeros(n)
+    done = [0]
+    lock = threading.Lock()
+    counter = itertools.count()
+
+    def worker() -> None:
+        for c in counter:
+            if c >= len(bounds):
+                return
+            lo, hi = bounds[c]
+            wall = time.perf_counter()
+            batch.run(lo, hi)
+            walls[lo:hi] = (time.perf_counter() - wall) / (hi - lo)
+            if progress is not None:
+                with lock:
+                    done[0] += hi - lo
+                    progress(done[0])
+
+    if workers == 1:
+        worker()
+    else:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            for future in [pool.submit(worker) for _ in range(workers)]:
+                future.result()
+    return [batch.trajectory(i, runs[i], float(walls[i])) for i in range(n)]
