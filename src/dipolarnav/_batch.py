@@ -232,7 +232,8 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
     # Not in the runs' wall times: the kernel of every law the batch uses (one compilation each).
     for first in {kernel_tag(scenario): scenario for scenario in reversed(base)}.values():
         compile_kernel(first, notice=progress is not False)
-    block = why_not is None and (engine == "block" or len(runs) >= _block.BLOCK_MIN_RUNS)
+    block = why_not is None and (engine == "block" or (
+        engine == "auto" and len(runs) >= _block.BLOCK_MIN_RUNS))
     if block:
         _block.compile_block(base[0], notice=progress is not False)
         wall = time.perf_counter()

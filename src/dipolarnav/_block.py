@@ -69,8 +69,6 @@ _EXP_MASK = 0x7FF << 52
 _HALF_EXP = 1022 << 52
 _MAGIC_INT = 0x4330000000000000
 _TWO52 = 4503599627370496.0
-_HYPOT_LO = 1e-150  # |gx|, |gy| in [_HYPOT_LO, _HYPOT_HI]: sqrt(gx^2 + gy^2) = hypot to 1 ulp
-_HYPOT_HI = 1e150
 
 # The block's memory: ONE flat array Z of rows of LANES doubles, every row at a constant
 # offset. The vector loops index Z[row * LANES + lane] with compile-time rows, so that LLVM
@@ -123,6 +121,14 @@ def _rates(a1, a2, a3, c2, gx, gy, gz, side, kp1, kp2, kp3, mr1, mr2, mr3, level
     with the vector atan2 and wrap; the gains as scalars (no loads in the loop)."""
     n = len(law) - 1
     bounded = (n & 1) != 0
+    # The angles of grad V do not change when it is scaled by a power of two: scaled to a
+    # largest component in [1, 2), sqrt(gx^2 + gy^2) is C's hypot to an ulp, for any size of
+    # the gradient (the field's log form has gradients of 1e-250 and less).
+    ga = max(abs(gx), max(abs(gy), abs(gz)))
+    to_one = _float((2046 - ((_bits(ga) >> 52) & 0x7FF)) << 52)
+    gx = gx * to_one
+    gy = gy * to_one
+    gz = gz * to_one
     phi3d = vatan2(side * gy + 0.0, side * gx + 0.0)
     phi2d = vatan2(-side * gz + 0.0, math.sqrt(gx * gx + gy * gy))
     e2 = vwrap(phi2d - a2)
@@ -347,9 +353,6 @@ def _law_block(n, Z, params, law):
         Z[_W3 + v] = w3
         Z[_C2 + v] = c2
         Z[_S2 + v] = s2
-        m = max(abs(gx), abs(gy))
-        odd = (m > _HYPOT_HI) | ((m < _HYPOT_LO) & (m > 0.0))
-        Z[_FLAG + v] = 1.0 if odd else Z[_FLAG + v]
 
 
 @_compiled

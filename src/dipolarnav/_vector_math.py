@@ -39,7 +39,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from llvmlite import ir
 from numba.core import types
 from numba.extending import intrinsic
