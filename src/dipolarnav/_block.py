@@ -88,13 +88,14 @@ R_SX, R_SY, R_SZ, R_G, R_GE, R_FLAG, R_V, R_SCALE, R_LOG = range(9)
 R_HG, R_XN, R_U, R_W1, R_W2, R_W3, R_C2, R_S2 = range(9, 17)
 N_ROWS = 17
 Z_E = Z_W + N_ROWS  # N_END rows: the end-of-step values (E_*)
-E_DIST, E_NEAREST, E_GOAL, E_LENGTH, E_P, E_Q, E_R, E_QUIET = range(8)
-N_END = 8
+E_DIST, E_NEAREST, E_GOAL, E_LENGTH, E_P, E_Q, E_R, E_QUIET, E_SPECIAL = range(9)
+N_END = 9
 Z_LS = Z_E + N_END  # N_LANE rows: what dipolarnav._kernel.run keeps between steps (L_*)
 (L_HOLD, L_SIDE, L_SLIDE, L_DIST, L_NEAREST, L_GOAL, L_HG, L_XN, L_U, L_W1, L_W2, L_W3, L_V,
  L_BP, L_BQ, L_BR, L_HLAST, L_VEH, L_STEP, L_ROWS) = range(20)
 N_LANE = 20
-N_Z = Z_LS + N_LANE
+Z_M = Z_LS + N_LANE  # N_METRICS rows: each lane's run's metrics (dipolarnav._kernel's M_*)
+N_Z = Z_M + K.N_METRICS
 
 
 def _at(row: int) -> int:
@@ -107,7 +108,8 @@ _S, _K1, _T, _KD, _ACC, _OUT = _at(Z_S), _at(Z_K1), _at(Z_T), _at(Z_KD), _at(Z_A
 _SX, _SY, _SZ, _G, _GE, _FLAG = (_at(Z_W + r) for r in (R_SX, R_SY, R_SZ, R_G, R_GE, R_FLAG))
 _V, _SCALE, _LOG, _HG, _XN = (_at(Z_W + r) for r in (R_V, R_SCALE, R_LOG, R_HG, R_XN))
 _U, _W1, _W2, _W3, _C2, _S2 = (_at(Z_W + r) for r in (R_U, R_W1, R_W2, R_W3, R_C2, R_S2))
-_DIST, _NEAREST, _GOAL, _LENGTH, _P, _Q, _R, _QUIET = (_at(Z_E + r) for r in range(N_END))
+_DIST, _NEAREST, _GOAL, _LENGTH, _P, _Q, _R, _QUIET, _SPECIAL = (_at(Z_E + r)
+                                                                 for r in range(N_END))
 _HOLD, _SIDE, _SLIDE = _at(Z_LS + L_HOLD), _at(Z_LS + L_SIDE), _at(Z_LS + L_SLIDE)
 _LDIST, _LGOAL = _at(Z_LS + L_DIST), _at(Z_LS + L_GOAL)
 _STRIDE = LANES
@@ -478,19 +480,151 @@ def _end_block(n, Z, guard, params, obstacles):
         Z[_QUIET + v] = 1.0 if quiet else 0.0
 
 
+# Offsets of the lane rows and the metric rows that the vector bookkeeping uses.
+_LNEAREST, _LU, _LW1, _LW2, _LW3, _LV, _LHG, _LXN = (_at(Z_LS + r) for r in (
+    L_NEAREST, L_U, L_W1, L_W2, L_W3, L_V, L_HG, L_XN))
+_LBP, _LBQ, _LBR, _LHLAST, _LSTEP, _K1_, _PREV = (_at(Z_LS + L_BP), _at(Z_LS + L_BQ),
+                                                  _at(Z_LS + L_BR), _at(Z_LS + L_HLAST),
+                                                  _at(Z_LS + L_STEP), _at(Z_K1), _at(Z_PREV))
+_MO = _at(Z_M)
+
+
+def _m(slot: int) -> int:
+    """The offset of metric row ``slot`` (a ``dipolarnav._kernel.M_*``)."""
+    return _MO + slot * LANES
+
+
+(_M_MIN_CLEAR, _M_MIN_TO, _M_PATH, _M_MAX_INC, _M_FLIPS, _M_SUM_R2, _M_SUM_W1, _M_SUM_W2,
+ _M_SUM_W3, _M_SAMPLES, _M_PREV_U, _M_PREV_V, _M_MAX_STEP, _M_LAST_STEP, _M_LAST_CLEAR,
+ _M_MAX_RATIO, _M_RATIO_STEP, _M_RATIO_CLEAR, _M_MAX_GOAL, _M_GOAL_STEP, _M_GOAL_DIST,
+ _M_PEAK_U, _M_PEAK_W1, _M_PEAK_W2, _M_PEAK_W3, _M_PEAK_P, _M_PEAK_Q, _M_PEAK_R) = (_m(slot) for slot in (
+    K.M_MIN_CLEARANCE, K.M_MIN_CLEARANCE_TO, K.M_PATH_LENGTH, K.M_MAX_V_INCREASE,
+    K.M_U_SIGN_CHANGES, K.M_SUM_R2, K.M_SUM_W1_2, K.M_SUM_W2_2, K.M_SUM_W3_2, K.M_SAMPLES,
+    K.M_PREV_U, K.M_PREV_V, K.M_MAX_STEP, K.M_LAST_STEP, K.M_LAST_CLEARANCE,
+    K.M_MAX_STEP_RATIO, K.M_RATIO_STEP, K.M_RATIO_CLEARANCE, K.M_MAX_GOAL_RATIO,
+    K.M_GOAL_RATIO_STEP, K.M_GOAL_RATIO_DISTANCE, K.M_PEAK_SPEED, K.M_PEAK_W, K.M_PEAK_W + 1,
+    K.M_PEAK_W + 2, K.M_PEAK_BODY, K.M_PEAK_BODY + 1, K.M_PEAK_BODY + 2))
+
+
+@_compiled
+def _finish_quiet_block(n, Z, dt):
+    """:func:`_finish_step` for the quiet lanes, vectorised: the step is the vector step, and
+    what :func:`dipolarnav._kernel.run` does after a step that needed no cut, no guard and
+    landed in free space, as selects (the other lanes are left alone)."""
+    for v in range(n):
+        q = Z[_QUIET + v] != 0.0
+        length = Z[_LENGTH + v]
+        dist0 = Z[_LDIST + v]
+        goal0 = Z[_LGOAL + v]
+        Z[_LSTEP + v] = Z[_LSTEP + v] + 1.0 if q else Z[_LSTEP + v]
+        Z[_LHLAST + v] = dt if q else Z[_LHLAST + v]
+        Z[_M_PATH + v] = Z[_M_PATH + v] + length if q else Z[_M_PATH + v]
+        longer = q & (length > Z[_M_MAX_STEP + v])
+        Z[_M_MAX_STEP + v] = length if longer else Z[_M_MAX_STEP + v]
+        ratio = q & (dist0 > 0.0) & (length > Z[_M_MAX_RATIO + v] * dist0)
+        Z[_M_MAX_RATIO + v] = length / dist0 if ratio else Z[_M_MAX_RATIO + v]
+        Z[_M_RATIO_STEP + v] = length if ratio else Z[_M_RATIO_STEP + v]
+        Z[_M_RATIO_CLEAR + v] = dist0 if ratio else Z[_M_RATIO_CLEAR + v]
+        goal = q & (goal0 > 0.0) & (length > Z[_M_MAX_GOAL + v] * goal0)
+        Z[_M_MAX_GOAL + v] = length / goal0 if goal else Z[_M_MAX_GOAL + v]
+        Z[_M_GOAL_STEP + v] = length if goal else Z[_M_GOAL_STEP + v]
+        Z[_M_GOAL_DIST + v] = goal0 if goal else Z[_M_GOAL_DIST + v]
+        Z[_M_LAST_STEP + v] = length if q else Z[_M_LAST_STEP + v]
+        Z[_M_LAST_CLEAR + v] = dist0 if q else Z[_M_LAST_CLEAR + v]
+        dist = Z[_DIST + v]
+        nearest = Z[_NEAREST + v]
+        Z[_LDIST + v] = dist if q else dist0
+        Z[_LNEAREST + v] = nearest if q else Z[_LNEAREST + v]
+        closer = q & (dist < Z[_M_MIN_CLEAR + v])
+        Z[_M_MIN_CLEAR + v] = dist if closer else Z[_M_MIN_CLEAR + v]
+        Z[_M_MIN_TO + v] = nearest if closer else Z[_M_MIN_TO + v]
+        hg = Z[_HG + v]
+        xn = Z[_XN + v]
+        Z[_LHG + v] = hg if q else Z[_LHG + v]
+        Z[_LXN + v] = xn if q else Z[_LXN + v]
+        Z[_HOLD + v] = (1.0 if hg >= 0.0 else -1.0) if q else Z[_HOLD + v]
+        Z[_SIDE + v] = (1.0 if xn >= 0.0 else -1.0) if q else Z[_SIDE + v]
+        Z[_LU + v] = Z[_U + v] if q else Z[_LU + v]
+        Z[_LW1 + v] = Z[_W1 + v] if q else Z[_LW1 + v]
+        Z[_LW2 + v] = Z[_W2 + v] if q else Z[_LW2 + v]
+        Z[_LW3 + v] = Z[_W3 + v] if q else Z[_LW3 + v]
+        Z[_LV + v] = Z[_V + v] if q else Z[_LV + v]
+        Z[_LBP + v] = Z[_P + v] if q else Z[_LBP + v]
+        Z[_LBQ + v] = Z[_Q + v] if q else Z[_LBQ + v]
+        Z[_LBR + v] = Z[_R + v] if q else Z[_LBR + v]
+    for j in range(6):
+        o = j * _STRIDE
+        for v in range(n):
+            q = Z[_QUIET + v] != 0.0
+            Z[_PREV + o + v] = Z[_S + o + v] if q else Z[_PREV + o + v]
+            Z[_S + o + v] = Z[_OUT + o + v] if q else Z[_S + o + v]
+            Z[_K1_ + o + v] = Z[_KD + o + v] if q else Z[_K1_ + o + v]
+
+
+@_compiled
+def _check_block(n, Z, params, n_steps, stall_steps, stall_every, record_every,
+                 position_tolerance):
+    """The check of :func:`_check_lane`, vectorised, for the lanes where it can only update
+    metrics; ``SPECIAL`` marks the others (a non-finite value, a stall checkpoint, within
+    the goal's tolerance, the last step, a sample to record), left to :func:`_check_lane`."""
+    px, py, pz = params[0], params[1], params[2]
+    every = float(stall_every)
+    rec = float(record_every)
+    last = float(n_steps)
+    stall = stall_steps > 0
+    for v in range(n):
+        u = Z[_LU + v]
+        w1 = Z[_LW1 + v]
+        w2 = Z[_LW2 + v]
+        w3 = Z[_LW3 + v]
+        V = Z[_LV + v]
+        step = Z[_LSTEP + v]
+        ex = Z[_S + v] - px
+        ey = Z[_S + _STRIDE + v] - py
+        ez = Z[_S + 2 * _STRIDE + v] - pz
+        goal_distance = math.sqrt(ex * ex + ey * ey + ez * ez)
+        total = u + w1 + w2 + w3 + V
+        checkpoint = stall & (step - every * np.floor(step / every) == 0.0)
+        special = (~(abs(total) < math.inf) | checkpoint | (goal_distance <= position_tolerance)
+                   | (step >= last) | (step - rec * np.floor(step / rec) == 0.0))
+        Z[_SPECIAL + v] = 1.0 if special else 0.0
+        ok = ~special
+        Z[_LGOAL + v] = goal_distance if ok else Z[_LGOAL + v]
+        r = Z[_LBR + v]
+        Z[_M_PEAK_U + v] = max(Z[_M_PEAK_U + v], abs(u)) if ok else Z[_M_PEAK_U + v]
+        Z[_M_PEAK_W1 + v] = max(Z[_M_PEAK_W1 + v], abs(w1)) if ok else Z[_M_PEAK_W1 + v]
+        Z[_M_PEAK_W2 + v] = max(Z[_M_PEAK_W2 + v], abs(w2)) if ok else Z[_M_PEAK_W2 + v]
+        Z[_M_PEAK_W3 + v] = max(Z[_M_PEAK_W3 + v], abs(w3)) if ok else Z[_M_PEAK_W3 + v]
+        Z[_M_PEAK_P + v] = (max(Z[_M_PEAK_P + v], abs(Z[_LBP + v])) if ok
+                            else Z[_M_PEAK_P + v])
+        Z[_M_PEAK_Q + v] = (max(Z[_M_PEAK_Q + v], abs(Z[_LBQ + v])) if ok
+                            else Z[_M_PEAK_Q + v])
+        Z[_M_PEAK_R + v] = max(Z[_M_PEAK_R + v], abs(r)) if ok else Z[_M_PEAK_R + v]
+        Z[_M_SAMPLES + v] = Z[_M_SAMPLES + v] + 1.0 if ok else Z[_M_SAMPLES + v]
+        Z[_M_SUM_R2 + v] = Z[_M_SUM_R2 + v] + r * r if ok else Z[_M_SUM_R2 + v]
+        Z[_M_SUM_W1 + v] = Z[_M_SUM_W1 + v] + w1 * w1 if ok else Z[_M_SUM_W1 + v]
+        Z[_M_SUM_W2 + v] = Z[_M_SUM_W2 + v] + w2 * w2 if ok else Z[_M_SUM_W2 + v]
+        Z[_M_SUM_W3 + v] = Z[_M_SUM_W3 + v] + w3 * w3 if ok else Z[_M_SUM_W3 + v]
+        later = ok & (step > 0.0)
+        rise = V - Z[_M_PREV_V + v]
+        up = later & (rise > Z[_M_MAX_INC + v])
+        Z[_M_MAX_INC + v] = rise if up else Z[_M_MAX_INC + v]
+        flip = later & ((u >= 0.0) != (Z[_M_PREV_U + v] >= 0.0))
+        Z[_M_FLIPS + v] = Z[_M_FLIPS + v] + 1.0 if flip else Z[_M_FLIPS + v]
+        Z[_M_PREV_U + v] = u if ok else Z[_M_PREV_U + v]
+        Z[_M_PREV_V + v] = V if ok else Z[_M_PREV_V + v]
+
+
 @_compiled
 def _sign(a):
     return 1.0 if a >= 0.0 else -1.0
 
 
 @_compiled
-def _move_lane(src, dst, S, K1, PREV, LS):
-    for j in range(6):
-        S[j, dst] = S[j, src]
-        K1[j, dst] = K1[j, src]
-        PREV[j, dst] = PREV[j, src]
-    for j in range(N_LANE):
-        LS[j, dst] = LS[j, src]
+def _move_lane(src, dst, Z2):
+    """Lane ``src`` (all its rows of Z) into lane ``dst``."""
+    for j in range(N_Z):
+        Z2[j, dst] = Z2[j, src]
 
 
 @_compiled
@@ -518,11 +652,13 @@ def _set_law(ln, s, u, w1, w2, w3, V, hg, xn, k1, S, K1, LS):
 
 
 @_compiled
-def _start_lane(ln, veh, starts, params, obstacles, dt, metrics, S, K1, LS, s, k1, law):
+def _start_lane(ln, veh, starts, params, obstacles, dt, metrics, M, S, K1, LS, s, k1, law):
     """Put run ``veh`` into lane ``ln`` at its start (as :func:`dipolarnav._kernel.run` starts)."""
     for j in range(6):
         s[j] = starts[veh, j]
     K.start_metrics(s, params, obstacles, metrics[veh])
+    for j in range(K.N_METRICS):
+        M[j, ln] = metrics[veh, j]
     dist, nearest = K.clearance(s[0], s[1], s[2], params, obstacles)
     u, w1, w2, w3, V, hg, xn = K.derivative(s, params, obstacles, 0.0, 0.0, k1, law)
     _set_law(ln, s, u, w1, w2, w3, V, hg, xn, k1, S, K1, LS)
@@ -537,8 +673,10 @@ def _start_lane(ln, veh, starts, params, obstacles, dt, metrics, S, K1, LS, s, k
 
 
 @_compiled
-def _end_lane(ln, status, S, LS, final, codes, steps, rows, metrics):
+def _end_lane(ln, status, S, LS, M, final, codes, steps, rows, metrics):
     veh = int(LS[L_VEH, ln])
+    for j in range(K.N_METRICS):
+        metrics[veh, j] = M[j, ln]
     for j in range(6):
         final[veh, j] = S[j, ln]
     codes[veh] = status
@@ -560,11 +698,10 @@ def _record_lane(ln, S, LS, s, u, w1, w2, w3, V, states, commands, samples):
 @_compiled
 def _check_lane(ln, S, LS, n_steps, dt, position_tolerance, cos_tol, stall_steps,
                 stall_tolerance, stall_checks, stall_every, record_every, params, obstacles,
-                metrics, ring, states, commands, samples, s):
+                M, ring, states, commands, samples, s):
     """The check at the top of :func:`dipolarnav._kernel.run`'s loop for lane ``ln``'s state:
     metrics, stall test, goal, time-out, recording. Returns the status."""
     veh = int(LS[L_VEH, ln])
-    m = metrics
     u = LS[L_U, ln]
     w1 = LS[L_W1, ln]
     w2 = LS[L_W2, ln]
@@ -577,25 +714,25 @@ def _check_lane(ln, S, LS, n_steps, dt, position_tolerance, cos_tol, stall_steps
         status = K.DIVERGED
     if status == K.RUNNING:
         r = LS[L_BR, ln]
-        m[veh, K.M_PEAK_SPEED] = max(m[veh, K.M_PEAK_SPEED], abs(u))
-        m[veh, K.M_PEAK_W] = max(m[veh, K.M_PEAK_W], abs(w1))
-        m[veh, K.M_PEAK_W + 1] = max(m[veh, K.M_PEAK_W + 1], abs(w2))
-        m[veh, K.M_PEAK_W + 2] = max(m[veh, K.M_PEAK_W + 2], abs(w3))
-        m[veh, K.M_PEAK_BODY] = max(m[veh, K.M_PEAK_BODY], abs(LS[L_BP, ln]))
-        m[veh, K.M_PEAK_BODY + 1] = max(m[veh, K.M_PEAK_BODY + 1], abs(LS[L_BQ, ln]))
-        m[veh, K.M_PEAK_BODY + 2] = max(m[veh, K.M_PEAK_BODY + 2], abs(r))
-        m[veh, K.M_SAMPLES] += 1.0
-        m[veh, K.M_SUM_R2] += r * r
-        m[veh, K.M_SUM_W1_2] += w1 * w1
-        m[veh, K.M_SUM_W2_2] += w2 * w2
-        m[veh, K.M_SUM_W3_2] += w3 * w3
+        M[K.M_PEAK_SPEED, ln] = max(M[K.M_PEAK_SPEED, ln], abs(u))
+        M[K.M_PEAK_W, ln] = max(M[K.M_PEAK_W, ln], abs(w1))
+        M[K.M_PEAK_W + 1, ln] = max(M[K.M_PEAK_W + 1, ln], abs(w2))
+        M[K.M_PEAK_W + 2, ln] = max(M[K.M_PEAK_W + 2, ln], abs(w3))
+        M[K.M_PEAK_BODY, ln] = max(M[K.M_PEAK_BODY, ln], abs(LS[L_BP, ln]))
+        M[K.M_PEAK_BODY + 1, ln] = max(M[K.M_PEAK_BODY + 1, ln], abs(LS[L_BQ, ln]))
+        M[K.M_PEAK_BODY + 2, ln] = max(M[K.M_PEAK_BODY + 2, ln], abs(r))
+        M[K.M_SAMPLES, ln] += 1.0
+        M[K.M_SUM_R2, ln] += r * r
+        M[K.M_SUM_W1_2, ln] += w1 * w1
+        M[K.M_SUM_W2_2, ln] += w2 * w2
+        M[K.M_SUM_W3_2, ln] += w3 * w3
         if step > 0:
-            if V - m[veh, K.M_PREV_V] > m[veh, K.M_MAX_V_INCREASE]:
-                m[veh, K.M_MAX_V_INCREASE] = V - m[veh, K.M_PREV_V]
-            if (u >= 0.0) != (m[veh, K.M_PREV_U] >= 0.0):
-                m[veh, K.M_U_SIGN_CHANGES] += 1.0
-        m[veh, K.M_PREV_U] = u
-        m[veh, K.M_PREV_V] = V
+            if V - M[K.M_PREV_V, ln] > M[K.M_MAX_V_INCREASE, ln]:
+                M[K.M_MAX_V_INCREASE, ln] = V - M[K.M_PREV_V, ln]
+            if (u >= 0.0) != (M[K.M_PREV_U, ln] >= 0.0):
+                M[K.M_U_SIGN_CHANGES, ln] += 1.0
+        M[K.M_PREV_U, ln] = u
+        M[K.M_PREV_V, ln] = V
         ex = S[0, ln] - params[0]
         ey = S[1, ln] - params[1]
         ez = S[2, ln] - params[2]
@@ -605,8 +742,8 @@ def _check_lane(ln, S, LS, n_steps, dt, position_tolerance, cos_tol, stall_steps
             c = step // stall_every
             logit = K.potential_logit(S[0, ln], S[1, ln], S[2, ln], params, obstacles)
             slot = c % (stall_checks + 1)
-            path = m[veh, K.M_PATH_LENGTH]
-            sliding_time = m[veh, K.M_SLIDING_TIME]
+            path = M[K.M_PATH_LENGTH, ln]
+            sliding_time = M[K.M_SLIDING_TIME, ln]
             ring[veh, 0, slot] = logit
             ring[veh, 1, slot] = goal_distance
             ring[veh, 2, slot] = path
@@ -622,16 +759,16 @@ def _check_lane(ln, S, LS, n_steps, dt, position_tolerance, cos_tol, stall_steps
                     if (gained <= K.NO_PROGRESS_FRACTION * travelled
                             and slid >= K.NO_PROGRESS_SLIDING * stall_checks * stall_every * dt):
                         status = K.NO_PROGRESS
-                        m[veh, K.M_WINDOW_PROGRESS] = gained
-                        m[veh, K.M_WINDOW_PATH] = travelled
-                        m[veh, K.M_WINDOW_SLIDING] = slid
+                        M[K.M_WINDOW_PROGRESS, ln] = gained
+                        M[K.M_WINDOW_PATH, ln] = travelled
+                        M[K.M_WINDOW_SLIDING, ln] = slid
         if goal_distance <= position_tolerance:
             c2 = math.cos(S[4, ln])
             cos_err = (math.cos(S[5, ln]) * c2 * params[3] + math.sin(S[5, ln]) * c2 * params[4]
                        - math.sin(S[4, ln]) * params[5])
             if cos_err >= cos_tol:
                 status = K.REACHED
-                m[veh, K.M_REACHED_TIME] = step * dt
+                M[K.M_REACHED_TIME, ln] = step * dt
         if status == K.RUNNING and step >= n_steps:
             status = K.TIMEOUT
     if status != K.RUNNING or step % record_every == 0:
@@ -640,130 +777,109 @@ def _check_lane(ln, S, LS, n_steps, dt, position_tolerance, cos_tol, stall_steps
 
 
 @_compiled
-def _finish_step(ln, quiet, dt, max_halvings, params, obstacles, S, K1, PREV, LS, OUT, KN, W, E,
-                 metrics, states, commands, samples, s, nxt, k1, k2, k3, k4, tmp, mid, kmid,
-                 prev, cur, trial, k1s, stats, slide, law):
-    """The rest of :func:`dipolarnav._kernel.run`'s loop for lane ``ln``: the step (the vector
-    one if ``quiet``, else the kernel's own from the state at its start) and the checks of
-    where it lands. Returns the status."""
-    veh = int(LS[L_VEH, ln])
-    m = metrics
+def _finish_step(ln, dt, max_halvings, params, obstacles, S, K1, PREV, LS, M, states, commands,
+                 samples, s, nxt, k1, k2, k3, k4, tmp, mid, kmid, prev, cur, trial, k1s, stats,
+                 slide, law):
+    """The rest of :func:`dipolarnav._kernel.run`'s loop for lane ``ln`` whose vector step was
+    not quiet: the kernel's own step from the state at its start, and the checks of where it
+    lands (:func:`_finish_quiet_block` is the same for the quiet lanes). Returns the status."""
     was_sliding = LS[L_SLIDE, ln]
     dist = LS[L_DIST, ln]
     goal_distance = LS[L_GOAL, ln]
     for j in range(6):
         s[j] = S[j, ln]
-    cut = False
-    if quiet:
+    for j in range(6):
+        k1[j] = K1[j, ln]
+        prev[j] = PREV[j, ln]
+    slide[0] = was_sliding
+    if max_halvings > 0:
         for j in range(6):
-            nxt[j] = OUT[j, ln]
-            k1[j] = KN[j, ln]
-        ev = 0
-        u = W[R_U, ln]
-        w1 = W[R_W1, ln]
-        w2 = W[R_W2, ln]
-        w3 = W[R_W3, ln]
-        V = W[R_V, ln]
-        hg = W[R_HG, ln]
-        xn = W[R_XN, ln]
-        length = E[E_LENGTH, ln]
-    else:
+            k1s[j] = k1[j]
+    hg0 = LS[L_HG, ln]
+    xn0 = LS[L_XN, ln]
+    ev, u, w1, w2, w3, V, hg, xn = K.switching_step(s, dt, params, obstacles, True, slide, 4,
+                                                    hg0, xn0, k1, k2, k3, k4, tmp, mid, kmid,
+                                                    nxt, law)
+    cut = max_halvings > 0 and K.step_too_long(s, nxt, dist, goal_distance)
+    if cut:
         for j in range(6):
-            k1[j] = K1[j, ln]
-            prev[j] = PREV[j, ln]
+            k1[j] = k1s[j]
         slide[0] = was_sliding
-        if max_halvings > 0:
-            for j in range(6):
-                k1s[j] = k1[j]
-        hg0 = LS[L_HG, ln]
-        xn0 = LS[L_XN, ln]
-        ev, u, w1, w2, w3, V, hg, xn = K.switching_step(s, dt, params, obstacles, True, slide, 4,
-                                                        hg0, xn0, k1, k2, k3, k4, tmp, mid, kmid,
-                                                        nxt, law)
-        cut = max_halvings > 0 and K.step_too_long(s, nxt, dist, goal_distance)
-        if cut:
-            for j in range(6):
-                k1[j] = k1s[j]
-            slide[0] = was_sliding
-            ev, u, w1, w2, w3, V, hg, xn = K.refined_step(
-                s, dt, dist, goal_distance, max_halvings, params, obstacles, True, slide, hg0,
-                xn0, k1, k2, k3, k4, tmp, mid, kmid, cur, trial, k1s, prev, stats, nxt, law)
-        LS[L_SLIDE, ln] = slide[0]
-        ex = nxt[0] - s[0]
-        ey = nxt[1] - s[1]
-        ez = nxt[2] - s[2]
-        length = math.sqrt(ex * ex + ey * ey + ez * ez)
-    m[veh, K.M_EVENTS] += ev
+        ev, u, w1, w2, w3, V, hg, xn = K.refined_step(
+            s, dt, dist, goal_distance, max_halvings, params, obstacles, True, slide, hg0,
+            xn0, k1, k2, k3, k4, tmp, mid, kmid, cur, trial, k1s, prev, stats, nxt, law)
+    LS[L_SLIDE, ln] = slide[0]
+    ex = nxt[0] - s[0]
+    ey = nxt[1] - s[1]
+    ez = nxt[2] - s[2]
+    length = math.sqrt(ex * ex + ey * ey + ez * ez)
+    M[K.M_EVENTS, ln] += ev
     floor = cut and stats[12] != 0.0
     step = int(LS[L_STEP, ln])
     if not floor:
         if LS[L_SLIDE, ln] != 0.0 or was_sliding != 0.0:
-            m[veh, K.M_SLIDING_TIME] += dt
+            M[K.M_SLIDING_TIME, ln] += dt
         step += 1
     LS[L_STEP, ln] = step
     if cut:
-        m[veh, K.M_PATH_LENGTH] += stats[0]
-        if stats[1] > m[veh, K.M_MAX_STEP]:
-            m[veh, K.M_MAX_STEP] = stats[1]
-        if stats[2] > m[veh, K.M_MAX_STEP_RATIO]:
-            m[veh, K.M_MAX_STEP_RATIO] = stats[2]
-            m[veh, K.M_RATIO_STEP] = stats[3]
-            m[veh, K.M_RATIO_CLEARANCE] = stats[4]
-        if stats[5] > m[veh, K.M_MAX_GOAL_RATIO]:
-            m[veh, K.M_MAX_GOAL_RATIO] = stats[5]
-            m[veh, K.M_GOAL_RATIO_STEP] = stats[6]
-            m[veh, K.M_GOAL_RATIO_DISTANCE] = stats[7]
-        if stats[8] < m[veh, K.M_MIN_CLEARANCE]:
-            m[veh, K.M_MIN_CLEARANCE] = stats[8]
-            m[veh, K.M_MIN_CLEARANCE_TO] = int(stats[9])
-        m[veh, K.M_REFINED_STEPS] += 1.0
-        if stats[10] < m[veh, K.M_MIN_SUBSTEP]:
-            m[veh, K.M_MIN_SUBSTEP] = stats[10]
+        M[K.M_PATH_LENGTH, ln] += stats[0]
+        if stats[1] > M[K.M_MAX_STEP, ln]:
+            M[K.M_MAX_STEP, ln] = stats[1]
+        if stats[2] > M[K.M_MAX_STEP_RATIO, ln]:
+            M[K.M_MAX_STEP_RATIO, ln] = stats[2]
+            M[K.M_RATIO_STEP, ln] = stats[3]
+            M[K.M_RATIO_CLEARANCE, ln] = stats[4]
+        if stats[5] > M[K.M_MAX_GOAL_RATIO, ln]:
+            M[K.M_MAX_GOAL_RATIO, ln] = stats[5]
+            M[K.M_GOAL_RATIO_STEP, ln] = stats[6]
+            M[K.M_GOAL_RATIO_DISTANCE, ln] = stats[7]
+        if stats[8] < M[K.M_MIN_CLEARANCE, ln]:
+            M[K.M_MIN_CLEARANCE, ln] = stats[8]
+            M[K.M_MIN_CLEARANCE_TO, ln] = int(stats[9])
+        M[K.M_REFINED_STEPS, ln] += 1.0
+        if stats[10] < M[K.M_MIN_SUBSTEP, ln]:
+            M[K.M_MIN_SUBSTEP, ln] = stats[10]
         LS[L_HLAST, ln] = stats[11]
     else:
         LS[L_HLAST, ln] = dt
     if not cut and math.isfinite(length):
-        m[veh, K.M_PATH_LENGTH] += length
-        if length > m[veh, K.M_MAX_STEP]:
-            m[veh, K.M_MAX_STEP] = length
-        if dist > 0.0 and length > m[veh, K.M_MAX_STEP_RATIO] * dist:
-            m[veh, K.M_MAX_STEP_RATIO] = length / dist
-            m[veh, K.M_RATIO_STEP] = length
-            m[veh, K.M_RATIO_CLEARANCE] = dist
-        if goal_distance > 0.0 and length > m[veh, K.M_MAX_GOAL_RATIO] * goal_distance:
-            m[veh, K.M_MAX_GOAL_RATIO] = length / goal_distance
-            m[veh, K.M_GOAL_RATIO_STEP] = length
-            m[veh, K.M_GOAL_RATIO_DISTANCE] = goal_distance
-    m[veh, K.M_LAST_STEP] = length
-    m[veh, K.M_LAST_CLEARANCE] = dist
+        M[K.M_PATH_LENGTH, ln] += length
+        if length > M[K.M_MAX_STEP, ln]:
+            M[K.M_MAX_STEP, ln] = length
+        if dist > 0.0 and length > M[K.M_MAX_STEP_RATIO, ln] * dist:
+            M[K.M_MAX_STEP_RATIO, ln] = length / dist
+            M[K.M_RATIO_STEP, ln] = length
+            M[K.M_RATIO_CLEARANCE, ln] = dist
+        if goal_distance > 0.0 and length > M[K.M_MAX_GOAL_RATIO, ln] * goal_distance:
+            M[K.M_MAX_GOAL_RATIO, ln] = length / goal_distance
+            M[K.M_GOAL_RATIO_STEP, ln] = length
+            M[K.M_GOAL_RATIO_DISTANCE, ln] = goal_distance
+    M[K.M_LAST_STEP, ln] = length
+    M[K.M_LAST_CLEARANCE, ln] = dist
     for j in range(6):
         if not cut:
             prev[j] = s[j]  # else refined_step has set prev: where its last sub-step started
         PREV[j, ln] = prev[j]
         s[j] = nxt[j]
-    if quiet:
-        dist = E[E_DIST, ln]
-        nearest = int(E[E_NEAREST, ln])
-    else:
-        dist, nearest = K.clearance(s[0], s[1], s[2], params, obstacles)
-    if dist < m[veh, K.M_MIN_CLEARANCE]:
-        m[veh, K.M_MIN_CLEARANCE] = dist
-        m[veh, K.M_MIN_CLEARANCE_TO] = nearest
+    dist, nearest = K.clearance(s[0], s[1], s[2], params, obstacles)
+    if dist < M[K.M_MIN_CLEARANCE, ln]:
+        M[K.M_MIN_CLEARANCE, ln] = dist
+        M[K.M_MIN_CLEARANCE_TO, ln] = nearest
     status = K.RUNNING
     if not (math.isfinite(s[0]) and math.isfinite(s[1]) and math.isfinite(s[2])
             and math.isfinite(s[3]) and math.isfinite(s[4]) and math.isfinite(s[5])):
         status = K.DIVERGED
         code, d2, n2, length = K._stage_exit(prev, LS[L_HLAST, ln], params, obstacles, k1, k2,
                                              tmp, law)
-        m[veh, K.M_LAST_STEP] = length
-        if length > m[veh, K.M_MAX_STEP]:
-            m[veh, K.M_MAX_STEP] = length
+        M[K.M_LAST_STEP, ln] = length
+        if length > M[K.M_MAX_STEP, ln]:
+            M[K.M_MAX_STEP, ln] = length
         if code != K.DIVERGED:
             status = code
             nearest = n2
-            m[veh, K.M_MIN_CLEARANCE_TO] = n2
-            if d2 < m[veh, K.M_MIN_CLEARANCE]:
-                m[veh, K.M_MIN_CLEARANCE] = d2
+            M[K.M_MIN_CLEARANCE_TO, ln] = n2
+            if d2 < M[K.M_MIN_CLEARANCE, ln]:
+                M[K.M_MIN_CLEARANCE, ln] = d2
             for j in range(6):
                 s[j] = prev[j]
             dist = d2
@@ -781,21 +897,6 @@ def _finish_step(ln, quiet, dt, max_halvings, params, obstacles, S, K1, PREV, LS
     elif status != K.RUNNING:
         nan = math.nan
         _record_lane(ln, S, LS, s, nan, nan, nan, nan, nan, states, commands, samples)
-    elif quiet:
-        for j in range(6):
-            K1[j, ln] = k1[j]
-        LS[L_U, ln] = u
-        LS[L_W1, ln] = w1
-        LS[L_W2, ln] = w2
-        LS[L_W3, ln] = w3
-        LS[L_V, ln] = V
-        LS[L_HG, ln] = hg
-        LS[L_XN, ln] = xn
-        LS[L_HOLD, ln] = _sign(hg)
-        LS[L_SIDE, ln] = _sign(xn)
-        LS[L_BP, ln] = E[E_P, ln]
-        LS[L_BQ, ln] = E[E_Q, ln]
-        LS[L_BR, ln] = E[E_R, ln]
     else:
         _set_law(ln, s, u, w1, w2, w3, V, hg, xn, k1, S, K1, LS)
     return status
@@ -806,99 +907,91 @@ def run_block(first, last, starts, dt, n_steps, position_tolerance, heading_tole
               stall_steps, stall_tolerance, max_halvings, params, obstacles, record_every,
               final, codes, steps, rows, metrics, ring, states, commands, samples, law):
     """Integrate runs ``first .. last - 1`` (rows of ``starts``) in :data:`LANES` lanes,
-    each as :func:`dipolarnav._kernel.run` with ``locate`` true would from its
-    start to its end; outputs by run: ``final`` state, status ``codes``, ``steps``,
-    recorded ``rows``, and ``metrics``, ``ring``, ``states``, ``commands``, ``samples`` as
-    that function fills them. Returns the number of vehicle-steps redone by the kernel."""
-    L = LANES
-    Z = np.zeros(N_Z * L)
-    Z2 = Z.reshape((N_Z, L))  # the scalar code's views of the same memory
-    S = Z2[Z_S:Z_S + 6]
-    K1 = Z2[Z_K1:Z_K1 + 6]
-    PREV = Z2[Z_PREV:Z_PREV + 6]
-    OUT = Z2[Z_OUT:Z_OUT + 6]
-    KN = Z2[Z_KD:Z_KD + 6]
-    W = Z2[Z_W:Z_W + N_ROWS]
-    E = Z2[Z_E:Z_E + N_END]
-    LS = Z2[Z_LS:Z_LS + N_LANE]
-    s = np.empty(6)
-    nxt = np.empty(6)
-    k1 = np.empty(6)
-    k2 = np.empty(6)
-    k3 = np.empty(6)
-    k4 = np.empty(6)
-    tmp = np.empty(6)
-    mid = np.empty(6)
-    kmid = np.empty(6)
-    prev = np.empty(6)
-    cur = np.empty(6)
-    trial = np.empty(6)
-    k1s = np.empty(6)
+    each as :func:`dipolarnav._kernel.run` with ``locate`` true would from its start to its
+    end; outputs by run: ``final`` state, status ``codes``, ``steps``, recorded ``rows``, and
+    ``metrics``, ``ring``, ``states``, ``commands``, ``samples`` as that function fills them.
+    Returns the number of vehicle-steps redone by the kernel."""
+    Z = np.zeros(N_Z * LANES)
+    scratch = np.empty((13, 6))
     stats = np.zeros(13)
     slide = np.zeros(1)
     return _run_lanes(first, last, starts, dt, n_steps, position_tolerance, heading_tolerance,
                       stall_steps, stall_tolerance, max_halvings, params, obstacles,
                       record_every, final, codes, steps, rows, metrics, ring, states, commands,
-                      samples, law, Z, S, K1, PREV, OUT, KN, W, E, LS, s, nxt, k1, k2, k3, k4,
-                      tmp, mid, kmid, prev, cur, trial, k1s, stats, slide)
+                      samples, law, Z, Z.reshape((N_Z, LANES)), scratch, stats, slide)
 
 
 @_compiled
 def _run_lanes(first, last, starts, dt, n_steps, position_tolerance, heading_tolerance,
                stall_steps, stall_tolerance, max_halvings, params, obstacles, record_every,
-               final, codes, steps, rows, metrics, ring, states, commands, samples, law, Z, S, K1,
-               PREV, OUT, KN, W, E, LS, s, nxt, k1, k2, k3, k4, tmp, mid, kmid, prev, cur, trial,
-               k1s, stats, slide):
-    """:func:`run_block`'s loop, given its buffers: compiled without Numba's reference
-    counting, so that the many arrays passed to each lane's step cost nothing to pass."""
-    L = LANES
+               final, codes, steps, rows, metrics, ring, states, commands, samples, law, Z, Z2,
+               scratch, stats, slide):
+    """:func:`run_block`'s loop, given its buffers (``Z`` and its 2-d view ``Z2``): compiled
+    without Numba's reference counting, so that passing arrays costs nothing."""
+    S = Z2[Z_S:Z_S + 6]
+    K1 = Z2[Z_K1:Z_K1 + 6]
+    PREV = Z2[Z_PREV:Z_PREV + 6]
+    E = Z2[Z_E:Z_E + N_END]
+    LS = Z2[Z_LS:Z_LS + N_LANE]
+    M = Z2[Z_M:Z_M + K.N_METRICS]
+    s, nxt, k1, k2, k3, k4 = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4], scratch[5]
+    tmp, mid, kmid, prev, cur, trial = (scratch[6], scratch[7], scratch[8], scratch[9],
+                                        scratch[10], scratch[11])
+    k1s = scratch[12]
     cos_tol = math.cos(heading_tolerance) if heading_tolerance >= 0.0 else -2.0
     stall_checks, stall_every = K.stall_checkpoints(stall_steps)
     guard = max_halvings > 0
     redone = 0
     nxt_run = first
     n = 0
-    while n < L and nxt_run < last:
-        _start_lane(n, nxt_run, starts, params, obstacles, dt, metrics, S, K1, LS, s, k1, law)
+    while n < LANES and nxt_run < last:
+        _start_lane(n, nxt_run, starts, params, obstacles, dt, metrics, M, S, K1, LS, s, k1, law)
         nxt_run += 1
         n += 1
     while n > 0:
-        # The check of every lane's current state; a lane whose run ends takes the next run
-        # (checked in turn), or the last lane.
+        # The check of every lane's current state: vectorised where it only updates metrics,
+        # else the scalar check. A lane whose run ends takes the next run (checked in turn),
+        # or the last lane's.
+        _check_block(n, Z, params, n_steps, stall_steps, stall_every, record_every,
+                     position_tolerance)
         lane = 0
         while lane < n:
-            status = _check_lane(lane, S, LS, n_steps, dt, position_tolerance, cos_tol,
-                                 stall_steps, stall_tolerance, stall_checks, stall_every,
-                                 record_every, params, obstacles, metrics, ring, states,
-                                 commands, samples, s)
+            status = K.RUNNING
+            if E[E_SPECIAL, lane] != 0.0:
+                status = _check_lane(lane, S, LS, n_steps, dt, position_tolerance, cos_tol,
+                                     stall_steps, stall_tolerance, stall_checks, stall_every,
+                                     record_every, params, obstacles, M, ring, states,
+                                     commands, samples, s)
             if status == K.RUNNING:
                 lane += 1
                 continue
-            _end_lane(lane, status, S, LS, final, codes, steps, rows, metrics)
+            _end_lane(lane, status, S, LS, M, final, codes, steps, rows, metrics)
             if nxt_run < last:
-                _start_lane(lane, nxt_run, starts, params, obstacles, dt, metrics, S, K1, LS,
-                            s, k1, law)
+                _start_lane(lane, nxt_run, starts, params, obstacles, dt, metrics, M, S, K1,
+                            LS, s, k1, law)
                 nxt_run += 1
+                E[E_SPECIAL, lane] = 1.0  # a run's first check records its start
             else:
                 n -= 1
                 if lane < n:
-                    _move_lane(n, lane, S, K1, PREV, LS)
+                    _move_lane(n, lane, Z2)
         if n == 0:
             break
-        # One held-mode RK4 step of every lane, and what is needed to check it.
+        # One held-mode RK4 step of every lane; the quiet ones taken (vectorised), the
+        # others redone by the kernel.
         _rk4_block(n, dt, Z, params, obstacles, law)
         _end_block(n, Z, guard, params, obstacles)
+        _finish_quiet_block(n, Z, dt)
         ended = 0
         for lane in range(n):
-            quiet = E[E_QUIET, lane] != 0.0
-            if not quiet:
-                redone += 1
-            status = _finish_step(lane, quiet, dt, max_halvings, params, obstacles, S, K1, PREV,
-                                  LS, OUT, KN, W, E, metrics, states, commands, samples, s, nxt,
-                                  k1, k2, k3, k4, tmp, mid, kmid, prev, cur, trial, k1s, stats,
-                                  slide, law)
+            if E[E_QUIET, lane] != 0.0:
+                continue
+            redone += 1
+            status = _finish_step(lane, dt, max_halvings, params, obstacles, S, K1, PREV, LS, M,
+                                  states, commands, samples, s, nxt, k1, k2, k3, k4, tmp, mid,
+                                  kmid, prev, cur, trial, k1s, stats, slide, law)
             if status != K.RUNNING:
-                _end_lane(lane, status, S, LS, final, codes, steps, rows, metrics)
+                _end_lane(lane, status, S, LS, M, final, codes, steps, rows, metrics)
                 LS[L_VEH, lane] = -1.0
                 ended += 1
         if ended:
@@ -908,14 +1001,14 @@ def _run_lanes(first, last, starts, dt, n_steps, position_tolerance, heading_tol
                 if LS[L_VEH, lane] >= 0.0:
                     lane += 1
                 elif nxt_run < last:
-                    _start_lane(lane, nxt_run, starts, params, obstacles, dt, metrics, S, K1,
-                                LS, s, k1, law)
+                    _start_lane(lane, nxt_run, starts, params, obstacles, dt, metrics, M, S,
+                                K1, LS, s, k1, law)
                     nxt_run += 1
                     lane += 1
                 else:
                     n -= 1
                     if lane < n:
-                        _move_lane(n, lane, S, K1, PREV, LS)
+                        _move_lane(n, lane, Z2)
     return redone
 
 
