@@ -303,3 +303,24 @@ def test_vector_derivative_equals_the_kernels(m, k, code):
             assert w[_block.R_FLAG] == 0.0
         if m == 60:
             assert Z[_block.Z_W + _block.R_LOG, :n].max() == 1.0  # the log form was taken
+
+
+def test_the_benchmark_runs(tmp_path):
+    """benchmarks/batch_simd.py --smoke: every row measured (or says why not), positive."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = tmp_path / "batch.json"
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "batch_simd.py"
+    proc = subprocess.run([sys.executable, str(script), "--smoke", "--json", str(out)],
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(out.read_text())
+    rows = result["rows"]
+    assert rows["simulate_batch, per run, 1 thread"] > 0
+    assert all(isinstance(v, str) or v > 0 for v in rows.values())
+    assert any(name.startswith("C ") for name in rows) or "C" in rows
+    assert set(result["ns_per_obstacle_per_vehicle_step"]) == {"runs", "block"}
+    assert "| simulate_batch, block engine, 1 thread |" in proc.stdout
