@@ -15,8 +15,9 @@ Rows (vehicle-steps per second on the paper's world, 2000 steps per vehicle; rat
   SIMD (AVX2; AVX-512 where the CPU has it), one thread (and the AVX2 build on two), built
   here with gcc; without gcc these rows say so. C and NumPy run plain RK4 without checks;
   the two ``simulate_batch`` rows are the default integrator with every check and metric;
-- the per-obstacle cost: the same runs with 60 more obstacles (the product of the factors
-  leaves the direct form's range: the field's log form), the difference per obstacle.
+- the per-obstacle cost: plain RK4 steps at the paper's start with 60 more obstacles (the
+  product of the factors leaves the direct form's range: the field's log form), the
+  difference per obstacle and vehicle-step, for the kernel and the block engine.
 
 Wall times, best of the repeats. Nothing is asserted: the tests check correctness.
 """
@@ -35,10 +36,12 @@ import time
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 import dipolarnav as dn
-from dipolarnav import Sphere, World, _block
+from dipolarnav import Sphere, World, _block, _kernel
 from dipolarnav._simulate import _pack
+from dipolarnav.laws._dispatch import tag_for
 
 ROOT = Path(__file__).resolve().parents[1]
 BATCH_C = ROOT / "benchmarks" / "c" / "batch.c"
@@ -103,6 +106,48 @@ def batch_rate(sc: dn.Scenario, starts: np.ndarray, engine: str, workers: int,
 
     wall = best(go, repeats)
     return steps[0] / wall, steps[0]
+
+
+@njit(nogil=True)
+def _kernel_steps(states, steps, dt, params, obstacles, law, k1, k2, k3, k4, tmp, out):
+    for v in range(states.shape[0]):
+        s = states[v]
+        for _ in range(steps):
+            _kernel.derivative(s, params, obstacles, 1.0, 1.0, k1, law)
+            _kernel.rk4_step(s, dt, params, obstacles, 1.0, 1.0, k1, k2, k3, k4, tmp, out, law)
+
+
+@njit(nogil=True)
+def _block_steps(Z, steps, dt, params, obstacles, law):
+    for _ in range(steps):
+        _block._rk4_block(_block.LANES, dt, Z, params, obstacles, law)
+
+
+def step_ns(sc: dn.Scenario, engine: str, repeats: int, steps: int) -> float:
+    """ns per vehicle-step of plain held-mode RK4 steps (the field, the law, four evaluations)
+    of 64 vehicles at ``sc``'s start: the kernel's functions one vehicle at a time, or the
+    block engine's vector step (the state is not advanced: the same step, timed)."""
+    params, obstacles = _pack(sc)
+    law = tag_for(params)
+    n = _block.LANES
+    states = np.tile(sc.start.state, (n, 1))
+    states[:, 0] += np.linspace(0.0, 1.0, n)
+    steps = max(steps // 10, 2)
+    if engine == "runs":
+        bufs = [np.empty(6) for _ in range(6)]
+        _kernel_steps(states[:1], 1, sc.time_step, params, obstacles, law, *bufs)
+        wall = best(lambda: _kernel_steps(states, steps, sc.time_step, params, obstacles, law,
+                                          *bufs), repeats)
+    else:
+        Z = np.zeros(_block.N_Z * n).reshape(_block.N_Z, n)
+        Z[_block.Z_S:_block.Z_S + 6] = states.T
+        Z[_block.Z_LS + _block.L_HOLD] = 1.0
+        Z[_block.Z_LS + _block.L_SIDE] = 1.0
+        flat = Z.reshape(-1)
+        _block_steps(flat, 1, sc.time_step, params, obstacles, law)
+        wall = best(lambda: _block_steps(flat, steps, sc.time_step, params, obstacles, law),
+                    repeats)
+    return wall / (n * steps) * 1e9
 
 
 def numpy_batch(params: np.ndarray, obstacles: np.ndarray, starts: np.ndarray, steps: int,
@@ -217,13 +262,12 @@ def main(argv: list[str] | None = None) -> dict:
     rows[f"NumPy vectorised, N = {n_np}"] = n_np * np_steps / wall
     rows.update(c_rows(params, obstacles, starts, steps, dt, repeats, info))
 
-    # Per obstacle: 60 more, the field in its log form; per vehicle-step and obstacle.
+    # Per obstacle: 60 more (the field in its log form), the same plain RK4 steps of 64
+    # vehicles at the paper's start, timed in compiled loops (no dynamics in the difference).
     many = sc.replace(world=shell_world(paper, 60))
-    per_obstacle = {}
-    for engine in ("runs", "block"):
-        few_rate, _ = batch_rate(sc, starts, engine, 1, repeats)
-        many_rate, _ = batch_rate(many, starts, engine, 1, repeats)
-        per_obstacle[engine] = (1 / many_rate - 1 / few_rate) / 60 * 1e9
+    per_obstacle = {
+        engine: (step_ns(many, engine, repeats, steps) - step_ns(sc, engine, repeats, steps))
+        / 60 for engine in ("runs", "block")}
     baseline = rows["simulate_batch, per run, 1 thread"]
     result = {"machine": info, "vehicles": n, "steps_per_vehicle": steps,
               "vehicle_steps": total, "rows": rows,
@@ -239,8 +283,9 @@ def main(argv: list[str] | None = None) -> dict:
             print(f"| {name} | {value} | |")
         else:
             print(f"| {name} | {value / 1e6:.2f} M | {value / baseline:.1f}x |")
-    print(f"\nper obstacle and vehicle-step (60 more obstacles, the log form): per run "
-          f"{per_obstacle['runs']:.1f} ns, block engine {per_obstacle['block']:.1f} ns")
+    print(f"\nper obstacle and vehicle-step (plain RK4 steps, 3 against 63 obstacles, the "
+          f"log form): per run {per_obstacle['runs']:.1f} ns, block engine "
+          f"{per_obstacle['block']:.1f} ns")
     if args.json:
         args.json.write_text(json.dumps(result, indent=2))
     return result
