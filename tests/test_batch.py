@@ -33,7 +33,8 @@ def _same_run(a: dn.Trajectory, b: dn.Trajectory) -> None:
 
 def test_batch_runs_equal_single_runs(paper):
     starts = _starts(paper, 6)
-    batch = dn.simulate_batch(paper, starts=starts, record_every=50, workers=2)
+    # Per run (the block engine's runs equal these to round-off: tests/test_block_batch.py).
+    batch = dn.simulate_batch(paper, starts=starts, record_every=50, workers=2, engine="runs")
     assert len(batch) == 6 and batch.workers == 2
     for start, run in zip(starts, batch, strict=True):
         single = dn.simulate(paper.replace(start=Pose(start[:3], start[3:])), record_every=50)

@@ -148,7 +148,7 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
     status and does not affect the others.
 
     Many vehicles in one world go through the *block engine* (``engine="auto"``, from
-    8 runs): vehicles in blocks of 64, each RK4 step vectorised across a block with the
+    4 runs): vehicles in blocks of 64, each RK4 step vectorised across a block with the
     law's modes held, and every vehicle-step in which a mode switched, a step was too long
     for its clearance, or anything else happened redone by the per-run kernel. Its runs
     equal the per-run kernel's (same statuses, states to round-off: its atan2, sin and cos
@@ -177,7 +177,8 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
         ``"runs"``: each run by the per-run kernel; ``"block"``: the block engine (one
         scenario with ``starts``, ``locate_switches=True``, the ``paper`` or
         ``settling_bank`` law, ``k`` in 1, 2, 4, 8); ``"auto"``: the block engine where it
-        applies to 8 runs or more, else per run.
+        applies to 4 runs or more, else per run (per run, each run equals :func:`simulate`'s
+        to the bit).
 
     Returns
     -------

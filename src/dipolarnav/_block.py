@@ -1014,9 +1014,10 @@ def _run_lanes(first, last, starts, dt, n_steps, position_tolerance, heading_tol
 
 # --- Python side -----------------------------------------------------------------------------
 
-#: ``simulate_batch(engine="auto")`` takes the block engine from this many runs on
-#: (measured by benchmarks/batch_simd.py: below it the per-run path is as fast).
-BLOCK_MIN_RUNS = 8
+#: ``simulate_batch(engine="auto")`` takes the block engine from this many runs on. Measured
+#: on the paper's world, one thread: 0.8x the per-run path's speed for 1 run, 1.0x for 2,
+#: 2.3x for 4, 3.0x for 8, 3.4x for 32.
+BLOCK_MIN_RUNS = 4
 
 _block_ready: set[tuple] = set()
 _block_lock = threading.Lock()
