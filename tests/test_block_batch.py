@@ -90,6 +90,12 @@ def test_paper_world_an_odd_number_of_vehicles():
     assert sum(r.metrics["switching_events"] for r in runs) > 0  # steps that switched
 
 
+def test_no_vehicles():
+    paper = dn.scenarios.paper()
+    batch = dn.simulate_batch(paper, starts=np.empty((0, 6)), engine="block")
+    assert len(batch) == 0 and batch.runs == []
+
+
 def test_one_vehicle():
     paper = dn.scenarios.paper().replace(duration=20.0)
     block, runs = both(paper, paper.start.state[None, :])

@@ -1054,7 +1054,7 @@ class _Batch:
         self.states = np.empty((n, rows, 6))
         self.commands = np.empty((n, rows, 4))
         self.samples = np.empty((n, rows, 4))
-        self.redone = 0
+        self.redone: list[int] = []  # vehicle-steps redone by the kernel, per chunk
 
     def run(self, first: int, last: int) -> None:
         """Integrate runs ``first .. last - 1`` (releases the GIL)."""
@@ -1065,7 +1065,7 @@ class _Batch:
             t.stall_steps, sc.stall_tolerance, t.max_halvings, t.params, t.obstacles,
             t.record_every, self.final, self.codes, self.steps, self.rows, self.metrics,
             self.ring, self.states, self.commands, self.samples, t.law)
-        self.redone += redone  # under the GIL: += on an int attribute from one thread at a time
+        self.redone.append(redone)  # atomic under the GIL, from any thread
 
     def trajectory(self, i: int, scenario: Scenario, wall: float) -> Trajectory:
         """Run ``i`` as :class:`Trajectory` (what :meth:`_Loop.trajectory` makes of a run)."""
@@ -1113,9 +1113,11 @@ def simulate_block(scenario: Scenario, runs: list[Scenario], record_every: int |
     number of runs done after each chunk. Each run's ``wall_time`` is its chunk's wall time
     shared equally among the chunk's runs.
     """
+    n = len(runs)
+    if n == 0:
+        return []
     starts = np.array([run.start.state for run in runs], dtype=float).reshape(-1, 6)
     batch = _Batch(scenario, starts, record_every, refine, packed)
-    n = len(runs)
     # Chunks of whole blocks; with threads, several per thread so that they finish together.
     chunk = n if workers == 1 else max(LANES, -(-n // (4 * workers)))
     bounds = [(lo, min(lo + chunk, n)) for lo in range(0, n, chunk)]
