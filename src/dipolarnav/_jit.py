@@ -26,6 +26,7 @@ def _drop_stale_cache(package: Path | None = None) -> None:
     """
     package = Path(__file__).parent if package is None else package
     sources = [package / "_jit.py", package / "_layout.py", package / "_kernel.py",
+               package / "_vector_math.py", package / "_block.py",
                *sorted((package / "laws").glob("*.py")),
                *sorted((package / "fleet").glob("_kernel*.py"))]
     try:
@@ -54,10 +55,12 @@ _drop_stale_cache()
 #: increments and decrements its reference count atomically, which measured nearly half of
 #: the step's time (1.6 us against 0.65 us per RK4 step on the paper's scenario).
 compiled = njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
-#: The hot path's pieces (field gradient, law, closed loop): inlined into every compiled caller
-#: (Numba's IR inlining), so that an RK4 stage is one function whose values stay in registers.
-#: Left to LLVM, the calls stayed calls and their arguments and results went through memory:
-#: measured 10-15% of the paper run's step.
+#: The hot path's pieces (field gradient, law, closed loop) and the small functions that
+#: vectorised loops call (:mod:`dipolarnav._vector_math`): inlined into every compiled caller
+#: (Numba's IR inlining), so that an RK4 stage is one function whose values stay in registers
+#: and a vectorised loop has no call left in it. Left to LLVM, the calls stayed calls and
+#: their arguments and results went through memory (measured 10-15% of the paper run's
+#: step), and a call stops a loop from being vectorised.
 inlined = njit(cache=True, error_model="numpy", nogil=True, _nrt=False, inline="always")
 #: For functions that allocate their work buffers: they keep Numba's runtime.
 allocating = njit(cache=True, error_model="numpy", nogil=True)
