@@ -267,12 +267,16 @@ def test_the_command_exits_with_the_codes(arrive, tmp_path):
         f"of vehicles[0] and vehicles[1] (2); a vehicle must sense another before they touch"]
 
 
-def test_a_sweep_refuses_a_fleet_base(tmp_path):
+def test_a_sweep_takes_a_fleet_base(tmp_path):
+    """A fleet file as a sweep's base: its key paths (tests/test_fleet_sweep.py runs them)."""
     (tmp_path / "pair.toml").write_text(ARRIVE)
     sweep = tmp_path / "sweep.toml"
-    sweep.write_text('name = "s"\nscenario = "pair.toml"\n\n[grid]\n"field.k" = [2, 4]\n')
-    with pytest.raises(dn.ScenarioError, match="is a fleet file"):
-        dn.SweepDesign.from_file(sweep)
+    sweep.write_text('name = "s"\nscenario = "pair.toml"\n\n[grid]\n"field.k" = [2, 4]\n'
+                     '"vehicles[1].radius" = [1.0, 1.5]\n')
+    design = dn.SweepDesign.from_file(sweep)
+    assert design.is_fleet and design.n_runs == 4
+    fleet = design.scenario_for(3)
+    assert (fleet.k, fleet.vehicles[1].radius, fleet.n) == (4.0, 1.5, 2)
 
 
 def test_math_of_the_pair_is_what_the_summary_says(arrive, tmp_path, capsys):
