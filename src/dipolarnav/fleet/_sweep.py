@@ -285,10 +285,13 @@ class FleetSweepSummary:
                         f"{pairs['collision_only'][a]}, only {b} {pairs['collision_only'][b]}, "
                         f"neither {pairs['collision_neither']}; deadlock only {a} "
                         f"{pairs['deadlock_only'][a]}, only {b} {pairs['deadlock_only'][b]}"]
-        fails = self.failures
+        # The worst first: contacts, then what the integrator could not do, then the rest.
+        order = {"collision": 0, "diverged": 1, "step_limit": 1}
+        fails = sorted(self.failures, key=lambda f: (f["trusted"], order.get(f["outcome"], 2)))
         if fails:
             out += ["", f"failed runs: {len(fails)} (not every vehicle arrived, or not trusted; "
-                        f"all in failures.csv), the first {min(len(fails), TEXT_FAILURES)}:"]
+                        f"all in failures.csv), {min(len(fails), TEXT_FAILURES)} of them, "
+                        f"untrusted and collisions first:"]
             for f in fails[:TEXT_FAILURES]:
                 out.append(f"  run {f['run']} ({f['coordination']}, n {f['n']}): "
                            f"{f['outcome']}: {f['message']}")
