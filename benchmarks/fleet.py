@@ -26,6 +26,11 @@ from dipolarnav import World
 from dipolarnav._world import Pose
 from dipolarnav.fleet import FleetScenario, FleetVehicle, chord_attitude, simulate_fleet
 
+#: Steps timed per run: the first second of every fleet, before any vehicle arrives (at its
+#: goal a vehicle hovers at thousands of units per second among the others' goals, and the
+#: guard halves the fleet's steps: that is measured by benchmarks/fleet_antipodal.py).
+STEPS = 100
+
 
 def lattice_fleet(n: int, *, neighbours: float = 10.0, sensing_radius: float = 20.0,
                   seed: int = 0) -> FleetScenario:
@@ -36,18 +41,20 @@ def lattice_fleet(n: int, *, neighbours: float = 10.0, sensing_radius: float = 2
     grid = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), -1).reshape(-1, 3)
     grid = (grid[:n] - (side - 1) / 2.0) * spacing
     starts = grid + rng.uniform(-0.2, 0.2, grid.shape) * spacing
-    # Goals: the lattice permuted within blocks of 2 x 2 x 2 points (each vehicle flies to
-    # the opposite corner of its block, through the block's centre, as in a small antipodal
-    # swap), so speeds stay those of a local crossing, whatever N.
-    block = np.floor_divide(grid / spacing + (side - 1) / 2.0 + 0.5, 2).astype(int)
-    corner = np.mod(np.rint(grid / spacing + (side - 1) / 2.0).astype(int), 2)
-    target = block * 2 + (1 - corner)
-    key = {tuple(v): k for k, v in enumerate(np.rint(grid / spacing + (side - 1) / 2.0)
-                                             .astype(int).tolist())}
-    order = np.array([key.get(tuple(t), k) for k, t in enumerate(target.tolist())])
-    if len(set(order.tolist())) != n:  # a partial block at the edge: those stay a swap apart
-        order = np.arange(n)[::-1]
-    goals = grid[order] + rng.uniform(-0.2, 0.2, grid.shape) * spacing
+    # Goals: each vehicle flies to the opposite corner of its 4 x 4 x 4 block of the lattice
+    # (it swaps with the vehicle there, through the block's centre, as in a small antipodal
+    # swap); where that corner is not in the fleet (a partial block at the edge), 3.5
+    # spacings on along x, off the lattice. No vehicle is near its goal in the second timed
+    # (at its goal a vehicle among others hovers at thousands of units per second, which the
+    # antipodal benchmark measures), and the speeds are those of a crossing, whatever N.
+    index = np.rint(grid / spacing + (side - 1) / 2.0).astype(int)
+    key = {tuple(v): k for k, v in enumerate(index.tolist())}
+    goals = grid + np.array([3.5, 0.5, 0.5]) * spacing
+    for k, v in enumerate(index.tolist()):
+        opposite = tuple(4 * (c // 4) + 3 - c % 4 for c in v)
+        if opposite in key:
+            goals[k] = grid[key[opposite]]
+    goals = goals + rng.uniform(-0.2, 0.2, grid.shape) * spacing
     radius = float(np.abs(np.r_[starts, goals]).max()) * math.sqrt(3) + 3 * spacing
     vehicles = []
     for p, q in zip(starts, goals, strict=True):
@@ -91,7 +98,7 @@ def main() -> None:
     rows = []
     for n in sizes:
         fleet = lattice_fleet(n, neighbours=args.neighbours)
-        steps = max(20, min(2000, 200_000 // n))
+        steps = STEPS  # the same first second of flight for every N (the crossings begin)
         one = per_vehicle_step(fleet, steps, repeats, threads=1)
         two = per_vehicle_step(fleet, steps, repeats, threads=2) if threads >= 2 else math.nan
         traj = simulate_fleet(fleet, duration=0.01, progress=False)

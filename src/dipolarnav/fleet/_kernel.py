@@ -231,36 +231,62 @@ def _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, ite
     return count
 
 
+#: The parallel loops hand each thread whole chunks of vehicles, one call each: a call per
+#: vehicle from a parallel loop counts references to the shared arrays atomically, and two
+#: threads doing so on the same counters were 16 times slower than one thread.
+CHUNKS = 16
+
+
+@compiled
+def _count_range(lo, hi, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                 cells, counts, nbr):
+    none = counts[:0]
+    for i in range(lo, hi):
+        counts[i] = _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
+                               items, cells, nbr, -1, none)
+
+
 @compiled
 def count_lists_serial(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
                        counts, nbr):
-    for i in range(S.shape[0]):
-        counts[i] = _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
-                               items, cells, nbr, -1, counts[:0])
+    _count_range(0, S.shape[0], S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
+                 items, cells, counts, nbr)
 
 
 @parallel
 def count_lists_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
                          cells, counts, nbr):
-    for i in prange(S.shape[0]):
-        counts[i] = _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
-                               items, cells, nbr, -1, counts[:0])
+    n = S.shape[0]
+    size = (n + CHUNKS - 1) // CHUNKS
+    for c in prange(CHUNKS):
+        _count_range(min(n, c * size), min(n, (c + 1) * size), S, active, skin, max_skin, cap,
+                     inv_cell, radii, fl, head, items, cells, counts, nbr)
+
+
+@compiled
+def _fill_range(lo, hi, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                cells, nbr_start, nbr):
+    none = nbr_start[:0]
+    for i in range(lo, hi):
+        _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
+                   nbr, nbr_start[i], none)
 
 
 @compiled
 def fill_lists_serial(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
                       nbr_start, nbr):
-    for i in range(S.shape[0]):
-        _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
-                   nbr, nbr_start[i], nbr_start[:0])
+    _fill_range(0, S.shape[0], S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                cells, nbr_start, nbr)
 
 
 @parallel
 def fill_lists_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
                         cells, nbr_start, nbr):
-    for i in prange(S.shape[0]):
-        _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
-                   nbr, nbr_start[i], nbr_start[:0])
+    n = S.shape[0]
+    size = (n + CHUNKS - 1) // CHUNKS
+    for c in prange(CHUNKS):
+        _fill_range(min(n, c * size), min(n, (c + 1) * size), S, active, skin, max_skin, cap,
+                    inv_cell, radii, fl, head, items, cells, nbr_start, nbr)
 
 
 #: A vehicle whose skin is longer than this many d_s is fast: it looks for its own
@@ -532,20 +558,27 @@ def _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, law):
 
 
 @compiled
+def _stage_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law):
+    for i in range(lo, hi):
+        if active[i]:
+            _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, law)
+
+
+@compiled
 def stage_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law):
     """``K[i]`` = vehicle ``i``'s derivative at ``S[i]`` for every active vehicle, the
     others at ``S`` (one thread)."""
-    for i in range(S.shape[0]):
-        if active[i]:
-            _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, law)
+    _stage_range(0, S.shape[0], S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law)
 
 
 @parallel
 def stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law):
-    """:func:`stage_serial` on Numba's threads."""
-    for i in prange(S.shape[0]):
-        if active[i]:
-            _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, law)
+    """:func:`stage_serial` on Numba's threads, in chunks."""
+    n = S.shape[0]
+    size = (n + CHUNKS - 1) // CHUNKS
+    for c in prange(CHUNKS):
+        _stage_range(min(n, c * size), min(n, (c + 1) * size), S, active, K, P, obstacles,
+                     radii, fl, nbr_start, nbr, law)
 
 
 @compiled
@@ -635,19 +668,29 @@ def _room(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs):
 
 
 @compiled
-def observe_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law):
-    """:func:`_observe_one` for every active vehicle (one thread)."""
-    for i in range(S.shape[0]):
+def _observe_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits,
+                   law):
+    for i in range(lo, hi):
         if active[i]:
             _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law)
+
+
+@compiled
+def observe_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law):
+    """:func:`_observe_one` for every active vehicle (one thread)."""
+    _observe_range(0, S.shape[0], S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs,
+                   bits, law)
 
 
 @parallel
 def observe_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law):
-    """:func:`observe_serial` on Numba's threads (each vehicle writes its own row)."""
-    for i in prange(S.shape[0]):
-        if active[i]:
-            _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law)
+    """:func:`observe_serial` on Numba's threads, in chunks (each vehicle writes its own
+    rows)."""
+    n = S.shape[0]
+    size = (n + CHUNKS - 1) // CHUNKS
+    for c in prange(CHUNKS):
+        _observe_range(min(n, c * size), min(n, (c + 1) * size), S, active, K, P, obstacles,
+                       radii, fl, nbr_start, nbr, obs, bits, law)
 
 
 @compiled
@@ -826,23 +869,33 @@ def _contacts_of(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
 
 
 @compiled
-def contacts_serial(S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
-                    moves, obs, K1, K2, K3, h):
-    """What every active vehicle touched in the step (``hits``; one thread)."""
-    for i in range(S.shape[0]):
+def _contacts_range(lo, hi, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl,
+                    hits, moves, obs, K1, K2, K3, h):
+    for i in range(lo, hi):
         if active[i]:
             _contacts_of(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl,
                          hits, moves, obs, K1, K2, K3, h)
+
+
+@compiled
+def contacts_serial(S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
+                    moves, obs, K1, K2, K3, h):
+    """What every active vehicle touched in the step (``hits``; one thread)."""
+    _contacts_range(0, S.shape[0], S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
+                    fl, hits, moves, obs, K1, K2, K3, h)
 
 
 @parallel
 def contacts_parallel(S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
                       moves, obs, K1, K2, K3, h):
-    """:func:`contacts_serial` on Numba's threads (each vehicle writes its own row)."""
-    for i in prange(S.shape[0]):
-        if active[i]:
-            _contacts_of(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl,
-                         hits, moves, obs, K1, K2, K3, h)
+    """:func:`contacts_serial` on Numba's threads, in chunks (each vehicle writes its own
+    row)."""
+    n = S.shape[0]
+    size = (n + CHUNKS - 1) // CHUNKS
+    for c in prange(CHUNKS):
+        _contacts_range(min(n, c * size), min(n, (c + 1) * size), S, NEW, finite, active,
+                        radii, P, obstacles, nbr_start, nbr, fl, hits, moves, obs, K1, K2, K3,
+                        h)
 
 
 @compiled
