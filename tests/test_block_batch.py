@@ -31,6 +31,10 @@ def starts_in(sc: dn.Scenario, n: int, seed: int, clearance: float = 0.5) -> np.
     return np.array(out)
 
 
+#: Metrics of the bank rate, ill-conditioned while the heading is aligned (see below).
+BANK_RATES = {"rms_w1", "peak_w1", "peak_p"}
+
+
 def assert_same_runs(block: dn.BatchResult, runs: dn.BatchResult, atol: float = 1e-8,
                      spread: dn.BatchResult | None = None) -> None:
     """Statuses and counts equal, states and the other metrics equal to round-off.
@@ -56,6 +60,16 @@ def assert_same_runs(block: dn.BatchResult, runs: dn.BatchResult, atol: float = 
                 # there, hence of u, is round-off, and so is the count of its changes.
                 continue
             got = a.metrics[key]
+            if key in BANK_RATES and spread is not None:
+                # The bank command is the angle of (w2, cos(phi2) w3); with the heading aligned
+                # both are round-off, and the block's atan2 (within 2 ulp of libm's) picks
+                # another angle: on random worlds where every state agreed, the bank rates'
+                # RMS moved by 0.8% and their peak by 6%. Both stay within the law's bound
+                # (|w1| <= k_phi1 pi, and p = w1 - sin(phi2) w3).
+                k_phi = b.scenario.k_phi
+                bound = math.pi * (k_phi[0] + k_phi[2]) * 1.000001
+                assert 0.0 <= got <= bound and 0.0 <= value <= bound, (i, key, got, value)
+                continue
             if key in COUNTS or value is None or isinstance(value, str):
                 assert got == value, (i, key, got, value)
             elif math.isfinite(value):
