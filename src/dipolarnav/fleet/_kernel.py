@@ -582,6 +582,24 @@ def stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law):
 
 
 @compiled
+def static_clearance(i, x, y, z, P, obstacles, radii):
+    """``(gap, what)``: the smallest gap of vehicle ``i``'s sphere at ``(x, y, z)`` to the
+    static world, and what it is to (an obstacle's index, -1 the boundary)."""
+    best = P[i, 6] - math.sqrt(x * x + y * y + z * z)  # (R - r_i) - |p|
+    to = -1
+    r_i = radii[i]
+    for m in range(obstacles.shape[0]):
+        ex = x - obstacles[m, 0]
+        ey = y - obstacles[m, 1]
+        ez = z - obstacles[m, 2]
+        d = math.sqrt(ex * ex + ey * ey + ez * ez) - obstacles[m, 3] - r_i
+        if d < best:
+            best = d
+            to = m
+    return best, to
+
+
+@compiled
 def _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law):
     """Vehicle ``i`` at the state: its derivative (into ``K[i]``), commands, static clearance,
     closest neighbour within ``d_s``, and the pairs within ``d_s`` (bits of row ``i``)."""
@@ -599,16 +617,7 @@ def _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, la
     y = s[1]
     z = s[2]
     r_i = radii[i]
-    best = P[i, 6] - math.sqrt(x * x + y * y + z * z)  # (R - r_i) - |p|
-    to = -1
-    for m in range(obstacles.shape[0]):
-        ex = x - obstacles[m, 0]
-        ey = y - obstacles[m, 1]
-        ez = z - obstacles[m, 2]
-        d = math.sqrt(ex * ex + ey * ey + ez * ez) - obstacles[m, 3] - r_i
-        if d < best:
-            best = d
-            to = m
+    best, to = static_clearance(i, x, y, z, P, obstacles, radii)
     o[O_CLEAR] = best
     o[O_CLEAR_TO] = to
     gap = math.inf
@@ -642,15 +651,7 @@ def _room(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs):
     y = S[i, 1]
     z = S[i, 2]
     r_i = radii[i]
-    best = P[i, 6] - math.sqrt(x * x + y * y + z * z)
-    for m in range(obstacles.shape[0]):
-        ex = x - obstacles[m, 0]
-        ey = y - obstacles[m, 1]
-        ez = z - obstacles[m, 2]
-        d = math.sqrt(ex * ex + ey * ey + ez * ez) - obstacles[m, 3] - r_i
-        if d < best:
-            best = d
-    obs[i, O_ROOM] = best
+    obs[i, O_ROOM] = static_clearance(i, x, y, z, P, obstacles, radii)[0]
     ds2 = fl[F_DS2]
     half = math.inf
     if fl[F_COORDINATED] != 0.0:
@@ -794,16 +795,7 @@ def _point_contact(i, x, y, z, S, NEW, finite, radii, P, obstacles, nbr_start, n
     """Whether vehicle ``i`` at ``(x, y, z)`` touches an obstacle, the boundary or another
     vehicle (at its end of the step, or its start if that is not finite): into ``hits[i]``."""
     r_i = radii[i]
-    best = P[i, 6] - math.sqrt(x * x + y * y + z * z)
-    to = -1
-    for m in range(obstacles.shape[0]):
-        ex = x - obstacles[m, 0]
-        ey = y - obstacles[m, 1]
-        ez = z - obstacles[m, 2]
-        d = math.sqrt(ex * ex + ey * ey + ez * ez) - obstacles[m, 3] - r_i
-        if d < best:
-            best = d
-            to = m
+    best, to = static_clearance(i, x, y, z, P, obstacles, radii)
     kind = HIT_BOUNDARY if to < 0 else HIT_OBSTACLE
     # Every pair, coordinated or not.
     # The grid holds the vehicles at their step's start; a point of a step is near it.
