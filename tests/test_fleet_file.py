@@ -195,6 +195,17 @@ def test_round_trip(make, tmp_path):
     assert dn.scenario_to_toml(dn.load_scenario(path)) == path.read_text()
 
 
+@pytest.mark.parametrize("example", [ANTIPODAL, RANDOM])
+def test_generator_files_written_back_read_the_same(example):
+    # A [fleet] table's counts (n, seed) are integers: written as floats they are refused.
+    from dipolarnav.fleet._file import fleet_data_to_toml
+
+    data = tomllib.loads(example.read_text())
+    text = fleet_data_to_toml(data)
+    assert tomllib.loads(text) == data
+    assert parse_fleet(tomllib.loads(text)) == parse_fleet(data)
+
+
 def test_scenario_to_toml_refuses_other_objects():
     with pytest.raises(TypeError, match="Scenario or a FleetScenario"):
         dn.scenario_to_toml("fleet")

@@ -480,6 +480,10 @@ def _value(v: Any) -> str:
         return _string(v)
     if isinstance(v, list):
         return "[" + ", ".join(_value(x) for x in v) + "]"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):  # counts (fleet.n, seeds) stay integers: a float there is refused
+        return str(v)
     return repr(float(v))
 
 
