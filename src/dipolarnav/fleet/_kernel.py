@@ -101,7 +101,8 @@ O_YAW = 9
 O_ROOM = 10  # its static clearance, at the start of a (sub-)step
 O_MOVE = 11  # how far it moved in its last step (its next skin)
 O_VROOM = 12  # half its gap to the nearest vehicle within d_s (coordinated fleets; else inf)
-N_OBS = 13
+O_LENGTH = 13  # the length of its (sub-)step being tried
+N_OBS = 14
 
 # Run end codes.
 RUNNING = 0
@@ -246,13 +247,6 @@ def _count_range(lo, hi, S, active, skin, max_skin, cap, inv_cell, radii, fl, he
                                items, cells, nbr, -1, none)
 
 
-@compiled
-def count_lists_serial(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
-                       counts, nbr):
-    _count_range(0, S.shape[0], S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
-                 items, cells, counts, nbr)
-
-
 @parallel
 def count_lists_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
                          cells, counts, nbr):
@@ -270,13 +264,6 @@ def _fill_range(lo, hi, S, active, skin, max_skin, cap, inv_cell, radii, fl, hea
     for i in range(lo, hi):
         _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
                    nbr, nbr_start[i], none)
-
-
-@compiled
-def fill_lists_serial(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
-                      nbr_start, nbr):
-    _fill_range(0, S.shape[0], S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
-                cells, nbr_start, nbr)
 
 
 @parallel
@@ -318,12 +305,6 @@ def build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_star
     inv_cell = 1.0 / (math.sqrt(fl[F_DS2]) + 2.0 * slow_skin)
     build_grid(S, active, inv_cell, np.int64(fl[F_MASK]), head, cursor, items, cells)
     counts = cursor  # the grid's cursor row is free again (at least 2 n + 1 long)
-    if par:
-        count_lists_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
-                             cells, counts, nbr)
-    else:
-        count_lists_serial(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
-                           cells, counts, nbr)
     extra = counts[n:]  # n + 1 more slots: the fast vehicles each slow one gets
     for i in range(n + 1):
         extra[i] = 0
@@ -332,23 +313,48 @@ def build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_star
             if active[i] and skin[i] > cap:
                 _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
                            cells, nbr, -1, extra)
-    total = 0
-    for i in range(n):
-        c = counts[i] + extra[i]
-        nbr_start[i] = total
-        total += c
-    nbr_start[n] = total
-    if total > nbr.shape[0]:
-        nbr = np.empty((2 * total, 3))
-    if par:
+    if par:  # count, then fill: each thread writes where its vehicles' lists begin
+        count_lists_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                             cells, counts, nbr)
+        total = 0
+        for i in range(n):
+            c = counts[i] + extra[i]
+            nbr_start[i] = total
+            total += c
+        nbr_start[n] = total
+        if total > nbr.shape[0]:
+            nbr = np.empty((2 * total, 3))
         fill_lists_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
                             cells, nbr_start, nbr)
-    else:
-        fill_lists_serial(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
-                          cells, nbr_start, nbr)
+    else:  # one pass: each list written where the last one ended (half the scans)
+        nbr = _fill_lists_once(S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
+                               items, cells, nbr_start, nbr, counts, extra)
     if any_fast:  # the fast vehicles into their slow neighbours' lists
         _insert_fast(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
                      nbr_start, nbr, counts, n)
+    return nbr
+
+
+@allocating
+def _fill_lists_once(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
+                     nbr_start, nbr, counts, extra):
+    """Every list in one scan per vehicle (one thread), each after the last, with
+    ``extra[i]`` free slots after vehicle ``i``'s own entries (``counts[i]``) for the fast
+    vehicles. Returns ``nbr``, grown (contents kept) where a list might not fit."""
+    n = S.shape[0]
+    total = 0
+    for i in range(n):
+        nbr_start[i] = total
+        need = total + n + extra[i]  # a list holds at most the n - 1 others
+        if need > nbr.shape[0]:
+            grown = np.empty((2 * need, 3))
+            grown[:total] = nbr[:total]
+            nbr = grown
+        c = _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                       cells, nbr, total, extra[:0])
+        counts[i] = c
+        total += c + extra[i]
+    nbr_start[n] = total
     return nbr
 
 
@@ -462,8 +468,13 @@ def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr):
             xs = xs if xs < 1.0 else 1.0
             om = 1.0 - xs
             # sigma(x) = x (3 - 3x + x^2) = 1 - (1 - x)^3: the factored form near
-            # contact, the other near the sensing sphere (both exact there).
-            sig = xs * (3.0 - 3.0 * xs + xs * xs) if xs < 0.5 else 1.0 - om * om * om
+            # contact, the other near the sensing sphere (both exact there). Both are
+            # computed and one is chosen: a choice between two values compiles to a select,
+            # where a branch on x (mispredicted for about half the neighbours) cost a third
+            # of this loop's time.
+            near_contact = xs * (3.0 - 3.0 * xs + xs * xs)
+            near_sphere = 1.0 - om * om * om
+            sig = near_contact if xs < 0.5 else near_sphere
             C *= sig
             if C < 1.0 / _RESCALE:
                 C, e = math.frexp(C)
@@ -631,12 +642,16 @@ def _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, la
         ez = z - S[j, 2]
         d2 = ex * ex + ey * ey + ez * ez
         if d2 < ds2:
-            g = math.sqrt(d2) - r_i - radii[j]
-            if g < gap or (g == gap and j < gap_j):
-                gap = g
-                gap_j = j
             if track and j > i:
                 bits[i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
+            # The gap's root only where it can be the closest: the centre distance within
+            # the closest one's gap plus the pair's radii (a margin for rounding).
+            reach = gap + (r_i + radii[j])
+            if reach < 0.0 or d2 <= reach * reach * (1.0 + 1e-12):
+                g = math.sqrt(d2) - r_i - radii[j]
+                if g < gap or (g == gap and j < gap_j):
+                    gap = g
+                    gap_j = j
     o[O_GAP] = gap
     o[O_GAP_J] = gap_j
     o[O_ROOM] = best
@@ -911,8 +926,8 @@ def _step_state(S, K1, K2, K3, K4, h, active, NEW, finite):
 
 @compiled
 def _stage_point(S, K, h, active, out, LB, disp):
-    """``out = S + h K`` for the active vehicles; ``disp[i]``: the largest distance of vehicle
-    ``i``'s stage points from ``LB[i]`` so far (NaN stays out)."""
+    """``out = S + h K`` for the active vehicles; ``disp[i]``: the largest squared distance
+    of vehicle ``i``'s stage points from ``LB[i]`` so far (NaN stays out)."""
     for i in range(S.shape[0]):
         if active[i]:
             for j in range(6):
@@ -920,9 +935,9 @@ def _stage_point(S, K, h, active, out, LB, disp):
             ex = out[i, 0] - LB[i, 0]
             ey = out[i, 1] - LB[i, 1]
             ez = out[i, 2] - LB[i, 2]
-            d = math.sqrt(ex * ex + ey * ey + ez * ez)
-            if d > disp[i]:
-                disp[i] = d
+            d2 = ex * ex + ey * ey + ez * ez
+            if d2 > disp[i]:
+                disp[i] = d2
         else:
             for j in range(6):
                 out[i, j] = S[i, j]
@@ -938,7 +953,10 @@ def _outrun(S, LB, skin, obs, active, fl):
             ex = S[i, 0] - LB[i, 0]
             ey = S[i, 1] - LB[i, 1]
             ez = S[i, 2] - LB[i, 2]
-            if math.sqrt(ex * ex + ey * ey + ez * ez) + 2.0 * obs[i, O_MOVE] > skin[i]:
+            # |S - LB| + 2 move > skin, without the root (sooner by a rounding margin: the
+            # lists' being built changes no result, only the cost).
+            left = skin[i] - 2.0 * obs[i, O_MOVE]
+            if left < 0.0 or ex * ex + ey * ey + ez * ez > left * left * (1.0 - 1e-12):
                 return True
     return False
 
@@ -1137,6 +1155,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                     ey = NEW[i, 1] - S[i, 1]
                     ez = NEW[i, 2] - S[i, 2]
                     length = math.sqrt(ex * ex + ey * ey + ez * ez)
+                    obs[i, O_LENGTH] = length
                     room = min(obs[i, O_ROOM], obs[i, O_VROOM])
                     if room > 0.0 and length / room > worst:
                         worst = length / room
@@ -1173,17 +1192,19 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                     continue
                 # The lists hold while no vehicle is further than its skin from where they
                 # were built; else build them here, with longer skins, and take it again.
+                # (Squared distances, stale sooner by a rounding margin: a step taken again
+                # with new lists gives the same state, bit for bit.)
                 stale = False
                 for i in range(n):
                     if active[i]:
                         ex = NEW[i, 0] - LB[i, 0]
                         ey = NEW[i, 1] - LB[i, 1]
                         ez = NEW[i, 2] - LB[i, 2]
-                        d = math.sqrt(ex * ex + ey * ey + ez * ez)
-                        if d > disp[i]:
-                            disp[i] = d
-                        if disp[i] > skin[i]:
-                            obs[i, O_MOVE] = max(obs[i, O_MOVE], disp[i])
+                        d2 = ex * ex + ey * ey + ez * ez
+                        if d2 > disp[i]:
+                            disp[i] = d2
+                        if disp[i] > skin[i] * skin[i] * (1.0 - 1e-12):
+                            obs[i, O_MOVE] = max(obs[i, O_MOVE], math.sqrt(disp[i]))
                             stale = True
                 if stale:
                     facc[G_REDONE] += 1.0
@@ -1196,12 +1217,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
             # Contacts along the straight lines of the (sub-)step (the lists hold every pair
             # that came within d_s). disp: each vehicle's step length, from here on.
             for i in range(n):
-                disp[i] = 0.0
-                if active[i] and finite[i]:
-                    ex = NEW[i, 0] - S[i, 0]
-                    ey = NEW[i, 1] - S[i, 1]
-                    ez = NEW[i, 2] - S[i, 2]
-                    disp[i] = math.sqrt(ex * ex + ey * ey + ez * ez)
+                disp[i] = obs[i, O_LENGTH] if active[i] and finite[i] else 0.0
             if par:
                 contacts_parallel(S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
                                   fl, hits, disp, obs, K1S, K2, K3, h)
@@ -1212,11 +1228,8 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
             if _resolve(n, S, NEW, finite, active, acc, facc, hits, collisions, t_end):
                 rebuild = True  # a vehicle left the world: it is nobody's neighbour any more
             for i in range(n):
-                if active[i]:
-                    ex = NEW[i, 0] - S[i, 0]
-                    ey = NEW[i, 1] - S[i, 1]
-                    ez = NEW[i, 2] - S[i, 2]
-                    move = math.sqrt(ex * ex + ey * ey + ez * ez)
+                if active[i]:  # (still active: its step was finite)
+                    move = disp[i]
                     acc[i, A_PATH] += move
                     obs[i, O_MOVE] = move
                 for jj in range(6):
