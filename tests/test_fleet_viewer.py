@@ -162,3 +162,24 @@ def test_one_vehicle_has_no_pair_and_no_trail_if_asked():
     assert frames["vehicles"] == 1 and frames["trail"] == 0
     assert set(map(tuple, frames["pair"])) == {(-1, -1)} and set(frames["gap"]) == {None}
     assert "collisions" not in [tr.get("name") for tr in data["scene"]["data"]]
+
+
+def test_the_figure_functions_are_public_and_imported_on_first_use():
+    # `import dipolarnav` must not pay for Plotly or Matplotlib; `fleet.write_fleet_html` does.
+    import subprocess
+    import sys
+
+    code = ("import sys, dipolarnav.fleet as f\n"
+            "assert 'plotly' not in sys.modules and 'matplotlib' not in sys.modules\n"
+            "from dipolarnav.fleet import write_fleet_html, animate_fleet, save_fleet_figures\n"
+            "from dipolarnav.fleet import _viewer, _animation, _figures\n"
+            "assert write_fleet_html is _viewer.write_fleet_html\n"
+            "assert animate_fleet is _animation.animate_fleet\n"
+            "assert save_fleet_figures is _figures.save_fleet_figures\n"
+            "assert {'write_fleet_html', 'animate_fleet', 'save_fleet_figures'} <= set(dir(f))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    from dipolarnav import fleet
+
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        _ = fleet.nothing

@@ -11,7 +11,9 @@ simulation (:func:`simulate_fleet`, returning a :class:`FleetTrajectory`), the
 plain NumPy reference of the closed loop (:func:`fleet_field`, :func:`fleet_commands`,
 :func:`reference_fleet_run`), the standard scenarios (:func:`antipodal`,
 :func:`crossing`, :func:`random_fleet`) and fleet files (:func:`parse_fleet`,
-:func:`fleet_to_toml`; read one with :func:`dipolarnav.load_scenario`).
+:func:`fleet_to_toml`; read one with :func:`dipolarnav.load_scenario`), and the fleet's
+figures, viewer page and animation (:func:`save_fleet_figures`, :func:`write_fleet_html`,
+:func:`animate_fleet`: imported on first use, as they import Matplotlib or Plotly).
 
 Examples
 --------
@@ -63,6 +65,7 @@ __all__ = [
     "FleetReferenceRun",
     "FleetScenario",
     "FleetVehicle",
+    "animate_fleet",
     "antipodal",
     "apply_fleet_overrides",
     "chord_attitude",
@@ -77,6 +80,25 @@ __all__ = [
     "parse_fleet_with_settings",
     "random_fleet",
     "reference_fleet_run",
+    "save_fleet_figures",
     "simulate_fleet",
     "summarize_fleets",
+    "write_fleet_html",
 ]
+
+#: Public functions imported on first use (their modules import Plotly or Matplotlib, which
+#: a run without figures does not need).
+_LAZY = {"write_fleet_html": "._viewer", "animate_fleet": "._animation",
+         "save_fleet_figures": "._figures"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name], __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_LAZY])

@@ -20,7 +20,7 @@ Examples
 >>> import tempfile
 >>> from pathlib import Path
 >>> from dipolarnav import fleet
->>> from dipolarnav.fleet._viewer import write_fleet_html
+>>> from dipolarnav.fleet import write_fleet_html
 >>> traj = fleet.simulate_fleet(fleet.antipodal(3, 20.0), duration=0.5, engine="reference")
 >>> page = write_fleet_html(traj, Path(tempfile.mkdtemp()) / "fleet.html")
 >>> "plotly.js" in page.read_text()[:5000]
