@@ -178,9 +178,10 @@ def test_many_obstacles_take_the_log_form():
     assert_same_runs(block, runs)
 
 
-@pytest.mark.parametrize("law", ["paper", "settling_bank"])
-def test_laws_with_bounds_and_the_linear_speed_term(law):
-    sc = dn.scenarios.paper().replace(law=law, duration=20.0, max_speed=3.0,
+def test_laws_with_bounds_and_the_linear_speed_term():
+    # One law: the bounds and the linear term are the same code for every law (and each
+    # variant compiles for about a minute, in both engines).
+    sc = dn.scenarios.paper().replace(law="settling_bank", duration=20.0, max_speed=3.0,
                                       max_rates=(0.5, 0.3, 0.3), k_l=0.05)
     starts = np.tile(sc.start.state, (11, 1))
     starts[:, 0] += np.linspace(-3.0, 3.0, 11)

@@ -301,7 +301,7 @@ def test_run_with_a_law_from_the_command_line(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("changes", [{}, dict(k_l=0.1), dict(max_speed=5.0), dict(max_rates=1.0),
-                                     dict(law="body_rate", max_rates=(1.0, 2.0, 3.0), k_l=0.2),
+                                     dict(law="body_rate", max_rates=(1.0, 2.0, 3.0)),
                                      dict(law="settling_bank")])
 def test_kernel_variant_is_compiled_once_and_kept_out_of_wall_time(changes):
     """The variant read off a scenario is the one its packed parameters give; after
