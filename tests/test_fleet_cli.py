@@ -300,12 +300,3 @@ def test_run_on_the_default_compiled_engine(arrive, tmp_path, capsys):
     assert out["compiled"]["engine"] == "compiled"
     for key in ("outcome", "reached", "steps"):
         assert out["compiled"][key] == out["reference"][key], key
-
-
-def test_view_says_a_fleet_folder_is_a_fleets(arrive, tmp_path, capsys):
-    out = tmp_path / "o"
-    assert run("run", arrive, "--out", out, "--no-figures", *REF, capsys=capsys)[0] == 0
-    code, _, err = run("view", out, capsys=capsys)
-    assert code == 2 and err.splitlines() == [
-        f"dipolarnav: error: {out}: the results of a fleet; 'dipolarnav view' rebuilds one "
-        f"vehicle's run (a fleet's viewer is written by 'dipolarnav run FLEET.toml --html')"]

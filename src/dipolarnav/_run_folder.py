@@ -3,7 +3,9 @@
 ``dipolarnav run`` writes these three files (see :meth:`Trajectory.to_csv`,
 :meth:`Trajectory.to_json` and :func:`scenario_to_toml`); :func:`load_run` turns them back into a
 :class:`Trajectory`, so that anything drawn from a run in memory (figures, the HTML viewer) can
-be drawn again from the folder.
+be drawn again from the folder. A fleet's folder (its ``scenario.toml`` a fleet file) gives a
+:class:`~dipolarnav.fleet.FleetTrajectory`, read by
+:func:`dipolarnav.fleet._run_folder.load_fleet_run`.
 """
 
 from __future__ import annotations
@@ -19,11 +21,14 @@ import numpy as np
 from ._errors import DipolarNavError
 from ._scenario_file import load_scenario
 from ._trajectory import Status, Trajectory
+from .fleet import FleetScenario, FleetTrajectory
+from .fleet._run_folder import load_fleet_run
 
 __all__ = ["FLEET_FIGURES", "IMAGE_FORMATS", "RUN_FIGURES", "RUN_FILES", "RUN_OUTPUTS", "TRAJECTORY_COLUMNS",
            "clear_run_outputs", "load_run", "prepare_run_folder", "read_trajectory_csv"]
 
-#: The files of a run folder that :func:`load_run` needs.
+#: The files of a run folder that :func:`load_run` needs (a fleet's as well; its
+#: ``trajectory.parquet`` is not read).
 RUN_FILES = ("trajectory.csv", "summary.json", "scenario.toml")
 #: The figures ``run`` writes beside them (``NAME.png``, or ``.pdf``/``.svg`` with ``--format``;
 #: drawn by :func:`dipolarnav.plotting.run_figures`).
@@ -97,8 +102,9 @@ def read_trajectory_csv(path: str | Path) -> dict[str, np.ndarray]:
     return columns
 
 
-def load_run(directory: str | Path) -> Trajectory:
-    """The :class:`Trajectory` of a finished run, rebuilt from the folder ``run`` wrote.
+def load_run(directory: str | Path) -> Trajectory | FleetTrajectory:
+    """The :class:`Trajectory` of a finished run, rebuilt from the folder ``run`` wrote; for a
+    fleet, its :class:`~dipolarnav.fleet.FleetTrajectory`.
 
     Parameters
     ----------
@@ -107,17 +113,24 @@ def load_run(directory: str | Path) -> Trajectory:
 
     Returns
     -------
-    Trajectory
-        The recorded samples (as many as the run recorded), the status and metrics of
-        ``summary.json`` (non-finite numbers there are ``None``) and the scenario of
-        ``scenario.toml``.
+    Trajectory or FleetTrajectory
+        One vehicle's: the recorded samples (as many as the run recorded), the status and
+        metrics of ``summary.json`` (non-finite numbers there are ``None``) and the scenario
+        of ``scenario.toml``. A fleet's, when ``scenario.toml`` is a fleet file
+        (:func:`load_scenario` gives a :class:`~dipolarnav.fleet.FleetScenario`): the times,
+        states, commands, potentials and active flags of ``trajectory.csv`` exactly as
+        recorded, the closest pair's gap recomputed from them, the statuses, per-vehicle rows
+        and metrics of ``summary.json`` and the fleet of ``scenario.toml``
+        (:func:`dipolarnav.fleet._run_folder.load_fleet_run`).
 
     Raises
     ------
     DipolarNavError
         If the folder does not exist, lacks one of :data:`RUN_FILES`, or one of them is
         malformed (one line naming the file and the problem; a bad ``scenario.toml`` raises
-        :class:`ScenarioError`, one line per problem).
+        :class:`ScenarioError`, one line per problem). For a fleet, also a ``trajectory.csv``
+        whose rows are not one per sample and vehicle, in order, or a ``summary.json`` that
+        does not describe that many vehicles.
 
     Examples
     --------
@@ -129,6 +142,17 @@ def load_run(directory: str | Path) -> Trajectory:
     >>> again = dn.load_run(folder)
     >>> bool((again.states == traj.states).all()), again.status
     (True, <Status.TIMEOUT: 'timeout'>)
+
+    A fleet's folder, as ``dipolarnav run FLEET.toml`` writes it:
+
+    >>> swap = dn.fleet.simulate_fleet(dn.fleet.antipodal(4, 30.0), duration=0.5,
+    ...                                engine="reference")
+    >>> folder = Path(tempfile.mkdtemp())
+    >>> _ = swap.to_csv(folder / "trajectory.csv"), swap.to_json(folder / "summary.json")
+    >>> _ = (folder / "scenario.toml").write_text(dn.scenario_to_toml(swap.scenario))
+    >>> again = dn.load_run(folder)
+    >>> type(again).__name__, bool((again.states == swap.states).all()), again.outcome
+    ('FleetTrajectory', True, <FleetOutcome.TIMEOUT: 'timeout'>)
     """
     folder = Path(directory)
     if not folder.is_dir():
@@ -138,6 +162,9 @@ def load_run(directory: str | Path) -> Trajectory:
     if missing:
         raise DipolarNavError(f"{folder}: not a complete run folder: missing {', '.join(missing)} "
                               f"(written by 'dipolarnav run')")
+    scenario = load_scenario(folder / "scenario.toml")
+    if isinstance(scenario, FleetScenario):
+        return load_fleet_run(folder, scenario)
     columns = read_trajectory_csv(folder / "trajectory.csv")
     summary_path = folder / "summary.json"
     try:
@@ -154,7 +181,6 @@ def load_run(directory: str | Path) -> Trajectory:
         names = ", ".join(s.value for s in Status)
         raise DipolarNavError(f"{summary_path}: status must be one of {names}, got "
                               f"{metrics.get('status')!r}") from None
-    scenario = load_scenario(folder / "scenario.toml")
     return Trajectory(
         t=columns["t"],
         states=np.column_stack([columns[k] for k in TRAJECTORY_COLUMNS[1:7]]),

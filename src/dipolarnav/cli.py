@@ -32,7 +32,7 @@ from ._scenario_file import (
 )
 from ._simulate import simulate
 from ._trajectory import Trajectory
-from .fleet import FleetScenario
+from .fleet import FleetScenario, FleetTrajectory
 from .fleet._file import is_fleet_data, parse_fleet_with_settings
 
 EXIT_OK = 0
@@ -158,7 +158,8 @@ def build_parser() -> argparse.ArgumentParser:
             "  scenario.toml   the fleet as run, every vehicle listed\n"
             "  paths.png       every vehicle's path, starts and goals marked\n"
             "  separation.png  the closest pair's gap over time, with the contact line\n"
-            "  viewer.html     with --html: every vehicle moving on one time slider\n"
+            "  viewer.html     with --html: every vehicle moving on one time slider (see\n"
+            "                  'dipolarnav view')\n"
             "A folder holding another run's results or other files is refused (--force)."),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_scenario_argument(run, optional=True,
@@ -283,8 +284,11 @@ def build_parser() -> argparse.ArgumentParser:
             "Rebuild a finished run from its output folder (trajectory.csv, summary.json, "
             "scenario.toml, as 'dipolarnav run' writes them) and write one self-contained HTML "
             "file: the 3D path, obstacles, workspace boundary, start and goal, attitude glyphs, "
-            "a time slider moving the vehicle, and V, clearance, u and the rates over time. It "
-            "opens offline (Plotly's JavaScript is embedded)."))
+            "a time slider moving the vehicle, and V, clearance, u and the rates over time. A "
+            "fleet's folder (its scenario.toml a fleet file) gives the fleet's page, as 'run "
+            "FLEET.toml --html' writes it: every vehicle on one time slider, the closest "
+            "pair's gap and the vehicle counts over time. It opens offline (Plotly's "
+            "JavaScript is embedded)."))
     view.add_argument("directory", metavar="DIR", type=Path, help="output folder of a run")
     view.add_argument("--out", metavar="FILE", type=Path, default=None,
                       help="the HTML file to write (default: DIR/viewer.html)")
@@ -774,22 +778,14 @@ def _field(args: argparse.Namespace) -> int:
 
 
 def _view(args: argparse.Namespace) -> int:
-    from .viewer import write_html  # Plotly only when the viewer is wanted
-
-    scenario_file = args.directory / "scenario.toml"
-    if scenario_file.is_file():
-        try:
-            fleet_folder = is_fleet_data(read_scenario_data(scenario_file))
-        except ScenarioError:
-            fleet_folder = False  # load_run reports it
-        if fleet_folder:
-            raise DipolarNavError(f"{args.directory}: the results of a fleet; 'dipolarnav view' "
-                                  f"rebuilds one vehicle's run (a fleet's viewer is written by "
-                                  f"'dipolarnav run FLEET.toml --html')")
     traj = load_run(args.directory)
+    if isinstance(traj, FleetTrajectory):
+        from .fleet._viewer import write_fleet_html as write  # Plotly only when wanted
+    else:
+        from .viewer import write_html as write
     target = args.out if args.out is not None else args.directory / VIEWER_FILE
     try:
-        path = write_html(traj, target)
+        path = Path(write(traj, target))
     except OSError as err:
         raise DipolarNavError(f"--out {target}: cannot write there ({err.strerror})") from None
     print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, opens offline in a browser)")
