@@ -141,8 +141,9 @@ def fleet_separations(fleet: FleetScenario, positions: np.ndarray,
 
     The smallest :math:`|p_i - p_j| - r_i - r_j` over the pairs in the world within the
     sensing radius of each other, :math:`|p_i - p_j| < d_s`, and that pair (``i < j``; the
-    first in order among equal gaps), computed as the reference engine computes it (the
-    compiled kernel's may differ in the last bits, or in the pair among equal gaps).
+    first in order among equal gaps), computed as the reference engine computes it; the
+    compiled kernel computes the same expression, and may differ only in a pair at exactly
+    :math:`d_s` or in the pair among equal gaps.
 
     Parameters
     ----------
