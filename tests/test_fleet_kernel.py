@@ -102,6 +102,28 @@ def test_neighbour_lists_hold_every_pair_within_reach_in_index_order(seed, n, lo
         assert got == want
 
 
+@pytest.mark.parametrize("n, spread", [(40, 25.0), (100, 6.5)])
+def test_lists_built_on_threads_are_the_lists_built_on_one(n, spread):
+    """The threads' build (each chunk of vehicles into a buffer of its own, gathered) gives
+    the one-thread lists; 100 vehicles all within reach overflow the chunks' first buffers,
+    which are made longer and filled again."""
+    rng = np.random.default_rng(n)
+    f, _ = clustered_fleet(rng, n, spread=spread, R=80.0, m=0)
+    loops = []
+    for par in (False, True):
+        loop = E._FleetLoop(f, 1, False, par)
+        head, cursor = loop.grid
+        loop.nbr = K.build_lists(loop.S, loop.active, loop.skin, loop.radii, loop.fl, head,
+                                 cursor, loop.items, loop.cells, loop.nbr_start, loop.nbr, par)
+        loops.append(loop)
+    one, two = loops
+    np.testing.assert_array_equal(one.nbr_start, two.nbr_start)
+    total = one.nbr_start[-1]
+    np.testing.assert_array_equal(one.nbr[:total], two.nbr[:total])
+    if n == 100:
+        assert total == n * (n - 1)  # everyone within reach: more than the first buffers hold
+
+
 def test_coordination_none_is_the_single_vehicle_field_bit_for_bit():
     rng = np.random.default_rng(4)
     f, P = clustered_fleet(rng, 5, coordination="none")

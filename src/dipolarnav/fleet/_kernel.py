@@ -189,13 +189,14 @@ def _list_entry(i, j, radii, fl, nbr, at, count):
 
 @compiled
 def _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells, nbr,
-               at, extra):
+               at, extra, limit):
     """Vehicle ``i``'s neighbours: the active vehicles ``j`` with
     ``|p_i - p_j| < d_s + skin_i + skin_j``, from the grid. A vehicle whose skin is at most
     ``cap`` (slow) looks in the 27 cells about its own (cells of ``d_s + 2 cap``) for the
     slow ones; a fast one looks as far as its skin needs, for all. Written from ``nbr[at]``
-    when ``at >= 0``; when counting (``at < 0``) a fast ``i`` adds one to the ``extra`` of
-    each slow neighbour, if ``extra`` is not empty. Returns how many it found."""
+    when ``at >= 0``, below row ``limit`` (found beyond it, counted only); when counting
+    (``at < 0``) a fast ``i`` adds one to the ``extra`` of each slow neighbour, if ``extra``
+    is not empty. Returns how many it found."""
     if not active[i] or cells[i, 3] == 0:
         return 0
     x = S[i, 0]
@@ -225,7 +226,8 @@ def _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, ite
                     reach = ds + skin[i] + skin[j]
                     if ex * ex + ey * ey + ez * ez < reach * reach:
                         if at >= 0:
-                            _list_entry(i, j, radii, fl, nbr, at, count)
+                            if at + count < limit:
+                                _list_entry(i, j, radii, fl, nbr, at, count)
                         elif fast and skin[j] <= cap and extra.shape[0] > 0:
                             extra[j] += 1
                         count += 1
@@ -239,41 +241,50 @@ CHUNKS = 16
 
 
 @compiled
-def _count_range(lo, hi, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
-                 cells, counts, nbr):
-    none = counts[:0]
+def _fill_chunk(c, lo, hi, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                cells, buf, used, counts, extra, nbr_start):
+    """The lists of vehicles ``lo ... hi - 1``, one after the other, into ``buf[c]`` (with
+    ``extra[i]`` free slots after vehicle ``i``'s entries); ``nbr_start[i]`` their offsets
+    in it, ``used[c]`` its rows used, or -1 if ``buf[c]`` was too short."""
+    rows = buf[c]
+    limit = rows.shape[0]
+    none = extra[:0]
+    at = 0
     for i in range(lo, hi):
-        counts[i] = _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
-                               items, cells, nbr, -1, none)
+        nbr_start[i] = at
+        k = _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                       cells, rows, at, none, limit)
+        counts[i] = k
+        at += k + extra[i]
+        if at > limit:
+            used[c] = -1
+            return
+    used[c] = at
 
 
 @parallel
-def count_lists_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
-                         cells, counts, nbr):
+def fill_chunks_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                         cells, buf, used, counts, extra, nbr_start):
+    """:func:`_fill_chunk` for every chunk, on Numba's threads."""
     n = S.shape[0]
     size = (n + CHUNKS - 1) // CHUNKS
     for c in prange(CHUNKS):
-        _count_range(min(n, c * size), min(n, (c + 1) * size), S, active, skin, max_skin, cap,
-                     inv_cell, radii, fl, head, items, cells, counts, nbr)
-
-
-@compiled
-def _fill_range(lo, hi, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
-                cells, nbr_start, nbr):
-    none = nbr_start[:0]
-    for i in range(lo, hi):
-        _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
-                   nbr, nbr_start[i], none)
+        _fill_chunk(c, min(n, c * size), min(n, (c + 1) * size), S, active, skin, max_skin, cap,
+                    inv_cell, radii, fl, head, items, cells, buf, used, counts, extra,
+                    nbr_start)
 
 
 @parallel
-def fill_lists_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
-                        cells, nbr_start, nbr):
-    n = S.shape[0]
+def gather_chunks_parallel(buf, used, offsets, nbr, nbr_start, n):
+    """The chunks' lists into ``nbr`` from ``offsets[c]`` on, ``nbr_start`` made global."""
     size = (n + CHUNKS - 1) // CHUNKS
     for c in prange(CHUNKS):
-        _fill_range(min(n, c * size), min(n, (c + 1) * size), S, active, skin, max_skin, cap,
-                    inv_cell, radii, fl, head, items, cells, nbr_start, nbr)
+        base = offsets[c]
+        for r in range(used[c]):
+            for k in range(3):
+                nbr[base + r, k] = buf[c, r, k]
+        for i in range(min(n, c * size), min(n, (c + 1) * size)):
+            nbr_start[i] += base
 
 
 #: A vehicle whose skin is longer than this many d_s is fast: it looks for its own
@@ -312,20 +323,27 @@ def build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_star
         for i in range(n):
             if active[i] and skin[i] > cap:
                 _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
-                           cells, nbr, -1, extra)
-    if par:  # count, then fill: each thread writes where its vehicles' lists begin
-        count_lists_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
-                             cells, counts, nbr)
+                           cells, nbr, -1, extra, 0)
+    if par:  # one scan: each chunk of vehicles into a buffer of its own, then gathered
+        size = (n + CHUNKS - 1) // CHUNKS
+        rows = max(2 * nbr_start[n] // CHUNKS, 32 * size) + 64  # the last lists', twice
+        used = np.empty(CHUNKS, dtype=np.int64)
+        while True:
+            buf = np.empty((CHUNKS, rows, 3))
+            fill_chunks_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
+                                 items, cells, buf, used, counts, extra, nbr_start)
+            if used.min() >= 0:
+                break
+            rows *= 2  # a chunk's lists did not fit (rare): all again, with room
+        offsets = np.empty(CHUNKS, dtype=np.int64)
         total = 0
-        for i in range(n):
-            c = counts[i] + extra[i]
-            nbr_start[i] = total
-            total += c
+        for c in range(CHUNKS):
+            offsets[c] = total
+            total += used[c]
         nbr_start[n] = total
         if total > nbr.shape[0]:
             nbr = np.empty((2 * total, 3))
-        fill_lists_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
-                            cells, nbr_start, nbr)
+        gather_chunks_parallel(buf, used, offsets, nbr, nbr_start, n)
     else:  # one pass: each list written where the last one ended (half the scans)
         nbr = _fill_lists_once(S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
                                items, cells, nbr_start, nbr, counts, extra)
@@ -351,7 +369,7 @@ def _fill_lists_once(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, 
             grown[:total] = nbr[:total]
             nbr = grown
         c = _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
-                       cells, nbr, total, extra[:0])
+                       cells, nbr, total, extra[:0], nbr.shape[0])
         counts[i] = c
         total += c + extra[i]
     nbr_start[n] = total
