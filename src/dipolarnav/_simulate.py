@@ -52,7 +52,7 @@ MAX_HALVINGS = 20
 
 
 #: Printed (once, on stderr) when the kernel is compiled rather than loaded from Numba's cache.
-COMPILE_NOTICE = "compiling the simulation kernel once, about 10 s"
+COMPILE_NOTICE = "compiling the simulation kernel once, about 30 s"
 
 _kernel_ready: set[tuple] = set()  # the law tags whose kernel is compiled or loaded
 _kernel_lock = threading.Lock()
@@ -87,7 +87,7 @@ def compile_kernel(scenario: Scenario, *, notice: bool = True,
     """Compile the simulation kernel, or load it from Numba's disk cache, before a run is timed.
 
     :func:`simulate` and :func:`simulate_batch` call this first, so that their ``wall_time``
-    is the simulation's alone. The first use after installing compiles for about 10 s; later
+    is the simulation's alone. The first use after installing compiles for about 30 s; later
     processes load the cached machine code. Once per process and kernel variant (the kernel is
     compiled for each law, with or without bounds and the linear speed term:
     :func:`kernel_tag`); thread-safe.
