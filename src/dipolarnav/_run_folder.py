@@ -10,7 +10,6 @@ be drawn again from the folder. A fleet's folder (its ``scenario.toml`` a fleet 
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import tomllib
@@ -18,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._csv_file import read_csv_rows
 from ._errors import DipolarNavError
 from ._scenario_file import load_scenario
 from ._trajectory import Status, Trajectory
@@ -76,23 +76,9 @@ def read_trajectory_csv(path: str | Path) -> dict[str, np.ndarray]:
         number of fields or a field is not a number, or it has no rows.
     """
     path = Path(path)
-    try:
-        with path.open(newline="") as f:
-            rows = list(csv.reader(f))
-    except FileNotFoundError:
-        raise DipolarNavError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise DipolarNavError(f"{path}: cannot be read ({err})") from None
-    if not rows or tuple(rows[0]) != TRAJECTORY_COLUMNS:
-        got = ",".join(rows[0]) if rows else "an empty file"
-        raise DipolarNavError(f"{path}: header must be {','.join(TRAJECTORY_COLUMNS)}, got {got}")
-    if len(rows) < 2:
-        raise DipolarNavError(f"{path}: no samples after the header")
-    values = np.empty((len(rows) - 1, len(TRAJECTORY_COLUMNS)))
-    for n, row in enumerate(rows[1:]):
-        if len(row) != len(TRAJECTORY_COLUMNS):
-            raise DipolarNavError(f"{path}: line {n + 2}: {len(row)} fields, expected "
-                                  f"{len(TRAJECTORY_COLUMNS)}")
+    body = read_csv_rows(path, TRAJECTORY_COLUMNS)
+    values = np.empty((len(body), len(TRAJECTORY_COLUMNS)))
+    for n, row in enumerate(body):
         try:
             values[n] = [float(v) for v in row]
         except ValueError:

@@ -10,13 +10,13 @@ nothing here imports the single-vehicle reader).
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from pathlib import Path
 
 import numpy as np
 
+from .._csv_file import read_csv_rows
 from .._errors import DipolarNavError
 from .._trajectory import Status
 from ._scenario import FleetScenario
@@ -69,24 +69,7 @@ def read_fleet_csv(path: str | Path, n: int) -> dict[str, np.ndarray]:
     ((51, 4), True)
     """
     path = Path(path)
-    try:
-        with path.open(newline="") as f:
-            rows = list(csv.reader(f))
-    except FileNotFoundError:
-        raise DipolarNavError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise DipolarNavError(f"{path}: cannot be read ({err})") from None
-    width = len(FLEET_TRAJECTORY_COLUMNS)
-    if not rows or tuple(rows[0]) != FLEET_TRAJECTORY_COLUMNS:
-        got = ",".join(rows[0]) if rows else "an empty file"
-        raise DipolarNavError(f"{path}: header must be {','.join(FLEET_TRAJECTORY_COLUMNS)}, "
-                              f"got {got}")
-    body = rows[1:]
-    if not body:
-        raise DipolarNavError(f"{path}: no samples after the header")
-    for r, row in enumerate(body):
-        if len(row) != width:
-            raise DipolarNavError(f"{path}: line {r + 2}: {len(row)} fields, expected {width}")
+    body = read_csv_rows(path, FLEET_TRAJECTORY_COLUMNS)
     if len(body) % n:
         raise DipolarNavError(f"{path}: {len(body)} rows after the header, not a whole number "
                               f"of samples of {n} vehicles (one row per sample and vehicle; "
