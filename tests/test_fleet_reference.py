@@ -627,6 +627,44 @@ def test_random_fleets_are_valid_spaced_and_reproducible(seed, n):
         assert np.linalg.norm(v.goal.position - v.start.position) >= 20.0
 
 
+def _random_fleet_by_all_pairs(seed, n, min_spacing=5.0, workspace_radius=150.0):
+    """random_fleet's rule written the direct way (each draw against every earlier vehicle,
+    O(n^2)): the fleet the grid must find."""
+    from dipolarnav.fleet._generators import _FLEET_STREAM, _MAX_TRIES
+    from dipolarnav.worlds import _in_ball, _rng
+
+    rng = _rng(seed, _FLEET_STREAM)
+    world = worlds.random_world(seed, workspace_radius=workspace_radius)
+    reach = 2.0 + min_spacing
+    starts, goals = [], []
+    for _ in range(n):
+        for _ in range(_MAX_TRIES // 100):
+            pts = _in_ball(rng, world.radius, 200).reshape(100, 2, 3)
+            ok = np.all(np.min(world.distances(pts, 1.0), axis=-1) >= 2.0, axis=1)
+            ok &= np.linalg.norm(pts[:, 0] - pts[:, 1], axis=1) >= 20.0
+            for placed, col in ((starts, 0), (goals, 1)):
+                if placed:
+                    dist = np.linalg.norm(pts[:, col, None, :] - np.array(placed)[None], axis=-1)
+                    ok &= np.all(dist >= reach, axis=1)
+            if ok.any():
+                start, goal = pts[int(np.argmax(ok))]
+                starts.append(start)
+                goals.append(goal)
+                break
+    return np.array(starts), np.array(goals)
+
+
+@pytest.mark.parametrize("seed, n, spacing, R", [(0, 60, 5.0, 150.0), (3, 120, 8.0, 90.0),
+                                                 (5, 30, 0.0, 150.0)])
+def test_random_fleets_are_the_all_pairs_rules_fleets(seed, n, spacing, R):
+    """The spacing grid takes the same draws as checking every earlier vehicle would (same
+    fleets for the same seeds as before it, so recorded sweeps still reproduce)."""
+    f = fleet.random_fleet(seed, n, min_spacing=spacing, workspace_radius=R)
+    starts, goals = _random_fleet_by_all_pairs(seed, n, spacing, R)
+    np.testing.assert_array_equal([v.start.position for v in f.vehicles], starts)
+    np.testing.assert_array_equal([v.goal.position for v in f.vehicles], goals)
+
+
 def test_random_fleet_errors_are_one_line():
     with pytest.raises(ScenarioError, match="^seed: must be a non-negative integer"):
         fleet.random_fleet(-1, 3)

@@ -198,6 +198,35 @@ def crossing(streams: int, per_stream: int, *, rho: float = 60.0, spacing: float
     return FleetScenario(world if world is not None else World(150.0), tuple(vehicles), **fleet)
 
 
+class _SpacingGrid:
+    """Points (rows of ``points`` as they are added) in cells a little wider than ``reach``,
+    so that only the 27 cells about a point can hold one closer than ``reach``."""
+
+    def __init__(self, reach: float, points: np.ndarray):
+        self.cell = reach * (1.0 + 1e-9)
+        self.reach = reach
+        self.points = points
+        self.cells: dict[tuple[int, int, int], list[int]] = {}
+
+    def _key(self, p: np.ndarray) -> tuple[int, int, int]:
+        return tuple(int(c) for c in np.floor(p / self.cell))
+
+    def add(self, i: int) -> None:
+        if self.reach > 0:
+            self.cells.setdefault(self._key(self.points[i]), []).append(i)
+
+    def clear(self, p: np.ndarray) -> bool:
+        """Whether ``p`` is at least ``reach`` from every point added."""
+        if self.reach <= 0:
+            return True
+        kx, ky, kz = self._key(p)
+        near = [j for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)
+                for j in self.cells.get((kx + dx, ky + dy, kz + dz), ())]
+        if not near:
+            return True
+        return bool(np.all(np.linalg.norm(p[None] - self.points[near], axis=-1) >= self.reach))
+
+
 def random_fleet(seed: int, n: int, *, min_spacing: float = 5.0, clearance: float = 2.0,
                  min_goal_distance: float = 20.0, radius: float = 1.0,
                  elevation: Sequence[float] = (-math.pi / 6, math.pi / 6),
@@ -268,22 +297,22 @@ def random_fleet(seed: int, n: int, *, min_spacing: float = 5.0, clearance: floa
         world = random_world(seed, workspace_radius=workspace_radius, n_obstacles=n_obstacles,
                              obstacle_radius=obstacle_radius, vehicle_radius=radius)
     reach = 2 * radius + min_spacing  # least distance between two centres
-    starts: list[np.ndarray] = []
-    goals: list[np.ndarray] = []
+    starts = np.empty((n, 3))
+    goals = np.empty((n, 3))
+    placed = (_SpacingGrid(reach, starts), _SpacingGrid(reach, goals))
     for i in range(n):
         for _ in range(_MAX_TRIES // 100):
             pts = _in_ball(rng, world.radius, 200).reshape(100, 2, 3)
             ok = np.all(np.min(world.distances(pts, radius), axis=-1) >= clearance, axis=1)
             ok &= np.linalg.norm(pts[:, 0] - pts[:, 1], axis=1) >= min_goal_distance
-            for placed, col in ((starts, 0), (goals, 1)):
-                if placed:
-                    dist = np.linalg.norm(pts[:, col, None, :] - np.array(placed)[None],
-                                          axis=-1)
-                    ok &= np.all(dist >= reach, axis=1)
-            if ok.any():
-                start, goal = pts[int(np.argmax(ok))]
-                starts.append(start)
-                goals.append(goal)
+            # The first of the draws far enough from every earlier start and goal (a grid
+            # finds the earlier ones that can be near: linear in n, the same draws taken).
+            chosen = next((int(k) for k in np.flatnonzero(ok)
+                           if placed[0].clear(pts[k, 0]) and placed[1].clear(pts[k, 1])), None)
+            if chosen is not None:
+                starts[i], goals[i] = pts[chosen]
+                placed[0].add(i)
+                placed[1].add(i)
                 break
         else:
             raise ScenarioError(
