@@ -1111,7 +1111,9 @@ def simulate_block(scenario: Scenario, runs: list[Scenario], record_every: int |
 
     ``workers`` threads take chunks of the runs in turn; ``progress(k)`` is called with the
     number of runs done after each chunk. Each run's ``wall_time`` is its chunk's wall time
-    shared equally among the chunk's runs.
+    shared equally among the chunk's runs. A thread makes its chunk's trajectories (Python,
+    holding the GIL) while the others' chunks run (compiled, without it): made after all
+    the chunks, they were a third of a two-thread batch's time.
     """
     n = len(runs)
     if n == 0:
@@ -1121,7 +1123,7 @@ def simulate_block(scenario: Scenario, runs: list[Scenario], record_every: int |
     # Chunks of whole blocks; with threads, several per thread so that they finish together.
     chunk = n if workers == 1 else max(LANES, -(-n // (4 * workers)))
     bounds = [(lo, min(lo + chunk, n)) for lo in range(0, n, chunk)]
-    walls = np.zeros(n)
+    results: list[Trajectory | None] = [None] * n
     done = [0]
     lock = threading.Lock()
     counter = itertools.count()
@@ -1133,7 +1135,9 @@ def simulate_block(scenario: Scenario, runs: list[Scenario], record_every: int |
             lo, hi = bounds[c]
             wall = time.perf_counter()
             batch.run(lo, hi)
-            walls[lo:hi] = (time.perf_counter() - wall) / (hi - lo)
+            share = (time.perf_counter() - wall) / (hi - lo)
+            for i in range(lo, hi):
+                results[i] = batch.trajectory(i, runs[i], share)
             if progress is not None:
                 with lock:
                     done[0] += hi - lo
@@ -1145,4 +1149,4 @@ def simulate_block(scenario: Scenario, runs: list[Scenario], record_every: int |
         with ThreadPoolExecutor(max_workers=workers) as pool:
             for future in [pool.submit(worker) for _ in range(workers)]:
                 future.result()
-    return [batch.trajectory(i, runs[i], float(walls[i])) for i in range(n)]
+    return results

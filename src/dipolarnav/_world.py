@@ -10,7 +10,7 @@ from fractions import Fraction
 import numpy as np
 
 from ._errors import DipolarNavError, FreeSpaceError
-from ._limits import as_points, check_length, check_number, describe
+from ._limits import MAX_LENGTH, as_points, check_length, check_number, describe
 
 __all__ = ["Sphere", "World", "Pose", "Clearance"]
 
@@ -37,7 +37,7 @@ def _finite_vector(value: Iterable[float], name: str, size: int = 3, *,
                         for i, v in enumerate(raw.tolist())])
     if not np.all(np.isfinite(arr)):
         raise DipolarNavError(f"{name}: must be finite, got {arr.tolist()}")
-    if length:
+    if length and not np.all(np.abs(arr) <= MAX_LENGTH):  # the loop names the coordinate
         for i, v in enumerate(arr.tolist()):
             check_length(v, f"{name}[{i}]", bound="")
     return arr
