@@ -19,6 +19,13 @@ def _finite_vector(value: Iterable[float], name: str, size: int = 3, *,
                    length: bool = False) -> np.ndarray:
     """``size`` finite real numbers (not strings, not booleans); with ``length``, each a
     coordinate within :data:`~dipolarnav._limits.MAX_LENGTH`."""
+    if isinstance(value, np.ndarray) and value.dtype == np.float64 and value.shape == (size,):
+        # The common case (a batch's starts, rows of an array): three checks in Python, not
+        # a dozen small NumPy calls; anything wrong goes on to the checks that name it.
+        items = value.tolist()
+        if all(math.isfinite(v) for v in items) and (
+                not length or all(abs(v) <= MAX_LENGTH for v in items)):
+            return value.copy()
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError, OverflowError):
