@@ -597,18 +597,13 @@ def _run(args: argparse.Namespace) -> int:
     if args.animate is not None:
         from ._animation import animate
 
-        try:
-            animate(traj, args.animate, fps=args.fps, length=args.animation_length,
-                    timing=args.animation_timing, progress=progress)
-        except DipolarNavError as err:
-            raise DipolarNavError(f"--animate {err}") from None
+        _write_animation(animate, traj, args, progress)
     if not args.quiet:
         print(_summary(traj, out, wrote))
         if args.from_sweep is not None:
             print(_compare_recorded(traj, recorded, args))
         if args.animate is not None:
-            print(f"  wrote the animation {args.animate} "
-                  f"({max(2, round(args.fps * args.animation_length))} frames at {args.fps:g} fps)")
+            print(_animation_line(args))
     if not traj.trusted:
         print(f"dipolarnav: warning: Lyapunov check {traj.metrics['lyapunov_check']}; "
               f"the result is a numerical artefact (exit code 1)", file=sys.stderr)
@@ -711,19 +706,28 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario,
     except OSError as err:
         raise DipolarNavError(f"--out {out}: cannot write the results ({err.strerror})") from None
     if animate_fleet is not None:
-        try:
-            animate_fleet(traj, args.animate, fps=args.fps, length=args.animation_length,
-                          timing=args.animation_timing, progress=progress)
-        except DipolarNavError as err:
-            raise DipolarNavError(f"--animate {err}") from None
+        _write_animation(animate_fleet, traj, args, progress)
     if not args.quiet:
         print(_fleet_summary(traj, out, wrote))
         if args.from_sweep is not None:
             print(_compare_recorded_fleet(traj, recorded, args))
         if args.animate is not None:
-            print(f"  wrote the animation {args.animate} "
-                  f"({max(2, round(args.fps * args.animation_length))} frames at {args.fps:g} fps)")
+            print(_animation_line(args))
     return EXIT_OK if traj.success else EXIT_NOT_REACHED
+
+
+def _write_animation(animate, traj, args: argparse.Namespace, progress) -> None:
+    """``run --animate``: the run's (or fleet's) animation, its errors naming the option."""
+    try:
+        animate(traj, args.animate, fps=args.fps, length=args.animation_length,
+                timing=args.animation_timing, progress=progress)
+    except DipolarNavError as err:
+        raise DipolarNavError(f"--animate {err}") from None
+
+
+def _animation_line(args: argparse.Namespace) -> str:
+    frames = max(2, round(args.fps * args.animation_length))
+    return f"  wrote the animation {args.animate} ({frames} frames at {args.fps:g} fps)"
 
 
 def _fleet_summary(traj, out: Path, wrote: list[str]) -> str:
