@@ -8,7 +8,9 @@ enumeration (the neighbour lists), the rotation symmetry of a symmetric swap.
 from __future__ import annotations
 
 import math
+import re
 
+import numba
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -20,6 +22,7 @@ from dipolarnav import Pose, Sphere, Status, World, fleet
 from dipolarnav.fleet import FleetOutcome, FleetScenario, FleetVehicle, simulate_fleet
 from dipolarnav.fleet import _engine as E
 from dipolarnav.fleet import _kernel as K
+from dipolarnav.fleet._engine import fleet_tag
 from dipolarnav.fleet._reference import _commands, _evaluate, _FleetConstants
 
 FAST = settings(max_examples=25, deadline=None)
@@ -42,7 +45,7 @@ def observed(f: FleetScenario, S: np.ndarray | None = None, *, mask: int | None 
                              loop.items, loop.cells, loop.nbr_start, loop.nbr, False)
     K1 = np.zeros((f.n, 6))
     K.observe_serial(loop.S, loop.active, K1, loop.P, loop.obstacles, loop.radii, loop.fl,
-                     loop.nbr_start, loop.nbr, loop.obs, loop.bits, loop.law)
+                     loop.nbr_start, loop.nbr, loop.obs, loop.bits, loop.lanes, loop.law)
     return loop.obs, K1, loop
 
 
@@ -138,6 +141,45 @@ def test_coordination_none_is_the_single_vehicle_field_bit_for_bit():
         assert obs[i, K.O_U + 4] == V
 
 
+@pytest.mark.parametrize("law", ["paper", "settling_bank"])
+def test_the_law_of_a_lane_block_is_vectorised_and_each_lane_its_own(law):
+    """The law's loop over a lane block compiles to packed (SIMD) arithmetic, and a lane's
+    results are the same bits in a block of 64 as alone (so neither the blocks nor the
+    threads' chunks change a run)."""
+    rng = np.random.default_rng(5)
+    f, _ = clustered_fleet(rng, 3, law=law, max_rates=(0.9, 0.8, 0.7))
+    tag = fleet_tag(f)
+    Z = np.zeros(K.N_W * K.LANES)
+    rows = Z.reshape(K.N_W, K.LANES)
+    rows[K.W_A1:K.W_A3 + 1] = rng.uniform(-7.0, 7.0, (3, K.LANES))
+    rows[K.W_GX:K.W_GZ + 1] = rng.normal(size=(3, K.LANES)) * 10.0 ** rng.uniform(-8, 3, K.LANES)
+    rows[K.W_SIDE] = rng.choice([-1.0, 1.0], K.LANES)
+    rows[K.W_F1] = rng.uniform(0.0, 5.0, K.LANES)
+    rows[K.W_KP1:K.W_KP3 + 1] = rng.uniform(0.5, 3.0, (3, K.LANES))
+    rows[K.W_MR1:K.W_MR3 + 1] = rng.uniform(0.2, 2.0, (3, K.LANES))
+    rows[K.W_LEVEL] = 0.1
+    rows[K.W_GOAL_BANK] = rng.uniform(-1.0, 1.0, K.LANES)
+    rows[K.W_GX, 7] = math.nan  # a lane outside free space
+    block = Z.copy()
+    K._law_lanes(K.LANES, block, tag)
+    K._yaw_lanes(K.LANES, block)
+    out = block.reshape(K.N_W, K.LANES)
+    assert np.isnan(out[K.W_D:K.W_D + 3, 7]).all()
+    assert np.isfinite(np.delete(out[K.W_D:], 7, axis=1)).all()
+    for v in (0, 7, 33, 63):
+        alone = np.zeros_like(Z).reshape(K.N_W, K.LANES)
+        alone[:, 0] = rows[:, v]
+        alone = alone.ravel()
+        K._law_lanes(1, alone, tag)
+        K._yaw_lanes(1, alone)
+        np.testing.assert_array_equal(alone.reshape(K.N_W, K.LANES)[:, 0], out[:, v])
+    fresh = numba.njit(error_model="numpy")(K._law_lanes.py_func)
+    fresh(K.LANES, Z.copy(), tag)
+    asm = "\n".join(fresh.inspect_asm().values())
+    packed = re.findall(r"\bv(?:mul|add|sub|div)pd\s[^\n]*%[yz]mm", asm)
+    assert len(packed) >= 50, f"{len(packed)} packed operations"
+
+
 # -- whole runs ---------------------------------------------------------------------------------
 
 
@@ -162,23 +204,37 @@ def test_short_runs_match_the_reference(seed):
     np.testing.assert_allclose(a.separation, b.separation, rtol=1e-9)
 
 
-def test_a_fleet_of_one_is_simulate_bit_for_bit():
-    """The paper's scenario as a fleet of one against simulate() with plain RK4 steps."""
-    sc = dn.scenarios.paper().replace(duration=60.0)
+@pytest.mark.parametrize("law", ["paper", "body_rate"])
+def test_a_fleet_of_one_is_simulate(law):
+    """The paper's scenario as a fleet of one against simulate() with plain RK4 steps: bit
+    for bit for a law without a vector form (the fleet's field, law and loop are the single
+    vehicle's), to round-off for one with it (the fleet takes the law in lane blocks with
+    the vector atan2, sin and cos, within 2 ulps of the C library's)."""
+    sc = dn.scenarios.paper().replace(duration=60.0, law=law)
     one = FleetScenario(sc.world, (FleetVehicle(sc.start, sc.goal, sc.vehicle_radius),),
                         k=sc.k, eps=sc.eps, k_u=sc.k_u, k_z=sc.k_z, k_phi=sc.k_phi,
-                        duration=sc.duration, time_step=sc.time_step)
+                        duration=sc.duration, time_step=sc.time_step, law=law)
+    exact = law == "body_rate"
     for every in (1, 7):
         a = simulate_fleet(one, refine_steps=False, record_every=every, progress=False)
         b = dn.simulate(sc, locate_switches=False, refine_steps=False, record_every=every,
                         progress=False)
         np.testing.assert_array_equal(a.t, b.t)
-        np.testing.assert_array_equal(a.states[:, 0], b.states)
-        np.testing.assert_array_equal(a.commands[:, 0], b.commands)
-        np.testing.assert_array_equal(a.potential[:, 0], b.potential)
+        if exact:
+            np.testing.assert_array_equal(a.states[:, 0], b.states)
+            np.testing.assert_array_equal(a.commands[:, 0], b.commands)
+            np.testing.assert_array_equal(a.potential[:, 0], b.potential)
+        else:  # measured: 3e-13 in the states, 6e-12 in the commands after 60 s
+            np.testing.assert_allclose(a.states[:, 0], b.states, rtol=0, atol=1e-10)
+            np.testing.assert_allclose(a.commands[:, 0], b.commands, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(a.potential[:, 0], b.potential, rtol=0, atol=1e-14)
     v = a.vehicles[0]
-    assert v["path_length"] == b.metrics["path_length"]
-    assert v["min_clearance"] == b.metrics["min_clearance"]
+    if exact:
+        assert v["path_length"] == b.metrics["path_length"]
+        assert v["min_clearance"] == b.metrics["min_clearance"]
+    else:
+        assert v["path_length"] == pytest.approx(b.metrics["path_length"], rel=1e-12)
+        assert v["min_clearance"] == pytest.approx(b.metrics["min_clearance"], rel=1e-12)
     assert a.status[0].value == b.status.value == "timeout"
 
 

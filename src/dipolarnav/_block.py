@@ -49,14 +49,14 @@ from ._layout import P_GOAL_BANK, P_K_L, P_K_PHI, P_K_U, P_K_Z, P_LEVEL_ANGLE, P
 from ._scenario import Scenario
 from ._simulate import _CompileNotice, _Loop, kernel_tag
 from ._trajectory import Trajectory
-from ._vector_math import _bits, _float, vatan2, vexp, vlog, vlog1p, vsincos, vwrap
+from ._vector_math import _bits, _float, vexp, vlog, vlog1p, vsincos
 from .laws import law_code
+from .laws._vector import VECTOR_LAWS
+from .laws._vector import rates as vector_rates
 
 #: Lanes of a block: the vehicles stepped together (a multiple of every vector width).
 LANES = 64
 
-#: Law codes the vector path has (the paper's, the settling bank); others run per vehicle.
-VECTOR_LAWS = (0, 1)
 #: Values of ``k`` the vector path has: those whose root the kernel takes by square roots.
 VECTOR_K = (1.0, 2.0, 4.0, 8.0)
 
@@ -113,43 +113,6 @@ _DIST, _NEAREST, _GOAL, _LENGTH, _P, _Q, _R, _QUIET, _SPECIAL = (_at(Z_E + r)
 _HOLD, _SIDE, _SLIDE = _at(Z_LS + L_HOLD), _at(Z_LS + L_SIDE), _at(Z_LS + L_SLIDE)
 _LDIST, _LGOAL = _at(Z_LS + L_DIST), _at(Z_LS + L_GOAL)
 _STRIDE = LANES
-
-
-@_inlined
-def _rates(a1, a2, a3, c2, gx, gy, gz, side, kp1, kp2, kp3, mr1, mr2, mr3, level, goal_bank,
-           law):
-    """``(w1, w2, w3)`` of the paper's law or the settling bank (the law tag ``law``), as
-    :mod:`dipolarnav.laws._paper` and :mod:`~dipolarnav.laws._settling_bank` compute them,
-    with the vector atan2 and wrap; the gains as scalars (no loads in the loop)."""
-    n = len(law) - 1
-    bounded = (n & 1) != 0
-    # The angles of grad V do not change when it is scaled by a power of two: scaled to a
-    # largest component in [1, 2), sqrt(gx^2 + gy^2) is C's hypot to an ulp, for any size of
-    # the gradient (the field's log form has gradients of 1e-250 and less).
-    ga = max(abs(gx), max(abs(gy), abs(gz)))
-    to_one = _float((2046 - ((_bits(ga) >> 52) & 0x7FF)) << 52)
-    gx = gx * to_one
-    gy = gy * to_one
-    gz = gz * to_one
-    phi3d = vatan2(side * gy + 0.0, side * gx + 0.0)
-    phi2d = vatan2(-side * gz + 0.0, math.sqrt(gx * gx + gy * gy))
-    e2 = vwrap(phi2d - a2)
-    e3 = vwrap(phi3d - a3)
-    w2 = kp2 * e2
-    w3 = kp3 * e3
-    if bounded:
-        w2 = min(max(w2, -mr2), mr2)
-        w3 = min(max(w3, -mr3), mr3)
-    bank = vatan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
-    if n // 4 == 1:
-        d2 = e2 * e2 + (c2 * e3) * (c2 * e3)
-        lam = d2 / (d2 + level * level)
-        lam = lam if d2 > 0.0 else 0.0
-        bank = goal_bank + lam * vwrap(bank - goal_bank)
-    w1 = kp1 * vwrap(bank - a1)
-    if bounded:
-        w1 = min(max(w1, -mr1), mr1)
-    return w1, w2, w3
 
 
 @_compiled
@@ -332,7 +295,7 @@ def _law_block(n, Z, params, law):
         s2, c2 = vsincos(a2)
         s3, c3 = vsincos(a3)
         side = Z[_SIDE + v]
-        w1, w2, w3 = _rates(a1, a2, a3, c2, gx, gy, gz, side, kp1, kp2, kp3, mr1, mr2, mr3,
+        w1, w2, w3 = vector_rates(a1, a2, a3, c2, gx, gy, gz, side, kp1, kp2, kp3, mr1, mr2, mr3,
                             level, goal_bank, law)
         # dipolarnav.laws._speed.speed_bound
         F1 = k_u * gamma + k_z * (gx * gx + gy * gy + gz * gz)

@@ -134,6 +134,7 @@ class _FleetLoop:
         self.obs = np.zeros((n, K.N_OBS))
         self.hits = np.zeros((n, 3))
         self.finite = np.ones(n, dtype=np.bool_)
+        self.lanes = K.lane_blocks()
         self.code, self.steps, self.rows = K.RUNNING, 0, 0
         self.wall = 0.0
 
@@ -154,7 +155,7 @@ class _FleetLoop:
             self.bits, self.collisions, self.record_every, self.rows, self.rec_states,
             self.rec_commands, self.rec_potential, self.rec_active, self.rec_separation,
             self.rec_pair, self.work, self.grid, self.cells, self.items, self.nbr_start,
-            self.nbr, self.skin, self.disp, self.obs, self.hits, self.finite, self.law,
+            self.nbr, self.skin, self.disp, self.obs, self.hits, self.finite, self.lanes, self.law,
             self.parallel)
         self.wall += time.perf_counter() - wall
 

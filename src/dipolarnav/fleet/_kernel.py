@@ -36,11 +36,16 @@ import math
 
 import numpy as np
 from numba import prange
+from numba.extending import overload
 
-from .._jit import allocating, compiled, parallel
+from .._jit import allocating, compiled, parallel, tag_flags
 from .._kernel import _BIG, _LN2, _RESCALE, _TINY, _log_form, _power, _root
+from .._layout import P_GOAL_BANK, P_K_PHI, P_LEVEL_ANGLE, P_MAX_RATES
+from .._vector_math import vsincos
 from ..laws._dispatch import attitude_rates
 from ..laws._speed import speed_bound
+from ..laws._vector import VECTOR_LAWS
+from ..laws._vector import rates as vector_rates
 
 # Fleet constants.
 F_DS2 = 0
@@ -580,6 +585,141 @@ def vehicle_derivative(i, s, P, obstacles, radii, Q, fl, nbr_start, nbr, out, la
     return u, w1, w2, w3, V
 
 
+# -- the law of many vehicles at once ------------------------------------------------------
+#
+# For the laws with a vector form (VECTOR_LAWS), a stage is taken in blocks of LANES vehicles:
+# each vehicle's field gradient (its own obstacles and neighbours: one vehicle at a time),
+# then the law of the whole block through the vector units (dipolarnav.laws._vector: the
+# C library's atan2, sin and cos were two thirds of a vehicle's law, one value at a time),
+# then the derivatives into K. The block's values are rows of LANES doubles in one flat
+# buffer at constant offsets, so that LLVM vectorises the law's loop without alias checks.
+
+#: Vehicles whose law is computed together (a multiple of every vector width).
+LANES = 64
+(W_A1, W_A2, W_A3, W_GX, W_GY, W_GZ, W_SIDE, W_F1, W_V, W_KP1, W_KP2, W_KP3, W_MR1, W_MR2,
+ W_MR3, W_LEVEL, W_GOAL_BANK, W_D) = range(18)  # W_D: 6 rows, the derivative
+W_U = W_D + 6  # u, w1, w2, w3
+W_C2 = W_U + 4
+W_YAW = W_C2 + 1
+#: Rows of a lane block.
+N_W = W_YAW + 1
+
+_A1, _A2, _A3, _GX, _GY, _GZ, _SIDE, _F1, _V = (r * LANES for r in range(9))
+_KP1, _KP2, _KP3, _MR1, _MR2, _MR3, _LEVEL, _GOAL_BANK = (r * LANES for r in range(9, 17))
+_D, _U, _W1, _W2, _W3, _C2, _YAW = (r * LANES for r in (W_D, W_U, W_U + 1, W_U + 2, W_U + 3,
+                                                        W_C2, W_YAW))
+
+
+def lane_blocks() -> np.ndarray:
+    """The lane blocks of a fleet run: one per chunk of :func:`stage_parallel` (the first is
+    :func:`stage_serial`'s)."""
+    return np.zeros((CHUNKS, N_W * LANES))
+
+
+@compiled
+def _gradient_lane(i, v, s, P, obstacles, radii, Q, fl, nbr_start, nbr, Z, law):
+    """Vehicle ``i``'s gradient, dipole side, speed and gains into lane ``v`` of ``Z``."""
+    params = P[i]
+    x = s[0]
+    y = s[1]
+    z = s[2]
+    V, gx, gy, gz = field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr)
+    dx = x - params[0]
+    dy = y - params[1]
+    dz = z - params[2]
+    xn = params[3] * dx + params[4] * dy + params[5] * dz
+    Z[_SIDE + v] = 1.0 if xn >= 0.0 else -1.0
+    Z[_F1 + v] = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params,
+                             law)
+    Z[_V + v] = V
+    Z[_GX + v] = gx
+    Z[_GY + v] = gy
+    Z[_GZ + v] = gz
+    Z[_A1 + v] = s[3]
+    Z[_A2 + v] = s[4]
+    Z[_A3 + v] = s[5]
+    Z[_KP1 + v] = params[P_K_PHI]
+    Z[_KP2 + v] = params[P_K_PHI + 1]
+    Z[_KP3 + v] = params[P_K_PHI + 2]
+    Z[_MR1 + v] = params[P_MAX_RATES]
+    Z[_MR2 + v] = params[P_MAX_RATES + 1]
+    Z[_MR3 + v] = params[P_MAX_RATES + 2]
+    Z[_LEVEL + v] = params[P_LEVEL_ANGLE]
+    Z[_GOAL_BANK + v] = params[P_GOAL_BANK]
+
+
+@compiled
+def _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
+    """Lanes ``0 .. m - 1`` of ``Z``: vehicles ``b .. b + m - 1`` (an inactive one: zeros)."""
+    Q = S[:, :3]
+    for v in range(m):
+        i = b + v
+        if active[i]:
+            _gradient_lane(i, v, S[i], P, obstacles, radii, Q, fl, nbr_start, nbr, Z, law)
+        else:
+            for r in range(W_D):
+                Z[r * LANES + v] = 0.0
+
+
+@compiled
+def _law_lanes(m, Z, law):
+    """The law (:func:`dipolarnav.laws._vector.rates`) and the model's derivative in lanes
+    ``0 .. m - 1``, vectorised: what :func:`vehicle_derivative` computes from the gradient."""
+    for v in range(m):
+        a1 = Z[_A1 + v]
+        a2 = Z[_A2 + v]
+        a3 = Z[_A3 + v]
+        gx = Z[_GX + v]
+        gy = Z[_GY + v]
+        gz = Z[_GZ + v]
+        F1 = Z[_F1 + v]
+        s2, c2 = vsincos(a2)
+        s3, c3 = vsincos(a3)
+        w1, w2, w3 = vector_rates(a1, a2, a3, c2, gx, gy, gz, Z[_SIDE + v], Z[_KP1 + v],
+                                  Z[_KP2 + v], Z[_KP3 + v], Z[_MR1 + v], Z[_MR2 + v],
+                                  Z[_MR3 + v], Z[_LEVEL + v], Z[_GOAL_BANK + v], law)
+        hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
+        u = -F1 if hg >= 0.0 else F1
+        u = math.nan if hg != hg else u  # hg NaN: outside free space
+        Z[_D + v] = c3 * c2 * u
+        Z[_D + LANES + v] = s3 * c2 * u
+        Z[_D + 2 * LANES + v] = -s2 * u
+        Z[_D + 3 * LANES + v] = w1
+        Z[_D + 4 * LANES + v] = w2
+        Z[_D + 5 * LANES + v] = w3
+        Z[_U + v] = u
+        Z[_W1 + v] = w1
+        Z[_W2 + v] = w2
+        Z[_W3 + v] = w3
+        Z[_C2 + v] = c2
+
+
+@compiled
+def _yaw_lanes(m, Z):
+    """The body yaw rate ``r = -sin(phi1) w2 + cos(phi2) cos(phi1) w3`` in lanes ``0 .. m - 1``."""
+    for v in range(m):
+        s1, c1 = vsincos(Z[_A1 + v])
+        Z[_YAW + v] = -s1 * Z[_W2 + v] + Z[_C2 + v] * c1 * Z[_W3 + v]
+
+
+@compiled
+def _derivatives_out(b, m, active, K, Z):
+    for v in range(m):
+        i = b + v
+        if active[i]:
+            for j in range(6):
+                K[i, j] = Z[_D + j * LANES + v]
+
+
+@compiled
+def _stage_lanes(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
+    for b in range(lo, hi, LANES):
+        m = min(LANES, hi - b)
+        _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
+        _law_lanes(m, Z, law)
+        _derivatives_out(b, m, active, K, Z)
+
+
 @compiled
 def _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, law):
     vehicle_derivative(i, S[i], P, obstacles, radii, S[:, :3], fl, nbr_start, nbr, K[i],
@@ -587,27 +727,49 @@ def _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, law):
 
 
 @compiled
-def _stage_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law):
+def _stage_each(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
     for i in range(lo, hi):
         if active[i]:
             _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, law)
 
 
+def _stage_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
+    """``K[i]`` for the active vehicles ``lo .. hi - 1``: in lane blocks for a law with a
+    vector form, else one vehicle at a time (chosen while compiling)."""
+    if tag_flags(len(law))[0] in VECTOR_LAWS:
+        return _stage_lanes.py_func(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start,
+                                    nbr, Z, law)
+    return _stage_each.py_func(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr,
+                               Z, law)
+
+
+@overload(_stage_range)
+def _stage_range_compiled(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z,
+                          law):
+    stage = _stage_lanes if tag_flags(law.count)[0] in VECTOR_LAWS else _stage_each
+
+    def implementation(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
+        stage(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
+
+    return implementation
+
+
 @compiled
-def stage_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law):
+def stage_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law):
     """``K[i]`` = vehicle ``i``'s derivative at ``S[i]`` for every active vehicle, the
-    others at ``S`` (one thread)."""
-    _stage_range(0, S.shape[0], S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law)
+    others at ``S`` (one thread; ``lanes``: :func:`lane_blocks`)."""
+    _stage_range(0, S.shape[0], S, active, K, P, obstacles, radii, fl, nbr_start, nbr,
+                 lanes[0], law)
 
 
 @parallel
-def stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law):
-    """:func:`stage_serial` on Numba's threads, in chunks."""
+def stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law):
+    """:func:`stage_serial` on Numba's threads, in chunks (each with its lane block)."""
     n = S.shape[0]
     size = (n + CHUNKS - 1) // CHUNKS
     for c in prange(CHUNKS):
         _stage_range(min(n, c * size), min(n, (c + 1) * size), S, active, K, P, obstacles,
-                     radii, fl, nbr_start, nbr, law)
+                     radii, fl, nbr_start, nbr, lanes[c], law)
 
 
 @compiled
@@ -630,8 +792,8 @@ def static_clearance(i, x, y, z, P, obstacles, radii):
 
 @compiled
 def _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law):
-    """Vehicle ``i`` at the state: its derivative (into ``K[i]``), commands, static clearance,
-    closest neighbour within ``d_s``, and the pairs within ``d_s`` (bits of row ``i``)."""
+    """Vehicle ``i`` at the state: its derivative (into ``K[i]``), commands, and
+    :func:`_observe_rest` (one vehicle at a time: the laws without a vector form)."""
     s = S[i]
     u, w1, w2, w3, V = vehicle_derivative(i, s, P, obstacles, radii, S[:, :3], fl, nbr_start,
                                           nbr, K[i], law)
@@ -642,9 +804,17 @@ def _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, la
     o[O_U + 3] = w3
     o[O_U + 4] = V
     o[O_YAW] = -math.sin(s[3]) * w2 + math.cos(s[4]) * math.cos(s[3]) * w3
-    x = s[0]
-    y = s[1]
-    z = s[2]
+    _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits)
+
+
+@compiled
+def _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits):
+    """Vehicle ``i``'s static clearance, closest neighbour within ``d_s``, and the pairs
+    within ``d_s`` (bits of row ``i``)."""
+    o = obs[i]
+    x = S[i, 0]
+    y = S[i, 1]
+    z = S[i, 2]
     r_i = radii[i]
     best, to = static_clearance(i, x, y, z, P, obstacles, radii)
     o[O_CLEAR] = best
@@ -702,29 +872,79 @@ def _room(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs):
 
 
 @compiled
-def _observe_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits,
-                   law):
+def _observe_each(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
+                  law):
     for i in range(lo, hi):
         if active[i]:
             _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law)
 
 
 @compiled
-def observe_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law):
-    """:func:`_observe_one` for every active vehicle (one thread)."""
+def _observe_lanes(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
+                   law):
+    for b in range(lo, hi, LANES):
+        m = min(LANES, hi - b)
+        _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
+        _law_lanes(m, Z, law)
+        _yaw_lanes(m, Z)
+        _derivatives_out(b, m, active, K, Z)
+        for v in range(m):
+            i = b + v
+            if active[i]:
+                o = obs[i]
+                o[O_U] = Z[_U + v]
+                o[O_U + 1] = Z[_W1 + v]
+                o[O_U + 2] = Z[_W2 + v]
+                o[O_U + 3] = Z[_W3 + v]
+                o[O_U + 4] = Z[_V + v]
+                o[O_YAW] = Z[_YAW + v]
+                _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits)
+
+
+def _observe_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
+                   law):
+    """The observation of the active vehicles ``lo .. hi - 1``: their derivatives (into
+    ``K``), commands, clearances and closest neighbours; in lane blocks for a law with a
+    vector form, else one vehicle at a time (chosen while compiling)."""
+    if tag_flags(len(law))[0] in VECTOR_LAWS:
+        return _observe_lanes.py_func(lo, hi, S, active, K, P, obstacles, radii, fl,
+                                      nbr_start, nbr, obs, bits, Z, law)
+    return _observe_each.py_func(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start,
+                                 nbr, obs, bits, Z, law)
+
+
+@overload(_observe_range)
+def _observe_range_compiled(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs,
+                            bits, Z, law):
+    observe = _observe_lanes if tag_flags(law.count)[0] in VECTOR_LAWS else _observe_each
+
+    def implementation(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs,
+                       bits, Z, law):
+        observe(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
+                law)
+
+    return implementation
+
+
+@compiled
+def observe_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, lanes,
+                   law):
+    """:func:`_observe_range` for every active vehicle (one thread; ``lanes``:
+    :func:`lane_blocks`)."""
     _observe_range(0, S.shape[0], S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs,
-                   bits, law)
+                   bits, lanes[0], law)
 
 
 @parallel
-def observe_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law):
+def observe_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, lanes,
+                     law):
     """:func:`observe_serial` on Numba's threads, in chunks (each vehicle writes its own
-    rows)."""
+    rows; each chunk has its lane block)."""
     n = S.shape[0]
     size = (n + CHUNKS - 1) // CHUNKS
     for c in prange(CHUNKS):
         _observe_range(min(n, c * size), min(n, (c + 1) * size), S, active, K, P, obstacles,
-                       radii, fl, nbr_start, nbr, obs, bits, law)
+                       radii, fl, nbr_start, nbr, obs, bits, lanes[c], law)
 
 
 @compiled
@@ -995,11 +1215,11 @@ def _rebuild(S, active, skin, min_skin, obs, radii, fl, head, cursor, items, cel
 
 
 @allocating
-def _stage(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law, par):
+def _stage(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par):
     if par:
-        stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law)
+        stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law)
     else:
-        stage_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, law)
+        stage_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law)
 
 
 @allocating
@@ -1007,14 +1227,15 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
         max_halvings, until_all_arrived, stop_on_deadlock, P, obstacles, radii, fl, active, acc, facc, ring,
         bits, collisions, record_every, rows, rec_states, rec_commands, rec_potential,
         rec_active, rec_separation, rec_pair, work, grid, cells, items, nbr_start, nbr, skin,
-        disp, obs, hits, finite, law, par):
+        disp, obs, hits, finite, lanes, law, par):
     """Advance the fleet from ``step`` until the run ends or ``step_end``.
 
     Returns ``(code, step, rows)``: a run end code (``RUNNING`` while it goes on), the step
     reached and the rows recorded. ``work`` holds 8 arrays of shape (N, 6) (the stages and
     states), ``grid`` the hash table's ``head`` and ``cursor`` rows, ``nbr_start`` and
     ``nbr`` the neighbour lists (grown here if too short), ``skin`` each vehicle's margin of
-    its list (adapted to its speed), ``disp`` scratch.
+    its list (adapted to its speed), ``disp`` scratch, ``lanes`` the lane blocks
+    (:func:`lane_blocks`).
 
     The neighbour lists are built once per (sub-)step, at its start, with every pair within
     :math:`d_s + skin_i + skin_j`; after the step, a vehicle whose stage points went further
@@ -1045,10 +1266,10 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
             rebuild = False
         if par:
             observe_parallel(S, active, K1, P, obstacles, radii, fl, nbr_start, nbr, obs,
-                             bits, law)
+                             bits, lanes, law)
         else:
             observe_serial(S, active, K1, P, obstacles, radii, fl, nbr_start, nbr, obs,
-                           bits, law)
+                           bits, lanes, law)
         any_active = False
         all_arrived = True
         for i in range(n):
@@ -1145,7 +1366,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                     nbr = _rebuild(S, active, skin, min_skin, obs, radii, fl, head, cursor, items,
                                    cells, nbr_start, nbr, LB, facc, par)
                     rebuild = False
-                _stage(S, active, K1S, P, obstacles, radii, fl, nbr_start, nbr, law, par)
+                _stage(S, active, K1S, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par)
                 for i in range(n):  # each vehicle's room from here
                     if active[i]:
                         _room(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs)
@@ -1153,11 +1374,11 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                 for i in range(n):
                     disp[i] = 0.0
                 _stage_point(S, K1S, 0.5 * h, active, TMP, LB, disp)
-                _stage(TMP, active, K2, P, obstacles, radii, fl, nbr_start, nbr, law, par)
+                _stage(TMP, active, K2, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par)
                 _stage_point(S, K2, 0.5 * h, active, TMP, LB, disp)
-                _stage(TMP, active, K3, P, obstacles, radii, fl, nbr_start, nbr, law, par)
+                _stage(TMP, active, K3, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par)
                 _stage_point(S, K3, h, active, TMP, LB, disp)
-                _stage(TMP, active, K4, P, obstacles, radii, fl, nbr_start, nbr, law, par)
+                _stage(TMP, active, K4, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par)
                 _step_state(S, K1S, K2, K3, K4, h, active, NEW, finite)
                 # The guard: no vehicle moves further than GUARD of its room.
                 too_long = False
