@@ -128,7 +128,7 @@ class _FleetLoop:
         self.cells = np.zeros((n, 4), dtype=np.int64)
         self.items = np.zeros(n, dtype=np.int64)
         self.nbr_start = np.zeros(n + 1, dtype=np.int64)
-        self.nbr = np.zeros((max(32 * n, 64), 3))
+        self.nbr = np.zeros((max(32 * n, 64), K.N_NBR))
         self.skin = np.full(n, K.MIN_SKIN * fleet.sensing_radius)
         self.disp = np.zeros(n)
         self.obs = np.zeros((n, K.N_OBS))

@@ -175,21 +175,26 @@ def build_grid(Q, active, inv_cell, mask, head, cursor, items, cells):
             cursor[b] += 1
 
 
+#: Columns of a neighbour list's entry (see :func:`_list_entry`).
+N_NBR = 4
+
+
 @compiled
 def _list_entry(i, j, radii, fl, nbr, at, count):
     """Insert ``j`` into vehicle ``i``'s list ``nbr[at:at + count]`` (kept in index order:
     the sums over the neighbours run in the reference's order) as
-    ``(j, (r_i + r_j)^2, 1 / S_ij)``."""
+    ``(j, (r_i + r_j)^2, 1 / S_ij, 0)`` (the last: whether the pair's conflict has been
+    counted since the list was built)."""
     k = at + count
     while k > at and nbr[k - 1, 0] > j:
-        nbr[k, 0] = nbr[k - 1, 0]
-        nbr[k, 1] = nbr[k - 1, 1]
-        nbr[k, 2] = nbr[k - 1, 2]
+        for c in range(N_NBR):
+            nbr[k, c] = nbr[k - 1, c]
         k -= 1
     contact = radii[i] + radii[j]
     nbr[k, 0] = j
     nbr[k, 1] = contact * contact
     nbr[k, 2] = 1.0 / (fl[F_DS2] - contact * contact)
+    nbr[k, 3] = 0.0
 
 
 @compiled
@@ -286,7 +291,7 @@ def gather_chunks_parallel(buf, used, offsets, nbr, nbr_start, n):
     for c in prange(CHUNKS):
         base = offsets[c]
         for r in range(used[c]):
-            for k in range(3):
+            for k in range(N_NBR):
                 nbr[base + r, k] = buf[c, r, k]
         for i in range(min(n, c * size), min(n, (c + 1) * size)):
             nbr_start[i] += base
@@ -334,7 +339,7 @@ def build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_star
         rows = max(2 * nbr_start[n] // CHUNKS, 32 * size) + 64  # the last lists', twice
         used = np.empty(CHUNKS, dtype=np.int64)
         while True:
-            buf = np.empty((CHUNKS, rows, 3))
+            buf = np.empty((CHUNKS, rows, N_NBR))
             fill_chunks_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
                                  items, cells, buf, used, counts, extra, nbr_start)
             if used.min() >= 0:
@@ -347,7 +352,7 @@ def build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_star
             total += used[c]
         nbr_start[n] = total
         if total > nbr.shape[0]:
-            nbr = np.empty((2 * total, 3))
+            nbr = np.empty((2 * total, N_NBR))
         gather_chunks_parallel(buf, used, offsets, nbr, nbr_start, n)
     else:  # one pass: each list written where the last one ended (half the scans)
         nbr = _fill_lists_once(S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
@@ -370,7 +375,7 @@ def _fill_lists_once(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, 
         nbr_start[i] = total
         need = total + n + extra[i]  # a list holds at most the n - 1 others
         if need > nbr.shape[0]:
-            grown = np.empty((2 * need, 3))
+            grown = np.empty((2 * need, N_NBR))
             grown[:total] = nbr[:total]
             nbr = grown
         c = _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
@@ -830,8 +835,11 @@ def _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits):
         ez = z - S[j, 2]
         d2 = ex * ex + ey * ey + ez * ez
         if d2 < ds2:
-            if track and j > i:
+            if track and j > i and nbr[t, 3] == 0.0:
+                # Once per list: the table of bits is N^2 / 8 bytes (12 MB at N = 10 000),
+                # and touching it at every step cost 100 ns a vehicle in cache misses.
                 bits[i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
+                nbr[t, 3] = 1.0
             # The gap's root only where it can be the closest: the centre distance within
             # the closest one's gap plus the pair's radii (a margin for rounding).
             reach = gap + (r_i + radii[j])
