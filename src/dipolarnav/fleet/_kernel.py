@@ -422,13 +422,78 @@ def _insert_fast(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, item
 
 
 @compiled
-def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr):
+def _vehicle_terms(x, y, z, Q, first, last, nbr, Z):
+    r"""``(C, C_exp, T_x, T_y, T_z, x_min)``: the vehicle terms' product
+    :math:`C = \prod_j \sigma(x_j)` (as ``C * 2**C_exp``), :math:`T = \nabla C / C` and the
+    smallest :math:`x_j` (NaN left out) of the list entries ``first .. last - 1`` at
+    ``(x, y, z)``, the others at ``Q``.
+
+    Up to :data:`LANES` entries at a time: their offsets gathered into rows of ``Z``, each
+    entry's term computed on its own (a loop LLVM vectorises: 9.8 against 7.8 ns an entry,
+    measured alone), then the product and the sums in list order, the operations one loop
+    would take, so the result is the same bit for bit.
+    """
+    C = 1.0
+    C_exp = 0
+    tx = 0.0
+    ty = 0.0
+    tz = 0.0
+    lowest = 2.0
+    for b in range(first, last, LANES):
+        m = min(LANES, last - b)
+        for k in range(m):
+            t = b + k
+            j = np.int64(nbr[t, 0])
+            Z[_EX + k] = x - Q[j, 0]
+            Z[_EY + k] = y - Q[j, 1]
+            Z[_EZ + k] = z - Q[j, 2]
+            Z[_CONTACT2 + k] = nbr[t, 1]
+            Z[_INV_S + k] = nbr[t, 2]
+        for k in range(m):
+            ex = Z[_EX + k]
+            ey = Z[_EY + k]
+            ez = Z[_EZ + k]
+            inv_s = Z[_INV_S + k]
+            xs = (ex * ex + ey * ey + ez * ez - Z[_CONTACT2 + k]) * inv_s
+            Z[_XS + k] = xs
+            # Beyond d_s (and for a NaN position) x = 1: sigma = 1 and sigma' = 0 exactly, so
+            # the term multiplies C by 1 and adds zeros: no branch, and a vehicle beyond d_s
+            # still changes nothing, bit for bit.
+            xs = xs if xs < 1.0 else 1.0
+            om = 1.0 - xs
+            # sigma(x) = x (3 - 3x + x^2) = 1 - (1 - x)^3: the factored form near contact,
+            # the other near the sensing sphere (both exact there). Both are computed and
+            # one is chosen (a select: a branch on x was mispredicted for half the entries).
+            near_contact = xs * (3.0 - 3.0 * xs + xs * xs)
+            near_sphere = 1.0 - om * om * om
+            sig = near_contact if xs < 0.5 else near_sphere
+            f = 6.0 * om * om * inv_s / sig
+            Z[_SIG + k] = sig
+            Z[_FX + k] = f * ex
+            Z[_FY + k] = f * ey
+            Z[_FZ + k] = f * ez
+        for k in range(m):
+            C *= Z[_SIG + k]
+            if C < 1.0 / _RESCALE:
+                C, e = math.frexp(C)
+                C_exp += e
+            tx += Z[_FX + k]
+            ty += Z[_FY + k]
+            tz += Z[_FZ + k]
+            xs = Z[_XS + k]
+            lowest = xs if xs < lowest else lowest
+    return C, C_exp, tx, ty, tz, lowest
+
+
+@compiled
+def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr, Z):
     r"""``(V, dV/dx, dV/dy, dV/dz)`` of vehicle ``i`` at ``(x, y, z)``, the others at ``Q``.
 
     The single field of :func:`dipolarnav._kernel.potential_gradient` with
     :math:`A = \gamma + f` in place of :math:`\gamma`, the vehicle terms' product
     :math:`C` in :math:`B = H G C \beta_0` and :math:`T = \nabla C / C` in
     :math:`\nabla B / B`. NaN outside free space (also in contact with a neighbour).
+    ``Z``: a lane block (:func:`lane_blocks`), for :func:`_vehicle_terms`.
     """
     params = P[i]
     dx = x - params[0]
@@ -475,42 +540,10 @@ def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr):
     az = 2.0 * dz
     A = gamma
     if fl[F_COORDINATED] != 0.0:
-        C = 1.0
-        C_exp = 0
-        tx = 0.0
-        ty = 0.0
-        tz = 0.0
-        near = False
-        contact = False
-        for t in range(nbr_start[i], nbr_start[i + 1]):
-            j = np.int64(nbr[t, 0])
-            ex = x - Q[j, 0]
-            ey = y - Q[j, 1]
-            ez = z - Q[j, 2]
-            xs = (ex * ex + ey * ey + ez * ez - nbr[t, 1]) * nbr[t, 2]
-            contact = contact or xs <= 0.0
-            near = near or xs < 1.0
-            # Beyond d_s (and for a NaN position) x = 1: sigma = 1 and sigma' = 0 exactly, so
-            # the term multiplies C by 1 and adds zeros: no branch, and a vehicle beyond d_s
-            # still changes nothing, bit for bit.
-            xs = xs if xs < 1.0 else 1.0
-            om = 1.0 - xs
-            # sigma(x) = x (3 - 3x + x^2) = 1 - (1 - x)^3: the factored form near
-            # contact, the other near the sensing sphere (both exact there). Both are
-            # computed and one is chosen: a choice between two values compiles to a select,
-            # where a branch on x (mispredicted for about half the neighbours) cost a third
-            # of this loop's time.
-            near_contact = xs * (3.0 - 3.0 * xs + xs * xs)
-            near_sphere = 1.0 - om * om * om
-            sig = near_contact if xs < 0.5 else near_sphere
-            C *= sig
-            if C < 1.0 / _RESCALE:
-                C, e = math.frexp(C)
-                C_exp += e
-            f = 6.0 * om * om * nbr[t, 2] / sig
-            tx += f * ex
-            ty += f * ey
-            tz += f * ez
+        C, C_exp, tx, ty, tz, lowest = _vehicle_terms(x, y, z, Q, nbr_start[i],
+                                                      nbr_start[i + 1], nbr, Z)
+        contact = lowest <= 0.0
+        near = lowest < 1.0
         if contact:
             return math.nan, math.nan, math.nan, math.nan
         if near:
@@ -554,7 +587,7 @@ def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr):
 
 
 @compiled
-def vehicle_derivative(i, s, P, obstacles, radii, Q, fl, nbr_start, nbr, out, law):
+def vehicle_derivative(i, s, P, obstacles, radii, Q, fl, nbr_start, nbr, out, Z, law):
     """Write vehicle ``i``'s state derivative at its state ``s`` (the others at ``Q``) into
     ``out``; return ``(u, w1, w2, w3, V)``. The law of the single-vehicle kernel, its modes
     taken at the point (no mode is held)."""
@@ -566,7 +599,7 @@ def vehicle_derivative(i, s, P, obstacles, radii, Q, fl, nbr_start, nbr, out, la
     c3 = math.cos(s[5])
     s3 = math.sin(s[5])
     params = P[i]
-    V, gx, gy, gz = field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr)
+    V, gx, gy, gz = field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr, Z)
     dx = x - params[0]
     dy = y - params[1]
     dz = z - params[2]
@@ -606,13 +639,16 @@ LANES = 64
 W_U = W_D + 6  # u, w1, w2, w3
 W_C2 = W_U + 4
 W_YAW = W_C2 + 1
+W_NBR = W_YAW + 1  # 10 rows: one vehicle's neighbours at a time (_vehicle_terms)
 #: Rows of a lane block.
-N_W = W_YAW + 1
+N_W = W_NBR + 10
 
 _A1, _A2, _A3, _GX, _GY, _GZ, _SIDE, _F1, _V = (r * LANES for r in range(9))
 _KP1, _KP2, _KP3, _MR1, _MR2, _MR3, _LEVEL, _GOAL_BANK = (r * LANES for r in range(9, 17))
 _D, _U, _W1, _W2, _W3, _C2, _YAW = (r * LANES for r in (W_D, W_U, W_U + 1, W_U + 2, W_U + 3,
                                                         W_C2, W_YAW))
+_EX, _EY, _EZ, _CONTACT2, _INV_S, _XS, _SIG, _FX, _FY, _FZ = ((W_NBR + r) * LANES
+                                                              for r in range(10))
 
 
 def lane_blocks() -> np.ndarray:
@@ -628,7 +664,7 @@ def _gradient_lane(i, v, s, P, obstacles, radii, Q, fl, nbr_start, nbr, Z, law):
     x = s[0]
     y = s[1]
     z = s[2]
-    V, gx, gy, gz = field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr)
+    V, gx, gy, gz = field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr, Z)
     dx = x - params[0]
     dy = y - params[1]
     dz = z - params[2]
@@ -726,8 +762,8 @@ def _stage_lanes(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, 
 
 
 @compiled
-def _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, law):
-    vehicle_derivative(i, S[i], P, obstacles, radii, S[:, :3], fl, nbr_start, nbr, K[i],
+def _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
+    vehicle_derivative(i, S[i], P, obstacles, radii, S[:, :3], fl, nbr_start, nbr, K[i], Z,
                        law)
 
 
@@ -735,7 +771,7 @@ def _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, law):
 def _stage_each(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
     for i in range(lo, hi):
         if active[i]:
-            _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, law)
+            _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
 
 
 def _stage_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
@@ -796,12 +832,12 @@ def static_clearance(i, x, y, z, P, obstacles, radii):
 
 
 @compiled
-def _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law):
+def _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z, law):
     """Vehicle ``i`` at the state: its derivative (into ``K[i]``), commands, and
     :func:`_observe_rest` (one vehicle at a time: the laws without a vector form)."""
     s = S[i]
     u, w1, w2, w3, V = vehicle_derivative(i, s, P, obstacles, radii, S[:, :3], fl, nbr_start,
-                                          nbr, K[i], law)
+                                          nbr, K[i], Z, law)
     o = obs[i]
     o[O_U] = u
     o[O_U + 1] = w1
@@ -884,7 +920,7 @@ def _observe_each(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr,
                   law):
     for i in range(lo, hi):
         if active[i]:
-            _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, law)
+            _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z, law)
 
 
 @compiled
