@@ -180,6 +180,40 @@ def test_the_law_of_a_lane_block_is_vectorised_and_each_lane_its_own(law):
     assert len(packed) >= 50, f"{len(packed)} packed operations"
 
 
+@FAST
+@given(st.integers(0, 2**32 - 1), st.integers(2, 70), st.sampled_from([1.0, 2.0, 4.0, 8.0]),
+       st.sampled_from(["paper", "settling_bank"]), st.booleans())
+def test_the_field_in_lane_blocks_is_the_field_of_one_vehicle_bit_for_bit(seed, n, k, law,
+                                                                          coordinated):
+    """For k = 1, 2, 4, 8 the static field is taken in lane blocks (vectorised) and the lanes
+    it cannot take (contact, the log form, products out of range) by field_gradient: every
+    value the observation gives is the per-vehicle path's, bit for bit. Clustered fleets
+    with obstacles, some vehicles inactive, some in contact or near the sensing sphere."""
+    rng = np.random.default_rng(seed)
+    f, P = clustered_fleet(rng, n, law=law, k=k, m=3, spread=6.0 + n / 4,
+                           coordination="decentralized" if coordinated else "none")
+    S = random_states(rng, f, P)
+    if n > 3:  # two vehicles in contact, one on the other's sensing sphere
+        S[1, :3] = S[0, :3] + [f.radii[0] + f.radii[1] - 1e-9, 0.0, 0.0]
+        S[3, :3] = S[2, :3] + [0.0, f.sensing_radius, 0.0]
+    obs, K1, loop = observed(f, S)
+    assert loop.fl[K.F_VECTOR_K] == k
+    loop.active[rng.random(n) < 0.2] = False
+    results = []
+    for vector_k in (k, 0.0):
+        loop.fl[K.F_VECTOR_K] = vector_k
+        K1 = np.full((n, 6), -1.0)
+        loop.obs[:] = 0.0
+        K.observe_serial(loop.S, loop.active, K1, loop.P, loop.obstacles, loop.radii, loop.fl,
+                         loop.nbr_start, loop.nbr, loop.obs, loop.bits, loop.lanes, loop.law)
+        K2 = np.full((n, 6), -1.0)
+        K.stage_serial(loop.S, loop.active, K2, loop.P, loop.obstacles, loop.radii, loop.fl,
+                       loop.nbr_start, loop.nbr, loop.lanes, loop.law)
+        results.append((K1, K2, loop.obs.copy()))
+    for a, b in zip(*results, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 # -- whole runs ---------------------------------------------------------------------------------
 
 

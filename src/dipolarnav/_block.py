@@ -44,12 +44,11 @@ from numba.core import event
 from . import _kernel as K
 from ._jit import allocating as _allocating
 from ._jit import compiled as _compiled
-from ._jit import inlined as _inlined
 from ._layout import P_GOAL_BANK, P_K_L, P_K_PHI, P_K_U, P_K_Z, P_LEVEL_ANGLE, P_MAX_RATES, P_MAX_SPEED
 from ._scenario import Scenario
 from ._simulate import _CompileNotice, _Loop, kernel_tag
 from ._trajectory import Trajectory
-from ._vector_math import _bits, _float, vexp, vlog, vlog1p, vsincos
+from ._vector_math import vexp, vfrexp, vlog, vlog1p, vsincos
 from .laws import law_code
 from .laws._vector import VECTOR_LAWS
 from .laws._vector import rates as vector_rates
@@ -58,17 +57,13 @@ from .laws._vector import rates as vector_rates
 LANES = 64
 
 #: Values of ``k`` the vector path has: those whose root the kernel takes by square roots.
-VECTOR_K = (1.0, 2.0, 4.0, 8.0)
+VECTOR_K = K.VECTOR_K
 
 _RESCALE = 1e100
 _BIG = 1e300
 _TINY = 1e-300
 _LN2 = math.log(2.0)
 _NORMAL_MIN = 2.2250738585072014e-308
-_EXP_MASK = 0x7FF << 52
-_HALF_EXP = 1022 << 52
-_MAGIC_INT = 0x4330000000000000
-_TWO52 = 4503599627370496.0
 
 # The block's memory: ONE flat array Z of rows of LANES doubles, every row at a constant
 # offset. The vector loops index Z[row * LANES + lane] with compile-time rows, so that LLVM
@@ -150,9 +145,7 @@ def _field_obstacle(n, Z, ox, oy, oz, rr):
         aG = abs(G)
         odd = (g <= 0.0) | (aG < _NORMAL_MIN) | (aG == math.inf) | (G != G)
         out = (G > _RESCALE) | (G < 1.0 / _RESCALE)
-        b = _bits(G)
-        e = _float(((b >> 52) & 0x7FF) | _MAGIC_INT) - _TWO52 - 1022.0
-        mant = _float((b & ~_EXP_MASK) | _HALF_EXP)
+        mant, e = vfrexp(G)
         Z[_G + v] = mant if out else G
         Z[_GE + v] = Z[_GE + v] + e if out else Z[_GE + v]
         Z[_FLAG + v] = 1.0 if odd else Z[_FLAG + v]
@@ -160,33 +153,6 @@ def _field_obstacle(n, Z, ox, oy, oz, rr):
         Z[_SX + v] += f * ex
         Z[_SY + v] += f * ey
         Z[_SZ + v] += f * ez
-
-
-@_inlined
-def _power(x, ik):
-    """``x**k`` by the operations of :func:`dipolarnav._kernel._power` for ``k`` = 1, 2, 4, 8."""
-    p = x
-    if ik == 2.0:
-        p = x * x
-    if ik == 4.0:
-        x2 = x * x
-        p = x2 * x2
-    if ik == 8.0:
-        p = x * x * x * x * x * x * x * x
-    return p
-
-
-@_inlined
-def _root(D, ik):
-    """``D**(1/k)`` by the square roots of :func:`dipolarnav._kernel._root`, ``k`` = 1, 2, 4, 8."""
-    r = D
-    if ik == 2.0:
-        r = math.sqrt(D)
-    if ik == 4.0:
-        r = math.sqrt(math.sqrt(D))
-    if ik == 8.0:
-        r = math.sqrt(math.sqrt(math.sqrt(D)))
-    return r
 
 
 @_compiled
@@ -208,8 +174,8 @@ def _field_direct(n, Z, params, ik):
         b0 = ri * ri - (x * x + y * y + z * z)
         HG = H * Z[_G + v]
         B = HG * b0
-        D = _power(gamma, ik) + B
-        Dk = _root(D, ik)
+        D = K.power_k(gamma, ik) + B
+        Dk = K.root_k(D, ik)
         den = Dk * D
         direct = ((Z[_GE + v] == 0.0) & (gamma < big_root) & (HG > _TINY) & (B > _TINY)
                   & (B < _BIG) & (den > _TINY) & (den < _BIG))

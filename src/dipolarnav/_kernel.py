@@ -162,6 +162,39 @@ def _root(x, k, ik):
     return x ** (1.0 / k)
 
 
+#: Values of ``k`` whose root is taken by square roots (:func:`_root`): the vector paths'
+#: (the block batch engine, the fleet's lane blocks).
+VECTOR_K = (1.0, 2.0, 4.0, 8.0)
+
+
+@_inlined
+def power_k(x, ik):
+    """``x**k`` by the operations of :func:`_power` for ``k = ik`` in :data:`VECTOR_K`,
+    without branches on ``x`` (for vectorised loops)."""
+    p = x
+    if ik == 2.0:
+        p = x * x
+    if ik == 4.0:
+        x2 = x * x
+        p = x2 * x2
+    if ik == 8.0:
+        p = x * x * x * x * x * x * x * x
+    return p
+
+
+@_inlined
+def root_k(D, ik):
+    """``D**(1/k)`` by the square roots of :func:`_root` for ``k = ik`` in :data:`VECTOR_K`."""
+    r = D
+    if ik == 2.0:
+        r = math.sqrt(D)
+    if ik == 4.0:
+        r = math.sqrt(math.sqrt(D))
+    if ik == 8.0:
+        r = math.sqrt(math.sqrt(math.sqrt(D)))
+    return r
+
+
 @_compiled
 def potential_gradient(x, y, z, params, obstacles):
     """``(V, dV/dx, dV/dy, dV/dz)`` at one point, one pass over the obstacles."""

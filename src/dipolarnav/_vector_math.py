@@ -46,7 +46,7 @@ from numba.extending import intrinsic
 from ._jit import TWO_PI
 from ._jit import inlined as _compiled
 
-__all__ = ["vatan2", "vexp", "vlog", "vlog1p", "vsincos", "vwrap"]
+__all__ = ["vatan2", "vexp", "vfrexp", "vlog", "vlog1p", "vsincos", "vwrap"]
 
 
 @intrinsic
@@ -278,3 +278,20 @@ def vwrap(a):
     w = math.pi - r
     w = w + TWO_PI if w <= -math.pi else w
     return a if (-math.pi < a and a <= math.pi) else w
+
+
+# --- frexp for the normal numbers (the field's running products) ------------------------------
+_EXP_MASK = 0x7FF << 52
+_HALF_EXP = 1022 << 52
+_MAGIC_INT = 0x4330000000000000
+_TWO52 = 4503599627370496.0
+
+
+@_compiled
+def vfrexp(x):
+    """``(m, e)`` with ``x = m 2**e`` and ``|m|`` in ``[0.5, 1)``, ``e`` a float: what
+    ``math.frexp`` gives for a normal ``x``, from its bits, branch-free. Not for 0,
+    subnormals, inf or NaN (the callers send those elsewhere)."""
+    b = _bits(x)
+    e = _float(((b >> 52) & 0x7FF) | _MAGIC_INT) - _TWO52 - 1022.0
+    return _float((b & ~_EXP_MASK) | _HALF_EXP), e

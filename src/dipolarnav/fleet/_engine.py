@@ -72,6 +72,8 @@ def pack_fleet(fleet: FleetScenario) -> tuple[np.ndarray, np.ndarray, np.ndarray
     fl[K.F_COORDINATED] = 1.0 if fleet.coordination == "decentralized" else 0.0
     fl[K.F_INV_CELL] = 1.0 / fleet.sensing_radius
     fl[K.F_MASK] = K.table_size(n) - 1
+    ik = P[:, 16]
+    fl[K.F_VECTOR_K] = ik[0] if ik.size and (ik == ik[0]).all() and ik[0] in _single.VECTOR_K else 0.0
     return P, obstacles, fleet.radii.copy(), fl
 
 

@@ -27,7 +27,8 @@ Layout
     adds its own radius).
 ``fleet`` (``N_FLEET``)
     :math:`d_s^2`, ``Y``, ``X``, coordination (1 decentralized, 0 none), ``1 / d_s``, the
-    hash table's mask.
+    hash table's mask, ``k`` where the field is taken in lane blocks (0: one vehicle at a
+    time).
 """
 
 from __future__ import annotations
@@ -39,13 +40,15 @@ from numba import prange
 from numba.extending import overload
 
 from .._jit import allocating, compiled, parallel, tag_flags
-from .._kernel import _BIG, _LN2, _RESCALE, _TINY, _log_form, _power, _root
-from .._layout import P_GOAL_BANK, P_K_PHI, P_LEVEL_ANGLE, P_MAX_RATES
-from .._vector_math import vsincos
+from .._kernel import _BIG, _LN2, _RESCALE, _TINY, _log_form, _power, _root, power_k, root_k
+from .._layout import P_GOAL_BANK, P_K_L, P_K_PHI, P_K_U, P_K_Z, P_LEVEL_ANGLE, P_MAX_RATES, P_MAX_SPEED
+from .._vector_math import _pow2, vfrexp, vsincos
 from ..laws._dispatch import attitude_rates
 from ..laws._speed import speed_bound
 from ..laws._vector import VECTOR_LAWS
 from ..laws._vector import rates as vector_rates
+
+_NORMAL_MIN = 2.2250738585072014e-308  # the smallest normal double
 
 # Fleet constants.
 F_DS2 = 0
@@ -54,7 +57,8 @@ F_X = 2
 F_COORDINATED = 3
 F_INV_CELL = 4
 F_MASK = 5
-N_FLEET = 6
+F_VECTOR_K = 6  # k if every vehicle's is one of VECTOR_K (the field in lane blocks), else 0
+N_FLEET = 7
 
 # Contact kinds.
 NO_CONTACT = 0
@@ -640,8 +644,10 @@ W_U = W_D + 6  # u, w1, w2, w3
 W_C2 = W_U + 4
 W_YAW = W_C2 + 1
 W_NBR = W_YAW + 1  # 10 rows: one vehicle's neighbours at a time (_vehicle_terms)
+W_FIELD = W_NBR + 10  # N_FIELD rows: the field in lane blocks (_field_lanes)
+N_FIELD = 31
 #: Rows of a lane block.
-N_W = W_NBR + 10
+N_W = W_FIELD + N_FIELD
 
 _A1, _A2, _A3, _GX, _GY, _GZ, _SIDE, _F1, _V = (r * LANES for r in range(9))
 _KP1, _KP2, _KP3, _MR1, _MR2, _MR3, _LEVEL, _GOAL_BANK = (r * LANES for r in range(9, 17))
@@ -649,6 +655,12 @@ _D, _U, _W1, _W2, _W3, _C2, _YAW = (r * LANES for r in (W_D, W_U, W_U + 1, W_U +
                                                         W_C2, W_YAW))
 _EX, _EY, _EZ, _CONTACT2, _INV_S, _XS, _SIG, _FX, _FY, _FZ = ((W_NBR + r) * LANES
                                                               for r in range(10))
+# The field's rows: position, goal, normal, R - r_i, k, eps, w, BIG**(1/k), r_i, the speed
+# law's gains; the vehicle terms (C, its exponent, T, the smallest x); S, G, its exponent,
+# and a flag: the lanes whose field is taken again one vehicle at a time.
+(_PX, _PY, _PZ, _QX, _QY, _QZ, _NX, _NY, _NZ, _RI, _KK, _EPS, _WD, _BIG_ROOT, _RADIUS, _KU, _KZ,
+ _KL, _MAX_SPEED, _CV, _CEXP, _TX, _TY, _TZ, _LOWEST, _SX, _SY, _SZ, _G, _GE, _FLAG) = (
+    (W_FIELD + r) * LANES for r in range(N_FIELD))
 
 
 def lane_blocks() -> np.ndarray:
@@ -700,6 +712,228 @@ def _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z,
         else:
             for r in range(W_D):
                 Z[r * LANES + v] = 0.0
+
+
+@compiled
+def _terms_lane(i, v, s, P, radii, Q, fl, nbr_start, nbr, Z):
+    """Vehicle ``i``'s position, constants, attitude, gains and vehicle terms (its
+    neighbours, one at a time) into lane ``v`` of ``Z``, for :func:`_field_lanes`."""
+    params = P[i]
+    x = s[0]
+    y = s[1]
+    z = s[2]
+    Z[_PX + v] = x
+    Z[_PY + v] = y
+    Z[_PZ + v] = z
+    Z[_QX + v] = params[0]
+    Z[_QY + v] = params[1]
+    Z[_QZ + v] = params[2]
+    Z[_NX + v] = params[3]
+    Z[_NY + v] = params[4]
+    Z[_NZ + v] = params[5]
+    Z[_RI + v] = params[6]
+    Z[_KK + v] = params[7]
+    Z[_EPS + v] = params[8]
+    Z[_BIG_ROOT + v] = params[14]
+    Z[_WD + v] = params[17]
+    Z[_RADIUS + v] = radii[i]
+    Z[_KU + v] = params[P_K_U]
+    Z[_KZ + v] = params[P_K_Z]
+    Z[_KL + v] = params[P_K_L]
+    Z[_MAX_SPEED + v] = params[P_MAX_SPEED]
+    Z[_A1 + v] = s[3]
+    Z[_A2 + v] = s[4]
+    Z[_A3 + v] = s[5]
+    Z[_KP1 + v] = params[P_K_PHI]
+    Z[_KP2 + v] = params[P_K_PHI + 1]
+    Z[_KP3 + v] = params[P_K_PHI + 2]
+    Z[_MR1 + v] = params[P_MAX_RATES]
+    Z[_MR2 + v] = params[P_MAX_RATES + 1]
+    Z[_MR3 + v] = params[P_MAX_RATES + 2]
+    Z[_LEVEL + v] = params[P_LEVEL_ANGLE]
+    Z[_GOAL_BANK + v] = params[P_GOAL_BANK]
+    flag = 0.0
+    if fl[F_COORDINATED] != 0.0:
+        C, C_exp, tx, ty, tz, lowest = _vehicle_terms(x, y, z, Q, nbr_start[i],
+                                                      nbr_start[i + 1], nbr, Z)
+        # In contact (a NaN field), or a product of the terms below 2**-1000 (where ldexp
+        # would round to a subnormal): left to field_gradient.
+        if lowest <= 0.0 or C_exp < -1000:
+            flag = 1.0
+    else:
+        C = 1.0
+        C_exp = 0
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        lowest = 2.0
+    Z[_CV + v] = C
+    Z[_CEXP + v] = C_exp
+    Z[_TX + v] = tx
+    Z[_TY + v] = ty
+    Z[_TZ + v] = tz
+    Z[_LOWEST + v] = lowest
+    Z[_FLAG + v] = flag
+
+
+@compiled
+def _field_lanes(m, Z, obstacles, ik, Y, X, law):
+    """The field of :func:`field_gradient` in lanes ``0 .. m - 1`` from their vehicle terms
+    (:func:`_terms_lane`), vectorised: the same operations in the same order (the product's
+    ``frexp`` from its bits, ``ldexp`` as a product by a power of two), so the same bits,
+    for ``k = ik`` in ``VECTOR_K``; the gradient, ``V``, the dipole side and the speed law
+    into the lane rows. ``_FLAG`` marks the lanes this cannot take (outside free space, a
+    product out of the normal range, the log form, contact): for ``field_gradient``."""
+    tag = len(law) - 1
+    bounded = (tag & 1) != 0
+    linear = (tag & 2) != 0
+    for v in range(m):  # the dipole's term of S = grad B / B, the empty product
+        dx = Z[_PX + v] - Z[_QX + v]
+        dy = Z[_PY + v] - Z[_QY + v]
+        dz = Z[_PZ + v] - Z[_QZ + v]
+        nx = Z[_NX + v]
+        ny = Z[_NY + v]
+        nz = Z[_NZ + v]
+        xn = nx * dx + ny * dy + nz * dz
+        w = Z[_WD + v]
+        H = Z[_EPS + v] + w * xn * xn
+        f = 2.0 * w * xn / H
+        Z[_SX + v] = f * nx
+        Z[_SY + v] = f * ny
+        Z[_SZ + v] = f * nz
+        Z[_G + v] = 1.0
+        Z[_GE + v] = 0.0
+    for o in range(obstacles.shape[0]):
+        ox = obstacles[o, 0]
+        oy = obstacles[o, 1]
+        oz = obstacles[o, 2]
+        rho = obstacles[o, 3]
+        for v in range(m):
+            ex = Z[_PX + v] - ox
+            ey = Z[_PY + v] - oy
+            ez = Z[_PZ + v] - oz
+            rr = rho + Z[_RADIUS + v]
+            g = ex * ex + ey * ey + ez * ez - rr * rr
+            G = Z[_G + v] * g
+            aG = abs(G)
+            odd = (g <= 0.0) | (aG < _NORMAL_MIN) | (aG == math.inf) | (G != G)
+            out = (G > _RESCALE) | (G < 1.0 / _RESCALE)
+            mant, e = vfrexp(G)
+            Z[_G + v] = mant if out else G
+            Z[_GE + v] = Z[_GE + v] + e if out else Z[_GE + v]
+            Z[_FLAG + v] = 1.0 if odd else Z[_FLAG + v]
+            f = 2.0 / g
+            Z[_SX + v] += f * ex
+            Z[_SY + v] += f * ey
+            Z[_SZ + v] += f * ez
+    for v in range(m):
+        x = Z[_PX + v]
+        y = Z[_PY + v]
+        z = Z[_PZ + v]
+        dx = x - Z[_QX + v]
+        dy = y - Z[_QY + v]
+        dz = z - Z[_QZ + v]
+        gamma = dx * dx + dy * dy + dz * dz
+        xn = Z[_NX + v] * dx + Z[_NY + v] * dy + Z[_NZ + v] * dz
+        w = Z[_WD + v]
+        H = Z[_EPS + v] + w * xn * xn
+        ri = Z[_RI + v]
+        b0 = ri * ri - (x * x + y * y + z * z)
+        f = 2.0 / b0
+        sx = Z[_SX + v] - f * x
+        sy = Z[_SY + v] - f * y
+        sz = Z[_SZ + v] - f * z
+        ax = 2.0 * dx
+        ay = 2.0 * dy
+        az = 2.0 * dz
+        # The vehicle terms, where a neighbour is within d_s.
+        near = Z[_LOWEST + v] < 1.0
+        C = Z[_CV + v]
+        C_exp = Z[_CEXP + v]
+        y_c = (C * _pow2(max(C_exp, -1000.0))) / X  # ldexp(C, C_exp) / X (flagged below)
+        inner = near & (y_c < 1.0)
+        A_near = gamma + Y * (1.0 - y_c) * (1.0 - y_c) * (1.0 + 2.0 * y_c)
+        fa = Y * 6.0 * y_c * y_c * (y_c - 1.0)
+        A = A_near if inner else gamma
+        ax = ax + fa * Z[_TX + v] if inner else ax
+        ay = ay + fa * Z[_TY + v] if inner else ay
+        az = az + fa * Z[_TZ + v] if inner else az
+        sx = sx + Z[_TX + v] if near else sx
+        sy = sy + Z[_TY + v] if near else sy
+        sz = sz + Z[_TZ + v] if near else sz
+        G = Z[_G + v]
+        G_exp = Z[_GE + v]
+        G = G * C if near else G
+        G_exp = G_exp + C_exp if near else G_exp
+        aG = abs(G)
+        odd = near & ((aG < _NORMAL_MIN) | (aG == math.inf) | (G != G))
+        out = near & ((G > _RESCALE) | (G < 1.0 / _RESCALE))
+        mant, e = vfrexp(G)
+        G = mant if out else G
+        G_exp = G_exp + e if out else G_exp
+        # The direct form (the log form's lanes are flagged).
+        HG = H * G
+        B = HG * b0
+        D = power_k(A, ik) + B
+        Dk = root_k(D, ik)
+        den = Dk * D
+        direct = ((G_exp == 0.0) & (A < Z[_BIG_ROOT + v]) & (HG > _TINY) & (B > _TINY)
+                  & (B < _BIG) & (den > _TINY) & (den < _BIG))
+        V = min(A / Dk, 1.0)
+        scale = B / den
+        c = A / Z[_KK + v]
+        gx = scale * (ax - c * sx)
+        gy = scale * (ay - c * sy)
+        gz = scale * (az - c * sz)
+        flag = (Z[_FLAG + v] != 0.0) | odd | ~direct
+        Z[_FLAG + v] = 1.0 if flag else 0.0
+        Z[_V + v] = V
+        Z[_GX + v] = gx
+        Z[_GY + v] = gy
+        Z[_GZ + v] = gz
+        Z[_SIDE + v] = 1.0 if xn >= 0.0 else -1.0
+        # dipolarnav.laws._speed.speed_bound
+        F1 = Z[_KU + v] * gamma + Z[_KZ + v] * (gx * gx + gy * gy + gz * gz)
+        if linear:
+            F1 += Z[_KL + v] * math.sqrt(gamma)
+        if bounded:
+            F1 = Z[_MAX_SPEED + v] if F1 > Z[_MAX_SPEED + v] else F1
+        Z[_F1 + v] = F1
+
+
+@compiled
+def _field_lanes_k4(m, Z, obstacles, Y, X, law):
+    _field_lanes(m, Z, obstacles, 4.0, Y, X, law)  # the common k: no selects between roots
+
+
+@compiled
+def _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
+    """Lanes ``0 .. m - 1``: vehicles ``b .. b + m - 1``'s gradient, dipole side, speed and
+    gains. Where ``fl[F_VECTOR_K]`` is set, the neighbours one vehicle at a time
+    (:func:`_terms_lane`), the rest of the field in lane blocks (:func:`_field_lanes`), and
+    the lanes it flags by :func:`field_gradient`; else all by :func:`_gradient_lanes`."""
+    ik = fl[F_VECTOR_K]
+    if ik == 0.0:
+        _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
+        return
+    Q = S[:, :3]
+    for v in range(m):
+        i = b + v
+        if active[i]:
+            _terms_lane(i, v, S[i], P, radii, Q, fl, nbr_start, nbr, Z)
+        else:
+            for r in range(W_D):
+                Z[r * LANES + v] = 0.0
+            for r in range(N_FIELD):
+                Z[(W_FIELD + r) * LANES + v] = 0.0
+    if ik == 4.0:
+        _field_lanes_k4(m, Z, obstacles, fl[F_Y], fl[F_X], law)
+    else:
+        _field_lanes(m, Z, obstacles, ik, fl[F_Y], fl[F_X], law)
+    for v in range(m):
+        i = b + v
+        if Z[_FLAG + v] != 0.0 and active[i]:
+            _gradient_lane(i, v, S[i], P, obstacles, radii, Q, fl, nbr_start, nbr, Z, law)
 
 
 @compiled
@@ -756,7 +990,7 @@ def _derivatives_out(b, m, active, K, Z):
 def _stage_lanes(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
     for b in range(lo, hi, LANES):
         m = min(LANES, hi - b)
-        _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
+        _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
         _law_lanes(m, Z, law)
         _derivatives_out(b, m, active, K, Z)
 
@@ -928,7 +1162,7 @@ def _observe_lanes(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr
                    law):
     for b in range(lo, hi, LANES):
         m = min(LANES, hi - b)
-        _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
+        _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
         _law_lanes(m, Z, law)
         _yaw_lanes(m, Z)
         _derivatives_out(b, m, active, K, Z)
