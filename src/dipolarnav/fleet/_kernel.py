@@ -5,6 +5,25 @@ reference; the tests hold this kernel against them. The single-vehicle kernel's 
 reused where they apply (the laws through their compile-time tag, the powers and roots of
 the field, its log form), so a fleet flies exactly the single vehicle's law.
 
+Lane blocks
+-----------
+A stage (and the observation) takes the vehicles 64 at a time, in the layout of the block
+batch engine (:mod:`dipolarnav._block`: one row of 64 doubles per quantity, rows at constant
+offsets of one flat buffer, :func:`lane_blocks`, one per thread's chunk):
+
+1. each vehicle's neighbour terms, one vehicle at a time (:func:`_vehicle_terms`: its list's
+   offsets gathered into rows, every entry's term in a vectorised loop, the product and sums
+   in list order);
+2. for ``k`` = 1, 2, 4, 8, the rest of the field (dipole, obstacles, boundary, the direct
+   form) and the speed law over the block, vectorised, by the operations of
+   :func:`field_gradient` (the same bits; a lane in contact, out of the normal range or in
+   the log form is taken by :func:`field_gradient` itself);
+3. for the paper's law and the settling bank, the law over the block with the vector atan2,
+   sin and cos (:mod:`dipolarnav.laws._vector`; within 2 ulps of the C library's, so states
+   differ from the per-vehicle law at round-off); other laws one vehicle at a time.
+
+A lane's results do not depend on the block or the thread it is computed in (tested).
+
 Neighbours
 ----------
 Once per step the vehicles are put in a uniform grid of cubic cells whose side is the
@@ -35,6 +54,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numba import prange
 from numba.extending import overload
@@ -664,9 +684,10 @@ _EX, _EY, _EZ, _CONTACT2, _INV_S, _XS, _SIG, _FX, _FY, _FZ = ((W_NBR + r) * LANE
 
 
 def lane_blocks() -> np.ndarray:
-    """The lane blocks of a fleet run: one per chunk of :func:`stage_parallel` (the first is
-    :func:`stage_serial`'s)."""
-    return np.zeros((CHUNKS, N_W * LANES))
+    """The lane blocks of a fleet run: one per thread (the first is :func:`stage_serial`'s).
+    One per thread, not per chunk: a thread's block stays in its core's caches from one
+    chunk to the next (one per chunk made two threads 1.55x one, against 1.85x)."""
+    return np.zeros((max(1, numba.config.NUMBA_NUM_THREADS), N_W * LANES))
 
 
 @compiled
@@ -1039,12 +1060,13 @@ def stage_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, l
 
 @parallel
 def stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law):
-    """:func:`stage_serial` on Numba's threads, in chunks (each with its lane block)."""
+    """:func:`stage_serial` on Numba's threads, in chunks (each thread with its lane
+    block)."""
     n = S.shape[0]
     size = (n + CHUNKS - 1) // CHUNKS
     for c in prange(CHUNKS):
         _stage_range(min(n, c * size), min(n, (c + 1) * size), S, active, K, P, obstacles,
-                     radii, fl, nbr_start, nbr, lanes[c], law)
+                     radii, fl, nbr_start, nbr, lanes[numba.get_thread_id()], law)
 
 
 @compiled
@@ -1217,12 +1239,12 @@ def observe_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, b
 def observe_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, lanes,
                      law):
     """:func:`observe_serial` on Numba's threads, in chunks (each vehicle writes its own
-    rows; each chunk has its lane block)."""
+    rows; each thread has its lane block)."""
     n = S.shape[0]
     size = (n + CHUNKS - 1) // CHUNKS
     for c in prange(CHUNKS):
         _observe_range(min(n, c * size), min(n, (c + 1) * size), S, active, K, P, obstacles,
-                       radii, fl, nbr_start, nbr, obs, bits, lanes[c], law)
+                       radii, fl, nbr_start, nbr, obs, bits, lanes[numba.get_thread_id()], law)
 
 
 @compiled
