@@ -8,8 +8,9 @@ The fleet: vehicles on a jittered cubic lattice whose spacing gives about ``--ne
 vehicles within the sensing radius of each (d_s = 20), each goal the opposite corner of the
 vehicle's 2 x 2 x 2 block of the lattice (local crossings at the same speeds for every N),
 no obstacles, the paper's gains; plain RK4 steps
-of 0.01 s with the guard on. Every time is the best of ``--repeats`` in this process, each
-row's ratios are against numbers measured in the same run (never absolute targets).
+of 0.01 s with the guard on. Every time is the best of ``--repeats`` in this process, the
+first step of a run left out (see ``per_vehicle_step``); each row's ratios are against
+numbers measured in the same run (never absolute targets).
 """
 
 from __future__ import annotations
@@ -66,14 +67,24 @@ def lattice_fleet(n: int, *, neighbours: float = 10.0, sensing_radius: float = 2
 
 
 def per_vehicle_step(fleet: FleetScenario, steps: int, repeats: int, **options) -> float:
-    """Best wall time per vehicle-step [s] of ``steps`` steps."""
-    best = math.inf
-    for _ in range(repeats):
-        traj = simulate_fleet(fleet, duration=steps * fleet.time_step, until_all_arrived=False,
-                              record_every=steps, progress=False, **options)
-        taken = traj.metrics["steps"]
-        best = min(best, traj.metrics["wall_time"] / (max(taken, 1) * fleet.n))
-    return best
+    """Wall time per vehicle-step [s] of ``steps`` steps after the first: the best of
+    ``repeats`` runs of ``steps + 1`` steps, less the best of ``repeats`` runs of one step.
+    The first step of a run allocates and first touches its buffers and builds the first
+    lists, once per run; it is left out so that the figure is the cost of a step (it
+    weighs most with two threads: at N = 10 000 it is about 3 us per vehicle)."""
+
+    def best(k: int) -> tuple[float, int]:
+        wall, taken = math.inf, k
+        for _ in range(repeats):
+            traj = simulate_fleet(fleet, duration=k * fleet.time_step, until_all_arrived=False,
+                                  record_every=k, progress=False, **options)
+            wall = min(wall, traj.metrics["wall_time"])
+            taken = traj.metrics["steps"]
+        return wall, taken
+
+    long, taken = best(steps + 1)
+    short, _ = best(1)
+    return (long - short) / (max(taken - 1, 1) * fleet.n)
 
 
 def main() -> None:
