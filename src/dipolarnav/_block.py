@@ -43,12 +43,13 @@ from numba.core import event
 
 from . import _kernel as K
 from ._jit import allocating as _allocating
+from ._jit import compile_lock
 from ._jit import compiled as _compiled
 from ._layout import P_GOAL_BANK, P_K_L, P_K_PHI, P_K_U, P_K_Z, P_LEVEL_ANGLE, P_MAX_RATES, P_MAX_SPEED
 from ._scenario import Scenario
 from ._simulate import _CompileNotice, _Loop, kernel_tag
 from ._trajectory import Trajectory
-from ._vector_math import vexp, vfrexp, vlog, vlog1p, vsincos
+from ._vector_math import vexp, vlog, vlog1p, vsincos
 from .laws import law_code
 from .laws._vector import VECTOR_LAWS
 from .laws._vector import rates as vector_rates
@@ -59,11 +60,9 @@ LANES = 64
 #: Values of ``k`` the vector path has: those whose root the kernel takes by square roots.
 VECTOR_K = K.VECTOR_K
 
-_RESCALE = 1e100
 _BIG = 1e300
 _TINY = 1e-300
 _LN2 = math.log(2.0)
-_NORMAL_MIN = 2.2250738585072014e-308
 
 # The block's memory: ONE flat array Z of rows of LANES doubles, every row at a constant
 # offset. The vector loops index Z[row * LANES + lane] with compile-time rows, so that LLVM
@@ -139,15 +138,11 @@ def _field_obstacle(n, Z, ox, oy, oz, rr):
         ey = Z[_T + _STRIDE + v] - oy
         ez = Z[_T + 2 * _STRIDE + v] - oz
         g = ex * ex + ey * ey + ez * ez - r2
-        G = Z[_G + v] * g
-        # The bit frexp is frexp for normal numbers; anything else (a factor <= 0: outside
-        # free space; a product that left the normal range) sends the step to the kernel.
-        aG = abs(G)
-        odd = (g <= 0.0) | (aG < _NORMAL_MIN) | (aG == math.inf) | (G != G)
-        out = (G > _RESCALE) | (G < 1.0 / _RESCALE)
-        mant, e = vfrexp(G)
-        Z[_G + v] = mant if out else G
-        Z[_GE + v] = Z[_GE + v] + e if out else Z[_GE + v]
+        # Anything odd (a factor <= 0: outside free space; a product that left the normal
+        # range) sends the step to the kernel.
+        G, G_exp, odd = K.times_factor(Z[_G + v], Z[_GE + v], g)
+        Z[_G + v] = G
+        Z[_GE + v] = G_exp
         Z[_FLAG + v] = 1.0 if odd else Z[_FLAG + v]
         f = 2.0 / g
         Z[_SX + v] += f * ex
@@ -1026,7 +1021,7 @@ def compile_block(scenario: Scenario, *, notice: bool = True) -> bool:
         if tag in _block_ready:
             return False
         listener = _CompileNotice(sys.stderr if notice else None)
-        with event.install_listener("numba:compile", listener):
+        with compile_lock(), event.install_listener("numba:compile", listener):
             one = scenario.replace(duration=scenario.time_step)
             _Batch(one, one.start.state[None, :], None, True).run(0, 1)
         _block_ready.add(tag)

@@ -31,6 +31,7 @@ from ._jit import allocating as _allocating
 from ._jit import compiled as _compiled
 from ._jit import inlined as _inlined
 from ._layout import N_PARAMS
+from ._vector_math import vfrexp
 from .laws._dispatch import attitude_rates
 from .laws._speed import speed_bound
 
@@ -160,6 +161,25 @@ def _root(x, k, ik):
     if ik == 8.0:
         return math.sqrt(math.sqrt(math.sqrt(x)))
     return x ** (1.0 / k)
+
+
+#: The smallest normal double.
+NORMAL_MIN = 2.2250738585072014e-308
+
+
+@_inlined
+def times_factor(G, G_exp, g):
+    """``(G, G_exp, odd)``: the running product ``G * 2**G_exp`` times the factor ``g``, kept
+    within ``[1 / _RESCALE, _RESCALE]`` by ``frexp`` as :func:`potential_gradient` keeps it,
+    without branches (the ``frexp`` from the bits, for the vectorised loops); ``odd`` when
+    ``g <= 0`` or the product is not a positive normal number (that ``frexp`` is then not
+    ``math.frexp``: such a lane is taken again by the per-vehicle code)."""
+    P = G * g
+    aP = abs(P)
+    odd = (g <= 0.0) | (aP < NORMAL_MIN) | (aP == math.inf) | (P != P)
+    out = (P > _RESCALE) | (P < 1.0 / _RESCALE)
+    mant, e = vfrexp(P)
+    return (mant if out else P), (G_exp + e if out else G_exp), odd
 
 
 #: Values of ``k`` whose root is taken by square roots (:func:`_root`): the vector paths'

@@ -60,15 +60,13 @@ from numba import prange
 from numba.extending import overload
 
 from .._jit import allocating, compiled, parallel, tag_flags
-from .._kernel import _BIG, _LN2, _RESCALE, _TINY, _log_form, _power, _root, power_k, root_k
+from .._kernel import _BIG, _LN2, _RESCALE, _TINY, _log_form, _power, _root, power_k, root_k, times_factor
 from .._layout import P_GOAL_BANK, P_K_L, P_K_PHI, P_K_U, P_K_Z, P_LEVEL_ANGLE, P_MAX_RATES, P_MAX_SPEED
-from .._vector_math import _pow2, vfrexp, vsincos
+from .._vector_math import _pow2, vsincos
 from ..laws._dispatch import attitude_rates
 from ..laws._speed import speed_bound
 from ..laws._vector import VECTOR_LAWS
 from ..laws._vector import rates as vector_rates
-
-_NORMAL_MIN = 2.2250738585072014e-308  # the smallest normal double
 
 # Fleet constants.
 F_DS2 = 0
@@ -691,6 +689,22 @@ def lane_blocks() -> np.ndarray:
 
 
 @compiled
+def _law_inputs(v, s, params, Z):
+    """The attitude of the state ``s`` and the law's gains and bounds into lane ``v``."""
+    Z[_A1 + v] = s[3]
+    Z[_A2 + v] = s[4]
+    Z[_A3 + v] = s[5]
+    Z[_KP1 + v] = params[P_K_PHI]
+    Z[_KP2 + v] = params[P_K_PHI + 1]
+    Z[_KP3 + v] = params[P_K_PHI + 2]
+    Z[_MR1 + v] = params[P_MAX_RATES]
+    Z[_MR2 + v] = params[P_MAX_RATES + 1]
+    Z[_MR3 + v] = params[P_MAX_RATES + 2]
+    Z[_LEVEL + v] = params[P_LEVEL_ANGLE]
+    Z[_GOAL_BANK + v] = params[P_GOAL_BANK]
+
+
+@compiled
 def _gradient_lane(i, v, s, P, obstacles, radii, Q, fl, nbr_start, nbr, Z, law):
     """Vehicle ``i``'s gradient, dipole side, speed and gains into lane ``v`` of ``Z``."""
     params = P[i]
@@ -709,17 +723,7 @@ def _gradient_lane(i, v, s, P, obstacles, radii, Q, fl, nbr_start, nbr, Z, law):
     Z[_GX + v] = gx
     Z[_GY + v] = gy
     Z[_GZ + v] = gz
-    Z[_A1 + v] = s[3]
-    Z[_A2 + v] = s[4]
-    Z[_A3 + v] = s[5]
-    Z[_KP1 + v] = params[P_K_PHI]
-    Z[_KP2 + v] = params[P_K_PHI + 1]
-    Z[_KP3 + v] = params[P_K_PHI + 2]
-    Z[_MR1 + v] = params[P_MAX_RATES]
-    Z[_MR2 + v] = params[P_MAX_RATES + 1]
-    Z[_MR3 + v] = params[P_MAX_RATES + 2]
-    Z[_LEVEL + v] = params[P_LEVEL_ANGLE]
-    Z[_GOAL_BANK + v] = params[P_GOAL_BANK]
+    _law_inputs(v, s, params, Z)
 
 
 @compiled
@@ -762,17 +766,7 @@ def _terms_lane(i, v, s, P, radii, Q, fl, nbr_start, nbr, Z):
     Z[_KZ + v] = params[P_K_Z]
     Z[_KL + v] = params[P_K_L]
     Z[_MAX_SPEED + v] = params[P_MAX_SPEED]
-    Z[_A1 + v] = s[3]
-    Z[_A2 + v] = s[4]
-    Z[_A3 + v] = s[5]
-    Z[_KP1 + v] = params[P_K_PHI]
-    Z[_KP2 + v] = params[P_K_PHI + 1]
-    Z[_KP3 + v] = params[P_K_PHI + 2]
-    Z[_MR1 + v] = params[P_MAX_RATES]
-    Z[_MR2 + v] = params[P_MAX_RATES + 1]
-    Z[_MR3 + v] = params[P_MAX_RATES + 2]
-    Z[_LEVEL + v] = params[P_LEVEL_ANGLE]
-    Z[_GOAL_BANK + v] = params[P_GOAL_BANK]
+    _law_inputs(v, s, params, Z)
     flag = 0.0
     if fl[F_COORDINATED] != 0.0:
         C, C_exp, tx, ty, tz, lowest = _vehicle_terms(x, y, z, Q, nbr_start[i],
@@ -835,13 +829,9 @@ def _field_lanes(m, Z, obstacles, ik, Y, X, law):
             ez = Z[_PZ + v] - oz
             rr = rho + Z[_RADIUS + v]
             g = ex * ex + ey * ey + ez * ez - rr * rr
-            G = Z[_G + v] * g
-            aG = abs(G)
-            odd = (g <= 0.0) | (aG < _NORMAL_MIN) | (aG == math.inf) | (G != G)
-            out = (G > _RESCALE) | (G < 1.0 / _RESCALE)
-            mant, e = vfrexp(G)
-            Z[_G + v] = mant if out else G
-            Z[_GE + v] = Z[_GE + v] + e if out else Z[_GE + v]
+            G, G_exp, odd = times_factor(Z[_G + v], Z[_GE + v], g)
+            Z[_G + v] = G
+            Z[_GE + v] = G_exp
             Z[_FLAG + v] = 1.0 if odd else Z[_FLAG + v]
             f = 2.0 / g
             Z[_SX + v] += f * ex
@@ -882,16 +872,10 @@ def _field_lanes(m, Z, obstacles, ik, Y, X, law):
         sx = sx + Z[_TX + v] if near else sx
         sy = sy + Z[_TY + v] if near else sy
         sz = sz + Z[_TZ + v] if near else sz
-        G = Z[_G + v]
-        G_exp = Z[_GE + v]
-        G = G * C if near else G
-        G_exp = G_exp + C_exp if near else G_exp
-        aG = abs(G)
-        odd = near & ((aG < _NORMAL_MIN) | (aG == math.inf) | (G != G))
-        out = near & ((G > _RESCALE) | (G < 1.0 / _RESCALE))
-        mant, e = vfrexp(G)
-        G = mant if out else G
-        G_exp = G_exp + e if out else G_exp
+        G_near, G_exp_near, odd = times_factor(Z[_G + v], Z[_GE + v] + C_exp, C)
+        odd = near & odd
+        G = G_near if near else Z[_G + v]
+        G_exp = G_exp_near if near else Z[_GE + v]
         # The direct form (the log form's lanes are flagged).
         HG = H * G
         B = HG * b0
