@@ -6,6 +6,7 @@ a law module can be compiled without importing the kernel (no import circle).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import os
@@ -15,35 +16,97 @@ from numba import njit
 from numba.extending import overload
 
 
-def _drop_stale_cache(package: Path | None = None) -> None:
+def _cache_folders(package: Path, cache_dir: str) -> list[Path]:
+    """Where Numba keeps the compiled modules' machine code: each source folder's
+    ``__pycache__``, or under ``NUMBA_CACHE_DIR`` (``cache_dir``) when that is set, in the
+    folders Numba's own locator names."""
+    sources = [package, package / "laws", package / "fleet"]
+    if not cache_dir:
+        return [folder / "__pycache__" for folder in sources]
+    from numba.core.caching import UserProvidedCacheLocator
+
+    return [Path(cache_dir) / UserProvidedCacheLocator.get_suitable_cache_subpath(
+        str(folder / "_kernel.py")) for folder in sources]
+
+
+def _drop_stale_cache(package: Path | None = None, cache_dir: str | None = None) -> None:
     """Drop Numba's cached machine code of the compiled modules when any of their sources changed.
 
     Numba keys a cached function by its own file's timestamp alone, so a kernel function
     compiled with a law from another file would keep running the old law after that file
     was edited. A hash of every compiled module's source is kept beside the cache; when it
-    differs, the cache is cleared (and refilled on first use). An installed package never
-    changes in place, and a cache that cannot be written is left to Numba.
+    differs, the cache is cleared (and refilled on first use). ``cache_dir``: Numba's
+    ``NUMBA_CACHE_DIR`` (default: as configured; empty, the folders beside the sources). An
+    installed package never changes in place, and a cache that cannot be written is left to
+    Numba.
     """
     package = Path(__file__).parent if package is None else package
+    if cache_dir is None:
+        from numba.core import config
+
+        cache_dir = config.CACHE_DIR
     sources = [package / "_jit.py", package / "_layout.py", package / "_kernel.py",
                package / "_vector_math.py", package / "_block.py",
                *sorted((package / "laws").glob("*.py")),
                *sorted((package / "fleet").glob("_kernel*.py"))]
+    folders = _cache_folders(package, cache_dir)
     try:
         digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()
-        stamp = package / "__pycache__" / "compiled-sources.sha256"
+        stamp = folders[0] / "compiled-sources.sha256"
         if stamp.is_file() and stamp.read_text() == digest:
             return
-        for folder in (package / "__pycache__", package / "laws" / "__pycache__",
-                       package / "fleet" / "__pycache__"):
+        for folder in folders:
             for cached in folder.glob("*.nb[ci]"):
                 cached.unlink(missing_ok=True)
-        stamp.parent.mkdir(exist_ok=True)
+        stamp.parent.mkdir(parents=True, exist_ok=True)
         tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}")
         tmp.write_text(digest)
         os.replace(tmp, stamp)
     except OSError:
         pass
+
+
+@contextlib.contextmanager
+def compile_lock():
+    """Hold an exclusive lock, across processes, while a kernel variant is compiled or loaded.
+
+    Numba's disk cache is not safe for processes that compile the same functions at the same
+    time (numba/numba#10128, #4807: an index and machine code written by two processes can
+    disagree, and the process that loads them crashes). Every compiled entry point
+    (:func:`dipolarnav.compile_kernel`, the block engine's and the fleet's) takes this lock
+    first, so processes that start together (Dask workers, parallel test runs) compile in
+    turn and the later ones load what the first wrote. Where the cache folder cannot hold a
+    lock file (read-only, or no ``fcntl``), it does nothing."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield
+        return
+    folder = _cache_folders(Path(__file__).parent, _numba_cache_dir())[0]
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        handle = open(folder / "compile.lock", "a+b")
+    except OSError:
+        yield
+        return
+    with handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX)
+        except OSError:
+            pass
+        try:
+            yield
+        finally:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_UN)
+            except OSError:
+                pass
+
+
+def _numba_cache_dir() -> str:
+    from numba.core import config
+
+    return config.CACHE_DIR
 
 
 _drop_stale_cache()

@@ -15,6 +15,7 @@ from numba.core import event
 from . import _kernel
 from ._controller import wrap
 from ._errors import DipolarNavError, FlatFieldWarning, ScenarioError
+from ._jit import compile_lock
 from ._limits import check_recording
 from ._progress import ProgressBar
 from ._scenario import Scenario
@@ -110,7 +111,7 @@ def compile_kernel(scenario: Scenario, *, notice: bool = True,
         if tag in _kernel_ready:
             return False
         listener = _CompileNotice((stream or sys.stderr) if notice else None)
-        with event.install_listener("numba:compile", listener):
+        with compile_lock(), event.install_listener("numba:compile", listener):
             # The argument types, hence the machine code, are those of every run.
             _Loop(scenario, None, True).advance(1)
         _kernel_ready.add(tag)

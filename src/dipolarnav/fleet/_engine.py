@@ -13,6 +13,7 @@ import numpy as np
 from numba.core import event
 
 from .. import _kernel as _single
+from .._jit import compile_lock
 from .._progress import ProgressBar
 from .._simulate import MAX_HALVINGS, _CompileNotice
 from .._trajectory import Status
@@ -246,7 +247,7 @@ def compile_fleet_kernel(fleet: FleetScenario, *, parallel: bool = False, notice
         if key in _ready:
             return False
         listener = _CompileNotice((stream or sys.stderr) if notice else None)
-        with event.install_listener("numba:compile", listener):
+        with compile_lock(), event.install_listener("numba:compile", listener):
             probe = _FleetLoop(fleet.replace(duration=fleet.time_step), 1, False, parallel)
             probe.advance(1)
         _ready.add(key)
