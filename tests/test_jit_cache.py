@@ -77,7 +77,8 @@ def test_a_cache_under_numba_cache_dir_is_dropped_too(tmp_path):
 
 
 def test_the_compile_lock_excludes_another_process(tmp_path):
-    """While one process holds the compile lock, another cannot take it."""
+    """While one process holds the compile lock (taken twice: it is re-entrant), another
+    cannot take it; once released, it can."""
     import os
     import subprocess
     import sys
@@ -89,7 +90,7 @@ def test_the_compile_lock_excludes_another_process(tmp_path):
              "h = open(f / 'compile.lock', 'a+b'); "
              "sys.exit(0 if fcntl.flock(h, fcntl.LOCK_EX | fcntl.LOCK_NB) is None else 1)")
     env = dict(os.environ)
-    with compile_lock():
+    with compile_lock(), compile_lock():
         held = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True,
                               text=True)
     free = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True)

@@ -315,17 +315,19 @@ def _snapshot(results: Path) -> dict[str, tuple[int, bytes]]:
     return {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in results.glob("part-*.parquet")}
 
 
-#: 400 runs in 40 chunks: long enough that an interrupt sent after two chunks lands mid-sweep
-#: on a loaded machine (with 100 runs a warm kernel on a busy CI host finished first).
-INTERRUPTED = LONGER.replace("replicates = 50", "replicates = 200")
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def test_resume_after_ctrl_c_recomputes_and_duplicates_nothing(tmp_path):
-    path = write(tmp_path, INTERRUPTED)
+    path = write(tmp_path, LONGER)
     out = tmp_path / "out"
+    # SIGINT as a terminal delivers it, also where this runs in the background (a shell
+    # without job control starts background jobs with SIGINT ignored, and Python then
+    # leaves it ignored: the sweep ran to its end).
     proc = subprocess.Popen([sys.executable, "-m", "dipolarnav", "sweep", str(path), "--out", str(out),
                              "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, preexec_fn=_default_sigint)
     deadline = time.monotonic() + 60
     while len(list((out / "results").glob("part-*.parquet"))) < 2 and time.monotonic() < deadline:
         time.sleep(0.01)
@@ -333,21 +335,21 @@ def test_resume_after_ctrl_c_recomputes_and_duplicates_nothing(tmp_path):
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
     before = _snapshot(out / "results")
-    assert 2 <= len(before) < 40, "the interrupt should land mid-sweep"
+    assert 2 <= len(before) < 10, "the interrupt should land mid-sweep"
     written = sum(pq.read_metadata(out / "results" / n).num_rows for n in before)
-    assert f"{written} of 400 runs are written" in stderr
+    assert f"{written} of 100 runs are written" in stderr
     command = f"dipolarnav sweep {path} --out {out} --resume"
     assert command in stderr
     assert not list((out / "results").glob(".part-*"))
     resumed = subprocess.run([sys.executable, "-m", *shlex.split(command), "--workers", "2"],
                              capture_output=True, text=True, timeout=120)
     assert resumed.returncode == 0, resumed.stderr
-    assert f"ran {400 - written} runs" in resumed.stdout
+    assert f"ran {100 - written} runs" in resumed.stdout
     after = _snapshot(out / "results")
     assert {n: after[n] for n in before} == before  # finished chunks untouched
-    assert len(after) == 40
+    assert len(after) == 10
     table = _read_results(out)
-    assert table["run"].to_pylist() == list(range(400))
+    assert table["run"].to_pylist() == list(range(100))
     reference = tmp_path / "reference"
     run_sweep(SweepDesign.from_file(path), reference, workers=2, progress=False)
     assert without_wall_time(table).equals(without_wall_time(_read_results(reference)))

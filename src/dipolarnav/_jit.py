@@ -10,6 +10,7 @@ import contextlib
 import hashlib
 import math
 import os
+import threading
 from pathlib import Path
 
 from numba import njit
@@ -66,6 +67,10 @@ def _drop_stale_cache(package: Path | None = None, cache_dir: str | None = None)
         pass
 
 
+_compile_guard = threading.RLock()
+_compile_depth = 0
+
+
 @contextlib.contextmanager
 def compile_lock():
     """Hold an exclusive lock, across processes, while a kernel variant is compiled or loaded.
@@ -75,32 +80,46 @@ def compile_lock():
     disagree, and the process that loads them crashes). Every compiled entry point
     (:func:`dipolarnav.compile_kernel`, the block engine's and the fleet's) takes this lock
     first, so processes that start together (Dask workers, parallel test runs) compile in
-    turn and the later ones load what the first wrote. Where the cache folder cannot hold a
-    lock file (read-only, or no ``fcntl``), it does nothing."""
+    turn and the later ones load what the first wrote. Re-entrant within a process (threads
+    wait for each other); where the cache folder cannot hold a lock file (read-only, or no
+    ``fcntl``), it locks only within the process."""
+    global _compile_depth
+    with _compile_guard:
+        if _compile_depth:
+            _compile_depth += 1
+            try:
+                yield
+            finally:
+                _compile_depth -= 1
+            return
+        handle = _lock_file()
+        _compile_depth = 1
+        try:
+            yield
+        finally:
+            _compile_depth = 0
+            if handle is not None:
+                handle.close()  # closing the file releases its lock
+
+
+def _lock_file():
+    """The cache folder's lock file, locked (``None`` if it cannot be)."""
     try:
         import fcntl
     except ImportError:  # not POSIX
-        yield
-        return
+        return None
     folder = _cache_folders(Path(__file__).parent, _numba_cache_dir())[0]
     try:
         folder.mkdir(parents=True, exist_ok=True)
         handle = open(folder / "compile.lock", "a+b")
     except OSError:
-        yield
-        return
-    with handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX)
-        except OSError:
-            pass
-        try:
-            yield
-        finally:
-            try:
-                fcntl.flock(handle, fcntl.LOCK_UN)
-            except OSError:
-                pass
+        return None
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+    except OSError:
+        handle.close()
+        return None
+    return handle
 
 
 def _numba_cache_dir() -> str:
