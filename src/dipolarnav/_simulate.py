@@ -62,13 +62,14 @@ _kernel_lock = threading.Lock()
 class _CompileNotice(event.Listener):
     """Says once that Numba compiles (a cache hit raises no ``numba:compile`` event)."""
 
-    def __init__(self, stream: TextIO | None):
+    def __init__(self, stream: TextIO | None, message: str = COMPILE_NOTICE):
         self.stream = stream
+        self.message = message
         self.compiled = False
 
     def on_start(self, ev) -> None:
         if not self.compiled and self.stream is not None:
-            print(COMPILE_NOTICE, file=self.stream, flush=True)
+            print(self.message, file=self.stream, flush=True)
         self.compiled = True
 
     def on_end(self, ev) -> None:

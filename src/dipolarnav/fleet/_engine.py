@@ -31,6 +31,10 @@ __all__ = ["FLEET_THREADS_MIN", "compile_fleet_kernel", "compiled_raw", "pack_fl
 FLEET_THREADS_MIN = 512
 #: Pairs that came within d_s are tracked in a bit matrix up to this many vehicles
 #: (N^2 / 8 bytes: 50 MB at 20 000); beyond it ``conflicts`` is not counted (None).
+#: Said once per install and law variant when the fleet kernel compiles (measured: 46 s of
+#: CPU time for the paper's law, one and several threads together).
+COMPILE_NOTICE = "compiling the fleet kernel once, about 45 s"
+
 MAX_TRACKED_CONFLICTS = 20_000
 #: Collisions between vehicles kept (each ends two vehicles' runs, so N / 2 at most).
 _CHUNK_STEPS = 2000
@@ -246,7 +250,7 @@ def compile_fleet_kernel(fleet: FleetScenario, *, parallel: bool = False, notice
         key = (fleet_tag(fleet), bool(parallel))
         if key in _ready:
             return False
-        listener = _CompileNotice((stream or sys.stderr) if notice else None)
+        listener = _CompileNotice((stream or sys.stderr) if notice else None, COMPILE_NOTICE)
         with compile_lock(), event.install_listener("numba:compile", listener):
             probe = _FleetLoop(fleet.replace(duration=fleet.time_step), 1, False, parallel)
             probe.advance(1)
