@@ -92,6 +92,9 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--neighbours", type=float, default=10.0)
+    parser.add_argument("--coordination", choices=("decentralized", "none"),
+                        default="decentralized",
+                        help="none: no vehicle terms (lists, contacts, separations still kept)")
     args = parser.parse_args()
     sizes = [1, 10, 100, 1000] if args.quick else [1, 10, 100, 1000, 10_000]
     repeats = 2 if args.quick else args.repeats
@@ -108,7 +111,8 @@ def main() -> None:
     print(f"single vehicle, paper's run: {single * 1e9:.0f} ns per step (this machine, now)")
     rows = []
     for n in sizes:
-        fleet = lattice_fleet(n, neighbours=args.neighbours)
+        fleet = lattice_fleet(n, neighbours=args.neighbours).replace(
+            coordination=args.coordination)
         steps = STEPS  # the same first second of flight for every N (the crossings begin)
         one = per_vehicle_step(fleet, steps, repeats, threads=1)
         two = per_vehicle_step(fleet, steps, repeats, threads=2) if threads >= 2 else math.nan

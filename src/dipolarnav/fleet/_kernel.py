@@ -684,7 +684,8 @@ _EX, _EY, _EZ, _CONTACT2, _INV_S, _XS, _SIG, _FX, _FY, _FZ = ((W_NBR + r) * LANE
 def lane_blocks() -> np.ndarray:
     """The lane blocks of a fleet run: one per thread (the first is :func:`stage_serial`'s).
     One per thread, not per chunk: a thread's block stays in its core's caches from one
-    chunk to the next (one per chunk made two threads 1.55x one, against 1.85x)."""
+    chunk to the next, and 16 blocks of 40 KB are not allocated (measured: the same speed
+    within this host's noise)."""
     return np.zeros((max(1, numba.config.NUMBA_NUM_THREADS), N_W * LANES))
 
 
