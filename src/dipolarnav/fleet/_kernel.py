@@ -65,8 +65,7 @@ from .._layout import P_GOAL_BANK, P_K_L, P_K_PHI, P_K_U, P_K_Z, P_LEVEL_ANGLE, 
 from .._vector_math import _pow2, vsincos
 from ..laws._dispatch import attitude_rates
 from ..laws._speed import speed_bound
-from ..laws._vector import VECTOR_LAWS
-from ..laws._vector import rates as vector_rates
+from ..laws._vector import VECTOR_LAWS, bank_rate, turn_rates
 
 # Fleet constants.
 F_DS2 = 0
@@ -661,7 +660,8 @@ LANES = 64
 W_U = W_D + 6  # u, w1, w2, w3
 W_C2 = W_U + 4
 W_YAW = W_C2 + 1
-W_NBR = W_YAW + 1  # 10 rows: one vehicle's neighbours at a time (_vehicle_terms)
+W_E = W_YAW + 1  # e2, e3: passed between the law's loops
+W_NBR = W_E + 2  # 10 rows: one vehicle's neighbours at a time (_vehicle_terms)
 W_FIELD = W_NBR + 10  # N_FIELD rows: the field in lane blocks (_field_lanes)
 N_FIELD = 31
 #: Rows of a lane block.
@@ -671,6 +671,7 @@ _A1, _A2, _A3, _GX, _GY, _GZ, _SIDE, _F1, _V = (r * LANES for r in range(9))
 _KP1, _KP2, _KP3, _MR1, _MR2, _MR3, _LEVEL, _GOAL_BANK = (r * LANES for r in range(9, 17))
 _D, _U, _W1, _W2, _W3, _C2, _YAW = (r * LANES for r in (W_D, W_U, W_U + 1, W_U + 2, W_U + 3,
                                                         W_C2, W_YAW))
+_E2, _E3 = W_E * LANES, (W_E + 1) * LANES
 _EX, _EY, _EZ, _CONTACT2, _INV_S, _XS, _SIG, _FX, _FY, _FZ = ((W_NBR + r) * LANES
                                                               for r in range(10))
 # The field's rows: position, goal, normal, R - r_i, k, eps, w, BIG**(1/k), r_i, the speed
@@ -944,35 +945,41 @@ def _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, la
 
 @compiled
 def _law_lanes(m, Z, law):
-    """The law (:func:`dipolarnav.laws._vector.rates`) and the model's derivative in lanes
-    ``0 .. m - 1``, vectorised: what :func:`vehicle_derivative` computes from the gradient."""
+    """The law (:mod:`dipolarnav.laws._vector`) and the model's derivative in lanes
+    ``0 .. m - 1``, vectorised: what :func:`vehicle_derivative` computes from the gradient.
+    Three loops, as :func:`dipolarnav._block._law_block` (the same bits, faster)."""
     for v in range(m):
-        a1 = Z[_A1 + v]
-        a2 = Z[_A2 + v]
-        a3 = Z[_A3 + v]
         gx = Z[_GX + v]
         gy = Z[_GY + v]
         gz = Z[_GZ + v]
         F1 = Z[_F1 + v]
-        s2, c2 = vsincos(a2)
-        s3, c3 = vsincos(a3)
-        w1, w2, w3 = vector_rates(a1, a2, a3, c2, gx, gy, gz, Z[_SIDE + v], Z[_KP1 + v],
-                                  Z[_KP2 + v], Z[_KP3 + v], Z[_MR1 + v], Z[_MR2 + v],
-                                  Z[_MR3 + v], Z[_LEVEL + v], Z[_GOAL_BANK + v], law)
+        s2, c2 = vsincos(Z[_A2 + v])
+        s3, c3 = vsincos(Z[_A3 + v])
         hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
         u = -F1 if hg >= 0.0 else F1
         u = math.nan if hg != hg else u  # hg NaN: outside free space
         Z[_D + v] = c3 * c2 * u
         Z[_D + LANES + v] = s3 * c2 * u
         Z[_D + 2 * LANES + v] = -s2 * u
+        Z[_U + v] = u
+        Z[_C2 + v] = c2
+    for v in range(m):
+        e2, e3, w2, w3 = turn_rates(Z[_A2 + v], Z[_A3 + v], Z[_GX + v], Z[_GY + v], Z[_GZ + v],
+                                    Z[_SIDE + v], Z[_KP2 + v], Z[_KP3 + v], Z[_MR2 + v],
+                                    Z[_MR3 + v], law)
+        Z[_E2 + v] = e2
+        Z[_E3 + v] = e3
+        Z[_W2 + v] = w2
+        Z[_W3 + v] = w3
+    for v in range(m):
+        w2 = Z[_W2 + v]
+        w3 = Z[_W3 + v]
+        w1 = bank_rate(Z[_A1 + v], Z[_C2 + v], Z[_E2 + v], Z[_E3 + v], w2, w3, Z[_SIDE + v],
+                       Z[_KP1 + v], Z[_MR1 + v], Z[_LEVEL + v], Z[_GOAL_BANK + v], law)
         Z[_D + 3 * LANES + v] = w1
         Z[_D + 4 * LANES + v] = w2
         Z[_D + 5 * LANES + v] = w3
-        Z[_U + v] = u
         Z[_W1 + v] = w1
-        Z[_W2 + v] = w2
-        Z[_W3 + v] = w3
-        Z[_C2 + v] = c2
 
 
 @compiled

@@ -1,12 +1,15 @@
 """The paper's law and the settling bank in vector form: the body of a loop over many vehicles.
 
-:func:`rates` is what :func:`dipolarnav.laws._paper.rates` and
-:func:`dipolarnav.laws._settling_bank.rates` compute, written with the branch-free functions
-of :mod:`dipolarnav._vector_math` (atan2, wrap) and with the gains as scalars, so that a loop
-that calls it for many vehicles at once compiles to SIMD code. The block batch engine
-(:mod:`dipolarnav._block`) and the fleet kernel (:mod:`dipolarnav.fleet._kernel`) call it;
-the per-run kernel keeps the C library's functions. The results differ from the scalar
-law's by the vector functions' 1-2 ulps.
+:func:`turn_rates` then :func:`bank_rate` compute what :func:`dipolarnav.laws._paper.rates`
+and :func:`dipolarnav.laws._settling_bank.rates` compute, written with the branch-free
+functions of :mod:`dipolarnav._vector_math` (atan2, wrap) and with the gains as scalars, so
+that a loop that calls them for many vehicles at once compiles to SIMD code. The block batch
+engine (:mod:`dipolarnav._block`) and the fleet kernel (:mod:`dipolarnav.fleet._kernel`) call
+them, each in a loop of its own over the lanes, their values passed in rows: one loop's body
+is too long for the CPU to overlap two vehicles' chains of atan2, wrap, atan2, and two short
+ones it overlaps (the same operations, so the same bits). The per-run kernel keeps the C
+library's functions. The results differ from the scalar law's by the vector functions' 1-2
+ulps.
 """
 
 from __future__ import annotations
@@ -27,13 +30,10 @@ def has_vector_form(law):
 
 
 @inlined
-def rates(a1, a2, a3, c2, gx, gy, gz, side, kp1, kp2, kp3, mr1, mr2, mr3, level, goal_bank,
-          law):
-    """``(w1, w2, w3)`` of the paper's law or the settling bank (the law tag ``law``), the
-    gains ``kp*``, the rate bounds ``mr*`` (used if the tag says bounded), the settling
-    bank's ``level`` and ``goal_bank`` as scalars."""
-    n = len(law) - 1
-    bounded = (n & 1) != 0
+def turn_rates(a2, a3, gx, gy, gz, side, kp2, kp3, mr2, mr3, law):
+    """``(e2, e3, w2, w3)``: the elevation and azimuth errors to ``side * grad V`` and their
+    rates (clipped to ``mr2``, ``mr3`` if the law tag ``law`` says bounded), as scalars."""
+    bounded = ((len(law) - 1) & 1) != 0
     # The angles of grad V do not change when it is scaled by a power of two: scaled to a
     # largest component in [1, 2), sqrt(gx^2 + gy^2) is C's hypot to an ulp, for any size of
     # the gradient (the field's log form has gradients of 1e-250 and less).
@@ -51,6 +51,14 @@ def rates(a1, a2, a3, c2, gx, gy, gz, side, kp1, kp2, kp3, mr1, mr2, mr3, level,
     if bounded:
         w2 = min(max(w2, -mr2), mr2)
         w3 = min(max(w3, -mr3), mr3)
+    return e2, e3, w2, w3
+
+
+@inlined
+def bank_rate(a1, c2, e2, e3, w2, w3, side, kp1, mr1, level, goal_bank, law):
+    """``w1``: the bank rate toward the bank command that makes the body yaw rate zero (the
+    settling bank's blend toward ``goal_bank`` for its tag), given :func:`turn_rates`."""
+    n = len(law) - 1
     bank = vatan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
     if n // 4 == 1:
         d2 = e2 * e2 + (c2 * e3) * (c2 * e3)
@@ -58,6 +66,7 @@ def rates(a1, a2, a3, c2, gx, gy, gz, side, kp1, kp2, kp3, mr1, mr2, mr3, level,
         lam = lam if d2 > 0.0 else 0.0
         bank = goal_bank + lam * vwrap(bank - goal_bank)
     w1 = kp1 * vwrap(bank - a1)
-    if bounded:
+    if (n & 1) != 0:
         w1 = min(max(w1, -mr1), mr1)
-    return w1, w2, w3
+    return w1
+
