@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -85,3 +86,52 @@ def test_the_c_baseline_of_the_single_loop_is_the_repositorys_own_file():
     assert "omp simd" in source.read_text()
     bench = (ROOT / "benchmarks" / "single_loop.py").read_text()
     assert 'BATCH_C = ROOT / "benchmarks" / "c" / "batch.c"' in bench and "../shared" not in bench
+
+
+def _perf_profile():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import perf_profile
+    finally:
+        sys.path.pop(0)
+    return perf_profile
+
+
+def test_perf_profile_names_numbas_functions():
+    """benchmarks/perf_profile.py: Numba's mangled names become ``module.function``."""
+    from dipolarnav import _kernel
+
+    perf_profile = _perf_profile()
+    _kernel.clearance(0.0, 0.0, 0.0, np.zeros(18), np.zeros((0, 4)))
+    mangled = next(iter(_kernel.clearance.overloads.values())).fndesc.mangled_name
+    assert mangled.startswith("_ZN")
+    assert perf_profile.demangle(mangled) == "dipolarnav._kernel.clearance"
+    assert perf_profile.demangle("cfunc." + mangled) == "dipolarnav._kernel.clearance"
+    assert perf_profile.demangle("__ieee754_atan2_fma") == "__ieee754_atan2_fma"
+
+
+def test_perf_profile_sums_perf_report_by_function(monkeypatch, tmp_path):
+    perf_profile = _perf_profile()
+    report = "\n".join([
+        "# Overhead  Shared Object  Symbol",
+        "    41.00%  [JIT] tid 4359             [.] dipolarnav._block._law_block",
+        "    11.90%  libpython3.11.so.1.0       [.] _PyEval_EvalFrameDefault",
+        "     0.80%  libm.so.6                  [.] __ieee754_atan2_fma",
+        "     0.50%  libpython3.11.so.1.0       [.] gc_collect_main",
+        "     0.30%  [JIT] tid 4359             [.] 0x00007f9ff8a7be35",
+    ])
+    monkeypatch.setattr(perf_profile.subprocess, "run",
+                        lambda *a, **k: subprocess.CompletedProcess(a, 0, report, ""))
+    rows = perf_profile.table(tmp_path / "perf.data", 10).splitlines()
+    assert rows[2] == "|  41.0% | dipolarnav._block._law_block |"
+    assert rows[3] == "|  12.4% | Python (the interpreter) |"
+    assert rows[4] == "|   0.8% | __ieee754_atan2_fma |"
+    assert rows[5] == "|   0.3% | (compiled, not named) |"
+
+
+def test_perf_profile_without_perf_says_so_in_one_line(monkeypatch, capsys):
+    perf_profile = _perf_profile()
+    monkeypatch.setattr(perf_profile.shutil, "which", lambda name: None)
+    assert perf_profile.main(["block"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "perf_profile.py: needs Linux perf on PATH (perf record, perf report)"
