@@ -14,7 +14,12 @@ thread): the same closed loop for the paper's world, gains and start, plain fixe
 with the law at every stage and nothing else (no checks, no recording, no switch location),
 as many steps as the compiled run took, one vehicle.
 
-The two run in this one thread in alternation, each run timed whole by the thread's CPU
+A third row is batch.c's loop written in Numba (``same_loop`` below: its formulas, plain
+RK4, no checks): what Numba's code gives for the C program's work, so that the ratio of the
+compiled loop to C can be told apart into what the kernel does more and what the compiler
+does differently.
+
+The three run in this one thread in alternation, each run timed whole by the thread's CPU
 time (the whole ``dn.simulate`` call for the compiled loop), and the ratio is taken
 pair by pair (the host is shared: its speed drifts, and a drift between two separate series
 would bias the ratio); the medians and the best of each are reported. Nothing is asserted:
@@ -26,6 +31,7 @@ from __future__ import annotations
 import argparse
 import ctypes
 import json
+import math
 import os
 import shutil
 import statistics
@@ -36,6 +42,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 import dipolarnav as dn
 from dipolarnav._simulate import _pack
@@ -104,6 +111,110 @@ class ScalarC:
         return np.fromfile(self.out, "<f8")
 
 
+_TWO_PI = 2.0 * math.pi
+
+
+@njit(inline="always")
+def _wrap(a):
+    """batch.c's ``wrapa`` (scalar build)."""
+    if -math.pi < a <= math.pi:
+        return a
+    r = (math.pi - a) % _TWO_PI
+    w = math.pi - r
+    return w + _TWO_PI if w <= -math.pi else w
+
+
+@njit(inline="always")
+def _deriv(x, y, z, a1, a2, a3, P, obst):
+    """batch.c's ``deriv`` (k = 4, the direct form), line for line."""
+    dx = x - P[0]
+    dy = y - P[1]
+    dz = z - P[2]
+    gamma = dx * dx + dy * dy + dz * dz
+    xn = P[3] * dx + P[4] * dy + P[5] * dz
+    H = P[7] + xn * xn
+    f = 2.0 * xn / H
+    sx = f * P[3]
+    sy = f * P[4]
+    sz = f * P[5]
+    G = 1.0
+    for i in range(obst.shape[0]):
+        ex = x - obst[i, 0]
+        ey = y - obst[i, 1]
+        ez = z - obst[i, 2]
+        g = ex * ex + ey * ey + ez * ez - obst[i, 3]
+        G *= g
+        fi = 2.0 / g
+        sx += fi * ex
+        sy += fi * ey
+        sz += fi * ez
+    b0 = P[6] - (x * x + y * y + z * z)
+    fb = 2.0 / b0
+    sx -= fb * x
+    sy -= fb * y
+    sz -= fb * z
+    B = H * G * b0
+    g2 = gamma * gamma
+    D = g2 * g2 + B
+    scale = B / (math.sqrt(math.sqrt(D)) * D)
+    c = 0.25 * gamma
+    gx = scale * (2.0 * dx - c * sx)
+    gy = scale * (2.0 * dy - c * sy)
+    gz = scale * (2.0 * dz - c * sz)
+    c2 = math.cos(a2)
+    s2 = math.sin(a2)
+    c3 = math.cos(a3)
+    s3 = math.sin(a3)
+    side = 1.0 if xn >= 0.0 else -1.0
+    F1 = P[8] * gamma + P[9] * (gx * gx + gy * gy + gz * gz)
+    hx = c3 * c2
+    hy = s3 * c2
+    hg = hx * gx + hy * gy - s2 * gz
+    phi3d = math.atan2(side * gy + 0.0, side * gx + 0.0)
+    phi2d = math.atan2(-side * gz + 0.0, math.hypot(gx, gy))
+    w2 = P[11] * _wrap(phi2d - a2)
+    w3 = P[12] * _wrap(phi3d - a3)
+    phi1d = math.atan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
+    u = -F1 if hg >= 0.0 else F1
+    return hx * u, hy * u, -s2 * u, P[10] * _wrap(phi1d - a1), w2, w3
+
+
+@njit(error_model="numpy", nogil=True)
+def same_loop(s, steps, dt, P, obst):
+    """batch.c's ``rk4`` loop for one vehicle, ``steps`` steps from ``s`` (in place)."""
+    x0, x1, x2, x3, x4, x5 = s[0], s[1], s[2], s[3], s[4], s[5]
+    h = 0.5 * dt
+    c6 = dt / 6.0
+    for _ in range(steps):
+        a0, a1, a2, a3, a4, a5 = _deriv(x0, x1, x2, x3, x4, x5, P, obst)
+        b0, b1, b2, b3, b4, b5 = _deriv(x0 + h * a0, x1 + h * a1, x2 + h * a2, x3 + h * a3,
+                                        x4 + h * a4, x5 + h * a5, P, obst)
+        c0, c1, c2, c3, c4, c5 = _deriv(x0 + h * b0, x1 + h * b1, x2 + h * b2, x3 + h * b3,
+                                        x4 + h * b4, x5 + h * b5, P, obst)
+        e0, e1, e2, e3, e4, e5 = _deriv(x0 + dt * c0, x1 + dt * c1, x2 + dt * c2,
+                                        x3 + dt * c3, x4 + dt * c4, x5 + dt * c5, P, obst)
+        x0 = x0 + c6 * (a0 + 2.0 * b0 + 2.0 * c0 + e0)
+        x1 = x1 + c6 * (a1 + 2.0 * b1 + 2.0 * c1 + e1)
+        x2 = x2 + c6 * (a2 + 2.0 * b2 + 2.0 * c2 + e2)
+        x3 = x3 + c6 * (a3 + 2.0 * b3 + 2.0 * c3 + e3)
+        x4 = x4 + c6 * (a4 + 2.0 * b4 + 2.0 * c4 + e4)
+        x5 = x5 + c6 * (a5 + 2.0 * b5 + 2.0 * c5 + e5)
+    s[0], s[1], s[2], s[3], s[4], s[5] = x0, x1, x2, x3, x4, x5
+
+
+def same_loop_inputs(scenario: dn.Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """``(P, obst)`` for :func:`same_loop`: batch.c's globals (goal, normal, ``(R - r)^2``,
+    eps, k_u, k_z, k_phi) and its obstacles ``(cx, cy, cz, (r + r_i)^2)``."""
+    params, obstacles = _pack(scenario)
+    if params[7] != 4.0 or params[17] != 1.0:
+        raise ValueError("same_loop is batch.c's loop: k = 4 and a dipole weight of 1 only")
+    P = np.array([*params[0:6], params[6] ** 2, params[8], params[9], params[10],
+                  *params[11:14]])
+    obst = obstacles.copy()
+    obst[:, 3] = obst[:, 3] ** 2
+    return P, obst
+
+
 def measure(repeats: int) -> dict:
     paper = dn.scenarios.paper()
     traj = dn.simulate(paper)  # compiles (or loads) the kernel, warms the caches
@@ -121,9 +232,16 @@ def measure(repeats: int) -> dict:
         write_input(folder / "in.bin", paper, steps, VEHICLES)
         scalar = ScalarC(lib, folder)
         scalar.seconds()
+    P, obst = same_loop_inputs(paper)
+    start = np.array(paper.start.state, dtype=float)
+    same_loop(start.copy(), 2, paper.time_step, P, obst)  # compiles
     loop, c, ratios = [], [], []
-    wall = []
+    wall, same, same_end = [], [], start.copy()
     for _ in range(repeats):
+        same_end = start.copy()
+        t0 = time.thread_time()
+        same_loop(same_end, steps, paper.time_step, P, obst)
+        same.append((time.thread_time() - t0) / steps)
         t0 = time.thread_time()
         run = dn.simulate(paper)
         t = (time.thread_time() - t0) / steps
@@ -137,6 +255,8 @@ def measure(repeats: int) -> dict:
     res["loop_ns_per_step"] = 1e9 * statistics.median(loop)
     res["loop_ns_per_step_best"] = 1e9 * min(loop)
     res["loop_wall_ns_per_step_best"] = 1e9 * min(wall)  # metrics["wall_time"]: the kernel alone
+    res["same_loop_ns_per_step"] = 1e9 * statistics.median(same)
+    res["same_loop_ns_per_step_best"] = 1e9 * min(same)
     if c:
         res["c_scalar_ns_per_step"] = 1e9 * statistics.median(c)
         res["c_scalar_ns_per_step_best"] = 1e9 * min(c)
@@ -150,6 +270,8 @@ def measure(repeats: int) -> dict:
                             locate_switches=False, refine_steps=False, record_every=steps + 1)
         res["c_vs_plain_rk4_end_difference"] = float(
             np.max(np.abs(final[:6] - plain.states[-1])))
+        res["ratio_same_loop_to_c"] = min(same) / min(c)
+        res["c_vs_same_loop_end_difference"] = float(np.max(np.abs(final[:6] - same_end)))
     return res
 
 
@@ -172,8 +294,15 @@ def main(argv: list[str] | None = None) -> None:
         print(f"ratio compiled / C: {res['ratio_loop_to_c']:.2f}x (median pair by pair), "
               f"{res['ratio_best_to_best']:.2f}x (best to best)")
         print(f"C end state vs compiled plain RK4: {res['c_vs_plain_rk4_end_difference']:.1e}")
+        print(f"batch.c's loop written in Numba (same formulas, no checks): "
+              f"{res['same_loop_ns_per_step']:.0f} ns/step (best "
+              f"{res['same_loop_ns_per_step_best']:.0f}), {res['ratio_same_loop_to_c']:.2f}x "
+              f"C best to best; end state vs C {res['c_vs_same_loop_end_difference']:.1e}")
     else:
         print(f"batch.c scalar: {res['c_scalar']}")
+        print(f"batch.c's loop written in Numba (same formulas, no checks): "
+              f"{res['same_loop_ns_per_step']:.0f} ns/step (best "
+              f"{res['same_loop_ns_per_step_best']:.0f})")
     if args.json:
         args.json.write_text(json.dumps(res, indent=2))
 

@@ -74,11 +74,14 @@ def test_single_loop_benchmark_runs_and_its_c_baseline_ends_where_plain_rk4_does
     assert proc.returncode == 0, proc.stderr[-2000:]
     results = json.loads(out.read_text())
     assert results["status"] == "reached" and results["loop_ns_per_step"] > 0
+    assert results["same_loop_ns_per_step"] > 0
     if "c_scalar" in results:
         assert "not measured" in proc.stdout
         pytest.skip(results["c_scalar"])
     assert results["c_scalar_ns_per_step"] > 0 and math.isfinite(results["ratio_loop_to_c"])
     assert results["c_vs_plain_rk4_end_difference"] < 1e-9
+    # batch.c's loop written in Numba integrates the same closed loop as the C program.
+    assert results["c_vs_same_loop_end_difference"] < 1e-9
 
 
 def test_the_c_baseline_of_the_single_loop_is_the_repositorys_own_file():
