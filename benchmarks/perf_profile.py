@@ -85,8 +85,6 @@ def write_perf_map(symbols: list[tuple[int, str]]) -> Path:
 
 def workload(kind: str):
     """``(the dispatchers to name, one unit of work)`` for ``kind``, compiled (run once)."""
-    import numpy as np
-
     import dipolarnav as dn
 
     paper = dn.scenarios.paper()
@@ -97,22 +95,22 @@ def workload(kind: str):
             dn.simulate(paper)
         unit()
         return [_kernel.run], unit
+    sys.path.insert(0, str(ROOT / "benchmarks"))
     if kind == "block":
+        from batch_simd import starts_for  # benchmarks/batch_simd.py: the starts of its table
+
         from dipolarnav import _block, _kernel
-        rng = np.random.default_rng(0)
-        starts = np.tile(paper.start.state, (1000, 1))
-        starts[:, :3] += rng.uniform(-4, 4, (1000, 3))
-        starts[:, 3:] += rng.uniform(-0.5, 0.5, (1000, 3))
+        starts = starts_for(paper, 1000)
         short = paper.replace(duration=20.0)
 
         def unit():
             dn.simulate_batch(short, starts=starts, engine="block", workers=1, progress=False)
         dn.simulate_batch(short, starts=starts[:4], engine="block", workers=1, progress=False)
         return [_block.run_block, _kernel.run], unit
+    from fleet import STEPS, lattice_fleet  # benchmarks/fleet.py: the fleet of its figures
+
     from dipolarnav import fleet
     from dipolarnav.fleet import _kernel as fleet_kernel
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    from fleet import STEPS, lattice_fleet  # benchmarks/fleet.py: the fleet of its figures
 
     sc = lattice_fleet(1000, neighbours=12.0)
 

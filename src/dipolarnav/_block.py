@@ -227,8 +227,9 @@ def _law_block(n, Z, params, law):
 
     Three loops over the lanes (the gradient and the model, then the heading's errors and
     rates, then the bank rate), their values passed in rows: the same operations as one
-    loop, so the same bits, but 17% faster. One loop's body is too long for the CPU to
-    overlap two vehicles' chains of atan2, wrap, atan2; the three short ones it overlaps.
+    loop, so the same bits, and the law 17% faster (34 -> 28 ns a lane, measured alone).
+    One loop's body is too long for the CPU to overlap two vehicles' chains of atan2, wrap,
+    atan2; the three short ones it overlaps.
     """
     px, py, pz, nx, ny, nz = params[0], params[1], params[2], params[3], params[4], params[5]
     ri, inv_k = params[6], 1.0 / params[7]
