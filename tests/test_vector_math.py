@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import math
+import os
+import platform
 import re
+import subprocess
+import sys
 
 import mpmath
 import numpy as np
 import pytest
+from llvmlite import binding as llvm
 from numba import njit
 
 from dipolarnav._jit import wrap
@@ -209,5 +214,30 @@ def test_wrap_equals_the_kernels_wrap_inside_and_within_ulps_outside(span):
 def test_each_function_vectorises(loop):
     """The loop over an array calling the function compiles to packed (SIMD) arithmetic."""
     asm = "\n".join(loop.inspect_asm().values())
-    packed = re.findall(r"\bv?(?:mul|add|sub|div)pd\b", asm)
+    # Packed multiplies, adds, divisions and fused multiply-adds (vfmadd231pd and kin).
+    packed = re.findall(r"\bv?(?:(?:mul|add|sub|div)pd|fn?m(?:add|sub)\d{3}pd)\b", asm)
     assert len(packed) >= 20, f"{loop.__name__}: {len(packed)} packed operations"
+
+
+_HAS_FMA = llvm.get_host_cpu_features().get("fma", False) and not os.environ.get("NUMBA_CPU_NAME")
+
+
+@pytest.mark.skipif(not _HAS_FMA, reason="this CPU (or NUMBA_CPU_NAME) has no fused multiply-add")
+@pytest.mark.parametrize("loop", [_atan2, _sincos, _log, _exp])
+def test_the_polynomials_use_fused_multiply_adds_where_the_cpu_has_them(loop):
+    asm = "\n".join(loop.inspect_asm().values())
+    assert re.search(r"\bvfn?m(?:add|sub)\d{3}pd\b", asm), loop.__name__
+
+
+@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"),
+                    reason="the baseline without FMA is x86-64's")
+@pytest.mark.skipif(bool(os.environ.get("NUMBA_CPU_NAME")), reason="already the other CPU")
+def test_the_same_bounds_hold_on_a_cpu_without_fused_multiply_adds(tmp_path):
+    """``fmuladd`` is a multiply and an add there: this file again, compiled for x86-64's
+    baseline (SSE2, no FMA) in a fresh cache, and its loops still vectorised."""
+    env = {**os.environ, "NUMBA_CPU_NAME": "generic", "NUMBA_CACHE_DIR": str(tmp_path)}
+    done = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-n0", "-p", "no:cacheprovider", __file__],
+        env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
+    assert "skipped" in done.stdout  # the FMA test above, on a CPU without FMA

@@ -6,8 +6,13 @@ here are polynomial (or rational) approximations written with arithmetic, ``min`
 ``copysign``, ``floor`` and bit casts only, every branch a select, so that a loop over a block
 of vehicles that calls them becomes SIMD code (4 doubles per instruction with AVX2; 8 with
 AVX-512 where the CPU has it). Nothing is compiled with ``fastmath``: each operation is the
-IEEE operation written, so the results are the same on every x86-64 CPU and do not change
-with the vector width.
+IEEE operation written, and the polynomials' steps ``a * b + c`` are LLVM's ``fmuladd``
+(:func:`_fma`), one fused multiply-add (a single rounding) on CPUs that have the instruction
+(every x86-64 CPU with AVX2, every 64-bit ARM) and a multiply then an add on the others. So
+the results are the same on every CPU of either kind, whatever the vector width, and within
+the bounds below on both (``tests/test_vector_math.py`` checks them again compiled for
+x86-64's baseline, without FMA). The fused steps made ``atan2`` and ``sincos`` 17-19%
+faster here (4.06 -> 3.37 and 3.86 -> 3.12 ns a value in a loop of their own).
 
 Accuracy (measured by ``tests/test_vector_math.py`` against mpmath at 50 digits, errors in
 units in the last place of the correctly rounded result):
@@ -40,7 +45,7 @@ import math
 
 import numpy as np
 from llvmlite import ir
-from numba.core import types
+from numba.core import cgutils, types
 from numba.extending import intrinsic
 
 from ._jit import TWO_PI
@@ -71,6 +76,20 @@ def _float(typingctx, i):
         return builder.bitcast(args[0], ir.DoubleType())
 
     return types.float64(i), codegen
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """``a * b + c`` as LLVM's ``fmuladd``: one fused multiply-add where the CPU has it (a
+    choice LLVM makes while compiling for the CPU, not per call), else a multiply and an add."""
+
+    def codegen(context, builder, signature, args):
+        double = ir.DoubleType()
+        fn = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(double, [double, double, double]), "llvm.fmuladd.f64")
+        return builder.call(fn, args)
+
+    return types.float64(types.float64, types.float64, types.float64), codegen
 
 
 # --- atan2 (Cephes atan.c: a rational approximation on [0, 0.66], one division) -------------
@@ -116,8 +135,8 @@ def vatan2(y, x):
     t = 0.0 if den == 0.0 else t  # atan2(+-0, +-0): the angle of the zero vector's sign bits
     t = 0.0 if both_inf else t
     z = t * t
-    p = (((_AT_P0 * z + _AT_P1) * z + _AT_P2) * z + _AT_P3) * z + _AT_P4
-    q = ((((z + _AT_Q0) * z + _AT_Q1) * z + _AT_Q2) * z + _AT_Q3) * z + _AT_Q4
+    p = _fma(_fma(_fma(_fma(_AT_P0, z, _AT_P1), z, _AT_P2), z, _AT_P3), z, _AT_P4)
+    q = _fma(_fma(_fma(_fma(z + _AT_Q0, z, _AT_Q1), z, _AT_Q2), z, _AT_Q3), z, _AT_Q4)
     r = t * (z * p / q) + t
     r = (_PIO4 + (r + 0.5 * _MOREBITS)) if (big or both_inf) else r  # atan(num / den)
     # The quadrant: base + sign * r with base 0, pi/2 or pi (its rounding error added first).
@@ -159,9 +178,10 @@ def vsincos(x):
     j = n + (n - 2.0 * np.floor(0.5 * n))  # n rounded up to even: j pi/4 is the nearest
     z = ((ax - j * _DP1) - j * _DP2) - j * _DP3  # in [-pi/4, pi/4]
     zz = z * z
-    sp = z + z * zz * (((((_S0 * zz + _S1) * zz + _S2) * zz + _S3) * zz + _S4) * zz + _S5)
-    cp = 1.0 - 0.5 * zz + zz * zz * (((((_C0 * zz + _C1) * zz + _C2) * zz + _C3) * zz + _C4)
-                                      * zz + _C5)
+    sp = _fma(z * zz, _fma(_fma(_fma(_fma(_fma(_S0, zz, _S1), zz, _S2), zz, _S3), zz, _S4), zz,
+                           _S5), z)
+    cp = _fma(zz * zz, _fma(_fma(_fma(_fma(_fma(_C0, zz, _C1), zz, _C2), zz, _C3), zz, _C4),
+                            zz, _C5), 1.0 - 0.5 * zz)
     quadrant = 0.5 * j - 4.0 * np.floor(0.125 * j)  # (j / 2) mod 4
     odd = quadrant == 1.0 or quadrant == 3.0
     s = cp if odd else sp
@@ -206,8 +226,8 @@ def vlog(x):
     s = f / (2.0 + f)
     z = s * s
     w = z * z
-    t1 = w * (_LG2 + w * (_LG4 + w * _LG6))
-    t2 = z * (_LG1 + w * (_LG3 + w * (_LG5 + w * _LG7)))
+    t1 = w * _fma(w, _fma(w, _LG6, _LG4), _LG2)
+    t2 = z * _fma(w, _fma(w, _fma(w, _LG7, _LG5), _LG3), _LG1)
     R = t2 + t1
     hfsq = 0.5 * f * f
     r = e * _LN2_HI - ((hfsq - (s * (hfsq + R) + e * _LN2_LO)) - f)
@@ -252,7 +272,7 @@ def vexp(x):
     lo = k * _LN2_LO
     r = hi - lo
     t = r * r
-    c = r - t * (_P1 + t * (_P2 + t * (_P3 + t * (_P4 + t * _P5))))
+    c = r - t * _fma(t, _fma(t, _fma(t, _fma(t, _P5, _P4), _P3), _P2), _P1)
     y = 1.0 - ((lo - (r * c) / (2.0 - c)) - hi)
     # 2**k in two factors, so that k in [-1077, 1025] neither overflows the exponent field
     # nor loses the subnormal results.
