@@ -111,6 +111,8 @@ def test_metric_columns_and_csv(paper, tmp_path):
          r"starts\[1\]: not in free space \(the vehicle touches obstacle 1"),
         ({"starts": [[149.5, 0, 0, 0, 0, 0]]}, r"starts\[0\]: not in free space \(the vehicle "
                                                r"touches the workspace boundary"),
+        ({"starts": [[0, 0, 0, 0, 0, 0], [1e308, 0, 0, 0, 0, 0]]},
+         r"starts\[1\]: pose position\[0\]: 1e\+308 is beyond the largest length"),
         ({"starts": np.zeros((1, 6)), "workers": 0}, "workers: must be a positive integer"),
         ({"starts": np.zeros((1, 6)), "record_every": 0}, "record_every: must be a positive"),
         ({"starts": np.zeros((1, 6)), "time_step": -1.0}, "time_step: must be positive"),

@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from dipolarnav import DipolarController, DipolarField, FreeSpaceError, Pose, Sphere, World
+from dipolarnav._angles import wrap_angle
 from dipolarnav._controller import atan2, sgn, wrap
 from dipolarnav.kinematics import J1, body_rates, heading
 
@@ -220,6 +221,19 @@ def test_wrap_at_the_ulps_around_pi():
                 w = float(wrap(b))
                 assert -np.pi < w <= np.pi, (b, w)
                 assert abs(np.cos(w) - np.cos(b)) <= 1e-14 and abs(np.sin(w) - np.sin(b)) <= 1e-14
+
+
+@settings(max_examples=500, deadline=None)
+@given(st.one_of(st.floats(-50.0, 50.0), st.floats(allow_nan=True, allow_infinity=True),
+                 st.sampled_from([np.pi, -np.pi, np.nextafter(np.pi, 4.0),
+                                  np.nextafter(-np.pi, -4.0), 3 * np.pi, -3 * np.pi, -0.0])))
+def test_wrap_of_one_float_is_wraps_bits(a):
+    """The metrics wrap their three angles with wrap_angle, without NumPy: the same bits."""
+    with np.errstate(invalid="ignore"):
+        ref = float(wrap(a))
+    got = wrap_angle(a)
+    assert np.float64(got).tobytes() == np.float64(ref).tobytes() or (np.isnan(got)
+                                                                      and np.isnan(ref))
 
 
 def test_unwrapped_start_gives_identical_commands():

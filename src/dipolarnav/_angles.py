@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["atan2", "sgn", "wrap"]
+__all__ = ["atan2", "sgn", "wrap", "wrap_angle"]
+
+_TWO_PI = 2 * math.pi
 
 
 def sgn(a: ArrayLike) -> np.ndarray:
@@ -27,3 +31,11 @@ def wrap(angle: ArrayLike) -> np.ndarray:
     w = np.pi - np.mod(np.pi - a, 2 * np.pi)
     # np.mod can round up to exactly 2 pi (for a just above pi): that -pi is pi.
     return np.where(w <= -np.pi, w + 2 * np.pi, w)
+
+
+def wrap_angle(angle: float) -> float:
+    """:func:`wrap` of one float, without NumPy (the same bits: Python's float ``%`` is
+    NumPy's ``mod``): for code that wraps a few angles at a time, where NumPy's overhead on
+    small arrays would be most of the cost."""
+    w = math.pi - (math.pi - angle) % _TWO_PI
+    return w + _TWO_PI if w <= -math.pi else w

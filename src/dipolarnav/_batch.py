@@ -18,7 +18,7 @@ import numpy as np
 
 from . import _block
 from ._errors import DipolarNavError, ScenarioError
-from ._limits import check_recording
+from ._limits import MAX_LENGTH, check_recording
 from ._progress import ProgressBar
 from ._scenario import Scenario
 from ._simulate import (
@@ -302,25 +302,37 @@ def _runs(base: list[Scenario], starts, single: bool) -> list[Scenario]:
     bad = np.flatnonzero(~np.all(np.isfinite(arr), axis=1))
     if bad.size:
         raise ScenarioError(f"starts[{bad[0]}]: must be finite, got {arr[bad[0]].tolist()}")
+    far = np.flatnonzero(~np.all(np.abs(arr[:, :3]) <= MAX_LENGTH, axis=1))
+    if far.size:
+        i = int(far[0])
+        try:
+            Pose(arr[i, :3], arr[i, 3:])
+        except DipolarNavError as err:  # it does: its line names the coordinate
+            raise ScenarioError(f"starts[{i}]: {err}") from None
     # Free space, for all starts at once (one world) or each against its own scenario.
     if single:
         distances = base[0].world.distances(arr[:, :3], base[0].vehicle_radius)
+        nearest = np.argmin(distances, axis=1)
+        clearance = distances[np.arange(len(arr)), nearest]
     else:
-        distances = np.array([sc.world.distances(state[:3], sc.vehicle_radius)
-                              for sc, state in zip(base, arr, strict=True)], dtype=object)
-    jobs = []
-    for i, state in enumerate(arr):
+        each = [np.asarray(sc.world.distances(state[:3], sc.vehicle_radius), dtype=float)
+                for sc, state in zip(base, arr, strict=True)]
+        nearest = np.array([int(np.argmin(d)) for d in each], dtype=np.int64)
+        clearance = np.array([d[j] for d, j in zip(each, nearest, strict=True)], dtype=float)
+    touching = np.flatnonzero(~(clearance > 0))
+    if touching.size:
+        i = int(touching[0])
+        j = int(nearest[i])
         sc = base[0] if single else base[i]
-        d = np.asarray(distances[i], dtype=float)
-        j = int(np.argmin(d))
-        if d[j] <= 0:
-            what = ("the workspace boundary" if j == len(sc.world.obstacles)
-                    else f"obstacle {j}")
-            raise ScenarioError(f"starts[{i}]: not in free space (the vehicle touches {what}; "
-                                f"clearance {d[j]:.3g})")
-        # Checked here (naming the index), so the copy need not validate the world again.
-        jobs.append(sc._with_start(Pose(state[:3], state[3:])))
-    return jobs
+        what = "the workspace boundary" if j == len(sc.world.obstacles) else f"obstacle {j}"
+        raise ScenarioError(f"starts[{i}]: not in free space (the vehicle touches {what}; "
+                            f"clearance {clearance[i]:.3g})")
+    # Checked here (naming the index), so neither the poses nor the copies of the scenario
+    # need validating again.
+    poses = Pose._of_checked_rows(arr)
+    if single:
+        return [base[0]._with_start(pose) for pose in poses]
+    return [sc._with_start(pose) for sc, pose in zip(base, poses, strict=True)]
 
 
 def _cpu_count() -> int:

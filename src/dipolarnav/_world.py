@@ -363,6 +363,21 @@ class Pose:
         object.__setattr__(self, "attitude", a)
 
     @classmethod
+    def _of_checked_rows(cls, states: np.ndarray) -> list[Pose]:
+        """The poses of the rows of ``states`` (n, 6): float64, finite, each coordinate
+        within ``MAX_LENGTH`` (the caller has checked). They are views of one read-only
+        copy: a batch of thousands of starts, without validating each row again."""
+        rows = np.array(states, dtype=np.float64)
+        rows.setflags(write=False)
+        poses = []
+        for row in rows:
+            pose = object.__new__(cls)
+            object.__setattr__(pose, "position", row[:3])
+            object.__setattr__(pose, "attitude", row[3:])
+            poses.append(pose)
+        return poses
+
+    @classmethod
     def from_state(cls, state: Sequence[float]) -> Pose:
         """The pose of a state ``[x, y, z, phi1, phi2, phi3]``.
 
