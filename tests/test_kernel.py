@@ -23,7 +23,7 @@ from dipolarnav import DipolarController, DipolarField, Pose, Scenario, Sphere, 
 from dipolarnav._controller import atan2, wrap
 from dipolarnav._reference import reference_states
 from dipolarnav._simulate import _pack
-from dipolarnav.kinematics import heading, state_derivative
+from dipolarnav.kinematics import body_rates, heading, state_derivative
 from dipolarnav.laws._dispatch import law_tag
 
 # -- worlds, packing ---------------------------------------------------------------------------------------
@@ -230,6 +230,18 @@ def test_clearance_matches_world(case):
         ref = field.world.clearance(p, field.vehicle_radius)
         assert dist == pytest.approx(ref.distance, rel=1e-12, abs=1e-12 * R)
         assert (None if nearest == -1 else nearest) == ref.nearest
+
+
+def test_body_rates_match_the_kinematics_to_a_few_ulps():
+    """The kernels' body rates (recorded yaw rate, peaks) take their sines and cosines from
+    the vector sincos; beyond its range (|angle| > 2**28) from the C library."""
+    rng = np.random.default_rng(12)
+    att = np.concatenate([rng.uniform(-10.0, 10.0, (500, 3)), rng.uniform(-1e9, 1e9, (20, 3))])
+    w = rng.normal(size=(520, 3))
+    got = np.array([_kernel.body_rates(a[0], a[1], *v) for a, v in zip(att, w, strict=True)])
+    ref = body_rates(att, w)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=8 * np.finfo(float).eps)
+    assert np.all(np.isnan(_kernel.body_rates(math.nan, 0.0, 1.0, 1.0, 1.0)[1:]))
 
 
 def test_wrap_matches_reference():

@@ -570,7 +570,7 @@ def _move_lane(src, dst, Z2):
 @_compiled
 def _set_law(ln, s, u, w1, w2, w3, V, hg, xn, k1, S, K1, LS):
     """Lane ``ln`` at state ``s`` with the law's values there (its next step holds its modes);
-    the body rates by the C library's sin and cos, as :func:`dipolarnav._kernel.run`."""
+    the body rates as :func:`dipolarnav._kernel.run` computes them."""
     for j in range(6):
         S[j, ln] = s[j]
         K1[j, ln] = k1[j]
@@ -583,12 +583,7 @@ def _set_law(ln, s, u, w1, w2, w3, V, hg, xn, k1, S, K1, LS):
     LS[L_XN, ln] = xn
     LS[L_HOLD, ln] = _sign(hg)
     LS[L_SIDE, ln] = _sign(xn)
-    s1 = math.sin(s[3])
-    c1 = math.cos(s[3])
-    c2 = math.cos(s[4])
-    LS[L_BP, ln] = w1 - math.sin(s[4]) * w3
-    LS[L_BQ, ln] = c1 * w2 + c2 * s1 * w3
-    LS[L_BR, ln] = -s1 * w2 + c2 * c1 * w3
+    LS[L_BP, ln], LS[L_BQ, ln], LS[L_BR, ln] = K.body_rates(s[3], s[4], w1, w2, w3)
 
 
 @_compiled

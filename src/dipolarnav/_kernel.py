@@ -31,7 +31,7 @@ from ._jit import allocating as _allocating
 from ._jit import compiled as _compiled
 from ._jit import inlined as _inlined
 from ._layout import N_PARAMS
-from ._vector_math import vfrexp
+from ._vector_math import vfrexp, vsincos
 from .laws._dispatch import attitude_rates
 from .laws._speed import speed_bound
 
@@ -867,8 +867,33 @@ def _stage_exit(s, dt, params, obstacles, k, knext, tmp, law):
 
 @_compiled
 def _record(i, s, u, w1, w2, w3, V, dist, nearest, states, commands, samples):
-    _store(i, s, u, w1, w2, w3, V, dist, nearest,
-           -math.sin(s[3]) * w2 + math.cos(s[4]) * math.cos(s[3]) * w3, states, commands, samples)
+    _store(i, s, u, w1, w2, w3, V, dist, nearest, body_rates(s[3], s[4], w1, w2, w3)[2], states,
+           commands, samples)
+
+
+@_inlined
+def _attitude_sincos(a):
+    """``(sin a, cos a)`` of an attitude angle for the body rates: the branch-free
+    :func:`~dipolarnav._vector_math.vsincos` (within 2 ulps, no call into the C library, whose
+    four ``sin``/``cos`` took 35-55 ns of a 650 ns step), the C library's beyond its range."""
+    if abs(a) <= 268435456.0:  # 2**28
+        return vsincos(a)
+    return math.sin(a), math.cos(a)
+
+
+@_inlined
+def body_rates(a1, a2, w1, w2, w3):
+    r"""``(p, q, r)``: the body rates of the Euler-angle rates ``(w1, w2, w3)`` at bank ``a1``
+    and elevation ``a2`` (:func:`dipolarnav.kinematics.body_rates`):
+
+    .. math::
+        p = w_1 - s_2 w_3, \qquad q = c_1 w_2 + c_2 s_1 w_3, \qquad r = -s_1 w_2 + c_2 c_1 w_3.
+
+    The same products in the same order wherever the kernels record or bound them (the
+    block engine's vector rows too), so a state gives the same bits in every path."""
+    s1, c1 = _attitude_sincos(a1)
+    s2, c2 = _attitude_sincos(a2)
+    return w1 - s2 * w3, c1 * w2 + c2 * s1 * w3, -s1 * w2 + c2 * c1 * w3
 
 
 @_inlined
@@ -1150,12 +1175,9 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
         if not (math.isfinite(V) and math.isfinite(u) and math.isfinite(w1)
                 and math.isfinite(w2) and math.isfinite(w3)):
             status = DIVERGED
-        s1 = math.sin(s[3])
-        c1 = math.cos(s[3])
-        c2 = math.cos(s[4])
-        r = -s1 * w2 + c2 * c1 * w3
+        p, q, r = body_rates(s[3], s[4], w1, w2, w3)
         if status == RUNNING:
-            _peaks(u, w1, w2, w3, w1 - math.sin(s[4]) * w3, c1 * w2 + c2 * s1 * w3, r, metrics)
+            _peaks(u, w1, w2, w3, p, q, r, metrics)
             n_samples += 1
             sum_r2 += r * r
             sum_w1 += w1 * w1
@@ -1207,8 +1229,7 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
             if status == RUNNING and step >= n_steps:
                 status = TIMEOUT
         if status != RUNNING or step % record_every == 0:
-            # r as _record computes it (the same products in the same order), without its
-            # sines and cosines again.
+            # r as _record computes it, without its sines and cosines again.
             _store(rows, s, u, w1, w2, w3, V, dist, nearest, r, states, commands, samples)
             rows += 1
         if status != RUNNING:

@@ -60,7 +60,19 @@ from numba import prange
 from numba.extending import overload
 
 from .._jit import allocating, compiled, parallel, tag_flags
-from .._kernel import _BIG, _LN2, _RESCALE, _TINY, _log_form, _power, _root, power_k, root_k, times_factor
+from .._kernel import (
+    _BIG,
+    _LN2,
+    _RESCALE,
+    _TINY,
+    _log_form,
+    _power,
+    _root,
+    body_rates,
+    power_k,
+    root_k,
+    times_factor,
+)
 from .._layout import P_GOAL_BANK, P_K_L, P_K_PHI, P_K_U, P_K_Z, P_LEVEL_ANGLE, P_MAX_RATES, P_MAX_SPEED
 from .._vector_math import _pow2, vsincos
 from ..laws._dispatch import attitude_rates
@@ -1092,7 +1104,7 @@ def _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
     o[O_U + 2] = w2
     o[O_U + 3] = w3
     o[O_U + 4] = V
-    o[O_YAW] = -math.sin(s[3]) * w2 + math.cos(s[4]) * math.cos(s[3]) * w3
+    o[O_YAW] = body_rates(s[3], s[4], w1, w2, w3)[2]
     _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits)
 
 
