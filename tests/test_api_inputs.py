@@ -319,6 +319,27 @@ def test_simulate_warns_at_the_start_of_a_flat_run():
         dn.simulate(PAPER.replace(duration=0.5))
 
 
+def test_simulates_shortcut_never_skips_a_flat_field():
+    """simulate skips the NumPy check where the compiled field at the start is clearly not
+    flat; wherever it does, the check finds nothing. Random worlds, starts and k, and the
+    edges of the paper's representable range."""
+    from dipolarnav._field import representable_k
+    from dipolarnav._simulate import _clearly_not_flat, _Loop
+
+    lo, hi = representable_k(PAPER.field(), PAPER.start.position)
+    cases = [PAPER.replace(k=k) for k in (lo, lo / 1.01, hi, hi * 1.01, 0.01, 20.0, 1000.0)]
+    rng = np.random.default_rng(5)
+    for seed in range(40):
+        sc = dn.worlds.random_scenario(seed)
+        cases.append(sc.replace(k=float(10.0 ** rng.uniform(-1.5, 2.5))))
+    skipped = 0
+    for sc in cases:
+        if _clearly_not_flat(_Loop(sc, None, True)):
+            skipped += 1
+            assert sc.flat_field_warning() is None, sc.k
+    assert 0 < skipped < len(cases)  # both ways taken
+
+
 def test_validate_and_run_print_the_warning_in_one_line(tmp_path, capsys):
     assert main(["validate", "paper", "--set", "field.k=1000"]) == 0
     captured = capsys.readouterr()

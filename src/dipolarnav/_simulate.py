@@ -232,11 +232,11 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
         check_recording(scenario.n_steps, record_every)
     except DipolarNavError as err:
         raise ScenarioError(str(err)) from None
-    flat = scenario.flat_field_warning()
-    if flat is not None:
-        warnings.warn(flat, FlatFieldWarning, stacklevel=2)
     compile_kernel(scenario, notice=progress is not False)
     loop = _Loop(scenario, record_every, locate_switches, refine=refine_steps)
+    flat = None if _clearly_not_flat(loop) else scenario.flat_field_warning()
+    if flat is not None:
+        warnings.warn(flat, FlatFieldWarning, stacklevel=2)
     show = _show_progress(progress, loop.n_steps)
     bar = ProgressBar(loop.n_steps, f"simulating {scenario.name}") if show else None
     # Chunks only matter for the progress bar; the result is the same as in one call.
@@ -250,6 +250,20 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
         if bar is not None:
             bar.close(loop.steps)
     return loop.trajectory()
+
+
+def _clearly_not_flat(loop: _Loop) -> bool:
+    """Whether the compiled field at the start shows that :meth:`Scenario.flat_field_warning`
+    finds nothing, with margins far beyond the two forms' differences (1e-11 relative):
+    ``1e-300 < V < 1 - 1e-10``, ``|grad V| > 1e-280`` and ``|grad V|`` times the distance to
+    the goal above 1e-9, where ``V``'s resolution is at most 1.1e-16. Then the NumPy form's
+    check (0.3-0.6 ms, most of what a run costs outside the kernel) is not needed; otherwise
+    it decides, and words the warning."""
+    x, y, z = loop.state[0], loop.state[1], loop.state[2]
+    V, gx, gy, gz = _kernel.potential_gradient(x, y, z, loop.params, loop.obstacles)
+    slope = math.sqrt(gx * gx + gy * gy + gz * gz)
+    length = math.dist((x, y, z), (loop.params[0], loop.params[1], loop.params[2]))
+    return 1e-300 < V < 1.0 - 1e-10 and slope > 1e-280 and slope * length > 1e-9
 
 
 def _with_overrides(scenario: Scenario, duration: float | None,
