@@ -354,7 +354,9 @@ class _Loop:
         keep = (lambda a: a[:n]) if 2 * n >= len(self.states) else (lambda a: a[:n].copy())
         states, commands, samples = keep(self.states), keep(self.commands), keep(self.samples)
         # Sample times: every record_every-th step, then the final step.
-        t = np.arange(n, dtype=float) * self.record_every * dt
+        t = np.arange(n, dtype=float)  # in place: one array of fresh memory, not three
+        t *= self.record_every
+        t *= dt
         t[-1] = self.steps * dt
         metrics = _metrics(self.scenario, status, states, self.metrics, self.steps, dt,
                            self.wall, self.code, self.max_halvings)
