@@ -101,3 +101,18 @@ def pack(ctrl: DipolarController, time_step: float = 0.01) -> tuple[np.ndarray, 
                         sliding_gain=0.1 / time_step, law=law_code(ctrl.law), max_speed=ctrl.max_speed,
                         max_rates=ctrl.max_rates, goal_bank=f.goal.attitude[0],
                         level_angle=ctrl.level_angle, k_l=ctrl.k_l)
+
+
+def assert_matches_the_numpy_reference(scenario, n: int = 600) -> None:
+    """The compiled closed loop (plain RK4, as with ``locate_switches=False``) against the same
+    RK4 composed from DipolarField / DipolarController / state_derivative in NumPy, ``n``
+    steps, to round-off."""
+    import dipolarnav as dn
+    from dipolarnav._reference import reference_states
+
+    ref = reference_states(scenario, n)
+    traj = dn.simulate(scenario.replace(duration=n * scenario.time_step, position_tolerance=1e-9,
+                                        stall_window=0.0), locate_switches=False)
+    assert traj.states.shape == (n + 1, 6)
+    scale = np.array([scenario.world.radius] * 3 + [1.0] * 3)
+    assert np.all(np.abs(traj.states - ref) <= 1e-11 * scale + 1e-12)

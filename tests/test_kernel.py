@@ -13,7 +13,15 @@ import math
 
 import numpy as np
 import pytest
-from _worlds import HYPOTHESIS, controllers, free_points, make_world, pack, random_states
+from _worlds import (
+    HYPOTHESIS,
+    assert_matches_the_numpy_reference,
+    controllers,
+    free_points,
+    make_world,
+    pack,
+    random_states,
+)
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
@@ -21,7 +29,6 @@ from scipy.integrate import solve_ivp
 import dipolarnav as dn
 from dipolarnav import DipolarController, DipolarField, Pose, Scenario, Sphere, World, _jit, _kernel
 from dipolarnav._controller import atan2, wrap
-from dipolarnav._reference import reference_states
 from dipolarnav._simulate import _pack
 from dipolarnav.kinematics import body_rates, heading, state_derivative
 from dipolarnav.laws._dispatch import law_tag
@@ -609,12 +616,8 @@ def _reference_scenarios():
     yield pytest.param(paper, id="paper")
     yield pytest.param(paper.replace(field_kind="classic"), id="paper-classic")
     yield pytest.param(paper.replace(k_u=2e-3, k_phi=2.0), id="paper-spec-gains")
-    # Every law, unbounded and bounded (dipolarnav.laws against its NumPy references).
-    for law in ("settling_bank", "body_rate"):
-        yield pytest.param(paper.replace(law=law), id=f"paper-{law}")
-    for law in ("paper", "settling_bank", "body_rate"):
-        yield pytest.param(paper.replace(law=law, max_speed=10.0, max_rates=(1.0, 0.8, 0.6),
-                                         k_l=0.05), id=f"paper-{law}-bounded")
+    # The other laws, bounds and the linear speed term: tests/test_laws.py, whose other runs
+    # compile the same kernel variants (one file is one worker: each is compiled once).
     # Random worlds, but not ones where plain RK4 chatters on h . grad V = 0 (u's sign flipping
     # from stage to stage): there a round-off difference picks the other branch of the
     # discontinuous law, and no two implementations agree to round-off.
@@ -632,12 +635,4 @@ def _reference_scenarios():
 
 @pytest.mark.parametrize("scenario", list(_reference_scenarios()))
 def test_whole_trajectories_match_the_numpy_reference(scenario):
-    """The compiled closed loop (plain RK4, as with ``locate_switches=False``) against the same
-    RK4 composed from DipolarField / DipolarController / state_derivative in NumPy."""
-    n = 600
-    ref = reference_states(scenario, n)
-    traj = dn.simulate(scenario.replace(duration=n * scenario.time_step, position_tolerance=1e-9,
-                                        stall_window=0.0), locate_switches=False)
-    assert traj.states.shape == (n + 1, 6)
-    scale = np.array([scenario.world.radius] * 3 + [1.0] * 3)
-    assert np.all(np.abs(traj.states - ref) <= 1e-11 * scale + 1e-12)
+    assert_matches_the_numpy_reference(scenario)

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from _worlds import HYPOTHESIS, controllers, pack, random_states
+from _worlds import HYPOTHESIS, assert_matches_the_numpy_reference, controllers, pack, random_states
 from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
@@ -149,6 +149,23 @@ def test_bounded_speed_keeps_u_sign_so_V_cannot_rise(case, law):
         free = pack(with_law(base, law))
         unbounded = _kernel.control(*x, *free, 0.0, 0.0, tag_for(free[0]))[0]
         assert u == pytest.approx(math.copysign(min(abs(unbounded), ctrl.max_speed), unbounded))
+
+
+def _reference_scenarios():
+    paper = dn.scenarios.paper()
+    for law in ("settling_bank", "body_rate"):
+        yield pytest.param(paper.replace(law=law), id=law)
+    for law in LAW_NAMES:
+        yield pytest.param(paper.replace(law=law, max_speed=10.0, max_rates=(1.0, 0.8, 0.6)),
+                           id=f"{law}-bounded")
+    yield pytest.param(paper.replace(k_l=0.05), id="paper-linear")
+
+
+@pytest.mark.parametrize("scenario", list(_reference_scenarios()))
+def test_whole_trajectories_match_the_numpy_reference(scenario):
+    """Each law, bounded and not, and the linear speed term: the compiled trajectory against
+    the NumPy composition (the same kernel variants as this file's other runs)."""
+    assert_matches_the_numpy_reference(scenario)
 
 
 @pytest.mark.parametrize("law", LAW_NAMES)

@@ -881,7 +881,7 @@ def _attitude_sincos(a):
     return math.sin(a), math.cos(a)
 
 
-@_inlined
+@_compiled
 def body_rates(a1, a2, w1, w2, w3):
     r"""``(p, q, r)``: the body rates of the Euler-angle rates ``(w1, w2, w3)`` at bank ``a1``
     and elevation ``a2`` (:func:`dipolarnav.kinematics.body_rates`):
@@ -890,7 +890,9 @@ def body_rates(a1, a2, w1, w2, w3):
         p = w_1 - s_2 w_3, \qquad q = c_1 w_2 + c_2 s_1 w_3, \qquad r = -s_1 w_2 + c_2 c_1 w_3.
 
     The same products in the same order wherever the kernels record or bound them (the
-    block engine's vector rows too), so a state gives the same bits in every path."""
+    block engine's vector rows too), so a state gives the same bits in every path. Compiled
+    once and called (not inlined): inlined, it made every law variant of the kernel compile
+    2-4 s longer, for no measurable speed."""
     s1, c1 = _attitude_sincos(a1)
     s2, c2 = _attitude_sincos(a2)
     return w1 - s2 * w3, c1 * w2 + c2 * s1 * w3, -s1 * w2 + c2 * c1 * w3
