@@ -25,13 +25,13 @@ LAW_NAMES = sorted(LAWS)
 
 
 def with_law(ctrl: DipolarController, law: str, rng: np.random.Generator | None = None,
-             level_angle: float = 0.1) -> DipolarController:
+             level_angle: float = 0.1, k_l: float = 0.0) -> DipolarController:
     """``ctrl``'s field and gains under ``law``; random bounds when ``rng`` is given."""
     bounds = {}
     if rng is not None:
         bounds = dict(max_speed=float(rng.uniform(0.05, 20.0)), max_rates=rng.uniform(0.05, 3.0, 3))
     return DipolarController(ctrl.field, k_u=ctrl.k_u, k_z=ctrl.k_z, k_phi=ctrl.k_phi, law=law,
-                             level_angle=level_angle, **bounds)
+                             level_angle=level_angle, k_l=k_l, **bounds)
 
 
 def reference_jumps_near(ctrl: DipolarController, x: np.ndarray, c: np.ndarray) -> bool:
@@ -53,11 +53,14 @@ def reference_jumps_near(ctrl: DipolarController, x: np.ndarray, c: np.ndarray) 
 
 
 @HYPOTHESIS
-@given(controllers(general_goal=True), st.sampled_from(LAW_NAMES), st.booleans(),
-       st.floats(0.01, 1.0))
-def test_compiled_law_matches_its_numpy_reference(case, law, bounded, level_angle):
+@given(controllers(general_goal=True), st.sampled_from(LAW_NAMES),
+       st.sampled_from(["free", "bounded", "bounded with the linear term"]), st.floats(0.01, 1.0))
+def test_compiled_law_matches_its_numpy_reference(case, law, inputs, level_angle):
+    """At random states; the linear speed term with the bounds (its whole trajectories, for
+    the paper's law: test_whole_trajectories_match_the_numpy_reference)."""
     base, rng = case
-    ctrl = with_law(base, law, rng if bounded else None, level_angle)
+    k_l = float(rng.uniform(0.01, 1.0)) if inputs.endswith("term") else 0.0
+    ctrl = with_law(base, law, rng if inputs != "free" else None, level_angle, k_l)
     params, obstacles = pack(ctrl)
     X = random_states(rng, ctrl.field, 20)
     ref = ctrl.command(X)

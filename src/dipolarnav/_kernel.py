@@ -890,7 +890,9 @@ def body_rates(a1, a2, w1, w2, w3):
         p = w_1 - s_2 w_3, \qquad q = c_1 w_2 + c_2 s_1 w_3, \qquad r = -s_1 w_2 + c_2 c_1 w_3.
 
     The same products in the same order wherever the kernels record or bound them (the
-    block engine's vector rows too), so a state gives the same bits in every path. Compiled
+    block engine's vector rows too), so a state gives the same bits in every path while its
+    angles are within ``2**28`` (beyond, the vector rows keep the vector ``sincos`` up to
+    ``3e8``, this the C library's). Compiled
     once and called (not inlined): inlined, it made every law variant of the kernel compile
     2-4 s longer, for no measurable speed."""
     s1, c1 = _attitude_sincos(a1)
