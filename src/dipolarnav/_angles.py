@@ -7,7 +7,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["atan2", "sgn", "wrap", "wrap_angle"]
+__all__ = ["atan2", "heading_of", "sgn", "wrap", "wrap_angle"]
 
 _TWO_PI = 2 * math.pi
 
@@ -39,3 +39,10 @@ def wrap_angle(angle: float) -> float:
     small arrays would be most of the cost."""
     w = math.pi - (math.pi - angle) % _TWO_PI
     return w + _TWO_PI if w <= -math.pi else w
+
+
+def heading_of(elevation: float, azimuth: float) -> tuple[float, float, float]:
+    """The unit body x axis in the earth frame, ``(c3 c2, s3 c2, -s2)``, of one attitude's
+    elevation and azimuth, as floats (:attr:`dipolarnav.Pose.heading` is its array)."""
+    c2 = math.cos(elevation)
+    return math.cos(azimuth) * c2, math.sin(azimuth) * c2, -math.sin(elevation)

@@ -13,7 +13,7 @@ import numpy as np
 from numba.core import event
 
 from . import _kernel
-from ._angles import wrap_angle
+from ._angles import heading_of, wrap_angle
 from ._errors import DipolarNavError, FlatFieldWarning, ScenarioError
 from ._jit import compile_lock
 from ._limits import check_recording
@@ -377,11 +377,8 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
     goal_attitude = goal.attitude.tolist()
     err = [wrap_angle(g - f) for g, f in zip(goal_attitude, final[3:], strict=True)]
     n = max(m[_kernel.M_SAMPLES], 1.0)
-    c2 = math.cos(final[4])
-    h = (math.cos(final[5]) * c2, math.sin(final[5]) * c2, -math.sin(final[4]))
-    # The goal's heading as Pose.heading computes it (without its array).
-    _, e, a = goal_attitude
-    hd = (math.cos(a) * math.cos(e), math.sin(a) * math.cos(e), -math.sin(e))
+    h = heading_of(final[4], final[5])
+    hd = heading_of(goal_attitude[1], goal_attitude[2])
     cos_heading = h[0] * hd[0] + h[1] * hd[1] + h[2] * hd[2]
     heading_error = math.acos(max(-1.0, min(1.0, cos_heading)))
     to = int(m[_kernel.M_MIN_CLEARANCE_TO])

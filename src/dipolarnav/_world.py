@@ -9,6 +9,7 @@ from fractions import Fraction
 
 import numpy as np
 
+from ._angles import heading_of
 from ._errors import DipolarNavError, FreeSpaceError
 from ._limits import MAX_LENGTH, as_points, check_length, check_number, describe
 
@@ -400,8 +401,8 @@ class Pose:
     @property
     def heading(self) -> np.ndarray:
         """Unit body x axis in the earth frame, ``[c3 c2, s3 c2, -s2]``."""
-        _, e, a = self.attitude
-        return np.array([math.cos(a) * math.cos(e), math.sin(a) * math.cos(e), -math.sin(e)])
+        _, e, a = self.attitude.tolist()
+        return np.array(heading_of(e, a))
 
     def __repr__(self) -> str:
         return f"Pose(position={self.position.tolist()}, attitude={self.attitude.tolist()})"
