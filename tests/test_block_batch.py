@@ -247,9 +247,14 @@ def test_auto_takes_the_block_engine_from_its_threshold(monkeypatch):
     for n in (_block.BLOCK_MIN_RUNS - 1, _block.BLOCK_MIN_RUNS):
         dn.simulate_batch(paper, starts=np.tile(paper.start.state, (n, 1)), progress=False)
     assert calls == [_block.BLOCK_MIN_RUNS]
-    body = paper.replace(law="body_rate")  # no vector form: per run, whatever n
-    batch = dn.simulate_batch(body, starts=np.tile(body.start.state, (10, 1)), progress=False)
-    assert calls == [_block.BLOCK_MIN_RUNS] and len(batch) == 10
+    # No vector form (k = 3: its root is not a square root): per run, whatever n. Not another
+    # law, whose per-run kernel this file would compile for this alone (tests/test_laws.py
+    # compiles that variant on its worker).
+    cube = paper.replace(k=3.0)
+    assert _block.unsupported(cube, True) is not None
+    batch = dn.simulate_batch(cube, starts=np.tile(cube.start.state, (_block.BLOCK_MIN_RUNS, 1)),
+                              progress=False)
+    assert calls == [_block.BLOCK_MIN_RUNS] and len(batch) == _block.BLOCK_MIN_RUNS
 
 
 @pytest.mark.parametrize(("kwargs", "reason"), [

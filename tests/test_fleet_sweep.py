@@ -40,9 +40,6 @@ workspace_radius = 30.0
 n_obstacles = 1
 obstacle_radius = [3.0, 5.0]
 
-[controller]
-k_l = 0.05
-
 [simulation]
 duration = 15.0
 """

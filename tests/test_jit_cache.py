@@ -76,36 +76,127 @@ def test_a_cache_under_numba_cache_dir_is_dropped_too(tmp_path):
     assert not (folders[1] / "f-1.py311.nbi").exists()
 
 
-def test_the_compile_lock_excludes_another_process(tmp_path):
-    """While one process holds the compile lock (taken twice: it is re-entrant), another
-    cannot take it; once released, it can."""
+def test_the_compile_lock_excludes_another_process_from_its_variant_only():
+    """While one process holds a variant's compile lock (taken twice: it is re-entrant),
+    another cannot take it, but can take another variant's; once released, it can."""
     import os
     import subprocess
     import sys
 
     from dipolarnav._jit import compile_lock
 
-    probe = ("import fcntl, sys; from pathlib import Path; from dipolarnav import _jit; "
-             "f = _jit._cache_folders(Path(_jit.__file__).parent, _jit._numba_cache_dir())[0]; "
-             "h = open(f / 'compile.lock', 'a+b'); "
+    probe = ("import fcntl, sys; from dipolarnav import _jit; "
+             "h = open(_jit.compile_lock_path(sys.argv[1]), 'a+b'); "
              "sys.exit(0 if fcntl.flock(h, fcntl.LOCK_EX | fcntl.LOCK_NB) is None else 1)")
     env = dict(os.environ)
-    with compile_lock(), compile_lock():
-        held = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True,
-                              text=True)
-    free = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True)
+
+    def probe_lock(variant):
+        return subprocess.run([sys.executable, "-c", probe, variant], env=env,
+                              capture_output=True, text=True)
+
+    with compile_lock("probe-1"), compile_lock("probe-2"):
+        held = probe_lock("probe-1")
+        inner = probe_lock("probe-2")  # taken inside the first: under the first's lock only
+        other = probe_lock("probe-3")
+    free = probe_lock("probe-1")
     assert held.returncode != 0 and "BlockingIOError" in held.stderr
+    assert inner.returncode == 0, inner.stderr
+    assert other.returncode == 0, other.stderr
     assert free.returncode == 0, free.stderr
 
 
-def test_each_test_worker_has_a_numba_cache_of_its_own():
-    """Under pytest-xdist, the workers do not share Numba's disk cache (tests/conftest.py)."""
+_RACE_MODULE = """
+from dipolarnav._jit import compiled
+
+@compiled
+def add(x, y):
+    return x + y
+"""
+_RACE_TYPES = ("int8", "int16", "int32", "int64", "uint8", "uint16", "uint32", "uint64",
+               "float32", "float64", "complex64", "complex128")
+_RACE_SECONDS = ("int16", "float32", "uint32", "float64")
+_RACE_WORKER = f"""
+import sys, time
+from pathlib import Path
+import numpy as np
+folder = Path(sys.argv[1])
+sys.path.insert(0, str(folder))
+import racemod
+(folder / ("ready-" + sys.argv[2])).touch()
+while not (folder / "go").exists():
+    time.sleep(0.001)
+second = getattr(np, sys.argv[2])(1)
+for t in {_RACE_TYPES!r}:
+    racemod.add(getattr(np, t)(2), second)
+"""
+_RACE_CHECK = f"""
+import sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+import racemod
+wrong = []
+for second in {_RACE_SECONDS!r}:
+    for t in {_RACE_TYPES!r}:
+        x, y = getattr(np, t)(2), getattr(np, second)(1)
+        z = racemod.add(x, y)
+        if z != x + y:  # (Numba's integer promotion is not NumPy's: values, not dtypes)
+            wrong.append((t, second))
+print(sum(racemod.add.stats.cache_misses.values()), wrong)
+"""
+
+
+def test_processes_writing_one_cache_at_once_lose_and_mix_up_nothing(tmp_path):
+    """Four processes compile different signatures of one function into one Numba cache at
+    the same moment; a fifth then loads every signature, compiles none, and each gives its own
+    result. Without the cache's lock (plain ``njit(cache=True)``), entries are lost in most
+    such runs (measured 4 of 4) and the index can name another signature's machine code
+    (numba/numba#10128): the failure the lock prevents."""
     import os
+    import subprocess
+    import sys
+    import time
+
+    (tmp_path / "racemod.py").write_text(_RACE_MODULE)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    procs = [subprocess.Popen([sys.executable, "-c", _RACE_WORKER, str(tmp_path), second],
+                              env=env) for second in _RACE_SECONDS]
+    deadline = time.monotonic() + 120
+    while (not all((tmp_path / f"ready-{s}").exists() for s in _RACE_SECONDS)
+           and time.monotonic() < deadline and all(p.poll() is None for p in procs)):
+        time.sleep(0.01)
+    (tmp_path / "go").touch()
+    assert [p.wait(timeout=300) for p in procs] == [0] * len(procs)
+    check = subprocess.run([sys.executable, "-W", "error", "-c", _RACE_CHECK, str(tmp_path)],
+                           env=env, capture_output=True, text=True, timeout=300)
+    assert check.returncode == 0, check.stderr[-2000:]
+    assert check.stdout.split(None, 1) == ["0", "[]\n"], check.stdout
+
+
+def test_the_test_workers_share_one_cache_that_every_kernel_function_locks():
+    """Under pytest-xdist, the workers share one Numba cache (tests/conftest.py): safe because
+    every compiled function of the package reads and writes its cache under the lock."""
+    import importlib
+    import os
+    import pkgutil
 
     import pytest
     from numba.core import config
+    from numba.core.registry import CPUDispatcher
 
-    worker = os.environ.get("PYTEST_XDIST_WORKER")
-    if not worker:
+    from dipolarnav import _jit
+    from dipolarnav._jit import _LockedCacheFile
+
+    dispatchers = []
+    for info in pkgutil.walk_packages(dipolarnav.__path__, "dipolarnav."):
+        if info.name.endswith("__main__"):
+            continue
+        module = importlib.import_module(info.name)
+        dispatchers += [v for v in vars(module).values() if isinstance(v, CPUDispatcher)
+                        and v.py_func.__module__ == info.name]
+    assert len(dispatchers) > 50
+    unlocked = [d.py_func.__qualname__ for d in dispatchers
+                if type(d._cache._cache_file) is not _LockedCacheFile]
+    assert unlocked == [] and _jit._cache_locked
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
         pytest.skip("not under pytest-xdist")
-    assert config.CACHE_DIR.endswith(worker)
+    assert Path(config.CACHE_DIR).name == "shared"

@@ -611,6 +611,30 @@ def test_sliding_mode_holds_the_switching_function():
 # -- whole trajectories --------------------------------------------------------------------------
 
 
+def _random_reference_scenarios():
+    """Three random worlds and starts, found by simulating (so when a test asks, not while
+    pytest collects: every xdist worker collects every file, and a simulation there compiled
+    the kernel on a worker that might not run this file)."""
+    # Not ones where plain RK4 chatters on h . grad V = 0 (u's sign flipping from stage to
+    # stage): there a round-off difference picks the other branch of the discontinuous law,
+    # and no two implementations agree to round-off.
+    rng = np.random.default_rng(7)
+    found = []
+    while len(found) < 3:
+        world = make_world(rng, 60.0, 4, 1.0, keep_origin_free=True)
+        start = free_points(rng, world, 1.0, 1, min_clearance=10.0)[0]
+        sc = Scenario(world=world, start=Pose(start, rng.uniform(-np.pi, np.pi, 3)), k_z=50.0,
+                      k=float(rng.integers(2, 6)), time_step=0.02, duration=12.0)
+        if dn.simulate(sc, locate_switches=False).metrics["u_sign_changes"] <= 2:
+            found.append(sc)
+    return found
+
+
+@pytest.fixture(scope="module")
+def random_reference_scenarios():
+    return _random_reference_scenarios()
+
+
 def _reference_scenarios():
     paper = dn.scenarios.paper()
     yield pytest.param(paper, id="paper")
@@ -618,21 +642,14 @@ def _reference_scenarios():
     yield pytest.param(paper.replace(k_u=2e-3, k_phi=2.0), id="paper-spec-gains")
     # The other laws, bounds and the linear speed term: tests/test_laws.py, whose other runs
     # compile the same kernel variants (one file is one worker: each is compiled once).
-    # Random worlds, but not ones where plain RK4 chatters on h . grad V = 0 (u's sign flipping
-    # from stage to stage): there a round-off difference picks the other branch of the
-    # discontinuous law, and no two implementations agree to round-off.
-    rng = np.random.default_rng(7)
-    found = 0
-    while found < 3:
-        world = make_world(rng, 60.0, 4, 1.0, keep_origin_free=True)
-        start = free_points(rng, world, 1.0, 1, min_clearance=10.0)[0]
-        sc = Scenario(world=world, start=Pose(start, rng.uniform(-np.pi, np.pi, 3)), k_z=50.0,
-                      k=float(rng.integers(2, 6)), time_step=0.02, duration=12.0)
-        if dn.simulate(sc, locate_switches=False).metrics["u_sign_changes"] <= 2:
-            found += 1
-            yield pytest.param(sc, id=f"random-{found}")
 
 
 @pytest.mark.parametrize("scenario", list(_reference_scenarios()))
 def test_whole_trajectories_match_the_numpy_reference(scenario):
     assert_matches_the_numpy_reference(scenario)
+
+
+@pytest.mark.parametrize("which", range(3))
+def test_whole_trajectories_in_random_worlds_match_the_numpy_reference(
+        random_reference_scenarios, which):
+    assert_matches_the_numpy_reference(random_reference_scenarios[which])

@@ -1032,7 +1032,7 @@ def compile_block(scenario: Scenario, *, notice: bool = True) -> bool:
         if tag in _block_ready:
             return False
         listener = _CompileNotice(sys.stderr if notice else None)
-        with compile_lock(), event.install_listener("numba:compile", listener):
+        with compile_lock(f"block-{len(tag)}"), event.install_listener("numba:compile", listener):
             one = scenario.replace(duration=scenario.time_step)
             _Batch(one, one.start.state[None, :], None, True).run(0, 1)
         _block_ready.add(tag)

@@ -14,6 +14,7 @@ import threading
 from pathlib import Path
 
 from numba import njit
+from numba.core.caching import IndexDataCacheFile
 from numba.extending import overload
 
 
@@ -56,13 +57,17 @@ def _drop_stale_cache(package: Path | None = None, cache_dir: str | None = None)
         stamp = folders[0] / "compiled-sources.sha256"
         if stamp.is_file() and stamp.read_text() == digest:
             return
-        for folder in folders:
-            for cached in folder.glob("*.nb[ci]"):
-                cached.unlink(missing_ok=True)
-        stamp.parent.mkdir(parents=True, exist_ok=True)
-        tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}")
-        tmp.write_text(digest)
-        os.replace(tmp, stamp)
+        # Under the cache's lock: another process may be reading or writing it (a shared cache).
+        with _file_lock(folders[0] / CACHE_LOCK, create_folder=True):
+            if stamp.is_file() and stamp.read_text() == digest:
+                return  # another process dropped it meanwhile
+            for folder in folders:
+                for cached in folder.glob("*.nb[ci]"):
+                    cached.unlink(missing_ok=True)
+            stamp.parent.mkdir(parents=True, exist_ok=True)
+            tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}")
+            tmp.write_text(digest)
+            os.replace(tmp, stamp)
     except OSError:
         pass
 
@@ -70,19 +75,27 @@ def _drop_stale_cache(package: Path | None = None, cache_dir: str | None = None)
 _compile_guard = threading.RLock()
 _compile_depth = 0
 
+#: The lock file of the package's Numba cache: held while one function's index and machine
+#: code are read or written (:class:`_LockedCacheFile`), and while a stale cache is dropped.
+CACHE_LOCK = "cache.lock"
+
 
 @contextlib.contextmanager
-def compile_lock():
-    """Hold an exclusive lock, across processes, while a kernel variant is compiled or loaded.
+def compile_lock(variant: str):
+    """Hold an exclusive lock, across processes, while one kernel variant is compiled or loaded.
 
-    Numba's disk cache is not safe for processes that compile the same functions at the same
-    time (numba/numba#10128, #4807: an index and machine code written by two processes can
-    disagree, and the process that loads them crashes). Every compiled entry point
-    (:func:`dipolarnav.compile_kernel`, the block engine's and the fleet's) takes this lock
-    first, so processes that start together (Dask workers, parallel test runs) compile in
-    turn and the later ones load what the first wrote. Re-entrant within a process (threads
-    wait for each other); where the cache folder cannot hold a lock file (read-only, or no
-    ``fcntl``), it locks only within the process."""
+    Every compiled entry point (:func:`dipolarnav.compile_kernel`, the block engine's and the
+    fleet's) takes the lock of its variant (``variant``, e.g. ``"run-1"``) first, so that
+    processes that need the same variant at the same time (Dask workers, parallel test runs)
+    compile it once, in turn, and the later ones load what the first wrote; different
+    variants compile side by side. What they share (the field, the law's pieces) is safe in
+    the one cache because every function's index and machine code are read and written under
+    the cache's own lock (:class:`_LockedCacheFile`). Re-entrant within a process: a compile
+    inside another (threads wait for each other) runs under the outer one's lock, so that a
+    process never waits for a second lock while it holds one. Where the cache folder cannot
+    hold a lock file (read-only, or no ``fcntl``), it locks only within the process; where
+    Numba's cache could not be wrapped (a Numba that builds it otherwise), one lock serves
+    every variant, as if they were one."""
     global _compile_depth
     with _compile_guard:
         if _compile_depth:
@@ -92,34 +105,90 @@ def compile_lock():
             finally:
                 _compile_depth -= 1
             return
-        handle = _lock_file()
         _compile_depth = 1
         try:
-            yield
+            lock = compile_lock_path(variant if _cache_locked else "all")
+            with _file_lock(lock, create_folder=True):
+                yield
         finally:
             _compile_depth = 0
-            if handle is not None:
-                handle.close()  # closing the file releases its lock
 
 
-def _lock_file():
-    """The cache folder's lock file, locked (``None`` if it cannot be)."""
+def compile_lock_path(variant: str) -> Path:
+    """The lock file of one variant (:func:`compile_lock`), in the package's cache folder."""
+    name = "".join(c if c.isalnum() or c in "-_" else "_" for c in variant)
+    return _cache_folders(Path(__file__).parent, _numba_cache_dir())[0] / f"compile-{name}.lock"
+
+
+@contextlib.contextmanager
+def _file_lock(path: Path, *, create_folder: bool = False):
+    """An exclusive ``flock`` of ``path`` while the block runs; no lock (and no error) where
+    the file cannot be opened or locked (a read-only cache, no ``fcntl``): Numba then works as
+    it does alone."""
+    handle = None
     try:
         import fcntl
-    except ImportError:  # not POSIX
-        return None
-    folder = _cache_folders(Path(__file__).parent, _numba_cache_dir())[0]
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        handle = open(folder / "compile.lock", "a+b")
-    except OSError:
-        return None
-    try:
+
+        if create_folder:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        handle = open(path, "a+b")
         fcntl.flock(handle, fcntl.LOCK_EX)
-    except OSError:
-        handle.close()
-        return None
-    return handle
+    except (ImportError, OSError):
+        if handle is not None:
+            handle.close()
+        handle = None
+    try:
+        yield
+    finally:
+        if handle is not None:
+            handle.close()  # closing the file releases its lock
+
+
+class _LockedCacheFile(IndexDataCacheFile):
+    """Numba's index and machine-code files of one function, read and written under the
+    cache's lock (:data:`CACHE_LOCK`).
+
+    Numba writes a function's index, then the machine code it names, choosing the file's
+    number from the index as it read it: two processes saving the same function at once can
+    leave an index that names the other's machine code (numba/numba#10128, #4807), and a
+    process that loads it crashes. Under one lock, the read-choose-write is atomic and a
+    load reads an index and its machine code together. The lock is held for file operations
+    only, never while compiling."""
+
+    def save(self, key, data):
+        with _file_lock(cache_lock_path()):
+            super().save(key, data)
+
+    def load(self, key):
+        with _file_lock(cache_lock_path()):
+            return super().load(key)
+
+
+def cache_lock_path() -> Path:
+    """:data:`CACHE_LOCK` in the package's cache folder (one lock for the package's cache,
+    whichever source folder a function is from: dropping a stale cache empties them all)."""
+    return _cache_folders(Path(__file__).parent, _numba_cache_dir())[0] / CACHE_LOCK
+
+
+#: Whether every compiled function's cache is a :class:`_LockedCacheFile`. A Numba whose cache
+#: is built otherwise leaves it false, and then :func:`compile_lock` takes one lock for all
+#: variants (compiles in turn: slower, still safe).
+_cache_locked = True
+
+
+def _locked_cache(decorator):
+    """``decorator`` (an ``njit(cache=True, ...)``) whose dispatchers keep their disk cache
+    through :class:`_LockedCacheFile`."""
+    def compile_cached(func):
+        global _cache_locked
+        dispatcher = decorator(func)
+        cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+        if type(cache_file) is IndexDataCacheFile:
+            cache_file.__class__ = _LockedCacheFile
+        else:
+            _cache_locked = False
+        return dispatcher
+    return compile_cached
 
 
 def _numba_cache_dir() -> str:
@@ -136,18 +205,18 @@ _drop_stale_cache()
 #: the functions that allocate nothing: without it every call that passes an array
 #: increments and decrements its reference count atomically, which measured nearly half of
 #: the step's time (1.6 us against 0.65 us per RK4 step on the paper's scenario).
-compiled = njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
+compiled = _locked_cache(njit(cache=True, error_model="numpy", nogil=True, _nrt=False))
 #: The hot path's pieces (field gradient, law, closed loop) and the small functions that
 #: vectorised loops call (:mod:`dipolarnav._vector_math`): inlined into every compiled caller
 #: (Numba's IR inlining), so that an RK4 stage is one function whose values stay in registers
 #: and a vectorised loop has no call left in it. Left to LLVM, the calls stayed calls and
 #: their arguments and results went through memory (measured 10-15% of the paper run's
 #: step), and a call stops a loop from being vectorised.
-inlined = njit(cache=True, error_model="numpy", nogil=True, _nrt=False, inline="always")
+inlined = _locked_cache(njit(cache=True, error_model="numpy", nogil=True, _nrt=False, inline="always"))
 #: For functions that allocate their work buffers: they keep Numba's runtime.
-allocating = njit(cache=True, error_model="numpy", nogil=True)
+allocating = _locked_cache(njit(cache=True, error_model="numpy", nogil=True))
 #: For loops over independent items run on Numba's threads (``prange``).
-parallel = njit(cache=True, error_model="numpy", nogil=True, parallel=True)
+parallel = _locked_cache(njit(cache=True, error_model="numpy", nogil=True, parallel=True))
 
 TWO_PI = 2.0 * math.pi
 

@@ -112,7 +112,7 @@ def compile_kernel(scenario: Scenario, *, notice: bool = True,
         if tag in _kernel_ready:
             return False
         listener = _CompileNotice((stream or sys.stderr) if notice else None)
-        with compile_lock(), event.install_listener("numba:compile", listener):
+        with compile_lock(f"run-{len(tag)}"), event.install_listener("numba:compile", listener):
             # The argument types, hence the machine code, are those of every run.
             _Loop(scenario, None, True).advance(1)
         _kernel_ready.add(tag)

@@ -251,7 +251,8 @@ def compile_fleet_kernel(fleet: FleetScenario, *, parallel: bool = False, notice
         if key in _ready:
             return False
         listener = _CompileNotice((stream or sys.stderr) if notice else None, COMPILE_NOTICE)
-        with compile_lock(), event.install_listener("numba:compile", listener):
+        variant = f"fleet-{len(key[0])}-{'threads' if parallel else 'serial'}"
+        with compile_lock(variant), event.install_listener("numba:compile", listener):
             probe = _FleetLoop(fleet.replace(duration=fleet.time_step), 1, False, parallel)
             probe.advance(1)
         _ready.add(key)
