@@ -14,10 +14,26 @@ anything imports Numba. (A folder of the system's temporary folder, named for th
 from __future__ import annotations
 
 import getpass
+import importlib.util
 import os
 import tempfile
 from pathlib import Path
 
-if os.environ.get("PYTEST_XDIST_WORKER") and not os.environ.get("NUMBA_CACHE_DIR"):
+
+def _numba_cache_can_be_locked() -> bool:
+    """Whether :mod:`dipolarnav._jit` can lock this Numba's cache files (read off Numba's
+    source: importing Numba here would read ``NUMBA_CACHE_DIR`` before it is set). If not,
+    each worker keeps a cache of its own, as Numba's cache alone is not safe to share."""
+    spec = importlib.util.find_spec("numba")
+    try:
+        text = (Path(spec.origin).parent / "core" / "caching.py").read_text()
+    except (AttributeError, TypeError, OSError):
+        return False
+    return "class IndexDataCacheFile" in text and "self._cache_file = IndexDataCacheFile(" in text
+
+
+_worker = os.environ.get("PYTEST_XDIST_WORKER")
+if _worker and not os.environ.get("NUMBA_CACHE_DIR"):
     _root = Path(tempfile.gettempdir()) / f"dipolarnav-test-numba-{getpass.getuser()}"
-    os.environ["NUMBA_CACHE_DIR"] = str(_root / "shared")
+    os.environ["NUMBA_CACHE_DIR"] = str(_root / ("shared" if _numba_cache_can_be_locked()
+                                                 else _worker))

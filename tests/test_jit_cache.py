@@ -148,9 +148,9 @@ print(sum(racemod.add.stats.cache_misses.values()), wrong)
 def test_processes_writing_one_cache_at_once_lose_and_mix_up_nothing(tmp_path):
     """Four processes compile different signatures of one function into one Numba cache at
     the same moment; a fifth then loads every signature, compiles none, and each gives its own
-    result. Without the cache's lock (plain ``njit(cache=True)``), entries are lost in most
-    such runs (measured 4 of 4) and the index can name another signature's machine code
-    (numba/numba#10128): the failure the lock prevents."""
+    result. Without the cache's lock (plain ``njit(cache=True)``), entries were lost in every
+    such run (7 of 7, 1 to 4 of the 48), the failure of numba/numba#10128 that the lock
+    prevents (which can also leave an index naming another signature's machine code)."""
     import os
     import subprocess
     import sys
@@ -170,6 +170,40 @@ def test_processes_writing_one_cache_at_once_lose_and_mix_up_nothing(tmp_path):
                            env=env, capture_output=True, text=True, timeout=300)
     assert check.returncode == 0, check.stderr[-2000:]
     assert check.stdout.split(None, 1) == ["0", "[]\n"], check.stdout
+
+
+_STAMP_RUN = """
+import sys
+sys.path.insert(0, sys.argv[1])
+from dipolarnav import _jit
+if sys.argv[2] == "other":
+    _jit._SOURCES = "the sources of another version"
+import racemod
+assert racemod.add(2, 3) == 5
+print(sum(racemod.add.stats.cache_misses.values()), sum(racemod.add.stats.cache_hits.values()))
+"""
+
+
+def test_an_entry_written_by_other_sources_is_never_loaded(tmp_path):
+    """Every entry carries the hash of the compiled modules' sources: one that a process
+    running other sources wrote (still running while a law was edited, after the new sources
+    dropped the cache) is compiled anew, then loaded."""
+    import os
+    import subprocess
+    import sys
+
+    (tmp_path / "racemod.py").write_text(_RACE_MODULE)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+
+    def misses_and_hits(sources):
+        proc = subprocess.run([sys.executable, "-c", _STAMP_RUN, str(tmp_path), sources],
+                              env=env, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        return proc.stdout.split()
+
+    assert misses_and_hits("other") == ["1", "0"]  # compiled, saved with the other hash
+    assert misses_and_hits("these") == ["1", "0"]  # not loaded: compiled again
+    assert misses_and_hits("these") == ["0", "1"]  # loaded
 
 
 def test_the_test_workers_share_one_cache_that_every_kernel_function_locks():

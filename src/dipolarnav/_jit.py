@@ -11,6 +11,7 @@ import hashlib
 import math
 import os
 import threading
+import warnings
 from pathlib import Path
 
 from numba import njit
@@ -31,34 +32,43 @@ def _cache_folders(package: Path, cache_dir: str) -> list[Path]:
         str(folder / "_kernel.py")) for folder in sources]
 
 
+def _sources_digest(package: Path) -> str:
+    """A hash of every compiled module's source (``package``: the package folder)."""
+    sources = [package / "_jit.py", package / "_layout.py", package / "_kernel.py",
+               package / "_vector_math.py", package / "_block.py",
+               *sorted((package / "laws").glob("*.py")),
+               *sorted((package / "fleet").glob("_kernel*.py"))]
+    return hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()
+
+
 def _drop_stale_cache(package: Path | None = None, cache_dir: str | None = None) -> None:
     """Drop Numba's cached machine code of the compiled modules when any of their sources changed.
 
     Numba keys a cached function by its own file's timestamp alone, so a kernel function
     compiled with a law from another file would keep running the old law after that file
     was edited. A hash of every compiled module's source is kept beside the cache; when it
-    differs, the cache is cleared (and refilled on first use). ``cache_dir``: Numba's
-    ``NUMBA_CACHE_DIR`` (default: as configured; empty, the folders beside the sources). An
-    installed package never changes in place, and a cache that cannot be written is left to
-    Numba.
+    differs, the cache is cleared (and refilled on first use). (Entries that a process still
+    running the old sources writes afterwards are ignored all the same: every entry carries
+    the hash, :func:`_locked_cache`.) ``cache_dir``: Numba's ``NUMBA_CACHE_DIR`` (default: as
+    configured; empty, the folders beside the sources). An installed package never changes in
+    place, and a cache that cannot be written is left to Numba.
     """
     package = Path(__file__).parent if package is None else package
     if cache_dir is None:
         from numba.core import config
 
         cache_dir = config.CACHE_DIR
-    sources = [package / "_jit.py", package / "_layout.py", package / "_kernel.py",
-               package / "_vector_math.py", package / "_block.py",
-               *sorted((package / "laws").glob("*.py")),
-               *sorted((package / "fleet").glob("_kernel*.py"))]
     folders = _cache_folders(package, cache_dir)
     try:
-        digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()
+        digest = _sources_digest(package)
         stamp = folders[0] / "compiled-sources.sha256"
         if stamp.is_file() and stamp.read_text() == digest:
             return
-        # Under the cache's lock: another process may be reading or writing it (a shared cache).
-        with _file_lock(folders[0] / CACHE_LOCK, create_folder=True):
+        # Under each folder's cache lock (in this order, the only place that takes more than
+        # one): another process may be reading or writing the cache (a shared cache).
+        with contextlib.ExitStack() as locks:
+            for folder in folders:
+                locks.enter_context(_file_lock(folder / CACHE_LOCK, create_folder=True))
             if stamp.is_file() and stamp.read_text() == digest:
                 return  # another process dropped it meanwhile
             for folder in folders:
@@ -92,10 +102,12 @@ def compile_lock(variant: str):
     the one cache because every function's index and machine code are read and written under
     the cache's own lock (:class:`_LockedCacheFile`). Re-entrant within a process: a compile
     inside another (threads wait for each other) runs under the outer one's lock, so that a
-    process never waits for a second lock while it holds one. Where the cache folder cannot
-    hold a lock file (read-only, or no ``fcntl``), it locks only within the process; where
-    Numba's cache could not be wrapped (a Numba that builds it otherwise), one lock serves
-    every variant, as if they were one."""
+    process holds at most one variant's lock. The locks are always taken in one order (the
+    variant's, Numba's compiler lock, the cache's), and whoever holds the cache's lock only
+    reads or writes files: no cycle. Where the cache folder cannot hold a lock file
+    (read-only, or no ``fcntl``), it locks only within the process; where Numba's cache could
+    not be wrapped (a Numba that builds it otherwise: :func:`_locked_cache` warns), one lock
+    serves every variant, and the cache is as safe as Numba's own."""
     global _compile_depth
     with _compile_guard:
         if _compile_depth:
@@ -115,9 +127,18 @@ def compile_lock(variant: str):
 
 
 def compile_lock_path(variant: str) -> Path:
-    """The lock file of one variant (:func:`compile_lock`), in the package's cache folder."""
+    """The lock file of one variant (:func:`compile_lock`), in the folder where Numba keeps
+    the package's own cache (where the package's folder is read-only, Numba's fallback)."""
     name = "".join(c if c.isalnum() or c in "-_" else "_" for c in variant)
-    return _cache_folders(Path(__file__).parent, _numba_cache_dir())[0] / f"compile-{name}.lock"
+    return _package_cache_folder() / f"compile-{name}.lock"
+
+
+def _package_cache_folder() -> Path:
+    """The folder that Numba caches this module's functions in (as it chose it, at import)."""
+    folder = getattr(getattr(wrap, "_cache", None), "cache_path", None)
+    if folder is None:  # a Numba whose cache is built otherwise
+        return _cache_folders(Path(__file__).parent, _numba_cache_dir())[0]
+    return Path(folder)
 
 
 @contextlib.contextmanager
@@ -145,48 +166,56 @@ def _file_lock(path: Path, *, create_folder: bool = False):
 
 
 class _LockedCacheFile(IndexDataCacheFile):
-    """Numba's index and machine-code files of one function, read and written under the
-    cache's lock (:data:`CACHE_LOCK`).
+    """Numba's index and machine-code files of one function, read and written under the lock
+    of the folder they are in (:data:`CACHE_LOCK`).
 
     Numba writes a function's index, then the machine code it names, choosing the file's
     number from the index as it read it: two processes saving the same function at once can
-    leave an index that names the other's machine code (numba/numba#10128, #4807), and a
-    process that loads it crashes. Under one lock, the read-choose-write is atomic and a
-    load reads an index and its machine code together. The lock is held for file operations
-    only, never while compiling."""
+    leave an index that names the other's machine code, or that lost the other's entry
+    (numba/numba#10128, #4807), and a process that loads a mismatched pair crashes. Under one
+    lock, the read-choose-write is atomic and a load reads an index and its machine code
+    together. The lock is held for file operations only, never while compiling."""
 
     def save(self, key, data):
-        with _file_lock(cache_lock_path()):
+        with _file_lock(Path(self._cache_path) / CACHE_LOCK, create_folder=True):
             super().save(key, data)
 
     def load(self, key):
-        with _file_lock(cache_lock_path()):
+        with _file_lock(Path(self._cache_path) / CACHE_LOCK):
             return super().load(key)
 
-
-def cache_lock_path() -> Path:
-    """:data:`CACHE_LOCK` in the package's cache folder (one lock for the package's cache,
-    whichever source folder a function is from: dropping a stale cache empties them all)."""
-    return _cache_folders(Path(__file__).parent, _numba_cache_dir())[0] / CACHE_LOCK
+    def flush(self):
+        with _file_lock(Path(self._cache_path) / CACHE_LOCK, create_folder=True):
+            super().flush()
 
 
 #: Whether every compiled function's cache is a :class:`_LockedCacheFile`. A Numba whose cache
-#: is built otherwise leaves it false, and then :func:`compile_lock` takes one lock for all
-#: variants (compiles in turn: slower, still safe).
+#: is built otherwise leaves it false (with a warning): then :func:`compile_lock` takes one
+#: lock for all variants.
 _cache_locked = True
+
+#: The hash of the compiled modules' sources, part of every cache entry's stamp.
+_SOURCES = _sources_digest(Path(__file__).parent)
 
 
 def _locked_cache(decorator):
     """``decorator`` (an ``njit(cache=True, ...)``) whose dispatchers keep their disk cache
-    through :class:`_LockedCacheFile`."""
+    through :class:`_LockedCacheFile`, stamped with the hash of every compiled module's
+    source as well as Numba's stamp of the function's own file: an entry written by a
+    process that runs other sources (still running while a law was edited) is never loaded
+    by this one."""
     def compile_cached(func):
         global _cache_locked
         dispatcher = decorator(func)
         cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
-        if type(cache_file) is IndexDataCacheFile:
+        if type(cache_file) is IndexDataCacheFile and hasattr(cache_file, "_source_stamp"):
             cache_file.__class__ = _LockedCacheFile
-        else:
+            cache_file._source_stamp = (cache_file._source_stamp, _SOURCES)
+        elif _cache_locked:
             _cache_locked = False
+            warnings.warn("dipolarnav: this Numba's disk cache could not be locked; processes "
+                          "that compile at the same time will compile in turn", RuntimeWarning,
+                          stacklevel=2)
         return dispatcher
     return compile_cached
 
