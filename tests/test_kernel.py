@@ -611,7 +611,8 @@ def test_sliding_mode_holds_the_switching_function():
 # -- whole trajectories --------------------------------------------------------------------------
 
 
-def _random_reference_scenarios():
+@pytest.fixture(scope="module")
+def random_reference_scenarios():
     """Three random worlds and starts, found by simulating (so when a test asks, not while
     pytest collects: every xdist worker collects every file, and a simulation there compiled
     the kernel on a worker that might not run this file)."""
@@ -630,18 +631,13 @@ def _random_reference_scenarios():
     return found
 
 
-@pytest.fixture(scope="module")
-def random_reference_scenarios():
-    return _random_reference_scenarios()
-
-
 def _reference_scenarios():
     paper = dn.scenarios.paper()
     yield pytest.param(paper, id="paper")
     yield pytest.param(paper.replace(field_kind="classic"), id="paper-classic")
     yield pytest.param(paper.replace(k_u=2e-3, k_phi=2.0), id="paper-spec-gains")
     # The other laws, bounds and the linear speed term: tests/test_laws.py, whose other runs
-    # compile the same kernel variants (one file is one worker: each is compiled once).
+    # compile the same kernel variants.
 
 
 @pytest.mark.parametrize("scenario", list(_reference_scenarios()))

@@ -53,6 +53,8 @@ def _drop_stale_cache(package: Path | None = None, cache_dir: str | None = None)
     configured; empty, the folders beside the sources). An installed package never changes in
     place, and a cache that cannot be written is left to Numba.
     """
+    # This package's hash was taken at import (:data:`_SOURCES`): the sources it loaded.
+    digest = None if package is not None else _SOURCES
     package = Path(__file__).parent if package is None else package
     if cache_dir is None:
         from numba.core import config
@@ -60,7 +62,7 @@ def _drop_stale_cache(package: Path | None = None, cache_dir: str | None = None)
         cache_dir = config.CACHE_DIR
     folders = _cache_folders(package, cache_dir)
     try:
-        digest = _sources_digest(package)
+        digest = digest or _sources_digest(package)
         stamp = folders[0] / "compiled-sources.sha256"
         if stamp.is_file() and stamp.read_text() == digest:
             return
@@ -85,8 +87,9 @@ def _drop_stale_cache(package: Path | None = None, cache_dir: str | None = None)
 _compile_guard = threading.RLock()
 _compile_depth = 0
 
-#: The lock file of the package's Numba cache: held while one function's index and machine
-#: code are read or written (:class:`_LockedCacheFile`), and while a stale cache is dropped.
+#: The lock file in each of Numba's cache folders: held while one function's index and
+#: machine code there are read or written (:class:`_LockedCacheFile`), and while a stale
+#: cache is dropped.
 CACHE_LOCK = "cache.lock"
 
 
