@@ -1,13 +1,14 @@
 """What each control law, bound and speed term costs per step, against the paper's law, measured
 in the same run (alternating, best of the repeats).
 
-Rows: the paper's law as the default run compiles it; the same run forced through the kernel
-compiled *with* bounds (infinite bounds, so the states are the same bit for bit: the cost of
-the comparisons alone); the paper's law with the linear speed term; bounded; the settling-bank
-and the body-rate laws. Every run is the paper's scenario, whole (17 528 steps).
+Rows: the paper's law as the default run has it; the paper's law with the linear speed term;
+bounded; the settling-bank and the body-rate laws. Every run is the paper's scenario, whole
+(17 528 steps). The bounds and the linear term are run-time inputs of one kernel per law, so
+the first three rows run the same machine code (what an unused bound costs, against a kernel
+compiled without any, is measured in docs/speed.md).
 
 Run: ``python benchmarks/law_cost.py`` (about a minute; ``--repeats``). The first run after
-installing also compiles the kernel once per variant (about 10 s each).
+installing also compiles the kernel once per law (about 30 s each).
 """
 
 from __future__ import annotations
@@ -20,14 +21,11 @@ import numpy as np
 
 import dipolarnav as dn
 from dipolarnav._simulate import _Loop
-from dipolarnav.laws._dispatch import law_tag
 
 
-def timed(scenario: dn.Scenario, tag: tuple | None = None) -> tuple[float, np.ndarray]:
+def timed(scenario: dn.Scenario) -> tuple[float, np.ndarray]:
     """Nanoseconds per step of one whole run, and its final state."""
     loop = _Loop(scenario, None, True)
-    if tag is not None:
-        loop.law = tag
     t = time.perf_counter()
     loop.advance(loop.n_steps + 1)
     return (time.perf_counter() - t) / max(loop.steps, 1) * 1e9, loop.state.copy()
@@ -39,30 +37,31 @@ def main() -> None:
     args = parser.parse_args()
     paper = dn.scenarios.paper()
     variants = {
-        "paper (default)": (paper, None),
-        "paper, kernel with bounds (all infinite)": (paper, law_tag(0, bounded=True)),
-        "paper, k_l = 0.05": (paper.replace(k_l=0.05), None),
-        "paper, bounded (10, 1 rad/s)": (paper.replace(max_speed=10.0, max_rates=1.0), None),
-        "settling_bank": (paper.replace(law="settling_bank"), None),
-        "body_rate": (paper.replace(law="body_rate"), None),
+        "paper (default)": paper,
+        "paper, bounds of 1e300 (never reached)": paper.replace(max_speed=1e300, max_rates=1e300),
+        "paper, k_l = 0.05": paper.replace(k_l=0.05),
+        "paper, bounded (10, 1 rad/s)": paper.replace(max_speed=10.0, max_rates=1.0),
+        "settling_bank": paper.replace(law="settling_bank"),
+        "body_rate": paper.replace(law="body_rate"),
     }
-    for scenario, tag in variants.values():  # compile or load every variant first
+    for scenario in variants.values():  # compile or load every law first
         dn.simulate(scenario, duration=0.1)
-        timed(scenario.replace(duration=0.1), tag)
+        timed(scenario.replace(duration=0.1))
     best = dict.fromkeys(variants, math.inf)
     finals = {}
     for _ in range(args.repeats):
-        for name, (scenario, tag) in variants.items():
-            ns, final = timed(scenario, tag)
+        for name, scenario in variants.items():
+            ns, final = timed(scenario)
             best[name] = min(best[name], ns)
             finals[name] = final
-    same = np.array_equal(finals["paper (default)"], finals["paper, kernel with bounds (all infinite)"])
+    same = np.array_equal(finals["paper (default)"],
+                          finals["paper, bounds of 1e300 (never reached)"])
     base = best["paper (default)"]
     print("| variant | ns per step (best) | against the paper's law |")
     print("|---|---|---|")
     for name, ns in best.items():
         print(f"| {name} | {ns:.0f} | {ns / base:.3f} |")
-    print(f"\ninfinite bounds give the default run's final state bit for bit: {same}")
+    print(f"\nbounds never reached give the default run's final state bit for bit: {same}")
 
 
 if __name__ == "__main__":

@@ -179,8 +179,9 @@ def test_many_obstacles_take_the_log_form():
 
 
 def test_laws_with_bounds_and_the_linear_speed_term():
-    # One law: the bounds and the linear term are the same code for every law (and each
-    # variant compiles for about a minute, in both engines).
+    # The settling bank's whole runs in the block engine, with the bounds and the linear term
+    # (run-time inputs, the same code for every law; each law compiles for about 40 s in
+    # both engines).
     sc = dn.scenarios.paper().replace(law="settling_bank", duration=20.0, max_speed=3.0,
                                       max_rates=(0.5, 0.3, 0.3), k_l=0.05)
     starts = np.tile(sc.start.state, (11, 1))
@@ -302,7 +303,7 @@ def test_vector_derivative_equals_the_kernels(m, k, code):
                                  1e3, (1.0, 1.5, 2.0), centres, obstacles[:, 3],
                                  law=code, max_speed=4.0 if bounded else math.inf,
                                  max_rates=0.7 if bounded else math.inf, k_l=0.1 * bounded)
-        law = law_tag(code, bounded=bounded, linear=bounded)
+        law = law_tag(code)
         n = _block.LANES - 3  # a remainder after the vector loop
         states = []
         while len(states) < n:

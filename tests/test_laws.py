@@ -347,3 +347,34 @@ def test_kernel_variant_is_compiled_once_and_kept_out_of_wall_time(changes):
     with event.install_listener("numba:compile", Compiles()):
         dn.simulate(sc, duration=0.5, progress=False)
     assert Compiles.count == 0
+
+
+@pytest.mark.parametrize("law", ["paper", "body_rate"])
+def test_bounds_and_the_linear_term_compile_nothing_more(law):
+    """The bounds and the linear speed term are run-time inputs of the law's one kernel: once
+    a law's free run has compiled, a bounded run with the term compiles nothing, and never
+    reached bounds leave the free run's states as they are, bit for bit."""
+    from numba.core import event
+
+    from dipolarnav._simulate import compile_kernel, kernel_tag
+
+    free = dn.scenarios.paper().replace(law=law, duration=2.0)
+    compile_kernel(free, notice=False)
+
+    class Compiles(event.Listener):
+        count = 0
+
+        def on_start(self, ev):
+            Compiles.count += 1
+
+        def on_end(self, ev):
+            pass
+
+    bounded = free.replace(max_speed=5.0, max_rates=(1.0, 2.0, 3.0), k_l=0.1)
+    assert kernel_tag(bounded) == kernel_tag(free)
+    with event.install_listener("numba:compile", Compiles()):
+        run = dn.simulate(bounded, progress=False)
+        never = dn.simulate(free.replace(max_speed=1e300, max_rates=1e300), progress=False)
+    assert Compiles.count == 0
+    assert np.abs(run.commands[:, 0]).max() <= 5.0  # the bound is in force
+    np.testing.assert_array_equal(never.states, dn.simulate(free, progress=False).states)

@@ -237,9 +237,7 @@ def _law_block(n, Z, params, law):
     mr1, mr2, mr3 = params[P_MAX_RATES], params[P_MAX_RATES + 1], params[P_MAX_RATES + 2]
     level, goal_bank = params[P_LEVEL_ANGLE], params[P_GOAL_BANK]
     k_u, k_z, k_l, max_speed = params[P_K_U], params[P_K_Z], params[P_K_L], params[P_MAX_SPEED]
-    tag = len(law) - 1
-    bounded = (tag & 1) != 0
-    linear = (tag & 2) != 0
+    linear = k_l != 0.0
     for v in range(n):
         x = Z[_T + v]
         y = Z[_T + _STRIDE + v]
@@ -264,8 +262,7 @@ def _law_block(n, Z, params, law):
         F1 = k_u * gamma + k_z * (gx * gx + gy * gy + gz * gz)
         if linear:
             F1 += k_l * math.sqrt(gamma)
-        if bounded:
-            F1 = max_speed if F1 > max_speed else F1
+        F1 = max_speed if F1 > max_speed else F1
         u = -Z[_HOLD + v] * F1
         Z[_KD + v] = c3 * c2 * u
         Z[_KD + _STRIDE + v] = s3 * c2 * u
@@ -281,7 +278,7 @@ def _law_block(n, Z, params, law):
     for v in range(n):
         e2, e3, w2, w3 = turn_rates(Z[_T + 4 * _STRIDE + v], Z[_T + 5 * _STRIDE + v],
                                     Z[_GX + v], Z[_GY + v], Z[_GZ + v], Z[_SIDE + v], kp2, kp3,
-                                    mr2, mr3, law)
+                                    mr2, mr3)
         Z[_E2 + v] = e2
         Z[_E3 + v] = e3
         Z[_W2 + v] = w2

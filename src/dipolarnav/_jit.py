@@ -16,7 +16,6 @@ from pathlib import Path
 
 from numba import njit
 from numba.core.caching import IndexDataCacheFile
-from numba.extending import overload
 
 
 def _cache_folders(package: Path, cache_dir: str) -> list[Path]:
@@ -289,33 +288,20 @@ def hypot(x, y):
     return math.hypot(x, y)
 
 
-def tag_flags(count: int) -> tuple[int, bool, bool]:
-    """``(law code, bounded, linear speed term)`` from the length of a law tag (see
+def tag_code(count: int) -> int:
+    """The law code of a law tag of ``count`` entries (the inverse of
     :func:`dipolarnav.laws._dispatch.law_tag`)."""
-    n = count - 1
-    return n // 4, bool(n & 1), bool(n & 2)
+    return count - 1
 
 
-def clip(x, bound, law):
-    """``x`` limited to ``[-bound, bound]`` when the law tag ``law`` says the run has bounds
-    (NaN stays NaN); else ``x``. Compiled, the choice is made while compiling (below), so
-    that a run without bounds has no comparison left."""
-    if tag_flags(len(law))[1]:
-        return bound if x > bound else -bound if x < -bound else x
+@compiled
+def clip(x, bound):
+    """``x`` limited to ``[-bound, bound]``; NaN stays NaN. A run without bounds has
+    ``bound = inf``, which leaves every ``x`` as it is: bounds are a run-time input, not a
+    variant of the compiled kernel (about 1.5% of the paper run's step, measured: see
+    docs/laws.md)."""
+    if x > bound:
+        return bound
+    if x < -bound:
+        return -bound
     return x
-
-
-@overload(clip)
-def _clip_compiled(x, bound, law):
-    if tag_flags(law.count)[1]:
-        def bounded(x, bound, law):
-            if x > bound:
-                return bound
-            if x < -bound:
-                return -bound
-            return x
-        return bounded
-
-    def free(x, bound, law):
-        return x
-    return free

@@ -475,7 +475,7 @@ def _law_inlined(x, y, z, a1, a2, a3, c2, s2, c3, s3, params, obstacles, hold_u,
         side = hold_side
     else:
         side = 1.0 if xn >= 0.0 else -1.0
-    F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params, law)
+    F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params)
     hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
     w1, w2, w3 = attitude_rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law)
     if hold_u == SLIDE:
@@ -516,7 +516,7 @@ def sliding_terms(s, params, obstacles, side, law):
     dx = x - params[0]
     dy = y - params[1]
     dz = z - params[2]
-    F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params, law)
+    F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params)
     return rot, curv, F1
 
 

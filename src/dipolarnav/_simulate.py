@@ -77,11 +77,10 @@ class _CompileNotice(event.Listener):
 
 
 def kernel_tag(scenario: Scenario) -> tuple:
-    """The kernel variant a scenario runs on: :func:`~dipolarnav.laws._dispatch.tag_for` of
-    its packed parameters, read off the scenario without packing it (batches ask per run)."""
-    return law_tag(law_code(scenario.law),
-                   bounded=scenario.max_speed is not None or scenario.max_rates is not None,
-                   linear=scenario.k_l != 0.0)
+    """The kernel variant a scenario runs on, one per law:
+    :func:`~dipolarnav.laws._dispatch.tag_for` of its packed parameters, read off the
+    scenario without packing it (batches ask per run)."""
+    return law_tag(law_code(scenario.law))
 
 
 def compile_kernel(scenario: Scenario, *, notice: bool = True,
@@ -91,8 +90,8 @@ def compile_kernel(scenario: Scenario, *, notice: bool = True,
     :func:`simulate` and :func:`simulate_batch` call this first, so that their ``wall_time``
     is the simulation's alone. The first use after installing compiles for about 30 s; later
     processes load the cached machine code. Once per process and kernel variant (the kernel is
-    compiled for each law, with or without bounds and the linear speed term:
-    :func:`kernel_tag`); thread-safe.
+    compiled for each law, :func:`kernel_tag`; bounds and the linear speed term are run-time
+    inputs); thread-safe.
 
     Parameters
     ----------

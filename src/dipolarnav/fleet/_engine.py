@@ -46,9 +46,7 @@ _lock = threading.Lock()
 
 def fleet_tag(fleet: FleetScenario) -> tuple:
     """The law tag the fleet's kernel is compiled for (as for one vehicle)."""
-    return law_tag(law_code(fleet.law),
-                   bounded=fleet.max_speed is not None or fleet.max_rates is not None,
-                   linear=fleet.k_l != 0.0)
+    return law_tag(law_code(fleet.law))
 
 
 def pack_fleet(fleet: FleetScenario) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -59,7 +59,7 @@ import numpy as np
 from numba import prange
 from numba.extending import overload
 
-from .._jit import allocating, compiled, parallel, tag_flags
+from .._jit import allocating, compiled, parallel, tag_code
 from .._kernel import (
     _BIG,
     _LN2,
@@ -638,7 +638,7 @@ def vehicle_derivative(i, s, P, obstacles, radii, Q, fl, nbr_start, nbr, out, Z,
     dz = z - params[2]
     xn = params[3] * dx + params[4] * dy + params[5] * dz
     side = 1.0 if xn >= 0.0 else -1.0
-    F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params, law)
+    F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params)
     hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
     w1, w2, w3 = attitude_rates(s[3], s[4], s[5], c2, s2, c3, s3, gx, gy, gz, side, params, law)
     if hg >= 0.0:
@@ -719,7 +719,7 @@ def _law_inputs(v, s, params, Z):
 
 
 @compiled
-def _gradient_lane(i, v, s, P, obstacles, radii, Q, fl, nbr_start, nbr, Z, law):
+def _gradient_lane(i, v, s, P, obstacles, radii, Q, fl, nbr_start, nbr, Z):
     """Vehicle ``i``'s gradient, dipole side, speed and gains into lane ``v`` of ``Z``."""
     params = P[i]
     x = s[0]
@@ -731,8 +731,7 @@ def _gradient_lane(i, v, s, P, obstacles, radii, Q, fl, nbr_start, nbr, Z, law):
     dz = z - params[2]
     xn = params[3] * dx + params[4] * dy + params[5] * dz
     Z[_SIDE + v] = 1.0 if xn >= 0.0 else -1.0
-    Z[_F1 + v] = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params,
-                             law)
+    Z[_F1 + v] = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params)
     Z[_V + v] = V
     Z[_GX + v] = gx
     Z[_GY + v] = gy
@@ -741,13 +740,13 @@ def _gradient_lane(i, v, s, P, obstacles, radii, Q, fl, nbr_start, nbr, Z, law):
 
 
 @compiled
-def _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
+def _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z):
     """Lanes ``0 .. m - 1`` of ``Z``: vehicles ``b .. b + m - 1`` (an inactive one: zeros)."""
     Q = S[:, :3]
     for v in range(m):
         i = b + v
         if active[i]:
-            _gradient_lane(i, v, S[i], P, obstacles, radii, Q, fl, nbr_start, nbr, Z, law)
+            _gradient_lane(i, v, S[i], P, obstacles, radii, Q, fl, nbr_start, nbr, Z)
         else:
             for r in range(W_D):
                 Z[r * LANES + v] = 0.0
@@ -806,16 +805,13 @@ def _terms_lane(i, v, s, P, radii, Q, fl, nbr_start, nbr, Z):
 
 
 @compiled
-def _field_lanes(m, Z, obstacles, ik, Y, X, law):
+def _field_lanes(m, Z, obstacles, ik, Y, X):
     """The field of :func:`field_gradient` in lanes ``0 .. m - 1`` from their vehicle terms
     (:func:`_terms_lane`), vectorised: the same operations in the same order (the product's
     ``frexp`` from its bits, ``ldexp`` as a product by a power of two), so the same bits,
     for ``k = ik`` in ``VECTOR_K``; the gradient, ``V``, the dipole side and the speed law
     into the lane rows. ``_FLAG`` marks the lanes this cannot take (outside free space, a
     product out of the normal range, the log form, contact): for ``field_gradient``."""
-    tag = len(law) - 1
-    bounded = (tag & 1) != 0
-    linear = (tag & 2) != 0
     for v in range(m):  # the dipole's term of S = grad B / B, the empty product
         dx = Z[_PX + v] - Z[_QX + v]
         dy = Z[_PY + v] - Z[_QY + v]
@@ -913,27 +909,26 @@ def _field_lanes(m, Z, obstacles, ik, Y, X, law):
         Z[_SIDE + v] = 1.0 if xn >= 0.0 else -1.0
         # dipolarnav.laws._speed.speed_bound
         F1 = Z[_KU + v] * gamma + Z[_KZ + v] * (gx * gx + gy * gy + gz * gz)
-        if linear:
+        if Z[_KL + v] != 0.0:
             F1 += Z[_KL + v] * math.sqrt(gamma)
-        if bounded:
-            F1 = Z[_MAX_SPEED + v] if F1 > Z[_MAX_SPEED + v] else F1
+        F1 = Z[_MAX_SPEED + v] if F1 > Z[_MAX_SPEED + v] else F1
         Z[_F1 + v] = F1
 
 
 @compiled
-def _field_lanes_k4(m, Z, obstacles, Y, X, law):
-    _field_lanes(m, Z, obstacles, 4.0, Y, X, law)  # the common k: no selects between roots
+def _field_lanes_k4(m, Z, obstacles, Y, X):
+    _field_lanes(m, Z, obstacles, 4.0, Y, X)  # the common k: no selects between roots
 
 
 @compiled
-def _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
+def _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z):
     """Lanes ``0 .. m - 1``: vehicles ``b .. b + m - 1``'s gradient, dipole side, speed and
     gains. Where ``fl[F_VECTOR_K]`` is set, the neighbours one vehicle at a time
     (:func:`_terms_lane`), the rest of the field in lane blocks (:func:`_field_lanes`), and
     the lanes it flags by :func:`field_gradient`; else all by :func:`_gradient_lanes`."""
     ik = fl[F_VECTOR_K]
     if ik == 0.0:
-        _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
+        _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z)
         return
     Q = S[:, :3]
     for v in range(m):
@@ -946,13 +941,13 @@ def _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, la
             for r in range(N_FIELD):
                 Z[(W_FIELD + r) * LANES + v] = 0.0
     if ik == 4.0:
-        _field_lanes_k4(m, Z, obstacles, fl[F_Y], fl[F_X], law)
+        _field_lanes_k4(m, Z, obstacles, fl[F_Y], fl[F_X])
     else:
-        _field_lanes(m, Z, obstacles, ik, fl[F_Y], fl[F_X], law)
+        _field_lanes(m, Z, obstacles, ik, fl[F_Y], fl[F_X])
     for v in range(m):
         i = b + v
         if Z[_FLAG + v] != 0.0 and active[i]:
-            _gradient_lane(i, v, S[i], P, obstacles, radii, Q, fl, nbr_start, nbr, Z, law)
+            _gradient_lane(i, v, S[i], P, obstacles, radii, Q, fl, nbr_start, nbr, Z)
 
 
 @compiled
@@ -978,7 +973,7 @@ def _law_lanes(m, Z, law):
     for v in range(m):
         e2, e3, w2, w3 = turn_rates(Z[_A2 + v], Z[_A3 + v], Z[_GX + v], Z[_GY + v], Z[_GZ + v],
                                     Z[_SIDE + v], Z[_KP2 + v], Z[_KP3 + v], Z[_MR2 + v],
-                                    Z[_MR3 + v], law)
+                                    Z[_MR3 + v])
         Z[_E2 + v] = e2
         Z[_E3 + v] = e3
         Z[_W2 + v] = w2
@@ -1015,7 +1010,7 @@ def _derivatives_out(b, m, active, K, Z):
 def _stage_lanes(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
     for b in range(lo, hi, LANES):
         m = min(LANES, hi - b)
-        _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
+        _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z)
         _law_lanes(m, Z, law)
         _derivatives_out(b, m, active, K, Z)
 
@@ -1036,7 +1031,7 @@ def _stage_each(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z
 def _stage_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
     """``K[i]`` for the active vehicles ``lo .. hi - 1``: in lane blocks for a law with a
     vector form, else one vehicle at a time (chosen while compiling)."""
-    if tag_flags(len(law))[0] in VECTOR_LAWS:
+    if tag_code(len(law)) in VECTOR_LAWS:
         return _stage_lanes.py_func(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start,
                                     nbr, Z, law)
     return _stage_each.py_func(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr,
@@ -1046,7 +1041,7 @@ def _stage_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, 
 @overload(_stage_range)
 def _stage_range_compiled(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z,
                           law):
-    stage = _stage_lanes if tag_flags(law.count)[0] in VECTOR_LAWS else _stage_each
+    stage = _stage_lanes if tag_code(law.count) in VECTOR_LAWS else _stage_each
 
     def implementation(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
         stage(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
@@ -1188,7 +1183,7 @@ def _observe_lanes(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr
                    law):
     for b in range(lo, hi, LANES):
         m = min(LANES, hi - b)
-        _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
+        _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z)
         _law_lanes(m, Z, law)
         _yaw_lanes(m, Z)
         _derivatives_out(b, m, active, K, Z)
@@ -1210,7 +1205,7 @@ def _observe_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr
     """The observation of the active vehicles ``lo .. hi - 1``: their derivatives (into
     ``K``), commands, clearances and closest neighbours; in lane blocks for a law with a
     vector form, else one vehicle at a time (chosen while compiling)."""
-    if tag_flags(len(law))[0] in VECTOR_LAWS:
+    if tag_code(len(law)) in VECTOR_LAWS:
         return _observe_lanes.py_func(lo, hi, S, active, K, P, obstacles, radii, fl,
                                       nbr_start, nbr, obs, bits, Z, law)
     return _observe_each.py_func(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start,
@@ -1220,7 +1215,7 @@ def _observe_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr
 @overload(_observe_range)
 def _observe_range_compiled(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs,
                             bits, Z, law):
-    observe = _observe_lanes if tag_flags(law.count)[0] in VECTOR_LAWS else _observe_each
+    observe = _observe_lanes if tag_code(law.count) in VECTOR_LAWS else _observe_each
 
     def implementation(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs,
                        bits, Z, law):

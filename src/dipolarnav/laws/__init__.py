@@ -22,8 +22,8 @@ Adding a law
 1. Write ``laws/_<name>.py`` with ``NAME``, the next integer ``CODE``, a compiled
    ``rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law) -> (w1, w2, w3)``
    (Euler rates; read gains and bounds from ``params`` through :mod:`dipolarnav._layout`;
-   bound each rate with ``clip(rate, params[P_MAX_RATES + i], law)`` from
-   :mod:`dipolarnav._jit`, which compiles to nothing for a run without bounds) and a NumPy
+   bound each rate with ``clip(rate, params[P_MAX_RATES + i])`` from
+   :mod:`dipolarnav._jit`; a run without bounds has infinite ones) and a NumPy
    ``reference(phi, grad, side, gains) -> (rates, desired attitude)`` written independently
    of ``rates`` (it is the tests' oracle).
 2. Append the module to ``LAW_MODULES`` in :mod:`dipolarnav.laws._dispatch` and to
@@ -33,10 +33,11 @@ Adding a law
    to the law).
 
 The kernel, the simulator, the scenario files (``controller.law``) and the CLI pick it up;
-nothing else changes. The kernel is compiled once per law (and per use of bounds and of the
-linear speed term: :func:`~dipolarnav.laws._dispatch.law_tag`), so a law, a bound or a speed
-term that a run does not use costs it nothing: the paper's run takes the same time per step
-as before the laws were components (measured within 1%), with the same result bit for bit.
+nothing else changes. The kernel is compiled once per law
+(:func:`~dipolarnav.laws._dispatch.law_tag`), so a law that a run does not use costs it
+nothing. The bounds and the linear speed term are run-time inputs (infinite bounds,
+``k_l = 0`` when a run has none), so adding them compiles nothing; unused, they cost the
+paper's run about 1.5% of its step (measured, docs/laws.md), with the same result bit for bit.
 """
 
 from __future__ import annotations

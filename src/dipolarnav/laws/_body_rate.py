@@ -84,8 +84,8 @@ def body_command(a1, c1, s1, c2, s2, c3, s3, gx, gy, gz, side, params, law):
     d2 = delta * delta
     lam = d2 / (d2 + level * level) if d2 > 0.0 else 0.0
     roll = wrap(goal_bank + lam * off - a1)
-    p = clip(params[P_K_PHI] * roll, params[P_MAX_RATES], law)
-    q = clip(params[P_K_PHI + 1] * math.atan2(-bz + 0.0, bx), params[P_MAX_RATES + 1], law)
+    p = clip(params[P_K_PHI] * roll, params[P_MAX_RATES])
+    q = clip(params[P_K_PHI + 1] * math.atan2(-bz + 0.0, bx), params[P_MAX_RATES + 1])
     return p, q
 
 

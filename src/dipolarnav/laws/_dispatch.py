@@ -8,7 +8,9 @@ the law's code plus one. Numba compiles the closed loop once per tag type (and c
 on disk), and :func:`attitude_rates` resolves to the law's own ``rates`` while compiling: no
 branch on the law is left in the machine code, so a law that does not run costs nothing. (A
 branch on a run-time code measured 4-5% on the paper's run; ``numba.literally`` on the code
-cost 15x, re-dispatching every call.)
+cost 15x, re-dispatching every call.) The speed and rate bounds and the linear speed term
+are run-time inputs (``inf`` and ``0`` when a run has none), not variants: one kernel per
+law.
 
 Adding a law (see :mod:`dipolarnav.laws`) adds one entry to :data:`LAW_MODULES`.
 """
@@ -18,8 +20,8 @@ from __future__ import annotations
 import numpy as np
 from numba.extending import overload
 
-from .._jit import tag_flags
-from .._layout import P_K_L, P_LAW, P_MAX_RATES, P_MAX_SPEED
+from .._jit import tag_code
+from .._layout import P_LAW
 from . import _body_rate, _paper, _settling_bank
 
 #: The law modules, by code (``module.CODE`` is the index).
@@ -27,21 +29,15 @@ LAW_MODULES = (_paper, _settling_bank, _body_rate)
 assert all(module.CODE == code for code, module in enumerate(LAW_MODULES))
 
 
-def law_tag(code: int, *, bounded: bool = False, linear: bool = False) -> tuple[float, ...]:
-    """The kernel's ``law`` argument: a tuple of ``1 + 4 code + 2 linear + bounded`` zeros.
-
-    ``code`` is the law's; ``bounded`` whether the run bounds its speed or rates (else the
-    kernel compiles no comparison with a bound), ``linear`` whether its speed law has the
-    term ``k_l |p - p_d|``. :func:`dipolarnav._jit.tag_flags` reads it back.
-    """
-    return (0.0,) * (1 + 4 * int(code) + 2 * bool(linear) + bool(bounded))
+def law_tag(code: int) -> tuple[float, ...]:
+    """The kernel's ``law`` argument for the law ``code``: a tuple of ``1 + code`` zeros
+    (:func:`dipolarnav._jit.tag_code` reads it back)."""
+    return (0.0,) * (1 + int(code))
 
 
 def tag_for(params: np.ndarray) -> tuple[float, ...]:
     """The law tag of a run from its packed parameters (``_kernel.pack``)."""
-    return law_tag(int(params[P_LAW]),
-                   bounded=bool(np.isfinite(params[P_MAX_SPEED:P_MAX_RATES + 3]).any()),
-                   linear=params[P_K_L] != 0.0)
+    return law_tag(int(params[P_LAW]))
 
 
 def attitude_rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
@@ -51,13 +47,13 @@ def attitude_rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
     model); ``(gx, gy, gz) = grad V``; ``side`` the dipole side ``s``. In compiled code the
     law is chosen while compiling (below); called from Python, at run time.
     """
-    return LAW_MODULES[tag_flags(len(law))[0]].rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz,
+    return LAW_MODULES[tag_code(len(law))].rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz,
                                                       side, params, law)
 
 
 @overload(attitude_rates)
 def _attitude_rates_compiled(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
-    rates = LAW_MODULES[tag_flags(law.count)[0]].rates
+    rates = LAW_MODULES[tag_code(law.count)].rates
 
     def implementation(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
         return rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law)

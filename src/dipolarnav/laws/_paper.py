@@ -47,8 +47,8 @@ def turn_rates(a2, a3, gx, gy, gz, side, params, law):
     """``(e2, e3, w2, w3)``: the elevation and azimuth errors, and their rates clipped to
     their bounds."""
     e2, e3 = heading_errors(a2, a3, gx, gy, gz, side)
-    return (e2, e3, clip(params[P_K_PHI + 1] * e2, params[P_MAX_RATES + 1], law),
-            clip(params[P_K_PHI + 2] * e3, params[P_MAX_RATES + 2], law))
+    return (e2, e3, clip(params[P_K_PHI + 1] * e2, params[P_MAX_RATES + 1]),
+            clip(params[P_K_PHI + 2] * e3, params[P_MAX_RATES + 2]))
 
 
 @compiled
@@ -56,7 +56,7 @@ def rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
     """``(w1, w2, w3)``: the paper's Euler-angle rates at one state."""
     _, _, w2, w3 = turn_rates(a2, a3, gx, gy, gz, side, params, law)
     phi1d = math.atan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
-    return clip(params[P_K_PHI] * wrap(phi1d - a1), params[P_MAX_RATES], law), w2, w3
+    return clip(params[P_K_PHI] * wrap(phi1d - a1), params[P_MAX_RATES]), w2, w3
 
 
 def turn_reference(phi, grad, side, k_phi, max_rates):

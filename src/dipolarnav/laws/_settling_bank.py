@@ -45,7 +45,7 @@ def rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
     lam = d2 / (d2 + level * level) if d2 > 0.0 else 0.0
     goal_bank = params[P_GOAL_BANK]
     phi1d = goal_bank + lam * wrap(turn_bank - goal_bank)
-    return clip(params[P_K_PHI] * wrap(phi1d - a1), params[P_MAX_RATES], law), w2, w3
+    return clip(params[P_K_PHI] * wrap(phi1d - a1), params[P_MAX_RATES]), w2, w3
 
 
 def reference(phi, grad, side, gains):

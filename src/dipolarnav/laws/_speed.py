@@ -17,35 +17,24 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba.extending import overload
 
-from .._jit import tag_flags
+from .._jit import compiled
 from .._layout import P_K_L, P_K_U, P_K_Z, P_MAX_SPEED
 
 
-def speed_bound(gamma, grad_sq, params, law):
-    """``F1`` from ``gamma = |p - p_d|^2`` and ``grad_sq = |grad V|^2``; the law tag ``law``
-    says whether the run has the linear term and a bound (compiled: decided while compiling)."""
-    _, bounded, linear = tag_flags(len(law))
+@compiled
+def speed_bound(gamma, grad_sq, params):
+    """``F1`` from ``gamma = |p - p_d|^2`` and ``grad_sq = |grad V|^2``.
+
+    A run without the linear term has ``k_l = 0`` (skipped: no square root) and one without
+    a bound ``u_max = inf``, which leaves ``F1`` as it is (NaN too).
+    """
     F1 = params[P_K_U] * gamma + params[P_K_Z] * grad_sq
-    if linear:
-        F1 += params[P_K_L] * math.sqrt(gamma)
-    return params[P_MAX_SPEED] if bounded and F1 > params[P_MAX_SPEED] else F1
-
-
-@overload(speed_bound)
-def _speed_bound_compiled(gamma, grad_sq, params, law):
-    _, bounded, linear = tag_flags(law.count)
-
-    def implementation(gamma, grad_sq, params, law):
-        F1 = params[P_K_U] * gamma + params[P_K_Z] * grad_sq
-        if linear:
-            F1 += params[P_K_L] * math.sqrt(gamma)
-        if bounded and F1 > params[P_MAX_SPEED]:
-            F1 = params[P_MAX_SPEED]
-        return F1
-
-    return implementation
+    k_l = params[P_K_L]
+    if k_l != 0.0:
+        F1 += k_l * math.sqrt(gamma)
+    max_speed = params[P_MAX_SPEED]
+    return max_speed if F1 > max_speed else F1
 
 
 def speed_bound_reference(gamma, grad_sq, *, k_u, k_z, k_l=0.0, max_speed=math.inf):

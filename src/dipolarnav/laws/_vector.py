@@ -24,16 +24,9 @@ VECTOR_LAWS = (0, 1)
 
 
 @inlined
-def has_vector_form(law):
-    """Whether the law tag ``law`` is one of :data:`VECTOR_LAWS` (known while compiling)."""
-    return (len(law) - 1) // 4 <= 1
-
-
-@inlined
-def turn_rates(a2, a3, gx, gy, gz, side, kp2, kp3, mr2, mr3, law):
+def turn_rates(a2, a3, gx, gy, gz, side, kp2, kp3, mr2, mr3):
     """``(e2, e3, w2, w3)``: the elevation and azimuth errors to ``side * grad V`` and their
-    rates (clipped to ``mr2``, ``mr3`` if the law tag ``law`` says bounded), as scalars."""
-    bounded = ((len(law) - 1) & 1) != 0
+    rates clipped to ``mr2``, ``mr3`` (``inf`` for a run without bounds), as scalars."""
     # The angles of grad V do not change when it is scaled by a power of two: scaled to a
     # largest component in [1, 2), sqrt(gx^2 + gy^2) is C's hypot to an ulp, for any size of
     # the gradient (the field's log form has gradients of 1e-250 and less).
@@ -48,9 +41,8 @@ def turn_rates(a2, a3, gx, gy, gz, side, kp2, kp3, mr2, mr3, law):
     e3 = vwrap(phi3d - a3)
     w2 = kp2 * e2
     w3 = kp3 * e3
-    if bounded:
-        w2 = min(max(w2, -mr2), mr2)
-        w3 = min(max(w3, -mr3), mr3)
+    w2 = min(max(w2, -mr2), mr2)
+    w3 = min(max(w3, -mr3), mr3)
     return e2, e3, w2, w3
 
 
@@ -58,15 +50,11 @@ def turn_rates(a2, a3, gx, gy, gz, side, kp2, kp3, mr2, mr3, law):
 def bank_rate(a1, c2, e2, e3, w2, w3, side, kp1, mr1, level, goal_bank, law):
     """``w1``: the bank rate toward the bank command that makes the body yaw rate zero (the
     settling bank's blend toward ``goal_bank`` for its tag), given :func:`turn_rates`."""
-    n = len(law) - 1
     bank = vatan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
-    if n // 4 == 1:
+    if len(law) - 1 == 1:  # the settling bank's code
         d2 = e2 * e2 + (c2 * e3) * (c2 * e3)
         lam = d2 / (d2 + level * level)
         lam = lam if d2 > 0.0 else 0.0
         bank = goal_bank + lam * vwrap(bank - goal_bank)
-    w1 = kp1 * vwrap(bank - a1)
-    if (n & 1) != 0:
-        w1 = min(max(w1, -mr1), mr1)
-    return w1
+    return min(max(kp1 * vwrap(bank - a1), -mr1), mr1)
 
