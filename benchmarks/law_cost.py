@@ -1,11 +1,12 @@
 """What each control law, bound and speed term costs per step, against the paper's law, measured
 in the same run (alternating, best of the repeats).
 
-Rows: the paper's law as the default run has it; the paper's law with the linear speed term;
-bounded; the settling-bank and the body-rate laws. Every run is the paper's scenario, whole
-(17 528 steps). The bounds and the linear term are run-time inputs of one kernel per law, so
-the first three rows run the same machine code (what an unused bound costs, against a kernel
-compiled without any, is measured in docs/speed.md).
+Rows: the paper's law as the default run has it; with bounds of 1e300 (never reached: the
+same states bit for bit); with the linear speed term; bounded; the settling-bank and the
+body-rate laws. Every run is the paper's scenario, whole (17 528 steps). The bounds and the
+linear term are run-time inputs of one kernel per law, so the first four rows run the same
+machine code (what the unused bounds cost, against the kernels compiled without them before
+2026-12-23, is measured in docs/laws.md).
 
 Run: ``python benchmarks/law_cost.py`` (about a minute; ``--repeats``). The first run after
 installing also compiles the kernel once per law (about 30 s each).

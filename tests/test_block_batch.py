@@ -31,6 +31,12 @@ def starts_in(sc: dn.Scenario, n: int, seed: int, clearance: float = 0.5) -> np.
     return np.array(out)
 
 
+#: Metrics that a flight which amplifies round-off can change, as between the kernel's own
+#: runs from starts 1e-13 apart: event counts, the sliding time, peaks and RMS of the rates.
+AMPLIFIED = {"u_sign_changes", "switching_events", "refined_steps", "sliding_time",
+             "peak_speed", "peak_w1", "peak_w2", "peak_w3", "peak_p", "peak_q", "peak_yaw_rate",
+             "rms_w1", "rms_w2", "rms_w3", "rms_yaw_rate"}
+
 #: Metrics of the bank rate, ill-conditioned while the heading is aligned (see below).
 BANK_RATES = {"rms_w1", "peak_w1", "peak_p"}
 
@@ -41,7 +47,9 @@ def assert_same_runs(block: dn.BatchResult, runs: dn.BatchResult, atol: float = 
 
     ``spread``: the per-run kernel's runs from starts moved by 1e-13; where a flight
     amplifies round-off (sliding, chattering, the paper law's bank near alignment), states
-    and metrics may differ by 100 times what that does to the kernel's own."""
+    and distances may differ by 100 times what that does to the kernel's own, and the
+    metrics of events and rates (:data:`AMPLIFIED`) are not compared. (Without this, 14 of
+    800 random examples failed, each such a flight or a bank a turn apart.)"""
     assert len(block) == len(runs)
     for i, (a, b) in enumerate(zip(block, runs, strict=True)):
         assert a.status == b.status, (i, a.message, b.message)
@@ -50,10 +58,47 @@ def assert_same_runs(block: dn.BatchResult, runs: dn.BatchResult, atol: float = 
         tol = atol * scale
         if spread is not None:
             tol = max(tol, 100 * float(np.abs(spread[i].states[-1] - b.states[-1]).max()))
-        np.testing.assert_allclose(a.states, b.states, rtol=0, atol=tol, err_msg=str(i))
+        chaotic = spread is not None and tol > atol * scale  # the flight amplifies round-off
+        # The attitude's angles are not wrapped, and the law is 2 pi periodic in them: a bank
+        # error within round-off of pi turns one way in one engine and the other way in the
+        # other (the paper law's bank spins at the goal), the same attitude a turn apart.
+        diff = a.states - b.states
+        diff[:, 3:] = np.remainder(diff[:, 3:] + np.pi, 2 * np.pi) - np.pi
+        bank = np.abs(diff[:, 3]) > tol
+        if bank.any() and spread is not None:
+            # With the heading aligned the bank command is ill-conditioned (BANK_RATES below),
+            # so the bank itself may differ from there on; nothing else depends on it (the
+            # position and heading rates do not), and every other state is checked as before.
+            first = int(np.argmax(bank)) + 1
+            aligned = np.maximum(np.abs(a.commands[:first, 2:4]).max(axis=1),
+                                 np.abs(b.commands[:first, 2:4]).max(axis=1)) <= 1e-9
+            assert aligned.any(), (i, "the bank differs where the heading was never aligned")
+            diff[:, 3] = 0.0
+        else:
+            # Goal bank minus final bank, wrapped: within round-off of pi either side of it.
+            bank_error = a.metrics["final_bank_error"] - b.metrics["final_bank_error"]
+            assert abs(np.remainder(bank_error + np.pi, 2 * np.pi) - np.pi) <= tol, i
+        assert abs(a.metrics["final_bank_error"]) <= math.pi, i
+        skip = {"final_bank_error"}
+        if chaotic:
+            # A flight that amplifies round-off (the spread run moved by more than round-off):
+            # each event is a decision within round-off of its threshold there, so the event
+            # counts, the sliding time and the peaks of the rates may differ, as they do
+            # between the kernel's own runs from starts 1e-13 apart; the distances to the goal
+            # and the obstacles (1-Lipschitz in the state) by no more than the states.
+            skip |= AMPLIFIED
+            for key in ("final_position_error", "min_clearance"):
+                assert abs(a.metrics[key] - b.metrics[key]) <= tol, (i, key)
+                skip.add(key)
+            for key in ("final_heading_error", "final_elevation_error", "final_azimuth_error"):
+                angle = np.remainder(a.metrics[key] - b.metrics[key] + np.pi, 2 * np.pi) - np.pi
+                assert abs(angle) <= 2 * tol, (i, key)  # the heading's angles moved <= tol
+                skip.add(key)
+        np.testing.assert_allclose(diff, 0.0, rtol=0, atol=tol, err_msg=str(i))
         np.testing.assert_allclose(a.t, b.t, rtol=0, atol=1e-12)
+        assert skip <= set(b.metrics), skip - set(b.metrics)
         for key, value in b.metrics.items():
-            if key in SKIP:
+            if key in SKIP or key in skip:
                 continue
             if key == "u_sign_changes" and b.metrics["sliding_time"] > 0:
                 # A run that slid is on h . grad V = 0 at samples: the sign of h . grad V

@@ -182,16 +182,18 @@ def test_the_law_of_a_lane_block_is_vectorised_and_each_lane_its_own(law):
 
 @FAST
 @given(st.integers(0, 2**32 - 1), st.integers(2, 70), st.sampled_from([1.0, 2.0, 4.0, 8.0]),
-       st.sampled_from(["paper", "settling_bank"]), st.booleans())
+       st.sampled_from(["paper", "settling_bank"]), st.booleans(), st.booleans())
 def test_the_field_in_lane_blocks_is_the_field_of_one_vehicle_bit_for_bit(seed, n, k, law,
-                                                                          coordinated):
+                                                                          coordinated, bounded):
     """For k = 1, 2, 4, 8 the static field is taken in lane blocks (vectorised) and the lanes
     it cannot take (contact, the log form, products out of range) by field_gradient: every
     value the observation gives is the per-vehicle path's, bit for bit. Clustered fleets
-    with obstacles, some vehicles inactive, some in contact or near the sensing sphere."""
+    with obstacles, some vehicles inactive, some in contact or near the sensing sphere; free,
+    or with speed and rate bounds and the linear speed term (run-time inputs of the lanes)."""
     rng = np.random.default_rng(seed)
+    limits = dict(max_speed=2.0, max_rates=(0.9, 0.8, 0.7), k_l=0.3) if bounded else {}
     f, P = clustered_fleet(rng, n, law=law, k=k, m=3, spread=6.0 + n / 4,
-                           coordination="decentralized" if coordinated else "none")
+                           coordination="decentralized" if coordinated else "none", **limits)
     S = random_states(rng, f, P)
     if n > 3:  # two vehicles in contact, one on the other's sensing sphere
         S[1, :3] = S[0, :3] + [f.radii[0] + f.radii[1] - 1e-9, 0.0, 0.0]

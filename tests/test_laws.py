@@ -353,7 +353,9 @@ def test_kernel_variant_is_compiled_once_and_kept_out_of_wall_time(changes):
 def test_bounds_and_the_linear_term_compile_nothing_more(law):
     """The bounds and the linear speed term are run-time inputs of the law's one kernel: once
     a law's free run has compiled, a bounded run with the term compiles nothing, and never
-    reached bounds leave the free run's states as they are, bit for bit."""
+    reached bounds (1e300) leave the free run's states as they are, bit for bit. (Against
+    the kernels that compiled the bounds in, before 2026-12-23, the states were compared
+    once: docs/laws.md.)"""
     from numba.core import event
 
     from dipolarnav._simulate import compile_kernel, kernel_tag

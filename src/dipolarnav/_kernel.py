@@ -1112,7 +1112,7 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     steps (:func:`refined_step`; ``STEP_LIMIT`` when their floor is too long).
 
     ``law`` is the control law's tag (:func:`dipolarnav.laws._dispatch.law_tag`), passed on
-    to every function below; the loop is compiled once per law.
+    to every function below that evaluates the law; the loop is compiled once per law.
 
     Returns ``(status, step, rows)``.
     """

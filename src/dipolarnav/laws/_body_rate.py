@@ -56,7 +56,7 @@ CODE = 2
 
 
 @compiled
-def body_command(a1, c1, s1, c2, s2, c3, s3, gx, gy, gz, side, params, law):
+def body_command(a1, c1, s1, c2, s2, c3, s3, gx, gy, gz, side, params):
     """``(p, q)``: the roll and pitch rates at one state (clipped to their bounds)."""
     norm = math.sqrt(gx * gx + gy * gy + gz * gz)
     f = side / norm if norm > 0.0 else 0.0
@@ -94,7 +94,7 @@ def rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
     """``(w1, w2, w3) = J2 (p, q, 0)`` at one state."""
     c1 = math.cos(a1)
     s1 = math.sin(a1)
-    p, q = body_command(a1, c1, s1, c2, s2, c3, s3, gx, gy, gz, side, params, law)
+    p, q = body_command(a1, c1, s1, c2, s2, c3, s3, gx, gy, gz, side, params)
     return p + s1 * (s2 / c2) * q, c1 * q, (s1 / c2) * q
 
 

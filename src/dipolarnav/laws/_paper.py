@@ -43,7 +43,7 @@ def heading_errors(a2, a3, gx, gy, gz, side):
 
 
 @compiled
-def turn_rates(a2, a3, gx, gy, gz, side, params, law):
+def turn_rates(a2, a3, gx, gy, gz, side, params):
     """``(e2, e3, w2, w3)``: the elevation and azimuth errors, and their rates clipped to
     their bounds."""
     e2, e3 = heading_errors(a2, a3, gx, gy, gz, side)
@@ -54,7 +54,7 @@ def turn_rates(a2, a3, gx, gy, gz, side, params, law):
 @compiled
 def rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
     """``(w1, w2, w3)``: the paper's Euler-angle rates at one state."""
-    _, _, w2, w3 = turn_rates(a2, a3, gx, gy, gz, side, params, law)
+    _, _, w2, w3 = turn_rates(a2, a3, gx, gy, gz, side, params)
     phi1d = math.atan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
     return clip(params[P_K_PHI] * wrap(phi1d - a1), params[P_MAX_RATES]), w2, w3
 

@@ -38,7 +38,7 @@ CODE = 1
 @compiled
 def rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law):
     """``(w1, w2, w3)`` at one state."""
-    e2, e3, w2, w3 = turn_rates(a2, a3, gx, gy, gz, side, params, law)
+    e2, e3, w2, w3 = turn_rates(a2, a3, gx, gy, gz, side, params)
     turn_bank = math.atan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
     d2 = e2 * e2 + (c2 * e3) * (c2 * e3)
     level = params[P_LEVEL_ANGLE]

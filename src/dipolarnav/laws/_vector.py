@@ -18,6 +18,7 @@ import math
 
 from .._jit import inlined
 from .._vector_math import _bits, _float, vatan2, vwrap
+from . import _settling_bank
 
 #: Law codes that have a vector form (the paper's, the settling bank); others run per vehicle.
 VECTOR_LAWS = (0, 1)
@@ -51,7 +52,7 @@ def bank_rate(a1, c2, e2, e3, w2, w3, side, kp1, mr1, level, goal_bank, law):
     """``w1``: the bank rate toward the bank command that makes the body yaw rate zero (the
     settling bank's blend toward ``goal_bank`` for its tag), given :func:`turn_rates`."""
     bank = vatan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
-    if len(law) - 1 == 1:  # the settling bank's code
+    if len(law) - 1 == _settling_bank.CODE:
         d2 = e2 * e2 + (c2 * e3) * (c2 * e3)
         lam = d2 / (d2 + level * level)
         lam = lam if d2 > 0.0 else 0.0
