@@ -4,6 +4,7 @@ law's zero yaw rate, bounds that hold, V non-increasing under bounds, what each 
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numpy as np
@@ -320,14 +321,31 @@ def test_run_with_a_law_from_the_command_line(tmp_path, capsys):
     assert "body_rate law" in out and "peak |r|" in out
 
 
+@contextlib.contextmanager
+def compiles():
+    """Count Numba's compiles inside the ``with`` block: ``with compiles() as count``, then
+    ``count[0]``."""
+    from numba.core import event
+
+    count = [0]
+
+    class Listener(event.Listener):
+        def on_start(self, ev):
+            count[0] += 1
+
+        def on_end(self, ev):
+            pass
+
+    with event.install_listener("numba:compile", Listener()):
+        yield count
+
+
 @pytest.mark.parametrize("changes", [{}, dict(k_l=0.1), dict(max_speed=5.0), dict(max_rates=1.0),
                                      dict(law="body_rate", max_rates=(1.0, 2.0, 3.0)),
                                      dict(law="settling_bank")])
 def test_kernel_variant_is_compiled_once_and_kept_out_of_wall_time(changes):
     """The variant read off a scenario is the one its packed parameters give; after
     compile_kernel, a run of that variant compiles nothing inside its timed loop."""
-    from numba.core import event
-
     from dipolarnav._simulate import _pack, compile_kernel, kernel_tag
 
     sc = dn.scenarios.paper().replace(**changes)
@@ -335,18 +353,9 @@ def test_kernel_variant_is_compiled_once_and_kept_out_of_wall_time(changes):
     compile_kernel(sc, notice=False)
     assert compile_kernel(sc, notice=False) is False
 
-    class Compiles(event.Listener):
-        count = 0
-
-        def on_start(self, ev):
-            Compiles.count += 1
-
-        def on_end(self, ev):
-            pass
-
-    with event.install_listener("numba:compile", Compiles()):
+    with compiles() as count:
         dn.simulate(sc, duration=0.5, progress=False)
-    assert Compiles.count == 0
+    assert count[0] == 0
 
 
 @pytest.mark.parametrize("law", ["paper", "body_rate"])
@@ -356,27 +365,16 @@ def test_bounds_and_the_linear_term_compile_nothing_more(law):
     reached bounds (1e300) leave the free run's states as they are, bit for bit. (Against
     the kernels that compiled the bounds in, before 2026-12-23, the states were compared
     once: docs/laws.md.)"""
-    from numba.core import event
-
     from dipolarnav._simulate import compile_kernel, kernel_tag
 
     free = dn.scenarios.paper().replace(law=law, duration=2.0)
     compile_kernel(free, notice=False)
 
-    class Compiles(event.Listener):
-        count = 0
-
-        def on_start(self, ev):
-            Compiles.count += 1
-
-        def on_end(self, ev):
-            pass
-
     bounded = free.replace(max_speed=5.0, max_rates=(1.0, 2.0, 3.0), k_l=0.1)
     assert kernel_tag(bounded) == kernel_tag(free)
-    with event.install_listener("numba:compile", Compiles()):
+    with compiles() as count:
         run = dn.simulate(bounded, progress=False)
         never = dn.simulate(free.replace(max_speed=1e300, max_rates=1e300), progress=False)
-    assert Compiles.count == 0
+    assert count[0] == 0
     assert np.abs(run.commands[:, 0]).max() <= 5.0  # the bound is in force
     np.testing.assert_array_equal(never.states, dn.simulate(free, progress=False).states)
