@@ -51,6 +51,7 @@ from ._simulate import _CompileNotice, _Loop, kernel_tag
 from ._trajectory import Trajectory
 from ._vector_math import vexp, vlog, vlog1p, vsincos
 from .laws import law_code
+from .laws._speed import speed
 from .laws._vector import VECTOR_LAWS, bank_rate, turn_rates
 
 #: Lanes of a block: the vehicles stepped together (a multiple of every vector width).
@@ -237,7 +238,6 @@ def _law_block(n, Z, params, law):
     mr1, mr2, mr3 = params[P_MAX_RATES], params[P_MAX_RATES + 1], params[P_MAX_RATES + 2]
     level, goal_bank = params[P_LEVEL_ANGLE], params[P_GOAL_BANK]
     k_u, k_z, k_l, max_speed = params[P_K_U], params[P_K_Z], params[P_K_L], params[P_MAX_SPEED]
-    linear = k_l != 0.0
     for v in range(n):
         x = Z[_T + v]
         y = Z[_T + _STRIDE + v]
@@ -258,11 +258,7 @@ def _law_block(n, Z, params, law):
         gz = scale * (2.0 * dz - c * sz)
         s2, c2 = vsincos(Z[_T + 4 * _STRIDE + v])
         s3, c3 = vsincos(Z[_T + 5 * _STRIDE + v])
-        # dipolarnav.laws._speed.speed_bound
-        F1 = k_u * gamma + k_z * (gx * gx + gy * gy + gz * gz)
-        if linear:
-            F1 += k_l * math.sqrt(gamma)
-        F1 = max_speed if F1 > max_speed else F1
+        F1 = speed(gamma, gx * gx + gy * gy + gz * gz, k_u, k_z, k_l, max_speed)
         u = -Z[_HOLD + v] * F1
         Z[_KD + v] = c3 * c2 * u
         Z[_KD + _STRIDE + v] = s3 * c2 * u

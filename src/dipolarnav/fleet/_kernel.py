@@ -76,7 +76,7 @@ from .._kernel import (
 from .._layout import P_GOAL_BANK, P_K_L, P_K_PHI, P_K_U, P_K_Z, P_LEVEL_ANGLE, P_MAX_RATES, P_MAX_SPEED
 from .._vector_math import _pow2, vsincos
 from ..laws._dispatch import attitude_rates
-from ..laws._speed import speed_bound
+from ..laws._speed import speed, speed_bound
 from ..laws._vector import VECTOR_LAWS, bank_rate, turn_rates
 
 # Fleet constants.
@@ -907,12 +907,8 @@ def _field_lanes(m, Z, obstacles, ik, Y, X):
         Z[_GY + v] = gy
         Z[_GZ + v] = gz
         Z[_SIDE + v] = 1.0 if xn >= 0.0 else -1.0
-        # dipolarnav.laws._speed.speed_bound
-        F1 = Z[_KU + v] * gamma + Z[_KZ + v] * (gx * gx + gy * gy + gz * gz)
-        if Z[_KL + v] != 0.0:
-            F1 += Z[_KL + v] * math.sqrt(gamma)
-        F1 = Z[_MAX_SPEED + v] if F1 > Z[_MAX_SPEED + v] else F1
-        Z[_F1 + v] = F1
+        Z[_F1 + v] = speed(gamma, gx * gx + gy * gy + gz * gz, Z[_KU + v], Z[_KZ + v],
+                           Z[_KL + v], Z[_MAX_SPEED + v])
 
 
 @compiled

@@ -18,27 +18,33 @@ import math
 
 import numpy as np
 
-from .._jit import compiled
+from .._jit import compiled, inlined
 from .._layout import P_K_L, P_K_U, P_K_Z, P_MAX_SPEED
 
 
-@compiled
-def speed_bound(gamma, grad_sq, params):
-    """``F1`` from ``gamma = |p - p_d|^2`` and ``grad_sq = |grad V|^2``.
+@inlined
+def speed(gamma, grad_sq, k_u, k_z, k_l, max_speed):
+    """``F1`` from ``gamma = |p - p_d|^2`` and ``grad_sq = |grad V|^2``, the gains as scalars:
+    the form that the loops over many vehicles (the block engine, the fleet's lanes) inline.
 
     A run without the linear term has ``k_l = 0`` (skipped: no square root) and one without
     a bound ``u_max = inf``, which leaves ``F1`` as it is (NaN too).
     """
-    F1 = params[P_K_U] * gamma + params[P_K_Z] * grad_sq
-    k_l = params[P_K_L]
+    F1 = k_u * gamma + k_z * grad_sq
     if k_l != 0.0:
         F1 += k_l * math.sqrt(gamma)
-    max_speed = params[P_MAX_SPEED]
     return max_speed if F1 > max_speed else F1
 
 
+@compiled
+def speed_bound(gamma, grad_sq, params):
+    """:func:`speed` with the gains of the packed parameters ``params``."""
+    return speed(gamma, grad_sq, params[P_K_U], params[P_K_Z], params[P_K_L],
+                 params[P_MAX_SPEED])
+
+
 def speed_bound_reference(gamma, grad_sq, *, k_u, k_z, k_l=0.0, max_speed=math.inf):
-    """NumPy form of :func:`speed_bound` (the oracle of the tests)."""
+    """NumPy form of :func:`speed` (the oracle of the tests)."""
     F1 = k_u * np.asarray(gamma, dtype=float) + k_z * np.asarray(grad_sq, dtype=float)
     if k_l != 0.0:
         F1 = F1 + k_l * np.sqrt(gamma)
