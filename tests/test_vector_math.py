@@ -16,7 +16,7 @@ from llvmlite import binding as llvm
 from numba import njit
 
 from dipolarnav._jit import wrap
-from dipolarnav._vector_math import vatan2, vexp, vlog, vlog1p, vsincos, vwrap
+from dipolarnav._vector_math import vatan2, vatan2_normal, vexp, vlog, vlog1p, vsincos, vwrap
 
 mpmath.mp.dps = 50
 RNG = np.random.default_rng(20261218)
@@ -26,6 +26,12 @@ RNG = np.random.default_rng(20261218)
 def _atan2(y, x, out):
     for i in range(y.size):
         out[i] = vatan2(y[i], x[i])
+
+
+@njit(error_model="numpy")
+def _atan2_normal(y, x, out):
+    for i in range(y.size):
+        out[i] = vatan2_normal(y[i], x[i])
 
 
 @njit(error_model="numpy")
@@ -101,6 +107,27 @@ def test_atan2_axes_are_exact():
     out = np.empty_like(y)
     _atan2(y, x, out)
     assert out.tolist() == [0.0, math.pi / 2, math.pi, -math.pi / 2, math.pi / 4, math.pi]
+
+
+def test_atan2_of_normal_arguments_is_atan2_bit_for_bit():
+    """vatan2_normal's range: finite, the larger magnitude 0 or in [2**-900, 2**900] (the
+    smaller one anything, subnormal and zero included, either sign)."""
+    big = np.ldexp(RNG.uniform(1.0, 2.0, 6000), RNG.integers(-900, 900, 6000))
+    small = big * np.concatenate([10.0 ** RNG.uniform(-330, 0, 3000),
+                                  RNG.uniform(0.5, 1.0, 2000), np.zeros(1000)])
+    pick = RNG.random(6000) < 0.5
+    y = np.where(pick, big, small) * RNG.choice([-1.0, 1.0], 6000)
+    x = np.where(pick, small, big) * RNG.choice([-1.0, 1.0], 6000)
+    y[:4] = [0.0, -0.0, 0.0, -0.0]  # the zero vector, with its signs
+    x[:4] = [0.0, 0.0, -0.0, -0.0]
+    y[4:8] = [1.0, 2.0**-900, -(2.0**900), 3.0]  # the range's ends, and ratio 1
+    x[4:8] = [1.0, -5e-324, 1.0, -3.0]
+    out = np.empty_like(y)
+    ref = np.empty_like(y)
+    _atan2_normal(y, x, out)
+    _atan2(y, x, ref)
+    assert np.array_equal(out.view(np.int64), ref.view(np.int64))
+    assert np.isnan(vatan2_normal(math.nan, 1.0)) and np.isnan(vatan2_normal(1.0, math.nan))
 
 
 def test_sincos_within_2_ulp_up_to_2_28():
@@ -210,7 +237,7 @@ def test_wrap_equals_the_kernels_wrap_inside_and_within_ulps_outside(span):
     assert np.all(diff <= 4 * np.spacing(np.abs(a) + math.pi))
 
 
-@pytest.mark.parametrize("loop", [_atan2, _sincos, _log, _log1p, _exp])
+@pytest.mark.parametrize("loop", [_atan2, _atan2_normal, _sincos, _log, _log1p, _exp])
 def test_each_function_vectorises(loop):
     """The loop over an array calling the function compiles to packed (SIMD) arithmetic."""
     asm = "\n".join(loop.inspect_asm().values())

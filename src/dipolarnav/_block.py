@@ -24,7 +24,9 @@ chunk runs out.
 
 Differences from the per-run kernel: the vector atan2, sin, cos, log and exp are within
 1-2 ulps of the C library's (the field's sums and products are the same operations, so its
-direct form is the same to the bit), so states agree to round-off, and a decision that falls
+direct form is the same to the bit), and the law takes the heading's errors as angles in the
+attitude's frame (:func:`dipolarnav.laws._vector.turn_rates`, the same angles within a few
+ulps), so states agree to round-off, and a decision that falls
 within round-off of its threshold (a mode switching exactly at a step's end, a step exactly at
 the guard's length) can fall the other way; see docs/speed.md.
 """
@@ -80,8 +82,8 @@ Z_W = 42  # N_ROWS rows of work values (R_*)
 # Rows of W.
 R_SX, R_SY, R_SZ, R_G, R_GE, R_FLAG, R_V, R_SCALE, R_LOG = range(9)
 R_HG, R_XN, R_U, R_W1, R_W2, R_W3, R_C2, R_S2 = range(9, 17)
-R_GX, R_GY, R_GZ, R_E2, R_E3 = range(17, 22)  # passed between the law's loops
-N_ROWS = 22
+R_GX, R_GY, R_GZ, R_E2, R_E3, R_S3, R_C3 = range(17, 24)  # passed between the law's loops
+N_ROWS = 24
 Z_E = Z_W + N_ROWS  # N_END rows: the end-of-step values (E_*)
 E_DIST, E_NEAREST, E_GOAL, E_LENGTH, E_P, E_Q, E_R, E_QUIET, E_SPECIAL = range(9)
 N_END = 9
@@ -103,7 +105,8 @@ _S, _K1, _T, _KD, _ACC, _OUT = _at(Z_S), _at(Z_K1), _at(Z_T), _at(Z_KD), _at(Z_A
 _SX, _SY, _SZ, _G, _GE, _FLAG = (_at(Z_W + r) for r in (R_SX, R_SY, R_SZ, R_G, R_GE, R_FLAG))
 _V, _SCALE, _LOG, _HG, _XN = (_at(Z_W + r) for r in (R_V, R_SCALE, R_LOG, R_HG, R_XN))
 _U, _W1, _W2, _W3, _C2, _S2 = (_at(Z_W + r) for r in (R_U, R_W1, R_W2, R_W3, R_C2, R_S2))
-_GX, _GY, _GZ, _E2, _E3 = (_at(Z_W + r) for r in (R_GX, R_GY, R_GZ, R_E2, R_E3))
+_GX, _GY, _GZ, _E2, _E3, _S3, _C3 = (_at(Z_W + r) for r in (R_GX, R_GY, R_GZ, R_E2, R_E3,
+                                                               R_S3, R_C3))
 _DIST, _NEAREST, _GOAL, _LENGTH, _P, _Q, _R, _QUIET, _SPECIAL = (_at(Z_E + r)
                                                                  for r in range(N_END))
 _HOLD, _SIDE, _SLIDE = _at(Z_LS + L_HOLD), _at(Z_LS + L_SIDE), _at(Z_LS + L_SLIDE)
@@ -268,11 +271,13 @@ def _law_block(n, Z, params, law):
         Z[_U + v] = u
         Z[_C2 + v] = c2
         Z[_S2 + v] = s2
+        Z[_C3 + v] = c3
+        Z[_S3 + v] = s3
         Z[_GX + v] = gx
         Z[_GY + v] = gy
         Z[_GZ + v] = gz
     for v in range(n):
-        e2, e3, w2, w3 = turn_rates(Z[_T + 4 * _STRIDE + v], Z[_T + 5 * _STRIDE + v],
+        e2, e3, w2, w3 = turn_rates(Z[_S2 + v], Z[_C2 + v], Z[_S3 + v], Z[_C3 + v],
                                     Z[_GX + v], Z[_GY + v], Z[_GZ + v], Z[_SIDE + v], kp2, kp3,
                                     mr2, mr3)
         Z[_E2 + v] = e2

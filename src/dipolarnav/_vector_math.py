@@ -51,7 +51,7 @@ from numba.extending import intrinsic
 from ._jit import TWO_PI
 from ._jit import inlined as _compiled
 
-__all__ = ["vatan2", "vexp", "vfrexp", "vlog", "vlog1p", "vsincos", "vwrap"]
+__all__ = ["vatan2", "vatan2_normal", "vexp", "vfrexp", "vlog", "vlog1p", "vsincos", "vwrap"]
 
 
 @intrinsic
@@ -113,33 +113,26 @@ _TWO_M900 = 2.0**-900
 
 
 @_compiled
-def vatan2(y, x):
-    """``atan2(y, x)`` in ``[-pi, pi]``, branch-free (C's special cases included)."""
-    ax = abs(x)
-    ay = abs(y)
-    swap = ay > ax
-    num = min(ax, ay)
-    den = max(ax, ay)
-    # Scaled by a power of two (exact) so that 0.66 * den, num - den and num + den neither
-    # lose subnormal digits nor overflow.
-    scale = _TWO600 if den < _TWO_M900 else 1.0
-    scale = _TWO_M600 if den > _TWO900 else scale
-    num *= scale
-    den *= scale
-    # atan(num / den) in [0, pi/4]; above 0.66, atan(t) = pi/4 + atan((t-1)/(t+1)).
+def _atan_ratio(num, den):
+    """``atan(num / den)`` in ``[0, pi/4]`` for ``0 <= num <= den`` finite (``den`` 0 or at
+    least ``2**-900``: no subnormal digits lost); NaN for two infinities."""
+    # Above 0.66, atan(t) = pi/4 + atan((t-1)/(t+1)).
     big = num > 0.66 * den
     tn = num - den if big else num
     td = num + den if big else den
-    both_inf = num == math.inf
     t = tn / td
     t = 0.0 if den == 0.0 else t  # atan2(+-0, +-0): the angle of the zero vector's sign bits
-    t = 0.0 if both_inf else t
     z = t * t
     p = _fma(_fma(_fma(_fma(_AT_P0, z, _AT_P1), z, _AT_P2), z, _AT_P3), z, _AT_P4)
     q = _fma(_fma(_fma(_fma(z + _AT_Q0, z, _AT_Q1), z, _AT_Q2), z, _AT_Q3), z, _AT_Q4)
     r = t * (z * p / q) + t
-    r = (_PIO4 + (r + 0.5 * _MOREBITS)) if (big or both_inf) else r  # atan(num / den)
-    # The quadrant: base + sign * r with base 0, pi/2 or pi (its rounding error added first).
+    return (_PIO4 + (r + 0.5 * _MOREBITS)) if big else r
+
+
+@_compiled
+def _quadrant(r, y, x, swap):
+    """``atan2(y, x)`` from ``r = atan(min / max)`` of ``|x|, |y|`` (``swap``: ``|y| > |x|``):
+    ``base + sign * r`` with base 0, pi/2 or pi (its rounding error added first)."""
     neg = math.copysign(1.0, x) < 0.0
     r = -r if (neg != swap) else r
     lo = 2.0 * _MOREBITS if neg else 0.0
@@ -147,8 +140,37 @@ def vatan2(y, x):
     hi = math.pi if neg else 0.0
     hi = _PIO2 if swap else hi
     r = hi + (r + lo)
-    r = math.copysign(r, y)
+    return math.copysign(r, y)
+
+
+@_compiled
+def vatan2(y, x):
+    """``atan2(y, x)`` in ``[-pi, pi]``, branch-free (C's special cases included)."""
+    ax = abs(x)
+    ay = abs(y)
+    num = min(ax, ay)
+    den = max(ax, ay)
+    # Scaled by a power of two (exact) so that 0.66 * den, num - den and num + den neither
+    # lose subnormal digits nor overflow.
+    scale = _TWO600 if den < _TWO_M900 else 1.0
+    scale = _TWO_M600 if den > _TWO900 else scale
+    r = _atan_ratio(num * scale, den * scale)
+    r = (_PIO4 + 0.5 * _MOREBITS) if num == math.inf else r  # both infinite
+    r = _quadrant(r, y, x, ay > ax)
     return x + y if (x != x) | (y != y) else r
+
+
+@_compiled
+def vatan2_normal(y, x):
+    """:func:`vatan2` for finite ``x``, ``y`` whose larger magnitude is 0 or in
+    ``[2**-900, 2**900]`` (a vector scaled to a largest component in ``[1, 2)``, say):
+    the same operations without the scaling and the infinities, so the same bits there
+    (NaN in, NaN out), in fewer instructions."""
+    ax = abs(x)
+    ay = abs(y)
+    r = _quadrant(_atan_ratio(min(ax, ay), max(ax, ay)), y, x, ay > ax)
+    nan = x + y  # NaN if either is (infinities are outside the range)
+    return nan if nan != nan else r
 
 
 # --- sin and cos (Cephes sin.c: Cody-Waite reduction by pi/4 in three parts) ----------------

@@ -672,8 +672,8 @@ LANES = 64
 W_U = W_D + 6  # u, w1, w2, w3
 W_C2 = W_U + 4
 W_YAW = W_C2 + 1
-W_E = W_YAW + 1  # e2, e3: passed between the law's loops
-W_NBR = W_E + 2  # 10 rows: one vehicle's neighbours at a time (_vehicle_terms)
+W_E = W_YAW + 1  # e2, e3, sin phi2, sin phi3, cos phi3: passed between the law's loops
+W_NBR = W_E + 5  # 10 rows: one vehicle's neighbours at a time (_vehicle_terms)
 W_FIELD = W_NBR + 10  # N_FIELD rows: the field in lane blocks (_field_lanes)
 N_FIELD = 31
 #: Rows of a lane block.
@@ -683,7 +683,7 @@ _A1, _A2, _A3, _GX, _GY, _GZ, _SIDE, _F1, _V = (r * LANES for r in range(9))
 _KP1, _KP2, _KP3, _MR1, _MR2, _MR3, _LEVEL, _GOAL_BANK = (r * LANES for r in range(9, 17))
 _D, _U, _W1, _W2, _W3, _C2, _YAW = (r * LANES for r in (W_D, W_U, W_U + 1, W_U + 2, W_U + 3,
                                                         W_C2, W_YAW))
-_E2, _E3 = W_E * LANES, (W_E + 1) * LANES
+_E2, _E3, _S2, _S3, _C3 = ((W_E + r) * LANES for r in range(5))
 _EX, _EY, _EZ, _CONTACT2, _INV_S, _XS, _SIG, _FX, _FY, _FZ = ((W_NBR + r) * LANES
                                                               for r in range(10))
 # The field's rows: position, goal, normal, R - r_i, k, eps, w, BIG**(1/k), r_i, the speed
@@ -966,10 +966,13 @@ def _law_lanes(m, Z, law):
         Z[_D + 2 * LANES + v] = -s2 * u
         Z[_U + v] = u
         Z[_C2 + v] = c2
+        Z[_S2 + v] = s2
+        Z[_S3 + v] = s3
+        Z[_C3 + v] = c3
     for v in range(m):
-        e2, e3, w2, w3 = turn_rates(Z[_A2 + v], Z[_A3 + v], Z[_GX + v], Z[_GY + v], Z[_GZ + v],
-                                    Z[_SIDE + v], Z[_KP2 + v], Z[_KP3 + v], Z[_MR2 + v],
-                                    Z[_MR3 + v])
+        e2, e3, w2, w3 = turn_rates(Z[_S2 + v], Z[_C2 + v], Z[_S3 + v], Z[_C3 + v], Z[_GX + v],
+                                    Z[_GY + v], Z[_GZ + v], Z[_SIDE + v], Z[_KP2 + v],
+                                    Z[_KP3 + v], Z[_MR2 + v], Z[_MR3 + v])
         Z[_E2 + v] = e2
         Z[_E3 + v] = e3
         Z[_W2 + v] = w2

@@ -8,8 +8,10 @@ engine (:mod:`dipolarnav._block`) and the fleet kernel (:mod:`dipolarnav.fleet._
 them, each in a loop of its own over the lanes, their values passed in rows: one loop's body
 is too long for the CPU to overlap two vehicles' chains of atan2, wrap, atan2, and two short
 ones it overlaps (the same operations, so the same bits). The per-run kernel keeps the C
-library's functions. The results differ from the scalar law's by the vector functions' 1-2
-ulps.
+library's functions and ``wrap(atan2(...) - phi)``; here the heading's errors are the angles
+of the desired direction in the attitude's frame (one atan2 each, no wrap, see
+:func:`turn_rates`): the same angles within a few ulps (``tests/test_vector_law.py``), so the
+results differ from the scalar law's at round-off.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from __future__ import annotations
 import math
 
 from .._jit import inlined
-from .._vector_math import _bits, _float, vatan2, vwrap
+from .._vector_math import _bits, _float, vatan2_normal, vwrap
 from . import _settling_bank
 
 #: Law codes that have a vector form (the paper's, the settling bank); others run per vehicle.
@@ -25,21 +27,59 @@ VECTOR_LAWS = (0, 1)
 
 
 @inlined
-def turn_rates(a2, a3, gx, gy, gz, side, kp2, kp3, mr2, mr3):
-    """``(e2, e3, w2, w3)``: the elevation and azimuth errors to ``side * grad V`` and their
-    rates clipped to ``mr2``, ``mr3`` (``inf`` for a run without bounds), as scalars."""
-    # The angles of grad V do not change when it is scaled by a power of two: scaled to a
-    # largest component in [1, 2), sqrt(gx^2 + gy^2) is C's hypot to an ulp, for any size of
-    # the gradient (the field's log form has gradients of 1e-250 and less).
-    ga = max(abs(gx), max(abs(gy), abs(gz)))
-    to_one = _float((2046 - ((_bits(ga) >> 52) & 0x7FF)) << 52)
-    gx = gx * to_one
-    gy = gy * to_one
-    gz = gz * to_one
-    phi3d = vatan2(side * gy + 0.0, side * gx + 0.0)
-    phi2d = vatan2(-side * gz + 0.0, math.sqrt(gx * gx + gy * gy))
-    e2 = vwrap(phi2d - a2)
-    e3 = vwrap(phi3d - a3)
+def _to_one(a):
+    """The power of two that takes ``a`` (a positive double, or 0) into ``[1, 2)``: exact, and
+    finite for subnormal ``a`` too."""
+    return _float((2046 - ((_bits(a) >> 52) & 0x7FF)) << 52)
+
+
+@inlined
+def turn_rates(s2, c2, s3, c3, gx, gy, gz, side, kp2, kp3, mr2, mr3):
+    r"""``(e2, e3, w2, w3)``: the elevation and azimuth errors to ``side * grad V`` and their
+    rates clipped to ``mr2``, ``mr3`` (``inf`` for a run without bounds), as scalars, from the
+    sines and cosines of the attitude's ``phi2``, ``phi3``.
+
+    Each error is the angle of the desired direction in the frame turned by the attitude's
+    angle, one ``atan2`` and no wrap:
+
+    .. math::
+
+        e_3 = \operatorname{atan2}(c_3 G_y - s_3 G_x,\; c_3 G_x + s_3 G_y), \qquad
+        e_2 = \operatorname{atan2}(c_2 G_z - s_2 h,\; c_2 h + s_2 G_z),
+
+    with :math:`G = s (V_x, V_y, -V_z)` and :math:`h = \sqrt{G_x^2 + G_y^2}`: the same
+    angles as :func:`dipolarnav.laws._paper.heading_errors`'
+    :math:`\operatorname{wrap}(\phi_{3d} - \phi_3)`, :math:`\operatorname{wrap}(\phi_{2d} -
+    \phi_2)`, in :math:`(-\pi, \pi]`, within a few ulps (both are exact to round-off; this
+    one does not lose the digits of :math:`|\phi|` when the error is small). With the bank's
+    atan2 in the same range, the law is 15% faster than with two atan2 and two wraps (26 ->
+    22 ns a lane, measured alone). Where the desired angle is
+    :math:`\operatorname{atan2}(0, 0) = 0` (a gradient that vanishes, or its horizontal
+    part), the direction is taken as angle 0, as there.
+    """
+    # The angles do not change when a vector is scaled by a power of two: grad V scaled to a
+    # largest component in [1, 2) (the field's log form has gradients of 1e-250 and less),
+    # sqrt(gx^2 + gy^2) is C's hypot to an ulp, and its horizontal part scaled on its own
+    # (it is tiny beside a vertical gradient) keeps the azimuth's digits; the atan2
+    # arguments are then in vatan2_normal's range.
+    to_one = _to_one(max(abs(gx), max(abs(gy), abs(gz))))
+    Gx = side * (gx * to_one) + 0.0
+    Gy = side * (gy * to_one) + 0.0
+    Gz = -side * (gz * to_one) + 0.0
+    h = math.sqrt(Gx * Gx + Gy * Gy)
+    to_h = _to_one(max(abs(gx), abs(gy)))
+    Hx = side * (gx * to_h) + 0.0
+    Hy = side * (gy * to_h) + 0.0
+    flat = (Hx == 0.0) & (Hy == 0.0)  # the heading's angle is atan2(0, 0) = 0
+    Hx = 1.0 if flat else Hx
+    none = flat & (Gz == 0.0)  # and the elevation's too
+    h = 1.0 if none else h
+    # "+ 0.0": a -0.0 would make atan2(-0.0, x < 0) = -pi; and the one double that rounds
+    # to -pi (the error a half turn, the attitude's sine rounded) is pi, as wrap's.
+    e3 = vatan2_normal(c3 * Hy - s3 * Hx + 0.0, c3 * Hx + s3 * Hy)
+    e3 = math.pi if e3 == -math.pi else e3
+    e2 = vatan2_normal(c2 * Gz - s2 * h + 0.0, c2 * h + s2 * Gz)
+    e2 = math.pi if e2 == -math.pi else e2
     w2 = kp2 * e2
     w3 = kp3 * e3
     w2 = min(max(w2, -mr2), mr2)
@@ -51,7 +91,13 @@ def turn_rates(a2, a3, gx, gy, gz, side, kp2, kp3, mr2, mr3):
 def bank_rate(a1, c2, e2, e3, w2, w3, side, kp1, mr1, level, goal_bank, law):
     """``w1``: the bank rate toward the bank command that makes the body yaw rate zero (the
     settling bank's blend toward ``goal_bank`` for its tag), given :func:`turn_rates`."""
-    bank = vatan2(side * c2 * w3 + 0.0, side * w2 + 0.0)
+    # vatan2 of the rates scaled to a largest one in [1, 2), in vatan2_normal's range: the
+    # same bits (scaling by a power of two commutes with the roundings), except for a
+    # subnormal angle (below 2.2e-308), whose last digit the scaling can change.
+    by = side * c2 * w3 + 0.0
+    bx = side * w2 + 0.0
+    to_one = _to_one(max(abs(by), abs(bx)))
+    bank = vatan2_normal(by * to_one, bx * to_one)
     if len(law) - 1 == _settling_bank.CODE:
         d2 = e2 * e2 + (c2 * e3) * (c2 * e3)
         lam = d2 / (d2 + level * level)
