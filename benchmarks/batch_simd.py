@@ -6,7 +6,8 @@
     python benchmarks/batch_simd.py --json results.json
 
 Rows (vehicle-steps per second on the paper's world, 2000 steps per vehicle; ratios against
-``simulate_batch`` per run on one thread, measured minutes apart in this process):
+``simulate_batch`` per run on one thread, measured in this process; the three
+``simulate_batch`` rows in rounds, each round timing each of them once in turn):
 
 - ``simulate_batch(engine="runs")``, one thread: each run by the per-run kernel;
 - ``simulate_batch(engine="block")``, one and two threads: the block engine;
@@ -93,19 +94,23 @@ def best(fn, repeats: int) -> float:
     return min(times)
 
 
-def batch_rate(sc: dn.Scenario, starts: np.ndarray, engine: str, workers: int,
-               repeats: int) -> tuple[float, int]:
-    """(vehicle-steps per second, vehicle-steps) of simulate_batch."""
-    dn.simulate_batch(sc, starts=starts[:2], engine=engine, workers=1, progress=False)
+def batch_rates(sc: dn.Scenario, starts: np.ndarray, setups: dict[str, tuple[str, int]],
+                repeats: int) -> tuple[dict[str, float], int]:
+    """(vehicle-steps per second of each ``name: (engine, workers)``, vehicle-steps) of
+    simulate_batch, best of ``repeats`` rounds, each round timing every setup once in turn:
+    the host's speed drifts, and a drift between separate series would bias the ratios."""
+    for engine, _ in setups.values():
+        dn.simulate_batch(sc, starts=starts[:2], engine=engine, workers=1, progress=False)
     steps = [0]
-
-    def go() -> None:
-        batch = dn.simulate_batch(sc, starts=starts, engine=engine, workers=workers,
-                                  progress=False)
-        steps[0] = int(sum(run.metrics["steps"] for run in batch))
-
-    wall = best(go, repeats)
-    return steps[0] / wall, steps[0]
+    walls: dict[str, list[float]] = {name: [] for name in setups}
+    for _ in range(repeats):
+        for name, (engine, workers) in setups.items():
+            t0 = time.perf_counter()
+            batch = dn.simulate_batch(sc, starts=starts, engine=engine, workers=workers,
+                                      progress=False)
+            walls[name].append(time.perf_counter() - t0)
+            steps[0] = int(sum(run.metrics["steps"] for run in batch))
+    return {name: steps[0] / min(w) for name, w in walls.items()}, steps[0]
 
 
 @njit(nogil=True)
@@ -249,11 +254,11 @@ def main(argv: list[str] | None = None) -> dict:
     sc = paper.replace(duration=steps * dt)
     starts = starts_for(paper, n)
     rows: dict[str, float | str] = {}
-    rows["simulate_batch, per run, 1 thread"], total = batch_rate(sc, starts, "runs", 1, repeats)
-    rows["simulate_batch, block engine, 1 thread"], _ = batch_rate(sc, starts, "block", 1,
-                                                                   repeats)
-    rows["simulate_batch, block engine, 2 threads"], _ = batch_rate(sc, starts, "block", 2,
-                                                                    repeats)
+    batch, total = batch_rates(sc, starts, {
+        "simulate_batch, per run, 1 thread": ("runs", 1),
+        "simulate_batch, block engine, 1 thread": ("block", 1),
+        "simulate_batch, block engine, 2 threads": ("block", 2)}, repeats)
+    rows.update(batch)
     params, obstacles = _pack(sc)
     n_np = min(n * 10, 10_000)
     np_steps = max(steps // 20, 5)
