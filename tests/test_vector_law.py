@@ -80,11 +80,13 @@ def test_errors_near_zero_and_near_a_half_turn():
 
 @pytest.mark.parametrize("g", [(0.0, 0.0, 0.0), (-0.0, 0.0, -0.0), (0.0, -0.0, 3.0),
                                (-0.0, -0.0, -2e-300), (5e-324, 0.0, 1.0), (0.0, -1e-200, 1.0),
-                               (-1.0, 0.0, 0.0), (-1.0, -0.0, 0.0), (0.0, 1e300, -1e300)])
+                               (-1.0, 0.0, 0.0), (-1.0, -0.0, 0.0), (0.0, 1e300, -1e300),
+                               (0.0, 1e308, 0.0), (1e308, -1e308, 1.7e308)])
 @pytest.mark.parametrize("side", [1.0, -1.0])
 def test_vanishing_and_axis_gradients_follow_the_scalar_convention(g, side):
     """A zero gradient (both errors to the angle 0), a vertical one (the azimuth's), signed
-    zeros, the smallest components, and a direction straight behind the heading."""
+    zeros, the smallest and the largest components, and a direction straight behind the
+    heading."""
     n = 64
     a2 = np.r_[0.0, -0.0, RNG.uniform(-12.0, 12.0, n - 2)]
     a3 = np.r_[0.0, math.pi, RNG.uniform(-12.0, 12.0, n - 2)]

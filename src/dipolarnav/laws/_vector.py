@@ -28,9 +28,10 @@ VECTOR_LAWS = (0, 1)
 
 @inlined
 def _to_one(a):
-    """The power of two that takes ``a`` (a positive double, or 0) into ``[1, 2)``: exact, and
-    finite for subnormal ``a`` too."""
-    return _float((2046 - ((_bits(a) >> 52) & 0x7FF)) << 52)
+    """A power of two that takes ``a`` (a positive finite double, or 0) into ``[1, 2)``:
+    into ``[2**-51, 2)`` for a subnormal ``a`` and ``[2, 4)`` from ``2**1023`` (whose
+    reciprocal power is not a normal number), both inside :func:`vatan2_normal`'s range."""
+    return _float((2046 - min((_bits(a) >> 52) & 0x7FF, 2045)) << 52)
 
 
 @inlined
@@ -50,18 +51,23 @@ def turn_rates(s2, c2, s3, c3, gx, gy, gz, side, kp2, kp3, mr2, mr3):
     with :math:`G = s (V_x, V_y, -V_z)` and :math:`h = \sqrt{G_x^2 + G_y^2}`: the same
     angles as :func:`dipolarnav.laws._paper.heading_errors`'
     :math:`\operatorname{wrap}(\phi_{3d} - \phi_3)`, :math:`\operatorname{wrap}(\phi_{2d} -
-    \phi_2)`, in :math:`(-\pi, \pi]`, within a few ulps (both are exact to round-off; this
-    one does not lose the digits of :math:`|\phi|` when the error is small). With the bank's
-    atan2 in the same range, the law is 15% faster than with two atan2 and two wraps (26 ->
-    22 ns a lane, measured alone). Where the desired angle is
+    \phi_2)`, in :math:`(-\pi, \pi]`, within a few ulps of :math:`|\phi| + \pi` for every
+    gradient with a normal component (both are exact to round-off; this one does not lose
+    the digits of :math:`|\phi|` when the error is small, and for a gradient wholly
+    subnormal it is the closer one: the scalar law's ``hypot`` rounds to a subnormal there).
+    An error within round-off of :math:`\pm\pi` (the heading straight away from the
+    direction) can come out on the other side of the cut than the scalar law's. With the
+    bank's atan2 in the same range, the law is 15% faster than with two atan2 and two wraps
+    (26 -> 22 ns a lane, measured alone). Where the desired angle is
     :math:`\operatorname{atan2}(0, 0) = 0` (a gradient that vanishes, or its horizontal
     part), the direction is taken as angle 0, as there.
     """
     # The angles do not change when a vector is scaled by a power of two: grad V scaled to a
     # largest component in [1, 2) (the field's log form has gradients of 1e-250 and less),
     # sqrt(gx^2 + gy^2) is C's hypot to an ulp, and its horizontal part scaled on its own
-    # (it is tiny beside a vertical gradient) keeps the azimuth's digits; the atan2
-    # arguments are then in vatan2_normal's range.
+    # (it is tiny beside a vertical gradient) keeps the azimuth's digits; the rotated
+    # vectors' larger components are then in [0.7, 3) (2**-51 and more for a gradient
+    # wholly subnormal), in vatan2_normal's range.
     to_one = _to_one(max(abs(gx), max(abs(gy), abs(gz))))
     Gx = side * (gx * to_one) + 0.0
     Gy = side * (gy * to_one) + 0.0
