@@ -18,7 +18,10 @@ Rows (vehicle-steps per second on the paper's world, 2000 steps per vehicle; rat
   the two ``simulate_batch`` rows are the default integrator with every check and metric;
 - the per-obstacle cost: plain RK4 steps at the paper's start with 60 more obstacles (the
   product of the factors leaves the direct form's range: the field's log form), the
-  difference per obstacle and vehicle-step, for the kernel and the block engine.
+  difference per obstacle and vehicle-step, for the kernel and the block engine;
+- the block engine's law alone (64 vehicles, ns per vehicle and evaluation) and its
+  held-mode RK4 step (four evaluations of the field and the law, ns per vehicle), timed in
+  compiled loops: where the time of a vehicle-step goes, before the bookkeeping.
 
 Wall times, best of the repeats. Nothing is asserted: the tests check correctness.
 """
@@ -126,6 +129,31 @@ def _kernel_steps(states, steps, dt, params, obstacles, law, k1, k2, k3, k4, tmp
 def _block_steps(Z, steps, dt, params, obstacles, law):
     for _ in range(steps):
         _block._rk4_block(_block.LANES, dt, Z, params, obstacles, law)
+
+
+@njit(nogil=True)
+def _law_evaluations(Z, evaluations, params, law):
+    for _ in range(evaluations):
+        _block._law_block(_block.LANES, Z, params, law)
+
+
+def law_ns(sc: dn.Scenario, repeats: int, evaluations: int) -> float:
+    """ns per lane of the block engine's law alone (``_block._law_block``: the gradient from
+    the field's sums, the law and the model's derivative) for 64 vehicles about ``sc``'s
+    start, their field evaluated once before."""
+    params, obstacles = _pack(sc)
+    law = tag_for(params)
+    n = _block.LANES
+    starts = starts_for(sc, n)
+    Z = np.zeros(_block.N_Z * n).reshape(_block.N_Z, n)
+    Z[_block.Z_T:_block.Z_T + 6] = starts.T
+    Z[_block.Z_LS + _block.L_HOLD] = 1.0
+    Z[_block.Z_LS + _block.L_SIDE] = 1.0
+    flat = Z.reshape(-1)
+    _block._derivative_block(n, flat, params, obstacles, law)
+    _law_evaluations(flat, 1, params, law)
+    wall = best(lambda: _law_evaluations(flat, evaluations, params, law), repeats)
+    return wall / (n * evaluations) * 1e9
 
 
 def step_ns(sc: dn.Scenario, engine: str, repeats: int, steps: int) -> float:
@@ -273,10 +301,14 @@ def main(argv: list[str] | None = None) -> dict:
     per_obstacle = {
         engine: (step_ns(many, engine, repeats, steps) - step_ns(sc, engine, repeats, steps))
         / 60 for engine in ("runs", "block")}
+    law = law_ns(sc, max(repeats, 5), 20 * steps)
+    held_step = step_ns(sc, "block", max(repeats, 5), steps)
     baseline = rows["simulate_batch, per run, 1 thread"]
     result = {"machine": info, "vehicles": n, "steps_per_vehicle": steps,
               "vehicle_steps": total, "rows": rows,
               "ns_per_obstacle_per_vehicle_step": per_obstacle,
+              "block_law_ns_per_lane_evaluation": law,
+              "block_held_rk4_step_ns_per_vehicle": held_step,
               "block_min_runs": _block.BLOCK_MIN_RUNS}
     print(f"machine: {info['cpu']}, {info['cores']} cores, AVX2 {info['avx2']}, "
           f"AVX-512 {info['avx512']}; Python {info['python']}, NumPy {info['numpy']}")
@@ -291,6 +323,9 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"\nper obstacle and vehicle-step (plain RK4 steps, 3 against 63 obstacles, the "
           f"log form): per run {per_obstacle['runs']:.1f} ns, block engine "
           f"{per_obstacle['block']:.1f} ns")
+    print(f"block engine, one thread, 64 vehicles: the law alone {law:.1f} ns per vehicle and "
+          f"evaluation; a held-mode RK4 step (four evaluations of the field and the law) "
+          f"{held_step:.1f} ns per vehicle")
     if args.json:
         args.json.write_text(json.dumps(result, indent=2))
     return result

@@ -395,4 +395,6 @@ def test_the_benchmark_runs(tmp_path):
     assert all(isinstance(v, str) or v > 0 for v in rows.values())
     assert any(name.startswith("C ") for name in rows) or "C" in rows
     assert set(result["ns_per_obstacle_per_vehicle_step"]) == {"runs", "block"}
+    assert 0 < result["block_law_ns_per_lane_evaluation"] < result[
+        "block_held_rk4_step_ns_per_vehicle"]
     assert "| simulate_batch, block engine, 1 thread |" in proc.stdout
