@@ -16,7 +16,7 @@ from llvmlite import binding as llvm
 from numba import njit
 
 from dipolarnav._jit import wrap
-from dipolarnav._vector_math import vatan2, vatan2_normal, vexp, vlog, vlog1p, vsincos, vwrap
+from dipolarnav._vector_math import to_unit, vatan2, vatan2_normal, vexp, vlog, vlog1p, vsincos, vwrap
 
 mpmath.mp.dps = 50
 RNG = np.random.default_rng(20261218)
@@ -128,6 +128,20 @@ def test_atan2_of_normal_arguments_is_atan2_bit_for_bit():
     _atan2(y, x, ref)
     assert np.array_equal(out.view(np.int64), ref.view(np.int64))
     assert np.isnan(vatan2_normal(math.nan, 1.0)) and np.isnan(vatan2_normal(1.0, math.nan))
+
+
+def test_to_unit_is_the_power_of_two_into_the_unit_octave():
+    bits = RNG.integers(0, 0x7FF0000000000000, 4000, dtype=np.int64)  # subnormals included
+    a = np.r_[bits.view(np.float64), 0.0, 5e-324, 2.0**-1022, 1.0, 2.0**1023, 1.7e308]
+    scale = np.array([to_unit(float(v)) for v in a])
+    assert np.all(np.frexp(scale)[0] == 0.5)  # a power of two
+    b = a * scale
+    normal = (a >= 2.0**-1022) & (a < 2.0**1023)
+    assert np.all((b[normal] >= 1.0) & (b[normal] < 2.0))
+    assert np.all((b[a >= 2.0**1023] >= 2.0) & (b[a >= 2.0**1023] < 4.0))
+    tiny = (a > 0.0) & (a < 2.0**-1022)
+    assert np.all((b[tiny] >= 2.0**-51) & (b[tiny] < 2.0))
+    assert b[a == 0.0].tolist() == [0.0]
 
 
 def test_sincos_within_2_ulp_up_to_2_28():

@@ -51,7 +51,7 @@ from numba.extending import intrinsic
 from ._jit import TWO_PI
 from ._jit import inlined as _compiled
 
-__all__ = ["vatan2", "vatan2_normal", "vexp", "vfrexp", "vlog", "vlog1p", "vsincos", "vwrap"]
+__all__ = ["to_unit", "vatan2", "vatan2_normal", "vexp", "vfrexp", "vlog", "vlog1p", "vsincos", "vwrap"]
 
 
 @intrinsic
@@ -171,6 +171,15 @@ def vatan2_normal(y, x):
     r = _quadrant(_atan_ratio(min(ax, ay), max(ax, ay)), y, x, ay > ax)
     nan = x + y  # NaN if either is (infinities are outside the range)
     return nan if nan != nan else r
+
+
+@_compiled
+def to_unit(a):
+    """A power of two that takes ``a`` (a positive finite double, or 0) into ``[1, 2)``
+    (exact): into ``[2**-51, 2)`` for a subnormal ``a`` and ``[2, 4)`` from ``2**1023``
+    (whose reciprocal power is not a normal number), both inside :func:`vatan2_normal`'s
+    range, which a vector scaled by it is in."""
+    return _float((2046 - min((_bits(a) >> 52) & 0x7FF, 2045)) << 52)
 
 
 # --- sin and cos (Cephes sin.c: Cody-Waite reduction by pi/4 in three parts) ----------------

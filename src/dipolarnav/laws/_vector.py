@@ -19,19 +19,11 @@ from __future__ import annotations
 import math
 
 from .._jit import inlined
-from .._vector_math import _bits, _float, vatan2_normal, vwrap
+from .._vector_math import to_unit, vatan2_normal, vwrap
 from . import _settling_bank
 
 #: Law codes that have a vector form (the paper's, the settling bank); others run per vehicle.
 VECTOR_LAWS = (0, 1)
-
-
-@inlined
-def _to_one(a):
-    """A power of two that takes ``a`` (a positive finite double, or 0) into ``[1, 2)``:
-    into ``[2**-51, 2)`` for a subnormal ``a`` and ``[2, 4)`` from ``2**1023`` (whose
-    reciprocal power is not a normal number), both inside :func:`vatan2_normal`'s range."""
-    return _float((2046 - min((_bits(a) >> 52) & 0x7FF, 2045)) << 52)
 
 
 @inlined
@@ -68,12 +60,12 @@ def turn_rates(s2, c2, s3, c3, gx, gy, gz, side, kp2, kp3, mr2, mr3):
     # (it is tiny beside a vertical gradient) keeps the azimuth's digits; the rotated
     # vectors' larger components are then in [0.7, 3) (2**-51 and more for a gradient
     # wholly subnormal), in vatan2_normal's range.
-    to_one = _to_one(max(abs(gx), max(abs(gy), abs(gz))))
+    to_one = to_unit(max(abs(gx), max(abs(gy), abs(gz))))
     Gx = side * (gx * to_one) + 0.0
     Gy = side * (gy * to_one) + 0.0
     Gz = -side * (gz * to_one) + 0.0
     h = math.sqrt(Gx * Gx + Gy * Gy)
-    to_h = _to_one(max(abs(gx), abs(gy)))
+    to_h = to_unit(max(abs(gx), abs(gy)))
     Hx = side * (gx * to_h) + 0.0
     Hy = side * (gy * to_h) + 0.0
     flat = (Hx == 0.0) & (Hy == 0.0)  # the heading's angle is atan2(0, 0) = 0
@@ -102,9 +94,9 @@ def bank_rate(a1, c2, e2, e3, w2, w3, side, kp1, mr1, level, goal_bank, law):
     # subnormal angle (below 2.2e-308), whose last digit the scaling can change.
     by = side * c2 * w3 + 0.0
     bx = side * w2 + 0.0
-    to_one = _to_one(max(abs(by), abs(bx)))
+    to_one = to_unit(max(abs(by), abs(bx)))
     bank = vatan2_normal(by * to_one, bx * to_one)
-    if len(law) - 1 == _settling_bank.CODE:
+    if len(law) - 1 == _settling_bank.CODE:  # the tag (dipolarnav._jit.tag_code), known while compiling
         d2 = e2 * e2 + (c2 * e3) * (c2 * e3)
         lam = d2 / (d2 + level * level)
         lam = lam if d2 > 0.0 else 0.0
