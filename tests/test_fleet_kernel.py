@@ -86,6 +86,60 @@ def test_field_matches_the_reference_at_contact_range_and_at_the_sensing_sphere(
         assert obs[0, K.O_GAP] == pytest.approx(gap, rel=1e-9) or gap >= 18.0
 
 
+def brute_force_gaps(f: FleetScenario, S: np.ndarray) -> tuple[np.ndarray, np.ndarray, set]:
+    """Every vehicle's smallest gap to another within ``d_s`` (inf if none), that vehicle
+    (the lowest index of a tie, -1 if none), and the pairs ``i < j`` within ``d_s``: all
+    pairs, the operations of the kernel's (squared distance, its root less both radii)."""
+    r = f.radii
+    ds2 = f.sensing_radius ** 2
+    gap = np.full(f.n, math.inf)
+    to = np.full(f.n, -1)
+    pairs = set()
+    for i in range(f.n):
+        e = S[i, :3] - S[:, :3]
+        d2 = e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] + e[:, 2] * e[:, 2]
+        for j in range(f.n):
+            if j != i and d2[j] < ds2:
+                pairs.add((min(i, j), max(i, j)))
+                g = math.sqrt(d2[j]) - r[i] - r[j]
+                if g < gap[i]:
+                    gap[i], to[i] = g, j
+    return gap, to, pairs
+
+
+@FAST
+@given(st.integers(0, 2**32 - 1), st.integers(2, 90), st.sampled_from([6.5, 12.0, 25.0]),
+       st.booleans())
+def test_closest_neighbours_and_conflicts_are_brute_force_bit_for_bit(seed, n, spread, fast):
+    """The observation's gap to the closest vehicle within d_s, that vehicle and the pairs
+    it counts as conflicts, against all pairs: lists longer than a lane block (up to 89
+    entries: 90 vehicles within 6.5 of a point), entries beyond d_s (in the skin), fast
+    vehicles (inserted into the lists)."""
+    rng = np.random.default_rng(seed)
+    f, P = clustered_fleet(rng, n, spread=spread, R=80.0, m=0)
+    skin = (rng.choice([0.05, 1.0, 3.0], n) * f.sensing_radius if fast else None)
+    obs, _, loop = observed(f, random_states(rng, f, P), skin=skin)
+    gap, to, pairs = brute_force_gaps(f, loop.S)
+    np.testing.assert_array_equal(obs[:, K.O_GAP], gap)
+    np.testing.assert_array_equal(obs[:, K.O_GAP_J], to)
+    counted = {(i, j) for i in range(n) for j in range(i + 1, n)
+               if int(loop.bits[i, j >> 6]) >> (j & 63) & 1}
+    assert counted == pairs
+
+
+def test_closest_neighbour_of_a_tie_is_the_lowest_index():
+    """Four vehicles of one radius, three at the same distance from the first: its closest
+    is the lowest of the three (the order of the lists), and each of those three's is 0."""
+    world = World(100.0, ())
+    at = [(0.0, 0.0, 0.0), (0.0, 8.0, 0.0), (-8.0, 0.0, 0.0), (8.0, 0.0, 0.0)]
+    vehicles = tuple(FleetVehicle(Pose(p, (0.0, 0.0, 0.0)), Pose((50.0 - 10 * i, 40.0, 0.0),
+                                                                  (0.0, 0.0, 0.0)), radius=1.0)
+                     for i, p in enumerate(at))
+    obs, _, _ = observed(FleetScenario(world, vehicles))
+    np.testing.assert_array_equal(obs[:, K.O_GAP], [6.0, 6.0, 6.0, 6.0])
+    np.testing.assert_array_equal(obs[:, K.O_GAP_J], [1, 0, 0, 0])
+
+
 @FAST
 @given(st.integers(0, 2**32 - 1), st.integers(2, 40), st.integers(0, 6), st.booleans())
 def test_neighbour_lists_hold_every_pair_within_reach_in_index_order(seed, n, log_mask, fast):
