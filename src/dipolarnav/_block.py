@@ -92,7 +92,9 @@ Z_LS = Z_E + N_END  # N_LANE rows: what dipolarnav._kernel.run keeps between ste
  L_BP, L_BQ, L_BR, L_HLAST, L_VEH, L_STEP, L_ROWS) = range(20)
 N_LANE = 20
 Z_M = Z_LS + N_LANE  # N_METRICS rows: each lane's run's metrics (dipolarnav._kernel's M_*)
-N_Z = Z_M + K.N_METRICS
+Z_KEEP = Z_M + K.N_METRICS  # N_KEEP rows: what _finish_quiet_block keeps of the loud lanes
+N_KEEP = 46
+N_Z = Z_KEEP + N_KEEP
 
 
 def _at(row: int) -> int:
@@ -444,59 +446,88 @@ def _m(slot: int) -> int:
     K.M_PEAK_W + 2, K.M_PEAK_BODY, K.M_PEAK_BODY + 1, K.M_PEAK_BODY + 2))
 
 
+#: The rows :func:`_finish_quiet_block` writes: the lane rows and metrics it updates, then
+#: PREV, S and K1.
+_WRITTEN = np.array([_LSTEP, _LHLAST, _M_PATH, _M_MAX_STEP, _M_MAX_RATIO, _M_RATIO_STEP,
+                     _M_RATIO_CLEAR, _M_MAX_GOAL, _M_GOAL_STEP, _M_GOAL_DIST, _M_LAST_STEP,
+                     _M_LAST_CLEAR, _LDIST, _LNEAREST, _M_MIN_CLEAR, _M_MIN_TO, _LHG, _LXN,
+                     _HOLD, _SIDE, _LU, _LW1, _LW2, _LW3, _LV, _LBP, _LBQ, _LBR]
+                    + [base + j * _STRIDE for base in (_PREV, _S, _K1_) for j in range(6)],
+                    dtype=np.int64)
+assert len(_WRITTEN) == N_KEEP
+_KEEP = _at(Z_KEEP)
+
+
 @_compiled
 def _finish_quiet_block(n, Z, dt):
     """:func:`_finish_step` for the quiet lanes, vectorised: the step is the vector step, and
     what :func:`dipolarnav._kernel.run` does after a step that needed no cut, no guard and
-    landed in free space, as selects (the other lanes are left alone)."""
+    landed in free space. The other lanes (*loud*: on the paper's world about 1.6 steps of a
+    run's 2000) are left as they were: their rows that the loops write are kept aside before
+    and put back after, one lane at a time. So the loops take every lane as quiet, without a
+    select or a read of the values they replace (measured: ``simulate_batch`` on one thread
+    1-15% faster, median 7% over eight pairs, than with a select per row and lane; and the
+    block engine compiles in 56 s of CPU instead of 63 s).
+    """
+    loud = False
     for v in range(n):
-        q = Z[_QUIET + v] != 0.0
+        loud |= Z[_QUIET + v] == 0.0
+    if loud:
+        for v in range(n):
+            if Z[_QUIET + v] == 0.0:
+                for r in range(N_KEEP):
+                    Z[_KEEP + r * _STRIDE + v] = Z[_WRITTEN[r] + v]
+    for v in range(n):
         length = Z[_LENGTH + v]
         dist0 = Z[_LDIST + v]
         goal0 = Z[_LGOAL + v]
-        Z[_LSTEP + v] = Z[_LSTEP + v] + 1.0 if q else Z[_LSTEP + v]
-        Z[_LHLAST + v] = dt if q else Z[_LHLAST + v]
-        Z[_M_PATH + v] = Z[_M_PATH + v] + length if q else Z[_M_PATH + v]
-        longer = q & (length > Z[_M_MAX_STEP + v])
+        Z[_LSTEP + v] = Z[_LSTEP + v] + 1.0
+        Z[_LHLAST + v] = dt
+        Z[_M_PATH + v] = Z[_M_PATH + v] + length
+        longer = length > Z[_M_MAX_STEP + v]
         Z[_M_MAX_STEP + v] = length if longer else Z[_M_MAX_STEP + v]
-        ratio = q & (dist0 > 0.0) & (length > Z[_M_MAX_RATIO + v] * dist0)
+        ratio = (dist0 > 0.0) & (length > Z[_M_MAX_RATIO + v] * dist0)
         Z[_M_MAX_RATIO + v] = length / dist0 if ratio else Z[_M_MAX_RATIO + v]
         Z[_M_RATIO_STEP + v] = length if ratio else Z[_M_RATIO_STEP + v]
         Z[_M_RATIO_CLEAR + v] = dist0 if ratio else Z[_M_RATIO_CLEAR + v]
-        goal = q & (goal0 > 0.0) & (length > Z[_M_MAX_GOAL + v] * goal0)
+        goal = (goal0 > 0.0) & (length > Z[_M_MAX_GOAL + v] * goal0)
         Z[_M_MAX_GOAL + v] = length / goal0 if goal else Z[_M_MAX_GOAL + v]
         Z[_M_GOAL_STEP + v] = length if goal else Z[_M_GOAL_STEP + v]
         Z[_M_GOAL_DIST + v] = goal0 if goal else Z[_M_GOAL_DIST + v]
-        Z[_M_LAST_STEP + v] = length if q else Z[_M_LAST_STEP + v]
-        Z[_M_LAST_CLEAR + v] = dist0 if q else Z[_M_LAST_CLEAR + v]
+        Z[_M_LAST_STEP + v] = length
+        Z[_M_LAST_CLEAR + v] = dist0
         dist = Z[_DIST + v]
         nearest = Z[_NEAREST + v]
-        Z[_LDIST + v] = dist if q else dist0
-        Z[_LNEAREST + v] = nearest if q else Z[_LNEAREST + v]
-        closer = q & (dist < Z[_M_MIN_CLEAR + v])
+        Z[_LDIST + v] = dist
+        Z[_LNEAREST + v] = nearest
+        closer = dist < Z[_M_MIN_CLEAR + v]
         Z[_M_MIN_CLEAR + v] = dist if closer else Z[_M_MIN_CLEAR + v]
         Z[_M_MIN_TO + v] = nearest if closer else Z[_M_MIN_TO + v]
         hg = Z[_HG + v]
         xn = Z[_XN + v]
-        Z[_LHG + v] = hg if q else Z[_LHG + v]
-        Z[_LXN + v] = xn if q else Z[_LXN + v]
-        Z[_HOLD + v] = (1.0 if hg >= 0.0 else -1.0) if q else Z[_HOLD + v]
-        Z[_SIDE + v] = (1.0 if xn >= 0.0 else -1.0) if q else Z[_SIDE + v]
-        Z[_LU + v] = Z[_U + v] if q else Z[_LU + v]
-        Z[_LW1 + v] = Z[_W1 + v] if q else Z[_LW1 + v]
-        Z[_LW2 + v] = Z[_W2 + v] if q else Z[_LW2 + v]
-        Z[_LW3 + v] = Z[_W3 + v] if q else Z[_LW3 + v]
-        Z[_LV + v] = Z[_V + v] if q else Z[_LV + v]
-        Z[_LBP + v] = Z[_P + v] if q else Z[_LBP + v]
-        Z[_LBQ + v] = Z[_Q + v] if q else Z[_LBQ + v]
-        Z[_LBR + v] = Z[_R + v] if q else Z[_LBR + v]
+        Z[_LHG + v] = hg
+        Z[_LXN + v] = xn
+        Z[_HOLD + v] = 1.0 if hg >= 0.0 else -1.0
+        Z[_SIDE + v] = 1.0 if xn >= 0.0 else -1.0
+        Z[_LU + v] = Z[_U + v]
+        Z[_LW1 + v] = Z[_W1 + v]
+        Z[_LW2 + v] = Z[_W2 + v]
+        Z[_LW3 + v] = Z[_W3 + v]
+        Z[_LV + v] = Z[_V + v]
+        Z[_LBP + v] = Z[_P + v]
+        Z[_LBQ + v] = Z[_Q + v]
+        Z[_LBR + v] = Z[_R + v]
     for j in range(6):
         o = j * _STRIDE
         for v in range(n):
-            q = Z[_QUIET + v] != 0.0
-            Z[_PREV + o + v] = Z[_S + o + v] if q else Z[_PREV + o + v]
-            Z[_S + o + v] = Z[_OUT + o + v] if q else Z[_S + o + v]
-            Z[_K1_ + o + v] = Z[_KD + o + v] if q else Z[_K1_ + o + v]
+            Z[_PREV + o + v] = Z[_S + o + v]
+            Z[_S + o + v] = Z[_OUT + o + v]
+            Z[_K1_ + o + v] = Z[_KD + o + v]
+    if loud:
+        for v in range(n):
+            if Z[_QUIET + v] == 0.0:
+                for r in range(N_KEEP):
+                    Z[_WRITTEN[r] + v] = Z[_KEEP + r * _STRIDE + v]
 
 
 @_compiled
@@ -560,8 +591,8 @@ def _sign(a):
 
 @_compiled
 def _move_lane(src, dst, Z2):
-    """Lane ``src`` (all its rows of Z) into lane ``dst``."""
-    for j in range(N_Z):
+    """Lane ``src`` (all its rows of Z but the scratch rows of KEEP) into lane ``dst``."""
+    for j in range(Z_KEEP):
         Z2[j, dst] = Z2[j, src]
 
 
