@@ -377,6 +377,35 @@ def test_vector_derivative_equals_the_kernels(m, k, code):
             assert Z[_block.Z_W + _block.R_LOG, :n].max() == 1.0  # the log form was taken
 
 
+@pytest.mark.parametrize("n", [1, 37, _block.LANES])
+def test_finishing_the_quiet_lanes_leaves_the_others_as_they_were(n):
+    """_finish_quiet_block takes every lane as quiet and puts the others' rows back: a lane
+    that is not quiet keeps every row of the block bit for bit, and a quiet lane's rows are
+    the same whichever other lanes are quiet."""
+    rng = np.random.default_rng(n)
+    Z = rng.uniform(-3.0, 3.0, _block.N_Z * _block.LANES)
+    quiet = Z[_block._QUIET:_block._QUIET + _block.LANES]
+    everyone = Z.copy()
+    everyone[_block._QUIET:_block._QUIET + n] = 1.0
+    _block._finish_quiet_block(n, everyone, 0.01)
+    rows = _block.Z_KEEP * _block.LANES  # the rows a lane has (KEEP: the block's scratch)
+    for mask in (rng.random(n) < 0.3, np.zeros(n, dtype=bool)):
+        quiet[:n] = mask
+        before = Z.copy()
+        after = Z.copy()
+        _block._finish_quiet_block(n, after, 0.01)
+        b = before[:rows].reshape(_block.Z_KEEP, _block.LANES)
+        a = after[:rows].reshape(_block.Z_KEEP, _block.LANES)
+        e = everyone[:rows].reshape(_block.Z_KEEP, _block.LANES)
+        loud = np.r_[~mask, np.ones(_block.LANES - n, dtype=bool)]
+        np.testing.assert_array_equal(a[:, loud], b[:, loud])
+        rows_of = np.ones(_block.Z_KEEP, dtype=bool)
+        rows_of[_block.Z_E + _block.E_QUIET] = False  # the mask itself
+        np.testing.assert_array_equal(a[rows_of][:, ~loud], e[rows_of][:, ~loud])
+        changed = (a != b).any(axis=0)
+        assert changed[:n][mask].all()
+
+
 def test_the_benchmark_runs(tmp_path):
     """benchmarks/batch_simd.py --smoke: every row measured (or says why not), positive."""
     import json
