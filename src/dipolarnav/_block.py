@@ -447,7 +447,8 @@ def _m(slot: int) -> int:
 
 
 #: The rows :func:`_finish_quiet_block` writes: the lane rows and metrics it updates, then
-#: PREV, S and K1.
+#: PREV, S and K1 (a row written there and missing here would change the loud lanes:
+#: ``test_finishing_the_quiet_lanes_leaves_the_others_as_they_were`` fails).
 _WRITTEN = np.array([_LSTEP, _LHLAST, _M_PATH, _M_MAX_STEP, _M_MAX_RATIO, _M_RATIO_STEP,
                      _M_RATIO_CLEAR, _M_MAX_GOAL, _M_GOAL_STEP, _M_GOAL_DIST, _M_LAST_STEP,
                      _M_LAST_CLEAR, _LDIST, _LNEAREST, _M_MIN_CLEAR, _M_MIN_TO, _LHG, _LXN,
