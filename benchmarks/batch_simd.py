@@ -104,7 +104,7 @@ def batch_rates(sc: dn.Scenario, starts: np.ndarray, setups: dict[str, tuple[str
     the host's speed drifts, and a drift between separate series would bias the ratios."""
     for engine, _ in setups.values():
         dn.simulate_batch(sc, starts=starts[:2], engine=engine, workers=1, progress=False)
-    steps = [0]
+    steps = 0
     walls: dict[str, list[float]] = {name: [] for name in setups}
     for _ in range(repeats):
         for name, (engine, workers) in setups.items():
@@ -112,8 +112,8 @@ def batch_rates(sc: dn.Scenario, starts: np.ndarray, setups: dict[str, tuple[str
             batch = dn.simulate_batch(sc, starts=starts, engine=engine, workers=workers,
                                       progress=False)
             walls[name].append(time.perf_counter() - t0)
-            steps[0] = int(sum(run.metrics["steps"] for run in batch))
-    return {name: steps[0] / min(w) for name, w in walls.items()}, steps[0]
+            steps = int(sum(run.metrics["steps"] for run in batch))
+    return {name: steps / min(w) for name, w in walls.items()}, steps
 
 
 @njit(nogil=True)
