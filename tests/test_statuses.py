@@ -173,6 +173,59 @@ def test_a_contact_fails_the_check_whatever_v_did(status):
     assert touched in metrics["lyapunov_check"]
 
 
+def test_every_metric_reads_its_own_slot_of_the_kernels_metrics():
+    """Each number of a run's metrics is the kernel's slot of that name (distinct values in
+    every slot, so reading a neighbour's slot fails)."""
+    sc = dn.scenarios.paper()
+    m = 1.0 + np.arange(_kernel.N_METRICS) / 64.0
+    states = np.array([sc.start.state])
+    metrics = _simulate._metrics(sc, Status.TIMEOUT, states, m, 100, sc.time_step, 0.0,
+                                 _kernel.TIMEOUT, 20)
+    slots = {"min_clearance": _kernel.M_MIN_CLEARANCE, "path_length": _kernel.M_PATH_LENGTH,
+             "max_potential_increase": _kernel.M_MAX_V_INCREASE,
+             "time_to_goal": _kernel.M_REACHED_TIME, "sliding_time": _kernel.M_SLIDING_TIME,
+             "max_step_length": _kernel.M_MAX_STEP,
+             "max_step_to_clearance": _kernel.M_MAX_STEP_RATIO,
+             "max_step_to_goal_distance": _kernel.M_MAX_GOAL_RATIO,
+             "peak_speed": _kernel.M_PEAK_SPEED, "peak_w1": _kernel.M_PEAK_W,
+             "peak_w2": _kernel.M_PEAK_W + 1, "peak_w3": _kernel.M_PEAK_W + 2,
+             "peak_p": _kernel.M_PEAK_BODY, "peak_q": _kernel.M_PEAK_BODY + 1,
+             "peak_yaw_rate": _kernel.M_PEAK_BODY + 2}
+    for key, slot in slots.items():
+        assert metrics[key] == m[slot], key
+    counts = {"u_sign_changes": _kernel.M_U_SIGN_CHANGES, "switching_events": _kernel.M_EVENTS,
+              "refined_steps": _kernel.M_REFINED_STEPS}
+    for key, slot in counts.items():
+        assert metrics[key] == int(m[slot]), key
+    n = m[_kernel.M_SAMPLES]
+    for key, slot in {"rms_yaw_rate": _kernel.M_SUM_R2, "rms_w1": _kernel.M_SUM_W1_2,
+                      "rms_w2": _kernel.M_SUM_W2_2, "rms_w3": _kernel.M_SUM_W3_2}.items():
+        assert metrics[key] == np.sqrt(m[slot] / n), key
+    assert metrics["shortest_step"] == min(m[_kernel.M_MIN_SUBSTEP], sc.time_step)
+    assert metrics["min_clearance_to"] == f"obstacle {int(m[_kernel.M_MIN_CLEARANCE_TO])}"
+    # The slots of the failure messages: a step too long for its clearance, then one too long
+    # for its distance to the goal, then the no-progress window.
+    m[_kernel.M_MAX_V_INCREASE] = -1.0
+    check = _simulate._metrics(sc, Status.TIMEOUT, states, m, 100, sc.time_step, 0.0,
+                               _kernel.TIMEOUT, 20)["lyapunov_check"]
+    assert f"moved {m[_kernel.M_RATIO_STEP]:.3g} from a clearance of " \
+           f"{m[_kernel.M_RATIO_CLEARANCE]:.3g}" in check
+    m[_kernel.M_MAX_STEP_RATIO] = 0.5
+    check = _simulate._metrics(sc, Status.TIMEOUT, states, m, 100, sc.time_step, 0.0,
+                               _kernel.TIMEOUT, 20)["lyapunov_check"]
+    assert f"moved {m[_kernel.M_GOAL_RATIO_STEP]:.3g} from " \
+           f"{m[_kernel.M_GOAL_RATIO_DISTANCE]:.3g} off the goal" in check
+    message = _simulate._metrics(sc, Status.STALLED, states, m, 100, sc.time_step, 0.0,
+                                 _kernel.NO_PROGRESS, 20)["message"]
+    assert f"changed by {-m[_kernel.M_WINDOW_PROGRESS]:+.3g} along a path of " \
+           f"{m[_kernel.M_WINDOW_PATH]:.3g}, sliding {m[_kernel.M_WINDOW_SLIDING]:.3g} s" \
+           in message
+    m[_kernel.M_LAST_STEP], m[_kernel.M_LAST_CLEARANCE] = 0.75, 0.5
+    message = _simulate._metrics(sc, Status.COLLIDED, states, m, 100, sc.time_step, 0.0,
+                                 _kernel.COLLIDED, 20)["message"]
+    assert "the last step moved 0.75 from a clearance of 0.5" in message
+
+
 def test_contacts_of_plain_steps_fail_the_check():
     for k in (1000.0, K_MIN):
         with pytest.warns(dn.FlatFieldWarning):

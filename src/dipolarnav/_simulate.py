@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 import sys
 import threading
 import time
@@ -353,8 +354,10 @@ class _Loop:
         keep = (lambda a: a[:n]) if 2 * n >= len(self.states) else (lambda a: a[:n].copy())
         states, commands, samples = keep(self.states), keep(self.commands), keep(self.samples)
         # Sample times: every record_every-th step, then the final step.
-        t = np.arange(n, dtype=float)  # in place: one array of fresh memory, not three
-        t *= self.record_every
+        # i * record_every exactly (integers below 2**53), then times dt in place: one array
+        # of fresh memory, and one NumPy call fewer (each costs about a microsecond, most of
+        # a short run's recording).
+        t = np.arange(0.0, n * self.record_every, self.record_every)
         t *= dt
         t[-1] = self.steps * dt
         metrics = _metrics(self.scenario, status, states, self.metrics, self.steps, dt,
@@ -366,36 +369,55 @@ class _Loop:
         )
 
 
+#: The statuses bound once: a member's lookup on an Enum class and its ``value`` are slow
+#: attribute lookups, and a batch makes thousands of metrics.
+_REACHED, _COLLIDED, _LEFT, _STALLED, _TIMEOUT, _DIVERGED, _STEP_LIMIT = (
+    Status.REACHED, Status.COLLIDED, Status.LEFT_WORKSPACE, Status.STALLED, Status.TIMEOUT,
+    Status.DIVERGED, Status.STEP_LIMIT)
+_VALUE = {status: status.value for status in Status}
+#: The kernel's metric slots that :func:`_metrics` reads, taken from the list in one call.
+_SLOTS = operator.itemgetter(
+    _kernel.M_MIN_CLEARANCE, _kernel.M_MIN_CLEARANCE_TO, _kernel.M_PATH_LENGTH,
+    _kernel.M_MAX_V_INCREASE, _kernel.M_U_SIGN_CHANGES, _kernel.M_SUM_R2, _kernel.M_SUM_W1_2,
+    _kernel.M_SUM_W2_2, _kernel.M_SUM_W3_2, _kernel.M_SAMPLES, _kernel.M_REACHED_TIME,
+    _kernel.M_EVENTS, _kernel.M_SLIDING_TIME, _kernel.M_MAX_STEP, _kernel.M_LAST_STEP,
+    _kernel.M_LAST_CLEARANCE, _kernel.M_MAX_STEP_RATIO, _kernel.M_RATIO_STEP,
+    _kernel.M_RATIO_CLEARANCE, _kernel.M_MAX_GOAL_RATIO, _kernel.M_GOAL_RATIO_STEP,
+    _kernel.M_GOAL_RATIO_DISTANCE, _kernel.M_REFINED_STEPS, _kernel.M_MIN_SUBSTEP,
+    _kernel.M_WINDOW_PROGRESS, _kernel.M_WINDOW_PATH, _kernel.M_WINDOW_SLIDING,
+    _kernel.M_PEAK_SPEED, _kernel.M_PEAK_W, _kernel.M_PEAK_W + 1, _kernel.M_PEAK_W + 2,
+    _kernel.M_PEAK_BODY, _kernel.M_PEAK_BODY + 1, _kernel.M_PEAK_BODY + 2)
+
+
 def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarray,
              steps: int, dt: float, wall: float, code: int, max_halvings: int) -> dict:
-    # Plain floats throughout: batches build thousands of these, and NumPy's per-call
-    # overhead on 3-vectors would dominate.
+    # Plain floats throughout (NumPy's per-call overhead on 3-vectors would dominate), every
+    # slot read at once, only this ending's message formatted: batches build thousands.
+    (min_clear, to, path, max_inc, flips, sum_r2, sum_w1, sum_w2, sum_w3, n, reached_time,
+     events, sliding_time, longest, last_step, last_clear, ratio, ratio_step, ratio_clear,
+     goal_ratio, goal_ratio_step, goal_ratio_distance, refined, min_substep, window_progress,
+     window_path, window_sliding, peak_speed, peak_w1, peak_w2, peak_w3, peak_p, peak_q,
+     peak_r) = _SLOTS(m.tolist())
     final = states[-1].tolist()
-    m = m.tolist()
     goal = scenario.goal
     goal_attitude = goal.attitude.tolist()
-    err = [wrap_angle(g - f) for g, f in zip(goal_attitude, final[3:], strict=True)]
-    n = max(m[_kernel.M_SAMPLES], 1.0)
+    n = max(n, 1.0)
     h = heading_of(final[4], final[5])
     hd = heading_of(goal_attitude[1], goal_attitude[2])
     cos_heading = h[0] * hd[0] + h[1] * hd[1] + h[2] * hd[2]
     heading_error = math.acos(max(-1.0, min(1.0, cos_heading)))
-    to = int(m[_kernel.M_MIN_CLEARANCE_TO])
+    to = int(to)
     end = steps * dt
     pos_err = math.dist(final[:3], goal.position.tolist())
-    reached_time = m[_kernel.M_REACHED_TIME]
     what = "boundary" if to < 0 else f"obstacle {to}"
-    max_inc = float(m[_kernel.M_MAX_V_INCREASE])
-    last_step, last_clear = float(m[_kernel.M_LAST_STEP]), float(m[_kernel.M_LAST_CLEARANCE])
+    contact = status is _COLLIDED or status is _LEFT
     # V < 1 in free space and the exact solution never raises it, so it cannot reach an
     # obstacle or the boundary (V = 1): a contact made by a step longer than the clearance
     # it started from is the integrator jumping, not the law failing.
     jumped = ""
-    if status in (Status.COLLIDED, Status.LEFT_WORKSPACE) and last_step > last_clear > 0:
+    if contact and last_step > last_clear > 0:
         jumped = (f"; the last step moved {last_step:.3g} from a clearance of {last_clear:.3g}: "
                   f"the time step is too coarse for this speed")
-    longest = float(m[_kernel.M_MAX_STEP])
-    ratio = m[_kernel.M_MAX_STEP_RATIO]
     # The first failure found, in this order: a contact made by a jump, V rising, a step
     # longer than its clearance, a step covering half the way to the goal.
     if jumped:
@@ -406,23 +428,23 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
                     f"{LYAPUNOV_TOLERANCE:g}); the time step is too coarse for these gains "
                     f"(longest step {longest:.3g} units)")
     elif ratio > 1.0:
-        lyapunov = (f"FAILED: a step moved {m[_kernel.M_RATIO_STEP]:.3g} from a clearance of "
-                    f"{m[_kernel.M_RATIO_CLEARANCE]:.3g}, so the path between samples may cross "
+        lyapunov = (f"FAILED: a step moved {ratio_step:.3g} from a clearance of "
+                    f"{ratio_clear:.3g}, so the path between samples may cross "
                     f"an obstacle; the time step is too coarse for this speed")
-    elif m[_kernel.M_MAX_GOAL_RATIO] > GOAL_STEP_LIMIT:
+    elif goal_ratio > GOAL_STEP_LIMIT:
         # The exact approach slows down like the distance squared: no step of it covers
         # half the distance left (the paper's run: at most 0.5%).
-        lyapunov = (f"FAILED: a step moved {m[_kernel.M_GOAL_RATIO_STEP]:.3g} from "
-                    f"{m[_kernel.M_GOAL_RATIO_DISTANCE]:.3g} off the goal, more than half the "
+        lyapunov = (f"FAILED: a step moved {goal_ratio_step:.3g} from "
+                    f"{goal_ratio_distance:.3g} off the goal, more than half the "
                     f"way there in one step; the time step is too coarse for this speed")
-    elif status in (Status.COLLIDED, Status.LEFT_WORKSPACE):
+    elif contact:
         # V < 1 in free space and never rises along the exact solution, which therefore never
         # touches anything: whatever V did between the samples, a contact is not that solution.
         lyapunov = (f"FAILED: the run touched {'the boundary' if to < 0 else f'obstacle {to}'}, "
                     f"which a run along which V does not rise cannot do (V = 1 there)")
-    elif status is Status.DIVERGED:
+    elif status is _DIVERGED:
         lyapunov = "FAILED: the run diverged (a non-finite state or command)"
-    elif status is Status.STEP_LIMIT:
+    elif status is _STEP_LIMIT:
         lyapunov = (f"FAILED: the field needs a step shorter than the integrator's shortest, "
                     f"time_step / 2**{max_halvings}")
     elif steps == 0:
@@ -430,72 +452,71 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         lyapunov = "passed (no step to check: the run started at the goal)"
     else:
         lyapunov = "passed"
-    # Only the message of this ending is formatted (batches build thousands of these).
-    if status is Status.REACHED and steps == 0:
+    if status is _REACHED and steps == 0:
         message = (f"reached the goal at the start: it is within the position tolerance "
                    f"{scenario.position_tolerance:g} (position error {pos_err:.3f}), no step taken")
-    elif status is Status.REACHED:
+    elif status is _REACHED:
         message = f"reached the goal at t = {end:.2f} s (position error {pos_err:.3f})"
-    elif status is Status.COLLIDED:
+    elif status is _COLLIDED:
         message = f"collided with {what} at t = {end:.2f} s{jumped}"
-    elif status is Status.LEFT_WORKSPACE:
+    elif status is _LEFT:
         message = f"left the workspace (touched the boundary) at t = {end:.2f} s{jumped}"
-    elif status is Status.STALLED and code == _kernel.NO_PROGRESS:
+    elif status is _STALLED and code == _kernel.NO_PROGRESS:
         message = (f"stalled at t = {end:.2f} s, {pos_err:.3f} from the goal: no progress over "
                    f"the last {scenario.stall_window:g} s (the distance to the goal changed by "
-                   f"{-m[_kernel.M_WINDOW_PROGRESS]:+.3g} along a path of "
-                   f"{m[_kernel.M_WINDOW_PATH]:.3g}, sliding {m[_kernel.M_WINDOW_SLIDING]:.3g} s "
-                   f"of it): likely held by a spurious minimum of V (dipolarnav check finds them)")
-    elif status is Status.STALLED:
+                   f"{-window_progress:+.3g} along a path of {window_path:.3g}, sliding "
+                   f"{window_sliding:.3g} s of it): likely held by a spurious minimum of V "
+                   f"(dipolarnav check finds them)")
+    elif status is _STALLED:
         message = (f"stalled at t = {end:.2f} s, {pos_err:.3f} from the goal: log(V/(1-V)) fell "
                    f"by at most {scenario.stall_tolerance:g} over the last "
                    f"{scenario.stall_window:g} s")
-    elif status is Status.STEP_LIMIT:
+    elif status is _STEP_LIMIT:
         message = (f"stopped at t = {end:.2f} s, {pos_err:.3f} from the goal: the step the field "
                    f"needs here is shorter than the integrator allows (time_step / "
                    f"2**{max_halvings} = {dt * 2.0 ** -max_halvings:.3g} s still moved too far "
                    f"for its clearance or distance to the goal); the step was not taken")
-    elif status is Status.TIMEOUT:
+    elif status is _TIMEOUT:
         message = (f"timed out at t = {end:.2f} s, {pos_err:.3f} from the goal "
                    f"(tolerance {scenario.position_tolerance:g})")
     else:
         message = f"diverged (a non-finite state or command) at t = {end:.2f} s"
     return {
-        "status": status.value,
+        "status": _VALUE[status],
         "message": message,
         "field": scenario.field_kind,
         "law": scenario.law,
-        "time_to_goal": float(reached_time) if reached_time >= 0 else None,
+        "time_to_goal": reached_time if reached_time >= 0 else None,
         "final_time": end,
         "final_position_error": pos_err,
-        "final_bank_error": err[0],
-        "final_elevation_error": err[1],
-        "final_azimuth_error": err[2],
+        "final_bank_error": wrap_angle(goal_attitude[0] - final[3]),
+        "final_elevation_error": wrap_angle(goal_attitude[1] - final[4]),
+        "final_azimuth_error": wrap_angle(goal_attitude[2] - final[5]),
         "final_heading_error": heading_error,
-        "min_clearance": float(m[_kernel.M_MIN_CLEARANCE]),
+        "min_clearance": min_clear,
         "min_clearance_to": what,
-        "path_length": float(m[_kernel.M_PATH_LENGTH]),
+        "path_length": path,
         "max_potential_increase": max_inc,
         "lyapunov_check": lyapunov,
-        "max_step_length": float(m[_kernel.M_MAX_STEP]),
-        "max_step_to_clearance": float(ratio),
-        "max_step_to_goal_distance": float(m[_kernel.M_MAX_GOAL_RATIO]),
-        "u_sign_changes": int(m[_kernel.M_U_SIGN_CHANGES]),
-        "switching_events": int(m[_kernel.M_EVENTS]),
-        "refined_steps": int(m[_kernel.M_REFINED_STEPS]),
-        "shortest_step": float(min(m[_kernel.M_MIN_SUBSTEP], dt)),
-        "sliding_time": float(m[_kernel.M_SLIDING_TIME]),
-        "rms_yaw_rate": math.sqrt(m[_kernel.M_SUM_R2] / n),
-        "rms_w1": math.sqrt(m[_kernel.M_SUM_W1_2] / n),
-        "rms_w2": math.sqrt(m[_kernel.M_SUM_W2_2] / n),
-        "rms_w3": math.sqrt(m[_kernel.M_SUM_W3_2] / n),
-        "peak_speed": float(m[_kernel.M_PEAK_SPEED]),
-        "peak_w1": float(m[_kernel.M_PEAK_W]),
-        "peak_w2": float(m[_kernel.M_PEAK_W + 1]),
-        "peak_w3": float(m[_kernel.M_PEAK_W + 2]),
-        "peak_p": float(m[_kernel.M_PEAK_BODY]),
-        "peak_q": float(m[_kernel.M_PEAK_BODY + 1]),
-        "peak_yaw_rate": float(m[_kernel.M_PEAK_BODY + 2]),
+        "max_step_length": longest,
+        "max_step_to_clearance": ratio,
+        "max_step_to_goal_distance": goal_ratio,
+        "u_sign_changes": int(flips),
+        "switching_events": int(events),
+        "refined_steps": int(refined),
+        "shortest_step": min(min_substep, dt),
+        "sliding_time": sliding_time,
+        "rms_yaw_rate": math.sqrt(sum_r2 / n),
+        "rms_w1": math.sqrt(sum_w1 / n),
+        "rms_w2": math.sqrt(sum_w2 / n),
+        "rms_w3": math.sqrt(sum_w3 / n),
+        "peak_speed": peak_speed,
+        "peak_w1": peak_w1,
+        "peak_w2": peak_w2,
+        "peak_w3": peak_w3,
+        "peak_p": peak_p,
+        "peak_q": peak_q,
+        "peak_yaw_rate": peak_r,
         "steps": int(steps),
         "time_step": dt,
         "wall_time": wall,
