@@ -984,6 +984,9 @@ def _run_lanes(first, last, starts, dt, n_steps, position_tolerance, heading_tol
 #: 2.3x for 4, 3.0x for 8, 3.4x for 32.
 BLOCK_MIN_RUNS = 4
 
+#: Blocks' worth of runs per chunk of a one-thread batch (see :func:`simulate_block`).
+CHUNK_BLOCKS = 16
+
 _block_ready: set[tuple] = set()
 _block_lock = threading.Lock()
 
@@ -1085,8 +1088,12 @@ def simulate_block(scenario: Scenario, runs: list[Scenario], record_every: int |
         return []
     starts = np.array([run.start.state for run in runs], dtype=float).reshape(-1, 6)
     batch = _Batch(scenario, starts, record_every, refine, packed)
-    # Chunks of whole blocks; with threads, several per thread so that they finish together.
-    chunk = n if workers == 1 else max(LANES, -(-n // (4 * workers)))
+    # With threads, chunks of one block, taken in turn: a thread on a core that runs slower
+    # (busy with other work) takes fewer, and the threads finish together (two threads on
+    # the paper's world, 1000 runs: 237 ms median against 259 with chunks of two blocks,
+    # in alternation). One thread: chunks of CHUNK_BLOCKS blocks, whose lanes take the
+    # chunk's next runs as runs end; the progress bar moves at each.
+    chunk = LANES if workers > 1 else CHUNK_BLOCKS * LANES
     bounds = [(lo, min(lo + chunk, n)) for lo in range(0, n, chunk)]
     results: list[Trajectory | None] = [None] * n
     done = [0]
