@@ -21,7 +21,9 @@ Rows (vehicle-steps per second on the paper's world, 2000 steps per vehicle; rat
   difference per obstacle and vehicle-step, for the kernel and the block engine;
 - the block engine's law alone (64 vehicles, ns per vehicle and evaluation) and its
   held-mode RK4 step (four evaluations of the field and the law, ns per vehicle), timed in
-  compiled loops: where the time of a vehicle-step goes, before the bookkeeping.
+  compiled loops: where the time of a vehicle-step goes, before the bookkeeping;
+- two threads against one, for the block engine and for the C program's SIMD build (the
+  host's own factor for the same layout, without Python or checks).
 
 Wall times, best of the repeats. Nothing is asserted: the tests check correctness.
 """
@@ -326,6 +328,21 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"block engine, one thread, 64 vehicles: the law alone {law:.1f} ns per vehicle and "
           f"evaluation; a held-mode RK4 step (four evaluations of the field and the law) "
           f"{held_step:.1f} ns per vehicle")
+    # Two threads against one, for the block engine and for the C program's SIMD build: the
+    # C program's factor is this host's own for the same layout (no Python, no checks), so
+    # it says how much of a shortfall is the host's.
+    factors = {}
+    for name, one_row, two_row in (
+            ("block engine", "simulate_batch, block engine, 1 thread",
+             "simulate_batch, block engine, 2 threads"),
+            ("C SIMD", "C SIMD, AVX2, 1 thread", "C SIMD, AVX2, 2 threads")):
+        one, two = rows.get(one_row), rows.get(two_row)
+        if isinstance(one, float) and isinstance(two, float):
+            factors[name] = two / one
+    result["two_threads_against_one"] = factors
+    if factors:
+        print("two threads against one: " + ", ".join(
+            f"{name} {factor:.2f}x" for name, factor in factors.items()))
     if args.json:
         args.json.write_text(json.dumps(result, indent=2))
     return result

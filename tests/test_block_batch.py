@@ -447,3 +447,7 @@ def test_the_benchmark_runs(tmp_path):
     assert 0 < result["block_law_ns_per_lane_evaluation"] < result[
         "block_held_rk4_step_ns_per_vehicle"]
     assert "| simulate_batch, block engine, 1 thread |" in proc.stdout
+    factors = result["two_threads_against_one"]
+    assert factors["block engine"] == (rows["simulate_batch, block engine, 2 threads"]
+                                       / rows["simulate_batch, block engine, 1 thread"])
+    assert "two threads against one: block engine" in proc.stdout
