@@ -274,10 +274,11 @@ def test_threads_do_not_change_the_block_engines_results():
 @pytest.mark.parametrize("workers", [1, 2])
 def test_chunks_report_progress_and_threads_take_one_block_each(monkeypatch, workers):
     """One thread runs chunks of CHUNK_BLOCKS blocks (here 2), each thread one block at a
-    time: progress is reported after each chunk, up to every run."""
+    time (600 runs: more than 8 blocks, where chunks of n / 8 runs would be larger):
+    progress is reported after each chunk, up to every run."""
     monkeypatch.setattr(_block, "CHUNK_BLOCKS", 2)
     paper = dn.scenarios.paper().replace(duration=0.05)
-    starts = starts_in(paper, 300, 4, clearance=2.0)
+    starts = starts_in(paper, 600, 4, clearance=2.0)
     runs = [paper.replace(start=Pose(s[:3], s[3:])) for s in starts]
     sizes = []
     original = _block._Batch.run
@@ -286,8 +287,8 @@ def test_chunks_report_progress_and_threads_take_one_block_each(monkeypatch, wor
     done: list[int] = []
     result = _block.simulate_block(paper, runs, None, True, workers, done.append)
     chunk = 2 * _block.LANES if workers == 1 else _block.LANES
-    assert sorted(sizes, reverse=True) == [chunk] * (300 // chunk) + [300 % chunk]
-    assert done == sorted(done) and done[-1] == 300 and len(done) == len(sizes)
+    assert sorted(sizes, reverse=True) == [chunk] * (600 // chunk) + [600 % chunk]
+    assert done == sorted(done) and done[-1] == 600 and len(done) == len(sizes)
     assert all(traj.metrics["steps"] == 5 for traj in result)
 
 

@@ -178,6 +178,7 @@ def test_every_metric_reads_its_own_slot_of_the_kernels_metrics():
     every slot, so reading a neighbour's slot fails)."""
     sc = dn.scenarios.paper()
     m = 1.0 + np.arange(_kernel.N_METRICS) / 64.0
+    m[_kernel.M_MIN_SUBSTEP] = sc.time_step / 8.0  # below the step, so that it is the one read
     states = np.array([sc.start.state])
     metrics = _simulate._metrics(sc, Status.TIMEOUT, states, m, 100, sc.time_step, 0.0,
                                  _kernel.TIMEOUT, 20)
@@ -192,16 +193,18 @@ def test_every_metric_reads_its_own_slot_of_the_kernels_metrics():
              "peak_p": _kernel.M_PEAK_BODY, "peak_q": _kernel.M_PEAK_BODY + 1,
              "peak_yaw_rate": _kernel.M_PEAK_BODY + 2}
     for key, slot in slots.items():
-        assert metrics[key] == m[slot], key
+        assert metrics[key] == m[slot] and type(metrics[key]) is float, key
     counts = {"u_sign_changes": _kernel.M_U_SIGN_CHANGES, "switching_events": _kernel.M_EVENTS,
               "refined_steps": _kernel.M_REFINED_STEPS}
     for key, slot in counts.items():
-        assert metrics[key] == int(m[slot]), key
+        assert metrics[key] == int(m[slot]) and type(metrics[key]) is int, key
     n = m[_kernel.M_SAMPLES]
     for key, slot in {"rms_yaw_rate": _kernel.M_SUM_R2, "rms_w1": _kernel.M_SUM_W1_2,
                       "rms_w2": _kernel.M_SUM_W2_2, "rms_w3": _kernel.M_SUM_W3_2}.items():
         assert metrics[key] == np.sqrt(m[slot] / n), key
-    assert metrics["shortest_step"] == min(m[_kernel.M_MIN_SUBSTEP], sc.time_step)
+    assert metrics["shortest_step"] == m[_kernel.M_MIN_SUBSTEP]
+    # Plain Python numbers (JSON, tables), not NumPy scalars.
+    assert all(type(v) in (float, int, str, type(None)) for v in metrics.values())
     assert metrics["min_clearance_to"] == f"obstacle {int(m[_kernel.M_MIN_CLEARANCE_TO])}"
     # The slots of the failure messages: a step too long for its clearance, then one too long
     # for its distance to the goal, then the no-progress window.

@@ -1090,9 +1090,11 @@ def simulate_block(scenario: Scenario, runs: list[Scenario], record_every: int |
     batch = _Batch(scenario, starts, record_every, refine, packed)
     # With threads, chunks of one block, taken in turn: a thread on a core that runs slower
     # (busy with other work) takes fewer, and the threads finish together (two threads on
-    # the paper's world, 1000 runs: 237 ms median against 259 with chunks of two blocks,
-    # in alternation). One thread: chunks of CHUNK_BLOCKS blocks, whose lanes take the
-    # chunk's next runs as runs end; the progress bar moves at each.
+    # the paper's world, 1000 runs: 237 ms median against 259 with chunks of 125 runs, in
+    # alternation). A block's lanes are not refilled then, so runs of very unequal lengths
+    # leave lanes idle; in one world the paper's runs end within 10% of each other. One
+    # thread: chunks of CHUNK_BLOCKS blocks, whose lanes take the chunk's next runs as runs
+    # end; the progress bar moves at each.
     chunk = LANES if workers > 1 else CHUNK_BLOCKS * LANES
     bounds = [(lo, min(lo + chunk, n)) for lo in range(0, n, chunk)]
     results: list[Trajectory | None] = [None] * n
