@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import csv
-import itertools
 import math
 import os
 import sys
 import threading
 import time
 from collections.abc import Iterator, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +28,7 @@ from ._simulate import (
     compile_kernel,
     kernel_tag,
 )
+from ._threads import take_in_turn
 from ._trajectory import Status, Trajectory
 from ._world import Pose
 
@@ -169,7 +168,9 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
     locate_switches, refine_steps : bool
         As for :func:`simulate`.
     workers : int, optional
-        Threads (default: the number of CPUs this process may use).
+        Threads (default: the number of CPUs this process may use). Each takes the next run
+        (or block of 64 runs) in turn; Ctrl-C, or an error in one of them, stops them all
+        after the runs they are on, and is raised.
     progress : bool, optional
         A progress bar on stderr (default: when stderr is a terminal and there are more
         than 20 runs).
@@ -264,24 +265,15 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
         return traj
 
     wall = time.perf_counter()
+    results: list[Trajectory | None] = [None] * len(runs)
+
+    def run(i: int) -> None:
+        results[i] = one(runs[i])
+
     try:
-        if n_workers == 1:
-            results = [one(job) for job in runs]
-        else:
-            # Each thread takes the next run from a shared counter (next() on it is atomic
-            # under the GIL): no future per run, so little Python between the kernels.
-            results: list[Trajectory | None] = [None] * len(runs)
-            counter = itertools.count()
-
-            def worker() -> None:
-                for i in counter:
-                    if i >= len(runs):
-                        return
-                    results[i] = one(runs[i])
-
-            with ThreadPoolExecutor(max_workers=n_workers) as pool:
-                for future in [pool.submit(worker) for _ in range(n_workers)]:
-                    future.result()  # re-raises an error of any thread
+        # Each thread takes the next run in turn: no future per run, so little Python
+        # between the kernels.
+        take_in_turn(len(runs), run, n_workers)
     finally:
         if bar is not None:
             bar.close(done[0])

@@ -33,12 +33,10 @@ the guard's length) can fall the other way; see docs/speed.md.
 
 from __future__ import annotations
 
-import itertools
 import math
 import sys
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numba.core import event
@@ -50,6 +48,7 @@ from ._jit import compiled as _compiled
 from ._layout import P_GOAL_BANK, P_K_L, P_K_PHI, P_K_U, P_K_Z, P_LEVEL_ANGLE, P_MAX_RATES, P_MAX_SPEED
 from ._scenario import Scenario
 from ._simulate import _CompileNotice, _Loop, kernel_tag
+from ._threads import take_in_turn
 from ._trajectory import Trajectory
 from ._vector_math import vexp, vlog, vlog1p, vsincos
 from .laws import law_code
@@ -1100,27 +1099,18 @@ def simulate_block(scenario: Scenario, runs: list[Scenario], record_every: int |
     results: list[Trajectory | None] = [None] * n
     done = [0]
     lock = threading.Lock()
-    counter = itertools.count()
 
-    def worker() -> None:
-        for c in counter:
-            if c >= len(bounds):
-                return
-            lo, hi = bounds[c]
-            wall = time.perf_counter()
-            batch.run(lo, hi)
-            share = (time.perf_counter() - wall) / (hi - lo)
-            for i in range(lo, hi):
-                results[i] = batch.trajectory(i, runs[i], share)
-            if progress is not None:
-                with lock:
-                    done[0] += hi - lo
-                    progress(done[0])
+    def run_chunk(c: int) -> None:
+        lo, hi = bounds[c]
+        wall = time.perf_counter()
+        batch.run(lo, hi)
+        share = (time.perf_counter() - wall) / (hi - lo)
+        for i in range(lo, hi):
+            results[i] = batch.trajectory(i, runs[i], share)
+        if progress is not None:
+            with lock:
+                done[0] += hi - lo
+                progress(done[0])
 
-    if workers == 1:
-        worker()
-    else:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            for future in [pool.submit(worker) for _ in range(workers)]:
-                future.result()
+    take_in_turn(len(bounds), run_chunk, workers)
     return results
