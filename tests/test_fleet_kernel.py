@@ -543,3 +543,65 @@ def test_compiling_happens_before_the_timed_run():
     with event.install_listener("numba:compile", Count()):
         simulate_fleet(f, progress=False)
     assert Count.n == 0
+
+
+def _same_fleet_runs(a, b) -> None:
+    for name in ("t", "states", "commands", "potential", "active", "separation",
+                 "separation_pair"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.status == b.status
+    for va, vb in zip(a.vehicles, b.vehicles, strict=True):
+        assert va.keys() == vb.keys()
+        assert all(va[k] == vb[k] or va[k] != va[k] for k in va if "wall" not in k), (va, vb)
+
+    def without_wall(d):
+        return {k: v for k, v in d.items() if "wall" not in k}
+
+    def same(x, y):
+        return x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y))
+
+    ma, mb = without_wall(a.metrics), without_wall(b.metrics)
+    assert ma.keys() == mb.keys()
+    for key in ma:
+        if key == "vehicles":
+            for va, vb in zip(ma[key], mb[key], strict=True):
+                assert all(same(va[k], vb[k]) for k in va), (key, va, vb)
+        else:
+            assert same(ma[key], mb[key]), key
+
+
+def _crash_beside_a_neighbour() -> FleetScenario:
+    """Vehicle 0 flies into an obstacle at its first step (unguarded), 13 units from
+    vehicle 1, which holds it in its list: when it has left, the lists are built again."""
+    x = fleet.chord_attitude([-1.0, 0, 0])
+    vehicles = (FleetVehicle(Pose((15.0, 0, 0), x), Pose((-15.0, 0, 0), x)),
+                FleetVehicle(Pose((8.0, 12.0, 0)), Pose((12.0, 16.0, 0))))
+    return FleetScenario(World(30.0, (Sphere((0.0, 0.0, 0.0), 3.0),)), vehicles, k_u=5.0,
+                         duration=0.5)
+
+
+@pytest.mark.parametrize("steps", [1, 7, 64])
+@pytest.mark.parametrize("case", ["collision", "crossing", "hover", "crash"])
+def test_a_fleet_run_in_chunks_is_the_run_in_one_call(monkeypatch, case, steps):
+    """A run advanced a few steps per call of the kernel (as for a progress bar, or to answer
+    Ctrl-C) is the run in one call, bit for bit: each call stops right after a step and the
+    next observes that state once (a call that stopped after observing it observed it twice,
+    recorded it twice and wrote past the recording's end), with the same lists, also when a
+    vehicle has just left the world."""
+    fleets = {"collision": head_on(coordination="none", duration=6.0),
+              "crossing": head_on(duration=4.0),
+              # Both start next to their goals: they arrive and hover (guarded steps).
+              "hover": two_vehicle_fleet((38.0, 0.0, 0.0), (-38.0, 10.0, 0.0),
+                                         duration=3.0),
+              "crash": _crash_beside_a_neighbour()}
+    f = fleets[case]
+    options = {"progress": False, "until_all_arrived": False, "refine_steps": case != "crash"}
+    one = simulate_fleet(f, **options)
+    monkeypatch.setattr(E, "_CHUNK_VEHICLE_STEPS", steps * f.n)
+    chunked = simulate_fleet(f, **options)
+    _same_fleet_runs(one, chunked)
+    if case == "collision":
+        assert chunked.metrics["n_collisions"] == 1
+    if case == "crash":
+        assert chunked.status[0] is Status.COLLIDED and chunked.status[1] is not Status.COLLIDED
+        assert chunked.vehicles[0]["end_time"] == 0.01

@@ -14,7 +14,17 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import dipolarnav as dn
-from dipolarnav import Pose, Scenario, ScenarioError, Sphere, Status, World, kinematics, scenarios
+from dipolarnav import (
+    Pose,
+    Scenario,
+    ScenarioError,
+    Sphere,
+    Status,
+    World,
+    _simulate,
+    kinematics,
+    scenarios,
+)
 from dipolarnav._controller import wrap
 
 ROUND_OFF = 1e-12  # bound on a step-to-step increase of V that still counts as round-off
@@ -516,6 +526,18 @@ def test_chunked_run_with_progress_bar_is_identical(paper_run, paper_scenario, c
     np.testing.assert_array_equal(chunked.states, paper_run.states)
     np.testing.assert_array_equal(chunked.commands, paper_run.commands)
     np.testing.assert_array_equal(chunked.potential, paper_run.potential)
+    for key, value in paper_run.metrics.items():
+        if key != "wall_time":
+            assert chunked.metrics[key] == value, key
+
+
+def test_a_run_without_a_bar_in_chunks_is_identical(paper_run, paper_scenario, monkeypatch):
+    """Without a bar the kernel also runs in chunks (so that Ctrl-C is answered between
+    them); chunks of 997 steps give the run of one call, bit for bit."""
+    monkeypatch.setattr(_simulate, "_QUIET_CHUNK_STEPS", 997)
+    chunked = dn.simulate(paper_scenario, progress=False)
+    np.testing.assert_array_equal(chunked.states, paper_run.states)
+    np.testing.assert_array_equal(chunked.commands, paper_run.commands)
     for key, value in paper_run.metrics.items():
         if key != "wall_time":
             assert chunked.metrics[key] == value, key

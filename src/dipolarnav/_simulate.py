@@ -48,6 +48,8 @@ LYAPUNOV_TOLERANCE = 1e-9
 GOAL_STEP_LIMIT = 0.5
 
 _CHUNK_STEPS = 2000
+#: Steps per call of the kernel without a progress bar (about a second's work).
+_QUIET_CHUNK_STEPS = 1_000_000
 _PROGRESS_MIN_STEPS = 50_000
 #: Guarded steps are halved at most this often: down to time_step / 2**20 (about 1e-8 s at 0.01).
 MAX_HALVINGS = 20
@@ -239,8 +241,10 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
         warnings.warn(flat, FlatFieldWarning, stacklevel=2)
     show = _show_progress(progress, loop.n_steps)
     bar = ProgressBar(loop.n_steps, f"simulating {scenario.name}") if show else None
-    # Chunks only matter for the progress bar; the result is the same as in one call.
-    chunk = max(_CHUNK_STEPS, loop.n_steps // 200) if show else loop.n_steps + 1
+    # In chunks: a compiled call cannot be interrupted, so Ctrl-C is answered between two
+    # (after at most about a second's work without a bar); the bar moves at each. The
+    # result is the same as in one call.
+    chunk = max(_CHUNK_STEPS, loop.n_steps // 200) if show else _QUIET_CHUNK_STEPS
     try:
         while loop.running:
             loop.advance(loop.steps + chunk)

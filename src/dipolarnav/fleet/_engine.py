@@ -29,15 +29,18 @@ __all__ = ["FLEET_THREADS_MIN", "compile_fleet_kernel", "compiled_raw", "pack_fl
 #: Fleets of at least this many vehicles run on all of Numba's threads by default (below it
 #: a parallel region costs more than it saves: measured in benchmarks/fleet.py).
 FLEET_THREADS_MIN = 512
-#: Pairs that came within d_s are tracked in a bit matrix up to this many vehicles
-#: (N^2 / 8 bytes: 50 MB at 20 000); beyond it ``conflicts`` is not counted (None).
 #: Said once per install and law variant when the fleet kernel compiles (measured: 46 s of
 #: CPU time for the paper's law, one and several threads together).
 COMPILE_NOTICE = "compiling the fleet kernel once, about 45 s"
 
+#: Pairs that came within d_s are tracked in a bit matrix up to this many vehicles
+#: (N^2 / 8 bytes: 50 MB at 20 000); beyond it ``conflicts`` is not counted (None).
 MAX_TRACKED_CONFLICTS = 20_000
-#: Collisions between vehicles kept (each ends two vehicles' runs, so N / 2 at most).
+#: Steps per call of the kernel (at least) with a progress bar, which moves at each.
 _CHUNK_STEPS = 2000
+#: Vehicle-steps per call of the kernel without a progress bar (about a second's work).
+_CHUNK_VEHICLE_STEPS = 500_000
+#: A progress bar by default (on a terminal) for runs of more vehicle-steps than this.
 _PROGRESS_MIN_VEHICLE_STEPS = 5_000_000
 
 _ready: set[tuple] = set()
@@ -152,7 +155,7 @@ class _FleetLoop:
             return
         f = self.fleet
         wall = time.perf_counter()
-        self.code, self.steps, self.rows = K.run(
+        self.code, self.steps, self.rows, self.nbr = K.run(
             self.S, self.steps, step_end, self.n_steps, self.dt, f.position_tolerance,
             self.every, self.window, self.max_halvings, self.until_all_arrived,
             self.stop_on_deadlock, self.P,
@@ -270,7 +273,11 @@ def compiled_raw(fleet: FleetScenario, *, record_every: int = 1, until_all_arriv
     show = (progress if progress is not None
             else work > _PROGRESS_MIN_VEHICLE_STEPS and sys.stderr.isatty())
     bar = ProgressBar(loop.n_steps, f"simulating {fleet.name}") if show else None
-    chunk = max(_CHUNK_STEPS, loop.n_steps // 200) if show else loop.n_steps + 1
+    # In chunks: a compiled call cannot be interrupted, so Ctrl-C is answered between two
+    # (after about a second's work without a bar); the bar moves at each. A run in chunks is
+    # the run in one call, bit for bit.
+    chunk = (max(_CHUNK_STEPS, loop.n_steps // 200) if show
+             else max(1, _CHUNK_VEHICLE_STEPS // fleet.n))
     previous = numba.get_num_threads()
     numba.set_num_threads(max(used, 1))
     try:

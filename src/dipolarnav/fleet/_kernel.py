@@ -127,7 +127,8 @@ G_BUILDS = 10  # neighbour lists built
 G_REDONE = 11  # (sub-)steps taken again because a vehicle outran its list's skin
 G_JAM = 12  # first time every vehicle on its way was stalled at once (NaN: never)
 G_JAMMED = 13  # 1.0 while they are (at the last check)
-N_FACC = 14
+G_REBUILD = 14  # 1.0: a chunk ended with the lists due to be built again (a vehicle left)
+N_FACC = 15
 
 # Per-vehicle scratch of a pass at the current state (obs[i, ...]).
 O_CLEAR = 0  # static clearance
@@ -1528,12 +1529,16 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
         disp, obs, hits, finite, lanes, law, par):
     """Advance the fleet from ``step`` until the run ends or ``step_end``.
 
-    Returns ``(code, step, rows)``: a run end code (``RUNNING`` while it goes on), the step
-    reached and the rows recorded. ``work`` holds 8 arrays of shape (N, 6) (the stages and
-    states), ``grid`` the hash table's ``head`` and ``cursor`` rows, ``nbr_start`` and
-    ``nbr`` the neighbour lists (grown here if too short), ``skin`` each vehicle's margin of
-    its list (adapted to its speed), ``disp`` scratch, ``lanes`` the lane blocks
-    (:func:`lane_blocks`).
+    Returns ``(code, step, rows, nbr)``: a run end code (``RUNNING`` while it goes on), the
+    step reached, the rows recorded and the lists' array (grown if it had to be). A call
+    that reaches ``step_end`` returns right after that step, before its state is observed:
+    the next call starts there, with the same lists, so that a run in chunks (for a
+    progress bar, or to answer Ctrl-C) is the run in one call, bit for bit.
+
+    ``work`` holds 8 arrays of shape (N, 6) (the stages and states), ``grid`` the hash
+    table's ``head`` and ``cursor`` rows, ``nbr_start`` and ``nbr`` the neighbour lists
+    (grown here if too short), ``skin`` each vehicle's margin of its list (adapted to its
+    speed), ``disp`` scratch, ``lanes`` the lane blocks (:func:`lane_blocks`).
 
     The neighbour lists are built once per (sub-)step, at its start, with every pair within
     :math:`d_s + skin_i + skin_j`; after the step, a vehicle whose stage points went further
@@ -1552,7 +1557,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
     head = grid[0]
     cursor = grid[1]
     min_skin = MIN_SKIN * math.sqrt(fl[F_DS2])
-    rebuild = True
+    rebuild = facc[G_BUILDS] == 0.0 or facc[G_REBUILD] != 0.0
     code = RUNNING
     while True:
         t = step * dt
@@ -1644,9 +1649,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
             if step % record_every != 0:
                 rows = _record(rows, S, active, obs, n, rec_states, rec_commands,
                                rec_potential, rec_active, rec_separation, rec_pair)
-            return code, step, rows
-        if step >= step_end:
-            return RUNNING, step, rows
+            return code, step, rows, nbr
         # -- one step of dt, as sub-steps where a vehicle would move too far ----------------
         remaining = dt
         h = dt
@@ -1720,7 +1723,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                         if step % record_every != 0:
                             rows = _record(rows, S, active, obs, n, rec_states, rec_commands,
                                            rec_potential, rec_active, rec_separation, rec_pair)
-                        return STEP_LIMIT, step, rows
+                        return STEP_LIMIT, step, rows, nbr
                 if too_long:
                     if halvings == 0:
                         facc[G_REFINED] += 1.0
@@ -1779,6 +1782,9 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                 h *= 2.0  # try the longer step again
                 halvings -= 1
         step += 1
+        if step >= step_end:
+            facc[G_REBUILD] = 1.0 if rebuild else 0.0
+            return RUNNING, step, rows, nbr
 
 
 @compiled
