@@ -94,3 +94,25 @@ def test_an_error_making_a_block_batchs_results_stops_its_other_thread(monkeypat
     with pytest.raises(RuntimeError, match="run 70"):
         _block.simulate_block(paper, runs, None, True, 2)
     assert 64 in chunks and len(chunks) < 20
+
+
+def test_ctrl_c_stops_a_long_fleet_run_with_a_keyboard_interrupt():
+    """A fleet run is advanced in chunks, so SIGINT (Ctrl-C) ends it between two with a
+    KeyboardInterrupt (not a SystemError from the kernel's return), long before its end."""
+    script = textwrap.dedent("""
+        import os, signal, threading
+        from dipolarnav import World, fleet
+        from dipolarnav.fleet import _engine, simulate_fleet
+        f = fleet.antipodal(8, 40.0)
+        simulate_fleet(f, duration=2 * f.time_step, progress=False)  # compiled or loaded
+        _engine._CHUNK_VEHICLE_STEPS = 8 * 50
+        threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+        try:
+            simulate_fleet(f, duration=1e4, until_all_arrived=False, progress=False)
+            print("finished")
+        except KeyboardInterrupt:
+            print("interrupted")
+    """)
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.stdout.split() == ["interrupted"], proc.stdout + proc.stderr

@@ -155,16 +155,23 @@ class _FleetLoop:
             return
         f = self.fleet
         wall = time.perf_counter()
-        self.code, self.steps, self.rows, self.nbr = K.run(
-            self.S, self.steps, step_end, self.n_steps, self.dt, f.position_tolerance,
-            self.every, self.window, self.max_halvings, self.until_all_arrived,
-            self.stop_on_deadlock, self.P,
-            self.obstacles, self.radii, self.fl, self.active, self.acc, self.facc, self.ring,
-            self.bits, self.collisions, self.record_every, self.rows, self.rec_states,
-            self.rec_commands, self.rec_potential, self.rec_active, self.rec_separation,
-            self.rec_pair, self.work, self.grid, self.cells, self.items, self.nbr_start,
-            self.nbr, self.skin, self.disp, self.obs, self.hits, self.finite, self.lanes, self.law,
-            self.parallel)
+        try:
+            self.code, self.steps, self.rows, self.nbr = K.run(
+                self.S, self.steps, step_end, self.n_steps, self.dt, f.position_tolerance,
+                self.every, self.window, self.max_halvings, self.until_all_arrived,
+                self.stop_on_deadlock, self.P,
+                self.obstacles, self.radii, self.fl, self.active, self.acc, self.facc,
+                self.ring, self.bits, self.collisions, self.record_every, self.rows,
+                self.rec_states, self.rec_commands, self.rec_potential, self.rec_active,
+                self.rec_separation, self.rec_pair, self.work, self.grid, self.cells,
+                self.items, self.nbr_start, self.nbr, self.skin, self.disp, self.obs,
+                self.hits, self.finite, self.lanes, self.law, self.parallel)
+        except SystemError as err:
+            # A Ctrl-C during the call fires when Numba hands back the lists' array (its
+            # first Python code): the interrupt, not an error of the kernel.
+            if isinstance(err.__cause__, KeyboardInterrupt):
+                raise KeyboardInterrupt from None
+            raise
         self.wall += time.perf_counter() - wall
 
     def raw(self, threads: int) -> dict:
