@@ -546,28 +546,30 @@ def test_compiling_happens_before_the_timed_run():
 
 
 def _same_fleet_runs(a, b) -> None:
+    """Every array, status and metric of two fleet runs equal (NaN to NaN), wall times apart."""
     for name in ("t", "states", "commands", "potential", "active", "separation",
                  "separation_pair"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
     assert a.status == b.status
-    for va, vb in zip(a.vehicles, b.vehicles, strict=True):
-        assert va.keys() == vb.keys()
-        assert all(va[k] == vb[k] or va[k] != va[k] for k in va if "wall" not in k), (va, vb)
 
-    def without_wall(d):
-        return {k: v for k, v in d.items() if "wall" not in k}
+    def assert_same(da, db, where):
+        assert da.keys() == db.keys(), where
+        for key in da:
+            if "wall" in key:
+                continue
+            x, y = da[key], db[key]
+            if isinstance(x, dict):
+                assert_same(x, y, f"{where}.{key}")
+            elif isinstance(x, list) and x and isinstance(x[0], dict):
+                for k, (xa, ya) in enumerate(zip(x, y, strict=True)):
+                    assert_same(xa, ya, f"{where}.{key}[{k}]")
+            else:
+                assert x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y)), \
+                    (f"{where}.{key}", x, y)
 
-    def same(x, y):
-        return x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y))
-
-    ma, mb = without_wall(a.metrics), without_wall(b.metrics)
-    assert ma.keys() == mb.keys()
-    for key in ma:
-        if key == "vehicles":
-            for va, vb in zip(ma[key], mb[key], strict=True):
-                assert all(same(va[k], vb[k]) for k in va), (key, va, vb)
-        else:
-            assert same(ma[key], mb[key]), key
+    for k, (va, vb) in enumerate(zip(a.vehicles, b.vehicles, strict=True)):
+        assert_same(va, vb, f"vehicles[{k}]")
+    assert_same(a.metrics, b.metrics, "metrics")
 
 
 def _crash_beside_a_neighbour() -> FleetScenario:
