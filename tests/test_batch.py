@@ -79,7 +79,7 @@ def test_a_failing_run_does_not_stop_the_others(paper):
     assert batch.status == [alone.status, Status.REACHED, Status.TIMEOUT]
     assert batch[0].metrics["lyapunov_check"].startswith("FAILED")
     counts = {"reached": 1, "collided": 0, "left_workspace": 0, "stalled": 0, "timeout": 1,
-              "diverged": 0, "step_limit": 0}
+              "diverged": 0, "step_limit": 0, "left_goal": 0}
     counts[alone.status.value] = 1
     assert batch.counts() == counts
     assert batch.success_rate == pytest.approx(1 / 3)

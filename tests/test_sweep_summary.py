@@ -136,7 +136,8 @@ def test_overall_counts_rates_and_alarms():
     d = summarize(table, ["field.k"], directory="out/k").to_dict()
     assert d["runs"] == 12
     assert d["status_counts"] == {"reached": 9, "collided": 1, "left_workspace": 0, "stalled": 1,
-                                  "timeout": 1, "diverged": 0, "step_limit": 0}
+                                  "timeout": 1, "diverged": 0, "step_limit": 0,
+                                  "left_goal": 0}
     assert list(d["status_counts"]) == STATUSES
     assert d["success"]["count"] == 7 and d["success"]["rate"] == pytest.approx(7 / 12)
     ref = binomtest(7, 12).proportion_ci(method="wilson")
@@ -313,7 +314,7 @@ def test_text_report():
     ref = binomtest(7, 12).proportion_ci(method="wilson")
     assert lines[1] == (f"12 runs: success 58.3% [{100 * ref.low:.1f}, {100 * ref.high:.1f}] (95% CI), "
                         f"reached 75.0%, collided 1, left_workspace 0, stalled 1, timeout 1, diverged 0, "
-                        f"step_limit 0")
+                        f"step_limit 0, left_goal 0")
     assert "!! COLLISIONS: 1 run(s)" in text and "Runs: 1" in text
     assert "Lyapunov check failed on 2 reached run(s)" in text and "3e-06 .. 5e-05" in text
     assert "by field.k:" in text and "by n_obstacles:" in text

@@ -20,7 +20,7 @@ Examples
 >>> summary = summarize(table, ["simulation.duration"])
 >>> print(summary.headline())  # doctest: +NORMALIZE_WHITESPACE
 2 runs: success 50.0% [9.5, 90.5] (95% CI), reached 50.0%, collided 0, left_workspace 0,
-stalled 0, timeout 1, diverged 0, step_limit 0
+stalled 0, timeout 1, diverged 0, step_limit 0, left_goal 0
 """
 
 from __future__ import annotations

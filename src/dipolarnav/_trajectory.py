@@ -36,6 +36,11 @@ class Status(enum.Enum):
     STEP_LIMIT = "step_limit"
     """Guarded stepping's shortest step (``time_step / 2**20``) still moved too far: the
     field needs shorter steps than the integrator allows, and the step was not taken."""
+    LEFT_GOAL = "left_goal"
+    """It arrived (``time_to_goal`` says when) and was not within ``position_tolerance`` of
+    the goal at the end of the run: pushed away, or drifted out. Only a run that flies on
+    after arriving can end so (every fleet vehicle; a single run with ``stop_at_goal``
+    off)."""
 
     @property
     def success(self) -> bool:
