@@ -111,3 +111,28 @@ def test_random_worlds_at_the_paper_settings_are_flown_without_collision():
     assert counts["collided"] == 0 and counts["left_workspace"] == 0
     assert counts["diverged"] == 0
     assert counts["reached"] >= 38, batch.table()
+
+
+def test_random_goal_poses_are_reproducible_in_range_and_clear():
+    import math
+
+    import numpy as np
+
+    from dipolarnav import ScenarioError, worlds
+
+    for seed in range(20):
+        goal = worlds.random_goal(seed, workspace_radius=100.0, reach=0.5)
+        assert goal == worlds.random_goal(seed, workspace_radius=100.0, reach=0.5)
+        assert np.linalg.norm(goal.position) <= 50.0
+        bank, elevation, _ = goal.attitude
+        assert abs(bank) <= math.pi / 6 and abs(elevation) <= math.pi / 4
+        sc = worlds.random_scenario(seed, random_goal=True, n_obstacles=8)
+        assert sc.goal == worlds.random_goal(seed)
+        clear = sc.world.distances(sc.goal.position, sc.vehicle_radius)
+        assert np.min(clear) >= 5.0  # random_world's goal_clearance, around the drawn goal
+    # The goal has its own stream: the default scenario (the base's goal) is unchanged.
+    assert worlds.random_scenario(4).goal == worlds.random_scenario(4, random_goal=False).goal
+    assert worlds.random_goal(1) != worlds.random_goal(2)
+    for bad in (0, 1, -0.5, float("nan"), "half"):
+        with pytest.raises(ScenarioError, match="reach"):
+            worlds.random_goal(0, reach=bad)

@@ -32,10 +32,11 @@ from ._limits import check_length
 from ._scenario import Scenario
 from ._world import Pose, Sphere, World
 
-__all__ = ["random_world", "random_start", "random_scenario"]
+__all__ = ["random_world", "random_start", "random_goal", "random_scenario"]
 
 _WORLD_STREAM = 0
 _START_STREAM = 1
+_GOAL_STREAM = 2
 _MAX_TRIES = 2000
 
 
@@ -264,8 +265,62 @@ def random_start(seed: int, world: World, *, vehicle_radius: float = 1.0,
                         f"{min_goal_distance:g} from the goal in {_MAX_TRIES} draws")
 
 
+def random_goal(seed: int, *, workspace_radius: float = 150.0, reach: float = 0.6,
+                bank: Sequence[float] = (-math.pi / 6, math.pi / 6),
+                elevation: Sequence[float] = (-math.pi / 4, math.pi / 4),
+                azimuth: Sequence[float] = (-math.pi, math.pi)) -> Pose:
+    r"""A random goal pose: a position uniform in the ball of radius ``reach * workspace_radius``
+    about the centre, angles uniform in their ranges (radians).
+
+    Draw it before the world (:func:`random_world` takes it as ``goal`` and keeps its
+    obstacles ``goal_clearance`` away from it); :func:`random_scenario` does so with
+    ``random_goal=True``.
+
+    Parameters
+    ----------
+    seed : int
+        Non-negative; its own stream, so the goal of seed 7 does not change the world or the
+        start of seed 7 (both are drawn from their own streams).
+    workspace_radius : float
+        :math:`R` (default 150).
+    reach : float
+        The goal lies within ``reach * R`` of the centre (default 0.6), in ``(0, 1)``.
+    bank, elevation, azimuth : (float, float)
+        Ranges of the goal's angles (default ±30°, ±45°, all headings); the elevation strictly
+        between :math:`-\pi/2` and :math:`\pi/2`.
+
+    Returns
+    -------
+    Pose
+
+    Raises
+    ------
+    ScenarioError
+        For an invalid argument.
+
+    Examples
+    --------
+    >>> from dipolarnav import worlds
+    >>> goal = worlds.random_goal(3)
+    >>> bool(np.linalg.norm(goal.position) <= 0.6 * 150)
+    True
+    >>> worlds.random_goal(3) == goal
+    True
+    """
+    rng = _rng(seed, _GOAL_STREAM)
+    ranges = _start_options(bank=bank, elevation=elevation, azimuth=azimuth)
+    _world_options(workspace_radius)
+    if not (_is_number(reach) and 0 < reach < 1):
+        raise ScenarioError(f"reach: must be a number between 0 and 1, got {reach!r}")
+    p = _in_ball(rng, float(reach) * float(workspace_radius), 1)[0]
+    return Pose(p, [rng.uniform(lo, hi) for lo, hi in ranges])
+
+
+_draw_goal = random_goal  # random_scenario's keyword of the same name hides the function
+
+
 def random_scenario(seed: int, base: Scenario | None = None, *, start_seed: int | None = None,
-                    **world_options) -> Scenario:
+                    random_goal: bool = False, **world_options) -> Scenario:
     """``base`` (default: the paper's scenario) with a random world and start.
 
     Parameters
@@ -278,6 +333,9 @@ def random_scenario(seed: int, base: Scenario | None = None, *, start_seed: int 
         :func:`dipolarnav.scenarios.paper`).
     start_seed : int, optional
         Seed of the start, if it should differ from the world's.
+    random_goal : bool
+        Draw the goal too (:func:`random_goal`, from the world's seed, before the world);
+        default: ``base``'s goal.
     **world_options
         Passed to :func:`random_world` (``n_obstacles``, ``obstacle_radius``,
         ``workspace_radius``, ``gap``, ``goal_clearance``).
@@ -294,9 +352,11 @@ def random_scenario(seed: int, base: Scenario | None = None, *, start_seed: int 
     elif not isinstance(base, Scenario):
         raise TypeError(f"random_scenario() takes a Scenario as base, got {type(base).__name__}; "
                         f"for the built-in one use dn.scenarios.paper()")
-    world = random_world(seed, vehicle_radius=base.vehicle_radius, goal=base.goal,
-                         **world_options)
+    goal = base.goal
+    if random_goal:
+        goal = _draw_goal(seed, workspace_radius=world_options.get("workspace_radius", 150.0))
+    world = random_world(seed, vehicle_radius=base.vehicle_radius, goal=goal, **world_options)
     start = random_start(seed if start_seed is None else start_seed, world,
-                         vehicle_radius=base.vehicle_radius, goal=base.goal)
-    return base.replace(world=world, start=start, name=f"random-{seed}",
+                         vehicle_radius=base.vehicle_radius, goal=goal)
+    return base.replace(world=world, start=start, goal=goal, name=f"random-{seed}",
                         description=f"dipolarnav.worlds.random_scenario({seed})")
