@@ -45,7 +45,17 @@ from . import _kernel as K
 from ._jit import allocating as _allocating
 from ._jit import compile_lock
 from ._jit import compiled as _compiled
-from ._layout import P_GOAL_BANK, P_K_L, P_K_PHI, P_K_U, P_K_Z, P_LEVEL_ANGLE, P_MAX_RATES, P_MAX_SPEED
+from ._layout import (
+    P_APPROACH_RATE,
+    P_GOAL_BANK,
+    P_K_L,
+    P_K_PHI,
+    P_K_U,
+    P_K_Z,
+    P_LEVEL_ANGLE,
+    P_MAX_RATES,
+    P_MAX_SPEED,
+)
 from ._scenario import Scenario
 from ._simulate import _CompileNotice, _Loop, kernel_tag
 from ._threads import take_in_turn
@@ -242,6 +252,7 @@ def _law_block(n, Z, params, law):
     mr1, mr2, mr3 = params[P_MAX_RATES], params[P_MAX_RATES + 1], params[P_MAX_RATES + 2]
     level, goal_bank = params[P_LEVEL_ANGLE], params[P_GOAL_BANK]
     k_u, k_z, k_l, max_speed = params[P_K_U], params[P_K_Z], params[P_K_L], params[P_MAX_SPEED]
+    approach_rate = params[P_APPROACH_RATE]
     for v in range(n):
         x = Z[_T + v]
         y = Z[_T + _STRIDE + v]
@@ -262,7 +273,7 @@ def _law_block(n, Z, params, law):
         gz = scale * (2.0 * dz - c * sz)
         s2, c2 = vsincos(Z[_T + 4 * _STRIDE + v])
         s3, c3 = vsincos(Z[_T + 5 * _STRIDE + v])
-        F1 = speed(gamma, gx * gx + gy * gy + gz * gz, k_u, k_z, k_l, max_speed)
+        F1 = speed(gamma, gx * gx + gy * gy + gz * gz, k_u, k_z, k_l, max_speed, approach_rate)
         u = -Z[_HOLD + v] * F1
         Z[_KD + v] = c3 * c2 * u
         Z[_KD + _STRIDE + v] = s3 * c2 * u
@@ -436,13 +447,14 @@ def _m(slot: int) -> int:
 (_M_MIN_CLEAR, _M_MIN_TO, _M_PATH, _M_MAX_INC, _M_FLIPS, _M_SUM_R2, _M_SUM_W1, _M_SUM_W2,
  _M_SUM_W3, _M_SAMPLES, _M_PREV_U, _M_PREV_V, _M_MAX_STEP, _M_LAST_STEP, _M_LAST_CLEAR,
  _M_MAX_RATIO, _M_RATIO_STEP, _M_RATIO_CLEAR, _M_MAX_GOAL, _M_GOAL_STEP, _M_GOAL_DIST,
- _M_PEAK_U, _M_PEAK_W1, _M_PEAK_W2, _M_PEAK_W3, _M_PEAK_P, _M_PEAK_Q, _M_PEAK_R) = (_m(slot) for slot in (
+ _M_PEAK_U, _M_PEAK_W1, _M_PEAK_W2, _M_PEAK_W3, _M_PEAK_P, _M_PEAK_Q, _M_PEAK_R,
+ _M_REACHED) = (_m(slot) for slot in (
     K.M_MIN_CLEARANCE, K.M_MIN_CLEARANCE_TO, K.M_PATH_LENGTH, K.M_MAX_V_INCREASE,
     K.M_U_SIGN_CHANGES, K.M_SUM_R2, K.M_SUM_W1_2, K.M_SUM_W2_2, K.M_SUM_W3_2, K.M_SAMPLES,
     K.M_PREV_U, K.M_PREV_V, K.M_MAX_STEP, K.M_LAST_STEP, K.M_LAST_CLEARANCE,
     K.M_MAX_STEP_RATIO, K.M_RATIO_STEP, K.M_RATIO_CLEARANCE, K.M_MAX_GOAL_RATIO,
     K.M_GOAL_RATIO_STEP, K.M_GOAL_RATIO_DISTANCE, K.M_PEAK_SPEED, K.M_PEAK_W, K.M_PEAK_W + 1,
-    K.M_PEAK_W + 2, K.M_PEAK_BODY, K.M_PEAK_BODY + 1, K.M_PEAK_BODY + 2))
+    K.M_PEAK_W + 2, K.M_PEAK_BODY, K.M_PEAK_BODY + 1, K.M_PEAK_BODY + 2, K.M_REACHED_TIME))
 
 
 #: The rows :func:`_finish_quiet_block` writes: the lane rows and metrics it updates, then
@@ -554,7 +566,10 @@ def _check_block(n, Z, params, n_steps, stall_steps, stall_every, record_every,
         goal_distance = math.sqrt(ex * ex + ey * ey + ez * ez)
         total = u + w1 + w2 + w3 + V
         checkpoint = stall & (step - every * np.floor(step / every) == 0.0)
-        special = (~(abs(total) < math.inf) | checkpoint | (goal_distance <= position_tolerance)
+        # A lane that has arrived and flies on (stop_at_goal off) needs the scalar check
+        # at its goal no more: its arrival is taken, and its end is the last step's check.
+        arriving = (goal_distance <= position_tolerance) & (Z[_M_REACHED + v] < 0.0)
+        special = (~(abs(total) < math.inf) | checkpoint | arriving
                    | (step >= last) | (step - rec * np.floor(step / rec) == 0.0))
         Z[_SPECIAL + v] = 1.0 if special else 0.0
         ok = ~special
@@ -660,9 +675,9 @@ def _record_lane(ln, S, LS, s, u, w1, w2, w3, V, states, commands, samples):
 
 
 @_compiled
-def _check_lane(ln, S, LS, n_steps, dt, position_tolerance, cos_tol, stall_steps,
-                stall_tolerance, stall_checks, stall_every, record_every, params, obstacles,
-                M, ring, states, commands, samples, s):
+def _check_lane(ln, S, LS, n_steps, dt, position_tolerance, cos_tol, stop_at_goal,
+                stall_steps, stall_tolerance, stall_checks, stall_every, record_every, params,
+                obstacles, M, ring, states, commands, samples, s):
     """The check at the top of :func:`dipolarnav._kernel.run`'s loop for lane ``ln``'s state:
     metrics, stall test, goal, time-out, recording. Returns the status."""
     veh = int(LS[L_VEH, ln])
@@ -702,7 +717,7 @@ def _check_lane(ln, S, LS, n_steps, dt, position_tolerance, cos_tol, stall_steps
         ez = S[2, ln] - params[2]
         goal_distance = math.sqrt(ex * ex + ey * ey + ez * ez)
         LS[L_GOAL, ln] = goal_distance
-        if stall_steps > 0 and step % stall_every == 0:
+        if stall_steps > 0 and step % stall_every == 0 and M[K.M_REACHED_TIME, ln] < 0.0:
             c = step // stall_every
             logit = K.potential_logit(S[0, ln], S[1, ln], S[2, ln], params, obstacles)
             slot = c % (stall_checks + 1)
@@ -726,15 +741,21 @@ def _check_lane(ln, S, LS, n_steps, dt, position_tolerance, cos_tol, stall_steps
                         M[K.M_WINDOW_PROGRESS, ln] = gained
                         M[K.M_WINDOW_PATH, ln] = travelled
                         M[K.M_WINDOW_SLIDING, ln] = slid
+        inside = False
         if goal_distance <= position_tolerance:
             c2 = math.cos(S[4, ln])
             cos_err = (math.cos(S[5, ln]) * c2 * params[3] + math.sin(S[5, ln]) * c2 * params[4]
                        - math.sin(S[4, ln]) * params[5])
             if cos_err >= cos_tol:
-                status = K.REACHED
-                M[K.M_REACHED_TIME, ln] = step * dt
+                inside = True
+                if M[K.M_REACHED_TIME, ln] < 0.0:
+                    M[K.M_REACHED_TIME, ln] = step * dt
+                    for j in range(3):
+                        M[K.M_ARRIVAL_ATTITUDE + j, ln] = S[3 + j, ln]
+                if stop_at_goal:
+                    status = K.REACHED
         if status == K.RUNNING and step >= n_steps:
-            status = K.TIMEOUT
+            status = K.arrival_status(M[K.M_REACHED_TIME, ln], inside)
     if status != K.RUNNING or step % record_every == 0:
         _record_lane(ln, S, LS, s, u, w1, w2, w3, V, states, commands, samples)
     return status
@@ -868,8 +889,9 @@ def _finish_step(ln, dt, max_halvings, params, obstacles, S, K1, PREV, LS, M, st
 
 @_allocating
 def run_block(first, last, starts, dt, n_steps, position_tolerance, heading_tolerance,
-              stall_steps, stall_tolerance, max_halvings, params, obstacles, record_every,
-              final, codes, steps, rows, metrics, ring, states, commands, samples, law):
+              stop_at_goal, stall_steps, stall_tolerance, max_halvings, params, obstacles,
+              record_every, final, codes, steps, rows, metrics, ring, states, commands, samples,
+              law):
     """Integrate runs ``first .. last - 1`` (rows of ``starts``) in :data:`LANES` lanes,
     each as :func:`dipolarnav._kernel.run` with ``locate`` true would from its start to its
     end; outputs by run: ``final`` state, status ``codes``, ``steps``, recorded ``rows``, and
@@ -880,14 +902,14 @@ def run_block(first, last, starts, dt, n_steps, position_tolerance, heading_tole
     stats = np.zeros(13)
     slide = np.zeros(1)
     return _run_lanes(first, last, starts, dt, n_steps, position_tolerance, heading_tolerance,
-                      stall_steps, stall_tolerance, max_halvings, params, obstacles,
+                      stop_at_goal, stall_steps, stall_tolerance, max_halvings, params, obstacles,
                       record_every, final, codes, steps, rows, metrics, ring, states, commands,
                       samples, law, Z, Z.reshape((N_Z, LANES)), scratch, stats, slide)
 
 
 @_compiled
 def _run_lanes(first, last, starts, dt, n_steps, position_tolerance, heading_tolerance,
-               stall_steps, stall_tolerance, max_halvings, params, obstacles, record_every,
+               stop_at_goal, stall_steps, stall_tolerance, max_halvings, params, obstacles, record_every,
                final, codes, steps, rows, metrics, ring, states, commands, samples, law, Z, Z2,
                scratch, stats, slide):
     """:func:`run_block`'s loop, given its buffers (``Z`` and its 2-d view ``Z2``): compiled
@@ -923,7 +945,7 @@ def _run_lanes(first, last, starts, dt, n_steps, position_tolerance, heading_tol
             status = K.RUNNING
             if E[E_SPECIAL, lane] != 0.0:
                 status = _check_lane(lane, S, LS, n_steps, dt, position_tolerance, cos_tol,
-                                     stall_steps, stall_tolerance, stall_checks, stall_every,
+                                     stop_at_goal, stall_steps, stall_tolerance, stall_checks, stall_every,
                                      record_every, params, obstacles, M, ring, states,
                                      commands, samples, s)
             if status == K.RUNNING:
@@ -1029,7 +1051,7 @@ class _Batch:
         sc = self.scenario
         redone = run_block(
             first, last, self.starts, t.dt, t.n_steps, sc.position_tolerance, t.heading_tol,
-            t.stall_steps, sc.stall_tolerance, t.max_halvings, t.params, t.obstacles,
+            sc.stop_at_goal, t.stall_steps, sc.stall_tolerance, t.max_halvings, t.params, t.obstacles,
             t.record_every, self.final, self.codes, self.steps, self.rows, self.metrics,
             self.ring, self.states, self.commands, self.samples, t.law)
         self.redone.append(redone)  # atomic under the GIL, from any thread

@@ -62,6 +62,15 @@ class DipolarController:
         Heading error (rad) at which the levelling laws are half-way to the goal's bank.
     k_l : float
         Speed gain on :math:`|p - p_d|` (0: the paper's :math:`F_1`).
+    approach_rate : float, optional
+        Bound on :math:`F_1 / |p - p_d|` in 1/s (default: none): :math:`F_1` is replaced by
+        :math:`\min(F_1, a |p - p_d|)`, so that the speed, and with it the turning radius,
+        shrinks with the distance to the goal; :math:`u` keeps its sign.
+
+    Raises
+    ------
+    DipolarNavError
+        If a gain or bound is invalid.
 
     Examples
     --------
@@ -77,7 +86,8 @@ class DipolarController:
                  k_phi: float | Sequence[float], law: str = "paper",
                  max_speed: float | None = None,
                  max_rates: float | Sequence[float] | None = None,
-                 level_angle: float = LEVEL_ANGLE, k_l: float = 0.0):
+                 level_angle: float = LEVEL_ANGLE, k_l: float = 0.0,
+                 approach_rate: float | None = None):
         if not isinstance(field, DipolarField):
             raise TypeError(f"field must be a DipolarField, got {type(field).__name__}")
         self.field = field
@@ -94,6 +104,9 @@ class DipolarController:
         self.max_rates = np.array(bounds, dtype=float)
         self.level_angle = check_number(level_angle, "level_angle")
         self.k_l = check_number(k_l, "k_l", bound="non-negative")
+        self.approach_rate = (math.inf if approach_rate is None
+                              else check_number(approach_rate, "approach_rate",
+                                                bound="non-negative"))
 
     def __repr__(self) -> str:
         extra = "" if self.law == "paper" else f", law={self.law!r}"
@@ -103,6 +116,8 @@ class DipolarController:
             extra += f", max_rates={self.max_rates.tolist()}"
         if self.k_l:
             extra += f", k_l={self.k_l:g}"
+        if self.approach_rate != math.inf:
+            extra += f", approach_rate={self.approach_rate:g}"
         return (f"DipolarController(field={self.field!r}, k_u={self.k_u:g}, k_z={self.k_z:g}, "
                 f"k_phi={self.k_phi.tolist()}{extra})")
 
@@ -149,7 +164,8 @@ class DipolarController:
         h = heading(phi)
         F1 = speed_bound_reference(np.einsum("...i,...i->...", d, d),
                                    np.einsum("...i,...i->...", gv, gv), k_u=self.k_u,
-                                   k_z=self.k_z, k_l=self.k_l, max_speed=self.max_speed)
+                                   k_z=self.k_z, k_l=self.k_l, max_speed=self.max_speed,
+                                   approach_rate=self.approach_rate)
         u = -sgn(np.einsum("...i,...i->...", h, gv)) * F1
         gains = LawGains(self.k_phi, self.max_rates, float(field.goal.attitude[0]),
                          self.level_angle)

@@ -16,7 +16,8 @@ Layout of the packed inputs (see :func:`pack`):
     ``h . grad V = 0``), ``k`` if it is an integer in ``[1, 32]`` else 0, the weight ``w`` of the
     dipole in ``H = eps + w (n . (p - p_d))^2`` (1; 0 with ``eps = 1`` for the classic field);
     then the control law's slots: its code, the speed bound, the three rate bounds, the goal's
-    bank, the levelling angle and the linear speed gain (:mod:`dipolarnav._layout`).
+    bank, the levelling angle, the linear speed gain and the approach rate (the bound on
+    ``|u| / |p - p_d|``) (:mod:`dipolarnav._layout`).
 ``obstacles`` (float64, shape ``(m, 4)``)
     centre (3) and grown radius ``r + r_i``.
 """
@@ -45,6 +46,7 @@ DIVERGED = 5
 TIMEOUT = 6
 STEP_LIMIT = 7  # the guard's floor was reached and the sub-step was still too long
 NO_PROGRESS = 8  # stalled (dipolarnav._simulate.Status.STALLED): circling, not closing in
+LEFT_GOAL = 9  # flew on after arriving (stop_at_goal off) and was outside the tolerance at the end
 
 # Metric slots written by run().
 M_MIN_CLEARANCE = 0
@@ -80,7 +82,8 @@ M_WINDOW_SLIDING = 29  # and the time slid in it
 M_PEAK_SPEED = 30  # largest |u| at the sampled states
 M_PEAK_W = 31  # 3 slots: largest |w1|, |w2|, |w3|
 M_PEAK_BODY = 34  # 3 slots: largest |p|, |q|, |r|
-N_METRICS = 37
+M_ARRIVAL_ATTITUDE = 37  # 3 slots: the attitude at the first arrival (set with M_REACHED_TIME)
+N_METRICS = 40
 
 #: Guarded stepping: a step (or sub-step) is retaken as two halves when it would move further
 #: than this fraction of its starting clearance, or of its starting distance to the goal (the
@@ -104,7 +107,7 @@ _TINY = 1e-300
 
 def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, grown_radii,
          sliding_gain=0.0, dipole=1.0, *, law=0, max_speed=math.inf, max_rates=math.inf,
-         goal_bank=0.0, level_angle=0.1, k_l=0.0):
+         goal_bank=0.0, level_angle=0.1, k_l=0.0, approach_rate=math.inf):
     """Pack the closed loop's constants into the kernel's flat arrays (layout:
     :mod:`dipolarnav._layout`; ``law`` is a code of :data:`dipolarnav.laws.LAWS`)."""
     params = np.empty(N_PARAMS)
@@ -128,6 +131,7 @@ def pack(goal_position, normal, inner_radius, k, eps, k_u, k_z, k_phi, centers, 
     params[23] = goal_bank
     params[24] = level_angle
     params[25] = k_l
+    params[26] = approach_rate
     obstacles = np.empty((len(grown_radii), 4))
     if len(grown_radii):
         obstacles[:, :3] = centers
@@ -1086,10 +1090,20 @@ def stall_checkpoints(stall_steps):
     return checks, (stall_steps + checks - 1) // checks
 
 
+@_compiled
+def arrival_status(reached_time, inside):
+    """The status of a run at its duration's end: ``TIMEOUT`` if it never arrived
+    (``reached_time < 0``), else ``REACHED`` if it is within the tolerances (``inside``),
+    else ``LEFT_GOAL``."""
+    if reached_time < 0.0:
+        return TIMEOUT
+    return REACHED if inside else LEFT_GOAL
+
+
 @_allocating
-def run(state, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, stall_steps,
-        stall_tolerance, locate, max_halvings, params, obstacles, record_every, rows, states,
-        commands, samples, metrics, ring, law):
+def run(state, step, step_end, dt, n_steps, position_tolerance, heading_tolerance, stop_at_goal,
+        stall_steps, stall_tolerance, locate, max_halvings, params, obstacles, record_every, rows,
+        states, commands, samples, metrics, ring, law):
     """Integrate the closed loop with fixed-step RK4 from step ``step``, checking every step.
 
     ``state`` is the current state, updated in place (at the end: the loop works on its own
@@ -1103,7 +1117,12 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
     Rows ``0, record_every, 2 record_every, ...`` of ``states`` (n, 6), ``commands`` (n, 4)
     and ``samples`` (n, 4: V, clearance, nearest, body yaw rate) are filled from row
     ``rows``, and the state where the run ends is always recorded last.
-    ``heading_tolerance < 0`` disables the heading test; ``stall_steps <= 0`` the stall test
+    ``heading_tolerance < 0`` disables the heading test. ``stop_at_goal`` ends the run
+    ``REACHED`` at the first arrival; without it the run flies on to ``n_steps``, and ends
+    ``REACHED`` if it is within the tolerances then, ``LEFT_GOAL`` if it arrived and is not
+    (``M_REACHED_TIME`` and ``M_ARRIVAL_ATTITUDE`` hold the first arrival either way, and
+    the stall tests stop once it has arrived: at rest at the goal is no stall).
+    ``stall_steps <= 0`` disables the stall test
     (stalled: :func:`potential_logit` fell by at most ``stall_tolerance`` over the last
     ``stall_steps`` steps, checked at :func:`stall_checkpoints`; ``NO_PROGRESS``: over them
     the distance to the goal fell by at most ``NO_PROGRESS_FRACTION`` of the path, sliding
@@ -1198,7 +1217,7 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
             ey = s[1] - pdy
             ez = s[2] - pdz
             goal_distance = math.sqrt(ex * ex + ey * ey + ez * ez)
-            if stall_steps > 0 and step % stall_every == 0:
+            if stall_steps > 0 and step % stall_every == 0 and reached_time < 0.0:
                 # The logit of V at checkpoints, not V itself: with a large k, V is 1.0 to
                 # the last bit far from the goal, flat while the vehicle flies on.
                 c = step // stall_every
@@ -1223,15 +1242,22 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
                             metrics[M_WINDOW_PROGRESS] = gained
                             metrics[M_WINDOW_PATH] = travelled
                             metrics[M_WINDOW_SLIDING] = slid
+            inside = False
             if goal_distance <= position_tolerance:
                 c2 = math.cos(s[4])
                 cos_err = (math.cos(s[5]) * c2 * nx + math.sin(s[5]) * c2 * ny
                            - math.sin(s[4]) * nz)
                 if cos_err >= cos_tol:
-                    status = REACHED
-                    reached_time = step * dt
+                    inside = True
+                    if reached_time < 0.0:
+                        reached_time = step * dt
+                        metrics[M_ARRIVAL_ATTITUDE] = s[3]
+                        metrics[M_ARRIVAL_ATTITUDE + 1] = s[4]
+                        metrics[M_ARRIVAL_ATTITUDE + 2] = s[5]
+                    if stop_at_goal:
+                        status = REACHED
             if status == RUNNING and step >= n_steps:
-                status = TIMEOUT
+                status = arrival_status(reached_time, inside)
         if status != RUNNING or step % record_every == 0:
             # r as _record computes it, without its sines and cosines again.
             _store(rows, s, u, w1, w2, w3, V, dist, nearest, r, states, commands, samples)

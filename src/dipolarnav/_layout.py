@@ -23,4 +23,5 @@ P_MAX_RATES = 20  # 3 slots: bounds on the law's rates (Euler rates, or body rat
 P_GOAL_BANK = 23  # the goal's bank angle
 P_LEVEL_ANGLE = 24  # heading error below which the bank levels to the goal bank
 P_K_L = 25  # speed gain on |p - p_d| (0: the paper's speed law)
-N_PARAMS = 26
+P_APPROACH_RATE = 26  # bound on |u| / |p - p_d|, 1/s (inf: none)
+N_PARAMS = 27

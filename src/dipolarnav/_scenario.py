@@ -83,6 +83,11 @@ class Scenario(FieldwiseEquality):
     k_l : float
         Speed gain on :math:`|p - p_d|` (default 0, the paper's speed law): a positive value
         makes the final approach exponential instead of like :math:`1/t`.
+    approach_rate : float, optional
+        Bound on the speed over the distance to the goal, in 1/s (default: none):
+        :math:`|u| \le a |p - p_d|`, so that the turning radius shrinks with the distance
+        and a vehicle that arrives from the side comes to rest at its goal instead of
+        circling it. A non-negative number; ``u`` keeps its sign (:math:`\dot V \le 0`).
     duration : float
         Simulated time limit in seconds (default 250), rounded up to a whole number of steps.
     time_step : float
@@ -92,6 +97,12 @@ class Scenario(FieldwiseEquality):
     heading_tolerance : float or None
         If set (radians), ``reached`` also needs the angle between the heading and the
         goal heading to be at most this.
+    stop_at_goal : bool
+        End the run when it first reaches the goal (default True). False: fly on until
+        ``duration``; ``time_to_goal`` is the first arrival, and the run ends ``reached`` if
+        it is within the tolerances at the end, ``left_goal`` if it arrived and is not,
+        else as it would have (``timeout``, ``stalled``, ...). The stall tests stop once
+        it has arrived.
     stall_window : float
         ``stalled`` when, over this many seconds, :math:`\log(V / (1 - V))` has decreased
         by at most ``stall_tolerance``, or the run made no progress (the distance to the goal
@@ -130,10 +141,12 @@ class Scenario(FieldwiseEquality):
     max_rates: tuple[float, float, float] | None = None
     level_angle: float = LEVEL_ANGLE
     k_l: float = 0.0
+    approach_rate: float | None = None
     duration: float = 250.0
     time_step: float = 0.01
     position_tolerance: float = 1.0
     heading_tolerance: float | None = None
+    stop_at_goal: bool = True
     stall_window: float = 20.0
     stall_tolerance: float = 1e-6
     name: str = "scenario"
@@ -162,6 +175,10 @@ class Scenario(FieldwiseEquality):
             problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {self.law!r}")
         if self.max_speed is not None:
             _check(problems, "max_speed", self.max_speed, check_number)
+        if self.approach_rate is not None:
+            _check(problems, "approach_rate", self.approach_rate, _non_negative)
+        if not isinstance(self.stop_at_goal, bool | np.bool_):
+            problems.append(f"stop_at_goal: must be true or false, got {self.stop_at_goal!r}")
         positive = ["k", "eps", "k_u", "k_z", "duration", "time_step", "position_tolerance",
                     "level_angle"]
         rules = {"k": check_exponent, "vehicle_radius": _non_negative_length}
@@ -181,6 +198,9 @@ class Scenario(FieldwiseEquality):
             object.__setattr__(self, key, float(getattr(self, key)))
         if self.max_speed is not None:
             object.__setattr__(self, "max_speed", float(self.max_speed))
+        if self.approach_rate is not None:
+            object.__setattr__(self, "approach_rate", float(self.approach_rate))
+        object.__setattr__(self, "stop_at_goal", bool(self.stop_at_goal))
         if self.time_step > self.duration:
             problems.append(
                 f"time_step: {self.time_step:g} s is longer than the duration {self.duration:g} s"
@@ -223,7 +243,7 @@ class Scenario(FieldwiseEquality):
         return DipolarController(self.field(), k_u=self.k_u, k_z=self.k_z, k_phi=self.k_phi,
                                  law=self.law, max_speed=self.max_speed,
                                  max_rates=self.max_rates, level_angle=self.level_angle,
-                                 k_l=self.k_l)
+                                 k_l=self.k_l, approach_rate=self.approach_rate)
 
     def flat_field_warning(self) -> str | None:
         """Why the field is numerically flat at the start, or ``None`` if it is not.

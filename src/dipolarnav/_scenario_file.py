@@ -39,7 +39,8 @@ class Key:
     """One key of the scenario format.
 
     ``kind`` is ``"number"``, ``"integer"``, ``"vector2"`` (a range ``[low, high]``),
-    ``"vector3"``, ``"number_or_vector3"``, ``"string"`` or ``"obstacles"``; ``default`` is
+    ``"vector3"``, ``"number_or_vector3"``, ``"string"``, ``"boolean"`` or ``"obstacles"``;
+    ``default`` is
     the value taken when the key is absent (``_REQUIRED``
     when it must be given, ``None`` when absence means "not set"); ``bound`` is the rule on
     the value alone (``"positive"``, ``"non-negative"``, ``"non-empty"`` or ``""``), and
@@ -113,6 +114,10 @@ FORMAT: dict[str, dict[str, Key]] = {
         "k_l": Key("number", 0.0, "1/s",
                    "speed gain on |p - p_d| (0: the paper's speed; > 0: exponential approach)",
                    bound="non-negative"),
+        "approach_rate": Key("number", None, "1/s",
+                             "bound on the speed over the distance to the goal, |u| <= "
+                             "approach_rate |p - p_d|: the vehicle settles at its goal "
+                             "(default: none)", bound="non-negative"),
     },
     "simulation": {
         "duration": Key("number", 250.0, "s", "simulated time limit", bound="positive"),
@@ -122,6 +127,9 @@ FORMAT: dict[str, dict[str, Key]] = {
         "heading_tolerance_deg": Key("number", None, "deg",
                                      "if set, reached also needs the heading within this",
                                      bound="positive"),
+        "stop_at_goal": Key("boolean", True, "",
+                            "end the run on arriving (false: fly on to the duration; reached "
+                            "if still within the tolerance then, else left_goal)"),
         "stall_window": Key("number", 20.0, "s", "window of the stall test (0 disables it)",
                             bound="non-negative"),
         "stall_tolerance": Key("number", 1e-6, "",
@@ -154,6 +162,11 @@ def _angle_hint(path: str, v: Any) -> str:
 
 
 def _check(kind: str, path: str, v: Any, problems: list[str]) -> Any:
+    if kind == "boolean":
+        if not isinstance(v, bool):
+            problems.append(f"{path}: must be true or false, got {_describe(v)}")
+            return None
+        return v
     if kind == "string":
         if not isinstance(v, str):
             problems.append(f"{path}: must be a string, got {_describe(v)}")
@@ -298,10 +311,12 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
             k_u=values["controller"]["k_u"], k_z=values["controller"]["k_z"],
             k_phi=values["controller"]["k_phi"], law=values["controller"]["law"],
             level_angle=values["controller"]["level_angle"], k_l=values["controller"]["k_l"],
+            approach_rate=values["controller"]["approach_rate"],
             max_speed=values["vehicle"]["max_speed"], max_rates=values["vehicle"]["max_rates"],
             duration=sim["duration"], time_step=sim["time_step"],
             position_tolerance=sim["position_tolerance"],
             heading_tolerance=None if heading_deg is None else math.radians(heading_deg),
+            stop_at_goal=sim["stop_at_goal"],
             stall_window=sim["stall_window"], stall_tolerance=sim["stall_tolerance"],
             name=values[""]["name"], description=values[""]["description"],
         )
@@ -325,7 +340,9 @@ _FILE_KEYS = {
     "field_kind": "field.kind",
     "k_u": "controller.k_u", "k_z": "controller.k_z", "k_phi": "controller.k_phi",
     "law": "controller.law", "level_angle": "controller.level_angle", "k_l": "controller.k_l",
+    "approach_rate": "controller.approach_rate",
     "max_speed": "vehicle.max_speed", "max_rates": "vehicle.max_rates",
+    "stop_at_goal": "simulation.stop_at_goal",
     "duration": "simulation.duration", "time_step": "simulation.time_step",
     "position_tolerance": "simulation.position_tolerance",
     "heading_tolerance": "simulation.heading_tolerance_deg",
@@ -518,10 +535,14 @@ def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
         data["controller"]["level_angle"] = float(s.level_angle)
     if s.k_l != 0.0:
         data["controller"]["k_l"] = float(s.k_l)
+    if s.approach_rate is not None:
+        data["controller"]["approach_rate"] = float(s.approach_rate)
     sim = {"duration": float(s.duration), "time_step": float(s.time_step),
            "position_tolerance": float(s.position_tolerance)}
     if s.heading_tolerance is not None:
         sim["heading_tolerance_deg"] = math.degrees(s.heading_tolerance)
+    if not s.stop_at_goal:
+        sim["stop_at_goal"] = False
     sim["stall_window"] = float(s.stall_window)
     sim["stall_tolerance"] = float(s.stall_tolerance)
     data["simulation"] = sim
@@ -742,6 +763,8 @@ def _key_schema(spec: Key) -> dict[str, Any]:
             schema["minLength"] = 1
     elif spec.kind == "number":
         schema |= _number_schema(spec)
+    elif spec.kind == "boolean":
+        schema["type"] = "boolean"
     elif spec.kind == "integer":
         schema |= _number_schema(spec) | {"type": "integer"}
     elif spec.kind == "vector2":  # a range [low, high]

@@ -36,6 +36,7 @@ _STATUS = {
     _kernel.STEP_LIMIT: Status.STEP_LIMIT,
     _kernel.DIVERGED: Status.DIVERGED,
     _kernel.TIMEOUT: Status.TIMEOUT,
+    _kernel.LEFT_GOAL: Status.LEFT_GOAL,
 }
 
 
@@ -143,6 +144,7 @@ def _pack(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
         max_rates=math.inf if scenario.max_rates is None else scenario.max_rates,
         goal_bank=float(scenario.goal.attitude[0]), level_angle=scenario.level_angle,
         k_l=scenario.k_l,
+        approach_rate=math.inf if scenario.approach_rate is None else scenario.approach_rate,
     )
 
 
@@ -343,9 +345,9 @@ class _Loop:
         wall = time.perf_counter()
         self.code, self.steps, self.rows = _kernel.run(
             self.state, self.steps, step_end, self.dt, self.n_steps, sc.position_tolerance,
-            self.heading_tol, self.stall_steps, sc.stall_tolerance, self.locate, self.max_halvings,
-            self.params, self.obstacles, self.record_every, self.rows, self.states,
-            self.commands, self.samples, self.metrics, self.ring, self.law,
+            self.heading_tol, sc.stop_at_goal, self.stall_steps, sc.stall_tolerance, self.locate,
+            self.max_halvings, self.params, self.obstacles, self.record_every, self.rows,
+            self.states, self.commands, self.samples, self.metrics, self.ring, self.law,
         )
         self.wall += time.perf_counter() - wall
 
@@ -375,9 +377,9 @@ class _Loop:
 
 #: The statuses bound once: a member's lookup on an Enum class and its ``value`` are slow
 #: attribute lookups, and a batch makes thousands of metrics.
-_REACHED, _COLLIDED, _LEFT, _STALLED, _TIMEOUT, _DIVERGED, _STEP_LIMIT = (
+_REACHED, _COLLIDED, _LEFT, _STALLED, _TIMEOUT, _DIVERGED, _STEP_LIMIT, _LEFT_GOAL = (
     Status.REACHED, Status.COLLIDED, Status.LEFT_WORKSPACE, Status.STALLED, Status.TIMEOUT,
-    Status.DIVERGED, Status.STEP_LIMIT)
+    Status.DIVERGED, Status.STEP_LIMIT, Status.LEFT_GOAL)
 _VALUE = {status: status.value for status in Status}
 #: The kernel's metric slots that :func:`_metrics` reads, taken from the list in one call.
 _SLOTS = operator.itemgetter(
@@ -390,7 +392,16 @@ _SLOTS = operator.itemgetter(
     _kernel.M_GOAL_RATIO_DISTANCE, _kernel.M_REFINED_STEPS, _kernel.M_MIN_SUBSTEP,
     _kernel.M_WINDOW_PROGRESS, _kernel.M_WINDOW_PATH, _kernel.M_WINDOW_SLIDING,
     _kernel.M_PEAK_SPEED, _kernel.M_PEAK_W, _kernel.M_PEAK_W + 1, _kernel.M_PEAK_W + 2,
-    _kernel.M_PEAK_BODY, _kernel.M_PEAK_BODY + 1, _kernel.M_PEAK_BODY + 2)
+    _kernel.M_PEAK_BODY, _kernel.M_PEAK_BODY + 1, _kernel.M_PEAK_BODY + 2,
+    _kernel.M_ARRIVAL_ATTITUDE, _kernel.M_ARRIVAL_ATTITUDE + 1, _kernel.M_ARRIVAL_ATTITUDE + 2)
+
+
+def _heading_error(elevation: float, azimuth: float, goal_attitude: list[float]) -> float:
+    """The angle between the heading of ``(elevation, azimuth)`` and the goal's [rad]."""
+    h = heading_of(elevation, azimuth)
+    hd = heading_of(goal_attitude[1], goal_attitude[2])
+    cos_heading = h[0] * hd[0] + h[1] * hd[1] + h[2] * hd[2]
+    return math.acos(max(-1.0, min(1.0, cos_heading)))
 
 
 def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarray,
@@ -401,15 +412,19 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
      events, sliding_time, longest, last_step, last_clear, ratio, ratio_step, ratio_clear,
      goal_ratio, goal_ratio_step, goal_ratio_distance, refined, min_substep, window_progress,
      window_path, window_sliding, peak_speed, peak_w1, peak_w2, peak_w3, peak_p, peak_q,
-     peak_r) = _SLOTS(m.tolist())
+     peak_r, arrival_bank, arrival_elevation, arrival_azimuth) = _SLOTS(m.tolist())
     final = states[-1].tolist()
     goal = scenario.goal
     goal_attitude = goal.attitude.tolist()
     n = max(n, 1.0)
-    h = heading_of(final[4], final[5])
-    hd = heading_of(goal_attitude[1], goal_attitude[2])
-    cos_heading = h[0] * hd[0] + h[1] * hd[1] + h[2] * hd[2]
-    heading_error = math.acos(max(-1.0, min(1.0, cos_heading)))
+    heading_error = _heading_error(final[4], final[5], goal_attitude)
+    arrived = reached_time >= 0
+    if arrived:
+        arrival_heading_error = _heading_error(arrival_elevation, arrival_azimuth,
+                                               goal_attitude)
+        arrival_bank_error = wrap_angle(goal_attitude[0] - arrival_bank)
+    else:
+        arrival_heading_error = arrival_bank_error = None
     to = int(to)
     end = steps * dt
     pos_err = math.dist(final[:3], goal.position.tolist())
@@ -459,8 +474,14 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
     if status is _REACHED and steps == 0:
         message = (f"reached the goal at the start: it is within the position tolerance "
                    f"{scenario.position_tolerance:g} (position error {pos_err:.3f}), no step taken")
+    elif status is _REACHED and not scenario.stop_at_goal:
+        message = (f"reached the goal at t = {reached_time:.2f} s and stayed (position error "
+                   f"{pos_err:.3f} at t = {end:.2f} s)")
     elif status is _REACHED:
         message = f"reached the goal at t = {end:.2f} s (position error {pos_err:.3f})"
+    elif status is _LEFT_GOAL:
+        message = (f"left the goal after arriving at t = {reached_time:.2f} s: {pos_err:.3f} "
+                   f"from it at t = {end:.2f} s (tolerance {scenario.position_tolerance:g})")
     elif status is _COLLIDED:
         message = f"collided with {what} at t = {end:.2f} s{jumped}"
     elif status is _LEFT:
@@ -497,6 +518,8 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         "final_elevation_error": wrap_angle(goal_attitude[1] - final[4]),
         "final_azimuth_error": wrap_angle(goal_attitude[2] - final[5]),
         "final_heading_error": heading_error,
+        "arrival_heading_error": arrival_heading_error,
+        "arrival_bank_error": arrival_bank_error,
         "min_clearance": min_clear,
         "min_clearance_to": what,
         "path_length": path,

@@ -104,7 +104,8 @@ def _finite(v: Any) -> bool:
 
 
 # The fleet format's kinds as the sweep's kinds.
-_FLEET_KINDS = {"number": "float", "integer": "int", "string": "string", "vector3": "vector",
+_FLEET_KINDS = {"number": "float", "integer": "int", "string": "string", "boolean": "bool",
+                "vector3": "vector",
                 "number_or_vector3": "number_or_vector", "vector2": "range",
                 "obstacles": "table"}
 
@@ -137,8 +138,8 @@ def _fleet_key_kind(path: str) -> str:
 
 
 def _key_kind(path: str, fleet: bool = False) -> str:
-    """``float``, ``int``, ``string``, ``vector``, ``number_or_vector``, ``range`` or ``table``
-    (of a fleet file's key path when ``fleet``)."""
+    """``float``, ``int``, ``string``, ``bool``, ``vector``, ``number_or_vector``, ``range``
+    or ``table`` (of a fleet file's key path when ``fleet``)."""
     if fleet:
         return _fleet_key_kind(path)
     table, _, key = path.partition(".")
@@ -150,7 +151,7 @@ def _key_kind(path: str, fleet: bool = False) -> str:
     if not key:
         table, key = "", table
     kind = FORMAT[table][key].kind
-    return {"number": "float", "string": "string", "vector3": "vector",
+    return {"number": "float", "string": "string", "boolean": "bool", "vector3": "vector",
             "number_or_vector3": "number_or_vector", "obstacles": "table"}[kind]
 
 
@@ -164,6 +165,8 @@ def _value_problem(kind: str, v: Any) -> str | None:
             f"must be a non-negative integer, got {_describe(v)}"
     if kind == "string":
         return None if isinstance(v, str) else f"must be a string, got {_describe(v)}"
+    if kind == "bool":
+        return None if isinstance(v, bool) else f"must be true or false, got {_describe(v)}"
     if kind in ("vector", "range"):
         n = 3 if kind == "vector" else 2
         ok = isinstance(v, list) and len(v) == n and all(_finite(x) for x in v)

@@ -21,7 +21,9 @@ class Status(enum.Enum):
     """How a simulation ended."""
 
     REACHED = "reached"
-    """Within ``position_tolerance`` of the goal (and ``heading_tolerance``, if set)."""
+    """Within ``position_tolerance`` of the goal (and ``heading_tolerance``, if set): where
+    the run stopped (``stop_at_goal``), or at the end of a run that flew on after arriving
+    and stayed."""
     COLLIDED = "collided"
     """The vehicle's sphere touched an obstacle."""
     LEFT_WORKSPACE = "left_workspace"
@@ -56,13 +58,18 @@ _METRIC_DOC = {
     "message": "the ending, in words",
     "field": "the navigation field: dipolar (the paper's) or classic (Koditschek-Rimon)",
     "law": "the control law: paper, settling_bank or body_rate (dipolarnav.laws)",
-    "time_to_goal": "time at which the run was reached [s] (null if not reached)",
+    "time_to_goal": ("time of the first arrival within the tolerances [s] (null if it never "
+                     "arrived)"),
     "final_time": "simulated time at the end [s]",
     "final_position_error": "distance from the goal position at the end",
     "final_bank_error": "goal bank minus final bank, wrapped to (-pi, pi] [rad]",
     "final_elevation_error": "goal elevation minus final elevation, wrapped [rad]",
     "final_azimuth_error": "goal azimuth minus final azimuth, wrapped [rad]",
     "final_heading_error": "angle between the final heading and the goal heading [rad]",
+    "arrival_heading_error": ("angle between the heading and the goal heading at the first "
+                              "arrival [rad] (null if it never arrived)"),
+    "arrival_bank_error": ("goal bank minus bank at the first arrival, wrapped to (-pi, pi] "
+                           "[rad] (null if it never arrived)"),
     "min_clearance": "smallest signed distance of the vehicle's sphere to anything",
     "min_clearance_to": "what that was: 'obstacle i' or 'boundary'",
     "path_length": "length of the travelled path",

@@ -511,6 +511,9 @@ def _summary(traj: Trajectory, out: Path, wrote: list[str]) -> str:
         f"  final errors: position {m['final_position_error']:.3f}; bank "
         f"{m['final_bank_error']:+.3f}, elevation {m['final_elevation_error']:+.3f}, azimuth "
         f"{m['final_azimuth_error']:+.3f}, heading {m['final_heading_error']:.3f} rad",
+        *([f"  at arrival (t = {m['time_to_goal']:.2f} s): bank {m['arrival_bank_error']:+.3f}, "
+           f"heading {m['arrival_heading_error']:.3f} rad"]
+          if not traj.scenario.stop_at_goal and m["arrival_heading_error"] is not None else []),
         f"  RMS rates [rad/s]: body yaw r {m['rms_yaw_rate']:.3g}; w1 {m['rms_w1']:.3g}, "
         f"w2 {m['rms_w2']:.3g}, w3 {m['rms_w3']:.3g}; peak |r| {m['peak_yaw_rate']:.3g}, "
         f"peak speed {m['peak_speed']:.4g}",

@@ -66,7 +66,8 @@ def pack_fleet(fleet: FleetScenario) -> tuple[np.ndarray, np.ndarray, np.ndarray
             dipole=0.0 if classic else 1.0, law=law_code(fleet.law),
             max_speed=math.inf if fleet.max_speed is None else fleet.max_speed,
             max_rates=math.inf if fleet.max_rates is None else fleet.max_rates,
-            goal_bank=float(v.goal.attitude[0]), level_angle=fleet.level_angle, k_l=fleet.k_l)
+            goal_bank=float(v.goal.attitude[0]), level_angle=fleet.level_angle, k_l=fleet.k_l,
+            approach_rate=math.inf if fleet.approach_rate is None else fleet.approach_rate)
     obstacles = np.empty((len(world.obstacles), 4))
     if len(world.obstacles):
         obstacles[:, :3] = world.centers

@@ -100,6 +100,10 @@ FLEET_FORMAT: dict[str, dict[str, Key]] = {
                    "approach)", bound="non-negative"),
         "max_speed": Key("number", None, "length/s", "bound on every vehicle's speed |u| "
                          "(default: none)", bound="positive"),
+        "approach_rate": Key("number", None, "1/s",
+                             "bound on every vehicle's speed over its distance to its goal, "
+                             "|u_i| <= approach_rate |p_i - p_di| (default: none)",
+                             bound="non-negative"),
         "max_rates": Key("number_or_vector3", None, "rad/s",
                          "bounds on the law's rates, one number or three (default: none)",
                          bound="positive"),
@@ -202,6 +206,7 @@ _FILE_KEYS = {
     "k_u": "controller.k_u", "k_z": "controller.k_z", "k_phi": "controller.k_phi",
     "law": "controller.law", "level_angle": "controller.level_angle", "k_l": "controller.k_l",
     "max_speed": "controller.max_speed", "max_rates": "controller.max_rates",
+    "approach_rate": "controller.approach_rate",
     "duration": "simulation.duration", "time_step": "simulation.time_step",
     "position_tolerance": "simulation.position_tolerance",
     "stall_window": "simulation.stall_window",
@@ -535,6 +540,8 @@ def fleet_to_data(fleet: FleetScenario) -> dict[str, Any]:
                           "level_angle": float(f.level_angle), "k_l": float(f.k_l)}
     if f.max_speed is not None:
         data["controller"]["max_speed"] = float(f.max_speed)
+    if f.approach_rate is not None:
+        data["controller"]["approach_rate"] = float(f.approach_rate)
     if f.max_rates is not None:
         data["controller"]["max_rates"] = [float(x) for x in f.max_rates]
     data["simulation"] = {"duration": float(f.duration), "time_step": float(f.time_step),

@@ -73,7 +73,17 @@ from .._kernel import (
     root_k,
     times_factor,
 )
-from .._layout import P_GOAL_BANK, P_K_L, P_K_PHI, P_K_U, P_K_Z, P_LEVEL_ANGLE, P_MAX_RATES, P_MAX_SPEED
+from .._layout import (
+    P_APPROACH_RATE,
+    P_GOAL_BANK,
+    P_K_L,
+    P_K_PHI,
+    P_K_U,
+    P_K_Z,
+    P_LEVEL_ANGLE,
+    P_MAX_RATES,
+    P_MAX_SPEED,
+)
 from .._vector_math import _pow2, vsincos
 from ..laws._dispatch import attitude_rates
 from ..laws._speed import speed, speed_bound
@@ -676,7 +686,7 @@ W_YAW = W_C2 + 1
 W_E = W_YAW + 1  # e2, e3, sin phi2, sin phi3, cos phi3: passed between the law's loops
 W_NBR = W_E + 5  # 10 rows: one vehicle's neighbours at a time (_vehicle_terms)
 W_FIELD = W_NBR + 10  # N_FIELD rows: the field in lane blocks (_field_lanes)
-N_FIELD = 31
+N_FIELD = 32
 #: Rows of a lane block.
 N_W = W_FIELD + N_FIELD
 
@@ -688,10 +698,10 @@ _E2, _E3, _S2, _S3, _C3 = ((W_E + r) * LANES for r in range(5))
 _EX, _EY, _EZ, _CONTACT2, _INV_S, _XS, _SIG, _FX, _FY, _FZ = ((W_NBR + r) * LANES
                                                               for r in range(10))
 # The field's rows: position, goal, normal, R - r_i, k, eps, w, BIG**(1/k), r_i, the speed
-# law's gains; the vehicle terms (C, its exponent, T, the smallest x); S, G, its exponent,
+# law's gains and bounds; the vehicle terms (C, its exponent, T, the smallest x); S, G, its exponent,
 # and a flag: the lanes whose field is taken again one vehicle at a time.
 (_PX, _PY, _PZ, _QX, _QY, _QZ, _NX, _NY, _NZ, _RI, _KK, _EPS, _WD, _BIG_ROOT, _RADIUS, _KU, _KZ,
- _KL, _MAX_SPEED, _CV, _CEXP, _TX, _TY, _TZ, _LOWEST, _SX, _SY, _SZ, _G, _GE, _FLAG) = (
+ _KL, _MAX_SPEED, _APPROACH_RATE, _CV, _CEXP, _TX, _TY, _TZ, _LOWEST, _SX, _SY, _SZ, _G, _GE, _FLAG) = (
     (W_FIELD + r) * LANES for r in range(N_FIELD))
 
 
@@ -780,6 +790,7 @@ def _terms_lane(i, v, s, P, radii, Q, fl, nbr_start, nbr, Z):
     Z[_KZ + v] = params[P_K_Z]
     Z[_KL + v] = params[P_K_L]
     Z[_MAX_SPEED + v] = params[P_MAX_SPEED]
+    Z[_APPROACH_RATE + v] = params[P_APPROACH_RATE]
     _law_inputs(v, s, params, Z)
     flag = 0.0
     if fl[F_COORDINATED] != 0.0:
@@ -909,7 +920,7 @@ def _field_lanes(m, Z, obstacles, ik, Y, X):
         Z[_GZ + v] = gz
         Z[_SIDE + v] = 1.0 if xn >= 0.0 else -1.0
         Z[_F1 + v] = speed(gamma, gx * gx + gy * gy + gz * gz, Z[_KU + v], Z[_KZ + v],
-                           Z[_KL + v], Z[_MAX_SPEED + v])
+                           Z[_KL + v], Z[_MAX_SPEED + v], Z[_APPROACH_RATE + v])
 
 
 @compiled

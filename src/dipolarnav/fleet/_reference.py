@@ -146,6 +146,7 @@ class _FleetConstants:
         self.k_phi = np.array([g[2] for g in gains])  # (N, 3)
         self.law = LAWS[fleet.law]
         self.max_speed = math.inf if fleet.max_speed is None else fleet.max_speed
+        self.approach_rate = math.inf if fleet.approach_rate is None else fleet.approach_rate
         self.max_rates = np.full(3, math.inf) if fleet.max_rates is None \
             else np.array(fleet.max_rates)
         self.goal_bank = np.array([v.goal.attitude[0] for v in fleet.vehicles], dtype=float)
@@ -367,7 +368,8 @@ def _commands(c: _FleetConstants, states: np.ndarray, grad: np.ndarray) -> np.nd
     F1 = np.empty(c.n)
     for i in range(c.n):  # per vehicle: each its own gains and goal bank
         F1[i] = speed_bound_reference(gamma[i], grad_sq[i], k_u=c.k_u[i], k_z=c.k_z[i],
-                                      k_l=c.fleet.k_l, max_speed=c.max_speed)
+                                      k_l=c.fleet.k_l, max_speed=c.max_speed,
+                                      approach_rate=c.approach_rate)
         gains = LawGains(c.k_phi[i], c.max_rates, float(c.goal_bank[i]), c.fleet.level_angle)
         rates[i] = c.law.reference(phi[i], grad[i], side[i], gains)[0]
     u = -sgn(np.einsum("ij,ij->i", h, grad)) * F1

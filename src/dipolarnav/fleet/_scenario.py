@@ -163,8 +163,8 @@ class FleetScenario(FieldwiseEquality):
         without the dipole.
     law : str
         The control law every vehicle flies (:data:`dipolarnav.laws.LAWS`; default
-        ``"paper"``), with ``max_speed``, ``max_rates``, ``level_angle`` and ``k_l`` as for
-        one vehicle (:class:`~dipolarnav.Scenario`).
+        ``"paper"``), with ``max_speed``, ``max_rates``, ``level_angle``, ``k_l`` and
+        ``approach_rate`` as for one vehicle (:class:`~dipolarnav.Scenario`).
     stall_window : float
         A vehicle that has not arrived is stalled when its closest approach to its goal
         improved by less than 1% over the last ``stall_window`` seconds (default 20; 0
@@ -206,6 +206,7 @@ class FleetScenario(FieldwiseEquality):
     max_rates: tuple[float, float, float] | None = None
     level_angle: float = LEVEL_ANGLE
     k_l: float = 0.0
+    approach_rate: float | None = None
     stall_window: float = 20.0
     duration: float = 250.0
     time_step: float = 0.01
@@ -252,6 +253,9 @@ class FleetScenario(FieldwiseEquality):
         if self.max_rates is not None:
             checked["max_rates"] = _rule(problems, check_gains, self.max_rates, "max_rates")
         checked["level_angle"] = _rule(problems, check_number, self.level_angle, "level_angle")
+        if self.approach_rate is not None:
+            checked["approach_rate"] = _rule(problems, check_number, self.approach_rate,
+                                             "approach_rate", bound="non-negative")
         for key in ("k_l", "stall_window"):
             checked[key] = _rule(problems, check_number, getattr(self, key), key,
                                  bound="non-negative")
