@@ -100,7 +100,8 @@ def pack(ctrl: DipolarController, time_step: float = 0.01) -> tuple[np.ndarray, 
                         ctrl.k_u, ctrl.k_z, ctrl.k_phi, f.world.centers, f.world.radii + f.vehicle_radius,
                         sliding_gain=0.1 / time_step, law=law_code(ctrl.law), max_speed=ctrl.max_speed,
                         max_rates=ctrl.max_rates, goal_bank=f.goal.attitude[0],
-                        level_angle=ctrl.level_angle, k_l=ctrl.k_l)
+                        level_angle=ctrl.level_angle, k_l=ctrl.k_l,
+                        approach_rate=ctrl.approach_rate)
 
 
 def assert_matches_the_numpy_reference(scenario, n: int = 600) -> None:

@@ -183,7 +183,8 @@ def test_format_defaults_are_the_classes_and_generators_defaults():
     lambda: parse_fleet(two()),
     lambda: fleet.antipodal(6, 50.0, coordination="none", field_kind="classic", Y=10.0),
     lambda: fleet.random_fleet(2, 7, law="body_rate", max_rates=2.0, max_speed=40.0, k_l=0.1,
-                               level_angle=0.2, stall_window=0.0, description="d"),
+                               level_angle=0.2, stall_window=0.0, description="d",
+                               approach_rate=0.5),
 ])
 def test_round_trip(make, tmp_path):
     f = make()
@@ -271,6 +272,8 @@ def test_a_sensing_radius_not_larger_than_the_vehicles():
     (edit("controller.law", "pid"), "controller.law: must be one of"),
     (edit("controller.k_phi", 0.0), "controller.k_phi: must be positive, got 0"),
     (edit("controller.max_speed", -3.0), "controller.max_speed: must be positive, got -3"),
+    (edit("controller.approach_rate", -3.0),
+     "controller.approach_rate: must be non-negative, got -3"),
     (edit("simulation.duration", 1e12), "simulation.duration: 1e+12 s in steps of 0.01 s"),
     (edit("simulation.time_step", 2.0), "simulation.time_step: 2 s is longer than the "
                                         "duration 0.5 s"),

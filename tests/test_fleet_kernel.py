@@ -243,9 +243,11 @@ def test_the_field_in_lane_blocks_is_the_field_of_one_vehicle_bit_for_bit(seed, 
     it cannot take (contact, the log form, products out of range) by field_gradient: every
     value the observation gives is the per-vehicle path's, bit for bit. Clustered fleets
     with obstacles, some vehicles inactive, some in contact or near the sensing sphere; free,
-    or with speed and rate bounds and the linear speed term (run-time inputs of the lanes)."""
+    or with speed and rate bounds, the linear speed term and the approach rate (run-time
+    inputs of the lanes)."""
     rng = np.random.default_rng(seed)
-    limits = dict(max_speed=2.0, max_rates=(0.9, 0.8, 0.7), k_l=0.3) if bounded else {}
+    limits = (dict(max_speed=2.0, max_rates=(0.9, 0.8, 0.7), k_l=0.3, approach_rate=0.4)
+              if bounded else {})
     f, P = clustered_fleet(rng, n, law=law, k=k, m=3, spread=6.0 + n / 4,
                            coordination="decentralized" if coordinated else "none", **limits)
     S = random_states(rng, f, P)

@@ -26,13 +26,15 @@ LAW_NAMES = sorted(LAWS)
 
 
 def with_law(ctrl: DipolarController, law: str, rng: np.random.Generator | None = None,
-             level_angle: float = 0.1, k_l: float = 0.0) -> DipolarController:
+             level_angle: float = 0.1, k_l: float = 0.0,
+             approach_rate: float | None = None) -> DipolarController:
     """``ctrl``'s field and gains under ``law``; random bounds when ``rng`` is given."""
     bounds = {}
     if rng is not None:
         bounds = dict(max_speed=float(rng.uniform(0.05, 20.0)), max_rates=rng.uniform(0.05, 3.0, 3))
     return DipolarController(ctrl.field, k_u=ctrl.k_u, k_z=ctrl.k_z, k_phi=ctrl.k_phi, law=law,
-                             level_angle=level_angle, k_l=k_l, **bounds)
+                             level_angle=level_angle, k_l=k_l, approach_rate=approach_rate,
+                             **bounds)
 
 
 def reference_jumps_near(ctrl: DipolarController, x: np.ndarray, c: np.ndarray) -> bool:
@@ -55,13 +57,17 @@ def reference_jumps_near(ctrl: DipolarController, x: np.ndarray, c: np.ndarray) 
 
 @HYPOTHESIS
 @given(controllers(general_goal=True), st.sampled_from(LAW_NAMES),
-       st.sampled_from(["free", "bounded", "bounded with the linear term"]), st.floats(0.01, 1.0))
+       st.sampled_from(["free", "bounded", "bounded with the linear term",
+                        "bounded with the approach rate", "the approach rate alone"]),
+       st.floats(0.01, 1.0))
 def test_compiled_law_matches_its_numpy_reference(case, law, inputs, level_angle):
-    """At random states; the linear speed term with the bounds (its whole trajectories, for
-    the paper's law: test_whole_trajectories_match_the_numpy_reference)."""
+    """At random states; the linear speed term and the approach rate with the bounds (their
+    whole trajectories, for the paper's law: test_whole_trajectories_match_the_numpy_reference)."""
     base, rng = case
     k_l = float(rng.uniform(0.01, 1.0)) if inputs.endswith("term") else 0.0
-    ctrl = with_law(base, law, rng if inputs != "free" else None, level_angle, k_l)
+    approach = float(rng.uniform(0.01, 5.0)) if "approach" in inputs else None
+    bounded = inputs.startswith("bounded")
+    ctrl = with_law(base, law, rng if bounded else None, level_angle, k_l, approach)
     params, obstacles = pack(ctrl)
     X = random_states(rng, ctrl.field, 20)
     ref = ctrl.command(X)
@@ -140,19 +146,23 @@ def _euler_to_body(phi: np.ndarray) -> np.ndarray:
 @HYPOTHESIS
 @given(controllers(general_goal=True), st.sampled_from(LAW_NAMES))
 def test_bounded_speed_keeps_u_sign_so_V_cannot_rise(case, law):
-    """dV/dt = (h . grad V) u <= 0 at every state: the bound changes |u|, never its sign."""
+    """dV/dt = (h . grad V) u <= 0 at every state: the bounds (the speed's and the approach
+    rate's, a |p - p_d|) change |u|, never its sign."""
     base, rng = case
-    ctrl = with_law(base, law, rng)
+    approach = float(rng.uniform(0.01, 5.0))
+    ctrl = with_law(base, law, rng, approach_rate=approach)
     params, obstacles = pack(ctrl)
     X = random_states(rng, ctrl.field, 25)
+    free = pack(with_law(base, law))
     for x in X:
         u, w1, w2, w3, V, hg, xn = _kernel.control(*x, params, obstacles, 0.0, 0.0,
                                                    tag_for(params))
         assert hg * u <= 0.0
-        assert abs(u) <= ctrl.max_speed
-        free = pack(with_law(base, law))
+        distance = float(np.linalg.norm(x[:3] - ctrl.field.goal.position))
+        bound = min(ctrl.max_speed, approach * distance)
+        assert abs(u) <= bound * (1 + 1e-15)
         unbounded = _kernel.control(*x, *free, 0.0, 0.0, tag_for(free[0]))[0]
-        assert u == pytest.approx(math.copysign(min(abs(unbounded), ctrl.max_speed), unbounded))
+        assert u == pytest.approx(math.copysign(min(abs(unbounded), bound), unbounded))
 
 
 def _reference_scenarios():
@@ -163,6 +173,9 @@ def _reference_scenarios():
         yield pytest.param(paper.replace(law=law, max_speed=10.0, max_rates=(1.0, 0.8, 0.6)),
                            id=f"{law}-bounded")
     yield pytest.param(paper.replace(k_l=0.05), id="paper-linear")
+    # Started 5 from the goal, where a |p - p_d| binds at once.
+    near = paper.replace(start=dn.Pose([-5.0, 1.0, -0.5], [0.0, 0.3, 0.4]))
+    yield pytest.param(near.replace(approach_rate=0.5, k_l=0.05), id="paper-approach")
 
 
 @pytest.mark.parametrize("scenario", list(_reference_scenarios()))
@@ -278,6 +291,10 @@ def test_law_code_and_controller_errors():
     (dict(max_rates=0.0), "max_rates: must be positive, got 0"),
     (dict(level_angle=0.0), "level_angle: must be positive, got 0"),
     (dict(k_l=-0.1), "k_l: must be non-negative, got -0.1"),
+    (dict(approach_rate=-0.5), "approach_rate: must be non-negative, got -0.5"),
+    (dict(approach_rate=math.inf), "approach_rate: must be finite, got inf"),
+    (dict(approach_rate="1"), "approach_rate: must be a number, got the string '1'"),
+    (dict(stop_at_goal="no"), "stop_at_goal: must be true or false, got the string 'no'"),
 ])
 def test_scenario_rejects_bad_law_settings(changes, message):
     with pytest.raises(ScenarioError) as info:
@@ -292,6 +309,9 @@ def test_scenario_rejects_bad_law_settings(changes, message):
     ('vehicle.max_rates="fast"', "vehicle.max_rates: must be a number or an array of 3 numbers"),
     ("controller.level_angle=0", "controller.level_angle: must be positive, got 0"),
     ("controller.k_l=-1", "controller.k_l: must be non-negative, got -1"),
+    ("controller.approach_rate=-1", "controller.approach_rate: must be non-negative, got -1"),
+    ('controller.approach_rate="fast"', "controller.approach_rate: must be a number"),
+    ("simulation.stop_at_goal=1", "simulation.stop_at_goal: must be true or false, got 1"),
 ])
 def test_cli_refuses_bad_law_settings_in_one_line(capsys, setting, line):
     code = main(["validate", "examples/paper.toml", "--set", setting])
@@ -303,13 +323,15 @@ def test_cli_refuses_bad_law_settings_in_one_line(capsys, setting, line):
 
 def test_law_settings_round_trip_through_a_scenario_file(tmp_path):
     sc = dn.scenarios.paper().replace(law="body_rate", max_speed=3.0, max_rates=(1.0, 2.0, 3.0),
-                                      level_angle=0.2, k_l=0.01)
+                                      level_angle=0.2, k_l=0.01, approach_rate=0.5,
+                                      stop_at_goal=False)
     path = tmp_path / "s.toml"
     path.write_text(dn.scenario_to_toml(sc))
     assert dn.load_scenario(path) == sc
     # The paper's law writes none of the new keys: old files stay as they were.
     text = dn.scenario_to_toml(dn.scenarios.paper())
-    for key in ("law", "max_speed", "max_rates", "level_angle", "k_l"):
+    for key in ("law", "max_speed", "max_rates", "level_angle", "k_l", "approach_rate",
+                "stop_at_goal"):
         assert key not in text
 
 

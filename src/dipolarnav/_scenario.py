@@ -10,7 +10,7 @@ import numpy as np
 from ._controller import DipolarController
 from ._errors import DipolarNavError, ScenarioError
 from ._field import ClassicField, DipolarField, flat_field_problem
-from ._limits import check_exponent, check_gains, check_length, check_number, check_steps
+from ._limits import check_exponent, check_gains, check_length, check_number, check_steps, describe
 from ._world import Pose, World
 from .laws import LAWS, LEVEL_ANGLE
 
@@ -178,7 +178,7 @@ class Scenario(FieldwiseEquality):
         if self.approach_rate is not None:
             _check(problems, "approach_rate", self.approach_rate, _non_negative)
         if not isinstance(self.stop_at_goal, bool | np.bool_):
-            problems.append(f"stop_at_goal: must be true or false, got {self.stop_at_goal!r}")
+            problems.append(f"stop_at_goal: must be true or false, got {describe(self.stop_at_goal)}")
         positive = ["k", "eps", "k_u", "k_z", "duration", "time_step", "position_tolerance",
                     "level_angle"]
         rules = {"k": check_exponent, "vehicle_radius": _non_negative_length}
