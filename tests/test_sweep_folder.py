@@ -477,3 +477,45 @@ def test_runs_are_described_as_ranges_that_give_them_back(runs):
         first, _, last = item.partition("-")
         back |= set(range(int(first), int(last or first) + 1))
     assert back == runs
+
+
+# -- a doctored commit log or manifest (issue 30) -------------------------------------------
+def _commit_copy_of_part_0(out: Path, chunk: int) -> None:
+    """A commit-log line naming ``chunk`` whose file is a copy of part 0 (size and SHA-256
+    right for the copy, runs those of part 0)."""
+    from dipolarnav._sweep_folder import PART, Part, append_log, file_sha256
+
+    name = PART.format(chunk)
+    shutil.copy(part(out, 0), out / "results" / name)
+    size, digest = file_sha256(out / "results" / name)
+    append_log(out / "results", Part(chunk, name, size, digest, 0, 2))
+
+
+@pytest.mark.parametrize("chunk, why", [(5, "not those of chunk 5"),
+                                        (99, "chunk 99 is not one of this sweep's"),
+                                        (-1, "chunk -1 is not one of this sweep's")])
+def test_load_results_refuses_a_doctored_commit_log_as_resume_does(folder, chunk, why):
+    _, out = folder
+    _commit_copy_of_part_0(out, chunk)
+    with pytest.raises(sweep_module.DipolarNavError) as caught:
+        load_results(out)
+    assert why in str(caught.value)
+    with pytest.raises(sweep_module.DipolarNavError):
+        _read_results(out)
+
+
+@pytest.mark.parametrize("key, value", [("n_runs", 200), ("n_runs", 10**12), ("chunk_size", 10),
+                                        ("design_hash", "0" * 64), ("parameters", []),
+                                        ("n_points", 1), ("name", "other")])
+def test_an_edited_manifest_is_refused_in_one_line(folder, key, value, capsys):
+    path, out = folder
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest[key] = value
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=2))
+    assert cli.main(sweep(path, "--out", out, "--resume")) == 2
+    [line] = error_lines(capsys.readouterr().err)
+    assert "manifest.json" in line and f"{key}:" in line and "Traceback" not in line
+    assert json.loads((out / "manifest.json").read_text())[key] == value  # not rewritten
+    with pytest.raises(sweep_module.DipolarNavError) as caught:
+        load_results(out)
+    assert len(str(caught.value).splitlines()) == 1 and f"{key}:" in str(caught.value)

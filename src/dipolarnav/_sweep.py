@@ -56,8 +56,10 @@ from ._sweep_folder import (
     atomic_write,
     cannot_write,
     check_part,
+    chunk_problem,
     describe_runs,
     file_sha256,
+    manifest_problem,
     read_committed,
     read_log,
     read_manifest,
@@ -189,7 +191,9 @@ def _read_results(directory: str | Path) -> pa.Table:
     DipolarNavError
         If committed parts are not as committed (all of them named).
     """
-    tables, problems, _ = read_committed(Path(directory) / "results")
+    directory = Path(directory)
+    design = checked_design(directory)
+    tables, problems, _ = read_committed(directory / "results", design)
     if problems:
         raise DipolarNavError("\n".join(problems))
     if not tables:
@@ -212,13 +216,39 @@ def _read_manifest(directory: Path) -> dict[str, Any]:
     return read_manifest(Path(directory), migrate=True)
 
 
+def checked_design(directory: Path, manifest: dict[str, Any] | None = None) -> SweepDesign:
+    """The design of the sweep folder ``directory`` (its ``sweep.toml`` and ``base.toml``),
+    its manifest checked against it: an edited ``manifest.json`` (another ``n_runs``,
+    ``chunk_size``, ``design_hash``, ``parameters``, ...) is refused, never trusted.
+
+    Raises
+    ------
+    DipolarNavError
+        One line naming the manifest's entry that the folder's design contradicts.
+    """
+    directory = Path(directory)
+    if manifest is None:
+        manifest = _read_manifest(directory)
+    design = SweepDesign.from_directory(directory)
+    expected = _manifest(design)
+    mine = expected["resolved_hash"]
+    if manifest.get("resolved_hash", mine) != mine:  # format 1 has none
+        raise DipolarNavError(f"{directory / 'sweep.toml'} or {directory / 'base.toml'} is not "
+                              f"what the sweep was made with (the design they give differs "
+                              f"from manifest.json's); restore them, or choose another --out")
+    problem = manifest_problem(directory / "manifest.json", manifest, expected)
+    if problem is not None:
+        raise DipolarNavError(problem)
+    return design
+
+
 def load_design(directory: str | Path) -> SweepDesign:
     """The design of a sweep folder (``sweep.toml`` with ``base.toml`` as the base).
 
     Raises
     ------
     DipolarNavError
-        If ``directory`` is not a sweep folder.
+        If ``directory`` is not a sweep folder, or its manifest contradicts its design.
     """
     directory = Path(directory)
     if not (directory / "manifest.json").is_file():
@@ -227,8 +257,7 @@ def load_design(directory: str | Path) -> SweepDesign:
             return SweepDesign.from_directory(directory)  # both are written atomically
         raise DipolarNavError(f"{directory}: not a sweep folder (no manifest.json; written by "
                               f"'dipolarnav sweep')")
-    _read_manifest(directory)
-    return SweepDesign.from_directory(directory)
+    return checked_design(directory)
 
 
 def _is_temporary(name: str) -> bool:
@@ -273,7 +302,7 @@ def _create(design: SweepDesign, out: Path) -> None:
 _PART_NAME = re.compile(r"part-(\d{6})\.parquet")
 
 
-def _migrate(design: SweepDesign, out: Path, notes: list[str]) -> dict[int, Part]:
+def _migrate(design: SweepDesign, out: Path, notes: list[str], folder: SweepDesign) -> dict[int, Part]:
     """A folder of manifest format 1 (no checksums): adopt every part that reads back with
     exactly its chunk's runs, record its checksum, and write the manifest of format 2."""
     results = out / "results"
@@ -298,7 +327,8 @@ def _migrate(design: SweepDesign, out: Path, notes: list[str]) -> dict[int, Part
         size, digest = file_sha256(path)
         good[chunk] = Part(chunk, path.name, size, digest, runs.start, len(runs))
     write_log(results, good.values())
-    atomic_write(out / "manifest.json", json.dumps(_manifest(design), indent=2) + "\n")
+    # The manifest of the folder's own files (the design given may spell them otherwise).
+    atomic_write(out / "manifest.json", json.dumps(_manifest(folder), indent=2) + "\n")
     notes.append(f"{out}: a sweep folder of manifest format 1 (no checksums), migrated to format "
                  f"{MANIFEST_FORMAT}: {len(good)} part files verified by reading them back")
     notes.extend(bad)
@@ -313,15 +343,13 @@ def _verify(design: SweepDesign, out: Path, notes: list[str]) -> dict[int, Part]
     good: dict[int, Part] = {}
     for chunk, part in sorted(committed.items()):
         path = results / part.file
+        why = chunk_problem(part, design)
         if not 0 <= chunk < design.n_chunks:
-            notes.append(f"{path}: chunk {chunk} is not one of this sweep's (0 to "
-                         f"{design.n_chunks - 1}); ignored")
+            notes.append(f"{path}: {why}; ignored")
             continue
         runs = design.chunk_runs(chunk)
-        if (part.first_run, part.n_runs) != (runs.start, len(runs)):
-            notes.append(f"{path}: committed with runs {part.first_run} to "
-                         f"{part.first_run + part.n_runs - 1}, not those of chunk {chunk} "
-                         f"({describe_runs(list(runs))}); they are computed again")
+        if why is not None:
+            notes.append(f"{path}: {why}; they are computed again")
         elif (why := check_part(results, part)) is not None:
             notes.append(f"{path}: {why}; its runs {describe_runs(list(runs))} are computed again")
         else:
@@ -358,11 +386,11 @@ def _prepare(design: SweepDesign, out: Path, resume: bool, lock: FolderLock,
         _create(design, out)
         return set()
     manifest = _read_manifest(out)
-    mine = resolved_design_hash(SweepDesign.from_directory(out))
-    if manifest.get("resolved_hash", mine) != mine:  # format 1 has none
-        raise DipolarNavError(f"--resume: {out / 'sweep.toml'} or {out / 'base.toml'} is not "
-                              f"what the sweep was made with (the design they give differs "
-                              f"from manifest.json's); restore them, or choose another --out")
+    try:
+        folder = checked_design(out, manifest)
+    except DipolarNavError as err:
+        raise DipolarNavError(f"--resume: {err}") from None
+    mine = resolved_design_hash(folder)
     if mine != resolved_design_hash(design):
         raise DipolarNavError(
             f"--resume: {out} holds a different sweep ({manifest.get('name')!r}, design "
@@ -376,7 +404,7 @@ def _prepare(design: SweepDesign, out: Path, resume: bool, lock: FolderLock,
                 if _is_temporary(stale.name):
                     stale.unlink()
         if manifest["format"] in MIGRATED_FORMATS:
-            good = _migrate(design, out, notes)
+            good = _migrate(design, out, notes, folder)
         else:
             good = _verify(design, out, notes)
     except OSError as err:

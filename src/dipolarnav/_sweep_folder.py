@@ -40,7 +40,7 @@ from ._errors import DipolarNavError
 
 __all__ = ["MANIFEST_FORMAT", "Part", "FolderLock", "atomic_write", "cannot_write",
            "resolved_design_hash", "read_manifest", "read_log", "write_log", "append_log",
-           "file_sha256", "check_part", "PART", "PARTS_LOG"]
+           "file_sha256", "check_part", "chunk_problem", "manifest_problem", "PART", "PARTS_LOG"]
 
 MANIFEST_FORMAT = 2
 #: Formats an older dipolarnav wrote that a resume migrates (format 1: no checksums).
@@ -297,9 +297,54 @@ def check_part(results: Path, part: Part) -> str | None:
     return None
 
 
-def read_committed(results: Path) -> tuple[list, list[str], list[int]]:
+def chunk_problem(part: Part, design) -> str | None:
+    """Why a commit-log line does not fit the sweep ``design`` (``None`` if it does): a chunk
+    that is not one of the design's, or runs other than its chunk's. The one check of a
+    committed part against the design, shared by ``--resume`` and by reading the results."""
+    if not 0 <= part.chunk < design.n_chunks:
+        return f"chunk {part.chunk} is not one of this sweep's (0 to {design.n_chunks - 1})"
+    runs = design.chunk_runs(part.chunk)
+    if (part.first_run, part.n_runs) != (runs.start, len(runs)):
+        return (f"committed with runs {part.first_run} to {part.first_run + part.n_runs - 1}, "
+                f"not those of chunk {part.chunk} ({describe_runs(list(runs))})")
+    return None
+
+
+#: The manifest's entries that its folder's design decides (checked on every read).
+_MANIFEST_CHECKED = ("name", "n_runs", "n_points", "chunk_size", "design_hash", "resolved_hash",
+                     "parameters", "parts_log")
+
+
+def _short(v: Any) -> str:
+    text = json.dumps(v) if not isinstance(v, str) else repr(v)
+    return text if len(text) <= 70 else text[:67] + "..."
+
+
+def manifest_problem(path: Path, manifest: dict[str, Any], expected: dict[str, Any]) -> str | None:
+    """One line naming the first entry of ``manifest`` (read from ``path``) that differs from
+    ``expected`` (the manifest the folder's own ``sweep.toml`` and ``base.toml`` give), or
+    ``None``. An entry a format-1 manifest lacks is not a difference."""
+    for key in _MANIFEST_CHECKED:
+        if key not in expected:
+            continue
+        if key not in manifest:
+            if manifest.get("format") in MIGRATED_FORMATS:
+                continue
+            return (f"{path}: {key}: missing (the folder's sweep.toml and base.toml give "
+                    f"{_short(expected[key])}); manifest.json was edited: restore it, or run "
+                    f"the sweep again into another --out")
+        if manifest[key] != expected[key] or type(manifest[key]) is not type(expected[key]):
+            return (f"{path}: {key}: is {_short(manifest[key])}, but the folder's sweep.toml and "
+                    f"base.toml give {_short(expected[key])}; manifest.json was edited: restore "
+                    f"it, or run the sweep again into another --out")
+    return None
+
+
+def read_committed(results: Path, design=None) -> tuple[list, list[str], list[int]]:
     """The tables of the committed parts of ``results`` that are as committed, one line per
-    part that is not, and the runs of those parts."""
+    part that is not, and the runs of those parts. With ``design`` (the folder's), each
+    line of the commit log is first checked against it (:func:`chunk_problem`), as a resume
+    checks it: a line naming another chunk or other runs is a problem, not rows."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -307,6 +352,12 @@ def read_committed(results: Path) -> tuple[list, list[str], list[int]]:
     for part in sorted(read_log(results)[0].values(), key=lambda p: p.chunk):
         path = results / part.file
         expected = list(range(part.first_run, part.first_run + part.n_runs))
+        why = chunk_problem(part, design) if design is not None else None
+        if why is not None:
+            problems.append(f"{path}: {why}")
+            if 0 <= part.chunk < design.n_chunks:
+                unread += list(design.chunk_runs(part.chunk))
+            continue
         why = check_part(results, part)
         if why is None:
             try:

@@ -146,8 +146,10 @@ def load_results(directory: str | Path):
     ----------
     directory : str or Path
         The sweep's output folder. Of a sweep's folder (one with a manifest), exactly the
-        part files its commit log names are read, each checked against its SHA-256; other
-        files in ``results/`` are ignored. Without a manifest, every ``results/part-*.parquet``.
+        part files its commit log names are read, each checked against its SHA-256 and
+        against the folder's design as ``--resume`` checks them (a line naming a chunk the
+        sweep does not have, or other runs than its chunk's, is a bad part); other files in
+        ``results/`` are ignored. Without a manifest, every ``results/part-*.parquet``.
 
     Returns
     -------
@@ -158,6 +160,10 @@ def load_results(directory: str | Path):
     ScenarioError
         If the folder holds no results, or part files cannot be read or do not fit the others
         (one line per bad file, all at once, and the command that computes their runs again).
+    DipolarNavError
+        If ``manifest.json`` contradicts the folder's ``sweep.toml`` and ``base.toml`` (an
+        edited ``n_runs``, ``chunk_size``, ``design_hash``, ``parameters``...): one line
+        naming the entry.
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -170,9 +176,13 @@ def load_results(directory: str | Path):
     unread: list[int] = []
     tables = []
     if (directory / "manifest.json").is_file() and \
-            read_manifest(directory, migrate=True)["format"] == MANIFEST_FORMAT:
-        # Only the parts the sweep committed, each as committed (a stray or a copy is not read).
-        tables, problems, unread = read_committed(results)
+            (manifest := read_manifest(directory, migrate=True))["format"] == MANIFEST_FORMAT:
+        from ._sweep import checked_design
+
+        # The manifest checked against the folder's design, and only the parts the sweep
+        # committed, each as committed and of one of its chunks (as --resume checks them).
+        design = checked_design(directory, manifest)
+        tables, problems, unread = read_committed(results, design)
         if not tables and not problems:
             raise ScenarioError(f"{directory}: no sweep results yet (no part committed in "
                                 f"parts.jsonl)")
