@@ -176,7 +176,7 @@ BAD_DESIGNS = [
                                                                       'is random'),
     ('name = "x"\n[grid]\n"field.k" = [4, -1]', 'grid."field.k"[1]: must be positive, got -1'),
     ('name = "x"\n[random]\n"field.k" = {uniform = [-2.0, -1.0]}',
-     "run 0 (point 0, replicate 0): field.k: "),
+     'random."field.k".uniform[0]: must be positive, got -2'),
     ('name = "x"\n[random_world]\nn_obstacles = 5\nobstacle_radius = [60.0, 70.0]',
      "random_world.n_obstacles: could not place"),
     ('name = "x"\nset = 3', "set: must be a table"),

@@ -460,14 +460,38 @@ class _Stop(Exception):
         self.lost = lost
 
 
-def _local(design: SweepDesign, chunks: list[int], workers: int, write: Callable) -> None:
+class _Todo:
+    """The chunks still to run, in order, without a list of them (a sweep may have 10^7)."""
+
+    def __init__(self, n_chunks: int, done: set[int]):
+        self.n_chunks, self.done = n_chunks, done
+
+    def __len__(self) -> int:
+        return self.n_chunks - sum(1 for c in self.done if 0 <= c < self.n_chunks)
+
+    def __iter__(self):
+        return (c for c in range(self.n_chunks) if c not in self.done)
+
+
+def _local(design: SweepDesign, chunks, workers: int, write: Callable) -> None:
     pool_size = max(1, min(workers, len(chunks)))
     per_chunk = max(1, workers // pool_size)
     pool = concurrent.futures.ThreadPoolExecutor(max_workers=pool_size)
-    futures = {pool.submit(chunk_table, design, c, workers=per_chunk): c for c in chunks}
+    waiting = iter(chunks)
+    futures: dict[concurrent.futures.Future, int] = {}
+
+    def top_up() -> None:  # a few chunks queued per thread, not every chunk at once
+        while len(futures) < 2 * pool_size and (chunk := next(waiting, None)) is not None:
+            futures[pool.submit(chunk_table, design, chunk, workers=per_chunk)] = chunk
+
     try:
-        for future in concurrent.futures.as_completed(futures):
-            write(futures.pop(future), future.result())
+        top_up()
+        while futures:
+            done, _ = concurrent.futures.wait(futures,
+                                              return_when=concurrent.futures.FIRST_COMPLETED)
+            for future in done:
+                write(futures.pop(future), future.result())
+            top_up()
     except BaseException as err:
         # Ctrl-C (or an error): no new chunks; those running finish (a chunk takes well
         # under a second or so) and are written, so no finished work is lost. After a failed
@@ -623,18 +647,31 @@ class _DaskLeftovers(logging.Filter):
         return not (exc is not None and type(exc).__module__.startswith("distributed"))
 
 
-def _dask(design: SweepDesign, chunks: list[int], client, write: Callable,
+def _dask(design: SweepDesign, chunks, client, write: Callable,
           runs_left: Callable[[], str]) -> None:
     import distributed
 
     payload = (design.text, design.base_toml(), design.source)
     prefix = f"dipolarnav-{design.design_hash[:12]}"
-    futures = {client.submit(_dask_chunk, payload, c, key=f"{prefix}-chunk-{c:06d}", pure=False): c
-               for c in chunks}
-    pending = set(futures)
+    try:
+        window = max(64, 4 * sum(client.nthreads().values()))
+    except Exception:
+        window = 64
+    waiting = iter(chunks)
+    futures: dict[Any, int] = {}
+    pending: set = set()
+
+    def top_up() -> None:  # a window of tasks on the cluster, not one per chunk at once
+        while len(pending) < window and (c := next(waiting, None)) is not None:
+            future = client.submit(_dask_chunk, payload, c, key=f"{prefix}-chunk-{c:06d}",
+                                   pure=False)
+            futures[future] = c
+            pending.add(future)
+
     failed: dict[int, str] = {}
     alone_since: float | None = None
     try:
+        top_up()
         while pending:
             try:
                 done, _ = distributed.wait(list(pending), timeout=1.0,
@@ -657,6 +694,8 @@ def _dask(design: SweepDesign, chunks: list[int], client, write: Callable,
                     pending.discard(future)
                     err = future.exception() if future.status == "error" else None
                     failed[chunk] = (type(err).__name__ if err is not None else future.status)
+            if not failed:
+                top_up()
             if not pending:
                 break
             try:
@@ -781,9 +820,9 @@ def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: s
         done = _prepare(design, out, resume, lock, notes)
         for note in notes:
             log.warning("%s", note)
-        todo = [c for c in range(design.n_chunks) if c not in done]
+        todo = _Todo(design.n_chunks, done)
         result = SweepResult(directory=out, design=design, n_runs=design.n_runs, notes=notes)
-        n_todo = sum(len(design.chunk_runs(c)) for c in todo)
+        n_todo = design.n_runs - sum(len(design.chunk_runs(c)) for c in done)
         n_before = design.n_runs - n_todo
         bar = None
         callback = progress if callable(progress) else None
@@ -820,9 +859,9 @@ def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: s
                 callback(result.runs_computed, n_todo)
 
         try:
-            if todo and use_dask:
+            if len(todo) and use_dask:
                 _dask(design, todo, client, write, runs_left)
-            elif todo:
+            elif len(todo):
                 _local(design, todo, workers or _cpu_count(), write)
         except KeyboardInterrupt:
             _finish(result, bar, start, summarize)

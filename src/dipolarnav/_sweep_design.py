@@ -83,7 +83,17 @@ _GENERATORS = {"random_world": _WORLD_KEYWORDS, "random_start": _START_KEYWORDS}
 _RELATED = {"simulation.time_step": "simulation.duration",
             "simulation.duration": "simulation.time_step"}
 #: check_runs shows a progress bar (on a terminal) for sweeps of more runs than this.
-_PROGRESS_RUNS = 10_000
+_PROGRESS_RUNS = 1_000
+#: check_runs builds at most this many runs up front (about a second); the others are built
+#: chunk by chunk as the sweep runs them (a run that cannot be built stops it, named).
+_CHECKED_RUNS = 2_000
+#: A grid key of more values than this has its scenario rules checked at its least and
+#: greatest value (every value's type is checked; the rules of a number key are ranges).
+_CHECKED_VALUES = 64
+#: Most runs a sweep may have: its runs are ids of one results table and its chunks one
+#: Parquet file each; beyond a billion runs (days of a large cluster at a millisecond a run)
+#: split it into sweeps of other seeds.
+MAX_RUNS = 10**9
 #: check_runs keeps the scenarios it builds for sweeps of up to this many runs.
 _CACHED_RUNS = 20_000
 _MAX_REPORTED = 10  # failing runs listed before "... and n more"
@@ -91,6 +101,25 @@ _MAX_REPORTED = 10  # failing runs listed before "... and n more"
 
 def _is_int(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _hashable(v: Any) -> Any:
+    """A value as a hashable key that is equal where the values are (lists as tuples)."""
+    if isinstance(v, list | tuple):
+        return tuple(_hashable(x) for x in v)
+    if isinstance(v, dict):
+        return tuple(sorted((str(k), _hashable(x)) for k, x in v.items()))
+    return v
+
+
+def _checked_indices(values: list) -> list[int]:
+    """The indices of the values whose scenario rules are checked: all of them, or of more
+    than :data:`_CHECKED_VALUES` numbers the least and the greatest (a number key's rules are
+    ranges: positive, at most a bound)."""
+    if len(values) <= _CHECKED_VALUES or not all(_is_number(v) for v in values):
+        return list(range(len(values)))
+    return sorted({min(range(len(values)), key=values.__getitem__),
+                   max(range(len(values)), key=values.__getitem__)})
 
 
 def _finite(v: Any) -> bool:
@@ -351,7 +380,11 @@ class SweepDesign:
             problems += [f"{where}[{i}]: {p}" for i, p in bad]
             if not bad:
                 converted = [_convert(kind, v) for v in values]
-                repeats = [v for i, v in enumerate(converted) if v in converted[:i]]
+                repeats, given = [], set()
+                for v in converted:  # one pass (a grid may hold 10^5 values)
+                    if (h := _hashable(v)) in given:
+                        repeats.append(v)
+                    given.add(h)
                 if repeats:
                     problems.append(f"{where}: {_describe(repeats[0])} is given twice (each "
                                     f"value is one design point)")
@@ -385,6 +418,13 @@ class SweepDesign:
         self.points = GridPoints(self.grid)
         self.n_points = len(self.points)
         self.n_runs = self.replicates * self.n_points
+        if self.n_runs > MAX_RUNS:
+            shape = " x ".join(f"{len(v)} ({k})" for k, v in self.grid.items())
+            raise ScenarioError(
+                f"{source}: replicates: {self.replicates} x {self.n_points} design point"
+                f"{'s' if self.n_points != 1 else ''}{f' = {shape}' if shape else ''} make "
+                f"{self.n_runs:.3g} runs; a sweep has at most {MAX_RUNS:.0e} (one results "
+                f"table, a Parquet file per chunk): split it into sweeps of other seeds")
         self.n_chunks = -(-self.n_runs // self.chunk_size)
         self._random_scenario_keys = any(not p.startswith(tuple(_GENERATORS)) for p in self.random)
         self._point_cache: dict[int, Scenario] = {}
@@ -489,8 +529,10 @@ class SweepDesign:
                 options[table][key] = v
         swept = {*self.grid, *self.random}
         entries = [(f'set."{p}"', p, v) for p, v in self.set.items()]
-        entries += [(f'grid."{p}"[{i}]', p, v) for p, values in self.grid.items()
-                    for i, v in enumerate(values)]
+        entries += [(f'grid."{p}"[{i}]', p, values[i]) for p, values in self.grid.items()
+                    for i in _checked_indices(values)]
+        for p, (dist, args) in self.random.items():  # a range at its ends, a choice each
+            entries += [(f'random."{p}".{dist}[{i}]', p, args[i]) for i in _checked_indices(args)]
         for where, path, value in entries:
             table, _, key = path.partition(".")
             try:
@@ -833,13 +875,17 @@ class SweepDesign:
                 or self.random_start is not None or self.random_fleet)
 
     def check_runs(self, runs=None, *, progress: bool | None = None) -> None:
-        """Build every run's scenario (or those of ``runs``), so that a bad value fails before
-        any simulation.
+        """Build the runs' scenarios (those of ``runs``, or the first
+        :data:`_CHECKED_RUNS`), so that a bad value fails before any simulation.
 
         When the replicates of a point do not differ (:attr:`replicates_differ` is false),
         one replicate of each point is built: the others are the same scenario under another
-        name. Otherwise every run is built, with a progress bar on stderr for more than
-        10 000 runs (``progress``: ``None`` on a terminal, or ``True``/``False``).
+        name. Otherwise the runs in order. Of a larger design the first 2000 are built (about
+        a second): every value and range was checked once as the design was read, and the
+        other runs are built chunk by chunk as the sweep runs them (a run that cannot be
+        built then stops the sweep, naming it). A progress bar on stderr for more than
+        1000 runs (``progress``: ``None`` on a terminal, or ``True``/``False``).
+        :attr:`runs_checked` is the number of runs built, :attr:`runs_to_check` of them all.
 
         Raises
         ------
@@ -851,7 +897,11 @@ class SweepDesign:
         by_text: dict[str, list[tuple[str, str]]] = {}
         failed = 0
         if runs is None:
-            runs = range(self.n_runs if self.replicates_differ else self.n_points)
+            self.runs_to_check = self.n_runs if self.replicates_differ else self.n_points
+            runs = range(min(self.runs_to_check, _CHECKED_RUNS))
+        else:
+            self.runs_to_check = len(runs)
+        self.runs_checked = len(runs)
         keep = len(runs) <= _CACHED_RUNS
         show = (len(runs) > _PROGRESS_RUNS and sys.stderr.isatty()) if progress is None \
             else bool(progress)

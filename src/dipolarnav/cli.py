@@ -422,10 +422,15 @@ def _validate_sweep(spec: str, settings: list[str]) -> None:
     design.check_runs()
     built = ("every run's scenario" if design.replicates_differ
              else "each point's scenario (its replicates are the same scenario)")
+    later = ""
+    if design.runs_checked < design.runs_to_check:  # issue 30: the others as their chunks run
+        built = (f"the first {design.runs_checked} of {design.runs_to_check} "
+                 f"{'runs' if design.replicates_differ else 'points'}' scenarios")
+        later = "; every value checked, the other runs are built as their chunks run"
     kind = "fleet sweep" if design.is_fleet else "sweep"
     print(f"{spec}: valid {kind} (name {design.name!r}, {_count(design.n_runs, 'run')}: "
           f"{_count(design.n_points, 'point')} x {_count(design.replicates, 'replicate')}; "
-          f"{built} built in {time.perf_counter() - t:.2f} s)")
+          f"{built} built in {time.perf_counter() - t:.2f} s{later})")
 
 
 def _validate(args: argparse.Namespace) -> int:

@@ -28,7 +28,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ._errors import DipolarNavError, ScenarioError
-from ._limits import check_length
+from ._limits import check_length, describe
 from ._scenario import Scenario
 from ._world import Pose, Sphere, World
 
@@ -105,6 +105,15 @@ def _world_options(workspace_radius=150.0, n_obstacles=3, obstacle_radius=(5.0, 
         check_length(workspace_radius, "workspace_radius")
     except DipolarNavError as err:
         raise ScenarioError(str(err)) from None
+    # Balls of radius r_i + gap/2 are disjoint and inside the ball of radius R - gap/2: their
+    # volumes bound the count (before any draw: 10^12 obstacles would be drawn for ever).
+    half = float(gap) / 2
+    most = math.floor(max(workspace_radius - half, 0.0) ** 3 / (lo + half) ** 3)
+    if n_obstacles > most:
+        raise ScenarioError(f"n_obstacles: {describe(int(n_obstacles))} obstacles of radius at "
+                            f"least {lo:g} do not fit in a workspace of radius "
+                            f"{workspace_radius:g} (their volumes alone exceed it: at most "
+                            f"{most})")
     return lo, hi
 
 

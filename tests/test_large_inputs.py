@@ -1,0 +1,93 @@
+"""Designs, fleets and options far too large to build or run are counted, checked once and
+capped, in seconds: never a hang, never millions of lines (issue 30).
+
+Each command runs in a subprocess with a ``timeout``: a regression fails, it does not hang.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FLEET = ROOT / "examples" / "fleet_antipodal.toml"
+
+
+def cli(*args, timeout: float = 60, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """``dipolarnav ARGS`` in a subprocess; fails (does not hang) beyond ``timeout`` s."""
+    env = os.environ | {"PYTHONPATH": str(ROOT / "src")}
+    try:
+        return subprocess.run([sys.executable, "-m", "dipolarnav", *map(str, args)],
+                              capture_output=True, text=True, timeout=timeout, env=env, cwd=cwd)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"dipolarnav {' '.join(map(str, args))}: still running after {timeout} s")
+
+
+def sweep_file(tmp_path: Path, body: str) -> Path:
+    path = tmp_path / "big.toml"
+    path.write_text('name = "big"\n' + body)
+    return path
+
+
+RANDOM = '\n[set]\n"simulation.duration" = 2.0\n[random_world]\nn_obstacles = 1\n[random_start]\n'
+
+
+@pytest.mark.parametrize("body", [
+    "replicates = 100000\n" + RANDOM,
+    "replicates = 10000000\n" + RANDOM,
+    "replicates = 1000000000\n" + RANDOM,
+    '[grid]\n"field.k" = [' + ", ".join(str(1 + i / 1000) for i in range(200_000)) + "]\n",
+    '[grid]\n"field.k" = [2.0, 4.0]\n"field.eps" = ['
+    + ", ".join(str(0.05 + i / 1e5) for i in range(1000)) + ']\n"controller.k_u" = ['
+    + ", ".join(str(1 + i / 1000) for i in range(1000)) + "]\n",
+])
+def test_validate_counts_a_huge_design_without_building_every_run(tmp_path, body):
+    result = cli("validate", sweep_file(tmp_path, body), timeout=40)
+    assert result.returncode == 0, result.stderr
+    [line] = result.stdout.splitlines()
+    assert "valid sweep" in line and "built" in line
+
+
+def test_a_random_range_too_large_for_the_world_is_one_line(tmp_path):
+    path = sweep_file(tmp_path, 'replicates = 4\n[random]\n"random_world.n_obstacles" = '
+                                '{integers = [1, 1000000000000]}\n[random_world]\n')
+    result = cli("validate", path, timeout=30)
+    assert result.returncode == 2
+    [line] = result.stderr.splitlines()
+    assert 'random."random_world.n_obstacles".integers[1]' in line and "fit" in line
+
+
+def test_a_design_of_more_runs_than_a_sweep_holds_is_refused_saying_why(tmp_path):
+    path = sweep_file(tmp_path, "replicates = 1000000000000\n" + RANDOM)
+    result = cli("validate", path, timeout=30)
+    assert result.returncode == 2
+    [line] = result.stderr.splitlines()
+    assert "replicates" in line and "at most" in line
+
+
+def test_a_huge_sweep_starts_at_once_and_stops_on_ctrl_c(tmp_path):
+    """The first chunk is written within seconds (the runs are built chunk by chunk)."""
+    path = sweep_file(tmp_path, "replicates = 10000000\nchunk_size = 2\n" + RANDOM)
+    script = f"""
+import sys
+from dipolarnav._sweep import SweepInterrupted, run_sweep
+def stop(done, todo):
+    raise KeyboardInterrupt
+try:
+    run_sweep({str(path)!r}, {str(tmp_path / "out")!r}, workers=1, progress=stop,
+              summarize=False)
+except SweepInterrupted as err:
+    print(err.result.runs_written, err.result.n_runs)
+"""
+    env = os.environ | {"PYTHONPATH": str(ROOT / "src")}
+    try:
+        result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                                timeout=120, env=env)
+    except subprocess.TimeoutExpired:
+        pytest.fail("a sweep of 1e7 runs wrote no chunk within 120 s")
+    written, n_runs = map(int, result.stdout.split())
+    assert n_runs == 10_000_000 and 2 <= written < 100, result.stderr
