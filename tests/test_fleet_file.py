@@ -502,14 +502,22 @@ def test_free_space_of_every_vehicle_is_world_distances(seed):
     vehicles = tuple(FleetVehicle(Pose(s), Pose(g), radius=r)
                      for s, g, r in zip(starts, goals, radii, strict=True))
     expected = []
+    bad = 0
     for i, v in enumerate(vehicles):
+        lines = []
         for key in ("start", "goal"):
             d = world.distances(getattr(v, key).position, v.radius)
             if np.any(d <= 0):
-                expected.append(f"vehicles[{i}].{key}.position: ... (clearance {d.min():.6g})")
+                lines.append(f"vehicles[{i}].{key}.position: ... (clearance {d.min():.6g})")
+        bad += bool(lines)
+        if bad <= 10:  # the first 10 vehicles listed, then a count (issue 30)
+            expected += lines
     with pytest.raises(ScenarioError) as info:
         FleetScenario(world, vehicles, sensing_radius=50.0)
-    found = [p for p in info.value.problems if "free space" in p]
+    if bad > 10:
+        assert f"vehicles: {bad} vehicles start or end outside free space; the first 10:" \
+            in info.value.problems
+    found = [p for p in info.value.problems if "free space" in p and "the first 10" not in p]
     assert [(p.split(":")[0], p.split("clearance ")[1].split(")")[0]) for p in found] == [
         (e.split(":")[0], e.split("clearance ")[1].split(")")[0]) for e in expected]
     assert expected

@@ -91,3 +91,35 @@ except SweepInterrupted as err:
         pytest.fail("a sweep of 1e7 runs wrote no chunk within 120 s")
     written, n_runs = map(int, result.stdout.split())
     assert n_runs == 10_000_000 and 2 <= written < 100, result.stderr
+
+
+def test_overlapping_vehicles_are_the_first_few_and_a_count(tmp_path):
+    result = cli("validate", FLEET, "--set", "fleet.n=100000", timeout=90)
+    assert result.returncode == 2
+    lines = result.stderr.splitlines()
+    assert len(lines) <= 2 * 10 + 4, f"{len(lines)} lines"
+    assert any("more pairs that overlap at the start" in line for line in lines)
+
+
+def test_a_fleet_of_a_million_vehicles_is_one_line():
+    result = cli("validate", FLEET, "--set", "fleet.n=1000000", timeout=30)
+    assert result.returncode == 2
+    [line] = result.stderr.splitlines()
+    assert "fleet.n" in line and "at most 100000" in line
+
+
+def test_a_fleet_run_of_too_many_vehicle_steps_is_refused_naming_the_keys():
+    result = cli("validate", FLEET, "--set", "fleet.n=1000", "--set", "simulation.duration=1e7",
+                 timeout=60)
+    assert result.returncode == 2
+    [line] = result.stderr.splitlines()
+    assert "simulation.duration" in line and "vehicle-steps" in line and "fewer vehicles" in line
+
+
+def test_a_local_cluster_larger_than_the_machine_is_one_line(tmp_path):
+    path = sweep_file(tmp_path, '[grid]\n"field.k" = [2.0]\n')
+    result = cli("sweep", path, "--out", tmp_path / "out", "--local-cluster", 100000, timeout=30)
+    assert result.returncode == 2
+    [line] = result.stderr.splitlines()
+    assert "--local-cluster 100000: this machine holds at most" in line
+    assert not (tmp_path / "out").exists()

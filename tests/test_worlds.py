@@ -91,8 +91,11 @@ def test_random_scenario_takes_the_base_settings():
     (lambda: worlds.random_world(0, obstacle_radius=(5, 2)), "obstacle_radius: must be two"),
     (lambda: worlds.random_world(0, obstacle_radius=(0, 2)), "obstacle_radius: must be two"),
     (lambda: worlds.random_world(0, workspace_radius=math.nan), "workspace_radius: must be"),
-    (lambda: worlds.random_world(0, n_obstacles=500, obstacle_radius=(20, 30)),
+    (lambda: worlds.random_world(0, n_obstacles=100, obstacle_radius=(20, 30)),
      "n_obstacles: could not place obstacle"),
+    (lambda: worlds.random_world(0, n_obstacles=500, obstacle_radius=(20, 30)),
+     "n_obstacles: 500 obstacles of radius at least 20 do not fit"),  # before any draw
+    (lambda: worlds.random_world(0, n_obstacles=10**12), "their volumes alone exceed it"),
     (lambda: worlds.random_start(0, dn.World(150.0), elevation=(-2, 1)), "elevation: must lie"),
     (lambda: worlds.random_start(0, dn.World(30.0), min_goal_distance=100.0),
      "clearance: no start point"),

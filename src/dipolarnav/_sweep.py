@@ -40,6 +40,7 @@ import pyarrow.parquet as pq
 
 from ._batch import simulate_batch
 from ._errors import DipolarNavError
+from ._limits import describe
 from ._progress import ProgressBar
 from ._scenario_file import scenario_to_toml  # noqa: F401 (callers take it from here)
 from ._sweep_design import SweepDesign
@@ -444,6 +445,26 @@ def _runs_written(design: SweepDesign, out: Path) -> int:
 
 
 # -- execution ---------------------------------------------------------------------------
+#: Worker processes of a local Dask cluster per core, and the memory each takes (a Python
+#: process with NumPy, PyArrow and the compiled kernels loaded).
+_WORKERS_PER_CORE = 4
+_WORKER_BYTES = 250e6
+
+
+def _memory_bytes() -> float:
+    """The machine's physical memory (``inf`` where the system does not say)."""
+    try:
+        return float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return float("inf")
+
+
+def _most_local_workers() -> int:
+    """The most worker processes a local cluster may start on this machine."""
+    by_memory = _memory_bytes() / _WORKER_BYTES
+    return max(1, int(min(_cpu_count() * _WORKERS_PER_CORE, by_memory)))
+
+
 def _cpu_count() -> int:
     try:
         return len(os.sched_getaffinity(0))
@@ -794,7 +815,14 @@ def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: s
         raise DipolarNavError(f"--workers: must be a positive integer, got {workers!r}")
     if local_cluster is not None and (isinstance(local_cluster, bool)
                                       or not isinstance(local_cluster, int) or local_cluster < 1):
-        raise DipolarNavError(f"--local-cluster: must be a positive integer, got {local_cluster!r}")
+        raise DipolarNavError(f"--local-cluster: must be a positive integer, got "
+                              f"{describe(local_cluster)}")
+    if local_cluster is not None and local_cluster > (most := _most_local_workers()):
+        raise DipolarNavError(
+            f"--local-cluster {describe(local_cluster)}: this machine holds at most {most} "
+            f"worker processes ({_cpu_count()} cores x {_WORKERS_PER_CORE}, and "
+            f"{_memory_bytes() / 1e9:.3g} GB of memory at about {_WORKER_BYTES / 1e6:.0f} MB "
+            f"a worker); use fewer, or --scheduler for a cluster of machines")
     if workers is not None and (scheduler is not None or local_cluster is not None):
         raise DipolarNavError("--workers: only for local execution (with Dask, each worker "
                               "thread runs one chunk at a time)")

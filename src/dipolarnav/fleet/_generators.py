@@ -20,9 +20,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from .._errors import ScenarioError
+from .._limits import describe
 from .._world import Pose, World
 from ..worlds import _in_ball, _rng, random_world
-from ._scenario import FleetScenario, FleetVehicle
+from ._scenario import MAX_VEHICLES, FleetScenario, FleetVehicle
 
 __all__ = ["LAYOUTS", "antipodal", "chord_attitude", "crossing", "random_fleet"]
 
@@ -35,17 +36,26 @@ _FLEET_STREAM = 2
 _MAX_TRIES = 2000
 
 
-def _count(name: str, value: object, least: int = 1) -> int:
+def _count(name: str, value: object, least: int = 1, *, most: int | None = MAX_VEHICLES) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < least:
-        raise ScenarioError(f"{name}: must be an integer of at least {least}, got {value!r}")
+        raise ScenarioError(f"{name}: must be an integer of at least {least}, got "
+                            f"{describe(value)}")
+    if most is not None and value > most:
+        raise ScenarioError(f"{name}: {describe(int(value))} vehicles; a fleet has at most "
+                            f"{most} (each vehicle is an object checked on construction; "
+                            f"the fleet kernel is measured to 10 000)")
     return int(value)
 
 
 def _positive(name: str, value: object) -> float:
+    try:
+        x = float(value) if not isinstance(value, bool | str) else math.nan
+    except (TypeError, ValueError, OverflowError):
+        x = math.nan
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating) \
-            or not math.isfinite(value) or value <= 0:
-        raise ScenarioError(f"{name}: must be a finite positive number, got {value!r}")
-    return float(value)
+            or not math.isfinite(x) or x <= 0:
+        raise ScenarioError(f"{name}: must be a finite positive number, got {describe(value)}")
+    return x
 
 
 def chord_attitude(direction: Sequence[float]) -> np.ndarray:
@@ -180,6 +190,7 @@ def crossing(streams: int, per_stream: int, *, rho: float = 60.0, spacing: float
     """
     streams = _count("streams", streams)
     per_stream = _count("per_stream", per_stream)
+    _count("streams x per_stream", streams * per_stream)
     rho = _positive("rho", rho)
     spacing = _positive("spacing", spacing)
     vehicles = []
@@ -282,14 +293,18 @@ def random_fleet(seed: int, n: int, *, min_spacing: float = 5.0, clearance: floa
     n = _count("n", n)
     for name, v in (("min_spacing", min_spacing), ("clearance", clearance),
                     ("min_goal_distance", min_goal_distance)):
-        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating) \
-                or not math.isfinite(v) or v < 0:
-            raise ScenarioError(f"{name}: must be a finite non-negative number, got {v!r}")
+        try:
+            x = float(v) if isinstance(v, int | float | np.integer | np.floating) else math.nan
+        except OverflowError:
+            x = math.nan
+        if isinstance(v, bool) or not math.isfinite(x) or x < 0:
+            raise ScenarioError(f"{name}: must be a finite non-negative number, got "
+                                f"{describe(v)}")
     try:
         lo, hi = (float(v) for v in elevation)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ScenarioError(f"elevation: must be two numbers [low, high], got "
-                            f"{elevation!r}") from None
+                            f"{describe(elevation)}") from None
     if not -math.pi / 2 < lo <= hi < math.pi / 2:
         raise ScenarioError(f"elevation: must lie strictly between -pi/2 and pi/2 with "
                             f"low <= high, got {[lo, hi]}")

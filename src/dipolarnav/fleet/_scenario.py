@@ -19,12 +19,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import DipolarNavError, ScenarioError
-from .._limits import check_exponent, check_gains, check_length, check_number, check_steps
+from .._limits import MAX_STEPS, check_exponent, check_gains, check_length, check_number, check_steps
 from .._scenario import FIELD_KINDS, FieldwiseEquality, _check_label
 from .._world import Pose, World
 from ..laws import LAWS, LEVEL_ANGLE
 
-__all__ = ["COORDINATIONS", "FleetScenario", "FleetVehicle"]
+__all__ = ["COORDINATIONS", "FleetScenario", "FleetVehicle", "MAX_VEHICLES"]
+
+#: Most vehicles in one fleet (each is an object checked on construction; the fleet kernel
+#: is measured to 10 000).
+MAX_VEHICLES = 100_000
+#: Problems of one kind (vehicles out of free space, overlapping pairs) listed before a count.
+_MAX_LISTED = 10
 
 #: How the vehicles take each other into account: ``"decentralized"`` (each vehicle's field
 #: has the others within its sensing radius as moving obstacles) or ``"none"`` (each vehicle
@@ -42,9 +48,11 @@ def _rule(problems: list[str], rule, value: object, key: str, **options) -> obje
         return None
 
 
-def _touching_pairs(points: np.ndarray, radii: np.ndarray) -> list[tuple[int, int, float]]:
+def _touching_pairs(points: np.ndarray, radii: np.ndarray,
+                    limit: int | None = None) -> list[tuple[int, int, float]]:
     """The pairs ``(j, i, distance)``, ``j > i``, of spheres that touch or overlap
-    (``|p_i - p_j| <= r_i + r_j``), ordered by ``j`` then ``i``.
+    (``|p_i - p_j| <= r_i + r_j``), ordered by ``j`` then ``i`` (the first ``limit``, and
+    ``(-1, -1, count)`` last when there are more: their number).
 
     Candidates come from a k-d tree within the largest possible reach, so that checking
     10 000 vehicles costs O(N log N) and no N x N matrix.
@@ -62,7 +70,11 @@ def _touching_pairs(points: np.ndarray, radii: np.ndarray) -> list[tuple[int, in
     touch = dist <= radii[i] + radii[j]
     i, j, dist = i[touch], j[touch], dist[touch]
     order = np.lexsort((i, j))
-    return [(int(j[k]), int(i[k]), float(dist[k])) for k in order]
+    more = len(order) - limit if limit is not None and len(order) > limit else 0
+    if more:
+        order = order[:limit]
+    return ([(int(j[k]), int(i[k]), float(dist[k])) for k in order]
+            + ([(-1, -1, float(more))] if more else []))
 
 
 @dataclass(frozen=True, eq=False)
@@ -226,6 +238,10 @@ class FleetScenario(FieldwiseEquality):
         object.__setattr__(self, "vehicles", vehicles)
         if not vehicles and not problems:
             problems.append("vehicles: a fleet needs at least one vehicle")
+        if len(vehicles) > MAX_VEHICLES:
+            raise ScenarioError(f"vehicles: {len(vehicles)} vehicles; a fleet has at most "
+                                f"{MAX_VEHICLES} (each vehicle is an object checked on "
+                                f"construction; the fleet kernel is measured to 10 000)")
         for i, v in enumerate(vehicles):
             if not isinstance(v, FleetVehicle):
                 problems.append(f"vehicles[{i}]: must be a FleetVehicle, got "
@@ -271,8 +287,14 @@ class FleetScenario(FieldwiseEquality):
                 f"time_step: {self.time_step:g} s is longer than the duration {self.duration:g} s"
             )
         else:
-            _rule(problems, lambda v, key: check_steps(v, self.time_step, key), self.duration,
-                  "duration")
+            steps = _rule(problems, lambda v, key: check_steps(v, self.time_step, key),
+                          self.duration, "duration")
+            if steps is not None and steps * len(vehicles) > MAX_STEPS:
+                problems.append(
+                    f"duration: {len(vehicles)} vehicles x {steps:.3g} steps of "
+                    f"{self.time_step:g} s = {steps * len(vehicles):.3g} vehicle-steps; a fleet "
+                    f"run takes at most {MAX_STEPS:.3g} (about a day at 1.5 us a vehicle-step): "
+                    f"shorten the duration, lengthen the time step or fly fewer vehicles")
         problems += self._geometry_problems()
         if problems:
             raise ScenarioError(problems)
@@ -299,7 +321,11 @@ class FleetScenario(FieldwiseEquality):
                 clearance[key] = d
             outside = np.any(clearance["start"] <= 0, axis=1) | np.any(clearance["goal"] <= 0,
                                                                        axis=1)
-            for i in np.flatnonzero(outside):
+            bad = np.flatnonzero(outside)
+            if len(bad) > _MAX_LISTED:
+                problems.append(f"vehicles: {len(bad)} vehicles start or end outside free "
+                                f"space; the first {_MAX_LISTED}:")
+            for i in bad[:_MAX_LISTED]:
                 for key in ("start", "goal"):
                     d = clearance[key][i]
                     if np.any(d <= 0):
@@ -311,9 +337,13 @@ class FleetScenario(FieldwiseEquality):
                             f"for a vehicle of radius {radii[i]:g} (clearance {d[j]:.6g}); it "
                             f"must be in free space")
             for key, p in points.items():
-                for j, i, dist in _touching_pairs(p, radii):
+                for j, i, dist in _touching_pairs(p, radii, _MAX_LISTED):
                     reach = radii[j] + radii[i]
-                    if key == "start":
+                    if j < 0:
+                        what = ("overlap at the start" if key == "start"
+                                else "have goals closer than the sum of their radii")
+                        problems.append(f"vehicles: ... and {int(dist)} more pairs that {what}")
+                    elif key == "start":
                         problems.append(
                             f"vehicles[{j}].start.position: overlaps vehicles[{i}] at the start "
                             f"(gap {dist - reach:.6g} between the spheres of radii "
