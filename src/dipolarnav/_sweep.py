@@ -40,6 +40,7 @@ import pyarrow.parquet as pq
 
 from ._batch import simulate_batch
 from ._errors import DipolarNavError
+from ._limits import describe
 from ._progress import ProgressBar
 from ._scenario_file import scenario_to_toml  # noqa: F401 (callers take it from here)
 from ._sweep_design import SweepDesign
@@ -56,8 +57,10 @@ from ._sweep_folder import (
     atomic_write,
     cannot_write,
     check_part,
+    chunk_problem,
     describe_runs,
     file_sha256,
+    manifest_problem,
     read_committed,
     read_log,
     read_manifest,
@@ -189,7 +192,9 @@ def _read_results(directory: str | Path) -> pa.Table:
     DipolarNavError
         If committed parts are not as committed (all of them named).
     """
-    tables, problems, _ = read_committed(Path(directory) / "results")
+    directory = Path(directory)
+    design = checked_design(directory)
+    tables, problems, _ = read_committed(directory / "results", design)
     if problems:
         raise DipolarNavError("\n".join(problems))
     if not tables:
@@ -212,13 +217,39 @@ def _read_manifest(directory: Path) -> dict[str, Any]:
     return read_manifest(Path(directory), migrate=True)
 
 
+def checked_design(directory: Path, manifest: dict[str, Any] | None = None) -> SweepDesign:
+    """The design of the sweep folder ``directory`` (its ``sweep.toml`` and ``base.toml``),
+    its manifest checked against it: an edited ``manifest.json`` (another ``n_runs``,
+    ``chunk_size``, ``design_hash``, ``parameters``, ...) is refused, never trusted.
+
+    Raises
+    ------
+    DipolarNavError
+        One line naming the manifest's entry that the folder's design contradicts.
+    """
+    directory = Path(directory)
+    if manifest is None:
+        manifest = _read_manifest(directory)
+    design = SweepDesign.from_directory(directory)
+    expected = _manifest(design)
+    mine = expected["resolved_hash"]
+    if manifest.get("resolved_hash", mine) != mine:  # format 1 has none
+        raise DipolarNavError(f"{directory / 'sweep.toml'} or {directory / 'base.toml'} is not "
+                              f"what the sweep was made with (the design they give differs "
+                              f"from manifest.json's); restore them, or choose another --out")
+    problem = manifest_problem(directory / "manifest.json", manifest, expected)
+    if problem is not None:
+        raise DipolarNavError(problem)
+    return design
+
+
 def load_design(directory: str | Path) -> SweepDesign:
     """The design of a sweep folder (``sweep.toml`` with ``base.toml`` as the base).
 
     Raises
     ------
     DipolarNavError
-        If ``directory`` is not a sweep folder.
+        If ``directory`` is not a sweep folder, or its manifest contradicts its design.
     """
     directory = Path(directory)
     if not (directory / "manifest.json").is_file():
@@ -227,8 +258,7 @@ def load_design(directory: str | Path) -> SweepDesign:
             return SweepDesign.from_directory(directory)  # both are written atomically
         raise DipolarNavError(f"{directory}: not a sweep folder (no manifest.json; written by "
                               f"'dipolarnav sweep')")
-    _read_manifest(directory)
-    return SweepDesign.from_directory(directory)
+    return checked_design(directory)
 
 
 def _is_temporary(name: str) -> bool:
@@ -273,7 +303,7 @@ def _create(design: SweepDesign, out: Path) -> None:
 _PART_NAME = re.compile(r"part-(\d{6})\.parquet")
 
 
-def _migrate(design: SweepDesign, out: Path, notes: list[str]) -> dict[int, Part]:
+def _migrate(design: SweepDesign, out: Path, notes: list[str], folder: SweepDesign) -> dict[int, Part]:
     """A folder of manifest format 1 (no checksums): adopt every part that reads back with
     exactly its chunk's runs, record its checksum, and write the manifest of format 2."""
     results = out / "results"
@@ -298,7 +328,8 @@ def _migrate(design: SweepDesign, out: Path, notes: list[str]) -> dict[int, Part
         size, digest = file_sha256(path)
         good[chunk] = Part(chunk, path.name, size, digest, runs.start, len(runs))
     write_log(results, good.values())
-    atomic_write(out / "manifest.json", json.dumps(_manifest(design), indent=2) + "\n")
+    # The manifest of the folder's own files (the design given may spell them otherwise).
+    atomic_write(out / "manifest.json", json.dumps(_manifest(folder), indent=2) + "\n")
     notes.append(f"{out}: a sweep folder of manifest format 1 (no checksums), migrated to format "
                  f"{MANIFEST_FORMAT}: {len(good)} part files verified by reading them back")
     notes.extend(bad)
@@ -313,15 +344,13 @@ def _verify(design: SweepDesign, out: Path, notes: list[str]) -> dict[int, Part]
     good: dict[int, Part] = {}
     for chunk, part in sorted(committed.items()):
         path = results / part.file
+        why = chunk_problem(part, design)
         if not 0 <= chunk < design.n_chunks:
-            notes.append(f"{path}: chunk {chunk} is not one of this sweep's (0 to "
-                         f"{design.n_chunks - 1}); ignored")
+            notes.append(f"{path}: {why}; ignored")
             continue
         runs = design.chunk_runs(chunk)
-        if (part.first_run, part.n_runs) != (runs.start, len(runs)):
-            notes.append(f"{path}: committed with runs {part.first_run} to "
-                         f"{part.first_run + part.n_runs - 1}, not those of chunk {chunk} "
-                         f"({describe_runs(list(runs))}); they are computed again")
+        if why is not None:
+            notes.append(f"{path}: {why}; they are computed again")
         elif (why := check_part(results, part)) is not None:
             notes.append(f"{path}: {why}; its runs {describe_runs(list(runs))} are computed again")
         else:
@@ -358,11 +387,11 @@ def _prepare(design: SweepDesign, out: Path, resume: bool, lock: FolderLock,
         _create(design, out)
         return set()
     manifest = _read_manifest(out)
-    mine = resolved_design_hash(SweepDesign.from_directory(out))
-    if manifest.get("resolved_hash", mine) != mine:  # format 1 has none
-        raise DipolarNavError(f"--resume: {out / 'sweep.toml'} or {out / 'base.toml'} is not "
-                              f"what the sweep was made with (the design they give differs "
-                              f"from manifest.json's); restore them, or choose another --out")
+    try:
+        folder = checked_design(out, manifest)
+    except DipolarNavError as err:
+        raise DipolarNavError(f"--resume: {err}") from None
+    mine = resolved_design_hash(folder)
     if mine != resolved_design_hash(design):
         raise DipolarNavError(
             f"--resume: {out} holds a different sweep ({manifest.get('name')!r}, design "
@@ -376,7 +405,7 @@ def _prepare(design: SweepDesign, out: Path, resume: bool, lock: FolderLock,
                 if _is_temporary(stale.name):
                     stale.unlink()
         if manifest["format"] in MIGRATED_FORMATS:
-            good = _migrate(design, out, notes)
+            good = _migrate(design, out, notes, folder)
         else:
             good = _verify(design, out, notes)
     except OSError as err:
@@ -416,6 +445,26 @@ def _runs_written(design: SweepDesign, out: Path) -> int:
 
 
 # -- execution ---------------------------------------------------------------------------
+#: Worker processes of a local Dask cluster per core, and the memory each takes (a Python
+#: process with NumPy, PyArrow and the compiled kernels loaded).
+_WORKERS_PER_CORE = 4
+_WORKER_BYTES = 250e6
+
+
+def _memory_bytes() -> float:
+    """The machine's physical memory (``inf`` where the system does not say)."""
+    try:
+        return float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return float("inf")
+
+
+def _most_local_workers() -> int:
+    """The most worker processes a local cluster may start on this machine."""
+    by_memory = _memory_bytes() / _WORKER_BYTES
+    return max(1, int(min(_cpu_count() * _WORKERS_PER_CORE, by_memory)))
+
+
 def _cpu_count() -> int:
     try:
         return len(os.sched_getaffinity(0))
@@ -432,14 +481,38 @@ class _Stop(Exception):
         self.lost = lost
 
 
-def _local(design: SweepDesign, chunks: list[int], workers: int, write: Callable) -> None:
+class _Todo:
+    """The chunks still to run, in order, without a list of them (a sweep may have 10^7)."""
+
+    def __init__(self, n_chunks: int, done: set[int]):
+        self.n_chunks, self.done = n_chunks, done
+
+    def __len__(self) -> int:
+        return self.n_chunks - sum(1 for c in self.done if 0 <= c < self.n_chunks)
+
+    def __iter__(self):
+        return (c for c in range(self.n_chunks) if c not in self.done)
+
+
+def _local(design: SweepDesign, chunks, workers: int, write: Callable) -> None:
     pool_size = max(1, min(workers, len(chunks)))
     per_chunk = max(1, workers // pool_size)
     pool = concurrent.futures.ThreadPoolExecutor(max_workers=pool_size)
-    futures = {pool.submit(chunk_table, design, c, workers=per_chunk): c for c in chunks}
+    waiting = iter(chunks)
+    futures: dict[concurrent.futures.Future, int] = {}
+
+    def top_up() -> None:  # a few chunks queued per thread, not every chunk at once
+        while len(futures) < 2 * pool_size and (chunk := next(waiting, None)) is not None:
+            futures[pool.submit(chunk_table, design, chunk, workers=per_chunk)] = chunk
+
     try:
-        for future in concurrent.futures.as_completed(futures):
-            write(futures.pop(future), future.result())
+        top_up()
+        while futures:
+            done, _ = concurrent.futures.wait(futures,
+                                              return_when=concurrent.futures.FIRST_COMPLETED)
+            for future in done:
+                write(futures.pop(future), future.result())
+            top_up()
     except BaseException as err:
         # Ctrl-C (or an error): no new chunks; those running finish (a chunk takes well
         # under a second or so) and are written, so no finished work is lost. After a failed
@@ -595,18 +668,31 @@ class _DaskLeftovers(logging.Filter):
         return not (exc is not None and type(exc).__module__.startswith("distributed"))
 
 
-def _dask(design: SweepDesign, chunks: list[int], client, write: Callable,
+def _dask(design: SweepDesign, chunks, client, write: Callable,
           runs_left: Callable[[], str]) -> None:
     import distributed
 
     payload = (design.text, design.base_toml(), design.source)
     prefix = f"dipolarnav-{design.design_hash[:12]}"
-    futures = {client.submit(_dask_chunk, payload, c, key=f"{prefix}-chunk-{c:06d}", pure=False): c
-               for c in chunks}
-    pending = set(futures)
+    try:
+        window = max(64, 4 * sum(client.nthreads().values()))
+    except Exception:
+        window = 64
+    waiting = iter(chunks)
+    futures: dict[Any, int] = {}
+    pending: set = set()
+
+    def top_up() -> None:  # a window of tasks on the cluster, not one per chunk at once
+        while len(pending) < window and (c := next(waiting, None)) is not None:
+            future = client.submit(_dask_chunk, payload, c, key=f"{prefix}-chunk-{c:06d}",
+                                   pure=False)
+            futures[future] = c
+            pending.add(future)
+
     failed: dict[int, str] = {}
     alone_since: float | None = None
     try:
+        top_up()
         while pending:
             try:
                 done, _ = distributed.wait(list(pending), timeout=1.0,
@@ -629,6 +715,8 @@ def _dask(design: SweepDesign, chunks: list[int], client, write: Callable,
                     pending.discard(future)
                     err = future.exception() if future.status == "error" else None
                     failed[chunk] = (type(err).__name__ if err is not None else future.status)
+            if not failed:
+                top_up()
             if not pending:
                 break
             try:
@@ -727,7 +815,14 @@ def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: s
         raise DipolarNavError(f"--workers: must be a positive integer, got {workers!r}")
     if local_cluster is not None and (isinstance(local_cluster, bool)
                                       or not isinstance(local_cluster, int) or local_cluster < 1):
-        raise DipolarNavError(f"--local-cluster: must be a positive integer, got {local_cluster!r}")
+        raise DipolarNavError(f"--local-cluster: must be a positive integer, got "
+                              f"{describe(local_cluster)}")
+    if local_cluster is not None and local_cluster > (most := _most_local_workers()):
+        raise DipolarNavError(
+            f"--local-cluster {describe(local_cluster)}: this machine holds at most {most} "
+            f"worker processes ({_cpu_count()} cores x {_WORKERS_PER_CORE}, and "
+            f"{_memory_bytes() / 1e9:.3g} GB of memory at about {_WORKER_BYTES / 1e6:.0f} MB "
+            f"a worker); use fewer, or --scheduler for a cluster of machines")
     if workers is not None and (scheduler is not None or local_cluster is not None):
         raise DipolarNavError("--workers: only for local execution (with Dask, each worker "
                               "thread runs one chunk at a time)")
@@ -753,9 +848,9 @@ def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: s
         done = _prepare(design, out, resume, lock, notes)
         for note in notes:
             log.warning("%s", note)
-        todo = [c for c in range(design.n_chunks) if c not in done]
+        todo = _Todo(design.n_chunks, done)
         result = SweepResult(directory=out, design=design, n_runs=design.n_runs, notes=notes)
-        n_todo = sum(len(design.chunk_runs(c)) for c in todo)
+        n_todo = design.n_runs - sum(len(design.chunk_runs(c)) for c in done)
         n_before = design.n_runs - n_todo
         bar = None
         callback = progress if callable(progress) else None
@@ -792,9 +887,9 @@ def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: s
                 callback(result.runs_computed, n_todo)
 
         try:
-            if todo and use_dask:
+            if len(todo) and use_dask:
                 _dask(design, todo, client, write, runs_left)
-            elif todo:
+            elif len(todo):
                 _local(design, todo, workers or _cpu_count(), write)
         except KeyboardInterrupt:
             _finish(result, bar, start, summarize)
