@@ -996,8 +996,9 @@ def unsupported(scenario: Scenario, locate: bool) -> str | None:
         return "locate_switches=False (the block engine is the default integrator's)"
     if law_code(scenario.law) not in VECTOR_LAWS:
         return f"the law {scenario.law!r} (it has the paper's and settling_bank)"
-    if float(scenario.k) not in VECTOR_K:
-        return f"k = {scenario.k:g} (it has k = 1, 2, 4, 8, whose roots are square roots)"
+    if float(scenario.resolved_k) not in VECTOR_K:
+        return (f"k = {scenario.resolved_k:g} (it has k = 1, 2, 4, 8, whose roots are square "
+                f"roots)")
     return None
 
 

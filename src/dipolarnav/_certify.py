@@ -470,7 +470,7 @@ class KCertificate:
                 if self.k is not None else
                 f"no k of the grid ({', '.join(f'{k:g}' for k in self.grid)}) certified")
         return (f"{what}{below} (a numerical search from {self.starts} starts per k, "
-                f"not a proof; {1000 * self.seconds:.0f} ms)")
+                f"not a proof)")
 
     def to_dict(self) -> dict[str, Any]:
         """Everything as JSON-able built-in types."""

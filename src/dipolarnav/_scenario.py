@@ -16,6 +16,8 @@ from .laws import LAWS, LEVEL_ANGLE
 
 #: The fields a scenario can use.
 FIELD_KINDS = ("dipolar", "classic")
+#: ``k = "auto"``: the smallest certified ``k`` of a grid (:meth:`Scenario.k_certificate`).
+AUTO = "auto"
 
 __all__ = ["Scenario"]
 
@@ -57,8 +59,12 @@ class Scenario(FieldwiseEquality):
     field_kind : {"dipolar", "classic"}
         The paper's dipolar field (default), or the classic Koditschek-Rimon navigation
         function (:class:`ClassicField`, :math:`H = 1`) under the same law, for comparison.
-    k : float
-        Field exponent (default 4).
+    k : float or "auto"
+        Field exponent (default 4), or ``"auto"``: the smallest ``k`` of
+        :data:`~dipolarnav._certify.AUTO_K_GRID` for which a numerical search finds the goal
+        as the only minimum of this world's field (:meth:`k_certificate`,
+        :attr:`resolved_k`; docs/critical-points.md). The scenario keeps ``"auto"`` (so its
+        file says so); the closed loop uses :attr:`resolved_k`.
     eps : float
         The dipole constant in :math:`H` (default 0.1; unused by the classic field).
     k_u : float
@@ -120,7 +126,7 @@ class Scenario(FieldwiseEquality):
     goal: Pose = dataclasses.field(default_factory=Pose)
     vehicle_radius: float = 1.0
     field_kind: str = "dipolar"
-    k: float = 4.0
+    k: float | str = 4.0
     eps: float = 0.1
     k_u: float = 5e-3
     k_z: float = 2e4
@@ -164,6 +170,11 @@ class Scenario(FieldwiseEquality):
             _check(problems, "max_speed", self.max_speed, check_number)
         positive = ["k", "eps", "k_u", "k_z", "duration", "time_step", "position_tolerance",
                     "level_angle"]
+        if isinstance(self.k, str):
+            if self.k != AUTO:
+                problems.append(f'k: must be a positive number or "auto", got the string '
+                                f'{self.k!r}')
+            positive.remove("k")  # "auto" stays as it is
         rules = {"k": check_exponent, "vehicle_radius": _non_negative_length}
         for key in positive:
             _check(problems, key, getattr(self, key), rules.get(key, check_number))
@@ -209,13 +220,51 @@ class Scenario(FieldwiseEquality):
         if problems:
             raise ScenarioError(problems)
 
+    # -- k = "auto" -----------------------------------------------------------------------
+    def k_certificate(self, *, grid=None):
+        r"""The certificate of this world and goal: the smallest ``k`` of the grid for which
+        the search of :func:`dipolarnav._certify.certify_k` finds the goal as the only
+        minimum of :math:`V` (a numerical search, not a proof). Computed whatever ``k`` the
+        scenario gives (so that a given ``k`` can be checked against it), and cached in the
+        process by world, goal, vehicle radius, ``eps`` and field kind.
+
+        Parameters
+        ----------
+        grid : iterable of float, optional
+            The ``k`` values to try (default :data:`dipolarnav._certify.AUTO_K_GRID`).
+
+        Returns
+        -------
+        KCertificate
+        """
+        from ._certify import AUTO_K_GRID, certify_k
+
+        return certify_k(self.world, self.goal, self.vehicle_radius, self.eps,
+                         grid=AUTO_K_GRID if grid is None else grid, field_kind=self.field_kind)
+
+    @property
+    def k_source(self) -> str:
+        """``"auto"`` when ``k = "auto"``, else ``"given"``."""
+        return AUTO if isinstance(self.k, str) else "given"
+
+    @property
+    def resolved_k(self) -> float:
+        """The ``k`` the closed loop uses: ``k`` itself, or for ``k = "auto"`` the certified
+        one (:meth:`k_certificate`); when no ``k`` of the grid is certified, its largest
+        (the certificate's summary says so)."""
+        if not isinstance(self.k, str):
+            return self.k
+        cert = self.k_certificate()
+        return cert.k if cert.k is not None else max(cert.grid)
+
     # -- building the closed loop ---------------------------------------------------------
     def field(self) -> DipolarField:
-        """The scenario's field: a :class:`DipolarField`, or a :class:`ClassicField`."""
+        """The scenario's field: a :class:`DipolarField`, or a :class:`ClassicField`
+        (with :attr:`resolved_k`)."""
+        k = self.resolved_k
         if self.field_kind == "classic":
-            return ClassicField(self.world, self.goal, vehicle_radius=self.vehicle_radius,
-                                k=self.k)
-        return DipolarField(self.world, self.goal, vehicle_radius=self.vehicle_radius, k=self.k,
+            return ClassicField(self.world, self.goal, vehicle_radius=self.vehicle_radius, k=k)
+        return DipolarField(self.world, self.goal, vehicle_radius=self.vehicle_radius, k=k,
                             eps=self.eps)
 
     def controller(self) -> DipolarController:

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 from ._errors import DipolarNavError, ScenarioError
 from ._limits import check_length, check_number, describe
-from ._scenario import FIELD_KINDS, Scenario
+from ._scenario import AUTO, FIELD_KINDS, Scenario
 from ._world import Pose, Sphere, World
 from .laws import LAWS, LEVEL_ANGLE
 
@@ -39,7 +39,8 @@ class Key:
     """One key of the scenario format.
 
     ``kind`` is ``"number"``, ``"integer"``, ``"vector2"`` (a range ``[low, high]``),
-    ``"vector3"``, ``"number_or_vector3"``, ``"string"`` or ``"obstacles"``; ``default`` is
+    ``"vector3"``, ``"number_or_vector3"``, ``"number_or_auto"`` (a number or the string
+    ``"auto"``), ``"string"`` or ``"obstacles"``; ``default`` is
     the value taken when the key is absent (``_REQUIRED``
     when it must be given, ``None`` when absence means "not set"); ``bound`` is the rule on
     the value alone (``"positive"``, ``"non-negative"``, ``"non-empty"`` or ``""``), and
@@ -93,7 +94,9 @@ FORMAT: dict[str, dict[str, Key]] = {
         "kind": Key("string", "dipolar", "",
                     '"dipolar" (the paper\'s) or "classic" (Koditschek-Rimon: H = 1, no dipole)',
                     choices=FIELD_KINDS),
-        "k": Key("number", 4.0, "", "navigation-function exponent k", bound="positive"),
+        "k": Key("number_or_auto", 4.0, "",
+                 'navigation-function exponent k, or "auto": the smallest k of a grid that a '
+                 'critical-point search certifies for this world and goal', bound="positive"),
         "eps": Key("number", 0.1, "length^2", "dipole constant eps in H = eps + (n.(p - p_d))^2",
                     bound="positive"),
     },
@@ -154,6 +157,13 @@ def _angle_hint(path: str, v: Any) -> str:
 
 
 def _check(kind: str, path: str, v: Any, problems: list[str]) -> Any:
+    if kind == "number_or_auto":
+        if v == AUTO:
+            return v
+        if not _is_number(v):
+            problems.append(f'{path}: must be a positive number or "auto", got {_describe(v)}')
+            return None
+        return _check("number", path, v, problems)
     if kind == "string":
         if not isinstance(v, str):
             problems.append(f"{path}: must be a string, got {_describe(v)}")
@@ -509,7 +519,8 @@ def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
     for name, pose in (("start", s.start), ("goal", s.goal)):
         data[name] = {"position": [float(x) for x in pose.position],
                       "attitude": [float(x) for x in pose.attitude]}
-    data["field"] = {"kind": s.field_kind, "k": float(s.k), "eps": float(s.eps)}
+    data["field"] = {"kind": s.field_kind, "k": s.k if s.k == AUTO else float(s.k),
+                     "eps": float(s.eps)}
     data["controller"] = {"k_u": float(s.k_u), "k_z": float(s.k_z),
                           "k_phi": [float(x) for x in s.k_phi]}
     if s.law != "paper":
@@ -750,6 +761,8 @@ def _key_schema(spec: Key) -> dict[str, Any]:
         schema |= vector
     elif spec.kind == "number_or_vector3":
         schema["oneOf"] = [_number_schema(spec), vector]
+    elif spec.kind == "number_or_auto":
+        schema["oneOf"] = [_number_schema(spec), {"const": AUTO}]
     elif spec.kind == "obstacles":
         schema |= {"type": "array", "items": _table_schema(OBSTACLE_FORMAT)}
     else:

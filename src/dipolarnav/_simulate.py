@@ -134,7 +134,7 @@ def _pack(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
         # The dipole's normal is the goal heading (as DipolarField computes it).
         scenario.goal.position, heading(scenario.goal.attitude),
         world.radius - scenario.vehicle_radius,
-        scenario.k, 1.0 if classic else scenario.eps, scenario.k_u, scenario.k_z,
+        scenario.resolved_k, 1.0 if classic else scenario.eps, scenario.k_u, scenario.k_z,
         scenario.k_phi, world.centers, world.radii + scenario.vehicle_radius,
         # A sliding state drifts off h . grad V = 0 by truncation; pull it back in ~10 steps.
         sliding_gain=0.1 / scenario.time_step, dipole=0.0 if classic else 1.0,
@@ -489,6 +489,10 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         "status": _VALUE[status],
         "message": message,
         "field": scenario.field_kind,
+        "k": scenario.resolved_k,
+        "k_source": scenario.k_source,
+        "k_certificate": (scenario.k_certificate().summary() if scenario.k_source == "auto"
+                          else None),
         "law": scenario.law,
         "time_to_goal": reached_time if reached_time >= 0 else None,
         "final_time": end,

@@ -28,6 +28,7 @@ import os
 import re
 import shlex
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -130,6 +131,48 @@ def _metric_type(values: list) -> pa.DataType:
     return pa.float64()
 
 
+_warned_worlds: set[tuple] = set()
+_warned_lock = threading.Lock()
+
+
+def uncertified_k_note(scenario) -> str | None:
+    """For a given ``k`` below the smallest ``k`` of the grid certified for the scenario's
+    world and goal (:meth:`Scenario.k_certificate`, cached), or when none is: one line that
+    says so; else ``None`` (``"auto"``, or a ``k`` at or above the certified one)."""
+    if scenario.k_source == "auto":
+        return None
+    cert = scenario.k_certificate()
+    if cert.k is not None and scenario.k >= cert.k:
+        return None
+    failed = ", ".join(f"{k:g}" for k, n in cert.tried if n)
+    found = f"; the search found spurious minima for k = {failed}" if failed else ""
+    if cert.k is None:
+        return (f"{scenario.name}: field.k = {scenario.k:g} is not certified for this world, "
+                f"nor is any k of the grid{found} (a numerical search, not a proof)")
+    return (f"{scenario.name}: field.k = {scenario.k:g} is not certified for this world: it is "
+            f"below k = {cert.k:g}, the smallest k of the grid certified{found} (a numerical "
+            f'search, not a proof); field.k = "auto" would use k = {cert.k:g}')
+
+
+def _warn_uncertified(scenarios) -> None:
+    """Log :func:`uncertified_k_note` once per distinct world, goal and field in the process
+    (the ``dipolarnav.sweep`` logger: ``dipolarnav sweep`` prints it on stderr)."""
+    from ._certify import _key
+
+    log = logging.getLogger("dipolarnav.sweep")
+    for s in scenarios:
+        if s.k_source == "auto":
+            continue
+        key = (_key(s.world, s.goal, s.vehicle_radius, s.eps, (), s.field_kind, 0, 0), s.k)
+        with _warned_lock:
+            if key in _warned_worlds:
+                continue
+            _warned_worlds.add(key)
+        note = uncertified_k_note(s)
+        if note is not None:
+            log.warning("%s", note)
+
+
 def chunk_table(design: SweepDesign, chunk: int, *, workers: int = 1) -> pa.Table:
     """Simulate the runs of one chunk and return their rows (the results table's columns).
 
@@ -142,6 +185,7 @@ def chunk_table(design: SweepDesign, chunk: int, *, workers: int = 1) -> pa.Tabl
         return fleet_chunk_table(design, chunk)
     infos = [design.run_info(run) for run in design.chunk_runs(chunk)]
     scenarios = [design.scenario_for(info) for info in infos]
+    _warn_uncertified(scenarios)
     batch = simulate_batch(scenarios, workers=workers, progress=False)
     columns: dict[str, pa.Array] = {
         "run": pa.array([i.run for i in infos], pa.int64()),

@@ -104,7 +104,8 @@ def _finite(v: Any) -> bool:
 
 
 # The fleet format's kinds as the sweep's kinds.
-_FLEET_KINDS = {"number": "float", "integer": "int", "string": "string", "vector3": "vector",
+_FLEET_KINDS = {"number": "float", "number_or_auto": "number_or_auto", "integer": "int",
+                "string": "string", "vector3": "vector",
                 "number_or_vector3": "number_or_vector", "vector2": "range",
                 "obstacles": "table"}
 
@@ -151,7 +152,8 @@ def _key_kind(path: str, fleet: bool = False) -> str:
         table, key = "", table
     kind = FORMAT[table][key].kind
     return {"number": "float", "string": "string", "vector3": "vector",
-            "number_or_vector3": "number_or_vector", "obstacles": "table"}[kind]
+            "number_or_vector3": "number_or_vector", "number_or_auto": "number_or_auto",
+            "obstacles": "table"}[kind]
 
 
 def _value_problem(kind: str, v: Any) -> str | None:
@@ -168,6 +170,9 @@ def _value_problem(kind: str, v: Any) -> str | None:
         n = 3 if kind == "vector" else 2
         ok = isinstance(v, list) and len(v) == n and all(_finite(x) for x in v)
         return None if ok else f"must be an array of {n} finite numbers, got {_describe(v)}"
+    if kind == "number_or_auto":
+        return None if finite or v == "auto" else \
+            f'must be a finite number or "auto", got {_describe(v)}'
     if kind == "number_or_vector":
         if finite:
             return None
@@ -177,7 +182,7 @@ def _value_problem(kind: str, v: Any) -> str | None:
 
 
 def _convert(kind: str, v: Any) -> Any:
-    if kind == "float" or (kind == "number_or_vector" and _is_number(v)):
+    if kind == "float" or (kind in ("number_or_vector", "number_or_auto") and _is_number(v)):
         return float(v)
     if kind == "int":
         return int(v)
@@ -578,7 +583,8 @@ class SweepDesign:
             bad = [(i, p) for i, v in enumerate(args) if (p := _value_problem(kind, v))]
             problems += [f"{where}[{i}]: {p}" for i, p in bad]
             return None if bad else (dist, [_convert(kind, v) for v in args])
-        numeric = {"float", "number_or_vector"} | ({"int"} if dist == "integers" else set())
+        numeric = {"float", "number_or_vector", "number_or_auto"} | ({"int"} if dist == "integers"
+                                                                  else set())
         if kind not in numeric:
             what = {"int": "integer", "toml": "table", "vector": "3-number", "range": "[low, high]"}
             use = "integers or choice" if kind == "int" else "choice"
@@ -695,10 +701,12 @@ class SweepDesign:
         kind = _key_kind(path, self.is_fleet)
         if kind in ("float", "int", "string"):
             return kind
-        if kind == "number_or_vector":
+        if kind in ("number_or_vector", "number_or_auto"):
             values = (self.grid[path] if path in self.grid else
                       self.random[path][1] if self.random[path][0] == "choice" else [0.0])
-            return "float" if all(_is_number(v) for v in values) else "toml"
+            if all(_is_number(v) for v in values):
+                return "float"
+            return "string" if kind == "number_or_auto" else "toml"
         return "toml"
 
     # -- the runs -----------------------------------------------------------------------

@@ -55,6 +55,11 @@ _METRIC_DOC = {
     "status": "how the run ended",
     "message": "the ending, in words",
     "field": "the navigation field: dipolar (the paper's) or classic (Koditschek-Rimon)",
+    "k": "the field exponent k the run used",
+    "k_source": ("'given' (field.k a number) or 'auto' (field.k = \"auto\": the smallest k of "
+                 "the grid that the critical-point search certified)"),
+    "k_certificate": ("for k_source 'auto', the certificate's summary line (a numerical "
+                      "search, not a proof); null for a given k"),
     "law": "the control law: paper, settling_bank or body_rate (dipolarnav.laws)",
     "time_to_goal": "time at which the run was reached [s] (null if not reached)",
     "final_time": "simulated time at the end [s]",

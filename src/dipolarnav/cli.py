@@ -446,22 +446,56 @@ def _validate(args: argparse.Namespace) -> int:
             print(f"{spec}: {_fleet_validity(s)}")
             continue
         n = len(s.world.obstacles)
-        field = f"{s.field_kind} field k = {s.k:g}"
+        field = f"{s.field_kind} field k = {_k_text(s)}"
         if s.field_kind == "dipolar":
             field += f", eps = {s.eps:g}"
         print(f"{spec}: valid (name {s.name!r}, {n} obstacle{'s' if n != 1 else ''}, {field}, "
               f"{s.n_steps} steps of {s.time_step:g} s; recording every step takes "
               f"{_megabytes(recording_bytes(s.n_steps, 1))})")
+        if s.k_source == "auto":
+            print(f"{spec}: {s.k_certificate().summary()}")
+        _warn_uncertified_k(s, spec)
         flat = s.flat_field_warning()
         if flat is not None:
             print(f"dipolarnav: warning: {spec}: {flat}", file=sys.stderr)
     return EXIT_OK if ok else EXIT_BAD_INPUT
 
 
+def _k_text(s: Scenario) -> str:
+    """``4``, or ``auto (8)`` for ``k = "auto"`` (the certified ``k``)."""
+    return f"{s.k:g}" if s.k_source == "given" else f"auto ({s.resolved_k:g})"
+
+
+def uncertified_k_warning(s: Scenario) -> str | None:
+    """The one-line warning for a given ``k`` for which the search of
+    :func:`dipolarnav._certify.certify_k` finds spurious minima in this world (``None``:
+    ``k`` is ``"auto"``, or none was found)."""
+    if s.k_source == "auto":
+        return None
+    from ._certify import spurious_minima_count
+
+    found = spurious_minima_count(s.world, s.goal, s.vehicle_radius, s.eps, s.k,
+                                  field_kind=s.field_kind)
+    if not found:
+        return None
+    cert = s.k_certificate()
+    minima = f"{found} spurious minim{'um' if found == 1 else 'a'}"
+    would = (f'field.k = "auto" would use k = {cert.k:g}' if cert.k is not None else
+             f"no k of the grid ({', '.join(f'{k:g}' for k in cert.grid)}) is certified either")
+    return (f"field.k = {s.k:g} is not certified for this world (the search found {minima}, "
+            f"a numerical search, not a proof); {would}")
+
+
+def _warn_uncertified_k(s: Scenario, spec: str) -> None:
+    warning = uncertified_k_warning(s)
+    if warning is not None:
+        print(f"dipolarnav: warning: {spec}: {warning}", file=sys.stderr)
+
+
 def _fleet_validity(f: FleetScenario) -> str:
     """``validate``'s line for a valid fleet."""
     n = len(f.world.obstacles)
-    field = f"{f.field_kind} field k = {f.k:g}"
+    field = f"{f.field_kind} field k = {f.k if isinstance(f.k, str) else format(f.k, 'g')}"
     if f.field_kind == "dipolar":
         field += f", eps = {f.eps:g}"
     law = "" if f.law == "paper" else f", {f.law} law"
@@ -505,6 +539,7 @@ def _summary(traj: Trajectory, out: Path, wrote: list[str]) -> str:
         f"{traj.scenario.name} ({traj.scenario.field_kind} field"
         f"{'' if traj.scenario.law == 'paper' else ', ' + traj.scenario.law + ' law'}): "
         f"{m['status']} - {m['message']}",
+        *([f"  field.k = \"auto\": {m['k_certificate']}"] if m.get("k_certificate") else []),
         f"  min clearance {m['min_clearance']:.4g} (to {m['min_clearance_to']}), "
         f"path length {m['path_length']:.4g}, u sign changes {m['u_sign_changes']}",
         f"  Lyapunov check: {lyap}",
@@ -573,6 +608,7 @@ def _run(args: argparse.Namespace) -> int:
         scenario = scenario.replace(**changes)
     out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(scenario.name)
     _prepare_out(out, scenario.name, args)
+    _warn_uncertified_k(scenario, scenario.name)
     progress = False if args.quiet and args.progress is None else args.progress
     traj = simulate(scenario, record_every=args.record_every,
                     locate_switches=not args.no_locate_switches,
@@ -815,7 +851,9 @@ def _check(args: argparse.Namespace) -> int:
     else:
         found = critical_points(scenario.field(), **options)
         report = {"scenario": scenario.name, "search": found.to_dict()}
-        text = f"{scenario.name}: critical points for k = {scenario.k:g}\n{found.table()}"
+        text = f"{scenario.name}: critical points for k = {_k_text(scenario)}\n{found.table()}"
+        if scenario.k_source == "auto":
+            text += f"\nfield.k = \"auto\": {scenario.k_certificate().summary()}"
         if not found.goal_is_only_minimum:
             text += ("\nspurious minima found: a larger k may remove them "
                      "(dipolarnav check SCENARIO --find-k)")

@@ -61,7 +61,8 @@ def pack_fleet(fleet: FleetScenario) -> tuple[np.ndarray, np.ndarray, np.ndarray
     for i, v in enumerate(fleet.vehicles):
         k_u, k_z, k_phi = fleet.gains(i)
         P[i], _ = _single.pack(
-            v.goal.position, heading(v.goal.attitude), world.radius - v.radius, fleet.k,
+            v.goal.position, heading(v.goal.attitude), world.radius - v.radius,
+            fleet.vehicle_k(i),
             1.0 if classic else fleet.eps, k_u, k_z, k_phi, world.centers, world.radii,
             dipole=0.0 if classic else 1.0, law=law_code(fleet.law),
             max_speed=math.inf if fleet.max_speed is None else fleet.max_speed,

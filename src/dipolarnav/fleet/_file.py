@@ -78,7 +78,9 @@ FLEET_FORMAT: dict[str, dict[str, Key]] = {
         "kind": Key("string", "dipolar", "",
                     '"dipolar" (the paper\'s) or "classic" (H = 1, the same vehicle terms: '
                     'the baseline)', choices=FIELD_KINDS),
-        "k": Key("number", 4.0, "", "navigation-function exponent k", bound="positive"),
+        "k": Key("number_or_auto", 4.0, "",
+                 'navigation-function exponent k, or "auto": each vehicle its own smallest k '
+                 'of a grid certified for its goal in the static world', bound="positive"),
         "eps": Key("number", 0.1, "length^2", "dipole constant eps in H_i", bound="positive"),
     },
     "controller": {
@@ -529,7 +531,8 @@ def fleet_to_data(fleet: FleetScenario) -> dict[str, Any]:
     data["world"] = {"radius": float(f.world.radius), "obstacles": [
         {"center": [float(x) for x in o.center], "radius": float(o.radius)}
         for o in f.world.obstacles]}
-    data["field"] = {"kind": f.field_kind, "k": float(f.k), "eps": float(f.eps)}
+    data["field"] = {"kind": f.field_kind, "k": f.k if f.k == "auto" else float(f.k),
+                     "eps": float(f.eps)}
     data["controller"] = {"k_u": float(f.k_u), "k_z": float(f.k_z),
                           "k_phi": [float(x) for x in f.k_phi], "law": f.law,
                           "level_angle": float(f.level_angle), "k_l": float(f.k_l)}

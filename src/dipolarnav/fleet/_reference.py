@@ -171,7 +171,7 @@ def _evaluate(c: _FleetConstants, positions: np.ndarray,
     free-space functions, for the caller's checks."""
     fleet = c.fleet
     p = positions
-    k = fleet.k
+    k = fleet.k if fleet.k_source == "given" else fleet.resolved_ks  # one per vehicle
     d = p - c.goals
     gamma = np.einsum("ij,ij->i", d, d)
     xn = np.einsum("ij,ij->i", d, c.normals)

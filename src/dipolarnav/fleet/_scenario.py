@@ -136,8 +136,12 @@ class FleetScenario(FieldwiseEquality):
         Workspace and static obstacles, shared by every vehicle.
     vehicles : sequence of FleetVehicle
         At least one vehicle; stored as a tuple.
-    k : float
-        Field exponent (default 4).
+    k : float or "auto"
+        Field exponent (default 4), or ``"auto"``: each vehicle's goal is certified against
+        the static world with the vehicle's own radius (:func:`dipolarnav._certify.certify_k`,
+        a numerical search, not a proof) and each vehicle flies its own certified ``k``
+        (:meth:`vehicle_k`; the fleet kernel takes ``k`` per vehicle). The other vehicles'
+        terms are not in the certificate: they can still make minima.
     eps : float
         The dipole constant in :math:`H_i` (default 0.1).
     k_u, k_z : float
@@ -191,7 +195,7 @@ class FleetScenario(FieldwiseEquality):
 
     world: World
     vehicles: tuple[FleetVehicle, ...]
-    k: float = 4.0
+    k: float | str = 4.0
     eps: float = 0.1
     k_u: float = 5e-3
     k_z: float = 2e4
@@ -235,6 +239,11 @@ class FleetScenario(FieldwiseEquality):
         rules = {"k": check_exponent, "sensing_radius": check_length}
         positive = ["k", "eps", "k_u", "k_z", "sensing_radius", "duration", "time_step",
                     "position_tolerance", "X"]
+        if isinstance(self.k, str):
+            if self.k != "auto":
+                problems.append(f'k: must be a positive number or "auto", got the string '
+                                f'{self.k!r}')
+            positive.remove("k")  # "auto" stays as it is
         checked = {key: _rule(problems, rules.get(key, check_number), getattr(self, key), key)
                    for key in positive}
         if self.Y is not None:
@@ -348,6 +357,32 @@ class FleetScenario(FieldwiseEquality):
     def n_steps(self) -> int:
         """Number of RK4 steps in ``duration``."""
         return check_steps(self.duration, self.time_step)
+
+    @property
+    def k_source(self) -> str:
+        """``"auto"`` when ``k = "auto"``, else ``"given"``."""
+        return "auto" if isinstance(self.k, str) else "given"
+
+    def k_certificate(self, i: int):
+        """The certificate of vehicle ``i``'s goal against the static world, with its radius
+        (:func:`dipolarnav._certify.certify_k`; cached), whatever ``k`` the fleet gives."""
+        from .._certify import certify_k
+
+        v = self.vehicles[i]
+        return certify_k(self.world, v.goal, v.radius, self.eps, field_kind=self.field_kind)
+
+    def vehicle_k(self, i: int) -> float:
+        """The ``k`` vehicle ``i`` flies: ``k``, or for ``k = "auto"`` its certified one (the
+        grid's largest when none is)."""
+        if not isinstance(self.k, str):
+            return self.k
+        cert = self.k_certificate(i)
+        return cert.k if cert.k is not None else max(cert.grid)
+
+    @property
+    def resolved_ks(self) -> np.ndarray:
+        """Every vehicle's :meth:`vehicle_k`, shape ``(N,)``."""
+        return np.array([self.vehicle_k(i) for i in range(self.n)], dtype=float)
 
     def gains(self, i: int) -> tuple[float, float, tuple[float, float, float]]:
         """``(k_u, k_z, k_phi)`` of vehicle ``i``: its own where set, else the fleet's."""
