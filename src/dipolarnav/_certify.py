@@ -186,6 +186,9 @@ def _phi_derivatives(x, y, z, goal, normal, dipole, eps, k, centers, grown, inne
             for b in range(3):
                 hess[a, b] += 4.0 * c[a] * c[b] * inv * inv
             hess[a, a] -= 2.0 * inv
+    for a in range(3):  # exactly symmetric (the products above may round differently)
+        for b in range(a + 1, 3):
+            hess[b, a] = hess[a, b]
     return phi, clear
 
 
