@@ -74,7 +74,7 @@ def test_angles_in_radians_or_degrees(tmp_path):
     [
         ("[field]\nkk = 3\n", "field.kk: unknown key"),
         ("colour = 'red'\n", "colour: unknown key"),
-        ("[field]\nk = 'four'\n", "field.k: must be a number, got the string 'four'"),
+        ("[field]\nk = 'four'\n", "field.k: must be a positive number or \"auto\", got the string 'four'"),
         ("[field]\nk = nan\n", "field.k: must be finite"),
         ("[field]\neps = inf\n", "field.eps: must be finite"),
         ("[field]\nk = -1.0\n", "field.k: must be positive"),

@@ -108,7 +108,7 @@ def test_a_problem_every_run_shares_is_one_line_with_a_count():
 def test_huge_integers_in_a_design_are_one_line():
     big = 10**400
     assert problems(f'name = "x"\n[grid]\n"field.k" = [{big}]\n') == [
-        's.toml: grid."field.k"[0]: must be a finite number, got an integer of 401 digits']
+        's.toml: grid."field.k"[0]: must be a finite number or \"auto\", got an integer of 401 digits']
     assert problems(f'name = "x"\n[random_world]\n[random]\n"random_world.n_obstacles" = '
                     f'{{integers = [0, {big}]}}\n')[0].startswith(
         's.toml: random."random_world.n_obstacles".integers: must be two integers [low, high] '
