@@ -34,8 +34,10 @@ The search
 ----------
 From every start: saddle-free Newton steps on :math:`\Phi` (the Hessian's eigenvalues
 replaced by their magnitudes, from a 3x3 Jacobi decomposition), cut to a trust length of
-``R / 10`` and to half the clearance, then halved until :math:`\Phi` falls (so every run is a
-descent and stays in free space). A run ends
+``R / 2`` and to 0.9 of the clearance (a straight step shorter than the clearance cannot
+cross an obstacle), then halved until :math:`\Phi` falls (so every run is a descent and stays
+in free space; where the changes of :math:`\Phi` fall below its round-off, until
+:math:`|\nabla\Phi|` falls). A run ends
 
 - *at the goal* once it enters the **goal ball**: the ball about :math:`p_d` of the largest
   radius :math:`t^*` with :math:`2(k - 1)/t > \sum_i \max|\nabla g_i / g_i| +
@@ -284,7 +286,7 @@ def _descend(starts, first, goal, normal, dipole, eps, k, centers, grown, inner_
     step = np.empty(3)
     ball = _goal_ball(goal, dipole, k, centers, grown, inner_sq)
     ball_sq = max(ball, 1e-6 * radius) ** 2
-    trust_max = 0.1 * radius
+    trust_max = 0.5 * radius
     tol = STEP_TOLERANCE * radius
     merge_sq = (MERGE_DISTANCE * radius) ** 2
     steps = 0
@@ -336,7 +338,7 @@ def _descend(starts, first, goal, normal, dipole, eps, k, centers, grown, inner_
                 z += step[2]
                 result = _CRITICAL
                 break
-            cap = min(trust_max, 0.5 * clear)
+            cap = min(trust_max, 0.9 * clear)
             scale = cap / length if length > cap else 1.0
             gnorm = math.sqrt(grad[0] ** 2 + grad[1] ** 2 + grad[2] ** 2)
             # Phi is a sum of logarithms: near a minimum its changes fall below its round-off
