@@ -4,9 +4,11 @@ For worlds of 1, 4, 8 and 12 obstacles (``worlds.random_scenario(seed, n_obstacl
 obstacle_radius=(5, 30))``, the paper's workspace R = 150, ``--worlds`` seeds each): the
 median time of one certification on one core with the compile excluded (one warm-up call
 first), the time of the cached call (the same world again, as every run of a sweep in that
-world pays), and the k found. Then :func:`dipolarnav.find_k` (the NumPy search, the same
-grid) on the first ``--find-k-worlds`` worlds of each size, measured in the same process, and
-the ratio. Prints the host (CPU, vector width) first.
+world pays), and the k found. CPU time (this process's, one thread) is the measure: on a
+shared host the wall time also counts the other processes' turns. Then
+:func:`dipolarnav.find_k` (the NumPy search, the same grid) on the first ``--find-k-worlds``
+worlds of each size, measured in the same process, and the ratio. Prints the host (CPU,
+vector width) first.
 
     python benchmarks/k_auto.py                 # about a minute and a half
     python benchmarks/k_auto.py --worlds 3 --find-k-worlds 0
@@ -70,13 +72,14 @@ def main() -> None:
     certify_k(s.world, s.goal, s.vehicle_radius, s.eps)  # compile (or load) first
     rows = []
     for n in SIZES:
-        first, cached, ks, starts, find, agree = [], [], [], [], [], 0
+        first, cpu, cached, ks, starts, find, agree = [], [], [], [], [], [], 0
         for i in range(args.worlds):
             s = scenario(n, i)
             certify_k.cache_clear()
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             cert = certify_k(s.world, s.goal, s.vehicle_radius, s.eps)
             first.append(time.perf_counter() - t)
+            cpu.append(time.process_time() - c)
             t = time.perf_counter()
             again = certify_k(s.world, s.goal, s.vehicle_radius, s.eps)
             cached.append(time.perf_counter() - t)
@@ -84,16 +87,17 @@ def main() -> None:
             ks.append(cert.k)
             starts.append(cert.starts)
             if i < args.find_k_worlds:
-                t = time.perf_counter()
+                c = time.process_time()
                 found = dn.find_k(s, grid=AUTO_K_GRID, progress=False)
-                find.append((time.perf_counter() - t, first[-1]))
+                find.append((time.process_time() - c, cpu[-1]))
                 agree += found.k == cert.k
-        rows.append((n, first, cached, ks, starts, find, agree))
+        rows.append((n, first, cpu, cached, ks, starts, find, agree))
     print()
-    print("| obstacles | worlds | certify_k, median (min-max) | cached call | k found "
-          "(median, range) | starts per k | find_k, median | find_k / certify_k | same k |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for n, first, cached, ks, starts, find, agree in rows:
+    print("| obstacles | worlds | certify_k, CPU time, median (min-max) | wall time, median | "
+          "cached call | k found (median, range) | starts per k | find_k, CPU time, median | "
+          "find_k / certify_k | same k |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for n, first, cpu, cached, ks, starts, find, agree in rows:
         found = [k for k in ks if k is not None]
         kk = (f"{statistics.median(found):g} ({min(found):g}-{max(found):g})" if found
               else "none")
@@ -103,8 +107,9 @@ def main() -> None:
             fk = f"{slow:.2f} s | {ratio:.0f}x | {agree}/{len(find)}"
         else:
             fk = "- | - | -"
-        print(f"| {n} | {len(first)} | {1000 * statistics.median(first):.1f} ms "
-              f"({1000 * min(first):.1f}-{1000 * max(first):.1f}) | "
+        print(f"| {n} | {len(first)} | {1000 * statistics.median(cpu):.1f} ms "
+              f"({1000 * min(cpu):.1f}-{1000 * max(cpu):.1f}) | "
+              f"{1000 * statistics.median(first):.1f} ms | "
               f"{1e6 * statistics.median(cached):.0f} us | {kk} | "
               f"{int(statistics.median(starts))} | {fk} |")
 
