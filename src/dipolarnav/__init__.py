@@ -20,6 +20,7 @@ import importlib as _importlib
 
 from . import fleet, kinematics, laws, scenarios, worlds
 from ._batch import BatchResult, simulate_batch
+from ._certify import KCertificate, certify_k
 from ._controller import DipolarController
 from ._critical import CriticalPoint, CriticalPointSearch, KSearch, critical_points, find_k
 from ._errors import DipolarNavError, FlatFieldWarning, FreeSpaceError, ScenarioError
@@ -51,6 +52,7 @@ __all__ = [
     "FleetTrajectory",
     "FleetVehicle",
     "FreeSpaceError",
+    "KCertificate",
     "KSearch",
     "Pose",
     "Scenario",
@@ -63,6 +65,7 @@ __all__ = [
     "SweepSummary",
     "Trajectory",
     "World",
+    "certify_k",
     "critical_points",
     "find_k",
     "fleet",
