@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +19,8 @@ from .laws import LAWS, LEVEL_ANGLE
 FIELD_KINDS = ("dipolar", "classic")
 #: ``k = "auto"``: the smallest certified ``k`` of a grid (:meth:`Scenario.k_certificate`).
 AUTO = "auto"
+#: ``max_speed = "auto"`` is the workspace's radius covered in this many seconds.
+AUTO_SPEED_TIME = 7.5
 
 __all__ = ["Scenario"]
 
@@ -78,8 +81,11 @@ class Scenario(FieldwiseEquality):
         The control law (:data:`dipolarnav.laws.LAWS`): ``"paper"`` (eq. 4, default),
         ``"settling_bank"`` (the paper's with a bank command that converges to the goal's
         bank) or ``"body_rate"`` (roll and pitch rates, body yaw rate zero by construction).
-    max_speed : float, optional
-        Bound on the speed :math:`|u|` (default: none).
+    max_speed : float, "auto" or None
+        Bound on the speed :math:`|u|`: a positive number, ``"auto"`` (scaled to the world:
+        :math:`R / 7.5`, the workspace's radius in 7.5 s; 20 for :math:`R = 150`;
+        :attr:`speed_bound` gives the number) or ``None`` (or ``inf``) for no bound (default:
+        none).
     max_rates : float or 3 floats, optional
         Bounds on the law's rates (rad/s): the Euler rates :math:`w_1, w_2, w_3`, or the body
         rates :math:`p, q, r` for the body-rate law (default: none). One number bounds all three.
@@ -179,7 +185,15 @@ class Scenario(FieldwiseEquality):
                 problems.append(str(err))
         if not isinstance(self.law, str) or self.law not in LAWS:
             problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {self.law!r}")
-        if self.max_speed is not None:
+        # inf is "no bound" (a scenario file cannot write None).
+        for key in ("max_speed", "approach_rate"):
+            if isinstance(getattr(self, key), float | int) and getattr(self, key) == math.inf:
+                object.__setattr__(self, key, None)
+        if isinstance(self.max_speed, str):
+            if self.max_speed != AUTO:
+                problems.append(f'max_speed: must be a positive number, "auto" or none, got the '
+                                f'string {self.max_speed!r}')
+        elif self.max_speed is not None:
             _check(problems, "max_speed", self.max_speed, check_number)
         if self.approach_rate is not None:
             _check(problems, "approach_rate", self.approach_rate, _non_negative)
@@ -207,7 +221,7 @@ class Scenario(FieldwiseEquality):
             raise ScenarioError(problems)
         for key in positive + ["vehicle_radius", "stall_window", "stall_tolerance", "k_l"]:
             object.__setattr__(self, key, float(getattr(self, key)))
-        if self.max_speed is not None:
+        if self.max_speed is not None and not isinstance(self.max_speed, str):
             object.__setattr__(self, "max_speed", float(self.max_speed))
         if self.approach_rate is not None:
             object.__setattr__(self, "approach_rate", float(self.approach_rate))
@@ -277,6 +291,15 @@ class Scenario(FieldwiseEquality):
         cert = self.k_certificate()
         return cert.k if cert.k is not None else max(cert.grid)
 
+    @property
+    def speed_bound(self) -> float | None:
+        """The bound on :math:`|u|` the closed loop uses: ``max_speed``, or for
+        ``max_speed = "auto"`` the workspace's radius over :data:`AUTO_SPEED_TIME`
+        (``None``: no bound)."""
+        if isinstance(self.max_speed, str):
+            return self.world.radius / AUTO_SPEED_TIME
+        return self.max_speed
+
     # -- building the closed loop ---------------------------------------------------------
     def field(self) -> DipolarField:
         """The scenario's field: a :class:`DipolarField`, or a :class:`ClassicField`
@@ -290,7 +313,7 @@ class Scenario(FieldwiseEquality):
     def controller(self) -> DipolarController:
         """The scenario's :class:`DipolarController` (its law, gains and bounds)."""
         return DipolarController(self.field(), k_u=self.k_u, k_z=self.k_z, k_phi=self.k_phi,
-                                 law=self.law, max_speed=self.max_speed,
+                                 law=self.law, max_speed=self.speed_bound,
                                  max_rates=self.max_rates, level_angle=self.level_angle,
                                  k_l=self.k_l, approach_rate=self.approach_rate)
 

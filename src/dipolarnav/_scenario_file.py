@@ -40,7 +40,8 @@ class Key:
 
     ``kind`` is ``"number"``, ``"integer"``, ``"vector2"`` (a range ``[low, high]``),
     ``"vector3"``, ``"number_or_vector3"``, ``"number_or_auto"`` (a number or the string
-    ``"auto"``), ``"string"``, ``"boolean"`` or ``"obstacles"``; ``default`` is
+    ``"auto"``), ``"bound"`` (a number, or ``inf`` for none), ``"bound_or_auto"``,
+    ``"string"``, ``"boolean"`` or ``"obstacles"``; ``default`` is
     the value taken when the key is absent (``_REQUIRED``
     when it must be given, ``None`` when absence means "not set"); ``bound`` is the rule on
     the value alone (``"positive"``, ``"non-negative"``, ``"non-empty"`` or ``""``), and
@@ -73,7 +74,8 @@ FORMAT: dict[str, dict[str, Key]] = {
     "vehicle": {
         "radius": Key("number", 1.0, "length", "radius r of the vehicle's bounding sphere",
                       bound="non-negative"),
-        "max_speed": Key("number", None, "length/s", "bound on the speed |u| (default: none)",
+        "max_speed": Key("bound_or_auto", None, "length/s",
+                         'bound on the speed |u|: a number, "auto" (R / 7.5) or inf (none)',
                          bound="positive"),
         "max_rates": Key("number_or_vector3", None, "rad/s",
                          "bounds on the law's rates: Euler rates w1, w2, w3, or body rates p, q, "
@@ -116,7 +118,7 @@ FORMAT: dict[str, dict[str, Key]] = {
         "k_l": Key("number", 0.0, "1/s",
                    "speed gain on |p - p_d| (0: the paper's speed; > 0: exponential approach)",
                    bound="non-negative"),
-        "approach_rate": Key("number", None, "1/s",
+        "approach_rate": Key("bound", None, "1/s",
                              "bound on the speed over the distance to the goal, |u| <= "
                              "approach_rate |p - p_d|: the vehicle settles at its goal "
                              "(default: none)", bound="non-negative"),
@@ -169,6 +171,18 @@ def _check(kind: str, path: str, v: Any, problems: list[str]) -> Any:
             problems.append(f"{path}: must be true or false, got {_describe(v)}")
             return None
         return v
+    if kind in ("bound", "bound_or_auto"):
+        # A bound: a number, inf for none (a file cannot write None), or "auto".
+        if kind == "bound_or_auto" and v == AUTO:
+            return v
+        if _is_number(v) and v == math.inf:
+            return v
+        if not _is_number(v):
+            auto = ', "auto"' if kind == "bound_or_auto" else ""
+            problems.append(f"{path}: must be a number{auto} or inf (no bound), got "
+                            f"{_describe(v)}")
+            return None
+        return _check("number", path, v, problems)
     if kind == "number_or_auto":
         if v == AUTO:
             return v
@@ -513,6 +527,13 @@ def _value(v: Any) -> str:
     return repr(float(v))
 
 
+def bound_value(v: float | str | None) -> float | str:
+    """A bound as a file writes it: the number, ``"auto"``, or ``inf`` for none."""
+    if v is None:
+        return math.inf
+    return v if isinstance(v, str) else float(v)
+
+
 def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
     """The scenario as the contents of a scenario file (nested dicts of plain values).
 
@@ -528,8 +549,8 @@ def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
     data["vehicle"] = {"radius": float(s.vehicle_radius)}
     # The law's keys only where they differ from the paper's law, so that the files of
     # scenarios that do not use them stay as they were.
-    if s.max_speed is not None:
-        data["vehicle"]["max_speed"] = float(s.max_speed)
+    if s.max_speed != FORMAT["vehicle"]["max_speed"].default:
+        data["vehicle"]["max_speed"] = bound_value(s.max_speed)
     if s.max_rates is not None:
         data["vehicle"]["max_rates"] = [float(x) for x in s.max_rates]
     for name, pose in (("start", s.start), ("goal", s.goal)):
@@ -543,10 +564,10 @@ def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
         data["controller"]["law"] = s.law
     if s.level_angle != LEVEL_ANGLE:
         data["controller"]["level_angle"] = float(s.level_angle)
-    if s.k_l != 0.0:
+    if s.k_l != FORMAT["controller"]["k_l"].default:
         data["controller"]["k_l"] = float(s.k_l)
-    if s.approach_rate is not None:
-        data["controller"]["approach_rate"] = float(s.approach_rate)
+    if s.approach_rate != FORMAT["controller"]["approach_rate"].default:
+        data["controller"]["approach_rate"] = bound_value(s.approach_rate)
     sim = {"duration": float(s.duration), "time_step": float(s.time_step),
            "position_tolerance": float(s.position_tolerance)}
     if s.heading_tolerance is not None:
@@ -784,6 +805,10 @@ def _key_schema(spec: Key) -> dict[str, Any]:
     elif spec.kind == "number_or_vector3":
         schema["oneOf"] = [_number_schema(spec), vector]
     elif spec.kind == "number_or_auto":
+        schema["oneOf"] = [_number_schema(spec), {"const": AUTO}]
+    elif spec.kind == "bound":
+        schema |= _number_schema(spec)  # inf (no bound) is a JSON number in TOML's reading
+    elif spec.kind == "bound_or_auto":
         schema["oneOf"] = [_number_schema(spec), {"const": AUTO}]
     elif spec.kind == "obstacles":
         schema |= {"type": "array", "items": _table_schema(OBSTACLE_FORMAT)}

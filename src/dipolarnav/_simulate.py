@@ -140,7 +140,7 @@ def _pack(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
         # A sliding state drifts off h . grad V = 0 by truncation; pull it back in ~10 steps.
         sliding_gain=0.1 / scenario.time_step, dipole=0.0 if classic else 1.0,
         law=law_code(scenario.law),
-        max_speed=math.inf if scenario.max_speed is None else scenario.max_speed,
+        max_speed=math.inf if scenario.speed_bound is None else scenario.speed_bound,
         max_rates=math.inf if scenario.max_rates is None else scenario.max_rates,
         goal_bank=float(scenario.goal.attitude[0]), level_angle=scenario.level_angle,
         k_l=scenario.k_l,

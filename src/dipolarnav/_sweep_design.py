@@ -134,6 +134,7 @@ def _finite(v: Any) -> bool:
 
 # The fleet format's kinds as the sweep's kinds.
 _FLEET_KINDS = {"number": "float", "number_or_auto": "number_or_auto", "integer": "int",
+                "bound": "float", "bound_or_auto": "number_or_auto",
                 "string": "string", "boolean": "bool", "vector3": "vector",
                 "number_or_vector3": "number_or_vector", "vector2": "range",
                 "obstacles": "table"}
@@ -182,7 +183,7 @@ def _key_kind(path: str, fleet: bool = False) -> str:
     kind = FORMAT[table][key].kind
     return {"number": "float", "string": "string", "boolean": "bool", "vector3": "vector",
             "number_or_vector3": "number_or_vector", "number_or_auto": "number_or_auto",
-            "obstacles": "table"}[kind]
+            "bound": "float", "bound_or_auto": "number_or_auto", "obstacles": "table"}[kind]
 
 
 def _value_problem(kind: str, v: Any) -> str | None:

@@ -65,7 +65,7 @@ def pack_fleet(fleet: FleetScenario) -> tuple[np.ndarray, np.ndarray, np.ndarray
             fleet.vehicle_k(i),
             1.0 if classic else fleet.eps, k_u, k_z, k_phi, world.centers, world.radii,
             dipole=0.0 if classic else 1.0, law=law_code(fleet.law),
-            max_speed=math.inf if fleet.max_speed is None else fleet.max_speed,
+            max_speed=math.inf if fleet.speed_bound is None else fleet.speed_bound,
             max_rates=math.inf if fleet.max_rates is None else fleet.max_rates,
             goal_bank=float(v.goal.attitude[0]), level_angle=fleet.level_angle, k_l=fleet.k_l,
             approach_rate=math.inf if fleet.approach_rate is None else fleet.approach_rate)

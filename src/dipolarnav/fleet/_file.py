@@ -36,6 +36,7 @@ from .._scenario_file import (
     _table_schema,
     _unknown,
     _value,
+    bound_value,
 )
 from .._world import Pose, Sphere, World
 from ..laws import LAWS, LEVEL_ANGLE
@@ -100,9 +101,9 @@ FLEET_FORMAT: dict[str, dict[str, Key]] = {
         "k_l": Key("number", 0.0, "1/s",
                    "speed gain on |p_i - p_di| (0: the paper's speed; > 0: exponential "
                    "approach)", bound="non-negative"),
-        "max_speed": Key("number", None, "length/s", "bound on every vehicle's speed |u| "
-                         "(default: none)", bound="positive"),
-        "approach_rate": Key("number", None, "1/s",
+        "max_speed": Key("bound_or_auto", None, "length/s", "bound on every vehicle's speed "
+                         '|u|: a number, "auto" (R / 7.5) or inf (none)', bound="positive"),
+        "approach_rate": Key("bound", None, "1/s",
                              "bound on every vehicle's speed over its distance to its goal, "
                              "|u_i| <= approach_rate |p_i - p_di| (default: none)",
                              bound="non-negative"),
@@ -541,10 +542,10 @@ def fleet_to_data(fleet: FleetScenario) -> dict[str, Any]:
     data["controller"] = {"k_u": float(f.k_u), "k_z": float(f.k_z),
                           "k_phi": [float(x) for x in f.k_phi], "law": f.law,
                           "level_angle": float(f.level_angle), "k_l": float(f.k_l)}
-    if f.max_speed is not None:
-        data["controller"]["max_speed"] = float(f.max_speed)
-    if f.approach_rate is not None:
-        data["controller"]["approach_rate"] = float(f.approach_rate)
+    if f.max_speed != FLEET_FORMAT["controller"]["max_speed"].default:
+        data["controller"]["max_speed"] = bound_value(f.max_speed)
+    if f.approach_rate != FLEET_FORMAT["controller"]["approach_rate"].default:
+        data["controller"]["approach_rate"] = bound_value(f.approach_rate)
     if f.max_rates is not None:
         data["controller"]["max_rates"] = [float(x) for x in f.max_rates]
     data["simulation"] = {"duration": float(f.duration), "time_step": float(f.time_step),

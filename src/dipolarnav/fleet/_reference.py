@@ -145,7 +145,7 @@ class _FleetConstants:
         self.k_z = np.array([g[1] for g in gains])
         self.k_phi = np.array([g[2] for g in gains])  # (N, 3)
         self.law = LAWS[fleet.law]
-        self.max_speed = math.inf if fleet.max_speed is None else fleet.max_speed
+        self.max_speed = math.inf if fleet.speed_bound is None else fleet.speed_bound
         self.approach_rate = math.inf if fleet.approach_rate is None else fleet.approach_rate
         self.max_rates = np.full(3, math.inf) if fleet.max_rates is None \
             else np.array(fleet.max_rates)

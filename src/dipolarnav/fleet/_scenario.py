@@ -13,6 +13,7 @@ vehicle terms :math:`S_{ij} = d_s^2 - (r_i + r_j)^2` must be positive).
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -20,7 +21,7 @@ import numpy as np
 
 from .._errors import DipolarNavError, ScenarioError
 from .._limits import MAX_STEPS, check_exponent, check_gains, check_length, check_number, check_steps
-from .._scenario import FIELD_KINDS, FieldwiseEquality, _check_label
+from .._scenario import AUTO, AUTO_SPEED_TIME, FIELD_KINDS, FieldwiseEquality, _check_label
 from .._world import Pose, World
 from ..laws import LAWS, LEVEL_ANGLE
 
@@ -273,7 +274,15 @@ class FleetScenario(FieldwiseEquality):
                             f"got {self.field_kind!r}")
         if not isinstance(self.law, str) or self.law not in LAWS:
             problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {self.law!r}")
-        if self.max_speed is not None:
+        # inf is "no bound" (a scenario file cannot write None); "auto" is R / 7.5.
+        for key in ("max_speed", "approach_rate"):
+            if isinstance(getattr(self, key), float | int) and getattr(self, key) == math.inf:
+                object.__setattr__(self, key, None)
+        if isinstance(self.max_speed, str):
+            if self.max_speed != AUTO:
+                problems.append(f'max_speed: must be a positive number, "auto" or none, got the '
+                                f'string {self.max_speed!r}')
+        elif self.max_speed is not None:
             checked["max_speed"] = _rule(problems, check_number, self.max_speed, "max_speed")
         if self.max_rates is not None:
             checked["max_rates"] = _rule(problems, check_gains, self.max_rates, "max_rates")
@@ -412,6 +421,14 @@ class FleetScenario(FieldwiseEquality):
             return self.k
         cert = self.k_certificate(i)
         return cert.k if cert.k is not None else max(cert.grid)
+
+    @property
+    def speed_bound(self) -> float | None:
+        """The bound on every vehicle's :math:`|u|`: ``max_speed``, or for ``max_speed =
+        "auto"`` the workspace's radius over 7.5 s (``None``: no bound)."""
+        if isinstance(self.max_speed, str):
+            return self.world.radius / AUTO_SPEED_TIME
+        return self.max_speed
 
     @property
     def resolved_ks(self) -> np.ndarray:
