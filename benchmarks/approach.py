@@ -8,9 +8,10 @@ end". For each approach rate (none, 0.25, 0.5, 1, 2 1/s): the statuses, the fina
 error, the heading error at arrival and at the end, the peak speed, the guard-halved steps and
 the time to goal. ``--laws`` adds the paper's and the body-rate law with ``max_rates = 1``.
 
-Run: ``python benchmarks/approach.py`` (40 worlds x 4 starts = 160 runs per row, a minute or
-two on 2 cores after the kernels are compiled); ``--worlds``, ``--starts`` to change the
-study, ``--json FILE`` to keep the numbers.
+Run: ``python benchmarks/approach.py`` (160 worlds, one start each: 160 runs per row, about
+10 s a row on 2 cores once the kernels are compiled); ``--worlds``, ``--starts`` to change
+the study, ``--k 4`` for the same worlds at ``k = 4``, ``--rates none,0.5`` for other rates,
+``--json FILE`` to keep the numbers.
 """
 
 from __future__ import annotations
@@ -95,6 +96,7 @@ def study(cases: list[tuple[dn.Scenario, np.ndarray]], changes: dict) -> dict:
         statuses[m["status"]] = statuses.get(m["status"], 0) + 1
     arrived = [m for m in metrics if m["time_to_goal"] is not None]
     errors = [m["final_position_error"] for m in metrics]
+    end_speeds = [abs(float(t.commands[-1, 0])) for t in runs]
     return {
         "runs": len(metrics),
         "statuses": statuses,
@@ -109,6 +111,9 @@ def study(cases: list[tuple[dn.Scenario, np.ndarray]], changes: dict) -> dict:
         "final_heading_deg_p95": (float(np.percentile([math.degrees(m["final_heading_error"])
                                                        for m in arrived], 95))
                                   if arrived else None),
+        # |u| at the last state: at rest at the goal, or still circling it.
+        "end_speed_median": float(np.median(end_speeds)),
+        "end_speed_max": float(np.max(end_speeds)),
         "peak_speed_median": float(np.median([m["peak_speed"] for m in metrics])),
         "peak_speed_max": float(max(m["peak_speed"] for m in metrics)),
         "refined_steps": int(sum(m["refined_steps"] for m in metrics)),
@@ -125,8 +130,8 @@ def _fmt(v, spec=".3g") -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--worlds", type=int, default=40)
-    parser.add_argument("--starts", type=int, default=4)
+    parser.add_argument("--worlds", type=int, default=160)
+    parser.add_argument("--starts", type=int, default=1)
     parser.add_argument("--k", type=float, default=8.0, help="the field's exponent (default 8)")
     parser.add_argument("--rates", type=lambda text: [None if r == "none" else float(r)
                                                       for r in text.split(",")],
@@ -146,9 +151,10 @@ def main() -> None:
     print(f"{args.worlds} worlds x {args.starts} starts; k = {args.k:g}, k_l = 0.05, max_speed = 20, "
           f"stop_at_goal = false, 120 s")
     print("| variant | reached (stayed) | other statuses | final position error median / max "
-          "(reached) | heading at arrival, median | heading at the end, median / 95% | peak "
-          "speed median / max | guard-halved steps (runs) | time to goal, median |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "(reached) | speed at the end, median / max | heading at arrival, median | heading at the "
+          "end, median / 95% | peak speed median / max | guard-halved steps (runs) | time to "
+          "goal, median |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     results = {}
     for name, changes in rows:
         r = study(cases, changes)
@@ -157,6 +163,7 @@ def main() -> None:
         print(f"| {name} | {r['reached']} of {r['runs']} | {others or '-'} | "
               f"{_fmt(r['final_position_error_median'])} / "
               f"{_fmt(r['final_position_error_max_reached'])} | "
+              f"{_fmt(r['end_speed_median'])} / {_fmt(r['end_speed_max'])} | "
               f"{_fmt(r['arrival_heading_deg_median'], '.1f')} deg | "
               f"{_fmt(r['final_heading_deg_median'], '.1f')} / "
               f"{_fmt(r['final_heading_deg_p95'], '.1f')} deg | "

@@ -148,6 +148,19 @@ def test_a_vehicle_pushed_out_after_arriving_left_the_goal():
     assert stop.status is dn.Status.REACHED and stop.metrics["steps"] == 0
 
 
+@pytest.mark.parametrize("engine", ["runs", "block"])
+def test_no_stall_test_at_rest_at_the_goal(engine):
+    """``approach_rate = 0`` holds the vehicle where it starts, inside the tolerance: V does
+    not change for 30 s, which the stall test (window 20 s) would call a stall, but the
+    vehicle has arrived: reached."""
+    sc = _open(dn.Pose([0.3, 0.2, 0.0]), approach_rate=0.0, duration=30.0)
+    runs = dn.simulate_batch(sc, starts=np.array([sc.start.state] * 4), engine=engine).runs
+    for traj in runs:
+        assert traj.status is dn.Status.REACHED, traj.message
+        assert traj.metrics["final_time"] == pytest.approx(30.0)
+        np.testing.assert_array_equal(traj.states[-1, :3], sc.start.position)
+
+
 def test_flying_on_without_arriving_is_a_timeout_and_the_arrival_pose_is_null():
     sc = _open(dn.Pose([60.0, 0.0, 0.0]), duration=2.0, approach_rate=0.5)
     traj = _quiet_simulate(sc)
@@ -239,3 +252,18 @@ def test_the_fleet_takes_the_approach_rate(tmp_path):
     assert dn.load_scenario(path).approach_rate == 0.5
     with pytest.raises(dn.ScenarioError, match="approach_rate: must be non-negative, got -1"):
         FleetScenario(dn.World(100.0), vehicles, approach_rate=-1.0)
+
+
+def test_a_sweep_takes_both_keys():
+    from dipolarnav._sweep_design import SweepDesign
+
+    design = SweepDesign.from_text(
+        'name = "s"\nscenario = "paper"\nreplicates = 1\n[grid]\n'
+        '"controller.approach_rate" = [0.5, 2.0]\n"simulation.stop_at_goal" = [true, false]\n',
+        source="s.toml")
+    got = {(design.scenario_for(i).approach_rate, design.scenario_for(i).stop_at_goal)
+           for i in range(4)}
+    assert got == {(0.5, True), (0.5, False), (2.0, True), (2.0, False)}
+    with pytest.raises(dn.ScenarioError, match="must be true or false"):
+        SweepDesign.from_text('name = "s"\nscenario = "paper"\n[grid]\n'
+                              '"simulation.stop_at_goal" = [1, 0]\n', source="s.toml")

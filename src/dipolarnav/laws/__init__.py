@@ -1,7 +1,8 @@
 r"""Control laws: how the vehicle's inputs follow the field.
 
 Every law shares the paper's speed law (:mod:`~dipolarnav.laws._speed`: :math:`u =
--\operatorname{sgn}(h \cdot \nabla V) F_1`, optionally with a linear term and a bound) and
+-\operatorname{sgn}(h \cdot \nabla V) F_1`, optionally with a linear term, a bound and an
+approach rate that bounds it by :math:`a |p - p_d|`) and
 differs in how it turns the heading toward :math:`s \nabla V / |\nabla V|`:
 
 ``"paper"`` (default)
@@ -35,8 +36,9 @@ Adding a law
 The kernel, the simulator, the scenario files (``controller.law``) and the CLI pick it up;
 nothing else changes. The kernel is compiled once per law
 (:func:`~dipolarnav.laws._dispatch.law_tag`), so a law that a run does not use costs it
-nothing. The bounds and the linear speed term are run-time inputs (infinite bounds,
-``k_l = 0`` when a run has none), so adding them compiles nothing; unused, they cost the
+nothing. The bounds, the approach rate and the linear speed term are run-time inputs
+(infinite bounds and rate, ``k_l = 0`` when a run has none), so adding them compiles
+nothing; unused, they cost the
 paper's run about 1.5% of its step (measured, docs/laws.md), with the same result bit for bit.
 """
 
