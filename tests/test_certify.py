@@ -273,6 +273,11 @@ def test_auto_in_a_sweep_and_a_fleet(tmp_path):
     np.testing.assert_array_equal(P[:, 7], ks)
     text = dn.scenario_to_toml(fleet)
     assert 'k = "auto"' in text
+    flown = dn.simulate_fleet(fleet.replace(duration=0.05))
+    assert flown.metrics["k_source"] == "auto"
+    assert flown.metrics["k"] == (ks[0] if ks[0] == ks[1] else list(ks))
+    given = dn.simulate_fleet(fleet.replace(k=4.0, duration=0.05))
+    assert given.metrics["k"] == 4.0 and given.metrics["k_source"] == "given"
     with pytest.raises(dn.ScenarioError, match='k: must be a positive number or "auto"'):
         fleet.replace(k="automatic")
 

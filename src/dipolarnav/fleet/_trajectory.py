@@ -96,6 +96,9 @@ _FLEET_DOC = {
                  "never); a jam may clear"),
     "coordination": "decentralized (each vehicle avoids the others) or none (the baseline)",
     "field": "dipolar (the paper's) or classic (H = 1)",
+    "k": ("the field exponent k flown: one number, or one per vehicle when field.k = \"auto\" "
+          "certified different ones"),
+    "k_source": "'given' (field.k a number) or 'auto' (each vehicle's certified k)",
     "law": "the control law every vehicle flies",
     "sensing_radius": "d_s",
     "refined_steps": "fleet steps retaken as shorter sub-steps (a step too long for a "
@@ -339,6 +342,14 @@ RAW_KEYS = (
 )
 
 
+def _flown_k(fleet) -> float | list[float]:
+    """The fleet's ``k``, or its vehicles' when ``k = "auto"`` gave them different ones."""
+    if fleet.k_source == "given":
+        return float(fleet.k)
+    ks = [float(k) for k in fleet.resolved_ks]
+    return ks[0] if len(set(ks)) == 1 else ks
+
+
 def _vehicle_message(status: Status, contact: str | None, arrival: float, end: float,
                      final_time: float, error: float) -> str:
     if status is Status.REACHED:
@@ -457,6 +468,8 @@ def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajecto
         "jam_time": None if math.isnan(raw["jam_time"]) else float(raw["jam_time"]),
         "coordination": fleet.coordination,
         "field": fleet.field_kind,
+        "k": _flown_k(fleet),
+        "k_source": fleet.k_source,
         "law": fleet.law,
         "sensing_radius": fleet.sensing_radius,
         "refined_steps": int(raw["refined_steps"]),
