@@ -60,6 +60,8 @@ def test_command_names_the_row_of_a_batch():
 def test_k_has_one_rule_in_the_field_the_scenario_and_the_file(value, text):
     with pytest.raises(DipolarNavError, match=f"^k: {text}"):
         field(k=value)
+    if isinstance(value, str):  # a scenario's k may also be "auto" (docs/critical-points.md)
+        text = text.replace("a number", 'a positive number or "auto"')
     with pytest.raises(ScenarioError, match=f"(^|\n)k: {text}"):
         PAPER.replace(k=value)
     data = scenario_to_data(PAPER)

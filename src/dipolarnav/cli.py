@@ -608,11 +608,11 @@ def _run(args: argparse.Namespace) -> int:
         scenario = scenario.replace(**changes)
     out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(scenario.name)
     _prepare_out(out, scenario.name, args)
-    _warn_uncertified_k(scenario, scenario.name)
     progress = False if args.quiet and args.progress is None else args.progress
     traj = simulate(scenario, record_every=args.record_every,
                     locate_switches=not args.no_locate_switches,
                     refine_steps=not args.no_refine_steps, progress=progress)
+    _warn_uncertified_k(scenario, scenario.name)  # after simulate's own warnings
     try:
         clear_run_outputs(out)  # none of a previous run's files is left beside these
         traj.to_csv(out / "trajectory.csv")
