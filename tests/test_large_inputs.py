@@ -123,3 +123,37 @@ def test_a_local_cluster_larger_than_the_machine_is_one_line(tmp_path):
     [line] = result.stderr.splitlines()
     assert "--local-cluster 100000: this machine holds at most" in line
     assert not (tmp_path / "out").exists()
+
+
+# -- tracebacks: huge integers, allocations before the size check, devices ------------------
+BIG = "1" * 5000  # more digits than Python converts (4300)
+
+
+@pytest.mark.parametrize("args, named", [
+    (["validate", "paper", "--set", f"field.k={BIG}"], "--set field.k"),
+    (["validate", FLEET, "--set", f"fleet.n={BIG}"], "--set fleet.n"),
+    (["validate", "{seed}"], "seed"),
+    (["validate", "{scenario}"], "k"),
+    (["field", "paper", "--resolution", 1_000_000, "--out", "{tmp}/f.png"], "--resolution"),
+    (["field", "paper", "--dpi", 100_000, "--out", "{tmp}/f.png"], "--dpi"),
+    (["check", "paper", "--starts", 10**12], "--starts"),
+    (["validate", "/dev/zero"], "not a regular file"),
+])
+def test_huge_values_and_devices_are_one_line_and_exit_2(tmp_path, args, named):
+    (tmp_path / "seed.toml").write_text(f'name = "x"\nseed = {BIG}\n')
+    (tmp_path / "scenario.toml").write_text(
+        (ROOT / "examples" / "paper.toml").read_text().replace("\nk = 4.0", f"\nk = {BIG}"))
+    args = [str(a).format(seed=tmp_path / "seed.toml", scenario=tmp_path / "scenario.toml",
+                          tmp=tmp_path) for a in args]
+    result = cli(*args, timeout=60)
+    assert result.returncode == 2, result.stderr[-500:]
+    [line] = result.stderr.splitlines()
+    assert named in line and "Traceback" not in line
+    assert not (tmp_path / "f.png").exists()
+
+
+def test_a_file_with_a_byte_order_mark_is_read(tmp_path):
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + (ROOT / "examples" / "paper.toml").read_bytes())
+    result = cli("validate", path, timeout=60)
+    assert result.returncode == 0, result.stderr

@@ -48,6 +48,7 @@ import numpy as np
 
 from ._errors import DipolarNavError
 from ._field import DipolarField
+from ._limits import describe
 from ._progress import ProgressBar
 from ._scenario import Scenario
 
@@ -67,6 +68,8 @@ PROBE_DISTANCE = 1e-6
 ZERO_EIGENVALUE = 1e-6
 #: Two converged points closer than this times the workspace radius are the same point.
 MERGE_DISTANCE = 1e-5
+#: Most random starts of one search (each is followed in arrays of a few hundred bytes).
+MAX_STARTS = 10**6
 
 @dataclass(frozen=True, eq=False)
 class CriticalPoint:
@@ -404,7 +407,7 @@ def critical_points(field: DipolarField | Scenario, *, starts: int = 1000, seed:
         field = field.field()
     if not isinstance(field, DipolarField):
         raise TypeError(f"field must be a DipolarField or a Scenario, got {type(field).__name__}")
-    starts = _count(starts, "starts", minimum=1)
+    starts = _count(starts, "starts", minimum=1, maximum=MAX_STARTS)
     seed = _count(seed, "seed", minimum=0)
     if max_iterations is None:
         max_iterations = default_iterations(field.k)
@@ -759,18 +762,22 @@ def _count_of(n: int, one: str, many: str) -> str:
     return f"{n} {one if n == 1 else many}"
 
 
-def _count(value: Any, name: str, *, minimum: int) -> int:
+def _count(value: Any, name: str, *, minimum: int, maximum: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
         kind = "a positive" if minimum == 1 else "a non-negative"
-        raise DipolarNavError(f"{name}: must be {kind} integer, got {value!r}")
+        raise DipolarNavError(f"{name}: must be {kind} integer, got {describe(value)}")
+    if maximum is not None and value > maximum:  # before anything is allocated
+        raise DipolarNavError(f"{name}: {describe(int(value))} is more than the {maximum} this "
+                              f"search holds in memory (each start is followed in arrays of "
+                              f"a few hundred bytes)")
     return int(value)
 
 
 def _k_grid(grid: Iterable[float] | Sequence[float]) -> tuple[float, ...]:
     try:
         values = [float(k) for k in grid]
-    except (TypeError, ValueError):
-        raise DipolarNavError(f"k grid: must be numbers, got {grid!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise DipolarNavError(f"k grid: must be finite numbers, got {describe(grid)}") from None
     if not values:
         raise DipolarNavError("k grid: must hold at least one value")
     for k in values:

@@ -34,11 +34,14 @@ from matplotlib.patches import Circle
 
 from ._errors import DipolarNavError
 from ._field import DipolarField
+from ._limits import describe
 from ._scenario import Scenario
 
 __all__ = ["Plane", "FieldSlice", "field_slice", "field_figure", "default_levels", "ANCHOR_LEVELS"]
 
 _AXES = ("x", "y", "z")
+#: Most grid points along each axis of a slice (16 M points, about 6 GB of field arrays).
+MAX_RESOLUTION = 4000
 _AXIS_NAMES = {"x": "x (north)", "y": "y (east)", "z": "z (down)"}
 
 
@@ -240,7 +243,12 @@ def field_slice(source: Scenario | DipolarField, plane: Plane | str | tuple[str,
     world = field.world
     if isinstance(resolution, bool) or not isinstance(resolution, int | np.integer) or resolution < 3:
         raise DipolarNavError(f"resolution: must be an integer of at least 3 (grid points along "
-                              f"each axis), got {resolution!r}")
+                              f"each axis), got {describe(resolution)}")
+    if resolution > MAX_RESOLUTION:  # before anything is allocated
+        raise DipolarNavError(
+            f"resolution: {describe(int(resolution))} grid points along each axis make "
+            f"{float(resolution)**2:.3g} points, about {float(resolution)**2 * 400 / 1e9:.3g} "
+            f"GB of field arrays; at most {MAX_RESOLUTION} along each axis")
     if extent is None:
         half = math.sqrt(world.radius**2 - plane.offset**2) * 1.03
         extent = (-half, half, -half, half)

@@ -55,9 +55,19 @@ def describe(value: Any) -> str:
     if isinstance(value, str):
         return f"the string {value!r}"
     if isinstance(value, int | np.integer) and abs(int(value)) > 10**20:
-        return f"an integer of {len(str(abs(int(value))))} digits"
-    text = repr(value)
+        return f"an integer of {_digits(abs(int(value)))} digits"
+    try:
+        text = repr(value)
+    except ValueError:  # it holds an integer of more digits than Python converts
+        return f"a {type(value).__name__} holding an integer of more than 4300 digits"
     return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _digits(n: int) -> int:
+    """The number of decimal digits of ``n >= 1``, without converting it to text (Python
+    refuses integers of more than 4300 digits)."""
+    digits = int(n.bit_length() * math.log10(2)) + 1  # the count, or one more
+    return digits - 1 if n < 10 ** (digits - 1) else digits
 
 
 def _is_number(value: Any) -> bool:

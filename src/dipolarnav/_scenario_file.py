@@ -13,6 +13,7 @@ import copy
 import json
 import math
 import re
+import sys
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -425,13 +426,48 @@ def read_scenario_data(path: str | Path) -> dict[str, Any]:
         If the file cannot be read or is not valid TOML.
     """
     path = Path(path)
+    return parse_toml(read_text_file(path), source=str(path))
+
+
+#: Largest scenario, fleet or sweep file read (a fleet of 100 000 vehicles listed is ~30 MB).
+MAX_FILE_BYTES = 256 * 2**20
+
+
+def read_text_file(path: Path) -> str:
+    """The text of a scenario, fleet or sweep file: a regular file (not a device such as
+    ``/dev/zero``, nor a folder) of at most :data:`MAX_FILE_BYTES`, in UTF-8 (a byte-order
+    mark is allowed and dropped).
+
+    Raises
+    ------
+    ScenarioError
+        One line: no such file, not a regular file, too large, or not readable as UTF-8.
+    """
+    path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        info = path.stat()
     except FileNotFoundError:
         raise ScenarioError(f"{path}: no such file") from None
+    except (OSError, ValueError) as err:
+        raise ScenarioError(f"{path}: cannot be read ({getattr(err, 'strerror', None) or err})") \
+            from None
+    import stat
+
+    if not stat.S_ISREG(info.st_mode):
+        what = "a folder" if stat.S_ISDIR(info.st_mode) else "a device, pipe or socket"
+        raise ScenarioError(f"{path}: not a regular file ({what}); give a .toml file")
+    if info.st_size > MAX_FILE_BYTES:
+        raise ScenarioError(f"{path}: {info.st_size / 2**20:.0f} MiB, larger than a scenario, "
+                            f"fleet or sweep file may be ({MAX_FILE_BYTES // 2**20} MiB)")
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_FILE_BYTES + 1)
+        if len(data) > MAX_FILE_BYTES:
+            raise ScenarioError(f"{path}: larger than a scenario, fleet or sweep file may be "
+                                f"({MAX_FILE_BYTES // 2**20} MiB)")
+        return data.decode("utf-8-sig")
     except (OSError, UnicodeDecodeError) as err:
         raise ScenarioError(f"{path}: cannot be read ({err})") from None
-    return parse_toml(text, source=str(path))
 
 
 #: Deepest nesting of tables and arrays a scenario or sweep file may have (a scenario needs
@@ -447,14 +483,31 @@ def parse_toml(text: str, *, source: str) -> dict[str, Any]:
     that the TOML reader itself runs out of recursion).
     """
     try:
-        data = tomllib.loads(text)
+        data = tomllib.loads(text.removeprefix("\ufeff"))
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{source}: not valid TOML: {err}") from None
+    except ValueError:  # an integer of more digits than Python converts (4300)
+        raise ScenarioError(_huge_integer(text, source)) from None
     except RecursionError:
         raise ScenarioError(f"{source}: not valid TOML here: tables or arrays nested too deeply "
                             f"(at most {MAX_TOML_DEPTH} levels)") from None
     _check_depth(data, source)
     return data
+
+
+def _huge_integer(text: str, source: str) -> str:
+    """The line for a TOML integer of more digits than Python converts, naming its key."""
+    limit = sys.get_int_max_str_digits() if hasattr(sys, "get_int_max_str_digits") else 4300
+    for number, line in enumerate(text.splitlines(), 1):
+        match = re.search(r"[0-9_]{" + str(limit + 1) + ",}", line)
+        if match:
+            key = line[:match.start()].rstrip(" \t=[{,+-").strip()
+            key = key.rsplit(",", 1)[-1].rsplit("{", 1)[-1].strip() or "a value"
+            digits = sum(c.isdigit() for c in match.group())
+            where = source if source.startswith("--set") else f"{source}: line {number}: {key}"
+            return (f"{where}: an integer of {digits} digits, more than the {limit} that "
+                    f"Python converts (no key takes a number so large)")
+    return f"{source}: an integer of more than {limit} digits (no key takes a number so large)"
 
 
 def _check_depth(data: Any, source: str) -> None:
@@ -709,7 +762,7 @@ def _assignment(text: str, check_path) -> tuple[str, Any]:
     try:
         parsed = parse_toml(f"v = {value}", source=f"--set {path}")["v"]
     except ScenarioError as err:
-        if "nested" in str(err):
+        if "nested" in str(err) or "digits" in str(err):
             raise
         parsed = value
     return path, parsed

@@ -985,9 +985,6 @@ class GridPoints(Sequence):
 
 
 def _read(path: Path) -> str:
-    try:
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ScenarioError(f"{path}: cannot be read ({err})") from None
+    from ._scenario_file import read_text_file  # a regular file, of a bounded size
+
+    return read_text_file(path)

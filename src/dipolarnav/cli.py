@@ -27,6 +27,7 @@ from ._scenario_file import (
     parse_toml,
     parse_with_settings,
     read_scenario_data,
+    read_text_file,
     scenario_to_data,
     scenario_to_toml,
 )
@@ -404,7 +405,7 @@ def _is_sweep_file(spec: str) -> bool:
     if spec in scenarios.NAMES or not path.is_file():
         return False
     try:
-        data = parse_toml(path.read_text(encoding="utf-8"), source=spec)
+        data = parse_toml(read_text_file(path), source=spec)
     except (OSError, UnicodeDecodeError, ScenarioError):
         return False  # the scenario reader reports it
     sweep_only = set(SWEEP_KEYS) - {"name", "description"}
@@ -777,6 +778,11 @@ def _field(args: argparse.Namespace) -> int:
         known = ", ".join(f".{e}" for e in sorted(fig.canvas.get_supported_filetypes()))
         raise DipolarNavError(f"--out {out}: unknown image format {ext or '(no extension)'!r} "
                               f"(known: {known})")
+    width, height = (float(x) * args.dpi for x in fig.get_size_inches())
+    if max(width, height) > MAX_PIXELS:  # before the image is allocated (std::bad_alloc)
+        raise DipolarNavError(f"--dpi {args.dpi}: the figure would be {width:.3g} x {height:.3g} "
+                              f"pixels; at most {MAX_PIXELS} along a side (--dpi "
+                              f"{int(MAX_PIXELS / max(fig.get_size_inches()))} or less)")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(out, dpi=args.dpi)
@@ -784,6 +790,10 @@ def _field(args: argparse.Namespace) -> int:
         raise DipolarNavError(f"--out {out}: cannot write the figure ({err.strerror})") from None
     print(out)
     return EXIT_OK
+
+
+#: Most pixels along a side of an image ``field`` writes (Agg's own limit is 2^16).
+MAX_PIXELS = 20_000
 
 
 def _view(args: argparse.Namespace) -> int:
@@ -807,6 +817,11 @@ def _check(args: argparse.Namespace) -> int:
     scenario = _load(args.scenario, args.settings, command="check")
     if args.json is not None and not args.json.parent.is_dir():
         raise DipolarNavError(f"--json {args.json}: no such folder {args.json.parent}")
+    from ._critical import MAX_STARTS
+
+    if args.starts > MAX_STARTS:  # before the scenario's search allocates them
+        raise DipolarNavError(f"--starts {args.starts}: more than the {MAX_STARTS} random starts "
+                              f"a search holds in memory")
     options = dict(starts=args.starts, seed=args.seed, max_iterations=args.max_iterations,
                    progress=args.progress)
     if args.find_k:
