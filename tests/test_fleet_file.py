@@ -515,9 +515,9 @@ def test_free_space_of_every_vehicle_is_world_distances(seed):
     with pytest.raises(ScenarioError) as info:
         FleetScenario(world, vehicles, sensing_radius=50.0)
     if bad > 10:
-        assert f"vehicles: {bad} vehicles start or end outside free space; the first 10:" \
-            in info.value.problems
-    found = [p for p in info.value.problems if "free space" in p and "the first 10" not in p]
+        assert (f"vehicles: ... and {bad - 10} more vehicles that start or end outside free "
+                f"space") in info.value.problems
+    found = [p for p in info.value.problems if "free space" in p and "... and" not in p]
     assert [(p.split(":")[0], p.split("clearance ")[1].split(")")[0]) for p in found] == [
         (e.split(":")[0], e.split("clearance ")[1].split(")")[0]) for e in expected]
     assert expected

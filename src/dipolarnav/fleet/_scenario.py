@@ -322,9 +322,6 @@ class FleetScenario(FieldwiseEquality):
             outside = np.any(clearance["start"] <= 0, axis=1) | np.any(clearance["goal"] <= 0,
                                                                        axis=1)
             bad = np.flatnonzero(outside)
-            if len(bad) > _MAX_LISTED:
-                problems.append(f"vehicles: {len(bad)} vehicles start or end outside free "
-                                f"space; the first {_MAX_LISTED}:")
             for i in bad[:_MAX_LISTED]:
                 for key in ("start", "goal"):
                     d = clearance[key][i]
@@ -336,6 +333,9 @@ class FleetScenario(FieldwiseEquality):
                             f"vehicles[{i}].{key}.position: {points[key][i].tolist()} {what} "
                             f"for a vehicle of radius {radii[i]:g} (clearance {d[j]:.6g}); it "
                             f"must be in free space")
+            if len(bad) > _MAX_LISTED:
+                problems.append(f"vehicles: ... and {len(bad) - _MAX_LISTED} more vehicles "
+                                f"that start or end outside free space")
             for key, p in points.items():
                 for j, i, dist in _touching_pairs(p, radii, _MAX_LISTED):
                     reach = radii[j] + radii[i]
