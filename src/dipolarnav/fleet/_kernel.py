@@ -1342,74 +1342,78 @@ def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
 
 
 @compiled
-def _point_contact(i, x, y, z, S, NEW, finite, radii, P, obstacles, nbr_start, nbr, fl,
-                   hits):
-    """Whether vehicle ``i`` at ``(x, y, z)`` touches an obstacle, the boundary or another
-    vehicle (at its end of the step, or its start if that is not finite): into ``hits[i]``."""
-    r_i = radii[i]
-    best, to = static_clearance(i, x, y, z, P, obstacles, radii)
-    kind = HIT_BOUNDARY if to < 0 else HIT_OBSTACLE
-    # Every pair, coordinated or not.
-    # The grid holds the vehicles at their step's start; a point of a step is near it.
-    for t in range(nbr_start[i], nbr_start[i + 1]):
-        j = np.int64(nbr[t, 0])
-        if finite[j]:
-            ex = x - NEW[j, 0]
-            ey = y - NEW[j, 1]
-            ez = z - NEW[j, 2]
-        else:
-            ex = x - S[j, 0]
-            ey = y - S[j, 1]
-            ez = z - S[j, 2]
-        g = math.sqrt(ex * ex + ey * ey + ez * ez) - r_i - radii[j]
-        if g < best:
-            best = g
-            to = j
-            kind = HIT_VEHICLE
-    if not best <= 0.0:
-        return False
-    hits[i, 0] = kind
-    hits[i, 1] = to
-    hits[i, 2] = best
-    return True
+def _stage_position(j, q, S, K1, K2, K3, h):
+    """Vehicle ``j``'s ``q``-th point of a step that came out non-finite (as the reference
+    looks: ``q`` = 1 .. 32 along the straight line of its velocity at the step's start, 33
+    and 34 its second and third stages' points)."""
+    if q <= 32:
+        frac = q / 32.0 * h
+        return S[j, 0] + frac * K1[j, 0], S[j, 1] + frac * K1[j, 1], S[j, 2] + frac * K1[j, 2]
+    if q == 33:
+        return (S[j, 0] + 0.5 * h * K2[j, 0], S[j, 1] + 0.5 * h * K2[j, 1],
+                S[j, 2] + 0.5 * h * K2[j, 2])
+    return S[j, 0] + h * K3[j, 0], S[j, 1] + h * K3[j, 1], S[j, 2] + h * K3[j, 2]
 
 
 @compiled
-def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, radii, P, obstacles, nbr_start, nbr,
-                    fl, hits):
-    """Vehicle ``i``'s step is not finite: a stage point left free space. Where? First
-    along the straight line of its velocity at the step's start (32 points), then at the
-    stage points, in order (as the NumPy reference looks)."""
-    for q in range(1, 33):
-        frac = q / 32.0 * h
-        x = S[i, 0] + frac * K1[i, 0]
-        y = S[i, 1] + frac * K1[i, 1]
-        z = S[i, 2] + frac * K1[i, 2]
-        if math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and _point_contact(
-                i, x, y, z, S, NEW, finite, radii, P, obstacles, nbr_start, nbr, fl, hits):
-            return
-    for stage in range(2):
-        if stage == 0:
-            x = S[i, 0] + 0.5 * h * K2[i, 0]
-            y = S[i, 1] + 0.5 * h * K2[i, 1]
-            z = S[i, 2] + 0.5 * h * K2[i, 2]
-        else:
-            x = S[i, 0] + h * K3[i, 0]
-            y = S[i, 1] + h * K3[i, 1]
-            z = S[i, 2] + h * K3[i, 2]
-        if math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and _point_contact(
-                i, x, y, z, S, NEW, finite, radii, P, obstacles, nbr_start, nbr, fl, hits):
+def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, active, radii, P, obstacles, hits):
+    """Vehicle ``i``'s step is not finite: a stage point left free space. Where? At its
+    points of :func:`_stage_position`, in order, the first that touches an obstacle, the
+    boundary or another vehicle: a vehicle whose step is finite at its end of the step, one
+    whose step is not at its own point of the same order (its start where that is not
+    finite), as the NumPy reference looks. Every vehicle in the world is looked at, not only
+    the listed ones: the points along the velocity reach further than the lists' skins
+    (a step out of free space is rare; this costs ``34 N`` a time)."""
+    r_i = radii[i]
+    n = S.shape[0]
+    for q in range(1, 35):
+        x, y, z = _stage_position(i, q, S, K1, K2, K3, h)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            continue
+        best, to = static_clearance(i, x, y, z, P, obstacles, radii)
+        kind = HIT_BOUNDARY if to < 0 else HIT_OBSTACLE
+        best_vehicle = math.inf
+        vehicle_to = -1
+        for j in range(n):
+            if j == i or not active[j]:
+                continue
+            if finite[j]:
+                px = NEW[j, 0]
+                py = NEW[j, 1]
+                pz = NEW[j, 2]
+            else:
+                px, py, pz = _stage_position(j, q, S, K1, K2, K3, h)
+                if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
+                    px = S[j, 0]
+                    py = S[j, 1]
+                    pz = S[j, 2]
+            ex = x - px
+            ey = y - py
+            ez = z - pz
+            g = math.sqrt(ex * ex + ey * ey + ez * ez) - r_i - radii[j]
+            if g < best_vehicle:
+                best_vehicle = g
+                vehicle_to = j
+        if best_vehicle <= best:  # a tie goes to the vehicle, as in the reference
+            best = best_vehicle
+            to = vehicle_to
+            kind = HIT_VEHICLE
+        if best <= 0.0:
+            hits[i, 0] = kind
+            hits[i, 1] = to
+            hits[i, 2] = best
             return
 
 
 @compiled
 def _contacts_of(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
                  moves, obs, K1, K2, K3, h):
-    _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
-                 moves, obs)
-    if not finite[i] and hits[i, 0] == NO_CONTACT:
-        _broken_contact(i, S, K1, K2, K3, h, NEW, finite, radii, P, obstacles, nbr_start, nbr,
-                        fl, hits)
+    if finite[i]:
+        _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
+                     moves, obs)
+    else:
+        hits[i, 0] = NO_CONTACT
+        _broken_contact(i, S, K1, K2, K3, h, NEW, finite, active, radii, P, obstacles, hits)
 
 
 @compiled

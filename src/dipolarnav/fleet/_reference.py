@@ -299,12 +299,15 @@ def _closest_on_segments(d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
 
 
 def _contacts(c: _FleetConstants, start: np.ndarray, end: np.ndarray,
-              active: np.ndarray) -> list[tuple[int, str, float]]:
-    """Every active vehicle whose sphere touched something while it moved in a straight line
-    from ``start`` to ``end`` (both vehicles of a pair moving together): ``(i, what, gap)``,
-    ``what`` being ``"obstacle l"``, ``"boundary"`` or ``"vehicle j"``, with the smallest gap
-    for each vehicle. The straight lines catch a step that jumps through an obstacle or
-    another vehicle with both ends in free space."""
+              active: np.ndarray, movers: np.ndarray | None = None,
+              ) -> list[tuple[int, str, float]]:
+    """Every vehicle of ``movers`` (default: ``active``) whose sphere touched something
+    while it moved in a straight line from ``start`` to ``end`` (both vehicles of a pair
+    moving together; the others are the ``active`` vehicles): ``(i, what, gap)``, ``what``
+    being ``"obstacle l"``, ``"boundary"`` or ``"vehicle j"``, with the smallest gap for each
+    vehicle (a tie between the world and a vehicle goes to the vehicle, between vehicles to
+    the lowest index), in index order. The straight lines catch a step that jumps through an
+    obstacle or another vehicle with both ends in free space."""
     world = c.fleet.world
     m = len(world.obstacles)
     dist_world = np.empty((c.n, m + 1))
@@ -323,7 +326,8 @@ def _contacts(c: _FleetConstants, start: np.ndarray, end: np.ndarray,
     j_vehicle = np.argmin(gaps, axis=1)
     gv = gaps[np.arange(c.n), j_vehicle]
     out = []
-    for i in np.flatnonzero(active & (np.minimum(gw, gv) <= 0)):
+    movers = active if movers is None else movers
+    for i in np.flatnonzero(movers & (np.minimum(gw, gv) <= 0)):
         if gv[i] <= gw[i]:
             out.append((int(i), f"vehicle {j_vehicle[i]}", float(gv[i])))
         else:
@@ -641,30 +645,37 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
         step += 1
         t = step * dt
         finite = np.all(np.isfinite(new), axis=1)
-        # A non-finite step: where did it leave free space? First along the straight line of
-        # the velocity at the step's start (where the vehicle was heading), then at the
-        # stage points, in order.
+        # Contacts along the straight lines of the finite steps, the others in the world at
+        # their ends of the step (a vehicle whose step is not finite at its start). A
+        # non-finite step: where did it leave free space? At the points along the straight
+        # line of the velocity at the step's start (where the vehicle was heading), then at
+        # the stage points, in order, the first that touches; the other non-finite steps at
+        # their points of the same order (their starts where these are not finite).
         stage_points = [state + frac * dt * k1 for frac in np.arange(1, 33) / 32] + [
             state + 0.5 * dt * k2, state + dt * k3]
         candidate = np.where(finite[:, None], new, state)
-        hits = _contacts(c, state[:, :3], candidate[:, :3], active & finite)
+        hits = _contacts(c, state[:, :3], candidate[:, :3], active, active & finite)
+        broken = active & ~finite  # not yet found
         for stage in stage_points:
-            broken = active & ~finite & ~np.isin(np.arange(n), [h[0] for h in hits])
             if not broken.any():
                 break
-            pts = np.where(broken[:, None], stage[:, :3], candidate[:, :3])
-            pts = np.where(np.isfinite(pts), pts, candidate[:, :3])
-            hits += [h for h in _contacts(c, pts, pts, active) if broken[h[0]]]
+            pts = np.where((active & ~finite)[:, None], stage[:, :3], candidate[:, :3])
+            ok = np.all(np.isfinite(pts), axis=1)
+            pts = np.where(ok[:, None], pts, candidate[:, :3])
+            found = _contacts(c, pts, pts, active, broken & ok)
+            hits += found
+            broken = broken & ~np.isin(np.arange(n), [h[0] for h in found])
+        hits.sort(key=lambda h: h[0])  # each vehicle's own contact, in index order
         gone = {}
         for i, what, _ in hits:
             if active[i] and i not in gone:
                 gone[i] = what
-                if what.startswith("vehicle "):
-                    j = int(what.split()[1])
-                    gone.setdefault(j, f"vehicle {i}")
-                    pair = (min(i, j), max(i, j))
-                    if not any(cl[:2] == pair for cl in run.collisions if cl[2] == t):
-                        run.collisions.append((*pair, t))
+            if what.startswith("vehicle "):
+                j = int(what.split()[1])
+                gone.setdefault(j, f"vehicle {i}")
+                pair = (min(i, j), max(i, j))
+                if not any(cl[:2] == pair for cl in run.collisions if cl[2] == t):
+                    run.collisions.append((*pair, t))
         new = np.where(finite[:, None], new, state)
         for i in np.flatnonzero(active & ~finite):
             if int(i) not in gone:
