@@ -49,6 +49,12 @@ class Scenario(FieldwiseEquality):
     Every value is validated on construction; all problems are reported together in one
     :class:`~dipolarnav.ScenarioError` (one line each, naming the field).
 
+    The defaults arrive: a world, a start and a goal are enough for the vehicle to reach its
+    goal and stay there (``k = "auto"``, ``k_l = 0.05``, ``max_speed = "auto"``,
+    ``approach_rate = 0.5``; measured in docs/laws.md, "Defaults that arrive"). The paper's
+    own law is :func:`dipolarnav.scenarios.paper`'s: ``k = 4``, no bound, ``k_l = 0``, no
+    settling approach.
+
     Parameters
     ----------
     world : World
@@ -63,7 +69,7 @@ class Scenario(FieldwiseEquality):
         The paper's dipolar field (default), or the classic Koditschek-Rimon navigation
         function (:class:`ClassicField`, :math:`H = 1`) under the same law, for comparison.
     k : float or "auto"
-        Field exponent (default 4), or ``"auto"``: the smallest ``k`` of
+        Field exponent, or ``"auto"`` (the default): the smallest ``k`` of
         :data:`~dipolarnav._certify.AUTO_K_GRID` for which a numerical search finds the goal
         as the only minimum of this world's field (:meth:`k_certificate`,
         :attr:`resolved_k`; docs/critical-points.md). The scenario keeps ``"auto"`` (so its
@@ -84,8 +90,8 @@ class Scenario(FieldwiseEquality):
     max_speed : float, "auto" or None
         Bound on the speed :math:`|u|`: a positive number, ``"auto"`` (scaled to the world:
         :math:`R / 7.5`, the workspace's radius in 7.5 s; 20 for :math:`R = 150`;
-        :attr:`speed_bound` gives the number) or ``None`` (or ``inf``) for no bound (default:
-        none).
+        :attr:`speed_bound` gives the number; the default) or ``None`` (or ``inf``) for no
+        bound (the paper's law).
     max_rates : float or 3 floats, optional
         Bounds on the law's rates (rad/s): the Euler rates :math:`w_1, w_2, w_3`, or the body
         rates :math:`p, q, r` for the body-rate law (default: none). One number bounds all three.
@@ -93,10 +99,11 @@ class Scenario(FieldwiseEquality):
         Heading error (rad) below which the settling-bank and body-rate laws level the bank
         to the goal's (half-way at this error; default 0.1).
     k_l : float
-        Speed gain on :math:`|p - p_d|` (default 0, the paper's speed law): a positive value
-        makes the final approach exponential instead of like :math:`1/t`.
+        Speed gain on :math:`|p - p_d|` (default 0.05; 0 is the paper's speed law): a positive
+        value makes the final approach exponential instead of like :math:`1/t`.
     approach_rate : float, optional
-        Bound on the speed over the distance to the goal, in 1/s (default: none):
+        Bound on the speed over the distance to the goal, in 1/s (default 0.5; ``None`` or
+        ``inf``: none, the paper's law):
         :math:`|u| \le a |p - p_d|`, so that the turning radius shrinks with the distance
         and a vehicle that arrives from the side comes to rest at its goal instead of
         circling it. A non-negative number; ``u`` keeps its sign (:math:`\dot V \le 0`).
@@ -143,17 +150,17 @@ class Scenario(FieldwiseEquality):
     goal: Pose = dataclasses.field(default_factory=Pose)
     vehicle_radius: float = 1.0
     field_kind: str = "dipolar"
-    k: float | str = 4.0
+    k: float | str = "auto"
     eps: float = 0.1
     k_u: float = 5e-3
     k_z: float = 2e4
     k_phi: tuple[float, float, float] = (8.0, 8.0, 8.0)
     law: str = "paper"
-    max_speed: float | None = None
+    max_speed: float | str | None = "auto"
     max_rates: tuple[float, float, float] | None = None
     level_angle: float = LEVEL_ANGLE
-    k_l: float = 0.0
-    approach_rate: float | None = None
+    k_l: float = 0.05
+    approach_rate: float | None = 0.5
     duration: float = 250.0
     time_step: float = 0.01
     position_tolerance: float = 1.0

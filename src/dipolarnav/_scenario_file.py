@@ -75,7 +75,7 @@ FORMAT: dict[str, dict[str, Key]] = {
     "vehicle": {
         "radius": Key("number", 1.0, "length", "radius r of the vehicle's bounding sphere",
                       bound="non-negative"),
-        "max_speed": Key("bound_or_auto", None, "length/s",
+        "max_speed": Key("bound_or_auto", "auto", "length/s",
                          'bound on the speed |u|: a number, "auto" (R / 7.5) or inf (none)',
                          bound="positive"),
         "max_rates": Key("number_or_vector3", None, "rad/s",
@@ -97,7 +97,7 @@ FORMAT: dict[str, dict[str, Key]] = {
         "kind": Key("string", "dipolar", "",
                     '"dipolar" (the paper\'s) or "classic" (Koditschek-Rimon: H = 1, no dipole)',
                     choices=FIELD_KINDS),
-        "k": Key("number_or_auto", 4.0, "",
+        "k": Key("number_or_auto", "auto", "",
                  'navigation-function exponent k, or "auto": the smallest k of a grid that a '
                  'critical-point search certifies for this world and goal', bound="positive"),
         "eps": Key("number", 0.1, "length^2", "dipole constant eps in H = eps + (n.(p - p_d))^2",
@@ -116,10 +116,10 @@ FORMAT: dict[str, dict[str, Key]] = {
         "level_angle": Key("number", LEVEL_ANGLE, "rad",
                            "heading error at which settling_bank and body_rate are half-way "
                            "to the goal's bank", bound="positive"),
-        "k_l": Key("number", 0.0, "1/s",
+        "k_l": Key("number", 0.05, "1/s",
                    "speed gain on |p - p_d| (0: the paper's speed; > 0: exponential approach)",
                    bound="non-negative"),
-        "approach_rate": Key("bound", None, "1/s",
+        "approach_rate": Key("bound", 0.5, "1/s",
                              "bound on the speed over the distance to the goal, |u| <= "
                              "approach_rate |p - p_d|: the vehicle settles at its goal "
                              "(default: none)", bound="non-negative"),

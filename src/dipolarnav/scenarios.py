@@ -55,6 +55,11 @@ def paper() -> Scenario:
         duration=250.0,
         time_step=0.01,
         position_tolerance=1.0,
+        # The paper's law: no bound, no linear term, no settling approach (the defaults
+        # that arrive in any world are not the paper's; docs/laws.md).
+        max_speed=None,
+        k_l=0.0,
+        approach_rate=None,
     )
 
 

@@ -79,7 +79,7 @@ FLEET_FORMAT: dict[str, dict[str, Key]] = {
         "kind": Key("string", "dipolar", "",
                     '"dipolar" (the paper\'s) or "classic" (H = 1, the same vehicle terms: '
                     'the baseline)', choices=FIELD_KINDS),
-        "k": Key("number_or_auto", 4.0, "",
+        "k": Key("number_or_auto", "auto", "",
                  'navigation-function exponent k, or "auto": each vehicle its own smallest k '
                  'of a grid certified for its goal in the static world', bound="positive"),
         "eps": Key("number", 0.1, "length^2", "dipole constant eps in H_i", bound="positive"),
@@ -98,12 +98,12 @@ FLEET_FORMAT: dict[str, dict[str, Key]] = {
         "level_angle": Key("number", LEVEL_ANGLE, "rad",
                            "heading error at which settling_bank and body_rate are half-way "
                            "to the goal's bank", bound="positive"),
-        "k_l": Key("number", 0.0, "1/s",
+        "k_l": Key("number", 0.05, "1/s",
                    "speed gain on |p_i - p_di| (0: the paper's speed; > 0: exponential "
                    "approach)", bound="non-negative"),
-        "max_speed": Key("bound_or_auto", None, "length/s", "bound on every vehicle's speed "
+        "max_speed": Key("bound_or_auto", "auto", "length/s", "bound on every vehicle's speed "
                          '|u|: a number, "auto" (R / 7.5) or inf (none)', bound="positive"),
-        "approach_rate": Key("bound", None, "1/s",
+        "approach_rate": Key("bound", 0.5, "1/s",
                              "bound on every vehicle's speed over its distance to its goal, "
                              "|u_i| <= approach_rate |p_i - p_di| (default: none)",
                              bound="non-negative"),

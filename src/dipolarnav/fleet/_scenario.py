@@ -150,7 +150,7 @@ class FleetScenario(FieldwiseEquality):
     vehicles : sequence of FleetVehicle
         At least one vehicle; stored as a tuple.
     k : float or "auto"
-        Field exponent (default 4), or ``"auto"``: each vehicle's goal is certified against
+        Field exponent, or ``"auto"`` (the default): each vehicle's goal is certified against
         the static world with the vehicle's own radius (:func:`dipolarnav._certify.certify_k`,
         a numerical search, not a proof) and each vehicle flies its own certified ``k``
         (:meth:`vehicle_k`; the fleet kernel takes ``k`` per vehicle). The other vehicles'
@@ -208,7 +208,7 @@ class FleetScenario(FieldwiseEquality):
 
     world: World
     vehicles: tuple[FleetVehicle, ...]
-    k: float | str = 4.0
+    k: float | str = "auto"
     eps: float = 0.1
     k_u: float = 5e-3
     k_z: float = 2e4
@@ -219,11 +219,11 @@ class FleetScenario(FieldwiseEquality):
     coordination: str = "decentralized"
     field_kind: str = "dipolar"
     law: str = "paper"
-    max_speed: float | None = None
+    max_speed: float | str | None = "auto"
     max_rates: tuple[float, float, float] | None = None
     level_angle: float = LEVEL_ANGLE
-    k_l: float = 0.0
-    approach_rate: float | None = None
+    k_l: float = 0.05
+    approach_rate: float | None = 0.5
     stall_window: float = 20.0
     duration: float = 250.0
     time_step: float = 0.01
