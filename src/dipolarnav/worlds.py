@@ -338,8 +338,8 @@ def random_scenario(seed: int, base: Scenario | None = None, *, start_seed: int 
         Seed of the world (:func:`random_world`) and, unless ``start_seed`` is given, of
         the start (:func:`random_start`).
     base : Scenario, optional
-        Gains, field, vehicle, goal and integration settings (default
-        :func:`dipolarnav.scenarios.paper`).
+        Gains, field, vehicle, goal and integration settings (default: :class:`Scenario`'s
+        defaults, which arrive; :func:`dipolarnav.scenarios.paper` for the paper's law).
     start_seed : int, optional
         Seed of the start, if it should differ from the world's.
     random_goal : bool
@@ -355,9 +355,9 @@ def random_scenario(seed: int, base: Scenario | None = None, *, start_seed: int 
         Named ``random-<seed>``.
     """
     if base is None:
-        from .scenarios import paper
-
-        base = paper()
+        # The defaults that arrive (k = "auto", the bounds, the settling approach), with the
+        # paper's gains; scenarios.paper() as the base gives the paper's own law.
+        base = Scenario(world=World(150.0), start=Pose((100.0, 0.0, 0.0)))
     elif not isinstance(base, Scenario):
         raise TypeError(f"random_scenario() takes a Scenario as base, got {type(base).__name__}; "
                         f"for the built-in one use dn.scenarios.paper()")
