@@ -114,6 +114,7 @@ def study(cases: list[tuple[dn.Scenario, np.ndarray]], changes: dict) -> dict:
         # |u| at the last state: at rest at the goal, or still circling it.
         "end_speed_median": float(np.median(end_speeds)),
         "end_speed_max": float(np.max(end_speeds)),
+        "moving_at_the_end": int(sum(v > 1.0 for v in end_speeds)),
         "peak_speed_median": float(np.median([m["peak_speed"] for m in metrics])),
         "peak_speed_max": float(max(m["peak_speed"] for m in metrics)),
         "refined_steps": int(sum(m["refined_steps"] for m in metrics)),
@@ -151,9 +152,9 @@ def main() -> None:
     print(f"{args.worlds} worlds x {args.starts} starts; k = {args.k:g}, k_l = 0.05, max_speed = 20, "
           f"stop_at_goal = false, 120 s")
     print("| variant | reached (stayed) | other statuses | final position error median / max "
-          "(reached) | speed at the end, median / max | heading at arrival, median | heading at the "
-          "end, median / 95% | peak speed median / max | guard-halved steps (runs) | time to "
-          "goal, median |")
+          "(reached) | speed at the end, median / max (runs above 1) | heading at arrival, "
+          "median | heading at the end, median / 95% | peak speed median / max | guard-halved "
+          "steps (runs) | time to goal, median |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     results = {}
     for name, changes in rows:
@@ -163,7 +164,8 @@ def main() -> None:
         print(f"| {name} | {r['reached']} of {r['runs']} | {others or '-'} | "
               f"{_fmt(r['final_position_error_median'])} / "
               f"{_fmt(r['final_position_error_max_reached'])} | "
-              f"{_fmt(r['end_speed_median'])} / {_fmt(r['end_speed_max'])} | "
+              f"{_fmt(r['end_speed_median'])} / {_fmt(r['end_speed_max'])} "
+              f"({r['moving_at_the_end']}) | "
               f"{_fmt(r['arrival_heading_deg_median'], '.1f')} deg | "
               f"{_fmt(r['final_heading_deg_median'], '.1f')} / "
               f"{_fmt(r['final_heading_deg_p95'], '.1f')} deg | "
