@@ -17,6 +17,7 @@ import pytest
 
 import dipolarnav as dn
 from dipolarnav import Pose, Status, SweepDesign, _kernel, _simulate
+from dipolarnav._angles import wrap_angle
 from dipolarnav._limits import K_MIN
 from dipolarnav.worlds import random_scenario
 
@@ -198,6 +199,12 @@ def test_every_metric_reads_its_own_slot_of_the_kernels_metrics():
               "refined_steps": _kernel.M_REFINED_STEPS}
     for key, slot in counts.items():
         assert metrics[key] == int(m[slot]) and type(metrics[key]) is int, key
+    # The attitude at the first arrival (time_to_goal >= 0 here): bank, elevation, azimuth.
+    goal = sc.goal.attitude.tolist()
+    bank, elevation, azimuth = m[_kernel.M_ARRIVAL_ATTITUDE:_kernel.M_ARRIVAL_ATTITUDE + 3]
+    assert metrics["arrival_bank_error"] == wrap_angle(goal[0] - bank)
+    assert metrics["arrival_heading_error"] == _simulate._heading_error(elevation, azimuth, goal)
+    assert metrics["arrival_heading_error"] != metrics["final_heading_error"]
     n = m[_kernel.M_SAMPLES]
     for key, slot in {"rms_yaw_rate": _kernel.M_SUM_R2, "rms_w1": _kernel.M_SUM_W1_2,
                       "rms_w2": _kernel.M_SUM_W2_2, "rms_w3": _kernel.M_SUM_W3_2}.items():
