@@ -275,12 +275,16 @@ def test_the_field_in_lane_blocks_is_the_field_of_one_vehicle_bit_for_bit(seed, 
 # -- whole runs ---------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
-def test_short_runs_match_the_reference(seed):
+@pytest.mark.parametrize(("seed", "limits"), [
+    (1, {}), (2, {}), (3, {}),
+    (4, dict(approach_rate=0.3, k_l=0.1, max_speed=8.0)),
+])
+def test_short_runs_match_the_reference(seed, limits):
     """150 plain RK4 steps of a clustered fleet (conflicts from the start): every state to
-    round-off, the same statuses, gaps and conflicts."""
+    round-off, the same statuses, gaps and conflicts; also with the speed bound, the linear
+    term and the approach rate."""
     rng = np.random.default_rng(seed)
-    f, P = clustered_fleet(rng, 5, duration=1.5, k_u=0.05)
+    f, P = clustered_fleet(rng, 5, duration=1.5, k_u=0.05, **limits)
     a = simulate_fleet(f, refine_steps=False, until_all_arrived=False, progress=False)
     b = simulate_fleet(f, engine="reference", until_all_arrived=False)
     assert a.status == b.status

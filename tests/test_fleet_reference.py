@@ -305,9 +305,10 @@ def test_coordination_none_ignores_every_other_vehicle():
         np.testing.assert_allclose(none.gradient[i], single.gradient(P[i]), rtol=1e-12)
 
 
-def test_the_law_is_the_single_vehicle_law_on_each_vehicles_field():
+@pytest.mark.parametrize("limits", [{}, dict(approach_rate=0.05, k_l=0.01, max_speed=5.0)])
+def test_the_law_is_the_single_vehicle_law_on_each_vehicles_field(limits):
     """Spread-out vehicles (no neighbour within d_s): each vehicle's command is what
-    DipolarController gives with its own field and gains."""
+    DipolarController gives with its own field and gains (and the fleet's speed bounds)."""
     rng = np.random.default_rng(3)
     world = World(150.0)
     starts = np.array([[-60.0, 0, 0], [60.0, 0, 0], [0, 60.0, 0], [0, 0, 60.0]])
@@ -315,13 +316,14 @@ def test_the_law_is_the_single_vehicle_law_on_each_vehicles_field():
         FleetVehicle(Pose(s, rng.uniform(-2, 2, 3)), Pose(-0.5 * s, rng.uniform(-2, 2, 3)),
                      k_u=[1e-3, None, 3e-3, None][i], k_phi=[None, 2.0, (1, 2, 3), None][i])
         for i, s in enumerate(starts))
-    f = FleetScenario(world, vehicles, k_z=1e4)
+    f = FleetScenario(world, vehicles, k_z=1e4, **limits)
     states = np.array([v.start.state for v in vehicles])
     commands = fleet.fleet_commands(f, states)
     for i, v in enumerate(vehicles):
         k_u, k_z, k_phi = f.gains(i)
         ctrl = DipolarController(DipolarField(world, v.goal, vehicle_radius=1.0, k=f.k,
-                                              eps=f.eps), k_u=k_u, k_z=k_z, k_phi=k_phi)
+                                              eps=f.eps), k_u=k_u, k_z=k_z, k_phi=k_phi,
+                                 **limits)
         np.testing.assert_allclose(commands[i], ctrl.command(states[i]), rtol=1e-12,
                                    atol=1e-15)
     deriv = fleet.fleet_derivative(f, states, active=[True, False, True, True])

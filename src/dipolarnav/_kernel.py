@@ -1092,9 +1092,21 @@ def stall_checkpoints(stall_steps):
 
 @_compiled
 def arrival_status(reached_time, inside):
-    """The status of a run at its duration's end: ``TIMEOUT`` if it never arrived
-    (``reached_time < 0``), else ``REACHED`` if it is within the tolerances (``inside``),
-    else ``LEFT_GOAL``."""
+    """The status of a run at the end of its duration (the per-run kernel's and the block
+    engine's one rule).
+
+    Parameters
+    ----------
+    reached_time : float
+        The first arrival's time, negative if it never arrived.
+    inside : bool
+        Within the tolerances at this last state.
+
+    Returns
+    -------
+    int
+        ``TIMEOUT`` if it never arrived, else ``REACHED`` if it is inside, else ``LEFT_GOAL``.
+    """
     if reached_time < 0.0:
         return TIMEOUT
     return REACHED if inside else LEFT_GOAL

@@ -397,7 +397,20 @@ _SLOTS = operator.itemgetter(
 
 
 def _heading_error(elevation: float, azimuth: float, goal_attitude: list[float]) -> float:
-    """The angle between the heading of ``(elevation, azimuth)`` and the goal's [rad]."""
+    """The angle between the heading of ``(elevation, azimuth)`` and the goal's.
+
+    Parameters
+    ----------
+    elevation, azimuth : float
+        The vehicle's elevation and azimuth [rad].
+    goal_attitude : list of 3 floats
+        The goal's ``[bank, elevation, azimuth]`` [rad].
+
+    Returns
+    -------
+    float
+        The angle in ``[0, pi]`` [rad] (``final_heading_error``, ``arrival_heading_error``).
+    """
     h = heading_of(elevation, azimuth)
     hd = heading_of(goal_attitude[1], goal_attitude[2])
     cos_heading = h[0] * hd[0] + h[1] * hd[1] + h[2] * hd[2]
