@@ -126,8 +126,8 @@ def test_unknown_keys(tmp_path, capsys, data, key):
 
 
 @pytest.mark.parametrize(("data", "key", "text"), [
-    (edit({"field.k": True}), "field.k", "must be a number, got the boolean true"),
-    (edit({"field.k": "4"}), "field.k", "must be a number, got the string '4'"),
+    (edit({"field.k": True}), "field.k", 'must be a positive number or "auto", got the boolean true'),
+    (edit({"field.k": "4"}), "field.k", 'must be a positive number or "auto", got the string \'4\''),
     (edit({"name": 3}), "name", "must be a string, got 3"),
     (edit({"field.kind": "koditschek"}), "field.kind", "must be one of 'dipolar', 'classic'"),
     (edit({"world.radius": [150.0]}), "world.radius", "must be a number, got an array of 1"),
@@ -415,6 +415,7 @@ def test_bad_set_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch, argv, lin
 
 # -- the manual's table -------------------------------------------------------------------
 _KIND_WORDS = {"number": "number", "vector3": "3 numbers", "number_or_vector3": "number or 3 numbers",
+               "number_or_auto": 'number or `"auto"`',
                "string": "string", "obstacles": "array of tables"}
 
 
