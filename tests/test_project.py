@@ -61,7 +61,7 @@ MODULES = ["dipolarnav", "dipolarnav._world", "dipolarnav._field", "dipolarnav._
            "dipolarnav.kinematics", "dipolarnav._simulate", "dipolarnav._trajectory",
            "dipolarnav.scenarios", "dipolarnav.plotting", "dipolarnav._batch",
            "dipolarnav._field_figure", "dipolarnav._animation", "dipolarnav._run_folder",
-           "dipolarnav.viewer", "dipolarnav._critical"]
+           "dipolarnav.viewer", "dipolarnav._critical", "dipolarnav._certify"]
 
 
 @pytest.mark.parametrize("name", MODULES)
