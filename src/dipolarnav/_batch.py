@@ -16,7 +16,7 @@ import numpy as np
 
 from . import _block
 from ._errors import DipolarNavError, ScenarioError
-from ._limits import MAX_LENGTH, check_recording
+from ._limits import MAX_LENGTH, check_flag, check_recording, describe
 from ._progress import ProgressBar
 from ._scenario import Scenario
 from ._simulate import (
@@ -208,8 +208,11 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):
         raise ScenarioError(f"workers: must be a positive integer, got {workers!r}")
-    if engine not in ("auto", "block", "runs"):
-        raise ScenarioError(f"engine: must be 'auto', 'block' or 'runs', got {engine!r}")
+    if not isinstance(engine, str) or engine not in ("auto", "block", "runs"):
+        raise ScenarioError(f"engine: must be 'auto', 'block' or 'runs', got {describe(engine)}")
+    locate_switches = check_flag(locate_switches, "locate_switches")
+    refine_steps = check_flag(refine_steps, "refine_steps")
+    progress = check_flag(progress, "progress", allow_none=True)
     base = [_with_overrides(sc, duration, time_step) for sc in base]
     single = isinstance(scenarios, Scenario)
     why_not = (_block.unsupported(base[0], locate_switches) if single

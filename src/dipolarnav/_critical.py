@@ -48,7 +48,7 @@ import numpy as np
 
 from ._errors import DipolarNavError
 from ._field import DipolarField
-from ._limits import describe
+from ._limits import check_flag, describe
 from ._progress import ProgressBar
 from ._scenario import Scenario
 
@@ -70,6 +70,9 @@ ZERO_EIGENVALUE = 1e-6
 MERGE_DISTANCE = 1e-5
 #: Most random starts of one search (each is followed in arrays of a few hundred bytes).
 MAX_STARTS = 10**6
+#: Most Newton iterations of one search (or the default for its k, if more): a start that
+#: never converges is followed that long.
+MAX_ITERATIONS = 10**6
 
 @dataclass(frozen=True, eq=False)
 class CriticalPoint:
@@ -411,7 +414,9 @@ def critical_points(field: DipolarField | Scenario, *, starts: int = 1000, seed:
     seed = _count(seed, "seed", minimum=0)
     if max_iterations is None:
         max_iterations = default_iterations(field.k)
-    max_iterations = _count(max_iterations, "max_iterations", minimum=1)
+    max_iterations = _count(max_iterations, "max_iterations", minimum=1,
+                            maximum=max(MAX_ITERATIONS, default_iterations(field.k)))
+    progress = check_flag(progress, "progress", allow_none=True)
     world, r = field.world, field.vehicle_radius
     R = world.radius
     rng = np.random.default_rng(seed)
@@ -501,6 +506,7 @@ def find_k(scenario: Scenario, *, grid: Iterable[float] = DEFAULT_K_GRID, starts
     if not isinstance(scenario, Scenario):
         raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
     ks = _k_grid(grid)
+    progress = check_flag(progress, "progress", allow_none=True)
     show = progress if progress is not None else sys.stderr.isatty()
     bar = ProgressBar(len(ks), "finding k", unit="k values") if show else None
     results = []
@@ -767,9 +773,10 @@ def _count(value: Any, name: str, *, minimum: int, maximum: int | None = None) -
         kind = "a positive" if minimum == 1 else "a non-negative"
         raise DipolarNavError(f"{name}: must be {kind} integer, got {describe(value)}")
     if maximum is not None and value > maximum:  # before anything is allocated
-        raise DipolarNavError(f"{name}: {describe(int(value))} is more than the {maximum} this "
-                              f"search holds in memory (each start is followed in arrays of "
-                              f"a few hundred bytes)")
+        why = ("this search holds in memory (each start is followed in arrays of a few "
+               "hundred bytes)" if name == "starts" else "this search allows (a start that "
+               "never converges is followed that long)")
+        raise DipolarNavError(f"{name}: {describe(int(value))} is more than the {maximum} {why}")
     return int(value)
 
 

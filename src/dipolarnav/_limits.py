@@ -27,6 +27,7 @@ __all__ = [
     "BYTES_PER_SAMPLE", "K_MAX", "K_MIN", "MAX_LENGTH", "MAX_RECORDED_SAMPLES", "MAX_STEPS",
     "MIN_RADIUS", "check_exponent", "check_gains", "check_length", "check_number",
     "check_recording", "check_steps", "describe", "recorded_samples", "recording_bytes",
+    "check_flag", "check_choice", "check_path", "check_strings",
 ]
 
 #: Largest coordinate or radius. The field squares distances (and multiplies the squares of
@@ -68,6 +69,80 @@ def _digits(n: int) -> int:
     refuses integers of more than 4300 digits)."""
     digits = int(n.bit_length() * math.log10(2)) + 1  # the count, or one more
     return digits - 1 if n < 10 ** (digits - 1) else digits
+
+
+def check_flag(value: Any, name: str, *, allow_none: bool = False) -> bool | None:
+    """A yes-or-no option: ``True`` or ``False`` (NumPy's booleans too; ``None`` where
+    ``allow_none``, meaning "decide for me").
+
+    Raises
+    ------
+    DipolarNavError
+        ``"NAME: must be true or false, got array([1., 2.])"`` (an array's truth value is
+        ambiguous; a string or a number is not a flag).
+    """
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    raise DipolarNavError(f"{name}: must be true or false{' (or None)' if allow_none else ''}, "
+                          f"got {describe(value)}")
+
+
+def check_path(value: Any, name: str):
+    """A path given as a string or an ``os.PathLike``, as a :class:`pathlib.Path`.
+
+    Raises
+    ------
+    DipolarNavError
+        ``"NAME: must be a path (a str or os.PathLike), got 3"``.
+    """
+    import os
+    from pathlib import Path
+
+    if isinstance(value, str) and value and "\0" not in value:
+        return Path(value)
+    if isinstance(value, os.PathLike) and not isinstance(value, bytes):
+        try:
+            text = os.fspath(value)
+        except TypeError:
+            text = None
+        if isinstance(text, str) and text and "\0" not in text:
+            return Path(text)
+    raise DipolarNavError(f"{name}: must be a path (a non-empty str or os.PathLike), got "
+                          f"{describe(value)}")
+
+
+def check_strings(value: Any, name: str) -> list[str]:
+    """A sequence of strings (key paths, say) as a list; a string alone is not one.
+
+    Raises
+    ------
+    DipolarNavError
+        ``"NAME: must be a list of strings, got 3"``.
+    """
+    if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray | set | tuple):
+        raise DipolarNavError(f"{name}: must be a list of strings, got {describe(value)}")
+    items = list(value)
+    bad = [v for v in items if not isinstance(v, str)]
+    if bad:
+        raise DipolarNavError(f"{name}: must be a list of strings, got {describe(bad[0])} in it")
+    return items
+
+
+def check_choice(value: Any, name: str, choices: Sequence[str]) -> str:
+    """One of the strings ``choices`` (an array, a huge integer, ``None`` named, not
+    compared element-wise or converted).
+
+    Raises
+    ------
+    DipolarNavError
+        ``"NAME: must be one of 'a', 'b', got ..."``.
+    """
+    if not isinstance(value, str) or value not in choices:
+        raise DipolarNavError(f"{name}: must be one of {', '.join(map(repr, choices))}, got "
+                              f"{describe(value)}")
+    return value
 
 
 def _is_number(value: Any) -> bool:
@@ -149,7 +224,7 @@ def check_gains(value: Any, name: str = "k_phi", *,
     """Gains or bounds for the three attitude channels: one positive number (for all three)
     or three; with ``allow_infinite``, ``inf`` (no bound) too."""
     def one(v: Any, where: str) -> float:
-        if allow_infinite and _is_number(v) and float(v) == math.inf:
+        if allow_infinite and isinstance(v, float | np.floating) and float(v) == math.inf:
             return math.inf
         return check_number(v, where)
 

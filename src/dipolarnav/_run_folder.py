@@ -140,7 +140,9 @@ def load_run(directory: str | Path) -> Trajectory | FleetTrajectory:
     >>> type(again).__name__, bool((again.states == swap.states).all()), again.outcome
     ('FleetTrajectory', True, <FleetOutcome.TIMEOUT: 'timeout'>)
     """
-    folder = Path(directory)
+    from ._limits import check_path
+
+    folder = check_path(directory, "directory")
     if not folder.is_dir():
         raise DipolarNavError(f"{folder}: no such folder (expected the output folder of "
                               f"'dipolarnav run')")

@@ -17,7 +17,7 @@ from . import _kernel
 from ._angles import heading_of, wrap_angle
 from ._errors import DipolarNavError, FlatFieldWarning, ScenarioError
 from ._jit import compile_lock
-from ._limits import check_recording
+from ._limits import check_flag, check_recording
 from ._progress import ProgressBar
 from ._scenario import Scenario
 from ._trajectory import Status, Trajectory
@@ -228,6 +228,9 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     ('reached', 175.3)
     """
     _check_scenario(scenario, "simulate()")
+    locate_switches = check_flag(locate_switches, "locate_switches")
+    refine_steps = check_flag(refine_steps, "refine_steps")
+    progress = check_flag(progress, "progress", allow_none=True)
     scenario = _with_overrides(scenario, duration, time_step)
     _check_record_every(record_every)
     try:  # before anything is allocated

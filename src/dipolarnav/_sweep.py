@@ -40,7 +40,7 @@ import pyarrow.parquet as pq
 
 from ._batch import simulate_batch
 from ._errors import DipolarNavError
-from ._limits import describe
+from ._limits import check_flag, check_path, describe
 from ._progress import ProgressBar
 from ._scenario_file import scenario_to_toml  # noqa: F401 (callers take it from here)
 from ._sweep_design import SweepDesign
@@ -807,7 +807,14 @@ def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: s
         On Ctrl-C, after the finished chunks are written (a ``KeyboardInterrupt``).
     """
     start = time.perf_counter()
-    out = Path(out_dir)
+    out = check_path(out_dir, "out_dir")
+    if design_or_path is not None and not isinstance(design_or_path, SweepDesign):
+        design_or_path = check_path(design_or_path, "design_or_path")
+    if scheduler is not None and not isinstance(scheduler, str):
+        raise DipolarNavError(f"--scheduler: must be an address such as tcp://host:8786, got "
+                              f"{describe(scheduler)}")
+    resume = check_flag(resume, "resume")
+    summarize = check_flag(summarize, "summarize")
     if scheduler is not None and local_cluster is not None:
         raise DipolarNavError("--scheduler and --local-cluster: give one of the two")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)

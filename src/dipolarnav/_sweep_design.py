@@ -35,6 +35,7 @@ import numpy as np
 
 from . import scenarios, worlds
 from ._errors import ScenarioError
+from ._limits import check_path, describe
 from ._progress import ProgressBar
 from ._scenario import Scenario
 from ._scenario_file import (
@@ -454,6 +455,16 @@ class SweepDesign:
         ScenarioError
             One line per problem, each naming the key (``grid."field.k": ...``).
         """
+        if not isinstance(text, str):
+            raise ScenarioError(f"text: must be the text of a sweep file (a str), got "
+                                f"{describe(text)}")
+        if not isinstance(source, str):
+            raise ScenarioError(f"source: must be a str, got {describe(source)}")
+        if base_dir is not None:
+            base_dir = check_path(base_dir, "base_dir")
+        if base is not None and not isinstance(base, Scenario | dict):
+            raise ScenarioError(f"base: must be a Scenario or a fleet file's contents (a dict), "
+                                f"got {describe(base)}")
         data = parse_toml(text, source=source)
         return cls(data, text=text, source=source,
                    base_dir=Path(base_dir) if base_dir is not None else None, base=base)

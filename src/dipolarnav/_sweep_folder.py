@@ -230,6 +230,9 @@ def read_log(results: Path) -> tuple[dict[int, Part], int]:
         text = path.read_text(encoding="utf-8", errors="replace")
     except FileNotFoundError:
         return {}, 0
+    except OSError as err:  # a folder, unreadable: say so (it is not a write that failed)
+        raise DipolarNavError(f"{path}: cannot be read as the sweep's commit log "
+                              f"({err.strerror or err})") from None
     parts: dict[int, Part] = {}
     torn = 0
     for line in text.splitlines():

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from ._errors import DipolarNavError, ScenarioError
+from ._limits import check_path, check_strings, describe
 from ._sweep_folder import atomic_write
 from ._trajectory import Status, Trajectory
 
@@ -170,7 +171,7 @@ def load_results(directory: str | Path):
 
     from ._sweep_folder import MANIFEST_FORMAT, describe_runs, read_committed, read_manifest
 
-    directory = Path(directory)
+    directory = check_path(directory, "directory")
     results = directory / "results"
     problems: list[str] = []
     unread: list[int] = []
@@ -785,8 +786,14 @@ def summarize(table, parameters: Sequence[str], *, directory: str | Path | None 
     if "outcome" in table.column_names and "status" not in table.column_names:
         from .fleet._sweep import summarize_fleets  # a fleet sweep's rows
 
-        return summarize_fleets(table, parameters, directory=directory)
-    parameters = list(parameters)
+        return summarize_fleets(table, check_strings(parameters, "parameters"),
+                                directory=None if directory is None
+                                else check_path(directory, "directory"))
+    parameters = check_strings(parameters, "parameters")
+    if directory is not None:
+        directory = check_path(directory, "directory")
+    if not isinstance(reproduce, str):
+        raise DipolarNavError(f"reproduce: must be a string, got {describe(reproduce)}")
     missing = [c for c in _REQUIRED if c not in table.column_names]
     if missing:
         raise DipolarNavError(f"table: missing column(s) {', '.join(missing)} (see SWEEP_CONTRACT)")

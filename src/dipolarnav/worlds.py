@@ -40,8 +40,9 @@ _MAX_TRIES = 2000
 
 
 def _rng(seed: int, stream: int) -> np.random.Generator:
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise ScenarioError(f"seed: must be a non-negative integer, got {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**128:
+        raise ScenarioError(f"seed: must be a non-negative integer below 2**128, got "
+                            f"{describe(seed)}")
     return np.random.default_rng([int(seed), stream])
 
 
@@ -49,7 +50,7 @@ def _range(name: str, value: Sequence[float], *, positive: bool = True) -> tuple
     try:
         lo, hi = (float(v) for v in value)
     except (TypeError, ValueError, OverflowError):
-        raise ScenarioError(f"{name}: must be two numbers [low, high], got {value!r}") from None
+        raise ScenarioError(f"{name}: must be two numbers [low, high], got {describe(value)}") from None
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi or (positive and lo <= 0):
         kind = "positive " if positive else ""
         raise ScenarioError(f"{name}: must be two finite {kind}numbers with low <= high, "
@@ -69,8 +70,8 @@ def _is_number(v) -> bool:
 
 
 def _non_negative(name: str, v) -> None:
-    if not (_is_number(v) and math.isfinite(v) and v >= 0):
-        raise ScenarioError(f"{name}: must be a finite non-negative number, got {v!r}")
+    if not (_is_number(v) and math.isfinite(float(v)) and v >= 0):
+        raise ScenarioError(f"{name}: must be a finite non-negative number, got {describe(v)}")
 
 
 def _goal(goal) -> Pose:
@@ -93,14 +94,14 @@ def _world_options(workspace_radius=150.0, n_obstacles=3, obstacle_radius=(5.0, 
     lo, hi = _range("obstacle_radius", obstacle_radius)
     if isinstance(n_obstacles, bool) or not isinstance(n_obstacles, int | np.integer) \
             or n_obstacles < 0:
-        raise ScenarioError(f"n_obstacles: must be a non-negative integer, got {n_obstacles!r}")
+        raise ScenarioError(f"n_obstacles: must be a non-negative integer, got {describe(n_obstacles)}")
     for name, v in (("vehicle_radius", vehicle_radius), ("gap", gap),
                     ("goal_clearance", goal_clearance)):
         _non_negative(name, v)
-    if not (_is_number(workspace_radius) and math.isfinite(workspace_radius)
+    if not (_is_number(workspace_radius) and math.isfinite(float(workspace_radius))
             and workspace_radius > 0):
         raise ScenarioError(f"workspace_radius: must be a finite positive number, got "
-                            f"{workspace_radius!r}")
+                            f"{describe(workspace_radius)}")
     try:  # before any draw: a radius whose squares overflow would only warn on the way
         check_length(workspace_radius, "workspace_radius")
     except DipolarNavError as err:

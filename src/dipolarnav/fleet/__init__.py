@@ -26,6 +26,7 @@ Examples
 (4, 3)
 """
 
+from ._checked import fleet_commands, fleet_derivative, fleet_field, reference_fleet_run
 from ._file import (
     FLEET_FORMAT,
     GENERATOR_FORMATS,
@@ -38,14 +39,7 @@ from ._file import (
     parse_fleet_with_settings,
 )
 from ._generators import LAYOUTS, antipodal, chord_attitude, crossing, random_fleet
-from ._reference import (
-    FleetFieldValues,
-    FleetReferenceRun,
-    fleet_commands,
-    fleet_derivative,
-    fleet_field,
-    reference_fleet_run,
-)
+from ._reference import FleetFieldValues, FleetReferenceRun
 from ._scenario import COORDINATIONS, FleetScenario, FleetVehicle
 from ._simulate import ENGINES, simulate_fleet
 from ._sweep import FleetSweepSummary, summarize_fleets

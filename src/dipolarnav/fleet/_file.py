@@ -19,8 +19,8 @@ import math
 import re
 from typing import Any
 
-from .._errors import ScenarioError
-from .._limits import check_length, describe
+from .._errors import DipolarNavError, ScenarioError
+from .._limits import check_length, check_strings, describe
 from .._scenario import FIELD_KINDS
 from .._scenario_file import (
     _MAX_RADIANS,
@@ -667,6 +667,13 @@ def apply_fleet_overrides(data: dict[str, Any], overrides) -> dict[str, Any]:
     """
     out = copy.deepcopy(data)
     items = overrides.items() if hasattr(overrides, "items") else overrides
+    if isinstance(items, str) or not hasattr(items, "__iter__"):
+        raise DipolarNavError(f"overrides: must be (key path, value) pairs, got {describe(items)}")
+    items = list(items)
+    if not all(isinstance(i, tuple | list) and len(i) == 2 and isinstance(i[0], str)
+               for i in items):
+        raise DipolarNavError("overrides: must be (key path, value) pairs, such as "
+                              "[(\"field.k\", 6.0)]")
     problems = []
     for path, value in items:
         try:
@@ -739,7 +746,7 @@ def parse_fleet_with_settings(data: dict[str, Any], settings, *,
     from .._scenario_file import _assignment, _name_setting
 
     overrides, problems = [], []
-    for text in settings:
+    for text in check_strings(settings, "settings"):
         try:
             overrides.append(_assignment(text, check_fleet_key_path))
         except ScenarioError as err:

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .._errors import ScenarioError
-from .._limits import describe
+from .._limits import as_points, describe
 from .._world import Pose, World
 from ..worlds import _in_ball, _rng, random_world
 from ._scenario import MAX_VEHICLES, FleetScenario, FleetVehicle
@@ -74,7 +74,9 @@ def chord_attitude(direction: Sequence[float]) -> np.ndarray:
     -------
     ndarray, shape (3,)
     """
-    d = np.asarray(direction, dtype=float)
+    d = as_points(direction, "direction", max_ndim=1)
+    if not (np.all(np.isfinite(d)) and np.any(d != 0)):
+        raise ScenarioError(f"direction: must be a finite non-zero vector, got {d.tolist()}")
     return np.array([0.0, math.atan2(-d[2], math.hypot(d[0], d[1])),
                      math.atan2(d[1], d[0]) + 0.0])
 
@@ -134,9 +136,9 @@ def antipodal(n: int, rho: float = 60.0, *, layout: str = "sphere",
     """
     n = _count("n", n)
     rho = _positive("rho", rho)
-    if layout not in LAYOUTS:
+    if not isinstance(layout, str) or layout not in LAYOUTS:
         raise ScenarioError(f"layout: must be one of {', '.join(map(repr, LAYOUTS))}, "
-                            f"got {layout!r}")
+                            f"got {describe(layout)}")
     u = _sphere_points(n) if layout == "sphere" else _circle_points(n)
     vehicles = []
     for ui in u:
@@ -308,6 +310,9 @@ def random_fleet(seed: int, n: int, *, min_spacing: float = 5.0, clearance: floa
     if not -math.pi / 2 < lo <= hi < math.pi / 2:
         raise ScenarioError(f"elevation: must lie strictly between -pi/2 and pi/2 with "
                             f"low <= high, got {[lo, hi]}")
+    if world is not None and not isinstance(world, World):
+        raise TypeError(f"world: must be a World (or None: a random world), got "
+                        f"{type(world).__name__}")
     if world is None:
         world = random_world(seed, workspace_radius=workspace_radius, n_obstacles=n_obstacles,
                              obstacle_radius=obstacle_radius, vehicle_radius=radius)

@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 from .._errors import DipolarNavError, ScenarioError
-from .._limits import check_recording
+from .._limits import check_flag, check_recording, describe
 from ..kinematics import body_rates
 from ._reference import (
     _active,
@@ -100,13 +100,18 @@ def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
     if changes:
         fleet = fleet.replace(**changes)
     if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
-        raise ScenarioError(f"record_every: must be a positive integer, got {record_every!r}")
-    if engine not in ENGINES:
+        raise ScenarioError(f"record_every: must be a positive integer, got "
+                            f"{describe(record_every)}")
+    if not isinstance(engine, str) or engine not in ENGINES:
         raise ScenarioError(f"engine: must be one of {', '.join(map(repr, ENGINES))}, "
-                            f"got {engine!r}")
+                            f"got {describe(engine)}")
     if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int)
                                 or threads < 1):
-        raise ScenarioError(f"threads: must be a positive integer, got {threads!r}")
+        raise ScenarioError(f"threads: must be a positive integer, got {describe(threads)}")
+    until_all_arrived = check_flag(until_all_arrived, "until_all_arrived")
+    refine_steps = check_flag(refine_steps, "refine_steps")
+    stop_on_deadlock = check_flag(stop_on_deadlock, "stop_on_deadlock")
+    progress = check_flag(progress, "progress", allow_none=True)
     try:
         check_recording(fleet.n_steps, record_every, runs=fleet.n)
     except DipolarNavError as err:

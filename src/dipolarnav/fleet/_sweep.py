@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import DipolarNavError
+from .._limits import check_strings
 from .._sweep_folder import atomic_write
 from .._sweep_summary import (
     _aligned,
@@ -400,7 +401,7 @@ def summarize_fleets(table, parameters: Sequence[str], *, directory: str | Path 
 
     if not isinstance(table, pa.Table):
         raise DipolarNavError(f"table: must be a pyarrow.Table, got {type(table).__name__}")
-    parameters = list(parameters)
+    parameters = check_strings(parameters, "parameters")
     missing = [c for c in _REQUIRED if c not in table.column_names]
     if missing:
         raise DipolarNavError(f"table: missing column(s) {', '.join(missing)} (not a fleet "

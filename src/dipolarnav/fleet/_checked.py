@@ -1,0 +1,81 @@
+"""The public entry points of the fleet's NumPy reference, their arguments checked first.
+
+:mod:`dipolarnav.fleet._reference` computes; these check what a caller gives them (a fleet,
+arrays of the fleet's shape, yes-or-no options) and refuse anything else with one line of
+the project's errors, not NumPy's ("could not convert string to float", "truth value of an
+array is ambiguous") or an ``AttributeError``.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from .._errors import DipolarNavError
+from .._limits import MAX_STEPS, as_points, check_flag, describe
+from . import _reference
+from ._scenario import FleetScenario
+
+__all__ = ["fleet_commands", "fleet_derivative", "fleet_field", "reference_fleet_run"]
+
+
+def _fleet(fleet, function: str) -> FleetScenario:
+    if not isinstance(fleet, FleetScenario):
+        raise TypeError(f"{function}() takes a FleetScenario, got {type(fleet).__name__}")
+    return fleet
+
+
+def _rows(value, name: str, fleet: FleetScenario, width: int) -> np.ndarray:
+    arr = as_points(value, name, width)
+    if arr.shape != (fleet.n, width):
+        raise DipolarNavError(f"{name}: must have shape ({fleet.n}, {width}) (a row per vehicle), "
+                              f"got {arr.shape}")
+    return arr
+
+
+def _active(value, fleet: FleetScenario) -> np.ndarray | None:
+    if value is None:
+        return None
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError, OverflowError):
+        arr = None
+    if arr is None or arr.shape != (fleet.n,) or arr.dtype.kind not in "biu" \
+            or (arr.dtype.kind != "b" and not np.isin(arr, (0, 1)).all()):
+        raise DipolarNavError(f"active: must be {fleet.n} booleans (a vehicle still in the world "
+                              f"or not), got {describe(value)}")
+    return arr.astype(bool)
+
+
+@functools.wraps(_reference.fleet_field)
+def fleet_field(fleet, positions, active=None):
+    fleet = _fleet(fleet, "fleet_field")
+    return _reference.fleet_field(fleet, _rows(positions, "positions", fleet, 3),
+                                  _active(active, fleet))
+
+
+@functools.wraps(_reference.fleet_commands)
+def fleet_commands(fleet, states, active=None):
+    fleet = _fleet(fleet, "fleet_commands")
+    return _reference.fleet_commands(fleet, _rows(states, "states", fleet, 6),
+                                     _active(active, fleet))
+
+
+@functools.wraps(_reference.fleet_derivative)
+def fleet_derivative(fleet, states, active=None):
+    fleet = _fleet(fleet, "fleet_derivative")
+    return _reference.fleet_derivative(fleet, _rows(states, "states", fleet, 6),
+                                       _active(active, fleet))
+
+
+@functools.wraps(_reference.reference_fleet_run)
+def reference_fleet_run(fleet, n_steps=None, *, until_all_arrived=True, stop_on_deadlock=False):
+    fleet = _fleet(fleet, "reference_fleet_run")
+    if n_steps is not None and (isinstance(n_steps, bool) or not isinstance(n_steps, int | np.integer)
+                                or not 0 <= n_steps <= MAX_STEPS):
+        raise DipolarNavError(f"n_steps: must be an integer from 0 to {MAX_STEPS:.0e}, got "
+                              f"{describe(n_steps)}")
+    return _reference.reference_fleet_run(
+        fleet, n_steps, until_all_arrived=check_flag(until_all_arrived, "until_all_arrived"),
+        stop_on_deadlock=check_flag(stop_on_deadlock, "stop_on_deadlock"))
