@@ -897,6 +897,11 @@ def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: s
             if len(todo) and use_dask:
                 _dask(design, todo, client, write, runs_left)
             elif len(todo):
+                if not design.is_fleet and progress is not False:  # as 'run' says it
+                    from ._simulate import compile_kernel
+
+                    compile_kernel(design.scenario_for(design.chunk_runs(next(iter(todo)))[0]),
+                                   notice=True, stream=stream)
                 _local(design, todo, workers or _cpu_count(), write)
         except KeyboardInterrupt:
             _finish(result, bar, start, summarize)

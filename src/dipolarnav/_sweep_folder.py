@@ -65,6 +65,21 @@ def cannot_write(path: Path, err: OSError) -> str:
     return f"{path}: cannot write it ({reason})"
 
 
+def _umask() -> int:
+    """The process's umask, read without changing it (``/proc/self/status`` on Linux; else
+    set and restored at once)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write(path: str | os.PathLike, write: Callable[[Path], Any] | str | bytes) -> Path:
     """Write ``path`` all or nothing: into a temporary file beside it, flushed to disk, then
     renamed over ``path``. ``write`` is the contents (text or bytes) or a function that writes
@@ -85,6 +100,9 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], Any] | str | b
             write(tmp)
             with open(tmp, "rb+") as fh:
                 os.fsync(fh.fileno())
+        # mkstemp makes the file 0600: give it the mode any new file gets (0644 under the
+        # usual umask 022), as the files of 'dipolarnav run' have.
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
@@ -416,6 +434,9 @@ class FolderLock:
             raise DipolarNavError(f"--out {self.path.parent}: {cannot_write(self.path, err)}") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            if not self._still_the_file(fd):  # removed by a holder that just finished
+                os.close(fd)
+                return self.acquire()
         except OSError as err:
             holder = os.pread(fd, 300, 0).decode("utf-8", "replace").strip() or "another process"
             os.close(fd)
@@ -432,9 +453,22 @@ class FolderLock:
             pass
         self._fd = fd
 
+    def _still_the_file(self, fd: int) -> bool:
+        """Whether ``fd`` is still the file at :attr:`path` (a holder removes it as it
+        releases: a lock taken on the removed file would lock nothing)."""
+        try:
+            return os.fstat(fd).st_ino == os.stat(self.path).st_ino
+        except OSError:
+            return False
+
     def release(self) -> None:
+        """Drop the lock and remove the lock file (a finished sweep leaves no ``.lock``; a
+        writer that opened the old file sees that it was removed and takes a new one)."""
         if self._fd is not None:
-            os.close(self._fd)  # closing drops the flock; the file stays (harmless)
+            with contextlib.suppress(OSError):
+                if self._still_the_file(self._fd):
+                    self.path.unlink()
+            os.close(self._fd)  # closing drops the flock
             self._fd = None
 
     def __enter__(self) -> FolderLock:

@@ -613,7 +613,15 @@ def _run(args: argparse.Namespace) -> int:
     if not traj.trusted:
         print(f"dipolarnav: warning: Lyapunov check {traj.metrics['lyapunov_check']}; "
               f"the result is a numerical artefact (exit code 1)", file=sys.stderr)
+    elif args.quiet and not traj.success:  # one line for the exit code, as users expect
+        _quiet_failure(traj.status.value, traj.metrics.get("message"), out)
     return EXIT_OK if traj.success else EXIT_NOT_REACHED
+
+
+def _quiet_failure(status: str, message: str | None, out: Path) -> None:
+    """``run --quiet``'s one line on stderr for a run that did not succeed (exit code 1)."""
+    print(f"dipolarnav: {status}: {message or status}; results in {out} (exit code 1)",
+          file=sys.stderr)
 
 
 def _prepare_out(out: Path, name: str, args: argparse.Namespace) -> None:
@@ -719,6 +727,8 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario,
             print(_compare_recorded_fleet(traj, recorded, args))
         if args.animate is not None:
             print(_animation_line(args))
+    elif not traj.success:
+        _quiet_failure(traj.outcome.value, traj.metrics.get("message"), out)
     return EXIT_OK if traj.success else EXIT_NOT_REACHED
 
 
