@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike
 from ._angles import atan2, sgn, wrap
 from ._errors import DipolarNavError
 from ._field import DipolarField
-from ._limits import as_points, check_gains, check_number, describe
+from ._limits import as_points, check_gains, check_number, shown
 from .kinematics import heading
 from .laws import LAWS, LEVEL_ANGLE, LawGains
 from .laws._speed import speed_bound_reference
@@ -85,7 +85,7 @@ class DipolarController:
         self.k_z = check_number(k_z, "k_z")
         self.k_phi = np.array(check_gains(k_phi, "k_phi"))
         if not isinstance(law, str) or law not in LAWS:
-            raise DipolarNavError(f"law must be one of {', '.join(map(repr, LAWS))}, got {describe(law)}")
+            raise DipolarNavError(f"law must be one of {', '.join(map(repr, LAWS))}, got {shown(law)}")
         self.law = law
         self.max_speed = math.inf if max_speed is None else check_number(max_speed, "max_speed")
         # No bound on a rate is inf; any other bound is a positive number.

@@ -48,7 +48,7 @@ import numpy as np
 
 from ._errors import DipolarNavError
 from ._field import DipolarField
-from ._limits import check_flag, describe
+from ._limits import check_flag, describe, shown
 from ._progress import ProgressBar
 from ._scenario import Scenario
 
@@ -784,7 +784,7 @@ def _k_grid(grid: Iterable[float] | Sequence[float]) -> tuple[float, ...]:
     try:
         values = [float(k) for k in grid]
     except (TypeError, ValueError, OverflowError):
-        raise DipolarNavError(f"k grid: must be finite numbers, got {describe(grid)}") from None
+        raise DipolarNavError(f"k grid: must be numbers, got {shown(grid)}") from None
     if not values:
         raise DipolarNavError("k grid: must hold at least one value")
     for k in values:

@@ -27,7 +27,7 @@ __all__ = [
     "BYTES_PER_SAMPLE", "K_MAX", "K_MIN", "MAX_LENGTH", "MAX_RECORDED_SAMPLES", "MAX_STEPS",
     "MIN_RADIUS", "check_exponent", "check_gains", "check_length", "check_number",
     "check_recording", "check_steps", "describe", "recorded_samples", "recording_bytes",
-    "check_flag", "check_choice", "check_path", "check_strings",
+    "check_flag", "check_choice", "check_path", "check_strings", "shown",
 ]
 
 #: Largest coordinate or radius. The field squares distances (and multiplies the squares of
@@ -62,6 +62,16 @@ def describe(value: Any) -> str:
     except ValueError:  # it holds an integer of more digits than Python converts
         return f"a {type(value).__name__} holding an integer of more than 4300 digits"
     return text if len(text) <= 60 else text[:57] + "..."
+
+
+def shown(value: Any) -> str:
+    """``repr(value)``, as messages have always shown a wrong string or list, unless that
+    fails or is too long (an integer of more than 4300 digits): then :func:`describe`."""
+    try:
+        text = repr(value)
+    except ValueError:
+        return describe(value)
+    return text if len(text) <= 200 else describe(value)
 
 
 def _digits(n: int) -> int:

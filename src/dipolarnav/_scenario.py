@@ -10,7 +10,7 @@ import numpy as np
 from ._controller import DipolarController
 from ._errors import DipolarNavError, ScenarioError
 from ._field import ClassicField, DipolarField, flat_field_problem
-from ._limits import check_exponent, check_gains, check_length, check_number, check_steps, describe
+from ._limits import check_exponent, check_gains, check_length, check_number, check_steps, shown
 from ._world import Pose, World
 from .laws import LAWS, LEVEL_ANGLE
 
@@ -159,7 +159,7 @@ class Scenario(FieldwiseEquality):
             except DipolarNavError as err:
                 problems.append(str(err))
         if not isinstance(self.law, str) or self.law not in LAWS:
-            problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {describe(self.law)}")
+            problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {shown(self.law)}")
         if self.max_speed is not None:
             _check(problems, "max_speed", self.max_speed, check_number)
         positive = ["k", "eps", "k_u", "k_z", "duration", "time_step", "position_tolerance",
@@ -173,7 +173,7 @@ class Scenario(FieldwiseEquality):
             _check(problems, "heading_tolerance", self.heading_tolerance, check_number)
         if not isinstance(self.field_kind, str) or self.field_kind not in FIELD_KINDS:
             problems.append(f"field_kind: must be one of {', '.join(map(repr, FIELD_KINDS))}, "
-                            f"got {describe(self.field_kind)}")
+                            f"got {shown(self.field_kind)}")
         _check_label(problems, self.name, self.description)
         if problems:
             raise ScenarioError(problems)
@@ -278,9 +278,9 @@ def _check(problems: list[str], key: str, value: object, rule) -> None:
 def _check_label(problems: list[str], name: object, description: object) -> None:
     """A scenario's ``name`` (a non-empty string) and ``description`` (a string)."""
     if not isinstance(name, str) or not name:
-        problems.append(f"name: must be a non-empty string, got {describe(name)}")
+        problems.append(f"name: must be a non-empty string, got {shown(name)}")
     if not isinstance(description, str):
-        problems.append(f"description: must be a string, got {describe(description)}")
+        problems.append(f"description: must be a string, got {shown(description)}")
 
 
 def _non_negative(value: object, name: str) -> float:

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .._errors import ScenarioError
-from .._limits import as_points, describe
+from .._limits import as_points, describe, shown
 from .._world import Pose, World
 from ..worlds import _in_ball, _rng, random_world
 from ._scenario import MAX_VEHICLES, FleetScenario, FleetVehicle
@@ -138,7 +138,7 @@ def antipodal(n: int, rho: float = 60.0, *, layout: str = "sphere",
     rho = _positive("rho", rho)
     if not isinstance(layout, str) or layout not in LAYOUTS:
         raise ScenarioError(f"layout: must be one of {', '.join(map(repr, LAYOUTS))}, "
-                            f"got {describe(layout)}")
+                            f"got {shown(layout)}")
     u = _sphere_points(n) if layout == "sphere" else _circle_points(n)
     vehicles = []
     for ui in u:

@@ -26,7 +26,7 @@ from .._limits import (
     check_length,
     check_number,
     check_steps,
-    describe,
+    shown,
 )
 from .._scenario import FIELD_KINDS, FieldwiseEquality, _check_label
 from .._world import Pose, World
@@ -265,12 +265,12 @@ class FleetScenario(FieldwiseEquality):
             checked["Y"] = _rule(problems, check_number, self.Y, "Y", bound="non-negative")
         if not isinstance(self.coordination, str) or self.coordination not in COORDINATIONS:
             problems.append(f"coordination: must be one of "
-                            f"{', '.join(map(repr, COORDINATIONS))}, got {describe(self.coordination)}")
+                            f"{', '.join(map(repr, COORDINATIONS))}, got {shown(self.coordination)}")
         if not isinstance(self.field_kind, str) or self.field_kind not in FIELD_KINDS:
             problems.append(f"field_kind: must be one of {', '.join(map(repr, FIELD_KINDS))}, "
-                            f"got {describe(self.field_kind)}")
+                            f"got {shown(self.field_kind)}")
         if not isinstance(self.law, str) or self.law not in LAWS:
-            problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {describe(self.law)}")
+            problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {shown(self.law)}")
         if self.max_speed is not None:
             checked["max_speed"] = _rule(problems, check_number, self.max_speed, "max_speed")
         if self.max_rates is not None:
