@@ -49,7 +49,7 @@ def test_validate_counts_a_huge_design_without_building_every_run(tmp_path, body
     result = cli("validate", sweep_file(tmp_path, body), timeout=40)
     assert result.returncode == 0, result.stderr
     [line] = result.stdout.splitlines()
-    assert "valid sweep" in line and "built" in line
+    assert "valid sweep" in line and "the first 2000 of" in line  # not every run built
 
 
 def test_a_random_range_too_large_for_the_world_is_one_line(tmp_path):
