@@ -20,7 +20,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import DipolarNavError, ScenarioError
-from .._limits import MAX_STEPS, check_exponent, check_gains, check_length, check_number, check_steps
+from .._limits import (
+    MAX_STEPS,
+    check_exponent,
+    check_gains,
+    check_length,
+    check_number,
+    check_steps,
+    shown,
+)
 from .._scenario import AUTO, AUTO_SPEED_TIME, FIELD_KINDS, FieldwiseEquality, _check_label
 from .._world import Pose, World
 from ..laws import LAWS, LEVEL_ANGLE
@@ -268,12 +276,12 @@ class FleetScenario(FieldwiseEquality):
             checked["Y"] = _rule(problems, check_number, self.Y, "Y", bound="non-negative")
         if not isinstance(self.coordination, str) or self.coordination not in COORDINATIONS:
             problems.append(f"coordination: must be one of "
-                            f"{', '.join(map(repr, COORDINATIONS))}, got {self.coordination!r}")
+                            f"{', '.join(map(repr, COORDINATIONS))}, got {shown(self.coordination)}")
         if not isinstance(self.field_kind, str) or self.field_kind not in FIELD_KINDS:
             problems.append(f"field_kind: must be one of {', '.join(map(repr, FIELD_KINDS))}, "
-                            f"got {self.field_kind!r}")
+                            f"got {shown(self.field_kind)}")
         if not isinstance(self.law, str) or self.law not in LAWS:
-            problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {self.law!r}")
+            problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {shown(self.law)}")
         # inf is "no bound" (a scenario file cannot write None); "auto" is R / 7.5.
         for key in ("max_speed", "approach_rate"):
             if isinstance(getattr(self, key), float | int) and getattr(self, key) == math.inf:
