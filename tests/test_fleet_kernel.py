@@ -424,7 +424,9 @@ def test_a_step_out_of_free_space_is_a_contact_as_in_the_reference(obstacles, st
 
 
 def test_all_reached_is_the_outcome_with_makespan_and_sum_of_arrival_times():
-    run = simulate_fleet(fleet.antipodal(2, 20.0), progress=False)
+    """Both arrive in the same step, symmetrically, and are at their goals at the end (with
+    the default tolerance of 1 the first to arrive is pushed off: ``left_goal``)."""
+    run = simulate_fleet(fleet.antipodal(2, 20.0, position_tolerance=3.0), progress=False)
     assert run.outcome is FleetOutcome.ALL_REACHED and run.success
     arrivals = [v["time_to_goal"] for v in run.vehicles]
     assert run.metrics["makespan"] == max(arrivals) == run.t[-1]
@@ -449,7 +451,10 @@ def test_deadlock_ends_the_run_with_the_stalled_vehicles():
                       position_tolerance=0.5)
     stopped = simulate_fleet(f, stop_on_deadlock=True, progress=False)
     assert stopped.outcome is FleetOutcome.DEADLOCK and stopped.metrics["deadlock"]
-    assert stopped.status == (Status.STALLED, Status.REACHED)
+    # Vehicle 1 arrived at the start and was pushed off its goal: left_goal.
+    assert stopped.status == (Status.STALLED, Status.LEFT_GOAL)
+    assert stopped.vehicles[1]["time_to_goal"] == 0.0
+    assert stopped.vehicles[1]["final_position_error"] > 0.5
     assert 10.0 < stopped.t[-1] == stopped.metrics["jam_time"] < 30.0
     assert "deadlock" in stopped.message
     assert stopped.vehicles[0]["final_position_error"] > 5.0
@@ -465,22 +470,27 @@ def test_deadlock_ends_the_run_with_the_stalled_vehicles():
     # 9 times the room it started from, vehicle 0 gets through, and the run is not trusted.
     for plain in (simulate_fleet(f, engine="reference"),
                   simulate_fleet(f, refine_steps=False, progress=False)):
-        assert plain.outcome is FleetOutcome.ALL_REACHED and not plain.trusted
+        # (both arrive; vehicle 1, pushed aside on the way, may be off its goal at the end)
+        assert plain.outcome in (FleetOutcome.ALL_REACHED, FleetOutcome.LEFT_GOAL)
+        assert plain.metrics["reached"] + plain.metrics["left_goal"] == 2
+        assert not plain.trusted
         assert plain.metrics["max_step_to_clearance"] > 5
         assert plain.metrics["step_check"].startswith("FAILED")
 
 
-def test_the_step_limit_ends_the_run():
+def test_the_step_limit_stops_the_vehicle():
     """4 from the boundary, a first step of 6.25: with the integrator's floor at one
-    halving, 3.1 is still longer than half the clearance and the run stops there, the step
-    not taken; with the default floor the step is halved and the run goes on."""
+    halving, 3.1 is still longer than half the clearance and the vehicle stops there, the
+    step not taken (it stands still; with no vehicle flying any more, the run ends); with
+    the default floor the step is halved and the run goes on. (A fleet whose other vehicles
+    fly on: tests/test_fleet_failures.py.)"""
     attitude = fleet.chord_attitude([-1.0, 0, 0])
     vehicles = (FleetVehicle(Pose((25.0, 0, 0), attitude), Pose((0.0, 0, 0), attitude)),)
     f = FleetScenario(World(30.0), vehicles, k_u=1.0, duration=0.05)
     loop = E._FleetLoop(f, 1, False, False)
     loop.max_halvings = 1
     loop.advance(10)
-    assert loop.code == K.STEP_LIMIT and loop.steps == 0
+    assert loop.code == K.NO_VEHICLE and loop.steps == 1 and not loop.active[0]
     traj = fleet._trajectory.build_trajectory(f, loop.raw(1))
     assert traj.status == (Status.STEP_LIMIT,) and traj.outcome is FleetOutcome.STEP_LIMIT
     np.testing.assert_array_equal(traj.states[-1, 0], vehicles[0].start.state)
@@ -508,11 +518,12 @@ def test_the_result_table_files_and_repr(tmp_path):
     import json
 
     summary = json.loads(run.to_json(tmp_path / "summary.json").read_text())
-    assert summary["outcome"] == "all_reached" and len(summary["vehicles"]) == 3
+    # (Two of the three arrive first and are pushed off their goals by the last.)
+    assert summary["outcome"] == "left_goal" and len(summary["vehicles"]) == 3
     assert set(summary) >= set(dn.FleetTrajectory.describe_metrics()["fleet"])
     assert set(summary["vehicles"][0]) == set(dn.FleetTrajectory.describe_metrics()["vehicle"])
     t, states = run
-    assert states.shape == (len(t), 3, 6) and "all_reached" in repr(run)
+    assert states.shape == (len(t), 3, 6) and "left_goal" in repr(run)
 
 
 def test_inputs_are_checked():

@@ -101,7 +101,8 @@ class _FleetLoop:
         self.P, self.obstacles, self.radii, self.fl = pack_fleet(fleet)
         self.law = fleet_tag(fleet)
         self.S = np.array([v.start.state for v in fleet.vehicles], dtype=float)
-        self.active = np.ones(n, dtype=np.bool_)
+        self.active = np.ones(n, dtype=np.bool_)  # flying
+        self.present = np.ones(n, dtype=np.bool_)  # in the world (flying or standing still)
         self.acc = np.zeros((n, K.N_ACC))
         self.acc[:, K.A_MIN_CLEAR] = np.inf
         self.acc[:, K.A_MIN_CLEAR_TO] = -1
@@ -109,6 +110,7 @@ class _FleetLoop:
         self.acc[:, K.A_BEST] = np.linalg.norm(self.S[:, :3] - self.P[:, :3], axis=1)
         self.acc[:, K.A_ARRIVAL] = np.nan
         self.acc[:, K.A_END] = np.nan
+        self.acc[:, K.A_ARRIVAL_ATTITUDE:K.A_ARRIVAL_ATTITUDE + 3] = np.nan
         self.facc = np.zeros(K.N_FACC)
         self.facc[K.G_MIN_GAP] = np.inf
         self.facc[K.G_PAIR_I] = -1
@@ -160,7 +162,8 @@ class _FleetLoop:
                 self.S, self.steps, step_end, self.n_steps, self.dt, f.position_tolerance,
                 self.every, self.window, self.max_halvings, self.until_all_arrived,
                 self.stop_on_deadlock, self.P,
-                self.obstacles, self.radii, self.fl, self.active, self.acc, self.facc,
+                self.obstacles, self.radii, self.fl, self.active, self.present, self.acc,
+                self.facc,
                 self.ring, self.bits, self.collisions, self.record_every, self.rows,
                 self.rec_states, self.rec_commands, self.rec_potential, self.rec_active,
                 self.rec_separation, self.rec_pair, self.work, self.grid, self.cells,
@@ -220,6 +223,7 @@ class _FleetLoop:
             "separation_pair": self.rec_pair[:rows].copy(),
             "status": status, "contact": contact,
             "arrival_time": acc[:, K.A_ARRIVAL].copy(), "end_time": acc[:, K.A_END].copy(),
+            "arrival_attitude": acc[:, K.A_ARRIVAL_ATTITUDE:K.A_ARRIVAL_ATTITUDE + 3].copy(),
             "path_length": acc[:, K.A_PATH].copy(),
             "min_clearance": acc[:, K.A_MIN_CLEAR].copy(),
             "min_clearance_to": acc[:, K.A_MIN_CLEAR_TO].astype(int),

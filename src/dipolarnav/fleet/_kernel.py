@@ -110,7 +110,8 @@ A_KIND = 13  # contact kind
 A_WHAT = 14  # obstacle or vehicle index
 A_STALLED = 15  # 1.0 while stalled (at the last check)
 A_STEP_LIMIT = 16  # 1.0: its step was too long at the integrator's floor
-N_ACC = 17
+A_ARRIVAL_ATTITUDE = 17  # 3 slots: its attitude at its first arrival (NaN: never)
+N_ACC = 20
 
 # Fleet accumulators (facc[...]).
 G_MIN_GAP = 0
@@ -141,15 +142,16 @@ O_ROOM = 10  # its static clearance, at the start of a (sub-)step
 O_MOVE = 11  # how far it moved in its last step (its next skin)
 O_VROOM = 12  # half its gap to the nearest vehicle within d_s (coordinated fleets; else inf)
 O_LENGTH = 13  # the length of its (sub-)step being tried
-N_OBS = 14
+O_STOPPED = 14  # 1.0: it stopped (step_limit, diverged) and stands still in the world
+N_OBS = 15
 
 # Run end codes.
 RUNNING = 0
 ALL_ARRIVED = 1
 TIMEOUT = 2
 DEADLOCK = 3
-STEP_LIMIT = 4
-NO_VEHICLE = 5  # every vehicle left the world
+STEP_LIMIT = 4  # (no longer returned: a vehicle at the floor stops alone, see run)
+NO_VEHICLE = 5  # no vehicle flies any more (each left the world or stopped)
 
 #: Largest fraction of its clearance (to the static world, and half the gap to the nearest
 #: vehicle: both may move) a vehicle may move in one step before the step is halved.
@@ -1131,6 +1133,13 @@ def _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits):
                 # and touching it at every step cost 100 ns a vehicle in cache misses.
                 bits[i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
                 nbr[t, 3] = 1.0
+            elif track and obs[j, O_STOPPED] != 0.0 and nbr[t, 3] == 0.0:
+                # A vehicle standing still observes nobody: the pair is counted in this row,
+                # unless it was in its own (j < i) before it stopped. Row j is written by
+                # nobody any more, so reading it here is no race.
+                if (bits[j, i >> 6] >> np.uint64(i & 63)) & np.uint64(1) == 0:
+                    bits[i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
+                nbr[t, 3] = 1.0
             # The gap's root only where it can be the closest: the centre distance within
             # the closest one's gap plus the pair's radii (a margin for rounding).
             reach = gap + (r_i + radii[j])
@@ -1356,7 +1365,7 @@ def _stage_position(j, q, S, K1, K2, K3, h):
 
 
 @compiled
-def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, active, radii, P, obstacles, hits):
+def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, present, radii, P, obstacles, hits):
     """Vehicle ``i``'s step is not finite: a stage point left free space. Where? At its
     points of :func:`_stage_position`, in order, the first that touches an obstacle, the
     boundary or another vehicle: a vehicle whose step is finite at its end of the step, one
@@ -1375,9 +1384,9 @@ def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, active, radii, P, obstacle
         best_vehicle = math.inf
         vehicle_to = -1
         for j in range(n):
-            if j == i or not active[j]:
+            if j == i or not present[j]:
                 continue
-            if finite[j]:
+            if finite[j]:  # (also a vehicle standing still: its NEW is its state)
                 px = NEW[j, 0]
                 py = NEW[j, 1]
                 pz = NEW[j, 2]
@@ -1406,44 +1415,44 @@ def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, active, radii, P, obstacle
 
 
 @compiled
-def _contacts_of(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
-                 moves, obs, K1, K2, K3, h):
+def _contacts_of(i, S, NEW, finite, active, present, radii, P, obstacles, nbr_start, nbr, fl,
+                 hits, moves, obs, K1, K2, K3, h):
     if finite[i]:
         _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
                      moves, obs)
     else:
         hits[i, 0] = NO_CONTACT
-        _broken_contact(i, S, K1, K2, K3, h, NEW, finite, active, radii, P, obstacles, hits)
+        _broken_contact(i, S, K1, K2, K3, h, NEW, finite, present, radii, P, obstacles, hits)
 
 
 @compiled
-def _contacts_range(lo, hi, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl,
-                    hits, moves, obs, K1, K2, K3, h):
+def _contacts_range(lo, hi, S, NEW, finite, active, present, radii, P, obstacles, nbr_start,
+                    nbr, fl, hits, moves, obs, K1, K2, K3, h):
     for i in range(lo, hi):
         if active[i]:
-            _contacts_of(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl,
-                         hits, moves, obs, K1, K2, K3, h)
+            _contacts_of(i, S, NEW, finite, active, present, radii, P, obstacles, nbr_start,
+                         nbr, fl, hits, moves, obs, K1, K2, K3, h)
 
 
 @compiled
-def contacts_serial(S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
-                    moves, obs, K1, K2, K3, h):
+def contacts_serial(S, NEW, finite, active, present, radii, P, obstacles, nbr_start, nbr, fl,
+                    hits, moves, obs, K1, K2, K3, h):
     """What every active vehicle touched in the step (``hits``; one thread)."""
-    _contacts_range(0, S.shape[0], S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
-                    fl, hits, moves, obs, K1, K2, K3, h)
+    _contacts_range(0, S.shape[0], S, NEW, finite, active, present, radii, P, obstacles,
+                    nbr_start, nbr, fl, hits, moves, obs, K1, K2, K3, h)
 
 
 @parallel
-def contacts_parallel(S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
-                      moves, obs, K1, K2, K3, h):
+def contacts_parallel(S, NEW, finite, active, present, radii, P, obstacles, nbr_start, nbr, fl,
+                      hits, moves, obs, K1, K2, K3, h):
     """:func:`contacts_serial` on Numba's threads, in chunks (each vehicle writes its own
     row)."""
     n = S.shape[0]
     size = (n + CHUNKS - 1) // CHUNKS
     for c in prange(CHUNKS):
         _contacts_range(min(n, c * size), min(n, (c + 1) * size), S, NEW, finite, active,
-                        radii, P, obstacles, nbr_start, nbr, fl, hits, moves, obs, K1, K2, K3,
-                        h)
+                        present, radii, P, obstacles, nbr_start, nbr, fl, hits, moves, obs, K1,
+                        K2, K3, h)
 
 
 @compiled
@@ -1527,7 +1536,8 @@ def _stage(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, pa
 
 @allocating
 def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_window,
-        max_halvings, until_all_arrived, stop_on_deadlock, P, obstacles, radii, fl, active, acc, facc, ring,
+        max_halvings, until_all_arrived, stop_on_deadlock, P, obstacles, radii, fl, active,
+        present, acc, facc, ring,
         bits, collisions, record_every, rows, rec_states, rec_commands, rec_potential,
         rec_active, rec_separation, rec_pair, work, grid, cells, items, nbr_start, nbr, skin,
         disp, obs, hits, finite, lanes, law, par):
@@ -1568,7 +1578,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
         facc[G_TIME] = t
         # -- the state: observe it ------------------------------------------------------
         if rebuild or _outrun(S, LB, skin, obs, active, fl):
-            nbr = _rebuild(S, active, skin, min_skin, obs, radii, fl, head, cursor, items, cells,
+            nbr = _rebuild(S, present, skin, min_skin, obs, radii, fl, head, cursor, items, cells,
                            nbr_start, nbr, LB, facc, par)
             rebuild = False
         if par:
@@ -1591,10 +1601,12 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
             if o[O_GAP] < a[A_MIN_SEP]:
                 a[A_MIN_SEP] = o[O_GAP]
             j = np.int64(o[O_GAP_J])
-            if j > i and o[O_GAP] < facc[G_MIN_GAP]:
+            # A pair is counted by its lower vehicle, or by the one flying when the other
+            # stands still (it observes nobody).
+            if (j > i or (j >= 0 and obs[j, O_STOPPED] != 0.0)) and o[O_GAP] < facc[G_MIN_GAP]:
                 facc[G_MIN_GAP] = o[O_GAP]
-                facc[G_PAIR_I] = i
-                facc[G_PAIR_J] = j
+                facc[G_PAIR_I] = min(i, j)
+                facc[G_PAIR_J] = max(i, j)
                 facc[G_GAP_TIME] = t
             if math.isfinite(o[O_U]):
                 a[A_SUM_W1] += o[O_U + 1] * o[O_U + 1]
@@ -1613,10 +1625,12 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
             if math.isnan(a[A_ARRIVAL]):
                 if dist <= position_tolerance:
                     a[A_ARRIVAL] = t
+                    for jj in range(3):
+                        a[A_ARRIVAL_ATTITUDE + jj] = S[i, 3 + jj]
                 else:
                     all_arrived = False
         if step % record_every == 0:
-            rows = _record(rows, S, active, obs, n, rec_states, rec_commands, rec_potential,
+            rows = _record(rows, S, active, present, obs, n, rec_states, rec_commands, rec_potential,
                            rec_active, rec_separation, rec_pair)
         # -- does the run end here? -----------------------------------------------------
         if not any_active:
@@ -1651,7 +1665,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                     code = DEADLOCK
         if code != RUNNING:
             if step % record_every != 0:
-                rows = _record(rows, S, active, obs, n, rec_states, rec_commands,
+                rows = _record(rows, S, active, present, obs, n, rec_states, rec_commands,
                                rec_potential, rec_active, rec_separation, rec_pair)
             return code, step, rows, nbr
         # -- one step of dt, as sub-steps where a vehicle would move too far ----------------
@@ -1668,7 +1682,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                         K1S[i, jj] = K1[i, jj]
             else:
                 if rebuild or _outrun(S, LB, skin, obs, active, fl):
-                    nbr = _rebuild(S, active, skin, min_skin, obs, radii, fl, head, cursor, items,
+                    nbr = _rebuild(S, present, skin, min_skin, obs, radii, fl, head, cursor, items,
                                    cells, nbr_start, nbr, LB, facc, par)
                     rebuild = False
                 _stage(S, active, K1S, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par)
@@ -1724,10 +1738,17 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                         if not limited:
                             too_long = False
                     if too_long and halvings >= max_halvings:
-                        if step % record_every != 0:
-                            rows = _record(rows, S, active, obs, n, rec_states, rec_commands,
-                                           rec_potential, rec_active, rec_separation, rec_pair)
-                        return STEP_LIMIT, step, rows, nbr
+                        # Those vehicles stop where they are, at the start of this sub-step
+                        # (step_limit), and stand still in the world, seen by the others
+                        # (in their fields, their rooms, their contacts); the others' sub-step
+                        # is taken again without them.
+                        for i in range(n):
+                            if active[i] and acc[i, A_STEP_LIMIT] != 0.0:
+                                active[i] = False
+                                obs[i, O_STOPPED] = 1.0
+                                obs[i, O_MOVE] = 0.0
+                                acc[i, A_END] = t + (dt - remaining)
+                        continue
                 if too_long:
                     if halvings == 0:
                         facc[G_REFINED] += 1.0
@@ -1740,7 +1761,9 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                 # with new lists gives the same state, bit for bit.)
                 stale = False
                 for i in range(n):
-                    if active[i]:
+                    # (A step that is not finite is looked at by the contacts against every
+                    # vehicle, not its list: its stage points, perhaps infinite, stay out.)
+                    if active[i] and finite[i]:
                         ex = NEW[i, 0] - LB[i, 0]
                         ey = NEW[i, 1] - LB[i, 1]
                         ez = NEW[i, 2] - LB[i, 2]
@@ -1752,7 +1775,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                             stale = True
                 if stale:
                     facc[G_REDONE] += 1.0
-                    nbr = _rebuild(S, active, skin, min_skin, obs, radii, fl, head, cursor,
+                    nbr = _rebuild(S, present, skin, min_skin, obs, radii, fl, head, cursor,
                                    items, cells, nbr_start, nbr, LB, facc, par)
                     continue
                 break
@@ -1763,13 +1786,14 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
             for i in range(n):
                 disp[i] = obs[i, O_LENGTH] if active[i] and finite[i] else 0.0
             if par:
-                contacts_parallel(S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
-                                  fl, hits, disp, obs, K1S, K2, K3, h)
+                contacts_parallel(S, NEW, finite, active, present, radii, P, obstacles,
+                                  nbr_start, nbr, fl, hits, disp, obs, K1S, K2, K3, h)
             else:
-                contacts_serial(S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
-                                fl, hits, disp, obs, K1S, K2, K3, h)
+                contacts_serial(S, NEW, finite, active, present, radii, P, obstacles,
+                                nbr_start, nbr, fl, hits, disp, obs, K1S, K2, K3, h)
             t_end = t + (dt - remaining) + h
-            if _resolve(n, S, NEW, finite, active, acc, facc, hits, collisions, t_end):
+            if _resolve(n, S, NEW, finite, active, present, obs, acc, facc, hits, collisions,
+                        t_end):
                 rebuild = True  # a vehicle left the world: it is nobody's neighbour any more
             for i in range(n):
                 if active[i]:  # (still active: its step was finite)
@@ -1792,10 +1816,12 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
 
 
 @compiled
-def _resolve(n, S, NEW, finite, active, acc, facc, hits, collisions, t):
-    """Take the vehicles that touched something, or whose step is not finite, out of the
-    world (in index order; a pair that touched ends both); record the collisions. Returns
-    whether a vehicle left."""
+def _resolve(n, S, NEW, finite, active, present, obs, acc, facc, hits, collisions, t):
+    """Take the vehicles that touched something out of the world (in index order; a pair of
+    flying vehicles that touched ends both; one that touched a vehicle standing still ends
+    alone, the other keeps its own status and place); record the collisions. A vehicle
+    whose step is not finite away from any contact has diverged: it stops at the start of
+    its step and stands still in the world. Returns whether a vehicle left the world."""
     left = False
     for i in range(n):
         if not active[i] or hits[i, 0] == NO_CONTACT:
@@ -1805,7 +1831,7 @@ def _resolve(n, S, NEW, finite, active, acc, facc, hits, collisions, t):
             acc[i, A_WHAT] = hits[i, 1]
         if hits[i, 0] == HIT_VEHICLE:
             j = np.int64(hits[i, 1])
-            if acc[j, A_KIND] == NO_CONTACT:
+            if acc[j, A_KIND] == NO_CONTACT and active[j]:
                 acc[j, A_KIND] = HIT_VEHICLE
                 acc[j, A_WHAT] = i
             a = min(i, j)
@@ -1830,35 +1856,46 @@ def _resolve(n, S, NEW, finite, active, acc, facc, hits, collisions, t):
             continue
         gone = acc[i, A_KIND] != NO_CONTACT and math.isnan(acc[i, A_END])
         if gone or not finite[i]:
-            if not gone:
+            if gone:
+                present[i] = False
+                left = True
+            else:
                 acc[i, A_KIND] = -1.0  # diverged: a non-finite step away from any contact
+                obs[i, O_STOPPED] = 1.0
+                obs[i, O_MOVE] = 0.0
             acc[i, A_END] = t
             active[i] = False
-            left = True
             for jj in range(6):
                 NEW[i, jj] = S[i, jj]  # its last state in free space
     return left
 
 
 @compiled
-def _record(rows, S, active, obs, n, rec_states, rec_commands, rec_potential, rec_active,
-            rec_separation, rec_pair):
+def _record(rows, S, active, present, obs, n, rec_states, rec_commands, rec_potential,
+            rec_active, rec_separation, rec_pair):
+    """Record the state: every vehicle in the world (``present``) as active, its commands
+    (zeros for a vehicle standing still, NaN for one that left), potential, the closest
+    pair."""
     gap = math.inf
     pi = -1
     pj = -1
     for i in range(n):
         for jj in range(6):
             rec_states[rows, i, jj] = S[i, jj]
-        rec_active[rows, i] = active[i]
+        rec_active[rows, i] = present[i]
         if active[i]:
             for jj in range(4):
                 rec_commands[rows, i, jj] = obs[i, O_U + jj]
             rec_potential[rows, i] = obs[i, O_U + 4]
             j = np.int64(obs[i, O_GAP_J])
-            if j > i and obs[i, O_GAP] < gap:
+            if (j > i or (j >= 0 and obs[j, O_STOPPED] != 0.0)) and obs[i, O_GAP] < gap:
                 gap = obs[i, O_GAP]
-                pi = i
-                pj = j
+                pi = min(i, j)
+                pj = max(i, j)
+        elif present[i]:  # standing still
+            for jj in range(4):
+                rec_commands[rows, i, jj] = 0.0
+            rec_potential[rows, i] = math.nan
         else:
             for jj in range(4):
                 rec_commands[rows, i, jj] = math.nan

@@ -461,7 +461,7 @@ class FleetReferenceRun:
     arrival_time : ndarray, shape (N,)
         First time within ``position_tolerance`` of the goal; NaN if never.
     end_time : ndarray, shape (N,)
-        When the vehicle left the world; NaN while it flies.
+        When the vehicle left the world, or stopped (``stopped``); NaN while it flies.
     min_gap : float
         Smallest gap :math:`|p_i - p_j| - r_i - r_j` between two vehicles in the world, over
         the recorded states (inf for one vehicle).
@@ -479,6 +479,11 @@ class FleetReferenceRun:
     jam_time : float
         The first time every vehicle on its way was stalled at once (NaN: never): a jam,
         which may still clear (the antipodal swaps show jams of up to 180 s that do).
+    stopped : ndarray of bool, shape (N,)
+        The vehicles that stopped (``DIVERGED``) at ``end_time`` and stood still in the
+        world from then on, seen by the others; the others left it.
+    arrival_attitude : ndarray, shape (N, 3)
+        The attitude at the first arrival (NaN: never arrived).
     """
 
     times: np.ndarray
@@ -494,6 +499,8 @@ class FleetReferenceRun:
     collisions: list[tuple[int, int, float]] = field(default_factory=list)
     deadlock: bool = False
     jam_time: float = math.nan
+    stopped: np.ndarray | None = None
+    arrival_attitude: np.ndarray | None = None
 
     @property
     def all_reached(self) -> bool:
@@ -543,7 +550,9 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
     touched (moving together along their lines) both leave it. So does a step that came out
     non-finite because a stage point left free space: it is checked along the velocity at
     the step's start, then at the stage points, and what was met first is named. A vehicle
-    whose state or command became non-finite otherwise has ``DIVERGED``. The vehicles that
+    whose state or command became non-finite otherwise has ``DIVERGED``: it stops at the
+    start of that step and stands still in the world, in the others' fields and contacts
+    (one that touches it leaves the world; it keeps its status and place). The vehicles that
     reached their goals fly on. A vehicle that has not arrived is stalled while its closest
     approach to its goal improved by less than 1% (:data:`STALL_PROGRESS`) over the last
     ``fleet.stall_window`` seconds (checked every tenth of it); every such vehicle in the
@@ -572,16 +581,19 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
     n = c.n
     dt = fleet.time_step
     n_steps = fleet.n_steps if n_steps is None else int(n_steps)
-    active = np.ones(n, dtype=bool)
+    active = np.ones(n, dtype=bool)  # flying
+    present = np.ones(n, dtype=bool)  # in the world: flying, or standing still
+    stopped = np.zeros(n, dtype=bool)  # stopped (diverged) and standing still
     status: list[Status | None] = [None] * n
     contact: list[str | None] = [None] * n
     arrival = np.full(n, np.nan)
     end_time = np.full(n, np.nan)
+    arrival_attitude = np.full((n, 3), np.nan)
     run = FleetReferenceRun(np.empty(0), np.empty((0, n, 6)), [], [], arrival, end_time)
     upper = np.triu(c.others, k=1)
 
     def f(state: np.ndarray) -> np.ndarray:
-        values, _ = _evaluate(c, state[:, :3], active)
+        values, _ = _evaluate(c, state[:, :3], present)
         out = state_derivative(state, _commands(c, state, values.gradient))
         out[~active] = 0.0
         return out
@@ -591,7 +603,10 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
         p = state[:, :3]
         gap = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1) \
             - c.radii[:, None] - c.radii[None, :]
-        pair_ok = upper & active[:, None] & active[None, :]
+        # The pairs in the world of which one flies (a vehicle standing still observes
+        # nobody: as in the compiled kernel).
+        pair_ok = (upper & present[:, None] & present[None, :]
+                   & (active[:, None] | active[None, :]))
         if pair_ok.any():
             masked = np.where(pair_ok, gap, np.inf)
             i, j = np.unravel_index(int(np.argmin(masked)), masked.shape)
@@ -605,9 +620,11 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
         goal_distance = np.linalg.norm(p - c.goals, axis=1)
         new = active & np.isnan(arrival) & (goal_distance <= fleet.position_tolerance)
         arrival[new] = t
+        arrival_attitude[new] = state[new, 3:]
 
     def leave(i: int, what: str, t: float) -> None:
         active[i] = False
+        present[i] = False
         end_time[i] = t
         contact[i] = what
         status[i] = Status.LEFT_WORKSPACE if what == "boundary" else Status.COLLIDED
@@ -654,7 +671,7 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
         stage_points = [state + frac * dt * k1 for frac in np.arange(1, 33) / 32] + [
             state + 0.5 * dt * k2, state + dt * k3]
         candidate = np.where(finite[:, None], new, state)
-        hits = _contacts(c, state[:, :3], candidate[:, :3], active, active & finite)
+        hits = _contacts(c, state[:, :3], candidate[:, :3], present, active & finite)
         broken = active & ~finite  # not yet found
         for stage in stage_points:
             if not broken.any():
@@ -662,7 +679,7 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
             pts = np.where((active & ~finite)[:, None], stage[:, :3], candidate[:, :3])
             ok = np.all(np.isfinite(pts), axis=1)
             pts = np.where(ok[:, None], pts, candidate[:, :3])
-            found = _contacts(c, pts, pts, active, broken & ok)
+            found = _contacts(c, pts, pts, present, broken & ok)
             hits += found
             broken = broken & ~np.isin(np.arange(n), [h[0] for h in found])
         hits.sort(key=lambda h: h[0])  # each vehicle's own contact, in index order
@@ -672,14 +689,16 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
                 gone[i] = what
             if what.startswith("vehicle "):
                 j = int(what.split()[1])
-                gone.setdefault(j, f"vehicle {i}")
+                if active[j]:  # one standing still keeps its own status and place
+                    gone.setdefault(j, f"vehicle {i}")
                 pair = (min(i, j), max(i, j))
                 if not any(cl[:2] == pair for cl in run.collisions if cl[2] == t):
                     run.collisions.append((*pair, t))
         new = np.where(finite[:, None], new, state)
         for i in np.flatnonzero(active & ~finite):
-            if int(i) not in gone:
+            if int(i) not in gone:  # it stops where it was, and stands still in the world
                 active[i] = False
+                stopped[i] = True
                 end_time[i] = t
                 status[i] = Status.DIVERGED
         # Observe with the vehicles that touched still in (the contact is the minimum gap).
@@ -706,4 +725,6 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
                   (Status.REACHED if not np.isnan(arrival[i]) else Status.TIMEOUT)
                   for i, s in enumerate(status)]
     run.contact = contact
+    run.stopped = stopped
+    run.arrival_attitude = arrival_attitude
     return run

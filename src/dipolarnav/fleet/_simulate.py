@@ -43,9 +43,14 @@ def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
     - a vehicle whose sphere touched an obstacle or another vehicle on the straight line of
       its step is ``collided`` (both vehicles of a pair), the boundary ``left_workspace``;
       it leaves the world, the others fly on;
-    - a non-finite state or command: ``diverged``;
-    - within ``position_tolerance`` of its goal: it has arrived (``reached``, from the first
-      arrival); it keeps flying its law, and can be pushed aside and return;
+    - a non-finite state or command away from any contact: ``diverged``; the vehicle stops
+      at the start of that step and stands still in the world to the end (the others see
+      it in their fields and can touch it; one that does leaves the world, the standing
+      vehicle keeps its status); the others fly on;
+    - within ``position_tolerance`` of its goal: it has arrived (``time_to_goal``, the first
+      arrival); it keeps flying its law, and can be pushed aside and return; at the end of
+      the run it is ``reached`` if it is within ``position_tolerance`` of its goal then, else
+      ``left_goal``;
     - a vehicle still on its way whose closest approach to its goal improved by less than
       1% over ``stall_window`` is stalled; when all of them are, the fleet is jammed
       (``jam_time``: jams do clear, after up to 180 s in the antipodal swaps); still jammed
@@ -76,8 +81,10 @@ def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
         Guarded steps (compiled engine, default): a step in which some vehicle would move
         further than half its room (its clearance to the static world, and half its gap to
         the nearest vehicle within :math:`d_s`) is retaken, for the whole fleet, as halves,
-        down to ``time_step / 2**20``; a step still too long there ends the run
-        (``step_limit``). ``False`` (and the reference engine): every step is one RK4 step.
+        down to ``time_step / 2**20``; a vehicle whose step is still too long there for
+        its static clearance stops where it is (``step_limit``) and stands still in the
+        world, and the others fly on. ``False`` (and the reference engine): every step is
+        one RK4 step.
     progress : bool, optional
         Show a progress bar on stderr (default: on a terminal, for long runs).
 
@@ -135,17 +142,21 @@ def _reference_raw(fleet: FleetScenario, record_every: int, until_all_arrived: b
     n, dt = fleet.n, fleet.time_step
     T = len(run.times)
     end_step = np.where(np.isnan(run.end_time), T, np.round(run.end_time / dt)).astype(int)
-    # A vehicle is in the world at sample k while k < its end step (it left at that step).
+    # A vehicle flies at sample k while k < its end step (it left or stopped at that step);
+    # one that stopped stands still in the world from then on (commands zero).
     active = np.arange(T)[:, None] < end_step[None, :]
+    stopped = np.zeros(n, dtype=bool) if run.stopped is None else run.stopped
+    present = active | stopped[None, :]
     commands = np.full((T, n, 4), np.nan)
     potential = np.full((T, n), np.nan)
     for k in range(T):
         act = _active(fleet, active[k])
-        values, _ = _evaluate(c, run.states[k, :, :3], act)
+        values, _ = _evaluate(c, run.states[k, :, :3], present[k])
         with np.errstate(invalid="ignore"):
             cmd = _commands(c, run.states[k], values.gradient)
         commands[k][act] = cmd[act]
         potential[k][act] = values.value[act]
+        commands[k][present[k] & ~act] = 0.0
     world = fleet.world
     p = run.states[..., :3]
     # Per vehicle, over the states at which it was in the world.
@@ -161,11 +172,13 @@ def _reference_raw(fleet: FleetScenario, record_every: int, until_all_arrived: b
     min_clearance = clear.min(axis=(0, 2))
     centre = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=-1)
     gap = centre - c.radii[None, :, None] - c.radii[None, None, :]
-    # Separations are those of the pairs within d_s of each other (as the kernel sees them).
-    both = (active[:, :, None] & active[:, None, :] & c.others[None]
+    # Separations are those of the pairs within d_s of each other (as the kernel sees them:
+    # a vehicle flying, the other in the world; one standing still observes nobody).
+    sees = (active[:, :, None] & present[:, None, :] & c.others[None]
             & (centre < fleet.sensing_radius))
+    both = sees | np.swapaxes(sees, 1, 2)
+    min_separation = np.where(sees, gap, np.inf).min(axis=(0, 2)) if T else np.full(n, np.inf)
     gap = np.where(both, gap, np.inf)
-    min_separation = gap.min(axis=(0, 2)) if T else np.full(n, np.inf)
     separation = np.empty(T)
     separation_pair = np.full((T, 2), -1, dtype=np.int64)
     for k in range(T):
@@ -193,9 +206,12 @@ def _reference_raw(fleet: FleetScenario, record_every: int, until_all_arrived: b
         min_gap, min_pair, min_time = run.min_gap, run.min_gap_pair, run.min_gap_time
     return {
         "t": run.times[keep], "states": run.states[keep], "commands": commands[keep],
-        "potential": potential[keep], "active": active[keep], "separation": separation[keep],
+        "potential": potential[keep], "active": present[keep],
+        "separation": separation[keep],
         "separation_pair": separation_pair[keep], "status": run.status,
         "contact": run.contact, "arrival_time": run.arrival_time, "end_time": run.end_time,
+        "arrival_attitude": (np.full((n, 3), np.nan) if run.arrival_attitude is None
+                             else run.arrival_attitude),
         "path_length": path_length, "min_clearance": min_clearance,
         "min_clearance_to": np.where(to == m, -1, to), "min_separation": min_separation,
         "sum_rates_sq": sum_rates_sq, "rate_samples": active.sum(axis=0),
@@ -203,12 +219,12 @@ def _reference_raw(fleet: FleetScenario, record_every: int, until_all_arrived: b
         "min_gap_time": min_time, "conflicts": len(run.conflicts),
         "collisions": run.collisions, "deadlock": run.deadlock, "jam_time": run.jam_time,
         "steps": T - 1,
-        "refined_steps": 0, "max_step_to_clearance": _step_ratio(c, run, active),
+        "refined_steps": 0, "max_step_to_clearance": _step_ratio(c, run, active, present),
         "wall_time": wall, "engine": "reference", "threads": 1,
     }
 
 
-def _step_ratio(c: _FleetConstants, run, active: np.ndarray) -> float:
+def _step_ratio(c: _FleetConstants, run, active: np.ndarray, present: np.ndarray) -> float:
     """Largest ratio of a vehicle's step to the room it started from (as the kernel's
     guard measures it)."""
     p = run.states[..., :3]
@@ -223,7 +239,7 @@ def _step_ratio(c: _FleetConstants, run, active: np.ndarray) -> float:
     d_bnd = world.radius - c.radii[None, :] - np.linalg.norm(q, axis=-1)
     centre = np.linalg.norm(q[:, :, None, :] - q[:, None, :, :], axis=-1)
     gap = centre - c.radii[None, :, None] - c.radii[None, None, :]
-    both = (active[:-1, :, None] & active[:-1, None, :] & c.others[None]
+    both = (active[:-1, :, None] & present[:-1, None, :] & c.others[None]
             & (centre < c.fleet.sensing_radius))
     # The room the kernel's guard gives: the static clearance, and half the gap to the
     # nearest vehicle within d_s when the fleet is coordinated.

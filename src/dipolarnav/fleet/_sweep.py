@@ -50,6 +50,7 @@ FLEET_COLUMNS: dict[str, str] = {
     "trusted": "bool",
     "message": "string",
     "reached": "int",
+    "left_goal": "int",
     "collided": "int",
     "left_workspace": "int",
     "stalled": "int",
@@ -62,6 +63,10 @@ FLEET_COLUMNS: dict[str, str] = {
     "min_separation_pair": "string",
     "min_separation_time": "float",
     "min_clearance": "float",
+    "arrival_heading_error_median": "float",
+    "final_heading_error_median": "float",
+    "arrival_bank_error_median": "float",
+    "final_bank_error_median": "float",
     "conflicts": "int",
     "n_collisions": "int",
     "collisions": "string",
@@ -116,7 +121,9 @@ def fleet_row(traj, command: str) -> dict[str, Any]:
     -------
     dict
         ``min_separation`` is null when no two vehicles came within the sensing radius
-        (the trajectory's infinity), ``collisions`` the TOML text of ``[[i, j, t], ...]``.
+        (the trajectory's infinity), ``collisions`` the TOML text of ``[[i, j, t], ...]``;
+        the heading and bank errors are the medians over the vehicles (of the bank's
+        magnitude; at arrival, over the vehicles that arrived; null if none did).
     """
     m = traj.metrics
     separation = m["min_separation"]
@@ -125,14 +132,17 @@ def fleet_row(traj, command: str) -> dict[str, Any]:
         "n_obstacles": len(traj.scenario.world.obstacles),
         "n": m["n"], "outcome": m["outcome"], "success": bool(traj.success),
         "trusted": bool(traj.trusted), "message": m["message"],
-        **{k: m[k] for k in ("reached", "collided", "left_workspace", "stalled", "timeout",
-                             "diverged", "step_limit")},
+        **{k: m[k] for k in ("reached", "left_goal", "collided", "left_workspace", "stalled",
+                             "timeout", "diverged", "step_limit")},
         "vehicles_touched": m["collided"] + m["left_workspace"],
         "all_reached": bool(m["all_reached"]),
         "min_separation": separation if math.isfinite(separation) else None,
         "min_separation_pair": _pair_text(m["min_separation_pair"]),
         "min_separation_time": m["min_separation_time"],
         "min_clearance": float(min(clearances)) if clearances else None,
+        **{f"{key}_median": _median(traj.vehicles, key) for key in (
+            "arrival_heading_error", "final_heading_error", "arrival_bank_error",
+            "final_bank_error")},
         "conflicts": m["conflicts"], "n_collisions": m["n_collisions"],
         "collisions": "[" + ", ".join(f"[{i}, {j}, {t!r}]" for i, j, t in m["collisions"]) + "]",
         **{k: m[k] for k in ("makespan", "sum_of_arrival_times", "deadlock", "jam_time",
@@ -144,6 +154,12 @@ def fleet_row(traj, command: str) -> dict[str, Any]:
     }
     row["deadlock"] = bool(row["deadlock"])
     return row
+
+
+def _median(vehicles, key: str) -> float | None:
+    """The median over the vehicles of ``|v[key]|`` (those where it is not null)."""
+    values = [abs(v[key]) for v in vehicles if v.get(key) is not None]
+    return float(np.median(values)) if values else None
 
 
 def fleet_chunk_table(design, chunk: int):
@@ -250,7 +266,12 @@ class FleetSweepSummary:
                            ("vehicle-vehicle collision (fleets)", "vehicle_collision"),
                            ("collided (per vehicle)", "vehicle_collided"),
                            ("deadlock (jammed at the end)", "deadlock"),
-                           ("jammed at some time", "jammed"), ("all reached", "all_reached"),
+                           ("jammed at some time", "jammed"),
+                           ("left goal (fleets with a vehicle off its goal at the end)",
+                            "left_goal"),
+                           ("left goal (per vehicle)", "vehicle_left_goal"),
+                           ("all reached (every vehicle at its goal at the end)",
+                            "all_reached"),
                            ("success (all reached, trusted)", "success"),
                            ("untrusted (step check failed)", "untrusted")):
             rows.append([label, *(_rate_ci(groups[c][key], True) for c in names)])
@@ -350,8 +371,12 @@ def _group(cols: dict[str, list], rows: np.ndarray) -> dict[str, Any]:
         outcomes[cols["outcome"][i]] = outcomes.get(cols["outcome"][i], 0) + 1
     separations = [cols["min_separation"][i] for i in rows]
     conflicts = [cols["conflicts"][i] for i in rows if cols["conflicts"][i] is not None]
+    left = int(sum(cols["left_goal"][i] or 0 for i in rows)) if "left_goal" in cols else 0
     return {
         "runs": n, "vehicles": vehicles,
+        "left_goal": _proportion(count("left_goal", lambda v: bool(v)), n)
+        if "left_goal" in cols else _proportion(0, n),
+        "vehicle_left_goal": _proportion(left, vehicles),
         "collision": _proportion(count("vehicles_touched", lambda v: v > 0), n),
         "vehicle_collision": _proportion(count("n_collisions", lambda v: v > 0), n),
         "vehicle_collided": _proportion(touched, vehicles),

@@ -22,22 +22,28 @@ class FleetOutcome(enum.Enum):
     """How a fleet run ended, as a whole (each vehicle has its own :class:`~dipolarnav.Status`).
 
     The first that applies, in this order: ``DIVERGED``, ``COLLISION``, ``DEADLOCK``,
-    ``STEP_LIMIT``, ``TIMEOUT``, ``ALL_REACHED``.
+    ``STEP_LIMIT``, ``TIMEOUT``, ``LEFT_GOAL``, ``ALL_REACHED``.
     """
 
     ALL_REACHED = "all_reached"
-    """Every vehicle arrived at its goal, and none touched anything."""
+    """Every vehicle arrived at its goal and was within ``position_tolerance`` of it at the
+    end of the run (status ``reached``), and none touched anything."""
+    LEFT_GOAL = "left_goal"
+    """Every vehicle arrived, but some were not within ``position_tolerance`` of their goals
+    at the end of the run (status ``left_goal``: pushed away, or drifted out)."""
     COLLISION = "collision"
     """A vehicle touched another vehicle, an obstacle or the boundary."""
     DEADLOCK = "deadlock"
     """Every vehicle still in the world that had not arrived was stalled when the run ended
     (at ``duration``, or at the first jam with ``stop_on_deadlock``)."""
     DIVERGED = "diverged"
-    """A vehicle's state or command became NaN or infinite."""
+    """A vehicle's state or command became NaN or infinite (it stopped there; the others
+    flew on)."""
     STEP_LIMIT = "step_limit"
-    """Guarded stepping's shortest step still moved a vehicle too far for its clearance."""
+    """Guarded stepping's shortest step still moved a vehicle too far for its clearance (it
+    stopped there; the others flew on)."""
     TIMEOUT = "timeout"
-    """``duration`` ran out with some vehicle not arrived."""
+    """The run ended (``duration``) with some vehicle that never arrived."""
 
     @property
     def success(self) -> bool:
@@ -49,14 +55,22 @@ class FleetOutcome(enum.Enum):
 
 
 _VEHICLE_DOC = {
-    "status": "how the vehicle's run ended (reached counts from its first arrival)",
+    "status": ("how the vehicle's run ended: reached (it arrived and was within "
+               "position_tolerance of its goal at the end), left_goal (it arrived and was not), "
+               "collided, left_workspace, stalled, timeout, diverged, step_limit"),
     "message": "the ending, in words",
     "contact": "what it touched: 'obstacle l', 'boundary', 'vehicle j' (null: nothing)",
     "time_to_goal": "first arrival within position_tolerance of its goal [s] (null: never)",
-    "end_time": "when it left the world (a contact or a divergence) [s] (null: it flew on)",
+    "end_time": ("when its run ended [s]: it left the world (a contact), or stopped where it "
+                 "was and stood still in the world (diverged, step_limit) (null: it flew on)"),
     "path_length": "length of its path",
     "final_position_error": "distance from its goal at the end",
     "final_heading_error": "angle between its final heading and its goal heading [rad]",
+    "final_bank_error": "goal bank minus final bank, wrapped to (-pi, pi] [rad]",
+    "arrival_heading_error": ("angle between its heading and its goal heading at its first "
+                              "arrival [rad] (null: never arrived)"),
+    "arrival_bank_error": ("goal bank minus its bank at its first arrival, wrapped to "
+                           "(-pi, pi] [rad] (null: never arrived)"),
     "min_clearance": "smallest gap of its sphere to an obstacle or the boundary",
     "min_clearance_to": "what that was: 'obstacle l' or 'boundary'",
     "min_separation": ("smallest gap of its sphere to another vehicle's within d_s (null: "
@@ -72,14 +86,19 @@ _FLEET_DOC = {
     "n": "number of vehicles",
     "outcome": "how the run ended as a whole (FleetOutcome)",
     "message": "the ending, in words",
-    "reached": "vehicles that arrived at their goals",
+    "reached": ("vehicles that arrived at their goals and were within position_tolerance of "
+                "them at the end"),
+    "left_goal": ("vehicles that arrived and were not within position_tolerance of their "
+                  "goals at the end (pushed away, or drifted out)"),
     "collided": "vehicles that touched an obstacle or another vehicle",
     "left_workspace": "vehicles that touched the boundary",
     "stalled": "vehicles stalled at the end (no progress over stall_window)",
     "timeout": "vehicles still on their way when duration ran out",
-    "diverged": "vehicles whose state or command became non-finite",
-    "step_limit": "vehicles stopped by guarded stepping's floor",
-    "all_reached": "every vehicle arrived",
+    "diverged": ("vehicles whose state or command became non-finite (each stopped there, "
+                 "standing still in the world; the others flew on)"),
+    "step_limit": ("vehicles stopped by guarded stepping's floor (each stood still where it "
+                   "was; the others flew on)"),
+    "all_reached": "every vehicle reached: arrived, and at its goal at the end",
     "min_separation": ("smallest gap between two vehicles' spheres over the run, among the "
                        "pairs within d_s of each other (null: no pair came within d_s; every "
                        "gap exceeded d_s - r_i - r_j)"),
@@ -132,7 +151,8 @@ class FleetTrajectory:
     potential : ndarray, shape (T, N)
         :math:`V_i` (NaN for a vehicle not in the world).
     active : ndarray of bool, shape (T, N)
-        The vehicle is in the world.
+        The vehicle is in the world: flying, or standing still where it stopped
+        (``diverged``, ``step_limit``: its commands are then zeros, its potential NaN).
     separation : ndarray, shape (T,)
         Smallest gap :math:`|p_i - p_j| - r_i - r_j` over the pairs in the world within the
         sensing radius of each other, :math:`|p_i - p_j| < d_s` (inf when there is none).
@@ -297,7 +317,7 @@ class FleetTrajectory:
         widths = [max(len(r[c]) for r in rows) for c in range(len(head))]
         lines = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)).rstrip()
                  for r in rows]
-        keys = ["outcome", "message", "reached", "n_collisions", "min_separation",
+        keys = ["outcome", "message", "reached", "left_goal", "n_collisions", "min_separation",
                 "min_separation_pair", "min_separation_time", "conflicts", "makespan",
                 "sum_of_arrival_times", "deadlock", "jam_time", "steps", "wall_time"]
         width = max(len(k) for k in keys)
@@ -328,6 +348,7 @@ RAW_KEYS = (
     "status",          # (N,) Status
     "contact",         # list of str or None
     "arrival_time",    # (N,) first arrival, NaN if never
+    "arrival_attitude",  # (N, 3) the attitude at it, NaN if never
     "end_time",        # (N,) when it left the world, NaN if it flew on
     "path_length", "min_clearance", "min_clearance_to",  # (N,), min_clearance_to -1: boundary
     "min_separation",  # (N,)
@@ -343,33 +364,52 @@ def _vehicle_message(status: Status, contact: str | None, arrival: float, end: f
                      final_time: float, error: float) -> str:
     if status is Status.REACHED:
         return f"reached its goal at t = {arrival:.2f} s (position error at the end {error:.3f})"
+    if status is Status.LEFT_GOAL:
+        return (f"reached its goal at t = {arrival:.2f} s and left it: {error:.3f} from it at "
+                f"the end (t = {final_time:.2f} s)")
     if status is Status.COLLIDED:
         return f"collided with {contact} at t = {end:.2f} s"
     if status is Status.LEFT_WORKSPACE:
         return f"left the workspace (touched the boundary) at t = {end:.2f} s"
     if status is Status.DIVERGED:
-        return f"diverged (a non-finite state or command) at t = {end:.2f} s"
+        return (f"diverged (a non-finite state or command) at t = {end:.2f} s; it stood "
+                f"still there, {error:.3f} from its goal, to the end")
     if status is Status.STALLED:
         return f"stalled at t = {final_time:.2f} s, {error:.3f} from its goal"
     if status is Status.STEP_LIMIT:
-        return (f"stopped at t = {final_time:.2f} s, {error:.3f} from its goal: the step it "
-                f"needs is shorter than the integrator allows")
+        return (f"stopped at t = {end:.2f} s, {error:.3f} from its goal: the step it needs "
+                f"is shorter than the integrator allows; it stood still there to the end")
     return f"timed out at t = {final_time:.2f} s, {error:.3f} from its goal"
 
 
 def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajectory:
-    """A :class:`FleetTrajectory` from an engine's raw arrays (:data:`RAW_KEYS`)."""
+    """A :class:`FleetTrajectory` from an engine's raw arrays (:data:`RAW_KEYS`).
+
+    An engine reports ``REACHED`` for a vehicle that arrived once; here it becomes
+    ``LEFT_GOAL`` if the vehicle is not within ``position_tolerance`` of its goal at the end
+    of the run (both engines alike)."""
+    from .._angles import wrap_angle
     from ..kinematics import heading
 
     n = fleet.n
-    status = tuple(raw["status"])
     final = raw["states"][-1]
     final_time = float(raw["t"][-1])
     goals = np.array([v.goal.position for v in fleet.vehicles], dtype=float)
-    goal_heading = heading(np.array([v.goal.attitude for v in fleet.vehicles], dtype=float))
+    goal_attitude = np.array([v.goal.attitude for v in fleet.vehicles], dtype=float)
+    goal_heading = heading(goal_attitude)
     errors = np.linalg.norm(final[:, :3] - goals, axis=1)
-    cos_heading = np.clip(np.einsum("ij,ij->i", heading(final[:, 3:]), goal_heading), -1, 1)
-    heading_errors = np.arccos(cos_heading)
+    status = tuple(Status.LEFT_GOAL if s is Status.REACHED and errors[i] > fleet.position_tolerance
+                   else s for i, s in enumerate(raw["status"]))
+
+    def heading_error(attitude: np.ndarray) -> np.ndarray:
+        with np.errstate(invalid="ignore"):
+            cos = np.clip(np.einsum("ij,ij->i", heading(attitude), goal_heading), -1, 1)
+        return np.arccos(cos)
+
+    heading_errors = heading_error(final[:, 3:])
+    arrived_attitude = np.asarray(raw.get("arrival_attitude", np.full((n, 3), np.nan)),
+                                  dtype=float)
+    arrival_heading = heading_error(arrived_attitude)
     samples = np.maximum(raw["rate_samples"], 1)
     rms = np.sqrt(raw["sum_rates_sq"] / samples[:, None])
     vehicles = []
@@ -386,6 +426,11 @@ def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajecto
             "path_length": float(raw["path_length"][i]),
             "final_position_error": float(errors[i]),
             "final_heading_error": float(heading_errors[i]),
+            "final_bank_error": float(wrap_angle(goal_attitude[i, 0] - final[i, 3])),
+            "arrival_heading_error": (None if math.isnan(arrival_heading[i])
+                                      else float(arrival_heading[i])),
+            "arrival_bank_error": (None if math.isnan(arrived_attitude[i, 0]) else float(
+                wrap_angle(goal_attitude[i, 0] - arrived_attitude[i, 0]))),
             "min_clearance": float(raw["min_clearance"][i]),
             "min_clearance_to": "boundary" if to < 0 else f"obstacle {to}",
             "min_separation": float(raw["min_separation"][i]),
@@ -409,6 +454,8 @@ def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajecto
         outcome = FleetOutcome.STEP_LIMIT
     elif all_reached:
         outcome = FleetOutcome.ALL_REACHED
+    elif counts[Status.LEFT_GOAL] and not (counts[Status.TIMEOUT] or counts[Status.STALLED]):
+        outcome = FleetOutcome.LEFT_GOAL
     else:
         outcome = FleetOutcome.TIMEOUT
     arrival = np.asarray(raw["arrival_time"], dtype=float)
@@ -431,6 +478,8 @@ def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajecto
                                     f"on its way was stalled"),
             FleetOutcome.STEP_LIMIT: "a vehicle needed a step shorter than the integrator's",
             FleetOutcome.TIMEOUT: f"timed out at t = {final_time:.2f} s",
+            FleetOutcome.LEFT_GOAL: (f"every vehicle arrived, but {counts[Status.LEFT_GOAL]} "
+                                     f"were not at their goals at t = {final_time:.2f} s"),
         }[outcome]
         message = f"{what}; vehicles: {', '.join(parts)}; {gap_text}"
     metrics = {
@@ -438,6 +487,7 @@ def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajecto
         "outcome": outcome.value,
         "message": message,
         "reached": counts[Status.REACHED],
+        "left_goal": counts[Status.LEFT_GOAL],
         "collided": counts[Status.COLLIDED],
         "left_workspace": counts[Status.LEFT_WORKSPACE],
         "stalled": counts[Status.STALLED],
