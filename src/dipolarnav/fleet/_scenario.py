@@ -168,14 +168,18 @@ class FleetScenario(FieldwiseEquality):
     stall_window : float
         A vehicle that has not arrived is stalled when its closest approach to its goal
         improved by less than 1% over the last ``stall_window`` seconds (default 20; 0
-        switches the check off). The fleet is deadlocked when every vehicle in the world
-        that has not arrived is stalled: the run ends there.
+        switches the check off). When every vehicle flying that has not arrived is
+        stalled at once the fleet is jammed (``jam_time``, the first); the run goes on (jams
+        can clear), and the fleet is deadlocked if it is still jammed when the run ends,
+        unless :func:`~dipolarnav.fleet.simulate_fleet` is given ``stop_on_deadlock=True``:
+        then the run ends at the first jam, a deadlock.
     duration : float
         Simulated time limit in seconds (default 250).
     time_step : float
         RK4 step in seconds (default 0.01).
     position_tolerance : float
-        A vehicle has reached its goal once it is this close to it (default 1).
+        A vehicle has arrived once it is this close to its goal (default 1); it has reached
+        it if it is still this close at the end of the run (else ``left_goal``).
     name : str
         A short name.
     description : str
