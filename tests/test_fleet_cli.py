@@ -19,8 +19,9 @@ ROOT = Path(__file__).resolve().parents[1]
 ANTIPODAL = ROOT / "examples" / "fleet_antipodal.toml"
 RANDOM = ROOT / "examples" / "fleet_random.toml"
 
-# Two vehicles side by side, 10 from their goals, far from each other: both arrive in
-# about 40 steps (k_u = 0.5).
+# Two vehicles side by side, 10 from their goals, far from each other, mirror images of
+# each other: both arrive in the same step (k_u = 0.5), and are at their goals at the end
+# (a vehicle that arrives first overshoots its goal by 4 before the other arrives: left_goal).
 ARRIVE = """
 name = "pair"
 sensing_radius = 10.0
@@ -35,12 +36,12 @@ k_u = 0.5
 duration = 5.0
 
 [[vehicles]]
-start.position = [-5.0, 0.0, 0.0]
-goal.position = [5.0, 0.0, 0.0]
+start.position = [-5.0, -10.0, 0.0]
+goal.position = [5.0, -10.0, 0.0]
 
 [[vehicles]]
-start.position = [-5.0, 20.0, 0.0]
-goal.position = [5.0, 20.0, 0.0]
+start.position = [-5.0, 10.0, 0.0]
+goal.position = [5.0, 10.0, 0.0]
 """
 
 # Two vehicles head-on, ignoring each other: they collide in the middle.
@@ -105,9 +106,9 @@ def test_validate_with_settings_on_a_generator_file(capsys):
 
 
 @pytest.mark.parametrize(("settings", "line"), [
-    (["vehicles[1].start.position=[-4, 0.5, 0]"],
+    (["vehicles[1].start.position=[-4, -9.5, 0]"],
      "--set vehicles[1].start.position: overlaps vehicles[0] at the start"),
-    (["vehicles[1].goal.position=[5, 1, 0]"],
+    (["vehicles[1].goal.position=[5, -9, 0]"],
      "--set vehicles[1].goal.position: 1 from the goal of vehicles[0]"),
     (["vehicles[0].goal.position=[100, 0, 0]"],
      "--set vehicles[0].goal.position: [100.0, 0.0, 0.0] is outside the workspace"),
@@ -128,11 +129,11 @@ def test_validate_names_the_key_exit_2(arrive, settings, line, capsys):
 def test_validate_a_fleet_with_an_obstacle_at_a_goal(tmp_path, capsys):
     path = tmp_path / "bad.toml"
     path.write_text(ARRIVE.replace("radius = 60.0", "radius = 60.0\n\n[[world.obstacles]]\n"
-                                   "center = [5.0, 20.0, 2.0]\nradius = 2.0"))
+                                   "center = [5.0, 10.0, 2.0]\nradius = 2.0"))
     code, _, err = run("validate", path, capsys=capsys)
     assert code == 2
     assert err.splitlines() == [
-        f"dipolarnav: error: {path}: vehicles[1].goal.position: [5.0, 20.0, 0.0] is inside "
+        f"dipolarnav: error: {path}: vehicles[1].goal.position: [5.0, 10.0, 0.0] is inside "
         f"world.obstacles[0] for a vehicle of radius 1 (clearance -1); it must be in free space"]
 
 

@@ -166,7 +166,7 @@ def _summary(folder: Path, change) -> None:
     (lambda f: (f / "summary.json").write_text("[1, 2]"),
      "must hold a JSON object of the fleet's metrics"),
     (lambda f: _summary(f, lambda d: d.update(outcome="won")),
-     "outcome must be one of all_reached, collision, deadlock"),
+     "outcome must be one of all_reached, left_goal, collision, deadlock"),
     (lambda f: _summary(f, lambda d: d.update(n=5)), "n is 5, but scenario.toml has 4 vehicles"),
     (lambda f: _summary(f, lambda d: d["vehicles"].pop()),
      "vehicles must be a list of 4 objects (one per vehicle of scenario.toml), got a list of 3"),

@@ -191,8 +191,11 @@ def test_a_small_fleet_sweep_runs_and_its_rows_are_the_fleets(finished):
         assert r["n_obstacles"] == len(fleet.world.obstacles) == 1
         assert r["success"] == (r["outcome"] == "all_reached" and r["trusted"])
         assert r["vehicles_touched"] == r["collided"] + r["left_workspace"]
-        assert r["reached"] + r["collided"] + r["left_workspace"] + r["stalled"] \
-            + r["timeout"] + r["diverged"] + r["step_limit"] == 3
+        assert r["reached"] + r["left_goal"] + r["collided"] + r["left_workspace"] \
+            + r["stalled"] + r["timeout"] + r["diverged"] + r["step_limit"] == 3
+        for key in ("arrival_heading_error_median", "final_heading_error_median",
+                    "arrival_bank_error_median", "final_bank_error_median"):
+            assert r[key] is None or 0.0 <= r[key] <= math.pi
         assert r["command"].startswith("dipolarnav run base.toml --set ")
         assert f"fleet.seed={r['seed']}" in r["command"]
     # The same run simulated on its own gives the same row (but for the wall time).
