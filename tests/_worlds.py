@@ -117,3 +117,8 @@ def assert_matches_the_numpy_reference(scenario, n: int = 600) -> None:
     assert traj.states.shape == (n + 1, 6)
     scale = np.array([scenario.world.radius] * 3 + [1.0] * 3)
     assert np.all(np.abs(traj.states - ref) <= 1e-11 * scale + 1e-12)
+
+#: The paper's law, for tests written against it: the scenario defaults arrive (``k =
+#: "auto"``, a speed bound, ``k_l = 0.05``, the settling approach), the paper's law does not
+#: (it collides, stalls and circles where a test wants it to).
+PAPER_LAW = {"k": 4.0, "k_l": 0.0, "max_speed": None, "approach_rate": None}

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from _worlds import PAPER_LAW
 from test_fleet_reference import clustered_fleet
 
 import dipolarnav as dn
@@ -95,7 +96,7 @@ def test_unequal_radii_head_on_the_gap_time_and_closest_approach(radii, coordina
                 FleetVehicle(Pose((30.0, 0, 0), back), Pose((-30.0, 0, 0), back),
                              radius=radii[1]))
     f = FleetScenario(World(150.0), vehicles, sensing_radius=sum(radii) * (1 + 1e-7),
-                      coordination=coordination, duration=6.0)
+                      coordination=coordination, duration=6.0, **PAPER_LAW)
     a = simulate_fleet(f, refine_steps=False, progress=False)
     b = simulate_fleet(f, engine="reference")
     same_contacts(a, b)
