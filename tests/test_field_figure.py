@@ -230,16 +230,17 @@ def test_figure2_scenario_is_the_papers_dipole_and_its_picture_is_committed():
 
 
 # -- the command ------------------------------------------------------------------------------
-def test_field_command_writes_the_png_and_prints_its_path(tmp_path):
+def test_field_command_writes_the_png_and_says_wrote_its_path(tmp_path):
     out = tmp_path / "pics" / "f.png"
     proc = cli("field", "paper", "--plane", "y=-3.5", "--resolution", "40", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == str(out) and proc.stderr == ""
+    assert proc.stdout.strip() == f"wrote {out}" and proc.stderr == ""
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     proc = cli("field", "paper", "--resolution", "20", cwd=tmp_path)  # default plane and place
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == str(Path("dipolarnav-out") / "paper" / "field-z0.png")
-    assert (tmp_path / proc.stdout.strip()).stat().st_size > 0
+    default = Path("dipolarnav-out") / "paper" / "field-z0.png"
+    assert proc.stdout.strip() == f"wrote {default}"
+    assert (tmp_path / default).stat().st_size > 0
 
 
 @pytest.mark.parametrize(("plane", "expected"),

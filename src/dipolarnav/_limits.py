@@ -275,8 +275,11 @@ def recording_bytes(n_steps: int, record_every: int | None, *, runs: int = 1) ->
     return recorded_samples(n_steps, record_every) * runs * BYTES_PER_SAMPLE
 
 
-def check_recording(n_steps: int, record_every: int | None, *, runs: int = 1) -> int:
+def check_recording(n_steps: int, record_every: int | None, *, runs: int = 1,
+                    noun: str = "runs") -> int:
     """Bytes the recording of ``runs`` runs needs; refused beyond :data:`MAX_RECORDED_SAMPLES`.
+
+    ``noun`` names what is counted in the message (``"vehicles"`` for a fleet).
 
     Raises
     ------
@@ -289,7 +292,7 @@ def check_recording(n_steps: int, record_every: int | None, *, runs: int = 1) ->
         every = record_every or 1
         fit = math.ceil(n_steps * runs / max(MAX_RECORDED_SAMPLES - 2 * runs, 1))
         what = "every step" if every == 1 else f"every {every} steps"
-        runs_text = f" of {runs} runs" if runs > 1 else ""
+        runs_text = f" of {runs} {noun}" if runs > 1 else ""
         raise DipolarNavError(
             f"record_every: recording {what} of {n_steps:.3g} steps{runs_text} takes "
             f"{samples:.3g} samples ({samples * BYTES_PER_SAMPLE / 1e9:.3g} GB); a run records "

@@ -161,7 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
             "  separation.png  the closest pair's gap over time, with the contact line\n"
             "  viewer.html     with --html: every vehicle moving on one time slider (see\n"
             "                  'dipolarnav view')\n"
-            "A folder holding another run's results or other files is refused (--force)."),
+            "A folder holding another run's results or other files is refused (--force); a "
+            "previous run of the same scenario name is replaced, with a note on stderr if its "
+            "scenario differs (other --set values, another duration)."),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_scenario_argument(run, optional=True,
                            winning_options="--duration, --time-step and --field")
@@ -616,7 +618,7 @@ def _run(args: argparse.Namespace) -> int:
     if changes:
         scenario = scenario.replace(**changes)
     out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(scenario.name)
-    _prepare_out(out, scenario.name, args)
+    _prepare_out(out, scenario, args)
     progress = False if args.quiet and args.progress is None else args.progress
     traj = simulate(scenario, record_every=args.record_every,
                     locate_switches=not args.no_locate_switches,
@@ -663,10 +665,17 @@ def _quiet_failure(status: str, message: str | None, out: Path) -> None:
           file=sys.stderr)
 
 
-def _prepare_out(out: Path, name: str, args: argparse.Namespace) -> None:
+def _prepare_out(out: Path, scenario: Scenario | FleetScenario, args: argparse.Namespace) -> None:
     """Fail before simulating if the results cannot be written, or would mix with others;
-    and if the animation cannot be written."""
-    prepare_run_folder(out, name, force=args.force)
+    and if the animation cannot be written. A previous run of a scenario of the same name
+    but different (another ``--set``, another duration) is replaced with one line on stderr
+    saying so (not with ``--quiet``); a scenario of another name is refused unless
+    ``--force``."""
+    previous = _previous_scenario_text(out)
+    prepare_run_folder(out, scenario.name, force=args.force)
+    if previous is not None and previous != scenario_to_toml(scenario) and not args.quiet:
+        print(f"dipolarnav: note: --out {out}: replacing the results of a different run "
+              f"(its scenario.toml differs from this one's)", file=sys.stderr)
     try:
         probe = out / ".dipolarnav-write-test"
         probe.write_text("")
@@ -680,6 +689,14 @@ def _prepare_out(out: Path, name: str, args: argparse.Namespace) -> None:
             check_animation_path(args.animate)
         except DipolarNavError as err:
             raise DipolarNavError(f"--animate {err}") from None
+
+
+def _previous_scenario_text(out: Path) -> str | None:
+    """The ``scenario.toml`` of a previous run in ``out`` (None if there is none)."""
+    try:
+        return (out / "scenario.toml").read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None
 
 
 def _compare_recorded_fleet(traj, recorded: dict | None, args: argparse.Namespace) -> str:
@@ -720,7 +737,7 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario,
     if changes:
         fleet = fleet.replace(**changes)
     out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(fleet.name)
-    _prepare_out(out, fleet.name, args)
+    _prepare_out(out, fleet, args)
     # What draws the results, imported before the simulation (a long one must not end in a
     # missing module): Matplotlib and Plotly only when they are wanted.
     save_fleet_figures = write_fleet_html = animate_fleet = None
@@ -837,7 +854,7 @@ def _field(args: argparse.Namespace) -> int:
         fig.savefig(out, dpi=args.dpi)
     except OSError as err:
         raise DipolarNavError(f"--out {out}: cannot write the figure ({err.strerror})") from None
-    print(out)
+    print(f"wrote {out}")  # as the other commands say what they wrote
     return EXIT_OK
 
 

@@ -120,7 +120,7 @@ def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
     stop_on_deadlock = check_flag(stop_on_deadlock, "stop_on_deadlock")
     progress = check_flag(progress, "progress", allow_none=True)
     try:
-        check_recording(fleet.n_steps, record_every, runs=fleet.n)
+        check_recording(fleet.n_steps, record_every, runs=fleet.n, noun="vehicles")
     except DipolarNavError as err:
         raise ScenarioError(str(err)) from None
     if engine == "reference":

@@ -1,0 +1,45 @@
+"""The CLI's messages a newcomer reads (issue 30): what a fleet's memory check counts, a run
+that replaces a different run of the same scenario name."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from dipolarnav import ScenarioError
+from dipolarnav.cli import main
+from dipolarnav.fleet import antipodal, simulate_fleet
+
+ROOT = Path(__file__).resolve().parents[1]
+ANTIPODAL = ROOT / "examples" / "fleet_antipodal.toml"
+
+
+def run(*args, capsys) -> tuple[int, str, str]:
+    code = main([str(a) for a in args])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_a_fleets_memory_message_counts_vehicles_not_runs():
+    fleet = antipodal(1000, 60.0, duration=1e6, name="big")
+    with pytest.raises(ScenarioError, match=r"steps of 1000 vehicles takes .* GB") as info:
+        simulate_fleet(fleet, record_every=1)
+    assert "runs" not in str(info.value).split(";")[0]
+
+
+def test_a_different_run_of_the_same_name_is_replaced_with_a_note(tmp_path, capsys):
+    out = tmp_path / "o"
+    short = ("--duration", "0.02", "--no-figures", "--engine", "reference", "--out", out)
+    code, _, err = run("run", ANTIPODAL, *short, capsys=capsys)
+    assert code in (0, 1) and "replacing" not in err
+    code, _, err = run("run", ANTIPODAL, *short, capsys=capsys)  # the same run again: silent
+    assert "replacing" not in err
+    code, _, err = run("run", ANTIPODAL, "--set", "fleet.n=16", *short, capsys=capsys)
+    notes = [line for line in err.splitlines() if "replacing" in line]
+    assert notes == [f"dipolarnav: note: --out {out}: replacing the results of a different "
+                     f"run (its scenario.toml differs from this one's)"]
+    assert "n = 16" in (out / "scenario.toml").read_text() or \
+        (out / "scenario.toml").read_text().count("[[vehicles]]") == 16
+    code, _, err = run("run", ANTIPODAL, *short, "--quiet", capsys=capsys)  # quiet: no note
+    assert "replacing" not in err
