@@ -43,3 +43,33 @@ def test_a_different_run_of_the_same_name_is_replaced_with_a_note(tmp_path, caps
         (out / "scenario.toml").read_text().count("[[vehicles]]") == 16
     code, _, err = run("run", ANTIPODAL, *short, "--quiet", capsys=capsys)  # quiet: no note
     assert "replacing" not in err
+
+
+def _synopsis() -> str:
+    page = (ROOT / "docs" / "getting-started.md").read_text(encoding="utf-8")
+    return page.split("## The command line", 1)[1].split("```text", 1)[1].split("```", 1)[0]
+
+
+def test_the_synopsis_names_every_option_of_every_command():
+    import argparse
+
+    from dipolarnav.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    block = _synopsis()
+    missing = [f"{name} {option}" for name, parser in sub.choices.items()
+               for action in parser._actions for option in action.option_strings
+               if option.startswith("--") and option != "--help" and option not in block]
+    assert missing == []
+    assert "[--engine compiled|reference]" in block
+
+
+def test_the_exit_code_table_has_sweeps_exit_1():
+    from dipolarnav._sweep import SweepStopped
+
+    page = (ROOT / "docs" / "getting-started.md").read_text(encoding="utf-8")
+    row = next(line for line in page.splitlines() if line.startswith("| `sweep` |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert "computed runs were lost" in cells[2]  # the 1 column
+    assert SweepStopped("disk full", None, "cmd", runs_lost=3).exit_code == 1  # what 1 is
+    assert SweepStopped("read-only", None, "cmd", runs_lost=0).exit_code == 2
