@@ -28,6 +28,7 @@ import errno
 import hashlib
 import inspect
 import json
+import math
 import os
 import socket
 import tempfile
@@ -137,6 +138,15 @@ def _plain(v: Any) -> Any:
         return {str(k): _plain(x) for k, x in v.items()}
     if isinstance(v, list | tuple):
         return [_plain(x) for x in v]
+    return _finite_or_named(v)
+
+
+def _finite_or_named(v: Any) -> Any:
+    """A value as JSON holds it: an infinite or NaN float (the paper's ``max_speed = inf``)
+    as the string ``"float:inf"`` (no string of a scenario file looks like that), finite
+    values unchanged, so that the hashes of finite designs stay what they were."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return f"float:{v!r}"
     return v
 
 
