@@ -357,10 +357,13 @@ def build_parser() -> argparse.ArgumentParser:
     schema.add_argument("--out", metavar="FILE", type=Path, default=None,
                         help="write the schema to FILE instead of printing it")
 
-    show = sub.add_parser("scenario", help="print a built-in scenario as a TOML file",
+    show = sub.add_parser("scenario", help="print a built-in scenario or fleet as a TOML file",
                           description="Print a built-in scenario in the TOML scenario format, "
-                                      "a starting point for your own.")
-    show.add_argument("name", choices=sorted(scenarios.NAMES))
+                                      "a starting point for your own: 'paper' (one vehicle), "
+                                      "or a fleet file: 'antipodal' (8 vehicles swapping "
+                                      "places through the centre) or 'random-fleet' (12 "
+                                      "vehicles among 4 random obstacles).")
+    show.add_argument("name", choices=sorted(scenarios.NAMES) + sorted(FLEET_TEMPLATES))
     return parser
 
 
@@ -968,6 +971,29 @@ def _sweep_logged(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+#: The fleet templates of ``dipolarnav scenario``: name -> file in the package's data.
+FLEET_TEMPLATES = {"antipodal": "antipodal.toml", "random-fleet": "random-fleet.toml"}
+
+
+def fleet_template(name: str) -> str:
+    """The text of a fleet template of ``dipolarnav scenario`` (a fleet file with a
+    ``[fleet]`` generator, as ``examples/fleet_antipodal.toml`` and
+    ``examples/fleet_random.toml``).
+
+    Parameters
+    ----------
+    name : {"antipodal", "random-fleet"}
+
+    Returns
+    -------
+    str
+        The TOML document, its header comment saying how to run it.
+    """
+    from importlib.resources import files
+
+    return files("dipolarnav").joinpath("data", FLEET_TEMPLATES[name]).read_text(encoding="utf-8")
+
+
 def _folder_name(name: str) -> str:
     """A scenario name made safe as one folder name (no separators, no leading dots)."""
     safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).lstrip(".")
@@ -1012,7 +1038,10 @@ def _main(argv: list[str] | None) -> int:
         if args.command == "sweep":
             return _sweep(args)
         if args.command == "scenario":
-            sys.stdout.write(scenario_to_toml(scenarios.by_name(args.name)))
+            if args.name in FLEET_TEMPLATES:
+                sys.stdout.write(fleet_template(args.name))
+            else:
+                sys.stdout.write(scenario_to_toml(scenarios.by_name(args.name)))
             return EXIT_OK
     except DipolarNavError as err:
         for line in str(err).splitlines():
