@@ -48,7 +48,7 @@ def test_force_replaces_the_other_runs_files(tmp_path):
     assert proc.returncode == 1, proc.stderr  # a timeout: ran and wrote
     assert not (out / "viewer.html").exists()  # the viewer titled 'paper' is gone
     assert sorted(p.name for p in out.iterdir()) == ["scenario.toml", "summary.json",
-                                                     "trajectory.csv"]
+                                                     "trajectory.csv", "trajectory.parquet"]
     assert dn.load_run(out).scenario.name == "other"
 
 
@@ -120,3 +120,29 @@ def test_run_outputs_name_every_file_run_writes(tmp_path):
     proc = cli("run", "paper", "--duration", "1", "--html", "--out", str(out))
     assert proc.returncode == 1, proc.stderr
     assert {p.name for p in out.iterdir()} <= set(RUN_OUTPUTS)
+
+
+def test_a_single_run_writes_the_trajectory_as_parquet_too(tmp_path):
+    """trajectory.parquet holds the columns of trajectory.csv, in order, with the same values
+    (the CSV's repr floats are exact), ``nearest`` as integers."""
+    import csv
+
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    out = tmp_path / "out"
+    proc = cli("run", "paper", "--duration", "1", "--no-figures", "--out", str(out))
+    assert proc.returncode == 1, proc.stderr  # a timeout: ran and wrote
+    assert "wrote trajectory.csv, trajectory.parquet, summary.json" in proc.stdout
+    with (out / "trajectory.csv").open() as f:
+        rows = list(csv.reader(f))
+    table = pq.read_table(out / "trajectory.parquet")
+    assert table.column_names == rows[0]
+    assert table.num_rows == len(rows) - 1 == json.loads(
+        (out / "summary.json").read_text())["steps"] + 1
+    values = np.array(rows[1:], dtype=float)
+    for i, name in enumerate(rows[0]):
+        column = table.column(name).to_numpy()
+        assert column.dtype == (np.int64 if name == "nearest" else np.float64), name
+        assert np.array_equal(column, values[:, i]), name
+    assert dn.load_run(out).t.size == table.num_rows  # load_run reads the CSV, as before

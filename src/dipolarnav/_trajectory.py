@@ -53,6 +53,10 @@ class Status(enum.Enum):
         return self.value
 
 
+#: The columns of ``trajectory.csv`` and ``trajectory.parquet``, in order.
+_COLUMNS = ("t", "x", "y", "z", "bank", "elevation", "azimuth", "u", "w1", "w2", "w3",
+            "potential", "clearance", "nearest", "yaw_rate")
+
 _METRIC_DOC = {
     "status": "how the run ended",
     "message": "the ending, in words",
@@ -201,11 +205,45 @@ class Trajectory:
         """What each entry of :attr:`metrics` means."""
         return dict(_METRIC_DOC)
 
+    def columns(self) -> dict[str, np.ndarray]:
+        """The samples as named columns, in the order of ``trajectory.csv``.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            ``t, x, y, z, bank, elevation, azimuth, u, w1, w2, w3, potential, clearance`` as
+            float64, ``nearest`` as int64 (-1: the boundary), ``yaw_rate`` as float64.
+        """
+        data = np.column_stack([self.t, self.states, self.commands, self.potential,
+                                self.clearance, self.nearest, self.yaw_rate])
+        return {name: (data[:, i].astype(np.int64) if name == "nearest"
+                       else np.ascontiguousarray(data[:, i], dtype=np.float64))
+                for i, name in enumerate(_COLUMNS)}
+
+    def to_parquet(self, path: str | Path) -> Path:
+        """Write the samples as a Parquet table with the columns and values of
+        :meth:`to_csv` (``trajectory.parquet``; as fleets and sweeps write theirs, with
+        pyarrow).
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        Path
+        """
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        path = Path(path)
+        pq.write_table(pa.table(self.columns()), path)
+        return path
+
     def to_csv(self, path: str | Path) -> Path:
         """Write the samples as CSV: one row per sample, a header naming the columns."""
         path = Path(path)
-        header = ["t", "x", "y", "z", "bank", "elevation", "azimuth", "u", "w1", "w2", "w3",
-                  "potential", "clearance", "nearest", "yaw_rate"]
+        header = list(_COLUMNS)
         data = np.column_stack([self.t, self.states, self.commands, self.potential,
                                 self.clearance, self.nearest, self.yaw_rate])
         with path.open("w", newline="") as f:

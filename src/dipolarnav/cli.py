@@ -143,7 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
             "with fixed-step RK4, and write into the output folder:\n"
             "  trajectory.csv  one row per recorded step, columns t, x, y, z, bank, elevation,\n"
             "                  azimuth, u, w1, w2, w3, potential (V), clearance, nearest,\n"
-            "                  yaw_rate (body r)\n"
+            "                  yaw_rate (body r); the same in trajectory.parquet\n"
             "  summary.json    status and metrics (time to goal, errors, clearance, ...)\n"
             "  scenario.toml   the scenario as run (with the overrides applied)\n"
             "  trajectory.png  the path: the whole workspace in 3D, a top and a side view\n"
@@ -630,9 +630,10 @@ def _run(args: argparse.Namespace) -> int:
     try:
         clear_run_outputs(out)  # none of a previous run's files is left beside these
         traj.to_csv(out / "trajectory.csv")
+        traj.to_parquet(out / "trajectory.parquet")
         traj.to_json(out / "summary.json")
         (out / "scenario.toml").write_text(scenario_to_toml(scenario))
-        wrote = ["trajectory.csv", "summary.json", "scenario.toml"]
+        wrote = ["trajectory.csv", "trajectory.parquet", "summary.json", "scenario.toml"]
         if not args.no_figures:
             from .plotting import save_figures  # Matplotlib only when figures are wanted
 
