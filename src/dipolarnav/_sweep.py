@@ -664,16 +664,22 @@ class _ToProjectLog(logging.Handler):
     """Hands Dask's log records to the ``dipolarnav.dask`` logger, one line each (no
     tracebacks) and at most as warnings: what Dask reports while it recovers (a worker
     restarted, a result gathered again) is not an error of the sweep, which reports its own.
-    ``--quiet`` (or the application's logging set-up) then decides what is shown."""
+    ``--quiet`` (or the application's logging set-up) then decides what is shown. A record
+    with no text (a killed worker's nanny logs several) is dropped, unless it carries an
+    exception: then that exception's first line, named after the logger, is the line."""
 
     def emit(self, record: logging.LogRecord) -> None:
         try:
             message = record.getMessage().strip()
         except Exception:
             message = str(record.msg).strip()
+        if not message:
+            exc = record.exc_info[1] if record.exc_info else None
+            if exc is None:
+                return  # an empty line says nothing ("dipolarnav: warning: distributed.nanny")
+            message = f"{record.name}: {type(exc).__name__}: {_first_line(exc)}"
         logging.getLogger("dipolarnav.dask").log(
-            min(record.levelno, logging.WARNING), "%s",
-            message.splitlines()[0] if message else record.name)
+            min(record.levelno, logging.WARNING), "%s", message.splitlines()[0])
 
 
 _DASK_LOGGERS = ("distributed", "bokeh", "tornado")
