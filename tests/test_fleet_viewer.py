@@ -183,3 +183,27 @@ def test_the_figure_functions_are_public_and_imported_on_first_use():
 
     with pytest.raises(AttributeError, match="no attribute 'nothing'"):
         _ = fleet.nothing
+
+
+def test_the_legend_gets_one_colour_string_per_entry(mixed):
+    """Plotly's legend takes a trace's colour as one colour: a trace coloured per vehicle (an
+    array) in the legend made Chromium log "Invalid color specifier: Array(3)". Such traces
+    leave the legend to a point-less proxy of the same name and group, after every trace."""
+    scene = _data(fleet_viewer_html(mixed))["scene"]["data"]
+    in_legend = [tr for tr in scene if tr.get("showlegend", True)]
+    for tr in in_legend:
+        for part in ("marker", "line"):
+            color = tr.get(part, {}).get("color")
+            assert color is None or isinstance(color, str), (tr["name"], part, color)
+    per_vehicle = [tr for tr in scene if tr.get("showlegend") is False and tr.get("legendgroup")]
+    assert {tr["name"] for tr in per_vehicle} == {"paths", "starts", "goals", "goal headings",
+                                                 "vehicles"}
+    names = [tr.get("name") for tr in scene]
+    for tr in per_vehicle:
+        proxy = scene[len(names) - 1 - names[::-1].index(tr["name"])]  # its last namesake
+        assert proxy is not tr and proxy["legendgroup"] == tr["name"]
+        assert proxy["showlegend"] is True and proxy["x"] == [None]
+        assert proxy["mode"] == tr["mode"]
+    assert [tr.get("name") for tr in in_legend] == [
+        "obstacle 0", "workspace boundary", "collisions", "paths", "starts", "goals",
+        "goal headings", "vehicles"]

@@ -115,6 +115,36 @@ def _joined(paths: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(pieces), np.concatenate(owners)
 
 
+#: The colour of a legend entry that stands for traces coloured vehicle by vehicle.
+LEGEND_COLOR = "#555555"
+
+
+def _legend_proxies(fig: go.Figure) -> None:
+    """Give the legend one colour string per entry: every trace coloured per vehicle (an
+    array of colours or of vehicle numbers) leaves the legend to a point-less proxy of the
+    same name, mode and group, drawn in :data:`LEGEND_COLOR`, appended after every trace
+    (the page finds the traces by the first index of their names). Plotly's legend takes a
+    trace's colour as one colour: given an array, Chromium's console logged "Invalid color
+    specifier: Array(3)" at every legend redraw. Clicking the entry still toggles the traces
+    (the legend group)."""
+    for trace in list(fig.data):
+        if trace.type != "scatter3d" or trace.showlegend is False:
+            continue
+        marker_color, line_color = trace.marker.color, trace.line.color
+        if isinstance(marker_color, str | type(None)) and isinstance(line_color, str | type(None)):
+            continue
+        trace.update(showlegend=False, legendgroup=trace.name)
+        marker = dict(color=LEGEND_COLOR,
+                      size=trace.marker.size if np.isscalar(trace.marker.size) else 5,
+                      symbol=trace.marker.symbol if isinstance(trace.marker.symbol, str)
+                      else "circle")
+        line = dict(color=LEGEND_COLOR, width=trace.line.width or 2)
+        fig.add_trace(go.Scatter3d(x=[None], y=[None], z=[None], mode=trace.mode,
+                                   name=trace.name, legendgroup=trace.name, showlegend=True,
+                                   opacity=trace.opacity, marker=marker, line=line,
+                                   hoverinfo="skip"))
+
+
 def _colorscale(colors: list[str]) -> list:
     """A stepped colorscale: value ``i`` (with ``cmin=-0.5, cmax=N-0.5``) is ``colors[i]``."""
     n = len(colors)
@@ -229,6 +259,8 @@ def fleet_scene_figure(traj, keep: np.ndarray, *, trail: int = 25) -> go.Figure:
                     symbol=["circle" if a else "x" for a in traj.active[first]],
                     line=dict(color="black", width=1)),
         text=[f"vehicle {i}" for i in range(n)], hovertemplate="%{text}<extra></extra>"))
+
+    _legend_proxies(fig)
 
     def ranges(b) -> dict[str, list[float]]:  # scene axes: east, north, down (reversed)
         mid, half = b
