@@ -143,7 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
             "with fixed-step RK4, and write into the output folder:\n"
             "  trajectory.csv  one row per recorded step, columns t, x, y, z, bank, elevation,\n"
             "                  azimuth, u, w1, w2, w3, potential (V), clearance, nearest,\n"
-            "                  yaw_rate (body r)\n"
+            "                  yaw_rate (body r); the same in trajectory.parquet\n"
             "  summary.json    status and metrics (time to goal, errors, clearance, ...)\n"
             "  scenario.toml   the scenario as run (with the overrides applied)\n"
             "  trajectory.png  the path: the whole workspace in 3D, a top and a side view\n"
@@ -161,7 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
             "  separation.png  the closest pair's gap over time, with the contact line\n"
             "  viewer.html     with --html: every vehicle moving on one time slider (see\n"
             "                  'dipolarnav view')\n"
-            "A folder holding another run's results or other files is refused (--force)."),
+            "A folder holding another run's results or other files is refused (--force); a "
+            "previous run of the same scenario name is replaced, with a note on stderr if its "
+            "scenario differs (other --set values, another duration)."),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_scenario_argument(run, optional=True,
                            winning_options="--duration, --time-step and --field")
@@ -355,10 +357,13 @@ def build_parser() -> argparse.ArgumentParser:
     schema.add_argument("--out", metavar="FILE", type=Path, default=None,
                         help="write the schema to FILE instead of printing it")
 
-    show = sub.add_parser("scenario", help="print a built-in scenario as a TOML file",
+    show = sub.add_parser("scenario", help="print a built-in scenario or fleet as a TOML file",
                           description="Print a built-in scenario in the TOML scenario format, "
-                                      "a starting point for your own.")
-    show.add_argument("name", choices=sorted(scenarios.NAMES))
+                                      "a starting point for your own: 'paper' (one vehicle), "
+                                      "or a fleet file: 'antipodal' (8 vehicles swapping "
+                                      "places through the centre) or 'random-fleet' (12 "
+                                      "vehicles among 4 random obstacles).")
+    show.add_argument("name", choices=sorted(scenarios.NAMES) + sorted(FLEET_TEMPLATES))
     return parser
 
 
@@ -616,7 +621,7 @@ def _run(args: argparse.Namespace) -> int:
     if changes:
         scenario = scenario.replace(**changes)
     out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(scenario.name)
-    _prepare_out(out, scenario.name, args)
+    _prepare_out(out, scenario, args)
     progress = False if args.quiet and args.progress is None else args.progress
     traj = simulate(scenario, record_every=args.record_every,
                     locate_switches=not args.no_locate_switches,
@@ -625,9 +630,10 @@ def _run(args: argparse.Namespace) -> int:
     try:
         clear_run_outputs(out)  # none of a previous run's files is left beside these
         traj.to_csv(out / "trajectory.csv")
+        traj.to_parquet(out / "trajectory.parquet")
         traj.to_json(out / "summary.json")
         (out / "scenario.toml").write_text(scenario_to_toml(scenario))
-        wrote = ["trajectory.csv", "summary.json", "scenario.toml"]
+        wrote = ["trajectory.csv", "trajectory.parquet", "summary.json", "scenario.toml"]
         if not args.no_figures:
             from .plotting import save_figures  # Matplotlib only when figures are wanted
 
@@ -663,10 +669,17 @@ def _quiet_failure(status: str, message: str | None, out: Path) -> None:
           file=sys.stderr)
 
 
-def _prepare_out(out: Path, name: str, args: argparse.Namespace) -> None:
+def _prepare_out(out: Path, scenario: Scenario | FleetScenario, args: argparse.Namespace) -> None:
     """Fail before simulating if the results cannot be written, or would mix with others;
-    and if the animation cannot be written."""
-    prepare_run_folder(out, name, force=args.force)
+    and if the animation cannot be written. A previous run of a scenario of the same name
+    but different (another ``--set``, another duration) is replaced with one line on stderr
+    saying so (not with ``--quiet``); a scenario of another name is refused unless
+    ``--force``."""
+    previous = _previous_scenario_text(out)
+    prepare_run_folder(out, scenario.name, force=args.force)
+    if previous is not None and previous != scenario_to_toml(scenario) and not args.quiet:
+        print(f"dipolarnav: note: --out {out}: replacing the results of a different run "
+              f"(its scenario.toml differs from this one's)", file=sys.stderr)
     try:
         probe = out / ".dipolarnav-write-test"
         probe.write_text("")
@@ -680,6 +693,14 @@ def _prepare_out(out: Path, name: str, args: argparse.Namespace) -> None:
             check_animation_path(args.animate)
         except DipolarNavError as err:
             raise DipolarNavError(f"--animate {err}") from None
+
+
+def _previous_scenario_text(out: Path) -> str | None:
+    """The ``scenario.toml`` of a previous run in ``out`` (None if there is none)."""
+    try:
+        return (out / "scenario.toml").read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None
 
 
 def _compare_recorded_fleet(traj, recorded: dict | None, args: argparse.Namespace) -> str:
@@ -720,7 +741,7 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario,
     if changes:
         fleet = fleet.replace(**changes)
     out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(fleet.name)
-    _prepare_out(out, fleet.name, args)
+    _prepare_out(out, fleet, args)
     # What draws the results, imported before the simulation (a long one must not end in a
     # missing module): Matplotlib and Plotly only when they are wanted.
     save_fleet_figures = write_fleet_html = animate_fleet = None
@@ -837,7 +858,7 @@ def _field(args: argparse.Namespace) -> int:
         fig.savefig(out, dpi=args.dpi)
     except OSError as err:
         raise DipolarNavError(f"--out {out}: cannot write the figure ({err.strerror})") from None
-    print(out)
+    print(f"wrote {out}")  # as the other commands say what they wrote
     return EXIT_OK
 
 
@@ -951,6 +972,29 @@ def _sweep_logged(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+#: The fleet templates of ``dipolarnav scenario``: name -> file in the package's data.
+FLEET_TEMPLATES = {"antipodal": "antipodal.toml", "random-fleet": "random-fleet.toml"}
+
+
+def fleet_template(name: str) -> str:
+    """The text of a fleet template of ``dipolarnav scenario`` (a fleet file with a
+    ``[fleet]`` generator, as ``examples/fleet_antipodal.toml`` and
+    ``examples/fleet_random.toml``).
+
+    Parameters
+    ----------
+    name : {"antipodal", "random-fleet"}
+
+    Returns
+    -------
+    str
+        The TOML document, its header comment saying how to run it.
+    """
+    from importlib.resources import files
+
+    return files("dipolarnav").joinpath("data", FLEET_TEMPLATES[name]).read_text(encoding="utf-8")
+
+
 def _folder_name(name: str) -> str:
     """A scenario name made safe as one folder name (no separators, no leading dots)."""
     safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).lstrip(".")
@@ -995,7 +1039,10 @@ def _main(argv: list[str] | None) -> int:
         if args.command == "sweep":
             return _sweep(args)
         if args.command == "scenario":
-            sys.stdout.write(scenario_to_toml(scenarios.by_name(args.name)))
+            if args.name in FLEET_TEMPLATES:
+                sys.stdout.write(fleet_template(args.name))
+            else:
+                sys.stdout.write(scenario_to_toml(scenarios.by_name(args.name)))
             return EXIT_OK
     except DipolarNavError as err:
         for line in str(err).splitlines():
