@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+from _worlds import PAPER_LAW
+
 from dipolarnav import Pose, Sphere, World
 from dipolarnav.fleet import FleetScenario, FleetVehicle, antipodal
 
@@ -22,7 +24,7 @@ def mixed_fleet() -> FleetScenario:
                      k_u=0.05, k_z=2e5),
     ]
     return FleetScenario(world, vehicles, coordination="none", duration=3.5,
-                         sensing_radius=10.0, name="mixed")
+                         sensing_radius=10.0, name="mixed", **PAPER_LAW)
 
 
 def swap_fleet(n: int = 4, duration: float = 2.0, **kw) -> FleetScenario:

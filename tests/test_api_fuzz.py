@@ -80,6 +80,10 @@ def _targets(folder: Path, sweep_dir: Path, run_dir: Path, table) -> dict:
                             ["field", "starts", "seed", "max_iterations", "progress"]),
         "find_k": (dn.find_k, dict(scenario=PAPER, grid=(4.0,), starts=10, max_iterations=10),
                    ["scenario", "grid", "starts", "seed", "max_iterations", "progress"]),
+        "certify_k": (dn.certify_k, dict(world=PAPER.world, goal=PAPER.goal, vehicle_radius=1.0,
+                                         eps=0.1, grid=(4.0,), random_starts=10),
+                      ["world", "goal", "vehicle_radius", "eps", "grid", "field_kind",
+                       "random_starts", "seed"]),
         "load_results": (dn.load_results, dict(directory=sweep_dir), ["directory"]),
         "load_run": (dn.load_run, dict(directory=run_dir), ["directory"]),
         "load_scenario": (dn.load_scenario, dict(path=folder / "paper.toml"), ["path"]),
@@ -224,7 +228,7 @@ def call_once(targets: dict, name: str, option: str, value, folder: Path):
     return None
 
 
-NAMES = ["simulate", "simulate_batch", "simulate_fleet", "critical_points", "find_k",
+NAMES = ["simulate", "simulate_batch", "simulate_fleet", "critical_points", "find_k", "certify_k",
          "load_results", "load_run", "load_scenario", "scenario_to_toml", "run_sweep",
          "summarize", "World", "Sphere", "Pose", "Scenario", "DipolarField", "ClassicField",
          "DipolarController", "FleetScenario", "FleetVehicle", "SweepDesign.from_text",
@@ -239,6 +243,7 @@ def test_every_public_function_and_class_is_a_target():
     """A public name that is neither a target nor a result/constant type fails here, so a new
     function is fuzzed too."""
     results = {"BatchResult", "Clearance", "CriticalPoint", "CriticalPointSearch", "KSearch",
+               "KCertificate",
                "Status", "SweepInterrupted", "SweepResult", "SweepSummary", "Trajectory",
                "FleetTrajectory", "DipolarNavError", "FlatFieldWarning", "FreeSpaceError",
                "ScenarioError", "json_schema", "SweepDesign"}

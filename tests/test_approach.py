@@ -20,8 +20,10 @@ from dipolarnav.cli import main
 from dipolarnav.laws._speed import speed_bound, speed_bound_reference
 
 #: An empty world of R = 150, the goal at the origin; k = 8 and the exponential approach term,
-#: as in the study of docs/laws.md.
-OPEN = dict(world=dn.World(150.0), k=8.0, k_l=0.05, stop_at_goal=False)
+#: as in the study of docs/laws.md; no speed bound and no approach unless a test sets them
+#: (the defaults have both).
+OPEN = dict(world=dn.World(150.0), k=8.0, k_l=0.05, stop_at_goal=False, max_speed=None,
+            approach_rate=None)
 
 
 def _open(start: dn.Pose, goal: dn.Pose | None = None, **changes) -> dn.Scenario:

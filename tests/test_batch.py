@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _worlds import PAPER_LAW
 
 import dipolarnav as dn
 from dipolarnav import Pose, Scenario, ScenarioError, Sphere, Status, World
@@ -69,7 +70,8 @@ def test_a_failing_run_does_not_stop_the_others(paper):
     # short timeout.
     world = World(50.0, [Sphere([10.0, 0.0, 0.0], 4.0)])
     crash = Scenario(world=world, start=Pose([4.0, 0.0, 0.0], [0.0, 0.0, 0.0]),
-                     goal=Pose([30.0, 0.0, 0.0]), k_u=1.0, k_z=2e6, time_step=0.5, duration=50.0)
+                     goal=Pose([30.0, 0.0, 0.0]), k_u=1.0, k_z=2e6, time_step=0.5, duration=50.0,
+                     **PAPER_LAW)
     reach = dn.scenarios.paper()
     short = dn.scenarios.paper().replace(duration=1.0)
     # Plain steps: guarded steps (the default) would refine the crash into a flight.

@@ -178,7 +178,10 @@ def test_small_k_runs_without_traceback(tmp_path):
 
 def test_failed_lyapunov_check_is_stated_plainly(tmp_path):
     path = tmp_path / "coarse.toml"
+    # The paper's law (the defaults' bounds keep V falling even with plain steps).
     path.write_text("[world]\nradius = 50.0\n[start]\nposition = [-30.0, 10.0, 5.0]\n"
+                    "[field]\nk = 4.0\n[vehicle]\nmax_speed = inf\n"
+                    "[controller]\nk_l = 0.0\napproach_rate = inf\n"
                     "[simulation]\nduration = 30.0\n")
     proc = cli("run", str(path), "--out", str(tmp_path / "o"), "--no-figures",
                "--no-locate-switches")

@@ -15,9 +15,9 @@ import math
 
 import numpy as np
 import pytest
+from _worlds import PAPER_LAW
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from _worlds import PAPER_LAW
 from test_fleet_reference import clustered_fleet
 
 import dipolarnav as dn

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from _worlds import PAPER_LAW
 
 from dipolarnav import Pose, Sphere, Status, World, fleet
 from dipolarnav.fleet import FleetOutcome, FleetScenario, FleetVehicle, simulate_fleet
@@ -31,7 +32,7 @@ def three(failing: dict, **options) -> FleetScenario:
                 FleetVehicle(Pose((80.0, 8.0, 0), (0.3, 0.2, 1.2)), Pose((80.0, 40.0, 0), UP),
                              **failing)]
     return FleetScenario(World(150.0, (Sphere((80.0, 0, 0), 5.0),)), tuple(vehicles),
-                         **options)
+                         **{**PAPER_LAW, **options})
 
 
 def stands_still(run, i: int) -> None:
@@ -71,7 +72,8 @@ def test_a_vehicle_standing_still_is_seen_and_can_be_touched(coordination):
     vehicles = (FleetVehicle(Pose((0, 60.0, 0), (0.3, 0.2, 1.2)), Pose((0, 90.0, 0), UP),
                              k_u=1e308),
                 FleetVehicle(Pose((-40.0, 60.0, 0), EAST), Pose((40.0, 60.0, 0), EAST)))
-    f = FleetScenario(World(150.0), vehicles, coordination=coordination, duration=30.0)
+    f = FleetScenario(World(150.0), vehicles, coordination=coordination, duration=30.0,
+                      **PAPER_LAW)
     for run in (simulate_fleet(f, progress=False), simulate_fleet(f, engine="reference")):
         assert run.status[0] is Status.DIVERGED
         stands_still(run, 0)
@@ -113,7 +115,7 @@ def test_arrival_means_arriving_and_staying():
     arrive and stay; 1 and 2 arrive first, at 20.93 s, and are pushed 9-13 off their goals
     by the time the last arrives (until 2026-12-24 all four were "reached"). The heading
     and bank errors at the first arrival and at the end."""
-    f = fleet.antipodal(4, 60.0)
+    f = fleet.antipodal(4, 60.0, **PAPER_LAW)
     for run in (simulate_fleet(f, progress=False), simulate_fleet(f, engine="reference")):
         tol = f.position_tolerance
         for v, s in zip(run.vehicles, run.status, strict=True):

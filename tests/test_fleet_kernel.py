@@ -13,6 +13,7 @@ import re
 import numba
 import numpy as np
 import pytest
+from _worlds import PAPER_LAW
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_fleet_reference import clustered_fleet, two_vehicle_fleet
@@ -309,7 +310,8 @@ def test_a_fleet_of_one_is_simulate(law):
     sc = dn.scenarios.paper().replace(duration=60.0, law=law)
     one = FleetScenario(sc.world, (FleetVehicle(sc.start, sc.goal, sc.vehicle_radius),),
                         k=sc.k, eps=sc.eps, k_u=sc.k_u, k_z=sc.k_z, k_phi=sc.k_phi,
-                        duration=sc.duration, time_step=sc.time_step, law=law)
+                        duration=sc.duration, time_step=sc.time_step, law=law, k_l=sc.k_l,
+                        max_speed=sc.max_speed, approach_rate=sc.approach_rate)
     exact = law == "body_rate"
     for every in (1, 7):
         a = simulate_fleet(one, refine_steps=False, record_every=every, progress=False)
@@ -363,7 +365,7 @@ def test_a_symmetric_swap_stays_symmetric():
     """Six vehicles on a circle (see the reference's test of the same name: to round-off,
     until the first switch of the law; the bank left out)."""
     n = 6
-    f = fleet.antipodal(n, 30.0, layout="circle", duration=1.3)
+    f = fleet.antipodal(n, 30.0, layout="circle", duration=1.3, **PAPER_LAW)
     run = simulate_fleet(f, refine_steps=False, until_all_arrived=False, progress=False)
     states = run.states
     assert run.metrics["conflicts"] == n
@@ -418,7 +420,7 @@ def test_a_step_out_of_free_space_is_a_contact_as_in_the_reference(obstacles, st
     attitude = fleet.chord_attitude(np.subtract(goal, start))
     vehicles = (FleetVehicle(Pose(start, attitude), Pose(goal, attitude)),
                 FleetVehicle(Pose((0, 25.0, 0)), Pose((0, 25.0, 0))))
-    f = FleetScenario(World(30.0, obstacles), vehicles, k_u=k_u, duration=0.05)
+    f = FleetScenario(World(30.0, obstacles), vehicles, k_u=k_u, duration=0.05, **PAPER_LAW)
     run = simulate_fleet(f, refine_steps=False, until_all_arrived=False, progress=False)
     assert run.status[0] is status and run.vehicles[0]["contact"] == contact
     assert run.vehicles[0]["end_time"] == 0.01 and np.all(np.isfinite(run.states))
@@ -454,7 +456,7 @@ def test_deadlock_ends_the_run_with_the_stalled_vehicles():
     vehicles = (FleetVehicle(Pose((-40.0, 0, 0), a), Pose((3.0, 0, 0), a)),
                 FleetVehicle(Pose((0.5, 0.0, 0), a), Pose((0.0, 0, 0), a)))
     f = FleetScenario(World(150.0), vehicles, stall_window=5.0, duration=100.0,
-                      position_tolerance=0.5)
+                      position_tolerance=0.5, **PAPER_LAW)
     stopped = simulate_fleet(f, stop_on_deadlock=True, progress=False)
     assert stopped.outcome is FleetOutcome.DEADLOCK and stopped.metrics["deadlock"]
     # Vehicle 1 arrived at the start and was pushed off its goal: left_goal.
@@ -492,7 +494,7 @@ def test_the_step_limit_stops_the_vehicle():
     fly on: tests/test_fleet_failures.py.)"""
     attitude = fleet.chord_attitude([-1.0, 0, 0])
     vehicles = (FleetVehicle(Pose((25.0, 0, 0), attitude), Pose((0.0, 0, 0), attitude)),)
-    f = FleetScenario(World(30.0), vehicles, k_u=1.0, duration=0.05)
+    f = FleetScenario(World(30.0), vehicles, k_u=1.0, duration=0.05, **PAPER_LAW)
     loop = E._FleetLoop(f, 1, False, False)
     loop.max_halvings = 1
     loop.advance(10)
@@ -508,7 +510,7 @@ def test_the_step_limit_stops_the_vehicle():
 
 
 def test_the_result_table_files_and_repr(tmp_path):
-    run = simulate_fleet(fleet.antipodal(3, 20.0), record_every=10, progress=False)
+    run = simulate_fleet(fleet.antipodal(3, 20.0, **PAPER_LAW), record_every=10, progress=False)
     table = run.table()
     assert table.splitlines()[0].split()[:2] == ["vehicle", "status"]
     assert "outcome" in table and len(table.splitlines()) > 3 + 3
@@ -596,7 +598,7 @@ def _crash_beside_a_neighbour() -> FleetScenario:
     vehicles = (FleetVehicle(Pose((15.0, 0, 0), x), Pose((-15.0, 0, 0), x)),
                 FleetVehicle(Pose((8.0, 12.0, 0)), Pose((12.0, 16.0, 0))))
     return FleetScenario(World(30.0, (Sphere((0.0, 0.0, 0.0), 3.0),)), vehicles, k_u=5.0,
-                         duration=0.5)
+                         duration=0.5, **PAPER_LAW)
 
 
 @pytest.mark.parametrize("steps", [1, 7, 64])

@@ -13,7 +13,7 @@ import math
 import mpmath as mp
 import numpy as np
 import pytest
-from _worlds import EPS, HYPOTHESIS, free_points, make_world
+from _worlds import EPS, HYPOTHESIS, PAPER_LAW, free_points, make_world
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
@@ -151,7 +151,7 @@ def two_vehicle_fleet(p0, p1, *, goal0=(40.0, 0.0, 0.0), goal1=(-40.0, 10.0, 0.0
 def test_field_matches_mpmath_at_random_clusters():
     rng = np.random.default_rng(11)
     for _ in range(3):
-        f, P = clustered_fleet(rng, 4)
+        f, P = clustered_fleet(rng, 4, **PAPER_LAW)
         for i in range(f.n):
             assert_matches_mpmath(f, P, i)
 
@@ -161,7 +161,7 @@ def test_field_matches_mpmath_at_random_clusters():
 def test_field_matches_mpmath_at_the_sensing_sphere(offset):
     """``|p_0 - p_1| = d_s`` exactly (``s/S = 1`` to the last bit), and just either side."""
     p0 = np.array([3.0, 4.0, 5.0])
-    f = two_vehicle_fleet(p0, p0 + [20.0, 0.0, 0.0])
+    f = two_vehicle_fleet(p0, p0 + [20.0, 0.0, 0.0], **PAPER_LAW)
     P = np.array([p0, p0 + [20.0 + offset, 0.0, 0.0]])
     if offset == 0.0:
         s = float(np.sum((P[0] - P[1]) ** 2)) - 4.0
@@ -178,7 +178,7 @@ def test_field_matches_mpmath_near_contact(gap):
     p0 = np.array([3.0, 4.0, 5.0])
     direction = np.array([2.0, -1.0, 2.0]) / 3.0
     P = np.array([p0, p0 + (2.0 + gap) * direction])
-    f = two_vehicle_fleet(*P)
+    f = two_vehicle_fleet(*P, **PAPER_LAW)
     # The relative accuracy is that of s_ij = |p_i - p_j|^2 - (r_i + r_j)^2 itself.
     values = assert_matches_mpmath(f, P, 0, rtol=1e-11 + 8 * EPS * 4 / (4 * gap))
     assert 1 - values.value[0] < 2 * gap  # V -> 1 at contact
@@ -191,7 +191,7 @@ def test_field_matches_mpmath_at_the_goal_with_a_neighbour_close(distance):
     (it acts while :math:`C_i < X`: here the neighbour is within 6.6 of the goal)."""
     goal = np.array([10.0, -5.0, 2.0])
     P = np.array([goal, goal + distance * np.array([0.0, 0.6, 0.8])])
-    f = two_vehicle_fleet(*P, goal0=goal)
+    f = two_vehicle_fleet(*P, goal0=goal, **PAPER_LAW)
     values = assert_matches_mpmath(f, P, 0)
     assert values.f[0] > 0 and values.value[0] > 0
     assert np.linalg.norm(values.gradient[0]) > 0
@@ -297,7 +297,7 @@ def test_with_no_neighbour_within_the_sensing_radius_the_field_is_the_single_veh
 
 def test_coordination_none_ignores_every_other_vehicle():
     rng = np.random.default_rng(5)
-    f, P = clustered_fleet(rng, 5)
+    f, P = clustered_fleet(rng, 5, **PAPER_LAW)
     none = fleet_field(f.replace(coordination="none"), P)
     assert np.all(none.C == 1.0)
     for i, v in enumerate(f.vehicles):
@@ -316,7 +316,7 @@ def test_the_law_is_the_single_vehicle_law_on_each_vehicles_field(limits):
         FleetVehicle(Pose(s, rng.uniform(-2, 2, 3)), Pose(-0.5 * s, rng.uniform(-2, 2, 3)),
                      k_u=[1e-3, None, 3e-3, None][i], k_phi=[None, 2.0, (1, 2, 3), None][i])
         for i, s in enumerate(starts))
-    f = FleetScenario(world, vehicles, k_z=1e4, **limits)
+    f = FleetScenario(world, vehicles, k_z=1e4, **{**PAPER_LAW, **limits})
     states = np.array([v.start.state for v in vehicles])
     commands = fleet.fleet_commands(f, states)
     for i, v in enumerate(vehicles):
@@ -372,7 +372,7 @@ def test_a_symmetric_swap_stays_symmetric():
     the law), and it feeds back into nothing else.
     """
     n = 6
-    f = fleet.antipodal(n, 30.0, layout="circle")
+    f = fleet.antipodal(n, 30.0, layout="circle", **PAPER_LAW)
     run = fleet.reference_fleet_run(f, 130, until_all_arrived=False)
     states = run.states
     assert len(run.conflicts) == n  # every neighbouring pair within d_s
@@ -436,7 +436,7 @@ def test_a_step_out_of_free_space_is_a_contact_with_what_it_hit(obstacles, start
     attitude = fleet.chord_attitude(direction)
     vehicles = (FleetVehicle(Pose(start, attitude), Pose(goal, attitude)),
                 FleetVehicle(Pose((0, 25.0, 0)), Pose((0, 25.0, 0))))
-    f = FleetScenario(World(30.0, obstacles), vehicles, k_u=k_u, duration=0.05)
+    f = FleetScenario(World(30.0, obstacles), vehicles, k_u=k_u, duration=0.05, **PAPER_LAW)
     run = fleet.reference_fleet_run(f, until_all_arrived=False)
     assert run.status[0] is status and run.contact[0] == contact
     assert run.end_time[0] == 0.01 and np.all(np.isfinite(run.states))
@@ -682,7 +682,7 @@ def test_the_reference_swap_of_two_keeps_the_published_margin():
     """The swap of two at the reference settings, its first 3 s: the closest approach,
     8.94 at 1.43 s, the project's reference value (8.9). The whole run (arrival at 20.7 s)
     is in benchmarks/fleet_reference.py."""
-    f = fleet.antipodal(2, 60.0)
+    f = fleet.antipodal(2, 60.0, **PAPER_LAW)
     run = fleet.reference_fleet_run(f, 300)
     assert not run.collisions and run.conflicts == {(0, 1)}
     assert run.min_gap == pytest.approx(8.94, abs=0.01) and run.min_gap_pair == (0, 1)

@@ -292,7 +292,9 @@ def test_law_code_and_controller_errors():
     (dict(level_angle=0.0), "level_angle: must be positive, got 0"),
     (dict(k_l=-0.1), "k_l: must be non-negative, got -0.1"),
     (dict(approach_rate=-0.5), "approach_rate: must be non-negative, got -0.5"),
-    (dict(approach_rate=math.inf), "approach_rate: must be finite, got inf"),
+    (dict(approach_rate=math.nan), "approach_rate: must be finite, got nan"),
+    (dict(max_speed="fast"), 'max_speed: must be a positive number, "auto" or none, got the '
+     "string 'fast'"),
     (dict(approach_rate="1"), "approach_rate: must be a number, got the string '1'"),
     (dict(stop_at_goal="no"), "stop_at_goal: must be true or false, got the string 'no'"),
 ])
@@ -328,11 +330,18 @@ def test_law_settings_round_trip_through_a_scenario_file(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text(dn.scenario_to_toml(sc))
     assert dn.load_scenario(path) == sc
-    # The paper's law writes none of the new keys: old files stay as they were.
+    # The paper's law writes the keys whose defaults it does not take (no bound, no linear
+    # term, no approach: the defaults arrive, the paper's law does not), and none other.
     text = dn.scenario_to_toml(dn.scenarios.paper())
-    for key in ("law", "max_speed", "max_rates", "level_angle", "k_l", "approach_rate",
-                "stop_at_goal"):
+    for key in ("law", "max_rates", "level_angle", "stop_at_goal"):
         assert key not in text
+    for line in ("max_speed = inf", "k_l = 0.0", "approach_rate = inf"):
+        assert line in text.splitlines()
+    (tmp_path / "p.toml").write_text(text)
+    assert dn.load_scenario(tmp_path / "p.toml") == dn.scenarios.paper()
+    # inf in Python is "no bound" too.
+    assert dn.scenarios.paper().replace(max_speed=math.inf, approach_rate=math.inf) \
+        == dn.scenarios.paper()
 
 
 def test_run_with_a_law_from_the_command_line(tmp_path, capsys):

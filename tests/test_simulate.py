@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from _worlds import PAPER_LAW
 from scipy.integrate import solve_ivp
 
 import dipolarnav as dn
@@ -335,7 +336,7 @@ def test_status_timeout(paper_scenario):
 def test_status_collided():
     """Pointed at an obstacle 9 units away with 200x the speed gain: the first step (16 units
     along the heading) jumps into it."""
-    sc = Scenario(world=_one_obstacle_world(), start=Pose((-40.0, 1.0, 0.0), (0.0, 0.0, 0.0)),
+    sc = Scenario(**PAPER_LAW, world=_one_obstacle_world(), start=Pose((-40.0, 1.0, 0.0), (0.0, 0.0, 0.0)),
                   k_u=1.0, time_step=0.01, duration=50.0)
     traj = dn.simulate(sc, refine_steps=False)
     _assert_status(traj, Status.COLLIDED, ("collided with obstacle 0",))
@@ -354,7 +355,7 @@ def test_status_left_workspace():
     """Heading for the goal from 40 units out with 400x the speed gain and 10x the step: the
     first step (about 120 units) overshoots the goal and crosses the far boundary. The run says
     so, and flags the jump: the exact solution could not get there."""
-    sc = Scenario(world=World(50.0), start=Pose((0.0, 40.0, 0.0), (0.0, 0.0, -np.pi / 2)),
+    sc = Scenario(**PAPER_LAW, world=World(50.0), start=Pose((0.0, 40.0, 0.0), (0.0, 0.0, -np.pi / 2)),
                   k_u=2.0, time_step=0.05, duration=20.0)
     assert dn.simulate(sc).metrics["min_clearance"] > 0  # guarded steps: no contact
     traj = dn.simulate(sc, refine_steps=False)
@@ -423,7 +424,7 @@ def test_status_diverged():
     (The field itself no longer overflows: B and gamma^k are handled through logarithms,
     see test_large_k_potential_far_from_goal.)
     """
-    sc = Scenario(world=_one_obstacle_world(), start=Pose((-40.0, 1.0, 0.0), (0.0, 0.0, 0.0)),
+    sc = Scenario(**PAPER_LAW, world=_one_obstacle_world(), start=Pose((-40.0, 1.0, 0.0), (0.0, 0.0, 0.0)),
                   k_u=1e306, duration=60.0)
     traj = dn.simulate(sc)
     _assert_status(traj, Status.DIVERGED, ("diverged", "non-finite"))
@@ -436,7 +437,7 @@ def test_status_diverged():
 def test_step_into_obstacle_is_collided_not_diverged():
     """A step into an obstacle is 'collided' for k = 4 and k = 2 (NaN inside it), not 'diverged'."""
     world = World(50.0, [Sphere((-25.0, 0.0, 0.0), 15.0)])
-    base = Scenario(world=world, start=Pose((-45.0, 0.5, 0.0), (0.0, 0.0, 0.0)), k=4.0,
+    base = Scenario(**PAPER_LAW, world=world, start=Pose((-45.0, 0.5, 0.0), (0.0, 0.0, 0.0)),
                     k_u=5e-2, time_step=0.05, duration=10.0)
     # The straight-line predictor of the first step ends inside obstacle 0.
     s0 = base.start.state
@@ -593,14 +594,14 @@ def test_reached_with_a_failed_lyapunov_check_is_not_a_success():
     """Start on the dipole plane in a small world with the paper's (fast) gains: the vehicle
     gets there, but V rose by more than round-off on some step. The status says what happened;
     ``success`` and ``trusted`` say it is not a faithful solution of the closed loop."""
-    traj = dn.simulate(Scenario(world=World(50.0), start=Pose((0.0, 20.0, 0.0))))
+    traj = dn.simulate(Scenario(**PAPER_LAW, world=World(50.0), start=Pose((0.0, 20.0, 0.0))))
     assert traj.status is Status.REACHED
     assert traj.metrics["max_potential_increase"] > 1e-9
     assert traj.metrics["lyapunov_check"].startswith("FAILED: V rose by")
     assert not traj.trusted and not traj.success
     # The paper's k_z is far too fast for this small world (u ~ 4000 near the goal); with a
     # speed gain that suits it the same run is clean.
-    fine = dn.simulate(Scenario(world=World(50.0), start=Pose((0.0, 20.0, 0.0)), k_z=2e2))
+    fine = dn.simulate(Scenario(**PAPER_LAW, world=World(50.0), start=Pose((0.0, 20.0, 0.0)), k_z=2e2))
     assert fine.status is Status.REACHED and fine.success, fine.metrics["lyapunov_check"]
 
 
@@ -625,7 +626,7 @@ def test_a_step_longer_than_its_clearance_fails_the_check():
 def test_a_step_that_covers_half_the_way_to_the_goal_fails_the_check():
     """A small open world with the paper's gains: the speed is so high that one step of
     dt = 0.01 lands on the goal from 4.4 units away. 'reached', but not to be trusted."""
-    sc = Scenario(world=World(50.0), start=Pose((20.0, 0.0, 0.0)))
+    sc = Scenario(**PAPER_LAW, world=World(50.0), start=Pose((20.0, 0.0, 0.0)))
     traj = dn.simulate(sc, refine_steps=False)
     assert traj.status is Status.REACHED
     assert traj.metrics["max_step_to_goal_distance"] > 0.5

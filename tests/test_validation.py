@@ -279,7 +279,7 @@ def test_bounds_declared_in_format_are_the_ones_enforced():
                     parse_scenario(edit({path: -1.0}), source=SOURCE)
                 assert isinstance(parse_scenario(edit({path: 0.0})), Scenario)
                 checked += 1
-    assert checked == 17  # 13 positive, 4 non-negative
+    assert checked == 18  # 13 positive, 5 non-negative
     assert OBSTACLE_FORMAT["radius"].bound == "positive"
 
 
@@ -415,7 +415,8 @@ def test_bad_set_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch, argv, lin
 
 # -- the manual's table -------------------------------------------------------------------
 _KIND_WORDS = {"number": "number", "vector3": "3 numbers", "number_or_vector3": "number or 3 numbers",
-               "number_or_auto": 'number or `"auto"`',
+               "number_or_auto": 'number or `"auto"`', "bound": "number or `inf`",
+               "bound_or_auto": 'number, `"auto"` or `inf`', "boolean": "boolean",
                "string": "string", "obstacles": "array of tables"}
 
 

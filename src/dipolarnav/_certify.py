@@ -79,6 +79,7 @@ import numpy as np
 
 from ._errors import DipolarNavError
 from ._jit import allocating, compile_lock, compiled
+from ._limits import check_length, check_number, shown
 from ._world import Pose, World
 from .kinematics import heading
 
@@ -568,15 +569,23 @@ def _grid(grid: Iterable[float]) -> tuple[float, ...]:
     return _k_grid(grid)
 
 
+#: At most this many random starts (each is a descent of up to a few hundred steps).
+MAX_RANDOM_STARTS = 10**6
+
+
 def _check_count(value: Any, name: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
-        raise DipolarNavError(f"{name}: must be a non-negative integer, got {value!r}")
+        raise DipolarNavError(f"{name}: must be a non-negative integer, got {shown(value)}")
+    if name == "random_starts" and value > MAX_RANDOM_STARTS:
+        raise DipolarNavError(f"{name}: at most {MAX_RANDOM_STARTS}, got {shown(value)}")
+    if name == "seed" and value >= 2**63:
+        raise DipolarNavError(f"{name}: must be below 2**63, got {shown(value)}")
     return int(value)
 
 
 def _field_kind(value: Any) -> str:
-    if value not in ("dipolar", "classic"):
-        raise DipolarNavError(f"field_kind: must be 'dipolar' or 'classic', got {value!r}")
+    if not isinstance(value, str) or value not in ("dipolar", "classic"):
+        raise DipolarNavError(f"field_kind: must be 'dipolar' or 'classic', got {shown(value)}")
     return value
 
 
@@ -656,6 +665,8 @@ def certify_k(world: World, goal: Pose, vehicle_radius: float, eps: float, *,
         raise TypeError(f"world must be a World, got {type(world).__name__}")
     if not isinstance(goal, Pose):
         raise TypeError(f"goal must be a Pose, got {type(goal).__name__}")
+    vehicle_radius = check_length(vehicle_radius, "vehicle_radius", bound="non-negative")
+    eps = check_number(eps, "eps")
     key = _key(world, goal, vehicle_radius, eps, ks, field_kind, random_starts, seed)
     with _cache_lock:
         hit = _cache.get(key)
