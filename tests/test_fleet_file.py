@@ -119,7 +119,7 @@ def test_the_antipodal_example_has_spec_fleet_settings():
 def test_the_random_example_is_a_random_fleet_among_obstacles():
     f = dn.load_scenario(RANDOM)
     assert f.n == 12 and len(f.world.obstacles) == 4 and f.world.radius == 100.0
-    assert f == fleet.random_fleet(1, 12, elevation=(-math.pi / 6, math.pi / 6),
+    assert f == fleet.random_fleet(2, 12, elevation=(-math.pi / 6, math.pi / 6),
                                    workspace_radius=100.0, n_obstacles=4,
                                    obstacle_radius=(5.0, 15.0), sensing_radius=15.0,
                                    duration=120.0, name="fleet-random",
