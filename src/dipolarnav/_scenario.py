@@ -200,15 +200,7 @@ class Scenario(FieldwiseEquality):
                 problems.append(str(err))
         if not isinstance(self.law, str) or self.law not in LAWS:
             problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {shown(self.law)}")
-        # inf is "no bound" (a scenario file cannot write None).
-        for key in ("max_speed", "approach_rate"):
-            if isinstance(getattr(self, key), float | int) and getattr(self, key) == math.inf:
-                object.__setattr__(self, key, None)
-        if isinstance(self.max_speed, str):
-            if self.max_speed != AUTO:
-                problems.append(f'max_speed: must be a positive number, "auto" or none, got the '
-                                f'string {self.max_speed!r}')
-        elif self.max_speed is not None:
+        if check_speed_bound(self, problems):
             _check(problems, "max_speed", self.max_speed, check_number)
         if self.approach_rate is not None:
             _check(problems, "approach_rate", self.approach_rate, _non_negative)
@@ -372,6 +364,25 @@ class Scenario(FieldwiseEquality):
     def n_steps(self) -> int:
         """Number of RK4 steps in ``duration``."""
         return check_steps(self.duration, self.time_step)
+
+
+def check_speed_bound(scenario: object, problems: list[str]) -> bool:
+    """The bounds of ``scenario`` (a frozen :class:`Scenario` or ``FleetScenario``) as both
+    take them: ``inf`` is "no bound" for ``max_speed`` and ``approach_rate`` (a scenario file
+    cannot write ``None``) and becomes ``None``; a string ``max_speed`` must be ``"auto"``.
+
+    Returns whether ``max_speed`` is a value still to be checked as a number.
+    """
+    for key in ("max_speed", "approach_rate"):
+        value = getattr(scenario, key)
+        if isinstance(value, float | int) and value == math.inf:
+            object.__setattr__(scenario, key, None)
+    if isinstance(scenario.max_speed, str):
+        if scenario.max_speed != AUTO:
+            problems.append(f'max_speed: must be a positive number, "auto" or none, got the '
+                            f'string {shown(scenario.max_speed)}')
+        return False
+    return scenario.max_speed is not None
 
 
 def _check(problems: list[str], key: str, value: object, rule) -> None:

@@ -13,7 +13,6 @@ vehicle terms :math:`S_{ij} = d_s^2 - (r_i + r_j)^2` must be positive).
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -29,7 +28,13 @@ from .._limits import (
     check_steps,
     shown,
 )
-from .._scenario import AUTO, AUTO_SPEED_TIME, FIELD_KINDS, FieldwiseEquality, _check_label
+from .._scenario import (
+    AUTO_SPEED_TIME,
+    FIELD_KINDS,
+    FieldwiseEquality,
+    _check_label,
+    check_speed_bound,
+)
 from .._world import Pose, World
 from ..laws import LAWS, LEVEL_ANGLE
 
@@ -286,15 +291,7 @@ class FleetScenario(FieldwiseEquality):
                             f"got {shown(self.field_kind)}")
         if not isinstance(self.law, str) or self.law not in LAWS:
             problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {shown(self.law)}")
-        # inf is "no bound" (a scenario file cannot write None); "auto" is R / 7.5.
-        for key in ("max_speed", "approach_rate"):
-            if isinstance(getattr(self, key), float | int) and getattr(self, key) == math.inf:
-                object.__setattr__(self, key, None)
-        if isinstance(self.max_speed, str):
-            if self.max_speed != AUTO:
-                problems.append(f'max_speed: must be a positive number, "auto" or none, got the '
-                                f'string {self.max_speed!r}')
-        elif self.max_speed is not None:
+        if check_speed_bound(self, problems):
             checked["max_speed"] = _rule(problems, check_number, self.max_speed, "max_speed")
         if self.max_rates is not None:
             checked["max_rates"] = _rule(problems, check_gains, self.max_rates, "max_rates")
