@@ -305,3 +305,35 @@ def test_the_sweep_summary_lists_stalls_and_step_limits_among_its_alarms(orbit):
     assert "stalled: 1 run(s), V no longer falling or no progress (likely held" in text
     assert "!! STEP LIMIT: 1 run(s) needed a step shorter than the integrator allows" in text
     assert "timeout 1, diverged 0, step_limit 1" in text.splitlines()[1]
+
+
+# --------------------------------------------------------------------------------------------
+# Decision thresholds, tested at their boundaries
+# --------------------------------------------------------------------------------------------
+def test_the_stall_tolerance_decides_at_its_boundary():
+    """The stall test compares the logit's drop over the window, from checkpoint to
+    checkpoint, with ``stall_tolerance``: measured on a run that stalls (the spurious minimum
+    of examples/spurious_minimum.toml, its drop 3e-10 at the checkpoint where it stalled,
+    9e-4 at the one before), a tolerance just above that drop stalls it there by that test,
+    one just below does not (it is then the no-progress test that stops it). A kernel that compared with twice the tolerance, or with ``<``
+    where the drop equals it, fails here (an orbit far from the threshold would not)."""
+    sc = dn.load_scenario(ROOT / "examples" / "spurious_minimum.toml")
+    stalled = dn.simulate(sc, record_every=1)
+    assert stalled.status is Status.STALLED and "log(V/(1-V)) fell" in stalled.message
+    steps = stalled.metrics["steps"]
+    checks, every = _kernel.stall_checkpoints(int(round(sc.stall_window / sc.time_step)))
+    assert steps % every == 0  # it stalled at a checkpoint; rows are steps (record_every=1)
+    c = steps // every
+    drop = logit(stalled, (c - checks) * every) - logit(stalled, c * every)
+    before = logit(stalled, (c - 1 - checks) * every) - logit(stalled, (c - 1) * every)
+    assert 0.0 < drop <= sc.stall_tolerance < before
+    at = dn.simulate(sc.replace(stall_tolerance=drop))  # equal: still a stall ("at most")
+    assert at.status is Status.STALLED and at.metrics["steps"] == steps
+    above = dn.simulate(sc.replace(stall_tolerance=drop * (1 + 1e-9)))
+    assert above.status is Status.STALLED and above.metrics["steps"] == steps
+    # Just below, the logit's test passes; here the vehicle also made no progress over the
+    # window, so the other test stops it at that checkpoint, for its own reason.
+    below = dn.simulate(sc.replace(stall_tolerance=drop * (1 - 1e-9)))
+    assert "log(V/(1-V)) fell" not in below.message
+    assert "no progress over the last 20 s" in below.message
+    assert "log(V/(1-V)) fell" in above.message and "log(V/(1-V)) fell" in at.message
