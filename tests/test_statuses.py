@@ -312,11 +312,12 @@ def test_the_sweep_summary_lists_stalls_and_step_limits_among_its_alarms(orbit):
 # --------------------------------------------------------------------------------------------
 def test_the_stall_tolerance_decides_at_its_boundary():
     """The stall test compares the logit's drop over the window, from checkpoint to
-    checkpoint, with ``stall_tolerance``: measured on a run that stalls (the spurious minimum
-    of examples/spurious_minimum.toml, its drop 3e-10 at the checkpoint where it stalled,
-    9e-4 at the one before), a tolerance just above that drop stalls it there by that test,
-    one just below does not (it is then the no-progress test that stops it). A kernel that compared with twice the tolerance, or with ``<``
-    where the drop equals it, fails here (an orbit far from the threshold would not)."""
+    checkpoint, with ``stall_tolerance``. Measured on a run that stalls (the spurious minimum
+    of examples/spurious_minimum.toml: its drop is 3e-10 at the checkpoint where it stalled,
+    9e-4 at the one before), a tolerance equal to that drop or just above it stalls the run
+    there by that test; one just below does not (the no-progress test then stops it). A
+    kernel that compared with twice the tolerance, or with ``<`` for ``<=``, fails here; an
+    orbit far from the threshold would not."""
     sc = dn.load_scenario(ROOT / "examples" / "spurious_minimum.toml")
     stalled = dn.simulate(sc, record_every=1)
     assert stalled.status is Status.STALLED and "log(V/(1-V)) fell" in stalled.message
