@@ -14,7 +14,7 @@ from _worlds import HYPOTHESIS, controllers
 from hypothesis import given
 
 import dipolarnav as dn
-from dipolarnav import _critical
+from dipolarnav import _critical, _critical_search
 
 ROOT = Path(__file__).resolve().parents[1]
 #: SPEC's k example (R = 50, one obstacle of radius 8 on the x axis behind the goal) with
@@ -85,7 +85,7 @@ def assert_critical_and_classified(field: dn.DipolarField, point: dn.CriticalPoi
     np.testing.assert_allclose(point.eigenvalues, lam, rtol=1e-6,
                                atol=2 * point.hessian_error + 1e-9 * top)
     # ... hence the same signs where the sign is resolved, and the same kind.
-    zero = np.abs(lam) <= _critical.ZERO_EIGENVALUE * top
+    zero = np.abs(lam) <= _critical_search.ZERO_EIGENVALUE * top
     resolved = np.abs(lam) > 10 * np.maximum(np.abs(lam - point.eigenvalues),
                                              point.hessian_error)
     assert np.array_equal(np.sign(point.eigenvalues[resolved]), np.sign(lam[resolved]))

@@ -23,9 +23,8 @@ from hypothesis import strategies as st
 
 import dipolarnav._sweep as sweep_module
 from dipolarnav import cli
-from dipolarnav._sweep import _read_results, run_sweep
+from dipolarnav._sweep import _read_results, load_results, run_sweep
 from dipolarnav._sweep_design import SweepDesign
-from dipolarnav._sweep_summary import load_results
 
 TINY = """\
 name = "tiny"

@@ -17,9 +17,9 @@ from scipy.stats import binomtest
 
 import dipolarnav as dn
 from dipolarnav import _sweep_summary as ss
+from dipolarnav._sweep import load_results
 from dipolarnav._sweep_summary import (
     SweepSummary,
-    load_results,
     rows_from_trajectories,
     summarize,
     wilson_interval,

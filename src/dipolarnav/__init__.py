@@ -29,9 +29,9 @@ from ._run_folder import load_run
 from ._scenario import Scenario
 from ._scenario_file import json_schema, load_scenario, scenario_to_toml
 from ._simulate import simulate
-from ._sweep import SweepInterrupted, SweepResult, run_sweep
+from ._sweep import SweepInterrupted, SweepResult, load_results, run_sweep
 from ._sweep_design import SweepDesign
-from ._sweep_summary import SweepSummary, load_results, summarize
+from ._sweep_summary import SweepSummary, summarize
 from ._trajectory import Status, Trajectory
 from ._world import Clearance, Pose, Sphere, World
 from .fleet import FleetScenario, FleetTrajectory, FleetVehicle, simulate_fleet

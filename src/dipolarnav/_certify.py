@@ -52,7 +52,7 @@ in free space; where the changes of :math:`\Phi` fall below its round-off, until
   ``-1e-6`` of the largest is a candidate minimum, and is *confirmed* as
   :func:`dipolarnav.critical_points` would report it: the relative-gradient (flat region)
   test and the classification by the eigenvalues of :math:`\nabla^2 V` with their error bound
-  (:func:`dipolarnav._critical._verify`, :func:`~dipolarnav._critical._classify`): a
+  (:func:`dipolarnav._critical_search._verify`, :func:`~dipolarnav._critical_search._classify`): a
   ``minimum``, or a ``degenerate`` or ``unresolved`` point without a negative eigenvalue, is a
   spurious minimum;
 - *unconverged* after 200 steps (counted).
@@ -77,6 +77,8 @@ from typing import Any
 
 import numpy as np
 
+from . import _critical_search as crit
+from ._critical_search import _k_grid, _random_free_points, _structured_starts
 from ._errors import DipolarNavError
 from ._jit import allocating, compile_lock, compiled
 from ._limits import check_length, check_number, shown
@@ -494,7 +496,6 @@ class _Search:
 
     def __init__(self, world: World, goal: Pose, vehicle_radius: float, eps: float,
                  field_kind: str, random_starts: int, seed: int):
-        from ._critical import _random_free_points, _structured_starts
         from ._field import ClassicField, DipolarField
 
         if field_kind == "classic":
@@ -520,7 +521,6 @@ class _Search:
     def spurious(self, k: float, *, stop_at_first: bool) -> tuple[int, int]:
         """Spurious minima found for ``k`` (distinct, degenerate sets merged), and the runs
         that did not converge."""
-        from . import _critical as crit
 
         field = copy.copy(self.field)
         field.k = float(k)
@@ -564,7 +564,6 @@ class _Search:
 
 
 def _grid(grid: Iterable[float]) -> tuple[float, ...]:
-    from ._critical import _k_grid
 
     return _k_grid(grid)
 

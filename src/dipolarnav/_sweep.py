@@ -40,7 +40,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from ._batch import simulate_batch
-from ._errors import DipolarNavError
+from ._errors import DipolarNavError, ScenarioError
 from ._limits import check_flag, check_path, describe
 from ._progress import ProgressBar
 from ._scenario_file import scenario_to_toml  # noqa: F401 (callers take it from here)
@@ -69,7 +69,7 @@ from ._sweep_folder import (
     write_log,
 )
 
-__all__ = ["SweepInterrupted", "SweepResult", "SweepStopped", "run_sweep"]
+__all__ = ["SweepInterrupted", "SweepResult", "SweepStopped", "load_results", "run_sweep"]
 
 _PART = PART
 _CLUSTER_HINT = "pip install 'dipolarnav[cluster]'"
@@ -285,6 +285,74 @@ def checked_design(directory: Path, manifest: dict[str, Any] | None = None) -> S
     if problem is not None:
         raise DipolarNavError(problem)
     return design
+
+
+def load_results(directory: str | Path):
+    """All results of a sweep folder as one table, sorted by run id.
+
+    Parameters
+    ----------
+    directory : str or Path
+        The sweep's output folder. Of a sweep's folder (one with a manifest), exactly the
+        part files its commit log names are read, each checked against its SHA-256 and
+        against the folder's design as ``--resume`` checks them (a line naming a chunk the
+        sweep does not have, or other runs than its chunk's, is a bad part); other files in
+        ``results/`` are ignored. Without a manifest, every ``results/part-*.parquet``.
+
+    Returns
+    -------
+    pyarrow.Table
+
+    Raises
+    ------
+    ScenarioError
+        If the folder holds no results, or part files cannot be read or do not fit the others
+        (one line per bad file, all at once, and the command that computes their runs again).
+    DipolarNavError
+        If ``manifest.json`` contradicts the folder's ``sweep.toml`` and ``base.toml`` (an
+        edited ``n_runs``, ``chunk_size``, ``design_hash``, ``parameters``...): one line
+        naming the entry.
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from ._sweep_folder import MANIFEST_FORMAT, describe_runs, read_committed, read_manifest
+
+    directory = check_path(directory, "directory")
+    results = directory / "results"
+    problems: list[str] = []
+    unread: list[int] = []
+    tables = []
+    if (directory / "manifest.json").is_file() and \
+            (manifest := read_manifest(directory, migrate=True))["format"] == MANIFEST_FORMAT:
+        # The manifest checked against the folder's design, and only the parts the sweep
+        # committed, each as committed and of one of its chunks (as --resume checks them).
+        design = checked_design(directory, manifest)
+        tables, problems, unread = read_committed(results, design)
+        if not tables and not problems:
+            raise ScenarioError(f"{directory}: no sweep results yet (no part committed in "
+                                f"parts.jsonl)")
+    else:
+        files = sorted(results.glob("part-*.parquet")) if results.is_dir() else []
+        if not files:
+            raise ScenarioError(f"{directory}: no sweep results (no results/part-*.parquet "
+                                f"files); is it a sweep's output folder, and has a chunk finished?")
+        for path in files:
+            try:
+                tables.append(pq.read_table(path))
+            except (OSError, pa.ArrowException) as err:
+                problems.append(f"{path}: not a readable Parquet file ({str(err).splitlines()[0]})")
+    if problems:  # every bad file at once, not one per attempt
+        command = shlex.join(["dipolarnav", "sweep", "--out", str(directory), "--resume"])
+        hint = (f"runs {describe_runs(unread)} cannot be read; " if unread else "")
+        raise ScenarioError([*problems, f"{directory}: {hint}{command} computes them again"])
+    try:
+        table = pa.concat_tables(tables, promote_options="permissive")
+    except pa.ArrowException as err:
+        raise ScenarioError(f"{results}: the part files do not have the same columns ({err})") from err
+    if "run" not in table.column_names:
+        raise ScenarioError(f"{results}: the results have no 'run' column")
+    return table.sort_by("run")
 
 
 def load_design(directory: str | Path) -> SweepDesign:
@@ -1005,7 +1073,7 @@ def _summarize(directory: Path) -> str | None:
     """Write the summary of what ``directory`` holds (summary.json, failures.csv, figures) and
     return its report; ``None`` where the summary module is not available."""
     try:
-        from ._sweep_summary import load_results, summarize
+        from ._sweep_summary import summarize
     except ImportError:
         return None
     manifest = _read_manifest(Path(directory))

@@ -14,7 +14,10 @@ import numpy as np
 
 from .._errors import DipolarNavError
 from .._limits import MAX_STEPS, as_points, check_flag, describe
-from . import _reference
+from ._reference import fleet_commands as _fleet_commands
+from ._reference import fleet_derivative as _fleet_derivative
+from ._reference import fleet_field as _fleet_field
+from ._reference import reference_fleet_run as _reference_fleet_run
 from ._scenario import FleetScenario
 
 __all__ = ["fleet_commands", "fleet_derivative", "fleet_field", "reference_fleet_run"]
@@ -48,34 +51,34 @@ def _active(value, fleet: FleetScenario) -> np.ndarray | None:
     return arr.astype(bool)
 
 
-@functools.wraps(_reference.fleet_field)
+@functools.wraps(_fleet_field)
 def fleet_field(fleet, positions, active=None):
     fleet = _fleet(fleet, "fleet_field")
-    return _reference.fleet_field(fleet, _rows(positions, "positions", fleet, 3),
+    return _fleet_field(fleet, _rows(positions, "positions", fleet, 3),
                                   _active(active, fleet))
 
 
-@functools.wraps(_reference.fleet_commands)
+@functools.wraps(_fleet_commands)
 def fleet_commands(fleet, states, active=None):
     fleet = _fleet(fleet, "fleet_commands")
-    return _reference.fleet_commands(fleet, _rows(states, "states", fleet, 6),
+    return _fleet_commands(fleet, _rows(states, "states", fleet, 6),
                                      _active(active, fleet))
 
 
-@functools.wraps(_reference.fleet_derivative)
+@functools.wraps(_fleet_derivative)
 def fleet_derivative(fleet, states, active=None):
     fleet = _fleet(fleet, "fleet_derivative")
-    return _reference.fleet_derivative(fleet, _rows(states, "states", fleet, 6),
+    return _fleet_derivative(fleet, _rows(states, "states", fleet, 6),
                                        _active(active, fleet))
 
 
-@functools.wraps(_reference.reference_fleet_run)
+@functools.wraps(_reference_fleet_run)
 def reference_fleet_run(fleet, n_steps=None, *, until_all_arrived=True, stop_on_deadlock=False):
     fleet = _fleet(fleet, "reference_fleet_run")
     if n_steps is not None and (isinstance(n_steps, bool) or not isinstance(n_steps, int | np.integer)
                                 or not 0 <= n_steps <= MAX_STEPS):
         raise DipolarNavError(f"n_steps: must be an integer from 0 to {MAX_STEPS:.0e}, got "
                               f"{describe(n_steps)}")
-    return _reference.reference_fleet_run(
+    return _reference_fleet_run(
         fleet, n_steps, until_all_arrived=check_flag(until_all_arrived, "until_all_arrived"),
         stop_on_deadlock=check_flag(stop_on_deadlock, "stop_on_deadlock"))
