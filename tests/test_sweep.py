@@ -21,6 +21,7 @@ import pyarrow.parquet as pq
 import pytest
 
 import dipolarnav as dn
+from dipolarnav import _sweep as dn_sweep
 from dipolarnav import cli, worlds
 from dipolarnav._sweep import _read_results, run_sweep
 from dipolarnav._sweep_design import SweepDesign
@@ -382,7 +383,11 @@ def test_the_summary_is_written_with_the_manifest_parameters(tmp_path, monkeypat
             return "SUMMARY REPORT"
 
     fake = types.ModuleType("dipolarnav._sweep_summary")
-    fake.load_results = lambda directory: calls.append(("load", Path(directory))) or _read_results(directory)
+    # load_results is the sweep's own (beside the design check it needs), the summary the
+    # summary module's.
+    monkeypatch.setattr(dn_sweep, "load_results",
+                        lambda directory: calls.append(("load", Path(directory)))
+                        or _read_results(directory))
 
     def summarize(table, parameters, *, directory=None):
         calls.append(("summarize", table.num_rows, parameters, directory))
