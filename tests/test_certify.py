@@ -16,6 +16,7 @@ import dipolarnav as dn
 from dipolarnav import _certify
 from dipolarnav._certify import KCertificate, certify_k, spurious_minima_count
 from dipolarnav._scenario_file import parse_with_settings, read_scenario_data
+from dipolarnav.fleet._scenario import FLEET_AUTO_K
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "spurious_minimum.toml"
@@ -264,8 +265,12 @@ def test_auto_in_a_sweep_and_a_fleet(tmp_path):
                                 dn.Pose((10, -30, 0), (0, 0, math.pi)), radius=2.0))
     fleet = dn.FleetScenario(world, vehicles, k="auto", duration=1.0)
     ks = fleet.resolved_ks
+    alone = fleet.replace(coordination="none").resolved_ks  # the certificate as it is
     for i, v in enumerate(vehicles):
-        assert ks[i] == certify_k(world, v.goal, v.radius, 0.1).k
+        assert alone[i] == certify_k(world, v.goal, v.radius, 0.1).k
+        # coordinated: at least FLEET_AUTO_K (the others are obstacles it does not see)
+        assert ks[i] == max(alone[i], FLEET_AUTO_K)
+    assert fleet.replace(vehicles=vehicles[:1]).resolved_ks[0] == alone[0]  # a fleet of one
     assert fleet.k_certificate(1) is certify_k(world, vehicles[1].goal, 2.0, 0.1)
     from dipolarnav.fleet._engine import pack_fleet
 

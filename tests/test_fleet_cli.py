@@ -93,10 +93,31 @@ def test_validate_fleet_files(arrive, capsys):
     assert code == 0, err
     lines = out.splitlines()
     assert lines[0].startswith(f"{ANTIPODAL}: valid fleet (name 'fleet-antipodal', 8 vehicles, "
-                               f"0 obstacles, dipolar field k = 4, eps = 0.1, sensing radius 20, "
-                               f"coordination decentralized; 12000 steps of 0.01 s")
-    assert "12 vehicles, 4 obstacles" in lines[1]
-    assert "2 vehicles" in lines[2] and err == ""
+                               f"0 obstacles, dipolar field k = auto (8), eps = 0.1, sensing "
+                               f"radius 20, coordination decentralized; 12000 steps of 0.01 s")
+    # k = "auto": the certificate's line after each file's
+    assert lines[1] == (f"{ANTIPODAL}: each vehicle's k certified for its goal in the static "
+                        f"world: 2 for 8 of 8 (a numerical search, not a proof); flown at least "
+                        f"8, since the other vehicles are not in the certificate")
+    assert "12 vehicles, 4 obstacles" in lines[2]
+    assert "2 vehicles" in lines[4] and err == ""
+
+
+def test_a_given_fleet_k_that_is_not_certified_is_warned_about(capsys):
+    """One line on stderr naming the vehicles whose static fields have spurious minima at
+    the given k, and what "auto" would fly; a certified k, or "auto", gives none."""
+    code, out, err = run("validate", RANDOM, "--set", "field.k=2", capsys=capsys)
+    assert code == 0 and "k = 2," in out
+    assert err.splitlines() == [
+        f"dipolarnav: warning: {RANDOM}: field.k = 2 is not certified for the goals of vehicles "
+        f"1, 2, 8, 11 (the search found spurious minima of their static fields, a numerical "
+        f'search, not a proof); field.k = "auto" would fly k = 8 for them']
+    code, out, err = run("validate", RANDOM, "--set", "field.k=2", "--set",
+                         'coordination="none"', capsys=capsys)
+    assert err.endswith('field.k = "auto" would fly k = 2.5 to 3 for them\n')
+    for k in ("3", '"auto"'):
+        code, out, err = run("validate", RANDOM, "--set", f"field.k={k}", capsys=capsys)
+        assert code == 0 and err == ""
 
 
 def test_validate_with_settings_on_a_generator_file(capsys):

@@ -106,9 +106,9 @@ def test_load_scenario_is_the_one_entry_point(tmp_path):
     assert isinstance(dn.load_scenario(ROOT / "examples" / "paper.toml"), dn.Scenario)
 
 
-def test_the_antipodal_example_has_spec_fleet_settings():
+def test_the_antipodal_example_has_the_defaults_that_arrive():
     f = dn.load_scenario(ANTIPODAL)
-    assert f == fleet.antipodal(8, 60.0, sensing_radius=20.0, X=0.5, k=4.0, eps=0.1,
+    assert f == fleet.antipodal(8, 60.0, sensing_radius=20.0, X="auto", k="auto", eps=0.1,
                                 k_u=5e-3, k_z=2e4, k_phi=8.0, duration=120.0,
                                 time_step=0.01, position_tolerance=1.0,
                                 name="fleet-antipodal", description=f.description)

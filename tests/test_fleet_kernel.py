@@ -455,8 +455,10 @@ def test_deadlock_ends_the_run_with_the_stalled_vehicles():
     a = fleet.chord_attitude([1.0, 0, 0])
     vehicles = (FleetVehicle(Pose((-40.0, 0, 0), a), Pose((3.0, 0, 0), a)),
                 FleetVehicle(Pose((0.5, 0.0, 0), a), Pose((0.0, 0, 0), a)))
+    # X = 0.5 (the first design's): with X = "auto" vehicle 1 would not give way to a neighbour
+    # parked 3 from its goal.
     f = FleetScenario(World(150.0), vehicles, stall_window=5.0, duration=100.0,
-                      position_tolerance=0.5, **PAPER_LAW)
+                      position_tolerance=0.5, X=0.5, **PAPER_LAW)
     stopped = simulate_fleet(f, stop_on_deadlock=True, progress=False)
     assert stopped.outcome is FleetOutcome.DEADLOCK and stopped.metrics["deadlock"]
     # Vehicle 1 arrived at the start and was pushed off its goal: left_goal.

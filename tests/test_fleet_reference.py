@@ -104,7 +104,7 @@ def mp_value(f: FleetScenario, P: list[list], i: int) -> mp.mpf:
         x = (mp.fsum((a - mp.mpf(b)) ** 2 for a, b in zip(p, P[j], strict=True)) - reach2) \
             / (mp.mpf(f.sensing_radius) ** 2 - reach2)
         C *= 1 - (1 - x) ** 3 if x < 1 else mp.mpf(1)
-    y = C / mp.mpf(f.X)
+    y = C / mp.mpf(f.cooperation_threshold)
     coop = mp.mpf(f.Y) * (1 - 3 * y**2 + 2 * y**3) if y < 1 else mp.mpf(0)
     A = gamma + coop
     k = mp.mpf(f.k)
@@ -203,7 +203,7 @@ def test_field_matches_mpmath_at_the_goal_with_a_neighbour_close(distance):
     far = P.copy()
     far[1] = goal + 10.0 * np.array([0.0, 0.6, 0.8])
     values = fleet_field(f, far)
-    assert values.C[0] > f.X and values.f[0] == 0.0 and np.all(values.gradient[0] == 0.0)
+    assert values.C[0] > f.cooperation_threshold and values.f[0] == 0.0 and np.all(values.gradient[0] == 0.0)
 
 
 @HYPOTHESIS
@@ -242,8 +242,9 @@ def test_values_lie_in_the_unit_interval_and_the_parts_in_range(case):
 @given(clustered_fleets(), st.integers(0, 6))
 def test_a_vehicle_beyond_the_sensing_radius_changes_nothing(case, where):
     """Bit-identical fields for the others, with and without a far vehicle (wherever it is
-    in the order)."""
+    in the order; X given: with X = "auto" the far vehicle's goal may change it)."""
     f, P = case
+    f = f.replace(X=0.5)
     far = None
     rng = np.random.default_rng(where)
     for p in free_points(rng, f.world, 1.0, 200, min_clearance=0.5):
@@ -464,7 +465,7 @@ def problems_of(**changes) -> list[str]:
 
 def test_a_valid_fleet_and_its_defaults():
     f = swap_fleet()
-    assert f.n == 3 and f.Y == 400.0 and f.X == 0.5 and f.coordination == "decentralized"
+    assert f.n == 3 and f.Y == 400.0 and f.X == "auto" and f.coordination == "decentralized"
     assert f.k_phi == (8.0, 8.0, 8.0) and f.sensing_radius == 20.0
     assert f.replace(sensing_radius=30.0).Y == 900.0  # Y follows d_s unless set
     assert f.replace(Y=10.0).replace(sensing_radius=30.0).Y == 10.0

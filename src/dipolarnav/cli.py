@@ -455,6 +455,11 @@ def _validate(args: argparse.Namespace) -> int:
             continue
         if isinstance(s, FleetScenario):
             print(f"{spec}: {_fleet_validity(s)}")
+            if s.k_source == "auto":
+                print(f"{spec}: {s.k_summary()}")
+            warning = uncertified_fleet_k_warning(s)
+            if warning is not None:
+                print(f"dipolarnav: warning: {spec}: {warning}", file=sys.stderr)
             continue
         n = len(s.world.obstacles)
         field = f"{s.field_kind} field k = {_k_text(s)}"
@@ -503,10 +508,50 @@ def _warn_uncertified_k(s: Scenario, spec: str) -> None:
         print(f"dipolarnav: warning: {spec}: {warning}", file=sys.stderr)
 
 
+#: A given fleet ``k`` is checked against the goals of at most this many vehicles (about
+#: 10 ms a goal): the warning says when not every goal was checked.
+FLEET_K_CHECKS = 64
+
+
+def uncertified_fleet_k_warning(f: FleetScenario) -> str | None:
+    """The one-line warning for a given fleet ``k`` for which the search of
+    :func:`dipolarnav._certify.certify_k` finds spurious minima of some vehicle's static
+    field (``None``: ``"auto"``, or none found among the goals checked)."""
+    if f.k_source == "auto":
+        return None
+    from ._certify import spurious_minima_count
+
+    checked = min(f.n, FLEET_K_CHECKS)
+    bad = [i for i in range(checked)
+           if spurious_minima_count(f.world, f.vehicles[i].goal, f.vehicles[i].radius, f.eps,
+                                    f.k, field_kind=f.field_kind)]
+    if not bad:
+        return None
+    shown_ = ", ".join(map(str, bad[:10])) + (f" and {len(bad) - 10} more" if len(bad) > 10 else "")
+    auto = f.replace(k="auto")
+    ks = [auto.vehicle_k(i) for i in bad]
+    low, high = min(ks), max(ks)
+    would = f'field.k = "auto" would fly k = {low:g}' + (f" to {high:g}" if high > low else "")
+    would += " for them"
+    of = f" of the first {checked}" if checked < f.n else ""
+    return (f"field.k = {f.k:g} is not certified for the goals of vehicles {shown_}{of} (the "
+            f"search found spurious minima of their static fields, a numerical search, not a "
+            f"proof); {would}")
+
+
+def _fleet_k_text(f: FleetScenario) -> str:
+    """``4``, ``auto (8)``, or ``auto (2 to 8)`` (the vehicles' flown ``k``)."""
+    if f.k_source == "given":
+        return f"{f.k:g}"
+    ks = f.resolved_ks
+    low, high = float(ks.min()), float(ks.max())
+    return f"auto ({low:g})" if low == high else f"auto ({low:g} to {high:g})"
+
+
 def _fleet_validity(f: FleetScenario) -> str:
     """``validate``'s line for a valid fleet."""
     n = len(f.world.obstacles)
-    field = f"{f.field_kind} field k = {f.k if isinstance(f.k, str) else format(f.k, 'g')}"
+    field = f"{f.field_kind} field k = {_fleet_k_text(f)}"
     if f.field_kind == "dipolar":
         field += f", eps = {f.eps:g}"
     law = "" if f.law == "paper" else f", {f.law} law"
@@ -765,6 +810,9 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario,
             rest = rest.replace("engine='reference'", "--engine reference")
             lines.append(f"{options[key]}: {rest}" if key in options and sep else line)
         raise ScenarioError(lines) from None
+    warning = uncertified_fleet_k_warning(fleet)
+    if warning is not None:
+        print(f"dipolarnav: warning: {fleet.name}: {warning}", file=sys.stderr)
     try:
         clear_run_outputs(out)  # none of a previous run's files is left beside these
         traj.to_csv(out / "trajectory.csv")

@@ -76,7 +76,7 @@ def pack_fleet(fleet: FleetScenario) -> tuple[np.ndarray, np.ndarray, np.ndarray
     fl = np.empty(K.N_FLEET)
     fl[K.F_DS2] = fleet.sensing_radius**2
     fl[K.F_Y] = fleet.Y
-    fl[K.F_X] = fleet.X
+    fl[K.F_X] = fleet.cooperation_threshold
     fl[K.F_COORDINATED] = 1.0 if fleet.coordination == "decentralized" else 0.0
     fl[K.F_INV_CELL] = 1.0 / fleet.sensing_radius
     fl[K.F_MASK] = K.table_size(n) - 1

@@ -62,7 +62,10 @@ FLEET_FORMAT: dict[str, dict[str, Key]] = {
         "Y": Key("number", None, "length^2",
                  "height of the cooperation term f_i = Y phi(C_i / X) (default d_s^2; 0 "
                  "switches it off)", bound="non-negative"),
-        "X": Key("number", 0.5, "", "threshold of the cooperation term, in (0, 1]",
+        "X": Key("number_or_auto", "auto", "",
+                 'threshold of the cooperation term, in (0, 1], or "auto": half the '
+                 'smallest product of vehicle terms with every vehicle at its goal, at most '
+                 '0.5 (no vehicle is pushed off its goal by parked neighbours)',
                  bound="positive"),
         "coordination": Key("string", "decentralized", "",
                             '"decentralized" (the others are moving obstacles of each '
@@ -105,7 +108,7 @@ FLEET_FORMAT: dict[str, dict[str, Key]] = {
                          '|u|: a number, "auto" (R / 7.5) or inf (none)', bound="positive"),
         "approach_rate": Key("bound", 0.5, "1/s",
                              "bound on every vehicle's speed over its distance to its goal, "
-                             "|u_i| <= approach_rate |p_i - p_di| (default: none)",
+                             "|u_i| <= approach_rate |p_i - p_di| (inf: none)",
                              bound="non-negative"),
         "max_rates": Key("number_or_vector3", None, "rad/s",
                          "bounds on the law's rates, one number or three (default: none)",
@@ -532,7 +535,8 @@ def fleet_to_data(fleet: FleetScenario) -> dict[str, Any]:
     data: dict[str, Any] = {"name": f.name}
     if f.description:
         data["description"] = f.description
-    data |= {"sensing_radius": float(f.sensing_radius), "Y": float(f.Y), "X": float(f.X),
+    data |= {"sensing_radius": float(f.sensing_radius), "Y": float(f.Y),
+             "X": f.X if isinstance(f.X, str) else float(f.X),
              "coordination": f.coordination}
     data["world"] = {"radius": float(f.world.radius), "obstacles": [
         {"center": [float(x) for x in o.center], "radius": float(o.radius)}

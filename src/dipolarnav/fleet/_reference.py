@@ -202,7 +202,7 @@ def _evaluate(c: _FleetConstants, positions: np.ndarray,
     T = _sequential_sum(np.where(near[:, :, None], ratio[:, :, None] * 2.0 * dp, 0.0))
     log_C = _sequential_sum(log_b)
     C = np.exp(log_C)
-    y = np.exp(log_C - math.log(fleet.X))  # C / X
+    y = np.exp(log_C - math.log(fleet.cooperation_threshold))  # C / X
     coop = y < 1.0
     f = np.where(coop, fleet.Y * (1.0 - y) ** 2 * (1.0 + 2.0 * y), 0.0)
     grad_A = 2.0 * d + np.where(coop, fleet.Y * 6.0 * y * y * (y - 1.0), 0.0)[:, None] * T

@@ -13,6 +13,7 @@ vehicle terms :math:`S_{ij} = d_s^2 - (r_i + r_j)^2` must be positive).
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -50,6 +51,20 @@ _MAX_LISTED = 10
 #: has the others within its sensing radius as moving obstacles) or ``"none"`` (each vehicle
 #: flies the single-vehicle field and ignores the others: the baseline).
 COORDINATIONS = ("decentralized", "none")
+
+#: With ``k = "auto"``, a vehicle of a coordinated fleet of two or more flies at least this
+#: ``k``. Its certificate is about the static world; the other vehicles are obstacles it
+#: does not see, and a vehicle parked at its goal can hold another at a minimum of the
+#: other's field (measured on the 1000 random fleets of docs/fleet.md: the certified ``k``
+#: alone leaves 14.4% of the fleets with a vehicle held so, at least 6 leaves 0.2%, at
+#: least 8 none).
+FLEET_AUTO_K = 8.0
+#: With ``X = "auto"``, the cooperation threshold is this fraction of the smallest product
+#: of vehicle terms :math:`C_i` with every vehicle at its goal, and at most
+#: :data:`AUTO_X_MAX`: the cooperation term is then zero at every goal of the parked
+#: fleet, so the parked fleet is at rest (each :math:`V_i = 0` at its goal).
+AUTO_X_FRACTION = 0.5
+AUTO_X_MAX = 0.5
 
 
 def _rule(problems: list[str], rule, value: object, key: str, **options) -> object:
@@ -166,8 +181,10 @@ class FleetScenario(FieldwiseEquality):
         Field exponent, or ``"auto"`` (the default): each vehicle's goal is certified against
         the static world with the vehicle's own radius (:func:`dipolarnav._certify.certify_k`,
         a numerical search, not a proof) and each vehicle flies its own certified ``k``
-        (:meth:`vehicle_k`; the fleet kernel takes ``k`` per vehicle). The other vehicles'
-        terms are not in the certificate: they can still make minima.
+        (:meth:`vehicle_k`; the fleet kernel takes ``k`` per vehicle), in a coordinated
+        fleet of two or more at least :data:`FLEET_AUTO_K` (8). The other vehicles' terms
+        are not in the certificate: they can still make minima, and the floor is what
+        removes those measured in random fleets (docs/fleet.md).
     eps : float
         The dipole constant in :math:`H_i` (default 0.1).
     k_u, k_z : float
@@ -180,9 +197,13 @@ class FleetScenario(FieldwiseEquality):
     Y : float, optional
         Height of the cooperation term :math:`f_i = Y \phi(C_i / X)`, non-negative
         (default :math:`d_s^2`; ``0`` switches the term off).
-    X : float
-        Threshold of the cooperation term, in :math:`(0, 1]` (default 0.5): the term acts
-        while the product of the vehicle terms :math:`C_i` is below :math:`X`.
+    X : float or "auto"
+        Threshold of the cooperation term, in :math:`(0, 1]`: the term acts while the
+        product of the vehicle terms :math:`C_i` is below :math:`X`. ``"auto"`` (the
+        default; :attr:`cooperation_threshold`): half the smallest :math:`C_i` with every
+        vehicle at its goal, at most 0.5, so that no vehicle is pushed off its goal by
+        neighbours parked at theirs (with :math:`X = 0.5` a crowd of goals closer than
+        :math:`d_s` pushes every vehicle off its own).
     coordination : {"decentralized", "none"}
         ``"decentralized"`` (default): each vehicle's field has the others as moving
         obstacles. ``"none"``: each vehicle flies the single-vehicle field (the baseline
@@ -232,7 +253,7 @@ class FleetScenario(FieldwiseEquality):
     k_phi: tuple[float, float, float] = (8.0, 8.0, 8.0)
     sensing_radius: float = 20.0
     Y: float | None = None
-    X: float = 0.5
+    X: float | str = "auto"
     coordination: str = "decentralized"
     field_kind: str = "dipolar"
     law: str = "paper"
@@ -274,6 +295,11 @@ class FleetScenario(FieldwiseEquality):
         rules = {"k": check_exponent, "sensing_radius": check_length}
         positive = ["k", "eps", "k_u", "k_z", "sensing_radius", "duration", "time_step",
                     "position_tolerance", "X"]
+        if isinstance(self.X, str):
+            if self.X != "auto":
+                problems.append(f'X: must be a number in (0, 1] or "auto", got the string '
+                                f'{self.X!r}')
+            positive.remove("X")
         if isinstance(self.k, str):
             if self.k != "auto":
                 problems.append(f'k: must be a positive number or "auto", got the string '
@@ -307,7 +333,7 @@ class FleetScenario(FieldwiseEquality):
             raise ScenarioError(problems)
         for key, value in checked.items():
             object.__setattr__(self, key, value)
-        if self.X > 1:
+        if not isinstance(self.X, str) and self.X > 1:
             problems.append(f"X: must be at most 1 (the product of the vehicle terms is at most "
                             f"1, and X > 1 would change the field of a vehicle alone), got "
                             f"{self.X:g}")
@@ -425,11 +451,75 @@ class FleetScenario(FieldwiseEquality):
 
     def vehicle_k(self, i: int) -> float:
         """The ``k`` vehicle ``i`` flies: ``k``, or for ``k = "auto"`` its certified one (the
-        grid's largest when none is)."""
+        grid's largest when none is), in a coordinated fleet of two or more at least
+        :data:`FLEET_AUTO_K`."""
         if not isinstance(self.k, str):
             return self.k
         cert = self.k_certificate(i)
-        return cert.k if cert.k is not None else max(cert.grid)
+        k = cert.k if cert.k is not None else max(cert.grid)
+        return max(k, FLEET_AUTO_K) if self.raises_auto_k else k
+
+    def k_summary(self) -> str | None:
+        """For ``k = "auto"``, one line: the vehicles' certified ``k``, the fleet's floor, and
+        that it is a numerical search, not a proof (``None`` for a given ``k``)."""
+        if not isinstance(self.k, str):
+            return None
+        certified: dict[float | None, int] = {}
+        for i in range(self.n):
+            k = self.k_certificate(i).k
+            certified[k] = certified.get(k, 0) + 1
+        parts = [f"{k:g} for {n}" if k is not None else f"none of the grid for {n}"
+                 for k, n in sorted(certified.items(), key=lambda kn: (kn[0] is None, kn[0]))]
+        line = (f"each vehicle's k certified for its goal in the static world: "
+                f"{', '.join(parts)} of {self.n} (a numerical search, not a proof)")
+        if self.raises_auto_k:
+            line += (f"; flown at least {FLEET_AUTO_K:g}, since the other vehicles are not in "
+                     f"the certificate")
+        return line
+
+    @property
+    def raises_auto_k(self) -> bool:
+        """Whether ``k = "auto"`` is raised to :data:`FLEET_AUTO_K` (a coordinated fleet of
+        two or more vehicles)."""
+        return self.coordination == "decentralized" and self.n >= 2
+
+    @property
+    def parked_products(self) -> np.ndarray:
+        r"""Every vehicle's product of vehicle terms :math:`C_i` with every vehicle at its
+        goal, shape ``(N,)`` (1 for a vehicle with no goal within :math:`d_s` of its own).
+
+        .. math::
+            C_i = \prod_{j \ne i} \sigma\Big(\frac{|p_{di} - p_{dj}|^2 - (r_i + r_j)^2}
+            {d_s^2 - (r_i + r_j)^2}\Big)
+        """
+        goals = np.array([v.goal.position for v in self.vehicles], dtype=float)
+        log_c = np.zeros(self.n)
+        if self.n >= 2:
+            from scipy.spatial import cKDTree  # pairs within d_s only: no N x N matrix
+
+            pairs = cKDTree(goals).query_pairs(self.sensing_radius, output_type="ndarray")
+            if len(pairs):
+                i, j = pairs[:, 0], pairs[:, 1]
+                r = self.radii
+                reach = (r[i] + r[j]) ** 2
+                gap = ((goals[i] - goals[j]) ** 2).sum(axis=-1) - reach
+                x = np.clip(gap / (self.sensing_radius**2 - reach), 0.0, 1.0)
+                with np.errstate(divide="ignore"):
+                    log_b = np.log1p(-((1.0 - x) ** 3))
+                np.add.at(log_c, i, log_b)
+                np.add.at(log_c, j, log_b)
+        return np.exp(log_c)
+
+    @functools.cached_property
+    def cooperation_threshold(self) -> float:
+        """The ``X`` the fleet flies: ``X``, or for ``X = "auto"``
+        :data:`AUTO_X_FRACTION` of the smallest :attr:`parked_products`, at most
+        :data:`AUTO_X_MAX`."""
+        if not isinstance(self.X, str):
+            return self.X
+        # Goals never touch (refused), so C_i > 0; the floor only guards an underflow.
+        return max(min(AUTO_X_MAX, AUTO_X_FRACTION * float(self.parked_products.min())),
+                   np.finfo(float).tiny)
 
     @property
     def speed_bound(self) -> float | None:

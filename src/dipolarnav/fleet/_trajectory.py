@@ -118,8 +118,12 @@ _FLEET_DOC = {
     "k": ("the field exponent k flown: one number, or one per vehicle when field.k = \"auto\" "
           "certified different ones"),
     "k_source": "'given' (field.k a number) or 'auto' (each vehicle's certified k)",
+    "k_certificate": "for k = 'auto': the vehicles' certified k and the fleet's floor, one "
+                     "line (a numerical search, not a proof)",
     "law": "the control law every vehicle flies",
     "sensing_radius": "d_s",
+    "cooperation_threshold": "the X flown (X = \"auto\": half the smallest product of "
+                             "vehicle terms with every vehicle at its goal, at most 0.5)",
     "refined_steps": "fleet steps retaken as shorter sub-steps (a step too long for a "
                      "vehicle's clearance)",
     "max_step_to_clearance": "largest ratio of a vehicle's step to the room it started from "
@@ -520,8 +524,10 @@ def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajecto
         "field": fleet.field_kind,
         "k": _flown_k(fleet),
         "k_source": fleet.k_source,
+        "k_certificate": fleet.k_summary(),
         "law": fleet.law,
         "sensing_radius": fleet.sensing_radius,
+        "cooperation_threshold": fleet.cooperation_threshold,
         "refined_steps": int(raw["refined_steps"]),
         "max_step_to_clearance": float(raw["max_step_to_clearance"]),
         "step_check": ("passed" if raw["max_step_to_clearance"] <= 1.0 else
