@@ -441,6 +441,50 @@ def test_switching_step_without_switch_is_plain_rk4():
     assert checked >= 15
 
 
+def test_the_switch_is_located_by_illinois_to_the_bracket_width():
+    """``locate_switch`` on held-mode steps across which u's sign switches: the bracket
+    closes to ``LOCATE_WIDTH dt`` (or stops on an exact zero) in a few Illinois iterations
+    (superlinear: at most 12 here; plain regula falsi, which never halves the stale end's
+    value, took 19 on one of these steps), the switching function keeps its sign at ``a``
+    and has left it at ``b``, and the switch time agrees with SciPy's ``brentq`` on the same
+    held-mode step."""
+    from scipy.optimize import brentq
+
+    ctrl = paper_controller()
+    params, obstacles = pack(ctrl)
+    rng = np.random.default_rng(34)
+    slot = 5  # u's switching function, h . grad V
+    checked = 0
+    for x in moderate_states(ctrl, rng, 400):
+        dt = 0.03
+        sig, side = modes(ctrl, x)
+        k1 = np.empty(6)
+        _kernel.derivative(x, params, obstacles, sig, side, k1, PAPER)
+        out = np.empty(6)
+        _kernel.rk4_step(x, dt, params, obstacles, sig, side, k1.copy(), *buffers(4), out, PAPER)
+        fb = _kernel._switch_value(out, params, obstacles, sig, side, slot, PAPER)
+        if _kernel._sign(fb) == sig or fb == 0.0:
+            continue  # no switch of u within this step
+
+        def value(t, x=x, sig=sig, side=side, k1=k1):
+            y = np.empty(6)
+            _kernel.rk4_step(x, t, params, obstacles, sig, side, k1.copy(), *buffers(4), y, PAPER)
+            return _kernel._switch_value(y, params, obstacles, sig, side, slot, PAPER)
+
+        b, a, iterations = _kernel.locate_switch(x, dt, fb, dt, params, obstacles, sig, side,
+                                                 slot, sig, k1.copy(), *buffers(4), out, PAPER)
+        assert 0.0 <= a < b <= dt
+        at_b = value(b)
+        # Closed, or stopped on an exact zero of the switching function.
+        assert b - a <= _kernel.LOCATE_WIDTH * dt or at_b == 0.0, (a, b, iterations)
+        assert iterations <= 12, iterations
+        assert _kernel._sign(value(a)) == sig and (at_b == 0.0 or _kernel._sign(at_b) != sig)
+        t = brentq(value, 0.0, dt, xtol=1e-15, rtol=4 * np.finfo(float).eps)
+        assert abs(b - t) <= 2 * _kernel.LOCATE_WIDTH * dt, (b, t)
+        checked += 1
+    assert checked >= 10
+
+
 def test_unswitched_step_is_switching_steps_step_bit_for_bit():
     """run's direct path for a step without sliding or switch (_unswitched_step) gives what
     switching_step gives, bit for bit, and says so exactly when no mode switched."""

@@ -16,9 +16,10 @@ import numpy as np
 import pytest
 
 import dipolarnav as dn
-from dipolarnav import Pose, Status, SweepDesign, _kernel, _simulate
+from dipolarnav import Pose, Status, SweepDesign, World, _kernel, _simulate, fleet
 from dipolarnav._angles import wrap_angle
 from dipolarnav._limits import K_MIN
+from dipolarnav.fleet import FleetOutcome, FleetScenario, FleetVehicle, simulate_fleet
 from dipolarnav.worlds import random_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -338,3 +339,41 @@ def test_the_stall_tolerance_decides_at_its_boundary():
     assert "log(V/(1-V)) fell" not in below.message
     assert "no progress over the last 20 s" in below.message
     assert "log(V/(1-V)) fell" in above.message and "log(V/(1-V)) fell" in at.message
+
+
+def test_the_no_progress_test_decides_at_its_boundaries(orbit):
+    """``made_no_progress``, the one test both engines apply to a window: the distance gained
+    at most 1% of the path (equal counts), and sliding at least half the window. A kernel
+    comparing with 2% (or with ``<``) fails here; the orbit's recorded window is within both
+    bounds, as the status says."""
+    window = 20.0
+    at = 0.01 * 100.0
+    assert _kernel.made_no_progress(at, 100.0, 10.0, window)
+    assert not _kernel.made_no_progress(np.nextafter(at, np.inf), 100.0, 10.0, window)
+    assert not _kernel.made_no_progress(0.015 * 100.0, 100.0, 10.0, window)
+    assert _kernel.made_no_progress(-5.0, 100.0, 10.0, window)  # moved away: no progress
+    assert not _kernel.made_no_progress(0.0, 100.0, np.nextafter(10.0, 0.0), window)
+    found = re.search(r"changed by ([-+0-9.e]+) along a path of ([0-9.e+]+), sliding "
+                      r"([0-9.e+]+) s", orbit.message)
+    changed, path, slid = map(float, found.groups())
+    assert -changed <= 0.01 * path and slid >= 0.5 * orbit.scenario.stall_window
+
+
+@pytest.mark.parametrize("engine", ["compiled", "reference"])
+def test_the_fleet_stall_test_decides_at_its_boundary(engine):
+    """A vehicle alone on its dipole's axis, heading at its goal, with the speed k_u |e|^2
+    only: its distance is d0 / (1 + k_u d0 t), so over a window W its closest approach
+    improves by the fraction k_u d0 W / (1 + k_u d0 t). With k_u d0 = 0.1 and W = 1 s that
+    fraction falls below the fleet's 1% at t = 90 s, and the fleet jams there (to the
+    checkpoint); with 2% it would at 40 s."""
+    east = fleet.chord_attitude([1.0, 0, 0])
+    v = FleetVehicle(Pose((-100.0, 0, 0), east), Pose((0.0, 0, 0), east))
+    f = FleetScenario(World(1000.0), (v,), k=4.0, k_u=1e-3, k_z=1e-9, k_l=0.0,
+                      max_speed=None, approach_rate=None, stall_window=1.0, duration=150.0,
+                      position_tolerance=0.1)
+    options = {} if engine == "reference" else {"progress": False}
+    run = simulate_fleet(f, stop_on_deadlock=True, engine=engine, **options)
+    assert run.outcome is FleetOutcome.DEADLOCK and run.status == (Status.STALLED,)
+    assert 90.0 <= run.metrics["jam_time"] <= 90.2, run.metrics["jam_time"]
+    # Its distance then: d0 / (1 + 9) = 10, as the speed law says.
+    assert abs(run.vehicles[0]["final_position_error"] - 10.0) < 0.02

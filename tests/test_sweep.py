@@ -714,3 +714,28 @@ def test_dask_warnings_are_quiet_under_quiet(tmp_path, small_reference):
     assert made and code == 0, err
     assert stdout == "" and err == "", err
     assert _read_results(tmp_path / "out")["run"].to_pylist() == list(range(40))
+
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_a_sweep_says_it_compiles_as_run_does(tmp_path, capsys, monkeypatch, quiet):
+    """A first sweep, stderr not a terminal: the kernel is compiled (or loaded) before the
+    runs with run's one-line notice on stderr, not silently inside the first chunk; --quiet
+    keeps it silent. (A fake compile_kernel stands for a cold cache, whose compile takes
+    30 s.)"""
+    from dipolarnav import _simulate
+
+    calls = []
+
+    def cold_compile(scenario, *, notice=True, stream=None):
+        calls.append(notice)
+        if notice:
+            print(_simulate.COMPILE_NOTICE, file=stream or sys.stderr)
+        return True
+
+    monkeypatch.setattr(_simulate, "compile_kernel", cold_compile)
+    path = write(tmp_path, SMALL.replace("replicates = 6", "replicates = 1"))
+    args = ["sweep", str(path), "--out", str(tmp_path / "out"), "--workers", "1"]
+    assert cli.main(args + (["--quiet"] if quiet else [])) == 0
+    err = capsys.readouterr().err
+    assert calls == ([] if quiet else [True])
+    assert (_simulate.COMPILE_NOTICE in err) is not quiet, err

@@ -735,8 +735,8 @@ def _check_lane(ln, S, LS, n_steps, dt, position_tolerance, cos_tol, stop_at_goa
                     gained = ring[veh, 1, old] - goal_distance
                     travelled = path - ring[veh, 2, old]
                     slid = sliding_time - ring[veh, 3, old]
-                    if (gained <= K.NO_PROGRESS_FRACTION * travelled
-                            and slid >= K.NO_PROGRESS_SLIDING * stall_checks * stall_every * dt):
+                    if K.made_no_progress(gained, travelled, slid,
+                                          stall_checks * stall_every * dt):
                         status = K.NO_PROGRESS
                         M[K.M_WINDOW_PROGRESS, ln] = gained
                         M[K.M_WINDOW_PATH, ln] = travelled

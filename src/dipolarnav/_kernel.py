@@ -172,6 +172,16 @@ NORMAL_MIN = 2.2250738585072014e-308
 
 
 @_inlined
+def made_no_progress(gained, travelled, slid, window):
+    """The no-progress test (status ``NO_PROGRESS``) of one stall window of ``window``
+    seconds: the distance to the goal fell by at most :data:`NO_PROGRESS_FRACTION` of the
+    path ``travelled`` in it (``gained``), while the law slid for at least
+    :data:`NO_PROGRESS_SLIDING` of the window (``slid`` seconds). One function for the
+    per-run kernel and the block engine, tested at its boundaries."""
+    return gained <= NO_PROGRESS_FRACTION * travelled and slid >= NO_PROGRESS_SLIDING * window
+
+
+@_inlined
 def times_factor(G, G_exp, g):
     """``(G, G_exp, odd)``: the running product ``G * 2**G_exp`` times the factor ``g``, kept
     within ``[1 / _RESCALE, _RESCALE]`` by ``frexp`` as :func:`potential_gradient` keeps it,
@@ -729,34 +739,9 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, 
         else:
             slot = 6
             old = side
-        a = 0.0
-        fa = _switch_value(mid, params, obstacles, sig, side, slot, law)
-        b = remaining
         fb = _switch_value(out, params, obstacles, sig, side, slot, law)
-        last = 0
-        for _ in range(60):
-            if b - a <= 1e-12 * dt:
-                break
-            # Illinois: regula falsi that halves the stale end's value; bisection as fallback.
-            t = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
-            if not (a < t < b):
-                t = 0.5 * (a + b)
-            rk4_step(mid, t, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out, law)
-            ft = _switch_value(out, params, obstacles, sig, side, slot, law)
-            if ft == 0.0 or _sign(ft) != old:
-                b = t
-                fb = ft
-                if last == 1:
-                    fa *= 0.5
-                last = 1
-            else:
-                a = t
-                fa = ft
-                if last == -1:
-                    fb *= 0.5
-                last = -1
-            if ft == 0.0:
-                break
+        b, _, _ = locate_switch(mid, remaining, fb, dt, params, obstacles, sig, side, slot, old,
+                                kmid, k2, k3, k4, tmp, out, law)
         # Cut at the far end of the bracket, where the mode has switched, and go on from there.
         rk4_step(mid, b, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out, law)
         for j in range(6):
@@ -784,6 +769,57 @@ def _locating_step(s, dt, params, obstacles, locate, slide, max_events, hg, xn, 
 
 
 _SLIDE_MARGIN = 7
+
+#: The switch location stops when its bracket is this many time steps wide, or after
+#: ``LOCATE_ITERATIONS``.
+LOCATE_WIDTH = 1e-12
+LOCATE_ITERATIONS = 60
+
+
+@_compiled
+def locate_switch(mid, remaining, fb, dt, params, obstacles, sig, side, slot, old, kmid, k2,
+                  k3, k4, tmp, out, law):
+    """Where, along the held-mode RK4 step of ``remaining`` seconds from ``mid`` (whose
+    derivative is ``kmid``), the switching function ``slot`` leaves the sign ``old``; ``fb``
+    is its value at the step's end (where it has left it).
+
+    The Illinois method: regula falsi on the bracket ``[a, b]`` (``b`` where the mode has
+    switched), halving the value kept at the end that did not move twice in a row, so that
+    the bracket shrinks from both sides; bisection where the secant leaves it. It stops when
+    the bracket is ``LOCATE_WIDTH dt`` wide, at an exact zero, or after
+    ``LOCATE_ITERATIONS``. ``out`` is left at the last trial point.
+
+    Returns ``(b, a, iterations)``.
+    """
+    a = 0.0
+    fa = _switch_value(mid, params, obstacles, sig, side, slot, law)
+    b = remaining
+    last = 0
+    iterations = 0
+    for _ in range(LOCATE_ITERATIONS):
+        if b - a <= LOCATE_WIDTH * dt:
+            break
+        iterations += 1
+        t = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if not (a < t < b):
+            t = 0.5 * (a + b)
+        rk4_step(mid, t, params, obstacles, sig, side, kmid, k2, k3, k4, tmp, out, law)
+        ft = _switch_value(out, params, obstacles, sig, side, slot, law)
+        if ft == 0.0 or _sign(ft) != old:
+            b = t
+            fb = ft
+            if last == 1:
+                fa *= 0.5
+            last = 1
+        else:
+            a = t
+            fa = ft
+            if last == -1:
+                fb *= 0.5
+            last = -1
+        if ft == 0.0:
+            break
+    return b, a, iterations
 
 
 @_compiled
@@ -1248,8 +1284,8 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
                         gained = ring[1, old] - goal_distance
                         travelled = path - ring[2, old]
                         slid = sliding_time - ring[3, old]
-                        if (gained <= NO_PROGRESS_FRACTION * travelled
-                                and slid >= NO_PROGRESS_SLIDING * stall_checks * stall_every * dt):
+                        if made_no_progress(gained, travelled, slid,
+                                            stall_checks * stall_every * dt):
                             status = NO_PROGRESS
                             metrics[M_WINDOW_PROGRESS] = gained
                             metrics[M_WINDOW_PATH] = travelled
