@@ -251,16 +251,21 @@ def test_wrap_equals_the_kernels_wrap_inside_and_within_ulps_outside(span):
     assert np.all(diff <= 4 * np.spacing(np.abs(a) + math.pi))
 
 
+_HAS_FMA = llvm.get_host_cpu_features().get("fma", False) and not os.environ.get("NUMBA_CPU_NAME")
+
+
 @pytest.mark.parametrize("loop", [_atan2, _atan2_normal, _sincos, _log, _log1p, _exp])
 def test_each_function_vectorises(loop):
-    """The loop over an array calling the function compiles to packed (SIMD) arithmetic."""
+    """The loop over an array calling the function compiles to packed (SIMD) arithmetic,
+    where the CPU has fused multiply-adds. Compiled for a CPU without them, a polynomial's
+    ``llvm.fma.f64`` is a call to the C library's ``fma()`` (the price of the same bits on
+    every CPU), and a loop that makes such calls may stay scalar."""
     asm = "\n".join(loop.inspect_asm().values())
     # Packed multiplies, adds, divisions and fused multiply-adds (vfmadd231pd and kin).
     packed = re.findall(r"\bv?(?:(?:mul|add|sub|div)pd|fn?m(?:add|sub)\d{3}pd)\b", asm)
+    if not _HAS_FMA and re.search(r"\$fma\b|\bfma@", asm):
+        return  # a CPU without FMA: the library's fma(), scalar
     assert len(packed) >= 20, f"{loop.__name__}: {len(packed)} packed operations"
-
-
-_HAS_FMA = llvm.get_host_cpu_features().get("fma", False) and not os.environ.get("NUMBA_CPU_NAME")
 
 
 @pytest.mark.skipif(not _HAS_FMA, reason="this CPU (or NUMBA_CPU_NAME) has no fused multiply-add")
@@ -274,11 +279,79 @@ def test_the_polynomials_use_fused_multiply_adds_where_the_cpu_has_them(loop):
                     reason="the baseline without FMA is x86-64's")
 @pytest.mark.skipif(bool(os.environ.get("NUMBA_CPU_NAME")), reason="already the other CPU")
 def test_the_same_bounds_hold_on_a_cpu_without_fused_multiply_adds(tmp_path):
-    """``fmuladd`` is a multiply and an add there: this file again, compiled for x86-64's
-    baseline (SSE2, no FMA) in a fresh cache, and its loops still vectorised."""
+    """This file again, compiled for a generic x86-64 CPU in a fresh cache: the bounds hold
+    there too (``llvm.fma.f64`` is the C library's ``fma()`` where the CPU has no FMA)."""
     env = {**os.environ, "NUMBA_CPU_NAME": "generic", "NUMBA_CACHE_DIR": str(tmp_path)}
     done = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-n0", "-p", "no:cacheprovider", __file__],
         env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
     assert "skipped" in done.stdout  # the FMA test above, on a CPU without FMA
+
+
+# -- the same bits on every CPU: one explicit fused multiply-add -----------------------------
+_BITS_SCRIPT = """
+import hashlib
+import numpy as np
+from numba import njit
+from dipolarnav import _vector_math as vm
+
+@njit
+def evaluate(x, y, out):
+    for i in range(x.size):
+        out[0, i] = vm.vatan2(y[i], x[i])
+        s, c = vm.vsincos(x[i] * 3.0)
+        out[1, i] = s
+        out[2, i] = c
+        out[3, i] = vm.vlog(abs(y[i]) + 1e-3)
+        out[4, i] = vm.vlog1p(abs(x[i]))
+        out[5, i] = vm.vexp(y[i] * 5.0)
+        out[6, i] = vm._fma(x[i], y[i], -x[i] * y[i])  # the rounding error of x * y
+
+rng = np.random.default_rng(5)
+x = rng.uniform(-10, 10, 20000)
+y = rng.uniform(-10, 10, 20000)
+out = np.empty((7, x.size))
+evaluate(x, y, out)
+print(hashlib.sha256(out.tobytes()).hexdigest())
+"""
+
+
+def _bits_on(env_changes: dict[str, str], tmp_path) -> str:
+    env = {**os.environ, **env_changes, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    proc = subprocess.run([sys.executable, "-c", _BITS_SCRIPT], env=env, capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout.strip()
+
+
+@pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="x86-64 CPU names")
+@pytest.mark.skipif(bool(os.environ.get("NUMBA_CPU_NAME")), reason="already the other CPU")
+def test_the_same_bits_on_a_cpu_without_fma(tmp_path):
+    """The polynomials' multiply-adds are ``llvm.fma.f64``: one rounding whatever the CPU.
+    Compiled for the x86-64 baseline without FMA (``NUMBA_CPU_FEATURES=""``: the C library's
+    ``fma()``), atan2, sin, cos, log, log1p and exp give the bits of this host's build (its
+    ``vfmadd``). With ``llvm.fmuladd`` (before 2026-12-24) the baseline rounded twice and
+    atan2, sin and cos differed."""
+    native = _bits_on({}, tmp_path / "native")
+    baseline = _bits_on({"NUMBA_CPU_NAME": "x86-64", "NUMBA_CPU_FEATURES": ""},
+                        tmp_path / "baseline")
+    assert baseline == native
+
+
+def test_fma_is_correctly_rounded():
+    """``_fma(a, b, c)`` is ``a b + c`` rounded once: against exact rational arithmetic, on
+    random triples and on ones where the product's rounding error is all that is left."""
+    from fractions import Fraction
+
+    from dipolarnav._vector_math import _fma
+
+    fused = njit(lambda a, b, c: _fma(a, b, c))
+    rng = np.random.default_rng(11)
+    a, b = rng.uniform(-1e3, 1e3, (2, 300))
+    triples = [(x, y, z) for x, y, z in zip(a, b, rng.uniform(-1e3, 1e3, 300), strict=True)]
+    triples += [(x, y, -(x * y)) for x, y in zip(a, b, strict=True)]  # the product's error
+    triples += [(1.0 + 2.0**-30, 1.0 - 2.0**-30, -1.0)]  # -2**-60 fused, 0.0 unfused
+    for x, y, z in triples:
+        exact = float(Fraction(x) * Fraction(y) + Fraction(z))  # correctly rounded
+        assert fused(x, y, z) == exact, (x, y, z)

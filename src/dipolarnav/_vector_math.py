@@ -6,13 +6,14 @@ here are polynomial (or rational) approximations written with arithmetic, ``min`
 ``copysign``, ``floor`` and bit casts only, every branch a select, so that a loop over a block
 of vehicles that calls them becomes SIMD code (4 doubles per instruction with AVX2; 8 with
 AVX-512 where the CPU has it). Nothing is compiled with ``fastmath``: each operation is the
-IEEE operation written, and the polynomials' steps ``a * b + c`` are LLVM's ``fmuladd``
-(:func:`_fma`), one fused multiply-add (a single rounding) on CPUs that have the instruction
-(every x86-64 CPU with AVX2, every 64-bit ARM) and a multiply then an add on the others. So
-the results are the same on every CPU of either kind, whatever the vector width, and within
-the bounds below on both (``tests/test_vector_math.py`` checks them again compiled for
-x86-64's baseline, without FMA). The fused steps made ``atan2`` and ``sincos`` 17-19%
-faster here (4.06 -> 3.37 and 3.86 -> 3.12 ns a value in a loop of their own).
+IEEE operation written, and the polynomials' steps ``a * b + c`` are ``llvm.fma.f64``
+(:func:`_fma`): one fused multiply-add, a single rounding, on every CPU (the instruction
+where the CPU has it, every x86-64 CPU with AVX2 and every 64-bit ARM; the C library's
+correctly rounded ``fma()`` on the others). So the results are the same bits on every CPU,
+whatever the vector width (``tests/test_vector_math.py`` compiles them for x86-64's
+baseline without FMA and compares the bits with this host's). The fused steps made
+``atan2`` and ``sincos`` 17-19% faster here (4.06 -> 3.37 and 3.86 -> 3.12 ns a value in a
+loop of their own); on a CPU without FMA a loop calling the library's ``fma()`` stays scalar.
 
 Accuracy (measured by ``tests/test_vector_math.py`` against mpmath at 50 digits, errors in
 units in the last place of the correctly rounded result):
@@ -80,13 +81,16 @@ def _float(typingctx, i):
 
 @intrinsic
 def _fma(typingctx, a, b, c):
-    """``a * b + c`` as LLVM's ``fmuladd``: one fused multiply-add where the CPU has it (a
-    choice LLVM makes while compiling for the CPU, not per call), else a multiply and an add."""
+    """``a * b + c`` with one rounding, as LLVM's ``llvm.fma.f64``: the ``vfmadd``
+    instruction where the CPU has it, else the C library's correctly rounded ``fma()``. The
+    same bits on every CPU (``llvm.fmuladd``, used before 2026-12-24, let LLVM fuse or not by
+    the CPU compiled for: a CPU without FMA rounded twice; tests/test_vector_math.py compares
+    a build for a CPU without FMA with this one)."""
 
     def codegen(context, builder, signature, args):
         double = ir.DoubleType()
         fn = cgutils.get_or_insert_function(
-            builder.module, ir.FunctionType(double, [double, double, double]), "llvm.fmuladd.f64")
+            builder.module, ir.FunctionType(double, [double, double, double]), "llvm.fma.f64")
         return builder.call(fn, args)
 
     return types.float64(types.float64, types.float64, types.float64), codegen
