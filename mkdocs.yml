@@ -77,6 +77,7 @@ nav:
   - The mathematics: mathematics.md
   - Speed and numerics: speed.md
   - How it is tested: testing.md
+  - Architecture: architecture.md
   - API reference: api.md
 
 hooks:

@@ -11,10 +11,11 @@ import warnings
 import numpy as np
 import pytest
 from _worlds import HYPOTHESIS
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 import dipolarnav as dn
+from dipolarnav._angles import heading_of
 from dipolarnav._layout import N_PARAMS, P_APPROACH_RATE, P_K_L, P_K_U, P_K_Z, P_MAX_SPEED
 from dipolarnav.cli import main
 from dipolarnav.laws._speed import speed_bound, speed_bound_reference
@@ -97,6 +98,9 @@ def test_a_vehicle_that_arrives_from_any_direction_settles_and_stays(
     """From any direction around the goal, any goal heading: at rest within the tolerance at
     the end (reached: arrived and stayed), and no stall test fired at rest (60 s flown on)."""
     d = np.array(direction) / math.hypot(*direction)
+    # Not on the dipole plane itself, where the law's side sgn(n . (p - p_d)) is undefined
+    # (test_a_start_on_the_dipole_plane_settles_but_its_first_step_raises_v).
+    assume(abs(d @ np.array(heading_of(goal_attitude[1], goal_attitude[2]))) > 1e-6)
     sc = _open(dn.Pose(distance * d, start_attitude), dn.Pose([0.0, 0.0, 0.0], goal_attitude),
                k=k, approach_rate=0.5, duration=150.0)
     traj = _quiet_simulate(sc)
@@ -108,6 +112,22 @@ def test_a_vehicle_that_arrives_from_any_direction_settles_and_stays(
     assert m["final_position_error"] < 1e-3  # at rest, not circling within the tolerance
     assert abs(traj.commands[-1, 0]) < 1e-3
     assert m["lyapunov_check"] == "passed"
+
+
+def test_a_start_on_the_dipole_plane_settles_but_its_first_step_raises_v():
+    """Found by the property test above: a start exactly on the goal's dipole plane
+    (``n . (p - p_d) = 0``, here straight above the goal with a level goal heading), where
+    ``V`` is within 6e-6 of 1 and the law's side is undefined. The vehicle arrives and comes
+    to rest, but its first step raises ``V`` by 1.4e-9, more than the Lyapunov check's 1e-9,
+    and the check says so (measured, not hidden). Exactly on the plane (``[0, 0, 10]``, the
+    side taken as +1) the check passes."""
+    goal = dn.Pose([0.0, 0.0, 0.0], (0.0, 0.0, 1.0))
+    start = dn.Pose([0.0, 1.2426762727563664e-94, 10.0])  # n . (p - p_d) = 1.0e-94
+    traj = _quiet_simulate(_open(start, goal, k=4.0, approach_rate=0.5, duration=150.0))
+    assert traj.status is dn.Status.REACHED
+    assert traj.metrics["final_position_error"] < 1e-3
+    assert traj.metrics["lyapunov_check"].startswith("FAILED: V rose by 1.38e-09 in one step")
+    assert int(np.argmax(np.diff(traj.potential))) == 0  # the first step
 
 
 def test_without_the_bound_the_vehicle_circles_with_it_it_comes_to_rest():

@@ -458,7 +458,7 @@ def test_docstring_examples_run(monkeypatch):
     import doctest
 
     monkeypatch.chdir(ROOT)
-    result = doctest.testmod(dn._scenario_file, optionflags=doctest.NORMALIZE_WHITESPACE)
+    result = doctest.testmod(dn._files, optionflags=doctest.NORMALIZE_WHITESPACE)
     assert result.attempted >= 4 and result.failed == 0
 
 

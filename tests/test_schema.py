@@ -14,7 +14,8 @@ import pytest
 
 import dipolarnav as dn
 from dipolarnav import ScenarioError
-from dipolarnav._scenario_file import json_schema_text, parse_scenario
+from dipolarnav._files import json_schema_text
+from dipolarnav._scenario_file import parse_scenario
 from dipolarnav.cli import main
 
 jsonschema = pytest.importorskip("jsonschema")

@@ -13,7 +13,6 @@ import signal
 import subprocess
 import sys
 import time
-import types
 from pathlib import Path
 
 import numpy as np
@@ -382,9 +381,8 @@ def test_the_summary_is_written_with_the_manifest_parameters(tmp_path, monkeypat
         def text(self):
             return "SUMMARY REPORT"
 
-    fake = types.ModuleType("dipolarnav._sweep_summary")
-    # load_results is the sweep's own (beside the design check it needs), the summary the
-    # summary module's.
+    # load_results and summarize (which tells a fleet sweep's rows from one vehicle's) are
+    # the sweep module's own.
     monkeypatch.setattr(dn_sweep, "load_results",
                         lambda directory: calls.append(("load", Path(directory)))
                         or _read_results(directory))
@@ -393,8 +391,7 @@ def test_the_summary_is_written_with_the_manifest_parameters(tmp_path, monkeypat
         calls.append(("summarize", table.num_rows, parameters, directory))
         return Summary()
 
-    fake.summarize = summarize
-    monkeypatch.setitem(sys.modules, "dipolarnav._sweep_summary", fake)
+    monkeypatch.setattr(dn_sweep, "summarize", summarize)
     out = tmp_path / "out"
     assert cli.main(["sweep", str(write(tmp_path, SMALL)), "--out", str(out), "--workers", "2"]) == 0
     assert calls == [("load", out), ("summarize", 12, ["field.k", "field.eps"], str(out)),

@@ -25,13 +25,12 @@ from ._controller import DipolarController
 from ._critical import CriticalPoint, CriticalPointSearch, KSearch, critical_points, find_k
 from ._errors import DipolarNavError, FlatFieldWarning, FreeSpaceError, ScenarioError
 from ._field import ClassicField, DipolarField
-from ._run_folder import load_run
+from ._files import json_schema, load_run, load_scenario, scenario_to_toml
 from ._scenario import Scenario
-from ._scenario_file import json_schema, load_scenario, scenario_to_toml
 from ._simulate import simulate
-from ._sweep import SweepInterrupted, SweepResult, load_results, run_sweep
+from ._sweep import SweepInterrupted, SweepResult, load_results, run_sweep, summarize
 from ._sweep_design import SweepDesign
-from ._sweep_summary import SweepSummary, summarize
+from ._sweep_summary import SweepSummary
 from ._trajectory import Status, Trajectory
 from ._world import Clearance, Pose, Sphere, World
 from .fleet import FleetScenario, FleetTrajectory, FleetVehicle, simulate_fleet

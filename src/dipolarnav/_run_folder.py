@@ -1,11 +1,12 @@
-"""A finished run read back from its folder: ``trajectory.csv``, ``summary.json``, ``scenario.toml``.
+"""A finished run's folder: ``trajectory.csv``, ``summary.json``, ``scenario.toml``.
 
 ``dipolarnav run`` writes these three files (see :meth:`Trajectory.to_csv`,
-:meth:`Trajectory.to_json` and :func:`scenario_to_toml`); :func:`load_run` turns them back into a
-:class:`Trajectory`, so that anything drawn from a run in memory (figures, the HTML viewer) can
-be drawn again from the folder. A fleet's folder (its ``scenario.toml`` a fleet file) gives a
-:class:`~dipolarnav.fleet.FleetTrajectory`, read by
-:func:`dipolarnav.fleet._run_folder.load_fleet_run`.
+:meth:`Trajectory.to_json` and :func:`scenario_to_toml`); :func:`load_single_run` turns one
+vehicle's back into a :class:`Trajectory`, so that anything drawn from a run in memory
+(figures, the HTML viewer) can be drawn again from the folder. :func:`dipolarnav.load_run`
+(:mod:`dipolarnav._files`) reads either kind of folder: a fleet's (its ``scenario.toml`` a
+fleet file) by :func:`dipolarnav.fleet._run_folder.load_fleet_run`. This module knows
+nothing of fleets beyond the names of their files.
 """
 
 from __future__ import annotations
@@ -19,13 +20,11 @@ import numpy as np
 
 from ._csv_file import read_csv_rows
 from ._errors import DipolarNavError
-from ._scenario_file import load_scenario
 from ._trajectory import Status, Trajectory
-from .fleet import FleetScenario, FleetTrajectory
-from .fleet._run_folder import load_fleet_run
 
 __all__ = ["FLEET_FIGURES", "IMAGE_FORMATS", "RUN_FIGURES", "RUN_FILES", "RUN_OUTPUTS", "TRAJECTORY_COLUMNS",
-           "clear_run_outputs", "load_run", "prepare_run_folder", "read_trajectory_csv"]
+           "check_run_folder", "clear_run_outputs", "load_single_run", "prepare_run_folder",
+           "read_trajectory_csv"]
 
 #: The files of a run folder that :func:`load_run` needs (a fleet's as well; its
 #: ``trajectory.parquet`` is not read).
@@ -88,57 +87,14 @@ def read_trajectory_csv(path: str | Path) -> dict[str, np.ndarray]:
     return columns
 
 
-def load_run(directory: str | Path) -> Trajectory | FleetTrajectory:
-    """The :class:`Trajectory` of a finished run, rebuilt from the folder ``run`` wrote; for a
-    fleet, its :class:`~dipolarnav.fleet.FleetTrajectory`.
-
-    Parameters
-    ----------
-    directory : str or Path
-        A folder holding ``trajectory.csv``, ``summary.json`` and ``scenario.toml``.
-
-    Returns
-    -------
-    Trajectory or FleetTrajectory
-        One vehicle's: the recorded samples (as many as the run recorded), the status and
-        metrics of ``summary.json`` (non-finite numbers there are ``None``) and the scenario
-        of ``scenario.toml``. A fleet's, when ``scenario.toml`` is a fleet file
-        (:func:`load_scenario` gives a :class:`~dipolarnav.fleet.FleetScenario`): the times,
-        states, commands, potentials and active flags of ``trajectory.csv`` exactly as
-        recorded, the closest pair's gap recomputed from them, the statuses, per-vehicle rows
-        and metrics of ``summary.json`` and the fleet of ``scenario.toml``
-        (:func:`dipolarnav.fleet._run_folder.load_fleet_run`).
+def check_run_folder(directory: str | Path) -> Path:
+    """``directory`` as a :class:`~pathlib.Path`, if it is a folder holding every one of
+    :data:`RUN_FILES`.
 
     Raises
     ------
     DipolarNavError
-        If the folder does not exist, lacks one of :data:`RUN_FILES`, or one of them is
-        malformed (one line naming the file and the problem; a bad ``scenario.toml`` raises
-        :class:`ScenarioError`, one line per problem). For a fleet, also a ``trajectory.csv``
-        whose rows are not one per sample and vehicle, in order, or a ``summary.json`` that
-        does not describe that many vehicles.
-
-    Examples
-    --------
-    >>> import tempfile, dipolarnav as dn
-    >>> traj = dn.simulate(dn.scenarios.paper(), duration=1.0)
-    >>> folder = Path(tempfile.mkdtemp())
-    >>> _ = traj.to_csv(folder / "trajectory.csv"), traj.to_json(folder / "summary.json")
-    >>> _ = (folder / "scenario.toml").write_text(dn.scenario_to_toml(traj.scenario))
-    >>> again = dn.load_run(folder)
-    >>> bool((again.states == traj.states).all()), again.status
-    (True, <Status.TIMEOUT: 'timeout'>)
-
-    A fleet's folder, as ``dipolarnav run FLEET.toml`` writes it:
-
-    >>> swap = dn.fleet.simulate_fleet(dn.fleet.antipodal(4, 30.0), duration=0.5,
-    ...                                engine="reference")
-    >>> folder = Path(tempfile.mkdtemp())
-    >>> _ = swap.to_csv(folder / "trajectory.csv"), swap.to_json(folder / "summary.json")
-    >>> _ = (folder / "scenario.toml").write_text(dn.scenario_to_toml(swap.scenario))
-    >>> again = dn.load_run(folder)
-    >>> type(again).__name__, bool((again.states == swap.states).all()), again.outcome
-    ('FleetTrajectory', True, <FleetOutcome.TIMEOUT: 'timeout'>)
+        One line naming the folder and what is missing.
     """
     from ._limits import check_path
 
@@ -150,9 +106,13 @@ def load_run(directory: str | Path) -> Trajectory | FleetTrajectory:
     if missing:
         raise DipolarNavError(f"{folder}: not a complete run folder: missing {', '.join(missing)} "
                               f"(written by 'dipolarnav run')")
-    scenario = load_scenario(folder / "scenario.toml")
-    if isinstance(scenario, FleetScenario):
-        return load_fleet_run(folder, scenario)
+    return folder
+
+
+def load_single_run(folder: Path, scenario) -> Trajectory:
+    """One vehicle's :class:`Trajectory` from a run folder (checked by
+    :func:`check_run_folder`) and its scenario, read from its ``scenario.toml``
+    (:func:`dipolarnav.load_run` reads either kind of folder)."""
     columns = read_trajectory_csv(folder / "trajectory.csv")
     summary_path = folder / "summary.json"
     try:

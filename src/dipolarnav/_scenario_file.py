@@ -3,8 +3,10 @@
 The format is defined once, in :data:`FORMAT`: each table, each key, its type, unit and
 default. The reader rejects unknown keys, wrong types and non-finite numbers with one line
 per problem naming the key path; the :class:`Scenario` then checks the values (radii, gains,
-free space). :func:`json_schema` is a JSON Schema of the same format, generated from
-:data:`FORMAT`; :func:`parse_with_settings` applies ``--set KEY.PATH=VALUE`` assignments.
+free space). :func:`dipolarnav.json_schema` (:mod:`dipolarnav._files`, with the fleet's) is
+a JSON Schema of the same format, generated from :data:`FORMAT` by :func:`_table_schema`;
+:func:`parse_with_settings` applies ``--set KEY.PATH=VALUE`` assignments. Reading a file that
+may be a fleet's is :func:`dipolarnav.load_scenario`'s.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import sys
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from ._errors import DipolarNavError, ScenarioError
 from ._limits import check_length, check_number, describe
@@ -25,13 +27,10 @@ from ._scenario import AUTO, FIELD_KINDS, Scenario
 from ._world import Pose, Sphere, World
 from .laws import LAWS, LEVEL_ANGLE
 
-if TYPE_CHECKING:
-    from .fleet import FleetScenario
-
 __all__ = [
-    "FORMAT", "OBSTACLE_FORMAT", "apply_overrides", "data_to_toml", "json_schema", "key_paths",
-    "load_scenario", "parse_assignment", "parse_scenario", "parse_toml", "parse_with_settings",
-    "read_scenario_data", "scenario_to_data", "scenario_to_toml",
+    "FORMAT", "OBSTACLE_FORMAT", "apply_overrides", "data_to_toml", "key_paths",
+    "parse_assignment", "parse_scenario", "parse_toml", "parse_with_settings",
+    "read_scenario_data", "scenario_to_data",
 ]
 
 
@@ -407,50 +406,6 @@ def _obstacles(v: Any, path: str, problems: list[str]) -> list[tuple[list[float]
     return out
 
 
-def load_scenario(path: str | Path) -> Scenario | FleetScenario:
-    """Read a TOML scenario file: one vehicle, or a fleet.
-
-    The format (every table and key, its unit and default) is documented in
-    docs/scenario-files.md and defined in :data:`FORMAT`; ``examples/paper.toml`` is the
-    paper's scenario. A file with ``[[vehicles]]`` tables or a ``[fleet]`` generator is a
-    fleet file (docs/fleet.md, :data:`dipolarnav.fleet.FLEET_FORMAT`;
-    ``examples/fleet_antipodal.toml``) and gives a :class:`~dipolarnav.fleet.FleetScenario`.
-
-    Parameters
-    ----------
-    path : str or Path
-
-    Returns
-    -------
-    Scenario or FleetScenario
-
-    Raises
-    ------
-    ScenarioError
-        If the file cannot be read, is not valid TOML, or describes an invalid scenario
-        (one line per problem, each naming the key path).
-
-    Examples
-    --------
-    >>> import dipolarnav as dn
-    >>> dn.load_scenario("examples/paper.toml").name
-    'paper'
-    >>> swap = dn.load_scenario("examples/fleet_antipodal.toml")
-    >>> type(swap).__name__, swap.n
-    ('FleetScenario', 8)
-    """
-    if not isinstance(path, str | Path):
-        raise TypeError(f"load_scenario() takes the path of a TOML file, got "
-                        f"{type(path).__name__}; for the built-in scenario use "
-                        f"dn.scenarios.paper()")
-    data = read_scenario_data(path)
-    if _is_fleet_data(data):
-        from .fleet._file import parse_fleet
-
-        return parse_fleet(data, source=str(path))
-    return parse_scenario(data, source=str(path))
-
-
 def _is_fleet_data(data: Any) -> bool:
     """Whether parsed TOML contents are a fleet file (``[[vehicles]]`` or ``[fleet]``)."""
     return isinstance(data, dict) and ("vehicles" in data or "fleet" in data)
@@ -631,19 +586,6 @@ def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
     sim["stall_tolerance"] = float(s.stall_tolerance)
     data["simulation"] = sim
     return data
-
-
-def scenario_to_toml(scenario: Scenario | FleetScenario) -> str:
-    """The scenario (or fleet) as a TOML document that :func:`load_scenario` reads back
-    exactly; a fleet with every vehicle listed (:func:`dipolarnav.fleet.fleet_to_toml`)."""
-    from .fleet import FleetScenario, fleet_to_toml
-
-    if isinstance(scenario, FleetScenario):
-        return fleet_to_toml(scenario)
-    if not isinstance(scenario, Scenario):
-        raise TypeError(f"scenario_to_toml() takes a Scenario or a FleetScenario, got "
-                        f"{type(scenario).__name__}")
-    return data_to_toml(scenario_to_data(scenario))
 
 
 def data_to_toml(data: dict[str, Any]) -> str:
@@ -883,59 +825,3 @@ def _table_schema(keys: dict[str, Key]) -> dict[str, Any]:
         if key < other and key in keys and other in keys:
             schema["not"] = {"required": [key, other]}
     return schema
-
-
-def json_schema() -> dict[str, Any]:
-    """A JSON Schema (draft 2020-12) of the scenario format, generated from :data:`FORMAT`
-    and, for fleet files, from :data:`dipolarnav.fleet.FLEET_FORMAT` (a document is one of
-    the two: ``$defs/scenario`` or ``$defs/fleet``).
-
-    It checks structure and types: no unknown keys, required keys, arrays of 3 numbers,
-    positive or non-negative numbers, the field kinds, attitude angles within 4 pi radians,
-    and not both ``attitude`` and ``attitude_deg``. Rules that relate several values
-    (obstacles disjoint and inside the workspace, start and goal in free space, the time step
-    within the duration) and finiteness (JSON has no NaN) are beyond JSON Schema;
-    :func:`load_scenario` checks everything. ``docs/scenario.schema.json`` is this,
-    written by ``dipolarnav schema --out docs/scenario.schema.json``.
-
-    Returns
-    -------
-    dict
-        The schema, ready for ``json.dumps``.
-    """
-    schema: dict[str, Any] = {
-        "$schema": SCHEMA_DIALECT,
-        "title": "dipolarnav scenario file",
-        "description": (
-            "A dipolarnav scenario (TOML, read as JSON-like data): workspace, obstacles, "
-            "vehicle, start and goal poses, field, controller gains and simulation settings; "
-            "or a fleet: the same world, field, controller and simulation tables, the fleet's "
-            "sensing_radius, Y, X and coordination, and [[vehicles]] tables (start, goal, "
-            "radius, own gains) or a [fleet] generator (antipodal, crossing, random). "
-            "Lengths are in any one unit; angles in radians (attitude) or degrees (keys ending "
-            "in _deg). This schema covers structure and types only: the rules that relate "
-            "several values (obstacles disjoint and inside the workspace with room for the "
-            "vehicle, start and goal in free space, time_step within duration; for a fleet "
-            "also vehicles overlapping at the start, goals closer than the sum of the radii, a "
-            "sensing radius not larger than two vehicles) and finite "
-            "numbers are beyond JSON Schema; 'dipolarnav validate FILE' checks them all. "
-            "Generated from dipolarnav's FORMAT by 'dipolarnav schema'."),
-    }
-    single = _table_schema(FORMAT[""])
-    for name, keys in FORMAT.items():
-        if name:
-            single["properties"][name] = _table_schema(keys)
-    single["required"] = [name for name, keys in FORMAT.items()
-                          if name and any(spec.default is _REQUIRED for spec in keys.values())]
-    from .fleet._file import fleet_schema
-
-    fleet = fleet_schema()
-    single["title"], fleet["title"] = "one vehicle", "a fleet"
-    schema["oneOf"] = [{"$ref": "#/$defs/scenario"}, {"$ref": "#/$defs/fleet"}]
-    schema["$defs"] = {"scenario": single, "fleet": fleet}
-    return schema
-
-
-def json_schema_text() -> str:
-    """:func:`json_schema` as the text of ``docs/scenario.schema.json`` (indented JSON)."""
-    return json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n"

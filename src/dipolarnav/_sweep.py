@@ -41,9 +41,9 @@ import pyarrow.parquet as pq
 
 from ._batch import simulate_batch
 from ._errors import DipolarNavError, ScenarioError
-from ._limits import check_flag, check_path, describe
+from ._files import scenario_to_toml  # noqa: F401 (callers take it from here)
+from ._limits import check_flag, check_path, check_strings, describe
 from ._progress import ProgressBar
-from ._scenario_file import scenario_to_toml  # noqa: F401 (callers take it from here)
 from ._sweep_design import SweepDesign
 from ._sweep_folder import (
     CREATION_FILES,
@@ -68,6 +68,9 @@ from ._sweep_folder import (
     resolved_design_hash,
     write_log,
 )
+from ._sweep_summary import REPRODUCE
+from ._sweep_summary import summarize as summarize_runs
+from .fleet._sweep import summarize_fleets
 
 __all__ = ["SweepInterrupted", "SweepResult", "SweepStopped", "load_results", "run_sweep"]
 
@@ -1052,6 +1055,44 @@ def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: s
     return result
 
 
+def summarize(table, parameters, *, directory: str | Path | None = None,
+              reproduce: str = REPRODUCE):
+    """Summarize a sweep's results table, of single vehicles or of fleets.
+
+    Parameters
+    ----------
+    table : pyarrow.Table
+        One row per run, with the contract's columns (as :func:`load_results` returns).
+    parameters : sequence of str
+        The swept key paths (columns of ``table``), in the order to report them;
+        ``n_obstacles`` is always added.
+    directory : str or Path, optional
+        The sweep folder, used in the reproducing commands (``DIR`` if not given).
+    reproduce : str
+        The reproducing command, formatted with ``directory`` (shell-quoted) and ``run``.
+
+    Returns
+    -------
+    SweepSummary or FleetSweepSummary
+        A single-vehicle sweep's by :func:`dipolarnav._sweep_summary.summarize`; the rows of a
+        fleet sweep (an ``outcome`` column, no ``status``) by
+        :func:`dipolarnav.fleet.summarize_fleets` (``reproduce`` is then not used: each row
+        holds its command).
+
+    Raises
+    ------
+    DipolarNavError
+        If the table lacks a required column or a parameter's column, or ``reproduce`` has
+        a placeholder other than ``{directory}`` and ``{run}``.
+    """
+    if isinstance(table, pa.Table) and "outcome" in table.column_names \
+            and "status" not in table.column_names:
+        return summarize_fleets(table, check_strings(parameters, "parameters"),
+                                directory=None if directory is None
+                                else check_path(directory, "directory"))
+    return summarize_runs(table, parameters, directory=directory, reproduce=reproduce)
+
+
 def _finish(result: SweepResult, bar, start: float, summarize: bool) -> None:
     if bar is not None:
         bar.close()
@@ -1071,11 +1112,7 @@ def resume_command(design_or_path, out: Path) -> str:
 
 def _summarize(directory: Path) -> str | None:
     """Write the summary of what ``directory`` holds (summary.json, failures.csv, figures) and
-    return its report; ``None`` where the summary module is not available."""
-    try:
-        from ._sweep_summary import summarize
-    except ImportError:
-        return None
+    return its report."""
     manifest = _read_manifest(Path(directory))
     summary = summarize(load_results(directory), manifest["parameters"],
                         directory=str(directory))  # a fleet sweep's rows: summarize_fleets

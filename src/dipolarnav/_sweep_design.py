@@ -35,6 +35,7 @@ import numpy as np
 
 from . import scenarios, worlds
 from ._errors import ScenarioError
+from ._files import load_scenario
 from ._limits import check_path, describe
 from ._progress import ProgressBar
 from ._scenario import Scenario
@@ -44,7 +45,6 @@ from ._scenario_file import (
     _is_number,
     apply_overrides,
     check_key_path,
-    load_scenario,
     parse_scenario,
     parse_toml,
     scenario_to_data,
@@ -709,7 +709,7 @@ class SweepDesign:
         generator kept, so that the sweep's keys such as ``fleet.n`` still apply)."""
         if self.is_fleet:
             return data_to_toml_text(self._base_data)
-        from ._scenario_file import scenario_to_toml
+        from ._files import scenario_to_toml
 
         return scenario_to_toml(self.base)
 
@@ -764,6 +764,17 @@ class SweepDesign:
                 return "float"
             return "string" if kind == "number_or_auto" else "toml"
         return "toml"
+
+    def base_data_with(self, settings) -> dict[str, Any]:
+        """The base scenario's file contents with ``settings`` (``(key path, value)`` pairs)
+        applied, not checked: a fleet's as its file gives them (its generator kept), one
+        vehicle's as :func:`~dipolarnav._scenario_file.scenario_to_data` writes them (for
+        :func:`~dipolarnav._sweep_folder.resolved_design_hash`)."""
+        if self.is_fleet:
+            from .fleet._file import apply_fleet_overrides
+
+            return apply_fleet_overrides(self._base_data, settings)
+        return apply_overrides(scenario_to_data(self.base), settings)
 
     # -- the runs -----------------------------------------------------------------------
     @property

@@ -168,18 +168,13 @@ def resolved_design_hash(design) -> str:
     ``20.0``). Two designs with the same
     resolved hash give the same runs under the same ids."""
     from . import worlds
-    from ._scenario_file import apply_overrides, scenario_to_data
-
     prefixes = ("random_world.", "random_start.")
     scenario_set = [(p, v) for p, v in design.set.items() if not p.startswith(prefixes)]
+    base = design.base_data_with(scenario_set)
     if getattr(design, "is_fleet", False):
-        from .fleet._file import apply_fleet_overrides
-
         # A fleet's base is its file's contents (its generator kept): numbers as floats, so
         # that 20 and 20.0 are one value (no integer key takes a non-integral number).
-        base = _floats(apply_fleet_overrides(design._base_data, scenario_set))
-    else:
-        base = apply_overrides(scenario_to_data(design.base), scenario_set)
+        base = _floats(base)
     base.pop("name", None)  # each run is renamed after the sweep
     base.pop("description", None)
     generators = {}

@@ -682,7 +682,7 @@ def _lyapunov_reason(text: str) -> str:
 
 def summarize(table, parameters: Sequence[str], *, directory: str | Path | None = None,
               reproduce: str = REPRODUCE) -> SweepSummary:
-    """Summarize a sweep's results table.
+    """Summarize the results table of a sweep of single vehicles.
 
     Parameters
     ----------
@@ -698,10 +698,9 @@ def summarize(table, parameters: Sequence[str], *, directory: str | Path | None 
 
     Returns
     -------
-    SweepSummary or FleetSweepSummary
-        The rows of a fleet sweep (an ``outcome`` column, no ``status``) are summarized by
-        :func:`dipolarnav.fleet.summarize_fleets` (``reproduce`` is then not used: each row
-        holds its command).
+    SweepSummary
+        (A fleet sweep's rows are :func:`dipolarnav.fleet.summarize_fleets`'s;
+        :func:`dipolarnav.summarize` takes either.)
 
     Raises
     ------
@@ -713,12 +712,6 @@ def summarize(table, parameters: Sequence[str], *, directory: str | Path | None 
 
     if not isinstance(table, pa.Table):
         raise DipolarNavError(f"table: must be a pyarrow.Table, got {type(table).__name__}")
-    if "outcome" in table.column_names and "status" not in table.column_names:
-        from .fleet._sweep import summarize_fleets  # a fleet sweep's rows
-
-        return summarize_fleets(table, check_strings(parameters, "parameters"),
-                                directory=None if directory is None
-                                else check_path(directory, "directory"))
     parameters = check_strings(parameters, "parameters")
     if directory is not None:
         directory = check_path(directory, "directory")

@@ -19,17 +19,16 @@ from pathlib import Path
 from . import __version__, scenarios
 from ._critical import DEFAULT_K_GRID, critical_points, find_k
 from ._errors import DipolarNavError, FlatFieldWarning, ScenarioError
+from ._files import json_schema_text, load_run, scenario_to_toml
 from ._limits import recording_bytes
-from ._run_folder import IMAGE_FORMATS, clear_run_outputs, load_run, prepare_run_folder
+from ._run_folder import IMAGE_FORMATS, clear_run_outputs, prepare_run_folder
 from ._scenario import FIELD_KINDS, Scenario
 from ._scenario_file import (
-    json_schema_text,
     parse_toml,
     parse_with_settings,
     read_scenario_data,
     read_text_file,
     scenario_to_data,
-    scenario_to_toml,
 )
 from ._simulate import simulate
 from ._trajectory import Trajectory

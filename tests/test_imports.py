@@ -1,0 +1,108 @@
+"""The package's modules import one another one way: no circle but the one that a result's
+own drawing methods make (docs/architecture.md).
+
+The import graph is read from the source (every ``import`` and ``from ... import``,
+module-level or inside a function, ``TYPE_CHECKING`` included), and its strongly connected
+components are found (Tarjan). ``from . import x`` of a submodule ``x`` is an edge to ``x``
+only (the package's ``__init__`` runs first in any case).
+"""
+
+from __future__ import annotations
+
+import ast
+import sys
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+
+#: The one circle left: ``Trajectory.plot()`` and ``.animate()`` draw with
+#: :mod:`dipolarnav.plotting` and :mod:`dipolarnav._animation` (imported when called), which
+#: take a :class:`Trajectory`, whose run folder :mod:`dipolarnav._run_folder` reads back.
+ALLOWED = {frozenset({"dipolarnav._animation", "dipolarnav._run_folder",
+                      "dipolarnav._trajectory", "dipolarnav.plotting"})}
+
+
+def modules() -> dict[str, Path]:
+    out = {}
+    for path in (SRC / "dipolarnav").rglob("*.py"):
+        rel = path.relative_to(SRC).with_suffix("")
+        parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+        out[".".join(parts)] = path
+    return out
+
+
+def import_graph() -> dict[str, set[str]]:
+    mods = modules()
+    graph: dict[str, set[str]] = {m: set() for m in mods}
+    for name, path in mods.items():
+        package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom):
+                base = package[:len(package) - node.level + 1] if node.level else []
+                target = ".".join(base + ([node.module] if node.module else [])) \
+                    if node.level else (node.module or "")
+                subs = [f"{target}.{a.name}" for a in node.names if f"{target}.{a.name}" in mods]
+                graph[name].update(subs)
+                if target in mods and len(subs) < len(node.names):
+                    graph[name].add(target)
+            elif isinstance(node, ast.Import):
+                graph[name].update(a.name for a in node.names if a.name in mods)
+        graph[name] -= {name, "dipolarnav"}
+    return graph
+
+
+def circles(graph: dict[str, set[str]]) -> list[frozenset[str]]:
+    """The strongly connected components of more than one module."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    found: list[frozenset[str]] = []
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), 10_000))
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = set()
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                component.add(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(frozenset(component))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_import_circle_but_the_known_one():
+    found = circles(import_graph())
+    assert set(found) <= ALLOWED, [sorted(c) for c in found if c not in ALLOWED]
+
+
+def test_the_single_vehicle_formats_know_nothing_of_fleets():
+    """The file formats, run folders and sweep summaries of one vehicle import nothing of
+    :mod:`dipolarnav.fleet`: what tells the two apart (``load_scenario``, ``load_run``,
+    ``scenario_to_toml``, ``json_schema``, ``summarize``) sits above both."""
+    graph = import_graph()
+    for name in ("dipolarnav._scenario_file", "dipolarnav._run_folder",
+                 "dipolarnav._sweep_folder", "dipolarnav._sweep_summary",
+                 "dipolarnav._trajectory", "dipolarnav._simulate"):
+        assert not {m for m in graph[name] if m.startswith("dipolarnav.fleet")}, name
+
+
+def test_the_graph_finds_a_planted_circle():
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+    assert circles(graph) == [frozenset({"a", "b", "c"})]
