@@ -682,32 +682,9 @@ def _lyapunov_reason(text: str) -> str:
 
 def summarize(table, parameters: Sequence[str], *, directory: str | Path | None = None,
               reproduce: str = REPRODUCE) -> SweepSummary:
-    """Summarize the results table of a sweep of single vehicles.
-
-    Parameters
-    ----------
-    table : pyarrow.Table
-        One row per run, with the contract's columns (as :func:`load_results` returns).
-    parameters : sequence of str
-        The swept key paths (columns of ``table``), in the order to report them;
-        ``n_obstacles`` is always added.
-    directory : str or Path, optional
-        The sweep folder, used in the reproducing commands (``DIR`` if not given).
-    reproduce : str
-        The reproducing command, formatted with ``directory`` (shell-quoted) and ``run``.
-
-    Returns
-    -------
-    SweepSummary
-        (A fleet sweep's rows are :func:`dipolarnav.fleet.summarize_fleets`'s;
-        :func:`dipolarnav.summarize` takes either.)
-
-    Raises
-    ------
-    DipolarNavError
-        If the table lacks a required column or a parameter's column, or ``reproduce`` has
-        a placeholder other than ``{directory}`` and ``{run}``.
-    """
+    """Summarize the results table of a sweep of single vehicles: the parameters, returns
+    and errors of :func:`dipolarnav.summarize`, which takes a fleet sweep's rows as well
+    (to :func:`dipolarnav.fleet.summarize_fleets`). Returns a :class:`SweepSummary`."""
     import pyarrow as pa
 
     if not isinstance(table, pa.Table):
