@@ -99,3 +99,31 @@ def test_the_128_swap_arrives_and_stays(changes, outcome):
     if outcome is FleetOutcome.ALL_REACHED:
         errors = [v["final_position_error"] for v in run.vehicles]
         assert max(errors) < 1e-6 and run.metrics["n_collisions"] == 0
+
+
+def test_a_fleet_file_can_fly_on_after_arriving(tmp_path, capsys):
+    """``simulation.stop_at_goal = false``, the key of one vehicle's files: the run goes on
+    to the duration and every vehicle is at rest at its goal at the end; simulate_fleet's
+    until_all_arrived follows it unless given. A value that is not a boolean: one line,
+    exit 2."""
+    import json
+
+    from dipolarnav.cli import main
+
+    example = "examples/fleet_antipodal.toml"
+    out = tmp_path / "out"
+    args = ["run", example, "--set", "fleet.n=4", "--set", "simulation.duration=60",
+            "--no-figures", "--quiet", "--out", str(out)]
+    assert main(args + ["--set", "simulation.stop_at_goal=false"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["steps"] == 6000 and summary["outcome"] == "all_reached"
+    assert max(v["final_position_error"] for v in summary["vehicles"]) < 1e-4
+    f = load_scenario(out / "scenario.toml")
+    assert f.stop_at_goal is False
+    stopped = simulate_fleet(f.replace(stop_at_goal=True), progress=False, record_every=100)
+    assert stopped.t[-1] < 60.0  # the default: the run ends when the last has arrived
+    assert simulate_fleet(f, until_all_arrived=True, progress=False).t[-1] == stopped.t[-1]
+    capsys.readouterr()
+    assert main(args + ["--set", "simulation.stop_at_goal=1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "simulation.stop_at_goal: must be true or false" in err[0], err

@@ -73,12 +73,13 @@ def fleet_derivative(fleet, states, active=None):
 
 
 @functools.wraps(_reference_fleet_run)
-def reference_fleet_run(fleet, n_steps=None, *, until_all_arrived=True, stop_on_deadlock=False):
+def reference_fleet_run(fleet, n_steps=None, *, until_all_arrived=None, stop_on_deadlock=False):
     fleet = _fleet(fleet, "reference_fleet_run")
     if n_steps is not None and (isinstance(n_steps, bool) or not isinstance(n_steps, int | np.integer)
                                 or not 0 <= n_steps <= MAX_STEPS):
         raise DipolarNavError(f"n_steps: must be an integer from 0 to {MAX_STEPS:.0e}, got "
                               f"{describe(n_steps)}")
     return _reference_fleet_run(
-        fleet, n_steps, until_all_arrived=check_flag(until_all_arrived, "until_all_arrived"),
+        fleet, n_steps, until_all_arrived=fleet.stop_at_goal if until_all_arrived is None
+        else check_flag(until_all_arrived, "until_all_arrived"),
         stop_on_deadlock=check_flag(stop_on_deadlock, "stop_on_deadlock"))

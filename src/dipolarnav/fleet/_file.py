@@ -120,6 +120,10 @@ FLEET_FORMAT: dict[str, dict[str, Key]] = {
         "position_tolerance": Key("number", 1.0, "length",
                                   "a vehicle has reached its goal within this of it",
                                   bound="positive"),
+        "stop_at_goal": Key("boolean", True, "",
+                            "end the run when every vehicle has arrived (false: fly on to the "
+                            "duration; a vehicle has reached its goal if it is still within "
+                            "the tolerance then, else left_goal)"),
         "stall_window": Key("number", 20.0, "s",
                             "a vehicle is stalled when its closest approach to its goal "
                             "improved by less than 1% over this window; all stalled: deadlock "
@@ -215,7 +219,7 @@ _FILE_KEYS = {
     "approach_rate": "controller.approach_rate",
     "duration": "simulation.duration", "time_step": "simulation.time_step",
     "position_tolerance": "simulation.position_tolerance",
-    "stall_window": "simulation.stall_window",
+    "stall_window": "simulation.stall_window", "stop_at_goal": "simulation.stop_at_goal",
 }
 # The same (table, key) -> FleetScenario attribute.
 _ATTRIBUTES = {tuple(path.split(".")): attr for attr, path in _FILE_KEYS.items()} | {
@@ -555,6 +559,8 @@ def fleet_to_data(fleet: FleetScenario) -> dict[str, Any]:
     data["simulation"] = {"duration": float(f.duration), "time_step": float(f.time_step),
                           "position_tolerance": float(f.position_tolerance),
                           "stall_window": float(f.stall_window)}
+    if not f.stop_at_goal:
+        data["simulation"]["stop_at_goal"] = False
     vehicles = []
     for v in f.vehicles:
         item: dict[str, Any] = {"radius": float(v.radius)}

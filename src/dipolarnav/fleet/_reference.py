@@ -542,7 +542,7 @@ def stall_check_steps(fleet: FleetScenario) -> tuple[int, int]:
 
 
 def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
-                        until_all_arrived: bool = True,
+                        until_all_arrived: bool | None = None,
                         stop_on_deadlock: bool = False) -> FleetReferenceRun:
     r"""Plain RK4 of the whole fleet, the law evaluated at every stage.
 
@@ -568,10 +568,10 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
     fleet : FleetScenario
     n_steps : int, optional
         Number of steps (default: ``fleet.n_steps``, the whole duration).
-    until_all_arrived : bool
-        Stop as soon as every vehicle still in the world has arrived at least once (default
-        True: the statuses, arrival times and makespan are then settled; the vehicles would
-        only hover at their goals). ``False`` runs all ``n_steps``.
+    until_all_arrived : bool, optional
+        Stop as soon as every vehicle still in the world has arrived at least once (the
+        statuses, arrival times and makespan are then settled); ``False`` runs all
+        ``n_steps``. Default: the fleet's ``stop_at_goal``.
     stop_on_deadlock : bool
         Stop at the first jam (default False: jams may clear).
 
@@ -579,6 +579,8 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
     -------
     FleetReferenceRun
     """
+    if until_all_arrived is None:
+        until_all_arrived = fleet.stop_at_goal
     c = _FleetConstants(fleet)
     n = c.n
     dt = fleet.time_step

@@ -231,6 +231,10 @@ class FleetScenario(FieldwiseEquality):
     position_tolerance : float
         A vehicle has arrived once it is this close to its goal (default 1); it has reached
         it if it is still this close at the end of the run (else ``left_goal``).
+    stop_at_goal : bool
+        End the run when every vehicle in the world has arrived (default True); False: fly
+        on to ``duration``, so that ``reached`` means at its goal at the end of the whole
+        run (:func:`~dipolarnav.fleet.simulate_fleet`'s ``until_all_arrived`` overrides it).
     name : str
         A short name.
     description : str
@@ -266,6 +270,7 @@ class FleetScenario(FieldwiseEquality):
     duration: float = 250.0
     time_step: float = 0.01
     position_tolerance: float = 1.0
+    stop_at_goal: bool = True
     name: str = "fleet"
     description: str = ""
 
@@ -329,6 +334,11 @@ class FleetScenario(FieldwiseEquality):
             checked[key] = _rule(problems, check_number, getattr(self, key), key,
                                  bound="non-negative")
         _check_label(problems, self.name, self.description)
+        if not isinstance(self.stop_at_goal, bool | np.bool_):
+            problems.append(f"stop_at_goal: must be true or false, got "
+                            f"{shown(self.stop_at_goal)}")
+        else:
+            object.__setattr__(self, "stop_at_goal", bool(self.stop_at_goal))
         if problems:
             raise ScenarioError(problems)
         for key, value in checked.items():

@@ -28,7 +28,7 @@ ENGINES = ("compiled", "reference")
 
 def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
                    time_step: float | None = None, record_every: int = 1,
-                   until_all_arrived: bool = True, engine: str = "compiled",
+                   until_all_arrived: bool | None = None, engine: str = "compiled",
                    threads: int | None = None, refine_steps: bool = True,
                    stop_on_deadlock: bool = False,
                    progress: bool | None = None) -> FleetTrajectory:
@@ -69,9 +69,11 @@ def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
     record_every : int
         Record every n-th step (the first and the last state are always recorded). The
         metrics are measured at every step whatever this is.
-    until_all_arrived : bool
-        End the run as soon as every vehicle in the world has arrived once (default True).
-        ``False`` flies on until ``duration`` (vehicles hover about their goals).
+    until_all_arrived : bool, optional
+        End the run as soon as every vehicle in the world has arrived once; ``False`` flies
+        on until ``duration`` (``reached`` then means at its goal at the end). Default: the
+        fleet's ``stop_at_goal`` (True unless the file sets ``simulation.stop_at_goal =
+        false``).
     engine : {"compiled", "reference"}
         The compiled kernel (default), or the plain NumPy reference (slow: for checks).
     threads : int, optional
@@ -115,7 +117,9 @@ def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
     if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int)
                                 or threads < 1):
         raise ScenarioError(f"threads: must be a positive integer, got {describe(threads)}")
-    until_all_arrived = check_flag(until_all_arrived, "until_all_arrived")
+    until_all_arrived = check_flag(until_all_arrived, "until_all_arrived", allow_none=True)
+    if until_all_arrived is None:
+        until_all_arrived = fleet.stop_at_goal
     refine_steps = check_flag(refine_steps, "refine_steps")
     stop_on_deadlock = check_flag(stop_on_deadlock, "stop_on_deadlock")
     progress = check_flag(progress, "progress", allow_none=True)
