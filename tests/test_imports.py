@@ -1,5 +1,4 @@
-"""The package's modules import one another one way: no circle but the one that a result's
-own drawing methods make (docs/architecture.md).
+"""The package's modules import one another one way: no circle (docs/architecture.md).
 
 The import graph is read from the source (every ``import`` and ``from ... import``,
 module-level or inside a function, ``TYPE_CHECKING`` included), and its strongly connected
@@ -15,11 +14,10 @@ from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
-#: The one circle left: ``Trajectory.plot()`` and ``.animate()`` draw with
-#: :mod:`dipolarnav.plotting` and :mod:`dipolarnav._animation` (imported when called), which
-#: take a :class:`Trajectory`, whose run folder :mod:`dipolarnav._run_folder` reads back.
-ALLOWED = {frozenset({"dipolarnav._animation", "dipolarnav._run_folder",
-                      "dipolarnav._trajectory", "dipolarnav.plotting"})}
+#: Circles allowed: none. (``Trajectory.plot()`` imports :mod:`dipolarnav.plotting` when
+#: called; the figures read a run by its attributes and do not import the result's module,
+#: and what they share sits one layer down, in :mod:`dipolarnav._scene`.)
+ALLOWED: set[frozenset[str]] = set()
 
 
 def modules() -> dict[str, Path]:
@@ -87,7 +85,7 @@ def circles(graph: dict[str, set[str]]) -> list[frozenset[str]]:
     return found
 
 
-def test_no_import_circle_but_the_known_one():
+def test_no_import_circle():
     found = circles(import_graph())
     assert set(found) <= ALLOWED, [sorted(c) for c in found if c not in ALLOWED]
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib import animation
@@ -30,11 +31,17 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 from . import _style
 from ._errors import DipolarNavError
 from ._progress import ProgressBar
-from ._trajectory import Trajectory
+from ._scene import bounds, sphere
 from .kinematics import J1
 
 __all__ = ["ANIMATION_FORMATS", "TIMINGS", "check_animation_path", "frame_times", "animate",
            "aircraft_glyph", "times_along"]
+
+#: One vehicle's run, a :class:`dipolarnav.Trajectory`, in annotations. The figures read a run
+#: by its attributes and do not import its module: the result draws itself with them
+#: (``Trajectory.plot()``), so the result stays one layer below the figures
+#: (tests/test_imports.py).
+Trajectory = Any
 
 #: File extensions :func:`animate` writes, and the Matplotlib writer of each.
 ANIMATION_FORMATS = {".gif": "pillow", ".mp4": "ffmpeg"}
@@ -173,18 +180,16 @@ def _animation_figure(traj: Trajectory, *, size: tuple[int, int] = (480, 360), d
     (Figure, callable)
         ``draw(time)`` moves the vehicle, the flown path and the title to ``time``.
     """
-    from .plotting import _bounds, _sphere
-
     sc = traj.scenario
     fig = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
     FigureCanvasAgg(fig)
     # Room below for the tick labels and axis titles of the lower edges of the box: they
     # stand out below the axes' own box in this view.
     ax = fig.add_axes((0.04, 0.08, 0.92, 0.82), projection="3d")
-    mid, half = _bounds(traj)
+    mid, half = bounds(traj)
     for j, o in enumerate(sc.world.obstacles):
         if np.all(np.abs(o.center - mid) - o.radius <= half):
-            _sphere(ax, o.center, o.radius, _style.obstacle_color(j), 0.45)
+            sphere(ax, o.center, o.radius, _style.obstacle_color(j), 0.45)
     p = traj.positions
     ax.plot(p[:, 0], p[:, 1], p[:, 2], color="0.6", lw=0.6, ls=":")  # the whole path, faint
     ax.scatter(*sc.start.position, color=_style.START, s=20, depthshade=False)

@@ -12,10 +12,14 @@ build on the single vehicle's).
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
-from ._run_folder import check_run_folder, load_single_run
+import numpy as np
+
+from ._errors import DipolarNavError
+from ._run_folder import TRAJECTORY_COLUMNS, check_run_folder, read_trajectory_csv
 from ._scenario import Scenario
 from ._scenario_file import (
     _REQUIRED,
@@ -28,12 +32,13 @@ from ._scenario_file import (
     read_scenario_data,
     scenario_to_data,
 )
-from ._trajectory import Trajectory
+from ._trajectory import Status, Trajectory
 from .fleet import FleetScenario, FleetTrajectory, fleet_to_toml
 from .fleet._file import fleet_schema, parse_fleet
 from .fleet._run_folder import load_fleet_run
 
-__all__ = ["json_schema", "json_schema_text", "load_run", "load_scenario", "scenario_to_toml"]
+__all__ = ["json_schema", "json_schema_text", "load_run", "load_scenario", "load_single_run",
+           "scenario_to_toml"]
 
 
 def load_scenario(path: str | Path) -> Scenario | FleetScenario:
@@ -202,3 +207,38 @@ def load_run(directory: str | Path) -> Trajectory | FleetTrajectory:
     if isinstance(scenario, FleetScenario):
         return load_fleet_run(folder, scenario)
     return load_single_run(folder, scenario)
+
+
+def load_single_run(folder: Path, scenario) -> Trajectory:
+    """One vehicle's :class:`Trajectory` from a run folder (checked by
+    :func:`~dipolarnav._run_folder.check_run_folder`) and its scenario, read from its
+    ``scenario.toml`` (:func:`load_run` reads either kind of folder)."""
+    columns = read_trajectory_csv(folder / "trajectory.csv")
+    summary_path = folder / "summary.json"
+    try:
+        metrics = json.loads(summary_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as err:
+        raise DipolarNavError(f"{summary_path}: cannot be read ({err})") from None
+    except json.JSONDecodeError as err:
+        raise DipolarNavError(f"{summary_path}: not valid JSON: {err}") from None
+    if not isinstance(metrics, dict):
+        raise DipolarNavError(f"{summary_path}: must hold a JSON object of metrics")
+    try:
+        status = Status(metrics.get("status"))
+    except ValueError:
+        names = ", ".join(s.value for s in Status)
+        raise DipolarNavError(f"{summary_path}: status must be one of {names}, got "
+                              f"{metrics.get('status')!r}") from None
+    return Trajectory(
+        t=columns["t"],
+        states=np.column_stack([columns[k] for k in TRAJECTORY_COLUMNS[1:7]]),
+        commands=np.column_stack([columns[k] for k in ("u", "w1", "w2", "w3")]),
+        potential=columns["potential"],
+        clearance=columns["clearance"],
+        nearest=columns["nearest"],
+        yaw_rate=columns["yaw_rate"],
+        status=status,
+        metrics={k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                 for k, v in metrics.items()},
+        scenario=scenario,
+    )

@@ -4,15 +4,14 @@
 :meth:`Trajectory.to_json` and :func:`scenario_to_toml`); :func:`load_single_run` turns one
 vehicle's back into a :class:`Trajectory`, so that anything drawn from a run in memory
 (figures, the HTML viewer) can be drawn again from the folder. :func:`dipolarnav.load_run`
-(:mod:`dipolarnav._files`) reads either kind of folder: a fleet's (its ``scenario.toml`` a
-fleet file) by :func:`dipolarnav.fleet._run_folder.load_fleet_run`. This module knows
-nothing of fleets beyond the names of their files.
+(:mod:`dipolarnav._files`, with :func:`~dipolarnav._files.load_single_run`) reads either kind
+of folder: a fleet's (its ``scenario.toml`` a fleet file) by
+:func:`dipolarnav.fleet._run_folder.load_fleet_run`. This module holds the folder's names,
+columns and checks; it knows nothing of fleets beyond the names of their files.
 """
 
 from __future__ import annotations
 
-import json
-import math
 import tomllib
 from pathlib import Path
 
@@ -20,10 +19,9 @@ import numpy as np
 
 from ._csv_file import read_csv_rows
 from ._errors import DipolarNavError
-from ._trajectory import Status, Trajectory
 
 __all__ = ["FLEET_FIGURES", "IMAGE_FORMATS", "RUN_FIGURES", "RUN_FILES", "RUN_OUTPUTS", "TRAJECTORY_COLUMNS",
-           "check_run_folder", "clear_run_outputs", "load_single_run", "prepare_run_folder",
+           "check_run_folder", "clear_run_outputs", "prepare_run_folder",
            "read_trajectory_csv"]
 
 #: The files of a run folder that :func:`load_run` needs (a fleet's as well; its
@@ -107,41 +105,6 @@ def check_run_folder(directory: str | Path) -> Path:
         raise DipolarNavError(f"{folder}: not a complete run folder: missing {', '.join(missing)} "
                               f"(written by 'dipolarnav run')")
     return folder
-
-
-def load_single_run(folder: Path, scenario) -> Trajectory:
-    """One vehicle's :class:`Trajectory` from a run folder (checked by
-    :func:`check_run_folder`) and its scenario, read from its ``scenario.toml``
-    (:func:`dipolarnav.load_run` reads either kind of folder)."""
-    columns = read_trajectory_csv(folder / "trajectory.csv")
-    summary_path = folder / "summary.json"
-    try:
-        metrics = json.loads(summary_path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as err:
-        raise DipolarNavError(f"{summary_path}: cannot be read ({err})") from None
-    except json.JSONDecodeError as err:
-        raise DipolarNavError(f"{summary_path}: not valid JSON: {err}") from None
-    if not isinstance(metrics, dict):
-        raise DipolarNavError(f"{summary_path}: must hold a JSON object of metrics")
-    try:
-        status = Status(metrics.get("status"))
-    except ValueError:
-        names = ", ".join(s.value for s in Status)
-        raise DipolarNavError(f"{summary_path}: status must be one of {names}, got "
-                              f"{metrics.get('status')!r}") from None
-    return Trajectory(
-        t=columns["t"],
-        states=np.column_stack([columns[k] for k in TRAJECTORY_COLUMNS[1:7]]),
-        commands=np.column_stack([columns[k] for k in ("u", "w1", "w2", "w3")]),
-        potential=columns["potential"],
-        clearance=columns["clearance"],
-        nearest=columns["nearest"],
-        yaw_rate=columns["yaw_rate"],
-        status=status,
-        metrics={k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                 for k, v in metrics.items()},
-        scenario=scenario,
-    )
 
 
 def _belongs(name: str) -> bool:

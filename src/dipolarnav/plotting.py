@@ -34,7 +34,15 @@ from matplotlib.patches import Circle, Patch
 from mpl_toolkits.mplot3d import proj3d
 
 from . import _style
-from ._animation import ANIMATION_FORMATS, TIMINGS, aircraft_glyph, animate, check_animation_path, frame_times
+from ._animation import (
+    ANIMATION_FORMATS,
+    TIMINGS,
+    Trajectory,
+    aircraft_glyph,
+    animate,
+    check_animation_path,
+    frame_times,
+)
 from ._controller import wrap
 from ._errors import DipolarNavError
 from ._field_figure import (
@@ -48,7 +56,8 @@ from ._field_figure import (
     field_slice,
 )
 from ._run_folder import IMAGE_FORMATS, RUN_FIGURES
-from ._trajectory import Trajectory
+from ._scene import bounds as _bounds
+from ._scene import sphere as _sphere
 from .kinematics import heading
 
 __all__ = ["trajectory_figure", "history_figure", "heading_errors", "rates_figure",
@@ -68,35 +77,6 @@ _FLAT_VIEWS = ((Plane("z", 0.0), "top view (seen from above)"),
 _LABEL_OFFSETS = [(0, 0)] + [(round(d * math.cos(a)), round(d * math.sin(a)))
                              for d in (9, 16, 24, 34) for a in np.linspace(0, 2 * np.pi, 12,
                                                                             endpoint=False)]
-
-
-def _sphere(ax, center, radius, color, alpha):
-    u = np.linspace(0, 2 * np.pi, 28)
-    v = np.linspace(0, np.pi, 16)
-    x = center[0] + radius * np.outer(np.cos(u), np.sin(v))
-    y = center[1] + radius * np.outer(np.sin(u), np.sin(v))
-    z = center[2] + radius * np.outer(np.ones_like(u), np.cos(v))
-    kw = dict(color=color, alpha=alpha, linewidth=0, shade=True)
-    try:  # Matplotlib >= 3.10 clips surfaces to the axes box.
-        return ax.plot_surface(x, y, z, axlim_clip=True, **kw)
-    except (TypeError, AttributeError):
-        return ax.plot_surface(x, y, z, **kw)
-
-
-def _bounds(traj: Trajectory, everything: bool = False) -> tuple[np.ndarray, float]:
-    """A cube around the path, start and goal, grown to hold the obstacles near them (or all)."""
-    sc = traj.scenario
-    core = np.concatenate([traj.positions, sc.start.position[None], sc.goal.position[None]])
-    core = core[np.all(np.isfinite(core), axis=1)]
-    lo, hi = core.min(axis=0), core.max(axis=0)
-    span = max(float((hi - lo).max()), 1.0)
-    near_lo, near_hi = lo - 0.5 * span, hi + 0.5 * span
-    for o in sc.world.obstacles:
-        if everything or (np.all(o.center + o.radius >= near_lo)
-                          and np.all(o.center - o.radius <= near_hi)):
-            lo = np.minimum(lo, o.center - o.radius)
-            hi = np.maximum(hi, o.center + o.radius)
-    return (lo + hi) / 2, float((hi - lo).max()) / 2 * 1.08
 
 
 def _place_labels(fig: Figure, labels: list, offsets: dict | None = None) -> None:
@@ -308,6 +288,13 @@ def heading_errors(traj: Trajectory) -> np.ndarray:
 _ANGLES = (("bank", "bank phi1"), ("elevation", "elevation phi2"), ("azimuth", "azimuth phi3"))
 
 
+def _is_single_run(x) -> bool:
+    """Whether ``x`` is one vehicle's run (a :class:`dipolarnav.Trajectory`: recorded states
+    of shape ``(samples, 6)``; a fleet's are ``(samples, N, 6)``), read by its attributes."""
+    states = getattr(x, "states", None)
+    return isinstance(states, np.ndarray) and states.ndim == 2 and hasattr(x, "scenario")
+
+
 def history_figure(trajectories: Trajectory | Sequence[Trajectory], labels: Sequence[str] | None = None,
                    *, time_axis: str = "symlog", linear_time: float | None = None) -> Figure:
     """The state over time: distance to the goal, the Euler angles, the heading error and ``u``.
@@ -358,11 +345,11 @@ def history_figure(trajectories: Trajectory | Sequence[Trajectory], labels: Sequ
     >>> [ax.get_gid() for ax in fig.axes]
     ['distance', 'heading error', 'bank', 'elevation', 'azimuth', 'u']
     """
-    runs = [trajectories] if isinstance(trajectories, Trajectory) else list(trajectories)
+    runs = [trajectories] if _is_single_run(trajectories) else list(trajectories)
     if not runs:
         raise DipolarNavError("history_figure: no trajectories given")
     for i, traj in enumerate(runs):
-        if not isinstance(traj, Trajectory):
+        if not _is_single_run(traj):
             raise DipolarNavError(f"trajectories[{i}]: expected a Trajectory, got "
                                   f"{type(traj).__name__}")
         if traj.scenario is None:

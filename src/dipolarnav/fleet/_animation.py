@@ -33,8 +33,8 @@ from .. import _style
 from .._animation import ANIMATION_FORMATS, TIMINGS, check_animation_path, times_along
 from .._errors import DipolarNavError
 from .._progress import ProgressBar
+from .._scene import sphere as _sphere
 from ..kinematics import heading
-from ..plotting import _sphere
 from ._figures import _check, _fleet_box, _line_width, _marker_area, vehicle_paths
 
 __all__ = ["animate_fleet", "fleet_frame_times"]

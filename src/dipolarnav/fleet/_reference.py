@@ -140,6 +140,10 @@ class _FleetConstants:
         self.sense_span = fleet.sensing_radius**2 - reach**2  # S_ij, positive off the diagonal
         self.others = ~np.eye(n, dtype=bool)
         self.coordinated = fleet.coordination == "decentralized"
+        # Each vehicle's k and the cooperation threshold, resolved once (k = "auto" asks a
+        # certificate per vehicle) rather than at every evaluation.
+        self.k = fleet.k if fleet.k_source == "given" else fleet.resolved_ks
+        self.log_X = math.log(fleet.cooperation_threshold)
         gains = [fleet.gains(i) for i in range(n)]
         self.k_u = np.array([g[0] for g in gains])
         self.k_z = np.array([g[1] for g in gains])
@@ -172,7 +176,7 @@ def _evaluate(c: _FleetConstants, positions: np.ndarray,
     free-space functions, for the caller's checks."""
     fleet = c.fleet
     p = positions
-    k = fleet.k if fleet.k_source == "given" else fleet.resolved_ks  # one per vehicle
+    k = c.k  # one per vehicle, or the fleet's
     d = p - c.goals
     gamma = np.einsum("ij,ij->i", d, d)
     xn = np.einsum("ij,ij->i", d, c.normals)
@@ -202,7 +206,7 @@ def _evaluate(c: _FleetConstants, positions: np.ndarray,
     T = _sequential_sum(np.where(near[:, :, None], ratio[:, :, None] * 2.0 * dp, 0.0))
     log_C = _sequential_sum(log_b)
     C = np.exp(log_C)
-    y = np.exp(log_C - math.log(fleet.cooperation_threshold))  # C / X
+    y = np.exp(log_C - c.log_X)  # C / X
     coop = y < 1.0
     f = np.where(coop, fleet.Y * (1.0 - y) ** 2 * (1.0 + 2.0 * y), 0.0)
     grad_A = 2.0 * d + np.where(coop, fleet.Y * 6.0 * y * y * (y - 1.0), 0.0)[:, None] * T
