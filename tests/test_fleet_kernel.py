@@ -308,10 +308,7 @@ def test_a_fleet_of_one_is_simulate(law):
     vehicle's), to round-off for one with it (the fleet takes the law in lane blocks with
     the vector atan2, sin and cos, within 2 ulps of the C library's)."""
     sc = dn.scenarios.paper().replace(duration=60.0, law=law)
-    one = FleetScenario(sc.world, (FleetVehicle(sc.start, sc.goal, sc.vehicle_radius),),
-                        k=sc.k, eps=sc.eps, k_u=sc.k_u, k_z=sc.k_z, k_phi=sc.k_phi,
-                        duration=sc.duration, time_step=sc.time_step, law=law, k_l=sc.k_l,
-                        max_speed=sc.max_speed, approach_rate=sc.approach_rate)
+    one = FleetScenario.of_one(sc)
     exact = law == "body_rate"
     for every in (1, 7):
         a = simulate_fleet(one, refine_steps=False, record_every=every, progress=False)

@@ -27,7 +27,7 @@ from ._errors import DipolarNavError, FlatFieldWarning, FreeSpaceError, Scenario
 from ._field import ClassicField, DipolarField
 from ._files import json_schema, load_run, load_scenario, scenario_to_toml
 from ._scenario import Scenario
-from ._simulate import simulate
+from ._simulation import simulate
 from ._sweep import SweepInterrupted, SweepResult, load_results, run_sweep, summarize
 from ._sweep_design import SweepDesign
 from ._sweep_summary import SweepSummary

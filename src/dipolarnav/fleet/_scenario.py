@@ -33,6 +33,7 @@ from .._scenario import (
     AUTO_SPEED_TIME,
     FIELD_KINDS,
     FieldwiseEquality,
+    Scenario,
     _check_label,
     check_speed_bound,
 )
@@ -549,6 +550,44 @@ class FleetScenario(FieldwiseEquality):
         v = self.vehicles[i]
         return (self.k_u if v.k_u is None else v.k_u, self.k_z if v.k_z is None else v.k_z,
                 self.k_phi if v.k_phi is None else v.k_phi)
+
+    @classmethod
+    def of_one(cls, scenario: Scenario) -> FleetScenario:
+        """A single-vehicle scenario as a fleet of one, the ``N = 1`` case of this type.
+
+        Every setting carries over; the fleet's stall rule (closest approach, not the
+        logit of ``V``) replaces ``stall_tolerance``. A fleet of one flies what
+        :func:`dipolarnav.simulate` flies, bit for bit for a law without a vector form
+        (tests/test_fleet_kernel.py).
+
+        Raises
+        ------
+        ScenarioError
+            For a ``heading_tolerance``, which a fleet has not.
+        """
+        if not isinstance(scenario, Scenario):
+            raise TypeError(f"FleetScenario.of_one() takes a Scenario, got "
+                            f"{type(scenario).__name__}")
+        if scenario.heading_tolerance is not None:
+            raise ScenarioError("heading_tolerance: a fleet has none (arrival is by position)"
+                                "; set it to None to fly this scenario as a fleet of one")
+        shared = {f.name: getattr(scenario, f.name) for f in dataclasses.fields(cls)
+                  if f.name not in ("world", "vehicles") and hasattr(scenario, f.name)}
+        vehicle = FleetVehicle(scenario.start, scenario.goal, scenario.vehicle_radius)
+        return cls(scenario.world, (vehicle,), **shared)
+
+    def vehicle_scenario(self, i: int) -> Scenario:
+        """Vehicle ``i`` alone in the static world, with its own gains and the ``k`` it
+        flies (:meth:`vehicle_k`): the single-vehicle scenario of its static field, which
+        for a fleet of one is the fleet itself (:meth:`of_one` undoes it)."""
+        v = self.vehicles[i]
+        k_u, k_z, k_phi = self.gains(i)
+        shared = {f.name: getattr(self, f.name) for f in dataclasses.fields(Scenario)
+                  if f.name not in ("world", "start", "goal", "vehicle_radius", "k", "k_u",
+                                    "k_z", "k_phi") and hasattr(self, f.name)}
+        k = self.k if self.n == 1 else self.vehicle_k(i)
+        return Scenario(self.world, v.start, v.goal, v.radius, k=k, k_u=k_u, k_z=k_z,
+                        k_phi=k_phi, **shared)
 
     def replace(self, **changes) -> FleetScenario:
         """A copy with some fields changed (validated again).

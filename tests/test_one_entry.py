@@ -1,0 +1,125 @@
+"""One entry, ``dn.simulate``, for one vehicle and for fleets: a single vehicle is the N = 1
+case of a fleet (``FleetScenario.of_one`` / ``vehicle_scenario``), the engine is chosen by
+the shape of the work or named, and each engine gives what its own entry gives."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from _worlds import HYPOTHESIS, free_points, make_world
+from hypothesis import given
+from hypothesis import strategies as st
+
+import dipolarnav as dn
+from dipolarnav import FleetScenario, ScenarioError
+from dipolarnav._simulate import simulate as simulate_one
+from dipolarnav.fleet import simulate_fleet
+
+
+def _short(law: str = "paper", **changes) -> dn.Scenario:
+    return dn.scenarios.paper().replace(duration=6.0, law=law, **changes)
+
+
+def test_auto_picks_the_kernel_for_one_vehicle_and_the_fleet_kernel_for_a_fleet():
+    sc = _short()
+    one = dn.simulate(sc, progress=False)
+    assert isinstance(one, dn.Trajectory)
+    ref = simulate_one(sc, progress=False)
+    np.testing.assert_array_equal(one.states, ref.states)
+    f = dn.fleet.antipodal(2, 20.0, duration=2.0)
+    many = dn.simulate(f, progress=False)
+    assert isinstance(many, dn.FleetTrajectory)
+    np.testing.assert_array_equal(many.states, simulate_fleet(f, progress=False).states)
+
+
+@pytest.mark.parametrize("law", ["paper", "body_rate"])
+def test_a_scenario_on_the_fleet_engine_is_its_fleet_of_one(law):
+    sc = _short(law)
+    a = dn.simulate(sc, engine="fleet", progress=False)
+    b = simulate_fleet(FleetScenario.of_one(sc), progress=False)
+    assert a.n == 1
+    np.testing.assert_array_equal(a.states, b.states)
+    assert a.status == b.status
+    r = dn.simulate(sc, engine="reference", record_every=50, progress=False)
+    np.testing.assert_allclose(r.states, a.states[::50], rtol=0, atol=1e-9)
+
+
+def test_the_kernel_flies_a_fleet_of_one_as_its_vehicle_scenario():
+    sc = _short("body_rate")
+    f = FleetScenario.of_one(sc)
+    a = dn.simulate(f, engine="kernel", progress=False)
+    b = simulate_one(sc, progress=False)
+    assert isinstance(a, dn.Trajectory)
+    np.testing.assert_array_equal(a.states, b.states)
+    # plain RK4 on both engines: the same bits for a law without a vector form
+    c = dn.simulate(f, engine="kernel", locate_switches=False, refine_steps=False,
+                    progress=False)
+    d = dn.simulate(sc, engine="fleet", refine_steps=False, progress=False)
+    np.testing.assert_array_equal(c.states, d.states[:, 0])
+
+
+@HYPOTHESIS
+@given(seed=st.integers(0, 2**32 - 1), law=st.sampled_from(sorted(dn.laws.LAWS)),
+       stop=st.booleans())
+def test_of_one_and_vehicle_scenario_undo_each_other(seed, law, stop):
+    rng = np.random.default_rng(seed)
+    r = float(rng.uniform(0.2, 1.5))
+    world = make_world(rng, 60.0, int(rng.integers(0, 4)), r)
+    p = free_points(rng, world, r, 2)
+    sc = dn.Scenario(world, dn.Pose(p[0], tuple(rng.uniform(-1, 1, 3))),
+                     dn.Pose(p[1], (0.0, 0.0, float(rng.uniform(-3, 3)))),
+                     vehicle_radius=r, law=law,
+                     k=float(rng.choice([2.0, 4.0, 6.0])), k_u=float(rng.uniform(1e-3, 1e-2)),
+                     k_z=float(rng.uniform(1e3, 3e4)), k_phi=tuple(rng.uniform(1, 9, 3)),
+                     eps=float(rng.uniform(0.05, 0.2)), k_l=float(rng.uniform(0.01, 0.1)),
+                     approach_rate=float(rng.uniform(0.1, 1.0)),
+                     max_rates=tuple(rng.uniform(0.5, 2.0, 3)) if stop else None,
+                     position_tolerance=float(rng.uniform(0.5, 2.0)),
+                     stall_window=float(rng.uniform(0, 30)), time_step=0.02,
+                     duration=float(rng.uniform(5, 50)), stop_at_goal=stop, name="x",
+                     description="y")
+    f = FleetScenario.of_one(sc)
+    assert f.n == 1 and f.vehicles[0].start == sc.start and f.vehicles[0].goal == sc.goal
+    back = f.vehicle_scenario(0)
+    diff = [x.name for x in dataclasses.fields(sc) if getattr(sc, x.name) != getattr(back, x.name)]
+    assert diff == []
+
+
+def test_a_fleet_vehicle_scenario_flies_its_own_gains_and_k():
+    f = dn.fleet.antipodal(3, 20.0, k="auto")
+    v = f.vehicles[1]
+    f = f.replace(vehicles=(f.vehicles[0], dataclasses.replace(v, k_u=7e-3, k_phi=(2.0, 3.0, 4.0)),
+                            f.vehicles[2]))
+    sc = f.vehicle_scenario(1)
+    assert (sc.k_u, sc.k_phi, sc.k) == (7e-3, (2.0, 3.0, 4.0), f.vehicle_k(1))
+    assert sc.vehicle_radius == v.radius and sc.goal == v.goal and sc.world == f.world
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(engine="kernel", threads=2), "threads: only the fleet engines"),
+    (dict(engine="kernel", until_all_arrived=False), "until_all_arrived: only the fleet"),
+    (dict(stop_on_deadlock=True), "stop_on_deadlock: only the fleet engines"),
+    (dict(engine="fleet", locate_switches=True), "locate_switches: only the per-run kernel"),
+    (dict(engine="compiled"), "engine: must be one of auto, kernel, fleet, reference"),
+    (dict(engine=None), "engine: must be one of"),
+])
+def test_options_the_engine_does_not_take_are_refused_in_one_line(kwargs, message):
+    with pytest.raises(ScenarioError, match=message) as err:
+        dn.simulate(_short(), **kwargs)
+    assert "\n" not in str(err.value)
+
+
+def test_refusals_of_the_shape_of_the_work():
+    with pytest.raises(ScenarioError, match=r"engine: 'kernel' flies one vehicle; this fleet "
+                                            r"has 2 \(use 'fleet'\)"):
+        dn.simulate(dn.fleet.antipodal(2, 20.0), engine="kernel")
+    with pytest.raises(ScenarioError, match="heading_tolerance: a fleet has none"):
+        dn.simulate(_short(heading_tolerance=math.radians(10)), engine="fleet")
+    with pytest.raises(TypeError, match="takes a Scenario or a FleetScenario, got str"):
+        dn.simulate("paper.toml")
+    # locate_switches=False is what the fleet engines do: accepted
+    assert dn.simulate(_short(), engine="fleet", locate_switches=False, duration=0.1,
+                       progress=False).n == 1
