@@ -11,9 +11,9 @@ import pytest
 from _fleets import mixed_fleet
 from PIL import Image
 
+from dipolarnav._animation import _animation_figure, _run, _states_at, animate_fleet, fleet_frame_times
 from dipolarnav._errors import DipolarNavError
 from dipolarnav.fleet import simulate_fleet
-from dipolarnav.fleet._animation import _animation_figure, _fleet_at, animate_fleet, fleet_frame_times
 
 
 @pytest.fixture(scope="module")
@@ -38,10 +38,10 @@ def test_frame_times_are_even_in_time_or_in_the_distance_the_fleet_flies(mixed):
 def test_the_fleet_at_a_time_is_interpolated_and_knows_who_left(mixed):
     k = len(mixed.t) // 2
     mid = 0.5 * (mixed.t[k] + mixed.t[k + 1])
-    states, active, before = _fleet_at(mixed, mid)
+    states, active, before = _states_at(*_run(mixed), mid)
     np.testing.assert_allclose(states, 0.5 * (mixed.states[k] + mixed.states[k + 1]))
     assert before == k and np.array_equal(active, mixed.active[k])
-    states, active, _ = _fleet_at(mixed, mixed.t[-1])
+    states, active, _ = _states_at(*_run(mixed), mixed.t[-1])
     np.testing.assert_array_equal(states, mixed.states[-1])
     assert not active.any()
 
@@ -109,3 +109,51 @@ def test_progress_bar_counts_frames(mixed, tmp_path, capsys):
     animate_fleet(mixed, tmp_path / "f.gif", fps=2, length=1.0, size=(240, 180), progress=True)
     err = capsys.readouterr().err
     assert "rendering f.gif [" in err and "2/2 frames" in err
+
+
+def _drawing(fig) -> list:
+    """What a frame draws, artist by artist: lines' data, collections' segments and offsets."""
+    ax = fig.axes[0]
+    out = [fig.texts[0].get_text(), ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()]
+    for line in ax.lines:
+        out.append(np.asarray(line.get_data_3d(), dtype=float))
+    for c in ax.collections:
+        for key in ("_segments3d", "_offsets3d", "_faces"):  # lines, markers, wings
+            if hasattr(c, key):
+                out.append(np.asarray(getattr(c, key), dtype=float) if key != "_segments3d"
+                           else [np.asarray(s, dtype=float) for s in getattr(c, key)])
+    return out
+
+
+def test_one_vehicle_and_a_fleet_of_one_are_drawn_by_the_same_code_alike():
+    """A single vehicle's run is the fleet of one: the same frame times and the same frames
+    (the aircraft glyph, the start, the flown path, |p - p_d| in the title)."""
+    from types import SimpleNamespace
+
+    from dipolarnav.fleet import antipodal
+
+    one = simulate_fleet(antipodal(1, 20.0, duration=3.0), engine="reference")
+    sc, v = one.scenario, one.scenario.vehicles[0]
+    # The same flight as a single vehicle's run, read by its attributes (states (T, 6)).
+    single = SimpleNamespace(t=one.t, states=one.states[:, 0], positions=one.positions[:, 0],
+                             scenario=SimpleNamespace(name=sc.name, world=sc.world,
+                                                      start=v.start, goal=v.goal))
+    for timing in ("path", "time"):
+        np.testing.assert_array_equal(fleet_frame_times(one, 7, timing=timing),
+                                      fleet_frame_times(single, 7, timing=timing))
+    figs = [_animation_figure(run) for run in (one, single)]
+    assert [f.get_size_inches().tolist() for f, _ in figs] == [[6.0, 4.5]] * 2  # 480 x 360
+    for time in (0.0, 1.3, float(one.t[-1])):
+        drawn = []
+        for fig, draw in figs:
+            draw(time)
+            drawn.append(_drawing(fig))
+        assert drawn[0][0] == drawn[1][0] and "|p - p_d| = " in drawn[0][0]
+        assert len(drawn[0]) == len(drawn[1]) > 8
+        for a, b in zip(drawn[0][1:], drawn[1][1:], strict=True):
+            if isinstance(a, list):
+                assert len(a) == len(b)
+                for sa, sb in zip(a, b, strict=True):
+                    np.testing.assert_array_equal(sa, sb)
+            else:
+                np.testing.assert_array_equal(a, b)

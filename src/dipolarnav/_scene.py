@@ -1,5 +1,5 @@
 """What every 3D picture of a run draws: a sphere (an obstacle, the workspace) and the cube
-around a path. Below the figures (:mod:`dipolarnav.plotting`, :mod:`dipolarnav._animation`,
+around a run's paths. Below the figures (:mod:`dipolarnav.plotting`, :mod:`dipolarnav._animation`,
 the fleet's), which all use it; it reads a run by its attributes and imports none of them.
 """
 
@@ -26,10 +26,12 @@ def sphere(ax, center, radius, color, alpha):
 
 
 def bounds(traj, everything: bool = False) -> tuple[np.ndarray, float]:
-    """A cube around one vehicle's path (a :class:`dipolarnav.Trajectory`), its start and
-    goal, grown to hold the obstacles near them (or all): ``(centre, half side)``."""
+    """A cube around a run's paths (one vehicle's, positions (T, 3), or a fleet's, (T, N, 3)),
+    starts and goals, grown to hold the obstacles near them (or all): ``(centre, half side)``."""
     sc = traj.scenario
-    core = np.concatenate([traj.positions, sc.start.position[None], sc.goal.position[None]])
+    # A fleet's vehicles, or the one vehicle's scenario: each has a start and a goal.
+    ends = [(v.start.position, v.goal.position) for v in getattr(sc, "vehicles", (sc,))]
+    core = np.concatenate([np.reshape(traj.positions, (-1, 3)), np.reshape(ends, (-1, 3))])
     core = core[np.all(np.isfinite(core), axis=1)]
     lo, hi = core.min(axis=0), core.max(axis=0)
     span = max(float((hi - lo).max()), 1.0)

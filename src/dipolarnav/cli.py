@@ -794,7 +794,7 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario,
     if args.html:
         from .fleet._viewer import write_fleet_html
     if args.animate is not None:
-        from .fleet._animation import animate_fleet
+        from ._animation import animate_fleet
     progress = False if args.quiet and args.progress is None else args.progress
     engine = args.engine or "compiled"
     try:

@@ -82,8 +82,8 @@ __all__ = [
 
 #: Public functions imported on first use (their modules import Plotly or Matplotlib, which
 #: a run without figures does not need).
-_LAZY = {"write_fleet_html": "._viewer", "animate_fleet": "._animation",
-         "save_fleet_figures": "._figures"}
+_LAZY = {"write_fleet_html": "._viewer", "animate_fleet": ".._animation",
+         "fleet_frame_times": ".._animation", "save_fleet_figures": "._figures"}
 
 
 def __getattr__(name: str):
