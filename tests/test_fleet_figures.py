@@ -287,7 +287,7 @@ def test_not_a_fleet_trajectory_is_refused():
     assert LEGEND_VEHICLES >= 8
 
 
-@pytest.mark.parametrize("name", ["dipolarnav.fleet._figures", "dipolarnav.fleet._viewer",
+@pytest.mark.parametrize("name", ["dipolarnav.fleet._figures",
                                   "dipolarnav.fleet._animation"])
 def test_docstring_examples_run(name):
     result = doctest.testmod(importlib.import_module(name), optionflags=doctest.NORMALIZE_WHITESPACE)

@@ -15,7 +15,7 @@ from dipolarnav import viewer
 from dipolarnav._errors import DipolarNavError
 from dipolarnav.fleet import simulate_fleet
 from dipolarnav.fleet._figures import collision_points
-from dipolarnav.fleet._viewer import (
+from dipolarnav.viewer import (
     MIN_SAMPLES,
     POSITION_BUDGET,
     fleet_keep_indices,
@@ -76,8 +76,8 @@ def test_frames_hold_every_vehicle_at_every_kept_sample(mixed):
     # The readout's closest pair is the trajectory's.
     assert frames["pair"] == mixed.separation_pair[keep].tolist()
     gap = [None if not np.isfinite(g) else g for g in mixed.separation[keep]]
-    assert [g is None for g in frames["gap"]] == [g is None for g in gap]
-    np.testing.assert_allclose([g for g in frames["gap"] if g is not None],
+    assert [g is None for g in frames["values"][0]] == [g is None for g in gap]
+    np.testing.assert_allclose([g for g in frames["values"][0] if g is not None],
                                [g for g in gap if g is not None], atol=1e-6)
 
 
@@ -115,7 +115,7 @@ def test_plots_show_the_gap_the_contact_line_and_the_collision(mixed):
     names = [tr.get("name") for tr in plots["data"]]
     assert names == ["closest pair's gap", "d_s - r_i - r_j", "in the world", "reached",
                      "collisions", "now"]
-    assert data["nowTrace"] == len(names) - 1
+    assert data["markerTraces"] == [len(names) - 1]
     assert plots["layout"]["shapes"][0]["x0"] == mixed.t[0]  # the cursor
     assert any(s.get("y0") == 0.0 and s.get("y1") == 0.0 for s in plots["layout"]["shapes"])
     assert _array(_trace(plots, "collisions")["x"]).tolist() == [mixed.metrics["collisions"][0][2]]
@@ -160,7 +160,7 @@ def test_one_vehicle_has_no_pair_and_no_trail_if_asked():
     data = _data(fleet_viewer_html(traj, trail=0))
     frames = data["frames"]
     assert frames["vehicles"] == 1 and frames["trail"] == 0
-    assert set(map(tuple, frames["pair"])) == {(-1, -1)} and set(frames["gap"]) == {None}
+    assert set(map(tuple, frames["pair"])) == {(-1, -1)} and set(frames["values"][0]) == {None}
     assert "collisions" not in [tr.get("name") for tr in data["scene"]["data"]]
 
 
@@ -172,8 +172,9 @@ def test_the_figure_functions_are_public_and_imported_on_first_use():
     code = ("import sys, dipolarnav.fleet as f\n"
             "assert 'plotly' not in sys.modules and 'matplotlib' not in sys.modules\n"
             "from dipolarnav.fleet import write_fleet_html, animate_fleet, save_fleet_figures\n"
-            "from dipolarnav.fleet import _viewer, _animation, _figures\n"
-            "assert write_fleet_html is _viewer.write_fleet_html\n"
+            "from dipolarnav.fleet import _animation, _figures\n"
+            "from dipolarnav import viewer\n"
+            "assert write_fleet_html is viewer.write_fleet_html\n"
             "assert animate_fleet is _animation.animate_fleet\n"
             "assert save_fleet_figures is _figures.save_fleet_figures\n"
             "assert {'write_fleet_html', 'animate_fleet', 'save_fleet_figures'} <= set(dir(f))\n")

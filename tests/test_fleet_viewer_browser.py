@@ -17,7 +17,7 @@ from _fleets import mixed_fleet
 
 from dipolarnav import viewer
 from dipolarnav.fleet import simulate_fleet
-from dipolarnav.fleet._viewer import fleet_keep_indices, write_fleet_html
+from dipolarnav.viewer import fleet_keep_indices, write_fleet_html
 
 try:
     from playwright import sync_api

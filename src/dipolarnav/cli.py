@@ -792,7 +792,7 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario,
     if not args.no_figures:
         from .fleet._figures import save_fleet_figures
     if args.html:
-        from .fleet._viewer import write_fleet_html
+        from .viewer import write_fleet_html
     if args.animate is not None:
         from .fleet._animation import animate_fleet
     progress = False if args.quiet and args.progress is None else args.progress
@@ -916,7 +916,7 @@ MAX_PIXELS = 20_000
 def _view(args: argparse.Namespace) -> int:
     traj = load_run(args.directory)
     if isinstance(traj, FleetTrajectory):
-        from .fleet._viewer import write_fleet_html as write  # Plotly only when wanted
+        from .viewer import write_fleet_html as write  # Plotly only when wanted
     else:
         from .viewer import write_html as write
     target = args.out if args.out is not None else args.directory / VIEWER_FILE

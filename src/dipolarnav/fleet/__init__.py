@@ -82,7 +82,7 @@ __all__ = [
 
 #: Public functions imported on first use (their modules import Plotly or Matplotlib, which
 #: a run without figures does not need).
-_LAZY = {"write_fleet_html": "._viewer", "animate_fleet": "._animation",
+_LAZY = {"write_fleet_html": "..viewer", "animate_fleet": "._animation",
          "save_fleet_figures": "._figures"}
 
 
