@@ -355,3 +355,39 @@ def test_help_mentions_the_viewer():
     assert "--html" in cli("run", "--help").stdout
     view = cli("view", "--help")
     assert view.returncode == 0 and "--out" in view.stdout and "offline" in view.stdout
+
+
+# -- one vehicle is a fleet of one ------------------------------------------------------------
+def test_one_vehicle_and_a_fleet_of_one_share_the_world_views_cursor_and_page(short_run):
+    """A single run and a fleet of one flying the same path in the same world go through the
+    same code for the page, the world, the scene's axes and views and the plots' cursor."""
+    from dipolarnav.fleet import FleetScenario, FleetTrajectory, FleetVehicle
+
+    sc = short_run.scenario
+    n = len(short_run.t)
+    one = FleetScenario(sc.world, [FleetVehicle(sc.start, sc.goal)], name=sc.name)
+    fleet = FleetTrajectory(
+        t=short_run.t, states=short_run.states[:, None], commands=short_run.commands[:, None],
+        potential=short_run.potential[:, None], active=np.ones((n, 1), bool),
+        separation=np.full(n, np.inf), separation_pair=np.full((n, 2), -1),
+        status=(short_run.status,), vehicles=({"status": "timeout", "time_to_goal": None},),
+        metrics={"message": "one", "collisions": []}, scenario=one)
+    single, many = page_data(viewer.viewer_html(short_run)), page_data(viewer.viewer_html(fleet))
+    assert viewer.write_html is not viewer.write_fleet_html  # ... but one dispatches to the other
+    for name in ("obstacle 0", "obstacle 1", "obstacle 2", "workspace boundary"):
+        a = next(tr for tr in single["scene"]["data"] if tr.get("name") == name)
+        b = next(tr for tr in many["scene"]["data"] if tr.get("name") == name)
+        assert a == b, name
+    la, lb = single["scene"]["layout"], many["scene"]["layout"]
+    assert la["scene"] == lb["scene"] and la["legend"] == lb["legend"]  # the same path box
+    assert [b["args"] for b in la["updatemenus"][0]["buttons"]] == \
+        [b["args"] for b in lb["updatemenus"][0]["buttons"]]
+    cursor = single["plots"]["layout"]["shapes"][0]
+    assert cursor == many["plots"]["layout"]["shapes"][0]
+    assert (cursor["xref"], cursor["yref"], cursor["line"]["dash"]) == ("x", "paper", "dash")
+    assert single["frames"]["t"][0] == many["frames"]["t"][0] == short_run.t[0]
+    head, tail = viewer._SCRIPT.split("KIND")
+    for page in (viewer.viewer_html(short_run), viewer.viewer_html(fleet)):
+        assert head.rstrip() in page and tail.strip() in page
+    with pytest.raises(DipolarNavError, match="carries its own"):
+        viewer.viewer_html(fleet, sc)

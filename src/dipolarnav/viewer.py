@@ -435,8 +435,10 @@ def _time_axis(fig: go.Figure, rows: int, t0: float, top: int, **layout) -> go.F
     fig.update_xaxes(title_text="t [s]", row=rows, col=1)
     cursor = dict(type="line", xref="x", yref="paper", x0=t0, x1=t0, y0=0, y1=1,
                   line=dict(color="#444444", width=1.5, dash="dash"))
-    fig.update_layout(shapes=[cursor, *fig.layout.shapes], uirevision="dipolarnav",
-                      margin=dict(l=60, r=10, t=top, b=40),
+    # Assigned, not given to update_layout: that would update the shapes there element by
+    # element (the first, a zero line, twice) and drop the cursor.
+    fig.layout.shapes = [cursor, *fig.layout.shapes]
+    fig.update_layout(uirevision="dipolarnav", margin=dict(l=60, r=10, t=top, b=40),
                       legend=dict(orientation="h", x=0.0, xanchor="left", y=1.0,
                                   yanchor="bottom", font=dict(size=11)), **layout)
     return fig
@@ -690,8 +692,7 @@ def fleet_scene_figure(traj, keep: np.ndarray, *, trail: int = 25,
     trail : int
         Kept samples in each vehicle's trail.
     view : {"path", "workspace"}
-        The initial axis ranges: a cube around the paths and the obstacles near them, or the
-        whole workspace. Buttons on the figure switch between them.
+        As for :func:`scene_figure` (the cube holds every path).
 
     Returns
     -------
