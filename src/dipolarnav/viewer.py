@@ -1140,6 +1140,16 @@ def write_html(traj, path: str | Path, scenario: Scenario | None = None, *,
 def fleet_viewer_html(traj, *, max_samples: int = 1000, trail: int = 25) -> str:
     """A fleet's viewer page: :func:`viewer_html` of a run checked to be a fleet's.
 
+    Parameters
+    ----------
+    traj : FleetTrajectory
+    max_samples, trail
+        As for :func:`viewer_html`.
+
+    Returns
+    -------
+    str
+
     Raises
     ------
     DipolarNavError
@@ -1153,6 +1163,19 @@ def fleet_viewer_html(traj, *, max_samples: int = 1000, trail: int = 25) -> str:
 
 def write_fleet_html(traj, path: str | Path, *, max_samples: int = 1000, trail: int = 25) -> Path:
     """Write a fleet's viewer page (see :func:`fleet_viewer_html`) to ``path``.
+
+    Parameters
+    ----------
+    traj : FleetTrajectory
+    path : str or Path
+        The HTML file to write (its folder must exist).
+    max_samples, trail
+        As for :func:`viewer_html`.
+
+    Returns
+    -------
+    Path
+        ``path``.
 
     Raises
     ------
