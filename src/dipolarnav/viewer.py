@@ -1143,17 +1143,9 @@ def fleet_viewer_html(traj, *, max_samples: int = 1000, trail: int = 25) -> str:
     Parameters
     ----------
     traj : FleetTrajectory
+        Checked: :class:`~dipolarnav.DipolarNavError` if it is not a fleet's.
     max_samples, trail
-        As for :func:`viewer_html`.
-
-    Returns
-    -------
-    str
-
-    Raises
-    ------
-    DipolarNavError
-        If ``traj`` is not a fleet trajectory, or an option is invalid.
+        As for :func:`viewer_html`, which gives the page back and raises what it raises.
     """
     from .fleet._figures import _check
 
@@ -1167,22 +1159,9 @@ def write_fleet_html(traj, path: str | Path, *, max_samples: int = 1000, trail: 
     Parameters
     ----------
     traj : FleetTrajectory
-    path : str or Path
-        The HTML file to write (its folder must exist).
-    max_samples, trail
-        As for :func:`viewer_html`.
-
-    Returns
-    -------
-    Path
-        ``path``.
-
-    Raises
-    ------
-    DipolarNavError
-        As for :func:`fleet_viewer_html` (before anything is written).
-    OSError
-        If the file cannot be written.
+        Checked to be a fleet's before anything is written.
+    path, max_samples, trail
+        As for :func:`write_html`, which gives the path back and raises what it raises.
     """
     path = Path(path)
     path.write_text(fleet_viewer_html(traj, max_samples=max_samples, trail=trail),
