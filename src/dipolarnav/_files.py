@@ -22,14 +22,12 @@ from ._errors import DipolarNavError
 from ._run_folder import TRAJECTORY_COLUMNS, check_run_folder, read_trajectory_csv
 from ._scenario import Scenario
 from ._scenario_file import (
-    _REQUIRED,
-    FORMAT,
     SCHEMA_DIALECT,
     _is_fleet_data,
-    _table_schema,
     data_to_toml,
     parse_scenario,
     read_scenario_data,
+    scenario_schema,
     scenario_to_data,
 )
 from ._trajectory import Status, Trajectory
@@ -132,13 +130,7 @@ def json_schema() -> dict[str, Any]:
             "numbers are beyond JSON Schema; 'dipolarnav validate FILE' checks them all. "
             "Generated from dipolarnav's FORMAT by 'dipolarnav schema'."),
     }
-    single = _table_schema(FORMAT[""])
-    for name, keys in FORMAT.items():
-        if name:
-            single["properties"][name] = _table_schema(keys)
-    single["required"] = [name for name, keys in FORMAT.items()
-                          if name and any(spec.default is _REQUIRED for spec in keys.values())]
-    fleet = fleet_schema()
+    single, fleet = scenario_schema(), fleet_schema()
     single["title"], fleet["title"] = "one vehicle", "a fleet"
     schema["oneOf"] = [{"$ref": "#/$defs/scenario"}, {"$ref": "#/$defs/fleet"}]
     schema["$defs"] = {"scenario": single, "fleet": fleet}

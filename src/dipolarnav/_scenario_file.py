@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from ._errors import DipolarNavError, ScenarioError
-from ._limits import check_length, check_number, describe
+from ._limits import check_length, check_number, check_strings, describe
 from ._scenario import AUTO, FIELD_KINDS, Scenario
 from ._world import Pose, Sphere, World
 from .laws import LAWS, LEVEL_ANGLE
@@ -166,6 +166,19 @@ def _angle_hint(path: str, v: Any) -> str:
 
 
 def _check(kind: str, path: str, v: Any, problems: list[str]) -> Any:
+    """``v`` checked for the type of ``kind`` (a :class:`Key`'s), ``None`` on a problem."""
+    if kind == "integer":
+        if isinstance(v, bool) or not isinstance(v, int):
+            problems.append(f"{path}: must be an integer, got {_describe(v)}")
+            return None
+        return v
+    if kind == "vector2":
+        if not isinstance(v, list) or len(v) != 2:
+            problems.append(f"{path}: must be an array of 2 numbers [low, high], got "
+                            f"{_describe(v)}")
+            return None
+        out = [_check("number", f"{path}[{i}]", x, problems) for i, x in enumerate(v)]
+        return None if None in out else out
     if kind == "boolean":
         if not isinstance(v, bool):
             problems.append(f"{path}: must be true or false, got {_describe(v)}")
@@ -258,56 +271,25 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
         One line per problem, each naming the key path.
     """
     problems: list[str] = []
-    tables = {name: data.get(name, {}) for name in FORMAT if name}
-    _unknown(data, set(FORMAT[""]) | set(tables), "", problems)
-    for name, table in tables.items():
-        if not isinstance(table, dict):
-            problems.append(f"{name}: must be a table, got {_describe(table)}")
-            tables[name] = {}
-        else:
-            _unknown(table, FORMAT[name], f"{name}.", problems)
-    values: dict[str, dict[str, Any]] = {}
-    for name, keys in FORMAT.items():
-        table = data if name == "" else tables[name]
-        vals = values.setdefault(name, {})
-        prefix = f"{name}." if name else ""
-        for key, spec in keys.items():
-            if key not in table:
-                if spec.default is _REQUIRED:
-                    problems.append(f"{prefix}{key}: missing (required)")
-                vals[key] = None if spec.default is _REQUIRED else copy.deepcopy(spec.default)
-                continue
-            if spec.kind == "obstacles":
-                vals[key] = _obstacles(table[key], f"{prefix}{key}", problems)
-            else:
-                vals[key] = _check(spec.kind, f"{prefix}{key}", table[key], problems)
-    attitudes = {}
-    for pose in ("start", "goal"):
-        rad, deg = values[pose]["attitude"], values[pose]["attitude_deg"]
-        both = "attitude" in tables[pose] and "attitude_deg" in tables[pose]
-        if both:
-            problems.append(f"{pose}.attitude_deg: given together with {pose}.attitude; give the "
-                            f"angles once, in radians (attitude) or in degrees (attitude_deg)")
-        attitudes[pose] = [math.radians(a) for a in deg] if deg is not None else rad
+    names = [name for name in FORMAT if name]
+    _unknown(data, {*FORMAT[""], *names}, "", problems)
+    # Every table's structure first, then every value (an absent table takes its defaults).
+    tables = {"": data} | {name: _table(data, name, FORMAT[name], problems) or {}
+                           for name in names}
+    values = {name: _defaults(keys) | _read_table(tables[name], keys, _prefix(name), problems)
+              for name, keys in FORMAT.items()}
+    attitudes = {pose: _attitude(tables[pose], values[pose], pose, problems)
+                 for pose in ("start", "goal")}
     if problems:
         raise ScenarioError([f"{source}: {p}" for p in problems])
 
     sim = values["simulation"]
     # The World and Sphere rules (shared with the classes), named by key path here: without
     # valid radii and centres there is no World to check the rest against.
-    obstacles = []
-    for i, (c, r) in enumerate(values["world"]["obstacles"]):
-        n = len(problems)
-        _rule(problems, check_length, r, f"world.obstacles[{i}].radius")
-        for j, x in enumerate(c):
-            _rule(problems, check_length, x, f"world.obstacles[{i}].center[{j}]", bound="")
-        if len(problems) == n:
-            obstacles.append(Sphere(c, r))
-    _rule(problems, check_length, values["world"]["radius"], "world.radius")
+    world = _world(values["world"], problems)
     world_ok = not problems
     for pose in ("start", "goal"):  # Pose takes them as they are: check them here
-        for j, x in enumerate(values[pose]["position"]):
-            _rule(problems, check_length, x, f"{pose}.position[{j}]", bound="")
+        _coordinates(values[pose]["position"], f"{pose}.position", problems)
     positions_ok = world_ok and not problems
     if not world_ok:
         _rule(problems, check_length, values["vehicle"]["radius"], "vehicle.radius",
@@ -317,15 +299,12 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
         problems.append(f"simulation.heading_tolerance_deg: must be positive, got {heading_deg:g}")
         heading_deg = None
     for pose in ("start", "goal"):
-        rad = values[pose]["attitude"]
-        if rad is not None and max(abs(a) for a in rad) > _MAX_RADIANS:
-            problems.append(f"{pose}.attitude: {rad} has an angle beyond 4 pi radians; "
-                            f"if these are degrees, write attitude_deg")
+        _check_radians(values[pose]["attitude"], pose, problems)
     if not positions_ok:
         raise ScenarioError([f"{source}: {p}" for p in problems])
     try:
         scenario = Scenario(
-            world=World(values["world"]["radius"], obstacles),
+            world=world,
             start=Pose(values["start"]["position"], attitudes["start"]),
             goal=Pose(values["goal"]["position"], attitudes["goal"]),
             vehicle_radius=values["vehicle"]["radius"],
@@ -344,10 +323,95 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
             name=values[""]["name"], description=values[""]["description"],
         )
     except ScenarioError as err:
-        problems += [_file_key(p) for p in err.problems]
+        problems += [_file_key(p, _FILE_KEYS) for p in err.problems]
     if problems:
         raise ScenarioError([f"{source}: {p}" for p in problems])
     return scenario
+
+
+# -- the pieces of both readers (this one and dipolarnav.fleet._file's) ---------------------
+def _prefix(table: str) -> str:
+    """The key-path prefix of a table's keys (none at the top level)."""
+    return f"{table}." if table else ""
+
+
+def _table(data: dict, name: str, keys: dict[str, Key], problems: list[str]) -> dict | None:
+    """``data[name]`` with its unknown keys reported; ``None`` if absent or not a table."""
+    if name not in data:
+        return None
+    table = data[name]
+    if not isinstance(table, dict):
+        problems.append(f"{name}: must be a table, got {_describe(table)}")
+        return None
+    _unknown(table, keys, f"{name}.", problems)
+    return table
+
+
+def _defaults(keys: dict[str, Key]) -> dict[str, Any]:
+    """Every key's default (``None`` for a required key: it is reported missing)."""
+    return {key: None if spec.default is _REQUIRED else copy.deepcopy(spec.default)
+            for key, spec in keys.items()}
+
+
+def _read_table(table: dict, keys: dict[str, Key], prefix: str,
+                problems: list[str]) -> dict[str, Any]:
+    """The values of the keys present in ``table`` (checked for type), and the required
+    ones reported missing. Absent keys are left out (:func:`_defaults`, or the classes'
+    defaults, apply)."""
+    values = {}
+    for key, spec in keys.items():
+        if key not in table:
+            if spec.default is _REQUIRED:
+                problems.append(f"{prefix}{key}: missing (required)")
+            continue
+        if spec.kind == "obstacles":
+            values[key] = _obstacles(table[key], f"{prefix}{key}", problems)
+        else:
+            values[key] = _check(spec.kind, f"{prefix}{key}", table[key], problems)
+    return values
+
+
+def _attitude(table: dict, values: dict[str, Any], path: str,
+              problems: list[str]) -> list[float] | None:
+    """A start or goal table's attitude in radians: ``attitude``, or ``attitude_deg``
+    converted; giving both is a problem."""
+    if "attitude" in table and "attitude_deg" in table:
+        problems.append(f"{path}.attitude_deg: given together with {path}.attitude; give the "
+                        f"angles once, in radians (attitude) or in degrees (attitude_deg)")
+    deg = values.get("attitude_deg")
+    return [math.radians(a) for a in deg] if deg is not None else \
+        values.get("attitude", [0.0, 0.0, 0.0])
+
+
+def _check_radians(rad: list[float] | None, path: str, problems: list[str]) -> None:
+    """Attitude angles beyond 4 pi radians are taken for degrees in the wrong key."""
+    if rad is not None and max(abs(a) for a in rad) > _MAX_RADIANS:
+        problems.append(f"{path}.attitude: {rad} has an angle beyond 4 pi radians; if these "
+                        f"are degrees, write attitude_deg")
+
+
+def _coordinates(xs: list[float] | None, path: str, problems: list[str]) -> None:
+    """The shared length rule on each coordinate of a point (any sign)."""
+    for j, x in enumerate(xs or ()):
+        _rule(problems, check_length, x, f"{path}[{j}]", bound="")
+
+
+def _world(values: dict[str, Any], problems: list[str]) -> World | None:
+    """The World of the ``[world]`` values, its radii and centres checked by the shared
+    length rule (named by key path); ``None`` on problems or without a radius."""
+    n = len(problems)
+    obstacles = []
+    for i, (c, r) in enumerate(values.get("obstacles", [])):
+        m = len(problems)
+        _rule(problems, check_length, r, f"world.obstacles[{i}].radius")
+        _coordinates(c, f"world.obstacles[{i}].center", problems)
+        if len(problems) == m:
+            obstacles.append(Sphere(c, r))
+    if values.get("radius") is not None:
+        _rule(problems, check_length, values["radius"], "world.radius")
+    if len(problems) > n or values.get("radius") is None:
+        return None
+    return World(values["radius"], obstacles)
 
 
 def _rule(problems: list[str], rule, value: Any, path: str, **options) -> None:
@@ -373,11 +437,13 @@ _FILE_KEYS = {
 }
 
 
-def _file_key(problem: str) -> str:
+def _file_key(problem: str, file_keys: dict[str, str]) -> str:
+    """A class's line (``k_u: must be ...``) named by the file's key path
+    (``controller.k_u: must be ...``), by ``file_keys``: attribute -> key path."""
     key, sep, rest = problem.partition(":")
     base, bracket, index = key.partition("[")
-    if base in _FILE_KEYS:
-        return f"{_FILE_KEYS[base]}{bracket}{index}{sep}{rest}"
+    if base in file_keys:
+        return f"{file_keys[base]}{bracket}{index}{sep}{rest}"
     return problem
 
 
@@ -588,44 +654,88 @@ def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
     return data
 
 
-def data_to_toml(data: dict[str, Any]) -> str:
-    """Scenario-file contents (as :func:`scenario_to_data` gives them) as a TOML document."""
-    lines = [f"{key} = {_value(data[key])}" for key in FORMAT[""] if key in data]
-    for table in FORMAT:
+def data_to_toml(data: dict[str, Any], tables: dict[str, dict[str, Key]] | None = None) -> str:
+    """Scenario- or fleet-file contents (as :func:`scenario_to_data` or
+    :func:`dipolarnav.fleet.fleet_to_data` gives them) as a TOML document.
+
+    ``tables`` is the format whose tables are written in order (default :data:`FORMAT`;
+    a fleet's :data:`~dipolarnav.fleet.FLEET_FORMAT`); a ``[fleet]`` generator table and
+    ``[[vehicles]]`` tables follow them.
+    """
+    tables = FORMAT if tables is None else tables
+    lines = [f"{key} = {_value(data[key])}" for key in tables[""]
+             if key in data and data[key] is not None]
+    for table in tables:
         if not table or table not in data:
             continue
-        values = data[table]
         lines += ["", f"[{table}]"]
-        lines += [f"{key} = {_value(v)}" for key, v in values.items() if key != "obstacles"]
-        for o in values.get("obstacles", []) if table == "world" else []:
+        lines += [f"{key} = {_value(v)}" for key, v in data[table].items() if key != "obstacles"]
+        for o in data[table].get("obstacles", []) if table == "world" else []:
             lines += ["", "[[world.obstacles]]"]
             lines += [f"{key} = {_value(v)}" for key, v in o.items()]
+    if "fleet" in data:
+        lines += ["", "[fleet]"] + [f"{key} = {_value(v)}" for key, v in data["fleet"].items()]
+    for item in data.get("vehicles", []):
+        lines += ["", "[[vehicles]]"]
+        for key, v in item.items():  # start and goal as dotted keys: start.position = ...
+            pairs = [(f"{key}.{k}", x) for k, x in v.items()] if isinstance(v, dict) \
+                else [(key, v)]
+            lines += [f"{k} = {_value(x)}" for k, x in pairs]
     return "\n".join(lines) + "\n"
 
 
 # -- overrides: --set key.path=value, and the parameters of a sweep ------------------------
-_PATH = re.compile(r"^(?:(?P<table>[a-z_]+)\.)?(?P<key>[a-z_]+)"
-                   r"(?:\[(?P<index>\d+)\](?:\.(?P<item>[a-z_]+))?)?$")
+# Of both formats: [table.]key, or an item of an array of tables, [table.]key[i], and its
+# key (and a key of one of its tables: vehicles[i].start.position).
+_PATH = re.compile(r"^(?:(?P<table>[a-z_]+)\.)?(?P<key>[A-Za-z_]+)"
+                   r"(?:\[(?P<index>\d+)\](?:\.(?P<item>[a-z_]+)(?:\.(?P<sub>[a-z_]+))?)?)?$")
 # Keys that name the same value in two forms: setting one removes the other.
 _ALTERNATIVES = {"attitude": "attitude_deg", "attitude_deg": "attitude"}
+
+#: The key paths of a scenario file, by table (``""``: the top level; ``[i]``: an item of an
+#: array of tables). The fleet format's are :data:`dipolarnav.fleet._file.FLEET_PATHS`,
+#: whose items also have tables of their own (a dict of keys in place of a :class:`Key`).
+PATHS: dict[str, dict[str, Any]] = {**FORMAT, "world.obstacles[i]": OBSTACLE_FORMAT}
+
+
+def paths_of(paths: dict[str, dict[str, Any]]) -> list[str]:
+    """Every key path of ``paths`` (:data:`PATHS` or the fleet's), in order."""
+    out = []
+    for table, keys in paths.items():
+        for key, spec in keys.items():
+            path = f"{_prefix(table)}{key}"
+            out += [f"{path}.{k}" for k in spec] if isinstance(spec, dict) else [path]
+    return out
 
 
 def key_paths() -> list[str]:
     """Every key path a scenario file has (``field.k``, ``world.obstacles[i].radius`` ...)."""
-    paths = [f"{t}.{k}" if t else k for t, keys in FORMAT.items() for k in keys]
-    return paths + ["world.obstacles[i].center", "world.obstacles[i].radius"]
+    return paths_of(PATHS)
+
+
+def check_path(path: str, paths: dict[str, dict[str, Any]], what: str = "") -> None:
+    """Raise :class:`ScenarioError` unless ``path`` names a key of ``paths`` (``what``:
+    the format, in the message)."""
+    m = _PATH.match(path)
+    ok = False
+    if m is not None:
+        table, key, index = m.group("table") or "", m.group("key"), m.group("index")
+        item, sub = m.group("item"), m.group("sub")
+        items = paths.get(f"{_prefix(table)}{key}[i]")
+        if index is None:
+            ok = key in paths.get(table, ())
+        elif items is not None:
+            spec = items.get(item)
+            ok = item is None or (isinstance(spec, dict) and (sub is None or sub in spec)) \
+                or (spec is not None and sub is None)
+    if not ok:
+        raise ScenarioError(f"{path}: unknown key path{what} (key paths are "
+                            f"{', '.join(paths_of(paths))})")
 
 
 def check_key_path(path: str) -> None:
     """Raise :class:`ScenarioError` unless ``path`` names a key of the scenario format."""
-    m = _PATH.match(path)
-    table = (m.group("table") or "") if m else None
-    if (m is None or table not in FORMAT or m.group("key") not in FORMAT[table]
-            or (m.group("index") is not None
-                and (path.split("[")[0] != "world.obstacles"
-                     or m.group("item") not in (None, "center", "radius")))):
-        raise ScenarioError(f"{path}: unknown key path (key paths are "
-                            f"{', '.join(key_paths())})")
+    check_path(path, PATHS)
 
 
 def apply_overrides(data: dict[str, Any], overrides) -> dict[str, Any]:
@@ -646,36 +756,58 @@ def apply_overrides(data: dict[str, Any], overrides) -> dict[str, Any]:
     ScenarioError
         For a key path that the format does not have, or an obstacle index out of range.
     """
+    return override(data, overrides, check_key_path)
+
+
+def override(data: dict[str, Any], overrides, check) -> dict[str, Any]:
+    """:func:`apply_overrides` with the key paths checked by ``check`` (the scenario
+    format's :func:`check_key_path` or the fleet format's)."""
     out = copy.deepcopy(data)
     items = overrides.items() if hasattr(overrides, "items") else overrides
+    if isinstance(items, str) or not hasattr(items, "__iter__"):
+        raise DipolarNavError(f"overrides: must be (key path, value) pairs, got {describe(items)}")
+    items = list(items)
+    if not all(isinstance(i, tuple | list) and len(i) == 2 and isinstance(i[0], str)
+               for i in items):
+        raise DipolarNavError("overrides: must be (key path, value) pairs, such as "
+                              "[(\"field.k\", 6.0)]")
     problems = []
     for path, value in items:
         try:
-            check_key_path(path)
+            check(path)
         except ScenarioError as err:
             problems += err.problems
             continue
         m = _PATH.match(path)
         table, key, index = m.group("table") or "", m.group("key"), m.group("index")
+        item, sub = m.group("item"), m.group("sub")
         target = out if not table else out.setdefault(table, {})
         if not isinstance(target, dict):
             problems.append(f"{table}: must be a table, got {_describe(target)}")
             continue
-        if index is None:
-            target[key] = copy.deepcopy(value)
-            if key in _ALTERNATIVES:
-                target.pop(_ALTERNATIVES[key], None)
-            continue
-        obstacles = target.get("obstacles", [])
-        i = int(index)
-        if not isinstance(obstacles, list) or i >= len(obstacles):
-            n = len(obstacles) if isinstance(obstacles, list) else 0
-            problems.append(f"{path}: no obstacle {i} (the world has {n})")
-            continue
-        if m.group("item") is None:
-            obstacles[i] = copy.deepcopy(value)
-        elif isinstance(obstacles[i], dict):
-            obstacles[i][m.group("item")] = copy.deepcopy(value)
+        if index is not None:
+            entries = target.get(key, [])
+            i = int(index)
+            if not isinstance(entries, list) or i >= len(entries):
+                n = len(entries) if isinstance(entries, list) else 0
+                what = "the world has" if key == "obstacles" else "the file lists"
+                hint = ("; its vehicles come from [fleet] generator" if key == "vehicles"
+                        and "fleet" in out else "")
+                problems.append(f"{path}: no {key[:-1]} {i} ({what} {n}{hint})")
+                continue
+            if item is None:
+                entries[i] = copy.deepcopy(value)
+                continue
+            if not isinstance(entries[i], dict):
+                continue  # the parser names it
+            target, key = entries[i], item
+            if sub is not None:
+                target, key = target.setdefault(item, {}), sub
+                if not isinstance(target, dict):
+                    continue  # the parser names it
+        target[key] = copy.deepcopy(value)
+        if key in _ALTERNATIVES:
+            target.pop(_ALTERNATIVES[key], None)
     if problems:
         raise ScenarioError(problems)
     return out
@@ -704,20 +836,26 @@ def parse_with_settings(data: dict[str, Any], settings, *, source: str = "scenar
         assignment set, is named ``--set KEY``; the file's own problems are named
         ``SOURCE: KEY``.
     """
+    return with_settings(data, settings, source, check_key_path, parse_scenario)
+
+
+def with_settings(data: dict[str, Any], settings, source: str, check, parse):
+    """:func:`parse_with_settings` with the key paths checked by ``check`` and the result
+    parsed by ``parse`` (the scenario format's, or the fleet format's)."""
     overrides, problems = [], []
-    for text in settings:
+    for text in check_strings(settings, "settings"):
         try:
-            overrides.append(parse_assignment(text))
+            overrides.append(_assignment(text, check))
         except ScenarioError as err:
             problems += [p if p.startswith("--set ") else f"--set {p}" for p in err.problems]
     if problems:
         raise ScenarioError(problems)
     try:
-        data = apply_overrides(data, overrides)
+        data = override(data, overrides, check)
     except ScenarioError as err:
         raise ScenarioError([f"--set {p}" for p in err.problems]) from None
     try:
-        return parse_scenario(data, source=source)
+        return parse(data, source=source)
     except ScenarioError as err:
         paths = [path for path, _ in overrides]
         raise ScenarioError([_name_setting(p, source, paths) for p in err.problems]) from None
@@ -811,6 +949,25 @@ def _key_schema(spec: Key) -> dict[str, Any]:
         raise AssertionError(spec.kind)
     if spec.default is not _REQUIRED and spec.default is not None:
         schema["default"] = spec.default
+    return schema
+
+
+def format_schema(tables: dict[str, dict[str, Key]]) -> dict[str, Any]:
+    """The JSON Schema of a format's top-level keys and its tables (:data:`FORMAT`, or a
+    fleet's)."""
+    schema = _table_schema(tables[""])
+    for name, keys in tables.items():
+        if name:
+            schema["properties"][name] = _table_schema(keys)
+    return schema
+
+
+def scenario_schema() -> dict[str, Any]:
+    """The JSON Schema of a scenario file (:func:`dipolarnav.json_schema` holds it beside
+    the fleet's)."""
+    schema = format_schema(FORMAT)
+    schema["required"] = [name for name, keys in FORMAT.items()
+                          if name and any(spec.default is _REQUIRED for spec in keys.values())]
     return schema
 
 

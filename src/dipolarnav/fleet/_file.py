@@ -14,31 +14,38 @@ the sensing radius), its lines named by the file's keys.
 
 from __future__ import annotations
 
-import copy
 import math
-import re
 from typing import Any
 
-from .._errors import DipolarNavError, ScenarioError
-from .._limits import check_length, check_strings, describe
+from .._errors import ScenarioError
+from .._limits import describe
 from .._scenario import FIELD_KINDS
 from .._scenario_file import (
-    _MAX_RADIANS,
     _REQUIRED,
     OBSTACLE_FORMAT,
     Key,
+    _attitude,
     _check,
+    _check_radians,
+    _coordinates,
     _describe,
+    _file_key,
     _is_fleet_data,
     _key_text,
-    _obstacles,
-    _rule,
+    _read_table,
+    _table,
     _table_schema,
     _unknown,
-    _value,
+    _world,
     bound_value,
+    check_path,
+    data_to_toml,
+    format_schema,
+    override,
+    paths_of,
+    with_settings,
 )
-from .._world import Pose, Sphere, World
+from .._world import Pose, World
 from ..laws import LAWS, LEVEL_ANGLE
 from ._generators import LAYOUTS, antipodal, crossing, random_fleet
 from ._scenario import COORDINATIONS, FleetScenario, FleetVehicle
@@ -232,23 +239,6 @@ def is_fleet_data(data: Any) -> bool:
     return _is_fleet_data(data)
 
 
-def _check_value(kind: str, path: str, v: Any, problems: list[str]) -> Any:
-    """:func:`dipolarnav._scenario_file._check`, plus integers and pairs of numbers."""
-    if kind == "integer":
-        if isinstance(v, bool) or not isinstance(v, int):
-            problems.append(f"{path}: must be an integer, got {_describe(v)}")
-            return None
-        return v
-    if kind == "vector2":
-        if not isinstance(v, list) or len(v) != 2:
-            problems.append(f"{path}: must be an array of 2 numbers [low, high], got "
-                            f"{_describe(v)}")
-            return None
-        out = [_check("number", f"{path}[{i}]", x, problems) for i, x in enumerate(v)]
-        return None if None in out else out
-    return _check(kind, path, v, problems)
-
-
 def _bound(spec: Key, path: str, v: Any, problems: list[str]) -> None:
     """The rule on a generator's value alone (its own function checks the rest)."""
     if v is None or spec.kind not in ("integer", "number"):
@@ -257,23 +247,6 @@ def _bound(spec: Key, path: str, v: Any, problems: list[str]) -> None:
         problems.append(f"{path}: must be positive, got {v:g}")
     elif spec.bound == "non-negative" and v < 0:
         problems.append(f"{path}: must be non-negative, got {v:g}")
-
-
-def _read_table(table: dict, keys: dict[str, Key], prefix: str,
-                problems: list[str]) -> dict[str, Any]:
-    """The values of the keys present in ``table`` (checked for type), and the required
-    ones reported missing. Absent keys are left out (the classes' defaults apply)."""
-    values = {}
-    for key, spec in keys.items():
-        if key not in table:
-            if spec.default is _REQUIRED:
-                problems.append(f"{prefix}{key}: missing (required)")
-            continue
-        if spec.kind == "obstacles":
-            values[key] = _obstacles(table[key], f"{prefix}{key}", problems)
-        else:
-            values[key] = _check_value(spec.kind, f"{prefix}{key}", table[key], problems)
-    return values
 
 
 def _pose(table: Any, path: str, problems: list[str]) -> Pose | None:
@@ -286,20 +259,11 @@ def _pose(table: Any, path: str, problems: list[str]) -> Pose | None:
     n = len(problems)
     _unknown(table, keys, f"{path}.", problems)
     values = _read_table(table, keys, f"{path}.", problems)
-    if "attitude" in table and "attitude_deg" in table:
-        problems.append(f"{path}.attitude_deg: given together with {path}.attitude; give the "
-                        f"angles once, in radians (attitude) or in degrees (attitude_deg)")
-    rad = values.get("attitude")
-    if rad is not None and max(abs(a) for a in rad) > _MAX_RADIANS:
-        problems.append(f"{path}.attitude: {rad} has an angle beyond 4 pi radians; if these "
-                        f"are degrees, write attitude_deg")
-    for j, x in enumerate(values.get("position") or ()):
-        _rule(problems, check_length, x, f"{path}.position[{j}]", bound="")
+    attitude = _attitude(table, values, path, problems)
+    _check_radians(values.get("attitude"), path, problems)
+    _coordinates(values.get("position"), f"{path}.position", problems)
     if len(problems) > n:
         return None
-    deg = values.get("attitude_deg")
-    attitude = [math.radians(a) for a in deg] if deg is not None else \
-        values.get("attitude", [0.0, 0.0, 0.0])
     return Pose(values["position"], attitude)
 
 
@@ -338,40 +302,9 @@ def _vehicles(items: Any, problems: list[str]) -> list[FleetVehicle | None]:
     return out
 
 
-def _world(values: dict[str, Any], problems: list[str]) -> World | None:
-    """The World of the ``[world]`` values, its radii and centres checked by the shared
-    length rule (named by key path)."""
-    n = len(problems)
-    obstacles = []
-    for i, (c, r) in enumerate(values.get("obstacles", [])):
-        m = len(problems)
-        _rule(problems, check_length, r, f"world.obstacles[{i}].radius")
-        for j, x in enumerate(c):
-            _rule(problems, check_length, x, f"world.obstacles[{i}].center[{j}]", bound="")
-        if len(problems) == m:
-            obstacles.append(Sphere(c, r))
-    if values.get("radius") is not None:
-        _rule(problems, check_length, values["radius"], "world.radius")
-    if len(problems) > n or values.get("radius") is None:
-        return None
-    return World(values["radius"], obstacles)
-
-
-def _file_key(problem: str, generator: dict[str, Key] | None) -> str:
-    """A FleetScenario's (or generator's) line, named by the file's key path."""
-    key, sep, rest = problem.partition(":")
-    base, bracket, index = key.partition("[")
-    if base in _FILE_KEYS:
-        return f"{_FILE_KEYS[base]}{bracket}{index}{sep}{rest}"
-    if generator is not None and base in ("n", "seed", "rho", "layout", "radius", "streams",
-                                          "per_stream", "spacing", "min_spacing",
-                                          "clearance", "min_goal_distance",
-                                          "workspace_radius", "n_obstacles",
-                                          "obstacle_radius"):
-        return f"fleet.{key}{sep}{rest}"
-    if generator is not None and base == "elevation":
-        return f"fleet.elevation_deg{sep}{rest}"
-    return problem
+# Every generator's keys; and a generator's arguments -> its keys in the file (fleet.KEY).
+_ARGUMENTS = {key: spec for keys in GENERATOR_FORMATS.values() for key, spec in keys.items()}
+_GENERATOR_KEYS = {key: f"fleet.{key}" for key in _ARGUMENTS} | {"elevation": "fleet.elevation_deg"}
 
 
 def parse_fleet(data: dict[str, Any], *, source: str = "fleet") -> FleetScenario:
@@ -410,13 +343,9 @@ def parse_fleet(data: dict[str, Any], *, source: str = "fleet") -> FleetScenario
     kwargs = _read_table(data, FLEET_FORMAT[""], "", problems)
     world_values: dict[str, Any] | None = None
     for name in tables:
-        if name not in data:
+        table = _table(data, name, FLEET_FORMAT[name], problems)
+        if table is None:
             continue
-        table = data[name]
-        if not isinstance(table, dict):
-            problems.append(f"{name}: must be a table, got {_describe(table)}")
-            continue
-        _unknown(table, FLEET_FORMAT[name], f"{name}.", problems)
         values = _read_table(table, FLEET_FORMAT[name], f"{name}.", problems)
         if name == "world":
             world_values = values
@@ -438,7 +367,7 @@ def parse_fleet(data: dict[str, Any], *, source: str = "fleet") -> FleetScenario
             problems.append(f"fleet.generator: missing (required: one of "
                             f"{', '.join(map(repr, GENERATORS))})")
         else:
-            gen_name = _check_value("string", "fleet.generator", table["generator"], problems)
+            gen_name = _check("string", "fleet.generator", table["generator"], problems)
             if gen_name is not None and gen_name not in GENERATORS:
                 problems.append(f"fleet.generator: must be one of "
                                 f"{', '.join(map(repr, GENERATORS))}, got {gen_name!r}")
@@ -478,8 +407,8 @@ def parse_fleet(data: dict[str, Any], *, source: str = "fleet") -> FleetScenario
         else:
             fleet = _generate(gen_name, gen_values, world, kwargs)
     except ScenarioError as err:
-        raise ScenarioError([f"{source}: {_file_key(p, generator)}"
-                             for p in err.problems]) from None
+        keys = _FILE_KEYS if generator is None else _GENERATOR_KEYS | _FILE_KEYS
+        raise ScenarioError([f"{source}: {_file_key(p, keys)}" for p in err.problems]) from None
     return fleet
 
 
@@ -600,67 +529,28 @@ def fleet_to_toml(fleet: FleetScenario) -> str:
 
 def fleet_data_to_toml(data: dict[str, Any]) -> str:
     """Fleet-file contents (as :func:`fleet_to_data` gives them) as a TOML document."""
-    lines = [f"{key} = {_value(data[key])}" for key in FLEET_FORMAT[""]
-             if key in data and data[key] is not None]
-    for table in FLEET_FORMAT:
-        if not table or table not in data:
-            continue
-        lines += ["", f"[{table}]"]
-        lines += [f"{key} = {_value(v)}" for key, v in data[table].items() if key != "obstacles"]
-        for o in data[table].get("obstacles", []) if table == "world" else []:
-            lines += ["", "[[world.obstacles]]"]
-            lines += [f"{key} = {_value(v)}" for key, v in o.items()]
-    if "fleet" in data:
-        lines += ["", "[fleet]"] + [f"{key} = {_value(v)}" for key, v in data["fleet"].items()]
-    for item in data.get("vehicles", []):
-        lines += ["", "[[vehicles]]"]
-        for key, v in item.items():  # start and goal as dotted keys: start.position = ...
-            pairs = [(f"{key}.{k}", x) for k, x in v.items()] if isinstance(v, dict) \
-                else [(key, v)]
-            lines += [f"{k} = {_value(x)}" for k, x in pairs]
-    return "\n".join(lines) + "\n"
+    return data_to_toml(data, FLEET_FORMAT)
 
 
 # -- overrides: --set KEY.PATH=VALUE on fleet files ------------------------------------------
-_FLEET_PATH = re.compile(
-    r"^(?:(?P<table>[a-z_]+)\.)?(?P<key>[A-Za-z_]+)"
-    r"(?:\[(?P<index>\d+)\](?:\.(?P<item>[a-z_]+)(?:\.(?P<sub>[a-z_]+))?)?)?$")
+#: The key paths of a fleet file, by table (as :data:`dipolarnav._scenario_file.PATHS`):
+#: the generators' keys as one ``fleet`` table, and each vehicle's keys and pose tables.
+FLEET_PATHS: dict[str, dict[str, Any]] = {
+    **FLEET_FORMAT, "world.obstacles[i]": OBSTACLE_FORMAT,
+    "fleet": {"generator": _GENERATOR_KEY} | {key: _ARGUMENTS[key] for key in sorted(_ARGUMENTS)},
+    "vehicles[i]": {**VEHICLE_FORMAT, **POSE_FORMATS},
+}
 
 
 def fleet_key_paths() -> list[str]:
     """Every key path of the fleet format (``sensing_radius``, ``fleet.n``,
     ``vehicles[i].start.position`` ...)."""
-    paths = [f"{t}.{k}" if t else k for t, keys in FLEET_FORMAT.items() for k in keys]
-    paths += ["world.obstacles[i].center", "world.obstacles[i].radius"]
-    paths += ["fleet.generator"] + sorted({f"fleet.{k}" for keys in GENERATOR_FORMATS.values()
-                                          for k in keys})
-    paths += [f"vehicles[i].{k}" for k in VEHICLE_FORMAT]
-    paths += [f"vehicles[i].{pose}.{k}" for pose, keys in POSE_FORMATS.items() for k in keys]
-    return paths
+    return paths_of(FLEET_PATHS)
 
 
 def check_fleet_key_path(path: str) -> None:
     """Raise :class:`ScenarioError` unless ``path`` names a key of the fleet format."""
-    m = _FLEET_PATH.match(path)
-    ok = False
-    if m is not None:
-        table, key, index = m.group("table") or "", m.group("key"), m.group("index")
-        item, sub = m.group("item"), m.group("sub")
-        if index is None:
-            ok = (table in FLEET_FORMAT and key in FLEET_FORMAT[table]) or (
-                table == "fleet" and (key == "generator" or any(
-                    key in keys for keys in GENERATOR_FORMATS.values())))
-        elif table == "world" and key == "obstacles":
-            ok = sub is None and item in (None, *OBSTACLE_FORMAT)
-        elif table == "" and key == "vehicles":
-            ok = (item is None or (sub is None and item in (*VEHICLE_FORMAT, "start", "goal"))
-                  or (item in POSE_FORMATS and sub in POSE_FORMATS[item]))
-    if not ok:
-        raise ScenarioError(f"{path}: unknown key path of a fleet file (key paths are "
-                            f"{', '.join(fleet_key_paths())})")
-
-
-_ALTERNATIVES = {"attitude": "attitude_deg", "attitude_deg": "attitude"}
+    check_path(path, FLEET_PATHS, " of a fleet file")
 
 
 def apply_fleet_overrides(data: dict[str, Any], overrides) -> dict[str, Any]:
@@ -686,58 +576,7 @@ def apply_fleet_overrides(data: dict[str, Any], overrides) -> dict[str, Any]:
         For a key path the format does not have, or a vehicle or obstacle index that the
         file does not have.
     """
-    out = copy.deepcopy(data)
-    items = overrides.items() if hasattr(overrides, "items") else overrides
-    if isinstance(items, str) or not hasattr(items, "__iter__"):
-        raise DipolarNavError(f"overrides: must be (key path, value) pairs, got {describe(items)}")
-    items = list(items)
-    if not all(isinstance(i, tuple | list) and len(i) == 2 and isinstance(i[0], str)
-               for i in items):
-        raise DipolarNavError("overrides: must be (key path, value) pairs, such as "
-                              "[(\"field.k\", 6.0)]")
-    problems = []
-    for path, value in items:
-        try:
-            check_fleet_key_path(path)
-        except ScenarioError as err:
-            problems += err.problems
-            continue
-        m = _FLEET_PATH.match(path)
-        table, key, index = m.group("table") or "", m.group("key"), m.group("index")
-        item, sub = m.group("item"), m.group("sub")
-        target = out if not table else out.setdefault(table, {})
-        if not isinstance(target, dict):
-            problems.append(f"{table}: must be a table, got {_describe(target)}")
-            continue
-        if index is None:
-            target[key] = copy.deepcopy(value)
-            continue
-        entries = target.get(key, [])
-        i = int(index)
-        if not isinstance(entries, list) or i >= len(entries):
-            n = len(entries) if isinstance(entries, list) else 0
-            what = ("the world has" if key == "obstacles" else "the file lists")
-            hint = ("; its vehicles come from [fleet] generator" if key == "vehicles"
-                    and "fleet" in out else "")
-            problems.append(f"{path}: no {key[:-1]} {i} ({what} {n}{hint})")
-            continue
-        if item is None:
-            entries[i] = copy.deepcopy(value)
-            continue
-        entry = entries[i]
-        if not isinstance(entry, dict):
-            continue  # the parser names it
-        if sub is None:
-            entry[item] = copy.deepcopy(value)
-            continue
-        pose = entry.setdefault(item, {})
-        if isinstance(pose, dict):
-            pose[sub] = copy.deepcopy(value)
-            if sub in _ALTERNATIVES:
-                pose.pop(_ALTERNATIVES[sub], None)
-    if problems:
-        raise ScenarioError(problems)
-    return out
+    return override(data, overrides, check_fleet_key_path)
 
 
 def parse_fleet_with_settings(data: dict[str, Any], settings, *,
@@ -764,35 +603,14 @@ def parse_fleet_with_settings(data: dict[str, Any], settings, *,
         One line per problem: a bad assignment, and a problem with a value that an
         assignment set, named ``--set KEY``; the file's own ``SOURCE: KEY``.
     """
-    from .._scenario_file import _assignment, _name_setting
-
-    overrides, problems = [], []
-    for text in check_strings(settings, "settings"):
-        try:
-            overrides.append(_assignment(text, check_fleet_key_path))
-        except ScenarioError as err:
-            problems += [p if p.startswith("--set ") else f"--set {p}" for p in err.problems]
-    if problems:
-        raise ScenarioError(problems)
-    try:
-        data = apply_fleet_overrides(data, overrides)
-    except ScenarioError as err:
-        raise ScenarioError([f"--set {p}" for p in err.problems]) from None
-    try:
-        return parse_fleet(data, source=source)
-    except ScenarioError as err:
-        paths = [path for path, _ in overrides]
-        raise ScenarioError([_name_setting(p, source, paths) for p in err.problems]) from None
+    return with_settings(data, settings, source, check_fleet_key_path, parse_fleet)
 
 
 # -- JSON Schema ----------------------------------------------------------------------------
 def fleet_schema() -> dict[str, Any]:
     """The JSON Schema of a fleet file (structure and types; see
     :func:`dipolarnav.json_schema`, which holds it beside the single-vehicle one)."""
-    schema = _table_schema({**FLEET_FORMAT[""]})
-    for name, keys in FLEET_FORMAT.items():
-        if name:
-            schema["properties"][name] = _table_schema(keys)
+    schema = format_schema(FLEET_FORMAT)
     pose = {name: _table_schema(keys) for name, keys in POSE_FORMATS.items()}
     vehicle = _table_schema(VEHICLE_FORMAT)
     vehicle["properties"] |= pose
