@@ -21,6 +21,7 @@ from dipolarnav.fleet._file import (
     POSE_FORMATS,
     VEHICLE_FORMAT,
     apply_fleet_overrides,
+    fleet_key_paths,
     fleet_to_data,
     parse_fleet,
     parse_fleet_with_settings,
@@ -524,3 +525,64 @@ def test_free_space_of_every_vehicle_is_world_distances(seed):
     assert [(p.split(":")[0], p.split("clearance ")[1].split(")")[0]) for p in found] == [
         (e.split(":")[0], e.split("clearance ")[1].split(")")[0]) for e in expected]
     assert expected
+
+
+ONE = """
+[world]
+radius = 60.0
+
+[start]
+position = [-20.0, 0.0, 0.0]
+
+[goal]
+position = [20.0, 0.0, 0.0]
+"""
+
+
+@pytest.mark.parametrize("path, value", [
+    ("world.radius", "60"), ("world.obstacles", 3), ("world.obstacles.0.center", [0, "a", 0]),
+    ("world.obstacles.0.bogus", 1), ("field.k", "six"), ("field.kind", 3),
+    ("controller.k_phi", [1.0, 2.0]), ("field.bogus", 1), ("simulation.duration", True),
+    ("simulation.time_step", math.inf), ("field", 3), ("start.attitude", [20.0, 0.0, 0.0]),
+    ("start.attitude_deg", [1.0, 2.0, "x"]), ("start.position", [1.0e200, 0.0, 0.0]),
+])
+def test_a_scenario_file_and_a_fleet_of_one_are_read_by_the_same_checks(path, value):
+    """The single-vehicle format and the fleet format are two key tables read by one set of
+    functions (dipolarnav._scenario_file): a mistake in a table they share, or in a start
+    pose (a fleet vehicle's vehicles[0].start), is the same line in both."""
+    single = tomllib.loads(ONE)
+    fleet = tomllib.loads(ONE.replace("[start]", "[[vehicles]]\n[vehicles.start]")
+                          .replace("[goal]", "[vehicles.goal]"))
+    single["world"]["obstacles"] = [{"center": [0.0, 30.0, 0.0], "radius": 5.0}]
+    fleet["world"]["obstacles"] = [{"center": [0.0, 30.0, 0.0], "radius": 5.0}]
+    lines = []
+    for data, prefix in ((single, ""), (fleet, "vehicles.0." if path.startswith("start") else "")):
+        edited = edit(prefix + path, value, data=data)
+        with pytest.raises(ScenarioError) as info:
+            dn._files.parse_fleet(edited, source="f.toml") if "vehicles" in edited else \
+                dn._scenario_file.parse_scenario(edited, source="f.toml")
+        lines.append([p.replace("vehicles[0].", "") for p in info.value.problems])
+    assert lines[0] == lines[1] and len(lines[0]) == 1
+    # --set on a key path of both: one override and one naming of its lines (--set KEY).
+    setting = f"{path}={dn._scenario_file._value(value)}"
+    if path in fleet_key_paths() and path in dn._scenario_file.key_paths():
+        lines = []
+        for parse, data in ((dn._scenario_file.parse_with_settings, tomllib.loads(ONE)),
+                            (parse_fleet_with_settings, fleet)):
+            data["world"]["obstacles"] = [{"center": [0.0, 30.0, 0.0], "radius": 5.0}]
+            with pytest.raises(ScenarioError) as info:
+                parse(data, [setting], source="f.toml")
+            lines.append(info.value.problems)
+        assert lines[0] == lines[1]
+
+
+def test_both_formats_write_through_one_writer():
+    """scenario_to_toml of a fleet and of one vehicle: one writer, the format as data."""
+    from dipolarnav._scenario_file import data_to_toml, scenario_to_data
+    from dipolarnav.fleet._file import FLEET_FORMAT
+
+    one = dn.scenarios.paper()
+    fleet = dn.fleet.antipodal(3, 30.0)
+    assert dn.scenario_to_toml(one) == data_to_toml(scenario_to_data(one))
+    assert dn.scenario_to_toml(fleet) == data_to_toml(fleet_to_data(fleet), FLEET_FORMAT)
+    assert dn.load_scenario.__module__ == "dipolarnav._files"

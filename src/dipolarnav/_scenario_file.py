@@ -617,9 +617,7 @@ def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
     data: dict[str, Any] = {"name": s.name}
     if s.description:
         data["description"] = s.description
-    data["world"] = {"radius": float(s.world.radius), "obstacles": [
-        {"center": [float(x) for x in o.center], "radius": float(o.radius)}
-        for o in s.world.obstacles]}
+    data["world"] = world_data(s.world)
     data["vehicle"] = {"radius": float(s.vehicle_radius)}
     # The law's keys only where they differ from the paper's law, so that the files of
     # scenarios that do not use them stay as they were.
@@ -627,11 +625,8 @@ def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
         data["vehicle"]["max_speed"] = bound_value(s.max_speed)
     if s.max_rates is not None:
         data["vehicle"]["max_rates"] = [float(x) for x in s.max_rates]
-    for name, pose in (("start", s.start), ("goal", s.goal)):
-        data[name] = {"position": [float(x) for x in pose.position],
-                      "attitude": [float(x) for x in pose.attitude]}
-    data["field"] = {"kind": s.field_kind, "k": s.k if s.k == AUTO else float(s.k),
-                     "eps": float(s.eps)}
+    data["start"], data["goal"] = pose_data(s.start), pose_data(s.goal)
+    data["field"] = field_data(s)
     data["controller"] = {"k_u": float(s.k_u), "k_z": float(s.k_z),
                           "k_phi": [float(x) for x in s.k_phi]}
     if s.law != "paper":
@@ -652,6 +647,26 @@ def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
     sim["stall_tolerance"] = float(s.stall_tolerance)
     data["simulation"] = sim
     return data
+
+
+def world_data(world: World) -> dict[str, Any]:
+    """The ``[world]`` table of a world (of either format)."""
+    return {"radius": float(world.radius), "obstacles": [
+        {"center": [float(x) for x in o.center], "radius": float(o.radius)}
+        for o in world.obstacles]}
+
+
+def pose_data(pose: Pose) -> dict[str, Any]:
+    """A ``start`` or ``goal`` table (of either format)."""
+    return {"position": [float(x) for x in pose.position],
+            "attitude": [float(x) for x in pose.attitude]}
+
+
+def field_data(scenario) -> dict[str, Any]:
+    """The ``[field]`` table of a scenario or a fleet."""
+    k = scenario.k
+    return {"kind": scenario.field_kind, "k": k if k == AUTO else float(k),
+            "eps": float(scenario.eps)}
 
 
 def data_to_toml(data: dict[str, Any], tables: dict[str, dict[str, Key]] | None = None) -> str:

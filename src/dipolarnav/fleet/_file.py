@@ -22,6 +22,7 @@ from .._limits import describe
 from .._scenario import FIELD_KINDS
 from .._scenario_file import (
     _REQUIRED,
+    FORMAT,
     OBSTACLE_FORMAT,
     Key,
     _attitude,
@@ -40,13 +41,16 @@ from .._scenario_file import (
     bound_value,
     check_path,
     data_to_toml,
+    field_data,
     format_schema,
     override,
     paths_of,
+    pose_data,
     with_settings,
+    world_data,
 )
 from .._world import Pose, World
-from ..laws import LAWS, LEVEL_ANGLE
+from ..laws import LAWS
 from ._generators import LAYOUTS, antipodal, crossing, random_fleet
 from ._scenario import COORDINATIONS, FleetScenario, FleetVehicle
 
@@ -57,12 +61,13 @@ __all__ = [
 ]
 
 #: The tables and keys of a fleet file other than ``[[vehicles]]`` and ``[fleet]``
-#: (``""``: the top level). Defaults are :class:`FleetScenario`'s.
+#: (``""``: the top level). Defaults are :class:`FleetScenario`'s; the keys that mean what
+#: they mean for one vehicle are :data:`~dipolarnav._scenario_file.FORMAT`'s.
 FLEET_FORMAT: dict[str, dict[str, Key]] = {
     "": {
         "name": Key("string", "fleet", "", "short name, used in file names and summaries "
                     "(default: the generator's, such as antipodal-8)", bound="non-empty"),
-        "description": Key("string", "", "", "free text"),
+        "description": FORMAT[""]["description"],
         "sensing_radius": Key("number", 20.0, "length",
                               "d_s: a vehicle sees the others closer than this; it must exceed "
                               "the sum of any two vehicles' radii", bound="positive"),
@@ -83,7 +88,7 @@ FLEET_FORMAT: dict[str, dict[str, Key]] = {
         "radius": Key("number", _REQUIRED, "length",
                       "workspace radius R (centred at the origin); with a generator the table "
                       "may be left out (its default world)", bound="positive"),
-        "obstacles": Key("obstacles", [], "", "array of tables {center = [x, y, z], radius}"),
+        "obstacles": FORMAT["world"]["obstacles"],
     },
     "field": {
         "kind": Key("string", "dipolar", "",
@@ -105,9 +110,7 @@ FLEET_FORMAT: dict[str, dict[str, Key]] = {
         "law": Key("string", "paper", "",
                    '"paper" (eq. 4), "settling_bank" or "body_rate": the law every vehicle '
                    'flies (docs/laws.md)', choices=tuple(LAWS)),
-        "level_angle": Key("number", LEVEL_ANGLE, "rad",
-                           "heading error at which settling_bank and body_rate are half-way "
-                           "to the goal's bank", bound="positive"),
+        "level_angle": FORMAT["controller"]["level_angle"],
         "k_l": Key("number", 0.05, "1/s",
                    "speed gain on |p_i - p_di| (0: the paper's speed; > 0: exponential "
                    "approach)", bound="non-negative"),
@@ -122,8 +125,8 @@ FLEET_FORMAT: dict[str, dict[str, Key]] = {
                          bound="positive"),
     },
     "simulation": {
-        "duration": Key("number", 250.0, "s", "simulated time limit", bound="positive"),
-        "time_step": Key("number", 0.01, "s", "RK4 step", bound="positive"),
+        "duration": FORMAT["simulation"]["duration"],
+        "time_step": FORMAT["simulation"]["time_step"],
         "position_tolerance": Key("number", 1.0, "length",
                                   "a vehicle has reached its goal within this of it",
                                   bound="positive"),
@@ -471,11 +474,7 @@ def fleet_to_data(fleet: FleetScenario) -> dict[str, Any]:
     data |= {"sensing_radius": float(f.sensing_radius), "Y": float(f.Y),
              "X": f.X if isinstance(f.X, str) else float(f.X),
              "coordination": f.coordination}
-    data["world"] = {"radius": float(f.world.radius), "obstacles": [
-        {"center": [float(x) for x in o.center], "radius": float(o.radius)}
-        for o in f.world.obstacles]}
-    data["field"] = {"kind": f.field_kind, "k": f.k if f.k == "auto" else float(f.k),
-                     "eps": float(f.eps)}
+    data["world"], data["field"] = world_data(f.world), field_data(f)
     data["controller"] = {"k_u": float(f.k_u), "k_z": float(f.k_z),
                           "k_phi": [float(x) for x in f.k_phi], "law": f.law,
                           "level_angle": float(f.level_angle), "k_l": float(f.k_l)}
@@ -498,10 +497,7 @@ def fleet_to_data(fleet: FleetScenario) -> dict[str, Any]:
                 item[key] = float(getattr(v, key))
         if v.k_phi is not None:
             item["k_phi"] = [float(x) for x in v.k_phi]
-        for name in ("start", "goal"):
-            pose = getattr(v, name)
-            item[name] = {"position": [float(x) for x in pose.position],
-                          "attitude": [float(x) for x in pose.attitude]}
+        item["start"], item["goal"] = pose_data(v.start), pose_data(v.goal)
         vehicles.append(item)
     data["vehicles"] = vehicles
     return data
