@@ -1,12 +1,20 @@
-"""TOML scenario files: strict reading and writing of :class:`Scenario`.
+"""TOML scenario files: strict reading and writing of :class:`Scenario`, and the machinery
+of both file formats.
 
 The format is defined once, in :data:`FORMAT`: each table, each key, its type, unit and
 default. The reader rejects unknown keys, wrong types and non-finite numbers with one line
 per problem naming the key path; the :class:`Scenario` then checks the values (radii, gains,
 free space). :func:`dipolarnav.json_schema` (:mod:`dipolarnav._files`, with the fleet's) is
-a JSON Schema of the same format, generated from :data:`FORMAT` by :func:`_table_schema`;
+a JSON Schema of the same format, generated from :data:`FORMAT` by :func:`format_schema`;
 :func:`parse_with_settings` applies ``--set KEY.PATH=VALUE`` assignments. Reading a file that
 may be a fleet's is :func:`dipolarnav.load_scenario`'s.
+
+The fleet format (:mod:`dipolarnav.fleet._file`) is other key tables read by the same
+functions: the type checks (:func:`_check`), the tables and their unknown keys
+(:func:`_table`, :func:`_read_table`), the world and the poses' angles, the naming of the
+classes' lines by key path (:func:`_file_key`), the writer (:func:`data_to_toml`), the key
+paths of ``--set`` (:data:`PATHS`, :func:`check_path`, :func:`override`,
+:func:`with_settings`) and the schema (:func:`format_schema`).
 """
 
 from __future__ import annotations

@@ -9,7 +9,8 @@ arguments (``n``, ``rho``...). The format is defined once, in :data:`FLEET_FORMA
 :data:`VEHICLE_FORMAT`, :data:`POSE_FORMATS` and :data:`GENERATOR_FORMATS`; the reader
 refuses unknown keys, wrong types and non-finite numbers with one line per problem naming
 the key path, and the :class:`FleetScenario` then checks the values (free space, overlaps,
-the sensing radius), its lines named by the file's keys.
+the sensing radius), its lines named by the file's keys. The machinery (type checks, unknown
+keys, ``--set``, writing, the schema) is the single-vehicle format's, given these tables.
 """
 
 from __future__ import annotations
