@@ -593,6 +593,7 @@ def parse_fleet_with_settings(data: dict[str, Any], settings, *,
     Returns
     -------
     FleetScenario
+        :func:`parse_fleet`'s, of the file's contents as the assignments leave them.
 
     Raises
     ------
