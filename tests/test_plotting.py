@@ -127,8 +127,11 @@ def test_flat_views_are_2d_maps_that_fill_their_place(paper_run):
         assert ax.bbox.width > 0.25 * fig.bbox.width and ax.bbox.height > 0.7 * fig.bbox.height
     # The path is drawn where it is: start at (east 90, north -9), seen from above.
     start = paper_run.scenario.start.position
-    markers = [ln for ln in top.get_lines() if ln.get_marker() == "o"]
-    assert tuple(markers[0].get_xydata()[0]) == (start[1], start[0])
+    starts = next(c for c in top.collections if c.get_gid() == "starts")
+    assert tuple(starts.get_offsets()[0]) == (start[1], start[0])
+    path = next(c for c in top.collections if c.get_gid() == "paths").get_segments()[0]
+    assert tuple(path[0]) == (start[1], start[0])
+    np.testing.assert_array_equal(path, paper_run.positions[:, [1, 0]])  # every sample
     obstacle = next(p for p in top.patches if isinstance(p, Circle) and p.get_gid() == "obstacle 1")
     assert obstacle.center == (8.0, -26.0) and obstacle.radius == 7.0
 

@@ -255,7 +255,8 @@ def test_viewer_uses_the_figures_colours_and_units_on_every_axis(short_run):
 
     fig = plotting.trajectory_figure(short_run)
     top = fig.axes[1]
-    assert to_hex(top.get_lines()[0].get_color()) == _style.PATH
+    path = next(c for c in top.collections if c.get_gid() == "paths")
+    assert to_hex(path.get_colors()[0]) == _style.PATH
     discs = {p.get_gid(): p for p in top.patches}
     assert to_hex(discs["obstacle 2"].get_facecolor(), keep_alpha=False) == _style.obstacle_color(2)
     plots = {tr["name"]: tr for tr in data["plots"]["data"] if tr["name"] != "now"}

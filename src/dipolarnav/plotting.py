@@ -24,14 +24,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 from mpl_toolkits.mplot3d import proj3d
+from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
 from . import _style
 from ._animation import (
@@ -56,7 +59,18 @@ from ._field_figure import (
     field_slice,
 )
 from ._run_folder import IMAGE_FORMATS, RUN_FIGURES
-from ._scene import bounds as _bounds
+from ._scene import (
+    _fleet_box,
+    _last_sample,
+    _line_width,
+    _marker_area,
+    as_fleet,
+    collision_points,
+    exits,
+    fleet_summary,
+    vehicle_paths,
+)
+from ._scene import is_single_run as _is_single_run
 from ._scene import sphere as _sphere
 from .kinematics import heading
 
@@ -77,6 +91,13 @@ _FLAT_VIEWS = ((Plane("z", 0.0), "top view (seen from above)"),
 _LABEL_OFFSETS = [(0, 0)] + [(round(d * math.cos(a)), round(d * math.sin(a)))
                              for d in (9, 16, 24, 34) for a in np.linspace(0, 2 * np.pi, 12,
                                                                             endpoint=False)]
+# A collision's label goes beside its mark, never on it.
+_BESIDE = [offset for offset in _LABEL_OFFSETS if math.hypot(*offset) >= 16]
+#: Up to this many vehicles, the trajectory figure of a fleet names each vehicle (and its
+#: status) in a legend.
+LEGEND_VEHICLES = 12
+#: At most this many collisions are labelled with their pair (all are marked).
+LABELLED_COLLISIONS = 12
 
 
 def _place_labels(fig: Figure, labels: list, offsets: dict | None = None) -> None:
@@ -109,10 +130,14 @@ def _place_labels(fig: Figure, labels: list, offsets: dict | None = None) -> Non
 
 
 def _obstacle_label(ax, j: int, anchor) -> object:
-    label = ax.annotate(str(j), xy=anchor, xycoords="data", xytext=(0, 0),
-                        textcoords="offset points", ha="center", va="center", fontsize=8,
-                        gid=f"obstacle {j} label", zorder=6,
-                        bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.75))
+    return _label_at(ax, str(j), anchor, f"obstacle {j} label", 8, dict(
+        boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.75), zorder=6)
+
+
+def _label_at(ax, text: str, anchor, gid: str, fontsize: float, bbox: dict, **kw) -> object:
+    label = ax.annotate(text, xy=anchor, xycoords="data", xytext=(0, 0),
+                        textcoords="offset points", ha="center", va="center",
+                        fontsize=fontsize, gid=gid, bbox=bbox, **kw)
     label.set_in_layout(False)
     return label
 
@@ -122,11 +147,74 @@ def _heading_proxy(color: str, label: str) -> Line2D:
                   label=label)
 
 
-def _perspective_panel(fig: Figure, spec, traj: Trajectory, view, arrow: float) -> tuple:
-    """The whole workspace in 3D: its boundary sphere, every obstacle (numbered), the path."""
-    sc = traj.scenario
-    p = traj.positions
-    radius = sc.world.radius
+@dataclass(frozen=True)
+class _Scene:
+    """What the three panels of :func:`trajectory_figure` draw, for ``n`` vehicles."""
+
+    run: object  # the run as a fleet's (:func:`dipolarnav._scene.as_fleet`)
+    n: int
+    paths: list
+    colors: list  # one per vehicle: its path's
+    starts: np.ndarray  # (n, 3)
+    goals: np.ndarray
+    start_colors: list
+    goal_colors: list
+    headings: list  # (gid, positions (k, 3), unit headings (k, 3), colours)
+    crashes: list  # collision_points
+    exits: list
+    box: tuple
+    arrow: float
+
+
+def _scene_of(traj) -> _Scene:
+    """One vehicle's run is the fleet of one: its path in the path colour, its start and goal
+    in theirs, and its start and final headings beside the goal's (a fleet's vehicles each
+    take their colour, and only their goal headings, which stay readable for hundreds)."""
+    run = as_fleet(traj)
+    vehicles = run.scenario.vehicles
+    n = len(vehicles)
+    paths = vehicle_paths(run)
+    starts = np.array([v.start.position for v in vehicles])
+    goals = np.array([v.goal.position for v in vehicles])
+    colors = [_style.PATH] if n == 1 else list(_style.vehicle_colors(n))
+    start_colors, goal_colors = ([_style.START], [_style.GOAL]) if n == 1 else (colors, colors)
+    headings = [("goal headings", goals, heading(np.array([v.goal.attitude for v in vehicles])),
+                 goal_colors)]
+    if n == 1:
+        final = run.states[_last_sample(run)[0], 0]
+        headings.insert(0, ("start headings", starts, heading(vehicles[0].start.attitude)[None],
+                            start_colors))
+        if np.all(np.isfinite(final)):
+            headings.append(("final headings", final[None, :3], heading(final[3:])[None],
+                             [_style.FINAL]))
+    box = _fleet_box(run, paths)
+    return _Scene(run, n, paths, colors, starts, goals, start_colors, goal_colors, headings,
+                  collision_points(run), exits(run), box, max(box[1] * 0.12, 1e-9))
+
+
+def _draw_points(ax, s: _Scene, at, goal_size: float, **kw) -> None:
+    """Starts, goals, collisions and exits, at ``at(points)`` (the panel's coordinates)."""
+    ax.scatter(*at(s.starts), c=s.start_colors, s=_marker_area(s.n, 22), gid="starts",
+               edgecolors="none", zorder=4, **kw)
+    ax.scatter(*at(s.goals), c=s.goal_colors, s=_marker_area(s.n, goal_size), marker="*",
+               gid="goals", edgecolors="k", linewidths=0.3, zorder=4, **kw)
+    if s.crashes:
+        ax.scatter(*at(np.array([c[3] for c in s.crashes])), c=_style.CONTACT, marker="X", s=60,
+                   gid="collisions", zorder=8, **kw)
+    if s.exits:
+        ax.scatter(*at(np.array([e[1] for e in s.exits])), c=[s.colors[e[0]] for e in s.exits],
+                   marker="x", s=45, linewidths=1.6, gid="exits", zorder=8, **kw)
+
+
+def _drawn_paths(s: _Scene, at) -> tuple[list, list]:
+    drawn = [(at(q), c) for q, c in zip(s.paths, s.colors, strict=True) if len(q) > 1]
+    return [d[0] for d in drawn], [d[1] for d in drawn]
+
+
+def _perspective_panel(fig: Figure, spec, s: _Scene, view) -> tuple:
+    """The whole workspace in 3D: its boundary sphere, every obstacle (numbered), the paths."""
+    world = s.run.scenario.world
+    radius = world.radius
     ax = fig.add_subplot(spec, projection="3d")
     _sphere(ax, np.zeros(3), radius, _style.WORKSPACE, 0.06).set_gid("workspace boundary")
     ring = np.linspace(0.0, 2.0 * np.pi, 121)
@@ -134,15 +222,17 @@ def _perspective_panel(fig: Figure, spec, traj: Trajectory, view, arrow: float) 
                    (radius * np.cos(ring), 0.0 * ring, radius * np.sin(ring)),
                    (0.0 * ring, radius * np.cos(ring), radius * np.sin(ring))):
         ax.plot(*circle, color=_style.WORKSPACE, lw=0.6, alpha=0.7)
-    for j, o in enumerate(sc.world.obstacles):
+    for j, o in enumerate(world.obstacles):
         _sphere(ax, o.center, o.radius, _style.obstacle_color(j), 0.45).set_gid(f"obstacle {j}")
-    ax.plot(p[:, 0], p[:, 1], p[:, 2], color=_style.PATH, lw=1.6)
-    ax.scatter(*sc.start.position, color=_style.START, s=30, depthshade=False)
-    ax.scatter(*sc.goal.position, color=_style.GOAL, s=60, marker="*", depthshade=False)
-    big = max(arrow, 0.08 * radius)
-    for pose, color in ((sc.start, _style.START), (sc.goal, _style.GOAL)):
-        ax.quiver(*pose.position, *(heading(pose.attitude) * big), color=color, lw=1.5,
-                  arrow_length_ratio=0.3)
+    lines, colors = _drawn_paths(s, lambda q: q)
+    if lines:  # (none when every run is a single sample; an empty one fails to autoscale)
+        ax.add_collection3d(Line3DCollection(lines, colors=colors, linewidths=_line_width(s.n),
+                                             gid="paths"))
+    _draw_points(ax, s, lambda pts: pts.T, 70, depthshade=False)
+    big = max(s.arrow, (0.08 if s.n == 1 else 0.05) * radius)
+    for gid, at, d, colors in s.headings:
+        ax.quiver(*at.T, *(d * big).T, colors=colors, lw=0.9 if s.n > 10 else 1.3,
+                  arrow_length_ratio=0.3, gid=gid)
     # NED is right-handed with z down: draw z inverted so that up is up, and y (east)
     # inverted too. Two flipped axes are a rotation; one alone would mirror the picture.
     ax.set_xlim(-radius, radius)
@@ -156,41 +246,38 @@ def _perspective_panel(fig: Figure, spec, traj: Trajectory, view, arrow: float) 
     ax.set_title(f"perspective: the whole workspace (radius {radius:g})", fontsize=10)
     proj = ax.get_proj()
     labels = []
-    for j, o in enumerate(sc.world.obstacles):
+    for j, o in enumerate(world.obstacles):
         xs, ys, _ = proj3d.proj_transform(*o.center, proj)
         labels.append(_obstacle_label(ax, j, (xs, ys)))
     return ax, labels
 
 
-def _flat_panel(fig: Figure, spec, traj: Trajectory, plane: Plane, name: str,
-                box: tuple[np.ndarray, float], arrow: float) -> tuple:
-    """The path seen along one axis (2D, NED drawn as a map: see :attr:`Plane.screen`)."""
-    sc = traj.scenario
+def _flat_panel(fig: Figure, spec, s: _Scene, plane: Plane, name: str) -> tuple:
+    """The paths seen along one axis (2D, NED drawn as a map: see :attr:`Plane.screen`)."""
+    world = s.run.scenario.world
     h, v, down = plane.screen
     ax = fig.add_subplot(spec)
-    for j, o in enumerate(sc.world.obstacles):
+    for j, o in enumerate(world.obstacles):
         ax.add_patch(Circle((o.center[h], o.center[v]), o.radius, fc=_style.obstacle_color(j),
                             ec="none", alpha=0.45, gid=f"obstacle {j}"))
-    radius = sc.world.radius
-    ax.add_patch(Circle((0.0, 0.0), radius, fill=False, ec=_style.WORKSPACE, lw=1.2,
+    ax.add_patch(Circle((0.0, 0.0), world.radius, fill=False, ec=_style.WORKSPACE, lw=1.2,
                         gid="workspace boundary"))
-    p = traj.positions
-    ax.plot(p[:, h], p[:, v], color=_style.PATH, lw=1.6, zorder=3)
-    ax.plot(*sc.start.position[[h, v]], "o", color=_style.START, ms=6, zorder=4)
-    ax.plot(*sc.goal.position[[h, v]], "*", color=_style.GOAL, ms=11, zorder=4)
-    marks = [(sc.start.position, sc.start.attitude, _style.START),
-             (sc.goal.position, sc.goal.attitude, _style.GOAL)]
-    if np.all(np.isfinite(traj.states[-1])):
-        marks.append((p[-1], traj.attitudes[-1], _style.FINAL))
-    for position, attitude, color in marks:
-        d = heading(attitude)[[h, v]] * arrow
-        if np.hypot(*d) > 1e-3 * arrow:  # nothing to draw for a heading along the view
-            ax.annotate("", xy=(position[h] + d[0], position[v] + d[1]),
-                        xytext=(position[h], position[v]),
-                        arrowprops=dict(arrowstyle="-|>", color=color, lw=1.5,
-                                        mutation_scale=11, shrinkA=0, shrinkB=0), zorder=5)
-    mid, half = box
-    # The square around the path as the data limits, equal scales, and the limits (not the
+    lines, colors = _drawn_paths(s, lambda q: q[:, [h, v]])
+    ax.add_collection(LineCollection(lines, colors=colors, linewidths=_line_width(s.n),
+                                     zorder=3, gid="paths"))
+    _draw_points(ax, s, lambda pts: (pts[:, h], pts[:, v]), 80)
+    for gid, at, d, colors in s.headings:
+        d = d[:, [h, v]] * s.arrow
+        ax.quiver(at[:, h], at[:, v], d[:, 0], d[:, 1], color=colors, angles="xy",
+                  scale_units="xy", scale=1.0, width=0.004 if s.n <= 10 else 0.0025, zorder=5,
+                  gid=gid)
+    labels = [_obstacle_label(ax, j, (o.center[h], o.center[v]))
+              for j, o in enumerate(world.obstacles)]
+    labels += [_label_at(ax, f"{i}-{j}", (pt[h], pt[v]), f"collision {i}-{j}", 7, dict(
+        boxstyle="round,pad=0.15", fc="#ffffcc", ec="0.4", lw=0.4, alpha=0.85), zorder=7,
+        color=_style.CONTACT) for i, j, _, pt in s.crashes[:LABELLED_COLLISIONS]]
+    mid, half = s.box
+    # The square around the paths as the data limits, equal scales, and the limits (not the
     # box) give way: the panel fills its place and shows at least that square.
     ax.dataLim.set_points(np.array([[mid[h] - half, mid[v] - half], [mid[h] + half, mid[v] + half]]))
     ax.ignore_existing_data_limits = False
@@ -201,25 +288,57 @@ def _flat_panel(fig: Figure, spec, traj: Trajectory, plane: Plane, name: str,
     ax.set_xlabel(_AXIS_NAMES[_AXES[h]])
     ax.set_ylabel(_AXIS_NAMES[_AXES[v]])
     ax.grid(alpha=0.3)
-    ax.set_title(f"{name}, zoomed on the path", fontsize=10)
-    labels = [_obstacle_label(ax, j, (o.center[h], o.center[v]))
-              for j, o in enumerate(sc.world.obstacles)]
+    ax.set_title(f"{name}, zoomed on the {'path' if s.n == 1 else 'fleet'}", fontsize=10)
     return ax, labels
 
 
+def _legend_handles(s: _Scene) -> list:
+    start, goal = (_style.START, _style.GOAL) if s.n == 1 else ("0.3", "0.3")
+    handles = [Line2D([], [], color=s.colors[0], lw=1.4,
+                      label="path" if s.n == 1 else "path (one colour per vehicle)"),
+               Line2D([], [], color=start, marker="o", ls="none", ms=5, label="start"),
+               Line2D([], [], color=goal, marker="*", ms=10, ls="none", mec="k", mew=0.3,
+                      label="goal")]
+    handles += [_heading_proxy(c[0] if s.n == 1 else "0.3", gid[:-1])
+                for gid, _, _, c in s.headings]
+    if s.crashes:
+        handles.append(Line2D([], [], color=_style.CONTACT, marker="X", ls="none", ms=8,
+                              label="collision (pair labelled)"))
+    if s.exits:
+        handles.append(Line2D([], [], color="0.3", marker="x", ls="none", ms=8, mew=1.6,
+                              label="left the world (boundary, obstacle...)"))
+    return handles + [Patch(fc=_style.obstacle_color(0), alpha=0.45, label="obstacle (numbered)"),
+                      Patch(fc="none", ec=_style.WORKSPACE, label="workspace boundary")]
+
+
+def _status_text(vehicle: dict) -> str:
+    status = str(vehicle.get("status", ""))
+    contact = vehicle.get("contact")
+    return f"{status} ({contact})" if contact else status
+
+
 def trajectory_figure(traj: Trajectory, *, perspective: tuple[float, float] = PERSPECTIVE) -> Figure:
-    """The path in the whole workspace (3D) and seen from above and from the side (2D).
+    """The paths in the whole workspace (3D) and seen from above and from the side (2D).
 
     The first panel is a perspective of the whole workspace: its boundary sphere, every
-    obstacle (numbered) and the path. The other two are flat views zoomed on the path and the
-    obstacles near it (discs of the obstacles' radii): from above, north up and east to the
-    right, as a map (the same orientation as :func:`field_figure` on a plane ``z = c``);
-    and from the east, north to the right and up (``-z``) up. Arrows give the start, goal
-    and final headings. The frame is NED (z down); no view is a mirror image.
+    obstacle (numbered) and the paths. The other two are flat views zoomed on the paths and
+    the obstacles near them (discs of the obstacles' radii): from above, north up and east to
+    the right, as a map (the same orientation as :func:`field_figure` on a plane ``z = c``);
+    and from the east, north to the right and up (``-z``) up. The frame is NED (z down); no
+    view is a mirror image.
+
+    One vehicle's run is drawn as a fleet of one, by the same code: its path, start and goal
+    in their colours, arrows at its start, goal and final headings. A fleet's vehicles each
+    take a colour (:func:`dipolarnav._style.vehicle_colors`), with their starts, goals and
+    goal headings, each collision between two vehicles (a black cross, labelled with the
+    pair, up to :data:`LABELLED_COLLISIONS`), the place where a vehicle left the world
+    otherwise (a cross in its colour), and up to :data:`LEGEND_VEHICLES` vehicles, a legend
+    naming each and its status. Thin lines drawn as one collection and paths decimated to a
+    bounded number of points keep hundreds of vehicles quick.
 
     Parameters
     ----------
-    traj : Trajectory
+    traj : Trajectory or FleetTrajectory
     perspective : (elevation, azimuth)
         Viewpoint of the first panel, in degrees.
 
@@ -227,32 +346,37 @@ def trajectory_figure(traj: Trajectory, *, perspective: tuple[float, float] = PE
     -------
     Figure
         Three axes: the 3D panel and the two flat views (2D). Artists carry ids
-        (``get_gid()``): ``"workspace boundary"``, ``"obstacle i"``, ``"obstacle i label"``.
+        (``get_gid()``): ``"paths"`` (one collection, a line per vehicle), ``"starts"``,
+        ``"goals"``, ``"goal headings"`` (and, for one vehicle, ``"start headings"``,
+        ``"final headings"``), ``"collisions"`` and ``"exits"`` (if any), ``"collision
+        i-j"`` (the pair's label in the flat views), ``"workspace boundary"``,
+        ``"obstacle i"``, ``"obstacle i label"``.
     """
-    sc = traj.scenario
-    fig = Figure(figsize=(15.6, 6.0), layout="constrained")
+    s = _scene_of(traj)
+    fig = Figure(figsize=(15.6, 6.4), layout="constrained")
     FigureCanvasAgg(fig)  # a renderer, to place the labels by their drawn size
     specs = fig.add_gridspec(1, 3, width_ratios=(1.15, 1, 1))
-    box = _bounds(traj)
-    arrow = max(box[1] * 0.14, 1e-9)
-    _, labels = _perspective_panel(fig, specs[0], traj, perspective, arrow)
-    groups = [labels]
-    for i, (plane, name) in enumerate(_FLAT_VIEWS):
-        _, labels = _flat_panel(fig, specs[i + 1], traj, plane, name, box, arrow)
-        groups.append(labels)
-    handles = [Line2D([], [], color=_style.PATH, lw=1.6, label="path"),
-               Line2D([], [], color=_style.START, marker="o", ls="none", label="start"),
-               Line2D([], [], color=_style.GOAL, marker="*", ms=10, ls="none", label="goal"),
-               _heading_proxy(_style.START, "start heading"),
-               _heading_proxy(_style.GOAL, "goal heading"),
-               _heading_proxy(_style.FINAL, "final heading"),
-               Patch(fc=_style.obstacle_color(0), alpha=0.45, label="obstacle (numbered)"),
-               Patch(fc="none", ec=_style.WORKSPACE, label="workspace boundary")]
+    groups = [_perspective_panel(fig, specs[0], s, perspective)[1]]
+    groups += [_flat_panel(fig, specs[i + 1], s, plane, name)[1]
+               for i, (plane, name) in enumerate(_FLAT_VIEWS)]
+    handles = _legend_handles(s)
     fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=9)
-    fig.suptitle(f"{_label(sc)}: {traj.message}", fontsize=10)
+    if 1 < s.n <= LEGEND_VEHICLES:
+        names = [Line2D([], [], color=c, lw=2.0, label=f"{i}: {_status_text(v)}")
+                 for i, (c, v) in enumerate(zip(s.colors, s.run.vehicles, strict=True))]
+        fig.legend(handles=names, loc="outside right upper", fontsize=8, title="vehicle",
+                   title_fontsize=8)
+    if _is_single_run(traj):
+        fig.suptitle(f"{_label(traj.scenario)}: {traj.message}", fontsize=10)
+    else:
+        more = f"; {len(s.crashes)} collisions, {LABELLED_COLLISIONS} labelled" \
+            if len(s.crashes) > LABELLED_COLLISIONS else ""
+        fig.suptitle(f"{traj.scenario.name}: {s.n} vehicle{'s' if s.n != 1 else ''}, "
+                     f"{fleet_summary(traj)}{more}", fontsize=10)
     fig.canvas.draw()  # the layout first, then the labels where they fit
     for labels in groups:
-        _place_labels(fig, labels)
+        _place_labels(fig, labels, {label: _BESIDE for label in labels
+                                    if str(label.get_gid()).startswith("collision")})
     return fig
 
 
@@ -286,13 +410,6 @@ def heading_errors(traj: Trajectory) -> np.ndarray:
 
 
 _ANGLES = (("bank", "bank phi1"), ("elevation", "elevation phi2"), ("azimuth", "azimuth phi3"))
-
-
-def _is_single_run(x) -> bool:
-    """Whether ``x`` is one vehicle's run (a :class:`dipolarnav.Trajectory`: recorded states
-    of shape ``(samples, 6)``; a fleet's are ``(samples, N, 6)``), read by its attributes."""
-    states = getattr(x, "states", None)
-    return isinstance(states, np.ndarray) and states.ndim == 2 and hasattr(x, "scenario")
 
 
 def history_figure(trajectories: Trajectory | Sequence[Trajectory], labels: Sequence[str] | None = None,
@@ -554,14 +671,22 @@ def save_figures(traj: Trajectory, out_dir: str | Path, *, dpi: int = 110,
     if image_format not in IMAGE_FORMATS:
         raise DipolarNavError(f"image format must be one of {', '.join(IMAGE_FORMATS)}, got "
                               f"{image_format!r}")
+    return dict(zip(RUN_FIGURES, _write_figures(run_figures(traj), out_dir, dpi, (image_format,)),
+                    strict=True))
+
+
+def _write_figures(figures: dict[str, Figure], out_dir: str | Path, dpi: int,
+                   formats: Sequence[str]) -> list[Path]:
+    """Write each figure into ``out_dir`` (made if missing) as ``NAME.FORMAT``, in each of
+    ``formats`` (checked by the caller): the files, figure by figure, format by format."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = {}
-    for name, fig in run_figures(traj).items():
-        path = out / f"{name}.{image_format}"
-        fig.savefig(path, dpi=dpi, format=image_format)
-        paths[name] = path
-    return paths
+    written = []
+    for name, fig in figures.items():
+        for f in dict.fromkeys(formats):
+            written.append(out / f"{name}.{f}")
+            fig.savefig(written[-1], dpi=dpi, format=f)
+    return written
 
 
 def _label(scenario) -> str:
