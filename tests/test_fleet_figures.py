@@ -183,6 +183,47 @@ def test_vehicle_colors_are_distinct_and_start_with_the_run_palette():
     assert _style.vehicle_colors(64) == _style.vehicle_colors(64)
 
 
+def test_one_vehicle_and_its_fleet_of_one_draw_the_same_trajectory_figure():
+    """A single vehicle's run is the fleet of one: the same states, as a FleetTrajectory of
+    one vehicle, give the same three panels (every artist by id, its data and colours) and
+    the same legend; only the title says which kind of run it is."""
+    import dipolarnav as dn
+    from dipolarnav import plotting
+    from dipolarnav.fleet import FleetScenario, FleetTrajectory, FleetVehicle
+
+    single = dn.simulate(dn.scenarios.paper(), duration=8.0)
+    sc = single.scenario
+    fleet = FleetScenario(sc.world, [FleetVehicle(sc.start, sc.goal)], name=sc.name)
+    n = len(single.t)
+    one = FleetTrajectory(single.t, single.states[:, None], single.commands[:, None],
+                          single.potential[:, None], np.ones((n, 1), bool), np.full(n, np.nan),
+                          np.full((n, 2), -1), (single.status,),
+                          ({"status": single.status.value, "contact": None},), {}, fleet)
+    figures = [plotting.trajectory_figure(single), paths_figure(one)]
+
+    def drawn(fig):
+        out = []
+        for ax in fig.axes:
+            for a in ax.get_children():
+                gid = a.get_gid()
+                if gid is None:
+                    continue
+                data = [np.asarray(x, float).round(9).tolist() for x in (
+                    [getattr(a, "get_offsets", list)()] + list(getattr(a, "get_segments", list)())
+                    + [getattr(a, "get_facecolors", list)()])]
+                out.append((ax.get_title(), gid, data, getattr(a, "get_text", str)()))
+        return out, [t.get_text() for t in fig.legends[0].get_texts()], len(fig.legends)
+
+    a, b = (drawn(fig) for fig in figures)
+    assert a == b
+    gids = {d[1] for d in a[0]}
+    assert {"paths", "starts", "goals", "start headings", "goal headings", "final headings",
+            "workspace boundary", "obstacle 0", "obstacle 0 label"} <= gids
+    assert len(a[0]) > 20 and all(d[2][1] for d in a[0] if d[1] == "paths")  # segments
+    assert figures[0].get_suptitle() == f"paper: {single.message}"
+    assert figures[1].get_suptitle().startswith("paper: 1 vehicle, ")
+
+
 # -- separation -------------------------------------------------------------------------------
 def test_separation_is_the_trajectorys_with_the_minimum_of_its_metrics(mixed, mixed_figures):
     fig = mixed_figures["separation"]
