@@ -1,6 +1,8 @@
 """Figures of a simulated trajectory (Matplotlib, no display needed).
 
-Each function returns a :class:`matplotlib.figure.Figure`; :func:`save_figures` writes the
+Each function returns a :class:`matplotlib.figure.Figure`. :func:`trajectory_figure` draws
+one vehicle's run or a fleet's (one vehicle is the fleet of one, drawn by the same code; the
+fleet's own figures are in :mod:`dipolarnav.fleet._figures`). :func:`save_figures` writes the
 four a run writes (:data:`RUN_FIGURES`: ``trajectory``, ``history``, ``rates``,
 ``potential``) as PNG, PDF or SVG. :func:`history_figure` draws the state over time of one
 run or of several side by side (to compare laws, fields or gains). :func:`field_figure` draws
@@ -36,7 +38,7 @@ from matplotlib.patches import Circle, Patch
 from mpl_toolkits.mplot3d import proj3d
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
-from . import _style
+from . import _scene, _style
 from ._animation import (
     ANIMATION_FORMATS,
     TIMINGS,
@@ -59,19 +61,6 @@ from ._field_figure import (
     field_slice,
 )
 from ._run_folder import IMAGE_FORMATS, RUN_FIGURES
-from ._scene import (
-    _fleet_box,
-    _last_sample,
-    _line_width,
-    _marker_area,
-    as_fleet,
-    collision_points,
-    exits,
-    fleet_summary,
-    vehicle_paths,
-)
-from ._scene import is_single_run as _is_single_run
-from ._scene import sphere as _sphere
 from .kinematics import heading
 
 __all__ = ["trajectory_figure", "history_figure", "heading_errors", "rates_figure",
@@ -170,10 +159,10 @@ def _scene_of(traj) -> _Scene:
     """One vehicle's run is the fleet of one: its path in the path colour, its start and goal
     in theirs, and its start and final headings beside the goal's (a fleet's vehicles each
     take their colour, and only their goal headings, which stay readable for hundreds)."""
-    run = as_fleet(traj)
+    run = _scene.as_fleet(traj)
     vehicles = run.scenario.vehicles
     n = len(vehicles)
-    paths = vehicle_paths(run)
+    paths = _scene.vehicle_paths(run)
     starts = np.array([v.start.position for v in vehicles])
     goals = np.array([v.goal.position for v in vehicles])
     colors = [_style.PATH] if n == 1 else list(_style.vehicle_colors(n))
@@ -181,22 +170,22 @@ def _scene_of(traj) -> _Scene:
     headings = [("goal headings", goals, heading(np.array([v.goal.attitude for v in vehicles])),
                  goal_colors)]
     if n == 1:
-        final = run.states[_last_sample(run)[0], 0]
+        final = run.states[_scene._last_sample(run)[0], 0]
         headings.insert(0, ("start headings", starts, heading(vehicles[0].start.attitude)[None],
                             start_colors))
         if np.all(np.isfinite(final)):
             headings.append(("final headings", final[None, :3], heading(final[3:])[None],
                              [_style.FINAL]))
-    box = _fleet_box(run, paths)
+    box = _scene._fleet_box(run, paths)
     return _Scene(run, n, paths, colors, starts, goals, start_colors, goal_colors, headings,
-                  collision_points(run), exits(run), box, max(box[1] * 0.12, 1e-9))
+                  _scene.collision_points(run), _scene.exits(run), box, max(box[1] * 0.12, 1e-9))
 
 
 def _draw_points(ax, s: _Scene, at, goal_size: float, **kw) -> None:
     """Starts, goals, collisions and exits, at ``at(points)`` (the panel's coordinates)."""
-    ax.scatter(*at(s.starts), c=s.start_colors, s=_marker_area(s.n, 22), gid="starts",
+    ax.scatter(*at(s.starts), c=s.start_colors, s=_scene._marker_area(s.n, 22), gid="starts",
                edgecolors="none", zorder=4, **kw)
-    ax.scatter(*at(s.goals), c=s.goal_colors, s=_marker_area(s.n, goal_size), marker="*",
+    ax.scatter(*at(s.goals), c=s.goal_colors, s=_scene._marker_area(s.n, goal_size), marker="*",
                gid="goals", edgecolors="k", linewidths=0.3, zorder=4, **kw)
     if s.crashes:
         ax.scatter(*at(np.array([c[3] for c in s.crashes])), c=_style.CONTACT, marker="X", s=60,
@@ -216,17 +205,17 @@ def _perspective_panel(fig: Figure, spec, s: _Scene, view) -> tuple:
     world = s.run.scenario.world
     radius = world.radius
     ax = fig.add_subplot(spec, projection="3d")
-    _sphere(ax, np.zeros(3), radius, _style.WORKSPACE, 0.06).set_gid("workspace boundary")
+    _scene.sphere(ax, np.zeros(3), radius, _style.WORKSPACE, 0.06).set_gid("workspace boundary")
     ring = np.linspace(0.0, 2.0 * np.pi, 121)
     for circle in ((radius * np.cos(ring), radius * np.sin(ring), 0.0 * ring),
                    (radius * np.cos(ring), 0.0 * ring, radius * np.sin(ring)),
                    (0.0 * ring, radius * np.cos(ring), radius * np.sin(ring))):
         ax.plot(*circle, color=_style.WORKSPACE, lw=0.6, alpha=0.7)
     for j, o in enumerate(world.obstacles):
-        _sphere(ax, o.center, o.radius, _style.obstacle_color(j), 0.45).set_gid(f"obstacle {j}")
+        _scene.sphere(ax, o.center, o.radius, _style.obstacle_color(j), 0.45).set_gid(f"obstacle {j}")
     lines, colors = _drawn_paths(s, lambda q: q)
     if lines:  # (none when every run is a single sample; an empty one fails to autoscale)
-        ax.add_collection3d(Line3DCollection(lines, colors=colors, linewidths=_line_width(s.n),
+        ax.add_collection3d(Line3DCollection(lines, colors=colors, linewidths=_scene._line_width(s.n),
                                              gid="paths"))
     _draw_points(ax, s, lambda pts: pts.T, 70, depthshade=False)
     big = max(s.arrow, (0.08 if s.n == 1 else 0.05) * radius)
@@ -263,7 +252,7 @@ def _flat_panel(fig: Figure, spec, s: _Scene, plane: Plane, name: str) -> tuple:
     ax.add_patch(Circle((0.0, 0.0), world.radius, fill=False, ec=_style.WORKSPACE, lw=1.2,
                         gid="workspace boundary"))
     lines, colors = _drawn_paths(s, lambda q: q[:, [h, v]])
-    ax.add_collection(LineCollection(lines, colors=colors, linewidths=_line_width(s.n),
+    ax.add_collection(LineCollection(lines, colors=colors, linewidths=_scene._line_width(s.n),
                                      zorder=3, gid="paths"))
     _draw_points(ax, s, lambda pts: (pts[:, h], pts[:, v]), 80)
     for gid, at, d, colors in s.headings:
@@ -366,13 +355,13 @@ def trajectory_figure(traj: Trajectory, *, perspective: tuple[float, float] = PE
                  for i, (c, v) in enumerate(zip(s.colors, s.run.vehicles, strict=True))]
         fig.legend(handles=names, loc="outside right upper", fontsize=8, title="vehicle",
                    title_fontsize=8)
-    if _is_single_run(traj):
+    if _scene.is_single_run(traj):
         fig.suptitle(f"{_label(traj.scenario)}: {traj.message}", fontsize=10)
     else:
         more = f"; {len(s.crashes)} collisions, {LABELLED_COLLISIONS} labelled" \
             if len(s.crashes) > LABELLED_COLLISIONS else ""
         fig.suptitle(f"{traj.scenario.name}: {s.n} vehicle{'s' if s.n != 1 else ''}, "
-                     f"{fleet_summary(traj)}{more}", fontsize=10)
+                     f"{_scene.fleet_summary(traj)}{more}", fontsize=10)
     fig.canvas.draw()  # the layout first, then the labels where they fit
     for labels in groups:
         _place_labels(fig, labels, {label: _BESIDE for label in labels
@@ -462,11 +451,11 @@ def history_figure(trajectories: Trajectory | Sequence[Trajectory], labels: Sequ
     >>> [ax.get_gid() for ax in fig.axes]
     ['distance', 'heading error', 'bank', 'elevation', 'azimuth', 'u']
     """
-    runs = [trajectories] if _is_single_run(trajectories) else list(trajectories)
+    runs = [trajectories] if _scene.is_single_run(trajectories) else list(trajectories)
     if not runs:
         raise DipolarNavError("history_figure: no trajectories given")
     for i, traj in enumerate(runs):
-        if not _is_single_run(traj):
+        if not _scene.is_single_run(traj):
             raise DipolarNavError(f"trajectories[{i}]: expected a Trajectory, got "
                                   f"{type(traj).__name__}")
         if traj.scenario is None:

@@ -223,10 +223,8 @@ def save_fleet_figures(traj, out_dir: str | Path, *, dpi: int = 110,
     Parameters
     ----------
     traj : FleetTrajectory
-    out_dir : str or Path
-        Made if missing.
-    dpi : int
-        Resolution of PNG images (and of the raster parts of PDF and SVG ones).
+    out_dir, dpi
+        As :func:`dipolarnav.plotting.save_figures`'s.
     formats : sequence of {"png", "pdf", "svg"}
         The file types: ``paths.png``, ``paths.pdf``... (a single string is one format).
 
