@@ -289,6 +289,146 @@ def test_the_same_bounds_hold_on_a_cpu_without_fused_multiply_adds(tmp_path):
     assert "skipped" in done.stdout  # the FMA test above, on a CPU without FMA
 
 
+# -- the arguments the law and the field give them, against mpmath (issue 28) -----------------
+#: The documented bounds (dipolarnav._vector_math's table), in ulps of the correctly rounded
+#: result: sin and cos away from their zeros (near a zero see below).
+BOUNDS = {"atan2": 2.0, "sin": 2.0, "cos": 2.0, "log": 1.0, "log1p": 2.0, "exp": 1.0}
+#: sin and cos near a zero: 2 ulps of the result plus 2**-47 ulps of the argument, the
+#: reduction's: ``j * DP3`` rounded (half an ulp of ``|x| 2**-48``: 2**-48.05 ulps of ``x``)
+#: and pi/4 - (DP1 + DP2 + DP3) = 4.2e-32 times ``j`` (2**-51.6); ``j DP1`` and ``j DP2`` are
+#: exact (23 and 21 bits). The argument's own rounding moves the result 2**46 times more.
+REDUCTION_ULPS_OF_X = 2.0**-47
+
+
+def _ulp(value) -> mpmath.mpf:
+    """The unit in the last place of the double nearest ``value`` (exact, an mpf): the
+    subnormals' spacing at the bottom, a result just below a power of two its own binade's."""
+    if value == 0:
+        return mpmath.ldexp(1, -1074)
+    return mpmath.ldexp(1, max(int(mpmath.frexp(value)[1]) - 53, -1074))
+
+
+def _errors(got: np.ndarray, exact: list) -> tuple[np.ndarray, np.ndarray]:
+    """``(|got - exact| in ulps of the result, |got - exact| in ulps of 1)`` per value."""
+    diff = [abs(mpmath.mpf(float(g)) - e) for g, e in zip(got, exact, strict=True)]
+    return (np.array([float(d / _ulp(e)) for d, e in zip(diff, exact, strict=True)]),
+            np.array([float(mpmath.ldexp(d, 52)) for d in diff]))
+
+
+def _near(x: np.ndarray, steps: int) -> np.ndarray:
+    """``x`` and its neighbours up to ``steps`` doubles either side."""
+    out = [x]
+    up = down = x
+    for _ in range(steps):
+        up = np.nextafter(up, math.inf)
+        down = np.nextafter(down, -math.inf)
+        out += [up, down]
+    return np.concatenate(out)
+
+
+def _law_atan2_arguments(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """``(y, x)`` as :func:`dipolarnav.laws._vector.turn_rates` and ``bank_rate`` give
+    :func:`vatan2_normal`: the larger magnitude in [0.7, 3.5) (the rotated, scaled gradient),
+    [1, 2) (the scaled rates) or down to 2**-51 (a gradient wholly subnormal), the smaller
+    one anything below it; with the reduction's switches (ratio 0.66, ratio 1) to the last
+    bit, zero ratios (the axes) and every quadrant."""
+    n = 2500
+    den = np.concatenate([rng.uniform(0.7, 3.5, 4 * n), rng.uniform(1.0, 2.0, 2 * n),
+                          np.ldexp(rng.uniform(1.0, 2.0, n), rng.integers(-51, 1, n))])
+    m = den.size
+    num = den * np.concatenate([rng.uniform(0.0, 1.0, m // 2),
+                                10.0 ** rng.uniform(-320, 0, m - m // 2)])  # to subnormal
+    switch = _near(0.66 * den[:300], 3)  # num > 0.66 * den picks the reduction
+    edge = np.concatenate([switch, _near(den[:300], 3), np.zeros(100)])
+    big = np.concatenate([den, np.tile(den[:300], 7), np.tile(den[:300], 7), den[:100]])
+    num = np.concatenate([num, edge])
+    swap = rng.random(big.size) < 0.5
+    y = np.where(swap, big, num) * rng.choice([-1.0, 1.0], big.size) + 0.0  # no -0.0 (the law)
+    x = np.where(swap, num, big) * rng.choice([-1.0, 1.0], big.size)
+    return y, x
+
+
+def _law_angles(rng: np.random.Generator, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(away, zeros)``: attitude angles as the engines give :func:`vsincos` (not wrapped:
+    a run's angles wind; the per-run kernel's up to 2**28): dense in [-64, 64], tiny ones
+    down to the subnormals, huge ones to 2**28, the switches of the reduction (odd
+    multiples of pi/4) and the other multiples of pi/2 (results +-1), each to the last bit;
+    ``zeros``: the doubles at and beside the zeros of ``name`` (multiples of pi for sin,
+    odd multiples of pi/2 for cos), to 200 pi and beyond."""
+    k = np.concatenate([np.arange(-400, 401, 2) + 1, rng.integers(-(2**27), 2**27, 200) * 2 + 1])
+    k2 = np.concatenate([np.arange(-200, 201), rng.integers(-(2**28), 2**28, 200)])
+    at_zero = (k2 % 2 == 0) if name == "sin" else (k2 % 2 == 1)
+    away = np.concatenate([rng.uniform(-64.0, 64.0, 6000),
+                           log_uniform(1000, -323, -2), log_uniform(1000, 0, math.log10(2.0**28)),
+                           _near(k * (math.pi / 4), 2), _near(k2[~at_zero] * (math.pi / 2), 2),
+                           [2.0**28, -(2.0**28), 5e-324]])
+    zeros = _near(k2[at_zero] * (math.pi / 2), 8)
+    return away[np.abs(away) <= 2.0**28], zeros[np.abs(zeros) <= 2.0**28]
+
+
+def _law_range_errors(name: str) -> dict[str, np.ndarray]:
+    """The errors of one function over its arguments in the law and the field (see above):
+    ``"ulps"``, in ulps of the result, and for sin and cos near their zeros ``"zero_ulps"``
+    and ``"zero_ulps_of_x"`` (in ulps of the argument)."""
+    rng = np.random.default_rng(20270101)
+    if name == "atan2":
+        y, x = _law_atan2_arguments(rng)
+        out = np.empty_like(y)
+        _atan2_normal(y, x, out)
+        exact = [mpmath.atan2(mpmath.mpf(float(a)), mpmath.mpf(float(b))) for a, b in zip(
+            y, x, strict=True)]
+        return {"ulps": _errors(out, exact)[0]}
+    if name in ("sin", "cos"):
+        f = getattr(mpmath, name)
+        result = {}
+        for key, x in zip(("", "zero_"), _law_angles(rng, name), strict=True):
+            s = np.empty_like(x)
+            c = np.empty_like(x)
+            _sincos(x, s, c)
+            exact = [f(mpmath.mpf(float(v))) for v in x]
+            ulps, abs_ulps = _errors(s if name == "sin" else c, exact)
+            result[key + "ulps"] = ulps
+            if key:
+                result["zero_ulps_of_x"] = abs_ulps / (np.spacing(np.abs(x)) * 2.0**52)
+        return result
+    # The field's log form: log of squared distances, of the obstacles' product's mantissa
+    # (normal numbers, near 1 to the last bit), log1p(exp(-|delta|)), exp of what it gives.
+    if name == "log":
+        x = np.concatenate([log_uniform(3000, -300, 300, signed=False),
+                            _near(np.ones(1), 300), rng.uniform(0.5, 2.0, 1000)])
+        x = x[x != 1.0]  # log(1) = 0 exactly: test_log_special_values_are_those_of_c
+        loop, f = _log, mpmath.log
+    elif name == "log1p":
+        x = np.concatenate([log_uniform(2000, -320, 0, signed=False), rng.uniform(0.0, 1.0, 2000)])
+        loop, f = _log1p, mpmath.log1p
+    else:  # exp; results subnormal below -708.4: test_exp_within_1_ulp_and_2_ulp_for_...
+        x = np.concatenate([rng.uniform(-708.3, 0.0, 2000), rng.uniform(-50.0, 50.0, 1000),
+                            log_uniform(1000, -320, -3), _near(np.zeros(1), 50)[1:]])
+        loop, f = _exp, mpmath.exp
+    out = np.empty_like(x)
+    loop(x, out)
+    return {"ulps": _errors(out, [f(mpmath.mpf(float(v))) for v in x])[0]}
+
+
+@pytest.mark.parametrize("name", list(BOUNDS))
+def test_within_the_documented_ulps_over_the_laws_arguments(name):
+    """Each function against mpmath at 50 digits over the arguments the block engine's law
+    (atan2, sin, cos) and field (log, log1p, exp) give it, the reductions' switches and
+    special points included: the documented bound holds for the fused polynomials. The
+    measured maxima (``pytest -s -k laws_arguments``) are in docs/speed.md."""
+    err = _law_range_errors(name)
+    print(f"\n{name}: max {err['ulps'].max():.3f} ulp on {err['ulps'].size} arguments", end="")
+    assert err["ulps"].max() <= BOUNDS[name]
+    if name in ("sin", "cos"):
+        # Near a zero the result is the reduction's difference, 2**-47 ulps of x at most.
+        zero, of_x = err["zero_ulps"], err["zero_ulps_of_x"]
+        print(f"; at the {zero.size} doubles within 8 of its zeros: max {zero.max():.1f}"
+              f" ulp of the result, 2**{math.log2(of_x.max()):.1f} ulp of the argument", end="")
+        # |error| <= 2 ulp(f(x)) + 2**-47 ulp(x), divided by |error| (0 where it is 0).
+        with np.errstate(divide="ignore"):
+            assert np.all(BOUNDS[name] / zero + REDUCTION_ULPS_OF_X / of_x >= 1.0)
+
+
 # -- the same bits on every CPU: one explicit fused multiply-add -----------------------------
 _BITS_SCRIPT = """
 import hashlib
