@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import platform
@@ -431,38 +432,99 @@ def test_within_the_documented_ulps_over_the_laws_arguments(name):
 
 # -- the same bits on every CPU: one explicit fused multiply-add -----------------------------
 _BITS_SCRIPT = """
-import hashlib
+import hashlib, json, re, sys
 import numpy as np
 from numba import njit
 from dipolarnav import _vector_math as vm
 
-@njit
-def evaluate(x, y, out):
+# One loop per function, as the test's own (a loop calling several stays scalar).
+@njit(error_model="numpy")
+def atan2(y, x, a, out):
     for i in range(x.size):
-        out[0, i] = vm.vatan2(y[i], x[i])
-        s, c = vm.vsincos(x[i] * 3.0)
-        out[1, i] = s
-        out[2, i] = c
-        out[3, i] = vm.vlog(abs(y[i]) + 1e-3)
-        out[4, i] = vm.vlog1p(abs(x[i]))
-        out[5, i] = vm.vexp(y[i] * 5.0)
-        out[6, i] = vm._fma(x[i], y[i], -x[i] * y[i])  # the rounding error of x * y
+        out[i] = vm.vatan2(y[i], x[i])
+
+@njit(error_model="numpy")
+def atan2_normal(y, x, a, out):
+    for i in range(x.size):
+        out[i] = vm.vatan2_normal(y[i], x[i])
+
+@njit(error_model="numpy")
+def sin_cos(y, x, a, out):
+    for i in range(a.size):
+        s, c = vm.vsincos(a[i])
+        out[i] = s
+        out[a.size + i] = c
+
+@njit(error_model="numpy")
+def log(y, x, a, out):
+    for i in range(x.size):
+        out[i] = vm.vlog(abs(y[i]) + 1e-3)
+
+@njit(error_model="numpy")
+def log1p(y, x, a, out):
+    for i in range(x.size):
+        out[i] = vm.vlog1p(abs(x[i]))
+
+@njit(error_model="numpy")
+def exp(y, x, a, out):
+    for i in range(x.size):
+        out[i] = vm.vexp(y[i] * 5.0)
+
+@njit(error_model="numpy")
+def wrap(y, x, a, out):
+    for i in range(a.size):
+        out[i] = vm.vwrap(a[i])
+
+@njit(error_model="numpy")
+def fma(y, x, a, out):
+    for i in range(x.size):
+        out[i] = vm._fma(x[i], y[i], -x[i] * y[i])  # the rounding error of x * y
 
 rng = np.random.default_rng(5)
-x = rng.uniform(-10, 10, 20000)
-y = rng.uniform(-10, 10, 20000)
-out = np.empty((7, x.size))
-evaluate(x, y, out)
-print(hashlib.sha256(out.tobytes()).hexdigest())
+n = 20000
+# The law's arguments: atan2's larger component in [0.7, 3.5) and the smaller one down to
+# the subnormals (and uniform in [-10, 10]); attitude angles in [-64, 64] and wound to 2**28.
+big = rng.uniform(0.7, 3.5, n) * rng.choice([-1.0, 1.0], n)
+small = big * 10.0 ** rng.uniform(-320, 0, n) * rng.choice([-1.0, 1.0], n)
+swap = rng.random(n) < 0.5
+y = np.r_[np.where(swap, big, small), rng.uniform(-10, 10, n)]
+x = np.r_[np.where(swap, small, big), rng.uniform(-10, 10, n)]
+a = np.r_[rng.uniform(-64, 64, n), 10.0 ** rng.uniform(-10, np.log10(2.0**28), n)]
+result, registers = {}, {}
+for loop in (atan2, atan2_normal, sin_cos, log, log1p, exp, wrap, fma):
+    out = np.zeros(2 * a.size)
+    loop(y, x, a, out)
+    result[loop.__name__] = hashlib.sha256(out.tobytes()).hexdigest()
+    asm = "\\n".join(loop.inspect_asm().values())
+    registers[loop.__name__] = {r: len(re.findall("%" + r + "[0-9]", asm)) for r in ("ymm", "zmm")}
+if "batch" in sys.argv:  # a short block-engine run of the paper's scenario, 8 vehicles
+    import dipolarnav as dn
+    sc = dn.scenarios.paper()
+    s0 = np.r_[sc.start.position, sc.start.attitude]
+    rng = np.random.default_rng(3)
+    starts = s0 + np.c_[rng.uniform(-2, 2, (8, 3)), rng.uniform(-0.5, 0.5, (8, 3))]
+    batch = dn.simulate_batch(sc, starts=starts, duration=20.0, record_every=10, engine="block",
+                              workers=1)
+    h = hashlib.sha256()
+    for run in batch:
+        h.update(np.ascontiguousarray(run.states).tobytes())
+        h.update(np.ascontiguousarray(run.commands).tobytes())
+    result["simulate_batch (paper, block engine)"] = h.hexdigest()
+print(json.dumps({"bits": result, "registers": registers}))
 """
 
 
-def _bits_on(env_changes: dict[str, str], tmp_path) -> str:
-    env = {**os.environ, **env_changes, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
-    proc = subprocess.run([sys.executable, "-c", _BITS_SCRIPT], env=env, capture_output=True,
-                          text=True, timeout=600)
+def _bits_on(env_changes: dict[str, str], tmp_path, *args: str, fresh: bool = True) -> dict:
+    """The script's hashes of the results (``"bits"``) and its loops' register counts
+    (``"registers"``), compiled in a subprocess for the CPU of ``env_changes`` (in a fresh
+    Numba cache, or with ``fresh=False`` this process's)."""
+    env = {**os.environ, **env_changes}
+    if fresh:
+        env["NUMBA_CACHE_DIR"] = str(tmp_path / "cache")
+    proc = subprocess.run([sys.executable, "-c", _BITS_SCRIPT, *args], env=env,
+                          capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
-    return proc.stdout.strip()
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 @pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="x86-64 CPU names")
@@ -476,7 +538,34 @@ def test_the_same_bits_on_a_cpu_without_fma(tmp_path):
     native = _bits_on({}, tmp_path / "native")
     baseline = _bits_on({"NUMBA_CPU_NAME": "x86-64", "NUMBA_CPU_FEATURES": ""},
                         tmp_path / "baseline")
-    assert baseline == native
+    assert baseline["bits"] == native["bits"]
+
+
+#: Haswell's features (LLVM's names): AVX2 and FMA, no AVX-512. Numba takes the host's
+#: features when only ``NUMBA_CPU_NAME`` is set, so they are given, and AVX-512 turned off.
+HASWELL = {"NUMBA_CPU_NAME": "haswell", "NUMBA_CPU_FEATURES": (
+    "+64bit,+avx,+avx2,+bmi,+bmi2,+cmov,+cx16,+cx8,+f16c,+fma,+fsgsbase,+fxsr,+invpcid,+lzcnt,"
+    "+mmx,+movbe,+pclmul,+popcnt,+rdrnd,+sahf,+sse,+sse2,+sse3,+sse4.1,+sse4.2,+ssse3,+xsave,"
+    "+xsaveopt,-avx512f")}
+
+
+@pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="x86-64 CPU names")
+@pytest.mark.skipif(bool(os.environ.get("NUMBA_CPU_NAME")), reason="already the other CPU")
+def test_the_same_bits_on_an_avx2_cpu_as_on_this_one(tmp_path):
+    """Compiled for Haswell (AVX2: 4 doubles an instruction) in a fresh cache, the vector
+    maths over the law's arguments and a 20 s block-engine run of 8 vehicles in the paper's
+    world give this host's bits (on an AVX-512 host its loops are 8 doubles wide: the
+    lanes are split differently, each lane's operations are the same). About 40 s: the
+    block engine compiles afresh."""
+    host = sorted(f for f, on in llvm.get_host_cpu_features().items() if on and f.startswith("avx"))
+    print(f"\nthis host: {llvm.get_host_cpu_name()}, {' '.join(host)}")
+    native = _bits_on({}, tmp_path / "native", "batch", fresh=False)
+    avx2 = _bits_on(HASWELL, tmp_path / "haswell", "batch")
+    for name, regs in native["registers"].items():  # the loops' widths: ymm 4, zmm 8 doubles
+        print(f"{name}: this host's loop {regs}, Haswell's {avx2['registers'][name]}")
+    assert all(r["zmm"] == 0 for r in avx2["registers"].values())  # AVX2 only
+    assert sum(r["ymm"] for r in avx2["registers"].values()) > 0
+    assert avx2["bits"] == native["bits"]
 
 
 def test_fma_is_correctly_rounded():
