@@ -555,7 +555,7 @@ def test_the_same_bits_on_an_avx2_cpu_as_on_this_one(tmp_path):
     """Compiled for Haswell (AVX2: 4 doubles an instruction) in a fresh cache, the vector
     maths over the law's arguments and a 20 s block-engine run of 8 vehicles in the paper's
     world give this host's bits (on an AVX-512 host its loops are 8 doubles wide: the
-    lanes are split differently, each lane's operations are the same). About 40 s: the
+    lanes are split differently, each lane's operations are the same). About 50 s: the
     block engine compiles afresh."""
     host = sorted(f for f, on in llvm.get_host_cpu_features().items() if on and f.startswith("avx"))
     print(f"\nthis host: {llvm.get_host_cpu_name()}, {' '.join(host)}")
