@@ -16,13 +16,13 @@ import pytest
 from _fleets import mixed_fleet, swap_fleet
 
 import dipolarnav as dn
-from dipolarnav import fleet
+from dipolarnav import _run_folder, fleet
 from dipolarnav._errors import DipolarNavError
+from dipolarnav._run_folder import FLEET_TRAJECTORY_COLUMNS
 from dipolarnav.cli import main
 from dipolarnav.fleet import FleetTrajectory
-from dipolarnav.fleet import _run_folder as fleet_run_folder
-from dipolarnav.fleet._run_folder import FLEET_TRAJECTORY_COLUMNS, fleet_separations
 from dipolarnav.fleet._sweep import fleet_row
+from dipolarnav.fleet._trajectory import fleet_separations
 
 ARRAYS = ("t", "states", "commands", "potential", "active", "separation", "separation_pair")
 
@@ -96,8 +96,9 @@ def test_separations_are_the_reference_engines(mixed):
     assert np.isinf(none[0]).all() and (none[1] == -1).all()
 
 
-def test_docstring_examples_run():
-    result = doctest.testmod(fleet_run_folder, optionflags=doctest.NORMALIZE_WHITESPACE)
+@pytest.mark.parametrize("module", [_run_folder, fleet._trajectory])
+def test_docstring_examples_run(module):
+    result = doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE)
     assert result.attempted > 0 and result.failed == 0
 
 

@@ -2,24 +2,20 @@
 the two apart.
 
 :func:`load_scenario`, :func:`scenario_to_toml`, :func:`json_schema` and :func:`load_run`
-take either kind and hand it to its format: :mod:`dipolarnav._scenario_file` and
-:mod:`dipolarnav._run_folder` for one vehicle, :mod:`dipolarnav.fleet._file` and
-:mod:`dipolarnav.fleet._run_folder` for a fleet. This module sits above both, so that
-neither imports the other's (the single-vehicle formats know nothing of fleets; the fleet's
-build on the single vehicle's).
+take either kind and hand it to its format: :mod:`dipolarnav._scenario_file` for one
+vehicle, :mod:`dipolarnav.fleet._file` for a fleet; one reader of run folders,
+:mod:`dipolarnav._run_folder`, with the layout of the result's kind. This module sits above
+both, so that neither imports the other's (the single-vehicle formats know nothing of
+fleets; the fleet's build on the single vehicle's).
 """
 
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from ._errors import DipolarNavError
-from ._run_folder import TRAJECTORY_COLUMNS, check_run_folder, read_trajectory_csv
+from ._run_folder import check_run_folder, read_run
 from ._scenario import Scenario
 from ._scenario_file import (
     _REQUIRED,
@@ -32,13 +28,12 @@ from ._scenario_file import (
     read_scenario_data,
     scenario_to_data,
 )
-from ._trajectory import Status, Trajectory
+from ._trajectory import RUN_LAYOUT, Trajectory
 from .fleet import FleetScenario, FleetTrajectory, fleet_to_toml
 from .fleet._file import fleet_schema, parse_fleet
-from .fleet._run_folder import load_fleet_run
+from .fleet._trajectory import RUN_LAYOUT as FLEET_RUN_LAYOUT
 
-__all__ = ["json_schema", "json_schema_text", "load_run", "load_scenario", "load_single_run",
-           "scenario_to_toml"]
+__all__ = ["json_schema", "json_schema_text", "load_run", "load_scenario", "scenario_to_toml"]
 
 
 def load_scenario(path: str | Path) -> Scenario | FleetScenario:
@@ -168,8 +163,8 @@ def load_run(directory: str | Path) -> Trajectory | FleetTrajectory:
         (:func:`load_scenario` gives a :class:`~dipolarnav.fleet.FleetScenario`): the times,
         states, commands, potentials and active flags of ``trajectory.csv`` exactly as
         recorded, the closest pair's gap recomputed from them, the statuses, per-vehicle rows
-        and metrics of ``summary.json`` and the fleet of ``scenario.toml``
-        (:func:`dipolarnav.fleet._run_folder.load_fleet_run`).
+        and metrics of ``summary.json`` and the fleet of ``scenario.toml``. One reader for
+        both (:func:`dipolarnav._run_folder.read_run`), one vehicle the N = 1 case.
 
     Raises
     ------
@@ -204,41 +199,5 @@ def load_run(directory: str | Path) -> Trajectory | FleetTrajectory:
     """
     folder = check_run_folder(directory)
     scenario = load_scenario(folder / "scenario.toml")
-    if isinstance(scenario, FleetScenario):
-        return load_fleet_run(folder, scenario)
-    return load_single_run(folder, scenario)
-
-
-def load_single_run(folder: Path, scenario) -> Trajectory:
-    """One vehicle's :class:`Trajectory` from a run folder (checked by
-    :func:`~dipolarnav._run_folder.check_run_folder`) and its scenario, read from its
-    ``scenario.toml`` (:func:`load_run` reads either kind of folder)."""
-    columns = read_trajectory_csv(folder / "trajectory.csv")
-    summary_path = folder / "summary.json"
-    try:
-        metrics = json.loads(summary_path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as err:
-        raise DipolarNavError(f"{summary_path}: cannot be read ({err})") from None
-    except json.JSONDecodeError as err:
-        raise DipolarNavError(f"{summary_path}: not valid JSON: {err}") from None
-    if not isinstance(metrics, dict):
-        raise DipolarNavError(f"{summary_path}: must hold a JSON object of metrics")
-    try:
-        status = Status(metrics.get("status"))
-    except ValueError:
-        names = ", ".join(s.value for s in Status)
-        raise DipolarNavError(f"{summary_path}: status must be one of {names}, got "
-                              f"{metrics.get('status')!r}") from None
-    return Trajectory(
-        t=columns["t"],
-        states=np.column_stack([columns[k] for k in TRAJECTORY_COLUMNS[1:7]]),
-        commands=np.column_stack([columns[k] for k in ("u", "w1", "w2", "w3")]),
-        potential=columns["potential"],
-        clearance=columns["clearance"],
-        nearest=columns["nearest"],
-        yaw_rate=columns["yaw_rate"],
-        status=status,
-        metrics={k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                 for k, v in metrics.items()},
-        scenario=scenario,
-    )
+    fleet = isinstance(scenario, FleetScenario)
+    return read_run(folder, scenario, FLEET_RUN_LAYOUT if fleet else RUN_LAYOUT)

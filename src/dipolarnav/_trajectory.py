@@ -12,9 +12,10 @@ from typing import Any
 
 import numpy as np
 
+from ._run_folder import TRAJECTORY_COLUMNS, RunLayout
 from ._scenario import Scenario
 
-__all__ = ["Status", "Trajectory"]
+__all__ = ["RUN_LAYOUT", "Status", "Trajectory"]
 
 
 class Status(enum.Enum):
@@ -52,10 +53,6 @@ class Status(enum.Enum):
     def __str__(self) -> str:
         return self.value
 
-
-#: The columns of ``trajectory.csv`` and ``trajectory.parquet``, in order.
-_COLUMNS = ("t", "x", "y", "z", "bank", "elevation", "azimuth", "u", "w1", "w2", "w3",
-            "potential", "clearance", "nearest", "yaw_rate")
 
 _METRIC_DOC = {
     "status": "how the run ended",
@@ -119,8 +116,79 @@ _METRIC_DOC = {
 }
 
 
+class RunOutput:
+    """What one vehicle's result and a fleet's share: unpacking into ``(t, states)``, the
+    numerical check, and the files of a run folder, written from :meth:`columns` and
+    :meth:`summary` (:class:`Trajectory`, :class:`~dipolarnav.fleet.FleetTrajectory`)."""
+
+    #: The metric that says whether the run passed its numerical check.
+    _CHECK = "lyapunov_check"
+
+    def __iter__(self):
+        return iter((self.t, self.states))
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def trusted(self) -> bool:
+        """False when the run's numerical check failed, whatever its ending: one vehicle's
+        Lyapunov check (``V`` rose by more than round-off in a step; the exact, Filippov,
+        solution never lets it rise, so such a run is an artefact of a time step too coarse
+        for the speed or the switching), a fleet's step check (a step moved a vehicle
+        further than the room it started from: its clearance to the static world, half its
+        gap to the nearest vehicle; the path between two states may then cross what it
+        should not)."""
+        return not str(self.metrics.get(self._CHECK, "passed")).startswith("FAILED")
+
+    @property
+    def positions(self) -> np.ndarray:
+        """``states[..., :3]``: positions ``(x, y, z)``, shape ``(n, 3)`` (one vehicle) or
+        ``(T, N, 3)`` (a fleet)."""
+        return self.states[..., :3]
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write :meth:`columns` as CSV (``trajectory.csv``): a header naming them, then one
+        row per sample (a fleet's: per sample and vehicle); floats as Python's ``repr`` (read
+        back exactly), integers and flags as integers (``active`` 1 or 0)."""
+        path = Path(path)
+        columns = self.columns()
+        cells = [c.astype(np.int64).tolist() if c.dtype.kind in "biu"
+                 else [repr(v) for v in c.tolist()] for c in columns.values()]
+        with path.open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(list(columns))
+            w.writerows(zip(*cells, strict=True))
+        return path
+
+    def to_parquet(self, path: str | Path) -> Path:
+        """Write the samples as a Parquet table with the columns and values of
+        :meth:`to_csv` (``trajectory.parquet``; as sweeps write theirs, with pyarrow).
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        Path
+        """
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        path = Path(path)
+        pq.write_table(pa.table(self.columns()), path)
+        return path
+
+    def to_json(self, path: str | Path) -> Path:
+        """Write :meth:`summary` as JSON (``summary.json``)."""
+        path = Path(path)
+        path.write_text(json.dumps(self.summary(), indent=2) + "\n")
+        return path
+
+
 @dataclass(frozen=True, eq=False)
-class Trajectory:
+class Trajectory(RunOutput):
     """A simulated closed-loop trajectory.
 
     Attributes
@@ -165,21 +233,6 @@ class Trajectory:
     metrics: dict[str, Any] = field(default_factory=dict)
     scenario: Scenario | None = None
 
-    def __iter__(self):
-        return iter((self.t, self.states))
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-    @property
-    def trusted(self) -> bool:
-        """False when the Lyapunov check failed: ``V`` rose by more than round-off in a step.
-
-        The exact (Filippov) solution never lets ``V`` rise, so such a run is a numerical
-        artefact of a time step too coarse for the speed or the switching, whatever its status.
-        """
-        return not str(self.metrics.get("lyapunov_check", "passed")).startswith("FAILED")
-
     @property
     def success(self) -> bool:
         """True when the run ended ``reached`` and passed the Lyapunov check (:attr:`trusted`)."""
@@ -189,11 +242,6 @@ class Trajectory:
     def message(self) -> str:
         """How the run ended, in one sentence."""
         return str(self.metrics.get("message", self.status.value))
-
-    @property
-    def positions(self) -> np.ndarray:
-        """``states[:, :3]``: positions ``(x, y, z)``, shape ``(n, 3)``."""
-        return self.states[:, :3]
 
     @property
     def attitudes(self) -> np.ndarray:
@@ -218,46 +266,12 @@ class Trajectory:
                                 self.clearance, self.nearest, self.yaw_rate])
         return {name: (data[:, i].astype(np.int64) if name == "nearest"
                        else np.ascontiguousarray(data[:, i], dtype=np.float64))
-                for i, name in enumerate(_COLUMNS)}
+                for i, name in enumerate(TRAJECTORY_COLUMNS)}
 
-    def to_parquet(self, path: str | Path) -> Path:
-        """Write the samples as a Parquet table with the columns and values of
-        :meth:`to_csv` (``trajectory.parquet``; as fleets and sweeps write theirs, with
-        pyarrow).
-
-        Parameters
-        ----------
-        path : str or Path
-
-        Returns
-        -------
-        Path
-        """
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
-        path = Path(path)
-        pq.write_table(pa.table(self.columns()), path)
-        return path
-
-    def to_csv(self, path: str | Path) -> Path:
-        """Write the samples as CSV: one row per sample, a header naming the columns."""
-        path = Path(path)
-        header = list(_COLUMNS)
-        data = np.column_stack([self.t, self.states, self.commands, self.potential,
-                                self.clearance, self.nearest, self.yaw_rate])
-        with path.open("w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(header)
-            for row in data:
-                w.writerow([repr(float(v)) if i != 13 else int(v) for i, v in enumerate(row)])
-        return path
-
-    def to_json(self, path: str | Path) -> Path:
-        """Write :attr:`metrics` as JSON (``summary.json``)."""
-        path = Path(path)
-        path.write_text(json.dumps(_jsonable(self.metrics), indent=2) + "\n")
-        return path
+    def summary(self) -> dict[str, Any]:
+        """:attr:`metrics` as JSON-able data, as ``summary.json`` holds them (non-finite
+        numbers ``None``, statuses their values)."""
+        return _jsonable(self.metrics)
 
     def plot(self, out_dir: str | Path | None = None) -> dict:
         """The figures a run writes (see :func:`dipolarnav.plotting.run_figures`).
@@ -285,19 +299,46 @@ class Trajectory:
 
     def table(self) -> str:
         """The metrics as an aligned two-column text table."""
-        width = max(len(k) for k in self.metrics)
-        lines = []
-        for key, value in self.metrics.items():
-            if isinstance(value, float):
-                text = f"{value:.6g}"
-            else:
-                text = str(value)
-            lines.append(f"{key:<{width}}  {text}")
-        return "\n".join(lines)
+        return "\n".join(key_lines(self.metrics, self.metrics))
 
     def __repr__(self) -> str:
         return (f"Trajectory(status={self.status.value!r}, samples={len(self.t)}, "
                 f"final_time={self.metrics.get('final_time')})")
+
+
+def _text(value: Any) -> str:
+    """A value in a table: a float to 6 significant digits."""
+    return f"{value:.6g}" if isinstance(value, float) else str(value)
+
+
+def key_lines(metrics: dict[str, Any], keys, text=_text) -> list[str]:
+    """``key  value`` lines of ``metrics[key]`` (``text`` of it), the values aligned."""
+    width = max(len(k) for k in keys)
+    return [f"{k:<{width}}  {text(metrics.get(k))}" for k in keys]
+
+
+def _from_folder(columns: dict[str, np.ndarray], metrics: dict[str, Any],
+                 scenario: Scenario) -> Trajectory:
+    """One vehicle's :class:`Trajectory` from its run folder's columns (of shape ``(T, 1)``)
+    and checked summary (:func:`dipolarnav._run_folder.read_run`)."""
+    one = {name: values[:, 0] for name, values in columns.items()}
+    return Trajectory(
+        t=one["t"],
+        states=np.column_stack([one[k] for k in TRAJECTORY_COLUMNS[1:7]]),
+        commands=np.column_stack([one[k] for k in TRAJECTORY_COLUMNS[7:11]]),
+        potential=one["potential"],
+        clearance=one["clearance"],
+        nearest=one["nearest"],
+        yaw_rate=one["yaw_rate"],
+        status=Status(metrics["status"]),
+        metrics=metrics,
+        scenario=scenario,
+    )
+
+
+#: One vehicle's run folder: one row per sample (:func:`dipolarnav._run_folder.read_run`).
+RUN_LAYOUT = RunLayout(columns=TRAJECTORY_COLUMNS, ending=("status", Status),
+                       build=_from_folder, integers=("nearest",))
 
 
 def _jsonable(value: Any) -> Any:

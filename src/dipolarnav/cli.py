@@ -21,7 +21,7 @@ from ._critical import DEFAULT_K_GRID, critical_points, find_k
 from ._errors import DipolarNavError, FlatFieldWarning, ScenarioError
 from ._files import json_schema_text, load_run, scenario_to_toml
 from ._limits import recording_bytes
-from ._run_folder import IMAGE_FORMATS, clear_run_outputs, prepare_run_folder
+from ._run_folder import IMAGE_FORMATS, prepare_run_folder, write_run_folder
 from ._scenario import FIELD_KINDS, Scenario
 from ._scenario_file import (
     parse_toml,
@@ -672,12 +672,7 @@ def _run(args: argparse.Namespace) -> int:
                     refine_steps=not args.no_refine_steps, progress=progress)
     _warn_uncertified_k(scenario, scenario.name)  # after simulate's own warnings
     try:
-        clear_run_outputs(out)  # none of a previous run's files is left beside these
-        traj.to_csv(out / "trajectory.csv")
-        traj.to_parquet(out / "trajectory.parquet")
-        traj.to_json(out / "summary.json")
-        (out / "scenario.toml").write_text(scenario_to_toml(scenario))
-        wrote = ["trajectory.csv", "trajectory.parquet", "summary.json", "scenario.toml"]
+        wrote = write_run_folder(traj, out, scenario_to_toml(scenario))
         if not args.no_figures:
             from .plotting import save_figures  # Matplotlib only when figures are wanted
 
@@ -813,12 +808,7 @@ def _run_fleet(args: argparse.Namespace, fleet: FleetScenario,
     if warning is not None:
         print(f"dipolarnav: warning: {fleet.name}: {warning}", file=sys.stderr)
     try:
-        clear_run_outputs(out)  # none of a previous run's files is left beside these
-        traj.to_csv(out / "trajectory.csv")
-        traj.to_parquet(out / "trajectory.parquet")
-        traj.to_json(out / "summary.json")
-        (out / "scenario.toml").write_text(scenario_to_toml(fleet))
-        wrote = ["trajectory.csv", "trajectory.parquet", "summary.json", "scenario.toml"]
+        wrote = write_run_folder(traj, out, scenario_to_toml(fleet))
         if save_fleet_figures is not None:
             wrote += [p.name for p in save_fleet_figures(traj, out,
                                                          formats=(args.image_format,))]

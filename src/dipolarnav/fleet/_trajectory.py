@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import csv
 import enum
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,10 +10,11 @@ from typing import Any
 
 import numpy as np
 
-from .._trajectory import Status, _jsonable
+from .._run_folder import FLEET_TRAJECTORY_COLUMNS, RunLayout
+from .._trajectory import RunOutput, Status, _jsonable, _text, key_lines
 from ._scenario import FleetScenario
 
-__all__ = ["FleetOutcome", "FleetTrajectory"]
+__all__ = ["RUN_LAYOUT", "FleetOutcome", "FleetTrajectory", "fleet_separations"]
 
 
 class FleetOutcome(enum.Enum):
@@ -141,7 +140,7 @@ _FLEET_DOC = {
 
 
 @dataclass(frozen=True, eq=False)
-class FleetTrajectory:
+class FleetTrajectory(RunOutput):
     """A simulated fleet: every vehicle's samples, statuses and the fleet's metrics.
 
     ``N`` vehicles, ``T`` samples (every ``record_every``-th step, the first and the last).
@@ -193,11 +192,7 @@ class FleetTrajectory:
     metrics: dict[str, Any] = field(default_factory=dict)
     scenario: FleetScenario | None = None
 
-    def __iter__(self):
-        return iter((self.t, self.states))
-
-    def __len__(self) -> int:
-        return len(self.t)
+    _CHECK = "step_check"
 
     @property
     def n(self) -> int:
@@ -205,21 +200,9 @@ class FleetTrajectory:
         return self.states.shape[1]
 
     @property
-    def positions(self) -> np.ndarray:
-        """``states[..., :3]``, shape ``(T, N, 3)``."""
-        return self.states[..., :3]
-
-    @property
     def outcome(self) -> FleetOutcome:
         """How the run ended as a whole."""
         return FleetOutcome(self.metrics["outcome"])
-
-    @property
-    def trusted(self) -> bool:
-        """False when a step moved a vehicle further than the room it started from (its
-        clearance to the static world, half its gap to the nearest vehicle): the path
-        between two states may then cross what it should not, whatever the outcome."""
-        return not str(self.metrics.get("step_check", "passed")).startswith("FAILED")
 
     @property
     def success(self) -> bool:
@@ -238,60 +221,26 @@ class FleetTrajectory:
         return {"fleet": dict(_FLEET_DOC), "vehicle": dict(_VEHICLE_DOC)}
 
     # -- tables and files -----------------------------------------------------------------
-    _COLUMNS = ("t", "vehicle", "active", "x", "y", "z", "bank", "elevation", "azimuth", "u",
-                "w1", "w2", "w3", "potential")
-
     def columns(self) -> dict[str, np.ndarray]:
         """The samples in long form, one row per (sample, vehicle), as named columns
-        (those of :meth:`to_csv`)."""
+        (:data:`~dipolarnav._run_folder.FLEET_TRAJECTORY_COLUMNS`: ``t, vehicle, active, x,
+        y, z, bank, elevation, azimuth, u, w1, w2, w3, potential``)."""
         T, N = self.potential.shape
         out: dict[str, np.ndarray] = {
             "t": np.repeat(self.t, N),
             "vehicle": np.tile(np.arange(N, dtype=np.int64), T),
             "active": self.active.reshape(-1),
         }
-        for k, name in enumerate(self._COLUMNS[3:9]):
+        for k, name in enumerate(FLEET_TRAJECTORY_COLUMNS[3:9]):
             out[name] = self.states[..., k].reshape(-1)
-        for k, name in enumerate(self._COLUMNS[9:13]):
+        for k, name in enumerate(FLEET_TRAJECTORY_COLUMNS[9:13]):
             out[name] = self.commands[..., k].reshape(-1)
         out["potential"] = self.potential.reshape(-1)
         return out
 
-    def to_csv(self, path: str | Path) -> Path:
-        """Write the samples as CSV, one row per (sample, vehicle): ``t, vehicle, active, x,
-        y, z, bank, elevation, azimuth, u, w1, w2, w3, potential`` (``active`` 1 or 0)."""
-        path = Path(path)
-        cols = self.columns()
-        floats = [c for c in self._COLUMNS if c not in ("vehicle", "active")]
-        with path.open("w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(self._COLUMNS)
-            vehicle = cols["vehicle"].tolist()
-            active = cols["active"].astype(int).tolist()
-            values = [cols[c].tolist() for c in floats]
-            for r in range(len(vehicle)):
-                row = [repr(v[r]) for v in values]
-                w.writerow([row[0], vehicle[r], active[r], *row[1:]])
-        return path
-
-    def to_parquet(self, path: str | Path) -> Path:
-        """Write the samples as a Parquet table with the columns of :meth:`to_csv`."""
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
-        path = Path(path)
-        pq.write_table(pa.table(self.columns()), path)
-        return path
-
     def summary(self) -> dict[str, Any]:
         """The fleet's metrics with the per-vehicle list under ``"vehicles"`` (JSON-able)."""
         return _jsonable({**self.metrics, "vehicles": list(self.vehicles)})
-
-    def to_json(self, path: str | Path) -> Path:
-        """Write :meth:`summary` as JSON (``summary.json``)."""
-        path = Path(path)
-        path.write_text(json.dumps(self.summary(), indent=2) + "\n")
-        return path
 
     def plot(self, out_dir: str | Path | None = None) -> dict:
         """The fleet's figures (see :mod:`dipolarnav.fleet._figures`), written as PNG to
@@ -327,10 +276,7 @@ class FleetTrajectory:
         keys = ["outcome", "message", "reached", "left_goal", "n_collisions", "min_separation",
                 "min_separation_pair", "min_separation_time", "conflicts", "makespan",
                 "sum_of_arrival_times", "deadlock", "jam_time", "steps", "wall_time"]
-        width = max(len(k) for k in keys)
-        lines.append("")
-        lines += [f"{k:<{width}}  {_fmt(self.metrics.get(k))}" for k in keys]
-        return "\n".join(lines)
+        return "\n".join([*lines, "", *key_lines(self.metrics, keys, _fmt)])
 
     def __repr__(self) -> str:
         return (f"FleetTrajectory(n={self.n}, outcome={self.metrics.get('outcome')!r}, "
@@ -340,11 +286,9 @@ class FleetTrajectory:
 def _fmt(value: Any) -> str:
     if value is None:
         return "-"
-    if isinstance(value, float):
-        return f"{value:.6g}"
     if isinstance(value, list | tuple):
         return "[" + ", ".join(_fmt(v) for v in value) + "]"
-    return str(value)
+    return _text(value)
 
 
 # -- building a trajectory from an engine's raw arrays -------------------------------------
@@ -375,26 +319,29 @@ def _flown_k(fleet) -> float | list[float]:
     return ks[0] if len(set(ks)) == 1 else ks
 
 
+#: A vehicle's ending in words, by status (:func:`_vehicle_message`; any other: a timeout).
+_VEHICLE_MESSAGES = {
+    Status.REACHED: "reached its goal at t = {arrival:.2f} s (position error at the end "
+                    "{error:.3f})",
+    Status.LEFT_GOAL: "reached its goal at t = {arrival:.2f} s and left it: {error:.3f} from "
+                      "it at the end (t = {final_time:.2f} s)",
+    Status.COLLIDED: "collided with {contact} at t = {end:.2f} s",
+    Status.LEFT_WORKSPACE: "left the workspace (touched the boundary) at t = {end:.2f} s",
+    Status.DIVERGED: "diverged (a non-finite state or command) at t = {end:.2f} s; it stood "
+                     "still there, {error:.3f} from its goal, to the end",
+    Status.STALLED: "stalled at t = {final_time:.2f} s, {error:.3f} from its goal",
+    Status.STEP_LIMIT: "stopped at t = {end:.2f} s, {error:.3f} from its goal: the step it "
+                       "needs is shorter than the integrator allows; it stood still there to "
+                       "the end",
+}
+
+
 def _vehicle_message(status: Status, contact: str | None, arrival: float, end: float,
                      final_time: float, error: float) -> str:
-    if status is Status.REACHED:
-        return f"reached its goal at t = {arrival:.2f} s (position error at the end {error:.3f})"
-    if status is Status.LEFT_GOAL:
-        return (f"reached its goal at t = {arrival:.2f} s and left it: {error:.3f} from it at "
-                f"the end (t = {final_time:.2f} s)")
-    if status is Status.COLLIDED:
-        return f"collided with {contact} at t = {end:.2f} s"
-    if status is Status.LEFT_WORKSPACE:
-        return f"left the workspace (touched the boundary) at t = {end:.2f} s"
-    if status is Status.DIVERGED:
-        return (f"diverged (a non-finite state or command) at t = {end:.2f} s; it stood "
-                f"still there, {error:.3f} from its goal, to the end")
-    if status is Status.STALLED:
-        return f"stalled at t = {final_time:.2f} s, {error:.3f} from its goal"
-    if status is Status.STEP_LIMIT:
-        return (f"stopped at t = {end:.2f} s, {error:.3f} from its goal: the step it needs "
-                f"is shorter than the integrator allows; it stood still there to the end")
-    return f"timed out at t = {final_time:.2f} s, {error:.3f} from its goal"
+    template = _VEHICLE_MESSAGES.get(status, "timed out at t = {final_time:.2f} s, "
+                                             "{error:.3f} from its goal")
+    return template.format(contact=contact, arrival=arrival, end=end, final_time=final_time,
+                           error=error)
 
 
 def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajectory:
@@ -547,3 +494,99 @@ def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajecto
         separation_pair=raw["separation_pair"], status=status, vehicles=tuple(vehicles),
         metrics=metrics, scenario=fleet,
     )
+
+
+# -- a run read back from its folder --------------------------------------------------------
+
+def fleet_separations(fleet: FleetScenario, positions: np.ndarray,
+                      active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The closest pair's gap at each sample, as :attr:`FleetTrajectory.separation` holds it.
+
+    The smallest :math:`|p_i - p_j| - r_i - r_j` over the pairs in the world within the
+    sensing radius of each other, :math:`|p_i - p_j| < d_s`, and that pair (``i < j``; the
+    first in order among equal gaps), computed as the reference engine computes it; the
+    compiled kernel computes the same expression, and may differ only in a pair at exactly
+    :math:`d_s` or in the pair among equal gaps.
+
+    Parameters
+    ----------
+    fleet : FleetScenario
+    positions : ndarray, shape (T, N, 3)
+    active : ndarray of bool, shape (T, N)
+
+    Returns
+    -------
+    separation : ndarray, shape (T,)
+        inf at a sample with no such pair.
+    separation_pair : ndarray of int, shape (T, 2)
+        ``-1, -1`` at a sample with no such pair.
+
+    Examples
+    --------
+    >>> from dipolarnav import fleet
+    >>> traj = fleet.simulate_fleet(fleet.antipodal(4, 30.0), duration=0.5, engine="reference")
+    >>> gap, pair = fleet_separations(traj.scenario, traj.positions, traj.active)
+    >>> bool((gap == traj.separation).all() and (pair == traj.separation_pair).all())
+    True
+    """
+    from scipy.spatial import cKDTree  # only when a fleet run is read back
+
+    positions = np.asarray(positions, dtype=float)
+    active = np.asarray(active, dtype=bool)
+    radii = np.asarray(fleet.radii, dtype=float)
+    d_s = float(fleet.sensing_radius)
+    T = positions.shape[0]
+    separation = np.full(T, np.inf)
+    pair = np.full((T, 2), -1, dtype=np.int64)
+    for k in range(T):
+        present = np.flatnonzero(active[k] & np.isfinite(positions[k]).all(axis=1))
+        if len(present) < 2:
+            continue
+        # Candidates with a margin for the tree's rounding; the test is the reference's.
+        local = cKDTree(positions[k, present]).query_pairs(d_s * (1 + 1e-9),
+                                                           output_type="ndarray")
+        if not len(local):
+            continue
+        i, j = present[local[:, 0]], present[local[:, 1]]  # i < j: present is sorted
+        centre = np.linalg.norm(positions[k, i] - positions[k, j], axis=-1)
+        within = centre < d_s
+        if not within.any():
+            continue
+        i, j = i[within], j[within]
+        gap = centre[within] - radii[i] - radii[j]
+        best = np.lexsort((j, i, gap))[0]
+        separation[k] = gap[best]
+        pair[k] = (i[best], j[best])
+    return separation, pair
+
+
+def _from_folder(columns: dict[str, np.ndarray], summary: dict[str, Any],
+                 fleet: FleetScenario) -> FleetTrajectory:
+    """A fleet's :class:`FleetTrajectory` from its run folder's columns and checked summary
+    (:func:`dipolarnav._run_folder.read_run`): the times, states, commands, potentials and
+    active flags exactly as recorded, the closest pair's gap at each sample recomputed from
+    them (:func:`fleet_separations`), statuses, per-vehicle rows and metrics as written."""
+    states = np.stack([columns[name] for name in FLEET_TRAJECTORY_COLUMNS[3:9]], axis=-1)
+    active = columns["active"]
+    separation, separation_pair = fleet_separations(fleet, states[..., :3], active)
+    vehicles = tuple(summary["vehicles"])
+    return FleetTrajectory(
+        t=columns["t"][:, 0].copy(),
+        states=states,
+        commands=np.stack([columns[name] for name in FLEET_TRAJECTORY_COLUMNS[9:13]], axis=-1),
+        potential=columns["potential"].copy(),
+        active=active,
+        separation=separation,
+        separation_pair=separation_pair,
+        status=tuple(Status(v["status"]) for v in vehicles),
+        vehicles=vehicles,
+        metrics={k: v for k, v in summary.items() if k != "vehicles"},
+        scenario=fleet,
+    )
+
+
+#: A fleet's run folder: one row per sample and vehicle, per-vehicle rows in ``summary.json``
+#: whose ``min_separation`` (and the fleet's) is null for inf (no vehicle came within d_s).
+RUN_LAYOUT = RunLayout(columns=FLEET_TRAJECTORY_COLUMNS, ending=("outcome", FleetOutcome),
+                       build=_from_folder, integers=("vehicle",), flags=("active",),
+                       vehicle_status=Status, infinite_if_null=("min_separation",))
