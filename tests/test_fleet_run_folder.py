@@ -5,6 +5,7 @@ file; ``dipolarnav view`` rebuilds the fleet's viewer page. Reference engine, sh
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import doctest
 import json
@@ -94,6 +95,51 @@ def test_separations_are_the_reference_engines(mixed):
     assert np.isinf(gap).any() and np.isfinite(gap).any()  # pairs within d_s, and none
     none = fleet_separations(mixed.scenario, mixed.positions, np.zeros_like(mixed.active))
     assert np.isinf(none[0]).all() and (none[1] == -1).all()
+
+
+def test_one_vehicle_is_the_n_1_case_of_the_one_reader_and_writer(tmp_path, monkeypatch):
+    """One vehicle's folder and a fleet of one's are written by the same writer and read by
+    the same reader, the layout the only difference; the numbers they share are the same
+    text in trajectory.csv and the same arrays read back."""
+    single = dn.simulate(dn.scenarios.paper(), duration=2.0)
+    T = len(single)
+    # A fleet of one flying the single vehicle's samples (a fleet's engine flies otherwise).
+    one = FleetTrajectory(
+        t=single.t, states=single.states[:, None], commands=single.commands[:, None],
+        potential=single.potential[:, None], active=np.ones((T, 1), dtype=bool),
+        separation=np.full(T, np.inf), separation_pair=np.full((T, 2), -1),
+        status=(single.status,), vehicles=({"status": "timeout", "min_separation": math.inf},),
+        metrics={"n": 1, "outcome": "timeout", "min_separation": math.inf, "wall_time": 0.0},
+        scenario=fleet.antipodal(1, 30.0, duration=2.0))
+    read = []
+
+    def spy(path, layout, n=1):
+        read.append((layout, n, columns := read_samples(path, layout, n)))
+        return columns
+
+    read_samples = _run_folder.read_samples
+    monkeypatch.setattr(_run_folder, "read_samples", spy)
+    folders = []
+    for name, traj in (("single", single), ("one", one)):
+        folder = tmp_path / name
+        folder.mkdir()
+        wrote = _run_folder.write_run_folder(traj, folder, dn.scenario_to_toml(traj.scenario))
+        assert sorted(wrote) == sorted(p.name for p in folder.iterdir())
+        folders.append(folder)
+    again = [dn.load_run(f) for f in folders]
+    assert [(layout.columns, n) for layout, n, _ in read] == [
+        (_run_folder.TRAJECTORY_COLUMNS, 1), (FLEET_TRAJECTORY_COLUMNS, 1)]
+    shared = [c for c in FLEET_TRAJECTORY_COLUMNS if c in _run_folder.TRAJECTORY_COLUMNS]
+    assert len(shared) == 12  # t, the state, the command, the potential
+    for c in shared:
+        np.testing.assert_array_equal(read[0][2][c], read[1][2][c], err_msg=c)
+    texts = [list(csv.DictReader((f / "trajectory.csv").open())) for f in folders]
+    assert [[row[c] for c in shared] for row in texts[0]] == \
+        [[row[c] for c in shared] for row in texts[1]]
+    np.testing.assert_array_equal(again[0].positions, again[1].positions[:, 0])
+    np.testing.assert_array_equal(again[0].states, single.states)
+    assert_same(again[1], one)
+    assert len(again[0]) == len(again[1]) == T and again[0].trusted and again[1].trusted
 
 
 @pytest.mark.parametrize("module", [_run_folder, fleet._trajectory])

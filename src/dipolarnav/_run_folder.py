@@ -189,18 +189,6 @@ def read_samples(path: str | Path, layout: RunLayout, n: int = 1) -> dict[str, n
         not a number; the number of rows is not a multiple of ``n``; a ``vehicle`` is out of
         order (the rows of a sample hold vehicles ``0`` to ``n - 1``, in order); a flag is
         not 0 or 1; the rows of a sample do not share its time.
-
-    Examples
-    --------
-    >>> import tempfile
-    >>> from pathlib import Path
-    >>> from dipolarnav import fleet
-    >>> from dipolarnav.fleet._trajectory import RUN_LAYOUT
-    >>> traj = fleet.simulate_fleet(fleet.antipodal(4, 30.0), duration=0.5, engine="reference")
-    >>> path = traj.to_csv(Path(tempfile.mkdtemp()) / "trajectory.csv")
-    >>> columns = read_samples(path, RUN_LAYOUT, 4)
-    >>> columns["x"].shape, bool((columns["x"] == traj.states[..., 0]).all())
-    ((51, 4), True)
     """
     path = Path(path)
     names = layout.columns

@@ -18,10 +18,23 @@ from ._scenario import Scenario
 __all__ = ["RUN_LAYOUT", "Status", "Trajectory"]
 
 
-class Status(enum.Enum):
+class Ending(enum.Enum):
+    """How a run ended (:class:`Status`, :class:`~dipolarnav.fleet.FleetOutcome`): printed
+    as its value; a success only as its first member."""
+
+    @property
+    def success(self) -> bool:
+        """True for the first member only: ``Status.REACHED``, ``FleetOutcome.ALL_REACHED``."""
+        return self is next(iter(type(self)))
+
+    def __str__(self) -> str:
+        return self.value
+
+
+class Status(Ending):
     """How a simulation ended."""
 
-    REACHED = "reached"
+    REACHED = "reached"  # first: the success (Ending.success)
     """Within ``position_tolerance`` of the goal (and ``heading_tolerance``, if set): where
     the run stopped (``stop_at_goal``), or at the end of a run that flew on after arriving
     and stayed."""
@@ -44,14 +57,6 @@ class Status(enum.Enum):
     the goal at the end of the run: pushed away, or drifted out. Only a run that flies on
     after arriving can end so (every fleet vehicle; a single run with ``stop_at_goal``
     off)."""
-
-    @property
-    def success(self) -> bool:
-        """True for ``REACHED`` only."""
-        return self is Status.REACHED
-
-    def __str__(self) -> str:
-        return self.value
 
 
 _METRIC_DOC = {

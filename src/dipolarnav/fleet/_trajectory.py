@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import enum
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -11,20 +10,20 @@ from typing import Any
 import numpy as np
 
 from .._run_folder import FLEET_TRAJECTORY_COLUMNS, RunLayout
-from .._trajectory import RunOutput, Status, _jsonable, _text, key_lines
+from .._trajectory import Ending, RunOutput, Status, _jsonable, _text, key_lines
 from ._scenario import FleetScenario
 
 __all__ = ["RUN_LAYOUT", "FleetOutcome", "FleetTrajectory", "fleet_separations"]
 
 
-class FleetOutcome(enum.Enum):
+class FleetOutcome(Ending):
     """How a fleet run ended, as a whole (each vehicle has its own :class:`~dipolarnav.Status`).
 
     The first that applies, in this order: ``DIVERGED``, ``COLLISION``, ``DEADLOCK``,
     ``STEP_LIMIT``, ``TIMEOUT``, ``LEFT_GOAL``, ``ALL_REACHED``.
     """
 
-    ALL_REACHED = "all_reached"
+    ALL_REACHED = "all_reached"  # first: the success (Ending.success)
     """Every vehicle arrived at its goal and was within ``position_tolerance`` of it at the
     end of the run (status ``reached``), and none touched anything."""
     LEFT_GOAL = "left_goal"
@@ -43,14 +42,6 @@ class FleetOutcome(enum.Enum):
     stopped there; the others flew on)."""
     TIMEOUT = "timeout"
     """The run ended (``duration``) with some vehicle that never arrived."""
-
-    @property
-    def success(self) -> bool:
-        """True for ``ALL_REACHED`` only."""
-        return self is FleetOutcome.ALL_REACHED
-
-    def __str__(self) -> str:
-        return self.value
 
 
 _VEHICLE_DOC = {
