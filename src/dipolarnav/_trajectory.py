@@ -294,13 +294,7 @@ class Trajectory(RunOutput):
         """
         from . import plotting  # Matplotlib only when figures are wanted
 
-        figures = plotting.run_figures(self)
-        if out_dir is not None:
-            out = Path(out_dir)
-            out.mkdir(parents=True, exist_ok=True)
-            for name, fig in figures.items():
-                fig.savefig(out / f"{name}.png", dpi=110)
-        return figures
+        return _saved(plotting.run_figures(self), out_dir)
 
     def table(self) -> str:
         """The metrics as an aligned two-column text table."""
@@ -309,6 +303,16 @@ class Trajectory(RunOutput):
     def __repr__(self) -> str:
         return (f"Trajectory(status={self.status.value!r}, samples={len(self.t)}, "
                 f"final_time={self.metrics.get('final_time')})")
+
+
+def _saved(figures: dict, out_dir: str | Path | None) -> dict:
+    """``figures``, also written to ``out_dir`` as ``NAME.png`` if it is given (``plot()``)."""
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        for name, fig in figures.items():
+            fig.savefig(out / f"{name}.png", dpi=110)
+    return figures
 
 
 def _text(value: Any) -> str:

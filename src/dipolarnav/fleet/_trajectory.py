@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from .._run_folder import FLEET_TRAJECTORY_COLUMNS, RunLayout
-from .._trajectory import Ending, RunOutput, Status, _jsonable, _text, key_lines
+from .._trajectory import Ending, RunOutput, Status, _jsonable, _saved, _text, key_lines
 from ._scenario import FleetScenario
 
 __all__ = ["RUN_LAYOUT", "FleetOutcome", "FleetTrajectory", "fleet_separations"]
@@ -244,13 +244,7 @@ class FleetTrajectory(RunOutput):
         """
         from ._figures import fleet_figures  # Matplotlib only when figures are wanted
 
-        figures = fleet_figures(self)
-        if out_dir is not None:
-            out = Path(out_dir)
-            out.mkdir(parents=True, exist_ok=True)
-            for name, fig in figures.items():
-                fig.savefig(out / f"{name}.png", dpi=110)
-        return figures
+        return _saved(fleet_figures(self), out_dir)
 
     def table(self) -> str:
         """The per-vehicle table, then the fleet's lines, as aligned text."""
