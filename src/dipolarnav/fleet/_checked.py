@@ -9,6 +9,7 @@ array is ambiguous") or an ``AttributeError``.
 from __future__ import annotations
 
 import functools
+import inspect
 
 import numpy as np
 
@@ -51,25 +52,23 @@ def _active(value, fleet: FleetScenario) -> np.ndarray | None:
     return arr.astype(bool)
 
 
-@functools.wraps(_fleet_field)
-def fleet_field(fleet, positions, active=None):
-    fleet = _fleet(fleet, "fleet_field")
-    return _fleet_field(fleet, _rows(positions, "positions", fleet, 3),
-                                  _active(active, fleet))
+def _checked(function, name: str, argument: str, width: int):
+    """``function(fleet, <argument>, active=None)`` with its arguments checked first (by
+    position or by name, as the function's own signature takes them)."""
+    signature = inspect.signature(function)
+
+    @functools.wraps(function)
+    def checked(*args, **kwargs):
+        given = signature.bind(*args, **kwargs).arguments
+        fleet = _fleet(given["fleet"], name)
+        return function(fleet, _rows(given[argument], argument, fleet, width),
+                        _active(given.get("active"), fleet))
+    return checked
 
 
-@functools.wraps(_fleet_commands)
-def fleet_commands(fleet, states, active=None):
-    fleet = _fleet(fleet, "fleet_commands")
-    return _fleet_commands(fleet, _rows(states, "states", fleet, 6),
-                                     _active(active, fleet))
-
-
-@functools.wraps(_fleet_derivative)
-def fleet_derivative(fleet, states, active=None):
-    fleet = _fleet(fleet, "fleet_derivative")
-    return _fleet_derivative(fleet, _rows(states, "states", fleet, 6),
-                                       _active(active, fleet))
+fleet_field = _checked(_fleet_field, "fleet_field", "positions", 3)
+fleet_commands = _checked(_fleet_commands, "fleet_commands", "states", 6)
+fleet_derivative = _checked(_fleet_derivative, "fleet_derivative", "states", 6)
 
 
 @functools.wraps(_reference_fleet_run)
