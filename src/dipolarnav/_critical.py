@@ -62,7 +62,6 @@ from ._errors import DipolarNavError
 from ._field import DipolarField
 from ._limits import check_flag, describe
 from ._progress import ProgressBar
-from ._scenario import Scenario
 
 __all__ = ["DEFAULT_K_GRID", "CriticalPoint", "CriticalPointSearch", "KSearch",
            "critical_points", "find_k"]
@@ -240,7 +239,7 @@ class KSearch:
         ``None`` if none worked.
     """
 
-    scenario: Scenario
+    scenario: Scenario  # noqa: F821 (read by its attributes: scenarios sit above)
     grid: tuple[float, ...]
     results: tuple[CriticalPointSearch, ...] = dataclasses.field(default_factory=tuple)
     k: float | None = None
@@ -272,7 +271,8 @@ def default_iterations(k: float) -> int:
     return max(100, int(math.ceil(25 * k)))
 
 
-def critical_points(field: DipolarField | Scenario, *, starts: int = 1000, seed: int = 0,
+def critical_points(field: DipolarField | Scenario,  # noqa: F821
+                    *, starts: int = 1000, seed: int = 0,
                     max_iterations: int | None = None, progress: bool | None = None
                     ) -> CriticalPointSearch:
     r"""Search free space for the critical points of :math:`V` and classify them.
@@ -325,8 +325,8 @@ def critical_points(field: DipolarField | Scenario, *, starts: int = 1000, seed:
     >>> dn.critical_points(larger_k, starts=200, seed=1).goal_is_only_minimum
     True
     """
-    if isinstance(field, Scenario):
-        field = field.field()
+    if not isinstance(field, DipolarField) and callable(getattr(field, "field", None)):
+        field = field.field()  # a Scenario (read by its attributes: scenarios sit above)
     if not isinstance(field, DipolarField):
         raise TypeError(f"field must be a DipolarField or a Scenario, got {type(field).__name__}")
     starts = _count(starts, "starts", minimum=1, maximum=MAX_STARTS)
@@ -393,7 +393,8 @@ def critical_points(field: DipolarField | Scenario, *, starts: int = 1000, seed:
         not_converged=int(np.count_nonzero((state == _RUNNING) | (state == _STUCK))))
 
 
-def find_k(scenario: Scenario, *, grid: Iterable[float] = DEFAULT_K_GRID, starts: int = 1000,
+def find_k(scenario: Scenario,  # noqa: F821
+           *, grid: Iterable[float] = DEFAULT_K_GRID, starts: int = 1000,
            seed: int = 0, max_iterations: int | None = None, progress: bool | None = None) -> KSearch:
     """The smallest ``k`` of a grid for which the goal is the only minimum found.
 
@@ -422,7 +423,7 @@ def find_k(scenario: Scenario, *, grid: Iterable[float] = DEFAULT_K_GRID, starts
     DipolarNavError
         If the grid is empty or holds a value that is not a positive finite number.
     """
-    if not isinstance(scenario, Scenario):
+    if not (callable(getattr(scenario, "field", None)) and hasattr(scenario, "start")):
         raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
     ks = _k_grid(grid)
     progress = check_flag(progress, "progress", allow_none=True)
