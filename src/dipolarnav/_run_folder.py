@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from ._errors import DipolarNavError
+from ._scene import FLEET_FIGURES, IMAGE_FORMATS, RUN_FIGURES
 
 __all__ = ["FLEET_FIGURES", "FLEET_TRAJECTORY_COLUMNS", "IMAGE_FORMATS", "RUN_FIGURES",
            "RUN_FILES", "RUN_OUTPUTS", "TRAJECTORY_COLUMNS", "RunLayout", "check_run_folder",
@@ -37,15 +38,6 @@ __all__ = ["FLEET_FIGURES", "FLEET_TRAJECTORY_COLUMNS", "IMAGE_FORMATS", "RUN_FI
 #: The files of a run folder that :func:`load_run` needs (a fleet's as well; its
 #: ``trajectory.parquet`` is not read).
 RUN_FILES = ("trajectory.csv", "summary.json", "scenario.toml")
-#: The figures ``run`` writes beside them (``NAME.png``, or ``.pdf``/``.svg`` with ``--format``;
-#: drawn by :func:`dipolarnav.plotting.run_figures`).
-RUN_FIGURES = ("trajectory", "history", "rates", "potential")
-#: The image formats of those figures (``run --format``).
-IMAGE_FORMATS = ("png", "pdf", "svg")
-
-#: The figures ``run`` writes for a fleet (drawn by
-#: :func:`dipolarnav.fleet._figures.fleet_figures`), beside ``trajectory.parquet``.
-FLEET_FIGURES = ("paths", "separation")
 
 #: The data files :func:`write_run_folder` writes, in the order ``run`` names them.
 _DATA_FILES = ("trajectory.csv", "trajectory.parquet", "summary.json", "scenario.toml")

@@ -18,8 +18,17 @@ import numpy as np
 
 from ._errors import DipolarNavError
 
-__all__ = ["as_fleet", "bounds", "collision_points", "exits", "fleet_summary", "is_single_run",
+__all__ = ["FLEET_FIGURES", "IMAGE_FORMATS", "RUN_FIGURES", "as_fleet", "bounds",
+           "collision_points", "exits", "fleet_summary", "is_single_run",
            "reached_by", "sphere", "vehicle_paths"]
+
+#: The figures ``run`` writes for one vehicle (``NAME.png``, or ``.pdf``/``.svg`` with
+#: ``--format``; drawn by :func:`dipolarnav.plotting.run_figures`).
+RUN_FIGURES = ("trajectory", "history", "rates", "potential")
+#: The figures ``run`` writes for a fleet (:func:`dipolarnav.fleet._figures.fleet_figures`).
+FLEET_FIGURES = ("paths", "separation")
+#: The image formats of those figures (``run --format``).
+IMAGE_FORMATS = ("png", "pdf", "svg")
 
 # The paths are drawn with at most this many points in all (each vehicle's path decimated
 # evenly in samples, its first and last points kept), and each with at least _MIN_POINTS.

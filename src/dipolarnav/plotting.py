@@ -60,7 +60,7 @@ from ._field_figure import (
     field_figure,
     field_slice,
 )
-from ._run_folder import IMAGE_FORMATS, RUN_FIGURES
+from ._scene import IMAGE_FORMATS, RUN_FIGURES
 from .kinematics import heading
 
 __all__ = ["trajectory_figure", "history_figure", "heading_errors", "rates_figure",

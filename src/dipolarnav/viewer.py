@@ -53,6 +53,7 @@ import html
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import plotly.graph_objects as go
@@ -64,11 +65,14 @@ from . import _style
 from ._controller import wrap
 from ._errors import DipolarNavError
 from ._scenario import Scenario
-from ._trajectory import Trajectory
 from .kinematics import J1, heading
 
 # The fleet's facts (fleet_summary, reached_by, ...) come from dipolarnav.fleet._figures,
 # imported inside the functions that draw a fleet: one vehicle's page needs no Matplotlib.
+
+#: A run (:class:`dipolarnav.Trajectory` or a fleet's), read by its attributes: the viewer
+#: imports no result module (the result draws itself with it; tests/test_imports.py).
+Trajectory = Any
 
 __all__ = ["GLYPH_FACES", "GLYPH_VERTICES", "POSITION_BUDGET", "aircraft_glyph",
            "fleet_keep_indices", "fleet_scene_figure", "fleet_viewer_html", "keep_indices",

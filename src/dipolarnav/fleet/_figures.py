@@ -40,9 +40,16 @@ from matplotlib.ticker import MaxNLocator
 
 from .. import _style
 from .._errors import DipolarNavError
-from .._run_folder import FLEET_FIGURES, IMAGE_FORMATS
+from .._scene import (
+    FLEET_FIGURES,
+    IMAGE_FORMATS,
+    _finite,
+    collision_points,
+    fleet_summary,
+    reached_by,
+    vehicle_paths,
+)
 from .._scene import _check as _check
-from .._scene import _finite, collision_points, fleet_summary, reached_by, vehicle_paths
 from .._scene import _fleet_box as _fleet_box
 from .._scene import _last_sample as _last_sample
 from .._scene import _line_width as _line_width
