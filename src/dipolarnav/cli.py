@@ -30,9 +30,8 @@ from ._scenario_file import (
     read_text_file,
     scenario_to_data,
 )
-from ._simulate import simulate
-from ._trajectory import Trajectory
-from .fleet import FleetScenario, FleetTrajectory
+from ._simulation import simulate
+from .fleet import FleetScenario
 from .fleet._file import is_fleet_data, parse_fleet_with_settings
 
 EXIT_OK = 0
@@ -452,33 +451,45 @@ def _validate(args: argparse.Namespace) -> int:
                 where = "" if line.startswith(f"{spec}:") else f"{spec}: "
                 print(f"dipolarnav: error: {where}{line}", file=sys.stderr)
             continue
-        if isinstance(s, FleetScenario):
-            print(f"{spec}: {_fleet_validity(s)}")
-            if s.k_source == "auto":
-                print(f"{spec}: {s.k_summary()}")
-            warning = uncertified_fleet_k_warning(s)
-            if warning is not None:
-                print(f"dipolarnav: warning: {spec}: {warning}", file=sys.stderr)
-            continue
-        n = len(s.world.obstacles)
-        field = f"{s.field_kind} field k = {_k_text(s)}"
-        if s.field_kind == "dipolar":
-            field += f", eps = {s.eps:g}"
-        print(f"{spec}: valid (name {s.name!r}, {n} obstacle{'s' if n != 1 else ''}, {field}, "
-              f"{s.n_steps} steps of {s.time_step:g} s; recording every step takes "
-              f"{_megabytes(recording_bytes(s.n_steps, 1))})")
+        fleet = isinstance(s, FleetScenario)
+        print(f"{spec}: {_validity(s)}")
         if s.k_source == "auto":
-            print(f"{spec}: {s.k_certificate().summary()}")
+            print(f"{spec}: {s.k_summary() if fleet else s.k_certificate().summary()}")
         _warn_uncertified_k(s, spec)
-        flat = s.flat_field_warning()
+        flat = None if fleet else s.flat_field_warning()  # a fleet's start is checked per vehicle
         if flat is not None:
             print(f"dipolarnav: warning: {spec}: {flat}", file=sys.stderr)
     return EXIT_OK if ok else EXIT_BAD_INPUT
 
 
-def _k_text(s: Scenario) -> str:
-    """``4``, or ``auto (8)`` for ``k = "auto"`` (the certified ``k``)."""
-    return f"{s.k:g}" if s.k_source == "given" else f"auto ({s.resolved_k:g})"
+def _validity(s: Scenario | FleetScenario) -> str:
+    """``validate``'s line for a valid scenario or fleet."""
+    field = f"{s.field_kind} field k = {_k_text(s)}"
+    if s.field_kind == "dipolar":
+        field += f", eps = {s.eps:g}"
+    obstacles, steps = _count(len(s.world.obstacles), "obstacle"), f"{s.n_steps} steps of {s.time_step:g} s"
+    if not isinstance(s, FleetScenario):
+        return (f"valid (name {s.name!r}, {obstacles}, {field}, {steps}; recording every step "
+                f"takes {_megabytes(recording_bytes(s.n_steps, 1))})")
+    return (f"valid fleet (name {s.name!r}, {_count(s.n, 'vehicle')}, {obstacles}, {field}"
+            f"{_law_text(s)}, sensing radius {s.sensing_radius:g}, coordination "
+            f"{s.coordination}; {steps}; recording every step takes at most "
+            f"{_megabytes(recording_bytes(s.n_steps, 1, runs=s.n))})")
+
+
+def _law_text(s: Scenario | FleetScenario) -> str:
+    """``, vector law`` for another law than the paper's (nothing for the paper's)."""
+    return "" if s.law == "paper" else f", {s.law} law"
+
+
+def _k_text(s: Scenario | FleetScenario) -> str:
+    """``4``, or ``auto (8)`` for ``k = "auto"`` (the certified ``k``; a fleet's vehicles'
+    flown ``k``, ``auto (2 to 8)`` when they differ)."""
+    if s.k_source == "given":
+        return f"{s.k:g}"
+    ks = [float(k) for k in s.resolved_ks] if isinstance(s, FleetScenario) else [s.resolved_k]
+    low, high = min(ks), max(ks)
+    return f"auto ({low:g})" if low == high else f"auto ({low:g} to {high:g})"
 
 
 def uncertified_k_warning(s: Scenario) -> str | None:
@@ -501,8 +512,12 @@ def uncertified_k_warning(s: Scenario) -> str | None:
             f"a numerical search, not a proof); {would}")
 
 
-def _warn_uncertified_k(s: Scenario, spec: str) -> None:
-    warning = uncertified_k_warning(s)
+def _warn_uncertified_k(s: Scenario | FleetScenario, spec: str) -> None:
+    """One line on stderr if the given ``k`` is not certified: for one vehicle's world
+    (:func:`uncertified_k_warning`) or for a fleet's goals
+    (:func:`uncertified_fleet_k_warning`)."""
+    fleet = isinstance(s, FleetScenario)
+    warning = (uncertified_fleet_k_warning if fleet else uncertified_k_warning)(s)
     if warning is not None:
         print(f"dipolarnav: warning: {spec}: {warning}", file=sys.stderr)
 
@@ -538,29 +553,6 @@ def uncertified_fleet_k_warning(f: FleetScenario) -> str | None:
             f"proof); {would}")
 
 
-def _fleet_k_text(f: FleetScenario) -> str:
-    """``4``, ``auto (8)``, or ``auto (2 to 8)`` (the vehicles' flown ``k``)."""
-    if f.k_source == "given":
-        return f"{f.k:g}"
-    ks = f.resolved_ks
-    low, high = float(ks.min()), float(ks.max())
-    return f"auto ({low:g})" if low == high else f"auto ({low:g} to {high:g})"
-
-
-def _fleet_validity(f: FleetScenario) -> str:
-    """``validate``'s line for a valid fleet."""
-    n = len(f.world.obstacles)
-    field = f"{f.field_kind} field k = {_fleet_k_text(f)}"
-    if f.field_kind == "dipolar":
-        field += f", eps = {f.eps:g}"
-    law = "" if f.law == "paper" else f", {f.law} law"
-    return (f"valid fleet (name {f.name!r}, {_count(f.n, 'vehicle')}, "
-            f"{_count(n, 'obstacle')}, {field}{law}, sensing radius {f.sensing_radius:g}, "
-            f"coordination {f.coordination}; {f.n_steps} steps of {f.time_step:g} s; "
-            f"recording every step takes at most "
-            f"{_megabytes(recording_bytes(f.n_steps, 1, runs=f.n))})")
-
-
 def _megabytes(n: int) -> str:
     for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
         if n >= size:
@@ -581,8 +573,15 @@ def _schema(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _summary(traj: Trajectory, out: Path, wrote: list[str]) -> str:
-    m = traj.metrics
+def _summary(traj) -> list[str]:
+    """``run``'s lines on the run (before the line of the files written): one vehicle's
+    status, clearance, Lyapunov check, errors and rates, or a fleet's outcome and table."""
+    s, m = traj.scenario, traj.metrics
+    if isinstance(s, FleetScenario):
+        return [f"{s.name} ({_count(s.n, 'vehicle')}, {s.field_kind} field{_law_text(s)}, "
+                f"coordination {s.coordination}, sensing radius {s.sensing_radius:g}): "
+                f"{m['outcome']} - {traj.message}",
+                *(f"  {line}" if line else "" for line in traj.table().splitlines())]
     inc = m["max_potential_increase"]
     if m["lyapunov_check"] != "passed":
         lyap = m["lyapunov_check"]
@@ -590,10 +589,8 @@ def _summary(traj: Trajectory, out: Path, wrote: list[str]) -> str:
         lyap = "passed, V fell at every step"
     else:
         lyap = f"passed, largest step-to-step increase of V {inc:.3g}"
-    lines = [
-        f"{traj.scenario.name} ({traj.scenario.field_kind} field"
-        f"{'' if traj.scenario.law == 'paper' else ', ' + traj.scenario.law + ' law'}): "
-        f"{m['status']} - {m['message']}",
+    return [
+        f"{s.name} ({s.field_kind} field{_law_text(s)}): {m['status']} - {m['message']}",
         *([f"  field.k = \"auto\": {m['k_certificate']}"] if m.get("k_certificate") else []),
         f"  min clearance {m['min_clearance']:.4g} (to {m['min_clearance_to']}), "
         f"path length {m['path_length']:.4g}, u sign changes {m['u_sign_changes']}",
@@ -603,17 +600,47 @@ def _summary(traj: Trajectory, out: Path, wrote: list[str]) -> str:
         f"{m['final_azimuth_error']:+.3f}, heading {m['final_heading_error']:.3f} rad",
         *([f"  at arrival (t = {m['time_to_goal']:.2f} s): bank {m['arrival_bank_error']:+.3f}, "
            f"heading {m['arrival_heading_error']:.3f} rad"]
-          if not traj.scenario.stop_at_goal and m["arrival_heading_error"] is not None else []),
+          if not s.stop_at_goal and m["arrival_heading_error"] is not None else []),
         f"  RMS rates [rad/s]: body yaw r {m['rms_yaw_rate']:.3g}; w1 {m['rms_w1']:.3g}, "
         f"w2 {m['rms_w2']:.3g}, w3 {m['rms_w3']:.3g}; peak |r| {m['peak_yaw_rate']:.3g}, "
         f"peak speed {m['peak_speed']:.4g}",
         f"  {m['steps']} RK4 steps of {m['time_step']:g} s in {m['wall_time']:.2f} s",
-        f"  wrote {', '.join(wrote)} to {out}",
     ]
+
+
+def _status(traj) -> str:
+    """A run's status (one vehicle's) or outcome (a fleet's)."""
+    return (traj.outcome if isinstance(traj.scenario, FleetScenario) else traj.status).value
+
+
+#: What ``run --from-sweep`` compares with the sweep's record: one vehicle's, a fleet's.
+RECORDED = ("status", "success", "time_to_goal", "min_clearance", "final_position_error",
+            "steps")
+FLEET_RECORDED = ("outcome", "trusted", "reached", "vehicles_touched", "n_collisions",
+                  "deadlock", "min_separation", "makespan", "steps")
+
+
+def _compare_recorded(traj, recorded: dict | None, args: argparse.Namespace) -> str:
+    """What a sweep recorded for a run beside what the run gives now."""
+    where = f"sweep {args.from_sweep} run {args.run_id}"
+    if recorded is None:
+        return f"{where}: not recorded yet (its chunk is not written); now {_status(traj)}"
+    if isinstance(traj.scenario, FleetScenario):
+        from .fleet._sweep import fleet_row
+
+        names, now = FLEET_RECORDED, fleet_row(traj, "")
+    else:
+        names = RECORDED
+        now = {"status": traj.status.value, "success": traj.success,
+               **{n: traj.metrics[n] for n in names[2:]}}
+    same = all(recorded.get(n) == now[n] for n in names)
+    lines = [f"{where}: {'the same as recorded' if same else 'DIFFERS from the record'}",
+             f"  {'':22} {'recorded':>22} {'now':>22}"]
+    lines += [f"  {n:22} {recorded.get(n)!s:>22} {now[n]!s:>22}" for n in names]
     return "\n".join(lines)
 
 
-def _run_scenario(args: argparse.Namespace) -> tuple[Scenario, dict | None]:
+def _run_scenario(args: argparse.Namespace) -> tuple[Scenario | FleetScenario, dict | None]:
     """The scenario of ``run``: SCENARIO, or a run of a sweep (with what the sweep recorded)."""
     if args.from_sweep is None:
         if args.run_id is not None:
@@ -634,42 +661,37 @@ def _run_scenario(args: argparse.Namespace) -> tuple[Scenario, dict | None]:
     return run_recorded(args.from_sweep, args.run_id)
 
 
-def _compare_recorded(traj: Trajectory, recorded: dict | None, args: argparse.Namespace) -> str:
-    where = f"sweep {args.from_sweep} run {args.run_id}"
-    if recorded is None:
-        return f"{where}: not recorded yet (its chunk is not written); now {traj.status.value}"
-    names = ("status", "success", "time_to_goal", "min_clearance", "final_position_error", "steps")
-    now = {"status": traj.status.value, "success": traj.success,
-           **{n: traj.metrics[n] for n in names[2:]}}
-    same = all(recorded.get(n) == now[n] for n in names)
-    lines = [f"{where}: {'the same as recorded' if same else 'DIFFERS from the record'}",
-             f"  {'':22} {'recorded':>22} {'now':>22}"]
-    lines += [f"  {n:22} {recorded.get(n)!s:>22} {now[n]!s:>22}" for n in names]
-    return "\n".join(lines)
-
-
 def _run(args: argparse.Namespace) -> int:
+    """``run``: simulate one vehicle or a fleet (:func:`dipolarnav.simulate`), write its
+    results, and say what it gave (for a run of a sweep, beside what the sweep recorded)."""
     scenario, recorded = _run_scenario(args)
-    if isinstance(scenario, FleetScenario):
-        return _run_fleet(args, scenario, recorded)
-    if args.engine is not None:
+    fleet = isinstance(scenario, FleetScenario)
+    if fleet:
+        for given, option in ((args.no_locate_switches, "--no-locate-switches"),
+                              (args.no_refine_steps, "--no-refine-steps")):
+            if given:
+                raise DipolarNavError(f"{option}: only for one vehicle (a fleet's RK4 steps "
+                                      f"neither locate the law's switches nor are refined)")
+    elif args.engine is not None:
         raise DipolarNavError("--engine: only for a fleet file (one vehicle always runs on "
                               "the compiled kernel)")
-    changes = {}
-    if args.duration is not None:
-        changes["duration"] = args.duration
-    if args.time_step is not None:
-        changes["time_step"] = args.time_step
-    if args.field is not None:
-        changes["field_kind"] = args.field
+    changes = {key: value for key, value in (("duration", args.duration),
+                                             ("time_step", args.time_step),
+                                             ("field_kind", args.field)) if value is not None}
     if changes:
         scenario = scenario.replace(**changes)
     out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(scenario.name)
     _prepare_out(out, scenario, args)
+    # What draws the results, imported before the simulation (a long one must not end in a
+    # missing module): Matplotlib and Plotly only when they are wanted.
+    save_figures = None if args.no_figures else _figure_writer(fleet, args.image_format)
+    write_html = animate = None
+    if args.html:
+        from .viewer import write_html
+    if args.animate is not None:
+        from ._animation import animate
     progress = False if args.quiet and args.progress is None else args.progress
-    traj = simulate(scenario, record_every=args.record_every,
-                    locate_switches=not args.no_locate_switches,
-                    refine_steps=not args.no_refine_steps, progress=progress)
+    traj = _simulate(scenario, args, progress)
     _warn_uncertified_k(scenario, scenario.name)  # after simulate's own warnings
     try:
         clear_run_outputs(out)  # none of a previous run's files is left beside these
@@ -678,33 +700,68 @@ def _run(args: argparse.Namespace) -> int:
         traj.to_json(out / "summary.json")
         (out / "scenario.toml").write_text(scenario_to_toml(scenario))
         wrote = ["trajectory.csv", "trajectory.parquet", "summary.json", "scenario.toml"]
-        if not args.no_figures:
-            from .plotting import save_figures  # Matplotlib only when figures are wanted
-
-            wrote += [p.name for p in save_figures(traj, out,
-                                                   image_format=args.image_format).values()]
-        if args.html:
-            from .viewer import write_html  # Plotly only when the viewer is wanted
-
-            wrote.append(write_html(traj, out / VIEWER_FILE).name)
+        if save_figures is not None:
+            wrote += save_figures(traj, out)
+        if write_html is not None:
+            wrote.append(Path(write_html(traj, out / VIEWER_FILE)).name)
     except OSError as err:
         raise DipolarNavError(f"--out {out}: cannot write the results ({err.strerror})") from None
-    if args.animate is not None:
-        from ._animation import animate
-
+    if animate is not None:
         _write_animation(animate, traj, args, progress)
     if not args.quiet:
-        print(_summary(traj, out, wrote))
+        print("\n".join([*_summary(traj), f"  wrote {', '.join(wrote)} to {out}"]))
         if args.from_sweep is not None:
             print(_compare_recorded(traj, recorded, args))
         if args.animate is not None:
             print(_animation_line(args))
-    if not traj.trusted:
+    if not fleet and not traj.trusted:  # one vehicle's Lyapunov check failed
         print(f"dipolarnav: warning: Lyapunov check {traj.metrics['lyapunov_check']}; "
               f"the result is a numerical artefact (exit code 1)", file=sys.stderr)
     elif args.quiet and not traj.success:  # one line for the exit code, as users expect
-        _quiet_failure(traj.status.value, traj.metrics.get("message"), out)
+        _quiet_failure(_status(traj), traj.metrics.get("message"), out)
     return EXIT_OK if traj.success else EXIT_NOT_REACHED
+
+
+#: ``run --engine``: the engine of :func:`dipolarnav.simulate` each value names (none given:
+#: the compiled one, the per-run kernel for one vehicle, the fleet kernel for a fleet).
+RUN_ENGINES = {"compiled": "auto", "reference": "reference"}
+
+
+def _simulate(scenario: Scenario | FleetScenario, args: argparse.Namespace, progress):
+    """:func:`dipolarnav.simulate` with ``run``'s options; a fleet's messages name the
+    options that gave the values (``--record-every 1: recording every step ...``)."""
+    engine = args.engine or "compiled"
+    try:
+        # A fleet file has refused --no-locate-switches and --no-refine-steps already.
+        return simulate(scenario, engine=RUN_ENGINES[engine], record_every=args.record_every,
+                        locate_switches=False if args.no_locate_switches else None,
+                        refine_steps=not args.no_refine_steps, progress=progress)
+    except ScenarioError as err:
+        if not isinstance(scenario, FleetScenario):
+            raise  # one vehicle's messages name the option already
+        options = {"engine": f"--engine {engine}",
+                   "record_every": f"--record-every {args.record_every}"}
+        lines = []
+        for line in err.problems:
+            key, sep, rest = line.partition(": ")
+            lines.append(f"{options[key]}: {rest}" if key in options and sep else line)
+        raise ScenarioError(lines) from None
+
+
+def _figure_writer(fleet: bool, image_format: str):
+    """What writes a run folder's figures and gives their file names: one vehicle's
+    trajectory, history, rates and potential, a fleet's paths and separation (imported
+    here: Matplotlib only when figures are wanted)."""
+    if fleet:
+        from .fleet._figures import save_fleet_figures
+
+        return lambda traj, out: [p.name for p in save_fleet_figures(
+            traj, out, formats=(image_format,))]
+    from .plotting import save_figures
+
+    return lambda traj, out: [p.name for p in save_figures(
+        traj, out, image_format=image_format).values()]
+
 
 
 def _quiet_failure(status: str, message: str | None, out: Path) -> None:
@@ -747,98 +804,6 @@ def _previous_scenario_text(out: Path) -> str | None:
         return None
 
 
-def _compare_recorded_fleet(traj, recorded: dict | None, args: argparse.Namespace) -> str:
-    """What a fleet sweep recorded for a run beside what the run gives now."""
-    from .fleet._sweep import fleet_row
-
-    where = f"sweep {args.from_sweep} run {args.run_id}"
-    if recorded is None:
-        return f"{where}: not recorded yet (its chunk is not written); now {traj.outcome.value}"
-    now = fleet_row(traj, "")
-    names = ("outcome", "trusted", "reached", "vehicles_touched", "n_collisions", "deadlock",
-             "min_separation", "makespan", "steps")
-    same = all(recorded.get(n) == now[n] for n in names)
-    lines = [f"{where}: {'the same as recorded' if same else 'DIFFERS from the record'}",
-             f"  {'':22} {'recorded':>22} {'now':>22}"]
-    lines += [f"  {n:22} {recorded.get(n)!s:>22} {now[n]!s:>22}" for n in names]
-    return "\n".join(lines)
-
-
-def _run_fleet(args: argparse.Namespace, fleet: FleetScenario,
-               recorded: dict | None = None) -> int:
-    """``run`` of a fleet file: simulate every vehicle, write the fleet's results (and, for
-    a run of a sweep, what the sweep recorded for it beside what it gives now)."""
-    from .fleet import simulate_fleet
-
-    for given, option in ((args.no_locate_switches, "--no-locate-switches"),
-                          (args.no_refine_steps, "--no-refine-steps")):
-        if given:
-            raise DipolarNavError(f"{option}: only for one vehicle (a fleet's RK4 steps "
-                                  f"neither locate the law's switches nor are refined)")
-    changes = {}
-    if args.duration is not None:
-        changes["duration"] = args.duration
-    if args.time_step is not None:
-        changes["time_step"] = args.time_step
-    if args.field is not None:
-        changes["field_kind"] = args.field
-    if changes:
-        fleet = fleet.replace(**changes)
-    out = args.out if args.out is not None else Path("dipolarnav-out") / _folder_name(fleet.name)
-    _prepare_out(out, fleet, args)
-    # What draws the results, imported before the simulation (a long one must not end in a
-    # missing module): Matplotlib and Plotly only when they are wanted.
-    save_fleet_figures = write_fleet_html = animate_fleet = None
-    if not args.no_figures:
-        from .fleet._figures import save_fleet_figures
-    if args.html:
-        from .viewer import write_fleet_html
-    if args.animate is not None:
-        from ._animation import animate_fleet
-    progress = False if args.quiet and args.progress is None else args.progress
-    engine = args.engine or "compiled"
-    try:
-        traj = simulate_fleet(fleet, record_every=args.record_every, engine=engine,
-                              progress=progress)
-    except ScenarioError as err:  # name the options that gave the values
-        options = {"engine": f"--engine {engine}",
-                   "record_every": f"--record-every {args.record_every}"}
-        lines = []
-        for line in err.problems:
-            key, sep, rest = line.partition(": ")
-            rest = rest.replace("engine='reference'", "--engine reference")
-            lines.append(f"{options[key]}: {rest}" if key in options and sep else line)
-        raise ScenarioError(lines) from None
-    warning = uncertified_fleet_k_warning(fleet)
-    if warning is not None:
-        print(f"dipolarnav: warning: {fleet.name}: {warning}", file=sys.stderr)
-    try:
-        clear_run_outputs(out)  # none of a previous run's files is left beside these
-        traj.to_csv(out / "trajectory.csv")
-        traj.to_parquet(out / "trajectory.parquet")
-        traj.to_json(out / "summary.json")
-        (out / "scenario.toml").write_text(scenario_to_toml(fleet))
-        wrote = ["trajectory.csv", "trajectory.parquet", "summary.json", "scenario.toml"]
-        if save_fleet_figures is not None:
-            wrote += [p.name for p in save_fleet_figures(traj, out,
-                                                         formats=(args.image_format,))]
-        if write_fleet_html is not None:
-            wrote.append(Path(write_fleet_html(traj, out / VIEWER_FILE)).name)
-    except OSError as err:
-        raise DipolarNavError(f"--out {out}: cannot write the results ({err.strerror})") from None
-    if animate_fleet is not None:
-        _write_animation(animate_fleet, traj, args, progress)
-    if not args.quiet:
-        print(_fleet_summary(traj, out, wrote))
-        if args.from_sweep is not None:
-            print(_compare_recorded_fleet(traj, recorded, args))
-        if args.animate is not None:
-            print(_animation_line(args))
-    elif not traj.success:
-        _quiet_failure(traj.outcome.value, traj.metrics.get("message"), out)
-    return EXIT_OK if traj.success else EXIT_NOT_REACHED
-
-
 def _write_animation(animate, traj, args: argparse.Namespace, progress) -> None:
     """``run --animate``: the run's (or fleet's) animation, its errors naming the option."""
     try:
@@ -851,16 +816,6 @@ def _write_animation(animate, traj, args: argparse.Namespace, progress) -> None:
 def _animation_line(args: argparse.Namespace) -> str:
     frames = max(2, round(args.fps * args.animation_length))
     return f"  wrote the animation {args.animate} ({frames} frames at {args.fps:g} fps)"
-
-
-def _fleet_summary(traj, out: Path, wrote: list[str]) -> str:
-    f, m = traj.scenario, traj.metrics
-    law = "" if f.law == "paper" else f", {f.law} law"
-    head = (f"{f.name} ({_count(f.n, 'vehicle')}, {f.field_kind} field{law}, coordination "
-            f"{f.coordination}, sensing radius {f.sensing_radius:g}): {m['outcome']} - "
-            f"{traj.message}")
-    table = "\n".join(f"  {line}" if line else "" for line in traj.table().splitlines())
-    return "\n".join([head, table, f"  wrote {', '.join(wrote)} to {out}"])
 
 
 def _field(args: argparse.Namespace) -> int:
@@ -914,14 +869,12 @@ MAX_PIXELS = 20_000
 
 
 def _view(args: argparse.Namespace) -> int:
-    traj = load_run(args.directory)
-    if isinstance(traj, FleetTrajectory):
-        from .viewer import write_fleet_html as write  # Plotly only when wanted
-    else:
-        from .viewer import write_html as write
+    traj = load_run(args.directory)  # one vehicle's run or a fleet's: the viewer draws both
+    from .viewer import write_html  # Plotly only when wanted
+
     target = args.out if args.out is not None else args.directory / VIEWER_FILE
     try:
-        path = Path(write(traj, target))
+        path = Path(write_html(traj, target))
     except OSError as err:
         raise DipolarNavError(f"--out {target}: cannot write there ({err.strerror})") from None
     print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, opens offline in a browser)")
