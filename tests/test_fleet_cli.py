@@ -310,6 +310,46 @@ def test_math_of_the_pair_is_what_the_summary_says(arrive, tmp_path, capsys):
     assert math.isclose(summary["sum_of_arrival_times"], sum(times))
 
 
+def test_one_vehicle_and_a_fleet_of_one_take_the_same_path(arrive, tmp_path, monkeypatch,
+                                                          capsys):
+    """``run`` and ``view`` are one code path for one vehicle and fleets: both kinds are
+    simulated by ``dn.simulate`` (which picks the engine by kind; ``--engine`` names one of
+    its engines) and their viewer page is ``viewer.write_html``'s."""
+    import dipolarnav.cli as cli
+    import dipolarnav.viewer as viewer
+
+    simulated, pages = [], []
+    simulate, write_html = cli.simulate, viewer.write_html
+
+    def spy_simulate(scenario, **options):
+        simulated.append((type(scenario).__name__, options["engine"]))
+        return simulate(scenario, **options)
+
+    def spy_write_html(traj, path, **options):
+        pages.append(type(traj).__name__)
+        return write_html(traj, path, **options)
+
+    monkeypatch.setattr(cli, "simulate", spy_simulate)
+    monkeypatch.setattr(viewer, "write_html", spy_write_html)
+    one = tmp_path / "one.toml"
+    one.write_text(ARRIVE.rsplit("[[vehicles]]", 1)[0])  # the pair's first vehicle alone
+    short = ("--duration", "0.2", "--no-figures", "--html")
+    for name, spec, engine in (("paper", "paper", ()), ("one", one, ()),
+                               ("one-ref", one, REF), ("pair", arrive, REF)):
+        code, text, err = run("run", spec, "--out", tmp_path / name, *short, *engine,
+                              capsys=capsys)
+        assert code == 1 and "viewer.html" in text, err
+        assert run("view", tmp_path / name, capsys=capsys)[0] == 0
+    assert simulated == [("Scenario", "auto"), ("FleetScenario", "auto"),
+                         ("FleetScenario", "reference"), ("FleetScenario", "reference")]
+    assert pages == ["Trajectory", "Trajectory", "FleetTrajectory", "FleetTrajectory",
+                     "FleetTrajectory", "FleetTrajectory", "FleetTrajectory",
+                     "FleetTrajectory"]
+    # the fleet of one's run, read back, draws the page the run wrote
+    assert (tmp_path / "one" / "viewer.html").read_text() == viewer.viewer_html(
+        dn.load_run(tmp_path / "one"))
+
+
 def test_run_on_the_default_compiled_engine(arrive, tmp_path, capsys):
     """Without --engine a fleet runs on the compiled kernel, with the reference's outcome."""
     out = {}

@@ -995,6 +995,14 @@ def fleet_template(name: str) -> str:
     return files("dipolarnav").joinpath("data", FLEET_TEMPLATES[name]).read_text(encoding="utf-8")
 
 
+def _scenario(args: argparse.Namespace) -> int:
+    if args.name in FLEET_TEMPLATES:
+        sys.stdout.write(fleet_template(args.name))
+    else:
+        sys.stdout.write(scenario_to_toml(scenarios.by_name(args.name)))
+    return EXIT_OK
+
+
 def _folder_name(name: str) -> str:
     """A scenario name made safe as one folder name (no separators, no leading dots)."""
     safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).lstrip(".")
@@ -1023,27 +1031,10 @@ def _main(argv: list[str] | None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_BAD_INPUT
+    commands = {"run": _run, "field": _field, "view": _view, "check": _check,
+                "validate": _validate, "schema": _schema, "sweep": _sweep, "scenario": _scenario}
     try:
-        if args.command == "run":
-            return _run(args)
-        if args.command == "field":
-            return _field(args)
-        if args.command == "view":
-            return _view(args)
-        if args.command == "check":
-            return _check(args)
-        if args.command == "validate":
-            return _validate(args)
-        if args.command == "schema":
-            return _schema(args)
-        if args.command == "sweep":
-            return _sweep(args)
-        if args.command == "scenario":
-            if args.name in FLEET_TEMPLATES:
-                sys.stdout.write(fleet_template(args.name))
-            else:
-                sys.stdout.write(scenario_to_toml(scenarios.by_name(args.name)))
-            return EXIT_OK
+        return commands[args.command](args)
     except DipolarNavError as err:
         for line in str(err).splitlines():
             print(f"dipolarnav: error: {line}", file=sys.stderr)
@@ -1064,7 +1055,6 @@ def _main(argv: list[str] | None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
-    raise AssertionError(args.command)
 
 
 if __name__ == "__main__":  # pragma: no cover
