@@ -456,7 +456,7 @@ def _validate(args: argparse.Namespace) -> int:
         if s.k_source == "auto":
             print(f"{spec}: {s.k_summary() if fleet else s.k_certificate().summary()}")
         _warn_uncertified_k(s, spec)
-        flat = None if fleet else s.flat_field_warning()  # a fleet's start is checked per vehicle
+        flat = None if fleet else s.flat_field_warning()  # a fleet has no such check (yet)
         if flat is not None:
             print(f"dipolarnav: warning: {spec}: {flat}", file=sys.stderr)
     return EXIT_OK if ok else EXIT_BAD_INPUT
@@ -467,7 +467,8 @@ def _validity(s: Scenario | FleetScenario) -> str:
     field = f"{s.field_kind} field k = {_k_text(s)}"
     if s.field_kind == "dipolar":
         field += f", eps = {s.eps:g}"
-    obstacles, steps = _count(len(s.world.obstacles), "obstacle"), f"{s.n_steps} steps of {s.time_step:g} s"
+    obstacles = _count(len(s.world.obstacles), "obstacle")
+    steps = f"{s.n_steps} steps of {s.time_step:g} s"
     if not isinstance(s, FleetScenario):
         return (f"valid (name {s.name!r}, {obstacles}, {field}, {steps}; recording every step "
                 f"takes {_megabytes(recording_bytes(s.n_steps, 1))})")
