@@ -45,6 +45,7 @@ from . import _kernel as K
 from ._jit import allocating as _allocating
 from ._jit import compile_lock
 from ._jit import compiled as _compiled
+from ._jit import inlined as _inlined
 from ._layout import (
     P_APPROACH_RATE,
     P_GOAL_BANK,
@@ -71,8 +72,6 @@ LANES = 64
 #: Values of ``k`` the vector path has: those whose root the kernel takes by square roots.
 VECTOR_K = K.VECTOR_K
 
-_BIG = 1e300
-_TINY = 1e-300
 _LN2 = math.log(2.0)
 
 # The block's memory: ONE flat array Z of rows of LANES doubles, every row at a constant
@@ -134,9 +133,7 @@ def _field_start(n, Z, params):
         dx = Z[_T + v] - px
         dy = Z[_T + _STRIDE + v] - py
         dz = Z[_T + 2 * _STRIDE + v] - pz
-        xn = nx * dx + ny * dy + nz * dz
-        H = eps + w * xn * xn
-        f = 2.0 * w * xn / H
+        _, _, f = K.goal_terms(dx, dy, dz, nx, ny, nz, eps, w)
         Z[_SX + v] = f * nx
         Z[_SY + v] = f * ny
         Z[_SZ + v] = f * nz
@@ -166,6 +163,20 @@ def _field_obstacle(n, Z, ox, oy, oz, rr):
         Z[_SZ + v] += f * ez
 
 
+@_inlined
+def _lane_point(Z, v, px, py, pz, nx, ny, nz, ri, eps, w):
+    """``(gamma, H, b0)`` at lane ``v``'s stage position (the goal, the dipole's ``H``, the
+    boundary's factor), from the constants the lane loops read once."""
+    x = Z[_T + v]
+    y = Z[_T + _STRIDE + v]
+    z = Z[_T + 2 * _STRIDE + v]
+    dx = x - px
+    dy = y - py
+    dz = z - pz
+    xn, H, _ = K.goal_terms(dx, dy, dz, nx, ny, nz, eps, w)
+    return dx * dx + dy * dy + dz * dz, H, ri * ri - (x * x + y * y + z * z)
+
+
 @_compiled
 def _field_direct(n, Z, params, ik):
     """``V`` and the gradient's scale in the direct form (``k = ik``: 1, 2, 4 or 8);
@@ -173,25 +184,11 @@ def _field_direct(n, Z, params, ik):
     px, py, pz, nx, ny, nz = params[0], params[1], params[2], params[3], params[4], params[5]
     ri, eps, w, big_root = params[6], params[8], params[17], params[14]
     for v in range(n):
-        x = Z[_T + v]
-        y = Z[_T + _STRIDE + v]
-        z = Z[_T + 2 * _STRIDE + v]
-        dx = x - px
-        dy = y - py
-        dz = z - pz
-        gamma = dx * dx + dy * dy + dz * dz
-        xn = nx * dx + ny * dy + nz * dz
-        H = eps + w * xn * xn
-        b0 = ri * ri - (x * x + y * y + z * z)
+        gamma, H, b0 = _lane_point(Z, v, px, py, pz, nx, ny, nz, ri, eps, w)
         HG = H * Z[_G + v]
-        B = HG * b0
-        D = K.power_k(gamma, ik) + B
-        Dk = K.root_k(D, ik)
-        den = Dk * D
-        direct = ((Z[_GE + v] == 0.0) & (gamma < big_root) & (HG > _TINY) & (B > _TINY)
-                  & (B < _BIG) & (den > _TINY) & (den < _BIG))
-        Z[_V + v] = min(gamma / Dk, 1.0)
-        Z[_SCALE + v] = B / den
+        V, scale, direct = K.direct_form(gamma, HG, HG * b0, Z[_GE + v], big_root, ik)
+        Z[_V + v] = V
+        Z[_SCALE + v] = scale
         Z[_LOG + v] = 0.0 if direct else 1.0
 
 
@@ -208,16 +205,7 @@ def _field_log(n, Z, params):
     px, py, pz, nx, ny, nz = params[0], params[1], params[2], params[3], params[4], params[5]
     ri, k, eps, w = params[6], params[7], params[8], params[17]
     for v in range(n):
-        x = Z[_T + v]
-        y = Z[_T + _STRIDE + v]
-        z = Z[_T + 2 * _STRIDE + v]
-        dx = x - px
-        dy = y - py
-        dz = z - pz
-        gamma = dx * dx + dy * dy + dz * dz
-        xn = nx * dx + ny * dy + nz * dz
-        H = eps + w * xn * xn
-        b0 = ri * ri - (x * x + y * y + z * z)
+        gamma, H, b0 = _lane_point(Z, v, px, py, pz, nx, ny, nz, ri, eps, w)
         G = Z[_G + v]
         log_B = vlog(H) + vlog(G) + Z[_GE + v] * _LN2 + vlog(b0)
         log_B = log_B if ((G > 0.0) & (b0 > 0.0)) else math.nan

@@ -236,21 +236,35 @@ def potential_gradient(x, y, z, params, obstacles):
 
 
 @_inlined
-def _gradient(x, y, z, params, obstacles):
-    """:func:`potential_gradient`, inlined where it is called (the closed loop's stages)."""
+def goal_terms(dx, dy, dz, nx, ny, nz, eps, w):
+    """``(xn, H, f)`` of the dipole at ``p - p_d = (dx, dy, dz)``: ``xn = n . (p - p_d)``,
+    ``H = eps + w xn^2``, and ``f`` with ``f n`` the dipole's term of ``S = grad B / B``.
+    One definition for the scalar fields and the lane blocks (the block engine's, the
+    fleet's): the same operations, so the same bits."""
+    xn = nx * dx + ny * dy + nz * dz
+    H = eps + w * xn * xn
+    return xn, H, 2.0 * w * xn / H
+
+
+@_inlined
+def static_terms(x, y, z, params, obstacles, grow):
+    """What the field at one point takes from its goal, the obstacles and the boundary:
+    ``(dx, dy, dz, gamma, xn, H, G, G_exp, b0, sx, sy, sz)``, with ``G * 2**G_exp`` the
+    obstacles' product and ``S = (sx, sy, sz) = grad B / B`` without the vehicle terms.
+
+    Each obstacle's radius is grown by ``grow``: the single vehicle's are grown when packed
+    (``grow = -0.0``, which adds nothing to any radius, and which the compiler drops), a
+    fleet's by each vehicle's own radius. The one pass over the obstacles of
+    :func:`potential_gradient`, :func:`potential_logit` and the fleet's field."""
     dx = x - params[0]
     dy = y - params[1]
     dz = z - params[2]
     nx = params[3]
     ny = params[4]
     nz = params[5]
-    k = params[7]
     gamma = dx * dx + dy * dy + dz * dz
-    xn = nx * dx + ny * dy + nz * dz
-    w = params[17]
-    H = params[8] + w * xn * xn
+    xn, H, f = goal_terms(dx, dy, dz, nx, ny, nz, params[8], params[17])
     # S = grad(B) / B with B = H * G * beta0.
-    f = 2.0 * w * xn / H
     sx = f * nx
     sy = f * ny
     sz = f * nz
@@ -262,7 +276,7 @@ def _gradient(x, y, z, params, obstacles):
         ex = x - obstacles[i, 0]
         ey = y - obstacles[i, 1]
         ez = z - obstacles[i, 2]
-        rr = obstacles[i, 3]
+        rr = obstacles[i, 3] + grow
         g = ex * ex + ey * ey + ez * ez - rr * rr
         G *= g
         if G > _RESCALE or G < 1.0 / _RESCALE:  # rare (and taken for G <= 0, harmlessly)
@@ -278,26 +292,58 @@ def _gradient(x, y, z, params, obstacles):
     sx -= f * x
     sy -= f * y
     sz -= f * z
+    return dx, dy, dz, gamma, xn, H, G, G_exp, b0, sx, sy, sz
+
+
+@_inlined
+def field_value(A, H, G, G_exp, b0, params):
+    """``(V, scale)`` of the field from :func:`static_terms` (``G`` with any vehicle terms):
+    ``V = A / D^(1/k)`` with ``D = A^k + B`` and the gradient's ``scale = B D^(-1/k-1)``, in
+    the direct form where no product over- or underflows, else through logarithms. ``A``:
+    ``gamma``, or a fleet vehicle's ``gamma`` plus its vehicle term."""
+    k = params[7]
     HG = H * G
     B = HG * b0
-    # params[14] = _BIG**(1/k): below it gamma**k cannot overflow (no exception, no warning).
+    # params[14] = _BIG**(1/k): below it A**k cannot overflow (no exception, no warning).
     # G_exp != 0: the running product left [1e-100, 1e100] (it never went subnormal, which
     # would have cost it digits): take the log form, even if B would end in range.
     direct = False
     V = 0.0
     scale = 0.0
-    if G_exp == 0 and gamma < params[14] and HG > _TINY and _TINY < B < _BIG:
-        D = _power(gamma, k, params[16]) + B
+    if G_exp == 0 and A < params[14] and HG > _TINY and _TINY < B < _BIG:
+        D = _power(A, k, params[16]) + B
         Dk = _root(D, k, params[16])
         den = Dk * D  # D^(1 + 1/k) can over- or underflow even when B does not
         if _TINY < den < _BIG:
             direct = True
-            # gamma / D^(1/k) < 1 in exact arithmetic, but rounds up to 1 + 2^-52 where B << gamma^k.
-            V = min(gamma / Dk, 1.0)
+            # A / D^(1/k) < 1 in exact arithmetic, but rounds up to 1 + 2^-52 where B << A^k.
+            V = min(A / Dk, 1.0)
             scale = B / den
     if not direct:
-        V, scale = _log_scale(gamma, H, G, G_exp, b0, k)
-    c = gamma / k
+        V, scale = _log_scale(A, H, G, G_exp, b0, k)
+    return V, scale
+
+
+@_inlined
+def direct_form(A, HG, B, G_exp, big_root, ik):
+    """``(V, scale, direct)``: :func:`field_value`'s direct form for ``k = ik`` in
+    :data:`VECTOR_K`, without branches (for the lane blocks: the block engine's, the
+    fleet's), and whether it holds there (else the lane needs the log form)."""
+    D = power_k(A, ik) + B
+    Dk = root_k(D, ik)
+    den = Dk * D
+    direct = ((G_exp == 0.0) & (A < big_root) & (HG > _TINY) & (B > _TINY) & (B < _BIG)
+              & (den > _TINY) & (den < _BIG))
+    return min(A / Dk, 1.0), B / den, direct
+
+
+@_inlined
+def _gradient(x, y, z, params, obstacles):
+    """:func:`potential_gradient`, inlined where it is called (the closed loop's stages)."""
+    dx, dy, dz, gamma, xn, H, G, G_exp, b0, sx, sy, sz = static_terms(x, y, z, params,
+                                                                      obstacles, -0.0)
+    V, scale = field_value(gamma, H, G, G_exp, b0, params)
+    c = gamma / params[7]
     return (V, scale * (2.0 * dx - c * sx), scale * (2.0 * dy - c * sy),
             scale * (2.0 * dz - c * sz))
 
@@ -341,27 +387,11 @@ def potential_logit(x, y, z, params, obstacles):
     It falls whenever :math:`V` does, and keeps changing where :math:`V` is 1.0 to the last
     bit (a large ``k``, far from the goal), so the stall test uses it. ``-inf`` at the goal.
     """
-    dx = x - params[0]
-    dy = y - params[1]
-    dz = z - params[2]
-    gamma = dx * dx + dy * dy + dz * dz
+    dx, dy, dz, gamma, xn, H, G, G_exp, b0, _, _, _ = static_terms(x, y, z, params, obstacles,
+                                                                   -0.0)
     if gamma == 0.0:
         return -math.inf
-    xn = params[3] * dx + params[4] * dy + params[5] * dz
-    log_B = math.log(params[8] + params[17] * xn * xn)
-    G = 1.0
-    G_exp = 0
-    for i in range(obstacles.shape[0]):
-        ex = x - obstacles[i, 0]
-        ey = y - obstacles[i, 1]
-        ez = z - obstacles[i, 2]
-        rr = obstacles[i, 3]
-        G *= ex * ex + ey * ey + ez * ez - rr * rr
-        if G > _RESCALE or G < 1.0 / _RESCALE:
-            G, e = math.frexp(G)
-            G_exp += e
-    ri = params[6]
-    b0 = ri * ri - (x * x + y * y + z * z)
+    log_B = math.log(H)
     if not (G > 0.0 and b0 > 0.0):
         return math.nan
     log_B += math.log(G) + G_exp * _LN2 + math.log(b0)

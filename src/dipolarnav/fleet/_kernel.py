@@ -61,16 +61,12 @@ from numba.extending import overload
 
 from .._jit import allocating, compiled, parallel, tag_code
 from .._kernel import (
-    _BIG,
-    _LN2,
     _RESCALE,
-    _TINY,
-    _log_form,
-    _power,
-    _root,
     body_rates,
-    power_k,
-    root_k,
+    direct_form,
+    field_value,
+    goal_terms,
+    static_terms,
     times_factor,
 )
 from .._layout import (
@@ -542,44 +538,8 @@ def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr, Z):
     ``Z``: a lane block (:func:`lane_blocks`), for :func:`_vehicle_terms`.
     """
     params = P[i]
-    dx = x - params[0]
-    dy = y - params[1]
-    dz = z - params[2]
-    nx = params[3]
-    ny = params[4]
-    nz = params[5]
-    k = params[7]
-    gamma = dx * dx + dy * dy + dz * dz
-    xn = nx * dx + ny * dy + nz * dz
-    w = params[17]
-    H = params[8] + w * xn * xn
-    f = 2.0 * w * xn / H
-    sx = f * nx
-    sy = f * ny
-    sz = f * nz
-    r_i = radii[i]
-    G = 1.0
-    G_exp = 0
-    for m in range(obstacles.shape[0]):
-        ex = x - obstacles[m, 0]
-        ey = y - obstacles[m, 1]
-        ez = z - obstacles[m, 2]
-        rr = obstacles[m, 3] + r_i
-        g = ex * ex + ey * ey + ez * ez - rr * rr
-        G *= g
-        if G > _RESCALE or G < 1.0 / _RESCALE:
-            G, e = math.frexp(G)
-            G_exp += e
-        f = 2.0 / g
-        sx += f * ex
-        sy += f * ey
-        sz += f * ez
-    ri = params[6]
-    b0 = ri * ri - (x * x + y * y + z * z)
-    f = 2.0 / b0
-    sx -= f * x
-    sy -= f * y
-    sz -= f * z
+    dx, dy, dz, gamma, xn, H, G, G_exp, b0, sx, sy, sz = static_terms(x, y, z, params,
+                                                                      obstacles, radii[i])
     # The vehicle terms: C = prod b_ij (kept as C * 2**C_exp), T = grad C / C.
     ax = 2.0 * dx
     ay = 2.0 * dy
@@ -609,26 +569,8 @@ def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr, Z):
             if G > _RESCALE or G < 1.0 / _RESCALE:
                 G, e = math.frexp(G)
                 G_exp += e
-    HG = H * G
-    B = HG * b0
-    direct = False
-    V = 0.0
-    scale = 0.0
-    if G_exp == 0 and A < params[14] and HG > _TINY and _TINY < B < _BIG:
-        D = _power(A, k, params[16]) + B
-        Dk = _root(D, k, params[16])
-        den = Dk * D
-        if _TINY < den < _BIG:
-            direct = True
-            V = min(A / Dk, 1.0)
-            scale = B / den
-    if not direct:
-        if G > 0.0 and b0 > 0.0:
-            log_B = math.log(H) + math.log(G) + G_exp * _LN2 + math.log(b0)
-        else:
-            log_B = math.nan
-        V, scale = _log_form(A, log_B, k)
-    c = A / k
+    V, scale = field_value(A, H, G, G_exp, b0, params)
+    c = A / params[7]
     return V, scale * (ax - c * sx), scale * (ay - c * sy), scale * (az - c * sz)
 
 
@@ -833,10 +775,7 @@ def _field_lanes(m, Z, obstacles, ik, Y, X):
         nx = Z[_NX + v]
         ny = Z[_NY + v]
         nz = Z[_NZ + v]
-        xn = nx * dx + ny * dy + nz * dz
-        w = Z[_WD + v]
-        H = Z[_EPS + v] + w * xn * xn
-        f = 2.0 * w * xn / H
+        _, _, f = goal_terms(dx, dy, dz, nx, ny, nz, Z[_EPS + v], Z[_WD + v])
         Z[_SX + v] = f * nx
         Z[_SY + v] = f * ny
         Z[_SZ + v] = f * nz
@@ -869,9 +808,8 @@ def _field_lanes(m, Z, obstacles, ik, Y, X):
         dy = y - Z[_QY + v]
         dz = z - Z[_QZ + v]
         gamma = dx * dx + dy * dy + dz * dz
-        xn = Z[_NX + v] * dx + Z[_NY + v] * dy + Z[_NZ + v] * dz
-        w = Z[_WD + v]
-        H = Z[_EPS + v] + w * xn * xn
+        xn, H, _ = goal_terms(dx, dy, dz, Z[_NX + v], Z[_NY + v], Z[_NZ + v], Z[_EPS + v],
+                              Z[_WD + v])
         ri = Z[_RI + v]
         b0 = ri * ri - (x * x + y * y + z * z)
         f = 2.0 / b0
@@ -902,14 +840,7 @@ def _field_lanes(m, Z, obstacles, ik, Y, X):
         G_exp = G_exp_near if near else Z[_GE + v]
         # The direct form (the log form's lanes are flagged).
         HG = H * G
-        B = HG * b0
-        D = power_k(A, ik) + B
-        Dk = root_k(D, ik)
-        den = Dk * D
-        direct = ((G_exp == 0.0) & (A < Z[_BIG_ROOT + v]) & (HG > _TINY) & (B > _TINY)
-                  & (B < _BIG) & (den > _TINY) & (den < _BIG))
-        V = min(A / Dk, 1.0)
-        scale = B / den
+        V, scale, direct = direct_form(A, HG, HG * b0, G_exp, Z[_BIG_ROOT + v], ik)
         c = A / Z[_KK + v]
         gx = scale * (ax - c * sx)
         gy = scale * (ay - c * sy)
