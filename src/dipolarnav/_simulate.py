@@ -250,14 +250,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     # (after at most about a second's work without a bar); the bar moves at each. The
     # result is the same as in one call.
     chunk = max(_CHUNK_STEPS, loop.n_steps // 200) if show else _QUIET_CHUNK_STEPS
-    try:
-        while loop.running:
-            loop.advance(loop.steps + chunk)
-            if bar is not None:
-                bar.update(loop.steps)
-    finally:
-        if bar is not None:
-            bar.close(loop.steps)
+    loop.chunks(chunk, bar)
     return loop.trajectory()
 
 
@@ -299,7 +292,50 @@ def _check_record_every(record_every: int | None, *, optional: bool = False) -> 
         raise ScenarioError(f"record_every: must be a positive integer, got {record_every!r}")
 
 
-class _Loop:
+class _Chunked:
+    """A compiled run advanced a chunk of steps at a time: its kernel's status code
+    (:attr:`RUNNING` while it runs), the steps taken, the rows recorded and the wall time
+    spent in the kernel. One driver for the per-run loop and the fleet's; a subclass runs
+    its kernel in :meth:`_run`."""
+
+    #: The kernel's status code of a run still running.
+    RUNNING = _kernel.RUNNING
+
+    def _begin(self) -> None:
+        self.code, self.steps, self.rows = self.RUNNING, 0, 0
+        self.wall = 0.0
+
+    @property
+    def running(self) -> bool:
+        return self.code == self.RUNNING
+
+    def advance(self, step_end: int) -> None:
+        """Run until the run ends or step ``step_end`` (releases the GIL while it runs)."""
+        if self.code != self.RUNNING:
+            return  # ended: the kernel would record its final state again
+        wall = time.perf_counter()
+        self._run(step_end)
+        self.wall += time.perf_counter() - wall
+
+    def _run(self, step_end: int) -> None:
+        raise NotImplementedError
+
+    def chunks(self, chunk: int, bar: ProgressBar | None) -> None:
+        """Advance ``chunk`` steps at a time until the run ends, moving ``bar`` at each.
+
+        A compiled call cannot be interrupted, so Ctrl-C is answered between two chunks;
+        a run in chunks is the run in one call, bit for bit."""
+        try:
+            while self.running:
+                self.advance(self.steps + chunk)
+                if bar is not None:
+                    bar.update(self.steps)
+        finally:
+            if bar is not None:
+                bar.close(self.steps)
+
+
+class _Loop(_Chunked):
     """One run's packed inputs, buffers and carried state, advanced by the compiled kernel.
 
     ``record_every=None`` records only the start and the final state.
@@ -333,26 +369,16 @@ class _Loop:
         self.state = np.array(scenario.start.state, dtype=float)
         self.ring = np.empty((4, _kernel.stall_checkpoints(self.stall_steps)[0] + 1))
         _kernel.start_metrics(self.state, self.params, self.obstacles, self.metrics)
-        self.code, self.steps, self.rows = _kernel.RUNNING, 0, 0
-        self.wall = 0.0
+        self._begin()
 
-    @property
-    def running(self) -> bool:
-        return self.code == _kernel.RUNNING
-
-    def advance(self, step_end: int) -> None:
-        """Run until the run ends or step ``step_end`` (releases the GIL while it runs)."""
-        if self.code != _kernel.RUNNING:
-            return  # ended: the kernel would record its final state again
+    def _run(self, step_end: int) -> None:
         sc = self.scenario
-        wall = time.perf_counter()
         self.code, self.steps, self.rows = _kernel.run(
             self.state, self.steps, step_end, self.dt, self.n_steps, sc.position_tolerance,
             self.heading_tol, sc.stop_at_goal, self.stall_steps, sc.stall_tolerance, self.locate,
             self.max_halvings, self.params, self.obstacles, self.record_every, self.rows,
             self.states, self.commands, self.samples, self.metrics, self.ring, self.law,
         )
-        self.wall += time.perf_counter() - wall
 
     def trajectory(self) -> Trajectory:
         n, dt = self.rows, self.dt

@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 import sys
 import threading
-import time
 
 import numba
 import numpy as np
@@ -15,7 +14,7 @@ from numba.core import event
 from .. import _kernel as _single
 from .._jit import compile_lock
 from .._progress import ProgressBar
-from .._simulate import MAX_HALVINGS, _CompileNotice
+from .._simulate import MAX_HALVINGS, _Chunked, _CompileNotice
 from .._trajectory import Status
 from ..kinematics import heading
 from ..laws import law_code
@@ -85,8 +84,10 @@ def pack_fleet(fleet: FleetScenario) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return P, obstacles, fleet.radii.copy(), fl
 
 
-class _FleetLoop:
+class _FleetLoop(_Chunked):
     """One fleet run's packed inputs, buffers and carried state, advanced by the kernel."""
+
+    RUNNING = K.RUNNING
 
     def __init__(self, fleet: FleetScenario, record_every: int, until_all_arrived: bool,
                  parallel: bool, refine: bool = True, stop_on_deadlock: bool = False):
@@ -147,18 +148,10 @@ class _FleetLoop:
         self.hits = np.zeros((n, 3))
         self.finite = np.ones(n, dtype=np.bool_)
         self.lanes = K.lane_blocks()
-        self.code, self.steps, self.rows = K.RUNNING, 0, 0
-        self.wall = 0.0
+        self._begin()
 
-    @property
-    def running(self) -> bool:
-        return self.code == K.RUNNING
-
-    def advance(self, step_end: int) -> None:
-        if self.code != K.RUNNING:
-            return
+    def _run(self, step_end: int) -> None:
         f = self.fleet
-        wall = time.perf_counter()
         try:
             self.code, self.steps, self.rows, self.nbr = K.run(
                 self.S, self.steps, step_end, self.n_steps, self.dt, f.position_tolerance,
@@ -177,7 +170,6 @@ class _FleetLoop:
             if isinstance(err.__cause__, KeyboardInterrupt):
                 raise KeyboardInterrupt from None
             raise
-        self.wall += time.perf_counter() - wall
 
     def raw(self, threads: int) -> dict:
         n, rows = self.n, self.rows
@@ -294,13 +286,8 @@ def compiled_raw(fleet: FleetScenario, *, record_every: int = 1, until_all_arriv
     previous = numba.get_num_threads()
     numba.set_num_threads(max(used, 1))
     try:
-        while loop.running:
-            loop.advance(loop.steps + chunk)
-            if bar is not None:
-                bar.update(loop.steps)
+        loop.chunks(chunk, bar)
     finally:
         numba.set_num_threads(previous)
-        if bar is not None:
-            bar.close(loop.steps)
     return loop.raw(used)
 

@@ -59,7 +59,7 @@ import numpy as np
 from numba import prange
 from numba.extending import overload
 
-from .._jit import allocating, compiled, parallel, tag_code
+from .._jit import allocating, compiled, inlined, parallel, tag_code
 from .._kernel import (
     _RESCALE,
     body_rates,
@@ -1047,6 +1047,18 @@ def _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
     _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits)
 
 
+@inlined
+def _neighbour(t, x, y, z, S, nbr):
+    """``(j, d2)``: the vehicle of entry ``t`` of a neighbour list and its squared centre
+    distance from ``(x, y, z)`` (its position in ``S``). One definition for the observation,
+    the room and the contact checks."""
+    j = np.int64(nbr[t, 0])
+    ex = x - S[j, 0]
+    ey = y - S[j, 1]
+    ez = z - S[j, 2]
+    return j, ex * ex + ey * ey + ez * ez
+
+
 @compiled
 def _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits):
     """Vehicle ``i``'s static clearance, closest neighbour within ``d_s``, and the pairs
@@ -1064,11 +1076,7 @@ def _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits):
     ds2 = fl[F_DS2]
     track = bits.shape[0] > 0
     for t in range(nbr_start[i], nbr_start[i + 1]):
-        j = np.int64(nbr[t, 0])
-        ex = x - S[j, 0]
-        ey = y - S[j, 1]
-        ez = z - S[j, 2]
-        d2 = ex * ex + ey * ey + ez * ez
+        j, d2 = _neighbour(t, x, y, z, S, nbr)
         if d2 < ds2:
             if track and j > i and nbr[t, 3] == 0.0:
                 # Once per list: the table of bits is N^2 / 8 bytes (12 MB at N = 10 000),
@@ -1109,11 +1117,7 @@ def _room(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs):
     half = math.inf
     if fl[F_COORDINATED] != 0.0:
         for t in range(nbr_start[i], nbr_start[i + 1]):
-            j = np.int64(nbr[t, 0])
-            ex = x - S[j, 0]
-            ey = y - S[j, 1]
-            ez = z - S[j, 2]
-            d2 = ex * ex + ey * ey + ez * ez
+            j, d2 = _neighbour(t, x, y, z, S, nbr)
             if d2 < ds2:
                 g = 0.5 * (math.sqrt(d2) - r_i - radii[j])
                 if g < half:
@@ -1259,12 +1263,9 @@ def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
     vehicle_to = -1
     # Every pair, coordinated or not: contacts are what a baseline counts.
     for t in range(nbr_start[i], nbr_start[i + 1]):
-        j = np.int64(nbr[t, 0])
-        dx0 = x0 - S[j, 0]
-        dy0 = y0 - S[j, 1]
-        dz0 = z0 - S[j, 2]
+        j, d2 = _neighbour(t, x0, y0, z0, S, nbr)
         reach = r_i + radii[j] + move + moves[j]
-        if dx0 * dx0 + dy0 * dy0 + dz0 * dz0 > reach * reach:
+        if d2 > reach * reach:
             continue  # farther apart than both steps together can close
         if finite[j]:
             ex1 = NEW[j, 0]
