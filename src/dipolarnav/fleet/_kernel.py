@@ -59,18 +59,14 @@ import numpy as np
 from numba import prange
 from numba.extending import overload
 
-from .._jit import allocating, compiled, parallel, tag_code
+from .._jit import allocating, compiled, inlined, parallel, tag_code
 from .._kernel import (
-    _BIG,
-    _LN2,
     _RESCALE,
-    _TINY,
-    _log_form,
-    _power,
-    _root,
     body_rates,
-    power_k,
-    root_k,
+    direct_form,
+    field_value,
+    goal_terms,
+    static_terms,
     times_factor,
 )
 from .._layout import (
@@ -542,44 +538,8 @@ def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr, Z):
     ``Z``: a lane block (:func:`lane_blocks`), for :func:`_vehicle_terms`.
     """
     params = P[i]
-    dx = x - params[0]
-    dy = y - params[1]
-    dz = z - params[2]
-    nx = params[3]
-    ny = params[4]
-    nz = params[5]
-    k = params[7]
-    gamma = dx * dx + dy * dy + dz * dz
-    xn = nx * dx + ny * dy + nz * dz
-    w = params[17]
-    H = params[8] + w * xn * xn
-    f = 2.0 * w * xn / H
-    sx = f * nx
-    sy = f * ny
-    sz = f * nz
-    r_i = radii[i]
-    G = 1.0
-    G_exp = 0
-    for m in range(obstacles.shape[0]):
-        ex = x - obstacles[m, 0]
-        ey = y - obstacles[m, 1]
-        ez = z - obstacles[m, 2]
-        rr = obstacles[m, 3] + r_i
-        g = ex * ex + ey * ey + ez * ez - rr * rr
-        G *= g
-        if G > _RESCALE or G < 1.0 / _RESCALE:
-            G, e = math.frexp(G)
-            G_exp += e
-        f = 2.0 / g
-        sx += f * ex
-        sy += f * ey
-        sz += f * ez
-    ri = params[6]
-    b0 = ri * ri - (x * x + y * y + z * z)
-    f = 2.0 / b0
-    sx -= f * x
-    sy -= f * y
-    sz -= f * z
+    dx, dy, dz, gamma, xn, H, G, G_exp, b0, sx, sy, sz = static_terms(x, y, z, params,
+                                                                      obstacles, radii[i])
     # The vehicle terms: C = prod b_ij (kept as C * 2**C_exp), T = grad C / C.
     ax = 2.0 * dx
     ay = 2.0 * dy
@@ -609,26 +569,8 @@ def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr, Z):
             if G > _RESCALE or G < 1.0 / _RESCALE:
                 G, e = math.frexp(G)
                 G_exp += e
-    HG = H * G
-    B = HG * b0
-    direct = False
-    V = 0.0
-    scale = 0.0
-    if G_exp == 0 and A < params[14] and HG > _TINY and _TINY < B < _BIG:
-        D = _power(A, k, params[16]) + B
-        Dk = _root(D, k, params[16])
-        den = Dk * D
-        if _TINY < den < _BIG:
-            direct = True
-            V = min(A / Dk, 1.0)
-            scale = B / den
-    if not direct:
-        if G > 0.0 and b0 > 0.0:
-            log_B = math.log(H) + math.log(G) + G_exp * _LN2 + math.log(b0)
-        else:
-            log_B = math.nan
-        V, scale = _log_form(A, log_B, k)
-    c = A / k
+    V, scale = field_value(A, H, G, G_exp, b0, params)
+    c = A / params[7]
     return V, scale * (ax - c * sx), scale * (ay - c * sy), scale * (az - c * sz)
 
 
@@ -833,10 +775,7 @@ def _field_lanes(m, Z, obstacles, ik, Y, X):
         nx = Z[_NX + v]
         ny = Z[_NY + v]
         nz = Z[_NZ + v]
-        xn = nx * dx + ny * dy + nz * dz
-        w = Z[_WD + v]
-        H = Z[_EPS + v] + w * xn * xn
-        f = 2.0 * w * xn / H
+        _, _, f = goal_terms(dx, dy, dz, nx, ny, nz, Z[_EPS + v], Z[_WD + v])
         Z[_SX + v] = f * nx
         Z[_SY + v] = f * ny
         Z[_SZ + v] = f * nz
@@ -869,9 +808,8 @@ def _field_lanes(m, Z, obstacles, ik, Y, X):
         dy = y - Z[_QY + v]
         dz = z - Z[_QZ + v]
         gamma = dx * dx + dy * dy + dz * dz
-        xn = Z[_NX + v] * dx + Z[_NY + v] * dy + Z[_NZ + v] * dz
-        w = Z[_WD + v]
-        H = Z[_EPS + v] + w * xn * xn
+        xn, H, _ = goal_terms(dx, dy, dz, Z[_NX + v], Z[_NY + v], Z[_NZ + v], Z[_EPS + v],
+                              Z[_WD + v])
         ri = Z[_RI + v]
         b0 = ri * ri - (x * x + y * y + z * z)
         f = 2.0 / b0
@@ -902,14 +840,7 @@ def _field_lanes(m, Z, obstacles, ik, Y, X):
         G_exp = G_exp_near if near else Z[_GE + v]
         # The direct form (the log form's lanes are flagged).
         HG = H * G
-        B = HG * b0
-        D = power_k(A, ik) + B
-        Dk = root_k(D, ik)
-        den = Dk * D
-        direct = ((G_exp == 0.0) & (A < Z[_BIG_ROOT + v]) & (HG > _TINY) & (B > _TINY)
-                  & (B < _BIG) & (den > _TINY) & (den < _BIG))
-        V = min(A / Dk, 1.0)
-        scale = B / den
+        V, scale, direct = direct_form(A, HG, HG * b0, G_exp, Z[_BIG_ROOT + v], ik)
         c = A / Z[_KK + v]
         gx = scale * (ax - c * sx)
         gy = scale * (ay - c * sy)
@@ -1116,6 +1047,18 @@ def _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
     _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits)
 
 
+@inlined
+def _neighbour(t, x, y, z, S, nbr):
+    """``(j, d2)``: the vehicle of entry ``t`` of a neighbour list and its squared centre
+    distance from ``(x, y, z)`` (its position in ``S``). One definition for the observation,
+    the room and the contact checks."""
+    j = np.int64(nbr[t, 0])
+    ex = x - S[j, 0]
+    ey = y - S[j, 1]
+    ez = z - S[j, 2]
+    return j, ex * ex + ey * ey + ez * ez
+
+
 @compiled
 def _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits):
     """Vehicle ``i``'s static clearance, closest neighbour within ``d_s``, and the pairs
@@ -1133,11 +1076,7 @@ def _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits):
     ds2 = fl[F_DS2]
     track = bits.shape[0] > 0
     for t in range(nbr_start[i], nbr_start[i + 1]):
-        j = np.int64(nbr[t, 0])
-        ex = x - S[j, 0]
-        ey = y - S[j, 1]
-        ez = z - S[j, 2]
-        d2 = ex * ex + ey * ey + ez * ez
+        j, d2 = _neighbour(t, x, y, z, S, nbr)
         if d2 < ds2:
             if track and j > i and nbr[t, 3] == 0.0:
                 # Once per list: the table of bits is N^2 / 8 bytes (12 MB at N = 10 000),
@@ -1178,11 +1117,7 @@ def _room(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs):
     half = math.inf
     if fl[F_COORDINATED] != 0.0:
         for t in range(nbr_start[i], nbr_start[i + 1]):
-            j = np.int64(nbr[t, 0])
-            ex = x - S[j, 0]
-            ey = y - S[j, 1]
-            ez = z - S[j, 2]
-            d2 = ex * ex + ey * ey + ez * ez
+            j, d2 = _neighbour(t, x, y, z, S, nbr)
             if d2 < ds2:
                 g = 0.5 * (math.sqrt(d2) - r_i - radii[j])
                 if g < half:
@@ -1328,12 +1263,9 @@ def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
     vehicle_to = -1
     # Every pair, coordinated or not: contacts are what a baseline counts.
     for t in range(nbr_start[i], nbr_start[i + 1]):
-        j = np.int64(nbr[t, 0])
-        dx0 = x0 - S[j, 0]
-        dy0 = y0 - S[j, 1]
-        dz0 = z0 - S[j, 2]
+        j, d2 = _neighbour(t, x0, y0, z0, S, nbr)
         reach = r_i + radii[j] + move + moves[j]
-        if dx0 * dx0 + dy0 * dy0 + dz0 * dz0 > reach * reach:
+        if d2 > reach * reach:
             continue  # farther apart than both steps together can close
         if finite[j]:
             ex1 = NEW[j, 0]
