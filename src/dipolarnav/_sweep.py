@@ -182,17 +182,13 @@ def _warn_uncertified(scenarios) -> None:
 def chunk_table(design: SweepDesign, chunk: int, *, workers: int = 1) -> pa.Table:
     """Simulate the runs of one chunk and return their rows (the results table's columns).
 
+    Both kinds of sweep: every row starts with the run's ids and parameters, then come the
+    metrics of its vehicle (:func:`_vehicle_columns`) or of its fleet
+    (:func:`dipolarnav.fleet._sweep.fleet_columns`, which runs each fleet on one thread).
     Deterministic given the design and the chunk: only ``wall_time`` may differ between
     two calls.
     """
-    if design.is_fleet:
-        from .fleet._sweep import fleet_chunk_table
-
-        return fleet_chunk_table(design, chunk)
     infos = [design.run_info(run) for run in design.chunk_runs(chunk)]
-    scenarios = [design.scenario_for(info) for info in infos]
-    _warn_uncertified(scenarios)
-    batch = simulate_batch(scenarios, workers=workers, progress=False)
     columns: dict[str, pa.Array] = {
         "run": pa.array([i.run for i in infos], pa.int64()),
         "point": pa.array([i.point for i in infos], pa.int64()),
@@ -203,6 +199,22 @@ def chunk_table(design: SweepDesign, chunk: int, *, workers: int = 1) -> pa.Tabl
     for name, kind in design.column_kinds().items():
         columns[name] = pa.array([design.column_value(name, i.values[name]) for i in infos],
                                  types[kind])
+    if design.is_fleet:
+        from .fleet._sweep import fleet_columns
+
+        fleet_columns(design, infos, columns)
+    else:
+        _vehicle_columns(design, infos, columns, workers)
+    return pa.table(columns)
+
+
+def _vehicle_columns(design: SweepDesign, infos, columns: dict[str, pa.Array],
+                     workers: int) -> None:
+    """Simulate the single-vehicle runs ``infos`` as one batch and add their columns to
+    ``columns``: ``n_obstacles``, ``status``, ``success`` and every metric."""
+    scenarios = [design.scenario_for(info) for info in infos]
+    _warn_uncertified(scenarios)
+    batch = simulate_batch(scenarios, workers=workers, progress=False)
     columns["n_obstacles"] = pa.array([len(s.world.obstacles) for s in scenarios], pa.int64())
     columns["status"] = pa.array([t.status.value for t in batch.runs], pa.string())
     columns["success"] = pa.array([bool(t.success) for t in batch.runs], pa.bool_())
@@ -211,7 +223,6 @@ def chunk_table(design: SweepDesign, chunk: int, *, workers: int = 1) -> pa.Tabl
             continue
         values = [t.metrics[name] for t in batch.runs]
         columns[name] = pa.array(values, _metric_type(values))
-    return pa.table(columns)
 
 
 @functools.lru_cache(maxsize=8)

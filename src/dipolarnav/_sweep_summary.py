@@ -304,7 +304,63 @@ def _groups(values: list[Any]) -> tuple[bool, list[tuple[Any, str, list[float] |
 # -- the summary ----------------------------------------------------------------------------
 
 @dataclass
-class SweepSummary:
+class _Summary:
+    """What a sweep of either kind found: its JSON-able ``data`` and its failed runs, and the
+    files both kinds write from them (:class:`SweepSummary`, and
+    :class:`~dipolarnav.fleet.FleetSweepSummary` of a fleet sweep, say what is in them)."""
+
+    data: dict[str, Any]
+    failures: list[dict[str, Any]] = field(default_factory=list)
+    parameters: list[str] = field(default_factory=list)
+    directory: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The summary as JSON-able data (NaN and infinities as ``None``), what summary.json holds."""
+        return _jsonable(self.data)
+
+    def _failure_fields(self) -> list[str]:
+        """The columns of failures.csv after the run's ids and parameters (keys of a failure)."""
+        raise NotImplementedError
+
+    def _write_figures(self, folder: Path) -> dict[str, Path]:
+        return {}  # a fleet sweep's summary has none
+
+    def write(self, directory: str | Path) -> dict[str, Path]:
+        """Write ``summary.json``, ``failures.csv`` and the figures (``figures/*.png``, of a
+        sweep of single vehicles) into ``directory``, each atomically.
+
+        Parameters
+        ----------
+        directory : str or Path
+            Created if missing (usually the sweep's output folder).
+
+        Returns
+        -------
+        dict
+            Name -> path of every file written (``"summary"``, ``"failures"``, the figures).
+        """
+        out = Path(directory)
+        out.mkdir(parents=True, exist_ok=True)
+        written: dict[str, Path] = {}
+        path = out / "summary.json"
+        atomic_write(path, json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n")
+        written["summary"] = path
+        fields = self._failure_fields()
+        text = io.StringIO(newline="")
+        w = csv.writer(text)  # None as the empty string
+        w.writerow([*BASE_COLUMNS, *self.parameters, *fields])
+        for f in self.failures:
+            w.writerow([*(f[c] for c in BASE_COLUMNS),
+                        *(f["parameters"].get(p) for p in self.parameters),
+                        *(f[c] for c in fields)])
+        written["failures"] = out / "failures.csv"
+        atomic_write(written["failures"], text.getvalue())  # a full disk leaves the old file
+        written.update(self._write_figures(out / "figures"))
+        return written
+
+
+@dataclass
+class SweepSummary(_Summary):
     """What a sweep found, computed by :func:`summarize`.
 
     Attributes
@@ -322,17 +378,7 @@ class SweepSummary:
         The sweep folder named in the reproducing commands.
     """
 
-    data: dict[str, Any]
-    failures: list[dict[str, Any]] = field(default_factory=list)
-    parameters: list[str] = field(default_factory=list)
-    directory: str | None = None
     _table_columns: dict[str, list[Any]] = field(default_factory=dict, repr=False)
-
-    # -- plain data
-
-    def to_dict(self) -> dict[str, Any]:
-        """The summary as JSON-able data (NaN and infinities as ``None``), what summary.json holds."""
-        return _jsonable(self.data)
 
     # -- text
 
@@ -444,43 +490,8 @@ class SweepSummary:
 
     # -- files
 
-    def write(self, directory: str | Path) -> dict[str, Path]:
-        """Write ``summary.json``, ``failures.csv`` and ``figures/*.png`` into ``directory``.
-
-        Parameters
-        ----------
-        directory : str or Path
-            Created if missing (usually the sweep's output folder).
-
-        Returns
-        -------
-        dict
-            Name -> path of every file written (``"summary"``, ``"failures"``, the figures).
-        """
-        out = Path(directory)
-        out.mkdir(parents=True, exist_ok=True)
-        written: dict[str, Path] = {}
-        path = out / "summary.json"
-        atomic_write(path, json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n")
-        written["summary"] = path
-        written["failures"] = self._write_failures(out / "failures.csv")
-        written.update(self._write_figures(out / "figures"))
-        return written
-
-    def _write_failures(self, path: Path) -> Path:
-        header = ["run", "point", "replicate", "seed", *self.parameters, "n_obstacles", "status",
-                  "message", "lyapunov_check", "command"]
-        text = io.StringIO(newline="")
-        w = csv.writer(text)
-        w.writerow(header)
-        for f in self.failures:
-            w.writerow([f["run"], f["point"], f["replicate"], f["seed"],
-                        *("" if f["parameters"].get(p) is None else f["parameters"][p]
-                          for p in self.parameters),
-                        "" if f["n_obstacles"] is None else f["n_obstacles"], f["status"],
-                        f["message"], f["lyapunov_check"], f["command"]])
-        atomic_write(path, text.getvalue())  # a full disk leaves the old file, not half a file
-        return path
+    def _failure_fields(self) -> list[str]:
+        return ["n_obstacles", "status", "message", "lyapunov_check", "command"]
 
     def _write_figures(self, folder: Path) -> dict[str, Path]:
         from matplotlib.figure import Figure
@@ -680,26 +691,77 @@ def _lyapunov_reason(text: str) -> str:
     return "other"
 
 
+# The steps both kinds of summary take (summarize here, summarize_fleets for fleet sweeps): the
+# same checks of the table, the same grouping by parameter, the same failed-run records.
+
+def _checked(table, parameters) -> list[str]:
+    """``parameters`` as a list, once ``table`` is known to be a table."""
+    import pyarrow as pa
+
+    if not isinstance(table, pa.Table):
+        raise DipolarNavError(f"table: must be a pyarrow.Table, got {type(table).__name__}")
+    return check_strings(parameters, "parameters")
+
+
+def _columns(table, parameters: list[str], required: Sequence[str], optional: Sequence[str],
+             hint: str) -> dict[str, list[Any]]:
+    """The columns of ``table`` a summary reads, as lists (``optional`` ones missing: nulls).
+
+    Raises
+    ------
+    DipolarNavError
+        If a ``required`` column or a parameter's column is missing.
+    """
+    missing = [c for c in required if c not in table.column_names]
+    if missing:
+        raise DipolarNavError(f"table: missing column(s) {', '.join(missing)} ({hint})")
+    for p in parameters:
+        if p not in table.column_names:
+            raise DipolarNavError(f"parameters: {p!r} is not a column of the results table")
+    wanted = {*required, *parameters, *optional}
+    cols = {c: table.column(c).to_pylist() for c in table.column_names if c in wanted}
+    for c in optional:
+        cols.setdefault(c, [None] * table.num_rows)
+    return cols
+
+
+def _by_parameter(cols: dict[str, list[Any]], names: Sequence[str], of_rows) -> dict[str, Any]:
+    """Each parameter's groups of runs (its values, or quantile bins): value, label, range
+    (of a bin), then what ``of_rows(rows)`` says of the group's rows."""
+    out = {}
+    for name in names:
+        binned, groups = _groups(cols[name])
+        out[name] = {"binned": binned, "values": [
+            {"value": value, "label": label, **({"range": rng} if rng is not None else {}),
+             **of_rows(rows)} for value, label, rng, rows in groups]}
+    return out
+
+
+def _failed_run(cols: dict[str, list[Any]], i: int, parameters: Sequence[str]) -> dict[str, Any]:
+    """The first entries of the record of a failed run: its ids and parameters."""
+    return {**{c: int(cols[c][i]) for c in BASE_COLUMNS},
+            "parameters": {p: cols[p][i] for p in parameters}}
+
+
+def _failures_data(failures: list[dict[str, Any]]) -> dict[str, Any]:
+    """summary.json's ``failures``: every failed run's id, the first ones in full."""
+    return {"count": len(failures), "runs": [f["run"] for f in failures],
+            "first": failures[:JSON_FAILURES], "all_in": "failures.csv"}
+
+
 def summarize(table, parameters: Sequence[str], *, directory: str | Path | None = None,
               reproduce: str = REPRODUCE) -> SweepSummary:
     """Summarize the results table of a sweep of single vehicles: the parameters, returns
     and errors of :func:`dipolarnav.summarize`, which takes a fleet sweep's rows as well
     (to :func:`dipolarnav.fleet.summarize_fleets`). Returns a :class:`SweepSummary`."""
-    import pyarrow as pa
-
-    if not isinstance(table, pa.Table):
-        raise DipolarNavError(f"table: must be a pyarrow.Table, got {type(table).__name__}")
-    parameters = check_strings(parameters, "parameters")
+    parameters = _checked(table, parameters)
     if directory is not None:
         directory = check_path(directory, "directory")
     if not isinstance(reproduce, str):
         raise DipolarNavError(f"reproduce: must be a string, got {describe(reproduce)}")
-    missing = [c for c in _REQUIRED if c not in table.column_names]
-    if missing:
-        raise DipolarNavError(f"table: missing column(s) {', '.join(missing)} (see SWEEP_CONTRACT)")
-    for p in parameters:
-        if p not in table.column_names:
-            raise DipolarNavError(f"parameters: {p!r} is not a column of the results table")
+    cols = _columns(table, parameters, _REQUIRED,
+                    ("message", "lyapunov_check", "time_to_goal", "min_clearance", "path_length",
+                     "max_potential_increase", "n_obstacles"), "see SWEEP_CONTRACT")
     dir_text = "DIR" if directory is None else shlex.quote(str(directory))
     try:
         reproduce.format(directory=dir_text, run=0)
@@ -707,13 +769,7 @@ def summarize(table, parameters: Sequence[str], *, directory: str | Path | None 
         raise DipolarNavError(f"reproduce: only {{directory}} and {{run}} may be used, got "
                               f"{reproduce!r} ({err})") from err
 
-    wanted = {*_REQUIRED, *parameters, "n_obstacles", "message", "lyapunov_check", "time_to_goal",
-              "min_clearance", "path_length", "max_potential_increase"}
-    cols = {c: table.column(c).to_pylist() for c in table.column_names if c in wanted}
     n = table.num_rows
-    for c in ("message", "lyapunov_check", "time_to_goal", "min_clearance", "path_length",
-              "max_potential_increase", "n_obstacles"):
-        cols.setdefault(c, [None] * n)
     status = cols["status"]
     success = np.array([bool(s) for s in cols["success"]], dtype=bool)
     runs = cols["run"]
@@ -764,7 +820,6 @@ def summarize(table, parameters: Sequence[str], *, directory: str | Path | None 
                                            if r]),
             "path_length": _distribution(cols["path_length"]),
         },
-        "by_parameter": {},
     }
     # n_obstacles always, unless a swept parameter is the same column (random_world.n_obstacles).
     names = parameters + (["n_obstacles"] if "n_obstacles" in table.column_names
@@ -785,16 +840,7 @@ def summarize(table, parameters: Sequence[str], *, directory: str | Path | None 
             "median_min_clearance": _median([min_clear[i] for i in rows]),
         }
 
-    for name in names:
-        binned, groups = _groups(cols[name])
-        entries = []
-        for value, label, rng, rows in groups:
-            entry: dict[str, Any] = {"value": value, "label": label}
-            if rng is not None:
-                entry["range"] = rng
-            entry.update(outcome(rows))
-            entries.append(entry)
-        data["by_parameter"][name] = {"binned": binned, "values": entries}
+    data["by_parameter"] = _by_parameter(cols, names, outcome)
     # Design points (the grid's combinations): the joint answer, such as which k for how many
     # obstacles, that the per-parameter margins average away. Parameters listed are those
     # constant over the point (the grid's; [random] draws vary within it).
@@ -811,15 +857,12 @@ def summarize(table, parameters: Sequence[str], *, directory: str | Path | None 
     for i in np.flatnonzero(~success):
         run = int(runs[i])
         failures.append({
-            "run": run, "point": int(cols["point"][i]), "replicate": int(cols["replicate"][i]),
-            "seed": int(cols["seed"][i]),
-            "parameters": {p: cols[p][i] for p in parameters},
+            **_failed_run(cols, i, parameters),
             "n_obstacles": cols["n_obstacles"][i],
             "status": status[i], "message": cols["message"][i] or "",
             "lyapunov_check": cols["lyapunov_check"][i] or "",
             "command": reproduce.format(directory=dir_text, run=run)})
-    data["failures"] = {"count": len(failures), "runs": [f["run"] for f in failures],
-                        "first": failures[:JSON_FAILURES], "all_in": "failures.csv"}
+    data["failures"] = _failures_data(failures)
     return SweepSummary(data=data, failures=failures, parameters=parameters,
                         directory=None if directory is None else str(directory),
                         _table_columns={"min_clearance": cols["min_clearance"],

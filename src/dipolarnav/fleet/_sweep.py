@@ -3,7 +3,8 @@
 A sweep whose base scenario is a fleet file (docs/sweeps.md, "Fleet sweeps") runs each of its
 runs as one fleet on the compiled kernel, on one thread (the sweep runs fleets in parallel,
 across threads or Dask workers, as it runs single vehicles). :func:`fleet_chunk_table` makes a
-chunk's rows (:data:`FLEET_COLUMNS`); :func:`summarize_fleets` turns a fleet sweep's rows into
+chunk's rows (:data:`FLEET_COLUMNS`, after the ids and parameters every sweep's rows start
+with: :func:`dipolarnav._sweep.chunk_table`); :func:`summarize_fleets` turns a fleet sweep's rows into
 a :class:`FleetSweepSummary`: collision, deadlock and all-reached rates with 95% Wilson
 intervals, the minimum separation and the makespan as quantiles, side by side for each
 ``coordination`` (the baseline ``"none"`` beside ``"decentralized"``), the same per value of
@@ -13,32 +14,33 @@ command that reproduces it.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import shlex
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .._errors import DipolarNavError
-from .._limits import check_strings
-from .._sweep_folder import atomic_write
 from .._sweep_summary import (
+    JSON_FAILURES,
+    TEXT_FAILURES,
     _aligned,
+    _by_parameter,
+    _checked,
+    _columns,
     _distribution,
-    _fmt_number,
-    _groups,
-    _jsonable,
+    _failed_run,
+    _failures_data,
+    _opt,
     _proportion,
     _rate_ci,
+    _Summary,
 )
 
-__all__ = ["FLEET_COLUMNS", "FleetSweepSummary", "fleet_chunk_table", "fleet_row",
+__all__ = ["FLEET_COLUMNS", "FleetSweepSummary", "fleet_columns", "fleet_row",
            "summarize_fleets"]
 
 #: The columns of a fleet sweep's row after the run's ids and parameters, and their Arrow
@@ -89,19 +91,6 @@ FLEET_COLUMNS: dict[str, str] = {
     "wall_time": "float",
     "command": "string",
 }
-
-_QUANTILE_KEYS = ("min", "q01", "q05", "median", "q95", "max")
-#: Failed runs listed in :meth:`FleetSweepSummary.text` (all of them are in failures.csv).
-TEXT_FAILURES = 20
-#: Failed runs given in full in summary.json (all their ids are listed).
-JSON_FAILURES = 100
-
-
-def _arrow_type(kind: str):
-    import pyarrow as pa
-
-    return {"string": pa.string(), "int": pa.int64(), "float": pa.float64(),
-            "bool": pa.bool_()}[kind]
 
 
 def _pair_text(pair) -> str | None:
@@ -163,51 +152,39 @@ def _median(vehicles, key: str) -> float | None:
     return float(np.median(values)) if values else None
 
 
-def fleet_chunk_table(design, chunk: int):
-    """Simulate the fleets of one chunk of a fleet sweep and return their rows.
+def fleet_columns(design, infos, columns: dict[str, Any]) -> None:
+    """Simulate the fleets of the runs ``infos`` of a fleet sweep and add their
+    :data:`FLEET_COLUMNS` to ``columns`` (the rows' ids and parameters, which
+    :func:`dipolarnav._sweep.chunk_table` makes alike for both kinds of sweep).
 
     Each run is one fleet on the compiled kernel with one thread, recorded sparsely (the
-    metrics are measured at every step whatever the recording). Deterministic given the
-    design and the chunk: only ``wall_time`` differs between two calls.
+    metrics are measured at every step whatever the recording): deterministic given the
+    runs, but for ``wall_time``.
 
     Parameters
     ----------
     design : SweepDesign
         A fleet sweep (``design.is_fleet``).
-    chunk : int
-
-    Returns
-    -------
-    pyarrow.Table
-        ``run``, ``point``, ``replicate``, ``seed``, one column per parameter, then
-        :data:`FLEET_COLUMNS`.
+    infos : list of RunInfo
+        The runs (of one chunk).
+    columns : dict
+        Column name -> pyarrow array; a swept key of a metric's name (``coordination``)
+        stays, the metric is it.
     """
     import pyarrow as pa
 
     from ._simulate import simulate_fleet
 
-    infos = [design.run_info(run) for run in design.chunk_runs(chunk)]
     rows = []
     for info in infos:
         fleet = design.scenario_for(info)
         traj = simulate_fleet(fleet, record_every=max(1, fleet.n_steps), threads=1,
                               progress=False)
         rows.append(fleet_row(traj, design.reproduce_command(info)))
-    columns: dict[str, pa.Array] = {
-        "run": pa.array([i.run for i in infos], pa.int64()),
-        "point": pa.array([i.point for i in infos], pa.int64()),
-        "replicate": pa.array([i.replicate for i in infos], pa.int64()),
-        "seed": pa.array([i.seed for i in infos], pa.int64()),
-    }
-    types = {"float": pa.float64(), "int": pa.int64(), "string": pa.string(), "toml": pa.string()}
-    for name, kind in design.column_kinds().items():
-        columns[name] = pa.array([design.column_value(name, i.values[name]) for i in infos],
-                                 types[kind])
+    types = {"string": pa.string(), "int": pa.int64(), "float": pa.float64(), "bool": pa.bool_()}
     for name, kind in FLEET_COLUMNS.items():
-        if name in columns:  # a swept key of the same name (coordination): the metric is it
-            continue
-        columns[name] = pa.array([r[name] for r in rows], _arrow_type(kind))
-    return pa.table(columns)
+        if name not in columns:
+            columns[name] = pa.array([r[name] for r in rows], types[kind])
 
 
 # -- the summary ------------------------------------------------------------------------------
@@ -217,7 +194,7 @@ _REQUIRED = ("run", "point", "replicate", "seed", "n", "outcome", "success", "tr
 
 
 @dataclass
-class FleetSweepSummary:
+class FleetSweepSummary(_Summary):
     """What a fleet sweep found, computed by :func:`summarize_fleets`.
 
     Attributes
@@ -232,15 +209,6 @@ class FleetSweepSummary:
     parameters : list of str
     directory : str or None
     """
-
-    data: dict[str, Any]
-    failures: list[dict[str, Any]] = field(default_factory=list)
-    parameters: list[str] = field(default_factory=list)
-    directory: str | None = None
-
-    def to_dict(self) -> dict[str, Any]:
-        """The summary as JSON-able data (what summary.json holds)."""
-        return _jsonable(self.data)
 
     def headline(self) -> str:
         """One line per coordination: runs, collision, deadlock and all-reached rates."""
@@ -320,43 +288,10 @@ class FleetSweepSummary:
                 out.append(f"    {f['command']}")
         return "\n".join(out)
 
-    def write(self, directory: str | Path) -> dict[str, Path]:
-        """Write ``summary.json`` and ``failures.csv`` into ``directory`` (atomically).
-
-        Parameters
-        ----------
-        directory : str or Path
-            Created if missing (usually the sweep's output folder).
-
-        Returns
-        -------
-        dict
-            ``"summary"`` and ``"failures"``: the paths written.
-        """
-        out = Path(directory)
-        out.mkdir(parents=True, exist_ok=True)
-        path = out / "summary.json"
-        atomic_write(path, json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n")
+    def _failure_fields(self) -> list[str]:
         swept = "coordination" in self.parameters  # then its column is the parameter's
-        header = ["run", "point", "replicate", "seed", *self.parameters,
-                  *([] if swept else ["coordination"]), "n", "n_obstacles", "outcome",
-                  "trusted", "message", "command"]
-        text = io.StringIO(newline="")
-        w = csv.writer(text)
-        w.writerow(header)
-        for f in self.failures:
-            w.writerow([f["run"], f["point"], f["replicate"], f["seed"],
-                        *("" if f["parameters"].get(p) is None else f["parameters"][p]
-                          for p in self.parameters),
-                        *([] if swept else [f["coordination"]]), f["n"], f["n_obstacles"],
-                        f["outcome"], f["trusted"], f["message"], f["command"]])
-        failures = out / "failures.csv"
-        atomic_write(failures, text.getvalue())
-        return {"summary": path, "failures": failures}
-
-
-def _opt(v) -> str:
-    return "n/a" if v is None else _fmt_number(v)
+        return [*([] if swept else ["coordination"]), "n", "n_obstacles", "outcome", "trusted",
+                "message", "command"]
 
 
 def _group(cols: dict[str, list], rows: np.ndarray) -> dict[str, Any]:
@@ -422,23 +357,10 @@ def summarize_fleets(table, parameters: Sequence[str], *, directory: str | Path 
     DipolarNavError
         If the table lacks a column of a fleet sweep or a parameter's column.
     """
-    import pyarrow as pa
-
-    if not isinstance(table, pa.Table):
-        raise DipolarNavError(f"table: must be a pyarrow.Table, got {type(table).__name__}")
-    parameters = check_strings(parameters, "parameters")
-    missing = [c for c in _REQUIRED if c not in table.column_names]
-    if missing:
-        raise DipolarNavError(f"table: missing column(s) {', '.join(missing)} (not a fleet "
-                              f"sweep's results?)")
-    for p in parameters:
-        if p not in table.column_names:
-            raise DipolarNavError(f"parameters: {p!r} is not a column of the results table")
-    wanted = {*_REQUIRED, *parameters, "conflicts", "message", "n_obstacles", "jam_time"}
-    cols = {c: table.column(c).to_pylist() for c in table.column_names if c in wanted}
+    parameters = _checked(table, parameters)
+    cols = _columns(table, parameters, _REQUIRED, ("conflicts", "message", "n_obstacles",
+                                                   "jam_time"), "not a fleet sweep's results?")
     n = table.num_rows
-    for c in ("conflicts", "message", "n_obstacles", "jam_time"):
-        cols.setdefault(c, [None] * n)
     coordination = cols["coordination"]
     names = sorted(set(coordination), key=lambda c: (c != "decentralized", c))
     idx = np.arange(n)
@@ -449,15 +371,10 @@ def summarize_fleets(table, parameters: Sequence[str], *, directory: str | Path 
 
     data: dict[str, Any] = {"format": 1, "kind": "fleet",
                             "directory": None if directory is None else str(directory),
-                            "runs": n, "by_coordination": by_coordination(idx),
-                            "by_parameter": {}}
+                            "runs": n, "by_coordination": by_coordination(idx)}
     others = [p for p in parameters if p != "coordination"]
-    for name in others:
-        binned, groups = _groups(cols[name])
-        data["by_parameter"][name] = {"binned": binned, "values": [
-            {"value": value, "label": label, **({"range": rng} if rng is not None else {}),
-             "n": int(rows.size), "by_coordination": by_coordination(rows)}
-            for value, label, rng, rows in groups]}
+    data["by_parameter"] = _by_parameter(cols, others, lambda rows: {
+        "n": int(rows.size), "by_coordination": by_coordination(rows)})
     data["pairs"] = _pairs(cols, others, names)
 
     base = "base.toml" if directory is None else str(Path(directory) / "base.toml")
@@ -469,15 +386,11 @@ def summarize_fleets(table, parameters: Sequence[str], *, directory: str | Path 
             words[2] = base
             command = shlex.join(words)
         failures.append({
-            "run": int(cols["run"][i]), "point": int(cols["point"][i]),
-            "replicate": int(cols["replicate"][i]), "seed": int(cols["seed"][i]),
-            "parameters": {p: cols[p][i] for p in parameters},
-            "coordination": coordination[i], "n": int(cols["n"][i]),
+            **_failed_run(cols, i, parameters), "coordination": coordination[i], "n": int(cols["n"][i]),
             "n_obstacles": cols["n_obstacles"][i], "outcome": cols["outcome"][i],
             "trusted": bool(cols["trusted"][i]), "message": cols["message"][i] or "",
             "command": command})
-    data["failures"] = {"count": len(failures), "runs": [f["run"] for f in failures],
-                        "first": failures[:JSON_FAILURES], "all_in": "failures.csv"}
+    data["failures"] = _failures_data(failures)
     return FleetSweepSummary(data=data, failures=failures, parameters=parameters,
                              directory=None if directory is None else str(directory))
 
