@@ -354,3 +354,47 @@ def test_the_benchmark_fleet_sweep_is_valid():
     fleet = design.scenario_for(0)
     assert fleet.world.obstacles and not math.isnan(fleet.duration)
     assert parse_fleet(tomllib.loads(design.base_toml())).n == 16
+
+
+def test_a_sweep_of_one_vehicle_and_of_a_fleet_of_one_take_the_same_path(tmp_path: Path):
+    """One sweep path with a different vehicle count: the paper's scenario swept alone and as a
+    fleet of one gives the same ids and parameter columns, the same groups by parameter, the
+    same failed runs, and failures.csv the same columns before each kind's own."""
+    from dipolarnav._sweep_summary import _Summary
+    from dipolarnav.fleet import FleetScenario
+
+    paper = dn.scenarios.paper()
+    (tmp_path / "one.toml").write_text(dn._files.scenario_to_toml(paper))
+    (tmp_path / "fleet.toml").write_text(dn._files.scenario_to_toml(FleetScenario.of_one(paper)))
+    text = ('name = "{}"\nscenario = "{}.toml"\nseed = 1\nreplicates = 1\nchunk_size = 4\n\n'
+            '[grid]\n"simulation.duration" = [5.0, 250.0]\n"field.eps" = [0.05, 0.1]\n')
+    tables, summaries = [], []
+    for name in ("one", "fleet"):
+        design = SweepDesign.from_text(text.format(name, name), source=f"{name}.toml",
+                                       base_dir=tmp_path)
+        assert design.is_fleet == (name == "fleet")
+        run_sweep(design, tmp_path / f"{name}-out", workers=1, progress=False)
+        tables.append(dn.load_results(tmp_path / f"{name}-out"))
+        summaries.append(dn.summarize(tables[-1], design.parameters,
+                                      directory=tmp_path / f"{name}-out"))
+    one, fleet = tables
+    shared = ["run", "point", "replicate", "seed", "simulation.duration", "field.eps",
+              "n_obstacles", "success"]
+    assert one.select(shared).equals(fleet.select(shared))
+    assert one["success"].to_pylist() == [False, False, True, True]  # 5 s: a timeout
+    assert fleet["n"].to_pylist() == [1] * 4
+    single, of_one = summaries
+    assert isinstance(single, dn.SweepSummary) and isinstance(of_one, dn.fleet.FleetSweepSummary)
+    assert isinstance(single, _Summary) and isinstance(of_one, _Summary)
+    assert [f["run"] for f in single.failures] == [f["run"] for f in of_one.failures] == [0, 1]
+    for key in ("count", "runs", "all_in"):
+        assert single.to_dict()["failures"][key] == of_one.to_dict()["failures"][key]
+    for p in design.parameters:
+        a, b = single.data["by_parameter"][p], of_one.data["by_parameter"][p]
+        assert a["binned"] == b["binned"]
+        assert [(g["label"], g["n"]) for g in a["values"]] == [(g["label"], g["n"])
+                                                               for g in b["values"]]
+    heads = [(tmp_path / f"{name}-out" / "failures.csv").read_text().splitlines()[0].split(",")
+             for name in ("one", "fleet")]
+    assert heads[0][:6] == heads[1][:6] == ["run", "point", "replicate", "seed",
+                                            "simulation.duration", "field.eps"]

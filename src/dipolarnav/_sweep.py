@@ -152,12 +152,11 @@ def uncertified_k_note(scenario) -> str | None:
         return None
     failed = ", ".join(f"{k:g}" for k, n in cert.tried if n)
     found = f"; the search found spurious minima for k = {failed}" if failed else ""
+    head = f"{scenario.name}: field.k = {scenario.k:g} is not certified for this world"
     if cert.k is None:
-        return (f"{scenario.name}: field.k = {scenario.k:g} is not certified for this world, "
-                f"nor is any k of the grid{found} (a numerical search, not a proof)")
-    return (f"{scenario.name}: field.k = {scenario.k:g} is not certified for this world: it is "
-            f"below k = {cert.k:g}, the smallest k of the grid certified{found} (a numerical "
-            f'search, not a proof); field.k = "auto" would use k = {cert.k:g}')
+        return f"{head}, nor is any k of the grid{found} (a numerical search, not a proof)"
+    return (f"{head}: it is below k = {cert.k:g}, the smallest k of the grid certified{found} "
+            f'(a numerical search, not a proof); field.k = "auto" would use k = {cert.k:g}')
 
 
 def _warn_uncertified(scenarios) -> None:
@@ -327,11 +326,6 @@ def load_results(directory: str | Path):
         edited ``n_runs``, ``chunk_size``, ``design_hash``, ``parameters``...): one line
         naming the entry.
     """
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    from ._sweep_folder import MANIFEST_FORMAT, describe_runs, read_committed, read_manifest
-
     directory = check_path(directory, "directory")
     results = directory / "results"
     problems: list[str] = []
