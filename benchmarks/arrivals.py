@@ -34,7 +34,7 @@ import warnings
 import numpy as np
 
 import dipolarnav as dn
-from dipolarnav._certify import certify_k
+from dipolarnav.model._certify import certify_k
 
 #: Each variant: the scenario fields it changes.
 VARIANTS = {

@@ -45,8 +45,9 @@ import numpy as np
 from numba import njit
 
 import dipolarnav as dn
-from dipolarnav import Sphere, World, _block, _kernel
-from dipolarnav._simulate import _pack
+from dipolarnav import Sphere, World
+from dipolarnav.engines import _block, _kernel
+from dipolarnav.engines._simulate import _pack
 from dipolarnav.laws._dispatch import tag_for
 
 ROOT = Path(__file__).resolve().parents[1]

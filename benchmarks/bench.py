@@ -15,7 +15,7 @@ Baselines:
 - the C yardstick ``benchmarks/c/limit.c`` (plain C, compiled here with ``gcc -O3
   -march=native``; without a C compiler its rows say that they need one): the same closed
   loop (the reconstruction's check gains, fixed-step RK4);
-- the plain NumPy closed loop (``dipolarnav._reference``), the test oracle;
+- the plain NumPy closed loop (``dipolarnav.engines._reference``), the test oracle;
 - SciPy's ``solve_ivp`` (RK45, ``rtol = 1e-6``) on the paper's run, with the NumPy law and
   with the compiled law as its right-hand side;
 - ``simulate_batch`` on 1 thread against 2.
@@ -39,9 +39,10 @@ from pathlib import Path
 import numpy as np
 
 import dipolarnav as dn
-from dipolarnav import Sphere, World, _kernel
-from dipolarnav._reference import reference_states
-from dipolarnav._simulate import _pack
+from dipolarnav import Sphere, World
+from dipolarnav.engines import _kernel
+from dipolarnav.engines._reference import reference_states
+from dipolarnav.engines._simulate import _pack
 from dipolarnav.kinematics import state_derivative
 from dipolarnav.laws._dispatch import law_tag
 
@@ -184,7 +185,7 @@ import time, json, sys
 t0 = time.perf_counter()
 import dipolarnav as dn
 t1 = time.perf_counter()
-from dipolarnav import _kernel
+from dipolarnav.engines import _kernel
 import numpy as np
 sc = dn.scenarios.paper()
 traj = dn.simulate(sc)              # loads the compiled kernel from the cache, then runs

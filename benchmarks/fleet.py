@@ -24,8 +24,8 @@ import numba
 import numpy as np
 
 from dipolarnav import World
-from dipolarnav._world import Pose
 from dipolarnav.fleet import FleetScenario, FleetVehicle, chord_attitude, simulate_fleet
+from dipolarnav.model._world import Pose
 
 #: Steps timed per run: the first second of every fleet, before any vehicle arrives (at its
 #: goal a vehicle hovers at thousands of units per second among the others' goals, and the

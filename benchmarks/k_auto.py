@@ -1,4 +1,4 @@
-"""The cost of ``field.k = "auto"``: one certification (dipolarnav._certify.certify_k) per goal.
+"""The cost of ``field.k = "auto"``: one certification (dipolarnav.model._certify.certify_k) per goal.
 
 For worlds of 1, 4, 8 and 12 obstacles (``worlds.random_scenario(seed, n_obstacles=n,
 obstacle_radius=(5, 30))``, the paper's workspace R = 150, ``--worlds`` seeds each): the
@@ -29,7 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 import dipolarnav as dn  # noqa: E402
-from dipolarnav._certify import AUTO_K_GRID, RANDOM_STARTS, certify_k  # noqa: E402
+from dipolarnav.model._certify import AUTO_K_GRID, RANDOM_STARTS, certify_k  # noqa: E402
 
 SIZES = (1, 4, 8, 12)
 

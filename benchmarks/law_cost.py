@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 import dipolarnav as dn
-from dipolarnav._simulate import _Loop
+from dipolarnav.engines._simulate import _Loop
 
 
 def timed(scenario: dn.Scenario) -> tuple[float, np.ndarray]:

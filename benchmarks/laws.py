@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 import dipolarnav as dn
-from dipolarnav._sweep_summary import wilson_interval
+from dipolarnav.experiments._sweep_summary import wilson_interval
 
 SWEEP = Path(__file__).parent / "sweeps" / "paper_random_worlds.toml"
 BOUNDS = dict(max_speed=10.0, max_rates=1.0)

@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def demangle(name: str) -> str:
-    """``dipolarnav._block._law_block`` from Numba's mangled name
+    """``dipolarnav.engines._block._law_block`` from Numba's mangled name
     ``_ZN10dipolarnav6_block10_law_blockB4v127...`` (length-prefixed components, up to the
     first that is not; ``_3clocals_3e`` is ``<locals>``); other names unchanged."""
     start = name.find("_ZN")
@@ -89,7 +89,7 @@ def workload(kind: str):
 
     paper = dn.scenarios.paper()
     if kind == "single":
-        from dipolarnav import _kernel
+        from dipolarnav.engines import _kernel
 
         def unit():
             dn.simulate(paper)
@@ -99,7 +99,7 @@ def workload(kind: str):
     if kind == "block":
         from batch_simd import starts_for  # benchmarks/batch_simd.py: the starts of its table
 
-        from dipolarnav import _block, _kernel
+        from dipolarnav.engines import _block, _kernel
         starts = starts_for(paper, 1000)
         short = paper.replace(duration=20.0)
 
@@ -110,7 +110,7 @@ def workload(kind: str):
     from fleet import STEPS, lattice_fleet  # benchmarks/fleet.py: the fleet of its figures
 
     from dipolarnav import fleet
-    from dipolarnav.fleet import _kernel as fleet_kernel
+    from dipolarnav.engines import _fleet_kernel as fleet_kernel
 
     sc = lattice_fleet(1000, neighbours=12.0)
 

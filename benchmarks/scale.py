@@ -24,7 +24,7 @@ import time
 import numpy as np
 from numba import njit
 
-from dipolarnav import _kernel
+from dipolarnav.engines import _kernel
 
 
 def lattice(m: int, R: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

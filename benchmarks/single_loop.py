@@ -45,7 +45,7 @@ import numpy as np
 from numba import njit
 
 import dipolarnav as dn
-from dipolarnav._simulate import _pack
+from dipolarnav.engines._simulate import _pack
 
 ROOT = Path(__file__).resolve().parents[1]
 BATCH_C = ROOT / "benchmarks" / "c" / "batch.c"

@@ -8,7 +8,8 @@ import numpy as np
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 
-from dipolarnav import DipolarController, DipolarField, Pose, Sphere, World, _kernel
+from dipolarnav import DipolarController, DipolarField, Pose, Sphere, World
+from dipolarnav.engines import _kernel
 from dipolarnav.laws import law_code
 
 EPS = np.finfo(float).eps
@@ -109,7 +110,7 @@ def assert_matches_the_numpy_reference(scenario, n: int = 600) -> None:
     RK4 composed from DipolarField / DipolarController / state_derivative in NumPy, ``n``
     steps, to round-off."""
     import dipolarnav as dn
-    from dipolarnav._reference import reference_states
+    from dipolarnav.engines._reference import reference_states
 
     ref = reference_states(scenario, n)
     traj = dn.simulate(scenario.replace(duration=n * scenario.time_step, position_tolerance=1e-9,

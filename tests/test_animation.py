@@ -152,7 +152,7 @@ def test_bad_animate_is_one_line_exit_2_before_simulating(tmp_path, name, path_e
 def test_frames_are_not_cut(short_run, size):
     """Everything the 3D axes draw (the box, tick labels, axis titles) and the title lie in
     the frame, at the first and last frame: nothing is cut at the bottom or the sides."""
-    from dipolarnav._animation import _animation_figure
+    from dipolarnav.figures._animation import _animation_figure
 
     fig, draw = _animation_figure(short_run, size=size)
     for time in (short_run.t[0], short_run.t[-1]):

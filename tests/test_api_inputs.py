@@ -13,9 +13,16 @@ import pytest
 
 import dipolarnav as dn
 from dipolarnav import DipolarController, DipolarField, DipolarNavError, Pose, ScenarioError, Sphere, World
-from dipolarnav._limits import BYTES_PER_SAMPLE, K_MAX, K_MIN, MAX_LENGTH, MAX_RECORDED_SAMPLES, MAX_STEPS
-from dipolarnav._scenario_file import parse_scenario, scenario_to_data
 from dipolarnav.cli import main
+from dipolarnav.model._limits import (
+    BYTES_PER_SAMPLE,
+    K_MAX,
+    K_MIN,
+    MAX_LENGTH,
+    MAX_RECORDED_SAMPLES,
+    MAX_STEPS,
+)
+from dipolarnav.scenarios._file import parse_scenario, scenario_to_data
 
 PAPER = dn.scenarios.paper()
 
@@ -173,7 +180,7 @@ def test_too_many_steps_are_refused_by_the_scenario(changes):
 
 def test_a_recording_that_does_not_fit_says_how_much_it_would_take(monkeypatch):
     allocated = []
-    monkeypatch.setattr(dn._simulate, "_Loop",
+    monkeypatch.setattr(dn.engines._simulate, "_Loop",
                         lambda *a, **k: allocated.append(1) or pytest.fail("allocated"))
     long = PAPER.replace(duration=1e8)  # 1e10 steps
     with pytest.raises(ScenarioError) as info:
@@ -188,7 +195,7 @@ def test_a_recording_that_does_not_fit_says_how_much_it_would_take(monkeypatch):
         dn.simulate_batch([long, long], record_every=1)
     assert not allocated
     # What fits runs (here only the check: the limit is on samples, not steps).
-    dn._limits.check_recording(long.n_steps, 10**3)
+    dn.model._limits.check_recording(long.n_steps, 10**3)
     assert MAX_RECORDED_SAMPLES * BYTES_PER_SAMPLE < 2e10  # the documented ~12 GB
 
 
@@ -279,7 +286,7 @@ def test_field_refuses_an_empty_picture(tmp_path, capsys, args, text):
 
 
 def test_field_slice_refuses_an_extent_without_free_space():
-    from dipolarnav._field_figure import field_slice
+    from dipolarnav.figures._field_figure import field_slice
 
     with pytest.raises(DipolarNavError, match="^extent: .* has no point in free space"):
         field_slice(PAPER, "z=23", resolution=5, extent=(-33.5, -32.5, 90.5, 91.5))  # obstacle 0
@@ -297,7 +304,7 @@ def test_a_flat_field_at_the_start_is_named_with_the_representable_k(k, what):
 
 
 def test_the_representable_range_is_not_flat_and_its_outside_is():
-    from dipolarnav._field import flat_field_problem, representable_k
+    from dipolarnav.model._field import flat_field_problem, representable_k
 
     f = PAPER.field()
     lo, hi = representable_k(f, PAPER.start.position)
@@ -325,8 +332,8 @@ def test_simulates_shortcut_never_skips_a_flat_field():
     """simulate skips the NumPy check where the compiled field at the start is clearly not
     flat; wherever it does, the check finds nothing. Random worlds, starts and k, and the
     edges of the paper's representable range."""
-    from dipolarnav._field import representable_k
-    from dipolarnav._simulate import _clearly_not_flat, _Loop
+    from dipolarnav.engines._simulate import _clearly_not_flat, _Loop
+    from dipolarnav.model._field import representable_k
 
     lo, hi = representable_k(PAPER.field(), PAPER.start.position)
     cases = [PAPER.replace(k=k) for k in (lo, lo / 1.01, hi, hi * 1.01, 0.01, 20.0, 1000.0)]
@@ -440,7 +447,7 @@ def test_a_long_duration_is_valid_but_its_recording_is_refused_by_run(tmp_path, 
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "GB" in err[0], err
     assert "record_every 101 or more (--record-every in the CLI)" in err[0]
-    dn._limits.check_recording(10**10, 101)  # what it suggests fits
+    dn.model._limits.check_recording(10**10, 101)  # what it suggests fits
 
 
 def test_a_huge_stall_window_in_a_file_runs(tmp_path, capsys):

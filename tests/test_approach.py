@@ -15,10 +15,10 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 import dipolarnav as dn
-from dipolarnav._angles import heading_of
-from dipolarnav._layout import N_PARAMS, P_APPROACH_RATE, P_K_L, P_K_U, P_K_Z, P_MAX_SPEED
 from dipolarnav.cli import main
+from dipolarnav.laws._layout import N_PARAMS, P_APPROACH_RATE, P_K_L, P_K_U, P_K_Z, P_MAX_SPEED
 from dipolarnav.laws._speed import speed_bound, speed_bound_reference
+from dipolarnav.model._angles import heading_of
 
 #: An empty world of R = 150, the goal at the origin; k = 8 and the exponential approach term,
 #: as in the study of docs/laws.md; no speed bound and no approach unless a test sets them
@@ -255,7 +255,7 @@ def test_the_keys_from_the_command_line(tmp_path, capsys, setting, key, value):
     out = tmp_path / "s.toml"
     assert main(["validate", "examples/paper.toml", "--set", setting]) == 0
     sc = dn.load_scenario("examples/paper.toml")
-    from dipolarnav._scenario_file import apply_overrides, parse_assignment, parse_scenario, scenario_to_data
+    from dipolarnav.scenarios._file import apply_overrides, parse_assignment, parse_scenario, scenario_to_data
 
     data = apply_overrides(scenario_to_data(sc), [parse_assignment(setting)])
     out.write_text(dn.scenario_to_toml(parse_scenario(data)))
@@ -277,7 +277,7 @@ def test_the_fleet_takes_the_approach_rate(tmp_path):
 
 
 def test_a_sweep_takes_both_keys():
-    from dipolarnav._sweep_design import SweepDesign
+    from dipolarnav.experiments._sweep_design import SweepDesign
 
     design = SweepDesign.from_text(
         'name = "s"\nscenario = "paper"\nreplicates = 1\n[grid]\n'

@@ -102,14 +102,14 @@ def _perf_profile():
 
 def test_perf_profile_names_numbas_functions():
     """benchmarks/perf_profile.py: Numba's mangled names become ``module.function``."""
-    from dipolarnav import _kernel
+    from dipolarnav.engines import _kernel
 
     perf_profile = _perf_profile()
     _kernel.clearance(0.0, 0.0, 0.0, np.zeros(18), np.zeros((0, 4)))
     mangled = next(iter(_kernel.clearance.overloads.values())).fndesc.mangled_name
     assert mangled.startswith("_ZN")
-    assert perf_profile.demangle(mangled) == "dipolarnav._kernel.clearance"
-    assert perf_profile.demangle("cfunc." + mangled) == "dipolarnav._kernel.clearance"
+    assert perf_profile.demangle(mangled) == "dipolarnav.engines._kernel.clearance"
+    assert perf_profile.demangle("cfunc." + mangled) == "dipolarnav.engines._kernel.clearance"
     assert perf_profile.demangle("__ieee754_atan2_fma") == "__ieee754_atan2_fma"
 
 
@@ -117,7 +117,7 @@ def test_perf_profile_sums_perf_report_by_function(monkeypatch, tmp_path):
     perf_profile = _perf_profile()
     report = "\n".join([
         "# Overhead  Shared Object  Symbol",
-        "    41.00%  [JIT] tid 4359             [.] dipolarnav._block._law_block",
+        "    41.00%  [JIT] tid 4359             [.] dipolarnav.engines._block._law_block",
         "    11.90%  libpython3.11.so.1.0       [.] _PyEval_EvalFrameDefault",
         "     0.80%  libm.so.6                  [.] __ieee754_atan2_fma",
         "     0.50%  libpython3.11.so.1.0       [.] gc_collect_main",
@@ -126,7 +126,7 @@ def test_perf_profile_sums_perf_report_by_function(monkeypatch, tmp_path):
     monkeypatch.setattr(perf_profile.subprocess, "run",
                         lambda *a, **k: subprocess.CompletedProcess(a, 0, report, ""))
     rows = perf_profile.table(tmp_path / "perf.data", 10).splitlines()
-    assert rows[2] == "|  41.0% | dipolarnav._block._law_block |"
+    assert rows[2] == "|  41.0% | dipolarnav.engines._block._law_block |"
     assert rows[3] == "|  12.4% | Python (the interpreter) |"
     assert rows[4] == "|   0.8% | __ieee754_atan2_fma |"
     assert rows[5] == "|   0.3% | (compiled, not named) |"

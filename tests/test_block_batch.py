@@ -1,4 +1,4 @@
-"""The block batch engine (dipolarnav._block) against the per-run kernel: same statuses, states
+"""The block batch engine (dipolarnav.engines._block) against the per-run kernel: same statuses, states
 to round-off, the same checks and metrics; the vectorised derivative against the kernel's."""
 
 from __future__ import annotations
@@ -11,7 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import dipolarnav as dn
-from dipolarnav import Pose, ScenarioError, Sphere, Status, World, _block, _kernel
+from dipolarnav import Pose, ScenarioError, Sphere, Status, World
+from dipolarnav.engines import _block, _kernel
 from dipolarnav.laws._dispatch import law_tag
 
 #: Metrics that count things: equal. The others: equal to round-off (below).

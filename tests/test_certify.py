@@ -1,4 +1,4 @@
-"""``field.k = "auto"``: the compiled certification (dipolarnav._certify) against find_k, its
+"""``field.k = "auto"``: the compiled certification (dipolarnav.model._certify) against find_k, its
 derivatives against finite differences and the field, its cache, and "auto" through every
 way a scenario is given (issue 29)."""
 
@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 import dipolarnav as dn
-from dipolarnav import _certify
-from dipolarnav._certify import KCertificate, certify_k, spurious_minima_count
-from dipolarnav._scenario_file import parse_with_settings, read_scenario_data
-from dipolarnav.fleet._scenario import FLEET_AUTO_K
+from dipolarnav.model import _certify
+from dipolarnav.model._certify import KCertificate, certify_k, spurious_minima_count
+from dipolarnav.scenarios._file import parse_with_settings, read_scenario_data
+from dipolarnav.scenarios._fleet import FLEET_AUTO_K
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "spurious_minimum.toml"
@@ -223,7 +223,7 @@ def test_invalid_k_refused_in_one_line(value, tmp_path):
     data = read_scenario_data(EXAMPLE)
     data["field"]["k"] = value
     with pytest.raises(dn.ScenarioError) as err:
-        dn._scenario_file.parse_scenario(data, source="f.toml")
+        dn.scenarios._file.parse_scenario(data, source="f.toml")
     assert len(err.value.problems) == 1 and err.value.problems[0].startswith("f.toml: field.k: ")
     if not isinstance(value, list):
         with pytest.raises(dn.ScenarioError) as err:
@@ -240,7 +240,7 @@ def test_invalid_k_refused_by_set(text):
 
 
 def test_auto_in_a_sweep_and_a_fleet(tmp_path):
-    from dipolarnav._sweep import chunk_table, uncertified_k_note
+    from dipolarnav.experiments._sweep import chunk_table, uncertified_k_note
 
     path = tmp_path / "sm.toml"
     path.write_text(EXAMPLE.read_text())
@@ -272,7 +272,7 @@ def test_auto_in_a_sweep_and_a_fleet(tmp_path):
         assert ks[i] == max(alone[i], FLEET_AUTO_K)
     assert fleet.replace(vehicles=vehicles[:1]).resolved_ks[0] == alone[0]  # a fleet of one
     assert fleet.k_certificate(1) is certify_k(world, vehicles[1].goal, 2.0, 0.1)
-    from dipolarnav.fleet._engine import pack_fleet
+    from dipolarnav.engines._fleet_engine import pack_fleet
 
     P, *_ = pack_fleet(fleet)
     np.testing.assert_array_equal(P[:, 7], ks)

@@ -10,10 +10,11 @@ import pytest
 from _worlds import free_points
 
 import dipolarnav as dn
-from dipolarnav import ClassicField, DipolarField, Pose, Scenario, ScenarioError, Sphere, World, _kernel
-from dipolarnav._scenario_file import parse_scenario
-from dipolarnav._simulate import _pack
+from dipolarnav import ClassicField, DipolarField, Pose, Scenario, ScenarioError, Sphere, World
 from dipolarnav.cli import main
+from dipolarnav.engines import _kernel
+from dipolarnav.engines._simulate import _pack
+from dipolarnav.scenarios._file import parse_scenario
 
 WORLD = World(40.0, [Sphere((-15, 3, 2), 5), Sphere((10, -12, 4), 4), Sphere((5, 14, -8), 6)])
 GOAL = Pose((2.0, -1.0, 0.5), (0.1, 0.3, -0.7))

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from dipolarnav import load_scenario
-from dipolarnav._simulate import COMPILE_NOTICE
+from dipolarnav.engines._simulate import COMPILE_NOTICE
 
 ROOT = Path(__file__).resolve().parents[1]
 

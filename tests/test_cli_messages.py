@@ -65,7 +65,7 @@ def test_the_synopsis_names_every_option_of_every_command():
 
 
 def test_the_exit_code_table_has_sweeps_exit_1():
-    from dipolarnav._sweep import SweepStopped
+    from dipolarnav.experiments._sweep import SweepStopped
 
     page = (ROOT / "docs" / "getting-started.md").read_text(encoding="utf-8")
     row = next(line for line in page.splitlines() if line.startswith("| `sweep` |"))

@@ -15,9 +15,9 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from dipolarnav import DipolarController, DipolarField, FreeSpaceError, Pose, Sphere, World
-from dipolarnav._angles import wrap_angle
-from dipolarnav._controller import atan2, sgn, wrap
 from dipolarnav.kinematics import J1, body_rates, heading
+from dipolarnav.laws._controller import atan2, sgn, wrap
+from dipolarnav.model._angles import wrap_angle
 
 # -- random worlds and states -----------------------------------------------------------------------
 

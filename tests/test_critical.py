@@ -14,7 +14,7 @@ from _worlds import HYPOTHESIS, controllers
 from hypothesis import given
 
 import dipolarnav as dn
-from dipolarnav import _critical, _critical_search
+from dipolarnav.model import _critical, _critical_search
 
 ROOT = Path(__file__).resolve().parents[1]
 #: SPEC's k example (R = 50, one obstacle of radius 8 on the x axis behind the goal) with

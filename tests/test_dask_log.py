@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import sys
 
-from dipolarnav._sweep import _ToProjectLog
+from dipolarnav.experiments._sweep import _ToProjectLog
 
 
 def _record(msg: str, level: int = logging.WARNING, exc: BaseException | None = None):

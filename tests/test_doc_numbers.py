@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from dipolarnav._simulate import COMPILE_NOTICE
+from dipolarnav.engines._simulate import COMPILE_NOTICE
 
 ROOT = Path(__file__).resolve().parents[1]
 SUMMARY = json.loads((ROOT / "docs" / "paper" / "summary.json").read_text())

@@ -29,7 +29,7 @@ import pytest
 
 import dipolarnav as dn
 from dipolarnav import cli
-from dipolarnav._run_folder import TRAJECTORY_COLUMNS
+from dipolarnav.results._run_folder import TRAJECTORY_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -250,5 +250,6 @@ def test_the_repository_cites_nothing_outside_itself():
 
 def test_gitignore_covers_what_the_documented_commands_write():
     ignored = (ROOT / ".gitignore").read_text().split()
-    for folder in ("results/", "sweep-out/", "dipolarnav-out/", "site/"):
+    # results/ at the top only: src/dipolarnav/results/ is the package's results layer
+    for folder in ("/results/", "sweep-out/", "dipolarnav-out/", "site/"):
         assert folder in ignored, folder

@@ -114,8 +114,8 @@ def test_the_example_keeps_its_promise(name, command, code, lines, tmp_path):
 def test_a_sweep_of_the_papers_base_has_a_design_hash():
     """The paper's base holds max_speed = inf and approach_rate = inf: the hashes of a sweep
     over it are computed (they raised "Out of range float values are not JSON compliant")."""
-    from dipolarnav._sweep import SweepDesign
-    from dipolarnav._sweep_folder import resolved_design_hash
+    from dipolarnav.experiments._sweep import SweepDesign
+    from dipolarnav.experiments._sweep_folder import resolved_design_hash
 
     design = SweepDesign.from_file(EXAMPLES / "sweep.toml")
     assert re.fullmatch(r"[0-9a-f]{64}", design.design_hash)

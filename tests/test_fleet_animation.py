@@ -11,8 +11,14 @@ import pytest
 from _fleets import mixed_fleet
 from PIL import Image
 
-from dipolarnav._animation import _animation_figure, _run, _states_at, animate_fleet, fleet_frame_times
 from dipolarnav._errors import DipolarNavError
+from dipolarnav.figures._animation import (
+    _animation_figure,
+    _run,
+    _states_at,
+    animate_fleet,
+    fleet_frame_times,
+)
 from dipolarnav.fleet import simulate_fleet
 
 

@@ -12,10 +12,10 @@ import pytest
 from _fleets import mixed_fleet, swap_fleet
 from matplotlib.colors import to_hex
 
-from dipolarnav import Status, _style
+from dipolarnav import Status
 from dipolarnav._errors import DipolarNavError
-from dipolarnav.fleet import antipodal, simulate_fleet
-from dipolarnav.fleet._figures import (
+from dipolarnav.figures import _style
+from dipolarnav.figures._fleet import (
     FLEET_FIGURES,
     LEGEND_VEHICLES,
     collision_points,
@@ -26,6 +26,7 @@ from dipolarnav.fleet._figures import (
     separation_figure,
     vehicle_paths,
 )
+from dipolarnav.fleet import antipodal, simulate_fleet
 from dipolarnav.kinematics import heading
 
 
@@ -328,7 +329,7 @@ def test_not_a_fleet_trajectory_is_refused():
     assert LEGEND_VEHICLES >= 8
 
 
-@pytest.mark.parametrize("name", ["dipolarnav.fleet._figures"])
+@pytest.mark.parametrize("name", ["dipolarnav.figures._fleet"])
 def test_docstring_examples_run(name):
     result = doctest.testmod(importlib.import_module(name), optionflags=doctest.NORMALIZE_WHITESPACE)
     assert result.attempted > 0 and result.failed == 0

@@ -15,7 +15,7 @@ import pytest
 import dipolarnav as dn
 from dipolarnav import Pose, ScenarioError, Sphere, World, fleet
 from dipolarnav.fleet import FleetScenario, FleetVehicle
-from dipolarnav.fleet._file import (
+from dipolarnav.scenarios._fleet_file import (
     FLEET_FORMAT,
     GENERATOR_FORMATS,
     POSE_FORMATS,
@@ -173,7 +173,7 @@ def test_format_defaults_are_the_classes_and_generators_defaults():
             if key == "elevation_deg":
                 assert [math.radians(x) for x in spec.default] == list(
                     signature["elevation"].default)
-            elif spec.default is not dn._scenario_file._REQUIRED:
+            elif spec.default is not dn.scenarios._file._REQUIRED:
                 assert spec.default == (list(signature[key].default)
                                         if isinstance(spec.default, list)
                                         else signature[key].default), (name, key)
@@ -200,7 +200,7 @@ def test_round_trip(make, tmp_path):
 @pytest.mark.parametrize("example", [ANTIPODAL, RANDOM])
 def test_generator_files_written_back_read_the_same(example):
     # A [fleet] table's counts (n, seed) are integers: written as floats they are refused.
-    from dipolarnav.fleet._file import fleet_data_to_toml
+    from dipolarnav.scenarios._fleet_file import fleet_data_to_toml
 
     data = tomllib.loads(example.read_text())
     text = fleet_data_to_toml(data)
@@ -408,7 +408,7 @@ def test_attitude_and_attitude_deg_replace_each_other():
 
 
 def test_pose_formats_are_the_single_vehicle_ones():
-    single = dn._scenario_file.FORMAT
+    single = dn.scenarios._file.FORMAT
     for pose, keys in POSE_FORMATS.items():
         assert set(keys) == set(single[pose])
 
@@ -466,7 +466,7 @@ def test_docstring_examples_run(monkeypatch):
 @pytest.mark.parametrize("seed", range(20))
 def test_touching_pairs_are_the_brute_force_ones(seed):
     """The k-d tree check of overlaps against every pair, with exact contacts included."""
-    from dipolarnav.fleet._scenario import _touching_pairs
+    from dipolarnav.scenarios._fleet import _touching_pairs
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(2, 60))
@@ -548,7 +548,7 @@ position = [20.0, 0.0, 0.0]
 ])
 def test_a_scenario_file_and_a_fleet_of_one_are_read_by_the_same_checks(path, value):
     """The single-vehicle format and the fleet format are two key tables read by one set of
-    functions (dipolarnav._scenario_file): a mistake in a table they share, or in a start
+    functions (dipolarnav.scenarios._file): a mistake in a table they share, or in a start
     pose (a fleet vehicle's vehicles[0].start), is the same line in both."""
     single = tomllib.loads(ONE)
     fleet = tomllib.loads(ONE.replace("[start]", "[[vehicles]]\n[vehicles.start]")
@@ -560,14 +560,14 @@ def test_a_scenario_file_and_a_fleet_of_one_are_read_by_the_same_checks(path, va
         edited = edit(prefix + path, value, data=data)
         with pytest.raises(ScenarioError) as info:
             dn._files.parse_fleet(edited, source="f.toml") if "vehicles" in edited else \
-                dn._scenario_file.parse_scenario(edited, source="f.toml")
+                dn.scenarios._file.parse_scenario(edited, source="f.toml")
         lines.append([p.replace("vehicles[0].", "") for p in info.value.problems])
     assert lines[0] == lines[1] and len(lines[0]) == 1
     # --set on a key path of both: one override and one naming of its lines (--set KEY).
-    setting = f"{path}={dn._scenario_file._value(value)}"
-    if path in fleet_key_paths() and path in dn._scenario_file.key_paths():
+    setting = f"{path}={dn.scenarios._file._value(value)}"
+    if path in fleet_key_paths() and path in dn.scenarios._file.key_paths():
         lines = []
-        for parse, data in ((dn._scenario_file.parse_with_settings, tomllib.loads(ONE)),
+        for parse, data in ((dn.scenarios._file.parse_with_settings, tomllib.loads(ONE)),
                             (parse_fleet_with_settings, fleet)):
             data["world"]["obstacles"] = [{"center": [0.0, 30.0, 0.0], "radius": 5.0}]
             with pytest.raises(ScenarioError) as info:
@@ -578,8 +578,8 @@ def test_a_scenario_file_and_a_fleet_of_one_are_read_by_the_same_checks(path, va
 
 def test_both_formats_write_through_one_writer():
     """scenario_to_toml of a fleet and of one vehicle: one writer, the format as data."""
-    from dipolarnav._scenario_file import data_to_toml, scenario_to_data
-    from dipolarnav.fleet._file import FLEET_FORMAT
+    from dipolarnav.scenarios._file import data_to_toml, scenario_to_data
+    from dipolarnav.scenarios._fleet_file import FLEET_FORMAT
 
     one = dn.scenarios.paper()
     fleet = dn.fleet.antipodal(3, 30.0)

@@ -1,6 +1,6 @@
 """The compiled fleet kernel against the plain NumPy fleet reference, and ``simulate_fleet``.
 
-Independent references: :mod:`dipolarnav.fleet._reference` (the field, the law and whole
+Independent references: :mod:`dipolarnav.engines._fleet_reference` (the field, the law and whole
 RK4 runs, O(N^2) NumPy), the single-vehicle kernel (a fleet of one), brute-force pair
 enumeration (the neighbour lists), the rotation symmetry of a symmetric swap.
 """
@@ -20,11 +20,11 @@ from test_fleet_reference import clustered_fleet, two_vehicle_fleet
 
 import dipolarnav as dn
 from dipolarnav import Pose, Sphere, Status, World, fleet
+from dipolarnav.engines import _fleet_engine as E
+from dipolarnav.engines import _fleet_kernel as K
+from dipolarnav.engines._fleet_engine import fleet_tag
+from dipolarnav.engines._fleet_reference import _commands, _evaluate, _FleetConstants
 from dipolarnav.fleet import FleetOutcome, FleetScenario, FleetVehicle, simulate_fleet
-from dipolarnav.fleet import _engine as E
-from dipolarnav.fleet import _kernel as K
-from dipolarnav.fleet._engine import fleet_tag
-from dipolarnav.fleet._reference import _commands, _evaluate, _FleetConstants
 
 FAST = settings(max_examples=25, deadline=None)
 
@@ -190,9 +190,9 @@ def test_coordination_none_is_the_single_vehicle_field_bit_for_bit():
     for i, v in enumerate(f.vehicles):
         sc = dn.Scenario(f.world, Pose(S[i, :3], S[i, 3:]), v.goal, vehicle_radius=v.radius,
                          k=f.k, eps=f.eps, k_u=f.k_u, k_z=f.k_z, k_phi=f.k_phi)
-        from dipolarnav._simulate import _pack
+        from dipolarnav.engines._simulate import _pack
         params, obstacles = _pack(sc)
-        V = dn._kernel.potential_gradient(*S[i, :3], params, obstacles)[0]
+        V = dn.engines._kernel.potential_gradient(*S[i, :3], params, obstacles)[0]
         assert obs[i, K.O_U + 4] == V
 
 
@@ -498,7 +498,7 @@ def test_the_step_limit_stops_the_vehicle():
     loop.max_halvings = 1
     loop.advance(10)
     assert loop.code == K.NO_VEHICLE and loop.steps == 1 and not loop.active[0]
-    traj = fleet._trajectory.build_trajectory(f, loop.raw(1))
+    traj = dn.results._fleet_trajectory.build_trajectory(f, loop.raw(1))
     assert traj.status == (Status.STEP_LIMIT,) and traj.outcome is FleetOutcome.STEP_LIMIT
     np.testing.assert_array_equal(traj.states[-1, 0], vehicles[0].start.state)
     guarded = simulate_fleet(f, progress=False)

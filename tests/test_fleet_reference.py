@@ -30,7 +30,7 @@ from dipolarnav import (
     fleet,
     worlds,
 )
-from dipolarnav._reference import reference_states
+from dipolarnav.engines._reference import reference_states
 from dipolarnav.fleet import FleetScenario, FleetVehicle, fleet_field
 from dipolarnav.kinematics import heading
 
@@ -633,7 +633,7 @@ def test_random_fleets_are_valid_spaced_and_reproducible(seed, n):
 def _random_fleet_by_all_pairs(seed, n, min_spacing=5.0, workspace_radius=150.0):
     """random_fleet's rule written the direct way (each draw against every earlier vehicle,
     O(n^2)): the fleet the grid must find."""
-    from dipolarnav.fleet._generators import _FLEET_STREAM, _MAX_TRIES
+    from dipolarnav.scenarios._fleet_generators import _FLEET_STREAM, _MAX_TRIES
     from dipolarnav.worlds import _in_ball, _rng
 
     rng = _rng(seed, _FLEET_STREAM)
@@ -710,7 +710,7 @@ def test_the_run_stops_once_every_vehicle_has_arrived():
 
 def test_two_vehicles_jumping_through_each_other_in_one_step_touch():
     """Both ends of the step in free space, the straight lines crossing: a contact."""
-    from dipolarnav.fleet._reference import _contacts, _FleetConstants
+    from dipolarnav.engines._fleet_reference import _contacts, _FleetConstants
 
     f = two_vehicle_fleet((0.0, 0, 0), (10.0, 0, 0))
     c = _FleetConstants(f)

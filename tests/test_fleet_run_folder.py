@@ -17,13 +17,14 @@ import pytest
 from _fleets import mixed_fleet, swap_fleet
 
 import dipolarnav as dn
-from dipolarnav import _run_folder, fleet
+from dipolarnav import fleet
 from dipolarnav._errors import DipolarNavError
-from dipolarnav._run_folder import FLEET_TRAJECTORY_COLUMNS
 from dipolarnav.cli import main
+from dipolarnav.experiments._fleet_sweep import fleet_row
 from dipolarnav.fleet import FleetTrajectory
-from dipolarnav.fleet._sweep import fleet_row
-from dipolarnav.fleet._trajectory import fleet_separations
+from dipolarnav.results import _run_folder
+from dipolarnav.results._fleet_trajectory import fleet_separations
+from dipolarnav.results._run_folder import FLEET_TRAJECTORY_COLUMNS
 
 ARRAYS = ("t", "states", "commands", "potential", "active", "separation", "separation_pair")
 
@@ -142,7 +143,7 @@ def test_one_vehicle_is_the_n_1_case_of_the_one_reader_and_writer(tmp_path, monk
     assert len(again[0]) == len(again[1]) == T and again[0].trusted and again[1].trusted
 
 
-@pytest.mark.parametrize("module", [_run_folder, fleet._trajectory])
+@pytest.mark.parametrize("module", [_run_folder, dn.results._fleet_trajectory])
 def test_docstring_examples_run(module):
     result = doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE)
     assert result.attempted > 0 and result.failed == 0

@@ -16,12 +16,12 @@ import pytest
 import dipolarnav as dn
 from dipolarnav import cli
 from dipolarnav._errors import ScenarioError
-from dipolarnav._sweep import _dask_chunk, chunk_table, run_sweep
-from dipolarnav._sweep_design import SweepDesign, data_to_toml_text
-from dipolarnav._sweep_summary import wilson_interval
+from dipolarnav.experiments._fleet_sweep import FLEET_COLUMNS, summarize_fleets
+from dipolarnav.experiments._sweep import _dask_chunk, chunk_table, run_sweep
+from dipolarnav.experiments._sweep_design import SweepDesign, data_to_toml_text
+from dipolarnav.experiments._sweep_summary import wilson_interval
 from dipolarnav.fleet import parse_fleet
-from dipolarnav.fleet._file import parse_fleet_with_settings
-from dipolarnav.fleet._sweep import FLEET_COLUMNS, summarize_fleets
+from dipolarnav.scenarios._fleet_file import parse_fleet_with_settings
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -200,7 +200,7 @@ def test_a_small_fleet_sweep_runs_and_its_rows_are_the_fleets(finished):
         assert f"fleet.seed={r['seed']}" in r["command"]
     # The same run simulated on its own gives the same row (but for the wall time).
     traj = dn.fleet.simulate_fleet(design.scenario_for(3), threads=1)
-    again = dn.fleet._sweep.fleet_row(traj, rows[3]["command"])
+    again = dn.experiments._fleet_sweep.fleet_row(traj, rows[3]["command"])
     assert {k: v for k, v in again.items() if k != "wall_time"} == \
         {k: rows[3][k] for k in again if k != "wall_time"}
 
@@ -360,7 +360,7 @@ def test_a_sweep_of_one_vehicle_and_of_a_fleet_of_one_take_the_same_path(tmp_pat
     """One sweep path with a different vehicle count: the paper's scenario swept alone and as a
     fleet of one gives the same ids and parameter columns, the same groups by parameter, the
     same failed runs, and failures.csv the same columns before each kind's own."""
-    from dipolarnav._sweep_summary import _Summary
+    from dipolarnav.experiments._sweep_summary import _Summary
     from dipolarnav.fleet import FleetScenario
 
     paper = dn.scenarios.paper()

@@ -13,8 +13,8 @@ from _fleets import mixed_fleet, straight_fleet, swap_fleet
 
 from dipolarnav import viewer
 from dipolarnav._errors import DipolarNavError
+from dipolarnav.figures._fleet import collision_points
 from dipolarnav.fleet import simulate_fleet
-from dipolarnav.fleet._figures import collision_points
 from dipolarnav.viewer import (
     MIN_SAMPLES,
     POSITION_BUDGET,
@@ -172,8 +172,8 @@ def test_the_figure_functions_are_public_and_imported_on_first_use():
     code = ("import sys, dipolarnav.fleet as f\n"
             "assert 'plotly' not in sys.modules and 'matplotlib' not in sys.modules\n"
             "from dipolarnav.fleet import write_fleet_html, animate_fleet, save_fleet_figures\n"
-            "from dipolarnav import _animation, viewer\n"
-            "from dipolarnav.fleet import _figures\n"
+            "from dipolarnav.figures import _animation; from dipolarnav import viewer\n"
+            "from dipolarnav.figures import _fleet as _figures\n"
             "assert write_fleet_html is viewer.write_fleet_html\n"
             "assert animate_fleet is _animation.animate_fleet\n"
             "assert save_fleet_figures is _figures.save_fleet_figures\n"

@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 
 import dipolarnav as dn
 from dipolarnav import Status
-from dipolarnav._kernel import GUARD_CLEARANCE, GUARD_GOAL
-from dipolarnav._simulate import MAX_HALVINGS
+from dipolarnav.engines._kernel import GUARD_CLEARANCE, GUARD_GOAL
+from dipolarnav.engines._simulate import MAX_HALVINGS
 
 
 def jumping_scenario() -> dn.Scenario:

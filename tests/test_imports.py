@@ -16,7 +16,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 
 #: Circles allowed: none. (``Trajectory.plot()`` imports :mod:`dipolarnav.plotting` when
 #: called; the figures read a run by its attributes and do not import the result's module,
-#: and what they share sits one layer down, in :mod:`dipolarnav._scene`.)
+#: and what they share sits one layer down, in :mod:`dipolarnav.figures._scene`.)
 ALLOWED: set[frozenset[str]] = set()
 
 
@@ -90,15 +90,56 @@ def test_no_import_circle():
     assert set(found) <= ALLOWED, [sorted(c) for c in found if c not in ALLOWED]
 
 
+def _of_fleets(module: str) -> bool:
+    return module.startswith("dipolarnav.fleet") or module.rsplit(".", 1)[-1].startswith("_fleet")
+
+
 def test_the_single_vehicle_formats_know_nothing_of_fleets():
     """The file formats, run folders and sweep summaries of one vehicle import nothing of
-    :mod:`dipolarnav.fleet`: what tells the two apart (``load_scenario``, ``load_run``,
-    ``scenario_to_toml``, ``json_schema``, ``summarize``) sits above both."""
+    fleets (:mod:`dipolarnav.fleet`, the ``_fleet*`` modules): what tells the two apart
+    (``load_scenario``, ``load_run``, ``scenario_to_toml``, ``json_schema``, ``summarize``,
+    ``simulate``) sits above both."""
     graph = import_graph()
-    for name in ("dipolarnav._scenario_file", "dipolarnav._run_folder",
-                 "dipolarnav._sweep_folder", "dipolarnav._sweep_summary",
-                 "dipolarnav._trajectory", "dipolarnav._simulate"):
-        assert not {m for m in graph[name] if m.startswith("dipolarnav.fleet")}, name
+    for name in ("dipolarnav.scenarios._file", "dipolarnav.results._run_folder",
+                 "dipolarnav.experiments._sweep_folder", "dipolarnav.experiments._sweep_summary",
+                 "dipolarnav.results._trajectory", "dipolarnav.engines._simulate"):
+        assert not {m for m in graph[name] if _of_fleets(m)}, name
+
+
+#: The folders (and top-level modules), from the bottom up: a module imports only modules of
+#: its own rank or below (docs/architecture.md, "The layers").
+LAYERS = (
+    {"_errors", "_progress", "_jit"},
+    {"model"},
+    {"laws"},
+    {"scenarios"},
+    {"figures"},
+    {"results"},
+    {"engines"},
+    {"_files"},
+    {"experiments"},
+    {"fleet", "kinematics", "worlds", "plotting", "viewer", "cli", "__main__", ""},
+)
+
+
+def rank(module: str) -> int:
+    """The layer of a module (``dipolarnav.<folder or module>...``; ``""`` the package)."""
+    parts = module.split(".")
+    part = parts[1] if len(parts) > 1 else ""
+    return next((i for i, layer in enumerate(LAYERS) if part in layer), -1)
+
+
+def test_every_module_sits_in_a_layer():
+    assert [m for m in modules() if rank(m) < 0] == []
+
+
+def test_the_layers_import_one_way_down():
+    """No module imports a module of a higher layer: the folders' order is the data's, from
+    the model up to the command line."""
+    graph = import_graph()
+    up = sorted(f"{a} -> {b}" for a, targets in graph.items() for b in targets
+                if rank(b) > rank(a))
+    assert up == []
 
 
 def test_the_graph_finds_a_planted_circle():

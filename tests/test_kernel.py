@@ -27,10 +27,11 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 import dipolarnav as dn
-from dipolarnav import DipolarController, DipolarField, Pose, Scenario, Sphere, World, _jit, _kernel
-from dipolarnav._controller import atan2, wrap
-from dipolarnav._simulate import _pack
+from dipolarnav import DipolarController, DipolarField, Pose, Scenario, Sphere, World, _jit
+from dipolarnav.engines import _kernel
+from dipolarnav.engines._simulate import _pack
 from dipolarnav.kinematics import body_rates, heading, state_derivative
+from dipolarnav.laws._controller import atan2, wrap
 from dipolarnav.laws._dispatch import law_tag
 
 # -- worlds, packing ---------------------------------------------------------------------------------------

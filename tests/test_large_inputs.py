@@ -74,7 +74,7 @@ def test_a_huge_sweep_starts_at_once_and_stops_on_ctrl_c(tmp_path):
     path = sweep_file(tmp_path, "replicates = 10000000\nchunk_size = 2\n" + RANDOM)
     script = f"""
 import sys
-from dipolarnav._sweep import SweepInterrupted, run_sweep
+from dipolarnav.experiments._sweep import SweepInterrupted, run_sweep
 def stop(done, todo):
     raise KeyboardInterrupt
 try:

@@ -15,8 +15,9 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 import dipolarnav as dn
-from dipolarnav import DipolarController, DipolarNavError, ScenarioError, _kernel
+from dipolarnav import DipolarController, DipolarNavError, ScenarioError
 from dipolarnav.cli import main
+from dipolarnav.engines import _kernel
 from dipolarnav.kinematics import body_rates
 from dipolarnav.laws import LAWS, LawGains, law_code
 from dipolarnav.laws import _body_rate as body_rate_law
@@ -377,7 +378,7 @@ def compiles():
 def test_kernel_variant_is_compiled_once_and_kept_out_of_wall_time(changes):
     """The variant read off a scenario is the one its packed parameters give; after
     compile_kernel, a run of that variant compiles nothing inside its timed loop."""
-    from dipolarnav._simulate import _pack, compile_kernel, kernel_tag
+    from dipolarnav.engines._simulate import _pack, compile_kernel, kernel_tag
 
     sc = dn.scenarios.paper().replace(**changes)
     assert kernel_tag(sc) == tag_for(_pack(sc)[0])
@@ -396,7 +397,7 @@ def test_bounds_and_the_linear_term_compile_nothing_more(law):
     reached bounds (1e300) leave the free run's states as they are, bit for bit. (Against
     the kernels that compiled the bounds in, before 2026-12-23, the states were compared
     once: docs/laws.md.)"""
-    from dipolarnav._simulate import compile_kernel, kernel_tag
+    from dipolarnav.engines._simulate import compile_kernel, kernel_tag
 
     free = dn.scenarios.paper().replace(law=law, duration=2.0)
     compile_kernel(free, notice=False)

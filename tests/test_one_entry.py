@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 import dipolarnav as dn
 from dipolarnav import FleetScenario, ScenarioError
-from dipolarnav._simulate import simulate as simulate_one
+from dipolarnav.engines._simulate import simulate as simulate_one
 from dipolarnav.fleet import simulate_fleet
 
 

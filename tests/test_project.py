@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from dipolarnav._scenario_file import FORMAT
+from dipolarnav.scenarios._file import FORMAT
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
@@ -57,11 +57,12 @@ def test_paper_summary_in_docs_matches_a_fresh_run():
         assert stored[key] == pytest.approx(fresh[key], rel=1e-9, abs=1e-12), key
 
 
-MODULES = ["dipolarnav", "dipolarnav._world", "dipolarnav._field", "dipolarnav._controller",
-           "dipolarnav.kinematics", "dipolarnav._simulate", "dipolarnav._trajectory",
-           "dipolarnav.scenarios", "dipolarnav.plotting", "dipolarnav._batch",
-           "dipolarnav._field_figure", "dipolarnav._animation", "dipolarnav._run_folder",
-           "dipolarnav.viewer", "dipolarnav._critical", "dipolarnav._certify"]
+MODULES = ["dipolarnav", "dipolarnav.model._world", "dipolarnav.model._field", "dipolarnav.laws._controller",
+           "dipolarnav.kinematics", "dipolarnav.engines._simulate", "dipolarnav.results._trajectory",
+           "dipolarnav.scenarios", "dipolarnav.plotting", "dipolarnav.engines._batch",
+           "dipolarnav.figures._field_figure", "dipolarnav.figures._animation",
+           "dipolarnav.results._run_folder",
+           "dipolarnav.viewer", "dipolarnav.model._critical", "dipolarnav.model._certify"]
 
 
 @pytest.mark.parametrize("name", MODULES)

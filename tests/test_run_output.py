@@ -11,7 +11,7 @@ import pytest
 
 import dipolarnav as dn
 from dipolarnav._errors import DipolarNavError
-from dipolarnav._run_folder import RUN_OUTPUTS, clear_run_outputs, prepare_run_folder
+from dipolarnav.results._run_folder import RUN_OUTPUTS, clear_run_outputs, prepare_run_folder
 
 
 def cli(*args: str) -> subprocess.CompletedProcess:

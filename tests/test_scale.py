@@ -29,7 +29,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 from mpmath import mp, mpf
 
-from dipolarnav import DipolarField, Pose, Sphere, World, _kernel
+from dipolarnav import DipolarField, Pose, Sphere, World
+from dipolarnav.engines import _kernel
 
 #: Relative tolerances against the reference at well-conditioned points. The worst errors
 #: measured over this file's worlds (either implementation) are in the comments.

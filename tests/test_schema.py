@@ -15,8 +15,8 @@ import pytest
 import dipolarnav as dn
 from dipolarnav import ScenarioError
 from dipolarnav._files import json_schema_text
-from dipolarnav._scenario_file import parse_scenario
 from dipolarnav.cli import main
+from dipolarnav.scenarios._file import parse_scenario
 
 jsonschema = pytest.importorskip("jsonschema")
 

@@ -22,11 +22,11 @@ from dipolarnav import (
     Sphere,
     Status,
     World,
-    _simulate,
     kinematics,
     scenarios,
 )
-from dipolarnav._controller import wrap
+from dipolarnav.engines import _simulate
+from dipolarnav.laws._controller import wrap
 
 ROUND_OFF = 1e-12  # bound on a step-to-step increase of V that still counts as round-off
 

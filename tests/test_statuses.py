@@ -16,10 +16,11 @@ import numpy as np
 import pytest
 
 import dipolarnav as dn
-from dipolarnav import Pose, Status, SweepDesign, World, _kernel, _simulate, fleet
-from dipolarnav._angles import wrap_angle
-from dipolarnav._limits import K_MIN
+from dipolarnav import Pose, Status, SweepDesign, World, fleet
+from dipolarnav.engines import _kernel, _simulate
 from dipolarnav.fleet import FleetOutcome, FleetScenario, FleetVehicle, simulate_fleet
+from dipolarnav.model._angles import wrap_angle
+from dipolarnav.model._limits import K_MIN
 from dipolarnav.worlds import random_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -298,7 +299,7 @@ def test_compile_kernel_is_once_per_process():
 
 
 def test_the_sweep_summary_lists_stalls_and_step_limits_among_its_alarms(orbit):
-    from dipolarnav._sweep_summary import rows_from_trajectories, summarize
+    from dipolarnav.experiments._sweep_summary import rows_from_trajectories, summarize
 
     runs = [orbit, dn.simulate(steep_world()), dn.simulate(dn.scenarios.paper(), duration=1.0)]
     table = rows_from_trajectories(runs, parameters={"field.k": [2.0, 26.0, 4.0]})

@@ -20,10 +20,10 @@ import pyarrow.parquet as pq
 import pytest
 
 import dipolarnav as dn
-from dipolarnav import _sweep as dn_sweep
 from dipolarnav import cli, worlds
-from dipolarnav._sweep import _read_results, run_sweep
-from dipolarnav._sweep_design import SweepDesign
+from dipolarnav.experiments import _sweep as dn_sweep
+from dipolarnav.experiments._sweep import _read_results, run_sweep
+from dipolarnav.experiments._sweep_design import SweepDesign
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -253,7 +253,7 @@ def test_small_sweep_end_to_end_via_the_cli(tmp_path, small_reference):
     assert "12 runs (2 points x 6 replicates) in 3 chunks of 5" in proc.stdout
     assert (out / "sweep.toml").read_text() == SMALL
     assert dn.load_scenario(out / "base.toml") == dn.scenarios.paper()
-    from dipolarnav._sweep_folder import resolved_design_hash
+    from dipolarnav.experiments._sweep_folder import resolved_design_hash
 
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest == {"format": 2, "name": "small", "n_runs": 12, "n_points": 2, "chunk_size": 5,
@@ -505,7 +505,12 @@ def test_local_cluster_option_via_the_cli(tmp_path, small_reference):
 
 
 def test_manual_documents_every_sweep_key_and_distribution():
-    from dipolarnav._sweep_design import _START_KEYWORDS, _WORLD_KEYWORDS, DISTRIBUTIONS, SWEEP_KEYS
+    from dipolarnav.experiments._sweep_design import (
+        _START_KEYWORDS,
+        _WORLD_KEYWORDS,
+        DISTRIBUTIONS,
+        SWEEP_KEYS,
+    )
 
     section = (ROOT / "docs" / "sweeps.md").read_text()
     for key in [*SWEEP_KEYS, *DISTRIBUTIONS, *_WORLD_KEYWORDS, *_START_KEYWORDS]:
@@ -609,7 +614,7 @@ def _main_within(argv, seconds):
 def test_a_scheduler_that_is_not_dask_is_one_line_within_the_timeout(tmp_path, capsys, monkeypatch,
                                                                     server):
     pytest.importorskip("distributed")
-    import dipolarnav._sweep as sweep_module
+    import dipolarnav.experiments._sweep as sweep_module
 
     monkeypatch.setattr(sweep_module, "SCHEDULER_TIMEOUT", 2.0)
     port, stop = _loopback_server(_answer_400) if server == "http-400" else _http_server()
@@ -631,7 +636,7 @@ def test_a_scheduler_that_is_not_dask_is_one_line_within_the_timeout(tmp_path, c
 
 KILLED_SWEEP = """\
 import sys
-import dipolarnav._sweep as s
+import dipolarnav.experiments._sweep as s
 from dipolarnav import cli
 if __name__ == "__main__":  # not in the worker processes (they import this file again)
     s.NO_WORKER_TIMEOUT = 3.0
@@ -719,7 +724,7 @@ def test_a_sweep_says_it_compiles_as_run_does(tmp_path, capsys, monkeypatch, qui
     runs with run's one-line notice on stderr, not silently inside the first chunk; --quiet
     keeps it silent. (A fake compile_kernel stands for a cold cache, whose compile takes
     30 s.)"""
-    from dipolarnav import _simulate
+    from dipolarnav.engines import _simulate
 
     calls = []
 

@@ -8,8 +8,8 @@ import itertools
 import pytest
 
 from dipolarnav import ScenarioError
-from dipolarnav._sweep_design import GridPoints, SweepDesign
 from dipolarnav.cli import main
+from dipolarnav.experiments._sweep_design import GridPoints, SweepDesign
 
 
 def problems(text: str) -> list[str]:

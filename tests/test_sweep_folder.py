@@ -21,10 +21,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import dipolarnav._sweep as sweep_module
+import dipolarnav.experiments._sweep as sweep_module
 from dipolarnav import cli
-from dipolarnav._sweep import _read_results, load_results, run_sweep
-from dipolarnav._sweep_design import SweepDesign
+from dipolarnav.experiments._sweep import _read_results, load_results, run_sweep
+from dipolarnav.experiments._sweep_design import SweepDesign
 
 TINY = """\
 name = "tiny"
@@ -252,7 +252,7 @@ def test_a_second_writer_is_refused_and_a_dead_writers_lock_recovered(tmp_path, 
 # -- killed at any instant ---------------------------------------------------------------
 KILLER = """\
 import os, signal, sys
-import dipolarnav._sweep as s, dipolarnav._sweep_folder as f
+import dipolarnav.experiments._sweep as s, dipolarnav.experiments._sweep_folder as f
 target, when, nth = sys.argv[1], sys.argv[2], int(sys.argv[3])
 calls = []
 def die():
@@ -353,7 +353,7 @@ def test_a_full_disk_while_the_summary_is_written_keeps_the_old_files(folder, mo
     path, out = folder
     assert cli.main(sweep(path, "--out", out, "--resume", "--quiet")) == 0
     before = {name: (out / name).read_bytes() for name in ("summary.json", "failures.csv")}
-    import dipolarnav._sweep_folder as folder_module
+    import dipolarnav.experiments._sweep_folder as folder_module
 
     real = folder_module.atomic_write
 
@@ -365,7 +365,7 @@ def test_a_full_disk_while_the_summary_is_written_keeps_the_old_files(folder, mo
             return real(where, half)
         return real(where, write)
 
-    monkeypatch.setattr("dipolarnav._sweep_summary.atomic_write", full_at_failures)
+    monkeypatch.setattr("dipolarnav.experiments._sweep_summary.atomic_write", full_at_failures)
     assert cli.main(sweep(path, "--out", out, "--resume")) == 2
     [line] = error_lines(capsys.readouterr().err)
     assert "the summary: " in line and "no space left on the device" in line
@@ -413,7 +413,7 @@ def test_a_read_only_folder_is_one_line(folder, tmp_path, monkeypatch, capsys):
 
 
 def test_atomic_write_leaves_the_old_file_when_the_writer_fails(tmp_path):
-    from dipolarnav._sweep_folder import atomic_write
+    from dipolarnav.experiments._sweep_folder import atomic_write
 
     target = tmp_path / "f.txt"
     target.write_text("old")
@@ -441,7 +441,7 @@ def test_the_help_describes_the_exit_codes_of_a_stopped_sweep(capsys):
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_any_flip_truncation_or_extension_of_a_committed_part_is_detected(reference, data):
-    from dipolarnav._sweep_folder import check_part, read_log
+    from dipolarnav.experiments._sweep_folder import check_part, read_log
 
     out = reference[0]
     results = out / "results"
@@ -468,7 +468,7 @@ def test_any_flip_truncation_or_extension_of_a_committed_part_is_detected(refere
 
 @given(st.sets(st.integers(0, 200)))
 def test_runs_are_described_as_ranges_that_give_them_back(runs):
-    from dipolarnav._sweep_folder import describe_runs
+    from dipolarnav.experiments._sweep_folder import describe_runs
 
     text = describe_runs(sorted(runs))
     back = set()
@@ -482,7 +482,7 @@ def test_runs_are_described_as_ranges_that_give_them_back(runs):
 def _commit_copy_of_part_0(out: Path, chunk: int) -> None:
     """A commit-log line naming ``chunk`` whose file is a copy of part 0 (size and SHA-256
     right for the copy, runs those of part 0)."""
-    from dipolarnav._sweep_folder import PART, Part, append_log, file_sha256
+    from dipolarnav.experiments._sweep_folder import PART, Part, append_log, file_sha256
 
     name = PART.format(chunk)
     shutil.copy(part(out, 0), out / "results" / name)

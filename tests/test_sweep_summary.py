@@ -16,9 +16,9 @@ from hypothesis import strategies as st
 from scipy.stats import binomtest
 
 import dipolarnav as dn
-from dipolarnav import _sweep_summary as ss
-from dipolarnav._sweep import load_results
-from dipolarnav._sweep_summary import (
+from dipolarnav.experiments import _sweep_summary as ss
+from dipolarnav.experiments._sweep import load_results
+from dipolarnav.experiments._sweep_summary import (
     SweepSummary,
     rows_from_trajectories,
     summarize,

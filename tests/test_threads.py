@@ -12,8 +12,8 @@ import time
 import pytest
 
 import dipolarnav as dn
-from dipolarnav import _block
-from dipolarnav._threads import take_in_turn
+from dipolarnav.engines import _block
+from dipolarnav.engines._threads import take_in_turn
 
 
 @pytest.mark.parametrize("workers", [1, 2, 5])
@@ -52,7 +52,7 @@ def test_ctrl_c_while_waiting_stops_the_threads_after_their_items():
     KeyboardInterrupt arrives after the items in progress, not after all 400."""
     script = textwrap.dedent("""
         import os, signal, time
-        from dipolarnav._threads import take_in_turn
+        from dipolarnav.engines._threads import take_in_turn
         started = []
         def work(k):
             started.append(k)
@@ -102,7 +102,8 @@ def test_ctrl_c_stops_a_long_fleet_run_with_a_keyboard_interrupt():
     script = textwrap.dedent("""
         import os, signal, threading
         from dipolarnav import World, fleet
-        from dipolarnav.fleet import _engine, simulate_fleet
+        from dipolarnav.engines import _fleet_engine as _engine
+        from dipolarnav.fleet import simulate_fleet
         f = fleet.antipodal(8, 40.0)
         simulate_fleet(f, duration=2 * f.time_step, progress=False)  # compiled or loaded
         _engine._CHUNK_VEHICLE_STEPS = 8 * 50

@@ -20,8 +20,8 @@ from hypothesis import strategies as st
 
 import dipolarnav as dn
 from dipolarnav import Scenario, ScenarioError, load_scenario
-from dipolarnav._scenario_file import _REQUIRED, FORMAT, OBSTACLE_FORMAT, parse_scenario
 from dipolarnav.cli import main
+from dipolarnav.scenarios._file import _REQUIRED, FORMAT, OBSTACLE_FORMAT, parse_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_TOML = ROOT / "examples" / "paper.toml"

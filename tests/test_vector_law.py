@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from numba import njit
 
-from dipolarnav._vector_math import vsincos
 from dipolarnav.laws._paper import heading_errors
 from dipolarnav.laws._vector import turn_rates
+from dipolarnav.model._vector_math import vsincos
 
 RNG = np.random.default_rng(20261223)
 

@@ -1,4 +1,4 @@
-"""The branch-free vector maths (dipolarnav._vector_math) against mpmath and NumPy, in ulps."""
+"""The branch-free vector maths (dipolarnav.model._vector_math) against mpmath and NumPy, in ulps."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from llvmlite import binding as llvm
 from numba import njit
 
 from dipolarnav._jit import wrap
-from dipolarnav._vector_math import to_unit, vatan2, vatan2_normal, vexp, vlog, vlog1p, vsincos, vwrap
+from dipolarnav.model._vector_math import to_unit, vatan2, vatan2_normal, vexp, vlog, vlog1p, vsincos, vwrap
 
 mpmath.mp.dps = 50
 RNG = np.random.default_rng(20261218)
@@ -291,7 +291,7 @@ def test_the_same_bounds_hold_on_a_cpu_without_fused_multiply_adds(tmp_path):
 
 
 # -- the arguments the law and the field give them, against mpmath (issue 28) -----------------
-#: The documented bounds (dipolarnav._vector_math's table), in ulps of the correctly rounded
+#: The documented bounds (dipolarnav.model._vector_math's table), in ulps of the correctly rounded
 #: result: sin and cos away from their zeros (near a zero see below).
 BOUNDS = {"atan2": 2.0, "sin": 2.0, "cos": 2.0, "log": 1.0, "log1p": 2.0, "exp": 1.0}
 #: sin and cos near a zero: 2 ulps of the result plus 2**-47 ulps of the argument, the
@@ -435,7 +435,7 @@ _BITS_SCRIPT = """
 import hashlib, json, re, sys
 import numpy as np
 from numba import njit
-from dipolarnav import _vector_math as vm
+from dipolarnav.model import _vector_math as vm
 
 # One loop per function, as the test's own (a loop calling several stays scalar).
 @njit(error_model="numpy")
@@ -573,7 +573,7 @@ def test_fma_is_correctly_rounded():
     random triples and on ones where the product's rounding error is all that is left."""
     from fractions import Fraction
 
-    from dipolarnav._vector_math import _fma
+    from dipolarnav.model._vector_math import _fma
 
     fused = njit(lambda a, b, c: _fma(a, b, c))
     rng = np.random.default_rng(11)

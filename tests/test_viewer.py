@@ -21,7 +21,7 @@ from scipy.spatial.transform import Rotation
 
 import dipolarnav as dn
 from dipolarnav import DipolarNavError, Status, viewer
-from dipolarnav._run_folder import RUN_FILES, TRAJECTORY_COLUMNS
+from dipolarnav.results._run_folder import RUN_FILES, TRAJECTORY_COLUMNS
 
 
 def cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
@@ -241,7 +241,8 @@ def test_readout_angles_are_wrapped(short_run):
 
 
 def test_viewer_uses_the_figures_colours_and_units_on_every_axis(short_run):
-    from dipolarnav import _style, plotting
+    from dipolarnav import plotting
+    from dipolarnav.figures import _style
 
     data = page_data(viewer.viewer_html(short_run, max_samples=300))
     traces = {tr.get("name"): tr for tr in data["scene"]["data"]}

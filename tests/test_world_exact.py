@@ -111,7 +111,7 @@ def test_normal_worlds_keep_the_vectorised_speed():
     elapsed = time.perf_counter() - start
     # Not a timing assertion: the exact path must not run for a world with clear gaps.
     calls = []
-    import dipolarnav._world as w
+    import dipolarnav.model._world as w
 
     original = w._pair_margin_exactly
     try:

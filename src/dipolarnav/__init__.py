@@ -18,22 +18,24 @@ that ``import dipolarnav`` stays fast for runs without figures.
 
 import importlib as _importlib
 
-from . import fleet, kinematics, laws, scenarios, worlds
-from ._batch import BatchResult, simulate_batch
-from ._certify import KCertificate, certify_k
-from ._controller import DipolarController
-from ._critical import CriticalPoint, CriticalPointSearch, KSearch, critical_points, find_k
+from . import fleet, laws, scenarios
 from ._errors import DipolarNavError, FlatFieldWarning, FreeSpaceError, ScenarioError
-from ._field import ClassicField, DipolarField
 from ._files import json_schema, load_run, load_scenario, scenario_to_toml
-from ._scenario import Scenario
-from ._simulation import simulate
-from ._sweep import SweepInterrupted, SweepResult, load_results, run_sweep, summarize
-from ._sweep_design import SweepDesign
-from ._sweep_summary import SweepSummary
-from ._trajectory import Status, Trajectory
-from ._world import Clearance, Pose, Sphere, World
+from .engines._batch import BatchResult, simulate_batch
+from .engines._simulation import simulate
+from .experiments._sweep import SweepInterrupted, SweepResult, load_results, run_sweep, summarize
+from .experiments._sweep_design import SweepDesign
+from .experiments._sweep_summary import SweepSummary
 from .fleet import FleetScenario, FleetTrajectory, FleetVehicle, simulate_fleet
+from .laws._controller import DipolarController
+from .model import kinematics
+from .model._certify import KCertificate, certify_k
+from .model._critical import CriticalPoint, CriticalPointSearch, KSearch, critical_points, find_k
+from .model._field import ClassicField, DipolarField
+from .model._world import Clearance, Pose, Sphere, World
+from .results._trajectory import Status, Trajectory
+from .scenarios import worlds
+from .scenarios._scenario import Scenario
 
 __version__ = "0.1.0"
 

@@ -2,9 +2,9 @@
 the two apart.
 
 :func:`load_scenario`, :func:`scenario_to_toml`, :func:`json_schema` and :func:`load_run`
-take either kind and hand it to its format: :mod:`dipolarnav._scenario_file` for one
-vehicle, :mod:`dipolarnav.fleet._file` for a fleet; one reader of run folders,
-:mod:`dipolarnav._run_folder`, with the layout of the result's kind. This module sits above
+take either kind and hand it to its format: :mod:`dipolarnav.scenarios._file` for one
+vehicle, :mod:`dipolarnav.scenarios._fleet_file` for a fleet; one reader of run folders,
+:mod:`dipolarnav.results._run_folder`, with the layout of the result's kind. This module sits above
 both, so that neither imports the other's (the single-vehicle formats know nothing of
 fleets; the fleet's build on the single vehicle's).
 """
@@ -15,9 +15,11 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ._run_folder import check_run_folder, read_run
-from ._scenario import Scenario
-from ._scenario_file import (
+from .results._fleet_trajectory import RUN_LAYOUT as FLEET_RUN_LAYOUT
+from .results._fleet_trajectory import FleetTrajectory
+from .results._run_folder import check_run_folder, read_run
+from .results._trajectory import RUN_LAYOUT, Trajectory
+from .scenarios._file import (
     SCHEMA_DIALECT,
     _is_fleet_data,
     data_to_toml,
@@ -26,10 +28,9 @@ from ._scenario_file import (
     scenario_schema,
     scenario_to_data,
 )
-from ._trajectory import RUN_LAYOUT, Trajectory
-from .fleet import FleetScenario, FleetTrajectory, fleet_to_toml
-from .fleet._file import fleet_schema, parse_fleet
-from .fleet._trajectory import RUN_LAYOUT as FLEET_RUN_LAYOUT
+from .scenarios._fleet import FleetScenario
+from .scenarios._fleet_file import fleet_schema, fleet_to_toml, parse_fleet
+from .scenarios._scenario import Scenario
 
 __all__ = ["json_schema", "json_schema_text", "load_run", "load_scenario", "scenario_to_toml"]
 
@@ -38,7 +39,7 @@ def load_scenario(path: str | Path) -> Scenario | FleetScenario:
     """Read a TOML scenario file: one vehicle, or a fleet.
 
     The format (every table and key, its unit and default) is documented in
-    docs/scenario-files.md and defined in :data:`dipolarnav._scenario_file.FORMAT`;
+    docs/scenario-files.md and defined in :data:`dipolarnav.scenarios._file.FORMAT`;
     ``examples/paper.toml`` is the paper's scenario. A file with ``[[vehicles]]`` tables or
     a ``[fleet]`` generator is a fleet file (docs/fleet.md,
     :data:`dipolarnav.fleet.FLEET_FORMAT`; ``examples/fleet_antipodal.toml``) and gives a
@@ -90,7 +91,7 @@ def scenario_to_toml(scenario: Scenario | FleetScenario) -> str:
 
 def json_schema() -> dict[str, Any]:
     """A JSON Schema (draft 2020-12) of the scenario format, generated from
-    :data:`dipolarnav._scenario_file.FORMAT` and, for fleet files, from
+    :data:`dipolarnav.scenarios._file.FORMAT` and, for fleet files, from
     :data:`dipolarnav.fleet.FLEET_FORMAT` (a document is one of the two: ``$defs/scenario``
     or ``$defs/fleet``).
 
@@ -156,13 +157,14 @@ def load_run(directory: str | Path) -> Trajectory | FleetTrajectory:
         states, commands, potentials and active flags of ``trajectory.csv`` exactly as
         recorded, the closest pair's gap recomputed from them, the statuses, per-vehicle rows
         and metrics of ``summary.json`` and the fleet of ``scenario.toml``. One reader for
-        both (:func:`dipolarnav._run_folder.read_run`), one vehicle the N = 1 case.
+        both (:func:`dipolarnav.results._run_folder.read_run`), one vehicle the N = 1 case.
 
     Raises
     ------
     DipolarNavError
-        If the folder does not exist, lacks one of :data:`dipolarnav._run_folder.RUN_FILES`, or one of them is
-        malformed (one line naming the file and the problem; a bad ``scenario.toml`` raises
+        If the folder does not exist, lacks one of
+        :data:`dipolarnav.results._run_folder.RUN_FILES`, or one of them is malformed (one
+        line naming the file and the problem; a bad ``scenario.toml`` raises
         :class:`ScenarioError`, one line per problem). For a fleet, also a ``trajectory.csv``
         whose rows are not one per sample and vehicle, in order, or a ``summary.json`` that
         does not describe that many vehicles.

@@ -1,6 +1,6 @@
 """How the compiled hot path is compiled, and the one angle helper every compiled part shares.
 
-Shared by :mod:`dipolarnav._kernel` and the control laws in :mod:`dipolarnav.laws`, so that
+Shared by :mod:`dipolarnav.engines._kernel` and the control laws in :mod:`dipolarnav.laws`, so that
 a law module can be compiled without importing the kernel (no import circle).
 """
 
@@ -22,7 +22,7 @@ def _cache_folders(package: Path, cache_dir: str) -> list[Path]:
     """Where Numba keeps the compiled modules' machine code: each source folder's
     ``__pycache__``, or under ``NUMBA_CACHE_DIR`` (``cache_dir``) when that is set, in the
     folders Numba's own locator names."""
-    sources = [package, package / "laws", package / "fleet"]
+    sources = [package, package / "model", package / "engines", package / "laws"]
     if not cache_dir:
         return [folder / "__pycache__" for folder in sources]
     from numba.core.caching import UserProvidedCacheLocator
@@ -33,10 +33,10 @@ def _cache_folders(package: Path, cache_dir: str) -> list[Path]:
 
 def _sources_digest(package: Path) -> str:
     """A hash of every compiled module's source (``package``: the package folder)."""
-    sources = [package / "_jit.py", package / "_layout.py", package / "_kernel.py",
-               package / "_vector_math.py", package / "_block.py",
+    sources = [package / "_jit.py", package / "engines" / "_kernel.py",
+               package / "model" / "_vector_math.py", package / "engines" / "_block.py",
                *sorted((package / "laws").glob("*.py")),
-               *sorted((package / "fleet").glob("_kernel*.py"))]
+               *sorted((package / "engines").glob("_fleet_kernel*.py"))]
     return hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()
 
 
@@ -238,7 +238,7 @@ _drop_stale_cache()
 #: the step's time (1.6 us against 0.65 us per RK4 step on the paper's scenario).
 compiled = _locked_cache(njit(cache=True, error_model="numpy", nogil=True, _nrt=False))
 #: The hot path's pieces (field gradient, law, closed loop) and the small functions that
-#: vectorised loops call (:mod:`dipolarnav._vector_math`): inlined into every compiled caller
+#: vectorised loops call (:mod:`dipolarnav.model._vector_math`): inlined into every compiled caller
 #: (Numba's IR inlining), so that an RK4 stage is one function whose values stay in registers
 #: and a vectorised loop has no call left in it. Left to LLVM, the calls stayed calls and
 #: their arguments and results went through memory (measured 10-15% of the paper run's

@@ -16,23 +16,24 @@ import time
 import warnings
 from pathlib import Path
 
-from . import __version__, scenarios
-from ._critical import DEFAULT_K_GRID, critical_points, find_k
+from . import __version__
 from ._errors import DipolarNavError, FlatFieldWarning, ScenarioError
 from ._files import json_schema_text, load_run, scenario_to_toml
-from ._limits import recording_bytes
-from ._run_folder import IMAGE_FORMATS, prepare_run_folder, write_run_folder
-from ._scenario import FIELD_KINDS, Scenario
-from ._scenario_file import (
+from .engines._simulation import simulate
+from .fleet import FleetScenario
+from .model._critical import DEFAULT_K_GRID, critical_points, find_k
+from .model._limits import recording_bytes
+from .results._run_folder import IMAGE_FORMATS, prepare_run_folder, write_run_folder
+from .scenarios import _builtin as scenarios
+from .scenarios._file import (
     parse_toml,
     parse_with_settings,
     read_scenario_data,
     read_text_file,
     scenario_to_data,
 )
-from ._simulation import simulate
-from .fleet import FleetScenario
-from .fleet._file import is_fleet_data, parse_fleet_with_settings
+from .scenarios._fleet_file import is_fleet_data, parse_fleet_with_settings
+from .scenarios._scenario import FIELD_KINDS, Scenario
 
 EXIT_OK = 0
 EXIT_NOT_REACHED = 1
@@ -88,7 +89,7 @@ _non_negative_int = _integer_at_least(0, "non-negative")
 
 
 def _plane(text: str):
-    from ._field_figure import Plane  # Matplotlib only when a figure is wanted
+    from .figures._field_figure import Plane  # Matplotlib only when a figure is wanted
 
     try:
         return Plane.parse(text)
@@ -402,7 +403,7 @@ def _count(n: int, noun: str) -> str:
 def _is_sweep_file(spec: str) -> bool:
     """A file whose top-level keys are a sweep's (``replicates``, ``[grid]`` ...), not a
     scenario's: ``validate`` checks it as a sweep."""
-    from ._sweep_design import SWEEP_KEYS
+    from .experiments._sweep_design import SWEEP_KEYS
 
     path = Path(spec)
     if spec in scenarios.NAMES or not path.is_file():
@@ -416,7 +417,7 @@ def _is_sweep_file(spec: str) -> bool:
 
 
 def _validate_sweep(spec: str, settings: list[str]) -> None:
-    from ._sweep_design import SweepDesign
+    from .experiments._sweep_design import SweepDesign
 
     if settings:
         raise DipolarNavError(f"{spec}: --set applies to scenario files, not to a sweep file "
@@ -495,11 +496,11 @@ def _k_text(s: Scenario | FleetScenario) -> str:
 
 def uncertified_k_warning(s: Scenario) -> str | None:
     """The one-line warning for a given ``k`` for which the search of
-    :func:`dipolarnav._certify.certify_k` finds spurious minima in this world (``None``:
+    :func:`dipolarnav.model._certify.certify_k` finds spurious minima in this world (``None``:
     ``k`` is ``"auto"``, or none was found)."""
     if s.k_source == "auto":
         return None
-    from ._certify import spurious_minima_count
+    from .model._certify import spurious_minima_count
 
     found = spurious_minima_count(s.world, s.goal, s.vehicle_radius, s.eps, s.k,
                                   field_kind=s.field_kind)
@@ -530,11 +531,11 @@ FLEET_K_CHECKS = 64
 
 def uncertified_fleet_k_warning(f: FleetScenario) -> str | None:
     """The one-line warning for a given fleet ``k`` for which the search of
-    :func:`dipolarnav._certify.certify_k` finds spurious minima of some vehicle's static
+    :func:`dipolarnav.model._certify.certify_k` finds spurious minima of some vehicle's static
     field (``None``: ``"auto"``, or none found among the goals checked)."""
     if f.k_source == "auto":
         return None
-    from ._certify import spurious_minima_count
+    from .model._certify import spurious_minima_count
 
     checked = min(f.n, FLEET_K_CHECKS)
     bad = [i for i in range(checked)
@@ -627,7 +628,7 @@ def _compare_recorded(traj, recorded: dict | None, args: argparse.Namespace) -> 
     if recorded is None:
         return f"{where}: not recorded yet (its chunk is not written); now {_status(traj)}"
     if isinstance(traj.scenario, FleetScenario):
-        from .fleet._sweep import fleet_row
+        from .experiments._fleet_sweep import fleet_row
 
         names, now = FLEET_RECORDED, fleet_row(traj, "")
     else:
@@ -657,7 +658,7 @@ def _run_scenario(args: argparse.Namespace) -> tuple[Scenario | FleetScenario, d
         raise DipolarNavError(f"{args.scenario}: give SCENARIO or --from-sweep, not both")
     if args.run_id is None:
         raise DipolarNavError("--from-sweep: needs --run ID")
-    from ._sweep import run_recorded
+    from .experiments._sweep import run_recorded
 
     return run_recorded(args.from_sweep, args.run_id)
 
@@ -688,9 +689,9 @@ def _run(args: argparse.Namespace) -> int:
     save_figures = None if args.no_figures else _figure_writer(fleet, args.image_format)
     write_html = animate = None
     if args.html:
-        from .viewer import write_html
+        from .figures.viewer import write_html
     if args.animate is not None:
-        from ._animation import animate
+        from .figures._animation import animate
     progress = False if args.quiet and args.progress is None else args.progress
     traj = _simulate(scenario, args, progress)
     _warn_uncertified_k(scenario, scenario.name)  # after simulate's own warnings
@@ -749,11 +750,11 @@ def _figure_writer(fleet: bool, image_format: str):
     trajectory, history, rates and potential, a fleet's paths and separation (imported
     here: Matplotlib only when figures are wanted)."""
     if fleet:
-        from .fleet._figures import save_fleet_figures
+        from .figures._fleet import save_fleet_figures
 
         return lambda traj, out: [p.name for p in save_fleet_figures(
             traj, out, formats=(image_format,))]
-    from .plotting import save_figures
+    from .figures.plotting import save_figures
 
     return lambda traj, out: [p.name for p in save_figures(
         traj, out, image_format=image_format).values()]
@@ -784,7 +785,7 @@ def _prepare_out(out: Path, scenario: Scenario | FleetScenario, args: argparse.N
     except OSError as err:
         raise DipolarNavError(f"--out {out}: cannot write there ({err.strerror})") from None
     if args.animate is not None:
-        from ._animation import check_animation_path  # Matplotlib only when wanted
+        from .figures._animation import check_animation_path  # Matplotlib only when wanted
 
         try:
             check_animation_path(args.animate)
@@ -815,7 +816,7 @@ def _animation_line(args: argparse.Namespace) -> str:
 
 
 def _field(args: argparse.Namespace) -> int:
-    from ._field_figure import Plane, field_figure  # Matplotlib only when a figure is wanted
+    from .figures._field_figure import Plane, field_figure  # Matplotlib only when a figure is wanted
 
     scenario = _load(args.scenario, args.settings, command="field")
     plane = args.plane if args.plane is not None else Plane("z", float(scenario.goal.position[2]))
@@ -866,7 +867,7 @@ MAX_PIXELS = 20_000
 
 def _view(args: argparse.Namespace) -> int:
     traj = load_run(args.directory)  # one vehicle's run or a fleet's: the viewer draws both
-    from .viewer import write_html  # Plotly only when wanted
+    from .figures.viewer import write_html  # Plotly only when wanted
 
     target = args.out if args.out is not None else args.directory / VIEWER_FILE
     try:
@@ -883,7 +884,7 @@ def _check(args: argparse.Namespace) -> int:
     scenario = _load(args.scenario, args.settings, command="check")
     if args.json is not None and not args.json.parent.is_dir():
         raise DipolarNavError(f"--json {args.json}: no such folder {args.json.parent}")
-    from ._critical import MAX_STARTS
+    from .model._critical import MAX_STARTS
 
     if args.starts > MAX_STARTS:  # before the scenario's search allocates them
         raise DipolarNavError(f"--starts {args.starts}: more than the {MAX_STARTS} random starts "
@@ -943,7 +944,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _sweep_logged(args: argparse.Namespace) -> int:
-    from ._sweep import SweepDesign, run_sweep
+    from .experiments._sweep import SweepDesign, run_sweep
 
     design = args.design
     if design is not None:

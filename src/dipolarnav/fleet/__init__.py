@@ -2,7 +2,7 @@ r"""Fleets: many vehicles, each flying its own decentralized dipolar navigation 
 
 Vehicle :math:`i` flies the dipolar field of its own goal in which the other vehicles within
 its sensing radius :math:`d_s` are moving obstacles, with a cooperation term that makes a
-vehicle sitting at its goal still give way (the mathematics: :mod:`dipolarnav.fleet._reference`).
+vehicle sitting at its goal still give way (the mathematics: :mod:`dipolarnav.engines._fleet_reference`).
 Nothing is guaranteed for a fleet: the others move, so :math:`\dot V_i` has no sign;
 collisions, deadlocks and vehicles pushed off their goals are what a run measures.
 
@@ -26,8 +26,13 @@ Examples
 (4, 3)
 """
 
-from ._checked import fleet_commands, fleet_derivative, fleet_field, reference_fleet_run
-from ._file import (
+from ..engines._fleet_checked import fleet_commands, fleet_derivative, fleet_field, reference_fleet_run
+from ..engines._fleet_reference import FleetFieldValues, FleetReferenceRun
+from ..engines._fleet_simulate import ENGINES, simulate_fleet
+from ..experiments._fleet_sweep import FleetSweepSummary, summarize_fleets
+from ..results._fleet_trajectory import FleetOutcome, FleetTrajectory
+from ..scenarios._fleet import COORDINATIONS, FleetScenario, FleetVehicle
+from ..scenarios._fleet_file import (
     FLEET_FORMAT,
     GENERATOR_FORMATS,
     GENERATORS,
@@ -38,12 +43,7 @@ from ._file import (
     parse_fleet,
     parse_fleet_with_settings,
 )
-from ._generators import LAYOUTS, antipodal, chord_attitude, crossing, random_fleet
-from ._reference import FleetFieldValues, FleetReferenceRun
-from ._scenario import COORDINATIONS, FleetScenario, FleetVehicle
-from ._simulate import ENGINES, simulate_fleet
-from ._sweep import FleetSweepSummary, summarize_fleets
-from ._trajectory import FleetOutcome, FleetTrajectory
+from ..scenarios._fleet_generators import LAYOUTS, antipodal, chord_attitude, crossing, random_fleet
 
 __all__ = [
     "COORDINATIONS",
@@ -82,8 +82,8 @@ __all__ = [
 
 #: Public functions imported on first use (their modules import Plotly or Matplotlib, which
 #: a run without figures does not need).
-_LAZY = {"write_fleet_html": "..viewer", "animate_fleet": ".._animation",
-         "fleet_frame_times": ".._animation", "save_fleet_figures": "._figures"}
+_LAZY = {"write_fleet_html": "..viewer", "animate_fleet": "..figures._animation",
+         "fleet_frame_times": "..figures._animation", "save_fleet_figures": "..figures._fleet"}
 
 
 def __getattr__(name: str):

@@ -22,7 +22,7 @@ Adding a law
 ------------
 1. Write ``laws/_<name>.py`` with ``NAME``, the next integer ``CODE``, a compiled
    ``rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law) -> (w1, w2, w3)``
-   (Euler rates; read gains and bounds from ``params`` through :mod:`dipolarnav._layout`;
+   (Euler rates; read gains and bounds from ``params`` through :mod:`dipolarnav.laws._layout`;
    bound each rate with ``clip(rate, params[P_MAX_RATES + i])`` from
    :mod:`dipolarnav._jit`; a run without bounds has infinite ones) and a NumPy
    ``reference(phi, grad, side, gains) -> (rates, desired attitude)`` written independently

@@ -46,10 +46,10 @@ import math
 
 import numpy as np
 
-from .._angles import atan2 as np_atan2
-from .._angles import wrap as np_wrap
 from .._jit import clip, compiled, wrap
-from .._layout import P_GOAL_BANK, P_K_PHI, P_LEVEL_ANGLE, P_MAX_RATES
+from ..model._angles import atan2 as np_atan2
+from ..model._angles import wrap as np_wrap
+from ._layout import P_GOAL_BANK, P_K_PHI, P_LEVEL_ANGLE, P_MAX_RATES
 
 NAME = "body_rate"
 CODE = 2
@@ -105,7 +105,7 @@ def reference(phi, grad, side, gains):
     (matrices, not the expanded sums above). The desired attitude is the bank the roll
     command steers to (``phi1 + roll``) and the elevation and azimuth of ``d``.
     """
-    from ..kinematics import J1, J2
+    from ..model.kinematics import J1, J2
 
     phi = np.asarray(phi, dtype=float)
     g = np.asarray(grad, dtype=float)

@@ -1,6 +1,6 @@
 """The compiled closed loop's one entry into the control laws.
 
-The kernel (:mod:`dipolarnav._kernel`) calls :func:`attitude_rates` wherever it needs the
+The kernel (:mod:`dipolarnav.engines._kernel`) calls :func:`attitude_rates` wherever it needs the
 law's rates, and :func:`~dipolarnav.laws._speed.speed_bound` for its speed; nothing else in
 the kernel knows which law runs. Every kernel function takes the law as its last argument,
 ``law``: a *tag*, the tuple :func:`law_tag` makes, whose length (a property of its type) is
@@ -21,8 +21,8 @@ import numpy as np
 from numba.extending import overload
 
 from .._jit import tag_code
-from .._layout import P_LAW
 from . import _body_rate, _paper, _settling_bank
+from ._layout import P_LAW
 
 #: The law modules, by code (``module.CODE`` is the index).
 LAW_MODULES = (_paper, _settling_bank, _body_rate)

@@ -24,10 +24,10 @@ import math
 
 import numpy as np
 
-from .._angles import atan2 as np_atan2
-from .._angles import wrap as np_wrap
 from .._jit import clip, compiled, hypot, wrap
-from .._layout import P_K_PHI, P_MAX_RATES
+from ..model._angles import atan2 as np_atan2
+from ..model._angles import wrap as np_wrap
+from ._layout import P_K_PHI, P_MAX_RATES
 
 NAME = "paper"
 CODE = 0

@@ -25,10 +25,10 @@ import math
 
 import numpy as np
 
-from .._angles import atan2 as np_atan2
-from .._angles import wrap as np_wrap
 from .._jit import clip, compiled, wrap
-from .._layout import P_GOAL_BANK, P_K_PHI, P_LEVEL_ANGLE, P_MAX_RATES
+from ..model._angles import atan2 as np_atan2
+from ..model._angles import wrap as np_wrap
+from ._layout import P_GOAL_BANK, P_K_PHI, P_LEVEL_ANGLE, P_MAX_RATES
 from ._paper import turn_rates, turn_reference
 
 NAME = "settling_bank"

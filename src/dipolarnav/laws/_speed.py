@@ -35,7 +35,7 @@ import math
 import numpy as np
 
 from .._jit import compiled, inlined
-from .._layout import P_APPROACH_RATE, P_K_L, P_K_U, P_K_Z, P_MAX_SPEED
+from ._layout import P_APPROACH_RATE, P_K_L, P_K_U, P_K_Z, P_MAX_SPEED
 
 
 @inlined
@@ -81,7 +81,7 @@ def speed_bound(gamma, grad_sq, params):
     gamma, grad_sq : float
         As for :func:`speed`.
     params : ndarray
-        The packed parameters (:mod:`dipolarnav._layout`).
+        The packed parameters (:mod:`dipolarnav.laws._layout`).
 
     Returns
     -------

@@ -2,9 +2,9 @@
 
 :func:`turn_rates` then :func:`bank_rate` compute what :func:`dipolarnav.laws._paper.rates`
 and :func:`dipolarnav.laws._settling_bank.rates` compute, written with the branch-free
-functions of :mod:`dipolarnav._vector_math` (atan2, wrap) and with the gains as scalars, so
+functions of :mod:`dipolarnav.model._vector_math` (atan2, wrap) and with the gains as scalars, so
 that a loop that calls them for many vehicles at once compiles to SIMD code. The block batch
-engine (:mod:`dipolarnav._block`) and the fleet kernel (:mod:`dipolarnav.fleet._kernel`) call
+engine (:mod:`dipolarnav.engines._block`) and the fleet kernel (:mod:`dipolarnav.engines._fleet_kernel`) call
 them, each in a loop of its own over the lanes, their values passed in rows: one loop's body
 is too long for the CPU to overlap two vehicles' chains of atan2, wrap, atan2, and two short
 ones it overlaps (the same operations, so the same bits). The per-run kernel keeps the C
@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 
 from .._jit import inlined
-from .._vector_math import to_unit, vatan2_normal, vwrap
+from ..model._vector_math import to_unit, vatan2_normal, vwrap
 from . import _settling_bank
 
 #: Law codes that have a vector form (the paper's, the settling bank); others run per vehicle.

@@ -1,0 +1,1849 @@
+r"""The fleet's hot path, compiled: every vehicle's field and law, RK4 of all vehicles, checks.
+
+The plain NumPy definitions in :mod:`dipolarnav.engines._fleet_reference` are the readable
+reference; the tests hold this kernel against them. The single-vehicle kernel's pieces are
+reused where they apply (the laws through their compile-time tag, the powers and roots of
+the field, its log form), so a fleet flies exactly the single vehicle's law.
+
+Lane blocks
+-----------
+A stage (and the observation) takes the vehicles 64 at a time, in the layout of the block
+batch engine (:mod:`dipolarnav.engines._block`: one row of 64 doubles per quantity, rows at constant
+offsets of one flat buffer, :func:`lane_blocks`, one per thread's chunk):
+
+1. each vehicle's neighbour terms, one vehicle at a time (:func:`_vehicle_terms`: its list's
+   offsets gathered into rows, every entry's term in a vectorised loop, the product and sums
+   in list order);
+2. for ``k`` = 1, 2, 4, 8, the rest of the field (dipole, obstacles, boundary, the direct
+   form) and the speed law over the block, vectorised, by the operations of
+   :func:`field_gradient` (the same bits; a lane in contact, out of the normal range or in
+   the log form is taken by :func:`field_gradient` itself);
+3. for the paper's law and the settling bank, the law over the block with the vector atan2,
+   sin and cos (:mod:`dipolarnav.laws._vector`; within 2 ulps of the C library's, so states
+   differ from the per-vehicle law at round-off); other laws one vehicle at a time.
+
+A lane's results do not depend on the block or the thread it is computed in (tested).
+
+Neighbours
+----------
+Once per step the vehicles are put in a uniform grid of cubic cells whose side is the
+sensing radius :math:`d_s`, hashed into a table of a power of two buckets (no size of
+workspace is too large for it), and each vehicle's neighbour list is read off the cells
+around its own: every vehicle within :math:`d_s + skin_i + skin_j`, where a vehicle's skin
+is twice the distance it moved in its last step. An item of a bucket is taken only if its
+own cell is the cell asked for, so a bucket that two cells share is never counted twice.
+The four RK4 stages, the observation and the contact checks use the lists; a step in which
+a vehicle moved further than its skin is taken again with longer lists. A step costs
+:math:`O(N \times \text{neighbours})`.
+
+Layout
+------
+``P`` (N, ``N_PARAMS``)
+    Each vehicle's packed constants, as :func:`dipolarnav.engines._kernel.pack` makes them (goal,
+    normal, ``R - r_i``, ``k``, ``eps``, its gains, the law's slots).
+``obstacles`` (m, 4)
+    Centre and radius :math:`\rho_l` of each static obstacle (not grown: vehicle ``i``
+    adds its own radius).
+``fleet`` (``N_FLEET``)
+    :math:`d_s^2`, ``Y``, ``X``, coordination (1 decentralized, 0 none), ``1 / d_s``, the
+    hash table's mask, ``k`` where the field is taken in lane blocks (0: one vehicle at a
+    time).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numba import prange
+from numba.extending import overload
+
+from .._jit import allocating, compiled, inlined, parallel, tag_code
+from ..laws._dispatch import attitude_rates
+from ..laws._layout import (
+    P_APPROACH_RATE,
+    P_GOAL_BANK,
+    P_K_L,
+    P_K_PHI,
+    P_K_U,
+    P_K_Z,
+    P_LEVEL_ANGLE,
+    P_MAX_RATES,
+    P_MAX_SPEED,
+)
+from ..laws._speed import speed, speed_bound
+from ..laws._vector import VECTOR_LAWS, bank_rate, turn_rates
+from ..model._vector_math import _pow2, vsincos
+from ._kernel import (
+    _RESCALE,
+    body_rates,
+    direct_form,
+    field_value,
+    goal_terms,
+    static_terms,
+    times_factor,
+)
+
+# Fleet constants.
+F_DS2 = 0
+F_Y = 1
+F_X = 2
+F_COORDINATED = 3
+F_INV_CELL = 4
+F_MASK = 5
+F_VECTOR_K = 6  # k if every vehicle's is one of VECTOR_K (the field in lane blocks), else 0
+N_FLEET = 7
+
+# Contact kinds.
+NO_CONTACT = 0
+HIT_OBSTACLE = 1
+HIT_BOUNDARY = 2
+HIT_VEHICLE = 3
+
+# Per-vehicle accumulators (acc[i, ...]).
+A_PATH = 0
+A_MIN_CLEAR = 1
+A_MIN_CLEAR_TO = 2  # obstacle index, -1 the boundary
+A_MIN_SEP = 3
+A_SUM_W1 = 4  # 4 slots: w1^2, w2^2, w3^2, r^2
+A_SAMPLES = 8
+A_PEAK_U = 9
+A_BEST = 10  # closest approach to the goal so far
+A_ARRIVAL = 11  # first arrival time, NaN
+A_END = 12  # time it left the world, NaN
+A_KIND = 13  # contact kind
+A_WHAT = 14  # obstacle or vehicle index
+A_STALLED = 15  # 1.0 while stalled (at the last check)
+A_STEP_LIMIT = 16  # 1.0: its step was too long at the integrator's floor
+A_ARRIVAL_ATTITUDE = 17  # 3 slots: its attitude at its first arrival (NaN: never)
+N_ACC = 20
+
+# Fleet accumulators (facc[...]).
+G_MIN_GAP = 0
+G_PAIR_I = 1
+G_PAIR_J = 2
+G_GAP_TIME = 3
+G_REFINED = 4
+G_MAX_RATIO = 5
+G_DEADLOCK = 6
+G_COLLISIONS = 7  # count of rows used in the collisions buffer
+G_RING = 8  # checkpoints stored in the stall ring
+G_TIME = 9  # simulated time of the current state
+G_BUILDS = 10  # neighbour lists built
+G_REDONE = 11  # (sub-)steps taken again because a vehicle outran its list's skin
+G_JAM = 12  # first time every vehicle on its way was stalled at once (NaN: never)
+G_JAMMED = 13  # 1.0 while they are (at the last check)
+G_REBUILD = 14  # 1.0: a chunk ended with the lists due to be built again (a vehicle left)
+N_FACC = 15
+
+# Per-vehicle scratch of a pass at the current state (obs[i, ...]).
+O_CLEAR = 0  # static clearance
+O_CLEAR_TO = 1
+O_GAP = 2  # smallest gap to a vehicle within d_s
+O_GAP_J = 3
+O_U = 4  # u, w1, w2, w3, V at the state
+O_YAW = 9
+O_ROOM = 10  # its static clearance, at the start of a (sub-)step
+O_MOVE = 11  # how far it moved in its last step (its next skin)
+O_VROOM = 12  # half its gap to the nearest vehicle within d_s (coordinated fleets; else inf)
+O_LENGTH = 13  # the length of its (sub-)step being tried
+O_STOPPED = 14  # 1.0: it stopped (step_limit, diverged) and stands still in the world
+N_OBS = 15
+
+# Run end codes.
+RUNNING = 0
+ALL_ARRIVED = 1
+TIMEOUT = 2
+DEADLOCK = 3
+STEP_LIMIT = 4  # (no longer returned: a vehicle at the floor stops alone, see run)
+NO_VEHICLE = 5  # no vehicle flies any more (each left the world or stopped)
+
+#: Largest fraction of its clearance (to the static world, and half the gap to the nearest
+#: vehicle: both may move) a vehicle may move in one step before the step is halved.
+GUARD = 0.5
+#: A vehicle's neighbour list reaches this many of its last steps' moves beyond d_s (its
+#: skin; with the other vehicle's, a pair is listed while within d_s + both skins), and at
+#: least MIN_SKIN d_s: the lists are built again when a vehicle has gone further.
+SKIN_STEPS = 6.0
+MIN_SKIN = 0.1
+#: The stall check: progress below this fraction of the closest approach is no progress.
+STALL_PROGRESS = 0.01
+
+
+def table_size(n: int) -> int:
+    """Buckets of the hash grid: the power of two at least ``2 n`` (at least 64)."""
+    size = 64
+    while size < 2 * n:
+        size *= 2
+    return size
+
+
+@compiled
+def _hash(ix, iy, iz, mask):
+    h = (ix * 73856093) ^ (iy * 19349663) ^ (iz * 83492791)
+    return h & mask
+
+
+@compiled
+def build_grid(Q, active, inv_cell, mask, head, cursor, items, cells):
+    """Bucket every active vehicle with a finite position by its cell (a stable counting
+    sort: vehicles of a bucket in index order). ``head`` has ``mask + 2`` entries."""
+    n = Q.shape[0]
+    for b in range(mask + 2):
+        head[b] = 0
+    for i in range(n):
+        x = Q[i, 0]
+        y = Q[i, 1]
+        z = Q[i, 2]
+        if active[i] and math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
+            ix = np.int64(math.floor(x * inv_cell))
+            iy = np.int64(math.floor(y * inv_cell))
+            iz = np.int64(math.floor(z * inv_cell))
+            cells[i, 0] = ix
+            cells[i, 1] = iy
+            cells[i, 2] = iz
+            cells[i, 3] = 1
+            head[_hash(ix, iy, iz, mask) + 1] += 1
+        else:
+            cells[i, 3] = 0
+    for b in range(mask + 1):
+        head[b + 1] += head[b]
+        cursor[b] = head[b]
+    for i in range(n):
+        if cells[i, 3]:
+            b = _hash(cells[i, 0], cells[i, 1], cells[i, 2], mask)
+            items[cursor[b]] = i
+            cursor[b] += 1
+
+
+#: Columns of a neighbour list's entry (see :func:`_list_entry`).
+N_NBR = 4
+
+
+@compiled
+def _list_entry(i, j, radii, fl, nbr, at, count):
+    """Insert ``j`` into vehicle ``i``'s list ``nbr[at:at + count]`` (kept in index order:
+    the sums over the neighbours run in the reference's order) as
+    ``(j, (r_i + r_j)^2, 1 / S_ij, 0)`` (the last: whether the pair's conflict has been
+    counted since the list was built)."""
+    k = at + count
+    while k > at and nbr[k - 1, 0] > j:
+        for c in range(N_NBR):
+            nbr[k, c] = nbr[k - 1, c]
+        k -= 1
+    contact = radii[i] + radii[j]
+    nbr[k, 0] = j
+    nbr[k, 1] = contact * contact
+    nbr[k, 2] = 1.0 / (fl[F_DS2] - contact * contact)
+    nbr[k, 3] = 0.0
+
+
+@compiled
+def _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells, nbr,
+               at, extra, limit):
+    """Vehicle ``i``'s neighbours: the active vehicles ``j`` with
+    ``|p_i - p_j| < d_s + skin_i + skin_j``, from the grid. A vehicle whose skin is at most
+    ``cap`` (slow) looks in the 27 cells about its own (cells of ``d_s + 2 cap``) for the
+    slow ones; a fast one looks as far as its skin needs, for all. Written from ``nbr[at]``
+    when ``at >= 0``, below row ``limit`` (found beyond it, counted only); when counting
+    (``at < 0``) a fast ``i`` adds one to the ``extra`` of each slow neighbour, if ``extra``
+    is not empty. Returns how many it found."""
+    if not active[i] or cells[i, 3] == 0:
+        return 0
+    x = S[i, 0]
+    y = S[i, 1]
+    z = S[i, 2]
+    ds = math.sqrt(fl[F_DS2])
+    mask = np.int64(fl[F_MASK])
+    fast = skin[i] > cap
+    span = np.int64(math.ceil((ds + skin[i] + max_skin) * inv_cell)) if fast else 1
+    cx = cells[i, 0]
+    cy = cells[i, 1]
+    cz = cells[i, 2]
+    count = 0
+    for qx in range(cx - span, cx + span + 1):
+        for qy in range(cy - span, cy + span + 1):
+            for qz in range(cz - span, cz + span + 1):
+                b = _hash(qx, qy, qz, mask)
+                for t in range(head[b], head[b + 1]):
+                    j = items[t]
+                    if j == i or cells[j, 0] != qx or cells[j, 1] != qy or cells[j, 2] != qz:
+                        continue
+                    if not fast and skin[j] > cap:
+                        continue  # a fast vehicle puts itself into this list
+                    ex = x - S[j, 0]
+                    ey = y - S[j, 1]
+                    ez = z - S[j, 2]
+                    reach = ds + skin[i] + skin[j]
+                    if ex * ex + ey * ey + ez * ez < reach * reach:
+                        if at >= 0:
+                            if at + count < limit:
+                                _list_entry(i, j, radii, fl, nbr, at, count)
+                        elif fast and skin[j] <= cap and extra.shape[0] > 0:
+                            extra[j] += 1
+                        count += 1
+    return count
+
+
+#: The parallel loops hand each thread whole chunks of vehicles, one call each: a call per
+#: vehicle from a parallel loop counts references to the shared arrays atomically, and two
+#: threads doing so on the same counters were 16 times slower than one thread.
+CHUNKS = 16
+
+
+@compiled
+def _fill_chunk(c, lo, hi, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                cells, buf, used, counts, extra, nbr_start):
+    """The lists of vehicles ``lo ... hi - 1``, one after the other, into ``buf[c]`` (with
+    ``extra[i]`` free slots after vehicle ``i``'s entries); ``nbr_start[i]`` their offsets
+    in it, ``used[c]`` its rows used, or -1 if ``buf[c]`` was too short."""
+    rows = buf[c]
+    limit = rows.shape[0]
+    none = extra[:0]
+    at = 0
+    for i in range(lo, hi):
+        nbr_start[i] = at
+        k = _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                       cells, rows, at, none, limit)
+        counts[i] = k
+        at += k + extra[i]
+        if at > limit:
+            used[c] = -1
+            return
+    used[c] = at
+
+
+@parallel
+def fill_chunks_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                         cells, buf, used, counts, extra, nbr_start):
+    """:func:`_fill_chunk` for every chunk, on Numba's threads."""
+    n = S.shape[0]
+    size = (n + CHUNKS - 1) // CHUNKS
+    for c in prange(CHUNKS):
+        _fill_chunk(c, min(n, c * size), min(n, (c + 1) * size), S, active, skin, max_skin, cap,
+                    inv_cell, radii, fl, head, items, cells, buf, used, counts, extra,
+                    nbr_start)
+
+
+@parallel
+def gather_chunks_parallel(buf, used, offsets, nbr, nbr_start, n):
+    """The chunks' lists into ``nbr`` from ``offsets[c]`` on, ``nbr_start`` made global."""
+    size = (n + CHUNKS - 1) // CHUNKS
+    for c in prange(CHUNKS):
+        base = offsets[c]
+        for r in range(used[c]):
+            for k in range(N_NBR):
+                nbr[base + r, k] = buf[c, r, k]
+        for i in range(min(n, c * size), min(n, (c + 1) * size)):
+            nbr_start[i] += base
+
+
+#: A vehicle whose skin is longer than this many d_s is fast: it looks for its own
+#: neighbours as far as it needs and puts itself into theirs, so that it does not widen the
+#: grid's cells for everyone (a vehicle hovering at its goal can move tens of units a step).
+FAST_SKIN = 0.5
+
+
+@allocating
+def build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_start, nbr, par):
+    """Every vehicle's neighbour list at ``S`` (CSR: ``nbr[nbr_start[i]:nbr_start[i + 1]]``,
+    in index order), valid while no vehicle moves further than its ``skin`` from ``S``.
+    Returns ``nbr``, grown if it was too short. The lists are built also when the fleet is
+    not coordinated (the vehicles ignore each other's fields, not their contacts)."""
+    n = S.shape[0]
+    cap = FAST_SKIN * math.sqrt(fl[F_DS2])
+    max_skin = 0.0
+    slow_skin = 0.0
+    any_fast = False
+    for i in range(n):
+        if active[i]:
+            max_skin = max(max_skin, skin[i])
+            if skin[i] <= cap:
+                slow_skin = max(slow_skin, skin[i])
+            else:
+                any_fast = True
+    # Cells of side d_s + 2 (largest slow skin): a slow vehicle's slow neighbours are in the
+    # 27 cells about its own.
+    inv_cell = 1.0 / (math.sqrt(fl[F_DS2]) + 2.0 * slow_skin)
+    build_grid(S, active, inv_cell, np.int64(fl[F_MASK]), head, cursor, items, cells)
+    counts = cursor  # the grid's cursor row is free again (at least 2 n + 1 long)
+    extra = counts[n:]  # n + 1 more slots: the fast vehicles each slow one gets
+    for i in range(n + 1):
+        extra[i] = 0
+    if any_fast:
+        for i in range(n):
+            if active[i] and skin[i] > cap:
+                _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                           cells, nbr, -1, extra, 0)
+    if par:  # one scan: each chunk of vehicles into a buffer of its own, then gathered
+        size = (n + CHUNKS - 1) // CHUNKS
+        rows = max(2 * nbr_start[n] // CHUNKS, 32 * size) + 64  # the last lists', twice
+        used = np.empty(CHUNKS, dtype=np.int64)
+        while True:
+            buf = np.empty((CHUNKS, rows, N_NBR))
+            fill_chunks_parallel(S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
+                                 items, cells, buf, used, counts, extra, nbr_start)
+            if used.min() >= 0:
+                break
+            rows *= 2  # a chunk's lists did not fit (rare): all again, with room
+        offsets = np.empty(CHUNKS, dtype=np.int64)
+        total = 0
+        for c in range(CHUNKS):
+            offsets[c] = total
+            total += used[c]
+        nbr_start[n] = total
+        if total > nbr.shape[0]:
+            nbr = np.empty((2 * total, N_NBR))
+        gather_chunks_parallel(buf, used, offsets, nbr, nbr_start, n)
+    else:  # one pass: each list written where the last one ended (half the scans)
+        nbr = _fill_lists_once(S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
+                               items, cells, nbr_start, nbr, counts, extra)
+    if any_fast:  # the fast vehicles into their slow neighbours' lists
+        _insert_fast(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
+                     nbr_start, nbr, counts, n)
+    return nbr
+
+
+@allocating
+def _fill_lists_once(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
+                     nbr_start, nbr, counts, extra):
+    """Every list in one scan per vehicle (one thread), each after the last, with
+    ``extra[i]`` free slots after vehicle ``i``'s own entries (``counts[i]``) for the fast
+    vehicles. Returns ``nbr``, grown (contents kept) where a list might not fit."""
+    n = S.shape[0]
+    total = 0
+    for i in range(n):
+        nbr_start[i] = total
+        need = total + n + extra[i]  # a list holds at most the n - 1 others
+        if need > nbr.shape[0]:
+            grown = np.empty((2 * need, N_NBR))
+            grown[:total] = nbr[:total]
+            nbr = grown
+        c = _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                       cells, nbr, total, extra[:0], nbr.shape[0])
+        counts[i] = c
+        total += c + extra[i]
+    nbr_start[n] = total
+    return nbr
+
+
+@compiled
+def _insert_fast(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
+                 nbr_start, nbr, counts, n):
+    """Put every fast vehicle into the lists of its slow neighbours, each list kept in index
+    order (``counts[j]``: how many entries slow ``j``'s list holds so far)."""
+    ds = math.sqrt(fl[F_DS2])
+    mask = np.int64(fl[F_MASK])
+    for i in range(n):
+        if not active[i] or skin[i] <= cap or cells[i, 3] == 0:
+            continue
+        x = S[i, 0]
+        y = S[i, 1]
+        z = S[i, 2]
+        span = np.int64(math.ceil((ds + skin[i] + max_skin) * inv_cell))
+        cx = cells[i, 0]
+        cy = cells[i, 1]
+        cz = cells[i, 2]
+        for qx in range(cx - span, cx + span + 1):
+            for qy in range(cy - span, cy + span + 1):
+                for qz in range(cz - span, cz + span + 1):
+                    b = _hash(qx, qy, qz, mask)
+                    for t in range(head[b], head[b + 1]):
+                        j = items[t]
+                        if j == i or cells[j, 0] != qx or cells[j, 1] != qy \
+                                or cells[j, 2] != qz or skin[j] > cap:
+                            continue
+                        ex = x - S[j, 0]
+                        ey = y - S[j, 1]
+                        ez = z - S[j, 2]
+                        reach = ds + skin[i] + skin[j]
+                        if ex * ex + ey * ey + ez * ez < reach * reach:
+                            _list_entry(j, i, radii, fl, nbr, nbr_start[j], counts[j])
+                            counts[j] += 1
+
+
+@compiled
+def _vehicle_terms(x, y, z, Q, first, last, nbr, Z):
+    r"""``(C, C_exp, T_x, T_y, T_z, x_min)``: the vehicle terms' product
+    :math:`C = \prod_j \sigma(x_j)` (as ``C * 2**C_exp``), :math:`T = \nabla C / C` and the
+    smallest :math:`x_j` (NaN left out) of the list entries ``first .. last - 1`` at
+    ``(x, y, z)``, the others at ``Q``.
+
+    Up to :data:`LANES` entries at a time: their offsets gathered into rows of ``Z``, each
+    entry's term computed on its own (a loop LLVM vectorises: 9.8 against 7.8 ns an entry,
+    measured alone), then the product and the sums in list order, the operations one loop
+    would take, so the result is the same bit for bit.
+    """
+    C = 1.0
+    C_exp = 0
+    tx = 0.0
+    ty = 0.0
+    tz = 0.0
+    lowest = 2.0
+    for b in range(first, last, LANES):
+        m = min(LANES, last - b)
+        for k in range(m):
+            t = b + k
+            j = np.int64(nbr[t, 0])
+            Z[_EX + k] = x - Q[j, 0]
+            Z[_EY + k] = y - Q[j, 1]
+            Z[_EZ + k] = z - Q[j, 2]
+            Z[_CONTACT2 + k] = nbr[t, 1]
+            Z[_INV_S + k] = nbr[t, 2]
+        for k in range(m):
+            ex = Z[_EX + k]
+            ey = Z[_EY + k]
+            ez = Z[_EZ + k]
+            inv_s = Z[_INV_S + k]
+            xs = (ex * ex + ey * ey + ez * ez - Z[_CONTACT2 + k]) * inv_s
+            Z[_XS + k] = xs
+            # Beyond d_s (and for a NaN position) x = 1: sigma = 1 and sigma' = 0 exactly, so
+            # the term multiplies C by 1 and adds zeros: no branch, and a vehicle beyond d_s
+            # still changes nothing, bit for bit.
+            xs = xs if xs < 1.0 else 1.0
+            om = 1.0 - xs
+            # sigma(x) = x (3 - 3x + x^2) = 1 - (1 - x)^3: the factored form near contact,
+            # the other near the sensing sphere (both exact there). Both are computed and
+            # one is chosen (a select: a branch on x was mispredicted for half the entries).
+            near_contact = xs * (3.0 - 3.0 * xs + xs * xs)
+            near_sphere = 1.0 - om * om * om
+            sig = near_contact if xs < 0.5 else near_sphere
+            f = 6.0 * om * om * inv_s / sig
+            Z[_SIG + k] = sig
+            Z[_FX + k] = f * ex
+            Z[_FY + k] = f * ey
+            Z[_FZ + k] = f * ez
+        for k in range(m):
+            C *= Z[_SIG + k]
+            if C < 1.0 / _RESCALE:
+                C, e = math.frexp(C)
+                C_exp += e
+            tx += Z[_FX + k]
+            ty += Z[_FY + k]
+            tz += Z[_FZ + k]
+            xs = Z[_XS + k]
+            lowest = xs if xs < lowest else lowest
+    return C, C_exp, tx, ty, tz, lowest
+
+
+@compiled
+def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr, Z):
+    r"""``(V, dV/dx, dV/dy, dV/dz)`` of vehicle ``i`` at ``(x, y, z)``, the others at ``Q``.
+
+    The single field of :func:`dipolarnav.engines._kernel.potential_gradient` with
+    :math:`A = \gamma + f` in place of :math:`\gamma`, the vehicle terms' product
+    :math:`C` in :math:`B = H G C \beta_0` and :math:`T = \nabla C / C` in
+    :math:`\nabla B / B`. NaN outside free space (also in contact with a neighbour).
+    ``Z``: a lane block (:func:`lane_blocks`), for :func:`_vehicle_terms`.
+    """
+    params = P[i]
+    dx, dy, dz, gamma, xn, H, G, G_exp, b0, sx, sy, sz = static_terms(x, y, z, params,
+                                                                      obstacles, radii[i])
+    # The vehicle terms: C = prod b_ij (kept as C * 2**C_exp), T = grad C / C.
+    ax = 2.0 * dx
+    ay = 2.0 * dy
+    az = 2.0 * dz
+    A = gamma
+    if fl[F_COORDINATED] != 0.0:
+        C, C_exp, tx, ty, tz, lowest = _vehicle_terms(x, y, z, Q, nbr_start[i],
+                                                      nbr_start[i + 1], nbr, Z)
+        contact = lowest <= 0.0
+        near = lowest < 1.0
+        if contact:
+            return math.nan, math.nan, math.nan, math.nan
+        if near:
+            y_c = math.ldexp(C, C_exp) / fl[F_X]  # C / X (0 if C underflows)
+            if y_c < 1.0:
+                Y = fl[F_Y]
+                A = gamma + Y * (1.0 - y_c) * (1.0 - y_c) * (1.0 + 2.0 * y_c)
+                fa = Y * 6.0 * y_c * y_c * (y_c - 1.0)
+                ax += fa * tx
+                ay += fa * ty
+                az += fa * tz
+            sx += tx
+            sy += ty
+            sz += tz
+            G *= C
+            G_exp += C_exp
+            if G > _RESCALE or G < 1.0 / _RESCALE:
+                G, e = math.frexp(G)
+                G_exp += e
+    V, scale = field_value(A, H, G, G_exp, b0, params)
+    c = A / params[7]
+    return V, scale * (ax - c * sx), scale * (ay - c * sy), scale * (az - c * sz)
+
+
+@compiled
+def vehicle_derivative(i, s, P, obstacles, radii, Q, fl, nbr_start, nbr, out, Z, law):
+    """Write vehicle ``i``'s state derivative at its state ``s`` (the others at ``Q``) into
+    ``out``; return ``(u, w1, w2, w3, V)``. The law of the single-vehicle kernel, its modes
+    taken at the point (no mode is held)."""
+    x = s[0]
+    y = s[1]
+    z = s[2]
+    c2 = math.cos(s[4])
+    s2 = math.sin(s[4])
+    c3 = math.cos(s[5])
+    s3 = math.sin(s[5])
+    params = P[i]
+    V, gx, gy, gz = field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr, Z)
+    dx = x - params[0]
+    dy = y - params[1]
+    dz = z - params[2]
+    xn = params[3] * dx + params[4] * dy + params[5] * dz
+    side = 1.0 if xn >= 0.0 else -1.0
+    F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params)
+    hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
+    w1, w2, w3 = attitude_rates(s[3], s[4], s[5], c2, s2, c3, s3, gx, gy, gz, side, params, law)
+    if hg >= 0.0:
+        u = -F1
+    elif hg < 0.0:
+        u = F1
+    else:
+        u = math.nan  # hg NaN: outside free space
+    out[0] = c3 * c2 * u
+    out[1] = s3 * c2 * u
+    out[2] = -s2 * u
+    out[3] = w1
+    out[4] = w2
+    out[5] = w3
+    return u, w1, w2, w3, V
+
+
+# -- the law of many vehicles at once ------------------------------------------------------
+#
+# For the laws with a vector form (VECTOR_LAWS), a stage is taken in blocks of LANES vehicles:
+# each vehicle's field gradient (its own obstacles and neighbours: one vehicle at a time),
+# then the law of the whole block through the vector units (dipolarnav.laws._vector: the
+# C library's atan2, sin and cos were two thirds of a vehicle's law, one value at a time),
+# then the derivatives into K. The block's values are rows of LANES doubles in one flat
+# buffer at constant offsets, so that LLVM vectorises the law's loop without alias checks.
+
+#: Vehicles whose law is computed together (a multiple of every vector width).
+LANES = 64
+(W_A1, W_A2, W_A3, W_GX, W_GY, W_GZ, W_SIDE, W_F1, W_V, W_KP1, W_KP2, W_KP3, W_MR1, W_MR2,
+ W_MR3, W_LEVEL, W_GOAL_BANK, W_D) = range(18)  # W_D: 6 rows, the derivative
+W_U = W_D + 6  # u, w1, w2, w3
+W_C2 = W_U + 4
+W_YAW = W_C2 + 1
+W_E = W_YAW + 1  # e2, e3, sin phi2, sin phi3, cos phi3: passed between the law's loops
+W_NBR = W_E + 5  # 10 rows: one vehicle's neighbours at a time (_vehicle_terms)
+W_FIELD = W_NBR + 10  # N_FIELD rows: the field in lane blocks (_field_lanes)
+N_FIELD = 32
+#: Rows of a lane block.
+N_W = W_FIELD + N_FIELD
+
+_A1, _A2, _A3, _GX, _GY, _GZ, _SIDE, _F1, _V = (r * LANES for r in range(9))
+_KP1, _KP2, _KP3, _MR1, _MR2, _MR3, _LEVEL, _GOAL_BANK = (r * LANES for r in range(9, 17))
+_D, _U, _W1, _W2, _W3, _C2, _YAW = (r * LANES for r in (W_D, W_U, W_U + 1, W_U + 2, W_U + 3,
+                                                        W_C2, W_YAW))
+_E2, _E3, _S2, _S3, _C3 = ((W_E + r) * LANES for r in range(5))
+_EX, _EY, _EZ, _CONTACT2, _INV_S, _XS, _SIG, _FX, _FY, _FZ = ((W_NBR + r) * LANES
+                                                              for r in range(10))
+# The field's rows: position, goal, normal, R - r_i, k, eps, w, BIG**(1/k), r_i, the speed
+# law's gains and bounds; the vehicle terms (C, its exponent, T, the smallest x); S, G, its exponent,
+# and a flag: the lanes whose field is taken again one vehicle at a time.
+(_PX, _PY, _PZ, _QX, _QY, _QZ, _NX, _NY, _NZ, _RI, _KK, _EPS, _WD, _BIG_ROOT, _RADIUS, _KU, _KZ,
+ _KL, _MAX_SPEED, _APPROACH_RATE, _CV, _CEXP, _TX, _TY, _TZ, _LOWEST, _SX, _SY, _SZ, _G, _GE, _FLAG) = (
+    (W_FIELD + r) * LANES for r in range(N_FIELD))
+
+
+def lane_blocks() -> np.ndarray:
+    """The lane blocks of a fleet run: one per thread (the first is :func:`stage_serial`'s).
+    One per thread, not per chunk: a thread's block stays in its core's caches from one
+    chunk to the next, and 16 blocks of 40 KB are not allocated (measured: the same speed
+    within this host's noise)."""
+    return np.zeros((max(1, numba.config.NUMBA_NUM_THREADS), N_W * LANES))
+
+
+@compiled
+def _law_inputs(v, s, params, Z):
+    """The attitude of the state ``s`` and the law's gains and bounds into lane ``v``."""
+    Z[_A1 + v] = s[3]
+    Z[_A2 + v] = s[4]
+    Z[_A3 + v] = s[5]
+    Z[_KP1 + v] = params[P_K_PHI]
+    Z[_KP2 + v] = params[P_K_PHI + 1]
+    Z[_KP3 + v] = params[P_K_PHI + 2]
+    Z[_MR1 + v] = params[P_MAX_RATES]
+    Z[_MR2 + v] = params[P_MAX_RATES + 1]
+    Z[_MR3 + v] = params[P_MAX_RATES + 2]
+    Z[_LEVEL + v] = params[P_LEVEL_ANGLE]
+    Z[_GOAL_BANK + v] = params[P_GOAL_BANK]
+
+
+@compiled
+def _gradient_lane(i, v, s, P, obstacles, radii, Q, fl, nbr_start, nbr, Z):
+    """Vehicle ``i``'s gradient, dipole side, speed and gains into lane ``v`` of ``Z``."""
+    params = P[i]
+    x = s[0]
+    y = s[1]
+    z = s[2]
+    V, gx, gy, gz = field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr, Z)
+    dx = x - params[0]
+    dy = y - params[1]
+    dz = z - params[2]
+    xn = params[3] * dx + params[4] * dy + params[5] * dz
+    Z[_SIDE + v] = 1.0 if xn >= 0.0 else -1.0
+    Z[_F1 + v] = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params)
+    Z[_V + v] = V
+    Z[_GX + v] = gx
+    Z[_GY + v] = gy
+    Z[_GZ + v] = gz
+    _law_inputs(v, s, params, Z)
+
+
+@compiled
+def _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z):
+    """Lanes ``0 .. m - 1`` of ``Z``: vehicles ``b .. b + m - 1`` (an inactive one: zeros)."""
+    Q = S[:, :3]
+    for v in range(m):
+        i = b + v
+        if active[i]:
+            _gradient_lane(i, v, S[i], P, obstacles, radii, Q, fl, nbr_start, nbr, Z)
+        else:
+            for r in range(W_D):
+                Z[r * LANES + v] = 0.0
+
+
+@compiled
+def _terms_lane(i, v, s, P, radii, Q, fl, nbr_start, nbr, Z):
+    """Vehicle ``i``'s position, constants, attitude, gains and vehicle terms (its
+    neighbours, one at a time) into lane ``v`` of ``Z``, for :func:`_field_lanes`."""
+    params = P[i]
+    x = s[0]
+    y = s[1]
+    z = s[2]
+    Z[_PX + v] = x
+    Z[_PY + v] = y
+    Z[_PZ + v] = z
+    Z[_QX + v] = params[0]
+    Z[_QY + v] = params[1]
+    Z[_QZ + v] = params[2]
+    Z[_NX + v] = params[3]
+    Z[_NY + v] = params[4]
+    Z[_NZ + v] = params[5]
+    Z[_RI + v] = params[6]
+    Z[_KK + v] = params[7]
+    Z[_EPS + v] = params[8]
+    Z[_BIG_ROOT + v] = params[14]
+    Z[_WD + v] = params[17]
+    Z[_RADIUS + v] = radii[i]
+    Z[_KU + v] = params[P_K_U]
+    Z[_KZ + v] = params[P_K_Z]
+    Z[_KL + v] = params[P_K_L]
+    Z[_MAX_SPEED + v] = params[P_MAX_SPEED]
+    Z[_APPROACH_RATE + v] = params[P_APPROACH_RATE]
+    _law_inputs(v, s, params, Z)
+    flag = 0.0
+    if fl[F_COORDINATED] != 0.0:
+        C, C_exp, tx, ty, tz, lowest = _vehicle_terms(x, y, z, Q, nbr_start[i],
+                                                      nbr_start[i + 1], nbr, Z)
+        # In contact (a NaN field), or a product of the terms below 2**-1000 (where ldexp
+        # would round to a subnormal): left to field_gradient.
+        if lowest <= 0.0 or C_exp < -1000:
+            flag = 1.0
+    else:
+        C = 1.0
+        C_exp = 0
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        lowest = 2.0
+    Z[_CV + v] = C
+    Z[_CEXP + v] = C_exp
+    Z[_TX + v] = tx
+    Z[_TY + v] = ty
+    Z[_TZ + v] = tz
+    Z[_LOWEST + v] = lowest
+    Z[_FLAG + v] = flag
+
+
+@compiled
+def _field_lanes(m, Z, obstacles, ik, Y, X):
+    """The field of :func:`field_gradient` in lanes ``0 .. m - 1`` from their vehicle terms
+    (:func:`_terms_lane`), vectorised: the same operations in the same order (the product's
+    ``frexp`` from its bits, ``ldexp`` as a product by a power of two), so the same bits,
+    for ``k = ik`` in ``VECTOR_K``; the gradient, ``V``, the dipole side and the speed law
+    into the lane rows. ``_FLAG`` marks the lanes this cannot take (outside free space, a
+    product out of the normal range, the log form, contact): for ``field_gradient``."""
+    for v in range(m):  # the dipole's term of S = grad B / B, the empty product
+        dx = Z[_PX + v] - Z[_QX + v]
+        dy = Z[_PY + v] - Z[_QY + v]
+        dz = Z[_PZ + v] - Z[_QZ + v]
+        nx = Z[_NX + v]
+        ny = Z[_NY + v]
+        nz = Z[_NZ + v]
+        _, _, f = goal_terms(dx, dy, dz, nx, ny, nz, Z[_EPS + v], Z[_WD + v])
+        Z[_SX + v] = f * nx
+        Z[_SY + v] = f * ny
+        Z[_SZ + v] = f * nz
+        Z[_G + v] = 1.0
+        Z[_GE + v] = 0.0
+    for o in range(obstacles.shape[0]):
+        ox = obstacles[o, 0]
+        oy = obstacles[o, 1]
+        oz = obstacles[o, 2]
+        rho = obstacles[o, 3]
+        for v in range(m):
+            ex = Z[_PX + v] - ox
+            ey = Z[_PY + v] - oy
+            ez = Z[_PZ + v] - oz
+            rr = rho + Z[_RADIUS + v]
+            g = ex * ex + ey * ey + ez * ez - rr * rr
+            G, G_exp, odd = times_factor(Z[_G + v], Z[_GE + v], g)
+            Z[_G + v] = G
+            Z[_GE + v] = G_exp
+            Z[_FLAG + v] = 1.0 if odd else Z[_FLAG + v]
+            f = 2.0 / g
+            Z[_SX + v] += f * ex
+            Z[_SY + v] += f * ey
+            Z[_SZ + v] += f * ez
+    for v in range(m):
+        x = Z[_PX + v]
+        y = Z[_PY + v]
+        z = Z[_PZ + v]
+        dx = x - Z[_QX + v]
+        dy = y - Z[_QY + v]
+        dz = z - Z[_QZ + v]
+        gamma = dx * dx + dy * dy + dz * dz
+        xn, H, _ = goal_terms(dx, dy, dz, Z[_NX + v], Z[_NY + v], Z[_NZ + v], Z[_EPS + v],
+                              Z[_WD + v])
+        ri = Z[_RI + v]
+        b0 = ri * ri - (x * x + y * y + z * z)
+        f = 2.0 / b0
+        sx = Z[_SX + v] - f * x
+        sy = Z[_SY + v] - f * y
+        sz = Z[_SZ + v] - f * z
+        ax = 2.0 * dx
+        ay = 2.0 * dy
+        az = 2.0 * dz
+        # The vehicle terms, where a neighbour is within d_s.
+        near = Z[_LOWEST + v] < 1.0
+        C = Z[_CV + v]
+        C_exp = Z[_CEXP + v]
+        y_c = (C * _pow2(max(C_exp, -1000.0))) / X  # ldexp(C, C_exp) / X (flagged below)
+        inner = near & (y_c < 1.0)
+        A_near = gamma + Y * (1.0 - y_c) * (1.0 - y_c) * (1.0 + 2.0 * y_c)
+        fa = Y * 6.0 * y_c * y_c * (y_c - 1.0)
+        A = A_near if inner else gamma
+        ax = ax + fa * Z[_TX + v] if inner else ax
+        ay = ay + fa * Z[_TY + v] if inner else ay
+        az = az + fa * Z[_TZ + v] if inner else az
+        sx = sx + Z[_TX + v] if near else sx
+        sy = sy + Z[_TY + v] if near else sy
+        sz = sz + Z[_TZ + v] if near else sz
+        G_near, G_exp_near, odd = times_factor(Z[_G + v], Z[_GE + v] + C_exp, C)
+        odd = near & odd
+        G = G_near if near else Z[_G + v]
+        G_exp = G_exp_near if near else Z[_GE + v]
+        # The direct form (the log form's lanes are flagged).
+        HG = H * G
+        V, scale, direct = direct_form(A, HG, HG * b0, G_exp, Z[_BIG_ROOT + v], ik)
+        c = A / Z[_KK + v]
+        gx = scale * (ax - c * sx)
+        gy = scale * (ay - c * sy)
+        gz = scale * (az - c * sz)
+        flag = (Z[_FLAG + v] != 0.0) | odd | ~direct
+        Z[_FLAG + v] = 1.0 if flag else 0.0
+        Z[_V + v] = V
+        Z[_GX + v] = gx
+        Z[_GY + v] = gy
+        Z[_GZ + v] = gz
+        Z[_SIDE + v] = 1.0 if xn >= 0.0 else -1.0
+        Z[_F1 + v] = speed(gamma, gx * gx + gy * gy + gz * gz, Z[_KU + v], Z[_KZ + v],
+                           Z[_KL + v], Z[_MAX_SPEED + v], Z[_APPROACH_RATE + v])
+
+
+@compiled
+def _field_lanes_k4(m, Z, obstacles, Y, X):
+    _field_lanes(m, Z, obstacles, 4.0, Y, X)  # the common k: no selects between roots
+
+
+@compiled
+def _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z):
+    """Lanes ``0 .. m - 1``: vehicles ``b .. b + m - 1``'s gradient, dipole side, speed and
+    gains. Where ``fl[F_VECTOR_K]`` is set, the neighbours one vehicle at a time
+    (:func:`_terms_lane`), the rest of the field in lane blocks (:func:`_field_lanes`), and
+    the lanes it flags by :func:`field_gradient`; else all by :func:`_gradient_lanes`."""
+    ik = fl[F_VECTOR_K]
+    if ik == 0.0:
+        _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z)
+        return
+    Q = S[:, :3]
+    for v in range(m):
+        i = b + v
+        if active[i]:
+            _terms_lane(i, v, S[i], P, radii, Q, fl, nbr_start, nbr, Z)
+        else:
+            for r in range(W_D):
+                Z[r * LANES + v] = 0.0
+            for r in range(N_FIELD):
+                Z[(W_FIELD + r) * LANES + v] = 0.0
+    if ik == 4.0:
+        _field_lanes_k4(m, Z, obstacles, fl[F_Y], fl[F_X])
+    else:
+        _field_lanes(m, Z, obstacles, ik, fl[F_Y], fl[F_X])
+    for v in range(m):
+        i = b + v
+        if Z[_FLAG + v] != 0.0 and active[i]:
+            _gradient_lane(i, v, S[i], P, obstacles, radii, Q, fl, nbr_start, nbr, Z)
+
+
+@compiled
+def _law_lanes(m, Z, law):
+    """The law (:mod:`dipolarnav.laws._vector`) and the model's derivative in lanes
+    ``0 .. m - 1``, vectorised: what :func:`vehicle_derivative` computes from the gradient.
+    Three loops, as :func:`dipolarnav.engines._block._law_block` (the same bits, faster)."""
+    for v in range(m):
+        gx = Z[_GX + v]
+        gy = Z[_GY + v]
+        gz = Z[_GZ + v]
+        F1 = Z[_F1 + v]
+        s2, c2 = vsincos(Z[_A2 + v])
+        s3, c3 = vsincos(Z[_A3 + v])
+        hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
+        u = -F1 if hg >= 0.0 else F1
+        u = math.nan if hg != hg else u  # hg NaN: outside free space
+        Z[_D + v] = c3 * c2 * u
+        Z[_D + LANES + v] = s3 * c2 * u
+        Z[_D + 2 * LANES + v] = -s2 * u
+        Z[_U + v] = u
+        Z[_C2 + v] = c2
+        Z[_S2 + v] = s2
+        Z[_S3 + v] = s3
+        Z[_C3 + v] = c3
+    for v in range(m):
+        e2, e3, w2, w3 = turn_rates(Z[_S2 + v], Z[_C2 + v], Z[_S3 + v], Z[_C3 + v], Z[_GX + v],
+                                    Z[_GY + v], Z[_GZ + v], Z[_SIDE + v], Z[_KP2 + v],
+                                    Z[_KP3 + v], Z[_MR2 + v], Z[_MR3 + v])
+        Z[_E2 + v] = e2
+        Z[_E3 + v] = e3
+        Z[_W2 + v] = w2
+        Z[_W3 + v] = w3
+    for v in range(m):
+        w2 = Z[_W2 + v]
+        w3 = Z[_W3 + v]
+        w1 = bank_rate(Z[_A1 + v], Z[_C2 + v], Z[_E2 + v], Z[_E3 + v], w2, w3, Z[_SIDE + v],
+                       Z[_KP1 + v], Z[_MR1 + v], Z[_LEVEL + v], Z[_GOAL_BANK + v], law)
+        Z[_D + 3 * LANES + v] = w1
+        Z[_D + 4 * LANES + v] = w2
+        Z[_D + 5 * LANES + v] = w3
+        Z[_W1 + v] = w1
+
+
+@compiled
+def _yaw_lanes(m, Z):
+    """The body yaw rate ``r = -sin(phi1) w2 + cos(phi2) cos(phi1) w3`` in lanes ``0 .. m - 1``."""
+    for v in range(m):
+        s1, c1 = vsincos(Z[_A1 + v])
+        Z[_YAW + v] = -s1 * Z[_W2 + v] + Z[_C2 + v] * c1 * Z[_W3 + v]
+
+
+@compiled
+def _derivatives_out(b, m, active, K, Z):
+    for v in range(m):
+        i = b + v
+        if active[i]:
+            for j in range(6):
+                K[i, j] = Z[_D + j * LANES + v]
+
+
+@compiled
+def _stage_lanes(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
+    for b in range(lo, hi, LANES):
+        m = min(LANES, hi - b)
+        _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z)
+        _law_lanes(m, Z, law)
+        _derivatives_out(b, m, active, K, Z)
+
+
+@compiled
+def _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
+    vehicle_derivative(i, S[i], P, obstacles, radii, S[:, :3], fl, nbr_start, nbr, K[i], Z,
+                       law)
+
+
+@compiled
+def _stage_each(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
+    for i in range(lo, hi):
+        if active[i]:
+            _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
+
+
+def _stage_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
+    """``K[i]`` for the active vehicles ``lo .. hi - 1``: in lane blocks for a law with a
+    vector form, else one vehicle at a time (chosen while compiling)."""
+    if tag_code(len(law)) in VECTOR_LAWS:
+        return _stage_lanes.py_func(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start,
+                                    nbr, Z, law)
+    return _stage_each.py_func(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr,
+                               Z, law)
+
+
+@overload(_stage_range)
+def _stage_range_compiled(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z,
+                          law):
+    stage = _stage_lanes if tag_code(law.count) in VECTOR_LAWS else _stage_each
+
+    def implementation(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
+        stage(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
+
+    return implementation
+
+
+@compiled
+def stage_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law):
+    """``K[i]`` = vehicle ``i``'s derivative at ``S[i]`` for every active vehicle, the
+    others at ``S`` (one thread; ``lanes``: :func:`lane_blocks`)."""
+    _stage_range(0, S.shape[0], S, active, K, P, obstacles, radii, fl, nbr_start, nbr,
+                 lanes[0], law)
+
+
+@parallel
+def stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law):
+    """:func:`stage_serial` on Numba's threads, in chunks (each thread with its lane
+    block)."""
+    n = S.shape[0]
+    size = (n + CHUNKS - 1) // CHUNKS
+    for c in prange(CHUNKS):
+        _stage_range(min(n, c * size), min(n, (c + 1) * size), S, active, K, P, obstacles,
+                     radii, fl, nbr_start, nbr, lanes[numba.get_thread_id()], law)
+
+
+@compiled
+def static_clearance(i, x, y, z, P, obstacles, radii):
+    """``(gap, what)``: the smallest gap of vehicle ``i``'s sphere at ``(x, y, z)`` to the
+    static world, and what it is to (an obstacle's index, -1 the boundary)."""
+    best = P[i, 6] - math.sqrt(x * x + y * y + z * z)  # (R - r_i) - |p|
+    to = -1
+    r_i = radii[i]
+    for m in range(obstacles.shape[0]):
+        ex = x - obstacles[m, 0]
+        ey = y - obstacles[m, 1]
+        ez = z - obstacles[m, 2]
+        d = math.sqrt(ex * ex + ey * ey + ez * ez) - obstacles[m, 3] - r_i
+        if d < best:
+            best = d
+            to = m
+    return best, to
+
+
+@compiled
+def _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z, law):
+    """Vehicle ``i`` at the state: its derivative (into ``K[i]``), commands, and
+    :func:`_observe_rest` (one vehicle at a time: the laws without a vector form)."""
+    s = S[i]
+    u, w1, w2, w3, V = vehicle_derivative(i, s, P, obstacles, radii, S[:, :3], fl, nbr_start,
+                                          nbr, K[i], Z, law)
+    o = obs[i]
+    o[O_U] = u
+    o[O_U + 1] = w1
+    o[O_U + 2] = w2
+    o[O_U + 3] = w3
+    o[O_U + 4] = V
+    o[O_YAW] = body_rates(s[3], s[4], w1, w2, w3)[2]
+    _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits)
+
+
+@inlined
+def _neighbour(t, x, y, z, S, nbr):
+    """``(j, d2)``: the vehicle of entry ``t`` of a neighbour list and its squared centre
+    distance from ``(x, y, z)`` (its position in ``S``). One definition for the observation,
+    the room and the contact checks."""
+    j = np.int64(nbr[t, 0])
+    ex = x - S[j, 0]
+    ey = y - S[j, 1]
+    ez = z - S[j, 2]
+    return j, ex * ex + ey * ey + ez * ez
+
+
+@compiled
+def _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits):
+    """Vehicle ``i``'s static clearance, closest neighbour within ``d_s``, and the pairs
+    within ``d_s`` (bits of row ``i``)."""
+    o = obs[i]
+    x = S[i, 0]
+    y = S[i, 1]
+    z = S[i, 2]
+    r_i = radii[i]
+    best, to = static_clearance(i, x, y, z, P, obstacles, radii)
+    o[O_CLEAR] = best
+    o[O_CLEAR_TO] = to
+    gap = math.inf
+    gap_j = -1
+    ds2 = fl[F_DS2]
+    track = bits.shape[0] > 0
+    for t in range(nbr_start[i], nbr_start[i + 1]):
+        j, d2 = _neighbour(t, x, y, z, S, nbr)
+        if d2 < ds2:
+            if track and j > i and nbr[t, 3] == 0.0:
+                # Once per list: the table of bits is N^2 / 8 bytes (12 MB at N = 10 000),
+                # and touching it at every step cost 100 ns a vehicle in cache misses.
+                bits[i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
+                nbr[t, 3] = 1.0
+            elif track and obs[j, O_STOPPED] != 0.0 and nbr[t, 3] == 0.0:
+                # A vehicle standing still observes nobody: the pair is counted in this row,
+                # unless it was in its own (j < i) before it stopped. Row j is written by
+                # nobody any more, so reading it here is no race.
+                if (bits[j, i >> 6] >> np.uint64(i & 63)) & np.uint64(1) == 0:
+                    bits[i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
+                nbr[t, 3] = 1.0
+            # The gap's root only where it can be the closest: the centre distance within
+            # the closest one's gap plus the pair's radii (a margin for rounding).
+            reach = gap + (r_i + radii[j])
+            if reach < 0.0 or d2 <= reach * reach * (1.0 + 1e-12):
+                g = math.sqrt(d2) - r_i - radii[j]
+                if g < gap or (g == gap and j < gap_j):
+                    gap = g
+                    gap_j = j
+    o[O_GAP] = gap
+    o[O_GAP_J] = gap_j
+    o[O_ROOM] = best
+    o[O_VROOM] = 0.5 * gap if fl[F_COORDINATED] != 0.0 else math.inf
+
+
+@compiled
+def _room(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs):
+    """Vehicle ``i``'s static clearance and half its gap to the nearest vehicle within
+    ``d_s`` (if the fleet is coordinated) into ``obs[i, O_ROOM]`` and ``obs[i, O_VROOM]``."""
+    x = S[i, 0]
+    y = S[i, 1]
+    z = S[i, 2]
+    r_i = radii[i]
+    obs[i, O_ROOM] = static_clearance(i, x, y, z, P, obstacles, radii)[0]
+    ds2 = fl[F_DS2]
+    half = math.inf
+    if fl[F_COORDINATED] != 0.0:
+        for t in range(nbr_start[i], nbr_start[i + 1]):
+            j, d2 = _neighbour(t, x, y, z, S, nbr)
+            if d2 < ds2:
+                g = 0.5 * (math.sqrt(d2) - r_i - radii[j])
+                if g < half:
+                    half = g
+    obs[i, O_VROOM] = half
+
+
+@compiled
+def _observe_each(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
+                  law):
+    for i in range(lo, hi):
+        if active[i]:
+            _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z, law)
+
+
+@compiled
+def _observe_lanes(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
+                   law):
+    for b in range(lo, hi, LANES):
+        m = min(LANES, hi - b)
+        _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z)
+        _law_lanes(m, Z, law)
+        _yaw_lanes(m, Z)
+        _derivatives_out(b, m, active, K, Z)
+        for v in range(m):
+            i = b + v
+            if active[i]:
+                o = obs[i]
+                o[O_U] = Z[_U + v]
+                o[O_U + 1] = Z[_W1 + v]
+                o[O_U + 2] = Z[_W2 + v]
+                o[O_U + 3] = Z[_W3 + v]
+                o[O_U + 4] = Z[_V + v]
+                o[O_YAW] = Z[_YAW + v]
+                _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits)
+
+
+def _observe_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
+                   law):
+    """The observation of the active vehicles ``lo .. hi - 1``: their derivatives (into
+    ``K``), commands, clearances and closest neighbours; in lane blocks for a law with a
+    vector form, else one vehicle at a time (chosen while compiling)."""
+    if tag_code(len(law)) in VECTOR_LAWS:
+        return _observe_lanes.py_func(lo, hi, S, active, K, P, obstacles, radii, fl,
+                                      nbr_start, nbr, obs, bits, Z, law)
+    return _observe_each.py_func(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start,
+                                 nbr, obs, bits, Z, law)
+
+
+@overload(_observe_range)
+def _observe_range_compiled(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs,
+                            bits, Z, law):
+    observe = _observe_lanes if tag_code(law.count) in VECTOR_LAWS else _observe_each
+
+    def implementation(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs,
+                       bits, Z, law):
+        observe(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
+                law)
+
+    return implementation
+
+
+@compiled
+def observe_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, lanes,
+                   law):
+    """:func:`_observe_range` for every active vehicle (one thread; ``lanes``:
+    :func:`lane_blocks`)."""
+    _observe_range(0, S.shape[0], S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs,
+                   bits, lanes[0], law)
+
+
+@parallel
+def observe_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, lanes,
+                     law):
+    """:func:`observe_serial` on Numba's threads, in chunks (each vehicle writes its own
+    rows; each thread has its lane block)."""
+    n = S.shape[0]
+    size = (n + CHUNKS - 1) // CHUNKS
+    for c in prange(CHUNKS):
+        _observe_range(min(n, c * size), min(n, (c + 1) * size), S, active, K, P, obstacles,
+                       radii, fl, nbr_start, nbr, obs, bits, lanes[numba.get_thread_id()], law)
+
+
+@compiled
+def _segment_gap(d0x, d0y, d0z, d1x, d1y, d1z):
+    """``min over tau in [0, 1] of |d0 + tau (d1 - d0)|``."""
+    ex = d1x - d0x
+    ey = d1y - d0y
+    ez = d1z - d0z
+    den = ex * ex + ey * ey + ez * ez
+    tau = 0.0
+    if den > 0.0:
+        tau = -(d0x * ex + d0y * ey + d0z * ez) / den
+        tau = 0.0 if tau < 0.0 else (1.0 if tau > 1.0 else tau)
+    px = d0x + tau * ex
+    py = d0y + tau * ey
+    pz = d0z + tau * ez
+    return math.sqrt(px * px + py * py + pz * pz)
+
+
+@compiled
+def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
+                 moves, obs):
+    """What vehicle ``i`` touched moving straight from ``S[i]`` to ``NEW[i]`` (the others
+    along theirs; a vehicle whose step is not finite stays at its start): the smallest gap
+    among the obstacles, the boundary and the vehicles it met, in ``hits[i]``
+    ``(kind, index, gap)``; kind 0 when nothing. ``moves`` holds each vehicle's step length
+    and ``obs[:, O_ROOM]`` its static clearance at the start: what cannot be reached with
+    them is not looked at (exactly: only contacts are reported)."""
+    r_i = radii[i]
+    move = moves[i]
+    x0 = S[i, 0]
+    y0 = S[i, 1]
+    z0 = S[i, 2]
+    if finite[i]:
+        x1 = NEW[i, 0]
+        y1 = NEW[i, 1]
+        z1 = NEW[i, 2]
+    else:
+        x1 = x0
+        y1 = y0
+        z1 = z0
+    best_world = math.inf
+    world_to = -1
+    static = obs[i, O_ROOM] - move <= 0.0  # else no point of the step meets the world
+    for m in range(obstacles.shape[0] if static else 0):
+        cxm = obstacles[m, 0]
+        cym = obstacles[m, 1]
+        czm = obstacles[m, 2]
+        d = (_segment_gap(x0 - cxm, y0 - cym, z0 - czm, x1 - cxm, y1 - cym, z1 - czm)
+             - r_i - obstacles[m, 3])
+        if d < best_world:
+            best_world = d
+            world_to = m
+    if static:
+        far = max(math.sqrt(x0 * x0 + y0 * y0 + z0 * z0),
+                  math.sqrt(x1 * x1 + y1 * y1 + z1 * z1))
+        d = P[i, 6] - far
+        if d < best_world:
+            best_world = d
+            world_to = -1
+    best_vehicle = math.inf
+    vehicle_to = -1
+    # Every pair, coordinated or not: contacts are what a baseline counts.
+    for t in range(nbr_start[i], nbr_start[i + 1]):
+        j, d2 = _neighbour(t, x0, y0, z0, S, nbr)
+        reach = r_i + radii[j] + move + moves[j]
+        if d2 > reach * reach:
+            continue  # farther apart than both steps together can close
+        if finite[j]:
+            ex1 = NEW[j, 0]
+            ey1 = NEW[j, 1]
+            ez1 = NEW[j, 2]
+        else:
+            ex1 = S[j, 0]
+            ey1 = S[j, 1]
+            ez1 = S[j, 2]
+        g = (_segment_gap(x0 - S[j, 0], y0 - S[j, 1], z0 - S[j, 2],
+                          x1 - ex1, y1 - ey1, z1 - ez1) - r_i - radii[j])
+        if g < best_vehicle or (g == best_vehicle and j < vehicle_to):
+            best_vehicle = g
+            vehicle_to = j
+    if min(best_world, best_vehicle) > 0.0:
+        hits[i, 0] = NO_CONTACT
+        return
+    if best_vehicle <= best_world:
+        hits[i, 0] = HIT_VEHICLE
+        hits[i, 1] = vehicle_to
+        hits[i, 2] = best_vehicle
+    else:
+        hits[i, 0] = HIT_BOUNDARY if world_to < 0 else HIT_OBSTACLE
+        hits[i, 1] = world_to
+        hits[i, 2] = best_world
+
+
+@compiled
+def _stage_position(j, q, S, K1, K2, K3, h):
+    """Vehicle ``j``'s ``q``-th point of a step that came out non-finite (as the reference
+    looks: ``q`` = 1 .. 32 along the straight line of its velocity at the step's start, 33
+    and 34 its second and third stages' points)."""
+    if q <= 32:
+        frac = q / 32.0 * h
+        return S[j, 0] + frac * K1[j, 0], S[j, 1] + frac * K1[j, 1], S[j, 2] + frac * K1[j, 2]
+    if q == 33:
+        return (S[j, 0] + 0.5 * h * K2[j, 0], S[j, 1] + 0.5 * h * K2[j, 1],
+                S[j, 2] + 0.5 * h * K2[j, 2])
+    return S[j, 0] + h * K3[j, 0], S[j, 1] + h * K3[j, 1], S[j, 2] + h * K3[j, 2]
+
+
+@compiled
+def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, present, radii, P, obstacles, hits):
+    """Vehicle ``i``'s step is not finite: a stage point left free space. Where? At its
+    points of :func:`_stage_position`, in order, the first that touches an obstacle, the
+    boundary or another vehicle: a vehicle whose step is finite at its end of the step, one
+    whose step is not at its own point of the same order (its start where that is not
+    finite), as the NumPy reference looks. Every vehicle in the world is looked at, not only
+    the listed ones: the points along the velocity reach further than the lists' skins
+    (a step out of free space is rare; this costs ``34 N`` a time)."""
+    r_i = radii[i]
+    n = S.shape[0]
+    for q in range(1, 35):
+        x, y, z = _stage_position(i, q, S, K1, K2, K3, h)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            continue
+        best, to = static_clearance(i, x, y, z, P, obstacles, radii)
+        kind = HIT_BOUNDARY if to < 0 else HIT_OBSTACLE
+        best_vehicle = math.inf
+        vehicle_to = -1
+        for j in range(n):
+            if j == i or not present[j]:
+                continue
+            if finite[j]:  # (also a vehicle standing still: its NEW is its state)
+                px = NEW[j, 0]
+                py = NEW[j, 1]
+                pz = NEW[j, 2]
+            else:
+                px, py, pz = _stage_position(j, q, S, K1, K2, K3, h)
+                if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
+                    px = S[j, 0]
+                    py = S[j, 1]
+                    pz = S[j, 2]
+            ex = x - px
+            ey = y - py
+            ez = z - pz
+            g = math.sqrt(ex * ex + ey * ey + ez * ez) - r_i - radii[j]
+            if g < best_vehicle:
+                best_vehicle = g
+                vehicle_to = j
+        if best_vehicle <= best:  # a tie goes to the vehicle, as in the reference
+            best = best_vehicle
+            to = vehicle_to
+            kind = HIT_VEHICLE
+        if best <= 0.0:
+            hits[i, 0] = kind
+            hits[i, 1] = to
+            hits[i, 2] = best
+            return
+
+
+@compiled
+def _contacts_of(i, S, NEW, finite, active, present, radii, P, obstacles, nbr_start, nbr, fl,
+                 hits, moves, obs, K1, K2, K3, h):
+    if finite[i]:
+        _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
+                     moves, obs)
+    else:
+        hits[i, 0] = NO_CONTACT
+        _broken_contact(i, S, K1, K2, K3, h, NEW, finite, present, radii, P, obstacles, hits)
+
+
+@compiled
+def _contacts_range(lo, hi, S, NEW, finite, active, present, radii, P, obstacles, nbr_start,
+                    nbr, fl, hits, moves, obs, K1, K2, K3, h):
+    for i in range(lo, hi):
+        if active[i]:
+            _contacts_of(i, S, NEW, finite, active, present, radii, P, obstacles, nbr_start,
+                         nbr, fl, hits, moves, obs, K1, K2, K3, h)
+
+
+@compiled
+def contacts_serial(S, NEW, finite, active, present, radii, P, obstacles, nbr_start, nbr, fl,
+                    hits, moves, obs, K1, K2, K3, h):
+    """What every active vehicle touched in the step (``hits``; one thread)."""
+    _contacts_range(0, S.shape[0], S, NEW, finite, active, present, radii, P, obstacles,
+                    nbr_start, nbr, fl, hits, moves, obs, K1, K2, K3, h)
+
+
+@parallel
+def contacts_parallel(S, NEW, finite, active, present, radii, P, obstacles, nbr_start, nbr, fl,
+                      hits, moves, obs, K1, K2, K3, h):
+    """:func:`contacts_serial` on Numba's threads, in chunks (each vehicle writes its own
+    row)."""
+    n = S.shape[0]
+    size = (n + CHUNKS - 1) // CHUNKS
+    for c in prange(CHUNKS):
+        _contacts_range(min(n, c * size), min(n, (c + 1) * size), S, NEW, finite, active,
+                        present, radii, P, obstacles, nbr_start, nbr, fl, hits, moves, obs, K1,
+                        K2, K3, h)
+
+
+@compiled
+def _step_state(S, K1, K2, K3, K4, h, active, NEW, finite):
+    """RK4's combination of the stages into ``NEW``; ``finite[i]`` if vehicle ``i``'s is."""
+    c = h / 6.0
+    for i in range(S.shape[0]):
+        if not active[i]:
+            for j in range(6):
+                NEW[i, j] = S[i, j]
+            finite[i] = True
+            continue
+        ok = True
+        for j in range(6):
+            v = S[i, j] + c * (K1[i, j] + 2.0 * K2[i, j] + 2.0 * K3[i, j] + K4[i, j])
+            NEW[i, j] = v
+            if not math.isfinite(v):
+                ok = False
+        finite[i] = ok
+
+
+@compiled
+def _stage_point(S, K, h, active, out, LB, disp):
+    """``out = S + h K`` for the active vehicles; ``disp[i]``: the largest squared distance
+    of vehicle ``i``'s stage points from ``LB[i]`` so far (NaN stays out)."""
+    for i in range(S.shape[0]):
+        if active[i]:
+            for j in range(6):
+                out[i, j] = S[i, j] + h * K[i, j]
+            ex = out[i, 0] - LB[i, 0]
+            ey = out[i, 1] - LB[i, 1]
+            ez = out[i, 2] - LB[i, 2]
+            d2 = ex * ex + ey * ey + ez * ez
+            if d2 > disp[i]:
+                disp[i] = d2
+        else:
+            for j in range(6):
+                out[i, j] = S[i, j]
+
+
+@compiled
+def _outrun(S, LB, skin, obs, active, fl):
+    """Whether a vehicle would outrun its list's skin in the next step at twice its last
+    step's pace: then the lists are built again before the step, and a step is rarely
+    taken twice."""
+    for i in range(S.shape[0]):
+        if active[i]:
+            ex = S[i, 0] - LB[i, 0]
+            ey = S[i, 1] - LB[i, 1]
+            ez = S[i, 2] - LB[i, 2]
+            # |S - LB| + 2 move > skin, without the root (sooner by a rounding margin: the
+            # lists' being built changes no result, only the cost).
+            left = skin[i] - 2.0 * obs[i, O_MOVE]
+            if left < 0.0 or ex * ex + ey * ey + ez * ez > left * left * (1.0 - 1e-12):
+                return True
+    return False
+
+
+@allocating
+def _rebuild(S, active, skin, min_skin, obs, radii, fl, head, cursor, items, cells, nbr_start,
+             nbr, LB, facc, par):
+    """New neighbour lists at ``S``: each vehicle's skin is the distance it would cover in
+    ``SKIN_STEPS`` steps at its last step's pace (at least ``min_skin``)."""
+    facc[G_BUILDS] += 1.0
+    for i in range(S.shape[0]):
+        move = obs[i, O_MOVE]
+        skin[i] = max(min_skin, SKIN_STEPS * move) if math.isfinite(move) else min_skin
+        for jj in range(3):
+            LB[i, jj] = S[i, jj]
+    return build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_start, nbr,
+                       par)
+
+
+@allocating
+def _stage(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par):
+    if par:
+        stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law)
+    else:
+        stage_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law)
+
+
+@allocating
+def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_window,
+        max_halvings, until_all_arrived, stop_on_deadlock, P, obstacles, radii, fl, active,
+        present, acc, facc, ring,
+        bits, collisions, record_every, rows, rec_states, rec_commands, rec_potential,
+        rec_active, rec_separation, rec_pair, work, grid, cells, items, nbr_start, nbr, skin,
+        disp, obs, hits, finite, lanes, law, par):
+    """Advance the fleet from ``step`` until the run ends or ``step_end``.
+
+    Returns ``(code, step, rows, nbr)``: a run end code (``RUNNING`` while it goes on), the
+    step reached, the rows recorded and the lists' array (grown if it had to be). A call
+    that reaches ``step_end`` returns right after that step, before its state is observed:
+    the next call starts there, with the same lists, so that a run in chunks (for a
+    progress bar, or to answer Ctrl-C) is the run in one call, bit for bit.
+
+    ``work`` holds 8 arrays of shape (N, 6) (the stages and states), ``grid`` the hash
+    table's ``head`` and ``cursor`` rows, ``nbr_start`` and ``nbr`` the neighbour lists
+    (grown here if too short), ``skin`` each vehicle's margin of its list (adapted to its
+    speed), ``disp`` scratch, ``lanes`` the lane blocks (:func:`lane_blocks`).
+
+    The neighbour lists are built once per (sub-)step, at its start, with every pair within
+    :math:`d_s + skin_i + skin_j`; after the step, a vehicle whose stage points went further
+    than its skin gets twice that skin, and the step is taken again with new lists. So each
+    stage sees every neighbour within :math:`d_s` exactly, as the grid would.
+    """
+    n = S.shape[0]
+    K1 = work[0]
+    K2 = work[1]
+    K3 = work[2]
+    K4 = work[3]
+    TMP = work[4]
+    NEW = work[5]
+    LB = work[6]  # where the vehicles were when the lists were built
+    K1S = work[7]
+    head = grid[0]
+    cursor = grid[1]
+    min_skin = MIN_SKIN * math.sqrt(fl[F_DS2])
+    rebuild = facc[G_BUILDS] == 0.0 or facc[G_REBUILD] != 0.0
+    code = RUNNING
+    while True:
+        t = step * dt
+        facc[G_TIME] = t
+        # -- the state: observe it ------------------------------------------------------
+        if rebuild or _outrun(S, LB, skin, obs, active, fl):
+            nbr = _rebuild(S, present, skin, min_skin, obs, radii, fl, head, cursor, items, cells,
+                           nbr_start, nbr, LB, facc, par)
+            rebuild = False
+        if par:
+            observe_parallel(S, active, K1, P, obstacles, radii, fl, nbr_start, nbr, obs,
+                             bits, lanes, law)
+        else:
+            observe_serial(S, active, K1, P, obstacles, radii, fl, nbr_start, nbr, obs,
+                           bits, lanes, law)
+        any_active = False
+        all_arrived = True
+        for i in range(n):
+            if not active[i]:
+                continue
+            any_active = True
+            o = obs[i]
+            a = acc[i]
+            if o[O_CLEAR] < a[A_MIN_CLEAR]:
+                a[A_MIN_CLEAR] = o[O_CLEAR]
+                a[A_MIN_CLEAR_TO] = o[O_CLEAR_TO]
+            if o[O_GAP] < a[A_MIN_SEP]:
+                a[A_MIN_SEP] = o[O_GAP]
+            j = np.int64(o[O_GAP_J])
+            # A pair is counted by its lower vehicle, or by the one flying when the other
+            # stands still (it observes nobody).
+            if (j > i or (j >= 0 and obs[j, O_STOPPED] != 0.0)) and o[O_GAP] < facc[G_MIN_GAP]:
+                facc[G_MIN_GAP] = o[O_GAP]
+                facc[G_PAIR_I] = min(i, j)
+                facc[G_PAIR_J] = max(i, j)
+                facc[G_GAP_TIME] = t
+            if math.isfinite(o[O_U]):
+                a[A_SUM_W1] += o[O_U + 1] * o[O_U + 1]
+                a[A_SUM_W1 + 1] += o[O_U + 2] * o[O_U + 2]
+                a[A_SUM_W1 + 2] += o[O_U + 3] * o[O_U + 3]
+                a[A_SUM_W1 + 3] += o[O_YAW] * o[O_YAW]
+                a[A_SAMPLES] += 1.0
+                if abs(o[O_U]) > a[A_PEAK_U]:
+                    a[A_PEAK_U] = abs(o[O_U])
+            ex = S[i, 0] - P[i, 0]
+            ey = S[i, 1] - P[i, 1]
+            ez = S[i, 2] - P[i, 2]
+            dist = math.sqrt(ex * ex + ey * ey + ez * ez)
+            if dist < a[A_BEST]:
+                a[A_BEST] = dist
+            if math.isnan(a[A_ARRIVAL]):
+                if dist <= position_tolerance:
+                    a[A_ARRIVAL] = t
+                    for jj in range(3):
+                        a[A_ARRIVAL_ATTITUDE + jj] = S[i, 3 + jj]
+                else:
+                    all_arrived = False
+        if step % record_every == 0:
+            rows = _record(rows, S, active, present, obs, n, rec_states, rec_commands, rec_potential,
+                           rec_active, rec_separation, rec_pair)
+        # -- does the run end here? -----------------------------------------------------
+        if not any_active:
+            code = NO_VEHICLE
+        elif until_all_arrived and all_arrived:
+            code = ALL_ARRIVED
+        elif step >= n_steps:
+            code = TIMEOUT
+        elif stall_every > 0 and step > 0 and step % stall_every == 0:
+            slot = np.int64(facc[G_RING]) % (stall_window + 1)
+            for i in range(n):
+                ring[slot, i] = acc[i, A_BEST]
+            facc[G_RING] += 1.0
+            if facc[G_RING] >= stall_window + 1:
+                oldest = np.int64(facc[G_RING] - stall_window - 1) % (stall_window + 1)
+                waiting = False
+                every_stalled = True
+                for i in range(n):
+                    then = ring[oldest, i]
+                    stalled = then - acc[i, A_BEST] < STALL_PROGRESS * then
+                    acc[i, A_STALLED] = 1.0 if stalled else 0.0
+                    if active[i] and math.isnan(acc[i, A_ARRIVAL]):
+                        waiting = True
+                        if not stalled:
+                            every_stalled = False
+                jammed = waiting and every_stalled
+                facc[G_JAMMED] = 1.0 if jammed else 0.0
+                if jammed and math.isnan(facc[G_JAM]):
+                    facc[G_JAM] = t
+                if jammed and stop_on_deadlock:
+                    facc[G_DEADLOCK] = 1.0
+                    code = DEADLOCK
+        if code != RUNNING:
+            if step % record_every != 0:
+                rows = _record(rows, S, active, present, obs, n, rec_states, rec_commands,
+                               rec_potential, rec_active, rec_separation, rec_pair)
+            return code, step, rows, nbr
+        # -- one step of dt, as sub-steps where a vehicle would move too far ----------------
+        remaining = dt
+        h = dt
+        halvings = 0
+        first = True
+        while remaining > 0.0:
+            if h > remaining:
+                h = remaining
+            if first:
+                for i in range(n):
+                    for jj in range(6):
+                        K1S[i, jj] = K1[i, jj]
+            else:
+                if rebuild or _outrun(S, LB, skin, obs, active, fl):
+                    nbr = _rebuild(S, present, skin, min_skin, obs, radii, fl, head, cursor, items,
+                                   cells, nbr_start, nbr, LB, facc, par)
+                    rebuild = False
+                _stage(S, active, K1S, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par)
+                for i in range(n):  # each vehicle's room from here
+                    if active[i]:
+                        _room(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs)
+            while True:
+                for i in range(n):
+                    disp[i] = 0.0
+                _stage_point(S, K1S, 0.5 * h, active, TMP, LB, disp)
+                _stage(TMP, active, K2, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par)
+                _stage_point(S, K2, 0.5 * h, active, TMP, LB, disp)
+                _stage(TMP, active, K3, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par)
+                _stage_point(S, K3, h, active, TMP, LB, disp)
+                _stage(TMP, active, K4, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par)
+                _step_state(S, K1S, K2, K3, K4, h, active, NEW, finite)
+                # The guard: no vehicle moves further than GUARD of its room.
+                too_long = False
+                worst = 0.0
+                for i in range(n):
+                    if not active[i]:
+                        continue
+                    if not finite[i]:  # a stage point left free space: shorter steps
+                        if max_halvings > 0 and halvings < max_halvings:
+                            too_long = True
+                        continue
+                    ex = NEW[i, 0] - S[i, 0]
+                    ey = NEW[i, 1] - S[i, 1]
+                    ez = NEW[i, 2] - S[i, 2]
+                    length = math.sqrt(ex * ex + ey * ey + ez * ez)
+                    obs[i, O_LENGTH] = length
+                    room = min(obs[i, O_ROOM], obs[i, O_VROOM])
+                    if room > 0.0 and length / room > worst:
+                        worst = length / room
+                    if max_halvings > 0 and length > GUARD * room:
+                        too_long = True
+                if too_long:
+                    if halvings >= max_halvings:
+                        # At the floor. A step too long for a vehicle's static clearance is
+                        # not taken: the field needs shorter steps (step_limit). Two vehicles
+                        # closing in on each other are not held back: whether they touch is
+                        # for the contact check to say (nothing keeps them apart).
+                        limited = False
+                        for i in range(n):
+                            if active[i] and finite[i]:
+                                ex = NEW[i, 0] - S[i, 0]
+                                ey = NEW[i, 1] - S[i, 1]
+                                ez = NEW[i, 2] - S[i, 2]
+                                length = math.sqrt(ex * ex + ey * ey + ez * ez)
+                                if length > GUARD * obs[i, O_ROOM]:
+                                    acc[i, A_STEP_LIMIT] = 1.0
+                                    limited = True
+                        if not limited:
+                            too_long = False
+                    if too_long and halvings >= max_halvings:
+                        # Those vehicles stop where they are, at the start of this sub-step
+                        # (step_limit), and stand still in the world, seen by the others
+                        # (in their fields, their rooms, their contacts); the others' sub-step
+                        # is taken again without them.
+                        for i in range(n):
+                            if active[i] and acc[i, A_STEP_LIMIT] != 0.0:
+                                active[i] = False
+                                obs[i, O_STOPPED] = 1.0
+                                obs[i, O_MOVE] = 0.0
+                                acc[i, A_END] = t + (dt - remaining)
+                        continue
+                if too_long:
+                    if halvings == 0:
+                        facc[G_REFINED] += 1.0
+                    h *= 0.5
+                    halvings += 1
+                    continue
+                # The lists hold while no vehicle is further than its skin from where they
+                # were built; else build them here, with longer skins, and take it again.
+                # (Squared distances, stale sooner by a rounding margin: a step taken again
+                # with new lists gives the same state, bit for bit.)
+                stale = False
+                for i in range(n):
+                    # (A step that is not finite is looked at by the contacts against every
+                    # vehicle, not its list: its stage points, perhaps infinite, stay out.)
+                    if active[i] and finite[i]:
+                        ex = NEW[i, 0] - LB[i, 0]
+                        ey = NEW[i, 1] - LB[i, 1]
+                        ez = NEW[i, 2] - LB[i, 2]
+                        d2 = ex * ex + ey * ey + ez * ez
+                        if d2 > disp[i]:
+                            disp[i] = d2
+                        if disp[i] > skin[i] * skin[i] * (1.0 - 1e-12):
+                            obs[i, O_MOVE] = max(obs[i, O_MOVE], math.sqrt(disp[i]))
+                            stale = True
+                if stale:
+                    facc[G_REDONE] += 1.0
+                    nbr = _rebuild(S, present, skin, min_skin, obs, radii, fl, head, cursor,
+                                   items, cells, nbr_start, nbr, LB, facc, par)
+                    continue
+                break
+            if worst > facc[G_MAX_RATIO]:
+                facc[G_MAX_RATIO] = worst
+            # Contacts along the straight lines of the (sub-)step (the lists hold every pair
+            # that came within d_s). disp: each vehicle's step length, from here on.
+            for i in range(n):
+                disp[i] = obs[i, O_LENGTH] if active[i] and finite[i] else 0.0
+            if par:
+                contacts_parallel(S, NEW, finite, active, present, radii, P, obstacles,
+                                  nbr_start, nbr, fl, hits, disp, obs, K1S, K2, K3, h)
+            else:
+                contacts_serial(S, NEW, finite, active, present, radii, P, obstacles,
+                                nbr_start, nbr, fl, hits, disp, obs, K1S, K2, K3, h)
+            t_end = t + (dt - remaining) + h
+            if _resolve(n, S, NEW, finite, active, present, obs, acc, facc, hits, collisions,
+                        t_end):
+                rebuild = True  # a vehicle left the world: it is nobody's neighbour any more
+            for i in range(n):
+                if active[i]:  # (still active: its step was finite)
+                    move = disp[i]
+                    acc[i, A_PATH] += move
+                    obs[i, O_MOVE] = move
+                for jj in range(6):
+                    S[i, jj] = NEW[i, jj]
+            remaining -= h
+            if remaining < 1e-12 * dt:
+                remaining = 0.0
+            first = False
+            if halvings > 0:
+                h *= 2.0  # try the longer step again
+                halvings -= 1
+        step += 1
+        if step >= step_end:
+            facc[G_REBUILD] = 1.0 if rebuild else 0.0
+            return RUNNING, step, rows, nbr
+
+
+@compiled
+def _resolve(n, S, NEW, finite, active, present, obs, acc, facc, hits, collisions, t):
+    """Take the vehicles that touched something out of the world (in index order; a pair of
+    flying vehicles that touched ends both; one that touched a vehicle standing still ends
+    alone, the other keeps its own status and place); record the collisions. A vehicle
+    whose step is not finite away from any contact has diverged: it stops at the start of
+    its step and stands still in the world. Returns whether a vehicle left the world."""
+    left = False
+    for i in range(n):
+        if not active[i] or hits[i, 0] == NO_CONTACT:
+            continue
+        if acc[i, A_KIND] == NO_CONTACT:
+            acc[i, A_KIND] = hits[i, 0]
+            acc[i, A_WHAT] = hits[i, 1]
+        if hits[i, 0] == HIT_VEHICLE:
+            j = np.int64(hits[i, 1])
+            if acc[j, A_KIND] == NO_CONTACT and active[j]:
+                acc[j, A_KIND] = HIT_VEHICLE
+                acc[j, A_WHAT] = i
+            a = min(i, j)
+            b = max(i, j)
+            seen = False
+            for r in range(np.int64(facc[G_COLLISIONS])):
+                if collisions[r, 0] == a and collisions[r, 1] == b and collisions[r, 2] == t:
+                    seen = True
+            if not seen and facc[G_COLLISIONS] < collisions.shape[0]:
+                r = np.int64(facc[G_COLLISIONS])
+                collisions[r, 0] = a
+                collisions[r, 1] = b
+                collisions[r, 2] = t
+                facc[G_COLLISIONS] += 1.0
+            if hits[i, 2] < facc[G_MIN_GAP]:
+                facc[G_MIN_GAP] = hits[i, 2]
+                facc[G_PAIR_I] = a
+                facc[G_PAIR_J] = b
+                facc[G_GAP_TIME] = t
+    for i in range(n):
+        if not active[i]:
+            continue
+        gone = acc[i, A_KIND] != NO_CONTACT and math.isnan(acc[i, A_END])
+        if gone or not finite[i]:
+            if gone:
+                present[i] = False
+                left = True
+            else:
+                acc[i, A_KIND] = -1.0  # diverged: a non-finite step away from any contact
+                obs[i, O_STOPPED] = 1.0
+                obs[i, O_MOVE] = 0.0
+            acc[i, A_END] = t
+            active[i] = False
+            for jj in range(6):
+                NEW[i, jj] = S[i, jj]  # its last state in free space
+    return left
+
+
+@compiled
+def _record(rows, S, active, present, obs, n, rec_states, rec_commands, rec_potential,
+            rec_active, rec_separation, rec_pair):
+    """Record the state: every vehicle in the world (``present``) as active, its commands
+    (zeros for a vehicle standing still, NaN for one that left), potential, the closest
+    pair."""
+    gap = math.inf
+    pi = -1
+    pj = -1
+    for i in range(n):
+        for jj in range(6):
+            rec_states[rows, i, jj] = S[i, jj]
+        rec_active[rows, i] = present[i]
+        if active[i]:
+            for jj in range(4):
+                rec_commands[rows, i, jj] = obs[i, O_U + jj]
+            rec_potential[rows, i] = obs[i, O_U + 4]
+            j = np.int64(obs[i, O_GAP_J])
+            if (j > i or (j >= 0 and obs[j, O_STOPPED] != 0.0)) and obs[i, O_GAP] < gap:
+                gap = obs[i, O_GAP]
+                pi = min(i, j)
+                pj = max(i, j)
+        elif present[i]:  # standing still
+            for jj in range(4):
+                rec_commands[rows, i, jj] = 0.0
+            rec_potential[rows, i] = math.nan
+        else:
+            for jj in range(4):
+                rec_commands[rows, i, jj] = math.nan
+            rec_potential[rows, i] = math.nan
+    rec_separation[rows] = gap
+    rec_pair[rows, 0] = pi
+    rec_pair[rows, 1] = pj
+    return rows + 1
