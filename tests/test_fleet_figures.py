@@ -18,14 +18,12 @@ from dipolarnav.figures import _style
 from dipolarnav.figures._fleet import (
     FLEET_FIGURES,
     LEGEND_VEHICLES,
-    collision_points,
     fleet_figures,
-    fleet_summary,
     paths_figure,
     save_fleet_figures,
     separation_figure,
-    vehicle_paths,
 )
+from dipolarnav.figures._scene import collision_points, fleet_summary, vehicle_paths
 from dipolarnav.fleet import antipodal, simulate_fleet
 from dipolarnav.kinematics import heading
 

@@ -13,7 +13,7 @@ from _fleets import mixed_fleet, straight_fleet, swap_fleet
 
 from dipolarnav import viewer
 from dipolarnav._errors import DipolarNavError
-from dipolarnav.figures._fleet import collision_points
+from dipolarnav.figures._scene import collision_points
 from dipolarnav.fleet import simulate_fleet
 from dipolarnav.viewer import (
     MIN_SAMPLES,

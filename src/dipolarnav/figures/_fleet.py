@@ -13,14 +13,14 @@
   reached their goals.
 
 :func:`save_fleet_figures` writes them as PNG, PDF or SVG. What the fleet's figures, viewer and
-animation read of a run (:func:`vehicle_paths`, :func:`collision_points`, :func:`reached_by`,
-:func:`fleet_summary`...) lives in :mod:`dipolarnav.figures._scene`, below them all, and is importable
-from here too.
+animation read of a run (``vehicle_paths``, ``collision_points``, ``reached_by``,
+``fleet_summary``...) lives in :mod:`dipolarnav.figures._scene`, below them all.
 
 Examples
 --------
 >>> from dipolarnav import fleet
->>> from dipolarnav.figures._fleet import fleet_figures, fleet_summary
+>>> from dipolarnav.figures._fleet import fleet_figures
+>>> from dipolarnav.figures._scene import fleet_summary
 >>> traj = fleet.simulate_fleet(fleet.antipodal(4, 30.0), duration=1.0, engine="reference")
 >>> sorted(fleet_figures(traj))
 ['paths', 'separation']
@@ -40,25 +40,11 @@ from matplotlib.ticker import MaxNLocator
 
 from .._errors import DipolarNavError
 from . import _style
-from ._scene import (
-    FLEET_FIGURES,
-    IMAGE_FORMATS,
-    _finite,
-    collision_points,
-    fleet_summary,
-    reached_by,
-    vehicle_paths,
-)
-from ._scene import _check as _check
-from ._scene import _fleet_box as _fleet_box
-from ._scene import _last_sample as _last_sample
-from ._scene import _line_width as _line_width
-from ._scene import _marker_area as _marker_area
+from ._scene import FLEET_FIGURES, IMAGE_FORMATS, _check, _finite, reached_by
 from .plotting import LABELLED_COLLISIONS, LEGEND_VEHICLES, PERSPECTIVE, _write_figures, trajectory_figure
 
-__all__ = ["FLEET_FIGURES", "LEGEND_VEHICLES", "LABELLED_COLLISIONS", "collision_points",
-           "fleet_figures", "fleet_summary", "paths_figure", "reached_by", "save_fleet_figures",
-           "separation_figure", "vehicle_paths"]
+__all__ = ["FLEET_FIGURES", "LEGEND_VEHICLES", "LABELLED_COLLISIONS", "fleet_figures",
+           "paths_figure", "save_fleet_figures", "separation_figure"]
 
 
 def paths_figure(traj, *, perspective: tuple[float, float] = PERSPECTIVE) -> Figure:

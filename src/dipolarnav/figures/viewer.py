@@ -66,6 +66,7 @@ from ..laws._controller import wrap
 from ..model.kinematics import J1, heading
 from ..scenarios._scenario import Scenario
 from . import _style
+from ._scene import _check, _last_sample, collision_points, fleet_summary, reached_by
 
 # The fleet's facts (fleet_summary, reached_by, ...) come from dipolarnav.figures._fleet,
 # imported inside the functions that draw a fleet: one vehicle's page needs no Matplotlib.
@@ -704,7 +705,6 @@ def fleet_scene_figure(traj, keep: np.ndarray, *, trail: int = 25,
         Traces named ``"trails"`` and ``"vehicles"`` (one marker per vehicle, at the first
         kept sample) are the ones the page moves.
     """
-    from ._fleet import _last_sample, collision_points
 
     sc = traj.scenario
     n = len(sc.vehicles)
@@ -764,7 +764,6 @@ def fleet_scene_figure(traj, keep: np.ndarray, *, trail: int = 25,
 
 def _fleet_plots_figure(traj, keep: np.ndarray) -> go.Figure:
     """The closest gap and the vehicle counts against time, with a cursor (``shapes[0]``)."""
-    from ._fleet import reached_by
 
     sc = traj.scenario
     t = np.asarray(traj.t, dtype=float)[keep]
@@ -811,7 +810,6 @@ def _fleet_plots_figure(traj, keep: np.ndarray) -> go.Figure:
 def _fleet_frames(traj, keep: np.ndarray, trail: int) -> dict:
     """What the page's script needs per slider position (positions as base64 float32); the
     one plotted value of the "now" marker is the closest pair's gap."""
-    from ._fleet import reached_by
 
     p = np.asarray(traj.positions, dtype=float)[keep]  # (K, N, 3), NED
     t = np.asarray(traj.t, dtype=float)[keep]
@@ -827,7 +825,6 @@ def _fleet_frames(traj, keep: np.ndarray, trail: int) -> dict:
 
 
 def _fleet_page(traj, max_samples: int, trail: int, view: str) -> str:
-    from ._fleet import fleet_summary
 
     if isinstance(trail, bool) or not isinstance(trail, int | np.integer) or trail < 0:
         raise DipolarNavError(f"trail: must be a non-negative integer, got {trail!r}")
@@ -1151,7 +1148,6 @@ def fleet_viewer_html(traj, *, max_samples: int = 1000, trail: int = 25) -> str:
     max_samples, trail
         As for :func:`viewer_html`, which gives the page back and raises what it raises.
     """
-    from ._fleet import _check
 
     _check(traj)
     return _fleet_page(traj, max_samples, trail, "path")
