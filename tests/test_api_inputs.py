@@ -319,8 +319,9 @@ def test_the_representable_range_is_not_flat_and_its_outside_is():
 
 def test_simulate_warns_at_the_start_of_a_flat_run():
     with pytest.warns(dn.FlatFieldWarning, match=r"field.k = 1000: the field is numerically "
-                                                 r"flat"):
+                                                 r"flat") as caught:
         dn.simulate(PAPER.replace(k=1000.0, duration=0.5))
+    assert caught[0].filename == __file__  # the caller's line, not the package's
     import warnings
 
     with warnings.catch_warnings():

@@ -37,3 +37,17 @@ class ScenarioError(DipolarNavError):
 class FlatFieldWarning(UserWarning):
     """The field is numerically flat where the run starts (see
     :meth:`dipolarnav.Scenario.flat_field_warning`): the run would not mean what it says."""
+
+
+def outside_stacklevel() -> int:
+    """The ``stacklevel`` of :func:`warnings.warn` that names the caller's line outside this
+    package (the user's), however many of the package's frames lie between (``dn.simulate``
+    and the engine it picks, for instance)."""
+    import sys
+    from pathlib import Path
+
+    package = str(Path(__file__).resolve().parent)
+    frame, level = sys._getframe(1), 1
+    while frame is not None and str(Path(frame.f_code.co_filename).resolve()).startswith(package):
+        frame, level = frame.f_back, level + 1
+    return level

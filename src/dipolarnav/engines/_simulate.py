@@ -13,7 +13,7 @@ from typing import TextIO
 import numpy as np
 from numba.core import event
 
-from .._errors import DipolarNavError, FlatFieldWarning, ScenarioError
+from .._errors import DipolarNavError, FlatFieldWarning, ScenarioError, outside_stacklevel
 from .._jit import compile_lock
 from .._progress import ProgressBar
 from ..laws import law_code
@@ -243,7 +243,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     loop = _Loop(scenario, record_every, locate_switches, refine=refine_steps)
     flat = None if _clearly_not_flat(loop) else scenario.flat_field_warning()
     if flat is not None:
-        warnings.warn(flat, FlatFieldWarning, stacklevel=2)
+        warnings.warn(flat, FlatFieldWarning, stacklevel=outside_stacklevel())
     show = _show_progress(progress, loop.n_steps)
     bar = ProgressBar(loop.n_steps, f"simulating {scenario.name}") if show else None
     # In chunks: a compiled call cannot be interrupted, so Ctrl-C is answered between two
