@@ -14,7 +14,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import dipolarnav as dn
-from dipolarnav import FleetScenario, ScenarioError
+from dipolarnav import DipolarNavError, FleetScenario, ScenarioError
 from dipolarnav.engines._simulate import simulate as simulate_one
 from dipolarnav.fleet import simulate_fleet
 
@@ -105,9 +105,11 @@ def test_a_fleet_vehicle_scenario_flies_its_own_gains_and_k():
     (dict(engine="fleet", locate_switches=True), "locate_switches: only the per-run kernel"),
     (dict(engine="compiled"), "engine: must be one of auto, kernel, fleet, reference"),
     (dict(engine=None), "engine: must be one of"),
+    (dict(locate_switches="no"), r"locate_switches: must be true or false \(or None\), got the string 'no'"),
+    (dict(engine="fleet", locate_switches=[True]), "locate_switches: must be true or false"),
 ])
 def test_options_the_engine_does_not_take_are_refused_in_one_line(kwargs, message):
-    with pytest.raises(ScenarioError, match=message) as err:
+    with pytest.raises(DipolarNavError, match=message) as err:
         dn.simulate(_short(), **kwargs)
     assert "\n" not in str(err.value)
 
@@ -120,6 +122,10 @@ def test_refusals_of_the_shape_of_the_work():
         dn.simulate(_short(heading_tolerance=math.radians(10)), engine="fleet")
     with pytest.raises(TypeError, match="takes a Scenario or a FleetScenario, got str"):
         dn.simulate("paper.toml")
+    # a NumPy boolean is a boolean (the engines' own check_flag)
+    sc = _short().replace(duration=20.0)
+    np.testing.assert_array_equal(dn.simulate(sc, locate_switches=np.False_).states,
+                                  dn.simulate(sc, locate_switches=False).states)
     # locate_switches=False is what the fleet engines do: accepted
     assert dn.simulate(_short(), engine="fleet", locate_switches=False, duration=0.1,
                        progress=False).n == 1

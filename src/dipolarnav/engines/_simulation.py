@@ -9,6 +9,7 @@ know nothing of each other.
 from __future__ import annotations
 
 from .._errors import ScenarioError
+from ..model._limits import check_flag
 from ..results._fleet_trajectory import FleetTrajectory
 from ..results._trajectory import Trajectory
 from ..scenarios._fleet import FleetScenario
@@ -75,6 +76,8 @@ def simulate(scenario: Scenario | FleetScenario, *, engine: str = "auto",
     ScenarioError
         For an unknown engine, an option the chosen engine does not take, a fleet of more
         than one for the per-run kernel, or anything the engine refuses.
+    DipolarNavError
+        For a ``locate_switches`` that is not true, false or None.
 
     Examples
     --------
@@ -92,6 +95,7 @@ def simulate(scenario: Scenario | FleetScenario, *, engine: str = "auto",
         raise ScenarioError(f"engine: must be one of {', '.join(ENGINES)}, got {engine!r}")
     if engine == "auto":
         engine = "kernel" if isinstance(scenario, Scenario) else "fleet"
+    locate_switches = check_flag(locate_switches, "locate_switches", allow_none=True)
     common = dict(duration=duration, time_step=time_step, record_every=record_every,
                   refine_steps=refine_steps, progress=progress)
     fleet_options = dict(until_all_arrived=until_all_arrived, threads=threads,
@@ -103,9 +107,8 @@ def simulate(scenario: Scenario | FleetScenario, *, engine: str = "auto",
                 raise ScenarioError(f"engine: 'kernel' flies one vehicle; this fleet has "
                                     f"{scenario.n} (use 'fleet')")
             scenario = scenario.vehicle_scenario(0)
-        return _simulate_one(scenario, locate_switches=locate_switches is not False,
-                             **common)
-    if locate_switches:  # False is what the fleet engines do anyway
+        return _simulate_one(scenario, locate_switches=locate_switches is not False, **common)
+    if locate_switches is True:  # False is what the fleet engines do anyway
         _refuse(engine, {"locate_switches": locate_switches})
     if isinstance(scenario, Scenario):
         scenario = FleetScenario.of_one(scenario)

@@ -11,6 +11,8 @@ Examples
 (150.0, 3)
 """
 
+from ..model._world import Pose, Sphere, World  # noqa: F401 (importable from here, as before)
 from ._builtin import NAMES, by_name, paper
+from ._scenario import Scenario  # noqa: F401
 
 __all__ = ["paper", "NAMES", "by_name"]
