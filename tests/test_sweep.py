@@ -319,6 +319,28 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+def test_ctrl_c_just_after_a_part_is_written_is_counted_with_it(tmp_path, monkeypatch):
+    """Ctrl-C that lands between writing a chunk's part file and committing it to the log
+    takes effect after the commit: the part files are the committed ones, and what the
+    interrupted sweep says is written is what the folder holds. (It said 30 of 100 with 40
+    in part files once, in CI.)"""
+    real = dn_sweep.append_log
+    calls = []
+
+    def append_log(results, part):
+        calls.append(part.chunk)
+        if len(calls) == 2:
+            signal.raise_signal(signal.SIGINT)  # the part file is on disk, not yet committed
+        real(results, part)
+
+    monkeypatch.setattr(dn_sweep, "append_log", append_log)
+    with pytest.raises(dn.SweepInterrupted) as err:
+        run_sweep(write(tmp_path, SMALL), tmp_path / "out", workers=1, progress=False)
+    parts = list((tmp_path / "out" / "results").glob("part-*.parquet"))
+    on_disk = sum(pq.read_metadata(p).num_rows for p in parts)
+    assert err.value.result.runs_written == on_disk >= 10  # the chunks running finish too
+
+
 def test_resume_after_ctrl_c_recomputes_and_duplicates_nothing(tmp_path):
     path = write(tmp_path, LONGER)
     out = tmp_path / "out"

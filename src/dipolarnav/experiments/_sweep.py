@@ -27,6 +27,7 @@ import logging
 import os
 import re
 import shlex
+import signal
 import sys
 import threading
 import time
@@ -601,6 +602,24 @@ class _Stop(Exception):
         self.lost = lost
 
 
+@contextlib.contextmanager
+def _interrupt_after():
+    """Ctrl-C in the block takes effect when it ends, so that what it writes and what it
+    counts agree (the interrupted sweep says how many runs are written: it must be what the
+    folder holds). Only in the main thread, the one Python's SIGINT handler interrupts."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if caught:
+            signal.raise_signal(signal.SIGINT)  # as the handler before would have had it
+
+
 class _Todo:
     """The chunks still to run, in order, without a list of them (a sweep may have 10^7)."""
 
@@ -1006,14 +1025,15 @@ def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: s
             if table["run"].to_pylist() != list(expected):  # never commit a wrong part
                 raise _Stop(f"chunk {chunk}: its result holds runs other than "
                             f"{describe_runs(list(expected))} (a bug: please report it)")
-            try:
-                _write_part(results_dir, chunk, table)
-            except OSError as err:
-                raise _Stop(f"{cannot_write(results_dir / _PART.format(chunk), err)}; the sweep "
-                            f"stopped", lost=table.num_rows) from None
-            committed.add(chunk)
-            result.runs_computed += table.num_rows
-            result.chunks_written.append(chunk)
+            with _interrupt_after():  # a part is written and counted, or neither
+                try:
+                    _write_part(results_dir, chunk, table)
+                except OSError as err:
+                    raise _Stop(f"{cannot_write(results_dir / _PART.format(chunk), err)}; the "
+                                f"sweep stopped", lost=table.num_rows) from None
+                committed.add(chunk)
+                result.runs_computed += table.num_rows
+                result.chunks_written.append(chunk)
             if bar is not None:
                 bar.update(result.runs_computed)
             if callback is not None:
