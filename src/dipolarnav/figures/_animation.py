@@ -47,7 +47,7 @@ from .._errors import DipolarNavError
 from .._progress import ProgressBar
 from ..model.kinematics import J1, heading
 from . import _style
-from ._scene import bounds, sphere
+from ._scene import _line_width, _marker_area, bounds, sphere
 
 __all__ = ["ANIMATION_FORMATS", "TIMINGS", "check_animation_path", "frame_times", "animate",
            "aircraft_glyph", "times_along", "animate_fleet", "fleet_frame_times"]
@@ -205,11 +205,6 @@ def _states_at(t: np.ndarray, states: np.ndarray, active: np.ndarray,
     return (1.0 - frac) * states[k - 1] + frac * states[k], active[before], before
 
 
-def _shrink(n: int, full: float, least: float) -> float:
-    """A line width or marker area for ``n`` vehicles: ``full`` up to 10, less for more."""
-    return float(np.clip(full * math.sqrt(10.0 / max(n, 1)), least, full))
-
-
 def aircraft_glyph(state, length: float) -> dict[str, np.ndarray]:
     """The glyph of the vehicle at a state, in earth coordinates.
 
@@ -265,11 +260,11 @@ def _dots(ax, colors: np.ndarray, tick: float, separation: np.ndarray):
     """A fleet's dots, heading ticks and crosses on ``ax``; returns ``pose(states, active, k)``,
     which moves them and gives the title's vehicles in the world and closest gap."""
     n = len(colors)
-    ticks = Line3DCollection([], linewidths=_shrink(n, 1.4, 0.35) + 0.6)
+    ticks = Line3DCollection([], linewidths=_line_width(n) + 0.6)
     ax.add_collection3d(ticks, autolim=False)
-    flying = ax.scatter([], [], [], s=_shrink(n, 30, 5), depthshade=False, edgecolors="k",
+    flying = ax.scatter([], [], [], s=_marker_area(n, 30), depthshade=False, edgecolors="k",
                         linewidths=0.4)
-    gone = ax.scatter([], [], [], s=_shrink(n, 40, 40 / 6), marker="x", depthshade=False,
+    gone = ax.scatter([], [], [], s=_marker_area(n, 40), marker="x", depthshade=False,
                       linewidths=1.5)
     none = np.zeros((0, 3))
 
@@ -326,7 +321,7 @@ def _animation_figure(traj: Trajectory, *, size: tuple[int, int] | None = None, 
     faint = [(q, c) for q, c in faint if len(q) > 1]
     ax.add_collection3d(Line3DCollection([q for q, _ in faint],
                                          colors="0.6" if one else [c for _, c in faint],
-                                         linewidths=0.6 if one else 0.7 * _shrink(n, 1.4, 0.35),
+                                         linewidths=0.6 if one else 0.7 * _line_width(n),
                                          linestyles=":" if one else "solid",
                                          alpha=None if one else 0.35), autolim=False)
     goals = np.array([v.goal.position for v in vehicles])
@@ -334,9 +329,9 @@ def _animation_figure(traj: Trajectory, *, size: tuple[int, int] | None = None, 
         ax.scatter(*vehicles[0].start.position, color=_style.START, s=20, depthshade=False)
         ax.scatter(*goals.T, color=_style.GOAL, s=50, marker="*", depthshade=False)
     else:
-        ax.scatter(*goals.T, c=list(colors), s=_shrink(n, 50, 50 / 6), marker="*",
+        ax.scatter(*goals.T, c=list(colors), s=_marker_area(n, 50), marker="*",
                    depthshade=False, edgecolors="k", linewidths=0.3)
-    trails = Line3DCollection([], linewidths=1.4 if one else _shrink(n, 1.4, 0.35) + 0.4)
+    trails = Line3DCollection([], linewidths=1.4 if one else _line_width(n) + 0.4)
     ax.add_collection3d(trails, autolim=False)
     pose = _glyph(ax, 0.25 * half, goals[0]) if one else _dots(ax, colors, 0.06 * half,
                                                                  np.asarray(traj.separation))
