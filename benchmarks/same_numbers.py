@@ -88,14 +88,8 @@ def runs() -> dict[str, str]:
         out[f"swap/{n}:{d_s}"] = many(dn.fleet.simulate_fleet(
             f, record_every=100, progress=False, until_all_arrived=False))
     design = dn.SweepDesign.from_file(HERE / "sweeps" / "fleets_random_1000.toml")
-    for point in range(design.n_points):
-        for replicate in range(4):
-            run = replicate * design.n_points + point
-            info = design.run_info(run)
-            if (info.point, info.replicate) != (point, replicate):  # another run order
-                run = next(r for r in range(design.n_runs)
-                           if (design.run_info(r).point, design.run_info(r).replicate)
-                           == (point, replicate))
+    for run in range(design.n_runs):
+        if design.run_info(run).replicate < 4:  # 4 of each design point
             traj = dn.fleet.simulate_fleet(design.scenario_for(run), progress=False)
             out[f"fleets_random_1000/run{run}"] = many(traj)
     return out
