@@ -1213,23 +1213,29 @@ def run(state, step, step_end, dt, n_steps, position_tolerance, heading_toleranc
 
     Returns ``(status, step, rows)``.
     """
+    # The work buffers are allocated here, and the loop runs in a function compiled without
+    # Numba's runtime (_nrt=False): in this one, every call that passed an array counted its
+    # references atomically, 7.7% of the paper run's samples (NRT_incref, NRT_decref).
     s = np.empty(6)
-    for j in range(6):
-        s[j] = state[j]
-    nxt = np.empty(6)
-    k1 = np.empty(6)
-    k2 = np.empty(6)
-    k3 = np.empty(6)
-    k4 = np.empty(6)
-    tmp = np.empty(6)
-    mid = np.empty(6)
-    kmid = np.empty(6)
-    prev = np.empty(6)
-    cur = np.empty(6)
-    trial = np.empty(6)
-    k1s = np.empty(6)
+    buffers = np.empty((12, 6))
     stats = np.empty(13)
     slide = np.empty(1)
+    return _run_loop(state, step, step_end, dt, n_steps, position_tolerance, heading_tolerance,
+                     stop_at_goal, stall_steps, stall_tolerance, locate, max_halvings, params,
+                     obstacles, record_every, rows, states, commands, samples, metrics, ring,
+                     law, s, buffers[0], buffers[1], buffers[2], buffers[3], buffers[4],
+                     buffers[5], buffers[6], buffers[7], buffers[8], buffers[9], buffers[10],
+                     buffers[11], stats, slide)
+
+
+@_compiled
+def _run_loop(state, step, step_end, dt, n_steps, position_tolerance, heading_tolerance,
+              stop_at_goal, stall_steps, stall_tolerance, locate, max_halvings, params, obstacles,
+              record_every, rows, states, commands, samples, metrics, ring, law, s, nxt, k1, k2,
+              k3, k4, tmp, mid, kmid, prev, cur, trial, k1s, stats, slide):
+    """:func:`run`'s loop, in the work buffers it allocated."""
+    for j in range(6):
+        s[j] = state[j]
     slide[0] = metrics[M_SLIDING]
     sliding_time = metrics[M_SLIDING_TIME]
     pdx = params[0]
