@@ -129,3 +129,64 @@ def test_refusals_of_the_shape_of_the_work():
     # locate_switches=False is what the fleet engines do: accepted
     assert dn.simulate(_short(), engine="fleet", locate_switches=False, duration=0.1,
                        progress=False).n == 1
+
+
+# -- one vehicle's view of a fleet run -------------------------------------------------------
+
+def test_a_fleet_vehicle_view_is_the_single_run_of_its_fleet_of_one():
+    # body_rate, plain RK4 on both engines: the same states bit for bit; what the fleet does
+    # not record (clearance, nearest, yaw rate) is computed from them, to round-off.
+    sc = dn.scenarios.paper().replace(law="body_rate", duration=250.0)
+    single = dn.simulate(sc, engine="kernel", locate_switches=False, refine_steps=False,
+                         progress=False)
+    run = dn.simulate(sc, engine="fleet", refine_steps=False, progress=False)
+    view = run.vehicle(0)
+    assert isinstance(view, dn.Trajectory)
+    assert view.status is single.status is dn.Status.REACHED
+    np.testing.assert_array_equal(view.t, single.t)
+    np.testing.assert_array_equal(view.states, single.states)
+    np.testing.assert_array_equal(view.commands, single.commands)
+    np.testing.assert_array_equal(view.potential, single.potential)
+    np.testing.assert_allclose(view.clearance, single.clearance, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(view.nearest, single.nearest)
+    np.testing.assert_allclose(view.yaw_rate, single.yaw_rate, rtol=0, atol=1e-12)
+    assert view.metrics["min_clearance"] == pytest.approx(single.metrics["min_clearance"],
+                                                          abs=1e-12)
+    assert view.metrics["final_time"] == single.metrics["final_time"]
+    assert view.scenario == sc and view.trusted and view.success
+    # it is a single run for everything downstream
+    assert set(view.columns()) == set(single.columns())
+    assert "time_to_goal" in view.table()
+    assert view.metrics["max_potential_increase"] == pytest.approx(
+        single.metrics["max_potential_increase"], rel=1e-9)
+    assert sorted(view.plot()) == sorted(single.plot())
+    assert run.vehicle(-1).metrics["vehicle"] == 0
+
+
+def test_a_fleet_vehicle_view_ends_where_its_run_ended_and_carries_the_step_check():
+    run = dn.simulate(dn.fleet.antipodal(3, 20.0, duration=1.0), progress=False)
+    t = run.t
+    vehicles = list(run.vehicles)
+    vehicles[1] = {**vehicles[1], "end_time": float(t[50])}
+    vehicles[2] = {**vehicles[2], "end_time": float(t[50]) + 1e-3}
+    cut = dataclasses.replace(run, vehicles=tuple(vehicles))
+    assert len(cut.vehicle(0).t) == len(t)
+    assert len(cut.vehicle(1).t) == 51 and cut.vehicle(1).t[-1] == t[50]
+    assert len(cut.vehicle(2).t) == 52
+    assert cut.vehicle(2).clearance.shape == (52,) and cut.vehicle(2).yaw_rate.shape == (52,)
+    assert run.vehicle(1).trusted
+    failed = dataclasses.replace(run, metrics={**run.metrics, "step_check": "FAILED: planted"})
+    assert not failed.trusted and not failed.vehicle(1).trusted
+    assert not failed.vehicle(1).success
+
+
+@pytest.mark.parametrize("index, message", [
+    (3, r"vehicle: 3 is not a vehicle of this fleet of 3 \(0 to 2\)"),
+    (-4, "vehicle: -4 is not a vehicle"),
+    (1.0, "vehicle: an index must be an integer, got 1.0"),
+    (True, "vehicle: an index must be an integer, got True"),
+])
+def test_a_vehicle_view_of_no_vehicle_is_refused_in_one_line(index, message):
+    run = dn.simulate(dn.fleet.antipodal(3, 20.0, duration=0.1), progress=False)
+    with pytest.raises(DipolarNavError, match=message):
+        run.vehicle(index)

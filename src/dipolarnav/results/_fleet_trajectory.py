@@ -11,7 +11,7 @@ import numpy as np
 
 from ..scenarios._fleet import FleetScenario
 from ._run_folder import FLEET_TRAJECTORY_COLUMNS, RunLayout
-from ._trajectory import Ending, RunOutput, Status, _jsonable, _saved, _text, key_lines
+from ._trajectory import Ending, RunOutput, Status, Trajectory, _jsonable, _saved, _text, key_lines
 
 __all__ = ["RUN_LAYOUT", "FleetOutcome", "FleetTrajectory", "fleet_separations"]
 
@@ -183,8 +183,6 @@ class FleetTrajectory(RunOutput):
     metrics: dict[str, Any] = field(default_factory=dict)
     scenario: FleetScenario | None = None
 
-    _CHECK = "step_check"
-
     @property
     def n(self) -> int:
         """Number of vehicles."""
@@ -204,6 +202,88 @@ class FleetTrajectory(RunOutput):
     def message(self) -> str:
         """How the run ended, in one sentence."""
         return str(self.metrics.get("message", self.metrics.get("outcome")))
+
+    def vehicle(self, i: int) -> Trajectory:
+        """Vehicle ``i``'s run as one vehicle's :class:`~dipolarnav.Trajectory`: its samples
+        to where its run ended, its status, its metrics and its scenario alone in the
+        static world (:meth:`FleetScenario.vehicle_scenario`), so that it plots, tabulates
+        and writes as a single run does (``fleet.vehicle(3).plot()``).
+
+        What the fleet engines do not record per sample is computed from the samples, by
+        the formulas the per-run kernel records them with: the clearance of the vehicle's
+        sphere to the static world and what it is to (:meth:`World.distances`; ``-1``: the
+        boundary), and the body yaw rate :math:`r = -s_1 w_2 + c_2 c_1 w_3`
+        (:func:`dipolarnav.kinematics.body_rates`). The clearance is to obstacles and
+        boundary only; the gaps to the other vehicles are the fleet's
+        (:attr:`separation`, the view's ``min_separation``). A vehicle whose run ended
+        before the fleet's (a contact, a stop) has its samples up to the first one at or
+        after its ``end_time``.
+
+        The view's :attr:`~dipolarnav.Trajectory.metrics` are the vehicle's own
+        (:meth:`describe_metrics`, ``"vehicle"``) with ``final_time``, ``vehicle`` (its
+        index), ``max_potential_increase`` (between its recorded samples: every step's
+        when ``record_every`` is 1) and the fleet's ``step_check``: a fleet run whose step
+        check failed gives views that are not :attr:`~dipolarnav.Trajectory.trusted` either.
+
+        Parameters
+        ----------
+        i : int
+            The vehicle, ``0 <= i < n`` (negative indices count from the end).
+
+        Returns
+        -------
+        Trajectory
+
+        Raises
+        ------
+        DipolarNavError
+            ``i`` is not an integer or not a vehicle of this fleet.
+
+        Examples
+        --------
+        >>> from dipolarnav import fleet
+        >>> run = fleet.simulate_fleet(fleet.antipodal(2, 20.0), duration=2.0)
+        >>> one = run.vehicle(1)
+        >>> one.states.shape, one.status
+        ((201, 6), <Status.TIMEOUT: 'timeout'>)
+        """
+        from .._errors import DipolarNavError
+        from ..model.kinematics import body_rates
+
+        if isinstance(i, bool) or not isinstance(i, int | np.integer):
+            raise DipolarNavError(f"vehicle: an index must be an integer, got {i!r}")
+        if not -self.n <= i < self.n:
+            raise DipolarNavError(f"vehicle: {i} is not a vehicle of this fleet of {self.n} "
+                                  f"(0 to {self.n - 1})")
+        i = int(i) % self.n
+        metrics = dict(self.vehicles[i])
+        end = metrics.get("end_time")
+        rows = len(self.t)
+        if end is not None and math.isfinite(end):
+            rows = min(rows, int(np.searchsorted(self.t, end, side="left")) + 1)
+        states = self.states[:rows, i]
+        commands = self.commands[:rows, i]
+        scenario = self.scenario.vehicle_scenario(i) if self.scenario is not None else None
+        if scenario is not None:
+            radius = scenario.vehicle_radius
+            d = scenario.world.distances(states[:, :3], radius)
+            nearest = np.argmin(d, axis=1)
+            clearance = d[np.arange(rows), nearest]
+            nearest = np.where(nearest == d.shape[1] - 1, -1, nearest).astype(np.int64)
+        else:  # a run built without its scenario: no world to measure against
+            clearance = np.full(rows, math.nan)
+            nearest = np.full(rows, -1, dtype=np.int64)
+        yaw_rate = body_rates(states[:, 3:], commands[:, 1:4])[:, 2]
+        V = self.potential[:rows, i]
+        rises = np.diff(V)
+        rises = rises[np.isfinite(rises)]
+        metrics.update(final_time=float(self.t[rows - 1]), vehicle=i,
+                       step_check=self.metrics.get("step_check", "passed"),
+                       max_potential_increase=float(rises.max()) if rises.size else -math.inf)
+        return Trajectory(t=self.t[:rows], states=states, commands=commands,
+                          potential=V, clearance=clearance,
+                          nearest=nearest, yaw_rate=yaw_rate, status=self.status[i],
+                          metrics=metrics, scenario=scenario)
 
     @staticmethod
     def describe_metrics() -> dict[str, dict[str, str]]:

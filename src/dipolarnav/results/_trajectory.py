@@ -126,8 +126,9 @@ class RunOutput:
     numerical check, and the files of a run folder, written from :meth:`columns` and
     :meth:`summary` (:class:`Trajectory`, :class:`~dipolarnav.fleet.FleetTrajectory`)."""
 
-    #: The metric that says whether the run passed its numerical check.
-    _CHECK = "lyapunov_check"
+    #: Every metric that holds a numerical check (one fleet vehicle's view carries the
+    #: fleet's step check: :meth:`~dipolarnav.fleet.FleetTrajectory.vehicle`).
+    _CHECKS = ("lyapunov_check", "step_check")
 
     def __iter__(self):
         return iter((self.t, self.states))
@@ -144,7 +145,8 @@ class RunOutput:
         further than the room it started from: its clearance to the static world, half its
         gap to the nearest vehicle; the path between two states may then cross what it
         should not)."""
-        return not str(self.metrics.get(self._CHECK, "passed")).startswith("FAILED")
+        return not any(str(self.metrics.get(check, "passed")).startswith("FAILED")
+                       for check in self._CHECKS)
 
     @property
     def positions(self) -> np.ndarray:
