@@ -238,7 +238,6 @@ def test_a_new_run_replaces_the_previous_one_of_the_same_fleet(arrive, tmp_path,
 
 @pytest.mark.parametrize(("args", "line"), [
     (["--no-locate-switches"], "--no-locate-switches: only for one vehicle"),
-    (["--no-refine-steps"], "--no-refine-steps: only for one vehicle"),
     (["--set", "fleet.bogus=1"], "--set fleet.bogus: unknown key path of a fleet file"),
     (["--set", "vehicles[0].k_z=-1"], "--set vehicles[0].k_z: must be positive, got -1"),
     (["--duration", "1e12"], "duration: 1e+12 s in steps of 0.01 s"),
@@ -248,6 +247,60 @@ def test_run_bad_input_exit_2_one_line(arrive, tmp_path, args, line, capsys):
     assert code == 2 and out == ""
     lines = err.splitlines()
     assert len(lines) == 1 and line in lines[0], lines
+
+
+# One vehicle 20 from its goal at k_u = 20, uncapped: its first RK4 step of 0.01 s would
+# carry it 8 beyond the boundary at R = 30; a second one parked 25 away.
+JUMP = """
+name = "jump"
+sensing_radius = 10.0
+
+[world]
+radius = 30.0
+
+[field]
+k = 4.0
+
+[controller]
+k_u = 20.0
+k_l = 0.0
+max_speed = inf
+approach_rate = inf
+
+[simulation]
+duration = 0.05
+stop_at_goal = false
+
+[[vehicles]]
+start.position = [0.0, 0.0, 0.0]
+goal.position = [20.0, 0.0, 0.0]
+
+[[vehicles]]
+start.position = [0.0, 25.0, 0.0]
+goal.position = [0.0, 25.0, 0.0]
+"""
+
+
+def test_no_refine_steps_reaches_the_fleet_kernel(tmp_path, capsys):
+    """``--no-refine-steps`` is ``simulate_fleet(refine_steps=False)``: the guarded steps
+    (the default) halve the first step and the vehicle arrives; plain steps jump out of the
+    workspace, as the reference engine (which never refines) does with or without it."""
+    path = tmp_path / "jump.toml"
+    path.write_text(JUMP)
+
+    def summary(*args):
+        out = tmp_path / "o"
+        code, _, err = run("run", path, "--out", out, "--no-figures", "--quiet", *args,
+                           capsys=capsys)
+        data = json.loads((out / "summary.json").read_text())
+        return code, data["refined_steps"], [v["status"] for v in data["vehicles"]], err
+
+    code, refined, status, err = summary()
+    assert (code, status, err) == (0, ["reached", "reached"], "") and refined > 0
+    for args in (["--no-refine-steps"], ["--no-refine-steps", *REF], REF):
+        code, refined, status, err = summary(*args)
+        assert (code, refined, status) == (1, 0, ["left_workspace", "reached"]), args
+        assert err.startswith("dipolarnav: collision: "), err
 
 
 def test_engine_is_for_fleets_and_field_check_are_for_one_vehicle(arrive, tmp_path, capsys):

@@ -189,7 +189,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="plain RK4: do not locate the law's switches inside steps")
     run.add_argument("--no-refine-steps", action="store_true",
                      help="plain fixed steps: do not retake a step that moves further than half "
-                          "its clearance (or a quarter of its distance to the goal) in halves")
+                          "its clearance (or a quarter of its distance to the goal) in halves "
+                          "(a fleet: half its room, for the whole fleet; the reference engine "
+                          "never retakes a step)")
     run.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                      help="show a progress bar on stderr (default: on a terminal, for runs of "
                           "more than 50 000 steps)")
@@ -669,11 +671,10 @@ def _run(args: argparse.Namespace) -> int:
     scenario, recorded = _run_scenario(args)
     fleet = isinstance(scenario, FleetScenario)
     if fleet:
-        for given, option in ((args.no_locate_switches, "--no-locate-switches"),
-                              (args.no_refine_steps, "--no-refine-steps")):
-            if given:
-                raise DipolarNavError(f"{option}: only for one vehicle (a fleet's RK4 steps "
-                                      f"neither locate the law's switches nor are refined)")
+        if args.no_locate_switches:
+            raise DipolarNavError("--no-locate-switches: only for one vehicle (a fleet's RK4 "
+                                  "steps never locate the law's switches: the fields are "
+                                  "coupled)")
     elif args.engine is not None:
         raise DipolarNavError("--engine: only for a fleet file (one vehicle always runs on "
                               "the compiled kernel)")
@@ -729,7 +730,8 @@ def _simulate(scenario: Scenario | FleetScenario, args: argparse.Namespace, prog
     options that gave the values (``--record-every 1: recording every step ...``)."""
     engine = args.engine or "compiled"
     try:
-        # A fleet file has refused --no-locate-switches and --no-refine-steps already.
+        # A fleet file has refused --no-locate-switches already; --no-refine-steps is the
+        # fleet kernel's refine_steps=False (the reference engine never refines: a no-op).
         return simulate(scenario, engine=RUN_ENGINES[engine], record_every=args.record_every,
                         locate_switches=False if args.no_locate_switches else None,
                         refine_steps=not args.no_refine_steps, progress=progress)
