@@ -109,7 +109,7 @@ def test_the_single_vehicle_formats_know_nothing_of_fleets():
 #: The folders (and top-level modules), from the bottom up: a module imports only modules of
 #: its own rank or below (docs/architecture.md, "The layers").
 LAYERS = (
-    {"_errors", "_progress", "_jit"},
+    {"_errors", "_progress", "_jit", "_public"},
     {"model"},
     {"laws"},
     {"scenarios"},

@@ -21,6 +21,7 @@ import importlib as _importlib
 from . import fleet, laws, scenarios
 from ._errors import DipolarNavError, FlatFieldWarning, FreeSpaceError, ScenarioError
 from ._files import json_schema, load_run, load_scenario, scenario_to_toml
+from ._public import publish as _publish
 from .engines._batch import BatchResult, simulate_batch
 from .engines._simulation import simulate
 from .experiments._sweep import SweepInterrupted, SweepResult, load_results, run_sweep, summarize
@@ -85,6 +86,9 @@ __all__ = [
     "summarize",
     "worlds",
 ]
+
+# Pickle and show the classes by their public path (dipolarnav._public).
+_publish(globals())
 
 #: Submodules imported on first attribute access (they import Matplotlib or Plotly).
 _LAZY_SUBMODULES = ("plotting", "viewer")

@@ -125,6 +125,10 @@ class SweepInterrupted(KeyboardInterrupt):
         self.result = result
         self.resume_command = resume_command
 
+    def __reduce__(self):
+        # The default rebuilds an exception from its message alone, which __init__ refuses.
+        return type(self), (self.result, self.resume_command)
+
 
 # -- the results table -------------------------------------------------------------------
 def _metric_type(values: list) -> pa.DataType:

@@ -777,6 +777,15 @@ class SweepDesign:
             return apply_fleet_overrides(self._base_data, settings)
         return apply_overrides(scenario_to_data(self.base), settings)
 
+    def __getstate__(self) -> dict[str, Any]:
+        # The grid's points are rebuilt from the grid when unpickled: a pickle of a design
+        # names no private class (dipolarnav._public).
+        return {k: v for k, v in self.__dict__.items() if k != "points"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.points = GridPoints(self.grid)
+
     # -- the runs -----------------------------------------------------------------------
     @property
     def design_hash(self) -> str:

@@ -26,6 +26,7 @@ Examples
 (4, 3)
 """
 
+from .._public import publish as _publish
 from ..engines._fleet_checked import fleet_commands, fleet_derivative, fleet_field, reference_fleet_run
 from ..engines._fleet_reference import FleetFieldValues, FleetReferenceRun
 from ..engines._fleet_simulate import ENGINES, simulate_fleet
@@ -79,6 +80,9 @@ __all__ = [
     "summarize_fleets",
     "write_fleet_html",
 ]
+
+# Pickle and show the classes by their public path (dipolarnav._public).
+_publish(globals())
 
 #: Public functions imported on first use (their modules import Plotly or Matplotlib, which
 #: a run without figures does not need).

@@ -1,0 +1,204 @@
+"""Pickles name the public classes by their public paths (``dipolarnav.Scenario``, not
+``dipolarnav.scenarios._scenario.Scenario``; dipolarnav._public), so a class moved between
+private modules still unpickles: every exported class is published, an instance of each
+pickles with public paths only and round-trips, and a fresh interpreter loads the pickles."""
+
+from __future__ import annotations
+
+import io
+import math
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import dipolarnav as dn
+from dipolarnav import fleet
+from dipolarnav._public import HOMES
+
+ROOT = Path(__file__).resolve().parents[1]
+NAMESPACES = (dn, fleet)
+
+
+def exported_classes() -> dict[str, type]:
+    """``{public path: class}`` of every class the public namespaces export (a class
+    exported by both is ``dipolarnav``'s)."""
+    out = {}
+    for namespace in NAMESPACES:
+        for name in namespace.__all__:
+            cls = getattr(namespace, name)
+            if isinstance(cls, type) and cls.__module__.startswith("dipolarnav") \
+                    and cls not in out.values():
+                out[f"{namespace.__name__}.{name}"] = cls
+    return out
+
+
+def test_every_exported_class_names_its_public_namespace():
+    """Fails for a class left with its private module as ``__module__`` (pickle would
+    record the private path), or one whose public path does not find it."""
+    classes = exported_classes()
+    assert len(classes) == 30  # 26 of dipolarnav, 4 more of dipolarnav.fleet
+    for path, cls in classes.items():
+        assert f"{cls.__module__}.{cls.__qualname__}" == path
+        assert getattr(sys.modules[cls.__module__], cls.__qualname__) is cls
+        # Its defining module still holds it, and lists it for doctest (its examples run).
+        home = sys.modules[HOMES[cls]]
+        assert "._" in HOMES[cls] and getattr(home, cls.__name__) is cls
+        assert home.__test__[cls.__name__] is cls
+    assert repr(dn.Scenario) == "<class 'dipolarnav.Scenario'>"
+    assert repr(dn.Status.REACHED) == "<Status.REACHED: 'reached'>"
+    assert repr(fleet.FleetOutcome) == "<enum 'FleetOutcome'>"
+    assert fleet.FleetOutcome.__module__ == "dipolarnav.fleet"
+
+
+SWEEP = """\
+name = "tiny"
+scenario = "paper"
+seed = 3
+replicates = 2
+chunk_size = 2
+
+[set]
+"simulation.duration" = 1.0
+"""
+
+FLEET_SWEEP = """\
+name = "tiny-fleets"
+scenario = "fleet.toml"
+replicates = 2
+chunk_size = 2
+
+[grid]
+coordination = ["decentralized", "none"]
+"""
+
+
+@pytest.fixture(scope="module")
+def instances(tmp_path_factory) -> dict[str, object]:
+    """An instance of every exported class (an enum: one of its members)."""
+    sc = dn.scenarios.paper()
+    swap = fleet.antipodal(2, 20.0, duration=0.2)
+    search = dn.critical_points(sc, starts=20)
+    folder = tmp_path_factory.mktemp("sweeps")
+    design = dn.SweepDesign.from_text(SWEEP, source="sweep.toml", base_dir=folder)
+    result = dn.run_sweep(design, folder / "one", progress=False)
+    (folder / "fleet.toml").write_text(dn.scenario_to_toml(swap))
+    fleet_design = dn.SweepDesign.from_text(FLEET_SWEEP, source="sweep.toml", base_dir=folder)
+    dn.run_sweep(fleet_design, folder / "fleets", progress=False)
+    objects = [
+        sc, sc.world, sc.goal, sc.world.obstacles[0], sc.world.clearance([0.0, 0.0, 0.0], 1.0),
+        sc.field(), sc.replace(field_kind="classic").field(), sc.controller(),
+        search, search.points[0], dn.find_k(sc, grid=[4.0], starts=20),
+        dn.certify_k(sc.world, sc.goal, sc.vehicle_radius, sc.eps, grid=[4.0]),
+        dn.simulate(sc, duration=0.5), dn.Status.REACHED,
+        dn.simulate_batch([sc], duration=0.1, progress=False),
+        dn.DipolarNavError("bad"), dn.FreeSpaceError("inside obstacle 0"),
+        dn.ScenarioError(["a: bad", "b: worse"]), dn.FlatFieldWarning("flat"),
+        design, result, dn.SweepInterrupted(result, "dipolarnav sweep --resume x"),
+        dn.summarize(dn.load_results(folder / "one"), []),
+        swap, swap.vehicles[0], dn.simulate(swap, engine="reference"),
+        fleet.FleetOutcome.ALL_REACHED,
+        fleet.fleet_field(swap, [v.start.position for v in swap.vehicles]),
+        fleet.reference_fleet_run(swap),
+        dn.summarize(dn.load_results(folder / "fleets"), ["coordination"]),
+    ]
+    return {f"{type(o).__module__}.{type(o).__qualname__}": o for o in objects}
+
+
+#: The classes whose ``==`` compares values (the others': identity, or their parts').
+BY_VALUE = ("dipolarnav.Scenario", "dipolarnav.World", "dipolarnav.Pose", "dipolarnav.Sphere",
+            "dipolarnav.FleetScenario", "dipolarnav.FleetVehicle", "dipolarnav.Status",
+            "dipolarnav.fleet.FleetOutcome")
+
+
+def same(a, b) -> bool:
+    """The same state: the same types, arrays equal elementwise (NaN equal to NaN), objects
+    by their attributes (pickling again is no test: the arrays' dtypes, one object before,
+    come back as one each)."""
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, np.ndarray):
+        return a.dtype == b.dtype and np.array_equal(a, b, equal_nan=a.dtype.kind in "fc")
+    if isinstance(a, (list, tuple)):
+        return len(a) == len(b) and all(map(same, a, b))
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
+    if isinstance(a, float):
+        return a == b or (math.isnan(a) and math.isnan(b))
+    if hasattr(a, "__dict__") and not isinstance(a, type):
+        return same(vars(a), vars(b)) and (not isinstance(a, BaseException)
+                                           or same(a.args, b.args))
+    equal = a == b
+    return equal if isinstance(equal, bool) else bool(np.all(equal))
+
+
+class _Recorder(pickle.Unpickler):
+    """Unpickles and records the ``module.name`` of every global the pickle names."""
+
+    def __init__(self, data: bytes):
+        super().__init__(io.BytesIO(data))
+        self.paths: set[str] = set()
+
+    def find_class(self, module: str, name: str):
+        self.paths.add(f"{module}.{name}")
+        return super().find_class(module, name)
+
+
+def test_each_class_pickles_by_public_paths_and_round_trips(instances):
+    assert set(instances) == set(exported_classes())  # one instance of each exported class
+    for path, obj in instances.items():
+        data = pickle.dumps(obj)
+        recorder = _Recorder(data)
+        back = recorder.load()
+        assert path in recorder.paths
+        ours = {p for p in recorder.paths if p.split(".")[0] == "dipolarnav"}
+        # Nothing of ours by a private path, the classes inside the object's included.
+        assert all(p.startswith(("dipolarnav.fleet.", "dipolarnav.")) and "._" not in p
+                   and p.count(".") <= (2 if p.startswith("dipolarnav.fleet.") else 1)
+                   for p in ours), (path, ours)
+        assert type(back) is type(obj)
+        assert same(back, obj), path
+        if isinstance(obj, BaseException):
+            assert back.args == obj.args and str(back) == str(obj)
+        elif path in BY_VALUE:
+            assert back == obj and hash(back) == hash(obj), path
+    assert instances["dipolarnav.ScenarioError"].problems == \
+        pickle.loads(pickle.dumps(instances["dipolarnav.ScenarioError"])).problems
+
+
+def test_a_fresh_interpreter_unpickles_the_public_paths(instances, tmp_path):
+    """Loading imports the package from its top (``dipolarnav``, then what it imports): no
+    circle, and nothing imported before."""
+    path = tmp_path / "objects.pickle"
+    names = ["dipolarnav.Scenario", "dipolarnav.Trajectory", "dipolarnav.FleetTrajectory",
+             "dipolarnav.fleet.FleetOutcome", "dipolarnav.SweepSummary"]
+    path.write_bytes(pickle.dumps([instances[n] for n in names]))
+    code = ("import pickle, sys; assert 'dipolarnav' not in sys.modules; "
+            f"objs = pickle.load(open({str(path)!r}, 'rb')); "
+            "print(' '.join(f'{type(o).__module__}.{type(o).__qualname__}' for o in objs)); "
+            "print(objs[1].status.value, objs[0].name)")
+    env_path = str(ROOT / "src")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env={**_env(), "PYTHONPATH": env_path}, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == [" ".join(names), f"{instances[names[1]].status.value} "
+                                        f"{instances[names[0]].name}"]
+
+
+def _env() -> dict[str, str]:
+    import os
+
+    return dict(os.environ)
+
+
+def test_a_pickle_survives_its_class_leaving_its_private_module(instances, monkeypatch):
+    """What a private move does to an old pickle, played out: the classes are gone from the
+    modules that defined them, and the pickles load all the same."""
+    data = {path: pickle.dumps(obj) for path, obj in instances.items()}
+    for cls in exported_classes().values():
+        monkeypatch.delattr(sys.modules[HOMES[cls]], cls.__name__)
+    for path, blob in data.items():
+        assert type(pickle.loads(blob)) is type(instances[path]), path
