@@ -314,3 +314,35 @@ def test_cli_warns_for_an_uncertified_k_and_prints_the_certificate(tmp_path):
     assert "not certified" not in proc.stderr
     proc = cli("check", str(EXAMPLE), "--set", "field.k=auto", "--starts", "100")
     assert proc.returncode == 0 and "k = 2 certified" in proc.stdout
+
+
+def test_one_criterion_for_a_given_k_of_one_vehicle_a_fleet_and_a_sweep(monkeypatch, caplog):
+    """``run``/``validate`` (one vehicle, a fleet) and ``sweep`` warn about a given ``k`` on
+    one criterion (:func:`uncertified_goals`): the search at that ``k`` finds spurious
+    minima. ``k = 1.6`` lies below the grid's certified 2 but the search finds it clean: no
+    warning from any (the sweep's note used to say "below k = 2, the smallest k of the
+    grid certified"); ``1.5`` has the minimum behind the obstacle: the same line from all."""
+    from dipolarnav.experiments import _sweep
+    from dipolarnav.model._certify import uncertified_goals
+    from dipolarnav.scenarios._k_warning import uncertified_k_warning
+
+    s = dn.load_scenario(EXAMPLE)
+    assert s.k_certificate().k == 2.0 and 1.6 not in s.k_certificate().grid
+    for k, found in ((1.5, [(0, 1)]), (1.6, []), (2.5, [])):
+        one = s.replace(k=k)
+        assert uncertified_goals(s.world, [(s.goal, s.vehicle_radius)], s.eps, k) == found
+        warning = uncertified_k_warning(one)
+        fleet_warning = uncertified_k_warning(dn.FleetScenario.of_one(one))
+        note = _sweep.uncertified_k_note(one)
+        assert (warning is None) == (fleet_warning is None) == (note is None) == (not found), k
+        if found:
+            assert note == f"{s.name}: {warning}"
+            assert warning.startswith("field.k = 1.5 is not certified for this world (the "
+                                      "search found 1 spurious minimum")
+            assert fleet_warning.startswith("field.k = 1.5 is not certified for the goals of "
+                                            "vehicles 0 (")
+    # What the sweep logs, once per world: only the k the search finds minima for.
+    monkeypatch.setattr(_sweep, "_warned_worlds", set())
+    with caplog.at_level("WARNING", logger="dipolarnav.sweep"):
+        _sweep._warn_uncertified([s.replace(k=1.6), s.replace(k=1.5), s.replace(k=1.5)])
+    assert [r.getMessage() for r in caplog.records] == [_sweep.uncertified_k_note(s.replace(k=1.5))]

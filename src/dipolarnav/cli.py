@@ -33,6 +33,7 @@ from .scenarios._file import (
     scenario_to_data,
 )
 from .scenarios._fleet_file import is_fleet_data, parse_fleet_with_settings
+from .scenarios._k_warning import uncertified_k_warning
 from .scenarios._scenario import FIELD_KINDS, Scenario
 
 EXIT_OK = 0
@@ -496,65 +497,13 @@ def _k_text(s: Scenario | FleetScenario) -> str:
     return f"auto ({low:g})" if low == high else f"auto ({low:g} to {high:g})"
 
 
-def uncertified_k_warning(s: Scenario) -> str | None:
-    """The one-line warning for a given ``k`` for which the search of
-    :func:`dipolarnav.model._certify.certify_k` finds spurious minima in this world (``None``:
-    ``k`` is ``"auto"``, or none was found)."""
-    if s.k_source == "auto":
-        return None
-    from .model._certify import spurious_minima_count
-
-    found = spurious_minima_count(s.world, s.goal, s.vehicle_radius, s.eps, s.k,
-                                  field_kind=s.field_kind)
-    if not found:
-        return None
-    cert = s.k_certificate()
-    minima = f"{found} spurious minim{'um' if found == 1 else 'a'}"
-    would = (f'field.k = "auto" would use k = {cert.k:g}' if cert.k is not None else
-             f"no k of the grid ({', '.join(f'{k:g}' for k in cert.grid)}) is certified either")
-    return (f"field.k = {s.k:g} is not certified for this world (the search found {minima}, "
-            f"a numerical search, not a proof); {would}")
-
-
 def _warn_uncertified_k(s: Scenario | FleetScenario, spec: str) -> None:
-    """One line on stderr if the given ``k`` is not certified: for one vehicle's world
-    (:func:`uncertified_k_warning`) or for a fleet's goals
-    (:func:`uncertified_fleet_k_warning`)."""
-    fleet = isinstance(s, FleetScenario)
-    warning = (uncertified_fleet_k_warning if fleet else uncertified_k_warning)(s)
+    """One line on stderr if the given ``k`` is not certified for one vehicle's goal or for
+    some of a fleet's (:func:`~dipolarnav.scenarios._k_warning.uncertified_k_warning`, the
+    criterion ``sweep`` uses too)."""
+    warning = uncertified_k_warning(s)
     if warning is not None:
         print(f"dipolarnav: warning: {spec}: {warning}", file=sys.stderr)
-
-
-#: A given fleet ``k`` is checked against the goals of at most this many vehicles (about
-#: 10 ms a goal): the warning says when not every goal was checked.
-FLEET_K_CHECKS = 64
-
-
-def uncertified_fleet_k_warning(f: FleetScenario) -> str | None:
-    """The one-line warning for a given fleet ``k`` for which the search of
-    :func:`dipolarnav.model._certify.certify_k` finds spurious minima of some vehicle's static
-    field (``None``: ``"auto"``, or none found among the goals checked)."""
-    if f.k_source == "auto":
-        return None
-    from .model._certify import spurious_minima_count
-
-    checked = min(f.n, FLEET_K_CHECKS)
-    bad = [i for i in range(checked)
-           if spurious_minima_count(f.world, f.vehicles[i].goal, f.vehicles[i].radius, f.eps,
-                                    f.k, field_kind=f.field_kind)]
-    if not bad:
-        return None
-    shown_ = ", ".join(map(str, bad[:10])) + (f" and {len(bad) - 10} more" if len(bad) > 10 else "")
-    auto = f.replace(k="auto")
-    ks = [auto.vehicle_k(i) for i in bad]
-    low, high = min(ks), max(ks)
-    would = f'field.k = "auto" would fly k = {low:g}' + (f" to {high:g}" if high > low else "")
-    would += " for them"
-    of = f" of the first {checked}" if checked < f.n else ""
-    return (f"field.k = {f.k:g} is not certified for the goals of vehicles {shown_}{of} (the "
-            f"search found spurious minima of their static fields, a numerical search, not a "
-            f"proof); {would}")
 
 
 def _megabytes(n: int) -> str:

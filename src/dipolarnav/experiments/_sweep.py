@@ -45,6 +45,7 @@ from .._files import scenario_to_toml  # noqa: F401 (callers take it from here)
 from .._progress import ProgressBar
 from ..engines._batch import simulate_batch
 from ..model._limits import check_flag, check_path, check_strings, describe
+from ..scenarios._k_warning import uncertified_k_warning
 from ._fleet_sweep import summarize_fleets
 from ._sweep_design import SweepDesign
 from ._sweep_folder import (
@@ -147,21 +148,12 @@ _warned_lock = threading.Lock()
 
 
 def uncertified_k_note(scenario) -> str | None:
-    """For a given ``k`` below the smallest ``k`` of the grid certified for the scenario's
-    world and goal (:meth:`Scenario.k_certificate`, cached), or when none is: one line that
-    says so; else ``None`` (``"auto"``, or a ``k`` at or above the certified one)."""
-    if scenario.k_source == "auto":
-        return None
-    cert = scenario.k_certificate()
-    if cert.k is not None and scenario.k >= cert.k:
-        return None
-    failed = ", ".join(f"{k:g}" for k, n in cert.tried if n)
-    found = f"; the search found spurious minima for k = {failed}" if failed else ""
-    head = f"{scenario.name}: field.k = {scenario.k:g} is not certified for this world"
-    if cert.k is None:
-        return f"{head}, nor is any k of the grid{found} (a numerical search, not a proof)"
-    return (f"{head}: it is below k = {cert.k:g}, the smallest k of the grid certified{found} "
-            f'(a numerical search, not a proof); field.k = "auto" would use k = {cert.k:g}')
+    """For a given ``k`` that is not certified for the scenario's world and goal, the line
+    ``run`` and ``validate`` print, after the scenario's name (the one criterion,
+    :func:`~dipolarnav.scenarios._k_warning.uncertified_k_warning`: the search finds spurious
+    minima at that ``k``); else ``None``."""
+    warning = uncertified_k_warning(scenario)
+    return None if warning is None else f"{scenario.name}: {warning}"
 
 
 def _warn_uncertified(scenarios) -> None:

@@ -85,7 +85,7 @@ from ._limits import check_length, check_number, shown
 from ._world import Pose, World
 from .kinematics import heading
 
-__all__ = ["AUTO_K_GRID", "KCertificate", "certify_k", "spurious_minima_count"]
+__all__ = ["AUTO_K_GRID", "KCertificate", "certify_k", "spurious_minima_count", "uncertified_goals"]
 
 #: The ``k`` values ``field.k = "auto"`` tries, in this order. It starts at 2 (below it the
 #: dipolar field has spurious minima behind almost any obstacle) and stops at 16: a larger
@@ -744,3 +744,35 @@ def spurious_minima_count(world: World, goal: Pose, vehicle_radius: float, eps: 
     _ensure_compiled()
     search = _Search(world, goal, vehicle_radius, eps, field_kind, random_starts, seed)
     return search.spurious(k, stop_at_first=False)[0]
+
+
+def uncertified_goals(world: World, goals: Iterable[tuple[Pose, float]], eps: float, k: float,
+                      *, field_kind: str = "dipolar") -> list[tuple[int, int]]:
+    r"""The goals for which a given ``k`` is not certified: the criterion of every warning
+    about a given ``k`` (one vehicle's and a fleet's, in ``run``, ``validate`` and ``sweep``).
+
+    ``k`` is certified for a goal when the search of :func:`certify_k`, run at ``k`` itself
+    (:func:`spurious_minima_count`), finds the goal as the only minimum of :math:`V`: the
+    question :func:`certify_k` asks of each ``k`` of its grid, asked of this one. (Not "``k``
+    is below the certified ``k`` of the grid": a ``k`` between two grid values, or above
+    the grid, has not been tried by the certificate, and the search can find it clean, or
+    not.) A fleet asks it of each vehicle's goal with that vehicle's radius, in the static
+    world, as ``k = "auto"`` does: the other vehicles are not in it, for either.
+
+    Parameters
+    ----------
+    world : World
+    goals : iterable of (Pose, float)
+        Each goal with the radius of the vehicle that flies to it.
+    eps, k, field_kind
+        As for :func:`spurious_minima_count`.
+
+    Returns
+    -------
+    list of (int, int)
+        ``(index in goals, spurious minima found)`` of each goal with at least one, in order;
+        empty when ``k`` is certified for every goal.
+    """
+    found = ((i, spurious_minima_count(world, goal, radius, eps, k, field_kind=field_kind))
+             for i, (goal, radius) in enumerate(goals))
+    return [(i, n) for i, n in found if n]
