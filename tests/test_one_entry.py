@@ -190,3 +190,13 @@ def test_a_vehicle_view_of_no_vehicle_is_refused_in_one_line(index, message):
     run = dn.simulate(dn.fleet.antipodal(3, 20.0, duration=0.1), progress=False)
     with pytest.raises(DipolarNavError, match=message):
         run.vehicle(index)
+
+
+def test_a_single_run_is_a_run_of_one_vehicle():
+    run = dn.simulate(_short(), duration=0.5, progress=False)
+    assert run.n == 1 and run.vehicle(0) is run and run.vehicle(-1) is run
+    with pytest.raises(DipolarNavError, match=r"vehicle: 1 is not a vehicle of this run of 1 "
+                                              r"\(0 to 0\)"):
+        run.vehicle(1)
+    with pytest.raises(DipolarNavError, match="an index must be an integer, got '0'"):
+        run.vehicle("0")

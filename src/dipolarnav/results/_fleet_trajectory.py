@@ -247,15 +247,9 @@ class FleetTrajectory(RunOutput):
         >>> one.states.shape, one.status
         ((201, 6), <Status.TIMEOUT: 'timeout'>)
         """
-        from .._errors import DipolarNavError
         from ..model.kinematics import body_rates
 
-        if isinstance(i, bool) or not isinstance(i, int | np.integer):
-            raise DipolarNavError(f"vehicle: an index must be an integer, got {i!r}")
-        if not -self.n <= i < self.n:
-            raise DipolarNavError(f"vehicle: {i} is not a vehicle of this fleet of {self.n} "
-                                  f"(0 to {self.n - 1})")
-        i = int(i) % self.n
+        i = self._vehicle_index(i)
         metrics = dict(self.vehicles[i])
         end = metrics.get("end_time")
         rows = len(self.t)

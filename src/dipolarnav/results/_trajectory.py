@@ -133,6 +133,19 @@ class RunOutput:
     def __iter__(self):
         return iter((self.t, self.states))
 
+    def _vehicle_index(self, i: int) -> int:
+        """``i`` as an index ``0 <= i < n`` (negative ones from the end), or a one-line
+        :class:`~dipolarnav.DipolarNavError` naming what is wrong with it."""
+        from .._errors import DipolarNavError
+
+        if isinstance(i, bool) or not isinstance(i, int | np.integer):
+            raise DipolarNavError(f"vehicle: an index must be an integer, got {i!r}")
+        if not -self.n <= i < self.n:
+            what = "this fleet of" if self.n > 1 else "this run of"
+            raise DipolarNavError(f"vehicle: {i} is not a vehicle of {what} {self.n} "
+                                  f"(0 to {self.n - 1})")
+        return int(i) % self.n
+
     def __len__(self) -> int:
         return len(self.t)
 
@@ -239,6 +252,25 @@ class Trajectory(RunOutput):
     status: Status
     metrics: dict[str, Any] = field(default_factory=dict)
     scenario: Scenario | None = None
+
+    @property
+    def n(self) -> int:
+        """Number of vehicles: 1 (code written for fleets, ``for i in range(run.n):
+        run.vehicle(i)``, takes a single run too)."""
+        return 1
+
+    def vehicle(self, i: int) -> Trajectory:
+        """This run, as vehicle ``i = 0`` (or ``-1``) of a run of one: what
+        :meth:`FleetTrajectory.vehicle <dipolarnav.fleet.FleetTrajectory.vehicle>` gives for
+        a fleet's vehicle.
+
+        Raises
+        ------
+        DipolarNavError
+            ``i`` is not 0 or -1.
+        """
+        self._vehicle_index(i)
+        return self
 
     @property
     def success(self) -> bool:
