@@ -145,22 +145,18 @@ def _field_start(n, Z, params):
 def _field_obstacle(n, Z, ox, oy, oz, rr):
     """One obstacle's factor and its term of ``S``, per lane, renormalising the product as
     :func:`dipolarnav.engines._kernel.potential_gradient` does (a branch-free ``frexp``)."""
-    r2 = rr * rr
     for v in range(n):
-        ex = Z[_T + v] - ox
-        ey = Z[_T + _STRIDE + v] - oy
-        ez = Z[_T + 2 * _STRIDE + v] - oz
-        g = ex * ex + ey * ey + ez * ez - r2
-        # Anything odd (a factor <= 0: outside free space; a product that left the normal
-        # range) sends the step to the kernel.
-        G, G_exp, odd = K.times_factor(Z[_G + v], Z[_GE + v], g)
+        G, G_exp, odd, sx, sy, sz = K.obstacle_term(
+            Z[_T + v] - ox, Z[_T + _STRIDE + v] - oy, Z[_T + 2 * _STRIDE + v] - oz, rr,
+            Z[_G + v], Z[_GE + v], Z[_SX + v], Z[_SY + v], Z[_SZ + v])
         Z[_G + v] = G
         Z[_GE + v] = G_exp
+        # Anything odd (a factor <= 0: outside free space; a product that left the normal
+        # range) sends the step to the kernel.
         Z[_FLAG + v] = 1.0 if odd else Z[_FLAG + v]
-        f = 2.0 / g
-        Z[_SX + v] += f * ex
-        Z[_SY + v] += f * ey
-        Z[_SZ + v] += f * ez
+        Z[_SX + v] = sx
+        Z[_SY + v] = sy
+        Z[_SZ + v] = sz
 
 
 @_inlined
@@ -174,7 +170,8 @@ def _lane_point(Z, v, px, py, pz, nx, ny, nz, ri, eps, w):
     dy = y - py
     dz = z - pz
     xn, H, _ = K.goal_terms(dx, dy, dz, nx, ny, nz, eps, w)
-    return dx * dx + dy * dy + dz * dz, H, ri * ri - (x * x + y * y + z * z)
+    b0, _, _, _ = K.boundary_term(x, y, z, ri, 0.0, 0.0, 0.0)
+    return dx * dx + dy * dy + dz * dz, H, b0
 
 
 @_compiled
@@ -249,24 +246,19 @@ def _law_block(n, Z, params, law):
         dy = y - py
         dz = z - pz
         gamma = dx * dx + dy * dy + dz * dz
-        b0 = ri * ri - (x * x + y * y + z * z)
-        f = 2.0 / b0
-        sx = Z[_SX + v] - f * x
-        sy = Z[_SY + v] - f * y
-        sz = Z[_SZ + v] - f * z
-        scale = Z[_SCALE + v]
-        c = gamma * inv_k  # = gamma / k exactly: k is a power of two (VECTOR_K)
-        gx = scale * (2.0 * dx - c * sx)
-        gy = scale * (2.0 * dy - c * sy)
-        gz = scale * (2.0 * dz - c * sz)
+        _, sx, sy, sz = K.boundary_term(x, y, z, ri, Z[_SX + v], Z[_SY + v], Z[_SZ + v])
+        # gamma * inv_k = gamma / k exactly: k is a power of two (VECTOR_K)
+        gx, gy, gz = K.gradient_of(Z[_SCALE + v], 2.0 * dx, 2.0 * dy, 2.0 * dz, gamma * inv_k,
+                                   sx, sy, sz)
         s2, c2 = vsincos(Z[_T + 4 * _STRIDE + v])
         s3, c3 = vsincos(Z[_T + 5 * _STRIDE + v])
         F1 = speed(gamma, gx * gx + gy * gy + gz * gz, k_u, k_z, k_l, max_speed, approach_rate)
         u = -Z[_HOLD + v] * F1
-        Z[_KD + v] = c3 * c2 * u
-        Z[_KD + _STRIDE + v] = s3 * c2 * u
-        Z[_KD + 2 * _STRIDE + v] = -s2 * u
-        Z[_HG + v] = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
+        hx, hy, hz = K.heading_of(c2, s2, c3, s3)
+        Z[_KD + v] = hx * u
+        Z[_KD + _STRIDE + v] = hy * u
+        Z[_KD + 2 * _STRIDE + v] = hz * u
+        Z[_HG + v] = hx * gx + hy * gy + hz * gz
         Z[_XN + v] = nx * dx + ny * dy + nz * dz
         Z[_U + v] = u
         Z[_C2 + v] = c2

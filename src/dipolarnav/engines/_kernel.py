@@ -247,6 +247,46 @@ def goal_terms(dx, dy, dz, nx, ny, nz, eps, w):
 
 
 @_inlined
+def heading_of(c2, s2, c3, s3):
+    r"""The heading :math:`h = (c_3 c_2,\; s_3 c_2,\; -s_2)` from the sines and cosines of the
+    elevation and azimuth: the model's velocity is :math:`u h`, and :math:`h \cdot \nabla V`
+    the law's switching function. One definition for every engine (the per-run kernel, the
+    block engine's lanes, the fleet's): the same products, so the same bits."""
+    return c3 * c2, s3 * c2, -s2
+
+
+@_inlined
+def obstacle_term(ex, ey, ez, rr, G, G_exp, sx, sy, sz):
+    """One obstacle in the lane blocks' field: its factor ``g = |e|^2 - rr^2`` (``e`` the
+    point's offset from the centre, ``rr`` the grown radius) into the running product
+    (:func:`times_factor`) and its term ``2 e / g`` of ``S = grad B / B``:
+    ``(G, G_exp, odd, sx, sy, sz)``. The per-point loop of :func:`static_terms` takes the
+    same operations (its renormalisation a branch: the same bits for a positive normal
+    product)."""
+    g = ex * ex + ey * ey + ez * ez - rr * rr
+    G, G_exp, odd = times_factor(G, G_exp, g)
+    f = 2.0 / g
+    return G, G_exp, odd, sx + f * ex, sy + f * ey, sz + f * ez
+
+
+@_inlined
+def boundary_term(x, y, z, ri, sx, sy, sz):
+    r"""The boundary's factor :math:`\beta_0 = (R - r)^2 - |p|^2` (``ri = R - r``) and ``S``
+    with its term ``-2 p / beta_0``: ``(b0, sx, sy, sz)``."""
+    b0 = ri * ri - (x * x + y * y + z * z)
+    f = 2.0 / b0
+    return b0, sx - f * x, sy - f * y, sz - f * z
+
+
+@_inlined
+def gradient_of(scale, ax, ay, az, c, sx, sy, sz):
+    r""":math:`\nabla V = \text{scale}\,(\nabla A - (A / k) S)` from the field's ``scale``
+    (:func:`field_value`), :math:`\nabla A = (a_x, a_y, a_z)` (``2 (p - p_d)``, plus a fleet
+    vehicle's term), ``c = A / k`` and ``S = grad B / B``."""
+    return scale * (ax - c * sx), scale * (ay - c * sy), scale * (az - c * sz)
+
+
+@_inlined
 def static_terms(x, y, z, params, obstacles, grow):
     """What the field at one point takes from its goal, the obstacles and the boundary:
     ``(dx, dy, dz, gamma, xn, H, G, G_exp, b0, sx, sy, sz)``, with ``G * 2**G_exp`` the
@@ -286,12 +326,7 @@ def static_terms(x, y, z, params, obstacles, grow):
         sx += f * ex
         sy += f * ey
         sz += f * ez
-    ri = params[6]
-    b0 = ri * ri - (x * x + y * y + z * z)
-    f = 2.0 / b0
-    sx -= f * x
-    sy -= f * y
-    sz -= f * z
+    b0, sx, sy, sz = boundary_term(x, y, z, params[6], sx, sy, sz)
     return dx, dy, dz, gamma, xn, H, G, G_exp, b0, sx, sy, sz
 
 
@@ -343,9 +378,9 @@ def _gradient(x, y, z, params, obstacles):
     dx, dy, dz, gamma, xn, H, G, G_exp, b0, sx, sy, sz = static_terms(x, y, z, params,
                                                                       obstacles, -0.0)
     V, scale = field_value(gamma, H, G, G_exp, b0, params)
-    c = gamma / params[7]
-    return (V, scale * (2.0 * dx - c * sx), scale * (2.0 * dy - c * sy),
-            scale * (2.0 * dz - c * sz))
+    gx, gy, gz = gradient_of(scale, 2.0 * dx, 2.0 * dy, 2.0 * dz, gamma / params[7], sx, sy,
+                             sz)
+    return V, gx, gy, gz
 
 
 @_compiled
@@ -520,12 +555,13 @@ def _law_inlined(x, y, z, a1, a2, a3, c2, s2, c3, s3, params, obstacles, hold_u,
     else:
         side = 1.0 if xn >= 0.0 else -1.0
     F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params)
-    hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
+    hx, hy, hz = heading_of(c2, s2, c3, s3)
+    hg = hx * gx + hy * gy + hz * gz
     w1, w2, w3 = attitude_rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law)
     if hold_u == SLIDE:
         # d(hg)/dt = rot + curv * u; choose u so that d(hg)/dt = -params[15] * hg.
         rot = _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3)
-        curv = curvature_along(x, y, z, c3 * c2, s3 * c2, -s2, params, obstacles)
+        curv = curvature_along(x, y, z, *heading_of(c2, s2, c3, s3), params, obstacles)
         u = -(rot + params[15] * hg) / curv if curv > 0.0 else (-F1 if hg >= 0.0 else F1)
         if u > F1:
             u = F1
@@ -556,7 +592,7 @@ def sliding_terms(s, params, obstacles, side, law):
     s3 = math.sin(s[5])
     w1, w2, w3 = attitude_rates(s[3], s[4], s[5], c2, s2, c3, s3, gx, gy, gz, side, params, law)
     rot = _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3)
-    curv = curvature_along(x, y, z, c3 * c2, s3 * c2, -s2, params, obstacles)
+    curv = curvature_along(x, y, z, *heading_of(c2, s2, c3, s3), params, obstacles)
     dx = x - params[0]
     dy = y - params[1]
     dz = z - params[2]
@@ -579,7 +615,8 @@ def _closed_loop(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side, law)
     s3 = math.sin(a3)
     u, w1, w2, w3, V, hg, xn = _law_inlined(x, y, z, a1, a2, a3, c2, s2, c3, s3, params,
                                             obstacles, hold_u, hold_side, law)
-    return c3 * c2 * u, s3 * c2 * u, -s2 * u, w1, w2, w3, u, w1, w2, w3, V, hg, xn
+    hx, hy, hz = heading_of(c2, s2, c3, s3)
+    return hx * u, hy * u, hz * u, w1, w2, w3, u, w1, w2, w3, V, hg, xn
 
 
 @_compiled
