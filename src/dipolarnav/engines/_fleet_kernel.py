@@ -78,9 +78,13 @@ from ..model._vector_math import _pow2, vsincos
 from ._kernel import (
     _RESCALE,
     body_rates,
+    boundary_term,
     direct_form,
     field_value,
     goal_terms,
+    gradient_of,
+    heading_of,
+    obstacle_term,
     static_terms,
     times_factor,
 )
@@ -570,8 +574,8 @@ def field_gradient(i, x, y, z, P, obstacles, radii, Q, fl, nbr_start, nbr, Z):
                 G, e = math.frexp(G)
                 G_exp += e
     V, scale = field_value(A, H, G, G_exp, b0, params)
-    c = A / params[7]
-    return V, scale * (ax - c * sx), scale * (ay - c * sy), scale * (az - c * sz)
+    gx, gy, gz = gradient_of(scale, ax, ay, az, A / params[7], sx, sy, sz)
+    return V, gx, gy, gz
 
 
 @compiled
@@ -594,7 +598,8 @@ def vehicle_derivative(i, s, P, obstacles, radii, Q, fl, nbr_start, nbr, out, Z,
     xn = params[3] * dx + params[4] * dy + params[5] * dz
     side = 1.0 if xn >= 0.0 else -1.0
     F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params)
-    hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
+    hx, hy, hz = heading_of(c2, s2, c3, s3)
+    hg = hx * gx + hy * gy + hz * gz
     w1, w2, w3 = attitude_rates(s[3], s[4], s[5], c2, s2, c3, s3, gx, gy, gz, side, params, law)
     if hg >= 0.0:
         u = -F1
@@ -602,9 +607,9 @@ def vehicle_derivative(i, s, P, obstacles, radii, Q, fl, nbr_start, nbr, out, Z,
         u = F1
     else:
         u = math.nan  # hg NaN: outside free space
-    out[0] = c3 * c2 * u
-    out[1] = s3 * c2 * u
-    out[2] = -s2 * u
+    out[0] = hx * u
+    out[1] = hy * u
+    out[2] = hz * u
     out[3] = w1
     out[4] = w2
     out[5] = w3
@@ -787,19 +792,15 @@ def _field_lanes(m, Z, obstacles, ik, Y, X):
         oz = obstacles[o, 2]
         rho = obstacles[o, 3]
         for v in range(m):
-            ex = Z[_PX + v] - ox
-            ey = Z[_PY + v] - oy
-            ez = Z[_PZ + v] - oz
-            rr = rho + Z[_RADIUS + v]
-            g = ex * ex + ey * ey + ez * ez - rr * rr
-            G, G_exp, odd = times_factor(Z[_G + v], Z[_GE + v], g)
+            G, G_exp, odd, sx, sy, sz = obstacle_term(
+                Z[_PX + v] - ox, Z[_PY + v] - oy, Z[_PZ + v] - oz, rho + Z[_RADIUS + v],
+                Z[_G + v], Z[_GE + v], Z[_SX + v], Z[_SY + v], Z[_SZ + v])
             Z[_G + v] = G
             Z[_GE + v] = G_exp
             Z[_FLAG + v] = 1.0 if odd else Z[_FLAG + v]
-            f = 2.0 / g
-            Z[_SX + v] += f * ex
-            Z[_SY + v] += f * ey
-            Z[_SZ + v] += f * ez
+            Z[_SX + v] = sx
+            Z[_SY + v] = sy
+            Z[_SZ + v] = sz
     for v in range(m):
         x = Z[_PX + v]
         y = Z[_PY + v]
@@ -810,12 +811,7 @@ def _field_lanes(m, Z, obstacles, ik, Y, X):
         gamma = dx * dx + dy * dy + dz * dz
         xn, H, _ = goal_terms(dx, dy, dz, Z[_NX + v], Z[_NY + v], Z[_NZ + v], Z[_EPS + v],
                               Z[_WD + v])
-        ri = Z[_RI + v]
-        b0 = ri * ri - (x * x + y * y + z * z)
-        f = 2.0 / b0
-        sx = Z[_SX + v] - f * x
-        sy = Z[_SY + v] - f * y
-        sz = Z[_SZ + v] - f * z
+        b0, sx, sy, sz = boundary_term(x, y, z, Z[_RI + v], Z[_SX + v], Z[_SY + v], Z[_SZ + v])
         ax = 2.0 * dx
         ay = 2.0 * dy
         az = 2.0 * dz
@@ -841,10 +837,7 @@ def _field_lanes(m, Z, obstacles, ik, Y, X):
         # The direct form (the log form's lanes are flagged).
         HG = H * G
         V, scale, direct = direct_form(A, HG, HG * b0, G_exp, Z[_BIG_ROOT + v], ik)
-        c = A / Z[_KK + v]
-        gx = scale * (ax - c * sx)
-        gy = scale * (ay - c * sy)
-        gz = scale * (az - c * sz)
+        gx, gy, gz = gradient_of(scale, ax, ay, az, A / Z[_KK + v], sx, sy, sz)
         flag = (Z[_FLAG + v] != 0.0) | odd | ~direct
         Z[_FLAG + v] = 1.0 if flag else 0.0
         Z[_V + v] = V
@@ -903,12 +896,13 @@ def _law_lanes(m, Z, law):
         F1 = Z[_F1 + v]
         s2, c2 = vsincos(Z[_A2 + v])
         s3, c3 = vsincos(Z[_A3 + v])
-        hg = c3 * c2 * gx + s3 * c2 * gy - s2 * gz
+        hx, hy, hz = heading_of(c2, s2, c3, s3)
+        hg = hx * gx + hy * gy + hz * gz
         u = -F1 if hg >= 0.0 else F1
         u = math.nan if hg != hg else u  # hg NaN: outside free space
-        Z[_D + v] = c3 * c2 * u
-        Z[_D + LANES + v] = s3 * c2 * u
-        Z[_D + 2 * LANES + v] = -s2 * u
+        Z[_D + v] = hx * u
+        Z[_D + LANES + v] = hy * u
+        Z[_D + 2 * LANES + v] = hz * u
         Z[_U + v] = u
         Z[_C2 + v] = c2
         Z[_S2 + v] = s2
