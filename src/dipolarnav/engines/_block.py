@@ -48,17 +48,13 @@ from .._jit import inlined as _inlined
 from ..laws import law_code
 from ..laws._layout import (
     P_APPROACH_RATE,
-    P_GOAL_BANK,
     P_K_L,
-    P_K_PHI,
     P_K_U,
     P_K_Z,
-    P_LEVEL_ANGLE,
-    P_MAX_RATES,
     P_MAX_SPEED,
 )
 from ..laws._speed import speed
-from ..laws._vector import VECTOR_LAWS, bank_rate, turn_rates
+from ..laws._vector import VECTOR_LAWS, lay_gains, rates_in_lanes
 from ..model._vector_math import vexp, vlog, vlog1p, vsincos
 from ..results._trajectory import Trajectory
 from ..scenarios._scenario import Scenario
@@ -91,7 +87,10 @@ Z_W = 42  # N_ROWS rows of work values (R_*)
 R_SX, R_SY, R_SZ, R_G, R_GE, R_FLAG, R_V, R_SCALE, R_LOG = range(9)
 R_HG, R_XN, R_U, R_W1, R_W2, R_W3, R_C2, R_S2 = range(9, 17)
 R_GX, R_GY, R_GZ, R_E2, R_E3, R_S3, R_C3 = range(17, 24)  # passed between the law's loops
-N_ROWS = 24
+# The law's gains and bounds, the scenario's in every lane (laid in once: _lay_gains), so
+# that the law's rate loops are the fleet's (dipolarnav.laws._vector.rates_in_lanes).
+R_KP1, R_KP2, R_KP3, R_MR1, R_MR2, R_MR3, R_LEVEL, R_GOAL_BANK = range(24, 32)
+N_ROWS = 32
 Z_E = Z_W + N_ROWS  # N_END rows: the end-of-step values (E_*)
 E_DIST, E_NEAREST, E_GOAL, E_LENGTH, E_P, E_Q, E_R, E_QUIET, E_SPECIAL = range(9)
 N_END = 9
@@ -117,6 +116,8 @@ _V, _SCALE, _LOG, _HG, _XN = (_at(Z_W + r) for r in (R_V, R_SCALE, R_LOG, R_HG, 
 _U, _W1, _W2, _W3, _C2, _S2 = (_at(Z_W + r) for r in (R_U, R_W1, R_W2, R_W3, R_C2, R_S2))
 _GX, _GY, _GZ, _E2, _E3, _S3, _C3 = (_at(Z_W + r) for r in (R_GX, R_GY, R_GZ, R_E2, R_E3,
                                                                R_S3, R_C3))
+_KP1, _KP2, _KP3, _MR1, _MR2, _MR3, _LEVEL, _GOAL_BANK = (
+    _at(Z_W + r) for r in (R_KP1, R_KP2, R_KP3, R_MR1, R_MR2, R_MR3, R_LEVEL, R_GOAL_BANK))
 _DIST, _NEAREST, _GOAL, _LENGTH, _P, _Q, _R, _QUIET, _SPECIAL = (_at(Z_E + r)
                                                                  for r in range(N_END))
 _HOLD, _SIDE, _SLIDE = _at(Z_LS + L_HOLD), _at(Z_LS + L_SIDE), _at(Z_LS + L_SLIDE)
@@ -233,9 +234,6 @@ def _law_block(n, Z, params, law):
     """
     px, py, pz, nx, ny, nz = params[0], params[1], params[2], params[3], params[4], params[5]
     ri, inv_k = params[6], 1.0 / params[7]
-    kp1, kp2, kp3 = params[P_K_PHI], params[P_K_PHI + 1], params[P_K_PHI + 2]
-    mr1, mr2, mr3 = params[P_MAX_RATES], params[P_MAX_RATES + 1], params[P_MAX_RATES + 2]
-    level, goal_bank = params[P_LEVEL_ANGLE], params[P_GOAL_BANK]
     k_u, k_z, k_l, max_speed = params[P_K_U], params[P_K_Z], params[P_K_L], params[P_MAX_SPEED]
     approach_rate = params[P_APPROACH_RATE]
     for v in range(n):
@@ -268,23 +266,9 @@ def _law_block(n, Z, params, law):
         Z[_GX + v] = gx
         Z[_GY + v] = gy
         Z[_GZ + v] = gz
-    for v in range(n):
-        e2, e3, w2, w3 = turn_rates(Z[_S2 + v], Z[_C2 + v], Z[_S3 + v], Z[_C3 + v],
-                                    Z[_GX + v], Z[_GY + v], Z[_GZ + v], Z[_SIDE + v], kp2, kp3,
-                                    mr2, mr3)
-        Z[_E2 + v] = e2
-        Z[_E3 + v] = e3
-        Z[_W2 + v] = w2
-        Z[_W3 + v] = w3
-    for v in range(n):
-        w2 = Z[_W2 + v]
-        w3 = Z[_W3 + v]
-        w1 = bank_rate(Z[_T + 3 * _STRIDE + v], Z[_C2 + v], Z[_E2 + v], Z[_E3 + v], w2, w3,
-                       Z[_SIDE + v], kp1, mr1, level, goal_bank, law)
-        Z[_KD + 3 * _STRIDE + v] = w1
-        Z[_KD + 4 * _STRIDE + v] = w2
-        Z[_KD + 5 * _STRIDE + v] = w3
-        Z[_W1 + v] = w1
+    rates_in_lanes(n, Z, _T + 3 * _STRIDE, _S2, _C2, _S3, _C3, _GX, _GY, _GZ, _SIDE, _KP1,
+                   _KP2, _KP3, _MR1, _MR2, _MR3, _LEVEL, _GOAL_BANK, _E2, _E3, _W1, _W2, _W3,
+                   _KD, _STRIDE, law)
 
 
 @_compiled
@@ -888,6 +872,13 @@ def run_block(first, last, starts, dt, n_steps, position_tolerance, heading_tole
 
 
 @_compiled
+def _lay_gains(Z, params):
+    """The scenario's attitude gains and bounds into their rows of every lane."""
+    for v in range(LANES):
+        lay_gains(Z, v, params, _KP1, _KP2, _KP3, _MR1, _MR2, _MR3, _LEVEL, _GOAL_BANK)
+
+
+@_compiled
 def _run_lanes(first, last, starts, dt, n_steps, position_tolerance, heading_tolerance,
                stop_at_goal, stall_steps, stall_tolerance, max_halvings, params, obstacles, record_every,
                final, codes, steps, rows, metrics, ring, states, commands, samples, law, Z, Z2,
@@ -904,6 +895,7 @@ def _run_lanes(first, last, starts, dt, n_steps, position_tolerance, heading_tol
     tmp, mid, kmid, prev, cur, trial = (scratch[6], scratch[7], scratch[8], scratch[9],
                                         scratch[10], scratch[11])
     k1s = scratch[12]
+    _lay_gains(Z, params)
     cos_tol = math.cos(heading_tolerance) if heading_tolerance >= 0.0 else -2.0
     stall_checks, stall_every = K.stall_checkpoints(stall_steps)
     guard = max_halvings > 0

@@ -63,17 +63,13 @@ from .._jit import allocating, compiled, inlined, parallel, tag_code
 from ..laws._dispatch import attitude_rates
 from ..laws._layout import (
     P_APPROACH_RATE,
-    P_GOAL_BANK,
     P_K_L,
-    P_K_PHI,
     P_K_U,
     P_K_Z,
-    P_LEVEL_ANGLE,
-    P_MAX_RATES,
     P_MAX_SPEED,
 )
 from ..laws._speed import speed, speed_bound
-from ..laws._vector import VECTOR_LAWS, bank_rate, turn_rates
+from ..laws._vector import VECTOR_LAWS, lay_gains, rates_in_lanes
 from ..model._vector_math import _pow2, vsincos
 from ._kernel import (
     _RESCALE,
@@ -668,14 +664,7 @@ def _law_inputs(v, s, params, Z):
     Z[_A1 + v] = s[3]
     Z[_A2 + v] = s[4]
     Z[_A3 + v] = s[5]
-    Z[_KP1 + v] = params[P_K_PHI]
-    Z[_KP2 + v] = params[P_K_PHI + 1]
-    Z[_KP3 + v] = params[P_K_PHI + 2]
-    Z[_MR1 + v] = params[P_MAX_RATES]
-    Z[_MR2 + v] = params[P_MAX_RATES + 1]
-    Z[_MR3 + v] = params[P_MAX_RATES + 2]
-    Z[_LEVEL + v] = params[P_LEVEL_ANGLE]
-    Z[_GOAL_BANK + v] = params[P_GOAL_BANK]
+    lay_gains(Z, v, params, _KP1, _KP2, _KP3, _MR1, _MR2, _MR3, _LEVEL, _GOAL_BANK)
 
 
 @compiled
@@ -908,23 +897,8 @@ def _law_lanes(m, Z, law):
         Z[_S2 + v] = s2
         Z[_S3 + v] = s3
         Z[_C3 + v] = c3
-    for v in range(m):
-        e2, e3, w2, w3 = turn_rates(Z[_S2 + v], Z[_C2 + v], Z[_S3 + v], Z[_C3 + v], Z[_GX + v],
-                                    Z[_GY + v], Z[_GZ + v], Z[_SIDE + v], Z[_KP2 + v],
-                                    Z[_KP3 + v], Z[_MR2 + v], Z[_MR3 + v])
-        Z[_E2 + v] = e2
-        Z[_E3 + v] = e3
-        Z[_W2 + v] = w2
-        Z[_W3 + v] = w3
-    for v in range(m):
-        w2 = Z[_W2 + v]
-        w3 = Z[_W3 + v]
-        w1 = bank_rate(Z[_A1 + v], Z[_C2 + v], Z[_E2 + v], Z[_E3 + v], w2, w3, Z[_SIDE + v],
-                       Z[_KP1 + v], Z[_MR1 + v], Z[_LEVEL + v], Z[_GOAL_BANK + v], law)
-        Z[_D + 3 * LANES + v] = w1
-        Z[_D + 4 * LANES + v] = w2
-        Z[_D + 5 * LANES + v] = w3
-        Z[_W1 + v] = w1
+    rates_in_lanes(m, Z, _A1, _S2, _C2, _S3, _C3, _GX, _GY, _GZ, _SIDE, _KP1, _KP2, _KP3, _MR1,
+                   _MR2, _MR3, _LEVEL, _GOAL_BANK, _E2, _E3, _W1, _W2, _W3, _D, LANES, law)
 
 
 @compiled

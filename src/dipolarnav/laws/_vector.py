@@ -21,6 +21,7 @@ import math
 from .._jit import inlined
 from ..model._vector_math import to_unit, vatan2_normal, vwrap
 from . import _settling_bank
+from ._layout import P_GOAL_BANK, P_K_PHI, P_LEVEL_ANGLE, P_MAX_RATES
 
 #: Law codes that have a vector form (the paper's, the settling bank); others run per vehicle.
 VECTOR_LAWS = (0, 1)
@@ -103,3 +104,53 @@ def bank_rate(a1, c2, e2, e3, w2, w3, side, kp1, mr1, level, goal_bank, law):
         bank = goal_bank + lam * vwrap(bank - goal_bank)
     return min(max(kp1 * vwrap(bank - a1), -mr1), mr1)
 
+
+
+@inlined
+def lay_gains(Z, v, params, KP1, KP2, KP3, MR1, MR2, MR3, LEVEL, GOAL_BANK):
+    """Lane ``v``'s attitude gains, rate bounds, levelling angle and goal bank from the
+    packed parameters ``params`` (:mod:`dipolarnav.laws._layout`) into the rows
+    :func:`rates_in_lanes` reads (the arguments after ``params``: their offsets in ``Z``)."""
+    Z[KP1 + v] = params[P_K_PHI]
+    Z[KP2 + v] = params[P_K_PHI + 1]
+    Z[KP3 + v] = params[P_K_PHI + 2]
+    Z[MR1 + v] = params[P_MAX_RATES]
+    Z[MR2 + v] = params[P_MAX_RATES + 1]
+    Z[MR3 + v] = params[P_MAX_RATES + 2]
+    Z[LEVEL + v] = params[P_LEVEL_ANGLE]
+    Z[GOAL_BANK + v] = params[P_GOAL_BANK]
+
+
+@inlined
+def rates_in_lanes(n, Z, A1, S2, C2, S3, C3, GX, GY, GZ, SIDE, KP1, KP2, KP3, MR1, MR2, MR3,
+                   LEVEL, GOAL_BANK, E2, E3, W1, W2, W3, OUT, stride, law):
+    """The law's rates in lanes ``0 .. n - 1`` of a lane block ``Z``: :func:`turn_rates` then
+    :func:`bank_rate`, each in a loop of its own, their values passed in rows. One loop for
+    the block engine's lanes (:mod:`dipolarnav.engines._block`, one scenario's gains laid
+    into its rows once per block) and the fleet's (:mod:`dipolarnav.engines._fleet_kernel`,
+    each vehicle's own).
+
+    Every other argument but ``law`` is the offset of a row of ``Z`` (``A1``: the bank,
+    ``S2 .. GZ``: the attitude's sines and cosines and the gradient, ``SIDE`` the dipole side,
+    ``KP1 .. GOAL_BANK`` the gains and bounds; written: ``E2, E3, W1 .. W3``, and the rates
+    into rows ``OUT + 3 stride .. OUT + 5 stride``, the derivative's last three). The
+    callers pass their layouts' constants and this is inlined into them, so that LLVM sees
+    constant offsets and vectorises without alias checks.
+    """
+    for v in range(n):
+        e2, e3, w2, w3 = turn_rates(Z[S2 + v], Z[C2 + v], Z[S3 + v], Z[C3 + v], Z[GX + v],
+                                    Z[GY + v], Z[GZ + v], Z[SIDE + v], Z[KP2 + v], Z[KP3 + v],
+                                    Z[MR2 + v], Z[MR3 + v])
+        Z[E2 + v] = e2
+        Z[E3 + v] = e3
+        Z[W2 + v] = w2
+        Z[W3 + v] = w3
+    for v in range(n):
+        w2 = Z[W2 + v]
+        w3 = Z[W3 + v]
+        w1 = bank_rate(Z[A1 + v], Z[C2 + v], Z[E2 + v], Z[E3 + v], w2, w3, Z[SIDE + v],
+                       Z[KP1 + v], Z[MR1 + v], Z[LEVEL + v], Z[GOAL_BANK + v], law)
+        Z[OUT + 3 * stride + v] = w1
+        Z[OUT + 4 * stride + v] = w2
+        Z[OUT + 5 * stride + v] = w3
+        Z[W1 + v] = w1
