@@ -46,8 +46,7 @@ def observed(f: FleetScenario, S: np.ndarray | None = None, *, mask: int | None 
                              loop.items, loop.cells, loop.nbr_start, loop.nbr, False)
     K1 = np.zeros((f.n, 6))
     K.observe_serial(loop.S, loop.active, K1, loop.P, loop.obstacles, loop.radii, loop.fl,
-                     loop.nbr_start, loop.nbr, loop.obs, loop.bits, loop.lanes, loop.consts,
-                     loop.law)
+                     loop.nbr_start, loop.nbr, loop.obs, loop.bits, loop.lanes, loop.law)
     return loop.obs, K1, loop
 
 
@@ -211,16 +210,13 @@ def test_the_law_of_a_lane_block_is_vectorised_and_each_lane_its_own(law):
     rows[K.W_GX:K.W_GZ + 1] = rng.normal(size=(3, K.LANES)) * 10.0 ** rng.uniform(-8, 3, K.LANES)
     rows[K.W_SIDE] = rng.choice([-1.0, 1.0], K.LANES)
     rows[K.W_F1] = rng.uniform(0.0, 5.0, K.LANES)
+    rows[K.W_KP1:K.W_KP3 + 1] = rng.uniform(0.5, 3.0, (3, K.LANES))
+    rows[K.W_MR1:K.W_MR3 + 1] = rng.uniform(0.2, 2.0, (3, K.LANES))
+    rows[K.W_LEVEL] = 0.1
+    rows[K.W_GOAL_BANK] = rng.uniform(-1.0, 1.0, K.LANES)
     rows[K.W_GX, 7] = math.nan  # a lane outside free space
-    # The gains and bounds, per vehicle (lane_constants' rows; vehicle v in lane v).
-    LC = np.zeros((K.N_CONST, K.LANES))
-    LC[K.C_KP1:K.C_KP3 + 1] = rng.uniform(0.5, 3.0, (3, K.LANES))
-    LC[K.C_MR1:K.C_MR3 + 1] = rng.uniform(0.2, 2.0, (3, K.LANES))
-    LC[K.C_LEVEL] = 0.1
-    LC[K.C_GOAL_BANK] = rng.uniform(-1.0, 1.0, K.LANES)
-    LC = LC.ravel()
     block = Z.copy()
-    K._law_lanes(K.LANES, block, LC, 0, tag)
+    K._law_lanes(K.LANES, block, tag)
     K._yaw_lanes(K.LANES, block)
     out = block.reshape(K.N_W, K.LANES)
     assert np.isnan(out[K.W_D:K.W_D + 3, 7]).all()
@@ -229,11 +225,11 @@ def test_the_law_of_a_lane_block_is_vectorised_and_each_lane_its_own(law):
         alone = np.zeros_like(Z).reshape(K.N_W, K.LANES)
         alone[:, 0] = rows[:, v]
         alone = alone.ravel()
-        K._law_lanes(1, alone, LC, v, tag)  # lane 0: vehicle v
+        K._law_lanes(1, alone, tag)
         K._yaw_lanes(1, alone)
         np.testing.assert_array_equal(alone.reshape(K.N_W, K.LANES)[:, 0], out[:, v])
     fresh = numba.njit(error_model="numpy")(K._law_lanes.py_func)
-    fresh(K.LANES, Z.copy(), LC, 0, tag)
+    fresh(K.LANES, Z.copy(), tag)
     asm = "\n".join(fresh.inspect_asm().values())
     packed = re.findall(r"\bv(?:mul|add|sub|div)pd\s[^\n]*%[yz]mm", asm)
     assert len(packed) >= 50, f"{len(packed)} packed operations"
@@ -268,11 +264,10 @@ def test_the_field_in_lane_blocks_is_the_field_of_one_vehicle_bit_for_bit(seed, 
         K1 = np.full((n, 6), -1.0)
         loop.obs[:] = 0.0
         K.observe_serial(loop.S, loop.active, K1, loop.P, loop.obstacles, loop.radii, loop.fl,
-                         loop.nbr_start, loop.nbr, loop.obs, loop.bits, loop.lanes, loop.consts,
-                         loop.law)
+                         loop.nbr_start, loop.nbr, loop.obs, loop.bits, loop.lanes, loop.law)
         K2 = np.full((n, 6), -1.0)
         K.stage_serial(loop.S, loop.active, K2, loop.P, loop.obstacles, loop.radii, loop.fl,
-                       loop.nbr_start, loop.nbr, loop.lanes, loop.consts, loop.law)
+                       loop.nbr_start, loop.nbr, loop.lanes, loop.law)
         results.append((K1, K2, loop.obs.copy()))
     for a, b in zip(*results, strict=True):
         np.testing.assert_array_equal(a, b)

@@ -148,7 +148,6 @@ class _FleetLoop(_Chunked):
         self.hits = np.zeros((n, 3))
         self.finite = np.ones(n, dtype=np.bool_)
         self.lanes = K.lane_blocks()
-        self.consts = K.lane_constants(self.P, self.radii)
         self._begin()
 
     def _run(self, step_end: int) -> None:
@@ -164,8 +163,7 @@ class _FleetLoop(_Chunked):
                 self.rec_states, self.rec_commands, self.rec_potential, self.rec_active,
                 self.rec_separation, self.rec_pair, self.work, self.grid, self.cells,
                 self.items, self.nbr_start, self.nbr, self.skin, self.disp, self.obs,
-                self.hits, self.finite, self.lanes, self.consts, self.law,
-                self.parallel)
+                self.hits, self.finite, self.lanes, self.law, self.parallel)
         except SystemError as err:
             # A Ctrl-C during the call fires when Numba hands back the lists' array (its
             # first Python code): the interrupt, not an error of the kernel.

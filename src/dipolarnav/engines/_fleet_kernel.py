@@ -622,51 +622,31 @@ def vehicle_derivative(i, s, P, obstacles, radii, Q, fl, nbr_start, nbr, out, Z,
 
 #: Vehicles whose law is computed together (a multiple of every vector width).
 LANES = 64
-(W_A1, W_A2, W_A3, W_GX, W_GY, W_GZ, W_SIDE, W_F1, W_V, W_D) = range(10)  # W_D: 6 rows, the
-# derivative
+(W_A1, W_A2, W_A3, W_GX, W_GY, W_GZ, W_SIDE, W_F1, W_V, W_KP1, W_KP2, W_KP3, W_MR1, W_MR2,
+ W_MR3, W_LEVEL, W_GOAL_BANK, W_D) = range(18)  # W_D: 6 rows, the derivative
 W_U = W_D + 6  # u, w1, w2, w3
 W_C2 = W_U + 4
 W_YAW = W_C2 + 1
 W_E = W_YAW + 1  # e2, e3, sin phi2, sin phi3, cos phi3: passed between the law's loops
 W_NBR = W_E + 5  # 10 rows: one vehicle's neighbours at a time (_vehicle_terms)
 W_FIELD = W_NBR + 10  # N_FIELD rows: the field in lane blocks (_field_lanes)
-N_FIELD = 15
+N_FIELD = 32
 #: Rows of a lane block.
 N_W = W_FIELD + N_FIELD
 
 _A1, _A2, _A3, _GX, _GY, _GZ, _SIDE, _F1, _V = (r * LANES for r in range(9))
+_KP1, _KP2, _KP3, _MR1, _MR2, _MR3, _LEVEL, _GOAL_BANK = (r * LANES for r in range(9, 17))
 _D, _U, _W1, _W2, _W3, _C2, _YAW = (r * LANES for r in (W_D, W_U, W_U + 1, W_U + 2, W_U + 3,
                                                         W_C2, W_YAW))
 _E2, _E3, _S2, _S3, _C3 = ((W_E + r) * LANES for r in range(5))
 _EX, _EY, _EZ, _CONTACT2, _INV_S, _XS, _SIG, _FX, _FY, _FZ = ((W_NBR + r) * LANES
                                                               for r in range(10))
-# The field's rows: position; the vehicle terms (C, its exponent, T, the smallest x); S, G, its
-# exponent, and a flag: the lanes whose field is taken again one vehicle at a time.
-(_PX, _PY, _PZ, _CV, _CEXP, _TX, _TY, _TZ, _LOWEST, _SX, _SY, _SZ, _G, _GE, _FLAG) = (
+# The field's rows: position, goal, normal, R - r_i, k, eps, w, BIG**(1/k), r_i, the speed
+# law's gains and bounds; the vehicle terms (C, its exponent, T, the smallest x); S, G, its exponent,
+# and a flag: the lanes whose field is taken again one vehicle at a time.
+(_PX, _PY, _PZ, _QX, _QY, _QZ, _NX, _NY, _NZ, _RI, _KK, _EPS, _WD, _BIG_ROOT, _RADIUS, _KU, _KZ,
+ _KL, _MAX_SPEED, _APPROACH_RATE, _CV, _CEXP, _TX, _TY, _TZ, _LOWEST, _SX, _SY, _SZ, _G, _GE, _FLAG) = (
     (W_FIELD + r) * LANES for r in range(N_FIELD))
-
-#: The per-vehicle constants the lane loops read, laid out once per run
-#: (:func:`lane_constants`): one row of N doubles per quantity, vehicle ``i`` in column ``i``,
-#: so that the lanes ``b .. b + m - 1`` of a row are contiguous and a stage copies none of them
-#: into its lane block. Goal, normal, R - r_i, k, eps, w, BIG**(1/k), r_i, the speed law's
-#: gains and bounds, the attitude law's gains, bounds, level angle and goal bank.
-(C_QX, C_QY, C_QZ, C_NX, C_NY, C_NZ, C_RI, C_KK, C_EPS, C_WD, C_BIG_ROOT, C_RADIUS, C_KU, C_KZ,
- C_KL, C_MAX_SPEED, C_APPROACH_RATE, C_KP1, C_KP2, C_KP3, C_MR1, C_MR2, C_MR3, C_LEVEL,
- C_GOAL_BANK) = range(25)
-N_CONST = 25
-#: The column of ``P`` of each constant's row (C_RADIUS: from the radii).
-_CONST_COLUMNS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 17, 14, -1, P_K_U, P_K_Z, P_K_L, P_MAX_SPEED,
-                  P_APPROACH_RATE, P_K_PHI, P_K_PHI + 1, P_K_PHI + 2, P_MAX_RATES,
-                  P_MAX_RATES + 1, P_MAX_RATES + 2, P_LEVEL_ANGLE, P_GOAL_BANK)
-
-
-def lane_constants(P: np.ndarray, radii: np.ndarray) -> np.ndarray:
-    """The per-vehicle constants of the lane loops (``C_*`` rows of ``len(radii)``
-    columns, flat): the same values as ``P``'s and ``radii``'s, taken once per run."""
-    C = np.empty((N_CONST, radii.shape[0]))
-    for r, col in enumerate(_CONST_COLUMNS):
-        C[r] = radii if col < 0 else P[:, col]
-    return C.ravel()
 
 
 def lane_blocks() -> np.ndarray:
@@ -678,17 +658,24 @@ def lane_blocks() -> np.ndarray:
 
 
 @compiled
-def _attitude_in(v, s, Z):
-    """The attitude of the state ``s`` into lane ``v`` (the law's gains and bounds are read
-    from :func:`lane_constants`)."""
+def _law_inputs(v, s, params, Z):
+    """The attitude of the state ``s`` and the law's gains and bounds into lane ``v``."""
     Z[_A1 + v] = s[3]
     Z[_A2 + v] = s[4]
     Z[_A3 + v] = s[5]
+    Z[_KP1 + v] = params[P_K_PHI]
+    Z[_KP2 + v] = params[P_K_PHI + 1]
+    Z[_KP3 + v] = params[P_K_PHI + 2]
+    Z[_MR1 + v] = params[P_MAX_RATES]
+    Z[_MR2 + v] = params[P_MAX_RATES + 1]
+    Z[_MR3 + v] = params[P_MAX_RATES + 2]
+    Z[_LEVEL + v] = params[P_LEVEL_ANGLE]
+    Z[_GOAL_BANK + v] = params[P_GOAL_BANK]
 
 
 @compiled
 def _gradient_lane(i, v, s, P, obstacles, radii, Q, fl, nbr_start, nbr, Z):
-    """Vehicle ``i``'s gradient, dipole side, speed and attitude into lane ``v`` of ``Z``."""
+    """Vehicle ``i``'s gradient, dipole side, speed and gains into lane ``v`` of ``Z``."""
     params = P[i]
     x = s[0]
     y = s[1]
@@ -704,7 +691,7 @@ def _gradient_lane(i, v, s, P, obstacles, radii, Q, fl, nbr_start, nbr, Z):
     Z[_GX + v] = gx
     Z[_GY + v] = gy
     Z[_GZ + v] = gz
-    _attitude_in(v, s, Z)
+    _law_inputs(v, s, params, Z)
 
 
 @compiled
@@ -721,17 +708,34 @@ def _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z)
 
 
 @compiled
-def _terms_lane(i, v, s, Q, fl, nbr_start, nbr, Z):
-    """Vehicle ``i``'s position, attitude and vehicle terms (its neighbours, one at a time)
-    into lane ``v`` of ``Z``, for :func:`_field_lanes` (its constants are read from
-    :func:`lane_constants`)."""
+def _terms_lane(i, v, s, P, radii, Q, fl, nbr_start, nbr, Z):
+    """Vehicle ``i``'s position, constants, attitude, gains and vehicle terms (its
+    neighbours, one at a time) into lane ``v`` of ``Z``, for :func:`_field_lanes`."""
+    params = P[i]
     x = s[0]
     y = s[1]
     z = s[2]
     Z[_PX + v] = x
     Z[_PY + v] = y
     Z[_PZ + v] = z
-    _attitude_in(v, s, Z)
+    Z[_QX + v] = params[0]
+    Z[_QY + v] = params[1]
+    Z[_QZ + v] = params[2]
+    Z[_NX + v] = params[3]
+    Z[_NY + v] = params[4]
+    Z[_NZ + v] = params[5]
+    Z[_RI + v] = params[6]
+    Z[_KK + v] = params[7]
+    Z[_EPS + v] = params[8]
+    Z[_BIG_ROOT + v] = params[14]
+    Z[_WD + v] = params[17]
+    Z[_RADIUS + v] = radii[i]
+    Z[_KU + v] = params[P_K_U]
+    Z[_KZ + v] = params[P_K_Z]
+    Z[_KL + v] = params[P_K_L]
+    Z[_MAX_SPEED + v] = params[P_MAX_SPEED]
+    Z[_APPROACH_RATE + v] = params[P_APPROACH_RATE]
+    _law_inputs(v, s, params, Z)
     flag = 0.0
     if fl[F_COORDINATED] != 0.0:
         C, C_exp, tx, ty, tz, lowest = _vehicle_terms(x, y, z, Q, nbr_start[i],
@@ -757,40 +761,21 @@ def _terms_lane(i, v, s, Q, fl, nbr_start, nbr, Z):
 
 
 @compiled
-def _field_lanes(m, Z, LC, b, obstacles, ik, Y, X):
-    """The field of :func:`field_gradient` in lanes ``0 .. m - 1`` (vehicles ``b .. b + m - 1``,
-    their constants in ``LC``, :func:`lane_constants`) from their vehicle terms
+def _field_lanes(m, Z, obstacles, ik, Y, X):
+    """The field of :func:`field_gradient` in lanes ``0 .. m - 1`` from their vehicle terms
     (:func:`_terms_lane`), vectorised: the same operations in the same order (the product's
     ``frexp`` from its bits, ``ldexp`` as a product by a power of two), so the same bits,
     for ``k = ik`` in ``VECTOR_K``; the gradient, ``V``, the dipole side and the speed law
     into the lane rows. ``_FLAG`` marks the lanes this cannot take (outside free space, a
     product out of the normal range, the log form, contact): for ``field_gradient``."""
-    n = LC.shape[0] // N_CONST
-    qx = C_QX * n + b  # where the lanes' row of each constant begins
-    qy = C_QY * n + b
-    qz = C_QZ * n + b
-    cnx = C_NX * n + b
-    cny = C_NY * n + b
-    cnz = C_NZ * n + b
-    ceps = C_EPS * n + b
-    cwd = C_WD * n + b
-    cradius = C_RADIUS * n + b
-    cri = C_RI * n + b
-    cbig = C_BIG_ROOT * n + b
-    ckk = C_KK * n + b
-    cku = C_KU * n + b
-    ckz = C_KZ * n + b
-    ckl = C_KL * n + b
-    cmax = C_MAX_SPEED * n + b
-    capp = C_APPROACH_RATE * n + b
     for v in range(m):  # the dipole's term of S = grad B / B, the empty product
-        dx = Z[_PX + v] - LC[qx + v]
-        dy = Z[_PY + v] - LC[qy + v]
-        dz = Z[_PZ + v] - LC[qz + v]
-        nx = LC[cnx + v]
-        ny = LC[cny + v]
-        nz = LC[cnz + v]
-        _, _, f = goal_terms(dx, dy, dz, nx, ny, nz, LC[ceps + v], LC[cwd + v])
+        dx = Z[_PX + v] - Z[_QX + v]
+        dy = Z[_PY + v] - Z[_QY + v]
+        dz = Z[_PZ + v] - Z[_QZ + v]
+        nx = Z[_NX + v]
+        ny = Z[_NY + v]
+        nz = Z[_NZ + v]
+        _, _, f = goal_terms(dx, dy, dz, nx, ny, nz, Z[_EPS + v], Z[_WD + v])
         Z[_SX + v] = f * nx
         Z[_SY + v] = f * ny
         Z[_SZ + v] = f * nz
@@ -805,7 +790,7 @@ def _field_lanes(m, Z, LC, b, obstacles, ik, Y, X):
             ex = Z[_PX + v] - ox
             ey = Z[_PY + v] - oy
             ez = Z[_PZ + v] - oz
-            rr = rho + LC[cradius + v]
+            rr = rho + Z[_RADIUS + v]
             g = ex * ex + ey * ey + ez * ez - rr * rr
             G, G_exp, odd = times_factor(Z[_G + v], Z[_GE + v], g)
             Z[_G + v] = G
@@ -819,13 +804,13 @@ def _field_lanes(m, Z, LC, b, obstacles, ik, Y, X):
         x = Z[_PX + v]
         y = Z[_PY + v]
         z = Z[_PZ + v]
-        dx = x - LC[qx + v]
-        dy = y - LC[qy + v]
-        dz = z - LC[qz + v]
+        dx = x - Z[_QX + v]
+        dy = y - Z[_QY + v]
+        dz = z - Z[_QZ + v]
         gamma = dx * dx + dy * dy + dz * dz
-        xn, H, _ = goal_terms(dx, dy, dz, LC[cnx + v], LC[cny + v], LC[cnz + v], LC[ceps + v],
-                              LC[cwd + v])
-        ri = LC[cri + v]
+        xn, H, _ = goal_terms(dx, dy, dz, Z[_NX + v], Z[_NY + v], Z[_NZ + v], Z[_EPS + v],
+                              Z[_WD + v])
+        ri = Z[_RI + v]
         b0 = ri * ri - (x * x + y * y + z * z)
         f = 2.0 / b0
         sx = Z[_SX + v] - f * x
@@ -855,8 +840,8 @@ def _field_lanes(m, Z, LC, b, obstacles, ik, Y, X):
         G_exp = G_exp_near if near else Z[_GE + v]
         # The direct form (the log form's lanes are flagged).
         HG = H * G
-        V, scale, direct = direct_form(A, HG, HG * b0, G_exp, LC[cbig + v], ik)
-        c = A / LC[ckk + v]
+        V, scale, direct = direct_form(A, HG, HG * b0, G_exp, Z[_BIG_ROOT + v], ik)
+        c = A / Z[_KK + v]
         gx = scale * (ax - c * sx)
         gy = scale * (ay - c * sy)
         gz = scale * (az - c * sz)
@@ -867,17 +852,17 @@ def _field_lanes(m, Z, LC, b, obstacles, ik, Y, X):
         Z[_GY + v] = gy
         Z[_GZ + v] = gz
         Z[_SIDE + v] = 1.0 if xn >= 0.0 else -1.0
-        Z[_F1 + v] = speed(gamma, gx * gx + gy * gy + gz * gz, LC[cku + v], LC[ckz + v],
-                           LC[ckl + v], LC[cmax + v], LC[capp + v])
+        Z[_F1 + v] = speed(gamma, gx * gx + gy * gy + gz * gz, Z[_KU + v], Z[_KZ + v],
+                           Z[_KL + v], Z[_MAX_SPEED + v], Z[_APPROACH_RATE + v])
 
 
 @compiled
-def _field_lanes_k4(m, Z, LC, b, obstacles, Y, X):
-    _field_lanes(m, Z, LC, b, obstacles, 4.0, Y, X)  # the common k: no selects between roots
+def _field_lanes_k4(m, Z, obstacles, Y, X):
+    _field_lanes(m, Z, obstacles, 4.0, Y, X)  # the common k: no selects between roots
 
 
 @compiled
-def _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, LC):
+def _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z):
     """Lanes ``0 .. m - 1``: vehicles ``b .. b + m - 1``'s gradient, dipole side, speed and
     gains. Where ``fl[F_VECTOR_K]`` is set, the neighbours one vehicle at a time
     (:func:`_terms_lane`), the rest of the field in lane blocks (:func:`_field_lanes`), and
@@ -890,16 +875,16 @@ def _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, LC
     for v in range(m):
         i = b + v
         if active[i]:
-            _terms_lane(i, v, S[i], Q, fl, nbr_start, nbr, Z)
+            _terms_lane(i, v, S[i], P, radii, Q, fl, nbr_start, nbr, Z)
         else:
             for r in range(W_D):
                 Z[r * LANES + v] = 0.0
             for r in range(N_FIELD):
                 Z[(W_FIELD + r) * LANES + v] = 0.0
     if ik == 4.0:
-        _field_lanes_k4(m, Z, LC, b, obstacles, fl[F_Y], fl[F_X])
+        _field_lanes_k4(m, Z, obstacles, fl[F_Y], fl[F_X])
     else:
-        _field_lanes(m, Z, LC, b, obstacles, ik, fl[F_Y], fl[F_X])
+        _field_lanes(m, Z, obstacles, ik, fl[F_Y], fl[F_X])
     for v in range(m):
         i = b + v
         if Z[_FLAG + v] != 0.0 and active[i]:
@@ -907,21 +892,10 @@ def _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, LC
 
 
 @compiled
-def _law_lanes(m, Z, LC, b, law):
+def _law_lanes(m, Z, law):
     """The law (:mod:`dipolarnav.laws._vector`) and the model's derivative in lanes
-    ``0 .. m - 1`` (vehicles ``b .. b + m - 1``, their gains and bounds in ``LC``,
-    :func:`lane_constants`), vectorised: what :func:`vehicle_derivative` computes from the
-    gradient. Three loops, as :func:`dipolarnav.engines._block._law_block` (the same bits,
-    faster)."""
-    n = LC.shape[0] // N_CONST
-    kp1 = C_KP1 * n + b  # where the lanes' row of each constant begins
-    kp2 = C_KP2 * n + b
-    kp3 = C_KP3 * n + b
-    mr1 = C_MR1 * n + b
-    mr2 = C_MR2 * n + b
-    mr3 = C_MR3 * n + b
-    level = C_LEVEL * n + b
-    goal_bank = C_GOAL_BANK * n + b
+    ``0 .. m - 1``, vectorised: what :func:`vehicle_derivative` computes from the gradient.
+    Three loops, as :func:`dipolarnav.engines._block._law_block` (the same bits, faster)."""
     for v in range(m):
         gx = Z[_GX + v]
         gy = Z[_GY + v]
@@ -942,8 +916,8 @@ def _law_lanes(m, Z, LC, b, law):
         Z[_C3 + v] = c3
     for v in range(m):
         e2, e3, w2, w3 = turn_rates(Z[_S2 + v], Z[_C2 + v], Z[_S3 + v], Z[_C3 + v], Z[_GX + v],
-                                    Z[_GY + v], Z[_GZ + v], Z[_SIDE + v], LC[kp2 + v],
-                                    LC[kp3 + v], LC[mr2 + v], LC[mr3 + v])
+                                    Z[_GY + v], Z[_GZ + v], Z[_SIDE + v], Z[_KP2 + v],
+                                    Z[_KP3 + v], Z[_MR2 + v], Z[_MR3 + v])
         Z[_E2 + v] = e2
         Z[_E3 + v] = e3
         Z[_W2 + v] = w2
@@ -952,7 +926,7 @@ def _law_lanes(m, Z, LC, b, law):
         w2 = Z[_W2 + v]
         w3 = Z[_W3 + v]
         w1 = bank_rate(Z[_A1 + v], Z[_C2 + v], Z[_E2 + v], Z[_E3 + v], w2, w3, Z[_SIDE + v],
-                       LC[kp1 + v], LC[mr1 + v], LC[level + v], LC[goal_bank + v], law)
+                       Z[_KP1 + v], Z[_MR1 + v], Z[_LEVEL + v], Z[_GOAL_BANK + v], law)
         Z[_D + 3 * LANES + v] = w1
         Z[_D + 4 * LANES + v] = w2
         Z[_D + 5 * LANES + v] = w3
@@ -977,65 +951,65 @@ def _derivatives_out(b, m, active, K, Z):
 
 
 @compiled
-def _stage_lanes(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, LC, law):
+def _stage_lanes(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
     for b in range(lo, hi, LANES):
         m = min(LANES, hi - b)
-        _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, LC)
-        _law_lanes(m, Z, LC, b, law)
+        _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z)
+        _law_lanes(m, Z, law)
         _derivatives_out(b, m, active, K, Z)
 
 
 @compiled
-def _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, Z, LC, law):
+def _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
     vehicle_derivative(i, S[i], P, obstacles, radii, S[:, :3], fl, nbr_start, nbr, K[i], Z,
                        law)
 
 
 @compiled
-def _stage_each(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, LC, law):
+def _stage_each(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
     for i in range(lo, hi):
         if active[i]:
-            _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, Z, LC, law)
+            _stage_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
 
 
-def _stage_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, LC, law):
+def _stage_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
     """``K[i]`` for the active vehicles ``lo .. hi - 1``: in lane blocks for a law with a
     vector form, else one vehicle at a time (chosen while compiling)."""
     if tag_code(len(law)) in VECTOR_LAWS:
         return _stage_lanes.py_func(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start,
-                                    nbr, Z, LC, law)
+                                    nbr, Z, law)
     return _stage_each.py_func(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr,
                                Z, law)
 
 
 @overload(_stage_range)
 def _stage_range_compiled(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z,
-                          LC, law):
+                          law):
     stage = _stage_lanes if tag_code(law.count) in VECTOR_LAWS else _stage_each
 
-    def implementation(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, LC, law):
-        stage(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, LC, law)
+    def implementation(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
+        stage(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
 
     return implementation
 
 
 @compiled
-def stage_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, LC, law):
+def stage_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law):
     """``K[i]`` = vehicle ``i``'s derivative at ``S[i]`` for every active vehicle, the
     others at ``S`` (one thread; ``lanes``: :func:`lane_blocks`)."""
     _stage_range(0, S.shape[0], S, active, K, P, obstacles, radii, fl, nbr_start, nbr,
-                 lanes[0], LC, law)
+                 lanes[0], law)
 
 
 @parallel
-def stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, LC, law):
+def stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law):
     """:func:`stage_serial` on Numba's threads, in chunks (each thread with its lane
     block)."""
     n = S.shape[0]
     size = (n + CHUNKS - 1) // CHUNKS
     for c in prange(CHUNKS):
         _stage_range(min(n, c * size), min(n, (c + 1) * size), S, active, K, P, obstacles,
-                     radii, fl, nbr_start, nbr, lanes[numba.get_thread_id()], LC, law)
+                     radii, fl, nbr_start, nbr, lanes[numba.get_thread_id()], law)
 
 
 @compiled
@@ -1057,7 +1031,7 @@ def static_clearance(i, x, y, z, P, obstacles, radii):
 
 
 @compiled
-def _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z, LC, law):
+def _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z, law):
     """Vehicle ``i`` at the state: its derivative (into ``K[i]``), commands, and
     :func:`_observe_rest` (one vehicle at a time: the laws without a vector form)."""
     s = S[i]
@@ -1153,19 +1127,19 @@ def _room(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs):
 
 @compiled
 def _observe_each(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
-                  LC, law):
+                  law):
     for i in range(lo, hi):
         if active[i]:
-            _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z, LC, law)
+            _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z, law)
 
 
 @compiled
 def _observe_lanes(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
-                   LC, law):
+                   law):
     for b in range(lo, hi, LANES):
         m = min(LANES, hi - b)
-        _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, LC)
-        _law_lanes(m, Z, LC, b, law)
+        _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z)
+        _law_lanes(m, Z, law)
         _yaw_lanes(m, Z)
         _derivatives_out(b, m, active, K, Z)
         for v in range(m):
@@ -1182,49 +1156,49 @@ def _observe_lanes(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr
 
 
 def _observe_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
-                   LC, law):
+                   law):
     """The observation of the active vehicles ``lo .. hi - 1``: their derivatives (into
     ``K``), commands, clearances and closest neighbours; in lane blocks for a law with a
     vector form, else one vehicle at a time (chosen while compiling)."""
     if tag_code(len(law)) in VECTOR_LAWS:
         return _observe_lanes.py_func(lo, hi, S, active, K, P, obstacles, radii, fl,
-                                      nbr_start, nbr, obs, bits, Z, LC, law)
+                                      nbr_start, nbr, obs, bits, Z, law)
     return _observe_each.py_func(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start,
-                                 nbr, obs, bits, Z, LC, law)
+                                 nbr, obs, bits, Z, law)
 
 
 @overload(_observe_range)
 def _observe_range_compiled(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs,
-                            bits, Z, LC, law):
+                            bits, Z, law):
     observe = _observe_lanes if tag_code(law.count) in VECTOR_LAWS else _observe_each
 
     def implementation(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs,
-                       bits, Z, LC, law):
+                       bits, Z, law):
         observe(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
-                LC, law)
+                law)
 
     return implementation
 
 
 @compiled
 def observe_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, lanes,
-                   LC, law):
+                   law):
     """:func:`_observe_range` for every active vehicle (one thread; ``lanes``:
     :func:`lane_blocks`)."""
     _observe_range(0, S.shape[0], S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs,
-                   bits, lanes[0], LC, law)
+                   bits, lanes[0], law)
 
 
 @parallel
 def observe_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, lanes,
-                     LC, law):
+                     law):
     """:func:`observe_serial` on Numba's threads, in chunks (each vehicle writes its own
     rows; each thread has its lane block)."""
     n = S.shape[0]
     size = (n + CHUNKS - 1) // CHUNKS
     for c in prange(CHUNKS):
         _observe_range(min(n, c * size), min(n, (c + 1) * size), S, active, K, P, obstacles,
-                       radii, fl, nbr_start, nbr, obs, bits, lanes[numba.get_thread_id()], LC, law)
+                       radii, fl, nbr_start, nbr, obs, bits, lanes[numba.get_thread_id()], law)
 
 
 @compiled
@@ -1496,11 +1470,11 @@ def _rebuild(S, active, skin, min_skin, obs, radii, fl, head, cursor, items, cel
 
 
 @allocating
-def _stage(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, LC, law, par):
+def _stage(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par):
     if par:
-        stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, LC, law)
+        stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law)
     else:
-        stage_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, LC, law)
+        stage_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law)
 
 
 @allocating
@@ -1509,7 +1483,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
         present, acc, facc, ring,
         bits, collisions, record_every, rows, rec_states, rec_commands, rec_potential,
         rec_active, rec_separation, rec_pair, work, grid, cells, items, nbr_start, nbr, skin,
-        disp, obs, hits, finite, lanes, LC, law, par):
+        disp, obs, hits, finite, lanes, law, par):
     """Advance the fleet from ``step`` until the run ends or ``step_end``.
 
     Returns ``(code, step, rows, nbr)``: a run end code (``RUNNING`` while it goes on), the
@@ -1521,8 +1495,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
     ``work`` holds 8 arrays of shape (N, 6) (the stages and states), ``grid`` the hash
     table's ``head`` and ``cursor`` rows, ``nbr_start`` and ``nbr`` the neighbour lists
     (grown here if too short), ``skin`` each vehicle's margin of its list (adapted to its
-    speed), ``disp`` scratch, ``lanes`` the lane blocks (:func:`lane_blocks`), ``LC`` the
-    vehicles' constants laid out for them (:func:`lane_constants`).
+    speed), ``disp`` scratch, ``lanes`` the lane blocks (:func:`lane_blocks`).
 
     The neighbour lists are built once per (sub-)step, at its start, with every pair within
     :math:`d_s + skin_i + skin_j`; after the step, a vehicle whose stage points went further
@@ -1553,10 +1526,10 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
             rebuild = False
         if par:
             observe_parallel(S, active, K1, P, obstacles, radii, fl, nbr_start, nbr, obs,
-                             bits, lanes, LC, law)
+                             bits, lanes, law)
         else:
             observe_serial(S, active, K1, P, obstacles, radii, fl, nbr_start, nbr, obs,
-                           bits, lanes, LC, law)
+                           bits, lanes, law)
         any_active = False
         all_arrived = True
         for i in range(n):
@@ -1655,7 +1628,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                     nbr = _rebuild(S, present, skin, min_skin, obs, radii, fl, head, cursor, items,
                                    cells, nbr_start, nbr, LB, facc, par)
                     rebuild = False
-                _stage(S, active, K1S, P, obstacles, radii, fl, nbr_start, nbr, lanes, LC, law, par)
+                _stage(S, active, K1S, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par)
                 for i in range(n):  # each vehicle's room from here
                     if active[i]:
                         _room(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs)
@@ -1663,11 +1636,11 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                 for i in range(n):
                     disp[i] = 0.0
                 _stage_point(S, K1S, 0.5 * h, active, TMP, LB, disp)
-                _stage(TMP, active, K2, P, obstacles, radii, fl, nbr_start, nbr, lanes, LC, law, par)
+                _stage(TMP, active, K2, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par)
                 _stage_point(S, K2, 0.5 * h, active, TMP, LB, disp)
-                _stage(TMP, active, K3, P, obstacles, radii, fl, nbr_start, nbr, lanes, LC, law, par)
+                _stage(TMP, active, K3, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par)
                 _stage_point(S, K3, h, active, TMP, LB, disp)
-                _stage(TMP, active, K4, P, obstacles, radii, fl, nbr_start, nbr, lanes, LC, law, par)
+                _stage(TMP, active, K4, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par)
                 _step_state(S, K1S, K2, K3, K4, h, active, NEW, finite)
                 # The guard: no vehicle moves further than GUARD of its room.
                 too_long = False
