@@ -463,7 +463,11 @@ def _insert_fast(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, item
                             counts[j] += 1
 
 
-@compiled
+# The per-lane and per-vehicle pieces of the passes are inlined (Numba's IR inlining) into
+# their loops: as calls, each passed its arrays (seven words each) and results through memory,
+# which cost more than the work of a short list (the vehicle terms: 9 ns of 67 an evaluation,
+# a stage 78-82 ns a vehicle against 94-101; measured alone, docs/speed.md).
+@inlined
 def _vehicle_terms(x, y, z, Q, first, last, nbr, Z):
     r"""``(C, C_exp, T_x, T_y, T_z, x_min)``: the vehicle terms' product
     :math:`C = \prod_j \sigma(x_j)` (as ``C * 2**C_exp``), :math:`T = \nabla C / C` and the
@@ -707,7 +711,7 @@ def _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z)
                 Z[r * LANES + v] = 0.0
 
 
-@compiled
+@inlined
 def _terms_lane(i, v, s, P, radii, Q, fl, nbr_start, nbr, Z):
     """Vehicle ``i``'s position, constants, attitude, gains and vehicle terms (its
     neighbours, one at a time) into lane ``v`` of ``Z``, for :func:`_field_lanes`."""
