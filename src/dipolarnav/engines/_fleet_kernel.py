@@ -463,10 +463,11 @@ def _insert_fast(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, item
                             counts[j] += 1
 
 
-# The per-lane and per-vehicle pieces of the passes are inlined (Numba's IR inlining) into
-# their loops: as calls, each passed its arrays (seven words each) and results through memory,
-# which cost more than the work of a short list (the vehicle terms: 9 ns of 67 an evaluation,
-# a stage 78-82 ns a vehicle against 94-101; measured alone, docs/speed.md).
+# The per-lane and per-vehicle pieces of the passes (the vehicle terms, a lane's terms, the
+# observation's rest, the contacts of a vehicle and what they call) are inlined (Numba's IR
+# inlining) into their loops: as calls, each passed its arrays (seven words each) and results
+# through memory, which cost more than the work of a short list (measured in docs/speed.md).
+# The lists' scan stays a call: inlined (it and its entry and hash), it was no faster.
 @inlined
 def _vehicle_terms(x, y, z, Q, first, last, nbr, Z):
     r"""``(C, C_exp, T_x, T_y, T_z, x_min)``: the vehicle terms' product
@@ -1016,7 +1017,7 @@ def stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes,
                      radii, fl, nbr_start, nbr, lanes[numba.get_thread_id()], law)
 
 
-@compiled
+@inlined
 def static_clearance(i, x, y, z, P, obstacles, radii):
     """``(gap, what)``: the smallest gap of vehicle ``i``'s sphere at ``(x, y, z)`` to the
     static world, and what it is to (an obstacle's index, -1 the boundary)."""
@@ -1063,7 +1064,7 @@ def _neighbour(t, x, y, z, S, nbr):
     return j, ex * ex + ey * ey + ez * ez
 
 
-@compiled
+@inlined
 def _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits):
     """Vehicle ``i``'s static clearance, closest neighbour within ``d_s``, and the pairs
     within ``d_s`` (bits of row ``i``)."""
@@ -1205,7 +1206,7 @@ def observe_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs,
                        radii, fl, nbr_start, nbr, obs, bits, lanes[numba.get_thread_id()], law)
 
 
-@compiled
+@inlined
 def _segment_gap(d0x, d0y, d0z, d1x, d1y, d1z):
     """``min over tau in [0, 1] of |d0 + tau (d1 - d0)|``."""
     ex = d1x - d0x
@@ -1222,7 +1223,7 @@ def _segment_gap(d0x, d0y, d0z, d1x, d1y, d1z):
     return math.sqrt(px * px + py * py + pz * pz)
 
 
-@compiled
+@inlined
 def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
                  moves, obs):
     """What vehicle ``i`` touched moving straight from ``S[i]`` to ``NEW[i]`` (the others
@@ -1361,7 +1362,7 @@ def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, present, radii, P, obstacl
             return
 
 
-@compiled
+@inlined
 def _contacts_of(i, S, NEW, finite, active, present, radii, P, obstacles, nbr_start, nbr, fl,
                  hits, moves, obs, K1, K2, K3, h):
     if finite[i]:
