@@ -235,6 +235,51 @@ def test_the_law_of_a_lane_block_is_vectorised_and_each_lane_its_own(law):
     assert len(packed) >= 50, f"{len(packed)} packed operations"
 
 
+def _calls(function, *args) -> set[str]:
+    """The functions a fresh compile of ``function`` (its Python source, nothing cached) calls
+    at ``args``, by their Numba-mangled names."""
+    fresh = numba.njit(error_model="numpy")(function.py_func)
+    fresh(*args)
+    ir = "\n".join(fresh.inspect_llvm().values())
+    return set(re.findall(r"call [^\n]*?@\"?([A-Za-z0-9_.$]+)", ir))
+
+
+def test_the_per_vehicle_pieces_of_the_passes_are_inlined_into_their_loops():
+    """A stage's lane, the observation's rest and a vehicle's contacts are no calls in their
+    loops (as calls each passed its arrays and results through memory: 13% of a fleet step,
+    docs/speed.md), and the lists' scan is (inlined, it was no faster)."""
+    rng = np.random.default_rng(3)
+    f, _ = clustered_fleet(rng, 6)
+    obs, K1, loop = observed(f)
+    n = f.n
+    Z = loop.lanes[0]
+
+    def named(calls, name):  # Numba mangles a name as its length and the name
+        return any(f"{len(name)}{name}" in c for c in calls)
+
+    field = _calls(K._field_block, 0, n, loop.S, loop.active, loop.P, loop.obstacles,
+                   loop.radii, loop.fl, loop.nbr_start, loop.nbr, Z)
+    assert named(field, "_gradient_lane")  # (the check sees calls)
+    assert not named(field, "_terms_lane") and not named(field, "_vehicle_terms")
+    observe = _calls(K._observe_lanes, 0, n, loop.S, loop.active, K1, loop.P, loop.obstacles,
+                     loop.radii, loop.fl, loop.nbr_start, loop.nbr, obs, loop.bits, Z,
+                     loop.law)
+    assert named(observe, "_field_block")
+    assert not named(observe, "_observe_rest") and not named(observe, "static_clearance")
+    NEW = loop.S.copy()
+    contacts = _calls(K._contacts_range, 0, n, loop.S, NEW, loop.finite, loop.active,
+                      loop.present, loop.radii, loop.P, loop.obstacles, loop.nbr_start,
+                      loop.nbr, loop.fl, loop.hits, loop.disp, obs, K1, K1, K1, 0.01)
+    assert named(contacts, "_broken_contact")
+    assert not named(contacts, "_contacts_of") and not named(contacts, "_contact_one")
+    assert not named(contacts, "_segment_gap")
+    lists = _calls(K._fill_lists_once, loop.S, loop.active, loop.skin, 0.0, 10.0, 0.05,
+                   loop.radii, loop.fl, loop.grid[0], loop.items, loop.cells,
+                   loop.nbr_start.copy(), loop.nbr.copy(), loop.grid[1].copy(),
+                   np.zeros(n + 1, dtype=np.int64))
+    assert named(lists, "_list_scan")
+
+
 @FAST
 @given(st.integers(0, 2**32 - 1), st.integers(2, 70), st.sampled_from([1.0, 2.0, 4.0, 8.0]),
        st.sampled_from(["paper", "settling_bank"]), st.booleans(), st.booleans())
