@@ -463,7 +463,12 @@ def _insert_fast(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, item
                             counts[j] += 1
 
 
-@compiled
+# The per-lane and per-vehicle pieces of the passes (the vehicle terms, a lane's terms, the
+# observation's rest, the contacts of a vehicle and what they call) are inlined (Numba's IR
+# inlining) into their loops: as calls, each passed its arrays (seven words each) and results
+# through memory, which cost more than the work of a short list (measured in docs/speed.md).
+# The lists' scan stays a call: inlined (it and its entry and hash), it was no faster.
+@inlined
 def _vehicle_terms(x, y, z, Q, first, last, nbr, Z):
     r"""``(C, C_exp, T_x, T_y, T_z, x_min)``: the vehicle terms' product
     :math:`C = \prod_j \sigma(x_j)` (as ``C * 2**C_exp``), :math:`T = \nabla C / C` and the
@@ -701,7 +706,7 @@ def _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z)
                 Z[r * LANES + v] = 0.0
 
 
-@compiled
+@inlined
 def _terms_lane(i, v, s, P, radii, Q, fl, nbr_start, nbr, Z):
     """Vehicle ``i``'s position, constants, attitude, gains and vehicle terms (its
     neighbours, one at a time) into lane ``v`` of ``Z``, for :func:`_field_lanes`."""
@@ -980,7 +985,7 @@ def stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes,
                      radii, fl, nbr_start, nbr, lanes[numba.get_thread_id()], law)
 
 
-@compiled
+@inlined
 def static_clearance(i, x, y, z, P, obstacles, radii):
     """``(gap, what)``: the smallest gap of vehicle ``i``'s sphere at ``(x, y, z)`` to the
     static world, and what it is to (an obstacle's index, -1 the boundary)."""
@@ -1027,7 +1032,7 @@ def _neighbour(t, x, y, z, S, nbr):
     return j, ex * ex + ey * ey + ez * ez
 
 
-@compiled
+@inlined
 def _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits):
     """Vehicle ``i``'s static clearance, closest neighbour within ``d_s``, and the pairs
     within ``d_s`` (bits of row ``i``)."""
@@ -1169,7 +1174,7 @@ def observe_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs,
                        radii, fl, nbr_start, nbr, obs, bits, lanes[numba.get_thread_id()], law)
 
 
-@compiled
+@inlined
 def _segment_gap(d0x, d0y, d0z, d1x, d1y, d1z):
     """``min over tau in [0, 1] of |d0 + tau (d1 - d0)|``."""
     ex = d1x - d0x
@@ -1186,7 +1191,7 @@ def _segment_gap(d0x, d0y, d0z, d1x, d1y, d1z):
     return math.sqrt(px * px + py * py + pz * pz)
 
 
-@compiled
+@inlined
 def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
                  moves, obs):
     """What vehicle ``i`` touched moving straight from ``S[i]`` to ``NEW[i]`` (the others
@@ -1325,7 +1330,7 @@ def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, present, radii, P, obstacl
             return
 
 
-@compiled
+@inlined
 def _contacts_of(i, S, NEW, finite, active, present, radii, P, obstacles, nbr_start, nbr, fl,
                  hits, moves, obs, K1, K2, K3, h):
     if finite[i]:
