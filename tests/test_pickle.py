@@ -202,3 +202,34 @@ def test_a_pickle_survives_its_class_leaving_its_private_module(instances, monke
         monkeypatch.delattr(sys.modules[HOMES[cls]], cls.__name__)
     for path, blob in data.items():
         assert type(pickle.loads(blob)) is type(instances[path]), path
+
+
+def test_the_type_hints_of_a_published_class_resolve():
+    """``typing.get_type_hints`` evaluates a class's string annotations in the module its
+    ``__module__`` names: once published (``dipolarnav``), ``"np.ndarray"`` or ``"Any"`` were
+    looked up there and raised ``NameError`` (Pose, Sphere, FleetTrajectory, SweepResult,
+    ...). Fails without dipolarnav._public._resolve_annotations. (KSearch's ``"Scenario"``,
+    a name its home does not import, is left as written and found in ``dipolarnav``.)"""
+    import typing
+
+    failed = []
+    for path, cls in exported_classes().items():
+        try:
+            hints = typing.get_type_hints(cls)
+        except NameError:
+            failed.append(path)
+            continue
+        assert all(not isinstance(h, str) for h in hints.values()), path
+    assert failed == []
+    assert typing.get_type_hints(dn.KSearch)["scenario"] is dn.Scenario
+    assert typing.get_type_hints(dn.Pose)["position"] is np.ndarray
+    assert typing.get_type_hints(fleet.FleetTrajectory)["scenario"] == \
+        fleet.FleetScenario | None
+    assert dataclasses_fields_unchanged()
+
+
+def dataclasses_fields_unchanged() -> bool:
+    """The dataclasses' own field types stay as written (dataclasses read them once)."""
+    import dataclasses
+
+    return all(isinstance(f.type, str) for f in dataclasses.fields(dn.Scenario))

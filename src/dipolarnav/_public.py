@@ -50,4 +50,27 @@ def publish(namespace: dict[str, object]) -> None:
         # module: list the class in its home's __test__, so its examples (and its methods')
         # are still run by doctest.testmod(home).
         sys.modules[home].__dict__.setdefault("__test__", {})[name] = cls
+        _resolve_annotations(cls, home)
         cls.__module__ = public
+
+
+def _resolve_annotations(cls: type, home: str) -> None:
+    """Evaluate the class's own string annotations (``from __future__ import annotations``)
+    in its home module, where their names are: :func:`typing.get_type_hints` evaluates them
+    in the module ``__module__`` names, the public namespace, which lacks ``np``, ``Any``,
+    ``Path`` (``NameError``). A name the home module does not hold at run time (imported
+    for type checkers only) is left as written, as ``get_type_hints`` at home would fail on
+    it too."""
+    annotations = cls.__dict__.get("__annotations__")
+    if not annotations:
+        return
+    names, local = vars(sys.modules[home]), dict(vars(cls))
+    resolved = {}
+    for key, value in annotations.items():
+        if isinstance(value, str):
+            try:
+                value = eval(value, names, local)  # noqa: S307 (our own annotations)
+            except Exception:  # noqa: BLE001 (a name for type checkers only: keep the text)
+                pass
+        resolved[key] = value
+    cls.__annotations__ = resolved
