@@ -200,3 +200,51 @@ def test_a_single_run_is_a_run_of_one_vehicle():
         run.vehicle(1)
     with pytest.raises(DipolarNavError, match="an index must be an integer, got '0'"):
         run.vehicle("0")
+
+
+def _failing_vehicle(k_u: float) -> dn.Scenario:
+    """Beside an obstacle (2 from it), with ``k_u = 1e308`` (its speed is infinite:
+    ``diverged``) or ``1e6`` (10 units in the shortest step: ``step_limit``; plain steps:
+    a jump out of free space), as tests/test_fleet_failures.py's vehicle 2."""
+    from _worlds import PAPER_LAW
+
+    world = dn.World(150.0, (dn.Sphere((80.0, 0, 0), 5.0),))
+    up = dn.fleet.chord_attitude([0, 1.0, 0])
+    return dn.Scenario(world, dn.Pose((80.0, 8.0, 0), (0.3, 0.2, 1.2)),
+                       dn.Pose((80.0, 40.0, 0), up), k_u=k_u, duration=5.0, **PAPER_LAW)
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.parametrize(("k_u", "status"), [(1e308, dn.Status.DIVERGED),
+                                              (1e6, dn.Status.STEP_LIMIT)])
+def test_a_fleet_vehicle_view_that_stopped_is_no_more_trusted_than_its_single_run(k_u, status):
+    """A single run that diverged or reached the step limit is not trusted (its Lyapunov
+    check FAILED); the view of the same vehicle flown as a fleet (of one, or beside others)
+    said trusted: the fleet's step check passed, as it measures only the steps taken. Fails
+    without the view's own step check (FleetTrajectory.vehicle)."""
+    sc = _failing_vehicle(k_u)
+    single = dn.simulate(sc, engine="kernel", progress=False)
+    run = dn.simulate(sc, engine="fleet", progress=False)
+    view = run.vehicle(0)
+    assert single.status is view.status is status
+    assert not single.trusted and not view.trusted and not view.success
+    # one vehicle's line (the step limit's without its time_step / 2**20)
+    assert view.metrics["step_check"] == single.metrics["lyapunov_check"].split(",")[0]
+    assert run.metrics["step_check"] == "passed"  # the fleet's own check is the steps'
+
+
+@pytest.mark.xfail(strict=True, reason="the fleet engines' step check does not count the step "
+                                       "that made a contact (the vehicle's recorded state is "
+                                       "its last in free space): not fixed in review")
+def test_a_fleet_vehicle_that_jumped_out_of_free_space_is_not_trusted():
+    """Plain steps: the single run's first step jumps 10 units from a clearance of 2 into
+    the obstacle, and its Lyapunov check FAILED ("a step that jumped out of free space");
+    the fleet of one flies the same step, reports the contact, and its step check (and the
+    view's) passed: the contact is reported as a trusted collision."""
+    sc = _failing_vehicle(1e6)
+    single = dn.simulate(sc, engine="kernel", locate_switches=False, refine_steps=False,
+                         progress=False)
+    run = dn.simulate(sc, engine="fleet", refine_steps=False, progress=False)
+    assert single.status is run.vehicle(0).status
+    assert not single.trusted
+    assert not run.trusted and not run.vehicle(0).trusted

@@ -223,7 +223,9 @@ class FleetTrajectory(RunOutput):
         (:meth:`describe_metrics`, ``"vehicle"``) with ``final_time``, ``vehicle`` (its
         index), ``max_potential_increase`` (between its recorded samples: every step's
         when ``record_every`` is 1) and the fleet's ``step_check``: a fleet run whose step
-        check failed gives views that are not :attr:`~dipolarnav.Trajectory.trusted` either.
+        check failed gives views that are not :attr:`~dipolarnav.Trajectory.trusted` either,
+        nor is the view of a vehicle that stopped (``diverged``, ``step_limit``), as one
+        vehicle's run that ended so is not.
 
         Parameters
         ----------
@@ -272,12 +274,21 @@ class FleetTrajectory(RunOutput):
         rises = np.diff(V)
         rises = rises[np.isfinite(rises)]
         metrics.update(final_time=float(self.t[rows - 1]), vehicle=i,
-                       step_check=self.metrics.get("step_check", "passed"),
+                       step_check=self._vehicle_check(i),
                        max_potential_increase=float(rises.max()) if rises.size else -math.inf)
         return Trajectory(t=self.t[:rows], states=states, commands=commands,
                           potential=V, clearance=clearance,
                           nearest=nearest, yaw_rate=yaw_rate, status=self.status[i],
                           metrics=metrics, scenario=scenario)
+
+    def _vehicle_check(self, i: int) -> str:
+        """The step check of vehicle ``i``'s view: the fleet's, failed also when the vehicle
+        stopped (``diverged``, ``step_limit``), as one vehicle's Lyapunov check fails then
+        (the fleet's measures only the steps taken, and passes)."""
+        check = str(self.metrics.get("step_check", "passed"))
+        if check.startswith("FAILED"):
+            return check
+        return _STOPPED_CHECK.get(self.status[i], check)
 
     @staticmethod
     def describe_metrics() -> dict[str, dict[str, str]]:
@@ -376,6 +387,14 @@ def _flown_k(fleet) -> float | list[float]:
         return float(fleet.k)
     ks = [float(k) for k in fleet.resolved_ks]
     return ks[0] if len(set(ks)) == 1 else ks
+
+
+#: A stopped vehicle's view's step check (FleetTrajectory.vehicle), as one vehicle's
+#: Lyapunov check says it (engines._simulate).
+_STOPPED_CHECK = {
+    Status.DIVERGED: "FAILED: the run diverged (a non-finite state or command)",
+    Status.STEP_LIMIT: "FAILED: the field needs a step shorter than the integrator's shortest",
+}
 
 
 #: A vehicle's ending in words, by status (:func:`_vehicle_message`; any other: a timeout).
