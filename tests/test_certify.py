@@ -346,3 +346,30 @@ def test_one_criterion_for_a_given_k_of_one_vehicle_a_fleet_and_a_sweep(monkeypa
     with caplog.at_level("WARNING", logger="dipolarnav.sweep"):
         _sweep._warn_uncertified([s.replace(k=1.6), s.replace(k=1.5), s.replace(k=1.5)])
     assert [r.getMessage() for r in caplog.records] == [_sweep.uncertified_k_note(s.replace(k=1.5))]
+
+
+def test_a_fleet_sweep_warns_about_an_uncertified_k_as_run_does(monkeypatch, caplog, tmp_path):
+    """``dipolarnav run FLEET.toml`` warns about a given ``k`` for which the search finds
+    spurious minima of a vehicle's goal; a sweep of that fleet said nothing (only a sweep
+    of one vehicle warned). Now the same line, once per fleet world, goals and ``k``. Fails
+    without the fleet sweep's _warn_uncertified call (_fleet_sweep.fleet_columns)."""
+    from dipolarnav.experiments import _sweep
+    from dipolarnav.scenarios._k_warning import uncertified_k_warning
+
+    s = dn.load_scenario(EXAMPLE).replace(duration=0.5)
+    for k, warned in ((1.5, True), (2.5, False)):
+        fleet = dn.FleetScenario.of_one(s.replace(k=k))
+        (tmp_path / "fleet.toml").write_text(dn.scenario_to_toml(fleet))
+        design = dn.SweepDesign.from_text(
+            f'name = "f{k:g}"\nscenario = "fleet.toml"\nreplicates = 2\nchunk_size = 2\n',
+            source="sweep.toml", base_dir=tmp_path)
+        assert design.is_fleet
+        monkeypatch.setattr(_sweep, "_warned_worlds", set())
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="dipolarnav.sweep"):
+            dn.run_sweep(design, tmp_path / f"out{k:g}", progress=False)
+        lines = [r.getMessage() for r in caplog.records if "not certified" in r.getMessage()]
+        warning = uncertified_k_warning(fleet)
+        assert (warning is not None) is warned, k
+        assert lines == ([f"{design.scenario_for(design.run_info(0)).name}: {warning}"]
+                         if warned else []), k

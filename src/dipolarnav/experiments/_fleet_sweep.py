@@ -152,7 +152,7 @@ def _median(vehicles, key: str) -> float | None:
     return float(np.median(values)) if values else None
 
 
-def fleet_columns(design, infos, columns: dict[str, Any]) -> None:
+def fleet_columns(design, infos, columns: dict[str, Any], *, warn=None) -> None:
     """Simulate the fleets of the runs ``infos`` of a fleet sweep and add their
     :data:`FLEET_COLUMNS` to ``columns`` (the rows' ids and parameters, which
     :func:`dipolarnav.experiments._sweep.chunk_table` makes alike for both kinds of sweep).
@@ -170,14 +170,19 @@ def fleet_columns(design, infos, columns: dict[str, Any]) -> None:
     columns : dict
         Column name -> pyarrow array; a swept key of a metric's name (``coordination``)
         stays, the metric is it.
+    warn : callable, optional
+        Called with the chunk's fleets before they fly (the sweep's warning about a given
+        ``k`` that is not certified, :func:`dipolarnav.experiments._sweep._warn_uncertified`).
     """
     import pyarrow as pa
 
     from ..engines._fleet_simulate import simulate_fleet
 
+    fleets = [design.scenario_for(info) for info in infos]
+    if warn is not None:
+        warn(fleets)
     rows = []
-    for info in infos:
-        fleet = design.scenario_for(info)
+    for info, fleet in zip(infos, fleets, strict=True):
         traj = simulate_fleet(fleet, record_every=max(1, fleet.n_steps), threads=1,
                               progress=False)
         rows.append(fleet_row(traj, design.reproduce_command(info)))

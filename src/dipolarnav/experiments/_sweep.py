@@ -157,15 +157,22 @@ def uncertified_k_note(scenario) -> str | None:
 
 
 def _warn_uncertified(scenarios) -> None:
-    """Log :func:`uncertified_k_note` once per distinct world, goal and field in the process
-    (the ``dipolarnav.sweep`` logger: ``dipolarnav sweep`` prints it on stderr)."""
+    """Log :func:`uncertified_k_note` once per distinct world, goal (a fleet's: goals) and
+    field in the process (the ``dipolarnav.sweep`` logger: ``dipolarnav sweep`` prints it on
+    stderr), for the scenarios of a sweep of one vehicle or the fleets of a fleet sweep."""
     from ..model._certify import _key
+    from ..scenarios._fleet import FleetScenario
+    from ..scenarios._k_warning import FLEET_K_CHECKS
 
     log = logging.getLogger("dipolarnav.sweep")
     for s in scenarios:
         if s.k_source == "auto":
             continue
-        key = (_key(s.world, s.goal, s.vehicle_radius, s.eps, (), s.field_kind, 0, 0), s.k)
+        if isinstance(s, FleetScenario):  # the goals uncertified_k_warning checks
+            key = (tuple(_key(s.world, v.goal, v.radius, s.eps, (), s.field_kind, 0, 0)
+                         for v in s.vehicles[:FLEET_K_CHECKS]), s.k)
+        else:
+            key = (_key(s.world, s.goal, s.vehicle_radius, s.eps, (), s.field_kind, 0, 0), s.k)
         with _warned_lock:
             if key in _warned_worlds:
                 continue
@@ -198,7 +205,7 @@ def chunk_table(design: SweepDesign, chunk: int, *, workers: int = 1) -> pa.Tabl
     if design.is_fleet:
         from ._fleet_sweep import fleet_columns
 
-        fleet_columns(design, infos, columns)
+        fleet_columns(design, infos, columns, warn=_warn_uncertified)
     else:
         _vehicle_columns(design, infos, columns, workers)
     return pa.table(columns)
