@@ -233,3 +233,17 @@ def dataclasses_fields_unchanged() -> bool:
     import dataclasses
 
     return all(isinstance(f.type, str) for f in dataclasses.fields(dn.Scenario))
+
+
+def test_an_interrupted_sweep_keeps_its_notes_through_a_pickle(instances):
+    """``SweepInterrupted.__reduce__`` rebuilt the exception from its arguments alone: a note
+    added to it (``add_note``, in ``__dict__``, which the default reduce carries) was lost.
+    Fails with the reduce's state left out."""
+    import copy
+
+    err = instances["dipolarnav.SweepInterrupted"]
+    err = type(err)(err.result, err.resume_command)
+    err.add_note("while sweeping chunk 3")
+    for back in (pickle.loads(pickle.dumps(err)), copy.copy(err), copy.deepcopy(err)):
+        assert back.__notes__ == ["while sweeping chunk 3"]
+        assert back.resume_command == err.resume_command and str(back) == str(err)

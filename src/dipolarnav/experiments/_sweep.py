@@ -127,8 +127,9 @@ class SweepInterrupted(KeyboardInterrupt):
         self.resume_command = resume_command
 
     def __reduce__(self):
-        # The default rebuilds an exception from its message alone, which __init__ refuses.
-        return type(self), (self.result, self.resume_command)
+        # The default rebuilds an exception from its message alone, which __init__ refuses;
+        # the instance's dict goes along as the default's does (notes: add_note).
+        return type(self), (self.result, self.resume_command), self.__dict__
 
 
 # -- the results table -------------------------------------------------------------------
