@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 import dipolarnav as dn
 from dipolarnav import DipolarNavError, FleetScenario, ScenarioError
 from dipolarnav.engines._simulate import simulate as simulate_one
-from dipolarnav.fleet import simulate_fleet
+from dipolarnav.fleet import FleetVehicle, simulate_fleet
 
 
 def _short(law: str = "paper", **changes) -> dn.Scenario:
@@ -233,18 +233,27 @@ def test_a_fleet_vehicle_view_that_stopped_is_no_more_trusted_than_its_single_ru
     assert run.metrics["step_check"] == "passed"  # the fleet's own check is the steps'
 
 
-@pytest.mark.xfail(strict=True, reason="the fleet engines' step check does not count the step "
-                                       "that made a contact (the vehicle's recorded state is "
-                                       "its last in free space): not fixed in review")
 def test_a_fleet_vehicle_that_jumped_out_of_free_space_is_not_trusted():
     """Plain steps: the single run's first step jumps 10 units from a clearance of 2 into
     the obstacle, and its Lyapunov check FAILED ("a step that jumped out of free space");
-    the fleet of one flies the same step, reports the contact, and its step check (and the
-    view's) passed: the contact is reported as a trusted collision."""
+    the fleet of one flies the same step and finds the contact where a stage point left free
+    space: its step check (and the view's) FAILED too, on both fleet engines (it passed
+    before: the contact was reported as a trusted collision). Beside a second vehicle far
+    away, the same."""
     sc = _failing_vehicle(1e6)
     single = dn.simulate(sc, engine="kernel", locate_switches=False, refine_steps=False,
                          progress=False)
-    run = dn.simulate(sc, engine="fleet", refine_steps=False, progress=False)
-    assert single.status is run.vehicle(0).status
     assert not single.trusted
-    assert not run.trusted and not run.vehicle(0).trusted
+    far = FleetVehicle(dn.Pose((-80.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+                       dn.Pose((-80.0, 30.0, 0.0), (0.0, 0.0, 0.0)), k_u=5e-3)
+    one = FleetScenario.of_one(sc)
+    for fleet in (one, one.replace(vehicles=(*one.vehicles, far))):
+        for engine in ("compiled", "reference"):
+            run = simulate_fleet(fleet, refine_steps=False, engine=engine, progress=False)
+            assert run.status[0] is single.status  # a contact (here: the boundary)
+            assert single.status in (dn.Status.COLLIDED, dn.Status.LEFT_WORKSPACE)
+            assert run.metrics["step_check"].startswith(
+                "FAILED: a vehicle touched something inside a step whose RK4 stage points "
+                "left free space"), (engine, run.metrics["step_check"])
+            assert not run.trusted and not run.vehicle(0).trusted
+    # a contact made by a step of the flow stays a trusted collision: tests/test_fleet_failures.py

@@ -236,6 +236,7 @@ class _FleetLoop(_Chunked):
             "list_builds": int(self.facc[K.G_BUILDS]),
             "redone_steps": int(self.facc[K.G_REDONE]),
             "max_step_to_clearance": float(self.facc[K.G_MAX_RATIO]),
+            "jumps": int(self.facc[K.G_JUMPS]),
             "wall_time": self.wall, "engine": "compiled", "threads": threads,
         }
 

@@ -135,7 +135,8 @@ G_REDONE = 11  # (sub-)steps taken again because a vehicle outran its list's ski
 G_JAM = 12  # first time every vehicle on its way was stalled at once (NaN: never)
 G_JAMMED = 13  # 1.0 while they are (at the last check)
 G_REBUILD = 14  # 1.0: a chunk ended with the lists due to be built again (a vehicle left)
-N_FACC = 15
+G_JUMPS = 15  # vehicles whose step left free space inside it and touched (an RK4 stage point)
+N_FACC = 16
 
 # Per-vehicle scratch of a pass at the current state (obs[i, ...]).
 O_CLEAR = 0  # static clearance
@@ -1775,6 +1776,10 @@ def _resolve(n, S, NEW, finite, active, present, obs, acc, facc, hits, collision
             if gone:
                 present[i] = False
                 left = True
+                if not finite[i]:
+                    # Its contact was found where a stage point left free space (V = 1):
+                    # a step of the integrator, not of the flow, which never gets there.
+                    facc[G_JUMPS] += 1.0
             else:
                 acc[i, A_KIND] = -1.0  # diverged: a non-finite step away from any contact
                 obs[i, O_STOPPED] = 1.0

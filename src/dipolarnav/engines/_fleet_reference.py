@@ -490,6 +490,9 @@ class FleetReferenceRun:
         world from then on, seen by the others; the others left it.
     arrival_attitude : ndarray, shape (N, 3)
         The attitude at the first arrival (NaN: never arrived).
+    jumps : int
+        Vehicles whose contact was found inside a step whose stage points left free space
+        (a step of the integrator, not of the flow: the step check fails).
     """
 
     times: np.ndarray
@@ -507,6 +510,7 @@ class FleetReferenceRun:
     jam_time: float = math.nan
     stopped: np.ndarray | None = None
     arrival_attitude: np.ndarray | None = None
+    jumps: int = 0
 
     @property
     def all_reached(self) -> bool:
@@ -716,6 +720,8 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
                 j = int(what.split()[1])
                 run.min_gap, run.min_gap_pair, run.min_gap_time = gap, (min(i, j), max(i, j)), t
         for i, what in gone.items():
+            if not finite[i]:
+                run.jumps += 1
             leave(i, what, t)
             new[i] = state[i]  # its last state in free space
         state = new

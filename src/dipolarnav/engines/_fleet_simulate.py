@@ -229,6 +229,7 @@ def _reference_raw(fleet: FleetScenario, record_every: int, until_all_arrived: b
         "collisions": run.collisions, "deadlock": run.deadlock, "jam_time": run.jam_time,
         "steps": T - 1,
         "refined_steps": 0, "max_step_to_clearance": _step_ratio(c, run, active, present),
+        "jumps": run.jumps,
         "wall_time": wall, "engine": "reference", "threads": 1,
     }
 

@@ -377,7 +377,9 @@ RAW_KEYS = (
     "rate_samples",    # (N,) how many
     "peak_speed",      # (N,)
     "min_gap", "min_gap_pair", "min_gap_time", "conflicts", "collisions", "deadlock", "jam_time",
-    "steps", "refined_steps", "max_step_to_clearance", "wall_time", "engine", "threads",
+    "steps", "refined_steps", "max_step_to_clearance",
+    "jumps",           # vehicles whose contact was found where a stage point left free space
+    "wall_time", "engine", "threads",
 )
 
 
@@ -420,6 +422,27 @@ def _vehicle_message(status: Status, contact: str | None, arrival: float, end: f
                                              "{error:.3f} from its goal")
     return template.format(contact=contact, arrival=arrival, end=end, final_time=final_time,
                            error=error)
+
+
+def _step_check(raw: dict[str, Any]) -> str:
+    """The fleet's step check (``step_check``) from an engine's raw arrays: failed by a
+    contact found where an RK4 stage point left free space (``jumps``: a step of the
+    integrator, which the flow, along which ``V < 1`` does not rise, never takes; as one
+    vehicle's Lyapunov check fails for a contact made by a jump), else by a step longer
+    than the room it started from."""
+    jumps = int(raw.get("jumps", 0))
+    if jumps:
+        who = "a vehicle" if jumps == 1 else f"{jumps} vehicles"
+        return (f"FAILED: {who} touched something inside a step whose RK4 stage points left "
+                f"free space: the integrator jumped there, the flow (V < 1, never rising) "
+                f"cannot; the time step is too coarse for these speeds")
+    ratio = raw["max_step_to_clearance"]
+    if ratio <= 1.0:
+        return "passed"
+    return (f"FAILED: a step moved a vehicle {ratio:.3g} times the room it started from (its "
+            f"clearance, half its gap to the nearest vehicle), so its path between two states "
+            f"may cross an obstacle or another vehicle; the time step is too coarse for these "
+            f"speeds")
 
 
 def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajectory:
@@ -555,11 +578,7 @@ def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajecto
         "cooperation_threshold": fleet.cooperation_threshold,
         "refined_steps": int(raw["refined_steps"]),
         "max_step_to_clearance": float(raw["max_step_to_clearance"]),
-        "step_check": ("passed" if raw["max_step_to_clearance"] <= 1.0 else
-                       f"FAILED: a step moved a vehicle {raw['max_step_to_clearance']:.3g} times "
-                       f"the room it started from (its clearance, half its gap to the nearest "
-                       f"vehicle), so its path between two states may cross an obstacle or "
-                       f"another vehicle; the time step is too coarse for these speeds"),
+        "step_check": _step_check(raw),
         "steps": int(raw["steps"]),
         "time_step": fleet.time_step,
         "engine": raw["engine"],
