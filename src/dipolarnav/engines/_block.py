@@ -252,7 +252,7 @@ def _law_block(n, Z, params, law):
         s3, c3 = vsincos(Z[_T + 5 * _STRIDE + v])
         F1 = speed(gamma, gx * gx + gy * gy + gz * gz, k_u, k_z, k_l, max_speed, approach_rate)
         u = -Z[_HOLD + v] * F1
-        hx, hy, hz = K.heading_of(c2, s2, c3, s3)
+        hx, hy, hz = K.heading_vector(c2, s2, c3, s3)
         Z[_KD + v] = hx * u
         Z[_KD + _STRIDE + v] = hy * u
         Z[_KD + 2 * _STRIDE + v] = hz * u

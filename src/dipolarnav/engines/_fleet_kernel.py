@@ -79,7 +79,7 @@ from ._kernel import (
     field_value,
     goal_terms,
     gradient_of,
-    heading_of,
+    heading_vector,
     obstacle_term,
     static_terms,
     times_factor,
@@ -600,7 +600,7 @@ def vehicle_derivative(i, s, P, obstacles, radii, Q, fl, nbr_start, nbr, out, Z,
     xn = params[3] * dx + params[4] * dy + params[5] * dz
     side = 1.0 if xn >= 0.0 else -1.0
     F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params)
-    hx, hy, hz = heading_of(c2, s2, c3, s3)
+    hx, hy, hz = heading_vector(c2, s2, c3, s3)
     hg = hx * gx + hy * gy + hz * gz
     w1, w2, w3 = attitude_rates(s[3], s[4], s[5], c2, s2, c3, s3, gx, gy, gz, side, params, law)
     if hg >= 0.0:
@@ -891,7 +891,7 @@ def _law_lanes(m, Z, law):
         F1 = Z[_F1 + v]
         s2, c2 = vsincos(Z[_A2 + v])
         s3, c3 = vsincos(Z[_A3 + v])
-        hx, hy, hz = heading_of(c2, s2, c3, s3)
+        hx, hy, hz = heading_vector(c2, s2, c3, s3)
         hg = hx * gx + hy * gy + hz * gz
         u = -F1 if hg >= 0.0 else F1
         u = math.nan if hg != hg else u  # hg NaN: outside free space

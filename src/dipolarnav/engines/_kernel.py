@@ -247,7 +247,7 @@ def goal_terms(dx, dy, dz, nx, ny, nz, eps, w):
 
 
 @_inlined
-def heading_of(c2, s2, c3, s3):
+def heading_vector(c2, s2, c3, s3):
     r"""The heading :math:`h = (c_3 c_2,\; s_3 c_2,\; -s_2)` from the sines and cosines of the
     elevation and azimuth: the model's velocity is :math:`u h`, and :math:`h \cdot \nabla V`
     the law's switching function. One definition for every engine (the per-run kernel, the
@@ -555,13 +555,13 @@ def _law_inlined(x, y, z, a1, a2, a3, c2, s2, c3, s3, params, obstacles, hold_u,
     else:
         side = 1.0 if xn >= 0.0 else -1.0
     F1 = speed_bound(dx * dx + dy * dy + dz * dz, gx * gx + gy * gy + gz * gz, params)
-    hx, hy, hz = heading_of(c2, s2, c3, s3)
+    hx, hy, hz = heading_vector(c2, s2, c3, s3)
     hg = hx * gx + hy * gy + hz * gz
     w1, w2, w3 = attitude_rates(a1, a2, a3, c2, s2, c3, s3, gx, gy, gz, side, params, law)
     if hold_u == SLIDE:
         # d(hg)/dt = rot + curv * u; choose u so that d(hg)/dt = -params[15] * hg.
         rot = _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3)
-        curv = curvature_along(x, y, z, *heading_of(c2, s2, c3, s3), params, obstacles)
+        curv = curvature_along(x, y, z, *heading_vector(c2, s2, c3, s3), params, obstacles)
         u = -(rot + params[15] * hg) / curv if curv > 0.0 else (-F1 if hg >= 0.0 else F1)
         if u > F1:
             u = F1
@@ -592,7 +592,7 @@ def sliding_terms(s, params, obstacles, side, law):
     s3 = math.sin(s[5])
     w1, w2, w3 = attitude_rates(s[3], s[4], s[5], c2, s2, c3, s3, gx, gy, gz, side, params, law)
     rot = _turning_rate(c2, s2, c3, s3, gx, gy, gz, w2, w3)
-    curv = curvature_along(x, y, z, *heading_of(c2, s2, c3, s3), params, obstacles)
+    curv = curvature_along(x, y, z, *heading_vector(c2, s2, c3, s3), params, obstacles)
     dx = x - params[0]
     dy = y - params[1]
     dz = z - params[2]
@@ -615,7 +615,7 @@ def _closed_loop(x, y, z, a1, a2, a3, params, obstacles, hold_u, hold_side, law)
     s3 = math.sin(a3)
     u, w1, w2, w3, V, hg, xn = _law_inlined(x, y, z, a1, a2, a3, c2, s2, c3, s3, params,
                                             obstacles, hold_u, hold_side, law)
-    hx, hy, hz = heading_of(c2, s2, c3, s3)
+    hx, hy, hz = heading_vector(c2, s2, c3, s3)
     return hx * u, hy * u, hz * u, w1, w2, w3, u, w1, w2, w3, V, hg, xn
 
 

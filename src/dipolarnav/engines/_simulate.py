@@ -21,7 +21,7 @@ from ..laws._dispatch import law_tag, tag_for
 from ..model._angles import heading_of, wrap_angle
 from ..model._limits import check_flag, check_recording
 from ..model.kinematics import heading
-from ..results._trajectory import Status, Trajectory
+from ..results._trajectory import STOPPED_CHECK, Status, Trajectory
 from ..scenarios._scenario import Scenario
 from . import _kernel
 
@@ -504,10 +504,9 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         lyapunov = (f"FAILED: the run touched {'the boundary' if to < 0 else f'obstacle {to}'}, "
                     f"which a run along which V does not rise cannot do (V = 1 there)")
     elif status is _DIVERGED:
-        lyapunov = "FAILED: the run diverged (a non-finite state or command)"
+        lyapunov = STOPPED_CHECK[_DIVERGED]
     elif status is _STEP_LIMIT:
-        lyapunov = (f"FAILED: the field needs a step shorter than the integrator's shortest, "
-                    f"time_step / 2**{max_halvings}")
+        lyapunov = f"{STOPPED_CHECK[_STEP_LIMIT]}, time_step / 2**{max_halvings}"
     elif steps == 0:
         # Only a start already at the goal ends before its first step without failing above.
         lyapunov = "passed (no step to check: the run started at the goal)"

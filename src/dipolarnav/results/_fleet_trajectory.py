@@ -11,7 +11,17 @@ import numpy as np
 
 from ..scenarios._fleet import FleetScenario
 from ._run_folder import FLEET_TRAJECTORY_COLUMNS, RunLayout
-from ._trajectory import Ending, RunOutput, Status, Trajectory, _jsonable, _saved, _text, key_lines
+from ._trajectory import (
+    STOPPED_CHECK,
+    Ending,
+    RunOutput,
+    Status,
+    Trajectory,
+    _jsonable,
+    _saved,
+    _text,
+    key_lines,
+)
 
 __all__ = ["RUN_LAYOUT", "FleetOutcome", "FleetTrajectory", "fleet_separations"]
 
@@ -288,7 +298,7 @@ class FleetTrajectory(RunOutput):
         check = str(self.metrics.get("step_check", "passed"))
         if check.startswith("FAILED"):
             return check
-        return _STOPPED_CHECK.get(self.status[i], check)
+        return STOPPED_CHECK.get(self.status[i], check)
 
     @staticmethod
     def describe_metrics() -> dict[str, dict[str, str]]:
@@ -389,14 +399,6 @@ def _flown_k(fleet) -> float | list[float]:
         return float(fleet.k)
     ks = [float(k) for k in fleet.resolved_ks]
     return ks[0] if len(set(ks)) == 1 else ks
-
-
-#: A stopped vehicle's view's step check (FleetTrajectory.vehicle), as one vehicle's
-#: Lyapunov check says it (engines._simulate).
-_STOPPED_CHECK = {
-    Status.DIVERGED: "FAILED: the run diverged (a non-finite state or command)",
-    Status.STEP_LIMIT: "FAILED: the field needs a step shorter than the integrator's shortest",
-}
 
 
 #: A vehicle's ending in words, by status (:func:`_vehicle_message`; any other: a timeout).

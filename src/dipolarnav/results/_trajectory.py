@@ -121,6 +121,15 @@ _METRIC_DOC = {
 }
 
 
+#: The numerical check of a run that stopped, as one vehicle's Lyapunov check says it
+#: (:mod:`dipolarnav.engines._simulate`, the step limit's line then naming the shortest step)
+#: and a stopped fleet vehicle's view (:meth:`~dipolarnav.fleet.FleetTrajectory.vehicle`).
+STOPPED_CHECK = {
+    Status.DIVERGED: "FAILED: the run diverged (a non-finite state or command)",
+    Status.STEP_LIMIT: "FAILED: the field needs a step shorter than the integrator's shortest",
+}
+
+
 class RunOutput:
     """What one vehicle's result and a fleet's share: unpacking into ``(t, states)``, the
     numerical check, and the files of a run folder, written from :meth:`columns` and
