@@ -23,8 +23,8 @@ import platform
 import numba
 import numpy as np
 
-from dipolarnav import World
-from dipolarnav.fleet import FleetScenario, FleetVehicle, chord_attitude, simulate_fleet
+from dipolarnav import Scenario, Vehicle, World
+from dipolarnav.fleet import chord_attitude, simulate_fleet
 from dipolarnav.model._world import Pose
 
 #: Steps timed per run: the first second of every fleet, before any vehicle arrives (at its
@@ -34,7 +34,7 @@ STEPS = 100
 
 
 def lattice_fleet(n: int, *, neighbours: float = 10.0, sensing_radius: float = 20.0,
-                  seed: int = 0) -> FleetScenario:
+                  seed: int = 0) -> Scenario:
     """``n`` vehicles at a density of ``neighbours`` per sensing sphere."""
     rng = np.random.default_rng(seed)
     spacing = (4.0 / 3.0 * math.pi * sensing_radius**3 / neighbours) ** (1.0 / 3.0)
@@ -61,12 +61,12 @@ def lattice_fleet(n: int, *, neighbours: float = 10.0, sensing_radius: float = 2
     for p, q in zip(starts, goals, strict=True):
         d = q - p if np.linalg.norm(q - p) > 0 else np.array([1.0, 0.0, 0.0])
         att = chord_attitude(d)
-        vehicles.append(FleetVehicle(Pose(p, att), Pose(q, att)))
-    return FleetScenario(World(radius, []), tuple(vehicles), sensing_radius=sensing_radius,
+        vehicles.append(Vehicle(Pose(p, att), Pose(q, att)))
+    return Scenario(World(radius, []), tuple(vehicles), sensing_radius=sensing_radius,
                          name=f"lattice-{n}")
 
 
-def per_vehicle_step(fleet: FleetScenario, steps: int, repeats: int, **options) -> float:
+def per_vehicle_step(fleet: Scenario, steps: int, repeats: int, **options) -> float:
     """Wall time per vehicle-step [s] of ``steps`` steps after the first: the best of
     ``repeats`` runs of ``steps + 1`` steps, less the best of ``repeats`` runs of one step.
     The first step of a run allocates and first touches its buffers and builds the first

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import sys
 
+import dipolarnav as dn
 from dipolarnav import fleet
 
 DEFAULT = ("2:20", "8:20", "16:20", "32:20", "32:8", "64:10", "64:20", "128:20", "256:20")
@@ -30,7 +31,7 @@ PROTOTYPE = {(2, 20.0): (True, 20.7, 8.9), (8, 20.0): (True, 22.5, 9.7),
 MODES = {"plain": False, "guarded": True}
 
 
-def swap(n: int, sensing_radius: float) -> fleet.FleetScenario:
+def swap(n: int, sensing_radius: float) -> dn.Scenario:
     return fleet.antipodal(n, 60.0, sensing_radius=sensing_radius, k=4.0, eps=0.1, k_u=5e-3,
                            k_z=2e4, k_phi=8.0, time_step=0.01, duration=250.0)
 

@@ -2,7 +2,7 @@
 
 ``fleet.crossing(streams, per_stream)`` (streams of vehicles 10 apart, one behind the other,
 whose straight paths cross at the origin; R = 150, no obstacles) with the
-:class:`~dipolarnav.fleet.FleetScenario` defaults, flown for the whole 250 s
+:class:`~dipolarnav.Scenario` defaults, flown for the whole 250 s
 (``until_all_arrived=False``, so that ``reached`` means "at its goal at the end"), once with
 ``X = "auto"`` (the default) and once with ``X = 0.5``. The goals of a stream are 10 apart,
 within each other's sensing radius (20): with ``X = 0.5`` the parked vehicles push each

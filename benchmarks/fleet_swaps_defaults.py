@@ -1,7 +1,7 @@
 """The antipodal swap, N = 2 ... 256, with the defaults that arrive.
 
 ``fleet.antipodal(n, 60, sensing_radius=d_s, duration=250)`` in ``R = 150`` without
-obstacles, each vehicle with the :class:`~dipolarnav.fleet.FleetScenario` defaults
+obstacles, each vehicle with the :class:`~dipolarnav.Scenario` defaults
 (``k = "auto"``, ``max_speed = "auto"``, ``k_l = 0.05``, ``approach_rate = 0.5``), flown for
 the whole 250 s (``until_all_arrived=False``), so that ``reached`` means "at its goal at the
 end". Printed per swap: the outcome, how many reached and stayed, left their goal, collided;

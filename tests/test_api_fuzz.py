@@ -103,7 +103,9 @@ def _targets(folder: Path, sweep_dir: Path, run_dir: Path, table) -> dict:
                                           "max_rates", "level_angle", "k_l", "duration",
                                           "time_step", "position_tolerance",
                                           "heading_tolerance", "stall_window",
-                                          "stall_tolerance", "name", "description"]),
+                                          "stall_tolerance", "name", "description",
+                                          "vehicles", "sensing_radius", "Y", "X",
+                                          "coordination"]),
         "DipolarField": (dn.DipolarField, dict(world=PAPER.world, goal=PAPER.goal,
                                                vehicle_radius=1.0, k=4.0, eps=0.1),
                          ["world", "goal", "vehicle_radius", "k", "eps"]),
@@ -120,7 +122,7 @@ def _targets(folder: Path, sweep_dir: Path, run_dir: Path, table) -> dict:
                                               "max_rates", "level_angle", "k_l",
                                               "stall_window", "duration", "time_step",
                                               "position_tolerance", "name", "description"]),
-        "FleetVehicle": (dn.FleetVehicle, dict(start=FLEET.vehicles[0].start,
+        "Vehicle": (dn.Vehicle, dict(start=FLEET.vehicles[0].start,
                                                goal=FLEET.vehicles[0].goal),
                          ["start", "goal", "radius", "k_u", "k_z", "k_phi"]),
         "SweepDesign.from_text": (dn.SweepDesign.from_text, dict(text=TINY_SWEEP),
@@ -231,7 +233,7 @@ def call_once(targets: dict, name: str, option: str, value, folder: Path):
 NAMES = ["simulate", "simulate_batch", "simulate_fleet", "critical_points", "find_k", "certify_k",
          "load_results", "load_run", "load_scenario", "scenario_to_toml", "run_sweep",
          "summarize", "World", "Sphere", "Pose", "Scenario", "DipolarField", "ClassicField",
-         "DipolarController", "FleetScenario", "FleetVehicle", "SweepDesign.from_text",
+         "DipolarController", "FleetScenario", "Vehicle", "SweepDesign.from_text",
          "fleet.antipodal", "fleet.crossing", "fleet.random_fleet", "fleet.chord_attitude",
          "fleet.fleet_commands", "fleet.fleet_derivative", "fleet.fleet_field",
          "fleet.fleet_to_data", "fleet.fleet_to_toml", "fleet.parse_fleet",
@@ -246,7 +248,8 @@ def test_every_public_function_and_class_is_a_target():
                "KCertificate",
                "Status", "SweepInterrupted", "SweepResult", "SweepSummary", "Trajectory",
                "FleetTrajectory", "DipolarNavError", "FlatFieldWarning", "FreeSpaceError",
-               "ScenarioError", "json_schema", "SweepDesign"}
+               "ScenarioError", "json_schema", "SweepDesign",
+               "FleetVehicle"}  # the old name of Vehicle, a thin alias
     modules = {"fleet", "kinematics", "laws", "scenarios", "worlds"}
     untested = [n for n in dn.__all__ if n not in NAMES and n not in results | modules]
     assert untested == []

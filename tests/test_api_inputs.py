@@ -138,9 +138,9 @@ def test_k_phi_takes_one_or_three_positive_numbers():
 
 # -- 3. the wrong kind of object --------------------------------------------------------------
 @pytest.mark.parametrize("call, text", [
-    (lambda: dn.simulate(None), r"simulate\(\) takes a Scenario or a FleetScenario, got NoneType; for the "
+    (lambda: dn.simulate(None), r"simulate\(\) takes a Scenario, got NoneType; for the "
                                 r"built-in one use dn.scenarios.paper\(\)"),
-    (lambda: dn.simulate("paper"), r"simulate\(\) takes a Scenario or a FleetScenario, got str"),
+    (lambda: dn.simulate("paper"), r"simulate\(\) takes a Scenario, got str"),
     (lambda: dn.simulate_batch(None), r"simulate_batch\(\) takes a Scenario, got NoneType"),
     (lambda: dn.simulate_batch("paper"), r"simulate_batch\(\) takes a Scenario, got str"),
     (lambda: dn.worlds.random_start(0, None), r"random_start\(\) takes a World, got NoneType"),

@@ -16,7 +16,7 @@ import dipolarnav as dn
 from dipolarnav.model import _certify
 from dipolarnav.model._certify import KCertificate, certify_k, spurious_minima_count
 from dipolarnav.scenarios._file import parse_with_settings, read_scenario_data
-from dipolarnav.scenarios._fleet import FLEET_AUTO_K
+from dipolarnav.scenarios._scenario import FLEET_AUTO_K
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "spurious_minimum.toml"
@@ -332,15 +332,24 @@ def test_one_criterion_for_a_given_k_of_one_vehicle_a_fleet_and_a_sweep(monkeypa
         one = s.replace(k=k)
         assert uncertified_goals(s.world, [(s.goal, s.vehicle_radius)], s.eps, k) == found
         warning = uncertified_k_warning(one)
-        fleet_warning = uncertified_k_warning(dn.FleetScenario.of_one(one))
+        pair = dn.Scenario(one.world, vehicles=[dn.Vehicle(one.start, one.goal),
+                                                dn.Vehicle(one.goal, one.start)], k=k)
+        fleet_warning = uncertified_k_warning(pair.replace(vehicles=pair.vehicles[:1]))
+        assert fleet_warning == warning  # a fleet of one is the scenario of one vehicle
+        # A fleet's line names the vehicles whose goals the search finds minima for.
+        bad = [i for i, _ in uncertified_goals(one.world, [(v.goal, v.radius)
+                                                            for v in pair.vehicles], one.eps, k)]
+        fleet_warning = uncertified_k_warning(pair)
+        assert (fleet_warning is None) == (not bad) and (0 in bad) == bool(found)
+        if bad:
+            assert fleet_warning.startswith(f"field.k = {k:g} is not certified for the goals "
+                                            f"of vehicles {', '.join(map(str, bad))} (")
         note = _sweep.uncertified_k_note(one)
-        assert (warning is None) == (fleet_warning is None) == (note is None) == (not found), k
+        assert (warning is None) == (note is None) == (not found), k
         if found:
             assert note == f"{s.name}: {warning}"
             assert warning.startswith("field.k = 1.5 is not certified for this world (the "
                                       "search found 1 spurious minimum")
-            assert fleet_warning.startswith("field.k = 1.5 is not certified for the goals of "
-                                            "vehicles 0 (")
     # What the sweep logs, once per world: only the k the search finds minima for.
     monkeypatch.setattr(_sweep, "_warned_worlds", set())
     with caplog.at_level("WARNING", logger="dipolarnav.sweep"):
@@ -358,8 +367,8 @@ def test_a_fleet_sweep_warns_about_an_uncertified_k_as_run_does(monkeypatch, cap
 
     s = dn.load_scenario(EXAMPLE).replace(duration=0.5)
     for k, warned in ((1.5, True), (2.5, False)):
-        fleet = dn.FleetScenario.of_one(s.replace(k=k))
-        (tmp_path / "fleet.toml").write_text(dn.scenario_to_toml(fleet))
+        fleet = s.replace(k=k)
+        (tmp_path / "fleet.toml").write_text(dn.fleet.fleet_to_toml(fleet))  # vehicle listed
         design = dn.SweepDesign.from_text(
             f'name = "f{k:g}"\nscenario = "fleet.toml"\nreplicates = 2\nchunk_size = 2\n',
             source="sweep.toml", base_dir=tmp_path)

@@ -167,7 +167,9 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path):
         assert built.is_file(), page.name
     api = (site / "api" / "index.html").read_text(encoding="utf-8")
     for name in dn.__all__:
-        if name[0].isupper() or callable(getattr(dn, name)):
+        if name in dn._ALIASES:  # an old name, said in the text (docs/api.md, "Fleets")
+            assert name in api, name
+        elif name[0].isupper() or callable(getattr(dn, name)):
             assert f'id="dipolarnav.{name}"' in api, name
     assert 'id="dipolarnav.plotting.field_figure"' in api and 'id="dipolarnav.viewer.write_html"' in api
     assert ":class:<code>" not in api and "<p>.. math::" not in api  # tidied by docs/_hooks

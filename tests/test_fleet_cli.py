@@ -304,9 +304,14 @@ def test_no_refine_steps_reaches_the_fleet_kernel(tmp_path, capsys):
 
 
 def test_engine_is_for_fleets_and_field_check_are_for_one_vehicle(arrive, tmp_path, capsys):
-    code, _, err = run("run", "paper", "--engine", "reference", "--out", tmp_path / "p",
-                       capsys=capsys)
-    assert code == 2 and "--engine: only for a fleet file" in err
+    # One vehicle on the reference engine is flown as a fleet of one, and written so.
+    code, _, err = run("run", "paper", "--engine", "reference", "--duration", "0.1",
+                       "--no-figures", "--quiet", "--out", tmp_path / "p", capsys=capsys)
+    assert code == 1 and err.startswith("dipolarnav: timeout: "), err
+    assert isinstance(dn.load_run(tmp_path / "p"), dn.FleetTrajectory)
+    code, _, err = run("run", "paper", "--engine", "reference", "--no-locate-switches",
+                       "--out", tmp_path / "q", capsys=capsys)
+    assert code == 2 and "--no-locate-switches: only for one vehicle on the compiled" in err
     for command in ("field", "check"):
         code, _, err = run(command, arrive, capsys=capsys)
         assert code == 2
@@ -393,9 +398,11 @@ def test_one_vehicle_and_a_fleet_of_one_take_the_same_path(arrive, tmp_path, mon
                               capsys=capsys)
         assert code == 1 and "viewer.html" in text, err
         assert run("view", tmp_path / name, capsys=capsys)[0] == 0
-    assert simulated == [("Scenario", "auto"), ("FleetScenario", "auto"),
-                         ("FleetScenario", "reference"), ("FleetScenario", "reference")]
-    assert pages == ["Trajectory", "Trajectory", "FleetTrajectory", "FleetTrajectory",
+    # A fleet file of one vehicle is a scenario of one: the per-run kernel flies it unless
+    # an engine of the fleet's is named.
+    assert simulated == [("Scenario", "auto"), ("Scenario", "auto"),
+                         ("Scenario", "reference"), ("Scenario", "reference")]
+    assert pages == ["Trajectory", "Trajectory", "Trajectory", "Trajectory",
                      "FleetTrajectory", "FleetTrajectory", "FleetTrajectory",
                      "FleetTrajectory"]
     # the fleet of one's run, read back, draws the page the run wrote

@@ -153,14 +153,17 @@ def test_a_file_name_replaces_the_generator_name():
 
 
 def test_format_defaults_are_the_classes_and_generators_defaults():
-    defaults = {f.name: f.default for f in FleetScenario.__dataclass_fields__.values()}
+    defaults = {key: p.default for key, p in inspect.signature(FleetScenario).parameters.items()}
     attributes = {"field": {"kind": "field_kind"}}
     for table, keys in FLEET_FORMAT.items():
         for key, spec in keys.items():
             attr = attributes.get(table, {}).get(key, key)
+            # A fleet file without a name is named "fleet" (a scenario built in code, and a
+            # file of one vehicle, "scenario").
             if attr in defaults and spec.default is not None and not isinstance(
-                    spec.default, list) and table != "world":
+                    spec.default, list) and table != "world" and attr != "name":
                 assert spec.default == defaults[attr], (table, key)
+    assert FLEET_FORMAT[""]["name"].default == "fleet"
     assert FLEET_FORMAT["controller"]["k_phi"].default == list(defaults["k_phi"])
     vehicle = {f.name: f.default for f in FleetVehicle.__dataclass_fields__.values()}
     for key, spec in VEHICLE_FORMAT.items():
@@ -209,7 +212,7 @@ def test_generator_files_written_back_read_the_same(example):
 
 
 def test_scenario_to_toml_refuses_other_objects():
-    with pytest.raises(TypeError, match="Scenario or a FleetScenario"):
+    with pytest.raises(TypeError, match="takes a Scenario, got str"):
         dn.scenario_to_toml("fleet")
 
 
@@ -466,7 +469,7 @@ def test_docstring_examples_run(monkeypatch):
 @pytest.mark.parametrize("seed", range(20))
 def test_touching_pairs_are_the_brute_force_ones(seed):
     """The k-d tree check of overlaps against every pair, with exact contacts included."""
-    from dipolarnav.scenarios._fleet import _touching_pairs
+    from dipolarnav.scenarios._scenario import _touching_pairs
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(2, 60))

@@ -580,8 +580,8 @@ def test_the_result_table_files_and_repr(tmp_path):
 
 def test_inputs_are_checked():
     f = fleet.antipodal(2, 20.0)
-    with pytest.raises(TypeError, match="FleetScenario"):
-        simulate_fleet(dn.scenarios.paper())
+    with pytest.raises(TypeError, match="takes a Scenario, got str"):
+        simulate_fleet("paper")
     for kwargs, key in [({"record_every": 0}, "record_every"), ({"engine": "gpu"}, "engine"),
                         ({"threads": 0}, "threads"), ({"duration": -1.0}, "duration")]:
         with pytest.raises(dn.ScenarioError, match=key):

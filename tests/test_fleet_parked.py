@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from dipolarnav import ScenarioError, fleet, load_scenario
 from dipolarnav.fleet import FleetOutcome, fleet_field, simulate_fleet
-from dipolarnav.scenarios._fleet import AUTO_X_FRACTION, AUTO_X_MAX
+from dipolarnav.scenarios._scenario import AUTO_X_FRACTION, AUTO_X_MAX
 
 
 def goals_of(f) -> np.ndarray:

@@ -516,10 +516,10 @@ def test_a_sensing_radius_not_larger_than_two_vehicles_is_one_line():
 
 
 @pytest.mark.parametrize(("changes", "line"), [
-    (dict(vehicles=()), "vehicles: a fleet needs at least one vehicle"),
+    (dict(vehicles=()), "vehicles: a scenario needs at least one vehicle"),
     (dict(vehicles=FleetVehicle(Pose(), Pose((5.0, 0, 0)))),
-     "vehicles: must be a sequence of FleetVehicle, got FleetVehicle"),
-    (dict(vehicles=(Pose(),)), "vehicles[0]: must be a FleetVehicle, got Pose"),
+     "vehicles: must be a sequence of Vehicle, got Vehicle"),
+    (dict(vehicles=(Pose(),)), "vehicles[0]: must be a Vehicle, got Pose"),
     (dict(world="big"), "world: must be a World, got str"),
     (dict(X=1.5), "X: must be at most 1"),
     (dict(X=0.0), "X: must be positive, got 0"),

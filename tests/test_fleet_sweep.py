@@ -361,11 +361,11 @@ def test_a_sweep_of_one_vehicle_and_of_a_fleet_of_one_take_the_same_path(tmp_pat
     fleet of one gives the same ids and parameter columns, the same groups by parameter, the
     same failed runs, and failures.csv the same columns before each kind's own."""
     from dipolarnav.experiments._sweep_summary import _Summary
-    from dipolarnav.fleet import FleetScenario
+    from dipolarnav.fleet import fleet_to_toml
 
     paper = dn.scenarios.paper()
     (tmp_path / "one.toml").write_text(dn._files.scenario_to_toml(paper))
-    (tmp_path / "fleet.toml").write_text(dn._files.scenario_to_toml(FleetScenario.of_one(paper)))
+    (tmp_path / "fleet.toml").write_text(fleet_to_toml(paper))  # its vehicle listed
     text = ('name = "{}"\nscenario = "{}.toml"\nseed = 1\nreplicates = 1\nchunk_size = 4\n\n'
             '[grid]\n"simulation.duration" = [5.0, 250.0]\n"field.eps" = [0.05, 0.1]\n')
     tables, summaries = [], []

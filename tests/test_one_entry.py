@@ -120,7 +120,7 @@ def test_refusals_of_the_shape_of_the_work():
         dn.simulate(dn.fleet.antipodal(2, 20.0), engine="kernel")
     with pytest.raises(ScenarioError, match="heading_tolerance: a fleet has none"):
         dn.simulate(_short(heading_tolerance=math.radians(10)), engine="fleet")
-    with pytest.raises(TypeError, match="takes a Scenario or a FleetScenario, got str"):
+    with pytest.raises(TypeError, match="takes a Scenario, got str"):
         dn.simulate("paper.toml")
     # a NumPy boolean is a boolean (the engines' own check_flag)
     sc = _short().replace(duration=20.0)

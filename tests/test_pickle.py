@@ -29,6 +29,8 @@ def exported_classes() -> dict[str, type]:
     out = {}
     for namespace in NAMESPACES:
         for name in namespace.__all__:
+            if name in getattr(namespace, "_ALIASES", ()):  # an old name (FleetScenario)
+                continue
             cls = getattr(namespace, name)
             if isinstance(cls, type) and cls.__module__.startswith("dipolarnav") \
                     and cls not in out.values():
@@ -40,7 +42,7 @@ def test_every_exported_class_names_its_public_namespace():
     """Fails for a class left with its private module as ``__module__`` (pickle would
     record the private path), or one whose public path does not find it."""
     classes = exported_classes()
-    assert len(classes) == 30  # 26 of dipolarnav, 4 more of dipolarnav.fleet
+    assert len(classes) == 29  # 25 of dipolarnav, 4 more of dipolarnav.fleet
     for path, cls in classes.items():
         assert f"{cls.__module__}.{cls.__qualname__}" == path
         assert getattr(sys.modules[cls.__module__], cls.__qualname__) is cls
@@ -110,7 +112,7 @@ def instances(tmp_path_factory) -> dict[str, object]:
 
 #: The classes whose ``==`` compares values (the others': identity, or their parts').
 BY_VALUE = ("dipolarnav.Scenario", "dipolarnav.World", "dipolarnav.Pose", "dipolarnav.Sphere",
-            "dipolarnav.FleetScenario", "dipolarnav.FleetVehicle", "dipolarnav.Status",
+            "dipolarnav.Vehicle", "dipolarnav.Status",
             "dipolarnav.fleet.FleetOutcome")
 
 

@@ -27,7 +27,7 @@ from .engines._simulation import simulate
 from .experiments._sweep import SweepInterrupted, SweepResult, load_results, run_sweep, summarize
 from .experiments._sweep_design import SweepDesign
 from .experiments._sweep_summary import SweepSummary
-from .fleet import FleetScenario, FleetTrajectory, FleetVehicle, simulate_fleet
+from .fleet import FleetTrajectory, simulate_fleet
 from .laws._controller import DipolarController
 from .model import kinematics
 from .model._certify import KCertificate, certify_k
@@ -36,7 +36,7 @@ from .model._field import ClassicField, DipolarField
 from .model._world import Clearance, Pose, Sphere, World
 from .results._trajectory import Status, Trajectory
 from .scenarios import worlds
-from .scenarios._scenario import Scenario
+from .scenarios._scenario import FleetScenario, FleetVehicle, Scenario, Vehicle
 
 __version__ = "0.1.0"
 
@@ -66,6 +66,7 @@ __all__ = [
     "SweepResult",
     "SweepSummary",
     "Trajectory",
+    "Vehicle",
     "World",
     "certify_k",
     "critical_points",
@@ -88,6 +89,7 @@ __all__ = [
 ]
 
 # Pickle and show the classes by their public path (dipolarnav._public).
+_ALIASES = ("FleetScenario", "FleetVehicle")  # old names of Scenario and Vehicle
 _publish(globals())
 
 #: Submodules imported on first attribute access (they import Matplotlib or Plotly).

@@ -28,14 +28,13 @@ from .scenarios._file import (
     scenario_schema,
     scenario_to_data,
 )
-from .scenarios._fleet import FleetScenario
 from .scenarios._fleet_file import fleet_schema, fleet_to_toml, parse_fleet
-from .scenarios._scenario import Scenario
+from .scenarios._scenario import Scenario, sets_fleet_settings
 
 __all__ = ["json_schema", "json_schema_text", "load_run", "load_scenario", "scenario_to_toml"]
 
 
-def load_scenario(path: str | Path) -> Scenario | FleetScenario:
+def load_scenario(path: str | Path) -> Scenario:
     """Read a TOML scenario file: one vehicle, or a fleet.
 
     The format (every table and key, its unit and default) is documented in
@@ -43,7 +42,7 @@ def load_scenario(path: str | Path) -> Scenario | FleetScenario:
     ``examples/paper.toml`` is the paper's scenario. A file with ``[[vehicles]]`` tables or
     a ``[fleet]`` generator is a fleet file (docs/fleet.md,
     :data:`dipolarnav.fleet.FLEET_FORMAT`; ``examples/fleet_antipodal.toml``) and gives a
-    :class:`~dipolarnav.fleet.FleetScenario`.
+    :class:`~dipolarnav.Scenario`.
 
     Parameters
     ----------
@@ -51,7 +50,7 @@ def load_scenario(path: str | Path) -> Scenario | FleetScenario:
 
     Returns
     -------
-    Scenario or FleetScenario
+    Scenario
 
     Raises
     ------
@@ -66,7 +65,7 @@ def load_scenario(path: str | Path) -> Scenario | FleetScenario:
     'paper'
     >>> swap = dn.load_scenario("examples/fleet_antipodal.toml")
     >>> type(swap).__name__, swap.n
-    ('FleetScenario', 8)
+    ('Scenario', 8)
     """
     if not isinstance(path, str | Path):
         raise TypeError(f"load_scenario() takes the path of a TOML file, got "
@@ -78,14 +77,17 @@ def load_scenario(path: str | Path) -> Scenario | FleetScenario:
     return parse_scenario(data, source=str(path))
 
 
-def scenario_to_toml(scenario: Scenario | FleetScenario) -> str:
-    """The scenario (or fleet) as a TOML document that :func:`load_scenario` reads back
-    exactly; a fleet with every vehicle listed (:func:`dipolarnav.fleet.fleet_to_toml`)."""
-    if isinstance(scenario, FleetScenario):
-        return fleet_to_toml(scenario)
+def scenario_to_toml(scenario: Scenario) -> str:
+    """The scenario as a TOML document that :func:`load_scenario` reads back exactly: one
+    vehicle the short way (``[start]``, ``[goal]``, ``[vehicle]``), a fleet with every
+    vehicle listed (:func:`dipolarnav.fleet.fleet_to_toml`), as is one vehicle with a fleet's
+    settings (``sensing_radius``, ``Y``, ``X``, ``coordination``) apart from their
+    defaults."""
     if not isinstance(scenario, Scenario):
-        raise TypeError(f"scenario_to_toml() takes a Scenario or a FleetScenario, got "
+        raise TypeError(f"scenario_to_toml() takes a Scenario, got "
                         f"{type(scenario).__name__}")
+    if scenario.n > 1 or sets_fleet_settings(scenario):  # the short way has no keys for them
+        return fleet_to_toml(scenario)
     return data_to_toml(scenario_to_data(scenario))
 
 
@@ -153,7 +155,7 @@ def load_run(directory: str | Path) -> Trajectory | FleetTrajectory:
         One vehicle's: the recorded samples (as many as the run recorded), the status and
         metrics of ``summary.json`` (non-finite numbers there are ``None``) and the scenario
         of ``scenario.toml``. A fleet's, when ``scenario.toml`` is a fleet file
-        (:func:`load_scenario` gives a :class:`~dipolarnav.fleet.FleetScenario`): the times,
+        (:func:`load_scenario` gives a :class:`~dipolarnav.Scenario`): the times,
         states, commands, potentials and active flags of ``trajectory.csv`` exactly as
         recorded, the closest pair's gap recomputed from them, the statuses, per-vehicle rows
         and metrics of ``summary.json`` and the fleet of ``scenario.toml``. One reader for
@@ -193,5 +195,16 @@ def load_run(directory: str | Path) -> Trajectory | FleetTrajectory:
     """
     folder = check_run_folder(directory)
     scenario = load_scenario(folder / "scenario.toml")
-    fleet = isinstance(scenario, FleetScenario)
+    fleet = scenario.n > 1 or _fleet_engine_folder(folder)
     return read_run(folder, scenario, FLEET_RUN_LAYOUT if fleet else RUN_LAYOUT)
+
+
+def _fleet_engine_folder(folder: Path) -> bool:
+    """Whether the run folder of one vehicle holds a fleet engine's run (a fleet of one):
+    its ``trajectory.csv`` has a ``vehicle`` column."""
+    try:
+        with open(folder / "trajectory.csv", encoding="utf-8", newline="") as f:
+            header = f.readline()
+    except (OSError, UnicodeDecodeError):
+        return False  # read_run says what is wrong with the file
+    return "vehicle" in header.strip().split(",")

@@ -30,7 +30,9 @@ def publish(namespace: dict[str, object]) -> None:
     ----------
     namespace : dict
         The globals of the namespace's ``__init__`` (``globals()``): its ``__name__``, such as
-        ``"dipolarnav"``, its ``__all__``, and each name's object.
+        ``"dipolarnav"``, its ``__all__``, each name's object, and optionally ``_ALIASES``,
+        the old names kept as thin aliases of a class published under its own name
+        (``FleetScenario`` of ``Scenario``), which pickles find through the alias.
 
     Raises
     ------
@@ -39,8 +41,11 @@ def publish(namespace: dict[str, object]) -> None:
         ``__qualname__``, and would not find it).
     """
     public, names = namespace["__name__"], namespace["__all__"]
+    aliases = namespace.get("_ALIASES", ())
     for name in names:
         cls = namespace.get(name)
+        if name in aliases:  # an old name of a class published under its own
+            continue
         if not inspect.isclass(cls) or not cls.__module__.startswith("dipolarnav"):
             continue
         if cls.__qualname__ != name:  # pickle looks the class up by its qualified name

@@ -20,9 +20,9 @@ from . import __version__
 from ._errors import DipolarNavError, FlatFieldWarning, ScenarioError
 from ._files import json_schema_text, load_run, scenario_to_toml
 from .engines._simulation import simulate
-from .fleet import FleetScenario
 from .model._critical import DEFAULT_K_GRID, critical_points, find_k
 from .model._limits import recording_bytes
+from .results._fleet_trajectory import FleetTrajectory
 from .results._run_folder import IMAGE_FORMATS, prepare_run_folder, write_run_folder
 from .scenarios import _builtin as scenarios
 from .scenarios._file import (
@@ -198,8 +198,10 @@ def build_parser() -> argparse.ArgumentParser:
                           "more than 50 000 steps)")
     run.add_argument("--quiet", action="store_true", help="print nothing but errors")
     run.add_argument("--engine", choices=("compiled", "reference"), default=None,
-                     help="for a fleet file: the compiled kernel (default) or the plain NumPy "
-                          "reference (slow, O(N^2): for checks)")
+                     help="the compiled engine (default: the per-run kernel for one vehicle, "
+                          "the fleet kernel for a fleet) or the fleet kernel's plain NumPy "
+                          "reference (slow, O(N^2): for checks; one vehicle is flown on it as a "
+                          "fleet of one)")
     anim = run.add_argument_group("animation")
     anim.add_argument("--animate", metavar="FILE", type=Path,
                       help="also render the flight in 3D (vehicle glyph with its attitude, path "
@@ -369,7 +371,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _load_any(spec: str, settings: list[str] | tuple[str, ...] = ()) -> Scenario | FleetScenario:
+def _load_any(spec: str, settings: list[str] | tuple[str, ...] = ()) -> Scenario:
     """A built-in scenario, a scenario file or a fleet file, with the --set assignments
     applied."""
     if spec in scenarios.NAMES:
@@ -392,7 +394,7 @@ def _load(spec: str, settings: list[str] | tuple[str, ...] = (), *,
     """A built-in scenario or a single-vehicle scenario file (a fleet file is refused by
     the commands that take one vehicle)."""
     scenario = _load_any(spec, settings)
-    if isinstance(scenario, FleetScenario):
+    if scenario.n > 1:
         raise DipolarNavError(f"{spec}: a fleet file ({scenario.n} vehicles); 'dipolarnav "
                               f"{command}' takes one vehicle's scenario (a fleet runs with "
                               f"'dipolarnav run', checks with 'dipolarnav validate')")
@@ -455,7 +457,7 @@ def _validate(args: argparse.Namespace) -> int:
                 where = "" if line.startswith(f"{spec}:") else f"{spec}: "
                 print(f"dipolarnav: error: {where}{line}", file=sys.stderr)
             continue
-        fleet = isinstance(s, FleetScenario)
+        fleet = s.n > 1
         print(f"{spec}: {_validity(s)}")
         if s.k_source == "auto":
             print(f"{spec}: {s.k_summary() if fleet else s.k_certificate().summary()}")
@@ -466,14 +468,14 @@ def _validate(args: argparse.Namespace) -> int:
     return EXIT_OK if ok else EXIT_BAD_INPUT
 
 
-def _validity(s: Scenario | FleetScenario) -> str:
+def _validity(s: Scenario) -> str:
     """``validate``'s line for a valid scenario or fleet."""
     field = f"{s.field_kind} field k = {_k_text(s)}"
     if s.field_kind == "dipolar":
         field += f", eps = {s.eps:g}"
     obstacles = _count(len(s.world.obstacles), "obstacle")
     steps = f"{s.n_steps} steps of {s.time_step:g} s"
-    if not isinstance(s, FleetScenario):
+    if s.n == 1:
         return (f"valid (name {s.name!r}, {obstacles}, {field}, {steps}; recording every step "
                 f"takes {_megabytes(recording_bytes(s.n_steps, 1))})")
     return (f"valid fleet (name {s.name!r}, {_count(s.n, 'vehicle')}, {obstacles}, {field}"
@@ -482,22 +484,22 @@ def _validity(s: Scenario | FleetScenario) -> str:
             f"{_megabytes(recording_bytes(s.n_steps, 1, runs=s.n))})")
 
 
-def _law_text(s: Scenario | FleetScenario) -> str:
+def _law_text(s: Scenario) -> str:
     """``, vector law`` for another law than the paper's (nothing for the paper's)."""
     return "" if s.law == "paper" else f", {s.law} law"
 
 
-def _k_text(s: Scenario | FleetScenario) -> str:
+def _k_text(s: Scenario) -> str:
     """``4``, or ``auto (8)`` for ``k = "auto"`` (the certified ``k``; a fleet's vehicles'
     flown ``k``, ``auto (2 to 8)`` when they differ)."""
     if s.k_source == "given":
         return f"{s.k:g}"
-    ks = [float(k) for k in s.resolved_ks] if isinstance(s, FleetScenario) else [s.resolved_k]
+    ks = [float(k) for k in s.resolved_ks]
     low, high = min(ks), max(ks)
     return f"auto ({low:g})" if low == high else f"auto ({low:g} to {high:g})"
 
 
-def _warn_uncertified_k(s: Scenario | FleetScenario, spec: str) -> None:
+def _warn_uncertified_k(s: Scenario, spec: str) -> None:
     """One line on stderr if the given ``k`` is not certified for one vehicle's goal or for
     some of a fleet's (:func:`~dipolarnav.scenarios._k_warning.uncertified_k_warning`, the
     criterion ``sweep`` uses too)."""
@@ -530,7 +532,7 @@ def _summary(traj) -> list[str]:
     """``run``'s lines on the run (before the line of the files written): one vehicle's
     status, clearance, Lyapunov check, errors and rates, or a fleet's outcome and table."""
     s, m = traj.scenario, traj.metrics
-    if isinstance(s, FleetScenario):
+    if isinstance(traj, FleetTrajectory):
         return [f"{s.name} ({_count(s.n, 'vehicle')}, {s.field_kind} field{_law_text(s)}, "
                 f"coordination {s.coordination}, sensing radius {s.sensing_radius:g}): "
                 f"{m['outcome']} - {traj.message}",
@@ -563,7 +565,7 @@ def _summary(traj) -> list[str]:
 
 def _status(traj) -> str:
     """A run's status (one vehicle's) or outcome (a fleet's)."""
-    return (traj.outcome if isinstance(traj.scenario, FleetScenario) else traj.status).value
+    return (traj.outcome if isinstance(traj, FleetTrajectory) else traj.status).value
 
 
 #: What ``run --from-sweep`` compares with the sweep's record: one vehicle's, a fleet's.
@@ -578,7 +580,7 @@ def _compare_recorded(traj, recorded: dict | None, args: argparse.Namespace) -> 
     where = f"sweep {args.from_sweep} run {args.run_id}"
     if recorded is None:
         return f"{where}: not recorded yet (its chunk is not written); now {_status(traj)}"
-    if isinstance(traj.scenario, FleetScenario):
+    if isinstance(traj, FleetTrajectory):
         from .experiments._fleet_sweep import fleet_row
 
         names, now = FLEET_RECORDED, fleet_row(traj, "")
@@ -593,7 +595,7 @@ def _compare_recorded(traj, recorded: dict | None, args: argparse.Namespace) -> 
     return "\n".join(lines)
 
 
-def _run_scenario(args: argparse.Namespace) -> tuple[Scenario | FleetScenario, dict | None]:
+def _run_scenario(args: argparse.Namespace) -> tuple[Scenario, dict | None]:
     """The scenario of ``run``: SCENARIO, or a run of a sweep (with what the sweep recorded)."""
     if args.from_sweep is None:
         if args.run_id is not None:
@@ -618,15 +620,13 @@ def _run(args: argparse.Namespace) -> int:
     """``run``: simulate one vehicle or a fleet (:func:`dipolarnav.simulate`), write its
     results, and say what it gave (for a run of a sweep, beside what the sweep recorded)."""
     scenario, recorded = _run_scenario(args)
-    fleet = isinstance(scenario, FleetScenario)
-    if fleet:
-        if args.no_locate_switches:
-            raise DipolarNavError("--no-locate-switches: only for one vehicle (a fleet's RK4 "
-                                  "steps never locate the law's switches: the fields are "
-                                  "coupled)")
-    elif args.engine is not None:
-        raise DipolarNavError("--engine: only for a fleet file (one vehicle always runs on "
-                              "the compiled kernel)")
+    # One vehicle runs on the per-run kernel; a fleet, or one vehicle on the reference
+    # engine (the fleet kernel's NumPy twin), on the fleet engines.
+    fleet = scenario.n > 1 or args.engine == "reference"
+    if fleet and args.no_locate_switches:
+        raise DipolarNavError("--no-locate-switches: only for one vehicle on the compiled "
+                              "engine (a fleet's RK4 steps never locate the law's switches: "
+                              "the fields are coupled)")
     changes = {key: value for key, value in (("duration", args.duration),
                                              ("time_step", args.time_step),
                                              ("field_kind", args.field)) if value is not None}
@@ -674,7 +674,7 @@ def _run(args: argparse.Namespace) -> int:
 RUN_ENGINES = {"compiled": "auto", "reference": "reference"}
 
 
-def _simulate(scenario: Scenario | FleetScenario, args: argparse.Namespace, progress):
+def _simulate(scenario: Scenario, args: argparse.Namespace, progress):
     """:func:`dipolarnav.simulate` with ``run``'s options; a fleet's messages name the
     options that gave the values (``--record-every 1: recording every step ...``)."""
     engine = args.engine or "compiled"
@@ -685,8 +685,8 @@ def _simulate(scenario: Scenario | FleetScenario, args: argparse.Namespace, prog
                         locate_switches=False if args.no_locate_switches else None,
                         refine_steps=not args.no_refine_steps, progress=progress)
     except ScenarioError as err:
-        if not isinstance(scenario, FleetScenario):
-            raise  # one vehicle's messages name the option already
+        if scenario.n == 1 and args.engine is None:
+            raise  # the per-run kernel's messages name the option already
         options = {"engine": f"--engine {engine}",
                    "record_every": f"--record-every {args.record_every}"}
         lines = []
@@ -718,7 +718,7 @@ def _quiet_failure(status: str, message: str | None, out: Path) -> None:
           file=sys.stderr)
 
 
-def _prepare_out(out: Path, scenario: Scenario | FleetScenario, args: argparse.Namespace) -> None:
+def _prepare_out(out: Path, scenario: Scenario, args: argparse.Namespace) -> None:
     """Fail before simulating if the results cannot be written, or would mix with others;
     and if the animation cannot be written. A previous run of a scenario of the same name
     but different (another ``--set``, another duration) is replaced with one line on stderr

@@ -192,6 +192,7 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
         or ``engine="block"`` for runs it does not apply to (saying why).
     """
     if isinstance(scenarios, Scenario):
+        _check_scenario(scenarios, "simulate_batch()")
         if starts is None:
             raise ScenarioError("starts: required with a single scenario (an array of "
                                 "shape (n, 6)); or pass a list of scenarios")
@@ -204,6 +205,9 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
             if not isinstance(sc, Scenario):
                 raise ScenarioError(f"scenarios[{i}]: must be a Scenario, got "
                                     f"{type(sc).__name__}")
+            if sc.n != 1:
+                raise ScenarioError(f"scenarios[{i}]: a batch runs scenarios of one vehicle; "
+                                    f"this one has {sc.n} (fly a fleet with dn.simulate)")
     _check_record_every(record_every, optional=True)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):

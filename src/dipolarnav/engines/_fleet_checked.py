@@ -15,7 +15,7 @@ import numpy as np
 
 from .._errors import DipolarNavError
 from ..model._limits import MAX_STEPS, as_points, check_flag, describe
-from ..scenarios._fleet import FleetScenario
+from ..scenarios._scenario import Scenario
 from ._fleet_reference import fleet_commands as _fleet_commands
 from ._fleet_reference import fleet_derivative as _fleet_derivative
 from ._fleet_reference import fleet_field as _fleet_field
@@ -24,13 +24,13 @@ from ._fleet_reference import reference_fleet_run as _reference_fleet_run
 __all__ = ["fleet_commands", "fleet_derivative", "fleet_field", "reference_fleet_run"]
 
 
-def _fleet(fleet, function: str) -> FleetScenario:
-    if not isinstance(fleet, FleetScenario):
-        raise TypeError(f"{function}() takes a FleetScenario, got {type(fleet).__name__}")
+def _fleet(fleet, function: str) -> Scenario:
+    if not isinstance(fleet, Scenario):
+        raise TypeError(f"{function}() takes a Scenario, got {type(fleet).__name__}")
     return fleet
 
 
-def _rows(value, name: str, fleet: FleetScenario, width: int) -> np.ndarray:
+def _rows(value, name: str, fleet: Scenario, width: int) -> np.ndarray:
     arr = as_points(value, name, width)
     if arr.shape != (fleet.n, width):
         raise DipolarNavError(f"{name}: must have shape ({fleet.n}, {width}) (a row per vehicle), "
@@ -38,7 +38,7 @@ def _rows(value, name: str, fleet: FleetScenario, width: int) -> np.ndarray:
     return arr
 
 
-def _active(value, fleet: FleetScenario) -> np.ndarray | None:
+def _active(value, fleet: Scenario) -> np.ndarray | None:
     if value is None:
         return None
     try:

@@ -17,7 +17,7 @@ from ..laws import law_code
 from ..laws._dispatch import law_tag
 from ..model.kinematics import heading
 from ..results._trajectory import Status
-from ..scenarios._fleet import FleetScenario
+from ..scenarios._scenario import Scenario
 from . import _fleet_kernel as K
 from . import _kernel as _single
 from ._fleet_reference import stall_check_steps
@@ -46,12 +46,12 @@ _ready: set[tuple] = set()
 _lock = threading.Lock()
 
 
-def fleet_tag(fleet: FleetScenario) -> tuple:
+def fleet_tag(fleet: Scenario) -> tuple:
     """The law tag the fleet's kernel is compiled for (as for one vehicle)."""
     return law_tag(law_code(fleet.law))
 
 
-def pack_fleet(fleet: FleetScenario) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def pack_fleet(fleet: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(P, obstacles, radii, fleet constants)`` of :mod:`dipolarnav.engines._fleet_kernel`."""
     n = fleet.n
     world = fleet.world
@@ -89,7 +89,7 @@ class _FleetLoop(_Chunked):
 
     RUNNING = K.RUNNING
 
-    def __init__(self, fleet: FleetScenario, record_every: int, until_all_arrived: bool,
+    def __init__(self, fleet: Scenario, record_every: int, until_all_arrived: bool,
                  parallel: bool, refine: bool = True, stop_on_deadlock: bool = False):
         self.fleet = fleet
         n = fleet.n
@@ -248,7 +248,7 @@ def _threads(n: int, threads: int | None) -> int:
     return min(threads, available)
 
 
-def compile_fleet_kernel(fleet: FleetScenario, *, parallel: bool = False, notice: bool = True,
+def compile_fleet_kernel(fleet: Scenario, *, parallel: bool = False, notice: bool = True,
                          stream=None) -> bool:
     """Compile the fleet kernel for the fleet's law, on one thread or on several
     (``parallel``), or load it from Numba's cache, before a run is timed; once per process
@@ -266,7 +266,7 @@ def compile_fleet_kernel(fleet: FleetScenario, *, parallel: bool = False, notice
         return listener.compiled
 
 
-def compiled_raw(fleet: FleetScenario, *, record_every: int = 1, until_all_arrived: bool = True,
+def compiled_raw(fleet: Scenario, *, record_every: int = 1, until_all_arrived: bool = True,
                  threads: int | None = None, progress: bool | None = None,
                  refine_steps: bool = True, stop_on_deadlock: bool = False) -> dict:
     """Run the fleet on the compiled kernel; the raw arrays of

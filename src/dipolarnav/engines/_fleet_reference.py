@@ -85,7 +85,7 @@ from ..laws._controller import sgn
 from ..laws._speed import speed_bound_reference
 from ..model.kinematics import heading, state_derivative
 from ..results._trajectory import Status
-from ..scenarios._fleet import FleetScenario
+from ..scenarios._scenario import Scenario
 
 __all__ = [
     "FleetFieldValues",
@@ -122,9 +122,9 @@ class FleetFieldValues:
 class _FleetConstants:
     """The per-vehicle arrays of a fleet scenario, computed once."""
 
-    def __init__(self, fleet: FleetScenario):
-        if not isinstance(fleet, FleetScenario):
-            raise TypeError(f"fleet must be a FleetScenario, got {type(fleet).__name__}")
+    def __init__(self, fleet: Scenario):
+        if not isinstance(fleet, Scenario):
+            raise TypeError(f"fleet must be a Scenario, got {type(fleet).__name__}")
         self.fleet = fleet
         n = fleet.n
         self.n = n
@@ -235,7 +235,7 @@ def _evaluate(c: _FleetConstants, positions: np.ndarray,
             dict(g=g, b0=b0, s=s))
 
 
-def _positions(fleet: FleetScenario, positions: ArrayLike) -> np.ndarray:
+def _positions(fleet: Scenario, positions: ArrayLike) -> np.ndarray:
     p = np.asarray(positions, dtype=float)
     if p.shape != (fleet.n, 3):
         raise DipolarNavError(f"positions must have shape ({fleet.n}, 3), got {p.shape}")
@@ -244,7 +244,7 @@ def _positions(fleet: FleetScenario, positions: ArrayLike) -> np.ndarray:
     return p
 
 
-def _active(fleet: FleetScenario, active: ArrayLike | None) -> np.ndarray:
+def _active(fleet: Scenario, active: ArrayLike | None) -> np.ndarray:
     if active is None:
         return np.ones(fleet.n, dtype=bool)
     a = np.asarray(active, dtype=bool)
@@ -253,13 +253,13 @@ def _active(fleet: FleetScenario, active: ArrayLike | None) -> np.ndarray:
     return a
 
 
-def fleet_field(fleet: FleetScenario, positions: ArrayLike,
+def fleet_field(fleet: Scenario, positions: ArrayLike,
                 active: ArrayLike | None = None) -> FleetFieldValues:
     r"""Every vehicle's field :math:`V_i` and gradient :math:`\nabla_i V_i` at once.
 
     Parameters
     ----------
-    fleet : FleetScenario
+    fleet : Scenario
     positions : array_like, shape (N, 3)
         The vehicles' positions :math:`p_i`.
     active : array_like of bool, shape (N,), optional
@@ -384,7 +384,7 @@ def _commands(c: _FleetConstants, states: np.ndarray, grad: np.ndarray) -> np.nd
     return np.concatenate([u[:, None], rates], axis=1)
 
 
-def fleet_commands(fleet: FleetScenario, states: ArrayLike,
+def fleet_commands(fleet: Scenario, states: ArrayLike,
                    active: ArrayLike | None = None) -> np.ndarray:
     r"""Every vehicle's inputs ``[u, w1, w2, w3]``: the single-vehicle law on its own field.
 
@@ -400,7 +400,7 @@ def fleet_commands(fleet: FleetScenario, states: ArrayLike,
 
     Parameters
     ----------
-    fleet : FleetScenario
+    fleet : Scenario
     states : array_like, shape (N, 6)
     active : array_like of bool, shape (N,), optional
         As for :func:`fleet_field`.
@@ -421,14 +421,14 @@ def fleet_commands(fleet: FleetScenario, states: ArrayLike,
     return _commands(c, s, _checked_field(c, s[:, :3], active).gradient)
 
 
-def fleet_derivative(fleet: FleetScenario, states: ArrayLike,
+def fleet_derivative(fleet: Scenario, states: ArrayLike,
                      active: ArrayLike | None = None) -> np.ndarray:
     r"""The fleet's state derivative: each vehicle's model
     :math:`\dot p_i = h(\phi_i) u_i`, :math:`\dot\phi_i = w_i` under its law.
 
     Parameters
     ----------
-    fleet : FleetScenario
+    fleet : Scenario
     states : array_like, shape (N, 6)
     active : array_like of bool, shape (N,), optional
         As for :func:`fleet_field`; inactive vehicles get a zero derivative (they stay
@@ -535,7 +535,7 @@ STALL_PROGRESS = 0.01
 STALL_CHECKPOINTS = 10
 
 
-def stall_check_steps(fleet: FleetScenario) -> tuple[int, int]:
+def stall_check_steps(fleet: Scenario) -> tuple[int, int]:
     """``(every, window)``: the stall check looks at the closest approaches every ``every``
     steps and compares them with those ``window`` checkpoints earlier (``(0, 0)``: no check).
 
@@ -549,7 +549,7 @@ def stall_check_steps(fleet: FleetScenario) -> tuple[int, int]:
     return every, STALL_CHECKPOINTS
 
 
-def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
+def reference_fleet_run(fleet: Scenario, n_steps: int | None = None, *,
                         until_all_arrived: bool | None = None,
                         stop_on_deadlock: bool = False) -> FleetReferenceRun:
     r"""Plain RK4 of the whole fleet, the law evaluated at every stage.
@@ -573,7 +573,7 @@ def reference_fleet_run(fleet: FleetScenario, n_steps: int | None = None, *,
 
     Parameters
     ----------
-    fleet : FleetScenario
+    fleet : Scenario
     n_steps : int, optional
         Number of steps (default: ``fleet.n_steps``, the whole duration).
     until_all_arrived : bool, optional

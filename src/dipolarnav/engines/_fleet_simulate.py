@@ -11,7 +11,7 @@ from .._errors import DipolarNavError, ScenarioError
 from ..model._limits import check_flag, check_recording, describe
 from ..model.kinematics import body_rates
 from ..results._fleet_trajectory import FleetTrajectory, build_trajectory
-from ..scenarios._fleet import FleetScenario
+from ..scenarios._scenario import Scenario
 from ._fleet_reference import (
     _active,
     _commands,
@@ -26,7 +26,7 @@ __all__ = ["ENGINES", "simulate_fleet"]
 ENGINES = ("compiled", "reference")
 
 
-def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
+def simulate_fleet(fleet: Scenario, *, duration: float | None = None,
                    time_step: float | None = None, record_every: int = 1,
                    until_all_arrived: bool | None = None, engine: str = "compiled",
                    threads: int | None = None, refine_steps: bool = True,
@@ -63,7 +63,7 @@ def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
 
     Parameters
     ----------
-    fleet : FleetScenario
+    fleet : Scenario
     duration, time_step : float, optional
         Override the scenario's values (validated the same way).
     record_every : int
@@ -97,13 +97,17 @@ def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
     Raises
     ------
     TypeError
-        If ``fleet`` is not a :class:`FleetScenario`.
+        If ``fleet`` is not a :class:`Scenario`.
     ScenarioError
         For an invalid override, engine or ``record_every``, or a recording that would not
         fit in memory.
     """
-    if not isinstance(fleet, FleetScenario):
-        raise TypeError(f"simulate_fleet() takes a FleetScenario, got {type(fleet).__name__}")
+    if not isinstance(fleet, Scenario):
+        raise TypeError(f"simulate_fleet() takes a Scenario, got {type(fleet).__name__}")
+    if fleet.heading_tolerance is not None:
+        raise ScenarioError("heading_tolerance: a fleet has none (arrival is by position); set "
+                            "it to None to fly this scenario on the fleet engines, or fly it on "
+                            "the per-run kernel")
     changes = {k: v for k, v in (("duration", duration), ("time_step", time_step))
                if v is not None}
     if changes:
@@ -139,7 +143,7 @@ def simulate_fleet(fleet: FleetScenario, *, duration: float | None = None,
     return build_trajectory(fleet, raw)
 
 
-def _reference_raw(fleet: FleetScenario, record_every: int, until_all_arrived: bool,
+def _reference_raw(fleet: Scenario, record_every: int, until_all_arrived: bool,
                    stop_on_deadlock: bool) -> dict:
     """Run :func:`reference_fleet_run` and measure, at every step, what the compiled kernel
     measures (the per-vehicle metrics of :data:`~dipolarnav.results._fleet_trajectory.RAW_KEYS`)."""

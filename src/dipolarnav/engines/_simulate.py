@@ -283,6 +283,10 @@ def _check_scenario(scenario: object, caller: str) -> None:
         raise TypeError(f"{caller} takes a Scenario, got {type(scenario).__name__}; for the "
                         f"built-in one use dn.scenarios.paper(), for a file "
                         f"dn.load_scenario(path)")
+    if scenario.n != 1:
+        raise ScenarioError(f"vehicles: {caller} flies one vehicle; this scenario has "
+                            f"{scenario.n} (fly a fleet with dn.simulate or "
+                            f"dn.fleet.simulate_fleet)")
 
 
 def _check_record_every(record_every: int | None, *, optional: bool = False) -> None:

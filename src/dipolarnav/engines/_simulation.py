@@ -12,25 +12,23 @@ from .._errors import ScenarioError
 from ..model._limits import check_flag
 from ..results._fleet_trajectory import FleetTrajectory
 from ..results._trajectory import Trajectory
-from ..scenarios._fleet import FleetScenario
 from ..scenarios._scenario import Scenario
 from ._fleet_simulate import simulate_fleet
 from ._simulate import simulate as _simulate_one
 
 __all__ = ["ENGINES", "simulate"]
 
-#: ``"auto"``: the per-run kernel for a :class:`Scenario`, the fleet kernel for a
-#: :class:`FleetScenario`. ``"kernel"``: the per-run kernel (one vehicle; a fleet of one
-#: is flown as its :meth:`~FleetScenario.vehicle_scenario`). ``"fleet"``: the fleet
-#: kernel (a :class:`Scenario` is flown as a fleet of one, :meth:`FleetScenario.of_one`).
-#: ``"reference"``: the fleet kernel's plain NumPy twin (slow: for checks).
+#: ``"auto"``: the per-run kernel for a scenario of one vehicle, the fleet kernel for a
+#: fleet. ``"kernel"``: the per-run kernel (one vehicle). ``"fleet"``: the fleet kernel (one
+#: vehicle is flown as a fleet of one). ``"reference"``: the fleet kernel's plain NumPy twin
+#: (slow: for checks).
 ENGINES = ("auto", "kernel", "fleet", "reference")
 
 _KERNEL_ONLY = ("locate_switches",)
 _FLEET_ONLY = ("until_all_arrived", "threads", "stop_on_deadlock")
 
 
-def simulate(scenario: Scenario | FleetScenario, *, engine: str = "auto",
+def simulate(scenario: Scenario, *, engine: str = "auto",
              duration: float | None = None, time_step: float | None = None,
              record_every: int = 1, refine_steps: bool = True, progress: bool | None = None,
              locate_switches: bool | None = None, until_all_arrived: bool | None = None,
@@ -43,7 +41,7 @@ def simulate(scenario: Scenario | FleetScenario, *, engine: str = "auto",
 
     Parameters
     ----------
-    scenario : Scenario or FleetScenario
+    scenario : Scenario
     engine : {"auto", "kernel", "fleet", "reference"}
         See :data:`ENGINES`. The per-run kernel locates the law's switches and returns a
         :class:`Trajectory` (:func:`dipolarnav.engines._simulate.simulate`, whose docstring lists
@@ -72,7 +70,7 @@ def simulate(scenario: Scenario | FleetScenario, *, engine: str = "auto",
     Raises
     ------
     TypeError
-        If ``scenario`` is neither a :class:`Scenario` nor a :class:`FleetScenario`.
+        If ``scenario`` is not a :class:`Scenario`.
     ScenarioError
         For an unknown engine, an option the chosen engine does not take, a fleet of more
         than one for the per-run kernel, or anything the engine refuses.
@@ -87,14 +85,14 @@ def simulate(scenario: Scenario | FleetScenario, *, engine: str = "auto",
     >>> dn.simulate(dn.fleet.antipodal(2, 20.0), duration=2.0).states.shape
     (201, 2, 6)
     """
-    if not isinstance(scenario, (Scenario, FleetScenario)):
-        raise TypeError(f"simulate() takes a Scenario or a FleetScenario, got "
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"simulate() takes a Scenario, got "
                         f"{type(scenario).__name__}; for the built-in one use "
                         f"dn.scenarios.paper(), for a file dn.load_scenario(path)")
     if not isinstance(engine, str) or engine not in ENGINES:
         raise ScenarioError(f"engine: must be one of {', '.join(ENGINES)}, got {engine!r}")
     if engine == "auto":
-        engine = "kernel" if isinstance(scenario, Scenario) else "fleet"
+        engine = "kernel" if scenario.n == 1 else "fleet"
     locate_switches = check_flag(locate_switches, "locate_switches", allow_none=True)
     common = dict(duration=duration, time_step=time_step, record_every=record_every,
                   refine_steps=refine_steps, progress=progress)
@@ -102,16 +100,12 @@ def simulate(scenario: Scenario | FleetScenario, *, engine: str = "auto",
                          stop_on_deadlock=stop_on_deadlock)
     if engine == "kernel":
         _refuse(engine, {k: v for k, v in fleet_options.items() if v is not None})
-        if isinstance(scenario, FleetScenario):
-            if scenario.n != 1:
-                raise ScenarioError(f"engine: 'kernel' flies one vehicle; this fleet has "
-                                    f"{scenario.n} (use 'fleet')")
-            scenario = scenario.vehicle_scenario(0)
+        if scenario.n != 1:
+            raise ScenarioError(f"engine: 'kernel' flies one vehicle; this fleet has "
+                                f"{scenario.n} (use 'fleet')")
         return _simulate_one(scenario, locate_switches=locate_switches is not False, **common)
     if locate_switches is True:  # False is what the fleet engines do anyway
         _refuse(engine, {"locate_switches": locate_switches})
-    if isinstance(scenario, Scenario):
-        scenario = FleetScenario.of_one(scenario)
     if stop_on_deadlock is None:
         fleet_options["stop_on_deadlock"] = False
     return simulate_fleet(scenario, engine="compiled" if engine == "fleet" else "reference",

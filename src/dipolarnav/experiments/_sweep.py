@@ -162,14 +162,13 @@ def _warn_uncertified(scenarios) -> None:
     field in the process (the ``dipolarnav.sweep`` logger: ``dipolarnav sweep`` prints it on
     stderr), for the scenarios of a sweep of one vehicle or the fleets of a fleet sweep."""
     from ..model._certify import _key
-    from ..scenarios._fleet import FleetScenario
     from ..scenarios._k_warning import FLEET_K_CHECKS
 
     log = logging.getLogger("dipolarnav.sweep")
     for s in scenarios:
         if s.k_source == "auto":
             continue
-        if isinstance(s, FleetScenario):  # the goals uncertified_k_warning checks
+        if s.n > 1:  # the goals uncertified_k_warning checks
             key = (tuple(_key(s.world, v.goal, v.radius, s.eps, (), s.field_kind, 0, 0)
                          for v in s.vehicles[:FLEET_K_CHECKS]), s.k)
         else:

@@ -6,7 +6,9 @@ vehicle sitting at its goal still give way (the mathematics: :mod:`dipolarnav.en
 Nothing is guaranteed for a fleet: the others move, so :math:`\dot V_i` has no sign;
 collisions, deadlocks and vehicles pushed off their goals are what a run measures.
 
-This subpackage holds the scenario (:class:`FleetScenario`, :class:`FleetVehicle`), the
+A fleet is a :class:`dipolarnav.Scenario` of several :class:`dipolarnav.Vehicle`
+(``FleetScenario`` and ``FleetVehicle`` are their old names, kept as thin aliases). This
+subpackage holds the
 simulation (:func:`simulate_fleet`, returning a :class:`FleetTrajectory`), the
 plain NumPy reference of the closed loop (:func:`fleet_field`, :func:`fleet_commands`,
 :func:`reference_fleet_run`), the standard scenarios (:func:`antipodal`,
@@ -32,7 +34,6 @@ from ..engines._fleet_reference import FleetFieldValues, FleetReferenceRun
 from ..engines._fleet_simulate import ENGINES, simulate_fleet
 from ..experiments._fleet_sweep import FleetSweepSummary, summarize_fleets
 from ..results._fleet_trajectory import FleetOutcome, FleetTrajectory
-from ..scenarios._fleet import COORDINATIONS, FleetScenario, FleetVehicle
 from ..scenarios._fleet_file import (
     FLEET_FORMAT,
     GENERATOR_FORMATS,
@@ -45,6 +46,7 @@ from ..scenarios._fleet_file import (
     parse_fleet_with_settings,
 )
 from ..scenarios._fleet_generators import LAYOUTS, antipodal, chord_attitude, crossing, random_fleet
+from ..scenarios._scenario import COORDINATIONS, FleetScenario, FleetVehicle
 
 __all__ = [
     "COORDINATIONS",
@@ -82,6 +84,7 @@ __all__ = [
 ]
 
 # Pickle and show the classes by their public path (dipolarnav._public).
+_ALIASES = ("FleetScenario", "FleetVehicle")  # old names of dipolarnav.Scenario, .Vehicle
 _publish(globals())
 
 #: Public functions imported on first use (their modules import Plotly or Matplotlib, which

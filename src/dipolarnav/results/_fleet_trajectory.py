@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ..scenarios._fleet import FleetScenario
+from ..scenarios._scenario import Scenario
 from ._run_folder import FLEET_TRAJECTORY_COLUMNS, RunLayout
 from ._trajectory import (
     STOPPED_CHECK,
@@ -171,7 +171,7 @@ class FleetTrajectory(RunOutput):
         Per-vehicle metrics (:meth:`describe_metrics`).
     metrics : dict
         The fleet's metrics (:meth:`describe_metrics`).
-    scenario : FleetScenario
+    scenario : Scenario
 
     Examples
     --------
@@ -191,7 +191,7 @@ class FleetTrajectory(RunOutput):
     status: tuple[Status, ...]
     vehicles: tuple[dict[str, Any], ...]
     metrics: dict[str, Any] = field(default_factory=dict)
-    scenario: FleetScenario | None = None
+    scenario: Scenario | None = None
 
     @property
     def n(self) -> int:
@@ -216,7 +216,7 @@ class FleetTrajectory(RunOutput):
     def vehicle(self, i: int) -> Trajectory:
         """Vehicle ``i``'s run as one vehicle's :class:`~dipolarnav.Trajectory`: its samples
         to where its run ended, its status, its metrics and its scenario alone in the
-        static world (:meth:`FleetScenario.vehicle_scenario`), so that it plots, tabulates
+        static world (:meth:`Scenario.vehicle_scenario`), so that it plots, tabulates
         and writes as a single run does (``fleet.vehicle(3).plot()``).
 
         What the fleet engines do not record per sample is computed from the samples, by
@@ -447,7 +447,7 @@ def _step_check(raw: dict[str, Any]) -> str:
             f"speeds")
 
 
-def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajectory:
+def build_trajectory(fleet: Scenario, raw: dict[str, Any]) -> FleetTrajectory:
     """A :class:`FleetTrajectory` from an engine's raw arrays (:data:`RAW_KEYS`).
 
     An engine reports ``REACHED`` for a vehicle that arrived once; here it becomes
@@ -597,7 +597,7 @@ def build_trajectory(fleet: FleetScenario, raw: dict[str, Any]) -> FleetTrajecto
 
 # -- a run read back from its folder --------------------------------------------------------
 
-def fleet_separations(fleet: FleetScenario, positions: np.ndarray,
+def fleet_separations(fleet: Scenario, positions: np.ndarray,
                       active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The closest pair's gap at each sample, as :attr:`FleetTrajectory.separation` holds it.
 
@@ -609,7 +609,7 @@ def fleet_separations(fleet: FleetScenario, positions: np.ndarray,
 
     Parameters
     ----------
-    fleet : FleetScenario
+    fleet : Scenario
     positions : ndarray, shape (T, N, 3)
     active : ndarray of bool, shape (T, N)
 
@@ -660,7 +660,7 @@ def fleet_separations(fleet: FleetScenario, positions: np.ndarray,
 
 
 def _from_folder(columns: dict[str, np.ndarray], summary: dict[str, Any],
-                 fleet: FleetScenario) -> FleetTrajectory:
+                 fleet: Scenario) -> FleetTrajectory:
     """A fleet's :class:`FleetTrajectory` from its run folder's columns and checked summary
     (:func:`dipolarnav.results._run_folder.read_run`): the times, states, commands, potentials and
     active flags exactly as recorded, the closest pair's gap at each sample recomputed from

@@ -1,4 +1,4 @@
-"""TOML fleet files: strict reading and writing of :class:`FleetScenario`.
+"""TOML fleet files: strict reading and writing of :class:`Scenario`.
 
 A fleet file mirrors the single-vehicle scenario file (:mod:`dipolarnav.scenarios._file`):
 the same ``[world]``, ``[field]``, ``[controller]`` and ``[simulation]`` tables, the fleet's
@@ -8,7 +8,7 @@ gains), or made by a generator, ``[fleet] generator = "antipodal"`` with the gen
 arguments (``n``, ``rho``...). The format is defined once, in :data:`FLEET_FORMAT`,
 :data:`VEHICLE_FORMAT`, :data:`POSE_FORMATS` and :data:`GENERATOR_FORMATS`; the reader
 refuses unknown keys, wrong types and non-finite numbers with one line per problem naming
-the key path, and the :class:`FleetScenario` then checks the values (free space, overlaps,
+the key path, and the :class:`Scenario` then checks the values (free space, overlaps,
 the sensing radius), its lines named by the file's keys. The machinery (type checks, unknown
 keys, ``--set``, writing, the schema) is the single-vehicle format's, given these tables.
 """
@@ -51,9 +51,8 @@ from ._file import (
     with_settings,
     world_data,
 )
-from ._fleet import COORDINATIONS, FleetScenario, FleetVehicle
 from ._fleet_generators import LAYOUTS, antipodal, crossing, random_fleet
-from ._scenario import FIELD_KINDS
+from ._scenario import COORDINATIONS, FIELD_KINDS, Scenario, Vehicle
 
 __all__ = [
     "FLEET_FORMAT", "GENERATORS", "MAX_VEHICLES", "GENERATOR_FORMATS", "POSE_FORMATS", "VEHICLE_FORMAT",
@@ -62,7 +61,7 @@ __all__ = [
 ]
 
 #: The tables and keys of a fleet file other than ``[[vehicles]]`` and ``[fleet]``
-#: (``""``: the top level). Defaults are :class:`FleetScenario`'s; the keys that mean what
+#: (``""``: the top level). Defaults are :class:`Scenario`'s; the keys that mean what
 #: they mean for one vehicle are :data:`~dipolarnav.scenarios._file.FORMAT`'s.
 FLEET_FORMAT: dict[str, dict[str, Key]] = {
     "": {
@@ -221,7 +220,7 @@ _GENERATOR_KEY = Key("string", _REQUIRED, "", "the generator that makes the vehi
 #: Keys of a random fleet's own world: only without a [world] table.
 _RANDOM_WORLD_KEYS = ("workspace_radius", "n_obstacles", "obstacle_radius")
 
-# FleetScenario attribute -> the file's key path, so that messages name what the user wrote.
+# Scenario attribute -> the file's key path, so that messages name what the user wrote.
 _FILE_KEYS = {
     "k": "field.k", "eps": "field.eps", "field_kind": "field.kind",
     "k_u": "controller.k_u", "k_z": "controller.k_z", "k_phi": "controller.k_phi",
@@ -232,7 +231,7 @@ _FILE_KEYS = {
     "position_tolerance": "simulation.position_tolerance",
     "stall_window": "simulation.stall_window", "stop_at_goal": "simulation.stop_at_goal",
 }
-# The same (table, key) -> FleetScenario attribute.
+# The same (table, key) -> Scenario attribute.
 _ATTRIBUTES = {tuple(path.split(".")): attr for attr, path in _FILE_KEYS.items()} | {
     ("", key): key for key in ("name", "description", "sensing_radius", "Y", "X",
                                "coordination")}
@@ -271,14 +270,14 @@ def _pose(table: Any, path: str, problems: list[str]) -> Pose | None:
     return Pose(values["position"], attitude)
 
 
-def _vehicles(items: Any, problems: list[str]) -> list[FleetVehicle | None]:
+def _vehicles(items: Any, problems: list[str]) -> list[Vehicle | None]:
     if not isinstance(items, list):
         problems.append(f"vehicles: must be an array of tables ([[vehicles]]), got "
                         f"{_describe(items)}")
         return []
     if not items:
         problems.append("vehicles: a fleet needs at least one vehicle")
-    out: list[FleetVehicle | None] = []
+    out: list[Vehicle | None] = []
     for i, item in enumerate(items):
         where = f"vehicles[{i}]"
         if not isinstance(item, dict):
@@ -299,7 +298,7 @@ def _vehicles(items: Any, problems: list[str]) -> list[FleetVehicle | None]:
             out.append(None)
             continue
         try:
-            out.append(FleetVehicle(poses["start"], poses["goal"], **values))
+            out.append(Vehicle(poses["start"], poses["goal"], **values))
         except ScenarioError as err:
             problems += [f"{where}.{p}" for p in err.problems]
             out.append(None)
@@ -311,8 +310,8 @@ _ARGUMENTS = {key: spec for keys in GENERATOR_FORMATS.values() for key, spec in 
 _GENERATOR_KEYS = {key: f"fleet.{key}" for key in _ARGUMENTS} | {"elevation": "fleet.elevation_deg"}
 
 
-def parse_fleet(data: dict[str, Any], *, source: str = "fleet") -> FleetScenario:
-    """Build a :class:`FleetScenario` from the parsed contents of a fleet file.
+def parse_fleet(data: dict[str, Any], *, source: str = "fleet") -> Scenario:
+    """Build a :class:`Scenario` from the parsed contents of a fleet file.
 
     Parameters
     ----------
@@ -323,7 +322,7 @@ def parse_fleet(data: dict[str, Any], *, source: str = "fleet") -> FleetScenario
 
     Returns
     -------
-    FleetScenario
+    Scenario
 
     Raises
     ------
@@ -407,7 +406,7 @@ def parse_fleet(data: dict[str, Any], *, source: str = "fleet") -> FleetScenario
         raise ScenarioError([f"{source}: {p}" for p in problems])
     try:
         if generator is None:
-            fleet = FleetScenario(world, tuple(vehicles), **kwargs)
+            fleet = Scenario(world, tuple(vehicles), **kwargs)
         else:
             fleet = _generate(gen_name, gen_values, world, kwargs)
     except ScenarioError as err:
@@ -442,7 +441,7 @@ def _check_choice(keys: dict[str, Key], values: dict[str, Any], problems: list[s
 
 
 def _generate(name: str, values: dict[str, Any], world: World | None,
-              fleet: dict[str, Any]) -> FleetScenario:
+              fleet: dict[str, Any]) -> Scenario:
     """The generator's fleet (its own defaults for the keys the file leaves out)."""
     args = dict(values)
     if name == "antipodal":
@@ -460,14 +459,21 @@ def _generate(name: str, values: dict[str, Any], world: World | None,
 
 
 # -- writing ----------------------------------------------------------------------------
-def fleet_to_data(fleet: FleetScenario) -> dict[str, Any]:
+def fleet_to_data(fleet: Scenario) -> dict[str, Any]:
     """The fleet as the contents of a fleet file, every vehicle listed (nested dicts of
     plain values): ``parse_fleet(fleet_to_data(f)) == f``.
 
     A generated fleet is written as its vehicles, so the file says exactly what was run.
     """
-    if not isinstance(fleet, FleetScenario):
-        raise TypeError(f"fleet_to_data() takes a FleetScenario, got {type(fleet).__name__}")
+    if not isinstance(fleet, Scenario):
+        raise TypeError(f"fleet_to_data() takes a Scenario, got {type(fleet).__name__}")
+    unwritten = [f"{key} = {getattr(fleet, key)!r}" for key, default in
+                 (("heading_tolerance", None), ("stall_tolerance", 1e-6))
+                 if getattr(fleet, key) != default]
+    if unwritten:
+        raise ScenarioError(f"{unwritten[0].partition(' ')[0]}: a fleet file has no key for it "
+                            f"(one vehicle's; the fleet engines do not use it), so "
+                            f"{unwritten[0]} cannot be written as a fleet file")
     f = fleet
     data: dict[str, Any] = {"name": f.name}
     if f.description:
@@ -504,12 +510,12 @@ def fleet_to_data(fleet: FleetScenario) -> dict[str, Any]:
     return data
 
 
-def fleet_to_toml(fleet: FleetScenario) -> str:
+def fleet_to_toml(fleet: Scenario) -> str:
     """The fleet as a TOML document that :func:`dipolarnav.load_scenario` reads back exactly.
 
     Parameters
     ----------
-    fleet : FleetScenario
+    fleet : Scenario
 
     Returns
     -------
@@ -519,7 +525,7 @@ def fleet_to_toml(fleet: FleetScenario) -> str:
     Raises
     ------
     TypeError
-        For anything but a :class:`FleetScenario`.
+        For anything but a :class:`Scenario`.
     """
     return fleet_data_to_toml(fleet_to_data(fleet))
 
@@ -577,7 +583,7 @@ def apply_fleet_overrides(data: dict[str, Any], overrides) -> dict[str, Any]:
 
 
 def parse_fleet_with_settings(data: dict[str, Any], settings, *,
-                              source: str = "fleet") -> FleetScenario:
+                              source: str = "fleet") -> Scenario:
     """:func:`parse_fleet` of ``data`` with ``--set`` assignments applied first.
 
     Parameters
@@ -592,7 +598,7 @@ def parse_fleet_with_settings(data: dict[str, Any], settings, *,
 
     Returns
     -------
-    FleetScenario
+    Scenario
         :func:`parse_fleet`'s, of the file's contents as the assignments leave them.
 
     Raises

@@ -1,6 +1,6 @@
 r"""The standard fleet scenarios: antipodal swap, crossing streams, random fleets.
 
-Each generator returns a validated :class:`FleetScenario`; keywords that are not the
+Each generator returns a validated :class:`Scenario`; keywords that are not the
 generator's own (``k``, ``sensing_radius``, ``time_step``...) are passed to it.
 
 - :func:`antipodal`: :math:`N` starts spread evenly on a sphere of radius :math:`\rho`
@@ -22,7 +22,7 @@ import numpy as np
 from .._errors import ScenarioError
 from ..model._limits import as_points, describe, shown
 from ..model._world import Pose, World
-from ._fleet import MAX_VEHICLES, FleetScenario, FleetVehicle
+from ._scenario import MAX_VEHICLES, Scenario, Vehicle
 from .worlds import _in_ball, _rng, random_world
 
 __all__ = ["LAYOUTS", "antipodal", "chord_attitude", "crossing", "random_fleet"]
@@ -97,7 +97,7 @@ def _circle_points(n: int) -> np.ndarray:
 
 
 def antipodal(n: int, rho: float = 60.0, *, layout: str = "sphere",
-              world: World | None = None, radius: float = 1.0, **fleet) -> FleetScenario:
+              world: World | None = None, radius: float = 1.0, **fleet) -> Scenario:
     r"""The antipodal swap: :math:`N` vehicles on a sphere, each bound for its antipode.
 
     Vehicle :math:`i` starts at :math:`\rho\, u_i` and its goal is :math:`-\rho\, u_i`, with
@@ -121,11 +121,11 @@ def antipodal(n: int, rho: float = 60.0, *, layout: str = "sphere",
     radius : float
         Every vehicle's radius (default 1).
     **fleet
-        Further :class:`FleetScenario` fields (``k``, ``sensing_radius``...).
+        Further :class:`Scenario` fields (``k``, ``sensing_radius``...).
 
     Returns
     -------
-    FleetScenario
+    Scenario
         Named ``antipodal-<n>``.
 
     Raises
@@ -143,16 +143,16 @@ def antipodal(n: int, rho: float = 60.0, *, layout: str = "sphere",
     vehicles = []
     for ui in u:
         attitude = chord_attitude(-ui)
-        vehicles.append(FleetVehicle(Pose(rho * ui, attitude), Pose(-rho * ui, attitude),
+        vehicles.append(Vehicle(Pose(rho * ui, attitude), Pose(-rho * ui, attitude),
                                      radius=radius))
     fleet.setdefault("name", f"antipodal-{n}")
     fleet.setdefault("description", f"dipolarnav.fleet.antipodal({n}, rho={rho:g}, "
                                     f"layout={layout!r})")
-    return FleetScenario(world if world is not None else World(150.0), tuple(vehicles), **fleet)
+    return Scenario(world if world is not None else World(150.0), tuple(vehicles), **fleet)
 
 
 def crossing(streams: int, per_stream: int, *, rho: float = 60.0, spacing: float = 10.0,
-             world: World | None = None, radius: float = 1.0, **fleet) -> FleetScenario:
+             world: World | None = None, radius: float = 1.0, **fleet) -> Scenario:
     r"""Streams of vehicles whose straight paths cross at the origin.
 
     Stream :math:`s` (of ``streams``) flies along the horizontal direction
@@ -178,11 +178,11 @@ def crossing(streams: int, per_stream: int, *, rho: float = 60.0, spacing: float
     radius : float
         Every vehicle's radius (default 1).
     **fleet
-        Further :class:`FleetScenario` fields.
+        Further :class:`Scenario` fields.
 
     Returns
     -------
-    FleetScenario
+    Scenario
         Named ``crossing-<streams>x<per_stream>``; vehicle ``s * per_stream + m``.
 
     Raises
@@ -203,12 +203,12 @@ def crossing(streams: int, per_stream: int, *, rho: float = 60.0, spacing: float
         for m in range(per_stream):
             start = -(rho + m * spacing) * d + 0.0  # + 0.0: no -0.0 in the coordinates
             goal = (rho + (per_stream - 1 - m) * spacing) * d
-            vehicles.append(FleetVehicle(Pose(start, attitude), Pose(goal, attitude),
+            vehicles.append(Vehicle(Pose(start, attitude), Pose(goal, attitude),
                                          radius=radius))
     fleet.setdefault("name", f"crossing-{streams}x{per_stream}")
     fleet.setdefault("description", f"dipolarnav.fleet.crossing({streams}, {per_stream}, "
                                     f"rho={rho:g}, spacing={spacing:g})")
-    return FleetScenario(world if world is not None else World(150.0), tuple(vehicles), **fleet)
+    return Scenario(world if world is not None else World(150.0), tuple(vehicles), **fleet)
 
 
 class _SpacingGrid:
@@ -245,7 +245,7 @@ def random_fleet(seed: int, n: int, *, min_spacing: float = 5.0, clearance: floa
                  elevation: Sequence[float] = (-math.pi / 6, math.pi / 6),
                  world: World | None = None, workspace_radius: float = 150.0,
                  n_obstacles: int = 3, obstacle_radius: Sequence[float] = (5.0, 20.0),
-                 **fleet) -> FleetScenario:
+                 **fleet) -> Scenario:
     r"""Random starts and goals, with a minimum spacing, in a random world.
 
     The world is :func:`dipolarnav.worlds.random_world` ``(seed, ...)`` unless given. Each
@@ -279,11 +279,11 @@ def random_fleet(seed: int, n: int, *, min_spacing: float = 5.0, clearance: floa
     workspace_radius, n_obstacles, obstacle_radius
         The random world's (defaults 150, 3, (5, 20)).
     **fleet
-        Further :class:`FleetScenario` fields.
+        Further :class:`Scenario` fields.
 
     Returns
     -------
-    FleetScenario
+    Scenario
         Named ``random-fleet-<seed>-<n>``.
 
     Raises
@@ -340,9 +340,9 @@ def random_fleet(seed: int, n: int, *, min_spacing: float = 5.0, clearance: floa
                 f"{clearance:g}) after {_MAX_TRIES} draws; use fewer vehicles or less spacing")
     angles = rng.uniform([lo, -math.pi, lo, -math.pi], [hi, math.pi, hi, math.pi], size=(n, 4))
     vehicles = tuple(
-        FleetVehicle(Pose(starts[i], (0.0, angles[i, 0], angles[i, 1])),
+        Vehicle(Pose(starts[i], (0.0, angles[i, 0], angles[i, 1])),
                      Pose(goals[i], (0.0, angles[i, 2], angles[i, 3])), radius=radius)
         for i in range(n))
     fleet.setdefault("name", f"random-fleet-{seed}-{n}")
     fleet.setdefault("description", f"dipolarnav.fleet.random_fleet({seed}, {n})")
-    return FleetScenario(world, vehicles, **fleet)
+    return Scenario(world, vehicles, **fleet)

@@ -5,13 +5,12 @@ The criterion is :func:`dipolarnav.model._certify.uncertified_goals` for both ki
 search of ``k = "auto"`` run at the given ``k`` finds spurious minima for the goal (a
 fleet: for some vehicle's goal, with its radius, in the static world). What differs is only
 what is said: which vehicles, and what ``"auto"`` would fly (a coordinated fleet's floor
-included, :data:`~dipolarnav.scenarios._fleet.FLEET_AUTO_K`).
+included, :data:`~dipolarnav.scenarios._scenario.FLEET_AUTO_K`).
 """
 
 from __future__ import annotations
 
 from ..model._certify import uncertified_goals
-from ._fleet import FleetScenario
 from ._scenario import Scenario
 
 __all__ = ["FLEET_K_CHECKS", "uncertified_k_warning"]
@@ -21,14 +20,14 @@ __all__ = ["FLEET_K_CHECKS", "uncertified_k_warning"]
 FLEET_K_CHECKS = 64
 
 
-def uncertified_k_warning(s: Scenario | FleetScenario) -> str | None:
+def uncertified_k_warning(s: Scenario) -> str | None:
     """The one-line warning for a given ``k`` that is not certified
     (:func:`~dipolarnav.model._certify.uncertified_goals`): for one vehicle's goal, or for
     the goals of a fleet's first :data:`FLEET_K_CHECKS` vehicles.
 
     Parameters
     ----------
-    s : Scenario or FleetScenario
+    s : Scenario
 
     Returns
     -------
@@ -37,7 +36,7 @@ def uncertified_k_warning(s: Scenario | FleetScenario) -> str | None:
     """
     if s.k_source == "auto":
         return None
-    if isinstance(s, FleetScenario):
+    if s.n > 1:
         return _fleet_warning(s)
     bad = uncertified_goals(s.world, [(s.goal, s.vehicle_radius)], s.eps, s.k,
                             field_kind=s.field_kind)
@@ -52,7 +51,7 @@ def uncertified_k_warning(s: Scenario | FleetScenario) -> str | None:
             f"a numerical search, not a proof); {would}")
 
 
-def _fleet_warning(f: FleetScenario) -> str | None:
+def _fleet_warning(f: Scenario) -> str | None:
     checked = min(f.n, FLEET_K_CHECKS)
     bad = [i for i, _ in uncertified_goals(
         f.world, [(v.goal, v.radius) for v in f.vehicles[:checked]], f.eps, f.k,

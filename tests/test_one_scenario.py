@@ -1,0 +1,159 @@
+"""One scenario type: one vehicle is the N = 1 case of :class:`dipolarnav.Scenario`, built the
+short way (``Scenario(world, start, goal)``) or with its vehicle listed; a fleet is the same
+type with more vehicles, and ``FleetScenario`` / ``FleetVehicle`` are thin aliases."""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import pickle
+
+import numpy as np
+import pytest
+from _worlds import HYPOTHESIS, free_points, make_world
+from hypothesis import given
+from hypothesis import strategies as st
+
+import dipolarnav as dn
+from dipolarnav import Pose, Scenario, ScenarioError, Vehicle
+from dipolarnav.scenarios._scenario import _SETTINGS, FLEET_AUTO_K, sets_fleet_settings
+
+
+def test_the_old_names_are_the_one_type():
+    assert dn.FleetScenario is Scenario is dn.fleet.FleetScenario
+    assert dn.FleetVehicle is Vehicle is dn.fleet.FleetVehicle
+    swap = dn.fleet.antipodal(4, 30.0)
+    assert type(swap) is Scenario and isinstance(dn.scenarios.paper(), dn.FleetScenario)
+
+
+@HYPOTHESIS
+@given(seed=st.integers(0, 2**32 - 1), radius=st.sampled_from([0.0, 0.5, 2.0]))
+def test_the_short_way_is_the_vehicles_way_of_one(seed, radius):
+    """Over random worlds: the two ways of writing one vehicle give one scenario (equal, the
+    same hash, the same short-way attributes, the same TOML)."""
+    rng = np.random.default_rng(seed)
+    world = make_world(rng, 60.0, 3, max(radius, 0.5))
+    start, goal = (Pose(p, tuple(rng.uniform(-1, 1, 3)))
+                   for p in free_points(rng, world, max(radius, 0.5), 2))
+    short = Scenario(world, start, goal, radius, k=3.0, k_u=0.01)
+    listed = Scenario(world, vehicles=[Vehicle(start, goal, radius, k_u=0.01)], k=3.0)
+    positional = Scenario(world, (Vehicle(start, goal, radius),), k=3.0, k_u=0.01)
+    assert short == listed == positional and hash(short) == hash(listed)
+    assert (short.n, short.start, short.goal, short.vehicle_radius) == (1, start, goal, radius)
+    # One vehicle's own gains are the scenario's: one way to hold them.
+    assert listed.k_u == 0.01 and listed.vehicles[0].k_u is None
+    assert dn.scenario_to_toml(listed) == dn.scenario_to_toml(short)
+    assert short.gains(0) == (0.01, short.k_z, short.k_phi)
+
+
+def test_replace_takes_the_short_way_names_for_one_vehicle():
+    sc = dn.scenarios.paper()
+    moved = dataclasses.replace(sc, start=Pose((10.0, 0.0, 0.0)))
+    assert moved.start == Pose((10.0, 0.0, 0.0)) and moved.goal == sc.goal
+    assert sc.replace(vehicle_radius=2.0).vehicles[0].radius == 2.0
+    with pytest.raises(ScenarioError, match=r"^vehicle_radius: must be non-negative"):
+        sc.replace(vehicle_radius=-1.0)
+    with pytest.raises(ScenarioError, match=r"(^|\n)start.position: \[.*\] is inside "
+                                            r"world.obstacles\[0\]"):
+        sc.replace(start=Pose(sc.world.obstacles[0].center))
+
+
+def test_a_fleet_has_no_single_start_and_says_so():
+    swap = dn.fleet.antipodal(4, 30.0)
+    with pytest.raises(AttributeError, match="a scenario of 4 vehicles has no single start"):
+        _ = swap.start
+    assert not hasattr(swap, "vehicle_radius")
+    with pytest.raises(ScenarioError, match=r"^start: a scenario of 4 vehicles has no single "
+                                            r"one; change vehicles\[i\] instead"):
+        swap.replace(start=Pose())
+    with pytest.raises(ScenarioError, match=r"^resolved_k: a scenario of 4 vehicles has one "
+                                            r"per vehicle"):
+        _ = swap.resolved_k
+    with pytest.raises(ScenarioError, match=r"(^|\n)heading_tolerance: a fleet has none"):
+        swap.replace(heading_tolerance=0.1)
+    with pytest.raises(TypeError, match="unexpected keyword argument 'sensing'"):
+        Scenario(swap.world, vehicles=swap.vehicles, sensing=3.0)
+    with pytest.raises(TypeError, match="needs a start"):
+        Scenario(swap.world)
+
+
+def test_the_signature_shows_every_setting():
+    parameters = inspect.signature(Scenario).parameters
+    assert list(parameters)[:5] == ["world", "start", "goal", "vehicle_radius", "vehicles"]
+    assert {k: parameters[k].default for k in _SETTINGS} == _SETTINGS
+    # Every field but the world and the vehicles is a setting, in the same order.
+    assert list(_SETTINGS) == [f.name for f in dataclasses.fields(Scenario)][2:]
+    assert parameters["k"].default == "auto" and parameters["name"].default == "scenario"
+
+
+def test_one_k_auto_rule_with_a_fleets_floor_for_two_or_more():
+    sc = dn.scenarios.paper().replace(k="auto")
+    cert = sc.k_certificate()
+    assert sc.resolved_k == sc.vehicle_k(0) == cert.k
+    assert list(sc.resolved_ks) == [cert.k] and not sc.raises_auto_k
+    pair = Scenario(sc.world, vehicles=[Vehicle(sc.start, sc.goal),
+                                        Vehicle(Pose((-9.0, 60.0, 30.0)), Pose((30.0, 0.0, 0.0)))])
+    assert pair.raises_auto_k and pair.vehicle_k(0) == max(cert.k, FLEET_AUTO_K)
+    assert pair.replace(coordination="none").vehicle_k(0) == cert.k
+
+
+def test_a_fleet_of_one_runs_on_the_kernel_by_default_and_on_the_fleet_engine_when_named():
+    one = dn.fleet.antipodal(1, 30.0, duration=3.0)
+    assert one.n == 1
+    traj = dn.simulate(one, progress=False)
+    assert isinstance(traj, dn.Trajectory) and traj.scenario is one
+    flown = dn.simulate(one, engine="fleet", progress=False)
+    assert isinstance(flown, dn.FleetTrajectory)
+    with pytest.raises(ScenarioError, match="heading_tolerance: a fleet has none"):
+        dn.simulate(one.replace(heading_tolerance=0.1), engine="fleet")
+
+
+def test_the_single_entries_refuse_a_fleet_in_one_line():
+    swap = dn.fleet.antipodal(2, 30.0)
+    with pytest.raises(ScenarioError, match=r"^scenarios\[0\]: a batch runs scenarios of one "
+                                            r"vehicle; this one has 2"):
+        dn.simulate_batch([swap])
+    with pytest.raises(ScenarioError, match=r"^vehicles: simulate_batch\(\) flies one vehicle"):
+        dn.simulate_batch(swap, starts=np.zeros((1, 6)))
+    with pytest.raises(ScenarioError, match=r"^field\(\): a scenario of 2 vehicles"):
+        swap.field()
+
+
+def test_one_vehicle_with_a_fleets_settings_is_written_with_its_vehicle_listed():
+    sc = dn.scenarios.paper()
+    assert not sets_fleet_settings(sc)
+    assert "[[vehicles]]" not in dn.scenario_to_toml(sc)
+    wide = sc.replace(sensing_radius=30.0)
+    assert sets_fleet_settings(wide) and wide.Y == 900.0
+    text = dn.scenario_to_toml(wide)
+    assert "[[vehicles]]" in text and "sensing_radius = 30.0" in text
+    assert dn.fleet.parse_fleet(__import__("tomllib").loads(text)) == wide
+
+
+def test_pickles_of_the_two_old_types_load_as_the_one():
+    """The state a pickle written before the merge holds: a single scenario's (start, goal,
+    vehicle_radius; no fleet settings) and a fleet's (no heading or stall tolerance)."""
+    sc = dn.scenarios.paper()
+    old_single = {k: v for k, v in vars(sc).items() if k not in
+                  ("vehicles", "sensing_radius", "Y", "X", "coordination")}
+    old_single |= {"start": sc.start, "goal": sc.goal, "vehicle_radius": sc.vehicle_radius}
+    back = object.__new__(Scenario)
+    back.__setstate__(old_single)
+    assert back == sc and back.Y == 400.0
+    swap = dn.fleet.antipodal(3, 30.0)
+    old_fleet = {k: v for k, v in vars(swap).items()
+                 if k not in ("heading_tolerance", "stall_tolerance")}
+    back = object.__new__(Scenario)
+    back.__setstate__(old_fleet)
+    assert back == swap
+    assert pickle.loads(pickle.dumps(swap)) == swap
+
+
+def test_a_fleet_engines_run_folder_of_one_vehicle_reads_back_as_a_fleet_run(tmp_path):
+    one = dn.fleet.antipodal(1, 30.0, duration=0.5)
+    run = dn.simulate(one, engine="reference")
+    _ = run.to_csv(tmp_path / "trajectory.csv"), run.to_json(tmp_path / "summary.json")
+    (tmp_path / "scenario.toml").write_text(dn.scenario_to_toml(one))
+    again = dn.load_run(tmp_path)
+    assert isinstance(again, dn.FleetTrajectory)
+    np.testing.assert_array_equal(again.states, run.states)
