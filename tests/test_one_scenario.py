@@ -119,15 +119,26 @@ def test_the_single_entries_refuse_a_fleet_in_one_line():
         swap.field()
 
 
-def test_one_vehicle_with_a_fleets_settings_is_written_with_its_vehicle_listed():
+def test_one_vehicle_is_written_the_short_way_with_a_fleets_settings_at_the_top():
+    """Every scenario of one vehicle is written the short way; a fleet's settings appear only
+    where they are not their defaults (so the files written before are unchanged)."""
+    import tomllib
+
+    from dipolarnav.scenarios._file import parse_scenario
+
     sc = dn.scenarios.paper()
     assert not sets_fleet_settings(sc)
-    assert "[[vehicles]]" not in dn.scenario_to_toml(sc)
-    wide = sc.replace(sensing_radius=30.0)
+    text = dn.scenario_to_toml(sc)
+    assert "[[vehicles]]" not in text and "sensing_radius" not in text
+    wide = sc.replace(sensing_radius=30.0, X=0.25)
     assert sets_fleet_settings(wide) and wide.Y == 900.0
     text = dn.scenario_to_toml(wide)
-    assert "[[vehicles]]" in text and "sensing_radius = 30.0" in text
-    assert dn.fleet.parse_fleet(__import__("tomllib").loads(text)) == wide
+    assert "[[vehicles]]" not in text and "[start]" in text
+    assert "sensing_radius = 30.0\nX = 0.25\n" in text and "Y =" not in text  # Y follows d_s
+    assert parse_scenario(tomllib.loads(text)) == wide
+    # The fleet format has no key for one vehicle's heading or stall tolerance.
+    with pytest.raises(ScenarioError, match=r"^heading_tolerance: a fleet file has no key"):
+        dn.fleet.fleet_to_toml(sc.replace(heading_tolerance=0.1))
 
 
 def test_pickles_of_the_two_old_types_load_as_the_one():

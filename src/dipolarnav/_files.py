@@ -29,7 +29,7 @@ from .scenarios._file import (
     scenario_to_data,
 )
 from .scenarios._fleet_file import fleet_schema, fleet_to_toml, parse_fleet
-from .scenarios._scenario import Scenario, sets_fleet_settings
+from .scenarios._scenario import Scenario
 
 __all__ = ["json_schema", "json_schema_text", "load_run", "load_scenario", "scenario_to_toml"]
 
@@ -51,6 +51,8 @@ def load_scenario(path: str | Path) -> Scenario:
     Returns
     -------
     Scenario
+        One vehicle's (written the short way), or a fleet's (its vehicles listed or
+        generated).
 
     Raises
     ------
@@ -79,14 +81,13 @@ def load_scenario(path: str | Path) -> Scenario:
 
 def scenario_to_toml(scenario: Scenario) -> str:
     """The scenario as a TOML document that :func:`load_scenario` reads back exactly: one
-    vehicle the short way (``[start]``, ``[goal]``, ``[vehicle]``), a fleet with every
-    vehicle listed (:func:`dipolarnav.fleet.fleet_to_toml`), as is one vehicle with a fleet's
-    settings (``sensing_radius``, ``Y``, ``X``, ``coordination``) apart from their
-    defaults."""
+    vehicle the short way (``[start]``, ``[goal]``, ``[vehicle]``; a fleet's settings such as
+    ``sensing_radius`` at the top, only where they are not their defaults), a fleet with
+    every vehicle listed (:func:`dipolarnav.fleet.fleet_to_toml`)."""
     if not isinstance(scenario, Scenario):
         raise TypeError(f"scenario_to_toml() takes a Scenario, got "
                         f"{type(scenario).__name__}")
-    if scenario.n > 1 or sets_fleet_settings(scenario):  # the short way has no keys for them
+    if scenario.n > 1:
         return fleet_to_toml(scenario)
     return data_to_toml(scenario_to_data(scenario))
 

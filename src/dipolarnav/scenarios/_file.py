@@ -33,7 +33,7 @@ from .._errors import DipolarNavError, ScenarioError
 from ..laws import LAWS, LEVEL_ANGLE
 from ..model._limits import check_length, check_number, check_strings, describe
 from ..model._world import Pose, Sphere, World
-from ._scenario import AUTO, FIELD_KINDS, Scenario
+from ._scenario import AUTO, COORDINATIONS, FIELD_KINDS, Scenario, sets_fleet_settings
 
 __all__ = [
     "FORMAT", "OBSTACLE_FORMAT", "apply_overrides", "data_to_toml", "key_paths",
@@ -73,6 +73,24 @@ FORMAT: dict[str, dict[str, Key]] = {
         "name": Key("string", "scenario", "", "short name, used in file names and summaries",
                     bound="non-empty"),
         "description": Key("string", "", "", "free text"),
+        # A fleet's settings: one vehicle's file may hold them (they change nothing for one
+        # vehicle, which has no other to sense), so that the short way writes every
+        # scenario of one vehicle.
+        "sensing_radius": Key("number", 20.0, "length",
+                              "d_s: a vehicle sees the others closer than this; it must exceed "
+                              "the sum of any two vehicles' radii", bound="positive"),
+        "Y": Key("number", None, "length^2",
+                 "height of the cooperation term f_i = Y phi(C_i / X) (default d_s^2; 0 "
+                 "switches it off)", bound="non-negative"),
+        "X": Key("number_or_auto", "auto", "",
+                 'threshold of the cooperation term, in (0, 1], or "auto": half the '
+                 'smallest product of vehicle terms with every vehicle at its goal, at most '
+                 '0.5 (no vehicle is pushed off its goal by parked neighbours)',
+                 bound="positive"),
+        "coordination": Key("string", "decentralized", "",
+                            '"decentralized" (the others are moving obstacles of each '
+                            'vehicle\'s field) or "none" (each ignores the others: the '
+                            'baseline)', choices=COORDINATIONS),
     },
     "world": {
         "radius": Key("number", _REQUIRED, "length", "workspace radius R (centred at the origin)",
@@ -329,6 +347,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
             stop_at_goal=sim["stop_at_goal"],
             stall_window=sim["stall_window"], stall_tolerance=sim["stall_tolerance"],
             name=values[""]["name"], description=values[""]["description"],
+            **{key: values[""][key] for key in ("sensing_radius", "Y", "X", "coordination")},
         )
     except ScenarioError as err:
         problems += [_file_key(p, _FILE_KEYS) for p in err.problems]
@@ -625,6 +644,11 @@ def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
     data: dict[str, Any] = {"name": s.name}
     if s.description:
         data["description"] = s.description
+    if sets_fleet_settings(s):  # only then, so that the files of one vehicle stay as they were
+        for key in ("sensing_radius", "Y", "X", "coordination"):
+            value = getattr(s, key)
+            if value != (s.sensing_radius**2 if key == "Y" else FORMAT[""][key].default):
+                data[key] = value if isinstance(value, str) else float(value)
     data["world"] = world_data(s.world)
     data["vehicle"] = {"radius": float(s.vehicle_radius)}
     # The law's keys only where they differ from the paper's law, so that the files of
@@ -851,6 +875,7 @@ def parse_with_settings(data: dict[str, Any], settings, *, source: str = "scenar
     Returns
     -------
     Scenario
+        The scenario of one vehicle, the assignments applied.
 
     Raises
     ------

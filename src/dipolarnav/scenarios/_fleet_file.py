@@ -52,7 +52,7 @@ from ._file import (
     world_data,
 )
 from ._fleet_generators import LAYOUTS, antipodal, crossing, random_fleet
-from ._scenario import COORDINATIONS, FIELD_KINDS, Scenario, Vehicle
+from ._scenario import FIELD_KINDS, Scenario, Vehicle
 
 __all__ = [
     "FLEET_FORMAT", "GENERATORS", "MAX_VEHICLES", "GENERATOR_FORMATS", "POSE_FORMATS", "VEHICLE_FORMAT",
@@ -68,21 +68,7 @@ FLEET_FORMAT: dict[str, dict[str, Key]] = {
         "name": Key("string", "fleet", "", "short name, used in file names and summaries "
                     "(default: the generator's, such as antipodal-8)", bound="non-empty"),
         "description": FORMAT[""]["description"],
-        "sensing_radius": Key("number", 20.0, "length",
-                              "d_s: a vehicle sees the others closer than this; it must exceed "
-                              "the sum of any two vehicles' radii", bound="positive"),
-        "Y": Key("number", None, "length^2",
-                 "height of the cooperation term f_i = Y phi(C_i / X) (default d_s^2; 0 "
-                 "switches it off)", bound="non-negative"),
-        "X": Key("number_or_auto", "auto", "",
-                 'threshold of the cooperation term, in (0, 1], or "auto": half the '
-                 'smallest product of vehicle terms with every vehicle at its goal, at most '
-                 '0.5 (no vehicle is pushed off its goal by parked neighbours)',
-                 bound="positive"),
-        "coordination": Key("string", "decentralized", "",
-                            '"decentralized" (the others are moving obstacles of each '
-                            'vehicle\'s field) or "none" (each ignores the others: the '
-                            'baseline)', choices=COORDINATIONS),
+        **{key: FORMAT[""][key] for key in ("sensing_radius", "Y", "X", "coordination")},
     },
     "world": {
         "radius": Key("number", _REQUIRED, "length",
@@ -323,6 +309,8 @@ def parse_fleet(data: dict[str, Any], *, source: str = "fleet") -> Scenario:
     Returns
     -------
     Scenario
+        The fleet: its vehicles as listed, or as the ``[fleet]`` generator makes them (a
+        file of one vehicle gives the scenario of one vehicle).
 
     Raises
     ------
