@@ -249,3 +249,17 @@ def test_an_interrupted_sweep_keeps_its_notes_through_a_pickle(instances):
     for back in (pickle.loads(pickle.dumps(err)), copy.copy(err), copy.deepcopy(err)):
         assert back.__notes__ == ["while sweeping chunk 3"]
         assert back.resume_command == err.resume_command and str(back) == str(err)
+
+
+def test_a_stopped_sweep_unpickles_with_what_it_says(instances):
+    """A sweep's stop (a full disk, a dead Dask cluster) crosses processes by pickle; it was
+    rebuilt from its message alone, which its ``__init__`` refuses (TypeError on load)."""
+    from dipolarnav.experiments._sweep import SweepStopped
+
+    result = instances["dipolarnav.SweepResult"]
+    err = SweepStopped("disk full", result, "dipolarnav sweep --resume x", runs_lost=3)
+    err.add_note("chunk 4 lost")
+    back = pickle.loads(pickle.dumps(err))
+    assert (str(back), back.reason, back.resume_command, back.runs_lost, back.exit_code) == (
+        str(err), "disk full", "dipolarnav sweep --resume x", 3, 1)
+    assert back.__notes__ == ["chunk 4 lost"] and same(back.result, result)

@@ -896,10 +896,17 @@ class SweepStopped(DipolarNavError):
 
     def __init__(self, message: str, result: SweepResult, resume_command: str, runs_lost: int):
         super().__init__(f"{message}; continue with: {resume_command}")
+        self.reason = message
         self.result = result
         self.resume_command = resume_command
         self.runs_lost = runs_lost
         self.exit_code = 1 if runs_lost else 2
+
+    def __reduce__(self):
+        # As SweepInterrupted's: the default rebuilds from the message alone, which __init__
+        # refuses (a sweep on Dask sends its errors between processes by pickle).
+        return (type(self), (self.reason, self.result, self.resume_command, self.runs_lost),
+                self.__dict__)
 
 
 def run_sweep(design_or_path: SweepDesign | str | os.PathLike | None, out_dir: str | os.PathLike, *,
