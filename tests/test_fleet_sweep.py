@@ -398,3 +398,20 @@ def test_a_sweep_of_one_vehicle_and_of_a_fleet_of_one_take_the_same_path(tmp_pat
              for name in ("one", "fleet")]
     assert heads[0][:6] == heads[1][:6] == ["run", "point", "replicate", "seed",
                                             "simulation.duration", "field.eps"]
+
+
+def test_a_fleet_sweeps_run_of_one_vehicle_is_reproduced_as_recorded(folder, capsys):
+    """A fleet sweep flies a fleet of one on the fleet kernel; ``run --from-sweep`` flies it
+    there too, and compares it with the fleet's row (not one vehicle's metrics)."""
+    (folder / "fleet.toml").write_text(FLEET.replace("n = 3", "n = 1")
+                                       .replace("duration = 15.0", "duration = 2.0"))
+    design = design_of(folder, SWEEP.replace("replicates = 3", "replicates = 1"))
+    out = folder / "out"
+    run_sweep(design, out, workers=1, progress=False)
+    assert dn.load_results(out)["n"].to_pylist() == [1, 1]
+    code = cli.main(["run", "--from-sweep", str(out), "--run", "0", "--out",
+                     str(folder / "from-sweep"), "--no-figures"])
+    text = capsys.readouterr().out
+    assert "run 0: the same as recorded" in text, text
+    assert isinstance(dn.load_run(folder / "from-sweep"), dn.FleetTrajectory)
+    assert code == 1  # 2 s: not arrived

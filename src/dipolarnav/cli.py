@@ -595,15 +595,16 @@ def _compare_recorded(traj, recorded: dict | None, args: argparse.Namespace) -> 
     return "\n".join(lines)
 
 
-def _run_scenario(args: argparse.Namespace) -> tuple[Scenario, dict | None]:
-    """The scenario of ``run``: SCENARIO, or a run of a sweep (with what the sweep recorded)."""
+def _run_scenario(args: argparse.Namespace) -> tuple[Scenario, dict | None, bool]:
+    """The scenario of ``run``: SCENARIO, or a run of a sweep (with what the sweep recorded,
+    and whether it is a fleet sweep's run, flown on the fleet kernel even for one vehicle)."""
     if args.from_sweep is None:
         if args.run_id is not None:
             raise DipolarNavError("--run: only with --from-sweep DIR")
         if args.scenario is None:
             raise DipolarNavError("SCENARIO: required (a built-in name or a .toml file), or "
                                   "--from-sweep DIR --run ID")
-        return _load_any(args.scenario, args.settings), None
+        return _load_any(args.scenario, args.settings), None, False
     if args.settings:
         raise DipolarNavError("--set: not with --from-sweep (a sweep's run is reproduced as "
                               "recorded; use --duration or --time-step to vary it)")
@@ -619,10 +620,11 @@ def _run_scenario(args: argparse.Namespace) -> tuple[Scenario, dict | None]:
 def _run(args: argparse.Namespace) -> int:
     """``run``: simulate one vehicle or a fleet (:func:`dipolarnav.simulate`), write its
     results, and say what it gave (for a run of a sweep, beside what the sweep recorded)."""
-    scenario, recorded = _run_scenario(args)
+    scenario, recorded, fleet_sweep = _run_scenario(args)
     # One vehicle runs on the per-run kernel; a fleet, or one vehicle on the reference
-    # engine (the fleet kernel's NumPy twin), on the fleet engines.
-    fleet = scenario.n > 1 or args.engine == "reference"
+    # engine (the fleet kernel's NumPy twin) or of a fleet sweep (which flew it on the fleet
+    # kernel), on the fleet engines.
+    fleet = scenario.n > 1 or args.engine == "reference" or fleet_sweep
     if fleet and args.no_locate_switches:
         raise DipolarNavError("--no-locate-switches: only for one vehicle on the compiled "
                               "engine (a fleet's RK4 steps never locate the law's switches: "
@@ -643,7 +645,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.animate is not None:
         from .figures._animation import animate
     progress = False if args.quiet and args.progress is None else args.progress
-    traj = _simulate(scenario, args, progress)
+    traj = _simulate(scenario, args, progress, fleet)
     _warn_uncertified_k(scenario, scenario.name)  # after simulate's own warnings
     try:
         wrote = write_run_folder(traj, out, scenario_to_toml(scenario))
@@ -674,18 +676,21 @@ def _run(args: argparse.Namespace) -> int:
 RUN_ENGINES = {"compiled": "auto", "reference": "reference"}
 
 
-def _simulate(scenario: Scenario, args: argparse.Namespace, progress):
-    """:func:`dipolarnav.simulate` with ``run``'s options; a fleet's messages name the
-    options that gave the values (``--record-every 1: recording every step ...``)."""
+def _simulate(scenario: Scenario, args: argparse.Namespace, progress, fleet: bool):
+    """:func:`dipolarnav.simulate` with ``run``'s options, on the fleet engines if ``fleet``;
+    a fleet's messages name the options that gave the values (``--record-every 1: recording
+    every step ...``)."""
     engine = args.engine or "compiled"
+    # A fleet sweep's run of one vehicle: the fleet kernel, which the sweep flew it on.
+    name = "fleet" if fleet and engine == "compiled" and scenario.n == 1 else RUN_ENGINES[engine]
     try:
         # A fleet file has refused --no-locate-switches already; --no-refine-steps is the
         # fleet kernel's refine_steps=False (the reference engine never refines: a no-op).
-        return simulate(scenario, engine=RUN_ENGINES[engine], record_every=args.record_every,
+        return simulate(scenario, engine=name, record_every=args.record_every,
                         locate_switches=False if args.no_locate_switches else None,
                         refine_steps=not args.no_refine_steps, progress=progress)
     except ScenarioError as err:
-        if scenario.n == 1 and args.engine is None:
+        if not fleet and args.engine is None:
             raise  # the per-run kernel's messages name the option already
         options = {"engine": f"--engine {engine}",
                    "record_every": f"--record-every {args.record_every}"}

@@ -1148,9 +1148,12 @@ def _summarize(directory: Path) -> str | None:
     return summary.text()
 
 
-def run_recorded(directory: str | Path, run: int) -> tuple[Any, dict[str, Any] | None]:
+def run_recorded(directory: str | Path,
+                 run: int) -> tuple[Any, dict[str, Any] | None, bool]:
     """The scenario of run ``run`` of the sweep in ``directory`` (rebuilt from the folder
-    alone) and the row the sweep recorded for it (``None`` if its chunk is not written).
+    alone), the row the sweep recorded for it (``None`` if its chunk is not written) and
+    whether the sweep is a fleet sweep (whose runs, a fleet of one too, flew on the fleet
+    kernel).
 
     Raises
     ------
@@ -1180,4 +1183,4 @@ def run_recorded(directory: str | Path, run: int) -> tuple[Any, dict[str, Any] |
                                   f"sweep again with --resume, which recomputes it") from None
         rows = table.filter(pc.equal(table["run"], run)).to_pylist()
         row = rows[0] if rows else None
-    return scenario, row
+    return scenario, row, design.is_fleet
