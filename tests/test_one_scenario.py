@@ -168,3 +168,20 @@ def test_a_fleet_engines_run_folder_of_one_vehicle_reads_back_as_a_fleet_run(tmp
     again = dn.load_run(tmp_path)
     assert isinstance(again, dn.FleetTrajectory)
     np.testing.assert_array_equal(again.states, run.states)
+
+
+def test_an_old_pickle_of_a_fleet_of_one_with_its_own_gains_keeps_them_as_the_scenarios():
+    """A fleet of one pickled before the merge may hold its vehicle's own gains; loaded, they
+    are the scenario's (what the per-run kernel and the short-way file take), as built."""
+    sc = dn.scenarios.paper()
+    built = Scenario(sc.world, vehicles=[Vehicle(sc.start, sc.goal, 2.0, k_u=0.02, k_phi=3.0)])
+    old = {k: v for k, v in vars(built).items()
+           if k not in ("heading_tolerance", "stall_tolerance")}
+    old["vehicles"] = (dataclasses.replace(built.vehicles[0], k_u=0.02, k_phi=3.0),)
+    old["k_u"], old["k_phi"] = 5e-3, (8.0, 8.0, 8.0)  # the fleet's defaults
+    back = pickle.loads(pickle.dumps(built))
+    back.__setstate__(old)
+    assert back.k_u == 0.02 and back.k_phi == (3.0, 3.0, 3.0)
+    assert back.vehicles[0].k_u is None and back == built
+    assert dn.scenario_to_toml(back) == dn.scenario_to_toml(built)
+

@@ -437,15 +437,9 @@ class Scenario(FieldwiseEquality):
         for i, v in enumerate(vehicles):
             if not isinstance(v, Vehicle):
                 problems.append(f"vehicles[{i}]: must be a Vehicle, got {type(v).__name__}")
-        if len(vehicles) == 1 and isinstance(vehicles[0], Vehicle) \
-                and (vehicles[0].k_u, vehicles[0].k_z, vehicles[0].k_phi) != (None,) * 3:
-            # One vehicle's own gains are the scenario's (one way to write them, the short
-            # way's: the N = 1 case has nothing to share).
-            v = vehicles[0]
-            for key in ("k_u", "k_z", "k_phi"):
-                if getattr(v, key) is not None:
-                    object.__setattr__(self, key, getattr(v, key))
-            vehicles = (_unchecked_vehicle(v.start, v.goal, v.radius),)
+        vehicles, gains = _own_gains_of_one(vehicles)
+        for key, value in gains.items():
+            object.__setattr__(self, key, value)
         object.__setattr__(self, "vehicles", vehicles)
 
         try:
@@ -636,6 +630,9 @@ class Scenario(FieldwiseEquality):
             state["vehicles"] = tuple(state["vehicles"])
         for key, default in _SETTINGS.items():
             state.setdefault(key, default)
+        # An old fleet of one may hold its vehicle's own gains: the scenario's, as built.
+        state["vehicles"], gains = _own_gains_of_one(state["vehicles"])
+        state.update(gains)
         if state["Y"] is None:
             state["Y"] = float(state["sensing_radius"]) ** 2
         self.__dict__.update(state)
@@ -926,6 +923,24 @@ def sets_fleet_settings(scenario: Scenario) -> bool:
 
 def _is_sequence(value: object) -> bool:
     return isinstance(value, Sequence) and not isinstance(value, str)
+
+
+def _own_gains_of_one(vehicles: tuple) -> tuple[tuple, dict[str, object]]:
+    """One vehicle's own gains are the scenario's (one way to write them, the short way's:
+    the ``N = 1`` case has nothing to share): the vehicles without them and the gains it
+    sets (``vehicles`` as they are, and none, for a fleet or no own gains)."""
+    if len(vehicles) != 1:
+        return vehicles, {}
+    v = vehicles[0]
+    gains = {key: getattr(v, key, None) for key in ("k_u", "k_z", "k_phi")}
+    gains = {key: value for key, value in gains.items() if value is not None}
+    if not gains:
+        return vehicles, {}
+    # type(v), not the module's name: an unpickled class may have left its module.
+    one = object.__new__(type(v))
+    for key in ("start", "goal", "radius", "k_u", "k_z", "k_phi"):
+        object.__setattr__(one, key, getattr(v, key) if key not in gains else None)
+    return (one,), gains
 
 
 def _unchecked_vehicle(start: object, goal: object, radius: object) -> Vehicle:
