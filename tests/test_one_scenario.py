@@ -185,3 +185,17 @@ def test_an_old_pickle_of_a_fleet_of_one_with_its_own_gains_keeps_them_as_the_sc
     assert back.vehicles[0].k_u is None and back == built
     assert dn.scenario_to_toml(back) == dn.scenario_to_toml(built)
 
+
+def test_a_second_argument_with_no_vehicle_is_a_start_in_one_line():
+    """``Scenario(world, (x, y, z))`` is a start that is not a Pose (one line, as before the
+    merge), not a list of three vehicles that are floats; an empty list or a list holding a
+    vehicle is the fleet's way."""
+    w = dn.World(150.0)
+    for start in ((1.0, 2.0, 3.0), [Pose(), Pose((5.0, 0.0, 0.0))], np.zeros(3)):
+        with pytest.raises(ScenarioError) as err:
+            Scenario(w, start)
+        assert err.value.problems == [f"start: must be a Pose, got {type(start).__name__}"]
+    with pytest.raises(ScenarioError, match=r"^vehicles: a scenario needs at least one vehicle$"):
+        Scenario(w, [])
+    with pytest.raises(ScenarioError, match=r"^vehicles\[1\]: must be a Vehicle, got int$"):
+        Scenario(w, [Vehicle(Pose((5.0, 0.0, 0.0)), Pose()), 3])

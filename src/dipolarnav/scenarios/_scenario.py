@@ -379,10 +379,13 @@ class Scenario(FieldwiseEquality):
                  coordination: str = "decentralized", name: str = "scenario",
                  description: str = "") -> None:
         settings = {key: value for key, value in locals().items() if key in _SETTINGS}
+        # Scenario(world, vehicles): the fleet's way, for a sequence that is empty or holds a
+        # vehicle (a tuple of three numbers is a start that is not a Pose).
         if start is not None and not isinstance(start, Pose) and vehicles is None \
                 and goal is None and vehicle_radius is None \
-                and (isinstance(start, Vehicle) or _is_sequence(start)):
-            start, vehicles = None, start  # Scenario(world, vehicles): the fleet's way
+                and (isinstance(start, Vehicle) or _is_sequence(start) and (
+                    not start or any(isinstance(v, Vehicle) for v in start))):
+            start, vehicles = None, start
         object.__setattr__(self, "world", world)
         for key, value in settings.items():
             object.__setattr__(self, key, value)
