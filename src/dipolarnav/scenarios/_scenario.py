@@ -224,6 +224,8 @@ class Scenario(FieldwiseEquality):
     vehicles : sequence of Vehicle, keyword-only
         The vehicles, at least one (stored as a tuple); instead of ``start``, ``goal`` and
         ``vehicle_radius``. A scenario of one vehicle keeps its gains as the scenario's.
+        Given with the short way's values (as ``dataclasses.replace`` passes them), these
+        replace those of its one vehicle (a :class:`~dipolarnav.ScenarioError` for more).
     field_kind : {"dipolar", "classic"}
         The paper's dipolar field (default), or the classic Koditschek-Rimon navigation
         function (:class:`ClassicField`, :math:`H = 1`) under the same law, for comparison
@@ -332,7 +334,7 @@ class Scenario(FieldwiseEquality):
         the sum of the radii, a sensing radius not larger than :math:`r_i + r_j` for some
         pair.
     TypeError
-        For an argument this type does not have, or both the short way and ``vehicles``.
+        For an argument this type does not have, or neither a start nor ``vehicles``.
     """
 
     world: World
