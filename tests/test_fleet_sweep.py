@@ -415,3 +415,13 @@ def test_a_fleet_sweeps_run_of_one_vehicle_is_reproduced_as_recorded(folder, cap
     assert "run 0: the same as recorded" in text, text
     assert isinstance(dn.load_run(folder / "from-sweep"), dn.FleetTrajectory)
     assert code == 1  # 2 s: not arrived
+    # Its recorded command names the fleet kernel (run would fly one vehicle on the per-run
+    # kernel), and gives the recorded run again.
+    command = dn.load_results(out)["command"][0].as_py()
+    assert command.startswith("dipolarnav run base.toml --engine fleet --set "), command
+    words = shlex.split(command)[1:]
+    words[1] = str(out / "base.toml")
+    assert cli.main([*words, "--out", str(folder / "again"), "--no-figures", "--quiet"]) == 1
+    again, recorded = dn.load_run(folder / "again"), dn.load_run(folder / "from-sweep")
+    assert isinstance(again, dn.FleetTrajectory)
+    np.testing.assert_array_equal(again.states, recorded.states)

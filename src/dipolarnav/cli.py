@@ -197,11 +197,11 @@ def build_parser() -> argparse.ArgumentParser:
                      help="show a progress bar on stderr (default: on a terminal, for runs of "
                           "more than 50 000 steps)")
     run.add_argument("--quiet", action="store_true", help="print nothing but errors")
-    run.add_argument("--engine", choices=("compiled", "reference"), default=None,
-                     help="the compiled engine (default: the per-run kernel for one vehicle, "
-                          "the fleet kernel for a fleet) or the fleet kernel's plain NumPy "
-                          "reference (slow, O(N^2): for checks; one vehicle is flown on it as a "
-                          "fleet of one)")
+    run.add_argument("--engine", choices=tuple(RUN_ENGINES), default=None,
+                     help="compiled (default): the per-run kernel for one vehicle, the fleet "
+                          "kernel for a fleet; fleet: the fleet kernel, one vehicle too (as a "
+                          "fleet sweep flies it); reference: the fleet kernel's plain NumPy "
+                          "reference (slow, O(N^2): for checks)")
     anim = run.add_argument_group("animation")
     anim.add_argument("--animate", metavar="FILE", type=Path,
                       help="also render the flight in 3D (vehicle glyph with its attitude, path "
@@ -624,7 +624,7 @@ def _run(args: argparse.Namespace) -> int:
     # One vehicle runs on the per-run kernel; a fleet, or one vehicle on the reference
     # engine (the fleet kernel's NumPy twin) or of a fleet sweep (which flew it on the fleet
     # kernel), on the fleet engines.
-    fleet = scenario.n > 1 or args.engine == "reference" or fleet_sweep
+    fleet = scenario.n > 1 or args.engine in ("fleet", "reference") or fleet_sweep
     if fleet and args.no_locate_switches:
         raise DipolarNavError("--no-locate-switches: only for one vehicle on the compiled "
                               "engine (a fleet's RK4 steps never locate the law's switches: "
@@ -673,7 +673,7 @@ def _run(args: argparse.Namespace) -> int:
 
 #: ``run --engine``: the engine of :func:`dipolarnav.simulate` each value names (none given:
 #: the compiled one, the per-run kernel for one vehicle, the fleet kernel for a fleet).
-RUN_ENGINES = {"compiled": "auto", "reference": "reference"}
+RUN_ENGINES = {"compiled": "auto", "fleet": "fleet", "reference": "reference"}
 
 
 def _simulate(scenario: Scenario, args: argparse.Namespace, progress, fleet: bool):

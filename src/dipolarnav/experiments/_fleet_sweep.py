@@ -185,7 +185,7 @@ def fleet_columns(design, infos, columns: dict[str, Any], *, warn=None) -> None:
     for info, fleet in zip(infos, fleets, strict=True):
         traj = simulate_fleet(fleet, record_every=max(1, fleet.n_steps), threads=1,
                               progress=False)
-        rows.append(fleet_row(traj, design.reproduce_command(info)))
+        rows.append(fleet_row(traj, design.reproduce_command(info, one_vehicle=fleet.n == 1)))
     types = {"string": pa.string(), "int": pa.int64(), "float": pa.float64(), "bool": pa.bool_()}
     for name, kind in FLEET_COLUMNS.items():
         if name not in columns:

@@ -722,12 +722,14 @@ class SweepDesign:
             values.append(("fleet.seed", info.seed))
         return values
 
-    def reproduce_command(self, info: RunInfo, base: str = "base.toml") -> str:
+    def reproduce_command(self, info: RunInfo, base: str = "base.toml", *,
+                          one_vehicle: bool = False) -> str:
         """The command that runs one fleet run again: ``dipolarnav run BASE --set ...``
-        (``base``: the path of the sweep folder's base.toml)."""
+        (``base``: the path of the sweep folder's base.toml), with ``--engine fleet`` for a
+        fleet of ``one_vehicle``, which ``run`` would fly on the per-run kernel."""
         import shlex
 
-        args = ["dipolarnav", "run", base]
+        args = ["dipolarnav", "run", base, *(["--engine", "fleet"] if one_vehicle else [])]
         for path, value in self.fleet_settings(info):
             args += ["--set", f"{path}={toml_value(value)}"]
         return shlex.join(args)
