@@ -58,6 +58,21 @@ def test_replace_takes_the_short_way_names_for_one_vehicle():
         sc.replace(start=Pose(sc.world.obstacles[0].center))
 
 
+@pytest.mark.parametrize("key, message", [
+    ("start", "start: must be a Pose, got NoneType"),
+    ("goal", "goal: must be a Pose, got NoneType"),
+    ("vehicle_radius", "vehicle_radius: must be a number, got None")])
+def test_none_given_the_short_way_is_refused_not_taken_for_keep(key, message):
+    """``None`` is a value, refused in one line as before the types were one; it is not the
+    "not given" of the short way, which would keep the old value silently."""
+    sc = dn.scenarios.paper()
+    with pytest.raises(ScenarioError, match=f"^{message}$"):
+        sc.replace(**{key: None})
+    with pytest.raises(ScenarioError, match=f"^{message}$"):
+        Scenario(sc.world, **{"start": sc.start, key: None})
+    assert Scenario(sc.world, Pose((10.0, 0.0, 0.0))).goal == Pose()  # not given: the origin
+
+
 def test_a_fleet_has_no_single_start_and_says_so():
     swap = dn.fleet.antipodal(4, 30.0)
     with pytest.raises(AttributeError, match="a scenario of 4 vehicles has no single start"):

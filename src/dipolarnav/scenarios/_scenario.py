@@ -74,6 +74,18 @@ __all__ = ["AUTO", "COORDINATIONS", "FIELD_KINDS", "FLEET_AUTO_K", "MAX_VEHICLES
            "Vehicle"]
 
 
+class _NotGiven:
+    """The default of the short way's ``start``, ``goal`` and ``vehicle_radius``: not given
+    (so that ``None``, given, is refused as before, not taken for "keep")."""
+
+    def __repr__(self) -> str:
+        return "<not given>"
+
+
+#: The short way's "not given" (``Scenario(world, start)``: the goal at the origin, radius 1).
+NOT_GIVEN = _NotGiven()
+
+
 class FieldwiseEquality:
     """Equality and hash of a frozen dataclass by its fields, each compared with ``==``.
 
@@ -365,8 +377,8 @@ class Scenario(FieldwiseEquality):
     name: str
     description: str
 
-    def __init__(self, world: World, start: Pose | Sequence[Vehicle] | None = None,
-                 goal: Pose | None = None, vehicle_radius: float | None = None, *,
+    def __init__(self, world: World, start: Pose | Sequence[Vehicle] = NOT_GIVEN,
+                 goal: Pose = NOT_GIVEN, vehicle_radius: float = NOT_GIVEN, *,
                  vehicles: Sequence[Vehicle] | None = None, field_kind: str = "dipolar",
                  k: float | str = AUTO, eps: float = 0.1, k_u: float = 5e-3,
                  k_z: float = 2e4, k_phi: float | tuple[float, float, float] = (8.0, 8.0, 8.0),
@@ -383,17 +395,17 @@ class Scenario(FieldwiseEquality):
         settings = {key: value for key, value in locals().items() if key in _SETTINGS}
         # Scenario(world, vehicles): the fleet's way, for a sequence that is empty or holds a
         # vehicle (a tuple of three numbers is a start that is not a Pose).
-        if start is not None and not isinstance(start, Pose) and vehicles is None \
-                and goal is None and vehicle_radius is None \
+        if start is not NOT_GIVEN and not isinstance(start, Pose) and vehicles is None \
+                and goal is NOT_GIVEN and vehicle_radius is NOT_GIVEN \
                 and (isinstance(start, Vehicle) or _is_sequence(start) and (
                     not start or any(isinstance(v, Vehicle) for v in start))):
-            start, vehicles = None, start
+            start, vehicles = NOT_GIVEN, start
         object.__setattr__(self, "world", world)
         for key, value in settings.items():
             object.__setattr__(self, key, value)
         short = {key: value for key, value in
                  (("start", start), ("goal", goal), ("vehicle_radius", vehicle_radius))
-                 if value is not None}
+                 if value is not NOT_GIVEN}
         problems: list[str] = []
         if vehicles is None:
             if "start" not in short:
