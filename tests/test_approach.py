@@ -264,16 +264,17 @@ def test_the_keys_from_the_command_line(tmp_path, capsys, setting, key, value):
 
 
 def test_the_fleet_takes_the_approach_rate(tmp_path):
-    from dipolarnav.fleet import FleetScenario, FleetVehicle, fleet_to_toml
+    from dipolarnav import Scenario, Vehicle
+    from dipolarnav.fleet import fleet_to_toml
 
-    vehicles = (FleetVehicle(dn.Pose([-30.0, 0.0, 0.0]), dn.Pose([30.0, 0.0, 0.0])),
-                FleetVehicle(dn.Pose([30.0, 5.0, 0.0]), dn.Pose([-30.0, 5.0, 0.0])))
-    fleet = FleetScenario(dn.World(100.0), vehicles, approach_rate=0.5)
+    vehicles = (Vehicle(dn.Pose([-30.0, 0.0, 0.0]), dn.Pose([30.0, 0.0, 0.0])),
+                Vehicle(dn.Pose([30.0, 5.0, 0.0]), dn.Pose([-30.0, 5.0, 0.0])))
+    fleet = Scenario(dn.World(100.0), vehicles, approach_rate=0.5)
     path = tmp_path / "f.toml"
     path.write_text(fleet_to_toml(fleet))
     assert dn.load_scenario(path).approach_rate == 0.5
     with pytest.raises(dn.ScenarioError, match="approach_rate: must be non-negative, got -1"):
-        FleetScenario(dn.World(100.0), vehicles, approach_rate=-1.0)
+        Scenario(dn.World(100.0), vehicles, approach_rate=-1.0)
 
 
 def test_a_sweep_takes_both_keys():

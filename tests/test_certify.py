@@ -260,10 +260,10 @@ def test_auto_in_a_sweep_and_a_fleet(tmp_path):
         dn.SweepDesign.from_file(bad)
 
     world = dn.World(60.0, [dn.Sphere((-20, 1.5, 1), 8), dn.Sphere((25, 20, 0), 6)])
-    vehicles = (dn.FleetVehicle(dn.Pose((-40, -10, 0)), dn.Pose()),
-                dn.FleetVehicle(dn.Pose((40, -10, 0), (0, 0, math.pi)),
+    vehicles = (dn.Vehicle(dn.Pose((-40, -10, 0)), dn.Pose()),
+                dn.Vehicle(dn.Pose((40, -10, 0), (0, 0, math.pi)),
                                 dn.Pose((10, -30, 0), (0, 0, math.pi)), radius=2.0))
-    fleet = dn.FleetScenario(world, vehicles, k="auto", duration=1.0)
+    fleet = dn.Scenario(world, vehicles, k="auto", duration=1.0)
     ks = fleet.resolved_ks
     alone = fleet.replace(coordination="none").resolved_ks  # the certificate as it is
     for i, v in enumerate(vehicles):

@@ -21,8 +21,8 @@ from hypothesis import strategies as st
 from test_fleet_reference import clustered_fleet
 
 import dipolarnav as dn
-from dipolarnav import Pose, Status, World, fleet
-from dipolarnav.fleet import FleetScenario, FleetVehicle, simulate_fleet
+from dipolarnav import Pose, Scenario, Status, Vehicle, World, fleet
+from dipolarnav.fleet import simulate_fleet
 
 PROPERTY = settings(max_examples=30, deadline=None, derandomize=True)
 
@@ -92,10 +92,10 @@ def test_unequal_radii_head_on_the_gap_time_and_closest_approach(radii, coordina
     reference finds them; and the gap is measured with both radii (-3.5 for the two radii
     0.5 and 4 with ``r_i + r_i``)."""
     x, back = fleet.chord_attitude([1.0, 0, 0]), fleet.chord_attitude([-1.0, 0, 0])
-    vehicles = (FleetVehicle(Pose((-30.0, 0, 0), x), Pose((30.0, 0, 0), x), radius=radii[0]),
-                FleetVehicle(Pose((30.0, 0, 0), back), Pose((-30.0, 0, 0), back),
+    vehicles = (Vehicle(Pose((-30.0, 0, 0), x), Pose((30.0, 0, 0), x), radius=radii[0]),
+                Vehicle(Pose((30.0, 0, 0), back), Pose((-30.0, 0, 0), back),
                              radius=radii[1]))
-    f = FleetScenario(World(150.0), vehicles, sensing_radius=sum(radii) * (1 + 1e-7),
+    f = Scenario(World(150.0), vehicles, sensing_radius=sum(radii) * (1 + 1e-7),
                       coordination=coordination, duration=6.0, **PAPER_LAW)
     a = simulate_fleet(f, refine_steps=False, progress=False)
     b = simulate_fleet(f, engine="reference")

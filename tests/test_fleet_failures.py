@@ -14,24 +14,24 @@ import numpy as np
 import pytest
 from _worlds import PAPER_LAW
 
-from dipolarnav import Pose, Sphere, Status, World, fleet
-from dipolarnav.fleet import FleetOutcome, FleetScenario, FleetVehicle, simulate_fleet
+from dipolarnav import Pose, Scenario, Sphere, Status, Vehicle, World, fleet
+from dipolarnav.fleet import FleetOutcome, simulate_fleet
 
 UP = fleet.chord_attitude([0, 1.0, 0])
 EAST = fleet.chord_attitude([1.0, 0, 0])
 WEST = fleet.chord_attitude([-1.0, 0, 0])
 
 
-def three(failing: dict, **options) -> FleetScenario:
+def three(failing: dict, **options) -> Scenario:
     """Two vehicles swapping 40 apart about the origin (a little off each other's axis),
     and vehicle 2 beside an obstacle (2 from it) with ``failing`` gains: ``k_u = 1e6``
     moves it 10 units in the integrator's shortest step (``step_limit``), ``k_u = 1e308``
     makes its speed infinite (``diverged``)."""
-    vehicles = [FleetVehicle(Pose((-20.0, 0, 0), EAST), Pose((20.0, 0, 0), EAST)),
-                FleetVehicle(Pose((20.0, 4.0, 2.0), WEST), Pose((-20.0, 4.0, 2.0), WEST)),
-                FleetVehicle(Pose((80.0, 8.0, 0), (0.3, 0.2, 1.2)), Pose((80.0, 40.0, 0), UP),
+    vehicles = [Vehicle(Pose((-20.0, 0, 0), EAST), Pose((20.0, 0, 0), EAST)),
+                Vehicle(Pose((20.0, 4.0, 2.0), WEST), Pose((-20.0, 4.0, 2.0), WEST)),
+                Vehicle(Pose((80.0, 8.0, 0), (0.3, 0.2, 1.2)), Pose((80.0, 40.0, 0), UP),
                              **failing)]
-    return FleetScenario(World(150.0, (Sphere((80.0, 0, 0), 5.0),)), tuple(vehicles),
+    return Scenario(World(150.0, (Sphere((80.0, 0, 0), 5.0),)), tuple(vehicles),
                          **{**PAPER_LAW, **options})
 
 
@@ -69,10 +69,10 @@ def test_a_vehicle_standing_still_is_seen_and_can_be_touched(coordination):
     "none"``) it touches it and leaves the world, and vehicle 0 keeps its own status and
     place; coordinated, it flies round it (vehicle 0 is in its field) and arrives. Both
     engines."""
-    vehicles = (FleetVehicle(Pose((0, 60.0, 0), (0.3, 0.2, 1.2)), Pose((0, 90.0, 0), UP),
+    vehicles = (Vehicle(Pose((0, 60.0, 0), (0.3, 0.2, 1.2)), Pose((0, 90.0, 0), UP),
                              k_u=1e308),
-                FleetVehicle(Pose((-40.0, 60.0, 0), EAST), Pose((40.0, 60.0, 0), EAST)))
-    f = FleetScenario(World(150.0), vehicles, coordination=coordination, duration=30.0,
+                Vehicle(Pose((-40.0, 60.0, 0), EAST), Pose((40.0, 60.0, 0), EAST)))
+    f = Scenario(World(150.0), vehicles, coordination=coordination, duration=30.0,
                       **PAPER_LAW)
     for run in (simulate_fleet(f, progress=False), simulate_fleet(f, engine="reference")):
         assert run.status[0] is Status.DIVERGED

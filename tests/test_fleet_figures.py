@@ -187,12 +187,12 @@ def test_one_vehicle_and_its_fleet_of_one_draw_the_same_trajectory_figure():
     one vehicle, give the same three panels (every artist by id, its data and colours) and
     the same legend; only the title says which kind of run it is."""
     import dipolarnav as dn
-    from dipolarnav import plotting
-    from dipolarnav.fleet import FleetScenario, FleetTrajectory, FleetVehicle
+    from dipolarnav import Scenario, Vehicle, plotting
+    from dipolarnav.fleet import FleetTrajectory
 
     single = dn.simulate(dn.scenarios.paper(), duration=8.0)
     sc = single.scenario
-    fleet = FleetScenario(sc.world, [FleetVehicle(sc.start, sc.goal)], name=sc.name)
+    fleet = Scenario(sc.world, [Vehicle(sc.start, sc.goal)], name=sc.name)
     n = len(single.t)
     one = FleetTrajectory(single.t, single.states[:, None], single.commands[:, None],
                           single.potential[:, None], np.ones((n, 1), bool), np.full(n, np.nan),

@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 
 import dipolarnav as dn
-from dipolarnav import Pose, ScenarioError, Sphere, World, fleet
-from dipolarnav.fleet import FleetScenario, FleetVehicle
+from dipolarnav import Pose, Scenario, ScenarioError, Sphere, Vehicle, World, fleet
 from dipolarnav.scenarios._fleet_file import (
     FLEET_FORMAT,
     GENERATOR_FORMATS,
@@ -90,10 +89,10 @@ def edit(path: str, value=None, *, delete: bool = False, data: dict | None = Non
 # -- reading ----------------------------------------------------------------------------
 def test_a_vehicles_file_gives_its_fleet():
     f = parse_fleet(two())
-    assert f == FleetScenario(
+    assert f == Scenario(
         World(60.0, [Sphere((0, 30, 0), 5.0)]),
-        (FleetVehicle(Pose((-20, 0, 0)), Pose((20, 0, 0))),
-         FleetVehicle(Pose((20, 0, 0), (0, 0, math.pi)), Pose((-20, 0, 0), (0, 0, 3.0)),
+        (Vehicle(Pose((-20, 0, 0)), Pose((20, 0, 0))),
+         Vehicle(Pose((20, 0, 0), (0, 0, math.pi)), Pose((-20, 0, 0), (0, 0, 3.0)),
                       radius=1.5, k_u=0.01, k_phi=(4.0, 5.0, 6.0))),
         sensing_radius=10.0, duration=0.5, name="two")
     assert f.gains(1) == (0.01, f.k_z, (4.0, 5.0, 6.0)) and f.gains(0)[0] == f.k_u
@@ -153,7 +152,7 @@ def test_a_file_name_replaces_the_generator_name():
 
 
 def test_format_defaults_are_the_classes_and_generators_defaults():
-    defaults = {key: p.default for key, p in inspect.signature(FleetScenario).parameters.items()}
+    defaults = {key: p.default for key, p in inspect.signature(Scenario).parameters.items()}
     attributes = {"field": {"kind": "field_kind"}}
     for table, keys in FLEET_FORMAT.items():
         for key, spec in keys.items():
@@ -165,7 +164,7 @@ def test_format_defaults_are_the_classes_and_generators_defaults():
                 assert spec.default == defaults[attr], (table, key)
     assert FLEET_FORMAT[""]["name"].default == "fleet"
     assert FLEET_FORMAT["controller"]["k_phi"].default == list(defaults["k_phi"])
-    vehicle = {f.name: f.default for f in FleetVehicle.__dataclass_fields__.values()}
+    vehicle = {f.name: f.default for f in Vehicle.__dataclass_fields__.values()}
     for key, spec in VEHICLE_FORMAT.items():
         assert spec.default == vehicle[key], key
     functions = {"antipodal": fleet.antipodal, "crossing": fleet.crossing,
@@ -182,7 +181,7 @@ def test_format_defaults_are_the_classes_and_generators_defaults():
                                         else signature[key].default), (name, key)
 
 
-# -- writing: file -> FleetScenario -> file -----------------------------------------------
+# -- writing: file -> Scenario -> file -----------------------------------------------
 @pytest.mark.parametrize("make", [
     lambda: parse_fleet(two()),
     lambda: fleet.antipodal(6, 50.0, coordination="none", field_kind="classic", Y=10.0),
@@ -486,11 +485,11 @@ def test_touching_pairs_are_the_brute_force_ones(seed):
 def test_ten_thousand_vehicles_are_checked_without_an_n_by_n_matrix():
     grid = np.stack(np.meshgrid(*[np.arange(22) * 4.0 - 42] * 3, indexing="ij"),
                     -1).reshape(-1, 3)[:10_000]
-    vehicles = tuple(FleetVehicle(Pose(p), Pose(-1.01 * p + 0.5)) for p in grid)
-    assert FleetScenario(World(150.0), vehicles, sensing_radius=5.0).n == 10_000
-    close = vehicles[:-1] + (FleetVehicle(Pose(grid[0] + [0.0, 0.0, 1.5]), Pose((140, 0, 0))),)
+    vehicles = tuple(Vehicle(Pose(p), Pose(-1.01 * p + 0.5)) for p in grid)
+    assert Scenario(World(150.0), vehicles, sensing_radius=5.0).n == 10_000
+    close = vehicles[:-1] + (Vehicle(Pose(grid[0] + [0.0, 0.0, 1.5]), Pose((140, 0, 0))),)
     with pytest.raises(ScenarioError) as info:
-        FleetScenario(World(150.0), close, sensing_radius=5.0)
+        Scenario(World(150.0), close, sensing_radius=5.0)
     assert info.value.problems == [
         "vehicles[9999].start.position: overlaps vehicles[0] at the start (gap -0.5 between "
         "the spheres of radii 1 and 1)"]
@@ -506,7 +505,7 @@ def test_free_space_of_every_vehicle_is_world_distances(seed):
     starts = rng.uniform(-45, 45, (40, 3))
     goals = starts + rng.uniform(-200, 200, (40, 3)) * 0.05
     radii = rng.choice([0.5, 1.0, 2.0], 40)
-    vehicles = tuple(FleetVehicle(Pose(s), Pose(g), radius=r)
+    vehicles = tuple(Vehicle(Pose(s), Pose(g), radius=r)
                      for s, g, r in zip(starts, goals, radii, strict=True))
     expected = []
     bad = 0
@@ -520,7 +519,7 @@ def test_free_space_of_every_vehicle_is_world_distances(seed):
         if bad <= 10:  # the first 10 vehicles listed, then a count (issue 30)
             expected += lines
     with pytest.raises(ScenarioError) as info:
-        FleetScenario(world, vehicles, sensing_radius=50.0)
+        Scenario(world, vehicles, sensing_radius=50.0)
     if bad > 10:
         assert (f"vehicles: ... and {bad - 10} more vehicles that start or end outside free "
                 f"space") in info.value.problems

@@ -19,17 +19,17 @@ from hypothesis import strategies as st
 from test_fleet_reference import clustered_fleet, two_vehicle_fleet
 
 import dipolarnav as dn
-from dipolarnav import Pose, Sphere, Status, World, fleet
+from dipolarnav import Pose, Scenario, Sphere, Status, Vehicle, World, fleet
 from dipolarnav.engines import _fleet_engine as E
 from dipolarnav.engines import _fleet_kernel as K
 from dipolarnav.engines._fleet_engine import fleet_tag
 from dipolarnav.engines._fleet_reference import _commands, _evaluate, _FleetConstants
-from dipolarnav.fleet import FleetOutcome, FleetScenario, FleetVehicle, simulate_fleet
+from dipolarnav.fleet import FleetOutcome, simulate_fleet
 
 FAST = settings(max_examples=25, deadline=None)
 
 
-def observed(f: FleetScenario, S: np.ndarray | None = None, *, mask: int | None = None,
+def observed(f: Scenario, S: np.ndarray | None = None, *, mask: int | None = None,
              skin: np.ndarray | None = None):
     """The kernel's observation pass at the states ``S`` (default: the starts): ``(obs, K1,
     loop)``, the lists built from the hashed grid (``mask`` forces a small hash table,
@@ -50,7 +50,7 @@ def observed(f: FleetScenario, S: np.ndarray | None = None, *, mask: int | None 
     return loop.obs, K1, loop
 
 
-def random_states(rng: np.random.Generator, f: FleetScenario, P: np.ndarray) -> np.ndarray:
+def random_states(rng: np.random.Generator, f: Scenario, P: np.ndarray) -> np.ndarray:
     return np.concatenate([P, rng.uniform(-1.2, 1.2, (f.n, 3))], axis=1)
 
 
@@ -87,7 +87,7 @@ def test_field_matches_the_reference_at_contact_range_and_at_the_sensing_sphere(
         assert obs[0, K.O_GAP] == pytest.approx(gap, rel=1e-9) or gap >= 18.0
 
 
-def brute_force_gaps(f: FleetScenario, S: np.ndarray) -> tuple[np.ndarray, np.ndarray, set]:
+def brute_force_gaps(f: Scenario, S: np.ndarray) -> tuple[np.ndarray, np.ndarray, set]:
     """Every vehicle's smallest gap to another within ``d_s`` (inf if none), that vehicle
     (the lowest index of a tie, -1 if none), and the pairs ``i < j`` within ``d_s``: all
     pairs, the operations of the kernel's (squared distance, its root less both radii)."""
@@ -133,10 +133,10 @@ def test_closest_neighbour_of_a_tie_is_the_lowest_index():
     is the lowest of the three (the order of the lists), and each of those three's is 0."""
     world = World(100.0, ())
     at = [(0.0, 0.0, 0.0), (0.0, 8.0, 0.0), (-8.0, 0.0, 0.0), (8.0, 0.0, 0.0)]
-    vehicles = tuple(FleetVehicle(Pose(p, (0.0, 0.0, 0.0)), Pose((50.0 - 10 * i, 40.0, 0.0),
+    vehicles = tuple(Vehicle(Pose(p, (0.0, 0.0, 0.0)), Pose((50.0 - 10 * i, 40.0, 0.0),
                                                                   (0.0, 0.0, 0.0)), radius=1.0)
                      for i, p in enumerate(at))
-    obs, _, _ = observed(FleetScenario(world, vehicles))
+    obs, _, _ = observed(Scenario(world, vehicles))
     np.testing.assert_array_equal(obs[:, K.O_GAP], [6.0, 6.0, 6.0, 6.0])
     np.testing.assert_array_equal(obs[:, K.O_GAP_J], [1, 0, 0, 0])
 
@@ -353,7 +353,7 @@ def test_a_fleet_of_one_is_simulate(law):
     vehicle's), to round-off for one with it (the fleet takes the law in lane blocks with
     the vector atan2, sin and cos, within 2 ulps of the C library's)."""
     sc = dn.scenarios.paper().replace(duration=60.0, law=law)
-    one = FleetScenario.of_one(sc)
+    one = Scenario.of_one(sc)
     exact = law == "body_rate"
     for every in (1, 7):
         a = simulate_fleet(one, refine_steps=False, record_every=every, progress=False)
@@ -383,7 +383,7 @@ def test_a_vehicle_beyond_the_sensing_radius_changes_nothing():
     bit-identical."""
     rng = np.random.default_rng(7)
     f, _ = clustered_fleet(rng, 4, duration=1.0, R=200.0, m=0)
-    far = FleetVehicle(Pose((150.0, 0, 0), (0, 0, math.pi / 2)),
+    far = Vehicle(Pose((150.0, 0, 0), (0, 0, math.pi / 2)),
                        Pose((150.0, 30.0, 0), (0, 0, math.pi / 2)))
     g = f.replace(vehicles=f.vehicles + (far,))
     a = simulate_fleet(f, until_all_arrived=False, progress=False)
@@ -423,13 +423,13 @@ def test_a_symmetric_swap_stays_symmetric():
 # -- statuses -----------------------------------------------------------------------------------
 
 
-def head_on(**options) -> FleetScenario:
+def head_on(**options) -> Scenario:
     x, back = fleet.chord_attitude([1.0, 0, 0]), fleet.chord_attitude([-1.0, 0, 0])
-    vehicles = (FleetVehicle(Pose((-30.0, 0, 0), x), Pose((30.0, 0, 0), x)),
-                FleetVehicle(Pose((30.0, 0, 0), back), Pose((-30.0, 0, 0), back)),
-                FleetVehicle(Pose((0, 80.0, 0), fleet.chord_attitude([0, 1.0, 0])),
+    vehicles = (Vehicle(Pose((-30.0, 0, 0), x), Pose((30.0, 0, 0), x)),
+                Vehicle(Pose((30.0, 0, 0), back), Pose((-30.0, 0, 0), back)),
+                Vehicle(Pose((0, 80.0, 0), fleet.chord_attitude([0, 1.0, 0])),
                              Pose((0, 100.0, 0), fleet.chord_attitude([0, 1.0, 0]))))
-    return FleetScenario(World(150.0), vehicles, **options)
+    return Scenario(World(150.0), vehicles, **options)
 
 
 def test_a_collision_ends_both_runs_names_the_pair_and_is_the_outcome():
@@ -460,9 +460,9 @@ def test_a_collision_ends_both_runs_names_the_pair_and_is_the_outcome():
 def test_a_step_out_of_free_space_is_a_contact_as_in_the_reference(obstacles, start, goal, k_u,
                                                                   status, contact):
     attitude = fleet.chord_attitude(np.subtract(goal, start))
-    vehicles = (FleetVehicle(Pose(start, attitude), Pose(goal, attitude)),
-                FleetVehicle(Pose((0, 25.0, 0)), Pose((0, 25.0, 0))))
-    f = FleetScenario(World(30.0, obstacles), vehicles, k_u=k_u, duration=0.05, **PAPER_LAW)
+    vehicles = (Vehicle(Pose(start, attitude), Pose(goal, attitude)),
+                Vehicle(Pose((0, 25.0, 0)), Pose((0, 25.0, 0))))
+    f = Scenario(World(30.0, obstacles), vehicles, k_u=k_u, duration=0.05, **PAPER_LAW)
     run = simulate_fleet(f, refine_steps=False, until_all_arrived=False, progress=False)
     assert run.status[0] is status and run.vehicles[0]["contact"] == contact
     assert run.vehicles[0]["end_time"] == 0.01 and np.all(np.isfinite(run.states))
@@ -495,11 +495,11 @@ def test_deadlock_ends_the_run_with_the_stalled_vehicles():
     with nobody else on its way the fleet jams after one stall window (5 s) of no progress;
     with ``stop_on_deadlock`` the run ends there, a deadlock. The reference engine finds the same."""
     a = fleet.chord_attitude([1.0, 0, 0])
-    vehicles = (FleetVehicle(Pose((-40.0, 0, 0), a), Pose((3.0, 0, 0), a)),
-                FleetVehicle(Pose((0.5, 0.0, 0), a), Pose((0.0, 0, 0), a)))
+    vehicles = (Vehicle(Pose((-40.0, 0, 0), a), Pose((3.0, 0, 0), a)),
+                Vehicle(Pose((0.5, 0.0, 0), a), Pose((0.0, 0, 0), a)))
     # X = 0.5 (the first design's): with X = "auto" vehicle 1 would not give way to a neighbour
     # parked 3 from its goal.
-    f = FleetScenario(World(150.0), vehicles, stall_window=5.0, duration=100.0,
+    f = Scenario(World(150.0), vehicles, stall_window=5.0, duration=100.0,
                       position_tolerance=0.5, X=0.5, **PAPER_LAW)
     stopped = simulate_fleet(f, stop_on_deadlock=True, progress=False)
     assert stopped.outcome is FleetOutcome.DEADLOCK and stopped.metrics["deadlock"]
@@ -537,8 +537,8 @@ def test_the_step_limit_stops_the_vehicle():
     the default floor the step is halved and the run goes on. (A fleet whose other vehicles
     fly on: tests/test_fleet_failures.py.)"""
     attitude = fleet.chord_attitude([-1.0, 0, 0])
-    vehicles = (FleetVehicle(Pose((25.0, 0, 0), attitude), Pose((0.0, 0, 0), attitude)),)
-    f = FleetScenario(World(30.0), vehicles, k_u=1.0, duration=0.05, **PAPER_LAW)
+    vehicles = (Vehicle(Pose((25.0, 0, 0), attitude), Pose((0.0, 0, 0), attitude)),)
+    f = Scenario(World(30.0), vehicles, k_u=1.0, duration=0.05, **PAPER_LAW)
     loop = E._FleetLoop(f, 1, False, False)
     loop.max_halvings = 1
     loop.advance(10)
@@ -635,13 +635,13 @@ def _same_fleet_runs(a, b) -> None:
     assert_same(a.metrics, b.metrics, "metrics")
 
 
-def _crash_beside_a_neighbour() -> FleetScenario:
+def _crash_beside_a_neighbour() -> Scenario:
     """Vehicle 0 flies into an obstacle at its first step (unguarded), 13 units from
     vehicle 1, which holds it in its list: when it has left, the lists are built again."""
     x = fleet.chord_attitude([-1.0, 0, 0])
-    vehicles = (FleetVehicle(Pose((15.0, 0, 0), x), Pose((-15.0, 0, 0), x)),
-                FleetVehicle(Pose((8.0, 12.0, 0)), Pose((12.0, 16.0, 0))))
-    return FleetScenario(World(30.0, (Sphere((0.0, 0.0, 0.0), 3.0),)), vehicles, k_u=5.0,
+    vehicles = (Vehicle(Pose((15.0, 0, 0), x), Pose((-15.0, 0, 0), x)),
+                Vehicle(Pose((8.0, 12.0, 0)), Pose((12.0, 16.0, 0))))
+    return Scenario(World(30.0, (Sphere((0.0, 0.0, 0.0), 3.0),)), vehicles, k_u=5.0,
                          duration=0.5, **PAPER_LAW)
 
 

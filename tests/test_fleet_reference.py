@@ -26,19 +26,20 @@ from dipolarnav import (
     ScenarioError,
     Sphere,
     Status,
+    Vehicle,
     World,
     fleet,
     worlds,
 )
 from dipolarnav.engines._reference import reference_states
-from dipolarnav.fleet import FleetScenario, FleetVehicle, fleet_field
+from dipolarnav.fleet import fleet_field
 from dipolarnav.kinematics import heading
 
 # -- fleets for the tests -----------------------------------------------------------------------
 
 
 def clustered_fleet(rng: np.random.Generator, n: int, *, R: float = 60.0, m: int = 2,
-                    spread: float = 12.0, **options) -> tuple[FleetScenario, np.ndarray]:
+                    spread: float = 12.0, **options) -> tuple[Scenario, np.ndarray]:
     """``n`` vehicles of random radii within ``spread`` of one point (so most pairs are within
     the sensing radius 20), goals elsewhere; returns the fleet and the positions."""
     r = rng.uniform(0.3, 1.5, n)
@@ -57,10 +58,10 @@ def clustered_fleet(rng: np.random.Generator, n: int, *, R: float = 60.0, m: int
         g = free_points(rng, world, r[i], 1, min_clearance=0.1)[0]
         if all(np.linalg.norm(g - q) > r[i] + r[j] for j, q in enumerate(goals)):
             goals.append(g)
-    vehicles = tuple(FleetVehicle(Pose(pts[i], rng.uniform(-1, 1, 3)),
+    vehicles = tuple(Vehicle(Pose(pts[i], rng.uniform(-1, 1, 3)),
                                   Pose(goals[i], rng.uniform(-np.pi, np.pi, 3)), radius=r[i])
                      for i in range(n))
-    return FleetScenario(world, vehicles, **options), np.array(pts)
+    return Scenario(world, vehicles, **options), np.array(pts)
 
 
 @st.composite
@@ -82,7 +83,7 @@ def with_position(P: np.ndarray, i: int, p: np.ndarray) -> np.ndarray:
 mp.mp.dps = 50
 
 
-def mp_value(f: FleetScenario, P: list[list], i: int) -> mp.mpf:
+def mp_value(f: Scenario, P: list[list], i: int) -> mp.mpf:
     """``V_i`` from the plain formula (no logarithms), every vehicle but ``i`` a neighbour;
     ``P`` holds floats or mpf (converted exactly)."""
     v = f.vehicles[i]
@@ -111,7 +112,7 @@ def mp_value(f: FleetScenario, P: list[list], i: int) -> mp.mpf:
     return A / (A**k + H * G * C * b0) ** (1 / k)
 
 
-def mp_gradient(f: FleetScenario, P: np.ndarray, i: int) -> np.ndarray:
+def mp_gradient(f: Scenario, P: np.ndarray, i: int) -> np.ndarray:
     """The gradient of :func:`mp_value` in ``p_i``, by mpmath's numerical differentiation
     at 50 digits (the function is C2 at the sensing sphere, so central steps are fine)."""
     rows = P.tolist()
@@ -125,7 +126,7 @@ def mp_gradient(f: FleetScenario, P: np.ndarray, i: int) -> np.ndarray:
     return np.array(out)
 
 
-def assert_matches_mpmath(f: FleetScenario, P: np.ndarray, i: int, rtol: float = 1e-11):
+def assert_matches_mpmath(f: Scenario, P: np.ndarray, i: int, rtol: float = 1e-11):
     values = fleet_field(f, P)
     V, g = float(values.value[i]), values.gradient[i]
     V_mp = mp_value(f, P.tolist(), i)
@@ -139,10 +140,10 @@ OBSTACLES = (Sphere((0.0, 40.0, 10.0), 8.0),)
 
 
 def two_vehicle_fleet(p0, p1, *, goal0=(40.0, 0.0, 0.0), goal1=(-40.0, 10.0, 0.0),
-                      obstacles=OBSTACLES, **options) -> FleetScenario:
-    vehicles = (FleetVehicle(Pose(p0, (0.1, 0.2, 0.3)), Pose(goal0, (0.0, 0.3, 1.0))),
-                FleetVehicle(Pose(p1, (0.0, -0.2, 2.0)), Pose(goal1, (0.0, -0.1, -2.0))))
-    return FleetScenario(World(100.0, obstacles), vehicles, **options)
+                      obstacles=OBSTACLES, **options) -> Scenario:
+    vehicles = (Vehicle(Pose(p0, (0.1, 0.2, 0.3)), Pose(goal0, (0.0, 0.3, 1.0))),
+                Vehicle(Pose(p1, (0.0, -0.2, 2.0)), Pose(goal1, (0.0, -0.1, -2.0))))
+    return Scenario(World(100.0, obstacles), vehicles, **options)
 
 
 # -- the field against mpmath and finite differences --------------------------------------------
@@ -254,7 +255,7 @@ def test_a_vehicle_beyond_the_sensing_radius_changes_nothing(case, where):
             break
     assume(far is not None)  # else the cluster fills the world: nothing to place
     j = min(where, f.n)
-    extra = FleetVehicle(Pose(far), Pose(far), radius=1.0)
+    extra = Vehicle(Pose(far), Pose(far), radius=1.0)
     bigger = f.replace(vehicles=f.vehicles[:j] + (extra,) + f.vehicles[j:])
     with_far = fleet_field(bigger, np.insert(P, j, far, axis=0))
     without = fleet_field(f, P)
@@ -283,10 +284,10 @@ def test_with_no_neighbour_within_the_sensing_radius_the_field_is_the_single_veh
         if all(np.linalg.norm(g - q) > 2.0 for q in chosen):
             chosen.append(g)
     assume(len(chosen) >= n)
-    vehicles = tuple(FleetVehicle(Pose(pts[i], (0, 0, 0)),
+    vehicles = tuple(Vehicle(Pose(pts[i], (0, 0, 0)),
                                   Pose(chosen[i], rng.uniform(-np.pi, np.pi, 3)))
                      for i in range(n))
-    f = FleetScenario(world, vehicles, k=k)
+    f = Scenario(world, vehicles, k=k)
     values = fleet_field(f, np.array(pts))
     assert np.all(values.C == 1.0) and np.all(values.f == 0.0)
     for i, v in enumerate(vehicles):
@@ -314,10 +315,10 @@ def test_the_law_is_the_single_vehicle_law_on_each_vehicles_field(limits):
     world = World(150.0)
     starts = np.array([[-60.0, 0, 0], [60.0, 0, 0], [0, 60.0, 0], [0, 0, 60.0]])
     vehicles = tuple(
-        FleetVehicle(Pose(s, rng.uniform(-2, 2, 3)), Pose(-0.5 * s, rng.uniform(-2, 2, 3)),
+        Vehicle(Pose(s, rng.uniform(-2, 2, 3)), Pose(-0.5 * s, rng.uniform(-2, 2, 3)),
                      k_u=[1e-3, None, 3e-3, None][i], k_phi=[None, 2.0, (1, 2, 3), None][i])
         for i, s in enumerate(starts))
-    f = FleetScenario(world, vehicles, k_z=1e4, **{**PAPER_LAW, **limits})
+    f = Scenario(world, vehicles, k_z=1e4, **{**PAPER_LAW, **limits})
     states = np.array([v.start.state for v in vehicles])
     commands = fleet.fleet_commands(f, states)
     for i, v in enumerate(vehicles):
@@ -352,7 +353,7 @@ def test_a_fleet_of_one_is_the_single_vehicle_reference():
     goal = Pose((5.0, -3.0, 2.0), (0.0, 0.2, 0.7))
     options = dict(k=4.0, eps=0.1, k_u=5e-3, k_z=2e4, k_phi=(8.0, 6.0, 4.0), time_step=0.01)
     single = Scenario(world, start, goal, vehicle_radius=1.5, **options)
-    alone = FleetScenario(world, (FleetVehicle(start, goal, radius=1.5),), **options)
+    alone = Scenario(world, (Vehicle(start, goal, radius=1.5),), **options)
     expected = reference_states(single, 400)
     run = fleet.reference_fleet_run(alone, 400, until_all_arrived=False)
     assert run.states.shape == (401, 1, 6)
@@ -395,11 +396,11 @@ def test_a_collision_ends_both_runs_and_names_the_pair():
     third, far away, flies on to its goal."""
     heading_x = fleet.chord_attitude([1.0, 0, 0])
     back = fleet.chord_attitude([-1.0, 0, 0])
-    vehicles = (FleetVehicle(Pose((-30.0, 0, 0), heading_x), Pose((30.0, 0, 0), heading_x)),
-                FleetVehicle(Pose((30.0, 0, 0), back), Pose((-30.0, 0, 0), back)),
-                FleetVehicle(Pose((0, 80.0, 0), fleet.chord_attitude([0, 1.0, 0])),
+    vehicles = (Vehicle(Pose((-30.0, 0, 0), heading_x), Pose((30.0, 0, 0), heading_x)),
+                Vehicle(Pose((30.0, 0, 0), back), Pose((-30.0, 0, 0), back)),
+                Vehicle(Pose((0, 80.0, 0), fleet.chord_attitude([0, 1.0, 0])),
                              Pose((0, 100.0, 0), fleet.chord_attitude([0, 1.0, 0]))))
-    f = FleetScenario(World(150.0), vehicles, coordination="none", duration=6.0)
+    f = Scenario(World(150.0), vehicles, coordination="none", duration=6.0)
     run = fleet.reference_fleet_run(f)
     assert run.status[:2] == [Status.COLLIDED, Status.COLLIDED]
     assert run.contact[:2] == ["vehicle 1", "vehicle 0"]
@@ -435,9 +436,9 @@ def test_a_step_out_of_free_space_is_a_contact_with_what_it_hit(obstacles, start
     out of reach, is unaffected."""
     direction = np.subtract(goal, start)
     attitude = fleet.chord_attitude(direction)
-    vehicles = (FleetVehicle(Pose(start, attitude), Pose(goal, attitude)),
-                FleetVehicle(Pose((0, 25.0, 0)), Pose((0, 25.0, 0))))
-    f = FleetScenario(World(30.0, obstacles), vehicles, k_u=k_u, duration=0.05, **PAPER_LAW)
+    vehicles = (Vehicle(Pose(start, attitude), Pose(goal, attitude)),
+                Vehicle(Pose((0, 25.0, 0)), Pose((0, 25.0, 0))))
+    f = Scenario(World(30.0, obstacles), vehicles, k_u=k_u, duration=0.05, **PAPER_LAW)
     run = fleet.reference_fleet_run(f, until_all_arrived=False)
     assert run.status[0] is status and run.contact[0] == contact
     assert run.end_time[0] == 0.01 and np.all(np.isfinite(run.states))
@@ -448,13 +449,13 @@ def test_a_step_out_of_free_space_is_a_contact_with_what_it_hit(obstacles, start
 # -- validation -----------------------------------------------------------------------------------
 
 
-def swap_fleet(**changes) -> FleetScenario:
+def swap_fleet(**changes) -> Scenario:
     base = dict(world=World(100.0, [Sphere((0.0, 50.0, 0.0), 10.0)]),
-                vehicles=(FleetVehicle(Pose((-30.0, 0, 0)), Pose((30.0, 0, 0))),
-                          FleetVehicle(Pose((30.0, 0, 0)), Pose((-30.0, 0, 0))),
-                          FleetVehicle(Pose((0, -30.0, 0)), Pose((0, 30.0, 0)))))
+                vehicles=(Vehicle(Pose((-30.0, 0, 0)), Pose((30.0, 0, 0))),
+                          Vehicle(Pose((30.0, 0, 0)), Pose((-30.0, 0, 0))),
+                          Vehicle(Pose((0, -30.0, 0)), Pose((0, 30.0, 0)))))
     base.update(changes)
-    return FleetScenario(**base)
+    return Scenario(**base)
 
 
 def problems_of(**changes) -> list[str]:
@@ -475,7 +476,7 @@ def test_a_valid_fleet_and_its_defaults():
 
 def test_overlapping_starts_are_one_line_naming_both():
     v = swap_fleet().vehicles
-    extra = FleetVehicle(Pose((-29.0, 0.5, 0)), Pose((0, 0, 40.0)))
+    extra = Vehicle(Pose((-29.0, 0.5, 0)), Pose((0, 0, 40.0)))
     problems = problems_of(vehicles=(*v, extra))
     assert problems == [problems[0]] and problems[0].startswith(
         "vehicles[3].start.position: overlaps vehicles[0] at the start (gap ")
@@ -483,7 +484,7 @@ def test_overlapping_starts_are_one_line_naming_both():
 
 def test_goals_closer_than_the_sum_of_the_radii_are_one_line():
     v = swap_fleet().vehicles
-    extra = FleetVehicle(Pose((0, 0, 40.0)), Pose((31.0, 1.0, 0.0)), radius=0.5)
+    extra = Vehicle(Pose((0, 0, 40.0)), Pose((31.0, 1.0, 0.0)), radius=0.5)
     problems = problems_of(vehicles=(*v, extra))
     assert len(problems) == 1 and problems[0].startswith(
         "vehicles[3].goal.position: 1.41421 from the goal of vehicles[0], not more than the "
@@ -499,14 +500,14 @@ def test_goals_closer_than_the_sum_of_the_radii_are_one_line():
 def test_a_start_or_goal_not_in_free_space_is_one_line(key, position, what):
     v = swap_fleet().vehicles
     poses = {"start": Pose((0, 0, 40.0)), "goal": Pose((0, 0, -40.0)), key: Pose(position)}
-    problems = problems_of(vehicles=(*v, FleetVehicle(poses["start"], poses["goal"])))
+    problems = problems_of(vehicles=(*v, Vehicle(poses["start"], poses["goal"])))
     assert len(problems) == 1 and problems[0].startswith(
         f"vehicles[3].{key}.position: {list(position)} {what} for a vehicle of radius 1")
 
 
 def test_a_sensing_radius_not_larger_than_two_vehicles_is_one_line():
     v = swap_fleet().vehicles
-    big = FleetVehicle(Pose((0, 0, 40.0)), Pose((0, 0, -40.0)), radius=3.0)
+    big = Vehicle(Pose((0, 0, 40.0)), Pose((0, 0, -40.0)), radius=3.0)
     problems = problems_of(vehicles=(*v, big), sensing_radius=4.0)
     assert problems == ["sensing_radius: 4 is not larger than the sum of the radii of "
                         "vehicles[2] and vehicles[3] (4); a vehicle must sense another "
@@ -517,7 +518,7 @@ def test_a_sensing_radius_not_larger_than_two_vehicles_is_one_line():
 
 @pytest.mark.parametrize(("changes", "line"), [
     (dict(vehicles=()), "vehicles: a scenario needs at least one vehicle"),
-    (dict(vehicles=FleetVehicle(Pose(), Pose((5.0, 0, 0)))),
+    (dict(vehicles=Vehicle(Pose(), Pose((5.0, 0, 0)))),
      "vehicles: must be a sequence of Vehicle, got Vehicle"),
     (dict(vehicles=(Pose(),)), "vehicles[0]: must be a Vehicle, got Pose"),
     (dict(world="big"), "world: must be a World, got str"),
@@ -553,9 +554,9 @@ def test_all_problems_come_together_one_line_each():
 def test_a_vehicle_checks_its_own_values(kwargs, line):
     options = {"start": Pose(), "goal": Pose((5.0, 0, 0)), **kwargs}
     with pytest.raises(ScenarioError) as info:
-        FleetVehicle(**options)
+        Vehicle(**options)
     assert info.value.problems == [line]
-    vehicle = FleetVehicle(Pose(), Pose((5.0, 0, 0)), k_u=1, k_phi=2)
+    vehicle = Vehicle(Pose(), Pose((5.0, 0, 0)), k_u=1, k_phi=2)
     assert vehicle.k_u == 1.0 and vehicle.k_phi == (2.0, 2.0, 2.0)
 
 
@@ -696,9 +697,9 @@ def test_the_run_stops_once_every_vehicle_has_arrived():
     """Two vehicles starting one step's flight from their goals: both arrive at once; the
     run stops there unless told to go on, and the arrived vehicles keep flying."""
     a = fleet.chord_attitude([1.0, 0, 0])
-    vehicles = (FleetVehicle(Pose((-1.5, 0, 0), a), Pose((0.0, 0, 0), a)),
-                FleetVehicle(Pose((-1.5, 50.0, 0), a), Pose((0.0, 50.0, 0), a)))
-    f = FleetScenario(World(150.0), vehicles, duration=1.0)
+    vehicles = (Vehicle(Pose((-1.5, 0, 0), a), Pose((0.0, 0, 0), a)),
+                Vehicle(Pose((-1.5, 50.0, 0), a), Pose((0.0, 50.0, 0), a)))
+    f = Scenario(World(150.0), vehicles, duration=1.0)
     run = fleet.reference_fleet_run(f)
     assert run.all_reached and run.times[-1] == run.makespan
     assert run.sum_of_arrival_times == pytest.approx(run.arrival_time.sum())

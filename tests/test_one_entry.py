@@ -1,5 +1,5 @@
 """One entry, ``dn.simulate``, for one vehicle and for fleets: a single vehicle is the N = 1
-case of a fleet (``FleetScenario.of_one`` / ``vehicle_scenario``), the engine is chosen by
+case of a fleet (``Scenario.of_one`` / ``vehicle_scenario``), the engine is chosen by
 the shape of the work or named, and each engine gives what its own entry gives."""
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import dipolarnav as dn
-from dipolarnav import DipolarNavError, FleetScenario, ScenarioError
+from dipolarnav import DipolarNavError, Scenario, ScenarioError, Vehicle
 from dipolarnav.engines._simulate import simulate as simulate_one
-from dipolarnav.fleet import FleetVehicle, simulate_fleet
+from dipolarnav.fleet import simulate_fleet
 
 
 def _short(law: str = "paper", **changes) -> dn.Scenario:
@@ -39,7 +39,7 @@ def test_auto_picks_the_kernel_for_one_vehicle_and_the_fleet_kernel_for_a_fleet(
 def test_a_scenario_on_the_fleet_engine_is_its_fleet_of_one(law):
     sc = _short(law)
     a = dn.simulate(sc, engine="fleet", progress=False)
-    b = simulate_fleet(FleetScenario.of_one(sc), progress=False)
+    b = simulate_fleet(Scenario.of_one(sc), progress=False)
     assert a.n == 1
     np.testing.assert_array_equal(a.states, b.states)
     assert a.status == b.status
@@ -49,7 +49,7 @@ def test_a_scenario_on_the_fleet_engine_is_its_fleet_of_one(law):
 
 def test_the_kernel_flies_a_fleet_of_one_as_its_vehicle_scenario():
     sc = _short("body_rate")
-    f = FleetScenario.of_one(sc)
+    f = Scenario.of_one(sc)
     a = dn.simulate(f, engine="kernel", progress=False)
     b = simulate_one(sc, progress=False)
     assert isinstance(a, dn.Trajectory)
@@ -81,7 +81,7 @@ def test_of_one_and_vehicle_scenario_undo_each_other(seed, law, stop):
                      stall_window=float(rng.uniform(0, 30)), time_step=0.02,
                      duration=float(rng.uniform(5, 50)), stop_at_goal=stop, name="x",
                      description="y")
-    f = FleetScenario.of_one(sc)
+    f = Scenario.of_one(sc)
     assert f.n == 1 and f.vehicles[0].start == sc.start and f.vehicles[0].goal == sc.goal
     back = f.vehicle_scenario(0)
     diff = [x.name for x in dataclasses.fields(sc) if getattr(sc, x.name) != getattr(back, x.name)]
@@ -244,9 +244,9 @@ def test_a_fleet_vehicle_that_jumped_out_of_free_space_is_not_trusted():
     single = dn.simulate(sc, engine="kernel", locate_switches=False, refine_steps=False,
                          progress=False)
     assert not single.trusted
-    far = FleetVehicle(dn.Pose((-80.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+    far = Vehicle(dn.Pose((-80.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
                        dn.Pose((-80.0, 30.0, 0.0), (0.0, 0.0, 0.0)), k_u=5e-3)
-    one = FleetScenario.of_one(sc)
+    one = Scenario.of_one(sc)
     for fleet in (one, one.replace(vehicles=(*one.vehicles, far))):
         for engine in ("compiled", "reference"):
             run = simulate_fleet(fleet, refine_steps=False, engine=engine, progress=False)

@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 import dipolarnav as dn
+from dipolarnav import Scenario
 from dipolarnav.cli import main
-from dipolarnav.fleet import FleetScenario
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = {"antipodal": "fleet_antipodal.toml", "random-fleet": "fleet_random.toml"}
@@ -27,7 +27,7 @@ def test_the_fleet_template_loads_and_runs_a_few_steps(name, tmp_path, capsys):
     path = tmp_path / "fleet.toml"
     path.write_text(text, encoding="utf-8")
     fleet = dn.load_scenario(path)
-    assert isinstance(fleet, FleetScenario) and fleet.n in (8, 12)
+    assert isinstance(fleet, Scenario) and fleet.n in (8, 12)
     out = tmp_path / "out"
     code = main(["run", str(path), "--duration", "0.05", "--no-figures", "--out", str(out)])
     captured = capsys.readouterr()

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 import dipolarnav as dn
-from dipolarnav import Pose, Status, SweepDesign, World, fleet
+from dipolarnav import Pose, Scenario, Status, SweepDesign, Vehicle, World, fleet
 from dipolarnav.engines import _kernel, _simulate
-from dipolarnav.fleet import FleetOutcome, FleetScenario, FleetVehicle, simulate_fleet
+from dipolarnav.fleet import FleetOutcome, simulate_fleet
 from dipolarnav.model._angles import wrap_angle
 from dipolarnav.model._limits import K_MIN
 from dipolarnav.worlds import random_scenario
@@ -368,8 +368,8 @@ def test_the_fleet_stall_test_decides_at_its_boundary(engine):
     fraction falls below the fleet's 1% at t = 90 s, and the fleet jams there (to the
     checkpoint); with 2% it would at 40 s."""
     east = fleet.chord_attitude([1.0, 0, 0])
-    v = FleetVehicle(Pose((-100.0, 0, 0), east), Pose((0.0, 0, 0), east))
-    f = FleetScenario(World(1000.0), (v,), k=4.0, k_u=1e-3, k_z=1e-9, k_l=0.0,
+    v = Vehicle(Pose((-100.0, 0, 0), east), Pose((0.0, 0, 0), east))
+    f = Scenario(World(1000.0), (v,), k=4.0, k_u=1e-3, k_z=1e-9, k_l=0.0,
                       max_speed=None, approach_rate=None, stall_window=1.0, duration=150.0,
                       position_tolerance=0.1)
     options = {} if engine == "reference" else {"progress": False}

@@ -363,11 +363,12 @@ def test_help_mentions_the_viewer():
 def test_one_vehicle_and_a_fleet_of_one_share_the_world_views_cursor_and_page(short_run):
     """A single run and a fleet of one flying the same path in the same world go through the
     same code for the page, the world, the scene's axes and views and the plots' cursor."""
-    from dipolarnav.fleet import FleetScenario, FleetTrajectory, FleetVehicle
+    from dipolarnav import Scenario, Vehicle
+    from dipolarnav.fleet import FleetTrajectory
 
     sc = short_run.scenario
     n = len(short_run.t)
-    one = FleetScenario(sc.world, [FleetVehicle(sc.start, sc.goal)], name=sc.name)
+    one = Scenario(sc.world, [Vehicle(sc.start, sc.goal)], name=sc.name)
     fleet = FleetTrajectory(
         t=short_run.t, states=short_run.states[:, None], commands=short_run.commands[:, None],
         potential=short_run.potential[:, None], active=np.ones((n, 1), bool),
