@@ -121,6 +121,11 @@ def test_a_fleet_of_one_runs_on_the_kernel_by_default_and_on_the_fleet_engine_wh
     assert isinstance(flown, dn.FleetTrajectory)
     with pytest.raises(ScenarioError, match="heading_tolerance: a fleet has none"):
         dn.simulate(one.replace(heading_tolerance=0.1), engine="fleet")
+    # The fleet's stall test has no tolerance: a given one is refused, not ignored.
+    with pytest.raises(ScenarioError, match=r"^stall_tolerance: the fleet engines' stall test"):
+        dn.simulate(one.replace(stall_tolerance=1e-3), engine="fleet")
+    with pytest.raises(ScenarioError, match=r"^stall_tolerance: the fleet engines' stall test"):
+        dn.simulate(dn.fleet.antipodal(2, 30.0, duration=0.1, stall_tolerance=1e-3))
 
 
 def test_the_single_entries_refuse_a_fleet_in_one_line():

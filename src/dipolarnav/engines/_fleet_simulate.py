@@ -11,7 +11,7 @@ from .._errors import DipolarNavError, ScenarioError
 from ..model._limits import check_flag, check_recording, describe
 from ..model.kinematics import body_rates
 from ..results._fleet_trajectory import FleetTrajectory, build_trajectory
-from ..scenarios._scenario import Scenario
+from ..scenarios._scenario import STALL_TOLERANCE, Scenario
 from ._fleet_reference import (
     _active,
     _commands,
@@ -108,6 +108,11 @@ def simulate_fleet(fleet: Scenario, *, duration: float | None = None,
         raise ScenarioError("heading_tolerance: a fleet has none (arrival is by position); set "
                             "it to None to fly this scenario on the fleet engines, or fly it on "
                             "the per-run kernel")
+    if fleet.stall_tolerance != STALL_TOLERANCE:
+        raise ScenarioError(f"stall_tolerance: the fleet engines' stall test is a vehicle's "
+                            f"closest approach over stall_window, which has no tolerance; "
+                            f"leave it at {STALL_TOLERANCE:g}, or fly this scenario on the "
+                            f"per-run kernel")
     changes = {k: v for k, v in (("duration", duration), ("time_step", time_step))
                if v is not None}
     if changes:

@@ -52,7 +52,7 @@ from ._file import (
     world_data,
 )
 from ._fleet_generators import LAYOUTS, antipodal, crossing, random_fleet
-from ._scenario import FIELD_KINDS, Scenario, Vehicle
+from ._scenario import FIELD_KINDS, STALL_TOLERANCE, Scenario, Vehicle
 
 __all__ = [
     "FLEET_FORMAT", "GENERATORS", "MAX_VEHICLES", "GENERATOR_FORMATS", "POSE_FORMATS", "VEHICLE_FORMAT",
@@ -456,7 +456,7 @@ def fleet_to_data(fleet: Scenario) -> dict[str, Any]:
     if not isinstance(fleet, Scenario):
         raise TypeError(f"fleet_to_data() takes a Scenario, got {type(fleet).__name__}")
     unwritten = [f"{key} = {getattr(fleet, key)!r}" for key, default in
-                 (("heading_tolerance", None), ("stall_tolerance", 1e-6))
+                 (("heading_tolerance", None), ("stall_tolerance", STALL_TOLERANCE))
                  if getattr(fleet, key) != default]
     if unwritten:
         raise ScenarioError(f"{unwritten[0].partition(' ')[0]}: a fleet file has no key for it "

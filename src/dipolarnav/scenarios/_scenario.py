@@ -43,6 +43,8 @@ from ..model._world import Pose, World
 FIELD_KINDS = ("dipolar", "classic")
 #: ``k = "auto"``: the smallest certified ``k`` of a grid (:meth:`Scenario.k_certificate`).
 AUTO = "auto"
+#: One vehicle's default stall tolerance (the fleet engines' stall test has none).
+STALL_TOLERANCE = 1e-6
 #: ``max_speed = "auto"`` is the workspace's radius covered in this many seconds.
 AUTO_SPEED_TIME = 7.5
 
@@ -388,7 +390,7 @@ class Scenario(FieldwiseEquality):
                  approach_rate: float | None = 0.5, duration: float = 250.0,
                  time_step: float = 0.01, position_tolerance: float = 1.0,
                  heading_tolerance: float | None = None, stop_at_goal: bool = True,
-                 stall_window: float = 20.0, stall_tolerance: float = 1e-6,
+                 stall_window: float = 20.0, stall_tolerance: float = STALL_TOLERANCE,
                  sensing_radius: float = 20.0, Y: float | None = None, X: float | str = AUTO,
                  coordination: str = "decentralized", name: str = "scenario",
                  description: str = "") -> None:
