@@ -1015,6 +1015,3 @@ def _check_label(problems: list[str], name: object, description: object) -> None
 def _non_negative(value: object, name: str) -> float:
     return check_number(value, name, bound="non-negative")
 
-
-def _non_negative_length(value: object, name: str) -> float:
-    return check_length(value, name, bound="non-negative")
