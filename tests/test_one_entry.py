@@ -103,7 +103,7 @@ def test_a_fleet_vehicle_scenario_flies_its_own_gains_and_k():
     (dict(engine="kernel", until_all_arrived=False), "until_all_arrived: only the fleet"),
     (dict(stop_on_deadlock=True), "stop_on_deadlock: only the fleet engines"),
     (dict(engine="fleet", locate_switches=True), "locate_switches: only the per-run kernel"),
-    (dict(engine="compiled"), "engine: must be one of auto, kernel, fleet, reference"),
+    (dict(engine="compiled"), "engine: must be one of auto, kernel, block, fleet, reference"),
     (dict(engine=None), "engine: must be one of"),
     (dict(locate_switches="no"), r"locate_switches: must be true or false \(or None\), got the string 'no'"),
     (dict(engine="fleet", locate_switches=[True]), "locate_switches: must be true or false"),
@@ -257,3 +257,36 @@ def test_a_fleet_vehicle_that_jumped_out_of_free_space_is_not_trusted():
                 "left free space"), (engine, run.metrics["step_check"])
             assert not run.trusted and not run.vehicle(0).trusted
     # a contact made by a step of the flow stays a trusted collision: tests/test_fleet_failures.py
+
+
+def test_a_batch_is_the_same_entry_and_the_same_runs_as_simulate_batch():
+    """``dn.simulate`` of starts or of a sequence of scenarios is a batch: what
+    ``simulate_batch`` gives, bit for bit, on the engine the shape of the work picks or the
+    one named (``kernel``: run by run, ``block``: the block engine)."""
+    sc = _short()
+    rng = np.random.default_rng(5)
+    starts = np.tile(sc.start.state, (6, 1))
+    starts[:, :3] += rng.uniform(-2.0, 2.0, (6, 3))
+    for engine, batch_engine in (("auto", "auto"), ("block", "block"), ("kernel", "runs")):
+        ours = dn.simulate(sc, starts=starts, engine=engine, progress=False)
+        ref = dn.simulate_batch(sc, starts=starts, engine=batch_engine, progress=False)
+        assert isinstance(ours, dn.BatchResult) and len(ours) == 6
+        for a, b in zip(ours, ref, strict=True):
+            np.testing.assert_array_equal(a.states, b.states)
+            assert a.status == b.status and a.states.shape == (2, 6)  # start and end only
+    both = [sc, sc.replace(k=2.0)]
+    ours, ref = dn.simulate(both, progress=False), dn.simulate_batch(both, progress=False)
+    assert [r.metrics["steps"] for r in ours] == [r.metrics["steps"] for r in ref]
+    assert dn.simulate(sc, starts=starts[:2], record_every=10, progress=False)[0].states.shape \
+        == dn.simulate_batch(sc, starts=starts[:2], record_every=10)[0].states.shape
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(engine="fleet", starts=[[0.0] * 6]), "engine: 'fleet' flies a fleet"),
+    (dict(engine="block"), "engine: 'block' flies a batch"),
+    (dict(workers=2), "workers: only a batch"),
+    (dict(starts=[[0.0] * 6], threads=2), "threads: only the fleet engines"),
+])
+def test_what_a_batch_or_one_run_does_not_take_is_refused_in_one_line(kwargs, message):
+    with pytest.raises(ScenarioError, match=f"^{message}"):
+        dn.simulate(_short(), **kwargs)
