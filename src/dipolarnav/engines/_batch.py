@@ -207,7 +207,8 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
                                     f"{type(sc).__name__}")
             if sc.n != 1:
                 raise ScenarioError(f"scenarios[{i}]: a batch runs scenarios of one vehicle; "
-                                    f"this one has {sc.n} (fly a fleet with dn.simulate)")
+                                    f"this one has {sc.n} (fly a fleet on its own: "
+                                    f"dn.simulate(fleet))")
     _check_record_every(record_every, optional=True)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):
