@@ -73,3 +73,22 @@ def test_the_exit_code_table_has_sweeps_exit_1():
     assert "computed runs were lost" in cells[2]  # the 1 column
     assert SweepStopped("disk full", None, "cmd", runs_lost=3).exit_code == 1  # what 1 is
     assert SweepStopped("read-only", None, "cmd", runs_lost=0).exit_code == 2
+
+
+def test_a_fleet_of_one_written_before_the_types_were_one_is_the_same_run(tmp_path, capsys):
+    """A fleet of one vehicle's folder written with its vehicle listed (as before one vehicle
+    was written the short way) holds the same scenario: no note that it is a different run."""
+    from dipolarnav import scenario_to_toml
+    from dipolarnav.fleet import fleet_to_toml
+
+    one = antipodal(1, 30.0, duration=0.02)
+    spec = tmp_path / "one.toml"
+    spec.write_text(scenario_to_toml(one))
+    out = tmp_path / "o"
+    short = ("--no-figures", "--out", out)
+    run("run", spec, *short, capsys=capsys)
+    (out / "scenario.toml").write_text(fleet_to_toml(one))  # the old text of the same fleet
+    code, _, err = run("run", spec, *short, capsys=capsys)
+    assert "replacing" not in err, err
+    code, _, err = run("run", spec, "--set", "simulation.duration=0.03", *short, capsys=capsys)
+    assert "replacing the results of a different run" in err

@@ -731,7 +731,8 @@ def _prepare_out(out: Path, scenario: Scenario, args: argparse.Namespace) -> Non
     ``--force``."""
     previous = _previous_scenario_text(out)
     prepare_run_folder(out, scenario.name, force=args.force)
-    if previous is not None and previous != scenario_to_toml(scenario) and not args.quiet:
+    if previous is not None and previous != scenario_to_toml(scenario) and not args.quiet \
+            and _scenario_of(previous) != scenario:  # a fleet of one now written the short way
         print(f"dipolarnav: note: --out {out}: replacing the results of a different run "
               f"(its scenario.toml differs from this one's)", file=sys.stderr)
     try:
@@ -754,6 +755,16 @@ def _previous_scenario_text(out: Path) -> str | None:
     try:
         return (out / "scenario.toml").read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError):
+        return None
+
+
+def _scenario_of(text: str) -> Scenario | None:
+    """The scenario a previous run's ``scenario.toml`` holds (None if it is not readable)."""
+    try:
+        data = parse_toml(text, source="scenario.toml")
+        return (parse_fleet_with_settings(data, ()) if is_fleet_data(data)
+                else parse_with_settings(data, ()))
+    except DipolarNavError:
         return None
 
 
