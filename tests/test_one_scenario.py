@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 import dipolarnav as dn
 from dipolarnav import Pose, Scenario, ScenarioError, Vehicle
-from dipolarnav.scenarios._scenario import _SETTINGS, FLEET_AUTO_K, sets_fleet_settings
+from dipolarnav.scenarios._scenario import _SETTINGS, FLEET_AUTO_K, set_fleet_settings
 
 
 def test_the_old_names_are_the_one_type():
@@ -147,11 +147,11 @@ def test_one_vehicle_is_written_the_short_way_with_a_fleets_settings_at_the_top(
     from dipolarnav.scenarios._file import parse_scenario
 
     sc = dn.scenarios.paper()
-    assert not sets_fleet_settings(sc)
+    assert set_fleet_settings(sc) == {}
     text = dn.scenario_to_toml(sc)
     assert "[[vehicles]]" not in text and "sensing_radius" not in text
     wide = sc.replace(sensing_radius=30.0, X=0.25)
-    assert sets_fleet_settings(wide) and wide.Y == 900.0
+    assert set_fleet_settings(wide) == {"sensing_radius": 30.0, "X": 0.25} and wide.Y == 900.0
     text = dn.scenario_to_toml(wide)
     assert "[[vehicles]]" not in text and "[start]" in text
     assert "sensing_radius = 30.0\nX = 0.25\n" in text and "Y =" not in text  # Y follows d_s

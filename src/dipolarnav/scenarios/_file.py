@@ -33,7 +33,7 @@ from .._errors import DipolarNavError, ScenarioError
 from ..laws import LAWS, LEVEL_ANGLE
 from ..model._limits import check_length, check_number, check_strings, describe
 from ..model._world import Pose, Sphere, World
-from ._scenario import AUTO, COORDINATIONS, FIELD_KINDS, Scenario, sets_fleet_settings
+from ._scenario import AUTO, COORDINATIONS, FIELD_KINDS, Scenario, set_fleet_settings
 
 __all__ = [
     "FORMAT", "OBSTACLE_FORMAT", "apply_overrides", "data_to_toml", "key_paths",
@@ -644,11 +644,9 @@ def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
     data: dict[str, Any] = {"name": s.name}
     if s.description:
         data["description"] = s.description
-    if sets_fleet_settings(s):  # only then, so that the files of one vehicle stay as they were
-        for key in ("sensing_radius", "Y", "X", "coordination"):
-            value = getattr(s, key)
-            if value != (s.sensing_radius**2 if key == "Y" else FORMAT[""][key].default):
-                data[key] = value if isinstance(value, str) else float(value)
+    # Only those apart from their defaults, so that the files of one vehicle stay as they were.
+    for key, value in set_fleet_settings(s).items():
+        data[key] = value if isinstance(value, str) else float(value)
     data["world"] = world_data(s.world)
     data["vehicle"] = {"radius": float(s.vehicle_radius)}
     # The law's keys only where they differ from the paper's law, so that the files of

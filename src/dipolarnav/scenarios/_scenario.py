@@ -546,36 +546,15 @@ class Scenario(FieldwiseEquality):
                         f"fleet run takes at most {MAX_STEPS:.3g} (about a day at 1.5 us a "
                         f"vehicle-step): shorten the duration, lengthen the time step or fly "
                         f"fewer vehicles")
-        problems += (self._one_vehicle_geometry() if len(vehicles) == 1
-                     else self._geometry_problems())
+        problems += self._geometry_problems()
         if problems:
             raise ScenarioError(problems)
 
-    def _one_vehicle_geometry(self) -> list[str]:
-        """The world, and the start and goal in free space, for one vehicle."""
-        problems: list[str] = []
-        # Huge coordinates (1e200) overflow to inf distances, which the checks below report;
-        # numpy's overflow warning would only add noise.
-        with np.errstate(over="ignore", invalid="ignore"):
-            problems += self.world.validate(self.vehicle_radius, prefix="world.")
-            distances = {key: self.world.distances(getattr(self, key).position, self.vehicle_radius)
-                         for key in ("start", "goal")}
-        for key in ("start", "goal"):
-            pose = getattr(self, key)
-            d = distances[key]
-            if np.any(d <= 0):
-                i = int(np.argmin(d))
-                what = ("is outside the workspace" if i == len(self.world.obstacles)
-                        else f"is inside world.obstacles[{i}]")
-                problems.append(
-                    f"{key}.position: {pose.position.tolist()} {what} for a vehicle of radius "
-                    f"{self.vehicle_radius:g} (clearance {d[i]:.6g}); it must be in free space"
-                )
-        return problems
-
     def _geometry_problems(self) -> list[str]:
-        """The world, free space, and the pairs of vehicles (starts, goals, sensing radius)."""
+        """The world, free space, and the pairs of vehicles (starts, goals, sensing radius);
+        one vehicle's lines name its start and goal the short way (``start.position``)."""
         problems: list[str] = []
+        short = len(self.vehicles) == 1
         radii = self.radii
         # The world must leave room for the largest vehicle (the strictest test).
         problems += self.world.validate(float(radii.max()), prefix="world.")
@@ -603,8 +582,9 @@ class Scenario(FieldwiseEquality):
                         j = int(np.argmin(d))
                         what = ("is outside the workspace" if j == m
                                 else f"is inside world.obstacles[{j}]")
+                        where = "" if short else f"vehicles[{i}]."
                         problems.append(
-                            f"vehicles[{i}].{key}.position: {points[key][i].tolist()} {what} "
+                            f"{where}{key}.position: {points[key][i].tolist()} {what} "
                             f"for a vehicle of radius {radii[i]:g} (clearance {d[j]:.6g}); it "
                             f"must be in free space")
             if len(bad) > _MAX_LISTED:
@@ -933,11 +913,14 @@ _SETTINGS = {key: p.default for key, p in inspect.signature(Scenario.__init__).p
              if p.kind is inspect.Parameter.KEYWORD_ONLY and key != "vehicles"}
 #: The settings only a fleet uses: one vehicle has no other to sense.
 _FLEET_SETTINGS = ("sensing_radius", "Y", "X", "coordination")
-def sets_fleet_settings(scenario: Scenario) -> bool:
-    """Whether a scenario sets one of the settings only a fleet uses (``sensing_radius``,
-    ``Y``, ``X``, ``coordination``) apart from its default (``Y``: :math:`d_s^2`)."""
-    return any(getattr(scenario, key) != (scenario.sensing_radius**2 if key == "Y"
-                                          else _SETTINGS[key]) for key in _FLEET_SETTINGS)
+
+
+def set_fleet_settings(scenario: Scenario) -> dict[str, object]:
+    """The settings only a fleet uses (``sensing_radius``, ``Y``, ``X``, ``coordination``)
+    that a scenario sets apart from their defaults (``Y``'s: :math:`d_s^2`), in that order."""
+    return {key: getattr(scenario, key) for key in _FLEET_SETTINGS
+            if getattr(scenario, key) != (scenario.sensing_radius**2 if key == "Y"
+                                          else _SETTINGS[key])}
 
 
 def _is_sequence(value: object) -> bool:
