@@ -33,15 +33,14 @@ def swap_fleet(n: int = 4, duration: float = 2.0, **kw) -> Scenario:
 
 
 def straight_fleet(n: int, samples: int, rho: float = 60.0):
-    """A synthetic FleetTrajectory of ``n`` vehicles flying straight from their starts to
+    """A synthetic fleet's Trajectory of ``n`` vehicles flying straight from their starts to
     their goals (an antipodal swap on a ring spiral) in ``samples`` samples, every array and
     metric filled as :func:`~dipolarnav.fleet.simulate_fleet` fills them: big enough to size
     the viewer and the animation without simulating (only geometry is meant)."""
     import numpy as np
     from scipy.spatial import cKDTree
 
-    from dipolarnav import Status
-    from dipolarnav.fleet import FleetTrajectory
+    from dipolarnav import Status, Trajectory
 
     sc = antipodal(n, rho, sensing_radius=3.0, name=f"straight-{n}")
     t = np.linspace(0.0, 10.0, samples)
@@ -65,7 +64,7 @@ def straight_fleet(n: int, samples: int, rho: float = 60.0):
                "min_separation": float(separation[k]), "min_separation_pair": pair[k].tolist(),
                "min_separation_time": float(t[k]), "collisions": [], "n_collisions": 0,
                "conflicts": 0}
-    return FleetTrajectory(t=t, states=states, commands=np.zeros((samples, n, 4)),
+    return Trajectory(t=t, states=states, commands=np.zeros((samples, n, 4)),
                            potential=np.zeros((samples, n)), active=np.ones((samples, n), bool),
                            separation=separation, separation_pair=pair,
                            status=(Status.REACHED,) * n, vehicles=vehicles, metrics=metrics,

@@ -308,7 +308,7 @@ def test_engine_is_for_fleets_and_field_check_are_for_one_vehicle(arrive, tmp_pa
     code, _, err = run("run", "paper", "--engine", "reference", "--duration", "0.1",
                        "--no-figures", "--quiet", "--out", tmp_path / "p", capsys=capsys)
     assert code == 1 and err.startswith("dipolarnav: timeout: "), err
-    assert isinstance(dn.load_run(tmp_path / "p"), dn.FleetTrajectory)
+    assert dn.load_run(tmp_path / "p").is_fleet
     code, _, err = run("run", "paper", "--engine", "reference", "--no-locate-switches",
                        "--out", tmp_path / "q", capsys=capsys)
     assert code == 2 and "--no-locate-switches: only for one vehicle on the compiled" in err
@@ -384,7 +384,7 @@ def test_one_vehicle_and_a_fleet_of_one_take_the_same_path(arrive, tmp_path, mon
         return simulate(scenario, **options)
 
     def spy_write_html(traj, path, **options):
-        pages.append(type(traj).__name__)
+        pages.append((type(traj).__name__, traj.is_fleet))
         return write_html(traj, path, **options)
 
     monkeypatch.setattr(cli, "simulate", spy_simulate)
@@ -402,9 +402,8 @@ def test_one_vehicle_and_a_fleet_of_one_take_the_same_path(arrive, tmp_path, mon
     # an engine of the fleet's is named.
     assert simulated == [("Scenario", "auto"), ("Scenario", "auto"),
                          ("Scenario", "reference"), ("Scenario", "reference")]
-    assert pages == ["Trajectory", "Trajectory", "Trajectory", "Trajectory",
-                     "FleetTrajectory", "FleetTrajectory", "FleetTrajectory",
-                     "FleetTrajectory"]
+    # One result type; the fleet engines' runs (of one vehicle too) are fleets' runs.
+    assert pages == [("Trajectory", False)] * 4 + [("Trajectory", True)] * 4
     # the fleet of one's run, read back, draws the page the run wrote
     assert (tmp_path / "one" / "viewer.html").read_text() == viewer.viewer_html(
         dn.load_run(tmp_path / "one"))

@@ -183,21 +183,21 @@ def test_vehicle_colors_are_distinct_and_start_with_the_run_palette():
 
 
 def test_one_vehicle_and_its_fleet_of_one_draw_the_same_trajectory_figure():
-    """A single vehicle's run is the fleet of one: the same states, as a FleetTrajectory of
+    """A single vehicle's run is the fleet of one: the same states, as a fleet's run of
     one vehicle, give the same three panels (every artist by id, its data and colours) and
     the same legend; only the title says which kind of run it is."""
     import dipolarnav as dn
     from dipolarnav import Scenario, Vehicle, plotting
-    from dipolarnav.fleet import FleetTrajectory
 
     single = dn.simulate(dn.scenarios.paper(), duration=8.0)
     sc = single.scenario
     fleet = Scenario(sc.world, [Vehicle(sc.start, sc.goal)], name=sc.name)
     n = len(single.t)
-    one = FleetTrajectory(single.t, single.states[:, None], single.commands[:, None],
-                          single.potential[:, None], np.ones((n, 1), bool), np.full(n, np.nan),
-                          np.full((n, 2), -1), (single.status,),
-                          ({"status": single.status.value, "contact": None},), {}, fleet)
+    one = dn.Trajectory(single.t, single.states[:, None], single.commands[:, None],
+                        single.potential[:, None], status=(single.status,), scenario=fleet,
+                        active=np.ones((n, 1), bool), separation=np.full(n, np.nan),
+                        separation_pair=np.full((n, 2), -1),
+                        vehicles=({"status": single.status.value, "contact": None},))
     figures = [plotting.trajectory_figure(single), paths_figure(one)]
 
     def drawn(fig):
@@ -322,7 +322,7 @@ def test_bad_save_options_are_one_line_naming_the_key(swap, tmp_path, kwargs, ma
 
 
 def test_not_a_fleet_trajectory_is_refused():
-    with pytest.raises(DipolarNavError, match="expected a FleetTrajectory"):
+    with pytest.raises(DipolarNavError, match="expected a fleet's Trajectory"):
         fleet_figures(object())
     assert LEGEND_VEHICLES >= 8
 

@@ -543,7 +543,7 @@ def test_the_step_limit_stops_the_vehicle():
     loop.max_halvings = 1
     loop.advance(10)
     assert loop.code == K.NO_VEHICLE and loop.steps == 1 and not loop.active[0]
-    traj = dn.results._fleet_trajectory.build_trajectory(f, loop.raw(1))
+    traj = dn.results._fleet_run.build_trajectory(f, loop.raw(1))
     assert traj.status == (Status.STEP_LIMIT,) and traj.outcome is FleetOutcome.STEP_LIMIT
     np.testing.assert_array_equal(traj.states[-1, 0], vehicles[0].start.state)
     guarded = simulate_fleet(f, progress=False)
@@ -572,8 +572,8 @@ def test_the_result_table_files_and_repr(tmp_path):
     summary = json.loads(run.to_json(tmp_path / "summary.json").read_text())
     # (Two of the three arrive first and are pushed off their goals by the last.)
     assert summary["outcome"] == "left_goal" and len(summary["vehicles"]) == 3
-    assert set(summary) >= set(dn.FleetTrajectory.describe_metrics()["fleet"])
-    assert set(summary["vehicles"][0]) == set(dn.FleetTrajectory.describe_metrics()["vehicle"])
+    assert set(summary) >= set(run.describe_metrics()["fleet"])
+    assert set(summary["vehicles"][0]) == set(run.describe_metrics()["vehicle"])
     t, states = run
     assert states.shape == (len(t), 3, 6) and "left_goal" in repr(run)
 

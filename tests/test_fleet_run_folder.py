@@ -1,5 +1,5 @@
 """A fleet's run folder read back: ``dipolarnav.load_run`` on the folder ``run FLEET.toml``
-writes gives the FleetTrajectory that was written (arrays exactly, metrics and per-vehicle rows
+writes gives the fleet's Trajectory that was written (arrays exactly, metrics and per-vehicle rows
 from summary.json, the fleet of scenario.toml); malformed files are one-line errors naming the
 file; ``dipolarnav view`` rebuilds the fleet's viewer page. Reference engine, short runs."""
 
@@ -21,22 +21,21 @@ from dipolarnav import fleet
 from dipolarnav._errors import DipolarNavError
 from dipolarnav.cli import main
 from dipolarnav.experiments._fleet_sweep import fleet_row
-from dipolarnav.fleet import FleetTrajectory
 from dipolarnav.results import _run_folder
-from dipolarnav.results._fleet_trajectory import fleet_separations
 from dipolarnav.results._run_folder import FLEET_TRAJECTORY_COLUMNS
+from dipolarnav.results._trajectory import fleet_separations
 
 ARRAYS = ("t", "states", "commands", "potential", "active", "separation", "separation_pair")
 
 
 @pytest.fixture(scope="module")
-def mixed() -> FleetTrajectory:
+def mixed() -> dn.Trajectory:
     """Collisions, vehicles leaving the world (NaN commands after), and vehicles that never
     came within d_s of another (their min_separation is inf, null in summary.json)."""
     return fleet.simulate_fleet(mixed_fleet(), engine="reference")
 
 
-def write_fleet_folder(traj: FleetTrajectory, folder: Path) -> Path:
+def write_fleet_folder(traj: dn.Trajectory, folder: Path) -> Path:
     """The four files, as ``run FLEET.toml`` writes them."""
     folder.mkdir(parents=True, exist_ok=True)
     traj.to_csv(folder / "trajectory.csv")
@@ -46,7 +45,7 @@ def write_fleet_folder(traj: FleetTrajectory, folder: Path) -> Path:
     return folder
 
 
-def assert_same(again: FleetTrajectory, traj: FleetTrajectory) -> None:
+def assert_same(again: dn.Trajectory, traj: dn.Trajectory) -> None:
     for name in ARRAYS:
         a, b = getattr(again, name), getattr(traj, name)
         assert a.shape == b.shape and a.dtype.kind == b.dtype.kind, name
@@ -64,7 +63,7 @@ def test_load_run_gives_back_a_fleet_exactly(mixed, tmp_path):
     assert not mixed.active[-1].any() and np.isnan(mixed.commands[-1]).all()
     assert math.isinf(mixed.vehicles[2]["min_separation"])  # written as null
     again = dn.load_run(write_fleet_folder(mixed, tmp_path / "run"))
-    assert isinstance(again, FleetTrajectory)
+    assert again.is_fleet
     assert_same(again, mixed)
     assert again.outcome is mixed.outcome and again.message == mixed.message
     assert again.table() == mixed.table()
@@ -105,7 +104,7 @@ def test_one_vehicle_is_the_n_1_case_of_the_one_reader_and_writer(tmp_path, monk
     single = dn.simulate(dn.scenarios.paper(), duration=2.0)
     T = len(single)
     # A fleet of one flying the single vehicle's samples (a fleet's engine flies otherwise).
-    one = FleetTrajectory(
+    one = dn.Trajectory(
         t=single.t, states=single.states[:, None], commands=single.commands[:, None],
         potential=single.potential[:, None], active=np.ones((T, 1), dtype=bool),
         separation=np.full(T, np.inf), separation_pair=np.full((T, 2), -1),
@@ -143,7 +142,7 @@ def test_one_vehicle_is_the_n_1_case_of_the_one_reader_and_writer(tmp_path, monk
     assert len(again[0]) == len(again[1]) == T and again[0].trusted and again[1].trusted
 
 
-@pytest.mark.parametrize("module", [_run_folder, dn.results._fleet_trajectory])
+@pytest.mark.parametrize("module", [_run_folder, dn.results._trajectory])
 def test_docstring_examples_run(module):
     result = doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE)
     assert result.attempted > 0 and result.failed == 0

@@ -413,7 +413,7 @@ def test_a_fleet_sweeps_run_of_one_vehicle_is_reproduced_as_recorded(folder, cap
                      str(folder / "from-sweep"), "--no-figures"])
     text = capsys.readouterr().out
     assert "run 0: the same as recorded" in text, text
-    assert isinstance(dn.load_run(folder / "from-sweep"), dn.FleetTrajectory)
+    assert dn.load_run(folder / "from-sweep").is_fleet
     assert code == 1  # 2 s: not arrived
     # Its recorded command names the fleet kernel (run would fly one vehicle on the per-run
     # kernel), and gives the recorded run again.
@@ -423,5 +423,5 @@ def test_a_fleet_sweeps_run_of_one_vehicle_is_reproduced_as_recorded(folder, cap
     words[1] = str(out / "base.toml")
     assert cli.main([*words, "--out", str(folder / "again"), "--no-figures", "--quiet"]) == 1
     again, recorded = dn.load_run(folder / "again"), dn.load_run(folder / "from-sweep")
-    assert isinstance(again, dn.FleetTrajectory)
+    assert again.is_fleet
     np.testing.assert_array_equal(again.states, recorded.states)

@@ -150,7 +150,7 @@ def test_bad_options_are_one_line_naming_the_key(mixed, kwargs, match):
 
 
 def test_not_a_fleet_trajectory_is_refused(tmp_path):
-    with pytest.raises(DipolarNavError, match="expected a FleetTrajectory"):
+    with pytest.raises(DipolarNavError, match="expected a fleet's Trajectory"):
         write_fleet_html(object(), tmp_path / "x.html")
     assert not (tmp_path / "x.html").exists()
 

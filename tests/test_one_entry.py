@@ -26,12 +26,12 @@ def _short(law: str = "paper", **changes) -> dn.Scenario:
 def test_auto_picks_the_kernel_for_one_vehicle_and_the_fleet_kernel_for_a_fleet():
     sc = _short()
     one = dn.simulate(sc, progress=False)
-    assert isinstance(one, dn.Trajectory)
+    assert isinstance(one, dn.Trajectory) and not one.is_fleet
     ref = simulate_one(sc, progress=False)
     np.testing.assert_array_equal(one.states, ref.states)
     f = dn.fleet.antipodal(2, 20.0, duration=2.0)
     many = dn.simulate(f, progress=False)
-    assert isinstance(many, dn.FleetTrajectory)
+    assert many.is_fleet
     np.testing.assert_array_equal(many.states, simulate_fleet(f, progress=False).states)
 
 
@@ -52,7 +52,7 @@ def test_the_kernel_flies_a_fleet_of_one_as_its_vehicle_scenario():
     f = Scenario.of_one(sc)
     a = dn.simulate(f, engine="kernel", progress=False)
     b = simulate_one(sc, progress=False)
-    assert isinstance(a, dn.Trajectory)
+    assert isinstance(a, dn.Trajectory) and not a.is_fleet
     np.testing.assert_array_equal(a.states, b.states)
     # plain RK4 on both engines: the same bits for a law without a vector form
     c = dn.simulate(f, engine="kernel", locate_switches=False, refine_steps=False,
@@ -221,7 +221,7 @@ def test_a_fleet_vehicle_view_that_stopped_is_no_more_trusted_than_its_single_ru
     """A single run that diverged or reached the step limit is not trusted (its Lyapunov
     check FAILED); the view of the same vehicle flown as a fleet (of one, or beside others)
     said trusted: the fleet's step check passed, as it measures only the steps taken. Fails
-    without the view's own step check (FleetTrajectory.vehicle)."""
+    without the view's own step check (Trajectory.vehicle)."""
     sc = _failing_vehicle(k_u)
     single = dn.simulate(sc, engine="kernel", progress=False)
     run = dn.simulate(sc, engine="fleet", progress=False)

@@ -118,7 +118,7 @@ def test_a_fleet_of_one_runs_on_the_kernel_by_default_and_on_the_fleet_engine_wh
     traj = dn.simulate(one, progress=False)
     assert isinstance(traj, dn.Trajectory) and traj.scenario is one
     flown = dn.simulate(one, engine="fleet", progress=False)
-    assert isinstance(flown, dn.FleetTrajectory)
+    assert flown.is_fleet
     with pytest.raises(ScenarioError, match="heading_tolerance: a fleet has none"):
         dn.simulate(one.replace(heading_tolerance=0.1), engine="fleet")
     # The fleet's stall test has no tolerance: a given one is refused, not ignored.
@@ -186,7 +186,7 @@ def test_a_fleet_engines_run_folder_of_one_vehicle_reads_back_as_a_fleet_run(tmp
     _ = run.to_csv(tmp_path / "trajectory.csv"), run.to_json(tmp_path / "summary.json")
     (tmp_path / "scenario.toml").write_text(dn.scenario_to_toml(one))
     again = dn.load_run(tmp_path)
-    assert isinstance(again, dn.FleetTrajectory)
+    assert again.is_fleet
     np.testing.assert_array_equal(again.states, run.states)
 
 

@@ -42,7 +42,7 @@ def test_every_exported_class_names_its_public_namespace():
     """Fails for a class left with its private module as ``__module__`` (pickle would
     record the private path), or one whose public path does not find it."""
     classes = exported_classes()
-    assert len(classes) == 29  # 25 of dipolarnav, 4 more of dipolarnav.fleet
+    assert len(classes) == 28  # 25 of dipolarnav, 3 more of dipolarnav.fleet
     for path, cls in classes.items():
         assert f"{cls.__module__}.{cls.__qualname__}" == path
         assert getattr(sys.modules[cls.__module__], cls.__qualname__) is cls
@@ -107,7 +107,16 @@ def instances(tmp_path_factory) -> dict[str, object]:
         fleet.reference_fleet_run(swap),
         dn.summarize(dn.load_results(folder / "fleets"), ["coordination"]),
     ]
-    return {f"{type(o).__module__}.{type(o).__qualname__}": o for o in objects}
+    # One result type: a fleet's run is a Trajectory too, kept beside one vehicle's.
+    fleet_run = objects.pop(objects.index(swap) + 2)
+    out = {f"{type(o).__module__}.{type(o).__qualname__}": o for o in objects}
+    out[FLEET_RUN] = fleet_run
+    assert out[FLEET_RUN].is_fleet and not out["dipolarnav.Trajectory"].is_fleet
+    return out
+
+
+#: The key of a fleet's run among the instances (its class is dipolarnav.Trajectory).
+FLEET_RUN = "dipolarnav.Trajectory[fleet]"
 
 
 #: The classes whose ``==`` compares values (the others': identity, or their parts').
@@ -150,8 +159,10 @@ class _Recorder(pickle.Unpickler):
 
 
 def test_each_class_pickles_by_public_paths_and_round_trips(instances):
-    assert set(instances) == set(exported_classes())  # one instance of each exported class
-    for path, obj in instances.items():
+    # one instance of each exported class, and a fleet's run
+    assert set(instances) == {*exported_classes(), FLEET_RUN}
+    for key, obj in instances.items():
+        path = key.split("[")[0]
         data = pickle.dumps(obj)
         recorder = _Recorder(data)
         back = recorder.load()
@@ -175,7 +186,7 @@ def test_a_fresh_interpreter_unpickles_the_public_paths(instances, tmp_path):
     """Loading imports the package from its top (``dipolarnav``, then what it imports): no
     circle, and nothing imported before."""
     path = tmp_path / "objects.pickle"
-    names = ["dipolarnav.Scenario", "dipolarnav.Trajectory", "dipolarnav.FleetTrajectory",
+    names = ["dipolarnav.Scenario", "dipolarnav.Trajectory", FLEET_RUN,
              "dipolarnav.fleet.FleetOutcome", "dipolarnav.SweepSummary"]
     path.write_bytes(pickle.dumps([instances[n] for n in names]))
     code = ("import pickle, sys; assert 'dipolarnav' not in sys.modules; "
@@ -186,7 +197,8 @@ def test_a_fresh_interpreter_unpickles_the_public_paths(instances, tmp_path):
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           env={**_env(), "PYTHONPATH": env_path}, timeout=600)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.splitlines() == [" ".join(names), f"{instances[names[1]].status.value} "
+    assert proc.stdout.splitlines() == [" ".join(n.split("[")[0] for n in names),
+                                        f"{instances[names[1]].status.value} "
                                         f"{instances[names[0]].name}"]
 
 
@@ -204,6 +216,46 @@ def test_a_pickle_survives_its_class_leaving_its_private_module(instances, monke
         monkeypatch.delattr(sys.modules[HOMES[cls]], cls.__name__)
     for path, blob in data.items():
         assert type(pickle.loads(blob)) is type(instances[path]), path
+
+
+def _old_pickle(monkeypatch, module: str, name: str, state: dict) -> bytes:
+    """A pickle as an earlier version wrote it: the class ``module.name`` and ``state``, its
+    instance's ``__dict__`` (a dataclass pickles so)."""
+    old = type(name, (), {"__module__": module, "__qualname__": name})
+    obj = object.__new__(old)
+    obj.__dict__.update(state)
+    with monkeypatch.context() as m:  # pickle finds the class by its path
+        m.setattr(sys.modules[module], name, old)
+        return pickle.dumps(obj)
+
+
+def test_old_pickles_of_both_result_types_load_as_the_one(instances, monkeypatch):
+    """A FleetTrajectory pickled before the two result types were one loads as a fleet's
+    Trajectory, and one vehicle's Trajectory as one vehicle's: what the old type did not
+    hold (a fleet's clearance, one vehicle's active flags and pair gaps) is computed from
+    the samples when read. Fails without the alias FleetTrajectory or without the fields
+    computed on first use."""
+    run, one = instances[FLEET_RUN], instances["dipolarnav.Trajectory"]
+    fleet_state = {k: getattr(run, k) for k in (
+        "t", "states", "commands", "potential", "active", "separation", "separation_pair",
+        "status", "vehicles", "metrics", "scenario")}
+    back = pickle.loads(_old_pickle(monkeypatch, "dipolarnav.fleet", "FleetTrajectory",
+                                    fleet_state))
+    assert type(back) is dn.Trajectory and back.is_fleet and back.n == run.n
+    assert back.outcome is run.outcome and back.status == run.status
+    np.testing.assert_array_equal(back.states, run.states)
+    view = back.vehicle(1)
+    np.testing.assert_array_equal(back.clearance[:len(view.t), 1], view.clearance)
+    np.testing.assert_array_equal(back.yaw_rate, run.yaw_rate)
+    single_state = {k: getattr(one, k) for k in (
+        "t", "states", "commands", "potential", "clearance", "nearest", "yaw_rate", "status",
+        "metrics", "scenario")}
+    single_state["clearance"] = one.clearance + 1.0  # a marker: what was pickled, not computed
+    back = pickle.loads(_old_pickle(monkeypatch, "dipolarnav", "Trajectory", single_state))
+    assert type(back) is dn.Trajectory and not back.is_fleet and back.status is one.status
+    np.testing.assert_array_equal(back.clearance, one.clearance + 1.0)
+    assert back.active.all() and np.isinf(back.separation).all()
+    assert (back.separation_pair == -1).all() and back.vehicles == (one.metrics,)
 
 
 def test_the_type_hints_of_a_published_class_resolve():

@@ -364,12 +364,11 @@ def test_one_vehicle_and_a_fleet_of_one_share_the_world_views_cursor_and_page(sh
     """A single run and a fleet of one flying the same path in the same world go through the
     same code for the page, the world, the scene's axes and views and the plots' cursor."""
     from dipolarnav import Scenario, Vehicle
-    from dipolarnav.fleet import FleetTrajectory
 
     sc = short_run.scenario
     n = len(short_run.t)
     one = Scenario(sc.world, [Vehicle(sc.start, sc.goal)], name=sc.name)
-    fleet = FleetTrajectory(
+    fleet = dn.Trajectory(
         t=short_run.t, states=short_run.states[:, None], commands=short_run.commands[:, None],
         potential=short_run.potential[:, None], active=np.ones((n, 1), bool),
         separation=np.full(n, np.inf), separation_pair=np.full((n, 2), -1),

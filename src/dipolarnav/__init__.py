@@ -89,7 +89,7 @@ __all__ = [
 ]
 
 # Pickle and show the classes by their public path (dipolarnav._public).
-_ALIASES = ("FleetScenario", "FleetVehicle")  # old names of Scenario and Vehicle
+_ALIASES = ("FleetScenario", "FleetTrajectory", "FleetVehicle")  # old names of Scenario, ...
 _publish(globals())
 
 #: Submodules imported on first attribute access (they import Matplotlib or Plotly).

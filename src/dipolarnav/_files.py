@@ -15,8 +15,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from .results._fleet_trajectory import RUN_LAYOUT as FLEET_RUN_LAYOUT
-from .results._fleet_trajectory import FleetTrajectory
+from .results._fleet_run import RUN_LAYOUT as FLEET_RUN_LAYOUT
 from .results._run_folder import check_run_folder, read_run
 from .results._trajectory import RUN_LAYOUT, Trajectory
 from .scenarios._file import (
@@ -141,9 +140,9 @@ def json_schema_text() -> str:
     return json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n"
 
 
-def load_run(directory: str | Path) -> Trajectory | FleetTrajectory:
-    """The :class:`Trajectory` of a finished run, rebuilt from the folder ``run`` wrote; for a
-    fleet, its :class:`~dipolarnav.fleet.FleetTrajectory`.
+def load_run(directory: str | Path) -> Trajectory:
+    """The :class:`Trajectory` of a finished run, rebuilt from the folder ``run`` wrote: one
+    vehicle's run, or a fleet's (:attr:`Trajectory.is_fleet`).
 
     Parameters
     ----------
@@ -152,13 +151,13 @@ def load_run(directory: str | Path) -> Trajectory | FleetTrajectory:
 
     Returns
     -------
-    Trajectory or FleetTrajectory
+    Trajectory
         One vehicle's: the recorded samples (as many as the run recorded), the status and
         metrics of ``summary.json`` (non-finite numbers there are ``None``) and the scenario
         of ``scenario.toml``. A fleet's, when ``scenario.toml`` is a fleet file
         (:func:`load_scenario` gives a :class:`~dipolarnav.Scenario`): the times,
         states, commands, potentials and active flags of ``trajectory.csv`` exactly as
-        recorded, the closest pair's gap recomputed from them, the statuses, per-vehicle rows
+        recorded, the closest pair's gap computed from them when read, the statuses, per-vehicle rows
         and metrics of ``summary.json`` and the fleet of ``scenario.toml``. One reader for
         both (:func:`dipolarnav.results._run_folder.read_run`), one vehicle the N = 1 case.
 
@@ -191,8 +190,8 @@ def load_run(directory: str | Path) -> Trajectory | FleetTrajectory:
     >>> _ = swap.to_csv(folder / "trajectory.csv"), swap.to_json(folder / "summary.json")
     >>> _ = (folder / "scenario.toml").write_text(dn.scenario_to_toml(swap.scenario))
     >>> again = dn.load_run(folder)
-    >>> type(again).__name__, bool((again.states == swap.states).all()), again.outcome
-    ('FleetTrajectory', True, <FleetOutcome.TIMEOUT: 'timeout'>)
+    >>> again.is_fleet, bool((again.states == swap.states).all()), again.outcome
+    (True, True, <FleetOutcome.TIMEOUT: 'timeout'>)
     """
     folder = check_run_folder(directory)
     scenario = load_scenario(folder / "scenario.toml")

@@ -22,7 +22,6 @@ from ._files import json_schema_text, load_run, scenario_to_toml
 from .engines._simulation import simulate
 from .model._critical import DEFAULT_K_GRID, critical_points, find_k
 from .model._limits import recording_bytes
-from .results._fleet_trajectory import FleetTrajectory
 from .results._run_folder import IMAGE_FORMATS, prepare_run_folder, write_run_folder
 from .scenarios import _builtin as scenarios
 from .scenarios._file import (
@@ -532,7 +531,7 @@ def _summary(traj) -> list[str]:
     """``run``'s lines on the run (before the line of the files written): one vehicle's
     status, clearance, Lyapunov check, errors and rates, or a fleet's outcome and table."""
     s, m = traj.scenario, traj.metrics
-    if isinstance(traj, FleetTrajectory):
+    if traj.is_fleet:
         return [f"{s.name} ({_count(s.n, 'vehicle')}, {s.field_kind} field{_law_text(s)}, "
                 f"coordination {s.coordination}, sensing radius {s.sensing_radius:g}): "
                 f"{m['outcome']} - {traj.message}",
@@ -565,7 +564,7 @@ def _summary(traj) -> list[str]:
 
 def _status(traj) -> str:
     """A run's status (one vehicle's) or outcome (a fleet's)."""
-    return (traj.outcome if isinstance(traj, FleetTrajectory) else traj.status).value
+    return (traj.outcome if traj.is_fleet else traj.status).value
 
 
 #: What ``run --from-sweep`` compares with the sweep's record: one vehicle's, a fleet's.
@@ -580,7 +579,7 @@ def _compare_recorded(traj, recorded: dict | None, args: argparse.Namespace) -> 
     where = f"sweep {args.from_sweep} run {args.run_id}"
     if recorded is None:
         return f"{where}: not recorded yet (its chunk is not written); now {_status(traj)}"
-    if isinstance(traj, FleetTrajectory):
+    if traj.is_fleet:
         from .experiments._fleet_sweep import fleet_row
 
         names, now = FLEET_RECORDED, fleet_row(traj, "")

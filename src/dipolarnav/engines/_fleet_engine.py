@@ -1,5 +1,5 @@
 """The compiled fleet engine: packs a fleet for :mod:`dipolarnav.engines._fleet_kernel`, runs it,
-and hands its arrays to :func:`~dipolarnav.results._fleet_trajectory.build_trajectory`."""
+and hands its arrays to :func:`~dipolarnav.results._fleet_run.build_trajectory`."""
 
 from __future__ import annotations
 
@@ -270,7 +270,7 @@ def compiled_raw(fleet: Scenario, *, record_every: int = 1, until_all_arrived: b
                  threads: int | None = None, progress: bool | None = None,
                  refine_steps: bool = True, stop_on_deadlock: bool = False) -> dict:
     """Run the fleet on the compiled kernel; the raw arrays of
-    :data:`~dipolarnav.results._fleet_trajectory.RAW_KEYS`."""
+    :data:`~dipolarnav.results._fleet_run.RAW_KEYS`."""
     used = _threads(fleet.n, threads)
     compile_fleet_kernel(fleet, parallel=used > 1, notice=progress is not False)
     loop = _FleetLoop(fleet, record_every, until_all_arrived, used > 1, refine_steps,

@@ -10,7 +10,8 @@ import numpy as np
 from .._errors import DipolarNavError, ScenarioError
 from ..model._limits import check_flag, check_recording, describe
 from ..model.kinematics import body_rates
-from ..results._fleet_trajectory import FleetTrajectory, build_trajectory
+from ..results._fleet_run import build_trajectory
+from ..results._trajectory import Trajectory
 from ..scenarios._scenario import STALL_TOLERANCE, Scenario
 from ._fleet_reference import (
     _active,
@@ -31,7 +32,7 @@ def simulate_fleet(fleet: Scenario, *, duration: float | None = None,
                    until_all_arrived: bool | None = None, engine: str = "compiled",
                    threads: int | None = None, refine_steps: bool = True,
                    stop_on_deadlock: bool = False,
-                   progress: bool | None = None) -> FleetTrajectory:
+                   progress: bool | None = None) -> Trajectory:
     r"""Simulate every vehicle of a fleet together.
 
     Each vehicle flies the fleet's law on its own field :math:`V_i`, in which the vehicles
@@ -92,7 +93,7 @@ def simulate_fleet(fleet: Scenario, *, duration: float | None = None,
 
     Returns
     -------
-    FleetTrajectory
+    Trajectory
 
     Raises
     ------
@@ -151,7 +152,7 @@ def simulate_fleet(fleet: Scenario, *, duration: float | None = None,
 def _reference_raw(fleet: Scenario, record_every: int, until_all_arrived: bool,
                    stop_on_deadlock: bool) -> dict:
     """Run :func:`reference_fleet_run` and measure, at every step, what the compiled kernel
-    measures (the per-vehicle metrics of :data:`~dipolarnav.results._fleet_trajectory.RAW_KEYS`)."""
+    measures (the per-vehicle metrics of :data:`~dipolarnav.results._fleet_run.RAW_KEYS`)."""
     wall = time.perf_counter()
     run = reference_fleet_run(fleet, until_all_arrived=until_all_arrived,
                               stop_on_deadlock=stop_on_deadlock)

@@ -13,7 +13,6 @@ from collections.abc import Sequence
 
 from .._errors import ScenarioError
 from ..model._limits import check_flag
-from ..results._fleet_trajectory import FleetTrajectory
 from ..results._trajectory import Trajectory
 from ..scenarios._scenario import Scenario
 from ._batch import BatchResult, simulate_batch
@@ -41,7 +40,7 @@ def simulate(scenario: Scenario | Sequence[Scenario], *, engine: str = "auto",
              progress: bool | None = None, locate_switches: bool | None = None,
              until_all_arrived: bool | None = None, threads: int | None = None,
              stop_on_deadlock: bool | None = None,
-             workers: int | None = None) -> Trajectory | FleetTrajectory | BatchResult:
+             workers: int | None = None) -> Trajectory | BatchResult:
     r"""Simulate the closed loop of one vehicle, of a fleet, or of a batch of independent runs.
 
     A single vehicle is the :math:`N = 1` case of a fleet, and a batch is many runs of one
@@ -57,8 +56,8 @@ def simulate(scenario: Scenario | Sequence[Scenario], *, engine: str = "auto",
         See :data:`ENGINES`. The per-run kernel locates the law's switches and returns a
         :class:`Trajectory` (:func:`dipolarnav.engines._simulate.simulate`, whose docstring lists
         the checks and statuses); the fleet engines step plain RK4 with the law at every
-        stage and return a :class:`FleetTrajectory`
-        (:func:`dipolarnav.fleet.simulate_fleet`).
+        stage and return a fleet's :class:`Trajectory` (:attr:`Trajectory.is_fleet`,
+        :func:`dipolarnav.fleet.simulate_fleet`).
     starts : array_like, shape (n, 6), optional
         A batch: ``n`` runs of the scenario (of one vehicle) from these start states, as
         :func:`dipolarnav.simulate_batch` takes them.
@@ -80,9 +79,9 @@ def simulate(scenario: Scenario | Sequence[Scenario], *, engine: str = "auto",
 
     Returns
     -------
-    Trajectory, FleetTrajectory or BatchResult
-        A :class:`Trajectory` from the per-run kernel, a :class:`FleetTrajectory` from the
-        fleet engines, a :class:`BatchResult` for a batch.
+    Trajectory or BatchResult
+        A :class:`Trajectory`: one vehicle's from the per-run kernel, a fleet's from the
+        fleet engines (:attr:`Trajectory.is_fleet`); a :class:`BatchResult` for a batch.
 
     Raises
     ------

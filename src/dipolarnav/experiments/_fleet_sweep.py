@@ -102,8 +102,8 @@ def fleet_row(traj, command: str) -> dict[str, Any]:
 
     Parameters
     ----------
-    traj : FleetTrajectory
-        The run (its ``scenario`` is the fleet that ran).
+    traj : Trajectory
+        A fleet's run (its ``scenario`` is the fleet that ran).
     command : str
         The command that reproduces it.
 

@@ -1,7 +1,7 @@
 """An animation of a run: its vehicles moving in 3D, one vehicle's or a fleet's.
 
 :func:`animate` writes a GIF (Pillow, which ships with Matplotlib) or an MP4 (ffmpeg, when it
-is on ``PATH``) of a :class:`dipolarnav.Trajectory` or a :class:`dipolarnav.fleet.FleetTrajectory`
+is on ``PATH``) of a :class:`dipolarnav.Trajectory` (one vehicle's or a fleet's)
 (:func:`animate_fleet` is the same function). One code draws N vehicles: it reads the run by its
 attributes, and a single vehicle's run (``states`` of shape (T, 6)) is the fleet of one. Each
 frame shows the obstacles near the paths, every goal, each vehicle's whole path faintly and the
@@ -109,16 +109,16 @@ def _run(traj) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     for key in ("t", "states", "scenario"):
         if not hasattr(traj, key):
-            raise DipolarNavError(f"traj: expected a Trajectory or a FleetTrajectory, got "
-                                  f"{type(traj).__name__} (no {key!r})")
+            raise DipolarNavError(f"traj: expected a Trajectory, got {type(traj).__name__} "
+                                  f"(no {key!r})")
     t = np.asarray(traj.t, dtype=float)
     states = np.asarray(traj.states, dtype=float)
     if states.ndim == 2:
         return t, states[:, None, :], np.ones((len(t), 1), dtype=bool)
     for key in ("active", "separation"):
         if not hasattr(traj, key):
-            raise DipolarNavError(f"traj: expected a FleetTrajectory, got {type(traj).__name__} "
-                                  f"(no {key!r})")
+            raise DipolarNavError(f"traj: expected a fleet's Trajectory, got "
+                                  f"{type(traj).__name__} (no {key!r})")
     return t, states, np.asarray(traj.active, dtype=bool)
 
 
@@ -127,7 +127,7 @@ def frame_times(traj: Trajectory, n_frames: int, *, timing: str = "path") -> np.
 
     Parameters
     ----------
-    traj : Trajectory or FleetTrajectory
+    traj : Trajectory
     n_frames : int
         At least 2.
     timing : {"path", "time"}
@@ -371,7 +371,7 @@ def animate(traj: Trajectory, path: str | Path, *, fps: float = 20.0, length: fl
 
     Parameters
     ----------
-    traj : Trajectory or FleetTrajectory
+    traj : Trajectory
     path : str or Path
         Ends in ``.gif`` (Pillow) or ``.mp4`` (ffmpeg on ``PATH``). Parent folders are made.
     fps : float

@@ -53,7 +53,7 @@ def paths_figure(traj, *, perspective: tuple[float, float] = PERSPECTIVE) -> Fig
 
     Parameters
     ----------
-    traj : FleetTrajectory
+    traj : Trajectory of a fleet
     perspective : (elevation, azimuth)
         Viewpoint of the 3D panel, in degrees.
 
@@ -82,7 +82,7 @@ def separation_figure(traj) -> Figure:
 
     Parameters
     ----------
-    traj : FleetTrajectory
+    traj : Trajectory of a fleet
 
     Returns
     -------
@@ -193,7 +193,7 @@ def fleet_figures(traj) -> dict[str, Figure]:
 
     Parameters
     ----------
-    traj : FleetTrajectory
+    traj : Trajectory of a fleet
 
     Returns
     -------
@@ -215,7 +215,7 @@ def save_fleet_figures(traj, out_dir: str | Path, *, dpi: int = 110,
 
     Parameters
     ----------
-    traj : FleetTrajectory
+    traj : Trajectory of a fleet
     out_dir, dpi
         As :func:`dipolarnav.plotting.save_figures`'s.
     formats : sequence of {"png", "pdf", "svg"}

@@ -77,12 +77,17 @@ def as_fleet(traj):
 
 
 def _check(traj) -> None:
-    """Refuse anything but a fleet's run (by the attributes its pictures read)."""
+    """Refuse anything but a fleet's run (by the attributes its pictures read; one
+    vehicle's run has them too, without a vehicle axis)."""
     for key in ("t", "positions", "active", "separation", "separation_pair", "vehicles",
                 "metrics", "scenario"):
         if not hasattr(traj, key):
-            raise DipolarNavError(f"traj: expected a FleetTrajectory, got {type(traj).__name__} "
-                                  f"(no {key!r})")
+            raise DipolarNavError(f"traj: expected a fleet's Trajectory, got "
+                                  f"{type(traj).__name__} (no {key!r})")
+    if np.ndim(traj.positions) != 3:
+        raise DipolarNavError(f"traj: expected a fleet's Trajectory (positions of shape "
+                              f"(T, N, 3)), got one of shape {np.shape(traj.positions)}: one "
+                              f"vehicle's run has its own figures (plotting.run_figures)")
 
 
 def _line_width(n: int) -> float:
@@ -109,7 +114,7 @@ def vehicle_paths(traj, max_points: int | None = None) -> list[np.ndarray]:
 
     Parameters
     ----------
-    traj : FleetTrajectory
+    traj : Trajectory of a fleet
         Or anything with ``positions`` ``(T, N, 3)`` and ``active`` ``(T, N)``
         (:func:`as_fleet` of one vehicle's run).
     max_points : int, optional
@@ -143,7 +148,7 @@ def collision_points(traj) -> list[tuple[int, int, float, np.ndarray]]:
 
     Parameters
     ----------
-    traj : FleetTrajectory
+    traj : Trajectory of a fleet
 
     Returns
     -------
@@ -180,7 +185,7 @@ def reached_by(traj, times) -> np.ndarray:
 
     Parameters
     ----------
-    traj : FleetTrajectory
+    traj : Trajectory of a fleet
     times : array_like, shape (k,)
 
     Returns
@@ -201,7 +206,7 @@ def fleet_summary(traj) -> str:
 
     Parameters
     ----------
-    traj : FleetTrajectory
+    traj : Trajectory of a fleet
 
     Returns
     -------

@@ -327,7 +327,7 @@ def trajectory_figure(traj: Trajectory, *, perspective: tuple[float, float] = PE
 
     Parameters
     ----------
-    traj : Trajectory or FleetTrajectory
+    traj : Trajectory
     perspective : (elevation, azimuth)
         Viewpoint of the first panel, in degrees.
 

@@ -268,7 +268,7 @@ def fleet_keep_indices(traj, max_samples: int = 1000) -> np.ndarray:
 
     Parameters
     ----------
-    traj : FleetTrajectory
+    traj : Trajectory of a fleet
     max_samples : int
         At least 2.
 
@@ -691,7 +691,7 @@ def fleet_scene_figure(traj, keep: np.ndarray, *, trail: int = 25,
 
     Parameters
     ----------
-    traj : FleetTrajectory
+    traj : Trajectory of a fleet
     keep : ndarray of int
         The kept samples (:func:`fleet_keep_indices`); the paths are drawn through them.
     trail : int
@@ -1071,7 +1071,7 @@ def viewer_html(traj, scenario: Scenario | None = None, *, max_samples: int | No
 
     Parameters
     ----------
-    traj : Trajectory or FleetTrajectory
+    traj : Trajectory
         A simulated run, or one read back with :func:`dipolarnav.load_run` (a fleet's has
         states of shape ``(T, N, 6)``).
     scenario : Scenario, optional
@@ -1111,7 +1111,7 @@ def write_html(traj, path: str | Path, scenario: Scenario | None = None, *,
 
     Parameters
     ----------
-    traj : Trajectory or FleetTrajectory
+    traj : Trajectory
     path : str or Path
         The HTML file to write (its folder must exist).
     scenario : Scenario, optional
@@ -1143,7 +1143,7 @@ def fleet_viewer_html(traj, *, max_samples: int = 1000, trail: int = 25) -> str:
 
     Parameters
     ----------
-    traj : FleetTrajectory
+    traj : Trajectory of a fleet
         Checked: :class:`~dipolarnav.DipolarNavError` if it is not a fleet's.
     max_samples, trail
         As for :func:`viewer_html`, which gives the page back and raises what it raises.
@@ -1158,7 +1158,7 @@ def write_fleet_html(traj, path: str | Path, *, max_samples: int = 1000, trail: 
 
     Parameters
     ----------
-    traj : FleetTrajectory
+    traj : Trajectory of a fleet
         Checked to be a fleet's before anything is written.
     path, max_samples, trail
         As for :func:`write_html`, which gives the path back and raises what it raises.

@@ -9,7 +9,8 @@ collisions, deadlocks and vehicles pushed off their goals are what a run measure
 A fleet is a :class:`dipolarnav.Scenario` of several :class:`dipolarnav.Vehicle`
 (``FleetScenario`` and ``FleetVehicle`` are their old names, kept as thin aliases). This
 subpackage holds the
-simulation (:func:`simulate_fleet`, returning a :class:`FleetTrajectory`), the
+simulation (:func:`simulate_fleet`, returning a :class:`dipolarnav.Trajectory`; ``FleetTrajectory``
+is its old name, a thin alias), the
 plain NumPy reference of the closed loop (:func:`fleet_field`, :func:`fleet_commands`,
 :func:`reference_fleet_run`), the standard scenarios (:func:`antipodal`,
 :func:`crossing`, :func:`random_fleet`) and fleet files (:func:`parse_fleet`,
@@ -33,7 +34,8 @@ from ..engines._fleet_checked import fleet_commands, fleet_derivative, fleet_fie
 from ..engines._fleet_reference import FleetFieldValues, FleetReferenceRun
 from ..engines._fleet_simulate import ENGINES, simulate_fleet
 from ..experiments._fleet_sweep import FleetSweepSummary, summarize_fleets
-from ..results._fleet_trajectory import FleetOutcome, FleetTrajectory
+from ..results._trajectory import FleetOutcome
+from ..results._trajectory import Trajectory as FleetTrajectory
 from ..scenarios._fleet_file import (
     FLEET_FORMAT,
     GENERATOR_FORMATS,
@@ -84,7 +86,8 @@ __all__ = [
 ]
 
 # Pickle and show the classes by their public path (dipolarnav._public).
-_ALIASES = ("FleetScenario", "FleetVehicle")  # old names of dipolarnav.Scenario, .Vehicle
+# Old names of dipolarnav.Scenario, .Vehicle and .Trajectory.
+_ALIASES = ("FleetScenario", "FleetTrajectory", "FleetVehicle")
 _publish(globals())
 
 #: Public functions imported on first use (their modules import Plotly or Matplotlib, which

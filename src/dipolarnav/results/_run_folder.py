@@ -8,7 +8,7 @@ that anything drawn from a run in memory (figures, the HTML viewer) can be drawn
 the folder. One reader for N vehicles, one vehicle the N = 1 case: what tells a fleet's
 files from one vehicle's (the columns of ``trajectory.csv``, the keys of ``summary.json``,
 the result built) is data, a :class:`RunLayout`, that each result's module defines
-(:data:`dipolarnav.results._trajectory.RUN_LAYOUT`, :data:`dipolarnav.results._fleet_trajectory.RUN_LAYOUT`);
+(:data:`dipolarnav.results._trajectory.RUN_LAYOUT`, :data:`dipolarnav.results._fleet_run.RUN_LAYOUT`);
 :func:`dipolarnav.load_run` picks it by the kind of ``scenario.toml``. This module imports no
 result (nothing of fleets): it holds the folder's names, columns, checks and readers.
 """
@@ -53,7 +53,7 @@ RUN_OUTPUTS = (*RUN_FILES, "viewer.html", "trajectory.parquet",
 #: writes them): one row per sample.
 TRAJECTORY_COLUMNS = ("t", "x", "y", "z", "bank", "elevation", "azimuth", "u", "w1", "w2", "w3",
                       "potential", "clearance", "nearest", "yaw_rate")
-#: The columns of a fleet's ``trajectory.csv``, in order (as :meth:`FleetTrajectory.to_csv`
+#: The columns of a fleet's ``trajectory.csv``, in order (as :meth:`Trajectory.to_csv` of a fleet
 #: writes them): one row per sample and vehicle, the vehicles of a sample in order.
 FLEET_TRAJECTORY_COLUMNS = ("t", "vehicle", "active", "x", "y", "z", "bank", "elevation",
                             "azimuth", "u", "w1", "w2", "w3", "potential")
@@ -111,7 +111,7 @@ def read_run(folder: str | Path, scenario: Any, layout: RunLayout) -> Any:
     >>> import tempfile
     >>> from pathlib import Path
     >>> from dipolarnav import fleet
-    >>> from dipolarnav.results._fleet_trajectory import RUN_LAYOUT
+    >>> from dipolarnav.results._fleet_run import RUN_LAYOUT
     >>> traj = fleet.simulate_fleet(fleet.antipodal(4, 30.0), duration=0.5, engine="reference")
     >>> folder = Path(tempfile.mkdtemp())
     >>> _ = traj.to_csv(folder / "trajectory.csv"), traj.to_json(folder / "summary.json")
@@ -313,7 +313,7 @@ def write_run_folder(traj: Any, directory: str | Path, scenario_toml: str) -> li
 
     Parameters
     ----------
-    traj : Trajectory or FleetTrajectory
+    traj : Trajectory
         Writes ``trajectory.csv``, ``trajectory.parquet`` and ``summary.json`` (its
         ``to_csv``, ``to_parquet`` and ``to_json``).
     directory : str or Path

@@ -1,4 +1,5 @@
-"""The result of a simulation: a recorded trajectory, its status and its metrics."""
+"""The result of a simulation, of one vehicle or of a fleet: its samples, how it ended, its
+metrics, and the views of each vehicle."""
 
 from __future__ import annotations
 
@@ -13,9 +14,9 @@ from typing import Any
 import numpy as np
 
 from ..scenarios._scenario import Scenario
-from ._run_folder import TRAJECTORY_COLUMNS, RunLayout
+from ._run_folder import FLEET_TRAJECTORY_COLUMNS, TRAJECTORY_COLUMNS, RunLayout
 
-__all__ = ["RUN_LAYOUT", "Status", "Trajectory"]
+__all__ = ["RUN_LAYOUT", "FleetOutcome", "Status", "Trajectory", "fleet_separations"]
 
 
 class Ending(enum.Enum):
@@ -57,6 +58,35 @@ class Status(Ending):
     the goal at the end of the run: pushed away, or drifted out. Only a run that flies on
     after arriving can end so (every fleet vehicle; a single run with ``stop_at_goal``
     off)."""
+
+
+class FleetOutcome(Ending):
+    """How a fleet run ended, as a whole (each vehicle has its own :class:`~dipolarnav.Status`).
+
+    The first that applies, in this order: ``DIVERGED``, ``COLLISION``, ``DEADLOCK``,
+    ``STEP_LIMIT``, ``TIMEOUT``, ``LEFT_GOAL``, ``ALL_REACHED``.
+    """
+
+    ALL_REACHED = "all_reached"  # first: the success (Ending.success)
+    """Every vehicle arrived at its goal and was within ``position_tolerance`` of it at the
+    end of the run (status ``reached``), and none touched anything."""
+    LEFT_GOAL = "left_goal"
+    """Every vehicle arrived, but some were not within ``position_tolerance`` of their goals
+    at the end of the run (status ``left_goal``: pushed away, or drifted out)."""
+    COLLISION = "collision"
+    """A vehicle touched another vehicle, an obstacle or the boundary."""
+    DEADLOCK = "deadlock"
+    """Every vehicle still in the world that had not arrived was stalled when the run ended
+    (at ``duration``, or at the first jam with ``stop_on_deadlock``)."""
+    DIVERGED = "diverged"
+    """A vehicle's state or command became NaN or infinite (it stopped there; the others
+    flew on)."""
+    STEP_LIMIT = "step_limit"
+    """Guarded stepping's shortest step still moved a vehicle too far for its clearance (it
+    stopped there; the others flew on)."""
+    TIMEOUT = "timeout"
+    """The run ended (``duration``) with some vehicle that never arrived."""
+
 
 
 _METRIC_DOC = {
@@ -121,26 +151,397 @@ _METRIC_DOC = {
 }
 
 
+_VEHICLE_DOC = {
+    "status": ("how the vehicle's run ended: reached (it arrived and was within "
+               "position_tolerance of its goal at the end), left_goal (it arrived and was not), "
+               "collided, left_workspace, stalled, timeout, diverged, step_limit"),
+    "message": "the ending, in words",
+    "contact": "what it touched: 'obstacle l', 'boundary', 'vehicle j' (null: nothing)",
+    "time_to_goal": "first arrival within position_tolerance of its goal [s] (null: never)",
+    "end_time": ("when its run ended [s]: it left the world (a contact), or stopped where it "
+                 "was and stood still in the world (diverged, step_limit) (null: it flew on)"),
+    "path_length": "length of its path",
+    "final_position_error": "distance from its goal at the end",
+    "final_heading_error": "angle between its final heading and its goal heading [rad]",
+    "final_bank_error": "goal bank minus final bank, wrapped to (-pi, pi] [rad]",
+    "arrival_heading_error": ("angle between its heading and its goal heading at its first "
+                              "arrival [rad] (null: never arrived)"),
+    "arrival_bank_error": ("goal bank minus its bank at its first arrival, wrapped to "
+                           "(-pi, pi] [rad] (null: never arrived)"),
+    "min_clearance": "smallest gap of its sphere to an obstacle or the boundary",
+    "min_clearance_to": "what that was: 'obstacle l' or 'boundary'",
+    "min_separation": ("smallest gap of its sphere to another vehicle's within d_s (null: "
+                       "no vehicle came within d_s of it)"),
+    "rms_w1": "RMS bank rate w1 [rad/s]",
+    "rms_w2": "RMS elevation rate w2 [rad/s]",
+    "rms_w3": "RMS azimuth rate w3 [rad/s]",
+    "rms_yaw_rate": "RMS body yaw rate r [rad/s]",
+    "peak_speed": "largest |u| [length/s]",
+}
+
+_FLEET_DOC = {
+    "n": "number of vehicles",
+    "outcome": "how the run ended as a whole (FleetOutcome)",
+    "message": "the ending, in words",
+    "reached": ("vehicles that arrived at their goals and were within position_tolerance of "
+                "them at the end"),
+    "left_goal": ("vehicles that arrived and were not within position_tolerance of their "
+                  "goals at the end (pushed away, or drifted out)"),
+    "collided": "vehicles that touched an obstacle or another vehicle",
+    "left_workspace": "vehicles that touched the boundary",
+    "stalled": "vehicles stalled at the end (no progress over stall_window)",
+    "timeout": "vehicles still on their way when duration ran out",
+    "diverged": ("vehicles whose state or command became non-finite (each stopped there, "
+                 "standing still in the world; the others flew on)"),
+    "step_limit": ("vehicles stopped by guarded stepping's floor (each stood still where it "
+                   "was; the others flew on)"),
+    "all_reached": "every vehicle reached: arrived, and at its goal at the end",
+    "min_separation": ("smallest gap between two vehicles' spheres over the run, among the "
+                       "pairs within d_s of each other (null: no pair came within d_s; every "
+                       "gap exceeded d_s - r_i - r_j)"),
+    "min_separation_pair": "that pair [i, j]",
+    "min_separation_time": "and when [s]",
+    "conflicts": "distinct pairs that came within the sensing radius of each other",
+    "n_collisions": "contacts between two vehicles",
+    "collisions": "each contact between two vehicles: [i, j, time]",
+    "makespan": "the last first arrival [s] (null unless every vehicle arrived)",
+    "sum_of_arrival_times": "sum of first arrivals [s] (null unless every vehicle arrived)",
+    "deadlock": ("every vehicle still on its way was stalled when the run ended (or the run "
+                 "stopped at the first jam, stop_on_deadlock)"),
+    "jam_time": ("the first time every vehicle on its way was stalled at once [s] (null: "
+                 "never); a jam may clear"),
+    "coordination": "decentralized (each vehicle avoids the others) or none (the baseline)",
+    "field": "dipolar (the paper's) or classic (H = 1)",
+    "k": ("the field exponent k flown: one number, or one per vehicle when field.k = \"auto\" "
+          "certified different ones"),
+    "k_source": "'given' (field.k a number) or 'auto' (each vehicle's certified k)",
+    "k_certificate": "for k = 'auto': the vehicles' certified k and the fleet's floor, one "
+                     "line (a numerical search, not a proof)",
+    "law": "the control law every vehicle flies",
+    "sensing_radius": "d_s",
+    "cooperation_threshold": "the X flown (X = \"auto\": half the smallest product of "
+                             "vehicle terms with every vehicle at its goal, at most 0.5)",
+    "refined_steps": "fleet steps retaken as shorter sub-steps (a step too long for a "
+                     "vehicle's clearance)",
+    "max_step_to_clearance": "largest ratio of a vehicle's step to the room it started from "
+                             "(its clearance to the static world, half its gap to the nearest "
+                             "vehicle within d_s); above 1 a step may have jumped through "
+                             "something",
+    "step_check": "'passed' when that ratio is at most 1, else why it FAILED (the run is not "
+                  "trusted)",
+    "steps": "number of fleet steps taken",
+    "time_step": "RK4 step [s]",
+    "engine": "compiled (the kernel) or reference (plain NumPy)",
+    "threads": "threads the compiled kernel used",
+    "wall_time": "wall-clock time of the simulation [s]",
+}
+
+
 #: The numerical check of a run that stopped, as one vehicle's Lyapunov check says it
 #: (:mod:`dipolarnav.engines._simulate`, the step limit's line then naming the shortest step)
-#: and a stopped fleet vehicle's view (:meth:`~dipolarnav.fleet.FleetTrajectory.vehicle`).
+#: and a stopped fleet vehicle's view (:meth:`Trajectory.vehicle`).
 STOPPED_CHECK = {
     Status.DIVERGED: "FAILED: the run diverged (a non-finite state or command)",
     Status.STEP_LIMIT: "FAILED: the field needs a step shorter than the integrator's shortest",
 }
 
 
-class RunOutput:
-    """What one vehicle's result and a fleet's share: unpacking into ``(t, states)``, the
-    numerical check, and the files of a run folder, written from :meth:`columns` and
-    :meth:`summary` (:class:`Trajectory`, :class:`~dipolarnav.fleet.FleetTrajectory`)."""
+class _FromSamples:
+    """A field of :class:`Trajectory` that an engine may leave out: the array given, else
+    computed from the samples when first read, and kept (``Trajectory._derive``).
 
-    #: Every metric that holds a numerical check (one fleet vehicle's view carries the
-    #: fleet's step check: :meth:`~dipolarnav.fleet.FleetTrajectory.vehicle`).
-    _CHECKS = ("lyapunov_check", "step_check")
+    One vehicle's run records its clearance, nearest obstacle and yaw rate per sample, a
+    fleet engine's does not (they are computed for it on first use, as its vehicles' views
+    compute theirs); a fleet engine records which vehicles are in the world and the closest
+    pair's gap, one vehicle's run has none (every sample in the world, no pair). A data
+    descriptor that keeps the value in the instance's ``__dict__`` under its own name, so a
+    pickle holds what was given or computed, and a pickle without it computes it."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, run: Trajectory | None, owner: type | None = None) -> Any:
+        if run is None:
+            return None  # the field's default, as dataclasses reads it from the class
+        value = run.__dict__.get(self.name)
+        if value is None:
+            value = run.__dict__[self.name] = run._derive(self.name)
+        return value
+
+    def __set__(self, run: Trajectory, value: Any) -> None:
+        run.__dict__[self.name] = value
+
+
+#: One vehicle's ending as a fleet's outcome (:attr:`Trajectory.outcome` of a run of one): a
+#: stalled vehicle is a fleet of one in deadlock, a contact a collision.
+_OUTCOME_OF_STATUS = {
+    Status.REACHED: FleetOutcome.ALL_REACHED,
+    Status.LEFT_GOAL: FleetOutcome.LEFT_GOAL,
+    Status.COLLIDED: FleetOutcome.COLLISION,
+    Status.LEFT_WORKSPACE: FleetOutcome.COLLISION,
+    Status.STALLED: FleetOutcome.DEADLOCK,
+    Status.TIMEOUT: FleetOutcome.TIMEOUT,
+    Status.DIVERGED: FleetOutcome.DIVERGED,
+    Status.STEP_LIMIT: FleetOutcome.STEP_LIMIT,
+}
+
+
+@dataclass(frozen=True, eq=False, init=False)
+class Trajectory:
+    """A simulated closed-loop run: of one vehicle, or of a fleet.
+
+    One type for both. A run of one vehicle (the per-run kernel's, or the reference's) has
+    no vehicle axis: ``states`` is ``(T, 6)``, ``status`` one :class:`Status`, ``metrics``
+    the run's. A fleet engine's run (``dn.simulate`` of several vehicles, or
+    ``engine="fleet"``) has one: ``states`` is ``(T, N, 6)``, ``status`` one
+    :class:`Status` per vehicle, ``metrics`` the fleet's and ``vehicles`` each vehicle's
+    (:attr:`is_fleet`). Either answers what the other does: ``n``, ``vehicle(i)`` (a
+    vehicle's run as a run of one), ``outcome``, ``clearance``, ``separation``, ``active``.
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Sample times [s].
+    states : ndarray, shape (T, 6) or (T, N, 6)
+        ``[x, y, z, phi1, phi2, phi3]`` (bank, elevation, azimuth) at each sample; a fleet
+        vehicle that left the world keeps its last state in free space.
+    commands : ndarray, shape (T, 4) or (T, N, 4)
+        ``[u, w1, w2, w3]`` the law gives at each sample (NaN at a final state outside
+        free space, where the law is not defined; for a vehicle not in the world).
+    potential : ndarray, shape (T,) or (T, N)
+        :math:`V` at each sample (NaN for a vehicle not in the world).
+    clearance : ndarray, shape (T,) or (T, N)
+        Signed clearance of the vehicle's sphere to the nearest obstacle or boundary (the
+        static world's; the gaps between vehicles are :attr:`separation`). Recorded by one
+        vehicle's run; computed from the samples for a fleet's on first use.
+    nearest : ndarray of int, shape (T,) or (T, N)
+        Index of that obstacle, ``-1`` for the boundary (computed as ``clearance`` is).
+    yaw_rate : ndarray, shape (T,) or (T, N)
+        Body yaw rate :math:`r = -s_1 w_2 + c_2 c_1 w_3` (computed as ``clearance`` is).
+    status : Status, or tuple of Status
+        How the run ended; a fleet's, per vehicle (:attr:`outcome`: the fleet's as a whole).
+    metrics : dict
+        Summary numbers: the run's, or the fleet's (see :meth:`describe_metrics`).
+    scenario : Scenario
+    active : ndarray of bool, shape (T,) or (T, N)
+        The vehicle is in the world: flying, or standing still where it stopped
+        (``diverged``, ``step_limit``: its commands are then zeros, its potential NaN).
+        Every sample of one vehicle's run.
+    separation : ndarray, shape (T,)
+        Smallest gap :math:`|p_i - p_j| - r_i - r_j` over the pairs in the world within the
+        sensing radius of each other, :math:`|p_i - p_j| < d_s` (inf when there is none:
+        always, for one vehicle).
+    separation_pair : ndarray of int, shape (T, 2)
+        That pair, ``i < j`` (``-1, -1`` with none).
+    vehicles : tuple of dict
+        Per-vehicle metrics (:meth:`describe_metrics`); one vehicle's run: its metrics.
+
+    Examples
+    --------
+    >>> import dipolarnav as dn
+    >>> traj = dn.simulate(dn.scenarios.paper(), duration=5.0)
+    >>> t, states = traj            # unpacks like python-control's responses
+    >>> traj.status
+    <Status.TIMEOUT: 'timeout'>
+    >>> swap = dn.simulate(dn.fleet.antipodal(2, 20.0), duration=2.0)
+    >>> swap.outcome, swap.states.shape, swap.vehicle(1).states.shape
+    (<FleetOutcome.TIMEOUT: 'timeout'>, (201, 2, 6), (201, 6))
+    """
+
+    t: np.ndarray
+    states: np.ndarray
+    commands: np.ndarray
+    potential: np.ndarray
+    clearance: np.ndarray = _FromSamples()
+    nearest: np.ndarray = _FromSamples()
+    yaw_rate: np.ndarray = _FromSamples()
+    status: Status | tuple[Status, ...] = None
+    metrics: dict[str, Any] = field(default_factory=dict)
+    scenario: Scenario | None = None
+    active: np.ndarray = _FromSamples()
+    separation: np.ndarray = _FromSamples()
+    separation_pair: np.ndarray = _FromSamples()
+    vehicles: tuple[dict[str, Any], ...] = _FromSamples()
+
+    def __init__(self, t: np.ndarray, states: np.ndarray, commands: np.ndarray,
+                 potential: np.ndarray, clearance: np.ndarray | None = None,
+                 nearest: np.ndarray | None = None, yaw_rate: np.ndarray | None = None,
+                 status: Status | tuple[Status, ...] | None = None,
+                 metrics: dict[str, Any] | None = None, scenario: Scenario | None = None, *,
+                 active: np.ndarray | None = None, separation: np.ndarray | None = None,
+                 separation_pair: np.ndarray | None = None,
+                 vehicles: tuple[dict[str, Any], ...] | None = None) -> None:
+        """One vehicle's run: ``Trajectory(t, states, commands, potential, clearance,
+        nearest, yaw_rate, status, metrics, scenario)`` with ``states`` of shape ``(T, 6)``
+        and one :class:`Status`. A fleet's: ``states`` of shape ``(T, N, 6)``, ``status``
+        one per vehicle, and the fleet's fields by keyword (``active``, ``separation``,
+        ``separation_pair``, ``vehicles``). A field not given (``None``) is computed from
+        the samples when first read (``clearance`` and ``separation`` need ``scenario``:
+        NaN without it).
+
+        Raises
+        ------
+        DipolarNavError
+            ``status`` is missing, or not what ``states`` says: one :class:`Status` for
+            ``(T, 6)``, one per vehicle for ``(T, N, 6)``.
+        """
+        from .._errors import DipolarNavError
+
+        fleet = np.ndim(states) == 3
+        if fleet:
+            n = np.shape(states)[1]
+            status = tuple(status) if isinstance(status, list | tuple) else status
+            if not (isinstance(status, tuple) and len(status) == n
+                    and all(isinstance(s, Status) for s in status)):
+                raise DipolarNavError(f"status: a fleet's run of {n} vehicles (states of "
+                                      f"shape {np.shape(states)}) takes one Status per "
+                                      f"vehicle, got {status!r}")
+        elif not isinstance(status, Status):
+            raise DipolarNavError(f"status: one vehicle's run (states of shape "
+                                  f"{np.shape(states)}) takes one Status, got {status!r}")
+        values = dict(t=t, states=states, commands=commands, potential=potential,
+                      clearance=clearance, nearest=nearest, yaw_rate=yaw_rate, status=status,
+                      metrics={} if metrics is None else metrics, scenario=scenario,
+                      active=active, separation=separation, separation_pair=separation_pair,
+                      vehicles=None if vehicles is None else tuple(vehicles))
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
+
+    # -- what a run is -----------------------------------------------------------------------
+    @property
+    def is_fleet(self) -> bool:
+        """True for a fleet engine's run, of any ``N``: its arrays have a vehicle axis
+        (``states`` ``(T, N, 6)``), its ``status`` is one per vehicle and its ``metrics``
+        are the fleet's. False for one vehicle's run (``states`` ``(T, 6)``)."""
+        return self.states.ndim == 3
+
+    @property
+    def n(self) -> int:
+        """Number of vehicles (1 for one vehicle's run: code written for fleets, ``for i in
+        range(run.n): run.vehicle(i)``, takes it too)."""
+        return self.states.shape[1] if self.is_fleet else 1
+
+    @property
+    def outcome(self) -> FleetOutcome:
+        """How the run ended as a whole: a fleet's outcome; for one vehicle's run, its
+        status as a fleet of one's (``reached`` is ``all_reached``, ``stalled`` a
+        ``deadlock``, a contact a ``collision``)."""
+        if self.is_fleet:
+            return FleetOutcome(self.metrics["outcome"])
+        return _OUTCOME_OF_STATUS[self.status]
+
+    @property
+    def success(self) -> bool:
+        """True when every vehicle arrived and stayed (one vehicle: it ended ``reached``),
+        nothing touched anything, and the run passed its numerical check (:attr:`trusted`)."""
+        return self.outcome.success and self.trusted
+
+    @property
+    def trusted(self) -> bool:
+        """False when the run's numerical check failed, whatever its ending: one vehicle's
+        Lyapunov check (``V`` rose by more than round-off in a step; the exact, Filippov,
+        solution never lets it rise, so such a run is an artefact of a time step too coarse
+        for the speed or the switching), a fleet's step check (a step moved a vehicle
+        further than the room it started from: its clearance to the static world, half its
+        gap to the nearest vehicle; the path between two states may then cross what it
+        should not)."""
+        return not any(str(self.metrics.get(check, "passed")).startswith("FAILED")
+                       for check in _CHECKS)
+
+    @property
+    def message(self) -> str:
+        """How the run ended, in one sentence."""
+        ending = self.metrics.get("outcome") if self.is_fleet else self.status.value
+        return str(self.metrics.get("message", ending))
+
+    @property
+    def positions(self) -> np.ndarray:
+        """``states[..., :3]``: positions ``(x, y, z)``, shape ``(T, 3)`` or ``(T, N, 3)``."""
+        return self.states[..., :3]
+
+    @property
+    def attitudes(self) -> np.ndarray:
+        """``states[..., 3:]``: ``(bank, elevation, azimuth)``, shape ``(T, 3)`` or
+        ``(T, N, 3)``."""
+        return self.states[..., 3:]
 
     def __iter__(self):
         return iter((self.t, self.states))
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    # -- one vehicle's run -----------------------------------------------------------------
+    def vehicle(self, i: int) -> Trajectory:
+        """Vehicle ``i``'s run as a run of one vehicle: for one vehicle's run, itself
+        (``i`` = 0 or -1); for a fleet's, its samples to where its run ended, its status,
+        its metrics and its scenario alone in the static world
+        (:meth:`Scenario.vehicle_scenario`), so that it plots, tabulates and writes as a
+        single run does (``fleet.vehicle(3).plot()``).
+
+        What the fleet engines do not record per sample is computed from the samples, by
+        the formulas the per-run kernel records them with: the clearance of the vehicle's
+        sphere to the static world and what it is to (:meth:`World.distances`; ``-1``: the
+        boundary), and the body yaw rate :math:`r = -s_1 w_2 + c_2 c_1 w_3`
+        (:func:`dipolarnav.kinematics.body_rates`). The clearance is to obstacles and
+        boundary only; the gaps to the other vehicles are the fleet's
+        (:attr:`separation`, the view's ``min_separation``). A vehicle whose run ended
+        before the fleet's (a contact, a stop) has its samples up to the first one at or
+        after its ``end_time``.
+
+        A fleet vehicle's view has as :attr:`metrics` the vehicle's own
+        (:meth:`describe_metrics`, ``"vehicle"``) with ``final_time``, ``vehicle`` (its
+        index), ``max_potential_increase`` (between its recorded samples: every step's
+        when ``record_every`` is 1) and the fleet's ``step_check``: a fleet run whose step
+        check failed gives views that are not :attr:`trusted` either, nor is the view of a
+        vehicle that stopped (``diverged``, ``step_limit``), as one vehicle's run that ended
+        so is not.
+
+        Parameters
+        ----------
+        i : int
+            The vehicle, ``0 <= i < n`` (negative indices count from the end).
+
+        Returns
+        -------
+        Trajectory
+            One vehicle's run (no vehicle axis).
+
+        Raises
+        ------
+        DipolarNavError
+            ``i`` is not an integer or not a vehicle of this run.
+
+        Examples
+        --------
+        >>> from dipolarnav import fleet
+        >>> run = fleet.simulate_fleet(fleet.antipodal(2, 20.0), duration=2.0)
+        >>> one = run.vehicle(1)
+        >>> one.states.shape, one.status
+        ((201, 6), <Status.TIMEOUT: 'timeout'>)
+        """
+        i = self._vehicle_index(i)
+        if not self.is_fleet:
+            return self
+        metrics = dict(self.vehicles[i])
+        end = metrics.get("end_time")
+        rows = len(self.t)
+        if end is not None and math.isfinite(end):
+            rows = min(rows, int(np.searchsorted(self.t, end, side="left")) + 1)
+        states = self.states[:rows, i]
+        commands = self.commands[:rows, i]
+        scenario = self.scenario.vehicle_scenario(i) if self.scenario is not None else None
+        clearance, nearest, yaw_rate = _measured(scenario, self._radius(i), states, commands)
+        V = self.potential[:rows, i]
+        rises = np.diff(V)
+        rises = rises[np.isfinite(rises)]
+        metrics.update(final_time=float(self.t[rows - 1]), vehicle=i,
+                       step_check=self._vehicle_check(i),
+                       max_potential_increase=float(rises.max()) if rises.size else -math.inf)
+        return Trajectory(t=self.t[:rows], states=states, commands=commands,
+                          potential=V, clearance=clearance,
+                          nearest=nearest, yaw_rate=yaw_rate, status=self.status[i],
+                          metrics=metrics, scenario=scenario)
 
     def _vehicle_index(self, i: int) -> int:
         """``i`` as an index ``0 <= i < n`` (negative ones from the end), or a one-line
@@ -155,26 +556,93 @@ class RunOutput:
                                   f"(0 to {self.n - 1})")
         return int(i) % self.n
 
-    def __len__(self) -> int:
-        return len(self.t)
+    def _vehicle_check(self, i: int) -> str:
+        """The step check of vehicle ``i``'s view: the fleet's, failed also when the vehicle
+        stopped (``diverged``, ``step_limit``), as one vehicle's Lyapunov check fails then
+        (the fleet's measures only the steps taken, and passes)."""
+        check = str(self.metrics.get("step_check", "passed"))
+        if check.startswith("FAILED"):
+            return check
+        return STOPPED_CHECK.get(self.status[i], check)
 
-    @property
-    def trusted(self) -> bool:
-        """False when the run's numerical check failed, whatever its ending: one vehicle's
-        Lyapunov check (``V`` rose by more than round-off in a step; the exact, Filippov,
-        solution never lets it rise, so such a run is an artefact of a time step too coarse
-        for the speed or the switching), a fleet's step check (a step moved a vehicle
-        further than the room it started from: its clearance to the static world, half its
-        gap to the nearest vehicle; the path between two states may then cross what it
-        should not)."""
-        return not any(str(self.metrics.get(check, "passed")).startswith("FAILED")
-                       for check in self._CHECKS)
+    def _radius(self, i: int) -> float:
+        """Vehicle ``i``'s radius (NaN without a scenario)."""
+        return math.nan if self.scenario is None else float(self.scenario.vehicles[i].radius)
 
-    @property
-    def positions(self) -> np.ndarray:
-        """``states[..., :3]``: positions ``(x, y, z)``, shape ``(n, 3)`` (one vehicle) or
-        ``(T, N, 3)`` (a fleet)."""
-        return self.states[..., :3]
+    def _derive(self, name: str) -> Any:
+        """A field not given (:class:`_FromSamples`), from the samples."""
+        if name in ("clearance", "nearest", "yaw_rate"):
+            if not self.is_fleet:
+                measured = _measured(self.scenario, self._radius(0), self.states, self.commands)
+            else:  # vehicle by vehicle, each with its own radius (as its view computes it)
+                measured = [np.stack(column, axis=1) for column in zip(
+                    *(_measured(self.scenario, self._radius(i), self.states[:, i],
+                                self.commands[:, i]) for i in range(self.n)), strict=True)]
+            return dict(zip(("clearance", "nearest", "yaw_rate"), measured, strict=True))[name]
+        if name == "active":
+            return np.ones(self.potential.shape, dtype=bool)
+        if name == "vehicles":
+            return (tuple({"status": s.value} for s in self.status) if self.is_fleet
+                    else (self.metrics,))
+        if not self.is_fleet or self.n < 2:  # separation, separation_pair: no pair
+            gaps = (np.full(len(self.t), np.inf), np.full((len(self.t), 2), -1, dtype=np.int64))
+        elif self.scenario is None:  # no radii to measure with
+            gaps = (np.full(len(self.t), np.nan), np.full((len(self.t), 2), -1, dtype=np.int64))
+        else:
+            gaps = fleet_separations(self.scenario, self.positions, self.active)
+        return gaps[0] if name == "separation" else gaps[1]
+
+    # -- tables, figures and files ---------------------------------------------------------
+    def describe_metrics(self=None) -> dict:  # noqa: N805 - on the class or on a run
+        """What each entry of :attr:`metrics` means.
+
+        Called on the class (``Trajectory.describe_metrics()``) or on one vehicle's run:
+        ``{metric: meaning}`` of one vehicle's run. On a fleet's run:
+        ``{"fleet": {...}, "vehicle": {...}}``, the fleet's metrics and each entry of
+        :attr:`vehicles`.
+        """
+        if isinstance(self, Trajectory) and self.is_fleet:
+            return {"fleet": dict(_FLEET_DOC), "vehicle": dict(_VEHICLE_DOC)}
+        return dict(_METRIC_DOC)
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The samples as named columns, in the order of ``trajectory.csv``.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            One vehicle's run, one row per sample: ``t, x, y, z, bank, elevation, azimuth,
+            u, w1, w2, w3, potential, clearance`` as float64, ``nearest`` as int64 (-1: the
+            boundary), ``yaw_rate`` as float64. A fleet's, one row per (sample, vehicle)
+            (``FLEET_TRAJECTORY_COLUMNS``): ``t, vehicle, active, x, y, z, bank, elevation,
+            azimuth, u, w1, w2, w3, potential``.
+        """
+        if self.is_fleet:
+            T, N = self.potential.shape
+            out: dict[str, np.ndarray] = {
+                "t": np.repeat(self.t, N),
+                "vehicle": np.tile(np.arange(N, dtype=np.int64), T),
+                "active": self.active.reshape(-1),
+            }
+            for k, name in enumerate(FLEET_TRAJECTORY_COLUMNS[3:9]):
+                out[name] = self.states[..., k].reshape(-1)
+            for k, name in enumerate(FLEET_TRAJECTORY_COLUMNS[9:13]):
+                out[name] = self.commands[..., k].reshape(-1)
+            out["potential"] = self.potential.reshape(-1)
+            return out
+        data = np.column_stack([self.t, self.states, self.commands, self.potential,
+                                self.clearance, self.nearest, self.yaw_rate])
+        return {name: (data[:, i].astype(np.int64) if name == "nearest"
+                       else np.ascontiguousarray(data[:, i], dtype=np.float64))
+                for i, name in enumerate(TRAJECTORY_COLUMNS)}
+
+    def summary(self) -> dict[str, Any]:
+        """:attr:`metrics` as JSON-able data, as ``summary.json`` holds them (non-finite
+        numbers ``None``, statuses their values); a fleet's with the per-vehicle list under
+        ``"vehicles"``."""
+        if self.is_fleet:
+            return _jsonable({**self.metrics, "vehicles": list(self.vehicles)})
+        return _jsonable(self.metrics)
 
     def to_csv(self, path: str | Path) -> Path:
         """Write :meth:`columns` as CSV (``trajectory.csv``): a header naming them, then one
@@ -215,137 +683,144 @@ class RunOutput:
         path.write_text(json.dumps(self.summary(), indent=2) + "\n")
         return path
 
-
-@dataclass(frozen=True, eq=False)
-class Trajectory(RunOutput):
-    """A simulated closed-loop trajectory.
-
-    Attributes
-    ----------
-    t : ndarray, shape (n,)
-        Sample times [s].
-    states : ndarray, shape (n, 6)
-        ``[x, y, z, phi1, phi2, phi3]`` at each sample.
-    commands : ndarray, shape (n, 4)
-        ``[u, w1, w2, w3]`` the law gives at each sample (NaN at a final state outside
-        free space, where the law is not defined).
-    potential : ndarray, shape (n,)
-        :math:`V` at each sample.
-    clearance : ndarray, shape (n,)
-        Signed clearance of the vehicle's sphere to the nearest obstacle or boundary.
-    nearest : ndarray of int, shape (n,)
-        Index of that obstacle, ``-1`` for the boundary.
-    yaw_rate : ndarray, shape (n,)
-        Body yaw rate :math:`r = -s_1 w_2 + c_2 c_1 w_3`.
-    status : Status
-    metrics : dict
-        Summary numbers (see :meth:`describe_metrics`).
-    scenario : Scenario
-
-    Examples
-    --------
-    >>> import dipolarnav as dn
-    >>> traj = dn.simulate(dn.scenarios.paper(), duration=5.0)
-    >>> t, states = traj            # unpacks like python-control's responses
-    >>> traj.status
-    <Status.TIMEOUT: 'timeout'>
-    """
-
-    t: np.ndarray
-    states: np.ndarray
-    commands: np.ndarray
-    potential: np.ndarray
-    clearance: np.ndarray
-    nearest: np.ndarray
-    yaw_rate: np.ndarray
-    status: Status
-    metrics: dict[str, Any] = field(default_factory=dict)
-    scenario: Scenario | None = None
-
-    @property
-    def n(self) -> int:
-        """Number of vehicles: 1 (code written for fleets, ``for i in range(run.n):
-        run.vehicle(i)``, takes a single run too)."""
-        return 1
-
-    def vehicle(self, i: int) -> Trajectory:
-        """This run, as vehicle ``i = 0`` (or ``-1``) of a run of one: what
-        :meth:`FleetTrajectory.vehicle <dipolarnav.fleet.FleetTrajectory.vehicle>` gives for
-        a fleet's vehicle.
-
-        Raises
-        ------
-        DipolarNavError
-            ``i`` is not 0 or -1.
-        """
-        self._vehicle_index(i)
-        return self
-
-    @property
-    def success(self) -> bool:
-        """True when the run ended ``reached`` and passed the Lyapunov check (:attr:`trusted`)."""
-        return self.status.success and self.trusted
-
-    @property
-    def message(self) -> str:
-        """How the run ended, in one sentence."""
-        return str(self.metrics.get("message", self.status.value))
-
-    @property
-    def attitudes(self) -> np.ndarray:
-        """``states[:, 3:]``: ``(bank, elevation, azimuth)``, shape ``(n, 3)``."""
-        return self.states[:, 3:]
-
-    @staticmethod
-    def describe_metrics() -> dict[str, str]:
-        """What each entry of :attr:`metrics` means."""
-        return dict(_METRIC_DOC)
-
-    def columns(self) -> dict[str, np.ndarray]:
-        """The samples as named columns, in the order of ``trajectory.csv``.
-
-        Returns
-        -------
-        dict of str to numpy.ndarray
-            ``t, x, y, z, bank, elevation, azimuth, u, w1, w2, w3, potential, clearance`` as
-            float64, ``nearest`` as int64 (-1: the boundary), ``yaw_rate`` as float64.
-        """
-        data = np.column_stack([self.t, self.states, self.commands, self.potential,
-                                self.clearance, self.nearest, self.yaw_rate])
-        return {name: (data[:, i].astype(np.int64) if name == "nearest"
-                       else np.ascontiguousarray(data[:, i], dtype=np.float64))
-                for i, name in enumerate(TRAJECTORY_COLUMNS)}
-
-    def summary(self) -> dict[str, Any]:
-        """:attr:`metrics` as JSON-able data, as ``summary.json`` holds them (non-finite
-        numbers ``None``, statuses their values)."""
-        return _jsonable(self.metrics)
-
     def plot(self, out_dir: str | Path | None = None) -> dict:
-        """The figures a run writes (see :func:`dipolarnav.plotting.run_figures`).
+        """The figures a run writes, also written to ``out_dir`` as ``NAME.png`` if given.
 
         Parameters
         ----------
         out_dir : str or Path, optional
-            If given, also write them there as ``trajectory.png``, ``history.png``,
-            ``rates.png`` and ``potential.png``.
 
         Returns
         -------
         dict
-            ``{"trajectory": Figure, "history": Figure, "rates": Figure, "potential": Figure}``.
+            One vehicle's run (:func:`dipolarnav.plotting.run_figures`): ``{"trajectory":
+            Figure, "history": Figure, "rates": Figure, "potential": Figure}``. A fleet's
+            (:mod:`dipolarnav.figures._fleet`): ``{"paths": Figure, "separation": Figure}``.
         """
-        from ..figures import plotting  # Matplotlib only when figures are wanted
+        # Matplotlib only when figures are wanted
+        if self.is_fleet:
+            from ..figures._fleet import fleet_figures
+
+            return _saved(fleet_figures(self), out_dir)
+        from ..figures import plotting
 
         return _saved(plotting.run_figures(self), out_dir)
 
     def table(self) -> str:
-        """The metrics as an aligned two-column text table."""
-        return "\n".join(key_lines(self.metrics, self.metrics))
+        """The metrics as aligned text: one vehicle's as two columns; a fleet's as the
+        per-vehicle table, then the fleet's lines."""
+        if not self.is_fleet:
+            return "\n".join(key_lines(self.metrics, self.metrics))
+        head = ["vehicle", "status", "time_to_goal", "path_length", "final_error",
+                "min_clearance", "min_separation", "contact"]
+        rows = [head]
+        for i, v in enumerate(self.vehicles):
+            rows.append([str(i), v["status"], _fmt(v["time_to_goal"]), _fmt(v["path_length"]),
+                         _fmt(v["final_position_error"]), _fmt(v["min_clearance"]),
+                         _fmt(v["min_separation"]), v["contact"] or "-"])
+        widths = [max(len(r[c]) for r in rows) for c in range(len(head))]
+        lines = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)).rstrip()
+                 for r in rows]
+        keys = ["outcome", "message", "reached", "left_goal", "n_collisions", "min_separation",
+                "min_separation_pair", "min_separation_time", "conflicts", "makespan",
+                "sum_of_arrival_times", "deadlock", "jam_time", "steps", "wall_time"]
+        return "\n".join([*lines, "", *key_lines(self.metrics, keys, _fmt)])
 
     def __repr__(self) -> str:
+        if self.is_fleet:
+            return (f"Trajectory(n={self.n}, outcome={self.metrics.get('outcome')!r}, "
+                    f"samples={len(self.t)}, "
+                    f"final_time={float(self.t[-1]) if len(self.t) else 0.0})")
         return (f"Trajectory(status={self.status.value!r}, samples={len(self.t)}, "
                 f"final_time={self.metrics.get('final_time')})")
+
+
+#: Every metric that holds a numerical check (one fleet vehicle's view carries the fleet's
+#: step check: :meth:`Trajectory.vehicle`).
+_CHECKS = ("lyapunov_check", "step_check")
+
+
+def _measured(scenario: Scenario | None, radius: float, states: np.ndarray,
+              commands: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The clearance of a vehicle of ``radius`` to ``scenario``'s world, its nearest obstacle
+    (``-1``: the boundary) and its body yaw rate at its samples, as the per-run kernel
+    records them (NaN clearance without a scenario)."""
+    from ..model.kinematics import body_rates
+
+    rows = len(states)
+    if scenario is not None:
+        d = scenario.world.distances(states[:, :3], radius)
+        nearest = np.argmin(d, axis=1)
+        clearance = d[np.arange(rows), nearest]
+        nearest = np.where(nearest == d.shape[1] - 1, -1, nearest).astype(np.int64)
+    else:  # a run built without its scenario: no world to measure against
+        clearance = np.full(rows, math.nan)
+        nearest = np.full(rows, -1, dtype=np.int64)
+    yaw_rate = body_rates(states[:, 3:], commands[:, 1:4])[:, 2]
+    return clearance, nearest, yaw_rate
+
+
+def fleet_separations(fleet: Scenario, positions: np.ndarray,
+                      active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The closest pair's gap at each sample, as a fleet's :attr:`Trajectory.separation` holds it.
+
+    The smallest :math:`|p_i - p_j| - r_i - r_j` over the pairs in the world within the
+    sensing radius of each other, :math:`|p_i - p_j| < d_s`, and that pair (``i < j``; the
+    first in order among equal gaps), computed as the reference engine computes it; the
+    compiled kernel computes the same expression, and may differ only in a pair at exactly
+    :math:`d_s` or in the pair among equal gaps.
+
+    Parameters
+    ----------
+    fleet : Scenario
+    positions : ndarray, shape (T, N, 3)
+    active : ndarray of bool, shape (T, N)
+
+    Returns
+    -------
+    separation : ndarray, shape (T,)
+        inf at a sample with no such pair.
+    separation_pair : ndarray of int, shape (T, 2)
+        ``-1, -1`` at a sample with no such pair.
+
+    Examples
+    --------
+    >>> from dipolarnav import fleet
+    >>> traj = fleet.simulate_fleet(fleet.antipodal(4, 30.0), duration=0.5, engine="reference")
+    >>> gap, pair = fleet_separations(traj.scenario, traj.positions, traj.active)
+    >>> bool((gap == traj.separation).all() and (pair == traj.separation_pair).all())
+    True
+    """
+    from scipy.spatial import cKDTree  # only when a fleet run is read back
+
+    positions = np.asarray(positions, dtype=float)
+    active = np.asarray(active, dtype=bool)
+    radii = np.asarray(fleet.radii, dtype=float)
+    d_s = float(fleet.sensing_radius)
+    T = positions.shape[0]
+    separation = np.full(T, np.inf)
+    pair = np.full((T, 2), -1, dtype=np.int64)
+    for k in range(T):
+        present = np.flatnonzero(active[k] & np.isfinite(positions[k]).all(axis=1))
+        if len(present) < 2:
+            continue
+        # Candidates with a margin for the tree's rounding; the test is the reference's.
+        local = cKDTree(positions[k, present]).query_pairs(d_s * (1 + 1e-9),
+                                                           output_type="ndarray")
+        if not len(local):
+            continue
+        i, j = present[local[:, 0]], present[local[:, 1]]  # i < j: present is sorted
+        centre = np.linalg.norm(positions[k, i] - positions[k, j], axis=-1)
+        within = centre < d_s
+        if not within.any():
+            continue
+        i, j = i[within], j[within]
+        gap = centre[within] - radii[i] - radii[j]
+        best = np.lexsort((j, i, gap))[0]
+        separation[k] = gap[best]
+        pair[k] = (i[best], j[best])
+    return separation, pair
+
 
 
 def _saved(figures: dict, out_dir: str | Path | None) -> dict:
@@ -391,6 +866,15 @@ def _from_folder(columns: dict[str, np.ndarray], metrics: dict[str, Any],
 #: One vehicle's run folder: one row per sample (:func:`dipolarnav.results._run_folder.read_run`).
 RUN_LAYOUT = RunLayout(columns=TRAJECTORY_COLUMNS, ending=("status", Status),
                        build=_from_folder, integers=("nearest",))
+
+
+def _fmt(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    return _text(value)
+
 
 
 def _jsonable(value: Any) -> Any:

@@ -1,0 +1,151 @@
+"""One result type: one vehicle's run and a fleet's are both a ``dn.Trajectory``.
+
+One vehicle's run has no vehicle axis (``states`` ``(T, 6)``, one ``Status``), a fleet
+engine's has one (``(T, N, 6)``, a ``Status`` per vehicle), and each answers what the other
+does: a single run its ``outcome`` as a fleet of one, ``active``, ``separation`` and
+``vehicles``; a fleet run its ``clearance``, ``nearest`` and ``yaw_rate``, computed from the
+samples when first read, as its vehicles' views compute them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import dipolarnav as dn
+from dipolarnav import DipolarNavError, Scenario, Status
+from dipolarnav.fleet import FleetOutcome, simulate_fleet
+
+
+@pytest.fixture(scope="module")
+def single():
+    return dn.simulate(dn.scenarios.paper(), duration=3.0, progress=False)
+
+
+@pytest.fixture(scope="module")
+def swap():
+    return dn.simulate(dn.fleet.antipodal(3, 20.0, duration=3.0), progress=False)
+
+
+def test_one_vehicle_and_a_fleet_are_one_result_type(single, swap):
+    assert type(single) is type(swap) is dn.Trajectory
+    assert dn.FleetTrajectory is dn.fleet.FleetTrajectory is dn.Trajectory  # the old name
+    assert not single.is_fleet and single.n == 1 and single.states.shape == (len(single), 6)
+    assert swap.is_fleet and swap.n == 3 and swap.states.shape == (len(swap), 3, 6)
+    assert repr(single).startswith("Trajectory(status=") and "n=3" in repr(swap)
+    # a fleet engine's run of one vehicle keeps its vehicle axis
+    one = dn.simulate(dn.scenarios.paper(), engine="fleet", duration=1.0, progress=False)
+    assert one.is_fleet and one.n == 1 and one.states.shape[1:] == (1, 6)
+
+
+def test_one_vehicles_run_answers_what_a_fleets_run_does(single):
+    T = len(single)
+    assert single.outcome is FleetOutcome.TIMEOUT and single.status is Status.TIMEOUT
+    assert single.active.shape == (T,) and single.active.all()
+    assert single.separation.shape == (T,) and np.isinf(single.separation).all()
+    assert single.separation_pair.shape == (T, 2) and (single.separation_pair == -1).all()
+    assert single.vehicles == (single.metrics,)
+    assert single.vehicle(0) is single and single.attitudes.shape == (T, 3)
+
+
+@pytest.mark.parametrize("changes, status", [
+    ({}, Status.REACHED),
+    ({"duration": 2.0}, Status.TIMEOUT),
+    ({"k": 1000.0}, Status.LEFT_WORKSPACE),
+])
+def test_a_run_of_one_has_the_outcome_of_its_fleet_of_one(changes, status):
+    """``outcome`` of one vehicle's run is what the fleet engine gives its fleet of one
+    (the body-rate law, whose runs the two engines fly alike)."""
+    sc = dn.scenarios.paper().replace(law="body_rate", **changes)
+    with pytest.warns() if "k" in changes else _nothing():
+        one = dn.simulate(sc, refine_steps=False, locate_switches=False, progress=False)
+        fleet = simulate_fleet(Scenario.of_one(sc), refine_steps=False, progress=False)
+    assert one.status is status and fleet.status == (status,)
+    assert one.outcome is fleet.outcome
+    assert one.success == fleet.success == (status is Status.REACHED)
+
+
+class _nothing:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def test_every_status_has_an_outcome_of_a_fleet_of_one(single):
+    expected = {Status.REACHED: "all_reached", Status.LEFT_GOAL: "left_goal",
+                Status.COLLIDED: "collision", Status.LEFT_WORKSPACE: "collision",
+                Status.STALLED: "deadlock", Status.TIMEOUT: "timeout",
+                Status.DIVERGED: "diverged", Status.STEP_LIMIT: "step_limit"}
+    assert set(expected) == set(Status)
+    for status, outcome in expected.items():
+        run = dn.Trajectory(single.t, single.states, single.commands, single.potential,
+                            status=status, scenario=single.scenario)
+        assert run.outcome is FleetOutcome(outcome)
+
+
+def test_a_fleets_run_answers_what_one_vehicles_run_does(swap):
+    """Its clearance, nearest obstacle and yaw rate at every sample: computed only when
+    read, each vehicle's equal to its view's on the view's samples and to a brute-force
+    distance to every sphere and the boundary."""
+    assert swap.__dict__["clearance"] is None  # not computed by the run
+    T, N = swap.potential.shape
+    assert swap.clearance.shape == swap.nearest.shape == swap.yaw_rate.shape == (T, N)
+    assert swap.nearest.dtype == np.int64 and swap.attitudes.shape == (T, N, 3)
+    world = swap.scenario.world
+    for i in range(N):
+        view = swap.vehicle(i)
+        rows = len(view.t)
+        np.testing.assert_array_equal(swap.clearance[:rows, i], view.clearance)
+        np.testing.assert_array_equal(swap.nearest[:rows, i], view.nearest)
+        np.testing.assert_array_equal(swap.yaw_rate[:rows, i], view.yaw_rate)
+        p = swap.positions[:, i]
+        r = swap.scenario.vehicles[i].radius
+        gaps = [np.linalg.norm(p - o.center, axis=1) - o.radius - r for o in world.obstacles]
+        gaps.append(world.radius - r - np.linalg.norm(p, axis=1))
+        gaps = np.stack(gaps, axis=1)
+        np.testing.assert_allclose(swap.clearance[:, i], gaps.min(axis=1), rtol=0, atol=1e-12)
+        nearest = gaps.argmin(axis=1)
+        np.testing.assert_array_equal(swap.nearest[:, i],
+                                      np.where(nearest == len(world.obstacles), -1, nearest))
+        s1, c1, c2 = (np.sin(swap.states[:, i, 3]), np.cos(swap.states[:, i, 3]),
+                      np.cos(swap.states[:, i, 4]))
+        w2, w3 = swap.commands[:, i, 2], swap.commands[:, i, 3]
+        np.testing.assert_allclose(swap.yaw_rate[:, i], -s1 * w2 + c2 * c1 * w3, atol=1e-12)
+
+
+def test_one_vehicles_clearance_computed_is_the_kernels_recorded(single):
+    """Left out, one vehicle's clearance and yaw rate are computed from its samples: what
+    the per-run kernel recorded, to round-off."""
+    bare = dn.Trajectory(single.t, single.states, single.commands, single.potential,
+                         status=single.status, metrics=single.metrics,
+                         scenario=single.scenario)
+    np.testing.assert_allclose(bare.clearance, single.clearance, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(bare.nearest, single.nearest)
+    np.testing.assert_allclose(bare.yaw_rate, single.yaw_rate, rtol=0, atol=1e-12)
+    assert np.isnan(dn.Trajectory(single.t, single.states, single.commands, single.potential,
+                                  status=single.status).clearance).all()  # no world
+
+
+def test_the_status_must_say_what_the_samples_are(single, swap):
+    with pytest.raises(DipolarNavError, match=r"^status: one vehicle's run .* takes one Status"):
+        dn.Trajectory(single.t, single.states, single.commands, single.potential,
+                      status=(single.status,))
+    with pytest.raises(DipolarNavError, match=r"^status: a fleet's run of 3 vehicles"):
+        dn.Trajectory(swap.t, swap.states, swap.commands, swap.potential,
+                      status=swap.status[:2])
+    with pytest.raises(DipolarNavError, match=r"^status: a fleet's run"):
+        dn.Trajectory(swap.t, swap.states, swap.commands, swap.potential,
+                      status=Status.TIMEOUT)
+    with pytest.raises(DipolarNavError, match=r"^status: one vehicle's run"):
+        dn.Trajectory(single.t, single.states, single.commands, single.potential)
+    assert issubclass(DipolarNavError, ValueError)
+
+
+def test_the_metrics_are_described_for_each_kind(single, swap):
+    flat = dn.Trajectory.describe_metrics()
+    assert single.describe_metrics() == flat and set(single.metrics) == set(flat)
+    nested = swap.describe_metrics()
+    assert set(nested) == {"fleet", "vehicle"}
+    assert set(nested["fleet"]) <= set(swap.metrics) | {"vehicles"}
+    assert set(swap.vehicles[0]) == set(nested["vehicle"])
