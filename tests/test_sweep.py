@@ -188,6 +188,12 @@ BAD_DESIGNS = [
      '[random_world]'),
     ('name = "x"\n[random_world]\n[random_start]\nclearance = -1.0',
      "random_start.clearance: must be a finite non-negative number"),
+    # A fleet's setting varied over one vehicle: every point would fly the same run.
+    ('name = "x"\n[grid]\nsensing_radius = [10.0, 20.0]',
+     'grid."sensing_radius": a setting of fleets, which changes nothing for the base '
+     "scenario's one vehicle"),
+    ('name = "x"\n[random]\ncoordination = {choice = ["none", "decentralized"]}',
+     'random."coordination": a setting of fleets'),
 ]
 
 

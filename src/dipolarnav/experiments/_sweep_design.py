@@ -49,7 +49,7 @@ from ..scenarios._file import (
     parse_toml,
     scenario_to_data,
 )
-from ..scenarios._scenario import Scenario
+from ..scenarios._scenario import FLEET_SETTINGS, Scenario
 
 __all__ = ["RunInfo", "SweepDesign", "DISTRIBUTIONS", "SWEEP_KEYS"]
 
@@ -608,6 +608,11 @@ class SweepDesign:
                 check_key_path(path)
             except ScenarioError as err:
                 problems.append(f"{where}: {err.problems[0].partition(': ')[2]}")
+                return False
+            if path in FLEET_SETTINGS and not where.startswith("set."):
+                problems.append(f"{where}: a setting of fleets, which changes nothing for the "
+                                f"base scenario's one vehicle (every value would fly the same "
+                                f"run); sweep it over a fleet file")
                 return False
             if table == "world" and self.random_world is not None:
                 problems.append(f"{where}: the world is random ([random_world]); use the "

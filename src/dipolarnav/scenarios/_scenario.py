@@ -72,8 +72,8 @@ FLEET_AUTO_K = 8.0
 AUTO_X_FRACTION = 0.5
 AUTO_X_MAX = 0.5
 
-__all__ = ["AUTO", "COORDINATIONS", "FIELD_KINDS", "FLEET_AUTO_K", "MAX_VEHICLES", "Scenario",
-           "Vehicle"]
+__all__ = ["AUTO", "COORDINATIONS", "FIELD_KINDS", "FLEET_AUTO_K", "FLEET_SETTINGS", "MAX_VEHICLES",
+           "Scenario", "Vehicle"]
 
 
 class _NotGiven:
@@ -902,7 +902,7 @@ class Scenario(FieldwiseEquality):
         v = self.vehicles[i]
         k_u, k_z, k_phi = self.gains(i)
         shared = {key: getattr(self, key) for key in _SETTINGS
-                  if key not in ("k", "k_u", "k_z", "k_phi", *_FLEET_SETTINGS)}
+                  if key not in ("k", "k_u", "k_z", "k_phi", *FLEET_SETTINGS)}
         return Scenario(self.world, v.start, v.goal, v.radius, k=self.vehicle_k(i), k_u=k_u,
                         k_z=k_z, k_phi=k_phi, **shared)
 
@@ -912,13 +912,15 @@ class Scenario(FieldwiseEquality):
 _SETTINGS = {key: p.default for key, p in inspect.signature(Scenario.__init__).parameters.items()
              if p.kind is inspect.Parameter.KEYWORD_ONLY and key != "vehicles"}
 #: The settings only a fleet uses: one vehicle has no other to sense.
-_FLEET_SETTINGS = ("sensing_radius", "Y", "X", "coordination")
+#: The settings only a fleet uses: one vehicle has no other to sense, so they change nothing
+#: for it.
+FLEET_SETTINGS = ("sensing_radius", "Y", "X", "coordination")
 
 
 def set_fleet_settings(scenario: Scenario) -> dict[str, object]:
     """The settings only a fleet uses (``sensing_radius``, ``Y``, ``X``, ``coordination``)
     that a scenario sets apart from their defaults (``Y``'s: :math:`d_s^2`), in that order."""
-    return {key: getattr(scenario, key) for key in _FLEET_SETTINGS
+    return {key: getattr(scenario, key) for key in FLEET_SETTINGS
             if getattr(scenario, key) != (scenario.sensing_radius**2 if key == "Y"
                                           else _SETTINGS[key])}
 
