@@ -219,3 +219,19 @@ def test_a_second_argument_with_no_vehicle_is_a_start_in_one_line():
         Scenario(w, [])
     with pytest.raises(ScenarioError, match=r"^vehicles\[1\]: must be a Vehicle, got int$"):
         Scenario(w, [Vehicle(Pose((5.0, 0.0, 0.0)), Pose()), 3])
+
+
+def test_the_old_positional_order_of_a_fleet_says_what_to_write():
+    """``FleetScenario(world, vehicles, k)`` was the old order: the third argument is now the
+    short way's goal, which a scenario with its vehicles listed has none of; one line says
+    so and that the settings are keywords (it said that the start is not a Pose)."""
+    swap = dn.fleet.antipodal(2, 30.0)
+    with pytest.raises(ScenarioError) as err:
+        dn.fleet.FleetScenario(swap.world, swap.vehicles, 4.0)
+    assert err.value.problems == [
+        "goal: a scenario whose vehicles are listed (Scenario(world, vehicles)) has none of "
+        "its own (each vehicle has its goal); its settings are keywords (k=..., name=...), got "
+        "goal = 4.0"]
+    with pytest.raises(ScenarioError, match=r"^vehicle_radius: .* \(each vehicle has its radius\)"):
+        Scenario(swap.world, list(swap.vehicles), vehicle_radius=2.0)
+    assert Scenario(swap.world, swap.vehicles, k=4.0).k == 4.0

@@ -397,10 +397,18 @@ class Scenario(FieldwiseEquality):
         settings = {key: value for key, value in locals().items() if key in _SETTINGS}
         # Scenario(world, vehicles): the fleet's way, for a sequence that is empty or holds a
         # vehicle (a tuple of three numbers is a start that is not a Pose).
-        if start is not NOT_GIVEN and not isinstance(start, Pose) and vehicles is None \
-                and goal is NOT_GIVEN and vehicle_radius is NOT_GIVEN \
-                and (isinstance(start, Vehicle) or _is_sequence(start) and (
-                    not start or any(isinstance(v, Vehicle) for v in start))):
+        listed = start is not NOT_GIVEN and not isinstance(start, Pose) and vehicles is None \
+            and (isinstance(start, Vehicle) or _is_sequence(start) and (
+                not start or any(isinstance(v, Vehicle) for v in start)))
+        if listed and (goal is not NOT_GIVEN or vehicle_radius is not NOT_GIVEN):
+            # FleetScenario(world, vehicles, k) was the old order: say what to write now.
+            key, value = ("goal", goal) if goal is not NOT_GIVEN else ("vehicle_radius",
+                                                                       vehicle_radius)
+            raise ScenarioError(f"{key}: a scenario whose vehicles are listed "
+                                f"(Scenario(world, vehicles)) has none of its own (each "
+                                f"vehicle has its {key.removeprefix('vehicle_')}); its settings "
+                                f"are keywords (k=..., name=...), got {key} = {value!r}")
+        if listed:
             start, vehicles = NOT_GIVEN, start
         object.__setattr__(self, "world", world)
         for key, value in settings.items():
