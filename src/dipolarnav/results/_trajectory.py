@@ -88,7 +88,6 @@ class FleetOutcome(Ending):
     """The run ended (``duration``) with some vehicle that never arrived."""
 
 
-
 _METRIC_DOC = {
     "status": "how the run ended",
     "message": "the ending, in words",
@@ -387,7 +386,8 @@ class Trajectory:
         """
         from .._errors import DipolarNavError
 
-        fleet = np.ndim(states) == 3
+        # Lean: a batch builds one per run (1.1 us before the types were one).
+        fleet = (states.ndim if isinstance(states, np.ndarray) else np.ndim(states)) == 3
         if fleet:
             n = np.shape(states)[1]
             status = tuple(status) if isinstance(status, list | tuple) else status
@@ -399,13 +399,14 @@ class Trajectory:
         elif not isinstance(status, Status):
             raise DipolarNavError(f"status: one vehicle's run (states of shape "
                                   f"{np.shape(states)}) takes one Status, got {status!r}")
-        values = dict(t=t, states=states, commands=commands, potential=potential,
-                      clearance=clearance, nearest=nearest, yaw_rate=yaw_rate, status=status,
-                      metrics={} if metrics is None else metrics, scenario=scenario,
-                      active=active, separation=separation, separation_pair=separation_pair,
-                      vehicles=None if vehicles is None else tuple(vehicles))
-        for name, value in values.items():
-            object.__setattr__(self, name, value)
+        # Into __dict__ at once (frozen): where each field's value lives, the fields computed
+        # on first use too (_FromSamples).
+        self.__dict__.update(
+            t=t, states=states, commands=commands, potential=potential, clearance=clearance,
+            nearest=nearest, yaw_rate=yaw_rate, status=status,
+            metrics={} if metrics is None else metrics, scenario=scenario, active=active,
+            separation=separation, separation_pair=separation_pair,
+            vehicles=None if vehicles is None else tuple(vehicles))
 
     # -- what a run is -----------------------------------------------------------------------
     @property
@@ -822,7 +823,6 @@ def fleet_separations(fleet: Scenario, positions: np.ndarray,
     return separation, pair
 
 
-
 def _saved(figures: dict, out_dir: str | Path | None) -> dict:
     """``figures``, also written to ``out_dir`` as ``NAME.png`` if it is given (``plot()``)."""
     if out_dir is not None:
@@ -874,7 +874,6 @@ def _fmt(value: Any) -> str:
     if isinstance(value, list | tuple):
         return "[" + ", ".join(_fmt(v) for v in value) + "]"
     return _text(value)
-
 
 
 def _jsonable(value: Any) -> Any:
