@@ -149,3 +149,31 @@ def test_the_metrics_are_described_for_each_kind(single, swap):
     assert set(nested) == {"fleet", "vehicle"}
     assert set(nested["fleet"]) <= set(swap.metrics) | {"vehicles"}
     assert set(swap.vehicles[0]) == set(nested["vehicle"])
+
+
+def test_a_replaced_run_computes_what_its_kind_does_not_record_from_its_own_samples(single,
+                                                                                    swap):
+    """``dataclasses.replace`` passes every field, read from the run it copies: what that run
+    computed from its samples (one vehicle's ``vehicles``, ``active``; a fleet's clearance)
+    was carried into the copy as if given, describing the old samples and metrics. Fails
+    with the computed fields taken from the caller."""
+    import dataclasses
+
+    new = {**single.metrics, "lyapunov_check": "FAILED: planted"}
+    failed = dataclasses.replace(single, metrics=new)
+    assert failed.vehicles == (new,) and failed.vehicles[0] is failed.metrics
+    np.testing.assert_array_equal(failed.clearance, single.clearance)  # recorded: carried
+    cut = dataclasses.replace(single, t=single.t[:10], states=single.states[:10],
+                              commands=single.commands[:10], potential=single.potential[:10],
+                              clearance=single.clearance[:10], nearest=single.nearest[:10],
+                              yaw_rate=single.yaw_rate[:10])
+    assert cut.active.shape == cut.separation.shape == (10,)
+    assert cut.separation_pair.shape == (10, 2)
+    moved = swap.states.copy()
+    moved[..., :3] += 5.0
+    shifted = dataclasses.replace(swap, states=moved)
+    np.testing.assert_array_equal(shifted.active, swap.active)  # recorded: carried
+    for i in range(swap.n):
+        np.testing.assert_array_equal(shifted.clearance[:len(shifted.vehicle(i).t), i],
+                                      shifted.vehicle(i).clearance)
+    assert not np.array_equal(shifted.clearance, swap.clearance)

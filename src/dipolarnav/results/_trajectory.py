@@ -377,7 +377,13 @@ class Trajectory:
         one per vehicle, and the fleet's fields by keyword (``active``, ``separation``,
         ``separation_pair``, ``vehicles``). A field not given (``None``) is computed from
         the samples when first read (``clearance`` and ``separation`` need ``scenario``:
-        NaN without it).
+        NaN without it), and so is, always, what the kind does not record (one vehicle's
+        ``active``, ``separation``, ``separation_pair`` and ``vehicles``; a fleet's
+        ``clearance``, ``nearest`` and ``yaw_rate``): a value given for one is not taken.
+        So ``dataclasses.replace``, which reads every field of the run it copies (and thus
+        computes those of a fleet's run it had not computed yet), carries what was
+        recorded and computes the rest from the copy's own samples. A fleet's
+        ``separation`` computed for a run read back from its folder is carried as given.
 
         Raises
         ------
@@ -399,6 +405,13 @@ class Trajectory:
         elif not isinstance(status, Status):
             raise DipolarNavError(f"status: one vehicle's run (states of shape "
                                   f"{np.shape(states)}) takes one Status, got {status!r}")
+        # What a kind does not record is always computed from its own samples, never taken:
+        # dataclasses.replace passes every field, read from the run it copies, so a value
+        # given for one is what that run computed, from its samples and metrics, not these.
+        if fleet:
+            clearance = nearest = yaw_rate = None
+        else:
+            active = separation = separation_pair = vehicles = None
         values = dict(t=t, states=states, commands=commands, potential=potential,
                       clearance=clearance, nearest=nearest, yaw_rate=yaw_rate, status=status,
                       metrics={} if metrics is None else metrics, scenario=scenario,
