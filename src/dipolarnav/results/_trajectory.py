@@ -391,18 +391,20 @@ class Trajectory:
             ``status`` is missing, or not what ``states`` says: one :class:`Status` for
             ``(T, 6)``, one per vehicle for ``(T, N, 6)``.
         """
-        from .._errors import DipolarNavError
-
         fleet = np.ndim(states) == 3
         if fleet:
             n = np.shape(states)[1]
             status = tuple(status) if isinstance(status, list | tuple) else status
             if not (isinstance(status, tuple) and len(status) == n
                     and all(isinstance(s, Status) for s in status)):
+                from .._errors import DipolarNavError
+
                 raise DipolarNavError(f"status: a fleet's run of {n} vehicles (states of "
                                       f"shape {np.shape(states)}) takes one Status per "
                                       f"vehicle, got {status!r}")
         elif not isinstance(status, Status):
+            from .._errors import DipolarNavError
+
             raise DipolarNavError(f"status: one vehicle's run (states of shape "
                                   f"{np.shape(states)}) takes one Status, got {status!r}")
         # What a kind does not record is always computed from its own samples, never taken:
@@ -412,13 +414,15 @@ class Trajectory:
             clearance = nearest = yaw_rate = None
         else:
             active = separation = separation_pair = vehicles = None
-        values = dict(t=t, states=states, commands=commands, potential=potential,
-                      clearance=clearance, nearest=nearest, yaw_rate=yaw_rate, status=status,
-                      metrics={} if metrics is None else metrics, scenario=scenario,
-                      active=active, separation=separation, separation_pair=separation_pair,
-                      vehicles=None if vehicles is None else tuple(vehicles))
-        for name, value in values.items():
-            object.__setattr__(self, name, value)
+        # Straight into __dict__, where the dataclass's frozen __setattr__ and the fields'
+        # descriptors (_FromSamples.__set__) would put them, in one call: a batch makes a
+        # Trajectory per run (docs/speed.md, each run's result).
+        self.__dict__.update(
+            t=t, states=states, commands=commands, potential=potential, clearance=clearance,
+            nearest=nearest, yaw_rate=yaw_rate, status=status,
+            metrics={} if metrics is None else metrics, scenario=scenario, active=active,
+            separation=separation, separation_pair=separation_pair,
+            vehicles=None if vehicles is None else tuple(vehicles))
 
     # -- what a run is -----------------------------------------------------------------------
     @property
