@@ -177,3 +177,31 @@ def test_a_replaced_run_computes_what_its_kind_does_not_record_from_its_own_samp
         np.testing.assert_array_equal(shifted.clearance[:len(shifted.vehicle(i).t), i],
                                       shifted.vehicle(i).clearance)
     assert not np.array_equal(shifted.clearance, swap.clearance)
+
+
+def test_a_fleets_clearance_nearest_and_yaw_rate_are_computed_once(swap, monkeypatch):
+    """The three come from one pass over the vehicles (``_measured``, each vehicle's): the
+    first read kept only the one asked for, so reading all three (as ``dataclasses.replace``
+    does) paid three passes. Fails with the other two left uncomputed."""
+    import dataclasses
+
+    from dipolarnav.results import _trajectory
+
+    calls = []
+    measured = _trajectory._measured
+    monkeypatch.setattr(_trajectory, "_measured",
+                        lambda *a: calls.append(1) or measured(*a))
+    fresh = dn.Trajectory(t=swap.t, states=swap.states, commands=swap.commands,
+                          potential=swap.potential, status=swap.status, metrics=swap.metrics,
+                          scenario=swap.scenario, active=swap.active, vehicles=swap.vehicles,
+                          separation=swap.separation, separation_pair=swap.separation_pair)
+    run = dataclasses.replace(fresh)  # reads every field
+    assert len(calls) == swap.n
+    np.testing.assert_array_equal(run.clearance, fresh.clearance)
+    assert run.nearest.dtype == np.int64 and run.yaw_rate.shape == run.clearance.shape
+    assert len(calls) == 2 * swap.n  # the copy's own, once
+    bare = dn.Trajectory(swap.t[:5], swap.states[:5, 0], swap.commands[:5, 0],
+                         swap.potential[:5, 0], nearest=np.zeros(5, dtype=np.int32),
+                         status=Status.TIMEOUT, scenario=swap.scenario.vehicle_scenario(0))
+    assert bare.yaw_rate.shape == (5,) and bare.nearest.dtype == np.int32  # given: kept
+    np.testing.assert_array_equal(bare.clearance, swap.vehicle(0).clearance[:5])

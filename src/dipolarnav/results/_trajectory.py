@@ -377,7 +377,9 @@ class Trajectory:
         one per vehicle, and the fleet's fields by keyword (``active``, ``separation``,
         ``separation_pair``, ``vehicles``). A field not given (``None``) is computed from
         the samples when first read (``clearance`` and ``separation`` need ``scenario``:
-        NaN without it), and so is, always, what the kind does not record (one vehicle's
+        NaN without it; a fleet's ``active`` not given is every sample, its ``vehicles``
+        each vehicle's status alone), and so is, always, what the kind does not record (one
+        vehicle's
         ``active``, ``separation``, ``separation_pair`` and ``vehicles``; a fleet's
         ``clearance``, ``nearest`` and ``yaw_rate``): a value given for one is not taken.
         So ``dataclasses.replace``, which reads every field of the run it copies (and thus
@@ -595,7 +597,12 @@ class Trajectory:
                 measured = [np.stack(column, axis=1) for column in zip(
                     *(_measured(self.scenario, self._radius(i), self.states[:, i],
                                 self.commands[:, i]) for i in range(self.n)), strict=True)]
-            return dict(zip(("clearance", "nearest", "yaw_rate"), measured, strict=True))[name]
+            # One pass gives the three: keep those not given, so that reading the others
+            # (columns, dataclasses.replace) does not pay the pass again.
+            for key, value in zip(("clearance", "nearest", "yaw_rate"), measured, strict=True):
+                if self.__dict__.get(key) is None:
+                    self.__dict__[key] = value
+            return self.__dict__[name]
         if name == "active":
             return np.ones(self.potential.shape, dtype=bool)
         if name == "vehicles":
