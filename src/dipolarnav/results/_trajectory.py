@@ -313,7 +313,8 @@ class Trajectory:
     clearance : ndarray, shape (T,) or (T, N)
         Signed clearance of the vehicle's sphere to the nearest obstacle or boundary (the
         static world's; the gaps between vehicles are :attr:`separation`). Recorded by one
-        vehicle's run; computed from the samples for a fleet's on first use.
+        vehicle's run; computed from the samples for a fleet's on first use (where a
+        vehicle is not in the world, at the last state it kept; its yaw rate is NaN there).
     nearest : ndarray of int, shape (T,) or (T, N)
         Index of that obstacle, ``-1`` for the boundary (computed as ``clearance`` is).
     yaw_rate : ndarray, shape (T,) or (T, N)
