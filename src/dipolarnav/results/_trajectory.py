@@ -379,12 +379,11 @@ class Trajectory:
         ``separation_pair``, ``vehicles``). A field not given (``None``) is computed from
         the samples when first read (``clearance`` and ``separation`` need ``scenario``:
         NaN without it; a fleet's ``active`` not given is every sample, its ``vehicles``
-        each vehicle's status alone), and so is, always, what the kind does not record (one
-        vehicle's
-        ``active``, ``separation``, ``separation_pair`` and ``vehicles``; a fleet's
-        ``clearance``, ``nearest`` and ``yaw_rate``): a value given for one is not taken.
-        So ``dataclasses.replace``, which reads every field of the run it copies (and thus
-        computes those of a fleet's run it had not computed yet), carries what was
+        each vehicle's status alone), and so is, always, what the kind does not record
+        (one vehicle's ``active``, ``separation``, ``separation_pair`` and ``vehicles``; a
+        fleet's ``clearance``, ``nearest`` and ``yaw_rate``): a value given for one is not
+        taken. So ``dataclasses.replace``, which reads every field of the run it copies
+        (and so computes a fleet's clearance there, if it was not yet), carries what was
         recorded and computes the rest from the copy's own samples. A fleet's
         ``separation`` computed for a run read back from its folder is carried as given.
 
