@@ -312,7 +312,8 @@ class Trajectory:
     clearance : ndarray, shape (T,) or (T, N)
         Signed clearance of the vehicle's sphere to the nearest obstacle or boundary (the
         static world's; the gaps between vehicles are :attr:`separation`). Recorded by one
-        vehicle's run; computed from the samples for a fleet's on first use.
+        vehicle's run; computed from the samples for a fleet's on first use (where a
+        vehicle is not in the world, at the last state it kept; its yaw rate is NaN there).
     nearest : ndarray of int, shape (T,) or (T, N)
         Index of that obstacle, ``-1`` for the boundary (computed as ``clearance`` is).
     yaw_rate : ndarray, shape (T,) or (T, N)
@@ -376,7 +377,14 @@ class Trajectory:
         one per vehicle, and the fleet's fields by keyword (``active``, ``separation``,
         ``separation_pair``, ``vehicles``). A field not given (``None``) is computed from
         the samples when first read (``clearance`` and ``separation`` need ``scenario``:
-        NaN without it).
+        NaN without it; a fleet's ``active`` not given is every sample, its ``vehicles``
+        each vehicle's status alone), and so is, always, what the kind does not record
+        (one vehicle's ``active``, ``separation``, ``separation_pair`` and ``vehicles``; a
+        fleet's ``clearance``, ``nearest`` and ``yaw_rate``): a value given for one is not
+        taken. So ``dataclasses.replace``, which reads every field of the run it copies
+        (and so computes a fleet's clearance there, if it was not yet), carries what was
+        recorded and computes the rest from the copy's own samples. A fleet's
+        ``separation`` computed for a run read back from its folder is carried as given.
 
         Raises
         ------
@@ -384,23 +392,33 @@ class Trajectory:
             ``status`` is missing, or not what ``states`` says: one :class:`Status` for
             ``(T, 6)``, one per vehicle for ``(T, N, 6)``.
         """
-        from .._errors import DipolarNavError
-
-        # Lean: a batch builds one per run (1.1 us before the types were one).
+        # Lean: a batch builds one per run.
         fleet = (states.ndim if isinstance(states, np.ndarray) else np.ndim(states)) == 3
         if fleet:
             n = np.shape(states)[1]
             status = tuple(status) if isinstance(status, list | tuple) else status
             if not (isinstance(status, tuple) and len(status) == n
                     and all(isinstance(s, Status) for s in status)):
+                from .._errors import DipolarNavError
+
                 raise DipolarNavError(f"status: a fleet's run of {n} vehicles (states of "
                                       f"shape {np.shape(states)}) takes one Status per "
                                       f"vehicle, got {status!r}")
         elif not isinstance(status, Status):
+            from .._errors import DipolarNavError
+
             raise DipolarNavError(f"status: one vehicle's run (states of shape "
                                   f"{np.shape(states)}) takes one Status, got {status!r}")
-        # Into __dict__ at once (frozen): where each field's value lives, the fields computed
-        # on first use too (_FromSamples).
+        # What a kind does not record is always computed from its own samples, never taken:
+        # dataclasses.replace passes every field, read from the run it copies, so a value
+        # given for one is what that run computed, from its samples and metrics, not these.
+        if fleet:
+            clearance = nearest = yaw_rate = None
+        else:
+            active = separation = separation_pair = vehicles = None
+        # Straight into __dict__, where the dataclass's frozen __setattr__ and the fields'
+        # descriptors (_FromSamples.__set__) would put them, in one call: a batch makes a
+        # Trajectory per run (docs/speed.md, each run's result).
         self.__dict__.update(
             t=t, states=states, commands=commands, potential=potential, clearance=clearance,
             nearest=nearest, yaw_rate=yaw_rate, status=status,
@@ -579,7 +597,12 @@ class Trajectory:
                 measured = [np.stack(column, axis=1) for column in zip(
                     *(_measured(self.scenario, self._radius(i), self.states[:, i],
                                 self.commands[:, i]) for i in range(self.n)), strict=True)]
-            return dict(zip(("clearance", "nearest", "yaw_rate"), measured, strict=True))[name]
+            # One pass gives the three: keep those not given, so that reading the others
+            # (columns, dataclasses.replace) does not pay the pass again.
+            for key, value in zip(("clearance", "nearest", "yaw_rate"), measured, strict=True):
+                if self.__dict__.get(key) is None:
+                    self.__dict__[key] = value
+            return self.__dict__[name]
         if name == "active":
             return np.ones(self.potential.shape, dtype=bool)
         if name == "vehicles":
