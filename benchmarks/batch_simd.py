@@ -153,7 +153,7 @@ def law_ns(sc: dn.Scenario, repeats: int, evaluations: int) -> float:
     Z[_block.Z_LS + _block.L_HOLD] = 1.0
     Z[_block.Z_LS + _block.L_SIDE] = 1.0
     flat = Z.reshape(-1)
-    _block._lay_gains(flat, params)
+    _block._lay_constants(flat, params)
     _block._derivative_block(n, flat, params, obstacles, law)
     _law_evaluations(flat, 1, params, law)
     wall = best(lambda: _law_evaluations(flat, evaluations, params, law), repeats)
@@ -181,7 +181,7 @@ def step_ns(sc: dn.Scenario, engine: str, repeats: int, steps: int) -> float:
         Z[_block.Z_LS + _block.L_HOLD] = 1.0
         Z[_block.Z_LS + _block.L_SIDE] = 1.0
         flat = Z.reshape(-1)
-        _block._lay_gains(flat, params)
+        _block._lay_constants(flat, params)
         _block_steps(flat, 1, sc.time_step, params, obstacles, law)
         wall = best(lambda: _block_steps(flat, steps, sc.time_step, params, obstacles, law),
                     repeats)

@@ -384,7 +384,7 @@ def test_vector_derivative_equals_the_kernels(m, k, code):
         Z = _lanes(states, hold, side)
         flat = Z.reshape(-1)
         flat[_block._FLAG:_block._FLAG + _block.LANES] = 0.0
-        _block._lay_gains(flat, params)  # as run_block does, once per block
+        _block._lay_constants(flat, params)  # as run_block does, once per block
         _block._derivative_block(n, flat, params, obstacles, law)
         got = Z[_block.Z_KD:_block.Z_KD + 6, :n].T
         out = np.empty(6)

@@ -15,7 +15,8 @@ PACKAGE = Path(dipolarnav.__file__).parent
 def fake_package(tmp_path: Path) -> Path:
     root = tmp_path / "pkg"
     (root / "laws").mkdir(parents=True)
-    for name in ("_jit.py", "engines/_kernel.py", "model/_vector_math.py", "engines/_block.py"):
+    for name in ("_jit.py", "engines/_kernel.py", "model/_vector_math.py", "engines/_block.py",
+                 "engines/_lanes.py"):
         (root / name).parent.mkdir(exist_ok=True)
         shutil.copy(PACKAGE / name, root / name)
     for law in (PACKAGE / "laws").glob("*.py"):

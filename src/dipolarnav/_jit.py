@@ -35,6 +35,7 @@ def _sources_digest(package: Path) -> str:
     """A hash of every compiled module's source (``package``: the package folder)."""
     sources = [package / "_jit.py", package / "engines" / "_kernel.py",
                package / "model" / "_vector_math.py", package / "engines" / "_block.py",
+               package / "engines" / "_lanes.py",
                *sorted((package / "laws").glob("*.py")),
                *sorted((package / "engines").glob("_fleet_kernel*.py"))]
     return hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()

@@ -44,7 +44,6 @@ from numba.core import event
 from .._jit import allocating as _allocating
 from .._jit import compile_lock
 from .._jit import compiled as _compiled
-from .._jit import inlined as _inlined
 from ..laws import law_code
 from ..laws._layout import (
     P_APPROACH_RATE,
@@ -59,11 +58,23 @@ from ..model._vector_math import vexp, vlog, vlog1p, vsincos
 from ..results._trajectory import Trajectory
 from ..scenarios._scenario import Scenario
 from . import _kernel as K
+from ._lanes import (
+    LANES,
+    N_F,
+    S_FLAG,
+    S_G,
+    S_GE,
+    S_SY,
+    S_SZ,
+    dipole_lanes,
+    lay_field,
+    obstacle_lanes,
+    point_in_lane,
+)
 from ._simulate import _CompileNotice, _Loop, kernel_tag
 from ._threads import take_in_turn
 
-#: Lanes of a block: the vehicles stepped together (a multiple of every vector width).
-LANES = 64
+# LANES (dipolarnav.engines._lanes): the vehicles of a block, stepped together.
 
 #: Values of ``k`` the vector path has: those whose root the kernel takes by square roots.
 VECTOR_K = K.VECTOR_K
@@ -87,10 +98,13 @@ Z_W = 42  # N_ROWS rows of work values (R_*)
 R_SX, R_SY, R_SZ, R_G, R_GE, R_FLAG, R_V, R_SCALE, R_LOG = range(9)
 R_HG, R_XN, R_U, R_W1, R_W2, R_W3, R_C2, R_S2 = range(9, 17)
 R_GX, R_GY, R_GZ, R_E2, R_E3, R_S3, R_C3 = range(17, 24)  # passed between the law's loops
-# The law's gains and bounds, the scenario's in every lane (laid in once: _lay_gains), so
-# that the law's rate loops are the fleet's (dipolarnav.laws._vector.rates_in_lanes).
+# The law's gains and bounds and the field's constants (dipolarnav.engines._lanes' F_* rows),
+# the scenario's in every lane (laid in once: _lay_constants), so that the law's rate loops
+# and the field's lane loops are the fleet's (dipolarnav.laws._vector.rates_in_lanes,
+# dipolarnav.engines._lanes). R_SX .. R_FLAG are the lane loops' sums (their S_* rows).
 R_KP1, R_KP2, R_KP3, R_MR1, R_MR2, R_MR3, R_LEVEL, R_GOAL_BANK = range(24, 32)
-N_ROWS = 32
+R_F = 32
+N_ROWS = R_F + N_F
 Z_E = Z_W + N_ROWS  # N_END rows: the end-of-step values (E_*)
 E_DIST, E_NEAREST, E_GOAL, E_LENGTH, E_P, E_Q, E_R, E_QUIET, E_SPECIAL = range(9)
 N_END = 9
@@ -123,66 +137,30 @@ _DIST, _NEAREST, _GOAL, _LENGTH, _P, _Q, _R, _QUIET, _SPECIAL = (_at(Z_E + r)
 _HOLD, _SIDE, _SLIDE = _at(Z_LS + L_HOLD), _at(Z_LS + L_SIDE), _at(Z_LS + L_SLIDE)
 _LDIST, _LGOAL = _at(Z_LS + L_DIST), _at(Z_LS + L_GOAL)
 _STRIDE = LANES
+_F = _at(Z_W + R_F)
+assert (_SY, _SZ, _G, _GE, _FLAG) == tuple(_SX + r * LANES for r in (S_SY, S_SZ, S_G, S_GE,
+                                                                      S_FLAG))
 
 
 @_compiled
-def _field_start(n, Z, params):
+def _field_start(n, Z):
     """The dipole term of ``S = grad B / B`` and the empty product, per lane."""
-    px, py, pz, nx, ny, nz = params[0], params[1], params[2], params[3], params[4], params[5]
-    eps, w = params[8], params[17]
-    for v in range(n):
-        dx = Z[_T + v] - px
-        dy = Z[_T + _STRIDE + v] - py
-        dz = Z[_T + 2 * _STRIDE + v] - pz
-        _, _, f = K.goal_terms(dx, dy, dz, nx, ny, nz, eps, w)
-        Z[_SX + v] = f * nx
-        Z[_SY + v] = f * ny
-        Z[_SZ + v] = f * nz
-        Z[_G + v] = 1.0
-        Z[_GE + v] = 0.0
+    dipole_lanes(n, Z, _T, _F, _SX)
 
 
 @_compiled
-def _field_obstacle(n, Z, ox, oy, oz, rr):
-    """One obstacle's factor and its term of ``S``, per lane, renormalising the product as
-    :func:`dipolarnav.engines._kernel.potential_gradient` does (a branch-free ``frexp``)."""
-    for v in range(n):
-        G, G_exp, odd, sx, sy, sz = K.obstacle_term(
-            Z[_T + v] - ox, Z[_T + _STRIDE + v] - oy, Z[_T + 2 * _STRIDE + v] - oz, rr,
-            Z[_G + v], Z[_GE + v], Z[_SX + v], Z[_SY + v], Z[_SZ + v])
-        Z[_G + v] = G
-        Z[_GE + v] = G_exp
-        # Anything odd (a factor <= 0: outside free space; a product that left the normal
-        # range) sends the step to the kernel.
-        Z[_FLAG + v] = 1.0 if odd else Z[_FLAG + v]
-        Z[_SX + v] = sx
-        Z[_SY + v] = sy
-        Z[_SZ + v] = sz
-
-
-@_inlined
-def _lane_point(Z, v, px, py, pz, nx, ny, nz, ri, eps, w):
-    """``(gamma, H, b0)`` at lane ``v``'s stage position (the goal, the dipole's ``H``, the
-    boundary's factor), from the constants the lane loops read once."""
-    x = Z[_T + v]
-    y = Z[_T + _STRIDE + v]
-    z = Z[_T + 2 * _STRIDE + v]
-    dx = x - px
-    dy = y - py
-    dz = z - pz
-    xn, H, _ = K.goal_terms(dx, dy, dz, nx, ny, nz, eps, w)
-    b0, _, _, _ = K.boundary_term(x, y, z, ri, 0.0, 0.0, 0.0)
-    return dx * dx + dy * dy + dz * dz, H, b0
+def _field_obstacles(n, Z, obstacles):
+    """The obstacles' factors and terms of ``S``, per lane (flagged where odd: the kernel's)."""
+    obstacle_lanes(n, Z, obstacles, _T, _F, _SX)
 
 
 @_compiled
 def _field_direct(n, Z, params, ik):
     """``V`` and the gradient's scale in the direct form (``k = ik``: 1, 2, 4 or 8);
     ``R_LOG`` marks the lanes that need the log form (the kernel's own test)."""
-    px, py, pz, nx, ny, nz = params[0], params[1], params[2], params[3], params[4], params[5]
-    ri, eps, w, big_root = params[6], params[8], params[17], params[14]
+    big_root = params[14]
     for v in range(n):
-        gamma, H, b0 = _lane_point(Z, v, px, py, pz, nx, ny, nz, ri, eps, w)
+        _, _, _, _, _, _, gamma, _, H, b0, _, _, _ = point_in_lane(Z, v, _T, _F, _SX)
         HG = H * Z[_G + v]
         V, scale, direct = K.direct_form(gamma, HG, HG * b0, Z[_GE + v], big_root, ik)
         Z[_V + v] = V
@@ -200,10 +178,9 @@ def _field_log(n, Z, params):
     """The log form (:func:`dipolarnav.engines._kernel._log_form`) in the lanes marked ``R_LOG``,
     branch-free with the vector log and exp: linear in the number of obstacles, whatever
     the size of the product."""
-    px, py, pz, nx, ny, nz = params[0], params[1], params[2], params[3], params[4], params[5]
-    ri, k, eps, w = params[6], params[7], params[8], params[17]
+    k = params[7]
     for v in range(n):
-        gamma, H, b0 = _lane_point(Z, v, px, py, pz, nx, ny, nz, ri, eps, w)
+        _, _, _, _, _, _, gamma, _, H, b0, _, _, _ = point_in_lane(Z, v, _T, _F, _SX)
         G = Z[_G + v]
         log_B = vlog(H) + vlog(G) + Z[_GE + v] * _LN2 + vlog(b0)
         log_B = log_B if ((G > 0.0) & (b0 > 0.0)) else math.nan
@@ -232,19 +209,11 @@ def _law_block(n, Z, params, law):
     One loop's body is too long for the CPU to overlap two vehicles' chains of atan2, wrap,
     atan2; the three short ones it overlaps.
     """
-    px, py, pz, nx, ny, nz = params[0], params[1], params[2], params[3], params[4], params[5]
-    ri, inv_k = params[6], 1.0 / params[7]
+    inv_k = 1.0 / params[7]
     k_u, k_z, k_l, max_speed = params[P_K_U], params[P_K_Z], params[P_K_L], params[P_MAX_SPEED]
     approach_rate = params[P_APPROACH_RATE]
     for v in range(n):
-        x = Z[_T + v]
-        y = Z[_T + _STRIDE + v]
-        z = Z[_T + 2 * _STRIDE + v]
-        dx = x - px
-        dy = y - py
-        dz = z - pz
-        gamma = dx * dx + dy * dy + dz * dz
-        _, sx, sy, sz = K.boundary_term(x, y, z, ri, Z[_SX + v], Z[_SY + v], Z[_SZ + v])
+        _, _, _, dx, dy, dz, gamma, xn, _, _, sx, sy, sz = point_in_lane(Z, v, _T, _F, _SX)
         # gamma * inv_k = gamma / k exactly: k is a power of two (VECTOR_K)
         gx, gy, gz = K.gradient_of(Z[_SCALE + v], 2.0 * dx, 2.0 * dy, 2.0 * dz, gamma * inv_k,
                                    sx, sy, sz)
@@ -257,7 +226,7 @@ def _law_block(n, Z, params, law):
         Z[_KD + _STRIDE + v] = hy * u
         Z[_KD + 2 * _STRIDE + v] = hz * u
         Z[_HG + v] = hx * gx + hy * gy + hz * gz
-        Z[_XN + v] = nx * dx + ny * dy + nz * dz
+        Z[_XN + v] = xn
         Z[_U + v] = u
         Z[_C2 + v] = c2
         Z[_S2 + v] = s2
@@ -274,10 +243,8 @@ def _law_block(n, Z, params, law):
 @_compiled
 def _derivative_block(n, Z, params, obstacles, law):
     """The closed loop's derivative (into KD) at the lanes' stage states T, modes held."""
-    _field_start(n, Z, params)
-    for i in range(obstacles.shape[0]):
-        _field_obstacle(n, Z, obstacles[i, 0], obstacles[i, 1], obstacles[i, 2],
-                        obstacles[i, 3])
+    _field_start(n, Z)
+    _field_obstacles(n, Z, obstacles)
     if params[16] == 4.0:
         _field_direct_k4(n, Z, params)  # the common k: no selects between the roots
     else:
@@ -872,10 +839,12 @@ def run_block(first, last, starts, dt, n_steps, position_tolerance, heading_tole
 
 
 @_compiled
-def _lay_gains(Z, params):
-    """The scenario's attitude gains and bounds into their rows of every lane."""
+def _lay_constants(Z, params):
+    """The scenario's attitude gains and bounds and the field's constants into their rows of
+    every lane (its obstacles were grown by the vehicle's radius when packed)."""
     for v in range(LANES):
         lay_gains(Z, v, params, _KP1, _KP2, _KP3, _MR1, _MR2, _MR3, _LEVEL, _GOAL_BANK)
+        lay_field(Z, v, params, -0.0, _F)
 
 
 @_compiled
@@ -895,7 +864,7 @@ def _run_lanes(first, last, starts, dt, n_steps, position_tolerance, heading_tol
     tmp, mid, kmid, prev, cur, trial = (scratch[6], scratch[7], scratch[8], scratch[9],
                                         scratch[10], scratch[11])
     k1s = scratch[12]
-    _lay_gains(Z, params)
+    _lay_constants(Z, params)
     cos_tol = math.cos(heading_tolerance) if heading_tolerance >= 0.0 else -2.0
     stall_checks, stall_every = K.stall_checkpoints(stall_steps)
     guard = max_halvings > 0

@@ -74,15 +74,26 @@ from ..model._vector_math import _pow2, vsincos
 from ._kernel import (
     _RESCALE,
     body_rates,
-    boundary_term,
     direct_form,
     field_value,
-    goal_terms,
     gradient_of,
     heading_vector,
-    obstacle_term,
     static_terms,
     times_factor,
+)
+from ._lanes import (
+    F_BIG_ROOT,
+    F_KK,
+    LANES,
+    N_F,
+    N_S,
+    S_FLAG,
+    S_G,
+    S_GE,
+    dipole_lanes,
+    lay_field,
+    obstacle_lanes,
+    point_in_lane,
 )
 
 # Fleet constants.
@@ -627,8 +638,7 @@ def vehicle_derivative(i, s, P, obstacles, radii, Q, fl, nbr_start, nbr, out, Z,
 # then the derivatives into K. The block's values are rows of LANES doubles in one flat
 # buffer at constant offsets, so that LLVM vectorises the law's loop without alias checks.
 
-#: Vehicles whose law is computed together (a multiple of every vector width).
-LANES = 64
+# LANES (dipolarnav.engines._lanes): the vehicles whose law is computed together.
 (W_A1, W_A2, W_A3, W_GX, W_GY, W_GZ, W_SIDE, W_F1, W_V, W_KP1, W_KP2, W_KP3, W_MR1, W_MR2,
  W_MR3, W_LEVEL, W_GOAL_BANK, W_D) = range(18)  # W_D: 6 rows, the derivative
 W_U = W_D + 6  # u, w1, w2, w3
@@ -648,12 +658,18 @@ _D, _U, _W1, _W2, _W3, _C2, _YAW = (r * LANES for r in (W_D, W_U, W_U + 1, W_U +
 _E2, _E3, _S2, _S3, _C3 = ((W_E + r) * LANES for r in range(5))
 _EX, _EY, _EZ, _CONTACT2, _INV_S, _XS, _SIG, _FX, _FY, _FZ = ((W_NBR + r) * LANES
                                                               for r in range(10))
-# The field's rows: position, goal, normal, R - r_i, k, eps, w, BIG**(1/k), r_i, the speed
-# law's gains and bounds; the vehicle terms (C, its exponent, T, the smallest x); S, G, its exponent,
-# and a flag: the lanes whose field is taken again one vehicle at a time.
-(_PX, _PY, _PZ, _QX, _QY, _QZ, _NX, _NY, _NZ, _RI, _KK, _EPS, _WD, _BIG_ROOT, _RADIUS, _KU, _KZ,
- _KL, _MAX_SPEED, _APPROACH_RATE, _CV, _CEXP, _TX, _TY, _TZ, _LOWEST, _SX, _SY, _SZ, _G, _GE, _FLAG) = (
-    (W_FIELD + r) * LANES for r in range(N_FIELD))
+# The field's rows: position; the field's constants (dipolarnav.engines._lanes' F_* rows:
+# goal, normal, R - r_i, k, eps, w, BIG**(1/k), r_i); the speed law's gains and bounds; the
+# vehicle terms (C, its exponent, T, the smallest x); the sums (the S_* rows: S, G, its
+# exponent, and a flag: the lanes whose field is taken again one vehicle at a time).
+_PX, _PY, _PZ = ((W_FIELD + r) * LANES for r in range(3))
+_F = _PX + 3 * LANES
+_KU, _KZ, _KL, _MAX_SPEED, _APPROACH_RATE, _CV, _CEXP, _TX, _TY, _TZ, _LOWEST = (
+    _F + (N_F + r) * LANES for r in range(11))
+_SUMS = _LOWEST + LANES
+_G, _GE, _FLAG = (_SUMS + r * LANES for r in (S_G, S_GE, S_FLAG))
+_KK, _BIG_ROOT = _F + F_KK * LANES, _F + F_BIG_ROOT * LANES
+assert _SUMS + N_S * LANES == (W_FIELD + N_FIELD) * LANES
 
 
 def lane_blocks() -> np.ndarray:
@@ -718,18 +734,7 @@ def _terms_lane(i, v, s, P, radii, Q, fl, nbr_start, nbr, Z):
     Z[_PX + v] = x
     Z[_PY + v] = y
     Z[_PZ + v] = z
-    Z[_QX + v] = params[0]
-    Z[_QY + v] = params[1]
-    Z[_QZ + v] = params[2]
-    Z[_NX + v] = params[3]
-    Z[_NY + v] = params[4]
-    Z[_NZ + v] = params[5]
-    Z[_RI + v] = params[6]
-    Z[_KK + v] = params[7]
-    Z[_EPS + v] = params[8]
-    Z[_BIG_ROOT + v] = params[14]
-    Z[_WD + v] = params[17]
-    Z[_RADIUS + v] = radii[i]
+    lay_field(Z, v, params, radii[i], _F)
     Z[_KU + v] = params[P_K_U]
     Z[_KZ + v] = params[P_K_Z]
     Z[_KL + v] = params[P_K_L]
@@ -768,45 +773,10 @@ def _field_lanes(m, Z, obstacles, ik, Y, X):
     for ``k = ik`` in ``VECTOR_K``; the gradient, ``V``, the dipole side and the speed law
     into the lane rows. ``_FLAG`` marks the lanes this cannot take (outside free space, a
     product out of the normal range, the log form, contact): for ``field_gradient``."""
-    for v in range(m):  # the dipole's term of S = grad B / B, the empty product
-        dx = Z[_PX + v] - Z[_QX + v]
-        dy = Z[_PY + v] - Z[_QY + v]
-        dz = Z[_PZ + v] - Z[_QZ + v]
-        nx = Z[_NX + v]
-        ny = Z[_NY + v]
-        nz = Z[_NZ + v]
-        _, _, f = goal_terms(dx, dy, dz, nx, ny, nz, Z[_EPS + v], Z[_WD + v])
-        Z[_SX + v] = f * nx
-        Z[_SY + v] = f * ny
-        Z[_SZ + v] = f * nz
-        Z[_G + v] = 1.0
-        Z[_GE + v] = 0.0
-    for o in range(obstacles.shape[0]):
-        ox = obstacles[o, 0]
-        oy = obstacles[o, 1]
-        oz = obstacles[o, 2]
-        rho = obstacles[o, 3]
-        for v in range(m):
-            G, G_exp, odd, sx, sy, sz = obstacle_term(
-                Z[_PX + v] - ox, Z[_PY + v] - oy, Z[_PZ + v] - oz, rho + Z[_RADIUS + v],
-                Z[_G + v], Z[_GE + v], Z[_SX + v], Z[_SY + v], Z[_SZ + v])
-            Z[_G + v] = G
-            Z[_GE + v] = G_exp
-            Z[_FLAG + v] = 1.0 if odd else Z[_FLAG + v]
-            Z[_SX + v] = sx
-            Z[_SY + v] = sy
-            Z[_SZ + v] = sz
+    dipole_lanes(m, Z, _PX, _F, _SUMS)  # the dipole's term of S, the empty product
+    obstacle_lanes(m, Z, obstacles, _PX, _F, _SUMS)
     for v in range(m):
-        x = Z[_PX + v]
-        y = Z[_PY + v]
-        z = Z[_PZ + v]
-        dx = x - Z[_QX + v]
-        dy = y - Z[_QY + v]
-        dz = z - Z[_QZ + v]
-        gamma = dx * dx + dy * dy + dz * dz
-        xn, H, _ = goal_terms(dx, dy, dz, Z[_NX + v], Z[_NY + v], Z[_NZ + v], Z[_EPS + v],
-                              Z[_WD + v])
-        b0, sx, sy, sz = boundary_term(x, y, z, Z[_RI + v], Z[_SX + v], Z[_SY + v], Z[_SZ + v])
+        _, _, _, dx, dy, dz, gamma, xn, H, b0, sx, sy, sz = point_in_lane(Z, v, _PX, _F, _SUMS)
         ax = 2.0 * dx
         ay = 2.0 * dy
         az = 2.0 * dz
