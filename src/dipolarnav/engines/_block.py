@@ -151,7 +151,7 @@ def _field_start(n, Z):
 @_compiled
 def _field_obstacles(n, Z, obstacles):
     """The obstacles' factors and terms of ``S``, per lane (flagged where odd: the kernel's)."""
-    obstacle_lanes(n, Z, obstacles, _T, _F, _SX)
+    obstacle_lanes(n, Z, obstacles, _T, _F, _SX, False)
 
 
 @_compiled

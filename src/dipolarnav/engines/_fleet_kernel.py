@@ -774,7 +774,7 @@ def _field_lanes(m, Z, obstacles, ik, Y, X):
     into the lane rows. ``_FLAG`` marks the lanes this cannot take (outside free space, a
     product out of the normal range, the log form, contact): for ``field_gradient``."""
     dipole_lanes(m, Z, _PX, _F, _SUMS)  # the dipole's term of S, the empty product
-    obstacle_lanes(m, Z, obstacles, _PX, _F, _SUMS)
+    obstacle_lanes(m, Z, obstacles, _PX, _F, _SUMS, True)
     for v in range(m):
         _, _, _, dx, dy, dz, gamma, xn, H, b0, sx, sy, sz = point_in_lane(Z, v, _PX, _F, _SUMS)
         ax = 2.0 * dx

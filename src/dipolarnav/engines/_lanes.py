@@ -79,23 +79,28 @@ def dipole_lanes(n, Z, X, F, S):
 
 
 @inlined
-def obstacle_lanes(n, Z, obstacles, X, F, S):
+def obstacle_lanes(n, Z, obstacles, X, F, S, grow):
     """Every obstacle's factor into the product and its term into ``S``, in lanes
     ``0 .. n - 1``, renormalising the product as
     :func:`dipolarnav.engines._kernel.potential_gradient` does (a branch-free ``frexp``);
     the flag set where that cannot be followed (a factor <= 0: outside free space; a product
-    that left the normal range): such a lane is taken again one vehicle at a time."""
+    that left the normal range): such a lane is taken again one vehicle at a time.
+
+    ``grow`` (a constant of the caller's): the radii are grown by each lane's ``F_RADIUS``
+    (the fleet's); else they were grown when packed (the block engine's), and the loop reads
+    no radius row (with it, the block engine's held-mode step with 63 obstacles was 2.6%
+    slower, median of 15 pairs in alternation; without it, as fast as before)."""
     for o in range(obstacles.shape[0]):
         ox = obstacles[o, 0]
         oy = obstacles[o, 1]
         oz = obstacles[o, 2]
         rho = obstacles[o, 3]
         for v in range(n):
+            rr = rho + Z[F + F_RADIUS * LANES + v] if grow else rho
             G, G_exp, odd, sx, sy, sz = obstacle_term(
-                Z[X + v] - ox, Z[X + LANES + v] - oy, Z[X + 2 * LANES + v] - oz,
-                rho + Z[F + F_RADIUS * LANES + v], Z[S + S_G * LANES + v],
-                Z[S + S_GE * LANES + v], Z[S + S_SX * LANES + v], Z[S + S_SY * LANES + v],
-                Z[S + S_SZ * LANES + v])
+                Z[X + v] - ox, Z[X + LANES + v] - oy, Z[X + 2 * LANES + v] - oz, rr,
+                Z[S + S_G * LANES + v], Z[S + S_GE * LANES + v], Z[S + S_SX * LANES + v],
+                Z[S + S_SY * LANES + v], Z[S + S_SZ * LANES + v])
             Z[S + S_G * LANES + v] = G
             Z[S + S_GE * LANES + v] = G_exp
             Z[S + S_FLAG * LANES + v] = 1.0 if odd else Z[S + S_FLAG * LANES + v]
