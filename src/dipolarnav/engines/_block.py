@@ -98,13 +98,11 @@ Z_W = 42  # N_ROWS rows of work values (R_*)
 R_SX, R_SY, R_SZ, R_G, R_GE, R_FLAG, R_V, R_SCALE, R_LOG = range(9)
 R_HG, R_XN, R_U, R_W1, R_W2, R_W3, R_C2, R_S2 = range(9, 17)
 R_GX, R_GY, R_GZ, R_E2, R_E3, R_S3, R_C3 = range(17, 24)  # passed between the law's loops
-# The law's gains and bounds and the field's constants (dipolarnav.engines._lanes' F_* rows),
-# the scenario's in every lane (laid in once: _lay_constants), so that the law's rate loops
-# and the field's lane loops are the fleet's (dipolarnav.laws._vector.rates_in_lanes,
-# dipolarnav.engines._lanes). R_SX .. R_FLAG are the lane loops' sums (their S_* rows).
+# The law's gains and bounds, the scenario's in every lane (laid in once: _lay_constants), so
+# that the law's rate loops are the fleet's (dipolarnav.laws._vector.rates_in_lanes).
+# R_SX .. R_FLAG are the field's lane loops' sums (dipolarnav.engines._lanes' S_* rows).
 R_KP1, R_KP2, R_KP3, R_MR1, R_MR2, R_MR3, R_LEVEL, R_GOAL_BANK = range(24, 32)
-R_F = 32
-N_ROWS = R_F + N_F
+N_ROWS = 32
 Z_E = Z_W + N_ROWS  # N_END rows: the end-of-step values (E_*)
 E_DIST, E_NEAREST, E_GOAL, E_LENGTH, E_P, E_Q, E_R, E_QUIET, E_SPECIAL = range(9)
 N_END = 9
@@ -115,7 +113,13 @@ N_LANE = 20
 Z_M = Z_LS + N_LANE  # N_METRICS rows: each lane's run's metrics (dipolarnav.engines._kernel's M_*)
 Z_KEEP = Z_M + K.N_METRICS  # N_KEEP rows: what _finish_quiet_block keeps of the loud lanes
 N_KEEP = 46
-N_Z = Z_KEEP + N_KEEP
+# N_F rows: the field's constants (dipolarnav.engines._lanes' F_* rows), the scenario's in
+# every lane (laid in once: _lay_constants), so that the field's lane loops are the fleet's.
+# Last, so that the rows before sit where they sat before them (with them after the work
+# rows, a batch on one thread was 7% slower, median of 8 pairs, its held-mode step not) and
+# a lane that moves (_move_lane) leaves them: they are every lane's.
+Z_F = Z_KEEP + N_KEEP
+N_Z = Z_F + N_F
 
 
 def _at(row: int) -> int:
@@ -137,7 +141,7 @@ _DIST, _NEAREST, _GOAL, _LENGTH, _P, _Q, _R, _QUIET, _SPECIAL = (_at(Z_E + r)
 _HOLD, _SIDE, _SLIDE = _at(Z_LS + L_HOLD), _at(Z_LS + L_SIDE), _at(Z_LS + L_SLIDE)
 _LDIST, _LGOAL = _at(Z_LS + L_DIST), _at(Z_LS + L_GOAL)
 _STRIDE = LANES
-_F = _at(Z_W + R_F)
+_F = _at(Z_F)
 assert (_SY, _SZ, _G, _GE, _FLAG) == tuple(_SX + r * LANES for r in (S_SY, S_SZ, S_G, S_GE,
                                                                       S_FLAG))
 
