@@ -205,3 +205,21 @@ def test_a_fleets_clearance_nearest_and_yaw_rate_are_computed_once(swap, monkeyp
                          status=Status.TIMEOUT, scenario=swap.scenario.vehicle_scenario(0))
     assert bare.yaw_rate.shape == (5,) and bare.nearest.dtype == np.int32  # given: kept
     np.testing.assert_array_equal(bare.clearance, swap.vehicle(0).clearance[:5])
+
+
+def test_a_fleets_separation_and_its_pair_are_computed_once(swap, monkeypatch):
+    """A fleet's run built without its closest pair's gap (as one read back from its folder)
+    computes the gap and the pair in one pass (``fleet_separations``): reading both pays it
+    once. Fails with the other left uncomputed."""
+    from dipolarnav.results import _trajectory
+
+    calls = []
+    separations = _trajectory.fleet_separations
+    monkeypatch.setattr(_trajectory, "fleet_separations",
+                        lambda *a: calls.append(1) or separations(*a))
+    bare = dn.Trajectory(t=swap.t, states=swap.states, commands=swap.commands,
+                         potential=swap.potential, status=swap.status, metrics=swap.metrics,
+                         scenario=swap.scenario, active=swap.active, vehicles=swap.vehicles)
+    np.testing.assert_array_equal(bare.separation, swap.separation)
+    np.testing.assert_array_equal(bare.separation_pair, swap.separation_pair)
+    assert len(calls) == 1

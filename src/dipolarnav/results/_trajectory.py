@@ -597,12 +597,7 @@ class Trajectory:
                 measured = [np.stack(column, axis=1) for column in zip(
                     *(_measured(self.scenario, self._radius(i), self.states[:, i],
                                 self.commands[:, i]) for i in range(self.n)), strict=True)]
-            # One pass gives the three: keep those not given, so that reading the others
-            # (columns, dataclasses.replace) does not pay the pass again.
-            for key, value in zip(("clearance", "nearest", "yaw_rate"), measured, strict=True):
-                if self.__dict__.get(key) is None:
-                    self.__dict__[key] = value
-            return self.__dict__[name]
+            return self._kept(("clearance", "nearest", "yaw_rate"), measured, name)
         if name == "active":
             return np.ones(self.potential.shape, dtype=bool)
         if name == "vehicles":
@@ -614,7 +609,16 @@ class Trajectory:
             gaps = (np.full(len(self.t), np.nan), np.full((len(self.t), 2), -1, dtype=np.int64))
         else:
             gaps = fleet_separations(self.scenario, self.positions, self.active)
-        return gaps[0] if name == "separation" else gaps[1]
+        return self._kept(("separation", "separation_pair"), gaps, name)
+
+    def _kept(self, names: tuple[str, ...], values, name: str) -> Any:
+        """``name``'s value of ``values``, computed in one pass with the others of
+        ``names``: those not given are kept too, so that reading them (``columns``,
+        ``dataclasses.replace``) does not pay the pass again."""
+        for key, value in zip(names, values, strict=True):
+            if self.__dict__.get(key) is None:
+                self.__dict__[key] = value
+        return self.__dict__[name]
 
     # -- tables, figures and files ---------------------------------------------------------
     def describe_metrics(self=None) -> dict:  # noqa: N805 - on the class or on a run
