@@ -14,17 +14,14 @@ import pytest
 
 import dipolarnav as dn
 from dipolarnav import Pose, Scenario, ScenarioError, Sphere, Vehicle, World, fleet
-from dipolarnav.scenarios._fleet_file import (
-    FLEET_FORMAT,
-    GENERATOR_FORMATS,
-    POSE_FORMATS,
-    VEHICLE_FORMAT,
+from dipolarnav.fleet import (
     apply_fleet_overrides,
     fleet_key_paths,
     fleet_to_data,
     parse_fleet,
     parse_fleet_with_settings,
 )
+from dipolarnav.scenarios._format import FLEET_FORMAT, GENERATOR_FORMATS, POSE_FORMATS, VEHICLE_FORMAT
 
 ROOT = Path(__file__).resolve().parents[1]
 ANTIPODAL = ROOT / "examples" / "fleet_antipodal.toml"
@@ -202,10 +199,10 @@ def test_round_trip(make, tmp_path):
 @pytest.mark.parametrize("example", [ANTIPODAL, RANDOM])
 def test_generator_files_written_back_read_the_same(example):
     # A [fleet] table's counts (n, seed) are integers: written as floats they are refused.
-    from dipolarnav.scenarios._fleet_file import fleet_data_to_toml
+    from dipolarnav.scenarios._format import data_to_toml
 
     data = tomllib.loads(example.read_text())
-    text = fleet_data_to_toml(data)
+    text = data_to_toml(data, FLEET_FORMAT)
     assert tomllib.loads(text) == data
     assert parse_fleet(tomllib.loads(text)) == parse_fleet(data)
 
@@ -287,7 +284,8 @@ def test_a_sensing_radius_not_larger_than_the_vehicles():
     (edit("name", ""), "name: must be a non-empty string"),
     (edit("fleet", {"generator": "antipodal", "n": 2}),
      "fleet: give the vehicles as [[vehicles]] tables or by a [fleet] generator, not both"),
-    (edit("vehicles", delete=True), "vehicles: missing (a fleet file lists its vehicles"),
+    # Without its vehicles a file is read the short way, whose one vehicle has no start.
+    (edit("vehicles", delete=True), "start.position: missing (required)"),
 ])
 def test_every_rule_names_its_key(data, line):
     found = problems(data)
@@ -325,10 +323,10 @@ GEN = {"fleet": {"generator": "antipodal", "n": 4}}
     ({"generator": "random", "seed": 1, "n": 4, "obstacle_radius": [5.0, 1.0]},
      "fleet.obstacle_radius: "),
     ({"generator": "antipodal", "n": 10**30},
-     "fleet.n: must make at most 1,000,000 vehicles (each is checked and held as a Python "
+     "fleet.n: must make at most 100,000 vehicles (each is checked and held as a Python "
      "object), got an integer of 31 digits"),
     ({"generator": "crossing", "streams": 2000, "per_stream": 1000},
-     "fleet.per_stream: must make at most 1,000,000 vehicles (with fleet.streams)"),
+     "fleet.per_stream: must make at most 100,000 vehicles (with fleet.streams)"),
 ])
 def test_generator_rules_name_their_key(table, line):
     found = problems({"fleet": table})
@@ -549,9 +547,9 @@ position = [20.0, 0.0, 0.0]
     ("start.attitude_deg", [1.0, 2.0, "x"]), ("start.position", [1.0e200, 0.0, 0.0]),
 ])
 def test_a_scenario_file_and_a_fleet_of_one_are_read_by_the_same_checks(path, value):
-    """The single-vehicle format and the fleet format are two key tables read by one set of
-    functions (dipolarnav.scenarios._file): a mistake in a table they share, or in a start
-    pose (a fleet vehicle's vehicles[0].start), is the same line in both."""
+    """A file of one vehicle written the short way and a fleet file are read by one reader
+    (dipolarnav.scenarios._file.parse_scenario): a mistake in a table they share, or in a
+    start pose (a fleet vehicle's vehicles[0].start), is the same line in both."""
     single = tomllib.loads(ONE)
     fleet = tomllib.loads(ONE.replace("[start]", "[[vehicles]]\n[vehicles.start]")
                           .replace("[goal]", "[vehicles.goal]"))
@@ -561,12 +559,11 @@ def test_a_scenario_file_and_a_fleet_of_one_are_read_by_the_same_checks(path, va
     for data, prefix in ((single, ""), (fleet, "vehicles.0." if path.startswith("start") else "")):
         edited = edit(prefix + path, value, data=data)
         with pytest.raises(ScenarioError) as info:
-            dn._files.parse_fleet(edited, source="f.toml") if "vehicles" in edited else \
-                dn.scenarios._file.parse_scenario(edited, source="f.toml")
+            dn.scenarios._file.parse_scenario(edited, source="f.toml")
         lines.append([p.replace("vehicles[0].", "") for p in info.value.problems])
     assert lines[0] == lines[1] and len(lines[0]) == 1
     # --set on a key path of both: one override and one naming of its lines (--set KEY).
-    setting = f"{path}={dn.scenarios._file._value(value)}"
+    setting = f"{path}={dn.scenarios._format._value(value)}"
     if path in fleet_key_paths() and path in dn.scenarios._file.key_paths():
         lines = []
         for parse, data in ((dn.scenarios._file.parse_with_settings, tomllib.loads(ONE)),
@@ -580,11 +577,11 @@ def test_a_scenario_file_and_a_fleet_of_one_are_read_by_the_same_checks(path, va
 
 def test_both_formats_write_through_one_writer():
     """scenario_to_toml of a fleet and of one vehicle: one writer, the format as data."""
-    from dipolarnav.scenarios._file import data_to_toml, scenario_to_data
-    from dipolarnav.scenarios._fleet_file import FLEET_FORMAT
+    from dipolarnav.scenarios._file import scenario_to_data
+    from dipolarnav.scenarios._format import data_to_toml
 
     one = dn.scenarios.paper()
     fleet = dn.fleet.antipodal(3, 30.0)
     assert dn.scenario_to_toml(one) == data_to_toml(scenario_to_data(one))
     assert dn.scenario_to_toml(fleet) == data_to_toml(fleet_to_data(fleet), FLEET_FORMAT)
-    assert dn.load_scenario.__module__ == "dipolarnav._files"
+    assert dn.load_scenario.__module__ == "dipolarnav.scenarios._file"

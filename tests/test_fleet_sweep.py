@@ -20,8 +20,7 @@ from dipolarnav.experiments._fleet_sweep import FLEET_COLUMNS, summarize_fleets
 from dipolarnav.experiments._sweep import _dask_chunk, chunk_table, run_sweep
 from dipolarnav.experiments._sweep_design import SweepDesign, data_to_toml_text
 from dipolarnav.experiments._sweep_summary import wilson_interval
-from dipolarnav.fleet import parse_fleet
-from dipolarnav.scenarios._fleet_file import parse_fleet_with_settings
+from dipolarnav.fleet import parse_fleet, parse_fleet_with_settings
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -364,7 +363,7 @@ def test_a_sweep_of_one_vehicle_and_of_a_fleet_of_one_take_the_same_path(tmp_pat
     from dipolarnav.fleet import fleet_to_toml
 
     paper = dn.scenarios.paper()
-    (tmp_path / "one.toml").write_text(dn._files.scenario_to_toml(paper))
+    (tmp_path / "one.toml").write_text(dn.scenario_to_toml(paper))
     (tmp_path / "fleet.toml").write_text(fleet_to_toml(paper))  # its vehicle listed
     text = ('name = "{}"\nscenario = "{}.toml"\nseed = 1\nreplicates = 1\nchunk_size = 4\n\n'
             '[grid]\n"simulation.duration" = [5.0, 250.0]\n"field.eps" = [0.05, 0.1]\n')

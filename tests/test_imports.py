@@ -95,13 +95,14 @@ def _of_fleets(module: str) -> bool:
 
 
 def test_the_single_vehicle_formats_know_nothing_of_fleets():
-    """The file formats, run folders and sweep summaries of one vehicle import nothing of
-    fleets (:mod:`dipolarnav.fleet`, the ``_fleet*`` modules): what tells the two apart
-    (``load_scenario``, ``load_run``, ``scenario_to_toml``, ``json_schema``, ``summarize``,
-    ``simulate``) sits above both. (The result is one type for both: ``results._trajectory``
-    draws a fleet's run with the fleet's figures, and is not among them.)"""
+    """The run folders and sweep summaries of one vehicle import nothing of fleets
+    (:mod:`dipolarnav.fleet`, the ``_fleet*`` modules): what tells the two apart
+    (``load_run``, ``summarize``, ``simulate``) sits above both. (The result is one type for
+    both: ``results._trajectory`` draws a fleet's run with the fleet's figures; the scenario
+    file's one reader, ``scenarios._file``, reads every way of giving the vehicles, a
+    generator's too: neither is among them.)"""
     graph = import_graph()
-    for name in ("dipolarnav.scenarios._file", "dipolarnav.results._run_folder",
+    for name in ("dipolarnav.results._run_folder",
                  "dipolarnav.experiments._sweep_folder", "dipolarnav.experiments._sweep_summary",
                  "dipolarnav.engines._simulate"):
         assert not {m for m in graph[name] if _of_fleets(m)}, name

@@ -105,7 +105,7 @@ def test_a_fleet_of_a_million_vehicles_is_one_line():
     result = cli("validate", FLEET, "--set", "fleet.n=1000000", timeout=30)
     assert result.returncode == 2
     [line] = result.stderr.splitlines()
-    assert "fleet.n" in line and "at most 100000" in line
+    assert "fleet.n" in line and "at most 100,000" in line
 
 
 def test_a_fleet_run_of_too_many_vehicle_steps_is_refused_naming_the_keys():

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from dipolarnav.scenarios._file import FORMAT
+from dipolarnav.scenarios._format import FORMAT
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()

@@ -10,7 +10,7 @@ import pytest
 
 import dipolarnav as dn
 from dipolarnav import ScenarioError, load_scenario, scenario_to_toml
-from dipolarnav.scenarios._file import FORMAT
+from dipolarnav.scenarios._format import FORMAT
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_TOML = ROOT / "examples" / "paper.toml"

@@ -14,9 +14,8 @@ import pytest
 
 import dipolarnav as dn
 from dipolarnav import ScenarioError
-from dipolarnav._files import json_schema_text
 from dipolarnav.cli import main
-from dipolarnav.scenarios._file import parse_scenario
+from dipolarnav.scenarios._file import json_schema_text, parse_scenario
 
 jsonschema = pytest.importorskip("jsonschema")
 

@@ -21,7 +21,8 @@ from hypothesis import strategies as st
 import dipolarnav as dn
 from dipolarnav import Scenario, ScenarioError, load_scenario
 from dipolarnav.cli import main
-from dipolarnav.scenarios._file import _REQUIRED, FORMAT, OBSTACLE_FORMAT, parse_scenario
+from dipolarnav.scenarios._file import parse_scenario
+from dipolarnav.scenarios._format import _REQUIRED, FORMAT, OBSTACLE_FORMAT
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_TOML = ROOT / "examples" / "paper.toml"

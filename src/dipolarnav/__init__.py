@@ -20,7 +20,7 @@ import importlib as _importlib
 
 from . import fleet, laws, scenarios
 from ._errors import DipolarNavError, FlatFieldWarning, FreeSpaceError, ScenarioError
-from ._files import json_schema, load_run, load_scenario, scenario_to_toml
+from ._files import load_run
 from ._public import publish as _publish
 from .engines._batch import BatchResult, simulate_batch
 from .engines._simulation import simulate
@@ -36,6 +36,7 @@ from .model._field import ClassicField, DipolarField
 from .model._world import Clearance, Pose, Sphere, World
 from .results._trajectory import Status, Trajectory
 from .scenarios import worlds
+from .scenarios._file import json_schema, load_scenario, scenario_to_toml
 from .scenarios._scenario import FleetScenario, FleetVehicle, Scenario, Vehicle
 
 __version__ = "0.1.0"

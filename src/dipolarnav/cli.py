@@ -18,20 +18,21 @@ from pathlib import Path
 
 from . import __version__
 from ._errors import DipolarNavError, FlatFieldWarning, ScenarioError
-from ._files import json_schema_text, load_run, scenario_to_toml
+from ._files import load_run
 from .engines._simulation import simulate
 from .model._critical import DEFAULT_K_GRID, critical_points, find_k
 from .model._limits import recording_bytes
 from .results._run_folder import IMAGE_FORMATS, prepare_run_folder, write_run_folder
 from .scenarios import _builtin as scenarios
 from .scenarios._file import (
-    parse_toml,
+    json_schema_text,
+    parse_scenario,
     parse_with_settings,
     read_scenario_data,
-    read_text_file,
     scenario_to_data,
+    scenario_to_toml,
 )
-from .scenarios._fleet_file import is_fleet_data, parse_fleet_with_settings
+from .scenarios._format import parse_toml, read_text_file
 from .scenarios._k_warning import uncertified_k_warning
 from .scenarios._scenario import FIELD_KINDS, Scenario
 
@@ -382,10 +383,7 @@ def _load_any(spec: str, settings: list[str] | tuple[str, ...] = ()) -> Scenario
     if path.suffix.lower() != ".toml" and not path.exists():
         raise DipolarNavError(
             f"{spec}: not a built-in scenario ({', '.join(scenarios.NAMES)}) nor a .toml file")
-    data = read_scenario_data(path)
-    if is_fleet_data(data):
-        return parse_fleet_with_settings(data, settings, source=str(path))
-    return parse_with_settings(data, settings, source=str(path))
+    return parse_with_settings(read_scenario_data(path), settings, source=str(path))
 
 
 def _load(spec: str, settings: list[str] | tuple[str, ...] = (), *,
@@ -760,9 +758,7 @@ def _previous_scenario_text(out: Path) -> str | None:
 def _scenario_of(text: str) -> Scenario | None:
     """The scenario a previous run's ``scenario.toml`` holds (None if it is not readable)."""
     try:
-        data = parse_toml(text, source="scenario.toml")
-        return (parse_fleet_with_settings(data, ()) if is_fleet_data(data)
-                else parse_with_settings(data, ()))
+        return parse_scenario(parse_toml(text, source="scenario.toml"))
     except DipolarNavError:
         return None
 

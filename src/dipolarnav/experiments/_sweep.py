@@ -41,10 +41,10 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from .._errors import DipolarNavError, ScenarioError
-from .._files import scenario_to_toml  # noqa: F401 (callers take it from here)
 from .._progress import ProgressBar
 from ..engines._batch import simulate_batch
 from ..model._limits import check_flag, check_path, check_strings, describe
+from ..scenarios._file import scenario_to_toml  # noqa: F401 (callers take it from here)
 from ..scenarios._k_warning import uncertified_k_warning
 from ._fleet_sweep import summarize_fleets
 from ._sweep_design import SweepDesign
@@ -232,10 +232,10 @@ def _vehicle_columns(design: SweepDesign, infos, columns: dict[str, pa.Array],
 def _design_from_texts(text: str, base_toml: str, source: str) -> SweepDesign:
     import tomllib
 
-    from ..scenarios._file import _is_fleet_data, parse_scenario
+    from ..scenarios._file import is_fleet_data, parse_scenario
 
     data = tomllib.loads(base_toml)
-    base = data if _is_fleet_data(data) else parse_scenario(data, source=f"{source} (base)")
+    base = data if is_fleet_data(data) else parse_scenario(data, source=f"{source} (base)")
     return SweepDesign.from_text(text, source=source, base=base)
 
 

@@ -34,21 +34,18 @@ from typing import Any
 import numpy as np
 
 from .._errors import ScenarioError
-from .._files import load_scenario
 from .._progress import ProgressBar
 from ..model._limits import check_path, describe
 from ..scenarios import _builtin as scenarios
 from ..scenarios import worlds
 from ..scenarios._file import (
-    FORMAT,
-    _describe,
-    _is_number,
     apply_overrides,
     check_key_path,
+    load_scenario,
     parse_scenario,
-    parse_toml,
     scenario_to_data,
 )
+from ..scenarios._format import FORMAT, _describe, _is_number, parse_toml
 from ..scenarios._scenario import FLEET_SETTINGS, Scenario
 
 __all__ = ["RunInfo", "SweepDesign", "DISTRIBUTIONS", "SWEEP_KEYS"]
@@ -143,8 +140,8 @@ _FLEET_KINDS = {"number": "float", "number_or_auto": "number_or_auto", "integer"
 
 
 def _fleet_key_kind(path: str) -> str:
-    """The kind of a fleet file's key path (checked by ``check_fleet_key_path`` first)."""
-    from ..scenarios._fleet_file import FLEET_FORMAT, GENERATOR_FORMATS, POSE_FORMATS, VEHICLE_FORMAT
+    """The kind of a fleet file's key path (checked by ``check_key_path`` first)."""
+    from ..scenarios._format import FLEET_FORMAT, GENERATOR_FORMATS, POSE_FORMATS, VEHICLE_FORMAT
 
     if path.startswith("vehicles["):
         item = path.partition("].")[2]
@@ -500,12 +497,12 @@ class SweepDesign:
         ScenarioError
             If a file is missing or invalid.
         """
-        from ..scenarios._file import _is_fleet_data, read_scenario_data
+        from ..scenarios._file import is_fleet_data, read_scenario_data
 
         directory = Path(directory)
         data = read_scenario_data(directory / "base.toml")
         # A fleet's base is its file's contents (its generator kept), one vehicle's a Scenario.
-        base = data if _is_fleet_data(data) else load_scenario(directory / "base.toml")
+        base = data if is_fleet_data(data) else load_scenario(directory / "base.toml")
         path = directory / "sweep.toml"
         return cls.from_text(_read(path), source=str(path), base=base)
 
@@ -592,10 +589,8 @@ class SweepDesign:
                                 f"{_describe(getattr(self, table)[key])}; give it in one place")
                 return False
         elif self.is_fleet:
-            from ..scenarios._fleet_file import check_fleet_key_path
-
             try:
-                check_fleet_key_path(path)
+                check_key_path(path, listed=True)
             except ScenarioError as err:
                 problems.append(f"{where}: {err.problems[0].partition(': ')[2]}")
                 return False
@@ -685,29 +680,23 @@ class SweepDesign:
         spec = self.scenario_spec if isinstance(self.scenario_spec, str) else "paper"
         if spec in scenarios.NAMES:
             return False
-        from ..scenarios._file import _is_fleet_data, read_scenario_data
+        from ..scenarios._file import is_fleet_data, read_scenario_data
 
         try:
-            return _is_fleet_data(read_scenario_data(self._base_path(base_dir)))
+            return is_fleet_data(read_scenario_data(self._base_path(base_dir)))
         except ScenarioError:
             return False
 
     @staticmethod
     def _parse_fleet(data: dict[str, Any], where: str):
-        from ..scenarios._fleet_file import parse_fleet
-
         try:
-            return parse_fleet(data, source="")
+            return parse_scenario(data, source="")
         except ScenarioError as err:
             raise ScenarioError([f"{where}: {p.removeprefix(': ')}"
                                  for p in err.problems]) from None
 
     def _build(self, overrides: list[tuple[str, Any]]):
         """The base with ``overrides`` applied, parsed (messages start ``": KEY: ..."``)."""
-        if self.is_fleet:
-            from ..scenarios._fleet_file import apply_fleet_overrides, parse_fleet
-
-            return parse_fleet(apply_fleet_overrides(self._base_data, overrides), source="")
         return parse_scenario(apply_overrides(self._base_data, overrides), source="")
 
     def base_toml(self) -> str:
@@ -715,7 +704,7 @@ class SweepDesign:
         generator kept, so that the sweep's keys such as ``fleet.n`` still apply)."""
         if self.is_fleet:
             return data_to_toml_text(self._base_data)
-        from .._files import scenario_to_toml
+        from ..scenarios._file import scenario_to_toml
 
         return scenario_to_toml(self.base)
 
@@ -778,11 +767,7 @@ class SweepDesign:
         applied, not checked: a fleet's as its file gives them (its generator kept), one
         vehicle's as :func:`~dipolarnav.scenarios._file.scenario_to_data` writes them (for
         :func:`~dipolarnav.experiments._sweep_folder.resolved_design_hash`)."""
-        if self.is_fleet:
-            from ..scenarios._fleet_file import apply_fleet_overrides
-
-            return apply_fleet_overrides(self._base_data, settings)
-        return apply_overrides(scenario_to_data(self.base), settings)
+        return apply_overrides(self._base_data, settings)
 
     def __getstate__(self) -> dict[str, Any]:
         # The grid's points are rebuilt from the grid when unpickled: a pickle of a design
@@ -1035,7 +1020,7 @@ class GridPoints(Sequence):
 
 
 def _read(path: Path) -> str:
-    from ..scenarios._file import read_text_file  # a regular file, of a bounded size
+    from ..scenarios._format import read_text_file  # a regular file, of a bounded size
 
     return read_text_file(path)
 

@@ -13,8 +13,10 @@ simulation (:func:`simulate_fleet`, returning a :class:`dipolarnav.Trajectory`; 
 is its old name, a thin alias), the
 plain NumPy reference of the closed loop (:func:`fleet_field`, :func:`fleet_commands`,
 :func:`reference_fleet_run`), the standard scenarios (:func:`antipodal`,
-:func:`crossing`, :func:`random_fleet`) and fleet files (:func:`parse_fleet`,
-:func:`fleet_to_toml`; read one with :func:`dipolarnav.load_scenario`), and the fleet's
+:func:`crossing`, :func:`random_fleet`) and fleet files (:func:`fleet_to_toml`; read one
+with :func:`dipolarnav.load_scenario`; ``parse_fleet``, ``parse_fleet_with_settings`` and
+``apply_fleet_overrides`` are old names of the one reader's functions, which take every
+scenario file), and the fleet's
 figures, viewer page and animation (:func:`save_fleet_figures`, :func:`write_fleet_html`,
 :func:`animate_fleet`: imported on first use, as they import Matplotlib or Plotly).
 
@@ -36,18 +38,12 @@ from ..engines._fleet_simulate import ENGINES, simulate_fleet
 from ..experiments._fleet_sweep import FleetSweepSummary, summarize_fleets
 from ..results._trajectory import FleetOutcome
 from ..results._trajectory import Trajectory as FleetTrajectory
-from ..scenarios._fleet_file import (
-    FLEET_FORMAT,
-    GENERATOR_FORMATS,
-    GENERATORS,
-    apply_fleet_overrides,
-    fleet_key_paths,
-    fleet_to_data,
-    fleet_to_toml,
-    parse_fleet,
-    parse_fleet_with_settings,
-)
+from ..scenarios._file import apply_overrides as apply_fleet_overrides
+from ..scenarios._file import fleet_key_paths, fleet_to_data, fleet_to_toml
+from ..scenarios._file import parse_scenario as parse_fleet
+from ..scenarios._file import parse_with_settings as parse_fleet_with_settings
 from ..scenarios._fleet_generators import LAYOUTS, antipodal, chord_attitude, crossing, random_fleet
+from ..scenarios._format import FLEET_FORMAT, GENERATOR_FORMATS, GENERATORS
 from ..scenarios._scenario import COORDINATIONS, FleetScenario, FleetVehicle
 
 __all__ = [

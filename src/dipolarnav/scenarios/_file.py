@@ -1,420 +1,355 @@
-"""TOML scenario files: strict reading and writing of :class:`Scenario`, and the machinery
-of both file formats.
+"""Scenario files: the one reader and writer of :class:`Scenario`, for one vehicle or many.
 
-The format is defined once, in :data:`FORMAT`: each table, each key, its type, unit and
-default. The reader rejects unknown keys, wrong types and non-finite numbers with one line
-per problem naming the key path; the :class:`Scenario` then checks the values (radii, gains,
-free space). :func:`dipolarnav.json_schema` (:mod:`dipolarnav._files`, with the fleet's) is
-a JSON Schema of the same format, generated from :data:`FORMAT` by :func:`format_schema`;
-:func:`parse_with_settings` applies ``--set KEY.PATH=VALUE`` assignments. Reading a file that
-may be a fleet's is :func:`dipolarnav.load_scenario`'s.
-
-The fleet format (:mod:`dipolarnav.scenarios._fleet_file`) is other key tables read by the same
-functions: the type checks (:func:`_check`), the tables and their unknown keys
-(:func:`_table`, :func:`_read_table`), the world and the poses' angles, the naming of the
-classes' lines by key path (:func:`_file_key`), the writer (:func:`data_to_toml`), the key
-paths of ``--set`` (:data:`PATHS`, :func:`check_path`, :func:`override`,
-:func:`with_settings`) and the schema (:func:`format_schema`).
+A file holds the shared tables (the name and a fleet's settings at the top, ``[world]``,
+``[field]``, ``[controller]``, ``[simulation]``) and its vehicles in one of three ways: one
+vehicle *the short way* (``[vehicle]``, ``[start]``, ``[goal]``), any number *listed*
+(``[[vehicles]]`` tables) or *generated* (``[fleet] generator = ...``). The keys are defined
+once, in :mod:`dipolarnav.scenarios._format` (:data:`FORMAT` for the short way,
+:data:`FLEET_FORMAT` for the others). :func:`parse_scenario` reads every way: it refuses
+unknown keys, wrong types and non-finite numbers with one line per problem naming the key
+path, and the :class:`Scenario` then checks the values (free space, overlaps, the sensing
+radius), its lines named by the file's keys. :func:`scenario_to_data` writes a scenario of one
+vehicle the short way, :func:`fleet_to_data` any scenario with its vehicles listed;
+:func:`apply_overrides` and :func:`parse_with_settings` edit either by key path.
 """
 
 from __future__ import annotations
 
-import copy
 import json
 import math
-import re
-import sys
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .._errors import DipolarNavError, ScenarioError
-from ..laws import LAWS, LEVEL_ANGLE
-from ..model._limits import check_length, check_number, check_strings, describe
+from .._errors import ScenarioError
+from ..laws import LEVEL_ANGLE
+from ..model._limits import check_length, describe
 from ..model._world import Pose, Sphere, World
-from ._scenario import AUTO, COORDINATIONS, FIELD_KINDS, Scenario, set_fleet_settings
+from ._fleet_generators import antipodal, crossing, random_fleet
+from ._format import (
+    _ARGUMENTS,
+    _GENERATOR_KEY,
+    _MAX_RADIANS,
+    _REQUIRED,
+    FLEET_FORMAT,
+    FLEET_PATHS,
+    FORMAT,
+    GENERATOR_FORMATS,
+    GENERATORS,
+    PATHS,
+    POSE_FORMATS,
+    SCHEMA_DIALECT,
+    VEHICLE_FORMAT,
+    Key,
+    _assignment,
+    _check,
+    _describe,
+    _file_key,
+    _key_text,
+    _read_table,
+    _rule,
+    _table,
+    _table_schema,
+    _unknown,
+    bound_value,
+    check_path,
+    data_to_toml,
+    format_schema,
+    override,
+    parse_toml,
+    paths_of,
+    read_text_file,
+    with_settings,
+)
+from ._scenario import AUTO, MAX_VEHICLES, STALL_TOLERANCE, Scenario, Vehicle, set_fleet_settings
 
 __all__ = [
-    "FORMAT", "OBSTACLE_FORMAT", "apply_overrides", "data_to_toml", "key_paths",
-    "parse_assignment", "parse_scenario", "parse_toml", "parse_with_settings",
-    "read_scenario_data", "scenario_to_data",
+    "apply_overrides", "check_key_path", "fleet_key_paths", "fleet_to_data", "fleet_to_toml",
+    "is_fleet_data", "json_schema", "json_schema_text", "key_paths", "load_scenario",
+    "parse_assignment", "parse_scenario", "parse_with_settings", "read_scenario_data",
+    "scenario_to_data", "scenario_to_toml",
 ]
 
 
 @dataclass(frozen=True)
-class Key:
-    """One key of the scenario format.
+class _Form:
+    """One way a file gives its vehicles: its tables, its key paths, and the file's key path
+    of each :class:`Scenario` attribute (so that the class's lines name what was written)."""
 
-    ``kind`` is ``"number"``, ``"integer"``, ``"vector2"`` (a range ``[low, high]``),
-    ``"vector3"``, ``"number_or_vector3"``, ``"number_or_auto"`` (a number or the string
-    ``"auto"``), ``"bound"`` (a number, or ``inf`` for none), ``"bound_or_auto"``,
-    ``"string"``, ``"boolean"`` or ``"obstacles"``; ``default`` is
-    the value taken when the key is absent (``_REQUIRED``
-    when it must be given, ``None`` when absence means "not set"); ``bound`` is the rule on
-    the value alone (``"positive"``, ``"non-negative"``, ``"non-empty"`` or ``""``), and
-    ``choices`` the allowed values of a string. :func:`json_schema` is generated from these;
-    the values themselves are checked by :class:`Scenario`.
-    """
+    tables: dict[str, dict[str, Key]]
+    paths: dict[str, dict[str, Any]]
+    file_keys: dict[str, str]
+    what: str  # the form in a line about an unknown key path
 
-    kind: str
-    default: Any
-    unit: str
-    doc: str
-    bound: str = ""
-    choices: tuple[str, ...] = ()
+    def attribute(self, table: str, key: str) -> str:
+        """The :class:`Scenario` attribute of the file's ``table.key``."""
+        return self._attributes.get((table, key), key)
+
+    @property
+    def _attributes(self) -> dict[tuple[str, str], str]:
+        return {tuple(path.split(".")): attr for attr, path in self.file_keys.items()}
 
 
-_REQUIRED = object()
-_MAX_RADIANS = 4 * math.pi  # larger attitude angles are taken for degrees in the wrong key
-
-FORMAT: dict[str, dict[str, Key]] = {
-    "": {
-        "name": Key("string", "scenario", "", "short name, used in file names and summaries",
-                    bound="non-empty"),
-        "description": Key("string", "", "", "free text"),
-        # A fleet's settings: one vehicle's file may hold them (they change nothing for one
-        # vehicle, which has no other to sense), so that the short way writes every
-        # scenario of one vehicle.
-        "sensing_radius": Key("number", 20.0, "length",
-                              "d_s: a vehicle sees the others closer than this; it must exceed "
-                              "the sum of any two vehicles' radii", bound="positive"),
-        "Y": Key("number", None, "length^2",
-                 "height of the cooperation term f_i = Y phi(C_i / X) (default d_s^2; 0 "
-                 "switches it off)", bound="non-negative"),
-        "X": Key("number_or_auto", "auto", "",
-                 'threshold of the cooperation term, in (0, 1], or "auto": half the '
-                 'smallest product of vehicle terms with every vehicle at its goal, at most '
-                 '0.5 (no vehicle is pushed off its goal by parked neighbours)',
-                 bound="positive"),
-        "coordination": Key("string", "decentralized", "",
-                            '"decentralized" (the others are moving obstacles of each '
-                            'vehicle\'s field) or "none" (each ignores the others: the '
-                            'baseline)', choices=COORDINATIONS),
-    },
-    "world": {
-        "radius": Key("number", _REQUIRED, "length", "workspace radius R (centred at the origin)",
-                      bound="positive"),
-        "obstacles": Key("obstacles", [], "", "array of tables {center = [x, y, z], radius}"),
-    },
-    "vehicle": {
-        "radius": Key("number", 1.0, "length", "radius r of the vehicle's bounding sphere",
-                      bound="non-negative"),
-        "max_speed": Key("bound_or_auto", "auto", "length/s",
-                         'bound on the speed |u|: a number, "auto" (R / 7.5) or inf (none)',
-                         bound="positive"),
-        "max_rates": Key("number_or_vector3", None, "rad/s",
-                         "bounds on the law's rates: Euler rates w1, w2, w3, or body rates p, q, "
-                         "r for the body_rate law (one number or three; default: none)",
-                         bound="positive"),
-    },
-    "start": {
-        "position": Key("vector3", _REQUIRED, "length", "initial position [x, y, z] (NED)"),
-        "attitude": Key("vector3", [0.0, 0.0, 0.0], "rad", "initial [bank, elevation, azimuth]"),
-        "attitude_deg": Key("vector3", None, "deg", "the same in degrees (give one of the two)"),
-    },
-    "goal": {
-        "position": Key("vector3", [0.0, 0.0, 0.0], "length", "goal position"),
-        "attitude": Key("vector3", [0.0, 0.0, 0.0], "rad", "goal [bank, elevation, azimuth]"),
-        "attitude_deg": Key("vector3", None, "deg", "the same in degrees (default all zero)"),
-    },
-    "field": {
-        "kind": Key("string", "dipolar", "",
-                    '"dipolar" (the paper\'s) or "classic" (Koditschek-Rimon: H = 1, no dipole)',
-                    choices=FIELD_KINDS),
-        "k": Key("number_or_auto", "auto", "",
-                 'navigation-function exponent k, or "auto": the smallest k of a grid that a '
-                 'critical-point search certifies for this world and goal', bound="positive"),
-        "eps": Key("number", 0.1, "length^2", "dipole constant eps in H = eps + (n.(p - p_d))^2",
-                    bound="positive"),
-    },
-    "controller": {
-        "k_u": Key("number", 5e-3, "1/(length s)", "speed gain on |p - p_d|^2", bound="positive"),
-        "k_z": Key("number", 2e4, "length^3/s", "speed gain on |grad V|^2", bound="positive"),
-        "k_phi": Key("number_or_vector3", [8.0, 8.0, 8.0], "1/s",
-                     "attitude gains (one number or three; body_rate: roll, pitch, unused)",
-                     bound="positive"),
-        "law": Key("string", "paper", "",
-                   '"paper" (eq. 4), "settling_bank" (bank settles to the goal\'s) or '
-                   '"body_rate" (roll and pitch rates, body yaw rate r = 0)',
-                   choices=tuple(LAWS)),
-        "level_angle": Key("number", LEVEL_ANGLE, "rad",
-                           "heading error at which settling_bank and body_rate are half-way "
-                           "to the goal's bank", bound="positive"),
-        "k_l": Key("number", 0.05, "1/s",
-                   "speed gain on |p - p_d| (0: the paper's speed; > 0: exponential approach)",
-                   bound="non-negative"),
-        "approach_rate": Key("bound", 0.5, "1/s",
-                             "bound on the speed over the distance to the goal, |u| <= "
-                             "approach_rate |p - p_d|: the vehicle settles at its goal "
-                             "(default: none)", bound="non-negative"),
-    },
-    "simulation": {
-        "duration": Key("number", 250.0, "s", "simulated time limit", bound="positive"),
-        "time_step": Key("number", 0.01, "s", "RK4 step", bound="positive"),
-        "position_tolerance": Key("number", 1.0, "length", "reached within this of the goal",
-                                  bound="positive"),
-        "heading_tolerance_deg": Key("number", None, "deg",
-                                     "if set, reached also needs the heading within this",
-                                     bound="positive"),
-        "stop_at_goal": Key("boolean", True, "",
-                            "end the run on arriving (false: fly on to the duration; reached "
-                            "if still within the tolerance then, else left_goal)"),
-        "stall_window": Key("number", 20.0, "s", "window of the stall test (0 disables it)",
-                            bound="non-negative"),
-        "stall_tolerance": Key("number", 1e-6, "",
-                               "fall of log(V/(1-V)) over the window that counts as a stall "
-                               "(about V's relative fall)",
-                               bound="non-negative"),
-    },
+# Scenario attribute -> key path, of the settings every form writes in the same table.
+_SHARED_KEYS = {
+    "k": "field.k", "eps": "field.eps", "field_kind": "field.kind",
+    "k_u": "controller.k_u", "k_z": "controller.k_z", "k_phi": "controller.k_phi",
+    "law": "controller.law", "level_angle": "controller.level_angle", "k_l": "controller.k_l",
+    "approach_rate": "controller.approach_rate", "stop_at_goal": "simulation.stop_at_goal",
+    "duration": "simulation.duration", "time_step": "simulation.time_step",
+    "position_tolerance": "simulation.position_tolerance",
+    "stall_window": "simulation.stall_window",
 }
 
-#: The keys of one table of ``world.obstacles``.
-OBSTACLE_FORMAT: dict[str, Key] = {
-    "center": Key("vector3", _REQUIRED, "length", "obstacle centre [x, y, z]"),
-    "radius": Key("number", _REQUIRED, "length", "obstacle radius", bound="positive"),
-}
+#: One vehicle written the short way: its radius and bounds in ``[vehicle]``, its poses in
+#: ``[start]`` and ``[goal]``, and the two tolerances only one vehicle's runs use.
+SHORT = _Form(FORMAT, PATHS, _SHARED_KEYS | {
+    "vehicle_radius": "vehicle.radius", "max_speed": "vehicle.max_speed",
+    "max_rates": "vehicle.max_rates", "heading_tolerance": "simulation.heading_tolerance_deg",
+    "stall_tolerance": "simulation.stall_tolerance"}, "")
+#: The vehicles listed or generated: every vehicle's bounds in ``[controller]``.
+LISTED = _Form(FLEET_FORMAT, FLEET_PATHS, _SHARED_KEYS | {
+    "max_speed": "controller.max_speed", "max_rates": "controller.max_rates"},
+    " of a fleet file")
+#: Keys at the top of a listed file besides its tables'.
+_LISTED_KEYS = ("vehicles", "fleet")
+#: Keys of a random fleet's own world: only without a [world] table.
+_RANDOM_WORLD_KEYS = ("workspace_radius", "n_obstacles", "obstacle_radius")
+# A generator's arguments -> its keys in the file (fleet.KEY).
+_GENERATOR_KEYS = {key: f"fleet.{key}" for key in _ARGUMENTS} | {"elevation": "fleet.elevation_deg"}
 
 
-def _is_number(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool)
+def is_fleet_data(data: Any) -> bool:
+    """Whether parsed TOML contents list or generate their vehicles (``[[vehicles]]`` or
+    ``[fleet]``) rather than give one the short way."""
+    return isinstance(data, dict) and any(key in data for key in _LISTED_KEYS)
 
 
-def _angle_hint(path: str, v: Any) -> str:
-    """For an angle written as text ("45deg"): how to write it instead."""
-    if not (isinstance(v, str) or isinstance(v, list) and any(isinstance(x, str) for x in v)):
-        return ""
-    key = path.split(".")[-1].split("[")[0]
-    if key in ("attitude", "attitude_deg", "heading_tolerance_deg"):
-        return ("; angles are plain numbers, in radians under attitude and in degrees under "
-                "the keys ending in _deg")
-    return ""
+def form_of(data: Any) -> _Form:
+    """The way ``data`` gives its vehicles: :data:`LISTED` or :data:`SHORT`."""
+    return LISTED if is_fleet_data(data) else SHORT
 
 
-def _check(kind: str, path: str, v: Any, problems: list[str]) -> Any:
-    """``v`` checked for the type of ``kind`` (a :class:`Key`'s), ``None`` on a problem."""
-    if kind == "integer":
-        if isinstance(v, bool) or not isinstance(v, int):
-            problems.append(f"{path}: must be an integer, got {_describe(v)}")
-            return None
-        return v
-    if kind == "vector2":
-        if not isinstance(v, list) or len(v) != 2:
-            problems.append(f"{path}: must be an array of 2 numbers [low, high], got "
-                            f"{_describe(v)}")
-            return None
-        out = [_check("number", f"{path}[{i}]", x, problems) for i, x in enumerate(v)]
-        return None if None in out else out
-    if kind == "boolean":
-        if not isinstance(v, bool):
-            problems.append(f"{path}: must be true or false, got {_describe(v)}")
-            return None
-        return v
-    if kind in ("bound", "bound_or_auto"):
-        # A bound: a number, inf for none (a file cannot write None), or "auto".
-        if kind == "bound_or_auto" and v == AUTO:
-            return v
-        if _is_number(v) and v == math.inf:
-            return v
-        if not _is_number(v):
-            auto = ', "auto"' if kind == "bound_or_auto" else ""
-            problems.append(f"{path}: must be a number{auto} or inf (no bound), got "
-                            f"{_describe(v)}")
-            return None
-        return _check("number", path, v, problems)
-    if kind == "number_or_auto":
-        if v == AUTO:
-            return v
-        if not _is_number(v):
-            problems.append(f'{path}: must be a positive number or "auto", got {_describe(v)}')
-            return None
-        return _check("number", path, v, problems)
-    if kind == "string":
-        if not isinstance(v, str):
-            problems.append(f"{path}: must be a string, got {_describe(v)}")
-        return v
-    if kind == "number":
-        if not _is_number(v):
-            problems.append(f"{path}: must be a number, got {_describe(v)}{_angle_hint(path, v)}")
-            return None
-        try:
-            return check_number(v, path, bound="")
-        except DipolarNavError as err:  # infinite, NaN, or an integer beyond any float
-            problems.append(str(err))
-            return None
-    if kind == "vector3" or (kind == "number_or_vector3" and not _is_number(v)):
-        if isinstance(v, list) and len(v) == 3 and not all(_is_number(x) for x in v):
-            i = next(i for i, x in enumerate(v) if not _is_number(x))
-            problems.append(f"{path}[{i}]: must be a number, got {_describe(v[i])}"
-                            f"{_angle_hint(path, v)}")
-            return None
-        if not isinstance(v, list) or len(v) != 3:
-            what = "a number or an array of 3 numbers" if kind == "number_or_vector3" else \
-                "an array of 3 numbers"
-            problems.append(f"{path}: must be {what}, got {_describe(v)}{_angle_hint(path, v)}")
-            return None
-        try:
-            return [check_number(x, path, bound="") for x in v]
-        except DipolarNavError:
-            problems.append(f"{path}: must be finite, got {[describe(x) for x in v]}")
-            return None
-    if kind == "number_or_vector3":
-        return _check("number", path, v, problems)
-    raise AssertionError(kind)
-
-
-def _describe(v: Any) -> str:
-    if isinstance(v, str):
-        return f"the string {v!r}"
-    if isinstance(v, bool):
-        return f"the boolean {str(v).lower()}"
-    if isinstance(v, list):
-        return f"an array of {len(v)}"
-    if isinstance(v, dict):
-        return "a table"
-    return describe(v)
-
-
-def _key_text(key: str) -> str:
-    """A key as TOML writes it: bare when it can be, else quoted (never a raw newline)."""
-    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
-
-
-def _unknown(table: dict, allowed, prefix: str, problems: list[str]) -> None:
-    for key in table:
-        if key not in allowed:
-            where = f"{prefix}{_key_text(key)}"
-            known = ", ".join(sorted(allowed))
-            problems.append(f"{where}: unknown key (allowed here: {known})")
-
-
+# -- reading -----------------------------------------------------------------------------
 def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenario:
-    """Build a :class:`Scenario` from the parsed contents of a scenario file.
+    """Build a :class:`Scenario` from the parsed contents of a scenario file, its vehicle
+    written the short way or its vehicles listed or generated.
+
+    Parameters
+    ----------
+    data : dict
+        Contents of a scenario file (:func:`read_scenario_data`, :func:`scenario_to_data` or
+        :func:`fleet_to_data`).
+    source : str
+        What to call ``data`` in the messages (a file name).
+
+    Returns
+    -------
+    Scenario
+        Its vehicles as written, or as the ``[fleet]`` generator makes them.
 
     Raises
     ------
     ScenarioError
-        One line per problem, each naming the key path.
+        One line per problem, each ``SOURCE: KEY.PATH: ...``.
     """
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source}: must be a table of keys, got {_describe(data)}")
+    form = form_of(data)
+    listed = form is LISTED
     problems: list[str] = []
-    names = [name for name in FORMAT if name]
-    _unknown(data, {*FORMAT[""], *names}, "", problems)
-    # Every table's structure first, then every value (an absent table takes its defaults).
-    tables = {"": data} | {name: _table(data, name, FORMAT[name], problems) or {}
-                           for name in names}
-    values = {name: _defaults(keys) | _read_table(tables[name], keys, _prefix(name), problems)
-              for name, keys in FORMAT.items()}
-    attitudes = {pose: _attitude(tables[pose], values[pose], pose, problems)
-                 for pose in ("start", "goal")}
+    names = [name for name in form.tables if name]
+    _unknown(data, {*form.tables[""], *names, *(_LISTED_KEYS if listed else ()),
+                    *(_SHORT_TABLES if listed else ())}, "", problems)
+    if listed:
+        _misplaced(data, problems)
+    kwargs = _read_table(data, form.tables[""], "", problems)
+    world = None
+    for name in names:
+        table = _table(data, name, form.tables[name], problems)
+        if table is None and listed:  # the classes' defaults (a generator's world)
+            continue
+        values = _read_table(table or {}, form.tables[name], f"{name}.", problems)
+        if name == "world":
+            world = _world(values, problems)
+        elif name in ("start", "goal"):
+            kwargs[name] = _pose(table or {}, values, form.tables[name], name, problems)
+        else:
+            kwargs |= {form.attribute(name, key): v for key, v in values.items()}
+    if listed:
+        vehicles, generator = _listed(data, problems)
+    else:
+        _one_vehicle(kwargs, problems)
     if problems:
         raise ScenarioError([f"{source}: {p}" for p in problems])
-
-    sim = values["simulation"]
-    # The World and Sphere rules (shared with the classes), named by key path here: without
-    # valid radii and centres there is no World to check the rest against.
-    world = _world(values["world"], problems)
-    world_ok = not problems
-    for pose in ("start", "goal"):  # Pose takes them as they are: check them here
-        _coordinates(values[pose]["position"], f"{pose}.position", problems)
-    positions_ok = world_ok and not problems
-    if not world_ok:
-        _rule(problems, check_length, values["vehicle"]["radius"], "vehicle.radius",
-              bound="non-negative")
-    heading_deg = sim["heading_tolerance_deg"]
-    if heading_deg is not None and heading_deg <= 0:
-        problems.append(f"simulation.heading_tolerance_deg: must be positive, got {heading_deg:g}")
-        heading_deg = None
-    for pose in ("start", "goal"):
-        _check_radians(values[pose]["attitude"], pose, problems)
-    if not positions_ok:
-        raise ScenarioError([f"{source}: {p}" for p in problems])
+    keys = form.file_keys if not listed or generator is None else \
+        _GENERATOR_KEYS | form.file_keys
     try:
-        scenario = Scenario(
-            world=world,
-            start=Pose(values["start"]["position"], attitudes["start"]),
-            goal=Pose(values["goal"]["position"], attitudes["goal"]),
-            vehicle_radius=values["vehicle"]["radius"],
-            field_kind=values["field"]["kind"], k=values["field"]["k"],
-            eps=values["field"]["eps"],
-            k_u=values["controller"]["k_u"], k_z=values["controller"]["k_z"],
-            k_phi=values["controller"]["k_phi"], law=values["controller"]["law"],
-            level_angle=values["controller"]["level_angle"], k_l=values["controller"]["k_l"],
-            approach_rate=values["controller"]["approach_rate"],
-            max_speed=values["vehicle"]["max_speed"], max_rates=values["vehicle"]["max_rates"],
-            duration=sim["duration"], time_step=sim["time_step"],
-            position_tolerance=sim["position_tolerance"],
-            heading_tolerance=None if heading_deg is None else math.radians(heading_deg),
-            stop_at_goal=sim["stop_at_goal"],
-            stall_window=sim["stall_window"], stall_tolerance=sim["stall_tolerance"],
-            name=values[""]["name"], description=values[""]["description"],
-            **{key: values[""][key] for key in ("sensing_radius", "Y", "X", "coordination")},
-        )
+        if not listed:
+            scenario = Scenario(world, **kwargs)
+        elif generator is None:
+            kwargs.setdefault("name", FLEET_FORMAT[""]["name"].default)
+            scenario = Scenario(world, vehicles, **kwargs)
+        else:
+            scenario = _generate(*generator, world, kwargs)
     except ScenarioError as err:
-        problems += [_file_key(p, _FILE_KEYS) for p in err.problems]
-    if problems:
-        raise ScenarioError([f"{source}: {p}" for p in problems])
+        raise ScenarioError([f"{source}: {_file_key(p, keys)}" for p in err.problems]) from None
     return scenario
 
 
-# -- the pieces of both readers (this one and dipolarnav.scenarios._fleet_file's) ---------------------
-def _prefix(table: str) -> str:
-    """The key-path prefix of a table's keys (none at the top level)."""
-    return f"{table}." if table else ""
+#: The tables of the short way: in a listed file, each vehicle's.
+_SHORT_TABLES = ("start", "goal", "vehicle")
 
 
-def _table(data: dict, name: str, keys: dict[str, Key], problems: list[str]) -> dict | None:
-    """``data[name]`` with its unknown keys reported; ``None`` if absent or not a table."""
-    if name not in data:
-        return None
-    table = data[name]
+def _misplaced(data: dict, problems: list[str]) -> None:
+    """A listed file's short-way tables: where each vehicle's go instead."""
+    for key in _SHORT_TABLES:
+        if key in data:
+            problems.append(f"{key}: not a key of a fleet file: each vehicle's start, goal and "
+                            f"radius go in its [[vehicles]] table (vehicles[i].{key})"
+                            if key != "vehicle" else
+                            "vehicle: not a key of a fleet file: each vehicle's radius goes in "
+                            "its [[vehicles]] table (vehicles[i].radius)")
+
+
+def _one_vehicle(kwargs: dict[str, Any], problems: list[str]) -> None:
+    """The short way's vehicle settings as :class:`Scenario` takes them: the heading
+    tolerance in radians, the radius checked where the world may be missing."""
+    if kwargs.get("vehicle_radius") is not None:
+        _rule(problems, check_length, kwargs["vehicle_radius"], "vehicle.radius",
+              bound="non-negative")
+    deg = kwargs.pop("heading_tolerance", None)
+    if deg is not None and deg <= 0:
+        problems.append(f"simulation.heading_tolerance_deg: must be positive, got {deg:g}")
+    elif deg is not None:
+        kwargs["heading_tolerance"] = math.radians(deg)
+
+
+def _listed(data: dict, problems: list[str]) -> tuple[tuple, tuple | None]:
+    """A listed file's vehicles, or its generator's name and arguments (``None``)."""
+    if "vehicles" in data and "fleet" in data:
+        problems.append("fleet: give the vehicles as [[vehicles]] tables or by a [fleet] "
+                        "generator, not both")
+        return (), None
+    if "fleet" in data:
+        return (), _generator(data, problems)
+    vehicles = _vehicles(data["vehicles"], problems)
+    if "world" not in data:
+        problems.append("world.radius: missing (required)")
+    return tuple(vehicles), None
+
+
+def _generator(data: dict, problems: list[str]) -> tuple[str, dict[str, Any]] | None:
+    """The ``[fleet]`` table's generator and its arguments (``None`` on a problem)."""
+    table = data["fleet"]
     if not isinstance(table, dict):
-        problems.append(f"{name}: must be a table, got {_describe(table)}")
+        problems.append(f"fleet: must be a table (generator = ..., and its keys), got "
+                        f"{_describe(table)}")
         return None
-    _unknown(table, keys, f"{name}.", problems)
-    return table
+    if "generator" not in table:
+        problems.append(f"fleet.generator: missing (required: one of "
+                        f"{', '.join(map(repr, GENERATORS))})")
+        return None
+    name = _check("string", "fleet.generator", table["generator"], problems)
+    if name is None:
+        return None
+    if name not in GENERATORS:
+        problems.append(f"fleet.generator: must be one of {', '.join(map(repr, GENERATORS))}, "
+                        f"got {name!r}")
+        return None
+    keys = GENERATOR_FORMATS[name]
+    allowed = {"generator", *keys}
+    for key in table:
+        if key not in allowed:
+            problems.append(f"fleet.{_key_text(key)}: unknown key for generator {name!r} "
+                            f"(allowed here: {', '.join(sorted(allowed))})")
+    values = _read_table({k: v for k, v in table.items() if k != "generator"}, keys, "fleet.",
+                         problems)
+    for key, v in values.items():
+        _bound(keys[key], f"fleet.{key}", v, problems)
+    _check_size(values, problems)
+    if name == "random" and "world" in data:
+        for key in _RANDOM_WORLD_KEYS:
+            if key in table:
+                problems.append(f"fleet.{key}: only without a [world] table (the random fleet "
+                                f"is drawn in the world given)")
+    _check_choice(keys, values, problems)
+    return name, values
 
 
-def _defaults(keys: dict[str, Key]) -> dict[str, Any]:
-    """Every key's default (``None`` for a required key: it is reported missing)."""
-    return {key: None if spec.default is _REQUIRED else copy.deepcopy(spec.default)
-            for key, spec in keys.items()}
-
-
-def _read_table(table: dict, keys: dict[str, Key], prefix: str,
-                problems: list[str]) -> dict[str, Any]:
-    """The values of the keys present in ``table`` (checked for type), and the required
-    ones reported missing. Absent keys are left out (:func:`_defaults`, or the classes'
-    defaults, apply)."""
-    values = {}
-    for key, spec in keys.items():
-        if key not in table:
-            if spec.default is _REQUIRED:
-                problems.append(f"{prefix}{key}: missing (required)")
+def _vehicles(items: Any, problems: list[str]) -> list[Vehicle | None]:
+    """The ``[[vehicles]]`` tables as :class:`Vehicle` (``None`` for one with problems)."""
+    if not isinstance(items, list):
+        problems.append(f"vehicles: must be an array of tables ([[vehicles]]), got "
+                        f"{_describe(items)}")
+        return []
+    if not items:
+        problems.append("vehicles: a fleet needs at least one vehicle")
+    out: list[Vehicle | None] = []
+    for i, item in enumerate(items):
+        where = f"vehicles[{i}]"
+        if not isinstance(item, dict):
+            problems.append(f"{where}: must be a table (start, goal, radius...), got "
+                            f"{_describe(item)}")
+            out.append(None)
             continue
-        if spec.kind == "obstacles":
-            values[key] = _obstacles(table[key], f"{prefix}{key}", problems)
-        else:
-            values[key] = _check(spec.kind, f"{prefix}{key}", table[key], problems)
-    return values
+        n = len(problems)
+        _unknown(item, {*VEHICLE_FORMAT, "start", "goal"}, f"{where}.", problems)
+        values = _read_table(item, VEHICLE_FORMAT, f"{where}.", problems)
+        poses = {}
+        for pose in ("start", "goal"):
+            if pose not in item:
+                problems.append(f"{where}.{pose}: missing (required: a table with a position)")
+            else:
+                poses[pose] = _vehicle_pose(item[pose], f"{where}.{pose}", problems)
+        if len(problems) > n:
+            out.append(None)
+            continue
+        try:
+            out.append(Vehicle(poses["start"], poses["goal"], **values))
+        except ScenarioError as err:
+            problems += [f"{where}.{p}" for p in err.problems]
+            out.append(None)
+    return out
 
 
-def _attitude(table: dict, values: dict[str, Any], path: str,
-              problems: list[str]) -> list[float] | None:
-    """A start or goal table's attitude in radians: ``attitude``, or ``attitude_deg``
-    converted; giving both is a problem."""
+def _vehicle_pose(table: Any, path: str, problems: list[str]) -> Pose | None:
+    """A listed vehicle's ``start`` or ``goal`` table as a :class:`Pose` (``None`` on
+    problems)."""
+    if not isinstance(table, dict):
+        problems.append(f"{path}: must be a table {{position = [x, y, z], attitude = [...]}}, "
+                        f"got {_describe(table)}")
+        return None
+    keys = POSE_FORMATS[path.rpartition(".")[2]]
+    n = len(problems)
+    _unknown(table, keys, f"{path}.", problems)
+    values = _read_table(table, keys, f"{path}.", problems)
+    return _pose(table, values, keys, path, problems, n)
+
+
+def _pose(table: dict, values: dict[str, Any], keys: dict[str, Key], path: str,
+          problems: list[str], n: int | None = None) -> Pose | None:
+    """A pose table's :class:`Pose`, from its values (read by ``keys``): the attitude in
+    radians (``attitude``, or ``attitude_deg`` converted; not both), angles beyond 4 pi
+    taken for degrees in the wrong key, the coordinates within the field's lengths. ``None``
+    on a problem since ``n`` problems (default: now), or without a position."""
+    n = len(problems) if n is None else n
     if "attitude" in table and "attitude_deg" in table:
         problems.append(f"{path}.attitude_deg: given together with {path}.attitude; give the "
                         f"angles once, in radians (attitude) or in degrees (attitude_deg)")
-    deg = values.get("attitude_deg")
-    return [math.radians(a) for a in deg] if deg is not None else \
-        values.get("attitude", [0.0, 0.0, 0.0])
-
-
-def _check_radians(rad: list[float] | None, path: str, problems: list[str]) -> None:
-    """Attitude angles beyond 4 pi radians are taken for degrees in the wrong key."""
+    deg, rad = values.get("attitude_deg"), values.get("attitude")
     if rad is not None and max(abs(a) for a in rad) > _MAX_RADIANS:
         problems.append(f"{path}.attitude: {rad} has an angle beyond 4 pi radians; if these "
                         f"are degrees, write attitude_deg")
+    position = values.get("position", keys["position"].default)
+    if position is None or position is _REQUIRED:  # reported: of a wrong type, or missing
+        return None
+    _coordinates(position, f"{path}.position", problems)
+    if len(problems) > n:
+        return None
+    attitude = [math.radians(a) for a in deg] if deg is not None else \
+        rad if rad is not None else [0.0, 0.0, 0.0]
+    return Pose(position, attitude)
 
 
 def _coordinates(xs: list[float] | None, path: str, problems: list[str]) -> None:
@@ -441,67 +376,59 @@ def _world(values: dict[str, Any], problems: list[str]) -> World | None:
     return World(values["radius"], obstacles)
 
 
-def _rule(problems: list[str], rule, value: Any, path: str, **options) -> None:
-    try:
-        rule(value, path, **options)
-    except DipolarNavError as err:
-        problems.append(str(err))
 
 
-# Scenario attribute names -> file key paths, so that messages name what the user wrote.
-_FILE_KEYS = {
-    "vehicle_radius": "vehicle.radius", "k": "field.k", "eps": "field.eps",
-    "field_kind": "field.kind",
-    "k_u": "controller.k_u", "k_z": "controller.k_z", "k_phi": "controller.k_phi",
-    "law": "controller.law", "level_angle": "controller.level_angle", "k_l": "controller.k_l",
-    "approach_rate": "controller.approach_rate",
-    "max_speed": "vehicle.max_speed", "max_rates": "vehicle.max_rates",
-    "stop_at_goal": "simulation.stop_at_goal",
-    "duration": "simulation.duration", "time_step": "simulation.time_step",
-    "position_tolerance": "simulation.position_tolerance",
-    "heading_tolerance": "simulation.heading_tolerance_deg",
-    "stall_window": "simulation.stall_window", "stall_tolerance": "simulation.stall_tolerance",
-}
+def _bound(spec: Key, path: str, v: Any, problems: list[str]) -> None:
+    """The rule on a generator's value alone (its own function checks the rest)."""
+    if v is None or spec.kind not in ("integer", "number"):
+        return
+    if spec.bound == "positive" and v <= 0:
+        problems.append(f"{path}: must be positive, got {v:g}")
+    elif spec.bound == "non-negative" and v < 0:
+        problems.append(f"{path}: must be non-negative, got {v:g}")
 
 
-def _file_key(problem: str, file_keys: dict[str, str]) -> str:
-    """A class's line (``k_u: must be ...``) named by the file's key path
-    (``controller.k_u: must be ...``), by ``file_keys``: attribute -> key path."""
-    key, sep, rest = problem.partition(":")
-    base, bracket, index = key.partition("[")
-    if base in file_keys:
-        return f"{file_keys[base]}{bracket}{index}{sep}{rest}"
-    return problem
+def _check_size(values: dict[str, Any], problems: list[str]) -> None:
+    """A generator's number of vehicles within :data:`MAX_VEHICLES` (before any is made)."""
+    counts = [values.get(key) for key in ("n", "streams", "per_stream")]
+    if any(not isinstance(c, int) for c in counts if c is not None):
+        return
+    if values.get("n") is not None:
+        total, what = values["n"], "fleet.n"
+    elif values.get("streams") is not None and values.get("per_stream") is not None:
+        total, what = values["streams"] * values["per_stream"], "fleet.per_stream"
+    else:
+        return
+    if total > MAX_VEHICLES:
+        product = " (with fleet.streams)" if what == "fleet.per_stream" else ""
+        problems.append(f"{what}: must make at most {MAX_VEHICLES:,} vehicles{product} (each is "
+                        f"checked and held as a Python object), got {describe(total)}")
 
 
-def _obstacles(v: Any, path: str, problems: list[str]) -> list[tuple[list[float], float]]:
-    if not isinstance(v, list):
-        problems.append(f"{path}: must be an array of tables, got {_describe(v)}")
-        return []
-    out = []
-    for i, item in enumerate(v):
-        where = f"{path}[{i}]"
-        if not isinstance(item, dict):
-            problems.append(f"{where}: must be a table {{center = [x, y, z], radius = r}}, "
-                            f"got {_describe(item)}")
-            continue
-        _unknown(item, OBSTACLE_FORMAT, f"{where}.", problems)
-        n = len(problems)
-        for key in OBSTACLE_FORMAT:
-            if key not in item:
-                problems.append(f"{where}.{key}: missing (required)")
-        if len(problems) > n:
-            continue
-        c = _check("vector3", f"{where}.center", item["center"], problems)
-        r = _check("number", f"{where}.radius", item["radius"], problems)
-        if c is not None and r is not None:
-            out.append((c, r))
-    return out
+def _check_choice(keys: dict[str, Key], values: dict[str, Any], problems: list[str]) -> None:
+    for key, v in values.items():
+        choices = keys[key].choices
+        if choices and v is not None and v not in choices:
+            problems.append(f"fleet.{key}: must be one of {', '.join(map(repr, choices))}, "
+                            f"got {v!r}")
 
 
-def _is_fleet_data(data: Any) -> bool:
-    """Whether parsed TOML contents are a fleet file (``[[vehicles]]`` or ``[fleet]``)."""
-    return isinstance(data, dict) and ("vehicles" in data or "fleet" in data)
+def _generate(name: str, values: dict[str, Any], world: World | None,
+              fleet: dict[str, Any]) -> Scenario:
+    """The generator's fleet (its own defaults for the keys the file leaves out)."""
+    args = dict(values)
+    if name == "antipodal":
+        return antipodal(args.pop("n"), world=world, **args, **fleet)
+    if name == "crossing":
+        return crossing(args.pop("streams"), args.pop("per_stream"), world=world, **args,
+                        **fleet)
+    if "elevation_deg" in args:
+        lo, hi = args.pop("elevation_deg")
+        if not -90.0 < lo <= hi < 90.0:
+            raise ScenarioError(f"elevation: must lie strictly between -90 and 90 degrees "
+                                f"with low <= high, got {[lo, hi]}")
+        args["elevation"] = (math.radians(lo), math.radians(hi))
+    return random_fleet(args.pop("seed"), args.pop("n"), world=world, **args, **fleet)
 
 
 def read_scenario_data(path: str | Path) -> dict[str, Any]:
@@ -517,129 +444,63 @@ def read_scenario_data(path: str | Path) -> dict[str, Any]:
     return parse_toml(read_text_file(path), source=str(path))
 
 
-#: Largest scenario, fleet or sweep file read (a fleet of 100 000 vehicles listed is ~30 MB).
-MAX_FILE_BYTES = 256 * 2**20
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a TOML scenario file: one vehicle, or a fleet.
 
+    The format (every table and key, its unit and default) is documented in
+    docs/scenario-files.md and defined in :mod:`dipolarnav.scenarios._format`;
+    ``examples/paper.toml`` is the paper's scenario. A file with ``[[vehicles]]`` tables or
+    a ``[fleet]`` generator lists or makes its vehicles (docs/fleet.md,
+    :data:`dipolarnav.fleet.FLEET_FORMAT`; ``examples/fleet_antipodal.toml``).
 
-def read_text_file(path: Path) -> str:
-    """The text of a scenario, fleet or sweep file: a regular file (not a device such as
-    ``/dev/zero``, nor a folder) of at most :data:`MAX_FILE_BYTES`, in UTF-8 (a byte-order
-    mark is allowed and dropped).
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    Scenario
+        One vehicle's (written the short way), or a fleet's (its vehicles listed or
+        generated).
 
     Raises
     ------
     ScenarioError
-        One line: no such file, not a regular file, too large, or not readable as UTF-8.
+        If the file cannot be read, is not valid TOML, or describes an invalid scenario
+        (one line per problem, each naming the key path).
+
+    Examples
+    --------
+    >>> import dipolarnav as dn
+    >>> dn.load_scenario("examples/paper.toml").name
+    'paper'
+    >>> swap = dn.load_scenario("examples/fleet_antipodal.toml")
+    >>> type(swap).__name__, swap.n
+    ('Scenario', 8)
     """
-    path = Path(path)
-    try:
-        info = path.stat()
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such file") from None
-    except (OSError, ValueError) as err:
-        raise ScenarioError(f"{path}: cannot be read ({getattr(err, 'strerror', None) or err})") \
-            from None
-    import stat
-
-    if not stat.S_ISREG(info.st_mode):
-        what = "a folder" if stat.S_ISDIR(info.st_mode) else "a device, pipe or socket"
-        raise ScenarioError(f"{path}: not a regular file ({what}); give a .toml file")
-    if info.st_size > MAX_FILE_BYTES:
-        raise ScenarioError(f"{path}: {info.st_size / 2**20:.0f} MiB, larger than a scenario, "
-                            f"fleet or sweep file may be ({MAX_FILE_BYTES // 2**20} MiB)")
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read(MAX_FILE_BYTES + 1)
-        if len(data) > MAX_FILE_BYTES:
-            raise ScenarioError(f"{path}: larger than a scenario, fleet or sweep file may be "
-                                f"({MAX_FILE_BYTES // 2**20} MiB)")
-        return data.decode("utf-8-sig")
-    except (OSError, UnicodeDecodeError) as err:
-        raise ScenarioError(f"{path}: cannot be read ({err})") from None
+    if not isinstance(path, str | Path):
+        raise TypeError(f"load_scenario() takes the path of a TOML file, got "
+                        f"{type(path).__name__}; for the built-in scenario use "
+                        f"dn.scenarios.paper()")
+    return parse_scenario(read_scenario_data(path), source=str(path))
 
 
-#: Deepest nesting of tables and arrays a scenario or sweep file may have (a scenario needs
-#: four: world, obstacles, obstacles[i], center); deeper data is refused before anything
-#: recurses on it.
-MAX_TOML_DEPTH = 16
-
-
-def parse_toml(text: str, *, source: str) -> dict[str, Any]:
-    """``tomllib.loads(text)``, with every failure one :class:`ScenarioError` line.
-
-    Besides invalid TOML, that is data nested deeper than :data:`MAX_TOML_DEPTH` (or so deep
-    that the TOML reader itself runs out of recursion).
-    """
-    try:
-        data = tomllib.loads(text.removeprefix("\ufeff"))
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{source}: not valid TOML: {err}") from None
-    except ValueError:  # an integer of more digits than Python converts (4300)
-        raise ScenarioError(_huge_integer(text, source)) from None
-    except RecursionError:
-        raise ScenarioError(f"{source}: not valid TOML here: tables or arrays nested too deeply "
-                            f"(at most {MAX_TOML_DEPTH} levels)") from None
-    _check_depth(data, source)
-    return data
-
-
-def _huge_integer(text: str, source: str) -> str:
-    """The line for a TOML integer of more digits than Python converts, naming its key."""
-    limit = sys.get_int_max_str_digits() if hasattr(sys, "get_int_max_str_digits") else 4300
-    for number, line in enumerate(text.splitlines(), 1):
-        match = re.search(r"[0-9_]{" + str(limit + 1) + ",}", line)
-        if match:
-            key = line[:match.start()].rstrip(" \t=[{,+-").strip()
-            key = key.rsplit(",", 1)[-1].rsplit("{", 1)[-1].strip() or "a value"
-            digits = sum(c.isdigit() for c in match.group())
-            where = source if source.startswith("--set") else f"{source}: line {number}: {key}"
-            return (f"{where}: an integer of {digits} digits, more than the {limit} that "
-                    f"Python converts (no key takes a number so large)")
-    return f"{source}: an integer of more than {limit} digits (no key takes a number so large)"
-
-
-def _check_depth(data: Any, source: str) -> None:
-    """Refuse nesting deeper than MAX_TOML_DEPTH, without recursing."""
-    level = [data]
-    for _ in range(MAX_TOML_DEPTH + 1):
-        level = [v for item in level
-                 for v in (item.values() if isinstance(item, dict) else item)
-                 if isinstance(v, dict | list)]
-        if not level:
-            return
-    raise ScenarioError(f"{source}: tables or arrays nested more than {MAX_TOML_DEPTH} levels "
-                        f"deep (a scenario needs 4)")
-
-
-def _string(text: str) -> str:
-    """A TOML basic string (JSON's escapes are valid TOML)."""
-    return json.dumps(text, ensure_ascii=False)
-
-
-def _value(v: Any) -> str:
-    if isinstance(v, str):
-        return _string(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):  # counts (fleet.n, seeds) stay integers: a float there is refused
-        return str(v)
-    return repr(float(v))
-
-
-def bound_value(v: float | str | None) -> float | str:
-    """A bound as a file writes it: the number, ``"auto"``, or ``inf`` for none."""
-    if v is None:
-        return math.inf
-    return v if isinstance(v, str) else float(v)
+# -- writing ---------------------------------------------------------------------------
 
 
 def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
-    """The scenario as the contents of a scenario file (nested dicts of plain values).
+    """The scenario as the contents of a scenario file (nested dicts of plain values): one
+    vehicle the short way, more listed (:func:`fleet_to_data`).
 
     ``parse_scenario(scenario_to_data(s)) == s``; :func:`apply_overrides` edits it.
     """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario_to_data() takes a Scenario, got {type(scenario).__name__}")
+    return fleet_to_data(scenario) if scenario.n > 1 else _short_data(scenario)
+
+
+def _short_data(scenario: Scenario) -> dict[str, Any]:
+    """One vehicle's scenario the short way."""
     s = scenario
     data: dict[str, Any] = {"name": s.name}
     if s.description:
@@ -679,6 +540,58 @@ def scenario_to_data(scenario: Scenario) -> dict[str, Any]:
     return data
 
 
+# -- writing ----------------------------------------------------------------------------
+def fleet_to_data(fleet: Scenario) -> dict[str, Any]:
+    """The fleet as the contents of a fleet file, every vehicle listed (nested dicts of
+    plain values): ``parse_fleet(fleet_to_data(f)) == f``.
+
+    A generated fleet is written as its vehicles, so the file says exactly what was run.
+    """
+    if not isinstance(fleet, Scenario):
+        raise TypeError(f"fleet_to_data() takes a Scenario, got {type(fleet).__name__}")
+    unwritten = [f"{key} = {getattr(fleet, key)!r}" for key, default in
+                 (("heading_tolerance", None), ("stall_tolerance", STALL_TOLERANCE))
+                 if getattr(fleet, key) != default]
+    if unwritten:
+        raise ScenarioError(f"{unwritten[0].partition(' ')[0]}: a fleet file has no key for it "
+                            f"(one vehicle's; the fleet engines do not use it), so "
+                            f"{unwritten[0]} cannot be written as a fleet file")
+    f = fleet
+    data: dict[str, Any] = {"name": f.name}
+    if f.description:
+        data["description"] = f.description
+    data |= {"sensing_radius": float(f.sensing_radius), "Y": float(f.Y),
+             "X": f.X if isinstance(f.X, str) else float(f.X),
+             "coordination": f.coordination}
+    data["world"], data["field"] = world_data(f.world), field_data(f)
+    data["controller"] = {"k_u": float(f.k_u), "k_z": float(f.k_z),
+                          "k_phi": [float(x) for x in f.k_phi], "law": f.law,
+                          "level_angle": float(f.level_angle), "k_l": float(f.k_l)}
+    if f.max_speed != FLEET_FORMAT["controller"]["max_speed"].default:
+        data["controller"]["max_speed"] = bound_value(f.max_speed)
+    if f.approach_rate != FLEET_FORMAT["controller"]["approach_rate"].default:
+        data["controller"]["approach_rate"] = bound_value(f.approach_rate)
+    if f.max_rates is not None:
+        data["controller"]["max_rates"] = [float(x) for x in f.max_rates]
+    data["simulation"] = {"duration": float(f.duration), "time_step": float(f.time_step),
+                          "position_tolerance": float(f.position_tolerance),
+                          "stall_window": float(f.stall_window)}
+    if not f.stop_at_goal:
+        data["simulation"]["stop_at_goal"] = False
+    vehicles = []
+    for v in f.vehicles:
+        item: dict[str, Any] = {"radius": float(v.radius)}
+        for key in ("k_u", "k_z"):
+            if getattr(v, key) is not None:
+                item[key] = float(getattr(v, key))
+        if v.k_phi is not None:
+            item["k_phi"] = [float(x) for x in v.k_phi]
+        item["start"], item["goal"] = pose_data(v.start), pose_data(v.goal)
+        vehicles.append(item)
+    data["vehicles"] = vehicles
+    return data
+
+
 def world_data(world: World) -> dict[str, Any]:
     """The ``[world]`` table of a world (of either format)."""
     return {"radius": float(world.radius), "obstacles": [
@@ -699,88 +612,58 @@ def field_data(scenario) -> dict[str, Any]:
             "eps": float(scenario.eps)}
 
 
-def data_to_toml(data: dict[str, Any], tables: dict[str, dict[str, Key]] | None = None) -> str:
-    """Scenario- or fleet-file contents (as :func:`scenario_to_data` or
-    :func:`dipolarnav.fleet.fleet_to_data` gives them) as a TOML document.
+def scenario_to_toml(scenario: Scenario) -> str:
+    """The scenario as a TOML document that :func:`load_scenario` reads back exactly: one
+    vehicle the short way (``[start]``, ``[goal]``, ``[vehicle]``; a fleet's settings such as
+    ``sensing_radius`` at the top, only where they are not their defaults), more with every
+    vehicle listed (:func:`fleet_to_toml`)."""
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario_to_toml() takes a Scenario, got "
+                        f"{type(scenario).__name__}")
+    data = scenario_to_data(scenario)
+    return data_to_toml(data, form_of(data).tables)
 
-    ``tables`` is the format whose tables are written in order (default :data:`FORMAT`;
-    a fleet's :data:`~dipolarnav.fleet.FLEET_FORMAT`); a ``[fleet]`` generator table and
-    ``[[vehicles]]`` tables follow them.
+
+def fleet_to_toml(fleet: Scenario) -> str:
+    """The scenario as a TOML document that :func:`load_scenario` reads back exactly, every
+    vehicle listed (one vehicle too).
+
+    Parameters
+    ----------
+    fleet : Scenario
+
+    Returns
+    -------
+    str
+        Every vehicle as a ``[[vehicles]]`` table (``start.position = [...]``...).
+
+    Raises
+    ------
+    TypeError
+        For anything but a :class:`Scenario`.
     """
-    tables = FORMAT if tables is None else tables
-    lines = [f"{key} = {_value(data[key])}" for key in tables[""]
-             if key in data and data[key] is not None]
-    for table in tables:
-        if not table or table not in data:
-            continue
-        lines += ["", f"[{table}]"]
-        lines += [f"{key} = {_value(v)}" for key, v in data[table].items() if key != "obstacles"]
-        for o in data[table].get("obstacles", []) if table == "world" else []:
-            lines += ["", "[[world.obstacles]]"]
-            lines += [f"{key} = {_value(v)}" for key, v in o.items()]
-    if "fleet" in data:
-        lines += ["", "[fleet]"] + [f"{key} = {_value(v)}" for key, v in data["fleet"].items()]
-    for item in data.get("vehicles", []):
-        lines += ["", "[[vehicles]]"]
-        for key, v in item.items():  # start and goal as dotted keys: start.position = ...
-            pairs = [(f"{key}.{k}", x) for k, x in v.items()] if isinstance(v, dict) \
-                else [(key, v)]
-            lines += [f"{k} = {_value(x)}" for k, x in pairs]
-    return "\n".join(lines) + "\n"
+    return data_to_toml(fleet_to_data(fleet), FLEET_FORMAT)
 
 
-# -- overrides: --set key.path=value, and the parameters of a sweep ------------------------
-# Of both formats: [table.]key, or an item of an array of tables, [table.]key[i], and its
-# key (and a key of one of its tables: vehicles[i].start.position).
-_PATH = re.compile(r"^(?:(?P<table>[a-z_]+)\.)?(?P<key>[A-Za-z_]+)"
-                   r"(?:\[(?P<index>\d+)\](?:\.(?P<item>[a-z_]+)(?:\.(?P<sub>[a-z_]+))?)?)?$")
-# Keys that name the same value in two forms: setting one removes the other.
-_ALTERNATIVES = {"attitude": "attitude_deg", "attitude_deg": "attitude"}
-
-#: The key paths of a scenario file, by table (``""``: the top level; ``[i]``: an item of an
-#: array of tables). The fleet format's are :data:`dipolarnav.scenarios._fleet_file.FLEET_PATHS`,
-#: whose items also have tables of their own (a dict of keys in place of a :class:`Key`).
-PATHS: dict[str, dict[str, Any]] = {**FORMAT, "world.obstacles[i]": OBSTACLE_FORMAT}
+# -- key paths and overrides: --set KEY.PATH=VALUE, and the parameters of a sweep ------------
+def key_paths(*, listed: bool = False) -> list[str]:
+    """Every key path of a scenario file (``field.k``, ``world.obstacles[i].radius`` ...):
+    of one vehicle written the short way, or of the vehicles ``listed`` or generated
+    (``sensing_radius``, ``fleet.n``, ``vehicles[i].start.position`` ...)."""
+    return paths_of((LISTED if listed else SHORT).paths)
 
 
-def paths_of(paths: dict[str, dict[str, Any]]) -> list[str]:
-    """Every key path of ``paths`` (:data:`PATHS` or the fleet's), in order."""
-    out = []
-    for table, keys in paths.items():
-        for key, spec in keys.items():
-            path = f"{_prefix(table)}{key}"
-            out += [f"{path}.{k}" for k in spec] if isinstance(spec, dict) else [path]
-    return out
+def fleet_key_paths() -> list[str]:
+    """Every key path of a file that lists or generates its vehicles
+    (:func:`key_paths` with ``listed=True``)."""
+    return key_paths(listed=True)
 
 
-def key_paths() -> list[str]:
-    """Every key path a scenario file has (``field.k``, ``world.obstacles[i].radius`` ...)."""
-    return paths_of(PATHS)
-
-
-def check_path(path: str, paths: dict[str, dict[str, Any]], what: str = "") -> None:
-    """Raise :class:`ScenarioError` unless ``path`` names a key of ``paths`` (``what``:
-    the format, in the message)."""
-    m = _PATH.match(path)
-    ok = False
-    if m is not None:
-        table, key, index = m.group("table") or "", m.group("key"), m.group("index")
-        item, sub = m.group("item"), m.group("sub")
-        items = paths.get(f"{_prefix(table)}{key}[i]")
-        if index is None:
-            ok = key in paths.get(table, ())
-        elif items is not None:
-            spec = items.get(item)
-            ok = item is None or (isinstance(spec, dict) and (sub is None or sub in spec)) \
-                or (spec is not None and sub is None)
-    if not ok:
-        raise ScenarioError(f"{path}: unknown key path{what} (key paths are "
-                            f"{', '.join(paths_of(paths))})")
-
-
-def check_key_path(path: str) -> None:
-    """Raise :class:`ScenarioError` unless ``path`` names a key of the scenario format."""
-    check_path(path, PATHS)
+def check_key_path(path: str, *, listed: bool = False) -> None:
+    """Raise :class:`ScenarioError` unless ``path`` names a key of the form
+    (:func:`key_paths`)."""
+    form = LISTED if listed else SHORT
+    check_path(path, form.paths, form.what)
 
 
 def apply_overrides(data: dict[str, Any], overrides) -> dict[str, Any]:
@@ -789,73 +672,25 @@ def apply_overrides(data: dict[str, Any], overrides) -> dict[str, Any]:
     Parameters
     ----------
     data : dict
-        Contents of a scenario file (``tomllib.load``, or :func:`scenario_to_data`).
+        Contents of a scenario file (:func:`read_scenario_data`, :func:`scenario_to_data`).
     overrides : mapping or iterable of (str, value)
-        Key paths such as ``"field.k"``, ``"start.attitude_deg"`` or
-        ``"world.obstacles[1].radius"``, and their new values. Setting one of ``attitude``
-        and ``attitude_deg`` removes the other. Values are checked when the result is
-        parsed (:func:`parse_scenario`), as a file's are.
+        Key paths of the file's form (:func:`key_paths`) such as ``"field.k"``,
+        ``"start.attitude_deg"``, ``"world.obstacles[1].radius"``, ``"fleet.n"`` or
+        ``"vehicles[3].start.position"``, and their new values. Setting one of ``attitude``
+        and ``attitude_deg`` removes the other. Values are checked when the result is parsed
+        (:func:`parse_scenario`), as a file's are.
+
+    Returns
+    -------
+    dict
 
     Raises
     ------
     ScenarioError
-        For a key path that the format does not have, or an obstacle index out of range.
+        For a key path that the file's form does not have, or an obstacle or vehicle index
+        that the file does not have.
     """
-    return override(data, overrides, check_key_path)
-
-
-def override(data: dict[str, Any], overrides, check) -> dict[str, Any]:
-    """:func:`apply_overrides` with the key paths checked by ``check`` (the scenario
-    format's :func:`check_key_path` or the fleet format's)."""
-    out = copy.deepcopy(data)
-    items = overrides.items() if hasattr(overrides, "items") else overrides
-    if isinstance(items, str) or not hasattr(items, "__iter__"):
-        raise DipolarNavError(f"overrides: must be (key path, value) pairs, got {describe(items)}")
-    items = list(items)
-    if not all(isinstance(i, tuple | list) and len(i) == 2 and isinstance(i[0], str)
-               for i in items):
-        raise DipolarNavError("overrides: must be (key path, value) pairs, such as "
-                              "[(\"field.k\", 6.0)]")
-    problems = []
-    for path, value in items:
-        try:
-            check(path)
-        except ScenarioError as err:
-            problems += err.problems
-            continue
-        m = _PATH.match(path)
-        table, key, index = m.group("table") or "", m.group("key"), m.group("index")
-        item, sub = m.group("item"), m.group("sub")
-        target = out if not table else out.setdefault(table, {})
-        if not isinstance(target, dict):
-            problems.append(f"{table}: must be a table, got {_describe(target)}")
-            continue
-        if index is not None:
-            entries = target.get(key, [])
-            i = int(index)
-            if not isinstance(entries, list) or i >= len(entries):
-                n = len(entries) if isinstance(entries, list) else 0
-                what = "the world has" if key == "obstacles" else "the file lists"
-                hint = ("; its vehicles come from [fleet] generator" if key == "vehicles"
-                        and "fleet" in out else "")
-                problems.append(f"{path}: no {key[:-1]} {i} ({what} {n}{hint})")
-                continue
-            if item is None:
-                entries[i] = copy.deepcopy(value)
-                continue
-            if not isinstance(entries[i], dict):
-                continue  # the parser names it
-            target, key = entries[i], item
-            if sub is not None:
-                target, key = target.setdefault(item, {}), sub
-                if not isinstance(target, dict):
-                    continue  # the parser names it
-        target[key] = copy.deepcopy(value)
-        if key in _ALTERNATIVES:
-            target.pop(_ALTERNATIVES[key], None)
-    if problems:
-        raise ScenarioError(problems)
-    return out
+    return override(data, overrides, _checker(data))
 
 
 def parse_with_settings(data: dict[str, Any], settings, *, source: str = "scenario") -> Scenario:
@@ -866,14 +701,15 @@ def parse_with_settings(data: dict[str, Any], settings, *, source: str = "scenar
     data : dict
         Contents of a scenario file (:func:`read_scenario_data`, or :func:`scenario_to_data`).
     settings : iterable of str
-        Assignments ``KEY.PATH=VALUE`` (:func:`parse_assignment`), applied in order.
+        Assignments ``KEY.PATH=VALUE``, applied in order (values read as TOML values, or
+        else taken as bare strings: ``coordination=none``).
     source : str
         What to call ``data`` in the messages (a file name).
 
     Returns
     -------
     Scenario
-        The scenario of one vehicle, the assignments applied.
+        :func:`parse_scenario`'s, of the file's contents as the assignments leave them.
 
     Raises
     ------
@@ -882,38 +718,13 @@ def parse_with_settings(data: dict[str, Any], settings, *, source: str = "scenar
         assignment set, is named ``--set KEY``; the file's own problems are named
         ``SOURCE: KEY``.
     """
-    return with_settings(data, settings, source, check_key_path, parse_scenario)
+    return with_settings(data, settings, source, _checker(data), parse_scenario)
 
 
-def with_settings(data: dict[str, Any], settings, source: str, check, parse):
-    """:func:`parse_with_settings` with the key paths checked by ``check`` and the result
-    parsed by ``parse`` (the scenario format's, or the fleet format's)."""
-    overrides, problems = [], []
-    for text in check_strings(settings, "settings"):
-        try:
-            overrides.append(_assignment(text, check))
-        except ScenarioError as err:
-            problems += [p if p.startswith("--set ") else f"--set {p}" for p in err.problems]
-    if problems:
-        raise ScenarioError(problems)
-    try:
-        data = override(data, overrides, check)
-    except ScenarioError as err:
-        raise ScenarioError([f"--set {p}" for p in err.problems]) from None
-    try:
-        return parse(data, source=source)
-    except ScenarioError as err:
-        paths = [path for path, _ in overrides]
-        raise ScenarioError([_name_setting(p, source, paths) for p in err.problems]) from None
-
-
-def _name_setting(problem: str, source: str, paths: list[str]) -> str:
-    """``SOURCE: field.k: ...`` -> ``--set field.k: ...`` when --set field.k gave the value."""
-    rest = problem.removeprefix(f"{source}: ")
-    key = rest.partition(":")[0]
-    if any(key == p or key.startswith((f"{p}[", f"{p}.")) for p in paths):
-        return f"--set {rest}"
-    return problem
+def _checker(data: Any):
+    """The key-path check of ``data``'s form."""
+    listed = is_fleet_data(data)
+    return lambda path: check_key_path(path, listed=listed)
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:
@@ -923,108 +734,86 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     Raises
     ------
     ScenarioError
-        Without ``=``, or for a key path that the format does not have.
+        Without ``=``, or for a key path that the short way does not have.
     """
     return _assignment(text, check_key_path)
 
 
-def _assignment(text: str, check_path) -> tuple[str, Any]:
-    """:func:`parse_assignment` with the key paths checked by ``check_path`` (the single
-    format's or the fleet format's)."""
-    path, sep, value = text.partition("=")
-    path = path.strip()
-    if not sep or not path:
-        raise ScenarioError(f"--set {text}: must be KEY.PATH=VALUE, such as field.k=6")
-    check_path(path)
-    value = value.strip()
-    try:
-        parsed = parse_toml(f"v = {value}", source=f"--set {path}")["v"]
-    except ScenarioError as err:
-        if "nested" in str(err) or "digits" in str(err):
-            raise
-        parsed = value
-    return path, parsed
+# -- JSON Schema ------------------------------------------------------------------------------
+def json_schema() -> dict[str, Any]:
+    """A JSON Schema (draft 2020-12) of the scenario format, generated from its tables
+    (:data:`~dipolarnav.scenarios._format.FORMAT` for one vehicle written the short way,
+    :data:`dipolarnav.fleet.FLEET_FORMAT` for the vehicles listed or generated: a document
+    is one of the two, ``$defs/scenario`` or ``$defs/fleet``).
 
+    It checks structure and types: no unknown keys, required keys, arrays of 3 numbers,
+    positive or non-negative numbers, the field kinds, attitude angles within 4 pi radians,
+    and not both ``attitude`` and ``attitude_deg``. Rules that relate several values
+    (obstacles disjoint and inside the workspace, start and goal in free space, the time step
+    within the duration) and finiteness (JSON has no NaN) are beyond JSON Schema;
+    :func:`load_scenario` checks everything. ``docs/scenario.schema.json`` is this,
+    written by ``dipolarnav schema --out docs/scenario.schema.json``.
 
-# -- JSON Schema of the format, generated from FORMAT --------------------------------------
-SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
-
-
-def _number_schema(spec: Key) -> dict[str, Any]:
-    schema: dict[str, Any] = {"type": "number"}
-    if spec.bound == "positive":
-        schema["exclusiveMinimum"] = 0
-    elif spec.bound == "non-negative":
-        schema["minimum"] = 0
-    if spec.unit == "rad" and spec.kind == "vector3":  # attitudes (the reader's 4 pi rule)
-        schema |= {"minimum": -_MAX_RADIANS, "maximum": _MAX_RADIANS}
+    Returns
+    -------
+    dict
+        The schema, ready for ``json.dumps``.
+    """
+    schema: dict[str, Any] = {
+        "$schema": SCHEMA_DIALECT,
+        "title": "dipolarnav scenario file",
+        "description": (
+            "A dipolarnav scenario (TOML, read as JSON-like data): workspace, obstacles, "
+            "vehicle, start and goal poses, field, controller gains and simulation settings; "
+            "or a fleet: the same world, field, controller and simulation tables, the fleet's "
+            "sensing_radius, Y, X and coordination, and [[vehicles]] tables (start, goal, "
+            "radius, own gains) or a [fleet] generator (antipodal, crossing, random). "
+            "Lengths are in any one unit; angles in radians (attitude) or degrees (keys ending "
+            "in _deg). This schema covers structure and types only: the rules that relate "
+            "several values (obstacles disjoint and inside the workspace with room for the "
+            "vehicle, start and goal in free space, time_step within duration; for a fleet "
+            "also vehicles overlapping at the start, goals closer than the sum of the radii, a "
+            "sensing radius not larger than two vehicles) and finite "
+            "numbers are beyond JSON Schema; 'dipolarnav validate FILE' checks them all. "
+            "Generated from dipolarnav's FORMAT by 'dipolarnav schema'."),
+    }
+    single, fleet = _short_schema(), _listed_schema()
+    single["title"], fleet["title"] = "one vehicle", "a fleet"
+    schema["oneOf"] = [{"$ref": "#/$defs/scenario"}, {"$ref": "#/$defs/fleet"}]
+    schema["$defs"] = {"scenario": single, "fleet": fleet}
     return schema
 
 
-def _key_schema(spec: Key) -> dict[str, Any]:
-    unit = f" [{spec.unit}]" if spec.unit else ""
-    schema: dict[str, Any] = {"description": spec.doc + unit}
-    vector = {"type": "array", "items": _number_schema(spec), "minItems": 3, "maxItems": 3}
-    if spec.kind == "string":
-        schema["type"] = "string"
-        if spec.choices:
-            schema["enum"] = list(spec.choices)
-        if spec.bound == "non-empty":
-            schema["minLength"] = 1
-    elif spec.kind == "number":
-        schema |= _number_schema(spec)
-    elif spec.kind == "boolean":
-        schema["type"] = "boolean"
-    elif spec.kind == "integer":
-        schema |= _number_schema(spec) | {"type": "integer"}
-    elif spec.kind == "vector2":  # a range [low, high]
-        schema |= vector | {"minItems": 2, "maxItems": 2}
-    elif spec.kind == "vector3":
-        schema |= vector
-    elif spec.kind == "number_or_vector3":
-        schema["oneOf"] = [_number_schema(spec), vector]
-    elif spec.kind == "number_or_auto":
-        schema["oneOf"] = [_number_schema(spec), {"const": AUTO}]
-    elif spec.kind == "bound":
-        schema |= _number_schema(spec)  # inf (no bound) is a JSON number in TOML's reading
-    elif spec.kind == "bound_or_auto":
-        schema["oneOf"] = [_number_schema(spec), {"const": AUTO}]
-    elif spec.kind == "obstacles":
-        schema |= {"type": "array", "items": _table_schema(OBSTACLE_FORMAT)}
-    else:
-        raise AssertionError(spec.kind)
-    if spec.default is not _REQUIRED and spec.default is not None:
-        schema["default"] = spec.default
-    return schema
+def json_schema_text() -> str:
+    """:func:`json_schema` as the text of ``docs/scenario.schema.json`` (indented JSON)."""
+    return json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n"
 
 
-def format_schema(tables: dict[str, dict[str, Key]]) -> dict[str, Any]:
-    """The JSON Schema of a format's top-level keys and its tables (:data:`FORMAT`, or a
-    fleet's)."""
-    schema = _table_schema(tables[""])
-    for name, keys in tables.items():
-        if name:
-            schema["properties"][name] = _table_schema(keys)
-    return schema
-
-
-def scenario_schema() -> dict[str, Any]:
-    """The JSON Schema of a scenario file (:func:`dipolarnav.json_schema` holds it beside
-    the fleet's)."""
+def _short_schema() -> dict[str, Any]:
+    """The schema of a file of one vehicle written the short way."""
     schema = format_schema(FORMAT)
     schema["required"] = [name for name, keys in FORMAT.items()
                           if name and any(spec.default is _REQUIRED for spec in keys.values())]
     return schema
 
 
-def _table_schema(keys: dict[str, Key]) -> dict[str, Any]:
-    schema: dict[str, Any] = {
-        "type": "object", "additionalProperties": False,
-        "properties": {key: _key_schema(spec) for key, spec in keys.items()}}
-    required = [key for key, spec in keys.items() if spec.default is _REQUIRED]
-    if required:
-        schema["required"] = required
-    for key, other in _ALTERNATIVES.items():
-        if key < other and key in keys and other in keys:
-            schema["not"] = {"required": [key, other]}
+def _listed_schema() -> dict[str, Any]:
+    """The schema of a file that lists or generates its vehicles."""
+    schema = format_schema(FLEET_FORMAT)
+    pose = {name: _table_schema(keys) for name, keys in POSE_FORMATS.items()}
+    vehicle = _table_schema(VEHICLE_FORMAT)
+    vehicle["properties"] |= pose
+    vehicle["required"] = ["start", "goal"]
+    schema["properties"]["vehicles"] = {
+        "description": "the vehicles, one [[vehicles]] table each", "type": "array",
+        "items": vehicle, "minItems": 1}
+    generators = []
+    for name, keys in GENERATOR_FORMATS.items():
+        table = _table_schema(keys)
+        table["properties"]["generator"] = {"description": _GENERATOR_KEY.doc, "const": name}
+        table["required"] = ["generator", *table.get("required", [])]
+        generators.append(table)
+    schema["properties"]["fleet"] = {
+        "description": "a generator that makes the vehicles, and its keys", "oneOf": generators}
+    schema["oneOf"] = [{"required": ["vehicles", "world"]}, {"required": ["fleet"]}]
     return schema

@@ -919,7 +919,6 @@ class Scenario(FieldwiseEquality):
 #: default, as ``Scenario.__init__`` gives them.
 _SETTINGS = {key: p.default for key, p in inspect.signature(Scenario.__init__).parameters.items()
              if p.kind is inspect.Parameter.KEYWORD_ONLY and key != "vehicles"}
-#: The settings only a fleet uses: one vehicle has no other to sense.
 #: The settings only a fleet uses: one vehicle has no other to sense, so they change nothing
 #: for it.
 FLEET_SETTINGS = ("sensing_radius", "Y", "X", "coordination")
