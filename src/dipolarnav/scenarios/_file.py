@@ -15,6 +15,7 @@ vehicle the short way, :func:`fleet_to_data` any scenario with its vehicles list
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass
@@ -85,7 +86,7 @@ class _Form:
         """The :class:`Scenario` attribute of the file's ``table.key``."""
         return self._attributes.get((table, key), key)
 
-    @property
+    @functools.cached_property
     def _attributes(self) -> dict[tuple[str, str], str]:
         return {tuple(path.split(".")): attr for attr, path in self.file_keys.items()}
 
