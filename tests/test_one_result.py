@@ -223,3 +223,113 @@ def test_a_fleets_separation_and_its_pair_are_computed_once(swap, monkeypatch):
     np.testing.assert_array_equal(bare.separation, swap.separation)
     np.testing.assert_array_equal(bare.separation_pair, swap.separation_pair)
     assert len(calls) == 1
+
+
+# -- one fleet table for every run ------------------------------------------------------------
+
+#: What differs between one vehicle's fleet table and the fleet engine's of its fleet of one,
+#: and why: the wall clock, and the engine (one vehicle's run does not record which of its
+#: engines flew it: None).
+_NOT_COMPARED = {"wall_time", "engine"}
+#: Times, and the ratio of a step to its clearance: equal here (the body-rate law, which the
+#: two engines fly bit for bit), compared to round-off.
+_CLOSE = {"makespan", "sum_of_arrival_times", "min_separation_time", "jam_time",
+          "max_step_to_clearance"}
+
+
+def _agree(one: dict, fleet: dict, skip: set = frozenset()) -> None:
+    assert list(one) == list(fleet)  # the same keys, in the same order
+    for key in set(one) - _NOT_COMPARED - skip:
+        a, b = one[key], fleet[key]
+        if key in _CLOSE and a is not None and b is not None:
+            assert a == pytest.approx(b, rel=1e-12, abs=1e-12), key
+        else:
+            assert a == b, (key, a, b)
+
+
+@pytest.mark.parametrize("changes, status", [
+    ({}, Status.REACHED),
+    ({"duration": 2.0}, Status.TIMEOUT),
+    ({"k": 1000.0}, Status.LEFT_WORKSPACE),
+])
+def test_a_run_of_one_has_the_fleet_table_of_its_fleet_of_one(changes, status):
+    """``fleet_metrics`` of one vehicle's run (the per-run kernel's) is the fleet engine's
+    ``metrics`` for the scenario's fleet of one: the same keys, the same counts, outcome,
+    message, settings and step check (failed for the contact a step jumped into), the same
+    times. Fails with a count or a fact taken from the wrong place."""
+    sc = dn.scenarios.paper().replace(law="body_rate", **changes)
+    with pytest.warns() if "k" in changes else _nothing():
+        one = dn.simulate(sc, refine_steps=False, locate_switches=False, progress=False)
+        fleet = simulate_fleet(sc, refine_steps=False, progress=False)
+    assert one.status is status and fleet.status == (status,)
+    table = one.fleet_metrics
+    _agree(table, fleet.metrics)
+    assert table["outcome"] == one.outcome.value and table["engine"] is None
+    assert table["step_check"].startswith("FAILED") is (status is Status.LEFT_WORKSPACE)
+    assert fleet.fleet_metrics is fleet.metrics  # a fleet's is its metrics
+
+
+def test_a_stalled_run_of_one_is_a_fleet_of_one_in_deadlock():
+    """A stall ends one vehicle's run: its fleet table is the deadlock the fleet engine
+    gives its fleet of one with ``stop_on_deadlock``. The two stall tests differ (the
+    per-run kernel's on ``log(V/(1-V))`` and progress, the fleet's on the closest approach
+    to the goal, each at its own checkpoints), so when the run stopped does too: both
+    after a full ``stall_window``."""
+    sc = dn.load_scenario("examples/spurious_minimum.toml").replace(law="body_rate")
+    one = dn.simulate(sc, refine_steps=False, locate_switches=False, progress=False)
+    fleet = simulate_fleet(sc, refine_steps=False, progress=False, stop_on_deadlock=True)
+    assert one.status is Status.STALLED and fleet.status == (Status.STALLED,)
+    table = one.fleet_metrics
+    _agree(table, fleet.metrics, skip={"jam_time", "steps", "message"})
+    assert table["outcome"] == "deadlock" and table["deadlock"] and table["stalled"] == 1
+    for run in (table, fleet.metrics):
+        assert run["jam_time"] >= sc.stall_window
+        assert run["message"].startswith(f"deadlock at t = {run['jam_time']:.2f} s")
+    assert table["steps"] == one.metrics["steps"]
+
+
+def test_every_status_has_the_fleet_table_of_its_outcome(single):
+    """The table's ``outcome`` is ``outcome`` (the status as a fleet of one's), and its
+    counts say the one vehicle's status, for every status; a run whose metrics lack the
+    counts (built bare) has None there. Fails with the stall not taken as a deadlock."""
+    for status in Status:
+        run = dn.Trajectory(single.t, single.states, single.commands, single.potential,
+                            status=status, scenario=single.scenario)
+        table = run.fleet_metrics
+        assert table["outcome"] == run.outcome.value, status
+        assert table[status.value] == 1 and table["n"] == 1
+        assert sum(table[s.value] for s in Status) == 1
+        assert table["all_reached"] is (status is Status.REACHED)
+        assert table["steps"] is table["step_check"] is table["makespan"] is None
+    bare = dn.Trajectory(single.t, single.states, single.commands, single.potential,
+                         status=single.status)
+    with pytest.raises(DipolarNavError, match=r"^fleet_metrics: this run of one vehicle has "
+                                              r"no scenario"):
+        _ = bare.fleet_metrics
+
+
+def test_one_vehicles_fleet_table_is_built_when_read(single):
+    """Not at construction (a batch builds a run per vehicle), not kept: each read builds
+    it from the run as it is (a copy with other metrics has their table)."""
+    import dataclasses
+    import pickle
+
+    assert "fleet_metrics" not in single.__dict__
+    assert single.fleet_metrics == single.fleet_metrics
+    assert single.fleet_metrics is not single.fleet_metrics
+    assert "fleet_metrics" not in single.__dict__
+    assert set(pickle.loads(pickle.dumps(single)).__dict__) == set(single.__dict__)
+    failed = dataclasses.replace(single, metrics={**single.metrics,
+                                                  "max_step_to_clearance": 2.0})
+    assert failed.fleet_metrics["step_check"].startswith("FAILED: a step moved a vehicle 2")
+    assert single.fleet_metrics["step_check"] == "passed"
+
+
+def test_a_fleet_vehicles_view_has_a_fleet_table_of_one(swap):
+    """A fleet vehicle's view is one vehicle's run: its table is its own as a fleet of one,
+    with the view's step check and None for the counts a view does not carry."""
+    view = swap.vehicle(1)
+    table = view.fleet_metrics
+    assert table["n"] == 1 and table["outcome"] == view.outcome.value
+    assert table["step_check"] == view.metrics["step_check"]
+    assert table["steps"] is table["wall_time"] is table["max_step_to_clearance"] is None

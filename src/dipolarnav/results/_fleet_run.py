@@ -11,7 +11,7 @@ import numpy as np
 
 from ..scenarios._scenario import Scenario
 from ._run_folder import FLEET_TRAJECTORY_COLUMNS, RunLayout
-from ._trajectory import FleetOutcome, Status, Trajectory
+from ._trajectory import FleetOutcome, Status, Trajectory, fleet_table
 
 __all__ = ["RAW_KEYS", "RUN_LAYOUT", "build_trajectory"]
 
@@ -33,14 +33,6 @@ RAW_KEYS = (
     "jumps",           # vehicles whose contact was found where a stage point left free space
     "wall_time", "engine", "threads",
 )
-
-
-def _flown_k(fleet) -> float | list[float]:
-    """The fleet's ``k``, or its vehicles' when ``k = "auto"`` gave them different ones."""
-    if fleet.k_source == "given":
-        return float(fleet.k)
-    ks = [float(k) for k in fleet.resolved_ks]
-    return ks[0] if len(set(ks)) == 1 else ks
 
 
 #: A vehicle's ending in words, by status (:func:`_vehicle_message`; any other: a timeout).
@@ -66,27 +58,6 @@ def _vehicle_message(status: Status, contact: str | None, arrival: float, end: f
                                              "{error:.3f} from its goal")
     return template.format(contact=contact, arrival=arrival, end=end, final_time=final_time,
                            error=error)
-
-
-def _step_check(raw: dict[str, Any]) -> str:
-    """The fleet's step check (``step_check``) from an engine's raw arrays: failed by a
-    contact found where an RK4 stage point left free space (``jumps``: a step of the
-    integrator, which the flow, along which ``V < 1`` does not rise, never takes; as one
-    vehicle's Lyapunov check fails for a contact made by a jump), else by a step longer
-    than the room it started from."""
-    jumps = int(raw.get("jumps", 0))
-    if jumps:
-        who = "a vehicle" if jumps == 1 else f"{jumps} vehicles"
-        return (f"FAILED: {who} touched something inside a step whose RK4 stage points left "
-                f"free space: the integrator jumped there, the flow (V < 1, never rising) "
-                f"cannot; the time step is too coarse for these speeds")
-    ratio = raw["max_step_to_clearance"]
-    if ratio <= 1.0:
-        return "passed"
-    return (f"FAILED: a step moved a vehicle {ratio:.3g} times the room it started from (its "
-            f"clearance, half its gap to the nearest vehicle), so its path between two states "
-            f"may cross an obstacle or another vehicle; the time step is too coarse for these "
-            f"speeds")
 
 
 def build_trajectory(fleet: Scenario, raw: dict[str, Any]) -> Trajectory:
@@ -147,88 +118,14 @@ def build_trajectory(fleet: Scenario, raw: dict[str, Any]) -> Trajectory:
             "rms_yaw_rate": float(rms[i, 3]),
             "peak_speed": float(raw["peak_speed"][i]),
         })
-    counts = {s: sum(1 for x in status if x is s) for s in Status}
-    all_reached = counts[Status.REACHED] == n
-    collisions = [[int(i), int(j), float(t)] for i, j, t in raw["collisions"]]
-    touched = counts[Status.COLLIDED] + counts[Status.LEFT_WORKSPACE]
-    if counts[Status.DIVERGED]:
-        outcome = FleetOutcome.DIVERGED
-    elif touched:
-        outcome = FleetOutcome.COLLISION
-    elif raw["deadlock"]:
-        outcome = FleetOutcome.DEADLOCK
-    elif counts[Status.STEP_LIMIT]:
-        outcome = FleetOutcome.STEP_LIMIT
-    elif all_reached:
-        outcome = FleetOutcome.ALL_REACHED
-    elif counts[Status.LEFT_GOAL] and not (counts[Status.TIMEOUT] or counts[Status.STALLED]):
-        outcome = FleetOutcome.LEFT_GOAL
-    else:
-        outcome = FleetOutcome.TIMEOUT
-    arrival = np.asarray(raw["arrival_time"], dtype=float)
-    makespan = float(np.max(arrival)) if all_reached else None
-    pair = raw["min_gap_pair"]
-    min_gap = float(raw["min_gap"])
-    gap_text = (f"closest approach {min_gap:.3g} between vehicles {pair[0]} and {pair[1]} at "
-                f"t = {float(raw['min_gap_time']):.2f} s" if pair is not None
-                else f"no two vehicles came within the sensing radius {fleet.sensing_radius:g}")
-    if outcome is FleetOutcome.ALL_REACHED:
-        message = (f"all {n} vehicles reached their goals; the last at t = {makespan:.2f} s; "
-                   f"{gap_text}")
-    else:
-        parts = [f"{counts[s]} {s.value}" for s in Status if counts[s]]
-        what = {
-            FleetOutcome.DIVERGED: "a vehicle diverged",
-            FleetOutcome.COLLISION: (f"{len(collisions)} collision(s) between vehicles, "
-                                     f"{touched} vehicle(s) touched something"),
-            FleetOutcome.DEADLOCK: (f"deadlock at t = {final_time:.2f} s: every vehicle still "
-                                    f"on its way was stalled"),
-            FleetOutcome.STEP_LIMIT: "a vehicle needed a step shorter than the integrator's",
-            FleetOutcome.TIMEOUT: f"timed out at t = {final_time:.2f} s",
-            FleetOutcome.LEFT_GOAL: (f"every vehicle arrived, but {counts[Status.LEFT_GOAL]} "
-                                     f"were not at their goals at t = {final_time:.2f} s"),
-        }[outcome]
-        message = f"{what}; vehicles: {', '.join(parts)}; {gap_text}"
-    metrics = {
-        "n": n,
-        "outcome": outcome.value,
-        "message": message,
-        "reached": counts[Status.REACHED],
-        "left_goal": counts[Status.LEFT_GOAL],
-        "collided": counts[Status.COLLIDED],
-        "left_workspace": counts[Status.LEFT_WORKSPACE],
-        "stalled": counts[Status.STALLED],
-        "timeout": counts[Status.TIMEOUT],
-        "diverged": counts[Status.DIVERGED],
-        "step_limit": counts[Status.STEP_LIMIT],
-        "all_reached": all_reached,
-        "min_separation": min_gap,
-        "min_separation_pair": None if pair is None else [int(pair[0]), int(pair[1])],
-        "min_separation_time": None if pair is None else float(raw["min_gap_time"]),
-        "conflicts": int(raw["conflicts"]),
-        "n_collisions": len(collisions),
-        "collisions": collisions,
-        "makespan": makespan,
-        "sum_of_arrival_times": float(np.sum(arrival)) if all_reached else None,
-        "deadlock": bool(raw["deadlock"]),
-        "jam_time": None if math.isnan(raw["jam_time"]) else float(raw["jam_time"]),
-        "coordination": fleet.coordination,
-        "field": fleet.field_kind,
-        "k": _flown_k(fleet),
-        "k_source": fleet.k_source,
-        "k_certificate": fleet.k_summary(),
-        "law": fleet.law,
-        "sensing_radius": fleet.sensing_radius,
-        "cooperation_threshold": fleet.cooperation_threshold,
-        "refined_steps": int(raw["refined_steps"]),
-        "max_step_to_clearance": float(raw["max_step_to_clearance"]),
-        "step_check": _step_check(raw),
-        "steps": int(raw["steps"]),
-        "time_step": fleet.time_step,
-        "engine": raw["engine"],
-        "threads": int(raw["threads"]),
-        "wall_time": float(raw["wall_time"]),
-    }
+    metrics = fleet_table(
+        fleet, status, vehicles, final_time=final_time, min_gap=raw["min_gap"],
+        min_gap_pair=raw["min_gap_pair"], min_gap_time=raw["min_gap_time"],
+        conflicts=raw["conflicts"], collisions=raw["collisions"], deadlock=raw["deadlock"],
+        jam_time=raw["jam_time"], refined_steps=raw["refined_steps"],
+        max_step_to_clearance=raw["max_step_to_clearance"], jumps=raw.get("jumps", 0),
+        steps=raw["steps"], engine=raw["engine"], threads=raw["threads"],
+        wall_time=raw["wall_time"])
     return Trajectory(
         t=raw["t"], states=raw["states"], commands=raw["commands"], potential=raw["potential"],
         active=raw["active"], separation=raw["separation"],

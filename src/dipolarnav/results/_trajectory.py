@@ -7,6 +7,7 @@ import csv
 import enum
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,7 +17,8 @@ import numpy as np
 from ..scenarios._scenario import Scenario
 from ._run_folder import FLEET_TRAJECTORY_COLUMNS, TRAJECTORY_COLUMNS, RunLayout
 
-__all__ = ["RUN_LAYOUT", "FleetOutcome", "Status", "Trajectory", "fleet_separations"]
+__all__ = ["RUN_LAYOUT", "FleetOutcome", "Status", "Trajectory", "fleet_separations",
+           "fleet_table"]
 
 
 class Ending(enum.Enum):
@@ -230,7 +232,8 @@ _FLEET_DOC = {
                   "trusted)",
     "steps": "number of fleet steps taken",
     "time_step": "RK4 step [s]",
-    "engine": "compiled (the kernel) or reference (plain NumPy)",
+    "engine": ("compiled (the kernel) or reference (plain NumPy); null in one vehicle's "
+               "fleet_metrics (its run does not record which engine flew it)"),
     "threads": "threads the compiled kernel used",
     "wall_time": "wall-clock time of the simulation [s]",
 }
@@ -243,6 +246,12 @@ STOPPED_CHECK = {
     Status.DIVERGED: "FAILED: the run diverged (a non-finite state or command)",
     Status.STEP_LIMIT: "FAILED: the field needs a step shorter than the integrator's shortest",
 }
+
+
+#: How one vehicle's Lyapunov check begins when its run ended by a contact made inside a
+#: step longer than its clearance (:mod:`dipolarnav.engines._simulate`): the fleet's
+#: ``jumps``, in the fleet table of a run of one (:attr:`Trajectory.fleet_metrics`).
+JUMPED_CHECK = "FAILED: the run ended by a step that jumped out of free space"
 
 
 class _FromSamples:
@@ -472,6 +481,64 @@ class Trajectory:
         """How the run ended, in one sentence."""
         ending = self.metrics.get("outcome") if self.is_fleet else self.status.value
         return str(self.metrics.get("message", ending))
+
+    @property
+    def fleet_metrics(self) -> dict[str, Any]:
+        """The fleet's metrics of this run (:meth:`describe_metrics`, ``"fleet"``): a
+        fleet's run's :attr:`metrics`; for one vehicle's run, its run as a fleet of one's,
+        built from its status and metrics by the function that builds a fleet engine's
+        (:func:`fleet_table`), so that it has the keys of the fleet engine's table of that
+        scenario's fleet of one, and values that agree (``tests/test_one_result.py``).
+
+        Built when read (a new dict at each read: one vehicle's run, and a batch of them,
+        pay nothing for it until then). What one vehicle's run has no record of is what a
+        fleet of one has: no other vehicle, so no closest pair (``min_separation`` inf,
+        its pair and time ``None``), no ``conflicts`` (0) and no ``collisions`` between
+        vehicles (a contact with an obstacle or the boundary counts as ``collided`` or
+        ``left_workspace``). A stall ends the run there: ``deadlock`` is its status being
+        ``stalled``, and ``jam_time`` the run's end (``None`` otherwise), as the fleet
+        engine gives with ``stop_on_deadlock``. The step check is the fleet's rule on the
+        run's ``max_step_to_clearance``, failed too by a contact that its Lyapunov check
+        says a step jumped into (the fleet's ``jumps``). ``engine`` is ``None`` (one
+        vehicle's run does not record whether the per-run kernel or the block engine flew
+        it), ``threads`` 1 (each run of one vehicle is flown on one thread). A run whose
+        metrics lack a count (a fleet vehicle's view: ``steps``, ``refined_steps``,
+        ``max_step_to_clearance``, ``wall_time``) has ``None`` there, and its own
+        ``step_check``.
+
+        Raises
+        ------
+        DipolarNavError
+            One vehicle's run without its scenario (the fleet's settings are read there).
+
+        Examples
+        --------
+        >>> import dipolarnav as dn
+        >>> run = dn.simulate(dn.scenarios.paper(), duration=5.0)
+        >>> table = run.fleet_metrics
+        >>> table["outcome"], table["n"], table["timeout"], table["min_separation"]
+        ('timeout', 1, 1, inf)
+        """
+        if self.is_fleet:
+            return self.metrics
+        if self.scenario is None:
+            from .._errors import DipolarNavError
+
+            raise DipolarNavError("fleet_metrics: this run of one vehicle has no scenario to "
+                                  "read the fleet's settings from")
+        m = self.metrics
+        stalled = self.status is Status.STALLED
+        final_time = float(self.t[-1])
+        check = str(m.get("lyapunov_check", ""))
+        return fleet_table(
+            self.scenario, (self.status,), (m,), final_time=final_time, min_gap=math.inf,
+            min_gap_pair=None, min_gap_time=math.nan, conflicts=0, collisions=(),
+            deadlock=stalled, jam_time=final_time if stalled else math.nan,
+            refined_steps=m.get("refined_steps"),
+            max_step_to_clearance=m.get("max_step_to_clearance"),
+            jumps=int(check.startswith(JUMPED_CHECK)), steps=m.get("steps"), engine=None,
+            threads=1, wall_time=m.get("wall_time"),
+            step_check=None if "max_step_to_clearance" in m else m.get("step_check"))
 
     @property
     def positions(self) -> np.ndarray:
@@ -848,6 +915,179 @@ def fleet_separations(fleet: Scenario, positions: np.ndarray,
         separation[k] = gap[best]
         pair[k] = (i[best], j[best])
     return separation, pair
+
+
+def fleet_table(fleet: Scenario, status: tuple[Status, ...], vehicles: Sequence[dict[str, Any]],
+                *, final_time: float, min_gap: float, min_gap_pair: Sequence[int] | None,
+                min_gap_time: float, conflicts: int, collisions: Sequence[Sequence[float]],
+                deadlock: bool, jam_time: float, refined_steps: int | None,
+                max_step_to_clearance: float | None, jumps: int, steps: int | None,
+                engine: str | None, threads: int, wall_time: float | None,
+                step_check: str | None = None) -> dict[str, Any]:
+    """A fleet's metrics (:meth:`Trajectory.describe_metrics`, ``"fleet"``), from its
+    vehicles' statuses and rows and the facts of the fleet's run: the one function for a
+    fleet engine's run (:func:`dipolarnav.results._fleet_run.build_trajectory`) and for one
+    vehicle's, as a fleet of one (:attr:`Trajectory.fleet_metrics`).
+
+    Parameters
+    ----------
+    fleet : Scenario
+        Its settings: the field, ``k``, the law, ``d_s``, ``X``, the time step.
+    status : tuple of Status
+        Each vehicle's, as its row says it (``reached`` or ``left_goal`` settled).
+    vehicles : sequence of dict
+        Each vehicle's row; its ``time_to_goal`` (``None``: never) is read (a row without
+        one, of a run built bare: no makespan).
+    final_time : float
+        When the run ended [s].
+    min_gap, min_gap_pair, min_gap_time
+        The closest approach of two vehicles over the run (inf, ``None``, NaN: none within
+        ``d_s``).
+    conflicts : int
+        Distinct pairs that came within ``d_s``.
+    collisions : sequence of (i, j, t)
+        Each contact between two vehicles.
+    deadlock : bool
+    jam_time : float
+        NaN: never jammed.
+    refined_steps, max_step_to_clearance, steps, wall_time
+        The integrator's counts (``None``: not recorded, written as ``None``).
+    jumps : int
+        Vehicles whose contact was made inside a step that left free space (fails the step
+        check).
+    engine : str or None
+    threads : int
+    step_check : str, optional
+        Taken as given; by default failed by ``jumps`` or by ``max_step_to_clearance``
+        above 1 (``None`` if that is not recorded either).
+
+    Returns
+    -------
+    dict
+        The keys and order of a fleet's ``summary.json``, less ``vehicles``.
+    """
+    n = fleet.n
+    counts = {s: sum(1 for x in status if x is s) for s in Status}
+    all_reached = counts[Status.REACHED] == n
+    collisions = [[int(i), int(j), float(t)] for i, j, t in collisions]
+    touched = counts[Status.COLLIDED] + counts[Status.LEFT_WORKSPACE]
+    if counts[Status.DIVERGED]:
+        outcome = FleetOutcome.DIVERGED
+    elif touched:
+        outcome = FleetOutcome.COLLISION
+    elif deadlock:
+        outcome = FleetOutcome.DEADLOCK
+    elif counts[Status.STEP_LIMIT]:
+        outcome = FleetOutcome.STEP_LIMIT
+    elif all_reached:
+        outcome = FleetOutcome.ALL_REACHED
+    elif counts[Status.LEFT_GOAL] and not (counts[Status.TIMEOUT] or counts[Status.STALLED]):
+        outcome = FleetOutcome.LEFT_GOAL
+    else:
+        outcome = FleetOutcome.TIMEOUT
+    times = [v.get("time_to_goal") for v in vehicles]
+    if all_reached and None not in times:  # a run built bare may not say when
+        arrival = np.array(times, dtype=float)
+        makespan = float(np.max(arrival))
+        arrivals = float(np.sum(arrival))
+    else:
+        makespan = arrivals = None
+    pair = min_gap_pair
+    min_gap = float(min_gap)
+    gap_text = (f"closest approach {min_gap:.3g} between vehicles {pair[0]} and {pair[1]} at "
+                f"t = {float(min_gap_time):.2f} s" if pair is not None
+                else f"no two vehicles came within the sensing radius {fleet.sensing_radius:g}")
+    if outcome is FleetOutcome.ALL_REACHED:
+        last = "" if makespan is None else f"the last at t = {makespan:.2f} s; "
+        message = f"all {n} vehicles reached their goals; {last}{gap_text}"
+    else:
+        parts = [f"{counts[s]} {s.value}" for s in Status if counts[s]]
+        what = {
+            FleetOutcome.DIVERGED: "a vehicle diverged",
+            FleetOutcome.COLLISION: (f"{len(collisions)} collision(s) between vehicles, "
+                                     f"{touched} vehicle(s) touched something"),
+            FleetOutcome.DEADLOCK: (f"deadlock at t = {final_time:.2f} s: every vehicle still "
+                                    f"on its way was stalled"),
+            FleetOutcome.STEP_LIMIT: "a vehicle needed a step shorter than the integrator's",
+            FleetOutcome.TIMEOUT: f"timed out at t = {final_time:.2f} s",
+            FleetOutcome.LEFT_GOAL: (f"every vehicle arrived, but {counts[Status.LEFT_GOAL]} "
+                                     f"were not at their goals at t = {final_time:.2f} s"),
+        }[outcome]
+        message = f"{what}; vehicles: {', '.join(parts)}; {gap_text}"
+    if step_check is None and max_step_to_clearance is not None:
+        step_check = _step_check(int(jumps), float(max_step_to_clearance))
+    return {
+        "n": n,
+        "outcome": outcome.value,
+        "message": message,
+        "reached": counts[Status.REACHED],
+        "left_goal": counts[Status.LEFT_GOAL],
+        "collided": counts[Status.COLLIDED],
+        "left_workspace": counts[Status.LEFT_WORKSPACE],
+        "stalled": counts[Status.STALLED],
+        "timeout": counts[Status.TIMEOUT],
+        "diverged": counts[Status.DIVERGED],
+        "step_limit": counts[Status.STEP_LIMIT],
+        "all_reached": all_reached,
+        "min_separation": min_gap,
+        "min_separation_pair": None if pair is None else [int(pair[0]), int(pair[1])],
+        "min_separation_time": None if pair is None else float(min_gap_time),
+        "conflicts": int(conflicts),
+        "n_collisions": len(collisions),
+        "collisions": collisions,
+        "makespan": makespan,
+        "sum_of_arrival_times": arrivals,
+        "deadlock": bool(deadlock),
+        "jam_time": None if math.isnan(jam_time) else float(jam_time),
+        "coordination": fleet.coordination,
+        "field": fleet.field_kind,
+        "k": _flown_k(fleet),
+        "k_source": fleet.k_source,
+        "k_certificate": fleet.k_summary(),
+        "law": fleet.law,
+        "sensing_radius": fleet.sensing_radius,
+        "cooperation_threshold": fleet.cooperation_threshold,
+        "refined_steps": _maybe(int, refined_steps),
+        "max_step_to_clearance": _maybe(float, max_step_to_clearance),
+        "step_check": step_check,
+        "steps": _maybe(int, steps),
+        "time_step": fleet.time_step,
+        "engine": engine,
+        "threads": int(threads),
+        "wall_time": _maybe(float, wall_time),
+    }
+
+
+def _maybe(kind: type, value: Any) -> Any:
+    """``kind(value)``, ``None`` for ``None`` (a count one vehicle's view does not carry)."""
+    return None if value is None else kind(value)
+
+
+def _flown_k(fleet: Scenario) -> float | list[float]:
+    """The fleet's ``k``, or its vehicles' when ``k = "auto"`` gave them different ones."""
+    if fleet.k_source == "given":
+        return float(fleet.k)
+    ks = [float(k) for k in fleet.resolved_ks]
+    return ks[0] if len(set(ks)) == 1 else ks
+
+
+def _step_check(jumps: int, ratio: float) -> str:
+    """The fleet's step check (``step_check``): failed by a contact found where an RK4
+    stage point left free space (``jumps``: a step of the integrator, which the flow, along
+    which ``V < 1`` does not rise, never takes; as one vehicle's Lyapunov check fails for a
+    contact made by a jump), else by a step longer than the room it started from
+    (``ratio``, ``max_step_to_clearance``)."""
+    if jumps:
+        who = "a vehicle" if jumps == 1 else f"{jumps} vehicles"
+        return (f"FAILED: {who} touched something inside a step whose RK4 stage points left "
+                f"free space: the integrator jumped there, the flow (V < 1, never rising) "
+                f"cannot; the time step is too coarse for these speeds")
+    if ratio <= 1.0:
+        return "passed"
+    return (f"FAILED: a step moved a vehicle {ratio:.3g} times the room it started from (its "
+            f"clearance, half its gap to the nearest vehicle), so its path between two states "
+            f"may cross an obstacle or another vehicle; the time step is too coarse for these "
+            f"speeds")
 
 
 def _saved(figures: dict, out_dir: str | Path | None) -> dict:
