@@ -304,7 +304,8 @@ class Trajectory:
     ``engine="fleet"``) has one: ``states`` is ``(T, N, 6)``, ``status`` one
     :class:`Status` per vehicle, ``metrics`` the fleet's and ``vehicles`` each vehicle's
     (:attr:`is_fleet`). Either answers what the other does: ``n``, ``vehicle(i)`` (a
-    vehicle's run as a run of one), ``outcome``, ``clearance``, ``separation``, ``active``.
+    vehicle's run as a run of one), ``outcome``, ``fleet_metrics`` (the fleet's table),
+    ``clearance``, ``separation``, ``active``.
 
     Attributes
     ----------
