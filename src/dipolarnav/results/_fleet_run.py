@@ -1,6 +1,7 @@
 """A fleet engine's run as a :class:`~dipolarnav.Trajectory`: the vehicles' statuses, their
-metrics and the fleet's, from the engine's raw arrays (:func:`build_trajectory`), and the
-fleet's run folder (:data:`RUN_LAYOUT`)."""
+metrics and the fleet's, from the engine's raw arrays (:func:`build_trajectory`; the fleet's
+table by :func:`~dipolarnav.results._trajectory.fleet_table`, which builds every run's), and
+the fleet's run folder (:data:`RUN_LAYOUT`)."""
 
 from __future__ import annotations
 
