@@ -80,3 +80,79 @@ def test_the_old_fleet_names_are_the_one_readers():
     assert dn.fleet.apply_fleet_overrides is apply_overrides
     assert dn.fleet.fleet_to_data is fleet_to_data
     assert parse_scenario(fleet_to_data(dn.scenarios.paper())) == dn.scenarios.paper()
+
+
+def _edit(data, **tables):
+    """A copy of ``data`` with keys of its tables replaced (``None``: removed)."""
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    for table, keys in tables.items():
+        for key, value in keys.items():
+            if value is None:
+                out[table].pop(key, None)
+            else:
+                out.setdefault(table, {})[key] = value
+    return out
+
+
+K_BAD = "f.toml: field.k: must be positive, got -1"
+IN_OBSTACLE = ("f.toml: start.position: [-33.0, 91.0, 23.0] is inside world.obstacles[0] for a "
+               "vehicle of radius 1 (clearance -11); it must be in free space")
+HEADING = "f.toml: simulation.heading_tolerance_deg: must be positive, got 0"
+RADIANS = ("f.toml: start.attitude: [0.0, 0.0, 100.0] has an angle beyond 4 pi radians; if "
+           "these are degrees, write attitude_deg")
+
+
+@pytest.mark.parametrize("edits, lines", [
+    (dict(simulation={"heading_tolerance_deg": 0.0}, field={"k": -1.0}), [HEADING, K_BAD]),
+    (dict(simulation={"heading_tolerance_deg": 0.0},
+          start={"position": [-33.0, 91.0, 23.0]}), [HEADING, IN_OBSTACLE]),
+    (dict(start={"attitude": [0.0, 0.0, 100.0], "attitude_deg": None}, field={"k": -1.0}),
+     [RADIANS, K_BAD]),
+    (dict(vehicle={"radius": -1.0}, field={"k": -1.0}),
+     ["f.toml: vehicle.radius: must be non-negative, got -1", K_BAD]),
+    (dict(vehicle={"radius": -1.0}, simulation={"heading_tolerance_deg": 0.0}),
+     [HEADING, "f.toml: vehicle.radius: must be non-negative, got -1"]),
+], ids=["heading", "heading-obstacle", "radians", "vehicle-radius", "vehicle-radius-heading"])
+def test_the_short_ways_own_rules_do_not_hide_the_scenarios_lines(edits, lines):
+    """A heading tolerance not above 0, an angle beyond 4 pi radians and a vehicle radius
+    below 0 (in a valid world) leave a scenario that can still be checked: its own lines
+    follow, as before the one reader (every line of a bad file at once)."""
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(_edit(PAPER, **edits), source="f.toml")
+    assert info.value.problems == lines
+    settings = [f"{table}.{key}={dn.scenarios._format._value(value)}"
+                for table, keys in edits.items() for key, value in keys.items()
+                if value is not None]
+    data = _edit(PAPER, **{t: {k: None for k, v in keys.items() if v is None}
+                           for t, keys in edits.items()})
+    with pytest.raises(ScenarioError) as info:
+        parse_with_settings(data, settings, source="f.toml")
+    assert info.value.problems == [p.replace("f.toml: ", "--set ", 1) for p in lines]
+
+
+def test_a_listed_vehicles_angle_beyond_4_pi_stops_the_reading_as_before():
+    """A listed vehicle with a problem is not built (no Vehicle to check the fleet with)."""
+    bad = {**TWO, "field": {"k": -1.0}, "vehicles": [
+        {**TWO["vehicles"][0], "start": {"position": [30.0, 0.0, 0.0],
+                                         "attitude": [0.0, 0.0, 100.0]}}, TWO["vehicles"][1]]}
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(bad, source="f.toml")
+    assert info.value.problems == [RADIANS.replace("start.", "vehicles[0].start.")]
+
+
+def test_the_old_fleet_names_keep_their_default_source():
+    """Without a source, a listed or generated file's lines start ``fleet:`` (the old
+    ``parse_fleet``'s and ``parse_fleet_with_settings``' default), one vehicle's
+    ``scenario:``."""
+    listed = {**TWO, "sensing_radius": -1.0}
+    short = _edit(PAPER, field={"k": -1.0})
+    for parse in (dn.fleet.parse_fleet, lambda data: parse_with_settings(data, [])):
+        with pytest.raises(ScenarioError) as info:
+            parse(listed)
+        assert info.value.problems[0].startswith("fleet: sensing_radius: ")
+        with pytest.raises(ScenarioError) as info:
+            parse(short)
+        assert info.value.problems == ["scenario: field.k: must be positive, got -1"]
+    with pytest.raises(ScenarioError) as info:
+        parse_with_settings(TWO, ["sensing_radius=-1"])
+    assert info.value.problems[0].startswith("--set sensing_radius: ")

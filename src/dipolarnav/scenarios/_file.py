@@ -132,7 +132,7 @@ def form_of(data: Any) -> _Form:
 
 
 # -- reading -----------------------------------------------------------------------------
-def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenario:
+def parse_scenario(data: dict[str, Any], *, source: str | None = None) -> Scenario:
     """Build a :class:`Scenario` from the parsed contents of a scenario file, its vehicle
     written the short way or its vehicles listed or generated.
 
@@ -141,8 +141,10 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
     data : dict
         Contents of a scenario file (:func:`read_scenario_data`, :func:`scenario_to_data` or
         :func:`fleet_to_data`).
-    source : str
-        What to call ``data`` in the messages (a file name).
+    source : str, optional
+        What to call ``data`` in the messages (a file name; by default ``"scenario"``, or
+        ``"fleet"`` for contents that list or generate their vehicles, as
+        ``dipolarnav.fleet.parse_fleet`` called them).
 
     Returns
     -------
@@ -154,11 +156,15 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
     ScenarioError
         One line per problem, each ``SOURCE: KEY.PATH: ...``.
     """
+    source = default_source(data) if source is None else source
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: must be a table of keys, got {_describe(data)}")
     form = form_of(data)
     listed = form is LISTED
+    # ``problems`` stop the reading before the Scenario is built; ``notes`` (the short way's
+    # rules on a value the Scenario takes as it is) do not, so that its lines follow them.
     problems: list[str] = []
+    notes: list[str] = []
     names = [name for name in form.tables if name]
     _unknown(data, {*form.tables[""], *names, *(_LISTED_KEYS if listed else ()),
                     *(_SHORT_TABLES if listed else ())}, "", problems)
@@ -174,15 +180,16 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
         if name == "world":
             world = _world(values, problems)
         elif name in ("start", "goal"):
-            kwargs[name] = _pose(table or {}, values, form.tables[name], name, problems)
+            kwargs[name] = _pose(table or {}, values, form.tables[name], name, problems,
+                                 notes=notes)
         else:
             kwargs |= {form.attribute(name, key): v for key, v in values.items()}
     if listed:
         vehicles, generator = _listed(data, problems)
     else:
-        _one_vehicle(kwargs, problems)
+        _one_vehicle(kwargs, world, problems, notes)
     if problems:
-        raise ScenarioError([f"{source}: {p}" for p in problems])
+        raise ScenarioError([f"{source}: {p}" for p in problems + notes])
     keys = form.file_keys if not listed or generator is None else \
         _GENERATOR_KEYS | form.file_keys
     try:
@@ -194,8 +201,17 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
         else:
             scenario = _generate(*generator, world, kwargs)
     except ScenarioError as err:
-        raise ScenarioError([f"{source}: {_file_key(p, keys)}" for p in err.problems]) from None
+        raise ScenarioError([f"{source}: {p}" for p in notes] +
+                            [f"{source}: {_file_key(p, keys)}" for p in err.problems]) from None
+    if notes:
+        raise ScenarioError([f"{source}: {p}" for p in notes])
     return scenario
+
+
+def default_source(data: Any) -> str:
+    """What :func:`parse_scenario` calls ``data`` when not told: ``"fleet"`` for contents
+    that list or generate their vehicles, else ``"scenario"``."""
+    return "fleet" if is_fleet_data(data) else "scenario"
 
 
 #: The tables of the short way: in a listed file, each vehicle's.
@@ -213,15 +229,17 @@ def _misplaced(data: dict, problems: list[str]) -> None:
                             "its [[vehicles]] table (vehicles[i].radius)")
 
 
-def _one_vehicle(kwargs: dict[str, Any], problems: list[str]) -> None:
+def _one_vehicle(kwargs: dict[str, Any], world: World | None, problems: list[str],
+                 notes: list[str]) -> None:
     """The short way's vehicle settings as :class:`Scenario` takes them: the heading
-    tolerance in radians, the radius checked where the world may be missing."""
-    if kwargs.get("vehicle_radius") is not None:
+    tolerance in radians (one not above 0 a note: the scenario is checked without it), the
+    radius checked here only without a world (else the scenario checks it, with the rest)."""
+    if world is None and kwargs.get("vehicle_radius") is not None:
         _rule(problems, check_length, kwargs["vehicle_radius"], "vehicle.radius",
               bound="non-negative")
     deg = kwargs.pop("heading_tolerance", None)
     if deg is not None and deg <= 0:
-        problems.append(f"simulation.heading_tolerance_deg: must be positive, got {deg:g}")
+        notes.append(f"simulation.heading_tolerance_deg: must be positive, got {deg:g}")
     elif deg is not None:
         kwargs["heading_tolerance"] = math.radians(deg)
 
@@ -329,19 +347,22 @@ def _vehicle_pose(table: Any, path: str, problems: list[str]) -> Pose | None:
 
 
 def _pose(table: dict, values: dict[str, Any], keys: dict[str, Key], path: str,
-          problems: list[str], n: int | None = None) -> Pose | None:
+          problems: list[str], n: int | None = None, *,
+          notes: list[str] | None = None) -> Pose | None:
     """A pose table's :class:`Pose`, from its values (read by ``keys``): the attitude in
     radians (``attitude``, or ``attitude_deg`` converted; not both), angles beyond 4 pi
-    taken for degrees in the wrong key, the coordinates within the field's lengths. ``None``
-    on a problem since ``n`` problems (default: now), or without a position."""
+    taken for degrees in the wrong key (a line in ``notes``, default ``problems``), the
+    coordinates within the field's lengths. ``None`` on a problem since ``n`` problems
+    (default: now), or without a position."""
     n = len(problems) if n is None else n
     if "attitude" in table and "attitude_deg" in table:
         problems.append(f"{path}.attitude_deg: given together with {path}.attitude; give the "
                         f"angles once, in radians (attitude) or in degrees (attitude_deg)")
     deg, rad = values.get("attitude_deg"), values.get("attitude")
     if rad is not None and max(abs(a) for a in rad) > _MAX_RADIANS:
-        problems.append(f"{path}.attitude: {rad} has an angle beyond 4 pi radians; if these "
-                        f"are degrees, write attitude_deg")
+        (problems if notes is None else notes).append(
+            f"{path}.attitude: {rad} has an angle beyond 4 pi radians; if these are degrees, "
+            f"write attitude_deg")
     position = values.get("position", keys["position"].default)
     if position is None or position is _REQUIRED:  # reported: of a wrong type, or missing
         return None
@@ -694,7 +715,8 @@ def apply_overrides(data: dict[str, Any], overrides) -> dict[str, Any]:
     return override(data, overrides, _checker(data))
 
 
-def parse_with_settings(data: dict[str, Any], settings, *, source: str = "scenario") -> Scenario:
+def parse_with_settings(data: dict[str, Any], settings, *,
+                        source: str | None = None) -> Scenario:
     """:func:`parse_scenario` of ``data`` with ``--set`` assignments applied first.
 
     Parameters
@@ -704,8 +726,9 @@ def parse_with_settings(data: dict[str, Any], settings, *, source: str = "scenar
     settings : iterable of str
         Assignments ``KEY.PATH=VALUE``, applied in order (values read as TOML values, or
         else taken as bare strings: ``coordination=none``).
-    source : str
-        What to call ``data`` in the messages (a file name).
+    source : str, optional
+        What to call ``data`` in the messages (a file name; by default
+        :func:`parse_scenario`'s).
 
     Returns
     -------
@@ -719,6 +742,7 @@ def parse_with_settings(data: dict[str, Any], settings, *, source: str = "scenar
         assignment set, is named ``--set KEY``; the file's own problems are named
         ``SOURCE: KEY``.
     """
+    source = default_source(data) if source is None else source
     return with_settings(data, settings, source, _checker(data), parse_scenario)
 
 
