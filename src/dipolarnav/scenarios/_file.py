@@ -114,6 +114,8 @@ LISTED = _Form(FLEET_FORMAT, FLEET_PATHS, _SHARED_KEYS | {
     " of a fleet file")
 #: Keys at the top of a listed file besides its tables'.
 _LISTED_KEYS = ("vehicles", "fleet")
+#: The tables of the short way: in a listed file, each vehicle's.
+_SHORT_TABLES = ("start", "goal", "vehicle")
 #: Keys of a random fleet's own world: only without a [world] table.
 _RANDOM_WORLD_KEYS = ("workspace_radius", "n_obstacles", "obstacle_radius")
 # A generator's arguments -> its keys in the file (fleet.KEY).
@@ -212,10 +214,6 @@ def default_source(data: Any) -> str:
     """What :func:`parse_scenario` calls ``data`` when not told: ``"fleet"`` for contents
     that list or generate their vehicles, else ``"scenario"``."""
     return "fleet" if is_fleet_data(data) else "scenario"
-
-
-#: The tables of the short way: in a listed file, each vehicle's.
-_SHORT_TABLES = ("start", "goal", "vehicle")
 
 
 def _misplaced(data: dict, problems: list[str]) -> None:
@@ -398,8 +396,6 @@ def _world(values: dict[str, Any], problems: list[str]) -> World | None:
     return World(values["radius"], obstacles)
 
 
-
-
 def _bound(spec: Key, path: str, v: Any, problems: list[str]) -> None:
     """The rule on a generator's value alone (its own function checks the rest)."""
     if v is None or spec.kind not in ("integer", "number"):
@@ -565,7 +561,7 @@ def _short_data(scenario: Scenario) -> dict[str, Any]:
 # -- writing ----------------------------------------------------------------------------
 def fleet_to_data(fleet: Scenario) -> dict[str, Any]:
     """The fleet as the contents of a fleet file, every vehicle listed (nested dicts of
-    plain values): ``parse_fleet(fleet_to_data(f)) == f``.
+    plain values): ``parse_scenario(fleet_to_data(f)) == f``.
 
     A generated fleet is written as its vehicles, so the file says exactly what was run.
     """

@@ -445,17 +445,10 @@ def _table(data: dict, name: str, keys: dict[str, Key], problems: list[str]) -> 
     return table
 
 
-def _defaults(keys: dict[str, Key]) -> dict[str, Any]:
-    """Every key's default (``None`` for a required key: it is reported missing)."""
-    return {key: None if spec.default is _REQUIRED else copy.deepcopy(spec.default)
-            for key, spec in keys.items()}
-
-
 def _read_table(table: dict, keys: dict[str, Key], prefix: str,
                 problems: list[str]) -> dict[str, Any]:
     """The values of the keys present in ``table`` (checked for type), and the required
-    ones reported missing. Absent keys are left out (:func:`_defaults`, or the classes'
-    defaults, apply)."""
+    ones reported missing. Absent keys are left out (the classes' defaults apply)."""
     values = {}
     for key, spec in keys.items():
         if key not in table:
@@ -630,11 +623,11 @@ def bound_value(v: float | str | None) -> float | str:
 
 
 def data_to_toml(data: dict[str, Any], tables: dict[str, dict[str, Key]] | None = None) -> str:
-    """Scenario- or fleet-file contents (as :func:`scenario_to_data` or
+    """Scenario-file contents (as :func:`~dipolarnav.scenarios._file.scenario_to_data` or
     :func:`~dipolarnav.scenarios._file.fleet_to_data` gives them) as a TOML document.
 
     ``tables`` is the format whose tables are written in order (default :data:`FORMAT`;
-    a fleet's :data:`~dipolarnav.fleet.FLEET_FORMAT`); a ``[fleet]`` generator table and
+    :data:`FLEET_FORMAT` for the vehicles listed or generated); a ``[fleet]`` table and
     ``[[vehicles]]`` tables follow them.
     """
     tables = FORMAT if tables is None else tables
@@ -715,8 +708,8 @@ def check_path(path: str, paths: dict[str, dict[str, Any]], what: str = "") -> N
 
 
 def override(data: dict[str, Any], overrides, check) -> dict[str, Any]:
-    """:func:`apply_overrides` with the key paths checked by ``check`` (the scenario
-    format's :func:`check_key_path` or the fleet format's)."""
+    """:func:`~dipolarnav.scenarios._file.apply_overrides` with the key paths checked by
+    ``check`` (of the way the file gives its vehicles: :data:`PATHS` or :data:`FLEET_PATHS`)."""
     out = copy.deepcopy(data)
     items = overrides.items() if hasattr(overrides, "items") else overrides
     if isinstance(items, str) or not hasattr(items, "__iter__"):
@@ -769,8 +762,9 @@ def override(data: dict[str, Any], overrides, check) -> dict[str, Any]:
 
 
 def with_settings(data: dict[str, Any], settings, source: str, check, parse):
-    """:func:`parse_with_settings` with the key paths checked by ``check`` and the result
-    parsed by ``parse`` (the scenario format's, or the fleet format's)."""
+    """:func:`~dipolarnav.scenarios._file.parse_with_settings` with the key paths checked
+    by ``check`` (as :func:`override`'s) and the result parsed by ``parse`` (the one
+    reader, :func:`~dipolarnav.scenarios._file.parse_scenario`)."""
     overrides, problems = [], []
     for text in check_strings(settings, "settings"):
         try:
@@ -800,8 +794,8 @@ def _name_setting(problem: str, source: str, paths: list[str]) -> str:
 
 
 def _assignment(text: str, check_path) -> tuple[str, Any]:
-    """:func:`parse_assignment` with the key paths checked by ``check_path`` (the single
-    format's or the fleet format's)."""
+    """:func:`~dipolarnav.scenarios._file.parse_assignment` with the key paths checked by
+    ``check_path`` (as :func:`override`'s)."""
     path, sep, value = text.partition("=")
     path = path.strip()
     if not sep or not path:
