@@ -158,7 +158,7 @@ def parse_scenario(data: dict[str, Any], *, source: str | None = None) -> Scenar
     ScenarioError
         One line per problem, each ``SOURCE: KEY.PATH: ...``.
     """
-    source = default_source(data) if source is None else source
+    source = _default_source(data) if source is None else source
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: must be a table of keys, got {_describe(data)}")
     form = form_of(data)
@@ -210,7 +210,7 @@ def parse_scenario(data: dict[str, Any], *, source: str | None = None) -> Scenar
     return scenario
 
 
-def default_source(data: Any) -> str:
+def _default_source(data: Any) -> str:
     """What :func:`parse_scenario` calls ``data`` when not told: ``"fleet"`` for contents
     that list or generate their vehicles, else ``"scenario"``."""
     return "fleet" if is_fleet_data(data) else "scenario"
@@ -738,7 +738,7 @@ def parse_with_settings(data: dict[str, Any], settings, *,
         assignment set, is named ``--set KEY``; the file's own problems are named
         ``SOURCE: KEY``.
     """
-    source = default_source(data) if source is None else source
+    source = _default_source(data) if source is None else source
     return with_settings(data, settings, source, _checker(data), parse_scenario)
 
 
