@@ -156,3 +156,31 @@ def test_the_old_fleet_names_keep_their_default_source():
     with pytest.raises(ScenarioError) as info:
         parse_with_settings(TWO, ["sensing_radius=-1"])
     assert info.value.problems[0].startswith("--set sensing_radius: ")
+
+
+def test_a_heading_tolerance_reads_back_exactly():
+    """The short way writes the tolerance in degrees where they read back to the same
+    radians, else in radians (``0.1`` rad came back as ``0.10000000000000002`` through its
+    degrees); a tolerance given in degrees is written as given."""
+    import dataclasses
+    import math
+    import random
+
+    paper = dn.scenarios.paper()
+    rng = random.Random(1)
+    for h in [0.1, 0.2, 0.3, math.radians(30.0), *(rng.uniform(1e-6, 3.0) for _ in range(2000))]:
+        s = dataclasses.replace(paper, heading_tolerance=h)
+        assert parse_scenario(scenario_to_data(s)) == s, h
+    for deg in (10.0, 2.5, 45.0):
+        s = dataclasses.replace(paper, heading_tolerance=math.radians(deg))
+        assert scenario_to_data(s)["simulation"]["heading_tolerance_deg"] == deg
+    simulation = scenario_to_data(dataclasses.replace(paper, heading_tolerance=0.1))["simulation"]
+    assert simulation["heading_tolerance"] == 0.1 and "heading_tolerance_deg" not in simulation
+    with pytest.raises(ScenarioError, match="heading_tolerance_deg: given together with"):
+        parse_scenario(apply_overrides(PAPER, {"simulation.heading_tolerance": 0.1})
+                       | {"simulation": {**PAPER["simulation"], "heading_tolerance": 0.1,
+                                         "heading_tolerance_deg": 5.0}})
+    # Setting one by key path removes the other.
+    one = apply_overrides(scenario_to_data(dataclasses.replace(paper, heading_tolerance=0.1)),
+                          {"simulation.heading_tolerance_deg": 5.0})
+    assert parse_scenario(one).heading_tolerance == math.radians(5.0)

@@ -280,7 +280,7 @@ def test_bounds_declared_in_format_are_the_ones_enforced():
                     parse_scenario(edit({path: -1.0}), source=SOURCE)
                 assert isinstance(parse_scenario(edit({path: 0.0})), Scenario)
                 checked += 1
-    assert checked == 21  # 15 positive, 6 non-negative (a fleet's sensing_radius, X and Y too)
+    assert checked == 22  # 16 positive, 6 non-negative (a fleet's sensing_radius, X and Y too)
     assert OBSTACLE_FORMAT["radius"].bound == "positive"
 
 

@@ -409,7 +409,7 @@ class SweepDesign:
 
         if isinstance(base, dict):
             base_data = base
-            base = self._parse_fleet(base_data, f"{source}: scenario")
+            base = self._parse_base(base_data, f"{source}: scenario")
         elif base is None:
             base, base_data = self._load_base(base_dir)
         else:
@@ -688,7 +688,7 @@ class SweepDesign:
             return False
 
     @staticmethod
-    def _parse_fleet(data: dict[str, Any], where: str):
+    def _parse_base(data: dict[str, Any], where: str):
         try:
             return parse_scenario(data, source="")
         except ScenarioError as err:
@@ -736,7 +736,7 @@ class SweepDesign:
             from ..scenarios._file import read_scenario_data
 
             data = read_scenario_data(self._base_path(base_dir))
-            return self._parse_fleet(data, f"{self.source}: scenario"), data
+            return self._parse_base(data, f"{self.source}: scenario"), data
         path = Path(spec)
         if not path.is_absolute() and base_dir is not None:
             path = base_dir / path

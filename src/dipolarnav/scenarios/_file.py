@@ -106,7 +106,8 @@ _SHARED_KEYS = {
 #: ``[start]`` and ``[goal]``, and the two tolerances only one vehicle's runs use.
 SHORT = _Form(FORMAT, PATHS, _SHARED_KEYS | {
     "vehicle_radius": "vehicle.radius", "max_speed": "vehicle.max_speed",
-    "max_rates": "vehicle.max_rates", "heading_tolerance": "simulation.heading_tolerance_deg",
+    "max_rates": "vehicle.max_rates", "heading_tolerance": "simulation.heading_tolerance",
+    "heading_tolerance_deg": "simulation.heading_tolerance_deg",
     "stall_tolerance": "simulation.stall_tolerance"}, "")
 #: The vehicles listed or generated: every vehicle's bounds in ``[controller]``.
 LISTED = _Form(FLEET_FORMAT, FLEET_PATHS, _SHARED_KEYS | {
@@ -235,8 +236,11 @@ def _one_vehicle(kwargs: dict[str, Any], world: World | None, problems: list[str
     if world is None and kwargs.get("vehicle_radius") is not None:
         _rule(problems, check_length, kwargs["vehicle_radius"], "vehicle.radius",
               bound="non-negative")
-    deg = kwargs.pop("heading_tolerance", None)
-    if deg is not None and deg <= 0:
+    deg = kwargs.pop("heading_tolerance_deg", None)
+    if deg is not None and "heading_tolerance" in kwargs:
+        problems.append("simulation.heading_tolerance_deg: given together with "
+                        "simulation.heading_tolerance; give it once, in degrees or in radians")
+    elif deg is not None and deg <= 0:
         notes.append(f"simulation.heading_tolerance_deg: must be positive, got {deg:g}")
     elif deg is not None:
         kwargs["heading_tolerance"] = math.radians(deg)
@@ -549,7 +553,11 @@ def _short_data(scenario: Scenario) -> dict[str, Any]:
     sim = {"duration": float(s.duration), "time_step": float(s.time_step),
            "position_tolerance": float(s.position_tolerance)}
     if s.heading_tolerance is not None:
-        sim["heading_tolerance_deg"] = math.degrees(s.heading_tolerance)
+        # In degrees, as people write it, where they read back exactly (most angles).
+        deg = math.degrees(s.heading_tolerance)
+        exact = math.radians(deg) == s.heading_tolerance
+        sim["heading_tolerance_deg" if exact else "heading_tolerance"] = \
+            deg if exact else s.heading_tolerance
     if not s.stop_at_goal:
         sim["stop_at_goal"] = False
     sim["stall_window"] = float(s.stall_window)
@@ -559,6 +567,7 @@ def _short_data(scenario: Scenario) -> dict[str, Any]:
 
 
 # -- writing ----------------------------------------------------------------------------
+
 def fleet_to_data(fleet: Scenario) -> dict[str, Any]:
     """The fleet as the contents of a fleet file, every vehicle listed (nested dicts of
     plain values): ``parse_scenario(fleet_to_data(f)) == f``.

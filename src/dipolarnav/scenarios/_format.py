@@ -155,6 +155,9 @@ FORMAT: dict[str, dict[str, Key]] = {
         "heading_tolerance_deg": Key("number", None, "deg",
                                      "if set, reached also needs the heading within this",
                                      bound="positive"),
+        "heading_tolerance": Key("number", None, "rad",
+                                 "the same in radians (give one of the two; written where "
+                                 "the degrees would not read back exactly)", bound="positive"),
         "stop_at_goal": Key("boolean", True, "",
                             "end the run on arriving (false: fly on to the duration; reached "
                             "if still within the tolerance then, else left_goal)"),
@@ -658,7 +661,9 @@ def data_to_toml(data: dict[str, Any], tables: dict[str, dict[str, Key]] | None 
 _PATH = re.compile(r"^(?:(?P<table>[a-z_]+)\.)?(?P<key>[A-Za-z_]+)"
                    r"(?:\[(?P<index>\d+)\](?:\.(?P<item>[a-z_]+)(?:\.(?P<sub>[a-z_]+))?)?)?$")
 # Keys that name the same value in two forms: setting one removes the other.
-_ALTERNATIVES = {"attitude": "attitude_deg", "attitude_deg": "attitude"}
+_ALTERNATIVES = {"attitude": "attitude_deg", "attitude_deg": "attitude",
+                 "heading_tolerance": "heading_tolerance_deg",
+                 "heading_tolerance_deg": "heading_tolerance"}
 
 #: The key paths of a file of one vehicle written the short way, by table (``""``: the top
 #: level; ``[i]``: an item of an array of tables).
