@@ -182,6 +182,34 @@ def test_lists_built_on_threads_are_the_lists_built_on_one(n, spread):
         assert total == n * (n - 1)  # everyone within reach: more than the first buffers hold
 
 
+def test_the_displacement_the_skin_is_held_against_is_the_farthest_stage_point():
+    """A stage point's displacement (``_displaced``, also the step's end's in ``run``): the
+    largest squared distance so far of each active vehicle from where its list was built,
+    in all three axes, a NaN point left out; an inactive vehicle stays where it is."""
+    rng = np.random.default_rng(5)
+    n = 9
+    S = rng.normal(size=(n, 6))
+    D = rng.normal(size=(n, 6))
+    LB = S[:, :3] + rng.normal(scale=0.1, size=(n, 3))
+    D[2, 1] = np.nan  # a stage point that is not finite
+    D[6] = [0.0, 0.0, 3.0, 0.0, 0.0, 0.0]  # along z alone
+    LB[6] = S[6, :3]
+    active = np.ones(n, dtype=bool)
+    active[4] = False
+    disp = np.zeros(n)
+    disp[5] = 100.0  # further before
+    out = np.empty((n, 6))
+    K._stage_point(S, D, 0.5, active, out, LB, disp)
+    moved = S + 0.5 * D
+    np.testing.assert_array_equal(out, np.where(active[:, None], moved, S))
+    e = moved[:, :3] - LB
+    d2 = e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] + e[:, 2] * e[:, 2]
+    expected = np.where(active & (d2 > 0.0), d2, 0.0)
+    expected[5] = 100.0
+    np.testing.assert_array_equal(disp, expected)
+    assert disp[6] == 2.25 and disp[2] == 0.0 and disp[4] == 0.0
+
+
 def test_coordination_none_is_the_single_vehicle_field_bit_for_bit():
     rng = np.random.default_rng(4)
     f, P = clustered_fleet(rng, 5, coordination="none")

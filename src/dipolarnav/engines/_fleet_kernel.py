@@ -251,16 +251,24 @@ def _list_entry(i, j, radii, fl, nbr, at, count):
     nbr[k, 3] = 0.0
 
 
+#: :func:`_list_scan`'s ``at`` for its two passes over a fast vehicle's slow neighbours: to
+#: count the slots each needs, and to insert the fast vehicle into their lists.
+COUNT_FAST = -1
+INSERT_FAST = -2
+
+
 @compiled
 def _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells, nbr,
-               at, extra, limit):
+               at, extra, limit, nbr_start):
     """Vehicle ``i``'s neighbours: the active vehicles ``j`` with
     ``|p_i - p_j| < d_s + skin_i + skin_j``, from the grid. A vehicle whose skin is at most
     ``cap`` (slow) looks in the 27 cells about its own (cells of ``d_s + 2 cap``) for the
     slow ones; a fast one looks as far as its skin needs, for all. Written from ``nbr[at]``
-    when ``at >= 0``, below row ``limit`` (found beyond it, counted only); when counting
-    (``at < 0``) a fast ``i`` adds one to the ``extra`` of each slow neighbour, if ``extra``
-    is not empty. Returns how many it found."""
+    when ``at >= 0``, below row ``limit`` (found beyond it, counted only). For a fast ``i``,
+    each slow neighbour ``j`` gets one more in ``extra[j]`` when ``at`` is
+    :data:`COUNT_FAST`; when it is :data:`INSERT_FAST`, ``i`` is also put into ``j``'s list
+    (from ``nbr[nbr_start[j]]``, ``extra[j]`` entries so far, kept in index order): the one
+    scan of the grid for every pass. Returns how many it found."""
     if not active[i] or cells[i, 3] == 0:
         return 0
     x = S[i, 0]
@@ -292,7 +300,9 @@ def _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, ite
                         if at >= 0:
                             if at + count < limit:
                                 _list_entry(i, j, radii, fl, nbr, at, count)
-                        elif fast and skin[j] <= cap and extra.shape[0] > 0:
+                        elif fast and skin[j] <= cap:
+                            if at == INSERT_FAST:
+                                _list_entry(j, i, radii, fl, nbr, nbr_start[j], extra[j])
                             extra[j] += 1
                         count += 1
     return count
@@ -317,7 +327,7 @@ def _fill_chunk(c, lo, hi, S, active, skin, max_skin, cap, inv_cell, radii, fl, 
     for i in range(lo, hi):
         nbr_start[i] = at
         k = _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
-                       cells, rows, at, none, limit)
+                       cells, rows, at, none, limit, nbr_start)
         counts[i] = k
         at += k + extra[i]
         if at > limit:
@@ -384,10 +394,8 @@ def build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_star
     for i in range(n + 1):
         extra[i] = 0
     if any_fast:
-        for i in range(n):
-            if active[i] and skin[i] > cap:
-                _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
-                           cells, nbr, -1, extra, 0)
+        _scan_fast(COUNT_FAST, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                   cells, nbr_start, nbr, extra, n)
     if par:  # one scan: each chunk of vehicles into a buffer of its own, then gathered
         size = (n + CHUNKS - 1) // CHUNKS
         rows = max(2 * nbr_start[n] // CHUNKS, 32 * size) + 64  # the last lists', twice
@@ -412,8 +420,8 @@ def build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_star
         nbr = _fill_lists_once(S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
                                items, cells, nbr_start, nbr, counts, extra)
     if any_fast:  # the fast vehicles into their slow neighbours' lists
-        _insert_fast(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
-                     nbr_start, nbr, counts, n)
+        _scan_fast(INSERT_FAST, S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
+                   items, cells, nbr_start, nbr, counts, n)
     return nbr
 
 
@@ -433,7 +441,7 @@ def _fill_lists_once(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, 
             grown[:total] = nbr[:total]
             nbr = grown
         c = _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
-                       cells, nbr, total, extra[:0], nbr.shape[0])
+                       cells, nbr, total, extra[:0], nbr.shape[0], nbr_start)
         counts[i] = c
         total += c + extra[i]
     nbr_start[n] = total
@@ -441,38 +449,20 @@ def _fill_lists_once(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, 
 
 
 @compiled
-def _insert_fast(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
-                 nbr_start, nbr, counts, n):
-    """Put every fast vehicle into the lists of its slow neighbours, each list kept in index
-    order (``counts[j]``: how many entries slow ``j``'s list holds so far)."""
-    ds = math.sqrt(fl[F_DS2])
-    mask = np.int64(fl[F_MASK])
+def _scan_fast(at, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items, cells,
+               nbr_start, nbr, extra, n):
+    """:func:`_list_scan` of every fast vehicle, ``at`` :data:`COUNT_FAST` (``extra``: the
+    slots each slow vehicle needs for them) or :data:`INSERT_FAST` (``extra``: how many
+    entries each slow vehicle's list holds so far)."""
     for i in range(n):
-        if not active[i] or skin[i] <= cap or cells[i, 3] == 0:
-            continue
-        x = S[i, 0]
-        y = S[i, 1]
-        z = S[i, 2]
-        span = np.int64(math.ceil((ds + skin[i] + max_skin) * inv_cell))
-        cx = cells[i, 0]
-        cy = cells[i, 1]
-        cz = cells[i, 2]
-        for qx in range(cx - span, cx + span + 1):
-            for qy in range(cy - span, cy + span + 1):
-                for qz in range(cz - span, cz + span + 1):
-                    b = _hash(qx, qy, qz, mask)
-                    for t in range(head[b], head[b + 1]):
-                        j = items[t]
-                        if j == i or cells[j, 0] != qx or cells[j, 1] != qy \
-                                or cells[j, 2] != qz or skin[j] > cap:
-                            continue
-                        ex = x - S[j, 0]
-                        ey = y - S[j, 1]
-                        ez = z - S[j, 2]
-                        reach = ds + skin[i] + skin[j]
-                        if ex * ex + ey * ey + ez * ez < reach * reach:
-                            _list_entry(j, i, radii, fl, nbr, nbr_start[j], counts[j])
-                            counts[j] += 1
+        if active[i] and skin[i] > cap:
+            _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
+                       cells, nbr, at, extra, 0, nbr_start)
+
+
+#: :func:`_vehicle_terms` of an empty list: the empty product (``C = 1 * 2**0``), no ``T``,
+#: and an ``x_min`` above every entry's (each is at most 1).
+NO_TERMS = (1.0, 0, 0.0, 0.0, 0.0, 2.0)
 
 
 # The per-lane and per-vehicle pieces of the passes (the vehicle terms, a lane's terms, the
@@ -492,12 +482,7 @@ def _vehicle_terms(x, y, z, Q, first, last, nbr, Z):
     measured alone), then the product and the sums in list order, the operations one loop
     would take, so the result is the same bit for bit.
     """
-    C = 1.0
-    C_exp = 0
-    tx = 0.0
-    ty = 0.0
-    tz = 0.0
-    lowest = 2.0
+    C, C_exp, tx, ty, tz, lowest = NO_TERMS
     for b in range(first, last, LANES):
         m = min(LANES, last - b)
         for k in range(m):
@@ -749,13 +734,8 @@ def _terms_lane(i, v, s, P, radii, Q, fl, nbr_start, nbr, Z):
         # would round to a subnormal): left to field_gradient.
         if lowest <= 0.0 or C_exp < -1000:
             flag = 1.0
-    else:
-        C = 1.0
-        C_exp = 0
-        tx = 0.0
-        ty = 0.0
-        tz = 0.0
-        lowest = 2.0
+    else:  # not coordinated: no neighbour's term
+        C, C_exp, tx, ty, tz, lowest = NO_TERMS
     Z[_CV + v] = C
     Z[_CEXP + v] = C_exp
     Z[_TX + v] = tx
@@ -1361,20 +1341,28 @@ def _step_state(S, K1, K2, K3, K4, h, active, NEW, finite):
         finite[i] = ok
 
 
+@inlined
+def _displaced(i, Q, LB, disp):
+    """``disp[i]``: the largest squared distance of vehicle ``i``'s points so far (now
+    ``Q[i]``) from where its list was built (``LB[i]``); NaN stays out. What the lists' skin
+    is held against, at the stage points and at the step's end."""
+    ex = Q[i, 0] - LB[i, 0]
+    ey = Q[i, 1] - LB[i, 1]
+    ez = Q[i, 2] - LB[i, 2]
+    d2 = ex * ex + ey * ey + ez * ez
+    if d2 > disp[i]:
+        disp[i] = d2
+
+
 @compiled
 def _stage_point(S, K, h, active, out, LB, disp):
-    """``out = S + h K`` for the active vehicles; ``disp[i]``: the largest squared distance
-    of vehicle ``i``'s stage points from ``LB[i]`` so far (NaN stays out)."""
+    """``out = S + h K`` for the active vehicles, and their displacements
+    (:func:`_displaced`)."""
     for i in range(S.shape[0]):
         if active[i]:
             for j in range(6):
                 out[i, j] = S[i, j] + h * K[i, j]
-            ex = out[i, 0] - LB[i, 0]
-            ey = out[i, 1] - LB[i, 1]
-            ez = out[i, 2] - LB[i, 2]
-            d2 = ex * ex + ey * ey + ez * ez
-            if d2 > disp[i]:
-                disp[i] = d2
+            _displaced(i, out, LB, disp)
         else:
             for j in range(6):
                 out[i, j] = S[i, j]
@@ -1651,12 +1639,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                     # (A step that is not finite is looked at by the contacts against every
                     # vehicle, not its list: its stage points, perhaps infinite, stay out.)
                     if active[i] and finite[i]:
-                        ex = NEW[i, 0] - LB[i, 0]
-                        ey = NEW[i, 1] - LB[i, 1]
-                        ez = NEW[i, 2] - LB[i, 2]
-                        d2 = ex * ex + ey * ey + ez * ez
-                        if d2 > disp[i]:
-                            disp[i] = d2
+                        _displaced(i, NEW, LB, disp)
                         if disp[i] > skin[i] * skin[i] * (1.0 - 1e-12):
                             obs[i, O_MOVE] = max(obs[i, O_MOVE], math.sqrt(disp[i]))
                             stale = True
