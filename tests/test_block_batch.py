@@ -176,6 +176,22 @@ def test_sliding_runs():
     assert all(r.metrics["sliding_time"] > 0.2 for r in runs)
 
 
+def test_a_heading_tolerance_holds_the_arrival_until_the_heading_is_within_it():
+    """The paper's run enters the goal's sphere at 175.28 s with its heading 0.578 rad off
+    the goal's; with ``heading_tolerance = 0.55`` both engines (one arrival test,
+    ``_kernel.heading_alignment``) hold the arrival until the heading is within it."""
+    sc = dn.scenarios.paper().replace(heading_tolerance=0.55, duration=220.0)
+    starts = np.tile(sc.start.state, (3, 1))
+    starts[1:, :3] += [[0.5, 0.0, 0.0], [0.0, -0.5, 0.2]]
+    block, runs = both(sc, starts, record_every=100)
+    assert_same_runs(block, runs)
+    for run in runs:
+        assert run.status == Status.REACHED
+        assert run.metrics["time_to_goal"] > 180.0  # within 1 m of the goal at 175 s
+        assert run.metrics["arrival_heading_error"] <= 0.55
+    assert runs[0].metrics["time_to_goal"] == dn.simulate(sc).metrics["time_to_goal"]
+
+
 def test_guarded_steps_stalls_and_switches_in_a_random_world():
     sc = dn.worlds.random_scenario(3, dn.scenarios.paper().replace(k=4.0, duration=40.0),
                                    n_obstacles=8)

@@ -647,10 +647,7 @@ def _check_lane(ln, S, LS, n_steps, dt, position_tolerance, cos_tol, stop_at_goa
                 M[K.M_U_SIGN_CHANGES, ln] += 1.0
         M[K.M_PREV_U, ln] = u
         M[K.M_PREV_V, ln] = V
-        ex = S[0, ln] - params[0]
-        ey = S[1, ln] - params[1]
-        ez = S[2, ln] - params[2]
-        goal_distance = math.sqrt(ex * ex + ey * ey + ez * ez)
+        goal_distance = K.distance_to_goal(S[0, ln], S[1, ln], S[2, ln], params)
         LS[L_GOAL, ln] = goal_distance
         if stall_steps > 0 and step % stall_every == 0 and M[K.M_REACHED_TIME, ln] < 0.0:
             c = step // stall_every
@@ -678,10 +675,7 @@ def _check_lane(ln, S, LS, n_steps, dt, position_tolerance, cos_tol, stop_at_goa
                         M[K.M_WINDOW_SLIDING, ln] = slid
         inside = False
         if goal_distance <= position_tolerance:
-            c2 = math.cos(S[4, ln])
-            cos_err = (math.cos(S[5, ln]) * c2 * params[3] + math.sin(S[5, ln]) * c2 * params[4]
-                       - math.sin(S[4, ln]) * params[5])
-            if cos_err >= cos_tol:
+            if K.heading_alignment(S[4, ln], S[5, ln], params) >= cos_tol:
                 inside = True
                 if M[K.M_REACHED_TIME, ln] < 0.0:
                     M[K.M_REACHED_TIME, ln] = step * dt

@@ -182,6 +182,25 @@ def made_no_progress(gained, travelled, slid, window):
 
 
 @_inlined
+def distance_to_goal(x, y, z, params):
+    """:math:`|p - p_d|`: the distance to the goal that the arrival test, the stall window and
+    the guard take. One function for the per-run kernel and the block engine."""
+    ex = x - params[0]
+    ey = y - params[1]
+    ez = z - params[2]
+    return math.sqrt(ex * ex + ey * ey + ez * ez)
+
+
+@_inlined
+def heading_alignment(a2, a3, params):
+    r""":math:`h \cdot n`: the cosine of the angle between the heading at elevation ``a2`` and
+    azimuth ``a3`` and the goal's heading ``n``, which the arrival test holds against
+    ``cos(heading_tolerance)``. One function for the per-run kernel and the block engine."""
+    c2 = math.cos(a2)
+    return math.cos(a3) * c2 * params[3] + math.sin(a3) * c2 * params[4] - math.sin(a2) * params[5]
+
+
+@_inlined
 def times_factor(G, G_exp, g):
     """``(G, G_exp, odd)``: the running product ``G * 2**G_exp`` times the factor ``g``, kept
     within ``[1 / _RESCALE, _RESCALE]`` by ``frexp`` as :func:`potential_gradient` keeps it,
@@ -287,6 +306,23 @@ def gradient_of(scale, ax, ay, az, c, sx, sy, sz):
 
 
 @_inlined
+def goal_at(x, y, z, params):
+    """``(dx, dy, dz, nx, ny, nz, gamma, xn, H, f)`` at ``(x, y, z)``: the offset from the
+    goal, the dipole's axis ``n``, ``gamma = |p - p_d|^2`` and :func:`goal_terms`, from the
+    packed parameters. The one reading of the goal's slots for :func:`static_terms` and
+    :func:`curvature_along` (which leaves ``f``)."""
+    dx = x - params[0]
+    dy = y - params[1]
+    dz = z - params[2]
+    nx = params[3]
+    ny = params[4]
+    nz = params[5]
+    gamma = dx * dx + dy * dy + dz * dz
+    xn, H, f = goal_terms(dx, dy, dz, nx, ny, nz, params[8], params[17])
+    return dx, dy, dz, nx, ny, nz, gamma, xn, H, f
+
+
+@_inlined
 def static_terms(x, y, z, params, obstacles, grow):
     """What the field at one point takes from its goal, the obstacles and the boundary:
     ``(dx, dy, dz, gamma, xn, H, G, G_exp, b0, sx, sy, sz)``, with ``G * 2**G_exp`` the
@@ -296,14 +332,7 @@ def static_terms(x, y, z, params, obstacles, grow):
     (``grow = -0.0``, which adds nothing to any radius, and which the compiler drops), a
     fleet's by each vehicle's own radius. The one pass over the obstacles of
     :func:`potential_gradient`, :func:`potential_logit` and the fleet's field."""
-    dx = x - params[0]
-    dy = y - params[1]
-    dz = z - params[2]
-    nx = params[3]
-    ny = params[4]
-    nz = params[5]
-    gamma = dx * dx + dy * dy + dz * dz
-    xn, H, f = goal_terms(dx, dy, dz, nx, ny, nz, params[8], params[17])
+    dx, dy, dz, nx, ny, nz, gamma, xn, H, f = goal_at(x, y, z, params)
     # S = grad(B) / B with B = H * G * beta0.
     sx = f * nx
     sy = f * ny
@@ -450,17 +479,9 @@ def curvature_along(x, y, z, hx, hy, hz, params, obstacles):
     """
     k = params[7]
     a = 1.0 / k
-    dx = x - params[0]
-    dy = y - params[1]
-    dz = z - params[2]
-    nx = params[3]
-    ny = params[4]
-    nz = params[5]
-    gamma = dx * dx + dy * dy + dz * dz
-    xn = nx * dx + ny * dy + nz * dz
+    dx, dy, dz, nx, ny, nz, gamma, xn, H, _ = goal_at(x, y, z, params)
     nh = nx * hx + ny * hy + nz * hz
     w = params[17]
-    H = params[8] + w * xn * xn
     haH = 2.0 * w * xn * nh / H
     hS = haH
     # hS^2 + sum_f (hess f / f - (grad f / f)^2) = sum_f hess f / f + sum_{f != f'} ha_f ha_f':
@@ -1153,10 +1174,7 @@ def refined_step(s, dt, dist, goal_distance, max_halvings, params, obstacles, lo
             stats[9] = nearest
         if d_cur <= 0.0:
             break  # touched an obstacle between samples: the run ends there
-        ex = cur[0] - params[0]
-        ey = cur[1] - params[1]
-        ez = cur[2] - params[2]
-        g_cur = math.sqrt(ex * ex + ey * ey + ez * ez)
+        g_cur = distance_to_goal(cur[0], cur[1], cur[2], params)
         # Where the time done is a whole number of the next coarser sub-step, try that size
         # again: one fast moment does not condemn the rest of the step to the finest size.
         coarser = done * (1 << (level - 1)) if level < 62 else done * 2.0 ** (level - 1)
@@ -1275,12 +1293,6 @@ def _run_loop(state, step, step_end, dt, n_steps, position_tolerance, heading_to
         s[j] = state[j]
     slide[0] = metrics[M_SLIDING]
     sliding_time = metrics[M_SLIDING_TIME]
-    pdx = params[0]
-    pdy = params[1]
-    pdz = params[2]
-    nx = params[3]
-    ny = params[4]
-    nz = params[5]
     cos_tol = math.cos(heading_tolerance) if heading_tolerance >= 0.0 else -2.0
     stall_checks, stall_every = stall_checkpoints(stall_steps)
 
@@ -1334,10 +1346,7 @@ def _run_loop(state, step, step_end, dt, n_steps, position_tolerance, heading_to
                     flips += 1
             prev_u = u
             prev_V = V
-            ex = s[0] - pdx
-            ey = s[1] - pdy
-            ez = s[2] - pdz
-            goal_distance = math.sqrt(ex * ex + ey * ey + ez * ez)
+            goal_distance = distance_to_goal(s[0], s[1], s[2], params)
             if stall_steps > 0 and step % stall_every == 0 and reached_time < 0.0:
                 # The logit of V at checkpoints, not V itself: with a large k, V is 1.0 to
                 # the last bit far from the goal, flat while the vehicle flies on.
@@ -1365,10 +1374,7 @@ def _run_loop(state, step, step_end, dt, n_steps, position_tolerance, heading_to
                             metrics[M_WINDOW_SLIDING] = slid
             inside = False
             if goal_distance <= position_tolerance:
-                c2 = math.cos(s[4])
-                cos_err = (math.cos(s[5]) * c2 * nx + math.sin(s[5]) * c2 * ny
-                           - math.sin(s[4]) * nz)
-                if cos_err >= cos_tol:
+                if heading_alignment(s[4], s[5], params) >= cos_tol:
                     inside = True
                     if reached_time < 0.0:
                         reached_time = step * dt
