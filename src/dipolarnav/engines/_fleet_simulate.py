@@ -65,6 +65,9 @@ def simulate_fleet(fleet: Scenario, *, duration: float | None = None,
     Parameters
     ----------
     fleet : Scenario
+        Of any number of vehicles (one flies as a fleet of one), with no
+        ``heading_tolerance`` and the default ``stall_tolerance``: the fleet engines' arrival
+        is by position and their stall test has no tolerance.
     duration, time_step : float, optional
         Override the scenario's values (validated the same way).
     record_every : int
@@ -100,8 +103,9 @@ def simulate_fleet(fleet: Scenario, *, duration: float | None = None,
     TypeError
         If ``fleet`` is not a :class:`Scenario`.
     ScenarioError
-        For an invalid override, engine or ``record_every``, or a recording that would not
-        fit in memory.
+        For an invalid override, engine or ``record_every``, a ``heading_tolerance`` or
+        ``stall_tolerance`` the fleet engines do not have, or a recording that would not fit
+        in memory.
     """
     if not isinstance(fleet, Scenario):
         raise TypeError(f"simulate_fleet() takes a Scenario, got {type(fleet).__name__}")

@@ -188,6 +188,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     Parameters
     ----------
     scenario : Scenario
+        Of one vehicle (a fleet flies on :func:`~dipolarnav.fleet.simulate_fleet`).
     duration, time_step : float, optional
         Override the scenario's values (validated the same way).
     record_every : int
@@ -219,8 +220,9 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     TypeError
         If ``scenario`` is not a :class:`Scenario`.
     ScenarioError
-        If an override is invalid, or the recording would not fit in memory (more than
-        ``MAX_RECORDED_SAMPLES`` samples; the message says how many GB it would take).
+        If the scenario has more than one vehicle, an override is invalid, or the recording
+        would not fit in memory (more than ``MAX_RECORDED_SAMPLES`` samples; the message says
+        how many GB it would take).
 
     Examples
     --------

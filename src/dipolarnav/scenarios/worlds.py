@@ -252,6 +252,8 @@ def random_start(seed: int, world: World, *, vehicle_radius: float = 1.0,
 
     Raises
     ------
+    TypeError
+        If ``world`` is not a :class:`World`.
     ScenarioError
         For an invalid argument, or if 2000 draws found no such point.
     """
