@@ -21,7 +21,7 @@ from ..laws._dispatch import law_tag, tag_for
 from ..model._angles import heading_of, wrap_angle
 from ..model._limits import check_flag, check_recording
 from ..model.kinematics import heading
-from ..results._trajectory import STOPPED_CHECK, Status, Trajectory
+from ..results._trajectory import JUMPED_CHECK, STOPPED_CHECK, Status, Trajectory
 from ..scenarios._scenario import Scenario
 from . import _kernel
 
@@ -488,8 +488,7 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
     # The first failure found, in this order: a contact made by a jump, V rising, a step
     # longer than its clearance, a step covering half the way to the goal.
     if jumped:
-        lyapunov = (f"FAILED: the run ended by a step that jumped out of free space "
-                    f"(longest step {longest:.3g} units)")
+        lyapunov = f"{JUMPED_CHECK} (longest step {longest:.3g} units)"
     elif math.isfinite(max_inc) and max_inc > LYAPUNOV_TOLERANCE:
         lyapunov = (f"FAILED: V rose by {max_inc:.3g} in one step (more than "
                     f"{LYAPUNOV_TOLERANCE:g}); the time step is too coarse for these gains "
