@@ -290,3 +290,27 @@ def test_a_batch_is_the_same_entry_and_the_same_runs_as_simulate_batch():
 def test_what_a_batch_or_one_run_does_not_take_is_refused_in_one_line(kwargs, message):
     with pytest.raises(ScenarioError, match=f"^{message}"):
         dn.simulate(_short(), **kwargs)
+
+
+@pytest.mark.parametrize("record_every", [0, -3, 1.5, True, "2"])
+def test_both_entries_refuse_a_bad_record_every_in_the_same_line(record_every):
+    one, swap = dn.scenarios.paper(), dn.fleet.antipodal(3, 20.0)
+    lines = []
+    for entry, scenario in ((simulate_one, one), (simulate_fleet, swap), (simulate_fleet, one)):
+        with pytest.raises(ScenarioError) as info:
+            entry(scenario, record_every=record_every, progress=False)
+        lines.append(info.value.problems)
+    assert lines[0] == lines[1] == lines[2]
+    assert lines[0][0].startswith("record_every: must be a positive integer, got ")
+
+
+def test_both_entries_refuse_a_recording_too_large_before_flying():
+    """The run options are checked by one function (its overrides applied first): a
+    recording beyond the limit is one line naming the vehicles of a fleet."""
+    for entry, scenario, vehicles in ((simulate_one, dn.scenarios.paper(), ""),
+                                      (simulate_fleet, dn.fleet.antipodal(3, 20.0),
+                                       " of 3 vehicles")):
+        with pytest.raises(ScenarioError) as info:
+            entry(scenario, duration=1e7, progress=False)
+        [line] = info.value.problems
+        assert line.startswith(f"record_every: recording every step of 1e+09 steps{vehicles} ")

@@ -7,8 +7,8 @@ import time
 
 import numpy as np
 
-from .._errors import DipolarNavError, ScenarioError
-from ..model._limits import check_flag, check_recording, describe
+from .._errors import ScenarioError
+from ..model._limits import check_flag, describe
 from ..model.kinematics import body_rates
 from ..results._fleet_run import build_trajectory
 from ..results._trajectory import Trajectory
@@ -20,6 +20,7 @@ from ._fleet_reference import (
     _FleetConstants,
     reference_fleet_run,
 )
+from ._simulate import run_options
 
 __all__ = ["ENGINES", "simulate_fleet"]
 
@@ -118,13 +119,7 @@ def simulate_fleet(fleet: Scenario, *, duration: float | None = None,
                             f"closest approach over stall_window, which has no tolerance; "
                             f"leave it at {STALL_TOLERANCE:g}, or fly this scenario on the "
                             f"per-run kernel")
-    changes = {k: v for k, v in (("duration", duration), ("time_step", time_step))
-               if v is not None}
-    if changes:
-        fleet = fleet.replace(**changes)
-    if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
-        raise ScenarioError(f"record_every: must be a positive integer, got "
-                            f"{describe(record_every)}")
+    fleet = run_options(fleet, duration, time_step, record_every)
     if not isinstance(engine, str) or engine not in ENGINES:
         raise ScenarioError(f"engine: must be one of {', '.join(map(repr, ENGINES))}, "
                             f"got {describe(engine)}")
@@ -137,10 +132,6 @@ def simulate_fleet(fleet: Scenario, *, duration: float | None = None,
     refine_steps = check_flag(refine_steps, "refine_steps")
     stop_on_deadlock = check_flag(stop_on_deadlock, "stop_on_deadlock")
     progress = check_flag(progress, "progress", allow_none=True)
-    try:
-        check_recording(fleet.n_steps, record_every, runs=fleet.n, noun="vehicles")
-    except DipolarNavError as err:
-        raise ScenarioError(str(err)) from None
     if engine == "reference":
         raw = _reference_raw(fleet, record_every, until_all_arrived, stop_on_deadlock)
     else:

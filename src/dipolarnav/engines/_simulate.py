@@ -19,7 +19,7 @@ from .._progress import ProgressBar
 from ..laws import law_code
 from ..laws._dispatch import law_tag, tag_for
 from ..model._angles import heading_of, wrap_angle
-from ..model._limits import check_flag, check_recording
+from ..model._limits import check_flag, check_recording, describe
 from ..model.kinematics import heading
 from ..results._trajectory import JUMPED_CHECK, STOPPED_CHECK, Status, Trajectory
 from ..scenarios._scenario import Scenario
@@ -235,12 +235,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None,
     locate_switches = check_flag(locate_switches, "locate_switches")
     refine_steps = check_flag(refine_steps, "refine_steps")
     progress = check_flag(progress, "progress", allow_none=True)
-    scenario = _with_overrides(scenario, duration, time_step)
-    _check_record_every(record_every)
-    try:  # before anything is allocated
-        check_recording(scenario.n_steps, record_every)
-    except DipolarNavError as err:
-        raise ScenarioError(str(err)) from None
+    scenario = run_options(scenario, duration, time_step, record_every)
     compile_kernel(scenario, notice=progress is not False)
     loop = _Loop(scenario, record_every, locate_switches, refine=refine_steps)
     flat = None if _clearly_not_flat(loop) else scenario.flat_field_warning()
@@ -270,6 +265,27 @@ def _clearly_not_flat(loop: _Loop) -> bool:
     return 1e-300 < V < 1.0 - 1e-10 and slope > 1e-280 and slope * length > 1e-9
 
 
+def run_options(scenario: Scenario, duration: float | None, time_step: float | None,
+                record_every: int) -> Scenario:
+    """The scenario a run flies (its ``duration`` and ``time_step`` overridden where given),
+    ``record_every`` checked, and the recording's size checked before anything is allocated:
+    the options every engine's entry takes alike (:func:`simulate`,
+    :func:`~dipolarnav.engines._fleet_simulate.simulate_fleet`).
+
+    Raises
+    ------
+    ScenarioError
+        For a ``record_every`` that is not a positive integer, an override the scenario
+        refuses, or a recording beyond the memory limit (its line says how many GB)."""
+    scenario = _with_overrides(scenario, duration, time_step)
+    _check_record_every(record_every)
+    try:
+        check_recording(scenario.n_steps, record_every, runs=scenario.n, noun="vehicles")
+    except DipolarNavError as err:
+        raise ScenarioError(str(err)) from None
+    return scenario
+
+
 def _with_overrides(scenario: Scenario, duration: float | None,
                     time_step: float | None) -> Scenario:
     changes = {}
@@ -295,7 +311,8 @@ def _check_record_every(record_every: int | None, *, optional: bool = False) -> 
     if optional and record_every is None:
         return
     if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
-        raise ScenarioError(f"record_every: must be a positive integer, got {record_every!r}")
+        raise ScenarioError(f"record_every: must be a positive integer, got "
+                            f"{describe(record_every)}")
 
 
 class _Chunked:
