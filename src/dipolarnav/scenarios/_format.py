@@ -65,6 +65,19 @@ _REQUIRED = object()
 _MAX_RADIANS = 4 * math.pi  # larger attitude angles are taken for degrees in the wrong key
 
 # -- the tables -----------------------------------------------------------------------------
+#: The keys of a listed vehicle's ``start`` and ``goal`` tables (both need a position), and
+#: of the short way's ``start``.
+POSE_FORMATS: dict[str, dict[str, Key]] = {
+    pose: {
+        "position": Key("vector3", _REQUIRED, "length", f"{what} position [x, y, z] (NED)"),
+        "attitude": Key("vector3", [0.0, 0.0, 0.0], "rad", f"{what} [bank, elevation, "
+                        f"azimuth]"),
+        "attitude_deg": Key("vector3", None, "deg", "the same in degrees (give one of the "
+                            "two)"),
+    }
+    for pose, what in (("start", "initial"), ("goal", "goal"))
+}
+
 #: The tables and keys of a file of one vehicle written the short way (``""``: the top level).
 FORMAT: dict[str, dict[str, Key]] = {
     "": {
@@ -106,14 +119,10 @@ FORMAT: dict[str, dict[str, Key]] = {
                          "r for the body_rate law (one number or three; default: none)",
                          bound="positive"),
     },
-    "start": {
-        "position": Key("vector3", _REQUIRED, "length", "initial position [x, y, z] (NED)"),
-        "attitude": Key("vector3", [0.0, 0.0, 0.0], "rad", "initial [bank, elevation, azimuth]"),
-        "attitude_deg": Key("vector3", None, "deg", "the same in degrees (give one of the two)"),
-    },
-    "goal": {
+    "start": POSE_FORMATS["start"],
+    "goal": {  # optional in the short way: the origin, level, facing north
         "position": Key("vector3", [0.0, 0.0, 0.0], "length", "goal position"),
-        "attitude": Key("vector3", [0.0, 0.0, 0.0], "rad", "goal [bank, elevation, azimuth]"),
+        "attitude": POSE_FORMATS["goal"]["attitude"],
         "attitude_deg": Key("vector3", None, "deg", "the same in degrees (default all zero)"),
     },
     "field": {
@@ -253,18 +262,6 @@ VEHICLE_FORMAT: dict[str, Key] = {
                bound="positive"),
     "k_phi": Key("number_or_vector3", None, "1/s",
                  "the vehicle's own attitude gains (default the fleet's)", bound="positive"),
-}
-
-#: The keys of a vehicle's ``start`` and ``goal`` tables (both need a position).
-POSE_FORMATS: dict[str, dict[str, Key]] = {
-    pose: {
-        "position": Key("vector3", _REQUIRED, "length", f"{what} position [x, y, z] (NED)"),
-        "attitude": Key("vector3", [0.0, 0.0, 0.0], "rad", f"{what} [bank, elevation, "
-                        f"azimuth]"),
-        "attitude_deg": Key("vector3", None, "deg", "the same in degrees (give one of the "
-                            "two)"),
-    }
-    for pose, what in (("start", "initial"), ("goal", "goal"))
 }
 
 _RADIUS = Key("number", 1.0, "length", "every vehicle's radius", bound="non-negative")
