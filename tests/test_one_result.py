@@ -333,3 +333,43 @@ def test_a_fleet_vehicles_view_has_a_fleet_table_of_one(swap):
     assert table["n"] == 1 and table["outcome"] == view.outcome.value
     assert table["step_check"] == view.metrics["step_check"]
     assert table["steps"] is table["wall_time"] is table["max_step_to_clearance"] is None
+
+
+def _stopped_beside_an_obstacle(k_u: float) -> Scenario:
+    """tests/test_one_entry.py's vehicle 2 from an obstacle: ``k_u = 1e308`` diverges at
+    the first step, ``1e6`` reaches guarded stepping's floor there (``step_limit``)."""
+    from _worlds import PAPER_LAW
+
+    world = dn.World(150.0, (dn.Sphere((80.0, 0, 0), 5.0),))
+    up = dn.fleet.chord_attitude([0, 1.0, 0])
+    return Scenario(world, dn.Pose((80.0, 8.0, 0), (0.3, 0.2, 1.2)),
+                    dn.Pose((80.0, 40.0, 0), up), k_u=k_u, duration=5.0, **PAPER_LAW)
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.parametrize("case", ["left_goal", "diverged", "step_limit"])
+def test_the_other_statuses_have_the_fleet_table_of_their_fleet_of_one(case):
+    """The statuses the test above does not fly: a vehicle that arrived and was pushed out
+    (``left_goal``: its counts, makespan None, message), one that diverged and one at the
+    step limit (their counts, outcome, message, step check). The two engines count a step
+    that stopped a vehicle differently (the fleet's loop took it, the per-run kernel did
+    not), so ``steps`` and ``refined_steps`` are not compared there; guarded stepping only
+    where a status needs it (the two engines retake a step each its own way). Fails with a status's
+    count or outcome taken from the wrong place."""
+    if case == "left_goal":
+        # tests/test_approach.py's: started inside the tolerance, flown out of it.
+        sc = Scenario(start=dn.Pose([0.0, 0.45, 0.0]), world=dn.World(150.0), k=4.0,
+                      k_l=0.0, stop_at_goal=False, max_speed=None, approach_rate=None,
+                      position_tolerance=0.4525, duration=0.15, law="body_rate")
+        skip = set()
+    else:
+        sc = _stopped_beside_an_obstacle(1e308 if case == "diverged" else 1e6)
+        skip = {"steps", "refined_steps"}
+    refine = case == "step_limit"  # guarded stepping retakes steps each its own way
+    one = dn.simulate(sc, refine_steps=refine, locate_switches=False, progress=False)
+    fleet = simulate_fleet(sc, refine_steps=refine, progress=False)
+    assert one.status.value == case and fleet.status == (one.status,)
+    table = one.fleet_metrics
+    _agree(table, fleet.metrics, skip=skip)
+    assert table[case] == 1 and table["outcome"] == one.outcome.value
+    assert table["makespan"] is table["sum_of_arrival_times"] is None
