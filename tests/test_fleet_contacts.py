@@ -131,3 +131,20 @@ def test_the_antipodal_swap_with_a_sensing_radius_just_above_two_radii_collides(
     ref = simulate_fleet(f, engine="reference", until_all_arrived=False)
     same_contacts(plain, ref)
     no_overlap_unreported(plain)
+
+
+@pytest.mark.parametrize("engine", ["fleet", "reference"])
+def test_a_vehicle_that_touched_another_has_the_contacts_gap_as_its_own(engine):
+    """Two vehicles head on, each blind to the other: their contact is found inside a step,
+    at a negative gap the fleet's min_separation records; each vehicle's own
+    min_separation is that gap too (it was the last recorded state's, 0.11, as if they had
+    never touched)."""
+    west = fleet.chord_attitude(np.array([-1.0, 0, 0]))
+    east = fleet.chord_attitude(np.array([1.0, 0, 0]))
+    vehicles = (Vehicle(Pose([15.0, 0, 0], west), Pose([-15.0, 0, 0], west), radius=3.0),
+                Vehicle(Pose([-15.0, 0, 0], east), Pose([15.0, 0, 0], east), radius=3.0))
+    sc = Scenario(World(100.0, []), vehicles, k_u=5.0, sensing_radius=6.5, coordination="none",
+                  duration=20.0)
+    run = dn.simulate(sc, engine=engine, refine_steps=False, progress=False)
+    assert run.outcome.value == "collision" and run.metrics["min_separation"] < 0
+    assert [v["min_separation"] for v in run.vehicles] == [run.metrics["min_separation"]] * 2

@@ -1716,6 +1716,9 @@ def _resolve(n, S, NEW, finite, active, present, obs, acc, facc, hits, collision
                 collisions[r, 1] = b
                 collisions[r, 2] = t
                 facc[G_COLLISIONS] += 1.0
+            # Both vehicles' own smallest gap, as the fleet's (met inside the step).
+            acc[i, A_MIN_SEP] = min(acc[i, A_MIN_SEP], hits[i, 2])
+            acc[j, A_MIN_SEP] = min(acc[j, A_MIN_SEP], hits[i, 2])
             if hits[i, 2] < facc[G_MIN_GAP]:
                 facc[G_MIN_GAP] = hits[i, 2]
                 facc[G_PAIR_I] = a

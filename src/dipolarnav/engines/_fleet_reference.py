@@ -490,6 +490,9 @@ class FleetReferenceRun:
         world from then on, seen by the others; the others left it.
     arrival_attitude : ndarray, shape (N, 3)
         The attitude at the first arrival (NaN: never arrived).
+    contact_gap : ndarray, shape (N,)
+        Each vehicle's smallest gap to another vehicle at a contact found inside a step
+        (inf: none), beside the recorded states' gaps in its ``min_separation``.
     jumps : int
         Vehicles whose contact was found inside a step whose stage points left free space
         (a step of the integrator, not of the flow: the step check fails).
@@ -510,6 +513,7 @@ class FleetReferenceRun:
     jam_time: float = math.nan
     stopped: np.ndarray | None = None
     arrival_attitude: np.ndarray | None = None
+    contact_gap: np.ndarray | None = None
     jumps: int = 0
 
     @property
@@ -601,7 +605,8 @@ def reference_fleet_run(fleet: Scenario, n_steps: int | None = None, *,
     arrival = np.full(n, np.nan)
     end_time = np.full(n, np.nan)
     arrival_attitude = np.full((n, 3), np.nan)
-    run = FleetReferenceRun(np.empty(0), np.empty((0, n, 6)), [], [], arrival, end_time)
+    run = FleetReferenceRun(np.empty(0), np.empty((0, n, 6)), [], [], arrival, end_time,
+                            contact_gap=np.full(n, np.inf))
     upper = np.triu(c.others, k=1)
 
     def f(state: np.ndarray) -> np.ndarray:
@@ -716,8 +721,12 @@ def reference_fleet_run(fleet: Scenario, n_steps: int | None = None, *,
         # Observe with the vehicles that touched still in (the contact is the minimum gap).
         observe(step, new)
         for i, what, gap in hits:
-            if what.startswith("vehicle ") and gap < run.min_gap:  # met inside the step
-                j = int(what.split()[1])
+            if not what.startswith("vehicle "):
+                continue
+            j = int(what.split()[1])
+            # Both vehicles' own smallest gap, as the fleet's (met inside the step).
+            run.contact_gap[[i, j]] = np.minimum(run.contact_gap[[i, j]], gap)
+            if gap < run.min_gap:
                 run.min_gap, run.min_gap_pair, run.min_gap_time = gap, (min(i, j), max(i, j)), t
         for i, what in gone.items():
             if not finite[i]:

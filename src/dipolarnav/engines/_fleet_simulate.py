@@ -192,6 +192,7 @@ def _reference_raw(fleet: Scenario, record_every: int, until_all_arrived: bool,
             & (centre < fleet.sensing_radius))
     both = sees | np.swapaxes(sees, 1, 2)
     min_separation = np.where(sees, gap, np.inf).min(axis=(0, 2)) if T else np.full(n, np.inf)
+    min_separation = np.minimum(min_separation, run.contact_gap)  # contacts inside a step
     gap = np.where(both, gap, np.inf)
     separation = np.empty(T)
     separation_pair = np.full((T, 2), -1, dtype=np.int64)

@@ -171,8 +171,9 @@ _VEHICLE_DOC = {
                            "(-pi, pi] [rad] (null: never arrived)"),
     "min_clearance": "smallest gap of its sphere to an obstacle or the boundary",
     "min_clearance_to": "what that was: 'obstacle l' or 'boundary'",
-    "min_separation": ("smallest gap of its sphere to another vehicle's within d_s (null: "
-                       "no vehicle came within d_s of it)"),
+    "min_separation": ("smallest gap of its sphere to another vehicle's within d_s, a "
+                       "contact found inside a step included (null: no vehicle came within "
+                       "d_s of it)"),
     "rms_w1": "RMS bank rate w1 [rad/s]",
     "rms_w2": "RMS elevation rate w2 [rad/s]",
     "rms_w3": "RMS azimuth rate w3 [rad/s]",
