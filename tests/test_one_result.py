@@ -179,18 +179,23 @@ def test_a_replaced_run_computes_what_its_kind_does_not_record_from_its_own_samp
     assert not np.array_equal(shifted.clearance, swap.clearance)
 
 
+def _counted(monkeypatch, name: str) -> list:
+    """The calls of ``results._trajectory.<name>`` from now on (one entry each)."""
+    from dipolarnav.results import _trajectory
+
+    calls: list = []
+    function = getattr(_trajectory, name)
+    monkeypatch.setattr(_trajectory, name, lambda *a: calls.append(1) or function(*a))
+    return calls
+
+
 def test_a_fleets_clearance_nearest_and_yaw_rate_are_computed_once(swap, monkeypatch):
     """The three come from one pass over the vehicles (``_measured``, each vehicle's): the
     first read kept only the one asked for, so reading all three (as ``dataclasses.replace``
     does) paid three passes. Fails with the other two left uncomputed."""
     import dataclasses
 
-    from dipolarnav.results import _trajectory
-
-    calls = []
-    measured = _trajectory._measured
-    monkeypatch.setattr(_trajectory, "_measured",
-                        lambda *a: calls.append(1) or measured(*a))
+    calls = _counted(monkeypatch, "_measured")
     fresh = dn.Trajectory(t=swap.t, states=swap.states, commands=swap.commands,
                           potential=swap.potential, status=swap.status, metrics=swap.metrics,
                           scenario=swap.scenario, active=swap.active, vehicles=swap.vehicles,
@@ -211,12 +216,7 @@ def test_a_fleets_separation_and_its_pair_are_computed_once(swap, monkeypatch):
     """A fleet's run built without its closest pair's gap (as one read back from its folder)
     computes the gap and the pair in one pass (``fleet_separations``): reading both pays it
     once. Fails with the other left uncomputed."""
-    from dipolarnav.results import _trajectory
-
-    calls = []
-    separations = _trajectory.fleet_separations
-    monkeypatch.setattr(_trajectory, "fleet_separations",
-                        lambda *a: calls.append(1) or separations(*a))
+    calls = _counted(monkeypatch, "fleet_separations")
     bare = dn.Trajectory(t=swap.t, states=swap.states, commands=swap.commands,
                          potential=swap.potential, status=swap.status, metrics=swap.metrics,
                          scenario=swap.scenario, active=swap.active, vehicles=swap.vehicles)
