@@ -209,6 +209,55 @@ def test_run_a_timeout_exit_1(arrive, tmp_path, capsys):
     assert json.loads((tmp_path / "o" / "summary.json").read_text())["outcome"] == "timeout"
 
 
+THREE = """
+name = "three"
+sensing_radius = 10.0
+[world]
+radius = 60.0
+[[world.obstacles]]
+center = [0.0, 5.0, 0.0]
+radius = 6.0
+[simulation]
+duration = 60.0
+[[vehicles]]
+start.position = [-25.0, 0.0, 0.0]
+goal.position = [25.0, 0.0, 0.0]
+[[vehicles]]
+start.position = [25.0, -10.0, 0.0]
+start.attitude_deg = [0.0, 0.0, 180.0]
+goal.position = [-25.0, -10.0, 0.0]
+goal.attitude_deg = [0.0, 0.0, 180.0]
+[[vehicles]]
+radius = 1.5
+start.position = [0.0, -30.0, 0.0]
+start.attitude_deg = [0.0, 0.0, 90.0]
+goal.position = [0.0, 30.0, 0.0]
+goal.attitude_deg = [0.0, 0.0, 90.0]
+"""
+
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_a_fleet_that_arrives_but_fails_its_step_check_says_why_exit_1(tmp_path, capsys, quiet):
+    """Every vehicle arrives with steps too coarse for the room they start from: the table
+    shows the failed check and one line on stderr says the outcome is not trusted (it said
+    nothing, and ``--quiet`` gave only 'all_reached', with exit code 1)."""
+    path = tmp_path / "three.toml"
+    path.write_text(THREE)
+    code, text, err = run("run", path, "--out", tmp_path / "o", "--no-figures",
+                          "--time-step", "0.2", "--no-refine-steps",
+                          *(["--quiet"] if quiet else []), capsys=capsys)
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["outcome"] == "all_reached" and summary["step_check"].startswith("FAILED")
+    assert code == 1
+    assert err.count("\n") == 1 and err.startswith("dipolarnav: warning: step check FAILED: ")
+    assert err.rstrip().endswith("its outcome all_reached is not trusted (exit code 1)")
+    if quiet:
+        assert text == ""
+    else:
+        assert any(line.startswith("  step_check ") and "FAILED" in line
+                   for line in text.splitlines())
+
+
 def test_run_with_settings_and_options(tmp_path, capsys):
     out = tmp_path / "o"
     code, text, err = run("run", ANTIPODAL, "--out", out, "--set", "fleet.n=3", "--set",
@@ -300,7 +349,10 @@ def test_no_refine_steps_reaches_the_fleet_kernel(tmp_path, capsys):
     for args in (["--no-refine-steps"], ["--no-refine-steps", *REF], REF):
         code, refined, status, err = summary(*args)
         assert (code, refined, status) == (1, 0, ["left_workspace", "reached"]), args
-        assert err.startswith("dipolarnav: collision: "), err
+        # The jump out of the workspace fails the step check: one warning line says so.
+        assert err.startswith("dipolarnav: warning: step check FAILED: a vehicle touched "
+                              "something inside a step"), err
+        assert err.rstrip().endswith("its outcome collision is not trusted (exit code 1)")
 
 
 def test_engine_is_for_fleets_and_field_check_are_for_one_vehicle(arrive, tmp_path, capsys):

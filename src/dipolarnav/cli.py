@@ -49,7 +49,8 @@ simulated and checked.
 exit codes (each command's --help says more):
   run       0 reached the goal and passed the Lyapunov check; 1 it ended otherwise (collided,
             left_workspace, stalled, timeout, diverged, step_limit, or the check failed);
-            a fleet: 0 every vehicle reached its goal and nothing collided, 1 otherwise
+            a fleet: 0 every vehicle reached its goal, nothing collided and the step check
+            passed, 1 otherwise
   check     0 the goal is the only minimum found (--find-k: a k of the grid works); 1 not
   sweep     0 the sweep completed, whatever its runs did; 130 interrupted (resumable)
   validate, field, view, schema, scenario: 0 done
@@ -660,9 +661,13 @@ def _run(args: argparse.Namespace) -> int:
             print(_compare_recorded(traj, recorded, args))
         if args.animate is not None:
             print(_animation_line(args))
-    if not fleet and not traj.trusted:  # one vehicle's Lyapunov check failed
-        print(f"dipolarnav: warning: Lyapunov check {traj.metrics['lyapunov_check']}; "
-              f"the result is a numerical artefact (exit code 1)", file=sys.stderr)
+    if not traj.trusted:  # one vehicle's Lyapunov check, or a fleet's step check, failed
+        check = "step check" if traj.is_fleet else "Lyapunov check"
+        verdict = (f"its outcome {_status(traj)} is not trusted" if traj.is_fleet
+                   else "the result is a numerical artefact")
+        key = "step_check" if traj.is_fleet else "lyapunov_check"
+        print(f"dipolarnav: warning: {check} {traj.metrics[key]}; {verdict} (exit code 1)",
+              file=sys.stderr)
     elif args.quiet and not traj.success:  # one line for the exit code, as users expect
         _quiet_failure(_status(traj), traj.metrics.get("message"), out)
     return EXIT_OK if traj.success else EXIT_NOT_REACHED

@@ -820,7 +820,8 @@ class Trajectory:
                  for r in rows]
         keys = ["outcome", "message", "reached", "left_goal", "n_collisions", "min_separation",
                 "min_separation_pair", "min_separation_time", "conflicts", "makespan",
-                "sum_of_arrival_times", "deadlock", "jam_time", "steps", "wall_time"]
+                "sum_of_arrival_times", "deadlock", "jam_time", "step_check", "steps",
+                "wall_time"]
         return "\n".join([*lines, "", *key_lines(self.metrics, keys, _fmt)])
 
     def __repr__(self) -> str:
