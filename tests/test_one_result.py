@@ -325,6 +325,19 @@ def test_one_vehicles_fleet_table_is_built_when_read(single):
     assert single.fleet_metrics["step_check"] == "passed"
 
 
+def test_a_run_of_one_whose_v_rose_has_a_failed_step_check_in_its_fleet_table():
+    """Steps too coarse: one covers more than half the way left to the goal, and the
+    vehicle still arrives. The run's Lyapunov check fails, so it is not trusted, and its
+    fleet table must not say the check passed (it did: the fleet's rule, on the step's
+    length against the room, passes, and the fleet engines do not test that)."""
+    s = Scenario(dn.World(60.0), dn.Pose([-25.0, 0.0, 0.0]), dn.Pose([25.0, 0.0, 0.0]))
+    run = dn.simulate(s, time_step=1.5, refine_steps=False, duration=60.0, progress=False)
+    assert run.status is Status.REACHED and not run.trusted and not run.success
+    assert run.metrics["lyapunov_check"].startswith("FAILED: a step moved")
+    table = run.fleet_metrics
+    assert table["all_reached"] and table["step_check"] == run.metrics["lyapunov_check"]
+
+
 def test_a_fleet_vehicles_view_has_a_fleet_table_of_one(swap):
     """A fleet vehicle's view is one vehicle's run: its table is its own as a fleet of one,
     with the view's step check and None for the counts a view does not carry."""
@@ -370,6 +383,11 @@ def test_the_other_statuses_have_the_fleet_table_of_their_fleet_of_one(case):
     fleet = simulate_fleet(sc, refine_steps=refine, progress=False)
     assert one.status.value == case and fleet.status == (one.status,)
     table = one.fleet_metrics
-    _agree(table, fleet.metrics, skip=skip)
+    # The fleet engines do not test V's rises: a failed Lyapunov check is the table's step
+    # check, where the fleet of one's says passed (the outcome says it did not succeed).
+    _agree(table, fleet.metrics, skip=skip | {"step_check"})
+    check = one.metrics["lyapunov_check"]
+    assert table["step_check"] == (check if check.startswith("FAILED")
+                                   else fleet.metrics["step_check"])
     assert table[case] == 1 and table["outcome"] == one.outcome.value
     assert table["makespan"] is table["sum_of_arrival_times"] is None

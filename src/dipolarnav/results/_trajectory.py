@@ -501,7 +501,9 @@ class Trajectory:
         ``stalled``, and ``jam_time`` the run's end (``None`` otherwise), as the fleet
         engine gives with ``stop_on_deadlock``. The step check is the fleet's rule on the
         run's ``max_step_to_clearance``, failed too by a contact that its Lyapunov check
-        says a step jumped into (the fleet's ``jumps``). ``engine`` is ``None`` (one
+        says a step jumped into (the fleet's ``jumps``), and by any other failed Lyapunov
+        check (``V`` rose in a step: the fleet engines do not test that, so there the table
+        has the run's ``lyapunov_check`` where a fleet of one's says passed). ``engine`` is ``None`` (one
         vehicle's run does not record whether the per-run kernel or the block engine flew
         it), ``threads`` 1 (each run of one vehicle is flown on one thread). A run whose
         metrics lack a count (a fleet vehicle's view: ``steps``, ``refined_steps``,
@@ -532,7 +534,7 @@ class Trajectory:
         stalled = self.status is Status.STALLED
         final_time = float(self.t[-1])
         check = str(m.get("lyapunov_check", ""))
-        return fleet_table(
+        table = fleet_table(
             self.scenario, (self.status,), (m,), final_time=final_time, min_gap=math.inf,
             min_gap_pair=None, min_gap_time=math.nan, conflicts=0, collisions=(),
             deadlock=stalled, jam_time=final_time if stalled else math.nan,
@@ -541,6 +543,11 @@ class Trajectory:
             jumps=int(check.startswith(JUMPED_CHECK)), steps=m.get("steps"), engine=None,
             threads=1, wall_time=m.get("wall_time"),
             step_check=None if "max_step_to_clearance" in m else m.get("step_check"))
+        if check.startswith("FAILED") and not str(table["step_check"]).startswith("FAILED"):
+            # V rose in a step, which the fleet engines do not test (the others' motion may
+            # raise a vehicle's V): the table must not call an artefact passed.
+            table["step_check"] = check
+        return table
 
     @property
     def positions(self) -> np.ndarray:
