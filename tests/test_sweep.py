@@ -210,6 +210,45 @@ def test_bad_designs_are_one_line_naming_the_key_and_exit_2(tmp_path, capsys, te
     assert not (tmp_path / "out").exists()  # nothing started
 
 
+ONE_LISTED = """
+[world]
+radius = 60.0
+[[vehicles]]
+start.position = [-25.0, 0.0, 0.0]
+goal.position = [25.0, 0.0, 0.0]
+"""
+
+
+@pytest.mark.parametrize("swept", ['[grid]\nsensing_radius = [5.0, 10.0]',
+                                   '[random]\ncoordination = {choice = ["none", "decentralized"]}',
+                                   '[grid]\nX = [0.2, 0.4]\n"Y" = [10.0, 20.0]'])
+def test_a_fleets_setting_over_one_listed_vehicle_is_refused_as_over_the_short_way(
+        tmp_path, capsys, swept):
+    """A base file that lists one vehicle (no generator) is a fleet sweep's base, but a
+    fleet's setting changes nothing there either: every point flew the same run (exit 0).
+    Now the short way's line, one per swept key."""
+    (tmp_path / "one.toml").write_text(ONE_LISTED)
+    path = write(tmp_path, f'name = "x"\nscenario = "one.toml"\n{swept}')
+    with pytest.raises(dn.ScenarioError) as err:
+        SweepDesign.from_file(path)
+    table = swept[1:swept.index("]")]
+    assert [line.split(": ")[1].partition(".")[0] for line in err.value.problems] == (
+        [table] * (len(swept.splitlines()) - 1))
+    for line in err.value.problems:
+        assert line.startswith(f"{path}: ") and line.endswith(
+            "a setting of fleets, which changes nothing for the base scenario's one vehicle "
+            "(every value would fly the same run); sweep it over a fleet of two or more "
+            "vehicles")
+    assert len(err.value.problems) == len(swept.splitlines()) - 1
+    code = cli.main(["sweep", str(path), "--out", str(tmp_path / "out")])
+    assert code == 2 and "a setting of fleets" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+    # With a generator the fleet's count is the file's, and may be more than one.
+    (tmp_path / "gen.toml").write_text('[fleet]\ngenerator = "antipodal"\nn = 1\n')
+    path = write(tmp_path, f'name = "x"\nscenario = "gen.toml"\n{swept}')
+    assert SweepDesign.from_file(path).n_runs >= 1
+
+
 def test_a_run_that_cannot_be_built_is_named_before_any_work(tmp_path):
     # A fixed start in random worlds: some worlds put an obstacle on it.
     text = 'name = "x"\nreplicates = 60\n[random_world]\nn_obstacles = 12\nobstacle_radius = [15.0, 25.0]\n'

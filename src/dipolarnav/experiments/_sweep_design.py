@@ -50,6 +50,12 @@ from ..scenarios._scenario import FLEET_SETTINGS, Scenario
 
 __all__ = ["RunInfo", "SweepDesign", "DISTRIBUTIONS", "SWEEP_KEYS"]
 
+#: Why a fleet's setting (``sensing_radius``, ``coordination``, ``X``, ``Y``) is not swept
+#: over a base of one vehicle.
+_IDLE_FLEET_SETTING = ("a setting of fleets, which changes nothing for the base scenario's "
+                       "one vehicle (every value would fly the same run); sweep it over a "
+                       "fleet of two or more vehicles")
+
 #: Top-level keys of a sweep file and their meaning.
 SWEEP_KEYS = {
     "name": "required: the sweep's name, used in messages and run names",
@@ -419,6 +425,13 @@ class SweepDesign:
                                 f"is not made by [fleet] generator = \"random\"")
         self.base = base
         self._base_data = scenario_to_data(base) if base_data is None else base_data
+        if self.is_fleet and base.n == 1 and "fleet" not in self._base_data:
+            # One listed vehicle (no generator to give it others): as the short way's.
+            idle = [f'{where}."{path}"' for where in ("grid", "random")
+                    for path in tables[where] or {} if path in FLEET_SETTINGS]
+            if idle:
+                raise ScenarioError([f"{source}: {where}: {_IDLE_FLEET_SETTING}"
+                                     for where in idle])
         self._check_values(source)
         self.parameters: list[str] = [*self.grid, *self.random]
         self._kinds = {p: self._column_kind(p) for p in self.parameters}
@@ -605,9 +618,7 @@ class SweepDesign:
                 problems.append(f"{where}: {err.problems[0].partition(': ')[2]}")
                 return False
             if path in FLEET_SETTINGS and not where.startswith("set."):
-                problems.append(f"{where}: a setting of fleets, which changes nothing for the "
-                                f"base scenario's one vehicle (every value would fly the same "
-                                f"run); sweep it over a fleet file")
+                problems.append(f"{where}: {_IDLE_FLEET_SETTING}")
                 return False
             if table == "world" and self.random_world is not None:
                 problems.append(f"{where}: the world is random ([random_world]); use the "
