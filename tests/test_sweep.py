@@ -493,6 +493,13 @@ def test_run_from_sweep_reproduces_a_recorded_run_from_the_folder_alone(tmp_path
     assert cli.main(["run", "--from-sweep", str(out)]) == 2
     assert "--from-sweep: needs --run ID" in capsys.readouterr().err
     assert cli.main(["run", "paper", "--from-sweep", str(out), "--run", "1"]) == 2
+    capsys.readouterr()
+    for engine in ("fleet", "reference", "compiled"):  # compared with another kind's record
+        assert cli.main(["run", "--from-sweep", str(out), "--run", "1", "--engine", engine,
+                         "--out", str(tmp_path / "e")]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"--engine {engine}: not with --from-sweep" in err
+    assert not (tmp_path / "e").exists()
     assert cli.main(["run"]) == 2
     assert "SCENARIO: required" in capsys.readouterr().err
 

@@ -202,7 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="compiled (default): the per-run kernel for one vehicle, the fleet "
                           "kernel for a fleet; fleet: the fleet kernel, one vehicle too (as a "
                           "fleet sweep flies it); reference: the fleet kernel's plain NumPy "
-                          "reference (slow, O(N^2): for checks)")
+                          "reference (slow, O(N^2): for checks); not with --from-sweep (its "
+                          "run flies on the sweep's engine)")
     anim = run.add_argument_group("animation")
     anim.add_argument("--animate", metavar="FILE", type=Path,
                       help="also render the flight in 3D (vehicle glyph with its attitude, path "
@@ -606,6 +607,10 @@ def _run_scenario(args: argparse.Namespace) -> tuple[Scenario, dict | None, bool
     if args.settings:
         raise DipolarNavError("--set: not with --from-sweep (a sweep's run is reproduced as "
                               "recorded; use --duration or --time-step to vary it)")
+    if args.engine is not None:
+        raise DipolarNavError(f"--engine {args.engine}: not with --from-sweep (a sweep's run is "
+                              f"flown on the engine the sweep flew it on, to compare with "
+                              f"its record)")
     if args.scenario is not None:
         raise DipolarNavError(f"{args.scenario}: give SCENARIO or --from-sweep, not both")
     if args.run_id is None:
