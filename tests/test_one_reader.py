@@ -7,6 +7,7 @@ each (``parse_scenario``), one edits each by key path (``apply_overrides``,
 
 from __future__ import annotations
 
+import re
 import tomllib
 from pathlib import Path
 
@@ -184,3 +185,27 @@ def test_a_heading_tolerance_reads_back_exactly():
     one = apply_overrides(scenario_to_data(dataclasses.replace(paper, heading_tolerance=0.1)),
                           {"simulation.heading_tolerance_deg": 5.0})
     assert parse_scenario(one).heading_tolerance == math.radians(5.0)
+
+
+@pytest.mark.parametrize("pose", ["start", "goal"])
+def test_one_listed_vehicle_outside_free_space_is_named_by_its_files_key(pose):
+    """A file that lists one vehicle names it ``vehicles[0]``, as a file of more does, and a
+    ``--set`` that put it there is named (the scenario's line names one vehicle the short
+    way, ``start.position``, a key that such a file refuses)."""
+    one = {"world": {"radius": 60.0, "obstacles": [{"center": [0.0, 5.0, 0.0], "radius": 6.0}]},
+           "vehicles": [{"start": {"position": [-25.0, 0.0, 0.0]},
+                         "goal": {"position": [25.0, 0.0, 0.0]}}]}
+    inside = f"{pose}.position: [0.0, 3.0, 0.0] is inside world.obstacles[0]"
+    edited = {**one, "vehicles": [{**one["vehicles"][0], pose: {"position": [0.0, 3.0, 0.0]}}]}
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(edited, source="one.toml")
+    assert [p.partition(" for ")[0] for p in err.value.problems] == [
+        f"one.toml: vehicles[0].{inside}"]
+    with pytest.raises(ScenarioError) as err:
+        parse_with_settings(one, [f"vehicles[0].{pose}.position=[0,3,0]"], source="one.toml")
+    assert [p.partition(" for ")[0] for p in err.value.problems] == [
+        f"--set vehicles[0].{inside}"]
+    short = {"world": one["world"], "start": {"position": [-25.0, 0.0, 0.0]},
+             "goal": {"position": [25.0, 0.0, 0.0]}, pose: {"position": [0.0, 3.0, 0.0]}}
+    with pytest.raises(ScenarioError, match="^" + re.escape(f"short.toml: {inside}")):
+        parse_scenario(short, source="short.toml")  # the short way's key, as before

@@ -195,6 +195,8 @@ def parse_scenario(data: dict[str, Any], *, source: str | None = None) -> Scenar
         raise ScenarioError([f"{source}: {p}" for p in problems + notes])
     keys = form.file_keys if not listed or generator is None else \
         _GENERATOR_KEYS | form.file_keys
+    if listed:  # the scenario names one vehicle's start and goal the short way
+        keys = keys | _FIRST_VEHICLE
     try:
         if not listed:
             scenario = Scenario(world, **kwargs)
@@ -209,6 +211,11 @@ def parse_scenario(data: dict[str, Any], *, source: str | None = None) -> Scenar
     if notes:
         raise ScenarioError([f"{source}: {p}" for p in notes])
     return scenario
+
+
+#: The short way's names of one vehicle's start and goal (a scenario's lines) as the keys of
+#: a file that lists it.
+_FIRST_VEHICLE = {f"{pose}.position": f"vehicles[0].{pose}.position" for pose in ("start", "goal")}
 
 
 def _default_source(data: Any) -> str:
