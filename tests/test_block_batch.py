@@ -342,7 +342,7 @@ def test_auto_takes_the_block_engine_from_its_threshold(monkeypatch):
 
 
 @pytest.mark.parametrize(("kwargs", "reason"), [
-    ({"engine": "fast"}, "engine: must be 'auto', 'block' or 'runs'"),
+    ({"engine": "fast"}, "engine: must be 'auto', 'block' or 'kernel'"),
     ({"engine": "block", "locate_switches": False}, "engine: 'block' does not apply to "
                                                     "locate_switches=False"),
 ])
@@ -360,6 +360,18 @@ def test_block_engine_refuses_what_it_has_no_vector_form_of():
             dn.simulate_batch(sc, starts=sc.start.state[None, :], engine="block")
     with pytest.raises(ScenarioError, match="engine: 'block' does not apply to a list"):
         dn.simulate_batch([paper, paper], engine="block")
+    # The engine it names is one dn.simulate takes (it named 'runs', which dn.simulate
+    # refuses); 'kernel' is the per-run kernel in both, 'runs' its old name here.
+    with pytest.raises(ScenarioError, match="; use 'auto' or 'kernel'$") as err:
+        dn.simulate([paper, paper], engine="block", duration=0.1)
+    with pytest.raises(ScenarioError, match="^engine: must be one of"):
+        dn.simulate([paper, paper], engine="runs", duration=0.1)
+    kernel = dn.simulate([paper, paper], engine="kernel", duration=0.1, progress=False)
+    for name in ("kernel", "runs"):
+        again = dn.simulate_batch([paper, paper], engine=name, duration=0.1, progress=False)
+        assert [r.metrics["steps"] for r in again.runs] == [r.metrics["steps"] for r in kernel.runs]
+        assert np.array_equal(again.runs[1].states, kernel.runs[1].states)
+    assert err.value.problems[0].count(":") == 1
 
 
 # --------------------------------------------------------------------------------------------

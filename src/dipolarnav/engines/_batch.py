@@ -174,8 +174,9 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
     progress : bool, optional
         A progress bar on stderr (default: when stderr is a terminal and there are more
         than 20 runs).
-    engine : {"auto", "block", "runs"}
-        ``"runs"``: each run by the per-run kernel; ``"block"``: the block engine (one
+    engine : {"auto", "block", "kernel"}
+        ``"kernel"`` (or ``"runs"``, its old name): each run by the per-run kernel, the
+        engine :func:`dipolarnav.simulate` calls ``"kernel"``; ``"block"``: the block engine (one
         scenario with ``starts``, ``locate_switches=True``, the ``paper`` or
         ``settling_bank`` law, ``k`` in 1, 2, 4, 8); ``"auto"``: the block engine where it
         applies to 4 runs or more, else per run (per run, each run equals :func:`simulate`'s
@@ -213,8 +214,9 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):
         raise ScenarioError(f"workers: must be a positive integer, got {workers!r}")
-    if not isinstance(engine, str) or engine not in ("auto", "block", "runs"):
-        raise ScenarioError(f"engine: must be 'auto', 'block' or 'runs', got {describe(engine)}")
+    if not isinstance(engine, str) or engine not in ("auto", "block", "kernel", "runs"):
+        raise ScenarioError(f"engine: must be 'auto', 'block' or 'kernel', got "
+                            f"{describe(engine)}")
     locate_switches = check_flag(locate_switches, "locate_switches")
     refine_steps = check_flag(refine_steps, "refine_steps")
     progress = check_flag(progress, "progress", allow_none=True)
@@ -223,7 +225,7 @@ def simulate_batch(scenarios: Scenario | Sequence[Scenario], *, starts=None,
     why_not = (_block.unsupported(base[0], locate_switches) if single
                else "a list of scenarios (it runs the vehicles of one world)")
     if engine == "block" and why_not is not None:
-        raise ScenarioError(f"engine: 'block' does not apply to {why_not}; use 'auto' or 'runs'")
+        raise ScenarioError(f"engine: 'block' does not apply to {why_not}; use 'auto' or 'kernel'")
     runs = _runs(base, starts, single)
     try:  # before anything is allocated
         check_recording(max((sc.n_steps for sc in base), default=0), record_every,

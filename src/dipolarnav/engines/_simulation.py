@@ -155,7 +155,7 @@ def _batch(scenarios, engine: str, starts, locate_switches, options: dict,
     _refuse(engine, {k: v for k, v in fleet_options.items() if v is not None})
     locate_switches = check_flag(locate_switches, "locate_switches", allow_none=True)
     return simulate_batch(scenarios, starts=starts,
-                          engine={"auto": "auto", "block": "block", "kernel": "runs"}[engine],
+                          engine=engine,
                           locate_switches=locate_switches is not False, **options)
 
 
