@@ -227,3 +227,24 @@ def test_top_views_of_trajectory_and_field_figures_agree(paper_run):
                                    ax.transData.transform((0.0, 0.0))))  # the goal
 
     assert offset(top).tolist() == offset(field).tolist() == [1.0, -1.0]  # right, below
+
+
+def test_one_vehicles_figures_of_a_fleets_run_say_what_to_draw(tmp_path):
+    """A fleet's run given to a figure of one vehicle's: one line naming the function and
+    what to draw instead (it was 'trajectories[0]: expected a Trajectory, got ndarray': the
+    fleet's run taken as a list of runs); its vehicles' views draw."""
+    fleet = dn.simulate(dn.fleet.antipodal(3, 20.0, duration=1.0), progress=False)
+    calls = {"history_figure": lambda: plotting.history_figure(fleet),
+             "trajectories[1]": lambda: plotting.history_figure([fleet.vehicle(0), fleet]),
+             "rates_figure": lambda: plotting.rates_figure(fleet),
+             "potential_figure": lambda: plotting.potential_figure(fleet),
+             "run_figures": lambda: plotting.run_figures(fleet),
+             "save_figures": lambda: plotting.save_figures(fleet, tmp_path / "f")}
+    for what, call in calls.items():
+        with pytest.raises(dn.DipolarNavError) as err:
+            call()
+        assert str(err.value) == (f"{what}: draws one vehicle's run, got a fleet's of 3; draw "
+                                  f"one of its vehicles (traj.vehicle(i)) or the fleet's "
+                                  f"figures (traj.plot())")
+    assert not (tmp_path / "f").exists()
+    assert plotting.history_figure(fleet.vehicle(2)).axes
