@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import pickle
+import re
 
 import numpy as np
 import pytest
@@ -235,3 +236,20 @@ def test_the_old_positional_order_of_a_fleet_says_what_to_write():
     with pytest.raises(ScenarioError, match=r"^vehicle_radius: .* \(each vehicle has its radius\)"):
         Scenario(swap.world, list(swap.vehicles), vehicle_radius=2.0)
     assert Scenario(swap.world, swap.vehicles, k=4.0).k == 4.0
+
+
+def test_a_vehicles_scenario_of_a_bad_index_is_one_line():
+    """``vehicle_scenario`` of an index that is not a vehicle: a ScenarioError (a
+    ValueError) naming it, as ``Trajectory.vehicle`` does (it was an IndexError for one
+    vehicle and Python's own for a fleet)."""
+    fleet = dn.fleet.antipodal(3, 20.0)
+    one = dn.scenarios.paper()
+    for scenario, bad, line in ((fleet, 3, "3 is not a vehicle of this scenario of 3 (0 to 2)"),
+                                (fleet, -4, "-4 is not a vehicle of this scenario of 3"),
+                                (one, 1, "1 is not a vehicle of this scenario of 1 (0 to 0)"),
+                                (fleet, 1.0, "an index must be an integer, got 1.0"),
+                                (one, True, "an index must be an integer, got True")):
+        with pytest.raises(dn.ScenarioError, match=f"^vehicle: {re.escape(line)}"):
+            scenario.vehicle_scenario(bad)
+    assert one.vehicle_scenario(-1) is one
+    assert fleet.vehicle_scenario(-1) == fleet.vehicle_scenario(2)

@@ -902,10 +902,20 @@ class Scenario(FieldwiseEquality):
     def vehicle_scenario(self, i: int) -> Scenario:
         """Vehicle ``i`` alone in the static world, with its own gains and the ``k`` it
         flies (:meth:`vehicle_k`): the single-vehicle scenario of its static field; for a
-        scenario of one vehicle, the scenario itself."""
+        scenario of one vehicle, the scenario itself.
+
+        Raises
+        ------
+        ScenarioError
+            ``i`` is not an integer or not a vehicle of this scenario (negative indices count
+            from the end).
+        """
+        if isinstance(i, bool) or not isinstance(i, int | np.integer):
+            raise ScenarioError(f"vehicle: an index must be an integer, got {i!r}")
+        if not -self.n <= i < self.n:
+            raise ScenarioError(f"vehicle: {i} is not a vehicle of this scenario of {self.n} "
+                                f"(0 to {self.n - 1})")
         if self.n == 1:
-            if i not in (0, -1):
-                raise IndexError(f"vehicle {i}: a scenario of one vehicle has vehicle 0 only")
             return self
         v = self.vehicles[i]
         k_u, k_z, k_phi = self.gains(i)
