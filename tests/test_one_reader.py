@@ -209,3 +209,25 @@ def test_one_listed_vehicle_outside_free_space_is_named_by_its_files_key(pose):
              "goal": {"position": [25.0, 0.0, 0.0]}, pose: {"position": [0.0, 3.0, 0.0]}}
     with pytest.raises(ScenarioError, match="^" + re.escape(f"short.toml: {inside}")):
         parse_scenario(short, source="short.toml")  # the short way's key, as before
+
+
+def test_a_bound_given_where_the_other_form_has_it_says_where_it_goes():
+    """One vehicle's ``max_speed`` and ``max_rates`` sit in ``[vehicle]``, a fleet's in
+    ``[controller]``: each form's line for the other's place says where they go (the listed
+    form's spoke of the radius only, the short way's of nothing)."""
+    for key in ("max_speed", "max_rates"):
+        short = {"world": {"radius": 60.0}, "start": {"position": [-25.0, 0.0, 0.0]},
+                 "controller": {key: 3.0}}
+        with pytest.raises(ScenarioError) as err:
+            parse_scenario(short, source="s.toml")
+        assert err.value.problems == [
+            f"s.toml: controller.{key}: unknown key (allowed here: approach_rate, k_l, k_phi, "
+            f"k_u, k_z, law, level_angle); one vehicle written the short way has it as "
+            f"vehicle.{key}"]
+        listed = {**TWO, "vehicle": {key: 3.0}}
+        with pytest.raises(ScenarioError) as err:
+            parse_scenario(listed, source="l.toml")
+        assert err.value.problems == [
+            "l.toml: vehicle: not a key of a fleet file: each vehicle's radius goes in its "
+            "[[vehicles]] table (vehicles[i].radius), the bounds max_speed and max_rates in "
+            "[controller]"]

@@ -232,7 +232,8 @@ def _misplaced(data: dict, problems: list[str]) -> None:
                             f"radius go in its [[vehicles]] table (vehicles[i].{key})"
                             if key != "vehicle" else
                             "vehicle: not a key of a fleet file: each vehicle's radius goes in "
-                            "its [[vehicles]] table (vehicles[i].radius)")
+                            "its [[vehicles]] table (vehicles[i].radius), the bounds max_speed "
+                            "and max_rates in [controller]")
 
 
 def _one_vehicle(kwargs: dict[str, Any], world: World | None, problems: list[str],

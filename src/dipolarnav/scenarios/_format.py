@@ -419,12 +419,19 @@ def _key_text(key: str) -> str:
     return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
 
 
+#: Keys of one form given where the other form has them: where this form has them.
+_ELSEWHERE = {"controller.max_speed": "vehicle.max_speed",
+              "controller.max_rates": "vehicle.max_rates"}
+
+
 def _unknown(table: dict, allowed, prefix: str, problems: list[str]) -> None:
     for key in table:
         if key not in allowed:
             where = f"{prefix}{_key_text(key)}"
             known = ", ".join(sorted(allowed))
-            problems.append(f"{where}: unknown key (allowed here: {known})")
+            instead = (f"; one vehicle written the short way has it as {_ELSEWHERE[where]}"
+                       if where in _ELSEWHERE else "")
+            problems.append(f"{where}: unknown key (allowed here: {known}){instead}")
 
 
 # -- tables and their values --------------------------------------------------------------
