@@ -391,3 +391,15 @@ def test_the_other_statuses_have_the_fleet_table_of_their_fleet_of_one(case):
                                    else fleet.metrics["step_check"])
     assert table[case] == 1 and table["outcome"] == one.outcome.value
     assert table["makespan"] is table["sum_of_arrival_times"] is None
+
+
+def test_a_fleet_of_ones_message_speaks_of_one_vehicle(single):
+    """'all 1 vehicles reached their goals; the last at ...; no two vehicles came within
+    the sensing radius' was the message of a fleet of one; now it speaks of the vehicle."""
+    whole = dn.simulate(dn.scenarios.paper(), progress=False)
+    assert whole.fleet_metrics["message"] == (
+        f"the vehicle reached its goal at t = {whole.metrics['time_to_goal']:.2f} s; no other "
+        f"vehicle")
+    assert single.fleet_metrics["message"] == "timed out at t = 3.00 s; vehicles: 1 timeout; no other vehicle"
+    two = dn.simulate(dn.fleet.antipodal(2, 20.0, duration=60.0), progress=False)
+    assert two.metrics["message"].startswith("all 2 vehicles reached their goals; the last at")

@@ -1006,10 +1006,14 @@ def fleet_table(fleet: Scenario, status: tuple[Status, ...], vehicles: Sequence[
     min_gap = float(min_gap)
     gap_text = (f"closest approach {min_gap:.3g} between vehicles {pair[0]} and {pair[1]} at "
                 f"t = {float(min_gap_time):.2f} s" if pair is not None
-                else f"no two vehicles came within the sensing radius {fleet.sensing_radius:g}")
-    if outcome is FleetOutcome.ALL_REACHED:
+                else f"no two vehicles came within the sensing radius {fleet.sensing_radius:g}"
+                if n > 1 else "no other vehicle")
+    if outcome is FleetOutcome.ALL_REACHED and n > 1:
         last = "" if makespan is None else f"the last at t = {makespan:.2f} s; "
         message = f"all {n} vehicles reached their goals; {last}{gap_text}"
+    elif outcome is FleetOutcome.ALL_REACHED:  # a fleet of one
+        at = "" if makespan is None else f" at t = {makespan:.2f} s"
+        message = f"the vehicle reached its goal{at}; {gap_text}"
     else:
         parts = [f"{counts[s]} {s.value}" for s in Status if counts[s]]
         what = {
