@@ -19,6 +19,7 @@ import argparse
 import math
 import os
 import platform
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -66,6 +67,23 @@ def lattice_fleet(n: int, *, neighbours: float = 10.0, sensing_radius: float = 2
                          name=f"lattice-{n}")
 
 
+def vector_width() -> str:
+    """The CPU's widest vector extension among its flags (AVX-512, AVX2, else SSE) and its
+    width in bits: what the lane blocks' packed arithmetic runs on, beside every figure."""
+    flags: set[str] = set()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "flags":
+                flags = set(value.split())
+                break
+    except OSError:
+        return "unknown (no /proc/cpuinfo)"
+    if "avx512f" in flags:
+        return "AVX-512 (512 bits)"
+    return "AVX2 (256 bits)" if "avx2" in flags else "SSE (128 bits)"
+
+
 def per_vehicle_step(fleet: Scenario, steps: int, repeats: int, **options) -> float:
     """Wall time per vehicle-step [s] of ``steps`` steps after the first: the best of
     ``repeats`` runs of ``steps + 1`` steps, less the best of ``repeats`` runs of one step.
@@ -100,7 +118,7 @@ def main() -> None:
     repeats = 2 if args.quick else args.repeats
     threads = numba.config.NUMBA_NUM_THREADS
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"numba {numba.__version__}, {threads} threads")
+          f"vector width {vector_width()}, numba {numba.__version__}, {threads} threads")
     simulate_fleet(lattice_fleet(8), duration=0.02, progress=False)  # compile
     simulate_fleet(lattice_fleet(8), duration=0.02, threads=2, progress=False)
     # The yardstick of this machine, now: the single-vehicle kernel's step on the paper's run.

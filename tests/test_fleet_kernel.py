@@ -210,6 +210,51 @@ def test_the_displacement_the_skin_is_held_against_is_the_farthest_stage_point()
     assert disp[6] == 2.25 and disp[2] == 0.0 and disp[4] == 0.0
 
 
+def test_the_step_end_is_rk4_with_its_length_and_displacement():
+    """The step's end (``_step_range``, written by the last stage's region): RK4's sum for
+    the active vehicles, ``finite`` where all six are, and for those the step's length (what
+    the guard holds against the room) and its displacement from where the lists were built
+    (taken into ``disp`` beside the stage points'); an inactive vehicle stays where it is,
+    and a step that is not finite writes neither."""
+    rng = np.random.default_rng(6)
+    n = 9
+    S, K1, K2, K3, K4 = (rng.normal(size=(n, 6)) for _ in range(5))
+    K3[2, 4] = np.nan  # a step that is not finite
+    LB = S[:, :3] + rng.normal(scale=0.1, size=(n, 3))
+    active = np.ones(n, dtype=bool)
+    active[4] = False
+    disp = rng.uniform(0.0, 1e-6, n)  # the stage points' so far, nearer than the end
+    disp[7] = 100.0  # a stage point further before
+    before = disp.copy()
+    obs = np.full((n, K.N_OBS), -1.0)
+    NEW = np.empty((n, 6))
+    finite = np.zeros(n, dtype=bool)
+    h = 0.01
+    K._step_range(0, n, S, K1, K2, K3, K4, h, active, NEW, finite, obs, LB, disp)
+    rk4 = S + h / 6.0 * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
+    np.testing.assert_array_equal(NEW[active], rk4[active])
+    np.testing.assert_array_equal(NEW[4], S[4])
+    assert finite.tolist() == [i != 2 for i in range(n)]
+    took = active & finite
+    e = rk4[:, :3] - S[:, :3]
+    np.testing.assert_array_equal(obs[took, K.O_LENGTH],
+                                  np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1]
+                                          + e[:, 2] * e[:, 2])[took])
+    assert obs[2, K.O_LENGTH] == -1.0 and obs[4, K.O_LENGTH] == -1.0
+    e = rk4[:, :3] - LB
+    d2 = e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] + e[:, 2] * e[:, 2]
+    np.testing.assert_array_equal(disp, np.where(took, np.maximum(before, d2), before))
+    assert disp[7] == 100.0 and disp[2] == before[2] and disp[4] == before[4]
+    assert (disp[took] > before[took]).sum() == took.sum() - 1  # all but vehicle 7's grew
+    # A range is its vehicles alone (the chunks of the parallel region).
+    again = np.full(n, 0.0)
+    NEW2 = np.full((n, 6), 7.0)
+    K._step_range(3, 6, S, K1, K2, K3, K4, h, active, NEW2, finite, obs, LB, again)
+    np.testing.assert_array_equal(NEW2[3:6], NEW[3:6])
+    assert (NEW2[:3] == 7.0).all() and (NEW2[6:] == 7.0).all()
+    assert (again[:3] == 0.0).all() and (again[6:] == 0.0).all()
+
+
 def test_coordination_none_is_the_single_vehicle_field_bit_for_bit():
     rng = np.random.default_rng(4)
     f, P = clustered_fleet(rng, 5, coordination="none")

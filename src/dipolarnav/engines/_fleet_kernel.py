@@ -433,6 +433,7 @@ def _fill_lists_once(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, 
     vehicles. Returns ``nbr``, grown (contents kept) where a list might not fit."""
     n = S.shape[0]
     total = 0
+    none = extra[:0]  # once: a view made per vehicle counts references atomically
     for i in range(n):
         nbr_start[i] = total
         need = total + n + extra[i]  # a list holds at most the n - 1 others
@@ -441,7 +442,7 @@ def _fill_lists_once(S, active, skin, max_skin, cap, inv_cell, radii, fl, head, 
             grown[:total] = nbr[:total]
             nbr = grown
         c = _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
-                       cells, nbr, total, extra[:0], nbr.shape[0], nbr_start)
+                       cells, nbr, total, none, nbr.shape[0], nbr_start)
         counts[i] = c
         total += c + extra[i]
     nbr_start[n] = total
@@ -1323,10 +1324,13 @@ def contacts_parallel(S, NEW, finite, active, present, radii, P, obstacles, nbr_
 
 
 @compiled
-def _step_state(S, K1, K2, K3, K4, h, active, NEW, finite):
-    """RK4's combination of the stages into ``NEW``; ``finite[i]`` if vehicle ``i``'s is."""
+def _step_range(lo, hi, S, K1, K2, K3, K4, h, active, NEW, finite, obs, LB, disp):
+    """RK4's combination of the stages into ``NEW`` for vehicles ``lo .. hi - 1``;
+    ``finite[i]`` if vehicle ``i``'s is, and then (if it is active) its step's length
+    (``obs[i, O_LENGTH]``, what the guard holds against its room) and the step's end's
+    displacement (:func:`_displaced`, what the lists' skin is held against)."""
     c = h / 6.0
-    for i in range(S.shape[0]):
+    for i in range(lo, hi):
         if not active[i]:
             for j in range(6):
                 NEW[i, j] = S[i, j]
@@ -1339,6 +1343,12 @@ def _step_state(S, K1, K2, K3, K4, h, active, NEW, finite):
             if not math.isfinite(v):
                 ok = False
         finite[i] = ok
+        if ok:
+            ex = NEW[i, 0] - S[i, 0]
+            ey = NEW[i, 1] - S[i, 1]
+            ez = NEW[i, 2] - S[i, 2]
+            obs[i, O_LENGTH] = math.sqrt(ex * ex + ey * ey + ez * ez)
+            _displaced(i, NEW, LB, disp)
 
 
 @inlined
@@ -1355,10 +1365,10 @@ def _displaced(i, Q, LB, disp):
 
 
 @compiled
-def _stage_point(S, K, h, active, out, LB, disp):
-    """``out = S + h K`` for the active vehicles, and their displacements
-    (:func:`_displaced`)."""
-    for i in range(S.shape[0]):
+def _point_range(lo, hi, S, K, h, active, out, LB, disp):
+    """``out = S + h K`` for the active vehicles of ``lo .. hi - 1``, and their
+    displacements (:func:`_displaced`); the others' ``out`` is their ``S``."""
+    for i in range(lo, hi):
         if active[i]:
             for j in range(6):
                 out[i, j] = S[i, j] + h * K[i, j]
@@ -1366,6 +1376,49 @@ def _stage_point(S, K, h, active, out, LB, disp):
         else:
             for j in range(6):
                 out[i, j] = S[i, j]
+
+
+@compiled
+def _stage_point(S, K, h, active, out, LB, disp):
+    """``out = S + h K`` for the active vehicles, and their displacements
+    (:func:`_displaced`)."""
+    _point_range(0, S.shape[0], S, K, h, active, out, LB, disp)
+
+
+@compiled
+def _stage_then(lo, hi, X, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law, S, K1,
+                K2, K3, hp, h, out, finite, obs, LB, disp, last):
+    """The stage at ``X`` into ``K`` for vehicles ``lo .. hi - 1`` (:func:`_stage_range`),
+    then, for the same vehicles, the next stage point ``out = S + hp K``
+    (:func:`_point_range`) or, after the last stage (``last``), the step's end into ``out``
+    (:func:`_step_range`). ``out`` is not ``X``: the other chunks still read ``X``."""
+    _stage_range(lo, hi, X, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law)
+    if last:
+        _step_range(lo, hi, S, K1, K2, K3, K, h, active, out, finite, obs, LB, disp)
+    else:
+        _point_range(lo, hi, S, K, hp, active, out, LB, disp)
+
+
+@compiled
+def stage_then_serial(X, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, S, K1,
+                      K2, K3, hp, h, out, finite, obs, LB, disp, last):
+    """:func:`_stage_then` for every vehicle (one thread)."""
+    _stage_then(0, X.shape[0], X, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes[0],
+                law, S, K1, K2, K3, hp, h, out, finite, obs, LB, disp, last)
+
+
+@parallel
+def stage_then_parallel(X, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, S,
+                        K1, K2, K3, hp, h, out, finite, obs, LB, disp, last):
+    """:func:`_stage_then` on Numba's threads, in chunks: each chunk writes the next point
+    (or the step's end) of its own vehicles, in the same region as their stage, so that
+    the stage points and the RK4 sum are not passes of one thread between the regions."""
+    n = X.shape[0]
+    size = (n + CHUNKS - 1) // CHUNKS
+    for c in prange(CHUNKS):
+        _stage_then(min(n, c * size), min(n, (c + 1) * size), X, active, K, P, obstacles,
+                    radii, fl, nbr_start, nbr, lanes[numba.get_thread_id()], law, S, K1, K2,
+                    K3, hp, h, out, finite, obs, LB, disp, last)
 
 
 @compiled
@@ -1407,6 +1460,17 @@ def _stage(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, pa
         stage_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law)
     else:
         stage_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law)
+
+
+@allocating
+def _stage_then_any(X, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, S, K1,
+                    K2, K3, hp, h, out, finite, obs, LB, disp, last, par):
+    if par:
+        stage_then_parallel(X, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law,
+                            S, K1, K2, K3, hp, h, out, finite, obs, LB, disp, last)
+    else:
+        stage_then_serial(X, active, K, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, S,
+                          K1, K2, K3, hp, h, out, finite, obs, LB, disp, last)
 
 
 @allocating
@@ -1464,44 +1528,46 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                            bits, lanes, law)
         any_active = False
         all_arrived = True
+        # Each vehicle's metrics, in index order (the fleet's smallest gap is taken in it).
+        # Indexed as obs[i, .] and acc[i, .], not through row views: in this function (which
+        # keeps Numba's runtime) a row view counts references atomically, twice each, and
+        # the loop took 28 ns a vehicle against 9.
         for i in range(n):
             if not active[i]:
                 continue
             any_active = True
-            o = obs[i]
-            a = acc[i]
-            if o[O_CLEAR] < a[A_MIN_CLEAR]:
-                a[A_MIN_CLEAR] = o[O_CLEAR]
-                a[A_MIN_CLEAR_TO] = o[O_CLEAR_TO]
-            if o[O_GAP] < a[A_MIN_SEP]:
-                a[A_MIN_SEP] = o[O_GAP]
-            j = np.int64(o[O_GAP_J])
+            if obs[i, O_CLEAR] < acc[i, A_MIN_CLEAR]:
+                acc[i, A_MIN_CLEAR] = obs[i, O_CLEAR]
+                acc[i, A_MIN_CLEAR_TO] = obs[i, O_CLEAR_TO]
+            if obs[i, O_GAP] < acc[i, A_MIN_SEP]:
+                acc[i, A_MIN_SEP] = obs[i, O_GAP]
+            j = np.int64(obs[i, O_GAP_J])
             # A pair is counted by its lower vehicle, or by the one flying when the other
             # stands still (it observes nobody).
-            if (j > i or (j >= 0 and obs[j, O_STOPPED] != 0.0)) and o[O_GAP] < facc[G_MIN_GAP]:
-                facc[G_MIN_GAP] = o[O_GAP]
+            if (j > i or (j >= 0 and obs[j, O_STOPPED] != 0.0)) and obs[i, O_GAP] < facc[G_MIN_GAP]:
+                facc[G_MIN_GAP] = obs[i, O_GAP]
                 facc[G_PAIR_I] = min(i, j)
                 facc[G_PAIR_J] = max(i, j)
                 facc[G_GAP_TIME] = t
-            if math.isfinite(o[O_U]):
-                a[A_SUM_W1] += o[O_U + 1] * o[O_U + 1]
-                a[A_SUM_W1 + 1] += o[O_U + 2] * o[O_U + 2]
-                a[A_SUM_W1 + 2] += o[O_U + 3] * o[O_U + 3]
-                a[A_SUM_W1 + 3] += o[O_YAW] * o[O_YAW]
-                a[A_SAMPLES] += 1.0
-                if abs(o[O_U]) > a[A_PEAK_U]:
-                    a[A_PEAK_U] = abs(o[O_U])
+            if math.isfinite(obs[i, O_U]):
+                acc[i, A_SUM_W1] += obs[i, O_U + 1] * obs[i, O_U + 1]
+                acc[i, A_SUM_W1 + 1] += obs[i, O_U + 2] * obs[i, O_U + 2]
+                acc[i, A_SUM_W1 + 2] += obs[i, O_U + 3] * obs[i, O_U + 3]
+                acc[i, A_SUM_W1 + 3] += obs[i, O_YAW] * obs[i, O_YAW]
+                acc[i, A_SAMPLES] += 1.0
+                if abs(obs[i, O_U]) > acc[i, A_PEAK_U]:
+                    acc[i, A_PEAK_U] = abs(obs[i, O_U])
             ex = S[i, 0] - P[i, 0]
             ey = S[i, 1] - P[i, 1]
             ez = S[i, 2] - P[i, 2]
             dist = math.sqrt(ex * ex + ey * ey + ez * ez)
-            if dist < a[A_BEST]:
-                a[A_BEST] = dist
-            if math.isnan(a[A_ARRIVAL]):
+            if dist < acc[i, A_BEST]:
+                acc[i, A_BEST] = dist
+            if math.isnan(acc[i, A_ARRIVAL]):
                 if dist <= position_tolerance:
-                    a[A_ARRIVAL] = t
+                    acc[i, A_ARRIVAL] = t
                     for jj in range(3):
-                        a[A_ARRIVAL_ATTITUDE + jj] = S[i, 3 + jj]
+                        acc[i, A_ARRIVAL_ATTITUDE + jj] = S[i, 3 + jj]
                 else:
                     all_arrived = False
         if step % record_every == 0:
@@ -1552,10 +1618,9 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
             if h > remaining:
                 h = remaining
             if first:
-                for i in range(n):
-                    for jj in range(6):
-                        K1S[i, jj] = K1[i, jj]
+                KS = K1  # the stage at the state is the observation's
             else:
+                KS = K1S
                 if rebuild or _outrun(S, LB, skin, obs, active, fl):
                     nbr = _rebuild(S, present, skin, min_skin, obs, radii, fl, head, cursor, items,
                                    cells, nbr_start, nbr, LB, facc, par)
@@ -1567,13 +1632,17 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
             while True:
                 for i in range(n):
                     disp[i] = 0.0
-                _stage_point(S, K1S, 0.5 * h, active, TMP, LB, disp)
-                _stage(TMP, active, K2, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par)
-                _stage_point(S, K2, 0.5 * h, active, TMP, LB, disp)
-                _stage(TMP, active, K3, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par)
-                _stage_point(S, K3, h, active, TMP, LB, disp)
-                _stage(TMP, active, K4, P, obstacles, radii, fl, nbr_start, nbr, lanes, law, par)
-                _step_state(S, K1S, K2, K3, K4, h, active, NEW, finite)
+                _stage_point(S, KS, 0.5 * h, active, TMP, LB, disp)
+                # Each stage's region also writes its vehicles' next stage point (into the
+                # other buffer: TMP and NEW in turn), and the last one the step's end into
+                # NEW, with each step's length and displacement.
+                _stage_then_any(TMP, active, K2, P, obstacles, radii, fl, nbr_start, nbr, lanes,
+                                law, S, KS, K2, K3, 0.5 * h, h, NEW, finite, obs, LB, disp,
+                                False, par)
+                _stage_then_any(NEW, active, K3, P, obstacles, radii, fl, nbr_start, nbr, lanes,
+                                law, S, KS, K2, K3, h, h, TMP, finite, obs, LB, disp, False, par)
+                _stage_then_any(TMP, active, K4, P, obstacles, radii, fl, nbr_start, nbr, lanes,
+                                law, S, KS, K2, K3, h, h, NEW, finite, obs, LB, disp, True, par)
                 # The guard: no vehicle moves further than GUARD of its room.
                 too_long = False
                 worst = 0.0
@@ -1584,11 +1653,7 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                         if max_halvings > 0 and halvings < max_halvings:
                             too_long = True
                         continue
-                    ex = NEW[i, 0] - S[i, 0]
-                    ey = NEW[i, 1] - S[i, 1]
-                    ez = NEW[i, 2] - S[i, 2]
-                    length = math.sqrt(ex * ex + ey * ey + ez * ez)
-                    obs[i, O_LENGTH] = length
+                    length = obs[i, O_LENGTH]  # (the step's end's region wrote it)
                     room = min(obs[i, O_ROOM], obs[i, O_VROOM])
                     if room > 0.0 and length / room > worst:
                         worst = length / room
@@ -1637,9 +1702,9 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                 stale = False
                 for i in range(n):
                     # (A step that is not finite is looked at by the contacts against every
-                    # vehicle, not its list: its stage points, perhaps infinite, stay out.)
+                    # vehicle, not its list: its stage points, perhaps infinite, stay out.
+                    # The step's end's region took its displacement into disp.)
                     if active[i] and finite[i]:
-                        _displaced(i, NEW, LB, disp)
                         if disp[i] > skin[i] * skin[i] * (1.0 - 1e-12):
                             obs[i, O_MOVE] = max(obs[i, O_MOVE], math.sqrt(disp[i]))
                             stale = True
@@ -1657,10 +1722,10 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                 disp[i] = obs[i, O_LENGTH] if active[i] and finite[i] else 0.0
             if par:
                 contacts_parallel(S, NEW, finite, active, present, radii, P, obstacles,
-                                  nbr_start, nbr, fl, hits, disp, obs, K1S, K2, K3, h)
+                                  nbr_start, nbr, fl, hits, disp, obs, KS, K2, K3, h)
             else:
                 contacts_serial(S, NEW, finite, active, present, radii, P, obstacles,
-                                nbr_start, nbr, fl, hits, disp, obs, K1S, K2, K3, h)
+                                nbr_start, nbr, fl, hits, disp, obs, KS, K2, K3, h)
             t_end = t + (dt - remaining) + h
             if _resolve(n, S, NEW, finite, active, present, obs, acc, facc, hits, collisions,
                         t_end):
