@@ -474,6 +474,18 @@ def test_two_threads_give_the_same_run_bit_for_bit():
         2, __import__("numba").config.NUMBA_NUM_THREADS)
     np.testing.assert_array_equal(one.states, two.states)
     assert one.metrics["conflicts"] == two.metrics["conflicts"]
+    # Everything else the engine hands over too: each vehicle's metrics are taken in the
+    # observation's parallel region, the fleet's in index order after it.
+    raws = [E.compiled_raw(f, threads=t, until_all_arrived=False, progress=False)
+            for t in (1, 2)]
+    for key, a in raws[0].items():
+        b = raws[1][key]
+        if key in ("wall_time", "threads"):
+            continue
+        if isinstance(a, np.ndarray):
+            np.testing.assert_array_equal(a, b, err_msg=key)
+        else:
+            assert a == b or (isinstance(a, float) and math.isnan(a) and math.isnan(b)), key
 
 
 def test_a_symmetric_swap_stays_symmetric():

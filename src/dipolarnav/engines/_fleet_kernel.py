@@ -1114,16 +1114,64 @@ def observe_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, b
                    bits, lanes[0], law)
 
 
+@compiled
+def _accumulate_range(lo, hi, S, active, P, obs, acc, t, position_tolerance):
+    """Each active vehicle of ``lo .. hi - 1``'s own metrics at the state just observed: its
+    smallest clearance and separation, its rates' sums of squares and peak speed, its best
+    distance to its goal and its arrival. Per vehicle (its own row of ``acc``), so in the
+    observation's region; what the fleet takes over all vehicles is :func:`run`'s, in index
+    order."""
+    for i in range(lo, hi):
+        if not active[i]:
+            continue
+        if obs[i, O_CLEAR] < acc[i, A_MIN_CLEAR]:
+            acc[i, A_MIN_CLEAR] = obs[i, O_CLEAR]
+            acc[i, A_MIN_CLEAR_TO] = obs[i, O_CLEAR_TO]
+        if obs[i, O_GAP] < acc[i, A_MIN_SEP]:
+            acc[i, A_MIN_SEP] = obs[i, O_GAP]
+        if math.isfinite(obs[i, O_U]):
+            acc[i, A_SUM_W1] += obs[i, O_U + 1] * obs[i, O_U + 1]
+            acc[i, A_SUM_W1 + 1] += obs[i, O_U + 2] * obs[i, O_U + 2]
+            acc[i, A_SUM_W1 + 2] += obs[i, O_U + 3] * obs[i, O_U + 3]
+            acc[i, A_SUM_W1 + 3] += obs[i, O_YAW] * obs[i, O_YAW]
+            acc[i, A_SAMPLES] += 1.0
+            if abs(obs[i, O_U]) > acc[i, A_PEAK_U]:
+                acc[i, A_PEAK_U] = abs(obs[i, O_U])
+        ex = S[i, 0] - P[i, 0]
+        ey = S[i, 1] - P[i, 1]
+        ez = S[i, 2] - P[i, 2]
+        dist = math.sqrt(ex * ex + ey * ey + ez * ez)
+        if dist < acc[i, A_BEST]:
+            acc[i, A_BEST] = dist
+        if math.isnan(acc[i, A_ARRIVAL]) and dist <= position_tolerance:
+            acc[i, A_ARRIVAL] = t
+            for jj in range(3):
+                acc[i, A_ARRIVAL_ATTITUDE + jj] = S[i, 3 + jj]
+
+
+@compiled
+def observe_accumulate_serial(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits,
+                              lanes, law, acc, t, position_tolerance):
+    """:func:`observe_serial`, then each vehicle's metrics (:func:`_accumulate_range`)."""
+    n = S.shape[0]
+    _observe_range(0, n, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits,
+                   lanes[0], law)
+    _accumulate_range(0, n, S, active, P, obs, acc, t, position_tolerance)
+
+
 @parallel
-def observe_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, lanes,
-                     law):
-    """:func:`observe_serial` on Numba's threads, in chunks (each vehicle writes its own
-    rows; each thread has its lane block)."""
+def observe_accumulate_parallel(S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs,
+                                bits, lanes, law, acc, t, position_tolerance):
+    """:func:`observe_accumulate_serial` on Numba's threads, in chunks (each chunk's
+    vehicles observed, then their metrics taken, in one region)."""
     n = S.shape[0]
     size = (n + CHUNKS - 1) // CHUNKS
     for c in prange(CHUNKS):
-        _observe_range(min(n, c * size), min(n, (c + 1) * size), S, active, K, P, obstacles,
-                       radii, fl, nbr_start, nbr, obs, bits, lanes[numba.get_thread_id()], law)
+        lo = min(n, c * size)
+        hi = min(n, (c + 1) * size)
+        _observe_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs,
+                       bits, lanes[numba.get_thread_id()], law)
+        _accumulate_range(lo, hi, S, active, P, obs, acc, t, position_tolerance)
 
 
 @inlined
@@ -1521,26 +1569,20 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                            nbr_start, nbr, LB, facc, par)
             rebuild = False
         if par:
-            observe_parallel(S, active, K1, P, obstacles, radii, fl, nbr_start, nbr, obs,
-                             bits, lanes, law)
+            observe_accumulate_parallel(S, active, K1, P, obstacles, radii, fl, nbr_start, nbr,
+                                        obs, bits, lanes, law, acc, t, position_tolerance)
         else:
-            observe_serial(S, active, K1, P, obstacles, radii, fl, nbr_start, nbr, obs,
-                           bits, lanes, law)
+            observe_accumulate_serial(S, active, K1, P, obstacles, radii, fl, nbr_start, nbr,
+                                      obs, bits, lanes, law, acc, t, position_tolerance)
+        # What the fleet takes over its vehicles, in index order (its smallest gap, whether
+        # anyone flies, whether all arrived); each vehicle's own metrics were taken in the
+        # observation's region (_accumulate_range).
         any_active = False
         all_arrived = True
-        # Each vehicle's metrics, in index order (the fleet's smallest gap is taken in it).
-        # Indexed as obs[i, .] and acc[i, .], not through row views: in this function (which
-        # keeps Numba's runtime) a row view counts references atomically, twice each, and
-        # the loop took 28 ns a vehicle against 9.
         for i in range(n):
             if not active[i]:
                 continue
             any_active = True
-            if obs[i, O_CLEAR] < acc[i, A_MIN_CLEAR]:
-                acc[i, A_MIN_CLEAR] = obs[i, O_CLEAR]
-                acc[i, A_MIN_CLEAR_TO] = obs[i, O_CLEAR_TO]
-            if obs[i, O_GAP] < acc[i, A_MIN_SEP]:
-                acc[i, A_MIN_SEP] = obs[i, O_GAP]
             j = np.int64(obs[i, O_GAP_J])
             # A pair is counted by its lower vehicle, or by the one flying when the other
             # stands still (it observes nobody).
@@ -1549,27 +1591,8 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                 facc[G_PAIR_I] = min(i, j)
                 facc[G_PAIR_J] = max(i, j)
                 facc[G_GAP_TIME] = t
-            if math.isfinite(obs[i, O_U]):
-                acc[i, A_SUM_W1] += obs[i, O_U + 1] * obs[i, O_U + 1]
-                acc[i, A_SUM_W1 + 1] += obs[i, O_U + 2] * obs[i, O_U + 2]
-                acc[i, A_SUM_W1 + 2] += obs[i, O_U + 3] * obs[i, O_U + 3]
-                acc[i, A_SUM_W1 + 3] += obs[i, O_YAW] * obs[i, O_YAW]
-                acc[i, A_SAMPLES] += 1.0
-                if abs(obs[i, O_U]) > acc[i, A_PEAK_U]:
-                    acc[i, A_PEAK_U] = abs(obs[i, O_U])
-            ex = S[i, 0] - P[i, 0]
-            ey = S[i, 1] - P[i, 1]
-            ez = S[i, 2] - P[i, 2]
-            dist = math.sqrt(ex * ex + ey * ey + ez * ez)
-            if dist < acc[i, A_BEST]:
-                acc[i, A_BEST] = dist
             if math.isnan(acc[i, A_ARRIVAL]):
-                if dist <= position_tolerance:
-                    acc[i, A_ARRIVAL] = t
-                    for jj in range(3):
-                        acc[i, A_ARRIVAL_ATTITUDE + jj] = S[i, 3 + jj]
-                else:
-                    all_arrived = False
+                all_arrived = False
         if step % record_every == 0:
             rows = _record(rows, S, active, present, obs, n, rec_states, rec_commands, rec_potential,
                            rec_active, rec_separation, rec_pair)
