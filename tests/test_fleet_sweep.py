@@ -404,7 +404,9 @@ def test_a_fleet_sweeps_run_of_one_vehicle_is_reproduced_as_recorded(folder, cap
     there too, and compares it with the fleet's row (not one vehicle's metrics)."""
     (folder / "fleet.toml").write_text(FLEET.replace("n = 3", "n = 1")
                                        .replace("duration = 15.0", "duration = 2.0"))
-    design = design_of(folder, SWEEP.replace("replicates = 3", "replicates = 1"))
+    # (Its coordination swept would fly one run twice: refused. A gain instead.)
+    design = design_of(folder, SWEEP.replace("replicates = 3", "replicates = 1").replace(
+        'coordination = ["decentralized", "none"]', '"controller.k_u" = [4e-3, 5e-3]'))
     out = folder / "out"
     run_sweep(design, out, workers=1, progress=False)
     assert dn.load_results(out)["n"].to_pylist() == [1, 1]

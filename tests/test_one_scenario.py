@@ -239,9 +239,9 @@ def test_the_old_positional_order_of_a_fleet_says_what_to_write():
 
 
 def test_a_vehicles_scenario_of_a_bad_index_is_one_line():
-    """``vehicle_scenario`` of an index that is not a vehicle: a ScenarioError (a
-    ValueError) naming it, as ``Trajectory.vehicle`` does (it was an IndexError for one
-    vehicle and Python's own for a fleet)."""
+    """``vehicle_scenario``, ``gains``, ``vehicle_k`` and ``k_certificate`` of an index that
+    is not a vehicle: a ScenarioError (a ValueError) naming it, as ``Trajectory.vehicle``
+    does (it was an IndexError, a TypeError, or for ``vehicle_k`` of a given k no error)."""
     fleet = dn.fleet.antipodal(3, 20.0)
     one = dn.scenarios.paper()
     for scenario, bad, line in ((fleet, 3, "3 is not a vehicle of this scenario of 3 (0 to 2)"),
@@ -249,7 +249,8 @@ def test_a_vehicles_scenario_of_a_bad_index_is_one_line():
                                 (one, 1, "1 is not a vehicle of this scenario of 1 (0 to 0)"),
                                 (fleet, 1.0, "an index must be an integer, got 1.0"),
                                 (one, True, "an index must be an integer, got True")):
-        with pytest.raises(dn.ScenarioError, match=f"^vehicle: {re.escape(line)}"):
-            scenario.vehicle_scenario(bad)
+        for method in ("vehicle_scenario", "gains", "vehicle_k", "k_certificate"):
+            with pytest.raises(dn.ScenarioError, match=f"^vehicle: {re.escape(line)}"):
+                getattr(scenario, method)(bad)  # (vehicle_k of a given k returned it)
     assert one.vehicle_scenario(-1) is one
     assert fleet.vehicle_scenario(-1) == fleet.vehicle_scenario(2)

@@ -9,7 +9,7 @@ import pytest
 from matplotlib.patches import Circle
 
 import dipolarnav as dn
-from dipolarnav import plotting
+from dipolarnav import plotting, viewer
 from dipolarnav._errors import DipolarNavError
 from dipolarnav.kinematics import heading
 
@@ -239,7 +239,10 @@ def test_one_vehicles_figures_of_a_fleets_run_say_what_to_draw(tmp_path):
              "rates_figure": lambda: plotting.rates_figure(fleet),
              "potential_figure": lambda: plotting.potential_figure(fleet),
              "run_figures": lambda: plotting.run_figures(fleet),
-             "save_figures": lambda: plotting.save_figures(fleet, tmp_path / "f")}
+             "save_figures": lambda: plotting.save_figures(fleet, tmp_path / "f"),
+             "heading_errors": lambda: plotting.heading_errors(fleet),
+             "scene_figure": lambda: viewer.scene_figure(fleet),
+             "plots_figure": lambda: viewer.plots_figure(fleet)}
     for what, call in calls.items():
         with pytest.raises(dn.DipolarNavError) as err:
             call()
@@ -248,3 +251,4 @@ def test_one_vehicles_figures_of_a_fleets_run_say_what_to_draw(tmp_path):
                                   f"figures (traj.plot())")
     assert not (tmp_path / "f").exists()
     assert plotting.history_figure(fleet.vehicle(2)).axes
+    assert viewer.plots_figure(fleet.vehicle(2)).data

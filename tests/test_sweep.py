@@ -243,10 +243,17 @@ def test_a_fleets_setting_over_one_listed_vehicle_is_refused_as_over_the_short_w
     code = cli.main(["sweep", str(path), "--out", str(tmp_path / "out")])
     assert code == 2 and "a setting of fleets" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
-    # With a generator the fleet's count is the file's, and may be more than one.
+    # A generator of one vehicle, its count not swept: one vehicle at every point too.
     (tmp_path / "gen.toml").write_text('[fleet]\ngenerator = "antipodal"\nn = 1\n')
     path = write(tmp_path, f'name = "x"\nscenario = "gen.toml"\n{swept}')
-    assert SweepDesign.from_file(path).n_runs >= 1
+    with pytest.raises(dn.ScenarioError, match="a setting of fleets"):
+        SweepDesign.from_file(path)
+    # Its count swept or set (a generator's keyword): the fleets may have more vehicles.
+    grid_n = (f'{swept}\n"fleet.n" = [1, 4]' if swept.startswith("[grid]")
+              else f'[grid]\n"fleet.n" = [1, 4]\n{swept}')
+    for text in (f'[set]\n"fleet.n" = 4\n{swept}', grid_n):
+        path = write(tmp_path, f'name = "x"\nscenario = "gen.toml"\n{text}')
+        assert SweepDesign.from_file(path).n_runs >= 1
 
 
 def test_a_run_that_cannot_be_built_is_named_before_any_work(tmp_path):

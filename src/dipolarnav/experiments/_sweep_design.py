@@ -425,8 +425,11 @@ class SweepDesign:
                                 f"is not made by [fleet] generator = \"random\"")
         self.base = base
         self._base_data = scenario_to_data(base) if base_data is None else base_data
-        if self.is_fleet and base.n == 1 and "fleet" not in self._base_data:
-            # One listed vehicle (no generator to give it others): as the short way's.
+        made = [p for where in ("set", "grid", "random") for p in tables[where] or {}
+                if p.startswith("fleet.")]  # a generator's keywords: perhaps more vehicles
+        if self.is_fleet and base.n == 1 and not ("fleet" in self._base_data and made):
+            # One vehicle at every point (listed, or generated and no keyword changed): as
+            # the short way's.
             idle = [f'{where}."{path}"' for where in ("grid", "random")
                     for path in tables[where] or {} if path in FLEET_SETTINGS]
             if idle:

@@ -52,6 +52,15 @@ def sphere(ax, center, radius, color, alpha):
         return ax.plot_surface(x, y, z, **kw)
 
 
+def one_vehicle_only(traj, what: str) -> None:
+    """A fleet's run given where one vehicle's is drawn: one line saying what to draw."""
+    states = getattr(traj, "states", None)
+    if isinstance(states, np.ndarray) and states.ndim == 3:
+        raise DipolarNavError(f"{what}: draws one vehicle's run, got a fleet's of "
+                              f"{states.shape[1]}; draw one of its vehicles (traj.vehicle(i)) "
+                              f"or the fleet's figures (traj.plot())")
+
+
 def is_single_run(x) -> bool:
     """Whether ``x`` is one vehicle's run (a :class:`dipolarnav.Trajectory`: recorded states
     of shape ``(samples, 6)``; a fleet's are ``(samples, N, 6)``), read by its attributes."""

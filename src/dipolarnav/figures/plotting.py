@@ -61,7 +61,7 @@ from ._field_figure import (
     field_figure,
     field_slice,
 )
-from ._scene import IMAGE_FORMATS, RUN_FIGURES
+from ._scene import IMAGE_FORMATS, RUN_FIGURES, one_vehicle_only
 
 __all__ = ["trajectory_figure", "history_figure", "heading_errors", "rates_figure",
            "potential_figure", "run_figures", "save_figures", "PERSPECTIVE", "RUN_FIGURES",
@@ -306,15 +306,6 @@ def _status_text(vehicle: dict) -> str:
     return f"{status} ({contact})" if contact else status
 
 
-def _one_vehicles(traj, what: str) -> None:
-    """A fleet's run given where one vehicle's is drawn: one line saying what to draw."""
-    states = getattr(traj, "states", None)
-    if isinstance(states, np.ndarray) and states.ndim == 3:
-        raise DipolarNavError(f"{what}: draws one vehicle's run, got a fleet's of "
-                              f"{states.shape[1]}; draw one of its vehicles (traj.vehicle(i)) "
-                              f"or the fleet's figures (traj.plot())")
-
-
 def trajectory_figure(traj: Trajectory, *, perspective: tuple[float, float] = PERSPECTIVE) -> Figure:
     """The paths in the whole workspace (3D) and seen from above and from the side (2D).
 
@@ -402,6 +393,7 @@ def heading_errors(traj: Trajectory) -> np.ndarray:
     ndarray, shape (n,)
         In ``[0, pi]``; the last value is the run's ``final_heading_error``.
     """
+    one_vehicle_only(traj, "heading_errors")
     goal = traj.scenario.goal
     cos = heading(traj.attitudes) @ heading(goal.attitude)
     return np.arccos(np.clip(cos, -1.0, 1.0))
@@ -460,12 +452,12 @@ def history_figure(trajectories: Trajectory | Sequence[Trajectory], labels: Sequ
     >>> [ax.get_gid() for ax in fig.axes]
     ['distance', 'heading error', 'bank', 'elevation', 'azimuth', 'u']
     """
-    _one_vehicles(trajectories, "history_figure")
+    one_vehicle_only(trajectories, "history_figure")
     runs = [trajectories] if _scene.is_single_run(trajectories) else list(trajectories)
     if not runs:
         raise DipolarNavError("history_figure: no trajectories given")
     for i, traj in enumerate(runs):
-        _one_vehicles(traj, f"trajectories[{i}]")
+        one_vehicle_only(traj, f"trajectories[{i}]")
         if not _scene.is_single_run(traj):
             raise DipolarNavError(f"trajectories[{i}]: expected a Trajectory, got "
                                   f"{type(traj).__name__}")
@@ -587,7 +579,7 @@ def history_figure(trajectories: Trajectory | Sequence[Trajectory], labels: Sequ
 
 def rates_figure(traj: Trajectory) -> Figure:
     """Body yaw rate ``r`` against the Euler rates ``w1, w2, w3`` over time (paper, fig. 6)."""
-    _one_vehicles(traj, "rates_figure")
+    one_vehicle_only(traj, "rates_figure")
     fig = Figure(figsize=(9, 7), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
     c = traj.commands
@@ -611,7 +603,7 @@ def rates_figure(traj: Trajectory) -> Figure:
 
 def potential_figure(traj: Trajectory) -> Figure:
     """The potential ``V`` (log scale) and the clearance over time."""
-    _one_vehicles(traj, "potential_figure")
+    one_vehicle_only(traj, "potential_figure")
     fig = Figure(figsize=(9, 6), layout="constrained")
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     V = np.where(traj.potential > 0, traj.potential, np.nan)
@@ -639,7 +631,7 @@ def run_figures(traj: Trajectory) -> dict[str, Figure]:
     dict
         ``{"trajectory": Figure, "history": Figure, "rates": Figure, "potential": Figure}``.
     """
-    _one_vehicles(traj, "run_figures")
+    one_vehicle_only(traj, "run_figures")
     draw = {"trajectory": trajectory_figure, "history": history_figure,
             "rates": rates_figure, "potential": potential_figure}
     return {name: draw[name](traj) for name in RUN_FIGURES}
@@ -671,7 +663,7 @@ def save_figures(traj: Trajectory, out_dir: str | Path, *, dpi: int = 110,
     OSError
         If a file cannot be written.
     """
-    _one_vehicles(traj, "save_figures")
+    one_vehicle_only(traj, "save_figures")
     if image_format not in IMAGE_FORMATS:
         raise DipolarNavError(f"image format must be one of {', '.join(IMAGE_FORMATS)}, got "
                               f"{image_format!r}")

@@ -66,7 +66,14 @@ from ..laws._controller import wrap
 from ..model.kinematics import J1, heading
 from ..scenarios._scenario import Scenario
 from . import _style
-from ._scene import _check, _last_sample, collision_points, fleet_summary, reached_by
+from ._scene import (
+    _check,
+    _last_sample,
+    collision_points,
+    fleet_summary,
+    one_vehicle_only,
+    reached_by,
+)
 
 # The fleet's facts (fleet_summary, reached_by, ...) come from dipolarnav.figures._fleet,
 # imported inside the functions that draw a fleet: one vehicle's page needs no Matplotlib.
@@ -539,6 +546,7 @@ def scene_figure(traj: Trajectory, scenario: Scenario | None = None, *, max_samp
     plotly.graph_objects.Figure
         The vehicle glyph (trace named ``"vehicle"``) sits at the first sample.
     """
+    one_vehicle_only(traj, "scene_figure")
     scenario = _resolve(traj, scenario)
     keep = keep_indices(traj.t, list(_series(traj).values()), max_samples)
     p = traj.positions
@@ -593,6 +601,7 @@ def plots_figure(traj: Trajectory, *, max_samples: int = 2000) -> go.Figure:
         Four rows sharing the time axis; the last traces, one per plotted series, are the
         single-point markers of the current sample ("now"), at the first sample.
     """
+    one_vehicle_only(traj, "plots_figure")
     s = _series(traj)
     keep = keep_indices(traj.t, list(s.values()), max_samples)
     t = traj.t[keep].astype(np.float32)

@@ -708,7 +708,7 @@ class Scenario(FieldwiseEquality):
         """
         from ..model._certify import AUTO_K_GRID, certify_k
 
-        v = self.vehicles[i]
+        v = self.vehicles[self._vehicle_index(i)]
         return certify_k(self.world, v.goal, v.radius, self.eps,
                          grid=AUTO_K_GRID if grid is None else grid, field_kind=self.field_kind)
 
@@ -716,6 +716,7 @@ class Scenario(FieldwiseEquality):
         """The ``k`` vehicle ``i`` flies: ``k``, or for ``k = "auto"`` its certified one (the
         grid's largest when none is, as the certificate's summary says), in a coordinated
         fleet of two or more at least :data:`FLEET_AUTO_K`."""
+        i = self._vehicle_index(i)
         if not isinstance(self.k, str):
             return self.k
         cert = self.k_certificate(i)
@@ -806,9 +807,19 @@ class Scenario(FieldwiseEquality):
 
     def gains(self, i: int) -> tuple[float, float, tuple[float, float, float]]:
         """``(k_u, k_z, k_phi)`` of vehicle ``i``: its own where set, else the scenario's."""
-        v = self.vehicles[i]
+        v = self.vehicles[self._vehicle_index(i)]
         return (self.k_u if v.k_u is None else v.k_u, self.k_z if v.k_z is None else v.k_z,
                 self.k_phi if v.k_phi is None else v.k_phi)
+
+    def _vehicle_index(self, i: int) -> int:
+        """``i`` as a vehicle's index ``0 <= i < n`` (negative ones from the end), or one
+        :class:`ScenarioError` line naming what is wrong with it."""
+        if isinstance(i, bool) or not isinstance(i, int | np.integer):
+            raise ScenarioError(f"vehicle: an index must be an integer, got {i!r}")
+        if not -self.n <= i < self.n:
+            raise ScenarioError(f"vehicle: {i} is not a vehicle of this scenario of {self.n} "
+                                f"(0 to {self.n - 1})")
+        return int(i) % self.n
 
     def _index_of_one(self, what: str) -> int:
         if self.n != 1:
@@ -910,11 +921,7 @@ class Scenario(FieldwiseEquality):
             ``i`` is not an integer or not a vehicle of this scenario (negative indices count
             from the end).
         """
-        if isinstance(i, bool) or not isinstance(i, int | np.integer):
-            raise ScenarioError(f"vehicle: an index must be an integer, got {i!r}")
-        if not -self.n <= i < self.n:
-            raise ScenarioError(f"vehicle: {i} is not a vehicle of this scenario of {self.n} "
-                                f"(0 to {self.n - 1})")
+        i = self._vehicle_index(i)
         if self.n == 1:
             return self
         v = self.vehicles[i]
