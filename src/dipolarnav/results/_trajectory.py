@@ -502,10 +502,11 @@ class Trajectory:
         engine gives with ``stop_on_deadlock``. The step check is the fleet's rule on the
         run's ``max_step_to_clearance``, failed too by a contact that its Lyapunov check
         says a step jumped into (the fleet's ``jumps``), and by any other failed Lyapunov
-        check (``V`` rose in a step: the fleet engines do not test that, so there the table
-        has the run's ``lyapunov_check`` where a fleet of one's says passed). ``engine`` is ``None`` (one
-        vehicle's run does not record whether the per-run kernel or the block engine flew
-        it), ``threads`` 1 (each run of one vehicle is flown on one thread). A run whose
+        check (``V`` rose in a step, or a step covered more than half the way left to the
+        goal: the fleet engines test neither, so the table has the run's
+        ``lyapunov_check`` there, where a fleet of one's says passed). ``engine`` is
+        ``None`` (one vehicle's run does not record whether the per-run kernel or the
+        block engine flew it), ``threads`` 1 (each run of one vehicle is flown on one thread). A run whose
         metrics lack a count (a fleet vehicle's view: ``steps``, ``refined_steps``,
         ``max_step_to_clearance``, ``wall_time``) has ``None`` there, and its own
         ``step_check``.
@@ -544,8 +545,9 @@ class Trajectory:
             threads=1, wall_time=m.get("wall_time"),
             step_check=None if "max_step_to_clearance" in m else m.get("step_check"))
         if check.startswith("FAILED") and not str(table["step_check"]).startswith("FAILED"):
-            # V rose in a step, which the fleet engines do not test (the others' motion may
-            # raise a vehicle's V): the table must not call an artefact passed.
+            # The Lyapunov check failed (V rose, or a step overshot), which the fleet engines
+            # do not test (the others' motion may raise a vehicle's V): the table must not
+            # call an artefact passed.
             table["step_check"] = check
         return table
 
