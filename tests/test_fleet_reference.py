@@ -731,3 +731,16 @@ def test_docstring_examples_run():
 
     result = doctest.testmod(fleet, optionflags=doctest.NORMALIZE_WHITESPACE)
     assert result.failed == 0 and result.attempted > 0
+
+
+def test_the_reference_engine_takes_one_thread_and_says_so():
+    """``threads`` other than 1 on the reference engine: one line (it was taken and ignored,
+    the run recording ``threads`` 1)."""
+    swap = fleet.antipodal(2, 20.0, duration=0.05)
+    for threads in (2, 4):
+        with pytest.raises(ScenarioError, match=rf"^threads: the reference engine runs on one "
+                                                rf"thread, got {threads} "):
+            fleet.simulate_fleet(swap, engine="reference", threads=threads)
+    for threads in (None, 1):
+        run = fleet.simulate_fleet(swap, engine="reference", threads=threads)
+        assert run.metrics["threads"] == 1

@@ -82,8 +82,8 @@ def simulate_fleet(fleet: Scenario, *, duration: float | None = None,
     engine : {"compiled", "reference"}
         The compiled kernel (default), or the plain NumPy reference (slow: for checks).
     threads : int, optional
-        Threads of the compiled kernel (default: all of Numba's threads for fleets large
-        enough to gain from them, else one).
+        Threads of the compiled kernel (the reference engine takes only 1; default: all of
+        Numba's threads for fleets large enough to gain from them, else one).
     refine_steps : bool
         Guarded steps (compiled engine, default): a step in which some vehicle would move
         further than half its room (its clearance to the static world, and half its gap to
@@ -126,6 +126,9 @@ def simulate_fleet(fleet: Scenario, *, duration: float | None = None,
     if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int)
                                 or threads < 1):
         raise ScenarioError(f"threads: must be a positive integer, got {describe(threads)}")
+    if engine == "reference" and threads not in (None, 1):
+        raise ScenarioError(f"threads: the reference engine runs on one thread, got {threads} "
+                            f"(threads are the compiled kernel's)")
     until_all_arrived = check_flag(until_all_arrived, "until_all_arrived", allow_none=True)
     if until_all_arrived is None:
         until_all_arrived = fleet.stop_at_goal
