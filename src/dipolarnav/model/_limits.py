@@ -140,6 +140,17 @@ def check_strings(value: Any, name: str) -> list[str]:
     return items
 
 
+def check_index(i: Any, n: int, what: str, error: type[DipolarNavError] = DipolarNavError
+                ) -> int:
+    """``i`` as a vehicle's index ``0 <= i < n`` (negative ones from the end), or one
+    ``error`` line naming what is wrong with it (``what``: "this fleet of", ...)."""
+    if isinstance(i, bool) or not isinstance(i, int | np.integer):
+        raise error(f"vehicle: an index must be an integer, got {i!r}")
+    if not -n <= i < n:
+        raise error(f"vehicle: {i} is not a vehicle of {what} {n} (0 to {n - 1})")
+    return int(i) % n
+
+
 def check_choice(value: Any, name: str, choices: Sequence[str]) -> str:
     """One of the strings ``choices`` (an array, a huge integer, ``None`` named, not
     compared element-wise or converted).

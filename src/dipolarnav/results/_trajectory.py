@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ..model._limits import check_index
 from ..scenarios._scenario import Scenario
 from ._run_folder import FLEET_TRAJECTORY_COLUMNS, TRAJECTORY_COLUMNS, RunLayout
 
@@ -641,17 +642,9 @@ class Trajectory:
                           metrics=metrics, scenario=scenario)
 
     def _vehicle_index(self, i: int) -> int:
-        """``i`` as an index ``0 <= i < n`` (negative ones from the end), or a one-line
-        :class:`~dipolarnav.DipolarNavError` naming what is wrong with it."""
-        from .._errors import DipolarNavError
-
-        if isinstance(i, bool) or not isinstance(i, int | np.integer):
-            raise DipolarNavError(f"vehicle: an index must be an integer, got {i!r}")
-        if not -self.n <= i < self.n:
-            what = "this fleet of" if self.n > 1 else "this run of"
-            raise DipolarNavError(f"vehicle: {i} is not a vehicle of {what} {self.n} "
-                                  f"(0 to {self.n - 1})")
-        return int(i) % self.n
+        """``i`` as an index, or a one-line :class:`~dipolarnav.DipolarNavError`
+        (:func:`~dipolarnav.model._limits.check_index`)."""
+        return check_index(i, self.n, "this fleet of" if self.n > 1 else "this run of")
 
     def _vehicle_check(self, i: int) -> str:
         """The step check of vehicle ``i``'s view: the fleet's, failed also when the vehicle

@@ -31,6 +31,7 @@ from ..model._limits import (
     MAX_STEPS,
     check_exponent,
     check_gains,
+    check_index,
     check_length,
     check_number,
     check_steps,
@@ -812,14 +813,9 @@ class Scenario(FieldwiseEquality):
                 self.k_phi if v.k_phi is None else v.k_phi)
 
     def _vehicle_index(self, i: int) -> int:
-        """``i`` as a vehicle's index ``0 <= i < n`` (negative ones from the end), or one
-        :class:`ScenarioError` line naming what is wrong with it."""
-        if isinstance(i, bool) or not isinstance(i, int | np.integer):
-            raise ScenarioError(f"vehicle: an index must be an integer, got {i!r}")
-        if not -self.n <= i < self.n:
-            raise ScenarioError(f"vehicle: {i} is not a vehicle of this scenario of {self.n} "
-                                f"(0 to {self.n - 1})")
-        return int(i) % self.n
+        """``i`` as a vehicle's index, or one :class:`ScenarioError` line
+        (:func:`~dipolarnav.model._limits.check_index`)."""
+        return check_index(i, self.n, "this scenario of", ScenarioError)
 
     def _index_of_one(self, what: str) -> int:
         if self.n != 1:
