@@ -55,6 +55,7 @@ from ._format import (
     bound_value,
     check_path,
     data_to_toml,
+    file_keys,
     format_schema,
     override,
     parse_toml,
@@ -91,28 +92,11 @@ class _Form:
         return {tuple(path.split(".")): attr for attr, path in self.file_keys.items()}
 
 
-# Scenario attribute -> key path, of the settings every form writes in the same table.
-_SHARED_KEYS = {
-    "k": "field.k", "eps": "field.eps", "field_kind": "field.kind",
-    "k_u": "controller.k_u", "k_z": "controller.k_z", "k_phi": "controller.k_phi",
-    "law": "controller.law", "level_angle": "controller.level_angle", "k_l": "controller.k_l",
-    "approach_rate": "controller.approach_rate", "stop_at_goal": "simulation.stop_at_goal",
-    "duration": "simulation.duration", "time_step": "simulation.time_step",
-    "position_tolerance": "simulation.position_tolerance",
-    "stall_window": "simulation.stall_window",
-}
-
 #: One vehicle written the short way: its radius and bounds in ``[vehicle]``, its poses in
 #: ``[start]`` and ``[goal]``, and the two tolerances only one vehicle's runs use.
-SHORT = _Form(FORMAT, PATHS, _SHARED_KEYS | {
-    "vehicle_radius": "vehicle.radius", "max_speed": "vehicle.max_speed",
-    "max_rates": "vehicle.max_rates", "heading_tolerance": "simulation.heading_tolerance",
-    "heading_tolerance_deg": "simulation.heading_tolerance_deg",
-    "stall_tolerance": "simulation.stall_tolerance"}, "")
+SHORT = _Form(FORMAT, PATHS, file_keys("short"), "")
 #: The vehicles listed or generated: every vehicle's bounds in ``[controller]``.
-LISTED = _Form(FLEET_FORMAT, FLEET_PATHS, _SHARED_KEYS | {
-    "max_speed": "controller.max_speed", "max_rates": "controller.max_rates"},
-    " of a fleet file")
+LISTED = _Form(FLEET_FORMAT, FLEET_PATHS, file_keys("listed"), " of a fleet file")
 #: Keys at the top of a listed file besides its tables'.
 _LISTED_KEYS = ("vehicles", "fleet")
 #: The tables of the short way: in a listed file, each vehicle's.

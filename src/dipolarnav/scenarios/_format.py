@@ -1,11 +1,14 @@
 """The scenario file format: its tables and keys, defined once, and the machinery that reads,
 writes and edits them.
 
-Each table, each key, its type, unit and default is a :class:`Key` in one of the tables:
-:data:`FORMAT`, one vehicle written the short way (``[vehicle]``, ``[start]``, ``[goal]``);
+Each key, its type, unit and default is a :class:`Key`; the keys of a scenario file are one
+table, :data:`KEYS`, whose :class:`Entry` says where each form has the key: one vehicle
+written the short way (``[vehicle]``, ``[start]``, ``[goal]``), or any number listed
+(``[[vehicles]]``) or made by a generator (``[fleet]``). A key one form lacks is ``None``
+there. The forms' tables are views of it: :data:`FORMAT`, the short way's;
 :data:`FLEET_FORMAT`, the shared tables of a file that lists its vehicles
-(:data:`VEHICLE_FORMAT`, :data:`POSE_FORMATS`) or makes them by a generator
-(:data:`GENERATOR_FORMATS`); :data:`OBSTACLE_FORMAT`, an obstacle. The machinery knows no
+(:data:`VEHICLE_FORMAT`, :data:`POSE_FORMATS`, each vehicle's) or makes them by a generator
+(:data:`GENERATOR_FORMATS`); :data:`OBSTACLE_FORMAT` is an obstacle's. The machinery knows no
 scenario: the type checks (:func:`_check`), the tables and their unknown keys
 (:func:`_table`, :func:`_read_table`), the TOML text in (:func:`parse_toml`) and out
 (:func:`data_to_toml`), the key paths of ``--set`` (:data:`PATHS`, :func:`check_path`,
@@ -21,7 +24,7 @@ import math
 import re
 import sys
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +35,7 @@ from ._fleet_generators import LAYOUTS
 from ._scenario import AUTO, COORDINATIONS, FIELD_KINDS
 
 __all__ = [
-    "FLEET_FORMAT", "FORMAT", "GENERATORS", "GENERATOR_FORMATS", "OBSTACLE_FORMAT",
+    "FLEET_FORMAT", "FORMAT", "GENERATORS", "GENERATOR_FORMATS", "KEYS", "OBSTACLE_FORMAT",
     "POSE_FORMATS", "VEHICLE_FORMAT", "data_to_toml", "parse_toml",
 ]
 
@@ -64,204 +67,243 @@ class Key:
 _REQUIRED = object()
 _MAX_RADIANS = 4 * math.pi  # larger attitude angles are taken for degrees in the wrong key
 
-# -- the tables -----------------------------------------------------------------------------
-#: The keys of a listed vehicle's ``start`` and ``goal`` tables (both need a position), and
-#: of the short way's ``start``.
-POSE_FORMATS: dict[str, dict[str, Key]] = {
-    pose: {
-        "position": Key("vector3", _REQUIRED, "length", f"{what} position [x, y, z] (NED)"),
-        "attitude": Key("vector3", [0.0, 0.0, 0.0], "rad", f"{what} [bank, elevation, "
-                        f"azimuth]"),
-        "attitude_deg": Key("vector3", None, "deg", "the same in degrees (give one of the "
-                            "two)"),
-    }
-    for pose, what in (("start", "initial"), ("goal", "goal"))
-}
+# -- the keys, once ---------------------------------------------------------------------------
+# A file gives its vehicles in one of two forms: one vehicle written the short way
+# ([vehicle], [start], [goal]), or any number listed ([[vehicles]]) or generated ([fleet]
+# generator). Each form's tables are a view of the one table of keys, KEYS.
+#: The listed form's table of one vehicle (its poses: ``vehicles[i].start`` and ``.goal``).
+VEHICLE_TABLE = "vehicles[i]"
+_SAME = object()  # an Entry's listed table or default: the short way's
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One key of the scenario format, and where each form has it.
+
+    ``short`` is the key's table in one vehicle written the short way and ``listed`` in a
+    file that lists or generates its vehicles (by default the same; ``""``: the top level,
+    ``None``: not a key of that form); the listed form keeps a vehicle's own keys in
+    :data:`VEHICLE_TABLE` and its poses in ``vehicles[i].start`` and ``vehicles[i].goal``.
+    ``attribute`` is the :class:`Scenario` attribute the key sets where it is not the key's
+    name; ``listed_default`` the listed form's default where it is not the key's.
+    """
+
+    short: str | None
+    name: str
+    key: Key
+    listed: Any = _SAME
+    attribute: str = ""
+    listed_default: Any = _SAME
+
+    def __post_init__(self) -> None:
+        if self.listed is _SAME:
+            object.__setattr__(self, "listed", self.short)
+
+    def table(self, form: str) -> str | None:
+        """The key's table in ``form`` (``"short"`` or ``"listed"``), ``None`` if absent."""
+        return self.short if form == "short" else self.listed
+
+    def spec(self, form: str) -> Key:
+        """The key as ``form`` has it (its default there)."""
+        if form == "listed" and self.listed_default is not _SAME:
+            return replace(self.key, default=self.listed_default)
+        return self.key
+
+
+_OWN = " of every vehicle that does not set its own"
+
+#: Every key of a scenario file, once, in the order the files and the schema give them (a
+#: form's tables come in the order of their first keys here).
+KEYS: tuple[Entry, ...] = (
+    Entry("", "name", Key("string", "scenario", "", "short name, used in file names and "
+                          'summaries (by default "scenario" for one vehicle written the short '
+                          'way, "fleet" for vehicles listed, the generator\'s, such as '
+                          "antipodal-8, for vehicles generated)", bound="non-empty"),
+          listed_default="fleet"),
+    Entry("", "description", Key("string", "", "", "free text")),
+    # A fleet's settings: one vehicle's file may hold them too (they change nothing for one
+    # vehicle, which has no other to sense), so that the short way writes every scenario of
+    # one vehicle.
+    Entry("", "sensing_radius", Key("number", 20.0, "length",
+                                    "d_s: a vehicle sees the others closer than this; it must "
+                                    "exceed the sum of any two vehicles' radii",
+                                    bound="positive")),
+    Entry("", "Y", Key("number", None, "length^2",
+                       "height of the cooperation term f_i = Y phi(C_i / X) (default d_s^2; 0 "
+                       "switches it off)", bound="non-negative")),
+    Entry("", "X", Key("number_or_auto", "auto", "",
+                       'threshold of the cooperation term, in (0, 1], or "auto": half the '
+                       'smallest product of vehicle terms with every vehicle at its goal, at '
+                       'most 0.5 (no vehicle is pushed off its goal by parked neighbours)',
+                       bound="positive")),
+    Entry("", "coordination", Key("string", "decentralized", "",
+                                  '"decentralized" (the others are moving obstacles of each '
+                                  'vehicle\'s field) or "none" (each ignores the others: the '
+                                  'baseline)', choices=COORDINATIONS)),
+    Entry("world", "radius", Key("number", _REQUIRED, "length",
+                                 "workspace radius R (centred at the origin); with a generator "
+                                 "the table may be left out (its default world)",
+                                 bound="positive")),
+    Entry("world", "obstacles", Key("obstacles", [], "",
+                                    "array of tables {center = [x, y, z], radius}")),
+    Entry("vehicle", "radius", Key("number", 1.0, "length",
+                                   "radius r of the vehicle's bounding sphere",
+                                   bound="non-negative"),
+          listed=VEHICLE_TABLE, attribute="vehicle_radius"),
+    *(entry for pose, what in (("start", "initial"), ("goal", "goal")) for entry in (
+        # The short way's goal may be left out (the origin, level, facing north); each listed
+        # vehicle's is given.
+        Entry(pose, "position", Key("vector3", [0.0, 0.0, 0.0] if pose == "goal" else _REQUIRED,
+                                    "length", f"{what} position [x, y, z] (NED)"),
+              listed=f"{VEHICLE_TABLE}.{pose}", listed_default=_REQUIRED),
+        Entry(pose, "attitude", Key("vector3", [0.0, 0.0, 0.0], "rad",
+                                    f"{what} [bank, elevation, azimuth]"),
+              listed=f"{VEHICLE_TABLE}.{pose}"),
+        Entry(pose, "attitude_deg", Key("vector3", None, "deg",
+                                        "the same in degrees (give one of the two)"),
+              listed=f"{VEHICLE_TABLE}.{pose}"))),
+    Entry("field", "kind", Key("string", "dipolar", "",
+                               '"dipolar" (the paper\'s) or "classic" (Koditschek-Rimon: H = 1 '
+                               'with the same vehicle terms, no dipole: the baseline)',
+                               choices=FIELD_KINDS), attribute="field_kind"),
+    Entry("field", "k", Key("number_or_auto", "auto", "",
+                            'navigation-function exponent k, or "auto": each vehicle the '
+                            'smallest k of a grid that a critical-point search certifies for '
+                            'its goal in the static world', bound="positive")),
+    Entry("field", "eps", Key("number", 0.1, "length^2",
+                              "dipole constant eps in every vehicle's H = eps + (n.(p - "
+                              "p_d))^2", bound="positive")),
+    # The fleet's gains, and a listed vehicle's own (one vehicle's are the fleet's).
+    Entry("controller", "k_u", Key("number", 5e-3, "1/(length s)",
+                                   f"speed gain on |p - p_d|^2{_OWN}", bound="positive")),
+    Entry(None, "k_u", Key("number", None, "1/(length s)",
+                           "the vehicle's own k_u (default the fleet's)", bound="positive"),
+          listed=VEHICLE_TABLE),
+    Entry("controller", "k_z", Key("number", 2e4, "length^3/s",
+                                   f"speed gain on |grad V|^2{_OWN}", bound="positive")),
+    Entry(None, "k_z", Key("number", None, "length^3/s",
+                           "the vehicle's own k_z (default the fleet's)", bound="positive"),
+          listed=VEHICLE_TABLE),
+    Entry("controller", "k_phi", Key("number_or_vector3", [8.0, 8.0, 8.0], "1/s",
+                                     f"attitude gains (one number or three; body_rate: roll, "
+                                     f"pitch, unused){_OWN}", bound="positive")),
+    Entry(None, "k_phi", Key("number_or_vector3", None, "1/s",
+                             "the vehicle's own attitude gains (default the fleet's)",
+                             bound="positive"), listed=VEHICLE_TABLE),
+    Entry("controller", "law", Key("string", "paper", "",
+                                   'the law every vehicle flies: "paper" (eq. 4), '
+                                   '"settling_bank" (bank settles to the goal\'s) or '
+                                   '"body_rate" (roll and pitch rates, body yaw rate r = 0); '
+                                   'docs/laws.md', choices=tuple(LAWS))),
+    Entry("controller", "level_angle", Key("number", LEVEL_ANGLE, "rad",
+                                           "heading error at which settling_bank and body_rate "
+                                           "are half-way to the goal's bank",
+                                           bound="positive")),
+    Entry("controller", "k_l", Key("number", 0.05, "1/s",
+                                   "speed gain on |p - p_d| (0: the paper's speed; > 0: "
+                                   "exponential approach)", bound="non-negative")),
+    # One vehicle's bounds sit with it in [vehicle] the short way, every vehicle's in
+    # [controller] when they are listed or generated.
+    Entry("vehicle", "max_speed", Key("bound_or_auto", "auto", "length/s",
+                                      "bound on every vehicle's speed |u|: a number, \"auto\" "
+                                      "(R / 7.5) or inf (none)", bound="positive"),
+          listed="controller"),
+    Entry("controller", "approach_rate", Key("bound", 0.5, "1/s",
+                                             "bound on every vehicle's speed over its distance "
+                                             "to its goal, |u| <= approach_rate |p - p_d|: it "
+                                             "settles at its goal (inf: none)",
+                                             bound="non-negative")),
+    Entry("vehicle", "max_rates", Key("number_or_vector3", None, "rad/s",
+                                      "bounds on the rates of every vehicle's law: Euler rates "
+                                      "w1, w2, w3, or body rates p, q, r for the body_rate law "
+                                      "(one number or three; default: none)", bound="positive"),
+          listed="controller"),
+    Entry("simulation", "duration", Key("number", 250.0, "s", "simulated time limit",
+                                        bound="positive")),
+    Entry("simulation", "time_step", Key("number", 0.01, "s", "RK4 step", bound="positive")),
+    Entry("simulation", "position_tolerance", Key("number", 1.0, "length",
+                                                  "a vehicle has reached its goal within this "
+                                                  "of it", bound="positive")),
+    # The arrival's heading and the stall test's tolerance are one vehicle's: the fleet
+    # engines have neither, and a file that lists its vehicles no key for them.
+    Entry("simulation", "heading_tolerance_deg", Key("number", None, "deg",
+                                                     "if set, reached also needs the heading "
+                                                     "within this", bound="positive"),
+          listed=None),
+    Entry("simulation", "heading_tolerance", Key("number", None, "rad",
+                                                 "the same in radians (give one of the two; "
+                                                 "written where the degrees would not read "
+                                                 "back exactly)", bound="positive"),
+          listed=None),
+    Entry("simulation", "stop_at_goal", Key("boolean", True, "",
+                                            "end the run when every vehicle has arrived "
+                                            "(false: fly on to the duration; a vehicle has "
+                                            "reached its goal if it is still within the "
+                                            "tolerance then, else left_goal)")),
+    Entry("simulation", "stall_window", Key("number", 20.0, "s",
+                                            "window of the stall test, 0 disables it (one "
+                                            "vehicle's engines: stalled when log(V/(1-V)) fell "
+                                            "by at most stall_tolerance over it; the fleet "
+                                            "engines: a vehicle on its way whose closest "
+                                            "approach to its goal improved by less than 1% "
+                                            "over it is stalled, all of them at once a jam, "
+                                            "still jammed at the end a deadlock)",
+                                            bound="non-negative")),
+    Entry("simulation", "stall_tolerance", Key("number", 1e-6, "",
+                                               "fall of log(V/(1-V)) over the window that "
+                                               "counts as a stall (about V's relative fall)",
+                                               bound="non-negative"), listed=None),
+)
+
+def _view(form: str, vehicle: bool = False) -> dict[str, dict[str, Key]]:
+    """``form``'s tables of keys, in the order of :data:`KEYS`: the shared tables and the
+    short way's (``vehicle`` false), or the listed form's tables of one vehicle (true)."""
+    tables: dict[str, dict[str, Key]] = {}
+    for entry in KEYS:
+        table = entry.table(form)
+        if table is not None and table.startswith(VEHICLE_TABLE) == vehicle:
+            tables.setdefault(table, {})[entry.name] = entry.spec(form)
+    return tables
+
 
 #: The tables and keys of a file of one vehicle written the short way (``""``: the top level).
-FORMAT: dict[str, dict[str, Key]] = {
-    "": {
-        "name": Key("string", "scenario", "", "short name, used in file names and summaries",
-                    bound="non-empty"),
-        "description": Key("string", "", "", "free text"),
-        # A fleet's settings: one vehicle's file may hold them (they change nothing for one
-        # vehicle, which has no other to sense), so that the short way writes every
-        # scenario of one vehicle.
-        "sensing_radius": Key("number", 20.0, "length",
-                              "d_s: a vehicle sees the others closer than this; it must exceed "
-                              "the sum of any two vehicles' radii", bound="positive"),
-        "Y": Key("number", None, "length^2",
-                 "height of the cooperation term f_i = Y phi(C_i / X) (default d_s^2; 0 "
-                 "switches it off)", bound="non-negative"),
-        "X": Key("number_or_auto", "auto", "",
-                 'threshold of the cooperation term, in (0, 1], or "auto": half the '
-                 'smallest product of vehicle terms with every vehicle at its goal, at most '
-                 '0.5 (no vehicle is pushed off its goal by parked neighbours)',
-                 bound="positive"),
-        "coordination": Key("string", "decentralized", "",
-                            '"decentralized" (the others are moving obstacles of each '
-                            'vehicle\'s field) or "none" (each ignores the others: the '
-                            'baseline)', choices=COORDINATIONS),
-    },
-    "world": {
-        "radius": Key("number", _REQUIRED, "length", "workspace radius R (centred at the origin)",
-                      bound="positive"),
-        "obstacles": Key("obstacles", [], "", "array of tables {center = [x, y, z], radius}"),
-    },
-    "vehicle": {
-        "radius": Key("number", 1.0, "length", "radius r of the vehicle's bounding sphere",
-                      bound="non-negative"),
-        "max_speed": Key("bound_or_auto", "auto", "length/s",
-                         'bound on the speed |u|: a number, "auto" (R / 7.5) or inf (none)',
-                         bound="positive"),
-        "max_rates": Key("number_or_vector3", None, "rad/s",
-                         "bounds on the law's rates: Euler rates w1, w2, w3, or body rates p, q, "
-                         "r for the body_rate law (one number or three; default: none)",
-                         bound="positive"),
-    },
-    "start": POSE_FORMATS["start"],
-    "goal": {  # optional in the short way: the origin, level, facing north
-        "position": Key("vector3", [0.0, 0.0, 0.0], "length", "goal position"),
-        "attitude": POSE_FORMATS["goal"]["attitude"],
-        "attitude_deg": Key("vector3", None, "deg", "the same in degrees (default all zero)"),
-    },
-    "field": {
-        "kind": Key("string", "dipolar", "",
-                    '"dipolar" (the paper\'s) or "classic" (Koditschek-Rimon: H = 1, no dipole)',
-                    choices=FIELD_KINDS),
-        "k": Key("number_or_auto", "auto", "",
-                 'navigation-function exponent k, or "auto": the smallest k of a grid that a '
-                 'critical-point search certifies for this world and goal', bound="positive"),
-        "eps": Key("number", 0.1, "length^2", "dipole constant eps in H = eps + (n.(p - p_d))^2",
-                    bound="positive"),
-    },
-    "controller": {
-        "k_u": Key("number", 5e-3, "1/(length s)", "speed gain on |p - p_d|^2", bound="positive"),
-        "k_z": Key("number", 2e4, "length^3/s", "speed gain on |grad V|^2", bound="positive"),
-        "k_phi": Key("number_or_vector3", [8.0, 8.0, 8.0], "1/s",
-                     "attitude gains (one number or three; body_rate: roll, pitch, unused)",
-                     bound="positive"),
-        "law": Key("string", "paper", "",
-                   '"paper" (eq. 4), "settling_bank" (bank settles to the goal\'s) or '
-                   '"body_rate" (roll and pitch rates, body yaw rate r = 0)',
-                   choices=tuple(LAWS)),
-        "level_angle": Key("number", LEVEL_ANGLE, "rad",
-                           "heading error at which settling_bank and body_rate are half-way "
-                           "to the goal's bank", bound="positive"),
-        "k_l": Key("number", 0.05, "1/s",
-                   "speed gain on |p - p_d| (0: the paper's speed; > 0: exponential approach)",
-                   bound="non-negative"),
-        "approach_rate": Key("bound", 0.5, "1/s",
-                             "bound on the speed over the distance to the goal, |u| <= "
-                             "approach_rate |p - p_d|: the vehicle settles at its goal "
-                             "(default: none)", bound="non-negative"),
-    },
-    "simulation": {
-        "duration": Key("number", 250.0, "s", "simulated time limit", bound="positive"),
-        "time_step": Key("number", 0.01, "s", "RK4 step", bound="positive"),
-        "position_tolerance": Key("number", 1.0, "length", "reached within this of the goal",
-                                  bound="positive"),
-        "heading_tolerance_deg": Key("number", None, "deg",
-                                     "if set, reached also needs the heading within this",
-                                     bound="positive"),
-        "heading_tolerance": Key("number", None, "rad",
-                                 "the same in radians (give one of the two; written where "
-                                 "the degrees would not read back exactly)", bound="positive"),
-        "stop_at_goal": Key("boolean", True, "",
-                            "end the run on arriving (false: fly on to the duration; reached "
-                            "if still within the tolerance then, else left_goal)"),
-        "stall_window": Key("number", 20.0, "s", "window of the stall test (0 disables it)",
-                            bound="non-negative"),
-        "stall_tolerance": Key("number", 1e-6, "",
-                               "fall of log(V/(1-V)) over the window that counts as a stall "
-                               "(about V's relative fall)",
-                               bound="non-negative"),
-    },
-}
+FORMAT: dict[str, dict[str, Key]] = _view("short")
+
+#: The tables and keys of a file that lists or generates its vehicles, other than
+#: ``[[vehicles]]`` and ``[fleet]`` (``""``: the top level). Defaults are :class:`Scenario`'s.
+FLEET_FORMAT: dict[str, dict[str, Key]] = _view("listed")
+
+_VEHICLE_TABLES = _view("listed", vehicle=True)
+#: The keys of one ``[[vehicles]]`` table besides its ``start`` and ``goal`` tables.
+VEHICLE_FORMAT: dict[str, Key] = _VEHICLE_TABLES[VEHICLE_TABLE]
+#: The keys of a listed vehicle's ``start`` and ``goal`` tables (both need a position; the
+#: short way's are :data:`FORMAT`'s, whose goal may be left out).
+POSE_FORMATS: dict[str, dict[str, Key]] = {
+    pose: _VEHICLE_TABLES[f"{VEHICLE_TABLE}.{pose}"] for pose in ("start", "goal")}
+
+#: Keys that sit in another table of the short way than listed (a bound given where the
+#: other form keeps it): the listed key path -> the short way's.
+_ELSEWHERE = {f"{e.listed}.{e.name}": f"{e.short}.{e.name}" for e in KEYS
+              if None not in (e.short, e.listed) and e.short != e.listed
+              and not e.listed.startswith(VEHICLE_TABLE)}
+#: The key paths of the short way's keys that a file listing its vehicles has not.
+_SHORT_ONLY = {f"{e.short}.{e.name}" for e in KEYS if e.listed is None and e.short is not None}
+#: The tables whose values are :class:`Scenario` attributes by name (the others: the world,
+#: the poses, a vehicle's).
+_ATTRIBUTE_TABLES = ("vehicle", "field", "controller", "simulation")
+
+
+def file_keys(form: str) -> dict[str, str]:
+    """The file's key path in ``form`` of each :class:`Scenario` attribute set by a key of
+    its tables (so that the class's lines name what was written)."""
+    return {e.attribute or e.name: f"{table}.{e.name}" for e in KEYS
+            if (table := e.table(form)) in _ATTRIBUTE_TABLES}
+
 
 #: The keys of one table of ``world.obstacles``.
 OBSTACLE_FORMAT: dict[str, Key] = {
     "center": Key("vector3", _REQUIRED, "length", "obstacle centre [x, y, z]"),
     "radius": Key("number", _REQUIRED, "length", "obstacle radius", bound="positive"),
-}
-
-#: The tables and keys of a file that lists or generates its vehicles, other than
-#: ``[[vehicles]]`` and ``[fleet]`` (``""``: the top level). Defaults are :class:`Scenario`'s;
-#: the keys that mean what they mean for one vehicle are :data:`FORMAT`'s.
-FLEET_FORMAT: dict[str, dict[str, Key]] = {
-    "": {
-        "name": Key("string", "fleet", "", "short name, used in file names and summaries "
-                    "(default: the generator's, such as antipodal-8)", bound="non-empty"),
-        "description": FORMAT[""]["description"],
-        **{key: FORMAT[""][key] for key in ("sensing_radius", "Y", "X", "coordination")},
-    },
-    "world": {
-        "radius": Key("number", _REQUIRED, "length",
-                      "workspace radius R (centred at the origin); with a generator the table "
-                      "may be left out (its default world)", bound="positive"),
-        "obstacles": FORMAT["world"]["obstacles"],
-    },
-    "field": {
-        "kind": Key("string", "dipolar", "",
-                    '"dipolar" (the paper\'s) or "classic" (H = 1, the same vehicle terms: '
-                    'the baseline)', choices=FIELD_KINDS),
-        "k": Key("number_or_auto", "auto", "",
-                 'navigation-function exponent k, or "auto": each vehicle its own smallest k '
-                 'of a grid certified for its goal in the static world', bound="positive"),
-        "eps": Key("number", 0.1, "length^2", "dipole constant eps in H_i", bound="positive"),
-    },
-    "controller": {
-        "k_u": Key("number", 5e-3, "1/(length s)", "speed gain on |p_i - p_di|^2 of the "
-                   "vehicles that do not set their own", bound="positive"),
-        "k_z": Key("number", 2e4, "length^3/s", "speed gain on |grad_i V_i|^2 of the "
-                   "vehicles that do not set their own", bound="positive"),
-        "k_phi": Key("number_or_vector3", [8.0, 8.0, 8.0], "1/s",
-                     "attitude gains (one number or three) of the vehicles that do not set "
-                     "their own", bound="positive"),
-        "law": Key("string", "paper", "",
-                   '"paper" (eq. 4), "settling_bank" or "body_rate": the law every vehicle '
-                   'flies (docs/laws.md)', choices=tuple(LAWS)),
-        "level_angle": FORMAT["controller"]["level_angle"],
-        "k_l": Key("number", 0.05, "1/s",
-                   "speed gain on |p_i - p_di| (0: the paper's speed; > 0: exponential "
-                   "approach)", bound="non-negative"),
-        "max_speed": Key("bound_or_auto", "auto", "length/s", "bound on every vehicle's speed "
-                         '|u|: a number, "auto" (R / 7.5) or inf (none)', bound="positive"),
-        "approach_rate": Key("bound", 0.5, "1/s",
-                             "bound on every vehicle's speed over its distance to its goal, "
-                             "|u_i| <= approach_rate |p_i - p_di| (inf: none)",
-                             bound="non-negative"),
-        "max_rates": Key("number_or_vector3", None, "rad/s",
-                         "bounds on the law's rates, one number or three (default: none)",
-                         bound="positive"),
-    },
-    "simulation": {
-        "duration": FORMAT["simulation"]["duration"],
-        "time_step": FORMAT["simulation"]["time_step"],
-        "position_tolerance": Key("number", 1.0, "length",
-                                  "a vehicle has reached its goal within this of it",
-                                  bound="positive"),
-        "stop_at_goal": Key("boolean", True, "",
-                            "end the run when every vehicle has arrived (false: fly on to the "
-                            "duration; a vehicle has reached its goal if it is still within "
-                            "the tolerance then, else left_goal)"),
-        "stall_window": Key("number", 20.0, "s",
-                            "a vehicle is stalled when its closest approach to its goal "
-                            "improved by less than 1% over this window; all stalled: deadlock "
-                            "(0 disables the check)", bound="non-negative"),
-    },
-}
-
-#: The keys of one ``[[vehicles]]`` table besides its ``start`` and ``goal`` tables.
-VEHICLE_FORMAT: dict[str, Key] = {
-    "radius": Key("number", 1.0, "length", "radius r_i of the vehicle's bounding sphere",
-                  bound="non-negative"),
-    "k_u": Key("number", None, "1/(length s)", "the vehicle's own k_u (default the fleet's)",
-               bound="positive"),
-    "k_z": Key("number", None, "length^3/s", "the vehicle's own k_z (default the fleet's)",
-               bound="positive"),
-    "k_phi": Key("number_or_vector3", None, "1/s",
-                 "the vehicle's own attitude gains (default the fleet's)", bound="positive"),
 }
 
 _RADIUS = Key("number", 1.0, "length", "every vehicle's radius", bound="non-negative")
@@ -419,18 +461,15 @@ def _key_text(key: str) -> str:
     return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
 
 
-#: Keys of one form given where the other form has them: where this form has them.
-_ELSEWHERE = {"controller.max_speed": "vehicle.max_speed",
-              "controller.max_rates": "vehicle.max_rates"}
-
-
 def _unknown(table: dict, allowed, prefix: str, problems: list[str]) -> None:
     for key in table:
         if key not in allowed:
             where = f"{prefix}{_key_text(key)}"
             known = ", ".join(sorted(allowed))
             instead = (f"; one vehicle written the short way has it as {_ELSEWHERE[where]}"
-                       if where in _ELSEWHERE else "")
+                       if where in _ELSEWHERE else
+                       "; only one vehicle written the short way has it (the fleet engines "
+                       "do not use it)" if where in _SHORT_ONLY else "")
             problems.append(f"{where}: unknown key (allowed here: {known}){instead}")
 
 
