@@ -174,3 +174,22 @@ def test_bounds_of_a_fleet_listed_are_written_in_controller():
     assert hashlib.sha256(text.encode()).hexdigest()[:16] == "c48c4d12fa7c428c"
     assert "[vehicle]" not in text and "max_speed = 30.0" in text.split("[controller]")[1]
     assert _format.FLEET_FORMAT["controller"]["max_speed"] is FORMAT["vehicle"]["max_speed"]
+
+
+def test_a_key_path_of_the_other_form_says_where_this_form_has_it():
+    """``--set`` (and a sweep's grid) take the same hint from the table as a file does."""
+    from dipolarnav.scenarios._file import check_key_path
+
+    with pytest.raises(ScenarioError) as err:
+        check_key_path("controller.max_speed")
+    assert str(err.value).startswith("controller.max_speed: unknown key path (key paths are ")
+    assert str(err.value).endswith("); one vehicle written the short way has it as "
+                                   "vehicle.max_speed")
+    check_key_path("controller.max_speed", listed=True)
+    with pytest.raises(ScenarioError) as err:
+        check_key_path("simulation.stall_tolerance", listed=True)
+    assert str(err.value).endswith("); only one vehicle written the short way has it (the "
+                                   "fleet engines do not use it)")
+    with pytest.raises(ScenarioError) as err:
+        check_key_path("field.zeta", listed=True)
+    assert str(err.value).endswith(")")  # no hint for a key neither form has

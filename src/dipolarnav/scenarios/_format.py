@@ -461,16 +461,22 @@ def _key_text(key: str) -> str:
     return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
 
 
+def _other_form(path: str) -> str:
+    """For a key path unknown in its form that the other form has: where it has it (``""``
+    for any other). Each path is one form's only, so the path tells the form."""
+    if path in _ELSEWHERE:
+        return f"; one vehicle written the short way has it as {_ELSEWHERE[path]}"
+    if path in _SHORT_ONLY:
+        return "; only one vehicle written the short way has it (the fleet engines do not use it)"
+    return ""
+
+
 def _unknown(table: dict, allowed, prefix: str, problems: list[str]) -> None:
     for key in table:
         if key not in allowed:
             where = f"{prefix}{_key_text(key)}"
             known = ", ".join(sorted(allowed))
-            instead = (f"; one vehicle written the short way has it as {_ELSEWHERE[where]}"
-                       if where in _ELSEWHERE else
-                       "; only one vehicle written the short way has it (the fleet engines "
-                       "do not use it)" if where in _SHORT_ONLY else "")
-            problems.append(f"{where}: unknown key (allowed here: {known}){instead}")
+            problems.append(f"{where}: unknown key (allowed here: {known}){_other_form(where)}")
 
 
 # -- tables and their values --------------------------------------------------------------
@@ -752,7 +758,7 @@ def check_path(path: str, paths: dict[str, dict[str, Any]], what: str = "") -> N
                 or (spec is not None and sub is None)
     if not ok:
         raise ScenarioError(f"{path}: unknown key path{what} (key paths are "
-                            f"{', '.join(paths_of(paths))})")
+                            f"{', '.join(paths_of(paths))}){_other_form(path)}")
 
 
 def override(data: dict[str, Any], overrides, check) -> dict[str, Any]:
