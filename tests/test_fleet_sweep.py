@@ -187,6 +187,7 @@ def test_a_small_fleet_sweep_runs_and_its_rows_are_the_fleets(finished):
     for r in rows:
         fleet = design.scenario_for(r["run"])
         assert r["n"] == 3 and r["threads"] == 1 and r["engine"] == "compiled"
+        assert r["k_source"] == fleet.k_source
         assert r["n_obstacles"] == len(fleet.world.obstacles) == 1
         assert r["success"] == (r["outcome"] == "all_reached" and r["trusted"])
         assert r["vehicles_touched"] == r["collided"] + r["left_workspace"]
@@ -258,6 +259,80 @@ def test_resume_after_ctrl_c_computes_only_the_rest(folder, finished):
     other = design_of(folder, SWEEP.replace("seed = 7", "seed = 8"))
     with pytest.raises(dn.DipolarNavError, match="holds a different sweep"):
         run_sweep(other, out, resume=True, progress=False)
+
+
+def test_each_row_records_the_k_its_fleet_flew(folder):
+    """``k``, ``k_source`` and ``k_certificate`` of each row are its fleet's (a sweep of
+    ``field.k`` over ``"auto"`` and a number, one run a chunk: some parts' certificates all
+    null, the others' text, read as one table). Fails without the columns."""
+    text = SWEEP.replace("replicates = 3", "replicates = 1").replace("chunk_size = 2",
+                                                                     "chunk_size = 1")
+    text = text.replace('coordination = ["decentralized", "none"]',
+                        'coordination = ["decentralized", "none"]\n"field.k" = ["auto", 3.0]')
+    design = design_of(folder, text)
+    out = folder / "out"
+    run_sweep(design, out, workers=1, progress=False)
+    table = dn.load_results(out)
+    assert table.schema.field("k").type == pa.float64()
+    assert table.schema.field("k_source").type == table.schema.field("k_certificate").type \
+        == pa.string()
+    for row in table.to_pylist():
+        flown = dn.fleet.simulate_fleet(design.scenario_for(row["run"]), threads=1,
+                                        duration=0.05).fleet_metrics
+        assert row["k_source"] == flown["k_source"] == (
+            "auto" if row["field.k"] == "auto" else "given")
+        assert row["k_certificate"] == flown["k_certificate"]
+        # One number, or null where the vehicles flew different certified k.
+        assert row["k"] == (None if isinstance(flown["k"], list) else flown["k"])
+        if row["k_source"] == "given":
+            assert row["k"] == 3.0 and row["k_certificate"] is None
+        else:
+            assert row["k_certificate"].startswith("each vehicle's k certified")
+
+
+def test_a_folder_written_before_the_k_columns_resumes_and_summarizes(folder, finished,
+                                                                        monkeypatch, capsys):
+    """A sweep folder whose first parts were written without ``k``, ``k_source`` and
+    ``k_certificate`` (by a version before them: the columns left out of FLEET_COLUMNS while
+    those parts are written) resumes: the rest is written with them, the table reads as one
+    (null where the old parts say nothing), it summarizes, and an old run is reproduced as
+    recorded. Fails with the parts concatenated without promote_options="permissive"."""
+    from dipolarnav.experiments import _fleet_sweep
+
+    design, _, reference = finished
+    out = folder / "old"
+    old_columns = {k: v for k, v in FLEET_COLUMNS.items()
+                   if k not in ("k", "k_source", "k_certificate")}
+    monkeypatch.setattr(_fleet_sweep, "FLEET_COLUMNS", old_columns)
+
+    def stop(done, total):
+        raise KeyboardInterrupt
+
+    with pytest.raises(dn.SweepInterrupted) as err:
+        run_sweep(design, out, workers=1, progress=stop)
+    written = err.value.result.runs_written
+    assert 2 <= written < 6
+    old = dn.load_results(out)
+    assert "k" not in old.column_names and old.num_rows == written
+    monkeypatch.setattr(_fleet_sweep, "FLEET_COLUMNS", FLEET_COLUMNS)
+    result = run_sweep(None, out, resume=True, progress=False)
+    assert result.completed and result.runs_computed == 6 - written
+    table = dn.load_results(out)
+    assert table["run"].to_pylist() == list(range(6))
+    assert table["k"].to_pylist()[:written] == [None] * written
+    assert None not in table["k_source"].to_pylist()[written:]
+    # The rows are the finished sweep's, but for what the old parts did not record.
+    assert without_wall_time(table.drop_columns(["k", "k_source", "k_certificate"])).equals(
+        without_wall_time(reference.drop_columns(["k", "k_source", "k_certificate"])))
+    assert table.slice(written).select(["k", "k_source", "k_certificate"]).equals(
+        reference.slice(written).select(["k", "k_source", "k_certificate"]))
+    summary = dn.summarize(table, ["coordination"], directory=out)
+    assert summary.to_dict() == dn.summarize(reference, ["coordination"],
+                                             directory=out).to_dict()
+    assert (out / "summary.json").is_file() and (out / "failures.csv").is_file()
+    cli.main(["run", "--from-sweep", str(out), "--run", "0", "--out", str(folder / "again"),
+              "--no-figures"])
+    assert "run 0: the same as recorded" in capsys.readouterr().out
 
 
 # -- the summary ------------------------------------------------------------------------------

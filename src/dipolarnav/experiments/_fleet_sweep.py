@@ -79,6 +79,9 @@ FLEET_COLUMNS: dict[str, str] = {
     "jam_time": "float",
     "coordination": "string",
     "field": "string",
+    "k": "float",
+    "k_source": "string",
+    "k_certificate": "string",
     "law": "string",
     "sensing_radius": "float",
     "refined_steps": "int",
@@ -112,6 +115,9 @@ def fleet_row(traj, command: str) -> dict[str, Any]:
     dict
         ``min_separation`` is null when no two vehicles came within the sensing radius
         (the trajectory's infinity), ``collisions`` the TOML text of ``[[i, j, t], ...]``;
+        ``k`` the field exponent every vehicle flew (null when ``field.k = "auto"``
+        certified different ones: ``k_certificate`` says which), ``k_source`` and
+        ``k_certificate`` the fleet's (:attr:`~dipolarnav.Trajectory.fleet_metrics`);
         the heading and bank errors are the medians over the vehicles (of the bank's
         magnitude; at arrival, over the vehicles that arrived; null if none did).
     """
@@ -136,8 +142,12 @@ def fleet_row(traj, command: str) -> dict[str, Any]:
         "conflicts": m["conflicts"], "n_collisions": m["n_collisions"],
         "collisions": "[" + ", ".join(f"[{i}, {j}, {t!r}]" for i, j, t in m["collisions"]) + "]",
         **{k: m[k] for k in ("makespan", "sum_of_arrival_times", "deadlock", "jam_time",
-                             "coordination",
-                             "field", "law", "sensing_radius", "refined_steps",
+                             "coordination", "field")},
+        # One number a row, for grouping and filtering: a list (vehicles flying different
+        # certified k) has none; its certificate line says what they flew.
+        "k": float(m["k"]) if isinstance(m["k"], float | int) else None,
+        "k_source": m["k_source"], "k_certificate": m["k_certificate"],
+        **{k: m[k] for k in ("law", "sensing_radius", "refined_steps",
                              "max_step_to_clearance", "step_check", "steps", "time_step",
                              "engine", "threads", "wall_time")},
         "command": command,
