@@ -87,6 +87,13 @@ def test_a_failing_run_does_not_stop_the_others(paper):
     assert batch.success_rate == pytest.approx(1 / 3)
     _same_run(dn.simulate(reach, record_every=reach.n_steps + 1), batch[1])
     assert "3 runs" in batch.table() and "success rate 33.3%" in batch.table()
+    # A text metric null where there is none (what a run touched): objects, None kept.
+    # Fails with the values taken as numbers (float("obstacle 0")).
+    contact = batch.metric("contact")
+    assert contact.dtype == object and list(contact) == [alone.metrics["contact"], None, None]
+    assert alone.metrics["contact"] in ("obstacle 0", "boundary")
+    ends = batch.metric("end_time")
+    assert ends[0] == alone.metrics["final_time"] and np.isnan(ends[1:]).all()
 
 
 def test_metric_columns_and_csv(paper, tmp_path):

@@ -8,6 +8,9 @@ samples when first read, as its vehicles' views compute them."""
 
 from __future__ import annotations
 
+import math
+import warnings
+
 import numpy as np
 import pytest
 
@@ -149,6 +152,32 @@ def test_the_metrics_are_described_for_each_kind(single, swap):
     assert set(nested) == {"fleet", "vehicle"}
     assert set(nested["fleet"]) <= set(swap.metrics) | {"vehicles"}
     assert set(swap.vehicles[0]) == set(nested["vehicle"])
+
+
+def test_every_key_of_every_views_metrics_is_described(single, swap):
+    """One vehicle's run, a fleet's, each fleet vehicle's view (of a fleet, of a fleet of
+    one), every run's fleet table: each key of the metrics is described, and nothing that
+    is not a key. Fails for the view's contact, end_time, min_separation, step_check and
+    vehicle, which its description (one vehicle's run's) lacked."""
+    one_fleet = dn.simulate(dn.scenarios.paper(), engine="fleet", duration=1.0, progress=False)
+    for run in (single, swap, one_fleet):
+        described = run.describe_metrics()
+        if run.is_fleet:
+            assert set(described["fleet"]) == set(run.metrics)
+            for row in run.vehicles:
+                assert set(described["vehicle"]) == set(row)
+            for i in range(run.n):
+                view = run.vehicle(i)
+                assert set(view.describe_metrics()) == set(view.metrics), i
+                assert set(described["fleet"]) == set(view.fleet_metrics)
+        else:
+            assert set(described) == set(run.metrics) == set(run.vehicles[0])
+        assert set(swap.describe_metrics()["fleet"]) == set(run.fleet_metrics)
+    for run in (single, swap, swap.vehicle(0)):
+        described = run.describe_metrics()
+        texts = ([*described["fleet"].values(), *described["vehicle"].values()]
+                 if run.is_fleet else list(described.values()))
+        assert all(isinstance(text, str) and text for text in texts)
 
 
 def test_a_replaced_run_computes_what_its_kind_does_not_record_from_its_own_samples(single,
@@ -403,3 +432,78 @@ def test_a_fleet_of_ones_message_speaks_of_one_vehicle(single):
     assert single.fleet_metrics["message"] == "timed out at t = 3.00 s; vehicles: 1 timeout; no other vehicle"
     two = dn.simulate(dn.fleet.antipodal(2, 20.0, duration=60.0), progress=False)
     assert two.metrics["message"].startswith("all 2 vehicles reached their goals; the last at")
+
+
+def _flown_both_ways(case: str) -> tuple[dn.Trajectory, dn.Trajectory]:
+    """One vehicle's run of a status on the per-run kernel, and its fleet of one on the
+    fleet kernel (the cases of the tests above)."""
+    paper = dn.scenarios.paper().replace(law="body_rate")
+    refine, fleet_options = False, {}
+    if case in ("reached", "timeout", "left_workspace"):
+        sc = paper.replace(**{"reached": {}, "timeout": {"duration": 2.0},
+                              "left_workspace": {"k": 1000.0}}[case])
+    elif case == "stalled":
+        sc = dn.load_scenario("examples/spurious_minimum.toml").replace(law="body_rate")
+        fleet_options = {"stop_on_deadlock": True}
+    elif case == "left_goal":
+        sc = Scenario(start=dn.Pose([0.0, 0.45, 0.0]), world=dn.World(150.0), k=4.0,
+                      k_l=0.0, stop_at_goal=False, max_speed=None, approach_rate=None,
+                      position_tolerance=0.4525, duration=0.15, law="body_rate")
+    else:
+        sc = _stopped_beside_an_obstacle(1e308 if case == "diverged" else 1e6)
+        refine = case == "step_limit"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # k = 1000 is not certified; 1e308 overflows
+        one = dn.simulate(sc, refine_steps=refine, locate_switches=False, progress=False)
+        fleet = simulate_fleet(sc, refine_steps=refine, progress=False, **fleet_options)
+    assert one.status.value == case and fleet.status == (one.status,)
+    return one, fleet
+
+
+@pytest.mark.parametrize("case", ["reached", "timeout", "left_workspace", "stalled",
+                                  "left_goal", "diverged", "step_limit"])
+def test_one_vehicles_row_is_a_fleet_vehicles_row(case):
+    """``vehicles[0]`` of one vehicle's run is its metrics, with every key of the fleet
+    engine's row of its fleet of one (what is only the per-run kernel's besides), and
+    ``contact``, ``end_time`` and ``min_separation`` mean what they mean there: code written
+    for a fleet's rows (``for v in run.vehicles: v["contact"]``) takes one vehicle's run.
+    Fails without them (the keys), or with a contact or a stop's time left out."""
+    one, fleet = _flown_both_ways(case)
+    row, theirs = one.vehicles[0], fleet.vehicles[0]
+    assert row is one.metrics
+    assert set(theirs) <= set(row), set(theirs) - set(row)
+    assert row["contact"] == theirs["contact"]
+    assert row["min_separation"] == theirs["min_separation"] == math.inf
+    if theirs["end_time"] is None:
+        assert row["end_time"] is None
+    else:  # where each engine stopped it: at its step, the fleet's inside it
+        assert row["end_time"] == one.metrics["final_time"]
+        assert row["end_time"] == pytest.approx(theirs["end_time"], abs=one.scenario.time_step)
+    assert (row["contact"] is not None) is (case == "left_workspace")
+    assert (row["end_time"] is not None) is (case in ("left_workspace", "diverged",
+                                                      "step_limit"))
+    for v in (*one.vehicles, *fleet.vehicles):  # code written for a fleet's rows
+        assert {"contact", "end_time", "min_separation"} <= set(v)
+
+
+def test_one_vehicles_row_keys_are_written_and_read_back(single, tmp_path):
+    """summary.json holds them (``min_separation`` inf as null, read back as inf), the
+    table prints them, and a folder written before one vehicle's metrics had them reads
+    back with them, as the engine makes them. Fails with the null read back as None."""
+    import json
+
+    from dipolarnav.results._run_folder import write_run_folder
+
+    (tmp_path / "run").mkdir()
+    write_run_folder(single, tmp_path / "run", dn.scenario_to_toml(single.scenario))
+    written = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert written["contact"] is written["end_time"] is written["min_separation"] is None
+    back = dn.load_run(tmp_path / "run")
+    assert back.metrics == single.metrics and back.metrics["min_separation"] == math.inf
+    assert list(back.metrics) == list(single.metrics)
+    assert "min_separation             inf" in single.table()
+    for key in ("contact", "end_time", "min_separation"):
+        del written[key]
+    (tmp_path / "run" / "summary.json").write_text(json.dumps(written))
+    old = dn.load_run(tmp_path / "run")
+    assert old.metrics == single.metrics and list(old.metrics) == list(single.metrics)

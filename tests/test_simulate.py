@@ -163,8 +163,11 @@ class TestPaperScenario:
         summary = json.loads(path.read_text())
         assert set(summary) == set(traj.metrics)
         assert summary["status"] == "reached"
+        assert traj.metrics["min_separation"] == math.inf  # no other vehicle: null, as a
+        assert summary["min_separation"] is None  # fleet's summary.json says inf
         for key, value in traj.metrics.items():
-            assert summary[key] == value, key  # floats round-trip exactly through JSON
+            if key != "min_separation":
+                assert summary[key] == value, key  # floats round-trip exactly through JSON
 
 
 # --------------------------------------------------------------------------------------------

@@ -340,8 +340,10 @@ def test_small_sweep_end_to_end_via_the_cli(tmp_path, small_reference):
         row = rows[run]
         assert row["status"] == traj.status.value and row["success"] == traj.success
         assert row["n_obstacles"] == 2 and row["field.k"] == (3.0, 5.0)[run % 2]
+        assert traj.metrics["min_separation"] == math.inf  # no other vehicle: null in a
+        assert row["min_separation"] is None  # row, as in summary.json and a fleet's rows
         for name, value in traj.metrics.items():
-            if name not in ("status", "wall_time"):
+            if name not in ("status", "wall_time", "min_separation"):
                 assert row[name] == value, name
 
 
@@ -443,6 +445,68 @@ def test_resume_reruns_only_missing_parts_and_may_omit_the_file(tmp_path, small_
     assert {n: v for n, v in _snapshot(out / "results").items() if n in before} == before
     assert not (out / "results" / ".part-000001.123.tmp").exists()
     assert without_wall_time(_read_results(out)).equals(without_wall_time(reference))
+
+
+def test_text_metrics_are_text_in_every_part(tmp_path):
+    """A chunk where every run's ``contact`` (or ``k_certificate``: a given ``k``) is null
+    writes a string column, as a chunk with one does: the parts read as one table. Fails
+    with a column of nulls typed as numbers (float64 does not join string)."""
+    text = SMALL.replace('"field.k" = [3, 5]', '"field.k" = ["auto", 3]').replace(
+        "replicates = 6", "replicates = 2").replace("chunk_size = 5", "chunk_size = 1")
+    out = tmp_path / "out"
+    run_sweep(SweepDesign.from_text(text, source="sweep.toml"), out, workers=1, progress=False)
+    for part in sorted((out / "results").glob("part-*.parquet")):
+        schema = pq.read_schema(part)
+        for name in ("contact", "k_certificate", "message", "lyapunov_check"):
+            assert str(schema.field(name).type) == "string", (part.name, name)
+        assert str(schema.field("end_time").type) == str(schema.field("min_separation").type) \
+            == "double"
+    table = dn.load_results(out)
+    certificates = table["k_certificate"].to_pylist()
+    assert [c is None for c in certificates] == [k != "auto" for k in table["field.k"].to_pylist()]
+    # inf (no other vehicle) is null, as in summary.json and a fleet sweep's rows
+    assert table["min_separation"].to_pylist() == [None] * 4
+    dn.summarize(table, ["field.k", "field.eps"])
+
+
+def test_a_folder_written_before_the_row_keys_resumes_and_summarizes(tmp_path, monkeypatch,
+                                                                     small_reference):
+    """A sweep of one vehicle whose first parts were written without ``contact``,
+    ``end_time`` and ``min_separation`` (by a version before them: the columns dropped from
+    the chunks while those parts are written) resumes with them, reads as one table (null
+    where the old parts say nothing) and summarizes as the finished sweep does."""
+    design, reference = small_reference
+    new = ("contact", "end_time", "min_separation")
+    vehicle_columns = dn_sweep._vehicle_columns
+
+    def old_columns(design, infos, columns, workers):
+        vehicle_columns(design, infos, columns, workers)
+        for name in new:
+            del columns[name]
+
+    monkeypatch.setattr(dn_sweep, "_vehicle_columns", old_columns)
+    out = tmp_path / "out"
+
+    def stop(done, total):
+        raise KeyboardInterrupt
+
+    with pytest.raises(dn.SweepInterrupted) as err:
+        run_sweep(design, out, workers=1, progress=stop)
+    written = err.value.result.runs_written
+    assert 5 <= written < 12 and "contact" not in _read_results(out).column_names
+    monkeypatch.setattr(dn_sweep, "_vehicle_columns", vehicle_columns)
+    result = run_sweep(None, out, resume=True, progress=False)
+    assert result.completed and result.runs_computed == 12 - written
+    table = dn.load_results(out)
+    assert table["contact"].to_pylist()[:written] == [None] * written
+    assert without_wall_time(table.drop_columns(list(new))).equals(
+        without_wall_time(reference.drop_columns(list(new))))
+    assert table.slice(written).select(new).equals(reference.slice(written).select(new))
+    assert str(table.schema.field("contact").type) == "string"
+    summary = dn.summarize(table, design.parameters, directory=out)
+    assert summary.to_dict() == dn.summarize(reference, design.parameters,
+                                             directory=out).to_dict()
+    assert (out / "summary.json").is_file()
 
 
 def test_the_summary_is_written_with_the_manifest_parameters(tmp_path, monkeypatch, capsys):

@@ -97,7 +97,8 @@ class BatchResult:
         return counts
 
     def metric(self, name: str) -> np.ndarray:
-        """One metric of every run as an array (``None`` becomes NaN).
+        """One metric of every run as an array: of floats (``None`` becomes NaN), or of
+        objects for a text metric (``None`` kept: ``contact``, ``k_certificate``).
 
         Raises
         ------
@@ -107,7 +108,7 @@ class BatchResult:
         if self.runs and name not in self.runs[0].metrics:
             raise KeyError(f"no metric {name!r}; metrics are {', '.join(self.runs[0].metrics)}")
         values = [run.metrics[name] for run in self.runs]
-        if all(isinstance(v, str) for v in values):
+        if any(isinstance(v, str) for v in values):  # text, null where there is none
             return np.array(values, dtype=object)
         return np.array([math.nan if v is None else v for v in values], dtype=float)
 

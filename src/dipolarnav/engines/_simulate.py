@@ -569,9 +569,12 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
                    f"(tolerance {scenario.position_tolerance:g})")
     else:
         message = f"diverged (a non-finite state or command) at t = {end:.2f} s"
+    # A fleet vehicle's row's keys, with a fleet of one's values (Trajectory.vehicles): what
+    # it touched, when a contact or a stop ended it (null: it flew on), no other vehicle.
     return {
         "status": _VALUE[status],
         "message": message,
+        "contact": ("boundary" if status is _LEFT else what) if contact else None,
         "field": scenario.field_kind,
         "k": scenario.resolved_k,
         "k_source": scenario.k_source,
@@ -580,6 +583,7 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         "law": scenario.law,
         "time_to_goal": reached_time if reached_time >= 0 else None,
         "final_time": end,
+        "end_time": end if contact or status is _DIVERGED or status is _STEP_LIMIT else None,
         "final_position_error": pos_err,
         "final_bank_error": wrap_angle(goal_attitude[0] - final[3]),
         "final_elevation_error": wrap_angle(goal_attitude[1] - final[4]),
@@ -589,6 +593,7 @@ def _metrics(scenario: Scenario, status: Status, states: np.ndarray, m: np.ndarr
         "arrival_bank_error": arrival_bank_error,
         "min_clearance": min_clear,
         "min_clearance_to": what,
+        "min_separation": math.inf,
         "path_length": path,
         "max_potential_increase": max_inc,
         "lyapunov_check": lyapunov,

@@ -71,7 +71,7 @@ from ._sweep_folder import (
     resolved_design_hash,
     write_log,
 )
-from ._sweep_summary import REPRODUCE
+from ._sweep_summary import REPRODUCE, TEXT_METRICS, metric_values
 from ._sweep_summary import summarize as summarize_runs
 
 __all__ = ["SweepInterrupted", "SweepResult", "SweepStopped", "load_results", "run_sweep"]
@@ -133,7 +133,9 @@ class SweepInterrupted(KeyboardInterrupt):
 
 
 # -- the results table -------------------------------------------------------------------
-def _metric_type(values: list) -> pa.DataType:
+def _metric_type(values: list, name: str = "") -> pa.DataType:
+    if name in TEXT_METRICS:  # text even where every run of a chunk has null
+        return pa.string()
     present = [v for v in values if v is not None]
     if any(isinstance(v, str) for v in present):
         return pa.string()
@@ -224,8 +226,8 @@ def _vehicle_columns(design: SweepDesign, infos, columns: dict[str, pa.Array],
     for name in batch.runs[0].metrics:
         if name == "status":
             continue
-        values = [t.metrics[name] for t in batch.runs]
-        columns[name] = pa.array(values, _metric_type(values))
+        values = metric_values(name, [t.metrics[name] for t in batch.runs])
+        columns[name] = pa.array(values, _metric_type(values, name))
 
 
 @functools.lru_cache(maxsize=8)

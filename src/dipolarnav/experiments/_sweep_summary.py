@@ -152,10 +152,33 @@ def _toml_value(v: Any) -> str:
     return repr(float(v))
 
 
+#: One vehicle's metrics that are text or null (a run with no contact, a given ``k``): a
+#: string column even where every run's is null, so that a sweep's parts, written a chunk at
+#: a time, read as one table (a float64 column of nulls does not join a string one).
+TEXT_METRICS = ("message", "contact", "k_certificate", "min_clearance_to", "lyapunov_check")
+
+
+#: Metrics whose inf is null in a results table, as in ``summary.json`` and a fleet sweep's
+#: rows: ``min_separation``, no other vehicle came within the sensing radius (one vehicle's:
+#: there is none).
+NULL_IF_INFINITE = ("min_separation",)
+
+
+def metric_values(name: str, values: list[Any]) -> list[Any]:
+    """A metric's values as a results table holds them (:data:`NULL_IF_INFINITE`)."""
+    if name in NULL_IF_INFINITE:
+        return [None if isinstance(v, float) and math.isinf(v) else v for v in values]
+    return values
+
+
 def _column(name: str, values: list[Any]):
-    """A pyarrow array of one column: strings, bools, int64, float64 (or float64 of nulls)."""
+    """A pyarrow array of one column: strings, bools, int64, float64 (or float64 of nulls;
+    :data:`TEXT_METRICS` strings; :data:`NULL_IF_INFINITE` null for inf)."""
     import pyarrow as pa
 
+    values = metric_values(name, values)
+    if name in TEXT_METRICS:
+        return pa.array(values, type=pa.string())
     present = [v for v in values if v is not None]
     if any(isinstance(v, list | tuple | np.ndarray) for v in present):
         values = [None if v is None else _toml_value(v) for v in values]

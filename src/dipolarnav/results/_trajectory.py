@@ -94,6 +94,8 @@ class FleetOutcome(Ending):
 _METRIC_DOC = {
     "status": "how the run ended",
     "message": "the ending, in words",
+    "contact": ("what it touched: 'obstacle l' or 'boundary' (null: nothing), as a fleet "
+                "vehicle's row says it"),
     "field": "the navigation field: dipolar (the paper's) or classic (Koditschek-Rimon)",
     "k": "the field exponent k the run used",
     "k_source": ("'given' (field.k a number) or 'auto' (field.k = \"auto\": the smallest k of "
@@ -104,6 +106,8 @@ _METRIC_DOC = {
     "time_to_goal": ("time of the first arrival within the tolerances [s] (null if it never "
                      "arrived)"),
     "final_time": "simulated time at the end [s]",
+    "end_time": ("when a contact or a stop (diverged, step_limit) ended the run [s], as a "
+                 "fleet vehicle's row says it (null: it ended otherwise)"),
     "final_position_error": "distance from the goal position at the end",
     "final_bank_error": "goal bank minus final bank, wrapped to (-pi, pi] [rad]",
     "final_elevation_error": "goal elevation minus final elevation, wrapped [rad]",
@@ -115,6 +119,8 @@ _METRIC_DOC = {
                            "[rad] (null if it never arrived)"),
     "min_clearance": "smallest signed distance of the vehicle's sphere to anything",
     "min_clearance_to": "what that was: 'obstacle i' or 'boundary'",
+    "min_separation": ("smallest gap of its sphere to another vehicle's, as a fleet vehicle's "
+                       "row says it: inf (null in summary.json), there is no other vehicle"),
     "path_length": "length of the travelled path",
     "max_potential_increase": ("largest step-to-step increase of V (negative: V fell at every "
                                "step; null: no step compared)"),
@@ -180,6 +186,16 @@ _VEHICLE_DOC = {
     "rms_w3": "RMS azimuth rate w3 [rad/s]",
     "rms_yaw_rate": "RMS body yaw rate r [rad/s]",
     "peak_speed": "largest |u| [length/s]",
+}
+
+#: What a fleet vehicle's view (:meth:`Trajectory.vehicle`) adds to the vehicle's row.
+_VIEW_DOC = {
+    "final_time": "simulated time at the end of its samples [s] (its end_time, or the fleet's end)",
+    "vehicle": "its index in the fleet",
+    "step_check": ("the fleet's step check, failed too when the vehicle stopped (diverged, "
+                   "step_limit): 'passed', or why it FAILED (the view is then not trusted)"),
+    "max_potential_increase": ("largest increase of its V between its recorded samples "
+                               "(negative: V fell at every one)"),
 }
 
 _FLEET_DOC = {
@@ -346,7 +362,10 @@ class Trajectory:
     separation_pair : ndarray of int, shape (T, 2)
         That pair, ``i < j`` (``-1, -1`` with none).
     vehicles : tuple of dict
-        Per-vehicle metrics (:meth:`describe_metrics`); one vehicle's run: its metrics.
+        Per-vehicle metrics (:meth:`describe_metrics`); one vehicle's run: its metrics
+        (the same dict), which have a fleet vehicle's keys with a fleet of one's values
+        (``contact``, ``end_time``, ``min_separation`` inf: no other vehicle), so that
+        ``for v in run.vehicles: v["contact"]`` takes either kind.
 
     Examples
     --------
@@ -696,12 +715,17 @@ class Trajectory:
         """What each entry of :attr:`metrics` means.
 
         Called on the class (``Trajectory.describe_metrics()``) or on one vehicle's run:
-        ``{metric: meaning}`` of one vehicle's run. On a fleet's run:
+        ``{metric: meaning}`` of one vehicle's run (its :attr:`vehicles` entry is its
+        metrics). On a fleet vehicle's view (:meth:`vehicle`): ``{metric: meaning}`` of its
+        metrics, the vehicle's row and what the view adds. On a fleet's run:
         ``{"fleet": {...}, "vehicle": {...}}``, the fleet's metrics and each entry of
-        :attr:`vehicles`.
+        :attr:`vehicles`. :attr:`fleet_metrics`, of either kind, has the keys of
+        ``"fleet"``.
         """
         if isinstance(self, Trajectory) and self.is_fleet:
             return {"fleet": dict(_FLEET_DOC), "vehicle": dict(_VEHICLE_DOC)}
+        if isinstance(self, Trajectory) and "vehicle" in self.metrics:  # a fleet vehicle's view
+            return {**_VEHICLE_DOC, **_VIEW_DOC}
         return dict(_METRIC_DOC)
 
     def columns(self) -> dict[str, np.ndarray]:
@@ -1134,14 +1158,45 @@ def _from_folder(columns: dict[str, np.ndarray], metrics: dict[str, Any],
         nearest=one["nearest"],
         yaw_rate=one["yaw_rate"],
         status=Status(metrics["status"]),
-        metrics=metrics,
+        metrics=_with_row_keys(metrics),
         scenario=scenario,
     )
 
 
+#: Where :func:`_with_row_keys` puts each key of a fleet vehicle's row: after this metric.
+_ROW_KEYS_AFTER = {"message": "contact", "final_time": "end_time",
+                   "min_clearance_to": "min_separation"}
+
+
+def _with_row_keys(metrics: dict[str, Any]) -> dict[str, Any]:
+    """One vehicle's metrics with a fleet vehicle's ``contact``, ``end_time`` and
+    ``min_separation``: as read, or, from a folder written before one vehicle's metrics had
+    them, made from its status as the engine makes them (a contact is the thing its
+    clearance was smallest to; a contact or a stop ends the run at ``final_time``)."""
+    if "contact" in metrics or "status" not in metrics:
+        return metrics
+    status = Status(metrics["status"])
+    touched = status in (Status.COLLIDED, Status.LEFT_WORKSPACE)
+    made = {
+        "contact": (("boundary" if status is Status.LEFT_WORKSPACE
+                     else metrics.get("min_clearance_to")) if touched else None),
+        "end_time": (metrics.get("final_time") if touched or status in STOPPED_CHECK
+                     else None),
+        "min_separation": math.inf,
+    }
+    out: dict[str, Any] = {}
+    for key, value in metrics.items():
+        out[key] = value
+        if _ROW_KEYS_AFTER.get(key) in made:
+            name = _ROW_KEYS_AFTER[key]
+            out[name] = made.pop(name)
+    return {**out, **made}
+
+
 #: One vehicle's run folder: one row per sample (:func:`dipolarnav.results._run_folder.read_run`).
 RUN_LAYOUT = RunLayout(columns=TRAJECTORY_COLUMNS, ending=("status", Status),
-                       build=_from_folder, integers=("nearest",))
+                       build=_from_folder, integers=("nearest",),
+                       infinite_if_null=("min_separation",))
 
 
 def _fmt(value: Any) -> str:
