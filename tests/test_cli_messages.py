@@ -61,7 +61,7 @@ def test_the_synopsis_names_every_option_of_every_command():
                for action in parser._actions for option in action.option_strings
                if option.startswith("--") and option != "--help" and option not in block]
     assert missing == []
-    assert "[--engine compiled|fleet|reference]" in block
+    assert "[--engine auto|kernel|fleet|reference]" in block  # dn.simulate's names
 
 
 def test_the_exit_code_table_has_sweeps_exit_1():

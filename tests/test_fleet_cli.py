@@ -363,7 +363,7 @@ def test_engine_is_for_fleets_and_field_check_are_for_one_vehicle(arrive, tmp_pa
     assert dn.load_run(tmp_path / "p").is_fleet
     code, _, err = run("run", "paper", "--engine", "reference", "--no-locate-switches",
                        "--out", tmp_path / "q", capsys=capsys)
-    assert code == 2 and "--no-locate-switches: only for one vehicle on the compiled" in err
+    assert code == 2 and "--no-locate-switches: only for one vehicle on the per-run kernel" in err
     for command in ("field", "check"):
         code, _, err = run(command, arrive, capsys=capsys)
         assert code == 2
@@ -371,6 +371,79 @@ def test_engine_is_for_fleets_and_field_check_are_for_one_vehicle(arrive, tmp_pa
             f"dipolarnav: error: {arrive}: a fleet file (2 vehicles); 'dipolarnav {command}' "
             f"takes one vehicle's scenario (a fleet runs with 'dipolarnav run', checks with "
             f"'dipolarnav validate')"]
+
+
+def test_run_takes_the_librarys_engine_names(arrive, tmp_path, monkeypatch, capsys):
+    """``run --engine`` takes ``dn.simulate``'s names (``auto``, ``kernel``, ``fleet``,
+    ``reference``) and ``compiled``, ``auto``'s old name; ``block`` (a batch's) and a
+    fleet on ``kernel`` are one line and exit code 2, before anything is flown or written.
+    Fails with the old choices (compiled, fleet, reference)."""
+    import dipolarnav.cli as cli
+
+    simulated = []
+    simulate = cli.simulate
+
+    def spy(scenario, **options):
+        simulated.append((scenario.n, options["engine"]))
+        return simulate(scenario, **options)
+
+    monkeypatch.setattr(cli, "simulate", spy)
+    short = ("--duration", "0.1", "--no-figures", "--quiet")
+    for engine, fleet in (("auto", False), ("kernel", False), ("fleet", True),
+                          ("reference", True), ("compiled", False)):
+        code, _, err = run("run", "paper", "--engine", engine, "--out", tmp_path / engine,
+                           *short, capsys=capsys)
+        assert code == 1 and err.startswith("dipolarnav: timeout: "), (engine, err)
+        assert dn.load_run(tmp_path / engine).is_fleet is fleet, engine
+    for engine in ("auto", "compiled", "fleet"):
+        code, _, err = run("run", arrive, "--engine", engine, "--out", tmp_path / f"pair-{engine}",
+                           *short, capsys=capsys)
+        assert code == 1 and dn.load_run(tmp_path / f"pair-{engine}").n == 2, err
+    # dn.simulate is given the library's name (compiled is auto)
+    assert simulated == [(1, "auto"), (1, "kernel"), (1, "fleet"), (1, "reference"),
+                         (1, "auto"), (2, "auto"), (2, "auto"), (2, "fleet")]
+    simulated.clear()
+    for args, expected in (
+            (("paper", "--engine", "block"),
+             "dipolarnav run: error: argument --engine: 'block' flies a batch of independent "
+             "runs (dn.simulate with starts, or 'dipolarnav sweep'); 'run' flies one run: "
+             "auto, kernel, fleet or reference"),
+            (("paper", "--engine", "numba"),
+             "dipolarnav run: error: argument --engine: invalid choice: 'numba' (choose from "
+             "auto, kernel, fleet, reference; compiled is auto's old name)"),
+            ((arrive, "--engine", "kernel"),
+             "dipolarnav: error: --engine kernel: flies one vehicle; this fleet has 2 (use "
+             "--engine fleet, or auto)")):
+        try:
+            code, _, err = run("run", *args, "--out", tmp_path / "refused", *short,
+                               capsys=capsys)
+        except SystemExit as stop:  # the parser's: one line, exit code 2
+            code, err = stop.code, capsys.readouterr().err
+        assert code == 2 and err.splitlines() == [expected], err
+    assert simulated == [] and not (tmp_path / "refused").exists()
+    help_text = subprocess.run([sys.executable, "-m", "dipolarnav", "run", "--help"],
+                               capture_output=True, text=True, timeout=120).stdout
+    assert "--engine {auto,kernel,fleet,reference}" in help_text
+    assert "compiled: auto's old name" in " ".join(help_text.split())
+
+
+def test_quiet_keeps_the_warning_that_k_is_not_certified(tmp_path, capsys):
+    """``run --quiet`` prints nothing but errors and what says the result may be wrong: a
+    given ``k`` not certified for the world is one line on stderr (the run may be held by
+    the spurious minimum), then the ending's one line; stdout is empty. With ``k`` certified
+    ("auto"), only the ending's line."""
+    example = ROOT / "examples" / "spurious_minimum.toml"
+    code, out, err = run("run", example, "--duration", "1", "--no-figures", "--quiet",
+                         "--out", tmp_path / "given", capsys=capsys)
+    lines = err.splitlines()
+    assert code == 1 and out == "" and len(lines) == 2, err
+    assert lines[0].startswith("dipolarnav: warning: spurious_minimum: field.k = 1.5 is not "
+                               "certified for this world")
+    assert lines[1].startswith("dipolarnav: timeout: ")
+    code, out, err = run("run", example, "--set", "field.k=auto", "--duration", "1",
+                         "--no-figures", "--quiet", "--out", tmp_path / "auto", capsys=capsys)
+    assert code == 1 and out == "" and len(err.splitlines()) == 1, err
+    assert "not certified" not in err
 
 
 def test_html_and_animation(arrive, tmp_path, capsys):

@@ -509,6 +509,26 @@ def test_a_folder_written_before_the_row_keys_resumes_and_summarizes(tmp_path, m
     assert (out / "summary.json").is_file()
 
 
+@pytest.mark.parametrize("quiet", [False, True])
+def test_sweep_warns_of_an_uncertified_k_under_quiet_too(tmp_path, monkeypatch, capsys, quiet):
+    """A given ``k`` not certified for a run's world is one line on stderr, with
+    ``--quiet`` too (as ``run --quiet`` says it: the runs may be held by the minimum); the
+    other notes are not said under ``--quiet``. Fails with --quiet silencing every warning."""
+    monkeypatch.setattr(dn_sweep, "_warned_worlds", set())  # once per world in the process
+    (tmp_path / "base.toml").write_text((ROOT / "examples" / "spurious_minimum.toml").read_text())
+    path = write(tmp_path, 'name = "held"\nscenario = "base.toml"\nreplicates = 2\n\n'
+                           '[set]\n"simulation.duration" = 1.0\n')
+    args = ["sweep", str(path), "--out", str(tmp_path / "out"), "--workers", "1",
+            "--no-progress"]
+    assert cli.main([*args, *(["--quiet"] if quiet else [])]) == 0
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()
+    assert lines == ["dipolarnav: warning: held-run0: field.k = 1.5 is not certified for this "
+                     "world (the search found 1 spurious minimum, a numerical search, not a "
+                     'proof); field.k = "auto" would use k = 2'], captured.err
+    assert (captured.out == "") is quiet
+
+
 def test_the_summary_is_written_with_the_manifest_parameters(tmp_path, monkeypatch, capsys):
     calls = []
 

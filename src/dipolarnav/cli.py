@@ -63,6 +63,29 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
+#: ``run --engine``: the engine of :func:`dipolarnav.simulate` each value names, by the
+#: library's names (none given: ``auto``, the per-run kernel for one vehicle, the fleet
+#: kernel for a fleet); ``compiled``, the option's name for ``auto`` before, is kept.
+RUN_ENGINES = {"auto": "auto", "kernel": "kernel", "fleet": "fleet", "reference": "reference",
+               "compiled": "auto"}
+#: The names ``run --help`` lists (the alias is said in words).
+RUN_ENGINE_NAMES = ("auto", "kernel", "fleet", "reference")
+
+
+def _run_engine(text: str) -> str:
+    """``--engine``'s value: one of :data:`RUN_ENGINES`; ``block``, the library's engine of
+    batches, is refused in words (``run`` flies one run)."""
+    if text == "block":
+        raise argparse.ArgumentTypeError(
+            "'block' flies a batch of independent runs (dn.simulate with starts, or "
+            "'dipolarnav sweep'); 'run' flies one run: auto, kernel, fleet or reference")
+    if text not in RUN_ENGINES:
+        raise argparse.ArgumentTypeError(
+            f"invalid choice: {text!r} (choose from {', '.join(RUN_ENGINE_NAMES)}; "
+            f"compiled is auto's old name)")
+    return text
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -198,13 +221,18 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                      help="show a progress bar on stderr (default: on a terminal, for runs of "
                           "more than 50 000 steps)")
-    run.add_argument("--quiet", action="store_true", help="print nothing but errors")
-    run.add_argument("--engine", choices=tuple(RUN_ENGINES), default=None,
-                     help="compiled (default): the per-run kernel for one vehicle, the fleet "
-                          "kernel for a fleet; fleet: the fleet kernel, one vehicle too (as a "
-                          "fleet sweep flies it); reference: the fleet kernel's plain NumPy "
-                          "reference (slow, O(N^2): for checks); not with --from-sweep (its "
-                          "run flies on the sweep's engine)")
+    run.add_argument("--quiet", action="store_true",
+                     help="print nothing but errors and the warnings that say a result may "
+                          "be wrong (a given k not certified, a failed numerical check), "
+                          "one line each")
+    run.add_argument("--engine", type=_run_engine, default=None,
+                     metavar="{" + ",".join(RUN_ENGINE_NAMES) + "}",
+                     help="dn.simulate's engines: auto (default): the per-run kernel for one "
+                          "vehicle, the fleet kernel for a fleet; kernel: the per-run kernel "
+                          "(one vehicle); fleet: the fleet kernel, one vehicle too (as a fleet "
+                          "sweep flies it); reference: the fleet kernel's plain NumPy "
+                          "reference (slow, O(N^2): for checks); compiled: auto's old name. "
+                          "Not with --from-sweep (its run flies on the sweep's engine)")
     anim = run.add_argument_group("animation")
     anim.add_argument("--animate", metavar="FILE", type=Path,
                       help="also render the flight in 3D (vehicle glyph with its attitude, path "
@@ -628,11 +656,15 @@ def _run(args: argparse.Namespace) -> int:
     # One vehicle runs on the per-run kernel; a fleet, or one vehicle on the reference
     # engine (the fleet kernel's NumPy twin) or of a fleet sweep (which flew it on the fleet
     # kernel), on the fleet engines.
-    fleet = scenario.n > 1 or args.engine in ("fleet", "reference") or fleet_sweep
+    engine = RUN_ENGINES[args.engine or "auto"]
+    if engine == "kernel" and scenario.n > 1:
+        raise DipolarNavError(f"--engine {args.engine}: flies one vehicle; this fleet has "
+                              f"{scenario.n} (use --engine fleet, or auto)")
+    fleet = scenario.n > 1 or engine in ("fleet", "reference") or fleet_sweep
     if fleet and args.no_locate_switches:
-        raise DipolarNavError("--no-locate-switches: only for one vehicle on the compiled "
-                              "engine (a fleet's RK4 steps never locate the law's switches: "
-                              "the fields are coupled)")
+        raise DipolarNavError("--no-locate-switches: only for one vehicle on the per-run "
+                              "kernel (--engine auto or kernel; a fleet's RK4 steps never "
+                              "locate the law's switches: the fields are coupled)")
     changes = {key: value for key, value in (("duration", args.duration),
                                              ("time_step", args.time_step),
                                              ("field_kind", args.field)) if value is not None}
@@ -679,18 +711,14 @@ def _run(args: argparse.Namespace) -> int:
     return EXIT_OK if traj.success else EXIT_NOT_REACHED
 
 
-#: ``run --engine``: the engine of :func:`dipolarnav.simulate` each value names (none given:
-#: the compiled one, the per-run kernel for one vehicle, the fleet kernel for a fleet).
-RUN_ENGINES = {"compiled": "auto", "fleet": "fleet", "reference": "reference"}
-
-
 def _simulate(scenario: Scenario, args: argparse.Namespace, progress, fleet: bool):
     """:func:`dipolarnav.simulate` with ``run``'s options, on the fleet engines if ``fleet``;
     a fleet's messages name the options that gave the values (``--record-every 1: recording
     every step ...``)."""
-    engine = args.engine or "compiled"
+    engine = args.engine or "auto"
     # A fleet sweep's run of one vehicle: the fleet kernel, which the sweep flew it on.
-    name = "fleet" if fleet and engine == "compiled" and scenario.n == 1 else RUN_ENGINES[engine]
+    name = "fleet" if fleet and RUN_ENGINES[engine] == "auto" and scenario.n == 1 \
+        else RUN_ENGINES[engine]
     try:
         # A fleet file has refused --no-locate-switches already; --no-refine-steps is the
         # fleet kernel's refine_steps=False (the reference engine never refines: a no-op).
@@ -898,12 +926,19 @@ class _WarningLines(logging.Formatter):
 
 def _log_to_stderr(quiet: bool) -> logging.Handler:
     """The project's log (its notes, Dask's lines routed into it) on stderr, one line each;
-    with --quiet only errors."""
+    with --quiet only errors and the warnings that say a result may be wrong (a given ``k``
+    not certified: :data:`~dipolarnav.experiments._sweep.RESULT_WARNING`), as ``run
+    --quiet`` prints them."""
+    from .experiments._sweep import RESULT_WARNING
+
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(_WarningLines())
+    if quiet:
+        handler.addFilter(lambda record: record.levelno >= logging.ERROR
+                          or getattr(record, RESULT_WARNING, False))
     logger = logging.getLogger("dipolarnav")
     logger.addHandler(handler)
-    logger.setLevel(logging.ERROR if quiet else logging.WARNING)
+    logger.setLevel(logging.WARNING)
     logger.propagate = False
     return handler
 

@@ -146,6 +146,10 @@ def _metric_type(values: list, name: str = "") -> pa.DataType:
     return pa.float64()
 
 
+#: The attribute of a log record that says the result may be wrong (a given ``k`` that is
+#: not certified): ``dipolarnav sweep --quiet`` prints such warnings, and errors.
+RESULT_WARNING = "dipolarnav_result_warning"
+
 _warned_worlds: set[tuple] = set()
 _warned_lock = threading.Lock()
 
@@ -180,8 +184,8 @@ def _warn_uncertified(scenarios) -> None:
                 continue
             _warned_worlds.add(key)
         note = uncertified_k_note(s)
-        if note is not None:
-            log.warning("%s", note)
+        if note is not None:  # said under --quiet too: the runs may be held by the minima
+            log.warning("%s", note, extra={RESULT_WARNING: True})
 
 
 def chunk_table(design: SweepDesign, chunk: int, *, workers: int = 1) -> pa.Table:
