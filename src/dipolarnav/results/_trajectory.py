@@ -250,8 +250,10 @@ _FLEET_DOC = {
                   "trusted)",
     "steps": "number of fleet steps taken",
     "time_step": "RK4 step [s]",
-    "engine": ("compiled (the kernel) or reference (plain NumPy); null in one vehicle's "
-               "fleet_metrics (its run does not record which engine flew it)"),
+    "engine": ("simulate_fleet's name of the fleet engine that flew it: compiled (the fleet "
+               "kernel, dn.simulate's and run's engine 'fleet') or reference (plain NumPy); "
+               "null in one vehicle's fleet_metrics (its run does not record which engine "
+               "flew it)"),
     "threads": "threads the compiled kernel used",
     "wall_time": "wall-clock time of the simulation [s]",
 }
