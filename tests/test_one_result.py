@@ -442,6 +442,12 @@ def _flown_both_ways(case: str) -> tuple[dn.Trajectory, dn.Trajectory]:
     if case in ("reached", "timeout", "left_workspace"):
         sc = paper.replace(**{"reached": {}, "timeout": {"duration": 2.0},
                               "left_workspace": {"k": 1000.0}}[case])
+    elif case == "collided":  # tests/test_simulate.py's: the first step jumps into it
+        from _worlds import PAPER_LAW
+
+        world = dn.World(50.0, [dn.Sphere((-20.0, 0.0, 0.0), 8.0)])
+        sc = Scenario(world=world, start=dn.Pose((-40.0, 1.0, 0.0)), k_u=1.0, duration=50.0,
+                      law="body_rate", **PAPER_LAW)
     elif case == "stalled":
         sc = dn.load_scenario("examples/spurious_minimum.toml").replace(law="body_rate")
         fleet_options = {"stop_on_deadlock": True}
@@ -460,8 +466,8 @@ def _flown_both_ways(case: str) -> tuple[dn.Trajectory, dn.Trajectory]:
     return one, fleet
 
 
-@pytest.mark.parametrize("case", ["reached", "timeout", "left_workspace", "stalled",
-                                  "left_goal", "diverged", "step_limit"])
+@pytest.mark.parametrize("case", ["reached", "timeout", "left_workspace", "collided",
+                                  "stalled", "left_goal", "diverged", "step_limit"])
 def test_one_vehicles_row_is_a_fleet_vehicles_row(case):
     """``vehicles[0]`` of one vehicle's run is its metrics, with every key of the fleet
     engine's row of its fleet of one (what is only the per-run kernel's besides), and
@@ -479,8 +485,8 @@ def test_one_vehicles_row_is_a_fleet_vehicles_row(case):
     else:  # where each engine stopped it: at its step, the fleet's inside it
         assert row["end_time"] == one.metrics["final_time"]
         assert row["end_time"] == pytest.approx(theirs["end_time"], abs=one.scenario.time_step)
-    assert (row["contact"] is not None) is (case == "left_workspace")
-    assert (row["end_time"] is not None) is (case in ("left_workspace", "diverged",
+    assert row["contact"] == {"left_workspace": "boundary", "collided": "obstacle 0"}.get(case)
+    assert (row["end_time"] is not None) is (case in ("left_workspace", "collided", "diverged",
                                                       "step_limit"))
     for v in (*one.vehicles, *fleet.vehicles):  # code written for a fleet's rows
         assert {"contact", "end_time", "min_separation"} <= set(v)
