@@ -71,7 +71,7 @@ from ._sweep_folder import (
     resolved_design_hash,
     write_log,
 )
-from ._sweep_summary import REPRODUCE
+from ._sweep_summary import REPRODUCE, TEXT_METRICS, metric_values
 from ._sweep_summary import summarize as summarize_runs
 
 __all__ = ["SweepInterrupted", "SweepResult", "SweepStopped", "load_results", "run_sweep"]
@@ -133,7 +133,9 @@ class SweepInterrupted(KeyboardInterrupt):
 
 
 # -- the results table -------------------------------------------------------------------
-def _metric_type(values: list) -> pa.DataType:
+def _metric_type(values: list, name: str = "") -> pa.DataType:
+    if name in TEXT_METRICS:  # text even where every run of a chunk has null
+        return pa.string()
     present = [v for v in values if v is not None]
     if any(isinstance(v, str) for v in present):
         return pa.string()
@@ -143,6 +145,10 @@ def _metric_type(values: list) -> pa.DataType:
         return pa.int64()
     return pa.float64()
 
+
+#: The attribute of a log record that says the result may be wrong (a given ``k`` that is
+#: not certified): ``dipolarnav sweep --quiet`` prints such warnings, and errors.
+RESULT_WARNING = "dipolarnav_result_warning"
 
 _warned_worlds: set[tuple] = set()
 _warned_lock = threading.Lock()
@@ -178,8 +184,8 @@ def _warn_uncertified(scenarios) -> None:
                 continue
             _warned_worlds.add(key)
         note = uncertified_k_note(s)
-        if note is not None:
-            log.warning("%s", note)
+        if note is not None:  # said under --quiet too: the runs may be held by the minima
+            log.warning("%s", note, extra={RESULT_WARNING: True})
 
 
 def chunk_table(design: SweepDesign, chunk: int, *, workers: int = 1) -> pa.Table:
@@ -224,8 +230,8 @@ def _vehicle_columns(design: SweepDesign, infos, columns: dict[str, pa.Array],
     for name in batch.runs[0].metrics:
         if name == "status":
             continue
-        values = [t.metrics[name] for t in batch.runs]
-        columns[name] = pa.array(values, _metric_type(values))
+        values = metric_values(name, [t.metrics[name] for t in batch.runs])
+        columns[name] = pa.array(values, _metric_type(values, name))
 
 
 @functools.lru_cache(maxsize=8)
