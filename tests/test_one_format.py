@@ -193,3 +193,17 @@ def test_a_key_path_of_the_other_form_says_where_this_form_has_it():
     with pytest.raises(ScenarioError) as err:
         check_key_path("field.zeta", listed=True)
     assert str(err.value).endswith(")")  # no hint for a key neither form has
+
+
+def test_the_auto_k_text_is_right_for_a_fleet_too():
+    """``field.k = "auto"`` is one description for both forms: a coordinated fleet of two or
+    more flies at least FLEET_AUTO_K, and a vehicle none of whose grid is certified the
+    grid's largest (``Scenario.vehicle_k``), so the text says both."""
+    from dipolarnav.scenarios._scenario import FLEET_AUTO_K
+
+    doc = FLEET_FORMAT["field"]["k"].doc
+    assert FORMAT["field"]["k"] is FLEET_FORMAT["field"]["k"]
+    assert f"at least {FLEET_AUTO_K:g} in a coordinated fleet of two or more" in doc
+    assert "the grid's largest if none is" in doc
+    two = parse_scenario({**TWO, "field": {"k": "auto"}})
+    assert two.raises_auto_k and two.resolved_ks.min() >= FLEET_AUTO_K

@@ -32,7 +32,7 @@ from .._errors import DipolarNavError, ScenarioError
 from ..laws import LAWS, LEVEL_ANGLE
 from ..model._limits import check_number, check_strings, describe
 from ._fleet_generators import LAYOUTS
-from ._scenario import AUTO, COORDINATIONS, FIELD_KINDS
+from ._scenario import AUTO, COORDINATIONS, FIELD_KINDS, FLEET_AUTO_K
 
 __all__ = [
     "FLEET_FORMAT", "FORMAT", "GENERATORS", "GENERATOR_FORMATS", "KEYS", "OBSTACLE_FORMAT",
@@ -169,7 +169,9 @@ KEYS: tuple[Entry, ...] = (
     Entry("field", "k", Key("number_or_auto", "auto", "",
                             'navigation-function exponent k, or "auto": each vehicle the '
                             'smallest k of a grid that a critical-point search certifies for '
-                            'its goal in the static world', bound="positive")),
+                            "its goal in the static world (the grid's largest if none is; at "
+                            f"least {FLEET_AUTO_K:g} in a coordinated fleet of two or more)",
+                            bound="positive")),
     Entry("field", "eps", Key("number", 0.1, "length^2",
                               "dipole constant eps in every vehicle's H = eps + (n.(p - "
                               "p_d))^2", bound="positive")),
