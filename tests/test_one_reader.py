@@ -231,3 +231,46 @@ def test_a_bound_given_where_the_other_form_has_it_says_where_it_goes():
             "l.toml: vehicle: not a key of a fleet file: each vehicle's radius goes in its "
             "[[vehicles]] table (vehicles[i].radius), the bounds max_speed and max_rates in "
             "[controller]"]
+
+
+def _problem(data, settings=None, source="f.toml") -> str:
+    """The one line a file (or its --set) gets."""
+    with pytest.raises(ScenarioError) as err:
+        if settings is None:
+            parse_scenario(data, source=source)
+        else:
+            parse_with_settings(data, settings, source=source)
+    (problem,) = err.value.problems
+    return problem
+
+
+def test_a_key_in_the_other_forms_vehicle_table_says_where_it_goes():
+    """A listed vehicle's own gains (vehicles[i].k_u) have no place in one vehicle's
+    [vehicle] table, nor a vehicle's bounds (the short way's vehicle.max_speed) in a listed
+    vehicle's: each line says where the key goes, as the bounds' lines do for [controller].
+    Without the hints derived from KEYS the lines said only which keys are allowed there."""
+    short = {"world": {"radius": 60.0}, "start": {"position": [-25.0, 0.0, 0.0]}}
+    for key in ("k_u", "k_z", "k_phi"):
+        hint = (f"; every vehicle's is controller.{key} (only a listed vehicle sets its own: "
+                f"vehicles[i].{key})")
+        assert _problem({**short, "vehicle": {key: 1.0}}, source="s.toml") == (
+            f"s.toml: vehicle.{key}: unknown key (allowed here: max_rates, max_speed, "
+            f"radius){hint}")
+        for data in (short, TWO):  # --set: a fleet file has no [vehicle] either
+            line = _problem(data, [f"vehicle.{key}=1.0"])
+            assert line.startswith(f"--set vehicle.{key}: unknown key path") and \
+                line.endswith(hint), line
+    for key in ("max_speed", "max_rates"):
+        hint = f"; every vehicle's is controller.{key} (a listed vehicle has no {key} of its own)"
+        listed = {**TWO, "vehicles": [{**TWO["vehicles"][0], key: 3.0}, TWO["vehicles"][1]]}
+        assert _problem(listed, source="l.toml") == (
+            f"l.toml: vehicles[0].{key}: unknown key (allowed here: goal, k_phi, k_u, k_z, "
+            f"radius, start){hint}")
+        line = _problem(TWO, [f"vehicles[1].{key}=3.0"])
+        assert line.startswith(f"--set vehicles[1].{key}: unknown key path") and \
+            line.endswith(hint), line
+        for data in (TWO, ANTIPODAL):  # the short way's place, on a fleet file
+            line = _problem(data, [f"vehicle.{key}=3.0"])
+            assert line.startswith(f"--set vehicle.{key}: unknown key path of a fleet file") \
+                and line.endswith(f"; a file that lists or generates its vehicles has it as "
+                                  f"controller.{key}"), line

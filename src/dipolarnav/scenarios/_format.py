@@ -290,6 +290,37 @@ _ELSEWHERE = {f"{e.listed}.{e.name}": f"{e.short}.{e.name}" for e in KEYS
               and not e.listed.startswith(VEHICLE_TABLE)}
 #: The key paths of the short way's keys that a file listing its vehicles has not.
 _SHORT_ONLY = {f"{e.short}.{e.name}" for e in KEYS if e.listed is None and e.short is not None}
+#: The short way's table of what a listed vehicle keeps in its own table (its radius):
+#: ``"vehicle"``.
+(_ONE_VEHICLE_TABLE,) = {e.short for e in KEYS if e.listed == VEHICLE_TABLE and e.short}
+
+
+def _where_it_goes() -> dict[str, str]:
+    """For a key path unknown where it was written that the format has in another place:
+    the hint that says where (:func:`_other_form`), all read from :data:`KEYS`. Each path is
+    unknown in one form only, or means the same in both, so the path tells the hint."""
+    hints = {path: f"; one vehicle written the short way has it as {short}"
+             for path, short in _ELSEWHERE.items()}
+    hints |= {short: f"; a file that lists or generates its vehicles has it as {path}"
+              for path, short in _ELSEWHERE.items()}
+    hints |= {path: "; only one vehicle written the short way has it (the fleet engines do not "
+                    "use it)" for path in _SHORT_ONLY}
+    for e in KEYS:
+        if e.short == _ONE_VEHICLE_TABLE and e.listed and e.listed != VEHICLE_TABLE:
+            # One vehicle's key of [vehicle] that is every listed vehicle's (its bounds).
+            hints[f"{VEHICLE_TABLE}.{e.name}"] = (f"; every vehicle's is {e.listed}.{e.name} "
+                                                  f"(a listed vehicle has no {e.name} of its own)")
+        elif e.short is None and e.listed == VEHICLE_TABLE:
+            # A listed vehicle's own value of a key every vehicle has (its gains).
+            (shared,) = (f for f in KEYS if f.name == e.name and f.short and f.listed)
+            hints[f"{_ONE_VEHICLE_TABLE}.{e.name}"] = (
+                f"; every vehicle's is {shared.listed}.{e.name} (only a listed vehicle sets "
+                f"its own: {VEHICLE_TABLE}.{e.name})")
+    return hints
+
+
+#: :func:`_where_it_goes`: a key path (a listed vehicle's as ``vehicles[i]``) -> its hint.
+_WHERE_IT_GOES = _where_it_goes()
 #: The tables whose values are :class:`Scenario` attributes by name (the others: the world,
 #: the poses, a vehicle's).
 _ATTRIBUTE_TABLES = ("vehicle", "field", "controller", "simulation")
@@ -464,13 +495,9 @@ def _key_text(key: str) -> str:
 
 
 def _other_form(path: str) -> str:
-    """For a key path unknown in its form that the other form has: where it has it (``""``
-    for any other). Each path is one form's only, so the path tells the form."""
-    if path in _ELSEWHERE:
-        return f"; one vehicle written the short way has it as {_ELSEWHERE[path]}"
-    if path in _SHORT_ONLY:
-        return "; only one vehicle written the short way has it (the fleet engines do not use it)"
-    return ""
+    """For a key path unknown in its form that the format has in another place: where
+    (:data:`_WHERE_IT_GOES`; ``""`` for any other)."""
+    return _WHERE_IT_GOES.get(re.sub(r"^vehicles\[\d+\]", VEHICLE_TABLE, path), "")
 
 
 def _unknown(table: dict, allowed, prefix: str, problems: list[str]) -> None:
