@@ -469,6 +469,39 @@ def test_text_metrics_are_text_in_every_part(tmp_path):
     dn.summarize(table, ["field.k", "field.eps"])
 
 
+def test_a_folder_written_with_null_text_columns_as_numbers_reads_as_one_table(tmp_path,
+                                                                              monkeypatch):
+    """A folder written before text metrics were string in every part (a chunk whose runs
+    all had a null ``k_certificate`` wrote float64) is read as one table and resumes: a
+    column of nulls takes the type the other parts give it. Fails as such folders did
+    ("the part files do not have the same columns"), with the fix of the writer alone."""
+    import pyarrow as pa
+
+    text = SMALL.replace('"field.k" = [3, 5]', '"field.k" = ["auto", 3]').replace(
+        "replicates = 6", "replicates = 2").replace("chunk_size = 5", "chunk_size = 1")
+    metric_type = dn_sweep._metric_type
+
+    def old_type(values, name=""):  # the writer before: a column of nulls is float64
+        return pa.float64() if all(v is None for v in values) else metric_type(values)
+
+    monkeypatch.setattr(dn_sweep, "_metric_type", old_type)
+    out = tmp_path / "out"
+    design = SweepDesign.from_text(text, source="sweep.toml")
+    with contextlib.suppress(dn.ScenarioError):  # its own summary may refuse the parts
+        run_sweep(design, out, workers=1, progress=False)
+    kinds = {str(pq.read_schema(p).field("k_certificate").type)
+             for p in (out / "results").glob("part-*.parquet")}
+    assert kinds == {"string", "double"}  # the folder of the old writer
+    monkeypatch.setattr(dn_sweep, "_metric_type", metric_type)
+    table = dn.load_results(out)
+    assert str(table.schema.field("k_certificate").type) == "string"
+    assert [c is None for c in table["k_certificate"].to_pylist()] == [
+        k != "auto" for k in table["field.k"].to_pylist()]
+    result = run_sweep(None, out, resume=True, progress=False)
+    assert result.completed and (out / "summary.json").is_file()
+    dn.summarize(table, ["field.k", "field.eps"])
+
+
 def test_a_folder_written_before_the_row_keys_resumes_and_summarizes(tmp_path, monkeypatch,
                                                                      small_reference):
     """A sweep of one vehicle whose first parts were written without ``contact``,

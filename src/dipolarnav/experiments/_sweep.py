@@ -266,7 +266,29 @@ def _read_results(directory: str | Path) -> pa.Table:
         raise DipolarNavError("\n".join(problems))
     if not tables:
         return pa.table({})
-    return pa.concat_tables(tables, promote_options="permissive").sort_by("run")
+    return pa.concat_tables(_null_columns_typed(tables),
+                            promote_options="permissive").sort_by("run")
+
+
+def _null_columns_typed(tables: list[pa.Table]) -> list[pa.Table]:
+    """The parts with each column of nulls typed as the parts that have values in it give
+    it: a part written before text metrics were string in every part (a chunk where every
+    run's ``k_certificate`` was null wrote float64) joins the others. A column of nulls says
+    nothing its type could contradict; columns with values are left as written."""
+    types: dict[str, pa.DataType] = {}
+    for table in tables:
+        for entry, column in zip(table.schema, table.columns, strict=True):
+            if column.null_count < len(column):
+                types.setdefault(entry.name, entry.type)
+    out = []
+    for table in tables:
+        for i, entry in enumerate(table.schema):
+            want = types.get(entry.name)
+            if want is not None and entry.type != want and \
+                    table.column(i).null_count == len(table):
+                table = table.set_column(i, entry.name, pa.nulls(len(table), want))
+        out.append(table)
+    return out
 
 
 # -- the output folder -------------------------------------------------------------------
@@ -365,7 +387,7 @@ def load_results(directory: str | Path):
         hint = (f"runs {describe_runs(unread)} cannot be read; " if unread else "")
         raise ScenarioError([*problems, f"{directory}: {hint}{command} computes them again"])
     try:
-        table = pa.concat_tables(tables, promote_options="permissive")
+        table = pa.concat_tables(_null_columns_typed(tables), promote_options="permissive")
     except pa.ArrowException as err:
         raise ScenarioError(f"{results}: the part files do not have the same columns ({err})") from err
     if "run" not in table.column_names:
