@@ -94,6 +94,12 @@ def test_a_failing_run_does_not_stop_the_others(paper):
     assert alone.metrics["contact"] in ("obstacle 0", "boundary")
     ends = batch.metric("end_time")
     assert ends[0] == alone.metrics["final_time"] and np.isnan(ends[1:]).all()
+    # A text metric is objects where no run has one too (as a sweep's column is text in
+    # every part). Fails with the nulls of a batch that touched nothing as NaN floats.
+    calm = dn.simulate_batch([short, short], workers=1)
+    for name in ("contact", "k_certificate"):
+        values = calm.metric(name)
+        assert values.dtype == object and list(values) == [None, None], name
 
 
 def test_metric_columns_and_csv(paper, tmp_path):

@@ -18,7 +18,7 @@ from .._errors import DipolarNavError, ScenarioError
 from .._progress import ProgressBar
 from ..model._limits import MAX_LENGTH, check_flag, check_recording, describe
 from ..model._world import Pose
-from ..results._trajectory import Status, Trajectory
+from ..results._trajectory import TEXT_METRICS, Status, Trajectory
 from ..scenarios._scenario import Scenario
 from . import _block
 from ._simulate import (
@@ -108,7 +108,7 @@ class BatchResult:
         if self.runs and name not in self.runs[0].metrics:
             raise KeyError(f"no metric {name!r}; metrics are {', '.join(self.runs[0].metrics)}")
         values = [run.metrics[name] for run in self.runs]
-        if any(isinstance(v, str) for v in values):  # text, null where there is none
+        if name in TEXT_METRICS or any(isinstance(v, str) for v in values):  # null: none
             return np.array(values, dtype=object)
         return np.array([math.nan if v is None else v for v in values], dtype=float)
 

@@ -41,7 +41,7 @@ import numpy as np
 
 from .._errors import DipolarNavError
 from ..model._limits import check_path, check_strings, describe
-from ..results._trajectory import Status, Trajectory
+from ..results._trajectory import TEXT_METRICS, Status, Trajectory
 from ._sweep_folder import atomic_write
 
 __all__ = ["SweepSummary", "summarize", "rows_from_trajectories", "wilson_interval",
@@ -150,12 +150,6 @@ def _toml_value(v: Any) -> str:
     if isinstance(v, int | np.integer):
         return str(int(v))
     return repr(float(v))
-
-
-#: One vehicle's metrics that are text or null (a run with no contact, a given ``k``): a
-#: string column even where every run's is null, so that a sweep's parts, written a chunk at
-#: a time, read as one table (a float64 column of nulls does not join a string one).
-TEXT_METRICS = ("message", "contact", "k_certificate", "min_clearance_to", "lyapunov_check")
 
 
 #: Metrics whose inf is null in a results table, as in ``summary.json`` and a fleet sweep's

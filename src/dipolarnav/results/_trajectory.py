@@ -159,6 +159,12 @@ _METRIC_DOC = {
 }
 
 
+#: One vehicle's metrics that are text or null (a run with no contact, a given ``k``): text
+#: where every run's is null too (:meth:`BatchResult.metric <dipolarnav.BatchResult.metric>`'s
+#: objects; a sweep's string column, so that its parts, written a chunk at a time, read as one
+#: table: a float64 column of nulls does not join a string one).
+TEXT_METRICS = ("message", "contact", "k_certificate", "min_clearance_to", "lyapunov_check")
+
 _VEHICLE_DOC = {
     "status": ("how the vehicle's run ended: reached (it arrived and was within "
                "position_tolerance of its goal at the end), left_goal (it arrived and was not), "
