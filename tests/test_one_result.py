@@ -180,6 +180,20 @@ def test_every_key_of_every_views_metrics_is_described(single, swap):
         assert all(isinstance(text, str) and text for text in texts)
 
 
+def test_min_separations_description_says_the_value_it_has(single):
+    """No other vehicle within d_s is ``inf`` in a run's metrics (null only in summary.json
+    and a sweep's rows): each description of ``min_separation`` says so, one vehicle's, a
+    fleet vehicle's and the fleet's. Fails with the fleet's texts, which said null."""
+    apart = dn.simulate(dn.fleet.antipodal(2, 20.0, duration=0.5), progress=False)
+    assert apart.metrics["min_separation"] == apart.vehicles[0]["min_separation"] == math.inf
+    assert single.metrics["min_separation"] == math.inf
+    described = apart.describe_metrics()
+    for text in (described["fleet"]["min_separation"], described["vehicle"]["min_separation"],
+                 apart.vehicle(0).describe_metrics()["min_separation"],
+                 single.describe_metrics()["min_separation"]):
+        assert "inf" in text and "null in summary.json" in text, text
+
+
 def test_a_replaced_run_computes_what_its_kind_does_not_record_from_its_own_samples(single,
                                                                                     swap):
     """``dataclasses.replace`` passes every field, read from the run it copies: what that run

@@ -185,8 +185,8 @@ _VEHICLE_DOC = {
     "min_clearance": "smallest gap of its sphere to an obstacle or the boundary",
     "min_clearance_to": "what that was: 'obstacle l' or 'boundary'",
     "min_separation": ("smallest gap of its sphere to another vehicle's within d_s, a "
-                       "contact found inside a step included (null: no vehicle came within "
-                       "d_s of it)"),
+                       "contact found inside a step included (inf, null in summary.json: no "
+                       "vehicle came within d_s of it)"),
     "rms_w1": "RMS bank rate w1 [rad/s]",
     "rms_w2": "RMS elevation rate w2 [rad/s]",
     "rms_w3": "RMS azimuth rate w3 [rad/s]",
@@ -222,8 +222,8 @@ _FLEET_DOC = {
                    "was; the others flew on)"),
     "all_reached": "every vehicle reached: arrived, and at its goal at the end",
     "min_separation": ("smallest gap between two vehicles' spheres over the run, among the "
-                       "pairs within d_s of each other (null: no pair came within d_s; every "
-                       "gap exceeded d_s - r_i - r_j)"),
+                       "pairs within d_s of each other (inf, null in summary.json: no pair "
+                       "came within d_s; every gap exceeded d_s - r_i - r_j)"),
     "min_separation_pair": "that pair [i, j]",
     "min_separation_time": "and when [s]",
     "conflicts": "distinct pairs that came within the sensing radius of each other",
