@@ -552,6 +552,13 @@ def test_a_step_out_of_free_space_is_a_contact_as_in_the_reference(obstacles, st
     assert run.status[0] is status and run.vehicles[0]["contact"] == contact
     assert run.vehicles[0]["end_time"] == 0.01 and np.all(np.isfinite(run.states))
     assert run.status[1] is Status.REACHED
+    # Its smallest clearance is the contact's (<= 0), to what it touched, on both engines
+    # (it stops at its step's start, in free space: the states' clearances are all > 0).
+    ref = simulate_fleet(f, engine="reference", until_all_arrived=False)
+    for one in (run.vehicles[0], ref.vehicles[0]):
+        assert one["min_clearance"] <= 0 and one["min_clearance_to"] == contact
+    assert run.vehicles[0]["min_clearance"] == pytest.approx(ref.vehicles[0]["min_clearance"],
+                                                             rel=1e-12)
     # Guarded steps shorten those steps instead: the vehicle does not jump out.
     guarded = simulate_fleet(f, until_all_arrived=False, progress=False)
     assert guarded.metrics["refined_steps"] > 0

@@ -1812,6 +1812,11 @@ def _resolve(n, S, NEW, finite, active, present, obs, acc, facc, hits, collision
                 facc[G_PAIR_I] = a
                 facc[G_PAIR_J] = b
                 facc[G_GAP_TIME] = t
+        elif hits[i, 2] < acc[i, A_MIN_CLEAR]:
+            # The world met inside the step: its gap there is the vehicle's smallest
+            # clearance (<= 0), as the states' clearances are before it.
+            acc[i, A_MIN_CLEAR] = hits[i, 2]
+            acc[i, A_MIN_CLEAR_TO] = hits[i, 1]
     for i in range(n):
         if not active[i]:
             continue

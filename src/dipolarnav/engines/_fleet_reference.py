@@ -493,6 +493,11 @@ class FleetReferenceRun:
     contact_gap : ndarray, shape (N,)
         Each vehicle's smallest gap to another vehicle at a contact found inside a step
         (inf: none), beside the recorded states' gaps in its ``min_separation``.
+    contact_clearance : ndarray, shape (N,)
+        Each vehicle's gap to the static world at a contact with it found inside a step
+        (inf: none), beside the recorded states' clearances in its ``min_clearance``.
+    contact_clearance_to : ndarray of int, shape (N,)
+        What it met: the obstacle's index, -1 the boundary.
     jumps : int
         Vehicles whose contact was found inside a step whose stage points left free space
         (a step of the integrator, not of the flow: the step check fails).
@@ -514,6 +519,8 @@ class FleetReferenceRun:
     stopped: np.ndarray | None = None
     arrival_attitude: np.ndarray | None = None
     contact_gap: np.ndarray | None = None
+    contact_clearance: np.ndarray | None = None
+    contact_clearance_to: np.ndarray | None = None
     jumps: int = 0
 
     @property
@@ -606,7 +613,9 @@ def reference_fleet_run(fleet: Scenario, n_steps: int | None = None, *,
     end_time = np.full(n, np.nan)
     arrival_attitude = np.full((n, 3), np.nan)
     run = FleetReferenceRun(np.empty(0), np.empty((0, n, 6)), [], [], arrival, end_time,
-                            contact_gap=np.full(n, np.inf))
+                            contact_gap=np.full(n, np.inf),
+                            contact_clearance=np.full(n, np.inf),
+                            contact_clearance_to=np.full(n, -1))
     upper = np.triu(c.others, k=1)
 
     def f(state: np.ndarray) -> np.ndarray:
@@ -722,6 +731,10 @@ def reference_fleet_run(fleet: Scenario, n_steps: int | None = None, *,
         observe(step, new)
         for i, what, gap in hits:
             if not what.startswith("vehicle "):
+                if active[i] and gap < run.contact_clearance[i]:  # the world, inside the step
+                    run.contact_clearance[i] = gap
+                    run.contact_clearance_to[i] = (-1 if what == "boundary"
+                                                   else int(what.split()[1]))
                 continue
             j = int(what.split()[1])
             # Both vehicles' own smallest gap, as the fleet's (met inside the step).

@@ -187,6 +187,10 @@ def _reference_raw(fleet: Scenario, record_every: int, until_all_arrived: bool,
     clear = np.where(active[..., None], clear, np.inf)
     to = np.argmin(clear.min(axis=0), axis=1)
     min_clearance = clear.min(axis=(0, 2))
+    # A contact with the world found inside a step: its gap there (<= 0), as the kernel's.
+    met = run.contact_clearance < min_clearance
+    min_clearance = np.where(met, run.contact_clearance, min_clearance)
+    to = np.where(met, np.where(run.contact_clearance_to < 0, m, run.contact_clearance_to), to)
     centre = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=-1)
     gap = centre - c.radii[None, :, None] - c.radii[None, None, :]
     # Separations are those of the pairs within d_s of each other (as the kernel sees them:

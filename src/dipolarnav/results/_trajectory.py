@@ -182,7 +182,8 @@ _VEHICLE_DOC = {
                               "arrival [rad] (null: never arrived)"),
     "arrival_bank_error": ("goal bank minus its bank at its first arrival, wrapped to "
                            "(-pi, pi] [rad] (null: never arrived)"),
-    "min_clearance": "smallest gap of its sphere to an obstacle or the boundary",
+    "min_clearance": ("smallest gap of its sphere to an obstacle or the boundary, a contact "
+                      "found inside a step included (<= 0 if it touched either)"),
     "min_clearance_to": "what that was: 'obstacle l' or 'boundary'",
     "min_separation": ("smallest gap of its sphere to another vehicle's within d_s, a "
                        "contact found inside a step included (inf, null in summary.json: no "
