@@ -146,3 +146,22 @@ def test_a_single_run_writes_the_trajectory_as_parquet_too(tmp_path):
         assert column.dtype == (np.int64 if name == "nearest" else np.float64), name
         assert np.array_equal(column, values[:, i]), name
     assert dn.load_run(out).t.size == table.num_rows  # load_run reads the CSV, as before
+
+
+def test_a_run_read_back_has_the_infinities_it_had(tmp_path):
+    """summary.json holds no infinity: ``min_separation`` (inf: no other vehicle) and
+    ``max_potential_increase`` (-inf: no step compared, a run that starts at its goal) are
+    written as null and read back as the infinities they were, not ``None``."""
+    from dipolarnav.results._run_folder import write_run_folder
+
+    scenario = dn.scenarios.paper().replace(start=dn.Pose((0.3, 0, 0), (0, 0, 0)))
+    traj = dn.simulate(scenario, progress=False)
+    assert traj.metrics["max_potential_increase"] == -float("inf")
+    write_run_folder(traj, tmp_path, dn.scenario_to_toml(scenario))
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["max_potential_increase"] is None and summary["min_separation"] is None
+    back = dn.load_run(tmp_path)
+    assert back.metrics["max_potential_increase"] == -float("inf")
+    assert back.metrics["min_separation"] == float("inf")
+    assert {k: v for k, v in back.metrics.items() if k != "wall_time"} == {
+        k: v for k, v in traj.metrics.items() if k != "wall_time"}

@@ -163,4 +163,4 @@ def _from_folder(columns: dict[str, np.ndarray], summary: dict[str, Any],
 #: whose ``min_separation`` (and the fleet's) is null for inf (no vehicle came within d_s).
 RUN_LAYOUT = RunLayout(columns=FLEET_TRAJECTORY_COLUMNS, ending=("outcome", FleetOutcome),
                        build=_from_folder, integers=("vehicle",), flags=("active",),
-                       vehicle_status=Status, infinite_if_null=("min_separation",))
+                       vehicle_status=Status, infinite_if_null={"min_separation": math.inf})

@@ -22,6 +22,7 @@ import math
 import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
+from dataclasses import field as _field
 from pathlib import Path
 from typing import Any
 
@@ -76,9 +77,10 @@ class RunLayout:
     vehicle_status : type of Enum, optional
         A fleet's: ``summary.json`` also says ``n`` and lists ``vehicles``, one object per
         vehicle with a ``status`` of this enum.
-    infinite_if_null : tuple of str
-        Metrics (the run's and each vehicle's) that are inf in memory and null in JSON, as
-        ``min_separation`` when no pair came within the sensing radius.
+    infinite_if_null : dict of str to float
+        Metrics (the run's and each vehicle's) that are an infinity in memory and null in
+        JSON, and which infinity: ``min_separation`` inf when no pair came within the
+        sensing radius, ``max_potential_increase`` -inf when no step was compared.
     build : callable
         ``build(columns, summary, scenario)``: the result, from :func:`read_samples`'s
         columns, :func:`read_summary`'s checked summary and the scenario.
@@ -90,7 +92,7 @@ class RunLayout:
     integers: tuple[str, ...] = ()
     flags: tuple[str, ...] = ()
     vehicle_status: type[enum.Enum] | None = None
-    infinite_if_null: tuple[str, ...] = ()
+    infinite_if_null: dict[str, float] = _field(default_factory=dict)
 
 
 def read_run(folder: str | Path, scenario: Any, layout: RunLayout) -> Any:
@@ -245,7 +247,8 @@ def read_summary(path: str | Path, layout: RunLayout, n: int = 1) -> dict[str, A
     -------
     dict
         Its metrics, non-finite numbers as ``None`` and then the layout's
-        ``infinite_if_null`` nulls as inf (for a fleet, in each of its ``vehicles`` too).
+        ``infinite_if_null`` nulls as their infinities (for a fleet, in each of its
+        ``vehicles`` too).
 
     Raises
     ------
@@ -295,14 +298,15 @@ def _check_value(path: Path, key: str, value: Any, kind: type[enum.Enum]) -> Non
         raise DipolarNavError(f"{path}: {key} must be one of {names}, got {value!r}") from None
 
 
-def _restore(metrics: dict[str, Any], infinite_if_null: tuple[str, ...]) -> dict[str, Any]:
+def _restore(metrics: dict[str, Any], infinite_if_null: dict[str, float]) -> dict[str, Any]:
     """The metrics in memory: JSON holds no non-finite number (a hand-edited NaN is ``None``,
-    as the writer writes it), and a null of ``infinite_if_null`` is inf, as written."""
+    as the writer writes it), and a null of ``infinite_if_null`` is its infinity, as it was
+    before it was written."""
     out = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
            for k, v in metrics.items()}
-    for key in infinite_if_null:
+    for key, infinity in infinite_if_null.items():
         if key in out and out[key] is None:
-            out[key] = math.inf
+            out[key] = infinity
     return out
 
 

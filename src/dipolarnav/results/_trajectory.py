@@ -1205,7 +1205,8 @@ def _with_row_keys(metrics: dict[str, Any]) -> dict[str, Any]:
 #: One vehicle's run folder: one row per sample (:func:`dipolarnav.results._run_folder.read_run`).
 RUN_LAYOUT = RunLayout(columns=TRAJECTORY_COLUMNS, ending=("status", Status),
                        build=_from_folder, integers=("nearest",),
-                       infinite_if_null=("min_separation",))
+                       infinite_if_null={"min_separation": math.inf,
+                                         "max_potential_increase": -math.inf})
 
 
 def _fmt(value: Any) -> str:
