@@ -318,9 +318,10 @@ def _calls(function, *args) -> set[str]:
 
 
 def test_the_per_vehicle_pieces_of_the_passes_are_inlined_into_their_loops():
-    """A stage's lane, the observation's rest and a vehicle's contacts are no calls in their
-    loops (as calls each passed its arrays and results through memory: 13% of a fleet step,
-    docs/speed.md), and the lists' scan is (inlined, it was no faster)."""
+    """A stage's lane, the observation's rest and closest neighbours and a vehicle's contacts
+    are no calls in their loops (as calls each passed its arrays and results through memory:
+    13% of a fleet step, docs/speed.md), and the lists' scan is (inlined, it was no
+    faster)."""
     rng = np.random.default_rng(3)
     f, _ = clustered_fleet(rng, 6)
     obs, K1, loop = observed(f)
@@ -331,9 +332,15 @@ def test_the_per_vehicle_pieces_of_the_passes_are_inlined_into_their_loops():
         return any(f"{len(name)}{name}" in c for c in calls)
 
     field = _calls(K._field_block, 0, n, loop.S, loop.active, loop.P, loop.obstacles,
-                   loop.radii, loop.fl, loop.nbr_start, loop.nbr, Z)
+                   loop.radii, loop.fl, loop.nbr_start, loop.nbr, Z, None, None)
     assert named(field, "_gradient_lane")  # (the check sees calls)
     assert not named(field, "_terms_lane") and not named(field, "_vehicle_terms")
+    # The observation's (its closest neighbours taken while the terms' rows are at hand).
+    field = _calls(K._field_block, 0, n, loop.S, loop.active, loop.P, loop.obstacles,
+                   loop.radii, loop.fl, loop.nbr_start, loop.nbr, Z, obs, loop.bits)
+    assert named(field, "_gradient_lane")
+    assert not named(field, "_terms_lane") and not named(field, "_vehicle_terms")
+    assert not named(field, "_closest_in_rows") and not named(field, "_closest")
     observe = _calls(K._observe_lanes, 0, n, loop.S, loop.active, K1, loop.P, loop.obstacles,
                      loop.radii, loop.fl, loop.nbr_start, loop.nbr, obs, loop.bits, Z,
                      loop.law)

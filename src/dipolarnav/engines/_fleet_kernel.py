@@ -801,13 +801,17 @@ def _field_lanes_k4(m, Z, obstacles, Y, X):
 
 
 @compiled
-def _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z):
+def _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, obs, bits):
     """Lanes ``0 .. m - 1``: vehicles ``b .. b + m - 1``'s gradient, dipole side, speed and
     gains. Where ``fl[F_VECTOR_K]`` is set, the neighbours one vehicle at a time
     (:func:`_terms_lane`), the rest of the field in lane blocks (:func:`_field_lanes`), and
     the lanes it flags by :func:`field_gradient`; else all by :func:`_gradient_lanes`."""
     ik = fl[F_VECTOR_K]
     if ik == 0.0:
+        if obs is not None:
+            for i in range(b, b + m):
+                if active[i]:
+                    _closest(i, S, radii, fl, nbr_start, nbr, obs, bits)
         _gradient_lanes(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z)
         return
     Q = S[:, :3]
@@ -815,6 +819,13 @@ def _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z):
         i = b + v
         if active[i]:
             _terms_lane(i, v, S[i], P, radii, Q, fl, nbr_start, nbr, Z)
+            if obs is not None:  # the observation: the closest neighbour, while in the rows
+                first = nbr_start[i]
+                last = nbr_start[i + 1]
+                if fl[F_COORDINATED] != 0.0 and last - first <= LANES:
+                    _closest_in_rows(i, first, last, radii, fl, nbr, obs, bits, Z)
+                else:  # (no terms, or only the list's last LANES entries in the rows)
+                    _closest(i, S, radii, fl, nbr_start, nbr, obs, bits)
         else:
             for r in range(W_D):
                 Z[r * LANES + v] = 0.0
@@ -879,7 +890,7 @@ def _derivatives_out(b, m, active, K, Z):
 def _stage_lanes(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, Z, law):
     for b in range(lo, hi, LANES):
         m = min(LANES, hi - b)
-        _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z)
+        _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, None, None)
         _law_lanes(m, Z, law)
         _derivatives_out(b, m, active, K, Z)
 
@@ -969,7 +980,8 @@ def _observe_one(i, S, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
     o[O_U + 3] = w3
     o[O_U + 4] = V
     o[O_YAW] = body_rates(s[3], s[4], w1, w2, w3)[2]
-    _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits)
+    _closest(i, S, radii, fl, nbr_start, nbr, obs, bits)
+    _observe_rest(i, S, P, obstacles, radii, fl, obs)
 
 
 @inlined
@@ -985,17 +997,58 @@ def _neighbour(t, x, y, z, S, nbr):
 
 
 @inlined
-def _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits):
-    """Vehicle ``i``'s static clearance, closest neighbour within ``d_s``, and the pairs
-    within ``d_s`` (bits of row ``i``)."""
+def _observe_rest(i, S, P, obstacles, radii, fl, obs):
+    """Vehicle ``i``'s static clearance, and its room from its closest neighbour within
+    ``d_s`` (written before by :func:`_closest` or :func:`_closest_in_rows`)."""
     o = obs[i]
+    best, to = static_clearance(i, S[i, 0], S[i, 1], S[i, 2], P, obstacles, radii)
+    o[O_CLEAR] = best
+    o[O_CLEAR_TO] = to
+    o[O_ROOM] = best
+    o[O_VROOM] = 0.5 * o[O_GAP] if fl[F_COORDINATED] != 0.0 else math.inf
+
+
+@inlined
+def _conflict(i, j, t, nbr, bits):
+    """The pair of vehicle ``i`` and its list entry ``t`` (vehicle ``j``, within ``d_s``,
+    entry not counted yet) into the conflicts' bits: in row ``i`` if ``j > i``, else (``j``
+    stands still: it observes nobody) unless it was in row ``j`` before ``j`` stopped."""
+    if j > i:
+        # Once per list: the table of bits is N^2 / 8 bytes (12 MB at N = 10 000),
+        # and touching it at every step cost 100 ns a vehicle in cache misses.
+        bits[i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
+    elif (bits[j, i >> 6] >> np.uint64(i & 63)) & np.uint64(1) == 0:
+        # Row j is written by nobody any more, so reading it here is no race.
+        bits[i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
+    nbr[t, 3] = 1.0
+
+
+@inlined
+def _entry_within(i, t, j, d2, r_i, radii, nbr, obs, bits, track, gap, gap_j):
+    """Entry ``t`` of vehicle ``i``'s list, vehicle ``j`` at the squared centre distance
+    ``d2 < d_s^2``: its conflict counted (once per list), and ``(gap, gap_j)``, the closest
+    so far, with it (a tie to the lower index)."""
+    if track and nbr[t, 3] == 0.0 and (j > i or obs[j, O_STOPPED] != 0.0):
+        _conflict(i, j, t, nbr, bits)
+    # The gap's root only where it can be the closest: the centre distance within the
+    # closest one's gap plus the pair's radii (a margin for rounding).
+    reach = gap + (r_i + radii[j])
+    if reach < 0.0 or d2 <= reach * reach * (1.0 + 1e-12):
+        g = math.sqrt(d2) - r_i - radii[j]
+        if g < gap or (g == gap and j < gap_j):
+            return g, j
+    return gap, gap_j
+
+
+@inlined
+def _closest(i, S, radii, fl, nbr_start, nbr, obs, bits):
+    """Vehicle ``i``'s closest neighbour within ``d_s`` (``obs[i, O_GAP]``, ``O_GAP_J``;
+    a tie to the lower index) and the pairs within ``d_s`` (bits of row ``i``), from its
+    list and the positions ``S``."""
     x = S[i, 0]
     y = S[i, 1]
     z = S[i, 2]
     r_i = radii[i]
-    best, to = static_clearance(i, x, y, z, P, obstacles, radii)
-    o[O_CLEAR] = best
-    o[O_CLEAR_TO] = to
     gap = math.inf
     gap_j = -1
     ds2 = fl[F_DS2]
@@ -1003,30 +1056,34 @@ def _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits):
     for t in range(nbr_start[i], nbr_start[i + 1]):
         j, d2 = _neighbour(t, x, y, z, S, nbr)
         if d2 < ds2:
-            if track and j > i and nbr[t, 3] == 0.0:
-                # Once per list: the table of bits is N^2 / 8 bytes (12 MB at N = 10 000),
-                # and touching it at every step cost 100 ns a vehicle in cache misses.
-                bits[i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
-                nbr[t, 3] = 1.0
-            elif track and obs[j, O_STOPPED] != 0.0 and nbr[t, 3] == 0.0:
-                # A vehicle standing still observes nobody: the pair is counted in this row,
-                # unless it was in its own (j < i) before it stopped. Row j is written by
-                # nobody any more, so reading it here is no race.
-                if (bits[j, i >> 6] >> np.uint64(i & 63)) & np.uint64(1) == 0:
-                    bits[i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
-                nbr[t, 3] = 1.0
-            # The gap's root only where it can be the closest: the centre distance within
-            # the closest one's gap plus the pair's radii (a margin for rounding).
-            reach = gap + (r_i + radii[j])
-            if reach < 0.0 or d2 <= reach * reach * (1.0 + 1e-12):
-                g = math.sqrt(d2) - r_i - radii[j]
-                if g < gap or (g == gap and j < gap_j):
-                    gap = g
-                    gap_j = j
-    o[O_GAP] = gap
-    o[O_GAP_J] = gap_j
-    o[O_ROOM] = best
-    o[O_VROOM] = 0.5 * gap if fl[F_COORDINATED] != 0.0 else math.inf
+            gap, gap_j = _entry_within(i, t, j, d2, r_i, radii, nbr, obs, bits, track, gap,
+                                       gap_j)
+    obs[i, O_GAP] = gap
+    obs[i, O_GAP_J] = gap_j
+
+
+@inlined
+def _closest_in_rows(i, first, last, radii, fl, nbr, obs, bits, Z):
+    """:func:`_closest` at the state where :func:`_vehicle_terms` just took vehicle ``i``'s
+    list ``first .. last - 1`` (at most :data:`LANES` entries), from the offsets to its
+    neighbours it left in ``Z``'s rows: the same values, without gathering the neighbours'
+    positions again."""
+    r_i = radii[i]
+    gap = math.inf
+    gap_j = -1
+    ds2 = fl[F_DS2]
+    track = bits.shape[0] > 0
+    for t in range(first, last):
+        k = t - first
+        ex = Z[_EX + k]
+        ey = Z[_EY + k]
+        ez = Z[_EZ + k]
+        d2 = ex * ex + ey * ey + ez * ez
+        if d2 < ds2:
+            gap, gap_j = _entry_within(i, t, np.int64(nbr[t, 0]), d2, r_i, radii, nbr, obs,
+                                       bits, track, gap, gap_j)
+    obs[i, O_GAP] = gap
+    obs[i, O_GAP_J] = gap_j
 
 
 @compiled
@@ -1063,7 +1120,7 @@ def _observe_lanes(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr
                    law):
     for b in range(lo, hi, LANES):
         m = min(LANES, hi - b)
-        _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z)
+        _field_block(b, m, S, active, P, obstacles, radii, fl, nbr_start, nbr, Z, obs, bits)
         _law_lanes(m, Z, law)
         _yaw_lanes(m, Z)
         _derivatives_out(b, m, active, K, Z)
@@ -1077,7 +1134,7 @@ def _observe_lanes(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr
                 o[O_U + 3] = Z[_W3 + v]
                 o[O_U + 4] = Z[_V + v]
                 o[O_YAW] = Z[_YAW + v]
-                _observe_rest(i, S, P, obstacles, radii, fl, nbr_start, nbr, obs, bits)
+                _observe_rest(i, S, P, obstacles, radii, fl, obs)
 
 
 def _observe_range(lo, hi, S, active, K, P, obstacles, radii, fl, nbr_start, nbr, obs, bits, Z,
