@@ -128,6 +128,66 @@ def test_closest_neighbours_and_conflicts_are_brute_force_bit_for_bit(seed, n, s
     assert counted == pairs
 
 
+def test_contacts_left_out_far_from_all_others_change_no_hit():
+    """In a step's first sub-step the contact check leaves out the vehicles whose closest
+    neighbour within d_s (the observation's gap) is further than their own and the largest
+    move, and d_s further than both radii and moves: every hit is the full check's. Each
+    state has movers heading for their closest neighbours by 0.3 to 0.7 of the gap (pairs
+    head-on touch though neither alone could), a few long moves (towards vehicles beyond
+    d_s), the rest nearly still, so that both checks see contacts and vehicles left out; and
+    a pair beyond d_s that touches."""
+    left_out = touched = 0
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        n = int(rng.integers(2, 40))
+        f, P = clustered_fleet(rng, n, spread=float(rng.choice([6.5, 25.0, 60.0])), R=120.0,
+                               m=0)
+        obs, _, loop = observed(f, random_states(rng, f, P))
+        S = loop.S
+        gap, to = obs[:, K.O_GAP], obs[:, K.O_GAP_J].astype(int)
+        NEW = S.copy()
+        for i in range(n):
+            kind = rng.random()
+            if kind < 0.4 and to[i] >= 0:  # towards its closest neighbour
+                d = S[to[i], :3] - S[i, :3]
+                NEW[i, :3] += d / np.linalg.norm(d) * gap[i] * rng.uniform(0.3, 0.7)
+            elif kind < 0.5:  # far, in any direction
+                d = rng.normal(size=3)
+                NEW[i, :3] += d / np.linalg.norm(d) * rng.uniform(0.0, 25.0)
+            else:
+                NEW[i, :3] += rng.normal(size=3) * 1e-3
+        moves = np.linalg.norm(NEW[:, :3] - S[:, :3], axis=1)
+        r = f.radii
+        lim = moves + moves.max()
+        left_out += int(np.sum((gap > lim) & (f.sensing_radius > r + r.max() + lim)))
+        hits = []
+        # The full check (no gaps at S, no largest radius), then with its shortcut.
+        for move_max, r_max in ((math.nan, math.inf), (moves.max(), r.max())):
+            loop.hits[:] = -1.0
+            K.contacts_serial(S, NEW, loop.finite, loop.active, loop.present, r, loop.P,
+                              loop.obstacles, loop.nbr_start, loop.nbr, loop.fl, loop.hits,
+                              moves, obs, S, S, S, 0.01, move_max, r_max)
+            hits.append(loop.hits.copy())
+        np.testing.assert_array_equal(hits[0], hits[1])
+        touched += int(np.sum(hits[0][:, 0] == K.HIT_VEHICLE))
+    assert left_out > 20 and touched > 10, (left_out, touched)
+    # Two vehicles 0.1 beyond d_s = 20 (radii 1.2), each moving 9 towards the other: they
+    # touch, though each alone with both moves (18) stays within d_s of its radius.
+    world = World(100.0, ())
+    pair = Scenario(world, tuple(Vehicle(Pose((x, 0.0, 0.0), (0.0, 0.0, 0.0)),
+                                         Pose((x, 50.0, 0.0), (0.0, 0.0, 0.0)), radius=1.2)
+                                 for x in (0.0, 20.1)), sensing_radius=20.0)
+    obs, _, loop = observed(pair)
+    assert np.isinf(obs[:, K.O_GAP]).all()
+    NEW = loop.S.copy()
+    NEW[:, 0] += [9.0, -9.0]
+    moves = np.full(2, 9.0)
+    K.contacts_serial(loop.S, NEW, loop.finite, loop.active, loop.present, pair.radii, loop.P,
+                      loop.obstacles, loop.nbr_start, loop.nbr, loop.fl, loop.hits, moves, obs,
+                      NEW, NEW, NEW, 0.01, 9.0, 1.2)
+    assert loop.hits[:, 0].tolist() == [K.HIT_VEHICLE] * 2
+
+
 def test_closest_neighbour_of_a_tie_is_the_lowest_index():
     """Four vehicles of one radius, three at the same distance from the first: its closest
     is the lowest of the three (the order of the lists), and each of those three's is 0."""
@@ -349,7 +409,8 @@ def test_the_per_vehicle_pieces_of_the_passes_are_inlined_into_their_loops():
     NEW = loop.S.copy()
     contacts = _calls(K._contacts_range, 0, n, loop.S, NEW, loop.finite, loop.active,
                       loop.present, loop.radii, loop.P, loop.obstacles, loop.nbr_start,
-                      loop.nbr, loop.fl, loop.hits, loop.disp, obs, K1, K1, K1, 0.01)
+                      loop.nbr, loop.fl, loop.hits, loop.disp, obs, K1, K1, K1, 0.01, 0.0,
+                      1.0)
     assert named(contacts, "_broken_contact")
     assert not named(contacts, "_contacts_of") and not named(contacts, "_contact_one")
     assert not named(contacts, "_segment_gap")

@@ -1250,13 +1250,17 @@ def _segment_gap(d0x, d0y, d0z, d1x, d1y, d1z):
 
 @inlined
 def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
-                 moves, obs):
+                 moves, obs, move_max, r_max):
     """What vehicle ``i`` touched moving straight from ``S[i]`` to ``NEW[i]`` (the others
     along theirs; a vehicle whose step is not finite stays at its start): the smallest gap
     among the obstacles, the boundary and the vehicles it met, in ``hits[i]``
     ``(kind, index, gap)``; kind 0 when nothing. ``moves`` holds each vehicle's step length
     and ``obs[:, O_ROOM]`` its static clearance at the start: what cannot be reached with
-    them is not looked at (exactly: only contacts are reported)."""
+    them is not looked at (exactly: only contacts are reported). ``move_max`` is the
+    largest of ``moves`` when ``obs[:, O_GAP]`` holds each vehicle's gap to its closest
+    neighbour within ``d_s`` at ``S`` (the observation's, in a step's first sub-step), else
+    NaN; ``r_max`` the largest radius: with them a vehicle whose neighbours are all beyond
+    reach is not looked at either."""
     r_i = radii[i]
     move = moves[i]
     x0 = S[i, 0]
@@ -1291,8 +1295,17 @@ def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
             world_to = -1
     best_vehicle = math.inf
     vehicle_to = -1
+    # No entry of its list is within reach (the loop's test below, d2 > reach^2, holds for
+    # each) when its closest neighbour within d_s is further than both moves (the
+    # neighbours within d_s), and d_s further than both radii and moves (those beyond): with
+    # margins far above the rounding of those tests, so that no entry the loop would look
+    # at is left out. (NaN move_max: the gaps are not at S.)
+    lim = move + move_max
+    far = r_i + r_max + lim
+    beyond = (obs[i, O_GAP] * (1.0 - 1e-9) > lim * (1.0 + 1e-9) + 1e-9 * (r_i + r_max)
+              and far * far * (1.0 + 1e-8) < fl[F_DS2])
     # Every pair, coordinated or not: contacts are what a baseline counts.
-    for t in range(nbr_start[i], nbr_start[i + 1]):
+    for t in range(nbr_start[i], nbr_start[i] if beyond else nbr_start[i + 1]):
         j, d2 = _neighbour(t, x0, y0, z0, S, nbr)
         reach = r_i + radii[j] + move + moves[j]
         if d2 > reach * reach:
@@ -1389,10 +1402,10 @@ def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, present, radii, P, obstacl
 
 @inlined
 def _contacts_of(i, S, NEW, finite, active, present, radii, P, obstacles, nbr_start, nbr, fl,
-                 hits, moves, obs, K1, K2, K3, h):
+                 hits, moves, obs, K1, K2, K3, h, move_max, r_max):
     if finite[i]:
         _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr, fl, hits,
-                     moves, obs)
+                     moves, obs, move_max, r_max)
     else:
         hits[i, 0] = NO_CONTACT
         _broken_contact(i, S, K1, K2, K3, h, NEW, finite, present, radii, P, obstacles, hits)
@@ -1400,24 +1413,25 @@ def _contacts_of(i, S, NEW, finite, active, present, radii, P, obstacles, nbr_st
 
 @compiled
 def _contacts_range(lo, hi, S, NEW, finite, active, present, radii, P, obstacles, nbr_start,
-                    nbr, fl, hits, moves, obs, K1, K2, K3, h):
+                    nbr, fl, hits, moves, obs, K1, K2, K3, h, move_max, r_max):
     for i in range(lo, hi):
         if active[i]:
             _contacts_of(i, S, NEW, finite, active, present, radii, P, obstacles, nbr_start,
-                         nbr, fl, hits, moves, obs, K1, K2, K3, h)
+                         nbr, fl, hits, moves, obs, K1, K2, K3, h, move_max, r_max)
 
 
 @compiled
 def contacts_serial(S, NEW, finite, active, present, radii, P, obstacles, nbr_start, nbr, fl,
-                    hits, moves, obs, K1, K2, K3, h):
-    """What every active vehicle touched in the step (``hits``; one thread)."""
+                    hits, moves, obs, K1, K2, K3, h, move_max, r_max):
+    """What every active vehicle touched in the step (``hits``; one thread; ``move_max``,
+    ``r_max``: see :func:`_contact_one`)."""
     _contacts_range(0, S.shape[0], S, NEW, finite, active, present, radii, P, obstacles,
-                    nbr_start, nbr, fl, hits, moves, obs, K1, K2, K3, h)
+                    nbr_start, nbr, fl, hits, moves, obs, K1, K2, K3, h, move_max, r_max)
 
 
 @parallel
 def contacts_parallel(S, NEW, finite, active, present, radii, P, obstacles, nbr_start, nbr, fl,
-                      hits, moves, obs, K1, K2, K3, h):
+                      hits, moves, obs, K1, K2, K3, h, move_max, r_max):
     """:func:`contacts_serial` on Numba's threads, in chunks (each vehicle writes its own
     row)."""
     n = S.shape[0]
@@ -1425,7 +1439,7 @@ def contacts_parallel(S, NEW, finite, active, present, radii, P, obstacles, nbr_
     for c in prange(CHUNKS):
         _contacts_range(min(n, c * size), min(n, (c + 1) * size), S, NEW, finite, active,
                         present, radii, P, obstacles, nbr_start, nbr, fl, hits, moves, obs, K1,
-                        K2, K3, h)
+                        K2, K3, h, move_max, r_max)
 
 
 @compiled
@@ -1615,6 +1629,9 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
     head = grid[0]
     cursor = grid[1]
     min_skin = MIN_SKIN * math.sqrt(fl[F_DS2])
+    r_max = 0.0
+    for i in range(n):
+        r_max = max(r_max, radii[i])
     rebuild = facc[G_BUILDS] == 0.0 or facc[G_REBUILD] != 0.0
     code = RUNNING
     while True:
@@ -1798,14 +1815,22 @@ def run(S, step, step_end, n_steps, dt, position_tolerance, stall_every, stall_w
                 facc[G_MAX_RATIO] = worst
             # Contacts along the straight lines of the (sub-)step (the lists hold every pair
             # that came within d_s). disp: each vehicle's step length, from here on.
+            # In the first sub-step the observation's gaps are at S: with the largest step,
+            # a vehicle far from all others is not looked at (_contact_one).
+            move_max = 0.0
             for i in range(n):
                 disp[i] = obs[i, O_LENGTH] if active[i] and finite[i] else 0.0
+                move_max = max(move_max, disp[i])
+            if not first:
+                move_max = math.nan
             if par:
                 contacts_parallel(S, NEW, finite, active, present, radii, P, obstacles,
-                                  nbr_start, nbr, fl, hits, disp, obs, KS, K2, K3, h)
+                                  nbr_start, nbr, fl, hits, disp, obs, KS, K2, K3, h, move_max,
+                                  r_max)
             else:
                 contacts_serial(S, NEW, finite, active, present, radii, P, obstacles,
-                                nbr_start, nbr, fl, hits, disp, obs, KS, K2, K3, h)
+                                nbr_start, nbr, fl, hits, disp, obs, KS, K2, K3, h, move_max,
+                                r_max)
             t_end = t + (dt - remaining) + h
             if _resolve(n, S, NEW, finite, active, present, obs, acc, facc, hits, collisions,
                         t_end):
