@@ -34,7 +34,11 @@ is twice the distance it moved in its last step. An item of a bucket is taken on
 own cell is the cell asked for, so a bucket that two cells share is never counted twice.
 The four RK4 stages, the observation and the contact checks use the lists; a step in which
 a vehicle moved further than its skin is taken again with longer lists. A step costs
-:math:`O(N \times \text{neighbours})`.
+:math:`O(N \times \text{neighbours})`. The observation takes each vehicle's closest
+neighbour from the offsets its vehicle terms just left in the lane block (the same state),
+and the contact check of a step's first sub-step passes over a vehicle whose closest
+neighbour (the observation's) is further than its own and the largest move, and :math:`d_s`
+further than both radii and moves: no entry of its list could be reached.
 
 Layout
 ------
