@@ -633,6 +633,40 @@ def test_a_step_out_of_free_space_is_a_contact_as_in_the_reference(obstacles, st
     assert guarded.status[0] not in (Status.COLLIDED, Status.LEFT_WORKSPACE)
 
 
+def test_a_vehicle_that_touched_a_vehicle_and_the_world_in_one_step_has_the_worlds_gap():
+    """Vehicle 0's straight step goes through vehicle 1 (gap -3.5) and obstacle 0 (gap -2):
+    its contact is the vehicle (the smaller gap), and its min_clearance the obstacle's gap
+    (<= 0, as the row's description says of a vehicle that touched the world), in the
+    kernel's contacts and resolve and in the reference's contacts."""
+    from dipolarnav.engines._fleet_reference import _contacts
+
+    world = World(60.0, (Sphere((0.0, 0.0, 0.0), 1.0),))
+    f = Scenario(world, (Vehicle(Pose((15.0, 0.0, 0.0)), Pose((-15.0, 0.0, 0.0))),
+                         Vehicle(Pose((7.0, 0.0, 0.0)), Pose((7.0, 20.0, 0.0)), radius=2.5)),
+                 coordination="none")
+    obs, _, loop = observed(f)
+    NEW = loop.S.copy()
+    NEW[0, 0] = -10.0
+    end = NEW[:, :3].copy()  # (_resolve puts a vehicle that touched back at its start)
+    moves = np.linalg.norm(NEW[:, :3] - loop.S[:, :3], axis=1)
+    K.contacts_serial(loop.S, NEW, loop.finite, loop.active, loop.present, f.radii, loop.P,
+                      loop.obstacles, loop.nbr_start, loop.nbr, loop.fl, loop.hits, moves, obs,
+                      NEW, NEW, NEW, 0.01, math.nan, math.inf)
+    assert loop.hits[:, :3].tolist() == [[K.HIT_VEHICLE, 1, -3.5], [K.HIT_VEHICLE, 0, -3.5]]
+    K._resolve(f.n, loop.S, NEW, loop.finite, loop.active, loop.present, obs, loop.acc,
+               loop.facc, loop.hits, loop.collisions, 0.01)
+    assert loop.acc[:, K.A_KIND].tolist() == [K.HIT_VEHICLE] * 2
+    assert loop.acc[:, K.A_MIN_SEP].tolist() == [-3.5, -3.5]
+    assert loop.acc[0, K.A_MIN_CLEAR] == pytest.approx(-2.0, abs=1e-12)
+    assert loop.acc[0, K.A_MIN_CLEAR_TO] == 0
+    assert loop.acc[1, K.A_MIN_CLEAR] == math.inf  # it met no obstacle: its states' say
+    # The reference: the vehicle's contact, and the world's beside it.
+    hits = _contacts(_FleetConstants(f), loop.S[:, :3], end, np.ones(2, dtype=bool))
+    assert [h[:3] for h in hits] == [(0, "vehicle 1", -3.5), (1, "vehicle 0", -3.5)]
+    assert hits[0][3] == (pytest.approx(-2.0, abs=1e-12), "obstacle 0")
+    assert hits[1][3] is None
+
+
 def test_all_reached_is_the_outcome_with_makespan_and_sum_of_arrival_times():
     """Both arrive in the same step, symmetrically, and are at their goals at the end (with
     the default tolerance of 1 the first to arrive is pushed off: ``left_goal``)."""

@@ -145,7 +145,7 @@ class _FleetLoop(_Chunked):
         self.skin = np.full(n, K.MIN_SKIN * fleet.sensing_radius)
         self.disp = np.zeros(n)
         self.obs = np.zeros((n, K.N_OBS))
-        self.hits = np.zeros((n, 3))
+        self.hits = np.zeros((n, 5))  # kind, index, gap; the static world's gap, index
         self.finite = np.ones(n, dtype=np.bool_)
         self.lanes = K.lane_blocks()
         self._begin()

@@ -1258,13 +1258,15 @@ def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
     """What vehicle ``i`` touched moving straight from ``S[i]`` to ``NEW[i]`` (the others
     along theirs; a vehicle whose step is not finite stays at its start): the smallest gap
     among the obstacles, the boundary and the vehicles it met, in ``hits[i]``
-    ``(kind, index, gap)``; kind 0 when nothing. ``moves`` holds each vehicle's step length
-    and ``obs[:, O_ROOM]`` its static clearance at the start: what cannot be reached with
-    them is not looked at (exactly: only contacts are reported). ``move_max`` is the
-    largest of ``moves`` when ``obs[:, O_GAP]`` holds each vehicle's gap to its closest
-    neighbour within ``d_s`` at ``S`` (the observation's, in a step's first sub-step), else
-    NaN; ``r_max`` the largest radius: with them a vehicle whose neighbours are all beyond
-    reach is not looked at either."""
+    ``(kind, index, gap)``; kind 0 when nothing; where something was touched, also the
+    static world's ``(gap, index)`` in ``hits[i, 3:5]`` (its clearance even where a vehicle's
+    gap was smaller; inf where the world is out of reach). ``moves`` holds each vehicle's
+    step length and ``obs[:, O_ROOM]`` its static clearance at the start: what cannot be
+    reached with them is not looked at (exactly: only contacts are reported). ``move_max``
+    is the largest of ``moves`` when ``obs[:, O_GAP]`` holds each vehicle's gap to its
+    closest neighbour within ``d_s`` at ``S`` (the observation's, in a step's first
+    sub-step), else NaN; ``r_max`` the largest radius: with them a vehicle whose neighbours
+    are all beyond reach is not looked at either."""
     r_i = radii[i]
     move = moves[i]
     x0 = S[i, 0]
@@ -1330,6 +1332,8 @@ def _contact_one(i, S, NEW, finite, active, radii, P, obstacles, nbr_start, nbr,
     if min(best_world, best_vehicle) > 0.0:
         hits[i, 0] = NO_CONTACT
         return
+    hits[i, 3] = best_world
+    hits[i, 4] = world_to
     if best_vehicle <= best_world:
         hits[i, 0] = HIT_VEHICLE
         hits[i, 1] = vehicle_to
@@ -1370,6 +1374,8 @@ def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, present, radii, P, obstacl
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             continue
         best, to = static_clearance(i, x, y, z, P, obstacles, radii)
+        world = best
+        world_to = to
         kind = HIT_BOUNDARY if to < 0 else HIT_OBSTACLE
         best_vehicle = math.inf
         vehicle_to = -1
@@ -1401,6 +1407,8 @@ def _broken_contact(i, S, K1, K2, K3, h, NEW, finite, present, radii, P, obstacl
             hits[i, 0] = kind
             hits[i, 1] = to
             hits[i, 2] = best
+            hits[i, 3] = world
+            hits[i, 4] = world_to
             return
 
 
@@ -1898,11 +1906,12 @@ def _resolve(n, S, NEW, finite, active, present, obs, acc, facc, hits, collision
                 facc[G_PAIR_I] = a
                 facc[G_PAIR_J] = b
                 facc[G_GAP_TIME] = t
-        elif hits[i, 2] < acc[i, A_MIN_CLEAR]:
-            # The world met inside the step: its gap there is the vehicle's smallest
-            # clearance (<= 0), as the states' clearances are before it.
-            acc[i, A_MIN_CLEAR] = hits[i, 2]
-            acc[i, A_MIN_CLEAR_TO] = hits[i, 1]
+        if hits[i, 3] <= 0.0 and hits[i, 3] < acc[i, A_MIN_CLEAR]:
+            # The world met inside the step (also where a vehicle's gap was smaller, and
+            # that is the contact): its gap there is the vehicle's smallest clearance
+            # (<= 0), as the states' clearances are before it.
+            acc[i, A_MIN_CLEAR] = hits[i, 3]
+            acc[i, A_MIN_CLEAR_TO] = hits[i, 4]
     for i in range(n):
         if not active[i]:
             continue

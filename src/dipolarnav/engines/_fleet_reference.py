@@ -305,13 +305,15 @@ def _closest_on_segments(d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
 
 def _contacts(c: _FleetConstants, start: np.ndarray, end: np.ndarray,
               active: np.ndarray, movers: np.ndarray | None = None,
-              ) -> list[tuple[int, str, float]]:
+              ) -> list[tuple[int, str, float, tuple[float, str] | None]]:
     """Every vehicle of ``movers`` (default: ``active``) whose sphere touched something
     while it moved in a straight line from ``start`` to ``end`` (both vehicles of a pair
-    moving together; the others are the ``active`` vehicles): ``(i, what, gap)``, ``what``
-    being ``"obstacle l"``, ``"boundary"`` or ``"vehicle j"``, with the smallest gap for each
-    vehicle (a tie between the world and a vehicle goes to the vehicle, between vehicles to
-    the lowest index), in index order. The straight lines catch a step that jumps through an
+    moving together; the others are the ``active`` vehicles): ``(i, what, gap, world)``,
+    ``what`` being ``"obstacle l"``, ``"boundary"`` or ``"vehicle j"``, with the smallest gap
+    for each vehicle (a tie between the world and a vehicle goes to the vehicle, between
+    vehicles to the lowest index), in index order; ``world`` the ``(gap, what)`` of the static
+    world where it touched that too (its clearance, also beside a vehicle's smaller gap),
+    else None. The straight lines catch a step that jumps through an
     obstacle or another vehicle with both ends in free space."""
     world = c.fleet.world
     m = len(world.obstacles)
@@ -333,11 +335,12 @@ def _contacts(c: _FleetConstants, start: np.ndarray, end: np.ndarray,
     out = []
     movers = active if movers is None else movers
     for i in np.flatnonzero(movers & (np.minimum(gw, gv) <= 0)):
+        what = "boundary" if j_world[i] == m else f"obstacle {j_world[i]}"
+        world = (float(gw[i]), what) if gw[i] <= 0 else None
         if gv[i] <= gw[i]:
-            out.append((int(i), f"vehicle {j_vehicle[i]}", float(gv[i])))
+            out.append((int(i), f"vehicle {j_vehicle[i]}", float(gv[i]), world))
         else:
-            what = "boundary" if j_world[i] == m else f"obstacle {j_world[i]}"
-            out.append((int(i), what, float(gw[i])))
+            out.append((int(i), what, float(gw[i]), world))
     return out
 
 
@@ -495,7 +498,8 @@ class FleetReferenceRun:
         (inf: none), beside the recorded states' gaps in its ``min_separation``.
     contact_clearance : ndarray, shape (N,)
         Each vehicle's gap to the static world at a contact with it found inside a step
-        (inf: none), beside the recorded states' clearances in its ``min_clearance``.
+        (inf: none; also where a vehicle's gap was smaller, and is its contact), beside the
+        recorded states' clearances in its ``min_clearance``.
     contact_clearance_to : ndarray of int, shape (N,)
         What it met: the obstacle's index, -1 the boundary.
     jumps : int
@@ -710,7 +714,7 @@ def reference_fleet_run(fleet: Scenario, n_steps: int | None = None, *,
             broken = broken & ~np.isin(np.arange(n), [h[0] for h in found])
         hits.sort(key=lambda h: h[0])  # each vehicle's own contact, in index order
         gone = {}
-        for i, what, _ in hits:
+        for i, what, _, _ in hits:
             if active[i] and i not in gone:
                 gone[i] = what
             if what.startswith("vehicle "):
@@ -729,12 +733,13 @@ def reference_fleet_run(fleet: Scenario, n_steps: int | None = None, *,
                 status[i] = Status.DIVERGED
         # Observe with the vehicles that touched still in (the contact is the minimum gap).
         observe(step, new)
-        for i, what, gap in hits:
+        for i, what, gap, world in hits:
+            # The world, inside the step (also beside a vehicle's smaller gap).
+            if world is not None and active[i] and world[0] < run.contact_clearance[i]:
+                run.contact_clearance[i] = world[0]
+                run.contact_clearance_to[i] = (-1 if world[1] == "boundary"
+                                               else int(world[1].split()[1]))
             if not what.startswith("vehicle "):
-                if active[i] and gap < run.contact_clearance[i]:  # the world, inside the step
-                    run.contact_clearance[i] = gap
-                    run.contact_clearance_to[i] = (-1 if what == "boundary"
-                                                   else int(what.split()[1]))
                 continue
             j = int(what.split()[1])
             # Both vehicles' own smallest gap, as the fleet's (met inside the step).
