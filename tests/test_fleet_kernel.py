@@ -667,6 +667,30 @@ def test_a_vehicle_that_touched_a_vehicle_and_the_world_in_one_step_has_the_worl
     assert hits[1][3] is None
 
 
+def test_a_step_out_of_free_space_into_a_vehicle_and_the_boundary_takes_both_gaps():
+    """Vehicle 0's step leaves free space; the first point along its velocity that touches
+    (29.4, spaced 4.9) is 1.5 into vehicle 1 (hovering at its goal, 0.1 from the boundary)
+    and 0.4 beyond the boundary: on both engines it collided with vehicle 1 and its
+    min_clearance is the boundary's -0.4 (it read 29, its start's, before)."""
+    attitude = fleet.chord_attitude((20.0, 0.0, 0.0))
+    vehicles = (Vehicle(Pose((0.0, 0, 0), attitude), Pose((20.0, 0, 0), attitude)),
+                Vehicle(Pose((28.0, 0, 0)), Pose((28.0, 0, 0)), radius=1.9))
+    f = Scenario(World(30.0, ()), vehicles, k_u=39.2, duration=0.05, coordination="none",
+                 **PAPER_LAW)
+    run = simulate_fleet(f, refine_steps=False, until_all_arrived=False, progress=False)
+    ref = simulate_fleet(f, engine="reference", until_all_arrived=False)
+    for one in (run, ref):
+        assert one.status == (Status.COLLIDED, Status.COLLIDED)
+        first = one.vehicles[0]
+        assert first["contact"] == "vehicle 1" and first["end_time"] == 0.01
+        assert first["min_separation"] == pytest.approx(-1.5, abs=1e-9)
+        assert first["min_clearance"] == pytest.approx(-0.4, abs=1e-9)
+        assert first["min_clearance_to"] == "boundary"
+        # Vehicle 1 touched no boundary: its states' clearance.
+        assert one.vehicles[1]["min_clearance"] == pytest.approx(0.1, abs=1e-12)
+    assert run.vehicles[0]["min_clearance"] == ref.vehicles[0]["min_clearance"]
+
+
 def test_all_reached_is_the_outcome_with_makespan_and_sum_of_arrival_times():
     """Both arrive in the same step, symmetrically, and are at their goals at the end (with
     the default tolerance of 1 the first to arrive is pushed off: ``left_goal``)."""
