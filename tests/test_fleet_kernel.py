@@ -663,7 +663,7 @@ def test_a_vehicle_that_touched_a_vehicle_and_the_world_in_one_step_has_the_worl
     # The reference: the vehicle's contact, and the world's beside it.
     hits = _contacts(_FleetConstants(f), loop.S[:, :3], end, np.ones(2, dtype=bool))
     assert [h[:3] for h in hits] == [(0, "vehicle 1", -3.5), (1, "vehicle 0", -3.5)]
-    assert hits[0][3] == (pytest.approx(-2.0, abs=1e-12), "obstacle 0")
+    assert hits[0][3] == (pytest.approx(-2.0, abs=1e-12), 0)
     assert hits[1][3] is None
 
 

@@ -479,12 +479,14 @@ def test_a_folder_written_with_null_text_columns_as_numbers_reads_as_one_table(t
 
     text = SMALL.replace('"field.k" = [3, 5]', '"field.k" = ["auto", 3]').replace(
         "replicates = 6", "replicates = 2").replace("chunk_size = 5", "chunk_size = 1")
-    metric_type = dn_sweep._metric_type
+    metric_column = dn_sweep.metric_column
 
-    def old_type(values, name=""):  # the writer before: a column of nulls is float64
-        return pa.float64() if all(v is None for v in values) else metric_type(values)
+    def old_column(name, values):  # the writer before: a column of nulls is float64
+        if all(v is None for v in values):
+            return pa.nulls(len(values), pa.float64())
+        return metric_column(name, values)
 
-    monkeypatch.setattr(dn_sweep, "_metric_type", old_type)
+    monkeypatch.setattr(dn_sweep, "metric_column", old_column)
     out = tmp_path / "out"
     design = SweepDesign.from_text(text, source="sweep.toml")
     with contextlib.suppress(dn.ScenarioError):  # its own summary may refuse the parts
@@ -492,7 +494,7 @@ def test_a_folder_written_with_null_text_columns_as_numbers_reads_as_one_table(t
     kinds = {str(pq.read_schema(p).field("k_certificate").type)
              for p in (out / "results").glob("part-*.parquet")}
     assert kinds == {"string", "double"}  # the folder of the old writer
-    monkeypatch.setattr(dn_sweep, "_metric_type", metric_type)
+    monkeypatch.setattr(dn_sweep, "metric_column", metric_column)
     table = dn.load_results(out)
     assert str(table.schema.field("k_certificate").type) == "string"
     assert [c is None for c in table["k_certificate"].to_pylist()] == [

@@ -305,16 +305,16 @@ def _closest_on_segments(d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
 
 def _contacts(c: _FleetConstants, start: np.ndarray, end: np.ndarray,
               active: np.ndarray, movers: np.ndarray | None = None,
-              ) -> list[tuple[int, str, float, tuple[float, str] | None]]:
+              ) -> list[tuple[int, str, float, tuple[float, int] | None]]:
     """Every vehicle of ``movers`` (default: ``active``) whose sphere touched something
     while it moved in a straight line from ``start`` to ``end`` (both vehicles of a pair
     moving together; the others are the ``active`` vehicles): ``(i, what, gap, world)``,
     ``what`` being ``"obstacle l"``, ``"boundary"`` or ``"vehicle j"``, with the smallest gap
     for each vehicle (a tie between the world and a vehicle goes to the vehicle, between
-    vehicles to the lowest index), in index order; ``world`` the ``(gap, what)`` of the static
-    world where it touched that too (its clearance, also beside a vehicle's smaller gap),
-    else None. The straight lines catch a step that jumps through an
-    obstacle or another vehicle with both ends in free space."""
+    vehicles to the lowest index), in index order; ``world`` the ``(gap, index)`` of the
+    static world (the obstacle's index, -1 the boundary) where it touched that too (its
+    clearance, also beside a vehicle's smaller gap), else None. The straight lines catch a
+    step that jumps through an obstacle or another vehicle with both ends in free space."""
     world = c.fleet.world
     m = len(world.obstacles)
     dist_world = np.empty((c.n, m + 1))
@@ -335,11 +335,12 @@ def _contacts(c: _FleetConstants, start: np.ndarray, end: np.ndarray,
     out = []
     movers = active if movers is None else movers
     for i in np.flatnonzero(movers & (np.minimum(gw, gv) <= 0)):
-        what = "boundary" if j_world[i] == m else f"obstacle {j_world[i]}"
-        world = (float(gw[i]), what) if gw[i] <= 0 else None
+        to = -1 if j_world[i] == m else int(j_world[i])
+        world = (float(gw[i]), to) if gw[i] <= 0 else None
         if gv[i] <= gw[i]:
             out.append((int(i), f"vehicle {j_vehicle[i]}", float(gv[i]), world))
         else:
+            what = "boundary" if to < 0 else f"obstacle {to}"
             out.append((int(i), what, float(gw[i]), world))
     return out
 
@@ -736,9 +737,7 @@ def reference_fleet_run(fleet: Scenario, n_steps: int | None = None, *,
         for i, what, gap, world in hits:
             # The world, inside the step (also beside a vehicle's smaller gap).
             if world is not None and active[i] and world[0] < run.contact_clearance[i]:
-                run.contact_clearance[i] = world[0]
-                run.contact_clearance_to[i] = (-1 if world[1] == "boundary"
-                                               else int(world[1].split()[1]))
+                run.contact_clearance[i], run.contact_clearance_to[i] = world
             if not what.startswith("vehicle "):
                 continue
             j = int(what.split()[1])

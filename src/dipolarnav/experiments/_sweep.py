@@ -71,7 +71,7 @@ from ._sweep_folder import (
     resolved_design_hash,
     write_log,
 )
-from ._sweep_summary import REPRODUCE, TEXT_METRICS, metric_values
+from ._sweep_summary import REPRODUCE, metric_column
 from ._sweep_summary import summarize as summarize_runs
 
 __all__ = ["SweepInterrupted", "SweepResult", "SweepStopped", "load_results", "run_sweep"]
@@ -133,19 +133,6 @@ class SweepInterrupted(KeyboardInterrupt):
 
 
 # -- the results table -------------------------------------------------------------------
-def _metric_type(values: list, name: str = "") -> pa.DataType:
-    if name in TEXT_METRICS:  # text even where every run of a chunk has null
-        return pa.string()
-    present = [v for v in values if v is not None]
-    if any(isinstance(v, str) for v in present):
-        return pa.string()
-    if any(isinstance(v, bool) for v in present):
-        return pa.bool_()
-    if present and all(isinstance(v, int) for v in present):
-        return pa.int64()
-    return pa.float64()
-
-
 #: The attribute of a log record that says the result may be wrong (a given ``k`` that is
 #: not certified): ``dipolarnav sweep --quiet`` prints such warnings, and errors.
 RESULT_WARNING = "dipolarnav_result_warning"
@@ -230,8 +217,7 @@ def _vehicle_columns(design: SweepDesign, infos, columns: dict[str, pa.Array],
     for name in batch.runs[0].metrics:
         if name == "status":
             continue
-        values = metric_values(name, [t.metrics[name] for t in batch.runs])
-        columns[name] = pa.array(values, _metric_type(values, name))
+        columns[name] = metric_column(name, [t.metrics[name] for t in batch.runs])
 
 
 @functools.lru_cache(maxsize=8)

@@ -158,19 +158,15 @@ def _toml_value(v: Any) -> str:
 NULL_IF_INFINITE = ("min_separation",)
 
 
-def metric_values(name: str, values: list[Any]) -> list[Any]:
-    """A metric's values as a results table holds them (:data:`NULL_IF_INFINITE`)."""
-    if name in NULL_IF_INFINITE:
-        return [None if isinstance(v, float) and math.isinf(v) else v for v in values]
-    return values
-
-
-def _column(name: str, values: list[Any]):
-    """A pyarrow array of one column: strings, bools, int64, float64 (or float64 of nulls;
-    :data:`TEXT_METRICS` strings; :data:`NULL_IF_INFINITE` null for inf)."""
+def metric_column(name: str, values: list[Any]):
+    """A pyarrow array of one column of a results table: strings, bools, int64, float64 (or
+    float64 of nulls; :data:`TEXT_METRICS` strings, also where every value is null;
+    :data:`NULL_IF_INFINITE` null for inf). The one writer of a run's metric into a sweep's
+    rows (``run_sweep``'s parts, :func:`rows_from_trajectories`)."""
     import pyarrow as pa
 
-    values = metric_values(name, values)
+    if name in NULL_IF_INFINITE:
+        values = [None if isinstance(v, float) and math.isinf(v) else v for v in values]
     if name in TEXT_METRICS:
         return pa.array(values, type=pa.string())
     present = [v for v in values if v is not None]
@@ -242,7 +238,7 @@ def rows_from_trajectories(trajectories: Sequence[Trajectory], *, runs: Sequence
             raise DipolarNavError(f"parameters[{name!r}]: {len(values)} values for {n} trajectories")
         if name in columns or name in ("n_obstacles", "status", "success"):
             raise DipolarNavError(f"parameters[{name!r}]: clashes with a column of the results table")
-        columns[name] = _column(name, values)
+        columns[name] = metric_column(name, values)
     if n_obstacles is None:
         if any(t.scenario is None for t in trajectories):
             raise DipolarNavError("n_obstacles: required when a trajectory has no scenario")
@@ -259,7 +255,7 @@ def rows_from_trajectories(trajectories: Sequence[Trajectory], *, runs: Sequence
     for name in names:
         if name in columns:
             raise DipolarNavError(f"metric {name!r}: clashes with a parameter of the same name")
-        columns[name] = _column(name, [t.metrics.get(name) for t in trajectories])
+        columns[name] = metric_column(name, [t.metrics.get(name) for t in trajectories])
     if not trajectories:
         return pa.table({k: v for k, v in columns.items()})
     return pa.table(columns)
