@@ -47,7 +47,7 @@ from .._errors import DipolarNavError
 from .._progress import ProgressBar
 from ..model.kinematics import J1, heading
 from . import _style
-from ._scene import _line_width, _marker_area, bounds, sphere
+from ._scene import _line_width, _marker_area, bounds, require_attributes, sphere
 
 __all__ = ["ANIMATION_FORMATS", "TIMINGS", "check_animation_path", "frame_times", "animate",
            "aircraft_glyph", "times_along", "animate_fleet", "fleet_frame_times"]
@@ -107,18 +107,12 @@ def _run(traj) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     DipolarNavError
         If ``traj`` lacks what the animation reads.
     """
-    for key in ("t", "states", "scenario"):
-        if not hasattr(traj, key):
-            raise DipolarNavError(f"traj: expected a Trajectory, got {type(traj).__name__} "
-                                  f"(no {key!r})")
+    require_attributes(traj, ("t", "states", "scenario"), "a Trajectory")
     t = np.asarray(traj.t, dtype=float)
     states = np.asarray(traj.states, dtype=float)
     if states.ndim == 2:
         return t, states[:, None, :], np.ones((len(t), 1), dtype=bool)
-    for key in ("active", "separation"):
-        if not hasattr(traj, key):
-            raise DipolarNavError(f"traj: expected a fleet's Trajectory, got "
-                                  f"{type(traj).__name__} (no {key!r})")
+    require_attributes(traj, ("active", "separation"))
     return t, states, np.asarray(traj.active, dtype=bool)
 
 

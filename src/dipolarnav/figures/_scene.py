@@ -20,7 +20,7 @@ from .._errors import DipolarNavError
 
 __all__ = ["FLEET_FIGURES", "IMAGE_FORMATS", "RUN_FIGURES", "as_fleet", "bounds",
            "collision_points", "exits", "fleet_summary", "is_single_run",
-           "reached_by", "sphere", "vehicle_paths"]
+           "reached_by", "require_attributes", "sphere", "sphere_mesh", "vehicle_paths"]
 
 #: The figures ``run`` writes for one vehicle (``NAME.png``, or ``.pdf``/``.svg`` with
 #: ``--format``; drawn by :func:`dipolarnav.plotting.run_figures`).
@@ -37,14 +37,21 @@ _MIN_POINTS = 200
 _MAX_POINTS = 4000
 
 
-def sphere(ax, center, radius, color, alpha):
-    """A shaded sphere on the 3D axes ``ax`` (an obstacle, the workspace), clipped to the
-    axes box where Matplotlib can."""
-    u = np.linspace(0, 2 * np.pi, 28)
-    v = np.linspace(0, np.pi, 16)
+def sphere_mesh(center, radius: float, n_u: int, n_v: int):
+    """The grids ``x, y, z`` (``n_u`` by ``n_v``) of a sphere's surface, by longitude and
+    colatitude: what Matplotlib's and Plotly's surfaces draw."""
+    u = np.linspace(0, 2 * np.pi, n_u)
+    v = np.linspace(0, np.pi, n_v)
     x = center[0] + radius * np.outer(np.cos(u), np.sin(v))
     y = center[1] + radius * np.outer(np.sin(u), np.sin(v))
     z = center[2] + radius * np.outer(np.ones_like(u), np.cos(v))
+    return x, y, z
+
+
+def sphere(ax, center, radius, color, alpha):
+    """A shaded sphere on the 3D axes ``ax`` (an obstacle, the workspace), clipped to the
+    axes box where Matplotlib can."""
+    x, y, z = sphere_mesh(center, radius, 28, 16)
     kw = dict(color=color, alpha=alpha, linewidth=0, shade=True)
     try:  # Matplotlib >= 3.10 clips surfaces to the axes box.
         return ax.plot_surface(x, y, z, axlim_clip=True, **kw)
@@ -85,14 +92,20 @@ def as_fleet(traj):
                            vehicles=({"status": traj.status.value},), metrics={})
 
 
+def require_attributes(traj, keys, expected: str = "a fleet's Trajectory") -> None:
+    """Refuse ``traj`` if it lacks one of the attributes ``keys`` that a picture reads: one
+    line naming the first missing."""
+    for key in keys:
+        if not hasattr(traj, key):
+            raise DipolarNavError(f"traj: expected {expected}, got {type(traj).__name__} "
+                                  f"(no {key!r})")
+
+
 def _check(traj) -> None:
     """Refuse anything but a fleet's run (by the attributes its pictures read; one
     vehicle's run has them too, without a vehicle axis)."""
-    for key in ("t", "positions", "active", "separation", "separation_pair", "vehicles",
-                "metrics", "scenario"):
-        if not hasattr(traj, key):
-            raise DipolarNavError(f"traj: expected a fleet's Trajectory, got "
-                                  f"{type(traj).__name__} (no {key!r})")
+    require_attributes(traj, ("t", "positions", "active", "separation", "separation_pair",
+                              "vehicles", "metrics", "scenario"))
     if np.ndim(traj.positions) != 3:
         raise DipolarNavError(f"traj: expected a fleet's Trajectory (positions of shape "
                               f"(T, N, 3)), got one of shape {np.shape(traj.positions)}: one "

@@ -73,6 +73,7 @@ from ._scene import (
     fleet_summary,
     one_vehicle_only,
     reached_by,
+    sphere_mesh,
 )
 
 # The fleet's facts (fleet_summary, reached_by, ...) come from dipolarnav.figures._fleet,
@@ -156,15 +157,6 @@ def aircraft_glyph(position, attitude, size: float) -> np.ndarray:
     body = size * GLYPH_VERTICES
     return np.asarray(position, dtype=float)[..., None, :] + np.einsum("...ij,vj->...vi",
                                                                        rotation, body)
-
-
-def _sphere_surface(center, radius: float, n_u: int = 36, n_v: int = 18):
-    u = np.linspace(0.0, 2.0 * np.pi, n_u)
-    v = np.linspace(0.0, np.pi, n_v)
-    x = center[0] + radius * np.outer(np.cos(u), np.sin(v))
-    y = center[1] + radius * np.outer(np.sin(u), np.sin(v))
-    z = center[2] + radius * np.outer(np.ones_like(u), np.cos(v))
-    return x, y, z
 
 
 def _cone_mesh(tip, direction, length: float, radius: float, n: int = 16):
@@ -359,7 +351,7 @@ _NED_HOVER = "x %{y:.4g}, y %{x:.4g}, z %{z:.4g}"
 def _world(fig: go.Figure, world) -> None:
     """The obstacles (opaque, the figures' colours) and the translucent workspace boundary."""
     for i, o in enumerate(world.obstacles):
-        x, y, z = _sphere_surface(o.center, o.radius)
+        x, y, z = sphere_mesh(o.center, o.radius, 36, 18)
         color = _style.obstacle_color(i)
         fig.add_trace(go.Surface(
             x=y, y=x, z=z, colorscale=[[0, color], [1, color]], showscale=False, opacity=0.85,
@@ -367,7 +359,7 @@ def _world(fig: go.Figure, world) -> None:
             hovertemplate=(f"obstacle {i}: centre {np.round(o.center, 4).tolist()}, "
                            f"radius {o.radius:g}<extra></extra>"),
             lighting=dict(ambient=0.6, diffuse=0.6, specular=0.05)))
-    x, y, z = _sphere_surface(np.zeros(3), world.radius, 48, 24)
+    x, y, z = sphere_mesh(np.zeros(3), world.radius, 48, 24)
     fig.add_trace(go.Surface(x=y, y=x, z=z, colorscale=[[0, _style.WORKSPACE], [1, _style.WORKSPACE]],
                              showscale=False, opacity=0.12, name="workspace boundary",
                              showlegend=True, hoverinfo="skip"))
