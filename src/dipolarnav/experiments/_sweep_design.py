@@ -47,6 +47,7 @@ from ..scenarios._file import (
 )
 from ..scenarios._format import FORMAT, _describe, _is_number, parse_toml
 from ..scenarios._scenario import FLEET_SETTINGS, Scenario
+from ._sweep_folder import plain
 
 __all__ = ["RunInfo", "SweepDesign", "DISTRIBUTIONS", "SWEEP_KEYS"]
 
@@ -808,7 +809,7 @@ class SweepDesign:
         }
         if self.is_fleet:  # only then: the hashes of one vehicle's sweeps stay what they were
             canonical["random_fleet"] = self.random_fleet
-        text = json.dumps(_named_non_finite(canonical), separators=(",", ":"), allow_nan=False)
+        text = json.dumps(plain(canonical), separators=(",", ":"), allow_nan=False)
         return hashlib.sha256(text.encode()).hexdigest()
 
     def column_kinds(self) -> dict[str, str]:
@@ -1037,15 +1038,3 @@ def _read(path: Path) -> str:
     from ..scenarios._format import read_text_file  # a regular file, of a bounded size
 
     return read_text_file(path)
-
-
-def _named_non_finite(v: Any) -> Any:
-    """``v`` with every infinite or NaN float (the paper's ``max_speed = inf``) as the string
-    ``"float:inf"``, which JSON holds; finite values and their hashes unchanged."""
-    if isinstance(v, dict):
-        return {k: _named_non_finite(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_named_non_finite(x) for x in v]
-    if isinstance(v, float) and not math.isfinite(v):
-        return f"float:{v!r}"
-    return v

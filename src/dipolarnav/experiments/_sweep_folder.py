@@ -40,7 +40,7 @@ from typing import Any
 from .._errors import DipolarNavError
 
 __all__ = ["MANIFEST_FORMAT", "Part", "FolderLock", "atomic_write", "cannot_write",
-           "resolved_design_hash", "read_manifest", "read_log", "write_log", "append_log",
+           "plain", "resolved_design_hash", "read_manifest", "read_log", "write_log", "append_log",
            "file_sha256", "check_part", "chunk_problem", "manifest_problem", "PART", "PARTS_LOG"]
 
 MANIFEST_FORMAT = 2
@@ -131,20 +131,17 @@ def _generator_defaults(generator: Callable) -> dict[str, Any]:
             if p.kind is p.KEYWORD_ONLY and p.default is not p.empty and name not in fixed}
 
 
-def _plain(v: Any) -> Any:
-    """Sequences as lists (a generator's default ``(5.0, 20.0)`` is the file's ``[5, 20]``,
-    which the design converts to ``[5.0, 20.0]``: numbers are already of their key's kind)."""
+def plain(v: Any) -> Any:
+    """``v`` as JSON holds it, for a design's hash: keys as strings, sequences as lists (a
+    generator's default ``(5.0, 20.0)`` is the file's ``[5, 20]``, which the design converts
+    to ``[5.0, 20.0]``: numbers are already of their key's kind), and an infinite or NaN
+    float (the paper's ``max_speed = inf``) as the string ``"float:inf"`` (no string of a
+    scenario file looks like that); finite values unchanged, so that the hashes of finite
+    designs stay what they were."""
     if isinstance(v, dict):
-        return {str(k): _plain(x) for k, x in v.items()}
+        return {str(k): plain(x) for k, x in v.items()}
     if isinstance(v, list | tuple):
-        return [_plain(x) for x in v]
-    return _finite_or_named(v)
-
-
-def _finite_or_named(v: Any) -> Any:
-    """A value as JSON holds it: an infinite or NaN float (the paper's ``max_speed = inf``)
-    as the string ``"float:inf"`` (no string of a scenario file looks like that), finite
-    values unchanged, so that the hashes of finite designs stay what they were."""
+        return [plain(x) for x in v]
     if isinstance(v, float) and not math.isfinite(v):
         return f"float:{v!r}"
     return v
@@ -194,7 +191,7 @@ def resolved_design_hash(design) -> str:
                  "chunk_size": design.chunk_size, "base": base,
                  "grid": [[k, v] for k, v in design.grid.items()],
                  "random": [[k, d, a] for k, (d, a) in design.random.items()], **generators}
-    text = json.dumps(_plain(canonical), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    text = json.dumps(plain(canonical), sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
 

@@ -478,10 +478,8 @@ def _check(kind: str, path: str, v: Any, problems: list[str]) -> Any:
 
 
 def _describe(v: Any) -> str:
-    if isinstance(v, str):
-        return f"the string {v!r}"
-    if isinstance(v, bool):
-        return f"the boolean {str(v).lower()}"
+    """A TOML value as a message shows it: an array by its length, a table as a table, any
+    other value as :func:`~dipolarnav.model._limits.describe` shows it."""
     if isinstance(v, list):
         return f"an array of {len(v)}"
     if isinstance(v, dict):

@@ -491,16 +491,13 @@ class Scenario(FieldwiseEquality):
             problems.append(f"stop_at_goal: must be true or false, got {describe(self.stop_at_goal)}")
         positive = ["k", "eps", "k_u", "k_z", "duration", "time_step", "position_tolerance",
                     "level_angle", "sensing_radius", "X"]
-        if isinstance(self.k, str):
-            if self.k != AUTO:
-                problems.append(f'k: must be a positive number or "auto", got the string '
-                                f'{self.k!r}')
-            positive.remove("k")  # "auto" stays as it is
-        if isinstance(self.X, str):
-            if self.X != AUTO:
-                problems.append(f'X: must be a number in (0, 1] or "auto", got the string '
-                                f'{self.X!r}')
-            positive.remove("X")
+        for key, number in (("k", "a positive number"), ("X", "a number in (0, 1]")):
+            value = getattr(self, key)
+            if isinstance(value, str):
+                if value != AUTO:
+                    problems.append(f'{key}: must be {number} or "auto", got the string '
+                                    f'{value!r}')
+                positive.remove(key)  # "auto" stays as it is
         rules = {"k": check_exponent, "sensing_radius": check_length}
         for key in positive:
             _check(problems, key, getattr(self, key), rules.get(key, check_number))
