@@ -41,7 +41,7 @@ import numpy as np
 
 from .._errors import DipolarNavError
 from ..model._limits import check_path, check_strings, describe
-from ..results._trajectory import TEXT_METRICS, Status, Trajectory
+from ..results._trajectory import TEXT_METRICS, Status, Trajectory, jsonable
 from ._sweep_folder import atomic_write
 
 __all__ = ["SweepSummary", "summarize", "rows_from_trajectories", "wilson_interval",
@@ -329,7 +329,7 @@ class _Summary:
 
     def to_dict(self) -> dict[str, Any]:
         """The summary as JSON-able data (NaN and infinities as ``None``), what summary.json holds."""
-        return _jsonable(self.data)
+        return jsonable(self.data)
 
     def _failure_fields(self) -> list[str]:
         """The columns of failures.csv after the run's ids and parameters (keys of a failure)."""
@@ -540,20 +540,6 @@ def _aligned(rows: list[list[str]], indent: str = "  ") -> list[str]:
         cells = [r[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(r[1:], widths[1:], strict=True)]
         lines.append(indent + "  ".join(cells).rstrip())
     return lines
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, bool | np.bool_):
-        return bool(v)
-    if isinstance(v, int | np.integer):
-        return int(v)
-    if isinstance(v, float | np.floating):
-        return float(v) if math.isfinite(v) else None
-    return v
 
 
 def _rate(p: dict[str, Any]) -> str:

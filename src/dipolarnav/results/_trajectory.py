@@ -773,8 +773,8 @@ class Trajectory:
         numbers ``None``, statuses their values); a fleet's with the per-vehicle list under
         ``"vehicles"``."""
         if self.is_fleet:
-            return _jsonable({**self.metrics, "vehicles": list(self.vehicles)})
-        return _jsonable(self.metrics)
+            return jsonable({**self.metrics, "vehicles": list(self.vehicles)})
+        return jsonable(self.metrics)
 
     def to_csv(self, path: str | Path) -> Path:
         """Write :meth:`columns` as CSV (``trajectory.csv``): a header naming them, then one
@@ -1217,14 +1217,19 @@ def _fmt(value: Any) -> str:
     return _text(value)
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
+    """``value`` as JSON holds it (a run's ``summary.json``, a sweep's): dicts with string
+    keys, lists, a :class:`Status` as its value, NumPy's booleans and integers as Python's,
+    and a non-finite number as ``None``."""
     if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, Status):
         return value.value
-    if isinstance(value, np.integer):
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
         return int(value)
     if isinstance(value, float | np.floating):
         v = float(value)
