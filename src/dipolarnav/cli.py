@@ -6,6 +6,7 @@ It only parses arguments, calls the library and reports; it adds no mathematics.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import math
@@ -154,6 +155,18 @@ def _add_set_option(parser: argparse.ArgumentParser, winning_options: str = "") 
                              f"as the file is{wins})")
 
 
+def _add_progress_option(parser: argparse.ArgumentParser, when: str = "") -> None:
+    """``--progress``/``--no-progress``; ``when`` says when the default shows the bar."""
+    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                        help=f"show a progress bar on stderr (default: on a terminal{when})")
+
+
+def _progress(args: argparse.Namespace) -> bool | None:
+    """``--progress`` as given; with ``--quiet`` and neither ``--progress`` nor
+    ``--no-progress``, no bar."""
+    return False if args.quiet and args.progress is None else args.progress
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="dipolarnav", description=_DESCRIPTION,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -218,9 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "its clearance (or a quarter of its distance to the goal) in halves "
                           "(a fleet: half its room, for the whole fleet; the reference engine "
                           "never retakes a step)")
-    run.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                     help="show a progress bar on stderr (default: on a terminal, for runs of "
-                          "more than 50 000 steps)")
+    _add_progress_option(run, ", for runs of more than 50 000 steps")
     run.add_argument("--quiet", action="store_true",
                      help="print nothing but errors and the warnings that say a result may "
                           "be wrong (a given k not certified, a failed numerical check), "
@@ -312,8 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
                             "needs pip install 'dipolarnav[cluster]'")
     where.add_argument("--local-cluster", metavar="N", type=_positive_int, default=None,
                        help="start a local Dask cluster of N worker processes for the sweep")
-    swp.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                     help="show a progress bar on stderr (default: on a terminal)")
+    _add_progress_option(swp)
     swp.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
     view = sub.add_parser(
@@ -361,9 +371,7 @@ def build_parser() -> argparse.ArgumentParser:
                             "needs more, V being flatter far from the goal)")
     check.add_argument("--json", metavar="FILE", type=Path, default=None,
                        help="also write everything found as JSON to FILE")
-    check.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                       help="show a progress bar on stderr (default: on a terminal, for "
-                            "--find-k or at least 5000 starts)")
+    _add_progress_option(check, ", for --find-k or at least 5000 starts")
 
     val = sub.add_parser(
         "validate", help="check scenario or sweep files: valid, or every problem on its own line",
@@ -543,15 +551,33 @@ def _megabytes(n: int) -> str:
     return f"{n / 1e3:.3g} kB"
 
 
+@contextlib.contextmanager
+def _writing(option: str, what: str = "it"):
+    """An :class:`OSError` inside as one line naming the option that gave the path
+    (``--out DIR: cannot write there (Permission denied)``)."""
+    try:
+        yield
+    except OSError as err:
+        raise DipolarNavError(f"{option}: cannot write {what} ({err.strerror})") from None
+
+
+@contextlib.contextmanager
+def _naming(prefix: str):
+    """A library error inside with ``prefix`` before it: the option that gave the value
+    (``--animate ``, ``--plane z=0: ``)."""
+    try:
+        yield
+    except DipolarNavError as err:
+        raise DipolarNavError(f"{prefix}{err}") from None
+
+
 def _schema(args: argparse.Namespace) -> int:
     text = json_schema_text()
     if args.out is None:
         sys.stdout.write(text)
         return EXIT_OK
-    try:
+    with _writing(f"--out {args.out}"):
         args.out.write_text(text, encoding="utf-8")
-    except OSError as err:
-        raise DipolarNavError(f"--out {args.out}: cannot write it ({err.strerror})") from None
     print(f"wrote {args.out}")
     return EXIT_OK
 
@@ -680,17 +706,15 @@ def _run(args: argparse.Namespace) -> int:
         from .figures.viewer import write_html
     if args.animate is not None:
         from .figures._animation import animate
-    progress = False if args.quiet and args.progress is None else args.progress
+    progress = _progress(args)
     traj = _simulate(scenario, args, progress, fleet)
     _warn_uncertified_k(scenario, scenario.name)  # after simulate's own warnings
-    try:
+    with _writing(f"--out {out}", "the results"):
         wrote = write_run_folder(traj, out, scenario_to_toml(scenario))
         if save_figures is not None:
             wrote += save_figures(traj, out)
         if write_html is not None:
             wrote.append(Path(write_html(traj, out / VIEWER_FILE)).name)
-    except OSError as err:
-        raise DipolarNavError(f"--out {out}: cannot write the results ({err.strerror})") from None
     if animate is not None:
         _write_animation(animate, traj, args, progress)
     if not args.quiet:
@@ -771,19 +795,15 @@ def _prepare_out(out: Path, scenario: Scenario, args: argparse.Namespace) -> Non
             and _scenario_of(previous) != scenario:  # a fleet of one now written the short way
         print(f"dipolarnav: note: --out {out}: replacing the results of a different run "
               f"(its scenario.toml differs from this one's)", file=sys.stderr)
-    try:
+    with _writing(f"--out {out}", "there"):
         probe = out / ".dipolarnav-write-test"
         probe.write_text("")
         probe.unlink()
-    except OSError as err:
-        raise DipolarNavError(f"--out {out}: cannot write there ({err.strerror})") from None
     if args.animate is not None:
         from .figures._animation import check_animation_path  # Matplotlib only when wanted
 
-        try:
+        with _naming("--animate "):
             check_animation_path(args.animate)
-        except DipolarNavError as err:
-            raise DipolarNavError(f"--animate {err}") from None
 
 
 def _previous_scenario_text(out: Path) -> str | None:
@@ -804,11 +824,9 @@ def _scenario_of(text: str) -> Scenario | None:
 
 def _write_animation(animate, traj, args: argparse.Namespace, progress) -> None:
     """``run --animate``: the run's (or fleet's) animation, its errors naming the option."""
-    try:
+    with _naming("--animate "):
         animate(traj, args.animate, fps=args.fps, length=args.animation_length,
                 timing=args.animation_timing, progress=progress)
-    except DipolarNavError as err:
-        raise DipolarNavError(f"--animate {err}") from None
 
 
 def _animation_line(args: argparse.Namespace) -> str:
@@ -821,10 +839,8 @@ def _field(args: argparse.Namespace) -> int:
 
     scenario = _load(args.scenario, args.settings, command="field")
     plane = args.plane if args.plane is not None else Plane("z", float(scenario.goal.position[2]))
-    try:
+    with _naming(f"--plane {plane}: "):
         plane.check(scenario)
-    except DipolarNavError as err:
-        raise DipolarNavError(f"--plane {plane}: {err}") from None
     if args.extent is not None:
         e = args.extent
         if not all(math.isfinite(v) for v in e) or e[0] >= e[1] or e[2] >= e[3]:
@@ -853,11 +869,9 @@ def _field(args: argparse.Namespace) -> int:
         raise DipolarNavError(f"--dpi {args.dpi}: the figure would be {width:.3g} x {height:.3g} "
                               f"pixels; at most {MAX_PIXELS} along a side (--dpi "
                               f"{int(MAX_PIXELS / max(fig.get_size_inches()))} or less)")
-    try:
+    with _writing(f"--out {out}", "the figure"):
         out.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(out, dpi=args.dpi)
-    except OSError as err:
-        raise DipolarNavError(f"--out {out}: cannot write the figure ({err.strerror})") from None
     print(f"wrote {out}")  # as the other commands say what they wrote
     return EXIT_OK
 
@@ -871,10 +885,8 @@ def _view(args: argparse.Namespace) -> int:
     from .figures.viewer import write_html  # Plotly only when wanted
 
     target = args.out if args.out is not None else args.directory / VIEWER_FILE
-    try:
+    with _writing(f"--out {target}", "there"):
         path = Path(write_html(traj, target))
-    except OSError as err:
-        raise DipolarNavError(f"--out {target}: cannot write there ({err.strerror})") from None
     print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, opens offline in a browser)")
     return EXIT_OK
 
@@ -911,10 +923,8 @@ def _check(args: argparse.Namespace) -> int:
                      "(dipolarnav check SCENARIO --find-k)")
         ok = found.goal_is_only_minimum
     if args.json is not None:
-        try:
+        with _writing(f"--json {args.json}"):
             args.json.write_text(json.dumps(report, indent=2) + "\n")
-        except OSError as err:
-            raise DipolarNavError(f"--json {args.json}: cannot write it ({err.strerror})") from None
     print(text)
     return EXIT_OK if ok else EXIT_NOT_REACHED
 
@@ -962,7 +972,7 @@ def _sweep_logged(args: argparse.Namespace) -> int:
                   f"({_count(design.n_points, 'point')} x {_count(design.replicates, 'replicate')}) "
                   f"in {_count(design.n_chunks, 'chunk')} of {design.chunk_size}, into {args.out}",
                   flush=True)
-    progress = False if args.quiet and args.progress is None else args.progress
+    progress = _progress(args)
     result = run_sweep(args.design, args.out, resume=args.resume,
                        workers=args.workers, scheduler=args.scheduler,
                        local_cluster=args.local_cluster, progress=progress)
