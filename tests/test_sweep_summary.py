@@ -332,6 +332,20 @@ def test_text_report():
     assert "nan" not in text.lower()
 
 
+def test_text_alarms_of_runs_that_left_the_workspace_or_diverged():
+    """The alarm lines, word for word (written by one loop since issue 27)."""
+    outcomes = [("reached", True), ("left_workspace", True), ("diverged", True),
+                ("left_workspace", True), ("step_limit", True)]
+    lines = summarize(fabricate(outcomes), []).text().splitlines()
+    alarms = [line for line in lines if line.startswith("!! ")]
+    assert alarms == ["!! LEFT THE WORKSPACE: 2 run(s). Runs: 1, 3",
+                      "!! DIVERGED: 1 run(s). Runs: 2",
+                      "!! STEP LIMIT: 1 run(s) needed a step shorter than the integrator "
+                      "allows (stopped, not taken); see the failed runs below"]
+    assert not [line for line in summarize(fabricate(outcomes[:1]), []).text().splitlines()
+                if line.startswith("!! ")]
+
+
 def test_text_lists_first_twenty_failures_and_points_to_csv():
     outcomes = [("timeout", True)] * 25 + [("reached", True)] * 5
     s = summarize(fabricate(outcomes), [], directory="d")

@@ -412,12 +412,9 @@ class SweepSummary(_Summary):
         if coll["count"]:
             out += ["", f"!! COLLISIONS: {coll['count']} run(s) collided with an obstacle; the theory "
                         f"says none can. Runs: {_id_list(coll['runs'])}"]
-        if d["left_workspace"]["count"]:
-            out += [f"!! LEFT THE WORKSPACE: {d['left_workspace']['count']} run(s). Runs: "
-                    f"{_id_list(d['left_workspace']['runs'])}"]
-        if d["diverged"]["count"]:
-            out += [f"!! DIVERGED: {d['diverged']['count']} run(s). Runs: "
-                    f"{_id_list(d['diverged']['runs'])}"]
+        for key, alarm in (("left_workspace", "LEFT THE WORKSPACE"), ("diverged", "DIVERGED")):
+            if d[key]["count"]:
+                out += [f"!! {alarm}: {d[key]['count']} run(s). Runs: {_id_list(d[key]['runs'])}"]
         step_limits = d["status_counts"].get(Status.STEP_LIMIT.value, 0)
         if step_limits:
             out += [f"!! STEP LIMIT: {step_limits} run(s) needed a step shorter than the "

@@ -68,6 +68,7 @@ from ..scenarios._scenario import Scenario
 from . import _style
 from ._scene import (
     _check,
+    _finite,
     _last_sample,
     collision_points,
     fleet_summary,
@@ -448,11 +449,6 @@ def _time_axis(fig: go.Figure, rows: int, t0: float, top: int, **layout) -> go.F
     return fig
 
 
-def _finite_or_none(v) -> float | None:
-    v = float(v)
-    return v if math.isfinite(v) else None
-
-
 def _rounded(values, decimals: int) -> list:
     """Values rounded for the page, ``None`` where not finite (JSON has no NaN)."""
     a = np.round(np.asarray(values, dtype=float), decimals)
@@ -615,7 +611,7 @@ def plots_figure(traj: Trajectory, *, max_samples: int = 2000) -> go.Figure:
     fig.add_hline(y=0.0, line=dict(color="#999999", width=1, dash="dot"), row=2, col=1)
     for row, (_, members) in enumerate(rows, start=1):
         for key, _ in members:
-            fig.add_trace(go.Scatter(x=[float(traj.t[0])], y=[_finite_or_none(s[key][0])],
+            fig.add_trace(go.Scatter(x=[float(traj.t[0])], y=[_finite(s[key][0])],
                                      mode="markers", marker=dict(size=7, color=colors[key]),
                                      name="now", showlegend=False, hoverinfo="skip"),
                           row=row, col=1)
