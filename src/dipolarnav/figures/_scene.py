@@ -254,17 +254,20 @@ def _finite(value) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def _box(core: np.ndarray, obstacles, everything: bool = False) -> tuple[np.ndarray, float]:
-    """A cube around the points ``core``, grown to hold the obstacles near them (or all)."""
+def _box(core: np.ndarray, obstacles, everything: bool = False, *, near: float = 0.5,
+         least_span: float = 1.0, margin: float = 1.08) -> tuple[np.ndarray, float]:
+    """A cube around the points ``core``, grown to hold the obstacles near them (or all):
+    those within ``near`` times the points' span (at least ``least_span``) of their box;
+    ``(centre, half side)``, the half side ``margin`` times the box's."""
     lo, hi = core.min(axis=0), core.max(axis=0)
-    span = max(float((hi - lo).max()), 1.0)
-    near_lo, near_hi = lo - 0.5 * span, hi + 0.5 * span
+    span = max(float((hi - lo).max()), least_span)
+    near_lo, near_hi = lo - near * span, hi + near * span
     for o in obstacles:
         if everything or (np.all(o.center + o.radius >= near_lo)
                           and np.all(o.center - o.radius <= near_hi)):
             lo = np.minimum(lo, o.center - o.radius)
             hi = np.maximum(hi, o.center + o.radius)
-    return (lo + hi) / 2, float((hi - lo).max()) / 2 * 1.08
+    return (lo + hi) / 2, float((hi - lo).max()) / 2 * margin
 
 
 def bounds(traj, everything: bool = False) -> tuple[np.ndarray, float]:

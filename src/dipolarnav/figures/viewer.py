@@ -67,6 +67,7 @@ from ..model.kinematics import J1, heading
 from ..scenarios._scenario import Scenario
 from . import _style
 from ._scene import (
+    _box,
     _check,
     _finite,
     _last_sample,
@@ -324,15 +325,8 @@ def _core(traj, scenario) -> np.ndarray:
 def _boxes(traj, scenario) -> dict[str, tuple[np.ndarray, float]]:
     """Cubes (centre, half side) for the two views: the paths and the obstacles near them, and
     the whole workspace."""
-    core = _core(traj, scenario)
-    lo, hi = core.min(axis=0), core.max(axis=0)
-    span = max(float((hi - lo).max()), 1e-6 * scenario.world.radius, 1e-9)
-    near_lo, near_hi = lo - 0.25 * span, hi + 0.25 * span
-    for o in scenario.world.obstacles:
-        if np.all(o.center + o.radius >= near_lo) and np.all(o.center - o.radius <= near_hi):
-            lo = np.minimum(lo, o.center - o.radius)
-            hi = np.maximum(hi, o.center + o.radius)
-    path_box = ((lo + hi) / 2, float((hi - lo).max()) / 2 * 1.1)
+    path_box = _box(_core(traj, scenario), scenario.world.obstacles, near=0.25,
+                    least_span=max(1e-6 * scenario.world.radius, 1e-9), margin=1.1)
     return {"path": path_box, "workspace": (np.zeros(3), scenario.world.radius * 1.02)}
 
 
