@@ -18,11 +18,12 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from _sweeps import read_results
 
 import dipolarnav as dn
 from dipolarnav import cli, worlds
 from dipolarnav.experiments import _sweep as dn_sweep
-from dipolarnav.experiments._sweep import _read_results, run_sweep
+from dipolarnav.experiments._sweep import run_sweep
 from dipolarnav.experiments._sweep_design import SweepDesign
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,7 +84,7 @@ def small_reference(tmp_path_factory):
     folder = tmp_path_factory.mktemp("small")
     design = SweepDesign.from_text(SMALL, source="small.toml")
     run_sweep(design, folder / "out", workers=2, progress=False)
-    return design, _read_results(folder / "out")
+    return design, read_results(folder / "out")
 
 
 # -- the design ----------------------------------------------------------------------------
@@ -323,7 +324,7 @@ def test_small_sweep_end_to_end_via_the_cli(tmp_path, small_reference):
         assert entry["sha256"] == hashlib.sha256(part.read_bytes()).hexdigest()
         assert (entry["first_run"], entry["n_runs"]) == (5 * entry["chunk"], (5, 5, 2)[entry["chunk"]])
     assert [pq.read_metadata(out / "results" / p).num_rows for p in parts] == [5, 5, 2]
-    table = _read_results(out)
+    table = read_results(out)
     assert table["run"].to_pylist() == list(range(12))  # one row per run, none twice
     metrics = list(dn.simulate(design.scenario_for(0)).metrics)
     assert table.column_names == ["run", "point", "replicate", "seed", "field.k", "field.eps",
@@ -424,11 +425,11 @@ def test_resume_after_ctrl_c_recomputes_and_duplicates_nothing(tmp_path):
     after = _snapshot(out / "results")
     assert {n: after[n] for n in before} == before  # finished chunks untouched
     assert len(after) == 10
-    table = _read_results(out)
+    table = read_results(out)
     assert table["run"].to_pylist() == list(range(100))
     reference = tmp_path / "reference"
     run_sweep(SweepDesign.from_file(path), reference, workers=2, progress=False)
-    assert without_wall_time(table).equals(without_wall_time(_read_results(reference)))
+    assert without_wall_time(table).equals(without_wall_time(read_results(reference)))
 
 
 def test_resume_reruns_only_missing_parts_and_may_omit_the_file(tmp_path, small_reference):
@@ -444,7 +445,7 @@ def test_resume_reruns_only_missing_parts_and_may_omit_the_file(tmp_path, small_
     assert result.chunks_written == [1] and counts == [(5, 5)]
     assert {n: v for n, v in _snapshot(out / "results").items() if n in before} == before
     assert not (out / "results" / ".part-000001.123.tmp").exists()
-    assert without_wall_time(_read_results(out)).equals(without_wall_time(reference))
+    assert without_wall_time(read_results(out)).equals(without_wall_time(reference))
 
 
 def test_text_metrics_are_text_in_every_part(tmp_path):
@@ -528,7 +529,7 @@ def test_a_folder_written_before_the_row_keys_resumes_and_summarizes(tmp_path, m
     with pytest.raises(dn.SweepInterrupted) as err:
         run_sweep(design, out, workers=1, progress=stop)
     written = err.value.result.runs_written
-    assert 5 <= written < 12 and "contact" not in _read_results(out).column_names
+    assert 5 <= written < 12 and "contact" not in read_results(out).column_names
     monkeypatch.setattr(dn_sweep, "_vehicle_columns", vehicle_columns)
     result = run_sweep(None, out, resume=True, progress=False)
     assert result.completed and result.runs_computed == 12 - written
@@ -578,7 +579,7 @@ def test_the_summary_is_written_with_the_manifest_parameters(tmp_path, monkeypat
     # the sweep module's own.
     monkeypatch.setattr(dn_sweep, "load_results",
                         lambda directory: calls.append(("load", Path(directory)))
-                        or _read_results(directory))
+                        or read_results(directory))
 
     def summarize(table, parameters, *, directory=None):
         calls.append(("summarize", table.num_rows, parameters, directory))
@@ -598,7 +599,7 @@ def test_run_from_sweep_reproduces_a_recorded_run_from_the_folder_alone(tmp_path
     path = write(tmp_path, SMALL.replace('scenario = "paper"', 'scenario = "base.toml"'))
     out = tmp_path / "sweep-out"
     assert cli.main(["sweep", str(path), "--out", str(out), "--quiet"]) == 0
-    recorded = _read_results(out).to_pylist()[9]
+    recorded = read_results(out).to_pylist()[9]
     path.unlink()
     (tmp_path / "base.toml").unlink()  # DIR alone must suffice
     run_dir = tmp_path / "run9"
@@ -665,7 +666,7 @@ def test_dask_results_equal_the_local_run(tmp_path, cluster, small_reference):
     design, reference = small_reference
     result = run_sweep(design, tmp_path / "out", scheduler=local.scheduler_address, progress=False)
     assert result.completed and result.runs_computed == 12
-    assert without_wall_time(_read_results(tmp_path / "out")).equals(without_wall_time(reference))
+    assert without_wall_time(read_results(tmp_path / "out")).equals(without_wall_time(reference))
 
 
 def test_a_killed_dask_worker_loses_and_duplicates_nothing(tmp_path, cluster):
@@ -683,10 +684,10 @@ def test_a_killed_dask_worker_loses_and_duplicates_nothing(tmp_path, cluster):
                        progress=kill_one_worker)
     assert killed and killed[0][1] < 100, "the worker should die mid-sweep"
     assert result.completed and result.runs_computed == 100
-    table = _read_results(tmp_path / "dask")
+    table = read_results(tmp_path / "dask")
     assert table["run"].to_pylist() == list(range(100))
     run_sweep(design, tmp_path / "local", workers=2, progress=False)
-    assert without_wall_time(table).equals(without_wall_time(_read_results(tmp_path / "local")))
+    assert without_wall_time(table).equals(without_wall_time(read_results(tmp_path / "local")))
     client.wait_for_workers(2, timeout=30)  # the nanny restarted it
 
 
@@ -700,7 +701,7 @@ def test_local_cluster_option_via_the_cli(tmp_path, small_reference):
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout == ""
-    assert without_wall_time(_read_results(out)).equals(without_wall_time(reference))
+    assert without_wall_time(read_results(out)).equals(without_wall_time(reference))
 
 
 
@@ -896,7 +897,7 @@ def test_a_dask_cluster_killed_again_and_again_stops_with_one_line(tmp_path):
     result = run_sweep(None, tmp_path / "out", resume=True, workers=2, progress=False,
                        summarize=False)
     assert result.completed
-    assert _read_results(tmp_path / "out")["run"].to_pylist() == list(range(100))
+    assert read_results(tmp_path / "out")["run"].to_pylist() == list(range(100))
 
 
 def test_a_worker_killed_while_the_cluster_starts_is_one_line(tmp_path):
@@ -915,7 +916,7 @@ def test_dask_warnings_are_quiet_under_quiet(tmp_path, small_reference):
                                                 quiet=True, kills=1)
     assert made and code == 0, err
     assert stdout == "" and err == "", err
-    assert _read_results(tmp_path / "out")["run"].to_pylist() == list(range(40))
+    assert read_results(tmp_path / "out")["run"].to_pylist() == list(range(40))
 
 
 @pytest.mark.parametrize("quiet", [False, True])

@@ -18,12 +18,13 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
+from _sweeps import read_results
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import dipolarnav.experiments._sweep as sweep_module
 from dipolarnav import cli
-from dipolarnav.experiments._sweep import _read_results, load_results, run_sweep
+from dipolarnav.experiments._sweep import load_results, run_sweep
 from dipolarnav.experiments._sweep_design import SweepDesign
 
 TINY = """\
@@ -55,7 +56,7 @@ def reference(tmp_path_factory):
     root = tmp_path_factory.mktemp("tiny")
     (root / "tiny.toml").write_text(TINY)
     run_sweep(root / "tiny.toml", root / "out", workers=2, progress=False, summarize=False)
-    return root / "out", no_wall_time(_read_results(root / "out"))
+    return root / "out", no_wall_time(read_results(root / "out"))
 
 
 @pytest.fixture
@@ -98,7 +99,7 @@ def test_damaged_parts_are_named_at_once_and_recomputed_on_resume(folder, refere
         assert word in line and "computed again" in line
     assert "Traceback" not in captured.err
     assert "ran 8 runs" in captured.out and "8 were already written" in captured.out
-    assert no_wall_time(_read_results(out)).equals(reference[1])
+    assert no_wall_time(read_results(out)).equals(reference[1])
 
 
 def test_a_sample_of_single_bit_flips_is_always_detected(folder, reference):
@@ -113,7 +114,7 @@ def test_a_sample_of_single_bit_flips_is_always_detected(folder, reference):
         assert result.runs_computed == 2, f"bit {bit} was not detected"
         assert len(result.notes) == 1 and "part-000004.parquet" in result.notes[0]
         original = part(out, 4).read_bytes()  # recomputed (its wall_time differs)
-    assert no_wall_time(_read_results(out)).equals(reference[1])
+    assert no_wall_time(read_results(out)).equals(reference[1])
 
 
 def test_the_summary_names_every_unreadable_part_at_once(folder):
@@ -151,7 +152,7 @@ def test_a_part_copied_over_another_is_recomputed(folder, reference):
     shutil.copy(part(out, 1), part(out, 2))  # runs 2-3 where runs 4-5 belong
     result = run_sweep(path, out, resume=True, progress=False, summarize=False)
     assert result.runs_computed == 2 and result.chunks_written == [2]
-    assert no_wall_time(_read_results(out)).equals(reference[1])
+    assert no_wall_time(read_results(out)).equals(reference[1])
 
 
 def _as_format_1(out: Path) -> None:
@@ -500,7 +501,7 @@ def test_load_results_refuses_a_doctored_commit_log_as_resume_does(folder, chunk
         load_results(out)
     assert why in str(caught.value)
     with pytest.raises(sweep_module.DipolarNavError):
-        _read_results(out)
+        read_results(out)
 
 
 @pytest.mark.parametrize("key, value", [("n_runs", 200), ("n_runs", 10**12), ("chunk_size", 10),

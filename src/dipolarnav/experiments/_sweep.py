@@ -236,26 +236,6 @@ def _dask_chunk(payload: tuple[str, str, str], chunk: int) -> pa.Table:
     return chunk_table(_design_from_texts(*payload), chunk, workers=1)
 
 
-def _read_results(directory: str | Path) -> pa.Table:
-    """The runs of the parts ``directory`` committed, concatenated and sorted by run (an
-    empty table if none).
-
-    Raises
-    ------
-    DipolarNavError
-        If committed parts are not as committed (all of them named).
-    """
-    directory = Path(directory)
-    design = checked_design(directory)
-    tables, problems, _ = read_committed(directory / "results", design)
-    if problems:
-        raise DipolarNavError("\n".join(problems))
-    if not tables:
-        return pa.table({})
-    return pa.concat_tables(_null_columns_typed(tables),
-                            promote_options="permissive").sort_by("run")
-
-
 def _null_columns_typed(tables: list[pa.Table]) -> list[pa.Table]:
     """The parts with each column of nulls typed as the parts that have values in it give
     it: a part written before text metrics were string in every part (a chunk where every
