@@ -45,7 +45,7 @@ from ..scenarios._file import (
     parse_scenario,
     scenario_to_data,
 )
-from ..scenarios._format import FORMAT, _describe, _is_number, parse_toml
+from ..scenarios._format import FORMAT, _describe, _is_number, _key_text, parse_toml
 from ..scenarios._scenario import FLEET_SETTINGS, Scenario
 from ._sweep_folder import plain
 
@@ -255,7 +255,7 @@ def data_to_toml_text(data: dict[str, Any]) -> str:
     to the same contents, integers as integers: top-level values, then each table, its
     arrays of tables as ``[[table.key]]``, then the top-level arrays of tables."""
     def entries(table: dict[str, Any], inline: bool = True) -> list[str]:
-        return [f"{_toml_key(k)} = {toml_value(v)}" for k, v in table.items()
+        return [f"{_key_text(k)} = {toml_value(v)}" for k, v in table.items()
                 if not _is_table_array(v) and (inline or not isinstance(v, dict))]
 
     def table_arrays(prefix: str, table: dict[str, Any]) -> list[str]:
@@ -263,20 +263,16 @@ def data_to_toml_text(data: dict[str, Any]) -> str:
         for key, items in table.items():
             if _is_table_array(items):
                 for item in items:
-                    out += ["", f"[[{prefix}{_toml_key(key)}]]", *entries(item)]
+                    out += ["", f"[[{prefix}{_key_text(key)}]]", *entries(item)]
         return out
 
     lines = entries(data, inline=False)
     for key, table in data.items():
         if isinstance(table, dict):
-            lines += ["", f"[{_toml_key(key)}]", *entries(table)]
-            lines += table_arrays(f"{_toml_key(key)}.", table)
+            lines += ["", f"[{_key_text(key)}]", *entries(table)]
+            lines += table_arrays(f"{_key_text(key)}.", table)
     lines += table_arrays("", data)
     return "\n".join(lines) + "\n"
-
-
-def _toml_key(key: str) -> str:
-    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
 
 
 @dataclass(frozen=True)
