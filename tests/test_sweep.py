@@ -175,6 +175,11 @@ BAD_DESIGNS = [
     ('name = "x"\n[random_start]\nclearance = "far"', "random_start.clearance: must be a finite number"),
     ('name = "x"\n[random_world]\n[grid]\n"world.radius" = [100.0]', 'grid."world.radius": the world '
                                                                       'is random'),
+    ('name = "x"\n[random_world]\n[set]\n"world.radius" = 100.0',
+     'set."world.radius": the world is random ([random_world]); use the random_world.* keywords'),
+    ('name = "x"\n[random_start]\n[grid]\n"start.position" = [[1.0, 2.0, 3.0]]',
+     'grid."start.position": the start is random ([random_start]); use the random_start.* '
+     'keywords'),
     ('name = "x"\n[grid]\n"field.k" = [4, -1]', 'grid."field.k"[1]: must be positive, got -1'),
     ('name = "x"\n[random]\n"field.k" = {uniform = [-2.0, -1.0]}',
      'random."field.k".uniform[0]: must be positive, got -2'),

@@ -601,32 +601,23 @@ class SweepDesign:
                 problems.append(f"{where}: also given in [{table}] as {key} = "
                                 f"{_describe(getattr(self, table)[key])}; give it in one place")
                 return False
-        elif self.is_fleet:
+        else:
             try:
-                check_key_path(path, listed=True)
+                check_key_path(path, listed=self.is_fleet)
             except ScenarioError as err:
                 problems.append(f"{where}: {err.problems[0].partition(': ')[2]}")
                 return False
-            if path == "fleet.seed" and self.random_fleet:
+            if self.is_fleet and path == "fleet.seed" and self.random_fleet:
                 problems.append(f"{where}: the fleet is random ([random_fleet]): each "
                                 f"replicate's fleet.seed is the replicate's seed")
                 return False
-        else:
-            try:
-                check_key_path(path)
-            except ScenarioError as err:
-                problems.append(f"{where}: {err.problems[0].partition(': ')[2]}")
-                return False
-            if path in FLEET_SETTINGS and not where.startswith("set."):
+            if not self.is_fleet and path in FLEET_SETTINGS and not where.startswith("set."):
                 problems.append(f"{where}: {_IDLE_FLEET_SETTING}")
                 return False
-            if table == "world" and self.random_world is not None:
-                problems.append(f"{where}: the world is random ([random_world]); use the "
-                                f"random_world.* keywords")
-                return False
-            if table == "start" and self.random_start is not None:
-                problems.append(f"{where}: the start is random ([random_start]); use the "
-                                f"random_start.* keywords")
+            random = f"random_{table}"
+            if not self.is_fleet and table in ("world", "start") and getattr(self, random) is not None:
+                problems.append(f"{where}: the {table} is random ([{random}]); use the "
+                                f"{random}.* keywords")
                 return False
         if path in seen:
             problems.append(f"{where}: also in [{seen[path]}]; a key path may appear in only one "
