@@ -739,9 +739,7 @@ class SweepDesign:
 
             data = read_scenario_data(self._base_path(base_dir))
             return self._parse_base(data, f"{self.source}: scenario"), data
-        path = Path(spec)
-        if not path.is_absolute() and base_dir is not None:
-            path = base_dir / path
+        path = self._base_path(base_dir)
         if path.suffix.lower() != ".toml" and not path.exists():
             raise ScenarioError(f"{self.source}: scenario: {spec!r} is not a built-in scenario "
                                 f"({', '.join(scenarios.NAMES)}) nor a .toml file")
@@ -861,7 +859,7 @@ class SweepDesign:
             if self._random_scenario_keys or info.point not in self._point_cache:
                 overrides = [(p, v) for p, v in values.items()
                              if not p.startswith(tuple(_GENERATORS))]
-                scenario = parse_scenario(apply_overrides(self._base_data, overrides), source="")
+                scenario = self._build(overrides)
                 if not self._random_scenario_keys:
                     self._point_cache[info.point] = scenario
             else:
