@@ -470,23 +470,17 @@ class Scenario(FieldwiseEquality):
             object.__setattr__(self, key, value)
         object.__setattr__(self, "vehicles", vehicles)
 
-        try:
-            kp = check_gains(self.k_phi, "k_phi")
-        except DipolarNavError as err:
-            problems.append(str(err))
-            kp = (1.0, 1.0, 1.0)
-        object.__setattr__(self, "k_phi", kp)
+        object.__setattr__(self, "k_phi",
+                           _rule(problems, check_gains, self.k_phi, "k_phi") or (1.0, 1.0, 1.0))
         if self.max_rates is not None:
-            try:
-                object.__setattr__(self, "max_rates", check_gains(self.max_rates, "max_rates"))
-            except DipolarNavError as err:
-                problems.append(str(err))
+            rates = _rule(problems, check_gains, self.max_rates, "max_rates")
+            object.__setattr__(self, "max_rates", self.max_rates if rates is None else rates)
         if not isinstance(self.law, str) or self.law not in LAWS:
             problems.append(f"law: must be one of {', '.join(map(repr, LAWS))}, got {shown(self.law)}")
         if check_speed_bound(self, problems):
-            _check(problems, "max_speed", self.max_speed, check_number)
+            _rule(problems, check_number, self.max_speed, "max_speed")
         if self.approach_rate is not None:
-            _check(problems, "approach_rate", self.approach_rate, _non_negative)
+            _rule(problems, _non_negative, self.approach_rate, "approach_rate")
         if not isinstance(self.stop_at_goal, bool | np.bool_):
             problems.append(f"stop_at_goal: must be true or false, got {describe(self.stop_at_goal)}")
         positive = ["k", "eps", "k_u", "k_z", "duration", "time_step", "position_tolerance",
@@ -500,23 +494,22 @@ class Scenario(FieldwiseEquality):
                 positive.remove(key)  # "auto" stays as it is
         rules = {"k": check_exponent, "sensing_radius": check_length}
         for key in positive:
-            _check(problems, key, getattr(self, key), rules.get(key, check_number))
+            _rule(problems, rules.get(key, check_number), getattr(self, key), key)
         non_negative = ["stall_window", "stall_tolerance", "k_l"]
         if self.Y is not None:
             non_negative.append("Y")
         for key in non_negative:
-            _check(problems, key, getattr(self, key), _non_negative)
+            _rule(problems, _non_negative, getattr(self, key), key)
         if self.heading_tolerance is not None:
-            _check(problems, "heading_tolerance", self.heading_tolerance, check_number)
+            _rule(problems, check_number, self.heading_tolerance, "heading_tolerance")
             if len(vehicles) > 1:
                 problems.append("heading_tolerance: a fleet has none (a fleet's arrival is by "
                                 "position)")
-        if not isinstance(self.field_kind, str) or self.field_kind not in FIELD_KINDS:
-            problems.append(f"field_kind: must be one of {', '.join(map(repr, FIELD_KINDS))}, "
-                            f"got {shown(self.field_kind)}")
-        if not isinstance(self.coordination, str) or self.coordination not in COORDINATIONS:
-            problems.append(f"coordination: must be one of "
-                            f"{', '.join(map(repr, COORDINATIONS))}, got {shown(self.coordination)}")
+        for key, choices in (("field_kind", FIELD_KINDS), ("coordination", COORDINATIONS)):
+            value = getattr(self, key)
+            if not isinstance(value, str) or value not in choices:
+                problems.append(f"{key}: must be one of {', '.join(map(repr, choices))}, got "
+                                f"{shown(value)}")
         _check_label(problems, self.name, self.description)
         if problems:
             raise ScenarioError(problems)
@@ -996,14 +989,6 @@ def check_speed_bound(scenario: object, problems: list[str]) -> bool:
                             f'string {shown(scenario.max_speed)}')
         return False
     return scenario.max_speed is not None
-
-
-def _check(problems: list[str], key: str, value: object, rule) -> None:
-    """Apply one of the shared rules (:mod:`dipolarnav.model._limits`), collecting its line."""
-    try:
-        rule(value, key)
-    except DipolarNavError as err:
-        problems.append(str(err))
 
 
 def _check_label(problems: list[str], name: object, description: object) -> None:
