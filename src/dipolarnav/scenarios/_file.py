@@ -48,7 +48,6 @@ from ._format import (
     _file_key,
     _key_text,
     _read_table,
-    _rule,
     _table,
     _table_schema,
     _unknown,
@@ -63,7 +62,7 @@ from ._format import (
     read_text_file,
     with_settings,
 )
-from ._scenario import AUTO, MAX_VEHICLES, STALL_TOLERANCE, Scenario, Vehicle, set_fleet_settings
+from ._scenario import AUTO, MAX_VEHICLES, STALL_TOLERANCE, Scenario, Vehicle, _rule, set_fleet_settings
 
 __all__ = [
     "apply_overrides", "check_key_path", "fleet_key_paths", "fleet_to_data", "fleet_to_toml",

@@ -541,13 +541,6 @@ def _read_table(table: dict, keys: dict[str, Key], prefix: str,
     return values
 
 
-def _rule(problems: list[str], rule, value: Any, path: str, **options) -> None:
-    try:
-        rule(value, path, **options)
-    except DipolarNavError as err:
-        problems.append(str(err))
-
-
 def _file_key(problem: str, file_keys: dict[str, str]) -> str:
     """A class's line (``k_u: must be ...``) named by the file's key path
     (``controller.k_u: must be ...``), by ``file_keys``: attribute -> key path."""
