@@ -32,7 +32,7 @@ from .._errors import DipolarNavError, ScenarioError
 from ..laws import LAWS, LEVEL_ANGLE
 from ..model._limits import check_number, check_strings, describe
 from ._fleet_generators import LAYOUTS
-from ._scenario import AUTO, COORDINATIONS, FIELD_KINDS, FLEET_AUTO_K
+from ._scenario import AUTO, COORDINATIONS, FIELD_KINDS, FLEET_AUTO_K, _rule
 
 __all__ = [
     "FLEET_FORMAT", "FORMAT", "GENERATORS", "GENERATOR_FORMATS", "KEYS", "OBSTACLE_FORMAT",
@@ -451,11 +451,8 @@ def _check(kind: str, path: str, v: Any, problems: list[str]) -> Any:
         if not _is_number(v):
             problems.append(f"{path}: must be a number, got {_describe(v)}{_angle_hint(path, v)}")
             return None
-        try:
-            return check_number(v, path, bound="")
-        except DipolarNavError as err:  # infinite, NaN, or an integer beyond any float
-            problems.append(str(err))
-            return None
+        # None, and its line, for an infinite, NaN, or an integer beyond any float
+        return _rule(problems, check_number, v, path, bound="")
     if kind == "vector3" or (kind == "number_or_vector3" and not _is_number(v)):
         if isinstance(v, list) and len(v) == 3 and not all(_is_number(x) for x in v):
             i = next(i for i, x in enumerate(v) if not _is_number(x))
