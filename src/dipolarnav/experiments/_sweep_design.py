@@ -45,8 +45,9 @@ from ..scenarios._file import (
     parse_scenario,
     scenario_to_data,
 )
-from ..scenarios._format import FORMAT, _describe, _is_number, parse_toml
+from ..scenarios._format import FORMAT, _describe, _is_number, _key_text, parse_toml
 from ..scenarios._scenario import FLEET_SETTINGS, Scenario
+from ._sweep_folder import plain
 
 __all__ = ["RunInfo", "SweepDesign", "DISTRIBUTIONS", "SWEEP_KEYS"]
 
@@ -254,7 +255,7 @@ def data_to_toml_text(data: dict[str, Any]) -> str:
     to the same contents, integers as integers: top-level values, then each table, its
     arrays of tables as ``[[table.key]]``, then the top-level arrays of tables."""
     def entries(table: dict[str, Any], inline: bool = True) -> list[str]:
-        return [f"{_toml_key(k)} = {toml_value(v)}" for k, v in table.items()
+        return [f"{_key_text(k)} = {toml_value(v)}" for k, v in table.items()
                 if not _is_table_array(v) and (inline or not isinstance(v, dict))]
 
     def table_arrays(prefix: str, table: dict[str, Any]) -> list[str]:
@@ -262,20 +263,16 @@ def data_to_toml_text(data: dict[str, Any]) -> str:
         for key, items in table.items():
             if _is_table_array(items):
                 for item in items:
-                    out += ["", f"[[{prefix}{_toml_key(key)}]]", *entries(item)]
+                    out += ["", f"[[{prefix}{_key_text(key)}]]", *entries(item)]
         return out
 
     lines = entries(data, inline=False)
     for key, table in data.items():
         if isinstance(table, dict):
-            lines += ["", f"[{_toml_key(key)}]", *entries(table)]
-            lines += table_arrays(f"{_toml_key(key)}.", table)
+            lines += ["", f"[{_key_text(key)}]", *entries(table)]
+            lines += table_arrays(f"{_key_text(key)}.", table)
     lines += table_arrays("", data)
     return "\n".join(lines) + "\n"
-
-
-def _toml_key(key: str) -> str:
-    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
 
 
 @dataclass(frozen=True)
@@ -604,32 +601,23 @@ class SweepDesign:
                 problems.append(f"{where}: also given in [{table}] as {key} = "
                                 f"{_describe(getattr(self, table)[key])}; give it in one place")
                 return False
-        elif self.is_fleet:
+        else:
             try:
-                check_key_path(path, listed=True)
+                check_key_path(path, listed=self.is_fleet)
             except ScenarioError as err:
                 problems.append(f"{where}: {err.problems[0].partition(': ')[2]}")
                 return False
-            if path == "fleet.seed" and self.random_fleet:
+            if self.is_fleet and path == "fleet.seed" and self.random_fleet:
                 problems.append(f"{where}: the fleet is random ([random_fleet]): each "
                                 f"replicate's fleet.seed is the replicate's seed")
                 return False
-        else:
-            try:
-                check_key_path(path)
-            except ScenarioError as err:
-                problems.append(f"{where}: {err.problems[0].partition(': ')[2]}")
-                return False
-            if path in FLEET_SETTINGS and not where.startswith("set."):
+            if not self.is_fleet and path in FLEET_SETTINGS and not where.startswith("set."):
                 problems.append(f"{where}: {_IDLE_FLEET_SETTING}")
                 return False
-            if table == "world" and self.random_world is not None:
-                problems.append(f"{where}: the world is random ([random_world]); use the "
-                                f"random_world.* keywords")
-                return False
-            if table == "start" and self.random_start is not None:
-                problems.append(f"{where}: the start is random ([random_start]); use the "
-                                f"random_start.* keywords")
+            random = f"random_{table}"
+            if not self.is_fleet and table in ("world", "start") and getattr(self, random) is not None:
+                problems.append(f"{where}: the {table} is random ([{random}]); use the "
+                                f"{random}.* keywords")
                 return False
         if path in seen:
             problems.append(f"{where}: also in [{seen[path]}]; a key path may appear in only one "
@@ -751,9 +739,7 @@ class SweepDesign:
 
             data = read_scenario_data(self._base_path(base_dir))
             return self._parse_base(data, f"{self.source}: scenario"), data
-        path = Path(spec)
-        if not path.is_absolute() and base_dir is not None:
-            path = base_dir / path
+        path = self._base_path(base_dir)
         if path.suffix.lower() != ".toml" and not path.exists():
             raise ScenarioError(f"{self.source}: scenario: {spec!r} is not a built-in scenario "
                                 f"({', '.join(scenarios.NAMES)}) nor a .toml file")
@@ -808,7 +794,7 @@ class SweepDesign:
         }
         if self.is_fleet:  # only then: the hashes of one vehicle's sweeps stay what they were
             canonical["random_fleet"] = self.random_fleet
-        text = json.dumps(_named_non_finite(canonical), separators=(",", ":"), allow_nan=False)
+        text = json.dumps(plain(canonical), separators=(",", ":"), allow_nan=False)
         return hashlib.sha256(text.encode()).hexdigest()
 
     def column_kinds(self) -> dict[str, str]:
@@ -873,7 +859,7 @@ class SweepDesign:
             if self._random_scenario_keys or info.point not in self._point_cache:
                 overrides = [(p, v) for p, v in values.items()
                              if not p.startswith(tuple(_GENERATORS))]
-                scenario = parse_scenario(apply_overrides(self._base_data, overrides), source="")
+                scenario = self._build(overrides)
                 if not self._random_scenario_keys:
                     self._point_cache[info.point] = scenario
             else:
@@ -1037,15 +1023,3 @@ def _read(path: Path) -> str:
     from ..scenarios._format import read_text_file  # a regular file, of a bounded size
 
     return read_text_file(path)
-
-
-def _named_non_finite(v: Any) -> Any:
-    """``v`` with every infinite or NaN float (the paper's ``max_speed = inf``) as the string
-    ``"float:inf"``, which JSON holds; finite values and their hashes unchanged."""
-    if isinstance(v, dict):
-        return {k: _named_non_finite(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_named_non_finite(x) for x in v]
-    if isinstance(v, float) and not math.isfinite(v):
-        return f"float:{v!r}"
-    return v

@@ -67,12 +67,15 @@ from ..model.kinematics import J1, heading
 from ..scenarios._scenario import Scenario
 from . import _style
 from ._scene import (
+    _box,
     _check,
+    _finite,
     _last_sample,
     collision_points,
     fleet_summary,
     one_vehicle_only,
     reached_by,
+    sphere_mesh,
 )
 
 # The fleet's facts (fleet_summary, reached_by, ...) come from dipolarnav.figures._fleet,
@@ -156,15 +159,6 @@ def aircraft_glyph(position, attitude, size: float) -> np.ndarray:
     body = size * GLYPH_VERTICES
     return np.asarray(position, dtype=float)[..., None, :] + np.einsum("...ij,vj->...vi",
                                                                        rotation, body)
-
-
-def _sphere_surface(center, radius: float, n_u: int = 36, n_v: int = 18):
-    u = np.linspace(0.0, 2.0 * np.pi, n_u)
-    v = np.linspace(0.0, np.pi, n_v)
-    x = center[0] + radius * np.outer(np.cos(u), np.sin(v))
-    y = center[1] + radius * np.outer(np.sin(u), np.sin(v))
-    z = center[2] + radius * np.outer(np.ones_like(u), np.cos(v))
-    return x, y, z
 
 
 def _cone_mesh(tip, direction, length: float, radius: float, n: int = 16):
@@ -331,15 +325,8 @@ def _core(traj, scenario) -> np.ndarray:
 def _boxes(traj, scenario) -> dict[str, tuple[np.ndarray, float]]:
     """Cubes (centre, half side) for the two views: the paths and the obstacles near them, and
     the whole workspace."""
-    core = _core(traj, scenario)
-    lo, hi = core.min(axis=0), core.max(axis=0)
-    span = max(float((hi - lo).max()), 1e-6 * scenario.world.radius, 1e-9)
-    near_lo, near_hi = lo - 0.25 * span, hi + 0.25 * span
-    for o in scenario.world.obstacles:
-        if np.all(o.center + o.radius >= near_lo) and np.all(o.center - o.radius <= near_hi):
-            lo = np.minimum(lo, o.center - o.radius)
-            hi = np.maximum(hi, o.center + o.radius)
-    path_box = ((lo + hi) / 2, float((hi - lo).max()) / 2 * 1.1)
+    path_box = _box(_core(traj, scenario), scenario.world.obstacles, near=0.25,
+                    least_span=max(1e-6 * scenario.world.radius, 1e-9), margin=1.1)
     return {"path": path_box, "workspace": (np.zeros(3), scenario.world.radius * 1.02)}
 
 
@@ -359,7 +346,7 @@ _NED_HOVER = "x %{y:.4g}, y %{x:.4g}, z %{z:.4g}"
 def _world(fig: go.Figure, world) -> None:
     """The obstacles (opaque, the figures' colours) and the translucent workspace boundary."""
     for i, o in enumerate(world.obstacles):
-        x, y, z = _sphere_surface(o.center, o.radius)
+        x, y, z = sphere_mesh(o.center, o.radius, 36, 18)
         color = _style.obstacle_color(i)
         fig.add_trace(go.Surface(
             x=y, y=x, z=z, colorscale=[[0, color], [1, color]], showscale=False, opacity=0.85,
@@ -367,7 +354,7 @@ def _world(fig: go.Figure, world) -> None:
             hovertemplate=(f"obstacle {i}: centre {np.round(o.center, 4).tolist()}, "
                            f"radius {o.radius:g}<extra></extra>"),
             lighting=dict(ambient=0.6, diffuse=0.6, specular=0.05)))
-    x, y, z = _sphere_surface(np.zeros(3), world.radius, 48, 24)
+    x, y, z = sphere_mesh(np.zeros(3), world.radius, 48, 24)
     fig.add_trace(go.Surface(x=y, y=x, z=z, colorscale=[[0, _style.WORKSPACE], [1, _style.WORKSPACE]],
                              showscale=False, opacity=0.12, name="workspace boundary",
                              showlegend=True, hoverinfo="skip"))
@@ -454,11 +441,6 @@ def _time_axis(fig: go.Figure, rows: int, t0: float, top: int, **layout) -> go.F
                       legend=dict(orientation="h", x=0.0, xanchor="left", y=1.0,
                                   yanchor="bottom", font=dict(size=11)), **layout)
     return fig
-
-
-def _finite_or_none(v) -> float | None:
-    v = float(v)
-    return v if math.isfinite(v) else None
 
 
 def _rounded(values, decimals: int) -> list:
@@ -623,7 +605,7 @@ def plots_figure(traj: Trajectory, *, max_samples: int = 2000) -> go.Figure:
     fig.add_hline(y=0.0, line=dict(color="#999999", width=1, dash="dot"), row=2, col=1)
     for row, (_, members) in enumerate(rows, start=1):
         for key, _ in members:
-            fig.add_trace(go.Scatter(x=[float(traj.t[0])], y=[_finite_or_none(s[key][0])],
+            fig.add_trace(go.Scatter(x=[float(traj.t[0])], y=[_finite(s[key][0])],
                                      mode="markers", marker=dict(size=7, color=colors[key]),
                                      name="now", showlegend=False, hoverinfo="skip"),
                           row=row, col=1)

@@ -32,7 +32,7 @@ from .._errors import DipolarNavError, ScenarioError
 from ..laws import LAWS, LEVEL_ANGLE
 from ..model._limits import check_number, check_strings, describe
 from ._fleet_generators import LAYOUTS
-from ._scenario import AUTO, COORDINATIONS, FIELD_KINDS, FLEET_AUTO_K
+from ._scenario import AUTO, COORDINATIONS, FIELD_KINDS, FLEET_AUTO_K, _rule
 
 __all__ = [
     "FLEET_FORMAT", "FORMAT", "GENERATORS", "GENERATOR_FORMATS", "KEYS", "OBSTACLE_FORMAT",
@@ -451,11 +451,8 @@ def _check(kind: str, path: str, v: Any, problems: list[str]) -> Any:
         if not _is_number(v):
             problems.append(f"{path}: must be a number, got {_describe(v)}{_angle_hint(path, v)}")
             return None
-        try:
-            return check_number(v, path, bound="")
-        except DipolarNavError as err:  # infinite, NaN, or an integer beyond any float
-            problems.append(str(err))
-            return None
+        # None, and its line, for an infinite, NaN, or an integer beyond any float
+        return _rule(problems, check_number, v, path, bound="")
     if kind == "vector3" or (kind == "number_or_vector3" and not _is_number(v)):
         if isinstance(v, list) and len(v) == 3 and not all(_is_number(x) for x in v):
             i = next(i for i, x in enumerate(v) if not _is_number(x))
@@ -478,10 +475,8 @@ def _check(kind: str, path: str, v: Any, problems: list[str]) -> Any:
 
 
 def _describe(v: Any) -> str:
-    if isinstance(v, str):
-        return f"the string {v!r}"
-    if isinstance(v, bool):
-        return f"the boolean {str(v).lower()}"
+    """A TOML value as a message shows it: an array by its length, a table as a table, any
+    other value as :func:`~dipolarnav.model._limits.describe` shows it."""
     if isinstance(v, list):
         return f"an array of {len(v)}"
     if isinstance(v, dict):
@@ -541,13 +536,6 @@ def _read_table(table: dict, keys: dict[str, Key], prefix: str,
         else:
             values[key] = _check(spec.kind, f"{prefix}{key}", table[key], problems)
     return values
-
-
-def _rule(problems: list[str], rule, value: Any, path: str, **options) -> None:
-    try:
-        rule(value, path, **options)
-    except DipolarNavError as err:
-        problems.append(str(err))
 
 
 def _file_key(problem: str, file_keys: dict[str, str]) -> str:
