@@ -242,6 +242,118 @@ def test_lists_built_on_threads_are_the_lists_built_on_one(n, spread):
         assert total == n * (n - 1)  # everyone within reach: more than the first buffers hold
 
 
+def brute_force_lists(S, active, skin, radii, ds2):
+    """Every vehicle's list from all pairs, by the kernel's operations (Python's floats are
+    the same doubles): ``(nbr_start, rows)``, rows ``(j, (r_i + r_j)^2, 1 / S_ij, 0)`` in
+    index order for every active ``j`` with a finite position within
+    ``d_s + skin_i + skin_j``."""
+    n = len(S)
+    ds = math.sqrt(ds2)
+    here = [bool(active[i]) and all(math.isfinite(float(c)) for c in S[i, :3]) for i in range(n)]
+    start, rows = [0], []
+    for i in range(n):
+        for j in range(n):
+            if not (here[i] and here[j]) or j == i:
+                continue
+            ex = float(S[i, 0]) - float(S[j, 0])
+            ey = float(S[i, 1]) - float(S[j, 1])
+            ez = float(S[i, 2]) - float(S[j, 2])
+            reach = ds + float(skin[i]) + float(skin[j])
+            if ex * ex + ey * ey + ez * ez < reach * reach:
+                contact = float(radii[i]) + float(radii[j])
+                rows.append((j, contact * contact, 1.0 / (ds2 - contact * contact), 0.0))
+        start.append(len(rows))
+    return np.array(start), np.array(rows).reshape(-1, K.N_NBR)
+
+
+def lists_of(S, active, skin, radii, ds2, par, mask=None):
+    """``build_lists`` at ``S``: ``(nbr_start, rows, dense)``, ``dense`` whether the fleet's
+    box was small enough for the dense grid (no fast vehicle, :func:`K._dense_box`)."""
+    n = len(S)
+    fl = np.zeros(K.N_FLEET)
+    fl[K.F_DS2] = ds2
+    fl[K.F_MASK] = K.table_size(n) - 1 if mask is None else mask
+    grid = np.zeros((2, K.table_size(n) + 1), dtype=np.int64)
+    cells = np.zeros((n, 4), dtype=np.int64)
+    nbr_start = np.zeros(n + 1, dtype=np.int64)
+    nbr = K.build_lists(S, active, skin, radii, fl, grid[0], grid[1], np.zeros(n, np.int64),
+                        cells, nbr_start, np.zeros((4, K.N_NBR)), par)
+    ds = math.sqrt(ds2)
+    cap = K.FAST_SKIN * ds
+    slow = max([s for s, a in zip(skin, active, strict=True) if a and s <= cap], default=0.0)
+    fast = any(a and s > cap for s, a in zip(skin, active, strict=True))
+    dense = not fast and K._dense_box(S, active, 1.0 / (ds + 2.0 * slow),
+                                      K.DENSE_CELLS * (int(fl[K.F_MASK]) + 1), cells.copy(),
+                                      np.zeros(6, np.int64)) > 0
+    return nbr_start, nbr[:nbr_start[-1]], dense
+
+
+@FAST
+@given(st.integers(0, 2**32 - 1), st.integers(2, 120),
+       st.sampled_from(["cluster", "cells", "spread", "far"]),
+       st.sampled_from(["same", "mixed", "fast"]), st.booleans())
+def test_lists_from_the_dense_grid_are_every_pair_bit_for_bit(seed, n, layout, skins, par):
+    """The lists (the dense grid where the fleet's box is small, else the hashed grid)
+    against all pairs, bit for bit, entries' constants included: clustered fleets (every
+    pair within reach), vehicles on the cells' faces and one rounding either side of them,
+    pairs exactly at their reach, fleets spread over many cells, a vehicle far away (the
+    box too large: the hashed grid), slow skins of different lengths and fast vehicles,
+    inactive vehicles and one with no finite position, on one thread and on two."""
+    rng = np.random.default_rng(seed)
+    ds2 = 400.0
+    ds = 20.0
+    skin = {"same": np.full(n, 2.0), "mixed": rng.choice([0.1, 0.7, 2.0, 9.5], n),
+            "fast": rng.choice([0.5, 2.0, 14.0, 45.0], n)}[skins]
+    cell = ds + 2.0 * max(s for s in skin if s <= 10.0)
+    if layout == "cluster":
+        S = rng.uniform(-8.0, 8.0, (n, 6))
+    elif layout == "cells":  # on the faces of the cells, and next to them
+        S = rng.integers(-3, 4, (n, 6)) * cell
+        S = S + rng.choice([0.0, 0.0, 1.0, -1.0], (n, 6)) * np.spacing(np.abs(S) + cell)
+    else:
+        S = rng.uniform(-70.0, 70.0, (n, 6))
+    if layout == "far":
+        S[n - 1, :3] = [3e4, -2e4, 5e4]
+    radii = rng.uniform(0.3, 1.5, n)
+    active = rng.random(n) > 0.1
+    if n > 3:
+        S[2, 1] = np.nan  # not in any list, its own empty
+        active[3] = True
+    if layout == "far":
+        active[n - 1] = True
+    start, rows, dense = lists_of(S, active, skin, radii, ds2, par)
+    want_start, want = brute_force_lists(S, active, skin, radii, ds2)
+    np.testing.assert_array_equal(start, want_start)
+    np.testing.assert_array_equal(rows.view(np.uint64), want.view(np.uint64))
+    here = active & np.isfinite(S[:, :3]).all(axis=1)
+    assert dense == (not (active & (skin > 10.0)).any() and layout != "far" and here.any())
+
+
+def test_the_dense_grid_is_taken_where_it_fits_and_lists_pairs_at_their_reach():
+    """The dense grid is used without fast vehicles while the box is small (and not with a
+    vehicle far away); a pair exactly at its reach is not listed, one rounding nearer is."""
+    n = 5
+    ds2 = 400.0
+    skin = np.full(n, 2.0)
+    radii = np.full(n, 1.0)
+    active = np.ones(n, dtype=bool)
+    S = np.zeros((n, 6))
+    S[1, 0] = 24.0  # exactly d_s + both skins: not within
+    S[2, 0] = -np.nextafter(24.0, 0.0)  # one rounding nearer: within
+    S[3, 1] = 48.0
+    S[4, 2] = 23.999
+    for par in (False, True):
+        start, rows, dense = lists_of(S, active, skin, radii, ds2, par)
+        assert dense
+        assert rows[start[0]:start[1], 0].tolist() == [2, 4]
+        assert rows[start[1]:start[2], 0].tolist() == []
+        want_start, want = brute_force_lists(S, active, skin, radii, ds2)
+        np.testing.assert_array_equal(start, want_start)
+        np.testing.assert_array_equal(rows, want)
+    S[4, :3] = [1e5, 0.0, 0.0]
+    assert not lists_of(S, active, skin, radii, ds2, False)[2]
+
+
 def test_the_displacement_the_skin_is_held_against_is_the_farthest_stage_point():
     """A stage point's displacement (``_displaced``, also the step's end's in ``run``): the
     largest squared distance so far of each active vehicle from where its list was built,

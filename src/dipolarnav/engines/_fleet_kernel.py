@@ -26,12 +26,17 @@ A lane's results do not depend on the block or the thread it is computed in (tes
 
 Neighbours
 ----------
-Once per step the vehicles are put in a uniform grid of cubic cells whose side is the
-sensing radius :math:`d_s`, hashed into a table of a power of two buckets (no size of
-workspace is too large for it), and each vehicle's neighbour list is read off the cells
-around its own: every vehicle within :math:`d_s + skin_i + skin_j`, where a vehicle's skin
-is twice the distance it moved in its last step. An item of a bucket is taken only if its
-own cell is the cell asked for, so a bucket that two cells share is never counted twice.
+When the lists are built the vehicles are put in a uniform grid of cubic cells whose side
+is the sensing radius :math:`d_s` and twice the largest skin, and each vehicle's neighbour
+list is read off the cells around its own: every vehicle within :math:`d_s + skin_i +
+skin_j`, where a vehicle's skin is the distance it would cover in a few steps at its last
+step's pace. Where the fleet's box of cells is small (at most :data:`DENSE_CELLS` cells a
+bucket of the hash table) and no vehicle is fast, the grid is dense over that box, its
+vehicles' positions and skins copied in cell order, a column's cells one range, and each
+candidate kept without a branch (:func:`_dense_scan`); otherwise the cells are hashed into
+a table of a power of two buckets (no size of workspace is too large for it), and an item
+of a bucket is taken only if its own cell is the cell asked for, so a bucket that two cells
+share is never counted twice. Both give the same lists, in index order.
 The four RK4 stages, the observation and the contact checks use the lists; a step in which
 a vehicle moved further than its skin is taken again with longer lists. A step costs
 :math:`O(N \times \text{neighbours})`. The observation takes each vehicle's closest
@@ -376,7 +381,9 @@ def build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_star
     """Every vehicle's neighbour list at ``S`` (CSR: ``nbr[nbr_start[i]:nbr_start[i + 1]]``,
     in index order), valid while no vehicle moves further than its ``skin`` from ``S``.
     Returns ``nbr``, grown if it was too short. The lists are built also when the fleet is
-    not coordinated (the vehicles ignore each other's fields, not their contacts)."""
+    not coordinated (the vehicles ignore each other's fields, not their contacts). From the
+    dense grid where the fleet's box allows it and no vehicle is fast (:func:`_dense_lists`),
+    else from the hashed grid: the same lists."""
     n = S.shape[0]
     cap = FAST_SKIN * math.sqrt(fl[F_DS2])
     max_skin = 0.0
@@ -392,6 +399,16 @@ def build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_star
     # Cells of side d_s + 2 (largest slow skin): a slow vehicle's slow neighbours are in the
     # 27 cells about its own.
     inv_cell = 1.0 / (math.sqrt(fl[F_DS2]) + 2.0 * slow_skin)
+    if not any_fast:  # the dense grid, where the fleet's box of cells is small enough
+        box = np.empty(6, dtype=np.int64)
+        cells_used = _dense_box(S, active, inv_cell, DENSE_CELLS * (np.int64(fl[F_MASK]) + 1),
+                                cells, box)
+        if cells_used > 0:
+            start = head if cells_used < head.shape[0] else np.empty(cells_used + 1, np.int64)
+            rows = np.empty((n, 4))
+            _dense_fill(S, skin, cells, cells_used, start, items, rows)
+            return _dense_lists(S, skin, slow_skin, inv_cell, box, start, rows, items, cells,
+                                radii, fl, nbr_start, nbr, cursor, par)
     build_grid(S, active, inv_cell, np.int64(fl[F_MASK]), head, cursor, items, cells)
     counts = cursor  # the grid's cursor row is free again (at least 2 n + 1 long)
     extra = counts[n:]  # n + 1 more slots: the fast vehicles each slow one gets
@@ -463,6 +480,248 @@ def _scan_fast(at, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, it
         if active[i] and skin[i] > cap:
             _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, items,
                        cells, nbr, at, extra, 0, nbr_start)
+
+
+#: The dense grid (:func:`_dense_box`) is used while the fleet's box holds at most this many
+#: cells a bucket of the hash table (8 x 2 n): its cells' counts are cleared and summed at
+#: every build.
+DENSE_CELLS = 8
+
+
+@compiled
+def _dense_box(S, active, inv_cell, limit, cells, box):
+    """Each active vehicle with a finite position, its cell in ``cells[i, :3]`` (the cells
+    of :func:`build_grid`) and 1 in ``cells[i, 3]`` (else 0), and the box of those cells:
+    ``box`` its lowest cell and its extent in cells along x, y, z. Returns the box's cells,
+    or 0 (no dense grid) if it has more than ``limit`` or no vehicle is in it, or a cell
+    coordinate is beyond 2^52."""
+    n = S.shape[0]
+    big = 2.0**52
+    lo0 = lo1 = lo2 = np.int64(0)
+    hi0 = hi1 = hi2 = np.int64(0)
+    seen = False
+    for i in range(n):
+        u = S[i, 0] * inv_cell
+        v = S[i, 1] * inv_cell
+        w = S[i, 2] * inv_cell
+        cells[i, 3] = 0
+        if not active[i] or not (math.isfinite(u) and math.isfinite(v) and math.isfinite(w)):
+            if active[i] and math.isfinite(S[i, 0]) and math.isfinite(S[i, 1]) \
+                    and math.isfinite(S[i, 2]):
+                return 0  # finite, but its cell is not (the hashed grid's case)
+            continue
+        if abs(u) > big or abs(v) > big or abs(w) > big:
+            return 0
+        ix = np.int64(math.floor(u))
+        iy = np.int64(math.floor(v))
+        iz = np.int64(math.floor(w))
+        cells[i, 0] = ix
+        cells[i, 1] = iy
+        cells[i, 2] = iz
+        cells[i, 3] = 1
+        if not seen:
+            lo0 = hi0 = ix
+            lo1 = hi1 = iy
+            lo2 = hi2 = iz
+            seen = True
+        else:
+            lo0 = min(lo0, ix)
+            hi0 = max(hi0, ix)
+            lo1 = min(lo1, iy)
+            hi1 = max(hi1, iy)
+            lo2 = min(lo2, iz)
+            hi2 = max(hi2, iz)
+    if not seen:
+        return 0
+    nx = hi0 - lo0 + 1
+    ny = hi1 - lo1 + 1
+    nz = hi2 - lo2 + 1
+    if nx > limit or ny > limit or nz > limit or float(nx) * float(ny) * float(nz) > limit:
+        return 0
+    box[0] = lo0
+    box[1] = lo1
+    box[2] = lo2
+    box[3] = nx
+    box[4] = ny
+    box[5] = nz
+    for i in range(n):
+        if cells[i, 3]:  # from here on its cell's index in the box (z the fastest)
+            cells[i, 0] = ((cells[i, 0] - lo0) * ny + cells[i, 1] - lo1) * nz + cells[i, 2] - lo2
+    return nx * ny * nz
+
+
+@compiled
+def _dense_fill(S, skin, cells, cells_used, start, items, rows):
+    """The dense grid: the vehicles of :func:`_dense_box` counting-sorted by their cell, a
+    column of cells (x and y fixed) contiguous, ``items`` the vehicles in that order,
+    ``rows`` their ``(x, y, z, skin)`` in the same order, ``start[c]`` cell ``c``'s first
+    (``cells_used + 1`` entries)."""
+    n = S.shape[0]
+    for c in range(cells_used + 1):
+        start[c] = 0
+    for i in range(n):
+        if cells[i, 3]:
+            start[cells[i, 0] + 1] += 1
+    for c in range(cells_used):
+        start[c + 1] += start[c]
+    for i in range(n):
+        if cells[i, 3]:
+            c = cells[i, 0]
+            t = start[c]
+            start[c] = t + 1
+            items[t] = i
+            rows[t, 0] = S[i, 0]
+            rows[t, 1] = S[i, 1]
+            rows[t, 2] = S[i, 2]
+            rows[t, 3] = skin[i]
+    for c in range(cells_used, 0, -1):  # the starts again (each was moved to its end)
+        start[c] = start[c - 1]
+    start[0] = 0
+
+
+@compiled
+def _dense_scan(i, S, skin, slow_skin, inv_cell, box, start, rows, items, cells, radii, fl,
+                nbr, at, limit):
+    """Vehicle ``i``'s list (no vehicle fast) from the dense grid, written from ``nbr[at]``
+    in index order: the same entries as :func:`_list_scan` (every vehicle within
+    ``d_s + skin_i + skin_j``, the same ``(j, (r_i + r_j)^2, 1 / S_ij, 0)``). Returns how
+    many, or -1 if its candidates do not fit below row ``limit``.
+
+    The candidates are the columns' cells within ``d_s + skin_i + max skin`` (in cell units,
+    with a margin of 1e-9 of the cell's coordinates, far above their rounding: no vehicle
+    within reach is left out), each column's cells one range of ``rows``. Each candidate's
+    ``j`` is written and the row kept by adding the test's outcome to the count, without a
+    branch (a branch on the test, taken by about one candidate in five, was mispredicted
+    most of the time), then the kept ones are sorted and their constants written."""
+    if cells[i, 3] == 0:
+        return 0
+    x = S[i, 0]
+    y = S[i, 1]
+    z = S[i, 2]
+    ds = math.sqrt(fl[F_DS2])
+    rs = ds + skin[i]
+    u = x * inv_cell
+    v = y * inv_cell
+    w = z * inv_cell
+    ru = (rs + slow_skin) * inv_cell
+    ru += 1e-9 * (ru + abs(u) + abs(v) + abs(w) + 1.0)
+    nx = box[3]
+    ny = box[4]
+    nz = box[5]
+    x0 = max(np.int64(math.floor(u - ru)) - box[0], 0)
+    x1 = min(np.int64(math.floor(u + ru)) - box[0], nx - 1)
+    y0 = max(np.int64(math.floor(v - ru)) - box[1], 0)
+    y1 = min(np.int64(math.floor(v + ru)) - box[1], ny - 1)
+    z0 = max(np.int64(math.floor(w - ru)) - box[2], 0)
+    z1 = min(np.int64(math.floor(w + ru)) - box[2], nz - 1)
+    seen = 0
+    for qx in range(x0, x1 + 1):
+        for qy in range(y0, y1 + 1):
+            base = (qx * ny + qy) * nz
+            seen += start[base + z1 + 1] - start[base + z0]
+    if at + seen > limit:
+        return -1
+    count = 0
+    for qx in range(x0, x1 + 1):
+        for qy in range(y0, y1 + 1):
+            base = (qx * ny + qy) * nz
+            for t in range(start[base + z0], start[base + z1 + 1]):
+                ex = x - rows[t, 0]
+                ey = y - rows[t, 1]
+                ez = z - rows[t, 2]
+                reach = rs + rows[t, 3]
+                j = items[t]
+                nbr[at + count, 0] = j
+                count += (ex * ex + ey * ey + ez * ez < reach * reach) & (j != i)
+    for k in range(at + 1, at + count):  # into index order (the scan's is nearly that)
+        j = nbr[k, 0]
+        m = k
+        while m > at and nbr[m - 1, 0] > j:
+            nbr[m, 0] = nbr[m - 1, 0]
+            m -= 1
+        nbr[m, 0] = j
+    for k in range(at, at + count):  # the constants of _list_entry, by its operations
+        contact = radii[i] + radii[np.int64(nbr[k, 0])]
+        nbr[k, 1] = contact * contact
+        nbr[k, 2] = 1.0 / (fl[F_DS2] - contact * contact)
+        nbr[k, 3] = 0.0
+    return count
+
+
+@compiled
+def _dense_chunk(c, lo, hi, S, skin, slow_skin, inv_cell, box, start, rows, items, cells,
+                 radii, fl, buf, used, counts, nbr_start):
+    """:func:`_fill_chunk` from the dense grid (:func:`_dense_scan`)."""
+    out = buf[c]
+    limit = out.shape[0]
+    at = 0
+    for i in range(lo, hi):
+        nbr_start[i] = at
+        k = _dense_scan(i, S, skin, slow_skin, inv_cell, box, start, rows, items, cells, radii,
+                        fl, out, at, limit)
+        if k < 0:
+            used[c] = -1
+            return
+        counts[i] = k
+        at += k
+    used[c] = at
+
+
+@parallel
+def dense_chunks_parallel(S, skin, slow_skin, inv_cell, box, start, rows, items, cells, radii,
+                          fl, buf, used, counts, nbr_start):
+    """:func:`_dense_chunk` for every chunk, on Numba's threads."""
+    n = S.shape[0]
+    size = (n + CHUNKS - 1) // CHUNKS
+    for c in prange(CHUNKS):
+        _dense_chunk(c, min(n, c * size), min(n, (c + 1) * size), S, skin, slow_skin, inv_cell,
+                     box, start, rows, items, cells, radii, fl, buf, used, counts, nbr_start)
+
+
+@allocating
+def _dense_lists(S, skin, slow_skin, inv_cell, box, start, rows, items, cells, radii, fl,
+                 nbr_start, nbr, counts, par):
+    """Every list from the dense grid (no vehicle fast), as :func:`build_lists` writes them
+    from the hashed one: on threads each chunk into a buffer of its own, then gathered; on
+    one, each list where the last one ended. Returns ``nbr``, grown if it was too short."""
+    n = S.shape[0]
+    if par:
+        size = (n + CHUNKS - 1) // CHUNKS
+        # the last lists', twice, and room for a vehicle's candidates (each written before
+        # its test: a chunk whose next vehicle's candidates do not fit is filled again)
+        rows_c = max(2 * nbr_start[n] // CHUNKS, 32 * size) + 256
+        used = np.empty(CHUNKS, dtype=np.int64)
+        while True:
+            buf = np.empty((CHUNKS, rows_c, N_NBR))
+            dense_chunks_parallel(S, skin, slow_skin, inv_cell, box, start, rows, items, cells,
+                                  radii, fl, buf, used, counts, nbr_start)
+            if used.min() >= 0:
+                break
+            rows_c *= 2  # a chunk's lists did not fit (rare): all again, with room
+        offsets = np.empty(CHUNKS, dtype=np.int64)
+        total = 0
+        for c in range(CHUNKS):
+            offsets[c] = total
+            total += used[c]
+        nbr_start[n] = total
+        if total > nbr.shape[0]:
+            nbr = np.empty((2 * total, N_NBR))
+        gather_chunks_parallel(buf, used, offsets, nbr, nbr_start, n)
+        return nbr
+    total = 0
+    for i in range(n):
+        nbr_start[i] = total
+        need = total + n  # a vehicle's candidates are at most the n vehicles
+        if need > nbr.shape[0]:
+            grown = np.empty((2 * need, N_NBR))
+            grown[:total] = nbr[:total]
+            nbr = grown
+        c = _dense_scan(i, S, skin, slow_skin, inv_cell, box, start, rows, items, cells, radii,
+                        fl, nbr, total, nbr.shape[0])
+        counts[i] = c
+        total += c
+    nbr_start[n] = total
+    return nbr
 
 
 #: :func:`_vehicle_terms` of an empty list: the empty product (``C = 1 * 2**0``), no ``T``,
