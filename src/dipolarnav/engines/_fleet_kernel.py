@@ -370,6 +370,23 @@ def gather_chunks_parallel(buf, used, offsets, nbr, nbr_start, n):
             nbr_start[i] += base
 
 
+@allocating
+def _gathered(buf, used, nbr, nbr_start, n):
+    """The chunks' lists (``buf[c, :used[c]]``, each chunk's ``nbr_start`` from 0) into
+    ``nbr`` one after the other, ``nbr_start`` made global (``nbr_start[n]`` the total).
+    Returns ``nbr``, replaced by a longer one if it was too short."""
+    offsets = np.empty(CHUNKS, dtype=np.int64)
+    total = 0
+    for c in range(CHUNKS):
+        offsets[c] = total
+        total += used[c]
+    nbr_start[n] = total
+    if total > nbr.shape[0]:
+        nbr = np.empty((2 * total, N_NBR))
+    gather_chunks_parallel(buf, used, offsets, nbr, nbr_start, n)
+    return nbr
+
+
 #: A vehicle whose skin is longer than this many d_s is fast: it looks for its own
 #: neighbours as far as it needs and puts itself into theirs, so that it does not widen the
 #: grid's cells for everyone (a vehicle hovering at its goal can move tens of units a step).
@@ -428,15 +445,7 @@ def build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_star
             if used.min() >= 0:
                 break
             rows *= 2  # a chunk's lists did not fit (rare): all again, with room
-        offsets = np.empty(CHUNKS, dtype=np.int64)
-        total = 0
-        for c in range(CHUNKS):
-            offsets[c] = total
-            total += used[c]
-        nbr_start[n] = total
-        if total > nbr.shape[0]:
-            nbr = np.empty((2 * total, N_NBR))
-        gather_chunks_parallel(buf, used, offsets, nbr, nbr_start, n)
+        nbr = _gathered(buf, used, nbr, nbr_start, n)
     else:  # one pass: each list written where the last one ended (half the scans)
         nbr = _fill_lists_once(S, active, skin, max_skin, cap, inv_cell, radii, fl, head,
                                items, cells, nbr_start, nbr, counts, extra)
@@ -698,16 +707,7 @@ def _dense_lists(S, skin, slow_skin, inv_cell, box, start, rows, items, cells, r
             if used.min() >= 0:
                 break
             rows_c *= 2  # a chunk's lists did not fit (rare): all again, with room
-        offsets = np.empty(CHUNKS, dtype=np.int64)
-        total = 0
-        for c in range(CHUNKS):
-            offsets[c] = total
-            total += used[c]
-        nbr_start[n] = total
-        if total > nbr.shape[0]:
-            nbr = np.empty((2 * total, N_NBR))
-        gather_chunks_parallel(buf, used, offsets, nbr, nbr_start, n)
-        return nbr
+        return _gathered(buf, used, nbr, nbr_start, n)
     total = 0
     for i in range(n):
         nbr_start[i] = total
