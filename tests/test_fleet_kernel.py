@@ -354,6 +354,97 @@ def test_the_dense_grid_is_taken_where_it_fits_and_lists_pairs_at_their_reach():
     assert not lists_of(S, active, skin, radii, ds2, False)[2]
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 50), st.sampled_from([0.7, 20.0, 333.3]),
+       st.sampled_from([0.0, -1e6, 3.3e9, -7e13]),
+       st.sampled_from(["cluster", "coincident", "faces", "line"]),
+       st.sampled_from(["all", "none", "one", "some"]),
+       st.sampled_from(["none", "nan", "inf", "nan_inactive"]), st.booleans(), st.booleans())
+def test_the_lists_are_every_pair_far_out_coincident_and_with_few_active(
+        seed, n, ds, offset, layout, present, bad, fast, par):
+    """The lists against all pairs, bit for bit, where the grids' cells are odd: a fleet far
+    from the origin (the margin of the candidates' range grows with the coordinates),
+    negative coordinates, vehicles at one point, on the cells' faces or one rounding off
+    them, spread along a line (the box long and thin), skins up to the slow cap exactly;
+    one vehicle, none active or one, a position not a number or infinite."""
+    rng = np.random.default_rng(seed)
+    cap = K.FAST_SKIN * ds
+    skin = cap * rng.choice([0.0, 0.01, 0.5, 1.0], n)
+    if fast:
+        skin[rng.integers(n)] = cap * 3.0
+    cell = ds + 2.0 * skin[skin <= cap].max(initial=0.0)
+    if layout == "cluster":
+        S = rng.uniform(-1.5, 1.5, (n, 6)) * ds
+    elif layout == "coincident":
+        S = np.tile(rng.uniform(-ds, ds, 6), (n, 1))
+        S[n // 2:, :3] += rng.choice([0.0, ds / 4], (n - n // 2, 3))
+    elif layout == "faces":
+        S = rng.integers(-3, 4, (n, 6)) * cell
+    else:
+        S = np.zeros((n, 6))
+        S[:, rng.integers(3)] = rng.uniform(-30.0, 30.0, n) * ds
+    S[:, :3] += offset
+    if layout == "faces":
+        S = S + rng.choice([0.0, 1.0, -1.0], (n, 6)) * np.spacing(np.abs(S) + cell)
+    active = {"all": np.ones(n, bool), "none": np.zeros(n, bool),
+              "one": np.arange(n) == rng.integers(n), "some": rng.random(n) > 0.5}[present]
+    if bad != "none":
+        k = rng.integers(n)
+        S[k, rng.integers(3)] = math.inf if bad == "inf" else math.nan
+        if bad == "nan_inactive":
+            active[k] = False
+    radii = rng.uniform(0.01, 0.3, n) * ds
+    start, rows, _ = lists_of(S, active, skin, radii, ds * ds, par)
+    want_start, want = brute_force_lists(S, active, skin, radii, ds * ds)
+    np.testing.assert_array_equal(start, want_start)
+    np.testing.assert_array_equal(rows.view(np.uint64), want.view(np.uint64))
+
+
+#: Pairs within reach whose cells (``floor(x / cell)``) round two apart, found by search:
+#: ``(d_s, slow skin, skin of the pair, x_i, x_j)``, the pair on an axis. Two slow pairs
+#: (reach the cell's side: the 27 cells about a vehicle's own missed the other) and a fast
+#: one (reach 2 cells less a rounding: the span of 2 whole cells about its own missed it).
+ROUNDING_PAIRS = [
+    (8.286752240035044, 3.1100036319001343, 3.1100036319001343, 72.53379751917656,
+     58.02703801534125),
+    (21.16205437315364, 1.6203720423958703, 1.6203720423958703, 48.80559691589076,
+     73.20839537383614),
+    (14.786837532741226, 2.9190566092755206, 13.231531984921657, 20.624950751292268,
+     61.8748522538768),
+]
+
+
+@pytest.mark.parametrize("case", ROUNDING_PAIRS)
+@pytest.mark.parametrize("axis", [0, 1, 2])
+@pytest.mark.parametrize("far", [False, True])
+@pytest.mark.parametrize("par", [False, True])
+def test_the_hashed_grid_lists_pairs_whose_cells_round_apart(case, axis, far, par):
+    """A pair within reach is listed though its cells round two apart: on the dense grid
+    and on the hashed one (``far``: a vehicle far away makes the box too large; a fast
+    pair always takes it), as all pairs list it. A third vehicle with the slow skin sets
+    the cells' side."""
+    ds, slow, pair_skin, xi, xj = case
+    S = np.zeros((3, 6))
+    S[0, axis] = xi
+    S[1, axis] = xj
+    S[2, axis] = 1e6 if far else -200.0
+    skin = np.array([pair_skin, pair_skin, slow])
+    radii = np.full(3, 0.5)
+    active = np.ones(3, dtype=bool)
+    e = xi - xj
+    reach = ds + pair_skin + pair_skin
+    cell = ds + 2.0 * slow
+    assert e * e < reach * reach
+    apart = abs(math.floor(xi * (1.0 / cell)) - math.floor(xj * (1.0 / cell)))
+    assert apart == (3 if pair_skin > slow else 2)
+    start, rows, dense = lists_of(S, active, skin, radii, ds * ds, par)
+    assert dense == (not far and pair_skin == slow)
+    assert rows[:, 0].tolist() == [1.0, 0.0] and start.tolist() == [0, 1, 2, 2]
+    want_start, want = brute_force_lists(S, active, skin, radii, ds * ds)
+    np.testing.assert_array_equal(start, want_start)
+    np.testing.assert_array_equal(rows.view(np.uint64), want.view(np.uint64))
+
+
 def test_the_displacement_the_skin_is_held_against_is_the_farthest_stage_point():
     """A stage point's displacement (``_displaced``, also the step's end's in ``run``): the
     largest squared distance so far of each active vehicle from where its list was built,

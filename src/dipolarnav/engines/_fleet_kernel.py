@@ -271,8 +271,9 @@ def _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, ite
                at, extra, limit, nbr_start):
     """Vehicle ``i``'s neighbours: the active vehicles ``j`` with
     ``|p_i - p_j| < d_s + skin_i + skin_j``, from the grid. A vehicle whose skin is at most
-    ``cap`` (slow) looks in the 27 cells about its own (cells of ``d_s + 2 cap``) for the
-    slow ones; a fast one looks as far as its skin needs, for all. Written from ``nbr[at]``
+    ``cap`` (slow) looks within a cell's side of it (cells of ``d_s + 2`` the largest slow
+    skin: the 27 cells about its own, more within a rounding of their faces) for the slow
+    ones; a fast one looks as far as its skin needs, for all. Written from ``nbr[at]``
     when ``at >= 0``, below row ``limit`` (found beyond it, counted only). For a fast ``i``,
     each slow neighbour ``j`` gets one more in ``extra[j]`` when ``at`` is
     :data:`COUNT_FAST`; when it is :data:`INSERT_FAST`, ``i`` is also put into ``j``'s list
@@ -286,14 +287,22 @@ def _list_scan(i, S, active, skin, max_skin, cap, inv_cell, radii, fl, head, ite
     ds = math.sqrt(fl[F_DS2])
     mask = np.int64(fl[F_MASK])
     fast = skin[i] > cap
-    span = np.int64(math.ceil((ds + skin[i] + max_skin) * inv_cell)) if fast else 1
-    cx = cells[i, 0]
-    cy = cells[i, 1]
-    cz = cells[i, 2]
+    # The cells within reach along each axis: a slow vehicle's slow neighbours within a
+    # cell's side (d_s + 2 largest slow skin, at least their reach), a fast one's within its
+    # reach, in cell units with a margin of 1e-9 of the cell's coordinates (as _dense_scan).
+    # Not the cells next to its own (or the span of whole cells about it): at a face, the
+    # x * inv_cell of a neighbour within reach can round into the cell after them, and the
+    # pair was missed (test_the_hashed_grid_lists_pairs_whose_cells_round_apart). At most
+    # one cell of margin: a vehicle far out does not scan a huge range.
+    u = x * inv_cell
+    v = y * inv_cell
+    w = z * inv_cell
+    ru = (ds + skin[i] + max_skin) * inv_cell if fast else 1.0
+    ru += min(1e-9 * (ru + abs(u) + abs(v) + abs(w) + 1.0), 1.0)
     count = 0
-    for qx in range(cx - span, cx + span + 1):
-        for qy in range(cy - span, cy + span + 1):
-            for qz in range(cz - span, cz + span + 1):
+    for qx in range(np.int64(math.floor(u - ru)), np.int64(math.floor(u + ru)) + 1):
+        for qy in range(np.int64(math.floor(v - ru)), np.int64(math.floor(v + ru)) + 1):
+            for qz in range(np.int64(math.floor(w - ru)), np.int64(math.floor(w + ru)) + 1):
                 b = _hash(qx, qy, qz, mask)
                 for t in range(head[b], head[b + 1]):
                     j = items[t]
@@ -396,8 +405,8 @@ def build_lists(S, active, skin, radii, fl, head, cursor, items, cells, nbr_star
                 slow_skin = max(slow_skin, skin[i])
             else:
                 any_fast = True
-    # Cells of side d_s + 2 (largest slow skin): a slow vehicle's slow neighbours are in the
-    # 27 cells about its own.
+    # Cells of side d_s + 2 (largest slow skin): a slow vehicle's slow neighbours are within
+    # a cell's side of it (the 27 cells about its own, but at their faces).
     inv_cell = 1.0 / (math.sqrt(fl[F_DS2]) + 2.0 * slow_skin)
     if not any_fast:  # the dense grid, where the fleet's box of cells is small enough
         box = np.empty(6, dtype=np.int64)
