@@ -326,7 +326,10 @@ def test_lists_from_the_dense_grid_are_every_pair_bit_for_bit(seed, n, layout, s
     np.testing.assert_array_equal(start, want_start)
     np.testing.assert_array_equal(rows.view(np.uint64), want.view(np.uint64))
     here = active & np.isfinite(S[:, :3]).all(axis=1)
-    assert dense == (not (active & (skin > 10.0)).any() and layout != "far" and here.any())
+    # The far vehicle makes the box too large only beside another active one (alone, its
+    # box is one cell).
+    far = layout == "far" and here[:-1].any()
+    assert dense == (not (active & (skin > 10.0)).any() and not far and here.any())
 
 
 def test_the_dense_grid_is_taken_where_it_fits_and_lists_pairs_at_their_reach():
