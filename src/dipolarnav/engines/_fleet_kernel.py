@@ -253,8 +253,15 @@ def _list_entry(i, j, radii, fl, nbr, at, count):
         for c in range(N_NBR):
             nbr[k, c] = nbr[k - 1, c]
         k -= 1
-    contact = radii[i] + radii[j]
     nbr[k, 0] = j
+    _entry_constants(i, j, radii, fl, nbr, k)
+
+
+@inlined
+def _entry_constants(i, j, radii, fl, nbr, k):
+    """Row ``k`` of ``i``'s list, for neighbour ``j``: ``(r_i + r_j)^2``, ``1 / S_ij`` and 0
+    (its conflict not counted yet); the one definition both grids' lists are written by."""
+    contact = radii[i] + radii[j]
     nbr[k, 1] = contact * contact
     nbr[k, 2] = 1.0 / (fl[F_DS2] - contact * contact)
     nbr[k, 3] = 0.0
@@ -658,11 +665,8 @@ def _dense_scan(i, S, skin, slow_skin, inv_cell, box, start, rows, items, cells,
             nbr[m, 0] = nbr[m - 1, 0]
             m -= 1
         nbr[m, 0] = j
-    for k in range(at, at + count):  # the constants of _list_entry, by its operations
-        contact = radii[i] + radii[np.int64(nbr[k, 0])]
-        nbr[k, 1] = contact * contact
-        nbr[k, 2] = 1.0 / (fl[F_DS2] - contact * contact)
-        nbr[k, 3] = 0.0
+    for k in range(at, at + count):
+        _entry_constants(i, np.int64(nbr[k, 0]), radii, fl, nbr, k)
     return count
 
 
